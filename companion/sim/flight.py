@@ -1,0 +1,163 @@
+"""Point-mass fixed-wing flight model.
+
+State: position (ENU metres about home), compass heading ψ (radians clockwise from north),
+equivalent airspeed, climb rate, roll angle φ and roll rate. A turn at bank φ gives
+``ψ̇ = k·g·tanφ / V`` (V the true airspeed, k = 1 for a coordinated turn); roll follows its
+command as a damped second-order system with a roll-rate limit;
+climb rate follows its command with a first-order lag inside the climb/sink limits; true airspeed
+is the equivalent airspeed times EAS2TAS of the ISA atmosphere at the current altitude. A
+constant wind adds to the air-relative velocity. Fixed time step, semi-implicit Euler,
+deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+G_MPS2 = 9.80665  #: standard gravity, as ArduPilot's GRAVITY_MSS
+
+_ISA_T0_K = 288.15
+_ISA_LAPSE_K_PER_M = 0.0065
+_ISA_EXPONENT = 4.2558797  # g/(R·L) − 1 for the density ratio
+
+
+def eas2tas(altitude_amsl_m: float) -> float:
+    """EAS→TAS ratio √(ρ0/ρ) of the ISA troposphere at ``altitude_amsl_m``."""
+    theta = 1.0 - _ISA_LAPSE_K_PER_M * altitude_amsl_m / _ISA_T0_K
+    return 1.0 / math.sqrt(theta**_ISA_EXPONENT)
+
+
+def _positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name} must be a positive number, got {value}")
+
+
+@dataclass(frozen=True, slots=True)
+class Airframe:
+    """How the airframe answers its commands.
+
+    The defaults are the values calibrated against ArduPlane SITL's ``plane`` model
+    (``tests/test_sim_calibration.py``): roll lag, roll-rate limit, climb-rate lag and the ratio
+    of the flown to the commanded airspeed (the SITL plane holds about 3 % above its target).
+    """
+
+    roll_natural_freq_rad_s: float = 5.0
+    roll_damping: float = 0.6
+    roll_rate_max_rad_s: float = math.radians(120.0)
+    climb_time_constant_s: float = 1.0
+    speed_time_constant_s: float = 3.0
+    airspeed_ratio: float = 1.0
+    #: the lateral acceleration flown at bank φ as a fraction of the coordinated turn's
+    #: ``g·tanφ`` (the SITL plane slips and turns wider)
+    turn_efficiency: float = 1.0
+    #: delay between the state the guidance sees and its command taking effect (sensing,
+    #: estimation and servo latency together); applied by the mission runner
+    latency_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.latency_s) and self.latency_s >= 0.0):
+            raise ValueError(f"latency_s must be ≥ 0, got {self.latency_s}")
+        for name in ("roll_natural_freq_rad_s", "roll_damping", "roll_rate_max_rad_s", "climb_time_constant_s",
+                     "speed_time_constant_s", "airspeed_ratio", "turn_efficiency"):
+            _positive(name, getattr(self, name))
+
+
+@dataclass(frozen=True, slots=True)
+class Wind:
+    """A constant wind, the velocity of the air over the ground (m/s, east and north)."""
+
+    east_mps: float = 0.0
+    north_mps: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.east_mps) and math.isfinite(self.north_mps)):
+            raise ValueError("wind components must be finite")
+
+
+CALM = Wind()
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """What the autopilot asks of the airframe: roll (rad, right wing down positive), climb
+    rate (m/s, already inside the climb/sink limits) and equivalent airspeed (m/s)."""
+
+    roll_rad: float
+    climb_rate_mps: float
+    eas_mps: float
+
+
+@dataclass(frozen=True, slots=True)
+class AircraftState:
+    """Aircraft state. ``heading_rad`` is the compass heading of the air-relative velocity."""
+
+    t_s: float
+    east_m: float
+    north_m: float
+    up_m: float
+    heading_rad: float
+    eas_mps: float
+    climb_rate_mps: float = 0.0
+    roll_rad: float = 0.0
+    roll_rate_rad_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
+                     "roll_rad", "roll_rate_rad_s"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"aircraft state {name} must be finite")
+        _positive("eas_mps", self.eas_mps)
+
+    @property
+    def position(self) -> tuple[float, float, float]:
+        return (self.east_m, self.north_m, self.up_m)
+
+    def tas_mps(self, home_amsl_m: float, airframe: Airframe) -> float:
+        return self.eas_mps * airframe.airspeed_ratio * eas2tas(home_amsl_m + self.up_m)
+
+    def ground_velocity(self, home_amsl_m: float, airframe: Airframe,
+                        wind: Wind = CALM) -> tuple[float, float, float]:
+        """Velocity over the ground (east, north, up) in m/s."""
+        tas = self.tas_mps(home_amsl_m, airframe)
+        vh = math.sqrt(max(tas * tas - self.climb_rate_mps**2, 0.0))
+        return (vh * math.sin(self.heading_rad) + wind.east_mps,
+                vh * math.cos(self.heading_rad) + wind.north_mps, self.climb_rate_mps)
+
+
+def _toward(value: float, target: float, tau_s: float, rate_max: float, dt_s: float) -> float:
+    rate = (target - value) / tau_s
+    rate = max(-rate_max, min(rate_max, rate))
+    step = rate * dt_s
+    # never overshoot the target within one step
+    return target if abs(step) >= abs(target - value) else value + step
+
+
+def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
+         home_amsl_m: float, wind: Wind = CALM) -> AircraftState:
+    """Advance ``state`` by ``dt_s`` seconds under ``cmd``."""
+    w = airframe.roll_natural_freq_rad_s
+    roll_accel = w * w * (cmd.roll_rad - state.roll_rad) \
+        - 2.0 * airframe.roll_damping * w * state.roll_rate_rad_s
+    p_max = airframe.roll_rate_max_rad_s
+    roll_rate = max(-p_max, min(p_max, state.roll_rate_rad_s + roll_accel * dt_s))
+    roll = state.roll_rad + roll_rate * dt_s
+    climb = _toward(state.climb_rate_mps, cmd.climb_rate_mps, airframe.climb_time_constant_s,
+                    math.inf, dt_s)
+    eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s,
+                           math.inf, dt_s))
+    tas = eas * airframe.airspeed_ratio * eas2tas(home_amsl_m + state.up_m)
+    heading = state.heading_rad + airframe.turn_efficiency * G_MPS2 * math.tan(roll) / tas * dt_s
+    heading = math.remainder(heading, 2.0 * math.pi)
+    vh = math.sqrt(max(tas * tas - climb * climb, 0.0))
+    return AircraftState(
+        t_s=state.t_s + dt_s,
+        east_m=state.east_m + (vh * math.sin(heading) + wind.east_mps) * dt_s,
+        north_m=state.north_m + (vh * math.cos(heading) + wind.north_mps) * dt_s,
+        up_m=state.up_m + climb * dt_s,
+        heading_rad=heading,
+        eas_mps=eas,
+        climb_rate_mps=climb,
+        roll_rad=roll,
+        roll_rate_rad_s=roll_rate,
+    )

@@ -1,0 +1,322 @@
+"""ArduPlane-like guidance: the L1 law, waypoint acceptance, altitude slope and a TECS-like
+climb-rate demand. Reimplemented from the published behaviour of ArduPilot (GPL source read,
+not copied): ``AP_L1_Control`` (Park, Deyst & How 2004, "A New Nonlinear Guidance Logic for
+Trajectory Tracking"), ``ArduPlane/commands_logic.cpp`` ``verify_nav_wp``, ``ArduPlane/
+altitude.cpp`` (altitude slope) and ``AP_TECS`` (height demand shaping); see
+``autopilot-facts.md`` "Tracking".
+
+Horizontal vectors here are (north, east) pairs, as ArduPilot's NE frame, so that the sign of
+``a × b = a.n·b.e − a.e·b.n`` and of the lateral acceleration (positive: turn right) match.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from ..errors import InputError
+from .flight import G_MPS2
+
+NE = tuple[float, float]
+
+#: sin of the L1 capture angle: the track is captured at 45° at most
+_SIN_CAPTURE = 0.7071
+#: the crosstrack integrator only runs within 5° of the track and is clipped at 0.1 rad
+_XTRACK_I_BAND_RAD = math.radians(5.0)
+_XTRACK_I_CLIP_RAD = 0.1
+#: ArduPlane's lowest roll limit when the airspeed margin over stall is small
+_MIN_ROLL_LIMIT_RAD = math.radians(25.0)
+
+
+@dataclass(frozen=True, slots=True)
+class ArduPlaneParams:
+    """The ArduPlane parameters the guidance uses (ArduPilot names in the docstrings).
+
+    Defaults are ArduPlane's, except ``navl1_period_s`` (SITL's ``plane`` model ships 15 s).
+    """
+
+    airspeed_cruise_mps: float = 22.0  #: AIRSPEED_CRUISE (EAS)
+    airspeed_min_mps: float = 10.0  #: AIRSPEED_MIN
+    airspeed_max_mps: float = 30.0  #: AIRSPEED_MAX
+    roll_limit_deg: float = 65.0  #: ROLL_LIMIT_DEG
+    navl1_period_s: float = 15.0  #: NAVL1_PERIOD
+    navl1_damping: float = 0.75  #: NAVL1_DAMPING
+    navl1_xtrack_i: float = 0.02  #: NAVL1_XTRACK_I
+    wp_radius_m: float = 50.0  #: WP_RADIUS
+    wp_max_radius_m: float = 0.0  #: WP_MAX_RADIUS (0: off)
+    climb_max_mps: float = 5.0  #: TECS_CLMB_MAX
+    sink_max_mps: float = 5.0  #: TECS_SINK_MAX
+    tecs_time_const_s: float = 5.0  #: TECS_TIME_CONST
+    #: lag of the flown height behind the height demand (not a parameter: TECS's demand
+    #: filter and pitch loop together, calibrated on SITL climbs)
+    tecs_height_lag_s: float = 3.2
+    alt_slope_min_m: float = 15.0  #: ALT_SLOPE_MIN (GLIDE_SLOPE_MIN)
+    alt_slope_threshold_m: float = 5.0  #: GLIDE_SLOPE_THR
+    home_amsl_m: float = 584.0  #: home altitude above mean sea level (SITL's CMAC)
+
+    def __post_init__(self) -> None:
+        for name in ("airspeed_cruise_mps", "airspeed_min_mps", "airspeed_max_mps",
+                     "roll_limit_deg", "navl1_period_s", "navl1_damping", "climb_max_mps",
+                     "sink_max_mps", "tecs_time_const_s", "tecs_height_lag_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise InputError(f"must be a positive number, got {v}", field=name)
+        for name in ("navl1_xtrack_i", "wp_radius_m", "wp_max_radius_m", "alt_slope_min_m",
+                     "alt_slope_threshold_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"must be a number ≥ 0, got {v}", field=name)
+        if not math.isfinite(self.home_amsl_m):
+            raise InputError("must be finite", field="home_amsl_m")
+        if self.roll_limit_deg >= 89.0:
+            raise InputError("must be below 89°", field="roll_limit_deg")
+
+    @classmethod
+    def from_autopilot(cls, params: Mapping[str, float | None], **overrides: float
+                       ) -> ArduPlaneParams:
+        """From parameters as ArduPlane names them (missing or ``None`` ones keep defaults;
+        the pre-4.5 names TRIM_ARSPD_CM and LIM_ROLL_CD are understood too)."""
+        names = {
+            "AIRSPEED_CRUISE": "airspeed_cruise_mps", "AIRSPEED_MIN": "airspeed_min_mps",
+            "AIRSPEED_MAX": "airspeed_max_mps", "ROLL_LIMIT_DEG": "roll_limit_deg",
+            "NAVL1_PERIOD": "navl1_period_s", "NAVL1_DAMPING": "navl1_damping",
+            "NAVL1_XTRACK_I": "navl1_xtrack_i", "WP_RADIUS": "wp_radius_m",
+            "WP_MAX_RADIUS": "wp_max_radius_m", "TECS_CLMB_MAX": "climb_max_mps",
+            "TECS_SINK_MAX": "sink_max_mps", "TECS_TIME_CONST": "tecs_time_const_s",
+            "ALT_SLOPE_MIN": "alt_slope_min_m", "GLIDE_SLOPE_MIN": "alt_slope_min_m",
+            "GLIDE_SLOPE_THR": "alt_slope_threshold_m",
+        }
+        kw: dict[str, float] = {}
+        if params.get("TRIM_ARSPD_CM") is not None:
+            kw["airspeed_cruise_mps"] = float(params["TRIM_ARSPD_CM"]) / 100.0
+        if params.get("LIM_ROLL_CD") is not None:
+            kw["roll_limit_deg"] = float(params["LIM_ROLL_CD"]) / 100.0
+        for ap_name, field in names.items():
+            value = params.get(ap_name)
+            if value is not None:
+                kw[field] = float(value)
+        kw.update(overrides)
+        return cls(**kw)
+
+    @property
+    def k_l1(self) -> float:
+        """The L1 gain ``4ζ²`` that gives the damping ζ."""
+        return 4.0 * self.navl1_damping**2
+
+    def l1_distance_m(self, groundspeed_mps: float) -> float:
+        """The L1 look-ahead ``ζ·T·V/π``."""
+        return self.navl1_damping * self.navl1_period_s * groundspeed_mps / math.pi
+
+
+# ---------------------------------------------------------------------------------------------
+# the L1 law
+
+
+def cross(a: NE, b: NE) -> float:
+    return a[0] * b[1] - a[1] * b[0]
+
+
+def dot(a: NE, b: NE) -> float:
+    return a[0] * b[0] + a[1] * b[1]
+
+
+@dataclass(frozen=True, slots=True)
+class L1State:
+    """What the L1 controller carries from one update to the next."""
+
+    xtrack_i: float = 0.0
+    last_nu: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class L1Output:
+    lateral_accel_mps2: float  #: positive: turn right
+    l1_distance_m: float
+    crosstrack_m: float  #: positive: the aircraft is right of the track A→B
+    nu_rad: float
+
+
+def l1_waypoint(prev_wp: NE, next_wp: NE, pos: NE, ground_vel: NE, yaw_rad: float,
+                state: L1State, params: ArduPlaneParams, dt_s: float
+                ) -> tuple[L1Output, L1State]:
+    """One update of the L1 law for the track ``prev_wp → next_wp`` (AP_L1_Control
+    ``update_waypoint``): ``a = K_L1·V²/L1·sin η`` with ``L1 = ζ·T·V/π``; the L1 point captures
+    the track at 45° at most; behind A by more than L1 (±135°) it flies to A; more than 3 s past
+    B it flies to B; a crosstrack integrator (NAVL1_XTRACK_I) trims the steady offset."""
+    gs = math.hypot(ground_vel[0], ground_vel[1])
+    vel = ground_vel
+    moving_forwards = gs > 0.0 and abs(math.remainder(
+        math.atan2(vel[1], vel[0]) - yaw_rad, 2.0 * math.pi)) < math.pi / 2
+    if gs < 0.1 or not moving_forwards:
+        gs = 0.1
+        vel = (gs * math.cos(yaw_rad), gs * math.sin(yaw_rad))
+    l1 = params.l1_distance_m(gs)
+
+    ab = (next_wp[0] - prev_wp[0], next_wp[1] - prev_wp[1])
+    ab_len = math.hypot(*ab)
+    if ab_len < 1e-6:
+        ab = (next_wp[0] - pos[0], next_wp[1] - pos[1])
+        if math.hypot(*ab) < 1e-6:
+            ab = (math.cos(yaw_rad), math.sin(yaw_rad))
+    n = math.hypot(*ab)
+    ab = (ab[0] / n, ab[1] / n)
+
+    a_air = (pos[0] - prev_wp[0], pos[1] - prev_wp[1])
+    xtrack = cross(a_air, ab)
+    wp_a_dist = math.hypot(*a_air)
+    along = dot(a_air, ab)
+    xtrack_i = state.xtrack_i
+    if wp_a_dist > l1 and along / max(wp_a_dist, 1.0) < -0.7071:
+        u = (-a_air[0] / wp_a_dist, -a_air[1] / wp_a_dist)  # toward A
+        nu = math.atan2(cross(vel, u), dot(vel, u))
+    elif along > ab_len + gs * 3.0:
+        b_air = (pos[0] - next_wp[0], pos[1] - next_wp[1])
+        d = max(math.hypot(*b_air), 1e-9)
+        u = (-b_air[0] / d, -b_air[1] / d)  # toward B
+        nu = math.atan2(cross(vel, u), dot(vel, u))
+    else:
+        nu2 = math.atan2(cross(vel, ab), dot(vel, ab))
+        sine_nu1 = max(-_SIN_CAPTURE, min(_SIN_CAPTURE, xtrack / max(l1, 0.1)))
+        nu1 = math.asin(sine_nu1)
+        if params.navl1_xtrack_i <= 0.0:
+            xtrack_i = 0.0
+        elif abs(nu1) < _XTRACK_I_BAND_RAD:
+            xtrack_i += nu1 * params.navl1_xtrack_i * min(dt_s, 0.1)
+            xtrack_i = max(-_XTRACK_I_CLIP_RAD, min(_XTRACK_I_CLIP_RAD, xtrack_i))
+        nu = nu1 + xtrack_i + nu2
+
+    # prevent indecision: keep the last turn direction when pointing away from the target
+    target_bearing = math.atan2(next_wp[1] - pos[1], next_wp[0] - pos[0])
+    limit = 0.9 * math.pi
+    if (abs(nu) > limit and abs(state.last_nu) > limit
+            and abs(math.remainder(target_bearing - yaw_rad, 2.0 * math.pi)) > math.radians(120)
+            and nu * state.last_nu < 0.0):
+        nu = state.last_nu
+    last_nu = nu
+    nu = max(-math.pi / 2, min(math.pi / 2, nu))
+    accel = params.k_l1 * gs * gs / l1 * math.sin(nu)
+    return L1Output(accel, l1, xtrack, nu), L1State(xtrack_i, last_nu)
+
+
+def roll_command_rad(lateral_accel_mps2: float, pitch_rad: float, eas_mps: float,
+                     params: ArduPlaneParams) -> float:
+    """Bank for a lateral acceleration, ``atan(a/(g·cos θ))``, inside ROLL_LIMIT_DEG and the
+    load-factor limit ``acos((V_min/V)²)`` (never below 25°) of ArduPlane's
+    ``update_load_factor``."""
+    pitch = max(-math.radians(60), min(math.radians(60), pitch_rad))
+    roll = math.atan(lateral_accel_mps2 / (G_MPS2 * math.cos(pitch)))
+    limit = math.radians(params.roll_limit_deg)
+    max_load_factor = eas_mps / max(params.airspeed_min_mps, 1.0)
+    if max_load_factor <= 1.0:
+        limit = min(limit, _MIN_ROLL_LIMIT_RAD)
+    else:
+        limit = min(limit, max(_MIN_ROLL_LIMIT_RAD, math.acos(1.0 / max_load_factor**2)))
+    return max(-limit, min(limit, roll))
+
+
+# ---------------------------------------------------------------------------------------------
+# waypoint acceptance
+
+
+def line_proportion(p1: NE, p2: NE, pos: NE) -> float:
+    """How far along ``p1 → p2`` the projection of ``pos`` lies (0 at p1, 1 at p2)."""
+    v1 = (p2[0] - p1[0], p2[1] - p1[1])
+    d2 = v1[0] * v1[0] + v1[1] * v1[1]
+    if d2 < 0.001:
+        return 1.0
+    return dot(v1, (pos[0] - p1[0], pos[1] - p1[1])) / d2
+
+
+def past_finish_line(p1: NE, p2: NE, pos: NE) -> bool:
+    """Past the line through ``p2`` perpendicular to ``p1 → p2``."""
+    return line_proportion(p1, p2, pos) >= 1.0
+
+
+def turn_distance_m(wp_radius_m: float, turn_angle_deg: float, l1_distance_m: float,
+                    eas2tas: float) -> float:
+    """Turn anticipation: ``min(WP_RADIUS·EAS2TAS², L1)`` scaled by ``turn angle / 90°``
+    up to 90° (AP_L1_Control ``turn_distance``)."""
+    d90 = min(wp_radius_m * eas2tas * eas2tas, l1_distance_m)
+    angle = abs(turn_angle_deg)
+    return d90 if angle >= 90.0 else d90 * angle / 90.0
+
+
+def acceptance_radius_m(acceptance_param_m: float, pass_param_m: float, wp_radius_m: float,
+                        turn_angle_deg: float, l1_distance_m: float, eas2tas: float) -> float:
+    """The acceptance radius of a NAV_WAYPOINT (``verify_nav_wp``): param2 > 0 replaces it
+    (unscaled, not capped); param3 > 0 with param2 = 0 makes it 0; otherwise the turn
+    distance. Both params are stored as whole metres 0–255."""
+    accept = int(max(0.0, min(255.0, acceptance_param_m)))
+    passby = int(max(0.0, min(255.0, pass_param_m)))
+    if accept > 0:
+        return float(accept)
+    if passby > 0:
+        return 0.0
+    return turn_distance_m(wp_radius_m, turn_angle_deg, l1_distance_m, eas2tas)
+
+
+def bearing_rad(a: NE, b: NE) -> float:
+    return math.atan2(b[1] - a[1], b[0] - a[0])
+
+
+def turn_angle_deg(prev_wp: NE, next_wp: NE, after: NE | None) -> float:
+    """The turn at ``next_wp`` (``setup_turn_angle``): the course change from the leg
+    ``prev_wp → next_wp`` to ``next_wp → after``, wrapped to ±180°; 90° when unknown."""
+    if after is None:
+        return 90.0
+    return math.degrees(math.remainder(
+        bearing_rad(next_wp, after) - bearing_rad(prev_wp, next_wp), 2.0 * math.pi))
+
+
+# ---------------------------------------------------------------------------------------------
+# altitude: slope along the leg and a TECS-like climb-rate demand
+
+
+def altitude_slope_offset_m(prev_alt_m: float, next_alt_m: float,
+                            params: ArduPlaneParams) -> float:
+    """The altitude change flown as a slope along the leg, 0 (go straight for the new
+    altitude) when smaller than ALT_SLOPE_MIN (``set_offset_altitude_location``)."""
+    offset = next_alt_m - prev_alt_m
+    return 0.0 if abs(offset) < params.alt_slope_min_m else offset
+
+
+def target_altitude_m(prev_wp: NE, next_wp: NE, pos: NE, prev_alt_m: float,
+                      next_alt_m: float, offset_m: float) -> float:
+    """``adjust_altitude_target`` in AUTO: before the finish line, the next altitude minus the
+    offset times the remaining proportion, kept between the two waypoints' altitudes."""
+    if offset_m == 0.0 or past_finish_line(prev_wp, next_wp, pos):
+        return next_alt_m
+    remaining = 1.0 - max(0.0, min(1.0, line_proportion(prev_wp, next_wp, pos)))
+    alt = next_alt_m - offset_m * remaining
+    lo, hi = min(prev_alt_m, next_alt_m), max(prev_alt_m, next_alt_m)
+    return max(lo, min(hi, alt))
+
+
+@dataclass(frozen=True, slots=True)
+class TecsState:
+    """The TECS height-demand filter: last input, rate-limited demand, lagged demand."""
+
+    hgt_in_m: float
+    hgt_dem_m: float
+    hgt_adj_m: float
+
+
+def tecs_start(altitude_m: float) -> TecsState:
+    return TecsState(altitude_m, altitude_m, altitude_m)
+
+
+def tecs_climb_rate(target_alt_m: float, altitude_m: float, state: TecsState,
+                    params: ArduPlaneParams, dt_s: float) -> tuple[float, TecsState]:
+    """AP_TECS height demand shaping: two-point average, climb/sink rate limit, first-order
+    lag (AP_TECS's own is 1.95 s; ``tecs_height_lag_s`` is what the flown height shows); then
+    the climb rate demand is the demand's rate plus the height error over TECS_TIME_CONST,
+    inside TECS_CLMB_MAX / TECS_SINK_MAX."""
+    dem = 0.5 * (target_alt_m + state.hgt_in_m)
+    dem = max(state.hgt_dem_m - params.sink_max_mps * dt_s,
+              min(state.hgt_dem_m + params.climb_max_mps * dt_s, dem))
+    alpha = dt_s / (params.tecs_height_lag_s + dt_s)
+    adj = state.hgt_adj_m + alpha * (dem - state.hgt_adj_m)
+    rate = (adj - state.hgt_adj_m) / dt_s + (adj - altitude_m) / params.tecs_time_const_s
+    rate = max(-params.sink_max_mps, min(params.climb_max_mps, rate))
+    return rate, TecsState(target_alt_m, dem, adj)

@@ -1,0 +1,137 @@
+"""Compare a flown track with the planned path (autopilot-facts.md "Tracking").
+
+Closest approach is 3D, from the track with consecutive samples joined by straight segments.
+Cross-track is horizontal: each track sample's distance, in the horizontal plane, to the
+planned pieces (lines exactly; arcs as chords at most ``arc_step_m`` apart). ``compare_track``
+gives both per corner and the max/RMS; ``companion replay`` uses it on real flights.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Union
+
+import numpy as np
+
+from ..errors import InputError
+from ..geometry.pieces import Arc, Line, Path, Piece, piece_from_dict
+from ..geometry.vec import Vec3, vec
+
+PieceLike = Union[Line, Arc, Mapping]
+
+
+def as_pieces(pieces: Sequence[PieceLike]) -> list[Piece]:
+    """Pieces from ``Line``/``Arc`` values or their contract dicts."""
+    out: list[Piece] = []
+    for i, p in enumerate(pieces):
+        if isinstance(p, (Line, Arc)):
+            out.append(p)
+            continue
+        try:
+            out.append(piece_from_dict(dict(p)))
+        except (KeyError, TypeError, ValueError) as e:
+            raise InputError(f"not a piece: {e}", field=f"pieces[{i}]") from e
+    if not out:
+        raise InputError("no planned pieces", field="pieces")
+    return out
+
+
+def _points(track: Sequence[Sequence[float]]) -> np.ndarray:
+    a = np.asarray(track, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3 or len(a) == 0:
+        raise InputError("a track is a non-empty list of (east, north, up) points", field="track")
+    if not np.all(np.isfinite(a)):
+        raise InputError("track points must be finite", field="track")
+    return a
+
+
+def _segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """For each point, the distance to the nearest of the segments a[j]→b[j]."""
+    d = b - a
+    dd = np.einsum("ij,ij->i", d, d)
+    dd = np.where(dd > 0.0, dd, 1.0)
+    best = np.full(len(points), np.inf)
+    for lo in range(0, len(points), 512):
+        p = points[lo:lo + 512, None, :]
+        t = np.clip(np.einsum("pjk,jk->pj", p - a[None], d) / dd[None], 0.0, 1.0)
+        q = a[None] + t[..., None] * d[None]
+        best[lo:lo + 512] = np.sqrt(((p - q) ** 2).sum(axis=2)).min(axis=1)
+    return best
+
+
+def closest_approach_m(track: Sequence[Sequence[float]], point: Sequence[float]) -> float:
+    """3D distance from ``point`` to the track, its samples joined by segments."""
+    pts = _points(track)
+    p = np.asarray(vec(point))[None]
+    if len(pts) == 1:
+        return float(np.linalg.norm(pts[0] - p[0]))
+    return float(_segment_distances(p, pts[:-1], pts[1:])[0])
+
+
+def _planned_polyline(pieces: Sequence[Piece], arc_step_m: float) -> np.ndarray:
+    pts: list[Vec3] = []
+    for piece in pieces:
+        s = [piece.start, piece.end] if isinstance(piece, Line) else piece.sample(arc_step_m)
+        pts.extend(s if not pts else s[1:] if math.dist(pts[-1], s[0]) < 1e-6 else s)
+    return np.asarray(pts, dtype=float)
+
+
+def _flat(a: np.ndarray) -> np.ndarray:
+    return np.column_stack([a[:, 0], a[:, 1], np.zeros(len(a))])
+
+
+def crosstrack_m(track: Sequence[Sequence[float]], pieces: Sequence[PieceLike],
+                 arc_step_m: float = 0.5) -> np.ndarray:
+    """Horizontal distance of every track sample to the planned pieces."""
+    pts = _points(track)
+    poly = _planned_polyline(as_pieces(pieces), arc_step_m)
+    if len(poly) == 1:
+        return np.linalg.norm(pts[:, :2] - poly[0, :2], axis=1)
+    return _segment_distances(_flat(pts), _flat(poly[:-1]), _flat(poly[1:]))
+
+
+@dataclass(frozen=True, slots=True)
+class CornerComparison:
+    index: int  #: the waypoint's index in the list given
+    planned_m: float  #: closest approach of the planned path (3D)
+    flown_m: float  #: closest approach of the track (3D)
+
+    @property
+    def difference_m(self) -> float:
+        return self.flown_m - self.planned_m
+
+
+@dataclass(frozen=True, slots=True)
+class TrackComparison:
+    corners: tuple[CornerComparison, ...]
+    crosstrack_max_m: float
+    crosstrack_rms_m: float
+
+    @property
+    def worst_corner_m(self) -> float:
+        return max((abs(c.difference_m) for c in self.corners), default=0.0)
+
+    def to_dict(self) -> dict:
+        return {
+            "corners": [{"index": c.index, "planned_m": c.planned_m, "flown_m": c.flown_m}
+                        for c in self.corners],
+            "crosstrack_max_m": self.crosstrack_max_m,
+            "crosstrack_rms_m": self.crosstrack_rms_m,
+            "worst_corner_m": self.worst_corner_m,
+        }
+
+
+def compare_track(track: Sequence[Sequence[float]], pieces: Sequence[PieceLike],
+                  corners: Sequence[Sequence[float]]) -> TrackComparison:
+    """Closest approach per corner (planned and flown) and cross-track max/RMS of ``track``
+    (already cut to the stretch to compare, e.g. w1 to the last waypoint)."""
+    plist = as_pieces(pieces)
+    path = Path(plist)
+    out = []
+    for i, w in enumerate(corners):
+        w3 = vec(w)
+        out.append(CornerComparison(i, path.closest(w3).distance, closest_approach_m(track, w3)))
+    xt = crosstrack_m(track, plist)
+    return TrackComparison(tuple(out), float(xt.max()), float(np.sqrt(np.mean(xt * xt))))

@@ -1,0 +1,278 @@
+"""Fly a mission the way ArduPlane's AUTO mode does, in the point-mass model.
+
+Items are ``NavWaypoint`` (MAV_CMD_NAV_WAYPOINT, ENU metres about home, param2 acceptance and
+param3 pass radius), ``ChangeSpeed`` (MAV_CMD_DO_CHANGE_SPEED) and ``Jump`` (MAV_CMD_DO_JUMP).
+As in AP_Mission, the DO commands that follow a NAV command run as soon as that NAV command
+starts, and a DO_JUMP redirects the search for the next NAV command until its repeat count is
+used up. The navigation runs at ArduPlane's 10 Hz (``navigate``), the airframe at ``physics_hz``.
+The first leg starts from the start position without cross-tracking, as after a takeoff.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Union
+
+from ..errors import InputError
+from ..geometry.vec import Vec3, vec
+from . import guidance as gd
+from .flight import CALM, Airframe, AircraftState, Command, Wind, eas2tas, step
+
+NAV_HZ = 10.0
+
+
+@dataclass(frozen=True, slots=True)
+class NavWaypoint:
+    """MAV_CMD_NAV_WAYPOINT at ``position`` (east, north, up metres; up relative to home)."""
+
+    position: Vec3
+    acceptance_m: float = 0.0  #: param2
+    pass_m: float = 0.0  #: param3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", vec(self.position))
+        if not all(math.isfinite(c) for c in self.position):
+            raise InputError("waypoint position must be finite", field="position")
+        for name in ("acceptance_m", "pass_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"must be a number ≥ 0, got {v}", field=name)
+
+
+@dataclass(frozen=True, slots=True)
+class ChangeSpeed:
+    """MAV_CMD_DO_CHANGE_SPEED (airspeed): ``speed_mps`` within AIRSPEED_MIN..MAX, or −2 for
+    the cruise airspeed again; anything else is ignored, as ArduPlane does."""
+
+    speed_mps: float
+
+
+@dataclass(frozen=True, slots=True)
+class Jump:
+    """MAV_CMD_DO_JUMP to item ``target`` (an index into the item list), ``repeat`` times
+    (−1: for ever)."""
+
+    target: int
+    repeat: int
+
+
+MissionItem = Union[NavWaypoint, ChangeSpeed, Jump]
+
+
+@dataclass(frozen=True, slots=True)
+class TrackSample:
+    t_s: float
+    east_m: float
+    north_m: float
+    up_m: float
+    v_east_mps: float
+    v_north_mps: float
+    v_up_mps: float
+    roll_rad: float
+    seq: int  #: the current mission item
+
+    @property
+    def position(self) -> Vec3:
+        return (self.east_m, self.north_m, self.up_m)
+
+
+@dataclass(frozen=True, slots=True)
+class ItemReached:
+    """MISSION_ITEM_REACHED: item ``seq`` reached at ``t_s``, ``distance_m`` (horizontal) from
+    its position; ``passed`` when by the finish line rather than the acceptance radius."""
+
+    t_s: float
+    seq: int
+    distance_m: float
+    passed: bool
+
+
+@dataclass(frozen=True, slots=True)
+class FlightResult:
+    track: tuple[TrackSample, ...]
+    reached: tuple[ItemReached, ...]
+    completed: bool  #: every NAV item was reached before the time limit
+
+
+def _ne(p: Sequence[float]) -> gd.NE:
+    return (p[1], p[0])
+
+
+class _Mission:
+    """AP_Mission's walk over the items: the next NAV item, following DO_JUMPs."""
+
+    def __init__(self, items: Sequence[MissionItem]) -> None:
+        self.items = tuple(items)
+        self.jumps_done: dict[int, int] = {}
+        for i, it in enumerate(self.items):
+            if isinstance(it, Jump) and not 0 <= it.target < len(self.items):
+                raise InputError(f"jump target {it.target} is not an item index",
+                                 field=f"items[{i}]")
+            if not isinstance(it, (NavWaypoint, ChangeSpeed, Jump)):
+                raise InputError(f"unsupported item {it!r}", field=f"items[{i}]")
+
+    def next_nav(self, start: int, consume: bool) -> int | None:
+        """Index of the first NAV item at or after ``start``; jumps counted if ``consume``."""
+        i = start
+        done = dict(self.jumps_done)
+        for _ in range(4 * len(self.items) + 4):
+            if i >= len(self.items):
+                return None
+            it = self.items[i]
+            if isinstance(it, NavWaypoint):
+                if consume:
+                    self.jumps_done = done
+                return i
+            if isinstance(it, Jump):
+                n = done.get(i, 0)
+                if it.repeat < 0 or n < it.repeat:
+                    done[i] = n + 1
+                    i = it.target
+                    continue
+            i += 1
+        return None  # a loop of jumps with no NAV item in it
+
+    def do_items_after(self, nav_index: int) -> list[MissionItem]:
+        out = []
+        for it in self.items[nav_index + 1:]:
+            if isinstance(it, (NavWaypoint, Jump)):
+                break
+            out.append(it)
+        return out
+
+
+def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: gd.ArduPlaneParams,
+                airframe: Airframe | None = None, wind: Wind = CALM, *, seq_offset: int = 0,
+                physics_hz: float = 50.0, sample_hz: float = 10.0, max_time_s: float = 3600.0
+                ) -> FlightResult:
+    """Fly ``items`` (mission seq = index + ``seq_offset``) from ``start``; stop when the last
+    NAV item is reached or after ``max_time_s`` seconds."""
+    airframe = airframe or Airframe()
+    if physics_hz < NAV_HZ or physics_hz % NAV_HZ:
+        raise InputError("must be a multiple of 10 Hz", field="physics_hz")
+    if not (0.0 < sample_hz <= physics_hz):
+        raise InputError("must be in (0, physics_hz]", field="sample_hz")
+    mission = _Mission(items)
+    current = mission.next_nav(0, consume=True)
+    if current is None:
+        raise InputError("the mission has no NAV_WAYPOINT", field="items")
+
+    dt = 1.0 / physics_hz
+    nav_every = round(physics_hz / NAV_HZ)
+    sample_every = max(1, round(physics_hz / sample_hz))
+    nav_dt = 1.0 / NAV_HZ
+    home = params.home_amsl_m
+    speed_target = params.airspeed_cruise_mps
+
+    state = start
+    l1_state = gd.L1State()
+    tecs = gd.tecs_start(start.up_m)
+    crosstrack = False
+    prev_ne: gd.NE = _ne(start.position)
+    prev_alt = start.up_m
+    next_ne: gd.NE = (0.0, 0.0)
+    next_alt = 0.0
+    alt_offset = 0.0
+    turn_angle = 90.0
+    command = Command(0.0, 0.0, speed_target)
+    delay_steps = round(airframe.latency_s * physics_hz)
+    pending: deque[Command] = deque([command] * delay_steps)
+    track: list[TrackSample] = []
+    reached: list[ItemReached] = []
+
+    def start_nav(index: int) -> None:
+        """``start_command`` for a NAV_WAYPOINT (``set_next_WP``) and its DO commands."""
+        nonlocal prev_ne, prev_alt, next_ne, next_alt, crosstrack, alt_offset, turn_angle
+        nonlocal speed_target
+        wp = mission.items[index]
+        assert isinstance(wp, NavWaypoint)
+        pos_ne = _ne(state.position)
+        if crosstrack:
+            prev_ne, prev_alt = next_ne, next_alt
+        else:
+            prev_ne, prev_alt = pos_ne, state.up_m
+            crosstrack = True
+        next_ne, next_alt = _ne(wp.position), wp.position[2]
+        if gd.past_finish_line(prev_ne, next_ne, pos_ne):  # "Resetting previous waypoint"
+            prev_ne, prev_alt = pos_ne, state.up_m
+        alt_offset = gd.altitude_slope_offset_m(prev_alt, next_alt, params)
+        after = mission.next_nav(index + 1, consume=False)
+        after_ne = None if after is None else _ne(mission.items[after].position)
+        turn_angle = gd.turn_angle_deg(prev_ne, next_ne, after_ne)
+        for do in mission.do_items_after(index):
+            if isinstance(do, ChangeSpeed):
+                if do.speed_mps == -2.0:
+                    speed_target = params.airspeed_cruise_mps
+                elif params.airspeed_min_mps <= do.speed_mps <= params.airspeed_max_mps:
+                    speed_target = do.speed_mps
+
+    start_nav(current)
+    n_steps = int(math.ceil(max_time_s * physics_hz))
+    completed = False
+    for k in range(n_steps):
+        if k % nav_every == 0:
+            wp = mission.items[current]
+            pos_ne = _ne(state.position)
+            ve, vn, vu = state.ground_velocity(home, airframe, wind)
+            target_ne = next_ne
+            if wp.pass_m >= 1.0 and math.dist(prev_ne, next_ne) > 0.0:
+                brg = gd.bearing_rad(prev_ne, next_ne)
+                pb = float(int(min(255.0, wp.pass_m)))
+                target_ne = (next_ne[0] + pb * math.cos(brg), next_ne[1] + pb * math.sin(brg))
+            leg_start = prev_ne if crosstrack else pos_ne
+            out, l1_state = gd.l1_waypoint(leg_start, target_ne, pos_ne, (vn, ve),
+                                           state.heading_rad, l1_state, params, nav_dt)
+            tas = state.tas_mps(home, airframe)
+            pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
+            roll_cmd = gd.roll_command_rad(out.lateral_accel_mps2, pitch, state.eas_mps, params)
+
+            e2t = eas2tas(home + state.up_m)
+            wp_dist = math.dist(pos_ne, target_ne)
+            done = passed = False
+            if params.wp_max_radius_m > 0.0 and math.dist(pos_ne, next_ne) > params.wp_max_radius_m:
+                if gd.past_finish_line(prev_ne, target_ne, pos_ne) and wp.pass_m < 1.0:
+                    prev_ne = pos_ne
+            else:
+                accept = gd.acceptance_radius_m(wp.acceptance_m, wp.pass_m, params.wp_radius_m,
+                                                turn_angle, out.l1_distance_m, e2t)
+                if wp_dist <= accept:
+                    done = True
+                elif gd.past_finish_line(prev_ne, target_ne, pos_ne):
+                    done = passed = True
+            if done:
+                reached.append(ItemReached(state.t_s, current + seq_offset, wp_dist, passed))
+                nxt = mission.next_nav(current + 1, consume=True)
+                if nxt is None:
+                    completed = True
+                    track.append(_sample(state, home, airframe, wind, current + seq_offset))
+                    break
+                current = nxt
+                start_nav(current)
+
+            target_alt = gd.target_altitude_m(prev_ne, next_ne, pos_ne, prev_alt, next_alt,
+                                              alt_offset)
+            if alt_offset > 0.0 and target_alt - state.up_m < -params.alt_slope_threshold_m:
+                # above a climbing slope by more than GLIDE_SLOPE_THR: rebuild it from here
+                remaining = 1.0 - max(0.0, min(1.0, gd.line_proportion(prev_ne, next_ne,
+                                                                       pos_ne)))
+                offset = gd.altitude_slope_offset_m(state.up_m, next_alt, params)
+                alt_offset = offset / remaining if remaining > 0.0 else offset
+                target_alt = gd.target_altitude_m(prev_ne, next_ne, pos_ne, prev_alt,
+                                                  next_alt, alt_offset)
+            climb, tecs = gd.tecs_climb_rate(target_alt, state.up_m, tecs, params, nav_dt)
+            command = Command(roll_cmd, climb, speed_target)
+        if k % sample_every == 0:
+            track.append(_sample(state, home, airframe, wind, current + seq_offset))
+        pending.append(command)
+        state = step(state, pending.popleft(), dt, airframe, home, wind)
+    return FlightResult(tuple(track), tuple(reached), completed)
+
+
+def _sample(state: AircraftState, home: float, airframe: Airframe, wind: Wind,
+            seq: int) -> TrackSample:
+    ve, vn, vu = state.ground_velocity(home, airframe, wind)
+    return TrackSample(state.t_s, state.east_m, state.north_m, state.up_m, ve, vn, vu,
+                       state.roll_rad, seq)
