@@ -11,7 +11,6 @@ import bisect
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Union
 
 from .vec import Vec3, angle_between, axpy, combo, cross, dist, dot, norm, scale, sub, vec
 
@@ -170,7 +169,7 @@ class Arc:
                 "radius": self.radius, "start": list(self.start), "angle": self.angle}
 
 
-Piece = Union[Line, Arc]
+Piece = Line | Arc
 
 
 def arc_between(center: Vec3, normal: Vec3, radius: float, start: Vec3, end: Vec3) -> Arc:

@@ -1,0 +1,195 @@
+"""The combined trajectory (Sec. 3.4.1): one transition per corner, chosen by leg lengths and
+sensor range, chained so that each corner's first leg starts where the previous transition
+joined its second leg.
+
+Selection per corner, with t = r/tan(β/2) and (d1γ, d2γ) for dγ = dsensor (algorithm.md, with
+the erratum in step 7(a)iii fixed: γ2 needs d12 ≥ d2γ and d23 ≥ d1γ):
+
+(a) d12 ≥ t and d23 ≥ t: simple if ds ≤ dsensor; γ1 if d23 ≥ d2γ; γ2 if d12 ≥ d2γ and
+    d23 ≥ d1γ; else loop.
+(b) d12 < t ≤ d23: γ1 if d12 ≥ d1γ and d23 ≥ d2γ; γ1 with dγ = dmax(d12) if it fits; loop.
+(c) d23 < t ≤ d12: γ2 if d12 ≥ d2γ and d23 ≥ d1γ; γ2 with dγ = dmax(d23) if it fits; loop.
+(d) both < t: loop.
+
+Collinear corners fly straight through; 180° reversals take the non-planar loop (case 3(b)).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from ..errors import InfeasibleError, InputError
+from .pieces import Line, Path, Piece
+from .transitions import (
+    Corner,
+    Kind,
+    Transition,
+    d_gamma_for_lead,
+    gamma1,
+    gamma2,
+    planar_loop,
+    simple,
+    straight,
+)
+from .vec import Vec3, dist, vec
+from .vehicle import Vehicle
+
+#: Straight pieces shorter than this (metres) are dropped: the transitions join there exactly.
+MIN_LINE_M = 1e-9
+
+
+def nonplanar_loop(corner: Corner) -> Transition | None:
+    """Sec. 3.3, case 3(b): the loop on three planes with radius rv (used at reversals)."""
+    from .loops3d import nonplanar_loop as solve
+
+    loop = solve(corner.w2, corner.q1, corner.q2, corner.radius_m)
+    if loop is None:
+        return None
+    return Transition(Kind.LOOP, corner, tuple(loop.arcs), 0.0, 0.0, corner.radius_m, 0.0,
+                      planar=False)
+
+
+def loop(corner: Corner) -> Transition | None:
+    """The loop for this corner: planar where the corner has a plane, else non-planar."""
+    return planar_loop(corner) if corner.u is not None else nonplanar_loop(corner)
+
+
+def _fitting(tr: Transition | None) -> Transition | None:
+    return tr if tr is not None and tr.fits() else None
+
+
+def select(corner: Corner, sensor_range_m: float) -> Transition | None:
+    """Steps 7(a)–(d) of Sec. 3.4.1 for one corner; None if nothing is feasible."""
+    if corner.collinear:
+        return straight(corner)
+    if corner.reversal:
+        return nonplanar_loop(corner)
+    t, d12, d23 = corner.tangent_m, corner.d12_m, corner.d23_m
+    legs = corner.gamma_legs(sensor_range_m)
+    if d12 >= t and d23 >= t:
+        if corner.ds_m <= sensor_range_m:
+            return simple(corner)
+        if legs is not None:
+            d1, d2 = legs
+            if d23 >= d2:
+                return gamma1(corner, sensor_range_m)
+            if d12 >= d2 and d23 >= d1:
+                return gamma2(corner, sensor_range_m)
+    elif d12 < t <= d23:
+        if legs is not None and d12 >= legs[0] and d23 >= legs[1]:
+            return gamma1(corner, sensor_range_m)
+        tr = _fitting(gamma1(corner, d_gamma_for_lead(d12, corner.radius_m)))
+        if tr is not None:
+            return tr
+    elif d23 < t <= d12:
+        if legs is not None and d12 >= legs[1] and d23 >= legs[0]:
+            return gamma2(corner, sensor_range_m)
+        tr = _fitting(gamma2(corner, d_gamma_for_lead(d23, corner.radius_m)))
+        if tr is not None:
+            return tr
+    return loop(corner)
+
+
+def forced(kind: Kind) -> Callable[[Corner, float], Transition | None]:
+    """A selector that puts ``kind`` at every corner (collinear corners still fly straight)."""
+    build: dict[Kind, Callable[[Corner, float], Transition | None]] = {
+        Kind.SIMPLE: lambda c, d: simple(c),
+        Kind.GAMMA1: gamma1,
+        Kind.GAMMA2: gamma2,
+        Kind.LOOP: lambda c, d: loop(c),
+        Kind.STRAIGHT: lambda c, d: straight(c) if c.collinear else None,
+    }
+    make = build[kind]
+
+    def selector(corner: Corner, sensor_range_m: float) -> Transition | None:
+        if corner.collinear:
+            return straight(corner)
+        return _fitting(make(corner, sensor_range_m))
+
+    return selector
+
+
+@dataclass(frozen=True, slots=True)
+class Plan:
+    """A planned mission: the transitions at every corner and the whole flyable path."""
+
+    waypoints: tuple[Vec3, ...]
+    vehicle: Vehicle
+    sensor_range_m: float
+    transitions: tuple[Transition, ...]
+    path: Path
+
+    @property
+    def length_m(self) -> float:
+        return self.path.length
+
+    @property
+    def flight_time_s(self) -> float:
+        """Length over airspeed (Sec. 3.4.1: the vehicle flies at constant va)."""
+        return self.path.length / self.vehicle.airspeed_mps
+
+    @property
+    def kinds(self) -> tuple[Kind, ...]:
+        return tuple(t.kind for t in self.transitions)
+
+
+def validate_waypoints(waypoints: Sequence[Sequence[float]],
+                       source: str = "waypoints") -> tuple[Vec3, ...]:
+    """Waypoints as float 3-tuples: at least 3, finite, no zero-length leg (else InputError)."""
+    try:
+        pts = tuple(vec(w) for w in waypoints)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"each waypoint must be [x, y, z] numbers ({e})", source=source,
+                         field="waypoints") from None
+    if len(pts) < 3:
+        raise InputError(f"at least 3 waypoints are needed, got {len(pts)}", source=source,
+                         field="waypoints")
+    for i, p in enumerate(pts):
+        if not all(math.isfinite(c) for c in p):
+            raise InputError(f"non-finite coordinate {list(p)}", source=source,
+                             field=f"waypoints[{i}]")
+    for i, (a, b) in enumerate(zip(pts, pts[1:])):
+        if dist(a, b) == 0.0:
+            raise InputError(f"zero-length leg: waypoints {i} and {i + 1} are the same point",
+                             source=source, field=f"waypoints[{i + 1}]")
+    return pts
+
+
+def plan(waypoints: Sequence[Sequence[float]], vehicle: Vehicle, sensor_range_m: float,
+         selector: Callable[[Corner, float], Transition | None] = select,
+         source: str = "waypoints") -> Plan:
+    """Plan the combined trajectory through ``waypoints`` (local metres, z up).
+
+    Raises :class:`InputError` for bad waypoints or sensor range and
+    :class:`InfeasibleError` naming the first corner where ``selector`` finds nothing.
+    """
+    pts = validate_waypoints(waypoints, source)
+    if not (math.isfinite(sensor_range_m) and sensor_range_m >= 0.0):
+        raise InputError(f"must be a finite number ≥ 0, got {sensor_range_m}", source=source,
+                         field="sensor_range")
+    transitions: list[Transition] = []
+    pieces: list[Piece] = []
+    start = pts[0]
+    for i in range(1, len(pts) - 1):
+        if dist(start, pts[i]) == 0.0:
+            raise InfeasibleError(
+                f"corner {i}: the transition at corner {i - 1} joins its second leg at "
+                f"waypoint {i}, leaving no first leg here", corner=i)
+        corner = Corner.make(start, pts[i], pts[i + 1], vehicle)
+        tr = selector(corner, sensor_range_m)
+        if tr is None:
+            raise InfeasibleError(
+                f"corner {i} (waypoint {list(pts[i])}): no feasible transition "
+                f"(legs {corner.d12_m:.1f} m and {corner.d23_m:.1f} m, "
+                f"turn radius {corner.radius_m:.1f} m)", corner=i)
+        x0 = tr.x0
+        if dist(start, x0) > MIN_LINE_M:
+            pieces.append(Line(start, x0))
+        pieces.extend(tr.pieces)
+        transitions.append(tr)
+        start = tr.xf
+    if dist(start, pts[-1]) > MIN_LINE_M:
+        pieces.append(Line(start, pts[-1]))
+    return Plan(pts, vehicle, float(sensor_range_m), tuple(transitions), Path(pieces))

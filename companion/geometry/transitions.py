@@ -1,0 +1,266 @@
+"""Transition trajectories at one corner (Hota & Ghose 2017, Sec. 3).
+
+A corner is the triple (w1, w2, w3): the vehicle arrives along q1 = (w2−w1)/|w2−w1| and must
+leave along q2 = (w3−w2)/|w3−w2|. Each function here returns a :class:`Transition`: the arcs
+that replace the corner, where they leave the first leg (``lead_in_m`` before w2) and join the
+second (``lead_out_m`` after w2), and the closest distance of the arcs to w2.
+
+Every construction is solved in the plane of the corner (normal u = q1×q2/|q1×q2|), with that
+plane's radius (Eq. 5), and built from :class:`~companion.geometry.pieces.Arc` pieces so that
+joints are exact by construction rather than by tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+from .pieces import Arc, arc_between
+from .vec import Vec3, axpy, combo, cross, dist, dot, norm, scale, sub, unit
+from .vehicle import Vehicle
+
+#: Below this |q1×q2| (sine of the heading change) a corner counts as collinear or a reversal.
+COLLINEAR_SIN = 1e-9
+
+
+class Kind(str, Enum):
+    """The transition kinds of contracts.md."""
+
+    STRAIGHT = "straight"
+    SIMPLE = "simple"
+    GAMMA1 = "gamma1"
+    GAMMA2 = "gamma2"
+    LOOP = "loop"
+
+
+@dataclass(frozen=True, slots=True)
+class Corner:
+    """The geometry of one corner, computed once and shared by every transition kind.
+
+    ``w1`` is where the first leg starts as used (the previous transition's join point).
+    ``beta_rad`` is the angle between the legs at w2 (Sec. 3.1: β = acos(−q1·q2)); the
+    heading change is π − β. ``u`` is None when the legs are collinear or reversed.
+    """
+
+    w1: Vec3
+    w2: Vec3
+    w3: Vec3
+    q1: Vec3
+    q2: Vec3
+    u: Vec3 | None
+    beta_rad: float
+    d12_m: float
+    d23_m: float
+    radius_m: float  #: Eq. 5 for the corner's plane; rv when there is no plane
+
+    @classmethod
+    def make(cls, w1: Vec3, w2: Vec3, w3: Vec3, vehicle: Vehicle) -> Corner:
+        a, b = sub(w2, w1), sub(w3, w2)
+        d12, d23 = norm(a), norm(b)
+        if d12 == 0.0 or d23 == 0.0:
+            raise ValueError("a corner needs two legs of non-zero length")
+        q1, q2 = scale(a, 1.0 / d12), scale(b, 1.0 / d23)
+        c = cross(q1, q2)
+        s = norm(c)
+        beta = math.acos(min(1.0, max(-1.0, -dot(q1, q2))))
+        if s <= COLLINEAR_SIN:
+            return cls(w1, w2, w3, q1, q2, None, beta, d12, d23, vehicle.rv_m)
+        u = scale(c, 1.0 / s)
+        return cls(w1, w2, w3, q1, q2, u, beta, d12, d23, vehicle.radius_for_normal(u))
+
+    @property
+    def collinear(self) -> bool:
+        """The legs go straight on: no turn is needed."""
+        return self.u is None and dot(self.q1, self.q2) > 0.0
+
+    @property
+    def reversal(self) -> bool:
+        """The second leg flies back along the first: only a non-planar loop turns here."""
+        return self.u is None and dot(self.q1, self.q2) < 0.0
+
+    @property
+    def tangent_m(self) -> float:
+        """Sec. 3.1: t = r / tan(β/2), how far from w2 the simple turn leaves and joins."""
+        return self.radius_m / math.tan(self.beta_rad / 2.0)
+
+    @property
+    def ds_m(self) -> float:
+        """Eq. 11: closest distance of the simple trajectory to w2, r(1/sin(β/2) − 1)."""
+        return self.radius_m * (1.0 / math.sin(self.beta_rad / 2.0) - 1.0)
+
+    def gamma_legs(self, d_gamma_m: float) -> tuple[float, float] | None:
+        """Eqs. 14 and 19: (d1, d2) of the γ1-trajectory passing ``d_gamma_m`` from w2.
+
+        γ1 leaves the first leg d1 before w2 and joins the second d2 after it (γ2 swaps them).
+        None when no γ-trajectory with that distance exists (dγ ≤ 0, dγ > ds, or no plane).
+        """
+        if self.u is None or not (0.0 < d_gamma_m <= self.ds_m):
+            return None
+        r = self.radius_m
+        big_d = d_gamma_m + r
+        beta1 = math.asin(r / big_d)
+        d1 = math.sqrt(d_gamma_m * d_gamma_m + 2.0 * r * d_gamma_m)
+        c = (big_d * math.sin(self.beta_rad - beta1) + r) / (2.0 * r)
+        if not -1.0 <= c <= 1.0:
+            return None
+        theta = math.acos(c)
+        d2 = big_d * math.cos(self.beta_rad - beta1) + 2.0 * r * math.sin(theta)
+        return d1, d2
+
+
+def d_gamma_for_lead(lead_m: float, radius_m: float) -> float:
+    """dmax(L) = √(L² + r²) − r: the dγ whose γ lead d1 equals ``lead_m`` (inverse of Eq. 14)."""
+    return math.sqrt(lead_m * lead_m + radius_m * radius_m) - radius_m
+
+
+@dataclass(frozen=True, slots=True)
+class Transition:
+    """The arcs that replace one corner.
+
+    The path leaves the first leg at ``x0`` (``lead_in_m`` before w2 along q1), flies
+    ``pieces`` and joins the second leg at ``xf`` (``lead_out_m`` after w2 along q2). For loops
+    both leads are 0 and x0 = xf = w2. ``closest_m`` is the distance from w2 to the arcs.
+    """
+
+    kind: Kind
+    corner: Corner
+    pieces: tuple[Arc, ...]
+    lead_in_m: float
+    lead_out_m: float
+    radius_m: float
+    closest_m: float
+    d_gamma_m: float | None = None
+    planar: bool = True
+
+    @property
+    def x0(self) -> Vec3:
+        return axpy(-self.lead_in_m, self.corner.q1, self.corner.w2)
+
+    @property
+    def xf(self) -> Vec3:
+        return axpy(self.lead_out_m, self.corner.q2, self.corner.w2)
+
+    @property
+    def length_m(self) -> float:
+        return sum(p.length for p in self.pieces)
+
+    def fits(self) -> bool:
+        """The leads fit on the legs as they are: the transition is flyable here."""
+        tol = 1e-9 * max(1.0, self.corner.d12_m, self.corner.d23_m)
+        return (self.lead_in_m <= self.corner.d12_m + tol
+                and self.lead_out_m <= self.corner.d23_m + tol)
+
+
+def _closest(w2: Vec3, pieces: tuple[Arc, ...]) -> float:
+    return min(p.closest(w2).distance for p in pieces)
+
+
+def straight(corner: Corner) -> Transition:
+    """Collinear legs: no arc; the path flies straight through w2 (distance 0)."""
+    return Transition(Kind.STRAIGHT, corner, (), 0.0, 0.0, corner.radius_m, 0.0)
+
+
+def simple(corner: Corner) -> Transition | None:
+    """Sec. 3.1: one arc tangent to both legs, t = r/tan(β/2) from w2 on each.
+
+    Centre O = X0 + r(u×q1); the arc turns counter-clockwise about u through π − β.
+    None when the corner has no plane (collinear or reversed legs).
+    """
+    u = corner.u
+    if u is None:
+        return None
+    r, t = corner.radius_m, corner.tangent_m
+    x0 = axpy(-t, corner.q1, corner.w2)
+    center = axpy(r, cross(u, corner.q1), x0)
+    arc = Arc(center, u, r, x0, math.pi - corner.beta_rad)
+    return Transition(Kind.SIMPLE, corner, (arc,), t, t, r, _closest(corner.w2, (arc,)))
+
+
+def _gamma_arcs(w2: Vec3, q1: Vec3, q2: Vec3, u: Vec3, r: float, d1: float,
+                d2: float) -> tuple[Arc, Arc]:
+    """The two arcs of a γ1-trajectory (Sec. 3.2) leaving at d1 before w2, joining at d2 after.
+
+    O1 = X0 + r(u×q1), O2 = Xf − r(u×q2); arc 1 turns counter-clockwise about u, arc 2
+    clockwise, and they touch at (O1 + O2)/2.
+    """
+    x0 = axpy(-d1, q1, w2)
+    xf = axpy(d2, q2, w2)
+    o1 = axpy(r, cross(u, q1), x0)
+    o2 = axpy(-r, cross(u, q2), xf)
+    touch = combo((0.0, 0.0, 0.0), 0.5, o1, 0.5, o2)
+    return (arc_between(o1, u, r, x0, touch),
+            arc_between(o2, scale(u, -1.0), r, touch, xf))
+
+
+def gamma1(corner: Corner, d_gamma_m: float) -> Transition | None:
+    """Sec. 3.2, γ1: passes ``d_gamma_m`` from w2, leaving at d1 (Eq. 14), joining at d2 (Eq. 19).
+
+    None when no γ-trajectory with that dγ exists at this corner. Leg lengths are not checked
+    here: see :meth:`Transition.fits`.
+    """
+    legs = corner.gamma_legs(d_gamma_m)
+    if legs is None:
+        return None
+    d1, d2 = legs
+    u = corner.u
+    assert u is not None
+    arcs = _gamma_arcs(corner.w2, corner.q1, corner.q2, u, corner.radius_m, d1, d2)
+    return Transition(Kind.GAMMA1, corner, arcs, d1, d2, corner.radius_m,
+                      _closest(corner.w2, arcs), d_gamma_m)
+
+
+def gamma2(corner: Corner, d_gamma_m: float) -> Transition | None:
+    """Sec. 3.2, γ2: γ1 built on the reversed corner (w3, w2, w1) and flown backwards.
+
+    It leaves the first leg d2 before w2 and joins the second d1 after it; same length as γ1.
+    """
+    legs = corner.gamma_legs(d_gamma_m)
+    if legs is None:
+        return None
+    d1, d2 = legs
+    u = corner.u
+    assert u is not None
+    back = _gamma_arcs(corner.w2, scale(corner.q2, -1.0), scale(corner.q1, -1.0),
+                       scale(u, -1.0), corner.radius_m, d1, d2)
+    arcs = (back[1].reversed(), back[0].reversed())
+    return Transition(Kind.GAMMA2, corner, arcs, d2, d1, corner.radius_m,
+                      _closest(corner.w2, arcs), d_gamma_m)
+
+
+def _loop_family(w2: Vec3, q1: Vec3, q2: Vec3, n: Vec3, r: float) -> list[tuple[Arc, Arc, Arc]]:
+    """Planar loops (case 3(a)) whose first and third turns are counter-clockwise about ``n``.
+
+    Circle 1 is tangent to q1 at w2, circle 3 tangent to q2 at w2, both turning about n;
+    circle 2, turning the other way, touches both. Its centre lies on the bisector of the
+    centres, which passes through w2, so θ1 = θ3. Both positions of circle 2 are returned.
+    """
+    c1 = axpy(r, cross(n, q1), w2)
+    c3 = axpy(r, cross(n, q2), w2)
+    mid = combo((0.0, 0.0, 0.0), 0.5, c1, 0.5, c3)
+    half = 0.5 * dist(c1, c3)
+    along = unit(cross(n, sub(c3, c1)))
+    offset = math.sqrt(max(0.0, 4.0 * r * r - half * half))
+    back = scale(n, -1.0)
+    loops = []
+    for sign in (1.0, -1.0):
+        c2 = axpy(sign * offset, along, mid)
+        t1 = combo((0.0, 0.0, 0.0), 0.5, c1, 0.5, c2)
+        t2 = combo((0.0, 0.0, 0.0), 0.5, c2, 0.5, c3)
+        loops.append((arc_between(c1, n, r, w2, t1), arc_between(c2, back, r, t1, t2),
+                      arc_between(c3, n, r, t2, w2)))
+    return loops
+
+
+def planar_loop(corner: Corner) -> Transition | None:
+    """Sec. 3.3, case 3(a): three turns in the corner's plane, from w2 heading q1 back to w2
+    heading q2, so both legs are flown completely. Both families (first turn toward the inside
+    of the corner, or away from it) are built; the shorter wins. None without a plane."""
+    u = corner.u
+    if u is None:
+        return None
+    r = corner.radius_m
+    candidates = (_loop_family(corner.w2, corner.q1, corner.q2, u, r)
+                  + _loop_family(corner.w2, corner.q1, corner.q2, scale(u, -1.0), r))
+    best = min(candidates, key=lambda arcs: sum(a.length for a in arcs))
+    return Transition(Kind.LOOP, corner, best, 0.0, 0.0, r, 0.0)
