@@ -1,0 +1,193 @@
+"""Planning problem files (YAML, contracts.md): waypoints, vehicle, sensor range, obstacles.
+
+Every error names the file and the key at fault (InputError, exit status 2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Any
+
+import yaml
+
+from .errors import InputError
+from .geometry.combined import validate_waypoints
+from .geometry.vec import Vec3
+from .geometry.vehicle import Vehicle
+
+TOP_KEYS = {"name", "frame", "origin", "vehicle", "sensor_range", "waypoints", "obstacles"}
+REQUIRED = ("vehicle", "sensor_range", "waypoints")
+VEHICLE_KEYS = ("airspeed", "max_load_factor")
+ORIGIN_KEYS = ("lat", "lon", "alt")
+OBSTACLE_KEYS = ("x", "y", "radius", "height")
+
+
+@dataclass(frozen=True, slots=True)
+class Origin:
+    """The geodetic point of local (0, 0, 0): degrees and metres AMSL."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class CylinderSpec:
+    """A vertical cylinder standing on z = 0, as the problem file gives it (metres)."""
+
+    x_m: float
+    y_m: float
+    radius_m: float
+    height_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class Problem:
+    """A validated planning problem in local ENU metres (x east, y north, z up)."""
+
+    name: str
+    waypoints: tuple[Vec3, ...]
+    vehicle: Vehicle
+    sensor_range_m: float
+    origin: Origin | None = None
+    obstacles: tuple[CylinderSpec, ...] = ()
+    source: str = "problem"
+
+
+def _number(value: Any, source: str, field: str, *, positive: bool = False,
+            minimum: float | None = None) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"must be a number, got {value!r}", source=source, field=field)
+    x = float(value)
+    if not math.isfinite(x):
+        raise InputError(f"must be finite, got {value!r}", source=source, field=field)
+    if positive and x <= 0.0:
+        raise InputError(f"must be > 0, got {value!r}", source=source, field=field)
+    if minimum is not None and x < minimum:
+        raise InputError(f"must be ≥ {minimum:g}, got {value!r}", source=source, field=field)
+    return x
+
+
+def _mapping(value: Any, keys: tuple[str, ...], source: str, field: str,
+             optional: tuple[str, ...] = ()) -> dict:
+    if not isinstance(value, dict):
+        raise InputError(f"must be a mapping with keys {', '.join(keys)}", source=source,
+                         field=field)
+    unknown = sorted(set(value) - set(keys) - set(optional))
+    if unknown:
+        raise InputError(f"unknown key {unknown[0]!r}", source=source,
+                         field=f"{field}.{unknown[0]}")
+    for k in keys:
+        if k not in value:
+            raise InputError("missing required key", source=source, field=f"{field}.{k}")
+    return value
+
+
+def parse_vehicle(value: Any, source: str) -> Vehicle:
+    v = _mapping(value, VEHICLE_KEYS, source, "vehicle")
+    airspeed = _number(v["airspeed"], source, "vehicle.airspeed", positive=True)
+    eta = _number(v["max_load_factor"], source, "vehicle.max_load_factor")
+    if eta <= 1.0:
+        raise InputError(f"η must be > 1, got {eta:g}", source=source,
+                         field="vehicle.max_load_factor")
+    return Vehicle(airspeed, eta)
+
+
+def parse_obstacles(value: Any, source: str, field: str = "obstacles") -> tuple[CylinderSpec, ...]:
+    """A list of ``{x, y, radius, height}`` mappings (metres)."""
+    if value is None:
+        return ()
+    if not isinstance(value, list):
+        raise InputError("must be a list of {x, y, radius, height}", source=source, field=field)
+    out = []
+    for i, item in enumerate(value):
+        f = f"{field}[{i}]"
+        m = _mapping(item, OBSTACLE_KEYS, source, f, optional=("name",))
+        out.append(CylinderSpec(_number(m["x"], source, f"{f}.x"),
+                                _number(m["y"], source, f"{f}.y"),
+                                _number(m["radius"], source, f"{f}.radius", positive=True),
+                                _number(m["height"], source, f"{f}.height", positive=True)))
+    return tuple(out)
+
+
+def _to_local(points: list, origin: Origin) -> list[Vec3]:
+    import pymap3d
+
+    out = []
+    for lat, lon, alt_rel in points:
+        e, n, _ = pymap3d.geodetic2enu(lat, lon, origin.alt_m, origin.lat_deg, origin.lon_deg,
+                                       origin.alt_m)
+        out.append((float(e), float(n), float(alt_rel)))
+    return out
+
+
+def parse_problem(doc: Any, source: str) -> Problem:
+    """Validate a parsed YAML document (see contracts.md) into a :class:`Problem`."""
+    if not isinstance(doc, dict):
+        raise InputError("the file must be a YAML mapping", source=source)
+    unknown = sorted(set(doc) - TOP_KEYS)
+    if unknown:
+        raise InputError(f"unknown key {unknown[0]!r}", source=source, field=unknown[0])
+    for k in REQUIRED:
+        if k not in doc:
+            raise InputError("missing required key", source=source, field=k)
+    frame = doc.get("frame", "local")
+    if frame not in ("local", "global"):
+        raise InputError(f"must be 'local' or 'global', got {frame!r}", source=source,
+                         field="frame")
+    origin = None
+    if doc.get("origin") is not None:
+        o = _mapping(doc["origin"], ORIGIN_KEYS, source, "origin")
+        origin = Origin(_number(o["lat"], source, "origin.lat"),
+                        _number(o["lon"], source, "origin.lon"),
+                        _number(o["alt"], source, "origin.alt"))
+    raw = doc["waypoints"]
+    if not isinstance(raw, list):
+        raise InputError("must be a list of [x, y, z]", source=source, field="waypoints")
+    for i, w in enumerate(raw):
+        if not isinstance(w, list) or len(w) != 3:
+            raise InputError(f"must be [x, y, z], got {w!r}", source=source,
+                             field=f"waypoints[{i}]")
+        for c in w:
+            _number(c, source, f"waypoints[{i}]")
+    if frame == "global":
+        if origin is None:
+            raise InputError("a global-frame problem needs an origin", source=source,
+                             field="origin")
+        raw = _to_local(raw, origin)
+    waypoints = validate_waypoints(raw, source)
+    name = doc.get("name", FilePath(source).stem)
+    if not isinstance(name, str):
+        raise InputError(f"must be a string, got {name!r}", source=source, field="name")
+    return Problem(
+        name=name,
+        waypoints=waypoints,
+        vehicle=parse_vehicle(doc["vehicle"], source),
+        sensor_range_m=_number(doc["sensor_range"], source, "sensor_range", minimum=0.0),
+        origin=origin,
+        obstacles=parse_obstacles(doc.get("obstacles"), source),
+        source=source,
+    )
+
+
+def load_yaml(path: str | FilePath) -> Any:
+    """Read a YAML file; unreadable or malformed files are InputErrors naming the file."""
+    source = str(path)
+    try:
+        text = FilePath(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise InputError(f"cannot read: {e.strerror}", source=source) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else None
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise InputError(f"malformed YAML: {problem}", source=source, field=where) from None
+
+
+def load_problem(path: str | FilePath) -> Problem:
+    """Load and validate a problem file."""
+    return parse_problem(load_yaml(path), str(path))

@@ -1,0 +1,57 @@
+"""A plan as the contract's JSON document and as a text summary (contracts.md, `companion plan`)."""
+
+from __future__ import annotations
+
+from .geometry.combined import Plan
+
+
+def _r(v, nd: int = 6):
+    return [round(c, nd) for c in v]
+
+
+def plan_document(plan: Plan) -> dict:
+    """The ``--json`` document of ``companion plan``."""
+    transitions = []
+    for i, tr in enumerate(plan.transitions, start=1):
+        c = tr.corner
+        transitions.append({
+            "waypoint": i,
+            "kind": tr.kind.value,
+            "w1": _r(c.w1), "w2": _r(c.w2), "w3": _r(c.w3),
+            "radius_m": round(tr.radius_m, 6),
+            "closest_m": round(tr.closest_m, 6),
+            "d_gamma_m": None if tr.d_gamma_m is None else round(tr.d_gamma_m, 6),
+            "planar": tr.planar,
+            "pieces": [p.to_dict() for p in tr.pieces],
+        })
+    return {
+        "length_m": round(plan.length_m, 6),
+        "flight_time_s": round(plan.flight_time_s, 6),
+        "kinds": [k.value for k in plan.kinds],
+        "rh_m": round(plan.vehicle.rh_m, 6),
+        "rv_m": round(plan.vehicle.rv_m, 6),
+        "sensor_range_m": plan.sensor_range_m,
+        "transitions": transitions,
+        "path": plan.path.to_dicts(),
+    }
+
+
+def plan_summary(plan: Plan, name: str = "") -> str:
+    """A short human-readable table of the plan."""
+    v = plan.vehicle
+    lines = [
+        f"{name or 'plan'}: {len(plan.waypoints)} waypoints, va {v.airspeed_mps:g} m/s, "
+        f"η {v.max_load_factor:g}, rh {v.rh_m:.2f} m, rv {v.rv_m:.2f} m, "
+        f"sensor range {plan.sensor_range_m:g} m",
+        f"{'corner':>6}  {'kind':<8} {'radius m':>9} {'closest m':>10} {'dγ m':>8}",
+    ]
+    for i, tr in enumerate(plan.transitions, start=1):
+        dg = "-" if tr.d_gamma_m is None else f"{tr.d_gamma_m:.2f}"
+        kind = tr.kind.value + ("" if tr.planar else "*")
+        lines.append(f"{'w' + str(i + 1):>6}  {kind:<8} {tr.radius_m:9.2f} "
+                     f"{tr.closest_m:10.2f} {dg:>8}")
+    lines.append(f"length {plan.length_m:.2f} m, flight time {plan.flight_time_s:.2f} s, "
+                 f"kinds {', '.join(k.value for k in plan.kinds)}")
+    if any(not t.planar for t in plan.transitions):
+        lines.append("* non-planar loop (three planes, radius rv)")
+    return "\n".join(lines)
