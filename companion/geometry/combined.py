@@ -7,8 +7,10 @@ the erratum in step 7(a)iii fixed: γ2 needs d12 ≥ d2γ and d23 ≥ d1γ):
 
 (a) d12 ≥ t and d23 ≥ t: simple if ds ≤ dsensor; γ1 if d23 ≥ d2γ; γ2 if d12 ≥ d2γ and
     d23 ≥ d1γ; else loop.
-(b) d12 < t ≤ d23: γ1 if d12 ≥ d1γ and d23 ≥ d2γ; γ1 with dγ = dmax(d12) if it fits; loop.
-(c) d23 < t ≤ d12: γ2 if d12 ≥ d2γ and d23 ≥ d1γ; γ2 with dγ = dmax(d23) if it fits; loop.
+(b) d12 < t ≤ d23: γ1 if d12 ≥ d1γ and d23 ≥ d2γ; γ1 with dγ = min(dmax(d12), dsensor) if
+    it fits; loop.
+(c) d23 < t ≤ d12: γ2 if d12 ≥ d2γ and d23 ≥ d1γ; γ2 with dγ = min(dmax(d23), dsensor) if
+    it fits; loop.
 (d) both < t: loop.
 
 Collinear corners fly straight through; 180° reversals take the non-planar loop (case 3(b)).
@@ -60,6 +62,12 @@ def _fitting(tr: Transition | None) -> Transition | None:
     return tr if tr is not None and tr.fits() else None
 
 
+def _short_leg_d_gamma(lead_m: float, corner: Corner, sensor_range_m: float) -> float:
+    """Steps 7(b)/7(c): the largest dγ whose short-leg lead fits, dmax(L), never beyond the
+    sensor range (a γ-trajectory farther than dsensor would not see the waypoint)."""
+    return min(d_gamma_for_lead(lead_m, corner.radius_m), sensor_range_m)
+
+
 def select(corner: Corner, sensor_range_m: float) -> Transition | None:
     """Steps 7(a)–(d) of Sec. 3.4.1 for one corner; None if nothing is feasible."""
     if corner.collinear:
@@ -80,13 +88,13 @@ def select(corner: Corner, sensor_range_m: float) -> Transition | None:
     elif d12 < t <= d23:
         if legs is not None and d12 >= legs[0] and d23 >= legs[1]:
             return gamma1(corner, sensor_range_m)
-        tr = _fitting(gamma1(corner, d_gamma_for_lead(d12, corner.radius_m)))
+        tr = _fitting(gamma1(corner, _short_leg_d_gamma(d12, corner, sensor_range_m)))
         if tr is not None:
             return tr
     elif d23 < t <= d12:
         if legs is not None and d12 >= legs[1] and d23 >= legs[0]:
             return gamma2(corner, sensor_range_m)
-        tr = _fitting(gamma2(corner, d_gamma_for_lead(d23, corner.radius_m)))
+        tr = _fitting(gamma2(corner, _short_leg_d_gamma(d23, corner, sensor_range_m)))
         if tr is not None:
             return tr
     return loop(corner)
@@ -173,11 +181,7 @@ def plan(waypoints: Sequence[Sequence[float]], vehicle: Vehicle, sensor_range_m:
     pieces: list[Piece] = []
     start = pts[0]
     for i in range(1, len(pts) - 1):
-        if dist(start, pts[i]) == 0.0:
-            raise InfeasibleError(
-                f"corner {i}: the transition at corner {i - 1} joins its second leg at "
-                f"waypoint {i}, leaving no first leg here", corner=i)
-        corner = Corner.make(start, pts[i], pts[i + 1], vehicle)
+        corner = Corner.make(pts[i - 1], pts[i], pts[i + 1], vehicle, leg_start=start)
         tr = selector(corner, sensor_range_m)
         if tr is None:
             raise InfeasibleError(

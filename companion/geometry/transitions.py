@@ -55,12 +55,24 @@ class Corner:
     radius_m: float  #: Eq. 5 for the corner's plane; rv when there is no plane
 
     @classmethod
-    def make(cls, w1: Vec3, w2: Vec3, w3: Vec3, vehicle: Vehicle) -> Corner:
+    def make(cls, w1: Vec3, w2: Vec3, w3: Vec3, vehicle: Vehicle,
+             leg_start: Vec3 | None = None) -> Corner:
+        """The corner at ``w2`` of the legs w1→w2→w3.
+
+        ``leg_start`` is where the first leg starts as used (Sec. 3.4.1: the previous
+        transition's join point, somewhere on w1→w2); headings stay those of the original legs,
+        so d12 may be 0 when the previous transition joined at w2 itself.
+        """
         a, b = sub(w2, w1), sub(w3, w2)
-        d12, d23 = norm(a), norm(b)
-        if d12 == 0.0 or d23 == 0.0:
+        n12, d23 = norm(a), norm(b)
+        if n12 == 0.0 or d23 == 0.0:
             raise ValueError("a corner needs two legs of non-zero length")
-        q1, q2 = scale(a, 1.0 / d12), scale(b, 1.0 / d23)
+        q1, q2 = scale(a, 1.0 / n12), scale(b, 1.0 / d23)
+        if leg_start is None:
+            leg_start, d12 = w1, n12
+        else:
+            d12 = max(0.0, dot(sub(w2, leg_start), q1))
+        w1 = leg_start
         c = cross(q1, q2)
         s = norm(c)
         beta = math.acos(min(1.0, max(-1.0, -dot(q1, q2))))
