@@ -18,7 +18,8 @@ TWO_PI = 2.0 * math.pi
 
 
 def _finite(v: Vec3, name: str) -> None:
-    if not all(math.isfinite(c) for c in v):
+    # a sum is finite only if every term is (NaN and ±inf propagate; overflow needs |c| > 1e307)
+    if not math.isfinite(v[0] + v[1] + v[2]):
         raise ValueError(f"{name} must be finite, got {v}")
 
 

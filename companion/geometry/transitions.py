@@ -132,7 +132,8 @@ class Transition:
 
     The path leaves the first leg at ``x0`` (``lead_in_m`` before w2 along q1), flies
     ``pieces`` and joins the second leg at ``xf`` (``lead_out_m`` after w2 along q2). For loops
-    both leads are 0 and x0 = xf = w2. ``closest_m`` is the distance from w2 to the arcs.
+    both leads are 0 and x0 = xf = w2. ``closest_m`` is the distance from w2 to the arcs: ds
+    (Eq. 11) for simple, dγ for γ, 0 for loops; the property tests hold the arcs to it.
     """
 
     kind: Kind
@@ -164,10 +165,6 @@ class Transition:
                 and self.lead_out_m <= self.corner.d23_m + tol)
 
 
-def _closest(w2: Vec3, pieces: tuple[Arc, ...]) -> float:
-    return min(p.closest(w2).distance for p in pieces)
-
-
 def straight(corner: Corner) -> Transition:
     """Collinear legs: no arc; the path flies straight through w2 (distance 0)."""
     return Transition(Kind.STRAIGHT, corner, (), 0.0, 0.0, corner.radius_m, 0.0)
@@ -186,7 +183,7 @@ def simple(corner: Corner) -> Transition | None:
     x0 = axpy(-t, corner.q1, corner.w2)
     center = axpy(r, cross(u, corner.q1), x0)
     arc = Arc(center, u, r, x0, math.pi - corner.beta_rad)
-    return Transition(Kind.SIMPLE, corner, (arc,), t, t, r, _closest(corner.w2, (arc,)))
+    return Transition(Kind.SIMPLE, corner, (arc,), t, t, r, corner.ds_m)
 
 
 def _gamma_arcs(w2: Vec3, q1: Vec3, q2: Vec3, u: Vec3, r: float, d1: float,
@@ -218,8 +215,7 @@ def gamma1(corner: Corner, d_gamma_m: float) -> Transition | None:
     u = corner.u
     assert u is not None
     arcs = _gamma_arcs(corner.w2, corner.q1, corner.q2, u, corner.radius_m, d1, d2)
-    return Transition(Kind.GAMMA1, corner, arcs, d1, d2, corner.radius_m,
-                      _closest(corner.w2, arcs), d_gamma_m)
+    return Transition(Kind.GAMMA1, corner, arcs, d1, d2, corner.radius_m, d_gamma_m, d_gamma_m)
 
 
 def gamma2(corner: Corner, d_gamma_m: float) -> Transition | None:
@@ -236,8 +232,7 @@ def gamma2(corner: Corner, d_gamma_m: float) -> Transition | None:
     back = _gamma_arcs(corner.w2, scale(corner.q2, -1.0), scale(corner.q1, -1.0),
                        scale(u, -1.0), corner.radius_m, d1, d2)
     arcs = (back[1].reversed(), back[0].reversed())
-    return Transition(Kind.GAMMA2, corner, arcs, d2, d1, corner.radius_m,
-                      _closest(corner.w2, arcs), d_gamma_m)
+    return Transition(Kind.GAMMA2, corner, arcs, d2, d1, corner.radius_m, d_gamma_m, d_gamma_m)
 
 
 def _loop_family(w2: Vec3, q1: Vec3, q2: Vec3, n: Vec3, r: float) -> list[tuple[Arc, Arc, Arc]]:
