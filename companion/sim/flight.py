@@ -38,28 +38,25 @@ class Airframe:
     """How the airframe answers its commands.
 
     The defaults are the values calibrated against ArduPlane SITL's ``plane`` model
-    (``tests/test_sim_calibration.py``): roll lag, roll-rate limit, climb-rate lag and the ratio
-    of the flown to the commanded airspeed (the SITL plane holds about 3 % above its target).
+    (``tests/test_sim_calibration.py``): a fast, lightly damped roll response (the SITL roll
+    overshoots its limit by about 5°), the turn efficiency and the airspeed ratio.
     """
 
-    roll_natural_freq_rad_s: float = 5.0
-    roll_damping: float = 0.6
+    roll_natural_freq_rad_s: float = 8.0
+    roll_damping: float = 0.3
     roll_rate_max_rad_s: float = math.radians(120.0)
     climb_time_constant_s: float = 1.0
     speed_time_constant_s: float = 3.0
-    airspeed_ratio: float = 1.0
+    #: flown over commanded airspeed (the SITL plane holds its target about 4.5 % high)
+    airspeed_ratio: float = 1.045
     #: the lateral acceleration flown at bank φ as a fraction of the coordinated turn's
-    #: ``g·tanφ`` (the SITL plane slips and turns wider)
-    turn_efficiency: float = 1.0
-    #: delay between the state the guidance sees and its command taking effect (sensing,
-    #: estimation and servo latency together); applied by the mission runner
-    latency_s: float = 0.0
+    #: ``g·tanφ`` (the SITL plane slips: 0.72–0.8 in its steady turns)
+    turn_efficiency: float = 0.79
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.latency_s) and self.latency_s >= 0.0):
-            raise ValueError(f"latency_s must be ≥ 0, got {self.latency_s}")
-        for name in ("roll_natural_freq_rad_s", "roll_damping", "roll_rate_max_rad_s", "climb_time_constant_s",
-                     "speed_time_constant_s", "airspeed_ratio", "turn_efficiency"):
+        for name in ("roll_natural_freq_rad_s", "roll_damping", "roll_rate_max_rad_s",
+                     "climb_time_constant_s", "speed_time_constant_s", "airspeed_ratio",
+                     "turn_efficiency"):
             _positive(name, getattr(self, name))
 
 
@@ -125,10 +122,9 @@ class AircraftState:
                 vh * math.cos(self.heading_rad) + wind.north_mps, self.climb_rate_mps)
 
 
-def _toward(value: float, target: float, tau_s: float, rate_max: float, dt_s: float) -> float:
-    rate = (target - value) / tau_s
-    rate = max(-rate_max, min(rate_max, rate))
-    step = rate * dt_s
+def _toward(value: float, target: float, tau_s: float, dt_s: float) -> float:
+    """First-order lag toward ``target``."""
+    step = (target - value) / tau_s * dt_s
     # never overshoot the target within one step
     return target if abs(step) >= abs(target - value) else value + step
 
@@ -143,11 +139,11 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     roll_rate = max(-p_max, min(p_max, state.roll_rate_rad_s + roll_accel * dt_s))
     roll = state.roll_rad + roll_rate * dt_s
     climb = _toward(state.climb_rate_mps, cmd.climb_rate_mps, airframe.climb_time_constant_s,
-                    math.inf, dt_s)
-    eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s,
-                           math.inf, dt_s))
+                    dt_s)
+    eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s, dt_s))
     tas = eas * airframe.airspeed_ratio * eas2tas(home_amsl_m + state.up_m)
-    heading = state.heading_rad + airframe.turn_efficiency * G_MPS2 * math.tan(roll) / tas * dt_s
+    turn_rate = airframe.turn_efficiency * G_MPS2 * math.tan(roll) / tas
+    heading = state.heading_rad + turn_rate * dt_s
     heading = math.remainder(heading, 2.0 * math.pi)
     vh = math.sqrt(max(tas * tas - climb * climb, 0.0))
     return AircraftState(

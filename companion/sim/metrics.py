@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Union
 
 import numpy as np
 
@@ -19,7 +18,7 @@ from ..errors import InputError
 from ..geometry.pieces import Arc, Line, Path, Piece, piece_from_dict
 from ..geometry.vec import Vec3, vec
 
-PieceLike = Union[Line, Arc, Mapping]
+PieceLike = Line | Arc | Mapping
 
 
 def as_pieces(pieces: Sequence[PieceLike]) -> list[Piece]:

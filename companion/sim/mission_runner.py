@@ -11,15 +11,13 @@ The first leg starts from the start position without cross-tracking, as after a 
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Union
 
 from ..errors import InputError
 from ..geometry.vec import Vec3, vec
 from . import guidance as gd
-from .flight import CALM, Airframe, AircraftState, Command, Wind, eas2tas, step
+from .flight import CALM, AircraftState, Airframe, Command, Wind, eas2tas, step
 
 NAV_HZ = 10.0
 
@@ -59,7 +57,7 @@ class Jump:
     repeat: int
 
 
-MissionItem = Union[NavWaypoint, ChangeSpeed, Jump]
+MissionItem = NavWaypoint | ChangeSpeed | Jump
 
 
 @dataclass(frozen=True, slots=True)
@@ -178,8 +176,6 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: gd.A
     alt_offset = 0.0
     turn_angle = 90.0
     command = Command(0.0, 0.0, speed_target)
-    delay_steps = round(airframe.latency_s * physics_hz)
-    pending: deque[Command] = deque([command] * delay_steps)
     track: list[TrackSample] = []
     reached: list[ItemReached] = []
 
@@ -266,8 +262,7 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: gd.A
             command = Command(roll_cmd, climb, speed_target)
         if k % sample_every == 0:
             track.append(_sample(state, home, airframe, wind, current + seq_offset))
-        pending.append(command)
-        state = step(state, pending.popleft(), dt, airframe, home, wind)
+        state = step(state, command, dt, airframe, home, wind)
     return FlightResult(tuple(track), tuple(reached), completed)
 
 
