@@ -1,0 +1,81 @@
+"""Issue 5 fidelity: the Table 4 mission (x, y ×2, z +100 m, lead-in 600 m before w1, 22 m/s)
+planned with the settings ``guidance_plan`` derives, flown in the calibrated simulator.
+
+At the autopilot's default settings (NAVL1_PERIOD 15) every corner's flown closest approach
+must be within 5 m of the planned one; with the period ``guidance_plan`` recommends, the
+cross-track RMS must be ≤ 3 m as well.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from functools import cache
+
+import pytest
+
+from companion.geometry.combined import plan
+from companion.geometry.vehicle import Vehicle
+from companion.sim.guidance import ArduPlaneParams
+from companion.sim.guidance_plan import GuidancePlan, GuidanceSettings, densify, derive
+from companion.sim.metrics import TrackComparison, compare_track
+from companion.sim.mission_runner import NavWaypoint, fly_mission
+from tests.sitl_tracking import between, flights, start_state
+
+#: the flights' altitude band is 100–315 m above a home at 584 m AMSL
+PLAN_ALTITUDE_AMSL_M = 784.0
+
+
+def defaults() -> dict:
+    return dict(flights()["B40_c2_wpr50"]["params"])
+
+
+def recommended_period(g: GuidancePlan) -> float:
+    m = re.search(r"NAVL1_PERIOD to (\d+) s", " ".join(g.fixes))
+    assert m, g.fixes
+    return float(m.group(1))
+
+
+@cache
+def fly_table4(dsensor_m: float, period_s: float) -> tuple[GuidancePlan, TrackComparison]:
+    f = flights()["B40_c2_wpr50"]
+    params = {**defaults(), "NAVL1_PERIOD": period_s}
+    g = derive(GuidanceSettings.from_ardupilot(params), PLAN_ALTITUDE_AMSL_M)
+    va = params["AIRSPEED_CRUISE"]
+    vehicle = Vehicle(va, math.sqrt(1.0 + (va * va / (9.81 * g.turn_radius_m)) ** 2))
+    planned = plan(f["plan"]["waypoints"], vehicle, dsensor_m)
+    points = densify(planned.path.pieces, g.point_spacing_m, max_sagitta_m=2.0)
+    items = [NavWaypoint(tuple(f["plan"]["leadin"]))] + [
+        NavWaypoint(p, float(g.acceptance_m)) for p in points]
+    result = fly_mission(items, start_state(f), ArduPlaneParams.from_autopilot(params),
+                         seq_offset=f["leadin_seq"], max_time_s=900.0)
+    assert result.completed
+    window = between(result.track, result, f["first_path_seq"], f["leadin_seq"] + len(points))
+    return g, compare_track(window, planned.path.pieces, f["plan"]["waypoints"][1:5])
+
+
+def test_default_settings_verdict() -> None:
+    g = derive(GuidanceSettings.from_ardupilot(defaults()), PLAN_ALTITUDE_AMSL_M)
+    assert not g.crosstrack_ok
+    assert g.limited_by == "bank limit"
+    assert 35.0 < g.turn_radius_m < 40.0  # bank 55°: the radius the SITL flights planned with
+    assert g.acceptance_m == round(g.l1_distance_m / 2)
+    assert recommended_period(g) <= 7.0  # the period that flew RMS 2.3–2.5 m on SITL
+
+
+@pytest.mark.parametrize("dsensor_m", [40.0, 80.0])
+def test_default_settings_fly_every_corner_within_5_m(dsensor_m: float) -> None:
+    g, cmp = fly_table4(dsensor_m, defaults()["NAVL1_PERIOD"])
+    for c in cmp.corners:
+        assert abs(c.difference_m) <= 5.0, f"w{c.index + 2}: {c.planned_m:.1f} / {c.flown_m:.1f}"
+    assert cmp.crosstrack_rms_m > 3.0  # as the verdict says: the look-ahead is too long
+
+
+@pytest.mark.parametrize("dsensor_m", [40.0, 80.0])
+def test_recommended_period_flies_within_3_m_rms(dsensor_m: float) -> None:
+    g0 = derive(GuidanceSettings.from_ardupilot(defaults()), PLAN_ALTITUDE_AMSL_M)
+    g, cmp = fly_table4(dsensor_m, recommended_period(g0))
+    assert g.crosstrack_ok and not g.fixes
+    assert cmp.crosstrack_rms_m <= 3.0
+    for c in cmp.corners:
+        assert abs(c.difference_m) <= 5.0, f"w{c.index + 2}: {c.planned_m:.1f} / {c.flown_m:.1f}"
