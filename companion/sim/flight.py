@@ -51,7 +51,7 @@ class Airframe:
     airspeed_ratio: float = 1.045
     #: the lateral acceleration flown at bank φ as a fraction of the coordinated turn's
     #: ``g·tanφ`` (the SITL plane slips: 0.72–0.8 in its steady turns)
-    turn_efficiency: float = 0.79
+    turn_efficiency: float = 0.8
 
     def __post_init__(self) -> None:
         for name in ("roll_natural_freq_rad_s", "roll_damping", "roll_rate_max_rad_s",

@@ -142,6 +142,107 @@ class _Mission:
         return out
 
 
+class _Auto:
+    """ArduPlane's AUTO mode over NAV_WAYPOINTs: the current leg, its altitude slope and turn
+    angle (``set_next_WP``), the L1 and TECS states, the speed target."""
+
+    def __init__(self, mission: _Mission, params: gd.ArduPlaneParams, airframe: Airframe,
+                 wind: Wind, start: AircraftState) -> None:
+        self.mission, self.params, self.airframe, self.wind = mission, params, airframe, wind
+        self.l1 = gd.L1State()
+        self.tecs = gd.tecs_start(start.up_m)
+        self.speed_target = params.airspeed_cruise_mps
+        self.next_wp_crosstrack = False  # no cross-tracking on the first leg (after takeoff)
+        self.crosstrack = False
+        self.prev_ne: gd.NE = _ne(start.position)
+        self.prev_alt = start.up_m
+        self.next_ne: gd.NE = self.prev_ne
+        self.next_alt = start.up_m
+        self.alt_offset = 0.0
+        self.turn_angle = 90.0
+        self.current = -1
+
+    def start_nav(self, index: int, state: AircraftState) -> None:
+        """``start_command`` for a NAV_WAYPOINT (``set_next_WP``), then its DO commands."""
+        wp = self.mission.items[index]
+        assert isinstance(wp, NavWaypoint)
+        self.current = index
+        pos_ne = _ne(state.position)
+        if self.next_wp_crosstrack:
+            self.prev_ne, self.prev_alt = self.next_ne, self.next_alt
+            self.crosstrack = True
+        else:
+            self.prev_ne, self.prev_alt = pos_ne, state.up_m
+            self.next_wp_crosstrack, self.crosstrack = True, False
+        self.next_ne, self.next_alt = _ne(wp.position), wp.position[2]
+        if gd.past_finish_line(self.prev_ne, self.next_ne, pos_ne):  # "Resetting previous wp"
+            self.prev_ne, self.prev_alt = pos_ne, state.up_m
+        self.alt_offset = gd.altitude_slope_offset_m(self.prev_alt, self.next_alt, self.params)
+        after = self.mission.next_nav(index + 1, consume=False)
+        after_ne = None if after is None else _ne(self.mission.items[after].position)
+        self.turn_angle = gd.turn_angle_deg(self.prev_ne, self.next_ne, after_ne)
+        for do in self.mission.do_items_after(index):
+            if isinstance(do, ChangeSpeed):
+                if do.speed_mps == -2.0:
+                    self.speed_target = self.params.airspeed_cruise_mps
+                elif self.params.airspeed_min_mps <= do.speed_mps <= self.params.airspeed_max_mps:
+                    self.speed_target = do.speed_mps
+
+    def _target(self, wp: NavWaypoint) -> gd.NE:
+        """The point flown to: the waypoint, or param3 metres past it along the leg."""
+        if wp.pass_m < 1.0 or math.dist(self.prev_ne, self.next_ne) == 0.0:
+            return self.next_ne
+        brg = gd.bearing_rad(self.prev_ne, self.next_ne)
+        pb = float(int(min(255.0, wp.pass_m)))
+        return (self.next_ne[0] + pb * math.cos(brg), self.next_ne[1] + pb * math.sin(brg))
+
+    def steer(self, state: AircraftState, dt_s: float) -> tuple[float, ItemReached | None]:
+        """``verify_nav_wp``: one L1 update (the roll command) and the acceptance check."""
+        params, home = self.params, self.params.home_amsl_m
+        wp = self.mission.items[self.current]
+        assert isinstance(wp, NavWaypoint)
+        pos_ne = _ne(state.position)
+        ve, vn, vu = state.ground_velocity(home, self.airframe, self.wind)
+        target = self._target(wp)
+        leg_start = self.prev_ne if self.crosstrack else pos_ne
+        out, self.l1 = gd.l1_waypoint(leg_start, target, pos_ne, (vn, ve), state.heading_rad,
+                                      self.l1, params, dt_s)
+        tas = state.tas_mps(home, self.airframe)
+        pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
+        roll = gd.roll_command_rad(out.lateral_accel_mps2, pitch, state.eas_mps, params)
+        wp_dist = math.dist(pos_ne, target)
+        max_radius = params.wp_max_radius_m
+        if max_radius > 0.0 and math.dist(pos_ne, self.next_ne) > max_radius:
+            if gd.past_finish_line(self.prev_ne, target, pos_ne) and wp.pass_m < 1.0:
+                self.prev_ne = pos_ne  # turn back for it
+            return roll, None
+        accept = gd.acceptance_radius_m(wp.acceptance_m, wp.pass_m, params.wp_radius_m,
+                                        self.turn_angle, out.l1_distance_m,
+                                        eas2tas(home + state.up_m))
+        if wp_dist <= accept:
+            return roll, ItemReached(state.t_s, self.current, wp_dist, False)
+        if gd.past_finish_line(self.prev_ne, target, pos_ne):
+            return roll, ItemReached(state.t_s, self.current, wp_dist, True)
+        return roll, None
+
+    def climb(self, state: AircraftState, dt_s: float) -> float:
+        """``adjust_altitude_target`` and the TECS climb-rate demand."""
+        params = self.params
+        pos_ne = _ne(state.position)
+        target = gd.target_altitude_m(self.prev_ne, self.next_ne, pos_ne, self.prev_alt,
+                                      self.next_alt, self.alt_offset)
+        if self.alt_offset > 0.0 and target - state.up_m < -params.alt_slope_threshold_m:
+            # above a climbing slope by more than GLIDE_SLOPE_THR: rebuild it from here
+            remaining = 1.0 - max(0.0, min(1.0, gd.line_proportion(self.prev_ne, self.next_ne,
+                                                                   pos_ne)))
+            offset = gd.altitude_slope_offset_m(state.up_m, self.next_alt, params)
+            self.alt_offset = offset / remaining if remaining > 0.0 else offset
+            target = gd.target_altitude_m(self.prev_ne, self.next_ne, pos_ne, self.prev_alt,
+                                          self.next_alt, self.alt_offset)
+        rate, self.tecs = gd.tecs_climb_rate(target, state.up_m, self.tecs, params, dt_s)
+        return rate
+
+
 def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: gd.ArduPlaneParams,
                 airframe: Airframe | None = None, wind: Wind = CALM, *, seq_offset: int = 0,
                 physics_hz: float = 50.0, sample_hz: float = 10.0, max_time_s: float = 3600.0
@@ -154,116 +255,36 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: gd.A
     if not (0.0 < sample_hz <= physics_hz):
         raise InputError("must be in (0, physics_hz]", field="sample_hz")
     mission = _Mission(items)
-    current = mission.next_nav(0, consume=True)
-    if current is None:
+    first = mission.next_nav(0, consume=True)
+    if first is None:
         raise InputError("the mission has no NAV_WAYPOINT", field="items")
+    auto = _Auto(mission, params, airframe, wind, start)
+    auto.start_nav(first, start)
 
-    dt = 1.0 / physics_hz
+    dt, nav_dt = 1.0 / physics_hz, 1.0 / NAV_HZ
     nav_every = round(physics_hz / NAV_HZ)
     sample_every = max(1, round(physics_hz / sample_hz))
-    nav_dt = 1.0 / NAV_HZ
     home = params.home_amsl_m
-    speed_target = params.airspeed_cruise_mps
-
     state = start
-    l1_state = gd.L1State()
-    tecs = gd.tecs_start(start.up_m)
-    crosstrack = False
-    prev_ne: gd.NE = _ne(start.position)
-    prev_alt = start.up_m
-    next_ne: gd.NE = (0.0, 0.0)
-    next_alt = 0.0
-    alt_offset = 0.0
-    turn_angle = 90.0
-    command = Command(0.0, 0.0, speed_target)
+    command = Command(0.0, 0.0, auto.speed_target)
     track: list[TrackSample] = []
     reached: list[ItemReached] = []
-
-    def start_nav(index: int) -> None:
-        """``start_command`` for a NAV_WAYPOINT (``set_next_WP``) and its DO commands."""
-        nonlocal prev_ne, prev_alt, next_ne, next_alt, crosstrack, alt_offset, turn_angle
-        nonlocal speed_target
-        wp = mission.items[index]
-        assert isinstance(wp, NavWaypoint)
-        pos_ne = _ne(state.position)
-        if crosstrack:
-            prev_ne, prev_alt = next_ne, next_alt
-        else:
-            prev_ne, prev_alt = pos_ne, state.up_m
-            crosstrack = True
-        next_ne, next_alt = _ne(wp.position), wp.position[2]
-        if gd.past_finish_line(prev_ne, next_ne, pos_ne):  # "Resetting previous waypoint"
-            prev_ne, prev_alt = pos_ne, state.up_m
-        alt_offset = gd.altitude_slope_offset_m(prev_alt, next_alt, params)
-        after = mission.next_nav(index + 1, consume=False)
-        after_ne = None if after is None else _ne(mission.items[after].position)
-        turn_angle = gd.turn_angle_deg(prev_ne, next_ne, after_ne)
-        for do in mission.do_items_after(index):
-            if isinstance(do, ChangeSpeed):
-                if do.speed_mps == -2.0:
-                    speed_target = params.airspeed_cruise_mps
-                elif params.airspeed_min_mps <= do.speed_mps <= params.airspeed_max_mps:
-                    speed_target = do.speed_mps
-
-    start_nav(current)
-    n_steps = int(math.ceil(max_time_s * physics_hz))
-    completed = False
-    for k in range(n_steps):
+    for k in range(int(math.ceil(max_time_s * physics_hz))):
         if k % nav_every == 0:
-            wp = mission.items[current]
-            pos_ne = _ne(state.position)
-            ve, vn, vu = state.ground_velocity(home, airframe, wind)
-            target_ne = next_ne
-            if wp.pass_m >= 1.0 and math.dist(prev_ne, next_ne) > 0.0:
-                brg = gd.bearing_rad(prev_ne, next_ne)
-                pb = float(int(min(255.0, wp.pass_m)))
-                target_ne = (next_ne[0] + pb * math.cos(brg), next_ne[1] + pb * math.sin(brg))
-            leg_start = prev_ne if crosstrack else pos_ne
-            out, l1_state = gd.l1_waypoint(leg_start, target_ne, pos_ne, (vn, ve),
-                                           state.heading_rad, l1_state, params, nav_dt)
-            tas = state.tas_mps(home, airframe)
-            pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
-            roll_cmd = gd.roll_command_rad(out.lateral_accel_mps2, pitch, state.eas_mps, params)
-
-            e2t = eas2tas(home + state.up_m)
-            wp_dist = math.dist(pos_ne, target_ne)
-            done = passed = False
-            if params.wp_max_radius_m > 0.0 and math.dist(pos_ne, next_ne) > params.wp_max_radius_m:
-                if gd.past_finish_line(prev_ne, target_ne, pos_ne) and wp.pass_m < 1.0:
-                    prev_ne = pos_ne
-            else:
-                accept = gd.acceptance_radius_m(wp.acceptance_m, wp.pass_m, params.wp_radius_m,
-                                                turn_angle, out.l1_distance_m, e2t)
-                if wp_dist <= accept:
-                    done = True
-                elif gd.past_finish_line(prev_ne, target_ne, pos_ne):
-                    done = passed = True
-            if done:
-                reached.append(ItemReached(state.t_s, current + seq_offset, wp_dist, passed))
-                nxt = mission.next_nav(current + 1, consume=True)
+            roll, done = auto.steer(state, nav_dt)
+            if done is not None:
+                reached.append(ItemReached(done.t_s, done.seq + seq_offset, done.distance_m,
+                                           done.passed))
+                nxt = mission.next_nav(auto.current + 1, consume=True)
                 if nxt is None:
-                    completed = True
-                    track.append(_sample(state, home, airframe, wind, current + seq_offset))
-                    break
-                current = nxt
-                start_nav(current)
-
-            target_alt = gd.target_altitude_m(prev_ne, next_ne, pos_ne, prev_alt, next_alt,
-                                              alt_offset)
-            if alt_offset > 0.0 and target_alt - state.up_m < -params.alt_slope_threshold_m:
-                # above a climbing slope by more than GLIDE_SLOPE_THR: rebuild it from here
-                remaining = 1.0 - max(0.0, min(1.0, gd.line_proportion(prev_ne, next_ne,
-                                                                       pos_ne)))
-                offset = gd.altitude_slope_offset_m(state.up_m, next_alt, params)
-                alt_offset = offset / remaining if remaining > 0.0 else offset
-                target_alt = gd.target_altitude_m(prev_ne, next_ne, pos_ne, prev_alt,
-                                                  next_alt, alt_offset)
-            climb, tecs = gd.tecs_climb_rate(target_alt, state.up_m, tecs, params, nav_dt)
-            command = Command(roll_cmd, climb, speed_target)
+                    track.append(_sample(state, home, airframe, wind, auto.current + seq_offset))
+                    return FlightResult(tuple(track), tuple(reached), True)
+                auto.start_nav(nxt, state)
+            command = Command(roll, auto.climb(state, nav_dt), auto.speed_target)
         if k % sample_every == 0:
-            track.append(_sample(state, home, airframe, wind, current + seq_offset))
+            track.append(_sample(state, home, airframe, wind, auto.current + seq_offset))
         state = step(state, command, dt, airframe, home, wind)
-    return FlightResult(tuple(track), tuple(reached), completed)
+    return FlightResult(tuple(track), tuple(reached), False)
 
 
 def _sample(state: AircraftState, home: float, airframe: Airframe, wind: Wind,
