@@ -266,8 +266,9 @@ def _brute_closest(track: np.ndarray, p: np.ndarray) -> float:
        st.tuples(*[st.floats(-100, 100)] * 3))
 def test_closest_approach_matches_brute_force(track: list, point: tuple) -> None:
     got = closest_approach_m(track, point)
-    assert got <= _brute_closest(np.array(track), np.array(point)) + 1e-9
-    assert got >= _brute_closest(np.array(track), np.array(point)) - 0.26  # 1/400 of a segment
+    brute = _brute_closest(np.array(track), np.array(point))
+    longest = max(math.dist(a, b) for a, b in zip(track, track[1:]))
+    assert brute - longest / 800.0 - 1e-9 <= got <= brute + 1e-9  # samples 1/400 apart
 
 
 def test_crosstrack_zero_on_the_path_and_pieces_as_dicts() -> None:
