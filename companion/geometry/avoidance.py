@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InfeasibleError, InputError
-from .combined import Plan, plan, select, validate_waypoints
+from .combined import Plan, forced, plan, select, validate_waypoints
 from .exact import Contact
 from .fences import Fence
 from .obstacles import Column, Cylinder
@@ -257,14 +257,23 @@ class _Selector:
     """The per-corner choice of Sec. 4.2 as a selector for :func:`combined.plan`, recording
     what it rejected. ``plan`` calls it once per corner, in order."""
 
-    def __init__(self, env: Environment, rv_m: float, nu: int, epsilon_m: float | None) -> None:
+    def __init__(self, env: Environment, rv_m: float, nu: int, epsilon_m: float | None,
+                 kind: Kind | None) -> None:
         self.env, self.rv_m, self.nu, self.epsilon_m = env, rv_m, nu, epsilon_m
+        self.only = None if kind is None else (kind, forced(kind))
         self.reports: list[CornerReport] = []
+
+    def _candidates(self, corner: Corner, sensor_range_m: float) -> Iterator[_Candidate]:
+        if self.only is None:
+            return _candidates(corner, sensor_range_m, self.rv_m, self.nu, self.epsilon_m)
+        kind, make = self.only
+        return iter([_Candidate(kind, lambda: make(corner, sensor_range_m),
+                                sensor_range_m if kind in (Kind.GAMMA1, Kind.GAMMA2) else None)])
 
     def __call__(self, corner: Corner, sensor_range_m: float) -> Transition | None:
         waypoint = len(self.reports) + 1
         rejected: list[Rejection] = []
-        for cand in _candidates(corner, sensor_range_m, self.rv_m, self.nu, self.epsilon_m):
+        for cand in self._candidates(corner, sensor_range_m):
             tr = cand.build()
             if tr is None:
                 continue
@@ -315,12 +324,13 @@ def check_legs(waypoints: Sequence[Vec3], env: Environment, source: str = "waypo
 
 def plan_avoiding(waypoints: Sequence[Sequence[float]], vehicle: Vehicle,
                   sensor_range_m: float, env: Environment, nu: int = 10,
-                  epsilon_m: float | None = None, source: str = "waypoints") -> AvoidancePlan:
+                  epsilon_m: float | None = None, kind: Kind | None = None,
+                  source: str = "waypoints") -> AvoidancePlan:
     """The combined trajectory whose every transition is clear of ``env`` (Sec. 4.2).
 
     ``nu`` (ν) is the number of tries per retry loop, ``epsilon_m`` (ε) the dγ step (default
-    d0/ν). Raises InputError for blocked legs, InfeasibleError for a corner with no clear
-    transition.
+    d0/ν). ``kind`` forces one transition kind at every corner (checked, never replaced).
+    Raises InputError for blocked legs, InfeasibleError for a corner with no clear transition.
     """
     if isinstance(nu, bool) or not isinstance(nu, int) or nu < 1:
         raise InputError(f"ν must be an integer ≥ 1, got {nu!r}", source="argument", field="nu")
@@ -329,7 +339,7 @@ def plan_avoiding(waypoints: Sequence[Sequence[float]], vehicle: Vehicle,
                          field="epsilon")
     pts = validate_waypoints(waypoints, source)
     check_legs(pts, env, source)
-    selector = _Selector(env, vehicle.rv_m, nu, epsilon_m)
+    selector = _Selector(env, vehicle.rv_m, nu, epsilon_m, kind)
     result = plan(pts, vehicle, sensor_range_m, selector, source=source)
     return AvoidancePlan(result, env, tuple(selector.reports))
 

@@ -1,0 +1,107 @@
+"""Obstacle-field files (YAML, ``missions/*.yaml``) for ``companion plan --obstacles FILE``.
+
+```yaml
+name: urban-table4                 # optional
+obstacles:                         # vertical cylinders standing on z = 0 (as in problem files)
+  - {x: 350, y: -150, radius: 40, height: 200}
+fences:                            # optional geofences, local metres (MAVLink 5001–5004)
+  - {type: inclusion_polygon, points: [[-500, -800], [1200, -800], [1200, 900], [-500, 900]]}
+  - {type: exclusion_circle, center: [600, 0], radius: 30, floor: 0, ceiling: 120}
+```
+Polygon fences take ``points``; circle fences ``center`` and ``radius``; exclusion fences may
+give ``floor`` and ``ceiling`` (metres, default: every height). Errors name the file and key.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Any
+
+from .errors import InputError
+from .geometry.fences import Fence, fence_from_item
+from .geometry.obstacles import Cylinder
+from .problem import CylinderSpec, _mapping, _number, load_yaml, parse_obstacles
+
+FENCE_TYPES = {"inclusion_polygon": 5001, "exclusion_polygon": 5002,
+               "inclusion_circle": 5003, "exclusion_circle": 5004}
+TOP_KEYS = {"name", "obstacles", "fences"}
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleField:
+    """Buildings and geofences from one file."""
+
+    name: str
+    cylinders: tuple[Cylinder, ...]
+    fences: tuple[Fence, ...]
+    source: str
+
+
+def cylinders_from_specs(specs: Sequence[CylinderSpec]) -> tuple[Cylinder, ...]:
+    return tuple(Cylinder(s.x_m, s.y_m, s.radius_m, s.height_m) for s in specs)
+
+
+def _xy(value: Any, source: str, field: str) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise InputError(f"must be [x, y], got {value!r}", source=source, field=field)
+    return _number(value[0], source, field), _number(value[1], source, field)
+
+
+def parse_fence(value: Any, source: str, field: str) -> Fence:
+    if not isinstance(value, dict) or "type" not in value:
+        raise InputError(f"must be a mapping with a type ({', '.join(FENCE_TYPES)})",
+                         source=source, field=field)
+    kind = FENCE_TYPES.get(value["type"])
+    if kind is None:
+        raise InputError(f"unknown fence type {value['type']!r} ({', '.join(FENCE_TYPES)})",
+                         source=source, field=f"{field}.type")
+    polygon = kind in (5001, 5002)
+    required = ("type", "points") if polygon else ("type", "center", "radius")
+    optional = () if kind in (5001, 5003) else ("floor", "ceiling")
+    m = _mapping(value, required, source, field, optional=optional)
+    floor = _number(m["floor"], source, f"{field}.floor") if "floor" in m else -math.inf
+    ceiling = _number(m["ceiling"], source, f"{field}.ceiling") if "ceiling" in m else math.inf
+    try:
+        if polygon:
+            if not isinstance(m["points"], list):
+                raise InputError("must be a list of [x, y]", source=source,
+                                 field=f"{field}.points")
+            pts = [_xy(p, source, f"{field}.points[{i}]") for i, p in enumerate(m["points"])]
+            return fence_from_item(kind, points=pts, floor_m=floor, ceiling_m=ceiling)
+        return fence_from_item(kind, center=_xy(m["center"], source, f"{field}.center"),
+                               radius_m=_number(m["radius"], source, f"{field}.radius",
+                                                positive=True),
+                               floor_m=floor, ceiling_m=ceiling)
+    except ValueError as e:
+        if isinstance(e, InputError):
+            raise
+        raise InputError(str(e), source=source, field=field) from None
+
+
+def parse_obstacle_field(doc: Any, source: str) -> ObstacleField:
+    if not isinstance(doc, dict):
+        raise InputError("the file must be a YAML mapping", source=source)
+    unknown = sorted(set(doc) - TOP_KEYS)
+    if unknown:
+        raise InputError(f"unknown key {unknown[0]!r}", source=source, field=unknown[0])
+    fences = doc.get("fences") or []
+    if not isinstance(fences, list):
+        raise InputError("must be a list of fences", source=source, field="fences")
+    name = doc.get("name", FilePath(source).stem)
+    if not isinstance(name, str):
+        raise InputError(f"must be a string, got {name!r}", source=source, field="name")
+    return ObstacleField(
+        name, cylinders_from_specs(parse_obstacles(doc.get("obstacles"), source)),
+        tuple(parse_fence(f, source, f"fences[{i}]") for i, f in enumerate(fences)), source)
+
+
+def load_obstacle_field(path: str | FilePath) -> ObstacleField:
+    """Load and validate an obstacle-field file."""
+    return parse_obstacle_field(load_yaml(path), str(path))
+
+
+__all__ = ["ObstacleField", "cylinders_from_specs", "load_obstacle_field", "parse_fence",
+           "parse_obstacle_field"]
