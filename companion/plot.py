@@ -3,9 +3,11 @@ dashed, each transition coloured by kind."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path as FilePath
 
+from .geometry.avoidance import Environment
 from .geometry.combined import Plan
 from .geometry.pieces import Piece
 
@@ -22,8 +24,53 @@ def _xyz(points: Sequence[Sequence[float]]):
     return [p[0] for p in points], [p[1] for p in points], [p[2] for p in points]
 
 
-def plan_figure(plan: Plan, title: str = ""):
-    """A matplotlib figure of ``plan`` (Agg backend; nothing is shown)."""
+#: At most this many buildings are drawn (those nearest the path's box first).
+MAX_DRAWN_CYLINDERS = 400
+
+
+def _draw_environment(ax, plan: Plan, env: Environment) -> None:
+    """Buildings as grey cylinders (radius as given; the margin is not drawn) near the path,
+    exclusion fences red, inclusion fences green."""
+    import numpy as np
+
+    from .geometry.fences import CircleFence
+    from .geometry.spatial_index import union_bbox
+
+    lo, hi = union_bbox(plan.path.pieces)
+    ids = env.index.query((lo, hi), pad_m=50.0) if len(env.index) else []
+    cx, cy = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2
+    ids = sorted(ids, key=lambda i: math.hypot(env.cylinders[i].x_m - cx,
+                                               env.cylinders[i].y_m - cy))
+    theta = np.linspace(0.0, 2.0 * math.pi, 17)
+    for k, i in enumerate(ids[:MAX_DRAWN_CYLINDERS]):
+        c = env.cylinders[i]
+        xs = c.x_m + c.radius_m * np.cos(theta)
+        ys = c.y_m + c.radius_m * np.sin(theta)
+        ax.plot_surface(np.vstack([xs, xs]), np.vstack([ys, ys]),
+                        np.vstack([np.zeros_like(xs), np.full_like(xs, c.height_m)]),
+                        color="0.6", alpha=0.35, linewidth=0, shade=True)
+        ax.plot(xs, ys, np.full_like(xs, c.height_m), color="0.35", lw=0.5,
+                label="buildings" if k == 0 else None)
+    zmax = max(hi[2], 1.0)
+    for j, f in enumerate(env.fences):
+        colour = "tab:green" if f.inclusion else "tab:red"
+        if isinstance(f, CircleFence):
+            xs = f.x_m + f.radius_m * np.cos(theta)
+            ys = f.y_m + f.radius_m * np.sin(theta)
+        else:
+            xs = np.array([p[0] for p in f.vertices + f.vertices[:1]])
+            ys = np.array([p[1] for p in f.vertices + f.vertices[:1]])
+        bottom = f.floor_m if math.isfinite(f.floor_m) else 0.0
+        top = f.ceiling_m if math.isfinite(f.ceiling_m) else zmax
+        for z in (bottom, top):
+            ax.plot(xs, ys, np.full_like(xs, z), color=colour, lw=1.0,
+                    label=("inclusion fence" if f.inclusion else "exclusion fence")
+                    if j == 0 and z == bottom else None)
+
+
+def plan_figure(plan: Plan, title: str = "", environment: Environment | None = None):
+    """A matplotlib figure of ``plan`` (Agg backend; nothing is shown), with the buildings and
+    fences of ``environment`` if given."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -50,6 +97,8 @@ def plan_figure(plan: Plan, title: str = ""):
     for i, w in enumerate(plan.waypoints, start=1):
         ax.scatter([w[0]], [w[1]], [w[2]], color="k", s=12)
         ax.text(w[0], w[1], w[2], f"  w{i}", fontsize=9)
+    if environment is not None:
+        _draw_environment(ax, plan, environment)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
@@ -59,10 +108,11 @@ def plan_figure(plan: Plan, title: str = ""):
     return fig, ax
 
 
-def save_plan_plot(plan: Plan, out: str | FilePath, title: str = "") -> None:
+def save_plan_plot(plan: Plan, out: str | FilePath, title: str = "",
+                   environment: Environment | None = None) -> None:
     """Write the plan's 3D plot as a PNG."""
     import matplotlib.pyplot as plt
 
-    fig, _ = plan_figure(plan, title)
+    fig, _ = plan_figure(plan, title, environment)
     fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .geometry.avoidance import AvoidancePlan, CornerReport
 from .geometry.combined import Plan
 
 
@@ -9,11 +10,13 @@ def _r(v, nd: int = 6):
     return [round(c, nd) for c in v]
 
 
-def plan_document(plan: Plan) -> dict:
-    """The ``--json`` document of ``companion plan``."""
+def plan_document(plan: Plan, avoidance: AvoidancePlan | None = None) -> dict:
+    """The ``--json`` document of ``companion plan``; with ``avoidance`` (Sec. 4.2) every
+    transition also names what was rejected at its corner and why, and its clearance."""
     transitions = []
     for i, tr in enumerate(plan.transitions, start=1):
         c = tr.corner
+        extra = {} if avoidance is None else avoidance.corners[i - 1].to_dict()
         transitions.append({
             "waypoint": i,
             "kind": tr.kind.value,
@@ -23,8 +26,9 @@ def plan_document(plan: Plan) -> dict:
             "d_gamma_m": None if tr.d_gamma_m is None else round(tr.d_gamma_m, 6),
             "planar": tr.planar,
             "pieces": [p.to_dict() for p in tr.pieces],
+            **extra,
         })
-    return {
+    doc = {
         "length_m": round(plan.length_m, 6),
         "flight_time_s": round(plan.flight_time_s, 6),
         "kinds": [k.value for k in plan.kinds],
@@ -34,24 +38,55 @@ def plan_document(plan: Plan) -> dict:
         "transitions": transitions,
         "path": plan.path.to_dicts(),
     }
+    if avoidance is not None:
+        env = avoidance.environment
+        doc["obstacles"] = {"cylinders": len(env.cylinders), "fences": len(env.fences),
+                            "safety_margin_m": env.margin_m}
+    return doc
 
 
-def plan_summary(plan: Plan, name: str = "") -> str:
-    """A short human-readable table of the plan."""
+def _avoidance_lines(report: CornerReport) -> list[str]:
+    out = []
+    for r in report.rejected:
+        what = r.kind.value
+        if r.d_gamma_m is not None:
+            what += f" dγ {r.d_gamma_m:.2f} m"
+        if r.s1_rad is not None:
+            what += f" s1 {r.s1_rad:.2f}"
+        why = r.reason if r.conflict is None else f"hits {r.conflict.describe()}"
+        out.append(f"{'':8}rejected {what}: {why}")
+    return out
+
+
+def plan_summary(plan: Plan, name: str = "", avoidance: AvoidancePlan | None = None) -> str:
+    """A short human-readable table of the plan (with Sec. 4.2's rejections and clearances)."""
     v = plan.vehicle
     lines = [
         f"{name or 'plan'}: {len(plan.waypoints)} waypoints, va {v.airspeed_mps:g} m/s, "
         f"η {v.max_load_factor:g}, rh {v.rh_m:.2f} m, rv {v.rv_m:.2f} m, "
         f"sensor range {plan.sensor_range_m:g} m",
-        f"{'corner':>6}  {'kind':<8} {'radius m':>9} {'closest m':>10} {'dγ m':>8}",
+        f"{'corner':>6}  {'kind':<8} {'radius m':>9} {'closest m':>10} {'dγ m':>8}"
+        + ("" if avoidance is None else f" {'clear m':>8}"),
     ]
     for i, tr in enumerate(plan.transitions, start=1):
         dg = "-" if tr.d_gamma_m is None else f"{tr.d_gamma_m:.2f}"
         kind = tr.kind.value + ("" if tr.planar else "*")
-        lines.append(f"{'w' + str(i + 1):>6}  {kind:<8} {tr.radius_m:9.2f} "
-                     f"{tr.closest_m:10.2f} {dg:>8}")
+        row = (f"{'w' + str(i + 1):>6}  {kind:<8} {tr.radius_m:9.2f} "
+               f"{tr.closest_m:10.2f} {dg:>8}")
+        if avoidance is not None:
+            report = avoidance.corners[i - 1]
+            clear = report.clearance
+            row += f" {'-' if clear is None else f'{clear.distance_m:.2f}':>8}"
+            lines.append(row)
+            lines.extend(_avoidance_lines(report))
+        else:
+            lines.append(row)
     lines.append(f"length {plan.length_m:.2f} m, flight time {plan.flight_time_s:.2f} s, "
                  f"kinds {', '.join(k.value for k in plan.kinds)}")
+    if avoidance is not None:
+        env = avoidance.environment
+        lines.append(f"obstacles: {len(env.cylinders)} buildings (safety margin "
+                     f"{env.margin_m:g} m), {len(env.fences)} fences; every transition clear")
     if any(not t.planar for t in plan.transitions):
         lines.append("* non-planar loop (three planes, radius rv)")
     return "\n".join(lines)

@@ -61,9 +61,11 @@ class Conflict:
         d["contact"] = [round(c, 3) for c in self.contact.point]
         return d
 
+    def what(self) -> str:
+        return f"obstacle {self.obstacle}" if self.obstacle is not None else f"fence {self.fence}"
+
     def describe(self) -> str:
-        what = f"obstacle {self.obstacle}" if self.obstacle is not None else f"fence {self.fence}"
-        return f"{what} at {[round(c, 1) for c in self.contact.point]}"
+        return f"{self.what()} at {[round(c, 1) for c in self.contact.point]}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -307,8 +309,8 @@ def _tried(rejected: Sequence[Rejection]) -> str:
         label = "dγ = " if kind in (Kind.GAMMA1, Kind.GAMMA2) else ""
         out.append(f"{kind.value} ({label}{', '.join(items)} m)" if items and label else
                    f"{kind.value} ({', '.join(items)})" if items else kind.value)
-    first_hits = {r.conflict.describe() for r in rejected if r.conflict is not None}
-    hits = f"; blocked by {', '.join(sorted(first_hits))}" if first_hits else ""
+    blockers = {r.conflict.what() for r in rejected if r.conflict is not None}
+    hits = f"; blocked by {', '.join(sorted(blockers))}" if blockers else ""
     return "; ".join(out) + hits
 
 
