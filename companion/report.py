@@ -48,6 +48,8 @@ def plan_document(plan: Plan, avoidance: AvoidancePlan | None = None) -> dict:
 def _avoidance_lines(report: CornerReport) -> list[str]:
     out = []
     for r in report.rejected:
+        if r.reason == "does not exist":
+            continue
         what = r.kind.value
         if r.d_gamma_m is not None:
             what += f" dγ {r.d_gamma_m:.2f} m"

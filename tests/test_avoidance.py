@@ -65,7 +65,7 @@ def test_plain_path_collides_and_avoiding_path_does_not(problem, field, margin: 
     assert any(c.rejected for c in safe.corners)
     for report in safe.corners:
         for r in report.rejected:
-            assert r.reason in ("collision", "does not fit")
+            assert r.reason in ("collision", "does not fit", "does not exist")
             if r.reason == "collision":
                 c = field.cylinders[r.conflict.obstacle]
                 p = r.conflict.contact.point
@@ -90,12 +90,18 @@ def test_nu_and_epsilon_set_the_gamma_retries(problem, field) -> None:
     corner2 = safe.corners[1]  # plain γ1 at dγ = dsensor, then dsensor − ρ·dsensor/ν
     assert [r.d_gamma_m for r in corner2.rejected] == pytest.approx([80.0, 72.0, 64.0])
     assert corner2.rejected[0].to_dict()["obstacle"] == 0
-    # ν = 3, ε = 1 m: the simple turn at w4 (ds = 43.39 m) then γ at ds − 1 and ds − 2 only
+    corner3 = safe.corners[2]  # after the simple turn: dsensor − ρ·ε1, none beyond ds exists
+    assert [(r.kind, r.reason) for r in corner3.rejected][:2] == [
+        (Kind.SIMPLE, "collision"), (Kind.GAMMA1, "does not exist")]
+    for r in corner3.rejected:
+        if r.kind is Kind.GAMMA1:
+            assert (r.reason == "does not exist") is (r.d_gamma_m > 43.39)
+    # ν = 3, ε = 1 m: only dγ = 80, 79, 78 m, none of which exists at w4 (ds = 43.39 m)
     with pytest.raises(InfeasibleError) as e:
         plan_avoiding(problem.waypoints, problem.vehicle, problem.sensor_range_m, env,
                       nu=3, epsilon_m=1.0)
     assert e.value.corner == 3
-    assert "gamma1 (dγ = 42.4, 41.4 m)" in str(e.value)
+    assert "gamma1 dγ = 80.0, 79.0, 78.0 m (does not exist)" in str(e.value)
 
 
 def test_blocked_leg_is_an_input_error_naming_leg_and_obstacle(problem) -> None:
@@ -123,7 +129,8 @@ def test_corner_with_no_clear_transition_names_corner_kinds_and_d_gamma(problem)
         plan_avoiding(pts, problem.vehicle, 80.0, env, nu=4)
     msg = str(e.value)
     assert e.value.corner == 1 and "corner 1" in msg
-    assert "gamma1 (dγ = " in msg and "gamma2" in msg and "loop" in msg and "fence 0" in msg
+    assert "gamma1 dγ = 80.0, 60.0" in msg and "gamma2 dγ = " in msg
+    assert "loop (collision)" in msg and "fence 0" in msg
     assert e.value.exit_code == 3
 
 
@@ -186,3 +193,24 @@ def test_cli_exit_codes_for_blocked_leg_and_bad_field(capsys, tmp_path) -> None:
     assert code == 2 and str(bad) in err and "fences[0].radius" in err
     code, _, err = run(capsys, str(TABLE4), "--obstacles", str(URBAN), "--safety-margin", "-1")
     assert code == 2 and "--safety-margin" in err
+
+
+def test_cli_fences_from_an_obstacle_field_file(capsys, tmp_path) -> None:
+    fences = tmp_path / "fences.yaml"
+    fences.write_text(yaml.safe_dump({"name": "box", "fences": [
+        {"type": "inclusion_polygon",
+         "points": [[-300, -800], [1200, -800], [1200, 900], [-300, 900]]},
+        {"type": "exclusion_circle", "center": [495.26, -419.46], "radius": 15, "floor": 0,
+         "ceiling": 300}]}))
+    code, out, err = run(capsys, str(TABLE4), "--obstacles", str(fences), "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["obstacles"]["fences"] == 2
+    rejected = doc["transitions"][1]["rejected"]
+    assert rejected and rejected[0]["fence"] == 1 and rejected[0]["reason"] == "collision"
+    code, _, err = run(capsys, str(TABLE4), "--obstacles", str(fences), "--transition", "gamma1")
+    assert code == 3 and "corner 1" in err and "gamma1 dγ = 80.0 m (does not exist)" in err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"fences": [{"type": "keep_out", "points": []}]}))
+    code, _, err = run(capsys, str(TABLE4), "--obstacles", str(bad))
+    assert code == 2 and "fences[0].type" in err

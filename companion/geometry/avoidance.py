@@ -10,8 +10,9 @@ Sec. 4.2. At each corner the candidates are tried in the paper's order until one
 
 1. the transition Sec. 3.4.1 picks;
 2. the γ-trajectory of that family (γ2 when the pick was γ2, else γ1) with dγ = d0 − ρ·ε,
-   ρ = 1 … ν−1, where d0 is the pick's dγ (or min(dsensor, ds)) and ε defaults to d0/ν
-   (the paper's ε1 = dsensor/ν, ε2 = dmax(d12)/ν, ε3 = dmax(d23)/ν);
+   ρ = 0 … ν−1, where d0 is the pick's dγ (dsensor after a simple turn) and ε defaults to
+   d0/ν (the paper's ε1 = dsensor/ν, ε2 = dmax(d12)/ν, ε3 = dmax(d23)/ν); values where no
+   γ-trajectory exists (dγ > ds) are skipped;
 3. the other kinds: the other γ family over the same dγ values, then the simple turn (only when
    ds ≤ dsensor, so the waypoint stays within sensor range);
 4. loops: the planar loop, then the non-planar loop of case 3(b) at ν values of s1.
@@ -159,7 +160,7 @@ class Rejection:
     """A candidate transition that was tried at a corner and why it was not taken."""
 
     kind: Kind
-    reason: str  #: "collision" or "does not fit"
+    reason: str  #: "collision", "does not fit" (leads longer than the legs) or "does not exist"
     d_gamma_m: float | None = None
     s1_rad: float | None = None
     conflict: Conflict | None = None
@@ -235,11 +236,10 @@ def _candidates(corner: Corner, sensor_range_m: float, rv_m: float, nu: int,
     if first is not None:
         yield _Candidate(first.kind, lambda: first, first.d_gamma_m)
     if corner.u is not None:
-        d0 = first.d_gamma_m if first is not None and first.d_gamma_m is not None else min(
-            sensor_range_m, corner.ds_m)
+        d0 = first.d_gamma_m if first is not None and first.d_gamma_m is not None else (
+            sensor_range_m)
         eps = d0 / nu if epsilon_m is None else epsilon_m
-        start = 1 if first is not None and first.kind is Kind.SIMPLE else 0  # γ at ds = simple
-        d_values = [d0 - rho * eps for rho in range(start, nu) if d0 - rho * eps > 0.0]
+        d_values = [d0 - rho * eps for rho in range(nu) if d0 - rho * eps > 0.0]
         families = ((Kind.GAMMA2, gamma2), (Kind.GAMMA1, gamma1))
         if first is None or first.kind is not Kind.GAMMA2:
             families = families[::-1]
@@ -278,6 +278,8 @@ class _Selector:
         for cand in self._candidates(corner, sensor_range_m):
             tr = cand.build()
             if tr is None:
+                rejected.append(Rejection(cand.kind, "does not exist", cand.d_gamma_m,
+                                          cand.s1_rad))
                 continue
             if not tr.fits():
                 rejected.append(Rejection(cand.kind, "does not fit", cand.d_gamma_m,
@@ -297,18 +299,21 @@ class _Selector:
 
 
 def _tried(rejected: Sequence[Rejection]) -> str:
-    parts: dict[Kind, list[str]] = {}
+    """"simple (collision); gamma1 dγ = 80.0, 72.0 m (does not exist); ..." in trying order."""
+    groups: dict[tuple[Kind, str], list[str]] = {}
     for r in rejected:
-        items = parts.setdefault(r.kind, [])
+        items = groups.setdefault((r.kind, r.reason), [])
         if r.d_gamma_m is not None:
             items.append(f"{r.d_gamma_m:.1f}")
         elif r.s1_rad is not None:
-            items.append(f"s1={r.s1_rad:.2f}")
+            items.append(f"{r.s1_rad:.2f}")
     out = []
-    for kind, items in parts.items():
-        label = "dγ = " if kind in (Kind.GAMMA1, Kind.GAMMA2) else ""
-        out.append(f"{kind.value} ({label}{', '.join(items)} m)" if items and label else
-                   f"{kind.value} ({', '.join(items)})" if items else kind.value)
+    for (kind, reason), items in groups.items():
+        values = ""
+        if items:
+            gamma = kind in (Kind.GAMMA1, Kind.GAMMA2)
+            values = (f" dγ = {', '.join(items)} m" if gamma else f" s1 = {', '.join(items)} rad")
+        out.append(f"{kind.value}{values} ({reason})")
     blockers = {r.conflict.what() for r in rejected if r.conflict is not None}
     hits = f"; blocked by {', '.join(sorted(blockers))}" if blockers else ""
     return "; ".join(out) + hits
