@@ -125,9 +125,14 @@ def bench_corners() -> None:
             result = plan_avoiding(pts, VEHICLE, 80.0, env)
             best = min(best, time.perf_counter() - t0)
         rejected = sum(len(c.rejected) for c in result.corners)
+        one_cell = Environment(cyls, MARGIN_M, cell_m=1e9)  # no index: every query scans all
+        t0 = time.perf_counter()
+        plan_avoiding(pts, VEHICLE, 80.0, one_cell)
+        t_scan = time.perf_counter() - t0
         print(f"{len(cyls):>7,} buildings: index built in {t_index * 1e3:7.1f} ms; "
               f"{best / 50 * 1e3:6.2f} ms per corner, whole 50-corner plan {best:.3f} s "
-              f"({rejected} candidates rejected)")
+              f"({rejected} candidates rejected); without the index {t_scan / 50 * 1e3:.2f} ms "
+              "per corner")
 
 
 def main() -> None:
