@@ -96,12 +96,7 @@ def test_nu_and_epsilon_set_the_gamma_retries(problem, field) -> None:
     for r in corner3.rejected:
         if r.kind is Kind.GAMMA1:
             assert (r.reason == "does not exist") is (r.d_gamma_m > 43.39)
-    # ν = 3, ε = 1 m: only dγ = 80, 79, 78 m, none of which exists at w4 (ds = 43.39 m)
-    with pytest.raises(InfeasibleError) as e:
-        plan_avoiding(problem.waypoints, problem.vehicle, problem.sensor_range_m, env,
-                      nu=3, epsilon_m=1.0)
-    assert e.value.corner == 3
-    assert "gamma1 dγ = 80.0, 79.0, 78.0 m (does not exist)" in str(e.value)
+
 
 
 def test_blocked_leg_is_an_input_error_naming_leg_and_obstacle(problem) -> None:
@@ -122,15 +117,24 @@ def _corridor(pts, half_width: float) -> PolygonFence:
                          (x2 - w, y2 + w), (x1 - w, y1 + w), (x0 - w, y0 + w)), inclusion=True)
 
 
-def test_corner_with_no_clear_transition_names_corner_kinds_and_d_gamma(problem) -> None:
-    pts = [(0.0, 0.0, 50.0), (400.0, 0.0, 50.0), (400.0, 400.0, 50.0)]
-    env = Environment(fences=[_corridor(pts, 2.0)])
+CORRIDOR = [(0.0, 0.0, 50.0), (400.0, 0.0, 50.0), (400.0, 400.0, 50.0)]
+
+
+@pytest.mark.parametrize("nu, eps, values", [(4, None, "20.0, 15.0, 10.0, 5.0"),
+                                             (3, 1.0, "20.0, 19.0, 18.0")])
+def test_corner_with_no_clear_transition_names_corner_kinds_and_d_gamma(problem, nu, eps,
+                                                                        values) -> None:
+    """A 2 m corridor around the legs: every transition leaves it. The simple turn would pass
+    ds = 20.61 m > dsensor from the corner, so Sec. 3.4.1 picks γ1 at dγ = dsensor = 20 m and
+    the retries run down from there by ε; the simple turn is never tried."""
+    env = Environment(fences=[_corridor(CORRIDOR, 2.0)])
     with pytest.raises(InfeasibleError) as e:
-        plan_avoiding(pts, problem.vehicle, 80.0, env, nu=4)
+        plan_avoiding(CORRIDOR, problem.vehicle, 20.0, env, nu=nu, epsilon_m=eps)
     msg = str(e.value)
     assert e.value.corner == 1 and "corner 1" in msg
-    assert "gamma1 dγ = 80.0, 60.0" in msg and "gamma2 dγ = " in msg
-    assert "loop (collision)" in msg and "fence 0" in msg
+    assert f"gamma1 dγ = {values} m (collision)" in msg
+    assert f"gamma2 dγ = {values} m (collision)" in msg
+    assert "simple" not in msg and "loop (collision)" in msg and "fence 0" in msg
     assert e.value.exit_code == 3
 
 

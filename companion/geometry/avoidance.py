@@ -210,7 +210,8 @@ class _Candidate:
 
 
 def _nonplanar_loops(corner: Corner, rv_m: float, nu: int) -> list[_Candidate]:
-    """Case 3(b) loops at ν values of s1 spread over a turn (Sec. 3.3, Eqs. 23–39)."""
+    """Case 3(b) loops at ν values of s1 evenly spread over [−π, π) (Sec. 3.3, Eqs. 23–39),
+    all with radius rv; empty until :mod:`.loops3d` is available."""
     try:
         from .loops3d import nonplanar_loop_at
     except ImportError:
@@ -218,15 +219,15 @@ def _nonplanar_loops(corner: Corner, rv_m: float, nu: int) -> list[_Candidate]:
 
     def make(s1: float) -> Callable[[], Transition | None]:
         def build() -> Transition | None:
-            arcs = nonplanar_loop_at(corner.w2, corner.q1, corner.q2, rv_m, s1)
-            if arcs is None:
+            loop = nonplanar_loop_at(corner.w2, corner.q1, corner.q2, rv_m, s1)
+            if loop is None:
                 return None
-            return Transition(Kind.LOOP, corner, tuple(arcs), 0.0, 0.0, rv_m, 0.0,
+            return Transition(Kind.LOOP, corner, tuple(loop.arcs), 0.0, 0.0, rv_m, 0.0,
                               planar=False)
         return build
 
-    return [_Candidate(Kind.LOOP, make(2 * math.pi * k / nu), s1_rad=2 * math.pi * k / nu)
-            for k in range(nu)]
+    s1_values = [-math.pi + 2.0 * math.pi * k / nu for k in range(nu)]
+    return [_Candidate(Kind.LOOP, make(s1), s1_rad=s1) for s1 in s1_values]
 
 
 def _candidates(corner: Corner, sensor_range_m: float, rv_m: float, nu: int,
@@ -300,20 +301,20 @@ class _Selector:
 
 def _tried(rejected: Sequence[Rejection]) -> str:
     """"simple (collision); gamma1 dγ = 80.0, 72.0 m (does not exist); ..." in trying order."""
-    groups: dict[tuple[Kind, str], list[str]] = {}
+    groups: dict[tuple[str, str], list[str]] = {}
     for r in rejected:
-        items = groups.setdefault((r.kind, r.reason), [])
-        if r.d_gamma_m is not None:
-            items.append(f"{r.d_gamma_m:.1f}")
-        elif r.s1_rad is not None:
-            items.append(f"{r.s1_rad:.2f}")
+        if r.s1_rad is not None:
+            groups.setdefault(("non-planar loop s1 =", r.reason), []).append(f"{r.s1_rad:.2f}")
+        elif r.d_gamma_m is not None:
+            groups.setdefault((f"{r.kind.value} dγ =", r.reason), []).append(
+                f"{r.d_gamma_m:.1f}")
+        else:
+            groups.setdefault((r.kind.value, r.reason), [])
     out = []
-    for (kind, reason), items in groups.items():
-        values = ""
-        if items:
-            gamma = kind in (Kind.GAMMA1, Kind.GAMMA2)
-            values = (f" dγ = {', '.join(items)} m" if gamma else f" s1 = {', '.join(items)} rad")
-        out.append(f"{kind.value}{values} ({reason})")
+    for (label, reason), items in groups.items():
+        unit = " rad" if label.startswith("non-planar") else " m"
+        values = f" {', '.join(items)}{unit}" if items else ""
+        out.append(f"{label}{values} ({reason})")
     blockers = {r.conflict.what() for r in rejected if r.conflict is not None}
     hits = f"; blocked by {', '.join(sorted(blockers))}" if blockers else ""
     return "; ".join(out) + hits
