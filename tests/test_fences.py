@@ -92,3 +92,10 @@ def test_fence_items_and_validation() -> None:
         PolygonFence(SQUARE, inclusion=True, floor_m=0.0)
     with pytest.raises(ValueError):
         CircleFence(0, 0, 5, inclusion=False, floor_m=10, ceiling_m=5)
+
+
+def test_repeated_vertices_are_dropped() -> None:
+    fence = PolygonFence(SQUARE + ((0.0, 100.0),), inclusion=False)
+    assert fence.vertices == SQUARE
+    with pytest.raises(ValueError):
+        PolygonFence(((0, 0), (1, 1), (1, 1), (0, 0)), inclusion=False)

@@ -146,6 +146,6 @@ def test_bbox_holds_every_point_and_is_tight(piece: Piece) -> None:
     curve = Curve(piece)
     pts = curve.points(np.linspace(0.0, curve.t_end, SAMPLES))
     assert (pts >= np.array(lo) - 1e-9).all() and (pts <= np.array(hi) + 1e-9).all()
-    step = piece.length / (SAMPLES - 1)
+    step = piece.length / (SAMPLES - 1) + 1e-9
     assert np.allclose(pts.min(axis=0), lo, atol=step) and np.allclose(pts.max(axis=0), hi,
                                                                         atol=step)

@@ -49,6 +49,7 @@ class PolygonFence:
 
     def __post_init__(self) -> None:
         pts = tuple((float(x), float(y)) for x, y in self.vertices)
+        pts = tuple(p for i, p in enumerate(pts) if p != pts[i - 1])  # repeated vertices
         object.__setattr__(self, "vertices", pts)
         if len(pts) < 3:
             raise ValueError(f"a polygon fence needs at least 3 vertices, got {len(pts)}")
