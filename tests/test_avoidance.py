@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from companion.cli import main
 from companion.errors import InfeasibleError, InputError
@@ -16,6 +18,7 @@ from companion.geometry.avoidance import Environment, plan_avoiding
 from companion.geometry.combined import plan
 from companion.geometry.fences import PolygonFence
 from companion.geometry.obstacles import Cylinder
+from companion.geometry.pieces import Line
 from companion.geometry.transitions import Kind
 from companion.obstacle_field import load_obstacle_field
 from companion.problem import load_problem
@@ -218,3 +221,31 @@ def test_cli_fences_from_an_obstacle_field_file(capsys, tmp_path) -> None:
     bad.write_text(yaml.safe_dump({"fences": [{"type": "keep_out", "points": []}]}))
     code, _, err = run(capsys, str(TABLE4), "--obstacles", str(bad))
     assert code == 2 and "fences[0].type" in err
+
+
+def test_first_conflict_is_the_earliest_whatever_the_order() -> None:
+    line = Line((0.0, 0.0, 10.0), (300.0, 0.0, 10.0))
+    far, near = Cylinder(200.0, 0.0, 5.0, 50.0), Cylinder(100.0, 1.0, 5.0, 50.0)
+    for cyls, want in (([far, near], 1), ([near, far], 0)):
+        c = Environment(cyls).first_conflict([line])
+        assert c is not None and c.obstacle == want and c.piece == 0
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.0, 8.0))
+def test_random_fields_avoiding_plans_never_collide(problem, seed: int, margin: float) -> None:
+    """Either the corner is reported infeasible, or every sample of the plan is clear."""
+    rng = np.random.default_rng(seed)
+    n = 150
+    cyls = [Cylinder(float(x), float(y), float(r), float(h)) for x, y, r, h in zip(
+        rng.uniform(-200, 1000, n), rng.uniform(-700, 750, n), rng.uniform(5, 30, n),
+        rng.uniform(20, 250, n))]
+    legs = [Line(a, b) for a, b in zip(problem.waypoints, problem.waypoints[1:])]
+    cyls = [c for c in cyls if all(c.inflated(margin).first_contact(leg) is None for leg in legs)]
+    try:
+        safe = plan_avoiding(problem.waypoints, problem.vehicle, problem.sensor_range_m,
+                             Environment(cyls, margin))
+    except InfeasibleError as e:
+        assert 1 <= e.corner <= len(problem.waypoints) - 2
+        return
+    assert not sampled_hits(safe.plan.path.pieces, cyls, margin)
