@@ -202,20 +202,30 @@ def _gamma_arcs(w2: Vec3, q1: Vec3, q2: Vec3, u: Vec3, r: float, d1: float,
             arc_between(o2, scale(u, -1.0), r, touch, xf))
 
 
-def gamma1(corner: Corner, d_gamma_m: float) -> Transition | None:
-    """Sec. 3.2, γ1: passes ``d_gamma_m`` from w2, leaving at d1 (Eq. 14), joining at d2 (Eq. 19).
-
-    None when no γ-trajectory with that dγ exists at this corner. Leg lengths are not checked
-    here: see :meth:`Transition.fits`.
-    """
+def _gamma(corner: Corner, d_gamma_m: float, kind: Kind) -> Transition | None:
     legs = corner.gamma_legs(d_gamma_m)
     if legs is None:
         return None
     d1, d2 = legs
     u = corner.u
     assert u is not None
-    arcs = _gamma_arcs(corner.w2, corner.q1, corner.q2, u, corner.radius_m, d1, d2)
-    return Transition(Kind.GAMMA1, corner, arcs, d1, d2, corner.radius_m, d_gamma_m, d_gamma_m)
+    r = corner.radius_m
+    if kind is Kind.GAMMA1:
+        arcs = _gamma_arcs(corner.w2, corner.q1, corner.q2, u, r, d1, d2)
+        return Transition(kind, corner, arcs, d1, d2, r, d_gamma_m, d_gamma_m)
+    back = _gamma_arcs(corner.w2, scale(corner.q2, -1.0), scale(corner.q1, -1.0),
+                       scale(u, -1.0), r, d1, d2)
+    arcs = (back[1].reversed(), back[0].reversed())
+    return Transition(kind, corner, arcs, d2, d1, r, d_gamma_m, d_gamma_m)
+
+
+def gamma1(corner: Corner, d_gamma_m: float) -> Transition | None:
+    """Sec. 3.2, γ1: passes ``d_gamma_m`` from w2, leaving at d1 (Eq. 14), joining at d2 (Eq. 19).
+
+    None when no γ-trajectory with that dγ exists at this corner. Leg lengths are not checked
+    here: see :meth:`Transition.fits`.
+    """
+    return _gamma(corner, d_gamma_m, Kind.GAMMA1)
 
 
 def gamma2(corner: Corner, d_gamma_m: float) -> Transition | None:
@@ -223,16 +233,7 @@ def gamma2(corner: Corner, d_gamma_m: float) -> Transition | None:
 
     It leaves the first leg d2 before w2 and joins the second d1 after it; same length as γ1.
     """
-    legs = corner.gamma_legs(d_gamma_m)
-    if legs is None:
-        return None
-    d1, d2 = legs
-    u = corner.u
-    assert u is not None
-    back = _gamma_arcs(corner.w2, scale(corner.q2, -1.0), scale(corner.q1, -1.0),
-                       scale(u, -1.0), corner.radius_m, d1, d2)
-    arcs = (back[1].reversed(), back[0].reversed())
-    return Transition(Kind.GAMMA2, corner, arcs, d2, d1, corner.radius_m, d_gamma_m, d_gamma_m)
+    return _gamma(corner, d_gamma_m, Kind.GAMMA2)
 
 
 def _loop_family(w2: Vec3, q1: Vec3, q2: Vec3, n: Vec3, r: float) -> list[tuple[Arc, Arc, Arc]]:
