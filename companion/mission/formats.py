@@ -1,0 +1,443 @@
+"""Mission files: QGroundControl ``.plan`` (JSON), QGC WPL 110 ``.waypoints`` (text), and the
+lossless ``.json`` item dump the safe writer keeps its backups in.
+
+Every reader checks what it reads and raises :class:`~companion.errors.InputError` naming the
+file and the field (``.plan``/``.json``) or line (``.waypoints``). Writers are exact: x/y are
+written as the decimal expansion of the int32 (7 places for degrees, not pymavlink's six), and
+float32 params as the shortest decimal that reads back to the same float32, so file → items →
+file is bit-identical. Files are written atomically (temporary file, fsync, rename).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from decimal import Decimal, InvalidOperation
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from .model import (
+    FIELDS,
+    Cmd,
+    Frame,
+    Mission,
+    MissionItem,
+    MissionSet,
+    MissionType,
+    xy_decimals,
+)
+
+__all__ = ["read_file", "write_file", "read_plan", "write_plan", "read_waypoints",
+           "write_waypoints", "read_items_json", "write_items_json", "atomic_write_text",
+           "SUFFIXES"]
+
+SUFFIXES = (".plan", ".waypoints", ".json")
+
+
+# --- numbers -----------------------------------------------------------------------------------
+def short_f32(v: float) -> float:
+    """The shortest decimal that reads back as the float32 ``v`` (``v`` already a float32)."""
+    return float(str(np.float32(v))) if math.isfinite(v) else v
+
+
+def _f32_text(v: float) -> str:
+    return repr(short_f32(v)) if math.isfinite(v) else str(v)
+
+
+def int_to_decimal_text(v: int, decimals: int) -> str:
+    """The exact decimal of ``v / 10**decimals``: ``-353632622, 7 → "-35.3632622"``."""
+    if decimals == 0:
+        return str(v)
+    sign = "-" if v < 0 else ""
+    whole, frac = divmod(abs(v), 10**decimals)
+    return f"{sign}{whole}.{frac:0{decimals}d}"
+
+
+def decimal_text_to_int(text: str, decimals: int) -> int:
+    """Inverse of :func:`int_to_decimal_text`, rounding half-even past ``decimals`` places."""
+    d = Decimal(text)
+    if not d.is_finite():
+        raise ValueError(f"{text!r} is not a finite number")
+    return int((d.scaleb(decimals)).to_integral_value())
+
+
+def _json_xy(v: int, frame: int) -> float | int:
+    decimals = xy_decimals(frame)
+    return v if decimals == 0 else float(int_to_decimal_text(v, decimals))
+
+
+def _xy_from_json(v: Any, frame: int, src: str, where: str) -> int:
+    n = _number(v, src, where)
+    if not math.isfinite(n):
+        raise InputError(f"must be a finite number, got {v!r}", source=src, field=where)
+    scaled = n * 10 ** xy_decimals(frame)
+    if xy_decimals(frame) == 0 and scaled != round(scaled):
+        raise InputError(f"must be a whole number in frame {frame}, got {v!r}", source=src,
+                         field=where)
+    return round(scaled)
+
+
+def _number(v: Any, src: str, where: str, *, nullable: bool = False) -> float:
+    if v is None and nullable:
+        return math.nan
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(f"must be a number, got {v!r}", source=src, field=where)
+    return float(v)
+
+
+def _item(src: str, where: str, **kw: Any) -> MissionItem:
+    try:
+        return MissionItem(**kw)
+    except ValueError as e:
+        raise InputError(str(e), source=src, field=where) from None
+
+
+# --- atomic writes -----------------------------------------------------------------------------
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` to ``path`` so that readers see the old file or the whole new one."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    dir_fd = os.open(p.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+    return p
+
+
+def _read_text(path: str | os.PathLike[str]) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read: {e}", source=str(path)) from None
+
+
+# --- QGC .plan ---------------------------------------------------------------------------------
+def _get(obj: Any, key: str, kind: type | tuple[type, ...], src: str, where: str) -> Any:
+    if not isinstance(obj, dict) or key not in obj:
+        raise InputError("missing", source=src, field=f"{where}.{key}" if where else key)
+    v = obj[key]
+    ok = isinstance(v, bool) if kind is bool else isinstance(v, kind) and not isinstance(v, bool)
+    if not ok:
+        raise InputError(f"has the wrong type ({type(v).__name__})", source=src,
+                         field=f"{where}.{key}" if where else key)
+    return v
+
+
+def read_plan(path: str | os.PathLike[str]) -> MissionSet:
+    """A QGroundControl ``.plan``: ``mission`` (plannedHomePosition becomes item 0, then the
+    SimpleItems), ``geoFence`` (polygons → 5001/5002, circles → 5003/5004, breachReturn → 5000)
+    and ``rallyPoints`` (→ 5100). Complex items (survey, corridor scan…) are refused."""
+    src = str(path)
+    try:
+        doc = json.loads(_read_text(path))
+    except json.JSONDecodeError as e:
+        raise InputError(f"not JSON: {e}", source=src) from None
+    if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
+        raise InputError("not a QGC plan (fileType must be \"Plan\")", source=src,
+                         field="fileType")
+    return MissionSet(_plan_mission(doc, src), _plan_fence(doc, src), _plan_rally(doc, src))
+
+
+def _plan_mission(doc: dict[str, Any], src: str) -> Mission:
+    m = _get(doc, "mission", dict, src, "")
+    home = _get(m, "plannedHomePosition", list, src, "mission")
+    if len(home) != 3:
+        raise InputError("must be [lat, lon, alt]", source=src,
+                         field="mission.plannedHomePosition")
+    items = [_item(src, "mission.plannedHomePosition", seq=0, frame=Frame.GLOBAL,
+                   command=Cmd.NAV_WAYPOINT,
+                   x=_xy_from_json(home[0], 0, src, "mission.plannedHomePosition[0]"),
+                   y=_xy_from_json(home[1], 0, src, "mission.plannedHomePosition[1]"),
+                   z=_number(home[2], src, "mission.plannedHomePosition[2]"))]
+    for i, it in enumerate(_get(m, "items", list, src, "mission")):
+        where = f"mission.items[{i}]"
+        kind = it.get("type") if isinstance(it, dict) else None
+        if kind != "SimpleItem":
+            name = it.get("complexItemType", kind) if isinstance(it, dict) else it
+            raise InputError(f"{name!r} items are not supported (only SimpleItem); "
+                             "convert it to waypoints in the ground station first",
+                             source=src, field=where)
+        frame = _get(it, "frame", int, src, where)
+        params = _get(it, "params", list, src, where)
+        if len(params) != 7:
+            raise InputError("must have 7 params", source=src, field=f"{where}.params")
+        p = [_number(params[k], src, f"{where}.params[{k}]", nullable=True) for k in range(4)]
+        xy = [0, 0]
+        for k in (0, 1):
+            v = params[4 + k]
+            xy[k] = 0 if v is None else _xy_from_json(v, frame, src, f"{where}.params[{4 + k}]")
+        items.append(_item(src, where, seq=len(items), frame=frame,
+                           command=_get(it, "command", int, src, where),
+                           autocontinue=int(_get(it, "autoContinue", bool, src, where)),
+                           param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=xy[0],
+                           y=xy[1], z=_number(params[6], src, f"{where}.params[6]",
+                                              nullable=True)))
+    return Mission(tuple(items))
+
+
+def _latlon(v: Any, src: str, where: str) -> tuple[int, int]:
+    if not isinstance(v, list) or len(v) < 2:
+        raise InputError("must be [lat, lon]", source=src, field=where)
+    return (_xy_from_json(v[0], 0, src, f"{where}[0]"), _xy_from_json(v[1], 0, src, f"{where}[1]"))
+
+
+def _plan_fence(doc: dict[str, Any], src: str) -> Mission:
+    fence = doc.get("geoFence", {})
+    out: list[MissionItem] = []
+
+    def add(where: str, **kw: Any) -> None:
+        out.append(_item(src, where, seq=len(out), frame=Frame.GLOBAL,
+                         mission_type=MissionType.FENCE, **kw))
+
+    for i, poly in enumerate(fence.get("polygons", [])):
+        where = f"geoFence.polygons[{i}]"
+        inclusion = _get(poly, "inclusion", bool, src, where)
+        vertices = _get(poly, "polygon", list, src, where)
+        if len(vertices) < 3:
+            raise InputError("a polygon needs at least 3 vertices", source=src, field=where)
+        cmd = Cmd.FENCE_POLYGON_VERTEX_INCLUSION if inclusion else \
+            Cmd.FENCE_POLYGON_VERTEX_EXCLUSION
+        for k, v in enumerate(vertices):
+            lat, lon = _latlon(v, src, f"{where}.polygon[{k}]")
+            add(where, command=cmd, param1=len(vertices), x=lat, y=lon)
+    for i, c in enumerate(fence.get("circles", [])):
+        where = f"geoFence.circles[{i}]"
+        circle = _get(c, "circle", dict, src, where)
+        lat, lon = _latlon(_get(circle, "center", list, src, f"{where}.circle"), src,
+                           f"{where}.circle.center")
+        radius = _number(_get(circle, "radius", (int, float), src, f"{where}.circle"), src,
+                         f"{where}.circle.radius")
+        cmd = Cmd.FENCE_CIRCLE_INCLUSION if _get(c, "inclusion", bool, src, where) else \
+            Cmd.FENCE_CIRCLE_EXCLUSION
+        add(where, command=cmd, param1=radius, x=lat, y=lon)
+    if "breachReturn" in fence:
+        br = fence["breachReturn"]
+        lat, lon = _latlon(br, src, "geoFence.breachReturn")
+        alt = _number(br[2], src, "geoFence.breachReturn[2]") if len(br) > 2 else 0.0
+        add("geoFence.breachReturn", command=5000, x=lat, y=lon, z=alt)
+    return Mission(tuple(out), MissionType.FENCE)
+
+
+def _plan_rally(doc: dict[str, Any], src: str) -> Mission:
+    out = []
+    for i, pt in enumerate(doc.get("rallyPoints", {}).get("points", [])):
+        where = f"rallyPoints.points[{i}]"
+        if not isinstance(pt, list) or len(pt) != 3:
+            raise InputError("must be [lat, lon, alt]", source=src, field=where)
+        lat, lon = _latlon(pt, src, where)
+        out.append(_item(src, where, seq=i, frame=Frame.GLOBAL_RELATIVE_ALT,
+                         command=Cmd.RALLY_POINT, x=lat, y=lon,
+                         z=_number(pt[2], src, f"{where}[2]"), mission_type=MissionType.RALLY))
+    return Mission(tuple(out), MissionType.RALLY)
+
+
+def plan_document(ms: MissionSet, *, firmware_type: int = 3, vehicle_type: int = 1) -> dict:
+    """The ``.plan`` JSON document of ``ms`` (item 0 of the mission is plannedHomePosition)."""
+    if not ms.mission.items:
+        raise ValueError("a .plan needs a home item (mission item 0)")
+    home, *rest = ms.mission.items
+    items = []
+    for it in rest:
+        items.append({
+            "autoContinue": bool(it.autocontinue), "command": it.command, "doJumpId": it.seq,
+            "frame": it.frame, "type": "SimpleItem",
+            "params": [_json_f32(p) for p in it.params]
+            + [_json_xy(it.x, it.frame), _json_xy(it.y, it.frame), _json_f32(it.z)]})
+    return {
+        "fileType": "Plan", "groundStation": "companion", "version": 1,
+        "mission": {"version": 2, "firmwareType": firmware_type, "vehicleType": vehicle_type,
+                    "cruiseSpeed": 15, "hoverSpeed": 5, "items": items,
+                    "plannedHomePosition": [_json_xy(home.x, 0), _json_xy(home.y, 0),
+                                            _json_f32(home.z)]},
+        "geoFence": {"version": 2, **_fence_shapes(ms.fence)},
+        "rallyPoints": {"version": 2, "points": [
+            [_json_xy(p.x, 0), _json_xy(p.y, 0), _json_f32(p.z)] for p in ms.rally]},
+    }
+
+
+def _json_f32(v: float) -> float | None:
+    return None if math.isnan(v) else short_f32(v)
+
+
+def _fence_shapes(fence: Mission) -> dict[str, Any]:
+    polygons: list[dict[str, Any]] = []
+    circles: list[dict[str, Any]] = []
+    out: dict[str, Any] = {"polygons": polygons, "circles": circles}
+    i = 0
+    items = fence.items
+    while i < len(items):
+        it = items[i]
+        if it.command in (5001, 5002):
+            n = int(it.param1)
+            run = items[i:i + n]
+            if n < 3 or len(run) < n or any(v.command != it.command or v.param1 != it.param1
+                                            for v in run):
+                raise ValueError(f"fence item {i}: polygon of {it.param1} vertices is broken")
+            polygons.append({"inclusion": it.command == 5001, "version": 1,
+                             "polygon": [[_json_xy(v.x, 0), _json_xy(v.y, 0)] for v in run]})
+            i += n
+            continue
+        if it.command in (5003, 5004):
+            circles.append({"inclusion": it.command == 5003, "version": 1,
+                            "circle": {"center": [_json_xy(it.x, 0), _json_xy(it.y, 0)],
+                                       "radius": short_f32(it.param1)}})
+        elif it.command == 5000:
+            out["breachReturn"] = [_json_xy(it.x, 0), _json_xy(it.y, 0), _json_f32(it.z)]
+        else:
+            raise ValueError(f"fence item {i}: command {it.command} is not a fence item")
+        i += 1
+    return out
+
+
+def write_plan(ms: MissionSet, path: str | os.PathLike[str]) -> Path:
+    return atomic_write_text(path, json.dumps(plan_document(ms), indent=4) + "\n")
+
+
+# --- QGC WPL 110 .waypoints --------------------------------------------------------------------
+WPL_HEADER = "QGC WPL 110"
+
+
+def read_waypoints(path: str | os.PathLike[str]) -> Mission:
+    """QGC WPL 110: a header line, then per item ``seq current frame command p1 p2 p3 p4 x y z
+    autocontinue`` separated by tabs (or spaces). x/y are read as exact decimals."""
+    src = str(path)
+    lines = _read_text(path).splitlines()
+    if not lines or lines[0].strip() != WPL_HEADER:
+        raise InputError(f"first line must be {WPL_HEADER!r}", source=src, field="line 1")
+    items = []
+    for n, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        where = f"line {n}"
+        cols = line.split()
+        if len(cols) != 12:
+            raise InputError(f"expected 12 columns, got {len(cols)}", source=src, field=where)
+        try:
+            seq, current, frame, command = (int(c) for c in cols[:4])
+            params = [float(c) for c in cols[4:8]]
+            x, y = (decimal_text_to_int(c, xy_decimals(frame)) for c in cols[8:10])
+            z = float(cols[10])
+            autocontinue = int(cols[11])
+        except (ValueError, InvalidOperation) as e:
+            raise InputError(f"bad number: {e}", source=src, field=where) from None
+        if seq != len(items):
+            raise InputError(f"seq {seq} out of order (expected {len(items)})", source=src,
+                             field=where)
+        items.append(_item(src, where, seq=seq, frame=frame, command=command, current=current,
+                           autocontinue=autocontinue, param1=params[0], param2=params[1],
+                           param3=params[2], param4=params[3], x=x, y=y, z=z))
+    return Mission(tuple(items))
+
+
+def waypoints_text(mission: Mission) -> str:
+    rows = [WPL_HEADER]
+    for it in mission:
+        d = xy_decimals(it.frame)
+        rows.append("\t".join([str(it.seq), str(it.current), str(it.frame), str(it.command),
+                               *(_f32_text(p) for p in it.params),
+                               int_to_decimal_text(it.x, d), int_to_decimal_text(it.y, d),
+                               _f32_text(it.z), str(it.autocontinue)]))
+    return "\n".join(rows) + "\n"
+
+
+def write_waypoints(mission: Mission, path: str | os.PathLike[str]) -> Path:
+    if mission.mission_type != MissionType.MISSION:
+        raise ValueError(".waypoints files hold only the mission, not fence or rally items")
+    return atomic_write_text(path, waypoints_text(mission))
+
+
+# --- lossless JSON item dump (backups) ---------------------------------------------------------
+ITEMS_FORMAT = "companion-mission-items"
+
+
+def items_document(ms: MissionSet, **meta: Any) -> dict[str, Any]:
+    """Every field of every item, floats as float32 hex so NaN and -0.0 survive."""
+    def row(it: MissionItem) -> list[Any]:
+        return [float.hex(v) if isinstance(v, float) else v
+                for v in (getattr(it, f) for f in FIELDS)]
+    return {"format": ITEMS_FORMAT, "version": 1, **meta, "fields": list(FIELDS),
+            **{t.name.lower(): [row(it) for it in ms.by_type(t)] for t in MissionType}}
+
+
+def read_items_json(path: str | os.PathLike[str]) -> MissionSet:
+    src = str(path)
+    try:
+        doc = json.loads(_read_text(path))
+    except json.JSONDecodeError as e:
+        raise InputError(f"not JSON: {e}", source=src) from None
+    if not isinstance(doc, dict) or doc.get("format") != ITEMS_FORMAT:
+        raise InputError(f"not a {ITEMS_FORMAT} file", source=src, field="format")
+    if doc.get("fields") != list(FIELDS):
+        raise InputError(f"must be {list(FIELDS)}", source=src, field="fields")
+    lists = []
+    for t in MissionType:
+        key = t.name.lower()
+        rows = doc.get(key, [])
+        items = []
+        for i, r in enumerate(rows):
+            where = f"{key}[{i}]"
+            if not isinstance(r, list) or len(r) != len(FIELDS):
+                raise InputError(f"must be a list of {len(FIELDS)} values", source=src,
+                                 field=where)
+            try:
+                kw = {f: float.fromhex(v) if isinstance(v, str) else v
+                      for f, v in zip(FIELDS, r, strict=True)}
+            except ValueError as e:
+                raise InputError(str(e), source=src, field=where) from None
+            items.append(_item(src, where, **kw))
+        try:
+            lists.append(Mission(tuple(items), t))
+        except ValueError as e:
+            raise InputError(str(e), source=src, field=key) from None
+    return MissionSet(*lists)
+
+
+def write_items_json(ms: MissionSet, path: str | os.PathLike[str], **meta: Any) -> Path:
+    return atomic_write_text(path, json.dumps(items_document(ms, **meta), indent=1) + "\n")
+
+
+# --- by suffix ---------------------------------------------------------------------------------
+def read_file(path: str | os.PathLike[str]) -> MissionSet:
+    """Read a ``.plan``, ``.waypoints`` (mission only) or ``.json`` item dump."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".plan":
+        return read_plan(path)
+    if suffix == ".waypoints":
+        return MissionSet(read_waypoints(path))
+    if suffix == ".json":
+        return read_items_json(path)
+    raise InputError(f"unknown mission file type {suffix!r} (want one of {', '.join(SUFFIXES)})",
+                     source=str(path))
+
+
+def write_file(ms: MissionSet, path: str | os.PathLike[str]) -> Path:
+    """Write by suffix; ``.waypoints`` refuses a non-empty fence or rally list (it cannot hold
+    them) rather than dropping them silently."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".plan":
+        return write_plan(ms, path)
+    if suffix == ".waypoints":
+        if ms.fence.items or ms.rally.items:
+            raise InputError("a .waypoints file cannot hold fence or rally items; use .plan",
+                             source=str(path))
+        return write_waypoints(ms.mission, path)
+    if suffix == ".json":
+        return write_items_json(ms, path)
+    raise InputError(f"unknown mission file type {suffix!r} (want one of {', '.join(SUFFIXES)})",
+                     source=str(path))

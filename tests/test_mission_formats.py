@@ -1,0 +1,135 @@
+"""QGC .plan, QGC WPL 110 .waypoints and the JSON item dump: exact round trips, clear errors."""
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from companion.errors import InputError
+from companion.mission.formats import (
+    decimal_text_to_int,
+    int_to_decimal_text,
+    read_file,
+    read_plan,
+    read_waypoints,
+    write_file,
+    write_plan,
+    write_waypoints,
+)
+from companion.mission.model import Cmd, Mission, MissionItem, MissionSet, MissionType
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+def test_survey_plan_reads_everything() -> None:
+    ms = read_plan(MISSIONS / "survey.plan")
+    home = ms.mission[0]
+    assert (home.x, home.y, home.z, home.frame) == (-353632622, 1491652374, 584.0, 0)
+    commands = [it.command for it in ms.mission]
+    for c in (Cmd.NAV_TAKEOFF, Cmd.DO_CHANGE_SPEED, Cmd.DO_SET_CAM_TRIGG_DIST, Cmd.DO_JUMP,
+              Cmd.DO_LAND_START, Cmd.NAV_LAND):
+        assert c in commands
+    jump = next(it for it in ms.mission if it.command == Cmd.DO_JUMP)
+    assert ms.mission[int(jump.param1)].command == Cmd.NAV_WAYPOINT
+    assert [it.command for it in ms.fence] == [5001] * 4 + [5004]
+    assert ms.fence[4].param1 == 40.5 and ms.fence[0].param1 == 4
+    assert [(p.command, p.z) for p in ms.rally] == [(5100, 80.0), (5100, 100.5)]
+    assert math.isnan(ms.mission[1].param4)  # null in the file: NaN, "unchanged"
+
+
+@pytest.mark.parametrize("suffix", [".plan", ".json"])
+def test_file_round_trips_are_bit_identical(tmp_path: Path, suffix: str) -> None:
+    ms = read_plan(MISSIONS / "survey.plan")
+    a = write_file(ms, tmp_path / f"a{suffix}")
+    again = read_file(a)
+    assert again == ms
+    b = write_file(again, tmp_path / f"b{suffix}")
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_waypoints_round_trip_at_1e7_degrees(tmp_path: Path) -> None:
+    m = read_waypoints(MISSIONS / "survey.waypoints")
+    plan = read_plan(MISSIONS / "survey.plan").mission
+    assert [(it.x, it.y, it.command) for it in m] == [(it.x, it.y, it.command) for it in plan]
+    out = write_waypoints(m, tmp_path / "a.waypoints")
+    assert read_waypoints(out) == m
+    assert "-35.3632622\t149.1652374" in out.read_text()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(-(2**31), 2**31 - 1), st.sampled_from([0, 4, 7]))
+def test_exact_decimal_text(v: int, decimals: int) -> None:
+    assert decimal_text_to_int(int_to_decimal_text(v, decimals), decimals) == v
+
+
+f32s = st.floats(width=32, allow_infinity=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from([(16, 3), (22, 6), (177, 2), (178, 2), (21, 10),
+                                           (16, 1)]), f32s, f32s, f32s, f32s,
+                          st.integers(-900_000_000, 900_000_000),
+                          st.integers(-1_800_000_000, 1_800_000_000)), max_size=20))
+def test_random_missions_round_trip_through_both_formats(tmp_path_factory, rows) -> None:
+    tmp = tmp_path_factory.mktemp("rt")
+    items = [MissionItem(0, 0, 16, x=-353632622, y=1491652374, z=584.0)]
+    for (cmd, frame), p1, p2, p3, z, x, y in rows:
+        if frame == 2:
+            x, y = x % 1000, y % 1000
+        items.append(MissionItem(len(items), frame, cmd, param1=p1, param2=p2, param3=p3,
+                                 x=x, y=y, z=z))
+    ms = MissionSet(Mission(tuple(items)))
+    assert read_file(write_file(ms, tmp / "r.plan")) == ms
+    assert read_file(write_file(ms, tmp / "r.waypoints")) == ms
+
+
+def _plan(tmp_path: Path, mutate) -> Path:
+    doc = json.loads((MISSIONS / "survey.plan").read_text())
+    mutate(doc)
+    p = tmp_path / "bad.plan"
+    p.write_text(json.dumps(doc))
+    return p
+
+
+@pytest.mark.parametrize("mutate, field", [
+    (lambda d: d["mission"]["items"][2].update(type="ComplexItem", complexItemType="survey"),
+     "mission.items[2]"),
+    (lambda d: d["mission"]["items"][0].pop("command"), "mission.items[0].command"),
+    (lambda d: d["mission"]["items"][1]["params"].pop(), "mission.items[1].params"),
+    (lambda d: d["mission"]["items"][3]["params"].__setitem__(4, "x"),
+     "mission.items[3].params[4]"),
+    (lambda d: d["mission"].pop("plannedHomePosition"), "mission.plannedHomePosition"),
+    (lambda d: d["geoFence"]["polygons"][0]["polygon"].__delitem__(slice(2)),
+     "geoFence.polygons[0]"),
+    (lambda d: d["rallyPoints"]["points"][1].pop(), "rallyPoints.points[1]"),
+    (lambda d: d.update(fileType="Nope"), "fileType"),
+])
+def test_malformed_plan_names_file_and_field(tmp_path: Path, mutate, field: str) -> None:
+    p = _plan(tmp_path, mutate)
+    with pytest.raises(InputError) as e:
+        read_plan(p)
+    assert e.value.field == field and e.value.source == str(p)
+
+
+@pytest.mark.parametrize("line, bad", [("1\t0\t3\t16\t0\t0\t0\t0\t-35.1\t149.2\t100", "columns"),
+                                       ("1\t0\t3\t16\t0\t0\t0\t0\t-35.x\t149.2\t100\t1", "number"),
+                                       ("5\t0\t3\t16\t0\t0\t0\t0\t-35.1\t149.2\t100\t1", "seq")])
+def test_malformed_waypoints_name_the_line(tmp_path: Path, line: str, bad: str) -> None:
+    p = tmp_path / "bad.waypoints"
+    p.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.3\t149.1\t584\t1\n" + line + "\n")
+    with pytest.raises(InputError, match=bad) as e:
+        read_waypoints(p)
+    assert e.value.field == "line 3"
+
+
+def test_waypoints_refuse_fence_rather_than_drop_it(tmp_path: Path) -> None:
+    ms = read_plan(MISSIONS / "survey.plan")
+    with pytest.raises(InputError, match="fence"):
+        write_file(ms, tmp_path / "x.waypoints")
+    with pytest.raises(InputError, match="unknown"):
+        read_file(tmp_path / "x.txt")
+    assert write_plan(MissionSet(ms.mission, rally=Mission(mission_type=MissionType.RALLY)),
+                      tmp_path / "m.plan").exists()
