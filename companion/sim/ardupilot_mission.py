@@ -1,0 +1,271 @@
+"""The VEHICLE side of the mission protocol, behaving as ArduPlane does (autopilot-facts.md),
+sans-IO: fed messages, senders and the time; answers with messages addressed to a sender.
+Independent of any transport and of the flight model, so a simulator, a test or a benchmark can
+put it behind anything.
+
+What it reproduces (seen on ArduPlane SITL V4.7.0-dev, GCS_MAVLink/MissionItemProtocol.cpp):
+- capacity (655 mission items by default): ``MISSION_COUNT`` above it gets ``NO_SPACE`` at once
+  plus ``STATUSTEXT "Only 655 items are supported"`` and the stored list is untouched; for
+  ``boot_busy_s`` after (re)boot every upload gets ``NO_SPACE`` ("Only 0 items…");
+- non-atomic writes: ``MISSION_COUNT`` truncates the stored list to the new count and items are
+  stored as they arrive; no item for ``stall_timeout_s`` (8 s) ends the upload with
+  ``OPERATION_CANCELLED``, leaving part new, part old;
+- it requests with ``MISSION_REQUEST`` (not ``_INT``), accepts ``MISSION_ITEM_INT``, re-requests
+  after ``request_resend_s`` (≈1 s); an unexpected seq gets a non-final ``INVALID_SEQUENCE``;
+  an unknown command gets a final ``UNSUPPORTED``;
+- another system starting or feeding an upload, or asking for a download or clear meanwhile,
+  gets ``DENIED``;
+- item 0 of the mission is home: what is uploaded there is ignored, downloads return the real
+  home (frame 0, AMSL); ``MISSION_CURRENT.total`` is count − 1;
+- stored items come back with frames without ``_INT`` (6→3, 5→0, 11→10), ``current`` 0, and for
+  ``NAV_WAYPOINT`` param1 (hold) and param4 (yaw) dropped, param2/param3 whole numbers 0–255;
+- ``MISSION_WRITE_PARTIAL_LIST(start, end)`` rewrites in place (end = count appends one item,
+  end < start is ``ERROR``), ``MISSION_SET_CURRENT`` answers with ``MISSION_CURRENT`` only,
+  and :meth:`reboot` drops any transfer in progress.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from ..mission.messages import (
+    Ack,
+    ClearAll,
+    Count,
+    Current,
+    Item,
+    ItemRequest,
+    Message,
+    MissionResult,
+    RequestList,
+    SetCurrent,
+    StatusText,
+    WritePartialList,
+)
+from ..mission.model import DE_INT_FRAME, Cmd, Frame, Mission, MissionItem, MissionType
+
+Address = tuple[int, int]
+
+#: Commands ArduPlane stores (a generous subset of AP_Mission's); others get UNSUPPORTED.
+PLANE_COMMANDS = frozenset(int(c) for c in Cmd) | frozenset({
+    25, 42, 80, 83, 92, 94, 177, 180, 181, 182, 184, 185, 186, 187, 190, 191, 192, 193, 194,
+    197, 200, 201, 202, 204, 208, 209, 210, 211, 213, 214, 215, 216, 217, 218, 219, 220, 221,
+    222, 223, 2500, 2501, 3000, 31005, 42006, 42600, 42700, 42701, 42702, 5000})
+
+
+@dataclass(frozen=True, slots=True)
+class Outgoing:
+    """A message for ``to`` (the sender's system and component ids)."""
+
+    message: Message
+    to: Address
+
+
+@dataclass(frozen=True, slots=True)
+class ArduPilotMissionConfig:
+    mission_capacity: int = 655
+    fence_capacity: int = 84
+    rally_capacity: int = 10
+    boot_busy_s: float = 2.0
+    request_resend_s: float = 1.0
+    stall_timeout_s: float = 8.0
+    commands: frozenset[int] = PLANE_COMMANDS
+
+    def capacity(self, mission_type: MissionType) -> int:
+        return (self.mission_capacity, self.fence_capacity, self.rally_capacity)[mission_type]
+
+
+@dataclass
+class _Upload:
+    sender: Address
+    mission_type: MissionType
+    start: int
+    end: int            # inclusive
+    expected: int
+    last_item_s: float
+    last_request_s: float
+
+
+def stored_form(item: MissionItem) -> MissionItem:
+    """What ArduPilot gives back for ``item`` once stored (autopilot-facts.md)."""
+    it = replace(item, frame=DE_INT_FRAME.get(item.frame, item.frame), current=0)
+    if it.command == Cmd.NAV_WAYPOINT and it.mission_type == MissionType.MISSION:
+        it = replace(it, param1=0.0, param4=0.0, param2=_whole_0_255(it.param2),
+                     param3=_whole_0_255(it.param3))
+    return it
+
+
+def _whole_0_255(v: float) -> float:
+    return 0.0 if math.isnan(v) else float(min(255, max(0, round(v))))
+
+
+@dataclass
+class ArduPilotMissionVehicle:
+    """Stored lists, home, the current item, and at most one upload in progress."""
+
+    home: MissionItem
+    config: ArduPilotMissionConfig = field(default_factory=ArduPilotMissionConfig)
+    booted_at_s: float = 0.0
+    current_seq: int = 0
+    lists: dict[MissionType, list[MissionItem]] = field(default_factory=dict)
+    upload: _Upload | None = None
+
+    def __post_init__(self) -> None:
+        self.home = replace(self.home, seq=0, frame=Frame.GLOBAL, current=0,
+                            mission_type=MissionType.MISSION)
+        for t in MissionType:
+            self.lists.setdefault(t, [])
+        if not self.lists[MissionType.MISSION]:
+            self.lists[MissionType.MISSION].append(self.home)
+
+    @classmethod
+    def at(cls, lat_e7: int, lon_e7: int, alt_amsl_m: float,
+           **kw: object) -> ArduPilotMissionVehicle:
+        return cls(MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=lat_e7, y=lon_e7,
+                               z=alt_amsl_m), **kw)
+
+    # --- what is stored ------------------------------------------------------------------------
+    def stored(self, mission_type: MissionType = MissionType.MISSION) -> Mission:
+        """The list as a download would return it (home as item 0 of the mission)."""
+        items = list(self.lists[mission_type])
+        if mission_type == MissionType.MISSION and items:
+            items[0] = self.home
+        return Mission(tuple(items), mission_type)
+
+    def set_home(self, lat_e7: int, lon_e7: int, alt_amsl_m: float) -> None:
+        self.home = replace(self.home, x=lat_e7, y=lon_e7, z=alt_amsl_m)
+
+    def reboot(self, now: float) -> None:
+        """Power cycle: the upload in progress is lost, storage is busy for a while."""
+        self.upload = None
+        self.booted_at_s = now
+        self.current_seq = 0
+
+    def current_message(self) -> Current:
+        """The ``MISSION_CURRENT`` the vehicle streams at about 1 Hz."""
+        return Current(self.current_seq, max(0, len(self.lists[MissionType.MISSION]) - 1))
+
+    # --- time ----------------------------------------------------------------------------------
+    def next_deadline(self) -> float | None:
+        u = self.upload
+        if u is None:
+            return None
+        return min(u.last_item_s + self.config.stall_timeout_s,
+                   u.last_request_s + self.config.request_resend_s)
+
+    def handle_timeout(self, now: float) -> list[Outgoing]:
+        u = self.upload
+        if u is None:
+            return []
+        if now >= u.last_item_s + self.config.stall_timeout_s:
+            self.upload = None
+            return [Outgoing(Ack(MissionResult.OPERATION_CANCELLED, u.mission_type), u.sender)]
+        if now >= u.last_request_s + self.config.request_resend_s:
+            u.last_request_s = now
+            return [self._request(u)]
+        return []
+
+    # --- messages ------------------------------------------------------------------------------
+    def receive(self, msg: Message, sender: Address, now: float) -> list[Outgoing]:
+        """Handle one message from ``sender``; return what to send back."""
+        if isinstance(msg, SetCurrent):
+            return self._set_current(msg.seq, sender)
+        if isinstance(msg, (Count, WritePartialList)):
+            return self._begin_upload(msg, sender, now)
+        if isinstance(msg, Item):
+            return self._item(msg.item, sender, now)
+        if isinstance(msg, Ack):
+            u = self.upload
+            if u is not None and u.sender == sender and \
+                    msg.result == MissionResult.OPERATION_CANCELLED:
+                self.upload = None
+            return []
+        if isinstance(msg, (RequestList, ItemRequest, ClearAll)):
+            if self.upload is not None:
+                return [self._ack(MissionResult.DENIED, msg.mission_type, sender)]
+            if isinstance(msg, RequestList):
+                return [Outgoing(Count(len(self.lists[msg.mission_type]), msg.mission_type),
+                                 sender)]
+            if isinstance(msg, ItemRequest):
+                return self._serve(msg, sender)
+            return self._clear(msg.mission_type, sender)
+        return []
+
+    def _ack(self, result: MissionResult, mission_type: MissionType,
+             to: Address) -> Outgoing:
+        return Outgoing(Ack(result, mission_type), to)
+
+    def _serve(self, req: ItemRequest, sender: Address) -> list[Outgoing]:
+        stored = self.stored(req.mission_type)
+        if not 0 <= req.seq < len(stored):
+            return [self._ack(MissionResult.INVALID_SEQUENCE, req.mission_type, sender)]
+        return [Outgoing(Item(stored[req.seq], int_form=req.int_form), sender)]
+
+    def _clear(self, mission_type: MissionType, sender: Address) -> list[Outgoing]:
+        self.lists[mission_type] = [self.home] if mission_type == MissionType.MISSION else []
+        if mission_type == MissionType.MISSION:
+            self.current_seq = 0
+        return [self._ack(MissionResult.ACCEPTED, mission_type, sender)]
+
+    def _set_current(self, seq: int, sender: Address) -> list[Outgoing]:
+        if not 0 <= seq < len(self.lists[MissionType.MISSION]):
+            return []
+        self.current_seq = seq
+        return [Outgoing(self.current_message(), sender),
+                Outgoing(StatusText(f"Mission: {seq} WP"), sender)]
+
+    def _begin_upload(self, msg: Count | WritePartialList, sender: Address,
+                      now: float) -> list[Outgoing]:
+        mt = MissionType(msg.mission_type)
+        if self.upload is not None and self.upload.sender != sender:
+            return [self._ack(MissionResult.DENIED, mt, sender)]
+        stored = self.lists[mt]
+        if isinstance(msg, WritePartialList):
+            if msg.end < msg.start or msg.end > len(stored):
+                return [self._ack(MissionResult.ERROR, mt, sender),
+                        Outgoing(StatusText("Flight plan update rejected", 4), sender)]
+            start, end = msg.start, msg.end
+        else:
+            capacity = 0 if now < self.booted_at_s + self.config.boot_busy_s else \
+                self.config.capacity(mt)
+            if msg.count > capacity:
+                return [self._ack(MissionResult.NO_SPACE, mt, sender),
+                        Outgoing(StatusText(f"Only {capacity} items are supported", 4), sender)]
+            if msg.count == 0:
+                self.upload = None
+                return self._clear(mt, sender)
+            del stored[msg.count:]  # not atomic: the old tail is gone now
+            start, end = 0, msg.count - 1
+        self.upload = _Upload(sender, mt, start, end, start, now, now)
+        return [self._request(self.upload)]
+
+    def _request(self, u: _Upload) -> Outgoing:
+        return Outgoing(ItemRequest(u.expected, u.mission_type, int_form=False), u.sender)
+
+    def _item(self, item: MissionItem, sender: Address, now: float) -> list[Outgoing]:
+        u = self.upload
+        mt = MissionType(item.mission_type)
+        if u is None or u.mission_type != mt:
+            return []
+        if u.sender != sender:
+            return [self._ack(MissionResult.DENIED, mt, sender)]
+        if item.seq != u.expected:
+            return [self._ack(MissionResult.INVALID_SEQUENCE, mt, sender)]
+        if item.command not in self.config.commands:
+            self.upload = None
+            return [self._ack(MissionResult.UNSUPPORTED, mt, sender)]
+        stored = self.lists[mt]
+        if not (mt == MissionType.MISSION and item.seq == 0):  # item 0 is home: ignored
+            new = stored_form(item)
+            if item.seq < len(stored):
+                stored[item.seq] = new
+            else:
+                stored.append(new)
+        u.expected += 1
+        u.last_item_s = u.last_request_s = now
+        if u.expected > u.end:
+            self.upload = None
+            return [self._ack(MissionResult.ACCEPTED, mt, sender),
+                    Outgoing(StatusText("Flight plan received"), sender)]
+        return [self._request(u)]

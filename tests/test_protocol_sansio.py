@@ -1,0 +1,232 @@
+"""The sans-IO mission protocol against the scripted ArduPilot vehicle, in simulated time."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from companion.mission.messages import Ack, Count, Item, ItemRequest, MissionResult, RequestList
+from companion.mission.model import Cmd, Mission, MissionItem, MissionType
+from companion.mission.protocol import (
+    Clear,
+    Download,
+    Fault,
+    Finished,
+    PartialWrite,
+    Progress,
+    Result,
+    Send,
+    SetCurrentItem,
+    State,
+    Transfer,
+    Upload,
+)
+from companion.sim.ardupilot_mission import ArduPilotMissionConfig, ArduPilotMissionVehicle
+from companion.sim.channel import LinkModel, SimulatedChannel
+
+HOME = (-353632622, 1491652374, 584.0)
+
+
+def vehicle(**cfg) -> ArduPilotMissionVehicle:
+    v = ArduPilotMissionVehicle.at(*HOME, config=ArduPilotMissionConfig(**cfg))
+    v.booted_at_s = -100.0  # long since booted
+    return v
+
+
+def mission(n: int, *, frame: int = 6) -> Mission:
+    items = [MissionItem(0, 0, 16, x=HOME[0], y=HOME[1], z=HOME[2])]
+    for i in range(1, n):
+        items.append(MissionItem(i, frame, 16, x=HOME[0] + 1000 * i, y=HOME[1] - 700 * i,
+                                 z=100.0 + i * 0.25))
+    return Mission(tuple(items))
+
+
+def as_stored(m: Mission) -> Mission:
+    """What ArduPilot hands back: frames without _INT (6 -> 3)."""
+    return Mission(tuple(replace(it, frame=3) if it.frame == 6 else it for it in m))
+
+
+def test_upload_then_download_exact_on_a_clean_link() -> None:
+    ch = SimulatedChannel(vehicle())
+    m = mission(50)
+    up = ch.run(Transfer(Upload(m)))
+    assert up.ok and up.requested == 50
+    down = ch.run(Transfer(Download()))
+    assert down.ok and down.mission == as_stored(m)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32), st.integers(1, 60))
+def test_lossy_link_gives_the_exact_mission_or_a_clean_error(seed: int, n: int) -> None:
+    lossy = LinkModel(latency_s=0.02, drop=0.3, duplicate=0.05, reorder_s=0.1,
+                      reorder_fraction=0.2)
+    ch = SimulatedChannel(vehicle(), lossy, seed=seed)
+    m = mission(n)
+    up = ch.run(Transfer(Upload(m)))
+    ch.settle(10.0)  # let the vehicle time out a half-finished upload
+    down = ch.run(Transfer(Download()))
+    if down.ok and up.ok:
+        assert down.mission == as_stored(m)
+    for o in (up, down):
+        assert o.ok or o.result in (Result.TIMEOUT, Result.CANCELLED, Result.DENIED)
+    if not up.ok and up.result is Result.TIMEOUT and up.requested < n and down.ok:
+        assert down.mission != as_stored(m)  # ArduPilot: unfinished uploads leave a mix
+
+
+def test_capacity_no_space_leaves_the_stored_mission_untouched() -> None:
+    v = vehicle()
+    ch = SimulatedChannel(v)
+    assert ch.run(Transfer(Upload(mission(10)))).ok
+    big = ch.run(Transfer(Upload(mission(656))))
+    assert big.result is Result.NO_SPACE and big.fault is Fault.OURS
+    assert big.ack == MissionResult.NO_SPACE and big.requested == 0
+    assert ch.run(Transfer(Download())).mission == as_stored(mission(10))
+    assert ch.run(Transfer(Upload(mission(655)))).ok
+
+
+def test_no_space_just_after_boot() -> None:
+    v = vehicle()
+    v.reboot(now=0.0)
+    ch = SimulatedChannel(v)
+    assert ch.run(Transfer(Upload(mission(3)))).result is Result.NO_SPACE
+    ch.settle(3.0)
+    assert ch.run(Transfer(Upload(mission(3)))).ok
+
+
+def test_ardupilot_normalises_home_frames_and_waypoint_params() -> None:
+    ch = SimulatedChannel(vehicle())
+    items = list(mission(4))
+    items[0] = replace(items[0], x=0, y=0, z=0.0)  # uploaded home is ignored
+    items[1] = replace(items[1], param1=5.0, param2=39.6, param3=300.0, param4=90.0)
+    items[2] = replace(items[2], command=Cmd.DO_CHANGE_SPEED, frame=2, param2=21.5, x=0, y=0)
+    assert ch.run(Transfer(Upload(Mission(tuple(items))))).ok
+    got = ch.run(Transfer(Download())).mission
+    assert (got[0].x, got[0].y, got[0].z, got[0].frame) == HOME + (0,)
+    assert got[1].params == (0.0, 40.0, 255.0, 0.0) and got[1].frame == 3
+    assert got[2] == items[2]  # DO commands are kept as they are
+
+
+def test_interrupted_upload_leaves_part_new_part_old_then_cancels() -> None:
+    v = vehicle()
+    ch = SimulatedChannel(v)
+    old = mission(20, frame=3)
+    assert ch.run(Transfer(Upload(old))).ok
+    new = Mission(tuple(replace(it, z=it.z + 50.0) if it.seq else it for it in old))
+    t = Transfer(Upload(new))
+    events = t.start(0.0)
+    assert events == [Send(Count(20))]
+    sender = ch.gcs
+    out = v.receive(Count(20), sender, 0.0)
+    for seq in range(10):  # the link dies after half the items
+        assert out[0].message == ItemRequest(seq, int_form=False)
+        out = v.receive(Item(new[seq]), sender, 0.1 * seq)
+    stored = v.stored()
+    assert stored.items[:10] == new.items[:10] and stored.items[10:] == old.items[10:]
+    # the vehicle re-requests about every second, then cancels after 8 s without items
+    resent = v.handle_timeout(2.0)
+    assert resent[0].message == ItemRequest(10, int_form=False)
+    assert v.handle_timeout(9.0)[0].message == Ack(MissionResult.OPERATION_CANCELLED)
+    assert v.upload is None
+    # and our side gives up cleanly after its retries, telling how far the vehicle got
+    now, fin = 0.0, None
+    t.receive(ItemRequest(9, int_form=False), 0.5)
+    while fin is None:
+        now = t.next_deadline()
+        fin = next((e for e in t.handle_timeout(now) if isinstance(e, Finished)), None)
+    assert fin.outcome.result is Result.TIMEOUT and fin.outcome.requested == 10
+    assert t.state is State.DONE and t.next_deadline() is None
+
+
+def test_duplicate_item_gets_non_final_invalid_sequence() -> None:
+    v = vehicle()
+    assert v.receive(Count(3), (255, 190), 0.0)[0].message == ItemRequest(0, int_form=False)
+    m = mission(3)
+    assert v.receive(Item(m[0]), (255, 190), 0.1)[0].message == ItemRequest(1, int_form=False)
+    dup = v.receive(Item(m[0]), (255, 190), 0.2)
+    assert dup[0].message == Ack(MissionResult.INVALID_SEQUENCE)
+    t = Transfer(Upload(m))
+    t.start(0.0)
+    assert t.receive(Ack(MissionResult.INVALID_SEQUENCE), 0.1) == []
+    assert t.state is State.SERVE_REQUESTS
+
+
+def test_second_system_is_denied_and_downloads_wait_for_uploads() -> None:
+    v = vehicle()
+    v.receive(Count(5), (255, 190), 0.0)
+    assert v.receive(Count(5), (254, 1), 0.1)[0].message == Ack(MissionResult.DENIED)
+    assert v.receive(RequestList(), (254, 1), 0.1)[0].message == Ack(MissionResult.DENIED)
+    t = Transfer(Download())
+    t.start(0.0)
+    fin = t.receive(Ack(MissionResult.DENIED), 0.1)
+    assert fin[-1].outcome.result is Result.DENIED and fin[-1].outcome.fault is Fault.PEER
+
+
+def test_unknown_command_is_unsupported_and_final() -> None:
+    ch = SimulatedChannel(vehicle())
+    m = mission(4)
+    bad = Mission(m.items[:2] + (replace(m[2], command=9999),) + m.items[3:])
+    out = ch.run(Transfer(Upload(bad)))
+    assert out.result is Result.UNSUPPORTED and out.fault is Fault.OURS
+    assert "2 of 4" not in str(out) and "3 of 4" in str(out)
+
+
+def test_partial_write_set_current_and_clear() -> None:
+    v = vehicle()
+    ch = SimulatedChannel(v)
+    m = mission(10, frame=3)
+    assert ch.run(Transfer(Upload(m))).ok
+    new = tuple(replace(m[i], z=500.0 + i) for i in (4, 5, 6))
+    assert ch.run(Transfer(PartialWrite(4, new))).ok
+    got = ch.run(Transfer(Download())).mission
+    assert got.items[4:7] == new and got.items[:4] == m.items[:4] and got.items[7:] == m.items[7:]
+    assert ch.run(Transfer(SetCurrentItem(5))).ok and v.current_seq == 5
+    bad = ch.run(Transfer(PartialWrite(9, (replace(m[9]), replace(m[9], seq=10),
+                                           replace(m[9], seq=11)))))
+    assert bad.result is Result.VEHICLE_ERROR
+    appended = ch.run(Transfer(PartialWrite(10, (replace(m[9], seq=10),))))
+    assert appended.ok and len(v.stored()) == 11
+    assert ch.run(Transfer(Clear())).ok and len(v.stored()) == 1  # home stays
+    assert ch.run(Transfer(SetCurrentItem(3), )).result is Result.TIMEOUT
+
+
+@pytest.mark.parametrize("mt", [MissionType.FENCE, MissionType.RALLY])
+def test_fence_and_rally_lists_are_separate(mt: MissionType) -> None:
+    ch = SimulatedChannel(vehicle())
+    pts = Mission.of([MissionItem(0, 3, 5100, x=HOME[0] + i, y=HOME[1], z=50.0)
+                      for i in range(4)], mt)
+    assert ch.run(Transfer(Upload(pts))).ok
+    assert ch.run(Transfer(Download(mt))).mission == pts
+    assert ch.run(Transfer(Download())).mission == Mission((vehicle().home,))
+    assert ch.run(Transfer(Clear(mt))).ok
+    assert ch.run(Transfer(Download(mt))).mission == Mission(mission_type=mt)
+
+
+def test_download_ignores_stale_items_and_duplicate_counts() -> None:
+    t = Transfer(Download())
+    t.start(0.0)
+    ev = t.receive(Count(2), 0.1)
+    assert ev[-1] == Send(ItemRequest(0))
+    assert t.receive(Count(2), 0.1) == []  # duplicate of the count: ignored
+    m = mission(2)
+    assert t.receive(Item(m[1]), 0.2) == []  # not the one asked for
+    ev = t.receive(Item(m[0], int_form=False), 0.2)
+    assert Progress(1, 2) in ev and ev[-1] == Send(ItemRequest(1))
+    assert t.receive(Item(m[0]), 0.3) == []  # duplicate
+    changed = t.receive(Count(3), 0.3)
+    assert changed[-1].outcome.result is Result.PROTOCOL_ERROR
+
+
+def test_timeouts_follow_the_spec() -> None:
+    t = Transfer(Download())
+    assert t.start(10.0) == [Send(RequestList())]
+    assert t.next_deadline() == pytest.approx(11.5)
+    t.receive(Count(3), 10.2)
+    assert t.next_deadline() == pytest.approx(10.45)  # 250 ms for an item in flight
+    sends = 0
+    while t.outcome is None:
+        sends += sum(isinstance(e, Send) for e in t.handle_timeout(t.next_deadline()))
+    assert sends == 5 + 1  # five re-requests, then the cancel
+    assert t.outcome.result is Result.TIMEOUT and t.outcome.resends == 5
