@@ -27,11 +27,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from ..errors import InfeasibleError, InputError
-from .combined import Plan, forced, plan, select, validate_waypoints
+from .combined import Plan, forced, nonplanar_loop, plan, select, validate_waypoints
 from .exact import Contact
 from .fences import Fence
 from .obstacles import Column, Cylinder
@@ -209,28 +210,15 @@ class _Candidate:
     s1_rad: float | None = None
 
 
-def _nonplanar_loops(corner: Corner, rv_m: float, nu: int) -> list[_Candidate]:
+def _nonplanar_loops(corner: Corner, nu: int) -> list[_Candidate]:
     """Case 3(b) loops at ν values of s1 evenly spread over [−π, π) (Sec. 3.3, Eqs. 23–39),
-    all with radius rv; empty until :mod:`.loops3d` is available."""
-    try:
-        from .loops3d import nonplanar_loop_at
-    except ImportError:
-        return []
-
-    def make(s1: float) -> Callable[[], Transition | None]:
-        def build() -> Transition | None:
-            loop = nonplanar_loop_at(corner.w2, corner.q1, corner.q2, rv_m, s1)
-            if loop is None:
-                return None
-            return Transition(Kind.LOOP, corner, tuple(loop.arcs), 0.0, 0.0, rv_m, 0.0,
-                              planar=False)
-        return build
-
+    all with radius rv."""
     s1_values = [-math.pi + 2.0 * math.pi * k / nu for k in range(nu)]
-    return [_Candidate(Kind.LOOP, make(s1), s1_rad=s1) for s1 in s1_values]
+    return [_Candidate(Kind.LOOP, partial(nonplanar_loop, corner, s1), s1_rad=s1)
+            for s1 in s1_values]
 
 
-def _candidates(corner: Corner, sensor_range_m: float, rv_m: float, nu: int,
+def _candidates(corner: Corner, sensor_range_m: float, nu: int,
                 epsilon_m: float | None) -> Iterator[_Candidate]:
     """Sec. 4.2's order of retries at one corner (see the module docstring)."""
     first = select(corner, sensor_range_m)
@@ -253,22 +241,22 @@ def _candidates(corner: Corner, sensor_range_m: float, rv_m: float, nu: int,
             yield _Candidate(Kind.SIMPLE, lambda: simple(corner))
         if first is None or first.kind is not Kind.LOOP or not first.planar:
             yield _Candidate(Kind.LOOP, lambda: planar_loop(corner))
-    yield from _nonplanar_loops(corner, rv_m, nu)
+    yield from _nonplanar_loops(corner, nu)
 
 
 class _Selector:
     """The per-corner choice of Sec. 4.2 as a selector for :func:`combined.plan`, recording
     what it rejected. ``plan`` calls it once per corner, in order."""
 
-    def __init__(self, env: Environment, rv_m: float, nu: int, epsilon_m: float | None,
+    def __init__(self, env: Environment, nu: int, epsilon_m: float | None,
                  kind: Kind | None) -> None:
-        self.env, self.rv_m, self.nu, self.epsilon_m = env, rv_m, nu, epsilon_m
+        self.env, self.nu, self.epsilon_m = env, nu, epsilon_m
         self.only = None if kind is None else (kind, forced(kind))
         self.reports: list[CornerReport] = []
 
     def _candidates(self, corner: Corner, sensor_range_m: float) -> Iterator[_Candidate]:
         if self.only is None:
-            return _candidates(corner, sensor_range_m, self.rv_m, self.nu, self.epsilon_m)
+            return _candidates(corner, sensor_range_m, self.nu, self.epsilon_m)
         kind, make = self.only
         return iter([_Candidate(kind, lambda: make(corner, sensor_range_m),
                                 sensor_range_m if kind in (Kind.GAMMA1, Kind.GAMMA2) else None)])
@@ -330,7 +318,7 @@ def check_legs(waypoints: Sequence[Vec3], env: Environment, source: str = "waypo
                              f"{conflict.describe()}", source=source, field=f"waypoints[{i}]")
 
 
-def plan_avoiding(waypoints: Sequence[Sequence[float]], vehicle: Vehicle,
+def plan_avoiding(waypoints: Sequence[Sequence[float]], vehicle: Vehicle | Sequence[Vehicle],
                   sensor_range_m: float, env: Environment, nu: int = 10,
                   epsilon_m: float | None = None, kind: Kind | None = None,
                   source: str = "waypoints") -> AvoidancePlan:
@@ -347,7 +335,7 @@ def plan_avoiding(waypoints: Sequence[Sequence[float]], vehicle: Vehicle,
                          field="epsilon")
     pts = validate_waypoints(waypoints, source)
     check_legs(pts, env, source)
-    selector = _Selector(env, vehicle.rv_m, nu, epsilon_m, kind)
+    selector = _Selector(env, nu, epsilon_m, kind)
     result = plan(pts, vehicle, sensor_range_m, selector, source=source)
     return AvoidancePlan(result, env, tuple(selector.reports))
 

@@ -42,15 +42,20 @@ from .vehicle import Vehicle
 MIN_LINE_M = 1e-9
 
 
-def nonplanar_loop(corner: Corner) -> Transition | None:
-    """Sec. 3.3, case 3(b): the loop on three planes with radius rv (used at reversals)."""
-    from .loops3d import nonplanar_loop as solve
+def nonplanar_loop(corner: Corner, s1_rad: float | None = None) -> Transition | None:
+    """Sec. 3.3, case 3(b): the loop on three planes, every turn of radius rv.
 
-    loop = solve(corner.w2, corner.q1, corner.q2, corner.radius_m)
+    ``s1_rad`` fixes the first plane (Eqs. 23–25); None takes the shortest over a sweep of s1.
+    None when no loop exists (at that s1).
+    """
+    from . import loops3d
+
+    w2, q1, q2, r = corner.w2, corner.q1, corner.q2, corner.rv_m
+    loop = (loops3d.nonplanar_loop(w2, q1, q2, r) if s1_rad is None
+            else loops3d.nonplanar_loop_at(w2, q1, q2, r, s1_rad))
     if loop is None:
         return None
-    return Transition(Kind.LOOP, corner, tuple(loop.arcs), 0.0, 0.0, corner.radius_m, 0.0,
-                      planar=False)
+    return Transition(Kind.LOOP, corner, tuple(loop.arcs), 0.0, 0.0, r, 0.0, planar=False)
 
 
 def loop(corner: Corner) -> Transition | None:
@@ -121,13 +126,22 @@ def forced(kind: Kind) -> Callable[[Corner, float], Transition | None]:
 
 @dataclass(frozen=True, slots=True)
 class Plan:
-    """A planned mission: the transitions at every corner and the whole flyable path."""
+    """A planned mission: the transitions at every corner and the whole flyable path.
+
+    ``vehicles[i]`` is the vehicle of corner i + 1 (its speed flies the leg into that corner
+    and the turn); the last leg is flown by the last one.
+    """
 
     waypoints: tuple[Vec3, ...]
-    vehicle: Vehicle
+    vehicles: tuple[Vehicle, ...]
     sensor_range_m: float
     transitions: tuple[Transition, ...]
     path: Path
+
+    @property
+    def vehicle(self) -> Vehicle:
+        """The vehicle of the first corner (the only one unless speeds change en route)."""
+        return self.vehicles[0]
 
     @property
     def length_m(self) -> float:
@@ -135,8 +149,12 @@ class Plan:
 
     @property
     def flight_time_s(self) -> float:
-        """Length over airspeed (Sec. 3.4.1: the vehicle flies at constant va)."""
-        return self.path.length / self.vehicle.airspeed_mps
+        """Σ length / airspeed, leg by leg (Sec. 3.4.1: constant va between speed changes)."""
+        total = 0.0
+        for tr, v in zip(self.transitions, self.vehicles):
+            total += (dist(tr.corner.w1, tr.x0) + tr.length_m) / v.airspeed_mps
+        last = self.transitions[-1].xf if self.transitions else self.waypoints[0]
+        return total + dist(last, self.waypoints[-1]) / self.vehicles[-1].airspeed_mps
 
     @property
     def kinds(self) -> tuple[Kind, ...]:
@@ -165,10 +183,14 @@ def validate_waypoints(waypoints: Sequence[Sequence[float]],
     return pts
 
 
-def plan(waypoints: Sequence[Sequence[float]], vehicle: Vehicle, sensor_range_m: float,
+def plan(waypoints: Sequence[Sequence[float]], vehicle: Vehicle | Sequence[Vehicle],
+         sensor_range_m: float,
          selector: Callable[[Corner, float], Transition | None] = select,
          source: str = "waypoints") -> Plan:
     """Plan the combined trajectory through ``waypoints`` (local metres, z up).
+
+    ``vehicle`` is one vehicle for the whole mission, or one per corner (``len(waypoints) − 2``
+    of them) where the airspeed, and so the turn radius, changes along the way.
 
     Raises :class:`InputError` for bad waypoints or sensor range and
     :class:`InfeasibleError` naming the first corner where ``selector`` finds nothing.
@@ -177,11 +199,15 @@ def plan(waypoints: Sequence[Sequence[float]], vehicle: Vehicle, sensor_range_m:
     if not (math.isfinite(sensor_range_m) and sensor_range_m >= 0.0):
         raise InputError(f"must be a finite number ≥ 0, got {sensor_range_m}", source=source,
                          field="sensor_range")
+    vehicles = (vehicle,) * (len(pts) - 2) if isinstance(vehicle, Vehicle) else tuple(vehicle)
+    if len(vehicles) != len(pts) - 2:
+        raise InputError(f"{len(vehicles)} vehicles for {len(pts) - 2} corners", source=source,
+                         field="vehicle")
     transitions: list[Transition] = []
     pieces: list[Piece] = []
     start = pts[0]
     for i in range(1, len(pts) - 1):
-        corner = Corner.make(pts[i - 1], pts[i], pts[i + 1], vehicle, leg_start=start)
+        corner = Corner.make(pts[i - 1], pts[i], pts[i + 1], vehicles[i - 1], leg_start=start)
         tr = selector(corner, sensor_range_m)
         if tr is None:
             raise InfeasibleError(
@@ -196,4 +222,4 @@ def plan(waypoints: Sequence[Sequence[float]], vehicle: Vehicle, sensor_range_m:
         start = tr.xf
     if dist(start, pts[-1]) > MIN_LINE_M:
         pieces.append(Line(start, pts[-1]))
-    return Plan(pts, vehicle, float(sensor_range_m), tuple(transitions), Path(pieces))
+    return Plan(pts, vehicles, float(sensor_range_m), tuple(transitions), Path(pieces))

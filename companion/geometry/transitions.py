@@ -53,6 +53,7 @@ class Corner:
     d12_m: float
     d23_m: float
     radius_m: float  #: Eq. 5 for the corner's plane; rv when there is no plane
+    rv_m: float  #: Eq. 2, the radius of every turn of a non-planar loop here
 
     @classmethod
     def make(cls, w1: Vec3, w2: Vec3, w3: Vec3, vehicle: Vehicle,
@@ -77,9 +78,10 @@ class Corner:
         s = norm(c)
         beta = math.acos(min(1.0, max(-1.0, -dot(q1, q2))))
         if s <= COLLINEAR_SIN:
-            return cls(w1, w2, w3, q1, q2, None, beta, d12, d23, vehicle.rv_m)
+            return cls(w1, w2, w3, q1, q2, None, beta, d12, d23, vehicle.rv_m, vehicle.rv_m)
         u = scale(c, 1.0 / s)
-        return cls(w1, w2, w3, q1, q2, u, beta, d12, d23, vehicle.radius_for_normal(u))
+        return cls(w1, w2, w3, q1, q2, u, beta, d12, d23, vehicle.radius_for_normal(u),
+                   vehicle.rv_m)
 
     @property
     def collinear(self) -> bool:
