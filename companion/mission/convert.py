@@ -1,0 +1,303 @@
+"""Mission → planning problems → smoothed mission (issue 4, item 2).
+
+A mission is cut into *runs*: maximal stretches of consecutive ``NAV_WAYPOINT`` items in one
+global, non-terrain frame, with the DO/CONDITION items between them riding along. Everything
+else is kept exactly as it is and bounds the runs: home (item 0), takeoff, loiters, landings,
+RTL, terrain-frame items, waypoints with a hold time, ``DO_JUMP`` (the vehicle turns back
+there, not on to the next item), and ``DO_LAND_START`` with everything after it.
+
+Each run of three or more waypoints is planned in local ENU metres about home (pymap3d), and
+its path densified into ``NAV_WAYPOINT`` items. The first and last waypoint of a run are kept
+bit-identical; every waypoint in between is replaced, and gets a densified point exactly at the
+path's closest approach to it (its *representative*).
+
+DO/CONDITION commands keep their meaning. ArduPilot runs the DO items that follow a NAV item as
+soon as that NAV item starts, i.e. when the previous NAV item is reached; so the items that
+followed waypoint k are placed right after the first new NAV item past the representative of
+waypoint k − 1: they still run when the vehicle passes waypoint k − 1. ``DO_JUMP`` targets are
+renumbered (a replaced waypoint maps to its representative). ``DO_CHANGE_SPEED`` sets the
+airspeed, and so the turn radius (Eq. 5), of the corners after it; a corner flown at two speeds
+takes the larger radius.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import pymap3d
+
+from ..errors import InputError
+from ..geometry.combined import Plan, plan
+from ..geometry.pieces import Arc, Line, Piece, arc_between
+from ..geometry.vec import Vec3
+from ..geometry.vehicle import Vehicle
+from .model import TERRAIN_FRAMES, Cmd, Frame, Mission, MissionItem
+
+#: Frames whose altitude is above home (relative) and above mean sea level.
+RELATIVE_FRAMES = frozenset({Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_RELATIVE_ALT_INT})
+AMSL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT})
+
+#: A densifier: pieces of one run → the NAV points to upload after the run's first waypoint,
+#: each with the arc length along the pieces where it lies, given the item budget.
+Densifier = Callable[[Sequence[Piece], int], Sequence[tuple[Vec3, float]]]
+
+
+@dataclass(frozen=True, slots=True)
+class Home:
+    """Home as ArduPilot reports it in item 0: degrees and metres above mean sea level."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+
+    @classmethod
+    def of(cls, item: MissionItem) -> Home:
+        return cls(item.x / 1e7, item.y / 1e7, item.z)
+
+    def to_local(self, item: MissionItem) -> Vec3:
+        """ENU metres about home, z above home."""
+        e, n, _ = pymap3d.geodetic2enu(item.x / 1e7, item.y / 1e7, self.alt_amsl_m,
+                                       self.lat_deg, self.lon_deg, self.alt_amsl_m)
+        z = item.z if item.frame in RELATIVE_FRAMES else item.z - self.alt_amsl_m
+        return (float(e), float(n), float(z))
+
+    def to_global(self, p: Vec3, frame: int) -> tuple[int, int, float]:
+        """(lat 1e-7°, lon 1e-7°, z in ``frame``) of the local point ``p``."""
+        lat, lon, _ = pymap3d.enu2geodetic(p[0], p[1], 0.0, self.lat_deg, self.lon_deg,
+                                           self.alt_amsl_m)
+        z = p[2] if frame in RELATIVE_FRAMES else p[2] + self.alt_amsl_m
+        return round(float(lat) * 1e7), round(float(lon) * 1e7), float(z)
+
+
+@dataclass(frozen=True, slots=True)
+class Run:
+    """Consecutive NAV_WAYPOINTs to smooth: their original seqs, and for each the DO items
+    that follow it (seqs) and the airspeed in force on the leg into it."""
+
+    nav: tuple[int, ...]
+    riders: tuple[tuple[int, ...], ...]
+    leg_speed_mps: tuple[float, ...]
+    frame: int
+
+
+@dataclass(frozen=True, slots=True)
+class SmoothedRun:
+    run: Run
+    plan: Plan
+    first_seq: int  #: new seq of the run's first waypoint
+    representatives: tuple[int, ...]  #: new seq of the point standing for each waypoint
+
+
+@dataclass(frozen=True, slots=True)
+class Smoothed:
+    """The smoothed mission, where every original item went, and the plans behind it."""
+
+    mission: Mission
+    seq_map: dict[int, int]
+    runs: tuple[SmoothedRun, ...]
+    home: Home
+
+    @property
+    def waypoints(self) -> list[dict]:
+        """Per smoothed corner: its original seq and the planned closest approach (m)."""
+        out = []
+        for sr in self.runs:
+            for seq, tr in zip(sr.run.nav[1:-1], sr.plan.transitions):
+                out.append({"index": seq, "planned_closest_m": round(tr.closest_m, 3),
+                            "kind": tr.kind.value})
+        return out
+
+    def pieces(self) -> list[Piece]:
+        return [p for sr in self.runs for p in sr.plan.path.pieces]
+
+
+def _is_plain_waypoint(item: MissionItem) -> bool:
+    return (item.command == Cmd.NAV_WAYPOINT and item.frame in (RELATIVE_FRAMES | AMSL_FRAMES)
+            and item.frame not in TERRAIN_FRAMES and item.param1 == 0.0)
+
+
+def _changed_speed(item: MissionItem, speed: float) -> float:
+    """DO_CHANGE_SPEED: param2 is the new speed (m/s), −1 or 0 for no change."""
+    if item.command == Cmd.DO_CHANGE_SPEED and math.isfinite(item.param2) and item.param2 > 0:
+        return float(item.param2)
+    return speed
+
+
+def find_runs(mission: Mission, airspeed_mps: float) -> list[Run]:
+    """The runs of ``mission`` (see the module docstring), with ≥ 3 waypoints each."""
+    runs: list[Run] = []
+    nav: list[int] = []
+    riders: list[list[int]] = []
+    speeds: list[float] = []
+    speed = airspeed_mps
+    frame = -1
+
+    def close() -> None:
+        if len(nav) >= 3:
+            runs.append(Run(tuple(nav), tuple(tuple(r) for r in riders), tuple(speeds), frame))
+        nav.clear()
+        riders.clear()
+        speeds.clear()
+
+    items = mission.items
+    for item in items[1:]:
+        if item.command == Cmd.DO_LAND_START:
+            break
+        if _is_plain_waypoint(item):
+            if nav and item.frame != frame:
+                close()
+            frame = item.frame
+            nav.append(item.seq)
+            riders.append([])
+            speeds.append(speed)
+        elif item.command < 95 or item.command == Cmd.DO_JUMP:  # other NAV, or a jump: bound
+            close()
+            if item.command < 95:
+                continue
+        if item.command >= 95:
+            speed = _changed_speed(item, speed)
+            if nav and item.command != Cmd.DO_JUMP:
+                riders[-1].append(item.seq)
+                speeds[-1] = speed
+    close()
+    return runs
+
+
+def _split(pieces: Sequence[Piece], cuts: Sequence[float]) -> list[Piece]:
+    """``pieces`` with a joint at every arc length in ``cuts`` (sorted)."""
+    out: list[Piece] = []
+    s0 = 0.0
+    k = 0
+    for piece in pieces:
+        s1 = s0 + piece.length
+        rest = piece
+        at = s0
+        while k < len(cuts) and cuts[k] < s1 - 1e-9:
+            cut = cuts[k] - at
+            k += 1
+            if cut <= 1e-9:
+                continue
+            point = rest.point_at(cut)
+            if isinstance(rest, Line):
+                out.append(Line(rest.start, point))
+                rest = Line(point, rest.end)
+            else:
+                end = rest.end
+                out.append(Arc(rest.center, rest.normal, rest.radius, rest.start,
+                               cut / rest.radius))
+                rest = arc_between(rest.center, rest.normal, rest.radius, point, end)
+            at += cut
+        out.append(rest)
+        s0 = s1
+    return out
+
+
+def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: float,
+                   airspeed_mps: float, densifier: Densifier, capacity: int = 655,
+                   acceptance_radius_m: int = 0,
+                   planner: Callable[..., Plan] = plan) -> Smoothed:
+    """Smooth every run of ``mission`` (item 0 must be home) within ``capacity`` items.
+
+    ``densifier(pieces, budget)`` turns a run's pieces (already cut at every waypoint's
+    closest approach) into NAV points after the run's start, the last one at its end;
+    ``acceptance_radius_m`` goes into param2 of every new point (0: the autopilot's WP_RADIUS).
+    """
+    if len(mission) == 0:
+        raise InputError("the mission is empty: item 0 must be home", field="mission")
+    if not 0 <= acceptance_radius_m <= 255:
+        raise InputError("must be a whole number of metres 0–255", field="acceptance_radius")
+    home = Home.of(mission[0])
+    runs = find_runs(mission, airspeed_mps)
+    plans = []
+    for r in runs:
+        pts = [home.to_local(mission[s]) for s in r.nav]
+        speeds = r.leg_speed_mps
+        vehicles = [Vehicle(max(speeds[i], speeds[i + 1]), max_load_factor)
+                    for i in range(1, len(pts) - 1)]
+        plans.append(planner(pts, vehicles, sensor_range_m,
+                             source=f"mission items {r.nav[0]}–{r.nav[-1]}"))
+    absorbed = {s for r in runs for s in r.nav[1:]} | {
+        s for r in runs for riders in r.riders for s in riders}
+    kept = len(mission) - len(absorbed) + sum(len(r.nav) - 1 + sum(map(len, r.riders))
+                                              for r in runs)
+    spare = capacity - kept
+    if spare < 0:
+        raise InputError(f"{kept} items to keep exceed the vehicle's capacity of {capacity}",
+                         field="capacity")
+    total_len = sum(p.length_m for p in plans) or 1.0
+    by_start = {r.nav[0]: (r, p) for r, p in zip(runs, plans)}
+
+    out: list[MissionItem] = []
+    seq_map: dict[int, int] = {}
+    smoothed: list[SmoothedRun] = []
+    for item in mission.items:
+        if item.seq in absorbed:
+            continue
+        seq_map[item.seq] = len(out)
+        out.append(item)
+        if item.seq in by_start:
+            r, p = by_start[item.seq]
+            budget = len(r.nav) - 1 + math.floor(spare * p.length_m / total_len)
+            smoothed.append(_emit_run(r, p, mission, home, densifier, budget,
+                                      acceptance_radius_m, out, seq_map))
+    items = [_retarget(it, seq_map) for it in Mission.of(out, mission.mission_type).items]
+    if len(items) > capacity:
+        raise InputError(f"the smoothed mission needs {len(items)} items, more than the "
+                         f"capacity of {capacity}", field="capacity")
+    return Smoothed(Mission(tuple(items), mission.mission_type), seq_map, tuple(smoothed), home)
+
+
+def _retarget(item: MissionItem, seq_map: dict[int, int]) -> MissionItem:
+    if item.command != Cmd.DO_JUMP:
+        return item
+    target = int(item.param1)
+    if target not in seq_map:
+        raise InputError(f"DO_JUMP item {item.seq} targets item {target}, which does not exist",
+                         field=f"mission[{item.seq}].param1")
+    return replace(item, param1=float(seq_map[target]))
+
+
+def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifier, budget: int,
+              acceptance_radius_m: int, out: list[MissionItem],
+              seq_map: dict[int, int]) -> SmoothedRun:
+    """Append the run after its first waypoint (already in ``out``) and record new seqs.
+
+    Points P0 (the kept first waypoint), P1 … Pm (Pm the kept last waypoint); waypoint k
+    stands at P[rep[k]], the point at its closest approach. The riders of waypoint k ran when
+    NAV k started, i.e. when waypoint k − 1 was reached: they follow P[rep[k − 1] + 1].
+    """
+    path = p.path
+    closest_s = [path.closest(w).s for w in p.waypoints[1:-1]]
+    points = list(densifier(_split(path.pieces, closest_s), budget))
+    along = [s for _, s in points]
+    rep = [0] + [1 + min(range(len(along)), key=lambda j, c=c: abs(along[j] - c))
+                 for c in closest_s] + [len(points)]
+    followers: dict[int, list[int]] = {}
+    for k in range(1, len(r.nav)):
+        followers.setdefault(rep[k - 1] + 1, []).extend(r.riders[k])
+    first = len(out) - 1
+    template = mission[r.nav[0]]
+    new_seq = [first]
+
+    def place(riders: Sequence[int]) -> None:
+        for s in riders:
+            seq_map[s] = len(out)
+            out.append(mission[s])
+
+    place(r.riders[0])
+    for j, (pt, _) in enumerate(points, start=1):
+        if j == len(points):
+            item = mission[r.nav[-1]]
+        else:
+            lat, lon, z = home.to_global(pt, r.frame)
+            item = replace(template, current=0, param1=0.0, param2=float(acceptance_radius_m),
+                           param3=0.0, param4=0.0, x=lat, y=lon, z=z)
+        new_seq.append(len(out))
+        out.append(item)
+        place(followers.get(j, ()))
+    reps = tuple(new_seq[i] for i in rep)
+    for k, seq in enumerate(r.nav[1:], start=1):
+        seq_map[seq] = reps[k]
+    return SmoothedRun(r, p, first, reps)

@@ -1,0 +1,134 @@
+"""Mission → runs → smoothed mission: kept items bit-identical, DO items still run at the same
+point of the flight, DO_JUMP targets renumbered, speed changes change the turn radius."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from companion.errors import InputError
+from companion.geometry.pieces import Arc
+from companion.geometry.vec import dist
+from companion.mission.convert import Home, find_runs, smooth_mission
+from companion.mission.model import Cmd, Frame, Mission, MissionItem
+
+HOME = (-353632622, 1491652374, 584.0)
+REL = Frame.GLOBAL_RELATIVE_ALT_INT
+
+
+def piece_ends(pieces, budget):
+    """A densifier for these tests: every piece's end (arcs in 4 steps), with its arc length."""
+    out, s = [], 0.0
+    for p in pieces:
+        if isinstance(p, Arc):
+            for i in range(1, 4):
+                out.append((p.point_at(p.length * i / 4), s + p.length * i / 4))
+        s += p.length
+        out.append((p.end, s))
+    return out
+
+
+def wp(e: float, n: float, z: float, frame=REL, **kw) -> MissionItem:
+    home = Home(HOME[0] / 1e7, HOME[1] / 1e7, HOME[2])
+    lat, lon, alt = home.to_global((e, n, z), frame)
+    return MissionItem(0, frame, Cmd.NAV_WAYPOINT, x=lat, y=lon, z=alt, **kw)
+
+
+def do(command: int, *params: float) -> MissionItem:
+    p = list(params) + [0.0] * (4 - len(params))
+    return MissionItem(0, Frame.MISSION, command, param1=p[0], param2=p[1], param3=p[2],
+                       param4=p[3])
+
+
+def survey() -> Mission:
+    items = [
+        MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=HOME[0], y=HOME[1], z=HOME[2]),
+        MissionItem(0, REL, Cmd.NAV_TAKEOFF, param1=15.0, z=100.0),
+        do(Cmd.DO_CHANGE_SPEED, 0, 18.0, -1),
+        wp(0, 0, 100),                      # 3: run start (jump target)
+        wp(400, 400, 150),                  # 4
+        do(Cmd.DO_DIGICAM_CONTROL, 0, 0, 0, 0),   # 5: rider of 4: runs when 3 is reached
+        wp(1000, -600, 150),                # 6
+        do(Cmd.DO_CHANGE_SPEED, 0, 25.0, -1),     # 7: rider of 6: runs when 4 is reached
+        wp(1600, 400, 200),                 # 8
+        do(Cmd.DO_SET_CAM_TRIGG_DIST, 30.0),      # 9: rider of 8: runs when 6 is reached
+        wp(900, 900, 200),                  # 10: run end
+        do(Cmd.DO_JUMP, 3, 2),              # 11: back to 3, twice
+        wp(0, 1200, 120),                   # 12
+        do(Cmd.DO_LAND_START),              # 13
+        wp(-400, 600, 60),                  # 14: landing sequence, kept
+        wp(-600, 200, 30),                  # 15
+        MissionItem(0, REL, Cmd.NAV_LAND, x=HOME[0], y=HOME[1], z=0.0),
+    ]
+    return Mission.of(items)
+
+
+def trigger_points(mission: Mission, home: Home) -> dict[int, tuple]:
+    """Where each DO item runs: at the NAV item reached when the NAV it follows starts."""
+    out = {}
+    navs: list[int] = []
+    for it in mission.items[1:]:
+        if it.command < 95:
+            navs.append(it.seq)
+        elif len(navs) >= 2:
+            out[it.seq] = home.to_local(mission[navs[-2]])
+    return out
+
+
+def test_runs_are_bounded_by_takeoff_jump_and_landing():
+    runs = find_runs(survey(), 22.0)
+    assert [r.nav for r in runs] == [(3, 4, 6, 8, 10)]
+    assert runs[0].riders == ((), (5,), (7,), (9,), ())
+    assert runs[0].leg_speed_mps == (18.0, 18.0, 25.0, 25.0, 25.0)
+
+
+def test_smoothed_mission_keeps_items_and_meaning():
+    original = survey()
+    result = smooth_mission(original, 40.0, 1.743, 22.0, piece_ends)
+    new = result.mission
+    m = result.seq_map
+    kept = [0, 1, 2, 3, 5, 7, 9, 10, 12, 13, 14, 15, 16]
+    for seq in kept:  # bit-identical but for the seq (and a jump's target)
+        a, b = original[seq], new[m[seq]]
+        assert a.diff(b.with_seq(a.seq)) == [] or a.command == Cmd.DO_JUMP
+    jump = new[m[11]]
+    assert new[int(jump.param1)] == original[3].with_seq(int(jump.param1))
+    assert jump.param2 == 2.0
+    # order of kept items is preserved
+    assert [m[s] for s in kept] == sorted(m[s] for s in kept)
+    # every DO rider still runs at the same point of the flight (within the planned miss)
+    home = result.home
+    before, after = trigger_points(original, home), trigger_points(new, home)
+    closest = {w["index"]: w["planned_closest_m"] for w in result.waypoints}
+    wanted = {5: 3, 7: 4, 9: 6}
+    for rider, waypoint in wanted.items():
+        expect = closest.get(waypoint, 0.0)
+        assert dist(after[m[rider]], before[rider]) == pytest.approx(expect, abs=0.05)
+    # the new points lie on the planned path
+    pieces = result.pieces()
+    for it in new.items[m[3]:m[10] + 1]:
+        if it.command == Cmd.NAV_WAYPOINT:
+            p = home.to_local(it)
+            assert min(q.closest(p).distance for q in pieces) < 0.05
+
+
+def test_speed_change_sets_the_turn_radius():
+    def radii(mission):
+        result = smooth_mission(mission, 40.0, 1.743, 22.0, piece_ends)
+        return [tr.radius_m for tr in result.runs[0].plan.transitions]
+
+    eta, g = 1.743, 9.81
+    rh = {v: v * v / (g * math.sqrt(eta * eta - 1)) for v in (18.0, 25.0)}
+    # 25 m/s is set on the leg into item 6, so every corner from item 4 on flies at 25 m/s
+    for r in radii(survey()):
+        assert rh[25.0] <= r < 1.3 * rh[25.0]
+    # without that change the run stays at 18 m/s: smaller radii
+    slow = Mission.of([it for it in survey().items if it.seq != 7])
+    for r in radii(slow):
+        assert rh[18.0] <= r < 1.3 * rh[18.0]
+
+
+def test_capacity_is_respected_or_refused():
+    with pytest.raises(InputError, match="capacity"):
+        smooth_mission(survey(), 40.0, 1.743, 22.0, piece_ends, capacity=10)
