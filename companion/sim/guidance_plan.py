@@ -26,7 +26,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from ..errors import InputError
-from ..geometry.pieces import Line, Piece
+from ..geometry.densify import densify as geometry_densify
+from ..geometry.pieces import Piece
 from ..geometry.vec import Vec3
 from .flight import G_MPS2, eas2tas
 
@@ -180,14 +181,6 @@ def densify(pieces: Sequence[Piece], max_chord_m: float,
         raise InputError("must be a positive number", field="max_sagitta_m")
     if not pieces:
         raise InputError("no pieces to densify", field="pieces")
-    points: list[Vec3] = [pieces[0].start]
-    for piece in pieces:
-        if isinstance(piece, Line):
-            points.append(piece.end)
-            continue
-        chord = max_chord_m if max_sagitta_m is None else min(
-            max_chord_m, chord_for_sagitta(piece.radius, max_sagitta_m))
-        step = 2.0 * math.asin(min(1.0, chord / (2.0 * piece.radius)))
-        n = max(1, math.ceil(piece.angle / step - 1e-9))
-        points.extend(piece.point_at_angle(piece.angle * i / n) for i in range(1, n + 1))
-    return points
+    dense = geometry_densify(pieces, math.inf if max_sagitta_m is None else max_sagitta_m,
+                             max_chord_m=max_chord_m)
+    return [pieces[0].start] + [p.point for p in dense.points]
