@@ -84,9 +84,12 @@ def test_budget_spreading_minimises_the_worst_error(pieces, tol, extra):
         if sum(combo) <= budget
     )
     got = max(sagitta_m(p.radius, p.angle, n) for p, n in zip(pieces, counts))
-    assert got <= best + 1e-12
     assert d.max_sagitta_m == pytest.approx(got)
     unlimited = densify(pieces, tol)
+    if len(unlimited.points) <= budget:  # the budget does not bind: fewest within tolerance
+        assert d.points == unlimited.points and got <= tol
+    else:  # it binds: no other split within the budget has a smaller worst error
+        assert got <= best + 1e-12
     assert d.budget_limited == (len(unlimited.points) > budget and got > tol)
 
 
