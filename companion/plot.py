@@ -9,7 +9,6 @@ from pathlib import Path as FilePath
 
 from .geometry.avoidance import Environment
 from .geometry.combined import Plan
-from .geometry.pieces import Piece
 
 KIND_COLOURS = {
     "straight": "tab:gray",
@@ -68,51 +67,61 @@ def _draw_environment(ax, plan: Plan, env: Environment) -> None:
                     if j == 0 and z == bottom else None)
 
 
-def plan_figure(plan: Plan, title: str = "", environment: Environment | None = None):
-    """A matplotlib figure of ``plan`` (Agg backend; nothing is shown), with the buildings and
-    fences of ``environment`` if given."""
+def plan_figure(plans: Plan | Sequence[Plan], title: str = "",
+                environment: Environment | None = None):
+    """A matplotlib figure of one plan or several (the runs of a mission), with the buildings
+    and fences of ``environment`` if given (Agg backend; nothing is shown)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(9, 7))
-    ax = fig.add_subplot(projection="3d")
-    ax.plot(*_xyz(plan.waypoints), "k--", lw=0.8, label="waypoint legs")
-    step = max(1.0, plan.length_m / 2000.0)
-    arcs_by_kind: dict[str, list[Piece]] = {}
-    for tr in plan.transitions:
-        arcs_by_kind.setdefault(tr.kind.value, []).extend(tr.pieces)
     from .geometry.pieces import Line
 
-    for piece in plan.path:
-        if isinstance(piece, Line):
-            ax.plot(*_xyz([piece.start, piece.end]), color="tab:gray", lw=1.5)
-    for kind, pieces in arcs_by_kind.items():
-        first = True
-        for piece in pieces:
-            ax.plot(*_xyz(piece.sample(step)), color=KIND_COLOURS[kind], lw=2,
-                    label=kind if first else None)
-            first = False
-    for i, w in enumerate(plan.waypoints, start=1):
-        ax.scatter([w[0]], [w[1]], [w[2]], color="k", s=12)
-        ax.text(w[0], w[1], w[2], f"  w{i}", fontsize=9)
-    if environment is not None:
-        _draw_environment(ax, plan, environment)
+    plans = [plans] if isinstance(plans, Plan) else list(plans)
+    fig = plt.figure(figsize=(9, 7))
+    ax = fig.add_subplot(projection="3d")
+    labelled: set[str] = set()
+
+    def label(name: str) -> str | None:
+        if name in labelled:
+            return None
+        labelled.add(name)
+        return name
+
+    number = 0
+    for plan in plans:
+        ax.plot(*_xyz(plan.waypoints), "k--", lw=0.8, label=label("waypoint legs"))
+        step = max(1.0, plan.length_m / 2000.0)
+        for piece in plan.path:
+            if isinstance(piece, Line):
+                ax.plot(*_xyz([piece.start, piece.end]), color="tab:gray", lw=1.5)
+        for tr in plan.transitions:
+            for piece in tr.pieces:
+                ax.plot(*_xyz(piece.sample(step)), color=KIND_COLOURS[tr.kind.value], lw=2,
+                        label=label(tr.kind.value))
+        for w in plan.waypoints:
+            number += 1
+            ax.scatter([w[0]], [w[1]], [w[2]], color="k", s=12)
+            ax.text(w[0], w[1], w[2], f"  w{number}", fontsize=9)
+        if environment is not None:
+            _draw_environment(ax, plan, environment)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.set_title(title or f"length {plan.length_m:.1f} m, "
-                 f"kinds {', '.join(k.value for k in plan.kinds)}")
+    if not title and len(plans) == 1:
+        title = (f"length {plans[0].length_m:.1f} m, "
+                 f"kinds {', '.join(k.value for k in plans[0].kinds)}")
+    ax.set_title(title)
     ax.legend(loc="upper left", fontsize=8)
     return fig, ax
 
 
-def save_plan_plot(plan: Plan, out: str | FilePath, title: str = "",
+def save_plan_plot(plans: Plan | Sequence[Plan], out: str | FilePath, title: str = "",
                    environment: Environment | None = None) -> None:
-    """Write the plan's 3D plot as a PNG."""
+    """Write the 3D plot of one plan or several as a PNG."""
     import matplotlib.pyplot as plt
 
-    fig, _ = plan_figure(plan, title, environment)
+    fig, _ = plan_figure(plans, title, environment)
     fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)

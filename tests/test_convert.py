@@ -10,7 +10,7 @@ import pytest
 from companion.errors import InputError
 from companion.geometry.pieces import Arc
 from companion.geometry.vec import dist
-from companion.mission.convert import Home, find_runs, smooth_mission
+from companion.mission.convert import Home, find_runs, mission_from_waypoints, smooth_mission
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
 
 HOME = (-353632622, 1491652374, 584.0)
@@ -132,3 +132,42 @@ def test_speed_change_sets_the_turn_radius():
 def test_capacity_is_respected_or_refused():
     with pytest.raises(InputError, match="capacity"):
         smooth_mission(survey(), 40.0, 1.743, 22.0, piece_ends, capacity=10)
+
+
+def test_plan_command_smooths_mission_files_end_to_end(tmp_path, capsys):
+    """Problem → smoothed .plan → plan again from the file: the kept ends are the problem's
+    waypoints, every new point lies on the planned path, and the JSON names every corner."""
+    import json
+
+    from companion.cli import main
+    from companion.mission.formats import read_file
+
+    out = tmp_path / "t4.plan"
+    assert main(["plan", "missions/paper-table4.yaml", "-o", str(out)]) == 0
+    capsys.readouterr()
+    ms = read_file(out)
+    home = Home.of(ms.mission[0])
+    pts = [home.to_local(it) for it in ms.mission.items[1:]]
+    assert dist(pts[0], (0, 0, 0)) < 0.02 and dist(pts[-1], (400, 430, 215)) < 0.02
+    assert main(["plan", "missions/paper-table4.yaml", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    from companion.geometry.pieces import piece_from_dict
+
+    pieces = [piece_from_dict(p) for p in doc["path"]]
+    for p in pts:
+        assert min(q.closest(p).distance for q in pieces) < 0.02
+    # chords stay within the 2 m tolerance: midpoints of consecutive points near the path
+    for a, b in zip(pts, pts[1:]):
+        mid = tuple((x + y) / 2 for x, y in zip(a, b))
+        assert min(q.closest(mid).distance for q in pieces) <= 2.0 + 0.02
+    raw = tmp_path / "plain.waypoints"
+    plain = mission_from_waypoints([(0, 0, 50), (400, 0, 50), (400, 400, 50), (0, 400, 50)],
+                                   home)
+    from companion.mission.formats import write_waypoints
+
+    write_waypoints(plain, raw)
+    assert main(["plan", str(raw), "--json", "--sensor-range", "30"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["original_items"] == 5 and doc["smoothed_items"] > 5
+    assert [w["index"] for w in doc["waypoints"]] == [2, 3]
+    assert all(w["planned_closest_m"] <= 30.0 + 1e-6 for w in doc["waypoints"])

@@ -12,7 +12,11 @@ from ..errors import InputError
 from ..geometry.avoidance import Environment, plan_avoiding
 from ..geometry.combined import forced, plan, select
 from ..geometry.transitions import Kind
+from ..mission.convert import Home, mission_from_waypoints
+from ..mission.formats import SUFFIXES, read_file, write_file
+from ..mission.model import MissionSet
 from ..obstacle_field import cylinders_from_specs, load_obstacle_field
+from ..pipeline import SmoothingSettings, smooth, smoothed_document
 from ..problem import Problem, load_problem
 from ..report import plan_document, plan_summary
 
@@ -23,14 +27,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="plan the smoothed trajectory of a mission or problem file",
                        description="Replace every corner by a flyable transition "
                                    "(Hota & Ghose 2017, Sec. 3.4.1).")
-    p.add_argument("mission", help="problem file (YAML, see contracts.md)")
+    p.add_argument("mission", help="problem file (.yaml, see contracts.md) or mission file "
+                                   "(.plan, .waypoints, .json items)")
     p.add_argument("--sensor-range", type=float, metavar="M",
                    help="dγ target in metres (default: the file's sensor_range)")
     p.add_argument("--transition", choices=TRANSITIONS, default="auto",
                    help="force one kind at every corner (default auto: the combined algorithm)")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--plot", metavar="FILE.png", help="write a 3D plot of the plan")
-    p.add_argument("-o", "--output", metavar="OUT", help="write the plan (.json)")
+    p.add_argument("-o", "--output", metavar="OUT",
+                   help="write the smoothed mission (.plan, .waypoints; from a problem file "
+                        "this needs its origin) or the plan document (.json; from a mission "
+                        "file, the lossless item dump)")
+    m = p.add_argument_group("mission files (vehicle and densification)")
+    m.add_argument("--airspeed", type=float, default=22.0, metavar="M/S",
+                   help="planning airspeed for mission files (default 22, ArduPlane's cruise)")
+    m.add_argument("--bank", type=float, default=35.0, metavar="DEG",
+                   help="planning bank angle for mission files (default 35: ArduPlane's "
+                        "45° roll limit less a 10° margin)")
+    m.add_argument("--chord", type=float, default=2.0, metavar="M",
+                   help="chord tolerance of the densified arcs (default 2 m)")
+    m.add_argument("--capacity", type=int, default=655, metavar="N",
+                   help="the vehicle's mission capacity in items (default 655, ArduPlane)")
+    m.add_argument("--acceptance-radius", type=int, default=0, metavar="M",
+                   help="NAV_WAYPOINT param2 of every densified point, whole metres 0–255 "
+                        "(default 0: the autopilot's WP_RADIUS)")
     g = p.add_argument_group("obstacles (Sec. 4)")
     g.add_argument("--obstacles", action="append", default=[], metavar="FILE",
                    help="obstacle-field file (buildings and fences) to add; repeatable")
@@ -43,11 +64,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _environment(problem: Problem, args: argparse.Namespace) -> Environment:
+def _environment(obstacles: tuple, args: argparse.Namespace) -> Environment:
     if not (math.isfinite(args.safety_margin) and args.safety_margin >= 0.0):
         raise InputError(f"must be a finite number ≥ 0, got {args.safety_margin}",
                          source="argument", field="--safety-margin")
-    cylinders = list(cylinders_from_specs(problem.obstacles))
+    cylinders = list(cylinders_from_specs(obstacles))
     fences = []
     for path in args.obstacles:
         extra = load_obstacle_field(path)
@@ -56,13 +77,25 @@ def _environment(problem: Problem, args: argparse.Namespace) -> Environment:
     return Environment(cylinders, args.safety_margin, fences)
 
 
-def run(args: argparse.Namespace) -> int:
-    problem = load_problem(args.mission)
-    sensor = problem.sensor_range_m if args.sensor_range is None else args.sensor_range
-    if args.sensor_range is not None and not args.sensor_range >= 0.0:
+def _sensor_range(args: argparse.Namespace, default: float) -> float:
+    if args.sensor_range is None:
+        return default
+    if not (math.isfinite(args.sensor_range) and args.sensor_range >= 0.0):
         raise InputError(f"must be ≥ 0, got {args.sensor_range}", source="argument",
                          field="--sensor-range")
-    env = _environment(problem, args)
+    return args.sensor_range
+
+
+def _is_mission_file(path: str) -> bool:
+    return FilePath(path).suffix.lower() in SUFFIXES
+
+
+def run(args: argparse.Namespace) -> int:
+    if _is_mission_file(args.mission):
+        return _run_mission(args)
+    problem = load_problem(args.mission)
+    sensor = _sensor_range(args, problem.sensor_range_m)
+    env = _environment(problem.obstacles, args)
     avoidance = None
     if env:
         kind = None if args.transition == "auto" else Kind(args.transition)
@@ -74,11 +107,7 @@ def run(args: argparse.Namespace) -> int:
         result = plan(problem.waypoints, problem.vehicle, sensor, selector, source=problem.source)
     doc = plan_document(result, avoidance)
     if args.output:
-        out = FilePath(args.output)
-        if out.suffix.lower() != ".json":
-            raise InputError(f"unsupported output format {out.suffix!r} (use .json)",
-                             source="argument", field="-o")
-        out.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        _write_problem_output(problem, args, sensor, env, doc)
     if args.plot:
         from ..plot import save_plan_plot
 
@@ -91,4 +120,79 @@ def run(args: argparse.Namespace) -> int:
         print(plan_summary(result, problem.name, avoidance))
         if args.plot:
             print(f"plot written to {args.plot}")
+        if args.output:
+            print(f"written to {args.output}")
+    return 0
+
+
+def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: float,
+                          env: Environment, doc: dict) -> None:
+    out = FilePath(args.output)
+    if out.suffix.lower() == ".json":  # the plan document
+        out.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        return
+    if out.suffix.lower() not in (".plan", ".waypoints"):
+        raise InputError(f"unsupported output format {out.suffix!r} (use .json for the plan, "
+                         ".plan or .waypoints for the smoothed mission)", source="argument",
+                         field="-o")
+    if args.transition != "auto":
+        raise InputError("a forced --transition cannot be written as a mission",
+                         source="argument", field="-o")
+    if problem.origin is None:
+        raise InputError("writing a mission needs the problem's origin (home)",
+                         source=problem.source, field="origin")
+    o = problem.origin
+    mission = mission_from_waypoints(problem.waypoints, Home(o.lat_deg, o.lon_deg, o.alt_m))
+    settings = _settings(args, sensor, env, problem.vehicle.airspeed_mps,
+                         problem.vehicle.max_load_factor)
+    smoothed, _ = smooth(MissionSet(mission), settings)
+    write_file(smoothed, out)
+
+
+def _settings(args: argparse.Namespace, sensor: float, env: Environment, airspeed: float,
+              eta: float) -> SmoothingSettings:
+    return SmoothingSettings(sensor, airspeed, eta, chord_tolerance_m=args.chord,
+                             capacity=args.capacity, acceptance_radius_m=args.acceptance_radius,
+                             environment=env if env else None, nu=args.nu,
+                             epsilon_m=args.epsilon)
+
+
+def _run_mission(args: argparse.Namespace) -> int:
+    if args.transition != "auto":
+        raise InputError("--transition applies to problem files only", source="argument",
+                         field="--transition")
+    if not (math.isfinite(args.bank) and 0.0 < args.bank < 89.0):
+        raise InputError(f"must be between 0 and 89°, got {args.bank}", source="argument",
+                         field="--bank")
+    original = read_file(args.mission)
+    env = _environment((), args)
+    settings = _settings(args, _sensor_range(args, 40.0), env, args.airspeed,
+                         1.0 / math.cos(math.radians(args.bank)))
+    smoothed, result = smooth(original, settings)
+    doc = smoothed_document(original, result)
+    if args.output:
+        write_file(smoothed, args.output)
+    if args.plot:
+        from ..plot import save_plan_plot
+
+        save_plan_plot([sr.plan for sr in result.runs], args.plot,
+                       title=FilePath(args.mission).name,
+                       environment=env if env else None)
+    if args.json:
+        json.dump(doc, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    print(f"{args.mission}: {doc['original_items']} items → {doc['smoothed_items']} items "
+          f"(capacity {settings.capacity}), sensor range {settings.sensor_range_m:g} m")
+    if not result.runs:
+        print("no run of three or more plain waypoints to smooth: the mission is unchanged")
+    for run_doc, sr in zip(doc["runs"], result.runs):
+        first, last = run_doc["items"]
+        kinds = ", ".join(tr.kind.value for tr in sr.plan.transitions)
+        print(f"  items {first}–{last}: {run_doc['length_m']:.1f} m, kinds {kinds}")
+    for w in doc["waypoints"]:
+        print(f"    item {w['index']:>4}: {w['kind']:<7} planned closest "
+              f"{w['planned_closest_m']:.1f} m")
+    if args.output:
+        print(f"written to {args.output}")
     return 0

@@ -113,6 +113,17 @@ class Smoothed:
         return [p for sr in self.runs for p in sr.plan.path.pieces]
 
 
+def mission_from_waypoints(waypoints: Sequence[Vec3], home: Home) -> Mission:
+    """A mission of home and one NAV_WAYPOINT (relative altitude) per local waypoint."""
+    items = [MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=round(home.lat_deg * 1e7),
+                         y=round(home.lon_deg * 1e7), z=home.alt_amsl_m)]
+    for w in waypoints:
+        lat, lon, z = home.to_global(w, Frame.GLOBAL_RELATIVE_ALT_INT)
+        items.append(MissionItem(0, Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_WAYPOINT, x=lat,
+                                 y=lon, z=z))
+    return Mission.of(items)
+
+
 def _is_plain_waypoint(item: MissionItem) -> bool:
     return (item.command == Cmd.NAV_WAYPOINT and item.frame in (RELATIVE_FRAMES | AMSL_FRAMES)
             and item.frame not in TERRAIN_FRAMES and item.param1 == 0.0)

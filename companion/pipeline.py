@@ -1,0 +1,104 @@
+"""The smoothing pipeline shared by ``companion plan`` (mission files) and ``companion sync``:
+a mission set in, the smoothed mission set out, with the plans behind it.
+
+Mission → runs → plan (with obstacles if any, Sec. 4.2) → densify (chord tolerance, item
+budget) → mission. Fence and rally lists pass through untouched.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+from .errors import InputError
+from .geometry.avoidance import Environment, plan_avoiding
+from .geometry.combined import Plan, plan
+from .geometry.densify import densify
+from .geometry.pieces import Piece
+from .geometry.vec import Vec3
+from .geometry.vehicle import Vehicle
+from .mission.convert import Smoothed, smooth_mission
+from .mission.model import MissionSet
+
+
+@dataclass(frozen=True, slots=True)
+class SmoothingSettings:
+    """How to smooth: the planning vehicle and sensor range, and how to densify.
+
+    ``acceptance_radius_m`` goes into NAV_WAYPOINT param2 of every new point (0 leaves the
+    autopilot's WP_RADIUS); ``max_chord_m`` caps the spacing of arc points.
+    """
+
+    sensor_range_m: float
+    airspeed_mps: float
+    max_load_factor: float
+    chord_tolerance_m: float = 2.0
+    capacity: int = 655
+    acceptance_radius_m: int = 0
+    max_chord_m: float | None = None
+    environment: Environment | None = None
+    nu: int = 10
+    epsilon_m: float | None = None
+
+    def __post_init__(self) -> None:
+        for name, value, ok in (
+                ("sensor_range", self.sensor_range_m, self.sensor_range_m >= 0.0),
+                ("chord_tolerance", self.chord_tolerance_m, self.chord_tolerance_m > 0.0),
+                ("capacity", self.capacity, self.capacity >= 2),
+                ("acceptance_radius", self.acceptance_radius_m,
+                 0 <= self.acceptance_radius_m <= 255)):
+            if not (math.isfinite(value) and ok):
+                raise InputError(f"out of range: {value!r}", source="settings", field=name)
+        Vehicle(self.airspeed_mps, self.max_load_factor)  # validates both
+
+    @classmethod
+    def from_bank(cls, sensor_range_m: float, airspeed_mps: float, bank_deg: float,
+                  **kw) -> SmoothingSettings:
+        if not (math.isfinite(bank_deg) and 0.0 < bank_deg < 89.0):
+            raise InputError(f"bank must be between 0 and 89°, got {bank_deg}",
+                             source="settings", field="bank")
+        return cls(sensor_range_m, airspeed_mps, 1.0 / math.cos(math.radians(bank_deg)), **kw)
+
+
+def _densifier(settings: SmoothingSettings):
+    def points(pieces: Sequence[Piece], budget: int) -> list[tuple[Vec3, float]]:
+        d = densify(pieces, settings.chord_tolerance_m, budget=budget,
+                    max_chord_m=settings.max_chord_m)
+        return [(p.point, p.s_m) for p in d.points]
+
+    return points
+
+
+def _planner(settings: SmoothingSettings):
+    env = settings.environment
+    if not env:
+        return plan
+
+    def avoiding(pts, vehicles, sensor_range_m, source="waypoints") -> Plan:
+        return plan_avoiding(pts, vehicles, sensor_range_m, env, settings.nu, settings.epsilon_m,
+                             source=source).plan
+
+    return avoiding
+
+
+def smooth(ms: MissionSet, settings: SmoothingSettings) -> tuple[MissionSet, Smoothed]:
+    """The smoothed mission set (fence and rally unchanged) and what was planned."""
+    result = smooth_mission(ms.mission, settings.sensor_range_m, settings.max_load_factor,
+                            settings.airspeed_mps, _densifier(settings), settings.capacity,
+                            settings.acceptance_radius_m, _planner(settings))
+    return replace(ms, mission=result.mission), result
+
+
+def smoothed_document(original: MissionSet, result: Smoothed) -> dict:
+    """The JSON summary of a smoothing (the `sync --json` fields that need no vehicle)."""
+    return {
+        "original_items": len(original.mission),
+        "smoothed_items": len(result.mission),
+        "kinds": [tr.kind.value for sr in result.runs for tr in sr.plan.transitions],
+        "runs": [{"items": [sr.run.nav[0], sr.run.nav[-1]],
+                  "length_m": round(sr.plan.length_m, 3),
+                  "flight_time_s": round(sr.plan.flight_time_s, 3)} for sr in result.runs],
+        "waypoints": result.waypoints,
+        "path": [p.to_dict() for p in result.pieces()],
+    }
