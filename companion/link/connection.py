@@ -1,0 +1,182 @@
+"""An asyncio MAVLink connection over pymavlink (serial, ``udpin``/``udpout``, ``tcp``),
+MAVLink 2 with optional signing, that runs sans-IO mission transfers.
+
+    async with MavlinkLink("udpin:127.0.0.1:14550") as link:
+        vehicle = await link.wait_vehicle()
+        outcome = await link.run(Download())
+
+The socket (or serial port) is read with the event loop's ``add_reader``; one transfer runs at
+a time; our GCS heartbeat goes out at 1 Hz so ``udpout`` peers learn where we are.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import hashlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink import mavutil
+
+from ..errors import InputError, LinkError
+from ..mission.messages import Message
+from ..mission.protocol import Event, Outcome, Progress, Send, Timeouts, Transfer, Work
+from . import codec
+
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleInfo:
+    """The vehicle whose heartbeat we heard."""
+
+    system: int
+    component: int
+    autopilot: int
+    vehicle_type: int
+
+    @property
+    def is_ardupilot(self) -> bool:
+        return self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA
+
+
+def signing_key(passphrase: str) -> bytes:
+    """The 32-byte MAVLink 2 signing key of a passphrase (SHA-256, as MAVProxy derives it)."""
+    return hashlib.sha256(passphrase.encode()).digest()
+
+
+class MavlinkLink:
+    """One pymavlink connection; use it as an async context manager."""
+
+    def __init__(self, url: str, *, source_system: int = 255, source_component: int = 190,
+                 key: bytes | None = None, timeouts: Timeouts | None = None):
+        self.url = url
+        self.source = (source_system, source_component)
+        self.key = key
+        self.timeouts = timeouts or Timeouts()
+        self.vehicle: VehicleInfo | None = None
+        self._conn: Any = None
+        self._queue: asyncio.Queue[Message] = asyncio.Queue()
+        self._heard = asyncio.Event()
+        self._lock = asyncio.Lock()
+        self._tasks: list[asyncio.Task[None]] = []
+        self.status_texts: list[str] = []
+
+    async def __aenter__(self) -> MavlinkLink:
+        try:
+            self._conn = mavutil.mavlink_connection(
+                self.url, source_system=self.source[0], source_component=self.source[1],
+                autoreconnect=False)
+        except Exception as e:  # pymavlink raises bare OSErrors, serial errors, ValueErrors
+            raise LinkError(f"cannot open {self.url}: {e}") from e
+        if self.key is not None:
+            self._conn.setup_signing(self.key, sign_outgoing=True)
+        fd = getattr(self._conn, "fd", None)
+        if fd is None:
+            self._conn.close()
+            raise InputError(f"connection {self.url!r} has no pollable file descriptor",
+                             source="argument", field="--connect")
+        loop = asyncio.get_running_loop()
+        loop.add_reader(fd, self._readable)
+        self._fd = fd
+        self._tasks.append(asyncio.create_task(self._heartbeats()))
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError):
+                await t
+        asyncio.get_running_loop().remove_reader(self._fd)
+        self._conn.close()
+
+    # --- receiving -----------------------------------------------------------------------------
+    def _readable(self) -> None:
+        while True:
+            try:
+                m = self._conn.recv_msg()
+            except OSError:
+                return  # e.g. ECONNREFUSED on udpout before the peer listens
+            if m is None:
+                return
+            self._dispatch(m)
+
+    def _dispatch(self, m: Any) -> None:
+        t = m.get_type()
+        if t == "BAD_DATA":
+            return
+        src = (m.get_srcSystem(), m.get_srcComponent())
+        if t == "HEARTBEAT" and self.vehicle is None and m.type != MAV_TYPE_GCS \
+                and m.autopilot != MAV_AUTOPILOT_INVALID:
+            self.vehicle = VehicleInfo(src[0], src[1], m.autopilot, m.type)
+            self._heard.set()
+        v = self.vehicle
+        if v is None or src != (v.system, v.component):
+            return
+        if getattr(m, "target_system", self.source[0]) not in (0, self.source[0]):
+            return
+        msg = codec.decode(m)
+        if msg is None:
+            return
+        if t == "STATUSTEXT":
+            self.status_texts.append(msg.text)
+        self._queue.put_nowait(msg)
+
+    async def _heartbeats(self) -> None:
+        while True:
+            with contextlib.suppress(OSError):
+                self._conn.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            await asyncio.sleep(1.0)
+
+    async def wait_vehicle(self, timeout_s: float = 10.0) -> VehicleInfo:
+        """Wait for the first autopilot heartbeat; its sender is the vehicle we talk to."""
+        try:
+            await asyncio.wait_for(self._heard.wait(), timeout_s)
+        except asyncio.TimeoutError:
+            raise LinkError(f"no vehicle heartbeat on {self.url} within {timeout_s:g} s") \
+                from None
+        assert self.vehicle is not None
+        return self.vehicle
+
+    # --- transfers -----------------------------------------------------------------------------
+    def send(self, msg: Message) -> None:
+        if self.vehicle is None:
+            raise LinkError("no vehicle yet: call wait_vehicle() first")
+        try:
+            self._conn.mav.send(codec.encode(self._conn.mav, msg,
+                                             (self.vehicle.system, self.vehicle.component)))
+        except OSError as e:
+            raise LinkError(f"cannot send on {self.url}: {e}") from e
+
+    async def run(self, work: Work, *, timeouts: Timeouts | None = None,
+                  on_progress: Callable[[Progress], None] | None = None) -> Outcome:
+        """Run one transfer to its end (success or a typed failure in the outcome)."""
+        loop = asyncio.get_running_loop()
+        async with self._lock:
+            while not self._queue.empty():  # answers to earlier transfers are stale now
+                self._queue.get_nowait()
+            t = Transfer(work, timeouts or self.timeouts)
+            self._apply(t.start(loop.time()), on_progress)
+            while t.outcome is None:
+                deadline = t.next_deadline()
+                assert deadline is not None
+                try:
+                    msg = await asyncio.wait_for(self._queue.get(),
+                                                 max(0.0, deadline - loop.time()))
+                except asyncio.TimeoutError:
+                    self._apply(t.handle_timeout(loop.time()), on_progress)
+                    continue
+                self._apply(t.receive(msg, loop.time()), on_progress)
+            return t.outcome
+
+    def _apply(self, events: list[Event], on_progress: Callable[[Progress], None] | None) -> None:
+        for ev in events:
+            if isinstance(ev, Send):
+                self.send(ev.message)
+            elif isinstance(ev, Progress) and on_progress is not None:
+                on_progress(ev)

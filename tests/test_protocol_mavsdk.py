@@ -1,0 +1,90 @@
+"""Our GCS side against MAVSDK's MissionRawServer as an independent vehicle, over UDP on
+127.0.0.1, cleanly and through a lossy proxy (30 % drops, 5 % duplicates, reordering)."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+
+import pytest
+
+from companion.link.connection import MavlinkLink
+from companion.mission.model import Cmd, Mission, MissionItem
+from companion.mission.protocol import Download, Result, Timeouts, Upload
+from tests.mavsdk_vehicle import mavsdk_vehicle
+from tests.udp_proxy import LossyUdpProxy
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def survey(n: int) -> Mission:
+    """n items: home, takeoff, speed, then waypoints with camera triggers every tenth."""
+    items = []
+    for i in range(n):
+        if i == 0:
+            it = MissionItem(0, 0, Cmd.NAV_WAYPOINT, x=-353632622, y=1491652374, z=584.0)
+        elif i == 1:
+            it = MissionItem(1, 3, Cmd.NAV_TAKEOFF, param1=15.0, x=-353612345, y=1491651234,
+                             z=60.0)
+        elif i % 10 == 2:
+            it = MissionItem(i, 2, Cmd.DO_SET_CAM_TRIGG_DIST, param1=30.0 + i, param3=1.0)
+        else:
+            it = MissionItem(i, 6, Cmd.NAV_WAYPOINT, param2=float(i % 7), x=-353600000 + 37 * i,
+                             y=1491600000 - 53 * i, z=100.0 + 0.01 * i)
+        items.append(it)
+    return Mission(tuple(items))
+
+
+async def _round_trip(n: int, lossy: bool, seed: int = 7) -> tuple:
+    port = free_port()
+    timeouts = Timeouts(default_s=0.1, item_s=0.05, retries=5) if lossy else Timeouts()
+    with mavsdk_vehicle(port, timeout_s=0.1 if lossy else None) as vehicle:
+        if lossy:
+            front = free_port()
+            proxy = LossyUdpProxy(front, port, seed=seed)
+            await proxy.__aenter__()
+            port = front
+        try:
+            async with MavlinkLink(f"udpout:127.0.0.1:{port}", timeouts=timeouts) as link:
+                await link.wait_vehicle(timeout_s=20.0)
+                m = survey(n)
+                up = await link.run(Upload(m))
+                down = await link.run(Download())
+        finally:
+            if lossy:
+                await proxy.__aexit__()
+        # what the vehicle really holds, read again over a clean link by another GCS
+        async with MavlinkLink(f"udpout:127.0.0.1:{vehicle.port}", source_system=254) as clean:
+            await clean.wait_vehicle(timeout_s=20.0)
+            truth = await clean.run(Download())
+        assert truth.ok, str(truth)
+        return m, up, down, vehicle.stored, truth.mission
+
+
+@pytest.mark.parametrize("n", [1, 100, 2000])
+def test_upload_and_download_are_exact(n: int) -> None:
+    m, up, down, stored, truth = asyncio.run(_round_trip(n, lossy=False))
+    assert up.ok, str(up)
+    assert stored == m == truth
+    assert down.ok, str(down)
+    assert down.mission == m
+
+
+CLEAN_ERRORS = (Result.TIMEOUT, Result.CANCELLED, Result.VEHICLE_ERROR, Result.PROTOCOL_ERROR)
+
+
+@pytest.mark.parametrize("n", [1, 100, 2000])
+def test_lossy_link_gives_the_exact_mission_or_a_clean_error(n: int) -> None:
+    m, up, down, stored, truth = asyncio.run(_round_trip(n, lossy=True))
+    assert up.ok or up.result in CLEAN_ERRORS, str(up)
+    assert down.ok or down.result in CLEAN_ERRORS, str(down)
+    if up.ok:
+        assert stored == m == truth
+    if down.ok:
+        assert down.mission == truth  # never a silent difference
+    # whatever MAVSDK kept of a failed upload is a prefix of what we sent, in order
+    assert truth.items == m.items[:len(truth)]
