@@ -26,9 +26,9 @@ What it reproduces (seen on ArduPlane SITL V4.7.0-dev, GCS_MAVLink/MissionItemPr
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
+from ..mission.dialect import ardupilot_stored_form
 from ..mission.messages import (
     Ack,
     ClearAll,
@@ -43,7 +43,7 @@ from ..mission.messages import (
     StatusText,
     WritePartialList,
 )
-from ..mission.model import DE_INT_FRAME, Cmd, Frame, Mission, MissionItem, MissionType
+from ..mission.model import Cmd, Frame, Mission, MissionItem, MissionType
 
 Address = tuple[int, int]
 
@@ -85,19 +85,6 @@ class _Upload:
     expected: int
     last_item_s: float
     last_request_s: float
-
-
-def stored_form(item: MissionItem) -> MissionItem:
-    """What ArduPilot gives back for ``item`` once stored (autopilot-facts.md)."""
-    it = replace(item, frame=DE_INT_FRAME.get(item.frame, item.frame), current=0)
-    if it.command == Cmd.NAV_WAYPOINT and it.mission_type == MissionType.MISSION:
-        it = replace(it, param1=0.0, param4=0.0, param2=_whole_0_255(it.param2),
-                     param3=_whole_0_255(it.param3))
-    return it
-
-
-def _whole_0_255(v: float) -> float:
-    return 0.0 if math.isnan(v) else float(min(255, max(0, round(v))))
 
 
 @dataclass
@@ -257,7 +244,7 @@ class ArduPilotMissionVehicle:
             return [self._ack(MissionResult.UNSUPPORTED, mt, sender)]
         stored = self.lists[mt]
         if not (mt == MissionType.MISSION and item.seq == 0):  # item 0 is home: ignored
-            new = stored_form(item)
+            new = ardupilot_stored_form(item)
             if item.seq < len(stored):
                 stored[item.seq] = new
             else:

@@ -1,0 +1,133 @@
+"""Safe writes against the scripted ArduPilot vehicle: backup, verify, restore, tell."""
+
+from __future__ import annotations
+
+import asyncio
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from companion.errors import LinkError
+from companion.mission.dialect import Dialect
+from companion.mission.formats import read_file, read_plan
+from companion.mission.messages import Ack, Count, Item, MissionResult
+from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.protocol import Outcome, Result, Transfer, Upload, Work
+from companion.mission.safe_write import safe_push
+from companion.sim.ardupilot_mission import ArduPilotMissionVehicle
+from companion.sim.channel import SimulatedChannel
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+SURVEY = read_plan(MISSIONS / "survey.plan")
+
+
+class CutVehicle(ArduPilotMissionVehicle):
+    """An ArduPilot whose link dies after ``cut_at`` items of the next upload and comes back
+    once the vehicle has given up on that upload (8 s without items)."""
+
+    cut_at: int | None = None
+
+    def receive(self, msg, sender, now):
+        if self.cut_at is not None and isinstance(msg, Item) and msg.item.seq >= self.cut_at:
+            return []
+        return super().receive(msg, sender, now)
+
+    def handle_timeout(self, now):
+        out = super().handle_timeout(now)
+        if any(o.message == Ack(MissionResult.OPERATION_CANCELLED) for o in out):
+            self.cut_at = None
+        return out
+
+
+def setup(old: Mission) -> tuple[CutVehicle, SimulatedChannel]:
+    home = old[0]
+    v = CutVehicle(home)
+    v.booted_at_s = -100.0
+    ch = SimulatedChannel(v)
+    assert ch.run(Transfer(Upload(old))).ok
+    return v, ch
+
+
+def runner(ch: SimulatedChannel):
+    async def run(work: Work) -> Outcome:
+        return ch.run(Transfer(work))
+    return run
+
+
+def old_mission() -> Mission:
+    m = SURVEY.mission
+    return Mission(m.items[:6])
+
+
+def test_push_verifies_and_keeps_a_backup(tmp_path: Path) -> None:
+    v, ch = setup(old_mission())
+    before = v.stored()
+    report = asyncio.run(safe_push(runner(ch), SURVEY, dialect=Dialect.ARDUPILOT,
+                                   types=tuple(MissionType), state_dir=tmp_path))
+    assert report.written == {"mission": 16, "fence": 5, "rally": 2}
+    backup = read_file(report.backup)
+    assert backup.mission == before
+    assert report.backup.parent == tmp_path / "backups"
+    stored = v.stored()
+    assert stored != before and len(stored) == 16
+    assert v.stored(MissionType.FENCE) == SURVEY.fence
+    assert report.normalised > 0  # NAV_WAYPOINT yaw NaN is stored as 0 by ArduPilot
+
+
+def test_upload_interrupted_half_way_ends_with_the_backup_verified(tmp_path: Path) -> None:
+    old = old_mission()
+    v, ch = setup(old)
+    before = v.stored()
+    v.cut_at = 8
+    with pytest.raises(LinkError) as e:
+        asyncio.run(safe_push(runner(ch), SURVEY, dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
+    msg = str(e.value)
+    assert "the vehicle has its previous mission back (6 items, verified" in msg
+    assert e.value.exit_code != 0
+    assert v.stored() == before
+
+
+def test_restore_failure_says_the_mission_is_unknown(tmp_path: Path) -> None:
+    v, ch = setup(old_mission())
+    before = v.stored()
+
+    async def run(work: Work) -> Outcome:
+        if isinstance(work, Upload) and work.mission == before:
+            v.cut_at = 2  # the restore is cut too
+        return ch.run(Transfer(work))
+
+    v.cut_at = 8
+    with pytest.raises(LinkError) as e:
+        asyncio.run(safe_push(run, SURVEY, dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
+    assert "RESTORING the previous mission FAILED" in str(e.value)
+    assert "do not fly it" in str(e.value) and "companion push" in str(e.value)
+
+
+def test_a_vehicle_that_changes_an_item_is_caught_and_restored(tmp_path: Path) -> None:
+    v, ch = setup(old_mission())
+    real = v.receive
+    uploads = []
+
+    def corrupting(msg, sender, now):
+        if isinstance(msg, Count):
+            uploads.append(msg)
+        if isinstance(msg, Item) and msg.item.seq == 3 and len(uploads) == 1:
+            msg = Item(replace(msg.item, z=msg.item.z + 1.0))  # a bit flipped in storage
+        return real(msg, sender, now)
+
+    v.receive = corrupting
+    before = v.stored()
+    with pytest.raises(LinkError, match=r"item 3: z .* != .*previous mission back"):
+        asyncio.run(safe_push(runner(ch), MissionSet(SURVEY.mission), dialect=Dialect.ARDUPILOT,
+                              state_dir=tmp_path))
+    assert v.stored() == before
+
+
+def test_cannot_read_the_vehicle_means_nothing_is_written(tmp_path: Path) -> None:
+    async def dead(work: Work) -> Outcome:
+        return Outcome(work, Result.TIMEOUT, "no answer")
+
+    with pytest.raises(LinkError, match="cannot read the vehicle's mission"):
+        asyncio.run(safe_push(dead, SURVEY, dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
+    assert not (tmp_path / "backups").exists()
