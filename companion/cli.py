@@ -10,7 +10,7 @@ import sys
 from .errors import CompanionError
 
 #: Subcommand modules under ``companion.commands``, in the order ``--help`` lists them.
-COMMANDS = ("plan",)
+COMMANDS = ("plan", "pull", "push")
 
 
 def build_parser() -> argparse.ArgumentParser:

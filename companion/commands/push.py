@@ -1,0 +1,49 @@
+"""``companion push FILE --connect URL``: a verified upload (backup, write, read back,
+restore on any failure; see :mod:`companion.mission.safe_write`)."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+from pathlib import Path
+
+from ..link.session import add_link_arguments, dialect_of, open_vehicle
+from ..mission.formats import SUFFIXES, read_file
+from ..mission.model import MissionSet, MissionType
+from ..mission.safe_write import PushReport, default_state_dir, safe_push
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("push", help="upload a mission file, verified, with a backup",
+                       description="Back up what the vehicle has, upload FILE, read it back and "
+                                   "compare; on any failure restore the backup and exit "
+                                   "non-zero saying what is on the vehicle. The fence and rally "
+                                   "points are written only if FILE has some.")
+    p.add_argument("file", metavar="FILE", help=f"mission file ({', '.join(SUFFIXES)})")
+    add_link_arguments(p)
+    p.add_argument("--state-dir", type=Path, metavar="DIR",
+                   help=f"where backups go (default {default_state_dir()})")
+    p.set_defaults(func=run)
+
+
+def lists_to_write(ms: MissionSet) -> tuple[MissionType, ...]:
+    return (MissionType.MISSION,) + tuple(t for t in (MissionType.FENCE, MissionType.RALLY)
+                                          if ms.by_type(t).items)
+
+
+async def push(args: argparse.Namespace, ms: MissionSet) -> PushReport:
+    async with open_vehicle(args) as (link, vehicle):
+        return await safe_push(link.run, ms, dialect=dialect_of(vehicle),
+                               types=lists_to_write(ms), state_dir=args.state_dir,
+                               label=f"sys{vehicle.system}")
+
+
+def run(args: argparse.Namespace) -> int:
+    ms = read_file(args.file)
+    report = asyncio.run(push(args, ms))
+    counts = ", ".join(f"{n} {name} items" for name, n in report.written.items())
+    note = f" ({report.normalised} stored in the autopilot's own form)" if report.normalised \
+        else ""
+    print(f"pushed and verified {counts}{note}; previous contents backed up to "
+          f"{report.backup}")
+    return 0

@@ -1,0 +1,46 @@
+"""The command-line side of a link: ``--connect`` and friends, and opening the vehicle."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from ..errors import InputError
+from ..mission.dialect import Dialect
+from .connection import MavlinkLink, VehicleInfo, signing_key
+
+
+def add_link_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--connect", required=True, metavar="URL",
+                   help="pymavlink connection: udpin:127.0.0.1:14550, udpout:HOST:PORT, "
+                        "tcp:HOST:PORT or /dev/ttyACM0,921600")
+    p.add_argument("--source-system", type=int, default=255, metavar="ID",
+                   help="our MAVLink system id (default 255)")
+    p.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds to wait for the vehicle's heartbeat (default 10)")
+    p.add_argument("--signing-passphrase-env", metavar="VAR",
+                   help="sign MAVLink 2 with the key derived from the passphrase in this "
+                        "environment variable")
+
+
+def dialect_of(vehicle: VehicleInfo) -> Dialect:
+    return Dialect.ARDUPILOT if vehicle.is_ardupilot else Dialect.EXACT
+
+
+@asynccontextmanager
+async def open_vehicle(args: argparse.Namespace) -> AsyncIterator[tuple[MavlinkLink,
+                                                                         VehicleInfo]]:
+    key = None
+    if args.signing_passphrase_env:
+        passphrase = os.environ.get(args.signing_passphrase_env)
+        if not passphrase:
+            raise InputError(f"environment variable {args.signing_passphrase_env} is not set",
+                             source="argument", field="--signing-passphrase-env")
+        key = signing_key(passphrase)
+    if not 1 <= args.source_system <= 255:
+        raise InputError("must be 1..255", source="argument", field="--source-system")
+    async with MavlinkLink(args.connect, source_system=args.source_system, key=key) as link:
+        vehicle = await link.wait_vehicle(args.heartbeat_timeout)
+        yield link, vehicle
