@@ -11,7 +11,6 @@ import bisect
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Union
 
 from .vec import Vec3, angle_between, axpy, combo, cross, dist, dot, norm, scale, sub, vec
 
@@ -19,7 +18,8 @@ TWO_PI = 2.0 * math.pi
 
 
 def _finite(v: Vec3, name: str) -> None:
-    if not all(math.isfinite(c) for c in v):
+    # a sum is finite only if every term is (NaN and ±inf propagate; overflow needs |c| > 1e307)
+    if not math.isfinite(v[0] + v[1] + v[2]):
         raise ValueError(f"{name} must be finite, got {v}")
 
 
@@ -170,7 +170,7 @@ class Arc:
                 "radius": self.radius, "start": list(self.start), "angle": self.angle}
 
 
-Piece = Union[Line, Arc]
+Piece = Line | Arc
 
 
 def arc_between(center: Vec3, normal: Vec3, radius: float, start: Vec3, end: Vec3) -> Arc:
