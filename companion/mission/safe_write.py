@@ -7,7 +7,8 @@ leave half a mission. :func:`safe_push` therefore, for every list it writes:
    directory) before anything is written;
 2. uploads the new list, downloads it again and compares item by item (allowing only the
    vehicle's documented normalisations, :mod:`companion.mission.dialect`);
-3. on any failure or mismatch uploads the backup, downloads and compares again, and raises a
+3. on any failure or mismatch reads the list again and, unless it is still exactly the backup,
+   uploads the backup, downloads and compares again; then raises a
    :class:`~companion.errors.LinkError` that says exactly what is now on the vehicle.
 """
 
@@ -98,6 +99,14 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
                                         else "")
     lines = [f"writing the {_name(failed)} failed or did not read back exactly: {shown}"]
     for t in written:
+        try:
+            unchanged = not mismatches(old[t], await _download(run, t), Dialect.EXACT)
+        except LinkError:
+            unchanged = False
+        if unchanged:  # e.g. NO_SPACE or DENIED before anything was stored
+            lines.append(f"the vehicle still has its previous {_name(t)}, unchanged "
+                         f"({len(old[t])} items, verified against the backup {backup})")
+            continue
         restore_problems = await _write_and_verify(run, old[t], dialect)
         if restore_problems:
             lines.append(

@@ -1,0 +1,90 @@
+"""Put a sans-IO vehicle (such as :class:`~companion.sim.ardupilot_mission.
+ArduPilotMissionVehicle`) on a real pymavlink connection: it heartbeats as an ArduPilot plane,
+answers mission messages from any GCS, and runs its timers on the event loop's clock.
+
+    async with VehicleServer("udpin:127.0.0.1:14550", vehicle):
+        ...  # a GCS can now talk to it
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from typing import Any
+
+from pymavlink import mavutil
+
+from ..sim.ardupilot_mission import ArduPilotMissionVehicle, Outgoing
+from . import codec
+
+MAV_TYPE_FIXED_WING = 1
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+
+
+class VehicleServer:
+    """Serves ``vehicle`` on ``url`` as system ``system`` component 1 (autopilot)."""
+
+    def __init__(self, url: str, vehicle: ArduPilotMissionVehicle, *, system: int = 1):
+        self.url = url
+        self.vehicle = vehicle
+        self.system = system
+        self._tasks: list[asyncio.Task[None]] = []
+        self._wake = asyncio.Event()
+
+    async def __aenter__(self) -> VehicleServer:
+        self._conn: Any = mavutil.mavlink_connection(self.url, source_system=self.system,
+                                                     source_component=1)
+        self._loop = asyncio.get_running_loop()
+        self.vehicle.booted_at_s = self._loop.time()
+        self._loop.add_reader(self._conn.fd, self._readable)
+        self._tasks = [asyncio.create_task(self._heartbeats()),
+                       asyncio.create_task(self._timers())]
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError):
+                await t
+        self._loop.remove_reader(self._conn.fd)
+        self._conn.close()
+
+    def _send(self, out: list[Outgoing]) -> None:
+        for o in out:
+            with contextlib.suppress(OSError):
+                self._conn.mav.send(codec.encode(self._conn.mav, o.message, o.to))
+        self._wake.set()
+
+    def _readable(self) -> None:
+        while True:
+            try:
+                m = self._conn.recv_msg()
+            except OSError:
+                return
+            if m is None:
+                return
+            if getattr(m, "target_system", self.system) not in (0, self.system):
+                continue
+            msg = codec.decode(m) if m.get_type() != "BAD_DATA" else None
+            if msg is not None:
+                sender = (m.get_srcSystem(), m.get_srcComponent())
+                self._send(self.vehicle.receive(msg, sender, self._loop.time()))
+
+    async def _heartbeats(self) -> None:
+        while True:
+            with contextlib.suppress(OSError):
+                self._conn.mav.heartbeat_send(MAV_TYPE_FIXED_WING, MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                              0, 0, 4)
+                self._conn.mav.send(codec.encode(self._conn.mav,
+                                                 self.vehicle.current_message(), (0, 0)))
+            await asyncio.sleep(1.0)
+
+    async def _timers(self) -> None:
+        while True:
+            deadline = self.vehicle.next_deadline()
+            self._wake.clear()
+            timeout = None if deadline is None else max(0.0, deadline - self._loop.time())
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._wake.wait(), timeout)
+            self._send(self.vehicle.handle_timeout(self._loop.time()))

@@ -1,0 +1,98 @@
+"""``companion pull`` and ``companion push`` end to end over UDP on 127.0.0.1, against the
+scripted ArduPilot vehicle served by :class:`companion.link.vehicle_server.VehicleServer`."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+
+from companion.cli import main
+from companion.link.vehicle_server import VehicleServer
+from companion.mission.dialect import Dialect, mismatches
+from companion.mission.formats import read_file, read_plan
+from companion.mission.model import MissionType
+from companion.sim.ardupilot_mission import ArduPilotMissionConfig, ArduPilotMissionVehicle
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextmanager
+def served(vehicle: ArduPilotMissionVehicle) -> Iterator[int]:
+    """The vehicle on udpin:127.0.0.1:PORT in a thread of its own; yields PORT."""
+    port = free_port()
+    ready, stop = threading.Event(), threading.Event()
+
+    async def serve() -> None:
+        async with VehicleServer(f"udpin:127.0.0.1:{port}", vehicle):
+            ready.set()
+            while not stop.is_set():
+                await asyncio.sleep(0.02)
+
+    t = threading.Thread(target=asyncio.run, args=(serve(),), daemon=True)
+    t.start()
+    assert ready.wait(5.0)
+    try:
+        yield port
+    finally:
+        stop.set()
+        t.join(5.0)
+
+
+def plane(**cfg) -> ArduPilotMissionVehicle:
+    return ArduPilotMissionVehicle.at(-353632622, 1491652374, 584.0,
+                                      config=ArduPilotMissionConfig(**cfg))
+
+
+def test_push_then_pull_round_trips_the_survey(tmp_path: Path, capsys) -> None:
+    v = plane(boot_busy_s=0.0)
+    with served(v) as port:
+        url = f"udpout:127.0.0.1:{port}"
+        assert main(["push", str(MISSIONS / "survey.plan"), "--connect", url,
+                     "--state-dir", str(tmp_path / "state")]) == 0
+        out = capsys.readouterr().out
+        assert "pushed and verified 16 mission items, 5 fence items, 2 rally items" in out
+        assert main(["pull", "--connect", url, "-o", str(tmp_path / "back.plan")]) == 0
+        assert main(["pull", "--connect", url, "-o", str(tmp_path / "back.waypoints")]) == 0
+    plan = read_plan(MISSIONS / "survey.plan")
+    back = read_file(tmp_path / "back.plan")
+    for t in MissionType:
+        assert mismatches(plan.by_type(t), back.by_type(t), Dialect.ARDUPILOT) == []
+    assert back.fence == plan.fence and back.rally == plan.rally
+    assert read_file(tmp_path / "back.waypoints").mission == back.mission
+    assert len(list((tmp_path / "state" / "backups").iterdir())) == 1
+
+
+def test_push_during_boot_fails_cleanly_and_says_the_mission_is_unchanged(tmp_path: Path,
+                                                                           capsys) -> None:
+    v = plane(boot_busy_s=60.0)
+    with served(v) as port:
+        code = main(["push", str(MISSIONS / "survey.waypoints"), "--connect",
+                     f"udpout:127.0.0.1:{port}", "--state-dir", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 4
+    assert "NO_SPACE" in err and "still has its previous mission, unchanged (1 items" in err
+    assert len(v.stored()) == 1
+
+
+def test_pull_without_a_vehicle_is_a_link_error(capsys) -> None:
+    code = main(["pull", "--connect", f"udpout:127.0.0.1:{free_port()}", "-o", "x.plan",
+                 "--heartbeat-timeout", "0.3"])
+    assert code == 4 and "no vehicle heartbeat" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args", [["pull", "-o", "x.txt"], ["push", "nope.kml"]])
+def test_bad_arguments_are_input_errors(args, capsys) -> None:
+    assert main([*args, "--connect", "udpout:127.0.0.1:9"]) == 2
+    assert "unknown mission file type" in capsys.readouterr().err
