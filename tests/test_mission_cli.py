@@ -29,13 +29,13 @@ def free_port() -> int:
 
 
 @contextmanager
-def served(vehicle: ArduPilotMissionVehicle) -> Iterator[int]:
+def served(vehicle: ArduPilotMissionVehicle, **server_kw) -> Iterator[int]:
     """The vehicle on udpin:127.0.0.1:PORT in a thread of its own; yields PORT."""
     port = free_port()
     ready, stop = threading.Event(), threading.Event()
 
     async def serve() -> None:
-        async with VehicleServer(f"udpin:127.0.0.1:{port}", vehicle):
+        async with VehicleServer(f"udpin:127.0.0.1:{port}", vehicle, **server_kw):
             ready.set()
             while not stop.is_set():
                 await asyncio.sleep(0.02)

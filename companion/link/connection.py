@@ -65,6 +65,8 @@ class MavlinkLink:
         self._lock = asyncio.Lock()
         self._tasks: list[asyncio.Task[None]] = []
         self.status_texts: list[str] = []
+        self.params: dict[str, float] = {}
+        self._param_heard = asyncio.Event()
 
     async def __aenter__(self) -> MavlinkLink:
         try:
@@ -120,6 +122,11 @@ class MavlinkLink:
             return
         if getattr(m, "target_system", self.source[0]) not in (0, self.source[0]):
             return
+        if t == "PARAM_VALUE":
+            name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else m.param_id
+            self.params[name] = float(m.param_value)
+            self._param_heard.set()
+            return
         msg = codec.decode(m)
         if msg is None:
             return
@@ -142,6 +149,29 @@ class MavlinkLink:
                 from None
         assert self.vehicle is not None
         return self.vehicle
+
+    # --- parameters ----------------------------------------------------------------------------
+    async def read_params(self, names: list[str], *, timeout_s: float = 1.0,
+                          retries: int = 3) -> dict[str, float]:
+        """The values of ``names`` the vehicle has (PARAM_REQUEST_READ by name, re-asked up to
+        ``retries`` times); names it never answers for are left out."""
+        if self.vehicle is None:
+            raise LinkError("no vehicle yet: call wait_vehicle() first")
+        loop = asyncio.get_running_loop()
+        for _ in range(retries + 1):
+            missing = [n for n in names if n not in self.params]
+            if not missing:
+                break
+            for name in missing:
+                with contextlib.suppress(OSError):
+                    self._conn.mav.param_request_read_send(
+                        self.vehicle.system, self.vehicle.component, name.encode(), -1)
+            deadline = loop.time() + timeout_s
+            while any(n not in self.params for n in missing) and loop.time() < deadline:
+                self._param_heard.clear()
+                with contextlib.suppress(asyncio.TimeoutError):
+                    await asyncio.wait_for(self._param_heard.wait(), deadline - loop.time())
+        return {n: self.params[n] for n in names if n in self.params}
 
     # --- transfers -----------------------------------------------------------------------------
     def send(self, msg: Message) -> None:

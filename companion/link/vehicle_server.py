@@ -24,10 +24,12 @@ MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 class VehicleServer:
     """Serves ``vehicle`` on ``url`` as system ``system`` component 1 (autopilot)."""
 
-    def __init__(self, url: str, vehicle: ArduPilotMissionVehicle, *, system: int = 1):
+    def __init__(self, url: str, vehicle: ArduPilotMissionVehicle, *, system: int = 1,
+                 params: dict[str, float] | None = None):
         self.url = url
         self.vehicle = vehicle
         self.system = system
+        self.params = dict(params or {})  #: answered to PARAM_REQUEST_READ/LIST
         self._tasks: list[asyncio.Task[None]] = []
         self._wake = asyncio.Event()
 
@@ -66,10 +68,26 @@ class VehicleServer:
                 return
             if getattr(m, "target_system", self.system) not in (0, self.system):
                 continue
+            if m.get_type() in ("PARAM_REQUEST_READ", "PARAM_REQUEST_LIST"):
+                self._answer_params(m)
+                continue
             msg = codec.decode(m) if m.get_type() != "BAD_DATA" else None
             if msg is not None:
                 sender = (m.get_srcSystem(), m.get_srcComponent())
                 self._send(self.vehicle.receive(msg, sender, self._loop.time()))
+
+    def _answer_params(self, m: Any) -> None:
+        names = sorted(self.params)
+        if m.get_type() == "PARAM_REQUEST_READ":
+            name = m.param_id.rstrip("\x00")
+            if m.param_index >= 0 and m.param_index < len(names):
+                name = names[m.param_index]
+            names = [name] if name in self.params else []
+        for name in names:
+            with contextlib.suppress(OSError):
+                self._conn.mav.param_value_send(name.encode(), self.params[name],
+                                                mavutil.mavlink.MAV_PARAM_TYPE_REAL32,
+                                                len(self.params), sorted(self.params).index(name))
 
     async def _heartbeats(self) -> None:
         while True:

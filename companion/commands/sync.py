@@ -1,0 +1,156 @@
+"""``companion sync --connect URL``: pull the vehicle's mission, plan it for the autopilot that
+will fly it, densify, push it verified (backup, write, read back, restore on failure).
+
+The planning radius, the densified point spacing and every point's acceptance radius come from
+the guidance parameters read over MAVLink (``companion/sim/guidance_plan.py``); when the
+settings cannot fly the plan within tolerance, the report says which parameter would fix it.
+
+A mission that companion uploaded itself is recognised on the next sync (its read-back copy is
+kept in the state directory) and is not smoothed twice; ``--force`` re-plans the original.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import InputError, LinkError
+from ..geometry.vehicle import Vehicle
+from ..link.connection import MavlinkLink, VehicleInfo
+from ..link.session import add_link_arguments, dialect_of, open_vehicle
+from ..mission.dialect import mismatches
+from ..mission.formats import read_items_json, write_items_json
+from ..mission.model import MissionSet, MissionType
+from ..mission.protocol import Download
+from ..mission.safe_write import default_state_dir, safe_push
+from ..pipeline import SmoothingSettings, smooth, smoothed_document
+from ..sim.flight import G_MPS2
+from ..sim.guidance_plan import GuidancePlan, GuidanceSettings, derive
+
+ARDUPILOT_PARAMS = ["AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING",
+                    "WP_RADIUS"]
+PX4_PARAMS = ["FW_AIRSPD_TRIM", "FW_R_LIM", "NPFG_PERIOD", "NPFG_DAMPING"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sync", help="pull, smooth, densify and push the vehicle's mission",
+                       description="Smooth the mission on the vehicle for its own guidance "
+                                   "settings and upload it verified, with a backup.")
+    add_link_arguments(p)
+    p.add_argument("--sensor-range", type=float, default=40.0, metavar="M",
+                   help="dγ target in metres (default 40)")
+    p.add_argument("--chord", type=float, default=2.0, metavar="M",
+                   help="chord tolerance of the densified arcs (default 2 m)")
+    p.add_argument("--capacity", type=int, default=655, metavar="N",
+                   help="the vehicle's mission capacity in items (default 655, ArduPlane)")
+    p.add_argument("--state-dir", type=Path, metavar="DIR",
+                   help=f"backups and sync records (default {default_state_dir()})")
+    p.add_argument("--force", action="store_true",
+                   help="re-plan even if the vehicle has the mission companion last uploaded "
+                        "(from the original it replaced)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="plan and report, upload nothing")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.set_defaults(func=run)
+
+
+@dataclass(frozen=True, slots=True)
+class SyncReport:
+    document: dict
+    summary: list[str]
+
+
+def planning_vehicle(guidance: GuidancePlan) -> Vehicle:
+    """The planner's vehicle for the derived turn radius R at the groundspeed V (Eq. 1 solved
+    for η: R = V²/(g√(η²−1)))."""
+    v = guidance.groundspeed_mps
+    k = v * v / (G_MPS2 * guidance.turn_radius_m)
+    return Vehicle(v, math.sqrt(1.0 + k * k), g=G_MPS2)
+
+
+def _records(state: Path, vehicle: VehicleInfo) -> tuple[Path, Path]:
+    base = state / "synced"
+    return base / f"sys{vehicle.system}-uploaded.json", base / f"sys{vehicle.system}-original.json"
+
+
+async def _guidance(link: MavlinkLink, vehicle: VehicleInfo) -> tuple[GuidanceSettings, dict]:
+    if vehicle.is_ardupilot:
+        params = await link.read_params(ARDUPILOT_PARAMS)
+        return GuidanceSettings.from_ardupilot(params), params
+    params = await link.read_params(PX4_PARAMS)
+    return GuidanceSettings.from_px4(params), params
+
+
+async def sync(args: argparse.Namespace) -> SyncReport:
+    state = args.state_dir or default_state_dir()
+    async with open_vehicle(args) as (link, vehicle):
+        dialect = dialect_of(vehicle)
+        settings, params = await _guidance(link, vehicle)
+        guidance = derive(settings)
+        out = await link.run(Download(MissionType.MISSION))
+        if not out.ok or out.mission is None:
+            raise LinkError(f"cannot read the vehicle's mission: {out}")
+        pulled = out.mission
+        uploaded_rec, original_rec = _records(state, vehicle)
+        ours = uploaded_rec.exists() and not mismatches(
+            read_items_json(uploaded_rec).mission, pulled, dialect)
+        if ours and not args.force:
+            doc = {"original_items": len(pulled), "uploaded_items": 0, "kinds": [],
+                   "verified": True, "backup": None, "already_synced": True,
+                   "waypoints": [], "path": []}
+            return SyncReport(doc, ["the vehicle already has the mission companion sync "
+                                    "uploaded last; nothing to do (--force re-plans it)"])
+        original = read_items_json(original_rec).mission if ours else pulled
+        vehicle_model = planning_vehicle(guidance)
+        smoothing = SmoothingSettings(
+            args.sensor_range, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
+            chord_tolerance_m=args.chord, capacity=args.capacity,
+            acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m)
+        smoothed, result = smooth(MissionSet(original), smoothing)
+        doc = smoothed_document(MissionSet(original), result)
+        doc.pop("smoothed_items")
+        doc["uploaded_items"] = len(smoothed.mission)
+        doc["guidance"] = {"params": params, **guidance.to_dict()}
+        summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in guidance.fixes),
+                   f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
+                   f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
+                   f"{guidance.acceptance_m} m"]
+        if not result.runs:
+            summary.append("no run of three or more plain waypoints to smooth")
+        if args.dry_run or not result.runs:
+            doc.update(verified=False, backup=None)
+            return SyncReport(doc, summary + ["nothing uploaded"])
+        report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
+                                 state_dir=state, label=f"sys{vehicle.system}")
+        back = await link.run(Download(MissionType.MISSION))
+        if not back.ok or back.mission is None:
+            raise LinkError(f"uploaded and verified, but the record read-back failed: {back}")
+        write_items_json(MissionSet(back.mission), uploaded_rec)
+        write_items_json(MissionSet(original), original_rec)
+        doc.update(verified=True, backup=str(report.backup))
+        summary.append(f"{len(original)} items → {len(smoothed.mission)} items, uploaded and "
+                       f"verified; previous mission backed up to {report.backup}")
+        return SyncReport(doc, summary)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not (math.isfinite(args.sensor_range) and args.sensor_range >= 0.0):
+        raise InputError(f"must be ≥ 0, got {args.sensor_range}", source="argument",
+                         field="--sensor-range")
+    report = asyncio.run(sync(args))
+    if args.json:
+        json.dump(report.document, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        for line in report.summary:
+            print(line)
+        for w in report.document["waypoints"]:
+            print(f"  item {w['index']:>4}: {w['kind']:<7} planned closest "
+                  f"{w['planned_closest_m']:.1f} m")
+    return 0
+
