@@ -10,7 +10,7 @@ import sys
 from .errors import CompanionError
 
 #: Subcommand modules under ``companion.commands``, in the order ``--help`` lists them.
-COMMANDS = ("plan",)
+COMMANDS = ("plan", "pull", "push", "sync")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,6 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"companion {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # stdout closed early (`| head`): not an error of ours
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":
