@@ -1,0 +1,221 @@
+"""The non-planar loop (Sec. 3.3, case 3(b)): three arcs of the given radius that leave w2 with
+heading e1 and come back to w2 with heading e2, joined without gaps or kinks, θ1 = θ3,
+θ2 ∈ (π, 2π); checked against an independent transcription of Eqs. 23–39 and, for θ1 = θ3, an
+independent solve of the square system in (θ1, θ3, s3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import least_squares
+
+from companion.geometry.loops3d import (
+    RESIDUAL_M,
+    NonplanarLoop,
+    nonplanar_loop,
+    nonplanar_loop_at,
+    nonplanar_loops,
+    plane_normal,
+)
+from companion.geometry.pieces import max_joint_error
+from companion.geometry.vec import any_perpendicular, axpy, dist, dot, norm, scale, unit
+
+from .strategies import unit_vectors
+
+points = st.tuples(*[st.floats(-1e4, 1e4)] * 3)
+radii = st.floats(1.0, 500.0)
+s1_values = st.floats(-math.pi, math.pi)
+
+
+@st.composite
+def heading_pairs(draw) -> tuple[tuple, tuple]:
+    """(e1, e2): random, exact reversal, near reversal, vertical, or an ordinary corner."""
+    e1 = draw(unit_vectors)
+    kind = draw(st.sampled_from(("random", "reversal", "near_reversal", "vertical", "corner")))
+    if kind == "vertical":
+        e1 = (0.0, 0.0, draw(st.sampled_from((1.0, -1.0))))
+    if kind == "reversal":
+        return e1, scale(e1, -1.0)
+    if kind == "near_reversal":
+        eps = 10.0 ** draw(st.floats(-12.0, -1.0))
+        return e1, unit(axpy(eps, any_perpendicular(e1), scale(e1, -1.0)))
+    if kind == "corner":
+        turn = draw(st.floats(0.05, 3.0))
+        return e1, unit(axpy(math.tan(turn / 2.0), any_perpendicular(e1), e1))
+    return e1, draw(unit_vectors)
+
+
+def check_loop(loop: NonplanarLoop, w2, e1, e2, r: float) -> None:
+    """Everything a loop must satisfy, whatever s1 it was solved for."""
+    arcs = loop.arcs
+    assert len(arcs) == 3
+    values = (loop.s1_rad, loop.s3_rad, loop.theta1_rad, loop.theta2_rad, loop.theta3_rad)
+    assert all(math.isfinite(v) for v in values)
+    for a in arcs:
+        assert all(math.isfinite(c) for c in a.center + a.normal + a.start + a.end)
+        assert a.radius == r
+    gap, kink = max_joint_error(arcs)
+    assert gap < 1e-6
+    assert kink < 1e-6
+    assert arcs[0].start == w2
+    assert dist(arcs[2].end, w2) < 1e-6
+    assert dist(arcs[0].start_tangent, e1) < 1e-9
+    assert dist(arcs[2].end_tangent, e2) < 1e-6
+    assert loop.theta1_rad == loop.theta3_rad
+    assert arcs[0].angle == loop.theta1_rad and arcs[2].angle == loop.theta3_rad
+    assert arcs[1].angle == loop.theta2_rad
+    assert math.pi < loop.theta2_rad < 2.0 * math.pi
+    assert 0.0 < loop.theta1_rad < 2.0 * math.pi
+    assert loop.residual_m <= RESIDUAL_M
+    assert loop.length_m == pytest.approx(sum(a.length for a in arcs), rel=1e-12)
+    # the planes of Eqs. 23–25 and 30–32: the first and third arcs turn about −u1 and −u3
+    assert dist(arcs[0].normal, scale(paper_u(e1, loop.s1_rad), -1.0)) < 1e-9
+    assert dist(arcs[2].normal, scale(paper_u(e2, loop.s3_rad), -1.0)) < 1e-9
+
+
+def paper_u(e, s: float):
+    """Eqs. 23–25 as printed (x axis as reference for a vertical heading)."""
+    ex, ey, ez = e
+    h = math.hypot(ex, ey)
+    if h < 1e-12:
+        a, b = (1.0, 0.0, 0.0), (0.0, math.copysign(1.0, ez), 0.0)
+        return tuple(math.cos(s) * a[i] + math.sin(s) * b[i] for i in range(3))
+    return ((ex * ez * math.cos(s) - ey * math.sin(s)) / h,
+            (ey * ez * math.cos(s) + ex * math.sin(s)) / h,
+            -math.cos(s) * h)
+
+
+def eq39(e1, e2, s1: float, theta1: float, theta3: float, s3: float, r: float = 1.0):
+    """Eqs. 26–39 transcribed with numpy, w2 at the origin: O2 from P1 minus O2 from P2."""
+    e1, e2 = np.asarray(e1), np.asarray(e2)
+    y1 = np.cross(e1, paper_u(e1, s1))
+    y3 = np.cross(e2, paper_u(e2, s3))
+    p1 = r * y1 + r * (e1 * math.sin(theta1) - y1 * math.cos(theta1))
+    e12 = y1 * math.sin(theta1) + e1 * math.cos(theta1)
+    p2 = r * y3 - r * (e2 * math.sin(theta3) + y3 * math.cos(theta3))
+    e23 = -y3 * math.sin(theta3) + e2 * math.cos(theta3)
+    c = np.cross(e12, e23)
+    u2 = -c / np.linalg.norm(c)
+    return p1 + r * np.cross(u2, e12) - p2 - r * np.cross(u2, e23)
+
+
+@settings(max_examples=120, deadline=None)
+@given(points, heading_pairs(), radii)
+def test_the_default_loop_exists_and_is_flyable(w2, headings, r):
+    e1, e2 = headings
+    loop = nonplanar_loop(w2, e1, e2, r)
+    assert loop is not None
+    check_loop(loop, w2, e1, e2, r)
+
+
+@settings(max_examples=150, deadline=None)
+@given(points, heading_pairs(), radii, s1_values)
+def test_a_loop_at_a_given_s1_is_that_s1_and_flyable(w2, headings, r, s1):
+    e1, e2 = headings
+    loop = nonplanar_loop_at(w2, e1, e2, r, s1)
+    if loop is None:
+        return
+    assert loop.s1_rad == s1
+    check_loop(loop, w2, e1, e2, r)
+    assert nonplanar_loop(w2, e1, e2, r, s1) == loop
+
+
+@settings(max_examples=60, deadline=None)
+@given(heading_pairs(), radii)
+def test_the_default_loop_is_the_shortest_of_the_sweep(headings, r):
+    e1, e2 = headings
+    loops = nonplanar_loops((0.0, 0.0, 0.0), e1, e2, r)
+    assert loops
+    assert [lp.s1_rad for lp in loops] == sorted(lp.s1_rad for lp in loops)
+    best = nonplanar_loop((0.0, 0.0, 0.0), e1, e2, r)
+    assert best.length_m <= min(lp.length_m for lp in loops) + 1e-9 * r
+
+
+@settings(max_examples=60, deadline=None)
+@given(unit_vectors, radii, s1_values)
+def test_an_exact_reversal_is_the_planar_60_300_60_loop_at_every_s1(e1, r, s1):
+    loop = nonplanar_loop_at((5.0, -3.0, 100.0), e1, scale(e1, -1.0), r, s1)
+    assert loop is not None
+    assert loop.theta1_rad == pytest.approx(math.pi / 3.0, abs=1e-9)
+    assert loop.theta2_rad == pytest.approx(5.0 * math.pi / 3.0, abs=1e-9)
+    n = loop.arcs[0].normal
+    assert abs(dot(loop.arcs[1].normal, n)) == pytest.approx(1.0, abs=1e-9)
+    assert dot(loop.arcs[2].normal, n) == pytest.approx(1.0, abs=1e-9)
+    assert loop.length_m == pytest.approx(7.0 * math.pi / 3.0 * r, rel=1e-9)
+
+
+@settings(max_examples=10, deadline=None)
+@given(unit_vectors, unit_vectors, s1_values)
+def test_the_square_system_has_only_theta1_equal_theta3_and_nothing_we_miss(e1, e2, s1):
+    """Eq. 39 solved as three equations in (θ1, θ3, s3) from a grid of starts: every solution
+    with θ2 ∈ (π, 2π) has θ1 = θ3 (the paper's claim) and is the one we find."""
+    if norm(np.cross(e1, e2)) < 1e-3:
+        return  # reversal and near-collinear: the square system is singular there
+    ours = nonplanar_loop_at((0.0, 0.0, 0.0), e1, e2, 1.0, s1)
+    found = []
+    for t1 in np.linspace(0.4, 5.9, 4):
+        for t3 in np.linspace(0.4, 5.9, 4):
+            for s3 in np.linspace(-2.6, 2.6, 3):
+                res = least_squares(lambda x: eq39(e1, e2, s1, *x), [t1, t3, s3], method="lm",
+                                    xtol=1e-15, ftol=1e-15, gtol=1e-15)
+                if np.linalg.norm(res.fun) < 1e-10:
+                    found.append(res.x)
+    for t1, t3, s3 in found:
+        t1, t3 = t1 % (2.0 * math.pi), t3 % (2.0 * math.pi)
+        assert t1 == pytest.approx(t3, abs=1e-6)
+        assert ours is not None
+        assert ours.theta1_rad == pytest.approx(t1, abs=1e-6)
+        assert math.remainder(ours.s3_rad - s3, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-6)
+    if ours is not None:
+        residual = eq39(e1, e2, s1, ours.theta1_rad, ours.theta3_rad, ours.s3_rad)
+        assert np.linalg.norm(residual) < 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(unit_vectors, s1_values)
+def test_plane_normal_is_eqs_23_to_25(e, s):
+    u = plane_normal(e, s)
+    assert norm(u) == pytest.approx(1.0, abs=1e-12)
+    assert abs(dot(u, e)) < 1e-12
+    assert dist(u, paper_u(e, s)) < 1e-12
+
+
+@pytest.mark.parametrize("e1", [(0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (1e-14, 0.0, 1.0)])
+@pytest.mark.parametrize("e2", [(1.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.3, -0.2, -0.9)])
+def test_vertical_headings(e1, e2):
+    loop = nonplanar_loop((0.0, 0.0, 0.0), e1, e2, 60.0)
+    assert loop is not None
+    check_loop(loop, (0.0, 0.0, 0.0), unit(e1), unit(e2), 60.0)
+
+
+def test_headings_are_normalised():
+    loop = nonplanar_loop((0.0, 0.0, 0.0), (20.0, 0.0, 0.0), (0.0, -3.0, 0.0), 50.0)
+    assert loop is not None
+    check_loop(loop, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, -1.0, 0.0), 50.0)
+
+
+@pytest.mark.parametrize("args, what", [
+    (((0, 0, 0), (0, 0, 0), (1, 0, 0), 50.0), "e1"),
+    (((0, 0, 0), (1, 0, 0), (math.nan, 0, 0), 50.0), "e2"),
+    (((0, 0, math.inf), (1, 0, 0), (0, 1, 0), 50.0), "w2"),
+    (((0, 0), (1, 0, 0), (0, 1, 0), 50.0), "w2"),
+    (((0, 0, 0), (1, 0, 0), (0, 1, 0), 0.0), "radius_m"),
+    (((0, 0, 0), (1, 0, 0), (0, 1, 0), -5.0), "radius_m"),
+    (((0, 0, 0), (1, 0, 0), (0, 1, 0), math.nan), "radius_m"),
+])
+def test_bad_input_is_a_clear_value_error(args, what):
+    with pytest.raises(ValueError, match=what):
+        nonplanar_loop(*args)
+    with pytest.raises(ValueError, match=what):
+        nonplanar_loop_at(*args, 0.0)
+
+
+def test_bad_s1_and_samples():
+    with pytest.raises(ValueError, match="s1_rad"):
+        nonplanar_loop_at((0, 0, 0), (1, 0, 0), (0, 1, 0), 50.0, math.nan)
+    with pytest.raises(ValueError, match="samples"):
+        nonplanar_loops((0, 0, 0), (1, 0, 0), (0, 1, 0), 50.0, samples=0)
