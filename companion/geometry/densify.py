@@ -109,7 +109,7 @@ def _spread(pieces: Sequence[Piece], budget: int) -> list[int]:
     """Parts per piece (lines 1) within ``budget`` minimising the worst arc sagitta."""
     parts = [parts_for(p.radius, p.angle, math.inf) if isinstance(p, Arc) else 1
              for p in pieces]
-    heap = [(-sagitta_m(p.radius, p.angle, 1), i) for i, p in enumerate(pieces)
+    heap = [(-sagitta_m(p.radius, p.angle, parts[i]), i) for i, p in enumerate(pieces)
             if isinstance(p, Arc) and p.angle > 0.0]
     heapq.heapify(heap)
     for _ in range(budget - sum(parts)):
