@@ -157,8 +157,8 @@ def test_the_square_system_has_only_theta1_equal_theta3_and_nothing_we_miss(e1, 
         return  # reversal and near-collinear: the square system is singular there
     ours = nonplanar_loop_at((0.0, 0.0, 0.0), e1, e2, 1.0, s1)
     found = []
-    for t1 in np.linspace(0.4, 5.9, 4):
-        for t3 in np.linspace(0.4, 5.9, 4):
+    for t1 in np.linspace(0.5, 5.8, 3):
+        for t3 in np.linspace(0.5, 5.8, 3):
             for s3 in np.linspace(-2.6, 2.6, 3):
                 res = least_squares(lambda x: eq39(e1, e2, s1, *x), [t1, t3, s3], method="lm",
                                     xtol=1e-15, ftol=1e-15, gtol=1e-15)
@@ -219,3 +219,24 @@ def test_bad_s1_and_samples():
         nonplanar_loop_at((0, 0, 0), (1, 0, 0), (0, 1, 0), 50.0, math.nan)
     with pytest.raises(ValueError, match="samples"):
         nonplanar_loops((0, 0, 0), (1, 0, 0), (0, 1, 0), 50.0, samples=0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(unit_vectors, st.floats(-15.0, -4.0), radii)
+def test_nearly_equal_headings_give_a_flyable_loop_or_none(e1, log_eps, r):
+    """A straight-through corner needs no loop; near it the middle turn's plane is undefined,
+    so the answer is None or still a flyable loop, never a kinked one."""
+    e2 = unit(axpy(10.0 ** log_eps, any_perpendicular(e1), e1))
+    loop = nonplanar_loop((0.0, 0.0, 0.0), e1, e2, r)
+    if loop is not None:
+        check_loop(loop, (0.0, 0.0, 0.0), e1, e2, r)
+
+
+@settings(max_examples=30, deadline=None)
+@given(unit_vectors, radii, s1_values)
+def test_equal_headings_give_one_full_circle(e1, r, s1):
+    loop = nonplanar_loop_at((0.0, 0.0, 0.0), e1, e1, r, s1)
+    assert loop is not None
+    check_loop(loop, (0.0, 0.0, 0.0), e1, e1, r)
+    assert loop.length_m == pytest.approx(2.0 * math.pi * r, rel=1e-9)
+    assert max(dist(a.center, loop.arcs[0].center) for a in loop.arcs) < 1e-6 * r

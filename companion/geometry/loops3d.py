@@ -24,7 +24,8 @@ Gauss–Newton on (θ, s3) until the two estimates of ``O2`` agree within ``RESI
 
 An exact 180° reversal (e2 = −e1) makes the s3 condition vacuous; there the loop is the planar
 60°/300°/60° loop in the plane with normal u1 (θ1 = θ3 = π/3, θ2 = 5π/3), which the numerical
-solve of the full system also finds. Near reversals go through the general solve.
+solve of the full system also finds. Near reversals go through the general solve. (Equal
+headings, e2 = e1, take the same branch and get one full circle cut 60°/240°/60°.)
 """
 
 from __future__ import annotations
@@ -47,8 +48,14 @@ VERTICAL_H = 1e-12
 #: Roots whose Eq. 39 residual exceeds this fraction of r are not polished (spurious branches).
 GUESS_RESIDUAL = 1e-3
 
-#: Below this |e1 − (e1·e2)e2| the headings count as an exact reversal.
-REVERSAL_RHO = 1e-12
+#: Below this |e1 − (e1·e2)e2| the headings count as parallel: an exact reversal (or the same).
+PARALLEL_RHO = 1e-12
+
+#: Smallest |e12 × e23| accepted: u2 (Eq. 37) comes from this cross product, and nearer to
+#: θ2 = π or 2π rounding tilts it off e12 and e23 and kinks the joints. Only headings within
+#: about 1e-6 rad of each other (a straight-through corner, which needs no loop) lose their
+#: loops to it; exactly equal headings get the full circle of the exact-reversal branch.
+MIN_SIN_MIDDLE = 1e-6
 
 #: Default number of s1 values (evenly spaced over [−π, π)) tried when s1 is not given.
 DEFAULT_S1_SAMPLES = 24
@@ -142,7 +149,7 @@ class _Problem:
 
     def s3_candidates(self, u1: Vec3) -> list[float]:
         """The s3 with ``u3·e1 + u1·e2 = 0`` (the congruence of Fig. 5b), at most two."""
-        if self.rho < REVERSAL_RHO:  # e2 = −e1: plane III is plane I
+        if self.rho < PARALLEL_RHO:  # e2 = ±e1: plane III is plane I
             return [math.atan2(dot(u1, self.b3), dot(u1, self.a3))]
         c = -dot(u1, self.e2) / self.rho
         if c > 1.0 or c < -1.0:
@@ -173,11 +180,11 @@ class _Problem:
 
     def middle(self, y1: Vec3, y3: Vec3,
                theta: float) -> tuple[Vec3, Vec3, Vec3, Vec3, Vec3] | None:
-        """Eqs. 37–39: ``(u2, O2 from P1, O2 from P2, P1, P2)`` or None when e12 ∥ e23."""
+        """Eqs. 37–39: ``(u2, O2 from P1, O2 from P2, P1, P2)``, None when e12 ∥ e23."""
         p1, e12, p2, e23 = self.ends(y1, y3, theta)
         c = cross(e12, e23)
         n = norm(c)
-        if n < 1e-12:
+        if n < MIN_SIN_MIDDLE:
             return None
         u2 = (-c[0] / n, -c[1] / n, -c[2] / n)
         r = self.r
@@ -290,7 +297,7 @@ def _solve(prob: _Problem, s1: float) -> tuple[float, float, float] | None:
     """The shortest solution ``(length, s3, θ)`` of Eq. 39 for this s1, or None."""
     u1 = prob.u1(s1)
     y1 = cross(prob.e1, u1)
-    if prob.rho < REVERSAL_RHO:
+    if prob.rho < PARALLEL_RHO:
         guesses = [(prob.s3_candidates(u1)[0], math.pi / 3.0)]
     else:
         guesses = []
@@ -402,7 +409,7 @@ def nonplanar_loop(w2: Sequence[float], e1: Sequence[float], e2: Sequence[float]
         sol = _solve(prob, s1)
         if sol is None:
             continue
-        if prob.rho < REVERSAL_RHO:  # every s1 gives the same 60°/300°/60° loop, turned
+        if prob.rho < PARALLEL_RHO:  # every s1 gives the same loop, turned about e1
             return _build(prob, s1, sol[1], sol[2])
         if best is None or sol[0] < best[0] - 1e-9 * prob.r:
             best = (sol[0], s1, sol[1], sol[2])
