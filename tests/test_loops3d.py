@@ -26,7 +26,7 @@ from companion.geometry.vec import any_perpendicular, axpy, dist, dot, norm, sca
 
 from .strategies import unit_vectors
 
-points = st.tuples(*[st.floats(-1e4, 1e4)] * 3)
+points = st.tuples(*[st.floats(-1e7, 1e7)] * 3)
 radii = st.floats(1.0, 500.0)
 s1_values = st.floats(-math.pi, math.pi)
 

@@ -129,12 +129,15 @@ def _unit_heading(e: Sequence[float], name: str) -> Vec3:
 
 
 class _Problem:
-    """One (w2, e1, e2, r): the fixed data of Eqs. 23–39 and the residual of Eq. 39."""
+    """One (e1, e2, r): the fixed data of Eqs. 23–39 and the residual of Eq. 39.
 
-    __slots__ = ("w2", "e1", "e2", "r", "a1", "b1", "a3", "b3", "alpha", "beta", "rho")
+    Positions are relative to w2, so the solve is as accurate far from the origin as near it.
+    """
 
-    def __init__(self, w2: Vec3, e1: Vec3, e2: Vec3, r: float) -> None:
-        self.w2, self.e1, self.e2, self.r = w2, e1, e2, r
+    __slots__ = ("e1", "e2", "r", "a1", "b1", "a3", "b3", "alpha", "beta", "rho")
+
+    def __init__(self, e1: Vec3, e2: Vec3, r: float) -> None:
+        self.e1, self.e2, self.r = e1, e2, r
         self.a1, self.b1 = plane_frame(e1)
         self.a3, self.b3 = plane_frame(e2)
         # u3·e1 = α cos s3 + β sin s3
@@ -159,16 +162,15 @@ class _Problem:
         return [phi + delta, phi - delta] if delta > 0.0 else [phi]
 
     def ends(self, y1: Vec3, y3: Vec3, theta: float) -> tuple[Vec3, Vec3, Vec3, Vec3]:
-        """``P1, e12`` (Eqs. 28–29) and ``P2, e23`` (Eqs. 35–36) for θ1 = θ3 = θ."""
-        r, w2, e1, e2 = self.r, self.w2, self.e1, self.e2
+        """``P1 − w2, e12`` (Eqs. 28–29) and ``P2 − w2, e23`` (Eqs. 35–36), θ1 = θ3 = θ."""
+        r, e1, e2 = self.r, self.e1, self.e2
         c, s = math.cos(theta), math.sin(theta)
-        p1 = (w2[0] + r * (e1[0] * s + y1[0] * (1.0 - c)),
-              w2[1] + r * (e1[1] * s + y1[1] * (1.0 - c)),
-              w2[2] + r * (e1[2] * s + y1[2] * (1.0 - c)))
+        k = 1.0 - c
+        p1 = (r * (e1[0] * s + y1[0] * k), r * (e1[1] * s + y1[1] * k),
+              r * (e1[2] * s + y1[2] * k))
         e12 = (y1[0] * s + e1[0] * c, y1[1] * s + e1[1] * c, y1[2] * s + e1[2] * c)
-        p2 = (w2[0] + r * (-e2[0] * s + y3[0] * (1.0 - c)),
-              w2[1] + r * (-e2[1] * s + y3[1] * (1.0 - c)),
-              w2[2] + r * (-e2[2] * s + y3[2] * (1.0 - c)))
+        p2 = (r * (y3[0] * k - e2[0] * s), r * (y3[1] * k - e2[1] * s),
+              r * (y3[2] * k - e2[2] * s))
         e23 = (e2[0] * c - y3[0] * s, e2[1] * c - y3[1] * s, e2[2] * c - y3[2] * s)
         return p1, e12, p2, e23
 
@@ -239,11 +241,11 @@ def _trig2_roots(coef: tuple[float, float, float, float, float]) -> list[float]:
     return roots
 
 
-def _polish(prob: _Problem, y1: Vec3, s3: float, theta: float) -> tuple[float, float, float]:
-    """Gauss–Newton on Eq. 39 in (θ, s3) (three equations, consistent); returns the residual."""
+def _polish(prob: _Problem, y1: Vec3, s3: float, theta: float) -> tuple[float, float]:
+    """Gauss–Newton on Eq. 39 in (θ, s3): three consistent equations in two unknowns."""
     f = prob.residual(y1, s3, theta)
     if f is None:
-        return s3, theta, math.inf
+        return s3, theta
     err = norm(f)
     h = 1e-7
     for _ in range(8):
@@ -267,7 +269,7 @@ def _polish(prob: _Problem, y1: Vec3, s3: float, theta: float) -> tuple[float, f
         if nf is None or norm(nf) >= err:
             break
         s3, theta, f, err = s3 + ds3, theta + dtheta, nf, norm(nf)
-    return s3, theta, err
+    return s3, theta
 
 
 def _middle_angle(u2: Vec3, o2: Vec3, p1: Vec3, p2: Vec3) -> float:
@@ -313,16 +315,16 @@ def _solve(prob: _Problem, s1: float) -> tuple[float, float, float] | None:
         f = prob.residual(y1, s3, theta)
         if f is None or norm(f) > GUESS_RESIDUAL * prob.r:
             continue
-        s3, theta, _ = _polish(prob, y1, s3, theta)
+        s3, theta = _polish(prob, y1, s3, theta)
         ok = _accept(prob, y1, s3, theta)
         if ok is not None and (best is None or ok[0] < best[0]):
             best = (ok[0], s3, theta)
     return best
 
 
-def _build(prob: _Problem, s1: float, s3: float, theta: float) -> NonplanarLoop:
-    """The three arcs of a solution found by ``_solve``."""
-    r, w2 = prob.r, prob.w2
+def _build(prob: _Problem, w2: Vec3, s1: float, s3: float, theta: float) -> NonplanarLoop:
+    """The three arcs, placed at ``w2``, of a solution found by ``_solve``."""
+    r = prob.r
     u1, u3 = prob.u1(s1), prob.u3(s3)
     y1, y3 = cross(prob.e1, u1), cross(prob.e2, u3)
     m = prob.middle(y1, y3, theta)
@@ -331,8 +333,8 @@ def _build(prob: _Problem, s1: float, s3: float, theta: float) -> NonplanarLoop:
     o2 = scale(add(o2a, o2b), 0.5)
     theta2 = _middle_angle(u2, o2, p1, p2)
     arcs = (Arc(axpy(r, y1, w2), scale(u1, -1.0), r, w2, theta),
-            Arc(o2, u2, r, p1, theta2),
-            Arc(axpy(r, y3, w2), scale(u3, -1.0), r, p2, theta))
+            Arc(add(w2, o2), u2, r, add(w2, p1), theta2),
+            Arc(axpy(r, y3, w2), scale(u3, -1.0), r, add(w2, p2), theta))
     return NonplanarLoop(arcs, s1, math.remainder(s3, TWO_PI), theta, theta2, theta,
                          norm(sub(o2a, o2b)))
 
@@ -344,7 +346,7 @@ def _s1_grid(samples: int) -> list[float]:
 
 
 def _problem(w2: Sequence[float], e1: Sequence[float], e2: Sequence[float],
-             radius_m: float) -> _Problem:
+             radius_m: float) -> tuple[Vec3, _Problem]:
     try:
         p = tuple(float(c) for c in w2)
     except (TypeError, ValueError) as exc:
@@ -353,7 +355,7 @@ def _problem(w2: Sequence[float], e1: Sequence[float], e2: Sequence[float],
         raise ValueError(f"w2 must be a finite 3-vector, got {w2!r}")
     if not (isinstance(radius_m, (int, float)) and math.isfinite(radius_m) and radius_m > 0.0):
         raise ValueError(f"radius_m must be a positive number, got {radius_m!r}")
-    return _Problem(p, _unit_heading(e1, "e1"), _unit_heading(e2, "e2"), float(radius_m))
+    return p, _Problem(_unit_heading(e1, "e1"), _unit_heading(e2, "e2"), float(radius_m))
 
 
 def nonplanar_loop_at(w2: Sequence[float], e1: Sequence[float], e2: Sequence[float],
@@ -366,10 +368,10 @@ def nonplanar_loop_at(w2: Sequence[float], e1: Sequence[float], e2: Sequence[flo
     s1 (about a quarter of the s1 values), else the loop with θ1 = θ3 and θ2 ∈ (π, 2π).
     Raises ValueError for non-finite or zero input.
     """
-    prob = _problem(w2, e1, e2, radius_m)
+    origin, prob = _problem(w2, e1, e2, radius_m)
     s1 = _finite_s1(s1_rad)
     sol = _solve(prob, s1)
-    return None if sol is None else _build(prob, s1, sol[1], sol[2])
+    return None if sol is None else _build(prob, origin, s1, sol[1], sol[2])
 
 
 def nonplanar_loops(w2: Sequence[float], e1: Sequence[float], e2: Sequence[float],
@@ -378,12 +380,12 @@ def nonplanar_loops(w2: Sequence[float], e1: Sequence[float], e2: Sequence[float
 
     These are the alternatives Sec. 4.2 tries when a loop meets an obstacle.
     """
-    prob = _problem(w2, e1, e2, radius_m)
+    origin, prob = _problem(w2, e1, e2, radius_m)
     loops = []
     for s1 in _s1_grid(samples):
         sol = _solve(prob, s1)
         if sol is not None:
-            loops.append(_build(prob, s1, sol[1], sol[2]))
+            loops.append(_build(prob, origin, s1, sol[1], sol[2]))
     return loops
 
 
@@ -397,23 +399,23 @@ def nonplanar_loop(w2: Sequence[float], e1: Sequence[float], e2: Sequence[float]
     sampled s1 has a solution (not seen for any headings; a reversal has one at every s1). This
     is the loop the combined algorithm uses at 180° reversals, where the corner has no plane.
     """
-    prob = _problem(w2, e1, e2, radius_m)
+    origin, prob = _problem(w2, e1, e2, radius_m)
     grid = _s1_grid(samples)
     if s1_rad is not None:
         s1 = _finite_s1(s1_rad)
         sol = _solve(prob, s1)
         if sol is not None:
-            return _build(prob, s1, sol[1], sol[2])
+            return _build(prob, origin, s1, sol[1], sol[2])
     best: tuple[float, float, float, float] | None = None
     for s1 in grid:
         sol = _solve(prob, s1)
         if sol is None:
             continue
         if prob.rho < PARALLEL_RHO:  # every s1 gives the same loop, turned about e1
-            return _build(prob, s1, sol[1], sol[2])
+            return _build(prob, origin, s1, sol[1], sol[2])
         if best is None or sol[0] < best[0] - 1e-9 * prob.r:
             best = (sol[0], s1, sol[1], sol[2])
-    return None if best is None else _build(prob, best[1], best[2], best[3])
+    return None if best is None else _build(prob, origin, best[1], best[2], best[3])
 
 
 def _finite_s1(s1_rad: float) -> float:
