@@ -396,8 +396,11 @@ def nonplanar_loop(w2: Sequence[float], e1: Sequence[float], e2: Sequence[float]
 
     With ``s1_rad`` given and solvable, that loop; otherwise (None, or no solution there) the
     shortest over ``samples`` values of s1 evenly spaced over [−π, π). Returns None only if no
-    sampled s1 has a solution (not seen for any headings; a reversal has one at every s1). This
-    is the loop the combined algorithm uses at 180° reversals, where the corner has no plane.
+    sampled s1 has a solution (seen only for headings within ~1e-7 rad of each other, which need
+    no loop). This is the loop the combined algorithm uses at 180° reversals, where the corner
+    has no plane: there every s1 gives the same length and the first, s1 = −π, is taken, whose
+    plane is the most nearly level one (level legs get a level 60°/300°/60° loop, first turn
+    clockwise seen from above).
     """
     origin, prob = _problem(w2, e1, e2, radius_m)
     grid = _s1_grid(samples)
