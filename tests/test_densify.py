@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from companion.geometry.densify import MAX_PART_RAD, densify, sagitta_m
 from companion.geometry.pieces import Arc, Line
-from companion.geometry.vec import dist, dot, sub
+from companion.geometry.vec import axpy, dist, dot, sub
 
 from .test_pieces import arcs
 
@@ -91,6 +91,31 @@ def test_budget_spreading_minimises_the_worst_error(pieces, tol, extra):
     else:  # it binds: no other split within the budget has a smaller worst error
         assert got <= best + 1e-12
     assert d.budget_limited == (len(unlimited.points) > budget and got > tol)
+
+
+@given(arcs(), st.floats(0.05, 20.0))
+def test_turn_angles_are_the_polyline_heading_changes(arc, tol):
+    """Between tangent lines, the turns add up to the arc's angle; inside the arc each is the
+    angle of one part, at its ends half that; the path's end does not turn."""
+    lead_in = Line(axpy(-100.0, arc.start_tangent, arc.start), arc.start)
+    lead_out = Line(arc.end, axpy(100.0, arc.end_tangent, arc.end))
+    d = densify([lead_in, arc, lead_out], tol)
+    turns = [p.turn_rad for p in d.points]
+    n = sum(1 for p in d.points if p.piece == 1)
+    assert turns[-1] == 0.0
+    assert sum(turns) == pytest.approx(arc.angle, abs=1e-6)
+    assert turns[0] == pytest.approx(arc.angle / (2 * n), abs=1e-6)  # where the arc begins
+    assert turns[n] == pytest.approx(arc.angle / (2 * n), abs=1e-6)  # where it ends
+    for t in turns[1:n]:
+        assert t == pytest.approx(arc.angle / n, abs=1e-6)
+
+
+def test_a_repeated_point_keeps_the_corner_turn_on_the_first():
+    a = Line((0, 0, 0), (100, 0, 0))
+    dot_arc = Arc((100, 50, 0), (0, 0, 1), 50.0, (100, 0, 0), 0.0)
+    b = Line((100, 0, 0), (100, 100, 0))
+    turns = [p.turn_rad for p in densify([a, dot_arc, b], 2.0).points]
+    assert turns == [pytest.approx(math.pi / 2), 0.0, 0.0]
 
 
 def test_bad_settings():

@@ -16,16 +16,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from .pieces import Arc, Piece
-from .vec import Vec3
+from .vec import Vec3, cross, dist, dot, norm, sub
 
 
 @dataclass(frozen=True, slots=True)
 class DensePoint:
-    """One waypoint: where it is, how far along the path (m), which piece it ends a part of."""
+    """One waypoint: where it is, how far along the path (m), which piece it ends a part of,
+    and how far the polyline turns there (rad, between the chords in and out; 0 at the end)."""
 
     point: Vec3
     s_m: float
     piece: int
+    turn_rad: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,19 +92,45 @@ def densify(pieces: Sequence[Piece], tolerance_m: float = 2.0, budget: int | Non
         if sum(parts) > budget:
             parts = _spread(pieces, budget)
             limited = True
-    points: list[DensePoint] = []
+    raw: list[tuple[Vec3, float, int]] = []
     worst = 0.0
     s0 = 0.0
     for i, (piece, n) in enumerate(zip(pieces, parts)):
         if isinstance(piece, Arc):
             worst = max(worst, sagitta_m(piece.radius, piece.angle, n))
             for k in range(1, n):
-                points.append(DensePoint(piece.point_at_angle(piece.angle * k / n),
-                                         s0 + piece.length * k / n, i))
-        points.append(DensePoint(piece.end, s0 + piece.length, i))
+                raw.append((piece.point_at_angle(piece.angle * k / n), s0 + piece.length * k / n,
+                            i))
+        raw.append((piece.end, s0 + piece.length, i))
         s0 += piece.length
+    turns = _turns([pieces[0].start, *(p for p, _, _ in raw)]) if raw else []
+    points = tuple(DensePoint(p, s, i, t) for (p, s, i), t in zip(raw, turns))
     limited = limited and worst > tolerance_m
-    return Densified(tuple(points), worst, tolerance_m, limited)
+    return Densified(points, worst, tolerance_m, limited)
+
+
+#: Points closer than this (metres) to the one before are the same place: no turn of their own.
+SAME_POINT_M = 1e-9
+
+
+def _turns(poly: list[Vec3]) -> list[float]:
+    """The heading change (rad) of the polyline at each of ``poly[1:]``, between the chords to
+    the nearest distinct points before and after; 0 at the end and at repeated points."""
+    turns = []
+    prev = poly[0]
+    last = len(poly) - 1
+    for j in range(1, last + 1):
+        b = poly[j]
+        k = j + 1
+        while k <= last and dist(poly[k], b) <= SAME_POINT_M:
+            k += 1
+        if k > last or dist(b, prev) <= SAME_POINT_M:
+            turns.append(0.0)
+            continue
+        u, v = sub(b, prev), sub(poly[k], b)
+        turns.append(math.atan2(norm(cross(u, v)), dot(u, v)))
+        prev = b
+    return turns
 
 
 def _spread(pieces: Sequence[Piece], budget: int) -> list[int]:
