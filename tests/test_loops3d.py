@@ -19,10 +19,13 @@ from companion.geometry.loops3d import (
     nonplanar_loop,
     nonplanar_loop_at,
     nonplanar_loops,
+    plane_frame,
     plane_normal,
 )
 from companion.geometry.pieces import max_joint_error
+from companion.geometry.transitions import Corner, planar_loop
 from companion.geometry.vec import any_perpendicular, axpy, dist, dot, norm, scale, unit
+from companion.geometry.vehicle import Vehicle
 
 from .strategies import unit_vectors
 
@@ -173,6 +176,31 @@ def test_the_square_system_has_only_theta1_equal_theta3_and_nothing_we_miss(e1, 
     if ours is not None:
         residual = eq39(e1, e2, s1, ours.theta1_rad, ours.theta3_rad, ours.s3_rad)
         assert np.linalg.norm(residual) < 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.tuples(*[st.floats(-300.0, 300.0)] * 3), st.tuples(*[st.floats(-300.0, 300.0)] * 3))
+def test_with_the_corner_plane_as_first_plane_it_is_the_planar_loop(w2, w3):
+    """Case 3(a) is the member of the case 3(b) family whose first plane is the corner's: the
+    shorter of its two s1 values gives the planar loop of transitions.py, arc for arc."""
+    vehicle = Vehicle(18.0, 1.2002)
+    if min(norm(w2), dist(w2, w3)) < 1.0:
+        return
+    corner = Corner.make((0.0, 0.0, 0.0), w2, w3, vehicle)
+    if corner.u is None or norm(np.cross(corner.q1, corner.q2)) < 1e-3:
+        return
+    a, b = plane_frame(corner.q1)
+    s = math.atan2(dot(corner.u, b), dot(corner.u, a))
+    ours = [nonplanar_loop_at(corner.w2, corner.q1, corner.q2, corner.radius_m, s1)
+            for s1 in (s, s + math.pi)]
+    assert all(lp is not None for lp in ours)
+    for lp in ours:
+        assert all(abs(abs(dot(arc.normal, corner.u)) - 1.0) < 1e-9 for arc in lp.arcs)
+    best = min(ours, key=lambda lp: lp.length_m)
+    theirs = planar_loop(corner).pieces
+    for mine, other in zip(best.arcs, theirs, strict=True):
+        assert dist(mine.center, other.center) < 1e-6
+        assert mine.angle == pytest.approx(other.angle, abs=1e-9)
 
 
 @settings(max_examples=60, deadline=None)

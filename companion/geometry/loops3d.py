@@ -26,6 +26,9 @@ An exact 180° reversal (e2 = −e1) makes the s3 condition vacuous; there the l
 60°/300°/60° loop in the plane with normal u1 (θ1 = θ3 = π/3, θ2 = 5π/3), which the numerical
 solve of the full system also finds. Near reversals go through the general solve. (Equal
 headings, e2 = e1, take the same branch and get one full circle cut 60°/240°/60°.)
+
+At a corner with a plane, the s1 whose first plane is the corner's (u1 = ±n) gives the planar
+loop of case 3(a) at the same radius: the planar loop is one member of this family.
 """
 
 from __future__ import annotations
