@@ -3,6 +3,7 @@ mission protocol) as a vehicle on 127.0.0.1 UDP, for tests."""
 
 from __future__ import annotations
 
+import asyncio
 import ctypes
 import threading
 from collections.abc import Iterator
@@ -45,13 +46,28 @@ class MavsdkVehicle:
         self.server.subscribe_incoming_mission(self._incoming)
 
     def _incoming(self, result, plan, _user) -> None:
-        """MAVSDK reports every upload that ended; only a successful one replaces what it
-        serves on download (a timed-out one reports the partial list but keeps the old)."""
+        """MAVSDK reports every upload that ended; ``stored`` follows the successful ones
+        (what it serves after a failed one is read back over a clean link instead)."""
         with self._lock:
             self.uploads.append((result.name, len(plan.mission_items)))
             if result.name == "SUCCESS":
                 self._stored = Mission(tuple(MissionItem(
                     **{f: getattr(it, f) for f in FIELDS}) for it in plan.mission_items))
+
+    async def upload_ended(self, timeout_s: float) -> None:
+        """Wait until MAVSDK has reported the end of an upload (it keeps running its own
+        timers after ours gave up, and may store part of a failed upload when they fire).
+        A ``BUSY`` report is not the end: it answers a re-sent ``MISSION_COUNT`` while the
+        first upload goes on."""
+        loop = asyncio.get_running_loop()
+        stop = loop.time() + timeout_s
+        while not self.upload_done and loop.time() < stop:
+            await asyncio.sleep(0.01)
+
+    @property
+    def upload_done(self) -> bool:
+        with self._lock:
+            return any(result != "BUSY" for result, _ in self.uploads)
 
     @property
     def stored(self) -> Mission:

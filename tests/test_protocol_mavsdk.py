@@ -53,6 +53,8 @@ async def _round_trip(n: int, lossy: bool, seed: int = 7) -> tuple:
                 await link.wait_vehicle(timeout_s=20.0)
                 m = survey(n)
                 up = await link.run(Upload(m))
+                await vehicle.upload_ended(timeout_s=3.0)
+                settled = vehicle.upload_done
                 down = await link.run(Download())
         finally:
             if lossy:
@@ -62,12 +64,12 @@ async def _round_trip(n: int, lossy: bool, seed: int = 7) -> tuple:
             await clean.wait_vehicle(timeout_s=20.0)
             truth = await clean.run(Download())
         assert truth.ok, str(truth)
-        return m, up, down, vehicle.stored, truth.mission
+        return m, up, down, vehicle.stored, truth.mission, settled
 
 
 @pytest.mark.parametrize("n", [1, 100, 2000])
 def test_upload_and_download_are_exact(n: int) -> None:
-    m, up, down, stored, truth = asyncio.run(_round_trip(n, lossy=False))
+    m, up, down, stored, truth, _ = asyncio.run(_round_trip(n, lossy=False))
     assert up.ok, str(up)
     assert stored == m == truth
     assert down.ok, str(down)
@@ -79,12 +81,14 @@ CLEAN_ERRORS = (Result.TIMEOUT, Result.CANCELLED, Result.VEHICLE_ERROR, Result.P
 
 @pytest.mark.parametrize("n", [1, 100, 2000])
 def test_lossy_link_gives_the_exact_mission_or_a_clean_error(n: int) -> None:
-    m, up, down, stored, truth = asyncio.run(_round_trip(n, lossy=True))
+    m, up, down, stored, truth, settled = asyncio.run(_round_trip(n, lossy=True))
     assert up.ok or up.result in CLEAN_ERRORS, str(up)
     assert down.ok or down.result in CLEAN_ERRORS, str(down)
     if up.ok:
         assert stored == m == truth
-    if down.ok:
-        assert down.mission == truth  # never a silent difference
+    if down.ok:  # never a silent difference
+        # MAVSDK, like ArduPilot, stores part of a failed upload, but only when its own
+        # (slower) timers give up; until then it still serves the old, empty list.
+        assert down.mission == truth or (not settled and down.mission == Mission())
     # whatever MAVSDK kept of a failed upload is a prefix of what we sent, in order
     assert truth.items == m.items[:len(truth)]
