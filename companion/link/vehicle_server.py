@@ -22,18 +22,23 @@ MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 
 
 class VehicleServer:
-    """Serves ``vehicle`` on ``url`` as system ``system`` component 1 (autopilot)."""
+    """Serves ``vehicle`` on ``url`` as system ``system`` component 1 (autopilot); with a
+    ``key``, MAVLink 2 signing is required of every GCS."""
 
-    def __init__(self, url: str, vehicle: ArduPilotMissionVehicle, *, system: int = 1):
+    def __init__(self, url: str, vehicle: ArduPilotMissionVehicle, *, system: int = 1,
+                 key: bytes | None = None):
         self.url = url
         self.vehicle = vehicle
         self.system = system
+        self.key = key
         self._tasks: list[asyncio.Task[None]] = []
         self._wake = asyncio.Event()
 
     async def __aenter__(self) -> VehicleServer:
         self._conn: Any = mavutil.mavlink_connection(self.url, source_system=self.system,
                                                      source_component=1)
+        if self.key is not None:  # sign what we send, drop what is not signed with our key
+            self._conn.setup_signing(self.key, sign_outgoing=True)
         self._loop = asyncio.get_running_loop()
         self.vehicle.booted_at_s = self._loop.time()
         self._loop.add_reader(self._conn.fd, self._readable)

@@ -1,0 +1,36 @@
+"""The asyncio transport: MAVLink 2 signing against the scripted ArduPilot on 127.0.0.1."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from companion.errors import LinkError
+from companion.link.connection import MavlinkLink, signing_key
+from companion.link.vehicle_server import VehicleServer
+from companion.mission.protocol import Download, Result, Timeouts
+from companion.sim.ardupilot_mission import ArduPilotMissionVehicle
+from tests.test_mission_cli import free_port
+
+FAST = Timeouts(default_s=0.1, item_s=0.05, retries=2)
+
+
+async def _download(server_key: bytes | None, client_key: bytes | None,
+                    heartbeat_s: float = 5.0):
+    port = free_port()
+    vehicle = ArduPilotMissionVehicle.at(-353632622, 1491652374, 584.0)
+    async with VehicleServer(f"udpin:127.0.0.1:{port}", vehicle, key=server_key), \
+            MavlinkLink(f"udpout:127.0.0.1:{port}", key=client_key, timeouts=FAST) as link:
+        info = await link.wait_vehicle(timeout_s=heartbeat_s)
+        return info, await link.run(Download())
+
+
+def test_signed_link_works_and_unsigned_gcs_is_ignored() -> None:
+    key = signing_key("correct horse battery staple")
+    info, ok = asyncio.run(_download(key, key))
+    assert info.is_ardupilot and ok.ok and len(ok.mission) == 1
+    _, unsigned = asyncio.run(_download(key, None))
+    assert unsigned.result is Result.TIMEOUT
+    with pytest.raises(LinkError, match="no vehicle heartbeat"):  # its heartbeats fail our key
+        asyncio.run(_download(key, signing_key("wrong"), heartbeat_s=1.5))
