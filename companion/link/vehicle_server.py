@@ -22,13 +22,15 @@ MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 
 
 class VehicleServer:
-    """Serves ``vehicle`` on ``url`` as system ``system`` component 1 (autopilot)."""
+    """Serves ``vehicle`` on ``url`` as system ``system`` component 1 (autopilot); with a
+    ``key``, MAVLink 2 signing is required of every GCS."""
 
     def __init__(self, url: str, vehicle: ArduPilotMissionVehicle, *, system: int = 1,
-                 params: dict[str, float] | None = None):
+                 key: bytes | None = None, params: dict[str, float] | None = None):
         self.url = url
         self.vehicle = vehicle
         self.system = system
+        self.key = key
         self.params = dict(params or {})  #: answered to PARAM_REQUEST_READ/LIST
         self._tasks: list[asyncio.Task[None]] = []
         self._wake = asyncio.Event()
@@ -36,6 +38,8 @@ class VehicleServer:
     async def __aenter__(self) -> VehicleServer:
         self._conn: Any = mavutil.mavlink_connection(self.url, source_system=self.system,
                                                      source_component=1)
+        if self.key is not None:  # sign what we send, drop what is not signed with our key
+            self._conn.setup_signing(self.key, sign_outgoing=True)
         self._loop = asyncio.get_running_loop()
         self.vehicle.booted_at_s = self._loop.time()
         self._loop.add_reader(self._conn.fd, self._readable)
