@@ -114,7 +114,9 @@ class Trig:
         scale_ = max(abs(d1), abs(d2))
         if scale_ == 0.0:
             return []
-        coeffs = [d2 / scale_, d1 / scale_, 0.0, d1.conjugate() / scale_, d2.conjugate() / scale_]
+        # a term far below the other (e.g. 1e-241 against 240) only ruins np.roots' accuracy
+        d1, d2 = (0.0 if abs(d) < NEGLIGIBLE * scale_ else d / scale_ for d in (d1, d2))
+        coeffs = [d2, d1, 0.0, d1.conjugate(), d2.conjugate()]
         while coeffs and coeffs[0] == 0.0:
             coeffs.pop(0)
         base = set()
@@ -137,6 +139,10 @@ class Trig:
 
 
 Fn = Poly | Trig
+
+
+#: Relative size below which a harmonic of a derivative is treated as zero.
+NEGLIGIBLE = 1e-12
 
 
 def _periodic(base: set[float], lo: float, hi: float) -> list[float]:
