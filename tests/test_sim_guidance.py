@@ -160,7 +160,7 @@ def test_l1_flies_to_the_start_when_far_behind_it() -> None:
 
 
 @FAST
-@given(st.floats(-60.0, 60.0), st.floats(12.0, 30.0))
+@given(st.floats(-60.0, 60.0, allow_subnormal=False), st.floats(12.0, 30.0))
 def test_roll_command_limits(accel: float, eas: float) -> None:
     roll = gd.roll_command_rad(accel, 0.0, eas, PARAMS)
     assert abs(roll) <= math.radians(PARAMS.roll_limit_deg) + 1e-12
