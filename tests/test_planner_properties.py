@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from companion.geometry.combined import forced, plan
@@ -76,6 +76,7 @@ def test_combined_path_invariants(waypoints, vehicle, sensor_range):
 
 @given(waypoint_sets(turns=("random", "acute", "gentle", "steep"), short_legs=False),
        vehicles, st.sampled_from([Kind.LOOP, Kind.SIMPLE]))
+@example([(0, 0, 0), (0, 0, 60), (0, 1.2e-7, 0)], Vehicle(10.0, 2.0), Kind.SIMPLE)  # β ≈ 2e-9
 def test_forced_kinds_hold_the_same_invariants(waypoints, vehicle, kind):
     try:
         result = plan(waypoints, vehicle, 40.0, forced(kind))

@@ -76,7 +76,7 @@ class Corner:
         w1 = leg_start
         c = cross(q1, q2)
         s = norm(c)
-        beta = math.acos(min(1.0, max(-1.0, -dot(q1, q2))))
+        beta = math.atan2(s, -dot(q1, q2))  # consistent with |q1×q2| near 0 and π
         if s <= COLLINEAR_SIN:
             return cls(w1, w2, w3, q1, q2, None, beta, d12, d23, vehicle.rv_m, vehicle.rv_m)
         u = scale(c, 1.0 / s)
