@@ -9,6 +9,7 @@ import pytest
 from companion.errors import LinkError
 from companion.link.connection import MavlinkLink, signing_key
 from companion.link.vehicle_server import VehicleServer
+from companion.mission.model import Mission
 from companion.mission.protocol import Download, Result, Timeouts
 from companion.sim.ardupilot_mission import ArduPilotMissionVehicle
 from tests.test_mission_cli import free_port
@@ -34,3 +35,17 @@ def test_signed_link_works_and_unsigned_gcs_is_ignored() -> None:
     assert unsigned.result is Result.TIMEOUT
     with pytest.raises(LinkError, match="no vehicle heartbeat"):  # its heartbeats fail our key
         asyncio.run(_download(key, signing_key("wrong"), heartbeat_s=1.5))
+
+
+def test_tcp_link_to_a_tcpin_vehicle() -> None:
+    async def go():
+        port = free_port()
+        vehicle = ArduPilotMissionVehicle.at(-353632622, 1491652374, 584.0)
+        async with VehicleServer(f"tcpin:127.0.0.1:{port}", vehicle), \
+                MavlinkLink(f"tcp:127.0.0.1:{port}", timeouts=FAST) as link:
+            await link.wait_vehicle(timeout_s=5.0)
+            return await link.run(Download())
+
+    out = asyncio.run(go())
+    assert out.ok and out.mission == Mission((ArduPilotMissionVehicle.at(
+        -353632622, 1491652374, 584.0).home,))

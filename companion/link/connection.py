@@ -24,6 +24,7 @@ from ..errors import InputError, LinkError
 from ..mission.messages import Message
 from ..mission.protocol import Event, Outcome, Progress, Send, Timeouts, Transfer, Work
 from . import codec
+from .reader import Reader
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
@@ -77,14 +78,12 @@ class MavlinkLink:
             raise LinkError(f"cannot open {self.url}: {e}") from e
         if self.key is not None:
             self._conn.setup_signing(self.key, sign_outgoing=True)
-        fd = getattr(self._conn, "fd", None)
-        if fd is None:
+        if getattr(self._conn, "fd", None) is None:
             self._conn.close()
             raise InputError(f"connection {self.url!r} has no pollable file descriptor",
                              source="argument", field="--connect")
-        loop = asyncio.get_running_loop()
-        loop.add_reader(fd, self._readable)
-        self._fd = fd
+        self._reader = Reader(self._conn, self._dispatch)
+        self._reader.start()
         self._tasks.append(asyncio.create_task(self._heartbeats()))
         return self
 
@@ -94,24 +93,12 @@ class MavlinkLink:
         for t in self._tasks:
             with contextlib.suppress(asyncio.CancelledError):
                 await t
-        asyncio.get_running_loop().remove_reader(self._fd)
+        self._reader.stop()
         self._conn.close()
 
     # --- receiving -----------------------------------------------------------------------------
-    def _readable(self) -> None:
-        while True:
-            try:
-                m = self._conn.recv_msg()
-            except OSError:
-                return  # e.g. ECONNREFUSED on udpout before the peer listens
-            if m is None:
-                return
-            self._dispatch(m)
-
     def _dispatch(self, m: Any) -> None:
         t = m.get_type()
-        if t == "BAD_DATA":
-            return
         src = (m.get_srcSystem(), m.get_srcComponent())
         if t == "HEARTBEAT" and self.vehicle is None and m.type != MAV_TYPE_GCS \
                 and m.autopilot != MAV_AUTOPILOT_INVALID:

@@ -16,6 +16,7 @@ from pymavlink import mavutil
 
 from ..sim.ardupilot_mission import ArduPilotMissionVehicle, Outgoing
 from . import codec
+from .reader import Reader
 
 MAV_TYPE_FIXED_WING = 1
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
@@ -42,7 +43,8 @@ class VehicleServer:
             self._conn.setup_signing(self.key, sign_outgoing=True)
         self._loop = asyncio.get_running_loop()
         self.vehicle.booted_at_s = self._loop.time()
-        self._loop.add_reader(self._conn.fd, self._readable)
+        self._reader = Reader(self._conn, self._on_message)
+        self._reader.start()
         self._tasks = [asyncio.create_task(self._heartbeats()),
                        asyncio.create_task(self._timers())]
         return self
@@ -53,7 +55,7 @@ class VehicleServer:
         for t in self._tasks:
             with contextlib.suppress(asyncio.CancelledError):
                 await t
-        self._loop.remove_reader(self._conn.fd)
+        self._reader.stop()
         self._conn.close()
 
     def _send(self, out: list[Outgoing]) -> None:
@@ -62,23 +64,16 @@ class VehicleServer:
                 self._conn.mav.send(codec.encode(self._conn.mav, o.message, o.to))
         self._wake.set()
 
-    def _readable(self) -> None:
-        while True:
-            try:
-                m = self._conn.recv_msg()
-            except OSError:
-                return
-            if m is None:
-                return
-            if getattr(m, "target_system", self.system) not in (0, self.system):
-                continue
-            if m.get_type() in ("PARAM_REQUEST_READ", "PARAM_REQUEST_LIST"):
-                self._answer_params(m)
-                continue
-            msg = codec.decode(m) if m.get_type() != "BAD_DATA" else None
-            if msg is not None:
-                sender = (m.get_srcSystem(), m.get_srcComponent())
-                self._send(self.vehicle.receive(msg, sender, self._loop.time()))
+    def _on_message(self, m: Any) -> None:
+        if getattr(m, "target_system", self.system) not in (0, self.system):
+            return
+        if m.get_type() in ("PARAM_REQUEST_READ", "PARAM_REQUEST_LIST"):
+            self._answer_params(m)
+            return
+        msg = codec.decode(m)
+        if msg is not None:
+            sender = (m.get_srcSystem(), m.get_srcComponent())
+            self._send(self.vehicle.receive(msg, sender, self._loop.time()))
 
     def _answer_params(self, m: Any) -> None:
         names = sorted(self.params)
