@@ -171,3 +171,21 @@ def test_plan_command_smooths_mission_files_end_to_end(tmp_path, capsys):
     assert doc["original_items"] == 5 and doc["smoothed_items"] > 5
     assert [w["index"] for w in doc["waypoints"]] == [2, 3]
     assert all(w["planned_closest_m"] <= 30.0 + 1e-6 for w in doc["waypoints"])
+
+
+def test_a_jump_target_inside_a_run_is_kept_and_splits_the_run():
+    items = list(survey().items)
+    items[11] = do(Cmd.DO_JUMP, 6, 2)  # jump back to item 6, the middle of the run
+    mission = Mission.of(items)
+    runs = find_runs(mission, 22.0)
+    assert [r.nav for r in runs] == [(3, 4, 6), (6, 8, 10)]
+    result = smooth_mission(mission, 40.0, 1.743, 22.0, piece_ends)
+    m = result.seq_map
+    assert len(result.runs) == 2
+    assert result.mission[m[6]] == mission[6].with_seq(m[6])
+    assert int(result.mission[m[11]].param1) == m[6]
+    kept = (0, 1, 2, 3, 5, 6, 7, 9, 10, 11, 12, 13, 14, 15, 16)
+    for seq in kept:  # nothing kept is lost, and it stays in order
+        a, b = mission[seq], result.mission[m[seq]]
+        assert a.diff(b.with_seq(a.seq)) == [] or a.command == Cmd.DO_JUMP
+    assert [m[s] for s in kept] == sorted(m[s] for s in kept)

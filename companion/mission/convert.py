@@ -4,7 +4,9 @@ A mission is cut into *runs*: maximal stretches of consecutive ``NAV_WAYPOINT`` 
 global, non-terrain frame, with the DO/CONDITION items between them riding along. Everything
 else is kept exactly as it is and bounds the runs: home (item 0), takeoff, loiters, landings,
 RTL, terrain-frame items, waypoints with a hold time, ``DO_JUMP`` (the vehicle turns back
-there, not on to the next item), and ``DO_LAND_START`` with everything after it.
+there, not on to the next item), the waypoint a ``DO_JUMP`` lands on (it is approached from two
+places, so it ends one run and starts the next, unchanged), and ``DO_LAND_START`` with
+everything after it.
 
 Each run of three or more waypoints is planned in local ENU metres about home (pymap3d), and
 its path densified into ``NAV_WAYPOINT`` items. The first and last waypoint of a run are kept
@@ -153,11 +155,17 @@ def find_runs(mission: Mission, airspeed_mps: float) -> list[Run]:
         speeds.clear()
 
     items = mission.items
+    jump_targets = {int(it.param1) for it in items if it.command == Cmd.DO_JUMP}
     for item in items[1:]:
         if item.command == Cmd.DO_LAND_START:
             break
         if _is_plain_waypoint(item):
             if nav and item.frame != frame:
+                close()
+            if nav and item.seq in jump_targets:  # approached from two places: keep it
+                nav.append(item.seq)
+                riders.append([])
+                speeds.append(speed)
                 close()
             frame = item.frame
             nav.append(item.seq)
@@ -231,8 +239,7 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
                              source=f"mission items {r.nav[0]}–{r.nav[-1]}"))
     absorbed = {s for r in runs for s in r.nav[1:]} | {
         s for r in runs for riders in r.riders for s in riders}
-    kept = len(mission) - len(absorbed) + sum(len(r.nav) - 1 + sum(map(len, r.riders))
-                                              for r in runs)
+    kept = len(mission) - sum(len(r.nav) - 2 for r in runs)  # all but the replaced waypoints
     spare = capacity - kept
     if spare < 0:
         raise InputError(f"{kept} items to keep exceed the vehicle's capacity of {capacity}",
@@ -248,11 +255,13 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
             continue
         seq_map[item.seq] = len(out)
         out.append(item)
-        if item.seq in by_start:
-            r, p = by_start[item.seq]
+        seq = item.seq
+        while seq in by_start:  # a run, and the runs that start where it ends
+            r, p = by_start[seq]
             budget = len(r.nav) - 1 + math.floor(spare * p.length_m / total_len)
             smoothed.append(_emit_run(r, p, mission, home, densifier, budget,
                                       acceptance_radius_m, out, seq_map))
+            seq = r.nav[-1]
     items = [_retarget(it, seq_map) for it in Mission.of(out, mission.mission_type).items]
     if len(items) > capacity:
         raise InputError(f"the smoothed mission needs {len(items)} items, more than the "
@@ -273,7 +282,8 @@ def _retarget(item: MissionItem, seq_map: dict[int, int]) -> MissionItem:
 def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifier, budget: int,
               acceptance_radius_m: int, out: list[MissionItem],
               seq_map: dict[int, int]) -> SmoothedRun:
-    """Append the run after its first waypoint (already in ``out``) and record new seqs.
+    """Append the run after its first waypoint (already in ``out`` at ``seq_map[r.nav[0]]``)
+    and record new seqs.
 
     Points P0 (the kept first waypoint), P1 … Pm (Pm the kept last waypoint); waypoint k
     stands at P[rep[k]], the point at its closest approach. The riders of waypoint k ran when
@@ -288,7 +298,7 @@ def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifie
     followers: dict[int, list[int]] = {}
     for k in range(1, len(r.nav)):
         followers.setdefault(rep[k - 1] + 1, []).extend(r.riders[k])
-    first = len(out) - 1
+    first = seq_map[r.nav[0]]
     template = mission[r.nav[0]]
     new_seq = [first]
 
