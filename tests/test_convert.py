@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from companion.errors import InputError
 from companion.geometry.pieces import Arc
@@ -189,3 +191,53 @@ def test_a_jump_target_inside_a_run_is_kept_and_splits_the_run():
         a, b = mission[seq], result.mission[m[seq]]
         assert a.diff(b.with_seq(a.seq)) == [] or a.command == Cmd.DO_JUMP
     assert [m[s] for s in kept] == sorted(m[s] for s in kept)
+
+
+@st.composite
+def random_missions(draw):
+    """Home, a takeoff, then random waypoints, DO items, jumps, loiters and a landing."""
+    items = [survey()[0], survey()[1]]
+    n = draw(st.integers(3, 25))
+    e = n_ = 0.0
+    for _ in range(n):
+        kind = draw(st.sampled_from(["wp", "wp", "wp", "do", "speed", "loiter", "jump"]))
+        if kind == "wp":
+            e += draw(st.floats(-600, 600))
+            n_ += draw(st.floats(-600, 600))
+            items.append(wp(e, n_, draw(st.floats(30, 300))))
+        elif kind == "do":
+            items.append(do(Cmd.DO_DIGICAM_CONTROL))
+        elif kind == "speed":
+            items.append(do(Cmd.DO_CHANGE_SPEED, 0, draw(st.floats(12, 30)), -1))
+        elif kind == "loiter":
+            it = wp(e, n_, 100)
+            items.append(MissionItem(0, REL, Cmd.NAV_LOITER_TIME, param1=10.0, x=it.x, y=it.y,
+                                     z=it.z))
+        else:
+            items.append(do(Cmd.DO_JUMP, draw(st.integers(1, len(items))), 1))
+    return Mission.of(items)
+
+
+@given(random_missions(), st.floats(5.0, 100.0))
+def test_random_missions_lose_nothing(mission, sensor):
+    try:
+        result = smooth_mission(mission, sensor, 1.743, 22.0, piece_ends)
+    except InputError as e:  # only a jump to a waypoint that no longer exists may refuse
+        assert "DO_JUMP" in str(e) or "capacity" in str(e)
+        return
+    replaced = {s for sr in result.runs for s in sr.run.nav[1:-1]}
+    kept = [it.seq for it in mission.items if it.seq not in replaced]
+    m = result.seq_map
+    new = result.mission
+    assert sorted(set(m[s] for s in kept)) == sorted(m[s] for s in kept)  # each exactly once
+    assert [m[s] for s in kept if mission[s].command < 95] == sorted(
+        m[s] for s in kept if mission[s].command < 95)  # NAV items in their order
+    for s in kept:
+        a, b = mission[s], new[m[s]]
+        if a.command == Cmd.DO_JUMP:
+            assert new[int(b.param1)].command == mission[int(a.param1)].command
+        else:
+            assert a.diff(b.with_seq(a.seq)) == []
+    added = len(new) - len(kept)
+    assert added == sum(1 for it in new.items if it.command == Cmd.NAV_WAYPOINT) - sum(
+        1 for s in kept if mission[s].command == Cmd.NAV_WAYPOINT)

@@ -4,7 +4,8 @@ A mission is cut into *runs*: maximal stretches of consecutive ``NAV_WAYPOINT`` 
 global, non-terrain frame, with the DO/CONDITION items between them riding along. Everything
 else is kept exactly as it is and bounds the runs: home (item 0), takeoff, loiters, landings,
 RTL, terrain-frame items, waypoints with a hold time, ``DO_JUMP`` (the vehicle turns back
-there, not on to the next item), the waypoint a ``DO_JUMP`` lands on (it is approached from two
+there, not on to the next item), a waypoint repeated at the same place (no zero-length leg is
+planned), the waypoint a ``DO_JUMP`` lands on (it is approached from two
 places, so it ends one run and starts the next, unchanged), and ``DO_LAND_START`` with
 everything after it.
 
@@ -131,6 +132,10 @@ def _is_plain_waypoint(item: MissionItem) -> bool:
             and item.frame not in TERRAIN_FRAMES and item.param1 == 0.0)
 
 
+def _same_place(a: MissionItem, b: MissionItem) -> bool:
+    return (a.x, a.y, a.z) == (b.x, b.y, b.z)
+
+
 def _changed_speed(item: MissionItem, speed: float) -> float:
     """DO_CHANGE_SPEED: param2 is the new speed (m/s), −1 or 0 for no change."""
     if item.command == Cmd.DO_CHANGE_SPEED and math.isfinite(item.param2) and item.param2 > 0:
@@ -160,8 +165,8 @@ def find_runs(mission: Mission, airspeed_mps: float) -> list[Run]:
         if item.command == Cmd.DO_LAND_START:
             break
         if _is_plain_waypoint(item):
-            if nav and item.frame != frame:
-                close()
+            if nav and (item.frame != frame or _same_place(items[nav[-1]], item)):
+                close()  # a repeated point would be a zero-length leg: it starts a new run
             if nav and item.seq in jump_targets:  # approached from two places: keep it
                 nav.append(item.seq)
                 riders.append([])
