@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import least_squares
 
@@ -24,7 +24,7 @@ from companion.geometry.loops3d import (
 )
 from companion.geometry.pieces import max_joint_error
 from companion.geometry.transitions import Corner, planar_loop
-from companion.geometry.vec import any_perpendicular, axpy, dist, dot, norm, scale, unit
+from companion.geometry.vec import any_perpendicular, axpy, dist, dot, norm, scale, sub, unit
 from companion.geometry.vehicle import Vehicle
 
 from .strategies import unit_vectors
@@ -110,6 +110,9 @@ def eq39(e1, e2, s1: float, theta1: float, theta3: float, s3: float, r: float = 
 @given(points, heading_pairs(), radii)
 def test_the_default_loop_exists_and_is_flyable(w2, headings, r):
     e1, e2 = headings
+    # headings within ~1e-7 rad of each other fly straight on (the planner never loops there)
+    # and may get None; documented in nonplanar_loop
+    assume(norm(sub(unit(e1), unit(e2))) > 1e-6)
     loop = nonplanar_loop(w2, e1, e2, r)
     assert loop is not None
     check_loop(loop, w2, e1, e2, r)
