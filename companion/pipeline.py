@@ -18,7 +18,7 @@ from .geometry.densify import densify
 from .geometry.pieces import Piece
 from .geometry.vec import Vec3
 from .geometry.vehicle import Vehicle
-from .mission.convert import Smoothed, smooth_mission
+from .mission.convert import Home, Smoothed, fences_from_mission, smooth_mission
 from .mission.model import MissionSet
 
 
@@ -82,8 +82,19 @@ def _planner(settings: SmoothingSettings):
     return avoiding
 
 
+def environment_for(ms: MissionSet, settings: SmoothingSettings) -> Environment | None:
+    """The settings' buildings and fences plus the mission set's own geofence."""
+    env = settings.environment
+    if not (ms.fence.items and ms.mission.items):
+        return env
+    fences = fences_from_mission(ms.fence, Home.of(ms.mission[0]))
+    return (env or Environment()).with_fences(fences)
+
+
 def smooth(ms: MissionSet, settings: SmoothingSettings) -> tuple[MissionSet, Smoothed]:
-    """The smoothed mission set (fence and rally unchanged) and what was planned."""
+    """The smoothed mission set (fence and rally unchanged) and what was planned; the
+    transitions also stay inside the set's own geofence."""
+    settings = replace(settings, environment=environment_for(ms, settings))
     result = smooth_mission(ms.mission, settings.sensor_range_m, settings.max_load_factor,
                             settings.airspeed_mps, _densifier(settings), settings.capacity,
                             settings.acceptance_radius_m, _planner(settings))

@@ -241,3 +241,28 @@ def test_random_missions_lose_nothing(mission, sensor):
     added = len(new) - len(kept)
     assert added == sum(1 for it in new.items if it.command == Cmd.NAV_WAYPOINT) - sum(
         1 for s in kept if mission[s].command == Cmd.NAV_WAYPOINT)
+
+
+def test_the_mission_sets_own_geofence_is_respected():
+    """An exclusion circle where the plain transition bulges: with the fence in the .plan the
+    smoothed path keeps out of it (checked by dense sampling)."""
+    from companion.mission.model import MissionSet, MissionType
+    from companion.pipeline import SmoothingSettings, smooth
+
+    home = Home(HOME[0] / 1e7, HOME[1] / 1e7, HOME[2])
+    mission = mission_from_waypoints([(0, 0, 100), (600, 0, 100), (600, 600, 100)], home)
+    settings = SmoothingSettings(60.0, 22.0, 1.743)
+    _, plain = smooth(MissionSet(mission), settings)
+    arc = next(p for p in plain.pieces() if isinstance(p, Arc))
+    mid = arc.point_at(arc.length / 2)  # where the plain turn flies
+    lat, lon, _ = home.to_global(mid, REL)
+    circle = MissionItem(0, Frame.GLOBAL_INT, Cmd.FENCE_CIRCLE_EXCLUSION, param1=15.0,
+                         x=lat, y=lon, mission_type=MissionType.FENCE)
+    fenced = MissionSet(mission, Mission.of([circle], MissionType.FENCE))
+    out, result = smooth(fenced, settings)
+    assert out.fence == fenced.fence
+    centre = home.to_local(circle)
+    samples = [q for p in result.pieces() for q in p.sample(0.5)]
+    assert min(math.hypot(q[0] - centre[0], q[1] - centre[1]) for q in samples) > 15.0
+    plain_samples = [q for p in plain.pieces() for q in p.sample(0.5)]
+    assert min(math.hypot(q[0] - centre[0], q[1] - centre[1]) for q in plain_samples) < 15.0

@@ -16,7 +16,7 @@ from ..mission.convert import Home, mission_from_waypoints
 from ..mission.formats import SUFFIXES, read_file, write_file
 from ..mission.model import MissionSet
 from ..obstacle_field import cylinders_from_specs, load_obstacle_field
-from ..pipeline import SmoothingSettings, smooth, smoothed_document
+from ..pipeline import SmoothingSettings, environment_for, smooth, smoothed_document
 from ..problem import Problem, load_problem
 from ..report import plan_document, plan_summary
 
@@ -177,7 +177,7 @@ def _run_mission(args: argparse.Namespace) -> int:
 
         save_plan_plot([sr.plan for sr in result.runs], args.plot,
                        title=FilePath(args.mission).name,
-                       environment=env if env else None)
+                       environment=environment_for(original, settings))
     if args.json:
         json.dump(doc, sys.stdout)
         sys.stdout.write("\n")

@@ -102,6 +102,10 @@ class Environment:
     def __bool__(self) -> bool:
         return bool(self.cylinders or self.fences)
 
+    def with_fences(self, fences: Sequence[Fence]) -> Environment:
+        """The same buildings and margin with ``fences`` added."""
+        return Environment(self.cylinders, self.margin_m, [*self.fences, *fences])
+
     def column(self, i: int) -> Column:
         ix = self.index
         return Column(float(ix.x[i]), float(ix.y[i]), float(ix.radius[i]), -math.inf,

@@ -33,6 +33,7 @@ import pymap3d
 
 from ..errors import InputError
 from ..geometry.combined import Plan, plan
+from ..geometry.fences import Fence, fence_from_item
 from ..geometry.pieces import Arc, Line, Piece, arc_between
 from ..geometry.vec import Vec3
 from ..geometry.vehicle import Vehicle
@@ -125,6 +126,32 @@ def mission_from_waypoints(waypoints: Sequence[Vec3], home: Home) -> Mission:
         items.append(MissionItem(0, Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_WAYPOINT, x=lat,
                                  y=lon, z=z))
     return Mission.of(items)
+
+
+def fences_from_mission(fence: Mission, home: Home) -> list[Fence]:
+    """Geofences in local metres from a MAVLink fence list (5001–5004; a polygon is its
+    ``param1`` consecutive vertex items). ArduPilot keeps fence altitudes in parameters, so
+    these have no floor or ceiling."""
+    out: list[Fence] = []
+    items = fence.items
+    i = 0
+    while i < len(items):
+        it = items[i]
+        if it.command in (Cmd.FENCE_POLYGON_VERTEX_INCLUSION, Cmd.FENCE_POLYGON_VERTEX_EXCLUSION):
+            count = int(it.param1)
+            group = items[i:i + count]
+            if count < 3 or len(group) < count or any(g.command != it.command for g in group):
+                raise InputError(f"polygon of {count} vertices is malformed",
+                                 field=f"fence[{i}]")
+            out.append(fence_from_item(it.command, [home.to_local(g)[:2] for g in group]))
+            i += count
+        elif it.command in (Cmd.FENCE_CIRCLE_INCLUSION, Cmd.FENCE_CIRCLE_EXCLUSION):
+            out.append(fence_from_item(it.command, center=home.to_local(it)[:2],
+                                       radius_m=float(it.param1)))
+            i += 1
+        else:
+            i += 1  # e.g. a breach return point: not a boundary
+    return out
 
 
 def _is_plain_waypoint(item: MissionItem) -> bool:
