@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from companion.errors import InputError
-from companion.geometry.pieces import Arc
+from companion.geometry.pieces import Arc, Line
 from companion.geometry.vec import dist
 from companion.mission.convert import Home, find_runs, mission_from_waypoints, smooth_mission
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
@@ -255,14 +255,16 @@ def test_the_mission_sets_own_geofence_is_respected():
     _, plain = smooth(MissionSet(mission), settings)
     arc = next(p for p in plain.pieces() if isinstance(p, Arc))
     mid = arc.point_at(arc.length / 2)  # where the plain turn flies
+    legs = [Line((0, 0, 100), (600, 0, 100)), Line((600, 0, 100), (600, 600, 100))]
+    radius = 0.5 * min(leg.closest(mid).distance for leg in legs)  # the legs stay clear
     lat, lon, _ = home.to_global(mid, REL)
-    circle = MissionItem(0, Frame.GLOBAL_INT, Cmd.FENCE_CIRCLE_EXCLUSION, param1=15.0,
+    circle = MissionItem(0, Frame.GLOBAL_INT, Cmd.FENCE_CIRCLE_EXCLUSION, param1=radius,
                          x=lat, y=lon, mission_type=MissionType.FENCE)
     fenced = MissionSet(mission, Mission.of([circle], MissionType.FENCE))
     out, result = smooth(fenced, settings)
     assert out.fence == fenced.fence
     centre = home.to_local(circle)
     samples = [q for p in result.pieces() for q in p.sample(0.5)]
-    assert min(math.hypot(q[0] - centre[0], q[1] - centre[1]) for q in samples) > 15.0
+    assert min(math.hypot(q[0] - centre[0], q[1] - centre[1]) for q in samples) > radius
     plain_samples = [q for p in plain.pieces() for q in p.sample(0.5)]
-    assert min(math.hypot(q[0] - centre[0], q[1] - centre[1]) for q in plain_samples) < 15.0
+    assert min(math.hypot(q[0] - centre[0], q[1] - centre[1]) for q in plain_samples) < radius
