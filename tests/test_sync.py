@@ -32,6 +32,7 @@ def test_sync_smooths_verifies_and_recognises_its_own_upload(tmp_path: Path, cap
         assert doc["original_items"] == len(before) and doc["uploaded_items"] == len(after)
         assert len(after) > len(before)
         assert doc["guidance"]["params"] == PARAMS
+        assert doc["fence_items"] == len(read_plan(MISSIONS / "survey.plan").fence)
         # planned for the guidance: acceptance radius on every new point, within the sensor
         assert doc["waypoints"] and all(w["planned_closest_m"] <= 40 + 1e-6
                                         for w in doc["waypoints"])

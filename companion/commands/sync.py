@@ -111,8 +111,12 @@ async def sync(args: argparse.Namespace) -> SyncReport:
             args.sensor_range, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
             chord_tolerance_m=args.chord, capacity=args.capacity,
             acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m)
-        smoothed, result = smooth(MissionSet(original), smoothing)
-        doc = smoothed_document(MissionSet(original), result)
+        fence = await link.run(Download(MissionType.FENCE))  # stay inside the vehicle's own
+        current = MissionSet(original, fence.mission if fence.ok and fence.mission else
+                             MissionSet().fence)
+        smoothed, result = smooth(current, smoothing)
+        doc = smoothed_document(current, result)
+        doc["fence_items"] = len(current.fence)
         doc.pop("smoothed_items")
         doc["uploaded_items"] = len(smoothed.mission)
         doc["guidance"] = {"params": params, **guidance.to_dict()}
