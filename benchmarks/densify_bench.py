@@ -11,8 +11,9 @@ mission under item budgets: the worst chord error the budget forces, and the tim
 from __future__ import annotations
 
 import math
-import random
 import time
+
+from plan_bench import random_mission  # the same random missions as the planner benchmark
 
 from companion.geometry.combined import plan
 from companion.geometry.densify import densify
@@ -20,19 +21,6 @@ from companion.geometry.pieces import Arc, Piece
 from companion.geometry.vehicle import Vehicle
 
 VEHICLE = Vehicle(18.0, 1.2002)
-
-
-def random_mission(n: int, seed: int = 1) -> list[tuple[float, float, float]]:
-    rng = random.Random(seed)
-    pts = [(0.0, 0.0, 100.0)]
-    heading = 0.0
-    for _ in range(n - 1):
-        heading += rng.uniform(-2.6, 2.6)
-        leg = rng.uniform(150.0, 800.0)
-        x, y, z = pts[-1]
-        pts.append((x + leg * math.cos(heading), y + leg * math.sin(heading),
-                    min(400.0, max(50.0, z + rng.uniform(-40.0, 40.0)))))
-    return pts
 
 
 def theoretical_minimum(pieces: list[Piece], tol_m: float) -> int:

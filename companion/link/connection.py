@@ -24,7 +24,7 @@ from ..errors import InputError, LinkError
 from ..mission.messages import Message
 from ..mission.protocol import Event, Outcome, Progress, Send, Timeouts, Transfer, Work
 from . import codec
-from .reader import Reader
+from .reader import Reader, cancel_and_wait
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
@@ -88,11 +88,7 @@ class MavlinkLink:
         return self
 
     async def __aexit__(self, *exc: object) -> None:
-        for t in self._tasks:
-            t.cancel()
-        for t in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError):
-                await t
+        await cancel_and_wait(self._tasks)
         self._reader.stop()
         self._conn.close()
 

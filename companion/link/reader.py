@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from collections.abc import Callable
 from typing import Any
 
@@ -46,3 +47,12 @@ class Reader:
                 self.on_message(m)
         if self.conn.fd != self._fd:
             self._watch(self.conn.fd)
+
+
+async def cancel_and_wait(tasks: list[asyncio.Task[None]]) -> None:
+    """Cancel ``tasks`` and wait for each to finish (shutdown in reverse of start-up)."""
+    for t in reversed(tasks):
+        t.cancel()
+    for t in reversed(tasks):
+        with contextlib.suppress(asyncio.CancelledError):
+            await t

@@ -16,7 +16,7 @@ from pymavlink import mavutil
 
 from ..sim.ardupilot_mission import ArduPilotMissionVehicle, Outgoing
 from . import codec
-from .reader import Reader
+from .reader import Reader, cancel_and_wait
 
 MAV_TYPE_FIXED_WING = 1
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
@@ -50,11 +50,7 @@ class VehicleServer:
         return self
 
     async def __aexit__(self, *exc: object) -> None:
-        for t in self._tasks:
-            t.cancel()
-        for t in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError):
-                await t
+        await cancel_and_wait(self._tasks)
         self._reader.stop()
         self._conn.close()
 
