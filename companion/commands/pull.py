@@ -12,6 +12,7 @@ from ..link.session import add_link_arguments, open_vehicle
 from ..mission.formats import SUFFIXES, write_file
 from ..mission.model import Mission, MissionSet, MissionType
 from ..mission.protocol import Download
+from ..mission.safe_write import retrying
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,8 +30,9 @@ async def pull(args: argparse.Namespace, out: Path) -> MissionSet:
         lists = {}
         wanted = (MissionType.MISSION,) if out.suffix.lower() == ".waypoints" else \
             tuple(MissionType)
+        run = retrying(link.run, args.attempts)
         for t in wanted:
-            outcome = await link.run(Download(t))
+            outcome = await run(Download(t))
             if outcome.ok and outcome.mission is not None:
                 lists[t] = outcome.mission
             elif t == MissionType.MISSION:

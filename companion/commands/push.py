@@ -35,7 +35,7 @@ async def push(args: argparse.Namespace, ms: MissionSet) -> PushReport:
     async with open_vehicle(args) as (link, vehicle):
         return await safe_push(link.run, ms, dialect=dialect_of(vehicle),
                                types=lists_to_write(ms), state_dir=args.state_dir,
-                               label=f"sys{vehicle.system}")
+                               label=f"sys{vehicle.system}", attempts=args.attempts)
 
 
 def run(args: argparse.Namespace) -> int:

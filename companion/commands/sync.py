@@ -27,7 +27,7 @@ from ..mission.dialect import mismatches
 from ..mission.formats import read_items_json, write_items_json
 from ..mission.model import MissionSet, MissionType
 from ..mission.protocol import Download
-from ..mission.safe_write import default_state_dir, safe_push
+from ..mission.safe_write import default_state_dir, retrying, safe_push
 from ..pipeline import SmoothingSettings, smooth, smoothed_document
 from ..sim.flight import G_MPS2
 from ..sim.guidance_plan import GuidancePlan, GuidanceSettings, derive
@@ -90,9 +90,10 @@ async def sync(args: argparse.Namespace) -> SyncReport:
     state = args.state_dir or default_state_dir()
     async with open_vehicle(args) as (link, vehicle):
         dialect = dialect_of(vehicle)
+        run = retrying(link.run, args.attempts)
         settings, params = await _guidance(link, vehicle)
         guidance = derive(settings)
-        out = await link.run(Download(MissionType.MISSION))
+        out = await run(Download(MissionType.MISSION))
         if not out.ok or out.mission is None:
             raise LinkError(f"cannot read the vehicle's mission: {out}")
         pulled = out.mission
@@ -111,7 +112,7 @@ async def sync(args: argparse.Namespace) -> SyncReport:
             args.sensor_range, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
             chord_tolerance_m=args.chord, capacity=args.capacity,
             acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m)
-        fence = await link.run(Download(MissionType.FENCE))  # stay inside the vehicle's own
+        fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
         current = MissionSet(original, fence.mission if fence.ok and fence.mission else
                              MissionSet().fence)
         smoothed, result = smooth(current, smoothing)
@@ -130,8 +131,9 @@ async def sync(args: argparse.Namespace) -> SyncReport:
             doc.update(verified=False, backup=None)
             return SyncReport(doc, summary + ["nothing uploaded"])
         report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
-                                 state_dir=state, label=f"sys{vehicle.system}")
-        back = await link.run(Download(MissionType.MISSION))
+                                 state_dir=state, label=f"sys{vehicle.system}",
+                                 attempts=args.attempts)
+        back = await run(Download(MissionType.MISSION))
         if not back.ok or back.mission is None:
             raise LinkError(f"uploaded and verified, but the record read-back failed: {back}")
         write_items_json(MissionSet(back.mission), uploaded_rec)

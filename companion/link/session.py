@@ -20,6 +20,9 @@ def add_link_arguments(p: argparse.ArgumentParser) -> None:
                    help="our MAVLink system id (default 255)")
     p.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S",
                    help="seconds to wait for the vehicle's heartbeat (default 10)")
+    p.add_argument("--attempts", type=int, default=5, metavar="N",
+                   help="runs of a transfer that timed out or was cancelled before giving up "
+                        "(each with the spec's 5 retries per message; default 5)")
     p.add_argument("--signing-passphrase-env", metavar="VAR",
                    help="sign MAVLink 2 with the key derived from the passphrase in this "
                         "environment variable")
@@ -41,6 +44,8 @@ async def open_vehicle(args: argparse.Namespace) -> AsyncIterator[tuple[MavlinkL
         key = signing_key(passphrase)
     if not 1 <= args.source_system <= 255:
         raise InputError("must be 1..255", source="argument", field="--source-system")
+    if args.attempts < 1:
+        raise InputError("must be ≥ 1", source="argument", field="--attempts")
     async with MavlinkLink(args.connect, source_system=args.source_system, key=key) as link:
         vehicle = await link.wait_vehicle(args.heartbeat_timeout)
         yield link, vehicle

@@ -8,8 +8,13 @@ leave half a mission. :func:`safe_push` therefore, for every list it writes:
 2. uploads the new list, downloads it again and compares item by item (allowing only the
    vehicle's documented normalisations, :mod:`companion.mission.dialect`);
 3. on any failure or mismatch reads the list again and, unless it is still exactly the backup,
-   uploads the backup, downloads and compares again; then raises a
+   uploads the backup, downloads and compares again (up to ``restore_attempts`` times: a
+   lossy link must not end with half a mission); then raises a
    :class:`~companion.errors.LinkError` that says exactly what is now on the vehicle.
+
+Every transfer runs through :func:`retrying`: one that ends for the link's sake (no answer
+after the spec's per-message retries) or because the vehicle cancelled, denied or garbled it is
+started again from the beginning, up to ``attempts`` times.
 """
 
 from __future__ import annotations
@@ -24,9 +29,29 @@ from ..errors import LinkError
 from .dialect import Dialect, mismatches, normalised_items
 from .formats import write_items_json
 from .model import Mission, MissionSet, MissionType
-from .protocol import Download, Outcome, Upload, Work
+from .protocol import Download, Outcome, Result, Upload, Work
 
 Runner = Callable[[Work], Awaitable[Outcome]]
+
+#: Transfer results worth starting the whole transfer again for.
+RETRYABLE = frozenset({Result.TIMEOUT, Result.CANCELLED, Result.DENIED, Result.PROTOCOL_ERROR})
+
+
+def retrying(run: Runner, attempts: int = 5) -> Runner:
+    """``run``, with every transfer that ends in a :data:`RETRYABLE` result started again, up
+    to ``attempts`` runs in all. The outcome of the last run is returned."""
+    if attempts < 1:
+        raise ValueError(f"attempts must be ≥ 1, got {attempts}")
+
+    async def run_with_retries(work: Work) -> Outcome:
+        out = await run(work)
+        for _ in range(attempts - 1):
+            if out.ok or out.result not in RETRYABLE:
+                break
+            out = await run(work)
+        return out
+
+    return run_with_retries
 
 
 def default_state_dir() -> Path:
@@ -73,9 +98,17 @@ async def _write_and_verify(run: Runner, mission: Mission, dialect: Dialect) -> 
 
 async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
                     types: tuple[MissionType, ...] = (MissionType.MISSION,),
-                    state_dir: Path | None = None, label: str = "vehicle") -> PushReport:
-    """Write the lists ``types`` of ``new`` with backup, read-back and restore (see module)."""
+                    state_dir: Path | None = None, label: str = "vehicle",
+                    attempts: int = 5, restore_attempts: int = 5) -> PushReport:
+    """Write the lists ``types`` of ``new`` with backup, read-back and restore (see module).
+
+    ``attempts`` runs of every transfer (see :func:`retrying`); ``restore_attempts`` uploads
+    of the backup before the vehicle is declared to hold neither mission.
+    """
+    if restore_attempts < 1:
+        raise ValueError(f"restore_attempts must be ≥ 1, got {restore_attempts}")
     state = state_dir or default_state_dir()
+    run = retrying(run, attempts)
     old = {t: await _download(run, t) for t in types}
     backup_set = MissionSet(*(old.get(t, Mission(mission_type=t)) for t in MissionType))
     stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
@@ -87,14 +120,15 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
         written.append(t)
         problems = await _write_and_verify(run, new.by_type(t), dialect)
         if problems:
-            raise LinkError(await _restore(run, old, written, dialect, backup, t, problems))
+            raise LinkError(await _restore(run, old, written, dialect, backup, t, problems,
+                                           restore_attempts))
     normalised = sum(len(normalised_items(new.by_type(t), dialect)) for t in types)
     return PushReport(backup, {_name(t): len(new.by_type(t)) for t in types}, normalised)
 
 
 async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[MissionType],
                    dialect: Dialect, backup: Path, failed: MissionType,
-                   problems: list[str]) -> str:
+                   problems: list[str], attempts: int) -> str:
     shown = "; ".join(problems[:5]) + (f"; … {len(problems) - 5} more" if len(problems) > 5
                                         else "")
     lines = [f"writing the {_name(failed)} failed or did not read back exactly: {shown}"]
@@ -107,7 +141,10 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
             lines.append(f"the vehicle still has its previous {_name(t)}, unchanged "
                          f"({len(old[t])} items, verified against the backup {backup})")
             continue
-        restore_problems = await _write_and_verify(run, old[t], dialect)
+        for _ in range(attempts):
+            restore_problems = await _write_and_verify(run, old[t], dialect)
+            if not restore_problems:
+                break
         if restore_problems:
             lines.append(
                 f"RESTORING the previous {_name(t)} FAILED too "
