@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from companion.errors import LinkError
-from companion.mission.dialect import Dialect
+from companion.mission.dialect import Dialect, mismatches
 from companion.mission.formats import read_file, read_plan
 from companion.mission.messages import Ack, Count, Item, MissionResult
 from companion.mission.model import Mission, MissionSet, MissionType
@@ -80,12 +80,22 @@ def test_upload_interrupted_half_way_ends_with_the_backup_verified(tmp_path: Pat
     v, ch = setup(old)
     before = v.stored()
     v.cut_at = 8
-    with pytest.raises(LinkError) as e:
-        asyncio.run(safe_push(runner(ch), SURVEY, dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
+    with pytest.raises(LinkError) as e:  # one attempt: the failed upload is not retried
+        asyncio.run(safe_push(runner(ch), SURVEY, dialect=Dialect.ARDUPILOT, state_dir=tmp_path,
+                              attempts=1))
     msg = str(e.value)
     assert "the vehicle has its previous mission back (6 items, verified" in msg
     assert e.value.exit_code != 0
     assert v.stored() == before
+
+
+def test_an_interrupted_upload_is_started_again_and_verified(tmp_path: Path) -> None:
+    v, ch = setup(old_mission())
+    v.cut_at = 8  # the link comes back once the vehicle has cancelled the stalled upload
+    report = asyncio.run(safe_push(runner(ch), SURVEY, dialect=Dialect.ARDUPILOT,
+                                   state_dir=tmp_path))
+    assert report.written["mission"] == len(SURVEY.mission)
+    assert mismatches(SURVEY.mission, v.stored(), Dialect.ARDUPILOT) == []
 
 
 def test_restore_failure_says_the_mission_is_unknown(tmp_path: Path) -> None:
@@ -99,7 +109,8 @@ def test_restore_failure_says_the_mission_is_unknown(tmp_path: Path) -> None:
 
     v.cut_at = 8
     with pytest.raises(LinkError) as e:
-        asyncio.run(safe_push(run, SURVEY, dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
+        asyncio.run(safe_push(run, SURVEY, dialect=Dialect.ARDUPILOT, state_dir=tmp_path,
+                              attempts=1))
     assert "RESTORING the previous mission FAILED" in str(e.value)
     assert "do not fly it" in str(e.value) and "companion push" in str(e.value)
 
