@@ -142,128 +142,190 @@ class _Mission:
         return out
 
 
+class AutoFlight:
+    """ArduPlane's AUTO mode flying ``items`` one physics step at a time (the stepping form of
+    :func:`fly_mission`, for a vehicle that flies in real time while its mission can change).
+
+    :meth:`step` advances ``1/physics_hz`` seconds; the navigation runs at the start and
+    after every ``physics_hz/10``-th step. :meth:`set_current` starts a NAV item now
+    (``MISSION_SET_CURRENT`` or the end of a NAV_TAKEOFF), :meth:`replace_items` swaps in a
+    rewritten mission keeping the
+    current index (what ArduPlane does on an upload in AUTO). Items reached are appended to
+    ``reached``; ``completed`` is set when the last NAV item is reached.
+    """
+
+    def __init__(self, items: Sequence[MissionItem], start: AircraftState,
+                 params: gd.ArduPlaneParams, airframe: Airframe | None = None,
+                 wind: Wind = CALM, *, seq_offset: int = 0, physics_hz: float = 50.0,
+                 first: int = 0) -> None:
+        if physics_hz < NAV_HZ or physics_hz % NAV_HZ:
+            raise InputError("must be a multiple of 10 Hz", field="physics_hz")
+        self.airframe = airframe or Airframe()
+        self.params = params
+        self.wind = wind
+        self.seq_offset = seq_offset
+        self.dt_s = 1.0 / physics_hz
+        self._nav_every = round(physics_hz / NAV_HZ)
+        self._k = 0
+        self.mission = _Mission(items)
+        current = self.mission.next_nav(first, consume=True)
+        if current is None:
+            raise InputError("the mission has no NAV_WAYPOINT", field="items")
+        self.current = current
+        self.state = start
+        self._l1 = gd.L1State()
+        self._tecs = gd.tecs_start(start.up_m)
+        self._crosstrack = False
+        self.prev_ne: gd.NE = _ne(start.position)
+        self._prev_alt = start.up_m
+        self.next_ne: gd.NE = (0.0, 0.0)
+        self._next_alt = 0.0
+        self._alt_offset = 0.0
+        self._turn_angle = 90.0
+        self._speed_target = params.airspeed_cruise_mps
+        self._command = Command(0.0, 0.0, self._speed_target)
+        self.reached: list[ItemReached] = []
+        self.completed = False
+        self._start_nav(current)
+        self._navigate()
+
+    @property
+    def current_seq(self) -> int:
+        return self.current + self.seq_offset
+
+    def sample(self) -> TrackSample:
+        return _sample(self.state, self.params.home_amsl_m, self.airframe, self.wind,
+                       self.current_seq)
+
+    def set_current(self, index: int) -> bool:
+        """Fly to the first NAV item at or after ``index`` now; False if there is none."""
+        nxt = self.mission.next_nav(index, consume=True)
+        if nxt is None:
+            return False
+        self.current = nxt
+        self.completed = False
+        self._start_nav(nxt)
+        return True
+
+    def replace_items(self, items: Sequence[MissionItem]) -> bool:
+        """A new mission, the current index kept; False (and ``completed``) if it is gone."""
+        self.mission = _Mission(items)
+        if not self.set_current(self.current):
+            self.completed = True
+            return False
+        return True
+
+    def _start_nav(self, index: int) -> None:
+        """``start_command`` for a NAV_WAYPOINT (``set_next_WP``) and its DO commands."""
+        params, mission, state = self.params, self.mission, self.state
+        wp = mission.items[index]
+        assert isinstance(wp, NavWaypoint)
+        pos_ne = _ne(state.position)
+        if self._crosstrack:
+            self.prev_ne, self._prev_alt = self.next_ne, self._next_alt
+        else:
+            self.prev_ne, self._prev_alt = pos_ne, state.up_m
+            self._crosstrack = True
+        self.next_ne, self._next_alt = _ne(wp.position), wp.position[2]
+        if gd.past_finish_line(self.prev_ne, self.next_ne, pos_ne):  # "Resetting previous WP"
+            self.prev_ne, self._prev_alt = pos_ne, state.up_m
+        self._alt_offset = gd.altitude_slope_offset_m(self._prev_alt, self._next_alt, params)
+        after = mission.next_nav(index + 1, consume=False)
+        after_ne = None if after is None else _ne(mission.items[after].position)
+        self._turn_angle = gd.turn_angle_deg(self.prev_ne, self.next_ne, after_ne)
+        for do in mission.do_items_after(index):
+            if isinstance(do, ChangeSpeed):
+                if do.speed_mps == -2.0:
+                    self._speed_target = params.airspeed_cruise_mps
+                elif params.airspeed_min_mps <= do.speed_mps <= params.airspeed_max_mps:
+                    self._speed_target = do.speed_mps
+
+    def step(self) -> None:
+        """One physics step, then the 10 Hz navigation when it is due. Does nothing once the
+        mission is completed."""
+        if self.completed:
+            return
+        self.state = step(self.state, self._command, self.dt_s, self.airframe,
+                          self.params.home_amsl_m, self.wind)
+        self._k += 1
+        if self._k % self._nav_every == 0:
+            self._navigate()
+
+    def _navigate(self) -> None:
+        params, state = self.params, self.state
+        nav_dt = 1.0 / NAV_HZ
+        home = params.home_amsl_m
+        wp = self.mission.items[self.current]
+        assert isinstance(wp, NavWaypoint)
+        pos_ne = _ne(state.position)
+        ve, vn, vu = state.ground_velocity(home, self.airframe, self.wind)
+        target_ne = self.next_ne
+        if wp.pass_m >= 1.0 and math.dist(self.prev_ne, self.next_ne) > 0.0:
+            brg = gd.bearing_rad(self.prev_ne, self.next_ne)
+            pb = float(int(min(255.0, wp.pass_m)))
+            target_ne = (self.next_ne[0] + pb * math.cos(brg),
+                         self.next_ne[1] + pb * math.sin(brg))
+        out, self._l1 = gd.l1_waypoint(self.prev_ne, target_ne, pos_ne, (vn, ve),
+                                       state.heading_rad, self._l1, params, nav_dt)
+        tas = state.tas_mps(home, self.airframe)
+        pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
+        roll_cmd = gd.roll_command_rad(out.lateral_accel_mps2, pitch, state.eas_mps, params)
+
+        e2t = eas2tas(home + state.up_m)
+        wp_dist = math.dist(pos_ne, target_ne)
+        done = passed = False
+        if params.wp_max_radius_m > 0.0 and \
+                math.dist(pos_ne, self.next_ne) > params.wp_max_radius_m:
+            if gd.past_finish_line(self.prev_ne, target_ne, pos_ne) and wp.pass_m < 1.0:
+                self.prev_ne = pos_ne
+        else:
+            accept = gd.acceptance_radius_m(wp.acceptance_m, wp.pass_m, params.wp_radius_m,
+                                            self._turn_angle, out.l1_distance_m, e2t)
+            if wp_dist <= accept:
+                done = True
+            elif gd.past_finish_line(self.prev_ne, target_ne, pos_ne):
+                done = passed = True
+        if done:
+            self.reached.append(ItemReached(state.t_s, self.current_seq, wp_dist, passed))
+            if not self.set_current(self.current + 1):
+                self.completed = True
+                return
+
+        prev_ne, next_ne = self.prev_ne, self.next_ne
+        target_alt = gd.target_altitude_m(prev_ne, next_ne, pos_ne, self._prev_alt,
+                                          self._next_alt, self._alt_offset)
+        if self._alt_offset > 0.0 and target_alt - state.up_m < -params.alt_slope_threshold_m:
+            # above a climbing slope by more than GLIDE_SLOPE_THR: rebuild it from here
+            remaining = 1.0 - max(0.0, min(1.0, gd.line_proportion(prev_ne, next_ne, pos_ne)))
+            offset = gd.altitude_slope_offset_m(state.up_m, self._next_alt, params)
+            self._alt_offset = offset / remaining if remaining > 0.0 else offset
+            target_alt = gd.target_altitude_m(prev_ne, next_ne, pos_ne, self._prev_alt,
+                                              self._next_alt, self._alt_offset)
+        climb, self._tecs = gd.tecs_climb_rate(target_alt, state.up_m, self._tecs, params,
+                                               nav_dt)
+        self._command = Command(roll_cmd, climb, self._speed_target)
+
+
 def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: gd.ArduPlaneParams,
                 airframe: Airframe | None = None, wind: Wind = CALM, *, seq_offset: int = 0,
                 physics_hz: float = 50.0, sample_hz: float = 10.0, max_time_s: float = 3600.0
                 ) -> FlightResult:
     """Fly ``items`` (mission seq = index + ``seq_offset``) from ``start``; stop when the last
     NAV item is reached or after ``max_time_s`` seconds."""
-    airframe = airframe or Airframe()
-    if physics_hz < NAV_HZ or physics_hz % NAV_HZ:
-        raise InputError("must be a multiple of 10 Hz", field="physics_hz")
     if not (0.0 < sample_hz <= physics_hz):
         raise InputError("must be in (0, physics_hz]", field="sample_hz")
-    mission = _Mission(items)
-    current = mission.next_nav(0, consume=True)
-    if current is None:
-        raise InputError("the mission has no NAV_WAYPOINT", field="items")
-
-    dt = 1.0 / physics_hz
-    nav_every = round(physics_hz / NAV_HZ)
+    flight = AutoFlight(items, start, params, airframe, wind, seq_offset=seq_offset,
+                        physics_hz=physics_hz)
     sample_every = max(1, round(physics_hz / sample_hz))
-    nav_dt = 1.0 / NAV_HZ
-    home = params.home_amsl_m
-    speed_target = params.airspeed_cruise_mps
-
-    state = start
-    l1_state = gd.L1State()
-    tecs = gd.tecs_start(start.up_m)
-    crosstrack = False
-    prev_ne: gd.NE = _ne(start.position)
-    prev_alt = start.up_m
-    next_ne: gd.NE = (0.0, 0.0)
-    next_alt = 0.0
-    alt_offset = 0.0
-    turn_angle = 90.0
-    command = Command(0.0, 0.0, speed_target)
     track: list[TrackSample] = []
-    reached: list[ItemReached] = []
-
-    def start_nav(index: int) -> None:
-        """``start_command`` for a NAV_WAYPOINT (``set_next_WP``) and its DO commands."""
-        nonlocal prev_ne, prev_alt, next_ne, next_alt, crosstrack, alt_offset, turn_angle
-        nonlocal speed_target
-        wp = mission.items[index]
-        assert isinstance(wp, NavWaypoint)
-        pos_ne = _ne(state.position)
-        if crosstrack:
-            prev_ne, prev_alt = next_ne, next_alt
-        else:
-            prev_ne, prev_alt = pos_ne, state.up_m
-            crosstrack = True
-        next_ne, next_alt = _ne(wp.position), wp.position[2]
-        if gd.past_finish_line(prev_ne, next_ne, pos_ne):  # "Resetting previous waypoint"
-            prev_ne, prev_alt = pos_ne, state.up_m
-        alt_offset = gd.altitude_slope_offset_m(prev_alt, next_alt, params)
-        after = mission.next_nav(index + 1, consume=False)
-        after_ne = None if after is None else _ne(mission.items[after].position)
-        turn_angle = gd.turn_angle_deg(prev_ne, next_ne, after_ne)
-        for do in mission.do_items_after(index):
-            if isinstance(do, ChangeSpeed):
-                if do.speed_mps == -2.0:
-                    speed_target = params.airspeed_cruise_mps
-                elif params.airspeed_min_mps <= do.speed_mps <= params.airspeed_max_mps:
-                    speed_target = do.speed_mps
-
-    start_nav(current)
-    n_steps = int(math.ceil(max_time_s * physics_hz))
-    completed = False
-    for k in range(n_steps):
-        if k % nav_every == 0:
-            wp = mission.items[current]
-            pos_ne = _ne(state.position)
-            ve, vn, vu = state.ground_velocity(home, airframe, wind)
-            target_ne = next_ne
-            if wp.pass_m >= 1.0 and math.dist(prev_ne, next_ne) > 0.0:
-                brg = gd.bearing_rad(prev_ne, next_ne)
-                pb = float(int(min(255.0, wp.pass_m)))
-                target_ne = (next_ne[0] + pb * math.cos(brg), next_ne[1] + pb * math.sin(brg))
-            leg_start = prev_ne if crosstrack else pos_ne
-            out, l1_state = gd.l1_waypoint(leg_start, target_ne, pos_ne, (vn, ve),
-                                           state.heading_rad, l1_state, params, nav_dt)
-            tas = state.tas_mps(home, airframe)
-            pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
-            roll_cmd = gd.roll_command_rad(out.lateral_accel_mps2, pitch, state.eas_mps, params)
-
-            e2t = eas2tas(home + state.up_m)
-            wp_dist = math.dist(pos_ne, target_ne)
-            done = passed = False
-            if params.wp_max_radius_m > 0.0 and math.dist(pos_ne, next_ne) > params.wp_max_radius_m:
-                if gd.past_finish_line(prev_ne, target_ne, pos_ne) and wp.pass_m < 1.0:
-                    prev_ne = pos_ne
-            else:
-                accept = gd.acceptance_radius_m(wp.acceptance_m, wp.pass_m, params.wp_radius_m,
-                                                turn_angle, out.l1_distance_m, e2t)
-                if wp_dist <= accept:
-                    done = True
-                elif gd.past_finish_line(prev_ne, target_ne, pos_ne):
-                    done = passed = True
-            if done:
-                reached.append(ItemReached(state.t_s, current + seq_offset, wp_dist, passed))
-                nxt = mission.next_nav(current + 1, consume=True)
-                if nxt is None:
-                    completed = True
-                    track.append(_sample(state, home, airframe, wind, current + seq_offset))
-                    break
-                current = nxt
-                start_nav(current)
-
-            target_alt = gd.target_altitude_m(prev_ne, next_ne, pos_ne, prev_alt, next_alt,
-                                              alt_offset)
-            if alt_offset > 0.0 and target_alt - state.up_m < -params.alt_slope_threshold_m:
-                # above a climbing slope by more than GLIDE_SLOPE_THR: rebuild it from here
-                remaining = 1.0 - max(0.0, min(1.0, gd.line_proportion(prev_ne, next_ne,
-                                                                       pos_ne)))
-                offset = gd.altitude_slope_offset_m(state.up_m, next_alt, params)
-                alt_offset = offset / remaining if remaining > 0.0 else offset
-                target_alt = gd.target_altitude_m(prev_ne, next_ne, pos_ne, prev_alt,
-                                                  next_alt, alt_offset)
-            climb, tecs = gd.tecs_climb_rate(target_alt, state.up_m, tecs, params, nav_dt)
-            command = Command(roll_cmd, climb, speed_target)
+    for k in range(int(math.ceil(max_time_s * physics_hz))):
+        if flight.completed:
+            track.append(flight.sample())
+            break
         if k % sample_every == 0:
-            track.append(_sample(state, home, airframe, wind, current + seq_offset))
-        state = step(state, command, dt, airframe, home, wind)
-    return FlightResult(tuple(track), tuple(reached), completed)
+            track.append(flight.sample())
+        flight.step()
+    return FlightResult(tuple(track), tuple(flight.reached), flight.completed)
 
 
 def _sample(state: AircraftState, home: float, airframe: Airframe, wind: Wind,
