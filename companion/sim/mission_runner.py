@@ -57,7 +57,14 @@ class Jump:
     repeat: int
 
 
-MissionItem = NavWaypoint | ChangeSpeed | Jump
+@dataclass(frozen=True, slots=True)
+class OtherCommand:
+    """A DO or CONDITION command the model does not act on; it keeps indices equal to seqs."""
+
+    command: int
+
+
+MissionItem = NavWaypoint | ChangeSpeed | Jump | OtherCommand
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,7 +116,7 @@ class _Mission:
             if isinstance(it, Jump) and not 0 <= it.target < len(self.items):
                 raise InputError(f"jump target {it.target} is not an item index",
                                  field=f"items[{i}]")
-            if not isinstance(it, (NavWaypoint, ChangeSpeed, Jump)):
+            if not isinstance(it, (NavWaypoint, ChangeSpeed, Jump, OtherCommand)):
                 raise InputError(f"unsupported item {it!r}", field=f"items[{i}]")
 
     def next_nav(self, start: int, consume: bool) -> int | None:

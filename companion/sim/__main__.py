@@ -1,0 +1,7 @@
+"""``python -m companion.sim``: the simulated ArduPlane process (see :mod:`.process`)."""
+
+import sys
+
+from .process import main
+
+sys.exit(main())

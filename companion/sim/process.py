@@ -1,0 +1,72 @@
+"""The simulated vehicle as a process: ``python -m companion.sim`` or ``companion sim``.
+
+    python -m companion.sim --connect udpin:127.0.0.1:14550 --speedup 10 \\
+        [--connect tcpin:127.0.0.1:5760] [--scenario FILE.yaml] [--tlog FILE.tlog] [--rate HZ]
+
+SIGTERM or SIGINT stops it; on the way out it prints what happened (reboots, mode changes,
+status texts) and closes its links and tlog in reverse order of opening.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import signal
+import sys
+
+from ..errors import CompanionError
+from .scenario import Scenario, load_scenario
+from .vehicle import SimVehicle, VehicleServer
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--connect", action="append", metavar="URL",
+                   help="pymavlink connection to serve (repeatable): udpin:HOST:PORT, "
+                        "udpout:HOST:PORT, tcpin:HOST:PORT (default udpin:127.0.0.1:14550)")
+    p.add_argument("--speedup", type=float, default=1.0,
+                   help="simulated seconds per wall-clock second (default 1)")
+    p.add_argument("--scenario", metavar="FILE.yaml", help="faults and traffic to script")
+    p.add_argument("--tlog", metavar="FILE.tlog", help="record every message in and out")
+    p.add_argument("--rate", type=float, default=10.0, metavar="HZ",
+                   help="GLOBAL_POSITION_INT/ATTITUDE/VFR_HUD rate, simulated Hz (default 10)")
+    p.add_argument("--max-sim-s", type=float, metavar="S",
+                   help="stop after this much simulated time")
+
+
+async def serve(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario) if args.scenario else Scenario()
+    vehicle = SimVehicle(scenario, telemetry_hz=args.rate)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        urls = args.connect or ["udpin:127.0.0.1:14550"]
+        async with VehicleServer(vehicle, urls, speedup=args.speedup, tlog=args.tlog,
+                                 max_sim_s=args.max_sim_s) as server:
+            print(f"vehicle: serving {', '.join(urls)} at speedup {args.speedup:g}", flush=True)
+            await server.run(stop)
+    finally:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.remove_signal_handler(sig)
+        for line in vehicle.events:
+            print(f"vehicle: {line}", flush=True)
+        print(f"vehicle: stopped at simulated {vehicle.now_s:.2f} s", flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m companion.sim",
+                                description="A simulated ArduPlane on MAVLink 2.")
+    add_arguments(p)
+    args = p.parse_args(argv)
+    try:
+        return asyncio.run(serve(args))
+    except CompanionError as e:
+        print(f"companion sim: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        with contextlib.suppress(Exception):
+            print("companion sim: interrupted", file=sys.stderr)
+        return 130

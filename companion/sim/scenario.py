@@ -1,0 +1,218 @@
+"""Scenario files for the simulated vehicle: scripted link faults, reboots and ADS-B traffic.
+
+A scenario is a YAML mapping; every key is optional and unknown keys are errors naming the file
+and the key. Times are seconds of *simulated* time since the vehicle process started.
+
+```yaml
+seed: 7                       # the link's random faults are reproducible for a given seed
+home: {lat: -35.3632622, lon: 149.1652374, alt: 584.0}   # alt AMSL, metres
+params: {NAVL1_PERIOD: 7}     # ArduPlane parameters changed from the vehicle's defaults
+link:
+  drop: 0.3                   # probability that a message is lost, in each direction
+  duplicate: 0.05             # probability that a message arrives twice
+outages:                      # nothing gets through in either direction
+  - {start_s: 40, end_s: 50}
+reboots:                      # the vehicle power-cycles: silent for down_s, then boots again
+  - {after_upload_items: 5, down_s: 3}   # once an upload has stored this many items
+  - {at_s: 100, down_s: 3}               # or at a time
+traffic:                      # ADSB_VEHICLE intruders on constant-velocity tracks (ENU m, m/s)
+  - {icao: 0xC0FFEE, callsign: INTR1, start: [800, -300, 120], velocity: [-15, 10, 0],
+     from_s: 0, to_s: 600}
+```
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..errors import InputError
+from ..geometry.vec import Vec3
+
+#: SITL's CMAC home (autopilot-facts.md): latitude, longitude (degrees), altitude AMSL (m).
+DEFAULT_HOME = (-35.3632622, 149.1652374, 584.0)
+
+
+@dataclass(frozen=True, slots=True)
+class LinkFaults:
+    drop: float = 0.0
+    duplicate: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("drop", "duplicate"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v < 1.0):
+                raise InputError(f"must be a probability in [0, 1), got {v}", field=f"link.{name}")
+
+
+@dataclass(frozen=True, slots=True)
+class Outage:
+    start_s: float
+    end_s: float
+
+    def covers(self, t_s: float) -> bool:
+        return self.start_s <= t_s < self.end_s
+
+
+@dataclass(frozen=True, slots=True)
+class Reboot:
+    """A power cycle at ``at_s``, or once an upload has stored ``after_upload_items`` items."""
+
+    at_s: float | None = None
+    after_upload_items: int | None = None
+    down_s: float = 3.0
+
+
+@dataclass(frozen=True, slots=True)
+class Intruder:
+    """An ADS-B target flying ``start + velocity·(t − from_s)`` (ENU metres about home)."""
+
+    icao: int
+    callsign: str
+    start: Vec3
+    velocity: Vec3
+    from_s: float = 0.0
+    to_s: float = math.inf
+
+    def position(self, t_s: float) -> Vec3:
+        dt = t_s - self.from_s
+        return (self.start[0] + self.velocity[0] * dt, self.start[1] + self.velocity[1] * dt,
+                self.start[2] + self.velocity[2] * dt)
+
+    def active(self, t_s: float) -> bool:
+        return self.from_s <= t_s < self.to_s
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    seed: int = 0
+    home: tuple[float, float, float] = DEFAULT_HOME
+    params: Mapping[str, float] = field(default_factory=dict)
+    link: LinkFaults = LinkFaults()
+    outages: tuple[Outage, ...] = ()
+    reboots: tuple[Reboot, ...] = ()
+    traffic: tuple[Intruder, ...] = ()
+
+
+_KEYS = {"seed", "home", "params", "link", "outages", "reboots", "traffic"}
+
+
+class _Reader:
+    def __init__(self, src: str):
+        self.src = src
+
+    def fail(self, where: str, message: str) -> InputError:
+        return InputError(message, source=self.src, field=where)
+
+    def mapping(self, v: Any, where: str, keys: set[str], required: set[str] = frozenset()
+                ) -> dict[str, Any]:
+        if not isinstance(v, dict):
+            raise self.fail(where, "must be a mapping")
+        for k in v:
+            if k not in keys:
+                raise self.fail(f"{where}.{k}" if where else str(k), "unknown key")
+        for k in required:
+            if k not in v:
+                raise self.fail(f"{where}.{k}" if where else k, "missing")
+        return v
+
+    def number(self, v: Any, where: str, lo: float = -math.inf) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or v < lo:
+            raise self.fail(where, f"must be a finite number ≥ {lo:g}, got {v!r}")
+        return float(v)
+
+    def vec3(self, v: Any, where: str) -> Vec3:
+        if not isinstance(v, list) or len(v) != 3:
+            raise self.fail(where, "must be a list of 3 numbers")
+        return (self.number(v[0], f"{where}[0]"), self.number(v[1], f"{where}[1]"),
+                self.number(v[2], f"{where}[2]"))
+
+    def items(self, v: Any, where: str) -> list[Any]:
+        if not isinstance(v, list):
+            raise self.fail(where, "must be a list")
+        return v
+
+
+def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
+    """A :class:`Scenario` from a loaded YAML document (errors name ``src`` and the key)."""
+    r = _Reader(src)
+    if doc is None:
+        return Scenario()
+    d = r.mapping(doc, "", _KEYS)
+    kw: dict[str, Any] = {}
+    if "seed" in d:
+        if isinstance(d["seed"], bool) or not isinstance(d["seed"], int):
+            raise r.fail("seed", "must be an integer")
+        kw["seed"] = d["seed"]
+    if "home" in d:
+        h = r.mapping(d["home"], "home", {"lat", "lon", "alt"}, {"lat", "lon", "alt"})
+        kw["home"] = (r.number(h["lat"], "home.lat"), r.number(h["lon"], "home.lon"),
+                      r.number(h["alt"], "home.alt"))
+    if "params" in d:
+        p = r.mapping(d["params"], "params", set(d["params"] or {}))
+        kw["params"] = {str(k): r.number(v, f"params.{k}") for k, v in p.items()}
+    if "link" in d:
+        lk = r.mapping(d["link"], "link", {"drop", "duplicate"})
+        try:
+            kw["link"] = LinkFaults(**{k: r.number(v, f"link.{k}") for k, v in lk.items()})
+        except InputError as e:
+            raise InputError(str(e), source=src) from None
+    outages = []
+    for i, o in enumerate(r.items(d.get("outages", []), "outages")):
+        w = f"outages[{i}]"
+        o = r.mapping(o, w, {"start_s", "end_s"}, {"start_s", "end_s"})
+        start, end = r.number(o["start_s"], f"{w}.start_s", 0.0), r.number(o["end_s"], f"{w}.end_s")
+        if end <= start:
+            raise r.fail(f"{w}.end_s", "must be after start_s")
+        outages.append(Outage(start, end))
+    kw["outages"] = tuple(outages)
+    reboots = []
+    for i, b in enumerate(r.items(d.get("reboots", []), "reboots")):
+        w = f"reboots[{i}]"
+        b = r.mapping(b, w, {"at_s", "after_upload_items", "down_s"})
+        if ("at_s" in b) == ("after_upload_items" in b):
+            raise r.fail(w, "give exactly one of at_s and after_upload_items")
+        n = b.get("after_upload_items")
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+            raise r.fail(f"{w}.after_upload_items", "must be an integer ≥ 1")
+        reboots.append(Reboot(
+            r.number(b["at_s"], f"{w}.at_s", 0.0) if "at_s" in b else None, n,
+            r.number(b.get("down_s", 3.0), f"{w}.down_s", 0.0)))
+    kw["reboots"] = tuple(reboots)
+    traffic = []
+    for i, t in enumerate(r.items(d.get("traffic", []), "traffic")):
+        w = f"traffic[{i}]"
+        t = r.mapping(t, w, {"icao", "callsign", "start", "velocity", "from_s", "to_s"},
+                      {"icao", "start", "velocity"})
+        icao = t["icao"]
+        if isinstance(icao, bool) or not isinstance(icao, int) or not 0 < icao < 2**24:
+            raise r.fail(f"{w}.icao", "must be a 24-bit ICAO address")
+        callsign = str(t.get("callsign", f"{icao:06X}"))
+        if len(callsign) > 8:
+            raise r.fail(f"{w}.callsign", "at most 8 characters")
+        from_s = r.number(t.get("from_s", 0.0), f"{w}.from_s", 0.0)
+        to_s = math.inf if t.get("to_s") is None else r.number(t["to_s"], f"{w}.to_s")
+        traffic.append(Intruder(icao, callsign, r.vec3(t["start"], f"{w}.start"),
+                                r.vec3(t["velocity"], f"{w}.velocity"), from_s, to_s))
+    kw["traffic"] = tuple(traffic)
+    return Scenario(**kw)
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    src = str(path)
+    try:
+        text = Path(path).read_text()
+    except OSError as e:
+        raise InputError(f"cannot read: {e.strerror}", source=src) from e
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise InputError(f"not YAML: {e}", source=src) from e
+    return parse_scenario(doc, src)

@@ -1,0 +1,762 @@
+"""A simulated ArduPlane: the vehicle end of a MAVLink 2 link, on simulated time.
+
+:class:`SimVehicle` is the vehicle without I/O: it is fed pymavlink messages with the sender's
+address and told to advance its clock; it queues the pymavlink messages it sends (to one
+address, or ``None`` for every link). It behaves as ArduPlane SITL does (autopilot-facts.md):
+
+- HEARTBEAT at 1 Hz as ``MAV_TYPE_FIXED_WING`` / ``MAV_AUTOPILOT_ARDUPILOTMEGA`` with ArduPlane's
+  custom modes (MANUAL 0, AUTO 10, RTL 11, LOITER 12), armed flag and system status;
+- the vehicle side of the mission protocol through
+  :class:`~companion.sim.ardupilot_mission.ArduPilotMissionVehicle` (capacity, non-atomic
+  writes, home as item 0, NO_SPACE for the first moments after boot, ...);
+- PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET over the ArduPlane parameters the guidance
+  uses (:data:`DEFAULT_PARAMS`; float32 values, unknown names ignored as ArduPilot does);
+- COMMAND_LONG: arm/disarm (400; refused until home is set, disarm refused in flight),
+  DO_SET_MODE (176), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL (511), REQUEST_MESSAGE
+  (512) for HOME_POSITION and AUTOPILOT_VERSION; the SET_MODE message;
+- flight: arming in AUTO launches the aircraft from home at cruise airspeed facing the first
+  waypoint (a hand launch), NAV_TAKEOFF climbs straight ahead until within 2 m of its altitude,
+  NAV_WAYPOINT / DO_CHANGE_SPEED / DO_JUMP are flown by
+  :class:`~companion.sim.mission_runner.AutoFlight`; the end of the mission (or any other NAV
+  command) switches to RTL: home at ``ALT_HOLD_RTL``, then a loiter of ``WP_LOITER_RAD``;
+  LOITER circles where the aircraft is. An upload accepted in AUTO replaces the live mission and
+  keeps the current index; a mission shorter than that index ends in RTL;
+- MISSION_CURRENT at 1 Hz, MISSION_ITEM_REACHED, GLOBAL_POSITION_INT / ATTITUDE / VFR_HUD at
+  ``telemetry_hz`` (settable per message), HOME_POSITION every 5 s, ADSB_VEHICLE at 1 Hz per
+  scripted intruder;
+- the scenario's link faults (seeded drops, duplicates, outages) and reboots (the transfer in
+  flight is forgotten, the stored mission is what the non-atomic writes left).
+
+All timers run on the simulated clock; :class:`VehicleServer` runs it ``speedup`` times faster
+than the wall clock over pymavlink connections (``udpin:``/``udpout:``/``tcpin:`` URLs).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import random
+import struct
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import pymap3d
+
+from .. import link as _link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
+from ..errors import InputError, LinkError
+from ..link import codec
+from ..mission.messages import (
+    Ack,
+    Count,
+    Item,
+    MissionResult,
+    SetCurrent,
+    StatusText,
+    WritePartialList,
+)
+from ..mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission
+from .ardupilot_mission import Address, ArduPilotMissionVehicle
+from .flight import AircraftState
+from .guidance import ArduPlaneParams
+from .mission_runner import (
+    AutoFlight,
+    ChangeSpeed,
+    Jump,
+    NavWaypoint,
+    OtherCommand,
+)
+from .mission_runner import MissionItem as FlightItem
+from .scenario import Reboot, Scenario
+
+mavlink = codec.mavlink
+
+SYSTEM_ID, COMPONENT_ID = 1, 1
+PHYSICS_HZ = 50.0
+#: tlog timestamps are this many microseconds (2026-01-01 UTC) plus the simulated time.
+TLOG_EPOCH_US = 1_767_225_600_000_000
+
+
+class Mode:
+    """ArduPlane's custom modes (``Plane::Mode::Number``)."""
+
+    MANUAL = 0
+    CIRCLE = 1
+    FBWA = 5
+    AUTO = 10
+    RTL = 11
+    LOITER = 12
+    TAKEOFF = 13
+    GUIDED = 15
+    NAMES = {0: "MANUAL", 10: "AUTO", 11: "RTL", 12: "LOITER"}
+
+
+#: The ArduPlane parameters the vehicle serves, at SITL ``plane`` values (autopilot-facts.md).
+DEFAULT_PARAMS: dict[str, float] = {
+    "AIRSPEED_CRUISE": 22.0, "AIRSPEED_MIN": 10.0, "AIRSPEED_MAX": 30.0,
+    "ROLL_LIMIT_DEG": 65.0, "PTCH_LIM_MAX_DEG": 20.0, "PTCH_LIM_MIN_DEG": -25.0,
+    "NAVL1_PERIOD": 15.0, "NAVL1_DAMPING": 0.75, "NAVL1_XTRACK_I": 0.02,
+    "WP_RADIUS": 50.0, "WP_MAX_RADIUS": 0.0, "WP_LOITER_RAD": 60.0, "ALT_HOLD_RTL": 10000.0,
+    "TECS_CLMB_MAX": 5.0, "TECS_SINK_MAX": 5.0, "TECS_TIME_CONST": 5.0,
+    "GLIDE_SLOPE_MIN": 15.0, "GLIDE_SLOPE_THR": 5.0, "BRD_SD_MISSION": 0.0,
+    "SYSID_THISMAV": 1.0, "Q_ENABLE": 0.0,
+}
+
+_TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD")
+_MSG_IDS = {"GLOBAL_POSITION_INT": 33, "ATTITUDE": 30, "VFR_HUD": 74, "HOME_POSITION": 242,
+            "AUTOPILOT_VERSION": 148, "MISSION_CURRENT": 42}
+MAV_RESULT_ACCEPTED, MAV_RESULT_TEMPORARILY_REJECTED, MAV_RESULT_DENIED = 0, 1, 2
+MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 3, 4
+
+
+def _f32(v: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", v))[0]
+
+
+@dataclass(frozen=True, slots=True)
+class Home:
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+
+    def enu(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, self.alt_amsl_m, self.lat_deg,
+                                       self.lon_deg, self.alt_amsl_m)
+        return float(e), float(n)
+
+    def geodetic(self, east_m: float, north_m: float) -> tuple[float, float]:
+        lat, lon, _ = pymap3d.enu2geodetic(east_m, north_m, 0.0, self.lat_deg, self.lon_deg,
+                                           self.alt_amsl_m)
+        return float(lat), float(lon)
+
+
+def flight_items(mission: Mission, home: Home) -> tuple[list[FlightItem], dict[int, float]]:
+    """The stored mission as :mod:`mission_runner` items, index = seq (home becomes a waypoint
+    at home, never flown). Items after the first NAV command the model does not fly (RTL, LAND,
+    LOITER_*) are left out: reaching that command ends the mission. Returns the items and the
+    NAV_TAKEOFF seqs with their altitudes (their positions are set at launch)."""
+    items: list[FlightItem] = [NavWaypoint((0.0, 0.0, 0.0))]
+    takeoffs: dict[int, float] = {}
+    for it in list(mission)[1:]:
+        if it.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF):
+            up = it.z - home.alt_amsl_m if it.frame in (Frame.GLOBAL, Frame.GLOBAL_INT) \
+                else it.z
+            if it.command == Cmd.NAV_TAKEOFF:
+                takeoffs[it.seq] = up
+                items.append(NavWaypoint((0.0, 0.0, up)))
+                continue
+            if it.frame not in GLOBAL_FRAMES:
+                break
+            e, n = home.enu(it.x * 1e-7, it.y * 1e-7)
+            items.append(NavWaypoint((e, n, up), max(0.0, it.param2), max(0.0, it.param3)))
+        elif it.command == Cmd.DO_CHANGE_SPEED:
+            items.append(ChangeSpeed(it.param2))
+        elif it.command == Cmd.DO_JUMP:
+            items.append(Jump(min(int(it.param1), len(mission) - 1), int(it.param2)))
+        elif it.command < 95:  # another NAV command: the model stops here
+            break
+        else:
+            items.append(OtherCommand(it.command))
+    return items, takeoffs
+
+
+def loiter_items(center: tuple[float, float], radius_m: float, up_m: float,
+                 from_en: tuple[float, float], points: int = 12) -> list[FlightItem]:
+    """A clockwise circle of waypoints about ``center`` entered at the point nearest
+    ``from_en``, repeated for ever (a DO_JUMP back with repeat −1)."""
+    b0 = math.atan2(from_en[0] - center[0], from_en[1] - center[1])
+    wps: list[FlightItem] = [
+        NavWaypoint((center[0] + radius_m * math.sin(b0 + 2 * math.pi * k / points),
+                     center[1] + radius_m * math.cos(b0 + 2 * math.pi * k / points), up_m))
+        for k in range(points)]
+    return [*wps, Jump(0, -1)]
+
+
+class SimVehicle:
+    """The simulated ArduPlane without I/O (see the module docstring)."""
+
+    def __init__(self, scenario: Scenario | None = None, *, telemetry_hz: float = 10.0,
+                 boot_s: float = 0.0):
+        if not (math.isfinite(telemetry_hz) and telemetry_hz > 0.0):
+            raise InputError("must be a positive rate", field="telemetry_hz")
+        scenario = scenario or Scenario()
+        self.scenario = scenario
+        self.home = Home(*scenario.home)
+        self.now_s = 0.0
+        self.boot_s = boot_s
+        self.params: dict[str, float] = {k: _f32(v) for k, v in DEFAULT_PARAMS.items()}
+        self.params.update({k: _f32(v) for k, v in scenario.params.items()})
+        self.mission = ArduPilotMissionVehicle.at(
+            round(self.home.lat_deg * 1e7), round(self.home.lon_deg * 1e7),
+            self.home.alt_amsl_m, booted_at_s=boot_s)
+        self.rng = random.Random(scenario.seed)
+        self.outbox: list[tuple[Address | None, Any]] = []
+        self.armed = False
+        self.mode = Mode.MANUAL
+        self.flight: AutoFlight | None = None
+        self.takeoffs: dict[int, float] = {}
+        self.reached_sent = 0
+        self.down_until: float | None = None
+        self.reboots_left: list[Reboot] = list(scenario.reboots)
+        self.intervals_s = {name: 1.0 / telemetry_hz for name in _TELEMETRY}
+        self.intervals_s.update({"HEARTBEAT": 1.0, "MISSION_CURRENT": 1.0, "HOME_POSITION": 5.0,
+                                 "ADSB_VEHICLE": 1.0})
+        self.due_s = {name: boot_s for name in self.intervals_s}
+        self.events: list[str] = []  #: what happened, for logs (reboots, mode changes)
+        self._enc = mavlink.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
+
+    # --- the link, with the scenario's faults ---------------------------------------------------
+    def link_up(self) -> bool:
+        if self.down_until is not None:
+            return False
+        return not any(o.covers(self.now_s) for o in self.scenario.outages)
+
+    def _copies(self) -> int:
+        """How many copies of a message get through (0 lost, 2 duplicated)."""
+        if not self.link_up():
+            return 0
+        f = self.scenario.link
+        if f.drop and self.rng.random() < f.drop:
+            return 0
+        return 2 if f.duplicate and self.rng.random() < f.duplicate else 1
+
+    def send(self, msg: Any, to: Address | None = None) -> None:
+        for _ in range(self._copies()):
+            self.outbox.append((to, msg))
+
+    def take_outbox(self) -> list[tuple[Address | None, Any]]:
+        out, self.outbox = self.outbox, []
+        return out
+
+    def deliver(self, m: Any) -> int:
+        """A message arriving from the link: handled 0, 1 or 2 times (faults); the count."""
+        if m.get_type() == "BAD_DATA":
+            return 0
+        n = self._copies()
+        for _ in range(n):
+            self.receive(m)
+        return n
+
+    # --- messages in ----------------------------------------------------------------------------
+    def receive(self, m: Any) -> None:
+        t = m.get_type()
+        sender = (m.get_srcSystem(), m.get_srcComponent())
+        target = getattr(m, "target_system", None)
+        if target not in (None, 0, SYSTEM_ID):
+            return
+        if t == "COMMAND_LONG":
+            self._command(m, sender)
+        elif t == "SET_MODE":
+            self._set_mode(int(m.custom_mode))
+        elif t == "PARAM_REQUEST_LIST":
+            for i, name in enumerate(sorted(self.params)):
+                self.send(self._param_value(name, i), sender)
+        elif t == "PARAM_REQUEST_READ":
+            self._param_read(m, sender)
+        elif t == "PARAM_SET":
+            self._param_set(m, sender)
+        else:
+            msg = codec.decode(m)
+            if msg is not None:
+                self._mission_message(msg, sender)
+
+    def _mission_message(self, msg: Any, sender: Address) -> None:
+        if isinstance(msg, Item) and self.mission.upload is not None and \
+                self.mission.upload.sender == sender:
+            self._maybe_reboot_in_upload()
+            if self.down_until is not None:
+                return
+        for out in self.mission.receive(msg, sender, self.now_s):
+            self._send_mission(out.message, out.to)
+            if isinstance(out.message, Ack) and out.message.result == MissionResult.ACCEPTED \
+                    and isinstance(msg, (Item, Count, WritePartialList)):
+                self._mission_changed()
+        if isinstance(msg, SetCurrent) and self.flight is not None \
+                and self.mode == Mode.AUTO:
+            self._goto_seq(self.mission.current_seq)
+
+    def _send_mission(self, msg: Any, to: Address) -> None:
+        self.send(codec.encode(self._enc, msg, to), to)
+
+    def _maybe_reboot_in_upload(self) -> None:
+        u = self.mission.upload
+        assert u is not None
+        stored_in_upload = u.expected - u.start
+        for r in self.reboots_left:
+            if r.after_upload_items is not None and stored_in_upload >= r.after_upload_items:
+                self.reboots_left.remove(r)
+                self.reboot(r.down_s)
+                return
+
+    # --- commands -------------------------------------------------------------------------------
+    def _ack(self, command: int, result: int, to: Address) -> None:
+        self.send(self._enc.command_ack_encode(command, result), to)
+
+    def _command(self, m: Any, sender: Address) -> None:
+        cmd = int(m.command)
+        if cmd == 400:  # MAV_CMD_COMPONENT_ARM_DISARM
+            self._ack(cmd, self._arm(m.param1 >= 0.5, int(m.param2) == 21196), sender)
+        elif cmd == 176:  # MAV_CMD_DO_SET_MODE
+            ok = self._set_mode(int(m.param2))
+            self._ack(cmd, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_FAILED, sender)
+        elif cmd == 224:  # MAV_CMD_DO_SET_MISSION_CURRENT
+            seq = int(m.param1)
+            if not 0 <= seq < len(self.mission.lists[0]):
+                self._ack(cmd, MAV_RESULT_DENIED, sender)
+                return
+            self.mission.current_seq = seq
+            if self.flight is not None and self.mode == Mode.AUTO:
+                self._goto_seq(seq)
+            self._ack(cmd, MAV_RESULT_ACCEPTED, sender)
+            self.send(codec.encode(self._enc, self.mission.current_message(), sender))
+        elif cmd == 511:  # MAV_CMD_SET_MESSAGE_INTERVAL
+            name = next((n for n, i in _MSG_IDS.items() if i == int(m.param1)), None)
+            if name is None or name not in self.intervals_s:
+                self._ack(cmd, MAV_RESULT_UNSUPPORTED, sender)
+                return
+            us = m.param2
+            self.intervals_s[name] = math.inf if us < 0 else \
+                (1.0 / 50.0 if us == 0 else max(us * 1e-6, 1.0 / 50.0))
+            self.due_s[name] = self.now_s
+            self._ack(cmd, MAV_RESULT_ACCEPTED, sender)
+        elif cmd in (512, 520):  # MAV_CMD_REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES
+            wanted = 148 if cmd == 520 else int(m.param1)
+            if wanted == 242:
+                self._ack(cmd, MAV_RESULT_ACCEPTED, sender)
+                self.send(self._home_position(), sender)
+            elif wanted == 148:
+                self._ack(cmd, MAV_RESULT_ACCEPTED, sender)
+                self.send(self._autopilot_version(), sender)
+            else:
+                self._ack(cmd, MAV_RESULT_UNSUPPORTED, sender)
+        else:
+            self._ack(cmd, MAV_RESULT_UNSUPPORTED, sender)
+
+    def home_set(self) -> bool:
+        """Home (and the mission storage) is ready once the boot has settled."""
+        return self.now_s >= self.mission.booted_at_s + self.mission.config.boot_busy_s
+
+    def _arm(self, arm: bool, force: bool) -> int:
+        if arm:
+            if not self.home_set():
+                self._status("PreArm: Waiting for home", 2)
+                return MAV_RESULT_TEMPORARILY_REJECTED
+            if not self.armed:
+                self.armed = True
+                self._status("Arming motors")
+                self._maybe_launch()
+            return MAV_RESULT_ACCEPTED
+        if self.flight is not None and not force:
+            self._status("Arm: Disarm refused in flight", 4)
+            return MAV_RESULT_FAILED
+        self.armed = False
+        self.flight = None
+        return MAV_RESULT_ACCEPTED
+
+    def _set_mode(self, mode: int) -> bool:
+        if mode not in Mode.NAMES:
+            return False
+        if mode == self.mode:
+            return True
+        self.mode = mode
+        self.events.append(f"{self.now_s:.2f} mode {Mode.NAMES[mode]}")
+        if self.flight is not None:
+            self._fly_mode()
+        else:
+            self._maybe_launch()
+        return True
+
+    # --- parameters -----------------------------------------------------------------------------
+    def _param_value(self, name: str, index: int) -> Any:
+        return self._enc.param_value_encode(name.encode(), self.params[name],
+                                            mavlink.MAV_PARAM_TYPE_REAL32, len(self.params), index)
+
+    def _param_read(self, m: Any, sender: Address) -> None:
+        names = sorted(self.params)
+        pid = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else \
+            m.param_id.decode().rstrip("\x00")
+        if m.param_index >= 0:
+            if m.param_index < len(names):
+                self.send(self._param_value(names[m.param_index], m.param_index), sender)
+        elif pid in self.params:
+            self.send(self._param_value(pid, names.index(pid)), sender)
+
+    def _param_set(self, m: Any, sender: Address) -> None:
+        pid = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else \
+            m.param_id.decode().rstrip("\x00")
+        if pid not in self.params or not math.isfinite(m.param_value):
+            return
+        self.params[pid] = _f32(m.param_value)
+        if self.flight is not None:
+            self.flight.params = self.flight_params()
+        self.send(self._param_value(pid, sorted(self.params).index(pid)), None)
+
+    def flight_params(self) -> ArduPlaneParams:
+        return ArduPlaneParams.from_autopilot(self.params, home_amsl_m=self.home.alt_amsl_m)
+
+    # --- flight ---------------------------------------------------------------------------------
+    def _status(self, text: str, severity: int = 6) -> None:
+        self.events.append(f"{self.now_s:.2f} {text}")
+        self.send(codec.encode(self._enc, StatusText(text, severity), (0, 0)), None)
+
+    def _maybe_launch(self) -> None:
+        if not self.armed or self.flight is not None or self.mode == Mode.MANUAL:
+            return
+        items, takeoffs = flight_items(self.mission.stored(), self.home)
+        first = self.mission.current_seq if self.mission.current_seq > 0 else 1
+        target = next((it for it in items[first:] if isinstance(it, NavWaypoint)
+                       and it.position[:2] != (0.0, 0.0)), None)
+        heading = 0.0 if target is None else math.atan2(target.position[0], target.position[1])
+        start = AircraftState(self.now_s, 0.0, 0.0, 0.0, heading,
+                              float(self.params["AIRSPEED_CRUISE"]))
+        self._status("Throttle armed: launching")
+        if self.mode == Mode.AUTO:
+            if not self._start_auto(start, items, takeoffs, first):
+                self._set_mode(Mode.RTL)
+        else:  # RTL or LOITER from the ground: climb to the RTL altitude over home
+            self.flight = self._loiter_flight(start, home=True)
+
+    def _place_takeoffs(self, items: list[FlightItem], takeoffs: dict[int, float],
+                        state: AircraftState) -> list[FlightItem]:
+        """NAV_TAKEOFF points straight ahead of the launch, far enough to climb there."""
+        climb = max(1.0, float(self.params["TECS_CLMB_MAX"]))
+        out = list(items)
+        for seq, up in takeoffs.items():
+            d = max(300.0, 1.5 * abs(up) / climb * float(self.params["AIRSPEED_CRUISE"]))
+            out[seq] = NavWaypoint((state.east_m + d * math.sin(state.heading_rad),
+                                    state.north_m + d * math.cos(state.heading_rad), up))
+        return out
+
+    def _start_auto(self, state: AircraftState, items: list[FlightItem],
+                    takeoffs: dict[int, float], first: int) -> bool:
+        try:
+            self.flight = AutoFlight(self._place_takeoffs(items, takeoffs, state), state,
+                                     self.flight_params(), physics_hz=PHYSICS_HZ, first=first)
+        except InputError:  # no NAV_WAYPOINT at or after ``first``
+            self.flight = None
+            return False
+        self.takeoffs = takeoffs
+        self.reached_sent = 0
+        self.mission.current_seq = self.flight.current_seq
+        return True
+
+    def _loiter_flight(self, state: AircraftState, *, home: bool = False) -> AutoFlight:
+        if home:
+            center, up = (0.0, 0.0), float(self.params["ALT_HOLD_RTL"]) / 100.0
+            if up < 0:
+                up = state.up_m
+        else:
+            center, up = (state.east_m, state.north_m), state.up_m
+        r = float(self.params["WP_LOITER_RAD"])
+        if not home:  # circle about the aircraft: offset the centre to its right
+            center = (center[0] + r * math.cos(state.heading_rad),
+                      center[1] - r * math.sin(state.heading_rad))
+        return AutoFlight(loiter_items(center, r, up, (state.east_m, state.north_m)), state,
+                          self.flight_params(), physics_hz=PHYSICS_HZ)
+
+    def _fly_mode(self) -> None:
+        """Re-plan the flight for the (new) mode of an airborne vehicle."""
+        assert self.flight is not None
+        state = self.flight.state
+        if self.mode == Mode.AUTO:
+            items, takeoffs = flight_items(self.mission.stored(), self.home)
+            if not self._start_auto(state, items, takeoffs, max(1, self.mission.current_seq)):
+                self._status("Mission complete, changing mode to RTL")
+                self.mode = Mode.RTL
+                self.flight = self._loiter_flight(state, home=True)
+        else:
+            self.flight = self._loiter_flight(state, home=self.mode == Mode.RTL)
+
+    def _mission_changed(self) -> None:
+        if self.flight is None or self.mode != Mode.AUTO:
+            return
+        items, takeoffs = flight_items(self.mission.stored(), self.home)
+        current = self.flight.current
+        if current >= len(items) or not self.flight.replace_items(
+                self._place_takeoffs(items, takeoffs, self.flight.state)):
+            self._status("Mission complete, changing mode to RTL")
+            self._set_mode(Mode.RTL)
+            return
+        self.takeoffs = takeoffs
+
+    def _goto_seq(self, seq: int) -> None:
+        assert self.flight is not None
+        if not self.flight.set_current(seq):
+            self._set_mode(Mode.RTL)
+        else:
+            self.mission.current_seq = self.flight.current_seq
+        self._status(f"Mission: {seq} WP")
+
+    def _after_physics(self) -> None:
+        f = self.flight
+        assert f is not None
+        if self.mode != Mode.AUTO:
+            return
+        up = self.takeoffs.get(f.current_seq)
+        if up is not None and f.state.up_m >= up - 2.0:
+            self.send(self._enc.mission_item_reached_encode(f.current_seq))
+            self.takeoffs = {k: v for k, v in self.takeoffs.items() if k != f.current_seq}
+            if not f.set_current(f.current + 1):
+                f.completed = True
+        while self.reached_sent < len(f.reached):
+            r = f.reached[self.reached_sent]
+            self.reached_sent += 1
+            if r.seq not in self.takeoffs:
+                self.send(self._enc.mission_item_reached_encode(r.seq))
+                self._status(f"Reached waypoint #{r.seq} dist {r.distance_m:.0f}m")
+        self.mission.current_seq = f.current_seq
+        if f.completed:
+            self._status("Mission complete, changing mode to RTL")
+            self.mode = Mode.RTL
+            self.flight = self._loiter_flight(f.state, home=True)
+
+    # --- time -----------------------------------------------------------------------------------
+    def reboot(self, down_s: float) -> None:
+        """Power cycle now: silent for ``down_s``, then a fresh boot (storage busy a while)."""
+        self.events.append(f"{self.now_s:.2f} reboot for {down_s:g} s")
+        self.down_until = self.now_s + down_s
+        self.mission.reboot(self.down_until)
+        self.armed = False
+        self.mode = Mode.MANUAL
+        self.flight = None
+        self.takeoffs = {}
+
+    def advance_to(self, t_s: float) -> None:
+        """Run the clock to ``t_s`` in physics steps, with every timer due on the way."""
+        dt = 1.0 / PHYSICS_HZ
+        while self.now_s + dt <= t_s + 1e-9:
+            self.now_s += dt
+            if self.flight is not None:
+                self.flight.step()
+                self._after_physics()
+            self._timers()
+
+    def _timers(self) -> None:
+        now = self.now_s
+        for r in list(self.reboots_left):
+            if r.at_s is not None and now >= r.at_s:
+                self.reboots_left.remove(r)
+                self.reboot(r.down_s)
+        if self.down_until is not None:
+            if now < self.down_until:
+                return
+            self.down_until = None
+            self.boot_s = now
+            self.due_s = dict.fromkeys(self.due_s, now)
+            self.events.append(f"{now:.2f} booted")
+        deadline = self.mission.next_deadline()
+        if deadline is not None and now >= deadline:
+            for out in self.mission.handle_timeout(now):
+                self._send_mission(out.message, out.to)
+        for name, due in self.due_s.items():
+            if now + 1e-9 >= due:
+                self.due_s[name] = due + self.intervals_s[name] if \
+                    due + self.intervals_s[name] > now else now + self.intervals_s[name]
+                for msg in self._periodic(name):
+                    self.send(msg)
+
+    # --- what the vehicle streams ---------------------------------------------------------------
+    def time_boot_ms(self) -> int:
+        return max(0, round((self.now_s - self.boot_s) * 1000.0))
+
+    def heartbeat(self) -> Any:
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if self.mode in (Mode.AUTO, Mode.RTL, Mode.LOITER):
+            base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED \
+                | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        status = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
+        return self._enc.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING,
+                                          mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode,
+                                          status)
+
+    def _home_position(self) -> Any:
+        h = self.home
+        return self._enc.home_position_encode(round(h.lat_deg * 1e7), round(h.lon_deg * 1e7),
+                                              round(h.alt_amsl_m * 1000.0), 0.0, 0.0, 0.0,
+                                              [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+
+    def _autopilot_version(self) -> Any:
+        caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+        return self._enc.autopilot_version_encode(caps, 0x04070000, 0, 0, 0, [0] * 8, [0] * 8,
+                                                  [0] * 8, 0, 0, 0)
+
+    def position(self) -> tuple[AircraftState | None, tuple[float, float, float]]:
+        """The flight state (None on the ground) and the (east, north, up) position."""
+        if self.flight is None:
+            return None, (0.0, 0.0, 0.0)
+        s = self.flight.state
+        return s, s.position
+
+    def _periodic(self, name: str) -> list[Any]:
+        if name == "HEARTBEAT":
+            return [self.heartbeat()]
+        if name == "MISSION_CURRENT":
+            return [codec.encode(self._enc, self.mission.current_message(), (0, 0))]
+        if name == "HOME_POSITION":
+            return [self._home_position()] if self.home_set() else []
+        if name == "ADSB_VEHICLE":
+            return [self._adsb(i) for i in self.scenario.traffic if i.active(self.now_s)]
+        state, (e, n, u) = self.position()
+        lat, lon = self.home.geodetic(e, n)
+        ms = self.time_boot_ms()
+        if state is None:
+            ve = vn = vu = 0.0
+            heading = roll = pitch = 0.0
+            eas = 0.0
+        else:
+            p = self.flight_params()
+            assert self.flight is not None
+            ve, vn, vu = state.ground_velocity(p.home_amsl_m, self.flight.airframe)
+            heading, roll, eas = state.heading_rad, state.roll_rad, state.eas_mps
+            tas = max(1.0, state.tas_mps(p.home_amsl_m, self.flight.airframe))
+            pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
+        hdg_deg = math.degrees(heading) % 360.0
+        if name == "GLOBAL_POSITION_INT":
+            return [self._enc.global_position_int_encode(
+                ms, round(lat * 1e7), round(lon * 1e7),
+                round((self.home.alt_amsl_m + u) * 1000.0), round(u * 1000.0),
+                round(vn * 100.0), round(ve * 100.0), round(-vu * 100.0),
+                round(hdg_deg * 100.0) % 36000)]
+        if name == "ATTITUDE":
+            return [self._enc.attitude_encode(ms, roll, pitch, math.remainder(heading, 2 * math.pi),
+                                              0.0, 0.0, 0.0)]
+        return [self._enc.vfr_hud_encode(eas, math.hypot(ve, vn), round(hdg_deg) % 360,
+                                         50 if state is not None else 0,
+                                         self.home.alt_amsl_m + u, vu)]
+
+    def _adsb(self, intruder: Any) -> Any:
+        e, n, u = intruder.position(self.now_s)
+        lat, lon = self.home.geodetic(e, n)
+        ve, vn, vu = intruder.velocity
+        flags = (mavlink.ADSB_FLAGS_VALID_COORDS | mavlink.ADSB_FLAGS_VALID_ALTITUDE
+                 | mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
+                 | mavlink.ADSB_FLAGS_VALID_CALLSIGN)
+        return self._enc.adsb_vehicle_encode(
+            intruder.icao, round(lat * 1e7), round(lon * 1e7),
+            mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC, round((self.home.alt_amsl_m + u) * 1000.0),
+            round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0) % 36000,
+            round(math.hypot(ve, vn) * 100.0), round(vu * 100.0), intruder.callsign.encode(),
+            mavlink.ADSB_EMITTER_TYPE_LIGHT, 1, flags, 1200)
+
+
+class TlogWriter:
+    """A telemetry log as MAVProxy writes one: each message's bytes after a big-endian 64-bit
+    timestamp in microseconds (here the simulated clock from :data:`TLOG_EPOCH_US`)."""
+
+    def __init__(self, fh: IO[bytes]):
+        self.fh = fh
+
+    def write(self, t_s: float, msg: Any) -> None:
+        buf = msg.get_msgbuf()
+        if buf:
+            self.fh.write(struct.pack(">Q", TLOG_EPOCH_US + round(t_s * 1e6)) + bytes(buf))
+
+
+class VehicleServer:
+    """Run a :class:`SimVehicle` over pymavlink connections, ``speedup`` × real time.
+
+        async with VehicleServer(vehicle, ["udpin:127.0.0.1:14550"], speedup=10) as server:
+            await server.run(stop_event)
+    """
+
+    def __init__(self, vehicle: SimVehicle, urls: Sequence[str], *, speedup: float = 1.0,
+                 tlog: str | Path | None = None, tick_s: float = 0.005,
+                 max_sim_s: float | None = None):
+        if not urls:
+            raise InputError("give at least one connection", field="--connect")
+        if not (math.isfinite(speedup) and speedup > 0.0):
+            raise InputError("must be a positive number", field="--speedup")
+        self.vehicle = vehicle
+        self.urls = list(urls)
+        self.speedup = speedup
+        self.tlog_path = tlog
+        self.tick_s = tick_s
+        self.max_sim_s = max_sim_s
+        self._conns: list[Any] = []
+        self._routes: dict[Address, Any] = {}
+        self._tlog: TlogWriter | None = None
+        self._stack = contextlib.AsyncExitStack()
+
+    async def __aenter__(self) -> VehicleServer:
+        from pymavlink import mavutil
+
+        loop = asyncio.get_running_loop()
+        try:
+            if self.tlog_path is not None:
+                fh = self._stack.enter_context(open(self.tlog_path, "wb"))  # noqa: SIM115
+                self._tlog = TlogWriter(fh)
+            for url in self.urls:
+                try:
+                    conn = mavutil.mavlink_connection(url, source_system=SYSTEM_ID,
+                                                      source_component=COMPONENT_ID,
+                                                      autoreconnect=True)
+                except Exception as e:  # pymavlink raises bare OSErrors and ValueErrors
+                    raise LinkError(f"cannot open {url}: {e}") from e
+                self._stack.callback(conn.close)
+                self._conns.append(conn)
+                fd = getattr(conn, "fd", None)
+                if fd is not None:
+                    loop.add_reader(fd, self._readable, conn)
+                    self._stack.callback(loop.remove_reader, fd)
+        except BaseException:
+            await self._stack.aclose()
+            raise
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self._stack.aclose()
+
+    def _readable(self, conn: Any) -> None:
+        v = self.vehicle
+        while True:
+            try:
+                m = conn.recv_msg()
+            except OSError:
+                return
+            if m is None:
+                return
+            if m.get_type() == "BAD_DATA":
+                continue
+            self._routes[(m.get_srcSystem(), m.get_srcComponent())] = conn
+            if v.deliver(m) and self._tlog is not None:
+                self._tlog.write(v.now_s, m)
+        self._flush()
+
+    def _flush(self) -> None:
+        v = self.vehicle
+        for to, msg in v.take_outbox():
+            conns = self._conns if to is None or to not in self._routes else [self._routes[to]]
+            for conn in conns:
+                with contextlib.suppress(OSError):
+                    conn.mav.send(msg)
+            if self._tlog is not None:
+                self._tlog.write(v.now_s, msg)
+
+    async def run(self, stop: asyncio.Event,
+                  on_tick: Callable[[SimVehicle], None] | None = None) -> None:
+        """Advance the simulated clock with the wall clock until ``stop`` is set (or
+        ``max_sim_s`` of simulated time have passed)."""
+        loop = asyncio.get_running_loop()
+        v = self.vehicle
+        wall0, sim0 = loop.time(), v.now_s
+        while not stop.is_set():
+            target = sim0 + (loop.time() - wall0) * self.speedup
+            if target - v.now_s > 1.0:  # behind (a slow machine): do not try to catch up
+                wall0 += (target - v.now_s - 1.0) / self.speedup
+                target = v.now_s + 1.0
+            v.advance_to(target)
+            self._flush()
+            if on_tick is not None:
+                on_tick(v)
+            if self.max_sim_s is not None and v.now_s >= self.max_sim_s:
+                return
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(stop.wait(), self.tick_s)
