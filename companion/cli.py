@@ -10,7 +10,7 @@ import sys
 from .errors import CompanionError
 
 #: Subcommand modules under ``companion.commands``, in the order ``--help`` lists them.
-COMMANDS = ("plan", "pull", "push")
+COMMANDS = ("plan", "pull", "push", "replay", "demo", "sim")
 
 
 def build_parser() -> argparse.ArgumentParser:

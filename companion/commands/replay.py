@@ -1,0 +1,133 @@
+"""``companion replay FILE.tlog``: what was on the vehicle, what was flown, and how closely.
+
+Rebuilds the mission from the log's mission traffic and the track from GLOBAL_POSITION_INT
+(:mod:`companion.flight_log`), then reports per waypoint the planned and flown closest approach
+and the cross-track error (max, RMS) against the plan: by default the straight legs of the
+mission on the vehicle; with ``--plan FILE.json`` (a ``companion plan --json`` or
+``sync --json`` document) its planned pieces, the corners being that document's waypoints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path as FilePath
+from typing import Any
+
+from ..errors import InputError
+from ..flight_log import (
+    RecordedFlight,
+    WaypointResult,
+    compare_flight,
+    nav_points,
+    polyline,
+    read_tlog,
+)
+from ..geometry.pieces import Piece
+from ..geometry.vec import Vec3
+from ..sim.metrics import TrackComparison, as_pieces
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replay", help="compare a recorded flight (tlog) with its plan",
+                       description="Per waypoint: planned and flown closest approach; "
+                                   "cross-track error of the flown track against the plan.")
+    p.add_argument("tlog", metavar="FILE.tlog", help="telemetry log (pymavlink reads it)")
+    p.add_argument("--plan", metavar="FILE.json",
+                   help="companion plan/sync --json document whose pieces are the plan "
+                        "(default: the legs of the mission on the vehicle)")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--plot", metavar="FILE.png", help="plot the flown track over the plan")
+    p.set_defaults(func=run)
+
+
+def _load_plan(path: str, flight: RecordedFlight) -> tuple[list[Piece], list[tuple[int, Vec3]]]:
+    try:
+        doc = json.loads(FilePath(path).read_text())
+    except OSError as e:
+        raise InputError(f"cannot read: {e.strerror}", source=path) from e
+    except json.JSONDecodeError as e:
+        raise InputError(f"not JSON: {e}", source=path) from e
+    if not isinstance(doc, dict) or not isinstance(doc.get("path"), list):
+        raise InputError("no 'path' list of pieces", source=path, field="path")
+    try:
+        pieces = as_pieces(doc["path"])
+    except InputError as e:
+        raise InputError(str(e), source=path) from None
+    corners: list[tuple[int, Vec3]] = []
+    if isinstance(doc.get("transitions"), list):  # companion plan --json
+        corners = [(int(t["waypoint"]), tuple(map(float, t["w2"]))) for t in doc["transitions"]]
+    elif isinstance(doc.get("waypoints"), list):  # sync --json: seqs of the original mission
+        original = flight.missions[0].mission if flight.missions else None
+        by_seq = dict(nav_points(flight, original)) if original is not None else {}
+        for i, w in enumerate(doc["waypoints"]):
+            pos = w.get("position") or by_seq.get(int(w["index"]))
+            if pos is None:
+                raise InputError(f"waypoint {w['index']} is in neither the document nor the "
+                                 "first mission in the log", source=path,
+                                 field=f"waypoints[{i}]")
+            corners.append((int(w["index"]), tuple(map(float, pos))))
+    return pieces, corners
+
+
+def analyse(flight: RecordedFlight, plan: str | None
+            ) -> tuple[list[Piece], list[WaypointResult], TrackComparison]:
+    if plan is not None:
+        pieces, corners = _load_plan(plan, flight)
+    else:
+        pts = nav_points(flight, flight.mission)
+        if len(pts) < 2:
+            raise InputError("the mission on the vehicle has fewer than 2 waypoints",
+                             field="mission")
+        pieces, corners = polyline([p for _, p in pts]), pts
+    rows, comparison = compare_flight(flight.track, pieces, corners)
+    return pieces, rows, comparison
+
+
+def document(flight: RecordedFlight, rows: list[WaypointResult],
+             comparison: TrackComparison) -> dict[str, Any]:
+    last = flight.missions[-1] if flight.missions else None
+    return {
+        "vehicle": list(flight.vehicle),
+        "home": list(flight.home),
+        "mission_items": len(last.mission) if last else 0,
+        "mission_source": last.source if last else None,
+        "track_samples": len(flight.track),
+        "reached": [seq for _, seq in flight.reached],
+        "waypoints": [{"index": r.index, "planned_closest_m": round(r.planned_closest_m, 3),
+                       "flown_closest_m": round(r.flown_closest_m, 3)} for r in rows],
+        "cross_track_m": {"max": round(comparison.crosstrack_max_m, 3),
+                          "rms": round(comparison.crosstrack_rms_m, 3)},
+    }
+
+
+def table(rows: list[WaypointResult], comparison: TrackComparison) -> str:
+    lines = [f"{'waypoint':>8}  {'planned m':>9}  {'flown m':>8}  {'flown-planned':>13}"]
+    lines += [f"{r.index:>8}  {r.planned_closest_m:>9.1f}  {r.flown_closest_m:>8.1f}  "
+              f"{r.flown_closest_m - r.planned_closest_m:>+13.1f}" for r in rows]
+    lines.append(f"cross-track: max {comparison.crosstrack_max_m:.1f} m, "
+                 f"RMS {comparison.crosstrack_rms_m:.1f} m")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    flight = read_tlog(args.tlog)
+    pieces, rows, comparison = analyse(flight, args.plan)
+    if args.plot:
+        from ..track_plot import save_track_plot
+
+        save_track_plot(pieces, flight.track, [(r.index, r.position) for r in rows], args.plot,
+                        title=FilePath(args.tlog).name)
+    if args.json:
+        json.dump(document(flight, rows, comparison), sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    last = flight.missions[-1] if flight.missions else None
+    if last is not None:
+        print(f"mission on the vehicle: {len(last.mission)} items ({last.source} at "
+              f"{last.t_s:.1f} s); {len(flight.track)} position reports")
+    print(table(rows, comparison))
+    if args.plot:
+        print(f"plot: {args.plot}")
+    return 0

@@ -1,0 +1,215 @@
+"""Recorded flights: what a telemetry log (``.tlog``) says was on the vehicle and was flown,
+and how the flight compares with a plan (autopilot-facts.md "Tracking", via
+:mod:`companion.sim.metrics`).
+
+A tlog is a sequence of MAVLink messages, each after a big-endian 64-bit timestamp (µs); pymavlink
+reads it. The vehicle is the sender of the first autopilot HEARTBEAT. Missions are rebuilt from
+the mission-protocol traffic: an upload (``MISSION_COUNT`` and ``MISSION_ITEM(_INT)`` from a
+ground station) counts once the vehicle ACCEPTs it with every item seen; a download once every
+item the vehicle sent has been seen. Positions come from ``GLOBAL_POSITION_INT`` (local ENU
+metres about home, up = ``relative_alt``), home from ``HOME_POSITION`` (else item 0 of a
+download, else the first position).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymap3d
+
+from . import link as _link  # noqa: F401  (MAVLINK20 before pymavlink)
+from .errors import InputError
+from .geometry.pieces import Line, Path, Piece
+from .geometry.vec import Vec3
+from .mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionItem
+from .sim.metrics import CornerComparison, TrackComparison, closest_approach_m, crosstrack_m
+
+MAV_AUTOPILOT_INVALID = 8
+
+
+@dataclass(frozen=True, slots=True)
+class RecordedMission:
+    t_s: float
+    source: str  #: "upload" or "download"
+    mission: Mission
+
+
+@dataclass(frozen=True, slots=True)
+class RecordedFlight:
+    vehicle: tuple[int, int]
+    home: tuple[float, float, float]  #: latitude, longitude (degrees), altitude AMSL (m)
+    missions: tuple[RecordedMission, ...]
+    track_t_s: tuple[float, ...]
+    track: tuple[Vec3, ...]  #: ENU metres about home
+    reached: tuple[tuple[float, int], ...]  #: (time, seq) of every MISSION_ITEM_REACHED
+    status: tuple[str, ...]
+
+    @property
+    def mission(self) -> Mission:
+        """The last mission transferred completely (what the vehicle had at the end)."""
+        if not self.missions:
+            raise InputError("the log holds no complete mission transfer", field="mission")
+        return self.missions[-1].mission
+
+    def local(self, item: MissionItem) -> Vec3:
+        """ENU metres about home of a global-frame item, z above home."""
+        lat0, lon0, alt0 = self.home
+        e, n, _ = pymap3d.geodetic2enu(item.x * 1e-7, item.y * 1e-7, alt0, lat0, lon0, alt0)
+        z = item.z - alt0 if item.frame in (Frame.GLOBAL, Frame.GLOBAL_INT) else item.z
+        return (float(e), float(n), float(z))
+
+
+@dataclass
+class _Transfer:
+    kind: str
+    count: int | None = None
+    items: dict[int, MissionItem] = field(default_factory=dict)
+
+    def complete(self) -> bool:
+        return self.count is not None and all(s in self.items for s in range(self.count))
+
+    def mission(self) -> Mission:
+        assert self.count is not None
+        return Mission(tuple(self.items[s] for s in range(self.count)))
+
+
+def read_tlog(path: str | os.PathLike[str]) -> RecordedFlight:
+    """Everything :class:`RecordedFlight` holds, from the tlog at ``path``."""
+    from pymavlink import mavutil
+
+    src = str(path)
+    if not os.path.isfile(src):
+        raise InputError("no such file", source=src)
+    log = mavutil.mavlink_connection(src, notimestamps=False, robust_parsing=True)
+    vehicle: tuple[int, int] | None = None
+    transfers: dict[tuple[int, int], _Transfer] = {}
+    missions: list[RecordedMission] = []
+    home: tuple[float, float, float] | None = None
+    raw_track: list[tuple[float, float, float, float]] = []
+    reached: list[tuple[float, int]] = []
+    status: list[str] = []
+    t0: float | None = None
+    try:
+        while True:
+            m = log.recv_msg()
+            if m is None:
+                break
+            t = m.get_type()
+            if t == "BAD_DATA":
+                continue
+            ts = float(getattr(m, "_timestamp", 0.0))
+            t0 = ts if t0 is None else t0
+            ts -= t0
+            sender = (m.get_srcSystem(), m.get_srcComponent())
+            if vehicle is None:
+                if t == "HEARTBEAT" and m.autopilot != MAV_AUTOPILOT_INVALID and m.type != 6:
+                    vehicle = sender
+                continue
+            from_vehicle = sender == vehicle
+            if from_vehicle:
+                peer = (m.target_system, m.target_component) if hasattr(m, "target_system") \
+                    else None
+            else:
+                peer = sender
+            if getattr(m, "mission_type", 0) != 0:
+                continue
+            if t == "MISSION_COUNT" and peer is not None:
+                transfers[peer] = _Transfer("download" if from_vehicle else "upload", m.count)
+            elif t in ("MISSION_ITEM_INT", "MISSION_ITEM") and peer is not None:
+                tr = transfers.get(peer)
+                if tr is None or (tr.kind == "download") != from_vehicle:
+                    continue
+                item = MissionItem.from_int_message(m) if t == "MISSION_ITEM_INT" else \
+                    MissionItem.from_float_message(m)
+                tr.items[item.seq] = item
+                if tr.kind == "download" and tr.complete():
+                    missions.append(RecordedMission(ts, "download", tr.mission()))
+                    del transfers[peer]
+            elif t == "MISSION_ACK" and from_vehicle and peer is not None:
+                tr = transfers.get(peer)
+                if tr is not None and tr.kind == "upload" and m.type == 0:
+                    if tr.complete():
+                        missions.append(RecordedMission(ts, "upload", tr.mission()))
+                    del transfers[peer]
+            elif not from_vehicle:
+                continue
+            elif t == "HOME_POSITION":
+                home = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
+            elif t == "GLOBAL_POSITION_INT":
+                raw_track.append((ts, m.lat * 1e-7, m.lon * 1e-7, m.relative_alt * 1e-3))
+                if home is None and m.relative_alt == 0:
+                    home = (m.lat * 1e-7, m.lon * 1e-7, (m.alt - m.relative_alt) * 1e-3)
+            elif t == "MISSION_ITEM_REACHED":
+                reached.append((ts, int(m.seq)))
+            elif t == "STATUSTEXT":
+                status.append(m.text)
+    finally:
+        log.close()
+    if vehicle is None:
+        raise InputError("no autopilot HEARTBEAT: not a tlog of a vehicle link", source=src)
+    downloads = [rm for rm in missions if rm.source == "download"]
+    if home is None and downloads:
+        h = downloads[0].mission[0]
+        home = (h.x * 1e-7, h.y * 1e-7, h.z)
+    if home is None:
+        raise InputError("no home position and no position report in the log", source=src)
+    lat0, lon0, alt0 = home
+    pts: tuple[Vec3, ...] = ()
+    if raw_track:
+        a = np.asarray(raw_track)
+        e, n, _ = pymap3d.geodetic2enu(a[:, 1], a[:, 2], alt0, lat0, lon0, alt0)
+        pts = tuple((float(x), float(y), float(z)) for x, y, z in zip(e, n, a[:, 3]))
+    return RecordedFlight(vehicle, home, tuple(missions), tuple(r[0] for r in raw_track), pts,
+                          tuple(reached), tuple(status))
+
+
+def nav_points(flight: RecordedFlight, mission: Mission) -> list[tuple[int, Vec3]]:
+    """(seq, ENU position) of the mission's global-frame NAV_WAYPOINTs after home."""
+    return [(it.seq, flight.local(it)) for it in list(mission)[1:]
+            if it.command == Cmd.NAV_WAYPOINT and it.frame in GLOBAL_FRAMES]
+
+
+def polyline(points: Sequence[Vec3]) -> list[Piece]:
+    """Straight legs joining ``points`` (what the autopilot is asked to fly, leg by leg)."""
+    return [Line(a, b) for a, b in zip(points, points[1:]) if math.dist(a, b) > 0.0]
+
+
+def flown_window(track: Sequence[Vec3], start: Vec3, end: Vec3) -> list[Vec3]:
+    """The stretch of ``track`` from its closest pass of ``start`` to its closest pass of
+    ``end`` after that (the comparison runs from the first to the last waypoint)."""
+    a = np.asarray(track, dtype=float)
+    i = int(np.argmin(np.linalg.norm(a - np.asarray(start), axis=1)))
+    j = i + int(np.argmin(np.linalg.norm(a[i:] - np.asarray(end), axis=1)))
+    return [tuple(p) for p in a[i:j + 1]]
+
+
+@dataclass(frozen=True, slots=True)
+class WaypointResult:
+    index: int  #: the waypoint's seq in the mission it came from
+    position: Vec3
+    planned_closest_m: float
+    flown_closest_m: float
+
+
+def compare_flight(track: Sequence[Vec3], pieces: Sequence[Piece],
+                   waypoints: Sequence[tuple[int, Vec3]]
+                   ) -> tuple[list[WaypointResult], TrackComparison]:
+    """Per waypoint the planned and flown closest approach (3D), and cross-track max/RMS
+    (horizontal) of the flown stretch from the plan's start to its end."""
+    if len(track) < 2:
+        raise InputError("the log has fewer than 2 position reports", field="track")
+    path = Path(list(pieces))
+    window = flown_window(track, pieces[0].start, pieces[-1].end)
+    if len(window) < 2:
+        window = list(track)
+    rows = [WaypointResult(i, w, path.closest(w).distance, closest_approach_m(window, w))
+            for i, w in waypoints]
+    xt = crosstrack_m(window, pieces)
+    comparison = TrackComparison(
+        tuple(CornerComparison(r.index, r.planned_closest_m, r.flown_closest_m) for r in rows),
+        float(xt.max()), float(np.sqrt(np.mean(xt * xt))))
+    return rows, comparison

@@ -1,0 +1,222 @@
+"""Processes and ground stations for the SITL-style scenarios: the simulated vehicle
+(``python -m companion.sim``) and ``companion`` run as separate processes on 127.0.0.1; MAVSDK
+(an independent MAVLink implementation) plays the ground station; a pymavlink observer watches.
+
+Every process writes its stdout/stderr to files in the test's artefact directory, and the
+vehicle records a tlog there (kept after the run: ``sitl_tests/artifacts/<test>/``).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+ARTIFACTS = Path(__file__).resolve().parent / "artifacts"
+SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+SPEEDUP = 25.0
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _env() -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(REPO), "MAVLINK20": "1"}
+
+
+@dataclass
+class Proc:
+    """A child process whose output goes to ``<dir>/<name>.out`` and ``.err``."""
+
+    name: str
+    argv: list[str]
+    directory: Path
+    popen: subprocess.Popen | None = None
+    files: list[Any] = field(default_factory=list)
+
+    @property
+    def out_path(self) -> Path:
+        return self.directory / f"{self.name}.out"
+
+    @property
+    def err_path(self) -> Path:
+        return self.directory / f"{self.name}.err"
+
+    def start(self) -> Proc:
+        self.directory.mkdir(parents=True, exist_ok=True)
+        out, err = open(self.out_path, "w"), open(self.err_path, "w")  # noqa: SIM115
+        self.files = [out, err]
+        self.popen = subprocess.Popen(self.argv, stdout=out, stderr=err, env=_env(), cwd=REPO)
+        return self
+
+    def stop(self, timeout_s: float = 10.0) -> int | None:
+        p = self.popen
+        if p is None:
+            return None
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout_s)
+        for f in self.files:
+            f.close()
+        return p.returncode
+
+    def logs(self) -> str:
+        parts = []
+        for path in (self.out_path, self.err_path):
+            if path.exists():
+                parts.append(f"--- {path} ---\n{path.read_text()[-4000:]}")
+        return "\n".join(parts)
+
+
+@dataclass
+class SimVehicleProc(Proc):
+    ports: list[int] = field(default_factory=list)
+
+    @property
+    def tlog(self) -> Path:
+        return self.directory / "vehicle.tlog"
+
+
+def start_vehicle(directory: Path, *, links: int = 3, scenario: Path | None = None,
+                  speedup: float = SPEEDUP) -> SimVehicleProc:
+    ports = [free_udp_port() for _ in range(links)]
+    argv = [sys.executable, "-m", "companion.sim", "--speedup", f"{speedup:g}",
+            "--tlog", str(directory / "vehicle.tlog")]
+    for p in ports:
+        argv += ["--connect", f"udpin:127.0.0.1:{p}"]
+    if scenario is not None:
+        argv += ["--scenario", str(scenario)]
+    v = SimVehicleProc("vehicle", argv, directory, ports=ports)
+    v.start()
+    return v
+
+
+@dataclass(frozen=True)
+class Finished:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def run_companion(directory: Path, name: str, args: Sequence[str],
+                  timeout_s: float = 120.0) -> Finished:
+    """``python -m companion.cli ARGS`` to completion (outputs kept as ``<name>.out/.err``)."""
+    p = Proc(name, [sys.executable, "-m", "companion.cli", *args], directory).start()
+    assert p.popen is not None
+    try:
+        p.popen.wait(timeout_s)
+    finally:
+        p.stop()
+    return Finished(p.popen.returncode, p.out_path.read_text(), p.err_path.read_text())
+
+
+class Observer:
+    """A pymavlink ground station on one of the vehicle's links: commands and watching."""
+
+    def __init__(self, port: int, system: int = 250):
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}",
+                                               source_system=system, source_component=190)
+        self.reached: list[int] = []
+        self.texts: list[str] = []
+        self.mode: int | None = None
+        self.armed = False
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def _note(self, m: Any) -> None:
+        t = m.get_type()
+        if t == "MISSION_ITEM_REACHED":
+            self.reached.append(m.seq)
+        elif t == "STATUSTEXT":
+            self.texts.append(m.text)
+        elif t == "HEARTBEAT" and m.get_srcSystem() == 1:
+            self.mode = m.custom_mode
+            self.armed = bool(m.base_mode & 128)
+
+    def poll(self, timeout_s: float, until: Any) -> bool:
+        """Read messages until ``until(self)`` holds or ``timeout_s`` wall seconds pass."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            self.conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+            m = self.conn.recv_match(blocking=True, timeout=0.1)
+            while m is not None:
+                self._note(m)
+                if until(self):
+                    return True
+                m = self.conn.recv_match(blocking=False)
+            if until(self):
+                return True
+        return False
+
+    def wait_heartbeat(self, timeout_s: float = 10.0) -> bool:
+        return self.poll(timeout_s, lambda o: o.mode is not None)
+
+    def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int | None:
+        """COMMAND_LONG to the vehicle; its COMMAND_ACK result (None if none came)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            self.conn.mav.command_long_send(1, 1, command, 0, *p)
+            m = self.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if m is not None and m.command == command:
+                return m.result
+        return None
+
+
+def mavsdk_gcs(port: int) -> tuple[Any, Any]:
+    """A MAVSDK ground station on ``port``: (Mavsdk, MissionRaw of the first autopilot)."""
+    from mavsdk import ComponentType, Configuration, Mavsdk, log_subscribe
+    from mavsdk.plugins.mission_raw import MissionRaw
+
+    global _QUIET
+    if _QUIET is None:
+        _QUIET = log_subscribe(lambda *a: True)  # MAVSDK logs every discovery to stdout
+    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    result = m.add_any_connection(f"udpout://127.0.0.1:{port}")
+    if int(result) != 0:
+        m.destroy()
+        raise RuntimeError(f"MAVSDK cannot connect to 127.0.0.1:{port}: {result!r}")
+    system = m.first_autopilot(10.0)
+    if system is None:
+        m.destroy()
+        raise RuntimeError(f"MAVSDK heard no autopilot on 127.0.0.1:{port}")
+    return m, MissionRaw(system)
+
+
+_QUIET = None
+
+
+def mavsdk_items(mission: Any) -> list[Any]:
+    """Our :class:`~companion.mission.model.Mission` as MAVSDK MissionRaw items (MAVSDK wants
+    exactly one item marked current: item 0)."""
+    from mavsdk.plugins.mission_raw import MissionItem as RawItem
+
+    return [RawItem(it.seq, it.frame, it.command, 1 if it.seq == 0 else 0, it.autocontinue,
+                    it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z,
+                    it.mission_type) for it in mission]
+
+
+def from_mavsdk(items: Sequence[Any]) -> Any:
+    from companion.mission.model import FIELDS, Mission, MissionItem
+
+    return Mission(tuple(MissionItem(**{f: getattr(it, f) for f in FIELDS}) for it in items))

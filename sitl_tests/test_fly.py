@@ -1,0 +1,65 @@
+"""A ground station (MAVSDK MissionRaw) uploads the demo mission to the simulated vehicle, the
+vehicle flies it in AUTO, and the recorded tlog shows what was on the vehicle and was flown."""
+
+from __future__ import annotations
+
+import json
+
+from companion.mission.formats import read_plan
+from companion.mission.model import Cmd
+
+from .harness import REPO, Observer, from_mavsdk, mavsdk_gcs, mavsdk_items, run_companion, \
+    start_vehicle
+
+DEMO = REPO / "missions" / "demo.plan"
+AUTO, RTL = 10, 11
+
+
+def _wait_home(obs: Observer) -> None:
+    assert obs.wait_heartbeat(), "no heartbeat from the vehicle"
+    # the vehicle answers NO_SPACE until home is set: wait for HOME_POSITION
+    assert obs.poll(10.0, lambda o: o.conn.messages.get("HOME_POSITION") is not None)
+
+
+def fly(obs: Observer, last_seq: int, timeout_s: float = 60.0) -> None:
+    assert obs.command(400, 1.0) == 0, "arming refused"
+    assert obs.command(176, 1.0, AUTO) == 0, "AUTO refused"
+    assert obs.poll(timeout_s, lambda o: last_seq in o.reached), \
+        f"the vehicle did not reach item {last_seq}; reached {obs.reached}"
+    assert obs.poll(10.0, lambda o: o.mode == RTL), "no RTL after the mission"
+
+
+def test_mavsdk_upload_then_fly(run) -> None:
+    mission = read_plan(DEMO).mission
+    v = run.add(start_vehicle(run.directory))
+    obs = Observer(v.ports[2])
+    try:
+        _wait_home(obs)
+        sdk, raw = mavsdk_gcs(v.ports[0])
+        try:
+            raw.upload_mission(mavsdk_items(mission))
+            back = from_mavsdk(raw.download_mission())
+        finally:
+            sdk.destroy()
+        assert len(back) == len(mission)
+        # ArduPilot's forms: home is the vehicle's, frames without _INT, positions exact
+        for a, b in zip(list(mission)[1:], list(back)[1:]):
+            assert (a.command, a.x, a.y, a.z) == (b.command, b.x, b.y, b.z)
+        last_wp = max(it.seq for it in mission if it.command == Cmd.NAV_WAYPOINT)
+        fly(obs, last_wp)
+    finally:
+        obs.close()
+    v.stop()
+    rep = run_companion(run.directory, "replay", ["replay", str(v.tlog), "--json",
+                                                  "--plot", str(run.directory / "track.png")])
+    assert rep.returncode == 0, rep.stderr
+    doc = json.loads(rep.stdout)
+    assert doc["mission_items"] == len(mission)
+    assert (run.directory / "track.png").stat().st_size > 0
+    wps = {w["index"]: w for w in doc["waypoints"]}
+    # the plain mission's corners are flown 5–25 m inside (autopilot-facts.md, period 15)
+    for seq in range(4, last_wp):
+        assert wps[seq]["planned_closest_m"] < 1e-6
+        assert 2.0 < wps[seq]["flown_closest_m"] < 40.0, wps[seq]
+    assert 20.0 < doc["cross_track_m"]["max"] < 150.0
+    assert set(range(3, last_wp + 1)) <= set(doc["reached"])
