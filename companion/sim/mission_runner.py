@@ -149,16 +149,116 @@ class _Mission:
         return out
 
 
-class AutoFlight:
-    """ArduPlane's AUTO mode flying ``items`` one physics step at a time (the stepping form of
-    :func:`fly_mission`, for a vehicle that flies in real time while its mission can change).
+class _Auto:
+    """ArduPlane's AUTO mode over NAV_WAYPOINTs: the current leg, its altitude slope and turn
+    angle (``set_next_WP``), the L1 and TECS states, the speed target."""
 
-    :meth:`step` advances ``1/physics_hz`` seconds; the navigation runs at the start and
-    after every ``physics_hz/10``-th step. :meth:`set_current` starts a NAV item now
-    (``MISSION_SET_CURRENT`` or the end of a NAV_TAKEOFF), :meth:`replace_items` swaps in a
-    rewritten mission keeping the
-    current index (what ArduPlane does on an upload in AUTO). Items reached are appended to
-    ``reached``; ``completed`` is set when the last NAV item is reached.
+    def __init__(self, mission: _Mission, params: gd.ArduPlaneParams, airframe: Airframe,
+                 wind: Wind, start: AircraftState) -> None:
+        self.mission, self.params, self.airframe, self.wind = mission, params, airframe, wind
+        self.l1 = gd.L1State()
+        self.tecs = gd.tecs_start(start.up_m)
+        self.speed_target = params.airspeed_cruise_mps
+        self.next_wp_crosstrack = False  # no cross-tracking on the first leg (after takeoff)
+        self.crosstrack = False
+        self.prev_ne: gd.NE = _ne(start.position)
+        self.prev_alt = start.up_m
+        self.next_ne: gd.NE = self.prev_ne
+        self.next_alt = start.up_m
+        self.alt_offset = 0.0
+        self.turn_angle = 90.0
+        self.current = -1
+
+    def start_nav(self, index: int, state: AircraftState) -> None:
+        """``start_command`` for a NAV_WAYPOINT (``set_next_WP``), then its DO commands."""
+        wp = self.mission.items[index]
+        assert isinstance(wp, NavWaypoint)
+        self.current = index
+        pos_ne = _ne(state.position)
+        if self.next_wp_crosstrack:
+            self.prev_ne, self.prev_alt = self.next_ne, self.next_alt
+            self.crosstrack = True
+        else:
+            self.prev_ne, self.prev_alt = pos_ne, state.up_m
+            self.next_wp_crosstrack, self.crosstrack = True, False
+        self.next_ne, self.next_alt = _ne(wp.position), wp.position[2]
+        if gd.past_finish_line(self.prev_ne, self.next_ne, pos_ne):  # "Resetting previous wp"
+            self.prev_ne, self.prev_alt = pos_ne, state.up_m
+        self.alt_offset = gd.altitude_slope_offset_m(self.prev_alt, self.next_alt, self.params)
+        after = self.mission.next_nav(index + 1, consume=False)
+        after_ne = None if after is None else _ne(self.mission.items[after].position)
+        self.turn_angle = gd.turn_angle_deg(self.prev_ne, self.next_ne, after_ne)
+        for do in self.mission.do_items_after(index):
+            if isinstance(do, ChangeSpeed):
+                if do.speed_mps == -2.0:
+                    self.speed_target = self.params.airspeed_cruise_mps
+                elif self.params.airspeed_min_mps <= do.speed_mps <= self.params.airspeed_max_mps:
+                    self.speed_target = do.speed_mps
+
+    def _target(self, wp: NavWaypoint) -> gd.NE:
+        """The point flown to: the waypoint, or param3 metres past it along the leg."""
+        if wp.pass_m < 1.0 or math.dist(self.prev_ne, self.next_ne) == 0.0:
+            return self.next_ne
+        brg = gd.bearing_rad(self.prev_ne, self.next_ne)
+        pb = float(int(min(255.0, wp.pass_m)))
+        return (self.next_ne[0] + pb * math.cos(brg), self.next_ne[1] + pb * math.sin(brg))
+
+    def steer(self, state: AircraftState, dt_s: float) -> tuple[float, ItemReached | None]:
+        """``verify_nav_wp``: one L1 update (the roll command) and the acceptance check."""
+        params, home = self.params, self.params.home_amsl_m
+        wp = self.mission.items[self.current]
+        assert isinstance(wp, NavWaypoint)
+        pos_ne = _ne(state.position)
+        ve, vn, vu = state.ground_velocity(home, self.airframe, self.wind)
+        target = self._target(wp)
+        leg_start = self.prev_ne if self.crosstrack else pos_ne
+        out, self.l1 = gd.l1_waypoint(leg_start, target, pos_ne, (vn, ve), state.heading_rad,
+                                      self.l1, params, dt_s)
+        tas = state.tas_mps(home, self.airframe)
+        pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
+        roll = gd.roll_command_rad(out.lateral_accel_mps2, pitch, state.eas_mps, params)
+        wp_dist = math.dist(pos_ne, target)
+        max_radius = params.wp_max_radius_m
+        if max_radius > 0.0 and math.dist(pos_ne, self.next_ne) > max_radius:
+            if gd.past_finish_line(self.prev_ne, target, pos_ne) and wp.pass_m < 1.0:
+                self.prev_ne = pos_ne  # turn back for it
+            return roll, None
+        accept = gd.acceptance_radius_m(wp.acceptance_m, wp.pass_m, params.wp_radius_m,
+                                        self.turn_angle, out.l1_distance_m,
+                                        eas2tas(home + state.up_m))
+        if wp_dist <= accept:
+            return roll, ItemReached(state.t_s, self.current, wp_dist, False)
+        if gd.past_finish_line(self.prev_ne, target, pos_ne):
+            return roll, ItemReached(state.t_s, self.current, wp_dist, True)
+        return roll, None
+
+    def climb(self, state: AircraftState, dt_s: float) -> float:
+        """``adjust_altitude_target`` and the TECS climb-rate demand."""
+        params = self.params
+        pos_ne = _ne(state.position)
+        target = gd.target_altitude_m(self.prev_ne, self.next_ne, pos_ne, self.prev_alt,
+                                      self.next_alt, self.alt_offset)
+        if self.alt_offset > 0.0 and target - state.up_m < -params.alt_slope_threshold_m:
+            # above a climbing slope by more than GLIDE_SLOPE_THR: rebuild it from here
+            remaining = 1.0 - max(0.0, min(1.0, gd.line_proportion(self.prev_ne, self.next_ne,
+                                                                   pos_ne)))
+            offset = gd.altitude_slope_offset_m(state.up_m, self.next_alt, params)
+            self.alt_offset = offset / remaining if remaining > 0.0 else offset
+            target = gd.target_altitude_m(self.prev_ne, self.next_ne, pos_ne, self.prev_alt,
+                                          self.next_alt, self.alt_offset)
+        rate, self.tecs = gd.tecs_climb_rate(target, state.up_m, self.tecs, params, dt_s)
+        return rate
+
+
+class AutoFlight:
+    """AUTO mode flying ``items`` one physics step at a time: the stepping form of
+    :func:`fly_mission`, for a vehicle that flies in real time while its mission can change.
+
+    :meth:`step` advances ``1/physics_hz`` seconds, the navigation (10 Hz) running at the start
+    and after every ``physics_hz/10``-th step. :meth:`set_current` starts a NAV item now
+    (``MISSION_SET_CURRENT``, the end of a NAV_TAKEOFF); :meth:`replace_items` swaps in a
+    rewritten mission and keeps the current index (an upload in AUTO). Items reached are
+    appended to ``reached``; ``completed`` is set when the last NAV item is reached.
     """
 
     def __init__(self, items: Sequence[MissionItem], start: AircraftState,
@@ -168,37 +268,39 @@ class AutoFlight:
         if physics_hz < NAV_HZ or physics_hz % NAV_HZ:
             raise InputError("must be a multiple of 10 Hz", field="physics_hz")
         self.airframe = airframe or Airframe()
-        self.params = params
         self.wind = wind
         self.seq_offset = seq_offset
         self.dt_s = 1.0 / physics_hz
         self._nav_every = round(physics_hz / NAV_HZ)
         self._k = 0
-        self.mission = _Mission(items)
-        current = self.mission.next_nav(first, consume=True)
-        if current is None:
+        mission = _Mission(items)
+        nav = mission.next_nav(first, consume=True)
+        if nav is None:
             raise InputError("the mission has no NAV_WAYPOINT", field="items")
-        self.current = current
         self.state = start
-        self._l1 = gd.L1State()
-        self._tecs = gd.tecs_start(start.up_m)
-        self._crosstrack = False
-        self.prev_ne: gd.NE = _ne(start.position)
-        self._prev_alt = start.up_m
-        self.next_ne: gd.NE = (0.0, 0.0)
-        self._next_alt = 0.0
-        self._alt_offset = 0.0
-        self._turn_angle = 90.0
-        self._speed_target = params.airspeed_cruise_mps
-        self._command = Command(0.0, 0.0, self._speed_target)
+        self.auto = _Auto(mission, params, self.airframe, wind, start)
+        self.auto.start_nav(nav, start)
         self.reached: list[ItemReached] = []
         self.completed = False
-        self._start_nav(current)
+        self._command = Command(0.0, 0.0, self.auto.speed_target)
         self._navigate()
 
     @property
+    def params(self) -> gd.ArduPlaneParams:
+        return self.auto.params
+
+    @params.setter
+    def params(self, value: gd.ArduPlaneParams) -> None:
+        self.auto.params = value
+
+    @property
+    def current(self) -> int:
+        """Index of the NAV item being flown to."""
+        return self.auto.current
+
+    @property
     def current_seq(self) -> int:
-        return self.current + self.seq_offset
+        return self.auto.current + self.seq_offset
 
     def sample(self) -> TrackSample:
         return _sample(self.state, self.params.home_amsl_m, self.airframe, self.wind,
@@ -206,50 +308,20 @@ class AutoFlight:
 
     def set_current(self, index: int) -> bool:
         """Fly to the first NAV item at or after ``index`` now; False if there is none."""
-        nxt = self.mission.next_nav(index, consume=True)
+        nxt = self.auto.mission.next_nav(index, consume=True)
         if nxt is None:
             return False
-        self.current = nxt
         self.completed = False
-        self._start_nav(nxt)
+        self.auto.start_nav(nxt, self.state)
         return True
 
     def replace_items(self, items: Sequence[MissionItem]) -> bool:
-        """A new mission, the current index kept; False (and ``completed``) if it is gone."""
-        self.mission = _Mission(items)
-        if not self.set_current(self.current):
-            self.completed = True
-            return False
-        return True
-
-    def _start_nav(self, index: int) -> None:
-        """``start_command`` for a NAV_WAYPOINT (``set_next_WP``) and its DO commands."""
-        params, mission, state = self.params, self.mission, self.state
-        wp = mission.items[index]
-        assert isinstance(wp, NavWaypoint)
-        pos_ne = _ne(state.position)
-        if self._crosstrack:
-            self.prev_ne, self._prev_alt = self.next_ne, self._next_alt
-        else:
-            self.prev_ne, self._prev_alt = pos_ne, state.up_m
-            self._crosstrack = True
-        self.next_ne, self._next_alt = _ne(wp.position), wp.position[2]
-        if gd.past_finish_line(self.prev_ne, self.next_ne, pos_ne):  # "Resetting previous WP"
-            self.prev_ne, self._prev_alt = pos_ne, state.up_m
-        self._alt_offset = gd.altitude_slope_offset_m(self._prev_alt, self._next_alt, params)
-        after = mission.next_nav(index + 1, consume=False)
-        after_ne = None if after is None else _ne(mission.items[after].position)
-        self._turn_angle = gd.turn_angle_deg(self.prev_ne, self.next_ne, after_ne)
-        for do in mission.do_items_after(index):
-            if isinstance(do, ChangeSpeed):
-                if do.speed_mps == -2.0:
-                    self._speed_target = params.airspeed_cruise_mps
-                elif params.airspeed_min_mps <= do.speed_mps <= params.airspeed_max_mps:
-                    self._speed_target = do.speed_mps
+        """A new mission, the current index kept; False if nothing is left to fly from it."""
+        self.auto.mission = _Mission(items)
+        return self.set_current(self.auto.current)
 
     def step(self) -> None:
-        """One physics step, then the 10 Hz navigation when it is due. Does nothing once the
-        mission is completed."""
+        """One physics step, then the navigation when it is due; nothing once completed."""
         if self.completed:
             return
         self.state = step(self.state, self._command, self.dt_s, self.airframe,
@@ -259,58 +331,18 @@ class AutoFlight:
             self._navigate()
 
     def _navigate(self) -> None:
-        params, state = self.params, self.state
         nav_dt = 1.0 / NAV_HZ
-        home = params.home_amsl_m
-        wp = self.mission.items[self.current]
-        assert isinstance(wp, NavWaypoint)
-        pos_ne = _ne(state.position)
-        ve, vn, vu = state.ground_velocity(home, self.airframe, self.wind)
-        target_ne = self.next_ne
-        if wp.pass_m >= 1.0 and math.dist(self.prev_ne, self.next_ne) > 0.0:
-            brg = gd.bearing_rad(self.prev_ne, self.next_ne)
-            pb = float(int(min(255.0, wp.pass_m)))
-            target_ne = (self.next_ne[0] + pb * math.cos(brg),
-                         self.next_ne[1] + pb * math.sin(brg))
-        out, self._l1 = gd.l1_waypoint(self.prev_ne, target_ne, pos_ne, (vn, ve),
-                                       state.heading_rad, self._l1, params, nav_dt)
-        tas = state.tas_mps(home, self.airframe)
-        pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
-        roll_cmd = gd.roll_command_rad(out.lateral_accel_mps2, pitch, state.eas_mps, params)
-
-        e2t = eas2tas(home + state.up_m)
-        wp_dist = math.dist(pos_ne, target_ne)
-        done = passed = False
-        if params.wp_max_radius_m > 0.0 and \
-                math.dist(pos_ne, self.next_ne) > params.wp_max_radius_m:
-            if gd.past_finish_line(self.prev_ne, target_ne, pos_ne) and wp.pass_m < 1.0:
-                self.prev_ne = pos_ne
-        else:
-            accept = gd.acceptance_radius_m(wp.acceptance_m, wp.pass_m, params.wp_radius_m,
-                                            self._turn_angle, out.l1_distance_m, e2t)
-            if wp_dist <= accept:
-                done = True
-            elif gd.past_finish_line(self.prev_ne, target_ne, pos_ne):
-                done = passed = True
-        if done:
-            self.reached.append(ItemReached(state.t_s, self.current_seq, wp_dist, passed))
-            if not self.set_current(self.current + 1):
+        auto, state = self.auto, self.state
+        roll, done = auto.steer(state, nav_dt)
+        if done is not None:
+            self.reached.append(ItemReached(done.t_s, done.seq + self.seq_offset,
+                                            done.distance_m, done.passed))
+            nxt = auto.mission.next_nav(auto.current + 1, consume=True)
+            if nxt is None:
                 self.completed = True
                 return
-
-        prev_ne, next_ne = self.prev_ne, self.next_ne
-        target_alt = gd.target_altitude_m(prev_ne, next_ne, pos_ne, self._prev_alt,
-                                          self._next_alt, self._alt_offset)
-        if self._alt_offset > 0.0 and target_alt - state.up_m < -params.alt_slope_threshold_m:
-            # above a climbing slope by more than GLIDE_SLOPE_THR: rebuild it from here
-            remaining = 1.0 - max(0.0, min(1.0, gd.line_proportion(prev_ne, next_ne, pos_ne)))
-            offset = gd.altitude_slope_offset_m(state.up_m, self._next_alt, params)
-            self._alt_offset = offset / remaining if remaining > 0.0 else offset
-            target_alt = gd.target_altitude_m(prev_ne, next_ne, pos_ne, self._prev_alt,
-                                              self._next_alt, self._alt_offset)
-        climb, self._tecs = gd.tecs_climb_rate(target_alt, state.up_m, self._tecs, params,
-                                               nav_dt)
-        self._command = Command(roll_cmd, climb, self._speed_target)
+            auto.start_nav(nxt, state)
+        self._command = Command(roll, auto.climb(state, nav_dt), auto.speed_target)
 
 
 def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: gd.ArduPlaneParams,
