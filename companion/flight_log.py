@@ -55,6 +55,17 @@ class RecordedFlight:
             raise InputError("the log holds no complete mission transfer", field="mission")
         return self.missions[-1].mission
 
+    def between(self, first_seq: int, last_seq: int) -> tuple[int, int] | None:
+        """Track indices ``(i, j)``: from reaching item ``first_seq`` to reaching ``last_seq``
+        after it (the stretch autopilot-facts.md compares), or None if the log lacks either."""
+        start = next((t for t, s in self.reached if s == first_seq), None)
+        end = None if start is None else next(
+            (t for t, s in self.reached if s == last_seq and t >= start), None)
+        if start is None or end is None:
+            return None
+        times = np.asarray(self.track_t_s)
+        return int(np.searchsorted(times, start)), int(np.searchsorted(times, end, "right")) - 1
+
     def local(self, item: MissionItem) -> Vec3:
         """ENU metres about home of a global-frame item, z above home."""
         lat0, lon0, alt0 = self.home
@@ -195,18 +206,27 @@ class WaypointResult:
     flown_closest_m: float
 
 
-def compare_flight(track: Sequence[Vec3], pieces: Sequence[Piece],
-                   waypoints: Sequence[tuple[int, Vec3]]
+def compare_flight(flight: RecordedFlight, pieces: Sequence[Piece],
+                   waypoints: Sequence[tuple[int, Vec3]],
+                   window_seqs: tuple[int, int] | None = None
                    ) -> tuple[list[WaypointResult], TrackComparison]:
     """Per waypoint the planned and flown closest approach (3D), and cross-track max/RMS
-    (horizontal) of the flown stretch from the plan's start to its end."""
+    (horizontal) of the flown stretch between reaching the items ``window_seqs`` (default, or
+    if the log lacks them: from the track's closest pass of the plan's start to that of its
+    end). Closest approaches are taken over the track up to the end of that stretch."""
+    track = list(flight.track)
     if len(track) < 2:
         raise InputError("the log has fewer than 2 position reports", field="track")
     path = Path(list(pieces))
-    window = flown_window(track, pieces[0].start, pieces[-1].end)
+    span = None if window_seqs is None else flight.between(*window_seqs)
+    if span is not None and span[1] > span[0]:
+        window, upto = track[span[0]:span[1] + 1], track[:span[1] + 1]
+    else:
+        window = flown_window(track, pieces[0].start, pieces[-1].end)
+        upto = track
     if len(window) < 2:
-        window = list(track)
-    rows = [WaypointResult(i, w, path.closest(w).distance, closest_approach_m(window, w))
+        window = upto = track
+    rows = [WaypointResult(i, w, path.closest(w).distance, closest_approach_m(upto, w))
             for i, w in waypoints]
     xt = crosstrack_m(window, pieces)
     comparison = TrackComparison(

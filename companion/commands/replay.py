@@ -73,6 +73,7 @@ def _load_plan(path: str, flight: RecordedFlight) -> tuple[list[Piece], list[tup
 
 def analyse(flight: RecordedFlight, plan: str | None
             ) -> tuple[list[Piece], list[WaypointResult], TrackComparison]:
+    window_seqs = None
     if plan is not None:
         pieces, corners = _load_plan(plan, flight)
     else:
@@ -81,7 +82,8 @@ def analyse(flight: RecordedFlight, plan: str | None
             raise InputError("the mission on the vehicle has fewer than 2 waypoints",
                              field="mission")
         pieces, corners = polyline([p for _, p in pts]), pts
-    rows, comparison = compare_flight(flight.track, pieces, corners)
+        window_seqs = (pts[0][0], pts[-1][0])
+    rows, comparison = compare_flight(flight, pieces, corners, window_seqs)
     return pieces, rows, comparison
 
 

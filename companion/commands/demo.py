@@ -1,0 +1,287 @@
+"""``companion demo``: the whole story on loopback, in well under a minute.
+
+1. start the simulated ArduPlane (:mod:`companion.sim.vehicle`) on 127.0.0.1, its clock
+   ``--speedup`` times faster than real time, recording a tlog;
+2. upload the bundled mission (``missions/demo.plan``: autopilot-facts.md "Tracking") as a
+   ground station would: a plain MAVLink upload, retried while the vehicle is still booting;
+3. sync: read the vehicle's parameters and mission, plan, densify, push verified
+   (:func:`sync_vehicle`, one call);
+4. arm, AUTO, fly until the mission ends in RTL;
+5. read the tlog back (:mod:`companion.flight_log`) and print, per corner, the planned and
+   flown closest approach and the cross-track error against the planned pieces; write the plot.
+
+``--json`` prints one document: the sync fields of contracts.md plus per waypoint
+``flown_closest_m`` and ``cross_track_m`` ``{max, rms}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import math
+import socket
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError, LinkError
+from ..flight_log import compare_flight, read_tlog
+from ..geometry.densify import densify
+from ..geometry.pieces import Piece
+from ..geometry.vec import Vec3
+from ..link.connection import MavlinkLink, VehicleInfo
+from ..link.session import dialect_of
+from ..mission.convert import Smoothed, smooth_mission
+from ..mission.formats import read_plan
+from ..mission.messages import MissionResult
+from ..mission.model import Mission, MissionSet
+from ..mission.protocol import Download, Upload
+from ..mission.safe_write import safe_push
+from ..sim.flight import G_MPS2
+from ..sim.guidance_plan import GuidanceSettings, derive
+from ..sim.scenario import Scenario
+from ..sim.vehicle import Mode, SimVehicle, VehicleServer
+from ..track_plot import save_track_plot
+
+DEMO_MISSION = Path(__file__).resolve().parents[2] / "missions" / "demo.plan"
+#: The ArduPlane parameters sync plans with.
+SYNC_PARAMS = ("AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING",
+               "WP_RADIUS", "TECS_CLMB_MAX", "TECS_SINK_MAX")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="simulated vehicle + sync + flight, on loopback",
+                       description="Start a simulated ArduPlane, upload the bundled mission as "
+                                   "a ground station would, sync it, fly it, and compare the "
+                                   "flown track with the plan.")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="where to write the plot (default: demo.png in the output directory)")
+    p.add_argument("--mission", default=str(DEMO_MISSION), metavar="FILE.plan",
+                   help="the mission a ground station uploads first (default the bundled one)")
+    p.add_argument("--sensor-range", type=float, default=40.0, metavar="M",
+                   help="dγ target in metres (default 40)")
+    p.add_argument("--speedup", type=float, default=40.0,
+                   help="simulated seconds per wall second (default 40)")
+    p.add_argument("--out", metavar="DIR", help="where the tlog, backups and plot go "
+                                                "(default: a new temporary directory)")
+    p.set_defaults(func=run)
+
+
+# --- sync, one call ------------------------------------------------------------------------------
+# Until ``companion sync`` lands in main this is its stand-in: the same steps (pull, plan,
+# densify, push verified). Then `sync_vehicle` becomes a call into companion.commands.sync.
+
+@dataclass(frozen=True, slots=True)
+class SyncResult:
+    original: Mission
+    smoothed: Smoothed
+    backup: Path
+
+    def document(self) -> dict[str, Any]:
+        return {
+            "original_items": len(self.original),
+            "uploaded_items": len(self.smoothed.mission),
+            "kinds": [tr.kind.value for sr in self.smoothed.runs for tr in sr.plan.transitions],
+            "verified": True,
+            "backup": str(self.backup),
+            "waypoints": [{"index": w["index"], "planned_closest_m": w["planned_closest_m"]}
+                          for w in self.smoothed.waypoints],
+            "path": [p.to_dict() for p in self.smoothed.pieces()],
+        }
+
+    def corners(self) -> list[tuple[int, Vec3]]:
+        home = self.smoothed.home
+        return [(w["index"], home.to_local(self.original[w["index"]]))
+                for w in self.smoothed.waypoints]
+
+    def pieces(self) -> list[Piece]:
+        return self.smoothed.pieces()
+
+    def window_seqs(self) -> tuple[int, int]:
+        """New seqs of the first corner and of the last waypoint of the last run: the track
+        between reaching them is compared (autopilot-facts.md: w1 to w6)."""
+        first = self.smoothed.waypoints[0]["index"] if self.smoothed.waypoints else \
+            self.smoothed.runs[0].run.nav[0]
+        return self.smoothed.seq_map[first], self.smoothed.seq_map[
+            self.smoothed.runs[-1].run.nav[-1]]
+
+
+async def sync_vehicle(link: MavlinkLink, vehicle: VehicleInfo, params: dict[str, float],
+                       sensor_range_m: float, state_dir: Path) -> SyncResult:
+    """Pull the mission, plan it for the vehicle's guidance (``params``), densify, push it
+    verified (backup, write, read back; restore on failure)."""
+    pulled = await link.run(Download())
+    if not pulled.ok or pulled.mission is None:
+        raise LinkError(f"cannot read the vehicle's mission: {pulled}")
+    original = pulled.mission
+    home_alt = original[0].z if len(original) else 0.0
+    gp = derive(GuidanceSettings.from_ardupilot(params), home_alt)
+    v = gp.groundspeed_mps
+    load_factor = math.sqrt(1.0 + (v * v / (G_MPS2 * gp.turn_radius_m)) ** 2)
+
+    def points(pieces: list[Piece], budget: int) -> list[tuple[Vec3, float]]:
+        d = densify(pieces, 2.0, budget=budget, max_chord_m=gp.point_spacing_m)
+        return [(p.point, p.s_m) for p in d.points]
+
+    smoothed = smooth_mission(original, sensor_range_m, load_factor, v, points,
+                              acceptance_radius_m=gp.acceptance_m)
+    report = await safe_push(link.run, MissionSet(smoothed.mission),
+                             dialect=dialect_of(vehicle), state_dir=state_dir,
+                             label=f"sys{vehicle.system}")
+    return SyncResult(original, smoothed, report.backup)
+
+
+# --- a ground station's other duties -------------------------------------------------------------
+
+class Pilot:
+    """Commands and parameters over a second pymavlink link (blocking: run it in a thread)."""
+
+    def __init__(self, url: str, system: int = 254):
+        from pymavlink import mavutil
+
+        self.conn = mavutil.mavlink_connection(url, source_system=system,
+                                               source_component=190)
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def _exchange(self, send: Any, accept: Any, timeout_s: float) -> Any:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            self.conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+            send()
+            stop = min(end, time.monotonic() + 0.3)
+            while time.monotonic() < stop:
+                m = self.conn.recv_match(blocking=True, timeout=0.05)
+                if m is not None and accept(m):
+                    return m
+        return None
+
+    def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int:
+        p = [*params] + [0.0] * (7 - len(params))
+        ack = self._exchange(lambda: self.conn.mav.command_long_send(1, 1, command, 0, *p),
+                             lambda m: m.get_type() == "COMMAND_ACK" and m.command == command,
+                             timeout_s)
+        if ack is None:
+            raise LinkError(f"no COMMAND_ACK for command {command} within {timeout_s:g} s")
+        return int(ack.result)
+
+    def param(self, name: str, timeout_s: float = 5.0) -> float:
+        m = self._exchange(
+            lambda: self.conn.mav.param_request_read_send(1, 1, name.encode(), -1),
+            lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name, timeout_s)
+        if m is None:
+            raise LinkError(f"the vehicle did not report parameter {name}")
+        return float(m.param_value)
+
+
+async def upload_as_gcs(link: MavlinkLink, mission: Mission, attempts: int = 20) -> None:
+    """A plain upload, as a ground station does it; NO_SPACE (the vehicle still booting) is
+    retried a little later."""
+    for _ in range(attempts):
+        out = await link.run(Upload(mission))
+        if out.ok:
+            return
+        if out.ack != MissionResult.NO_SPACE:
+            raise LinkError(f"the ground station's upload failed: {out}")
+        await asyncio.sleep(0.1)
+    raise LinkError("the vehicle kept answering NO_SPACE")
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def _fly(sim: SimVehicle, pilot: Pilot, limit_sim_s: float) -> None:
+    for command, params, what in ((400, (1.0,), "arming"), (176, (1.0, Mode.AUTO), "AUTO")):
+        result = await asyncio.to_thread(pilot.command, command, *params)
+        if result != 0:
+            raise LinkError(f"the vehicle refused {what} (MAV_RESULT {result})")
+    end = sim.now_s + limit_sim_s
+    while sim.mode == Mode.AUTO and sim.now_s < end:
+        await asyncio.sleep(0.05)
+    if sim.mode == Mode.AUTO:
+        raise LinkError(f"the flight did not end within {limit_sim_s:g} simulated seconds")
+
+
+async def demo(args: argparse.Namespace, out_dir: Path) -> tuple[SyncResult, Path]:
+    mission = read_plan(args.mission).mission
+    sim = SimVehicle(Scenario())
+    ports = [_free_port(), _free_port()]
+    tlog = out_dir / "demo.tlog"
+    stop = asyncio.Event()
+    async with VehicleServer(sim, [f"udpin:127.0.0.1:{p}" for p in ports],
+                             speedup=args.speedup, tlog=tlog) as server:
+        runner = asyncio.create_task(server.run(stop))
+        try:
+            pilot = await asyncio.to_thread(Pilot, f"udpout:127.0.0.1:{ports[1]}")
+            try:
+                async with MavlinkLink(f"udpout:127.0.0.1:{ports[0]}") as link:
+                    vehicle = await link.wait_vehicle(10.0)
+                    await upload_as_gcs(link, mission)
+                    params = {n: await asyncio.to_thread(pilot.param, n) for n in SYNC_PARAMS}
+                    result = await sync_vehicle(link, vehicle, params, args.sensor_range,
+                                                out_dir / "state")
+                await _fly(sim, pilot, 3600.0)
+            finally:
+                pilot.close()
+        finally:
+            stop.set()
+            try:
+                await asyncio.wait_for(runner, 5.0)
+            except asyncio.TimeoutError:
+                runner.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await runner
+                print("companion demo: the vehicle did not stop in 5 s; cancelled",
+                      file=sys.stderr)
+    return result, tlog
+
+
+def run(args: argparse.Namespace) -> int:
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise InputError("must be a positive number", source="argument", field="--speedup")
+    out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="companion-demo-"))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    result, tlog = asyncio.run(demo(args, out_dir))
+    flight = read_tlog(tlog)
+    rows, comparison = compare_flight(flight, result.pieces(), result.corners(),
+                                      result.window_seqs())
+    plot = Path(args.plot) if args.plot else out_dir / "demo.png"
+    save_track_plot(result.pieces(), flight.track, [(r.index, r.position) for r in rows], plot,
+                    title="companion demo: flown (simulated ArduPlane) over planned")
+    if args.json:
+        doc = result.document()
+        doc["waypoints"] = [{"index": r.index, "planned_closest_m": round(r.planned_closest_m, 3),
+                             "flown_closest_m": round(r.flown_closest_m, 3)} for r in rows]
+        doc["cross_track_m"] = {"max": round(comparison.crosstrack_max_m, 3),
+                                "rms": round(comparison.crosstrack_rms_m, 3)}
+        doc["tlog"] = str(tlog)
+        doc["plot"] = str(plot)
+        json.dump(doc, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    d = result.document()
+    print(f"simulated ArduPlane on 127.0.0.1; mission {args.mission}: {d['original_items']} "
+          f"items uploaded by a ground station")
+    print(f"sync: {d['uploaded_items']} items pushed and verified (kinds "
+          f"{', '.join(d['kinds'])}); backup {d['backup']}")
+    print(f"flown in AUTO: {len(flight.track)} position reports, "
+          f"{flight.track_t_s[-1] if flight.track_t_s else 0:.0f} s simulated, "
+          f"{time.monotonic() - t0:.1f} s wall")
+    print(f"{'waypoint':>8}  {'planned m':>9}  {'flown m':>8}")
+    for r in rows:
+        print(f"{r.index:>8}  {r.planned_closest_m:>9.1f}  {r.flown_closest_m:>8.1f}")
+    print(f"cross-track against the planned path: max {comparison.crosstrack_max_m:.1f} m, "
+          f"RMS {comparison.crosstrack_rms_m:.1f} m")
+    print(f"plot: {plot}\ntlog: {tlog}  (companion replay {tlog})")
+    return 0
