@@ -29,7 +29,7 @@ def demo_mission() -> Mission:
     d = math.hypot(x1 - x2, y1 - y2)
     lead_in = (x1 + (x1 - x2) / d * LEAD_IN_M, y1 + (y1 - y2) / d * LEAD_IN_M, z1)
     rel = Frame.GLOBAL_RELATIVE_ALT_INT
-    items = [MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, current=1,
+    items = [MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT,
                          x=round(HOME.lat_deg * 1e7), y=round(HOME.lon_deg * 1e7),
                          z=HOME.alt_amsl_m),
              MissionItem(1, rel, Cmd.NAV_TAKEOFF, param1=15.0, z=100.0)]

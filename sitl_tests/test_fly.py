@@ -8,8 +8,15 @@ import json
 from companion.mission.formats import read_plan
 from companion.mission.model import Cmd
 
-from .harness import REPO, Observer, from_mavsdk, mavsdk_gcs, mavsdk_items, run_companion, \
-    start_vehicle
+from .harness import (
+    REPO,
+    Observer,
+    from_mavsdk,
+    mavsdk_gcs,
+    mavsdk_items,
+    run_companion,
+    start_vehicle,
+)
 
 DEMO = REPO / "missions" / "demo.plan"
 AUTO, RTL = 10, 11

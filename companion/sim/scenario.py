@@ -13,7 +13,8 @@ link:
 outages:                      # nothing gets through in either direction
   - {start_s: 40, end_s: 50}
 reboots:                      # the vehicle power-cycles: silent for down_s, then boots again
-  - {after_upload_items: 5, down_s: 3}   # once an upload has stored this many items
+  - {after_upload_items: 5, upload: 2, down_s: 3}   # once the 2nd upload (default the 1st)
+                                                    # has stored this many items
   - {at_s: 100, down_s: 3}               # or at a time
 traffic:                      # ADSB_VEHICLE intruders on constant-velocity tracks (ENU m, m/s)
   - {icao: 0xC0FFEE, callsign: INTR1, start: [800, -300, 120], velocity: [-15, 10, 0],
@@ -62,11 +63,13 @@ class Outage:
 
 @dataclass(frozen=True, slots=True)
 class Reboot:
-    """A power cycle at ``at_s``, or once an upload has stored ``after_upload_items`` items."""
+    """A power cycle at ``at_s``, or once upload number ``upload`` (1-based, counting the
+    uploads the vehicle started) has stored ``after_upload_items`` items."""
 
     at_s: float | None = None
     after_upload_items: int | None = None
     down_s: float = 3.0
+    upload: int = 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,15 +179,18 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
     reboots = []
     for i, b in enumerate(r.items(d.get("reboots", []), "reboots")):
         w = f"reboots[{i}]"
-        b = r.mapping(b, w, {"at_s", "after_upload_items", "down_s"})
+        b = r.mapping(b, w, {"at_s", "after_upload_items", "down_s", "upload"})
         if ("at_s" in b) == ("after_upload_items" in b):
             raise r.fail(w, "give exactly one of at_s and after_upload_items")
         n = b.get("after_upload_items")
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise r.fail(f"{w}.after_upload_items", "must be an integer ≥ 1")
+        k = b.get("upload", 1)
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1 or "at_s" in b and "upload" in b:
+            raise r.fail(f"{w}.upload", "an integer ≥ 1, only with after_upload_items")
         reboots.append(Reboot(
             r.number(b["at_s"], f"{w}.at_s", 0.0) if "at_s" in b else None, n,
-            r.number(b.get("down_s", 3.0), f"{w}.down_s", 0.0)))
+            r.number(b.get("down_s", 3.0), f"{w}.down_s", 0.0), k))
     kw["reboots"] = tuple(reboots)
     traffic = []
     for i, t in enumerate(r.items(d.get("traffic", []), "traffic")):

@@ -200,6 +200,7 @@ class SimVehicle:
         self.reached_sent = 0
         self.down_until: float | None = None
         self.reboots_left: list[Reboot] = list(scenario.reboots)
+        self.uploads_started = 0
         self.intervals_s = {name: 1.0 / telemetry_hz for name in _TELEMETRY}
         self.intervals_s.update({"HEARTBEAT": 1.0, "MISSION_CURRENT": 1.0, "HOME_POSITION": 5.0,
                                  "ADSB_VEHICLE": 1.0})
@@ -268,11 +269,15 @@ class SimVehicle:
             self._maybe_reboot_in_upload()
             if self.down_until is not None:
                 return
+        before = self.mission.upload
         for out in self.mission.receive(msg, sender, self.now_s):
             self._send_mission(out.message, out.to)
             if isinstance(out.message, Ack) and out.message.result == MissionResult.ACCEPTED \
                     and isinstance(msg, (Item, Count, WritePartialList)):
                 self._mission_changed()
+        if isinstance(msg, Count) and self.mission.upload is not None and \
+                self.mission.upload is not before:
+            self.uploads_started += 1
         if isinstance(msg, SetCurrent) and self.flight is not None \
                 and self.mode == Mode.AUTO:
             self._goto_seq(self.mission.current_seq)
@@ -285,7 +290,8 @@ class SimVehicle:
         assert u is not None
         stored_in_upload = u.expected - u.start
         for r in self.reboots_left:
-            if r.after_upload_items is not None and stored_in_upload >= r.after_upload_items:
+            if r.after_upload_items is not None and r.upload == self.uploads_started and \
+                    stored_in_upload >= r.after_upload_items:
                 self.reboots_left.remove(r)
                 self.reboot(r.down_s)
                 return
@@ -503,9 +509,9 @@ class SimVehicle:
         while self.reached_sent < len(f.reached):
             r = f.reached[self.reached_sent]
             self.reached_sent += 1
-            if r.seq not in self.takeoffs:
-                self.send(self._enc.mission_item_reached_encode(r.seq))
-                self._status(f"Reached waypoint #{r.seq} dist {r.distance_m:.0f}m")
+            self.takeoffs.pop(r.seq, None)
+            self.send(self._enc.mission_item_reached_encode(r.seq))
+            self._status(f"Reached waypoint #{r.seq} dist {r.distance_m:.0f}m")
         self.mission.current_seq = f.current_seq
         if f.completed:
             self._status("Mission complete, changing mode to RTL")
