@@ -1,0 +1,84 @@
+"""``companion demo`` end to end (the README's first command), and the ground-station-then-
+``companion sync`` scenario."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import pytest
+
+from companion.mission.model import Cmd
+from missions.make_demo import demo_mission
+
+from .harness import Observer, run_companion, start_vehicle
+from .test_faults import ground_station_upload, mavsdk_download, same, wait_booted
+
+HAS_SYNC = importlib.util.find_spec("companion.commands.sync") is not None
+
+
+def test_demo_json(run) -> None:
+    plot = run.directory / "demo.png"
+    res = run_companion(run.directory, "demo", ["demo", "--json", "--plot", str(plot),
+                                                "--out", str(run.directory / "demo")])
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(res.stdout)
+    assert doc["verified"] is True
+    assert doc["original_items"] == len(demo_mission())
+    assert doc["uploaded_items"] > doc["original_items"]
+    corners = [w["index"] for w in doc["waypoints"]]
+    assert corners == [3, 4, 5, 6, 7]  # w1..w5 of the demo mission (w6 ends the run)
+    for w in doc["waypoints"]:
+        # the plan's corner distances are flown to within 10 m (autopilot-facts.md: the
+        # densified plan with param2 flies its corners within a few metres)
+        assert abs(w["flown_closest_m"] - w["planned_closest_m"]) < 10.0, w
+    assert 0.0 < doc["cross_track_m"]["rms"] < 20.0
+    assert doc["cross_track_m"]["max"] < 80.0
+    assert plot.stat().st_size > 0
+    assert {p["type"] for p in doc["path"]} == {"line", "arc"}
+
+
+def test_demo_text_prints_the_table(run) -> None:
+    res = run_companion(run.directory, "demo", ["demo", "--out", str(run.directory / "demo"),
+                                                "--speedup", "60"])
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.split()[:3] == ["waypoint",
+                                                                             "planned", "m"])
+    rows = [line.split() for line in lines[header + 1:header + 6]]
+    assert [int(r[0]) for r in rows] == [3, 4, 5, 6, 7]
+    assert any(line.startswith("cross-track against the planned path") for line in lines)
+
+
+@pytest.mark.skipif(not HAS_SYNC, reason="ENABLE AFTER `git merge main`: companion sync has "
+                                         "not landed in this branch yet")
+def test_ground_station_upload_then_companion_sync(run) -> None:
+    v = run.add(start_vehicle(run.directory))
+    obs = Observer(v.ports[2])
+    try:
+        wait_booted(obs)
+        original = ground_station_upload(v.ports[0], demo_mission())
+        assert same(demo_mission(), original)
+        res = run_companion(run.directory, "sync", [
+            "sync", "--connect", f"udpout:127.0.0.1:{v.ports[1]}", "--json",
+            "--sensor-range", "40"])
+        assert res.returncode == 0, res.stderr
+        doc = json.loads(res.stdout)
+        assert doc["verified"] is True and doc["original_items"] == len(original)
+        after = mavsdk_download(v.ports[0])
+        assert len(after) == doc["uploaded_items"]
+        last = max(it.seq for it in after if it.command == Cmd.NAV_WAYPOINT)
+        assert obs.command(400, 1.0) == 0 and obs.command(176, 1.0, 10) == 0
+        assert obs.poll(60.0, lambda o: last in o.reached), obs.reached
+    finally:
+        obs.close()
+    v.stop()
+    plan = run.directory / "sync.json"
+    plan.write_text(res.stdout)
+    rep = run_companion(run.directory, "replay", ["replay", str(v.tlog), "--plan", str(plan),
+                                                  "--json"])
+    assert rep.returncode == 0, rep.stderr
+    flown = json.loads(rep.stdout)
+    assert [w["index"] for w in flown["waypoints"]] == [w["index"] for w in doc["waypoints"]]
+    for w in flown["waypoints"]:
+        assert abs(w["flown_closest_m"] - w["planned_closest_m"]) < 25.0, w

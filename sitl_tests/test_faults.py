@@ -1,0 +1,148 @@
+"""Faults on the way to the vehicle: a reboot in the middle of an upload, a link losing 30 % of
+its messages, an outage; and scripted ADS-B traffic. ``companion push`` (a separate process)
+must end with a verified mission on the vehicle, the new one or the restored backup, and say
+which; MAVSDK (an independent client) checks what the vehicle has."""
+
+from __future__ import annotations
+
+import math
+
+from companion.mission.dialect import Dialect, mismatches
+from companion.mission.formats import write_plan
+from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
+from missions.make_demo import HOME, demo_mission
+
+from .harness import (
+    SCENARIOS,
+    Observer,
+    from_mavsdk,
+    mavsdk_gcs,
+    mavsdk_items,
+    run_companion,
+    start_vehicle,
+)
+
+
+def circle_mission(points: int = 24, radius_m: float = 400.0) -> Mission:
+    """Home, takeoff, a circle of waypoints, RTL: a second, longer mission to push."""
+    rel = Frame.GLOBAL_RELATIVE_ALT_INT
+    base = demo_mission()
+    items = [base[0], base[1]]
+    for k in range(points):
+        a = 2 * math.pi * k / points
+        lat, lon, z = HOME.to_global((radius_m * math.sin(a), radius_m * math.cos(a), 150.0), rel)
+        items.append(MissionItem(len(items), rel, Cmd.NAV_WAYPOINT, x=lat, y=lon, z=z))
+    items.append(MissionItem(len(items), rel, Cmd.NAV_RETURN_TO_LAUNCH))
+    return Mission(tuple(items))
+
+
+def ground_station_upload(port: int, mission: Mission, attempts: int = 5) -> Mission:
+    """MAVSDK uploads ``mission`` and downloads what the vehicle then has."""
+    sdk, raw = mavsdk_gcs(port)
+    try:
+        for i in range(attempts):
+            try:
+                raw.upload_mission(mavsdk_items(mission))
+                return from_mavsdk(raw.download_mission())
+            except Exception:  # MAVSDK raises MissionRawError on NO_SPACE, timeouts
+                if i == attempts - 1:
+                    raise
+    finally:
+        sdk.destroy()
+    raise AssertionError("unreachable")
+
+
+def mavsdk_download(port: int, attempts: int = 5) -> Mission:
+    sdk, raw = mavsdk_gcs(port)
+    try:
+        for i in range(attempts):
+            try:
+                return from_mavsdk(raw.download_mission())
+            except Exception:
+                if i == attempts - 1:
+                    raise
+    finally:
+        sdk.destroy()
+    raise AssertionError("unreachable")
+
+
+def same(expected: Mission, got: Mission) -> bool:
+    return not mismatches(expected, got, Dialect.ARDUPILOT)
+
+
+def wait_booted(obs: Observer) -> None:
+    assert obs.wait_heartbeat(), "no heartbeat from the vehicle"
+    assert obs.poll(10.0, lambda o: o.conn.messages.get("HOME_POSITION") is not None)
+
+
+def test_reboot_mid_upload_restores_the_backup_and_says_so(run) -> None:
+    v = run.add(start_vehicle(run.directory, scenario=SCENARIOS / "reboot-mid-upload.yaml"))
+    obs = Observer(v.ports[2])
+    try:
+        wait_booted(obs)
+        original = ground_station_upload(v.ports[0], demo_mission())
+        assert same(demo_mission(), original)
+        new = circle_mission()
+        plan = write_plan(MissionSet(new), run.directory / "circle.plan")
+        res = run_companion(run.directory, "push", [
+            "push", str(plan), "--connect", f"udpout:127.0.0.1:{v.ports[1]}",
+            "--state-dir", str(run.directory / "state")])
+        assert res.returncode == 4, res.stdout + res.stderr
+        assert "previous mission back" in res.stderr, res.stderr
+        assert "verified against the backup" in res.stderr
+        after = mavsdk_download(v.ports[0])
+        assert same(demo_mission(), after), "the vehicle does not have the backup back"
+        # what the vehicle would fly is the whole previous mission, not part of the new one
+        assert obs.command(400, 1.0) == 0
+    finally:
+        obs.close()
+    v.stop()
+    assert "reboot for 3 s" in v.out_path.read_text()
+
+
+def test_push_over_a_30_percent_loss_link_ends_verified(run) -> None:
+    v = run.add(start_vehicle(run.directory, scenario=SCENARIOS / "lossy-30.yaml"))
+    obs = Observer(v.ports[2])
+    try:
+        wait_booted(obs)
+        new = circle_mission()
+        plan = write_plan(MissionSet(new), run.directory / "circle.plan")
+        res = run_companion(run.directory, "push", [
+            "push", str(plan), "--connect", f"udpout:127.0.0.1:{v.ports[1]}",
+            "--state-dir", str(run.directory / "state")])
+        after = mavsdk_download(v.ports[0], attempts=10)
+        if res.returncode == 0:
+            assert "pushed and verified" in res.stdout
+            assert same(new, after)
+        else:  # a clear message and the previous (empty) mission verified back
+            assert res.returncode == 4 and "previous mission" in res.stderr, res.stderr
+            assert len(after) == 1
+    finally:
+        obs.close()
+
+
+def test_outage_and_adsb_traffic(run) -> None:
+    v = run.add(start_vehicle(run.directory, scenario=SCENARIOS / "outage-and-traffic.yaml"))
+    obs = Observer(v.ports[2])
+    times: list[int] = []
+    intruders: dict[int, list] = {}
+
+    def watch(o: Observer) -> bool:
+        m = o.conn.messages.get("GLOBAL_POSITION_INT")
+        if m is not None and (not times or m.time_boot_ms != times[-1]):
+            times.append(m.time_boot_ms)
+        a = o.conn.messages.get("ADSB_VEHICLE")
+        if a is not None:
+            intruders.setdefault(a.ICAO_address, []).append((a.lat, a.lon, a.altitude))
+        return bool(times) and times[-1] > 45_000
+
+    try:
+        assert obs.wait_heartbeat()
+        assert obs.poll(30.0, watch), f"telemetry stopped at {times[-1:]} ms"
+    finally:
+        obs.close()
+    gaps = [(a, b) for a, b in zip(times, times[1:]) if b - a > 1000]
+    assert len(gaps) == 1 and gaps[0][0] <= 20_000 and gaps[0][1] >= 40_000, gaps
+    assert set(intruders) == {0xC0FFEE, 0x00BEEF}
+    track = intruders[0xC0FFEE]
+    assert track[0][:2] != track[-1][:2]  # it moves
