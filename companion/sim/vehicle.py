@@ -201,9 +201,10 @@ class SimVehicle:
         self.down_until: float | None = None
         self.reboots_left: list[Reboot] = list(scenario.reboots)
         self.uploads_started = 0
-        self.intervals_s = {name: 1.0 / telemetry_hz for name in _TELEMETRY}
-        self.intervals_s.update({"HEARTBEAT": 1.0, "MISSION_CURRENT": 1.0, "HOME_POSITION": 5.0,
-                                 "ADSB_VEHICLE": 1.0})
+        # the heartbeat first: a log reader learns who the vehicle is before anything else
+        self.intervals_s = {"HEARTBEAT": 1.0, "MISSION_CURRENT": 1.0, "HOME_POSITION": 5.0,
+                            "ADSB_VEHICLE": 1.0}
+        self.intervals_s.update({name: 1.0 / telemetry_hz for name in _TELEMETRY})
         self.due_s = {name: boot_s for name in self.intervals_s}
         self.events: list[str] = []  #: what happened, for logs (reboots, mode changes)
         self._enc = mavlink.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
