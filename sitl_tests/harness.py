@@ -35,6 +35,12 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(REPO), "MAVLINK20": "1"}
 
@@ -97,12 +103,15 @@ class SimVehicleProc(Proc):
 
 
 def start_vehicle(directory: Path, *, links: int = 3, scenario: Path | None = None,
-                  speedup: float = SPEEDUP) -> SimVehicleProc:
+                  speedup: float = SPEEDUP, tcp_port: int | None = None) -> SimVehicleProc:
+    """The vehicle serving ``links`` UDP ports (``udpin``), and a TCP port if given."""
     ports = [free_udp_port() for _ in range(links)]
     argv = [sys.executable, "-m", "companion.sim", "--speedup", f"{speedup:g}",
             "--tlog", str(directory / "vehicle.tlog")]
     for p in ports:
         argv += ["--connect", f"udpin:127.0.0.1:{p}"]
+    if tcp_port is not None:
+        argv += ["--connect", f"tcpin:127.0.0.1:{tcp_port}"]
     if scenario is not None:
         argv += ["--scenario", str(scenario)]
     v = SimVehicleProc("vehicle", argv, directory, ports=ports)
@@ -183,7 +192,7 @@ class Observer:
         return None
 
 
-def mavsdk_gcs(port: int) -> tuple[Any, Any]:
+def mavsdk_gcs(port: int, scheme: str = "udpout") -> tuple[Any, Any]:
     """A MAVSDK ground station on ``port``: (Mavsdk, MissionRaw of the first autopilot)."""
     from mavsdk import ComponentType, Configuration, Mavsdk, log_subscribe
     from mavsdk.plugins.mission_raw import MissionRaw
@@ -192,7 +201,7 @@ def mavsdk_gcs(port: int) -> tuple[Any, Any]:
     if _QUIET is None:
         _QUIET = log_subscribe(lambda *a: True)  # MAVSDK logs every discovery to stdout
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    result = m.add_any_connection(f"udpout://127.0.0.1:{port}")
+    result = m.add_any_connection(f"{scheme}://127.0.0.1:{port}")
     if int(result) != 0:
         m.destroy()
         raise RuntimeError(f"MAVSDK cannot connect to 127.0.0.1:{port}: {result!r}")

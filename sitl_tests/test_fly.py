@@ -11,6 +11,7 @@ from companion.mission.model import Cmd
 from .harness import (
     REPO,
     Observer,
+    free_tcp_port,
     from_mavsdk,
     mavsdk_gcs,
     mavsdk_items,
@@ -70,3 +71,20 @@ def test_mavsdk_upload_then_fly(run) -> None:
         assert 2.0 < wps[seq]["flown_closest_m"] < 40.0, wps[seq]
     assert 20.0 < doc["cross_track_m"]["max"] < 150.0
     assert set(range(3, last_wp + 1)) <= set(doc["reached"])
+
+
+def test_mavsdk_over_tcp(run) -> None:
+    tcp = free_tcp_port()
+    v = run.add(start_vehicle(run.directory, links=1, tcp_port=tcp))
+    obs = Observer(v.ports[0])
+    try:
+        _wait_home(obs)
+        sdk, raw = mavsdk_gcs(tcp, "tcpout")
+        try:
+            mission = read_plan(DEMO).mission
+            raw.upload_mission(mavsdk_items(mission))
+            assert len(from_mavsdk(raw.download_mission())) == len(mission)
+        finally:
+            sdk.destroy()
+    finally:
+        obs.close()

@@ -37,6 +37,7 @@ import asyncio
 import contextlib
 import math
 import random
+import socket
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -689,13 +690,13 @@ class VehicleServer:
         self.max_sim_s = max_sim_s
         self._conns: list[Any] = []
         self._routes: dict[Address, Any] = {}
+        self._fds: dict[int, int] = {}
         self._tlog: TlogWriter | None = None
         self._stack = contextlib.AsyncExitStack()
 
     async def __aenter__(self) -> VehicleServer:
         from pymavlink import mavutil
 
-        loop = asyncio.get_running_loop()
         try:
             if self.tlog_path is not None:
                 fh = self._stack.enter_context(open(self.tlog_path, "wb"))  # noqa: SIM115
@@ -709,10 +710,9 @@ class VehicleServer:
                     raise LinkError(f"cannot open {url}: {e}") from e
                 self._stack.callback(conn.close)
                 self._conns.append(conn)
-                fd = getattr(conn, "fd", None)
-                if fd is not None:
-                    loop.add_reader(fd, self._readable, conn)
-                    self._stack.callback(loop.remove_reader, fd)
+                if getattr(conn, "fd", None) is not None:
+                    self._watch(conn)
+                    self._stack.callback(self._unwatch, conn)
         except BaseException:
             await self._stack.aclose()
             raise
@@ -721,7 +721,41 @@ class VehicleServer:
     async def __aexit__(self, *exc: object) -> None:
         await self._stack.aclose()
 
+    def _watch(self, conn: Any) -> None:
+        asyncio.get_running_loop().add_reader(conn.fd, self._readable, conn)
+        self._fds[id(conn)] = conn.fd
+
+    def _unwatch(self, conn: Any) -> None:
+        fd = self._fds.pop(id(conn), None)
+        if fd is not None:
+            asyncio.get_running_loop().remove_reader(fd)
+
+    def _tcp_closed(self, conn: Any) -> bool:
+        """pymavlink's ``tcpin`` swaps its descriptor on accept and never notices a client
+        that hung up: detect that, go back to listening."""
+        port = getattr(conn, "port", None)
+        if not hasattr(conn, "listen") or port is None:
+            return False
+        try:
+            if port.recv(1, socket.MSG_PEEK) != b"":
+                return False
+        except (BlockingIOError, InterruptedError):
+            return False
+        except OSError:
+            pass
+        port.close()
+        conn.port = None
+        conn.fd = conn.listen.fileno()
+        return True
+
     def _readable(self, conn: Any) -> None:
+        if not self._tcp_closed(conn):
+            self._receive(conn)
+        if self._fds.get(id(conn)) != conn.fd:  # tcpin accepted or lost its client
+            self._unwatch(conn)
+            self._watch(conn)
+
+    def _receive(self, conn: Any) -> None:
         v = self.vehicle
         while True:
             try:
