@@ -184,6 +184,13 @@ def nav_points(flight: RecordedFlight, mission: Mission) -> list[tuple[int, Vec3
             if it.command == Cmd.NAV_WAYPOINT and it.frame in GLOBAL_FRAMES]
 
 
+def nearest_item_seq(flight: RecordedFlight, mission: Mission, point: Vec3) -> int | None:
+    """The seq of the mission's NAV_WAYPOINT nearest ``point`` (3D): in a smoothed mission,
+    the densified point standing for a corner, or the kept first/last waypoint of a run."""
+    pts = nav_points(flight, mission)
+    return min(pts, key=lambda sp: math.dist(sp[1], point))[0] if pts else None
+
+
 def polyline(points: Sequence[Vec3]) -> list[Piece]:
     """Straight legs joining ``points`` (what the autopilot is asked to fly, leg by leg)."""
     return [Line(a, b) for a, b in zip(points, points[1:]) if math.dist(a, b) > 0.0]

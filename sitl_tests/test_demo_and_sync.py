@@ -3,18 +3,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-
-import pytest
 
 from companion.mission.model import Cmd
 from missions.make_demo import demo_mission
 
 from .harness import Observer, run_companion, start_vehicle
 from .test_faults import ground_station_upload, mavsdk_download, same, wait_booted
-
-HAS_SYNC = importlib.util.find_spec("companion.commands.sync") is not None
 
 
 def test_demo_json(run) -> None:
@@ -43,15 +38,14 @@ def test_demo_text_prints_the_table(run) -> None:
                                                 "--speedup", "60"])
     assert res.returncode == 0, res.stderr
     lines = res.stdout.splitlines()
-    header = next(i for i, line in enumerate(lines) if line.split()[:3] == ["waypoint",
-                                                                             "planned", "m"])
+    header = next(i for i, line in enumerate(lines)
+                  if line.split() == ["waypoint", "kind", "planned", "m", "flown", "m"])
     rows = [line.split() for line in lines[header + 1:header + 6]]
     assert [int(r[0]) for r in rows] == [3, 4, 5, 6, 7]
+    assert {r[1] for r in rows} <= {"straight", "simple", "gamma1", "gamma2", "loop"}
     assert any(line.startswith("cross-track against the planned path") for line in lines)
 
 
-@pytest.mark.skipif(not HAS_SYNC, reason="ENABLE AFTER `git merge main`: companion sync has "
-                                         "not landed in this branch yet")
 def test_ground_station_upload_then_companion_sync(run) -> None:
     v = run.add(start_vehicle(run.directory))
     obs = Observer(v.ports[2])

@@ -4,8 +4,8 @@
    ``--speedup`` times faster than real time, recording a tlog;
 2. upload the bundled mission (``missions/demo.plan``: autopilot-facts.md "Tracking") as a
    ground station would: a plain MAVLink upload, retried while the vehicle is still booting;
-3. sync: read the vehicle's parameters and mission, plan, densify, push verified
-   (:func:`sync_vehicle`, one call);
+3. ``companion sync``: read the vehicle's guidance parameters and mission, plan, densify,
+   push verified (:func:`sync_vehicle`, one call);
 4. arm, AUTO, fly until the mission ends in RTL;
 5. read the tlog back (:mod:`companion.flight_log`) and print, per corner, the planned and
    flown closest approach and the cross-track error against the planned pieces; write the plot.
@@ -25,33 +25,24 @@ import socket
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError, LinkError
-from ..flight_log import compare_flight, read_tlog
-from ..geometry.densify import densify
-from ..geometry.pieces import Piece
-from ..geometry.vec import Vec3
-from ..link.connection import MavlinkLink, VehicleInfo
-from ..link.session import dialect_of
-from ..mission.convert import Smoothed, smooth_mission
+from ..flight_log import compare_flight, nearest_item_seq, read_tlog
+from ..link.connection import MavlinkLink
+from ..mission.convert import Home
 from ..mission.formats import read_plan
 from ..mission.messages import MissionResult
-from ..mission.model import Mission, MissionSet
-from ..mission.protocol import Download, Upload
-from ..mission.safe_write import safe_push
-from ..sim.flight import G_MPS2
-from ..sim.guidance_plan import GuidanceSettings, derive
+from ..mission.model import Mission
+from ..mission.protocol import Upload
+from ..sim.metrics import as_pieces
 from ..sim.scenario import Scenario
 from ..sim.vehicle import Mode, SimVehicle, VehicleServer
 from ..track_plot import save_track_plot
+from . import sync as sync_command
 
 DEMO_MISSION = Path(__file__).resolve().parents[2] / "missions" / "demo.plan"
-#: The ArduPlane parameters sync plans with.
-SYNC_PARAMS = ("AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING",
-               "WP_RADIUS", "TECS_CLMB_MAX", "TECS_SINK_MAX")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -74,73 +65,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 # --- sync, one call ------------------------------------------------------------------------------
-# Until ``companion sync`` lands in main this is its stand-in: the same steps (pull, plan,
-# densify, push verified). Then `sync_vehicle` becomes a call into companion.commands.sync.
 
-@dataclass(frozen=True, slots=True)
-class SyncResult:
-    original: Mission
-    smoothed: Smoothed
-    backup: Path
-
-    def document(self) -> dict[str, Any]:
-        return {
-            "original_items": len(self.original),
-            "uploaded_items": len(self.smoothed.mission),
-            "kinds": [tr.kind.value for sr in self.smoothed.runs for tr in sr.plan.transitions],
-            "verified": True,
-            "backup": str(self.backup),
-            "waypoints": [{"index": w["index"], "planned_closest_m": w["planned_closest_m"]}
-                          for w in self.smoothed.waypoints],
-            "path": [p.to_dict() for p in self.smoothed.pieces()],
-        }
-
-    def corners(self) -> list[tuple[int, Vec3]]:
-        home = self.smoothed.home
-        return [(w["index"], home.to_local(self.original[w["index"]]))
-                for w in self.smoothed.waypoints]
-
-    def pieces(self) -> list[Piece]:
-        return self.smoothed.pieces()
-
-    def window_seqs(self) -> tuple[int, int]:
-        """New seqs of the first corner and of the last waypoint of the last run: the track
-        between reaching them is compared (autopilot-facts.md: w1 to w6)."""
-        first = self.smoothed.waypoints[0]["index"] if self.smoothed.waypoints else \
-            self.smoothed.runs[0].run.nav[0]
-        return self.smoothed.seq_map[first], self.smoothed.seq_map[
-            self.smoothed.runs[-1].run.nav[-1]]
-
-
-async def sync_vehicle(link: MavlinkLink, vehicle: VehicleInfo, params: dict[str, float],
-                       sensor_range_m: float, state_dir: Path) -> SyncResult:
-    """Pull the mission, plan it for the vehicle's guidance (``params``), densify, push it
-    verified (backup, write, read back; restore on failure)."""
-    pulled = await link.run(Download())
-    if not pulled.ok or pulled.mission is None:
-        raise LinkError(f"cannot read the vehicle's mission: {pulled}")
-    original = pulled.mission
-    home_alt = original[0].z if len(original) else 0.0
-    gp = derive(GuidanceSettings.from_ardupilot(params), home_alt)
-    v = gp.groundspeed_mps
-    load_factor = math.sqrt(1.0 + (v * v / (G_MPS2 * gp.turn_radius_m)) ** 2)
-
-    def points(pieces: list[Piece], budget: int) -> list[tuple[Vec3, float]]:
-        d = densify(pieces, 2.0, budget=budget, max_chord_m=gp.point_spacing_m)
-        return [(p.point, p.s_m) for p in d.points]
-
-    smoothed = smooth_mission(original, sensor_range_m, load_factor, v, points,
-                              acceptance_radius_m=gp.acceptance_m)
-    report = await safe_push(link.run, MissionSet(smoothed.mission),
-                             dialect=dialect_of(vehicle), state_dir=state_dir,
-                             label=f"sys{vehicle.system}")
-    return SyncResult(original, smoothed, report.backup)
+async def sync_vehicle(url: str, sensor_range_m: float, state_dir: Path) -> dict[str, Any]:
+    """``companion sync --connect URL --sensor-range M --state-dir DIR``, in this process;
+    its JSON document."""
+    parser = argparse.ArgumentParser(prog="companion")
+    sync_command.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["sync", "--connect", url, "--sensor-range", str(sensor_range_m),
+                              "--state-dir", str(state_dir), "--source-system", "253"])
+    report = await sync_command.sync(args)
+    if not report.document.get("verified"):
+        raise LinkError("sync did not upload a verified mission: " + "; ".join(report.summary))
+    return report.document
 
 
 # --- a ground station's other duties -------------------------------------------------------------
 
 class Pilot:
-    """Commands and parameters over a second pymavlink link (blocking: run it in a thread)."""
+    """Arming and modes over a second pymavlink link (blocking: run it in a thread)."""
 
     def __init__(self, url: str, system: int = 254):
         from pymavlink import mavutil
@@ -171,14 +113,6 @@ class Pilot:
         if ack is None:
             raise LinkError(f"no COMMAND_ACK for command {command} within {timeout_s:g} s")
         return int(ack.result)
-
-    def param(self, name: str, timeout_s: float = 5.0) -> float:
-        m = self._exchange(
-            lambda: self.conn.mav.param_request_read_send(1, 1, name.encode(), -1),
-            lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name, timeout_s)
-        if m is None:
-            raise LinkError(f"the vehicle did not report parameter {name}")
-        return float(m.param_value)
 
 
 async def upload_as_gcs(link: MavlinkLink, mission: Mission, attempts: int = 20) -> None:
@@ -212,8 +146,8 @@ async def _fly(sim: SimVehicle, pilot: Pilot, limit_sim_s: float) -> None:
         raise LinkError(f"the flight did not end within {limit_sim_s:g} simulated seconds")
 
 
-async def demo(args: argparse.Namespace, out_dir: Path) -> tuple[SyncResult, Path]:
-    mission = read_plan(args.mission).mission
+async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission
+               ) -> tuple[dict[str, Any], Path]:
     sim = SimVehicle(Scenario())
     ports = [_free_port(), _free_port()]
     tlog = out_dir / "demo.tlog"
@@ -225,11 +159,10 @@ async def demo(args: argparse.Namespace, out_dir: Path) -> tuple[SyncResult, Pat
             pilot = await asyncio.to_thread(Pilot, f"udpout:127.0.0.1:{ports[1]}")
             try:
                 async with MavlinkLink(f"udpout:127.0.0.1:{ports[0]}") as link:
-                    vehicle = await link.wait_vehicle(10.0)
+                    await link.wait_vehicle(10.0)
                     await upload_as_gcs(link, mission)
-                    params = {n: await asyncio.to_thread(pilot.param, n) for n in SYNC_PARAMS}
-                    result = await sync_vehicle(link, vehicle, params, args.sensor_range,
-                                                out_dir / "state")
+                result = await sync_vehicle(f"udpout:127.0.0.1:{ports[0]}", args.sensor_range,
+                                            out_dir / "state")
                 await _fly(sim, pilot, 3600.0)
             finally:
                 pilot.close()
@@ -251,18 +184,26 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("must be a positive number", source="argument", field="--speedup")
     out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="companion-demo-"))
     out_dir.mkdir(parents=True, exist_ok=True)
+    mission = read_plan(args.mission).mission
     t0 = time.monotonic()
-    result, tlog = asyncio.run(demo(args, out_dir))
+    synced, tlog = asyncio.run(demo(args, out_dir, mission))
     flight = read_tlog(tlog)
-    rows, comparison = compare_flight(flight, result.pieces(), result.corners(),
-                                      result.window_seqs())
+    pieces = as_pieces(synced["path"])
+    home = Home(*flight.home)
+    corners = [(w["index"], home.to_local(mission[w["index"]])) for w in synced["waypoints"]]
+    flown = flight.mission
+    window = (nearest_item_seq(flight, flown, corners[0][1]) if corners else None,
+              nearest_item_seq(flight, flown, pieces[-1].end))
+    rows, comparison = compare_flight(flight, pieces, corners,
+                                      None if None in window else window)
     plot = Path(args.plot) if args.plot else out_dir / "demo.png"
-    save_track_plot(result.pieces(), flight.track, [(r.index, r.position) for r in rows], plot,
+    save_track_plot(pieces, flight.track, [(r.index, r.position) for r in rows], plot,
                     title="companion demo: flown (simulated ArduPlane) over planned")
+    planned = {w["index"]: w for w in synced["waypoints"]}
     if args.json:
-        doc = result.document()
-        doc["waypoints"] = [{"index": r.index, "planned_closest_m": round(r.planned_closest_m, 3),
-                             "flown_closest_m": round(r.flown_closest_m, 3)} for r in rows]
+        doc = dict(synced)
+        doc["waypoints"] = [{**planned[r.index], "flown_closest_m": round(r.flown_closest_m, 3)}
+                            for r in rows]
         doc["cross_track_m"] = {"max": round(comparison.crosstrack_max_m, 3),
                                 "rms": round(comparison.crosstrack_rms_m, 3)}
         doc["tlog"] = str(tlog)
@@ -270,17 +211,18 @@ def run(args: argparse.Namespace) -> int:
         json.dump(doc, sys.stdout)
         sys.stdout.write("\n")
         return 0
-    d = result.document()
-    print(f"simulated ArduPlane on 127.0.0.1; mission {args.mission}: {d['original_items']} "
-          f"items uploaded by a ground station")
-    print(f"sync: {d['uploaded_items']} items pushed and verified (kinds "
-          f"{', '.join(d['kinds'])}); backup {d['backup']}")
-    print(f"flown in AUTO: {len(flight.track)} position reports, "
-          f"{flight.track_t_s[-1] if flight.track_t_s else 0:.0f} s simulated, "
-          f"{time.monotonic() - t0:.1f} s wall")
-    print(f"{'waypoint':>8}  {'planned m':>9}  {'flown m':>8}")
+    print(f"simulated ArduPlane on 127.0.0.1; a ground station uploaded {args.mission} "
+          f"({synced['original_items']} items)")
+    print(f"companion sync: {synced['uploaded_items']} items pushed and verified; previous "
+          f"mission backed up to {synced['backup']}")
+    if "guidance" in synced:
+        print(f"guidance: {synced['guidance']['verdict']}")
+    print(f"flown in AUTO: {flight.track_t_s[-1] if flight.track_t_s else 0:.0f} s simulated "
+          f"in {time.monotonic() - t0:.1f} s wall, {len(flight.track)} position reports")
+    print(f"{'waypoint':>8}  {'kind':<8}  {'planned m':>9}  {'flown m':>8}")
     for r in rows:
-        print(f"{r.index:>8}  {r.planned_closest_m:>9.1f}  {r.flown_closest_m:>8.1f}")
+        print(f"{r.index:>8}  {planned[r.index].get('kind', ''):<8}  "
+              f"{r.planned_closest_m:>9.1f}  {r.flown_closest_m:>8.1f}")
     print(f"cross-track against the planned path: max {comparison.crosstrack_max_m:.1f} m, "
           f"RMS {comparison.crosstrack_rms_m:.1f} m")
     print(f"plot: {plot}\ntlog: {tlog}  (companion replay {tlog})")
