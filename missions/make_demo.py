@@ -1,45 +1,17 @@
-"""Write ``missions/demo.plan``: the mission of autopilot-facts.md "Tracking" as a ground
-station would upload it. Home at SITL's CMAC; NAV_TAKEOFF to 100 m; a lead-in waypoint 600 m
-before w1 on the line from w2 through w1; then the paper's Table 4 waypoints with x, y ×2 and
-z +100 m (relative to home); then RTL. Run from the repository root:
-``python missions/make_demo.py``.
-"""
+"""Write ``missions/demo.plan`` (:func:`companion.demo_mission.demo_mission`). Run from the
+repository root: ``python missions/make_demo.py``."""
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from companion.mission.convert import Home  # noqa: E402
+from companion.demo_mission import demo_mission  # noqa: E402
 from companion.mission.formats import write_plan  # noqa: E402
-from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet  # noqa: E402
-
-HOME = Home(-35.3632622, 149.1652374, 584.0)
-WAYPOINTS = [(0, 0, 100), (400, 400, 200), (1000, -1000, 250), (1600, 1000, 250),
-             (600, 940, 300), (800, 860, 315)]
-LEAD_IN_M = 600.0
-
-
-def demo_mission() -> Mission:
-    (x1, y1, z1), (x2, y2, _) = WAYPOINTS[0], WAYPOINTS[1]
-    d = math.hypot(x1 - x2, y1 - y2)
-    lead_in = (x1 + (x1 - x2) / d * LEAD_IN_M, y1 + (y1 - y2) / d * LEAD_IN_M, z1)
-    rel = Frame.GLOBAL_RELATIVE_ALT_INT
-    items = [MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT,
-                         x=round(HOME.lat_deg * 1e7), y=round(HOME.lon_deg * 1e7),
-                         z=HOME.alt_amsl_m),
-             MissionItem(1, rel, Cmd.NAV_TAKEOFF, param1=15.0, z=100.0)]
-    for p in [lead_in, *WAYPOINTS]:
-        lat, lon, z = HOME.to_global(p, rel)
-        items.append(MissionItem(len(items), rel, Cmd.NAV_WAYPOINT, x=lat, y=lon, z=z))
-    items.append(MissionItem(len(items), rel, Cmd.NAV_RETURN_TO_LAUNCH))
-    return Mission(tuple(items))
-
+from companion.mission.model import MissionSet  # noqa: E402
 
 if __name__ == "__main__":
-    out = write_plan(MissionSet(demo_mission()), ROOT / "missions" / "demo.plan")
-    print(f"wrote {out}")
+    print(f"wrote {write_plan(MissionSet(demo_mission()), ROOT / 'missions' / 'demo.plan')}")

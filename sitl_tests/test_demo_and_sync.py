@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import json
 
+from companion.demo_mission import demo_mission
 from companion.mission.model import Cmd
-from missions.make_demo import demo_mission
 
 from .harness import Observer, run_companion, start_vehicle
 from .test_faults import ground_station_upload, mavsdk_download, same, wait_booted

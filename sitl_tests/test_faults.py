@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import math
 
+from companion.demo_mission import HOME, demo_mission
 from companion.mission.dialect import Dialect, mismatches
 from companion.mission.formats import write_plan
 from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
-from missions.make_demo import HOME, demo_mission
 
 from .harness import (
     SCENARIOS,

@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main
+from companion.demo_mission import HOME
 from companion.flight_log import read_tlog
 from companion.link import codec
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
 from companion.mission.protocol import Download, Upload
 from companion.sim.vehicle import Mode, SimVehicle, TlogWriter
-from missions.make_demo import HOME
 from tests.test_sim_vehicle import Bench
 
 REL = Frame.GLOBAL_RELATIVE_ALT_INT

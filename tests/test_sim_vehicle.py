@@ -5,11 +5,13 @@ time. Faults, reboots, parameters, modes and a whole flight."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from companion.demo_mission import HOME, demo_mission
 from companion.errors import InputError
 from companion.link import codec
 from companion.mission.formats import read_plan
@@ -18,7 +20,6 @@ from companion.mission.model import Cmd, Frame, Mission, MissionItem
 from companion.mission.protocol import Download, Outcome, Send, Transfer, Upload
 from companion.sim.scenario import parse_scenario
 from companion.sim.vehicle import DEFAULT_PARAMS, Mode, SimVehicle
-from missions.make_demo import HOME, demo_mission
 
 mavlink = codec.mavlink
 GCS = (255, 190)
@@ -231,9 +232,8 @@ def test_upload_in_auto_keeps_the_index_and_a_short_mission_ends_in_rtl() -> Non
 
 
 def test_read_plan_of_the_bundled_demo_is_the_generated_one() -> None:
-    from companion.commands.demo import DEMO_MISSION
-
-    assert read_plan(DEMO_MISSION).mission == demo_mission()
+    plan = Path(__file__).resolve().parents[1] / "missions" / "demo.plan"
+    assert read_plan(plan).mission == demo_mission()
 
 
 @pytest.mark.parametrize("doc, key", [

@@ -2,8 +2,9 @@
 
 1. start the simulated ArduPlane (:mod:`companion.sim.vehicle`) on 127.0.0.1, its clock
    ``--speedup`` times faster than real time, recording a tlog;
-2. upload the bundled mission (``missions/demo.plan``: autopilot-facts.md "Tracking") as a
-   ground station would: a plain MAVLink upload, retried while the vehicle is still booting;
+2. upload the bundled mission (:mod:`companion.demo_mission`, also ``missions/demo.plan``:
+   autopilot-facts.md "Tracking") as a ground station would: a plain MAVLink upload,
+   retried while the vehicle is still booting;
 3. ``companion sync``: read the vehicle's guidance parameters and mission, plan, densify,
    push verified (:func:`sync_vehicle`, one call);
 4. arm, AUTO, fly until the mission ends in RTL;
@@ -28,6 +29,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..demo_mission import demo_mission
 from ..errors import InputError, LinkError
 from ..flight_log import compare_flight, nearest_item_seq, read_tlog
 from ..link.connection import MavlinkLink
@@ -42,8 +44,6 @@ from ..sim.vehicle import Mode, SimVehicle, VehicleServer
 from ..track_plot import save_track_plot
 from . import sync as sync_command
 
-DEMO_MISSION = Path(__file__).resolve().parents[2] / "missions" / "demo.plan"
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="simulated vehicle + sync + flight, on loopback",
@@ -53,8 +53,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--plot", metavar="FILE.png",
                    help="where to write the plot (default: demo.png in the output directory)")
-    p.add_argument("--mission", default=str(DEMO_MISSION), metavar="FILE.plan",
-                   help="the mission a ground station uploads first (default the bundled one)")
+    p.add_argument("--mission", metavar="FILE.plan",
+                   help="the mission a ground station uploads first (default: the bundled "
+                        "missions/demo.plan, autopilot-facts.md \"Tracking\")")
     p.add_argument("--sensor-range", type=float, default=40.0, metavar="M",
                    help="dγ target in metres (default 40)")
     p.add_argument("--speedup", type=float, default=40.0,
@@ -184,7 +185,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("must be a positive number", source="argument", field="--speedup")
     out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="companion-demo-"))
     out_dir.mkdir(parents=True, exist_ok=True)
-    mission = read_plan(args.mission).mission
+    mission = read_plan(args.mission).mission if args.mission else demo_mission()
+    name = args.mission or "the bundled demo mission"
     t0 = time.monotonic()
     synced, tlog = asyncio.run(demo(args, out_dir, mission))
     flight = read_tlog(tlog)
@@ -211,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
         json.dump(doc, sys.stdout)
         sys.stdout.write("\n")
         return 0
-    print(f"simulated ArduPlane on 127.0.0.1; a ground station uploaded {args.mission} "
+    print(f"simulated ArduPlane on 127.0.0.1; a ground station uploaded {name} "
           f"({synced['original_items']} items)")
     print(f"companion sync: {synced['uploaded_items']} items pushed and verified; previous "
           f"mission backed up to {synced['backup']}")

@@ -21,6 +21,7 @@ from ..flight_log import (
     WaypointResult,
     compare_flight,
     nav_points,
+    nearest_item_seq,
     polyline,
     read_tlog,
 )
@@ -76,6 +77,11 @@ def analyse(flight: RecordedFlight, plan: str | None
     window_seqs = None
     if plan is not None:
         pieces, corners = _load_plan(plan, flight)
+        if flight.missions:  # the items standing for the first corner and the plan's end
+            first = corners[0][1] if corners else pieces[0].start
+            a = nearest_item_seq(flight, flight.mission, first)
+            b = nearest_item_seq(flight, flight.mission, pieces[-1].end)
+            window_seqs = None if a is None or b is None else (a, b)
     else:
         pts = nav_points(flight, flight.mission)
         if len(pts) < 2:
