@@ -5,6 +5,7 @@ which; MAVSDK (an independent client) checks what the vehicle has."""
 
 from __future__ import annotations
 
+import json
 import math
 
 from companion.demo_mission import HOME, demo_mission
@@ -92,12 +93,21 @@ def test_reboot_mid_upload_restores_the_backup_and_says_so(run) -> None:
         assert "verified against the backup" in res.stderr
         after = mavsdk_download(v.ports[0])
         assert same(demo_mission(), after), "the vehicle does not have the backup back"
-        # what the vehicle would fly is the whole previous mission, not part of the new one
-        assert obs.command(400, 1.0) == 0
+        # what the vehicle flies is the whole previous mission, nothing of the new one
+        assert obs.command(400, 1.0) == 0 and obs.command(176, 1.0, 10) == 0
+        assert obs.poll(60.0, lambda o: o.mode == 11), f"no RTL; reached {obs.reached}"
+        assert obs.reached == list(range(1, 9)), obs.reached
     finally:
         obs.close()
     v.stop()
     assert "reboot for 3 s" in v.out_path.read_text()
+    rep = run_companion(run.directory, "replay", ["replay", str(v.tlog), "--json"])
+    assert rep.returncode == 0, rep.stderr
+    doc = json.loads(rep.stdout)
+    assert doc["mission_items"] == len(demo_mission())
+    # the circle's points are 400 m from home; the demo's corners (w1..w5) were flown
+    corners = [w for w in doc["waypoints"] if 3 <= w["index"] <= 7]
+    assert len(corners) == 5 and all(w["flown_closest_m"] < 40.0 for w in corners), corners
 
 
 def test_push_over_a_30_percent_loss_link_ends_verified(run) -> None:
