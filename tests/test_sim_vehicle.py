@@ -248,3 +248,20 @@ def test_scenario_errors_name_the_file_and_key(doc: dict, key: str) -> None:
     with pytest.raises(InputError) as e:
         parse_scenario(doc, "s.yaml")
     assert "s.yaml" in str(e.value) and key in str(e.value)
+
+
+def test_message_interval_is_settable_in_simulated_time() -> None:
+    b = booted()
+    assert b.command(511, 33.0, 200_000.0) == 0  # GLOBAL_POSITION_INT at 5 Hz
+    b.inbox.clear()
+    b.advance(10.0)
+    assert 49 <= sum(m.get_type() == "GLOBAL_POSITION_INT" for m in b.inbox) <= 51
+    assert b.command(511, 33.0, -1.0) == 0
+    b.inbox.clear()
+    b.advance(5.0)
+    assert not any(m.get_type() == "GLOBAL_POSITION_INT" for m in b.inbox)
+    assert b.command(511, 33.0, 0.0) == 0  # back to the default 10 Hz
+    b.inbox.clear()
+    b.advance(10.0)
+    assert 99 <= sum(m.get_type() == "GLOBAL_POSITION_INT" for m in b.inbox) <= 101
+    assert b.command(511, 999.0, 0.0) == mavlink.MAV_RESULT_UNSUPPORTED

@@ -51,6 +51,7 @@ from ..errors import InputError, LinkError
 from ..link import codec
 from ..mission.messages import (
     Ack,
+    ClearAll,
     Count,
     Item,
     MissionResult,
@@ -206,6 +207,7 @@ class SimVehicle:
         self.intervals_s = {"HEARTBEAT": 1.0, "MISSION_CURRENT": 1.0, "HOME_POSITION": 5.0,
                             "ADSB_VEHICLE": 1.0}
         self.intervals_s.update({name: 1.0 / telemetry_hz for name in _TELEMETRY})
+        self._default_intervals_s = dict(self.intervals_s)
         self.due_s = {name: boot_s for name in self.intervals_s}
         self.events: list[str] = []  #: what happened, for logs (reboots, mode changes)
         self._enc = mavlink.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
@@ -275,7 +277,7 @@ class SimVehicle:
         for out in self.mission.receive(msg, sender, self.now_s):
             self._send_mission(out.message, out.to)
             if isinstance(out.message, Ack) and out.message.result == MissionResult.ACCEPTED \
-                    and isinstance(msg, (Item, Count, WritePartialList)):
+                    and isinstance(msg, (Item, Count, WritePartialList, ClearAll)):
                 self._mission_changed()
         if isinstance(msg, Count) and self.mission.upload is not None and \
                 self.mission.upload is not before:
@@ -324,10 +326,11 @@ class SimVehicle:
             if name is None or name not in self.intervals_s:
                 self._ack(cmd, MAV_RESULT_UNSUPPORTED, sender)
                 return
-            us = m.param2
+            us = m.param2  # −1 stops the message, 0 restores its default rate
             self.intervals_s[name] = math.inf if us < 0 else \
-                (1.0 / 50.0 if us == 0 else max(us * 1e-6, 1.0 / 50.0))
-            self.due_s[name] = self.now_s
+                self._default_intervals_s[name] if us == 0 else max(us * 1e-6, 1.0 / PHYSICS_HZ)
+            self.due_s[name] = self.now_s + (0.0 if math.isfinite(self.intervals_s[name])
+                                             else math.inf)
             self._ack(cmd, MAV_RESULT_ACCEPTED, sender)
         elif cmd in (512, 520):  # MAV_CMD_REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES
             wanted = 148 if cmd == 520 else int(m.param1)
