@@ -265,3 +265,24 @@ def test_message_interval_is_settable_in_simulated_time() -> None:
     b.advance(10.0)
     assert 99 <= sum(m.get_type() == "GLOBAL_POSITION_INT" for m in b.inbox) <= 101
     assert b.command(511, 999.0, 0.0) == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_set_mode_loiter_circles_where_it_is_then_rtl_goes_home() -> None:
+    b = booted()
+    assert b.run(Upload(demo_mission())).ok
+    b.command(400, 1.0)
+    b.send(b.gcs.set_mode_encode(1, 1, Mode.AUTO))
+    b.advance(60.0)
+    assert b.v.mode == Mode.AUTO
+    here = b.v.position()[1]
+    b.send(b.gcs.set_mode_encode(1, 1, Mode.LOITER))
+    far = 0.0
+    for _ in range(90):
+        b.advance(1.0)
+        far = max(far, math.dist(b.v.position()[1][:2], here[:2]))
+    assert b.v.mode == Mode.LOITER and far < 250.0
+    assert b.command(176, 1.0, Mode.RTL) == 0
+    for _ in range(120):
+        b.advance(1.0)
+    e, n, u = b.v.position()[1]
+    assert math.hypot(e, n) < 200.0 and abs(u - 100.0) < 10.0  # ALT_HOLD_RTL 100 m
