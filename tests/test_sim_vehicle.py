@@ -286,3 +286,19 @@ def test_set_mode_loiter_circles_where_it_is_then_rtl_goes_home() -> None:
         b.advance(1.0)
     e, n, u = b.v.position()[1]
     assert math.hypot(e, n) < 200.0 and abs(u - 100.0) < 10.0  # ALT_HOLD_RTL 100 m
+
+
+def test_scenario_mission_is_stored_at_boot(tmp_path: Path) -> None:
+    from companion.mission.formats import write_plan
+    from companion.mission.model import MissionSet
+    from companion.sim.scenario import load_scenario
+
+    write_plan(MissionSet(demo_mission()), tmp_path / "m.plan")
+    (tmp_path / "s.yaml").write_text("mission: m.plan\n")
+    b = booted()
+    b.v = SimVehicle(load_scenario(tmp_path / "s.yaml"))
+    b.advance(3.0)
+    down = b.run(Download())
+    assert down.ok and len(down.mission) == len(demo_mission())
+    assert [(it.command, it.x, it.y, it.z) for it in list(down.mission)[1:]] == \
+        [(it.command, it.x, it.y, it.z) for it in list(demo_mission())[1:]]

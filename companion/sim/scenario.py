@@ -7,6 +7,7 @@ and the key. Times are seconds of *simulated* time since the vehicle process sta
 seed: 7                       # the link's random faults are reproducible for a given seed
 home: {lat: -35.3632622, lon: 149.1652374, alt: 584.0}   # alt AMSL, metres
 params: {NAVL1_PERIOD: 7}     # ArduPlane parameters changed from the vehicle's defaults
+mission: ../missions/demo.plan   # stored on the vehicle at boot (path relative to this file)
 link:
   drop: 0.3                   # probability that a message is lost, in each direction
   duplicate: 0.05             # probability that a message arrives twice
@@ -35,6 +36,8 @@ import yaml
 
 from ..errors import InputError
 from ..geometry.vec import Vec3
+from ..mission.formats import read_file
+from ..mission.model import Mission
 
 #: SITL's CMAC home (autopilot-facts.md): latitude, longitude (degrees), altitude AMSL (m).
 DEFAULT_HOME = (-35.3632622, 149.1652374, 584.0)
@@ -101,9 +104,10 @@ class Scenario:
     outages: tuple[Outage, ...] = ()
     reboots: tuple[Reboot, ...] = ()
     traffic: tuple[Intruder, ...] = ()
+    mission: Mission | None = None  #: stored at boot (item 0, home, is the vehicle's own)
 
 
-_KEYS = {"seed", "home", "params", "link", "outages", "reboots", "traffic"}
+_KEYS = {"seed", "home", "params", "link", "outages", "reboots", "traffic", "mission"}
 
 
 class _Reader:
@@ -208,6 +212,10 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
         traffic.append(Intruder(icao, callsign, r.vec3(t["start"], f"{w}.start"),
                                 r.vec3(t["velocity"], f"{w}.velocity"), from_s, to_s))
     kw["traffic"] = tuple(traffic)
+    if "mission" in d:
+        if not isinstance(d["mission"], str):
+            raise r.fail("mission", "must be a mission file name")
+        kw["mission"] = read_file(Path(src).parent / d["mission"]).mission
     return Scenario(**kw)
 
 

@@ -49,6 +49,7 @@ import pymap3d
 from .. import link as _link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
 from ..errors import InputError, LinkError
 from ..link import codec
+from ..mission.dialect import ardupilot_stored_form
 from ..mission.messages import (
     Ack,
     ClearAll,
@@ -59,7 +60,7 @@ from ..mission.messages import (
     StatusText,
     WritePartialList,
 )
-from ..mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission
+from ..mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionType
 from .ardupilot_mission import Address, ArduPilotMissionVehicle
 from .flight import AircraftState
 from .guidance import ArduPlaneParams
@@ -193,6 +194,9 @@ class SimVehicle:
         self.mission = ArduPilotMissionVehicle.at(
             round(self.home.lat_deg * 1e7), round(self.home.lon_deg * 1e7),
             self.home.alt_amsl_m, booted_at_s=boot_s)
+        if scenario.mission is not None:
+            self.mission.lists[MissionType.MISSION][1:] = [
+                ardupilot_stored_form(it) for it in list(scenario.mission)[1:]]
         self.rng = random.Random(scenario.seed)
         self.outbox: list[tuple[Address | None, Any]] = []
         self.armed = False
