@@ -165,8 +165,11 @@ def test_sync_over_a_30_percent_loss_link_flies_a_whole_verified_mission(run) ->
         if res.returncode == 0:
             doc = json.loads(res.stdout)
             assert doc["verified"] is True and len(after) == doc["uploaded_items"]
-        else:
-            assert res.returncode == 4 and "previous mission back" in res.stderr, res.stderr
+        else:  # restored and verified, or failed before anything was written; never unknown
+            assert res.returncode == 4 and "NOT known" not in res.stderr, res.stderr
+            assert any(m in res.stderr for m in (
+                "previous mission back", "still has its previous mission",
+                "sync: cannot read the vehicle's mission")), res.stderr
             assert same(demo_mission(), after)
         nav = [it.seq for it in after if it.command in (Cmd.NAV_TAKEOFF, Cmd.NAV_WAYPOINT)
                and it.seq > 0]
