@@ -57,7 +57,14 @@ class Jump:
     repeat: int
 
 
-MissionItem = NavWaypoint | ChangeSpeed | Jump
+@dataclass(frozen=True, slots=True)
+class OtherCommand:
+    """A DO or CONDITION command the model does not act on; it keeps indices equal to seqs."""
+
+    command: int
+
+
+MissionItem = NavWaypoint | ChangeSpeed | Jump | OtherCommand
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,7 +116,7 @@ class _Mission:
             if isinstance(it, Jump) and not 0 <= it.target < len(self.items):
                 raise InputError(f"jump target {it.target} is not an item index",
                                  field=f"items[{i}]")
-            if not isinstance(it, (NavWaypoint, ChangeSpeed, Jump)):
+            if not isinstance(it, (NavWaypoint, ChangeSpeed, Jump, OtherCommand)):
                 raise InputError(f"unsupported item {it!r}", field=f"items[{i}]")
 
     def next_nav(self, start: int, consume: bool) -> int | None:
@@ -243,48 +250,121 @@ class _Auto:
         return rate
 
 
+class AutoFlight:
+    """AUTO mode flying ``items`` one physics step at a time: the stepping form of
+    :func:`fly_mission`, for a vehicle that flies in real time while its mission can change.
+
+    :meth:`step` advances ``1/physics_hz`` seconds, the navigation (10 Hz) running at the start
+    and after every ``physics_hz/10``-th step. :meth:`set_current` starts a NAV item now
+    (``MISSION_SET_CURRENT``, the end of a NAV_TAKEOFF); :meth:`replace_items` swaps in a
+    rewritten mission and keeps the current index (an upload in AUTO). Items reached are
+    appended to ``reached``; ``completed`` is set when the last NAV item is reached.
+    """
+
+    def __init__(self, items: Sequence[MissionItem], start: AircraftState,
+                 params: gd.ArduPlaneParams, airframe: Airframe | None = None,
+                 wind: Wind = CALM, *, seq_offset: int = 0, physics_hz: float = 50.0,
+                 first: int = 0) -> None:
+        if physics_hz < NAV_HZ or physics_hz % NAV_HZ:
+            raise InputError("must be a multiple of 10 Hz", field="physics_hz")
+        self.airframe = airframe or Airframe()
+        self.wind = wind
+        self.seq_offset = seq_offset
+        self.dt_s = 1.0 / physics_hz
+        self._nav_every = round(physics_hz / NAV_HZ)
+        self._k = 0
+        mission = _Mission(items)
+        nav = mission.next_nav(first, consume=True)
+        if nav is None:
+            raise InputError("the mission has no NAV_WAYPOINT", field="items")
+        self.state = start
+        self.auto = _Auto(mission, params, self.airframe, wind, start)
+        self.auto.start_nav(nav, start)
+        self.reached: list[ItemReached] = []
+        self.completed = False
+        self._command = Command(0.0, 0.0, self.auto.speed_target)
+        self._navigate()
+
+    @property
+    def params(self) -> gd.ArduPlaneParams:
+        return self.auto.params
+
+    @params.setter
+    def params(self, value: gd.ArduPlaneParams) -> None:
+        self.auto.params = value
+
+    @property
+    def current(self) -> int:
+        """Index of the NAV item being flown to."""
+        return self.auto.current
+
+    @property
+    def current_seq(self) -> int:
+        return self.auto.current + self.seq_offset
+
+    def sample(self) -> TrackSample:
+        return _sample(self.state, self.params.home_amsl_m, self.airframe, self.wind,
+                       self.current_seq)
+
+    def set_current(self, index: int) -> bool:
+        """Fly to the first NAV item at or after ``index`` now; False if there is none."""
+        nxt = self.auto.mission.next_nav(index, consume=True)
+        if nxt is None:
+            return False
+        self.completed = False
+        self.auto.start_nav(nxt, self.state)
+        return True
+
+    def replace_items(self, items: Sequence[MissionItem]) -> bool:
+        """A new mission, the current index kept; False if nothing is left to fly from it."""
+        self.auto.mission = _Mission(items)
+        return self.set_current(self.auto.current)
+
+    def step(self) -> None:
+        """One physics step, then the navigation when it is due; nothing once completed."""
+        if self.completed:
+            return
+        self.state = step(self.state, self._command, self.dt_s, self.airframe,
+                          self.params.home_amsl_m, self.wind)
+        self._k += 1
+        if self._k % self._nav_every == 0:
+            self._navigate()
+
+    def _navigate(self) -> None:
+        nav_dt = 1.0 / NAV_HZ
+        auto, state = self.auto, self.state
+        roll, done = auto.steer(state, nav_dt)
+        if done is not None:
+            self.reached.append(ItemReached(done.t_s, done.seq + self.seq_offset,
+                                            done.distance_m, done.passed))
+            nxt = auto.mission.next_nav(auto.current + 1, consume=True)
+            if nxt is None:
+                self.completed = True
+                return
+            auto.start_nav(nxt, state)
+        self._command = Command(roll, auto.climb(state, nav_dt), auto.speed_target)
+
+
 def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: gd.ArduPlaneParams,
                 airframe: Airframe | None = None, wind: Wind = CALM, *, seq_offset: int = 0,
                 physics_hz: float = 50.0, sample_hz: float = 10.0, max_time_s: float = 3600.0
                 ) -> FlightResult:
     """Fly ``items`` (mission seq = index + ``seq_offset``) from ``start``; stop when the last
     NAV item is reached or after ``max_time_s`` seconds."""
-    airframe = airframe or Airframe()
-    if physics_hz < NAV_HZ or physics_hz % NAV_HZ:
-        raise InputError("must be a multiple of 10 Hz", field="physics_hz")
     if not (0.0 < sample_hz <= physics_hz):
         raise InputError("must be in (0, physics_hz]", field="sample_hz")
-    mission = _Mission(items)
-    first = mission.next_nav(0, consume=True)
-    if first is None:
-        raise InputError("the mission has no NAV_WAYPOINT", field="items")
-    auto = _Auto(mission, params, airframe, wind, start)
-    auto.start_nav(first, start)
-
-    dt, nav_dt = 1.0 / physics_hz, 1.0 / NAV_HZ
-    nav_every = round(physics_hz / NAV_HZ)
+    flight = AutoFlight(items, start, params, airframe, wind, seq_offset=seq_offset,
+                        physics_hz=physics_hz)
     sample_every = max(1, round(physics_hz / sample_hz))
-    home = params.home_amsl_m
-    state = start
-    command = Command(0.0, 0.0, auto.speed_target)
     track: list[TrackSample] = []
-    reached: list[ItemReached] = []
     for k in range(int(math.ceil(max_time_s * physics_hz))):
-        if k % nav_every == 0:
-            roll, done = auto.steer(state, nav_dt)
-            if done is not None:
-                reached.append(ItemReached(done.t_s, done.seq + seq_offset, done.distance_m,
-                                           done.passed))
-                nxt = mission.next_nav(auto.current + 1, consume=True)
-                if nxt is None:
-                    track.append(_sample(state, home, airframe, wind, auto.current + seq_offset))
-                    return FlightResult(tuple(track), tuple(reached), True)
-                auto.start_nav(nxt, state)
-            command = Command(roll, auto.climb(state, nav_dt), auto.speed_target)
+        if flight.completed:
+            track.append(flight.sample())
+            break
         if k % sample_every == 0:
-            track.append(_sample(state, home, airframe, wind, auto.current + seq_offset))
-        state = step(state, command, dt, airframe, home, wind)
-    return FlightResult(tuple(track), tuple(reached), False)
+            track.append(flight.sample())
+        flight.step()
+    return FlightResult(tuple(track), tuple(flight.reached), flight.completed)
 
 
 def _sample(state: AircraftState, home: float, airframe: Airframe, wind: Wind,

@@ -1,0 +1,231 @@
+"""``companion demo``: the whole story on loopback, in well under a minute.
+
+1. start the simulated ArduPlane (:mod:`companion.sim.vehicle`) on 127.0.0.1, its clock
+   ``--speedup`` times faster than real time, recording a tlog;
+2. upload the bundled mission (:mod:`companion.demo_mission`, also ``missions/demo.plan``:
+   autopilot-facts.md "Tracking") as a ground station would: a plain MAVLink upload,
+   retried while the vehicle is still booting;
+3. ``companion sync``: read the vehicle's guidance parameters and mission, plan, densify,
+   push verified (:func:`sync_vehicle`, one call);
+4. arm, AUTO, fly until the mission ends in RTL;
+5. read the tlog back (:mod:`companion.flight_log`) and print, per corner, the planned and
+   flown closest approach and the cross-track error against the planned pieces; write the plot.
+
+``--json`` prints one document: the sync fields of contracts.md plus per waypoint
+``flown_closest_m`` and ``cross_track_m`` ``{max, rms}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import math
+import socket
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from ..demo_mission import demo_mission
+from ..errors import InputError, LinkError
+from ..flight_log import compare_flight, nearest_item_seq, read_tlog
+from ..link.connection import MavlinkLink
+from ..mission.convert import Home
+from ..mission.formats import read_plan
+from ..mission.messages import MissionResult
+from ..mission.model import Mission
+from ..mission.protocol import Upload
+from ..sim.metrics import as_pieces
+from ..sim.scenario import Scenario
+from ..sim.vehicle import Mode, SimVehicle, VehicleServer
+from ..track_plot import save_track_plot
+from . import sync as sync_command
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="simulated vehicle + sync + flight, on loopback",
+                       description="Start a simulated ArduPlane, upload the bundled mission as "
+                                   "a ground station would, sync it, fly it, and compare the "
+                                   "flown track with the plan.")
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="where to write the plot (default: demo.png in the output directory)")
+    p.add_argument("--mission", metavar="FILE.plan",
+                   help="the mission a ground station uploads first (default: the bundled "
+                        "missions/demo.plan, autopilot-facts.md \"Tracking\")")
+    p.add_argument("--sensor-range", type=float, default=40.0, metavar="M",
+                   help="dγ target in metres (default 40)")
+    p.add_argument("--speedup", type=float, default=40.0,
+                   help="simulated seconds per wall second (default 40)")
+    p.add_argument("--out", metavar="DIR", help="where the tlog, backups and plot go "
+                                                "(default: a new temporary directory)")
+    p.set_defaults(func=run)
+
+
+# --- sync, one call ------------------------------------------------------------------------------
+
+async def sync_vehicle(url: str, sensor_range_m: float, state_dir: Path) -> dict[str, Any]:
+    """``companion sync --connect URL --sensor-range M --state-dir DIR``, in this process;
+    its JSON document."""
+    parser = argparse.ArgumentParser(prog="companion")
+    sync_command.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["sync", "--connect", url, "--sensor-range", str(sensor_range_m),
+                              "--state-dir", str(state_dir), "--source-system", "253"])
+    report = await sync_command.sync(args)
+    if not report.document.get("verified"):
+        raise LinkError("sync did not upload a verified mission: " + "; ".join(report.summary))
+    return report.document
+
+
+# --- a ground station's other duties -------------------------------------------------------------
+
+class Pilot:
+    """Arming and modes over a second pymavlink link (blocking: run it in a thread)."""
+
+    def __init__(self, url: str, system: int = 254):
+        from pymavlink import mavutil
+
+        self.conn = mavutil.mavlink_connection(url, source_system=system,
+                                               source_component=190)
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def _exchange(self, send: Any, accept: Any, timeout_s: float) -> Any:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            self.conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+            send()
+            stop = min(end, time.monotonic() + 0.3)
+            while time.monotonic() < stop:
+                m = self.conn.recv_match(blocking=True, timeout=0.05)
+                if m is not None and accept(m):
+                    return m
+        return None
+
+    def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int:
+        p = [*params] + [0.0] * (7 - len(params))
+        ack = self._exchange(lambda: self.conn.mav.command_long_send(1, 1, command, 0, *p),
+                             lambda m: m.get_type() == "COMMAND_ACK" and m.command == command,
+                             timeout_s)
+        if ack is None:
+            raise LinkError(f"no COMMAND_ACK for command {command} within {timeout_s:g} s")
+        return int(ack.result)
+
+
+async def upload_as_gcs(link: MavlinkLink, mission: Mission, attempts: int = 20) -> None:
+    """A plain upload, as a ground station does it; NO_SPACE (the vehicle still booting) is
+    retried a little later."""
+    for _ in range(attempts):
+        out = await link.run(Upload(mission))
+        if out.ok:
+            return
+        if out.ack != MissionResult.NO_SPACE:
+            raise LinkError(f"the ground station's upload failed: {out}")
+        await asyncio.sleep(0.1)
+    raise LinkError("the vehicle kept answering NO_SPACE")
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def _fly(sim: SimVehicle, pilot: Pilot, limit_sim_s: float) -> None:
+    for command, params, what in ((400, (1.0,), "arming"), (176, (1.0, Mode.AUTO), "AUTO")):
+        result = await asyncio.to_thread(pilot.command, command, *params)
+        if result != 0:
+            raise LinkError(f"the vehicle refused {what} (MAV_RESULT {result})")
+    end = sim.now_s + limit_sim_s
+    while sim.mode == Mode.AUTO and sim.now_s < end:
+        await asyncio.sleep(0.05)
+    if sim.mode == Mode.AUTO:
+        raise LinkError(f"the flight did not end within {limit_sim_s:g} simulated seconds")
+
+
+async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission
+               ) -> tuple[dict[str, Any], Path]:
+    sim = SimVehicle(Scenario())
+    ports = [_free_port(), _free_port()]
+    tlog = out_dir / "demo.tlog"
+    stop = asyncio.Event()
+    async with VehicleServer(sim, [f"udpin:127.0.0.1:{p}" for p in ports],
+                             speedup=args.speedup, tlog=tlog) as server:
+        runner = asyncio.create_task(server.run(stop))
+        try:
+            pilot = await asyncio.to_thread(Pilot, f"udpout:127.0.0.1:{ports[1]}")
+            try:
+                async with MavlinkLink(f"udpout:127.0.0.1:{ports[0]}") as link:
+                    await link.wait_vehicle(10.0)
+                    await upload_as_gcs(link, mission)
+                result = await sync_vehicle(f"udpout:127.0.0.1:{ports[0]}", args.sensor_range,
+                                            out_dir / "state")
+                await _fly(sim, pilot, 3600.0)
+            finally:
+                pilot.close()
+        finally:
+            stop.set()
+            try:
+                await asyncio.wait_for(runner, 5.0)
+            except asyncio.TimeoutError:
+                runner.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await runner
+                print("companion demo: the vehicle did not stop in 5 s; cancelled",
+                      file=sys.stderr)
+    return result, tlog
+
+
+def run(args: argparse.Namespace) -> int:
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise InputError("must be a positive number", source="argument", field="--speedup")
+    out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="companion-demo-"))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    mission = read_plan(args.mission).mission if args.mission else demo_mission()
+    name = args.mission or "the bundled demo mission"
+    t0 = time.monotonic()
+    synced, tlog = asyncio.run(demo(args, out_dir, mission))
+    flight = read_tlog(tlog)
+    pieces = as_pieces(synced["path"])
+    home = Home(*flight.home)
+    corners = [(w["index"], home.to_local(mission[w["index"]])) for w in synced["waypoints"]]
+    flown = flight.mission
+    window = (nearest_item_seq(flight, flown, corners[0][1]) if corners else None,
+              nearest_item_seq(flight, flown, pieces[-1].end))
+    rows, comparison = compare_flight(flight, pieces, corners,
+                                      None if None in window else window)
+    plot = Path(args.plot) if args.plot else out_dir / "demo.png"
+    save_track_plot(pieces, flight.track, [(r.index, r.position) for r in rows], plot,
+                    title="companion demo: flown (simulated ArduPlane) over planned")
+    planned = {w["index"]: w for w in synced["waypoints"]}
+    if args.json:
+        doc = dict(synced)
+        doc["waypoints"] = [{**planned[r.index], "flown_closest_m": round(r.flown_closest_m, 3)}
+                            for r in rows]
+        doc["cross_track_m"] = {"max": round(comparison.crosstrack_max_m, 3),
+                                "rms": round(comparison.crosstrack_rms_m, 3)}
+        doc["tlog"] = str(tlog)
+        doc["plot"] = str(plot)
+        json.dump(doc, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    print(f"simulated ArduPlane on 127.0.0.1; a ground station uploaded {name} "
+          f"({synced['original_items']} items)")
+    print(f"companion sync: {synced['uploaded_items']} items pushed and verified; previous "
+          f"mission backed up to {synced['backup']}")
+    if "guidance" in synced:
+        print(f"guidance: {synced['guidance']['verdict']}")
+    print(f"flown in AUTO: {flight.track_t_s[-1] if flight.track_t_s else 0:.0f} s simulated "
+          f"in {time.monotonic() - t0:.1f} s wall, {len(flight.track)} position reports")
+    print(f"{'waypoint':>8}  {'kind':<8}  {'planned m':>9}  {'flown m':>8}")
+    for r in rows:
+        print(f"{r.index:>8}  {planned[r.index].get('kind', ''):<8}  "
+              f"{r.planned_closest_m:>9.1f}  {r.flown_closest_m:>8.1f}")
+    print(f"cross-track against the planned path: max {comparison.crosstrack_max_m:.1f} m, "
+          f"RMS {comparison.crosstrack_rms_m:.1f} m")
+    print(f"plot: {plot}\ntlog: {tlog}  (companion replay {tlog})")
+    return 0
