@@ -8,8 +8,6 @@ from __future__ import annotations
 import json
 import math
 
-import pytest
-
 from companion.demo_mission import HOME, demo_mission
 from companion.mission.dialect import Dialect, mismatches
 from companion.mission.formats import write_plan
@@ -26,14 +24,9 @@ from .harness import (
 )
 
 #: At 30 % loss each way a request/answer round trip fails half the time, so with the spec's
-#: 5 retries a single item is lost for good with p = 0.51**6 ≈ 1.8 %; a sync moves ≈ 130 items
-#: (backup, upload, verify, record): many runs end in a timeout, and the restore can
-#: time out too ("NOT known to be either mission"). The client needs transfer-level retries
-#: (resume a download or restart an upload after a link timeout) before this acceptance
-#: criterion of issue 5 holds; until then these scenarios are expected to fail.
-LOSSY_CLIENT_GAP = pytest.mark.xfail(
-    strict=False, reason="KNOWN GAP: the client gives up after 5 retries per message; at 30 % "
-                         "loss it needs transfer-level retries (see LOSSY_CLIENT_GAP)")
+#: 5 retries per message a single item is lost for good with p = 0.51**6 ≈ 1.8 %, and a sync
+#: moves ≈ 130 items: the client starts a timed-out transfer again (``--attempts``) and repeats
+#: the restore until it verifies (companion/mission/safe_write.py).
 
 
 def circle_mission(points: int = 24, radius_m: float = 400.0) -> Mission:
@@ -88,6 +81,26 @@ def wait_booted(obs: Observer) -> None:
     assert obs.poll(10.0, lambda o: o.conn.messages.get("HOME_POSITION") is not None)
 
 
+def test_reboot_mid_upload_with_retries_ends_with_the_new_mission_verified(run) -> None:
+    v = run.add(start_vehicle(run.directory, scenario=SCENARIOS / "reboot-mid-upload.yaml"))
+    obs = Observer(v.ports[2])
+    try:
+        wait_booted(obs)
+        assert same(demo_mission(), ground_station_upload(v.ports[0], demo_mission()))
+        new = circle_mission()
+        plan = write_plan(MissionSet(new), run.directory / "circle.plan")
+        res = run_companion(run.directory, "push", [
+            "push", str(plan), "--connect", f"udpout:127.0.0.1:{v.ports[1]}",
+            "--state-dir", str(run.directory / "state")])
+        assert res.returncode == 0, res.stdout + res.stderr
+        assert "pushed and verified" in res.stdout
+        assert same(new, mavsdk_download(v.ports[0]))
+    finally:
+        obs.close()
+    v.stop()
+    assert "reboot for 3 s" in v.out_path.read_text()
+
+
 def test_reboot_mid_upload_restores_the_backup_and_says_so(run) -> None:
     v = run.add(start_vehicle(run.directory, scenario=SCENARIOS / "reboot-mid-upload.yaml"))
     obs = Observer(v.ports[2])
@@ -97,9 +110,9 @@ def test_reboot_mid_upload_restores_the_backup_and_says_so(run) -> None:
         assert same(demo_mission(), original)
         new = circle_mission()
         plan = write_plan(MissionSet(new), run.directory / "circle.plan")
-        res = run_companion(run.directory, "push", [
+        res = run_companion(run.directory, "push", [  # one attempt: no retry of the upload
             "push", str(plan), "--connect", f"udpout:127.0.0.1:{v.ports[1]}",
-            "--state-dir", str(run.directory / "state")])
+            "--state-dir", str(run.directory / "state"), "--attempts", "1"])
         assert res.returncode == 4, res.stdout + res.stderr
         assert "previous mission back" in res.stderr, res.stderr
         assert "verified against the backup" in res.stderr
@@ -149,7 +162,6 @@ def test_outage_and_adsb_traffic(run) -> None:
     assert track[0][:2] != track[-1][:2]  # it moves
 
 
-@LOSSY_CLIENT_GAP
 def test_sync_over_a_30_percent_loss_link_flies_a_whole_verified_mission(run) -> None:
     """The vehicle boots with the demo mission; ``companion sync`` over a link losing 30 % of
     its messages ends with the smoothed mission verified, or the original restored and said so;
