@@ -24,13 +24,35 @@ def test_demo_json(run) -> None:
     corners = [w["index"] for w in doc["waypoints"]]
     assert corners == [3, 4, 5, 6, 7]  # w1..w5 of the demo mission (w6 ends the run)
     for w in doc["waypoints"]:
-        # the plan's corner distances are flown to within 10 m (autopilot-facts.md: the
-        # densified plan with param2 flies its corners within a few metres)
-        assert abs(w["flown_closest_m"] - w["planned_closest_m"]) < 10.0, w
-    assert 0.0 < doc["cross_track_m"]["rms"] < 20.0
+        # issue 5 fidelity: at the autopilot's default settings every corner is flown within
+        # 5 m of its planned closest approach (param2 as a look-ahead, autopilot-facts.md)
+        assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
+    assert 3.0 < doc["cross_track_m"]["rms"] < 20.0  # the verdict: NAVL1_PERIOD 15 swings wide
     assert doc["cross_track_m"]["max"] < 80.0
     assert plot.stat().st_size > 0
     assert {p["type"] for p in doc["path"]} == {"line", "arc"}
+
+
+def demo_json(run, *extra: str) -> dict:
+    res = run_companion(run.directory, "demo", ["demo", "--json", "--out",
+                                                str(run.directory / "demo"), *extra])
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout)
+
+
+def test_demo_with_the_recommended_period_tracks_within_3_m_rms(run) -> None:
+    doc = demo_json(run, "--param", "NAVL1_PERIOD=6")
+    assert doc["guidance"]["crosstrack_ok"] is True and not doc["guidance"]["fixes"]
+    for w in doc["waypoints"]:
+        assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
+    assert doc["cross_track_m"]["rms"] <= 3.0
+
+
+def test_plain_mission_baseline_misses_its_waypoints(run) -> None:
+    doc = demo_json(run, "--no-sync")
+    assert doc["uploaded_items"] == doc["original_items"] == len(demo_mission())
+    misses = [w["flown_closest_m"] for w in doc["waypoints"] if w["index"] in (4, 5, 6, 7)]
+    assert len(misses) == 4 and min(misses) > 10.0  # real ArduPlane: 16–22 m
 
 
 def test_demo_text_prints_the_table(run) -> None:

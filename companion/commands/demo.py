@@ -32,11 +32,12 @@ from typing import Any
 from ..demo_mission import demo_mission
 from ..errors import InputError, LinkError
 from ..flight_log import compare_flight, nearest_item_seq, read_tlog
+from ..geometry.pieces import Line
 from ..link.connection import MavlinkLink
 from ..mission.convert import Home
 from ..mission.formats import read_plan
 from ..mission.messages import MissionResult
-from ..mission.model import Mission
+from ..mission.model import Cmd, Mission
 from ..mission.protocol import Upload
 from ..sim.metrics import as_pieces
 from ..sim.scenario import Scenario
@@ -62,7 +63,41 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="simulated seconds per wall second (default 40)")
     p.add_argument("--out", metavar="DIR", help="where the tlog, backups and plot go "
                                                 "(default: a new temporary directory)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a parameter of the simulated ArduPlane before the sync, e.g. "
+                        "NAVL1_PERIOD=6 (repeatable)")
+    p.add_argument("--no-sync", action="store_true",
+                   help="fly the uploaded mission as it is (the baseline: plain waypoints)")
     p.set_defaults(func=run)
+
+
+def parse_params(pairs: list[str]) -> dict[str, float]:
+    """``NAME=VALUE`` strings as a parameter mapping."""
+    out = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not name or not math.isfinite(number):
+            raise InputError(f"want NAME=VALUE with a finite number, got {pair!r}",
+                             source="argument", field="--param")
+        out[name.strip().upper()] = number
+    return out
+
+
+def plain_document(mission: Mission) -> dict[str, Any]:
+    """The sync-shaped document of a mission flown as it is: the legs between its waypoints
+    are the plan, and every interior waypoint is meant to be overflown (planned 0 m)."""
+    home = Home.of(mission[0])
+    nav = [it for it in mission.items[1:] if it.command == Cmd.NAV_WAYPOINT]
+    pts = [home.to_local(it) for it in nav]
+    return {"original_items": len(mission), "uploaded_items": len(mission), "kinds": [],
+            "verified": False, "backup": None,
+            "waypoints": [{"index": it.seq, "planned_closest_m": 0.0, "kind": "plain"}
+                          for it in nav[1:-1]],
+            "path": [Line(a, b).to_dict() for a, b in zip(pts, pts[1:])]}
 
 
 # --- sync, one call ------------------------------------------------------------------------------
@@ -149,7 +184,7 @@ async def _fly(sim: SimVehicle, pilot: Pilot, limit_sim_s: float) -> None:
 
 async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission
                ) -> tuple[dict[str, Any], Path]:
-    sim = SimVehicle(Scenario())
+    sim = SimVehicle(Scenario(params=parse_params(args.param)))
     ports = [_free_port(), _free_port()]
     tlog = out_dir / "demo.tlog"
     stop = asyncio.Event()
@@ -162,8 +197,8 @@ async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission
                 async with MavlinkLink(f"udpout:127.0.0.1:{ports[0]}") as link:
                     await link.wait_vehicle(10.0)
                     await upload_as_gcs(link, mission)
-                result = await sync_vehicle(f"udpout:127.0.0.1:{ports[0]}", args.sensor_range,
-                                            out_dir / "state")
+                result = plain_document(mission) if args.no_sync else await sync_vehicle(
+                    f"udpout:127.0.0.1:{ports[0]}", args.sensor_range, out_dir / "state")
                 await _fly(sim, pilot, 3600.0)
             finally:
                 pilot.close()
@@ -183,6 +218,7 @@ async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission
 def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         raise InputError("must be a positive number", source="argument", field="--speedup")
+    parse_params(args.param)  # bad pairs are input errors before anything starts
     out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="companion-demo-"))
     out_dir.mkdir(parents=True, exist_ok=True)
     mission = read_plan(args.mission).mission if args.mission else demo_mission()
@@ -215,8 +251,11 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"simulated ArduPlane on 127.0.0.1; a ground station uploaded {name} "
           f"({synced['original_items']} items)")
-    print(f"companion sync: {synced['uploaded_items']} items pushed and verified; previous "
-          f"mission backed up to {synced['backup']}")
+    if args.no_sync:
+        print("no sync: the plain mission is flown as uploaded (the baseline)")
+    else:
+        print(f"companion sync: {synced['uploaded_items']} items pushed and verified; "
+              f"previous mission backed up to {synced['backup']}")
     if "guidance" in synced:
         print(f"guidance: {synced['guidance']['verdict']}")
     print(f"flown in AUTO: {flight.track_t_s[-1] if flight.track_t_s else 0:.0f} s simulated "
