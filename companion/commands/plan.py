@@ -19,6 +19,7 @@ from ..obstacle_field import cylinders_from_specs, load_obstacle_field
 from ..pipeline import SmoothingSettings, environment_for, smooth, smoothed_document
 from ..problem import Problem, load_problem
 from ..report import plan_document, plan_summary
+from .options import add_densify_arguments
 
 TRANSITIONS = ("auto", "simple", "gamma1", "gamma2", "loop")
 
@@ -45,10 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--bank", type=float, default=35.0, metavar="DEG",
                    help="planning bank angle for mission files (default 35: ArduPlane's "
                         "45° roll limit less a 10° margin)")
-    m.add_argument("--chord", type=float, default=2.0, metavar="M",
-                   help="chord tolerance of the densified arcs (default 2 m)")
-    m.add_argument("--capacity", type=int, default=655, metavar="N",
-                   help="the vehicle's mission capacity in items (default 655, ArduPlane)")
+    add_densify_arguments(m)
     m.add_argument("--acceptance-radius", type=int, default=0, metavar="M",
                    help="NAV_WAYPOINT param2 of every densified point, whole metres 0–255 "
                         "(default 0: the autopilot's WP_RADIUS)")

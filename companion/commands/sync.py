@@ -31,6 +31,7 @@ from ..mission.safe_write import default_state_dir, retrying, safe_push
 from ..pipeline import SmoothingSettings, smooth, smoothed_document
 from ..sim.flight import G_MPS2
 from ..sim.guidance_plan import GuidancePlan, GuidanceSettings, derive
+from .options import add_densify_arguments
 
 ARDUPILOT_PARAMS = ["AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING",
                     "WP_RADIUS"]
@@ -44,10 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_link_arguments(p)
     p.add_argument("--sensor-range", type=float, default=40.0, metavar="M",
                    help="dγ target in metres (default 40)")
-    p.add_argument("--chord", type=float, default=2.0, metavar="M",
-                   help="chord tolerance of the densified arcs (default 2 m)")
-    p.add_argument("--capacity", type=int, default=655, metavar="N",
-                   help="the vehicle's mission capacity in items (default 655, ArduPlane)")
+    add_densify_arguments(p)
     p.add_argument("--state-dir", type=Path, metavar="DIR",
                    help=f"backups and sync records (default {default_state_dir()})")
     p.add_argument("--force", action="store_true",
