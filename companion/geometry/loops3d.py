@@ -61,7 +61,7 @@ PARALLEL_RHO = 1e-12
 MIN_SIN_MIDDLE = 1e-6
 
 #: Default number of s1 values (evenly spaced over [−π, π)) tried when s1 is not given.
-DEFAULT_S1_SAMPLES = 24
+DEFAULT_S1_SAMPLES = 16
 
 _SCAN = 64  # samples of the θ polynomial over [0, 2π)
 _STEP = TWO_PI / _SCAN
