@@ -11,6 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.errors import InputError
+from companion.geometry.atmosphere import eas2tas
+from companion.geometry.guidance_plan import GuidanceSettings, chord_for_sagitta, densify, derive
 from companion.geometry.pieces import Arc, Line
 from companion.sim import guidance as gd
 from companion.sim.flight import (
@@ -19,10 +21,8 @@ from companion.sim.flight import (
     Airframe,
     Command,
     Wind,
-    eas2tas,
     step,
 )
-from companion.sim.guidance_plan import GuidanceSettings, chord_for_sagitta, densify, derive
 from companion.sim.metrics import as_pieces, closest_approach_m, compare_track, crosstrack_m
 from companion.sim.mission_runner import ChangeSpeed, Jump, NavWaypoint, fly_mission
 

@@ -15,17 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-G_MPS2 = 9.80665  #: standard gravity, as ArduPilot's GRAVITY_MSS
-
-_ISA_T0_K = 288.15
-_ISA_LAPSE_K_PER_M = 0.0065
-_ISA_EXPONENT = 4.2558797  # g/(R·L) − 1 for the density ratio
-
-
-def eas2tas(altitude_amsl_m: float) -> float:
-    """EAS→TAS ratio √(ρ0/ρ) of the ISA troposphere at ``altitude_amsl_m``."""
-    theta = 1.0 - _ISA_LAPSE_K_PER_M * altitude_amsl_m / _ISA_T0_K
-    return 1.0 / math.sqrt(theta**_ISA_EXPONENT)
+from ..geometry.atmosphere import G_MPS2, eas2tas
 
 
 def _positive(name: str, value: float) -> None:

@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from ..errors import InputError
-from .flight import G_MPS2
+from ..geometry.atmosphere import G_MPS2
 
 NE = tuple[float, float]
 

@@ -15,9 +15,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from ..errors import InputError
+from ..geometry.atmosphere import eas2tas
 from ..geometry.vec import Vec3, vec
 from . import guidance as gd
-from .flight import CALM, AircraftState, Airframe, Command, Wind, eas2tas, step
+from .flight import CALM, AircraftState, Airframe, Command, Wind, step
 
 NAV_HZ = 10.0
 

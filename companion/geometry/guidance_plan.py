@@ -26,10 +26,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from ..errors import InputError
-from ..geometry.densify import densify as geometry_densify
-from ..geometry.pieces import Piece
-from ..geometry.vec import Vec3
-from .flight import G_MPS2, eas2tas
+from .atmosphere import G_MPS2, eas2tas
+from .densify import densify as geometry_densify
+from .pieces import Piece
+from .vec import Vec3
 
 #: the L1 law's capture limit: the L1 point sits at most 45° off the track
 CAPTURE_SIN = math.sin(math.radians(45.0))
