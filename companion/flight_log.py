@@ -1,6 +1,6 @@
 """Recorded flights: what a telemetry log (``.tlog``) says was on the vehicle and was flown,
 and how the flight compares with a plan (autopilot-facts.md "Tracking", via
-:mod:`companion.sim.metrics`).
+:mod:`companion.geometry.tracking`).
 
 A tlog is a sequence of MAVLink messages, each after a big-endian 64-bit timestamp (µs); pymavlink
 reads it. The vehicle is the sender of the first autopilot HEARTBEAT. Missions are rebuilt from
@@ -24,9 +24,9 @@ import pymap3d
 from . import link as _link  # noqa: F401  (MAVLINK20 before pymavlink)
 from .errors import InputError
 from .geometry.pieces import Line, Path, Piece
+from .geometry.tracking import CornerComparison, TrackComparison, closest_approach_m, crosstrack_m
 from .geometry.vec import Vec3
 from .mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionItem
-from .sim.metrics import CornerComparison, TrackComparison, closest_approach_m, crosstrack_m
 
 MAV_AUTOPILOT_INVALID = 8
 

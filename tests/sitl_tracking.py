@@ -14,9 +14,9 @@ import math
 from functools import cache, lru_cache
 from pathlib import Path
 
+from companion.geometry.tracking import TrackComparison, compare_track
 from companion.sim.flight import AircraftState
 from companion.sim.guidance import ArduPlaneParams
-from companion.sim.metrics import TrackComparison, compare_track
 from companion.sim.mission_runner import FlightResult, NavWaypoint, TrackSample, fly_mission
 
 REPO = Path(__file__).resolve().parents[1]

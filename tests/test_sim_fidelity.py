@@ -16,9 +16,9 @@ import pytest
 
 from companion.geometry.combined import plan
 from companion.geometry.guidance_plan import GuidancePlan, GuidanceSettings, densify, derive
+from companion.geometry.tracking import TrackComparison, compare_track
 from companion.geometry.vehicle import Vehicle
 from companion.sim.guidance import ArduPlaneParams
-from companion.sim.metrics import TrackComparison, compare_track
 from companion.sim.mission_runner import NavWaypoint, fly_mission
 from tests.sitl_tracking import between, flights, start_state
 

@@ -14,6 +14,7 @@ from companion.errors import InputError
 from companion.geometry.atmosphere import eas2tas
 from companion.geometry.guidance_plan import GuidanceSettings, chord_for_sagitta, densify, derive
 from companion.geometry.pieces import Arc, Line
+from companion.geometry.tracking import as_pieces, closest_approach_m, compare_track, crosstrack_m
 from companion.sim import guidance as gd
 from companion.sim.flight import (
     CALM,
@@ -23,7 +24,6 @@ from companion.sim.flight import (
     Wind,
     step,
 )
-from companion.sim.metrics import as_pieces, closest_approach_m, compare_track, crosstrack_m
 from companion.sim.mission_runner import ChangeSpeed, Jump, NavWaypoint, fly_mission
 
 PARAMS = gd.ArduPlaneParams()

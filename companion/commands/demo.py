@@ -33,13 +33,13 @@ from ..demo_mission import demo_mission
 from ..errors import InputError, LinkError
 from ..flight_log import compare_flight, nearest_item_seq, read_tlog
 from ..geometry.pieces import Line
+from ..geometry.tracking import as_pieces
 from ..link.connection import MavlinkLink
 from ..mission.convert import Home
 from ..mission.formats import read_plan
 from ..mission.messages import MissionResult
 from ..mission.model import Cmd, Mission
 from ..mission.protocol import Upload
-from ..sim.metrics import as_pieces
 from ..sim.scenario import Scenario
 from ..sim.vehicle import Mode, SimVehicle, VehicleServer
 from ..track_plot import save_track_plot

@@ -26,8 +26,8 @@ from ..flight_log import (
     read_tlog,
 )
 from ..geometry.pieces import Piece
+from ..geometry.tracking import TrackComparison, as_pieces
 from ..geometry.vec import Vec3
-from ..sim.metrics import TrackComparison, as_pieces
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..geometry.pieces import Arc, Line, Path, Piece, piece_from_dict
-from ..geometry.vec import Vec3, vec
+from .pieces import Arc, Line, Path, Piece, piece_from_dict
+from .vec import Vec3, vec
 
 PieceLike = Line | Arc | Mapping
 
