@@ -65,3 +65,40 @@ def test_dry_run_uploads_nothing(tmp_path: Path, capsys) -> None:
         out = capsys.readouterr().out
         assert "nothing uploaded" in out and "NAVL1_PERIOD" in out
         assert v.stored(MissionType.MISSION) == before
+
+
+def test_pull_plan_push_round_trip_keeps_every_item_and_jump(tmp_path: Path, capsys) -> None:
+    """The ground-station workflow: pull the vehicle's mission to a file, smooth the file with
+    `companion plan -o`, push the result. Every item that was not a replaced waypoint is on the
+    vehicle as it was (ArduPilot's stored form), in order, and the jump lands on the same item."""
+    from companion.mission.dialect import ardupilot_stored_form
+    from companion.mission.formats import read_file
+
+    v = plane(boot_busy_s=0.0)
+    with served(v, params=PARAMS) as port:
+        url = ["--connect", f"udpout:127.0.0.1:{port}"]
+        state = ["--state-dir", str(tmp_path / "state")]
+        assert main(["push", str(MISSIONS / "survey.plan"), *url, *state]) == 0
+        before = v.stored(MissionType.MISSION)
+        assert main(["pull", *url, "-o", str(tmp_path / "pulled.plan")]) == 0
+        assert main(["plan", str(tmp_path / "pulled.plan"), "-o", str(tmp_path / "smooth.plan"),
+                     "--sensor-range", "40"]) == 0
+        assert main(["push", str(tmp_path / "smooth.plan"), *url, *state]) == 0
+        after = v.stored(MissionType.MISSION)
+    capsys.readouterr()
+    smoothed = read_file(tmp_path / "smooth.plan").mission
+    assert len(after) == len(smoothed) > len(before)
+
+    def key(it):  # the item as stored, whatever its seq (MissionItem equality: NaN alike)
+        return ardupilot_stored_form(it).with_seq(0)
+
+    kept = [it for it in before.items if it.command != Cmd.NAV_WAYPOINT or it.seq in (0,)]
+    on_vehicle = [it for it in after.items if it.command != Cmd.NAV_WAYPOINT or it.seq == 0]
+    jumps_before = [it for it in kept if it.command == Cmd.DO_JUMP]
+    jumps_after = [it for it in on_vehicle if it.command == Cmd.DO_JUMP]
+    assert [key(it) for it in kept if it.command != Cmd.DO_JUMP] == [
+        key(it) for it in on_vehicle if it.command != Cmd.DO_JUMP]
+    assert len(jumps_before) == len(jumps_after) >= 1
+    for a, b in zip(jumps_before, jumps_after):
+        assert key(before[int(a.param1)]) == key(after[int(b.param1)])
+        assert a.param2 == b.param2  # repeat count
