@@ -111,4 +111,15 @@ def test_plot_and_output_files(tmp_path, capsys):
     code, out, _ = run(capsys, "missions/paper-table4.yaml", "--plot", str(png), "-o", str(js))
     assert code == 0 and "simple" in out
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
-    assert json.loads(js.read_text())["kinds"] == ["simple", "gamma1", "simple", "gamma2"]
+    from companion.mission.formats import read_file
+
+    items = read_file(js).mission  # the smoothed mission, as the lossless item dump
+    assert len(items) > 7 and items[0].frame == 0  # home, then the densified waypoints
+
+
+def test_output_needs_an_origin_and_a_known_suffix(tmp_path, capsys):
+    doc = edited()
+    code, _, err = run(capsys, write(tmp_path, doc), "-o", str(tmp_path / "x.plan"))
+    assert code == 2 and "origin" in err
+    code, _, err = run(capsys, "missions/paper-table4.yaml", "-o", str(tmp_path / "x.kml"))
+    assert code == 2 and "-o" in err

@@ -37,9 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--plot", metavar="FILE.png", help="write a 3D plot of the plan")
     p.add_argument("-o", "--output", metavar="OUT",
-                   help="write the smoothed mission (.plan, .waypoints; from a problem file "
-                        "this needs its origin) or the plan document (.json; from a mission "
-                        "file, the lossless item dump)")
+                   help="write the smoothed mission in the format the suffix names (.plan, "
+                        ".waypoints, .json items); from a problem file this needs its origin")
     m = p.add_argument_group("mission files (vehicle and densification)")
     m.add_argument("--airspeed", type=float, default=22.0, metavar="M/S",
                    help="planning airspeed for mission files (default 22, ArduPlane's cruise)")
@@ -105,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         result = plan(problem.waypoints, problem.vehicle, sensor, selector, source=problem.source)
     doc = plan_document(result, avoidance)
     if args.output:
-        _write_problem_output(problem, args, sensor, env, doc)
+        _write_problem_output(problem, args, sensor, env)
     if args.plot:
         from ..plot import save_plan_plot
 
@@ -124,15 +123,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: float,
-                          env: Environment, doc: dict) -> None:
+                          env: Environment) -> None:
     out = FilePath(args.output)
-    if out.suffix.lower() == ".json":  # the plan document
-        out.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-        return
-    if out.suffix.lower() not in (".plan", ".waypoints"):
-        raise InputError(f"unsupported output format {out.suffix!r} (use .json for the plan, "
-                         ".plan or .waypoints for the smoothed mission)", source="argument",
-                         field="-o")
+    if not _is_mission_file(str(out)):
+        raise InputError(f"unsupported output format {out.suffix!r} (use one of "
+                         f"{', '.join(SUFFIXES)}; --json prints the plan document)",
+                         source="argument", field="-o")
     if args.transition != "auto":
         raise InputError("a forced --transition cannot be written as a mission",
                          source="argument", field="-o")
