@@ -3,6 +3,7 @@ point of the flight, DO_JUMP targets renumbered, speed changes change the turn r
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -139,7 +140,6 @@ def test_capacity_is_respected_or_refused():
 def test_plan_command_smooths_mission_files_end_to_end(tmp_path, capsys):
     """Problem → smoothed .plan → plan again from the file: the kept ends are the problem's
     waypoints, every new point lies on the planned path, and the JSON names every corner."""
-    import json
 
     from companion.cli import main
     from companion.mission.formats import read_file
@@ -268,3 +268,20 @@ def test_the_mission_sets_own_geofence_is_respected():
     assert min(math.hypot(q[0] - centre[0], q[1] - centre[1]) for q in samples) > radius
     plain_samples = [q for p in plain.pieces() for q in p.sample(0.5)]
     assert min(math.hypot(q[0] - centre[0], q[1] - centre[1]) for q in plain_samples) < radius
+
+
+def test_smoothing_a_smoothed_mission_is_flagged(tmp_path, capsys):
+    """plan → -o → plan again: the second pass meets densified arcs (gentle corners, short
+    legs), which the paper's step 7(d) turns into loops; the user is told."""
+    from companion.cli import main
+
+    once = tmp_path / "once.plan"
+    assert main(["plan", "missions/paper-table4.yaml", "-o", str(once)]) == 0
+    capsys.readouterr()
+    assert main(["plan", str(once), "--json", "--airspeed", "18", "--bank", "33.6"]) == 0
+    out, err = capsys.readouterr()
+    doc = json.loads(out)
+    assert doc["warnings"] and "smoothed already" in doc["warnings"][0]
+    assert "warning" in err and "smoothed already" in err
+    assert main(["plan", "missions/survey.plan", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["warnings"] == []

@@ -164,6 +164,8 @@ def _run_mission(args: argparse.Namespace) -> int:
                          1.0 / math.cos(math.radians(args.bank)))
     smoothed, result = smooth(original, settings)
     doc = smoothed_document(original, result)
+    for warning in result.warnings:
+        print(f"companion plan: warning: {warning}", file=sys.stderr)
     if args.output:
         write_file(smoothed, args.output)
     if args.plot:

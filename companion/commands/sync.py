@@ -122,7 +122,7 @@ async def sync(args: argparse.Namespace) -> SyncReport:
         summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in guidance.fixes),
                    f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
                    f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
-                   f"{guidance.acceptance_m} m"]
+                   f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in result.warnings)]
         if not result.runs:
             summary.append("no run of three or more plain waypoints to smooth")
         if args.dry_run or not result.runs:

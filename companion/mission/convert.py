@@ -35,9 +35,13 @@ from ..errors import InputError
 from ..geometry.combined import Plan, plan
 from ..geometry.fences import Fence, fence_from_item
 from ..geometry.pieces import Arc, Line, Piece, arc_between
+from ..geometry.transitions import Kind
 from ..geometry.vec import Vec3
 from ..geometry.vehicle import Vehicle
 from .model import TERRAIN_FRAMES, Cmd, Frame, Mission, MissionItem
+
+#: A loop at a corner turning less than this is the mark of an already densified mission.
+GENTLE_RAD = math.radians(30.0)
 
 #: Frames whose altitude is above home (relative) and above mean sea level.
 RELATIVE_FRAMES = frozenset({Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_RELATIVE_ALT_INT})
@@ -115,6 +119,21 @@ class Smoothed:
 
     def pieces(self) -> list[Piece]:
         return [p for sr in self.runs for p in sr.plan.path.pieces]
+
+    @property
+    def warnings(self) -> list[str]:
+        """Runs that look densified already: loops at gentle corners between short legs are
+        what the paper's selection (step 7(d)) gives a mission that was smoothed before."""
+        out = []
+        for sr in self.runs:
+            gentle = [tr for tr in sr.plan.transitions
+                      if tr.kind is Kind.LOOP and math.pi - tr.corner.beta_rad < GENTLE_RAD]
+            if gentle:
+                out.append(f"items {sr.run.nav[0]}–{sr.run.nav[-1]}: {len(gentle)} loop(s) at "
+                           f"corners that turn less than {math.degrees(GENTLE_RAD):.0f}° between "
+                           "short legs; this looks like a mission that was smoothed already "
+                           "(plan the original instead)")
+        return out
 
 
 def mission_from_waypoints(waypoints: Sequence[Vec3], home: Home) -> Mission:
