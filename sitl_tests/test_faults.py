@@ -170,9 +170,9 @@ def test_sync_over_a_30_percent_loss_link_flies_a_whole_verified_mission(run) ->
     obs = Observer(v.ports[2])
     try:
         wait_booted(obs)
-        res = run_companion(run.directory, "sync", [
+        res = run_companion(run.directory, "sync", [  # 15–115 s seen: timeouts are wall time
             "sync", "--connect", f"udpout:127.0.0.1:{v.ports[1]}", "--json",
-            "--state-dir", str(run.directory / "state")])
+            "--state-dir", str(run.directory / "state")], timeout_s=600.0)
         after = mavsdk_download(v.ports[0], attempts=10)
         if res.returncode == 0:
             doc = json.loads(res.stdout)
