@@ -347,8 +347,8 @@ def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifie
     rep = [0] + [1 + min(range(len(along)), key=lambda j, c=c: abs(along[j] - c))
                  for c in closest_s] + [len(points)]
     followers: dict[int, list[int]] = {}
-    for k in range(1, len(r.nav)):
-        followers.setdefault(rep[k - 1] + 1, []).extend(r.riders[k])
+    for k in range(1, len(r.nav)):  # (never past the run's last item, so none is dropped)
+        followers.setdefault(min(rep[k - 1] + 1, len(points)), []).extend(r.riders[k])
     first = seq_map[r.nav[0]]
     template = mission[r.nav[0]]
     new_seq = [first]
