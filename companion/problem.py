@@ -16,6 +16,7 @@ from .errors import InputError
 from .geometry.combined import validate_waypoints
 from .geometry.vec import Vec3
 from .geometry.vehicle import Vehicle
+from .mission.convert import Home
 
 TOP_KEYS = {"name", "frame", "origin", "vehicle", "sensor_range", "waypoints", "obstacles"}
 REQUIRED = ("vehicle", "sensor_range", "waypoints")
@@ -113,14 +114,8 @@ def parse_obstacles(value: Any, source: str, field: str = "obstacles") -> tuple[
 
 
 def _to_local(points: list, origin: Origin) -> list[Vec3]:
-    import pymap3d
-
-    out = []
-    for lat, lon, alt_rel in points:
-        e, n, _ = pymap3d.geodetic2enu(lat, lon, origin.alt_m, origin.lat_deg, origin.lon_deg,
-                                       origin.alt_m)
-        out.append((float(e), float(n), float(alt_rel)))
-    return out
+    home = Home(origin.lat_deg, origin.lon_deg, origin.alt_m)
+    return [(*home.east_north(lat, lon), float(alt_rel)) for lat, lon, alt_rel in points]
 
 
 def parse_problem(doc: Any, source: str) -> Problem:

@@ -64,12 +64,17 @@ class Home:
     def of(cls, item: MissionItem) -> Home:
         return cls(item.x / 1e7, item.y / 1e7, item.z)
 
+    def east_north(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        """Metres east and north of home (on home's altitude)."""
+        e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, self.alt_amsl_m, self.lat_deg,
+                                       self.lon_deg, self.alt_amsl_m)
+        return float(e), float(n)
+
     def to_local(self, item: MissionItem) -> Vec3:
         """ENU metres about home, z above home."""
-        e, n, _ = pymap3d.geodetic2enu(item.x / 1e7, item.y / 1e7, self.alt_amsl_m,
-                                       self.lat_deg, self.lon_deg, self.alt_amsl_m)
+        e, n = self.east_north(item.x / 1e7, item.y / 1e7)
         z = item.z if item.frame in RELATIVE_FRAMES else item.z - self.alt_amsl_m
-        return (float(e), float(n), float(z))
+        return (e, n, float(z))
 
     def to_global(self, p: Vec3, frame: int) -> tuple[int, int, float]:
         """(lat 1e-7°, lon 1e-7°, z in ``frame``) of the local point ``p``."""
