@@ -23,7 +23,14 @@ from typing import Any
 from .errors import InputError
 from .geometry.fences import Fence, fence_from_item
 from .geometry.obstacles import Cylinder
-from .problem import CylinderSpec, _mapping, _number, load_yaml, parse_obstacles
+from .problem import (
+    CylinderSpec,
+    _mapping,
+    _number,
+    check_document,
+    load_yaml,
+    parse_obstacles,
+)
 
 FENCE_TYPES = {"inclusion_polygon": 5001, "exclusion_polygon": 5002,
                "inclusion_circle": 5003, "exclusion_circle": 5004}
@@ -82,11 +89,7 @@ def parse_fence(value: Any, source: str, field: str) -> Fence:
 
 
 def parse_obstacle_field(doc: Any, source: str) -> ObstacleField:
-    if not isinstance(doc, dict):
-        raise InputError("the file must be a YAML mapping", source=source)
-    unknown = sorted(set(doc) - TOP_KEYS)
-    if unknown:
-        raise InputError(f"unknown key {unknown[0]!r}", source=source, field=unknown[0])
+    check_document(doc, TOP_KEYS, source)
     fences = doc.get("fences") or []
     if not isinstance(fences, list):
         raise InputError("must be a list of fences", source=source, field="fences")

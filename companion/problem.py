@@ -118,13 +118,19 @@ def _to_local(points: list, origin: Origin) -> list[Vec3]:
     return [(*home.east_north(lat, lon), float(alt_rel)) for lat, lon, alt_rel in points]
 
 
-def parse_problem(doc: Any, source: str) -> Problem:
-    """Validate a parsed YAML document (see contracts.md) into a :class:`Problem`."""
+def check_document(doc: Any, keys: set[str], source: str) -> dict:
+    """A parsed file's top level: a mapping with no key outside ``keys`` (else InputError)."""
     if not isinstance(doc, dict):
         raise InputError("the file must be a YAML mapping", source=source)
-    unknown = sorted(set(doc) - TOP_KEYS)
+    unknown = sorted(set(doc) - keys)
     if unknown:
         raise InputError(f"unknown key {unknown[0]!r}", source=source, field=unknown[0])
+    return doc
+
+
+def parse_problem(doc: Any, source: str) -> Problem:
+    """Validate a parsed YAML document (see contracts.md) into a :class:`Problem`."""
+    check_document(doc, TOP_KEYS, source)
     for k in REQUIRED:
         if k not in doc:
             raise InputError("missing required key", source=source, field=k)
