@@ -64,6 +64,9 @@ def check_plan(result, waypoints, vehicle, sensor_range):
             assert norm(sub(last.end_tangent, c.q2)) < 1e-6
         elif tr.kind is Kind.STRAIGHT:
             assert not tr.pieces and dot(c.q1, c.q2) > 0
+        # the path passes its waypoint at corner_s_m, as closely as the transition says
+        at = path.point_at(result.corner_s_m(i - 1))
+        assert abs(dist(at, w2) - tr.closest_m) < 1e-6
         # transitions leave and join on the legs
         assert _on_segment(tr.x0, c.w1, w2) and _on_segment(tr.xf, w2, waypoints[i + 1])
 

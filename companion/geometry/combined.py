@@ -137,6 +137,18 @@ class Plan:
     sensor_range_m: float
     transitions: tuple[Transition, ...]
     path: Path
+    first_pieces: tuple[int, ...]  #: index in ``path`` where each transition's pieces begin
+
+    def corner_s_m(self, i: int) -> float:
+        """Arc length along ``path`` of transition i's closest point to its waypoint (the
+        waypoint itself for a straight corner, where no piece of its own begins)."""
+        tr, k = self.transitions[i], self.first_pieces[i]
+        w2 = tr.corner.w2
+        if not tr.pieces:
+            return self.path.piece_start_s(k) if k < len(self.path) else self.path.length
+        best = min(((p.closest(w2), j) for j, p in enumerate(tr.pieces)),
+                   key=lambda cj: cj[0].distance)
+        return self.path.piece_start_s(k + best[1]) + best[0].s
 
     @property
     def vehicle(self) -> Vehicle:
@@ -204,6 +216,7 @@ def plan(waypoints: Sequence[Sequence[float]], vehicle: Vehicle | Sequence[Vehic
         raise InputError(f"{len(vehicles)} vehicles for {len(pts) - 2} corners", source=source,
                          field="vehicle")
     transitions: list[Transition] = []
+    first_pieces: list[int] = []
     pieces: list[Piece] = []
     start = pts[0]
     for i in range(1, len(pts) - 1):
@@ -217,9 +230,11 @@ def plan(waypoints: Sequence[Sequence[float]], vehicle: Vehicle | Sequence[Vehic
         x0 = tr.x0
         if dist(start, x0) > MIN_LINE_M:
             pieces.append(Line(start, x0))
+        first_pieces.append(len(pieces))
         pieces.extend(tr.pieces)
         transitions.append(tr)
         start = tr.xf
     if dist(start, pts[-1]) > MIN_LINE_M:
         pieces.append(Line(start, pts[-1]))
-    return Plan(pts, vehicles, float(sensor_range_m), tuple(transitions), Path(pieces))
+    return Plan(pts, vehicles, float(sensor_range_m), tuple(transitions), Path(pieces),
+                tuple(first_pieces))

@@ -346,7 +346,7 @@ def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifie
     NAV k started, i.e. when waypoint k − 1 was reached: they follow P[rep[k − 1] + 1].
     """
     path = p.path
-    closest_s = [path.closest(w).s for w in p.waypoints[1:-1]]
+    closest_s = [p.corner_s_m(i) for i in range(len(p.transitions))]
     points = list(densifier(_split(path.pieces, closest_s), budget))
     along = [s for _, s in points]
     rep = [0] + [1 + min(range(len(along)), key=lambda j, c=c: abs(along[j] - c))
