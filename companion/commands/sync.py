@@ -131,10 +131,7 @@ async def sync(args: argparse.Namespace) -> SyncReport:
         report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
                                  state_dir=state, label=f"sys{vehicle.system}",
                                  attempts=args.attempts)
-        back = await run(Download(MissionType.MISSION))
-        if not back.ok or back.mission is None:
-            raise LinkError(f"uploaded and verified, but the record read-back failed: {back}")
-        write_items_json(MissionSet(back.mission), uploaded_rec)
+        write_items_json(MissionSet(report.stored["mission"]), uploaded_rec)
         write_items_json(MissionSet(original), original_rec)
         doc.update(verified=True, backup=str(report.backup))
         summary.append(f"{len(original)} items → {len(smoothed.mission)} items, uploaded and "

@@ -65,11 +65,13 @@ def default_state_dir() -> Path:
 
 @dataclass(frozen=True, slots=True)
 class PushReport:
-    """A verified push: the backup's path and, per list written, the item count."""
+    """A verified push: the backup's path and, per list written, the item count and what the
+    vehicle read back (verified against what was sent)."""
 
     backup: Path
     written: dict[str, int]
     normalised: int  #: items the vehicle stores in its own documented form (not as sent)
+    stored: dict[str, Mission]
 
 
 def _name(t: MissionType) -> str:
@@ -83,17 +85,18 @@ async def _download(run: Runner, t: MissionType) -> Mission:
     return out.mission
 
 
-async def _write_and_verify(run: Runner, mission: Mission, dialect: Dialect) -> list[str]:
-    """Upload and read back; the problems found (empty: verified)."""
+async def _write_and_verify(run: Runner, mission: Mission,
+                            dialect: Dialect) -> tuple[list[str], Mission | None]:
+    """Upload and read back; the problems found (empty: verified) and what was read back."""
     up = await run(Upload(mission))
     try:
         back = await _download(run, mission.mission_type)
     except LinkError as e:
-        return [f"upload: {up}", str(e)] if not up.ok else [str(e)]
+        return ([f"upload: {up}", str(e)] if not up.ok else [str(e)]), None
     diffs = mismatches(mission, back, dialect)
     if not up.ok:
-        return [str(up), *diffs]
-    return diffs
+        return [str(up), *diffs], back
+    return diffs, back
 
 
 async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
@@ -116,14 +119,17 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
         backup_set, state / "backups" / f"{label}-{stamp}-{time.time_ns() % 10**9:09d}.json",
         saved_utc=stamp, lists=[_name(t) for t in types])
     written: list[MissionType] = []
+    stored: dict[str, Mission] = {}
     for t in types:
         written.append(t)
-        problems = await _write_and_verify(run, new.by_type(t), dialect)
-        if problems:
+        problems, back = await _write_and_verify(run, new.by_type(t), dialect)
+        if problems or back is None:
             raise LinkError(await _restore(run, old, written, dialect, backup, t, problems,
                                            restore_attempts))
+        stored[_name(t)] = back
     normalised = sum(len(normalised_items(new.by_type(t), dialect)) for t in types)
-    return PushReport(backup, {_name(t): len(new.by_type(t)) for t in types}, normalised)
+    return PushReport(backup, {_name(t): len(new.by_type(t)) for t in types}, normalised,
+                      stored)
 
 
 async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[MissionType],
@@ -142,7 +148,7 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
                          f"({len(old[t])} items, verified against the backup {backup})")
             continue
         for _ in range(attempts):
-            restore_problems = await _write_and_verify(run, old[t], dialect)
+            restore_problems, _ = await _write_and_verify(run, old[t], dialect)
             if not restore_problems:
                 break
         if restore_problems:
