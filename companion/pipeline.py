@@ -52,14 +52,6 @@ class SmoothingSettings:
                 raise InputError(f"out of range: {value!r}", source="settings", field=name)
         Vehicle(self.airspeed_mps, self.max_load_factor)  # validates both
 
-    @classmethod
-    def from_bank(cls, sensor_range_m: float, airspeed_mps: float, bank_deg: float,
-                  **kw) -> SmoothingSettings:
-        if not (math.isfinite(bank_deg) and 0.0 < bank_deg < 89.0):
-            raise InputError(f"bank must be between 0 and 89°, got {bank_deg}",
-                             source="settings", field="bank")
-        return cls(sensor_range_m, airspeed_mps, 1.0 / math.cos(math.radians(bank_deg)), **kw)
-
 
 def _densifier(settings: SmoothingSettings):
     def points(pieces: Sequence[Piece], budget: int) -> list[tuple[Vec3, float]]:

@@ -12,6 +12,7 @@ from ..errors import InputError
 from ..geometry.avoidance import Environment, plan_avoiding
 from ..geometry.combined import forced, plan, select
 from ..geometry.transitions import Kind
+from ..geometry.vehicle import Vehicle
 from ..mission.convert import Home, mission_from_waypoints
 from ..mission.formats import SUFFIXES, read_file, write_file
 from ..mission.model import MissionSet
@@ -160,8 +161,9 @@ def _run_mission(args: argparse.Namespace) -> int:
                          field="--bank")
     original = read_file(args.mission)
     env = _environment((), args)
-    settings = _settings(args, _sensor_range(args, 40.0), env, args.airspeed,
-                         1.0 / math.cos(math.radians(args.bank)))
+    vehicle = Vehicle.from_bank(args.airspeed, math.radians(args.bank))
+    settings = _settings(args, _sensor_range(args, 40.0), env, vehicle.airspeed_mps,
+                         vehicle.max_load_factor)
     smoothed, result = smooth(original, settings)
     doc = smoothed_document(original, result)
     for warning in result.warnings:

@@ -25,6 +25,7 @@ takes the larger radius.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -97,10 +98,10 @@ class Run:
 
 @dataclass(frozen=True, slots=True)
 class SmoothedRun:
+    """A run and its plan; where its items went is in :attr:`Smoothed.seq_map`."""
+
     run: Run
     plan: Plan
-    first_seq: int  #: new seq of the run's first waypoint
-    representatives: tuple[int, ...]  #: new seq of the point standing for each waypoint
 
 
 @dataclass(frozen=True, slots=True)
@@ -349,14 +350,12 @@ def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifie
     closest_s = [p.corner_s_m(i) for i in range(len(p.transitions))]
     points = list(densifier(_split(path.pieces, closest_s), budget))
     along = [s for _, s in points]
-    rep = [0] + [1 + min(range(len(along)), key=lambda j, c=c: abs(along[j] - c))
-                 for c in closest_s] + [len(points)]
+    rep = [0] + [1 + _nearest(along, c) for c in closest_s] + [len(points)]
     followers: dict[int, list[int]] = {}
     for k in range(1, len(r.nav)):  # (never past the run's last item, so none is dropped)
         followers.setdefault(min(rep[k - 1] + 1, len(points)), []).extend(r.riders[k])
-    first = seq_map[r.nav[0]]
     template = mission[r.nav[0]]
-    new_seq = [first]
+    new_seq = [seq_map[r.nav[0]]]
 
     def place(riders: Sequence[int]) -> None:
         for s in riders:
@@ -374,7 +373,14 @@ def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifie
         new_seq.append(len(out))
         out.append(item)
         place(followers.get(j, ()))
-    reps = tuple(new_seq[i] for i in rep)
     for k, seq in enumerate(r.nav[1:], start=1):
-        seq_map[seq] = reps[k]
-    return SmoothedRun(r, p, first, reps)
+        seq_map[seq] = new_seq[rep[k]]
+    return SmoothedRun(r, p)
+
+
+def _nearest(sorted_s: Sequence[float], s: float) -> int:
+    """Index of the value of ``sorted_s`` nearest to ``s``."""
+    j = bisect.bisect_left(sorted_s, s)
+    if j == len(sorted_s) or (j > 0 and s - sorted_s[j - 1] <= sorted_s[j] - s):
+        return j - 1
+    return j
