@@ -10,7 +10,7 @@ import math
 
 from companion.demo_mission import HOME, demo_mission
 from companion.mission.dialect import Dialect, mismatches
-from companion.mission.formats import write_plan
+from companion.mission.formats import read_file, write_plan
 from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
 
 from .harness import (
@@ -173,7 +173,14 @@ def test_sync_over_a_30_percent_loss_link_flies_a_whole_verified_mission(run) ->
         res = run_companion(run.directory, "sync", [  # 15–115 s seen: timeouts are wall time
             "sync", "--connect", f"udpout:127.0.0.1:{v.ports[1]}", "--json",
             "--state-dir", str(run.directory / "state")], timeout_s=600.0)
-        after = mavsdk_download(v.ports[0], attempts=10)
+        # read back what the vehicle has with companion pull and many transfer attempts:
+        # MAVSDK's download gives up on a 38-item mission at this loss most of the time
+        # (≈ 0.93^38); the flight log below checks the vehicle's side independently
+        pulled = run_companion(run.directory, "pull", [
+            "pull", "--connect", f"udpout:127.0.0.1:{v.ports[0]}", "--attempts", "20",
+            "-o", str(run.directory / "after.json")], timeout_s=600.0)
+        assert pulled.returncode == 0, pulled.stderr
+        after = read_file(run.directory / "after.json").mission
         if res.returncode == 0:
             doc = json.loads(res.stdout)
             assert doc["verified"] is True and len(after) == doc["uploaded_items"]
