@@ -15,10 +15,10 @@ import time
 
 from plan_bench import random_mission  # the same random missions as the planner benchmark
 
-from companion.geometry.combined import plan
-from companion.geometry.densify import densify
 from companion.geometry.pieces import Arc, Piece
-from companion.geometry.vehicle import Vehicle
+from companion.planning.combined import plan
+from companion.planning.densify import densify
+from companion.planning.vehicle import Vehicle
 
 VEHICLE = Vehicle(18.0, 1.2002)
 

@@ -1,7 +1,7 @@
 """Mission transfer speed against the protocol's lower bound (items × round trip).
 
 1. Loopback UDP on 127.0.0.1, through the real pymavlink transport: the scripted ArduPilot
-   vehicle (companion.link.vehicle_server) and MAVSDK's MissionRawServer.
+   vehicle (companion.sim.vehicle_server) and MAVSDK's MissionRawServer.
 2. A simulated 57,600-baud radio with 50 ms latency each way (simulated time, sans-IO machines):
    the bound is items × (2 × latency + request and item serialisation time).
 
@@ -21,7 +21,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from companion.link.connection import MavlinkLink  # noqa: E402
-from companion.link.vehicle_server import VehicleServer  # noqa: E402
 from companion.mission.messages import Item, ItemRequest  # noqa: E402
 from companion.mission.model import Mission, MissionItem  # noqa: E402
 from companion.mission.protocol import Download, Transfer, Upload  # noqa: E402
@@ -30,6 +29,7 @@ from companion.sim.ardupilot_mission import (  # noqa: E402
     ArduPilotMissionVehicle,
 )
 from companion.sim.channel import LinkModel, SimulatedChannel, wire_bytes  # noqa: E402
+from companion.sim.vehicle_server import VehicleServer  # noqa: E402
 
 N = 655
 HOME = (-353632622, 1491652374, 584.0)

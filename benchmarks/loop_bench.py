@@ -13,8 +13,8 @@ import math
 import random
 import time
 
-from companion.geometry.loops3d import DEFAULT_S1_SAMPLES, nonplanar_loop, nonplanar_loop_at
 from companion.geometry.vec import Vec3, any_perpendicular, axpy, scale, unit
+from companion.planning.loops3d import DEFAULT_S1_SAMPLES, nonplanar_loop, nonplanar_loop_at
 
 W2: Vec3 = (0.0, 0.0, 100.0)
 RADIUS_M = 80.0

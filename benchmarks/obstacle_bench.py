@@ -18,11 +18,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from companion.errors import InfeasibleError  # noqa: E402
-from companion.geometry.avoidance import Environment, plan_avoiding  # noqa: E402
-from companion.geometry.obstacles import Cylinder  # noqa: E402
 from companion.geometry.pieces import Arc  # noqa: E402
 from companion.geometry.vec import add, any_perpendicular, cross, scale, unit  # noqa: E402
-from companion.geometry.vehicle import Vehicle  # noqa: E402
+from companion.planning.avoidance import Environment, plan_avoiding  # noqa: E402
+from companion.planning.obstacles import Cylinder  # noqa: E402
+from companion.planning.vehicle import Vehicle  # noqa: E402
 
 VEHICLE = Vehicle(18.0, 1.2002)
 DENSITY_PER_KM2 = 400.0

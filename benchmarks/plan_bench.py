@@ -9,9 +9,9 @@ import math
 import random
 import time
 
-from companion.geometry.combined import plan
-from companion.geometry.transitions import Corner
-from companion.geometry.vehicle import Vehicle
+from companion.planning.combined import plan
+from companion.planning.transitions import Corner
+from companion.planning.vehicle import Vehicle
 
 TABLE4 = [(0, 0, 0), (200, 200, 100), (500, -500, 150), (800, 500, 150), (300, 470, 200),
           (400, 430, 215)]
@@ -68,7 +68,7 @@ def main() -> None:
               f"({per / per_corner[100]:.2f}× the 100-waypoint cost per corner)")
 
     try:
-        from companion.geometry.combined import nonplanar_loop
+        from companion.planning.combined import nonplanar_loop
         corner = Corner.make((0, 0, 0), (300, 0, 100), (0, 0, 0), VEHICLE)
         t = best_of(lambda: nonplanar_loop(corner), repeat=5, number=20)
         print(f"non-planar loop (180° reversal): {t * 1e3:.3f} ms")

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import time
 
-from companion.sim.guidance import ArduPlaneParams
-from companion.sim.mission_runner import fly_mission
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import fly_mission
 from tests.sitl_tracking import flights, nav_items, start_state
 
 

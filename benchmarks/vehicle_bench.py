@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 
-from companion.demo_mission import demo_mission
+from companion.mission.demo_mission import demo_mission
 from companion.mission.protocol import Upload
 from companion.sim.vehicle import Mode, SimVehicle
 from tests.test_sim_vehicle import Bench

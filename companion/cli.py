@@ -7,7 +7,7 @@ import argparse
 import importlib
 import sys
 
-from .errors import CompanionError
+from companion.errors import CompanionError
 
 #: Subcommand modules under ``companion.commands``, in the order ``--help`` lists them.
 COMMANDS = ("plan", "pull", "push", "sync", "replay", "demo", "sim")

@@ -11,15 +11,15 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from .errors import InputError
-from .geometry.avoidance import Environment, plan_avoiding
-from .geometry.combined import Plan, plan
-from .geometry.densify import densify
-from .geometry.pieces import Piece
-from .geometry.vec import Vec3
-from .geometry.vehicle import Vehicle
-from .mission.convert import Home, Smoothed, fences_from_mission, smooth_mission
-from .mission.model import MissionSet
+from companion.errors import InputError
+from companion.geometry.pieces import Piece
+from companion.geometry.vec import Vec3
+from companion.mission.convert import Home, Smoothed, fences_from_mission, smooth_mission
+from companion.mission.model import MissionSet
+from companion.planning.avoidance import Environment, plan_avoiding
+from companion.planning.combined import Plan, plan
+from companion.planning.densify import densify
+from companion.planning.vehicle import Vehicle
 
 
 @dataclass(frozen=True, slots=True)

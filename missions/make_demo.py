@@ -1,4 +1,4 @@
-"""Write ``missions/demo.plan`` (:func:`companion.demo_mission.demo_mission`). Run from the
+"""Write ``missions/demo.plan`` (:func:`companion.mission.demo_mission.demo_mission`). Run from the
 repository root: ``python missions/make_demo.py``."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from companion.demo_mission import demo_mission  # noqa: E402
+from companion.mission.demo_mission import demo_mission  # noqa: E402
 from companion.mission.formats import write_plan  # noqa: E402
 from companion.mission.model import MissionSet  # noqa: E402
 

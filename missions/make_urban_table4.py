@@ -18,11 +18,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from companion.errors import InfeasibleError  # noqa: E402
-from companion.geometry.avoidance import Environment, plan_avoiding  # noqa: E402
-from companion.geometry.combined import plan  # noqa: E402
-from companion.geometry.obstacles import Cylinder  # noqa: E402
 from companion.geometry.pieces import Line  # noqa: E402
-from companion.problem import load_problem  # noqa: E402
+from companion.mission.problem import load_problem  # noqa: E402
+from companion.planning.avoidance import Environment, plan_avoiding  # noqa: E402
+from companion.planning.combined import plan  # noqa: E402
+from companion.planning.obstacles import Cylinder  # noqa: E402
 
 SEED = 2017
 COUNT = 240

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 
-from companion.demo_mission import demo_mission
+from companion.mission.demo_mission import demo_mission
 from companion.mission.model import Cmd
 
 from .harness import Observer, run_companion, start_vehicle

@@ -8,8 +8,8 @@ from __future__ import annotations
 import json
 import math
 
-from companion.demo_mission import HOME, demo_mission
-from companion.mission.dialect import Dialect, mismatches
+from companion.autopilot.storage import Dialect, mismatches
+from companion.mission.demo_mission import HOME, demo_mission
 from companion.mission.formats import read_file, write_plan
 from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
 
@@ -26,7 +26,7 @@ from .harness import (
 #: At 30 % loss each way a request/answer round trip fails half the time, so with the spec's
 #: 5 retries per message a single item is lost for good with p = 0.51**6 ≈ 1.8 %, and a sync
 #: moves ≈ 130 items: the client starts a timed-out transfer again (``--attempts``) and repeats
-#: the restore until it verifies (companion/mission/safe_write.py).
+#: the restore until it verifies (companion/link/safe_write.py).
 
 
 def circle_mission(points: int = 24, radius_m: float = 400.0) -> Mission:

@@ -14,10 +14,10 @@ import math
 from functools import cache, lru_cache
 from pathlib import Path
 
+from companion.autopilot.flight_model import AircraftState
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import FlightResult, NavWaypoint, TrackSample, fly_mission
 from companion.geometry.tracking import TrackComparison, compare_track
-from companion.sim.flight import AircraftState
-from companion.sim.guidance import ArduPlaneParams
-from companion.sim.mission_runner import FlightResult, NavWaypoint, TrackSample, fly_mission
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "arduplane-sitl-tracking"

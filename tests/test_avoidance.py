@@ -14,14 +14,14 @@ from hypothesis import strategies as st
 
 from companion.cli import main
 from companion.errors import InfeasibleError, InputError
-from companion.geometry.avoidance import Environment, plan_avoiding
-from companion.geometry.combined import plan
-from companion.geometry.fences import PolygonFence
-from companion.geometry.obstacles import Cylinder
 from companion.geometry.pieces import Line
-from companion.geometry.transitions import Kind
-from companion.obstacle_field import load_obstacle_field
-from companion.problem import load_problem
+from companion.mission.obstacle_field import load_obstacle_field
+from companion.mission.problem import load_problem
+from companion.planning.avoidance import Environment, plan_avoiding
+from companion.planning.combined import plan
+from companion.planning.fences import PolygonFence
+from companion.planning.obstacles import Cylinder
+from companion.planning.transitions import Kind
 
 ROOT = Path(__file__).resolve().parent.parent
 TABLE4 = ROOT / "missions" / "paper-table4.yaml"

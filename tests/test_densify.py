@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from companion.geometry.densify import MAX_PART_RAD, densify, sagitta_m
 from companion.geometry.pieces import Arc, Line
 from companion.geometry.vec import axpy, dist, dot, sub
+from companion.planning.densify import MAX_PART_RAD, densify, sagitta_m
 
 from .test_pieces import arcs
 

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from companion.geometry.fences import CircleFence, PolygonFence, fence_from_item
 from companion.geometry.pieces import Arc, Line
+from companion.planning.fences import CircleFence, PolygonFence, fence_from_item
 
 MM = 1e-3
 SQUARE = ((0.0, 0.0), (100.0, 0.0), (100.0, 100.0), (0.0, 100.0))

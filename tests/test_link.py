@@ -8,10 +8,10 @@ import pytest
 
 from companion.errors import LinkError
 from companion.link.connection import MavlinkLink, signing_key
-from companion.link.vehicle_server import VehicleServer
 from companion.mission.model import Mission
 from companion.mission.protocol import Download, Result, Timeouts
 from companion.sim.ardupilot_mission import ArduPilotMissionVehicle
+from companion.sim.vehicle_server import VehicleServer
 from tests.test_mission_cli import free_port
 
 FAST = Timeouts(default_s=0.1, item_s=0.05, retries=2)

@@ -13,7 +13,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import least_squares
 
-from companion.geometry.loops3d import (
+from companion.geometry.pieces import max_joint_error
+from companion.geometry.vec import any_perpendicular, axpy, dist, dot, norm, scale, sub, unit
+from companion.planning.loops3d import (
     RESIDUAL_M,
     NonplanarLoop,
     nonplanar_loop,
@@ -22,10 +24,8 @@ from companion.geometry.loops3d import (
     plane_frame,
     plane_normal,
 )
-from companion.geometry.pieces import max_joint_error
-from companion.geometry.transitions import Corner, planar_loop
-from companion.geometry.vec import any_perpendicular, axpy, dist, dot, norm, scale, sub, unit
-from companion.geometry.vehicle import Vehicle
+from companion.planning.transitions import Corner, planar_loop
+from companion.planning.vehicle import Vehicle
 
 from .strategies import unit_vectors
 

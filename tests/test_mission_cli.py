@@ -1,5 +1,5 @@
 """``companion pull`` and ``companion push`` end to end over UDP on 127.0.0.1, against the
-scripted ArduPilot vehicle served by :class:`companion.link.vehicle_server.VehicleServer`."""
+scripted ArduPilot vehicle served by :class:`companion.sim.vehicle_server.VehicleServer`."""
 
 from __future__ import annotations
 
@@ -12,12 +12,12 @@ from pathlib import Path
 
 import pytest
 
+from companion.autopilot.storage import Dialect, mismatches
 from companion.cli import main
-from companion.link.vehicle_server import VehicleServer
-from companion.mission.dialect import Dialect, mismatches
 from companion.mission.formats import read_file, read_plan
 from companion.mission.model import MissionType
 from companion.sim.ardupilot_mission import ArduPilotMissionConfig, ArduPilotMissionVehicle
+from companion.sim.vehicle_server import VehicleServer
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 

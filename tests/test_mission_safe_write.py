@@ -8,13 +8,13 @@ from pathlib import Path
 
 import pytest
 
+from companion.autopilot.storage import Dialect, mismatches
 from companion.errors import LinkError
-from companion.mission.dialect import Dialect, mismatches
+from companion.link.safe_write import safe_push
 from companion.mission.formats import read_file, read_plan
 from companion.mission.messages import Ack, Count, Item, MissionResult
 from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import Outcome, Result, Transfer, Upload, Work
-from companion.mission.safe_write import safe_push
 from companion.sim.ardupilot_mission import ArduPilotMissionVehicle
 from companion.sim.channel import SimulatedChannel
 

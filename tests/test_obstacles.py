@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from companion.geometry.exact import Curve
-from companion.geometry.obstacles import Cylinder
 from companion.geometry.pieces import Arc, Line
 from companion.geometry.spatial_index import GridIndex, piece_bbox
 from companion.geometry.vec import add, cross, dot, scale, sub, unit
+from companion.planning.obstacles import Cylinder
 
 MM = 1e-3
 

@@ -9,11 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.geometry.exact import Curve
-from companion.geometry.fences import CircleFence, PolygonFence
-from companion.geometry.obstacles import Cylinder
 from companion.geometry.pieces import Arc, Line, Piece
 from companion.geometry.spatial_index import piece_bbox
 from companion.geometry.vec import add, any_perpendicular, cross, norm, scale, unit
+from companion.planning.fences import CircleFence, PolygonFence
+from companion.planning.obstacles import Cylinder
 
 SAMPLES = 4001
 

@@ -10,7 +10,7 @@ import pytest
 from companion.cli import main
 from companion.geometry.pieces import piece_from_dict
 from companion.geometry.vec import dist
-from companion.geometry.vehicle import Vehicle
+from companion.planning.vehicle import Vehicle
 
 TOL = 0.0005  # ±0.05 %
 

@@ -7,11 +7,11 @@ import math
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from companion.geometry.combined import forced, plan
 from companion.geometry.pieces import Arc, Line, max_joint_error
-from companion.geometry.transitions import Kind
 from companion.geometry.vec import dist, dot, norm, sub
-from companion.geometry.vehicle import Vehicle
+from companion.planning.combined import forced, plan
+from companion.planning.transitions import Kind
+from companion.planning.vehicle import Vehicle
 
 from .strategies import waypoint_sets
 
@@ -95,7 +95,7 @@ def test_forced_kinds_hold_the_same_invariants(waypoints, vehicle, kind):
 @given(waypoint_sets(min_size=3, max_size=3, turns=("random", "acute", "gentle", "steep")),
        vehicles, st.floats(1.0, 200.0))
 def test_gamma_passes_at_exactly_d_gamma(waypoints, vehicle, d_gamma):
-    from companion.geometry.transitions import Corner, gamma1, gamma2
+    from companion.planning.transitions import Corner, gamma1, gamma2
 
     corner = Corner.make(*waypoints, vehicle)
     for build in (gamma1, gamma2):

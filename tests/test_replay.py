@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main
-from companion.demo_mission import HOME
-from companion.flight_log import read_tlog
 from companion.link import codec
+from companion.link.flight_log import read_tlog
+from companion.mission.demo_mission import HOME
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
 from companion.mission.protocol import Download, Upload
 from companion.sim.vehicle import Mode, SimVehicle, TlogWriter

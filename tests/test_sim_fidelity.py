@@ -14,12 +14,12 @@ from functools import cache
 
 import pytest
 
-from companion.geometry.combined import plan
-from companion.geometry.guidance_plan import GuidancePlan, GuidanceSettings, densify, derive
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, densify, derive
+from companion.autopilot.mission_runner import NavWaypoint, fly_mission
 from companion.geometry.tracking import TrackComparison, compare_track
-from companion.geometry.vehicle import Vehicle
-from companion.sim.guidance import ArduPlaneParams
-from companion.sim.mission_runner import NavWaypoint, fly_mission
+from companion.planning.combined import plan
+from companion.planning.vehicle import Vehicle
 from tests.sitl_tracking import between, flights, start_state
 
 #: the flights' altitude band is 100–315 m above a home at 584 m AMSL

@@ -10,13 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.errors import InputError
-from companion.geometry.atmosphere import eas2tas
-from companion.geometry.guidance_plan import GuidanceSettings, chord_for_sagitta, densify, derive
-from companion.geometry.pieces import Arc, Line
-from companion.geometry.tracking import as_pieces, closest_approach_m, compare_track, crosstrack_m
-from companion.sim import guidance as gd
-from companion.sim.flight import (
+from companion.autopilot import guidance as gd
+from companion.autopilot.flight_model import (
     CALM,
     AircraftState,
     Airframe,
@@ -24,7 +19,12 @@ from companion.sim.flight import (
     Wind,
     step,
 )
-from companion.sim.mission_runner import ChangeSpeed, Jump, NavWaypoint, fly_mission
+from companion.autopilot.guidance_plan import GuidanceSettings, chord_for_sagitta, densify, derive
+from companion.autopilot.mission_runner import ChangeSpeed, Jump, NavWaypoint, fly_mission
+from companion.errors import InputError
+from companion.geometry.pieces import Arc, Line
+from companion.geometry.tracking import as_pieces, closest_approach_m, compare_track, crosstrack_m
+from companion.planning.atmosphere import eas2tas
 
 PARAMS = gd.ArduPlaneParams()
 AIRFRAME = Airframe()

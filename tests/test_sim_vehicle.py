@@ -11,9 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.demo_mission import HOME, demo_mission
 from companion.errors import InputError
 from companion.link import codec
+from companion.mission.demo_mission import HOME, demo_mission
 from companion.mission.formats import read_plan
 from companion.mission.messages import MissionResult
 from companion.mission.model import Cmd, Frame, Mission, MissionItem

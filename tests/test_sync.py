@@ -71,7 +71,7 @@ def test_pull_plan_push_round_trip_keeps_every_item_and_jump(tmp_path: Path, cap
     """The ground-station workflow: pull the vehicle's mission to a file, smooth the file with
     `companion plan -o`, push the result. Every item that was not a replaced waypoint is on the
     vehicle as it was (ArduPilot's stored form), in order, and the jump lands on the same item."""
-    from companion.mission.dialect import ardupilot_stored_form
+    from companion.autopilot.storage import ardupilot_stored_form
     from companion.mission.formats import read_file
 
     v = plane(boot_busy_s=0.0)

@@ -2,13 +2,13 @@
 
 1. start the simulated ArduPlane (:mod:`companion.sim.vehicle`) on 127.0.0.1, its clock
    ``--speedup`` times faster than real time, recording a tlog;
-2. upload the bundled mission (:mod:`companion.demo_mission`, also ``missions/demo.plan``:
+2. upload the bundled mission (:mod:`companion.mission.demo_mission`, also ``missions/demo.plan``:
    autopilot-facts.md "Tracking") as a ground station would: a plain MAVLink upload,
    retried while the vehicle is still booting;
 3. ``companion sync``: read the vehicle's guidance parameters and mission, plan, densify,
    push verified (:func:`sync_vehicle`, one call);
 4. arm, AUTO, fly until the mission ends in RTL;
-5. read the tlog back (:mod:`companion.flight_log`) and print, per corner, the planned and
+5. read the tlog back (:mod:`companion.link.flight_log`) and print, per corner, the planned and
    flown closest approach and the cross-track error against the planned pieces; write the plot.
 
 ``--json`` prints one document: the sync fields of contracts.md plus per waypoint
@@ -29,21 +29,21 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..demo_mission import demo_mission
-from ..errors import InputError, LinkError
-from ..flight_log import compare_flight, nearest_item_seq, read_tlog
-from ..geometry.pieces import Line
-from ..geometry.tracking import as_pieces
-from ..link.connection import MavlinkLink
-from ..mission.convert import Home
-from ..mission.formats import read_plan
-from ..mission.messages import MissionResult
-from ..mission.model import Cmd, Mission
-from ..mission.protocol import Upload
-from ..sim.scenario import Scenario
-from ..sim.vehicle import Mode, SimVehicle, VehicleServer
-from ..track_plot import save_track_plot
-from . import sync as sync_command
+from companion.commands import sync as sync_command
+from companion.commands.track_plot import save_track_plot
+from companion.errors import InputError, LinkError
+from companion.geometry.pieces import Line
+from companion.geometry.tracking import as_pieces
+from companion.link.connection import MavlinkLink
+from companion.link.flight_log import compare_flight, nearest_item_seq, read_tlog
+from companion.mission.convert import Home
+from companion.mission.demo_mission import demo_mission
+from companion.mission.formats import read_plan
+from companion.mission.messages import MissionResult
+from companion.mission.model import Cmd, Mission
+from companion.mission.protocol import Upload
+from companion.sim.scenario import Scenario
+from companion.sim.vehicle import Mode, SimVehicle, VehicleServer
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -8,19 +8,19 @@ import math
 import sys
 from pathlib import Path as FilePath
 
-from ..errors import InputError
-from ..geometry.avoidance import Environment, plan_avoiding
-from ..geometry.combined import forced, plan, select
-from ..geometry.transitions import Kind
-from ..geometry.vehicle import Vehicle
-from ..mission.convert import Home, mission_from_waypoints
-from ..mission.formats import SUFFIXES, read_file, write_file
-from ..mission.model import MissionSet
-from ..obstacle_field import cylinders_from_specs, load_obstacle_field
-from ..pipeline import SmoothingSettings, environment_for, smooth, smoothed_document
-from ..problem import Problem, load_problem
-from ..report import plan_document, plan_summary
-from .options import add_densify_arguments
+from companion.commands.options import add_densify_arguments
+from companion.commands.report import plan_document, plan_summary
+from companion.errors import InputError
+from companion.mission.convert import Home, mission_from_waypoints
+from companion.mission.formats import SUFFIXES, read_file, write_file
+from companion.mission.model import MissionSet
+from companion.mission.obstacle_field import cylinders_from_specs, load_obstacle_field
+from companion.mission.problem import Problem, load_problem
+from companion.pipeline import SmoothingSettings, environment_for, smooth, smoothed_document
+from companion.planning.avoidance import Environment, plan_avoiding
+from companion.planning.combined import forced, plan, select
+from companion.planning.transitions import Kind
+from companion.planning.vehicle import Vehicle
 
 TRANSITIONS = ("auto", "simple", "gamma1", "gamma2", "loop")
 
@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         _write_problem_output(problem, args, sensor, env)
     if args.plot:
-        from ..plot import save_plan_plot
+        from companion.commands.plot import save_plan_plot
 
         save_plan_plot(result, args.plot, title=f"{problem.name}: {result.length_m:.1f} m",
                        environment=env if env else None)
@@ -171,7 +171,7 @@ def _run_mission(args: argparse.Namespace) -> int:
     if args.output:
         write_file(smoothed, args.output)
     if args.plot:
-        from ..plot import save_plan_plot
+        from companion.commands.plot import save_plan_plot
 
         save_plan_plot([sr.plan for sr in result.runs], args.plot,
                        title=FilePath(args.mission).name,

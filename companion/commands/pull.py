@@ -7,12 +7,12 @@ import asyncio
 import sys
 from pathlib import Path
 
-from ..errors import InputError, LinkError
-from ..link.session import add_link_arguments, open_vehicle
-from ..mission.formats import SUFFIXES, write_file
-from ..mission.model import Mission, MissionSet, MissionType
-from ..mission.protocol import Download
-from ..mission.safe_write import retrying
+from companion.errors import InputError, LinkError
+from companion.link.safe_write import retrying
+from companion.link.session import add_link_arguments, open_vehicle
+from companion.mission.formats import SUFFIXES, write_file
+from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.protocol import Download
 
 
 def register(sub: argparse._SubParsersAction) -> None:

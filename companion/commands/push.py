@@ -1,5 +1,5 @@
 """``companion push FILE --connect URL``: a verified upload (backup, write, read back,
-restore on any failure; see :mod:`companion.mission.safe_write`)."""
+restore on any failure; see :mod:`companion.link.safe_write`)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import argparse
 import asyncio
 from pathlib import Path
 
-from ..link.session import add_link_arguments, dialect_of, open_vehicle
-from ..mission.formats import SUFFIXES, read_file
-from ..mission.model import MissionSet, MissionType
-from ..mission.safe_write import PushReport, default_state_dir, safe_push
+from companion.link.safe_write import PushReport, default_state_dir, safe_push
+from companion.link.session import add_link_arguments, dialect_of, open_vehicle
+from companion.mission.formats import SUFFIXES, read_file
+from companion.mission.model import MissionSet, MissionType
 
 
 def register(sub: argparse._SubParsersAction) -> None:

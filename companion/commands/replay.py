@@ -1,7 +1,7 @@
 """``companion replay FILE.tlog``: what was on the vehicle, what was flown, and how closely.
 
 Rebuilds the mission from the log's mission traffic and the track from GLOBAL_POSITION_INT
-(:mod:`companion.flight_log`), then reports per waypoint the planned and flown closest approach
+(:mod:`companion.link.flight_log`), then reports per waypoint the planned and flown closest approach
 and the cross-track error (max, RMS) against the plan: by default the straight legs of the
 mission on the vehicle; with ``--plan FILE.json`` (a ``companion plan --json`` or
 ``sync --json`` document) its planned pieces, the corners being that document's waypoints.
@@ -15,8 +15,11 @@ import sys
 from pathlib import Path as FilePath
 from typing import Any
 
-from ..errors import InputError
-from ..flight_log import (
+from companion.errors import InputError
+from companion.geometry.pieces import Piece
+from companion.geometry.tracking import TrackComparison, as_pieces
+from companion.geometry.vec import Vec3
+from companion.link.flight_log import (
     RecordedFlight,
     WaypointResult,
     compare_flight,
@@ -25,9 +28,6 @@ from ..flight_log import (
     polyline,
     read_tlog,
 )
-from ..geometry.pieces import Piece
-from ..geometry.tracking import TrackComparison, as_pieces
-from ..geometry.vec import Vec3
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     flight = read_tlog(args.tlog)
     pieces, rows, comparison = analyse(flight, args.plan)
     if args.plot:
-        from ..track_plot import save_track_plot
+        from companion.commands.track_plot import save_track_plot
 
         save_track_plot(pieces, flight.track, [(r.index, r.position) for r in rows], args.plot,
                         title=FilePath(args.tlog).name)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 
-from ..sim.process import add_arguments, serve
+from companion.sim.process import add_arguments, serve
 
 
 def register(sub: argparse._SubParsersAction) -> None:

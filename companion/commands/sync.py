@@ -2,7 +2,7 @@
 will fly it, densify, push it verified (backup, write, read back, restore on failure).
 
 The planning radius, the densified point spacing and every point's acceptance radius come from
-the guidance parameters read over MAVLink (``companion/geometry/guidance_plan.py``); when the
+the guidance parameters read over MAVLink (``companion/autopilot/guidance_plan.py``); when the
 settings cannot fly the plan within tolerance, the report says which parameter would fix it.
 
 A mission that companion uploaded itself is recognised on the next sync (its read-back copy is
@@ -19,19 +19,19 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import InputError, LinkError
-from ..geometry.atmosphere import G_MPS2
-from ..geometry.guidance_plan import GuidancePlan, GuidanceSettings, derive
-from ..geometry.vehicle import Vehicle
-from ..link.connection import MavlinkLink, VehicleInfo
-from ..link.session import add_link_arguments, dialect_of, open_vehicle
-from ..mission.dialect import mismatches
-from ..mission.formats import read_items_json, write_items_json
-from ..mission.model import MissionSet, MissionType
-from ..mission.protocol import Download
-from ..mission.safe_write import default_state_dir, retrying, safe_push
-from ..pipeline import SmoothingSettings, smooth, smoothed_document
-from .options import add_densify_arguments
+from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
+from companion.autopilot.storage import mismatches
+from companion.commands.options import add_densify_arguments
+from companion.errors import InputError, LinkError
+from companion.link.connection import MavlinkLink, VehicleInfo
+from companion.link.safe_write import default_state_dir, retrying, safe_push
+from companion.link.session import add_link_arguments, dialect_of, open_vehicle
+from companion.mission.formats import read_items_json, write_items_json
+from companion.mission.model import MissionSet, MissionType
+from companion.mission.protocol import Download
+from companion.pipeline import SmoothingSettings, smooth, smoothed_document
+from companion.planning.atmosphere import G_MPS2
+from companion.planning.vehicle import Vehicle
 
 ARDUPILOT_PARAMS = ["AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING",
                     "WP_RADIUS"]

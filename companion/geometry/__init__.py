@@ -1,1 +1,2 @@
-"""Pure geometry and planning: no I/O, no clock. Units are metres, radians and seconds."""
+"""Geometry: vectors, pieces (lines, arcs, paths), exact tests, the spatial index, track
+comparison. No I/O, no clock. Units are metres, radians and seconds."""

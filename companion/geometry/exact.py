@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .pieces import Arc, Line, Piece
-from .vec import Vec3, axpy, combo, dot
+from companion.geometry.pieces import Arc, Line, Piece
+from companion.geometry.vec import Vec3, axpy, combo, dot
 
 TWO_PI = 2.0 * math.pi
 #: Keep quartic roots this close to the unit circle as candidate extrema (see module docstring).

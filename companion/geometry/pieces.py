@@ -12,7 +12,19 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
-from .vec import Vec3, angle_between, axpy, combo, cross, dist, dot, norm, scale, sub, vec
+from companion.geometry.vec import (
+    Vec3,
+    angle_between,
+    axpy,
+    combo,
+    cross,
+    dist,
+    dot,
+    norm,
+    scale,
+    sub,
+    vec,
+)
 
 TWO_PI = 2.0 * math.pi
 

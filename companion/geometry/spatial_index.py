@@ -12,8 +12,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .pieces import Arc, Line, Piece
-from .vec import Vec3
+from companion.geometry.pieces import Arc, Line, Piece
+from companion.geometry.vec import Vec3
 
 Box = tuple[Vec3, Vec3]  #: (min corner, max corner)
 

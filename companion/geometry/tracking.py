@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
-from .pieces import Arc, Line, Path, Piece, piece_from_dict
-from .vec import Vec3, vec
+from companion.errors import InputError
+from companion.geometry.pieces import Arc, Line, Path, Piece, piece_from_dict
+from companion.geometry.vec import Vec3, vec
 
 PieceLike = Line | Arc | Mapping
 

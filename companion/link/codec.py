@@ -6,7 +6,7 @@ from typing import Any
 
 from pymavlink import mavutil  # companion.link's __init__ has set MAVLINK20 by now
 
-from ..mission.messages import (
+from companion.mission.messages import (
     Ack,
     ClearAll,
     Count,
@@ -20,7 +20,7 @@ from ..mission.messages import (
     StatusText,
     WritePartialList,
 )
-from ..mission.model import MissionItem, MissionType
+from companion.mission.model import MissionItem, MissionType
 
 mavlink = mavutil.mavlink
 if mavlink.WIRE_PROTOCOL_VERSION != "2.0":

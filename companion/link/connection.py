@@ -20,11 +20,11 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from ..errors import InputError, LinkError
-from ..mission.messages import Message
-from ..mission.protocol import Event, Outcome, Progress, Send, Timeouts, Transfer, Work
-from . import codec
-from .reader import Reader, cancel_and_wait
+from companion.errors import InputError, LinkError
+from companion.link import codec
+from companion.link.reader import Reader, cancel_and_wait
+from companion.mission.messages import Message
+from companion.mission.protocol import Event, Outcome, Progress, Send, Timeouts, Transfer, Work
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8

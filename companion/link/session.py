@@ -7,9 +7,9 @@ import os
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from ..errors import InputError
-from ..mission.dialect import Dialect
-from .connection import MavlinkLink, VehicleInfo, signing_key
+from companion.autopilot.storage import Dialect
+from companion.errors import InputError
+from companion.link.connection import MavlinkLink, VehicleInfo, signing_key
 
 
 def add_link_arguments(p: argparse.ArgumentParser) -> None:

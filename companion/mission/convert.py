@@ -32,14 +32,14 @@ from dataclasses import dataclass, replace
 
 import pymap3d
 
-from ..errors import InputError
-from ..geometry.combined import Plan, plan
-from ..geometry.fences import Fence, fence_from_item
-from ..geometry.pieces import Arc, Line, Piece, arc_between
-from ..geometry.transitions import Kind
-from ..geometry.vec import Vec3
-from ..geometry.vehicle import Vehicle
-from .model import TERRAIN_FRAMES, Cmd, Frame, Mission, MissionItem
+from companion.errors import InputError
+from companion.geometry.pieces import Arc, Line, Piece, arc_between
+from companion.geometry.vec import Vec3
+from companion.mission.model import TERRAIN_FRAMES, Cmd, Frame, Mission, MissionItem
+from companion.planning.combined import Plan, plan
+from companion.planning.fences import Fence, fence_from_item
+from companion.planning.transitions import Kind
+from companion.planning.vehicle import Vehicle
 
 #: A loop at a corner turning less than this is the mark of an already densified mission.
 GENTLE_RAD = math.radians(30.0)

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
-from .model import (
+from companion.errors import InputError
+from companion.mission.model import (
     FIELDS,
     Cmd,
     Frame,

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
-from .model import MissionItem, MissionType
+from companion.mission.model import MissionItem, MissionType
 
 
 class MissionResult(IntEnum):

@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum, auto
 
-from .messages import (
+from companion.mission.messages import (
     Ack,
     ClearAll,
     Count,
@@ -33,7 +33,7 @@ from .messages import (
     SetCurrent,
     WritePartialList,
 )
-from .model import Mission, MissionItem, MissionType
+from companion.mission.model import Mission, MissionItem, MissionType
 
 __all__ = ["Download", "Upload", "PartialWrite", "Clear", "SetCurrentItem", "Work", "Timeouts",
            "Fault", "Result", "Outcome", "Send", "Progress", "Finished", "Event", "State",

@@ -1,8 +1,6 @@
-"""A deterministic fixed-wing simulator calibrated against ArduPlane SITL (issue 5).
+"""The simulated ArduPlane: a vehicle process speaking MAVLink 2 on loopback, on simulated time.
 
-``flight`` is the point-mass airframe, ``guidance`` the ArduPlane-like L1/waypoint/altitude
-logic, ``mission_runner`` flies a list of mission items. (Planning settings from the autopilot's
-parameters are :mod:`companion.geometry.guidance_plan`, and flown tracks are compared with the
-plan by :mod:`companion.geometry.tracking`; the simulator's tests use both.)
-Pure: no I/O, no clock.
+It flies with the autopilot models of :mod:`companion.autopilot` (flight model, L1 guidance,
+AUTO missions) and stores missions by :mod:`companion.autopilot.storage`. Nothing in the package
+imports it but ``commands/sim.py``, ``commands/demo.py`` and the tests.
 """

@@ -2,6 +2,6 @@
 
 import sys
 
-from .process import main
+from companion.sim.process import main
 
 sys.exit(main())

@@ -28,8 +28,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from ..mission.dialect import ardupilot_stored_form
-from ..mission.messages import (
+from companion.autopilot.storage import ardupilot_stored_form
+from companion.mission.messages import (
     Ack,
     ClearAll,
     Count,
@@ -43,7 +43,7 @@ from ..mission.messages import (
     StatusText,
     WritePartialList,
 )
-from ..mission.model import Cmd, Frame, Mission, MissionItem, MissionType
+from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionType
 
 Address = tuple[int, int]
 

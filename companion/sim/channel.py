@@ -13,7 +13,7 @@ import heapq
 import random
 from dataclasses import dataclass, field
 
-from ..mission.messages import (
+from companion.mission.messages import (
     Ack,
     ClearAll,
     Count,
@@ -26,8 +26,8 @@ from ..mission.messages import (
     StatusText,
     WritePartialList,
 )
-from ..mission.protocol import Event, Outcome, Send, Transfer
-from .ardupilot_mission import Address, ArduPilotMissionVehicle
+from companion.mission.protocol import Event, Outcome, Send, Transfer
+from companion.sim.ardupilot_mission import Address, ArduPilotMissionVehicle
 
 #: MAVLink 2 payload lengths (common.xml, trailing zeros not truncated); frame adds 12 bytes.
 PAYLOAD_BYTES = {RequestList: 3, Count: 5, WritePartialList: 7, ItemRequest: 5, Item: 38,

@@ -15,9 +15,9 @@ import contextlib
 import signal
 import sys
 
-from ..errors import CompanionError
-from .scenario import Scenario, load_scenario
-from .vehicle import SimVehicle, VehicleServer
+from companion.errors import CompanionError
+from companion.sim.scenario import Scenario, load_scenario
+from companion.sim.vehicle import SimVehicle, VehicleServer
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -34,10 +34,10 @@ from typing import Any
 
 import yaml
 
-from ..errors import InputError
-from ..geometry.vec import Vec3
-from ..mission.formats import read_file
-from ..mission.model import Mission
+from companion.errors import InputError
+from companion.geometry.vec import Vec3
+from companion.mission.formats import read_file
+from companion.mission.model import Mission
 
 #: SITL's CMAC home (autopilot-facts.md): latitude, longitude (degrees), altitude AMSL (m).
 DEFAULT_HOME = (-35.3632622, 149.1652374, 584.0)

@@ -17,7 +17,7 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (autopil
 - flight: arming in AUTO launches the aircraft from home at cruise airspeed facing the first
   waypoint (a hand launch), NAV_TAKEOFF climbs straight ahead until within 2 m of its altitude,
   NAV_WAYPOINT / DO_CHANGE_SPEED / DO_JUMP are flown by
-  :class:`~companion.sim.mission_runner.AutoFlight`; the end of the mission (or any other NAV
+  :class:`~companion.autopilot.mission_runner.AutoFlight`; the end of the mission (or any other NAV
   command) switches to RTL: home at ``ALT_HOLD_RTL``, then a loiter of ``WP_LOITER_RAD``;
   LOITER circles where the aircraft is. An upload accepted in AUTO replaces the live mission and
   keeps the current index; a mission shorter than that index ends in RTL;
@@ -46,11 +46,21 @@ from typing import IO, Any
 
 import pymap3d
 
-from .. import link as _link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
-from ..errors import InputError, LinkError
-from ..link import codec
-from ..mission.dialect import ardupilot_stored_form
-from ..mission.messages import (
+from companion import link as _link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
+from companion.autopilot.flight_model import AircraftState
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import (
+    AutoFlight,
+    ChangeSpeed,
+    Jump,
+    NavWaypoint,
+    OtherCommand,
+)
+from companion.autopilot.mission_runner import MissionItem as FlightItem
+from companion.autopilot.storage import ardupilot_stored_form
+from companion.errors import InputError, LinkError
+from companion.link import codec
+from companion.mission.messages import (
     Ack,
     ClearAll,
     Count,
@@ -60,19 +70,9 @@ from ..mission.messages import (
     StatusText,
     WritePartialList,
 )
-from ..mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionType
-from .ardupilot_mission import Address, ArduPilotMissionVehicle
-from .flight import AircraftState
-from .guidance import ArduPlaneParams
-from .mission_runner import (
-    AutoFlight,
-    ChangeSpeed,
-    Jump,
-    NavWaypoint,
-    OtherCommand,
-)
-from .mission_runner import MissionItem as FlightItem
-from .scenario import Reboot, Scenario
+from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionType
+from companion.sim.ardupilot_mission import Address, ArduPilotMissionVehicle
+from companion.sim.scenario import Reboot, Scenario
 
 mavlink = codec.mavlink
 

@@ -14,9 +14,9 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from ..sim.ardupilot_mission import ArduPilotMissionVehicle, Outgoing
-from . import codec
-from .reader import Reader, cancel_and_wait
+from companion.link import codec
+from companion.link.reader import Reader, cancel_and_wait
+from companion.sim.ardupilot_mission import ArduPilotMissionVehicle, Outgoing
 
 MAV_TYPE_FIXED_WING = 1
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3

@@ -21,12 +21,17 @@ from dataclasses import dataclass, field
 import numpy as np
 import pymap3d
 
-from . import link as _link  # noqa: F401  (MAVLINK20 before pymavlink)
-from .errors import InputError
-from .geometry.pieces import Line, Path, Piece
-from .geometry.tracking import CornerComparison, TrackComparison, closest_approach_m, crosstrack_m
-from .geometry.vec import Vec3
-from .mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionItem
+from companion import link as _link  # noqa: F401  (MAVLINK20 before pymavlink)
+from companion.errors import InputError
+from companion.geometry.pieces import Line, Path, Piece
+from companion.geometry.tracking import (
+    CornerComparison,
+    TrackComparison,
+    closest_approach_m,
+    crosstrack_m,
+)
+from companion.geometry.vec import Vec3
+from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionItem
 
 MAV_AUTOPILOT_INVALID = 8
 

@@ -20,10 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any
 
-from .errors import InputError
-from .geometry.fences import Fence, fence_from_item
-from .geometry.obstacles import Cylinder
-from .problem import (
+from companion.errors import InputError
+from companion.mission.problem import (
     CylinderSpec,
     _mapping,
     _number,
@@ -31,6 +29,8 @@ from .problem import (
     load_yaml,
     parse_obstacles,
 )
+from companion.planning.fences import Fence, fence_from_item
+from companion.planning.obstacles import Cylinder
 
 FENCE_TYPES = {"inclusion_polygon": 5001, "exclusion_polygon": 5002,
                "inclusion_circle": 5003, "exclusion_circle": 5004}

@@ -16,9 +16,9 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
-from .pieces import Arc, arc_between
-from .vec import Vec3, axpy, combo, cross, dist, dot, norm, scale, sub, unit
-from .vehicle import Vehicle
+from companion.geometry.pieces import Arc, arc_between
+from companion.geometry.vec import Vec3, axpy, combo, cross, dist, dot, norm, scale, sub, unit
+from companion.planning.vehicle import Vehicle
 
 #: Below this |q1×q2| (sine of the heading change) a corner counts as collinear or a reversal.
 COLLINEAR_SIN = 1e-9

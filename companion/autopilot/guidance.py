@@ -15,8 +15,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from ..errors import InputError
-from ..geometry.atmosphere import G_MPS2
+from companion.errors import InputError
+from companion.planning.atmosphere import G_MPS2
 
 NE = tuple[float, float]
 

@@ -14,11 +14,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from ..errors import InputError
-from ..geometry.atmosphere import eas2tas
-from ..geometry.vec import Vec3, vec
-from . import guidance as gd
-from .flight import CALM, AircraftState, Airframe, Command, Wind, step
+from companion.autopilot import guidance as gd
+from companion.autopilot.flight_model import CALM, AircraftState, Airframe, Command, Wind, step
+from companion.errors import InputError
+from companion.geometry.vec import Vec3, vec
+from companion.planning.atmosphere import eas2tas
 
 NAV_HZ = 10.0
 

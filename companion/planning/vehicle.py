@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .vec import Vec3
+from companion.geometry.vec import Vec3
 
 G = 9.81  #: m/s², the value the paper's numbers use
 

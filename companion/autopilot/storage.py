@@ -13,7 +13,7 @@ import math
 from dataclasses import replace
 from enum import Enum
 
-from .model import DE_INT_FRAME, Cmd, Mission, MissionItem, MissionType
+from companion.mission.model import DE_INT_FRAME, Cmd, Mission, MissionItem, MissionType
 
 
 class Dialect(Enum):

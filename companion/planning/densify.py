@@ -15,8 +15,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from .pieces import Arc, Piece
-from .vec import Vec3, cross, dist, dot, norm, sub
+from companion.geometry.pieces import Arc, Piece
+from companion.geometry.vec import Vec3, cross, dist, dot, norm, sub
 
 
 @dataclass(frozen=True, slots=True)

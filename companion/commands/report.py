@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from .geometry.avoidance import AvoidancePlan, CornerReport
-from .geometry.combined import Plan
+from companion.planning.avoidance import AvoidancePlan, CornerReport
+from companion.planning.combined import Plan
 
 
 def _r(v, nd: int = 6):

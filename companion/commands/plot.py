@@ -7,8 +7,8 @@ import math
 from collections.abc import Sequence
 from pathlib import Path as FilePath
 
-from .geometry.avoidance import Environment
-from .geometry.combined import Plan
+from companion.planning.avoidance import Environment
+from companion.planning.combined import Plan
 
 KIND_COLOURS = {
     "straight": "tab:gray",
@@ -32,8 +32,8 @@ def _draw_environment(ax, plan: Plan, env: Environment) -> None:
     exclusion fences red, inclusion fences green."""
     import numpy as np
 
-    from .geometry.fences import CircleFence
-    from .geometry.spatial_index import union_bbox
+    from companion.geometry.spatial_index import union_bbox
+    from companion.planning.fences import CircleFence
 
     lo, hi = union_bbox(plan.path.pieces)
     ids = env.index.query((lo, hi), pad_m=50.0) if len(env.index) else []
@@ -76,7 +76,7 @@ def plan_figure(plans: Plan | Sequence[Plan], title: str = "",
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .geometry.pieces import Line
+    from companion.geometry.pieces import Line
 
     plans = [plans] if isinstance(plans, Plan) else list(plans)
     fig = plt.figure(figsize=(9, 7))

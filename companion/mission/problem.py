@@ -12,11 +12,11 @@ from typing import Any
 
 import yaml
 
-from .errors import InputError
-from .geometry.combined import validate_waypoints
-from .geometry.vec import Vec3
-from .geometry.vehicle import Vehicle
-from .mission.convert import Home
+from companion.errors import InputError
+from companion.geometry.vec import Vec3
+from companion.mission.convert import Home
+from companion.planning.combined import validate_waypoints
+from companion.planning.vehicle import Vehicle
 
 TOP_KEYS = {"name", "frame", "origin", "vehicle", "sensor_range", "waypoints", "obstacles"}
 REQUIRED = ("vehicle", "sensor_range", "waypoints")

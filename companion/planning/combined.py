@@ -22,9 +22,10 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from ..errors import InfeasibleError, InputError
-from .pieces import Line, Path, Piece
-from .transitions import (
+from companion.errors import InfeasibleError, InputError
+from companion.geometry.pieces import Line, Path, Piece
+from companion.geometry.vec import Vec3, dist, vec
+from companion.planning.transitions import (
     Corner,
     Kind,
     Transition,
@@ -35,8 +36,7 @@ from .transitions import (
     simple,
     straight,
 )
-from .vec import Vec3, dist, vec
-from .vehicle import Vehicle
+from companion.planning.vehicle import Vehicle
 
 #: Straight pieces shorter than this (metres) are dropped: the transitions join there exactly.
 MIN_LINE_M = 1e-9
@@ -48,7 +48,7 @@ def nonplanar_loop(corner: Corner, s1_rad: float | None = None) -> Transition | 
     ``s1_rad`` fixes the first plane (Eqs. 23–25); None takes the shortest over a sweep of s1.
     None when no loop exists (at that s1).
     """
-    from . import loops3d
+    from companion.planning import loops3d
 
     w2, q1, q2, r = corner.w2, corner.q1, corner.q2, corner.rv_m
     loop = (loops3d.nonplanar_loop(w2, q1, q2, r) if s1_rad is None

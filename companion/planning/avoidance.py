@@ -31,16 +31,31 @@ from functools import partial
 
 import numpy as np
 
-from ..errors import InfeasibleError, InputError
-from .combined import Plan, forced, nonplanar_loop, plan, select, validate_waypoints
-from .exact import Contact
-from .fences import Fence
-from .obstacles import Column, Cylinder
-from .pieces import Line, Piece
-from .spatial_index import GridIndex, piece_bbox
-from .transitions import Corner, Kind, Transition, gamma1, gamma2, planar_loop, simple
-from .vec import Vec3
-from .vehicle import Vehicle
+from companion.errors import InfeasibleError, InputError
+from companion.geometry.exact import Contact
+from companion.geometry.pieces import Line, Piece
+from companion.geometry.spatial_index import GridIndex, piece_bbox
+from companion.geometry.vec import Vec3
+from companion.planning.combined import (
+    Plan,
+    forced,
+    nonplanar_loop,
+    plan,
+    select,
+    validate_waypoints,
+)
+from companion.planning.fences import Fence
+from companion.planning.obstacles import Column, Cylinder
+from companion.planning.transitions import (
+    Corner,
+    Kind,
+    Transition,
+    gamma1,
+    gamma2,
+    planar_loop,
+    simple,
+)
+from companion.planning.vehicle import Vehicle
 
 #: Obstacles farther than this from a transition are not looked at for its clearance (metres).
 CLEARANCE_HORIZON_M = 200.0

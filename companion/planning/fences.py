@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .exact import Contact, Curve, first_below, height_window, min_along
-from .obstacles import Column
-from .pieces import Piece
+from companion.geometry.exact import Contact, Curve, first_below, height_window, min_along
+from companion.geometry.pieces import Piece
+from companion.planning.obstacles import Column
 
 #: Edge parameter slack when a crossing falls on a polygon vertex.
 VERTEX_TOL = 1e-12

@@ -37,8 +37,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from .pieces import Arc
-from .vec import Vec3, add, axpy, combo, cross, dot, norm, scale, sub
+from companion.geometry.pieces import Arc
+from companion.geometry.vec import Vec3, add, axpy, combo, cross, dot, norm, scale, sub
 
 TWO_PI = 2.0 * math.pi
 

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .exact import Contact, Curve, first_below, height_window, min_along
-from .pieces import Arc, Piece
-from .vec import Vec3, cross, dist, dot, norm, scale, sub
+from companion.geometry.exact import Contact, Curve, first_below, height_window, min_along
+from companion.geometry.pieces import Arc, Piece
+from companion.geometry.vec import Vec3, cross, dist, dot, norm, scale, sub
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,8 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path as FilePath
 
-from .geometry.pieces import Line, Piece
-from .geometry.vec import Vec3
+from companion.geometry.pieces import Line, Piece
+from companion.geometry.vec import Vec3
 
 
 def save_track_plot(pieces: Sequence[Piece], track: Sequence[Vec3],

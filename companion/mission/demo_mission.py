@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import math
 
-from .mission.convert import Home
-from .mission.model import Cmd, Frame, Mission, MissionItem
+from companion.mission.convert import Home
+from companion.mission.model import Cmd, Frame, Mission, MissionItem
 
 HOME = Home(-35.3632622, 149.1652374, 584.0)
 WAYPOINTS = ((0, 0, 100), (400, 400, 200), (1000, -1000, 250), (1600, 1000, 250),

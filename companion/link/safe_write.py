@@ -6,7 +6,7 @@ leave half a mission. :func:`safe_push` therefore, for every list it writes:
 1. downloads what the vehicle has and saves it as a backup (atomic write in the state
    directory) before anything is written;
 2. uploads the new list, downloads it again and compares item by item (allowing only the
-   vehicle's documented normalisations, :mod:`companion.mission.dialect`);
+   vehicle's documented normalisations, :mod:`companion.autopilot.storage`);
 3. on any failure or mismatch reads the list again and, unless it is still exactly the backup,
    uploads the backup, downloads and compares again (up to ``restore_attempts`` times: a
    lossy link must not end with half a mission); then raises a
@@ -25,11 +25,11 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import LinkError
-from .dialect import Dialect, mismatches, normalised_items
-from .formats import write_items_json
-from .model import Mission, MissionSet, MissionType
-from .protocol import Download, Outcome, Result, Upload, Work
+from companion.autopilot.storage import Dialect, mismatches, normalised_items
+from companion.errors import LinkError
+from companion.mission.formats import write_items_json
+from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.protocol import Download, Outcome, Result, Upload, Work
 
 Runner = Callable[[Work], Awaitable[Outcome]]
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..geometry.atmosphere import G_MPS2, eas2tas
+from companion.planning.atmosphere import G_MPS2, eas2tas
 
 
 def _positive(name: str, value: float) -> None:

@@ -25,11 +25,11 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from ..errors import InputError
-from .atmosphere import G_MPS2, eas2tas
-from .densify import densify as geometry_densify
-from .pieces import Piece
-from .vec import Vec3
+from companion.errors import InputError
+from companion.geometry.pieces import Piece
+from companion.geometry.vec import Vec3
+from companion.planning.atmosphere import G_MPS2, eas2tas
+from companion.planning.densify import densify as geometry_densify
 
 #: the L1 law's capture limit: the L1 point sits at most 45° off the track
 CAPTURE_SIN = math.sin(math.radians(45.0))

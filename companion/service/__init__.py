@@ -1,0 +1,1 @@
+"""The onboard daemon (`companion serve`)."""
