@@ -1,0 +1,106 @@
+"""Moving obstacles (end of Sec. 5.2): traffic tracks with constant-velocity prediction.
+
+A :class:`Track` is one intruder as last reported, in the planning frame (ENU metres, seconds
+on the caller's clock): where it was, how fast it moved, and how uncertain that is. Its
+predicted position is a straight line; its uncertainty grows with age (position error plus
+velocity error times the time since the report). :class:`TrafficPicture` keeps the latest
+track per intruder, drops tracks that fell silent, and ignores own ship's echo. Pure: time is
+passed in, nothing here reads a clock or a link.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from companion.errors import InputError
+from companion.geometry.vec import Vec3
+
+#: ADS-B horizontal position uncertainty when the report carries no accuracy, metres
+DEFAULT_POSITION_SIGMA_M = 30.0
+#: velocity uncertainty, metres per second (grows the position uncertainty with age)
+DEFAULT_VELOCITY_SIGMA_MPS = 1.0
+#: a track silent for longer than this is dropped, seconds
+DEFAULT_STALE_AFTER_S = 5.0
+
+
+def _finite_vec(v: Vec3, name: str) -> None:
+    if len(v) != 3 or not all(math.isfinite(c) for c in v):
+        raise InputError(f"{name} must be three finite numbers, got {v!r}", field=name)
+
+
+@dataclass(frozen=True, slots=True)
+class Track:
+    """One intruder: ``position_m`` at ``time_s`` moving at ``velocity_mps`` (ENU).
+
+    ``position_sigma_m`` is the position uncertainty at ``time_s``; ``velocity_sigma_mps`` the
+    velocity uncertainty that widens it as the prediction ages. ``vertical_sigma_m`` is the
+    altitude uncertainty.
+    """
+
+    ident: str
+    time_s: float
+    position_m: Vec3
+    velocity_mps: Vec3
+    position_sigma_m: float = DEFAULT_POSITION_SIGMA_M
+    velocity_sigma_mps: float = DEFAULT_VELOCITY_SIGMA_MPS
+    vertical_sigma_m: float = 10.0
+
+    def __post_init__(self) -> None:
+        _finite_vec(self.position_m, "position_m")
+        _finite_vec(self.velocity_mps, "velocity_mps")
+        for name in ("time_s", "position_sigma_m", "velocity_sigma_mps", "vertical_sigma_m"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or (name != "time_s" and v < 0.0):
+                raise InputError(f"track {self.ident}: {name} must be finite and ≥ 0, got {v}",
+                                 field=name)
+
+    def position_at(self, t_s: float) -> Vec3:
+        dt = t_s - self.time_s
+        p, v = self.position_m, self.velocity_mps
+        return (p[0] + v[0] * dt, p[1] + v[1] * dt, p[2] + v[2] * dt)
+
+    def sigma_at(self, t_s: float) -> float:
+        """Horizontal position uncertainty of the prediction for time ``t_s``, metres."""
+        return self.position_sigma_m + self.velocity_sigma_mps * max(0.0, t_s - self.time_s)
+
+
+@dataclass(slots=True)
+class TrafficPicture:
+    """The latest :class:`Track` per intruder.
+
+    ``own_idents`` are own ship's ICAO address / system id (its own ADS-B out echoed back):
+    reports under them are ignored. A track with no report for ``stale_after_s`` is dropped.
+    Reports older than the track already held (out of order) are ignored.
+    """
+
+    stale_after_s: float = DEFAULT_STALE_AFTER_S
+    own_idents: frozenset[str] = frozenset()
+    _tracks: dict[str, Track] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.stale_after_s) and self.stale_after_s > 0.0):
+            raise InputError(f"stale_after_s must be > 0, got {self.stale_after_s}",
+                             field="stale_after_s")
+
+    def update(self, track: Track) -> bool:
+        """Take a report; True when it changed the picture."""
+        if track.ident in self.own_idents:
+            return False
+        held = self._tracks.get(track.ident)
+        if held is not None and held.time_s > track.time_s:
+            return False
+        self._tracks[track.ident] = track
+        return True
+
+    def current(self, now_s: float) -> tuple[Track, ...]:
+        """The live tracks at ``now_s`` (stale ones are dropped first), by ident."""
+        for ident in [i for i, t in self._tracks.items()
+                      if now_s - t.time_s > self.stale_after_s]:
+            del self._tracks[ident]
+        return tuple(self._tracks[i] for i in sorted(self._tracks))
+
+    def extend(self, tracks: Iterable[Track]) -> None:
+        for t in tracks:
+            self.update(t)

@@ -1,0 +1,142 @@
+"""Conflict prediction on the timed path: closed-form encounters and a fine brute-force oracle."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from companion.errors import InputError
+from companion.geometry.pieces import Arc, Line, Path
+from companion.planning.conflicts import ProtectedVolume, TimedPath, predict
+from companion.planning.traffic import Track, TrafficPicture
+
+VOL = ProtectedVolume(150.0, 50.0)
+
+
+def _track(p, v, *, sp=0.0, sv=0.0, sz=0.0, t=0.0, ident="T"):
+    return Track(ident, t, p, v, position_sigma_m=sp, velocity_sigma_mps=sv, vertical_sigma_m=sz)
+
+
+def test_head_on_on_a_line_conflicts_when_the_closing_distance_reaches_the_volume():
+    path = Path([Line((0.0, 0.0, 100.0), (5000.0, 0.0, 100.0))])
+    trk = _track((3000.0, 0.0, 100.0), (-30.0, 0.0, 0.0), sp=20.0, sv=2.0)
+    (p,) = predict(path, 0.0, 20.0, [trk], now_s=0.0, volume=VOL, horizon_s=120.0)
+    # 3000 − 50 t − (20 + 2 t) = 150  →  t = 2830 / 52
+    assert p.time_to_conflict_s == pytest.approx(2830.0 / 52.0, abs=0.02)
+    # co-altitude: the vertical term is 0 while the horizontal one is below it near the meeting
+    assert p.min_separation == pytest.approx(0.0, abs=1e-9)
+    assert 2830.0 / 52.0 < p.time_of_min_s < 3170.0 / 48.0
+
+
+def test_vertical_separation_alone_keeps_a_crossing_clear():
+    path = Path([Line((0.0, 0.0, 100.0), (5000.0, 0.0, 100.0))])
+    above = _track((1000.0, -1000.0, 160.0), (0.0, 20.0, 0.0))  # crosses over, 60 m above
+    (p,) = predict(path, 0.0, 20.0, [above], 0.0, VOL, 100.0)
+    assert p.time_to_conflict_s is None
+    assert p.min_separation == pytest.approx(60.0 / 50.0, abs=1e-6)
+    assert p.vertical_m == pytest.approx(60.0, abs=1e-6)
+
+
+def test_on_an_arc_the_first_conflict_is_where_the_chord_reaches_the_radius():
+    r = 300.0
+    arc = Arc((0.0, 0.0, 100.0), (0.0, 0.0, 1.0), r, (r, 0.0, 100.0), 2 * math.pi)
+    path = Path([arc])
+    phi_obstacle = 2.0  # rad along the circle
+    q = (r * math.cos(phi_obstacle), r * math.sin(phi_obstacle), 100.0)
+    (p,) = predict(path, 0.0, 25.0, [_track(q, (0.0, 0.0, 0.0))], 0.0, VOL, 60.0)
+    dphi = 2.0 * math.asin(150.0 / (2.0 * r))  # chord 150 m
+    assert p.time_to_conflict_s == pytest.approx((phi_obstacle - dphi) * r / 25.0, abs=0.02)
+    assert p.time_of_min_s == pytest.approx(phi_obstacle * r / 25.0, abs=0.05)
+    assert p.min_separation == pytest.approx(0.0, abs=0.005)
+
+
+def test_intruder_at_the_circle_centre_is_at_a_constant_distance():
+    r = 200.0
+    arc = Arc((0.0, 0.0, 100.0), (0.0, 0.0, 1.0), r, (r, 0.0, 100.0), 2 * math.pi)
+    (p,) = predict(Path([arc]), 0.0, 20.0, [_track((0.0, 0.0, 100.0), (0.0, 0.0, 0.0), sp=10.0)],
+                   0.0, VOL, 30.0)
+    assert p.time_to_conflict_s is None
+    assert p.min_separation == pytest.approx((200.0 - 10.0) / 150.0, abs=1e-6)
+
+
+def _brute(path, s0, v, trk, horizon, step=2e-3):
+    own = TimedPath(path, s0, v)
+    t = np.arange(0.0, horizon + step / 2, step)
+    pos = own.positions(t)
+    q = np.array(trk.position_m) + np.outer(t - trk.time_s, trk.velocity_mps)
+    d = pos - q
+    h = np.hypot(d[:, 0], d[:, 1]) - (trk.position_sigma_m + trk.velocity_sigma_mps
+                                      * np.maximum(0.0, t - trk.time_s))
+    g = np.maximum(h / VOL.horizontal_m, (np.abs(d[:, 2]) - trk.vertical_sigma_m) / VOL.vertical_m)
+    inside = np.nonzero(g < 1.0)[0]
+    return g.min(), (t[inside[0]] if inside.size else None)
+
+
+_coord = st.floats(-1500.0, 1500.0)
+_speed = st.floats(-40.0, 40.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(_coord, _coord, _coord, _speed, _speed, st.floats(-3.0, 3.0)),
+                min_size=1, max_size=6),
+       st.floats(0.0, 500.0), st.floats(12.0, 30.0))
+def test_matches_a_fine_brute_force_on_a_line_arc_line_path(raw, s0, v):
+    line1 = Line((-800.0, 0.0, 100.0), (0.0, 0.0, 100.0))
+    arc = Arc((0.0, 250.0, 100.0), (0.0, 0.0, 1.0), 250.0, (0.0, 0.0, 100.0), math.pi / 2)
+    line2 = Line(arc.end, (250.0, 1200.0, 140.0))
+    path = Path([line1, arc, line2])
+    tracks = [_track((x, y, 100.0 + z / 10.0), (vx, vy, vz), sp=15.0, sv=1.0, sz=5.0,
+                     ident=f"T{i}") for i, (x, y, z, vx, vy, vz) in enumerate(raw)]
+    got = predict(path, s0, v, tracks, 0.0, VOL, 60.0)
+    for trk, p in zip(tracks, got):
+        g_min, t_first = _brute(path, s0, v, trk, 60.0)
+        # a value the separation really takes, within the search's tolerance of the minimum
+        assert g_min - 0.002 <= p.min_separation <= g_min + 0.01
+        if t_first is None:
+            # the exact search may find a conflict shorter than the oracle's step, never a
+            # conflict where the separation stays clearly above the volume
+            assert p.time_to_conflict_s is None or g_min < 1.01
+        else:
+            assert p.time_to_conflict_s is not None
+            if g_min < 0.99:  # a clear conflict: its start to the search's time tolerance
+                assert abs(p.time_to_conflict_s - t_first) <= 0.03
+
+
+def test_own_ship_holds_at_the_path_end():
+    path = Path([Line((0.0, 0.0, 100.0), (200.0, 0.0, 100.0))])
+    trk = _track((600.0, 0.0, 100.0), (-10.0, 0.0, 0.0))
+    (p,) = predict(path, 0.0, 20.0, [trk], 0.0, VOL, 60.0)
+    # own ship stops at x = 200 after 10 s; the intruder reaches x = 350 at t = 25 s
+    assert p.time_to_conflict_s == pytest.approx(25.0, abs=0.02)
+
+
+def test_bad_arguments_are_input_errors():
+    path = Path([Line((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))])
+    with pytest.raises(InputError):
+        predict(path, 0.0, 0.0, [_track((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))], 0.0)
+    with pytest.raises(InputError):
+        predict(path, 0.0, 10.0, [_track((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))], 0.0, horizon_s=0.0)
+    with pytest.raises(InputError):
+        ProtectedVolume(0.0, 10.0)
+    with pytest.raises(InputError):
+        Track("X", 0.0, (math.nan, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def test_picture_drops_stale_tracks_ignores_own_echo_and_old_reports():
+    pic = TrafficPicture(stale_after_s=5.0, own_idents=frozenset({"OWN"}))
+    assert not pic.update(_track((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), ident="OWN", t=0.0))
+    assert pic.update(_track((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), ident="A", t=1.0))
+    assert not pic.update(_track((9.0, 0.0, 0.0), (1.0, 0.0, 0.0), ident="A", t=0.5))
+    assert pic.update(_track((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), ident="B", t=3.0))
+    assert [t.ident for t in pic.current(5.5)] == ["A", "B"]
+    assert [t.ident for t in pic.current(6.5)] == ["B"]  # A silent for 5.5 s
+    assert pic.current(8.5) == ()
+
+
+def test_uncertainty_grows_with_age():
+    t = _track((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), sp=10.0, sv=2.0, t=4.0)
+    assert t.sigma_at(4.0) == 10.0
+    assert t.sigma_at(9.0) == 20.0
+    assert t.position_at(6.0) == (0.0, 0.0, 0.0)
