@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from companion.errors import InputError
 from companion.geometry.pieces import Arc, Line, Path
-from companion.planning.conflicts import ProtectedVolume, TimedPath, predict
+from companion.planning.conflicts import REFINE_BELOW, ProtectedVolume, TimedPath, predict
 from companion.planning.traffic import Track, TrafficPicture
 
 VOL = ProtectedVolume(150.0, 50.0)
@@ -93,7 +93,9 @@ def test_matches_a_fine_brute_force_on_a_line_arc_line_path(raw, s0, v):
     for trk, p in zip(tracks, got):
         g_min, t_first = _brute(path, s0, v, trk, 60.0)
         # a value the separation really takes, within the search's tolerance of the minimum
-        assert g_min - 0.002 <= p.min_separation <= g_min + 0.01
+        assert g_min - 0.002 <= p.min_separation
+        if g_min < REFINE_BELOW - 0.01:
+            assert p.min_separation <= g_min + 0.01
         if t_first is None:
             # the exact search may find a conflict shorter than the oracle's step, never a
             # conflict where the separation stays clearly above the volume

@@ -35,6 +35,9 @@ DEFAULT_VERTICAL_M = 50.0
 DEFAULT_HORIZON_S = 60.0
 #: the time tolerance of the first-conflict time and of the time of closest approach, seconds
 TIME_TOLERANCE_S = 0.01
+#: the minimum separation is refined to the tolerance where it may be below this (elsewhere the
+#: first round's value stands: a separation really reached, and the true minimum is above this)
+REFINE_BELOW = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -201,7 +204,8 @@ def predict(path: Path, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
                 np.minimum.at(first, rows[graze], lo[graze])
             break
         lb = g - lip[rows] * width / 2.0
-        keep = (lb < best[rows]) | ((lb < 1.0) & (lo < first[rows]))
+        keep = (((lb < best[rows]) & (lb < REFINE_BELOW))
+                | ((lb < 1.0) & (lo < first[rows])))
         lo, rows = lo[keep], rows[keep]
         width /= 2.0
         lo = np.concatenate([lo, lo + width])
