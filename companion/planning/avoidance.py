@@ -222,27 +222,29 @@ class AvoidancePlan:
 
 
 @dataclass(frozen=True, slots=True)
-class _Candidate:
+class Alternative:
+    """One transition Sec. 4.2 may try at a corner, built on demand."""
+
     kind: Kind
     build: Callable[[], Transition | None]
     d_gamma_m: float | None = None
     s1_rad: float | None = None
 
 
-def _nonplanar_loops(corner: Corner, nu: int) -> list[_Candidate]:
+def _nonplanar_loops(corner: Corner, nu: int) -> list[Alternative]:
     """Case 3(b) loops at ν values of s1 evenly spread over [−π, π) (Sec. 3.3, Eqs. 23–39),
     all with radius rv."""
     s1_values = [-math.pi + 2.0 * math.pi * k / nu for k in range(nu)]
-    return [_Candidate(Kind.LOOP, partial(nonplanar_loop, corner, s1), s1_rad=s1)
+    return [Alternative(Kind.LOOP, partial(nonplanar_loop, corner, s1), s1_rad=s1)
             for s1 in s1_values]
 
 
-def _candidates(corner: Corner, sensor_range_m: float, nu: int,
-                epsilon_m: float | None) -> Iterator[_Candidate]:
+def alternatives(corner: Corner, sensor_range_m: float, nu: int,
+                epsilon_m: float | None) -> Iterator[Alternative]:
     """Sec. 4.2's order of retries at one corner (see the module docstring)."""
     first = select(corner, sensor_range_m)
     if first is not None:
-        yield _Candidate(first.kind, lambda: first, first.d_gamma_m)
+        yield Alternative(first.kind, lambda: first, first.d_gamma_m)
     if corner.u is not None:
         d0 = first.d_gamma_m if first is not None and first.d_gamma_m is not None else (
             sensor_range_m)
@@ -255,11 +257,11 @@ def _candidates(corner: Corner, sensor_range_m: float, nu: int,
             for d in d_values:
                 if first is not None and kind is first.kind and d == first.d_gamma_m:
                     continue
-                yield _Candidate(kind, lambda make=make, d=d: make(corner, d), d)
+                yield Alternative(kind, lambda make=make, d=d: make(corner, d), d)
         if corner.ds_m <= sensor_range_m and (first is None or first.kind is not Kind.SIMPLE):
-            yield _Candidate(Kind.SIMPLE, lambda: simple(corner))
+            yield Alternative(Kind.SIMPLE, lambda: simple(corner))
         if first is None or first.kind is not Kind.LOOP or not first.planar:
-            yield _Candidate(Kind.LOOP, lambda: planar_loop(corner))
+            yield Alternative(Kind.LOOP, lambda: planar_loop(corner))
     yield from _nonplanar_loops(corner, nu)
 
 
@@ -273,11 +275,11 @@ class _Selector:
         self.only = None if kind is None else (kind, forced(kind))
         self.reports: list[CornerReport] = []
 
-    def _candidates(self, corner: Corner, sensor_range_m: float) -> Iterator[_Candidate]:
+    def _candidates(self, corner: Corner, sensor_range_m: float) -> Iterator[Alternative]:
         if self.only is None:
-            return _candidates(corner, sensor_range_m, self.nu, self.epsilon_m)
+            return alternatives(corner, sensor_range_m, self.nu, self.epsilon_m)
         kind, make = self.only
-        return iter([_Candidate(kind, lambda: make(corner, sensor_range_m),
+        return iter([Alternative(kind, lambda: make(corner, sensor_range_m),
                                 sensor_range_m if kind in (Kind.GAMMA1, Kind.GAMMA2) else None)])
 
     def __call__(self, corner: Corner, sensor_range_m: float) -> Transition | None:
