@@ -52,6 +52,9 @@ class ProtectedVolume:
                 raise InputError(f"{name} must be > 0, got {v}", field=name)
 
 
+DEFAULT_VOLUME = ProtectedVolume()
+
+
 @dataclass(frozen=True, slots=True)
 class Prediction:
     """One track against own ship over the horizon (times in seconds from ``now``).
@@ -136,7 +139,7 @@ def _separation(own: TimedPath, t: np.ndarray, trk: dict[str, np.ndarray],
 
 
 def predict(path: Path, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
-            volume: ProtectedVolume = ProtectedVolume(),
+            volume: ProtectedVolume = DEFAULT_VOLUME,
             horizon_s: float = DEFAULT_HORIZON_S) -> list[Prediction]:
     """Every track's :class:`Prediction` against own ship on the timed path over
     ``[0, horizon_s]`` seconds from ``now_s`` (track times are on the same clock)."""

@@ -25,6 +25,7 @@ from companion.planning.avoidance import Environment, alternatives
 from companion.planning.combined import Plan, plan, select
 from companion.planning.conflicts import (
     DEFAULT_HORIZON_S,
+    DEFAULT_VOLUME,
     Prediction,
     ProtectedVolume,
     predict,
@@ -104,7 +105,7 @@ def _with_change(base: Plan, k: int, new: Transition, env: Environment | None) -
 
 
 def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
-            *, volume: ProtectedVolume = ProtectedVolume(), horizon_s: float = DEFAULT_HORIZON_S,
+            *, volume: ProtectedVolume = DEFAULT_VOLUME, horizon_s: float = DEFAULT_HORIZON_S,
             env: Environment | None = None, nu: int = 10,
             fallback: FallbackAction = FallbackAction.LOITER) -> Resolution | Fallback | None:
     """None when ``base`` is conflict-free over the horizon; else the least-added-time
@@ -180,7 +181,7 @@ class Replanner:
     """
 
     original: Plan
-    volume: ProtectedVolume = ProtectedVolume()
+    volume: ProtectedVolume = DEFAULT_VOLUME
     horizon_s: float = DEFAULT_HORIZON_S
     env: Environment | None = None
     fallback: FallbackAction = FallbackAction.LOITER
