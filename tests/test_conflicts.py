@@ -15,8 +15,9 @@ from companion.planning.traffic import Track, TrafficPicture
 VOL = ProtectedVolume(150.0, 50.0)
 
 
-def _track(p, v, *, sp=0.0, sv=0.0, sz=0.0, t=0.0, ident="T"):
-    return Track(ident, t, p, v, position_sigma_m=sp, velocity_sigma_mps=sv, vertical_sigma_m=sz)
+def _track(p, v, *, sp=0.0, sv=0.0, sz=0.0, szv=0.0, t=0.0, ident="T"):
+    return Track(ident, t, p, v, position_sigma_m=sp, velocity_sigma_mps=sv, vertical_sigma_m=sz,
+                 climb_sigma_mps=szv)
 
 
 def test_head_on_on_a_line_conflicts_when_the_closing_distance_reaches_the_volume():
@@ -69,7 +70,9 @@ def _brute(path, s0, v, trk, horizon, step=2e-3):
     d = pos - q
     h = np.hypot(d[:, 0], d[:, 1]) - (trk.position_sigma_m + trk.velocity_sigma_mps
                                       * np.maximum(0.0, t - trk.time_s))
-    g = np.maximum(h / VOL.horizontal_m, (np.abs(d[:, 2]) - trk.vertical_sigma_m) / VOL.vertical_m)
+    z = np.abs(d[:, 2]) - (trk.vertical_sigma_m + trk.climb_sigma_mps
+                           * np.maximum(0.0, t - trk.time_s))
+    g = np.maximum(h / VOL.horizontal_m, z / VOL.vertical_m)
     inside = np.nonzero(g < 1.0)[0]
     return g.min(), (t[inside[0]] if inside.size else None)
 
@@ -87,7 +90,7 @@ def test_matches_a_fine_brute_force_on_a_line_arc_line_path(raw, s0, v):
     arc = Arc((0.0, 250.0, 100.0), (0.0, 0.0, 1.0), 250.0, (0.0, 0.0, 100.0), math.pi / 2)
     line2 = Line(arc.end, (250.0, 1200.0, 140.0))
     path = Path([line1, arc, line2])
-    tracks = [_track((x, y, 100.0 + z / 10.0), (vx, vy, vz), sp=15.0, sv=1.0, sz=5.0,
+    tracks = [_track((x, y, 100.0 + z / 10.0), (vx, vy, vz), sp=15.0, sv=1.0, sz=5.0, szv=0.5,
                      ident=f"T{i}") for i, (x, y, z, vx, vy, vz) in enumerate(raw)]
     got = predict(path, s0, v, tracks, 0.0, VOL, 60.0)
     for trk, p in zip(tracks, got):

@@ -35,7 +35,8 @@ def _oracle_min_separation(pl, s0_m, track, horizon_s, step_s=0.01):
         p = pl.path.point_at(s0_m + V * t)
         q = track.position_at(t)
         h = math.hypot(p[0] - q[0], p[1] - q[1]) - track.sigma_at(t)
-        g = max(h / VOL.horizontal_m, (abs(p[2] - q[2]) - track.vertical_sigma_m) / VOL.vertical_m)
+        z = abs(p[2] - q[2]) - track.vertical_sigma_at(t)
+        g = max(h / VOL.horizontal_m, z / VOL.vertical_m)
         best = min(best, g)
     return best
 

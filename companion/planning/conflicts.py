@@ -6,9 +6,9 @@ straight line. Both are known exactly at every time, on arcs as on lines, so the
 a function of time, not a set of samples. With the protected volume (a cylinder of radius
 ``horizontal_m`` and half-height ``vertical_m`` about own ship), the *normalised separation*
 
-    g(t) = max((h(t) − σh(t)) / horizontal_m, (|Δz(t)| − σv) / vertical_m)
+    g(t) = max((h(t) − σh(t)) / horizontal_m, (|Δz(t)| − σz(t)) / vertical_m)
 
-(h the horizontal distance, Δz the height difference, σ the intruder's uncertainty, growing
+(h the horizontal distance, Δz the height difference, σ the intruder's uncertainties, growing
 linearly with the prediction's age) is below 1 exactly when the intruder may be inside the
 volume. g is Lipschitz in t with a constant ``L`` known from the speeds, so a branch and bound
 over time intervals (an interval whose midpoint value minus ``L·width/2`` is not below the bound
@@ -133,8 +133,10 @@ def _separation(own: TimedPath, t: np.ndarray, trk: dict[str, np.ndarray],
     d = p - q
     h = np.hypot(d[..., 0], d[..., 1])
     dz = np.abs(d[..., 2])
-    sigma_h = trk["sp"][:, None] + trk["sv"][:, None] * np.maximum(0.0, t - trk["t0"][:, None])
-    g = np.maximum((h - sigma_h) / vol.horizontal_m, (dz - trk["sz"][:, None]) / vol.vertical_m)
+    age = np.maximum(0.0, t - trk["t0"][:, None])
+    sigma_h = trk["sp"][:, None] + trk["sv"][:, None] * age
+    sigma_z = trk["sz"][:, None] + trk["szv"][:, None] * age
+    g = np.maximum((h - sigma_h) / vol.horizontal_m, (dz - sigma_z) / vol.vertical_m)
     return g, h, dz
 
 
@@ -157,13 +159,14 @@ def predict(path: Path, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
         "sp": np.array([t.position_sigma_m for t in tracks], dtype=float),
         "sv": np.array([t.velocity_sigma_mps for t in tracks], dtype=float),
         "sz": np.array([t.vertical_sigma_m for t in tracks], dtype=float),
+        "szv": np.array([t.climb_sigma_mps for t in tracks], dtype=float),
     }
     # |dg/dt| ≤ L: horizontal closing speed (own + intruder + uncertainty growth) over the
     # radius, vertical closing speed (own steepest climb + intruder's) over the half-height.
     w_h = np.hypot(trk["v"][:, 0], trk["v"][:, 1])
     w_z = np.abs(trk["v"][:, 2])
     lip = ((speed_mps + w_h + trk["sv"]) / volume.horizontal_m
-           + (own.max_climb_mps + w_z) / volume.vertical_m)
+           + (own.max_climb_mps + w_z + trk["szv"]) / volume.vertical_m)
 
     # initial intervals: about one second wide over the horizon
     k = max(1, math.ceil(horizon_s))

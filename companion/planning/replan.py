@@ -15,12 +15,15 @@ and own ship's progress are passed in; decisions are frozen values.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
 from companion.errors import CompanionError, InputError
+from companion.geometry.pieces import Line
+from companion.geometry.vec import Vec3
 from companion.planning.avoidance import Environment, alternatives
 from companion.planning.combined import Plan, plan, select
 from companion.planning.conflicts import (
@@ -36,6 +39,15 @@ from companion.planning.transitions import Corner, Transition
 #: a corner whose transition starts closer ahead than this is not changed (own ship may
 #: already be turning into it by the time the rewrite lands), metres
 MIN_LEAD_M = 50.0
+#: a vertical offset climbs or descends at most this gradient (rise over run)
+MAX_GRADIENT = 0.2
+#: a vertical offset holds until own ship is this long past the predicted closest approach, s
+OFFSET_HOLD_S = 10.0
+#: see :attr:`Replanner.act_within_s`
+DEFAULT_ACT_WITHIN_S = 40.0
+#: a resolution keeps at least this much more than the protected volume (normalised
+#: separation ≥ 1 + margin), so that the next, noisier reports do not put it back in conflict
+RESOLUTION_MARGIN = 0.15
 
 
 class FallbackAction(Enum):
@@ -57,11 +69,30 @@ class CornerChange:
 
 
 @dataclass(frozen=True, slots=True)
+class VerticalOffset:
+    """The leg into waypoint ``waypoint`` climbs (``dz_m`` > 0) or descends from ``start``,
+    holds the offset to ``end`` and comes back to the leg's own height at the waypoint."""
+
+    waypoint: int
+    start: Vec3
+    end: Vec3
+    dz_m: float
+    #: waypoints now passed at the offset, out of sensor range (used only when nothing else is)
+    unseen: tuple[int, ...] = ()
+
+    def describe(self) -> str:
+        through = f", w{self.waypoint} passed {abs(self.dz_m):.0f} m off" if self.unseen else ""
+        return f"leg to w{self.waypoint} {self.dz_m:+.0f} m{through}"
+
+
+@dataclass(frozen=True, slots=True)
 class Resolution:
-    """A conflict-free plan: the change, the flight time it adds, what it resolved."""
+    """A conflict-free plan: the change, where on the path it begins, the flight time it
+    adds, what it resolved."""
 
     plan: Plan
-    change: CornerChange
+    change: CornerChange | VerticalOffset
+    start_m: float
     added_time_s: float
     conflicts: tuple[Prediction, ...]  #: the predictions on the old plan that it resolves
 
@@ -81,17 +112,19 @@ def _conflicts(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track],
                  if p.conflict)
 
 
-def _with_change(base: Plan, k: int, new: Transition, env: Environment | None) -> Plan | None:
-    """``base`` with corner k's transition replaced by ``new``; the corners before it kept as
-    they are, the ones after it re-chained by the combined selection (None if that fails)."""
+def _replanned(base: Plan, waypoints: Sequence[Vec3], vehicles: Sequence, keep: int,
+               new: Transition | None, env: Environment | None) -> Plan | None:
+    """A plan of ``waypoints`` whose first ``keep`` transitions are ``base``'s (the prefix is
+    unchanged), then ``new`` if given, then the combined selection (None if that fails or a
+    selected transition meets the static environment)."""
     count = [0]
 
     def selector(corner: Corner, sensor_range_m: float) -> Transition | None:
         i = count[0]
         count[0] += 1
-        if i < k:
+        if i < keep:
             return base.transitions[i]
-        if i == k:
+        if i == keep and new is not None:
             return new
         tr = select(corner, sensor_range_m)
         if tr is not None and env and env.first_conflict(tr.pieces) is not None:
@@ -99,9 +132,86 @@ def _with_change(base: Plan, k: int, new: Transition, env: Environment | None) -
         return tr
 
     try:
-        return plan(base.waypoints, base.vehicles, base.sensor_range_m, selector)
+        return plan(waypoints, vehicles, base.sensor_range_m, selector)
     except CompanionError:
         return None
+
+
+def _corner_changes(base: Plan, s0_m: float, reach_m: float, nu: int,
+                    env: Environment | None):
+    """(change, start arc length, plan) for every alternative transition at the corners
+    ahead of own ship within reach."""
+    for k, old in enumerate(base.transitions):
+        start_m = base.path.piece_start_s(base.first_pieces[k]) if old.pieces else (
+            base.corner_s_m(k))
+        if start_m < s0_m + MIN_LEAD_M:
+            continue
+        if start_m > reach_m:
+            break
+        for alt in alternatives(old.corner, base.sensor_range_m, nu, None):
+            tr = alt.build()
+            if tr is None or not tr.fits() or tr == old:
+                continue
+            if env and env.first_conflict(tr.pieces) is not None:
+                continue
+            candidate = _replanned(base, base.waypoints, base.vehicles, k, tr, env)
+            if candidate is not None:
+                yield CornerChange(k + 1, old, tr), start_m, candidate
+
+
+def _vertical_offsets(base: Plan, s0_m: float, speed_mps: float,
+                      conflicts: Sequence[Prediction], volume: ProtectedVolume,
+                      env: Environment | None):
+    """(change, start arc length, plan) for climbs and descents on the straight stretch own
+    ship is on: from ``MIN_LEAD_M`` ahead at :data:`MAX_GRADIENT` to the offset, held until
+    :data:`OFFSET_HOLD_S` past the earliest predicted closest approach, then back to the
+    leg's waypoint at its own height (three points inserted ahead of it)."""
+    s_p = s0_m + MIN_LEAD_M
+    j, _ = base.path.locate(s_p)
+    while not isinstance(base.path.pieces[j], Line):  # mid-turn: from the next straight on
+        j += 1
+        if j == len(base.path.pieces):
+            return
+        s_p = max(s_p, base.path.piece_start_s(j))
+    piece = base.path.pieces[j]
+    end_of_line = base.path.piece_start_s(j) + piece.length
+    t_min = min(p.time_of_min_s for p in conflicts)
+    s_q = min(s0_m + speed_mps * (t_min + OFFSET_HOLD_S), end_of_line - MIN_LEAD_M)
+    later = [k for k, f in enumerate(base.first_pieces) if f > j]
+    m = later[0] + 1 if later else len(base.waypoints) - 1  # the waypoint this leg flies to
+    p, q, w = base.path.point_at(s_p), base.path.point_at(s_q), base.waypoints[m]
+    run_out = math.hypot(w[0] - q[0], w[1] - q[1])
+    after = base.waypoints[m + 1] if m + 1 < len(base.waypoints) else None
+    for scale in (1.6, 2.4):
+        dz = volume.vertical_m * scale
+        s_r = s_p + dz / MAX_GRADIENT
+        if s_r >= s_q:
+            continue
+        r = base.path.point_at(s_r)
+        for sign in (1.0, -1.0):
+            r_off = (r[0], r[1], r[2] + sign * dz)
+            q_off = (q[0], q[1], q[2] + sign * dz)
+            w_off = (w[0], w[1], w[2] + sign * dz)
+            if dz / max(run_out, 1e-9) <= MAX_GRADIENT:
+                # back at the waypoint's own height: it is still seen
+                inserted, kept, unseen = [p, r_off, q_off], [w], ()
+            elif after is not None and dz / max(math.hypot(after[0] - w[0], after[1] - w[1]),
+                                                1e-9) <= MAX_GRADIENT:
+                # no room before the waypoint: pass it at the offset, back on the next leg
+                inserted, kept, unseen = [p, r_off, w_off], [], (m,)
+            else:
+                continue
+            legs = [Line(a, b) for a, b in zip(inserted, [*inserted[1:], *kept[:1]])]
+            if env and env.first_conflict(legs) is not None:
+                continue
+            waypoints = [*base.waypoints[:m], *inserted, *kept,
+                         *base.waypoints[m + (0 if kept else 1):]]
+            vehicles = list(base.vehicles)
+            extra = len(waypoints) - len(base.waypoints)
+            vehicles[m - 1:m - 1] = [base.vehicles[min(m - 1, len(base.vehicles) - 1)]] * extra
+            candidate = _replanned(base, waypoints, vehicles, m - 1, None, env)
+            if candidate is not None:
+                yield VerticalOffset(m, p, inserted[-1], sign * dz, unseen), s_p, candidate
 
 
 def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
@@ -121,29 +231,22 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
     reach_m = s0_m + speed_mps * horizon_s
     best: Resolution | None = None
     tried = 0
-    for k, old in enumerate(base.transitions):
-        start_m = base.path.piece_start_s(base.first_pieces[k]) if old.pieces else (
-            base.corner_s_m(k))
-        if start_m < s0_m + MIN_LEAD_M:
+    candidates = itertools.chain(
+        _corner_changes(base, s0_m, reach_m, nu, env),
+        _vertical_offsets(base, s0_m, speed_mps, conflicts, volume, env))
+    best_key = (math.inf, math.inf)
+    for change, start_m, candidate in candidates:
+        tried += 1
+        added_s = (candidate.path.length - base.path.length) / speed_mps
+        # every waypoint kept within sensor range first, then the least added time
+        key = (len(getattr(change, "unseen", ())), added_s)
+        if key >= best_key:
             continue
-        if start_m > reach_m:
-            break
-        for alt in alternatives(old.corner, base.sensor_range_m, nu, None):
-            tr = alt.build()
-            if tr is None or not tr.fits() or tr == old:
-                continue
-            if env and env.first_conflict(tr.pieces) is not None:
-                continue
-            tried += 1
-            candidate = _with_change(base, k, tr, env)
-            if candidate is None:
-                continue
-            added_s = (candidate.path.length - base.path.length) / speed_mps
-            if best is not None and added_s >= best.added_time_s:
-                continue
-            if _conflicts(candidate, s0_m, speed_mps, tracks, now_s, volume, horizon_s):
-                continue
-            best = Resolution(candidate, CornerChange(k + 1, old, tr), added_s, conflicts)
+        preds = predict(candidate.path, s0_m, speed_mps, tracks, now_s, volume, horizon_s)
+        if any(p.min_separation < 1.0 + RESOLUTION_MARGIN for p in preds):
+            continue
+        best = Resolution(candidate, change, start_m, added_s, conflicts)
+        best_key = key
     if best is not None:
         return best
     return Fallback(fallback, conflicts, tried)
@@ -183,12 +286,16 @@ class Replanner:
     original: Plan
     volume: ProtectedVolume = DEFAULT_VOLUME
     horizon_s: float = DEFAULT_HORIZON_S
+    #: a predicted conflict is acted on once it is this close (seconds): later decisions see
+    #: the intruder's position at closest approach with less uncertainty (fewer false alarms)
+    act_within_s: float = DEFAULT_ACT_WITHIN_S
     env: Environment | None = None
     fallback: FallbackAction = FallbackAction.LOITER
     flying: Plan = field(init=False)
     encounter: frozenset[str] = field(init=False, default=frozenset())
     #: arc length where the changed corner's transition starts (a revert only before it)
     change_start_m: float = field(init=False, default=math.inf)
+    fell_back: bool = field(init=False, default=False)
     decisions: list[Decision] = field(init=False, default_factory=list)
 
     def __post_init__(self) -> None:
@@ -199,12 +306,10 @@ class Replanner:
         live = {t.ident for t in tracks}
         if self.encounter:
             ahead = s_m < self.change_start_m  # the plans agree up to the changed corner
-            if not (self.encounter & live) or (ahead and not _conflicts(
-                    self.original, s_m, speed_mps, tracks, now_s, self.volume,
-                    self.horizon_s)) or (not ahead and self._passed(now_s, s_m, speed_mps,
-                                                                     tracks)):
+            if not (self.encounter & live) or self._passed(now_s, s_m, speed_mps, tracks):
                 self.encounter = frozenset()
                 self.change_start_m = math.inf
+                self.fell_back = False
                 if self.flying is self.original:
                     return None
                 if not ahead:  # the change is flown already: it is the plan from here on
@@ -213,10 +318,16 @@ class Replanner:
                 self.flying = self.original
                 return self._decide(Decision(now_s, "revert", self.original, None,
                                              frozenset()))
-            # same encounter: keep the replanned path unless it is no longer conflict-free
-            if not _conflicts(self.flying, s_m, speed_mps, tracks, now_s, self.volume,
-                              self.horizon_s):
+            # same encounter: keep the replanned path unless it is no longer conflict-free; a
+            # fallback already commanded is not repeated
+            if self.fell_back or not _conflicts(self.flying, s_m, speed_mps, tracks, now_s,
+                                                self.volume, self.horizon_s):
                 return None
+        soon = [p for p in _conflicts(self.flying, s_m, speed_mps, tracks, now_s, self.volume,
+                                      self.horizon_s)
+                if p.time_to_conflict_s is not None and p.time_to_conflict_s <= self.act_within_s]
+        if not soon:
+            return None
         out = resolve(self.flying, s_m, speed_mps, tracks, now_s, volume=self.volume,
                       horizon_s=self.horizon_s, env=self.env, fallback=self.fallback)
         if out is None:
@@ -225,20 +336,22 @@ class Replanner:
         self.encounter = self.encounter | ids
         if isinstance(out, Resolution):
             self.flying = out.plan
-            k = out.change.waypoint - 1
-            self.change_start_m = min(self.change_start_m,
-                                      out.plan.path.piece_start_s(out.plan.first_pieces[k]))
+            self.change_start_m = min(self.change_start_m, out.start_m)
             return self._decide(Decision(now_s, "replan", out.plan, out, ids))
+        self.fell_back = True
         return self._decide(Decision(now_s, "fallback", None, out, ids))
 
     def _passed(self, now_s: float, s_m: float, speed_mps: float,
                 tracks: Sequence[Track]) -> bool:
-        """Every track of the encounter is past its closest approach to the flown plan (the
-        separation only grows from now on) and outside the volume."""
+        """Every track of the encounter is past its closest approach to the original plan
+        (where own ship is still on it) and to the flown one, and outside the volume: the
+        separation only grows from now on."""
         mine = [t for t in tracks if t.ident in self.encounter]
-        preds = predict(self.flying.path, s_m, speed_mps, mine, now_s, self.volume,
-                        self.horizon_s)
-        return all(not p.conflict and p.time_of_min_s <= 1.0 for p in preds)
+        plans = [self.flying] + ([self.original] if s_m < self.change_start_m else [])
+        return all(not p.conflict and p.time_of_min_s <= 1.0
+                   for pl in plans
+                   for p in predict(pl.path, s_m, speed_mps, mine, now_s, self.volume,
+                                    self.horizon_s))
 
     def _decide(self, d: Decision) -> Decision:
         self.decisions.append(d)

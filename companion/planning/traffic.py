@@ -35,8 +35,8 @@ class Track:
     """One intruder: ``position_m`` at ``time_s`` moving at ``velocity_mps`` (ENU).
 
     ``position_sigma_m`` is the position uncertainty at ``time_s``; ``velocity_sigma_mps`` the
-    velocity uncertainty that widens it as the prediction ages. ``vertical_sigma_m`` is the
-    altitude uncertainty.
+    velocity uncertainty that widens it as the prediction ages. ``vertical_sigma_m`` and
+    ``climb_sigma_mps`` are the same for the altitude.
     """
 
     ident: str
@@ -46,11 +46,13 @@ class Track:
     position_sigma_m: float = DEFAULT_POSITION_SIGMA_M
     velocity_sigma_mps: float = DEFAULT_VELOCITY_SIGMA_MPS
     vertical_sigma_m: float = 10.0
+    climb_sigma_mps: float = 0.5
 
     def __post_init__(self) -> None:
         _finite_vec(self.position_m, "position_m")
         _finite_vec(self.velocity_mps, "velocity_mps")
-        for name in ("time_s", "position_sigma_m", "velocity_sigma_mps", "vertical_sigma_m"):
+        for name in ("time_s", "position_sigma_m", "velocity_sigma_mps", "vertical_sigma_m",
+                     "climb_sigma_mps"):
             v = getattr(self, name)
             if not math.isfinite(v) or (name != "time_s" and v < 0.0):
                 raise InputError(f"track {self.ident}: {name} must be finite and ≥ 0, got {v}",
@@ -65,42 +67,76 @@ class Track:
         """Horizontal position uncertainty of the prediction for time ``t_s``, metres."""
         return self.position_sigma_m + self.velocity_sigma_mps * max(0.0, t_s - self.time_s)
 
+    def vertical_sigma_at(self, t_s: float) -> float:
+        """Altitude uncertainty of the prediction for time ``t_s``, metres."""
+        return self.vertical_sigma_m + self.climb_sigma_mps * max(0.0, t_s - self.time_s)
+
+
+#: reports of the last this many seconds are combined into a track, seconds
+DEFAULT_SMOOTHING_S = 5.0
+
+
+def _combined(reports: list[Track]) -> Track:
+    """One track from a few reports of one intruder, assumed at constant velocity: the mean
+    reported velocity, the mean of the positions carried forward to the latest report; the
+    independent report errors shrink as 1/√n."""
+    last = reports[-1]
+    n = len(reports)
+    if n == 1:
+        return last
+    v = tuple(sum(r.velocity_mps[i] for r in reports) / n for i in range(3))
+    p = tuple(sum(r.position_m[i] + v[i] * (last.time_s - r.time_s) for r in reports) / n
+              for i in range(3))
+    k = 1.0 / math.sqrt(n)
+    return Track(last.ident, last.time_s, p, v, position_sigma_m=last.position_sigma_m * k,
+                 velocity_sigma_mps=last.velocity_sigma_mps * k,
+                 vertical_sigma_m=last.vertical_sigma_m * k,
+                 climb_sigma_mps=last.climb_sigma_mps * k)
+
 
 @dataclass(slots=True)
 class TrafficPicture:
-    """The latest :class:`Track` per intruder.
+    """The live tracks, one per intruder.
 
     ``own_idents`` are own ship's ICAO address / system id (its own ADS-B out echoed back):
     reports under them are ignored. A track with no report for ``stale_after_s`` is dropped.
-    Reports older than the track already held (out of order) are ignored.
+    Reports older than the latest one held (out of order) are ignored. The reports of the last
+    ``smoothing_s`` seconds are combined into the track (:func:`_combined`); 0 keeps only the
+    latest report.
     """
 
     stale_after_s: float = DEFAULT_STALE_AFTER_S
     own_idents: frozenset[str] = frozenset()
-    _tracks: dict[str, Track] = field(default_factory=dict)
+    smoothing_s: float = DEFAULT_SMOOTHING_S
+    _reports: dict[str, list[Track]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.stale_after_s) and self.stale_after_s > 0.0):
             raise InputError(f"stale_after_s must be > 0, got {self.stale_after_s}",
                              field="stale_after_s")
+        if not (math.isfinite(self.smoothing_s) and self.smoothing_s >= 0.0):
+            raise InputError(f"smoothing_s must be ≥ 0, got {self.smoothing_s}",
+                             field="smoothing_s")
 
-    def update(self, track: Track) -> bool:
+    def update(self, report: Track) -> bool:
         """Take a report; True when it changed the picture."""
-        if track.ident in self.own_idents:
+        if report.ident in self.own_idents:
             return False
-        held = self._tracks.get(track.ident)
-        if held is not None and held.time_s > track.time_s:
+        held = self._reports.setdefault(report.ident, [])
+        if held and held[-1].time_s >= report.time_s:
             return False
-        self._tracks[track.ident] = track
+        held.append(report)
+        while held[0].time_s < report.time_s - self.smoothing_s:
+            held.pop(0)
         return True
 
     def current(self, now_s: float) -> tuple[Track, ...]:
         """The live tracks at ``now_s`` (stale ones are dropped first), by ident."""
-        for ident in [i for i, t in self._tracks.items()
-                      if now_s - t.time_s > self.stale_after_s]:
-            del self._tracks[ident]
-        return tuple(self._tracks[i] for i in sorted(self._tracks))
+        for ident in [i for i, r in self._reports.items()
+                      if now_s - r[-1].time_s > self.stale_after_s]:
+            del self._reports[ident]
+        return tuple(_combined(self._reports[i]) for i in sorted(self._reports))
 
-    def extend(self, tracks: Iterable[Track]) -> None:
-        for t in tracks:
-            self.update(t)
+    def extend(self, reports: Iterable[Track]) -> None:
+        for r in reports:
+            self.update(r)

@@ -1,0 +1,185 @@
+"""Random traffic encounters flown with and without the replanner (issue 13's campaign).
+
+An :class:`Encounter` puts one or more intruders on constant-velocity tracks that pass own
+ship's *planned* position at a chosen time with a chosen miss distance: head-on, crossing,
+overtaking, climbing/descending, or several at once. :func:`fly` steps own ship along the plan
+at 1 Hz (ADS-B's report rate), feeding noisy reports to a
+:class:`~companion.planning.replan.Replanner` (or to none: the baseline), and measures the true
+separation (no uncertainty padding) against the protected volume. Own ship flies the planned
+path exactly: the campaign measures the replanner's decisions, not the autopilot's tracking
+(tens of metres against a 150 m volume).
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.planning.combined import Plan
+from companion.planning.conflicts import DEFAULT_VOLUME, ProtectedVolume, TimedPath
+from companion.planning.replan import Replanner
+from companion.planning.traffic import Track, TrafficPicture
+
+KINDS = ("head-on", "crossing", "overtaking", "climbing", "descending", "several")
+#: ADS-B report noise, one sigma: horizontal position and velocity (NACp 9 / NACv 3 class),
+#: altitude (25 ft steps and baro error) and climb rate
+REPORT_SIGMA_M = 10.0
+REPORT_SIGMA_MPS = 0.5
+REPORT_SIGMA_Z_M = 5.0
+REPORT_SIGMA_CLIMB_MPS = 0.25
+
+
+@dataclass(frozen=True, slots=True)
+class Intruder:
+    ident: str
+    start_m: tuple[float, float, float]  #: position at t = 0
+    velocity_mps: tuple[float, float, float]
+
+    def at(self, t_s: np.ndarray) -> np.ndarray:
+        return np.asarray(self.start_m) + np.outer(t_s, self.velocity_mps)
+
+
+@dataclass(frozen=True, slots=True)
+class Encounter:
+    kind: str
+    s0_m: float  #: own ship's arc length on the plan at t = 0
+    speed_mps: float
+    intruders: tuple[Intruder, ...]
+    duration_s: float
+    seed: int
+
+
+@dataclass(frozen=True, slots=True)
+class Outcome:
+    """One encounter flown: the least true separation (below 1: a loss of separation), how
+    many replans and fallbacks, and the flight time the replans added."""
+
+    kind: str
+    min_separation: float
+    replans: int
+    fallbacks: int
+    added_time_s: float
+
+    @property
+    def loss(self) -> bool:
+        return self.min_separation < 1.0
+
+
+def _intruder(rng: random.Random, kind: str, base: Plan, enc_s0: float, speed: float,
+              ident: str) -> Intruder:
+    t_meet = rng.uniform(40.0, 55.0)
+    s_meet = enc_s0 + speed * t_meet
+    p = np.asarray(base.path.point_at(s_meet))
+    tx, ty, _ = base.path.tangent_at(s_meet)
+    heading = math.atan2(ty, tx)
+    vz = 0.0
+    if kind == "head-on":
+        course, v = heading + math.pi + rng.uniform(-0.3, 0.3), rng.uniform(20.0, 45.0)
+    elif kind == "crossing":
+        course = heading + rng.choice((-1, 1)) * rng.uniform(math.pi / 3, 2 * math.pi / 3)
+        v = rng.uniform(15.0, 45.0)
+    elif kind == "overtaking":
+        course, v = heading + rng.uniform(-0.2, 0.2), speed + rng.uniform(8.0, 25.0)
+    else:  # climbing / descending
+        course, v = heading + rng.uniform(-math.pi, math.pi), rng.uniform(15.0, 35.0)
+        vz = rng.uniform(2.0, 5.0) * (1.0 if kind == "climbing" else -1.0)
+    vel = np.array([v * math.cos(course), v * math.sin(course), vz])
+    # miss distance: perpendicular to the intruder's course, horizontal; a vertical offset
+    miss = rng.uniform(0.0, 450.0) * rng.choice((-1, 1))
+    side = np.array([-math.sin(course), math.cos(course), 0.0])
+    dz = rng.uniform(-90.0, 90.0)
+    meet = p + miss * side + np.array([0.0, 0.0, dz])
+    start = meet - vel * t_meet
+    return Intruder(ident, tuple(float(c) for c in start), tuple(float(c) for c in vel))
+
+
+#: an encounter starts at least this long before any intruder can enter the volume: ADS-B
+#: hears traffic kilometres away, so a campaign of pop-ups would measure nothing of ours
+MIN_WARNING_S = 45.0
+
+
+def _first_entry_s(base: Plan, s0_m: float, speed_mps: float, intr: Intruder,
+                   vol: ProtectedVolume, until_s: float) -> float:
+    t = np.arange(0.0, until_s, 0.05)
+    d = TimedPath(base.path, s0_m, speed_mps).positions(t) - intr.at(t)
+    inside = np.nonzero((np.hypot(d[:, 0], d[:, 1]) < vol.horizontal_m)
+                        & (np.abs(d[:, 2]) < vol.vertical_m))[0]
+    return float(t[inside[0]]) if inside.size else math.inf
+
+
+def random_encounter(base: Plan, seed: int, speed_mps: float,
+                     volume: ProtectedVolume = DEFAULT_VOLUME) -> Encounter:
+    """The encounter of ``seed`` (its kind cycles through :data:`KINDS`): intruders that pass
+    own ship's planned position 40–55 s after the start with a horizontal miss distance of
+    0–450 m and a height difference of ±90 m, started earlier where needed so that none can
+    enter the protected volume in the first :data:`MIN_WARNING_S` seconds."""
+    rng = random.Random(seed)
+    kind = KINDS[seed % len(KINDS)]
+    s0 = rng.uniform(0.0, max(1.0, base.path.length - 2200.0))
+    n = rng.randint(2, 3) if kind == "several" else 1
+    kinds = [rng.choice(KINDS[:-1]) for _ in range(n)] if kind == "several" else [kind]
+    intruders = tuple(_intruder(rng, k, base, s0, speed_mps, f"{seed:04X}{i:02X}")
+                      for i, k in enumerate(kinds))
+    entry = min(_first_entry_s(base, s0, speed_mps, i, volume, 60.0) for i in intruders)
+    lead = max(0.0, MIN_WARNING_S - entry)
+    lead = min(lead, s0 / speed_mps)  # own ship cannot start before the path does
+    if lead > 0.0:
+        s0 -= lead * speed_mps
+        intruders = tuple(Intruder(i.ident, tuple(float(c) for c in i.at(np.array([-lead]))[0]),
+                                   i.velocity_mps) for i in intruders)
+    return Encounter(kind, s0, speed_mps, intruders, 90.0 + lead, seed)
+
+
+def _report(rng: random.Random, intr: Intruder, t: float) -> Track:
+    p = intr.at(np.array([t]))[0]
+    v = intr.velocity_mps
+    noisy = (float(p[0] + rng.gauss(0.0, REPORT_SIGMA_M)),
+             float(p[1] + rng.gauss(0.0, REPORT_SIGMA_M)),
+             float(p[2] + rng.gauss(0.0, REPORT_SIGMA_Z_M)))
+    vel = (v[0] + rng.gauss(0.0, REPORT_SIGMA_MPS), v[1] + rng.gauss(0.0, REPORT_SIGMA_MPS),
+           v[2] + rng.gauss(0.0, REPORT_SIGMA_CLIMB_MPS))
+    # the prediction pads two sigmas
+    return Track(intr.ident, t, noisy, vel, position_sigma_m=2.0 * REPORT_SIGMA_M,
+                 velocity_sigma_mps=2.0 * REPORT_SIGMA_MPS, vertical_sigma_m=2.0 * REPORT_SIGMA_Z_M,
+                 climb_sigma_mps=2.0 * REPORT_SIGMA_CLIMB_MPS)
+
+
+def _true_separation(pl: Plan, s_m: float, speed: float, intr: Intruder, t0: float,
+                     t1: float, vol: ProtectedVolume) -> float:
+    """The least true normalised separation while own ship flies ``pl`` from ``s_m`` at t0
+    until t1 (fine steps: the campaign's measurement, not a decision)."""
+    t = np.arange(t0, t1, 0.02)
+    own = TimedPath(pl.path, s_m, speed).positions(t - t0)
+    d = own - intr.at(t)
+    g = np.maximum(np.hypot(d[:, 0], d[:, 1]) / vol.horizontal_m,
+                   np.abs(d[:, 2]) / vol.vertical_m)
+    return float(g.min()) if g.size else math.inf
+
+
+def fly(base: Plan, enc: Encounter, replanner: bool,
+        volume: ProtectedVolume = DEFAULT_VOLUME) -> Outcome:
+    """Fly ``enc`` from t = 0 for its duration, with or without the replanner."""
+    rng = random.Random(enc.seed * 7919 + 1)
+    rp = Replanner(base, volume=volume) if replanner else None
+    picture = TrafficPicture()
+    flying, s, t = base, enc.s0_m, 0.0
+    worst = math.inf
+    while t < enc.duration_s and s < base.path.length:
+        for intr in enc.intruders:
+            picture.update(_report(rng, intr, t))
+        if rp is not None:
+            d = rp.step(t, s, enc.speed_mps, picture.current(t))
+            if d is not None and d.plan is not None:
+                flying = d.plan
+        for intr in enc.intruders:
+            worst = min(worst, _true_separation(flying, s, enc.speed_mps, intr, t, t + 1.0,
+                                                volume))
+        s += enc.speed_mps
+        t += 1.0
+    replans = sum(d.kind == "replan" for d in rp.decisions) if rp else 0
+    fallbacks = sum(d.kind == "fallback" for d in rp.decisions) if rp else 0
+    added = (flying.path.length - base.path.length) / enc.speed_mps
+    return Outcome(enc.kind, worst, replans, fallbacks, added)

@@ -1,0 +1,51 @@
+"""Scripted encounters flown with and without the replanner (pure planning model)."""
+
+import math
+
+import pytest
+
+from companion.planning.combined import plan
+from companion.planning.encounters import KINDS, MIN_WARNING_S, fly, random_encounter
+from companion.planning.vehicle import Vehicle
+
+WAYPOINTS = [(0, 0, 100), (400, 400, 200), (1000, -1000, 250), (1600, 1000, 250),
+             (600, 940, 300), (800, 860, 315)]
+BASE = plan(WAYPOINTS, Vehicle(22.0, 1.0 / math.cos(math.radians(45.0))), 40.0)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_replanner_never_makes_an_encounter_worse_and_replans_at_most_once(seed):
+    enc = random_encounter(BASE, seed, 22.0)
+    assert enc.kind == KINDS[seed % len(KINDS)]
+    baseline = fly(BASE, enc, replanner=False)
+    replanned = fly(BASE, enc, replanner=True)
+    assert baseline.replans == 0
+    assert replanned.replans <= 1
+    if replanned.replans and not replanned.fallbacks:
+        # a resolution was flown: it keeps the protected volume clear
+        assert not replanned.loss
+    if baseline.loss and not replanned.fallbacks:
+        assert replanned.replans == 1
+
+
+def test_losses_of_separation_fall_over_a_small_campaign():
+    outcomes = [(fly(BASE, e, False), fly(BASE, e, True))
+                for e in (random_encounter(BASE, s, 22.0) for s in range(12, 36))]
+    base_losses = sum(b.loss for b, _ in outcomes)
+    ours = sum(r.loss for _, r in outcomes)
+    assert base_losses >= 5  # the campaign has real conflicts in it
+    assert ours <= base_losses // 2
+
+
+def test_no_intruder_can_enter_the_volume_in_the_warning_time():
+    for seed in range(6):
+        enc = random_encounter(BASE, seed, 22.0)
+        if enc.s0_m <= 0.0:
+            continue  # clamped at the path's start: the warning may be shorter
+        for i in enc.intruders:
+            for k in range(int(MIN_WARNING_S * 10) - 2):
+                t = k / 10.0
+                p = BASE.path.point_at(enc.s0_m + 22.0 * t)
+                q = [i.start_m[c] + i.velocity_mps[c] * t for c in range(3)]
+                assert (math.hypot(p[0] - q[0], p[1] - q[1]) >= 150.0
+                        or abs(p[2] - q[2]) >= 50.0), (seed, t)
