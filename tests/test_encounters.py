@@ -5,12 +5,16 @@ import math
 import pytest
 
 from companion.planning.combined import plan
-from companion.planning.encounters import KINDS, MIN_WARNING_S, fly, random_encounter
+from companion.planning.encounters import (
+    KINDS,
+    MIN_WARNING_S,
+    TRACKING_WAYPOINTS,
+    fly,
+    random_encounter,
+)
 from companion.planning.vehicle import Vehicle
 
-WAYPOINTS = [(0, 0, 100), (400, 400, 200), (1000, -1000, 250), (1600, 1000, 250),
-             (600, 940, 300), (800, 860, 315)]
-BASE = plan(WAYPOINTS, Vehicle(22.0, 1.0 / math.cos(math.radians(45.0))), 40.0)
+BASE = plan(TRACKING_WAYPOINTS, Vehicle(22.0, 1.0 / math.cos(math.radians(45.0))), 40.0)
 
 
 @pytest.mark.parametrize("seed", range(12))

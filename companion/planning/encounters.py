@@ -23,6 +23,9 @@ from companion.planning.conflicts import DEFAULT_VOLUME, ProtectedVolume, TimedP
 from companion.planning.replan import Replanner
 from companion.planning.traffic import Track, TrafficPicture
 
+#: the Tracking mission (the paper's Table 4 waypoints, x and y doubled, z + 100 m), 22 m/s
+TRACKING_WAYPOINTS = ((0.0, 0.0, 100.0), (400.0, 400.0, 200.0), (1000.0, -1000.0, 250.0),
+                      (1600.0, 1000.0, 250.0), (600.0, 940.0, 300.0), (800.0, 860.0, 315.0))
 KINDS = ("head-on", "crossing", "overtaking", "climbing", "descending", "several")
 #: ADS-B report noise, one sigma: horizontal position and velocity (NACp 9 / NACv 3 class),
 #: altitude (25 ft steps and baro error) and climb rate
