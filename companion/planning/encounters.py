@@ -144,10 +144,11 @@ def _report(rng: random.Random, intr: Intruder, t: float) -> Track:
              float(p[2] + rng.gauss(0.0, REPORT_SIGMA_Z_M)))
     vel = (v[0] + rng.gauss(0.0, REPORT_SIGMA_MPS), v[1] + rng.gauss(0.0, REPORT_SIGMA_MPS),
            v[2] + rng.gauss(0.0, REPORT_SIGMA_CLIMB_MPS))
-    # the prediction pads two sigmas
-    return Track(intr.ident, t, noisy, vel, position_sigma_m=2.0 * REPORT_SIGMA_M,
-                 velocity_sigma_mps=2.0 * REPORT_SIGMA_MPS, vertical_sigma_m=2.0 * REPORT_SIGMA_Z_M,
-                 climb_sigma_mps=2.0 * REPORT_SIGMA_CLIMB_MPS)
+    # the prediction pads one sigma of each report (chosen on encounters 5000–5119 against
+    # two sigmas: fewer losses and fewer false alarms; campaigns report from seed 0)
+    return Track(intr.ident, t, noisy, vel, position_sigma_m=REPORT_SIGMA_M,
+                 velocity_sigma_mps=REPORT_SIGMA_MPS, vertical_sigma_m=REPORT_SIGMA_Z_M,
+                 climb_sigma_mps=REPORT_SIGMA_CLIMB_MPS)
 
 
 def _true_separation(pl: Plan, s_m: float, speed: float, intr: Intruder, t0: float,
