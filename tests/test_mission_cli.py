@@ -8,6 +8,7 @@ import socket
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -15,7 +16,7 @@ import pytest
 from companion.autopilot.storage import Dialect, mismatches
 from companion.cli import main
 from companion.mission.formats import read_file, read_plan
-from companion.mission.model import MissionType
+from companion.mission.model import Mission, MissionType
 from companion.sim.ardupilot_mission import ArduPilotMissionConfig, ArduPilotMissionVehicle
 from companion.sim.vehicle_server import VehicleServer
 
@@ -67,9 +68,14 @@ def test_push_then_pull_round_trips_the_survey(tmp_path: Path, capsys) -> None:
         assert main(["pull", "--connect", url, "-o", str(tmp_path / "back.waypoints")]) == 0
     plan = read_plan(MISSIONS / "survey.plan")
     back = read_file(tmp_path / "back.plan")
-    for t in MissionType:
-        assert mismatches(plan.by_type(t), back.by_type(t), Dialect.ARDUPILOT) == []
-    assert back.fence == plan.fence and back.rally == plan.rally
+    for t in MissionType:  # the vehicle holds ArduPlane's form of each list
+        assert mismatches(plan.by_type(t), v.stored(t), Dialect.ARDUPILOT) == []
+    assert mismatches(plan.mission, back.mission, Dialect.ARDUPILOT) == []
+    # a .plan keeps fence and rally as shapes and points (no autocontinue); rally altitudes
+    # come back in whole metres (100.5 → 100)
+    assert back.fence == plan.fence
+    assert back.rally == Mission(tuple(replace(it, z=float(int(it.z))) for it in plan.rally),
+                                 MissionType.RALLY)
     assert read_file(tmp_path / "back.waypoints").mission == back.mission
     assert len(list((tmp_path / "state" / "backups").iterdir())) == 1
 

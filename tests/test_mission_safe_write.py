@@ -71,7 +71,9 @@ def test_push_verifies_and_keeps_a_backup(tmp_path: Path) -> None:
     assert report.backup.parent == tmp_path / "backups"
     stored = v.stored()
     assert stored != before and len(stored) == 16
-    assert v.stored(MissionType.FENCE) == SURVEY.fence
+    fence = v.stored(MissionType.FENCE)
+    assert len(fence) == len(SURVEY.fence) and fence.items != SURVEY.fence.items  # frame 0, …
+    assert mismatches(SURVEY.fence, fence, Dialect.ARDUPILOT) == []
     assert report.normalised > 0  # NAV_WAYPOINT yaw NaN is stored as 0 by ArduPilot
 
 

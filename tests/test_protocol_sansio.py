@@ -105,8 +105,10 @@ def test_ardupilot_normalises_home_frames_and_waypoint_params() -> None:
     assert ch.run(Transfer(Upload(Mission(tuple(items))))).ok
     got = ch.run(Transfer(Download())).mission
     assert (got[0].x, got[0].y, got[0].z, got[0].frame) == HOME + (0,)
-    assert got[1].params == (0.0, 40.0, 255.0, 0.0) and got[1].frame == 3
-    assert got[2] == items[2]  # DO commands are kept as they are
+    # ArduPlane keeps whole metres, truncated (as tests/data/ardupilot-storage.json shows)
+    assert got[1].params == (0.0, 39.0, 255.0, 0.0) and got[1].frame == 3
+    # a DO command has no location: frame 0, x/y/z 0; DO_CHANGE_SPEED keeps its float speed
+    assert (got[2].frame, got[2].params, got[2].z) == (0, (0.0, 21.5, 0.0, 0.0), 0.0)
 
 
 def test_interrupted_upload_leaves_part_new_part_old_then_cancels() -> None:
@@ -195,10 +197,15 @@ def test_partial_write_set_current_and_clear() -> None:
 @pytest.mark.parametrize("mt", [MissionType.FENCE, MissionType.RALLY])
 def test_fence_and_rally_lists_are_separate(mt: MissionType) -> None:
     ch = SimulatedChannel(vehicle())
-    pts = Mission.of([MissionItem(0, 3, 5100, x=HOME[0] + i, y=HOME[1], z=50.0)
-                      for i in range(4)], mt)
+    command = 5001 if mt == MissionType.FENCE else 5100  # a 4-vertex polygon, 4 rally points
+    pts = Mission.of([MissionItem(0, 3, command, param1=4.0, x=HOME[0] + 1000 * (i % 2),
+                                  y=HOME[1] + 1000 * (i // 2), z=50.0) for i in range(4)], mt)
     assert ch.run(Transfer(Upload(pts))).ok
-    assert ch.run(Transfer(Download(mt))).mission == pts
+    # as ArduPlane keeps them: fence items in frame 0 without altitude, rally points without
+    # params; neither autocontinues
+    kept = [replace(it, autocontinue=0, frame=0, z=0.0) if mt == MissionType.FENCE else
+            replace(it, autocontinue=0, param1=0.0) for it in pts]
+    assert ch.run(Transfer(Download(mt))).mission == Mission(tuple(kept), mt)
     assert ch.run(Transfer(Download())).mission == Mission((vehicle().home,))
     assert ch.run(Transfer(Clear(mt))).ok
     assert ch.run(Transfer(Download(mt))).mission == Mission(mission_type=mt)

@@ -24,6 +24,7 @@ def test_sync_smooths_verifies_and_recognises_its_own_upload(tmp_path: Path, cap
         url = ["--connect", f"udpout:127.0.0.1:{port}"]
         assert main(["push", str(MISSIONS / "survey.plan"), *url, *state]) == 0
         before = v.stored(MissionType.MISSION)
+        fence = v.stored(MissionType.FENCE)
         capsys.readouterr()
         assert main(["sync", *url, *state, "--json", "--sensor-range", "40"]) == 0
         doc = json.loads(capsys.readouterr().out)
@@ -50,8 +51,7 @@ def test_sync_smooths_verifies_and_recognises_its_own_upload(tmp_path: Path, cap
         forced = json.loads(capsys.readouterr().out)
         assert forced["uploaded_items"] == doc["uploaded_items"]
         assert v.stored(MissionType.MISSION) == after
-    plan = read_plan(MISSIONS / "survey.plan")
-    assert plan.fence == v.stored(MissionType.FENCE)  # sync leaves fence and rally alone
+    assert v.stored(MissionType.FENCE) == fence  # sync leaves fence and rally alone
 
 
 def test_dry_run_uploads_nothing(tmp_path: Path, capsys) -> None:

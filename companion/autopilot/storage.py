@@ -352,9 +352,10 @@ def _fence_item(it: MissionItem) -> MissionItem | Refusal:
                        mission_type=MissionType.FENCE)
 
 
-def _fence_problem(stored: list[MissionItem]) -> Refusal | None:
-    """What the fence check at the end of an upload (``validate_fence``) objects to; the
-    vehicle then answers the last item with ERROR and keeps its previous fence."""
+def fence_refusal(stored: list[MissionItem]) -> Refusal | None:
+    """What the check of a whole fence (stored items) at the end of an upload
+    (``validate_fence``) objects to; the vehicle then answers the last item with ERROR and
+    keeps its previous fence."""
     expect, left, count = -1, 0, 0
     seen_return = False
     for s in stored:
@@ -435,7 +436,7 @@ def ardupilot_stored_list(mission: Mission, home: MissionItem | None = None
                            "mission")
         stored.append(s)
     if mission.mission_type == MissionType.FENCE:
-        problem = _fence_problem(stored)
+        problem = fence_refusal(stored)
         if problem is not None:
             return problem
     if mission.mission_type == MissionType.MISSION and stored and home is not None:

@@ -12,13 +12,15 @@ What it reproduces (seen on ArduPlane SITL V4.7.0-dev, GCS_MAVLink/MissionItemPr
   ``OPERATION_CANCELLED``, leaving part new, part old;
 - it requests with ``MISSION_REQUEST`` (not ``_INT``), accepts ``MISSION_ITEM_INT``, re-requests
   after ``request_resend_s`` (≈1 s); an unexpected seq gets a non-final ``INVALID_SEQUENCE``;
-  an unknown command gets a final ``UNSUPPORTED``;
+- every item is stored through :mod:`companion.autopilot.storage` (ArduPlane's rules, tested
+  against the real autopilot's data): an item Plane refuses ends the upload with the same final
+  ``MISSION_ACK`` (``UNSUPPORTED``, ``INVALID_PARAMn``, ``UNSUPPORTED_FRAME``; ``ERROR`` for a
+  ``DO_JUMP`` outside the mission), the items before it stay stored; a fence is stored only
+  when its last item has arrived and it is whole (else ``ERROR``, the previous fence kept);
 - another system starting or feeding an upload, or asking for a download or clear meanwhile,
   gets ``DENIED``;
 - item 0 of the mission is home: what is uploaded there is ignored, downloads return the real
   home (frame 0, AMSL); ``MISSION_CURRENT.total`` is count − 1;
-- stored items come back with frames without ``_INT`` (6→3, 5→0, 11→10), ``current`` 0, and for
-  ``NAV_WAYPOINT`` param1 (hold) and param4 (yaw) dropped, param2/param3 whole numbers 0–255;
 - ``MISSION_WRITE_PARTIAL_LIST(start, end)`` rewrites in place (end = count appends one item,
   end < start is ``ERROR``), ``MISSION_SET_CURRENT`` answers with ``MISSION_CURRENT`` only,
   and :meth:`reboot` drops any transfer in progress.
@@ -28,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from companion.autopilot.storage import ardupilot_stored_form
+from companion.autopilot.storage import Refusal, ardupilot_stored_form, fence_refusal, stored_z
 from companion.mission.messages import (
     Ack,
     ClearAll,
@@ -47,13 +49,6 @@ from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionTyp
 
 Address = tuple[int, int]
 
-#: Commands ArduPlane stores (a generous subset of AP_Mission's); others get UNSUPPORTED.
-PLANE_COMMANDS = frozenset(int(c) for c in Cmd) | frozenset({
-    25, 42, 80, 83, 92, 94, 177, 180, 181, 182, 184, 185, 186, 187, 190, 191, 192, 193, 194,
-    197, 200, 201, 202, 204, 208, 209, 210, 211, 213, 214, 215, 216, 217, 218, 219, 220, 221,
-    222, 223, 2500, 2501, 3000, 31005, 42006, 42600, 42700, 42701, 42702, 5000})
-
-
 @dataclass(frozen=True, slots=True)
 class Outgoing:
     """A message for ``to`` (the sender's system and component ids)."""
@@ -70,7 +65,6 @@ class ArduPilotMissionConfig:
     boot_busy_s: float = 2.0
     request_resend_s: float = 1.0
     stall_timeout_s: float = 8.0
-    commands: frozenset[int] = PLANE_COMMANDS
 
     def capacity(self, mission_type: MissionType) -> int:
         return (self.mission_capacity, self.fence_capacity, self.rally_capacity)[mission_type]
@@ -85,6 +79,8 @@ class _Upload:
     expected: int
     last_item_s: float
     last_request_s: float
+    whole: bool  #: a whole new list (MISSION_COUNT), not a partial rewrite
+    fence: list[MissionItem] = field(default_factory=list)  #: the new fence, until complete
 
 
 @dataclass
@@ -100,7 +96,7 @@ class ArduPilotMissionVehicle:
 
     def __post_init__(self) -> None:
         self.home = replace(self.home, seq=0, frame=Frame.GLOBAL, current=0,
-                            mission_type=MissionType.MISSION)
+                            z=stored_z(self.home.z), mission_type=MissionType.MISSION)
         for t in MissionType:
             self.lists.setdefault(t, [])
         if not self.lists[MissionType.MISSION]:
@@ -121,7 +117,7 @@ class ArduPilotMissionVehicle:
         return Mission(tuple(items), mission_type)
 
     def set_home(self, lat_e7: int, lon_e7: int, alt_amsl_m: float) -> None:
-        self.home = replace(self.home, x=lat_e7, y=lon_e7, z=alt_amsl_m)
+        self.home = replace(self.home, x=lat_e7, y=lon_e7, z=stored_z(alt_amsl_m))
 
     def reboot(self, now: float) -> None:
         """Power cycle: the upload in progress is lost, storage is busy for a while."""
@@ -222,9 +218,11 @@ class ArduPilotMissionVehicle:
             if msg.count == 0:
                 self.upload = None
                 return self._clear(mt, sender)
-            del stored[msg.count:]  # not atomic: the old tail is gone now
+            if mt != MissionType.FENCE:
+                del stored[msg.count:]  # not atomic: the old tail is gone now
             start, end = 0, msg.count - 1
-        self.upload = _Upload(sender, mt, start, end, start, now, now)
+        self.upload = _Upload(sender, mt, start, end, start, now, now,
+                              whole=isinstance(msg, Count))
         return [self._request(self.upload)]
 
     def _request(self, u: _Upload) -> Outgoing:
@@ -239,20 +237,32 @@ class ArduPilotMissionVehicle:
             return [self._ack(MissionResult.DENIED, mt, sender)]
         if item.seq != u.expected:
             return [self._ack(MissionResult.INVALID_SEQUENCE, mt, sender)]
-        if item.command not in self.config.commands:
-            self.upload = None
-            return [self._ack(MissionResult.UNSUPPORTED, mt, sender)]
         stored = self.lists[mt]
-        if not (mt == MissionType.MISSION and item.seq == 0):  # item 0 is home: ignored
-            new = ardupilot_stored_form(item)
+        kept = ardupilot_stored_form(item)
+        if isinstance(kept, MissionItem) and kept.command == Cmd.DO_JUMP and \
+                mt == MissionType.MISSION and (kept.param1 == 0 or (
+                    kept.param1 >= len(stored) and kept.param1 > u.end)):
+            kept = Refusal(item.seq, item.command, mt, MissionResult.ERROR, "jump target")
+        if isinstance(kept, Refusal):
+            self.upload = None
+            return [self._ack(kept.result, mt, sender)]
+        if mt == MissionType.FENCE:
+            u.fence.append(kept)
+        elif not (mt == MissionType.MISSION and item.seq == 0):  # item 0 is home: ignored
             if item.seq < len(stored):
-                stored[item.seq] = new
+                stored[item.seq] = kept
             else:
-                stored.append(new)
+                stored.append(kept)
         u.expected += 1
         u.last_item_s = u.last_request_s = now
-        if u.expected > u.end:
-            self.upload = None
-            return [self._ack(MissionResult.ACCEPTED, mt, sender),
-                    Outgoing(StatusText("Flight plan received"), sender)]
-        return [self._request(u)]
+        if u.expected <= u.end:
+            return [self._request(u)]
+        self.upload = None
+        if mt == MissionType.FENCE:
+            fence = u.fence if u.whole else stored[:u.start] + u.fence + stored[u.end + 1:]
+            if fence_refusal(fence) is not None:
+                return [self._ack(MissionResult.ERROR, mt, sender),
+                        Outgoing(StatusText("Fence validation failed", 4), sender)]
+            self.lists[mt] = fence
+        return [self._ack(MissionResult.ACCEPTED, mt, sender),
+                Outgoing(StatusText("Flight plan received"), sender)]

@@ -57,7 +57,7 @@ from companion.autopilot.mission_runner import (
     OtherCommand,
 )
 from companion.autopilot.mission_runner import MissionItem as FlightItem
-from companion.autopilot.storage import ardupilot_stored_form
+from companion.autopilot.storage import Refusal, ardupilot_stored_list
 from companion.errors import InputError, LinkError
 from companion.link import codec
 from companion.mission.messages import (
@@ -195,8 +195,10 @@ class SimVehicle:
             round(self.home.lat_deg * 1e7), round(self.home.lon_deg * 1e7),
             self.home.alt_amsl_m, booted_at_s=boot_s)
         if scenario.mission is not None:
-            self.mission.lists[MissionType.MISSION][1:] = [
-                ardupilot_stored_form(it) for it in list(scenario.mission)[1:]]
+            stored = ardupilot_stored_list(scenario.mission)
+            if isinstance(stored, Refusal):
+                raise InputError(str(stored), field="mission")
+            self.mission.lists[MissionType.MISSION][1:] = list(stored)[1:]
         self.rng = random.Random(scenario.seed)
         self.outbox: list[tuple[Address | None, Any]] = []
         self.armed = False
