@@ -3,6 +3,11 @@ a mission set in, the smoothed mission set out, with the plans behind it.
 
 Mission → runs → plan (with obstacles if any, Sec. 4.2) → densify (chord tolerance, item
 budget) → mission. Fence and rally lists pass through untouched.
+
+The target autopilot is known here (``SmoothingSettings.dialect``): every new point gets the
+values that autopilot keeps (:func:`companion.autopilot.storage.kept_form`) before the closest
+approaches are reported, and a mission with an item it would refuse is refused here, naming
+the item, before anything is planned or written.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
+from companion.autopilot.storage import Dialect, kept_form, refusal
 from companion.errors import InputError
 from companion.geometry.pieces import Piece
 from companion.geometry.vec import Vec3
@@ -27,7 +33,8 @@ class SmoothingSettings:
     """How to smooth: the planning vehicle and sensor range, and how to densify.
 
     ``acceptance_radius_m`` goes into NAV_WAYPOINT param2 of every new point (0 leaves the
-    autopilot's WP_RADIUS); ``max_chord_m`` caps the spacing of arc points.
+    autopilot's WP_RADIUS); ``max_chord_m`` caps the spacing of arc points; ``dialect`` is the
+    autopilot that will store and fly the mission.
     """
 
     sensor_range_m: float
@@ -40,6 +47,7 @@ class SmoothingSettings:
     environment: Environment | None = None
     nu: int = 10
     epsilon_m: float | None = None
+    dialect: Dialect = Dialect.ARDUPILOT
 
     def __post_init__(self) -> None:
         for name, value, ok in (
@@ -86,10 +94,16 @@ def environment_for(ms: MissionSet, settings: SmoothingSettings) -> Environment 
 def smooth(ms: MissionSet, settings: SmoothingSettings) -> tuple[MissionSet, Smoothed]:
     """The smoothed mission set (fence and rally unchanged) and what was planned; the
     transitions also stay inside the set's own geofence."""
+    for items in (ms.mission, ms.fence, ms.rally):
+        refused = refusal(items, settings.dialect)
+        if refused is not None:
+            raise InputError(str(refused), field=f"{items.mission_type.name.lower()}"
+                                                 f"[{refused.seq}]")
     settings = replace(settings, environment=environment_for(ms, settings))
     result = smooth_mission(ms.mission, settings.sensor_range_m, settings.max_load_factor,
                             settings.airspeed_mps, _densifier(settings), settings.capacity,
-                            settings.acceptance_radius_m, _planner(settings))
+                            settings.acceptance_radius_m, _planner(settings),
+                            kept_form(settings.dialect))
     return replace(ms, mission=result.mission), result
 
 

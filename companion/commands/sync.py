@@ -109,7 +109,8 @@ async def sync(args: argparse.Namespace) -> SyncReport:
         smoothing = SmoothingSettings(
             args.sensor_range, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
             chord_tolerance_m=args.chord, capacity=args.capacity,
-            acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m)
+            acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
+            dialect=dialect)
         fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
         current = MissionSet(original, fence.mission if fence.ok and fence.mission else
                              MissionSet().fence)

@@ -3,6 +3,8 @@
 ArduPilot stores uploads in place as items arrive (autopilot-facts.md), so a failed upload can
 leave half a mission. :func:`safe_push` therefore, for every list it writes:
 
+0. refuses (:class:`~companion.errors.InputError`, exit 2) a list with an item the vehicle
+   would refuse, naming the item and its command, before anything is read or written;
 1. downloads what the vehicle has and saves it as a backup (atomic write in the state
    directory) before anything is written;
 2. uploads the new list, downloads it again and compares item by item (allowing only the
@@ -25,8 +27,8 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from companion.autopilot.storage import Dialect, mismatches, normalised_items
-from companion.errors import LinkError
+from companion.autopilot.storage import Dialect, mismatches, normalised_items, refusal
+from companion.errors import InputError, LinkError
 from companion.mission.formats import write_items_json
 from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import Download, Outcome, Result, Upload, Work
@@ -110,6 +112,11 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
     """
     if restore_attempts < 1:
         raise ValueError(f"restore_attempts must be ≥ 1, got {restore_attempts}")
+    for t in types:
+        refused = refusal(new.by_type(t), dialect)
+        if refused is not None:
+            raise InputError(f"{refused}; nothing was written to the vehicle",
+                             field=f"{_name(t)}[{refused.seq}]")
     state = state_dir or default_state_dir()
     run = retrying(run, attempts)
     old = {t: await _download(run, t) for t in types}

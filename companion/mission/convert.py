@@ -14,6 +14,12 @@ its path densified into ``NAV_WAYPOINT`` items. The first and last waypoint of a
 bit-identical; every waypoint in between is replaced, and gets a densified point exactly at the
 path's closest approach to it (its *representative*).
 
+What is planned is what is flown: every new item is given the values the target vehicle keeps
+of it (a ``keep`` function from the caller, who knows the autopilot: ArduPilot stores altitudes
+in whole centimetres, radii in whole metres), and the closest approach reported for each
+replaced waypoint is measured from those kept items: the nearer of the two legs of the uploaded
+path that meet at its representative.
+
 DO/CONDITION commands keep their meaning. ArduPilot runs the DO items that follow a NAV item as
 soon as that NAV item starts, i.e. when the previous NAV item is reached; so the items that
 followed waypoint k are placed right after the first new NAV item past the representative of
@@ -51,6 +57,8 @@ AMSL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT})
 #: A densifier: pieces of one run → the NAV points to upload after the run's first waypoint,
 #: each with the arc length along the pieces where it lies, given the item budget.
 Densifier = Callable[[Sequence[Piece], int], Sequence[tuple[Vec3, float]]]
+#: What the vehicle keeps of an item, as the item to upload.
+Keep = Callable[[MissionItem], MissionItem]
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,10 +106,12 @@ class Run:
 
 @dataclass(frozen=True, slots=True)
 class SmoothedRun:
-    """A run and its plan; where its items went is in :attr:`Smoothed.seq_map`."""
+    """A run, its plan, and per replaced waypoint the closest approach (m) of the uploaded
+    items to it; where its items went is in :attr:`Smoothed.seq_map`."""
 
     run: Run
     plan: Plan
+    closest_m: tuple[float, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,11 +125,13 @@ class Smoothed:
 
     @property
     def waypoints(self) -> list[dict]:
-        """Per smoothed corner: its original seq and the planned closest approach (m)."""
+        """Per smoothed corner: its original seq and the planned closest approach (m) of the
+        items as the vehicle keeps them."""
         out = []
         for sr in self.runs:
-            for seq, tr in zip(sr.run.nav[1:-1], sr.plan.transitions):
-                out.append({"index": seq, "planned_closest_m": round(tr.closest_m, 3),
+            for seq, tr, closest in zip(sr.run.nav[1:-1], sr.plan.transitions, sr.closest_m,
+                                        strict=True):
+                out.append({"index": seq, "planned_closest_m": round(closest, 3),
                             "kind": tr.kind.value})
         return out
 
@@ -273,12 +285,13 @@ def _split(pieces: Sequence[Piece], cuts: Sequence[float]) -> list[Piece]:
 def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: float,
                    airspeed_mps: float, densifier: Densifier, capacity: int = 655,
                    acceptance_radius_m: int = 0,
-                   planner: Callable[..., Plan] = plan) -> Smoothed:
+                   planner: Callable[..., Plan] = plan, keep: Keep | None = None) -> Smoothed:
     """Smooth every run of ``mission`` (item 0 must be home) within ``capacity`` items.
 
     ``densifier(pieces, budget)`` turns a run's pieces (already cut at every waypoint's
     closest approach) into NAV points after the run's start, the last one at its end;
-    ``acceptance_radius_m`` goes into param2 of every new point (0: the autopilot's WP_RADIUS).
+    ``acceptance_radius_m`` goes into param2 of every new point (0: the autopilot's WP_RADIUS);
+    ``keep`` gives every new point the values the vehicle keeps (None: exactly as computed).
     """
     if len(mission) == 0:
         raise InputError("the mission is empty: item 0 must be home", field="mission")
@@ -317,7 +330,7 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
             r, p = by_start[seq]
             budget = len(r.nav) - 1 + math.floor(spare * p.length_m / total_len)
             smoothed.append(_emit_run(r, p, mission, home, densifier, budget,
-                                      acceptance_radius_m, out, seq_map))
+                                      acceptance_radius_m, out, seq_map, keep))
             seq = r.nav[-1]
     items = [_retarget(it, seq_map) for it in Mission.of(out, mission.mission_type).items]
     if len(items) > capacity:
@@ -338,7 +351,7 @@ def _retarget(item: MissionItem, seq_map: dict[int, int]) -> MissionItem:
 
 def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifier, budget: int,
               acceptance_radius_m: int, out: list[MissionItem],
-              seq_map: dict[int, int]) -> SmoothedRun:
+              seq_map: dict[int, int], keep: Keep | None) -> SmoothedRun:
     """Append the run after its first waypoint (already in ``out`` at ``seq_map[r.nav[0]]``)
     and record new seqs.
 
@@ -370,12 +383,23 @@ def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifie
             lat, lon, z = home.to_global(pt, r.frame)
             item = replace(template, current=0, param1=0.0, param2=float(acceptance_radius_m),
                            param3=0.0, param4=0.0, x=lat, y=lon, z=z)
+            if keep is not None:
+                item = keep(item)
         new_seq.append(len(out))
         out.append(item)
         place(followers.get(j, ()))
     for k, seq in enumerate(r.nav[1:], start=1):
         seq_map[seq] = new_seq[rep[k]]
-    return SmoothedRun(r, p)
+    nav = [home.to_local(out[s]) for s in new_seq]  # the run as uploaded
+    closest = tuple(_closest_leg_m(home.to_local(mission[seq]), nav, rep[k])
+                    for k, seq in enumerate(r.nav[1:-1], start=1))
+    return SmoothedRun(r, p, closest)
+
+
+def _closest_leg_m(w: Vec3, nav: Sequence[Vec3], j: int) -> float:
+    """Distance from ``w`` to the legs of the polyline ``nav`` that meet at point ``j``."""
+    return min(Line(nav[i], nav[i + 1]).closest(w).distance for i in (j - 1, j)
+               if 0 <= i < len(nav) - 1)
 
 
 def _nearest(sorted_s: Sequence[float], s: float) -> int:
