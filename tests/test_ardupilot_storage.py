@@ -166,6 +166,17 @@ def test_waypoint_radii_are_uint16_then_at_most_255(n: int) -> None:
     assert got.param2 == got.param3 == float(min(255, n % 65536))
 
 
+@given(st.integers(-100000, 100000), st.floats(0.0, 0.984375, width=32))
+def test_byte_fields_wrap_as_uint8_and_int8(n: int, fraction: float) -> None:
+    """DO_SET_RELAY's relay number is a uint8, CONDITION_YAW's direction an int8: truncated
+    toward zero, then the low byte (300 → 44, −3 → 253; as int8 200 → −56)."""
+    v = n + math.copysign(fraction, n) if n else fraction
+    relay = ardupilot_stored_form(MissionItem(1, 0, 181, param1=v, param2=1.0))
+    assert relay.param1 == n % 256 and relay.param2 == 1.0
+    yaw = ardupilot_stored_form(MissionItem(1, 0, Cmd.CONDITION_YAW, param1=90.5, param3=v))
+    assert yaw.param3 == (n + 128) % 256 - 128 and yaw.param1 == 90.5
+
+
 @given(st.floats(0.0, 1.0, exclude_min=True, exclude_max=True, width=32))
 def test_fractional_loiter_turns_are_kept_in_256ths(turns: float) -> None:
     item = MissionItem(1, Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_LOITER_TURNS, param1=turns,
