@@ -21,6 +21,7 @@ from companion.autopilot.storage import (
     ardupilot_kept,
     ardupilot_stored_form,
     ardupilot_stored_list,
+    ardupilot_upload_form,
     c_integer,
     stored_z,
 )
@@ -31,6 +32,7 @@ DATA = json.loads((Path(__file__).parent / "data" / "ardupilot-storage.json").re
 ROWS = DATA["rows"]
 #: The home the vehicle reports as item 0 (its own; whatever is uploaded there is ignored).
 HOME = MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=-353632621, y=1491652374, z=584.19)
+altitudes = st.floats(-82999.0, 82999.0, allow_nan=False, width=32)
 
 
 def _number(v: float | None) -> float:
@@ -80,6 +82,23 @@ def test_every_row_is_reproduced(row: dict) -> None:
         assert _f32_bits(getattr(stored, name)) == _f32_bits(_number(want[name])), name
 
 
+@pytest.mark.parametrize("row", [r for r in ROWS if r["ack"] == 0],
+                         ids=[r["name"] for r in ROWS if r["ack"] == 0])
+def test_a_download_uploaded_in_upload_form_is_kept_exactly(row: dict) -> None:
+    """What a backup restore relies on: every stored row, uploaded again in
+    :func:`ardupilot_upload_form`, comes back bit for bit."""
+    seq = 1 if row["stored"]["mission_type"] == MissionType.MISSION else 0
+    stored = _item(row["stored"], seq)
+    assert ardupilot_stored_form(ardupilot_upload_form(stored)) == stored
+
+
+@given(altitudes)
+def test_every_kept_altitude_has_an_upload_form(z: float) -> None:
+    kept = stored_z(z)
+    item = ardupilot_upload_form(_wp(kept))
+    assert ardupilot_stored_form(item).z == kept and abs(item.z - kept) < 0.006 + 1e-6 * abs(z)
+
+
 def test_home_is_the_vehicles_own_whatever_is_uploaded_there() -> None:
     sent = MissionItem(0, Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_TAKEOFF, param1=12.0, x=1,
                        y=2, z=30.0)
@@ -120,7 +139,6 @@ def test_a_whole_polygon_fence_is_stored_and_a_short_one_refused() -> None:
 
 
 # --- the rules, as properties ----------------------------------------------------------------
-altitudes = st.floats(-82999.0, 82999.0, allow_nan=False, width=32)
 
 
 def _wp(z: float = 50.0, frame: int = Frame.GLOBAL_RELATIVE_ALT_INT, **params: float

@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from companion.autopilot.storage import Dialect, mismatches
+from companion.autopilot.storage import LOCATION_COMMANDS, Dialect, mismatches, stored_z
 from companion.errors import LinkError
 from companion.link.safe_write import safe_push
 from companion.mission.formats import read_file, read_plan
 from companion.mission.messages import Ack, Count, Item, MissionResult
-from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.model import Mission, MissionSet, MissionType, f32
 from companion.mission.protocol import Outcome, Result, Transfer, Upload, Work
 from companion.sim.ardupilot_mission import ArduPilotMissionVehicle
 from companion.sim.channel import SimulatedChannel
@@ -88,6 +88,23 @@ def test_upload_interrupted_half_way_ends_with_the_backup_verified(tmp_path: Pat
     msg = str(e.value)
     assert "the vehicle has its previous mission back (6 items, verified" in msg
     assert e.value.exit_code != 0
+    assert v.stored() == before
+
+
+def test_a_restore_puts_back_every_centimetre(tmp_path: Path) -> None:
+    """ArduPlane keeps whole centimetres, and about one in five does not survive being uploaded
+    again as downloaded (float32(cm) * 0.01f * 100.0f truncates to cm − 1): the restore sends
+    the backup so that the vehicle keeps it exactly."""
+    v, ch = setup(old_mission())
+    cm = next(c for c in range(10000, 20000) if stored_z(f32(c * f32(0.01))) != f32(c * f32(0.01)))
+    stored = v.lists[MissionType.MISSION]
+    k = next(i for i, it in enumerate(stored) if i and it.command in LOCATION_COMMANDS)
+    stored[k] = replace(stored[k], z=f32(cm * f32(0.01)))  # as some ground station left it
+    before = v.stored()
+    v.cut_at = 8
+    with pytest.raises(LinkError, match="previous mission back"):
+        asyncio.run(safe_push(runner(ch), SURVEY, dialect=Dialect.ARDUPILOT, state_dir=tmp_path,
+                              attempts=1))
     assert v.stored() == before
 
 

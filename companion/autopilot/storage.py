@@ -147,52 +147,54 @@ _NAN_PARAM4 = frozenset({16, 17, 21, 22, 84, 85})
 _NAN_PARAM3 = frozenset({85})
 
 _Keep = Callable[[float], float]
+_NO_PARAMS = (_dropped, _dropped, _dropped, _dropped)
+_P1_UINT16 = (_u16, _dropped, _dropped, _dropped)  # ArduPilot's generic 16-bit ``p1``
 #: Command → how each of param1..4 is kept, for the commands whose params map one to one.
 _PARAMS: dict[int, tuple[_Keep, _Keep, _Keep, _Keep]] = {
-    20: (_dropped, _dropped, _dropped, _dropped),   # NAV_RETURN_TO_LAUNCH
-    22: (_u16, _dropped, _dropped, _dropped),       # NAV_TAKEOFF: minimum pitch
-    30: (_u16, _dropped, _dropped, _dropped),       # NAV_CONTINUE_AND_CHANGE_ALT
+    20: _NO_PARAMS,                                 # NAV_RETURN_TO_LAUNCH
+    22: _P1_UINT16,                                 # NAV_TAKEOFF: minimum pitch
+    30: _P1_UINT16,                                 # NAV_CONTINUE_AND_CHANGE_ALT
     83: (_float, _float, _u8, _dropped),            # NAV_ALTITUDE_WAIT
-    84: (_dropped, _dropped, _dropped, _dropped),   # NAV_VTOL_TAKEOFF
-    92: (_u16, _dropped, _dropped, _dropped),       # NAV_GUIDED_ENABLE
+    84: _NO_PARAMS,                                 # NAV_VTOL_TAKEOFF
+    92: _P1_UINT16,                                 # NAV_GUIDED_ENABLE
     93: (_float, _i8, _i8, _i8),                    # NAV_DELAY
     112: (_float, _dropped, _dropped, _dropped),    # CONDITION_DELAY
     114: (_float, _dropped, _dropped, _dropped),    # CONDITION_DISTANCE
     115: (_float, _float, _i8, _u8),                # CONDITION_YAW
     177: (_u16, _i16, _dropped, _dropped),          # DO_JUMP
     178: (_u8, _float, _float, _dropped),           # DO_CHANGE_SPEED
-    179: (_u16, _dropped, _dropped, _dropped),      # DO_SET_HOME
+    179: _P1_UINT16,                                # DO_SET_HOME
     181: (_u8, _u8, _dropped, _dropped),            # DO_SET_RELAY
     182: (_u8, _i16, _float, _dropped),             # DO_REPEAT_RELAY
     183: (_u8, _u16, _dropped, _dropped),           # DO_SET_SERVO
     184: (_u8, _u16, _i16, _float),                 # DO_REPEAT_SERVO
-    188: (_dropped, _dropped, _dropped, _dropped),  # DO_RETURN_PATH_START
-    189: (_dropped, _dropped, _dropped, _dropped),  # DO_LAND_START
-    191: (_dropped, _dropped, _dropped, _dropped),  # DO_GO_AROUND
-    193: (_u16, _dropped, _dropped, _dropped),      # DO_PAUSE_CONTINUE
-    194: (_u16, _dropped, _dropped, _dropped),      # DO_SET_REVERSE
-    195: (_u16, _dropped, _dropped, _dropped),      # DO_SET_ROI_LOCATION: gimbal id
-    197: (_u16, _dropped, _dropped, _dropped),      # DO_SET_ROI_NONE: gimbal id
-    201: (_u16, _dropped, _dropped, _dropped),      # DO_SET_ROI
+    188: _NO_PARAMS,                                # DO_RETURN_PATH_START
+    189: _NO_PARAMS,                                # DO_LAND_START
+    191: _NO_PARAMS,                                # DO_GO_AROUND
+    193: _P1_UINT16,                                # DO_PAUSE_CONTINUE
+    194: _P1_UINT16,                                # DO_SET_REVERSE
+    195: _P1_UINT16,                                # DO_SET_ROI_LOCATION: gimbal id
+    197: _P1_UINT16,                                # DO_SET_ROI_NONE: gimbal id
+    201: _P1_UINT16,                                # DO_SET_ROI
     206: (_float, _dropped, _u8, _dropped),         # DO_SET_CAM_TRIGG_DIST
-    207: (_u16, _dropped, _dropped, _dropped),      # DO_FENCE_ENABLE
-    208: (_u16, _dropped, _dropped, _dropped),      # DO_PARACHUTE
-    210: (_u16, _dropped, _dropped, _dropped),      # DO_INVERTED_FLIGHT
+    207: _P1_UINT16,                                # DO_FENCE_ENABLE
+    208: _P1_UINT16,                                # DO_PARACHUTE
+    210: _P1_UINT16,                                # DO_INVERTED_FLIGHT
     211: (_u8, _u8, _dropped, _dropped),            # DO_GRIPPER
-    212: (_u16, _dropped, _dropped, _dropped),      # DO_AUTOTUNE_ENABLE
+    212: _P1_UINT16,                                # DO_AUTOTUNE_ENABLE
     213: (_float, _float, _u8, _dropped),           # NAV_SET_YAW_SPEED
-    215: (_u16, _dropped, _dropped, _dropped),      # DO_SET_RESUME_REPEAT_DIST
-    216: (_u16, _dropped, _dropped, _dropped),      # DO_SPRAYER
+    215: _P1_UINT16,                                # DO_SET_RESUME_REPEAT_DIST
+    216: _P1_UINT16,                                # DO_SPRAYER
     217: (_u16, _float, _float, _float),            # DO_SEND_SCRIPT_MESSAGE
     218: (_u16, _u8, _dropped, _dropped),           # DO_AUX_FUNCTION
     222: (_u16, _float, _float, _float),            # DO_GUIDED_LIMITS
     531: (_u8, _float, _dropped, _dropped),         # SET_CAMERA_ZOOM
     532: (_u8, _float, _dropped, _dropped),         # SET_CAMERA_FOCUS
     534: (_u8, _u8, _u8, _dropped),                 # SET_CAMERA_SOURCE
-    600: (_u16, _dropped, _dropped, _dropped),      # JUMP_TAG
+    600: _P1_UINT16,                                # JUMP_TAG
     601: (_u16, _i16, _dropped, _dropped),          # DO_JUMP_TAG
     2000: (_u8, _float, _u16, _u16),                # IMAGE_START_CAPTURE
-    2001: (_u16, _dropped, _dropped, _dropped),     # IMAGE_STOP_CAPTURE
+    2001: _P1_UINT16,                               # IMAGE_STOP_CAPTURE
     2500: (_u8, _dropped, _dropped, _dropped),      # VIDEO_START_CAPTURE
     2501: (_u8, _dropped, _dropped, _dropped),      # VIDEO_STOP_CAPTURE
     3000: (_u8, _dropped, _dropped, _dropped),      # DO_VTOL_TRANSITION
@@ -458,14 +460,16 @@ def _is_home(item: MissionItem) -> bool:
     return item.seq == 0 and item.mission_type == MissionType.MISSION
 
 
-def mismatches(expected: Mission, actual: Mission, dialect: Dialect) -> list[str]:
+def mismatches(expected: Mission, actual: Mission, dialect: Dialect, *,
+               stored: bool = False) -> list[str]:
     """Every difference between what was meant to be stored and what was read back, as
-    ``"item 7: param2 40.0 != 41.0"``; empty when they agree (under ``dialect``)."""
+    ``"item 7: param2 40.0 != 41.0"``; empty when they agree (under ``dialect``).
+    ``stored``: ``expected`` is itself a download, compared as it is (home aside)."""
     out = []
     if len(expected) != len(actual):
         out.append(f"{len(actual)} items on the vehicle, {len(expected)} expected")
     want_items = list(expected)
-    if dialect is Dialect.ARDUPILOT:
+    if dialect is Dialect.ARDUPILOT and not stored:
         stored = ardupilot_stored_list(expected)
         if isinstance(stored, Refusal):
             return [*out, str(stored)]
@@ -516,3 +520,40 @@ def kept_form(dialect: Dialect) -> Callable[[MissionItem], MissionItem]:
 
 def _unchanged(item: MissionItem) -> MissionItem:
     return item
+
+
+def _centimetres_upload(v: float) -> float:
+    """A value whose float32 centimetres truncate to the ones ``v`` was read back from: ``v``
+    itself when it survives a re-upload, else the middle of its centimetre (which always
+    does, over the whole altitude range)."""
+    if stored_z(v) == v:
+        return v
+    near = round(v * 100)
+    for cm in (near, near - 1, near + 1):
+        if f32(cm * _CM) == v:
+            mid = f32((cm + math.copysign(0.5, cm)) / 100)
+            return mid if stored_z(mid) == v else v
+    return v  # not a centimetre value: whatever it is, the vehicle truncates it
+
+
+def ardupilot_upload_form(item: MissionItem) -> MissionItem:
+    """The item to upload so that ArduPlane keeps ``item``'s centimetre values exactly: a
+    download uploaded as it is loses 1 cm on about one altitude in five
+    (``float32(cm) * 0.01f * 100.0f`` truncates to cm − 1); any other item is unchanged."""
+    if item.mission_type != MissionType.MISSION:
+        return item
+    if item.command in LOCATION_COMMANDS:
+        item = replace(item, z=_centimetres_upload(item.z))
+    if item.command == 223:  # DO_ENGINE_CONTROL: height delay in cm
+        item = replace(item, param3=_centimetres_upload(item.param3))
+    if item.command == 94:  # NAV_PAYLOAD_PLACE: maximum descent in cm
+        item = replace(item, param1=_centimetres_upload(item.param1))
+    return item
+
+
+def upload_form(mission: Mission, dialect: Dialect) -> Mission:
+    """``mission`` as it is best uploaded to a vehicle of ``dialect`` (see
+    :func:`ardupilot_upload_form`; EXACT: unchanged)."""
+    if dialect is Dialect.EXACT:
+        return mission
+    return Mission(tuple(ardupilot_upload_form(it) for it in mission), mission.mission_type)

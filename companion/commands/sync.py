@@ -96,8 +96,8 @@ async def sync(args: argparse.Namespace) -> SyncReport:
             raise LinkError(f"cannot read the vehicle's mission: {out}")
         pulled = out.mission
         uploaded_rec, original_rec = _records(state, vehicle)
-        ours = uploaded_rec.exists() and not mismatches(
-            read_items_json(uploaded_rec).mission, pulled, dialect)
+        ours = uploaded_rec.exists() and not mismatches(  # the record is a read-back
+            read_items_json(uploaded_rec).mission, pulled, dialect, stored=True)
         if ours and not args.force:
             doc = {"original_items": len(pulled), "uploaded_items": 0, "kinds": [],
                    "verified": True, "backup": None, "already_synced": True,

@@ -27,7 +27,13 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from companion.autopilot.storage import Dialect, mismatches, normalised_items, refusal
+from companion.autopilot.storage import (
+    Dialect,
+    mismatches,
+    normalised_items,
+    refusal,
+    upload_form,
+)
 from companion.errors import InputError, LinkError
 from companion.mission.formats import write_items_json
 from companion.mission.model import Mission, MissionSet, MissionType
@@ -89,13 +95,16 @@ async def _download(run: Runner, t: MissionType) -> Mission:
 
 async def _write_and_verify(run: Runner, mission: Mission,
                             dialect: Dialect) -> tuple[list[str], Mission | None]:
-    """Upload and read back; the problems found (empty: verified) and what was read back."""
-    up = await run(Upload(mission))
+    """Upload (in the form the vehicle keeps exactly: a downloaded mission, e.g. the backup,
+    comes back as it was) and read back; the problems found (empty: verified) and what was
+    read back."""
+    sent = upload_form(mission, dialect)
+    up = await run(Upload(sent))
     try:
         back = await _download(run, mission.mission_type)
     except LinkError as e:
         return ([f"upload: {up}", str(e)] if not up.ok else [str(e)]), None
-    diffs = mismatches(mission, back, dialect)
+    diffs = mismatches(sent, back, dialect)
     if not up.ok:
         return [str(up), *diffs], back
     return diffs, back
