@@ -59,9 +59,11 @@ class Outgoing:
 
 @dataclass(frozen=True, slots=True)
 class ArduPilotMissionConfig:
+    # SITL's 16 KiB storage (StorageManager's 15-area layout): 9842 mission bytes / 15 per
+    # item, 672 fence bytes / 8 per point, 750 rally bytes / 15 per point
     mission_capacity: int = 655
     fence_capacity: int = 84
-    rally_capacity: int = 10
+    rally_capacity: int = 50
     boot_busy_s: float = 2.0
     request_resend_s: float = 1.0
     stall_timeout_s: float = 8.0
