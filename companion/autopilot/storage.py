@@ -229,8 +229,8 @@ def _signed_radius(radius: float, ccw: bool) -> float:
     return -radius if ccw else radius
 
 
-def _location_params(c: int, p: _Params) -> _Params | None:
-    """param1..4 as read back for a command stored with a location (None: not one)."""
+def _location_params(c: int, p: _Params) -> _Params:
+    """param1..4 as read back for a command stored with a location (not a spline)."""
     p1, p2, p3, p4 = p
     if c == Cmd.NAV_WAYPOINT:  # Plane: acceptance and pass-by radius, uint16 then ≤ 255
         return (0.0, float(min(255, c_integer(p2, 16, False))),
@@ -249,10 +249,8 @@ def _location_params(c: int, p: _Params) -> _Params | None:
         return float(_wrap(c_integer(p1, 32, False), 16, False)), 0.0, 0.0, 0.0
     if c == 94:  # NAV_PAYLOAD_PLACE: max descent in whole cm
         return f32(c_integer(f32(p1 * 100), 16, False) * _CM), 0.0, 0.0, 0.0
-    if c in LOCATION_COMMANDS and c in _PARAMS:
-        keep = _PARAMS[c]
-        return keep[0](p1), keep[1](p2), keep[2](p3), keep[3](p4)
-    return None
+    keep = _PARAMS[c]
+    return keep[0](p1), keep[1](p2), keep[2](p3), keep[3](p4)
 
 
 def _other_stored(it: MissionItem) -> _Stored | None:
@@ -311,7 +309,6 @@ def _mission_item(it: MissionItem) -> MissionItem | Refusal:
         params, x, y, z = other
         return MissionItem(it.seq, 0, c, 0, 1, *params, x=x, y=y, z=z)
     params_kept = _location_params(c, it.params)
-    assert params_kept is not None
     if abs(it.x) > _MAX_LAT_E7:
         return refuse(MissionResult.INVALID_PARAM5_X, f"latitude {it.x / 1e7}°")
     if abs(it.y) > _MAX_LON_E7:
@@ -470,10 +467,10 @@ def mismatches(expected: Mission, actual: Mission, dialect: Dialect, *,
         out.append(f"{len(actual)} items on the vehicle, {len(expected)} expected")
     want_items = list(expected)
     if dialect is Dialect.ARDUPILOT and not stored:
-        stored = ardupilot_stored_list(expected)
-        if isinstance(stored, Refusal):
-            return [*out, str(stored)]
-        want_items = list(stored)
+        kept = ardupilot_stored_list(expected)
+        if isinstance(kept, Refusal):
+            return [*out, str(kept)]
+        want_items = list(kept)
     for want, got in zip(want_items, actual, strict=False):
         if dialect is Dialect.ARDUPILOT and _is_home(want):
             continue  # home: the vehicle's own
