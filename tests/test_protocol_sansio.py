@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -237,3 +240,31 @@ def test_timeouts_follow_the_spec() -> None:
         sends += sum(isinstance(e, Send) for e in t.handle_timeout(t.next_deadline()))
     assert sends == 5 + 1  # five re-requests, then the cancel
     assert t.outcome.result is Result.TIMEOUT and t.outcome.resends == 5
+
+
+_STORAGE_ROWS = json.loads((Path(__file__).parent / "data" / "ardupilot-storage.json")
+                           .read_text())["rows"]
+
+
+@pytest.mark.parametrize("row", _STORAGE_ROWS, ids=[r["name"] for r in _STORAGE_ROWS])
+def test_the_vehicle_answers_each_item_as_the_real_arduplane_did(row: dict) -> None:
+    """Over the protocol, the row's upload ([home, item], or [item] for fence and rally) gets
+    the real autopilot's final MISSION_ACK, and an accepted item downloads as it stored it."""
+    ch = SimulatedChannel(vehicle())
+    mt = MissionType(row["sent"]["mission_type"])
+    seq = 1 if mt == MissionType.MISSION else 0
+
+    def item(fields: dict) -> MissionItem:
+        return MissionItem(seq, fields["frame"], fields["command"], fields.get("current", 0),
+                           fields.get("autocontinue", 1),
+                           *(math.nan if fields[f"param{k}"] is None else fields[f"param{k}"]
+                             for k in range(1, 5)),
+                           x=fields["x"], y=fields["y"], z=fields["z"], mission_type=mt)
+
+    items = (mission(1)[0], item(row["sent"])) if seq else (item(row["sent"]),)
+    up = ch.run(Transfer(Upload(Mission(items, mt))))
+    if row["ack"] != MissionResult.ACCEPTED:
+        assert not up.ok and up.ack == row["ack"], up
+        return
+    assert up.ok, up
+    assert ch.run(Transfer(Download(mt))).mission[seq] == item(row["stored"])
