@@ -52,8 +52,6 @@ GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 12, 20, 21})
 #: Terrain-relative frames: the planner keeps their items as they are.
 TERRAIN_FRAMES = frozenset({10, 11})
-#: ``_INT`` frame → the frame ArduPilot reports back on download (autopilot-facts.md).
-DE_INT_FRAME = {5: 0, 6: 3, 11: 10}
 
 
 class Cmd(IntEnum):
