@@ -168,13 +168,13 @@ def test_uploading_a_stored_altitude_again_loses_at_most_one_more_centimetre(z: 
 
 @given(altitudes, st.integers(0, 255))
 def test_kept_items_are_stored_as_they_are(z: float, radius: int) -> None:
-    """What the planner is given (``ardupilot_kept``) is exactly what the vehicle then holds,
-    and within a few centimetres of what was asked."""
+    """What the planner is given (``ardupilot_kept``) is exactly what the vehicle then holds
+    (uploaded in its upload form): whole centimetres, truncated; whole metres."""
     kept = ardupilot_kept(_wp(z, param2=radius + 0.9))
-    stored = ardupilot_stored_form(kept)
+    stored = ardupilot_stored_form(ardupilot_upload_form(kept))
     assert not isinstance(stored, Refusal)
     assert stored.params == kept.params == (0.0, float(radius), 0.0, 0.0)
-    assert stored.z == kept.z and abs(kept.z - z) < 0.06 + 1e-6 * abs(z)
+    assert stored.z == kept.z == stored_z(z)
     assert stored.frame == Frame.GLOBAL_RELATIVE_ALT and kept.frame == Frame.GLOBAL_RELATIVE_ALT_INT
 
 

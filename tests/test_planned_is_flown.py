@@ -1,6 +1,6 @@
 """What is planned is what is flown: the smoother plans for the autopilot that stores the
-mission. Every new point carries the values ArduPlane keeps (whole centimetres that survive a
-re-upload, 1e-7°, whole metres), the closest approach reported per corner is measured on the
+mission. Every new point carries the values ArduPlane keeps (whole centimetres, truncated,
+1e-7°, whole metres), the closest approach reported per corner is measured on the
 items as the vehicle stores them, and an item Plane refuses stops plan, push and sync before
 anything is written."""
 
@@ -19,8 +19,10 @@ from companion.autopilot.storage import (
     Refusal,
     ardupilot_stored_form,
     ardupilot_stored_list,
+    ardupilot_upload_form,
     refusal,
     stored_z,
+    upload_form,
 )
 from companion.cli import main
 from companion.errors import InfeasibleError, InputError
@@ -48,8 +50,8 @@ def test_new_points_carry_what_ardupilot_keeps() -> None:
     smoothed, _ = smooth(MissionSet(original), _settings(Dialect.ARDUPILOT))
     new = _new_points(original, smoothed.mission)
     assert len(new) > 10
-    for it in new:
-        stored = ardupilot_stored_form(it)
+    for it in new:  # uploaded as companion uploads (ardupilot_upload_form)
+        stored = ardupilot_stored_form(ardupilot_upload_form(it))
         assert not isinstance(stored, Refusal)
         assert (stored.x, stored.y, stored.z, stored.params) == (it.x, it.y, it.z, it.params)
         assert it.frame == Frame.GLOBAL_RELATIVE_ALT_INT  # as sent; stored without _INT
@@ -69,7 +71,7 @@ def test_reported_closest_approaches_are_measured_on_the_stored_items() -> None:
     original = survey()
     smoothed, result = smooth(MissionSet(original), _settings(Dialect.ARDUPILOT))
     home_item = smoothed.mission[0]
-    stored = ardupilot_stored_list(smoothed.mission, home_item)
+    stored = ardupilot_stored_list(upload_form(smoothed.mission, Dialect.ARDUPILOT), home_item)
     assert not isinstance(stored, Refusal)
     home = Home.of(home_item)
     nav = [it.seq for it in stored if it.command < 95]

@@ -486,28 +486,14 @@ def normalised_items(mission: Mission, dialect: Dialect) -> list[int]:
             and ardupilot_stored_form(it) != it]
 
 
-def _stable_cm(cm: int) -> int:
-    """The whole centimetre nearest ``cm`` whose kept altitude, uploaded again, is kept as it
-    is (about one in five is not: ``float32(cm) * 0.01f * 100.0f`` truncates to cm − 1)."""
-    for step in range(64):
-        for c in (cm - step, cm + step) if step else (cm,):
-            if stored_z(f32(c * _CM)) == f32(c * _CM):
-                return c
-    raise AssertionError(f"no stable altitude near {cm} cm")
-
-
 def ardupilot_kept(item: MissionItem) -> MissionItem:
-    """``item`` with the values ArduPlane keeps of it (its frame as sent), an altitude moved by
-    at most a few centimetres to one that uploading again keeps unchanged: what is planned
-    with it is what the vehicle flies. Raises ValueError for an item the vehicle refuses."""
+    """``item`` with the values ArduPlane keeps of it (its frame as sent): what is planned with
+    it is what the vehicle flies (uploaded in :func:`ardupilot_upload_form`, the vehicle keeps
+    it exactly). Raises ValueError for an item the vehicle refuses."""
     s = ardupilot_stored_form(item)
     if isinstance(s, Refusal):
         raise ValueError(str(s))
-    z = s.z
-    if item.mission_type == MissionType.MISSION and item.command in LOCATION_COMMANDS:
-        z = f32(_stable_cm(c_integer(f32(item.z * 100.0), 32, True)) * _CM)
-    return replace(s, frame=item.frame, current=item.current, autocontinue=item.autocontinue,
-                   z=z)
+    return replace(s, frame=item.frame, current=item.current, autocontinue=item.autocontinue)
 
 
 def kept_form(dialect: Dialect) -> Callable[[MissionItem], MissionItem]:
