@@ -3,6 +3,8 @@
 ArduPilot stores uploads in place as items arrive (autopilot-facts.md), so a failed upload can
 leave half a mission. :func:`safe_push` therefore, for every list it writes:
 
+0. refuses (:class:`~companion.errors.InputError`, exit 2) a list with an item the vehicle
+   would refuse, naming the item and its command, before anything is read or written;
 1. downloads what the vehicle has and saves it as a backup (atomic write in the state
    directory) before anything is written;
 2. uploads the new list, downloads it again and compares item by item (allowing only the
@@ -25,8 +27,14 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from companion.autopilot.storage import Dialect, mismatches, normalised_items
-from companion.errors import LinkError
+from companion.autopilot.storage import (
+    Dialect,
+    mismatches,
+    normalised_items,
+    refusal,
+    upload_form,
+)
+from companion.errors import InputError, LinkError
 from companion.mission.formats import write_items_json
 from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import Download, Outcome, Result, Upload, Work
@@ -87,13 +95,16 @@ async def _download(run: Runner, t: MissionType) -> Mission:
 
 async def _write_and_verify(run: Runner, mission: Mission,
                             dialect: Dialect) -> tuple[list[str], Mission | None]:
-    """Upload and read back; the problems found (empty: verified) and what was read back."""
-    up = await run(Upload(mission))
+    """Upload (in the form the vehicle keeps exactly: a downloaded mission, e.g. the backup,
+    comes back as it was) and read back; the problems found (empty: verified) and what was
+    read back."""
+    sent = upload_form(mission, dialect)
+    up = await run(Upload(sent))
     try:
         back = await _download(run, mission.mission_type)
     except LinkError as e:
         return ([f"upload: {up}", str(e)] if not up.ok else [str(e)]), None
-    diffs = mismatches(mission, back, dialect)
+    diffs = mismatches(sent, back, dialect)
     if not up.ok:
         return [str(up), *diffs], back
     return diffs, back
@@ -110,6 +121,11 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
     """
     if restore_attempts < 1:
         raise ValueError(f"restore_attempts must be ≥ 1, got {restore_attempts}")
+    for t in types:
+        refused = refusal(new.by_type(t), dialect)
+        if refused is not None:
+            raise InputError(f"{refused}; nothing was written to the vehicle",
+                             field=f"{_name(t)}[{refused.seq}]")
     state = state_dir or default_state_dir()
     run = retrying(run, attempts)
     old = {t: await _download(run, t) for t in types}
