@@ -2,6 +2,7 @@
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -10,12 +11,15 @@ from hypothesis import strategies as st
 
 from companion.errors import InputError
 from companion.mission.formats import (
+    SUFFIXES,
     decimal_text_to_int,
     int_to_decimal_text,
     read_file,
+    read_mission_file,
     read_plan,
     read_waypoints,
     write_file,
+    write_items_json,
     write_plan,
     write_waypoints,
 )
@@ -133,3 +137,130 @@ def test_waypoints_refuse_fence_rather_than_drop_it(tmp_path: Path) -> None:
         read_file(tmp_path / "x.txt")
     assert write_plan(MissionSet(ms.mission, rally=Mission(mission_type=MissionType.RALLY)),
                       tmp_path / "m.plan").exists()
+
+
+# --- what QGroundControl and Mission Planner write beyond the MAVLink items -----------------------
+DATA = Path(__file__).resolve().parent / "data" / "formats"
+QGC_PLAN = DATA / "px4-qgc.plan"
+
+
+@pytest.mark.parametrize("via", [".plan", ".json"])
+def test_a_qgc_plan_round_trips_to_the_same_document(tmp_path: Path, via: str) -> None:
+    """Every key QGC writes (firmwareType 12 = PX4, vehicleType, cruiseSpeed,
+    globalPlanAltitudeMode, per-item AltitudeMode/Altitude/AMSLAltAboveTerrain), unknown keys,
+    and the fence, rally points and home with their 15-digit coordinates come back as read,
+    also through the lossless item dump."""
+    first = read_mission_file(QGC_PLAN)
+    middle = write_file(first.missions, tmp_path / f"a{via}", like=first.template)
+    again = read_mission_file(middle)
+    assert again.missions == first.missions
+    out = write_file(again.missions, tmp_path / "b.plan", like=again.template)
+    assert json.loads(out.read_text()) == json.loads(QGC_PLAN.read_text())
+
+
+def test_changed_lists_are_rewritten_and_the_rest_kept(tmp_path: Path) -> None:
+    first = read_mission_file(QGC_PLAN)
+    ms = first.missions
+    rest = [replace(it, param1=3.0) if it.command == Cmd.DO_JUMP else it
+            for it in ms.mission.items[2:]]
+    moved = Mission.of([*ms.mission.items[:2], MissionItem(0, 3, 16, x=473980000, y=85440000,
+                                                           z=55.0), *rest])
+    out = write_file(MissionSet(moved, ms.fence), tmp_path / "c.plan", like=first.template)
+    doc = json.loads(out.read_text())
+    src = json.loads(QGC_PLAN.read_text())
+    assert {k: v for k, v in doc["mission"].items() if k != "items"} == \
+        {k: v for k, v in src["mission"].items() if k != "items"}
+    assert doc["geoFence"] == src["geoFence"]  # unchanged: exactly as read
+    assert doc["rallyPoints"] == {"version": 2, "points": []}  # emptied: rewritten
+    new = doc["mission"]["items"][1]
+    assert (new["AltitudeMode"], new["Altitude"], new["doJumpId"]) == (1, 55.0, 2)
+    kept = doc["mission"]["items"][2:]
+    for before, after in zip(src["mission"]["items"][1:], kept, strict=True):
+        assert {k: v for k, v in after.items() if k not in ("doJumpId", "params")} == \
+            {k: v for k, v in before.items() if k not in ("doJumpId", "params")}
+        assert after["doJumpId"] == before["doJumpId"] + 1
+    jump = next(it for it in kept if it["command"] == 177)
+    assert jump["params"][0] == 3  # its target moved one on
+    assert read_file(out).mission == moved
+
+
+def test_plain_plans_carry_qgc_altitude_keys(tmp_path: Path) -> None:
+    ms = read_plan(MISSIONS / "survey.plan")
+    doc = json.loads(write_plan(ms, tmp_path / "p.plan").read_text())
+    for row, it in zip(doc["mission"]["items"], ms.mission.items[1:], strict=True):
+        if it.command < 95 and it.frame == 3:
+            assert (row["AltitudeMode"], row["Altitude"]) == (1, it.z)
+
+
+def test_mission_planner_waypoints_with_comments_and_crlf() -> None:
+    m = read_waypoints(DATA / "mission-planner.waypoints")
+    assert [it.command for it in m] == [16, 22, 16, 178, 16, 16, 189, 21]
+    assert (m[1].x, m[1].y, m[1].z, m[3].param2) == (-353613540, 1491634110, 40.0, 23.0)
+
+
+def test_mission_planner_columns_survive_every_format(tmp_path: Path) -> None:
+    """Every column; a .plan has no ``current`` flag (QGC's format), so only that one is lost
+    there (Mission Planner marks home current)."""
+    m = read_waypoints(DATA / "mission-planner.waypoints")
+    assert m[0].current == 1
+    for suffix in SUFFIXES:
+        back = read_file(write_file(MissionSet(m), tmp_path / f"m{suffix}")).mission
+        want = Mission.of([replace(m[0], current=0), *m.items[1:]]) if suffix == ".plan" else m
+        assert back == want
+
+
+def test_legacy_plan_items_are_named(tmp_path: Path) -> None:
+    doc = json.loads(QGC_PLAN.read_text())
+    doc["mission"]["items"][1] = {"autoContinue": True, "command": 16, "doJumpId": 2,
+                                  "frame": 3, "params": [0, 0, 0, 0],
+                                  "coordinate": [47.39, 8.54, 60], "type": "SimpleItem"}
+    p = tmp_path / "legacy.plan"
+    p.write_text(json.dumps(doc))
+    with pytest.raises(InputError, match="legacy QGC item format") as e:
+        read_plan(p)
+    assert e.value.field == "mission.items[1].coordinate"
+
+
+def test_output_files_follow_the_umask_and_state_is_private(tmp_path: Path) -> None:
+    import os
+
+    ms = read_plan(MISSIONS / "survey.plan")
+    old = os.umask(0o027)
+    try:
+        public = write_file(ms, tmp_path / "a.plan")
+        state = write_items_json(ms, tmp_path / "state" / "b.json", private=True)
+    finally:
+        os.umask(old)
+    assert public.stat().st_mode & 0o777 == 0o640
+    assert state.stat().st_mode & 0o777 == 0o600
+    assert (tmp_path / "state").stat().st_mode & 0o777 == 0o700
+
+
+def test_a_missing_output_directory_is_an_input_error(tmp_path: Path) -> None:
+    ms = read_plan(MISSIONS / "survey.plan")
+    with pytest.raises(InputError, match="does not exist"):
+        write_file(ms, tmp_path / "nope" / "x.plan")
+    assert not (tmp_path / "nope").exists()
+
+
+def test_plan_output_keeps_the_source_plans_keys(tmp_path: Path, capsys) -> None:
+    from companion.cli import main
+
+    src_path = tmp_path / "px4.plan"
+    src = json.loads((MISSIONS / "survey.plan").read_text())
+    src["mission"].update(firmwareType=12, globalPlanAltitudeMode=1, cruiseSpeed=22,
+                          extra={"k": 1})
+    src_path.write_text(json.dumps(src))
+    out = tmp_path / "smooth.plan"
+    assert main(["plan", str(src_path), "-o", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert len(doc["mission"]["items"]) > len(src["mission"]["items"])  # it was smoothed
+    assert {k: v for k, v in doc["mission"].items() if k != "items"} == \
+        {k: v for k, v in src["mission"].items() if k != "items"}
+    assert doc["geoFence"] == src["geoFence"] and doc["rallyPoints"] == src["rallyPoints"]
+
+    def strip(row: dict) -> dict:
+        drop = ("doJumpId", "params") if row["command"] == 177 else ("doJumpId",)
+        return {k: v for k, v in row.items() if k not in drop}
+    kept = [strip(r) for r in src["mission"]["items"] if r["command"] != 16]
+    assert [strip(r) for r in doc["mission"]["items"] if r["command"] != 16] == kept

@@ -12,7 +12,7 @@ from companion.commands.options import add_densify_arguments
 from companion.commands.report import plan_document, plan_summary
 from companion.errors import InputError
 from companion.mission.convert import Home, mission_from_waypoints
-from companion.mission.formats import SUFFIXES, read_file, write_file
+from companion.mission.formats import SUFFIXES, read_mission_file, write_file
 from companion.mission.model import MissionSet
 from companion.mission.obstacle_field import cylinders_from_specs, load_obstacle_field
 from companion.mission.problem import Problem, load_problem
@@ -159,7 +159,8 @@ def _run_mission(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.bank) and 0.0 < args.bank < 89.0):
         raise InputError(f"must be between 0 and 89°, got {args.bank}", source="argument",
                          field="--bank")
-    original = read_file(args.mission)
+    loaded = read_mission_file(args.mission)
+    original = loaded.missions
     env = _environment((), args)
     vehicle = Vehicle.from_bank(args.airspeed, math.radians(args.bank))
     settings = _settings(args, _sensor_range(args, 40.0), env, vehicle.airspeed_mps,
@@ -169,7 +170,7 @@ def _run_mission(args: argparse.Namespace) -> int:
     for warning in result.warnings:
         print(f"companion plan: warning: {warning}", file=sys.stderr)
     if args.output:
-        write_file(smoothed, args.output)
+        write_file(smoothed, args.output, like=loaded.template)
     if args.plot:
         from companion.commands.plot import save_plan_plot
 

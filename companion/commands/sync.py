@@ -131,8 +131,8 @@ async def sync(args: argparse.Namespace) -> SyncReport:
         report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
                                  state_dir=state, label=f"sys{vehicle.system}",
                                  attempts=args.attempts)
-        write_items_json(MissionSet(report.stored["mission"]), uploaded_rec)
-        write_items_json(MissionSet(original), original_rec)
+        write_items_json(MissionSet(report.stored["mission"]), uploaded_rec, private=True)
+        write_items_json(MissionSet(original), original_rec, private=True)
         doc.update(verified=True, backup=str(report.backup))
         summary.append(f"{len(original)} items → {len(smoothed.mission)} items, uploaded and "
                        f"verified; previous mission backed up to {report.backup}")

@@ -117,7 +117,7 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
     stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
     backup = write_items_json(
         backup_set, state / "backups" / f"{label}-{stamp}-{time.time_ns() % 10**9:09d}.json",
-        saved_utc=stamp, lists=[_name(t) for t in types])
+        private=True, saved_utc=stamp, lists=[_name(t) for t in types])
     written: list[MissionType] = []
     stored: dict[str, Mission] = {}
     for t in types:

@@ -6,6 +6,14 @@ file and the field (``.plan``/``.json``) or line (``.waypoints``). Writers are e
 written as the decimal expansion of the int32 (7 places for degrees, not pymavlink's six), and
 float32 params as the shortest decimal that reads back to the same float32, so file → items →
 file is bit-identical. Files are written atomically (temporary file, fsync, rename).
+
+A ``.plan`` carries more than the MAVLink items: ``firmwareType``, ``vehicleType``,
+``cruiseSpeed``, ``hoverSpeed``, ``globalPlanAltitudeMode``, per item ``AltitudeMode``,
+``Altitude`` and ``AMSLAltAboveTerrain``, and whatever keys a ground station adds.
+:func:`read_mission_file` returns them as a :class:`PlanTemplate`; writing with ``like=`` that
+template keeps every one of them, every item that is still in the mission exactly as it was
+written, and the fence, rally points and home exactly as read while they are unchanged.
+The format is described for users in ``docs/file-formats.md``.
 """
 
 from __future__ import annotations
@@ -14,6 +22,7 @@ import json
 import math
 import os
 import tempfile
+from dataclasses import dataclass, replace
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Any
@@ -29,12 +38,13 @@ from companion.mission.model import (
     MissionItem,
     MissionSet,
     MissionType,
+    is_nav_command,
     xy_decimals,
 )
 
-__all__ = ["read_file", "write_file", "read_plan", "write_plan", "read_waypoints",
-           "write_waypoints", "read_items_json", "write_items_json", "atomic_write_text",
-           "SUFFIXES"]
+__all__ = ["read_file", "write_file", "read_mission_file", "MissionFile", "PlanTemplate",
+           "read_plan", "write_plan", "read_waypoints", "write_waypoints", "read_items_json",
+           "write_items_json", "atomic_write_text", "SUFFIXES"]
 
 SUFFIXES = (".plan", ".waypoints", ".json")
 
@@ -98,12 +108,29 @@ def _item(src: str, where: str, **kw: Any) -> MissionItem:
 
 
 # --- atomic writes -----------------------------------------------------------------------------
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
-    """Write ``text`` to ``path`` so that readers see the old file or the whole new one."""
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str, *, private: bool = False) -> Path:
+    """Write ``text`` to ``path`` so that readers see the old file or the whole new one.
+
+    The directory must exist (a mistyped ``-o`` is an input error, not a new directory tree).
+    The file gets the mode the umask gives a new file (0644 under the usual 022), or 0600 when
+    ``private`` (backups and state records: they hold the vehicle's mission)."""
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    if private:
+        p.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+    if not p.parent.is_dir():
+        raise InputError(f"directory {str(p.parent)!r} does not exist", source=str(p))
     try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    except OSError as e:
+        raise InputError(f"cannot write: {e.strerror}", source=str(p)) from None
+    try:
+        os.chmod(tmp, 0o600 if private else 0o666 & ~_umask())
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
             f.flush()
@@ -139,10 +166,27 @@ def _get(obj: Any, key: str, kind: type | tuple[type, ...], src: str, where: str
     return v
 
 
-def read_plan(path: str | os.PathLike[str]) -> MissionSet:
-    """A QGroundControl ``.plan``: ``mission`` (plannedHomePosition becomes item 0, then the
-    SimpleItems), ``geoFence`` (polygons → 5001/5002, circles → 5003/5004, breachReturn → 5000)
-    and ``rallyPoints`` (→ 5100). Complex items (survey, corridor scan…) are refused."""
+@dataclass(frozen=True, slots=True)
+class PlanTemplate:
+    """A ``.plan`` document as read (its JSON text): what the ground station wrote beyond the
+    MAVLink items, to write back with :func:`write_file` ``like=``."""
+
+    text: str
+
+    def document(self) -> dict[str, Any]:
+        return json.loads(self.text)
+
+
+@dataclass(frozen=True, slots=True)
+class MissionFile:
+    """A mission file as read: its items and, from a ``.plan`` (or an item dump of one), the
+    plan's other contents."""
+
+    missions: MissionSet
+    template: PlanTemplate | None = None
+
+
+def _plan_json(path: str | os.PathLike[str]) -> dict[str, Any]:
     src = str(path)
     try:
         doc = json.loads(_read_text(path))
@@ -151,7 +195,19 @@ def read_plan(path: str | os.PathLike[str]) -> MissionSet:
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise InputError("not a QGC plan (fileType must be \"Plan\")", source=src,
                          field="fileType")
+    return doc
+
+
+def _plan_missions(doc: dict[str, Any], src: str) -> MissionSet:
     return MissionSet(_plan_mission(doc, src), _plan_fence(doc, src), _plan_rally(doc, src))
+
+
+def read_plan(path: str | os.PathLike[str]) -> MissionSet:
+    """A QGroundControl ``.plan``: ``mission`` (plannedHomePosition becomes item 0, then the
+    SimpleItems), ``geoFence`` (polygons → 5001/5002, circles → 5003/5004, breachReturn → 5000)
+    and ``rallyPoints`` (→ 5100). Complex items (survey, corridor scan…) and the legacy item
+    format (``coordinate``) are refused."""
+    return _plan_missions(_plan_json(path), str(path))
 
 
 def _plan_mission(doc: dict[str, Any], src: str) -> Mission:
@@ -168,6 +224,10 @@ def _plan_mission(doc: dict[str, Any], src: str) -> Mission:
     for i, it in enumerate(_get(m, "items", list, src, "mission")):
         where = f"mission.items[{i}]"
         kind = it.get("type") if isinstance(it, dict) else None
+        if isinstance(it, dict) and "coordinate" in it:
+            raise InputError("legacy QGC item format (\"coordinate\"), not supported; open and "
+                             "save the plan in a current QGroundControl", source=src,
+                             field=f"{where}.coordinate")
         if kind != "SimpleItem":
             name = it.get("complexItemType", kind) if isinstance(it, dict) else it
             raise InputError(f"{name!r} items are not supported (only SimpleItem); "
@@ -247,28 +307,86 @@ def _plan_rally(doc: dict[str, Any], src: str) -> Mission:
     return Mission(tuple(out), MissionType.RALLY)
 
 
-def plan_document(ms: MissionSet, *, firmware_type: int = 3, vehicle_type: int = 1) -> dict:
-    """The ``.plan`` JSON document of ``ms`` (item 0 of the mission is plannedHomePosition)."""
+#: QGC's ``AltitudeMode`` (QGroundControlQmlGlobal::AltMode) of the frames that have one.
+QGC_ALTITUDE_MODE = {Frame.GLOBAL_RELATIVE_ALT: 1, Frame.GLOBAL_RELATIVE_ALT_INT: 1,
+                     Frame.GLOBAL: 2, Frame.GLOBAL_INT: 2, Frame.GLOBAL_TERRAIN_ALT: 4,
+                     Frame.GLOBAL_TERRAIN_ALT_INT: 4}
+
+
+def _plan_item(it: MissionItem) -> dict[str, Any]:
+    row: dict[str, Any] = {}
+    if it.frame in QGC_ALTITUDE_MODE and is_nav_command(it.command):
+        row.update(AMSLAltAboveTerrain=None, Altitude=_json_f32(it.z),
+                   AltitudeMode=QGC_ALTITUDE_MODE[it.frame])
+    row.update({
+        "autoContinue": bool(it.autocontinue), "command": it.command, "doJumpId": it.seq,
+        "frame": it.frame, "type": "SimpleItem",
+        "params": [_json_f32(p) for p in it.params]
+        + [_json_xy(it.x, it.frame), _json_xy(it.y, it.frame), _json_f32(it.z)]})
+    return row
+
+
+def _same_item(a: MissionItem, b: MissionItem) -> bool:
+    """``a`` is ``b`` moved: equal but for ``seq``, and for a ``DO_JUMP`` its target."""
+    if a.command == b.command == Cmd.DO_JUMP:
+        a = replace(a, param1=b.param1)
+    return a.with_seq(b.seq) == b
+
+
+def _template_items(ms: MissionSet, like: dict[str, Any], src: str) -> list[dict[str, Any]]:
+    """The output items, each one still in the template (in order) written as the template
+    wrote it (its own keys, its param text) but numbered afresh, the others as new items."""
+    old = _plan_mission(like, src).items[1:]
+    rows = like["mission"]["items"]
+    out = []
+    k = 0
+    for it in ms.mission.items[1:]:
+        j = next((j for j in range(k, len(old)) if _same_item(it, old[j])), None)
+        if j is None:
+            out.append(_plan_item(it))
+            continue
+        row = dict(rows[j])
+        if it != old[j].with_seq(it.seq):
+            row["params"] = _plan_item(it)["params"]
+        row["doJumpId"] = it.seq
+        out.append(row)
+        k = j + 1
+    return out
+
+
+def plan_document(ms: MissionSet, *, like: PlanTemplate | None = None) -> dict:
+    """The ``.plan`` JSON document of ``ms`` (item 0 of the mission is plannedHomePosition).
+
+    ``like``: the plan ``ms`` came from. Every key it has is kept (``firmwareType``,
+    ``vehicleType``, ``cruiseSpeed``, ``hoverSpeed``, ``globalPlanAltitudeMode``, anything
+    unknown), items still in the mission keep their own keys and text, and the home, fence and
+    rally points are written exactly as read while they are unchanged."""
     if not ms.mission.items:
         raise ValueError("a .plan needs a home item (mission item 0)")
-    home, *rest = ms.mission.items
-    items = []
-    for it in rest:
-        items.append({
-            "autoContinue": bool(it.autocontinue), "command": it.command, "doJumpId": it.seq,
-            "frame": it.frame, "type": "SimpleItem",
-            "params": [_json_f32(p) for p in it.params]
-            + [_json_xy(it.x, it.frame), _json_xy(it.y, it.frame), _json_f32(it.z)]})
-    return {
-        "fileType": "Plan", "groundStation": "companion", "version": 1,
-        "mission": {"version": 2, "firmwareType": firmware_type, "vehicleType": vehicle_type,
-                    "cruiseSpeed": 15, "hoverSpeed": 5, "items": items,
-                    "plannedHomePosition": [_json_xy(home.x, 0), _json_xy(home.y, 0),
-                                            _json_f32(home.z)]},
-        "geoFence": {"version": 2, **_fence_shapes(ms.fence)},
-        "rallyPoints": {"version": 2, "points": [
-            [_json_xy(p.x, 0), _json_xy(p.y, 0), _json_f32(p.z)] for p in ms.rally]},
-    }
+    home = ms.mission.items[0]
+    new_home = [_json_xy(home.x, 0), _json_xy(home.y, 0), _json_f32(home.z)]
+    fence = {"version": 2, **_fence_shapes(ms.fence)}
+    rally = {"version": 2, "points": [[_json_xy(p.x, 0), _json_xy(p.y, 0), _json_f32(p.z)]
+                                      for p in ms.rally]}
+    if like is None:
+        return {
+            "fileType": "Plan", "groundStation": "companion", "version": 1,
+            "mission": {"version": 2, "firmwareType": 3, "vehicleType": 1,
+                        "cruiseSpeed": 15, "hoverSpeed": 5,
+                        "items": [_plan_item(it) for it in ms.mission.items[1:]],
+                        "plannedHomePosition": new_home},
+            "geoFence": fence, "rallyPoints": rally}
+    doc = like.document()
+    before = _plan_missions(doc, "template")
+    mission = doc["mission"]
+    mission["items"] = _template_items(ms, doc, "template")
+    if not _same_item(home, before.mission[0]):
+        mission["plannedHomePosition"] = new_home
+    if ms.fence != before.fence:
+        doc["geoFence"] = fence
+    if ms.rally != before.rally:
+        doc["rallyPoints"] = rally
+    return doc
 
 
 def _json_f32(v: float) -> float | None:
@@ -305,8 +423,9 @@ def _fence_shapes(fence: Mission) -> dict[str, Any]:
     return out
 
 
-def write_plan(ms: MissionSet, path: str | os.PathLike[str]) -> Path:
-    return atomic_write_text(path, json.dumps(plan_document(ms), indent=4) + "\n")
+def write_plan(ms: MissionSet, path: str | os.PathLike[str], *,
+               like: PlanTemplate | None = None) -> Path:
+    return atomic_write_text(path, json.dumps(plan_document(ms, like=like), indent=4) + "\n")
 
 
 # --- QGC WPL 110 .waypoints --------------------------------------------------------------------
@@ -315,14 +434,16 @@ WPL_HEADER = "QGC WPL 110"
 
 def read_waypoints(path: str | os.PathLike[str]) -> Mission:
     """QGC WPL 110: a header line, then per item ``seq current frame command p1 p2 p3 p4 x y z
-    autocontinue`` separated by tabs (or spaces). x/y are read as exact decimals."""
+    autocontinue`` separated by tabs (or spaces). x/y are read as exact decimals. Blank lines
+    and ``#`` comment lines are skipped (as pymavlink and MAVProxy do); CRLF line ends are
+    read like LF."""
     src = str(path)
     lines = _read_text(path).splitlines()
     if not lines or lines[0].strip() != WPL_HEADER:
         raise InputError(f"first line must be {WPL_HEADER!r}", source=src, field="line 1")
     items = []
     for n, line in enumerate(lines[1:], start=2):
-        if not line.strip():
+        if not line.strip() or line.lstrip().startswith("#"):
             continue
         where = f"line {n}"
         cols = line.split()
@@ -366,16 +487,23 @@ def write_waypoints(mission: Mission, path: str | os.PathLike[str]) -> Path:
 ITEMS_FORMAT = "companion-mission-items"
 
 
-def items_document(ms: MissionSet, **meta: Any) -> dict[str, Any]:
-    """Every field of every item, floats as float32 hex so NaN and -0.0 survive."""
+def items_document(ms: MissionSet, *, like: PlanTemplate | None = None,
+                   **meta: Any) -> dict[str, Any]:
+    """Every field of every item, floats as float32 hex so NaN and -0.0 survive; ``like``
+    (the ``.plan`` the items came from) is kept whole under ``plan``."""
     def row(it: MissionItem) -> list[Any]:
         return [float.hex(v) if isinstance(v, float) else v
                 for v in (getattr(it, f) for f in FIELDS)]
-    return {"format": ITEMS_FORMAT, "version": 1, **meta, "fields": list(FIELDS),
+    plan = {} if like is None else {"plan": like.document()}
+    return {"format": ITEMS_FORMAT, "version": 1, **meta, **plan, "fields": list(FIELDS),
             **{t.name.lower(): [row(it) for it in ms.by_type(t)] for t in MissionType}}
 
 
 def read_items_json(path: str | os.PathLike[str]) -> MissionSet:
+    return _read_items_file(path).missions
+
+
+def _read_items_file(path: str | os.PathLike[str]) -> MissionFile:
     src = str(path)
     try:
         doc = json.loads(_read_text(path))
@@ -383,6 +511,12 @@ def read_items_json(path: str | os.PathLike[str]) -> MissionSet:
         raise InputError(f"not JSON: {e}", source=src) from None
     if not isinstance(doc, dict) or doc.get("format") != ITEMS_FORMAT:
         raise InputError(f"not a {ITEMS_FORMAT} file", source=src, field="format")
+    template = None
+    if "plan" in doc:
+        if not isinstance(doc["plan"], dict) or doc["plan"].get("fileType") != "Plan":
+            raise InputError("must be a QGC plan document", source=src, field="plan")
+        _plan_missions(doc["plan"], f"{src}: plan")
+        template = PlanTemplate(json.dumps(doc["plan"]))
     if doc.get("fields") != list(FIELDS):
         raise InputError(f"must be {list(FIELDS)}", source=src, field="fields")
     lists = []
@@ -405,39 +539,56 @@ def read_items_json(path: str | os.PathLike[str]) -> MissionSet:
             lists.append(Mission(tuple(items), t))
         except ValueError as e:
             raise InputError(str(e), source=src, field=key) from None
-    return MissionSet(*lists)
+    return MissionFile(MissionSet(*lists), template)
 
 
-def write_items_json(ms: MissionSet, path: str | os.PathLike[str], **meta: Any) -> Path:
-    return atomic_write_text(path, json.dumps(items_document(ms, **meta), indent=1) + "\n")
+def write_items_json(ms: MissionSet, path: str | os.PathLike[str], *, private: bool = False,
+                     **meta: Any) -> Path:
+    """The item dump; ``private`` for backups and state records (mode 0600, directories made
+    as needed: they are companion's own)."""
+    return atomic_write_text(path, json.dumps(items_document(ms, **meta), indent=1) + "\n",
+                             private=private)
 
 
 # --- by suffix ---------------------------------------------------------------------------------
+def _unknown_suffix(path: str | os.PathLike[str]) -> InputError:
+    return InputError(f"unknown mission file type {Path(path).suffix.lower()!r} (want one of "
+                      f"{', '.join(SUFFIXES)})", source=str(path))
+
+
+def read_mission_file(path: str | os.PathLike[str]) -> MissionFile:
+    """Read a ``.plan``, ``.waypoints`` (mission only) or ``.json`` item dump, with the
+    plan's other contents for writing it back (:func:`write_file` ``like=``)."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".plan":
+        doc = _plan_json(path)
+        return MissionFile(_plan_missions(doc, str(path)), PlanTemplate(json.dumps(doc)))
+    if suffix == ".waypoints":
+        return MissionFile(MissionSet(read_waypoints(path)))
+    if suffix == ".json":
+        return _read_items_file(path)
+    raise _unknown_suffix(path)
+
+
 def read_file(path: str | os.PathLike[str]) -> MissionSet:
     """Read a ``.plan``, ``.waypoints`` (mission only) or ``.json`` item dump."""
-    suffix = Path(path).suffix.lower()
-    if suffix == ".plan":
-        return read_plan(path)
-    if suffix == ".waypoints":
-        return MissionSet(read_waypoints(path))
-    if suffix == ".json":
-        return read_items_json(path)
-    raise InputError(f"unknown mission file type {suffix!r} (want one of {', '.join(SUFFIXES)})",
-                     source=str(path))
+    return read_mission_file(path).missions
 
 
-def write_file(ms: MissionSet, path: str | os.PathLike[str]) -> Path:
+def write_file(ms: MissionSet, path: str | os.PathLike[str], *,
+               like: PlanTemplate | None = None) -> Path:
     """Write by suffix; ``.waypoints`` refuses a non-empty fence or rally list (it cannot hold
-    them) rather than dropping them silently."""
+    them) rather than dropping them silently. ``like``: the plan ``ms`` was read from, whose
+    other contents a ``.plan`` or ``.json`` keeps."""
     suffix = Path(path).suffix.lower()
     if suffix == ".plan":
-        return write_plan(ms, path)
+        return write_plan(ms, path, like=like)
     if suffix == ".waypoints":
         if ms.fence.items or ms.rally.items:
             raise InputError("a .waypoints file cannot hold fence or rally items; use .plan",
                              source=str(path))
         return write_waypoints(ms.mission, path)
     if suffix == ".json":
-        return write_items_json(ms, path)
-    raise InputError(f"unknown mission file type {suffix!r} (want one of {', '.join(SUFFIXES)})",
-                     source=str(path))
+        return atomic_write_text(
+            path, json.dumps(items_document(ms, like=like), indent=1) + "\n")
+    raise _unknown_suffix(path)
