@@ -18,10 +18,16 @@ class InputError(CompanionError, ValueError):
     exit_code = 2
 
     def __init__(self, message: str, *, source: str | None = None, field: str | None = None):
+        self.message = message
         self.source = source
         self.field = field
         where = ": ".join(x for x in (source, field) if x)
         super().__init__(f"{where}: {message}" if where else message)
+
+    def located(self, source: str) -> InputError:
+        """This error, naming the file ``source`` if it names none yet."""
+        return self if self.source else InputError(self.message, source=source,
+                                                   field=self.field)
 
 
 class InfeasibleError(CompanionError):

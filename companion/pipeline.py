@@ -15,6 +15,7 @@ from companion.errors import InputError
 from companion.geometry.pieces import Piece
 from companion.geometry.vec import Vec3
 from companion.mission.convert import Home, Smoothed, fences_from_mission, smooth_mission
+from companion.mission.formats import fence_names
 from companion.mission.model import MissionSet
 from companion.planning.avoidance import Environment, plan_avoiding
 from companion.planning.combined import Plan, plan
@@ -80,7 +81,7 @@ def environment_for(ms: MissionSet, settings: SmoothingSettings) -> Environment 
     if not (ms.fence.items and ms.mission.items):
         return env
     fences = fences_from_mission(ms.fence, Home.of(ms.mission[0]))
-    return (env or Environment()).with_fences(fences)
+    return (env or Environment()).with_fences(fences, fence_names(ms.fence))
 
 
 def smooth(ms: MissionSet, settings: SmoothingSettings) -> tuple[MissionSet, Smoothed]:

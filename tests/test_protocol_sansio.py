@@ -171,6 +171,8 @@ def test_unknown_command_is_unsupported_and_final() -> None:
     out = ch.run(Transfer(Upload(bad)))
     assert out.result is Result.UNSUPPORTED and out.fault is Fault.OURS
     assert "2 of 4" not in str(out) and "3 of 4" in str(out)
+    assert "item 2 (command 9999, frame 6), is the one it refused" in str(out)
+    assert "the mission's fault" in str(out) and "ours's" not in str(out)
 
 
 def test_partial_write_set_current_and_clear() -> None:

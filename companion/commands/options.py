@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
+
+from companion.errors import InputError
 
 
 def add_densify_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
@@ -11,3 +14,22 @@ def add_densify_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup) 
                    help="chord tolerance of the densified arcs (default 2 m)")
     p.add_argument("--capacity", type=int, default=655, metavar="N",
                    help="the vehicle's mission capacity in items (default 655, ArduPlane)")
+
+
+def check_densify_arguments(args: argparse.Namespace) -> None:
+    """``--chord`` a positive number of metres, ``--capacity`` at least 2 items."""
+    if not (math.isfinite(args.chord) and args.chord > 0.0):
+        raise InputError(f"must be a positive number of metres, got {args.chord:g}",
+                         source="argument", field="--chord")
+    if args.capacity < 2:
+        raise InputError(f"must be at least 2 items (home and one more), got {args.capacity}",
+                         source="argument", field="--capacity")
+
+
+def check_positive(args: argparse.Namespace, name: str) -> float:
+    """The value of option ``--NAME`` (``name`` with underscores), which must be finite > 0."""
+    value = getattr(args, name)
+    if not (math.isfinite(value) and value > 0.0):
+        raise InputError(f"must be a positive number, got {value:g}", source="argument",
+                         field=f"--{name.replace('_', '-')}")
+    return value

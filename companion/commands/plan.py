@@ -8,7 +8,11 @@ import math
 import sys
 from pathlib import Path as FilePath
 
-from companion.commands.options import add_densify_arguments
+from companion.commands.options import (
+    add_densify_arguments,
+    check_densify_arguments,
+    check_positive,
+)
 from companion.commands.report import plan_document, plan_summary
 from companion.errors import InputError
 from companion.mission.convert import Home, mission_from_waypoints
@@ -68,11 +72,13 @@ def _environment(obstacles: tuple, args: argparse.Namespace) -> Environment:
                          source="argument", field="--safety-margin")
     cylinders = list(cylinders_from_specs(obstacles))
     fences = []
+    names = []
     for path in args.obstacles:
         extra = load_obstacle_field(path)
         cylinders.extend(extra.cylinders)
         fences.extend(extra.fences)
-    return Environment(cylinders, args.safety_margin, fences)
+        names.extend(f"{path}: fences[{i}]" for i in range(len(extra.fences)))
+    return Environment(cylinders, args.safety_margin, fences, fence_names=names)
 
 
 def _sensor_range(args: argparse.Namespace, default: float) -> float:
@@ -89,6 +95,10 @@ def _is_mission_file(path: str) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_densify_arguments(args)
+    if not 0 <= args.acceptance_radius <= 255:
+        raise InputError(f"must be whole metres 0–255, got {args.acceptance_radius}",
+                         source="argument", field="--acceptance-radius")
     if _is_mission_file(args.mission):
         return _run_mission(args)
     problem = load_problem(args.mission)
@@ -159,13 +169,17 @@ def _run_mission(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.bank) and 0.0 < args.bank < 89.0):
         raise InputError(f"must be between 0 and 89°, got {args.bank}", source="argument",
                          field="--bank")
+    check_positive(args, "airspeed")
     loaded = read_mission_file(args.mission)
     original = loaded.missions
     env = _environment((), args)
     vehicle = Vehicle.from_bank(args.airspeed, math.radians(args.bank))
     settings = _settings(args, _sensor_range(args, 40.0), env, vehicle.airspeed_mps,
                          vehicle.max_load_factor)
-    smoothed, result = smooth(original, settings)
+    try:
+        smoothed, result = smooth(original, settings)
+    except InputError as e:
+        raise e.located(args.mission) from None
     doc = smoothed_document(original, result)
     for warning in result.warnings:
         print(f"companion plan: warning: {warning}", file=sys.stderr)

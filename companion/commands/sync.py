@@ -21,7 +21,7 @@ from pathlib import Path
 
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
 from companion.autopilot.storage import mismatches
-from companion.commands.options import add_densify_arguments
+from companion.commands.options import add_densify_arguments, check_densify_arguments
 from companion.errors import InputError, LinkError
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import default_state_dir, retrying, safe_push
@@ -143,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.sensor_range) and args.sensor_range >= 0.0):
         raise InputError(f"must be ≥ 0, got {args.sensor_range}", source="argument",
                          field="--sensor-range")
+    check_densify_arguments(args)
     report = asyncio.run(sync(args))
     if args.json:
         json.dump(report.document, sys.stdout)

@@ -36,6 +36,7 @@ from companion.errors import InputError
 from companion.geometry.pieces import Arc, Line, Piece, arc_between
 from companion.geometry.vec import Vec3
 from companion.mission.model import TERRAIN_FRAMES, Cmd, Frame, Mission, MissionItem
+from companion.planning.avoidance import BlockedLegError
 from companion.planning.combined import Plan, plan
 from companion.planning.fences import Fence, fence_from_item
 from companion.planning.transitions import Kind
@@ -292,8 +293,11 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
         speeds = r.leg_speed_mps
         vehicles = [Vehicle(max(speeds[i], speeds[i + 1]), max_load_factor)
                     for i in range(1, len(pts) - 1)]
-        plans.append(planner(pts, vehicles, sensor_range_m,
-                             source=f"mission items {r.nav[0]}–{r.nav[-1]}"))
+        try:
+            plans.append(planner(pts, vehicles, sensor_range_m,
+                                 source=f"mission items {r.nav[0]}–{r.nav[-1]}"))
+        except BlockedLegError as e:
+            raise e.in_mission(r.nav) from None
     absorbed = {s for r in runs for s in r.nav[1:]} | {
         s for r in runs for riders in r.riders for s in riders}
     kept = len(mission) - sum(len(r.nav) - 2 for r in runs)  # all but the replaced waypoints

@@ -42,9 +42,9 @@ from companion.mission.model import (
     xy_decimals,
 )
 
-__all__ = ["read_file", "write_file", "read_mission_file", "MissionFile", "PlanTemplate",
-           "read_plan", "write_plan", "read_waypoints", "write_waypoints", "read_items_json",
-           "write_items_json", "atomic_write_text", "SUFFIXES"]
+__all__ = ["fence_names", "read_file", "write_file", "read_mission_file", "MissionFile",
+           "PlanTemplate", "read_plan", "write_plan", "read_waypoints", "write_waypoints",
+           "read_items_json", "write_items_json", "atomic_write_text", "SUFFIXES"]
 
 SUFFIXES = (".plan", ".waypoints", ".json")
 
@@ -421,6 +421,30 @@ def _fence_shapes(fence: Mission) -> dict[str, Any]:
             raise ValueError(f"fence item {i}: command {it.command} is not a fence item")
         i += 1
     return out
+
+
+def fence_names(fence: Mission) -> list[str]:
+    """What a user calls each boundary of a fence list, in list order (breach return points
+    are no boundary): ``"the inclusion polygon of fence items 0–3 (geoFence.polygons[0])"``,
+    its items and its place in a ``.plan``."""
+    names = []
+    counts = {"polygons": 0, "circles": 0}
+    i = 0
+    while i < len(fence):
+        it = fence[i]
+        kind = "inclusion" if it.command in (5001, 5003) else "exclusion"
+        if it.command in (5001, 5002):
+            n = max(1, int(it.param1)) if math.isfinite(it.param1) else 1
+            shape, items = "polygons", f"fence items {i}–{i + n - 1}"
+        elif it.command in (5003, 5004):
+            n, shape, items = 1, "circles", f"fence item {i}"
+        else:
+            i += 1
+            continue
+        names.append(f"the {kind} {shape[:-1]} of {items} (geoFence.{shape}[{counts[shape]}])")
+        counts[shape] += 1
+        i += n
+    return names
 
 
 def write_plan(ms: MissionSet, path: str | os.PathLike[str], *,

@@ -129,7 +129,11 @@ def check_document(doc: Any, keys: set[str], source: str) -> dict:
 
 
 def parse_problem(doc: Any, source: str) -> Problem:
-    """Validate a parsed YAML document (see contracts.md) into a :class:`Problem`."""
+    """Validate a parsed YAML document (docs/file-formats.md) into a :class:`Problem`."""
+    if isinstance(doc, dict) and {"obstacles", "fences"} & set(doc) and \
+            set(doc) <= {"name", "obstacles", "fences"}:
+        raise InputError("this is an obstacle-field file, not a problem file: pass it with "
+                         "--obstacles", source=source)
     check_document(doc, TOP_KEYS, source)
     for k in REQUIRED:
         if k not in doc:

@@ -131,6 +131,11 @@ class Result(Enum):
         return self.value[0]
 
 
+#: Whose fault, as a phrase for messages.
+_FAULT_PHRASE = {Fault.NONE: "no fault", Fault.OURS: "the mission's fault: fix it and retry",
+                 Fault.PEER: "the vehicle's fault", Fault.LINK: "the link's fault"}
+
+
 _ACK_RESULT = {
     MissionResult.ERROR: Result.VEHICLE_ERROR,
     MissionResult.UNSUPPORTED_FRAME: Result.REJECTED,
@@ -173,7 +178,7 @@ class Outcome:
         what = type(self.work).__name__.lower()
         if self.ok:
             return f"{what}: success"
-        text = f"{what} failed: {self.result.description} ({self.result.fault.value}'s fault)"
+        text = f"{what} failed: {self.result.description} ({_FAULT_PHRASE[self.fault]})"
         return f"{text}: {self.detail}" if self.detail else text
 
 
@@ -334,8 +339,9 @@ class Transfer:
             return []  # stale: an accept from an earlier transfer
         if self.state is State.AWAIT_CURRENT:
             return []
-        return self._finish(result_of_ack(ack.result), f"MISSION_ACK {_ack_name(ack.result)}"
-                            + self._progress_note(), ack=_ack_code(ack.result))
+        result = result_of_ack(ack.result)
+        return self._finish(result, f"MISSION_ACK {_ack_name(ack.result)}"
+                            + self._progress_note(result), ack=_ack_code(ack.result))
 
     def _on_count(self, msg: Count, now: float) -> list[Event]:
         self._count = msg.count
@@ -384,11 +390,17 @@ class Transfer:
         events: list[Event] = [Progress(req.seq - start, len(items))] if first else []
         return events + self._send(Item(items[req.seq - start]), now, self.timeouts.default_s)
 
-    def _progress_note(self) -> str:
+    def _progress_note(self, result: Result) -> str:
         if self.state is not State.SERVE_REQUESTS:
             return ""
-        return (f" after the vehicle had asked for {self._requested()} of "
+        note = (f" after the vehicle had asked for {self._requested()} of "
                 f"{len(self._upload_items()[1])} items")
+        last = self._last_sent
+        if result in (Result.REJECTED, Result.UNSUPPORTED) and isinstance(last, Item):
+            it = last.item
+            note += (f"; the last item sent, item {it.seq} (command {it.command}, frame "
+                     f"{it.frame}), is the one it refused")
+        return note
 
     def _requested(self) -> int:
         return max(0, self._sent_top - self._upload_items()[0] + 1)

@@ -102,11 +102,17 @@ class Environment:
     """
 
     def __init__(self, cylinders: Sequence[Cylinder] = (), margin_m: float = 0.0,
-                 fences: Sequence[Fence] = (), cell_m: float | None = None) -> None:
+                 fences: Sequence[Fence] = (), cell_m: float | None = None,
+                 fence_names: Sequence[str] = ()) -> None:
         if not (math.isfinite(margin_m) and margin_m >= 0.0):
             raise ValueError(f"safety margin must be a finite number ≥ 0, got {margin_m}")
+        if len(fence_names) > len(fences):
+            raise ValueError("more fence names than fences")
         self.cylinders: tuple[Cylinder, ...] = tuple(cylinders)
         self.fences: tuple[Fence, ...] = tuple(fences)
+        #: What the user calls each fence (its place in the file), else "fence J".
+        self.fence_names: tuple[str, ...] = tuple(fence_names) + tuple(
+            f"fence {j}" for j in range(len(fence_names), len(self.fences)))
         self.margin_m = float(margin_m)
         x = np.array([c.x_m for c in self.cylinders], float)
         y = np.array([c.y_m for c in self.cylinders], float)
@@ -117,9 +123,16 @@ class Environment:
     def __bool__(self) -> bool:
         return bool(self.cylinders or self.fences)
 
-    def with_fences(self, fences: Sequence[Fence]) -> Environment:
-        """The same buildings and margin with ``fences`` added."""
-        return Environment(self.cylinders, self.margin_m, [*self.fences, *fences])
+    def with_fences(self, fences: Sequence[Fence], names: Sequence[str] = ()) -> Environment:
+        """The same buildings and margin with ``fences`` (called ``names``) added."""
+        return Environment(self.cylinders, self.margin_m, [*self.fences, *fences],
+                           fence_names=[*self.fence_names, *names])
+
+    def name_of(self, conflict: Conflict) -> str:
+        """The building or fence ``conflict`` hit, as the user knows it."""
+        if conflict.fence is not None:
+            return self.fence_names[conflict.fence]
+        return conflict.what()
 
     def column(self, i: int) -> Column:
         ix = self.index
@@ -327,14 +340,31 @@ def _tried(rejected: Sequence[Rejection]) -> str:
     return "; ".join(out) + hits
 
 
+class BlockedLegError(InputError):
+    """A leg of the given waypoints crosses a building or fence (Sec. 4.1, step 1)."""
+
+    def __init__(self, leg: int, blocker: str, contact: Vec3, source: str) -> None:
+        self.leg = leg
+        self.blocker = blocker
+        self.contact = contact
+        super().__init__(f"leg {leg}→{leg + 1} is blocked by {blocker} (at "
+                         f"{[round(c, 1) for c in contact]} m local)", source=source,
+                         field=f"waypoints[{leg}]")
+
+    def in_mission(self, seqs: Sequence[int]) -> InputError:
+        """The same, for a run of mission items ``seqs`` (the waypoints' item numbers)."""
+        a, b = seqs[self.leg], seqs[self.leg + 1]
+        return InputError(f"the leg from item {a} to item {b} is blocked by {self.blocker}: "
+                          f"move item {a} or {b}, or the fence", field=f"mission item {a}")
+
+
 def check_legs(waypoints: Sequence[Vec3], env: Environment, source: str = "waypoints") -> None:
-    """The given legs must be clear themselves (Sec. 4.1, step 1): else an InputError naming
-    the leg and the obstacle or fence."""
+    """The given legs must be clear themselves (Sec. 4.1, step 1): else a
+    :class:`BlockedLegError` naming the leg and the obstacle or fence."""
     for i, (a, b) in enumerate(zip(waypoints, waypoints[1:])):
         conflict = env.first_conflict([Line(a, b)])
         if conflict is not None:
-            raise InputError(f"leg {i}→{i + 1} ({list(a)} → {list(b)}) is blocked by "
-                             f"{conflict.describe()}", source=source, field=f"waypoints[{i}]")
+            raise BlockedLegError(i, env.name_of(conflict), conflict.contact.point, source)
 
 
 def plan_avoiding(waypoints: Sequence[Sequence[float]], vehicle: Vehicle | Sequence[Vehicle],
@@ -359,5 +389,5 @@ def plan_avoiding(waypoints: Sequence[Sequence[float]], vehicle: Vehicle | Seque
     return AvoidancePlan(result, env, tuple(selector.reports))
 
 
-__all__ = ["AvoidancePlan", "Clearance", "Conflict", "CornerReport", "Environment",
-           "Rejection", "check_legs", "plan_avoiding"]
+__all__ = ["AvoidancePlan", "BlockedLegError", "Clearance", "Conflict", "CornerReport",
+           "Environment", "Rejection", "check_legs", "plan_avoiding"]

@@ -129,10 +129,11 @@ class _Reader:
                 raise self.fail(f"{where}.{k}" if where else k, "missing")
         return v
 
-    def number(self, v: Any, where: str, lo: float = -math.inf) -> float:
+    def number(self, v: Any, where: str, lo: float = -math.inf, hi: float = math.inf) -> float:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or v < lo:
-            raise self.fail(where, f"must be a finite number ≥ {lo:g}, got {v!r}")
+                or not lo <= v <= hi:
+            bounds = f"in [{lo:g}, {hi:g}]" if math.isfinite(hi) else f"≥ {lo:g}"
+            raise self.fail(where, f"must be a finite number {bounds}, got {v!r}")
         return float(v)
 
     def vec3(self, v: Any, where: str) -> Vec3:
@@ -160,7 +161,8 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
         kw["seed"] = d["seed"]
     if "home" in d:
         h = r.mapping(d["home"], "home", {"lat", "lon", "alt"}, {"lat", "lon", "alt"})
-        kw["home"] = (r.number(h["lat"], "home.lat"), r.number(h["lon"], "home.lon"),
+        kw["home"] = (r.number(h["lat"], "home.lat", -90.0, 90.0),
+                      r.number(h["lon"], "home.lon", -180.0, 180.0),
                       r.number(h["alt"], "home.alt"))
     if "params" in d:
         p = r.mapping(d["params"], "params", set(d["params"] or {}))
