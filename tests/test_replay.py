@@ -129,3 +129,44 @@ def test_not_a_tlog_is_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture) 
     assert main(["replay", str(bad)]) == 2
     assert str(bad) in capsys.readouterr().err
     assert main(["replay", str(tmp_path / "missing.tlog")]) == 2
+
+
+def test_a_log_in_which_the_vehicle_never_flew_is_refused(tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture) -> None:
+    path = tmp_path / "ground.tlog"
+    with open(path, "wb") as fh:
+        b = LoggedBench(SimVehicle(), TlogWriter(fh))
+        for _ in range(150):
+            b.advance(0.02)
+        assert b.run(Upload(short_mission())).ok
+        for _ in range(500):  # 10 s on the ground, never armed
+            b.advance(0.02)
+    assert main(["replay", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and "never flew" in err[0]
+
+
+def test_a_plan_of_another_mission_is_refused(recorded, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture) -> None:
+    path, _ = recorded
+    other = [(x + 150.0, y - 80.0, z) for x, y, z in POINTS]
+    doc = {"path": [{"type": "line", "start": list(a), "end": list(b)}
+                    for a, b in zip(other, other[1:])],
+           "transitions": [{"waypoint": i + 1, "w2": list(p)} for i, p in enumerate(other[1:-1])]}
+    plan = tmp_path / "other.json"
+    plan.write_text(json.dumps(doc))
+    assert main(["replay", str(path), "--plan", str(plan)]) == 2
+    assert "another mission" in capsys.readouterr().err
+    # a sync-shaped document: the corners are the logged mission's items, but its path is not
+    # at the distances it claims from them
+    sync_doc = {"path": doc["path"],
+                "waypoints": [{"index": 3, "planned_closest_m": 0.0, "kind": "simple"}]}
+    plan.write_text(json.dumps(sync_doc))
+    assert main(["replay", str(path), "--plan", str(plan)]) == 2
+    err = capsys.readouterr().err
+    assert "item 3" in err and "another mission" in err
+    # and the right plan is still accepted
+    sync_doc["path"] = [{"type": "line", "start": list(a), "end": list(b)}
+                        for a, b in zip(POINTS, POINTS[1:])]
+    plan.write_text(json.dumps(sync_doc))
+    assert main(["replay", str(path), "--plan", str(plan)]) == 0

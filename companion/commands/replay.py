@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path as FilePath
 from typing import Any
 
 from companion.errors import InputError
-from companion.geometry.pieces import Piece
+from companion.geometry.pieces import Path, Piece
 from companion.geometry.tracking import TrackComparison, as_pieces
 from companion.geometry.vec import Vec3
 from companion.link.flight_log import (
@@ -43,6 +44,47 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: A vehicle whose position reports all stay this close to the first one never flew (m).
+NEVER_FLEW_M = 30.0
+#: How far a plan document's corners may be from where the log puts them (m).
+PLAN_MATCH_M = 1.0
+
+
+def check_flown(flight: RecordedFlight, source: str) -> None:
+    """The log must hold a flight: an InputError if the vehicle never left its first
+    position (there is nothing to compare, and "flown" distances would be from the ground)."""
+    if len(flight.track) < 2:
+        raise InputError(f"only {len(flight.track)} position reports: nothing was flown",
+                         source=source, field="track")
+    x0, y0, _ = flight.track[0]
+    moved = max(math.hypot(x - x0, y - y0) for x, y, _ in flight.track)
+    if moved < NEVER_FLEW_M:
+        raise InputError(f"the vehicle never flew: its {len(flight.track)} position reports "
+                         f"stay within {moved:.1f} m of the first and no comparison is "
+                         "possible", source=source, field="track")
+
+
+def _check_matches(path: str, flight: RecordedFlight, pieces: list[Piece],
+                   corners: list[tuple[int, Vec3]], planned: dict[int, float]) -> None:
+    """The plan must be of the mission in the log: each corner it names is one of the log's
+    waypoints, and (for mission documents) lies at the planned distance from its path."""
+    known = [p for rm in flight.missions for _, p in nav_points(flight, rm.mission)]
+    whole = Path(pieces)
+    for i, (index, pos) in enumerate(corners):
+        off = min((math.dist(pos, k) for k in known), default=math.inf)
+        if off > PLAN_MATCH_M:
+            raise InputError(f"corner {index} at {[round(c, 1) for c in pos]} is no waypoint "
+                             f"of the missions in the log (nearest {off:.1f} m away): this "
+                             "plan is of another mission", source=path, field=f"corner {index}")
+        if index in planned:
+            d = whole.closest(pos).distance
+            if abs(d - planned[index]) > PLAN_MATCH_M:
+                raise InputError(f"the plan passes item {index} of the logged mission at "
+                                 f"{d:.1f} m, not the {planned[index]:.1f} m it says: this "
+                                 "plan is of another mission", source=path,
+                                 field=f"waypoints[{i}]")
+
+
 def _load_plan(path: str, flight: RecordedFlight) -> tuple[list[Piece], list[tuple[int, Vec3]]]:
     try:
         doc = json.loads(FilePath(path).read_text())
@@ -57,6 +99,7 @@ def _load_plan(path: str, flight: RecordedFlight) -> tuple[list[Piece], list[tup
     except InputError as e:
         raise InputError(str(e), source=path) from None
     corners: list[tuple[int, Vec3]] = []
+    planned: dict[int, float] = {}
     if isinstance(doc.get("transitions"), list):  # companion plan --json
         corners = [(int(t["waypoint"]), tuple(map(float, t["w2"]))) for t in doc["transitions"]]
     elif isinstance(doc.get("waypoints"), list):  # sync --json: seqs of the original mission
@@ -69,6 +112,9 @@ def _load_plan(path: str, flight: RecordedFlight) -> tuple[list[Piece], list[tup
                                  "first mission in the log", source=path,
                                  field=f"waypoints[{i}]")
             corners.append((int(w["index"]), tuple(map(float, pos))))
+            if isinstance(w.get("planned_closest_m"), (int, float)):
+                planned[int(w["index"])] = float(w["planned_closest_m"])
+    _check_matches(path, flight, pieces, corners, planned)
     return pieces, corners
 
 
@@ -121,6 +167,7 @@ def table(rows: list[WaypointResult], comparison: TrackComparison) -> str:
 
 def run(args: argparse.Namespace) -> int:
     flight = read_tlog(args.tlog)
+    check_flown(flight, args.tlog)
     pieces, rows, comparison = analyse(flight, args.plan)
     if args.plot:
         from companion.commands.track_plot import save_track_plot
