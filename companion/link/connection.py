@@ -128,7 +128,10 @@ class MavlinkLink:
         try:
             await asyncio.wait_for(self._heard.wait(), timeout_s)
         except asyncio.TimeoutError:
-            raise LinkError(f"no vehicle heartbeat on {self.url} within {timeout_s:g} s") \
+            hint = ("; udpin: waits for the vehicle to send to us: a vehicle that listens "
+                    "itself (companion sim, SITL) needs udpout:HOST:PORT"
+                    if self.url.startswith("udpin:") else "")
+            raise LinkError(f"no vehicle heartbeat on {self.url} within {timeout_s:g} s{hint}") \
                 from None
         assert self.vehicle is not None
         return self.vehicle

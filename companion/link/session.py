@@ -14,8 +14,9 @@ from companion.link.connection import MavlinkLink, VehicleInfo, signing_key
 
 def add_link_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", required=True, metavar="URL",
-                   help="pymavlink connection: udpin:127.0.0.1:14550, udpout:HOST:PORT, "
-                        "tcp:HOST:PORT or /dev/ttyACM0,921600")
+                   help="pymavlink connection: udpout:127.0.0.1:14550 (companion sim's "
+                        "default), udpin:HOST:PORT (a vehicle that sends to us), tcp:HOST:PORT "
+                        "or /dev/ttyACM0,921600")
     p.add_argument("--source-system", type=int, default=255, metavar="ID",
                    help="our MAVLink system id (default 255)")
     p.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S",

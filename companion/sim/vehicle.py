@@ -675,6 +675,23 @@ class TlogWriter:
             self.fh.write(struct.pack(">Q", TLOG_EPOCH_US + round(t_s * 1e6)) + bytes(buf))
 
 
+def claim_udp_port(url: str) -> None:
+    """Refuse a ``udpin:HOST:PORT`` that something else has bound already. pymavlink binds
+    with SO_REUSEADDR, so a second vehicle on the same port would start silently and the two
+    would steal each other's packets; a bind without it fails if the port is taken."""
+    kind, _, rest = url.partition(":")
+    host, _, port = rest.rpartition(":")
+    if kind != "udpin" or not port.isdigit():
+        return
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind((host or "0.0.0.0", int(port)))
+        except OSError as e:
+            raise LinkError(f"cannot serve {url}: {e.strerror} (another companion sim or a "
+                            "ground station is bound to it; pick another port with "
+                            "--connect)") from None
+
+
 class VehicleServer:
     """Run a :class:`SimVehicle` over pymavlink connections, ``speedup`` × real time.
 
@@ -709,6 +726,7 @@ class VehicleServer:
                 fh = self._stack.enter_context(open(self.tlog_path, "wb"))  # noqa: SIM115
                 self._tlog = TlogWriter(fh)
             for url in self.urls:
+                claim_udp_port(url)
                 try:
                     conn = mavutil.mavlink_connection(url, source_system=SYSTEM_ID,
                                                       source_component=COMPONENT_ID,
