@@ -102,3 +102,61 @@ def test_pull_plan_push_round_trip_keeps_every_item_and_jump(tmp_path: Path, cap
     for a, b in zip(jumps_before, jumps_after):
         assert key(before[int(a.param1)]) == key(after[int(b.param1)])
         assert a.param2 == b.param2  # repeat count
+
+
+def test_a_changed_setting_is_a_reason_to_plan_again(tmp_path: Path, capsys) -> None:
+    v = plane(boot_busy_s=0.0)
+    state = ["--state-dir", str(tmp_path / "state")]
+    with served(v, params=PARAMS) as port:
+        url = ["--connect", f"udpout:127.0.0.1:{port}"]
+        assert main(["push", str(MISSIONS / "survey.plan"), *url, *state]) == 0
+        capsys.readouterr()
+        assert main(["sync", *url, *state, "--json", "--sensor-range", "40"]) == 0
+        at40 = json.loads(capsys.readouterr().out)
+        assert at40["uploaded_items"] == at40["smoothed_items"] == len(v.stored())
+        assert main(["sync", *url, *state, "--sensor-range", "80"]) == 0
+        out = capsys.readouterr().out
+        assert "settings changed since the last sync (sensor_range_m 40.0 → 80.0)" in out
+        assert "nothing to do" not in out
+        assert main(["sync", *url, *state, "--json", "--sensor-range", "80"]) == 0
+        again = json.loads(capsys.readouterr().out)
+        assert again["already_synced"] is True and again["uploaded_items"] == 0
+
+
+def test_dry_run_counts_what_it_would_upload(tmp_path: Path, capsys) -> None:
+    v = plane(boot_busy_s=0.0)
+    with served(v, params=PARAMS) as port:
+        url = ["--connect", f"udpout:127.0.0.1:{port}", "--state-dir", str(tmp_path)]
+        assert main(["push", str(MISSIONS / "survey.plan"), *url]) == 0
+        capsys.readouterr()
+        assert main(["sync", *url, "--dry-run", "--json"]) == 0
+        doc = json.loads(capsys.readouterr().out)
+        assert doc["uploaded_items"] == 0 and doc["smoothed_items"] > doc["original_items"]
+
+
+def test_sync_json_prints_the_error_document(tmp_path: Path, capsys) -> None:
+    from .test_mission_cli import free_port
+
+    code = main(["sync", "--connect", f"udpout:127.0.0.1:{free_port()}", "--json",
+                 "--heartbeat-timeout", "0.3", "--state-dir", str(tmp_path)])
+    out, err = capsys.readouterr()
+    doc = json.loads(out)
+    assert code == 4 == doc["exit_code"] and doc["kind"] == "LinkError"
+    assert "no vehicle heartbeat" in doc["error"] and "no vehicle heartbeat" in err
+    code = main(["sync", "--connect", "udpout:127.0.0.1:9", "--json", "--chord", "0"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 2 == doc["exit_code"] and "--chord" in doc["error"]
+
+
+def test_no_advice_for_a_plan_that_was_not_made(tmp_path: Path, capsys) -> None:
+    one = tmp_path / "one.waypoints"
+    one.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.3632622\t149.1652374\t584\t1\n"
+                   "1\t0\t3\t16\t0\t0\t0\t0\t-35.3612622\t149.1652374\t100\t1\n")
+    v = plane(boot_busy_s=0.0)
+    with served(v, params=PARAMS) as port:
+        url = ["--connect", f"udpout:127.0.0.1:{port}", "--state-dir", str(tmp_path)]
+        assert main(["push", str(one), *url]) == 0
+        capsys.readouterr()
+        assert main(["sync", *url]) == 0
+        out = capsys.readouterr().out
+    assert "nothing uploaded" in out and "to fix" not in out

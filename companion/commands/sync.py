@@ -22,7 +22,7 @@ from pathlib import Path
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
 from companion.autopilot.storage import mismatches
 from companion.commands.options import add_densify_arguments, check_densify_arguments
-from companion.errors import InputError, LinkError
+from companion.errors import CompanionError, InputError, LinkError
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import default_state_dir, retrying, safe_push
 from companion.link.session import add_link_arguments, dialect_of, open_vehicle
@@ -98,12 +98,17 @@ async def sync(args: argparse.Namespace) -> SyncReport:
         uploaded_rec, original_rec = _records(state, vehicle)
         ours = uploaded_rec.exists() and not mismatches(
             read_items_json(uploaded_rec).mission, pulled, dialect)
-        if ours and not args.force:
-            doc = {"original_items": len(pulled), "uploaded_items": 0, "kinds": [],
-                   "verified": True, "backup": None, "already_synced": True,
-                   "waypoints": [], "path": []}
+        wanted = plan_settings(args, params)
+        changed = _changed_settings(uploaded_rec, wanted) if ours else []
+        if ours and not args.force and not changed:
+            doc = {"original_items": len(pulled), "smoothed_items": len(pulled),
+                   "uploaded_items": 0, "kinds": [], "verified": True, "backup": None,
+                   "already_synced": True, "waypoints": [], "path": []}
             return SyncReport(doc, ["the vehicle already has the mission companion sync "
-                                    "uploaded last; nothing to do (--force re-plans it)"])
+                                    "uploaded last, planned with these settings; nothing to do "
+                                    "(--force re-plans it)"])
+        notes = [f"settings changed since the last sync ({', '.join(changed)}): re-planning "
+                 "the original mission"] if changed else []
         original = read_items_json(original_rec).mission if ours else pulled
         vehicle_model = planning_vehicle(guidance)
         smoothing = SmoothingSettings(
@@ -116,10 +121,10 @@ async def sync(args: argparse.Namespace) -> SyncReport:
         smoothed, result = smooth(current, smoothing)
         doc = smoothed_document(current, result)
         doc["fence_items"] = len(current.fence)
-        doc.pop("smoothed_items")
-        doc["uploaded_items"] = len(smoothed.mission)
+        doc["uploaded_items"] = 0
         doc["guidance"] = {"params": params, **guidance.to_dict()}
-        summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in guidance.fixes),
+        fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
+        summary = [*notes, f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in fixes),
                    f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
                    f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
                    f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in result.warnings)]
@@ -131,20 +136,50 @@ async def sync(args: argparse.Namespace) -> SyncReport:
         report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
                                  state_dir=state, label=f"sys{vehicle.system}",
                                  attempts=args.attempts)
-        write_items_json(MissionSet(report.stored["mission"]), uploaded_rec, private=True)
+        write_items_json(MissionSet(report.stored["mission"]), uploaded_rec, private=True,
+                         settings=wanted)
         write_items_json(MissionSet(original), original_rec, private=True)
-        doc.update(verified=True, backup=str(report.backup))
+        doc.update(verified=True, backup=str(report.backup),
+                   uploaded_items=len(smoothed.mission))
         summary.append(f"{len(original)} items → {len(smoothed.mission)} items, uploaded and "
                        f"verified; previous mission backed up to {report.backup}")
         return SyncReport(doc, summary)
 
 
+def plan_settings(args: argparse.Namespace, params: dict) -> dict:
+    """What a sync's plan depends on besides the mission: recorded with each upload, and a
+    reason to plan again when it changes."""
+    return {"sensor_range_m": args.sensor_range, "chord_m": args.chord,
+            "capacity": args.capacity, **{f"param {k}": v for k, v in params.items()}}
+
+
+def _changed_settings(record: Path, wanted: dict) -> list[str]:
+    """``"sensor_range_m 40 → 80"`` for each setting that differs from the record's."""
+    try:
+        before = json.loads(record.read_text()).get("settings", {})
+    except (OSError, json.JSONDecodeError):
+        before = {}
+    return [f"{k} {before.get(k, '?')} → {v}" for k, v in wanted.items() if before.get(k) != v]
+
+
+def error_document(e: CompanionError) -> dict:
+    """What ``--json`` prints when a sync fails: the message and the exit status."""
+    return {"error": str(e), "kind": type(e).__name__, "exit_code": e.exit_code,
+            "verified": False}
+
+
 def run(args: argparse.Namespace) -> int:
-    if not (math.isfinite(args.sensor_range) and args.sensor_range >= 0.0):
-        raise InputError(f"must be ≥ 0, got {args.sensor_range}", source="argument",
-                         field="--sensor-range")
-    check_densify_arguments(args)
-    report = asyncio.run(sync(args))
+    try:
+        if not (math.isfinite(args.sensor_range) and args.sensor_range >= 0.0):
+            raise InputError(f"must be ≥ 0, got {args.sensor_range}", source="argument",
+                             field="--sensor-range")
+        check_densify_arguments(args)
+        report = asyncio.run(sync(args))
+    except CompanionError as e:
+        if args.json:
+            json.dump(error_document(e), sys.stdout)
+            sys.stdout.write("\n")
+        raise
     if args.json:
         json.dump(report.document, sys.stdout)
         sys.stdout.write("\n")

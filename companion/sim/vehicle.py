@@ -717,6 +717,7 @@ class VehicleServer:
         self._fds: dict[int, int] = {}
         self._tlog: TlogWriter | None = None
         self._stack = contextlib.AsyncExitStack()
+        self._held = False
 
     async def __aenter__(self) -> VehicleServer:
         from pymavlink import mavutil
@@ -806,6 +807,19 @@ class VehicleServer:
             if self._tlog is not None:
                 self._tlog.write(v.now_s, msg)
 
+    def hold(self, until_s: float | None = None) -> None:
+        """Stop the simulated clock (the vehicle still answers what it receives), first
+        running it on to ``until_s`` if given: a flight started from a held clock at a fixed
+        simulated time is the same flight whatever the wall clock did before."""
+        self._held = True
+        if until_s is not None:
+            self.vehicle.advance_to(until_s)
+            self._flush()
+
+    def release(self) -> None:
+        """Let the simulated clock run with the wall clock again."""
+        self._held = False
+
     async def run(self, stop: asyncio.Event,
                   on_tick: Callable[[SimVehicle], None] | None = None) -> None:
         """Advance the simulated clock with the wall clock until ``stop`` is set (or
@@ -814,6 +828,8 @@ class VehicleServer:
         v = self.vehicle
         wall0, sim0 = loop.time(), v.now_s
         while not stop.is_set():
+            if self._held:  # the clock stands; messages are still answered
+                wall0, sim0 = loop.time(), v.now_s
             target = sim0 + (loop.time() - wall0) * self.speedup
             if target - v.now_s > 1.0:  # behind (a slow machine): do not try to catch up
                 wall0 += (target - v.now_s - 1.0) / self.speedup
