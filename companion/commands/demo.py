@@ -7,12 +7,16 @@
    retried while the vehicle is still booting;
 3. ``companion sync``: read the vehicle's guidance parameters and mission, plan, densify,
    push verified (:func:`sync_vehicle`, one call);
-4. arm, AUTO, fly until the mission ends in RTL;
+4. hold the simulated clock, run it on to the next whole second, arm, AUTO, let it go, and fly
+   until the mission ends in RTL: the flight starts from the same state at the same simulated
+   time whatever the wall clock did before, so one ``--seed`` gives one flight and one table;
 5. read the tlog back (:mod:`companion.link.flight_log`) and print, per corner, the planned and
-   flown closest approach and the cross-track error against the planned pieces; write the plot.
+   flown closest approach and the cross-track error against the planned pieces; the plot.
 
-``--json`` prints one document: the sync fields of contracts.md plus per waypoint
-``flown_closest_m`` and ``cross_track_m`` ``{max, rms}``.
+Each step is printed as it happens (to stderr with ``--json``). ``--json`` prints one document:
+the sync fields (docs/file-formats.md) plus per waypoint ``flown_closest_m``, ``cross_track_m``
+``{max, rms}``, ``seed`` and ``flight_s``. Without ``--out`` the tlog and backups live in a
+temporary directory removed at the end.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import socket
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -56,13 +61,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="where to write the plot (default: demo.png in the output directory)")
     p.add_argument("--mission", metavar="FILE.plan",
                    help="the mission a ground station uploads first (default: the bundled "
-                        "missions/demo.plan, autopilot-facts.md \"Tracking\")")
+                        "missions/demo.plan, docs/autopilots.md \"The demo mission\")")
     p.add_argument("--sensor-range", type=float, default=40.0, metavar="M",
                    help="dγ target in metres (default 40)")
     p.add_argument("--speedup", type=float, default=40.0,
                    help="simulated seconds per wall second (default 40)")
-    p.add_argument("--out", metavar="DIR", help="where the tlog, backups and plot go "
-                                                "(default: a new temporary directory)")
+    p.add_argument("--out", metavar="DIR", help="keep the tlog, backups and plot here "
+                                                "(default: a temporary directory, removed)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="the simulated link's random seed (default 0); one seed, one flight")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter of the simulated ArduPlane before the sync, e.g. "
                         "NAVL1_PERIOD=6 (repeatable)")
@@ -170,36 +177,71 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-async def _fly(sim: SimVehicle, pilot: Pilot, limit_sim_s: float) -> None:
-    for command, params, what in ((400, (1.0,), "arming"), (176, (1.0, Mode.AUTO), "AUTO")):
-        result = await asyncio.to_thread(pilot.command, command, *params)
-        if result != 0:
-            raise LinkError(f"the vehicle refused {what} (MAV_RESULT {result})")
-    end = sim.now_s + limit_sim_s
+#: Progress lines while flying, every this many simulated seconds.
+PROGRESS_S = 60.0
+
+
+async def _fly(sim: SimVehicle, server: VehicleServer, pilot: Pilot, limit_sim_s: float,
+               say: Callable[[str], None]) -> tuple[float, float]:
+    """Arm and AUTO on a held clock at a whole simulated second, fly to the end of the
+    mission; the simulated start and end times of the flight."""
+    start = float(math.ceil(sim.now_s) + 1)
+    server.hold(start)
+    try:
+        for command, params, what in ((400, (1.0,), "arming"),
+                                      (176, (1.0, Mode.AUTO), "AUTO")):
+            result = await asyncio.to_thread(pilot.command, command, *params)
+            if result != 0:
+                raise LinkError(f"the vehicle refused {what} (MAV_RESULT {result})")
+    finally:
+        server.release()
+    total = len(sim.mission.stored()) - 1
+    say(f"flying: armed and in AUTO, {total} mission items")
+    end = start + limit_sim_s
+    shown = start
     while sim.mode == Mode.AUTO and sim.now_s < end:
         await asyncio.sleep(0.05)
+        if sim.now_s >= shown + PROGRESS_S:
+            shown += PROGRESS_S
+            say(f"flying: {shown - start:.0f} s simulated, item {sim.mission.current_seq} of "
+                f"{total}")
     if sim.mode == Mode.AUTO:
         raise LinkError(f"the flight did not end within {limit_sim_s:g} simulated seconds")
+    return start, sim.mode_since_s
 
 
-async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission
-               ) -> tuple[dict[str, Any], Path]:
-    sim = SimVehicle(Scenario(params=parse_params(args.param)))
+async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission, name: str,
+               say: Callable[[str], None]) -> tuple[dict[str, Any], Path, float]:
+    """The sync document, the tlog and the flight's simulated duration."""
+    sim = SimVehicle(Scenario(seed=args.seed, params=parse_params(args.param)))
     ports = [_free_port(), _free_port()]
     tlog = out_dir / "demo.tlog"
     stop = asyncio.Event()
     async with VehicleServer(sim, [f"udpin:127.0.0.1:{p}" for p in ports],
                              speedup=args.speedup, tlog=tlog) as server:
         runner = asyncio.create_task(server.run(stop))
+        say(f"simulated ArduPlane on 127.0.0.1:{ports[0]}, seed {args.seed}, "
+            f"{args.speedup:g}× real time")
         try:
             pilot = await asyncio.to_thread(Pilot, f"udpout:127.0.0.1:{ports[1]}")
             try:
                 async with MavlinkLink(f"udpout:127.0.0.1:{ports[0]}") as link:
-                    await link.wait_vehicle(10.0)
+                    info = await link.wait_vehicle(10.0)
+                    say(f"connected: vehicle {info.system} heard")
                     await upload_as_gcs(link, mission)
-                result = plain_document(mission) if args.no_sync else await sync_vehicle(
-                    f"udpout:127.0.0.1:{ports[0]}", args.sensor_range, out_dir / "state")
-                await _fly(sim, pilot, 3600.0)
+                say(f"uploaded: a ground station uploaded {name} ({len(mission)} items)")
+                if args.no_sync:
+                    result = plain_document(mission)
+                    say("no sync: the plain mission is flown as uploaded (the baseline)")
+                else:
+                    result = await sync_vehicle(f"udpout:127.0.0.1:{ports[0]}",
+                                                args.sensor_range, out_dir / "state")
+                    say(f"synced: {result['uploaded_items']} items pushed and verified")
+                    if "guidance" in result:
+                        say(f"guidance: {result['guidance']['verdict']}")
+                start, end = await _fly(sim, server, pilot, 3600.0, say)
+                say(f"done: mission complete after {end - start:.1f} s simulated in AUTO; "
+                    "the vehicle returns home (RTL)")
             finally:
                 pilot.close()
         finally:
@@ -212,19 +254,31 @@ async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission
                     await runner
                 print("companion demo: the vehicle did not stop in 5 s; cancelled",
                       file=sys.stderr)
-    return result, tlog
+    return result, tlog, end - start
 
 
 def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         raise InputError("must be a positive number", source="argument", field="--speedup")
     parse_params(args.param)  # bad pairs are input errors before anything starts
-    out_dir = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="companion-demo-"))
-    out_dir.mkdir(parents=True, exist_ok=True)
     mission = read_plan(args.mission).mission if args.mission else demo_mission()
     name = args.mission or "the bundled demo mission"
+    if args.out:
+        out_dir = Path(args.out)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        return _report(args, out_dir, mission, name)
+    with tempfile.TemporaryDirectory(prefix="companion-demo-") as tmp:
+        return _report(args, Path(tmp), mission, name)
+
+
+def _report(args: argparse.Namespace, out_dir: Path, mission: Mission, name: str) -> int:
+    stream = sys.stderr if args.json else sys.stdout
+
+    def say(line: str) -> None:
+        print(line, file=stream, flush=True)
+
     t0 = time.monotonic()
-    synced, tlog = asyncio.run(demo(args, out_dir, mission))
+    synced, tlog, flight_s = asyncio.run(demo(args, out_dir, mission, name, say))
     flight = read_tlog(tlog)
     pieces = as_pieces(synced["path"])
     home = Home(*flight.home)
@@ -234,9 +288,10 @@ def run(args: argparse.Namespace) -> int:
               nearest_item_seq(flight, flown, pieces[-1].end))
     rows, comparison = compare_flight(flight, pieces, corners,
                                       None if None in window else window)
-    plot = Path(args.plot) if args.plot else out_dir / "demo.png"
-    save_track_plot(pieces, flight.track, [(r.index, r.position) for r in rows], plot,
-                    title="companion demo: flown (simulated ArduPlane) over planned")
+    plot = Path(args.plot) if args.plot else out_dir / "demo.png" if args.out else None
+    if plot is not None:
+        save_track_plot(pieces, flight.track, [(r.index, r.position) for r in rows], plot,
+                        title="companion demo: flown (simulated ArduPlane) over planned")
     planned = {w["index"]: w for w in synced["waypoints"]}
     if args.json:
         doc = dict(synced)
@@ -244,27 +299,23 @@ def run(args: argparse.Namespace) -> int:
                             for r in rows]
         doc["cross_track_m"] = {"max": round(comparison.crosstrack_max_m, 3),
                                 "rms": round(comparison.crosstrack_rms_m, 3)}
-        doc["tlog"] = str(tlog)
-        doc["plot"] = str(plot)
+        doc.update(seed=args.seed, flight_s=round(flight_s, 3),
+                   tlog=str(tlog) if args.out else None, plot=str(plot) if plot else None)
         json.dump(doc, sys.stdout)
         sys.stdout.write("\n")
         return 0
-    print(f"simulated ArduPlane on 127.0.0.1; a ground station uploaded {name} "
-          f"({synced['original_items']} items)")
-    if args.no_sync:
-        print("no sync: the plain mission is flown as uploaded (the baseline)")
-    else:
-        print(f"companion sync: {synced['uploaded_items']} items pushed and verified; "
-              f"previous mission backed up to {synced['backup']}")
-    if "guidance" in synced:
-        print(f"guidance: {synced['guidance']['verdict']}")
-    print(f"flown in AUTO: {flight.track_t_s[-1] if flight.track_t_s else 0:.0f} s simulated "
-          f"in {time.monotonic() - t0:.1f} s wall, {len(flight.track)} position reports")
+    print(f"flown in AUTO: {flight_s:.1f} s simulated ({time.monotonic() - t0:.1f} s wall for "
+          "the whole demo)")
     print(f"{'waypoint':>8}  {'kind':<8}  {'planned m':>9}  {'flown m':>8}")
     for r in rows:
         print(f"{r.index:>8}  {planned[r.index].get('kind', ''):<8}  "
               f"{r.planned_closest_m:>9.1f}  {r.flown_closest_m:>8.1f}")
     print(f"cross-track against the planned path: max {comparison.crosstrack_max_m:.1f} m, "
           f"RMS {comparison.crosstrack_rms_m:.1f} m")
-    print(f"plot: {plot}\ntlog: {tlog}  (companion replay {tlog})")
+    if plot is not None:
+        print(f"plot: {plot}")
+    if args.out:
+        print(f"tlog: {tlog}  (companion replay {tlog})")
+    else:
+        print("(the tlog and backups were temporary: keep them with --out DIR)")
     return 0

@@ -198,9 +198,10 @@ class SimVehicle:
             self.mission.lists[MissionType.MISSION][1:] = [
                 ardupilot_stored_form(it) for it in list(scenario.mission)[1:]]
         self.rng = random.Random(scenario.seed)
-        self.outbox: list[tuple[Address | None, Any]] = []
+        self.outbox: list[tuple[float, Address | None, Any]] = []  #: (sent at, to, message)
         self.armed = False
         self.mode = Mode.MANUAL
+        self.mode_since_s = 0.0  #: simulated time of the last mode change
         self.flight: AutoFlight | None = None
         self.takeoffs: dict[int, float] = {}
         self.reached_sent = 0
@@ -233,11 +234,15 @@ class SimVehicle:
 
     def send(self, msg: Any, to: Address | None = None) -> None:
         for _ in range(self._copies()):
-            self.outbox.append((to, msg))
+            self.outbox.append((self.now_s, to, msg))
 
-    def take_outbox(self) -> list[tuple[Address | None, Any]]:
+    def take_outbox_timed(self) -> list[tuple[float, Address | None, Any]]:
+        """What the vehicle sent since the last call, with the simulated time of sending."""
         out, self.outbox = self.outbox, []
         return out
+
+    def take_outbox(self) -> list[tuple[Address | None, Any]]:
+        return [(to, msg) for _, to, msg in self.take_outbox_timed()]
 
     def deliver(self, m: Any) -> int:
         """A message arriving from the link: handled 0, 1 or 2 times (faults); the count."""
@@ -376,6 +381,7 @@ class SimVehicle:
         if mode == self.mode:
             return True
         self.mode = mode
+        self.mode_since_s = self.now_s
         self.events.append(f"{self.now_s:.2f} mode {Mode.NAMES[mode]}")
         if self.flight is not None:
             self._fly_mode()
@@ -480,6 +486,7 @@ class SimVehicle:
             if not self._start_auto(state, items, takeoffs, max(1, self.mission.current_seq)):
                 self._status("Mission complete, changing mode to RTL")
                 self.mode = Mode.RTL
+                self.mode_since_s = self.now_s
                 self.flight = self._loiter_flight(state, home=True)
         else:
             self.flight = self._loiter_flight(state, home=self.mode == Mode.RTL)
@@ -525,6 +532,7 @@ class SimVehicle:
         if f.completed:
             self._status("Mission complete, changing mode to RTL")
             self.mode = Mode.RTL
+            self.mode_since_s = self.now_s
             self.flight = self._loiter_flight(f.state, home=True)
 
     # --- time -----------------------------------------------------------------------------------
@@ -535,6 +543,7 @@ class SimVehicle:
         self.mission.reboot(self.down_until)
         self.armed = False
         self.mode = Mode.MANUAL
+        self.mode_since_s = self.now_s
         self.flight = None
         self.takeoffs = {}
 
@@ -799,13 +808,13 @@ class VehicleServer:
 
     def _flush(self) -> None:
         v = self.vehicle
-        for to, msg in v.take_outbox():
+        for t_s, to, msg in v.take_outbox_timed():
             conns = self._conns if to is None or to not in self._routes else [self._routes[to]]
             for conn in conns:
                 with contextlib.suppress(OSError):
                     conn.mav.send(msg)
-            if self._tlog is not None:
-                self._tlog.write(v.now_s, msg)
+            if self._tlog is not None:  # stamped when sent, not when the loop got to it
+                self._tlog.write(t_s, msg)
 
     def hold(self, until_s: float | None = None) -> None:
         """Stop the simulated clock (the vehicle still answers what it receives), first
