@@ -37,3 +37,16 @@ def test_no_directory_is_created_for_a_bad_output(tmp_path: Path, capsys) -> Non
     target = tmp_path / "no" / "such" / "x.plan"
     assert main(["plan", str(ROOT / "missions" / "survey.plan"), "-o", str(target)]) == 2
     assert not (tmp_path / "no").exists()
+
+
+def test_version_is_the_package_version(capsys) -> None:
+    import tomllib
+
+    from companion import __version__
+
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"companion {__version__}"
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert project["version"] == __version__

@@ -264,3 +264,28 @@ def test_plan_output_keeps_the_source_plans_keys(tmp_path: Path, capsys) -> None
         return {k: v for k, v in row.items() if k not in drop}
     kept = [strip(r) for r in src["mission"]["items"] if r["command"] != 16]
     assert [strip(r) for r in doc["mission"]["items"] if r["command"] != 16] == kept
+
+
+def test_mission_plot_is_announced_and_labelled_by_item(tmp_path: Path, capsys,
+                                                        monkeypatch) -> None:
+    from companion.cli import main
+    from companion.commands import plot
+
+    seen: list[str] = []
+    real = plot.plan_figure
+
+    def spy(*a, **kw):
+        fig, ax = real(*a, **kw)
+        seen.extend(t.get_text().strip() for t in ax.texts)
+        return fig, ax
+
+    monkeypatch.setattr(plot, "plan_figure", spy)
+    png = tmp_path / "s.png"
+    assert main(["plan", str(MISSIONS / "survey.plan"), "--plot", str(png)]) == 0
+    assert f"plot written to {png}" in capsys.readouterr().out and png.stat().st_size > 0
+    nav = [it.seq for it in read_plan(MISSIONS / "survey.plan").mission
+           if it.command == Cmd.NAV_WAYPOINT]
+    assert seen and all(t.startswith("item ") and int(t[5:]) in nav for t in seen)
+    assert main(["plan", str(MISSIONS / "survey.plan"), "--plot",
+                 str(tmp_path / "no" / "s.png")]) == 2
+    assert "--plot" in capsys.readouterr().err and not (tmp_path / "no").exists()

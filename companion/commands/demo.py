@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.commands import sync as sync_command
+from companion.commands.options import check_output
 from companion.commands.track_plot import save_track_plot
 from companion.errors import InputError, LinkError
 from companion.geometry.pieces import Line
@@ -261,6 +262,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         raise InputError("must be a positive number", source="argument", field="--speedup")
     parse_params(args.param)  # bad pairs are input errors before anything starts
+    check_output(args.plot, "--plot")
     mission = read_plan(args.mission).mission if args.mission else demo_mission()
     name = args.mission or "the bundled demo mission"
     if args.out:

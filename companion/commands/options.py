@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 from companion.errors import InputError
 
@@ -33,3 +34,11 @@ def check_positive(args: argparse.Namespace, name: str) -> float:
         raise InputError(f"must be a positive number, got {value:g}", source="argument",
                          field=f"--{name.replace('_', '-')}")
     return value
+
+
+def check_output(path: str | None, option: str) -> None:
+    """An output file named by ``option`` must go into a directory that exists: a mistyped
+    path is an input error before any work, never a new directory tree."""
+    if path is not None and not Path(path).parent.is_dir():
+        raise InputError(f"directory {str(Path(path).parent)!r} does not exist", source=path,
+                         field=option)

@@ -11,6 +11,7 @@ from pathlib import Path as FilePath
 from companion.commands.options import (
     add_densify_arguments,
     check_densify_arguments,
+    check_output,
     check_positive,
 )
 from companion.commands.report import plan_document, plan_summary
@@ -96,6 +97,8 @@ def _is_mission_file(path: str) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     check_densify_arguments(args)
+    check_output(args.output, "-o")
+    check_output(args.plot, "--plot")
     if not 0 <= args.acceptance_radius <= 255:
         raise InputError(f"must be whole metres 0–255, got {args.acceptance_radius}",
                          source="argument", field="--acceptance-radius")
@@ -190,7 +193,8 @@ def _run_mission(args: argparse.Namespace) -> int:
 
         save_plan_plot([sr.plan for sr in result.runs], args.plot,
                        title=FilePath(args.mission).name,
-                       environment=environment_for(original, settings))
+                       environment=environment_for(original, settings),
+                       labels=[[f"item {seq}" for seq in sr.run.nav] for sr in result.runs])
     if args.json:
         json.dump(doc, sys.stdout)
         sys.stdout.write("\n")
@@ -206,6 +210,8 @@ def _run_mission(args: argparse.Namespace) -> int:
     for w in doc["waypoints"]:
         print(f"    item {w['index']:>4}: {w['kind']:<7} planned closest "
               f"{w['planned_closest_m']:.1f} m")
+    if args.plot:
+        print(f"plot written to {args.plot}")
     if args.output:
         print(f"written to {args.output}")
     return 0

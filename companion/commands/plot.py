@@ -6,7 +6,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path as FilePath
+from typing import Any
 
+from companion.errors import InputError
 from companion.planning.avoidance import Environment
 from companion.planning.combined import Plan
 
@@ -68,9 +70,11 @@ def _draw_environment(ax, plan: Plan, env: Environment) -> None:
 
 
 def plan_figure(plans: Plan | Sequence[Plan], title: str = "",
-                environment: Environment | None = None):
+                environment: Environment | None = None,
+                labels: Sequence[Sequence[str]] | None = None):
     """A matplotlib figure of one plan or several (the runs of a mission), with the buildings
-    and fences of ``environment`` if given (Agg backend; nothing is shown)."""
+    and fences of ``environment`` if given (Agg backend; nothing is shown); waypoints named
+    by ``labels`` (per plan), else w1, w2, …"""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -90,7 +94,7 @@ def plan_figure(plans: Plan | Sequence[Plan], title: str = "",
         return name
 
     number = 0
-    for plan in plans:
+    for i, plan in enumerate(plans):
         ax.plot(*_xyz(plan.waypoints), "k--", lw=0.8, label=label("waypoint legs"))
         step = max(1.0, plan.length_m / 2000.0)
         for piece in plan.path:
@@ -100,10 +104,11 @@ def plan_figure(plans: Plan | Sequence[Plan], title: str = "",
             for piece in tr.pieces:
                 ax.plot(*_xyz(piece.sample(step)), color=KIND_COLOURS[tr.kind.value], lw=2,
                         label=label(tr.kind.value))
-        for w in plan.waypoints:
+        for k, w in enumerate(plan.waypoints):
             number += 1
+            name = f"w{number}" if labels is None else labels[i][k]
             ax.scatter([w[0]], [w[1]], [w[2]], color="k", s=12)
-            ax.text(w[0], w[1], w[2], f"  w{number}", fontsize=9)
+            ax.text(w[0], w[1], w[2], f"  {name}", fontsize=9)
         if environment is not None:
             _draw_environment(ax, plan, environment)
     ax.set_xlabel("x (m)")
@@ -117,11 +122,21 @@ def plan_figure(plans: Plan | Sequence[Plan], title: str = "",
     return fig, ax
 
 
+def save_figure(fig: Any, out: str | FilePath) -> None:
+    """``fig`` as the file ``out`` (format by suffix); a bad path or suffix is an input error."""
+    try:
+        fig.savefig(out, dpi=110, bbox_inches="tight")
+    except (OSError, ValueError) as e:
+        raise InputError(f"cannot write the plot: {e}", source=str(out)) from None
+
+
 def save_plan_plot(plans: Plan | Sequence[Plan], out: str | FilePath, title: str = "",
-                   environment: Environment | None = None) -> None:
-    """Write the 3D plot of one plan or several as a PNG."""
+                   environment: Environment | None = None,
+                   labels: Sequence[Sequence[str]] | None = None) -> None:
+    """Write the 3D plot of one plan or several as a PNG; ``labels``: per plan, the name of
+    each waypoint (default w1, w2, … over all plans)."""
     import matplotlib.pyplot as plt
 
-    fig, _ = plan_figure(plans, title, environment)
-    fig.savefig(out, dpi=110, bbox_inches="tight")
+    fig, _ = plan_figure(plans, title, environment, labels)
+    save_figure(fig, out)
     plt.close(fig)

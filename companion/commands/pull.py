@@ -7,6 +7,7 @@ import asyncio
 import sys
 from pathlib import Path
 
+from companion.commands.options import check_output
 from companion.errors import InputError, LinkError
 from companion.link.safe_write import retrying
 from companion.link.session import add_link_arguments, open_vehicle
@@ -49,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if out.suffix.lower() not in SUFFIXES:
         raise InputError(f"unknown mission file type {out.suffix!r} (want one of "
                          f"{', '.join(SUFFIXES)})", source="argument", field="-o")
+    check_output(args.output, "-o")
     ms = asyncio.run(pull(args, out))
     try:
         write_file(ms, out)

@@ -16,6 +16,7 @@ import sys
 from pathlib import Path as FilePath
 from typing import Any
 
+from companion.commands.options import check_output
 from companion.errors import InputError
 from companion.geometry.pieces import Path, Piece
 from companion.geometry.tracking import TrackComparison, as_pieces
@@ -166,6 +167,7 @@ def table(rows: list[WaypointResult], comparison: TrackComparison) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output(args.plot, "--plot")
     flight = read_tlog(args.tlog)
     check_flown(flight, args.tlog)
     pieces, rows, comparison = analyse(flight, args.plan)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path as FilePath
 
+from companion.commands.plot import save_figure
 from companion.geometry.pieces import Line, Piece
 from companion.geometry.vec import Vec3
 
@@ -40,7 +41,6 @@ def save_track_plot(pieces: Sequence[Piece], track: Sequence[Vec3],
     if title:
         ax.set_title(title)
     out = FilePath(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110, bbox_inches="tight")
+    save_figure(fig, out)
     plt.close(fig)
     return out
