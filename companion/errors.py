@@ -1,4 +1,4 @@
-"""Typed errors, each with the exit status the CLI gives it (contracts.md)."""
+"""Typed errors, each with the exit status the CLI gives it (docs/file-formats.md)."""
 
 from __future__ import annotations
 

@@ -3,7 +3,7 @@ climb-rate demand. Reimplemented from the published behaviour of ArduPilot (GPL 
 not copied): ``AP_L1_Control`` (Park, Deyst & How 2004, "A New Nonlinear Guidance Logic for
 Trajectory Tracking"), ``ArduPlane/commands_logic.cpp`` ``verify_nav_wp``, ``ArduPlane/
 altitude.cpp`` (altitude slope) and ``AP_TECS`` (height demand shaping); see
-``autopilot-facts.md`` "Tracking".
+docs/autopilots.md "How an ArduPlane flies a waypoint path".
 
 Horizontal vectors here are (north, east) pairs, as ArduPilot's NE frame, so that the sign of
 ``a × b = a.n·b.e − a.e·b.n`` and of the lateral acceleration (positive: turn right) match.

@@ -2,7 +2,7 @@
 
 An L1-type path follower (ArduPlane's AP_L1_Control; PX4's NPFG treated as its L1 equivalent)
 looks ``L1 = ζ·T·V/π`` ahead and can command at most ``4ζ²V²/L1`` of lateral acceleration
-(Park, Deyst & How 2004; autopilot-facts.md "Tracking"). A planned arc of radius R needs V²/R,
+(Park, Deyst & How 2004; docs/autopilots.md). A planned arc of radius R needs V²/R,
 so the planning radius comes from the smaller of that authority and the bank limit (flown
 with a bank margin). Along a densified arc the look-ahead decides the rest:
 

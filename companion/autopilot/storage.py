@@ -1,7 +1,7 @@
 """What a vehicle does to the items it stores, so that read-back can be compared exactly.
 
 ``EXACT`` vehicles (MAVSDK's server, PX4 for the fields we use) hand back what they were given.
-``ARDUPILOT`` (autopilot-facts.md): item 0 of the mission is home (what is uploaded there is
+``ARDUPILOT`` (docs/autopilots.md): item 0 of the mission is home (what is uploaded there is
 ignored), frames come back without ``_INT`` (6→3, 5→0, 11→10), ``current`` is 0, and
 ``NAV_WAYPOINT`` loses param1 (hold) and param4 (yaw) and keeps param2/param3 as whole numbers
 0–255.

@@ -3,7 +3,7 @@
 1. start the simulated ArduPlane (:mod:`companion.sim.vehicle`) on 127.0.0.1, its clock
    ``--speedup`` times faster than real time, recording a tlog;
 2. upload the bundled mission (:mod:`companion.mission.demo_mission`, also ``missions/demo.plan``:
-   autopilot-facts.md "Tracking") as a ground station would: a plain MAVLink upload,
+   docs/autopilots.md "The demo mission") as a ground station would: a plain MAVLink upload,
    retried while the vehicle is still booting;
 3. ``companion sync``: read the vehicle's guidance parameters and mission, plan, densify,
    push verified (:func:`sync_vehicle`, one call);

@@ -34,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="plan the smoothed trajectory of a mission or problem file",
                        description="Replace every corner by a flyable transition "
                                    "(Hota & Ghose 2017, Sec. 3.4.1).")
-    p.add_argument("mission", help="problem file (.yaml, see contracts.md) or mission file "
+    p.add_argument("mission", help="problem file (.yaml, see docs/file-formats.md) or mission file "
                                    "(.plan, .waypoints, .json items)")
     p.add_argument("--sensor-range", type=float, metavar="M",
                    help="dγ target in metres (default: the file's sensor_range)")

@@ -1,4 +1,5 @@
-"""A plan as the contract's JSON document and as a text summary (contracts.md, `companion plan`)."""
+"""A plan as its JSON document (docs/file-formats.md, `companion plan --json`) and as a text
+summary."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 Small immutable value types, as Shapely's geometries are: every piece answers its length, the
 point and unit tangent at an arc length ``s`` (metres from its start), the closest point to a
-given point, and a sampling. The JSON form is the piece format of ``contracts.md``.
+given point, and a sampling. The JSON form is the piece format of docs/file-formats.md.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Compare a flown track with the planned path (autopilot-facts.md "Tracking").
+"""Compare a flown track with the planned path (docs/autopilots.md).
 
 Closest approach is 3D, from the track with consecutive samples joined by straight segments.
 Cross-track is horizontal: each track sample's distance, in the horizontal plane, to the

@@ -1,5 +1,5 @@
 """Recorded flights: what a telemetry log (``.tlog``) says was on the vehicle and was flown,
-and how the flight compares with a plan (autopilot-facts.md "Tracking", via
+and how the flight compares with a plan (docs/autopilots.md, via
 :mod:`companion.geometry.tracking`).
 
 A tlog is a sequence of MAVLink messages, each after a big-endian 64-bit timestamp (µs); pymavlink
@@ -62,7 +62,7 @@ class RecordedFlight:
 
     def between(self, first_seq: int, last_seq: int) -> tuple[int, int] | None:
         """Track indices ``(i, j)``: from reaching item ``first_seq`` to reaching ``last_seq``
-        after it (the stretch autopilot-facts.md compares), or None if the log lacks either."""
+        after it (the stretch docs/autopilots.md compares), or None if the log lacks either."""
         start = next((t for t, s in self.reached if s == first_seq), None)
         end = None if start is None else next(
             (t for t, s in self.reached if s == last_seq and t >= start), None)

@@ -1,6 +1,6 @@
 """Safe writes: never leave a vehicle with a mission nobody meant, and say what it has.
 
-ArduPilot stores uploads in place as items arrive (autopilot-facts.md), so a failed upload can
+ArduPilot stores uploads in place as items arrive (docs/autopilots.md), so a failed upload can
 leave half a mission. :func:`safe_push` therefore, for every list it writes:
 
 1. downloads what the vehicle has and saves it as a backup (atomic write in the state

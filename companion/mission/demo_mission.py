@@ -1,4 +1,4 @@
-"""The demo mission: autopilot-facts.md "Tracking" as a ground station would upload it.
+"""The demo mission: docs/autopilots.md "The demo mission" as a ground station would upload it.
 
 Home at SITL's CMAC; NAV_TAKEOFF to 100 m; a lead-in waypoint 600 m before w1 on the line from
 w2 through w1; the paper's Table 4 waypoints with x, y ×2 and z +100 m (relative to home); RTL.

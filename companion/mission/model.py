@@ -52,7 +52,7 @@ GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 12, 20, 21})
 #: Terrain-relative frames: the planner keeps their items as they are.
 TERRAIN_FRAMES = frozenset({10, 11})
-#: ``_INT`` frame → the frame ArduPilot reports back on download (autopilot-facts.md).
+#: ``_INT`` frame → the frame ArduPilot reports back on download (docs/autopilots.md).
 DE_INT_FRAME = {5: 0, 6: 3, 11: 10}
 
 
@@ -252,7 +252,7 @@ _POSITIONAL = frozenset(c for c in range(95)) | {Cmd.DO_SET_ROI_LOCATION, Cmd.DO
 class Mission:
     """The items of one ``mission_type``, numbered 0..n-1 in order.
 
-    On ArduPilot item 0 of the ``MISSION`` list is home (see autopilot-facts.md).
+    On ArduPilot item 0 of the ``MISSION`` list is home (see docs/autopilots.md).
     """
 
     items: tuple[MissionItem, ...] = ()

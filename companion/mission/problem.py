@@ -1,4 +1,4 @@
-"""Planning problem files (YAML, contracts.md): waypoints, vehicle, sensor range, obstacles.
+"""Planning problem files (YAML, docs/file-formats.md): waypoints, vehicle, sensor range, obstacles.
 
 Every error names the file and the key at fault (InputError, exit status 2).
 """

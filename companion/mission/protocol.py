@@ -7,7 +7,7 @@ seq → ``MISSION_ITEM_INT`` → … → ``MISSION_ACK``. Download: ``MISSION_RE
 ``MISSION_COUNT`` → ``MISSION_REQUEST_INT`` per seq → item → ``MISSION_ACK`` from us. Timeouts
 1500 ms (250 ms while an item request is in flight), at most 5 retries, then cancel.
 
-Robustness (autopilot-facts.md): lost packets are re-sent on timeout; duplicated or stale
+Robustness (docs/autopilots.md): lost packets are re-sent on timeout; duplicated or stale
 requests are answered again (harmless), duplicated or stale items and counts are ignored;
 ``MISSION_REQUEST`` and ``MISSION_REQUEST_INT`` are both answered with ``MISSION_ITEM_INT``
 (ArduPilot requests with the float form but accepts the int one); ``INVALID_SEQUENCE`` acks are

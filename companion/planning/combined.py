@@ -2,7 +2,7 @@
 sensor range, chained so that each corner's first leg starts where the previous transition
 joined its second leg.
 
-Selection per corner, with t = r/tan(β/2) and (d1γ, d2γ) for dγ = dsensor (algorithm.md, with
+Selection per corner, with t = r/tan(β/2) and (d1γ, d2γ) for dγ = dsensor (Hota & Ghose 2017, with
 the erratum in step 7(a)iii fixed: γ2 needs d12 ≥ d2γ and d23 ≥ d1γ):
 
 (a) d12 ≥ t and d23 ≥ t: simple if ds ≤ dsensor; γ1 if d23 ≥ d2γ; γ2 if d12 ≥ d2γ and

@@ -25,7 +25,7 @@ COLLINEAR_SIN = 1e-9
 
 
 class Kind(str, Enum):
-    """The transition kinds of contracts.md."""
+    """The transition kinds of docs/file-formats.md."""
 
     STRAIGHT = "straight"
     SIMPLE = "simple"

@@ -1,4 +1,4 @@
-"""The VEHICLE side of the mission protocol, behaving as ArduPlane does (autopilot-facts.md),
+"""The VEHICLE side of the mission protocol, behaving as ArduPlane does (docs/autopilots.md),
 sans-IO: fed messages, senders and the time; answers with messages addressed to a sender.
 Independent of any transport and of the flight model, so a simulator, a test or a benchmark can
 put it behind anything.

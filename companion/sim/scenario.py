@@ -39,7 +39,7 @@ from companion.geometry.vec import Vec3
 from companion.mission.formats import read_file
 from companion.mission.model import Mission
 
-#: SITL's CMAC home (autopilot-facts.md): latitude, longitude (degrees), altitude AMSL (m).
+#: SITL's CMAC home (docs/autopilots.md): latitude, longitude (degrees), altitude AMSL (m).
 DEFAULT_HOME = (-35.3632622, 149.1652374, 584.0)
 
 

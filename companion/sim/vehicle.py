@@ -2,7 +2,7 @@
 
 :class:`SimVehicle` is the vehicle without I/O: it is fed pymavlink messages with the sender's
 address and told to advance its clock; it queues the pymavlink messages it sends (to one
-address, or ``None`` for every link). It behaves as ArduPlane SITL does (autopilot-facts.md):
+address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/autopilots.md):
 
 - HEARTBEAT at 1 Hz as ``MAV_TYPE_FIXED_WING`` / ``MAV_AUTOPILOT_ARDUPILOTMEGA`` with ArduPlane's
   custom modes (MANUAL 0, AUTO 10, RTL 11, LOITER 12), armed flag and system status;
@@ -96,7 +96,7 @@ class Mode:
     NAMES = {0: "MANUAL", 10: "AUTO", 11: "RTL", 12: "LOITER"}
 
 
-#: The ArduPlane parameters the vehicle serves, at SITL ``plane`` values (autopilot-facts.md).
+#: The ArduPlane parameters the vehicle serves, at SITL ``plane`` values (docs/autopilots.md).
 DEFAULT_PARAMS: dict[str, float] = {
     "AIRSPEED_CRUISE": 22.0, "AIRSPEED_MIN": 10.0, "AIRSPEED_MAX": 30.0,
     "ROLL_LIMIT_DEG": 65.0, "PTCH_LIM_MAX_DEG": 20.0, "PTCH_LIM_MIN_DEG": -25.0,
