@@ -101,7 +101,8 @@ def plain_document(mission: Mission) -> dict[str, Any]:
     home = Home.of(mission[0])
     nav = [it for it in mission.items[1:] if it.command == Cmd.NAV_WAYPOINT]
     pts = [home.to_local(it) for it in nav]
-    return {"original_items": len(mission), "uploaded_items": len(mission), "kinds": [],
+    return {"original_items": len(mission), "smoothed_items": len(mission),
+            "uploaded_items": len(mission), "kinds": [],
             "verified": False, "backup": None,
             "waypoints": [{"index": it.seq, "planned_closest_m": 0.0, "kind": "plain"}
                           for it in nav[1:-1]],
