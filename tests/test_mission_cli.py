@@ -96,3 +96,18 @@ def test_pull_without_a_vehicle_is_a_link_error(capsys) -> None:
 def test_bad_arguments_are_input_errors(args, capsys) -> None:
     assert main([*args, "--connect", "udpout:127.0.0.1:9"]) == 2
     assert "unknown mission file type" in capsys.readouterr().err
+
+
+def test_a_refused_item_is_named_by_number_and_command(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "camera.waypoints"
+    bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.3632622\t149.1652374\t584\t1\n"
+                   "1\t0\t2\t530\t0\t0\t0\t0\t0\t0\t0\t1\n"
+                   "2\t0\t3\t16\t0\t0\t0\t0\t-35.3612622\t149.1652374\t100\t1\n")
+    v = plane(boot_busy_s=0.0)
+    with served(v) as port:
+        code = main(["push", str(bad), "--connect", f"udpout:127.0.0.1:{port}",
+                     "--state-dir", str(tmp_path / "state")])
+    err = capsys.readouterr().err
+    assert code == 4
+    assert "item 1 (command 530, frame 2), is the one it refused" in err, err
+    assert "ours's" not in err
