@@ -40,7 +40,7 @@ def test_no_directory_is_created_for_a_bad_output(tmp_path: Path, capsys) -> Non
 
 
 def test_version_is_the_package_version(capsys) -> None:
-    import tomllib
+    import re
 
     from companion import __version__
 
@@ -48,5 +48,6 @@ def test_version_is_the_package_version(capsys) -> None:
         main(["--version"])
     assert e.value.code == 0
     assert capsys.readouterr().out.strip() == f"companion {__version__}"
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    assert project["version"] == __version__
+    # pyproject.toml's [project] version (tomllib is not in Python 3.10)
+    declared = re.search(r'^version = "([^"]+)"', (ROOT / "pyproject.toml").read_text(), re.M)
+    assert declared is not None and declared.group(1) == __version__
