@@ -6,9 +6,9 @@ A tlog is a sequence of MAVLink messages, each after a big-endian 64-bit timesta
 reads it. The vehicle is the sender of the first autopilot HEARTBEAT. Missions are rebuilt from
 the mission-protocol traffic: an upload (``MISSION_COUNT`` and ``MISSION_ITEM(_INT)`` from a
 ground station) counts once the vehicle ACCEPTs it with every item seen; a download once every
-item the vehicle sent has been seen. Positions come from ``GLOBAL_POSITION_INT`` (local ENU
-metres about home, up = ``relative_alt``), home from ``HOME_POSITION`` (else item 0 of a
-download, else the first position).
+item the vehicle sent has been seen. Positions come from ``GLOBAL_POSITION_INT`` (exact local
+ENU metres about home, :mod:`companion.geometry.geodesy`), home from ``HOME_POSITION`` (else
+item 0 of a download, else the first position).
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import pymap3d
 
 from companion import link as _link  # noqa: F401  (MAVLINK20 before pymavlink)
 from companion.errors import InputError
@@ -31,7 +30,8 @@ from companion.geometry.tracking import (
     crosstrack_m,
 )
 from companion.geometry.vec import Vec3
-from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionItem
+from companion.mission.convert import Home
+from companion.mission.model import GLOBAL_FRAMES, Cmd, Mission, MissionItem
 
 MAV_AUTOPILOT_INVALID = 8
 
@@ -72,11 +72,8 @@ class RecordedFlight:
         return int(np.searchsorted(times, start)), int(np.searchsorted(times, end, "right")) - 1
 
     def local(self, item: MissionItem) -> Vec3:
-        """ENU metres about home of a global-frame item, z above home."""
-        lat0, lon0, alt0 = self.home
-        e, n, _ = pymap3d.geodetic2enu(item.x * 1e-7, item.y * 1e-7, alt0, lat0, lon0, alt0)
-        z = item.z - alt0 if item.frame in (Frame.GLOBAL, Frame.GLOBAL_INT) else item.z
-        return (float(e), float(n), float(z))
+        """Exact ENU metres about home of a global-frame item."""
+        return Home(*self.home).to_local(item)
 
 
 @dataclass
@@ -173,12 +170,10 @@ def read_tlog(path: str | os.PathLike[str]) -> RecordedFlight:
         home = (h.x * 1e-7, h.y * 1e-7, h.z)
     if home is None:
         raise InputError("no home position and no position report in the log", source=src)
-    lat0, lon0, alt0 = home
     pts: tuple[Vec3, ...] = ()
     if raw_track:
         a = np.asarray(raw_track)
-        e, n, _ = pymap3d.geodetic2enu(a[:, 1], a[:, 2], alt0, lat0, lon0, alt0)
-        pts = tuple((float(x), float(y), float(z)) for x, y, z in zip(e, n, a[:, 3]))
+        pts = tuple(Home(*home).frame.to_local_many(a[:, 1], a[:, 2], home[2] + a[:, 3]))
     return RecordedFlight(vehicle, home, tuple(missions), tuple(r[0] for r in raw_track), pts,
                           tuple(reached), tuple(status))
 

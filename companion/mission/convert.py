@@ -9,7 +9,8 @@ planned), the waypoint a ``DO_JUMP`` lands on (it is approached from two
 places, so it ends one run and starts the next, unchanged), and ``DO_LAND_START`` with
 everything after it.
 
-Each run of three or more waypoints is planned in local ENU metres about home (pymap3d), and
+Each run of three or more waypoints is planned in the exact local ENU metres about home
+(:mod:`companion.geometry.geodesy`), and
 its path densified into ``NAV_WAYPOINT`` items. The first and last waypoint of a run are kept
 bit-identical; every waypoint in between is replaced, and gets a densified point exactly at the
 path's closest approach to it (its *representative*).
@@ -30,9 +31,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
-import pymap3d
-
 from companion.errors import InputError
+from companion.geometry.geodesy import LocalFrame
 from companion.geometry.pieces import Arc, Line, Piece, arc_between
 from companion.geometry.vec import Vec3
 from companion.mission.model import TERRAIN_FRAMES, Cmd, Frame, Mission, MissionItem
@@ -55,7 +55,8 @@ Densifier = Callable[[Sequence[Piece], int], Sequence[tuple[Vec3, float]]]
 
 @dataclass(frozen=True, slots=True)
 class Home:
-    """Home as ArduPilot reports it in item 0: degrees and metres above mean sea level."""
+    """Home as ArduPilot reports it in item 0: degrees and metres above mean sea level. Local
+    metres are the exact ENU frame at home (:mod:`companion.geometry.geodesy`), up included."""
 
     lat_deg: float
     lon_deg: float
@@ -65,24 +66,23 @@ class Home:
     def of(cls, item: MissionItem) -> Home:
         return cls(item.x / 1e7, item.y / 1e7, item.z)
 
-    def east_north(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        """Metres east and north of home (on home's altitude)."""
-        e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, self.alt_amsl_m, self.lat_deg,
-                                       self.lon_deg, self.alt_amsl_m)
-        return float(e), float(n)
+    @property
+    def frame(self) -> LocalFrame:
+        return LocalFrame(self.lat_deg, self.lon_deg, self.alt_amsl_m)
+
+    def amsl_m(self, z: float, frame: int) -> float:
+        """The altitude above mean sea level of ``z`` given in ``frame`` (relative or AMSL)."""
+        return float(z) + self.alt_amsl_m if frame in RELATIVE_FRAMES else float(z)
 
     def to_local(self, item: MissionItem) -> Vec3:
-        """ENU metres about home, z above home."""
-        e, n = self.east_north(item.x / 1e7, item.y / 1e7)
-        z = item.z if item.frame in RELATIVE_FRAMES else item.z - self.alt_amsl_m
-        return (e, n, float(z))
+        """ENU metres about home of a global-frame item (relative or AMSL altitude)."""
+        return self.frame.to_local(item.x / 1e7, item.y / 1e7, self.amsl_m(item.z, item.frame))
 
     def to_global(self, p: Vec3, frame: int) -> tuple[int, int, float]:
         """(lat 1e-7°, lon 1e-7°, z in ``frame``) of the local point ``p``."""
-        lat, lon, _ = pymap3d.enu2geodetic(p[0], p[1], 0.0, self.lat_deg, self.lon_deg,
-                                           self.alt_amsl_m)
-        z = p[2] if frame in RELATIVE_FRAMES else p[2] + self.alt_amsl_m
-        return round(float(lat) * 1e7), round(float(lon) * 1e7), float(z)
+        lat, lon, alt = self.frame.to_geodetic(p)
+        z = alt - self.alt_amsl_m if frame in RELATIVE_FRAMES else alt
+        return round(lat * 1e7), round(lon * 1e7), z
 
 
 @dataclass(frozen=True, slots=True)

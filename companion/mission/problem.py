@@ -13,8 +13,8 @@ from typing import Any
 import yaml
 
 from companion.errors import InputError
+from companion.geometry.geodesy import LocalFrame
 from companion.geometry.vec import Vec3
-from companion.mission.convert import Home
 from companion.planning.combined import validate_waypoints
 from companion.planning.vehicle import Vehicle
 
@@ -114,8 +114,9 @@ def parse_obstacles(value: Any, source: str, field: str = "obstacles") -> tuple[
 
 
 def _to_local(points: list, origin: Origin) -> list[Vec3]:
-    home = Home(origin.lat_deg, origin.lon_deg, origin.alt_m)
-    return [(*home.east_north(lat, lon), float(alt_rel)) for lat, lon, alt_rel in points]
+    """Exact ENU metres about the origin of (lat, lon, altitude above the origin) points."""
+    frame = LocalFrame(origin.lat_deg, origin.lon_deg, origin.alt_m)
+    return [frame.to_local(lat, lon, origin.alt_m + alt_rel) for lat, lon, alt_rel in points]
 
 
 def check_document(doc: Any, keys: set[str], source: str) -> dict:

@@ -40,11 +40,8 @@ import random
 import socket
 import struct
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
-
-import pymap3d
 
 from companion import link as _link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
 from companion.autopilot.flight_model import AircraftState
@@ -60,6 +57,7 @@ from companion.autopilot.mission_runner import MissionItem as FlightItem
 from companion.autopilot.storage import ardupilot_stored_form
 from companion.errors import InputError, LinkError
 from companion.link import codec
+from companion.mission.convert import Home
 from companion.mission.messages import (
     Ack,
     ClearAll,
@@ -70,7 +68,7 @@ from companion.mission.messages import (
     StatusText,
     WritePartialList,
 )
-from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionType
+from companion.mission.model import GLOBAL_FRAMES, Cmd, Mission, MissionType
 from companion.sim.ardupilot_mission import Address, ArduPilotMissionVehicle
 from companion.sim.scenario import Reboot, Scenario
 
@@ -118,23 +116,6 @@ def _f32(v: float) -> float:
     return struct.unpack("<f", struct.pack("<f", v))[0]
 
 
-@dataclass(frozen=True, slots=True)
-class Home:
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
-
-    def enu(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, self.alt_amsl_m, self.lat_deg,
-                                       self.lon_deg, self.alt_amsl_m)
-        return float(e), float(n)
-
-    def geodetic(self, east_m: float, north_m: float) -> tuple[float, float]:
-        lat, lon, _ = pymap3d.enu2geodetic(east_m, north_m, 0.0, self.lat_deg, self.lon_deg,
-                                           self.alt_amsl_m)
-        return float(lat), float(lon)
-
-
 def flight_items(mission: Mission, home: Home) -> tuple[list[FlightItem], dict[int, float]]:
     """The stored mission as :mod:`mission_runner` items, index = seq (home becomes a waypoint
     at home, never flown). Items after the first NAV command the model does not fly (RTL, LAND,
@@ -144,16 +125,14 @@ def flight_items(mission: Mission, home: Home) -> tuple[list[FlightItem], dict[i
     takeoffs: dict[int, float] = {}
     for it in list(mission)[1:]:
         if it.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF):
-            up = it.z - home.alt_amsl_m if it.frame in (Frame.GLOBAL, Frame.GLOBAL_INT) \
-                else it.z
             if it.command == Cmd.NAV_TAKEOFF:
+                up = home.amsl_m(it.z, it.frame) - home.alt_amsl_m
                 takeoffs[it.seq] = up
                 items.append(NavWaypoint((0.0, 0.0, up)))
                 continue
             if it.frame not in GLOBAL_FRAMES:
                 break
-            e, n = home.enu(it.x * 1e-7, it.y * 1e-7)
-            items.append(NavWaypoint((e, n, up), max(0.0, it.param2), max(0.0, it.param3)))
+            items.append(NavWaypoint(home.to_local(it), max(0.0, it.param2), max(0.0, it.param3)))
         elif it.command == Cmd.DO_CHANGE_SPEED:
             items.append(ChangeSpeed(it.param2))
         elif it.command == Cmd.DO_JUMP:
@@ -620,7 +599,7 @@ class SimVehicle:
         if name == "ADSB_VEHICLE":
             return [self._adsb(i) for i in self.scenario.traffic if i.active(self.now_s)]
         state, (e, n, u) = self.position()
-        lat, lon = self.home.geodetic(e, n)
+        lat, lon, alt_amsl_m = self.home.frame.to_geodetic((e, n, u))
         ms = self.time_boot_ms()
         if state is None:
             ve = vn = vu = 0.0
@@ -637,7 +616,7 @@ class SimVehicle:
         if name == "GLOBAL_POSITION_INT":
             return [self._enc.global_position_int_encode(
                 ms, round(lat * 1e7), round(lon * 1e7),
-                round((self.home.alt_amsl_m + u) * 1000.0), round(u * 1000.0),
+                round(alt_amsl_m * 1000.0), round((alt_amsl_m - self.home.alt_amsl_m) * 1000.0),
                 round(vn * 100.0), round(ve * 100.0), round(-vu * 100.0),
                 round(hdg_deg * 100.0) % 36000)]
         if name == "ATTITUDE":
@@ -645,18 +624,17 @@ class SimVehicle:
                                               0.0, 0.0, 0.0)]
         return [self._enc.vfr_hud_encode(eas, math.hypot(ve, vn), round(hdg_deg) % 360,
                                          50 if state is not None else 0,
-                                         self.home.alt_amsl_m + u, vu)]
+                                         alt_amsl_m, vu)]
 
     def _adsb(self, intruder: Any) -> Any:
-        e, n, u = intruder.position(self.now_s)
-        lat, lon = self.home.geodetic(e, n)
+        lat, lon, alt_amsl_m = self.home.frame.to_geodetic(intruder.position(self.now_s))
         ve, vn, vu = intruder.velocity
         flags = (mavlink.ADSB_FLAGS_VALID_COORDS | mavlink.ADSB_FLAGS_VALID_ALTITUDE
                  | mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
                  | mavlink.ADSB_FLAGS_VALID_CALLSIGN)
         return self._enc.adsb_vehicle_encode(
             intruder.icao, round(lat * 1e7), round(lon * 1e7),
-            mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC, round((self.home.alt_amsl_m + u) * 1000.0),
+            mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC, round(alt_amsl_m * 1000.0),
             round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0) % 36000,
             round(math.hypot(ve, vn) * 100.0), round(vu * 100.0), intruder.callsign.encode(),
             mavlink.ADSB_EMITTER_TYPE_LIGHT, 1, flags, 1200)
