@@ -49,41 +49,45 @@ def survey() -> Mission:
         MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=HOME[0], y=HOME[1], z=HOME[2]),
         MissionItem(0, REL, Cmd.NAV_TAKEOFF, param1=15.0, z=100.0),
         do(Cmd.DO_CHANGE_SPEED, 0, 18.0, -1),
-        wp(0, 0, 100),                      # 3: run start (jump target)
+        wp(0, 0, 100),                      # 3: where the takeoff ends; jump target: kept
         wp(400, 400, 150),                  # 4
-        do(Cmd.DO_DIGICAM_CONTROL, 0, 0, 0, 0),   # 5: rider of 4: runs when 3 is reached
+        do(Cmd.DO_DIGICAM_CONTROL, 0, 0, 0, 0),   # 5: rider of 4: runs when 4 is reached
         wp(1000, -600, 150),                # 6
-        do(Cmd.DO_CHANGE_SPEED, 0, 25.0, -1),     # 7: rider of 6: runs when 4 is reached
+        do(Cmd.DO_CHANGE_SPEED, 0, 25.0, -1),     # 7: rider of 6: runs when 6 is reached
         wp(1600, 400, 200),                 # 8
-        do(Cmd.DO_SET_CAM_TRIGG_DIST, 30.0),      # 9: rider of 8: runs when 6 is reached
-        wp(900, 900, 200),                  # 10: run end
+        do(Cmd.DO_SET_CAM_TRIGG_DIST, 30.0),      # 9: rider of 8: runs when 8 is reached
+        wp(900, 900, 200),                  # 10: a DO_JUMP follows: kept
         do(Cmd.DO_JUMP, 3, 2),              # 11: back to 3, twice
-        wp(0, 1200, 120),                   # 12
-        do(Cmd.DO_LAND_START),              # 13
-        wp(-400, 600, 60),                  # 14: landing sequence, kept
-        wp(-600, 200, 30),                  # 15
+        wp(0, 1200, 120),                   # 12: between kept 10 and 14: smoothed
+        do(Cmd.DO_LAND_START),              # 13: stays right before 14
+        wp(-400, 600, 60),                  # 14: landing sequence start, kept
+        wp(-600, 200, 30),                  # 15: smoothed, the landing approach starts after it
         MissionItem(0, REL, Cmd.NAV_LAND, x=HOME[0], y=HOME[1], z=0.0),
     ]
     return Mission.of(items)
 
 
 def trigger_points(mission: Mission, home: Home) -> dict[int, tuple]:
-    """Where each DO item runs: at the NAV item reached when the NAV it follows starts."""
+    """Where each DO item runs: where the NAV item before it is reached (AP_Mission starts the
+    DO items after a NAV item once that item completes)."""
     out = {}
     navs: list[int] = []
     for it in mission.items[1:]:
         if it.command < 95:
             navs.append(it.seq)
-        elif len(navs) >= 2:
-            out[it.seq] = home.to_local(mission[navs[-2]])
+        elif navs:
+            out[it.seq] = home.to_local(mission[navs[-1]])
     return out
 
 
-def test_runs_are_bounded_by_takeoff_jump_and_landing():
+def test_runs_go_from_kept_item_to_kept_item():
     runs = find_runs(survey(), 22.0)
-    assert [r.nav for r in runs] == [(3, 4, 6, 8, 10)]
+    assert [r.nav for r in runs] == [(3, 4, 6, 8, 10), (10, 12, 14), (14, 15, 16)]
     assert runs[0].riders == ((), (5,), (7,), (9,), ())
-    assert runs[0].leg_speed_mps == (18.0, 18.0, 25.0, 25.0, 25.0)
+    assert runs[1].riders == ((), (), ())  # DO_LAND_START is not a rider: it stays before 14
+    # 25 m/s is set when 6 is reached; the jump back to 3 flies the loop again at 25 m/s
+    assert runs[0].leg_speed_mps == (25.0,) * 5
+    assert runs[2].leg_speed_mps == (25.0,) * 3
 
 
 def test_smoothed_mission_keeps_items_and_meaning():
@@ -91,7 +95,7 @@ def test_smoothed_mission_keeps_items_and_meaning():
     result = smooth_mission(original, 40.0, 1.743, 22.0, piece_ends)
     new = result.mission
     m = result.seq_map
-    kept = [0, 1, 2, 3, 5, 7, 9, 10, 12, 13, 14, 15, 16]
+    kept = [0, 1, 2, 3, 5, 7, 9, 10, 11, 13, 14, 16]
     for seq in kept:  # bit-identical but for the seq (and a jump's target)
         a, b = original[seq], new[m[seq]]
         assert a.diff(b.with_seq(a.seq)) == [] or a.command == Cmd.DO_JUMP
@@ -104,13 +108,16 @@ def test_smoothed_mission_keeps_items_and_meaning():
     home = result.home
     before, after = trigger_points(original, home), trigger_points(new, home)
     closest = {w["index"]: w["planned_closest_m"] for w in result.waypoints}
-    wanted = {5: 3, 7: 4, 9: 6}
+    wanted = {5: 4, 7: 6, 9: 8}
     for rider, waypoint in wanted.items():
         expect = closest.get(waypoint, 0.0)
         assert dist(after[m[rider]], before[rider]) == pytest.approx(expect, abs=0.05)
     # the new points lie on the planned path
     pieces = result.pieces()
-    for it in new.items[m[3]:m[10] + 1]:
+    assert new[m[14] - 1] == original[13].with_seq(m[14] - 1)  # DO_LAND_START right before 14
+    assert result.sharp[1] == "takeoff" and result.sharp[10] == "jump"
+    assert result.sharp[16] == "landing" and 12 not in result.sharp and 15 not in result.sharp
+    for it in new.items[m[3]:]:
         if it.command == Cmd.NAV_WAYPOINT:
             p = home.to_local(it)
             assert min(q.closest(p).distance for q in pieces) < 0.05
@@ -123,7 +130,7 @@ def test_speed_change_sets_the_turn_radius():
 
     eta, g = 1.743, 9.81
     rh = {v: v * v / (g * math.sqrt(eta * eta - 1)) for v in (18.0, 25.0)}
-    # 25 m/s is set on the leg into item 6, so every corner from item 4 on flies at 25 m/s
+    # 25 m/s is set when item 6 is reached, and the loop is flown again at 25 m/s
     for r in radii(survey()):
         assert rh[25.0] <= r < 1.3 * rh[25.0]
     # without that change the run stays at 18 m/s: smaller radii
@@ -180,13 +187,13 @@ def test_a_jump_target_inside_a_run_is_kept_and_splits_the_run():
     items[11] = do(Cmd.DO_JUMP, 6, 2)  # jump back to item 6, the middle of the run
     mission = Mission.of(items)
     runs = find_runs(mission, 22.0)
-    assert [r.nav for r in runs] == [(3, 4, 6), (6, 8, 10)]
+    assert [r.nav for r in runs][:2] == [(3, 4, 6), (6, 8, 10)]
     result = smooth_mission(mission, 40.0, 1.743, 22.0, piece_ends)
     m = result.seq_map
-    assert len(result.runs) == 2
+    assert len(result.runs) == 4
     assert result.mission[m[6]] == mission[6].with_seq(m[6])
     assert int(result.mission[m[11]].param1) == m[6]
-    kept = (0, 1, 2, 3, 5, 6, 7, 9, 10, 11, 12, 13, 14, 15, 16)
+    kept = (0, 1, 2, 3, 5, 6, 7, 9, 10, 11, 13, 14, 16)
     for seq in kept:  # nothing kept is lost, and it stays in order
         a, b = mission[seq], result.mission[m[seq]]
         assert a.diff(b.with_seq(a.seq)) == [] or a.command == Cmd.DO_JUMP

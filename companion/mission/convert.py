@@ -1,27 +1,26 @@
-"""Mission → planning problems → smoothed mission (issue 4, item 2).
+"""Mission → planning problems → smoothed mission (issue 4 item 2, issue 10 items 2–3).
 
-A mission is cut into *runs*: maximal stretches of consecutive ``NAV_WAYPOINT`` items in one
-global, non-terrain frame, with the DO/CONDITION items between them riding along. Everything
-else is kept exactly as it is and bounds the runs: home (item 0), takeoff, loiters, landings,
-RTL, terrain-frame items, waypoints with a hold time, ``DO_JUMP`` (the vehicle turns back
-there, not on to the next item), a waypoint repeated at the same place (no zero-length leg is
-planned), the waypoint a ``DO_JUMP`` lands on (it is approached from two
-places, so it ends one run and starts the next, unchanged), and ``DO_LAND_START`` with
-everything after it.
+NAV items are joined by legs. Kept NAV items are fixed points (bit-identical, in order):
+takeoff, loiters, landings, terrain-frame items, items without a fixed place (RTL, NAV_DELAY),
+other NAV commands, waypoints with a hold time, DO_JUMP targets, the first NAV after
+DO_LAND_START, the waypoint before a DO_JUMP, and both ends of a leg with a CONDITION_DISTANCE.
+Every other ``NAV_WAYPOINT`` in a global frame with a leg in and a leg out is replaced: runs go
+from a kept item over the replaced waypoints to the next kept item, planned in the exact local
+ENU metres about home (:mod:`companion.geometry.geodesy`) and densified into ``NAV_WAYPOINT``
+items. Each kept end counts with its own semantics: a takeoff is left from its place (home
+when it gives none) at its altitude; a loiter is entered and left on the tangent of its circle
+toward the neighbouring waypoint; a landing is reached on the straight approach from the last
+new point. :data:`SHARP_REASONS` says why each corner that is not smoothed stays sharp
+(docs/smoothing-rules.md). Each replaced waypoint gets a densified point exactly at the path's
+closest approach to it (its *representative*).
 
-Each run of three or more waypoints is planned in the exact local ENU metres about home
-(:mod:`companion.geometry.geodesy`), and
-its path densified into ``NAV_WAYPOINT`` items. The first and last waypoint of a run are kept
-bit-identical; every waypoint in between is replaced, and gets a densified point exactly at the
-path's closest approach to it (its *representative*).
-
-DO/CONDITION commands keep their meaning. ArduPilot runs the DO items that follow a NAV item as
-soon as that NAV item starts, i.e. when the previous NAV item is reached; so the items that
-followed waypoint k are placed right after the first new NAV item past the representative of
-waypoint k − 1: they still run when the vehicle passes waypoint k − 1. ``DO_JUMP`` targets are
-renumbered (a replaced waypoint maps to its representative). ``DO_CHANGE_SPEED`` sets the
-airspeed, and so the turn radius (Eq. 5), of the corners after it; a corner flown at two speeds
-takes the larger radius.
+DO/CONDITION commands keep their meaning. AP_Mission starts the DO items that follow a NAV item
+once that NAV item is complete (reached), so the items that followed a replaced waypoint are
+placed right after its representative: they run where the vehicle passes it. DO items after a
+kept item stay right after it; DO_LAND_START stays right before the landing sequence's first
+NAV. ``DO_JUMP`` targets are renumbered. ``DO_CHANGE_SPEED`` sets the airspeed, and so the turn
+radius (Eq. 5), of the legs after the NAV item it follows (and of a whole DO_JUMP loop flown
+again at the speed in force at the jump); a corner flown at two speeds takes the larger radius.
 """
 
 from __future__ import annotations
@@ -35,11 +34,24 @@ from companion.errors import InputError
 from companion.geometry.geodesy import LocalFrame
 from companion.geometry.pieces import Arc, Line, Piece, arc_between
 from companion.geometry.vec import Vec3
-from companion.mission.model import TERRAIN_FRAMES, Cmd, Frame, Mission, MissionItem
+from companion.mission.model import (
+    TERRAIN_FRAMES,
+    Cmd,
+    Frame,
+    Mission,
+    MissionItem,
+    is_nav_command,
+)
 from companion.planning.combined import Plan, plan
 from companion.planning.fences import Fence, fence_from_item
 from companion.planning.transitions import Kind
 from companion.planning.vehicle import Vehicle
+
+#: The radius of a loiter that gives none: ArduPlane's default WP_LOITER_RAD (autopilot-facts).
+LOITER_RADIUS_M = 60.0
+
+#: NAV items closer than this are at the same place: no leg between them is planned.
+SAME_PLACE_M = 0.5
 
 #: A loop at a corner turning less than this is the mark of an already densified mission.
 GENTLE_RAD = math.radians(30.0)
@@ -87,13 +99,15 @@ class Home:
 
 @dataclass(frozen=True, slots=True)
 class Run:
-    """Consecutive NAV_WAYPOINTs to smooth: their original seqs, and for each the DO items
-    that follow it (seqs) and the airspeed in force on the leg into it."""
+    """A stretch to smooth: ``nav`` the seqs of its NAV items (a kept start, the waypoints that
+    are replaced, a kept end), ``points`` where the path starts, passes each waypoint, and ends
+    (local metres; a loiter's tangent point, a takeoff's end), for each NAV the DO items that
+    follow it (replaced waypoints only) and the airspeed in force on the leg into it."""
 
     nav: tuple[int, ...]
+    points: tuple[Vec3, ...]
     riders: tuple[tuple[int, ...], ...]
     leg_speed_mps: tuple[float, ...]
-    frame: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +126,7 @@ class Smoothed:
     seq_map: dict[int, int]
     runs: tuple[SmoothedRun, ...]
     home: Home
+    sharp: dict[int, str]  #: NAV items not smoothed → key of SHARP_REASONS
 
     @property
     def waypoints(self) -> list[dict]:
@@ -179,13 +194,136 @@ def fences_from_mission(fence: Mission, home: Home) -> list[Fence]:
     return out
 
 
-def _is_plain_waypoint(item: MissionItem) -> bool:
-    return (item.command == Cmd.NAV_WAYPOINT and item.frame in (RELATIVE_FRAMES | AMSL_FRAMES)
-            and item.frame not in TERRAIN_FRAMES and item.param1 == 0.0)
+#: Why a corner is kept sharp: the reasons ``Smoothed.sharp`` gives, one per NAV item that is not
+#: smoothed (docs/smoothing-rules.md explains each; tests/test_real_missions.py holds both).
+SHARP_REASONS = {
+    "takeoff": "kept item: a takeoff ends at its altitude on the launch course, wherever that is",
+    "loiter": "kept item: the loiter circle is the turn (entered and left on its tangents)",
+    "landing": "kept item: the landing point; the approach leg into it is flown straight",
+    "hold": "kept item: a waypoint with a hold time is flown to and held",
+    "jump target": "kept item: a DO_JUMP lands on it, so it is approached from two places",
+    "landing sequence": "kept item: the first NAV after DO_LAND_START, where an RTL or abort "
+                        "joins the landing from wherever the vehicle is",
+    "terrain": "kept item: its altitude follows the terrain, which the planner does not know",
+    "no position": "kept item: a NAV command without a fixed place (RTL, NAV_DELAY, a local or "
+                   "mission frame, latitude and longitude 0)",
+    "other nav": "kept item: a NAV command flown its own way (spline, VTOL, ...), passed "
+                 "through as a fixed point",
+    "start": "the first NAV item of the mission with no takeoff before it: the vehicle comes "
+             "to it from wherever it is when AUTO starts",
+    "end": "the last NAV item: there is no leg out of it",
+    "jump": "a DO_JUMP follows it: the vehicle leaves it for two places (the jump target, "
+            "then the item after the jump)",
+    "condition distance": "a CONDITION_DISTANCE measures the distance to the next NAV item, "
+                          "so the leg after it stays one leg",
+    "land start": "DO items between DO_LAND_START and the landing sequence's first NAV: they "
+                  "must stay right before it, and run when this item is reached",
+    "unlimited loiter": "after a LOITER_UNLIM, which is never left in AUTO",
+    "after landing": "after a landing: the flight has ended",
+    "same place": "the NAV item next to it is at the same place: a zero-length leg has no "
+                  "direction",
+    "no leg": "its neighbour NAV item has no fixed place, so the leg between them has no "
+              "direction",
+}
+
+_LOITERS = frozenset({Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TURNS, Cmd.NAV_LOITER_TIME,
+                      Cmd.NAV_LOITER_TO_ALT})
 
 
-def _same_place(a: MissionItem, b: MissionItem) -> bool:
-    return (a.x, a.y, a.z) == (b.x, b.y, b.z)
+@dataclass(frozen=True, slots=True)
+class _Nav:
+    """A NAV item: where it is (None: no fixed place), and why it is kept (None: a plain
+    waypoint, replaced when it has a leg in and a leg out)."""
+
+    item: MissionItem
+    at: Vec3 | None
+    keep: str | None
+
+
+def _nav(item: MissionItem, home: Home, jump_targets: set[int], after_land_start: bool) -> _Nav:
+    global_frame = item.frame in RELATIVE_FRAMES | AMSL_FRAMES
+    located = global_frame and (item.x, item.y) != (0, 0)
+    if item.command == Cmd.NAV_TAKEOFF and global_frame:  # no place given: the launch point
+        at = home.to_local(item if located else replace(item, x=round(home.lat_deg * 1e7),
+                                                         y=round(home.lon_deg * 1e7)))
+        return _Nav(item, at, "takeoff")
+    at = home.to_local(item) if located else None
+    if item.frame in TERRAIN_FRAMES:
+        return _Nav(item, None, "terrain")
+    if at is None:
+        return _Nav(item, None, "no position")
+    reasons = ((item.command in _LOITERS, "loiter"), (item.command == Cmd.NAV_LAND, "landing"),
+               (item.command != Cmd.NAV_WAYPOINT, "other nav"),
+               (item.param1 != 0.0, "hold"), (item.seq in jump_targets, "jump target"),
+               (after_land_start, "landing sequence"))
+    return _Nav(item, at, next((why for cond, why in reasons if cond), None))
+
+
+def _kept_for_gap(gap: Sequence[MissionItem]) -> str | None:
+    """Why the NAV item before the non-NAV items ``gap`` is kept (None: it need not be)."""
+    commands = [it.command for it in gap]
+    if Cmd.DO_JUMP in commands:
+        return "jump"
+    if Cmd.CONDITION_DISTANCE in commands:
+        return "condition distance"
+    if Cmd.DO_LAND_START in commands and commands[-1] != Cmd.DO_LAND_START:
+        return "land start"
+    return None
+
+
+def _broken(a: _Nav, b: _Nav) -> str | None:
+    """Why the leg from NAV ``a`` to the next NAV ``b`` cannot be planned (None: it can)."""
+    if a.item.command == Cmd.NAV_LOITER_UNLIM:
+        return "unlimited loiter"
+    if a.item.command == Cmd.NAV_LAND:
+        return "after landing"
+    if a.at is None or b.at is None:
+        return "no leg"
+    if math.dist(a.at, b.at) < SAME_PLACE_M:
+        return "same place"
+    return None
+
+
+def _loiter_radius(item: MissionItem, default_m: float) -> float:
+    """Signed loiter radius (m, negative counter-clockwise): param2 of LOITER_TO_ALT, param3 of
+    the others; 0 is the vehicle's WP_LOITER_RAD (``default_m``)."""
+    r = item.param2 if item.command == Cmd.NAV_LOITER_TO_ALT else item.param3
+    return float(r) if math.isfinite(r) and r != 0.0 else default_m
+
+
+def _tangent(center: Vec3, radius_m: float, outside: Vec3, entering: bool) -> Vec3:
+    """The point of the loiter circle (``radius_m`` signed, at the centre's height) where a
+    straight line from ``outside`` joins it (``entering``) or, flown the other way, leaves it
+    toward ``outside``, on the circle's direction of travel; the centre if ``outside`` is in."""
+    dx, dy = center[0] - outside[0], center[1] - outside[1]
+    d = math.hypot(dx, dy)
+    r = abs(radius_m)
+    if d <= r:
+        return center
+    clockwise = radius_m > 0
+    turn = math.asin(r / d) * (1.0 if clockwise == entering else -1.0)
+    length = math.sqrt(d * d - r * r)
+    c, s = math.cos(turn), math.sin(turn)
+    ux, uy = dx / d, dy / d
+    return (outside[0] + length * (c * ux - s * uy), outside[1] + length * (s * ux + c * uy),
+            center[2])
+
+
+def _leg_speeds(items: Sequence[MissionItem], airspeed_mps: float) -> dict[int, float]:
+    """The airspeed on the leg into each NAV item. A DO_CHANGE_SPEED runs when the NAV item
+    before it is reached, so it sets the legs after that item; inside a DO_JUMP loop the legs
+    may also be flown at the speed in force at the jump (a later pass): the larger counts."""
+    speed = airspeed_mps
+    out: dict[int, float] = {}
+    for it in items[1:]:
+        if is_nav_command(it.command):
+            out[it.seq] = speed
+        elif it.command == Cmd.DO_JUMP:
+            for seq in out:
+                if int(it.param1) <= seq:
+                    out[seq] = max(out[seq], speed)
+        speed = _changed_speed(it, speed)
+    return out
 
 
 def _changed_speed(item: MissionItem, speed: float) -> float:
@@ -195,50 +333,82 @@ def _changed_speed(item: MissionItem, speed: float) -> float:
     return speed
 
 
-def find_runs(mission: Mission, airspeed_mps: float) -> list[Run]:
-    """The runs of ``mission`` (see the module docstring), with ≥ 3 waypoints each."""
-    runs: list[Run] = []
-    nav: list[int] = []
-    riders: list[list[int]] = []
-    speeds: list[float] = []
-    speed = airspeed_mps
-    frame = -1
+def analyse(mission: Mission, airspeed_mps: float,
+            loiter_radius_m: float = LOITER_RADIUS_M) -> tuple[list[Run], dict[int, str]]:
+    """The runs of ``mission`` (item 0 is home) and, for every NAV item that is not replaced,
+    the key in :data:`SHARP_REASONS` of why its corner is kept sharp.
 
-    def close() -> None:
-        if len(nav) >= 3:
-            runs.append(Run(tuple(nav), tuple(tuple(r) for r in riders), tuple(speeds), frame))
-        nav.clear()
-        riders.clear()
-        speeds.clear()
-
+    NAV items are joined by legs; a leg breaks where :func:`_broken` says. Along each stretch
+    of unbroken legs every plain waypoint with a leg in and a leg out is replaced; kept items
+    (:func:`_nav`, :func:`_kept_for_gap`) and the waypoints at a stretch's ends are the fixed
+    points between runs.
+    """
     items = mission.items
+    home = Home.of(items[0])
     jump_targets = {int(it.param1) for it in items if it.command == Cmd.DO_JUMP}
-    for item in items[1:]:
-        if item.command == Cmd.DO_LAND_START:
-            break
-        if _is_plain_waypoint(item):
-            if nav and (item.frame != frame or _same_place(items[nav[-1]], item)):
-                close()  # a repeated point would be a zero-length leg: it starts a new run
-            if nav and item.seq in jump_targets:  # approached from two places: keep it
-                nav.append(item.seq)
-                riders.append([])
-                speeds.append(speed)
-                close()
-            frame = item.frame
-            nav.append(item.seq)
-            riders.append([])
-            speeds.append(speed)
-        elif item.command < 95 or item.command == Cmd.DO_JUMP:  # other NAV, or a jump: bound
-            close()
-            if item.command < 95:
-                continue
-        if item.command >= 95:
-            speed = _changed_speed(item, speed)
-            if nav and item.command != Cmd.DO_JUMP:
-                riders[-1].append(item.seq)
-                speeds[-1] = speed
-    close()
-    return runs
+    navs: list[_Nav] = []
+    gaps: list[list[MissionItem]] = []  # the non-NAV items after each NAV
+    land_start = False
+    for it in items[1:]:
+        if is_nav_command(it.command):
+            navs.append(_nav(it, home, jump_targets, land_start))
+            gaps.append([])
+            land_start = False
+        else:
+            land_start = land_start or it.command == Cmd.DO_LAND_START
+            if gaps:
+                gaps[-1].append(it)
+    for k, gap in enumerate(gaps):
+        why = _kept_for_gap(gap)
+        for m in ((k, k + 1) if why == "condition distance" else (k,)) if why else ():
+            if m < len(navs) and navs[m].keep is None:
+                navs[m] = replace(navs[m], keep=why)
+    breaks = [_broken(a, b) for a, b in zip(navs, navs[1:])]
+    speeds = _leg_speeds(items, airspeed_mps)
+    sharp: dict[int, str] = {}
+    runs: list[Run] = []
+    i = 0
+    while i < len(navs):  # one stretch of unbroken legs: navs[i..j]
+        j = i
+        while j < len(breaks) and breaks[j] is None:
+            j += 1
+        for k in range(i, j + 1):
+            n = navs[k]
+            if n.keep is not None:
+                sharp[n.item.seq] = n.keep
+            elif k == i:
+                sharp[n.item.seq] = breaks[k - 1] if k > 0 else "start"
+            elif k == j:
+                sharp[n.item.seq] = breaks[k] if k < len(breaks) else "end"
+        fixed = [k for k in range(i, j + 1) if navs[k].item.seq in sharp]
+        for a, b in zip(fixed, fixed[1:]):
+            if b - a >= 2:
+                runs.append(_run(navs[a:b + 1], gaps[a:b + 1], speeds, loiter_radius_m))
+        i = j + 1
+    return runs, sharp
+
+
+def _run(navs: Sequence[_Nav], gaps: Sequence[Sequence[MissionItem]], speeds: dict[int, float],
+         loiter_radius_m: float) -> Run:
+    """A run from kept ``navs[0]`` over replaced waypoints to kept ``navs[-1]``; a loiter at
+    either end is left or entered on its tangent toward the neighbouring waypoint."""
+    pts = [n.at for n in navs]
+    assert all(p is not None for p in pts)
+    points: list[Vec3] = [p for p in pts if p is not None]
+    for end, neighbour, entering in ((0, 1, False), (-1, -2, True)):
+        it = navs[end].item
+        if it.command in _LOITERS:
+            points[end] = _tangent(points[end], _loiter_radius(it, loiter_radius_m),
+                                   points[neighbour], entering)
+    riders = [()] + [tuple(g.seq for g in gap if g.command != Cmd.DO_LAND_START)
+                     for gap in gaps[1:-1]] + [()]
+    return Run(tuple(n.item.seq for n in navs), tuple(points), tuple(riders),
+               tuple(speeds[n.item.seq] for n in navs))
+
+
+def find_runs(mission: Mission, airspeed_mps: float) -> list[Run]:
+    """The runs of ``mission`` (see :func:`analyse`)."""
+    return analyse(mission, airspeed_mps)[0]
 
 
 def _split(pieces: Sequence[Piece], cuts: Sequence[float]) -> list[Piece]:
@@ -273,57 +443,58 @@ def _split(pieces: Sequence[Piece], cuts: Sequence[float]) -> list[Piece]:
 def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: float,
                    airspeed_mps: float, densifier: Densifier, capacity: int = 655,
                    acceptance_radius_m: int = 0,
-                   planner: Callable[..., Plan] = plan) -> Smoothed:
+                   planner: Callable[..., Plan] = plan,
+                   loiter_radius_m: float = LOITER_RADIUS_M) -> Smoothed:
     """Smooth every run of ``mission`` (item 0 must be home) within ``capacity`` items.
 
     ``densifier(pieces, budget)`` turns a run's pieces (already cut at every waypoint's
     closest approach) into NAV points after the run's start, the last one at its end;
-    ``acceptance_radius_m`` goes into param2 of every new point (0: the autopilot's WP_RADIUS).
+    ``acceptance_radius_m`` goes into param2 of every new point (0: the autopilot's WP_RADIUS);
+    ``loiter_radius_m`` is the radius of loiters that give none (the vehicle's WP_LOITER_RAD).
     """
     if len(mission) == 0:
         raise InputError("the mission is empty: item 0 must be home", field="mission")
     if not 0 <= acceptance_radius_m <= 255:
         raise InputError("must be a whole number of metres 0–255", field="acceptance_radius")
     home = Home.of(mission[0])
-    runs = find_runs(mission, airspeed_mps)
+    runs, sharp = analyse(mission, airspeed_mps, loiter_radius_m)
     plans = []
     for r in runs:
-        pts = [home.to_local(mission[s]) for s in r.nav]
         speeds = r.leg_speed_mps
         vehicles = [Vehicle(max(speeds[i], speeds[i + 1]), max_load_factor)
-                    for i in range(1, len(pts) - 1)]
-        plans.append(planner(pts, vehicles, sensor_range_m,
+                    for i in range(1, len(r.points) - 1)]
+        plans.append(planner(list(r.points), vehicles, sensor_range_m,
                              source=f"mission items {r.nav[0]}–{r.nav[-1]}"))
-    absorbed = {s for r in runs for s in r.nav[1:]} | {
-        s for r in runs for riders in r.riders for s in riders}
-    kept = len(mission) - sum(len(r.nav) - 2 for r in runs)  # all but the replaced waypoints
-    spare = capacity - kept
+    replaced = {s: r for r in runs for s in r.nav[1:-1]}
+    absorbed = set(replaced) | {s for r in runs for riders in r.riders for s in riders}
+    kept = len(mission) - len(replaced)
+    spare = capacity - kept - len(replaced)  # beyond one new point per replaced waypoint
     if spare < 0:
-        raise InputError(f"{kept} items to keep exceed the vehicle's capacity of {capacity}",
+        raise InputError(f"{kept} items to keep and a point for each of {len(replaced)} "
+                         f"smoothed corners exceed the vehicle's capacity of {capacity}",
                          field="capacity")
     total_len = sum(p.length_m for p in plans) or 1.0
-    by_start = {r.nav[0]: (r, p) for r, p in zip(runs, plans)}
+    by_start = {r.nav[1]: (r, p) for r, p in zip(runs, plans)}
 
     out: list[MissionItem] = []
     seq_map: dict[int, int] = {}
     smoothed: list[SmoothedRun] = []
     for item in mission.items:
+        if item.seq in by_start:  # a run's new points go where its first waypoint was
+            r, p = by_start[item.seq]
+            budget = len(r.nav) - 1 + math.floor(spare * p.length_m / total_len)
+            _emit_run(r, p, mission, home, densifier, budget, acceptance_radius_m, out, seq_map)
+            smoothed.append(SmoothedRun(r, p))
         if item.seq in absorbed:
             continue
         seq_map[item.seq] = len(out)
         out.append(item)
-        seq = item.seq
-        while seq in by_start:  # a run, and the runs that start where it ends
-            r, p = by_start[seq]
-            budget = len(r.nav) - 1 + math.floor(spare * p.length_m / total_len)
-            smoothed.append(_emit_run(r, p, mission, home, densifier, budget,
-                                      acceptance_radius_m, out, seq_map))
-            seq = r.nav[-1]
     items = [_retarget(it, seq_map) for it in Mission.of(out, mission.mission_type).items]
     if len(items) > capacity:
         raise InputError(f"the smoothed mission needs {len(items)} items, more than the "
                          f"capacity of {capacity}", field="capacity")
-    return Smoothed(Mission(tuple(items), mission.mission_type), seq_map, tuple(smoothed), home)
+    return Smoothed(Mission(tuple(items), mission.mission_type), seq_map, tuple(smoothed), home,
+                    sharp)
 
 
 def _retarget(item: MissionItem, seq_map: dict[int, int]) -> MissionItem:
@@ -337,45 +508,34 @@ def _retarget(item: MissionItem, seq_map: dict[int, int]) -> MissionItem:
 
 
 def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifier, budget: int,
-              acceptance_radius_m: int, out: list[MissionItem],
-              seq_map: dict[int, int]) -> SmoothedRun:
-    """Append the run after its first waypoint (already in ``out`` at ``seq_map[r.nav[0]]``)
-    and record new seqs.
+              acceptance_radius_m: int, out: list[MissionItem], seq_map: dict[int, int]) -> None:
+    """Append the run's new points (its kept ends are the mission's own items) and record
+    where its waypoints and their DO items went.
 
-    Points P0 (the kept first waypoint), P1 … Pm (Pm the kept last waypoint); waypoint k
-    stands at P[rep[k]], the point at its closest approach. The riders of waypoint k ran when
-    NAV k started, i.e. when waypoint k − 1 was reached: they follow P[rep[k − 1] + 1].
+    The densified points P1 … Pm end at the run's end (not written: the kept item stands there);
+    waypoint k stands at P[rep[k]], the point at its closest approach. Its DO items ran when it
+    was reached (AP_Mission starts the DO items after a NAV item once that item is complete),
+    so they follow P[rep[k]] and run when the vehicle passes waypoint k.
     """
-    path = p.path
     closest_s = [p.corner_s_m(i) for i in range(len(p.transitions))]
-    points = list(densifier(_split(path.pieces, closest_s), budget))
+    points = list(densifier(_split(p.path.pieces, closest_s), budget))[:-1]
     along = [s for _, s in points]
-    rep = [0] + [1 + _nearest(along, c) for c in closest_s] + [len(points)]
-    followers: dict[int, list[int]] = {}
-    for k in range(1, len(r.nav)):  # (never past the run's last item, so none is dropped)
-        followers.setdefault(min(rep[k - 1] + 1, len(points)), []).extend(r.riders[k])
-    template = mission[r.nav[0]]
-    new_seq = [seq_map[r.nav[0]]]
-
-    def place(riders: Sequence[int]) -> None:
-        for s in riders:
+    rep = [_nearest(along, c) for c in closest_s]  # of waypoints nav[1:-1]
+    riders: dict[int, list[int]] = {}
+    for k, j in enumerate(rep, start=1):
+        riders.setdefault(j, []).extend(r.riders[k])
+    waypoints = [mission[s] for s in r.nav[1:-1]]
+    first = len(out)
+    for j, (pt, _) in enumerate(points):
+        template = waypoints[min(bisect.bisect_left(rep, j), len(rep) - 1)]
+        lat, lon, z = home.to_global(pt, template.frame)
+        out.append(replace(template, current=0, param1=0.0, param2=float(acceptance_radius_m),
+                           param3=0.0, param4=0.0, x=lat, y=lon, z=z))
+        for s in riders.get(j, ()):
             seq_map[s] = len(out)
             out.append(mission[s])
-
-    place(r.riders[0])
-    for j, (pt, _) in enumerate(points, start=1):
-        if j == len(points):
-            item = mission[r.nav[-1]]
-        else:
-            lat, lon, z = home.to_global(pt, r.frame)
-            item = replace(template, current=0, param1=0.0, param2=float(acceptance_radius_m),
-                           param3=0.0, param4=0.0, x=lat, y=lon, z=z)
-        new_seq.append(len(out))
-        out.append(item)
-        place(followers.get(j, ()))
-    for k, seq in enumerate(r.nav[1:], start=1):
-        seq_map[seq] = new_seq[rep[k]]
-    return SmoothedRun(r, p)
+    for seq, j in zip(r.nav[1:-1], rep):
+        seq_map[seq] = first + j + sum(len(riders.get(i, ())) for i in range(j))
 
 
 def _nearest(sorted_s: Sequence[float], s: float) -> int:
