@@ -103,6 +103,7 @@ def smoothed_document(original: MissionSet, result: Smoothed) -> dict:
                   "length_m": round(sr.plan.length_m, 3),
                   "flight_time_s": round(sr.plan.flight_time_s, 3)} for sr in result.runs],
         "waypoints": result.waypoints,
+        "sharp": [{"index": seq, "reason": why} for seq, why in sorted(result.sharp.items())],
         "warnings": result.warnings,
         "path": [p.to_dict() for p in result.pieces()],
     }

@@ -183,7 +183,7 @@ def _run_mission(args: argparse.Namespace) -> int:
     print(f"{args.mission}: {doc['original_items']} items → {doc['smoothed_items']} items "
           f"(capacity {settings.capacity}), sensor range {settings.sensor_range_m:g} m")
     if not result.runs:
-        print("no run of three or more plain waypoints to smooth: the mission is unchanged")
+        print("no corner can be smoothed: the mission is unchanged")
     for run_doc, sr in zip(doc["runs"], result.runs):
         first, last = run_doc["items"]
         kinds = ", ".join(tr.kind.value for tr in sr.plan.transitions)
@@ -191,6 +191,8 @@ def _run_mission(args: argparse.Namespace) -> int:
     for w in doc["waypoints"]:
         print(f"    item {w['index']:>4}: {w['kind']:<7} planned closest "
               f"{w['planned_closest_m']:.1f} m")
+    for w in doc["sharp"]:
+        print(f"    item {w['index']:>4}: kept sharp ({w['reason']}; docs/smoothing-rules.md)")
     if args.output:
         print(f"written to {args.output}")
     return 0

@@ -124,7 +124,7 @@ async def sync(args: argparse.Namespace) -> SyncReport:
                    f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
                    f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in result.warnings)]
         if not result.runs:
-            summary.append("no run of three or more plain waypoints to smooth")
+            summary.append("no corner can be smoothed")
         if args.dry_run or not result.runs:
             doc.update(verified=False, backup=None)
             return SyncReport(doc, summary + ["nothing uploaded"])
