@@ -218,12 +218,16 @@ def test_param2_replaces_wp_radius() -> None:
     assert 110.0 < r.reached[0].distance_m <= 120.0
 
 
-def test_change_speed_runs_when_the_preceding_nav_starts() -> None:
+def test_change_speed_runs_when_the_preceding_nav_is_reached() -> None:
+    """AP_Mission starts the DO items after a NAV item when that item completes
+    (``advance_current_nav_cmd`` walks from the completed item to the next NAV)."""
     items = [NavWaypoint((0.0, 1500.0, 100.0)), ChangeSpeed(28.0),
              NavWaypoint((0.0, 3000.0, 100.0))]
     r = fly_mission(items, level(), PARAMS)
-    half = [s for s in r.track if s.north_m > 1000.0 and s.seq == 0]
-    assert half and math.hypot(half[-1].v_east_mps, half[-1].v_north_mps) > 27.0
+    before = [s for s in r.track if s.north_m > 1000.0 and s.seq == 0]
+    after = [s for s in r.track if s.north_m > 2500.0 and s.seq == 2]
+    assert before and math.hypot(before[-1].v_east_mps, before[-1].v_north_mps) < 25.0
+    assert after and math.hypot(after[-1].v_east_mps, after[-1].v_north_mps) > 27.0
     ignored = fly_mission([items[0], ChangeSpeed(99.0), items[2]], level(), PARAMS)
     assert max(math.hypot(s.v_east_mps, s.v_north_mps) for s in ignored.track) < 25.0
 

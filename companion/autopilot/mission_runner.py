@@ -2,9 +2,11 @@
 
 Items are ``NavWaypoint`` (MAV_CMD_NAV_WAYPOINT, ENU metres about home, param2 acceptance and
 param3 pass radius), ``ChangeSpeed`` (MAV_CMD_DO_CHANGE_SPEED) and ``Jump`` (MAV_CMD_DO_JUMP).
-As in AP_Mission, the DO commands that follow a NAV command run as soon as that NAV command
-starts, and a DO_JUMP redirects the search for the next NAV command until its repeat count is
-used up. The navigation runs at ArduPlane's 10 Hz (``navigate``), the airframe at ``physics_hz``.
+As in AP_Mission (``advance_current_nav_cmd``), the DO commands passed on the way from a
+completed NAV command to the next one start as that next one starts, i.e. the DO commands that
+follow a NAV command run once it is reached; a DO_JUMP redirects the search for the next NAV
+command (skipping what follows the jump) until its repeat count is used up. The navigation
+runs at ArduPlane's 10 Hz (``navigate``), the airframe at ``physics_hz``.
 The first leg starts from the start position without cross-tracking, as after a takeoff.
 """
 
@@ -122,32 +124,32 @@ class _Mission:
 
     def next_nav(self, start: int, consume: bool) -> int | None:
         """Index of the first NAV item at or after ``start``; jumps counted if ``consume``."""
+        return self.walk(start, consume)[0]
+
+    def walk(self, start: int, consume: bool) -> tuple[int | None, list[MissionItem]]:
+        """The first NAV item at or after ``start`` (jumps followed, and counted if
+        ``consume``) and the DO items passed on the way there, in order."""
         i = start
         done = dict(self.jumps_done)
+        passed: list[MissionItem] = []
         for _ in range(4 * len(self.items) + 4):
             if i >= len(self.items):
-                return None
+                return None, passed
             it = self.items[i]
             if isinstance(it, NavWaypoint):
                 if consume:
                     self.jumps_done = done
-                return i
+                return i, passed
             if isinstance(it, Jump):
                 n = done.get(i, 0)
                 if it.repeat < 0 or n < it.repeat:
                     done[i] = n + 1
                     i = it.target
                     continue
+            else:
+                passed.append(it)
             i += 1
-        return None  # a loop of jumps with no NAV item in it
-
-    def do_items_after(self, nav_index: int) -> list[MissionItem]:
-        out = []
-        for it in self.items[nav_index + 1:]:
-            if isinstance(it, (NavWaypoint, Jump)):
-                break
-            out.append(it)
-        return out
+        return None, passed  # a loop of jumps with no NAV item in it
 
 
 class _Auto:
@@ -170,8 +172,10 @@ class _Auto:
         self.turn_angle = 90.0
         self.current = -1
 
-    def start_nav(self, index: int, state: AircraftState) -> None:
-        """``start_command`` for a NAV_WAYPOINT (``set_next_WP``), then its DO commands."""
+    def start_nav(self, index: int, state: AircraftState,
+                  passed: Sequence[MissionItem] = ()) -> None:
+        """``start_command`` for a NAV_WAYPOINT (``set_next_WP``), then the DO commands
+        ``passed`` on the way to it."""
         wp = self.mission.items[index]
         assert isinstance(wp, NavWaypoint)
         self.current = index
@@ -189,7 +193,7 @@ class _Auto:
         after = self.mission.next_nav(index + 1, consume=False)
         after_ne = None if after is None else _ne(self.mission.items[after].position)
         self.turn_angle = gd.turn_angle_deg(self.prev_ne, self.next_ne, after_ne)
-        for do in self.mission.do_items_after(index):
+        for do in passed:
             if isinstance(do, ChangeSpeed):
                 if do.speed_mps == -2.0:
                     self.speed_target = self.params.airspeed_cruise_mps
@@ -275,12 +279,12 @@ class AutoFlight:
         self._nav_every = round(physics_hz / NAV_HZ)
         self._k = 0
         mission = _Mission(items)
-        nav = mission.next_nav(first, consume=True)
+        nav, passed = mission.walk(first, consume=True)
         if nav is None:
             raise InputError("the mission has no NAV_WAYPOINT", field="items")
         self.state = start
         self.auto = _Auto(mission, params, self.airframe, wind, start)
-        self.auto.start_nav(nav, start)
+        self.auto.start_nav(nav, start, passed)
         self.reached: list[ItemReached] = []
         self.completed = False
         self._command = Command(0.0, 0.0, self.auto.speed_target)
@@ -309,11 +313,11 @@ class AutoFlight:
 
     def set_current(self, index: int) -> bool:
         """Fly to the first NAV item at or after ``index`` now; False if there is none."""
-        nxt = self.auto.mission.next_nav(index, consume=True)
+        nxt, passed = self.auto.mission.walk(index, consume=True)
         if nxt is None:
             return False
         self.completed = False
-        self.auto.start_nav(nxt, self.state)
+        self.auto.start_nav(nxt, self.state, passed)
         return True
 
     def replace_items(self, items: Sequence[MissionItem]) -> bool:
@@ -338,11 +342,11 @@ class AutoFlight:
         if done is not None:
             self.reached.append(ItemReached(done.t_s, done.seq + self.seq_offset,
                                             done.distance_m, done.passed))
-            nxt = auto.mission.next_nav(auto.current + 1, consume=True)
+            nxt, passed = auto.mission.walk(auto.current + 1, consume=True)
             if nxt is None:
                 self.completed = True
                 return
-            auto.start_nav(nxt, state)
+            auto.start_nav(nxt, state, passed)
         self._command = Command(roll, auto.climb(state, nav_dt), auto.speed_target)
 
 
