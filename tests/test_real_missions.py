@@ -18,6 +18,8 @@ module) and closed-form WGS-84, not from the package's conversions:
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 from dataclasses import dataclass
@@ -133,15 +135,20 @@ def turn_deg(a, b, c) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, cos))))
 
 
-def plan(path: Path, out: Path, capsys) -> dict:
-    assert main(["plan", str(path), "-o", str(out), "--json"]) == 0
-    return json.loads(capsys.readouterr().out)
+def plan(path: Path, out: Path) -> dict:
+    """``companion plan PATH -o OUT --json``: its JSON document."""
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        status = main(["plan", str(path), "-o", str(out), "--json"])
+    assert status == 0, f"{path.name}: exit {status}"
+    return json.loads(text.getvalue())
 
 
 @dataclass(frozen=True)
 class Measured:
     smoothed: int
     sharp: int
+    moved_do: int
     worst_do_m: float
     worst_closest_m: float
     worst_point_m: float
@@ -152,8 +159,9 @@ def reasons_documented() -> set[str]:
     return {line.split("`")[1] for line in text.splitlines() if line.startswith("- `")}
 
 
-def check(path: Path, out: Path, capsys) -> Measured:
-    doc = plan(path, out, capsys)
+def check(path: Path, out: Path) -> Measured:
+    """Every check of the module docstring on one corpus file, and what it measured."""
+    doc = plan(path, out)
     before, after = read_rows(path), read_rows(out)
     home = before[0]
     kept = kept_subsequence(before, after)
@@ -206,7 +214,7 @@ def check(path: Path, out: Path, capsys) -> Measured:
         if original > 5.0:
             assert steps and max(steps) < original, f"{path.name} item {i}"
     # DO items fire where the path passes the place they fired before
-    worst_do = 0.0
+    worst_do, moved = 0.0, 0
     polyline = [out_pos[n] for n in out_nav if out_pos[n]]
     for i, row in enumerate(before):
         if is_nav(row) or row.command == JUMP or i == 0:
@@ -225,7 +233,7 @@ def check(path: Path, out: Path, capsys) -> Measured:
             continue  # the same kept item: the same place
         passes = min((segment_closest(fired, a, b) for a, b in zip(polyline, polyline[1:])),
                      key=lambda q: math.dist(q, fired))
-        worst_do = max(worst_do, math.dist(now, passes))
+        worst_do, moved = max(worst_do, math.dist(now, passes)), moved + 1
     assert worst_do <= 5.0, f"{path.name}: a DO item fires {worst_do:.1f} m from its place"
     # reported closest approaches, recomputed from the written file
     worst_closest = 0.0
@@ -237,7 +245,7 @@ def check(path: Path, out: Path, capsys) -> Measured:
         d = min(math.dist(wp, out_pos[n]) for n in out_nav if lo < n < hi)
         worst_closest = max(worst_closest, abs(d - w["planned_closest_m"]))
     assert worst_closest < 0.05, f"{path.name}: closest approach off by {worst_closest:.3f} m"
-    return Measured(len(smoothed), len(sharp), worst_do, worst_closest,
+    return Measured(len(smoothed), len(sharp), moved, worst_do, worst_closest,
                     written_point_error(doc, before, after))
 
 
@@ -270,8 +278,8 @@ def written_point_error(doc: dict, before: list[Row], after: list[Row]) -> float
 
 
 @pytest.mark.parametrize("path", FILES, ids=[p.name for p in FILES])
-def test_real_mission(path, tmp_path, capsys):
-    m = check(path, tmp_path / f"out{path.suffix}", capsys)
+def test_real_mission(path, tmp_path):
+    m = check(path, tmp_path / f"out{path.suffix}")
     assert m.smoothed > 0
     assert m.worst_point_m < 0.05
 

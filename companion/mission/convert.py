@@ -90,6 +90,12 @@ class Home:
         """ENU metres about home of a global-frame item (relative or AMSL altitude)."""
         return self.frame.to_local(item.x / 1e7, item.y / 1e7, self.amsl_m(item.z, item.frame))
 
+    def east_north(self, item: MissionItem) -> tuple[float, float]:
+        """East and north metres of an item's place at home's altitude (fence vertices: a
+        boundary, whatever altitude the item gives)."""
+        e, n, _ = self.frame.to_local(item.x / 1e7, item.y / 1e7, self.alt_amsl_m)
+        return e, n
+
     def to_global(self, p: Vec3, frame: int) -> tuple[int, int, float]:
         """(lat 1e-7°, lon 1e-7°, z in ``frame``) of the local point ``p``."""
         lat, lon, alt = self.frame.to_geodetic(p)
@@ -170,8 +176,8 @@ def mission_from_waypoints(waypoints: Sequence[Vec3], home: Home) -> Mission:
 
 def fences_from_mission(fence: Mission, home: Home) -> list[Fence]:
     """Geofences in local metres from a MAVLink fence list (5001–5004; a polygon is its
-    ``param1`` consecutive vertex items). ArduPilot keeps fence altitudes in parameters, so
-    these have no floor or ceiling."""
+    ``param1`` consecutive vertex items), each vertex taken at home's altitude. ArduPilot keeps
+    fence altitudes in parameters, so these have no floor or ceiling."""
     out: list[Fence] = []
     items = fence.items
     i = 0
@@ -183,10 +189,10 @@ def fences_from_mission(fence: Mission, home: Home) -> list[Fence]:
             if count < 3 or len(group) < count or any(g.command != it.command for g in group):
                 raise InputError(f"polygon of {count} vertices is malformed",
                                  field=f"fence[{i}]")
-            out.append(fence_from_item(it.command, [home.to_local(g)[:2] for g in group]))
+            out.append(fence_from_item(it.command, [home.east_north(g) for g in group]))
             i += count
         elif it.command in (Cmd.FENCE_CIRCLE_INCLUSION, Cmd.FENCE_CIRCLE_EXCLUSION):
-            out.append(fence_from_item(it.command, center=home.to_local(it)[:2],
+            out.append(fence_from_item(it.command, center=home.east_north(it),
                                        radius_m=float(it.param1)))
             i += 1
         else:
