@@ -315,6 +315,19 @@ def _tangent(center: Vec3, radius_m: float, outside: Vec3, entering: bool) -> Ve
             center[2])
 
 
+def _climb_out(launch: Vec3, toward: Vec3, pitch_deg: float) -> Vec3:
+    """Where a takeoff that gives no place ends: launched from home toward the next waypoint,
+    at its altitude after climbing at its minimum pitch (param1; 15° when 0), at most half way
+    there."""
+    dx, dy = toward[0] - launch[0], toward[1] - launch[1]
+    d = math.hypot(dx, dy)
+    pitch = math.radians(pitch_deg) if 0.0 < pitch_deg < 90.0 else math.radians(15.0)
+    climb_m = min(max(launch[2], 0.0) / math.tan(pitch), d / 2.0)
+    if d == 0.0:
+        return launch
+    return (launch[0] + dx / d * climb_m, launch[1] + dy / d * climb_m, launch[2])
+
+
 def _leg_speeds(items: Sequence[MissionItem], airspeed_mps: float) -> dict[int, float]:
     """The airspeed on the leg into each NAV item. A DO_CHANGE_SPEED runs when the NAV item
     before it is reached, so it sets the legs after that item; inside a DO_JUMP loop the legs
@@ -397,7 +410,8 @@ def analyse(mission: Mission, airspeed_mps: float,
 def _run(navs: Sequence[_Nav], gaps: Sequence[Sequence[MissionItem]], speeds: dict[int, float],
          loiter_radius_m: float) -> Run:
     """A run from kept ``navs[0]`` over replaced waypoints to kept ``navs[-1]``; a loiter at
-    either end is left or entered on its tangent toward the neighbouring waypoint."""
+    either end is left or entered on its tangent toward the neighbouring waypoint, a takeoff
+    that gives no place is left where its climb ends (:func:`_climb_out`)."""
     pts = [n.at for n in navs]
     assert all(p is not None for p in pts)
     points: list[Vec3] = [p for p in pts if p is not None]
@@ -406,6 +420,8 @@ def _run(navs: Sequence[_Nav], gaps: Sequence[Sequence[MissionItem]], speeds: di
         if it.command in _LOITERS:
             points[end] = _tangent(points[end], _loiter_radius(it, loiter_radius_m),
                                    points[neighbour], entering)
+        elif it.command == Cmd.NAV_TAKEOFF and (it.x, it.y) == (0, 0):
+            points[end] = _climb_out(points[end], points[neighbour], it.param1)
     riders = [()] + [tuple(g.seq for g in gap if g.command != Cmd.DO_LAND_START)
                      for gap in gaps[1:-1]] + [()]
     return Run(tuple(n.item.seq for n in navs), tuple(points), tuple(riders),
