@@ -22,8 +22,11 @@ def test_demo_json(run) -> None:
     assert doc["original_items"] == len(demo_mission())
     assert doc["uploaded_items"] > doc["original_items"]
     corners = [w["index"] for w in doc["waypoints"]]
-    assert corners == [3, 4, 5, 6, 7]  # w1..w5 of the demo mission (w6 ends the run)
+    # the lead-in after the takeoff (a reversal: a loop) and w1..w5; w6 is kept (RTL follows)
+    assert [c for c in corners if c != 2] == [3, 4, 5, 6, 7] and set(corners) <= set(range(2, 8))
     for w in doc["waypoints"]:
+        if w["index"] == 2:
+            continue  # the lead-in loop: not one of the Tracking corners the bound is held to
         # issue 5 fidelity: at the autopilot's default settings every corner is flown within
         # 5 m of its planned closest approach (param2 as a look-ahead, autopilot-facts.md)
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
@@ -62,8 +65,9 @@ def test_demo_text_prints_the_table(run) -> None:
     lines = res.stdout.splitlines()
     header = next(i for i, line in enumerate(lines)
                   if line.split() == ["waypoint", "kind", "planned", "m", "flown", "m"])
-    rows = [line.split() for line in lines[header + 1:header + 6]]
-    assert [int(r[0]) for r in rows] == [3, 4, 5, 6, 7]
+    rows = [line.split() for line in lines[header + 1:header + 7]]
+    rows = [r for r in rows if len(r) == 4 and r[0].isdigit()]
+    assert [int(r[0]) for r in rows if r[0] != "2"] == [3, 4, 5, 6, 7]
     assert {r[1] for r in rows} <= {"straight", "simple", "gamma1", "gamma2", "loop"}
     assert any(line.startswith("cross-track against the planned path") for line in lines)
 
