@@ -36,7 +36,9 @@ from companion.planning.vehicle import Vehicle
 
 CORPUS = Path(__file__).parent / "data" / "real-missions"
 FILES = sorted(p for p in CORPUS.iterdir() if p.suffix in (".plan", ".waypoints"))
-RULES = Path(__file__).parent.parent / "docs" / "smoothing-rules.md"
+ROOT = Path(__file__).parent.parent
+RULES = ROOT / "docs" / "smoothing-rules.md"
+BUNDLED = [ROOT / "missions" / name for name in ("survey.plan", "survey.waypoints", "demo.plan")]
 
 A_M, F = 6378137.0, 1 / 298.257223563
 E2 = F * (2 - F)
@@ -135,6 +137,12 @@ def turn_deg(a, b, c) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, cos))))
 
 
+def bracket(i: int, navs: list[int], kept: dict[int, int]) -> tuple[int, int]:
+    """Output indices of the kept NAV items before and after the smoothed waypoint ``i``."""
+    return (max(kept[n] for n in navs if n < i and n in kept),
+            min(kept[n] for n in navs if n > i and n in kept))
+
+
 def plan(path: Path, out: Path) -> dict:
     """``companion plan PATH -o OUT --json``: its JSON document."""
     text = io.StringIO()
@@ -168,7 +176,9 @@ def check(path: Path, out: Path) -> Measured:
     # every non-NAV item, and every NAV item not reported smoothed, is kept, in order
     smoothed = {w["index"] for w in doc["waypoints"]}
     sharp = {w["index"]: w["reason"] for w in doc["sharp"]}
-    assert set(kept) == {i for i in range(len(before)) if i not in smoothed}
+    assert set(kept) >= {i for i in range(len(before)) if i not in smoothed}
+    overflown = {w["index"] for w in doc["waypoints"] if w["planned_closest_m"] < 0.01}
+    assert set(kept) & smoothed <= overflown  # a loop's point at its waypoint is the same item
     for i, row in enumerate(before):
         if row.command == JUMP:  # the same item at its target
             assert before[int(row.params[0])].same(after[int(after[kept[i]].params[0])])
@@ -199,7 +209,8 @@ def check(path: Path, out: Path) -> Measured:
             "unlimited loiter": prev_nav is not None and before[prev_nav].command == 17,
         }
         assert holds.get(why, True), f"{path.name} item {i}: {why!r} does not hold"
-    # smoothed corners turn in several smaller steps than the original corner
+    # smoothed corners turn in several smaller steps than the original corner: the turns at
+    # the new points between the kept items on either side, near the waypoint
     out_nav = [k for k in range(1, len(after)) if is_nav(after[k])]
     out_pos = {k: where(after[k], after[0]) for k in out_nav}
     for k, i in enumerate(navs):
@@ -207,10 +218,10 @@ def check(path: Path, out: Path) -> Measured:
             continue
         a, b, c = (where(before[n], home) for n in (navs[k - 1], i, navs[k + 1]))
         original = turn_deg(a, b, c)
-        near = [n for n in out_nav if out_pos[n] and math.dist(out_pos[n], b) < 300.0]
+        lo, hi = bracket(i, navs, kept)
         steps = [turn_deg(out_pos[p], out_pos[q], out_pos[r]) for p, q, r in
                  zip(out_nav, out_nav[1:], out_nav[2:])
-                 if q in near and out_pos[p] and out_pos[r]]
+                 if lo < q < hi and math.dist(out_pos[q], b) < 300.0]
         if original > 5.0:
             assert steps and max(steps) < original, f"{path.name} item {i}"
     # DO items fire where the path passes the place they fired before
@@ -239,8 +250,7 @@ def check(path: Path, out: Path) -> Measured:
     worst_closest = 0.0
     for w in doc["waypoints"]:
         i = w["index"]
-        lo = max(kept[n] for n in navs if n < i and n in kept)
-        hi = min(kept[n] for n in navs if n > i and n in kept)
+        lo, hi = bracket(i, navs, kept)
         wp = where(before[i], home)
         d = min(math.dist(wp, out_pos[n]) for n in out_nav if lo < n < hi)
         worst_closest = max(worst_closest, abs(d - w["planned_closest_m"]))
@@ -277,7 +287,7 @@ def written_point_error(doc: dict, before: list[Row], after: list[Row]) -> float
                 for r in new), default=0.0)
 
 
-@pytest.mark.parametrize("path", FILES, ids=[p.name for p in FILES])
+@pytest.mark.parametrize("path", FILES + BUNDLED, ids=[p.name for p in FILES + BUNDLED])
 def test_real_mission(path, tmp_path):
     m = check(path, tmp_path / f"out{path.suffix}")
     assert m.smoothed > 0

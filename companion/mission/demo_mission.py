@@ -26,8 +26,8 @@ def demo_mission() -> Mission:
     items = [MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=round(HOME.lat_deg * 1e7),
                          y=round(HOME.lon_deg * 1e7), z=HOME.alt_amsl_m),
              MissionItem(1, rel, Cmd.NAV_TAKEOFF, param1=15.0, z=100.0)]
-    for p in [lead_in, *WAYPOINTS]:
-        lat, lon, z = HOME.to_global(p, rel)
-        items.append(MissionItem(len(items), rel, Cmd.NAV_WAYPOINT, x=lat, y=lon, z=z))
+    for p in [lead_in, *WAYPOINTS]:  # x, y: metres east and north; z: above home, exactly
+        lat, lon, _ = HOME.to_global(p, rel)
+        items.append(MissionItem(len(items), rel, Cmd.NAV_WAYPOINT, x=lat, y=lon, z=float(p[2])))
     items.append(MissionItem(len(items), rel, Cmd.NAV_RETURN_TO_LAUNCH))
     return Mission(tuple(items))
