@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import pytest
 from hypothesis import given
@@ -207,7 +208,8 @@ def random_missions(draw):
     n = draw(st.integers(3, 25))
     e = n_ = 0.0
     for _ in range(n):
-        kind = draw(st.sampled_from(["wp", "wp", "wp", "do", "speed", "loiter", "jump"]))
+        kind = draw(st.sampled_from(["wp", "wp", "wp", "do", "speed", "loiter", "jump",
+                                     "land start", "condition", "hold", "terrain"]))
         if kind == "wp":
             e += draw(st.floats(-600, 600))
             n_ += draw(st.floats(-600, 600))
@@ -220,6 +222,14 @@ def random_missions(draw):
             it = wp(e, n_, 100)
             items.append(MissionItem(0, REL, Cmd.NAV_LOITER_TIME, param1=10.0, x=it.x, y=it.y,
                                      z=it.z))
+        elif kind == "land start":
+            items.append(do(Cmd.DO_LAND_START))
+        elif kind == "condition":
+            items.append(do(Cmd.CONDITION_DISTANCE, 100.0))
+        elif kind == "hold":
+            items.append(replace(wp(e, n_ + 300, 120), param1=5.0))
+        elif kind == "terrain":
+            items.append(wp(e + 300, n_, 80, frame=Frame.GLOBAL_TERRAIN_ALT))
         else:
             items.append(do(Cmd.DO_JUMP, draw(st.integers(1, len(items))), 1))
     return Mission.of(items)
