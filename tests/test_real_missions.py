@@ -13,7 +13,8 @@ module) and closed-form WGS-84, not from the package's conversions:
   firing point. DO_LAND_START (no action when passed in sequence) must stay right before the
   same NAV item;
 - the reported closest approach of each smoothed corner equals the distance recomputed from
-  the written file within 0.05 m, and every written point is where the plan put it.
+  the written file (to the legs between the new points) within 0.05 m, and every written
+  point is where the plan put it.
 """
 
 from __future__ import annotations
@@ -252,7 +253,9 @@ def check(path: Path, out: Path) -> Measured:
         i = w["index"]
         lo, hi = bracket(i, navs, kept)
         wp = where(before[i], home)
-        d = min(math.dist(wp, out_pos[n]) for n in out_nav if lo < n < hi)
+        run = [out_pos[n] for n in out_nav if lo < n < hi]  # the new points between them
+        d = min([math.dist(wp, q) for q in run] + [
+            math.dist(wp, segment_closest(wp, a, b)) for a, b in zip(run, run[1:])])
         worst_closest = max(worst_closest, abs(d - w["planned_closest_m"]))
     assert worst_closest < 0.05, f"{path.name}: closest approach off by {worst_closest:.3f} m"
     return Measured(len(smoothed), len(sharp), moved, worst_do, worst_closest,
@@ -342,4 +345,6 @@ def test_closest_approaches_hold_anywhere(tmp_path_factory, lat0, lon0, offset_d
     assert result.waypoints
     for w in result.waypoints:
         wp = where(before[w["index"]], before[0])
-        assert abs(min(math.dist(wp, q) for q in written) - w["planned_closest_m"]) < 0.05
+        d = min([math.dist(wp, q) for q in written] + [
+            math.dist(wp, segment_closest(wp, a, b)) for a, b in zip(written, written[1:])])
+        assert abs(d - w["planned_closest_m"]) < 0.05

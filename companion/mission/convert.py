@@ -7,8 +7,8 @@ DO_LAND_START, the waypoint before a DO_JUMP, and both ends of a leg with a COND
 Every other ``NAV_WAYPOINT`` in a global frame with a leg in and a leg out is replaced: runs go
 from a kept item over the replaced waypoints to the next kept item, planned in the exact local
 ENU metres about home (:mod:`companion.geometry.geodesy`) and densified into ``NAV_WAYPOINT``
-items. Each kept end counts with its own semantics: a takeoff is left from its place (home
-when it gives none) at its altitude; a loiter is entered and left on the tangent of its circle
+items. Each kept end counts with its own semantics: a takeoff is left where its climb ends, at
+its altitude; a loiter is entered and left on the tangent of its circle
 toward the neighbouring waypoint; a landing is reached on the straight approach from the last
 new point. :data:`SHARP_REASONS` says why each corner that is not smoothed stays sharp
 (docs/smoothing-rules.md). Each replaced waypoint gets a densified point exactly at the path's
@@ -21,6 +21,12 @@ kept item stay right after it; DO_LAND_START stays right before the landing sequ
 NAV. ``DO_JUMP`` targets are renumbered. ``DO_CHANGE_SPEED`` sets the airspeed, and so the turn
 radius (Eq. 5), of the legs after the NAV item it follows (and of a whole DO_JUMP loop flown
 again at the speed in force at the jump); a corner flown at two speeds takes the larger radius.
+
+What is planned is what is flown: every new item is given the values the target vehicle keeps
+of it (a ``keep`` function from the caller, who knows the autopilot: ArduPilot stores altitudes
+in whole centimetres, radii in whole metres), and the closest approach reported for each
+replaced waypoint is measured from those kept items: the nearer of the two legs of the uploaded
+path that meet at its representative.
 """
 
 from __future__ import annotations
@@ -63,6 +69,8 @@ AMSL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT})
 #: A densifier: pieces of one run → the NAV points to upload after the run's first waypoint,
 #: each with the arc length along the pieces where it lies, given the item budget.
 Densifier = Callable[[Sequence[Piece], int], Sequence[tuple[Vec3, float]]]
+#: What the vehicle keeps of an item, as the item to upload.
+Keep = Callable[[MissionItem], MissionItem]
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,10 +126,12 @@ class Run:
 
 @dataclass(frozen=True, slots=True)
 class SmoothedRun:
-    """A run and its plan; where its items went is in :attr:`Smoothed.seq_map`."""
+    """A run, its plan, and per replaced waypoint the closest approach (m) of the uploaded
+    items to it; where its items went is in :attr:`Smoothed.seq_map`."""
 
     run: Run
     plan: Plan
+    closest_m: tuple[float, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,11 +146,13 @@ class Smoothed:
 
     @property
     def waypoints(self) -> list[dict]:
-        """Per smoothed corner: its original seq and the planned closest approach (m)."""
+        """Per smoothed corner: its original seq and the planned closest approach (m) of the
+        items as the vehicle keeps them."""
         out = []
         for sr in self.runs:
-            for seq, tr in zip(sr.run.nav[1:-1], sr.plan.transitions):
-                out.append({"index": seq, "planned_closest_m": round(tr.closest_m, 3),
+            for seq, tr, closest in zip(sr.run.nav[1:-1], sr.plan.transitions, sr.closest_m,
+                                        strict=True):
+                out.append({"index": seq, "planned_closest_m": round(closest, 3),
                             "kind": tr.kind.value})
         return out
 
@@ -465,7 +477,7 @@ def _split(pieces: Sequence[Piece], cuts: Sequence[float]) -> list[Piece]:
 def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: float,
                    airspeed_mps: float, densifier: Densifier, capacity: int = 655,
                    acceptance_radius_m: int = 0,
-                   planner: Callable[..., Plan] = plan,
+                   planner: Callable[..., Plan] = plan, keep: Keep | None = None,
                    loiter_radius_m: float = LOITER_RADIUS_M) -> Smoothed:
     """Smooth every run of ``mission`` (item 0 must be home) within ``capacity`` items.
 
@@ -473,6 +485,7 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
     closest approach) into NAV points after the run's start, the last one at its end;
     ``acceptance_radius_m`` goes into param2 of every new point (0: the autopilot's WP_RADIUS);
     ``loiter_radius_m`` is the radius of loiters that give none (the vehicle's WP_LOITER_RAD).
+    ``keep`` gives every new point the values the vehicle keeps (None: exactly as computed).
     """
     if len(mission) == 0:
         raise InputError("the mission is empty: item 0 must be home", field="mission")
@@ -505,8 +518,8 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
         if item.seq in by_start:  # a run's new points go where its first waypoint was
             r, p = by_start[item.seq]
             budget = len(r.nav) - 1 + math.floor(spare * p.length_m / total_len)
-            _emit_run(r, p, mission, home, densifier, budget, acceptance_radius_m, out, seq_map)
-            smoothed.append(SmoothedRun(r, p))
+            smoothed.append(_emit_run(r, p, mission, home, densifier, budget,
+                                      acceptance_radius_m, out, seq_map, keep))
         if item.seq in absorbed:
             continue
         seq_map[item.seq] = len(out)
@@ -530,9 +543,11 @@ def _retarget(item: MissionItem, seq_map: dict[int, int]) -> MissionItem:
 
 
 def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifier, budget: int,
-              acceptance_radius_m: int, out: list[MissionItem], seq_map: dict[int, int]) -> None:
-    """Append the run's new points (its kept ends are the mission's own items) and record
-    where its waypoints and their DO items went.
+              acceptance_radius_m: int, out: list[MissionItem], seq_map: dict[int, int],
+              keep: Keep | None) -> SmoothedRun:
+    """Append the run's new points (its kept ends are the mission's own items), record where
+    its waypoints and their DO items went, and measure each waypoint's closest approach on the
+    uploaded items.
 
     The densified points P1 … Pm end at the run's end (not written: the kept item stands there);
     waypoint k stands at P[rep[k]], the point at its closest approach. Its DO items ran when it
@@ -544,20 +559,36 @@ def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifie
     along = [s for _, s in points]
     rep = [_nearest(along, c) for c in closest_s]  # of waypoints nav[1:-1]
     riders: dict[int, list[int]] = {}
+    standing: dict[int, list[int]] = {}  # point index → the waypoints it stands for
     for k, j in enumerate(rep, start=1):
         riders.setdefault(j, []).extend(r.riders[k])
+        standing.setdefault(j, []).append(r.nav[k])
     waypoints = [mission[s] for s in r.nav[1:-1]]
-    first = len(out)
+    uploaded: list[Vec3] = []  # the new points as the vehicle keeps them
     for j, (pt, _) in enumerate(points):
         template = waypoints[min(bisect.bisect_left(rep, j), len(rep) - 1)]
         lat, lon, z = home.to_global(pt, template.frame)
-        out.append(replace(template, current=0, param1=0.0, param2=float(acceptance_radius_m),
-                           param3=0.0, param4=0.0, x=lat, y=lon, z=z))
+        item = replace(template, current=0, param1=0.0, param2=float(acceptance_radius_m),
+                       param3=0.0, param4=0.0, x=lat, y=lon, z=z)
+        if keep is not None:
+            item = keep(item)
+        uploaded.append(home.to_local(item))
+        for seq in standing.get(j, ()):
+            seq_map[seq] = len(out)
+        out.append(item)
         for s in riders.get(j, ()):
             seq_map[s] = len(out)
             out.append(mission[s])
-    for seq, j in zip(r.nav[1:-1], rep):
-        seq_map[seq] = first + j + sum(len(riders.get(i, ())) for i in range(j))
+    nav = [r.points[0], *uploaded, r.points[-1]]  # the run as flown, from its start to its end
+    closest = tuple(_closest_leg_m(r.points[k], nav, rep[k - 1] + 1)
+                    for k in range(1, len(r.nav) - 1))
+    return SmoothedRun(r, p, closest)
+
+
+def _closest_leg_m(w: Vec3, nav: Sequence[Vec3], j: int) -> float:
+    """Distance from ``w`` to the legs of the polyline ``nav`` that meet at point ``j``."""
+    return min(Line(nav[i], nav[i + 1]).closest(w).distance for i in (j - 1, j)
+               if 0 <= i < len(nav) - 1)
 
 
 def _nearest(sorted_s: Sequence[float], s: float) -> int:
