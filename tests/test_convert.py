@@ -302,3 +302,49 @@ def test_smoothing_a_smoothed_mission_is_flagged(tmp_path, capsys):
     assert "warning" in err and "smoothed already" in err
     assert main(["plan", "missions/survey.plan", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["warnings"] == []
+
+
+@pytest.mark.parametrize("radius", [80.0, -80.0])
+def test_a_loiter_is_entered_and_left_on_its_tangents(radius):
+    """wp → wp → LOITER_TURNS → wp → wp: the run into the loiter ends on the circle heading
+    along it in the loiter's direction (clockwise for a positive radius), and the run out of
+    it starts on the circle heading along it, toward the next waypoint."""
+    centre = wp(1500, 800, 120)
+    loiter = MissionItem(0, REL, Cmd.NAV_LOITER_TURNS, param1=2.0, param3=radius,
+                         x=centre.x, y=centre.y, z=centre.z)
+    mission = Mission.of([survey()[0], wp(0, 0, 120), wp(700, 300, 120), wp(1100, 1200, 120),
+                          loiter, wp(1900, 1500, 120), wp(2600, 900, 120), wp(3200, 1400, 120)])
+    result = smooth_mission(mission, 40.0, 1.743, 22.0, piece_ends)
+    into, out = (sr for sr in result.runs if 4 in (sr.run.nav[0], sr.run.nav[-1]))
+    c = result.home.to_local(mission[4])
+    for path, at_end in ((into.plan.path, True), (out.plan.path, False)):
+        piece = path.pieces[-1] if at_end else path.pieces[0]
+        p = piece.end if at_end else piece.start
+        t = piece.tangent_at(piece.length if at_end else 0.0)
+        assert math.hypot(p[0] - c[0], p[1] - c[1]) == pytest.approx(abs(radius), abs=1e-6)
+        radial = (p[0] - c[0], p[1] - c[1])
+        assert abs(radial[0] * t[0] + radial[1] * t[1]) < 1e-6  # tangent to the circle
+        turning = radial[0] * t[1] - radial[1] * t[0]  # > 0: counter-clockwise about the centre
+        assert (turning < 0) == (radius > 0)
+    assert into.run.nav[-1] == out.run.nav[0] == 4
+    assert result.mission[result.seq_map[4]] == mission[4].with_seq(result.seq_map[4])
+
+
+def test_a_takeoff_is_left_where_its_climb_ends_and_condition_distance_keeps_its_leg():
+    takeoff = MissionItem(0, REL, Cmd.NAV_TAKEOFF, param1=20.0, z=80.0)
+    mission = Mission.of([survey()[0], takeoff, wp(1000, 0, 80), wp(1500, 700, 100),
+                          do(Cmd.CONDITION_DISTANCE, 100.0), do(Cmd.DO_DIGICAM_CONTROL),
+                          wp(2300, 800, 100), wp(2800, 100, 100), wp(3600, 300, 100)])
+    result = smooth_mission(mission, 40.0, 1.743, 22.0, piece_ends)
+    first = result.runs[0]
+    assert first.run.nav == (1, 2, 3)  # the corner after the takeoff is smoothed
+    start = first.plan.path.pieces[0].start
+    climb = 80.0 / math.tan(math.radians(20.0))
+    up = result.home.to_local(wp(0, 0, 80))[2]
+    assert start == pytest.approx((climb, 0.0, up), abs=1e-3)
+    # the leg 3 → 6 carries a CONDITION_DISTANCE: both ends kept, nothing put between them
+    assert result.sharp[3] == result.sharp[6] == "condition distance"
+    m = result.seq_map
+    assert [it.command for it in result.mission.items[m[3]:m[6] + 1]] == [
+        Cmd.NAV_WAYPOINT, Cmd.CONDITION_DISTANCE, Cmd.DO_DIGICAM_CONTROL, Cmd.NAV_WAYPOINT]
+    assert 7 in {w["index"] for w in result.waypoints}
