@@ -29,7 +29,8 @@ def test_one_seed_one_flight_and_no_leftovers(capsys) -> None:
     assert first["tlog"] is None and first["plot"] is None  # nothing kept without --out
     for key in ("waypoints", "cross_track_m", "flight_s", "path", "uploaded_items"):
         assert first[key] == second[key], key
-    assert len(first["waypoints"]) == 5 and first["flight_s"] > 200.0
+    # the lead-in (item 2, after the takeoff) and w1..w5
+    assert len(first["waypoints"]) == 6 and first["flight_s"] > 200.0
     order = ["seed 5", "connected:", "uploaded:", "synced:", "flying: armed", "flying: 60 s",
              "done: mission complete"]
     at = [steps.index(word) for word in order]

@@ -283,8 +283,8 @@ def test_mission_plot_is_announced_and_labelled_by_item(tmp_path: Path, capsys,
     png = tmp_path / "s.png"
     assert main(["plan", str(MISSIONS / "survey.plan"), "--plot", str(png)]) == 0
     assert f"plot written to {png}" in capsys.readouterr().out and png.stat().st_size > 0
-    nav = [it.seq for it in read_plan(MISSIONS / "survey.plan").mission
-           if it.command == Cmd.NAV_WAYPOINT]
+    # runs start and end at any NAV item (a takeoff is "item 1")
+    nav = [it.seq for it in read_plan(MISSIONS / "survey.plan").mission if it.command < 95]
     assert seen and all(t.startswith("item ") and int(t[5:]) in nav for t in seen)
     assert main(["plan", str(MISSIONS / "survey.plan"), "--plot",
                  str(tmp_path / "no" / "s.png")]) == 2
