@@ -22,10 +22,11 @@ from companion.geometry.pieces import Piece
 from companion.geometry.vec import Vec3
 from companion.mission.convert import Home, Smoothed, fences_from_mission, smooth_mission
 from companion.mission.formats import fence_names
-from companion.mission.model import MissionSet
+from companion.mission.model import GLOBAL_FRAMES, TERRAIN_FRAMES, Mission, MissionSet
 from companion.planning.avoidance import Environment, plan_avoiding
 from companion.planning.combined import Plan, plan
 from companion.planning.densify import densify
+from companion.planning.fences import GroundFloor
 from companion.planning.vehicle import Vehicle
 
 
@@ -83,13 +84,29 @@ def _planner(settings: SmoothingSettings):
     return avoiding
 
 
+def ground_floor(mission: Mission) -> GroundFloor | None:
+    """The lowest a transition may go: home's altitude, or the mission's lowest point with a
+    known height where that is lower (terrain-frame items have none)."""
+    if not mission.items:
+        return None
+    home = Home.of(mission[0])
+    zs = [home.to_local(it)[2] for it in mission.items[1:]
+          if it.command < 95 and it.frame in GLOBAL_FRAMES - TERRAIN_FRAMES
+          and (it.x, it.y) != (0, 0)]
+    return GroundFloor(min([0.0, *zs]))
+
+
 def environment_for(ms: MissionSet, settings: SmoothingSettings) -> Environment | None:
-    """The settings' buildings and fences plus the mission set's own geofence."""
+    """The settings' buildings and fences plus the mission set's own geofence and the ground
+    (:func:`ground_floor`)."""
     env = settings.environment
-    if not (ms.fence.items and ms.mission.items):
+    floor = ground_floor(ms.mission)
+    if floor is None:
         return env
-    fences = fences_from_mission(ms.fence, Home.of(ms.mission[0]))
-    return (env or Environment()).with_fences(fences, fence_names(ms.fence))
+    fences = fences_from_mission(ms.fence, Home.of(ms.mission[0])) if ms.fence.items else []
+    return (env or Environment()).with_fences(
+        [*fences, floor], [*(fence_names(ms.fence) if fences else []),
+                           f"the ground ({floor.z_m:.0f} m from home's altitude)"])
 
 
 def smooth(ms: MissionSet, settings: SmoothingSettings) -> tuple[MissionSet, Smoothed]:

@@ -20,7 +20,9 @@ def demo_json(capsys, *extra: str) -> tuple[dict, str]:
     return json.loads(out), err
 
 
-def test_one_seed_one_flight_and_no_leftovers(capsys) -> None:
+def test_one_seed_one_flight_and_no_leftovers(capsys, tmp_path, monkeypatch) -> None:
+    # a temp directory of the test's own: other processes' demos do not count
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     before = leftovers()
     first, steps = demo_json(capsys, "--seed", "5")
     second, _ = demo_json(capsys, "--seed", "5")
@@ -29,7 +31,7 @@ def test_one_seed_one_flight_and_no_leftovers(capsys) -> None:
     assert first["tlog"] is None and first["plot"] is None  # nothing kept without --out
     for key in ("waypoints", "cross_track_m", "flight_s", "path", "uploaded_items"):
         assert first[key] == second[key], key
-    # the lead-in (item 2, after the takeoff) and w1..w5
+    # the lead-in after the takeoff (a level reversal loop) and w1..w5
     assert len(first["waypoints"]) == 6 and first["flight_s"] > 200.0
     order = ["seed 5", "connected:", "uploaded:", "synced:", "flying: armed", "flying: 60 s",
              "done: mission complete"]

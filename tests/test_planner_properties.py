@@ -8,9 +8,9 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from companion.geometry.pieces import Arc, Line, max_joint_error
-from companion.geometry.vec import dist, dot, norm, sub
+from companion.geometry.vec import cross, dist, dot, norm, sub, unit
 from companion.planning.combined import forced, plan
-from companion.planning.transitions import Kind
+from companion.planning.transitions import NEAR_REVERSAL_SIN, Kind
 from companion.planning.vehicle import Vehicle
 
 from .strategies import waypoint_sets
@@ -34,7 +34,13 @@ def check_plan(result, waypoints, vehicle, sensor_range):
     assert dist(path.start, waypoints[0]) < 1e-6
     assert dist(path.end, waypoints[-1]) < 1e-6
     gap, turn = max_joint_error(pieces)
-    assert gap < 1e-6 and turn < 1e-6
+    # a near-reversal flies the exact reversal's loop, which ends at most NEAR_REVERSAL_SIN off
+    # the second leg's heading (transitions.py); every other joint is G1
+    near = any(norm(cross(unit(sub(b, a)), unit(sub(c, b)))) <= NEAR_REVERSAL_SIN
+               and dot(sub(b, a), sub(c, b)) < 0.0
+               for a, b, c in zip(waypoints, waypoints[1:], waypoints[2:]))
+    turn_tol = 1.0001 * NEAR_REVERSAL_SIN if near else 1e-6
+    assert gap < 1e-6 and turn < turn_tol
     for p in pieces:
         coords = (p.start, p.end) if isinstance(p, Line) else (p.center, p.normal, p.start)
         assert all(math.isfinite(c) for v in coords for c in v)

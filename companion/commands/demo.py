@@ -43,7 +43,7 @@ from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink
 from companion.link.flight_log import compare_flight, nearest_item_seq, read_tlog
 from companion.mission.convert import Home
-from companion.mission.demo_mission import demo_mission
+from companion.mission.demo_mission import FIRST_WAYPOINT_ITEM, demo_mission
 from companion.mission.formats import read_plan
 from companion.mission.messages import MissionResult
 from companion.mission.model import Cmd, Mission
@@ -287,7 +287,10 @@ def _report(args: argparse.Namespace, out_dir: Path, mission: Mission, name: str
     home = Home(*flight.home)
     corners = [(w["index"], home.to_local(mission[w["index"]])) for w in synced["waypoints"]]
     flown = flight.mission
-    window = (nearest_item_seq(flight, flown, corners[0][1]) if corners else None,
+    # from w1 on (the bundled mission's lead-in turn is not part of the Tracking comparison)
+    first = next((p for i, p in corners if i >= FIRST_WAYPOINT_ITEM or args.mission),
+                 corners[0][1] if corners else None)
+    window = (nearest_item_seq(flight, flown, first) if first is not None else None,
               nearest_item_seq(flight, flown, pieces[-1].end))
     rows, comparison = compare_flight(flight, pieces, corners,
                                       None if None in window else window)

@@ -35,7 +35,7 @@ def _draw_environment(ax, plan: Plan, env: Environment) -> None:
     import numpy as np
 
     from companion.geometry.spatial_index import union_bbox
-    from companion.planning.fences import CircleFence
+    from companion.planning.fences import CircleFence, GroundFloor
 
     lo, hi = union_bbox(plan.path.pieces)
     ids = env.index.query((lo, hi), pad_m=50.0) if len(env.index) else []
@@ -54,6 +54,8 @@ def _draw_environment(ax, plan: Plan, env: Environment) -> None:
                 label="buildings" if k == 0 else None)
     zmax = max(hi[2], 1.0)
     for j, f in enumerate(env.fences):
+        if isinstance(f, GroundFloor):  # the ground: the plot's own floor
+            continue
         colour = "tab:green" if f.inclusion else "tab:red"
         if isinstance(f, CircleFence):
             xs = f.x_m + f.radius_m * np.cos(theta)

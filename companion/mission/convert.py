@@ -36,7 +36,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
-from companion.errors import InputError
+from companion.errors import InfeasibleError, InputError
 from companion.geometry.geodesy import LocalFrame
 from companion.geometry.pieces import Arc, Line, Piece, arc_between
 from companion.geometry.vec import Vec3
@@ -123,6 +123,14 @@ class Run:
     points: tuple[Vec3, ...]
     riders: tuple[tuple[int, ...], ...]
     leg_speed_mps: tuple[float, ...]
+
+
+def _cut(run: Run, k: int) -> tuple[Run, Run]:
+    """``run`` cut at its k-th NAV item, which ends the first part and starts the second as a
+    kept item (its DO items stay with it)."""
+    riders = (*run.riders[:k], ())
+    return (Run(run.nav[:k + 1], run.points[:k + 1], riders, run.leg_speed_mps[:k + 1]),
+            Run(run.nav[k:], run.points[k:], ((), *run.riders[k + 1:]), run.leg_speed_mps[k:]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -243,6 +251,9 @@ SHARP_REASONS = {
                   "direction",
     "no leg": "its neighbour NAV item has no fixed place, so the leg between them has no "
               "direction",
+    "no clear transition": "every transition the planner may fly here meets the ground, a "
+                           "fence or a building (a loop in the steep plane of a near-reversal, "
+                           "say): the vehicle turns there its own way",
 }
 
 _LOITERS = frozenset({Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TURNS, Cmd.NAV_LOITER_TIME,
@@ -495,7 +506,10 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
     home = Home.of(mission[0])
     runs, sharp = analyse(mission, airspeed_mps, loiter_radius_m)
     plans = []
-    for r in runs:
+    todo = list(runs)
+    runs = []
+    while todo:
+        r = todo.pop(0)
         speeds = r.leg_speed_mps
         vehicles = [Vehicle(max(speeds[i], speeds[i + 1]), max_load_factor)
                     for i in range(1, len(r.points) - 1)]
@@ -504,6 +518,14 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
                                  source=f"mission items {r.nav[0]}–{r.nav[-1]}"))
         except BlockedLegError as e:
             raise e.in_mission(r.nav) from None
+        except InfeasibleError as e:
+            if e.corner is None:
+                raise
+            # that corner stays sharp; the stretches on either side are smoothed on their own
+            sharp[r.nav[e.corner]] = "no clear transition"
+            todo[:0] = [part for part in _cut(r, e.corner) if len(part.nav) >= 3]
+            continue
+        runs.append(r)
     replaced = {s: r for r in runs for s in r.nav[1:-1]}
     absorbed = set(replaced) | {s for r in runs for riders in r.riders for s in riders}
     kept = len(mission) - len(replaced)

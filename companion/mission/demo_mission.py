@@ -16,6 +16,8 @@ HOME = Home(-35.3632622, 149.1652374, 584.0)
 WAYPOINTS = ((0, 0, 100), (400, 400, 200), (1000, -1000, 250), (1600, 1000, 250),
              (600, 940, 300), (800, 860, 315))
 LEAD_IN_M = 600.0
+#: the mission item of w1: flights are compared from here on, as the real ones were (w1 to w6)
+FIRST_WAYPOINT_ITEM = 3
 
 
 def demo_mission() -> Mission:

@@ -27,6 +27,8 @@ from companion.geometry.exact import Contact, Curve, first_below, height_window,
 from companion.geometry.pieces import Piece
 from companion.planning.obstacles import Column
 
+#: How far below the ground floor a piece may reach before it breaches it (rounding), metres.
+GROUND_TOL_M = 1e-6
 #: Edge parameter slack when a crossing falls on a polygon vertex.
 VERTEX_TOL = 1e-12
 
@@ -195,7 +197,34 @@ class CircleFence:
         return self.x_m - r, self.y_m - r, self.x_m + r, self.y_m + r
 
 
-Fence = PolygonFence | CircleFence
+@dataclass(frozen=True, slots=True)
+class GroundFloor:
+    """The ground under the mission: the path must not go below ``z_m`` (by more than
+    :data:`GROUND_TOL_M`; flying at its height, as a mission that starts on the ground does, is
+    allowed). Not a MAVLink fence: the planner adds it so that no transition (a loop in a
+    steep plane, say) dives below both home and the mission's lowest point."""
+
+    z_m: float
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.z_m):
+            raise ValueError(f"ground floor must be finite, got {self.z_m}")
+
+    def first_breach(self, piece: Piece) -> Contact | None:
+        curve = Curve(piece)
+        t = first_below(curve.linear((0.0, 0.0, 1.0)), self.z_m - GROUND_TOL_M, 0.0, curve.t_end)
+        return None if t is None else curve.contact(t)
+
+    def distance(self, pts: np.ndarray) -> np.ndarray:
+        return np.maximum(pts[:, 2] - self.z_m, 0.0)
+
+    def clearance(self, piece: Piece, tol_m: float = 1e-3) -> float:
+        if self.first_breach(piece) is not None:
+            return 0.0
+        return min_along(Curve(piece), self.distance, tol_m)
+
+
+Fence = PolygonFence | CircleFence | GroundFloor
 
 
 def fence_from_item(kind: int, points: Sequence[Sequence[float]] | None = None,
@@ -214,4 +243,4 @@ def fence_from_item(kind: int, points: Sequence[Sequence[float]] | None = None,
     raise ValueError(f"not a fence command: {kind} (5001–5004)")
 
 
-__all__ = ["CircleFence", "Fence", "PolygonFence", "fence_from_item"]
+__all__ = ["CircleFence", "Fence", "GroundFloor", "PolygonFence", "fence_from_item"]

@@ -22,6 +22,11 @@ from companion.planning.vehicle import Vehicle
 
 #: Below this |q1×q2| (sine of the heading change) a corner counts as collinear or a reversal.
 COLLINEAR_SIN = 1e-9
+#: Legs this close to opposite (sine of the angle between them) fly the exact reversal's loop,
+#: which ends on −q1 (a kink of at most this many radians into the second leg): the plane of a
+#: near-reversal is ill-conditioned (level legs tilted by the Earth's curvature in a local
+#: frame have a near-vertical one, whose loops dive by a turn radius).
+NEAR_REVERSAL_SIN = 1e-3
 
 
 class Kind(str, Enum):
@@ -77,7 +82,9 @@ class Corner:
         c = cross(q1, q2)
         s = norm(c)
         beta = math.atan2(s, -dot(q1, q2))  # consistent with |q1×q2| near 0 and π
-        if s <= COLLINEAR_SIN:
+        if s <= COLLINEAR_SIN or (s <= NEAR_REVERSAL_SIN and dot(q1, q2) < 0.0):
+            if dot(q1, q2) < 0.0:
+                q2, beta = scale(q1, -1.0), 0.0
             return cls(w1, w2, w3, q1, q2, None, beta, d12, d23, vehicle.rv_m, vehicle.rv_m)
         u = scale(c, 1.0 / s)
         return cls(w1, w2, w3, q1, q2, u, beta, d12, d23, vehicle.radius_for_normal(u),
