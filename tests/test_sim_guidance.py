@@ -71,9 +71,11 @@ def test_roll_rate_is_limited_and_roll_settles() -> None:
     target = math.radians(60.0)
     rates = []
     for _ in range(200):
-        s = step(s, Command(target, 0.0, 22.0), 0.02, AIRFRAME, HOME)
+        s = step(s, Command(target, 0.0, 22.0, 0.25, math.radians(90.0)), 0.02, AIRFRAME,
+                 HOME)
         rates.append(abs(s.roll_rate_rad_s))
-    assert max(rates) <= AIRFRAME.roll_rate_max_rad_s + 1e-12
+    assert max(rates) <= math.radians(90.0) + 1e-12  # RLL2SRV_RMAX
+    assert max(rates) > math.radians(85.0)  # a 60° step saturates it
     assert s.roll_rad == pytest.approx(target, abs=math.radians(0.5))
 
 

@@ -2,8 +2,10 @@
 
 State: position (ENU metres about home), compass heading ψ (radians clockwise from north),
 equivalent airspeed, climb rate, roll angle φ and roll rate. A turn at bank φ gives
-``ψ̇ = k·g·tanφ / V`` (V the true airspeed, k = 1 for a coordinated turn); roll follows its
-command as a damped second-order system with a roll-rate limit;
+``ψ̇ = k·g·tanφ / V`` (V the true airspeed, k = 1 for a coordinated turn). Roll follows
+ArduPlane's roll controller (``AP_RollController``): the rate demanded is the bank error over
+RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, and the airframe's roll rate follows that demand with a
+first-order lag (its rate loop and inertia);
 climb rate follows its command with a first-order lag inside the climb/sink limits; true airspeed
 is the equivalent airspeed times EAS2TAS of the ISA atmosphere at the current altitude. A
 constant wind adds to the air-relative velocity. Fixed time step, semi-implicit Euler,
@@ -27,14 +29,13 @@ def _positive(name: str, value: float) -> None:
 class Airframe:
     """How the airframe answers its commands.
 
-    The defaults are the values calibrated against ArduPlane SITL's ``plane`` model
-    (``tests/test_sim_calibration.py``): a fast, lightly damped roll response (the SITL roll
-    overshoots its limit by about 5°), the turn efficiency and the airspeed ratio.
+    The defaults are the values fitted to real ArduPlane SITL flights of its ``plane`` model
+    (``benchmarks/calibrate_sim.py`` prints the fit; ``tests/test_sim_calibration.py`` holds
+    them to the flights left out of it): the lag of the roll rate behind the controller's
+    demand, the turn efficiency and the airspeed ratio.
     """
 
-    roll_natural_freq_rad_s: float = 8.0
-    roll_damping: float = 0.3
-    roll_rate_max_rad_s: float = math.radians(120.0)
+    roll_rate_lag_s: float = 0.2
     climb_time_constant_s: float = 1.0
     speed_time_constant_s: float = 3.0
     #: flown over commanded airspeed (the SITL plane holds its target about 4.5 % high)
@@ -44,9 +45,8 @@ class Airframe:
     turn_efficiency: float = 0.8
 
     def __post_init__(self) -> None:
-        for name in ("roll_natural_freq_rad_s", "roll_damping", "roll_rate_max_rad_s",
-                     "climb_time_constant_s", "speed_time_constant_s", "airspeed_ratio",
-                     "turn_efficiency"):
+        for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
+                     "airspeed_ratio", "turn_efficiency"):
             _positive(name, getattr(self, name))
 
 
@@ -68,11 +68,15 @@ CALM = Wind()
 @dataclass(frozen=True, slots=True)
 class Command:
     """What the autopilot asks of the airframe: roll (rad, right wing down positive), climb
-    rate (m/s, already inside the climb/sink limits) and equivalent airspeed (m/s)."""
+    rate (m/s, already inside the climb/sink limits) and equivalent airspeed (m/s); and the
+    roll controller's time constant (RLL2SRV_TCONST) and rate limit (RLL2SRV_RMAX, ``inf``
+    for none) that turn the roll command into a rate demand."""
 
     roll_rad: float
     climb_rate_mps: float
     eas_mps: float
+    roll_time_const_s: float = 0.25
+    roll_rate_max_rad_s: float = math.radians(90.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,11 +126,10 @@ def _toward(value: float, target: float, tau_s: float, dt_s: float) -> float:
 def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
          home_amsl_m: float, wind: Wind = CALM) -> AircraftState:
     """Advance ``state`` by ``dt_s`` seconds under ``cmd``."""
-    w = airframe.roll_natural_freq_rad_s
-    roll_accel = w * w * (cmd.roll_rad - state.roll_rad) \
-        - 2.0 * airframe.roll_damping * w * state.roll_rate_rad_s
-    p_max = airframe.roll_rate_max_rad_s
-    roll_rate = max(-p_max, min(p_max, state.roll_rate_rad_s + roll_accel * dt_s))
+    p_max = cmd.roll_rate_max_rad_s
+    rate_demand = max(-p_max, min(p_max, (cmd.roll_rad - state.roll_rad)
+                                  / cmd.roll_time_const_s))
+    roll_rate = _toward(state.roll_rate_rad_s, rate_demand, airframe.roll_rate_lag_s, dt_s)
     roll = state.roll_rad + roll_rate * dt_s
     climb = _toward(state.climb_rate_mps, cmd.climb_rate_mps, airframe.climb_time_constant_s,
                     dt_s)

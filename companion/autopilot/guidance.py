@@ -15,6 +15,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from companion.autopilot.parameters import SITL_PLANE, with_renamed
 from companion.errors import InputError
 from companion.planning.atmosphere import G_MPS2
 
@@ -29,75 +30,95 @@ _XTRACK_I_CLIP_RAD = 0.1
 _MIN_ROLL_LIMIT_RAD = math.radians(25.0)
 
 
+_SITL = SITL_PLANE
+
+#: ArduPlaneParams field ← ArduPlane parameter name
+_FIELDS = {
+    "airspeed_cruise_mps": "AIRSPEED_CRUISE", "airspeed_min_mps": "AIRSPEED_MIN",
+    "airspeed_max_mps": "AIRSPEED_MAX", "roll_limit_deg": "ROLL_LIMIT_DEG",
+    "navl1_period_s": "NAVL1_PERIOD", "navl1_damping": "NAVL1_DAMPING",
+    "navl1_xtrack_i": "NAVL1_XTRACK_I", "loiter_bank_limit_deg": "NAVL1_LIM_BANK",
+    "wp_radius_m": "WP_RADIUS", "wp_max_radius_m": "WP_MAX_RADIUS",
+    "wp_loiter_radius_m": "WP_LOITER_RAD", "roll_time_const_s": "RLL2SRV_TCONST",
+    "roll_rate_max_deg_s": "RLL2SRV_RMAX", "climb_max_mps": "TECS_CLMB_MAX",
+    "sink_max_mps": "TECS_SINK_MAX", "tecs_time_const_s": "TECS_TIME_CONST",
+    "alt_slope_min_m": "ALT_SLOPE_MIN", "alt_slope_threshold_m": "ALT_SLOPE_MAXHGT",
+}
+
+
 @dataclass(frozen=True, slots=True)
 class ArduPlaneParams:
     """The ArduPlane parameters the guidance uses (ArduPilot names in the docstrings).
 
-    Defaults are ArduPlane's, except ``navl1_period_s`` (SITL's ``plane`` model ships 15 s).
+    Defaults are those of ArduPilot's SITL ``plane`` model (``parameters.SITL_PLANE``), the
+    aircraft the simulator is calibrated on.
     """
 
-    airspeed_cruise_mps: float = 22.0  #: AIRSPEED_CRUISE (EAS)
-    airspeed_min_mps: float = 10.0  #: AIRSPEED_MIN
-    airspeed_max_mps: float = 30.0  #: AIRSPEED_MAX
-    roll_limit_deg: float = 65.0  #: ROLL_LIMIT_DEG
-    navl1_period_s: float = 15.0  #: NAVL1_PERIOD
-    navl1_damping: float = 0.75  #: NAVL1_DAMPING
-    navl1_xtrack_i: float = 0.02  #: NAVL1_XTRACK_I
-    wp_radius_m: float = 50.0  #: WP_RADIUS
-    wp_max_radius_m: float = 0.0  #: WP_MAX_RADIUS (0: off)
-    climb_max_mps: float = 5.0  #: TECS_CLMB_MAX
-    sink_max_mps: float = 5.0  #: TECS_SINK_MAX
-    tecs_time_const_s: float = 5.0  #: TECS_TIME_CONST
+    airspeed_cruise_mps: float = _SITL["AIRSPEED_CRUISE"]  #: AIRSPEED_CRUISE (EAS)
+    airspeed_min_mps: float = _SITL["AIRSPEED_MIN"]  #: AIRSPEED_MIN
+    airspeed_max_mps: float = _SITL["AIRSPEED_MAX"]  #: AIRSPEED_MAX
+    roll_limit_deg: float = _SITL["ROLL_LIMIT_DEG"]  #: ROLL_LIMIT_DEG
+    navl1_period_s: float = _SITL["NAVL1_PERIOD"]  #: NAVL1_PERIOD
+    navl1_damping: float = _SITL["NAVL1_DAMPING"]  #: NAVL1_DAMPING
+    navl1_xtrack_i: float = _SITL["NAVL1_XTRACK_I"]  #: NAVL1_XTRACK_I
+    loiter_bank_limit_deg: float = _SITL["NAVL1_LIM_BANK"]  #: NAVL1_LIM_BANK (0: off)
+    wp_radius_m: float = _SITL["WP_RADIUS"]  #: WP_RADIUS
+    wp_max_radius_m: float = _SITL["WP_MAX_RADIUS"]  #: WP_MAX_RADIUS (0: off)
+    wp_loiter_radius_m: float = _SITL["WP_LOITER_RAD"]  #: WP_LOITER_RAD (< 0: counter-clockwise)
+    roll_time_const_s: float = _SITL["RLL2SRV_TCONST"]  #: RLL2SRV_TCONST
+    roll_rate_max_deg_s: float = _SITL["RLL2SRV_RMAX"]  #: RLL2SRV_RMAX (0: no limit)
+    climb_max_mps: float = _SITL["TECS_CLMB_MAX"]  #: TECS_CLMB_MAX
+    sink_max_mps: float = _SITL["TECS_SINK_MAX"]  #: TECS_SINK_MAX
+    tecs_time_const_s: float = _SITL["TECS_TIME_CONST"]  #: TECS_TIME_CONST
     #: lag of the flown height behind the height demand (not a parameter: TECS's demand
     #: filter and pitch loop together, calibrated on SITL climbs)
     tecs_height_lag_s: float = 3.2
-    alt_slope_min_m: float = 15.0  #: ALT_SLOPE_MIN (GLIDE_SLOPE_MIN)
-    alt_slope_threshold_m: float = 5.0  #: GLIDE_SLOPE_THR
+    alt_slope_min_m: float = _SITL["ALT_SLOPE_MIN"]  #: ALT_SLOPE_MIN
+    alt_slope_threshold_m: float = _SITL["ALT_SLOPE_MAXHGT"]  #: ALT_SLOPE_MAXHGT
     home_amsl_m: float = 584.0  #: home altitude above mean sea level (SITL's CMAC)
 
     def __post_init__(self) -> None:
         for name in ("airspeed_cruise_mps", "airspeed_min_mps", "airspeed_max_mps",
                      "roll_limit_deg", "navl1_period_s", "navl1_damping", "climb_max_mps",
-                     "sink_max_mps", "tecs_time_const_s", "tecs_height_lag_s"):
+                     "sink_max_mps", "tecs_time_const_s", "tecs_height_lag_s",
+                     "roll_time_const_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise InputError(f"must be a positive number, got {v}", field=name)
         for name in ("navl1_xtrack_i", "wp_radius_m", "wp_max_radius_m", "alt_slope_min_m",
-                     "alt_slope_threshold_m"):
+                     "alt_slope_threshold_m", "roll_rate_max_deg_s", "loiter_bank_limit_deg"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise InputError(f"must be a number ≥ 0, got {v}", field=name)
+        if not math.isfinite(self.wp_loiter_radius_m):
+            raise InputError("must be finite", field="wp_loiter_radius_m")
         if not math.isfinite(self.home_amsl_m):
             raise InputError("must be finite", field="home_amsl_m")
         if self.roll_limit_deg >= 89.0:
             raise InputError("must be below 89°", field="roll_limit_deg")
 
     @classmethod
-    def from_autopilot(cls, params: Mapping[str, float | None], **overrides: float
+    def from_autopilot(cls, params: Mapping[str, float | None],
+                       defaults: Mapping[str, float] = SITL_PLANE, **overrides: float
                        ) -> ArduPlaneParams:
-        """From parameters as ArduPlane names them (missing or ``None`` ones keep defaults;
-        the pre-4.5 names TRIM_ARSPD_CM and LIM_ROLL_CD are understood too)."""
-        names = {
-            "AIRSPEED_CRUISE": "airspeed_cruise_mps", "AIRSPEED_MIN": "airspeed_min_mps",
-            "AIRSPEED_MAX": "airspeed_max_mps", "ROLL_LIMIT_DEG": "roll_limit_deg",
-            "NAVL1_PERIOD": "navl1_period_s", "NAVL1_DAMPING": "navl1_damping",
-            "NAVL1_XTRACK_I": "navl1_xtrack_i", "WP_RADIUS": "wp_radius_m",
-            "WP_MAX_RADIUS": "wp_max_radius_m", "TECS_CLMB_MAX": "climb_max_mps",
-            "TECS_SINK_MAX": "sink_max_mps", "TECS_TIME_CONST": "tecs_time_const_s",
-            "ALT_SLOPE_MIN": "alt_slope_min_m", "GLIDE_SLOPE_MIN": "alt_slope_min_m",
-            "GLIDE_SLOPE_THR": "alt_slope_threshold_m",
-        }
-        kw: dict[str, float] = {}
-        if params.get("TRIM_ARSPD_CM") is not None:
-            kw["airspeed_cruise_mps"] = float(params["TRIM_ARSPD_CM"]) / 100.0
-        if params.get("LIM_ROLL_CD") is not None:
-            kw["roll_limit_deg"] = float(params["LIM_ROLL_CD"]) / 100.0
-        for ap_name, field in names.items():
-            value = params.get(ap_name)
-            if value is not None:
-                kw[field] = float(value)
+        """From parameters as ArduPlane names them (the pre-4.5 names too); a missing or
+        ``None`` one takes its value from ``defaults`` (the SITL ``plane`` model's unless
+        given: pass ``parameters.resolve`` output to use the firmware defaults, named)."""
+        have = with_renamed(params)
+        kw: dict[str, float] = {field: float(have.get(name, defaults[name]))
+                                for field, name in _FIELDS.items()}
         kw.update(overrides)
         return cls(**kw)
+
+    def to_autopilot(self) -> dict[str, float]:
+        """The ArduPlane parameters these values stand for."""
+        return {name: float(getattr(self, field)) for field, name in _FIELDS.items()}
+
+    @property
+    def roll_rate_max_rad_s(self) -> float:
+        """RLL2SRV_RMAX in rad/s, ``inf`` when 0 (no limit)."""
+        r = self.roll_rate_max_deg_s
+        return math.radians(r) if r > 0.0 else math.inf
 
     @property
     def k_l1(self) -> float:
@@ -197,6 +218,104 @@ def l1_waypoint(prev_wp: NE, next_wp: NE, pos: NE, ground_vel: NE, yaw_rad: floa
     nu = max(-math.pi / 2, min(math.pi / 2, nu))
     accel = params.k_l1 * gs * gs / l1 * math.sin(nu)
     return L1Output(accel, l1, xtrack, nu), L1State(xtrack_i, last_nu)
+
+
+def loiter_radius_m(radius_m: float, eas2tas: float, target_airspeed_mps: float,
+                    params: ArduPlaneParams) -> float:
+    """The radius the circle controller flies for a commanded ``radius_m``
+    (``AP_L1_Control::loiter_radius``): ``radius·EAS2TAS²``, unless NAVL1_LIM_BANK is set and
+    the sea-level radius for that bank at the target airspeed is smaller than ``radius_m``;
+    then the larger of that radius scaled by EAS2TAS² and ``radius_m``."""
+    bank = max(0.0, min(89.0, params.loiter_bank_limit_deg))
+    scale = eas2tas * eas2tas
+    accel = math.tan(math.radians(bank)) * G_MPS2
+    if bank == 0.0 or target_airspeed_mps == 0.0 or accel == 0.0:
+        return radius_m * scale
+    sea_level = target_airspeed_mps**2 / accel
+    if sea_level > radius_m:
+        return radius_m * scale
+    return max(sea_level * scale, radius_m)
+
+
+@dataclass(frozen=True, slots=True)
+class LoiterOutput:
+    lateral_accel_mps2: float  #: positive: turn right
+    circling: bool  #: the circle mode is flying (``reached_loiter_target``)
+    crosstrack_m: float  #: distance outside the circle (negative: inside)
+
+
+def l1_loiter(center: NE, radius_m: float, direction: int, pos: NE, ground_vel: NE,
+              yaw_rad: float, state: L1State, params: ArduPlaneParams
+              ) -> tuple[LoiterOutput, L1State]:
+    """One update of the circle controller (``AP_L1_Control::update_loiter``) about
+    ``center`` at the already scaled ``radius_m``, ``direction`` +1 clockwise, −1 counter.
+
+    Capture: the L1 law toward the centre. Circle: a radial PD loop (ω = 2π/T, gains ω² and
+    2ζω) plus the centripetal feed-forward ``V_t²/max(R/2, R + e)``. The circle mode takes
+    over where its demand, in the loiter direction, exceeds the capture's, or inside the
+    circle."""
+    omega = 2.0 * math.pi / params.navl1_period_s
+    kx, kv = omega * omega, 2.0 * params.navl1_damping * omega
+    gs = max(math.hypot(*ground_vel), 1.0)
+    l1 = params.l1_distance_m(gs)
+    a_air = (pos[0] - center[0], pos[1] - center[1])
+    dist = math.hypot(*a_air)
+    if dist > 0.1:
+        unit = (a_air[0] / dist, a_air[1] / dist)
+    elif math.hypot(*ground_vel) < 0.1:
+        unit = (math.cos(yaw_rad), math.sin(yaw_rad))
+    else:
+        v = math.hypot(*ground_vel)
+        unit = (ground_vel[0] / v, ground_vel[1] / v)
+    xtrack_vel_cap = cross(unit, ground_vel)
+    ltrack_vel_cap = -dot(ground_vel, unit)
+    nu = math.atan2(xtrack_vel_cap, ltrack_vel_cap)
+    target_bearing = math.atan2(-a_air[1], -a_air[0])
+    limit = 0.9 * math.pi
+    if (abs(nu) > limit and abs(state.last_nu) > limit
+            and abs(math.remainder(target_bearing - yaw_rad, 2.0 * math.pi)) > math.radians(120)
+            and nu * state.last_nu < 0.0):
+        nu = state.last_nu
+    last_nu = nu
+    nu = max(-math.pi / 2, min(math.pi / 2, nu))
+    accel_cap = params.k_l1 * gs * gs / l1 * math.sin(nu)
+    xtrack_circ = dist - radius_m
+    pd = xtrack_circ * kx - ltrack_vel_cap * kv
+    vel_tangent = xtrack_vel_cap * direction
+    if ltrack_vel_cap < 0.0 and vel_tangent < 0.0:
+        pd = max(pd, 0.0)
+    centripetal = vel_tangent * vel_tangent / max(0.5 * radius_m, radius_m + xtrack_circ)
+    accel_circ = direction * (pd + centripetal)
+    if xtrack_circ > 0.0 and direction * accel_cap < direction * accel_circ:
+        out = LoiterOutput(accel_cap, False, xtrack_circ)
+    else:
+        out = LoiterOutput(accel_circ, True, xtrack_circ)
+    return out, L1State(state.xtrack_i, last_nu)
+
+
+def heading_lined_up(center: NE, radius_m: float, direction: int, pos: NE, target: NE,
+                     circles_done: int) -> bool:
+    """``ModeLoiter::isHeadingLinedUp``: the circle's tangent heading at the aircraft's
+    bearing from the centre points at ``target`` within ±10°, widened by 10° per circle
+    done (if the target is inside the circle, the heading where the circle would reach it)."""
+    if radius_m <= 0.0:
+        return True
+    rel = (pos[0] - center[0], pos[1] - center[1])
+    d = math.hypot(*rel)
+    projected = (rel[0] / d * radius_m, rel[1] / d * radius_m) if d > 0.0 else (radius_m, 0.0)
+    tgt = (target[0] - center[0], target[1] - center[1])
+    tgt_dist = math.hypot(*tgt)
+    if tgt_dist <= 0.0:
+        return True
+    if tgt_dist >= radius_m:
+        bearing = math.atan2(tgt[1] - projected[1], tgt[0] - projected[0])
+    else:
+        segment = 2.0 * math.asin((radius_m - tgt_dist) / (2.0 * radius_m))
+        bearing = math.atan2(tgt[1], tgt[0]) + (math.pi / 2 - segment) * direction
+    heading = math.atan2(projected[1], projected[0]) + math.pi / 2 * direction
+    # ArduPlane compares whole centidegrees
+    err_cd = int(math.degrees(math.remainder(bearing - heading, 2.0 * math.pi)) * 100.0)
+    return abs(err_cd) <= 1000 + 1000 * circles_done
 
 
 def roll_command_rad(lateral_accel_mps2: float, pitch_rad: float, eas_mps: float,

@@ -1,7 +1,8 @@
 """Fly a mission the way ArduPlane's AUTO mode does, in the point-mass model.
 
 Items are ``NavWaypoint`` (MAV_CMD_NAV_WAYPOINT, ENU metres about home, param2 acceptance and
-param3 pass radius), ``ChangeSpeed`` (MAV_CMD_DO_CHANGE_SPEED) and ``Jump`` (MAV_CMD_DO_JUMP).
+param3 pass radius), ``LoiterTurns`` (MAV_CMD_NAV_LOITER_TURNS, flown by ArduPlane's circle
+controller: ``verify_loiter_turns``, ``loiter_angle_update``, ``update_loiter``), ``ChangeSpeed`` (MAV_CMD_DO_CHANGE_SPEED) and ``Jump`` (MAV_CMD_DO_JUMP).
 As in AP_Mission, the DO commands that follow a NAV command run as soon as that NAV command
 starts, and a DO_JUMP redirects the search for the next NAV command until its repeat count is
 used up. The navigation runs at ArduPlane's 10 Hz (``navigate``), the airframe at ``physics_hz``.
@@ -42,6 +43,43 @@ class NavWaypoint:
 
 
 @dataclass(frozen=True, slots=True)
+class LoiterTurns:
+    """MAV_CMD_NAV_LOITER_TURNS about ``position`` as ArduPilot stores it (``AP_Mission``):
+    ``turns`` whole (up to 255) or, below one, in 1/256 turn; ``radius_m`` whole metres (above
+    255 m in tens); ``ccw`` from a negative param3; ``xtrack`` from param4 > 0 (the next leg
+    starts where the loiter ends, not at the centre). Use :meth:`from_params`."""
+
+    position: Vec3
+    turns: float
+    radius_m: float
+    ccw: bool = False
+    xtrack: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", vec(self.position))
+        if not all(math.isfinite(c) for c in self.position):
+            raise InputError("loiter centre must be finite", field="position")
+        for name in ("turns", "radius_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InputError(f"must be a number ≥ 0, got {v}", field=name)
+
+    @classmethod
+    def from_params(cls, position: Sequence[float], param1: float, param3: float,
+                    param4: float) -> LoiterTurns:
+        """From the MAVLink item's params, quantised the way ArduPilot keeps them."""
+        if not all(math.isfinite(v) for v in (param1, param3, param4)):
+            raise InputError("LOITER_TURNS params must be finite", field="param1")
+        if 0.0 < param1 < 1.0:
+            turns = int(param1 * 256.0) / 256.0
+        else:
+            turns = float(int(max(0.0, min(255.0, param1))))
+        r = abs(param3)
+        radius = float(int(r)) if r <= 255.0 else float(int(min(255.0, r * 0.1)) * 10)
+        return cls(tuple(position), turns, radius, param3 < 0.0, param4 > 0.0)
+
+
+@dataclass(frozen=True, slots=True)
 class ChangeSpeed:
     """MAV_CMD_DO_CHANGE_SPEED (airspeed): ``speed_mps`` within AIRSPEED_MIN..MAX, or −2 for
     the cruise airspeed again; anything else is ignored, as ArduPlane does."""
@@ -65,7 +103,8 @@ class OtherCommand:
     command: int
 
 
-MissionItem = NavWaypoint | ChangeSpeed | Jump | OtherCommand
+NavItem = NavWaypoint | LoiterTurns
+MissionItem = NavWaypoint | LoiterTurns | ChangeSpeed | Jump | OtherCommand
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,6 +146,29 @@ def _ne(p: Sequence[float]) -> gd.NE:
     return (p[1], p[0])
 
 
+def _bearing_cd(a: gd.NE, b: gd.NE) -> int:
+    """Bearing a → b in whole centidegrees 0..35999, as ArduPilot keeps target bearings."""
+    return int(math.degrees(gd.bearing_rad(a, b)) * 100.0) % 36000
+
+
+#: ArduPlane's LOITER_RADIUS_DEFAULT, used when WP_LOITER_RAD is within ±1 m
+LOITER_RADIUS_DEFAULT_M = 60.0
+
+
+@dataclass(slots=True)
+class _LoiterProgress:
+    """``plane.loiter``: the angle counted (centidegrees), the turns asked for, whether the
+    circle was reached (``start_time_ms``) and the turns are still to do
+    (``condition_value``)."""
+
+    direction: int = 1
+    sum_cd: int = 0
+    total_cd: int = 0
+    old_bearing_cd: int = 0
+    started: bool = False
+    turns_pending: bool = True
+
+
 class _Mission:
     """AP_Mission's walk over the items: the next NAV item, following DO_JUMPs."""
 
@@ -117,7 +179,7 @@ class _Mission:
             if isinstance(it, Jump) and not 0 <= it.target < len(self.items):
                 raise InputError(f"jump target {it.target} is not an item index",
                                  field=f"items[{i}]")
-            if not isinstance(it, (NavWaypoint, ChangeSpeed, Jump, OtherCommand)):
+            if not isinstance(it, (NavWaypoint, LoiterTurns, ChangeSpeed, Jump, OtherCommand)):
                 raise InputError(f"unsupported item {it!r}", field=f"items[{i}]")
 
     def next_nav(self, start: int, consume: bool) -> int | None:
@@ -128,7 +190,7 @@ class _Mission:
             if i >= len(self.items):
                 return None
             it = self.items[i]
-            if isinstance(it, NavWaypoint):
+            if isinstance(it, (NavWaypoint, LoiterTurns)):
                 if consume:
                     self.jumps_done = done
                 return i
@@ -144,7 +206,7 @@ class _Mission:
     def do_items_after(self, nav_index: int) -> list[MissionItem]:
         out = []
         for it in self.items[nav_index + 1:]:
-            if isinstance(it, (NavWaypoint, Jump)):
+            if isinstance(it, (NavWaypoint, LoiterTurns, Jump)):
                 break
             out.append(it)
         return out
@@ -169,12 +231,22 @@ class _Auto:
         self.alt_offset = 0.0
         self.turn_angle = 90.0
         self.current = -1
+        self.loiter = _LoiterProgress()
+        #: the last controller update's bearing from the aircraft to its target, centidegrees
+        self.target_bearing_cd = 0
+        #: the circle controller is circling (``reached_loiter_target``)
+        self.circling = False
 
     def start_nav(self, index: int, state: AircraftState) -> None:
-        """``start_command`` for a NAV_WAYPOINT (``set_next_WP``), then its DO commands."""
+        """``start_command`` for a NAV_WAYPOINT or NAV_LOITER_TURNS (``set_next_WP``,
+        ``do_loiter_turns``), then its DO commands."""
         wp = self.mission.items[index]
-        assert isinstance(wp, NavWaypoint)
+        assert isinstance(wp, (NavWaypoint, LoiterTurns))
         self.current = index
+        self.loiter = _LoiterProgress()
+        if isinstance(wp, LoiterTurns):
+            self.loiter.direction = -1 if wp.ccw else 1
+            self.loiter.total_cd = int(wp.turns * 36000)
         pos_ne = _ne(state.position)
         if self.next_wp_crosstrack:
             self.prev_ne, self.prev_alt = self.next_ne, self.next_alt
@@ -204,20 +276,40 @@ class _Auto:
         pb = float(int(min(255.0, wp.pass_m)))
         return (self.next_ne[0] + pb * math.cos(brg), self.next_ne[1] + pb * math.sin(brg))
 
-    def steer(self, state: AircraftState, dt_s: float) -> tuple[float, ItemReached | None]:
-        """``verify_nav_wp``: one L1 update (the roll command) and the acceptance check."""
-        params, home = self.params, self.params.home_amsl_m
-        wp = self.mission.items[self.current]
-        assert isinstance(wp, NavWaypoint)
+    def _roll(self, state: AircraftState, lateral_accel_mps2: float) -> float:
+        ve, vn, vu = state.ground_velocity(self.params.home_amsl_m, self.airframe, self.wind)
+        tas = state.tas_mps(self.params.home_amsl_m, self.airframe)
+        pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
+        return gd.roll_command_rad(lateral_accel_mps2, pitch, state.eas_mps, self.params)
+
+    def _waypoint_law(self, state: AircraftState, target: gd.NE, dt_s: float) -> float:
+        """``update_waypoint`` toward ``target`` from the leg start; the roll command."""
         pos_ne = _ne(state.position)
-        ve, vn, vu = state.ground_velocity(home, self.airframe, self.wind)
-        target = self._target(wp)
+        ve, vn, _ = state.ground_velocity(self.params.home_amsl_m, self.airframe, self.wind)
         leg_start = self.prev_ne if self.crosstrack else pos_ne
         out, self.l1 = gd.l1_waypoint(leg_start, target, pos_ne, (vn, ve), state.heading_rad,
-                                      self.l1, params, dt_s)
-        tas = state.tas_mps(home, self.airframe)
-        pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
-        roll = gd.roll_command_rad(out.lateral_accel_mps2, pitch, state.eas_mps, params)
+                                      self.l1, self.params, dt_s)
+        self.target_bearing_cd = _bearing_cd(pos_ne, target)
+        self.circling = False
+        return self._roll(state, out.lateral_accel_mps2)
+
+    def steer(self, state: AircraftState, dt_s: float) -> tuple[float, ItemReached | None]:
+        """One navigation update: the roll command and whether the item is done."""
+        wp = self.mission.items[self.current]
+        if isinstance(wp, LoiterTurns):
+            return self._steer_loiter(wp, state, dt_s)
+        assert isinstance(wp, NavWaypoint)
+        return self._steer_waypoint(wp, state, dt_s)
+
+    def _steer_waypoint(self, wp: NavWaypoint, state: AircraftState, dt_s: float
+                        ) -> tuple[float, ItemReached | None]:
+        """``verify_nav_wp``: one L1 update (the roll command) and the acceptance check."""
+        params, home = self.params, self.params.home_amsl_m
+        pos_ne = _ne(state.position)
+        target = self._target(wp)
+        roll = self._waypoint_law(state, target, dt_s)
+        l1_distance = params.l1_distance_m(
+            math.hypot(*state.ground_velocity(home, self.airframe, self.wind)[:2]))
         wp_dist = math.dist(pos_ne, target)
         max_radius = params.wp_max_radius_m
         if max_radius > 0.0 and math.dist(pos_ne, self.next_ne) > max_radius:
@@ -225,13 +317,83 @@ class _Auto:
                 self.prev_ne = pos_ne  # turn back for it
             return roll, None
         accept = gd.acceptance_radius_m(wp.acceptance_m, wp.pass_m, params.wp_radius_m,
-                                        self.turn_angle, out.l1_distance_m,
+                                        self.turn_angle, l1_distance,
                                         eas2tas(home + state.up_m))
         if wp_dist <= accept:
             return roll, ItemReached(state.t_s, self.current, wp_dist, False)
         if gd.past_finish_line(self.prev_ne, target, pos_ne):
             return roll, ItemReached(state.t_s, self.current, wp_dist, True)
         return roll, None
+
+    def _loiter_angle_update(self) -> None:
+        """``loiter_angle_update``: the angle turned about the centre, from the change of the
+        last update's bearing to it, counted once the circle is reached."""
+        lp = self.loiter
+        if lp.sum_cd == 0 and not self.circling:
+            delta = 0
+        elif lp.sum_cd == 0:
+            delta = 1
+        else:
+            delta = self.target_bearing_cd - lp.old_bearing_cd
+        lp.old_bearing_cd = self.target_bearing_cd
+        delta = (delta + 18000) % 36000 - 18000
+        lp.sum_cd += delta * lp.direction
+
+    def _steer_loiter(self, wp: LoiterTurns, state: AircraftState, dt_s: float
+                      ) -> tuple[float, ItemReached | None]:
+        """``verify_loiter_turns``: to the circle as to a waypoint while farther than three
+        radii (``update_loiter_update_nav``), then the circle controller; once the turns are
+        done and the heading lines up with the next NAV item, done (with the xtrack exit the
+        next leg starts here)."""
+        params, home = self.params, self.params.home_amsl_m
+        lp = self.loiter
+        self._loiter_angle_update()
+        pos_ne = _ne(state.position)
+        radius = wp.radius_m
+        if radius <= 1.0:
+            radius = abs(params.wp_loiter_radius_m)
+            if abs(radius) <= 1.0:
+                radius = LOITER_RADIUS_DEFAULT_M
+            lp.direction = -1 if wp.ccw or params.wp_loiter_radius_m < 0.0 else 1
+        scaled = gd.loiter_radius_m(radius, eas2tas(home + state.up_m), self.speed_target,
+                                    params)
+        if not lp.started and self.crosstrack and math.dist(pos_ne, self.next_ne) > 3 * scaled:
+            roll = self._waypoint_law(state, self.next_ne, dt_s)
+        else:
+            ve, vn, _ = state.ground_velocity(home, self.airframe, self.wind)
+            out, self.l1 = gd.l1_loiter(self.next_ne, scaled, lp.direction, pos_ne, (vn, ve),
+                                        state.heading_rad, self.l1, params)
+            self.target_bearing_cd = _bearing_cd(pos_ne, self.next_ne)
+            self.circling = out.circling
+            roll = self._roll(state, out.lateral_accel_mps2)
+        if not lp.started and (self.circling or gd.line_proportion(
+                self.prev_ne, self.next_ne, pos_ne) > 1.0):
+            lp.started = True
+        done = False
+        if not self.circling:
+            pass
+        elif lp.turns_pending:
+            if lp.sum_cd > lp.total_cd and lp.sum_cd > 1:
+                lp.turns_pending = False
+                lp.sum_cd = 0
+                done = self._lined_up(scaled, pos_ne)
+        else:
+            done = self._lined_up(scaled, pos_ne)
+        if not done:
+            return roll, None
+        reached = ItemReached(state.t_s, self.current, math.dist(pos_ne, self.next_ne), False)
+        if wp.xtrack:
+            self.next_ne, self.next_alt = pos_ne, state.up_m
+        return roll, reached
+
+    def _lined_up(self, radius_m: float, pos_ne: gd.NE) -> bool:
+        """``verify_loiter_heading``: lined up with the next NAV item (done if none)."""
+        after = self.mission.next_nav(self.current + 1, consume=False)
+        if after is None:
+            return True
+        target = _ne(self.mission.items[after].position)
+        return gd.heading_lined_up(self.next_ne, radius_m, self.loiter.direction, pos_ne,
+                                   target, abs(self.loiter.sum_cd) // 36000)
 
     def climb(self, state: AircraftState, dt_s: float) -> float:
         """``adjust_altitude_target`` and the TECS climb-rate demand."""
@@ -283,7 +445,8 @@ class AutoFlight:
         self.auto.start_nav(nav, start)
         self.reached: list[ItemReached] = []
         self.completed = False
-        self._command = Command(0.0, 0.0, self.auto.speed_target)
+        self._command = Command(0.0, 0.0, self.auto.speed_target, params.roll_time_const_s,
+                                params.roll_rate_max_rad_s)
         self._navigate()
 
     @property
@@ -343,7 +506,9 @@ class AutoFlight:
                 self.completed = True
                 return
             auto.start_nav(nxt, state)
-        self._command = Command(roll, auto.climb(state, nav_dt), auto.speed_target)
+        p = self.params
+        self._command = Command(roll, auto.climb(state, nav_dt), auto.speed_target,
+                                p.roll_time_const_s, p.roll_rate_max_rad_s)
 
 
 def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: gd.ArduPlaneParams,
