@@ -15,8 +15,8 @@ with a bank margin). Along a densified arc the look-ahead decides the rest:
 * points are spaced so that the chord sagitta stays within ``sagitta_m`` and, with param2 in
   use, no farther apart than the acceptance radius.
 
-All of this is pure arithmetic; ``tests/test_sim_fidelity.py`` flies the result in the
-simulator.
+All of this is pure arithmetic; how well the result will be flown is not guessed here but
+predicted by flying it (:mod:`companion.autopilot.predict`, which ``sync`` reports).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from companion.autopilot.parameters import ARDUPLANE_DEFAULTS, PX4_DEFAULTS, with_renamed
 from companion.errors import InputError
 from companion.geometry.pieces import Piece
 from companion.geometry.vec import Vec3
@@ -65,19 +66,19 @@ class GuidanceSettings:
     @classmethod
     def from_ardupilot(cls, params: Mapping[str, float]) -> GuidanceSettings:
         """From AIRSPEED_CRUISE, ROLL_LIMIT_DEG, NAVL1_PERIOD, NAVL1_DAMPING, WP_RADIUS
-        (ArduPlane's defaults for any that are missing)."""
-        return cls("ardupilot", float(params.get("AIRSPEED_CRUISE", 22.0)),
-                   float(params.get("ROLL_LIMIT_DEG", 65.0)),
-                   float(params.get("NAVL1_PERIOD", 17.0)),
-                   float(params.get("NAVL1_DAMPING", 0.75)),
-                   float(params.get("WP_RADIUS", 90.0)))
+        (ArduPlane's firmware defaults, ``parameters.ARDUPLANE_DEFAULTS``, for any that are
+        missing: ``parameters.resolve`` names them)."""
+        p = {**ARDUPLANE_DEFAULTS, **with_renamed(params)}
+        return cls("ardupilot", p["AIRSPEED_CRUISE"], p["ROLL_LIMIT_DEG"], p["NAVL1_PERIOD"],
+                   p["NAVL1_DAMPING"], p["WP_RADIUS"])
 
     @classmethod
     def from_px4(cls, params: Mapping[str, float]) -> GuidanceSettings:
-        """From FW_AIRSPD_TRIM, FW_R_LIM, NPFG_PERIOD, NPFG_DAMPING (PX4 defaults)."""
-        return cls("px4", float(params.get("FW_AIRSPD_TRIM", 15.0)),
-                   float(params.get("FW_R_LIM", 50.0)), float(params.get("NPFG_PERIOD", 10.0)),
-                   float(params.get("NPFG_DAMPING", 0.7)))
+        """From FW_AIRSPD_TRIM, FW_R_LIM, NPFG_PERIOD, NPFG_DAMPING (PX4's defaults,
+        ``parameters.PX4_DEFAULTS``, for any that are missing)."""
+        p = {**PX4_DEFAULTS, **{k: float(v) for k, v in params.items() if v is not None}}
+        return cls("px4", p["FW_AIRSPD_TRIM"], p["FW_R_LIM"], p["NPFG_PERIOD"],
+                   p["NPFG_DAMPING"])
 
     @property
     def period_name(self) -> str:
@@ -157,15 +158,10 @@ def derive(settings: GuidanceSettings, altitude_amsl_m: float = 0.0,
         fixes.append(f"{p} {period:g} s limits the turn to {a_l1:.1f} m/s² "
                      f"(radius {radius:.0f} m); lowering it lets the bank limit decide")
     if crosstrack_ok:
-        verdict = (f"{p} {period:g} s: look-ahead {l1:.0f} m ≤ turn radius {radius:.0f} m; "
-                   f"arcs are followed within a few metres")
+        verdict = f"{p} {period:g} s: look-ahead {l1:.0f} m ≤ turn radius {radius:.0f} m"
     else:
         verdict = (f"{p} {period:g} s: look-ahead {l1:.0f} m is longer than the turn radius "
-                   f"{radius:.0f} m, so the aircraft swings outside every arc (cross-track "
-                   f"errors of 5–20 m)")
-        if acceptance:
-            verdict += (f"; with param2 = {acceptance} m on every point the corners are still "
-                        f"flown within about 5 m of the plan")
+                   f"{radius:.0f} m, so the aircraft swings outside the arcs")
     return GuidancePlan(v, l1, a_l1, a_l1 * CAPTURE_SIN, a_bank, radius, limited_by,
                         acceptance, spacing, crosstrack_ok, verdict, tuple(fixes))
 

@@ -106,6 +106,21 @@ class OtherCommand:
 NavItem = NavWaypoint | LoiterTurns
 MissionItem = NavWaypoint | LoiterTurns | ChangeSpeed | Jump | OtherCommand
 
+#: the MAV_CMD numbers of the NAV commands the model flies
+NAV_WAYPOINT, NAV_LOITER_TURNS = 16, 18
+
+
+def nav_item(command: int, param1: float, param2: float, param3: float, param4: float,
+             position: Sequence[float]) -> NavItem:
+    """The model's item for a NAV_WAYPOINT or NAV_LOITER_TURNS at ``position`` (ENU metres,
+    up above home), its params as the vehicle stores them."""
+    if command == NAV_WAYPOINT:
+        return NavWaypoint(tuple(position), max(0.0, param2), max(0.0, param3))
+    if command == NAV_LOITER_TURNS:
+        return LoiterTurns.from_params(position, param1, param3, param4)
+    raise InputError(f"command {command} is not a NAV command the model flies",
+                     field="command")
+
 
 @dataclass(frozen=True, slots=True)
 class TrackSample:

@@ -64,9 +64,10 @@ ARDUPLANE_RENAMED: tuple[tuple[str, str, float], ...] = (
 #: what ``sync`` reads: planning (radius, param2) and the predicted flight
 GUIDANCE_PARAMETERS: Mapping[str, tuple[str, ...]] = MappingProxyType({
     "ardupilot": ("AIRSPEED_CRUISE", "AIRSPEED_MIN", "AIRSPEED_MAX", "ROLL_LIMIT_DEG",
-                  "NAVL1_PERIOD", "NAVL1_DAMPING", "NAVL1_XTRACK_I", "WP_RADIUS",
+                  "NAVL1_PERIOD", "NAVL1_DAMPING", "NAVL1_XTRACK_I", "NAVL1_LIM_BANK", "WP_RADIUS",
                   "WP_MAX_RADIUS", "WP_LOITER_RAD", "RLL2SRV_TCONST", "RLL2SRV_RMAX",
-                  "TECS_CLMB_MAX", "TECS_SINK_MAX", "TECS_TIME_CONST", "ALT_SLOPE_MIN"),
+                  "TECS_CLMB_MAX", "TECS_SINK_MAX", "TECS_TIME_CONST", "ALT_SLOPE_MIN",
+                  "ALT_SLOPE_MAXHGT"),
     "px4": tuple(PX4_DEFAULTS),
 })
 

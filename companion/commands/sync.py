@@ -2,8 +2,13 @@
 will fly it, densify, push it verified (backup, write, read back, restore on failure).
 
 The planning radius, the densified point spacing and every point's acceptance radius come from
-the guidance parameters read over MAVLink (``companion/autopilot/guidance_plan.py``); when the
-settings cannot fly the plan within tolerance, the report says which parameter would fix it.
+the guidance parameters read over MAVLink (``companion/autopilot/guidance_plan.py``), at the
+mission's own altitude; when the settings cannot fly the plan within tolerance, the report says
+which parameter would fix it. What the report expects of the flight is computed, not written:
+the items as the vehicle stores them are flown by the ArduPlane models with the parameters read
+(``companion/autopilot/predict.py``), giving each waypoint's ``predicted_closest_m`` and the
+overall ``predicted_cross_track_m``. A parameter that does not answer is named in a warning
+with the firmware default assumed for it (``companion/autopilot/parameters.py``).
 
 A mission that companion uploaded itself is recognised on the next sync (its read-back copy is
 kept in the state directory) and is not smoothed twice; ``--force`` re-plans the original.
@@ -19,23 +24,30 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
-from companion.autopilot.storage import mismatches
+from companion.autopilot.parameters import (
+    ARDUPLANE_DEFAULTS,
+    GUIDANCE_PARAMETERS,
+    ResolvedParameters,
+    resolve,
+)
+from companion.autopilot.predict import Prediction, mean_altitude_amsl_m, predict
+from companion.autopilot.storage import ardupilot_stored_form, mismatches
 from companion.commands.options import add_densify_arguments
 from companion.errors import InputError, LinkError
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import default_state_dir, retrying, safe_push
 from companion.link.session import add_link_arguments, dialect_of, open_vehicle
+from companion.geometry.tracking import as_pieces
+from companion.mission.convert import Home
 from companion.mission.formats import read_items_json, write_items_json
-from companion.mission.model import MissionSet, MissionType
+from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import Download
 from companion.pipeline import SmoothingSettings, smooth, smoothed_document
 from companion.planning.atmosphere import G_MPS2
 from companion.planning.vehicle import Vehicle
 
-ARDUPILOT_PARAMS = ["AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING",
-                    "WP_RADIUS"]
-PX4_PARAMS = ["FW_AIRSPD_TRIM", "FW_R_LIM", "NPFG_PERIOD", "NPFG_DAMPING"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -76,12 +88,39 @@ def _records(state: Path, vehicle: VehicleInfo) -> tuple[Path, Path]:
     return base / f"sys{vehicle.system}-uploaded.json", base / f"sys{vehicle.system}-original.json"
 
 
-async def _guidance(link: MavlinkLink, vehicle: VehicleInfo) -> tuple[GuidanceSettings, dict]:
-    if vehicle.is_ardupilot:
-        params = await link.read_params(ARDUPILOT_PARAMS)
-        return GuidanceSettings.from_ardupilot(params), params
-    params = await link.read_params(PX4_PARAMS)
-    return GuidanceSettings.from_px4(params), params
+async def _guidance(link: MavlinkLink, vehicle: VehicleInfo
+                    ) -> tuple[GuidanceSettings, dict, ResolvedParameters]:
+    """The guidance settings from the parameters read; what was read; every parameter with
+    the firmware default for those that did not answer."""
+    autopilot = "ardupilot" if vehicle.is_ardupilot else "px4"
+    params = await link.read_params(list(GUIDANCE_PARAMETERS[autopilot]))
+    resolved = resolve(autopilot, params)
+    settings = (GuidanceSettings.from_ardupilot if vehicle.is_ardupilot
+                else GuidanceSettings.from_px4)(resolved.values)
+    return settings, params, resolved
+
+
+def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: ResolvedParameters
+              ) -> Prediction | None:
+    """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models; add each waypoint's
+    ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``. None (and
+    nothing added) when there is no smoothed path to compare with."""
+    if not doc["path"] or not doc["waypoints"]:
+        return None
+    home = Home.of(original[0])
+    stored = Mission([ardupilot_stored_form(it) for it in uploaded.items])
+    params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
+    corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
+    p = predict(stored, home, params, as_pieces(doc["path"]), corners)
+    for w, closest in zip(doc["waypoints"], p.predicted_m):
+        w["predicted_closest_m"] = round(closest, 3)
+    doc["predicted_cross_track_m"] = {"rms": round(p.crosstrack_rms_m, 3),
+                                      "max": round(p.crosstrack_max_m, 3)}
+    doc["prediction"] = {"verdict": p.verdict, "completed": p.completed,
+                         "worst_corner_m": round(p.worst_corner_m, 3),
+                         "navl1_period_s": p.period_s,
+                         "altitude_amsl_m": round(p.altitude_amsl_m, 1)}
+    return p
 
 
 async def sync(args: argparse.Namespace) -> SyncReport:
@@ -89,8 +128,7 @@ async def sync(args: argparse.Namespace) -> SyncReport:
     async with open_vehicle(args) as (link, vehicle):
         dialect = dialect_of(vehicle)
         run = retrying(link.run, args.attempts)
-        settings, params = await _guidance(link, vehicle)
-        guidance = derive(settings)
+        settings, params, resolved = await _guidance(link, vehicle)
         out = await run(Download(MissionType.MISSION))
         if not out.ok or out.mission is None:
             raise LinkError(f"cannot read the vehicle's mission: {out}")
@@ -105,6 +143,9 @@ async def sync(args: argparse.Namespace) -> SyncReport:
             return SyncReport(doc, ["the vehicle already has the mission companion sync "
                                     "uploaded last; nothing to do (--force re-plans it)"])
         original = read_items_json(original_rec).mission if ours else pulled
+        altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
+                           if vehicle.is_ardupilot and len(original) else 0.0)
+        guidance = derive(settings, altitude_amsl_m)
         vehicle_model = planning_vehicle(guidance)
         smoothing = SmoothingSettings(
             args.sensor_range, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
@@ -118,11 +159,18 @@ async def sync(args: argparse.Namespace) -> SyncReport:
         doc["fence_items"] = len(current.fence)
         doc.pop("smoothed_items")
         doc["uploaded_items"] = len(smoothed.mission)
-        doc["guidance"] = {"params": params, **guidance.to_dict()}
+        doc["guidance"] = {"params": params, "assumed": {
+            n: resolved.values[n] for n in resolved.assumed},
+            "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict()}
+        doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", [])]
         summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in guidance.fixes),
                    f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
                    f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
-                   f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in result.warnings)]
+                   f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
+        if result.runs and vehicle.is_ardupilot:
+            forecast = predicted(doc, original, smoothed.mission, resolved)
+            if forecast is not None:
+                summary.append(forecast.verdict)
         if not result.runs:
             summary.append("no run of three or more plain waypoints to smooth")
         if args.dry_run or not result.runs:
@@ -151,7 +199,9 @@ def run(args: argparse.Namespace) -> int:
         for line in report.summary:
             print(line)
         for w in report.document["waypoints"]:
+            expected = (f", expected {w['predicted_closest_m']:.1f} m"
+                        if "predicted_closest_m" in w else "")
             print(f"  item {w['index']:>4}: {w['kind']:<7} planned closest "
-                  f"{w['planned_closest_m']:.1f} m")
+                  f"{w['planned_closest_m']:.1f} m{expected}")
     return 0
 

@@ -49,14 +49,10 @@ import pymap3d
 from companion import link as _link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
 from companion.autopilot.flight_model import AircraftState
 from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import (
-    AutoFlight,
-    ChangeSpeed,
-    Jump,
-    NavWaypoint,
-    OtherCommand,
-)
+from companion.autopilot.mission_runner import AutoFlight, Jump, NavWaypoint
 from companion.autopilot.mission_runner import MissionItem as FlightItem
+from companion.autopilot.parameters import SITL_PLANE
+from companion.autopilot.predict import flight_items, launch, place_takeoffs
 from companion.autopilot.storage import ardupilot_stored_form
 from companion.errors import InputError, LinkError
 from companion.link import codec
@@ -70,7 +66,8 @@ from companion.mission.messages import (
     StatusText,
     WritePartialList,
 )
-from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionType
+from companion.mission.convert import Home as MissionHome
+from companion.mission.model import MissionType
 from companion.sim.ardupilot_mission import Address, ArduPilotMissionVehicle
 from companion.sim.scenario import Reboot, Scenario
 
@@ -98,13 +95,7 @@ class Mode:
 
 #: The ArduPlane parameters the vehicle serves, at SITL ``plane`` values (autopilot-facts.md).
 DEFAULT_PARAMS: dict[str, float] = {
-    "AIRSPEED_CRUISE": 22.0, "AIRSPEED_MIN": 10.0, "AIRSPEED_MAX": 30.0,
-    "ROLL_LIMIT_DEG": 65.0, "PTCH_LIM_MAX_DEG": 20.0, "PTCH_LIM_MIN_DEG": -25.0,
-    "NAVL1_PERIOD": 15.0, "NAVL1_DAMPING": 0.75, "NAVL1_XTRACK_I": 0.02,
-    "WP_RADIUS": 50.0, "WP_MAX_RADIUS": 0.0, "WP_LOITER_RAD": 60.0, "ALT_HOLD_RTL": 10000.0,
-    "TECS_CLMB_MAX": 5.0, "TECS_SINK_MAX": 5.0, "TECS_TIME_CONST": 5.0,
-    "GLIDE_SLOPE_MIN": 15.0, "GLIDE_SLOPE_THR": 5.0, "BRD_SD_MISSION": 0.0,
-    "SYSID_THISMAV": 1.0, "Q_ENABLE": 0.0,
+    **SITL_PLANE, "BRD_SD_MISSION": 0.0, "SYSID_THISMAV": 1.0, "Q_ENABLE": 0.0,
 }
 
 _TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD")
@@ -133,36 +124,6 @@ class Home:
         lat, lon, _ = pymap3d.enu2geodetic(east_m, north_m, 0.0, self.lat_deg, self.lon_deg,
                                            self.alt_amsl_m)
         return float(lat), float(lon)
-
-
-def flight_items(mission: Mission, home: Home) -> tuple[list[FlightItem], dict[int, float]]:
-    """The stored mission as :mod:`mission_runner` items, index = seq (home becomes a waypoint
-    at home, never flown). Items after the first NAV command the model does not fly (RTL, LAND,
-    LOITER_*) are left out: reaching that command ends the mission. Returns the items and the
-    NAV_TAKEOFF seqs with their altitudes (their positions are set at launch)."""
-    items: list[FlightItem] = [NavWaypoint((0.0, 0.0, 0.0))]
-    takeoffs: dict[int, float] = {}
-    for it in list(mission)[1:]:
-        if it.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF):
-            up = it.z - home.alt_amsl_m if it.frame in (Frame.GLOBAL, Frame.GLOBAL_INT) \
-                else it.z
-            if it.command == Cmd.NAV_TAKEOFF:
-                takeoffs[it.seq] = up
-                items.append(NavWaypoint((0.0, 0.0, up)))
-                continue
-            if it.frame not in GLOBAL_FRAMES:
-                break
-            e, n = home.enu(it.x * 1e-7, it.y * 1e-7)
-            items.append(NavWaypoint((e, n, up), max(0.0, it.param2), max(0.0, it.param3)))
-        elif it.command == Cmd.DO_CHANGE_SPEED:
-            items.append(ChangeSpeed(it.param2))
-        elif it.command == Cmd.DO_JUMP:
-            items.append(Jump(min(int(it.param1), len(mission) - 1), int(it.param2)))
-        elif it.command < 95:  # another NAV command: the model stops here
-            break
-        else:
-            items.append(OtherCommand(it.command))
-    return items, takeoffs
 
 
 def loiter_items(center: tuple[float, float], radius_m: float, up_m: float,
@@ -419,13 +380,9 @@ class SimVehicle:
     def _maybe_launch(self) -> None:
         if not self.armed or self.flight is not None or self.mode == Mode.MANUAL:
             return
-        items, takeoffs = flight_items(self.mission.stored(), self.home)
+        items, takeoffs = self._flight_items()
         first = self.mission.current_seq if self.mission.current_seq > 0 else 1
-        target = next((it for it in items[first:] if isinstance(it, NavWaypoint)
-                       and it.position[:2] != (0.0, 0.0)), None)
-        heading = 0.0 if target is None else math.atan2(target.position[0], target.position[1])
-        start = AircraftState(self.now_s, 0.0, 0.0, 0.0, heading,
-                              float(self.params["AIRSPEED_CRUISE"]))
+        start = launch(items, first, self.now_s, self.flight_params())
         self._status("Throttle armed: launching")
         if self.mode == Mode.AUTO:
             if not self._start_auto(start, items, takeoffs, first):
@@ -433,16 +390,14 @@ class SimVehicle:
         else:  # RTL or LOITER from the ground: climb to the RTL altitude over home
             self.flight = self._loiter_flight(start, home=True)
 
+    def _flight_items(self) -> tuple[list[FlightItem], dict[int, float]]:
+        h = self.home
+        return flight_items(self.mission.stored(), MissionHome(h.lat_deg, h.lon_deg,
+                                                               h.alt_amsl_m))
+
     def _place_takeoffs(self, items: list[FlightItem], takeoffs: dict[int, float],
                         state: AircraftState) -> list[FlightItem]:
-        """NAV_TAKEOFF points straight ahead of the launch, far enough to climb there."""
-        climb = max(1.0, float(self.params["TECS_CLMB_MAX"]))
-        out = list(items)
-        for seq, up in takeoffs.items():
-            d = max(300.0, 1.5 * abs(up) / climb * float(self.params["AIRSPEED_CRUISE"]))
-            out[seq] = NavWaypoint((state.east_m + d * math.sin(state.heading_rad),
-                                    state.north_m + d * math.cos(state.heading_rad), up))
-        return out
+        return place_takeoffs(items, takeoffs, state, self.flight_params())
 
     def _start_auto(self, state: AircraftState, items: list[FlightItem],
                     takeoffs: dict[int, float], first: int) -> bool:
@@ -476,7 +431,7 @@ class SimVehicle:
         assert self.flight is not None
         state = self.flight.state
         if self.mode == Mode.AUTO:
-            items, takeoffs = flight_items(self.mission.stored(), self.home)
+            items, takeoffs = self._flight_items()
             if not self._start_auto(state, items, takeoffs, max(1, self.mission.current_seq)):
                 self._status("Mission complete, changing mode to RTL")
                 self.mode = Mode.RTL
@@ -487,7 +442,7 @@ class SimVehicle:
     def _mission_changed(self) -> None:
         if self.flight is None or self.mode != Mode.AUTO:
             return
-        items, takeoffs = flight_items(self.mission.stored(), self.home)
+        items, takeoffs = self._flight_items()
         current = self.flight.current
         if current >= len(items) or not self.flight.replace_items(
                 self._place_takeoffs(items, takeoffs, self.flight.state)):

@@ -1,0 +1,73 @@
+"""Fit the simulator's airframe constants to the real ArduPlane SITL flights named in
+``tests/test_sim_calibration.py`` as ``FIT``; print the fit and every flight, fit or held out.
+
+Run: PYTHONPATH=. nice python benchmarks/calibrate_sim.py [--quick]
+
+The constants are the airframe's (``Airframe``: the lag of the roll rate behind the roll
+controller's demand, the turn efficiency, the airspeed ratio); the autopilot's side is
+ArduPlane's own code and parameters. The cost per fit flight is the squared per-corner error
+in units of the 3 m tolerance plus the cross-track RMS error in units of the 20 % tolerance;
+Nelder–Mead from the current defaults. The printed values go into ``Airframe``'s defaults by
+hand; the test then holds the model to the held-out flights.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import replace
+
+from scipy.optimize import minimize
+
+from companion.autopilot.flight_model import Airframe
+from tests.sitl_flights import flights, fly, measure
+from tests.test_sim_calibration import FIT, HELD_OUT
+
+NAMES = ("roll_rate_lag_s", "turn_efficiency", "airspeed_ratio")
+
+
+def errors(name: str, airframe: Airframe) -> tuple[list[float], float, float]:
+    """Per-corner sim − real (m), sim RMS and real RMS (m)."""
+    f = flights()[name]
+    result = fly(name, airframe)
+    cmp = measure(f, result)
+    corner = [c.flown_m - r for c, r in zip(cmp.corners, f["real"]["corners_m"])]
+    return corner, cmp.crosstrack_rms_m, f["real"]["crosstrack_rms_m"]
+
+
+def cost(airframe: Airframe) -> float:
+    total = 0.0
+    for name in FIT:
+        corner, sim, real = errors(name, airframe)
+        total += sum((e / 3.0) ** 2 for e in corner) + ((sim - real) / (0.2 * real)) ** 2
+    return total
+
+
+def airframe_of(x: list[float]) -> Airframe:
+    return replace(Airframe(), **{n: max(1e-3, float(v)) for n, v in zip(NAMES, x)})
+
+
+def report(airframe: Airframe) -> None:
+    print(f"{'flight':22s} {'split':8s} {'worst corner':>12s} {'RMS sim':>8s} {'real':>6s}")
+    for name in sorted(flights()):
+        corner, sim, real = errors(name, airframe)
+        split = "fit" if name in FIT else "held out" if name in HELD_OUT else "-"
+        print(f"{name:22s} {split:8s} {max(map(abs, corner)):10.1f} m {sim:8.2f} {real:6.2f}"
+              f"  ({(sim - real) / real:+.0%})")
+
+
+def main() -> None:
+    start = Airframe()
+    print("start:", {n: getattr(start, n) for n in NAMES}, f"cost {cost(start):.2f}")
+    if "--quick" not in sys.argv:
+        res = minimize(lambda x: cost(airframe_of(x)), [getattr(start, n) for n in NAMES],
+                       method="Nelder-Mead", options={"maxfev": 80, "xatol": 0.005,
+                                                      "fatol": 0.05})
+        best = airframe_of(res.x)
+        print("fit:", {n: round(getattr(best, n), 4) for n in NAMES}, f"cost {res.fun:.2f}")
+    else:
+        best = start
+    report(best)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,164 @@
+"""How a mission will be flown: the items as the vehicle stores them, flown by the ArduPlane
+models (:mod:`mission_runner` over :mod:`flight_model`) with the vehicle's own parameters,
+measured against the plan.
+
+:func:`flight_items` turns a stored mission into the model's items (the simulated vehicle flies
+the same ones); :func:`launch` is the start both use: at home, at cruise airspeed, facing the
+first waypoint, each NAV_TAKEOFF a point straight ahead far enough to climb to its altitude.
+:func:`predict` flies it and gives, per corner, the predicted closest approach and the
+cross-track RMS / max over the planned path, with a one-line verdict that names the settings
+it was simulated at.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from companion.autopilot.flight_model import AircraftState, Airframe
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import (
+    NAV_LOITER_TURNS,
+    NAV_WAYPOINT,
+    ChangeSpeed,
+    Jump,
+    LoiterTurns,
+    MissionItem,
+    NavWaypoint,
+    OtherCommand,
+    fly_mission,
+    nav_item,
+)
+from companion.errors import InputError
+from companion.geometry.pieces import Piece
+from companion.geometry.tracking import compare_track
+from companion.geometry.vec import Vec3
+from companion.mission.convert import Home
+from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission
+
+
+def flight_items(mission: Mission, home: Home) -> tuple[list[MissionItem], dict[int, float]]:
+    """The stored mission as :mod:`mission_runner` items, index = seq (home becomes a waypoint
+    at home, never flown). NAV_WAYPOINT and NAV_LOITER_TURNS are flown; items after the first
+    other NAV command (RTL, LAND, other loiters) are left out: reaching that command ends the
+    mission. Returns the items and the NAV_TAKEOFF seqs with their altitudes (their positions
+    are set at launch)."""
+    items: list[MissionItem] = [NavWaypoint((0.0, 0.0, 0.0))]
+    takeoffs: dict[int, float] = {}
+    for it in list(mission)[1:]:
+        if it.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TURNS, Cmd.NAV_TAKEOFF):
+            up = it.z - home.alt_amsl_m if it.frame in (Frame.GLOBAL, Frame.GLOBAL_INT) \
+                else it.z
+            if it.command == Cmd.NAV_TAKEOFF:
+                takeoffs[it.seq] = up
+                items.append(NavWaypoint((0.0, 0.0, up)))
+                continue
+            if it.frame not in GLOBAL_FRAMES:
+                break
+            e, n = home.east_north(it.x * 1e-7, it.y * 1e-7)
+            command = NAV_WAYPOINT if it.command == Cmd.NAV_WAYPOINT else NAV_LOITER_TURNS
+            items.append(nav_item(command, it.param1, it.param2, it.param3, it.param4,
+                                  (e, n, up)))
+        elif it.command == Cmd.DO_CHANGE_SPEED:
+            items.append(ChangeSpeed(it.param2))
+        elif it.command == Cmd.DO_JUMP:
+            items.append(Jump(min(int(it.param1), len(mission) - 1), int(it.param2)))
+        elif it.command < 95:  # another NAV command: the model stops here
+            break
+        else:
+            items.append(OtherCommand(it.command))
+    return items, takeoffs
+
+
+def place_takeoffs(items: Sequence[MissionItem], takeoffs: dict[int, float],
+                   state: AircraftState, params: ArduPlaneParams) -> list[MissionItem]:
+    """NAV_TAKEOFF points straight ahead of ``state``, far enough to climb there at
+    TECS_CLMB_MAX."""
+    climb = max(1.0, params.climb_max_mps)
+    out = list(items)
+    for seq, up in takeoffs.items():
+        d = max(300.0, 1.5 * abs(up) / climb * params.airspeed_cruise_mps)
+        out[seq] = NavWaypoint((state.east_m + d * math.sin(state.heading_rad),
+                                state.north_m + d * math.cos(state.heading_rad), up))
+    return out
+
+
+def launch(items: Sequence[MissionItem], first: int, t_s: float,
+           params: ArduPlaneParams) -> AircraftState:
+    """A hand launch from home at cruise airspeed, facing the first NAV item at or after
+    ``first`` that is not at home."""
+    target = next((it for it in items[first:] if isinstance(it, (NavWaypoint, LoiterTurns))
+                   and it.position[:2] != (0.0, 0.0)), None)
+    heading = 0.0 if target is None else math.atan2(target.position[0], target.position[1])
+    return AircraftState(t_s, 0.0, 0.0, 0.0, heading, params.airspeed_cruise_mps)
+
+
+def between(track: Sequence[Vec3], first: Sequence[float], last: Sequence[float]
+            ) -> list[Vec3]:
+    """The stretch of ``track`` from its (horizontally) closest approach to ``first`` to its
+    closest approach to ``last`` after that."""
+    if not track:
+        raise InputError("an empty track", field="track")
+
+    def nearest(p: Sequence[float], lo: int) -> int:
+        return min(range(lo, len(track)),
+                   key=lambda i: math.hypot(track[i][0] - p[0], track[i][1] - p[1]))
+    i0 = nearest(first, 0)
+    return list(track[i0:nearest(last, i0) + 1])
+
+
+@dataclass(frozen=True, slots=True)
+class Prediction:
+    """The mission as the models fly it."""
+
+    planned_m: tuple[float, ...]  #: per corner, the plan's closest approach (3D)
+    predicted_m: tuple[float, ...]  #: per corner, the simulated flight's (3D)
+    crosstrack_rms_m: float
+    crosstrack_max_m: float
+    completed: bool  #: the simulated flight reached its last NAV item
+    period_s: float  #: NAVL1_PERIOD simulated at
+    altitude_amsl_m: float  #: the mission's mean altitude
+
+    @property
+    def worst_corner_m(self) -> float:
+        return max((abs(p - q) for p, q in zip(self.predicted_m, self.planned_m)), default=0.0)
+
+    @property
+    def verdict(self) -> str:
+        text = (f"expected: corners within {self.worst_corner_m:.1f} m, cross-track RMS "
+                f"{self.crosstrack_rms_m:.1f} m (simulated at NAVL1_PERIOD "
+                f"{self.period_s:g}, {self.altitude_amsl_m:.0f} m AMSL)")
+        return text if self.completed else text + "; the simulated flight did not finish"
+
+
+def mean_altitude_amsl_m(mission: Mission, home: Home) -> float:
+    """Mean altitude (AMSL) of the mission's NAV_WAYPOINTs; home's if it has none."""
+    alts = [home.to_local(it)[2] for it in list(mission)[1:]
+            if it.command == Cmd.NAV_WAYPOINT and it.frame in GLOBAL_FRAMES]
+    return home.alt_amsl_m + (sum(alts) / len(alts) if alts else 0.0)
+
+
+def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Sequence[Piece],
+            corners: Sequence[Vec3], airframe: Airframe | None = None) -> Prediction:
+    """Fly ``mission`` (as the vehicle stores it) from a launch at home; compare the flown
+    track, from its closest approach to the path's start to that to its end, with ``pieces``
+    and each of ``corners``."""
+    if not pieces:
+        raise InputError("no planned path to compare with", field="path")
+    params = ArduPlaneParams(**{**{f: getattr(params, f) for f in params.__dataclass_fields__},
+                                "home_amsl_m": home.alt_amsl_m})
+    items, takeoffs = flight_items(mission, home)
+    start = launch(items, 1, 0.0, params)
+    items = place_takeoffs(items, takeoffs, start, params)
+    nav = [it.position for it in items if isinstance(it, (NavWaypoint, LoiterTurns))]
+    length = sum(math.dist(a, b) for a, b in zip(nav, nav[1:]))
+    limit = 600.0 + 3.0 * length / params.airspeed_cruise_mps
+    result = fly_mission(items, start, params, airframe, max_time_s=limit)
+    track = [s.position for s in result.track]
+    flown = between(track, pieces[0].start, pieces[-1].end)
+    cmp = compare_track(flown, pieces, corners)
+    return Prediction(tuple(c.planned_m for c in cmp.corners),
+                      tuple(c.flown_m for c in cmp.corners), cmp.crosstrack_rms_m,
+                      cmp.crosstrack_max_m, result.completed, params.navl1_period_s,
+                      mean_altitude_amsl_m(mission, home))
