@@ -22,7 +22,7 @@ from companion.autopilot.flight_model import Airframe
 from tests.sitl_flights import flights, fly, measure
 from tests.test_sim_calibration import FIT, HELD_OUT
 
-NAMES = ("roll_rate_lag_s", "turn_efficiency", "airspeed_ratio")
+NAMES = ("roll_rate_lag_s", "turn_efficiency", "airspeed_ratio", "slip_per_bank")
 
 
 def errors(name: str, airframe: Airframe) -> tuple[list[float], float, float]:
@@ -60,7 +60,7 @@ def main() -> None:
     print("start:", {n: getattr(start, n) for n in NAMES}, f"cost {cost(start):.2f}")
     if "--quick" not in sys.argv:
         res = minimize(lambda x: cost(airframe_of(x)), [getattr(start, n) for n in NAMES],
-                       method="Nelder-Mead", options={"maxfev": 80, "xatol": 0.005,
+                       method="Nelder-Mead", options={"maxfev": 120, "xatol": 0.005,
                                                       "fatol": 0.05})
         best = airframe_of(res.x)
         print("fit:", {n: round(getattr(best, n), 4) for n in NAMES}, f"cost {res.fun:.2f}")

@@ -9,16 +9,16 @@ import time
 
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import fly_mission
-from tests.sitl_tracking import flights, nav_items, start_state
+from tests.sitl_flights import flights, mission_items, start_state
 
 
 def main() -> None:
     total_sim = total_wall = 0.0
     for name, f in sorted(flights().items()):
         params = ArduPlaneParams.from_autopilot(f["params"])
-        items, start = nav_items(f), start_state(f)
+        items, start = mission_items(f), start_state(f)
         t0 = time.perf_counter()
-        result = fly_mission(items, start, params, seq_offset=f["leadin_seq"], max_time_s=900.0)
+        result = fly_mission(items, start, params, seq_offset=f["first_seq"], max_time_s=900.0)
         wall = time.perf_counter() - t0
         sim = result.track[-1].t_s - start.t_s
         total_sim += sim

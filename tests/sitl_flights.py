@@ -1,6 +1,7 @@
 """The real ArduPlane SITL flights (``tests/data/arduplane_sitl_flights.json``, digested by
 ``tools/digest_sitl_flights.py`` from the team's two flight sets) as simulator inputs, and the
-simulated flight measured the way the digest measured the real one."""
+simulated flight measured the way the digest measured the real one (from the closest approach
+to w1 to that to w6)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from companion.autopilot.flight_model import AircraftState, Airframe
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import FlightResult, MissionItem, fly_mission, nav_item
 from companion.geometry.tracking import TrackComparison, compare_track
-from tools.digest_sitl_flights import window
+from companion.autopilot.predict import between
 
 DATA = Path(__file__).resolve().parent / "data" / "arduplane_sitl_flights.json"
 
@@ -46,7 +47,8 @@ def fly(name: str, airframe: Airframe | None = None, **overrides: float) -> Flig
 
 def measure(f: dict, result: FlightResult) -> TrackComparison:
     track = [s.position for s in result.track]
-    return compare_track(window(track, f["waypoints"][1:]), f["pieces"], f["waypoints"][1:5])
+    w = f["waypoints"]
+    return compare_track(between(track, w[1], w[-1]), f["pieces"], w[1:5])
 
 
 @cache

@@ -17,10 +17,11 @@ import pytest
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, densify, derive
 from companion.autopilot.mission_runner import NavWaypoint, fly_mission
+from companion.autopilot.predict import between
 from companion.geometry.tracking import TrackComparison, compare_track
 from companion.planning.combined import plan
 from companion.planning.vehicle import Vehicle
-from tests.sitl_tracking import between, flights, start_state
+from tests.sitl_flights import flights, start_state
 
 #: the flights' altitude band is 100–315 m above a home at 584 m AMSL
 PLAN_ALTITUDE_AMSL_M = 784.0
@@ -43,15 +44,15 @@ def fly_table4(dsensor_m: float, period_s: float) -> tuple[GuidancePlan, TrackCo
     g = derive(GuidanceSettings.from_ardupilot(params), PLAN_ALTITUDE_AMSL_M)
     va = params["AIRSPEED_CRUISE"]
     vehicle = Vehicle(va, math.sqrt(1.0 + (va * va / (9.81 * g.turn_radius_m)) ** 2))
-    planned = plan(f["plan"]["waypoints"], vehicle, dsensor_m)
+    planned = plan(f["waypoints"], vehicle, dsensor_m)
     points = densify(planned.path.pieces, g.point_spacing_m, max_sagitta_m=2.0)
-    items = [NavWaypoint(tuple(f["plan"]["leadin"]))] + [
+    items = [NavWaypoint(tuple(f["items"][0][5:8]))] + [
         NavWaypoint(p, float(g.acceptance_m)) for p in points]
     result = fly_mission(items, start_state(f), ArduPlaneParams.from_autopilot(params),
-                         seq_offset=f["leadin_seq"], max_time_s=900.0)
+                         seq_offset=f["first_seq"], max_time_s=900.0)
     assert result.completed
-    window = between(result.track, result, f["first_path_seq"], f["leadin_seq"] + len(points))
-    return g, compare_track(window, planned.path.pieces, f["plan"]["waypoints"][1:5])
+    window = between([s.position for s in result.track], f["waypoints"][1], points[-1])
+    return g, compare_track(window, planned.path.pieces, f["waypoints"][1:5])
 
 
 def test_default_settings_verdict() -> None:

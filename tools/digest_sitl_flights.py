@@ -14,7 +14,8 @@ keeps what the simulator needs to fly it again and what the real aircraft did:
 * ``start``: the logged state when the lead-in leg starts (heading from the velocity);
 * ``waypoints`` and ``pieces``: the plan the flight is compared with;
 * ``real``: per-corner 3D closest approach to w2..w5 and horizontal cross-track RMS / max,
-  measured on the logged track with :func:`window` and
+  measured on the logged track from its closest approach to w1 to that to w6
+  (:func:`companion.autopilot.predict.between`) with
   :func:`companion.geometry.tracking.compare_track` — the same code the tests use on the
   simulated track.
 """
@@ -29,24 +30,13 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from companion.autopilot.predict import between
 from companion.geometry.tracking import compare_track
 from companion.mission.convert import Home
 
 HOME = Home(-35.3632622, 149.1652374, 584.0)
 SETS = ("arduplane-sitl-tracking", "arduplane-sitl-tracking2")
 NAV_WAYPOINT, NAV_LOITER_TURNS = 16, 18
-
-
-def window(track: Sequence[Sequence[float]], waypoints: Sequence[Sequence[float]]
-           ) -> list[Sequence[float]]:
-    """The stretch of ``track`` from its closest approach to w1 to its closest approach to
-    the last waypoint after that (horizontal distances)."""
-    def nearest(w: Sequence[float], lo: int) -> int:
-        return min(range(lo, len(track)),
-                   key=lambda i: math.hypot(track[i][0] - w[0], track[i][1] - w[1]))
-    i0 = nearest(waypoints[0], 0)
-    i1 = nearest(waypoints[-1], i0)
-    return list(track[i0:i1 + 1])
 
 
 def _track(path: Path) -> list[dict]:
@@ -90,7 +80,7 @@ def _rows_from_vehicle(mission: list[list], columns: list[str], first_seq: int) 
 
 def _real(rows: list[dict], waypoints: list, pieces: list) -> dict:
     track = [(float(r["e"]), float(r["n"]), float(r["u"])) for r in rows]
-    cmp = compare_track(window(track, waypoints[1:]), pieces, waypoints[1:5])
+    cmp = compare_track(between(track, waypoints[1], waypoints[-1]), pieces, waypoints[1:5])
     return {"corners_m": [round(c.flown_m, 2) for c in cmp.corners],
             "planned_m": [round(c.planned_m, 2) for c in cmp.corners],
             "crosstrack_rms_m": round(cmp.crosstrack_rms_m, 2),

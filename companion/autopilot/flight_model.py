@@ -41,13 +41,19 @@ class Airframe:
     #: flown over commanded airspeed (the SITL plane holds its target about 4.5 % high)
     airspeed_ratio: float = 1.045
     #: the lateral acceleration flown at bank φ as a fraction of the coordinated turn's
-    #: ``g·tanφ`` (the SITL plane slips: 0.72–0.8 in its steady turns)
-    turn_efficiency: float = 0.8
+    #: ``g·tanφ`` (the SITL plane slips: about 0.73 in its logged turns)
+    turn_efficiency: float = 0.73
+    #: the sideslip at bank φ: the air-relative velocity points ``k·φ`` off the heading into
+    #: the turn (the SITL plane's track swings 10–12° ahead of its heading as it rolls in to
+    #: 58° and falls back as it rolls out)
+    slip_per_bank: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
                      "airspeed_ratio", "turn_efficiency"):
             _positive(name, getattr(self, name))
+        if not (math.isfinite(self.slip_per_bank) and 0.0 <= self.slip_per_bank < 1.0):
+            raise ValueError(f"slip_per_bank must be in [0, 1), got {self.slip_per_bank}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,7 +87,8 @@ class Command:
 
 @dataclass(frozen=True, slots=True)
 class AircraftState:
-    """Aircraft state. ``heading_rad`` is the compass heading of the air-relative velocity."""
+    """Aircraft state. ``heading_rad`` is the compass heading; the air-relative velocity points
+    ``Airframe.slip_per_bank·roll`` off it (:meth:`course_rad`)."""
 
     t_s: float
     east_m: float
@@ -107,13 +114,18 @@ class AircraftState:
     def tas_mps(self, home_amsl_m: float, airframe: Airframe) -> float:
         return self.eas_mps * airframe.airspeed_ratio * eas2tas(home_amsl_m + self.up_m)
 
+    def course_rad(self, airframe: Airframe) -> float:
+        """Compass direction of the air-relative velocity."""
+        return self.heading_rad + airframe.slip_per_bank * self.roll_rad
+
     def ground_velocity(self, home_amsl_m: float, airframe: Airframe,
                         wind: Wind = CALM) -> tuple[float, float, float]:
         """Velocity over the ground (east, north, up) in m/s."""
         tas = self.tas_mps(home_amsl_m, airframe)
         vh = math.sqrt(max(tas * tas - self.climb_rate_mps**2, 0.0))
-        return (vh * math.sin(self.heading_rad) + wind.east_mps,
-                vh * math.cos(self.heading_rad) + wind.north_mps, self.climb_rate_mps)
+        course = self.course_rad(airframe)
+        return (vh * math.sin(course) + wind.east_mps,
+                vh * math.cos(course) + wind.north_mps, self.climb_rate_mps)
 
 
 def _toward(value: float, target: float, tau_s: float, dt_s: float) -> float:
@@ -139,10 +151,11 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     heading = state.heading_rad + turn_rate * dt_s
     heading = math.remainder(heading, 2.0 * math.pi)
     vh = math.sqrt(max(tas * tas - climb * climb, 0.0))
+    course = heading + airframe.slip_per_bank * roll
     return AircraftState(
         t_s=state.t_s + dt_s,
-        east_m=state.east_m + (vh * math.sin(heading) + wind.east_mps) * dt_s,
-        north_m=state.north_m + (vh * math.cos(heading) + wind.north_mps) * dt_s,
+        east_m=state.east_m + (vh * math.sin(course) + wind.east_mps) * dt_s,
+        north_m=state.north_m + (vh * math.cos(course) + wind.north_mps) * dt_s,
         up_m=state.up_m + climb * dt_s,
         heading_rad=heading,
         eas_mps=eas,

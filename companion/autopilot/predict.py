@@ -26,8 +26,8 @@ from companion.autopilot.mission_runner import (
     LoiterTurns,
     MissionItem,
     NavWaypoint,
+    AutoFlight,
     OtherCommand,
-    fly_mission,
     nav_item,
 )
 from companion.errors import InputError
@@ -36,6 +36,10 @@ from companion.geometry.tracking import compare_track
 from companion.geometry.vec import Vec3
 from companion.mission.convert import Home
 from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission
+
+
+#: the airframe steps and the track samples of a prediction (the simulated vehicle's rates)
+PHYSICS_HZ, SAMPLE_HZ = 50.0, 10.0
 
 
 def flight_items(mission: Mission, home: Home) -> tuple[list[MissionItem], dict[int, float]]:
@@ -84,6 +88,19 @@ def place_takeoffs(items: Sequence[MissionItem], takeoffs: dict[int, float],
     return out
 
 
+#: a NAV_TAKEOFF is done within this many metres below its altitude (then the next item)
+TAKEOFF_DONE_BELOW_M = 2.0
+
+
+def takeoff_done(flight: AutoFlight, takeoffs: dict[int, float]) -> int | None:
+    """The seq of the NAV_TAKEOFF ``flight`` has just finished (climbed to within
+    ``TAKEOFF_DONE_BELOW_M`` of its altitude), or None."""
+    up = takeoffs.get(flight.current_seq)
+    if up is not None and flight.state.up_m >= up - TAKEOFF_DONE_BELOW_M:
+        return flight.current_seq
+    return None
+
+
 def launch(items: Sequence[MissionItem], first: int, t_s: float,
            params: ArduPlaneParams) -> AircraftState:
     """A hand launch from home at cruise airspeed, facing the first NAV item at or after
@@ -96,14 +113,13 @@ def launch(items: Sequence[MissionItem], first: int, t_s: float,
 
 def between(track: Sequence[Vec3], first: Sequence[float], last: Sequence[float]
             ) -> list[Vec3]:
-    """The stretch of ``track`` from its (horizontally) closest approach to ``first`` to its
-    closest approach to ``last`` after that."""
+    """The stretch of ``track`` from its closest approach (3D) to ``first`` to its closest
+    approach to ``last`` after that."""
     if not track:
         raise InputError("an empty track", field="track")
 
     def nearest(p: Sequence[float], lo: int) -> int:
-        return min(range(lo, len(track)),
-                   key=lambda i: math.hypot(track[i][0] - p[0], track[i][1] - p[1]))
+        return min(range(lo, len(track)), key=lambda i: math.dist(track[i], p))
     i0 = nearest(first, 0)
     return list(track[i0:nearest(last, i0) + 1])
 
@@ -140,12 +156,14 @@ def mean_altitude_amsl_m(mission: Mission, home: Home) -> float:
 
 
 def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Sequence[Piece],
-            corners: Sequence[Vec3], airframe: Airframe | None = None) -> Prediction:
+            corners: Sequence[Vec3], airframe: Airframe | None = None,
+            altitude_amsl_m: float | None = None) -> Prediction:
     """Fly ``mission`` (as the vehicle stores it) from a launch at home; compare the flown
-    track, from its closest approach to the path's start to that to its end, with ``pieces``
-    and each of ``corners``."""
-    if not pieces:
-        raise InputError("no planned path to compare with", field="path")
+    track, from its closest approach to the first corner to that to the path's end, with
+    ``pieces`` and each of ``corners``. ``altitude_amsl_m`` (the altitude the plan was made
+    for; default the mean of the mission's waypoints) is reported with the verdict."""
+    if not pieces or not corners:
+        raise InputError("no planned path and corners to compare with", field="path")
     params = ArduPlaneParams(**{**{f: getattr(params, f) for f in params.__dataclass_fields__},
                                 "home_amsl_m": home.alt_amsl_m})
     items, takeoffs = flight_items(mission, home)
@@ -154,11 +172,25 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
     nav = [it.position for it in items if isinstance(it, (NavWaypoint, LoiterTurns))]
     length = sum(math.dist(a, b) for a, b in zip(nav, nav[1:]))
     limit = 600.0 + 3.0 * length / params.airspeed_cruise_mps
-    result = fly_mission(items, start, params, airframe, max_time_s=limit)
-    track = [s.position for s in result.track]
-    flown = between(track, pieces[0].start, pieces[-1].end)
+    flight = AutoFlight(items, start, params, airframe, physics_hz=PHYSICS_HZ, first=1)
+    track = [flight.sample().position]
+    every = round(PHYSICS_HZ / SAMPLE_HZ)
+    for k in range(1, int(limit * PHYSICS_HZ)):
+        if flight.completed:
+            break
+        flight.step()
+        done = takeoff_done(flight, takeoffs)
+        if done is not None:
+            takeoffs.pop(done)
+            if not flight.set_current(flight.current + 1):
+                break
+        if k % every == 0:
+            track.append(flight.sample().position)
+    track.append(flight.sample().position)
+    flown = between(track, corners[0], pieces[-1].end)
     cmp = compare_track(flown, pieces, corners)
     return Prediction(tuple(c.planned_m for c in cmp.corners),
                       tuple(c.flown_m for c in cmp.corners), cmp.crosstrack_rms_m,
-                      cmp.crosstrack_max_m, result.completed, params.navl1_period_s,
-                      mean_altitude_amsl_m(mission, home))
+                      cmp.crosstrack_max_m, flight.completed, params.navl1_period_s,
+                      mean_altitude_amsl_m(mission, home) if altitude_amsl_m is None
+                      else altitude_amsl_m)

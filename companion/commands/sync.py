@@ -100,8 +100,8 @@ async def _guidance(link: MavlinkLink, vehicle: VehicleInfo
     return settings, params, resolved
 
 
-def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: ResolvedParameters
-              ) -> Prediction | None:
+def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: ResolvedParameters,
+              altitude_amsl_m: float) -> Prediction | None:
     """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models; add each waypoint's
     ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``. None (and
     nothing added) when there is no smoothed path to compare with."""
@@ -111,7 +111,8 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     stored = Mission([ardupilot_stored_form(it) for it in uploaded.items])
     params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
     corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
-    p = predict(stored, home, params, as_pieces(doc["path"]), corners)
+    p = predict(stored, home, params, as_pieces(doc["path"]), corners,
+                altitude_amsl_m=altitude_amsl_m)
     for w, closest in zip(doc["waypoints"], p.predicted_m):
         w["predicted_closest_m"] = round(closest, 3)
     doc["predicted_cross_track_m"] = {"rms": round(p.crosstrack_rms_m, 3),
@@ -168,7 +169,7 @@ async def sync(args: argparse.Namespace) -> SyncReport:
                    f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
                    f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
         if result.runs and vehicle.is_ardupilot:
-            forecast = predicted(doc, original, smoothed.mission, resolved)
+            forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m)
             if forecast is not None:
                 summary.append(forecast.verdict)
         if not result.runs:

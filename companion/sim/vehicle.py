@@ -52,7 +52,7 @@ from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import AutoFlight, Jump, NavWaypoint
 from companion.autopilot.mission_runner import MissionItem as FlightItem
 from companion.autopilot.parameters import SITL_PLANE
-from companion.autopilot.predict import flight_items, launch, place_takeoffs
+from companion.autopilot.predict import flight_items, launch, place_takeoffs, takeoff_done
 from companion.autopilot.storage import ardupilot_stored_form
 from companion.errors import InputError, LinkError
 from companion.link import codec
@@ -464,10 +464,10 @@ class SimVehicle:
         assert f is not None
         if self.mode != Mode.AUTO:
             return
-        up = self.takeoffs.get(f.current_seq)
-        if up is not None and f.state.up_m >= up - 2.0:
-            self.send(self._enc.mission_item_reached_encode(f.current_seq))
-            self.takeoffs = {k: v for k, v in self.takeoffs.items() if k != f.current_seq}
+        done = takeoff_done(f, self.takeoffs)
+        if done is not None:
+            self.send(self._enc.mission_item_reached_encode(done))
+            self.takeoffs = {k: v for k, v in self.takeoffs.items() if k != done}
             if not f.set_current(f.current + 1):
                 f.completed = True
         while self.reached_sent < len(f.reached):

@@ -1,0 +1,134 @@
+"""What ``sync`` says of the flight is computed: the uploaded items flown by the ArduPlane
+models (``companion/autopilot/predict.py``) with the parameters read from the vehicle, at the
+mission's altitude. Held here against an independent flight of the same upload by the simulated
+vehicle (``companion/sim/vehicle.py``: its stored mission, takeoff, telemetry), and against a
+change of the settings; a parameter that does not answer is named with the default assumed."""
+
+from __future__ import annotations
+
+import asyncio
+import re
+import socket
+from functools import cache
+from pathlib import Path
+
+import pytest
+
+from companion.autopilot.predict import between
+from companion.cli import main
+from companion.commands.demo import sync_vehicle, upload_as_gcs
+from companion.geometry.tracking import compare_track
+from companion.link.connection import MavlinkLink
+from companion.mission.convert import Home
+from companion.mission.demo_mission import demo_mission
+from companion.mission.formats import write_items_json
+from companion.mission.model import MissionSet
+from companion.sim.scenario import Scenario
+from companion.sim.vehicle import Mode, SimVehicle, VehicleServer
+from tests.test_sim_vehicle import Bench
+
+from .test_mission_cli import plane, served
+from .test_sync import PARAMS
+
+
+def _port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def _sync(sim: SimVehicle, state: Path) -> dict:
+    port = _port()
+    stop = asyncio.Event()
+    async with VehicleServer(sim, [f"udpin:127.0.0.1:{port}"], speedup=20.0) as server:
+        runner = asyncio.create_task(server.run(stop))
+        try:
+            async with MavlinkLink(f"udpout:127.0.0.1:{port}") as link:
+                await link.wait_vehicle(10.0)
+                await upload_as_gcs(link, demo_mission())
+            return await sync_vehicle(f"udpout:127.0.0.1:{port}", 40.0, state)
+        finally:
+            stop.set()
+            await asyncio.wait_for(runner, 5.0)
+
+
+@cache
+def synced_and_flown(period_s: float, tmp: Path) -> tuple[dict, list[tuple[float, float, float]]]:
+    """``sync`` against the simulated vehicle at NAVL1_PERIOD ``period_s``; then the vehicle
+    flies what it stored (arm, AUTO, until RTL), its GLOBAL_POSITION_INT reports as ENU."""
+    sim = SimVehicle(Scenario(params={"NAVL1_PERIOD": period_s}))
+    doc = asyncio.run(_sync(sim, tmp / f"state{period_s:g}"))
+    bench = Bench(sim)
+    bench.pump()
+    bench.inbox.clear()
+    assert bench.command(400, 1.0) == 0 and bench.command(176, 1.0, Mode.AUTO) == 0
+    while sim.mode == Mode.AUTO and sim.now_s < 2000.0:
+        bench.advance(5.0)
+    h = sim.home
+    home = Home(h.lat_deg, h.lon_deg, h.alt_amsl_m)
+    track = []
+    for m in bench.inbox:
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            e, n = home.east_north(m.lat * 1e-7, m.lon * 1e-7)
+            track.append((e, n, m.relative_alt * 1e-3))
+    return doc, track
+
+
+@pytest.fixture(scope="module")
+def tmp(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("prediction")
+
+
+@pytest.mark.parametrize("period_s", [15.0, 7.0])
+def test_prediction_matches_the_simulated_vehicle_flight(period_s: float, tmp: Path) -> None:
+    doc, track = synced_and_flown(period_s, tmp)
+    home = Home.of(demo_mission()[0])
+    corners = [home.to_local(demo_mission()[w["index"]]) for w in doc["waypoints"]]
+    flown = compare_track(between(track, corners[0], doc["path"][-1]["end"]), doc["path"],
+                          corners)
+    for w, c in zip(doc["waypoints"], flown.corners):
+        assert abs(w["predicted_closest_m"] - c.flown_m) <= 1.0, (w, c.flown_m)
+    rms = doc["predicted_cross_track_m"]["rms"]
+    assert abs(rms - flown.crosstrack_rms_m) <= 0.1 * flown.crosstrack_rms_m + 0.2
+    assert abs(doc["predicted_cross_track_m"]["max"] - flown.crosstrack_max_m) <= 3.0
+
+
+def test_verdict_follows_the_settings(tmp: Path) -> None:
+    d15, _ = synced_and_flown(15.0, tmp)
+    d7, _ = synced_and_flown(7.0, tmp)
+    r15, r7 = d15["predicted_cross_track_m"]["rms"], d7["predicted_cross_track_m"]["rms"]
+    assert r15 > 2.0 * r7  # a shorter look-ahead follows the arcs much more closely
+    for doc, period, rms in ((d15, 15, r15), (d7, 7, r7)):
+        verdict = doc["prediction"]["verdict"]
+        assert f"NAVL1_PERIOD {period}," in verdict and f"RMS {rms:.1f} m" in verdict
+        worst = max(abs(w["predicted_closest_m"] - w["planned_closest_m"])
+                    for w in doc["waypoints"])
+        assert f"corners within {worst:.1f} m" in verdict
+        # simulated and planned at the mission's own altitude, not at sea level
+        amsl = float(re.search(r"(\d+) m AMSL", verdict).group(1))
+        assert 700.0 < amsl < 900.0 and doc["guidance"]["altitude_amsl_m"] == pytest.approx(
+            doc["prediction"]["altitude_amsl_m"])
+        assert "within about" not in doc["guidance"]["verdict"]
+        assert not doc["guidance"]["assumed"]  # the simulated vehicle answers them all
+
+
+def test_missing_guidance_parameters_are_named_with_the_default_assumed(tmp_path: Path,
+                                                                        capsys) -> None:
+    v = plane(boot_busy_s=0.0)
+    demo = tmp_path / "demo.json"
+    with served(v, params=PARAMS) as port:
+        url = ["--connect", f"udpout:127.0.0.1:{port}"]
+        write_items_json(MissionSet(demo_mission()), demo)
+        assert main(["push", str(demo), *url, "--state-dir", str(tmp_path / "s")]) == 0
+        capsys.readouterr()
+        assert main(["sync", *url, "--state-dir", str(tmp_path / "s"), "--dry-run"]) == 0
+        text = capsys.readouterr().out
+    assert "warning: parameter NAVL1_XTRACK_I did not answer; assumed the firmware default " \
+           "0.02" in text
+    assert "warning: parameter RLL2SRV_TCONST did not answer; assumed the firmware default " \
+           "0.5" in text
+    assert "warning: parameter NAVL1_PERIOD" not in text  # it answered
+    assert re.search(r"expected: corners within [\d.]+ m, cross-track RMS [\d.]+ m "
+                     r"\(simulated at NAVL1_PERIOD 15, \d+ m AMSL\)", text), text
+    doc_line = [line for line in text.splitlines() if line.startswith("  item")]
+    assert doc_line and all("expected" in line for line in doc_line)
