@@ -22,7 +22,7 @@ from companion.autopilot.flight_model import Airframe
 from tests.sitl_flights import flights, fly, measure
 from tests.test_sim_calibration import FIT, HELD_OUT
 
-NAMES = ("roll_rate_lag_s", "turn_efficiency", "airspeed_ratio", "slip_per_bank")
+NAMES = ("roll_rate_lag_s", "turn_efficiency", "airspeed_ratio", "slip_time_constant_s")
 
 
 def errors(name: str, airframe: Airframe) -> tuple[list[float], float, float]:

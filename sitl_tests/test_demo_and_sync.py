@@ -28,6 +28,10 @@ def test_demo_json(run) -> None:
         # 5 m of its planned closest approach (param2 as a look-ahead, autopilot-facts.md)
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
     assert 3.0 < doc["cross_track_m"]["rms"] < 20.0  # the verdict: NAVL1_PERIOD 15 swings wide
+    for w in doc["waypoints"]:  # sync's computed expectation, held to the vehicle's flight
+        assert abs(w["predicted_closest_m"] - w["flown_closest_m"]) <= 1.5, w
+    predicted = doc["predicted_cross_track_m"]["rms"]
+    assert abs(predicted - doc["cross_track_m"]["rms"]) <= 0.15 * doc["cross_track_m"]["rms"]
     assert doc["cross_track_m"]["max"] < 80.0
     assert plot.stat().st_size > 0
     assert {p["type"] for p in doc["path"]} == {"line", "arc"}
@@ -61,9 +65,11 @@ def test_demo_text_prints_the_table(run) -> None:
     assert res.returncode == 0, res.stderr
     lines = res.stdout.splitlines()
     header = next(i for i, line in enumerate(lines)
-                  if line.split() == ["waypoint", "kind", "planned", "m", "flown", "m"])
+                  if line.split() == ["waypoint", "kind", "planned", "m", "expected", "m",
+                                      "flown", "m"])
     rows = [line.split() for line in lines[header + 1:header + 6]]
     assert [int(r[0]) for r in rows] == [3, 4, 5, 6, 7]
+    assert any(line.startswith("expected: corners within") for line in lines)
     assert {r[1] for r in rows} <= {"straight", "simple", "gamma1", "gamma2", "loop"}
     assert any(line.startswith("cross-track against the planned path") for line in lines)
 

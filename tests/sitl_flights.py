@@ -13,8 +13,8 @@ from pathlib import Path
 from companion.autopilot.flight_model import AircraftState, Airframe
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import FlightResult, MissionItem, fly_mission, nav_item
-from companion.geometry.tracking import TrackComparison, compare_track
 from companion.autopilot.predict import between
+from companion.geometry.tracking import TrackComparison, compare_track
 
 DATA = Path(__file__).resolve().parent / "data" / "arduplane_sitl_flights.json"
 

@@ -27,7 +27,6 @@ import gzip
 import json
 import math
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 from companion.autopilot.predict import between

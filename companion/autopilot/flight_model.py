@@ -2,7 +2,8 @@
 
 State: position (ENU metres about home), compass heading ψ (radians clockwise from north),
 equivalent airspeed, climb rate, roll angle φ and roll rate. A turn at bank φ gives
-``ψ̇ = k·g·tanφ / V`` (V the true airspeed, k = 1 for a coordinated turn). Roll follows
+``ψ̇ = (g·tanφ − d) / V`` (V the true airspeed), the slip's deficit d building toward
+``(1 − k)·g·tanφ`` with a lag (k = 1 for a coordinated turn). Roll follows
 ArduPlane's roll controller (``AP_RollController``): the rate demanded is the bank error over
 RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, and the airframe's roll rate follows that demand with a
 first-order lag (its rate loop and inertia);
@@ -35,25 +36,24 @@ class Airframe:
     demand, the turn efficiency and the airspeed ratio.
     """
 
-    roll_rate_lag_s: float = 0.2
+    roll_rate_lag_s: float = 0.12
     climb_time_constant_s: float = 1.0
     speed_time_constant_s: float = 3.0
     #: flown over commanded airspeed (the SITL plane holds its target about 4.5 % high)
     airspeed_ratio: float = 1.045
-    #: the lateral acceleration flown at bank φ as a fraction of the coordinated turn's
-    #: ``g·tanφ`` (the SITL plane slips: about 0.73 in its logged turns)
-    turn_efficiency: float = 0.73
-    #: the sideslip at bank φ: the air-relative velocity points ``k·φ`` off the heading into
-    #: the turn (the SITL plane's track swings 10–12° ahead of its heading as it rolls in to
-    #: 58° and falls back as it rolls out)
-    slip_per_bank: float = 0.1
+    #: the lateral acceleration of a sustained turn at bank φ as a fraction of the
+    #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.69 in its long turns)
+    turn_efficiency: float = 0.68
+    #: how long the slip takes to build: at the roll-in the turn is coordinated, the deficit
+    #: ``(1 − turn_efficiency)·g·tanφ`` follows with this lag (the SITL plane's track swings
+    #: 10° ahead as it rolls in, and its short, reversing turns fly at 0.79)
+    slip_time_constant_s: float = 2.5
 
     def __post_init__(self) -> None:
         for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
-                     "airspeed_ratio", "turn_efficiency"):
+                     "airspeed_ratio", "turn_efficiency", "slip_time_constant_s"):
             _positive(name, getattr(self, name))
-        if not (math.isfinite(self.slip_per_bank) and 0.0 <= self.slip_per_bank < 1.0):
-            raise ValueError(f"slip_per_bank must be in [0, 1), got {self.slip_per_bank}")
+        _positive("slip_time_constant_s", self.slip_time_constant_s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,8 +87,9 @@ class Command:
 
 @dataclass(frozen=True, slots=True)
 class AircraftState:
-    """Aircraft state. ``heading_rad`` is the compass heading; the air-relative velocity points
-    ``Airframe.slip_per_bank·roll`` off it (:meth:`course_rad`)."""
+    """Aircraft state. ``heading_rad`` is the compass heading of the air-relative velocity;
+    ``turn_deficit_mps2`` how much of the coordinated turn's lateral acceleration the slip
+    takes away."""
 
     t_s: float
     east_m: float
@@ -99,10 +100,11 @@ class AircraftState:
     climb_rate_mps: float = 0.0
     roll_rad: float = 0.0
     roll_rate_rad_s: float = 0.0
+    turn_deficit_mps2: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
-                     "roll_rad", "roll_rate_rad_s"):
+                     "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"aircraft state {name} must be finite")
         _positive("eas_mps", self.eas_mps)
@@ -114,18 +116,13 @@ class AircraftState:
     def tas_mps(self, home_amsl_m: float, airframe: Airframe) -> float:
         return self.eas_mps * airframe.airspeed_ratio * eas2tas(home_amsl_m + self.up_m)
 
-    def course_rad(self, airframe: Airframe) -> float:
-        """Compass direction of the air-relative velocity."""
-        return self.heading_rad + airframe.slip_per_bank * self.roll_rad
-
     def ground_velocity(self, home_amsl_m: float, airframe: Airframe,
                         wind: Wind = CALM) -> tuple[float, float, float]:
         """Velocity over the ground (east, north, up) in m/s."""
         tas = self.tas_mps(home_amsl_m, airframe)
         vh = math.sqrt(max(tas * tas - self.climb_rate_mps**2, 0.0))
-        course = self.course_rad(airframe)
-        return (vh * math.sin(course) + wind.east_mps,
-                vh * math.cos(course) + wind.north_mps, self.climb_rate_mps)
+        return (vh * math.sin(self.heading_rad) + wind.east_mps,
+                vh * math.cos(self.heading_rad) + wind.north_mps, self.climb_rate_mps)
 
 
 def _toward(value: float, target: float, tau_s: float, dt_s: float) -> float:
@@ -147,19 +144,23 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
                     dt_s)
     eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s, dt_s))
     tas = eas * airframe.airspeed_ratio * eas2tas(home_amsl_m + state.up_m)
-    turn_rate = airframe.turn_efficiency * G_MPS2 * math.tan(roll) / tas
+    coordinated = G_MPS2 * math.tan(roll)
+    deficit = state.turn_deficit_mps2 + ((1.0 - airframe.turn_efficiency) * coordinated
+                                         - state.turn_deficit_mps2) \
+        * min(1.0, dt_s / airframe.slip_time_constant_s)
+    turn_rate = (coordinated - deficit) / tas
     heading = state.heading_rad + turn_rate * dt_s
     heading = math.remainder(heading, 2.0 * math.pi)
     vh = math.sqrt(max(tas * tas - climb * climb, 0.0))
-    course = heading + airframe.slip_per_bank * roll
     return AircraftState(
         t_s=state.t_s + dt_s,
-        east_m=state.east_m + (vh * math.sin(course) + wind.east_mps) * dt_s,
-        north_m=state.north_m + (vh * math.cos(course) + wind.north_mps) * dt_s,
+        east_m=state.east_m + (vh * math.sin(heading) + wind.east_mps) * dt_s,
+        north_m=state.north_m + (vh * math.cos(heading) + wind.north_mps) * dt_s,
         up_m=state.up_m + climb * dt_s,
         heading_rad=heading,
         eas_mps=eas,
         climb_rate_mps=climb,
         roll_rad=roll,
         roll_rate_rad_s=roll_rate,
+        turn_deficit_mps2=deficit,
     )

@@ -2,7 +2,8 @@
 
 Items are ``NavWaypoint`` (MAV_CMD_NAV_WAYPOINT, ENU metres about home, param2 acceptance and
 param3 pass radius), ``LoiterTurns`` (MAV_CMD_NAV_LOITER_TURNS, flown by ArduPlane's circle
-controller: ``verify_loiter_turns``, ``loiter_angle_update``, ``update_loiter``), ``ChangeSpeed`` (MAV_CMD_DO_CHANGE_SPEED) and ``Jump`` (MAV_CMD_DO_JUMP).
+controller: ``verify_loiter_turns``, ``loiter_angle_update``, ``update_loiter``),
+``ChangeSpeed`` (MAV_CMD_DO_CHANGE_SPEED) and ``Jump`` (MAV_CMD_DO_JUMP).
 As in AP_Mission, the DO commands that follow a NAV command run as soon as that NAV command
 starts, and a DO_JUMP redirects the search for the next NAV command until its repeat count is
 used up. The navigation runs at ArduPlane's 10 Hz (``navigate``), the airframe at ``physics_hz``.

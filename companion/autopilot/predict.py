@@ -21,12 +21,12 @@ from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import (
     NAV_LOITER_TURNS,
     NAV_WAYPOINT,
+    AutoFlight,
     ChangeSpeed,
     Jump,
     LoiterTurns,
     MissionItem,
     NavWaypoint,
-    AutoFlight,
     OtherCommand,
     nav_item,
 )
@@ -36,7 +36,6 @@ from companion.geometry.tracking import compare_track
 from companion.geometry.vec import Vec3
 from companion.mission.convert import Home
 from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission
-
 
 #: the airframe steps and the track samples of a prediction (the simulated vehicle's rates)
 PHYSICS_HZ, SAMPLE_HZ = 50.0, 10.0

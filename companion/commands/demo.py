@@ -11,8 +11,9 @@
 5. read the tlog back (:mod:`companion.link.flight_log`) and print, per corner, the planned and
    flown closest approach and the cross-track error against the planned pieces; write the plot.
 
-``--json`` prints one document: the sync fields of contracts.md plus per waypoint
-``flown_closest_m`` and ``cross_track_m`` ``{max, rms}``.
+``--json`` prints one document: the sync fields of contracts.md (with ``sync``'s computed
+expectation: per waypoint ``predicted_closest_m``, overall ``predicted_cross_track_m``) plus per
+waypoint ``flown_closest_m`` and ``cross_track_m`` ``{max, rms}`` as flown.
 """
 
 from __future__ import annotations
@@ -258,12 +259,18 @@ def run(args: argparse.Namespace) -> int:
               f"previous mission backed up to {synced['backup']}")
     if "guidance" in synced:
         print(f"guidance: {synced['guidance']['verdict']}")
+    if "prediction" in synced:
+        print(synced["prediction"]["verdict"])
     print(f"flown in AUTO: {flight.track_t_s[-1] if flight.track_t_s else 0:.0f} s simulated "
           f"in {time.monotonic() - t0:.1f} s wall, {len(flight.track)} position reports")
-    print(f"{'waypoint':>8}  {'kind':<8}  {'planned m':>9}  {'flown m':>8}")
+    print(f"{'waypoint':>8}  {'kind':<8}  {'planned m':>9}  {'expected m':>10}  "
+          f"{'flown m':>8}")
     for r in rows:
-        print(f"{r.index:>8}  {planned[r.index].get('kind', ''):<8}  "
-              f"{r.planned_closest_m:>9.1f}  {r.flown_closest_m:>8.1f}")
+        w = planned[r.index]
+        expected = f"{w['predicted_closest_m']:>10.1f}" if "predicted_closest_m" in w \
+            else f"{'-':>10}"
+        print(f"{r.index:>8}  {w.get('kind', ''):<8}  {r.planned_closest_m:>9.1f}  "
+              f"{expected}  {r.flown_closest_m:>8.1f}")
     print(f"cross-track against the planned path: max {comparison.crosstrack_max_m:.1f} m, "
           f"RMS {comparison.crosstrack_rms_m:.1f} m")
     print(f"plot: {plot}\ntlog: {tlog}  (companion replay {tlog})")

@@ -36,10 +36,10 @@ from companion.autopilot.predict import Prediction, mean_altitude_amsl_m, predic
 from companion.autopilot.storage import ardupilot_stored_form, mismatches
 from companion.commands.options import add_densify_arguments
 from companion.errors import InputError, LinkError
+from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import default_state_dir, retrying, safe_push
 from companion.link.session import add_link_arguments, dialect_of, open_vehicle
-from companion.geometry.tracking import as_pieces
 from companion.mission.convert import Home
 from companion.mission.formats import read_items_json, write_items_json
 from companion.mission.model import Mission, MissionSet, MissionType
@@ -47,7 +47,6 @@ from companion.mission.protocol import Download
 from companion.pipeline import SmoothingSettings, smooth, smoothed_document
 from companion.planning.atmosphere import G_MPS2
 from companion.planning.vehicle import Vehicle
-
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -56,6 +56,7 @@ from companion.autopilot.predict import flight_items, launch, place_takeoffs, ta
 from companion.autopilot.storage import ardupilot_stored_form
 from companion.errors import InputError, LinkError
 from companion.link import codec
+from companion.mission.convert import Home as MissionHome
 from companion.mission.messages import (
     Ack,
     ClearAll,
@@ -66,7 +67,6 @@ from companion.mission.messages import (
     StatusText,
     WritePartialList,
 )
-from companion.mission.convert import Home as MissionHome
 from companion.mission.model import MissionType
 from companion.sim.ardupilot_mission import Address, ArduPilotMissionVehicle
 from companion.sim.scenario import Reboot, Scenario
