@@ -49,10 +49,12 @@ def test_eas2tas_is_one_at_sea_level_and_grows_with_altitude() -> None:
 @FAST
 @given(st.floats(10.0, 60.0), st.booleans(), st.floats(15.0, 30.0))
 def test_steady_turn_radius(bank_deg: float, right: bool, eas: float) -> None:
-    """Held at bank φ the aircraft circles with radius V²/(k·g·tanφ): the widest distance
-    from where it started is the diameter; a right bank turns clockwise."""
+    """Held at bank φ (the slip built up) the aircraft circles with radius V²/(k·g·tanφ): the
+    widest distance from where it started is the diameter; a right bank turns clockwise."""
     phi = math.radians(bank_deg if right else -bank_deg)
-    s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, eas, roll_rad=phi)
+    sustained = (1.0 - AIRFRAME.turn_efficiency) * 9.80665 * math.tan(phi)
+    s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, eas, roll_rad=phi,
+                      turn_deficit_mps2=sustained)
     tas = s.tas_mps(HOME, AIRFRAME)
     radius = tas * tas / (AIRFRAME.turn_efficiency * 9.80665 * math.tan(abs(phi)))
     widest = 0.0
@@ -64,6 +66,21 @@ def test_steady_turn_radius(bank_deg: float, right: bool, eas: float) -> None:
     first = step(AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, eas, roll_rad=phi),
                  Command(phi, 0.0, eas), dt, AIRFRAME, HOME)
     assert (first.heading_rad > 0.0) == right
+
+
+def test_a_fresh_turn_starts_coordinated_and_slips_into_the_sustained_rate() -> None:
+    phi = math.radians(50.0)
+    s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0, roll_rad=phi)
+    tas = s.tas_mps(HOME, AIRFRAME)
+    full = 9.80665 * math.tan(phi) / tas
+    rates = []
+    for _ in range(int(6 * AIRFRAME.slip_time_constant_s / 0.02)):
+        before = s.heading_rad
+        s = step(s, Command(phi, 0.0, 22.0), 0.02, AIRFRAME, HOME)
+        rates.append(math.remainder(s.heading_rad - before, 2 * math.pi) / 0.02)
+    assert rates[0] == pytest.approx(full, rel=0.02)
+    assert rates[-1] == pytest.approx(AIRFRAME.turn_efficiency * full, rel=0.01)
+    assert all(a >= b - 1e-9 for a, b in zip(rates, rates[1:]))
 
 
 def test_roll_rate_is_limited_and_roll_settles() -> None:
