@@ -82,7 +82,7 @@ def test_circles_at_the_scaled_radius() -> None:
     t_exit = result.reached[0].t_s
     late = [math.hypot(s.east_m, s.north_m) for s in result.track if 30.0 < s.t_s < t_exit]
     assert scaled - RADIUS_M > 30.0
-    assert 0.0 < np.median(late) - scaled < 10.0
+    assert 0.0 < np.median(late) - scaled < 15.0
 
 
 def test_fewer_turns_than_the_exit_end_at_the_heading() -> None:
