@@ -171,6 +171,8 @@ async def sync(args: argparse.Namespace) -> SyncReport:
             forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m)
             if forecast is not None:
                 summary.append(forecast.verdict)
+        elif result.runs:
+            summary.append("no flight forecast: the flight models are ArduPlane's")
         if not result.runs:
             summary.append("no run of three or more plain waypoints to smooth")
         if args.dry_run or not result.runs:
