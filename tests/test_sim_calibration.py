@@ -8,8 +8,9 @@ leg starts. The airframe's constants were fitted by ``benchmarks/calibrate_sim.p
 ``FIT`` flights only; the ``HELD_OUT`` flights — among them both of ``sync``'s own flights —
 are held to the target: every corner's closest approach within 3 m of the real one,
 cross-track RMS within 20 % of the real one. Those the model does not yet meet are named in
-``MISSES`` with how far off it is (README "The simulator, held to a real ArduPlane"). Real and simulated flights are measured by the same code
-(``tools/digest_sitl_flights.window`` and ``compare_track``).
+``MISSES`` with how far off it is (README "The simulator, held to a real ArduPlane"). Real
+and simulated flights are measured by the same code (``companion.autopilot.predict.between``,
+from the closest approach to w1 to that to w6, and ``compare_track``).
 """
 
 from __future__ import annotations
