@@ -60,7 +60,7 @@ def main() -> None:
     print("start:", {n: getattr(start, n) for n in NAMES}, f"cost {cost(start):.2f}")
     if "--quick" not in sys.argv:
         res = minimize(lambda x: cost(airframe_of(x)), [getattr(start, n) for n in NAMES],
-                       method="Nelder-Mead", options={"maxfev": 120, "xatol": 0.005,
+                       method="Nelder-Mead", options={"maxfev": 160, "xatol": 0.005,
                                                       "fatol": 0.05})
         best = airframe_of(res.x)
         print("fit:", {n: round(getattr(best, n), 4) for n in NAMES}, f"cost {res.fun:.2f}")
