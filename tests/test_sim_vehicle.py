@@ -302,3 +302,27 @@ def test_scenario_mission_is_stored_at_boot(tmp_path: Path) -> None:
     assert down.ok and len(down.mission) == len(demo_mission())
     assert [(it.command, it.x, it.y, it.z) for it in list(down.mission)[1:]] == \
         [(it.command, it.x, it.y, it.z) for it in list(demo_mission())[1:]]
+
+
+def test_flies_a_loiter_turns_by_the_circle_controller_then_goes_on() -> None:
+    b = booted()
+    wps = waypoints(3)
+    loiter = MissionItem(2, Frame.GLOBAL_RELATIVE_ALT_INT, Cmd.NAV_LOITER_TURNS, param1=1.0,
+                         param3=-120.0, param4=1.0, x=wps[1].x, y=wps[1].y, z=wps[1].z)
+    assert b.run(Upload(mission_of([wps[0], loiter, wps[2]]))).ok
+    assert b.command(400, 1.0) == 0 and b.command(176, 1.0, Mode.AUTO) == 0
+    at_loiter = []
+    for _ in range(600):
+        b.advance(1.0)
+        f = b.v.flight
+        if b.v.mission.current_seq == 2 and f is not None:
+            at_loiter.append(f.state)
+        if b.v.mode == Mode.RTL:
+            break
+    reached = [m.seq for m in b.inbox if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached == [1, 2, 3]  # the loiter is flown, not the end of the mission
+    # a whole counter-clockwise turn (about a minute at 22 m/s on a 120 m circle)
+    assert len(at_loiter) > 30
+    turned = sum(math.remainder(b2.heading_rad - a.heading_rad, 2 * math.pi)
+                 for a, b2 in zip(at_loiter, at_loiter[1:]))
+    assert turned < -2 * math.pi * 0.9

@@ -16,7 +16,7 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (autopil
   (512) for HOME_POSITION and AUTOPILOT_VERSION; the SET_MODE message;
 - flight: arming in AUTO launches the aircraft from home at cruise airspeed facing the first
   waypoint (a hand launch), NAV_TAKEOFF climbs straight ahead until within 2 m of its altitude,
-  NAV_WAYPOINT / DO_CHANGE_SPEED / DO_JUMP are flown by
+  NAV_WAYPOINT / NAV_LOITER_TURNS / DO_CHANGE_SPEED / DO_JUMP are flown by
   :class:`~companion.autopilot.mission_runner.AutoFlight`; the end of the mission (or any other NAV
   command) switches to RTL: home at ``ALT_HOLD_RTL``, then a loiter of ``WP_LOITER_RAD``;
   LOITER circles where the aircraft is. An upload accepted in AUTO replaces the live mission and
