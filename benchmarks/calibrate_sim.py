@@ -3,8 +3,9 @@
 
 Run: PYTHONPATH=. nice python benchmarks/calibrate_sim.py [--quick]
 
-The constants are the airframe's (``Airframe``: the lag of the roll rate behind the roll
-controller's demand, the turn efficiency, the airspeed ratio); the autopilot's side is
+The constants are the airframe's (``Airframe``): the airspeed ratio is measured (straight,
+level legs of the fit flights); the lag of the roll rate behind the roll controller's demand,
+the sustained turn efficiency and the slip's time constant are fitted. The autopilot's side is
 ArduPlane's own code and parameters. The cost per fit flight is the squared per-corner error
 in units of the 3 m tolerance plus the cross-track RMS error in units of the 20 % tolerance;
 Nelder–Mead from the current defaults. The printed values go into ``Airframe``'s defaults by
@@ -22,7 +23,7 @@ from companion.autopilot.flight_model import Airframe
 from tests.sitl_flights import flights, fly, measure
 from tests.test_sim_calibration import FIT, HELD_OUT
 
-NAMES = ("roll_rate_lag_s", "turn_efficiency", "airspeed_ratio", "slip_time_constant_s")
+NAMES = ("roll_rate_lag_s", "turn_efficiency", "slip_time_constant_s")
 
 
 def errors(name: str, airframe: Airframe) -> tuple[list[float], float, float]:
@@ -42,8 +43,15 @@ def cost(airframe: Airframe) -> float:
     return total
 
 
+def measured_airspeed_ratio() -> float:
+    """The airspeed ratio measured on the fit flights' straight legs (median)."""
+    ratios = sorted(flights()[n]["real"]["speed_ratio"] for n in FIT)
+    return ratios[len(ratios) // 2]
+
+
 def airframe_of(x: list[float]) -> Airframe:
-    return replace(Airframe(), **{n: max(1e-3, float(v)) for n, v in zip(NAMES, x)})
+    return replace(Airframe(), airspeed_ratio=measured_airspeed_ratio(),
+                   **{n: max(1e-3, float(v)) for n, v in zip(NAMES, x)})
 
 
 def report(airframe: Airframe) -> None:
@@ -56,7 +64,9 @@ def report(airframe: Airframe) -> None:
 
 
 def main() -> None:
-    start = Airframe()
+    print(f"airspeed ratio measured on the fit flights' straight legs: "
+          f"{measured_airspeed_ratio():.4f}")
+    start = airframe_of([getattr(Airframe(), n) for n in NAMES])
     print("start:", {n: getattr(start, n) for n in NAMES}, f"cost {cost(start):.2f}")
     if "--quick" not in sys.argv:
         res = minimize(lambda x: cost(airframe_of(x)), [getattr(start, n) for n in NAMES],

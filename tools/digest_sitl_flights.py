@@ -13,7 +13,9 @@ keeps what the simulator needs to fly it again and what the real aircraft did:
   ``first_seq``;
 * ``start``: the logged state when the lead-in leg starts (heading from the velocity);
 * ``waypoints`` and ``pieces``: the plan the flight is compared with;
-* ``real``: per-corner 3D closest approach to w2..w5 and horizontal cross-track RMS / max,
+* ``real``: the speed over the ground on straight, level legs as a fraction of the cruise
+  airspeed's TAS (``speed_ratio``: the airframe's airspeed ratio, measured, not fitted);
+  per-corner 3D closest approach to w2..w5 and horizontal cross-track RMS / max,
   measured on the logged track from its closest approach to w1 to that to w6
   (:func:`companion.autopilot.predict.between`) with
   :func:`companion.geometry.tracking.compare_track` — the same code the tests use on the
@@ -29,9 +31,12 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from companion.autopilot.predict import between
 from companion.geometry.tracking import compare_track
 from companion.mission.convert import Home
+from companion.planning.atmosphere import eas2tas
 
 HOME = Home(-35.3632622, 149.1652374, 584.0)
 SETS = ("arduplane-sitl-tracking", "arduplane-sitl-tracking2")
@@ -77,10 +82,27 @@ def _rows_from_vehicle(mission: list[list], columns: list[str], first_seq: int) 
     return out
 
 
-def _real(rows: list[dict], waypoints: list, pieces: list) -> dict:
+def _speed_ratio(rows: list[dict], cruise_mps: float) -> float:
+    """Median groundspeed over ``cruise·EAS2TAS`` on straight, level stretches above 90 m
+    (over 10 samples: heading steady within 0.05°, climb below 0.2 m/s); no wind."""
+    t = np.array([int(r["t_ms"]) / 1000.0 for r in rows])
+    e, n, u = (np.array([float(r[k]) for r in rows]) for k in ("e", "n", "u"))
+    k = 10
+    dt = t[k:] - t[:-k]
+    speed = np.hypot(e[k:] - e[:-k], n[k:] - n[:-k]) / dt
+    heading = np.degrees(np.arctan2(e[k:] - e[:-k], n[k:] - n[:-k]))
+    turn = np.abs((np.diff(heading, prepend=heading[0]) + 180.0) % 360.0 - 180.0)
+    climb = np.abs(u[k:] - u[:-k]) / dt
+    sel = (turn < 0.05) & (climb < 0.2) & (u[k:] > 90.0)
+    tas = cruise_mps * np.array([eas2tas(HOME.alt_amsl_m + h) for h in u[k:][sel]])
+    return float(np.median(speed[sel] / tas))
+
+
+def _real(rows: list[dict], waypoints: list, pieces: list, cruise_mps: float) -> dict:
     track = [(float(r["e"]), float(r["n"]), float(r["u"])) for r in rows]
     cmp = compare_track(between(track, waypoints[1], waypoints[-1]), pieces, waypoints[1:5])
-    return {"corners_m": [round(c.flown_m, 2) for c in cmp.corners],
+    return {"speed_ratio": round(_speed_ratio(rows, cruise_mps), 4),
+            "corners_m": [round(c.flown_m, 2) for c in cmp.corners],
             "planned_m": [round(c.planned_m, 2) for c in cmp.corners],
             "crosstrack_rms_m": round(cmp.crosstrack_rms_m, 2),
             "crosstrack_max_m": round(cmp.crosstrack_max_m, 2)}
@@ -101,7 +123,8 @@ def digest(data: Path) -> dict:
             "set": SETS[0], "params": f["params"], "first_seq": f["leadin_seq"],
             "items": items, "start": _start(rows, f["leadin_seq"]),
             "waypoints": plan["waypoints"], "pieces": plan["pieces"],
-            "real": _real(rows, plan["waypoints"], plan["pieces"])}
+            "real": _real(rows, plan["waypoints"], plan["pieces"],
+                          f["params"]["AIRSPEED_CRUISE"])}
     for path in sorted((data / SETS[1]).glob("*.json")):
         f = json.loads(path.read_text())
         mission = f.get("mission_on_vehicle") or f["mission_uploaded"]
@@ -114,7 +137,7 @@ def digest(data: Path) -> dict:
             "set": SETS[1], "params": {**reported, "NAVL1_PERIOD": f["NAVL1_PERIOD"]},
             "first_seq": 2, "items": items, "start": _start(rows, 2),
             "waypoints": waypoints, "pieces": pieces,
-            "real": _real(rows, waypoints, pieces),
+            "real": _real(rows, waypoints, pieces, reported["AIRSPEED_CRUISE"]),
             "recorded": {"corners_m": f.get("flown_closest_m_w2_w5") or [
                 c["flown_closest_m"] for c in f["corners"]], **f["cross_track_m"]}}
     return {"source": "ArduPlane V4.7.0-dev SITL, plane model (digest of the team's "
