@@ -1,7 +1,7 @@
 """Fit the simulator's airframe constants to the real ArduPlane SITL flights named in
 ``tests/test_sim_calibration.py`` as ``FIT``; print the fit and every flight, fit or held out.
 
-Run: PYTHONPATH=. nice python benchmarks/calibrate_sim.py [--quick]
+Run: PYTHONPATH=. nice python benchmarks/calibrate_sim.py [--quick | --markdown]
 
 The constants are the airframe's (``Airframe``): the airspeed ratio is measured (straight,
 level legs of the fit flights); the lag of the roll rate behind the roll controller's demand,
@@ -63,7 +63,43 @@ def report(airframe: Airframe) -> None:
               f"  ({(sim - real) / real:+.0%})")
 
 
+#: how the README names each flight
+LABELS = {
+    "A_plain_wpr50": "plain waypoints", "A_plain_wpr50_L1p7": "plain waypoints",
+    "B40_c2_wpr50": "dense points, d40", "B40_c2_wpr50_L1p10": "dense points, d40",
+    "B40_c2_wpr50_L1p7": "dense points, d40", "B80_c2_wpr50": "dense points, d80",
+    "B80_c2_wpr50_L1p7": "dense points, d80", "b_p2_40_d40": "param2 = 40, d40",
+    "b_p2_40_d80": "param2 = 40, d80", "points_naive_d40": "arcs as points, params 0",
+    "loiter_all_arcs_d40": "every arc a `LOITER_TURNS`",
+    "loiter_hybrid_d40": "loiters + γ second arcs as points",
+    "loiter_neck45_d40": "loiters, γ with a 45 m neck",
+    "sync_d40_period15": "`sync` (release of 2026-12-13)",
+    "sync_d40_period7": "`sync` (release of 2026-12-13)",
+}
+
+
+def markdown(airframe: Airframe) -> None:
+    """The README table: real / simulated per corner and cross-track RMS."""
+    for name in sorted(flights()):
+        f = flights()[name]
+        cmp = measure(f, fly(name, airframe))
+        real = f["real"]
+        cells = " | ".join(f"{r:.1f} / {c.flown_m:.1f}"
+                           for c, r in zip(cmp.corners, real["corners_m"]))
+        worst = max(abs(c.flown_m - r) for c, r in zip(cmp.corners, real["corners_m"]))
+        rel = (cmp.crosstrack_rms_m - real["crosstrack_rms_m"]) / real["crosstrack_rms_m"]
+        split = "fit" if name in FIT else "held out"
+        miss = split == "held out" and (worst > 3.0 or abs(rel) > 0.2)
+        pct = f"{rel:+.0%}".replace("-", "−").replace("%", " %")
+        print(f"| {LABELS.get(name, name)} | {f['params']['NAVL1_PERIOD']:g} | {split} | "
+              f"{cells} | {worst:.1f} | {real['crosstrack_rms_m']:.1f} / "
+              f"{cmp.crosstrack_rms_m:.1f} ({pct}){' **miss**' if miss else ''} |")
+
+
 def main() -> None:
+    if "--markdown" in sys.argv:
+        markdown(Airframe())
+        return
     print(f"airspeed ratio measured on the fit flights' straight legs: "
           f"{measured_airspeed_ratio():.4f}")
     start = airframe_of([getattr(Airframe(), n) for n in NAMES])
