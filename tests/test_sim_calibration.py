@@ -33,16 +33,14 @@ RMS_TOL = 0.20
 #: held-out flights the model does not yet predict within the target, with the worst corner
 #: error (m) and the cross-track RMS error (fraction) it makes on them — each asserted as an
 #: upper bound (a regression fails), and the target test is a strict xfail (a fix shows up).
-#: Where the model is wrong: at NAVL1_PERIOD 7 its turns swing wider than the real plane's;
-#: at 15 s with param2 40 on every point it tracks the γ more tightly; the loiter flights'
-#: circles come out 2–5 m smaller than the real ones.
+#: Where the model is wrong: at NAVL1_PERIOD 7 on densified points its turns swing wider than
+#: the real plane's (and its RMS on plain waypoints comes out low); the circle controller's
+#: arcs come out 2–4 m inside the real ones.
 MISSES = {
-    "A_plain_wpr50_L1p7": (2.5, 0.22),
-    "B80_c2_wpr50_L1p7": (6.0, 0.56),
-    "b_p2_40_d40": (1.5, 0.26),
-    "loiter_hybrid_d40": (5.3, 0.18),
-    "loiter_neck45_d40": (4.6, 0.05),
-    "sync_d40_period7": (1.7, 0.24),
+    "A_plain_wpr50_L1p7": (2.5, 0.24),
+    "B80_c2_wpr50_L1p7": (6.2, 0.58),
+    "loiter_hybrid_d40": (4.3, 0.22),
+    "loiter_neck45_d40": (4.4, 0.08),
 }
 
 
@@ -83,10 +81,14 @@ def test_known_misses_stay_within_their_bounds(name: str) -> None:
     assert corner <= bound_corner and rms <= bound_rms, f"corner {corner:.1f} m, RMS {rms:.0%}"
 
 
-def test_the_sync_flights_are_held_out_and_sync_period15_is_predicted() -> None:
-    assert "sync_d40_period15" not in MISSES
-    corner, rms = errors("sync_d40_period15")
+@pytest.mark.parametrize("name", ["sync_d40_period15", "sync_d40_period7"])
+def test_sync_own_flights_are_held_out_and_predicted(name: str) -> None:
+    assert name in HELD_OUT and name not in MISSES
+    corner, rms = errors(name)
     assert corner <= CORNER_TOL_M and rms <= RMS_TOL
-    # and the ordering the real autopilot showed: period 7 tracks far better than 15
+
+
+def test_period_ordering_as_on_the_real_autopilot() -> None:
+    """As the real autopilot showed: `sync` at period 7 tracks far better than at 15."""
     assert simulate("sync_d40_period7")[1].crosstrack_rms_m < \
         0.3 * simulate("sync_d40_period15")[1].crosstrack_rms_m

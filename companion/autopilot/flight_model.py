@@ -36,18 +36,18 @@ class Airframe:
     demand, the turn efficiency and the airspeed ratio.
     """
 
-    roll_rate_lag_s: float = 0.1309
+    roll_rate_lag_s: float = 0.137
     climb_time_constant_s: float = 1.0
     speed_time_constant_s: float = 3.0
     #: flown over commanded airspeed (measured: the SITL plane holds its target 3.3 % high)
     airspeed_ratio: float = 1.033
     #: the lateral acceleration of a sustained turn at bank φ as a fraction of the
     #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.69 in its long turns)
-    turn_efficiency: float = 0.636
+    turn_efficiency: float = 0.6044
     #: how long the slip takes to build: at the roll-in the turn is coordinated, the deficit
     #: ``(1 − turn_efficiency)·g·tanφ`` follows with this lag (the SITL plane's track swings
     #: 10° ahead as it rolls in, and its short, reversing turns fly at 0.79)
-    slip_time_constant_s: float = 2.6426
+    slip_time_constant_s: float = 2.6786
 
     def __post_init__(self) -> None:
         for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
