@@ -64,13 +64,8 @@ def synced_and_flown(period_s: float, tmp: Path) -> tuple[dict, list[tuple[float
     assert bench.command(400, 1.0) == 0 and bench.command(176, 1.0, Mode.AUTO) == 0
     while sim.mode == Mode.AUTO and sim.now_s < 2000.0:
         bench.advance(5.0)
-    h = sim.home
-    home = Home(h.lat_deg, h.lon_deg, h.alt_amsl_m)
-    track = []
-    for m in bench.inbox:
-        if m.get_type() == "GLOBAL_POSITION_INT":
-            e, n = home.east_north(m.lat * 1e-7, m.lon * 1e-7)
-            track.append((e, n, m.relative_alt * 1e-3))
+    track = [sim.home.frame.to_local(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3)
+             for m in bench.inbox if m.get_type() == "GLOBAL_POSITION_INT"]
     return doc, track
 
 

@@ -76,7 +76,7 @@ def _rows_from_vehicle(mission: list[list], columns: list[str], first_seq: int) 
         seq = int(item.get("seq", seq))
         if seq < first_seq or item["command"] not in (NAV_WAYPOINT, NAV_LOITER_TURNS):
             continue
-        e, n = HOME.east_north(item["x"] * 1e-7, item["y"] * 1e-7)
+        e, n, _ = HOME.frame.to_local(item["x"] * 1e-7, item["y"] * 1e-7, HOME.alt_amsl_m)
         out.append([item["command"], item["param1"], item["param2"], item["param3"],
                     item["param4"], round(e, 3), round(n, 3), round(float(item["z"]), 3)])
     return out

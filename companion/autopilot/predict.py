@@ -35,7 +35,7 @@ from companion.geometry.pieces import Piece
 from companion.geometry.tracking import compare_track
 from companion.geometry.vec import Vec3
 from companion.mission.convert import Home
-from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission
+from companion.mission.model import GLOBAL_FRAMES, Cmd, Mission
 
 #: the airframe steps and the track samples of a prediction (the simulated vehicle's rates)
 PHYSICS_HZ, SAMPLE_HZ = 50.0, 10.0
@@ -51,18 +51,16 @@ def flight_items(mission: Mission, home: Home) -> tuple[list[MissionItem], dict[
     takeoffs: dict[int, float] = {}
     for it in list(mission)[1:]:
         if it.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TURNS, Cmd.NAV_TAKEOFF):
-            up = it.z - home.alt_amsl_m if it.frame in (Frame.GLOBAL, Frame.GLOBAL_INT) \
-                else it.z
             if it.command == Cmd.NAV_TAKEOFF:
+                up = home.amsl_m(it.z, it.frame) - home.alt_amsl_m
                 takeoffs[it.seq] = up
                 items.append(NavWaypoint((0.0, 0.0, up)))
                 continue
             if it.frame not in GLOBAL_FRAMES:
                 break
-            e, n = home.east_north(it.x * 1e-7, it.y * 1e-7)
             command = NAV_WAYPOINT if it.command == Cmd.NAV_WAYPOINT else NAV_LOITER_TURNS
             items.append(nav_item(command, it.param1, it.param2, it.param3, it.param4,
-                                  (e, n, up)))
+                                  home.to_local(it)))
         elif it.command == Cmd.DO_CHANGE_SPEED:
             items.append(ChangeSpeed(it.param2))
         elif it.command == Cmd.DO_JUMP:
