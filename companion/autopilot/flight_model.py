@@ -2,8 +2,11 @@
 
 State: position (ENU metres about home), compass heading ψ (radians clockwise from north),
 equivalent airspeed, climb rate, roll angle φ and roll rate. A turn at bank φ gives
-``ψ̇ = k·g·tanφ / V`` (V the true airspeed, k = 1 for a coordinated turn); roll follows its
-command as a damped second-order system with a roll-rate limit;
+``ψ̇ = (g·tanφ − d) / V`` (V the true airspeed), the slip's deficit d building toward
+``(1 − k)·g·tanφ`` with a lag (k = 1 for a coordinated turn). Roll follows
+ArduPlane's roll controller (``AP_RollController``): the rate demanded is the bank error over
+RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, and the airframe's roll rate follows that demand with a
+first-order lag (its rate loop and inertia);
 climb rate follows its command with a first-order lag inside the climb/sink limits; true airspeed
 is the equivalent airspeed times EAS2TAS of the ISA atmosphere at the current altitude. A
 constant wind adds to the air-relative velocity. Fixed time step, semi-implicit Euler,
@@ -27,27 +30,30 @@ def _positive(name: str, value: float) -> None:
 class Airframe:
     """How the airframe answers its commands.
 
-    The defaults are the values calibrated against ArduPlane SITL's ``plane`` model
-    (``tests/test_sim_calibration.py``): a fast, lightly damped roll response (the SITL roll
-    overshoots its limit by about 5°), the turn efficiency and the airspeed ratio.
+    The defaults are the values fitted to real ArduPlane SITL flights of its ``plane`` model
+    (``benchmarks/calibrate_sim.py`` prints the fit; ``tests/test_sim_calibration.py`` holds
+    them to the flights left out of it): the lag of the roll rate behind the controller's
+    demand, the turn efficiency and the airspeed ratio.
     """
 
-    roll_natural_freq_rad_s: float = 8.0
-    roll_damping: float = 0.3
-    roll_rate_max_rad_s: float = math.radians(120.0)
+    roll_rate_lag_s: float = 0.137
     climb_time_constant_s: float = 1.0
     speed_time_constant_s: float = 3.0
-    #: flown over commanded airspeed (the SITL plane holds its target about 4.5 % high)
-    airspeed_ratio: float = 1.045
-    #: the lateral acceleration flown at bank φ as a fraction of the coordinated turn's
-    #: ``g·tanφ`` (the SITL plane slips: 0.72–0.8 in its steady turns)
-    turn_efficiency: float = 0.8
+    #: flown over commanded airspeed (measured: the SITL plane holds its target 3.3 % high)
+    airspeed_ratio: float = 1.033
+    #: the lateral acceleration of a sustained turn at bank φ as a fraction of the
+    #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.69 in its long turns)
+    turn_efficiency: float = 0.6044
+    #: how long the slip takes to build: at the roll-in the turn is coordinated, the deficit
+    #: ``(1 − turn_efficiency)·g·tanφ`` follows with this lag (the SITL plane's track swings
+    #: 10° ahead as it rolls in, and its short, reversing turns fly at 0.79)
+    slip_time_constant_s: float = 2.6786
 
     def __post_init__(self) -> None:
-        for name in ("roll_natural_freq_rad_s", "roll_damping", "roll_rate_max_rad_s",
-                     "climb_time_constant_s", "speed_time_constant_s", "airspeed_ratio",
-                     "turn_efficiency"):
+        for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
+                     "airspeed_ratio", "turn_efficiency", "slip_time_constant_s"):
             _positive(name, getattr(self, name))
+        _positive("slip_time_constant_s", self.slip_time_constant_s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,16 +74,22 @@ CALM = Wind()
 @dataclass(frozen=True, slots=True)
 class Command:
     """What the autopilot asks of the airframe: roll (rad, right wing down positive), climb
-    rate (m/s, already inside the climb/sink limits) and equivalent airspeed (m/s)."""
+    rate (m/s, already inside the climb/sink limits) and equivalent airspeed (m/s); and the
+    roll controller's time constant (RLL2SRV_TCONST) and rate limit (RLL2SRV_RMAX, ``inf``
+    for none) that turn the roll command into a rate demand."""
 
     roll_rad: float
     climb_rate_mps: float
     eas_mps: float
+    roll_time_const_s: float = 0.25
+    roll_rate_max_rad_s: float = math.radians(90.0)
 
 
 @dataclass(frozen=True, slots=True)
 class AircraftState:
-    """Aircraft state. ``heading_rad`` is the compass heading of the air-relative velocity."""
+    """Aircraft state. ``heading_rad`` is the compass heading of the air-relative velocity;
+    ``turn_deficit_mps2`` how much of the coordinated turn's lateral acceleration the slip
+    takes away."""
 
     t_s: float
     east_m: float
@@ -88,10 +100,11 @@ class AircraftState:
     climb_rate_mps: float = 0.0
     roll_rad: float = 0.0
     roll_rate_rad_s: float = 0.0
+    turn_deficit_mps2: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
-                     "roll_rad", "roll_rate_rad_s"):
+                     "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"aircraft state {name} must be finite")
         _positive("eas_mps", self.eas_mps)
@@ -122,17 +135,20 @@ def _toward(value: float, target: float, tau_s: float, dt_s: float) -> float:
 def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
          home_amsl_m: float, wind: Wind = CALM) -> AircraftState:
     """Advance ``state`` by ``dt_s`` seconds under ``cmd``."""
-    w = airframe.roll_natural_freq_rad_s
-    roll_accel = w * w * (cmd.roll_rad - state.roll_rad) \
-        - 2.0 * airframe.roll_damping * w * state.roll_rate_rad_s
-    p_max = airframe.roll_rate_max_rad_s
-    roll_rate = max(-p_max, min(p_max, state.roll_rate_rad_s + roll_accel * dt_s))
+    p_max = cmd.roll_rate_max_rad_s
+    rate_demand = max(-p_max, min(p_max, (cmd.roll_rad - state.roll_rad)
+                                  / cmd.roll_time_const_s))
+    roll_rate = _toward(state.roll_rate_rad_s, rate_demand, airframe.roll_rate_lag_s, dt_s)
     roll = state.roll_rad + roll_rate * dt_s
     climb = _toward(state.climb_rate_mps, cmd.climb_rate_mps, airframe.climb_time_constant_s,
                     dt_s)
     eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s, dt_s))
     tas = eas * airframe.airspeed_ratio * eas2tas(home_amsl_m + state.up_m)
-    turn_rate = airframe.turn_efficiency * G_MPS2 * math.tan(roll) / tas
+    coordinated = G_MPS2 * math.tan(roll)
+    deficit = state.turn_deficit_mps2 + ((1.0 - airframe.turn_efficiency) * coordinated
+                                         - state.turn_deficit_mps2) \
+        * min(1.0, dt_s / airframe.slip_time_constant_s)
+    turn_rate = (coordinated - deficit) / tas
     heading = state.heading_rad + turn_rate * dt_s
     heading = math.remainder(heading, 2.0 * math.pi)
     vh = math.sqrt(max(tas * tas - climb * climb, 0.0))
@@ -146,4 +162,5 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         climb_rate_mps=climb,
         roll_rad=roll,
         roll_rate_rad_s=roll_rate,
+        turn_deficit_mps2=deficit,
     )
