@@ -7,6 +7,8 @@ settings cannot fly the plan within tolerance, the report says which parameter w
 
 A mission that companion uploaded itself is recognised on the next sync (its read-back copy is
 kept in the state directory) and is not smoothed twice; ``--force`` re-plans the original.
+The work is :func:`companion.service.mission_sync.sync_mission`, which the daemon
+(``companion serve``) runs too.
 """
 
 from __future__ import annotations
@@ -16,26 +18,18 @@ import asyncio
 import json
 import math
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
-from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
-from companion.autopilot.storage import mismatches
 from companion.commands.options import add_densify_arguments
-from companion.errors import InputError, LinkError
-from companion.link.connection import MavlinkLink, VehicleInfo
-from companion.link.safe_write import default_state_dir, retrying, safe_push
-from companion.link.session import add_link_arguments, dialect_of, open_vehicle
-from companion.mission.formats import read_items_json, write_items_json
-from companion.mission.model import MissionSet, MissionType
-from companion.mission.protocol import Download
-from companion.pipeline import SmoothingSettings, smooth, smoothed_document
-from companion.planning.atmosphere import G_MPS2
-from companion.planning.vehicle import Vehicle
-
-ARDUPILOT_PARAMS = ["AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING",
-                    "WP_RADIUS"]
-PX4_PARAMS = ["FW_AIRSPD_TRIM", "FW_R_LIM", "NPFG_PERIOD", "NPFG_DAMPING"]
+from companion.errors import InputError
+from companion.link.safe_write import default_state_dir
+from companion.link.session import add_link_arguments, open_vehicle
+from companion.service.mission_sync import (
+    SyncOptions,
+    SyncReport,
+    recover_pending,
+    sync_mission,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -57,86 +51,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-@dataclass(frozen=True, slots=True)
-class SyncReport:
-    document: dict
-    summary: list[str]
-
-
-def planning_vehicle(guidance: GuidancePlan) -> Vehicle:
-    """The planner's vehicle for the derived turn radius R at the groundspeed V (Eq. 1 solved
-    for η: R = V²/(g√(η²−1)))."""
-    v = guidance.groundspeed_mps
-    k = v * v / (G_MPS2 * guidance.turn_radius_m)
-    return Vehicle(v, math.sqrt(1.0 + k * k), g=G_MPS2)
-
-
-def _records(state: Path, vehicle: VehicleInfo) -> tuple[Path, Path]:
-    base = state / "synced"
-    return base / f"sys{vehicle.system}-uploaded.json", base / f"sys{vehicle.system}-original.json"
-
-
-async def _guidance(link: MavlinkLink, vehicle: VehicleInfo) -> tuple[GuidanceSettings, dict]:
-    if vehicle.is_ardupilot:
-        params = await link.read_params(ARDUPILOT_PARAMS)
-        return GuidanceSettings.from_ardupilot(params), params
-    params = await link.read_params(PX4_PARAMS)
-    return GuidanceSettings.from_px4(params), params
-
-
 async def sync(args: argparse.Namespace) -> SyncReport:
     state = args.state_dir or default_state_dir()
+    options = SyncOptions(args.sensor_range, args.chord, args.capacity, args.attempts)
     async with open_vehicle(args) as (link, vehicle):
-        dialect = dialect_of(vehicle)
-        run = retrying(link.run, args.attempts)
-        settings, params = await _guidance(link, vehicle)
-        guidance = derive(settings)
-        out = await run(Download(MissionType.MISSION))
-        if not out.ok or out.mission is None:
-            raise LinkError(f"cannot read the vehicle's mission: {out}")
-        pulled = out.mission
-        uploaded_rec, original_rec = _records(state, vehicle)
-        ours = uploaded_rec.exists() and not mismatches(
-            read_items_json(uploaded_rec).mission, pulled, dialect)
-        if ours and not args.force:
-            doc = {"original_items": len(pulled), "uploaded_items": 0, "kinds": [],
-                   "verified": True, "backup": None, "already_synced": True,
-                   "waypoints": [], "path": []}
-            return SyncReport(doc, ["the vehicle already has the mission companion sync "
-                                    "uploaded last; nothing to do (--force re-plans it)"])
-        original = read_items_json(original_rec).mission if ours else pulled
-        vehicle_model = planning_vehicle(guidance)
-        smoothing = SmoothingSettings(
-            args.sensor_range, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
-            chord_tolerance_m=args.chord, capacity=args.capacity,
-            acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m)
-        fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
-        current = MissionSet(original, fence.mission if fence.ok and fence.mission else
-                             MissionSet().fence)
-        smoothed, result = smooth(current, smoothing)
-        doc = smoothed_document(current, result)
-        doc["fence_items"] = len(current.fence)
-        doc.pop("smoothed_items")
-        doc["uploaded_items"] = len(smoothed.mission)
-        doc["guidance"] = {"params": params, **guidance.to_dict()}
-        summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in guidance.fixes),
-                   f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
-                   f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
-                   f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in result.warnings)]
-        if not result.runs:
-            summary.append("no run of three or more plain waypoints to smooth")
-        if args.dry_run or not result.runs:
-            doc.update(verified=False, backup=None)
-            return SyncReport(doc, summary + ["nothing uploaded"])
-        report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
-                                 state_dir=state, label=f"sys{vehicle.system}",
-                                 attempts=args.attempts)
-        write_items_json(MissionSet(report.stored["mission"]), uploaded_rec)
-        write_items_json(MissionSet(original), original_rec)
-        doc.update(verified=True, backup=str(report.backup))
-        summary.append(f"{len(original)} items → {len(smoothed.mission)} items, uploaded and "
-                       f"verified; previous mission backed up to {report.backup}")
-        return SyncReport(doc, summary)
+        recovered = await recover_pending(link, vehicle, state, args.attempts)
+        report = await sync_mission(link, vehicle, state, options, force=args.force,
+                                    dry_run=args.dry_run)
+    if recovered is not None:
+        report.summary.insert(0, recovered)
+    return report
 
 
 def run(args: argparse.Namespace) -> int:
@@ -154,4 +78,3 @@ def run(args: argparse.Namespace) -> int:
             print(f"  item {w['index']:>4}: {w['kind']:<7} planned closest "
                   f"{w['planned_closest_m']:.1f} m")
     return 0
-

@@ -1,0 +1,230 @@
+"""The core of ``companion sync``, shared by the command and the daemon: pull the vehicle's
+mission, plan it for the autopilot's own guidance settings, densify, push it verified (backup,
+write, read back, restore on failure), and keep the state directory's records of it.
+
+Records, per vehicle system id, in ``STATE/synced/`` (all written atomically, schema version
+in each file):
+
+- ``sysN-uploaded.json``: what the vehicle read back after our last verified upload (a mission
+  that still compares equal to it is ours and is never smoothed again);
+- ``sysN-original.json``: the mission that upload replaced (``--force`` re-plans from it);
+- ``sysN-pending.json`` and ``sysN-pending-before.json``: written before an upload starts
+  (what we mean to store, and what the vehicle had), removed once the upload is verified and
+  recorded. Finding them on start means the upload was interrupted (``kill -9``, power loss):
+  :func:`recover_pending` then makes the vehicle hold a verified mission again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+
+from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
+from companion.autopilot.storage import Dialect, mismatches
+from companion.errors import LinkError
+from companion.link.connection import MavlinkLink, VehicleInfo
+from companion.link.safe_write import retrying, safe_push
+from companion.link.session import dialect_of
+from companion.mission.formats import items_document, read_items_json, write_items_json
+from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.protocol import Download
+from companion.pipeline import SmoothingSettings, smooth, smoothed_document
+from companion.planning.atmosphere import G_MPS2
+from companion.planning.avoidance import Environment
+from companion.planning.vehicle import Vehicle
+
+#: The version of the records' layout; a reader refuses a newer one.
+RECORD_SCHEMA = 1
+
+ARDUPILOT_PARAMS = ["AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING",
+                    "WP_RADIUS"]
+PX4_PARAMS = ["FW_AIRSPD_TRIM", "FW_R_LIM", "NPFG_PERIOD", "NPFG_DAMPING"]
+
+
+class Action(str, Enum):
+    """What a sync did with the mission it found."""
+
+    OURS = "ours"                 #: the vehicle has our last verified upload: nothing to do
+    SMOOTHED = "smoothed"         #: smoothed, uploaded and verified
+    NOTHING_TO_SMOOTH = "nothing-to-smooth"  #: no run of three plain waypoints
+    DRY_RUN = "dry-run"           #: planned, nothing uploaded
+
+
+@dataclass(frozen=True, slots=True)
+class SyncOptions:
+    sensor_range_m: float = 40.0
+    chord_m: float = 2.0
+    capacity: int = 655
+    attempts: int = 5
+    environment: Environment | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class SyncReport:
+    action: Action
+    document: dict
+    summary: list[str]
+    pulled: Mission
+    uploaded: Mission | None = None   #: what the vehicle read back after our upload
+
+
+@dataclass(frozen=True, slots=True)
+class Records:
+    """The state directory's files for one vehicle (see the module docstring)."""
+
+    uploaded: Path
+    original: Path
+    pending: Path
+    pending_before: Path
+
+    @classmethod
+    def of(cls, state_dir: Path, system: int) -> Records:
+        base = state_dir / "synced"
+        return cls(*(base / f"sys{system}-{name}.json"
+                     for name in ("uploaded", "original", "pending", "pending-before")))
+
+    def read(self, path: Path) -> Mission | None:
+        return read_items_json(path).mission if path.exists() else None
+
+    def write(self, path: Path, mission: Mission) -> None:
+        write_items_json(MissionSet(mission), path, schema=RECORD_SCHEMA)
+
+    def is_ours(self, pulled: Mission, dialect: Dialect) -> bool:
+        ours = self.read(self.uploaded)
+        return ours is not None and not mismatches(ours, pulled, dialect)
+
+
+def checksum(mission: Mission, dialect: Dialect) -> str:
+    """A short digest of the items as stored (home, item 0 of an ArduPilot mission, left out:
+    it is the vehicle's own and moves with every boot)."""
+    rows = items_document(MissionSet(mission))["mission"]
+    if dialect is Dialect.ARDUPILOT:
+        rows = rows[1:]
+    return hashlib.sha256(json.dumps(rows).encode()).hexdigest()[:16]
+
+
+def planning_vehicle(guidance: GuidancePlan) -> Vehicle:
+    """The planner's vehicle for the derived turn radius R at the groundspeed V (Eq. 1 solved
+    for η: R = V²/(g√(η²−1)))."""
+    v = guidance.groundspeed_mps
+    k = v * v / (G_MPS2 * guidance.turn_radius_m)
+    return Vehicle(v, math.sqrt(1.0 + k * k), g=G_MPS2)
+
+
+async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo) -> tuple[GuidanceSettings,
+                                                                         dict]:
+    if vehicle.is_ardupilot:
+        params = await link.read_params(ARDUPILOT_PARAMS)
+        return GuidanceSettings.from_ardupilot(params), params
+    params = await link.read_params(PX4_PARAMS)
+    return GuidanceSettings.from_px4(params), params
+
+
+async def pull_mission(link: MavlinkLink, attempts: int) -> Mission:
+    out = await retrying(link.run, attempts)(Download(MissionType.MISSION))
+    if not out.ok or out.mission is None:
+        raise LinkError(f"cannot read the vehicle's mission: {out}")
+    return out.mission
+
+
+async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
+                       options: SyncOptions, *, pulled: Mission | None = None,
+                       force: bool = False, dry_run: bool = False) -> SyncReport:
+    """One sync (see the module docstring); ``pulled`` is the mission just downloaded, if the
+    caller has it."""
+    dialect = dialect_of(vehicle)
+    run = retrying(link.run, options.attempts)
+    records = Records.of(state_dir, vehicle.system)
+    if pulled is None:
+        pulled = await pull_mission(link, options.attempts)
+    ours = records.is_ours(pulled, dialect)
+    if ours and not force:
+        doc = {"original_items": len(pulled), "uploaded_items": 0, "kinds": [],
+               "verified": True, "backup": None, "already_synced": True,
+               "waypoints": [], "path": []}
+        return SyncReport(Action.OURS, doc, [
+            "the vehicle already has the mission companion sync uploaded last; nothing to do "
+            "(--force re-plans it)"], pulled)
+    original = (records.read(records.original) or pulled) if ours else pulled
+    settings, params = await read_guidance(link, vehicle)
+    guidance = derive(settings)
+    vehicle_model = planning_vehicle(guidance)
+    smoothing = SmoothingSettings(
+        options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
+        chord_tolerance_m=options.chord_m, capacity=options.capacity,
+        acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
+        environment=options.environment)
+    fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
+    current = MissionSet(original, fence.mission if fence.ok and fence.mission else
+                         MissionSet().fence)
+    smoothed, result = smooth(current, smoothing)
+    doc = smoothed_document(current, result)
+    doc["fence_items"] = len(current.fence)
+    doc.pop("smoothed_items")
+    doc["uploaded_items"] = len(smoothed.mission)
+    doc["guidance"] = {"params": params, **guidance.to_dict()}
+    summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in guidance.fixes),
+               f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
+               f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
+               f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in result.warnings)]
+    if not result.runs:
+        summary.append("no run of three or more plain waypoints to smooth")
+    if dry_run or not result.runs:
+        doc.update(verified=False, backup=None)
+        return SyncReport(Action.DRY_RUN if result.runs else Action.NOTHING_TO_SMOOTH, doc,
+                          summary + ["nothing uploaded"], pulled)
+    records.write(records.pending_before, pulled)
+    records.write(records.pending, smoothed.mission)
+    report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
+                             state_dir=state_dir, label=f"sys{vehicle.system}",
+                             attempts=options.attempts)
+    stored = report.stored["mission"]
+    _adopt(records, stored, original)
+    doc.update(verified=True, backup=str(report.backup))
+    summary.append(f"{len(original)} items → {len(smoothed.mission)} items, uploaded and "
+                   f"verified; previous mission backed up to {report.backup}")
+    return SyncReport(Action.SMOOTHED, doc, summary, pulled, stored)
+
+
+def _adopt(records: Records, stored: Mission, original: Mission) -> None:
+    """Record a verified upload, then drop the pending records (in that order: a crash between
+    the two leaves a pending upload that :func:`recover_pending` finds already verified)."""
+    records.write(records.uploaded, stored)
+    records.write(records.original, original)
+    records.pending.unlink(missing_ok=True)
+    records.pending_before.unlink(missing_ok=True)
+
+
+async def recover_pending(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
+                          attempts: int = 5) -> str | None:
+    """After an interrupted upload: make the vehicle hold a verified mission and the records
+    agree with it. ``None`` if no upload was pending, else what was found and done."""
+    records = Records.of(state_dir, vehicle.system)
+    intended = records.read(records.pending)
+    before = records.read(records.pending_before)
+    if intended is None or before is None:
+        records.pending.unlink(missing_ok=True)
+        records.pending_before.unlink(missing_ok=True)
+        return None
+    dialect = dialect_of(vehicle)
+    pulled = await pull_mission(link, attempts)
+    if not mismatches(intended, pulled, dialect):
+        _adopt(records, pulled, before)
+        return (f"interrupted upload had completed: the vehicle has the smoothed mission "
+                f"({len(pulled)} items, verified)")
+    if not mismatches(before, pulled, dialect):
+        records.pending.unlink()
+        records.pending_before.unlink()
+        return (f"interrupted upload had not started: the vehicle still has its previous "
+                f"mission ({len(pulled)} items, verified)")
+    report = await safe_push(link.run, MissionSet(before), dialect=dialect,
+                             state_dir=state_dir, label=f"sys{vehicle.system}-restore",
+                             attempts=attempts)
+    records.pending.unlink()
+    records.pending_before.unlink()
+    return (f"interrupted upload left {len(pulled)} items of a half-written mission: "
+            f"restored the previous mission ({len(report.stored['mission'])} items, verified)")
