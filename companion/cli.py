@@ -10,7 +10,7 @@ import sys
 from companion.errors import CompanionError
 
 #: Subcommand modules under ``companion.commands``, in the order ``--help`` lists them.
-COMMANDS = ("plan", "pull", "push", "sync", "replay", "demo", "sim")
+COMMANDS = ("plan", "pull", "push", "sync", "serve", "status", "replay", "demo", "sim")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -12,6 +12,7 @@ a time; our GCS heartbeat goes out at 1 Hz so ``udpout`` peers learn where we ar
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import hashlib
 from collections.abc import Callable
@@ -27,6 +28,8 @@ from companion.mission.messages import Message
 from companion.mission.protocol import Event, Outcome, Progress, Send, Timeouts, Transfer, Work
 
 MAV_TYPE_GCS = 6
+MAV_TYPE_ONBOARD_CONTROLLER = 18
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
 MAV_AUTOPILOT_INVALID = 8
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 
@@ -54,8 +57,14 @@ class MavlinkLink:
     """One pymavlink connection; use it as an async context manager."""
 
     def __init__(self, url: str, *, source_system: int = 255, source_component: int = 190,
-                 key: bytes | None = None, timeouts: Timeouts | None = None):
+                 key: bytes | None = None, timeouts: Timeouts | None = None,
+                 heartbeat_type: int = MAV_TYPE_GCS,
+                 on_message: Callable[[Any], None] | None = None):
+        """``heartbeat_type``: the MAV_TYPE our heartbeat announces; ``on_message``: called
+        with every pymavlink message the vehicle sends (telemetry, modes, ...)."""
         self.url = url
+        self.heartbeat_type = heartbeat_type
+        self.on_message = on_message
         self.source = (source_system, source_component)
         self.key = key
         self.timeouts = timeouts or Timeouts()
@@ -65,7 +74,7 @@ class MavlinkLink:
         self._heard = asyncio.Event()
         self._lock = asyncio.Lock()
         self._tasks: list[asyncio.Task[None]] = []
-        self.status_texts: list[str] = []
+        self.status_texts: collections.deque[str] = collections.deque(maxlen=200)
         self.params: dict[str, float] = {}
         self._param_heard = asyncio.Event()
 
@@ -103,6 +112,8 @@ class MavlinkLink:
         v = self.vehicle
         if v is None or src != (v.system, v.component):
             return
+        if self.on_message is not None:
+            self.on_message(m)
         if getattr(m, "target_system", self.source[0]) not in (0, self.source[0]):
             return
         if t == "PARAM_VALUE":
@@ -115,12 +126,13 @@ class MavlinkLink:
             return
         if t == "STATUSTEXT":
             self.status_texts.append(msg.text)
-        self._queue.put_nowait(msg)
+        if self._lock.locked():  # between transfers nobody reads them (a daemon runs for days)
+            self._queue.put_nowait(msg)
 
     async def _heartbeats(self) -> None:
         while True:
             with contextlib.suppress(OSError):
-                self._conn.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                self._conn.mav.heartbeat_send(self.heartbeat_type, MAV_AUTOPILOT_INVALID, 0, 0, 0)
             await asyncio.sleep(1.0)
 
     async def wait_vehicle(self, timeout_s: float = 10.0) -> VehicleInfo:

@@ -1,0 +1,106 @@
+"""``companion serve``: the onboard daemon (``companion.service.daemon``), run by systemd
+(``systemd/companion.service``) or by hand:
+
+    companion serve --config /etc/companion/companion.yaml
+    companion serve --connect udpin:0.0.0.0:14550 --sensor-range 40 --state-dir DIR
+
+SIGTERM or SIGINT stop it (exit 0 within 2 s); SIGHUP re-reads the configuration (a bad one is
+logged and the running one kept). Logs go to stderr; under systemd (``$JOURNAL_STREAM`` set)
+without timestamps of their own, journald adds them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import os
+import signal
+import sys
+from pathlib import Path
+
+from companion.commands.options import add_densify_arguments
+from companion.errors import CompanionError
+from companion.service.config import ServeConfig, load_config
+from companion.service.daemon import Service
+from companion.service.notify import Notifier
+
+log = logging.getLogger("companion.serve")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("serve", help="the onboard daemon: smooth every mission a ground "
+                                     "station uploads",
+                       description="Watch the flight controller's mission, smooth every new "
+                                   "one a ground station uploads and upload it back verified; "
+                                   "restart-safe, for systemd (Type=notify, watchdog).")
+    p.add_argument("--config", type=Path, metavar="FILE.yaml",
+                   help="configuration (systemd/companion.yaml is the commented example)")
+    p.add_argument("--connect", metavar="URL", help="link to the flight controller "
+                   "(overrides the file): /dev/ttyAMA0,921600, udpin:0.0.0.0:14550, tcp:H:P")
+    p.add_argument("--sensor-range", type=float, metavar="M", help="dγ target in metres")
+    add_densify_arguments(p)
+    p.set_defaults(chord=None, capacity=None)  # not given: the file's, else its default
+    p.add_argument("--state-dir", metavar="DIR", help="records, backups and status.json")
+    p.add_argument("--source-system", type=int, metavar="ID", help="our MAVLink system id")
+    p.add_argument("--attempts", type=int, metavar="N", help="runs of a failing transfer")
+    p.add_argument("--check-interval", type=float, metavar="S",
+                   help="download and compare the mission this often while disarmed")
+    p.add_argument("--log-level", choices=("debug", "info", "warning", "error"))
+    p.set_defaults(func=run)
+
+
+def overrides(args: argparse.Namespace) -> dict:
+    return {"connect": args.connect, "sensor_range_m": args.sensor_range,
+            "chord_m": args.chord, "capacity": args.capacity, "state_dir": args.state_dir,
+            "system_id": args.source_system, "attempts": args.attempts,
+            "check_interval_s": args.check_interval, "log_level": args.log_level}
+
+
+def configure_logging(level: str) -> None:
+    under_systemd = bool(os.environ.get("JOURNAL_STREAM"))
+    fmt = "%(levelname)s %(name)s: %(message)s" if under_systemd else \
+        "%(asctime)s %(levelname)s %(name)s: %(message)s"
+    root = logging.getLogger()
+    for h in list(root.handlers):
+        root.removeHandler(h)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter(fmt))
+    root.addHandler(handler)
+    root.setLevel(level.upper())
+
+
+async def serve(config: ServeConfig, args: argparse.Namespace) -> int:
+    stop = asyncio.Event()
+    notifier = Notifier()
+    service = Service(config, notifier=notifier)
+    loop = asyncio.get_running_loop()
+
+    def reload() -> None:
+        notifier.notify("RELOADING=1")
+        try:
+            new = load_config(args.config, overrides(args))
+            service.reload(new)
+            logging.getLogger().setLevel(new.log_level.upper())
+        except CompanionError as e:
+            log.error("reload refused, keeping the running configuration: %s", e)
+        notifier.notify("READY=1")
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, stop.set)
+    loop.add_signal_handler(signal.SIGHUP, reload)
+    try:
+        await service.run(stop)
+    finally:
+        for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+            loop.remove_signal_handler(sig)
+        notifier.close()
+    log.info("stopped")
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    config = load_config(args.config, overrides(args))
+    configure_logging(config.log_level)
+    config.signing_key()  # a bad key file is an input error before anything starts
+    return asyncio.run(serve(config, args))

@@ -1,0 +1,453 @@
+"""``companion serve``: the onboard service. One asyncio task tree that owns the link to the
+flight controller, keeps the vehicle's state (:mod:`companion.service.state`) and smooths every
+mission a ground station uploads (:mod:`companion.service.mission_sync`).
+
+Change detection (docs/serve.md): the companion's link sees none of a ground station's
+transfer on another link, only ``MISSION_CURRENT.total`` changing (or ``mission_id`` where the
+autopilot has opaque ids). A change of either starts a check at once; the mission is also
+downloaded and compared with the state directory's records on start, after every reconnect,
+after an autopilot reboot (its boot time going back) and every ``check_interval_s`` while
+disarmed, so a same-length re-upload is found too. Our own upload is recognised from its
+read-back copy and never processed.
+
+Structure: :meth:`Service.run` is the supervisor loop; it connects (with backoff), reconciles
+(an interrupted upload restored, the mission checked), says ``READY=1``, then runs one check at
+a time as a task while it keeps beating. The watchdog task pings systemd only while those beats
+are recent, so a hung supervisor stops the pings. Planners (``planners``: async functions of
+the :class:`~companion.service.state.StateFeed`) run beside it. SIGTERM sets the stop event:
+the check in progress gets ``STOP_GRACE_S`` to finish, then is cancelled (an interrupted upload
+is restored on the next start from its pending records); every task is cancelled and awaited
+with a timeout, and any that will not end are named in the log.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import os
+from collections import Counter
+from collections.abc import Awaitable, Callable, Sequence
+from dataclasses import replace
+from pathlib import Path
+
+from companion.errors import CompanionError, InputError, LinkError
+from companion.link.connection import MAV_TYPE_ONBOARD_CONTROLLER, MavlinkLink, VehicleInfo
+from companion.link.session import dialect_of
+from companion.mission.messages import StatusText
+from companion.mission.obstacle_field import load_obstacle_field
+from companion.planning.avoidance import Environment
+from companion.service.config import Policy, ServeConfig
+from companion.service.mission_sync import (
+    Action,
+    Records,
+    SyncOptions,
+    checksum,
+    pull_mission,
+    recover_pending,
+    sync_mission,
+)
+from companion.service.notify import Notifier, watchdog_interval_s
+from companion.service.state import (
+    Decision,
+    StateFeed,
+    StatusRecord,
+    read_status,
+    updated,
+    utc_now,
+)
+
+Planner = Callable[[StateFeed], Awaitable[None]]
+
+STOP_GRACE_S = 1.2       #: a check in progress may finish within this after SIGTERM
+TASK_EXIT_S = 0.5        #: then every task must have ended within this
+RETRY_S = 1.0            #: a check the vehicle refused is tried again after this
+BEAT_S = 0.25            #: the supervisor's longest wait between beats
+BACKOFF_S = (0.5, 30.0)  #: reconnect delay, first and largest (doubling)
+#: Decisions kept in ``status.json`` (newest last) and errors.
+KEEP_ERRORS = 5
+SEVERITY_INFO, SEVERITY_WARNING = 6, 4
+
+log = logging.getLogger("companion.serve")
+
+
+def environment_of(config: ServeConfig) -> Environment | None:
+    """The obstacle fields' buildings and fences (``None``: none configured)."""
+    if not config.obstacle_fields:
+        return None
+    cylinders, fences = [], []
+    for path in config.obstacle_fields:
+        field = load_obstacle_field(path)
+        cylinders.extend(field.cylinders)
+        fences.extend(field.fences)
+    return Environment(cylinders, 0.0, fences)
+
+
+async def shutdown(tasks: Sequence[asyncio.Task], timeout_s: float) -> list[str]:
+    """Cancel ``tasks`` (in reverse of start-up), wait up to ``timeout_s`` for them; the names
+    of those still running."""
+    for t in reversed(tasks):
+        t.cancel()
+    if not tasks:
+        return []
+    _, pending = await asyncio.wait(tasks, timeout=timeout_s)
+    for t in tasks:
+        if t.done() and not t.cancelled() and t.exception() is not None:
+            log.error("task %s ended with %r", t.get_name(), t.exception())
+    return sorted(t.get_name() for t in pending)
+
+
+def statustext(report_doc: dict, original_items: int) -> str:
+    """The one-line STATUSTEXT of a smoothing (ASCII, 50 characters at most), e.g.
+    ``companion: 12 -> 143 items, g1x5 loopx1, verified``."""
+    kinds = Counter(k for k in report_doc.get("kinds", []) if k != "straight")
+    short = {"gamma1": "g1", "gamma2": "g2", "loop": "loop", "simple": "arc"}
+    parts = " ".join(f"{short.get(k, k)}x{n}" for k, n in sorted(kinds.items()))
+    head = f"companion: {original_items} -> {report_doc['uploaded_items']} items"
+    text = f"{head}, {parts}, verified" if parts else f"{head}, verified"
+    return text if len(text) <= 50 else f"{head}, verified"
+
+
+class Service:
+    """The daemon (see the module docstring); ``run(stop)`` until ``stop`` is set."""
+
+    def __init__(self, config: ServeConfig, *, notifier: Notifier | None = None,
+                 planners: Sequence[Planner] = ()):
+        self.config = config
+        self.notifier = notifier or Notifier("")
+        self.planners = list(planners)
+        self.feed = StateFeed()
+        self.environment = environment_of(config)
+        self.key = config.signing_key()
+        self.decisions: Counter[str] = Counter()
+        self.last_decision: Decision | None = None
+        self.errors: list[str] = []
+        self.link_state = "connecting"
+        self.reconnects = 0
+        self.ready = False
+        self.beat_s = 0.0
+        self._reasons: list[str] = []
+        self._wake = asyncio.Event()
+        self._link: MavlinkLink | None = None
+        self._vehicle: VehicleInfo | None = None
+        self._seen: str | None = None       # checksum of a mission decided on (not ours)
+        self._deferred: str | None = None   # checksum of a mission deferred (armed)
+        self._ours_noted: str | None = None
+        self._restart_link = False
+        self._last_said_s = -1e9
+        self._started_utc = utc_now()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._adopt_previous_status()
+
+    # --- state directory ------------------------------------------------------------------------
+    @property
+    def state_dir(self) -> Path:
+        return self.config.state_dir
+
+    def _adopt_previous_status(self) -> None:
+        """A restart keeps the counts, and a mission already decided on stays decided."""
+        try:
+            old = read_status(self.state_dir)
+        except InputError as e:
+            log.warning("ignoring the previous status record: %s", e)
+            return
+        if old is None:
+            return
+        self.decisions.update(old.decisions)
+        self.last_decision = old.last_decision
+        d = old.last_decision
+        if d is not None and d.action in (Action.NOTHING_TO_SMOOTH.value, "off"):
+            self._seen = d.checksum
+
+    def write_status(self) -> None:
+        s = self.feed.state
+        vehicle = {k: v for k, v in (
+            ("system", s.system), ("armed", s.armed), ("custom_mode", s.custom_mode),
+            ("in_auto", s.in_auto), ("lat_deg", s.lat_deg), ("lon_deg", s.lon_deg),
+            ("alt_amsl_m", s.alt_amsl_m), ("mission_total", s.mission_total),
+            ("current_seq", s.current_seq), ("traffic", len(s.traffic))) if v is not None}
+        mission = s.mission
+        record = StatusRecord(
+            pid=os.getpid(), started_utc=self._started_utc, updated_utc=utc_now(),
+            link=self.config.connect, link_state=self.link_state, reconnects=self.reconnects,
+            vehicle=vehicle, mission_items=None if mission is None else len(mission),
+            mission_checksum=None if mission is None or self._vehicle is None else
+            checksum(mission, dialect_of(self._vehicle)),
+            last_decision=self.last_decision, decisions=dict(self.decisions),
+            errors=tuple(self.errors[-KEEP_ERRORS:]))
+        try:
+            record.write(self.state_dir)
+        except OSError as e:
+            log.error("cannot write %s: %s", self.state_dir / "status.json", e)
+
+    def _decide(self, action: str, reason: str, items: int, ck: str, detail: str = "") -> None:
+        self.last_decision = Decision(utc_now(), action, reason, items, ck, detail)
+        self.decisions[action] += 1
+        log.info("decision %s (%s): %d items %s %s", action, reason, items, ck, detail)
+        self.write_status()
+
+    def _error(self, text: str) -> None:
+        log.error("%s", text)
+        self.errors = [*self.errors[-(KEEP_ERRORS - 1):], f"{utc_now()} {text}"]
+        self.write_status()
+
+    # --- messages from the vehicle --------------------------------------------------------------
+    def want_check(self, reason: str) -> None:
+        if reason not in self._reasons:
+            self._reasons.append(reason)
+        self._wake.set()
+
+    def _on_message(self, m: object) -> None:
+        assert self._loop is not None
+        old = self.feed.state
+        new = updated(old, m, self._loop.time())
+        if new is old:
+            return
+        if old.mission_total is not None and new.mission_total != old.mission_total:
+            self.want_check("total-changed")
+        if old.mission_id is not None and new.mission_id != old.mission_id:
+            self.want_check("mission-id-changed")
+        if old.time_boot_ms is not None and new.time_boot_ms is not None and \
+                new.time_boot_ms + 1000 < old.time_boot_ms:
+            self.want_check("autopilot-reboot")
+        if old.armed and not new.armed and self._deferred is not None:
+            self.want_check("disarmed")
+        self.feed.publish(new)
+
+    def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
+        """A STATUSTEXT to the ground station, at most one per ``statustext_interval_s``."""
+        assert self._loop is not None
+        now = self._loop.time()
+        if self._link is None or now - self._last_said_s < self.config.statustext_interval_s:
+            log.debug("statustext not sent (rate limit): %s", text)
+            return
+        self._last_said_s = now
+        with contextlib.suppress(LinkError):
+            self._link.send(StatusText(text[:50], severity))
+
+    # --- reload ---------------------------------------------------------------------------------
+    def reload(self, config: ServeConfig) -> None:
+        """Use ``config`` from now on (SIGHUP); a new link or ids reconnect."""
+        environment = environment_of(config)
+        key = config.signing_key()
+        relink = (config.connect, config.system_id, config.component_id, key) != \
+            (self.config.connect, self.config.system_id, self.config.component_id, self.key)
+        self.config, self.environment, self.key = config, environment, key
+        self._seen = None  # new settings: a mission decided on may now be smoothed
+        log.info("configuration reloaded%s", " (reconnecting)" if relink else "")
+        if relink:
+            self._restart_link = True
+        self.want_check("reload")
+
+    def _link_alive(self) -> bool:
+        assert self._loop is not None
+        heard = self.feed.state.heard_s
+        return heard is not None and self._loop.time() - heard < self.config.link_timeout_s
+
+    # --- the supervisor -------------------------------------------------------------------------
+    def _beat(self) -> None:
+        assert self._loop is not None
+        self.beat_s = self._loop.time()
+
+    async def _pause(self, stop: asyncio.Event, seconds: float) -> None:
+        """Wait ``seconds`` (or until stop), beating."""
+        assert self._loop is not None
+        end = self._loop.time() + seconds
+        while not stop.is_set() and self._loop.time() < end:
+            self._beat()
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(stop.wait(), min(BEAT_S, end - self._loop.time()))
+
+    async def _watchdog(self, interval_s: float) -> None:
+        assert self._loop is not None
+        while True:
+            await asyncio.sleep(interval_s)
+            if self._loop.time() - self.beat_s < interval_s:
+                self.notifier.notify("WATCHDOG=1")
+            else:
+                log.warning("main loop silent for %.1f s: no watchdog ping",
+                            self._loop.time() - self.beat_s)
+
+    async def run(self, stop: asyncio.Event) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._beat()
+        self.state_dir.mkdir(parents=True, exist_ok=True)
+        self.write_status()
+        tasks: list[asyncio.Task] = []
+        interval = watchdog_interval_s()
+        if interval is not None and self.notifier.enabled:
+            tasks.append(asyncio.create_task(self._watchdog(interval), name="watchdog"))
+        tasks += [asyncio.create_task(p(self.feed), name=f"planner-{getattr(p, '__name__', i)}")
+                  for i, p in enumerate(self.planners)]
+        try:
+            backoff = BACKOFF_S[0]
+            while not stop.is_set():
+                connected = False
+                try:
+                    connected = await self._session(stop)
+                except (LinkError, OSError) as e:
+                    self._error(f"link {self.config.connect}: {e}")
+                if stop.is_set():
+                    break
+                self.link_state = "lost" if connected or self.ready else "connecting"
+                self.feed.publish(replace(self.feed.state, connected=False))
+                self.reconnects += 1
+                self.write_status()
+                backoff = BACKOFF_S[0] if connected else min(2 * backoff, BACKOFF_S[1])
+                log.info("reconnecting to %s in %.1f s", self.config.connect, backoff)
+                await self._pause(stop, backoff)
+        finally:
+            self.notifier.notify("STOPPING=1")
+            left = await shutdown(tasks, TASK_EXIT_S)
+            if left:
+                log.error("tasks still running at exit: %s", ", ".join(left))
+            self.link_state = "stopped"
+            self.write_status()
+
+    async def _session(self, stop: asyncio.Event) -> bool:
+        """One connection: until the link is lost (``LinkError``), reload asks for a new one
+        or ``stop``. ``True`` if the vehicle was heard."""
+        cfg = self.config
+        assert self._loop is not None
+        self._restart_link = False
+        async with MavlinkLink(cfg.connect, source_system=cfg.system_id,
+                               source_component=cfg.component_id, key=self.key,
+                               heartbeat_type=MAV_TYPE_ONBOARD_CONTROLLER,
+                               on_message=self._on_message) as link:
+            end = self._loop.time() + cfg.link_timeout_s
+            while link.vehicle is None:
+                if stop.is_set():
+                    return False
+                if self._loop.time() > end:
+                    raise LinkError(f"no vehicle heartbeat within {cfg.link_timeout_s:g} s")
+                self._beat()
+                with contextlib.suppress(LinkError):
+                    await link.wait_vehicle(BEAT_S)
+            vehicle = link.vehicle
+            self._link, self._vehicle = link, vehicle
+            self.feed.publish(replace(self.feed.state, heard_s=self._loop.time()))
+            self.link_state = "up"
+            log.info("vehicle %d/%d on %s", vehicle.system, vehicle.component, cfg.connect)
+            try:
+                self.want_check("start" if not self.ready else "reconnect")
+                await self._loop_body(link, vehicle, stop)
+            finally:
+                self._link = None
+            return True
+
+    async def _loop_body(self, link: MavlinkLink, vehicle: VehicleInfo,
+                         stop: asyncio.Event) -> None:
+        assert self._loop is not None
+        last_check = -1e9
+        while not stop.is_set() and not self._restart_link:
+            self._beat()
+            now = self._loop.time()
+            s = self.feed.state
+            if s.heard_s is not None and now - s.heard_s > self.config.link_timeout_s:
+                raise LinkError(f"no heartbeat for {now - s.heard_s:.1f} s")
+            if not s.armed and now - last_check >= self.config.check_interval_s:
+                self.want_check("periodic")
+            if self._reasons:
+                reasons, self._reasons = self._reasons, []
+                self._wake.clear()
+                await self._run_check(link, vehicle, ",".join(reasons), stop)
+                last_check = self._loop.time()
+                if not self.ready:
+                    self.ready = True
+                    self.notifier.notify("READY=1", f"STATUS=serving {self.config.connect}")
+                    log.info("ready: link up, state reconciled")
+                continue
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._wake.wait(), BEAT_S)
+
+    async def _run_check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str,
+                         stop: asyncio.Event) -> None:
+        """One check as a task, beating while it runs; on stop it has ``STOP_GRACE_S``."""
+        assert self._loop is not None
+        task = asyncio.create_task(self.check(link, vehicle, reason), name="check")
+        stopping_at: float | None = None
+        while not task.done():
+            self._beat()
+            if stop.is_set() and stopping_at is None:
+                stopping_at = self._loop.time()
+            if stopping_at is not None and self._loop.time() - stopping_at > STOP_GRACE_S:
+                task.cancel()
+                log.warning("stopping: the check in progress was cancelled; an interrupted "
+                            "upload is restored on the next start")
+                break
+            await asyncio.wait({task}, timeout=BEAT_S)
+        with contextlib.suppress(asyncio.CancelledError):
+            try:
+                await task
+            except LinkError as e:
+                if not self._link_alive():
+                    raise
+                # the vehicle answers but refused (e.g. DENIED: a ground station's upload is
+                # in progress, which is what changed MISSION_CURRENT.total): try again soon
+                self._error(f"check ({reason}) failed, retrying in {RETRY_S:g} s: {e}")
+                self._loop.call_later(RETRY_S, self.want_check, "retry")
+            except CompanionError as e:  # bad obstacle file, infeasible plan: say, go on
+                self._error(f"check ({reason}): {e}")
+
+    # --- one check ------------------------------------------------------------------------------
+    async def check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str) -> None:
+        """Recover an interrupted upload, download the mission, decide and act."""
+        cfg = self.config
+        dialect = dialect_of(vehicle)
+        recovered = await recover_pending(link, vehicle, self.state_dir, cfg.attempts)
+        if recovered is not None:
+            log.warning("%s", recovered)
+            self.say("companion: interrupted upload recovered", SEVERITY_WARNING)
+            self._decide("restored", reason, 0, "", recovered)
+        pulled = await pull_mission(link, cfg.attempts)
+        self.feed.publish(replace(self.feed.state, mission=pulled))
+        ck = checksum(pulled, dialect)
+        records = Records.of(self.state_dir, vehicle.system)
+        if records.is_ours(pulled, dialect):
+            if self._ours_noted != ck:
+                self._ours_noted = ck
+                self._decide(Action.OURS.value, reason, len(pulled), ck,
+                             "the vehicle has our verified upload")
+            else:
+                self.write_status()
+            return
+        self._ours_noted = None
+        if ck == self._seen:
+            self.write_status()
+            return
+        state = self.feed.state
+        if cfg.policy is Policy.OFF:
+            self._seen = ck
+            self._decide("off", reason, len(pulled), ck, "policy off: not smoothed")
+            return
+        if state.armed and (cfg.policy is Policy.DISARMED_ONLY or state.in_auto):
+            if self._deferred != ck:
+                self._deferred = ck
+                self._decide("deferred", reason, len(pulled), ck,
+                             "armed: smoothed once disarmed" if cfg.policy is
+                             Policy.DISARMED_ONLY else "armed in AUTO: smoothed once out of AUTO")
+            return
+        self._deferred = None
+        options = SyncOptions(cfg.sensor_range_m, cfg.chord_m, cfg.capacity, cfg.attempts,
+                              self.environment)
+        try:
+            report = await sync_mission(link, vehicle, self.state_dir, options, pulled=pulled)
+        except LinkError as e:
+            if not self._link_alive():
+                raise
+            self._seen = ck  # the vehicle answers but will not take it: do not loop on it
+            self._decide("error", reason, len(pulled), ck, str(e))
+            self.say("companion: upload failed, see status", SEVERITY_WARNING)
+            return
+        if report.action is Action.SMOOTHED:
+            assert report.uploaded is not None
+            self.feed.publish(replace(self.feed.state, mission=report.uploaded))
+            text = statustext(report.document, len(pulled))
+            self.say(text)
+            self._decide(report.action.value, reason, len(pulled), ck,
+                         f"{len(pulled)} -> {len(report.uploaded)} items, verified; "
+                         f"backup {report.document['backup']}")
+        else:
+            self._seen = ck
+            self._decide(report.action.value, reason, len(pulled), ck,
+                         "; ".join(report.summary[-2:]))
