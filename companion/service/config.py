@@ -43,6 +43,7 @@ class ServeConfig:
     obstacle_fields: tuple[Path, ...] = ()
     log_level: str = "info"
     check_interval_s: float = 10.0
+    settle_s: float = 1.0
     link_timeout_s: float = 5.0
     attempts: int = 5
     statustext_interval_s: float = 1.0
@@ -86,6 +87,7 @@ _NUMBERS: dict[str, tuple[bool, float, float, bool]] = {
     "chord_m": (False, 0.0, math.inf, True),
     "capacity": (True, 2, 65535, False),
     "check_interval_s": (False, 0.0, math.inf, True),
+    "settle_s": (False, 0.0, math.inf, False),
     "link_timeout_s": (False, 0.0, math.inf, True),
     "attempts": (True, 1, 100, False),
     "statustext_interval_s": (False, 0.0, math.inf, False),

@@ -121,6 +121,9 @@ class Service:
         self.key = config.signing_key()
         self.decisions: Counter[str] = Counter()
         self.last_decision: Decision | None = None
+        self.last_check: dict[str, str] = {}
+        self.checks = 0
+        self.check_reasons: Counter[str] = Counter()
         self.errors: list[str] = []
         self.link_state = "connecting"
         self.reconnects = 0
@@ -134,6 +137,8 @@ class Service:
         self._deferred: str | None = None   # checksum of a mission deferred (armed)
         self._ours_noted: str | None = None
         self._restart_link = False
+        self._heard = False
+        self._settle_until_s = 0.0  # a ground station's upload still changing the total
         self._last_said_s = -1e9
         self._started_utc = utc_now()
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -173,7 +178,9 @@ class Service:
             vehicle=vehicle, mission_items=None if mission is None else len(mission),
             mission_checksum=None if mission is None or self._vehicle is None else
             checksum(mission, dialect_of(self._vehicle)),
-            last_decision=self.last_decision, decisions=dict(self.decisions),
+            last_decision=self.last_decision, last_check=self.last_check,
+            checks=self.checks, check_reasons=dict(self.check_reasons),
+            decisions=dict(self.decisions),
             errors=tuple(self.errors[-KEEP_ERRORS:]))
         try:
             record.write(self.state_dir)
@@ -204,6 +211,7 @@ class Service:
         if new is old:
             return
         if old.mission_total is not None and new.mission_total != old.mission_total:
+            self._settle_until_s = self._loop.time() + self.config.settle_s
             self.want_check("total-changed")
         if old.mission_id is not None and new.mission_id != old.mission_id:
             self.want_check("mission-id-changed")
@@ -282,11 +290,12 @@ class Service:
         try:
             backoff = BACKOFF_S[0]
             while not stop.is_set():
-                connected = False
+                self._heard = False
                 try:
-                    connected = await self._session(stop)
+                    await self._session(stop)
                 except (LinkError, OSError) as e:
                     self._error(f"link {self.config.connect}: {e}")
+                connected = self._heard
                 if stop.is_set():
                     break
                 self.link_state = "lost" if connected or self.ready else "connecting"
@@ -304,9 +313,9 @@ class Service:
             self.link_state = "stopped"
             self.write_status()
 
-    async def _session(self, stop: asyncio.Event) -> bool:
+    async def _session(self, stop: asyncio.Event) -> None:
         """One connection: until the link is lost (``LinkError``), reload asks for a new one
-        or ``stop``. ``True`` if the vehicle was heard."""
+        or ``stop``; ``_heard`` says whether the vehicle was heard."""
         cfg = self.config
         assert self._loop is not None
         self._restart_link = False
@@ -317,13 +326,14 @@ class Service:
             end = self._loop.time() + cfg.link_timeout_s
             while link.vehicle is None:
                 if stop.is_set():
-                    return False
+                    return
                 if self._loop.time() > end:
                     raise LinkError(f"no vehicle heartbeat within {cfg.link_timeout_s:g} s")
                 self._beat()
                 with contextlib.suppress(LinkError):
                     await link.wait_vehicle(BEAT_S)
             vehicle = link.vehicle
+            self._heard = True
             self._link, self._vehicle = link, vehicle
             self.feed.publish(replace(self.feed.state, heard_s=self._loop.time()))
             self.link_state = "up"
@@ -333,7 +343,6 @@ class Service:
                 await self._loop_body(link, vehicle, stop)
             finally:
                 self._link = None
-            return True
 
     async def _loop_body(self, link: MavlinkLink, vehicle: VehicleInfo,
                          stop: asyncio.Event) -> None:
@@ -347,7 +356,7 @@ class Service:
                 raise LinkError(f"no heartbeat for {now - s.heard_s:.1f} s")
             if not s.armed and now - last_check >= self.config.check_interval_s:
                 self.want_check("periodic")
-            if self._reasons:
+            if self._reasons and now >= self._settle_until_s:
                 reasons, self._reasons = self._reasons, []
                 self._wake.clear()
                 await self._run_check(link, vehicle, ",".join(reasons), stop)
@@ -357,8 +366,11 @@ class Service:
                     self.notifier.notify("READY=1", f"STATUS=serving {self.config.connect}")
                     log.info("ready: link up, state reconciled")
                 continue
+            self._wake.clear()  # wanted but not settled yet: wait for the settle time
+            timeout = BEAT_S if not self._reasons else \
+                min(BEAT_S, max(0.0, self._settle_until_s - now))
             with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._wake.wait(), BEAT_S)
+                await asyncio.wait_for(self._wake.wait(), timeout)
 
     async def _run_check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str,
                          stop: asyncio.Event) -> None:
@@ -368,6 +380,12 @@ class Service:
         stopping_at: float | None = None
         while not task.done():
             self._beat()
+            if not self._link_alive():
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError, CompanionError):
+                    await task
+                raise LinkError(f"no heartbeat for {self.config.link_timeout_s:g} s during "
+                                f"a check ({reason}); it was cancelled")
             if stop.is_set() and stopping_at is None:
                 stopping_at = self._loop.time()
             if stopping_at is not None and self._loop.time() - stopping_at > STOP_GRACE_S:
@@ -392,6 +410,17 @@ class Service:
     # --- one check ------------------------------------------------------------------------------
     async def check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str) -> None:
         """Recover an interrupted upload, download the mission, decide and act."""
+        self.checks += 1
+        self.check_reasons.update(reason.split(","))
+        self.last_check = {"utc": utc_now(), "reason": reason, "result": "running"}
+        assert self._loop is not None
+        t0 = self._loop.time()
+        result = await self._check(link, vehicle, reason)
+        self.last_check = {**self.last_check, "result": result,
+                           "took_s": f"{self._loop.time() - t0:.2f}"}
+        self.write_status()
+
+    async def _check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str) -> str:
         cfg = self.config
         dialect = dialect_of(vehicle)
         recovered = await recover_pending(link, vehicle, self.state_dir, cfg.attempts)
@@ -408,25 +437,22 @@ class Service:
                 self._ours_noted = ck
                 self._decide(Action.OURS.value, reason, len(pulled), ck,
                              "the vehicle has our verified upload")
-            else:
-                self.write_status()
-            return
+            return "ours"
         self._ours_noted = None
         if ck == self._seen:
-            self.write_status()
-            return
+            return "decided before"
         state = self.feed.state
         if cfg.policy is Policy.OFF:
             self._seen = ck
             self._decide("off", reason, len(pulled), ck, "policy off: not smoothed")
-            return
+            return "off"
         if state.armed and (cfg.policy is Policy.DISARMED_ONLY or state.in_auto):
             if self._deferred != ck:
                 self._deferred = ck
                 self._decide("deferred", reason, len(pulled), ck,
                              "armed: smoothed once disarmed" if cfg.policy is
                              Policy.DISARMED_ONLY else "armed in AUTO: smoothed once out of AUTO")
-            return
+            return "deferred"
         self._deferred = None
         options = SyncOptions(cfg.sensor_range_m, cfg.chord_m, cfg.capacity, cfg.attempts,
                               self.environment)
@@ -438,7 +464,7 @@ class Service:
             self._seen = ck  # the vehicle answers but will not take it: do not loop on it
             self._decide("error", reason, len(pulled), ck, str(e))
             self.say("companion: upload failed, see status", SEVERITY_WARNING)
-            return
+            return "error"
         if report.action is Action.SMOOTHED:
             assert report.uploaded is not None
             self.feed.publish(replace(self.feed.state, mission=report.uploaded))
@@ -447,7 +473,8 @@ class Service:
             self._decide(report.action.value, reason, len(pulled), ck,
                          f"{len(pulled)} -> {len(report.uploaded)} items, verified; "
                          f"backup {report.document['backup']}")
-        else:
-            self._seen = ck
-            self._decide(report.action.value, reason, len(pulled), ck,
-                         "; ".join(report.summary[-2:]))
+            return report.action.value
+        self._seen = ck
+        self._decide(report.action.value, reason, len(pulled), ck,
+                     "; ".join(report.summary[-2:]))
+        return report.action.value

@@ -156,6 +156,9 @@ class StatusRecord:
     mission_items: int | None = None
     mission_checksum: str | None = None
     last_decision: Decision | None = None
+    last_check: dict[str, str] = field(default_factory=dict)  #: utc, reason, result
+    checks: int = 0
+    check_reasons: dict[str, int] = field(default_factory=dict)  #: what started them
     decisions: dict[str, int] = field(default_factory=dict)
     errors: tuple[str, ...] = ()     #: the latest few, newest last
     schema: int = STATUS_SCHEMA

@@ -1,0 +1,231 @@
+"""``companion serve`` against the simulated vehicle, as on a real MAV: the ground station
+(MAVSDK) on one of the vehicle's links (SERIAL0), the daemon on another (SERIAL2), a pymavlink
+observer on a third. The daemon sees none of the ground station's transfer, only
+``MISSION_CURRENT.total`` changing, and must still smooth every upload exactly once."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from companion.autopilot.storage import Dialect, mismatches
+from companion.mission.demo_mission import demo_mission
+from companion.mission.formats import read_items_json
+from companion.mission.model import Mission
+
+from .harness import Observer, Proc, start_vehicle
+from .test_faults import circle_mission, ground_station_upload, mavsdk_download, wait_booted
+
+SCENARIO_OUTAGE_REBOOT = """\
+# the link is down from 200 s to 230 s (simulated), the autopilot reboots at 300 s
+seed: 3
+outages:
+  - {start_s: 200, end_s: 230}
+reboots:
+  - {at_s: 300, down_s: 2}
+"""
+
+
+def start_daemon(run, port: int, state: Path, *extra: str, name: str = "serve") -> Proc:
+    argv = [sys.executable, "-m", "companion.cli", "serve", "--connect",
+            f"udpout:127.0.0.1:{port}", "--state-dir", str(state), "--check-interval", "1",
+            *extra]
+    return run.add(Proc(name, argv, run.directory).start())
+
+
+def status(state: Path) -> dict:
+    path = state / "status.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def wait_until(what: Callable[[], bool], timeout_s: float, step_s: float = 0.02) -> float:
+    """Poll ``what`` until true; the wall seconds it took (fails after ``timeout_s``)."""
+    t0 = time.monotonic()
+    while not what():
+        assert time.monotonic() - t0 < timeout_s, "timed out"
+        time.sleep(step_s)
+    return time.monotonic() - t0
+
+
+def smoothed(state: Path) -> int:
+    return status(state).get("decisions", {}).get("smoothed", 0)
+
+
+def ready(state: Path) -> bool:
+    return status(state).get("checks", 0) >= 1 and status(state).get("link_state") == "up"
+
+
+def shifted(mission: Mission, d_e7: int) -> Mission:
+    """The same mission with every waypoint moved north by ``d_e7`` (same length)."""
+    from dataclasses import replace
+
+    return Mission(tuple(replace(it, x=it.x + d_e7) if it.seq > 1 and it.command == 16 else it
+                         for it in mission))
+
+
+def uploaded_record(state: Path) -> Mission:
+    return read_items_json(state / "synced" / "sys1-uploaded.json").mission
+
+
+def sim_time_s(obs: Observer) -> float:
+    m = obs.conn.messages.get("GLOBAL_POSITION_INT")
+    return 0.0 if m is None else m.time_boot_ms / 1000.0
+
+
+def stop_within(proc: Proc) -> tuple[int, float]:
+    """SIGTERM; (exit status, wall seconds to exit)."""
+    assert proc.popen is not None
+    t0 = time.monotonic()
+    proc.popen.send_signal(signal.SIGTERM)
+    code = proc.popen.wait(10.0)
+    return code, time.monotonic() - t0
+
+
+def test_every_ground_station_upload_is_smoothed_once_and_our_own_never(run) -> None:
+    v = run.add(start_vehicle(run.directory))
+    state = run.directory / "state"
+    obs = Observer(v.ports[2])
+    try:
+        wait_booted(obs)
+        d = start_daemon(run, v.ports[1], state)
+        wait_until(lambda: ready(state), 20.0)
+        assert status(state)["last_decision"]["action"] == "nothing-to-smooth"  # home only
+        missions = [demo_mission(), shifted(demo_mission(), 2000), demo_mission()]
+        for n, mission in enumerate(missions, start=1):
+            ground_station_upload(v.ports[0], mission)
+            took = wait_until(lambda n=n: smoothed(state) == n, 20.0)
+            print(f"upload {n}: smoothed and verified {took:.2f} s after the GCS upload ended")
+            on_vehicle = mavsdk_download(v.ports[0])
+            assert len(on_vehicle) > len(mission)
+            assert not mismatches(uploaded_record(state), on_vehicle, Dialect.ARDUPILOT)
+        # five simulated minutes with nothing new: the daemon's own uploads never count
+        assert obs.poll(60.0, lambda o: sim_time_s(o) > 300.0), sim_time_s(obs)
+        s = status(state)
+        assert s["decisions"]["smoothed"] == len(missions), s["decisions"]
+        assert s["decisions"]["ours"] >= 1, s["decisions"]  # its own upload, recognised
+        assert s["checks"] > 5  # it kept looking (about every second while disarmed)
+        code, took = stop_within(d)
+        print(f"SIGTERM: exit {code} after {took:.2f} s")
+        assert code == 0
+        assert status(state)["link_state"] == "stopped"
+    finally:
+        obs.close()
+    v.stop()
+    texts = said_to_the_vehicle(v.tlog)
+    assert len([t for t in texts if t.endswith("verified")]) == len(missions), texts
+
+
+def said_to_the_vehicle(tlog: Path) -> list[str]:
+    """The STATUSTEXTs the companion (component 191) sent, from the vehicle's tlog."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tlog))
+    out = []
+    while (m := log.recv_match(type=["STATUSTEXT", "HEARTBEAT"])) is not None:
+        if m.get_type() == "STATUSTEXT" and m.get_srcComponent() == 191:
+            out.append(m.text)
+    return out
+
+
+def test_outage_and_autopilot_reboot_reconnect_without_processing_again(run) -> None:
+    scenario = run.directory / "outage-reboot.yaml"
+    scenario.write_text(SCENARIO_OUTAGE_REBOOT)
+    v = run.add(start_vehicle(run.directory, scenario=scenario))
+    state = run.directory / "state"
+    config = run.directory / "companion.yaml"
+    config.write_text("link_timeout_s: 0.5\ncheck_interval_s: 1\nsensor_range_m: 40\n")
+    obs = Observer(v.ports[2])
+    try:
+        wait_booted(obs)
+        start_daemon(run, v.ports[1], state, "--config", str(config))
+        wait_until(lambda: ready(state), 20.0)
+        ground_station_upload(v.ports[0], demo_mission())
+        wait_until(lambda: smoothed(state) == 1, 20.0)
+        assert status(state)["reconnects"] == 0, \
+            "the outage began before the upload was smoothed: too slow a machine for this timeline"
+        assert obs.poll(60.0, lambda o: sim_time_s(o) > 330.0), sim_time_s(obs)
+        wait_until(lambda: status(state)["check_reasons"].get("autopilot-reboot", 0) >= 1
+                   or status(state)["reconnects"] >= 2, 20.0)
+        wait_until(lambda: status(state)["last_check"].get("result") == "ours", 20.0)
+        s = status(state)
+        assert s["reconnects"] >= 1, s
+        assert s["check_reasons"].get("reconnect", 0) >= 1, s
+        assert s["decisions"]["smoothed"] == 1, s["decisions"]
+        assert s["link_state"] == "up"
+        on_vehicle = mavsdk_download(v.ports[0])
+        assert not mismatches(uploaded_record(state), on_vehicle, Dialect.ARDUPILOT)
+    finally:
+        obs.close()
+
+
+def test_kill_9_during_the_daemons_upload_then_restart_ends_verified(run) -> None:
+    v = run.add(start_vehicle(run.directory))
+    state = run.directory / "state"
+    pending = state / "synced" / "sys1-pending.json"
+    obs = Observer(v.ports[2])
+    mission = circle_mission(points=40)  # smoothed to over a hundred items: a long upload
+    try:
+        wait_booted(obs)
+        d = start_daemon(run, v.ports[1], state)
+        wait_until(lambda: ready(state), 20.0)
+        ground_station_upload(v.ports[0], mission)
+        wait_until(pending.exists, 20.0, step_s=0.001)
+        while obs.conn.recv_match(blocking=False) is not None:  # what came before is stale
+            pass
+        obs.conn.messages.pop("MISSION_CURRENT", None)
+        # the daemon's upload changes the stored list's length (ArduPilot writes in place): it
+        # has begun; kill it then, with part of the items stored
+        assert obs.poll(20.0, lambda o: total(o) not in (None, len(mission) - 1))
+        assert d.popen is not None
+        d.popen.kill()  # SIGKILL: no cleanup at all
+        d.popen.wait(5.0)
+        assert pending.exists()
+        half = mavsdk_download(v.ports[0])
+        print(f"killed with {len(half)} items on the vehicle")
+        d2 = start_daemon(run, v.ports[1], state, name="serve-again")
+        wait_until(lambda: smoothed(state) >= 1 and not pending.exists(), 90.0)
+        wait_until(lambda: status(state)["last_check"].get("result") == "ours", 60.0)
+        on_vehicle = mavsdk_download(v.ports[0])
+        assert not mismatches(uploaded_record(state), on_vehicle, Dialect.ARDUPILOT)
+        assert len(on_vehicle) > len(mission)
+        log = (run.directory / "serve-again.err").read_text()
+        assert "interrupted upload left" in log and "restored the previous mission" in log, \
+            log[-2000:]
+        code, _ = stop_within(d2)
+        assert code == 0
+    finally:
+        obs.close()
+
+
+def total(obs: Observer) -> int | None:
+    m = obs.conn.messages.get("MISSION_CURRENT")
+    return None if m is None else m.total
+
+
+def test_bad_config_exits_2_naming_the_file_and_key_before_touching_the_link(run) -> None:
+    import socket
+
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(1.5)
+    port = listener.getsockname()[1]
+    config = run.directory / "bad.yaml"
+    config.write_text(f"connect: udpout:127.0.0.1:{port}\npolicy: sometimes\n")
+    try:
+        res = subprocess.run([sys.executable, "-m", "companion.cli", "serve", "--config",
+                              str(config)], capture_output=True, text=True, timeout=30)
+        assert res.returncode == 2, res.stderr
+        assert str(config) in res.stderr and "policy" in res.stderr
+        assert "Traceback" not in res.stderr
+        try:
+            data = listener.recv(1024)
+        except TimeoutError:
+            data = b""
+        assert data == b"", "the daemon sent something before refusing its configuration"
+    finally:
+        listener.close()
