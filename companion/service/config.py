@@ -47,6 +47,7 @@ class ServeConfig:
     link_timeout_s: float = 5.0
     attempts: int = 5
     statustext_interval_s: float = 1.0
+    check_timeout_s: float = 600.0
 
     def signing_key(self) -> bytes | None:
         """The MAVLink 2 signing key: SHA-256 of the passphrase in ``signing_key_file``."""
@@ -91,6 +92,7 @@ _NUMBERS: dict[str, tuple[bool, float, float, bool]] = {
     "link_timeout_s": (False, 0.0, math.inf, True),
     "attempts": (True, 1, 100, False),
     "statustext_interval_s": (False, 0.0, math.inf, False),
+    "check_timeout_s": (False, 0.0, math.inf, True),
 }
 
 

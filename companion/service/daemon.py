@@ -12,8 +12,9 @@ read-back copy and never processed.
 
 Structure: :meth:`Service.run` is the supervisor loop; it connects (with backoff), reconciles
 (an interrupted upload restored, the mission checked), says ``READY=1``, then runs one check at
-a time as a task while it keeps beating. The watchdog task pings systemd only while those beats
-are recent, so a hung supervisor stops the pings. Planners (``planners``: async functions of
+a time as a task while it keeps beating (up to ``check_timeout_s`` of one check: a check
+running longer is hung). The watchdog task pings systemd only while those beats are recent,
+so a hung supervisor or check stops the pings. Planners (``planners``: async functions of
 the :class:`~companion.service.state.StateFeed`) run beside it. SIGTERM sets the stop event:
 the check in progress gets ``STOP_GRACE_S`` to finish, then is cancelled (an interrupted upload
 is restored on the next start from its pending records); every task is cancelled and awaited
@@ -378,8 +379,10 @@ class Service:
         assert self._loop is not None
         task = asyncio.create_task(self.check(link, vehicle, reason), name="check")
         stopping_at: float | None = None
+        started = self._loop.time()
         while not task.done():
-            self._beat()
+            if self._loop.time() - started < self.config.check_timeout_s:
+                self._beat()  # past the timeout the check is hung: let the watchdog see it
             if not self._link_alive():
                 task.cancel()
                 with contextlib.suppress(asyncio.CancelledError, CompanionError):

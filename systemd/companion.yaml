@@ -1,0 +1,57 @@
+# companion serve configuration (docs/serve.md). Every key is optional except connect; an
+# unknown key or a bad value stops the daemon with exit status 2, naming this file and the key.
+# Command-line flags (--connect, --sensor-range, --state-dir, ...) override these.
+
+# The flight controller's link (pymavlink URL): a serial port and baud rate (the Pi's UART,
+# wired to the autopilot's TELEM2 = SERIAL2 with SERIAL2_PROTOCOL=2), or udpin:/udpout:/tcp:.
+connect: /dev/ttyAMA0,921600
+
+# Our MAVLink ids: the vehicle's own system id and MAV_COMP_ID_ONBOARD_COMPUTER (191).
+system_id: 1
+component_id: 191
+
+# A file holding the MAVLink 2 signing passphrase (the key is its SHA-256, as MAVProxy
+# derives it); null: unsigned.
+signing_key_file: null
+
+# Records (uploaded/original/pending missions), backups and status.json. Under systemd
+# StateDirectory=companion makes /var/lib/companion.
+state_dir: /var/lib/companion
+
+# The planner: dγ target (m, how far the path may pass from a waypoint: Hota & Ghose 2017),
+# chord tolerance of the densified arcs (m), the vehicle's mission capacity (items).
+sensor_range_m: 40
+chord_m: 2
+capacity: 655
+
+# When to smooth a ground station's new mission: on-upload (at once; armed in AUTO it waits
+# until the vehicle leaves AUTO), disarmed-only, or off (watch and report only).
+policy: on-upload
+
+# Obstacle-field files (buildings and fences, as `companion plan --obstacles` reads) the
+# transitions avoid; paths relative to this file.
+obstacle_fields: []
+
+# debug, info, warning or error (journald adds the timestamps).
+log_level: info
+
+# Download the mission and compare it with the records this often while disarmed (s): a
+# same-length re-upload changes nothing the companion's link can see.
+check_interval_s: 10
+
+# After MISSION_CURRENT.total changes (a ground station's upload in progress), wait this long
+# without further change before downloading (s).
+settle_s: 1.0
+
+# No vehicle heartbeat for this long (s): the link is lost, reconnect (with backoff).
+link_timeout_s: 5
+
+# Runs of a transfer that timed out or was refused before giving up.
+attempts: 5
+
+# At most one STATUSTEXT to the ground station per this many seconds.
+statustext_interval_s: 1
+
+# A check (download, plan, upload, verify) running longer than this (s) is taken as hung:
+# the watchdog pings stop and systemd restarts the service.
+check_timeout_s: 600

@@ -1,0 +1,326 @@
+"""``companion serve`` in process: configuration (every key validated, errors name the file and
+the key), the systemd notification protocol and watchdog against a fake ``NOTIFY_SOCKET``, the
+frozen vehicle state, the recovery of an interrupted upload, ``companion status``, and the
+unit file (``systemd-analyze verify`` where systemd is installed)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import shutil
+import socket
+import subprocess
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from companion.cli import main
+from companion.errors import InputError
+from companion.mission.demo_mission import demo_mission
+from companion.mission.model import Mission, MissionType
+from companion.service.config import Policy, ServeConfig, load_config
+from companion.service.daemon import Service, statustext
+from companion.service.notify import Notifier
+from companion.service.state import StateFeed, VehicleState, read_status
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLE = REPO / "systemd" / "companion.yaml"
+UNIT = REPO / "systemd" / "companion.service"
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# --- configuration -------------------------------------------------------------------------------
+def test_the_example_configuration_sets_every_key_and_loads() -> None:
+    import yaml
+
+    doc = yaml.safe_load(EXAMPLE.read_text())
+    from dataclasses import fields
+
+    assert set(doc) == {f.name for f in fields(ServeConfig)}
+    config = load_config(EXAMPLE, {})
+    assert config.connect == "/dev/ttyAMA0,921600"
+    assert config.policy is Policy.ON_UPLOAD and config.component_id == 191
+    assert config.state_dir == Path("/var/lib/companion")
+    lines = EXAMPLE.read_text().splitlines()
+    for key in doc:  # every key is commented (a comment above it or above its group)
+        i = next(n for n, line in enumerate(lines) if line.startswith(f"{key}:"))
+        while lines[i - 1].split(":")[0] in doc:
+            i -= 1
+        assert lines[i - 1].startswith("#"), key
+
+
+@pytest.mark.parametrize(("text", "key"), [
+    ("connect: udpin:0.0.0.0:14550\npolicy: sometimes\n", "policy"),
+    ("connect: udpin:0.0.0.0:14550\nsensor_range_m: -3\n", "sensor_range_m"),
+    ("connect: udpin:0.0.0.0:14550\ncapacity: 12.5\n", "capacity"),
+    ("connect: udpin:0.0.0.0:14550\nsystem_id: 300\n", "system_id"),
+    ("connect: udpin:0.0.0.0:14550\ncheck_interval_s: 0\n", "check_interval_s"),
+    ("connect: udpin:0.0.0.0:14550\nlog_level: loud\n", "log_level"),
+    ("connect: udpin:0.0.0.0:14550\nobstacle_fields: a.yaml\n", "obstacle_fields"),
+    ("connect: udpin:0.0.0.0:14550\nsensor_range: 40\n", "sensor_range"),
+    ("connect: 7\n", "connect"),
+    ("sensor_range_m: 40\n", "connect"),
+    ("connect: udpin:0.0.0.0:14550\nattempts: true\n", "attempts"),
+])
+def test_a_bad_key_is_named_with_its_file(tmp_path: Path, text: str, key: str) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as e:
+        load_config(path, {})
+    assert e.value.source == str(path) and e.value.field == key
+
+
+def test_not_yaml_and_not_a_mapping(tmp_path: Path) -> None:
+    for text in ("connect: [unclosed\n", "- a list\n"):
+        path = tmp_path / "c.yaml"
+        path.write_text(text)
+        with pytest.raises(InputError) as e:
+            load_config(path, {})
+        assert e.value.source == str(path)
+
+
+def test_flags_override_the_file_and_need_no_file(tmp_path: Path) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text("connect: udpin:0.0.0.0:14550\nsensor_range_m: 40\nchord_m: 3\n"
+                    "state_dir: st\n")
+    config = load_config(path, {"sensor_range_m": 25.0, "connect": None})
+    assert config.sensor_range_m == 25.0 and config.chord_m == 3.0
+    assert config.connect == "udpin:0.0.0.0:14550"
+    assert config.state_dir == tmp_path / "st"  # relative to the file
+    alone = load_config(None, {"connect": "tcp:127.0.0.1:5760", "state_dir": str(tmp_path)})
+    assert alone.connect == "tcp:127.0.0.1:5760" and alone.sensor_range_m == 40.0
+    with pytest.raises(InputError) as e:
+        load_config(None, {"connect": "udpin:0.0.0.0:1", "sensor_range_m": -1.0})
+    assert e.value.field == "sensor_range_m"
+
+
+def test_serve_with_a_bad_config_exits_2_naming_file_and_key(tmp_path: Path, capsys) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text("connect: udpin:127.0.0.1:1\nchord_m: 0\n")
+    assert main(["serve", "--config", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "chord_m" in err and len(err.strip().splitlines()) == 1
+
+
+# --- small pieces --------------------------------------------------------------------------------
+def test_statustext_fits_a_statustext_and_says_what_was_done() -> None:
+    doc = {"uploaded_items": 143, "kinds": ["gamma1"] * 5 + ["loop", "straight"]}
+    text = statustext(doc, 12)
+    assert text == "companion: 12 -> 143 items, g1x5 loopx1, verified"
+    assert len(text.encode()) <= 50
+    many = statustext({"uploaded_items": 655, "kinds": ["gamma1", "gamma2", "loop", "simple",
+                                                        "x1", "x2"]}, 300)
+    assert len(many) <= 50 and many.endswith("verified")
+
+
+def test_state_feed_wakes_waiters_with_the_newest_frozen_state() -> None:
+    async def go() -> None:
+        feed = StateFeed()
+        got: list[VehicleState] = []
+
+        async def planner() -> None:
+            version = 0
+            while len(got) < 2:
+                version, state = await feed.next(version)
+                got.append(state)
+
+        task = asyncio.create_task(planner())
+        await asyncio.sleep(0)
+        feed.publish(replace(feed.state, armed=True))
+        await asyncio.sleep(0)
+        feed.publish(replace(feed.state, current_seq=4))
+        await asyncio.wait_for(task, 1.0)
+        assert got[0].armed and got[-1].current_seq == 4
+        with pytest.raises(AttributeError):
+            got[0].armed = False  # type: ignore[misc]
+
+    asyncio.run(go())
+
+
+def test_notifier_speaks_to_an_abstract_or_path_socket(tmp_path: Path) -> None:
+    path = tmp_path / "notify"
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
+        s.bind(str(path))
+        n = Notifier(str(path))
+        assert n.notify("READY=1", "STATUS=ok")
+        assert s.recv(100) == b"READY=1\nSTATUS=ok"
+        n.close()
+    assert Notifier("").notify("READY=1") is False  # not under systemd: nothing to do
+
+
+# --- against the simulated vehicle ---------------------------------------------------------------
+class Sim:
+    """The simulated ArduPlane in this event loop, on two UDP ports (GCS, companion)."""
+
+    def __init__(self, speedup: float = 20.0):
+        from companion.sim.vehicle import SimVehicle, VehicleServer
+
+        self.ports = [free_port(), free_port()]
+        self.vehicle = SimVehicle()
+        self.server = VehicleServer(self.vehicle, [f"udpin:127.0.0.1:{p}" for p in self.ports],
+                                    speedup=speedup)
+        self.stop = asyncio.Event()
+
+    async def __aenter__(self) -> Sim:
+        await self.server.__aenter__()
+        self.task = asyncio.create_task(self.server.run(self.stop))
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        self.stop.set()
+        await self.task
+        await self.server.__aexit__(*exc)
+
+
+def config_for(port: int, state: Path, **kw: object) -> ServeConfig:
+    return replace(ServeConfig(connect=f"udpout:127.0.0.1:{port}", state_dir=state,
+                               check_interval_s=0.5, link_timeout_s=2.0), **kw)
+
+
+def test_ready_then_watchdog_pings_that_stop_when_a_check_hangs(tmp_path: Path,
+                                                                  monkeypatch) -> None:
+    sock_path = tmp_path / "notify"
+    monkeypatch.setenv("NOTIFY_SOCKET", str(sock_path))
+    monkeypatch.setenv("WATCHDOG_USEC", "400000")  # pings every 0.2 s
+    monkeypatch.delenv("WATCHDOG_PID", raising=False)
+    received: list[tuple[float, str]] = []
+
+    async def go() -> None:
+        loop = asyncio.get_running_loop()
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        sock.bind(str(sock_path))
+        sock.setblocking(False)
+        loop.add_reader(sock.fileno(), lambda: received.append(
+            (loop.time(), sock.recv(1000).decode())))
+        try:
+            async with Sim() as sim:
+                service = Service(config_for(sim.ports[1], tmp_path / "state",
+                                             check_timeout_s=0.6), notifier=Notifier())
+                stop = asyncio.Event()
+                task = asyncio.create_task(service.run(stop))
+                t0 = loop.time()
+                while not any("READY=1" in r for _, r in received):
+                    assert loop.time() - t0 < 20.0, received
+                    await asyncio.sleep(0.05)
+                await asyncio.sleep(1.0)
+                healthy = [t for t, r in received if r == "WATCHDOG=1"]
+                assert len(healthy) >= 3, received
+
+                async def hang(*args: object) -> None:
+                    await asyncio.Event().wait()
+
+                service.check = hang  # type: ignore[method-assign]
+                service.want_check("test")
+                hung_at = loop.time()
+                await asyncio.sleep(2.0)
+                late = [t for t, r in received if r == "WATCHDOG=1" and t > hung_at + 1.0]
+                assert late == [], "pings went on while the check hung"
+                stop.set()
+                await asyncio.wait_for(task, 3.0)
+        finally:
+            loop.remove_reader(sock.fileno())
+            sock.close()
+
+    asyncio.run(go())
+    assert received[-1][1] == "STOPPING=1"
+
+
+def test_recovery_of_a_half_written_upload_restores_the_previous_mission(tmp_path: Path) -> None:
+    """A kill -9 in the middle of the daemon's upload, made exact: the vehicle holds half the
+    new list, the pending records say what was meant and what was there."""
+    from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatches
+    from companion.link.connection import MavlinkLink
+    from companion.service.mission_sync import Records, recover_pending
+
+    state = tmp_path / "state"
+    before = demo_mission()
+
+    async def go() -> str | None:
+        async with Sim() as sim:
+            stored = sim.vehicle.mission.lists[MissionType.MISSION]
+            stored[1:] = [ardupilot_stored_form(it) for it in list(before)[1:]]
+            was = sim.vehicle.mission.stored()
+            records = Records.of(state, 1)
+            doubled = list(was) + list(was)[1:]  # any longer list
+            intended = Mission(tuple(replace(it, seq=i) for i, it in enumerate(doubled)))
+            records.write(records.pending_before, was)
+            records.write(records.pending, intended)
+            del stored[4:]  # what ArduPilot's in-place write leaves: part old, part new
+            stored.extend(ardupilot_stored_form(replace(it, seq=i + 4))
+                          for i, it in enumerate(list(was)[1:3]))
+            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[1]}") as link:
+                vehicle = await link.wait_vehicle(10.0)
+                said = await recover_pending(link, vehicle, state)
+            assert not mismatches(was, sim.vehicle.mission.stored(), Dialect.ARDUPILOT)
+            assert not records.pending.exists() and not records.pending_before.exists()
+            return said
+
+    said = asyncio.run(go())
+    assert said is not None and "half-written" in said and "restored" in said
+
+
+# --- companion status ----------------------------------------------------------------------------
+def test_status_reads_the_state_directory_only(tmp_path: Path, capsys) -> None:
+    async def go() -> None:
+        async with Sim() as sim:
+            service = Service(config_for(sim.ports[1], tmp_path))
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            for _ in range(200):
+                await asyncio.sleep(0.05)
+                if service.ready:
+                    break
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
+    record = read_status(tmp_path)
+    assert record is not None and record.link_state == "stopped"
+    assert record.decisions == {"nothing-to-smooth": 1}
+    assert main(["status", "--state-dir", str(tmp_path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["running"] is False and doc["vehicle"]["system"] == 1
+    assert doc["mission_items"] == 1 and doc["last_decision"]["action"] == "nothing-to-smooth"
+    assert main(["status", "--state-dir", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "not running" in text and "nothing-to-smooth" in text
+    assert main(["status", "--state-dir", str(tmp_path / "none")]) == 2
+    (tmp_path / "status.json").write_text(json.dumps({"schema": 99}))
+    assert main(["status", "--state-dir", str(tmp_path)]) == 2
+    assert "schema" in capsys.readouterr().err
+
+
+# --- the unit file -------------------------------------------------------------------------------
+def test_unit_file_asks_for_what_the_issue_lists() -> None:
+    text = UNIT.read_text()
+    for line in ("Type=notify", "Restart=on-failure", "StateDirectory=companion",
+                 "SupplementaryGroups=dialout", "ProtectSystem=strict", "ProtectHome=yes",
+                 "NoNewPrivileges=yes", "PrivateTmp=yes",
+                 "RestrictAddressFamilies=AF_UNIX AF_INET AF_INET6",
+                 "ExecReload=/bin/kill -HUP $MAINPID"):
+        assert f"\n{line}\n" in text, line
+    assert "\nWatchdogSec=" in text and "\nUser=companion\n" in text
+
+
+def test_systemd_analyze_verify(tmp_path: Path) -> None:
+    analyze = shutil.which("systemd-analyze")
+    if analyze is None:
+        pytest.skip("systemd-analyze is not installed (no systemd on this machine)")
+    companion = shutil.which("companion")
+    if companion is None:
+        pytest.skip("the companion entry point is not installed (pip install -e .)")
+    # the unit names /opt/companion/venv/bin/companion; verify checks that it is executable,
+    # so point it at this installation
+    unit = tmp_path / "companion.service"
+    unit.write_text(UNIT.read_text().replace("/opt/companion/venv/bin/companion", companion))
+    res = subprocess.run([analyze, "verify", str(unit)], capture_output=True, text=True,
+                         timeout=60)
+    problems = [line for line in (res.stdout + res.stderr).splitlines()
+                if "companion.service" in line]
+    assert res.returncode == 0 and not problems, res.stdout + res.stderr
