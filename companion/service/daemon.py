@@ -468,6 +468,11 @@ class Service:
             self._decide("error", reason, len(pulled), ck, str(e))
             self.say("companion: upload failed, see status", SEVERITY_WARNING)
             return "error"
+        except CompanionError as e:  # cannot be smoothed (capacity, infeasible): left as it is
+            self._seen = ck
+            self._decide("error", reason, len(pulled), ck, str(e))
+            self.say("companion: not smoothed, see status", SEVERITY_WARNING)
+            return "error"
         if report.action is Action.SMOOTHED:
             assert report.uploaded is not None
             self.feed.publish(replace(self.feed.state, mission=report.uploaded))

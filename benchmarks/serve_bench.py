@@ -1,0 +1,216 @@
+"""``companion serve`` (issue 12): idle CPU, and upload-to-verified latency on a slow radio.
+
+1. Idle: the simulated ArduPlane streams GLOBAL_POSITION_INT, ATTITUDE and VFR_HUD at 50 Hz
+   (real time) to the daemon over loopback UDP; the daemon's CPU time (utime + stime from
+   /proc) over ``IDLE_S`` seconds, as a share of one core (goal < 2 %). Its periodic check (a
+   download every 10 s while disarmed) is part of idle.
+2. Latency: a ground station uploads a mission on its own link; the daemon's link runs through
+   a simulated 57,600-baud serial line (8N1: every datagram occupies the line for
+   bytes × 10 / 57,600 s, each direction on its own), sharing it with telemetry at the
+   vehicle's default 10 Hz. Printed: the daemon's check (download, parameters, fence, plan,
+   backup, upload, read-back and compare) from its own status record, and the wall time from
+   the end of the ground station's upload to the verified record, for missions whose smoothed
+   upload is about 100 and 655 (the capacity) items.
+
+Run: PYTHONPATH=. python benchmarks/serve_bench.py   (prints numbers; no assertions)
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from companion.mission.demo_mission import HOME, demo_mission  # noqa: E402
+from companion.mission.formats import write_plan  # noqa: E402
+from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet  # noqa: E402
+
+IDLE_S = 30.0
+BAUD = 57600.0
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def env() -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(REPO), "MAVLINK20": "1"}
+
+
+def start(args: list[str], log: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", *args], env=env(), cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=open(log, "w"))  # noqa: SIM115
+
+
+def stop(*procs: subprocess.Popen) -> None:
+    for p in procs:
+        p.terminate()
+    for p in procs:
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+def status(state: Path) -> dict:
+    try:
+        return json.loads((state / "status.json").read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}
+
+
+def wait(cond, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def idle_cpu(tmp: Path) -> None:
+    ports = [free_port(), free_port()]
+    sim = start(["companion.sim", "--rate", "50", *sum((["--connect", f"udpin:127.0.0.1:{p}"]
+                                                        for p in ports), [])], tmp / "sim.err")
+    state = tmp / "idle-state"
+    time.sleep(1.0)
+    daemon = start(["companion.cli", "serve", "--connect", f"udpout:127.0.0.1:{ports[1]}",
+                    "--state-dir", str(state)], tmp / "idle-serve.err")
+    try:
+        if not wait(lambda: status(state).get("checks", 0) >= 1, 30.0):
+            print("idle: the daemon never reconciled; see", tmp / "idle-serve.err")
+            return
+        c0, t0 = cpu_s(daemon.pid), time.monotonic()
+        time.sleep(IDLE_S)
+        c1, t1 = cpu_s(daemon.pid), time.monotonic()
+        checks = status(state).get("checks", 0)
+        print(f"idle, telemetry at 50 Hz: daemon CPU {100 * (c1 - c0) / (t1 - t0):.2f} % of "
+              f"one core over {t1 - t0:.0f} s ({checks} checks so far; goal < 2 %)")
+    finally:
+        stop(daemon, sim)
+
+
+class SerialLine:
+    """A UDP relay that delivers each datagram after the time it takes on a ``baud`` serial
+    line (8N1), each direction queued on its own."""
+
+    def __init__(self, listen_port: int, server_port: int, baud: float):
+        self.listen_port, self.server_port, self.baud = listen_port, server_port, baud
+        self.free_at = {"up": 0.0, "down": 0.0}
+        self.bytes = {"up": 0, "down": 0}
+        self.client: tuple[str, int] | None = None
+        self.pending: list[asyncio.TimerHandle] = []
+
+    async def __aenter__(self) -> SerialLine:
+        loop = asyncio.get_running_loop()
+        line = self
+
+        class Front(asyncio.DatagramProtocol):
+            def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+                line.client = addr
+                line.send("up", data, line.back, ("127.0.0.1", line.server_port))
+
+        class Back(asyncio.DatagramProtocol):
+            def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+                if line.client is not None:
+                    line.send("down", data, line.front, line.client)
+
+        self.front, _ = await loop.create_datagram_endpoint(
+            Front, local_addr=("127.0.0.1", self.listen_port))
+        self.back, _ = await loop.create_datagram_endpoint(Back, local_addr=("127.0.0.1", 0))
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        for h in self.pending:
+            h.cancel()
+        self.front.close()
+        self.back.close()
+
+    def send(self, way: str, data: bytes, transport, addr) -> None:
+        loop = asyncio.get_running_loop()
+        self.free_at[way] = max(loop.time(), self.free_at[way]) + len(data) * 10.0 / self.baud
+        self.bytes[way] += len(data)
+        self.pending = [h for h in self.pending if not h.cancelled() and h.when() > loop.time()]
+        self.pending.append(loop.call_at(self.free_at[way], transport.sendto, data, addr))
+
+
+def zigzag(waypoints: int, leg_m: float = 300.0) -> Mission:
+    """Home, takeoff, ``waypoints`` waypoints alternating ±60° turns, RTL."""
+    rel = Frame.GLOBAL_RELATIVE_ALT_INT
+    base = demo_mission()
+    items = [base[0], base[1]]
+    e = n = 0.0
+    for k in range(waypoints):
+        heading = math.radians(60.0 if k % 2 else 0.0)
+        e, n = e + leg_m * math.sin(heading), n + leg_m * math.cos(heading)
+        lat, lon, z = HOME.to_global((e, n, 150.0), rel)
+        items.append(MissionItem(len(items), rel, Cmd.NAV_WAYPOINT, x=lat, y=lon, z=z))
+    items.append(MissionItem(len(items), rel, Cmd.NAV_RETURN_TO_LAUNCH))
+    return Mission(tuple(items))
+
+
+async def latency(tmp: Path, waypoints: int) -> None:
+    ports = [free_port(), free_port()]
+    radio = free_port()
+    sim = start(["companion.sim", *sum((["--connect", f"udpin:127.0.0.1:{p}"] for p in ports),
+                                       [])], tmp / "sim.err")
+    state = tmp / f"lat-{waypoints}"
+    plan = tmp / f"zigzag-{waypoints}.plan"
+    write_plan(MissionSet(zigzag(waypoints)), plan)
+    async with SerialLine(radio, ports[1], BAUD) as line:
+        await asyncio.sleep(1.0)
+        daemon = start(["companion.cli", "serve", "--connect", f"udpout:127.0.0.1:{radio}",
+                        "--state-dir", str(state), "--check-interval", "3600"],
+                       tmp / f"lat-{waypoints}.err")
+        try:
+            while status(state).get("checks", 0) < 1:
+                await asyncio.sleep(0.05)
+            push = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "companion.cli", "push", str(plan), "--connect",
+                f"udpout:127.0.0.1:{ports[0]}", "--state-dir", str(tmp / "gcs"), env=env(),
+                stdout=asyncio.subprocess.DEVNULL)
+            await push.wait()
+            t_pushed = time.monotonic()
+            while status(state).get("last_check", {}).get("result") != "smoothed":
+                await asyncio.sleep(0.05)
+                if time.monotonic() - t_pushed > 300:
+                    print(f"{waypoints} waypoints: no smoothed mission after 300 s")
+                    return
+            t_done = time.monotonic()
+            s = status(state)
+            detail = s["last_decision"]["detail"].split(",")[0]
+            print(f"57,600 baud, {detail}: check {s['last_check'].get('took_s', '?')} s, "
+                  f"GCS upload end -> verified {t_done - t_pushed:.1f} s; bytes on the line "
+                  f"up {line.bytes['up']} down {line.bytes['down']}")
+        finally:
+            stop(daemon, sim)
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        idle_cpu(tmp)
+        for waypoints in (34, 218):  # smoothed to 101 and 653 items
+            asyncio.run(latency(tmp, waypoints))
+
+
+if __name__ == "__main__":
+    main()
