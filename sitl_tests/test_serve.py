@@ -103,12 +103,14 @@ def test_every_ground_station_upload_is_smoothed_once_and_our_own_never(run) -> 
             on_vehicle = mavsdk_download(v.ports[0])
             assert len(on_vehicle) > len(mission)
             assert not mismatches(uploaded_record(state), on_vehicle, Dialect.ARDUPILOT)
-        # five simulated minutes with nothing new: the daemon's own uploads never count
+        # to the end of five simulated minutes, and at least three more checks (downloads
+        # compared with the records): the daemon's own uploads never count
+        checks = status(state)["checks"]
         assert obs.poll(60.0, lambda o: sim_time_s(o) > 300.0), sim_time_s(obs)
+        wait_until(lambda: status(state)["checks"] >= checks + 3, 20.0)
         s = status(state)
         assert s["decisions"]["smoothed"] == len(missions), s["decisions"]
         assert s["decisions"]["ours"] >= 1, s["decisions"]  # its own upload, recognised
-        assert s["checks"] > 5  # it kept looking (about every second while disarmed)
         code, took = stop_within(d)
         print(f"SIGTERM: exit {code} after {took:.2f} s")
         assert code == 0
