@@ -76,6 +76,12 @@ def test_a_bad_key_is_named_with_its_file(tmp_path: Path, text: str, key: str) -
     assert e.value.source == str(path) and e.value.field == key
 
 
+def test_a_bare_off_is_the_off_policy(tmp_path: Path) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text("connect: udpin:0.0.0.0:14550\npolicy: off\n")  # YAML 1.1: false
+    assert load_config(path, {}).policy is Policy.OFF
+
+
 def test_not_yaml_and_not_a_mapping(tmp_path: Path) -> None:
     for text in ("connect: [unclosed\n", "- a list\n"):
         path = tmp_path / "c.yaml"
@@ -324,3 +330,80 @@ def test_systemd_analyze_verify(tmp_path: Path) -> None:
     problems = [line for line in (res.stdout + res.stderr).splitlines()
                 if "companion.service" in line]
     assert res.returncode == 0 and not problems, res.stdout + res.stderr
+
+
+async def _until(cond, timeout_s: float) -> None:
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout_s
+    while not cond():
+        assert loop.time() < end, "timed out"
+        await asyncio.sleep(0.05)
+
+
+@pytest.mark.parametrize(("policy", "armed_mode", "release"), [
+    (Policy.ON_UPLOAD, 10, "leave-auto"),     # armed in AUTO: wait until out of AUTO
+    (Policy.DISARMED_ONLY, 12, "disarm"),     # armed (LOITER): wait until disarmed
+])
+def test_a_mission_changed_while_armed_waits_for_the_policy(tmp_path: Path, policy: Policy,
+                                                            armed_mode: int,
+                                                            release: str) -> None:
+    from companion.link.connection import MavlinkLink
+    from companion.mission.protocol import Upload
+
+    async def go() -> None:
+        async with Sim() as sim:
+            service = Service(config_for(sim.ports[1], tmp_path, policy=policy))
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+            sim.vehicle.armed, sim.vehicle.mode = True, armed_mode
+            await _until(lambda: service.feed.state.armed, 5.0)
+            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
+                await gcs.wait_vehicle(10.0)
+                assert (await gcs.run(Upload(demo_mission()))).ok
+            await _until(lambda: service.decisions["deferred"] == 1, 10.0)
+            await asyncio.sleep(1.5)  # more checks meanwhile: still deferred, once
+            assert service.decisions["smoothed"] == 0 and service.decisions["deferred"] == 1
+            assert len(sim.vehicle.mission.stored()) == len(demo_mission())
+            if release == "disarm":
+                sim.vehicle.armed = False
+            else:
+                sim.vehicle.mode = 12  # LOITER, still armed
+            await _until(lambda: service.decisions["smoothed"] == 1, 15.0)
+            assert len(sim.vehicle.mission.stored()) > len(demo_mission())
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
+
+
+def test_sighup_rereads_the_config_and_keeps_it_when_the_new_one_is_bad(tmp_path: Path) -> None:
+    import signal
+    import sys
+
+    config = tmp_path / "companion.yaml"
+
+    async def go() -> str:
+        async with Sim() as sim:
+            config.write_text(f"connect: udpout:127.0.0.1:{sim.ports[1]}\n"
+                              f"state_dir: {tmp_path / 'state'}\ncheck_interval_s: 0.5\n")
+            p = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "companion.cli", "serve", "--config", str(config),
+                stderr=asyncio.subprocess.PIPE, cwd=REPO)
+            assert p.stderr is not None
+            await _until(lambda: (tmp_path / "state" / "status.json").exists(), 20.0)
+            await asyncio.sleep(0.5)
+            config.write_text(config.read_text() + "policy: off\n")
+            p.send_signal(signal.SIGHUP)
+            await asyncio.sleep(0.5)
+            config.write_text(config.read_text() + "sensor_range_m: far\n")
+            p.send_signal(signal.SIGHUP)
+            await asyncio.sleep(0.5)
+            assert p.returncode is None  # a bad reload does not stop it
+            p.send_signal(signal.SIGTERM)
+            assert await asyncio.wait_for(p.wait(), 10.0) == 0
+            return (await p.stderr.read()).decode()
+
+    log = asyncio.run(go())
+    assert "configuration reloaded" in log
+    assert "reload refused" in log and "sensor_range_m" in log and str(config) in log

@@ -125,6 +125,8 @@ def validate(doc: Mapping[str, Any], src: str, base_dir: Path) -> ServeConfig:
                 raise InputError("must be a list of file paths", source=src, field=key)
             kw[key] = tuple(base_dir / Path(p).expanduser() for p in v)
         elif key == "policy":
+            if v is False:  # YAML 1.1 reads a bare `off` as false
+                v = Policy.OFF.value
             try:
                 kw[key] = Policy(v)
             except ValueError:

@@ -219,8 +219,9 @@ class Service:
         if old.time_boot_ms is not None and new.time_boot_ms is not None and \
                 new.time_boot_ms + 1000 < old.time_boot_ms:
             self.want_check("autopilot-reboot")
-        if old.armed and not new.armed and self._deferred is not None:
-            self.want_check("disarmed")
+        if self._deferred is not None and (old.armed and not new.armed or
+                                           old.in_auto and not new.in_auto):
+            self.want_check("disarmed" if old.armed and not new.armed else "left-auto")
         self.feed.publish(new)
 
     def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
