@@ -164,13 +164,15 @@ def test_notifier_speaks_to_an_abstract_or_path_socket(tmp_path: Path) -> None:
 class Sim:
     """The simulated ArduPlane in this event loop, on two UDP ports (GCS, companion)."""
 
-    def __init__(self, speedup: float = 20.0):
+    def __init__(self, speedup: float = 20.0, tcp_port: int | None = None):
         from companion.sim.vehicle import SimVehicle, VehicleServer
 
         self.ports = [free_port(), free_port()]
         self.vehicle = SimVehicle()
-        self.server = VehicleServer(self.vehicle, [f"udpin:127.0.0.1:{p}" for p in self.ports],
-                                    speedup=speedup)
+        urls = [f"udpin:127.0.0.1:{p}" for p in self.ports]
+        if tcp_port is not None:
+            urls.append(f"tcpin:127.0.0.1:{tcp_port}")
+        self.server = VehicleServer(self.vehicle, urls, speedup=speedup)
         self.stop = asyncio.Event()
 
     async def __aenter__(self) -> Sim:
@@ -407,3 +409,32 @@ def test_sighup_rereads_the_config_and_keeps_it_when_the_new_one_is_bad(tmp_path
     log = asyncio.run(go())
     assert "configuration reloaded" in log
     assert "reload refused" in log and "sensor_range_m" in log and str(config) in log
+
+
+def test_a_tcp_reset_reconnects_with_backoff_and_processes_nothing_twice(tmp_path: Path) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+
+    async def go() -> Service:
+        service = Service(replace(config_for(0, tmp_path), connect=f"tcp:127.0.0.1:{port}",
+                                  link_timeout_s=1.0))
+        stop = asyncio.Event()
+        async with Sim(tcp_port=port):
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+        # the vehicle's end is gone (connection reset, then refused while it is down)
+        await _until(lambda: service.link_state == "lost", 10.0)
+        await asyncio.sleep(1.5)
+        async with Sim(tcp_port=port):
+            await _until(lambda: service.link_state == "up" and
+                         service.check_reasons["reconnect"] >= 1, 30.0)
+            await asyncio.sleep(1.0)
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+        return service
+
+    service = asyncio.run(go())
+    assert service.reconnects >= 2  # the reset, and at least one refused attempt
+    assert dict(service.decisions) == {"nothing-to-smooth": 1}  # decided once, not again
+    assert any("tcp:127.0.0.1" in e for e in service.errors)
