@@ -76,6 +76,19 @@ def test_a_bad_key_is_named_with_its_file(tmp_path: Path, text: str, key: str) -
     assert e.value.source == str(path) and e.value.field == key
 
 
+def test_obstacle_fields_are_loaded_at_start_and_a_bad_one_exits_2(tmp_path: Path,
+                                                                  capsys) -> None:
+    field = REPO / "missions" / "urban-table4.yaml"
+    service = Service(ServeConfig(connect="udpin:127.0.0.1:1", state_dir=tmp_path,
+                                  obstacle_fields=(field,)))
+    assert service.environment is not None and len(service.environment.cylinders) > 0
+    path = tmp_path / "c.yaml"
+    path.write_text("connect: udpin:127.0.0.1:1\nobstacle_fields: [nowhere.yaml]\n"
+                    f"state_dir: {tmp_path}\n")
+    assert main(["serve", "--config", str(path)]) == 2
+    assert "nowhere.yaml" in capsys.readouterr().err
+
+
 def test_a_bare_off_is_the_off_policy(tmp_path: Path) -> None:
     path = tmp_path / "c.yaml"
     path.write_text("connect: udpin:0.0.0.0:14550\npolicy: off\n")  # YAML 1.1: false

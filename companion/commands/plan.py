@@ -14,7 +14,7 @@ from companion.errors import InputError
 from companion.mission.convert import Home, mission_from_waypoints
 from companion.mission.formats import SUFFIXES, read_file, write_file
 from companion.mission.model import MissionSet
-from companion.mission.obstacle_field import cylinders_from_specs, load_obstacle_field
+from companion.mission.obstacle_field import cylinders_from_specs, environment_from_files
 from companion.mission.problem import Problem, load_problem
 from companion.pipeline import SmoothingSettings, environment_for, smooth, smoothed_document
 from companion.planning.avoidance import Environment, plan_avoiding
@@ -66,13 +66,8 @@ def _environment(obstacles: tuple, args: argparse.Namespace) -> Environment:
     if not (math.isfinite(args.safety_margin) and args.safety_margin >= 0.0):
         raise InputError(f"must be a finite number ≥ 0, got {args.safety_margin}",
                          source="argument", field="--safety-margin")
-    cylinders = list(cylinders_from_specs(obstacles))
-    fences = []
-    for path in args.obstacles:
-        extra = load_obstacle_field(path)
-        cylinders.extend(extra.cylinders)
-        fences.extend(extra.fences)
-    return Environment(cylinders, args.safety_margin, fences)
+    return environment_from_files(args.obstacles, cylinders=cylinders_from_specs(obstacles),
+                                  margin_m=args.safety_margin)
 
 
 def _sensor_range(args: argparse.Namespace, default: float) -> float:

@@ -29,6 +29,7 @@ from companion.mission.problem import (
     load_yaml,
     parse_obstacles,
 )
+from companion.planning.avoidance import Environment
 from companion.planning.fences import Fence, fence_from_item
 from companion.planning.obstacles import Cylinder
 
@@ -49,6 +50,18 @@ class ObstacleField:
 
 def cylinders_from_specs(specs: Sequence[CylinderSpec]) -> tuple[Cylinder, ...]:
     return tuple(Cylinder(s.x_m, s.y_m, s.radius_m, s.height_m) for s in specs)
+
+
+def environment_from_files(paths: Sequence[str | FilePath], *,
+                           cylinders: Sequence[Cylinder] = (),
+                           margin_m: float = 0.0) -> Environment:
+    """``cylinders`` and every file's buildings and fences, with the safety margin."""
+    all_cylinders, fences = list(cylinders), []
+    for path in paths:
+        extra = load_obstacle_field(path)
+        all_cylinders.extend(extra.cylinders)
+        fences.extend(extra.fences)
+    return Environment(all_cylinders, margin_m, fences)
 
 
 def _xy(value: Any, source: str, field: str) -> tuple[float, float]:
@@ -106,5 +119,6 @@ def load_obstacle_field(path: str | FilePath) -> ObstacleField:
     return parse_obstacle_field(load_yaml(path), str(path))
 
 
-__all__ = ["ObstacleField", "cylinders_from_specs", "load_obstacle_field", "parse_fence",
+__all__ = ["ObstacleField", "cylinders_from_specs", "environment_from_files",
+           "load_obstacle_field", "parse_fence",
            "parse_obstacle_field"]

@@ -36,7 +36,7 @@ from companion.errors import CompanionError, InputError, LinkError
 from companion.link.connection import MAV_TYPE_ONBOARD_CONTROLLER, MavlinkLink, VehicleInfo
 from companion.link.session import dialect_of
 from companion.mission.messages import StatusText
-from companion.mission.obstacle_field import load_obstacle_field
+from companion.mission.obstacle_field import environment_from_files
 from companion.planning.avoidance import Environment
 from companion.service.config import Policy, ServeConfig
 from companion.service.mission_sync import (
@@ -74,14 +74,7 @@ log = logging.getLogger("companion.serve")
 
 def environment_of(config: ServeConfig) -> Environment | None:
     """The obstacle fields' buildings and fences (``None``: none configured)."""
-    if not config.obstacle_fields:
-        return None
-    cylinders, fences = [], []
-    for path in config.obstacle_fields:
-        field = load_obstacle_field(path)
-        cylinders.extend(field.cylinders)
-        fences.extend(field.fences)
-    return Environment(cylinders, 0.0, fences)
+    return environment_from_files(config.obstacle_fields) if config.obstacle_fields else None
 
 
 async def shutdown(tasks: Sequence[asyncio.Task], timeout_s: float) -> list[str]:
