@@ -64,6 +64,7 @@ STOP_GRACE_S = 1.2       #: a check in progress may finish within this after SIG
 TASK_EXIT_S = 0.5        #: then every task must have ended within this
 RETRY_S = 1.0            #: a check the vehicle refused is tried again after this
 BEAT_S = 0.25            #: the supervisor's longest wait between beats
+STATUS_EVERY_S = 5.0     #: status.json is rewritten at least this often while connected
 BACKOFF_S = (0.5, 30.0)  #: reconnect delay, first and largest (doubling)
 #: Decisions kept in ``status.json`` (newest last) and errors.
 KEEP_ERRORS = 5
@@ -342,7 +343,7 @@ class Service:
     async def _loop_body(self, link: MavlinkLink, vehicle: VehicleInfo,
                          stop: asyncio.Event) -> None:
         assert self._loop is not None
-        last_check = -1e9
+        last_check = last_status = self._loop.time()
         while not stop.is_set() and not self._restart_link:
             self._beat()
             now = self._loop.time()
@@ -351,6 +352,9 @@ class Service:
                 raise LinkError(f"no heartbeat for {now - s.heard_s:.1f} s")
             if not s.armed and now - last_check >= self.config.check_interval_s:
                 self.want_check("periodic")
+            if now - last_status >= STATUS_EVERY_S:  # position, modes for `companion status`
+                last_status = now
+                self.write_status()
             if self._reasons and now >= self._settle_until_s:
                 reasons, self._reasons = self._reasons, []
                 self._wake.clear()
