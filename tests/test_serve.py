@@ -89,6 +89,20 @@ def test_obstacle_fields_are_loaded_at_start_and_a_bad_one_exits_2(tmp_path: Pat
     assert "nowhere.yaml" in capsys.readouterr().err
 
 
+def test_the_signing_key_is_the_sha256_of_the_passphrase_file(tmp_path: Path) -> None:
+    import hashlib
+
+    key = tmp_path / "signing.key"
+    key.write_text("correct horse\n")
+    config = ServeConfig(connect="udpin:127.0.0.1:1", signing_key_file=key)
+    assert config.signing_key() == hashlib.sha256(b"correct horse").digest()
+    key.write_text("\n")
+    with pytest.raises(InputError) as e:
+        config.signing_key()
+    assert e.value.field == "signing_key_file" and e.value.source == str(key)
+    assert ServeConfig(connect="x").signing_key() is None
+
+
 def test_a_bare_off_is_the_off_policy(tmp_path: Path) -> None:
     path = tmp_path / "c.yaml"
     path.write_text("connect: udpin:0.0.0.0:14550\npolicy: off\n")  # YAML 1.1: false

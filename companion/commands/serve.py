@@ -43,6 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(chord=None, capacity=None)  # not given: the file's, else its default
     p.add_argument("--state-dir", metavar="DIR", help="records, backups and status.json")
     p.add_argument("--source-system", type=int, metavar="ID", help="our MAVLink system id")
+    p.add_argument("--signing-key-file", metavar="FILE",
+                   help="sign MAVLink 2 with the key derived from the passphrase in FILE")
     p.add_argument("--attempts", type=int, metavar="N", help="runs of a failing transfer")
     p.add_argument("--check-interval", type=float, metavar="S",
                    help="download and compare the mission this often while disarmed")
@@ -53,7 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def overrides(args: argparse.Namespace) -> dict:
     return {"connect": args.connect, "sensor_range_m": args.sensor_range,
             "chord_m": args.chord, "capacity": args.capacity, "state_dir": args.state_dir,
-            "system_id": args.source_system, "attempts": args.attempts,
+            "system_id": args.source_system, "signing_key_file": args.signing_key_file,
+            "attempts": args.attempts,
             "check_interval_s": args.check_interval, "log_level": args.log_level}
 
 

@@ -453,6 +453,8 @@ class Service:
                 self._decide("deferred", reason, len(pulled), ck,
                              "armed: smoothed once disarmed" if cfg.policy is
                              Policy.DISARMED_ONLY else "armed in AUTO: smoothed once out of AUTO")
+                self.say("companion: new mission, smoothed once " +
+                         ("disarmed" if cfg.policy is Policy.DISARMED_ONLY else "out of AUTO"))
             return "deferred"
         self._deferred = None
         options = SyncOptions(cfg.sensor_range_m, cfg.chord_m, cfg.capacity, cfg.attempts,
