@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import logging
 import os
 import signal
 import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from companion.commands.options import add_densify_arguments
@@ -73,31 +75,37 @@ def configure_logging(level: str) -> None:
     root.setLevel(level.upper())
 
 
+@contextlib.contextmanager
+def signal_handlers(handlers: dict[signal.Signals, Callable[[], None]]) -> Iterator[None]:
+    """``handlers`` on the running loop for the block, removed after it."""
+    loop = asyncio.get_running_loop()
+    for sig, handler in handlers.items():
+        loop.add_signal_handler(sig, handler)
+    try:
+        yield
+    finally:
+        for sig in reversed(list(handlers)):
+            loop.remove_signal_handler(sig)
+
+
 async def serve(config: ServeConfig, args: argparse.Namespace) -> int:
     stop = asyncio.Event()
-    notifier = Notifier()
-    service = Service(config, notifier=notifier)
-    loop = asyncio.get_running_loop()
+    with Notifier() as notifier:
+        service = Service(config, notifier=notifier)
 
-    def reload() -> None:
-        notifier.notify("RELOADING=1")
-        try:
-            new = load_config(args.config, overrides(args))
-            service.reload(new)
-            logging.getLogger().setLevel(new.log_level.upper())
-        except CompanionError as e:
-            log.error("reload refused, keeping the running configuration: %s", e)
-        notifier.notify("READY=1")
+        def reload() -> None:
+            notifier.notify("RELOADING=1")
+            try:
+                new = load_config(args.config, overrides(args))
+                service.reload(new)
+                logging.getLogger().setLevel(new.log_level.upper())
+            except CompanionError as e:
+                log.error("reload refused, keeping the running configuration: %s", e)
+            notifier.notify("READY=1")
 
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        loop.add_signal_handler(sig, stop.set)
-    loop.add_signal_handler(signal.SIGHUP, reload)
-    try:
-        await service.run(stop)
-    finally:
-        for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
-            loop.remove_signal_handler(sig)
-        notifier.close()
+        with signal_handlers({signal.SIGTERM: stop.set, signal.SIGINT: stop.set,
+                              signal.SIGHUP: reload}):
+            await service.run(stop)
     log.info("stopped")
     return 0
 

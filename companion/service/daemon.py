@@ -273,41 +273,52 @@ class Service:
                             self._loop.time() - self.beat_s)
 
     async def run(self, stop: asyncio.Event) -> None:
+        """Serve until ``stop`` is set; everything started is unwound in reverse order."""
         self._loop = asyncio.get_running_loop()
         self._beat()
         self.state_dir.mkdir(parents=True, exist_ok=True)
         self.write_status()
-        tasks: list[asyncio.Task] = []
-        interval = watchdog_interval_s()
-        if interval is not None and self.notifier.enabled:
-            tasks.append(asyncio.create_task(self._watchdog(interval), name="watchdog"))
-        tasks += [asyncio.create_task(p(self.feed), name=f"planner-{getattr(p, '__name__', i)}")
-                  for i, p in enumerate(self.planners)]
-        try:
-            backoff = BACKOFF_S[0]
-            while not stop.is_set():
-                self._heard = False
-                try:
-                    await self._session(stop)
-                except (LinkError, OSError) as e:
-                    self._error(f"link {self.config.connect}: {e}")
-                connected = self._heard
-                if stop.is_set():
-                    break
-                self.link_state = "lost" if connected or self.ready else "connecting"
-                self.feed.publish(replace(self.feed.state, connected=False))
-                self.reconnects += 1
-                self.write_status()
-                backoff = BACKOFF_S[0] if connected else min(2 * backoff, BACKOFF_S[1])
-                log.info("reconnecting to %s in %.1f s", self.config.connect, backoff)
-                await self._pause(stop, backoff)
-        finally:
-            self.notifier.notify("STOPPING=1")
-            left = await shutdown(tasks, TASK_EXIT_S)
-            if left:
-                log.error("tasks still running at exit: %s", ", ".join(left))
-            self.link_state = "stopped"
+        async with contextlib.AsyncExitStack() as stack:
+            stack.callback(self._stopped)
+            stack.callback(self.notifier.notify, "STOPPING=1")
+            tasks: list[asyncio.Task] = []
+            stack.push_async_callback(self._stop_tasks, tasks)
+            interval = watchdog_interval_s()
+            if interval is not None and self.notifier.enabled:
+                tasks.append(asyncio.create_task(self._watchdog(interval), name="watchdog"))
+            tasks += [asyncio.create_task(p(self.feed),
+                                          name=f"planner-{getattr(p, '__name__', i)}")
+                      for i, p in enumerate(self.planners)]
+            await self._supervise(stop)
+
+    async def _stop_tasks(self, tasks: list[asyncio.Task]) -> None:
+        left = await shutdown(tasks, TASK_EXIT_S)
+        if left:
+            log.error("tasks still running at exit: %s", ", ".join(left))
+
+    def _stopped(self) -> None:
+        self.link_state = "stopped"
+        self.write_status()
+
+    async def _supervise(self, stop: asyncio.Event) -> None:
+        """Connect, serve, and on link loss reconnect with backoff, until ``stop``."""
+        backoff = BACKOFF_S[0]
+        while not stop.is_set():
+            self._heard = False
+            try:
+                await self._session(stop)
+            except (LinkError, OSError) as e:
+                self._error(f"link {self.config.connect}: {e}")
+            if stop.is_set():
+                break
+            connected = self._heard
+            self.link_state = "lost" if connected or self.ready else "connecting"
+            self.feed.publish(replace(self.feed.state, connected=False))
+            self.reconnects += 1
             self.write_status()
+            backoff = BACKOFF_S[0] if connected else min(2 * backoff, BACKOFF_S[1])
+            log.info("reconnecting to %s in %.1f s", self.config.connect, backoff)
+            await self._pause(stop, backoff)
 
     async def _session(self, stop: asyncio.Event) -> None:
         """One connection: until the link is lost (``LinkError``), reload asks for a new one

@@ -34,6 +34,12 @@ class Notifier:
             return False
         return True
 
+    def __enter__(self) -> Notifier:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def close(self) -> None:
         if self._sock is not None:
             with contextlib.suppress(OSError):
