@@ -151,8 +151,9 @@ def test_outage_and_autopilot_reboot_reconnect_without_processing_again(run) -> 
         assert status(state)["reconnects"] == 0, \
             "the outage began before the upload was smoothed: too slow a machine for this timeline"
         assert obs.poll(60.0, lambda o: sim_time_s(o) > 330.0), sim_time_s(obs)
-        wait_until(lambda: status(state)["check_reasons"].get("autopilot-reboot", 0) >= 1
-                   or status(state)["reconnects"] >= 2, 20.0)
+        # the reboot (2 s) is too short to lose the link; its boot time going back starts a
+        # check, which finds our mission still there
+        wait_until(lambda: status(state)["check_reasons"].get("autopilot-reboot", 0) >= 1, 20.0)
         wait_until(lambda: status(state)["last_check"].get("result") == "ours", 20.0)
         s = status(state)
         assert s["reconnects"] >= 1, s
