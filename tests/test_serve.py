@@ -176,6 +176,33 @@ def test_state_feed_wakes_waiters_with_the_newest_frozen_state() -> None:
     asyncio.run(go())
 
 
+def test_vehicle_state_from_the_messages_the_vehicle_streams() -> None:
+    from companion.link import codec
+    from companion.service.state import updated
+
+    mav = codec.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    s0 = VehicleState()
+    s1 = updated(s0, mav.heartbeat_encode(1, 3, 128 | 1, 10, 4), 5.0)
+    assert s1.armed and s1.in_auto and s1.connected and s1.heard_s == 5.0
+    s2 = updated(s1, mav.global_position_int_encode(1234, -353632622, 1491652374, 684000,
+                                                     100000, 0, 0, 0, 0), 5.1)
+    assert (s2.lat_deg, s2.lon_deg, s2.alt_amsl_m, s2.time_boot_ms) == \
+        pytest.approx((-35.3632622, 149.1652374, 684.0, 1234))
+    s3 = updated(s2, mav.mission_current_encode(3, 37), 5.2)
+    assert (s3.current_seq, s3.mission_total) == (3, 37)
+    s4 = updated(s3, mav.adsb_vehicle_encode(0xC0FFEE, -353600000, 1491600000, 1, 700000, 9000,
+                                              1500, 100, b"INTR1", 1, 1, 0, 1200), 5.3)
+    assert s4.traffic[0xC0FFEE].callsign == "INTR1"
+    assert s4.traffic[0xC0FFEE].speed_mps == pytest.approx(15.0)
+    s5 = updated(s4, mav.home_position_encode(-353632622, 1491652374, 584000, 0, 0, 0,
+                                              [1, 0, 0, 0], 0, 0, 0), 5.4)
+    assert s5.home == pytest.approx((-35.3632622, 149.1652374, 584.0))
+    assert updated(s5, mav.attitude_encode(0, 0, 0, 0, 0, 0, 0), 5.5) is s5  # nothing new
+    assert s0 == VehicleState() and not s0.armed  # the old states are untouched
+    s6 = updated(s5, mav.heartbeat_encode(1, 3, 1, 12, 3), 6.0)
+    assert not s6.armed and not s6.in_auto
+
+
 def test_notifier_speaks_to_an_abstract_or_path_socket(tmp_path: Path) -> None:
     path = tmp_path / "notify"
     with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:

@@ -1,7 +1,7 @@
 """What the daemon knows of the vehicle, as plain frozen data that planners read.
 
 :class:`VehicleState` is replaced, never changed, whenever a message brings news (position,
-modes, the mission's length and current item, parameters, ADS-B traffic); :class:`StateFeed`
+home, modes, the mission's length and current item, parameters, ADS-B traffic); :class:`StateFeed`
 holds the latest one and wakes whoever waits for a newer one. A planner (the dynamic-obstacle
 replanner) is an async function of the feed that the service runs as one of its tasks.
 
@@ -60,6 +60,7 @@ class VehicleState:
     lon_deg: float | None = None
     alt_amsl_m: float | None = None
     time_boot_ms: int | None = None
+    home: tuple[float, float, float] | None = None  #: HOME_POSITION: lat, lon (°), alt AMSL (m)
     mission_total: int | None = None   #: MISSION_CURRENT.total (ArduPilot: count − 1)
     mission_id: int | None = None      #: opaque id where the autopilot has them (PX4)
     current_seq: int | None = None
@@ -91,6 +92,8 @@ def updated(state: VehicleState, m: Any, now_s: float) -> VehicleState:
     if t == "GLOBAL_POSITION_INT":
         return replace(state, lat_deg=m.lat * 1e-7, lon_deg=m.lon * 1e-7,
                        alt_amsl_m=m.alt * 1e-3, time_boot_ms=m.time_boot_ms)
+    if t == "HOME_POSITION":
+        return replace(state, home=(m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3))
     if t == "PARAM_VALUE":
         name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else \
             m.param_id.decode().rstrip("\x00")
