@@ -492,3 +492,34 @@ def test_a_tcp_reset_reconnects_with_backoff_and_processes_nothing_twice(tmp_pat
     assert service.reconnects >= 2  # the reset, and at least one refused attempt
     assert dict(service.decisions) == {"nothing-to-smooth": 1}  # decided once, not again
     assert any("tcp:127.0.0.1" in e for e in service.errors)
+
+
+def test_planners_run_inside_the_service_fed_the_state_and_are_stopped_with_it(
+        tmp_path: Path) -> None:
+    seen: list[VehicleState] = []
+    ended: list[str] = []
+
+    async def planner(feed: StateFeed) -> None:
+        version = 0
+        try:
+            while True:
+                version, state = await feed.next(version)
+                seen.append(state)
+        except asyncio.CancelledError:
+            ended.append("cancelled")
+            raise
+
+    async def go() -> None:
+        async with Sim() as sim:
+            service = Service(config_for(sim.ports[1], tmp_path), planners=[planner])
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready and any(s.mission is not None for s in seen),
+                         20.0)
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
+    assert ended == ["cancelled"]
+    assert any(s.connected and s.lat_deg is not None for s in seen)
+    assert any(s.mission is not None and len(s.mission) == 1 for s in seen)  # home only
