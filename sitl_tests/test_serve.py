@@ -72,6 +72,12 @@ def uploaded_record(state: Path) -> Mission:
     return read_items_json(state / "synced" / "sys1-uploaded.json").mission
 
 
+def ours_on(state: Path, on_vehicle: Mission) -> list[str]:
+    """How the vehicle's mission differs from the daemon's record of its upload (a
+    read-back, compared as it is)."""
+    return mismatches(uploaded_record(state), on_vehicle, Dialect.ARDUPILOT, stored=True)
+
+
 def sim_time_s(obs: Observer) -> float:
     m = obs.conn.messages.get("GLOBAL_POSITION_INT")
     return 0.0 if m is None else m.time_boot_ms / 1000.0
@@ -102,7 +108,7 @@ def test_every_ground_station_upload_is_smoothed_once_and_our_own_never(run) -> 
             print(f"upload {n}: smoothed and verified {took:.2f} s after the GCS upload ended")
             on_vehicle = mavsdk_download(v.ports[0])
             assert len(on_vehicle) > len(mission)
-            assert not mismatches(uploaded_record(state), on_vehicle, Dialect.ARDUPILOT)
+            assert not ours_on(state, on_vehicle)
         # to the end of five simulated minutes, and at least three more checks (downloads
         # compared with the records): the daemon's own uploads never count
         checks = status(state)["checks"]
@@ -161,7 +167,7 @@ def test_outage_and_autopilot_reboot_reconnect_without_processing_again(run) -> 
         assert s["decisions"]["smoothed"] == 1, s["decisions"]
         assert s["link_state"] == "up"
         on_vehicle = mavsdk_download(v.ports[0])
-        assert not mismatches(uploaded_record(state), on_vehicle, Dialect.ARDUPILOT)
+        assert not ours_on(state, on_vehicle)
     finally:
         obs.close()
 
@@ -194,7 +200,7 @@ def test_kill_9_during_the_daemons_upload_then_restart_ends_verified(run) -> Non
         wait_until(lambda: smoothed(state) >= 1 and not pending.exists(), 90.0)
         wait_until(lambda: status(state)["last_check"].get("result") == "ours", 60.0)
         on_vehicle = mavsdk_download(v.ports[0])
-        assert not mismatches(uploaded_record(state), on_vehicle, Dialect.ARDUPILOT)
+        assert not ours_on(state, on_vehicle)
         assert len(on_vehicle) > len(mission)
         log = (run.directory / "serve-again.err").read_text()
         assert "interrupted upload left" in log and "restored the previous mission" in log, \

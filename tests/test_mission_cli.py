@@ -8,6 +8,7 @@ import socket
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -15,7 +16,7 @@ import pytest
 from companion.autopilot.storage import Dialect, mismatches
 from companion.cli import main
 from companion.mission.formats import read_file, read_plan
-from companion.mission.model import MissionType
+from companion.mission.model import Mission, MissionType
 from companion.sim.ardupilot_mission import ArduPilotMissionConfig, ArduPilotMissionVehicle
 from companion.sim.vehicle_server import VehicleServer
 
@@ -67,9 +68,14 @@ def test_push_then_pull_round_trips_the_survey(tmp_path: Path, capsys) -> None:
         assert main(["pull", "--connect", url, "-o", str(tmp_path / "back.waypoints")]) == 0
     plan = read_plan(MISSIONS / "survey.plan")
     back = read_file(tmp_path / "back.plan")
-    for t in MissionType:
-        assert mismatches(plan.by_type(t), back.by_type(t), Dialect.ARDUPILOT) == []
-    assert back.fence == plan.fence and back.rally == plan.rally
+    for t in MissionType:  # the vehicle holds ArduPlane's form of each list
+        assert mismatches(plan.by_type(t), v.stored(t), Dialect.ARDUPILOT) == []
+    assert mismatches(plan.mission, back.mission, Dialect.ARDUPILOT) == []
+    # a .plan keeps fence and rally as shapes and points (no autocontinue); rally altitudes
+    # come back in whole metres (100.5 → 100)
+    assert back.fence == plan.fence
+    assert back.rally == Mission(tuple(replace(it, z=float(int(it.z))) for it in plan.rally),
+                                 MissionType.RALLY)
     assert read_file(tmp_path / "back.waypoints").mission == back.mission
     assert len(list((tmp_path / "state" / "backups").iterdir())) == 1
 
@@ -96,3 +102,20 @@ def test_pull_without_a_vehicle_is_a_link_error(capsys) -> None:
 def test_bad_arguments_are_input_errors(args, capsys) -> None:
     assert main([*args, "--connect", "udpout:127.0.0.1:9"]) == 2
     assert "unknown mission file type" in capsys.readouterr().err
+
+
+def test_a_refused_item_is_named_by_number_and_command(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "camera.waypoints"
+    bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.3632622\t149.1652374\t584\t1\n"
+                   "1\t0\t2\t530\t0\t0\t0\t0\t0\t0\t0\t1\n"
+                   "2\t0\t3\t16\t0\t0\t0\t0\t-35.3612622\t149.1652374\t100\t1\n")
+    v = plane(boot_busy_s=0.0)
+    with served(v) as port:
+        code = main(["push", str(bad), "--connect", f"udpout:127.0.0.1:{port}",
+                     "--state-dir", str(tmp_path / "state")])
+    err = capsys.readouterr().err
+    # ArduPlane refuses command 530 (docs/ardupilot-storage.md): push says so before writing
+    assert code == 2, err
+    assert "item 1" in err and "530" in err, err
+    assert "ours's" not in err
+    assert len(v.stored()) == 1  # the vehicle's mission untouched

@@ -316,10 +316,12 @@ def test_recovery_of_a_half_written_upload_restores_the_previous_mission(tmp_pat
             del stored[4:]  # what ArduPilot's in-place write leaves: part old, part new
             stored.extend(ardupilot_stored_form(replace(it, seq=i + 4))
                           for i, it in enumerate(list(was)[1:3]))
+            await _until(sim.vehicle.home_set, 10.0)  # storage busy for 2 s after boot
             async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[1]}") as link:
                 vehicle = await link.wait_vehicle(10.0)
                 said = await recover_pending(link, vehicle, state)
-            assert not mismatches(was, sim.vehicle.mission.stored(), Dialect.ARDUPILOT)
+            assert not mismatches(was, sim.vehicle.mission.stored(), Dialect.ARDUPILOT,
+                                  stored=True)
             assert not records.pending.exists() and not records.pending_before.exists()
             return said
 

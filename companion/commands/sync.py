@@ -20,8 +20,8 @@ import math
 import sys
 from pathlib import Path
 
-from companion.commands.options import add_densify_arguments
-from companion.errors import InputError
+from companion.commands.options import add_densify_arguments, check_densify_arguments
+from companion.errors import CompanionError, InputError
 from companion.link.safe_write import default_state_dir
 from companion.link.session import add_link_arguments, open_vehicle
 from companion.service.mission_sync import (
@@ -63,11 +63,24 @@ async def sync(args: argparse.Namespace) -> SyncReport:
     return report
 
 
+def error_document(e: CompanionError) -> dict:
+    """What ``--json`` prints when a sync fails: the message and the exit status."""
+    return {"error": str(e), "kind": type(e).__name__, "exit_code": e.exit_code,
+            "verified": False}
+
+
 def run(args: argparse.Namespace) -> int:
-    if not (math.isfinite(args.sensor_range) and args.sensor_range >= 0.0):
-        raise InputError(f"must be ≥ 0, got {args.sensor_range}", source="argument",
-                         field="--sensor-range")
-    report = asyncio.run(sync(args))
+    try:
+        if not (math.isfinite(args.sensor_range) and args.sensor_range >= 0.0):
+            raise InputError(f"must be ≥ 0, got {args.sensor_range}", source="argument",
+                             field="--sensor-range")
+        check_densify_arguments(args)
+        report = asyncio.run(sync(args))
+    except CompanionError as e:
+        if args.json:
+            json.dump(error_document(e), sys.stdout)
+            sys.stdout.write("\n")
+        raise
     if args.json:
         json.dump(report.document, sys.stdout)
         sys.stdout.write("\n")

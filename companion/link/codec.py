@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from pymavlink import mavutil  # companion.link's __init__ has set MAVLINK20 by now
+from pymavlink import mavutil  # companion/__init__.py has set MAVLINK20 by now
 
 from companion.mission.messages import (
     Ack,
@@ -24,7 +24,7 @@ from companion.mission.model import MissionItem, MissionType
 
 mavlink = mavutil.mavlink
 if mavlink.WIRE_PROTOCOL_VERSION != "2.0":
-    raise ImportError("pymavlink was imported before companion.link and speaks MAVLink 1; "
+    raise ImportError("pymavlink was imported before companion and speaks MAVLink 1; "
                       "set MAVLINK20=1 in the environment")
 
 

@@ -55,13 +55,15 @@ def cylinders_from_specs(specs: Sequence[CylinderSpec]) -> tuple[Cylinder, ...]:
 def environment_from_files(paths: Sequence[str | FilePath], *,
                            cylinders: Sequence[Cylinder] = (),
                            margin_m: float = 0.0) -> Environment:
-    """``cylinders`` and every file's buildings and fences, with the safety margin."""
-    all_cylinders, fences = list(cylinders), []
+    """``cylinders`` and every file's buildings and fences, with the safety margin; each fence
+    named ``FILE: fences[i]`` for the messages about it."""
+    all_cylinders, fences, names = list(cylinders), [], []
     for path in paths:
         extra = load_obstacle_field(path)
         all_cylinders.extend(extra.cylinders)
         fences.extend(extra.fences)
-    return Environment(all_cylinders, margin_m, fences)
+        names.extend(f"{path}: fences[{i}]" for i in range(len(extra.fences)))
+    return Environment(all_cylinders, margin_m, fences, fence_names=names)
 
 
 def _xy(value: Any, source: str, field: str) -> tuple[float, float]:

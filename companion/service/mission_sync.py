@@ -90,12 +90,29 @@ class Records:
     def read(self, path: Path) -> Mission | None:
         return read_items_json(path).mission if path.exists() else None
 
-    def write(self, path: Path, mission: Mission) -> None:
-        write_items_json(MissionSet(mission), path, schema=RECORD_SCHEMA)
+    def write(self, path: Path, mission: Mission, **meta: object) -> None:
+        write_items_json(MissionSet(mission), path, private=True, schema=RECORD_SCHEMA, **meta)
 
     def is_ours(self, pulled: Mission, dialect: Dialect) -> bool:
-        ours = self.read(self.uploaded)
-        return ours is not None and not mismatches(ours, pulled, dialect)
+        ours = self.read(self.uploaded)  # a read-back: compared as it is
+        return ours is not None and not mismatches(ours, pulled, dialect, stored=True)
+
+    def changed_settings(self, wanted: dict) -> list[str]:
+        """``"sensor_range_m 40 → 80"`` for each setting that differs from those recorded with
+        the last upload."""
+        try:
+            before = json.loads(self.uploaded.read_text()).get("settings", {})
+        except (OSError, json.JSONDecodeError):
+            before = {}
+        return [f"{k} {before.get(k, '?')} → {v}" for k, v in wanted.items()
+                if before.get(k) != v]
+
+
+def plan_settings(options: SyncOptions, params: dict) -> dict:
+    """What a sync's plan depends on besides the mission: recorded with each upload, and a
+    reason to plan again when it changes."""
+    return {"sensor_range_m": options.sensor_range_m, "chord_m": options.chord_m,
+            "capacity": options.capacity, **{f"param {k}": v for k, v in params.items()}}
 
 
 def checksum(mission: Mission, dialect: Dialect) -> str:
@@ -135,39 +152,44 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
                        options: SyncOptions, *, pulled: Mission | None = None,
                        force: bool = False, dry_run: bool = False) -> SyncReport:
     """One sync (see the module docstring); ``pulled`` is the mission just downloaded, if the
-    caller has it."""
+    caller has it. Our own upload is planned again only with ``force`` or when the settings
+    it was planned with (``plan_settings``) have changed."""
     dialect = dialect_of(vehicle)
     run = retrying(link.run, options.attempts)
     records = Records.of(state_dir, vehicle.system)
+    settings, params = await read_guidance(link, vehicle)
+    guidance = derive(settings)
     if pulled is None:
         pulled = await pull_mission(link, options.attempts)
     ours = records.is_ours(pulled, dialect)
-    if ours and not force:
-        doc = {"original_items": len(pulled), "uploaded_items": 0, "kinds": [],
-               "verified": True, "backup": None, "already_synced": True,
-               "waypoints": [], "path": []}
+    wanted = plan_settings(options, params)
+    changed = records.changed_settings(wanted) if ours else []
+    if ours and not force and not changed:
+        doc = {"original_items": len(pulled), "smoothed_items": len(pulled),
+               "uploaded_items": 0, "kinds": [], "verified": True, "backup": None,
+               "already_synced": True, "waypoints": [], "path": []}
         return SyncReport(Action.OURS, doc, [
-            "the vehicle already has the mission companion sync uploaded last; nothing to do "
-            "(--force re-plans it)"], pulled)
+            "the vehicle already has the mission companion sync uploaded last, planned with "
+            "these settings; nothing to do (--force re-plans it)"], pulled)
+    notes = [f"settings changed since the last sync ({', '.join(changed)}): re-planning "
+             "the original mission"] if changed else []
     original = (records.read(records.original) or pulled) if ours else pulled
-    settings, params = await read_guidance(link, vehicle)
-    guidance = derive(settings)
     vehicle_model = planning_vehicle(guidance)
     smoothing = SmoothingSettings(
         options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
         chord_tolerance_m=options.chord_m, capacity=options.capacity,
         acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
-        environment=options.environment)
+        environment=options.environment, dialect=dialect)
     fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
     current = MissionSet(original, fence.mission if fence.ok and fence.mission else
                          MissionSet().fence)
     smoothed, result = smooth(current, smoothing)
     doc = smoothed_document(current, result)
     doc["fence_items"] = len(current.fence)
-    doc.pop("smoothed_items")
-    doc["uploaded_items"] = len(smoothed.mission)
+    doc["uploaded_items"] = 0
     doc["guidance"] = {"params": params, **guidance.to_dict()}
-    summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in guidance.fixes),
+    fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
+    summary = [*notes, f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in fixes),
                f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
                f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
                f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in result.warnings)]
@@ -178,22 +200,23 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
         return SyncReport(Action.DRY_RUN if result.runs else Action.NOTHING_TO_SMOOTH, doc,
                           summary + ["nothing uploaded"], pulled)
     records.write(records.pending_before, pulled)
-    records.write(records.pending, smoothed.mission)
+    records.write(records.pending, smoothed.mission, settings=wanted)
     report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
                              state_dir=state_dir, label=f"sys{vehicle.system}",
                              attempts=options.attempts)
     stored = report.stored["mission"]
-    _adopt(records, stored, original)
-    doc.update(verified=True, backup=str(report.backup))
+    _adopt(records, stored, original, wanted)
+    doc.update(verified=True, backup=str(report.backup), uploaded_items=len(smoothed.mission))
     summary.append(f"{len(original)} items → {len(smoothed.mission)} items, uploaded and "
                    f"verified; previous mission backed up to {report.backup}")
     return SyncReport(Action.SMOOTHED, doc, summary, pulled, stored)
 
 
-def _adopt(records: Records, stored: Mission, original: Mission) -> None:
+def _adopt(records: Records, stored: Mission, original: Mission,
+           settings: dict | None = None) -> None:
     """Record a verified upload, then drop the pending records (in that order: a crash between
     the two leaves a pending upload that :func:`recover_pending` finds already verified)."""
-    records.write(records.uploaded, stored)
+    records.write(records.uploaded, stored, settings=settings or {})
     records.write(records.original, original)
     records.pending.unlink(missing_ok=True)
     records.pending_before.unlink(missing_ok=True)
@@ -213,10 +236,14 @@ async def recover_pending(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Pa
     dialect = dialect_of(vehicle)
     pulled = await pull_mission(link, attempts)
     if not mismatches(intended, pulled, dialect):
-        _adopt(records, pulled, before)
+        try:
+            settings = json.loads(records.pending.read_text()).get("settings", {})
+        except (OSError, json.JSONDecodeError):
+            settings = {}
+        _adopt(records, pulled, before, settings)
         return (f"interrupted upload had completed: the vehicle has the smoothed mission "
                 f"({len(pulled)} items, verified)")
-    if not mismatches(before, pulled, dialect):
+    if not mismatches(before, pulled, dialect, stored=True):
         records.pending.unlink()
         records.pending_before.unlink()
         return (f"interrupted upload had not started: the vehicle still has its previous "
