@@ -525,3 +525,34 @@ def test_planners_run_inside_the_service_fed_the_state_and_are_stopped_with_it(
     assert ended == ["cancelled"]
     assert any(s.connected and s.lat_deg is not None for s in seen)
     assert any(s.mission is not None and len(s.mission) == 1 for s in seen)  # home only
+
+
+def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
+        tmp_path: Path) -> None:
+    from companion.link.connection import MavlinkLink
+    from companion.mission.protocol import Upload
+
+    async def go() -> None:
+        async with Sim() as sim:
+            config = config_for(sim.ports[1], tmp_path)
+            service = Service(config)
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready and sim.vehicle.home_set(), 20.0)
+            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
+                await gcs.wait_vehicle(10.0)
+                assert (await gcs.run(Upload(demo_mission()))).ok
+            await _until(lambda: service.decisions["smoothed"] == 1, 15.0)
+            first = sim.vehicle.mission.stored()
+            service.reload(config)  # the same settings: ours stays
+            await _until(lambda: service.check_reasons["reload"] == 1 and
+                         service.last_check.get("result") not in (None, "running"), 10.0)
+            assert service.decisions["smoothed"] == 1
+            service.reload(replace(config, sensor_range_m=10.0))
+            await _until(lambda: service.decisions["smoothed"] == 2, 15.0)
+            second = sim.vehicle.mission.stored()
+            assert second != first and len(second) > len(demo_mission())
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())

@@ -4,7 +4,8 @@ mission a ground station uploads (:mod:`companion.service.mission_sync`).
 
 Change detection (docs/serve.md): the companion's link sees none of a ground station's
 transfer on another link, only ``MISSION_CURRENT.total`` changing (or ``mission_id`` where the
-autopilot has opaque ids). A change of either starts a check at once; the mission is also
+autopilot has opaque ids). A change of either starts a check (once the total has been still
+for ``settle_s``: a ground station's upload in progress keeps changing it); the mission is also
 downloaded and compared with the state directory's records on start, after every reconnect,
 after an autopilot reboot (its boot time going back) and every ``check_interval_s`` while
 disarmed, so a same-length re-upload is found too. Our own upload is recognised from its
@@ -132,6 +133,7 @@ class Service:
         self._deferred: str | None = None   # checksum of a mission deferred (armed)
         self._ours_noted: str | None = None
         self._restart_link = False
+        self._replan_ours = False
         self._heard = False
         self._settle_until_s = 0.0  # a ground station's upload still changing the total
         self._last_said_s = -1e9
@@ -237,7 +239,8 @@ class Service:
         relink = (config.connect, config.system_id, config.component_id, key) != \
             (self.config.connect, self.config.system_id, self.config.component_id, self.key)
         self.config, self.environment, self.key = config, environment, key
-        self._seen = None  # new settings: a mission decided on may now be smoothed
+        self._seen = None  # new settings: a mission decided on may now be smoothed,
+        self._replan_ours = True  # and ours is planned again if its settings have changed
         log.info("configuration reloaded%s", " (reconnecting)" if relink else "")
         if relink:
             self._restart_link = True
@@ -444,7 +447,8 @@ class Service:
         self.feed.publish(replace(self.feed.state, mission=pulled))
         ck = checksum(pulled, dialect)
         records = Records.of(self.state_dir, vehicle.system)
-        if records.is_ours(pulled, dialect):
+        replan, self._replan_ours = self._replan_ours, False
+        if records.is_ours(pulled, dialect) and not replan:
             if self._ours_noted != ck:
                 self._ours_noted = ck
                 self._decide(Action.OURS.value, reason, len(pulled), ck,
@@ -484,10 +488,12 @@ class Service:
             self._decide("error", reason, len(pulled), ck, str(e))
             self.say("companion: not smoothed, see status", SEVERITY_WARNING)
             return "error"
+        if report.action is Action.OURS:  # asked to re-plan ours: its settings are the same
+            return report.action.value
         if report.action is Action.SMOOTHED:
             assert report.uploaded is not None
             self.feed.publish(replace(self.feed.state, mission=report.uploaded))
-            text = statustext(report.document, len(pulled))
+            text = statustext(report.document, report.document["original_items"])
             self.say(text)
             self._decide(report.action.value, reason, len(pulled), ck,
                          f"{len(pulled)} -> {len(report.uploaded)} items, verified; "
