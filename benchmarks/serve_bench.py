@@ -5,10 +5,11 @@
    /proc) over ``IDLE_S`` seconds, as a share of one core (goal < 2 %). Its periodic check (a
    download every 10 s while disarmed) is part of idle.
 2. Latency: a ground station uploads a mission on its own link; the daemon's link runs through
-   a simulated 57,600-baud serial line (8N1: every datagram occupies the line for
-   bytes × 10 / 57,600 s, each direction on its own), sharing it with telemetry at the
-   vehicle's default 10 Hz. Printed: the daemon's check (download, parameters, fence, plan,
-   backup, upload, read-back and compare) from its own status record, and the wall time from
+   a simulated 57,600-baud serial line (``tests/udp_proxy.py`` with ``baud``, 8N1: every
+   datagram occupies the line for bytes × 10 / 57,600 s, each direction on its own), sharing
+   it with telemetry at the vehicle's default 10 Hz. Printed: the daemon's check (download,
+   parameters, fence, plan, backup, upload, read-back and compare) from its own status
+   record, and the wall time from
    the end of the ground station's upload to the verified record, for missions whose smoothed
    upload is about 100 and 655 (the capacity) items.
 
@@ -34,6 +35,7 @@ sys.path.insert(0, str(REPO))
 from companion.mission.demo_mission import HOME, demo_mission  # noqa: E402
 from companion.mission.formats import write_plan  # noqa: E402
 from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet  # noqa: E402
+from tests.udp_proxy import LossyUdpProxy  # noqa: E402
 
 IDLE_S = 30.0
 BAUD = 57600.0
@@ -108,50 +110,6 @@ def idle_cpu(tmp: Path) -> None:
         stop(daemon, sim)
 
 
-class SerialLine:
-    """A UDP relay that delivers each datagram after the time it takes on a ``baud`` serial
-    line (8N1), each direction queued on its own."""
-
-    def __init__(self, listen_port: int, server_port: int, baud: float):
-        self.listen_port, self.server_port, self.baud = listen_port, server_port, baud
-        self.free_at = {"up": 0.0, "down": 0.0}
-        self.bytes = {"up": 0, "down": 0}
-        self.client: tuple[str, int] | None = None
-        self.pending: list[asyncio.TimerHandle] = []
-
-    async def __aenter__(self) -> SerialLine:
-        loop = asyncio.get_running_loop()
-        line = self
-
-        class Front(asyncio.DatagramProtocol):
-            def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
-                line.client = addr
-                line.send("up", data, line.back, ("127.0.0.1", line.server_port))
-
-        class Back(asyncio.DatagramProtocol):
-            def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
-                if line.client is not None:
-                    line.send("down", data, line.front, line.client)
-
-        self.front, _ = await loop.create_datagram_endpoint(
-            Front, local_addr=("127.0.0.1", self.listen_port))
-        self.back, _ = await loop.create_datagram_endpoint(Back, local_addr=("127.0.0.1", 0))
-        return self
-
-    async def __aexit__(self, *exc: object) -> None:
-        for h in self.pending:
-            h.cancel()
-        self.front.close()
-        self.back.close()
-
-    def send(self, way: str, data: bytes, transport, addr) -> None:
-        loop = asyncio.get_running_loop()
-        self.free_at[way] = max(loop.time(), self.free_at[way]) + len(data) * 10.0 / self.baud
-        self.bytes[way] += len(data)
-        self.pending = [h for h in self.pending if not h.cancelled() and h.when() > loop.time()]
-        self.pending.append(loop.call_at(self.free_at[way], transport.sendto, data, addr))
-
-
 def zigzag(waypoints: int, leg_m: float = 300.0) -> Mission:
     """Home, takeoff, ``waypoints`` waypoints alternating ±60° turns, RTL."""
     rel = Frame.GLOBAL_RELATIVE_ALT_INT
@@ -175,7 +133,8 @@ async def latency(tmp: Path, waypoints: int) -> None:
     state = tmp / f"lat-{waypoints}"
     plan = tmp / f"zigzag-{waypoints}.plan"
     write_plan(MissionSet(zigzag(waypoints)), plan)
-    async with SerialLine(radio, ports[1], BAUD) as line:
+    async with LossyUdpProxy(radio, ports[1], drop=0.0, duplicate=0.0, reorder=0.0,
+                             baud=BAUD) as line:
         await asyncio.sleep(1.0)
         daemon = start(["companion.cli", "serve", "--connect", f"udpout:127.0.0.1:{radio}",
                         "--state-dir", str(state), "--check-interval", "3600"],
@@ -198,8 +157,8 @@ async def latency(tmp: Path, waypoints: int) -> None:
             s = status(state)
             detail = s["last_decision"]["detail"].split(",")[0]
             print(f"57,600 baud, {detail}: check {s['last_check'].get('took_s', '?')} s, "
-                  f"GCS upload end -> verified {t_done - t_pushed:.1f} s; bytes on the line "
-                  f"up {line.bytes['up']} down {line.bytes['down']}")
+                  f"GCS upload end -> verified {t_done - t_pushed:.1f} s "
+                  f"({line.counts['in']} messages on the line)")
         finally:
             stop(daemon, sim)
 

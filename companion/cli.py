@@ -7,6 +7,7 @@ import argparse
 import importlib
 import sys
 
+from companion import __version__
 from companion.errors import CompanionError
 
 #: Subcommand modules under ``companion.commands``, in the order ``--help`` lists them.
@@ -17,7 +18,10 @@ COMMANDS = ("plan", "pull", "push", "sync", "serve", "status", "replay", "demo",
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="companion",
-        description="Smooth, sensor-aware fixed-wing missions (Hota & Ghose 2017) over MAVLink.")
+        description="Smooth, sensor-aware fixed-wing missions (Hota & Ghose 2017) over MAVLink.",
+        epilog="File formats: docs/file-formats.md; the autopilots: docs/autopilots.md; the "
+               "onboard daemon: docs/serve.md.")
+    parser.add_argument("--version", action="version", version=f"companion {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"companion.commands.{name}").register(sub)
