@@ -556,3 +556,18 @@ def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
             await asyncio.wait_for(task, 3.0)
 
     asyncio.run(go())
+
+
+def test_records_carry_their_schema_and_a_newer_one_is_refused(tmp_path: Path) -> None:
+    from companion.service.mission_sync import RECORD_SCHEMA, Records
+
+    records = Records.of(tmp_path, 1)
+    records.write(records.uploaded, demo_mission())
+    doc = json.loads(records.uploaded.read_text())
+    assert doc["schema"] == RECORD_SCHEMA
+    assert records.read(records.uploaded) == demo_mission()
+    assert oct(records.uploaded.stat().st_mode & 0o777) == "0o600"  # the vehicle's mission
+    records.uploaded.write_text(json.dumps({**doc, "schema": RECORD_SCHEMA + 1}))
+    with pytest.raises(InputError) as e:
+        records.read(records.uploaded)
+    assert e.value.field == "schema" and e.value.source == str(records.uploaded)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
 from companion.autopilot.storage import Dialect, mismatches
-from companion.errors import LinkError
+from companion.errors import InputError, LinkError
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import retrying, safe_push
 from companion.link.session import dialect_of
@@ -88,7 +88,18 @@ class Records:
                      for name in ("uploaded", "original", "pending", "pending-before")))
 
     def read(self, path: Path) -> Mission | None:
-        return read_items_json(path).mission if path.exists() else None
+        """The record's mission (``None``: no record); one written by a newer companion, with a
+        layout this one does not know, is an error naming the file."""
+        if not path.exists():
+            return None
+        try:
+            schema = json.loads(path.read_text()).get("schema", RECORD_SCHEMA)
+        except (OSError, json.JSONDecodeError, AttributeError):
+            schema = RECORD_SCHEMA  # read_items_json says what is wrong with it
+        if not isinstance(schema, int) or schema > RECORD_SCHEMA:
+            raise InputError(f"record schema {schema!r} is newer than {RECORD_SCHEMA}",
+                             source=str(path), field="schema")
+        return read_items_json(path).mission
 
     def write(self, path: Path, mission: Mission, **meta: object) -> None:
         write_items_json(MissionSet(mission), path, private=True, schema=RECORD_SCHEMA, **meta)
