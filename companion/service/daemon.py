@@ -65,7 +65,7 @@ STOP_GRACE_S = 1.2       #: a check in progress may finish within this after SIG
 TASK_EXIT_S = 0.5        #: then every task must have ended within this
 RETRY_S = 1.0            #: a check the vehicle refused is tried again after this
 BEAT_S = 0.25            #: the supervisor's longest wait between beats
-STATUS_EVERY_S = 5.0     #: status.json is rewritten at least this often while connected
+STATUS_EVERY_S = 10.0    #: status.json is rewritten at least this often while connected
 BACKOFF_S = (0.5, 30.0)  #: reconnect delay, first and largest (doubling)
 #: Decisions kept in ``status.json`` (newest last) and errors.
 KEEP_ERRORS = 5
@@ -136,6 +136,7 @@ class Service:
         self._replan_ours = False
         self._heard = False
         self._settle_until_s = 0.0  # a ground station's upload still changing the total
+        self._status_written_s = 0.0
         self._last_said_s = -1e9
         self._started_utc = utc_now()
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -179,6 +180,8 @@ class Service:
             checks=self.checks, check_reasons=dict(self.check_reasons),
             decisions=dict(self.decisions),
             errors=tuple(self.errors[-KEEP_ERRORS:]))
+        if self._loop is not None:
+            self._status_written_s = self._loop.time()
         try:
             record.write(self.state_dir)
         except OSError as e:
@@ -357,7 +360,7 @@ class Service:
     async def _loop_body(self, link: MavlinkLink, vehicle: VehicleInfo,
                          stop: asyncio.Event) -> None:
         assert self._loop is not None
-        last_check = last_status = self._loop.time()
+        last_check = self._loop.time()
         while not stop.is_set() and not self._restart_link:
             self._beat()
             now = self._loop.time()
@@ -366,8 +369,7 @@ class Service:
                 raise LinkError(f"no heartbeat for {now - s.heard_s:.1f} s")
             if not s.armed and now - last_check >= self.config.check_interval_s:
                 self.want_check("periodic")
-            if now - last_status >= STATUS_EVERY_S:  # position, modes for `companion status`
-                last_status = now
+            if now - self._status_written_s >= STATUS_EVERY_S:  # position, modes for status
                 self.write_status()
             if self._reasons and now >= self._settle_until_s:
                 reasons, self._reasons = self._reasons, []
