@@ -50,7 +50,7 @@ class Action(str, Enum):
 
     OURS = "ours"                 #: the vehicle has our last verified upload: nothing to do
     SMOOTHED = "smoothed"         #: smoothed, uploaded and verified
-    NOTHING_TO_SMOOTH = "nothing-to-smooth"  #: no run of three plain waypoints
+    NOTHING_TO_SMOOTH = "nothing-to-smooth"  #: no corner can be smoothed
     DRY_RUN = "dry-run"           #: planned, nothing uploaded
 
 
@@ -205,7 +205,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
                f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
                f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in result.warnings)]
     if not result.runs:
-        summary.append("no run of three or more plain waypoints to smooth")
+        summary.append("no corner can be smoothed")
     if dry_run or not result.runs:
         doc.update(verified=False, backup=None)
         return SyncReport(Action.DRY_RUN if result.runs else Action.NOTHING_TO_SMOOTH, doc,
