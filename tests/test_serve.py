@@ -1,0 +1,573 @@
+"""``companion serve`` in process: configuration (every key validated, errors name the file and
+the key), the systemd notification protocol and watchdog against a fake ``NOTIFY_SOCKET``, the
+frozen vehicle state, the recovery of an interrupted upload, ``companion status``, and the
+unit file (``systemd-analyze verify`` where systemd is installed)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import shutil
+import socket
+import subprocess
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from companion.cli import main
+from companion.errors import InputError
+from companion.mission.demo_mission import demo_mission
+from companion.mission.model import Mission, MissionType
+from companion.service.config import Policy, ServeConfig, load_config
+from companion.service.daemon import Service, statustext
+from companion.service.notify import Notifier
+from companion.service.state import StateFeed, VehicleState, read_status
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLE = REPO / "systemd" / "companion.yaml"
+UNIT = REPO / "systemd" / "companion.service"
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# --- configuration -------------------------------------------------------------------------------
+def test_the_example_configuration_sets_every_key_and_loads() -> None:
+    import yaml
+
+    doc = yaml.safe_load(EXAMPLE.read_text())
+    from dataclasses import fields
+
+    assert set(doc) == {f.name for f in fields(ServeConfig)}
+    config = load_config(EXAMPLE, {})
+    assert config.connect == "/dev/ttyAMA0,921600"
+    assert config.policy is Policy.ON_UPLOAD and config.component_id == 191
+    assert config.state_dir == Path("/var/lib/companion")
+    lines = EXAMPLE.read_text().splitlines()
+    for key in doc:  # every key is commented (a comment above it or above its group)
+        i = next(n for n, line in enumerate(lines) if line.startswith(f"{key}:"))
+        while lines[i - 1].split(":")[0] in doc:
+            i -= 1
+        assert lines[i - 1].startswith("#"), key
+
+
+@pytest.mark.parametrize(("text", "key"), [
+    ("connect: udpin:0.0.0.0:14550\npolicy: sometimes\n", "policy"),
+    ("connect: udpin:0.0.0.0:14550\nsensor_range_m: -3\n", "sensor_range_m"),
+    ("connect: udpin:0.0.0.0:14550\ncapacity: 12.5\n", "capacity"),
+    ("connect: udpin:0.0.0.0:14550\nsystem_id: 300\n", "system_id"),
+    ("connect: udpin:0.0.0.0:14550\ncheck_interval_s: 0\n", "check_interval_s"),
+    ("connect: udpin:0.0.0.0:14550\nlog_level: loud\n", "log_level"),
+    ("connect: udpin:0.0.0.0:14550\nobstacle_fields: a.yaml\n", "obstacle_fields"),
+    ("connect: udpin:0.0.0.0:14550\nsensor_range: 40\n", "sensor_range"),
+    ("connect: 7\n", "connect"),
+    ("sensor_range_m: 40\n", "connect"),
+    ("connect: udpin:0.0.0.0:14550\nattempts: true\n", "attempts"),
+])
+def test_a_bad_key_is_named_with_its_file(tmp_path: Path, text: str, key: str) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as e:
+        load_config(path, {})
+    assert e.value.source == str(path) and e.value.field == key
+
+
+def test_obstacle_fields_are_loaded_at_start_and_a_bad_one_exits_2(tmp_path: Path,
+                                                                  capsys) -> None:
+    field = REPO / "missions" / "urban-table4.yaml"
+    service = Service(ServeConfig(connect="udpin:127.0.0.1:1", state_dir=tmp_path,
+                                  obstacle_fields=(field,)))
+    assert service.environment is not None and len(service.environment.cylinders) > 0
+    path = tmp_path / "c.yaml"
+    path.write_text("connect: udpin:127.0.0.1:1\nobstacle_fields: [nowhere.yaml]\n"
+                    f"state_dir: {tmp_path}\n")
+    assert main(["serve", "--config", str(path)]) == 2
+    assert "nowhere.yaml" in capsys.readouterr().err
+
+
+def test_the_signing_key_is_the_sha256_of_the_passphrase_file(tmp_path: Path) -> None:
+    import hashlib
+
+    key = tmp_path / "signing.key"
+    key.write_text("correct horse\n")
+    config = ServeConfig(connect="udpin:127.0.0.1:1", signing_key_file=key)
+    assert config.signing_key() == hashlib.sha256(b"correct horse").digest()
+    key.write_text("\n")
+    with pytest.raises(InputError) as e:
+        config.signing_key()
+    assert e.value.field == "signing_key_file" and e.value.source == str(key)
+    assert ServeConfig(connect="x").signing_key() is None
+
+
+def test_a_bare_off_is_the_off_policy(tmp_path: Path) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text("connect: udpin:0.0.0.0:14550\npolicy: off\n")  # YAML 1.1: false
+    assert load_config(path, {}).policy is Policy.OFF
+
+
+def test_not_yaml_and_not_a_mapping(tmp_path: Path) -> None:
+    for text in ("connect: [unclosed\n", "- a list\n"):
+        path = tmp_path / "c.yaml"
+        path.write_text(text)
+        with pytest.raises(InputError) as e:
+            load_config(path, {})
+        assert e.value.source == str(path)
+
+
+def test_flags_override_the_file_and_need_no_file(tmp_path: Path) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text("connect: udpin:0.0.0.0:14550\nsensor_range_m: 40\nchord_m: 3\n"
+                    "state_dir: st\n")
+    config = load_config(path, {"sensor_range_m": 25.0, "connect": None})
+    assert config.sensor_range_m == 25.0 and config.chord_m == 3.0
+    assert config.connect == "udpin:0.0.0.0:14550"
+    assert config.state_dir == tmp_path / "st"  # relative to the file
+    alone = load_config(None, {"connect": "tcp:127.0.0.1:5760", "state_dir": str(tmp_path)})
+    assert alone.connect == "tcp:127.0.0.1:5760" and alone.sensor_range_m == 40.0
+    with pytest.raises(InputError) as e:
+        load_config(None, {"connect": "udpin:0.0.0.0:1", "sensor_range_m": -1.0})
+    assert e.value.field == "sensor_range_m"
+
+
+def test_serve_with_a_bad_config_exits_2_naming_file_and_key(tmp_path: Path, capsys) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text("connect: udpin:127.0.0.1:1\nchord_m: 0\n")
+    assert main(["serve", "--config", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "chord_m" in err and len(err.strip().splitlines()) == 1
+
+
+# --- small pieces --------------------------------------------------------------------------------
+def test_statustext_fits_a_statustext_and_says_what_was_done() -> None:
+    doc = {"uploaded_items": 143, "kinds": ["gamma1"] * 5 + ["loop", "straight"]}
+    text = statustext(doc, 12)
+    assert text == "companion: 12 -> 143 items, g1x5 loopx1, verified"
+    assert len(text.encode()) <= 50
+    many = statustext({"uploaded_items": 655, "kinds": ["gamma1", "gamma2", "loop", "simple",
+                                                        "x1", "x2"]}, 300)
+    assert len(many) <= 50 and many.endswith("verified")
+
+
+def test_state_feed_wakes_waiters_with_the_newest_frozen_state() -> None:
+    async def go() -> None:
+        feed = StateFeed()
+        got: list[VehicleState] = []
+
+        async def planner() -> None:
+            version = 0
+            while len(got) < 2:
+                version, state = await feed.next(version)
+                got.append(state)
+
+        task = asyncio.create_task(planner())
+        await asyncio.sleep(0)
+        feed.publish(replace(feed.state, armed=True))
+        await asyncio.sleep(0)
+        feed.publish(replace(feed.state, current_seq=4))
+        await asyncio.wait_for(task, 1.0)
+        assert got[0].armed and got[-1].current_seq == 4
+        with pytest.raises(AttributeError):
+            got[0].armed = False  # type: ignore[misc]
+
+    asyncio.run(go())
+
+
+def test_vehicle_state_from_the_messages_the_vehicle_streams() -> None:
+    from companion.link import codec
+    from companion.service.state import updated
+
+    mav = codec.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    s0 = VehicleState()
+    s1 = updated(s0, mav.heartbeat_encode(1, 3, 128 | 1, 10, 4), 5.0)
+    assert s1.armed and s1.in_auto and s1.connected and s1.heard_s == 5.0
+    s2 = updated(s1, mav.global_position_int_encode(1234, -353632622, 1491652374, 684000,
+                                                     100000, 0, 0, 0, 0), 5.1)
+    assert (s2.lat_deg, s2.lon_deg, s2.alt_amsl_m, s2.time_boot_ms) == \
+        pytest.approx((-35.3632622, 149.1652374, 684.0, 1234))
+    s3 = updated(s2, mav.mission_current_encode(3, 37), 5.2)
+    assert (s3.current_seq, s3.mission_total) == (3, 37)
+    s4 = updated(s3, mav.adsb_vehicle_encode(0xC0FFEE, -353600000, 1491600000, 1, 700000, 9000,
+                                              1500, 100, b"INTR1", 1, 1, 0, 1200), 5.3)
+    assert s4.traffic[0xC0FFEE].callsign == "INTR1"
+    assert s4.traffic[0xC0FFEE].speed_mps == pytest.approx(15.0)
+    s5 = updated(s4, mav.home_position_encode(-353632622, 1491652374, 584000, 0, 0, 0,
+                                              [1, 0, 0, 0], 0, 0, 0), 5.4)
+    assert s5.home == pytest.approx((-35.3632622, 149.1652374, 584.0))
+    assert updated(s5, mav.attitude_encode(0, 0, 0, 0, 0, 0, 0), 5.5) is s5  # nothing new
+    assert s0 == VehicleState() and not s0.armed  # the old states are untouched
+    s6 = updated(s5, mav.heartbeat_encode(1, 3, 1, 12, 3), 6.0)
+    assert not s6.armed and not s6.in_auto
+
+
+def test_notifier_speaks_to_an_abstract_or_path_socket(tmp_path: Path) -> None:
+    path = tmp_path / "notify"
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
+        s.bind(str(path))
+        n = Notifier(str(path))
+        assert n.notify("READY=1", "STATUS=ok")
+        assert s.recv(100) == b"READY=1\nSTATUS=ok"
+        n.close()
+    assert Notifier("").notify("READY=1") is False  # not under systemd: nothing to do
+
+
+# --- against the simulated vehicle ---------------------------------------------------------------
+class Sim:
+    """The simulated ArduPlane in this event loop, on two UDP ports (GCS, companion)."""
+
+    def __init__(self, speedup: float = 20.0, tcp_port: int | None = None):
+        from companion.sim.vehicle import SimVehicle, VehicleServer
+
+        self.ports = [free_port(), free_port()]
+        self.vehicle = SimVehicle()
+        urls = [f"udpin:127.0.0.1:{p}" for p in self.ports]
+        if tcp_port is not None:
+            urls.append(f"tcpin:127.0.0.1:{tcp_port}")
+        self.server = VehicleServer(self.vehicle, urls, speedup=speedup)
+        self.stop = asyncio.Event()
+
+    async def __aenter__(self) -> Sim:
+        await self.server.__aenter__()
+        self.task = asyncio.create_task(self.server.run(self.stop))
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        self.stop.set()
+        await self.task
+        await self.server.__aexit__(*exc)
+
+
+def config_for(port: int, state: Path, **kw: object) -> ServeConfig:
+    return replace(ServeConfig(connect=f"udpout:127.0.0.1:{port}", state_dir=state,
+                               check_interval_s=0.5, link_timeout_s=2.0), **kw)
+
+
+def test_ready_then_watchdog_pings_that_stop_when_a_check_hangs(tmp_path: Path,
+                                                                  monkeypatch) -> None:
+    sock_path = tmp_path / "notify"
+    monkeypatch.setenv("NOTIFY_SOCKET", str(sock_path))
+    monkeypatch.setenv("WATCHDOG_USEC", "400000")  # pings every 0.2 s
+    monkeypatch.delenv("WATCHDOG_PID", raising=False)
+    received: list[tuple[float, str]] = []
+
+    async def go() -> None:
+        loop = asyncio.get_running_loop()
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        sock.bind(str(sock_path))
+        sock.setblocking(False)
+        loop.add_reader(sock.fileno(), lambda: received.append(
+            (loop.time(), sock.recv(1000).decode())))
+        try:
+            async with Sim() as sim:
+                service = Service(config_for(sim.ports[1], tmp_path / "state",
+                                             check_timeout_s=0.6), notifier=Notifier())
+                stop = asyncio.Event()
+                task = asyncio.create_task(service.run(stop))
+                t0 = loop.time()
+                while not any("READY=1" in r for _, r in received):
+                    assert loop.time() - t0 < 20.0, received
+                    await asyncio.sleep(0.05)
+                await asyncio.sleep(1.0)
+                healthy = [t for t, r in received if r == "WATCHDOG=1"]
+                assert len(healthy) >= 3, received
+
+                async def hang(*args: object) -> None:
+                    await asyncio.Event().wait()
+
+                service.check = hang  # type: ignore[method-assign]
+                service.want_check("test")
+                hung_at = loop.time()
+                await asyncio.sleep(2.0)
+                late = [t for t, r in received if r == "WATCHDOG=1" and t > hung_at + 1.0]
+                assert late == [], "pings went on while the check hung"
+                stop.set()
+                await asyncio.wait_for(task, 3.0)
+        finally:
+            loop.remove_reader(sock.fileno())
+            sock.close()
+
+    asyncio.run(go())
+    assert received[-1][1] == "STOPPING=1"
+
+
+def test_recovery_of_a_half_written_upload_restores_the_previous_mission(tmp_path: Path) -> None:
+    """A kill -9 in the middle of the daemon's upload, made exact: the vehicle holds half the
+    new list, the pending records say what was meant and what was there."""
+    from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatches
+    from companion.link.connection import MavlinkLink
+    from companion.service.mission_sync import Records, recover_pending
+
+    state = tmp_path / "state"
+    before = demo_mission()
+
+    async def go() -> str | None:
+        async with Sim() as sim:
+            stored = sim.vehicle.mission.lists[MissionType.MISSION]
+            stored[1:] = [ardupilot_stored_form(it) for it in list(before)[1:]]
+            was = sim.vehicle.mission.stored()
+            records = Records.of(state, 1)
+            doubled = list(was) + list(was)[1:]  # any longer list
+            intended = Mission(tuple(replace(it, seq=i) for i, it in enumerate(doubled)))
+            records.write(records.pending_before, was)
+            records.write(records.pending, intended)
+            del stored[4:]  # what ArduPilot's in-place write leaves: part old, part new
+            stored.extend(ardupilot_stored_form(replace(it, seq=i + 4))
+                          for i, it in enumerate(list(was)[1:3]))
+            await _until(sim.vehicle.home_set, 10.0)  # storage busy for 2 s after boot
+            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[1]}") as link:
+                vehicle = await link.wait_vehicle(10.0)
+                said = await recover_pending(link, vehicle, state)
+            assert not mismatches(was, sim.vehicle.mission.stored(), Dialect.ARDUPILOT,
+                                  stored=True)
+            assert not records.pending.exists() and not records.pending_before.exists()
+            return said
+
+    said = asyncio.run(go())
+    assert said is not None and "half-written" in said and "restored" in said
+
+
+# --- companion status ----------------------------------------------------------------------------
+def test_status_reads_the_state_directory_only(tmp_path: Path, capsys) -> None:
+    async def go() -> None:
+        async with Sim() as sim:
+            service = Service(config_for(sim.ports[1], tmp_path))
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            for _ in range(200):
+                await asyncio.sleep(0.05)
+                if service.ready:
+                    break
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
+    record = read_status(tmp_path)
+    assert record is not None and record.link_state == "stopped"
+    assert record.decisions == {"nothing-to-smooth": 1}
+    assert main(["status", "--state-dir", str(tmp_path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["running"] is False and doc["vehicle"]["system"] == 1
+    assert doc["mission_items"] == 1 and doc["last_decision"]["action"] == "nothing-to-smooth"
+    assert main(["status", "--state-dir", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "not running" in text and "nothing-to-smooth" in text
+    assert main(["status", "--state-dir", str(tmp_path / "none")]) == 2
+    (tmp_path / "status.json").write_text(json.dumps({"schema": 99}))
+    assert main(["status", "--state-dir", str(tmp_path)]) == 2
+    assert "schema" in capsys.readouterr().err
+
+
+# --- the unit file -------------------------------------------------------------------------------
+def test_unit_file_asks_for_what_the_issue_lists() -> None:
+    text = UNIT.read_text()
+    for line in ("Type=notify", "Restart=on-failure", "StateDirectory=companion",
+                 "SupplementaryGroups=dialout", "ProtectSystem=strict", "ProtectHome=yes",
+                 "NoNewPrivileges=yes", "PrivateTmp=yes",
+                 "RestrictAddressFamilies=AF_UNIX AF_INET AF_INET6",
+                 "ExecReload=/bin/kill -HUP $MAINPID"):
+        assert f"\n{line}\n" in text, line
+    assert "\nWatchdogSec=" in text and "\nUser=companion\n" in text
+
+
+def test_systemd_analyze_verify(tmp_path: Path) -> None:
+    analyze = shutil.which("systemd-analyze")
+    if analyze is None:
+        pytest.skip("systemd-analyze is not installed (no systemd on this machine)")
+    companion = shutil.which("companion")
+    if companion is None:
+        pytest.skip("the companion entry point is not installed (pip install -e .)")
+    # the unit names /opt/companion/venv/bin/companion; verify checks that it is executable,
+    # so point it at this installation
+    unit = tmp_path / "companion.service"
+    unit.write_text(UNIT.read_text().replace("/opt/companion/venv/bin/companion", companion))
+    res = subprocess.run([analyze, "verify", str(unit)], capture_output=True, text=True,
+                         timeout=60)
+    problems = [line for line in (res.stdout + res.stderr).splitlines()
+                if "companion.service" in line]
+    assert res.returncode == 0 and not problems, res.stdout + res.stderr
+
+
+async def _until(cond, timeout_s: float) -> None:
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout_s
+    while not cond():
+        assert loop.time() < end, "timed out"
+        await asyncio.sleep(0.05)
+
+
+@pytest.mark.parametrize(("policy", "armed_mode", "release"), [
+    (Policy.ON_UPLOAD, 10, "leave-auto"),     # armed in AUTO: wait until out of AUTO
+    (Policy.DISARMED_ONLY, 12, "disarm"),     # armed (LOITER): wait until disarmed
+])
+def test_a_mission_changed_while_armed_waits_for_the_policy(tmp_path: Path, policy: Policy,
+                                                            armed_mode: int,
+                                                            release: str) -> None:
+    from companion.link.connection import MavlinkLink
+    from companion.mission.protocol import Upload
+
+    async def go() -> None:
+        async with Sim() as sim:
+            service = Service(config_for(sim.ports[1], tmp_path, policy=policy))
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+            sim.vehicle.armed, sim.vehicle.mode = True, armed_mode
+            await _until(lambda: service.feed.state.armed, 5.0)
+            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
+                await gcs.wait_vehicle(10.0)
+                assert (await gcs.run(Upload(demo_mission()))).ok
+            await _until(lambda: service.decisions["deferred"] == 1, 10.0)
+            await asyncio.sleep(1.5)  # more checks meanwhile: still deferred, once
+            assert service.decisions["smoothed"] == 0 and service.decisions["deferred"] == 1
+            assert len(sim.vehicle.mission.stored()) == len(demo_mission())
+            if release == "disarm":
+                sim.vehicle.armed = False
+            else:
+                sim.vehicle.mode = 12  # LOITER, still armed
+            await _until(lambda: service.decisions["smoothed"] == 1, 15.0)
+            assert len(sim.vehicle.mission.stored()) > len(demo_mission())
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
+
+
+def test_sighup_rereads_the_config_and_keeps_it_when_the_new_one_is_bad(tmp_path: Path) -> None:
+    import signal
+    import sys
+
+    config = tmp_path / "companion.yaml"
+
+    async def go() -> str:
+        async with Sim() as sim:
+            config.write_text(f"connect: udpout:127.0.0.1:{sim.ports[1]}\n"
+                              f"state_dir: {tmp_path / 'state'}\ncheck_interval_s: 0.5\n")
+            p = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "companion.cli", "serve", "--config", str(config),
+                stderr=asyncio.subprocess.PIPE, cwd=REPO)
+            assert p.stderr is not None
+            await _until(lambda: (tmp_path / "state" / "status.json").exists(), 20.0)
+            await asyncio.sleep(0.5)
+            config.write_text(config.read_text() + "policy: off\n")
+            p.send_signal(signal.SIGHUP)
+            await asyncio.sleep(0.5)
+            config.write_text(config.read_text() + "sensor_range_m: far\n")
+            p.send_signal(signal.SIGHUP)
+            await asyncio.sleep(0.5)
+            assert p.returncode is None  # a bad reload does not stop it
+            p.send_signal(signal.SIGTERM)
+            assert await asyncio.wait_for(p.wait(), 10.0) == 0
+            return (await p.stderr.read()).decode()
+
+    log = asyncio.run(go())
+    assert "configuration reloaded" in log
+    assert "reload refused" in log and "sensor_range_m" in log and str(config) in log
+
+
+def test_a_tcp_reset_reconnects_with_backoff_and_processes_nothing_twice(tmp_path: Path) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+
+    async def go() -> Service:
+        service = Service(replace(config_for(0, tmp_path), connect=f"tcp:127.0.0.1:{port}",
+                                  link_timeout_s=1.0))
+        stop = asyncio.Event()
+        async with Sim(tcp_port=port):
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+        # the vehicle's end is gone (connection reset, then refused while it is down)
+        await _until(lambda: service.link_state == "lost", 10.0)
+        await asyncio.sleep(1.5)
+        async with Sim(tcp_port=port):
+            await _until(lambda: service.link_state == "up" and
+                         service.check_reasons["reconnect"] >= 1, 30.0)
+            await asyncio.sleep(1.0)
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+        return service
+
+    service = asyncio.run(go())
+    assert service.reconnects >= 2  # the reset, and at least one refused attempt
+    assert dict(service.decisions) == {"nothing-to-smooth": 1}  # decided once, not again
+    assert any("tcp:127.0.0.1" in e for e in service.errors)
+
+
+def test_planners_run_inside_the_service_fed_the_state_and_are_stopped_with_it(
+        tmp_path: Path) -> None:
+    seen: list[VehicleState] = []
+    ended: list[str] = []
+
+    async def planner(feed: StateFeed) -> None:
+        version = 0
+        try:
+            while True:
+                version, state = await feed.next(version)
+                seen.append(state)
+        except asyncio.CancelledError:
+            ended.append("cancelled")
+            raise
+
+    async def go() -> None:
+        async with Sim() as sim:
+            service = Service(config_for(sim.ports[1], tmp_path), planners=[planner])
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready and any(s.mission is not None for s in seen),
+                         20.0)
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
+    assert ended == ["cancelled"]
+    assert any(s.connected and s.lat_deg is not None for s in seen)
+    assert any(s.mission is not None and len(s.mission) == 1 for s in seen)  # home only
+
+
+def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
+        tmp_path: Path) -> None:
+    from companion.link.connection import MavlinkLink
+    from companion.mission.protocol import Upload
+
+    async def go() -> None:
+        async with Sim() as sim:
+            config = config_for(sim.ports[1], tmp_path)
+            service = Service(config)
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready and sim.vehicle.home_set(), 20.0)
+            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
+                await gcs.wait_vehicle(10.0)
+                assert (await gcs.run(Upload(demo_mission()))).ok
+            await _until(lambda: service.decisions["smoothed"] == 1, 15.0)
+            first = sim.vehicle.mission.stored()
+            service.reload(config)  # the same settings: ours stays
+            await _until(lambda: service.check_reasons["reload"] == 1 and
+                         service.last_check.get("result") not in (None, "running"), 10.0)
+            assert service.decisions["smoothed"] == 1
+            service.reload(replace(config, sensor_range_m=10.0))
+            await _until(lambda: service.decisions["smoothed"] == 2, 15.0)
+            second = sim.vehicle.mission.stored()
+            assert second != first and len(second) > len(demo_mission())
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
+
+
+def test_records_carry_their_schema_and_a_newer_one_is_refused(tmp_path: Path) -> None:
+    from companion.service.mission_sync import RECORD_SCHEMA, Records
+
+    records = Records.of(tmp_path, 1)
+    records.write(records.uploaded, demo_mission())
+    doc = json.loads(records.uploaded.read_text())
+    assert doc["schema"] == RECORD_SCHEMA
+    assert records.read(records.uploaded) == demo_mission()
+    assert oct(records.uploaded.stat().st_mode & 0o777) == "0o600"  # the vehicle's mission
+    records.uploaded.write_text(json.dumps({**doc, "schema": RECORD_SCHEMA + 1}))
+    with pytest.raises(InputError) as e:
+        records.read(records.uploaded)
+    assert e.value.field == "schema" and e.value.source == str(records.uploaded)
