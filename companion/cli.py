@@ -1,5 +1,6 @@
 """The ``companion`` command line. Each subcommand lives in ``companion/commands/NAME.py`` and
-exposes ``register(subparsers)``, which adds its parser and sets ``func`` (args → exit status)."""
+exposes ``configure(parser)``, which adds its options and sets ``func`` (args → exit status).
+Only the subcommand that runs is imported (``companion --help`` loads none of them)."""
 
 from __future__ import annotations
 
@@ -9,22 +10,40 @@ import sys
 
 from companion.errors import CompanionError
 
-#: Subcommand modules under ``companion.commands``, in the order ``--help`` lists them.
-COMMANDS = ("plan", "pull", "push", "sync", "replay", "demo", "sim")
+#: Subcommand modules under ``companion.commands`` and their one-line help, in ``--help`` order.
+COMMANDS = {
+    "plan": "plan the smoothed trajectory of a mission or problem file",
+    "pull": "download the vehicle's mission (and fence, rally) to a file",
+    "push": "upload a mission file, verified, with a backup",
+    "sync": "pull, smooth, densify and push the vehicle's mission",
+    "replay": "compare a recorded flight (tlog) with its plan",
+    "demo": "simulated vehicle + sync + flight, on loopback",
+    "sim": "run a simulated ArduPlane on MAVLink (loopback UDP/TCP)",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; only ``command``'s options are loaded (all of them when it is None)."""
     parser = argparse.ArgumentParser(
         prog="companion",
         description="Smooth, sensor-aware fixed-wing missions (Hota & Ghose 2017) over MAVLink.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMANDS:
-        importlib.import_module(f"companion.commands.{name}").register(sub)
+    for name, summary in COMMANDS.items():
+        p = sub.add_parser(name, help=summary)
+        if command is None or name == command:
+            importlib.import_module(f"companion.commands.{name}").configure(p)
     return parser
 
 
+def _command(argv: list[str]) -> str:
+    """The subcommand ``argv`` names: its first word that is not an option (the top-level
+    parser has no option that takes a value)."""
+    return next((a for a in argv if not a.startswith("-")), "")
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else argv
+    args = build_parser(_command(words)).parse_args(words)
     try:
         return int(args.func(args) or 0)
     except CompanionError as e:

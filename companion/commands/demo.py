@@ -46,11 +46,11 @@ from companion.sim.scenario import Scenario
 from companion.sim.vehicle import Mode, SimVehicle, VehicleServer
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="simulated vehicle + sync + flight, on loopback",
-                       description="Start a simulated ArduPlane, upload the bundled mission as "
-                                   "a ground station would, sync it, fly it, and compare the "
-                                   "flown track with the plan.")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion demo`; sets ``func`` (args → exit status)."""
+    p.description = ("Start a simulated ArduPlane, upload the bundled mission as "
+                     "a ground station would, sync it, fly it, and compare the "
+                     "flown track with the plan.")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--plot", metavar="FILE.png",
                    help="where to write the plot (default: demo.png in the output directory)")

@@ -25,10 +25,10 @@ from companion.planning.vehicle import Vehicle
 TRANSITIONS = ("auto", "simple", "gamma1", "gamma2", "loop")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("plan", help="plan the smoothed trajectory of a mission or problem file",
-                       description="Replace every corner by a flyable transition "
-                                   "(Hota & Ghose 2017, Sec. 3.4.1).")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion plan`; sets ``func`` (args → exit status)."""
+    p.description = ("Replace every corner by a flyable transition "
+                     "(Hota & Ghose 2017, Sec. 3.4.1).")
     p.add_argument("mission", help="problem file (.yaml, see contracts.md) or mission file "
                                    "(.plan, .waypoints, .json items)")
     p.add_argument("--sensor-range", type=float, metavar="M",

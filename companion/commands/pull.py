@@ -15,10 +15,10 @@ from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import Download
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("pull", help="download the vehicle's mission (and fence, rally) to a file",
-                       description="Download the mission, and for .plan/.json also the fence "
-                                   "and rally points, into FILE (format by suffix).")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion pull`; sets ``func`` (args → exit status)."""
+    p.description = ("Download the mission, and for .plan/.json also the fence "
+                     "and rally points, into FILE (format by suffix).")
     add_link_arguments(p)
     p.add_argument("-o", "--output", required=True, metavar="FILE",
                    help=f"file to write ({', '.join(SUFFIXES)})")

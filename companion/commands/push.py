@@ -13,12 +13,12 @@ from companion.mission.formats import SUFFIXES, read_file
 from companion.mission.model import MissionSet, MissionType
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("push", help="upload a mission file, verified, with a backup",
-                       description="Back up what the vehicle has, upload FILE, read it back and "
-                                   "compare; on any failure restore the backup and exit "
-                                   "non-zero saying what is on the vehicle. The fence and rally "
-                                   "points are written only if FILE has some.")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion push`; sets ``func`` (args → exit status)."""
+    p.description = ("Back up what the vehicle has, upload FILE, read it back and "
+                     "compare; on any failure restore the backup and exit "
+                     "non-zero saying what is on the vehicle. The fence and rally "
+                     "points are written only if FILE has some.")
     p.add_argument("file", metavar="FILE", help=f"mission file ({', '.join(SUFFIXES)})")
     add_link_arguments(p)
     p.add_argument("--state-dir", type=Path, metavar="DIR",

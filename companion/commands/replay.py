@@ -30,10 +30,10 @@ from companion.link.flight_log import (
 )
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("replay", help="compare a recorded flight (tlog) with its plan",
-                       description="Per waypoint: planned and flown closest approach; "
-                                   "cross-track error of the flown track against the plan.")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion replay`; sets ``func`` (args → exit status)."""
+    p.description = ("Per waypoint: planned and flown closest approach; "
+                     "cross-track error of the flown track against the plan.")
     p.add_argument("tlog", metavar="FILE.tlog", help="telemetry log (pymavlink reads it)")
     p.add_argument("--plan", metavar="FILE.json",
                    help="companion plan/sync --json document whose pieces are the plan "

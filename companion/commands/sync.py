@@ -38,10 +38,10 @@ ARDUPILOT_PARAMS = ["AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_
 PX4_PARAMS = ["FW_AIRSPD_TRIM", "FW_R_LIM", "NPFG_PERIOD", "NPFG_DAMPING"]
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sync", help="pull, smooth, densify and push the vehicle's mission",
-                       description="Smooth the mission on the vehicle for its own guidance "
-                                   "settings and upload it verified, with a backup.")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion sync`; sets ``func`` (args → exit status)."""
+    p.description = ("Smooth the mission on the vehicle for its own guidance "
+                     "settings and upload it verified, with a backup.")
     add_link_arguments(p)
     p.add_argument("--sensor-range", type=float, default=40.0, metavar="M",
                    help="dγ target in metres (default 40)")

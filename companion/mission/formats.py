@@ -18,8 +18,6 @@ from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from companion.errors import InputError
 from companion.mission.model import (
     FIELDS,
@@ -29,6 +27,7 @@ from companion.mission.model import (
     MissionItem,
     MissionSet,
     MissionType,
+    f32,
     xy_decimals,
 )
 
@@ -40,9 +39,19 @@ SUFFIXES = (".plan", ".waypoints", ".json")
 
 
 # --- numbers -----------------------------------------------------------------------------------
+FLOAT32_OVERFLOW = 2.0**128 - 2.0**103  #: the smallest magnitude float32 rounding makes ±inf
+
+
 def short_f32(v: float) -> float:
-    """The shortest decimal that reads back as the float32 ``v`` (``v`` already a float32)."""
-    return float(str(np.float32(v))) if math.isfinite(v) else v
+    """The shortest decimal that reads back as the float32 ``v`` (``v`` already a float32):
+    the correctly rounded one of the fewest significant digits (nine always suffice)."""
+    if not math.isfinite(v):
+        return v
+    for digits in range(1, 9):
+        shorter = float(f"{v:.{digits}g}")
+        if abs(shorter) < FLOAT32_OVERFLOW and f32(shorter) == v:
+            return shorter
+    return float(f"{v:.9g}")
 
 
 def _f32_text(v: float) -> str:
