@@ -7,8 +7,8 @@ Run: python benchmarks/cli_bench.py   (prints numbers; no assertions, compare ra
 
 from __future__ import annotations
 
+import contextlib
 import io
-import json
 import math
 import subprocess
 import sys
@@ -51,6 +51,7 @@ def startup(code: str, repeat: int = 5) -> float:
 
 def split(path: Path, repeat: int) -> dict[str, float]:
     """Best-of times of the in-process stages of ``plan --json`` (the modules already loaded)."""
+    from companion.commands.output import print_json
     from companion.commands.report import plan_document
     from companion.mission.problem import load_problem
     from companion.planning.combined import plan
@@ -62,7 +63,8 @@ def split(path: Path, repeat: int) -> dict[str, float]:
         t1 = time.perf_counter()
         result = plan(problem.waypoints, problem.vehicle, problem.sensor_range_m)
         t2 = time.perf_counter()
-        json.dump(plan_document(result), io.StringIO())
+        with contextlib.redirect_stdout(io.StringIO()):
+            print_json(plan_document(result))
         t3 = time.perf_counter()
         for stage, t in zip(best, (t1 - t0, t2 - t1, t3 - t2)):
             best[stage] = min(best[stage], t)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import json
 import math
 import socket
 import sys
@@ -30,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.commands import sync as sync_command
+from companion.commands.output import print_json
 from companion.commands.track_plot import save_track_plot
 from companion.errors import InputError, LinkError
 from companion.geometry.pieces import Line
@@ -246,8 +246,7 @@ def run(args: argparse.Namespace) -> int:
                                 "rms": round(comparison.crosstrack_rms_m, 3)}
         doc["tlog"] = str(tlog)
         doc["plot"] = str(plot)
-        json.dump(doc, sys.stdout)
-        sys.stdout.write("\n")
+        print_json(doc)
         return 0
     print(f"simulated ArduPlane on 127.0.0.1; a ground station uploaded {name} "
           f"({synced['original_items']} items)")

@@ -1,26 +1,31 @@
-"""``companion plan``: a problem file in; a summary, JSON document, plot or smoothed file out."""
+"""``companion plan``: a problem file in; a summary, JSON document, plot or smoothed file out.
+
+Obstacles, geodesy and the mission pipeline (numpy, pymap3d) are imported only when the file
+needs them: a problem without obstacles is planned with the pure-Python planner alone.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path as FilePath
+from typing import TYPE_CHECKING
 
 from companion.commands.options import add_densify_arguments
+from companion.commands.output import print_json
 from companion.commands.report import plan_document, plan_summary
 from companion.errors import InputError
-from companion.mission.convert import Home, mission_from_waypoints
 from companion.mission.formats import SUFFIXES, read_file, write_file
 from companion.mission.model import MissionSet
-from companion.mission.obstacle_field import cylinders_from_specs, load_obstacle_field
 from companion.mission.problem import Problem, load_problem
-from companion.pipeline import SmoothingSettings, environment_for, smooth, smoothed_document
-from companion.planning.avoidance import Environment, plan_avoiding
 from companion.planning.combined import forced, plan, select
 from companion.planning.transitions import Kind
 from companion.planning.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from companion.pipeline import SmoothingSettings
+    from companion.planning.avoidance import Environment
 
 TRANSITIONS = ("auto", "simple", "gamma1", "gamma2", "loop")
 
@@ -62,17 +67,24 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=run)
 
 
-def _environment(obstacles: tuple, args: argparse.Namespace) -> Environment:
+def _environment(obstacles: tuple, args: argparse.Namespace) -> Environment | None:
+    """The buildings and fences to avoid; None when there are none."""
     if not (math.isfinite(args.safety_margin) and args.safety_margin >= 0.0):
         raise InputError(f"must be a finite number ≥ 0, got {args.safety_margin}",
                          source="argument", field="--safety-margin")
+    if not (obstacles or args.obstacles):
+        return None
+    from companion.mission.obstacle_field import cylinders_from_specs, load_obstacle_field
+    from companion.planning.avoidance import Environment
+
     cylinders = list(cylinders_from_specs(obstacles))
     fences = []
     for path in args.obstacles:
         extra = load_obstacle_field(path)
         cylinders.extend(extra.cylinders)
         fences.extend(extra.fences)
-    return Environment(cylinders, args.safety_margin, fences)
+    env = Environment(cylinders, args.safety_margin, fences)
+    return env if env else None
 
 
 def _sensor_range(args: argparse.Namespace, default: float) -> float:
@@ -95,7 +107,9 @@ def run(args: argparse.Namespace) -> int:
     sensor = _sensor_range(args, problem.sensor_range_m)
     env = _environment(problem.obstacles, args)
     avoidance = None
-    if env:
+    if env is not None:
+        from companion.planning.avoidance import plan_avoiding
+
         kind = None if args.transition == "auto" else Kind(args.transition)
         avoidance = plan_avoiding(problem.waypoints, problem.vehicle, sensor, env, args.nu,
                                   args.epsilon, kind, source=problem.source)
@@ -110,10 +124,9 @@ def run(args: argparse.Namespace) -> int:
         from companion.commands.plot import save_plan_plot
 
         save_plan_plot(result, args.plot, title=f"{problem.name}: {result.length_m:.1f} m",
-                       environment=env if env else None)
+                       environment=env)
     if args.json:
-        json.dump(doc, sys.stdout)
-        sys.stdout.write("\n")
+        print_json(doc)
     else:
         print(plan_summary(result, problem.name, avoidance))
         if args.plot:
@@ -124,7 +137,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: float,
-                          env: Environment) -> None:
+                          env: Environment | None) -> None:
+    from companion.mission.convert import Home, mission_from_waypoints
+    from companion.pipeline import smooth
+
     out = FilePath(args.output)
     if not _is_mission_file(str(out)):
         raise InputError(f"unsupported output format {out.suffix!r} (use one of "
@@ -144,11 +160,13 @@ def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: fl
     write_file(smoothed, out)
 
 
-def _settings(args: argparse.Namespace, sensor: float, env: Environment, airspeed: float,
-              eta: float) -> SmoothingSettings:
+def _settings(args: argparse.Namespace, sensor: float, env: Environment | None,
+              airspeed: float, eta: float) -> SmoothingSettings:
+    from companion.pipeline import SmoothingSettings
+
     return SmoothingSettings(sensor, airspeed, eta, chord_tolerance_m=args.chord,
                              capacity=args.capacity, acceptance_radius_m=args.acceptance_radius,
-                             environment=env if env else None, nu=args.nu,
+                             environment=env, nu=args.nu,
                              epsilon_m=args.epsilon)
 
 
@@ -159,6 +177,8 @@ def _run_mission(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.bank) and 0.0 < args.bank < 89.0):
         raise InputError(f"must be between 0 and 89°, got {args.bank}", source="argument",
                          field="--bank")
+    from companion.pipeline import environment_for, smooth, smoothed_document
+
     original = read_file(args.mission)
     env = _environment((), args)
     vehicle = Vehicle.from_bank(args.airspeed, math.radians(args.bank))
@@ -177,8 +197,7 @@ def _run_mission(args: argparse.Namespace) -> int:
                        title=FilePath(args.mission).name,
                        environment=environment_for(original, settings))
     if args.json:
-        json.dump(doc, sys.stdout)
-        sys.stdout.write("\n")
+        print_json(doc)
         return 0
     print(f"{args.mission}: {doc['original_items']} items → {doc['smoothed_items']} items "
           f"(capacity {settings.capacity}), sensor range {settings.sensor_range_m:g} m")

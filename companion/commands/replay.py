@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path as FilePath
 from typing import Any
 
+from companion.commands.output import print_json
 from companion.errors import InputError
 from companion.geometry.pieces import Piece
 from companion.geometry.tracking import TrackComparison, as_pieces
@@ -128,8 +128,7 @@ def run(args: argparse.Namespace) -> int:
         save_track_plot(pieces, flight.track, [(r.index, r.position) for r in rows], args.plot,
                         title=FilePath(args.tlog).name)
     if args.json:
-        json.dump(document(flight, rows, comparison), sys.stdout)
-        sys.stdout.write("\n")
+        print_json(document(flight, rows, comparison))
         return 0
     last = flight.missions[-1] if flight.missions else None
     if last is not None:

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
-from companion.planning.avoidance import AvoidancePlan, CornerReport
+from typing import TYPE_CHECKING
+
 from companion.planning.combined import Plan
+
+if TYPE_CHECKING:  # (numpy: imported only where obstacles are planned)
+    from companion.planning.avoidance import AvoidancePlan, CornerReport
 
 
 def _r(v, nd: int = 6):

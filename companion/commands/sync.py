@@ -13,15 +13,14 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
 from companion.autopilot.storage import mismatches
 from companion.commands.options import add_densify_arguments
+from companion.commands.output import print_json
 from companion.errors import InputError, LinkError
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import default_state_dir, retrying, safe_push
@@ -145,8 +144,7 @@ def run(args: argparse.Namespace) -> int:
                          field="--sensor-range")
     report = asyncio.run(sync(args))
     if args.json:
-        json.dump(report.document, sys.stdout)
-        sys.stdout.write("\n")
+        print_json(report.document)
     else:
         for line in report.summary:
             print(line)

@@ -14,10 +14,11 @@ import yaml
 
 from companion.errors import InputError
 from companion.geometry.vec import Vec3
-from companion.mission.convert import Home
 from companion.planning.combined import validate_waypoints
 from companion.planning.vehicle import Vehicle
 
+#: libyaml's parser where PyYAML was built with it (4–10× faster), else the pure-Python one
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 TOP_KEYS = {"name", "frame", "origin", "vehicle", "sensor_range", "waypoints", "obstacles"}
 REQUIRED = ("vehicle", "sensor_range", "waypoints")
 VEHICLE_KEYS = ("airspeed", "max_load_factor")
@@ -114,6 +115,8 @@ def parse_obstacles(value: Any, source: str, field: str = "obstacles") -> tuple[
 
 
 def _to_local(points: list, origin: Origin) -> list[Vec3]:
+    from companion.mission.convert import Home  # geodesy only for global frames (import cost)
+
     home = Home(origin.lat_deg, origin.lon_deg, origin.alt_m)
     return [(*home.east_north(lat, lon), float(alt_rel)) for lat, lon, alt_rel in points]
 
@@ -181,7 +184,7 @@ def load_yaml(path: str | FilePath) -> Any:
     except OSError as e:
         raise InputError(f"cannot read: {e.strerror}", source=source) from None
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=SAFE_LOADER)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else None

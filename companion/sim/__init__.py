@@ -4,3 +4,5 @@ It flies with the autopilot models of :mod:`companion.autopilot` (flight model, 
 AUTO missions) and stores missions by :mod:`companion.autopilot.storage`. Nothing in the package
 imports it but ``commands/sim.py``, ``commands/demo.py`` and the tests.
 """
+
+import companion.link  # noqa: F401  (sets MAVLINK20 before any module here loads pymavlink)

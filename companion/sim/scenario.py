@@ -32,12 +32,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from companion.errors import InputError
 from companion.geometry.vec import Vec3
 from companion.mission.formats import read_file
 from companion.mission.model import Mission
+from companion.mission.problem import load_yaml
 
 #: SITL's CMAC home (autopilot-facts.md): latitude, longitude (degrees), altitude AMSL (m).
 DEFAULT_HOME = (-35.3632622, 149.1652374, 584.0)
@@ -220,13 +219,4 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
 
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
-    src = str(path)
-    try:
-        text = Path(path).read_text()
-    except OSError as e:
-        raise InputError(f"cannot read: {e.strerror}", source=src) from e
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise InputError(f"not YAML: {e}", source=src) from e
-    return parse_scenario(doc, src)
+    return parse_scenario(load_yaml(path), str(path))

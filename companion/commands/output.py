@@ -1,0 +1,16 @@
+"""The ``--json`` document on stdout, encoded by orjson (a 3,000-waypoint plan: 0.1 s with the
+standard library's encoder, 0.01 s with orjson; ``benchmarks/cli_bench.py``)."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import orjson
+
+_OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS | orjson.OPT_APPEND_NEWLINE
+
+
+def print_json(doc: Any) -> None:
+    """Write ``doc`` as one line of JSON and a newline on stdout (non-finite floats as null)."""
+    sys.stdout.write(orjson.dumps(doc, option=_OPTIONS).decode())
