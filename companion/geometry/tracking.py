@@ -2,8 +2,10 @@
 
 Closest approach is 3D, from the track with consecutive samples joined by straight segments.
 Cross-track is horizontal: each track sample's distance, in the horizontal plane, to the
-planned pieces (lines exactly; arcs as chords at most ``arc_step_m`` apart). ``compare_track``
-gives both per corner and the max/RMS; ``companion replay`` uses it on real flights.
+planned pieces (lines exactly; arcs as chords at most ``arc_step_m`` apart), found through a
+KD-tree of the planned segments' midpoints (an hour of 20 Hz samples against a long plan in well
+under a second; ``benchmarks/track_bench.py``). ``compare_track`` gives both per corner and the
+max/RMS; ``companion replay`` uses it on real flights.
 """
 
 from __future__ import annotations
@@ -11,8 +13,10 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from companion.errors import InputError
 from companion.geometry.pieces import Arc, Line, Path, Piece, piece_from_dict
@@ -60,6 +64,47 @@ def _segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
     return best
 
 
+def _pair_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of each ``points[i]`` to the segment ``a[i]→b[i]`` (pairwise, any dimension)."""
+    d = b - a
+    dd = np.einsum("ij,ij->i", d, d)
+    t = np.clip(np.einsum("ij,ij->i", points - a, d) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * d), axis=1)
+
+
+def _split(a: np.ndarray, b: np.ndarray, max_length_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The segments a[j]→b[j] cut into equal parts of at most ``max_length_m``."""
+    parts = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / max_length_m)).astype(int)
+    seg = np.repeat(np.arange(len(a)), parts)
+    first = np.repeat(np.cumsum(parts) - parts, parts)
+    k = np.arange(len(seg)) - first
+    n = parts[seg][:, None]
+    d = (b - a)[seg]
+    return a[seg] + d * (k[:, None] / n), a[seg] + d * ((k[:, None] + 1) / n)
+
+
+def nearest_segment_m(points: np.ndarray, a: np.ndarray, b: np.ndarray,
+                      max_length_m: float = 2.0) -> np.ndarray:
+    """For each point, the exact distance to the nearest of the segments a[j]→b[j].
+
+    The segments are cut to at most ``max_length_m`` and their midpoints put in a KD-tree. A
+    segment of half-length ≤ h whose midpoint is m away is at least m − h away, so once a
+    candidate at distance δ is known, only midpoints within δ + h can hold a nearer segment:
+    those are searched exactly (no segment is ever missed)."""
+    a, b = _split(a, b, max_length_m)
+    mid = 0.5 * (a + b)
+    half = 0.5 * float(np.linalg.norm(b - a, axis=1).max())
+    tree = cKDTree(mid)
+    _, nearest = tree.query(points, k=1)
+    bound = (_pair_distances(points, a[nearest], b[nearest]) + half) * (1.0 + 1e-9) + 1e-9
+    candidates = tree.query_ball_point(points, bound, return_sorted=False)
+    counts = np.fromiter(map(len, candidates), dtype=int, count=len(points))  # each ≥ 1
+    owner = np.repeat(np.arange(len(points)), counts)
+    seg = np.fromiter(chain.from_iterable(candidates), dtype=int, count=int(counts.sum()))
+    d = _pair_distances(points[owner], a[seg], b[seg])
+    return np.minimum.reduceat(d, np.cumsum(counts) - counts)
+
+
 def closest_approach_m(track: Sequence[Sequence[float]], point: Sequence[float]) -> float:
     """3D distance from ``point`` to the track, its samples joined by segments."""
     pts = _points(track)
@@ -77,10 +122,6 @@ def _planned_polyline(pieces: Sequence[Piece], arc_step_m: float) -> np.ndarray:
     return np.asarray(pts, dtype=float)
 
 
-def _flat(a: np.ndarray) -> np.ndarray:
-    return np.column_stack([a[:, 0], a[:, 1], np.zeros(len(a))])
-
-
 def crosstrack_m(track: Sequence[Sequence[float]], pieces: Sequence[PieceLike],
                  arc_step_m: float = 0.5) -> np.ndarray:
     """Horizontal distance of every track sample to the planned pieces."""
@@ -88,7 +129,8 @@ def crosstrack_m(track: Sequence[Sequence[float]], pieces: Sequence[PieceLike],
     poly = _planned_polyline(as_pieces(pieces), arc_step_m)
     if len(poly) == 1:
         return np.linalg.norm(pts[:, :2] - poly[0, :2], axis=1)
-    return _segment_distances(_flat(pts), _flat(poly[:-1]), _flat(poly[1:]))
+    flat = poly[:, :2]
+    return nearest_segment_m(pts[:, :2], flat[:-1], flat[1:])
 
 
 @dataclass(frozen=True, slots=True)
