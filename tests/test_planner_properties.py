@@ -27,7 +27,9 @@ def _on_segment(p, a, b, tol=1e-6) -> bool:
     return dist(p, (a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2])) < tol
 
 
-def check_plan(result, waypoints, vehicle, sensor_range):
+def check_plan(result, waypoints, vehicle, sensor_range, *, selected: bool = True):
+    """``selected``: the combined algorithm chose each kind (a forced kind need not keep the
+    sensor range)."""
     path = result.path
     pieces = path.pieces
     # starts at the first waypoint, ends at the last, joins without gaps or heading jumps
@@ -56,7 +58,8 @@ def check_plan(result, waypoints, vehicle, sensor_range):
             assert tr.d_gamma_m <= sensor_range + 1e-9
         elif tr.kind is Kind.SIMPLE:
             assert abs(closest - c.ds_m) < 1e-6
-            assert c.ds_m <= sensor_range or c.radius_m > 0  # selection is tested elsewhere
+            # step 7(a): the combined algorithm flies a simple turn only within sensor range
+            assert not selected or c.ds_m <= sensor_range + 1e-9
         elif tr.kind is Kind.LOOP:
             first, last = tr.pieces[0], tr.pieces[-1]
             assert dist(first.start, w2) < 1e-6 and dist(last.end, w2) < 1e-6
@@ -88,7 +91,7 @@ def test_forced_kinds_hold_the_same_invariants(waypoints, vehicle, kind):
 
         assert isinstance(e, InfeasibleError) and kind is Kind.SIMPLE
         return
-    check_plan(result, waypoints, vehicle, 40.0)
+    check_plan(result, waypoints, vehicle, 40.0, selected=False)
     assert all(t.kind in (kind, Kind.STRAIGHT) for t in result.transitions)
 
 
