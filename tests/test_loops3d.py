@@ -124,10 +124,27 @@ def test_a_loop_at_a_given_s1_is_that_s1_and_flyable(w2, headings, r, s1):
     e1, e2 = headings
     loop = nonplanar_loop_at(w2, e1, e2, r, s1)
     if loop is None:
+        # None only where Eq. 39 has no solution: an independent solver finds none either
+        # (near-collinear headings make its square system singular: not judged there)
+        assert norm(np.cross(e1, e2)) < 1e-3 or not eq39_solutions(e1, e2, s1)
         return
     assert loop.s1_rad == s1
     check_loop(loop, w2, e1, e2, r)
     assert nonplanar_loop(w2, e1, e2, r, s1) == loop
+
+
+def eq39_solutions(e1, e2, s1: float) -> list:
+    """(θ1, θ3, s3) solving Eq. 39 as three equations (scipy's Levenberg–Marquardt from a
+    3 × 3 × 3 grid of starts; unit radius, w2 at the origin)."""
+    found = []
+    for t1 in np.linspace(0.5, 5.8, 3):
+        for t3 in np.linspace(0.5, 5.8, 3):
+            for s3 in np.linspace(-2.6, 2.6, 3):
+                res = least_squares(lambda x: eq39(e1, e2, s1, *x), [t1, t3, s3], method="lm",
+                                    xtol=1e-15, ftol=1e-15, gtol=1e-15)
+                if np.linalg.norm(res.fun) < 1e-10:
+                    found.append(res.x)
+    return found
 
 
 @settings(max_examples=60, deadline=None)
@@ -162,15 +179,7 @@ def test_the_square_system_has_only_theta1_equal_theta3_and_nothing_we_miss(e1, 
     if norm(np.cross(e1, e2)) < 1e-3:
         return  # reversal and near-collinear: the square system is singular there
     ours = nonplanar_loop_at((0.0, 0.0, 0.0), e1, e2, 1.0, s1)
-    found = []
-    for t1 in np.linspace(0.5, 5.8, 3):
-        for t3 in np.linspace(0.5, 5.8, 3):
-            for s3 in np.linspace(-2.6, 2.6, 3):
-                res = least_squares(lambda x: eq39(e1, e2, s1, *x), [t1, t3, s3], method="lm",
-                                    xtol=1e-15, ftol=1e-15, gtol=1e-15)
-                if np.linalg.norm(res.fun) < 1e-10:
-                    found.append(res.x)
-    for t1, t3, s3 in found:
+    for t1, t3, s3 in eq39_solutions(e1, e2, s1):
         t1, t3 = t1 % (2.0 * math.pi), t3 % (2.0 * math.pi)
         assert t1 == pytest.approx(t3, abs=1e-6)
         assert ours is not None
@@ -256,9 +265,11 @@ def test_bad_s1_and_samples():
 @given(unit_vectors, st.floats(-15.0, -4.0), radii)
 def test_nearly_equal_headings_give_a_flyable_loop_or_none(e1, log_eps, r):
     """A straight-through corner needs no loop; near it the middle turn's plane is undefined,
-    so the answer is None or still a flyable loop, never a kinked one."""
+    so the answer is a flyable loop, never a kinked one; None only within ~1e-7 rad (the
+    documented limit; at 1e-6 rad and more the loop must exist)."""
     e2 = unit(axpy(10.0 ** log_eps, any_perpendicular(e1), e1))
     loop = nonplanar_loop((0.0, 0.0, 0.0), e1, e2, r)
+    assert loop is not None or log_eps < -6.0
     if loop is not None:
         check_loop(loop, (0.0, 0.0, 0.0), e1, e2, r)
 
