@@ -9,6 +9,7 @@ import socket
 import pytest
 
 from companion.link.connection import MavlinkLink
+from companion.link.safe_write import retrying
 from companion.mission.model import Cmd, Mission, MissionItem
 from companion.mission.protocol import Download, Result, Timeouts, Upload
 from tests.mavsdk_vehicle import mavsdk_vehicle
@@ -39,7 +40,9 @@ def survey(n: int) -> Mission:
     return Mission(tuple(items))
 
 
-async def _round_trip(n: int, lossy: bool, seed: int = 7) -> tuple:
+async def _round_trip(n: int, lossy: bool, seed: int = 7, attempts: int = 1) -> tuple:
+    """Upload then download ``n`` items, each transfer run up to ``attempts`` times (as sync
+    and push do, ``--attempts``)."""
     port = free_port()
     timeouts = Timeouts(default_s=0.1, item_s=0.05, retries=5) if lossy else Timeouts()
     with mavsdk_vehicle(port, timeout_s=0.1 if lossy else None) as vehicle:
@@ -51,11 +54,12 @@ async def _round_trip(n: int, lossy: bool, seed: int = 7) -> tuple:
         try:
             async with MavlinkLink(f"udpout:127.0.0.1:{port}", timeouts=timeouts) as link:
                 await link.wait_vehicle(timeout_s=20.0)
+                run = retrying(link.run, attempts)
                 m = survey(n)
-                up = await link.run(Upload(m))
+                up = await run(Upload(m))
                 await vehicle.upload_ended(timeout_s=3.0)
                 settled = vehicle.upload_done
-                down = await link.run(Download())
+                down = await run(Download())
         finally:
             if lossy:
                 await proxy.__aexit__()
@@ -92,3 +96,13 @@ def test_lossy_link_gives_the_exact_mission_or_a_clean_error(n: int) -> None:
         assert down.mission == truth or (not settled and down.mission == Mission())
     # whatever MAVSDK kept of a failed upload is a prefix of what we sent, in order
     assert truth.items == m.items[:len(truth)]
+
+
+@pytest.mark.parametrize("n", [1, 20])
+def test_lossy_link_delivers_the_exact_mission_within_attempts(n: int) -> None:
+    """Not every lossy transfer may fail: with the CLI's re-runs of a transfer (20 here), both
+    directions get through, exact."""
+    m, up, down, stored, truth, _ = asyncio.run(_round_trip(n, lossy=True, attempts=20))
+    assert up.ok, str(up)
+    assert down.ok, str(down)
+    assert stored == m == truth == down.mission
