@@ -4,12 +4,60 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
+
+import pytest
 
 from companion.mission.demo_mission import demo_mission
 from companion.mission.model import Cmd
 
-from .harness import Observer, run_companion, start_vehicle
+from .harness import REPO, Observer, run_companion, start_vehicle
 from .test_faults import ground_station_upload, mavsdk_download, same, wait_booted
+
+#: how far a flown number may be from the README's table (metres)
+README_TOLERANCE_M = 2.0
+
+
+@dataclass(frozen=True)
+class DemoRow:
+    """One row of the README's demo table: the command's extra arguments and what was flown."""
+
+    args: tuple[str, ...]
+    flown_minus_planned_m: tuple[float, ...]  #: w1..w5 (items 3..7)
+    worst_m: float
+    crosstrack_rms_m: float
+    crosstrack_max_m: float
+
+
+def _metres(text: str) -> list[float]:
+    return [float(x.replace("−", "-")) for x in text.replace(" m", "").replace("/", ",").split(",")]
+
+
+def readme_rows() -> dict[tuple[str, ...], DemoRow]:
+    """The README's table of ``companion demo …`` rows, keyed by the extra arguments."""
+    rows = {}
+    for line in (REPO / "README.md").read_text(encoding="utf-8").splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) != 5 or not cells[0].startswith(("`--", "(defaults")):
+            continue
+        args = tuple(cells[0].strip("`").split()) if cells[0].startswith("`") else ()
+        rms, top = _metres(cells[4])
+        rows[args] = DemoRow(args, tuple(_metres(cells[2])), _metres(cells[3])[0], rms, top)
+    assert set(rows) == {(), ("--no-sync",), ("--param", "NAVL1_PERIOD=6")}, rows
+    return rows
+
+
+def check_row(doc: dict, row: DemoRow) -> None:
+    """``doc`` (a demo or replay document) flew ``row`` within README_TOLERANCE_M."""
+    by_index = {w["index"]: w for w in doc["waypoints"]}
+    flown = [by_index[i]["flown_closest_m"] - by_index[i]["planned_closest_m"]
+             for i in range(3, 8)]
+    assert flown == pytest.approx(row.flown_minus_planned_m, abs=README_TOLERANCE_M), row
+    assert max(abs(d) for d in flown) == pytest.approx(row.worst_m, abs=README_TOLERANCE_M)
+    assert doc["cross_track_m"]["rms"] == pytest.approx(row.crosstrack_rms_m,
+                                                        abs=README_TOLERANCE_M), row
+    assert doc["cross_track_m"]["max"] == pytest.approx(row.crosstrack_max_m,
+                                                        abs=README_TOLERANCE_M), row
 
 
 def test_demo_json(run) -> None:
@@ -23,12 +71,7 @@ def test_demo_json(run) -> None:
     assert doc["uploaded_items"] > doc["original_items"]
     corners = [w["index"] for w in doc["waypoints"]]
     assert corners == [3, 4, 5, 6, 7]  # w1..w5 of the demo mission (w6 ends the run)
-    for w in doc["waypoints"]:
-        # issue 5 fidelity: at the autopilot's default settings every corner is flown within
-        # 5 m of its planned closest approach (param2 as a look-ahead, autopilot-facts.md)
-        assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
-    assert 3.0 < doc["cross_track_m"]["rms"] < 20.0  # the verdict: NAVL1_PERIOD 15 swings wide
-    assert doc["cross_track_m"]["max"] < 80.0
+    check_row(doc, readme_rows()[()])  # the README's "(defaults, NAVL1_PERIOD 15)" row
     assert plot.stat().st_size > 0
     assert {p["type"] for p in doc["path"]} == {"line", "arc"}
 
@@ -40,19 +83,16 @@ def demo_json(run, *extra: str) -> dict:
     return json.loads(res.stdout)
 
 
-def test_demo_with_the_recommended_period_tracks_within_3_m_rms(run) -> None:
+def test_demo_with_the_recommended_period_is_the_readme_row(run) -> None:
     doc = demo_json(run, "--param", "NAVL1_PERIOD=6")
     assert doc["guidance"]["crosstrack_ok"] is True and not doc["guidance"]["fixes"]
-    for w in doc["waypoints"]:
-        assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
-    assert doc["cross_track_m"]["rms"] <= 3.0
+    check_row(doc, readme_rows()[("--param", "NAVL1_PERIOD=6")])
 
 
-def test_plain_mission_baseline_misses_its_waypoints(run) -> None:
+def test_plain_mission_baseline_is_the_readme_row(run) -> None:
     doc = demo_json(run, "--no-sync")
     assert doc["uploaded_items"] == doc["original_items"] == len(demo_mission())
-    misses = [w["flown_closest_m"] for w in doc["waypoints"] if w["index"] in (4, 5, 6, 7)]
-    assert len(misses) == 4 and min(misses) > 10.0  # real ArduPlane: 16–22 m
+    check_row(doc, readme_rows()[("--no-sync",)])  # real ArduPlane: 16–22 m at w2..w5
 
 
 def test_demo_text_prints_the_table(run) -> None:

@@ -164,14 +164,15 @@ def test_outage_and_adsb_traffic(run) -> None:
 
 def test_sync_over_a_30_percent_loss_link_flies_a_whole_verified_mission(run) -> None:
     """The vehicle boots with the demo mission; ``companion sync`` over a link losing 30 % of
-    its messages ends with the smoothed mission verified, or the original restored and said so;
-    then the vehicle flies every NAV item of whichever it has, in order, to the end."""
+    its messages ends with the smoothed mission verified (the README's promise: given the
+    transfer re-runs of ``--attempts``); then the vehicle flies its NAV items in order to the
+    end."""
     v = run.add(start_vehicle(run.directory, scenario=SCENARIOS / "lossy-30-demo.yaml"))
     obs = Observer(v.ports[2])
     try:
         wait_booted(obs)
         res = run_companion(run.directory, "sync", [  # 15–115 s seen: timeouts are wall time
-            "sync", "--connect", f"udpout:127.0.0.1:{v.ports[1]}", "--json",
+            "sync", "--connect", f"udpout:127.0.0.1:{v.ports[1]}", "--json", "--attempts", "20",
             "--state-dir", str(run.directory / "state")], timeout_s=600.0)
         # read back what the vehicle has with companion pull and many transfer attempts:
         # MAVSDK's download gives up on a 38-item mission at this loss most of the time
@@ -181,15 +182,10 @@ def test_sync_over_a_30_percent_loss_link_flies_a_whole_verified_mission(run) ->
             "-o", str(run.directory / "after.json")], timeout_s=600.0)
         assert pulled.returncode == 0, pulled.stderr
         after = read_file(run.directory / "after.json").mission
-        if res.returncode == 0:
-            doc = json.loads(res.stdout)
-            assert doc["verified"] is True and len(after) == doc["uploaded_items"]
-        else:  # restored and verified, or failed before anything was written; never unknown
-            assert res.returncode == 4 and "NOT known" not in res.stderr, res.stderr
-            assert any(m in res.stderr for m in (
-                "previous mission back", "still has its previous mission",
-                "sync: cannot read the vehicle's mission")), res.stderr
-            assert same(demo_mission(), after)
+        assert res.returncode == 0, res.stderr
+        doc = json.loads(res.stdout)
+        assert doc["verified"] is True and len(after) == doc["uploaded_items"]
+        assert not same(demo_mission(), after)  # the smoothed mission, not the original
         nav = [it.seq for it in after if it.command in (Cmd.NAV_TAKEOFF, Cmd.NAV_WAYPOINT)
                and it.seq > 0]
         assert obs.command(400, 1.0) == 0 and obs.command(176, 1.0, 10) == 0

@@ -18,6 +18,7 @@ from .harness import (
     run_companion,
     start_vehicle,
 )
+from .test_demo_and_sync import check_row, readme_rows
 
 DEMO = REPO / "missions" / "demo.plan"
 AUTO, RTL = 10, 11
@@ -65,11 +66,9 @@ def test_mavsdk_upload_then_fly(run) -> None:
     assert doc["mission_items"] == len(mission)
     assert (run.directory / "track.png").stat().st_size > 0
     wps = {w["index"]: w for w in doc["waypoints"]}
-    # the plain mission's corners are flown 5–25 m inside (autopilot-facts.md, period 15)
-    for seq in range(4, last_wp):
-        assert wps[seq]["planned_closest_m"] < 1e-6
-        assert 2.0 < wps[seq]["flown_closest_m"] < 40.0, wps[seq]
-    assert 20.0 < doc["cross_track_m"]["max"] < 150.0
+    assert all(wps[seq]["planned_closest_m"] < 1e-6 for seq in range(3, last_wp))
+    # the plain mission flown at the default settings: the README's `--no-sync` demo row
+    check_row(doc, readme_rows()[("--no-sync",)])
     assert set(range(3, last_wp + 1)) <= set(doc["reached"])
 
 

@@ -36,6 +36,7 @@ from companion.geometry.pieces import Line
 from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink
 from companion.link.flight_log import compare_flight, nearest_item_seq, read_tlog
+from companion.link.session import LinkOptions
 from companion.mission.convert import Home
 from companion.mission.demo_mission import demo_mission
 from companion.mission.formats import read_plan
@@ -103,13 +104,11 @@ def plain_document(mission: Mission) -> dict[str, Any]:
 # --- sync, one call ------------------------------------------------------------------------------
 
 async def sync_vehicle(url: str, sensor_range_m: float, state_dir: Path) -> dict[str, Any]:
-    """``companion sync --connect URL --sensor-range M --state-dir DIR``, in this process;
-    its JSON document."""
-    parser = argparse.ArgumentParser(prog="companion")
-    sync_command.register(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["sync", "--connect", url, "--sensor-range", str(sensor_range_m),
-                              "--state-dir", str(state_dir), "--source-system", "253"])
-    report = await sync_command.sync(args)
+    """``companion sync --connect URL --sensor-range M --state-dir DIR``, in this process (as
+    system 253); its JSON document."""
+    report = await sync_command.sync(
+        LinkOptions(url, source_system=253),
+        sync_command.SyncOptions(sensor_range_m=sensor_range_m, state_dir=state_dir))
     if not report.document.get("verified"):
         raise LinkError("sync did not upload a verified mission: " + "; ".join(report.summary))
     return report.document

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from companion.errors import InputError, LinkError
 from companion.link.safe_write import retrying
-from companion.link.session import add_link_arguments, open_vehicle
+from companion.link.session import LinkOptions, add_link_arguments, open_vehicle
 from companion.mission.formats import SUFFIXES, write_file
 from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import Download
@@ -26,7 +26,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 async def pull(args: argparse.Namespace, out: Path) -> MissionSet:
-    async with open_vehicle(args) as (link, vehicle):
+    async with open_vehicle(LinkOptions.from_args(args)) as (link, vehicle):
         lists = {}
         wanted = (MissionType.MISSION,) if out.suffix.lower() == ".waypoints" else \
             tuple(MissionType)

@@ -8,7 +8,7 @@ import asyncio
 from pathlib import Path
 
 from companion.link.safe_write import PushReport, default_state_dir, safe_push
-from companion.link.session import add_link_arguments, dialect_of, open_vehicle
+from companion.link.session import LinkOptions, add_link_arguments, dialect_of, open_vehicle
 from companion.mission.formats import SUFFIXES, read_file
 from companion.mission.model import MissionSet, MissionType
 
@@ -32,7 +32,7 @@ def lists_to_write(ms: MissionSet) -> tuple[MissionType, ...]:
 
 
 async def push(args: argparse.Namespace, ms: MissionSet) -> PushReport:
-    async with open_vehicle(args) as (link, vehicle):
+    async with open_vehicle(LinkOptions.from_args(args)) as (link, vehicle):
         return await safe_push(link.run, ms, dialect=dialect_of(vehicle),
                                types=lists_to_write(ms), state_dir=args.state_dir,
                                label=f"sys{vehicle.system}", attempts=args.attempts)

@@ -19,12 +19,12 @@ from pathlib import Path
 
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
 from companion.autopilot.storage import mismatches
-from companion.commands.options import add_densify_arguments
+from companion.commands.options import CAPACITY, CHORD_M, add_densify_arguments
 from companion.commands.output import print_json
 from companion.errors import InputError, LinkError
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import default_state_dir, retrying, safe_push
-from companion.link.session import add_link_arguments, dialect_of, open_vehicle
+from companion.link.session import LinkOptions, add_link_arguments, dialect_of, open_vehicle
 from companion.mission.formats import read_items_json, write_items_json
 from companion.mission.model import MissionSet, MissionType
 from companion.mission.protocol import Download
@@ -57,6 +57,23 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 @dataclass(frozen=True, slots=True)
+class SyncOptions:
+    """What ``companion sync`` does besides reaching the vehicle."""
+
+    sensor_range_m: float = 40.0
+    chord_m: float = CHORD_M
+    capacity: int = CAPACITY
+    state_dir: Path | None = None  #: None: :func:`default_state_dir`
+    force: bool = False  #: re-plan a mission companion uploaded itself
+    dry_run: bool = False  #: plan and report, upload nothing
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> SyncOptions:
+        return cls(args.sensor_range, args.chord, args.capacity, args.state_dir, args.force,
+                   args.dry_run)
+
+
+@dataclass(frozen=True, slots=True)
 class SyncReport:
     document: dict
     summary: list[str]
@@ -83,11 +100,12 @@ async def _guidance(link: MavlinkLink, vehicle: VehicleInfo) -> tuple[GuidanceSe
     return GuidanceSettings.from_px4(params), params
 
 
-async def sync(args: argparse.Namespace) -> SyncReport:
-    state = args.state_dir or default_state_dir()
-    async with open_vehicle(args) as (link, vehicle):
+async def sync(link_options: LinkOptions, options: SyncOptions) -> SyncReport:
+    """Pull, plan for the vehicle's guidance settings, densify and push verified."""
+    state = options.state_dir or default_state_dir()
+    async with open_vehicle(link_options) as (link, vehicle):
         dialect = dialect_of(vehicle)
-        run = retrying(link.run, args.attempts)
+        run = retrying(link.run, link_options.attempts)
         settings, params = await _guidance(link, vehicle)
         guidance = derive(settings)
         out = await run(Download(MissionType.MISSION))
@@ -97,7 +115,7 @@ async def sync(args: argparse.Namespace) -> SyncReport:
         uploaded_rec, original_rec = _records(state, vehicle)
         ours = uploaded_rec.exists() and not mismatches(
             read_items_json(uploaded_rec).mission, pulled, dialect)
-        if ours and not args.force:
+        if ours and not options.force:
             doc = {"original_items": len(pulled), "uploaded_items": 0, "kinds": [],
                    "verified": True, "backup": None, "already_synced": True,
                    "waypoints": [], "path": []}
@@ -106,8 +124,8 @@ async def sync(args: argparse.Namespace) -> SyncReport:
         original = read_items_json(original_rec).mission if ours else pulled
         vehicle_model = planning_vehicle(guidance)
         smoothing = SmoothingSettings(
-            args.sensor_range, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
-            chord_tolerance_m=args.chord, capacity=args.capacity,
+            options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
+            chord_tolerance_m=options.chord_m, capacity=options.capacity,
             acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m)
         fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
         current = MissionSet(original, fence.mission if fence.ok and fence.mission else
@@ -124,12 +142,12 @@ async def sync(args: argparse.Namespace) -> SyncReport:
                    f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in result.warnings)]
         if not result.runs:
             summary.append("no run of three or more plain waypoints to smooth")
-        if args.dry_run or not result.runs:
+        if options.dry_run or not result.runs:
             doc.update(verified=False, backup=None)
             return SyncReport(doc, summary + ["nothing uploaded"])
         report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
                                  state_dir=state, label=f"sys{vehicle.system}",
-                                 attempts=args.attempts)
+                                 attempts=link_options.attempts)
         write_items_json(MissionSet(report.stored["mission"]), uploaded_rec)
         write_items_json(MissionSet(original), original_rec)
         doc.update(verified=True, backup=str(report.backup))
@@ -142,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.sensor_range) and args.sensor_range >= 0.0):
         raise InputError(f"must be ≥ 0, got {args.sensor_range}", source="argument",
                          field="--sensor-range")
-    report = asyncio.run(sync(args))
+    report = asyncio.run(sync(LinkOptions.from_args(args), SyncOptions.from_args(args)))
     if args.json:
         print_json(report.document)
     else:
