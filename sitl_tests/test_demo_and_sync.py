@@ -47,13 +47,17 @@ def readme_rows() -> dict[tuple[str, ...], DemoRow]:
     return rows
 
 
-def check_row(doc: dict, row: DemoRow) -> None:
-    """``doc`` (a demo or replay document) flew ``row`` within README_TOLERANCE_M."""
+def check_row(doc: dict, row: DemoRow, *, crosstrack: bool = True) -> None:
+    """``doc`` (a demo or replay document) flew ``row`` within README_TOLERANCE_M; without
+    ``crosstrack`` only the corners (a replay measures cross-track over the whole log, the
+    demo from w1 on)."""
     by_index = {w["index"]: w for w in doc["waypoints"]}
     flown = [by_index[i]["flown_closest_m"] - by_index[i]["planned_closest_m"]
              for i in range(3, 8)]
     assert flown == pytest.approx(row.flown_minus_planned_m, abs=README_TOLERANCE_M), row
     assert max(abs(d) for d in flown) == pytest.approx(row.worst_m, abs=README_TOLERANCE_M)
+    if not crosstrack:
+        return
     assert doc["cross_track_m"]["rms"] == pytest.approx(row.crosstrack_rms_m,
                                                         abs=README_TOLERANCE_M), row
     assert doc["cross_track_m"]["max"] == pytest.approx(row.crosstrack_max_m,

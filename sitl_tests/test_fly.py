@@ -68,7 +68,7 @@ def test_mavsdk_upload_then_fly(run) -> None:
     wps = {w["index"]: w for w in doc["waypoints"]}
     assert all(wps[seq]["planned_closest_m"] < 1e-6 for seq in range(3, last_wp))
     # the plain mission flown at the default settings: the README's `--no-sync` demo row
-    check_row(doc, readme_rows()[("--no-sync",)])
+    check_row(doc, readme_rows()[("--no-sync",)], crosstrack=False)
     assert set(range(3, last_wp + 1)) <= set(doc["reached"])
 
 

@@ -230,3 +230,20 @@ def test_timeouts_follow_the_spec() -> None:
         sends += sum(isinstance(e, Send) for e in t.handle_timeout(t.next_deadline()))
     assert sends == 5 + 1  # five re-requests, then the cancel
     assert t.outcome.result is Result.TIMEOUT and t.outcome.resends == 5
+
+
+@pytest.mark.parametrize("speedup", [1.0, 25.0])
+def test_the_vehicle_re_requests_once_a_second_of_the_ground_stations_clock(speedup) -> None:
+    """ArduPilot re-asks for a missing item after 1 s (MissionItemProtocol ``update``); a
+    simulated vehicle run ``speedup`` × faster waits that second on the GCS's clock, so a GCS
+    is never re-asked before it can answer (MAVSDK aborts on the duplicate it would send)."""
+    v = vehicle()
+    v.link_time_scale = speedup
+    sender = (255, 190)
+    assert v.receive(Count(3), sender, 0.0)[0].message == ItemRequest(0, int_form=False)
+    assert v.handle_timeout(0.99 * speedup) == []
+    assert v.next_deadline() == pytest.approx(1.0 * speedup)
+    again = v.handle_timeout(1.0 * speedup)
+    assert [o.message for o in again] == [ItemRequest(0, int_form=False)]
+    cancelled = v.handle_timeout(8.0 * speedup)  # ArduPilot's 8 s without an item
+    assert [o.message for o in cancelled] == [Ack(MissionResult.OPERATION_CANCELLED)]

@@ -97,6 +97,10 @@ class ArduPilotMissionVehicle:
     current_seq: int = 0
     lists: dict[MissionType, list[MissionItem]] = field(default_factory=dict)
     upload: _Upload | None = None
+    #: simulated seconds per second of the ground station's clock (a server's speedup): the
+    #: re-request and stall timers are ArduPilot's on the GCS's clock, so a GCS is re-asked at
+    #: the pace a real vehicle keeps (1 s), never before it can answer, at any speedup
+    link_time_scale: float = 1.0
 
     def __post_init__(self) -> None:
         self.home = replace(self.home, seq=0, frame=Frame.GLOBAL, current=0,
@@ -138,17 +142,24 @@ class ArduPilotMissionVehicle:
         u = self.upload
         if u is None:
             return None
-        return min(u.last_item_s + self.config.stall_timeout_s,
-                   u.last_request_s + self.config.request_resend_s)
+        return min(u.last_item_s + self._stall_s, u.last_request_s + self._resend_s)
+
+    @property
+    def _stall_s(self) -> float:
+        return self.config.stall_timeout_s * self.link_time_scale
+
+    @property
+    def _resend_s(self) -> float:
+        return self.config.request_resend_s * self.link_time_scale
 
     def handle_timeout(self, now: float) -> list[Outgoing]:
         u = self.upload
         if u is None:
             return []
-        if now >= u.last_item_s + self.config.stall_timeout_s:
+        if now >= u.last_item_s + self._stall_s:
             self.upload = None
             return [Outgoing(Ack(MissionResult.OPERATION_CANCELLED, u.mission_type), u.sender)]
-        if now >= u.last_request_s + self.config.request_resend_s:
+        if now >= u.last_request_s + self._resend_s:
             u.last_request_s = now
             return [self._request(u)]
         return []

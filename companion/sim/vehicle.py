@@ -690,6 +690,7 @@ class VehicleServer:
         if not (math.isfinite(speedup) and speedup > 0.0):
             raise InputError("must be a positive number", field="--speedup")
         self.vehicle = vehicle
+        vehicle.mission.link_time_scale = speedup
         self.urls = list(urls)
         self.speedup = speedup
         self.tlog_path = tlog
