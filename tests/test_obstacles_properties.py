@@ -1,10 +1,15 @@
-"""The exact tests against dense sampling: sampling may miss contacts, never invent them."""
+"""The exact tests against dense sampling: sampling may miss contacts, never invent them.
+
+The sampled points are judged by an oracle of this file (winding numbers and point–segment
+distances in plain Python), not by the regions' own ``distance``/``contains``.
+"""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -51,33 +56,64 @@ def cylinders_near(draw, piece: Piece) -> Cylinder:
 EPS = 1e-7  #: sampled points count as sure hits only this far inside (floating-point ties)
 
 
-def _deep(region, pts: np.ndarray) -> np.ndarray:
-    """Points at least EPS inside the forbidden region of a cylinder or fence."""
+# --- the oracle ---------------------------------------------------------------------------------
+def _winding(x: float, y: float, vertices) -> int:
+    """The polygon's winding number about (x, y), by summing the angles its edges subtend."""
+    total = 0.0
+    for (x0, y0), (x1, y1) in zip(vertices, vertices[1:] + vertices[:1]):
+        a0, a1 = math.atan2(y0 - y, x0 - x), math.atan2(y1 - y, x1 - x)
+        total += math.remainder(a1 - a0, 2.0 * math.pi)
+    return round(total / (2.0 * math.pi))
+
+
+def _edge_distance(x: float, y: float, vertices) -> float:
+    best = math.inf
+    for (x0, y0), (x1, y1) in zip(vertices, vertices[1:] + vertices[:1]):
+        dx, dy = x1 - x0, y1 - y0
+        t = min(1.0, max(0.0, ((x - x0) * dx + (y - y0) * dy) / (dx * dx + dy * dy)))
+        best = min(best, math.hypot(x - x0 - t * dx, y - y0 - t * dy))
+    return best
+
+
+def _outside_band_m(z: float, floor: float, ceiling: float) -> float:
+    return max(z - ceiling, floor - z, 0.0)
+
+
+def oracle(region, p) -> tuple[float, bool]:
+    """(distance from ``p`` to the region's forbidden set, whether ``p`` is EPS deep in it)."""
+    x, y, z = (float(c) for c in p)
     if isinstance(region, Cylinder):
-        c = region.column
-        return (np.hypot(pts[:, 0] - c.x_m, pts[:, 1] - c.y_m) < c.radius_m - EPS) & (
-            pts[:, 2] < c.ceiling_m - EPS)
-    rows = (pts[:, 2] > region.floor_m + EPS) & (pts[:, 2] < region.ceiling_m - EPS)
+        region = region.column  # a building: a column from −∞ to its roof
     if isinstance(region, PolygonFence):
-        return (region.distance(pts) == 0.0) & (region.boundary_distance(pts) > EPS) & rows
-    rho = np.hypot(pts[:, 0] - region.x_m, pts[:, 1] - region.y_m)
-    if region.inclusion:
-        return rho > region.radius_m + EPS
-    return (rho < region.radius_m - EPS) & rows
+        inside = _winding(x, y, region.vertices) != 0
+        edge = _edge_distance(x, y, region.vertices)
+        if region.inclusion:  # forbidden: everything outside the polygon
+            return (edge if inside else 0.0), (not inside and edge > EPS)
+        v = _outside_band_m(z, region.floor_m, region.ceiling_m)
+        deep = inside and edge > EPS and region.floor_m + EPS < z < region.ceiling_m - EPS
+        return math.hypot(0.0 if inside else edge, v), deep
+    rho = math.hypot(x - region.x_m, y - region.y_m)
+    if getattr(region, "inclusion", False):  # an inclusion circle
+        return max(region.radius_m - rho, 0.0), rho > region.radius_m + EPS
+    v = _outside_band_m(z, region.floor_m, region.ceiling_m)
+    deep = rho < region.radius_m - EPS and region.floor_m + EPS < z < region.ceiling_m - EPS
+    return math.hypot(max(rho - region.radius_m, 0.0), v), deep
 
 
 def _check(piece: Piece, region, first, distance, clearance) -> None:
     curve = Curve(piece)
     ts = np.linspace(0.0, curve.t_end, SAMPLES)
     pts = curve.points(ts)
-    d = distance(pts)
-    hit = _deep(region, pts)
+    judged = [oracle(region, p) for p in pts]
+    d = np.array([dj for dj, _ in judged])
+    hit = np.array([deep for _, deep in judged])
+    assert distance(pts) == pytest.approx(d, abs=1e-9)  # the region's own distance agrees
     contact = first(piece)
     if hit.any():  # sampling found a contact: the exact test must have one no later
         assert contact is not None
         assert contact.s_m <= ts[np.argmax(hit)] * curve.s_per_t + 1e-6
     if contact is not None:  # never invented: the reported point is in the region
-        assert distance(np.array([contact.point]))[0] <= 1e-6
+        assert oracle(region, contact.point)[0] <= 1e-6
         assert 0.0 <= contact.s_m <= piece.length + 1e-9
         assert math.dist(piece.point_at(contact.s_m), contact.point) < 1e-6
     else:
