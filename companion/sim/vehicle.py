@@ -70,7 +70,7 @@ from companion.mission.messages import (
     StatusText,
     WritePartialList,
 )
-from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionType
+from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionType, f32
 from companion.sim.ardupilot_mission import Address, ArduPilotMissionVehicle
 from companion.sim.scenario import Reboot, Scenario
 
@@ -112,10 +112,6 @@ _MSG_IDS = {"GLOBAL_POSITION_INT": 33, "ATTITUDE": 30, "VFR_HUD": 74, "HOME_POSI
             "AUTOPILOT_VERSION": 148, "MISSION_CURRENT": 42}
 MAV_RESULT_ACCEPTED, MAV_RESULT_TEMPORARILY_REJECTED, MAV_RESULT_DENIED = 0, 1, 2
 MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 3, 4
-
-
-def _f32(v: float) -> float:
-    return struct.unpack("<f", struct.pack("<f", v))[0]
 
 
 @dataclass(frozen=True, slots=True)
@@ -189,8 +185,8 @@ class SimVehicle:
         self.home = Home(*scenario.home)
         self.now_s = 0.0
         self.boot_s = boot_s
-        self.params: dict[str, float] = {k: _f32(v) for k, v in DEFAULT_PARAMS.items()}
-        self.params.update({k: _f32(v) for k, v in scenario.params.items()})
+        self.params: dict[str, float] = {k: f32(v) for k, v in DEFAULT_PARAMS.items()}
+        self.params.update({k: f32(v) for k, v in scenario.params.items()})
         self.mission = ArduPilotMissionVehicle.at(
             round(self.home.lat_deg * 1e7), round(self.home.lon_deg * 1e7),
             self.home.alt_amsl_m, booted_at_s=boot_s)
@@ -403,7 +399,7 @@ class SimVehicle:
             m.param_id.decode().rstrip("\x00")
         if pid not in self.params or not math.isfinite(m.param_value):
             return
-        self.params[pid] = _f32(m.param_value)
+        self.params[pid] = f32(m.param_value)
         if self.flight is not None:
             self.flight.params = self.flight_params()
         self.send(self._param_value(pid, sorted(self.params).index(pid)), None)
