@@ -98,7 +98,7 @@ def test_nu_and_epsilon_set_the_gamma_retries(problem, field) -> None:
         (Kind.SIMPLE, "collision"), (Kind.GAMMA1, "does not exist")]
     for r in corner3.rejected:
         if r.kind is Kind.GAMMA1:
-            assert (r.reason == "does not exist") is (r.d_gamma_m > 43.39)
+            assert (r.reason == "does not exist") is (r.d_gamma_m > 43.41)
 
 
 

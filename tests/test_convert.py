@@ -15,6 +15,7 @@ from companion.geometry.pieces import Arc, Line
 from companion.geometry.vec import dist
 from companion.mission.convert import Home, find_runs, mission_from_waypoints, smooth_mission
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
+from companion.planning.atmosphere import G_MPS2
 
 HOME = (-353632622, 1491652374, 584.0)
 REL = Frame.GLOBAL_RELATIVE_ALT_INT
@@ -121,7 +122,7 @@ def test_speed_change_sets_the_turn_radius():
         result = smooth_mission(mission, 40.0, 1.743, 22.0, piece_ends)
         return [tr.radius_m for tr in result.runs[0].plan.transitions]
 
-    eta, g = 1.743, 9.81
+    eta, g = 1.743, G_MPS2
     rh = {v: v * v / (g * math.sqrt(eta * eta - 1)) for v in (18.0, 25.0)}
     # 25 m/s is set on the leg into item 6, so every corner from item 4 on flies at 25 m/s
     for r in radii(survey()):

@@ -16,7 +16,7 @@ from companion.geometry.vec import dist
 from companion.planning.vehicle import Vehicle
 
 TOL = 0.0005  # ±0.05 %
-G_PAPER = 9.81  #: m/s², the g of the paper's Table 2 radii
+G_STANDARD = 9.80665  #: m/s², what companion plans with (the paper's Table 2 radii use 9.81)
 
 
 # --- the lengths in closed form (algorithm.md; nothing here calls the planner) ----------------
@@ -38,7 +38,7 @@ def corner_radius_and_beta(w1, w2, w3, va: float, eta: float) -> tuple[float, fl
     q1, q2 = _unit(_sub(w2, w1)), _unit(_sub(w3, w2))
     u = _unit(_cross(q1, q2))
     s = math.sin(math.acos(min(1.0, abs(u[2]))))
-    r = va * va / (G_PAPER * (math.sqrt(eta * eta - 1.0 + s * s) - s))
+    r = va * va / (G_STANDARD * (math.sqrt(eta * eta - 1.0 + s * s) - s))
     beta = math.acos(-sum(a * b for a, b in zip(q1, q2)))
     return r, beta
 
@@ -96,7 +96,7 @@ def run_json(capsys, *argv: str) -> dict:
 
 @pytest.mark.parametrize(
     ("transition", "length"),
-    [("simple", 2799.98), ("gamma1", 3024.72), ("gamma2", 3024.72), ("loop", 4421.02)],
+    [("simple", 2799.87), ("gamma1", 3024.78), ("gamma2", 3024.78), ("loop", 4421.47)],
 )
 def test_table3(capsys, transition, length):
     doc = run_json(capsys, "missions/paper-table3.yaml", "--transition", transition)
@@ -111,8 +111,8 @@ def test_table3(capsys, transition, length):
 @pytest.mark.parametrize(
     ("mission", "length", "kinds"),
     [
-        ("missions/paper-table4.yaml", 2538.1, ["simple", "gamma1", "simple", "gamma2"]),
-        ("missions/paper-table4-d40.yaml", 2708.1, ["gamma1", "gamma1", "gamma1", "gamma2"]),
+        ("missions/paper-table4.yaml", 2538.20, ["simple", "gamma1", "simple", "gamma2"]),
+        ("missions/paper-table4-d40.yaml", 2708.26, ["gamma1", "gamma1", "gamma1", "gamma2"]),
     ],
 )
 def test_table4(capsys, mission, length, kinds):
@@ -128,12 +128,12 @@ def test_sensor_range_option_overrides_the_file(capsys):
 
 
 def test_table2_radii(capsys):
-    v = Vehicle(18.0, 1.2002)
-    assert v.rh_m == pytest.approx(49.764, abs=0.01)
-    assert v.rv_m == pytest.approx(164.973, abs=0.01)
-    doc = run_json(capsys, "missions/paper-table4.yaml")
-    assert doc["rh_m"] == pytest.approx(49.764, abs=0.01)
-    assert doc["rv_m"] == pytest.approx(164.973, abs=0.01)
+    paper = Vehicle(18.0, 1.2002, g=9.81)  # Table 2's g
+    assert paper.rh_m == pytest.approx(49.764, abs=0.001)
+    assert paper.rv_m == pytest.approx(164.973, abs=0.001)
+    doc = run_json(capsys, "missions/paper-table4.yaml")  # standard gravity
+    assert doc["rh_m"] == pytest.approx(49.781, abs=0.001)
+    assert doc["rv_m"] == pytest.approx(165.029, abs=0.001)
 
 
 def test_json_document_matches_the_contract(capsys):

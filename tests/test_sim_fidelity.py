@@ -18,6 +18,7 @@ from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, densify, derive
 from companion.autopilot.mission_runner import NavWaypoint, fly_mission
 from companion.geometry.tracking import TrackComparison, compare_track
+from companion.planning.atmosphere import G_MPS2
 from companion.planning.combined import plan
 from companion.planning.vehicle import Vehicle
 from tests.sitl_tracking import between, flights, start_state
@@ -42,7 +43,7 @@ def fly_table4(dsensor_m: float, period_s: float) -> tuple[GuidancePlan, TrackCo
     params = {**defaults(), "NAVL1_PERIOD": period_s}
     g = derive(GuidanceSettings.from_ardupilot(params), PLAN_ALTITUDE_AMSL_M)
     va = params["AIRSPEED_CRUISE"]
-    vehicle = Vehicle(va, math.sqrt(1.0 + (va * va / (9.81 * g.turn_radius_m)) ** 2))
+    vehicle = Vehicle(va, math.sqrt(1.0 + (va * va / (G_MPS2 * g.turn_radius_m)) ** 2))
     planned = plan(f["plan"]["waypoints"], vehicle, dsensor_m)
     points = densify(planned.path.pieces, g.point_spacing_m, max_sagitta_m=2.0)
     items = [NavWaypoint(tuple(f["plan"]["leadin"]))] + [

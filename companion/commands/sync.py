@@ -84,7 +84,7 @@ def planning_vehicle(guidance: GuidancePlan) -> Vehicle:
     for η: R = V²/(g√(η²−1)))."""
     v = guidance.groundspeed_mps
     k = v * v / (G_MPS2 * guidance.turn_radius_m)
-    return Vehicle(v, math.sqrt(1.0 + k * k), g=G_MPS2)
+    return Vehicle(v, math.sqrt(1.0 + k * k))
 
 
 def _records(state: Path, vehicle: VehicleInfo) -> tuple[Path, Path]:

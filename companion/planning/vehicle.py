@@ -9,8 +9,7 @@ import math
 from dataclasses import dataclass
 
 from companion.geometry.vec import Vec3
-
-G = 9.81  #: m/s², the value the paper's numbers use
+from companion.planning.atmosphere import G_MPS2
 
 
 @dataclass(frozen=True, slots=True)
@@ -19,7 +18,7 @@ class Vehicle:
 
     airspeed_mps: float
     max_load_factor: float
-    g: float = G
+    g: float = G_MPS2  #: the one g (the paper's tables used 9.81: README "The paper's numbers")
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.airspeed_mps) and self.airspeed_mps > 0.0):
