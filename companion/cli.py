@@ -19,6 +19,7 @@ COMMANDS = {
     "replay": "compare a recorded flight (tlog) with its plan",
     "demo": "simulated vehicle + sync + flight, on loopback",
     "sim": "run a simulated ArduPlane on MAVLink (loopback UDP/TCP)",
+    "campaign": "random traffic encounters, baseline vs replanner",
 }
 
 
