@@ -3,6 +3,9 @@
 (import, parse, plan, write) beside the whole process.
 
 Run: python benchmarks/cli_bench.py   (prints numbers; no assertions, compare ratios in a run)
+
+The child processes may write bytecode caches (``PYTHONDONTWRITEBYTECODE`` is dropped for them),
+as an installed package has them: otherwise every run would compile the package anew.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -19,6 +23,7 @@ from pathlib import Path
 from plan_bench import VEHICLE, random_mission
 
 SIZES = (300, 3000, 30000)
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
 def write_problem(path: Path, n: int) -> None:
@@ -35,7 +40,7 @@ def whole_process(args: list[str], repeat: int) -> float:
     for _ in range(repeat):
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "companion.cli", *args], check=True,
-                       stdout=subprocess.DEVNULL)
+                       stdout=subprocess.DEVNULL, env=ENV)
         best = min(best, time.perf_counter() - t0)
     return best
 
@@ -44,7 +49,7 @@ def startup(code: str, repeat: int = 5) -> float:
     best = math.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", code], check=True)
+        subprocess.run([sys.executable, "-c", code], check=True, env=ENV)
         best = min(best, time.perf_counter() - t0)
     return best
 
@@ -81,13 +86,13 @@ def main() -> None:
         for n in SIZES:
             path = Path(tmp) / f"plan{n}.yaml"
             write_problem(path, n)
-            repeat = 3 if n < 30000 else 1
+            repeat = 5 if n < 30000 else 2
             stages = split(path, repeat)
             whole = whole_process(["plan", str(path), "--json"], repeat)
             parts = ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in stages.items())
             print(f"plan --json {n:>6,} waypoints: whole process {whole * 1e3:6.0f} ms = "
-                  f"{whole / stages['plan']:.2f}× the in-process plan; split: import "
-                  f"{(imported - bare) * 1e3:.0f} ms, {parts}")
+                  f"{whole / stages['plan']:.2f}× the in-process plan; split: startup "
+                  f"{bare * 1e3:.0f} ms, import {(imported - bare) * 1e3:.0f} ms, {parts}")
 
 
 if __name__ == "__main__":

@@ -12,5 +12,14 @@ _OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS | orjson.OPT_APP
 
 
 def print_json(doc: Any) -> None:
-    """Write ``doc`` as one line of JSON and a newline on stdout (non-finite floats as null)."""
-    sys.stdout.write(orjson.dumps(doc, option=_OPTIONS).decode())
+    """Write ``doc`` as one line of JSON and a newline on stdout (non-finite floats as null):
+    orjson's UTF-8 bytes straight to the binary stream when there is one (a 3 MB document
+    spent 60 ms being decoded and encoded again by the text layer)."""
+    data = orjson.dumps(doc, option=_OPTIONS)
+    binary = getattr(sys.stdout, "buffer", None)
+    if binary is None:  # a text-only stream (io.StringIO)
+        sys.stdout.write(data.decode())
+        return
+    sys.stdout.flush()  # what was printed before comes first
+    binary.write(data)
+    binary.flush()
