@@ -5,6 +5,7 @@ Only the subcommand that runs is imported (``companion --help`` loads none of th
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import sys
 
@@ -42,9 +43,18 @@ def _command(argv: list[str]) -> str:
     return next((a for a in argv if not a.startswith("-")), "")
 
 
+#: the cyclic collector's first threshold while a command runs (Python's default is 700): a
+#: 30,000-waypoint plan allocates millions of acyclic objects, and collecting every 700 of them
+#: took half its time (benchmarks/cli_bench.py)
+GC_THRESHOLD = 20_000
+
+
 def main(argv: list[str] | None = None) -> int:
     words = sys.argv[1:] if argv is None else argv
     args = build_parser(_command(words)).parse_args(words)
+    if argv is None:  # the process's own command line (a caller's process is left alone)
+        gc.freeze()  # what the imports made lives as long as the process: never scan it again
+        gc.set_threshold(GC_THRESHOLD, 20, 20)
     try:
         return int(args.func(args) or 0)
     except CompanionError as e:
