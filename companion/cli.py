@@ -9,6 +9,7 @@ import gc
 import importlib
 import sys
 
+from companion import __version__
 from companion.errors import CompanionError
 
 #: Subcommand modules under ``companion.commands`` and their one-line help, in ``--help`` order.
@@ -28,7 +29,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser; only ``command``'s options are loaded (all of them when it is None)."""
     parser = argparse.ArgumentParser(
         prog="companion",
-        description="Smooth, sensor-aware fixed-wing missions (Hota & Ghose 2017) over MAVLink.")
+        description="Smooth, sensor-aware fixed-wing missions (Hota & Ghose 2017) over MAVLink.",
+        epilog="File formats: docs/file-formats.md; the autopilots: docs/autopilots.md.")
+    parser.add_argument("--version", action="version", version=f"companion {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, summary in COMMANDS.items():
         p = sub.add_parser(name, help=summary)

@@ -34,8 +34,9 @@ _DEFAULT = LinkOptions("")
 
 def add_link_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", required=True, metavar="URL",
-                   help="pymavlink connection: udpin:127.0.0.1:14550, udpout:HOST:PORT, "
-                        "tcp:HOST:PORT or /dev/ttyACM0,921600")
+                   help="pymavlink connection: udpout:127.0.0.1:14550 (companion sim's "
+                        "default), udpin:HOST:PORT (a vehicle that sends to us), tcp:HOST:PORT "
+                        "or /dev/ttyACM0,921600")
     p.add_argument("--source-system", type=int, default=_DEFAULT.source_system, metavar="ID",
                    help=f"our MAVLink system id (default {_DEFAULT.source_system})")
     p.add_argument("--heartbeat-timeout", type=float, default=_DEFAULT.heartbeat_timeout_s,

@@ -250,7 +250,7 @@ _POSITIONAL = frozenset(c for c in range(95)) | {Cmd.DO_SET_ROI_LOCATION, Cmd.DO
 class Mission:
     """The items of one ``mission_type``, numbered 0..n-1 in order.
 
-    On ArduPilot item 0 of the ``MISSION`` list is home (see autopilot-facts.md).
+    On ArduPilot item 0 of the ``MISSION`` list is home (see docs/autopilots.md).
     """
 
     items: tuple[MissionItem, ...] = ()

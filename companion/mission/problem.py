@@ -1,4 +1,4 @@
-"""Planning problem files (YAML, contracts.md): waypoints, vehicle, sensor range, obstacles.
+"""Planning problem files (YAML, docs/file-formats.md): waypoints, vehicle, sensor range, obstacles.
 
 Every error names the file and the key at fault (InputError, exit status 2).
 """
@@ -115,10 +115,11 @@ def parse_obstacles(value: Any, source: str, field: str = "obstacles") -> tuple[
 
 
 def _to_local(points: list, origin: Origin) -> list[Vec3]:
-    from companion.mission.convert import Home  # geodesy only for global frames (import cost)
+    """Exact ENU metres about the origin of (lat, lon, altitude above the origin) points."""
+    from companion.geometry.geodesy import LocalFrame  # numpy, pymap3d: global frames only
 
-    home = Home(origin.lat_deg, origin.lon_deg, origin.alt_m)
-    return [(*home.east_north(lat, lon), float(alt_rel)) for lat, lon, alt_rel in points]
+    frame = LocalFrame(origin.lat_deg, origin.lon_deg, origin.alt_m)
+    return [frame.to_local(lat, lon, origin.alt_m + alt_rel) for lat, lon, alt_rel in points]
 
 
 def check_document(doc: Any, keys: set[str], source: str) -> dict:
@@ -132,7 +133,11 @@ def check_document(doc: Any, keys: set[str], source: str) -> dict:
 
 
 def parse_problem(doc: Any, source: str) -> Problem:
-    """Validate a parsed YAML document (see contracts.md) into a :class:`Problem`."""
+    """Validate a parsed YAML document (docs/file-formats.md) into a :class:`Problem`."""
+    if isinstance(doc, dict) and {"obstacles", "fences"} & set(doc) and \
+            set(doc) <= {"name", "obstacles", "fences"}:
+        raise InputError("this is an obstacle-field file, not a problem file: pass it with "
+                         "--obstacles", source=source)
     check_document(doc, TOP_KEYS, source)
     for k in REQUIRED:
         if k not in doc:
