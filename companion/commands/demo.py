@@ -13,8 +13,10 @@
 5. read the tlog back (:mod:`companion.link.flight_log`) and print, per corner, the planned and
    flown closest approach and the cross-track error against the planned pieces; the plot.
 
-Each step is printed as it happens (to stderr with ``--json``). ``--json`` prints one document:
-the sync fields (docs/file-formats.md) plus per waypoint ``flown_closest_m``, ``cross_track_m``
+Each step is printed as it happens (to stderr with ``--json``), ``sync``'s computed
+expectation of the flight among them. ``--json`` prints one document: the sync fields
+(docs/file-formats.md; with the expectation per waypoint ``predicted_closest_m`` and overall
+``predicted_cross_track_m``) plus per waypoint ``flown_closest_m``, ``cross_track_m``
 ``{max, rms}``, ``seed`` and ``flight_s``. Without ``--out`` the tlog and backups live in a
 temporary directory removed at the end.
 """
@@ -44,7 +46,7 @@ from companion.link.connection import MavlinkLink
 from companion.link.flight_log import compare_flight, nearest_item_seq, read_tlog
 from companion.link.session import LinkOptions
 from companion.mission.convert import Home
-from companion.mission.demo_mission import demo_mission
+from companion.mission.demo_mission import FIRST_WAYPOINT_ITEM, demo_mission
 from companion.mission.formats import read_plan
 from companion.mission.messages import MissionResult
 from companion.mission.model import Cmd, Mission
@@ -240,6 +242,8 @@ async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission, name: 
                     say(f"synced: {result['uploaded_items']} items pushed and verified")
                     if "guidance" in result:
                         say(f"guidance: {result['guidance']['verdict']}")
+                    if "prediction" in result:
+                        say(result["prediction"]["verdict"])
                 start, end = await _fly(sim, server, pilot, 3600.0, say)
                 say(f"done: mission complete after {end - start:.1f} s simulated in AUTO; "
                     "the vehicle returns home (RTL)")
@@ -286,7 +290,10 @@ def _report(args: argparse.Namespace, out_dir: Path, mission: Mission, name: str
     home = Home(*flight.home)
     corners = [(w["index"], home.to_local(mission[w["index"]])) for w in synced["waypoints"]]
     flown = flight.mission
-    window = (nearest_item_seq(flight, flown, corners[0][1]) if corners else None,
+    # from w1 on (the bundled mission's lead-in turn is not part of the Tracking comparison)
+    first = next((p for i, p in corners if i >= FIRST_WAYPOINT_ITEM or args.mission),
+                 corners[0][1] if corners else None)
+    window = (nearest_item_seq(flight, flown, first) if first is not None else None,
               nearest_item_seq(flight, flown, pieces[-1].end))
     rows, comparison = compare_flight(flight, pieces, corners,
                                       None if None in window else window)
@@ -307,10 +314,14 @@ def _report(args: argparse.Namespace, out_dir: Path, mission: Mission, name: str
         return 0
     print(f"flown in AUTO: {flight_s:.1f} s simulated ({time.monotonic() - t0:.1f} s wall for "
           "the whole demo)")
-    print(f"{'waypoint':>8}  {'kind':<8}  {'planned m':>9}  {'flown m':>8}")
+    print(f"{'waypoint':>8}  {'kind':<8}  {'planned m':>9}  {'expected m':>10}  "
+          f"{'flown m':>8}")
     for r in rows:
-        print(f"{r.index:>8}  {planned[r.index].get('kind', ''):<8}  "
-              f"{r.planned_closest_m:>9.1f}  {r.flown_closest_m:>8.1f}")
+        w = planned[r.index]
+        expected = f"{w['predicted_closest_m']:>10.1f}" if "predicted_closest_m" in w \
+            else f"{'-':>10}"
+        print(f"{r.index:>8}  {w.get('kind', ''):<8}  {r.planned_closest_m:>9.1f}  "
+              f"{expected}  {r.flown_closest_m:>8.1f}")
     print(f"cross-track against the planned path: max {comparison.crosstrack_max_m:.1f} m, "
           f"RMS {comparison.crosstrack_rms_m:.1f} m")
     if plot is not None:
