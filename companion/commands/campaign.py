@@ -152,9 +152,9 @@ def _plot(rows: Sequence[dict], path: str) -> None:
     print(f"plot written to {path}")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("campaign", help="random traffic encounters, baseline vs replanner",
-                       description=__doc__.split("\n\n")[1])
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion campaign`; sets ``func`` (args → exit status)."""
+    p.description = __doc__.split("\n\n")[1]
     p.add_argument("--encounters", type=int, default=1000, help="how many (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="first encounter's seed (default 0)")
     p.add_argument("--address", default=None,

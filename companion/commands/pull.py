@@ -10,16 +10,16 @@ from pathlib import Path
 from companion.commands.options import check_output
 from companion.errors import InputError, LinkError
 from companion.link.safe_write import retrying
-from companion.link.session import add_link_arguments, open_vehicle
+from companion.link.session import LinkOptions, add_link_arguments, open_vehicle
 from companion.mission.formats import SUFFIXES, write_file
 from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import Download
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("pull", help="download the vehicle's mission (and fence, rally) to a file",
-                       description="Download the mission, and for .plan/.json also the fence "
-                                   "and rally points, into FILE (format by suffix).")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion pull`; sets ``func`` (args → exit status)."""
+    p.description = ("Download the mission, and for .plan/.json also the fence "
+                     "and rally points, into FILE (format by suffix).")
     add_link_arguments(p)
     p.add_argument("-o", "--output", required=True, metavar="FILE",
                    help=f"file to write ({', '.join(SUFFIXES)})")
@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 async def pull(args: argparse.Namespace, out: Path) -> MissionSet:
-    async with open_vehicle(args) as (link, vehicle):
+    async with open_vehicle(LinkOptions.from_args(args)) as (link, vehicle):
         lists = {}
         wanted = (MissionType.MISSION,) if out.suffix.lower() == ".waypoints" else \
             tuple(MissionType)

@@ -30,12 +30,11 @@ from companion.service.notify import Notifier
 log = logging.getLogger("companion.serve")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("serve", help="the onboard daemon: smooth every mission a ground "
-                                     "station uploads",
-                       description="Watch the flight controller's mission, smooth every new "
-                                   "one a ground station uploads and upload it back verified; "
-                                   "restart-safe, for systemd (Type=notify, watchdog).")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion serve`; sets ``func`` (args → exit status)."""
+    p.description = ("Watch the flight controller's mission, smooth every new one a ground "
+                     "station uploads and upload it back verified; restart-safe, for systemd "
+                     "(Type=notify, watchdog).")
     p.add_argument("--config", type=Path, metavar="FILE.yaml",
                    help="configuration (systemd/companion.yaml is the commented example)")
     p.add_argument("--connect", metavar="URL", help="link to the flight controller "

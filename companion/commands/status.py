@@ -15,10 +15,10 @@ from companion.link.safe_write import default_state_dir
 from companion.service.state import read_status
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("status", help="what the daemon (companion serve) is doing",
-                       description="Link health, vehicle, last mission and its checksum, last "
-                                   "action and errors, from the daemon's state directory.")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion status`; sets ``func`` (args → exit status)."""
+    p.description = ("Link health, vehicle, last mission and its checksum, last action and "
+                     "errors, from the daemon's state directory.")
     p.add_argument("--state-dir", type=Path, metavar="DIR",
                    help=f"the daemon's state directory (default {default_state_dir()}; "
                         f"under systemd /var/lib/companion)")
