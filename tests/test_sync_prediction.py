@@ -7,6 +7,7 @@ change of the settings; a parameter that does not answer is named with the defau
 from __future__ import annotations
 
 import asyncio
+import math
 import re
 import socket
 from functools import cache
@@ -14,15 +15,19 @@ from pathlib import Path
 
 import pytest
 
-from companion.autopilot.predict import between
 from companion.cli import main
 from companion.commands.demo import sync_vehicle, upload_as_gcs
-from companion.geometry.tracking import compare_track
+from companion.geometry.tracking import (
+    CornerComparison,
+    TrackComparison,
+    closest_approach_m,
+    compare_track,
+)
 from companion.link.connection import MavlinkLink
 from companion.mission.convert import Home
 from companion.mission.demo_mission import demo_mission
 from companion.mission.formats import write_items_json
-from companion.mission.model import MissionSet
+from companion.mission.model import Cmd, MissionSet
 from companion.sim.scenario import Scenario
 from companion.sim.vehicle import Mode, SimVehicle, VehicleServer
 from tests.test_sim_vehicle import Bench
@@ -53,9 +58,12 @@ async def _sync(sim: SimVehicle, state: Path) -> dict:
 
 
 @cache
-def synced_and_flown(period_s: float, tmp: Path) -> tuple[dict, list[tuple[float, float, float]]]:
+def synced_and_flown(period_s: float, tmp: Path) -> tuple[dict, TrackComparison]:
     """``sync`` against the simulated vehicle at NAVL1_PERIOD ``period_s``; then the vehicle
-    flies what it stored (arm, AUTO, until RTL), its GLOBAL_POSITION_INT reports as ENU."""
+    flies what it stored (arm, AUTO, until RTL), measured from its own reports as ``companion
+    demo`` measures a flight: GLOBAL_POSITION_INT as ENU; cross-track from the
+    MISSION_ITEM_REACHED of the stored waypoint nearest the first corner to that of the one
+    nearest the path's end; closest approaches over the track up to there."""
     sim = SimVehicle(Scenario(params={"NAVL1_PERIOD": period_s}))
     doc = asyncio.run(_sync(sim, tmp / f"state{period_s:g}"))
     bench = Bench(sim)
@@ -64,9 +72,26 @@ def synced_and_flown(period_s: float, tmp: Path) -> tuple[dict, list[tuple[float
     assert bench.command(400, 1.0) == 0 and bench.command(176, 1.0, Mode.AUTO) == 0
     while sim.mode == Mode.AUTO and sim.now_s < 2000.0:
         bench.advance(5.0)
-    track = [sim.home.frame.to_local(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3)
-             for m in bench.inbox if m.get_type() == "GLOBAL_POSITION_INT"]
-    return doc, track
+    track: list[tuple[float, float, float]] = []
+    reached: dict[int, list[int]] = {}
+    for m in bench.inbox:
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            track.append(sim.home.frame.to_local(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3))
+        elif m.get_type() == "MISSION_ITEM_REACHED":
+            reached.setdefault(m.seq, []).append(len(track) - 1)
+    nav = [(it.seq, sim.home.to_local(it)) for it in list(sim.mission.stored())[1:]
+           if it.command == Cmd.NAV_WAYPOINT]
+    home = Home.of(demo_mission()[0])
+    corners = [home.to_local(demo_mission()[w["index"]]) for w in doc["waypoints"]]
+    a = min(nav, key=lambda sp: math.dist(sp[1], corners[0]))[0]
+    b = min(nav, key=lambda sp: math.dist(sp[1], doc["path"][-1]["end"]))[0]
+    i = reached[a][0]
+    j = next(k for k in reached[b] if k >= i)
+    cmp = compare_track(track[i:j + 1], doc["path"], corners)
+    closest = [closest_approach_m(track[:j + 1], c) for c in corners]
+    return doc, TrackComparison(tuple(CornerComparison(c.index, c.planned_m, f)
+                                      for c, f in zip(cmp.corners, closest)),
+                                cmp.crosstrack_max_m, cmp.crosstrack_rms_m)
 
 
 @pytest.fixture(scope="module")
@@ -76,11 +101,7 @@ def tmp(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.parametrize("period_s", [15.0, 7.0])
 def test_prediction_matches_the_simulated_vehicle_flight(period_s: float, tmp: Path) -> None:
-    doc, track = synced_and_flown(period_s, tmp)
-    home = Home.of(demo_mission()[0])
-    corners = [home.to_local(demo_mission()[w["index"]]) for w in doc["waypoints"]]
-    flown = compare_track(between(track, corners[0], doc["path"][-1]["end"]), doc["path"],
-                          corners)
+    doc, flown = synced_and_flown(period_s, tmp)
     for w, c in zip(doc["waypoints"], flown.corners):
         assert abs(w["predicted_closest_m"] - c.flown_m) <= 1.0, (w, c.flown_m)
     rms = doc["predicted_cross_track_m"]["rms"]
@@ -92,7 +113,7 @@ def test_verdict_follows_the_settings(tmp: Path) -> None:
     d15, _ = synced_and_flown(15.0, tmp)
     d7, _ = synced_and_flown(7.0, tmp)
     r15, r7 = d15["predicted_cross_track_m"]["rms"], d7["predicted_cross_track_m"]["rms"]
-    assert r15 > 2.0 * r7  # a shorter look-ahead follows the arcs much more closely
+    assert r15 > r7 + 5.0  # a shorter look-ahead follows the arcs much more closely
     for doc, period, rms in ((d15, 15, r15), (d7, 7, r7)):
         verdict = doc["prediction"]["verdict"]
         assert f"NAVL1_PERIOD {period}," in verdict and f"RMS {rms:.1f} m" in verdict

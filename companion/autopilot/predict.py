@@ -23,16 +23,18 @@ from companion.autopilot.mission_runner import (
     NAV_WAYPOINT,
     AutoFlight,
     ChangeSpeed,
+    ItemReached,
     Jump,
     LoiterTurns,
     MissionItem,
     NavWaypoint,
     OtherCommand,
+    TrackSample,
     nav_item,
 )
 from companion.errors import InputError
 from companion.geometry.pieces import Piece
-from companion.geometry.tracking import compare_track
+from companion.geometry.tracking import closest_approach_m, compare_track
 from companion.geometry.vec import Vec3
 from companion.mission.convert import Home
 from companion.mission.model import GLOBAL_FRAMES, Cmd, Mission
@@ -121,6 +123,29 @@ def between(track: Sequence[Vec3], first: Sequence[float], last: Sequence[float]
     return list(track[i0:nearest(last, i0) + 1])
 
 
+def _window(samples: Sequence[TrackSample], reached: Sequence[ItemReached],
+            nav: Sequence[tuple[int, Vec3]], first_corner: Vec3, pieces: Sequence[Piece]
+            ) -> list[tuple[float, float, float, float]]:
+    """The stretch compared, as ``companion demo`` and ``replay`` measure a flight: from
+    reaching the NAV_WAYPOINT nearest the first corner to reaching the one nearest the path's
+    end (or, failing those, from the closest pass of the path's start to that of its end);
+    as (east, north, up, t) samples."""
+    pts = [(*s.position, s.t_s) for s in samples]
+    if nav:
+        a = min(nav, key=lambda sp: math.dist(sp[1], first_corner))[0]
+        b = min(nav, key=lambda sp: math.dist(sp[1], pieces[-1].end))[0]
+        t0 = next((r.t_s for r in reached if r.seq == a), None)
+        t1 = None if t0 is None else next((r.t_s for r in reached
+                                           if r.seq == b and r.t_s >= t0), None)
+        if t1 is not None:
+            stretch = [p for p in pts if t0 <= p[3] <= t1]
+            if len(stretch) >= 2:
+                return stretch
+    flown = between([p[:3] for p in pts], pieces[0].start, pieces[-1].end)
+    t_of = {p[:3]: p[3] for p in pts}
+    return [(*p, t_of[tuple(p)]) for p in flown]
+
+
 @dataclass(frozen=True, slots=True)
 class Prediction:
     """The mission as the models fly it."""
@@ -156,9 +181,11 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
             corners: Sequence[Vec3], airframe: Airframe | None = None,
             altitude_amsl_m: float | None = None) -> Prediction:
     """Fly ``mission`` (as the vehicle stores it) from a launch at home; compare the flown
-    track, from its closest approach to the first corner to that to the path's end, with
-    ``pieces`` and each of ``corners``. ``altitude_amsl_m`` (the altitude the plan was made
-    for; default the mean of the mission's waypoints) is reported with the verdict."""
+    track with ``pieces`` and each of ``corners`` the way ``companion demo`` measures a flight:
+    cross-track over the stretch between reaching the items nearest the first corner and the
+    path's end, closest approaches over the track up to the end of that stretch.
+    ``altitude_amsl_m`` (the altitude the plan was made for; default the mean of the mission's
+    waypoints) is reported with the verdict."""
     if not pieces or not corners:
         raise InputError("no planned path and corners to compare with", field="path")
     params = ArduPlaneParams(**{**{f: getattr(params, f) for f in params.__dataclass_fields__},
@@ -166,11 +193,12 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
     items, takeoffs = flight_items(mission, home)
     start = launch(items, 1, 0.0, params)
     items = place_takeoffs(items, takeoffs, start, params)
+    takeoff_seqs = set(takeoffs)
     nav = [it.position for it in items if isinstance(it, (NavWaypoint, LoiterTurns))]
     length = sum(math.dist(a, b) for a, b in zip(nav, nav[1:]))
     limit = 600.0 + 3.0 * length / params.airspeed_cruise_mps
     flight = AutoFlight(items, start, params, airframe, physics_hz=PHYSICS_HZ, first=1)
-    track = [flight.sample().position]
+    samples = [flight.sample()]
     every = round(PHYSICS_HZ / SAMPLE_HZ)
     for k in range(1, int(limit * PHYSICS_HZ)):
         if flight.completed:
@@ -182,12 +210,15 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
             if not flight.set_current(flight.current + 1):
                 break
         if k % every == 0:
-            track.append(flight.sample().position)
-    track.append(flight.sample().position)
-    flown = between(track, corners[0], pieces[-1].end)
-    cmp = compare_track(flown, pieces, corners)
-    return Prediction(tuple(c.planned_m for c in cmp.corners),
-                      tuple(c.flown_m for c in cmp.corners), cmp.crosstrack_rms_m,
+            samples.append(flight.sample())
+    samples.append(flight.sample())
+    nav = [(seq, it.position) for seq, it in enumerate(items)
+           if seq > 0 and isinstance(it, NavWaypoint) and seq not in takeoff_seqs]
+    window = _window(samples, flight.reached, nav, corners[0], pieces)
+    upto = [s.position for s in samples if s.t_s <= window[-1][3]]
+    cmp = compare_track([w[:3] for w in window], pieces, corners)
+    closest = tuple(closest_approach_m(upto, c) for c in corners)
+    return Prediction(tuple(c.planned_m for c in cmp.corners), closest, cmp.crosstrack_rms_m,
                       cmp.crosstrack_max_m, flight.completed, params.navl1_period_s,
                       mean_altitude_amsl_m(mission, home) if altitude_amsl_m is None
                       else altitude_amsl_m)
