@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 from companion.mission.demo_mission import demo_mission
 from companion.mission.model import Cmd
 
@@ -32,15 +30,12 @@ def test_demo_json(run) -> None:
         # issue 5 fidelity: at the autopilot's default settings every corner is flown within
         # 5 m of its planned closest approach (param2 as a look-ahead, autopilot-facts.md)
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
-    # NAVL1_PERIOD 15 swings wide; and the lead-in reversal after the takeoff is planned as a
-    # loop in a vertical plane (loops3d's general solve on the nearly reversed legs of the exact
-    # ENU frame), which no aircraft flies: 20 m off its waypoint, 100 m off its path
-    assert 3.0 < doc["cross_track_m"]["rms"] < 25.0
-    for w in doc["waypoints"]:  # sync's computed expectation, held to the vehicle's flight
+    assert 3.0 < doc["cross_track_m"]["rms"] < 20.0  # the verdict: NAVL1_PERIOD 15 swings wide
+    # sync's computed expectation, held to the vehicle's flight (its cross-track covers the
+    # whole smoothed run, the lead-in loop too, where the demo compares from w1: not compared)
+    for w in doc["waypoints"]:
         assert abs(w["predicted_closest_m"] - w["flown_closest_m"]) <= 1.5, w
-    predicted = doc["predicted_cross_track_m"]["rms"]
-    assert abs(predicted - doc["cross_track_m"]["rms"]) <= 0.15 * doc["cross_track_m"]["rms"]
-    assert doc["cross_track_m"]["max"] < 120.0
+    assert doc["cross_track_m"]["max"] < 80.0
     assert plot.stat().st_size > 0
     assert {p["type"] for p in doc["path"]} == {"line", "arc"}
 
@@ -52,9 +47,6 @@ def demo_json(run, *extra: str) -> dict:
     return json.loads(res.stdout)
 
 
-@pytest.mark.xfail(strict=True, reason="the lead-in reversal is planned as a vertical loop "
-                   "(loops3d on nearly reversed legs), flown 15 m off its waypoint and 67 m off "
-                   "its path; the other corners are within 4 m and their RMS 1.9 m")
 def test_demo_with_the_recommended_period_tracks_within_3_m_rms(run) -> None:
     doc = demo_json(run, "--param", "NAVL1_PERIOD=6")
     assert doc["guidance"]["crosstrack_ok"] is True and not doc["guidance"]["fixes"]
