@@ -126,7 +126,7 @@ def between(track: Sequence[Vec3], first: Sequence[float], last: Sequence[float]
 def _window(samples: Sequence[TrackSample], reached: Sequence[ItemReached],
             nav: Sequence[tuple[int, Vec3]], first_corner: Vec3, pieces: Sequence[Piece]
             ) -> list[tuple[float, float, float, float]]:
-    """The stretch compared, as ``companion demo`` and ``replay`` measure a flight: from
+    """The stretch compared, as ``companion replay`` measures a flight: from
     reaching the NAV_WAYPOINT nearest the first corner to reaching the one nearest the path's
     end (or, failing those, from the closest pass of the path's start to that of its end);
     as (east, north, up, t) samples."""
@@ -181,7 +181,7 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
             corners: Sequence[Vec3], airframe: Airframe | None = None,
             altitude_amsl_m: float | None = None) -> Prediction:
     """Fly ``mission`` (as the vehicle stores it) from a launch at home; compare the flown
-    track with ``pieces`` and each of ``corners`` the way ``companion demo`` measures a flight:
+    track with ``pieces`` and each of ``corners`` the way ``companion replay`` measures a flight:
     cross-track over the stretch between reaching the items nearest the first corner and the
     path's end, closest approaches over the track up to the end of that stretch.
     ``altitude_amsl_m`` (the altitude the plan was made for; default the mean of the mission's
