@@ -77,10 +77,10 @@ def test_demo_json(run) -> None:
     # the lead-in after the takeoff (a reversal: a loop) and w1..w5; w6 is kept (RTL follows)
     assert [c for c in corners if c != 2] == [3, 4, 5, 6, 7] and set(corners) <= set(range(2, 8))
     check_row(doc, readme_rows()[()])  # the README's "(defaults, NAVL1_PERIOD 15)" row
-    for w in doc["waypoints"]:  # sync's computed expectation, held to the vehicle's flight
+    # sync's computed expectation, held to the vehicle's flight per corner (its cross-track
+    # covers the whole smoothed run, the lead-in loop too, where the demo compares from w1)
+    for w in doc["waypoints"]:
         assert abs(w["predicted_closest_m"] - w["flown_closest_m"]) <= 1.5, w
-    predicted = doc["predicted_cross_track_m"]["rms"]
-    assert abs(predicted - doc["cross_track_m"]["rms"]) <= 0.15 * doc["cross_track_m"]["rms"]
     assert plot.stat().st_size > 0
     assert {p["type"] for p in doc["path"]} == {"line", "arc"}
 
