@@ -54,6 +54,7 @@ class Proc:
     directory: Path
     popen: subprocess.Popen | None = None
     files: list[Any] = field(default_factory=list)
+    cwd: Path = REPO
 
     @property
     def out_path(self) -> Path:
@@ -67,7 +68,7 @@ class Proc:
         self.directory.mkdir(parents=True, exist_ok=True)
         out, err = open(self.out_path, "w"), open(self.err_path, "w")  # noqa: SIM115
         self.files = [out, err]
-        self.popen = subprocess.Popen(self.argv, stdout=out, stderr=err, env=_env(), cwd=REPO)
+        self.popen = subprocess.Popen(self.argv, stdout=out, stderr=err, env=_env(), cwd=self.cwd)
         return self
 
     def stop(self, timeout_s: float = 10.0) -> int | None:
@@ -141,9 +142,10 @@ def run_companion(directory: Path, name: str, args: Sequence[str],
 class Observer:
     """A pymavlink ground station on one of the vehicle's links: commands and watching."""
 
-    def __init__(self, port: int, system: int = 250):
-        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}",
-                                               source_system=system, source_component=190)
+    def __init__(self, port: int | str, system: int = 250):
+        """``port``: the vehicle's UDP port on 127.0.0.1, or a pymavlink connection string."""
+        url = port if isinstance(port, str) else f"udpout:127.0.0.1:{port}"
+        self.conn = mavutil.mavlink_connection(url, source_system=system, source_component=190)
         self.reached: list[int] = []
         self.texts: list[str] = []
         self.mode: int | None = None

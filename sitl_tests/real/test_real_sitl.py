@@ -1,0 +1,273 @@
+"""The end-to-end scenarios against a real ArduPlane SITL (``ARDUPILOT_SITL``, docs/real-sitl.md):
+the real autopilot, not our model of it, is the judge.
+
+``companion`` runs as a separate process on the SITL's ``SERIAL0``; the test's own pymavlink
+ground station (:class:`~.ardupilot.Station`, on ``SERIAL1``) uploads the starting missions,
+reads back what the vehicle has, flies it and records the tlog that ``companion replay`` reads.
+Each test prints its numbers (exit codes, per-corner closest approach, cross-track) and keeps
+its artefacts in ``sitl_tests/artifacts/<test>/``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from companion.mission.formats import read_file, read_plan, write_items_json, write_plan
+from companion.mission.model import DE_INT_FRAME, Cmd, Frame, Mission, MissionItem, MissionSet
+from tests.udp_proxy import LossyUdpProxy
+
+from ..harness import REPO, free_udp_port, run_companion
+from .ardupilot import (
+    BOOT_BANNER,
+    RTL,
+    ProxyThread,
+    RebootMidUpload,
+    Station,
+    sitl_binary,
+    start_sitl,
+)
+
+pytestmark = pytest.mark.skipif(
+    sitl_binary() is None,
+    reason="ARDUPILOT_SITL is not set (the path of an arduplane SITL binary; docs/real-sitl.md)")
+
+TRACKING = REPO / "missions" / "demo.plan"  # the Tracking mission of the real flights
+STORAGE = REPO / "tests" / "data" / "ardupilot-storage.json"
+FIELDS = ("frame", "command", "param1", "param2", "param3", "param4", "x", "y", "z")
+
+
+def boot(run, **kw) -> tuple[object, Station]:
+    sitl = run.add(start_sitl(run.directory, **kw))
+    station = Station(sitl.url(1), tlog=run.directory / "station.tlog")
+    station.connect()
+    return sitl, station
+
+
+def stored_as_sent(mission: Mission) -> list[tuple]:
+    """What ArduPlane hands back for plain waypoint missions with whole-centimetre altitudes
+    (no rounding involved): the frame without ``_INT`` (frame 0 for RTL, which has no
+    location), the rest as sent; home is the vehicle's own."""
+    return [(0 if it.command == Cmd.NAV_RETURN_TO_LAUNCH else DE_INT_FRAME.get(it.frame, it.frame),
+             it.command, it.x, it.y, it.z) for it in list(mission)[1:]]
+
+
+def positions(mission: Mission) -> list[tuple]:
+    return [(it.frame, it.command, it.x, it.y, it.z) for it in list(mission)[1:]]
+
+
+def companion(run, name: str, *args: str, timeout_s: float = 300.0):
+    res = run_companion(run.directory, name, list(args), timeout_s=timeout_s)
+    print(f"companion {' '.join(args)} -> exit {res.returncode}")
+    return res
+
+
+def test_pull(run) -> None:
+    sitl, station = boot(run)
+    mission = read_plan(TRACKING).mission
+    assert station.upload(mission) == 0
+    out = run.directory / "pulled.json"
+    res = companion(run, "pull", "pull", "--connect", sitl.url(0), "-o", str(out))
+    assert res.returncode == 0, res.stderr
+    pulled = read_file(out).mission
+    assert positions(pulled) == stored_as_sent(mission)
+    assert pulled == station.download()  # what the vehicle has, read by our own client
+    home = pulled[0]  # the vehicle's home, near the --home given (its EKF origin)
+    assert abs(home.x + 353632622) <= 2 and abs(home.y - 1491652374) <= 2, home
+    assert abs(home.z - 584.0) < 1.0, home
+
+
+def storage_rows() -> list[dict]:
+    return json.loads(STORAGE.read_text())["rows"]
+
+
+def item_of(row: dict, seq: int, key: str = "sent") -> MissionItem:
+    r = row[key]
+    return MissionItem(seq, r["frame"], r["command"], param1=_nan(r["param1"]),
+                       param2=_nan(r["param2"]), param3=_nan(r["param3"]),
+                       param4=_nan(r["param4"]), x=r["x"], y=r["y"], z=_nan(r["z"]),
+                       mission_type=r["mission_type"])
+
+
+def _nan(v: float | None) -> float:
+    return float("nan") if v is None else float(v)
+
+
+def every_kind() -> tuple[MissionSet, dict[int, list[dict]]]:
+    """Every accepted row of the storage data (128 items uploaded one by one to a real
+    ArduPlane): the mission rows after a home item, the fence and rally rows as their own lists.
+    Also the rows by mission_type, in list order, to compare with what comes back."""
+    rows = [r for r in storage_rows() if r["ack"] == 0]
+    by_type = {t: [r for r in rows if r["sent"]["mission_type"] == t] for t in (0, 1, 2)}
+    home = MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=-353632622, y=1491652374, z=584.0)
+    mission = Mission((home, *(item_of(r, i + 1) for i, r in enumerate(by_type[0]))))
+    fence = Mission(tuple(item_of(r, i) for i, r in enumerate(by_type[1])), 1)
+    rally = Mission(tuple(item_of(r, i) for i, r in enumerate(by_type[2])), 2)
+    return MissionSet(mission, fence, rally), by_type
+
+
+def row_fields(row: dict) -> tuple:
+    s = row["stored"]
+    return tuple(_nan(s[f]) if f not in ("frame", "command", "x", "y") else s[f]
+                 for f in FIELDS)
+
+
+def item_fields(it: MissionItem) -> tuple:
+    return tuple(getattr(it, f) for f in FIELDS)
+
+
+def same_fields(a: tuple, b: tuple) -> bool:
+    return all((x != x and y != y) or x == y for x, y in zip(a, b, strict=True))
+
+
+def test_push_every_item_kind_of_the_storage_data_ends_verified(run) -> None:
+    """Every accepted row of the storage data in one mission (and the fence and rally rows):
+    uploaded by our own client, the real autopilot keeps each item as that row's ``stored``
+    says (so the data holds for a whole mission, not just [home, item]); ``companion push`` of
+    the same file must then end verified, leaving exactly that on the vehicle."""
+    sitl, station = boot(run)
+    ms, by_type = every_kind()
+    lists = (ms.mission, ms.fence, ms.rally)
+    assert [station.upload(m) for m in lists] == [0, 0, 0]
+    kept = [station.download(t) for t in (0, 1, 2)]
+    wrong = [f"{['mission', 'fence', 'rally'][t]} {r['name']!r}: vehicle {item_fields(it)}, "
+             f"data {row_fields(r)}"
+             for t in (0, 1, 2)
+             for r, it in zip(by_type[t], list(kept[t])[1 if t == 0 else 0:], strict=True)
+             if not same_fields(item_fields(it), row_fields(r))]
+    assert not wrong, "\n".join(wrong)
+    assert station.upload(read_plan(TRACKING).mission) == 0  # something else on the vehicle
+    path = write_items_json(ms, run.directory / "every-kind.json")
+    res = companion(run, "push", "push", str(path), "--connect", sitl.url(0),
+                    "--state-dir", str(run.directory / "state"))
+    print(res.stdout, res.stderr)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "pushed and verified" in res.stdout
+    assert [station.download(t) for t in (0, 1, 2)] == kept
+
+
+def test_sync_verifies_and_a_second_sync_changes_nothing(run) -> None:
+    sitl, station = boot(run)
+    original = read_plan(TRACKING).mission
+    assert station.upload(original) == 0
+    state = str(run.directory / "state")
+    res = companion(run, "sync", "sync", "--connect", sitl.url(0), "--json",
+                    "--sensor-range", "40", "--state-dir", state)
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(res.stdout)
+    assert doc["verified"] is True and doc["original_items"] == len(original)
+    after = station.download()
+    assert len(after) == doc["uploaded_items"] > len(original)
+    again = companion(run, "sync2", "sync", "--connect", sitl.url(0), "--json",
+                      "--state-dir", state)
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)["already_synced"] is True
+    assert station.download() == after
+
+
+def fly_synced(run, period_s: float | None) -> dict:
+    """Ground station uploads the Tracking mission; ``companion sync`` (sensor range 40 m) at
+    the vehicle's settings; the plane is armed, put in AUTO, takes off, flies the mission to
+    its RTL; ``companion replay`` compares the recorded flight with sync's plan."""
+    sitl, station = boot(run)
+    if period_s is not None:
+        station.set_param("NAVL1_PERIOD", period_s)
+    assert station.upload(read_plan(TRACKING).mission) == 0
+    station.download()  # the original in the tlog: replay finds sync's corners by its seqs
+    res = companion(run, "sync", "sync", "--connect", sitl.url(0), "--json",
+                    "--sensor-range", "40", "--state-dir", str(run.directory / "state"))
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(res.stdout)
+    assert doc["verified"] is True
+    plan = run.directory / "sync.json"
+    plan.write_text(res.stdout)
+    uploaded = station.download()  # and the mission flown
+    assert len(uploaded) == doc["uploaded_items"]
+    station.arm_and_auto()
+    assert station.poll(600.0, lambda o: o.mode == RTL), \
+        f"no RTL at the end of the mission; reached {station.reached}"
+    station.close()
+    rep = companion(run, "replay", "replay", str(run.directory / "station.tlog"), "--plan",
+                    str(plan), "--json", "--plot", str(run.directory / "track.png"))
+    assert rep.returncode == 0, rep.stderr
+    flown = json.loads(rep.stdout)
+    (run.directory / "replay.json").write_text(rep.stdout)
+    print(f"NAVL1_PERIOD {period_s or 'default'}: corner planned / flown m")
+    for w in flown["waypoints"]:
+        print(f"  {w['index']}: {w['planned_closest_m']:.2f} / {w['flown_closest_m']:.2f}")
+    print(f"  cross-track max {flown['cross_track_m']['max']:.2f} m, "
+          f"RMS {flown['cross_track_m']['rms']:.2f} m; sync expected "
+          f"{doc.get('expected', doc.get('guidance'))}")
+    assert [w["index"] for w in flown["waypoints"]] == [w["index"] for w in doc["waypoints"]]
+    return flown
+
+
+def test_sync_and_fly_the_tracking_mission_at_the_defaults(run) -> None:
+    flown = fly_synced(run, None)
+    for w in flown["waypoints"]:  # real flights of this sync: worst corner 3.0 m
+        assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
+
+
+def test_sync_and_fly_the_tracking_mission_at_navl1_period_7(run) -> None:
+    flown = fly_synced(run, 7.0)
+    for w in flown["waypoints"]:
+        assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
+    assert flown["cross_track_m"]["rms"] <= 6.0  # real flight of this sync: 3.3 m
+
+
+def test_reboot_in_the_middle_of_an_upload_ends_with_the_new_mission_verified(run) -> None:
+    """``companion push`` on SERIAL2 (UDP, through a proxy that sends the vehicle
+    MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN after the tenth item of the upload): the real SITL
+    reboots, the upload is started again and ends verified; our client reads it back."""
+    listen, server = free_udp_port(), free_udp_port()
+    with ProxyThread(RebootMidUpload(listen, server)) as proxy:
+        sitl, station = boot(run, udp_serial2=listen)
+        assert station.upload(read_plan(TRACKING).mission) == 0
+        new = circle_mission()
+        plan = write_plan(MissionSet(new), run.directory / "circle.plan")
+        res = companion(run, "push", "push", str(plan), "--connect", f"udpin:127.0.0.1:{server}",
+                        "--state-dir", str(run.directory / "state"))
+    print(res.stdout, res.stderr)
+    assert proxy.proxy.rebooted_at_item is not None, "the upload never reached item 10"
+    print(f"reboot sent after item {proxy.proxy.rebooted_at_item} of the upload")
+    assert sitl.out_path.read_text().count(BOOT_BANNER) >= 2, "the SITL did not reboot"
+    station.close()
+    station = Station(sitl.url(1))
+    station.connect()
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "pushed and verified" in res.stdout
+    assert positions(station.download()) == stored_as_sent(new)
+
+
+def test_sync_over_a_link_losing_30_percent_ends_verified_or_restored(run) -> None:
+    """``companion sync`` of the Tracking mission over SERIAL2 through a proxy dropping 30 % of
+    the datagrams each way (and duplicating and reordering some), SITL at speedup 1 so that
+    its protocol timeouts are the real ones: the smoothed mission verified, or the original
+    restored and said so; never unknown. Our client then reads what the vehicle has."""
+    listen, server = free_udp_port(), free_udp_port()
+    original = read_plan(TRACKING).mission
+    state = run.directory / "state"
+    with ProxyThread(LossyUdpProxy(listen, server, drop=0.3)) as proxy:
+        sitl, station = boot(run, udp_serial2=listen, speedup=1)
+        assert station.upload(original) == 0
+        res = companion(run, "sync", "sync", "--connect", f"udpin:127.0.0.1:{server}",
+                        "--json", "--state-dir", str(state), timeout_s=900.0)
+    print(f"proxy: {proxy.proxy.counts}")
+    print(res.stderr)
+    after = station.download()
+    if res.returncode == 0:
+        doc = json.loads(res.stdout)
+        assert doc["verified"] is True and len(after) == doc["uploaded_items"]
+        assert after == read_file(state / "synced" / "sys1-uploaded.json").mission
+    else:
+        assert res.returncode == 4 and "NOT known" not in res.stderr, res.stderr
+        assert "previous mission back" in res.stderr or \
+            "still has its previous mission" in res.stderr, res.stderr
+        assert positions(after) == stored_as_sent(original)
+
+
+def circle_mission(points: int = 40) -> Mission:
+    from ..test_faults import circle_mission as circle
+
+    return circle(points)
