@@ -146,6 +146,12 @@ class Station(Observer):
         if tlog is not None:
             self.conn.setup_logfile(str(tlog))
 
+    def close(self) -> None:
+        """Close the link and the tlog (pymavlink leaves the log open, its tail unwritten)."""
+        super().close()
+        if self.conn.logfile is not None:
+            self.conn.logfile.close()
+
     def _note(self, m: Any) -> None:
         super()._note(m)
         if m.get_type() == "PARAM_VALUE":

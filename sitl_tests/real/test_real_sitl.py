@@ -184,9 +184,11 @@ def fly_synced(run, period_s: float | None) -> dict:
     plan.write_text(res.stdout)
     uploaded = station.download()  # and the mission flown
     assert len(uploaded) == doc["uploaded_items"]
+    last = max(it.seq for it in uploaded if it.command == Cmd.NAV_WAYPOINT)
     station.arm_and_auto()
-    assert station.poll(600.0, lambda o: o.mode == RTL), \
-        f"no RTL at the end of the mission; reached {station.reached}"
+    assert station.poll(600.0, lambda o: last in o.reached and o.mode == RTL), \
+        f"the mission was not flown to its end (item {last}, then RTL); reached " \
+        f"{station.reached}, mode {station.mode}"
     station.close()
     rep = companion(run, "replay", "replay", str(run.directory / "station.tlog"), "--plan",
                     str(plan), "--json", "--plot", str(run.directory / "track.png"))
