@@ -98,6 +98,29 @@ def test_an_interrupted_upload_is_started_again_and_verified(tmp_path: Path) -> 
     assert mismatches(SURVEY.mission, v.stored(), Dialect.ARDUPILOT) == []
 
 
+def test_a_reboot_mid_upload_is_answered_with_error_and_the_upload_started_again(
+        tmp_path: Path) -> None:
+    """As ArduPlane SITL does (sitl_tests/real): the vehicle reboots after item 8 of the
+    upload, is up again at once and answers the next item with MISSION_ACK ERROR."""
+    v, ch = setup(old_mission())
+    real = v.receive
+    answers = []
+
+    def rebooting(msg, sender, now):
+        if isinstance(msg, Item) and msg.item.seq == 8 and not answers:
+            v.reboot(now - 100.0)  # booted long enough ago that storage is ready
+            answers.append(real(msg, sender, now))
+            return answers[-1]
+        return real(msg, sender, now)
+
+    v.receive = rebooting
+    report = asyncio.run(safe_push(runner(ch), MissionSet(SURVEY.mission),
+                                   dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
+    assert [o.message for o in answers[0]] == [Ack(MissionResult.ERROR)]
+    assert report.written["mission"] == len(SURVEY.mission)
+    assert mismatches(SURVEY.mission, v.stored(), Dialect.ARDUPILOT) == []
+
+
 def test_restore_failure_says_the_mission_is_unknown(tmp_path: Path) -> None:
     v, ch = setup(old_mission())
     before = v.stored()

@@ -70,8 +70,10 @@ def test_lossy_link_gives_the_exact_mission_or_a_clean_error(seed: int, n: int) 
     down = ch.run(Transfer(Download()))
     if down.ok and up.ok:
         assert down.mission == as_stored(m)
-    for o in (up, down):
-        assert o.ok or o.result in (Result.TIMEOUT, Result.CANCELLED, Result.DENIED)
+    for o in (up, down):  # VEHICLE_ERROR: ArduPilot's answer to an item resent after its
+        # upload ended (the final ACCEPTED lost) or was cancelled
+        assert o.ok or o.result in (Result.TIMEOUT, Result.CANCELLED, Result.DENIED,
+                                    Result.VEHICLE_ERROR)
     if not up.ok and up.result is Result.TIMEOUT and up.requested < n and down.ok:
         assert down.mission != as_stored(m)  # ArduPilot: unfinished uploads leave a mix
 

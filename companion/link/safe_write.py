@@ -33,8 +33,11 @@ from companion.mission.protocol import Download, Outcome, Result, Upload, Work
 
 Runner = Callable[[Work], Awaitable[Outcome]]
 
-#: Transfer results worth starting the whole transfer again for.
-RETRYABLE = frozenset({Result.TIMEOUT, Result.CANCELLED, Result.DENIED, Result.PROTOCOL_ERROR})
+#: Transfer results worth starting the whole transfer again for. ``VEHICLE_ERROR`` included:
+#: ArduPilot answers ``ERROR`` to every item of an upload it no longer runs (it rebooted, or
+#: cancelled the upload), so a real reboot mid-upload ends the transfer that way.
+RETRYABLE = frozenset({Result.TIMEOUT, Result.CANCELLED, Result.DENIED, Result.PROTOCOL_ERROR,
+                       Result.VEHICLE_ERROR})
 
 
 def retrying(run: Runner, attempts: int = 5) -> Runner:

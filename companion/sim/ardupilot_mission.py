@@ -21,7 +21,9 @@ What it reproduces (seen on ArduPlane SITL V4.7.0-dev, GCS_MAVLink/MissionItemPr
   ``NAV_WAYPOINT`` param1 (hold) and param4 (yaw) dropped, param2/param3 whole numbers 0–255;
 - ``MISSION_WRITE_PARTIAL_LIST(start, end)`` rewrites in place (end = count appends one item,
   end < start is ``ERROR``), ``MISSION_SET_CURRENT`` answers with ``MISSION_CURRENT`` only,
-  and :meth:`reboot` drops any transfer in progress.
+  and :meth:`reboot` drops any transfer in progress;
+- an item when no upload of its type is in progress (after a reboot, a cancelled upload, or a
+  resent last item) gets ``ERROR`` (``GCS_MAVLINK::handle_mission_item``).
 """
 
 from __future__ import annotations
@@ -233,8 +235,8 @@ class ArduPilotMissionVehicle:
     def _item(self, item: MissionItem, sender: Address, now: float) -> list[Outgoing]:
         u = self.upload
         mt = MissionType(item.mission_type)
-        if u is None or u.mission_type != mt:
-            return []
+        if u is None or u.mission_type != mt:  # e.g. the rest of an upload cut by a reboot
+            return [self._ack(MissionResult.ERROR, mt, sender)]
         if u.sender != sender:
             return [self._ack(MissionResult.DENIED, mt, sender)]
         if item.seq != u.expected:
