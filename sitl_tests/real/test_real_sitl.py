@@ -11,6 +11,7 @@ its artefacts in ``sitl_tests/artifacts/<test>/``.
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -262,8 +263,9 @@ def test_sync_over_a_link_losing_30_percent_ends_verified_or_restored(run) -> No
         doc = json.loads(res.stdout)
         assert doc["verified"] is True and len(after) == doc["uploaded_items"]
         assert after == read_file(state / "synced" / "sys1-uploaded.json").mission
-    else:
+    else:  # restored because of the link, never because what was read back differed
         assert res.returncode == 4 and "NOT known" not in res.stderr, res.stderr
+        assert not re.search(r"item \d+: \w+ \S+ != ", res.stderr), res.stderr
         assert "previous mission back" in res.stderr or \
             "still has its previous mission" in res.stderr, res.stderr
         assert positions(after) == stored_as_sent(original)
