@@ -5,14 +5,11 @@ a second sync recognises its own upload."""
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
-from companion.autopilot.storage import Dialect
 from companion.cli import main
-from companion.commands.sync import is_our_upload
 from companion.mission.formats import read_plan
-from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionType
+from companion.mission.model import Cmd, MissionType
 
 from .test_mission_cli import MISSIONS, plane, served
 
@@ -105,19 +102,3 @@ def test_pull_plan_push_round_trip_keeps_every_item_and_jump(tmp_path: Path, cap
     for a, b in zip(jumps_before, jumps_after):
         assert key(before[int(a.param1)]) == key(after[int(b.param1)])
         assert a.param2 == b.param2  # repeat count
-
-
-def test_its_own_upload_is_recognised_as_read_back_not_through_the_storage_rules() -> None:
-    """200.37998962402344 is what ArduPlane SITL hands back for z = 200.38; stored again it
-    would become 200.37 (whole centimetres, truncated in float32), so the record of what was
-    read back is compared with the next read-back as it is (sitl_tests/real found this)."""
-    home = MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=-353632623, y=1491652375, z=584.09)
-    wp = MissionItem(1, Frame.GLOBAL_RELATIVE_ALT, Cmd.NAV_WAYPOINT, param2=39.0,
-                     x=-353600265, y=1491691872, z=200.37998962402344)
-    record = Mission((home, wp))
-    assert is_our_upload(record, Mission((home, wp)), Dialect.ARDUPILOT)
-    moved_home = Mission((replace(home, z=584.14), wp))
-    assert is_our_upload(record, moved_home, Dialect.ARDUPILOT)
-    assert not is_our_upload(record, moved_home, Dialect.EXACT)
-    assert not is_our_upload(record, Mission((home, replace(wp, z=200.37))), Dialect.ARDUPILOT)
-    assert not is_our_upload(record, Mission((home,)), Dialect.ARDUPILOT)

@@ -20,14 +20,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
-from companion.autopilot.storage import Dialect
+from companion.autopilot.storage import mismatches
 from companion.commands.options import add_densify_arguments
 from companion.errors import InputError, LinkError
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import default_state_dir, retrying, safe_push
 from companion.link.session import add_link_arguments, dialect_of, open_vehicle
 from companion.mission.formats import read_items_json, write_items_json
-from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.model import MissionSet, MissionType
 from companion.mission.protocol import Download
 from companion.pipeline import SmoothingSettings, smooth, smoothed_document
 from companion.planning.atmosphere import G_MPS2
@@ -71,15 +71,6 @@ def planning_vehicle(guidance: GuidancePlan) -> Vehicle:
     return Vehicle(v, math.sqrt(1.0 + k * k), g=G_MPS2)
 
 
-def is_our_upload(record: Mission, pulled: Mission, dialect: Dialect) -> bool:
-    """Whether the vehicle still has the mission whose read-back is ``record``. Both are what
-    the vehicle handed back, so they are compared as they are, not through the storage rules:
-    those are not idempotent (ArduPlane keeps 200.37998962 m, its own form of 200.38, as
-    200.37). On ArduPilot item 0 is home, the vehicle's own."""
-    home = 1 if dialect is Dialect.ARDUPILOT else 0
-    return len(record) == len(pulled) and record.items[home:] == pulled.items[home:]
-
-
 def _records(state: Path, vehicle: VehicleInfo) -> tuple[Path, Path]:
     base = state / "synced"
     return base / f"sys{vehicle.system}-uploaded.json", base / f"sys{vehicle.system}-original.json"
@@ -105,7 +96,7 @@ async def sync(args: argparse.Namespace) -> SyncReport:
             raise LinkError(f"cannot read the vehicle's mission: {out}")
         pulled = out.mission
         uploaded_rec, original_rec = _records(state, vehicle)
-        ours = uploaded_rec.exists() and is_our_upload(
+        ours = uploaded_rec.exists() and not mismatches(
             read_items_json(uploaded_rec).mission, pulled, dialect)
         if ours and not args.force:
             doc = {"original_items": len(pulled), "uploaded_items": 0, "kinds": [],
