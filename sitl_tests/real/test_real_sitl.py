@@ -73,7 +73,9 @@ def test_pull(run) -> None:
     assert res.returncode == 0, res.stderr
     pulled = read_file(out).mission
     assert positions(pulled) == stored_as_sent(mission)
-    assert pulled == station.download()  # what the vehicle has, read by our own client
+    # what the vehicle has, read by our own client (home aside: disarmed, ArduPlane keeps
+    # moving it to its current position estimate, a few 1e-7 degrees)
+    assert pulled.items[1:] == station.download().items[1:]
     home = pulled[0]  # the vehicle's home, near the --home given (its EKF origin)
     assert abs(home.x + 353632622) <= 2 and abs(home.y - 1491652374) <= 2, home
     assert abs(home.z - 584.0) < 1.0, home
@@ -145,7 +147,8 @@ def test_push_every_item_kind_of_the_storage_data_ends_verified(run) -> None:
     print(res.stdout, res.stderr)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "pushed and verified" in res.stdout
-    assert [station.download(t) for t in (0, 1, 2)] == kept
+    after = [station.download(t) for t in (0, 1, 2)]
+    assert after[0].items[1:] == kept[0].items[1:] and after[1:] == kept[1:]
 
 
 def test_sync_verifies_and_a_second_sync_changes_nothing(run) -> None:
@@ -164,7 +167,7 @@ def test_sync_verifies_and_a_second_sync_changes_nothing(run) -> None:
                       "--state-dir", state)
     assert again.returncode == 0, again.stderr
     assert json.loads(again.stdout)["already_synced"] is True
-    assert station.download() == after
+    assert station.download().items[1:] == after.items[1:]
 
 
 def fly_synced(run, period_s: float | None) -> dict:
@@ -262,7 +265,8 @@ def test_sync_over_a_link_losing_30_percent_ends_verified_or_restored(run) -> No
     if res.returncode == 0:
         doc = json.loads(res.stdout)
         assert doc["verified"] is True and len(after) == doc["uploaded_items"]
-        assert after == read_file(state / "synced" / "sys1-uploaded.json").mission
+        record = read_file(state / "synced" / "sys1-uploaded.json").mission
+        assert after.items[1:] == record.items[1:]
     else:  # restored because of the link, never because what was read back differed
         assert res.returncode == 4 and "NOT known" not in res.stderr, res.stderr
         assert not re.search(r"item \d+: \w+ \S+ != ", res.stderr), res.stderr
