@@ -16,7 +16,7 @@ import re
 import pytest
 
 from companion.mission.formats import read_file, read_plan, write_items_json, write_plan
-from companion.mission.model import DE_INT_FRAME, Cmd, Frame, Mission, MissionItem, MissionSet
+from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
 from tests.udp_proxy import LossyUdpProxy
 
 from ..harness import REPO, free_udp_port, run_companion
@@ -36,6 +36,9 @@ pytestmark = pytest.mark.skipif(
 
 TRACKING = REPO / "missions" / "demo.plan"  # the Tracking mission of the real flights
 STORAGE = REPO / "tests" / "data" / "ardupilot-storage.json"
+#: The frame ArduPlane hands back for an ``_INT`` frame (seen on SITL; autopilot-facts.md).
+WITHOUT_INT = {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT:
+               Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_TERRAIN_ALT_INT: Frame.GLOBAL_TERRAIN_ALT}
 FIELDS = ("frame", "command", "param1", "param2", "param3", "param4", "x", "y", "z")
 
 
@@ -50,7 +53,7 @@ def stored_as_sent(mission: Mission) -> list[tuple]:
     """What ArduPlane hands back for plain waypoint missions with whole-centimetre altitudes
     (no rounding involved): the frame without ``_INT`` (frame 0 for RTL, which has no
     location), the rest as sent; home is the vehicle's own."""
-    return [(0 if it.command == Cmd.NAV_RETURN_TO_LAUNCH else DE_INT_FRAME.get(it.frame, it.frame),
+    return [(0 if it.command == Cmd.NAV_RETURN_TO_LAUNCH else WITHOUT_INT.get(it.frame, it.frame),
              it.command, it.x, it.y, it.z) for it in list(mission)[1:]]
 
 
