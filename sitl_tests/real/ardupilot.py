@@ -122,6 +122,8 @@ def start_sitl(directory: Path, *, speedup: int = SPEEDUP,
     """ArduPlane SITL, ``plane`` model, its defaults, at :data:`HOME`, in ``directory``."""
     binary = sitl_binary()
     assert binary is not None, f"{SITL_ENV} is not set"
+    assert binary.is_file() and os.access(binary, os.X_OK), \
+        f"{SITL_ENV}={binary} is not an executable file (an arduplane SITL binary)"
     n = free_instance()
     serial2 = f"udpclient:127.0.0.1:{udp_serial2}" if udp_serial2 else "tcp:3"
     argv = [str(binary), "--model", "plane", "--speedup", str(speedup),
