@@ -156,6 +156,8 @@ def read_tlog(path: str | os.PathLike[str]) -> RecordedFlight:
             elif t == "HOME_POSITION":
                 home = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
             elif t == "GLOBAL_POSITION_INT":
+                if m.lat == 0 and m.lon == 0:
+                    continue  # no position yet: ArduPilot reports 0, 0 until its EKF has one
                 raw_track.append((ts, m.lat * 1e-7, m.lon * 1e-7, m.relative_alt * 1e-3))
                 if home is None and m.relative_alt == 0:
                     home = (m.lat * 1e-7, m.lon * 1e-7, (m.alt - m.relative_alt) * 1e-3)
