@@ -132,8 +132,8 @@ def test_not_a_tlog_is_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture) 
 
 
 def test_positions_before_the_vehicle_has_one_are_not_track(tmp_path: Path) -> None:
-    """ArduPlane (SITL, sitl_tests/real) sends GLOBAL_POSITION_INT at latitude and longitude 0
-    for its first seconds; they are not points of the flight (3,900 km from home)."""
+    """ArduPlane (SITL, sitl_tests/real) sends GLOBAL_POSITION_INT about latitude and longitude
+    0 for its first seconds, before its EKF has an origin; they are not points of the flight."""
     mav = codec.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     lat, lon = round(HOME.lat_deg * 1e7), round(HOME.lon_deg * 1e7)
     path = tmp_path / "boot.tlog"
@@ -142,6 +142,7 @@ def test_positions_before_the_vehicle_has_one_are_not_track(tmp_path: Path) -> N
         for t_s, msg in [
                 (0.0, mav.heartbeat_encode(1, 3, 0, 0, 0)),
                 (0.1, mav.global_position_int_encode(2045, 0, 0, -230, -232, 0, 0, 0, 0)),
+                (0.2, mav.global_position_int_encode(3584, 1024, -224, 20, 20, 0, 0, 0, 0)),
                 (1.0, mav.global_position_int_encode(3000, lat, lon, 584_000, 0, 0, 0, 0, 0)),
                 (2.0, mav.global_position_int_encode(4000, lat + 900, lon, 584_000, 0, 0, 0, 0,
                                                      0))]:

@@ -34,6 +34,10 @@ from companion.geometry.vec import Vec3
 from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionItem
 
 MAV_AUTOPILOT_INVALID = 8
+#: Until its EKF has an origin ArduPilot reports positions about latitude 0, longitude 0 (its
+#: offsets from a zero origin, a few metres; seen on ArduPlane SITL): reports within 0.01° of
+#: (0°, 0°) are not part of a flight.
+NO_ORIGIN_E7 = 100_000
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,8 +160,8 @@ def read_tlog(path: str | os.PathLike[str]) -> RecordedFlight:
             elif t == "HOME_POSITION":
                 home = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
             elif t == "GLOBAL_POSITION_INT":
-                if m.lat == 0 and m.lon == 0:
-                    continue  # no position yet: ArduPilot reports 0, 0 until its EKF has one
+                if abs(m.lat) < NO_ORIGIN_E7 and abs(m.lon) < NO_ORIGIN_E7:
+                    continue  # no position yet (see NO_ORIGIN_E7)
                 raw_track.append((ts, m.lat * 1e-7, m.lon * 1e-7, m.relative_alt * 1e-3))
                 if home is None and m.relative_alt == 0:
                     home = (m.lat * 1e-7, m.lon * 1e-7, (m.alt - m.relative_alt) * 1e-3)
