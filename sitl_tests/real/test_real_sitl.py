@@ -206,8 +206,8 @@ def fly_synced(run, period_s: float | None) -> dict:
     for w in flown["waypoints"]:
         print(f"  {w['index']}: {w['planned_closest_m']:.2f} / {w['flown_closest_m']:.2f}")
     print(f"  cross-track max {flown['cross_track_m']['max']:.2f} m, "
-          f"RMS {flown['cross_track_m']['rms']:.2f} m; sync expected "
-          f"{doc.get('expected', doc.get('guidance'))}")
+          f"RMS {flown['cross_track_m']['rms']:.2f} m")
+    print(f"  sync said: {doc['guidance']['verdict']}")
     assert [w["index"] for w in flown["waypoints"]] == [w["index"] for w in doc["waypoints"]]
     return flown
 
