@@ -19,10 +19,11 @@ from companion.mission.formats import read_file, read_plan, write_items_json, wr
 from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
 from tests.udp_proxy import LossyUdpProxy
 
-from ..harness import REPO, free_udp_port, run_companion
+from ..harness import REPO, Finished, free_udp_port, run_companion
 from .ardupilot import (
     BOOT_BANNER,
     RTL,
+    ArduPlaneSitl,
     ProxyThread,
     RebootMidUpload,
     Station,
@@ -42,7 +43,7 @@ WITHOUT_INT = {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT:
 FIELDS = ("frame", "command", "param1", "param2", "param3", "param4", "x", "y", "z")
 
 
-def boot(run, **kw) -> tuple[object, Station]:
+def boot(run, **kw) -> tuple[ArduPlaneSitl, Station]:
     sitl = run.add(start_sitl(run.directory, **kw))
     station = Station(sitl.url(1), tlog=run.directory / "station.tlog")
     station.connect()
@@ -225,18 +226,18 @@ def test_sync_and_fly_the_tracking_mission_at_navl1_period_7(run) -> None:
     assert flown["cross_track_m"]["rms"] <= 6.0  # real flight of this sync: 3.3 m
 
 
-def test_reboot_in_the_middle_of_an_upload_ends_with_the_new_mission_verified(run) -> None:
-    """``companion push`` on SERIAL2 (UDP, through a proxy that sends the vehicle
-    MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN after the tenth item of the upload): the real SITL
-    reboots, the upload is started again and ends verified; our client reads it back."""
+def push_through_a_reboot(run, *extra: str) -> tuple[ArduPlaneSitl, Station, Finished]:
+    """``companion push`` of a 43-item circle mission on SERIAL2 (UDP, through a proxy that
+    sends the vehicle MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN after the tenth item of the upload),
+    the vehicle having the Tracking mission; the real SITL reboots. Our client is connected
+    again afterwards (the reboot closed its TCP link)."""
     listen, server = free_udp_port(), free_udp_port()
     with ProxyThread(RebootMidUpload(listen, server)) as proxy:
         sitl, station = boot(run, udp_serial2=listen)
         assert station.upload(read_plan(TRACKING).mission) == 0
-        new = circle_mission()
-        plan = write_plan(MissionSet(new), run.directory / "circle.plan")
+        plan = write_plan(MissionSet(circle_mission()), run.directory / "circle.plan")
         res = companion(run, "push", "push", str(plan), "--connect", f"udpin:127.0.0.1:{server}",
-                        "--state-dir", str(run.directory / "state"))
+                        "--state-dir", str(run.directory / "state"), *extra)
     print(res.stdout, res.stderr)
     assert proxy.proxy.rebooted_at_item is not None, "the upload never reached item 10"
     print(f"reboot sent after item {proxy.proxy.rebooted_at_item} of the upload")
@@ -244,9 +245,24 @@ def test_reboot_in_the_middle_of_an_upload_ends_with_the_new_mission_verified(ru
     station.close()
     station = Station(sitl.url(1))
     station.connect()
+    return sitl, station, res
+
+
+def test_reboot_in_the_middle_of_an_upload_ends_with_the_new_mission_verified(run) -> None:
+    """The upload is started again after the reboot and ends verified."""
+    _, station, res = push_through_a_reboot(run)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "pushed and verified" in res.stdout
-    assert positions(station.download()) == stored_as_sent(new)
+    assert positions(station.download()) == stored_as_sent(circle_mission())
+
+
+def test_reboot_in_the_middle_of_an_upload_without_retries_restores_and_says_so(run) -> None:
+    """With one attempt, the push restores the previous mission, verifies it and says so."""
+    _, station, res = push_through_a_reboot(run, "--attempts", "1")
+    assert res.returncode == 4, res.stdout + res.stderr
+    assert "previous mission back" in res.stderr and "verified against the backup" in \
+        res.stderr, res.stderr
+    assert positions(station.download()) == stored_as_sent(read_plan(TRACKING).mission)
 
 
 def test_sync_over_a_link_losing_30_percent_ends_verified_or_restored(run) -> None:
