@@ -8,11 +8,16 @@ import math
 import sys
 from pathlib import Path as FilePath
 
-from companion.commands.options import add_densify_arguments
+from companion.commands.options import (
+    add_densify_arguments,
+    check_densify_arguments,
+    check_output,
+    check_positive,
+)
 from companion.commands.report import plan_document, plan_summary
 from companion.errors import InputError
 from companion.mission.convert import Home, mission_from_waypoints
-from companion.mission.formats import SUFFIXES, read_file, write_file
+from companion.mission.formats import SUFFIXES, read_mission_file, write_file
 from companion.mission.model import MissionSet
 from companion.mission.obstacle_field import cylinders_from_specs, load_obstacle_field
 from companion.mission.problem import Problem, load_problem
@@ -29,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="plan the smoothed trajectory of a mission or problem file",
                        description="Replace every corner by a flyable transition "
                                    "(Hota & Ghose 2017, Sec. 3.4.1).")
-    p.add_argument("mission", help="problem file (.yaml, see contracts.md) or mission file "
+    p.add_argument("mission", help="problem file (.yaml, see docs/file-formats.md) or mission file "
                                    "(.plan, .waypoints, .json items)")
     p.add_argument("--sensor-range", type=float, metavar="M",
                    help="dγ target in metres (default: the file's sensor_range)")
@@ -68,11 +73,13 @@ def _environment(obstacles: tuple, args: argparse.Namespace) -> Environment:
                          source="argument", field="--safety-margin")
     cylinders = list(cylinders_from_specs(obstacles))
     fences = []
+    names = []
     for path in args.obstacles:
         extra = load_obstacle_field(path)
         cylinders.extend(extra.cylinders)
         fences.extend(extra.fences)
-    return Environment(cylinders, args.safety_margin, fences)
+        names.extend(f"{path}: fences[{i}]" for i in range(len(extra.fences)))
+    return Environment(cylinders, args.safety_margin, fences, fence_names=names)
 
 
 def _sensor_range(args: argparse.Namespace, default: float) -> float:
@@ -89,6 +96,12 @@ def _is_mission_file(path: str) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_densify_arguments(args)
+    check_output(args.output, "-o")
+    check_output(args.plot, "--plot")
+    if not 0 <= args.acceptance_radius <= 255:
+        raise InputError(f"must be whole metres 0–255, got {args.acceptance_radius}",
+                         source="argument", field="--acceptance-radius")
     if _is_mission_file(args.mission):
         return _run_mission(args)
     problem = load_problem(args.mission)
@@ -159,23 +172,29 @@ def _run_mission(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.bank) and 0.0 < args.bank < 89.0):
         raise InputError(f"must be between 0 and 89°, got {args.bank}", source="argument",
                          field="--bank")
-    original = read_file(args.mission)
+    check_positive(args, "airspeed")
+    loaded = read_mission_file(args.mission)
+    original = loaded.missions
     env = _environment((), args)
     vehicle = Vehicle.from_bank(args.airspeed, math.radians(args.bank))
     settings = _settings(args, _sensor_range(args, 40.0), env, vehicle.airspeed_mps,
                          vehicle.max_load_factor)
-    smoothed, result = smooth(original, settings)
+    try:
+        smoothed, result = smooth(original, settings)
+    except InputError as e:
+        raise e.located(args.mission) from None
     doc = smoothed_document(original, result)
     for warning in result.warnings:
         print(f"companion plan: warning: {warning}", file=sys.stderr)
     if args.output:
-        write_file(smoothed, args.output)
+        write_file(smoothed, args.output, like=loaded.template)
     if args.plot:
         from companion.commands.plot import save_plan_plot
 
         save_plan_plot([sr.plan for sr in result.runs], args.plot,
                        title=FilePath(args.mission).name,
-                       environment=environment_for(original, settings))
+                       environment=environment_for(original, settings),
+                       labels=[[f"item {seq}" for seq in sr.run.nav] for sr in result.runs])
     if args.json:
         json.dump(doc, sys.stdout)
         sys.stdout.write("\n")
@@ -183,7 +202,7 @@ def _run_mission(args: argparse.Namespace) -> int:
     print(f"{args.mission}: {doc['original_items']} items → {doc['smoothed_items']} items "
           f"(capacity {settings.capacity}), sensor range {settings.sensor_range_m:g} m")
     if not result.runs:
-        print("no run of three or more plain waypoints to smooth: the mission is unchanged")
+        print("no corner can be smoothed: the mission is unchanged")
     for run_doc, sr in zip(doc["runs"], result.runs):
         first, last = run_doc["items"]
         kinds = ", ".join(tr.kind.value for tr in sr.plan.transitions)
@@ -191,6 +210,10 @@ def _run_mission(args: argparse.Namespace) -> int:
     for w in doc["waypoints"]:
         print(f"    item {w['index']:>4}: {w['kind']:<7} planned closest "
               f"{w['planned_closest_m']:.1f} m")
+    for w in doc["sharp"]:
+        print(f"    item {w['index']:>4}: kept sharp ({w['reason']}; docs/smoothing-rules.md)")
+    if args.plot:
+        print(f"plot written to {args.plot}")
     if args.output:
         print(f"written to {args.output}")
     return 0

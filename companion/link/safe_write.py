@@ -1,6 +1,6 @@
 """Safe writes: never leave a vehicle with a mission nobody meant, and say what it has.
 
-ArduPilot stores uploads in place as items arrive (autopilot-facts.md), so a failed upload can
+ArduPilot stores uploads in place as items arrive (docs/autopilots.md), so a failed upload can
 leave half a mission. :func:`safe_push` therefore, for every list it writes:
 
 0. refuses (:class:`~companion.errors.InputError`, exit 2) a list with an item the vehicle
@@ -136,7 +136,7 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
     stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
     backup = write_items_json(
         backup_set, state / "backups" / f"{label}-{stamp}-{time.time_ns() % 10**9:09d}.json",
-        saved_utc=stamp, lists=[_name(t) for t in types])
+        private=True, saved_utc=stamp, lists=[_name(t) for t in types])
     written: list[MissionType] = []
     stored: dict[str, Mission] = {}
     for t in types:

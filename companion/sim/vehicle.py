@@ -2,7 +2,7 @@
 
 :class:`SimVehicle` is the vehicle without I/O: it is fed pymavlink messages with the sender's
 address and told to advance its clock; it queues the pymavlink messages it sends (to one
-address, or ``None`` for every link). It behaves as ArduPlane SITL does (autopilot-facts.md):
+address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/autopilots.md):
 
 - HEARTBEAT at 1 Hz as ``MAV_TYPE_FIXED_WING`` / ``MAV_AUTOPILOT_ARDUPILOTMEGA`` with ArduPlane's
   custom modes (MANUAL 0, AUTO 10, RTL 11, LOITER 12), armed flag and system status;
@@ -40,13 +40,9 @@ import random
 import socket
 import struct
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-import pymap3d
-
-from companion import link as _link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
 from companion.autopilot.flight_model import AircraftState
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import (
@@ -60,6 +56,7 @@ from companion.autopilot.mission_runner import MissionItem as FlightItem
 from companion.autopilot.storage import Refusal, ardupilot_stored_list
 from companion.errors import InputError, LinkError
 from companion.link import codec
+from companion.mission.convert import Home
 from companion.mission.messages import (
     Ack,
     ClearAll,
@@ -70,7 +67,7 @@ from companion.mission.messages import (
     StatusText,
     WritePartialList,
 )
-from companion.mission.model import GLOBAL_FRAMES, Cmd, Frame, Mission, MissionType
+from companion.mission.model import GLOBAL_FRAMES, Cmd, Mission, MissionType
 from companion.sim.ardupilot_mission import Address, ArduPilotMissionVehicle
 from companion.sim.scenario import Reboot, Scenario
 
@@ -96,7 +93,7 @@ class Mode:
     NAMES = {0: "MANUAL", 10: "AUTO", 11: "RTL", 12: "LOITER"}
 
 
-#: The ArduPlane parameters the vehicle serves, at SITL ``plane`` values (autopilot-facts.md).
+#: The ArduPlane parameters the vehicle serves, at SITL ``plane`` values (docs/autopilots.md).
 DEFAULT_PARAMS: dict[str, float] = {
     "AIRSPEED_CRUISE": 22.0, "AIRSPEED_MIN": 10.0, "AIRSPEED_MAX": 30.0,
     "ROLL_LIMIT_DEG": 65.0, "PTCH_LIM_MAX_DEG": 20.0, "PTCH_LIM_MIN_DEG": -25.0,
@@ -118,23 +115,6 @@ def _f32(v: float) -> float:
     return struct.unpack("<f", struct.pack("<f", v))[0]
 
 
-@dataclass(frozen=True, slots=True)
-class Home:
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
-
-    def enu(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, self.alt_amsl_m, self.lat_deg,
-                                       self.lon_deg, self.alt_amsl_m)
-        return float(e), float(n)
-
-    def geodetic(self, east_m: float, north_m: float) -> tuple[float, float]:
-        lat, lon, _ = pymap3d.enu2geodetic(east_m, north_m, 0.0, self.lat_deg, self.lon_deg,
-                                           self.alt_amsl_m)
-        return float(lat), float(lon)
-
-
 def flight_items(mission: Mission, home: Home) -> tuple[list[FlightItem], dict[int, float]]:
     """The stored mission as :mod:`mission_runner` items, index = seq (home becomes a waypoint
     at home, never flown). Items after the first NAV command the model does not fly (RTL, LAND,
@@ -144,16 +124,14 @@ def flight_items(mission: Mission, home: Home) -> tuple[list[FlightItem], dict[i
     takeoffs: dict[int, float] = {}
     for it in list(mission)[1:]:
         if it.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF):
-            up = it.z - home.alt_amsl_m if it.frame in (Frame.GLOBAL, Frame.GLOBAL_INT) \
-                else it.z
             if it.command == Cmd.NAV_TAKEOFF:
+                up = home.amsl_m(it.z, it.frame) - home.alt_amsl_m
                 takeoffs[it.seq] = up
                 items.append(NavWaypoint((0.0, 0.0, up)))
                 continue
             if it.frame not in GLOBAL_FRAMES:
                 break
-            e, n = home.enu(it.x * 1e-7, it.y * 1e-7)
-            items.append(NavWaypoint((e, n, up), max(0.0, it.param2), max(0.0, it.param3)))
+            items.append(NavWaypoint(home.to_local(it), max(0.0, it.param2), max(0.0, it.param3)))
         elif it.command == Cmd.DO_CHANGE_SPEED:
             items.append(ChangeSpeed(it.param2))
         elif it.command == Cmd.DO_JUMP:
@@ -200,9 +178,10 @@ class SimVehicle:
                 raise InputError(str(stored), field="mission")
             self.mission.lists[MissionType.MISSION][1:] = list(stored)[1:]
         self.rng = random.Random(scenario.seed)
-        self.outbox: list[tuple[Address | None, Any]] = []
+        self.outbox: list[tuple[float, Address | None, Any]] = []  #: (sent at, to, message)
         self.armed = False
         self.mode = Mode.MANUAL
+        self.mode_since_s = 0.0  #: simulated time of the last mode change
         self.flight: AutoFlight | None = None
         self.takeoffs: dict[int, float] = {}
         self.reached_sent = 0
@@ -235,11 +214,15 @@ class SimVehicle:
 
     def send(self, msg: Any, to: Address | None = None) -> None:
         for _ in range(self._copies()):
-            self.outbox.append((to, msg))
+            self.outbox.append((self.now_s, to, msg))
 
-    def take_outbox(self) -> list[tuple[Address | None, Any]]:
+    def take_outbox_timed(self) -> list[tuple[float, Address | None, Any]]:
+        """What the vehicle sent since the last call, with the simulated time of sending."""
         out, self.outbox = self.outbox, []
         return out
+
+    def take_outbox(self) -> list[tuple[Address | None, Any]]:
+        return [(to, msg) for _, to, msg in self.take_outbox_timed()]
 
     def deliver(self, m: Any) -> int:
         """A message arriving from the link: handled 0, 1 or 2 times (faults); the count."""
@@ -378,6 +361,7 @@ class SimVehicle:
         if mode == self.mode:
             return True
         self.mode = mode
+        self.mode_since_s = self.now_s
         self.events.append(f"{self.now_s:.2f} mode {Mode.NAMES[mode]}")
         if self.flight is not None:
             self._fly_mode()
@@ -482,6 +466,7 @@ class SimVehicle:
             if not self._start_auto(state, items, takeoffs, max(1, self.mission.current_seq)):
                 self._status("Mission complete, changing mode to RTL")
                 self.mode = Mode.RTL
+                self.mode_since_s = self.now_s
                 self.flight = self._loiter_flight(state, home=True)
         else:
             self.flight = self._loiter_flight(state, home=self.mode == Mode.RTL)
@@ -527,6 +512,7 @@ class SimVehicle:
         if f.completed:
             self._status("Mission complete, changing mode to RTL")
             self.mode = Mode.RTL
+            self.mode_since_s = self.now_s
             self.flight = self._loiter_flight(f.state, home=True)
 
     # --- time -----------------------------------------------------------------------------------
@@ -537,6 +523,7 @@ class SimVehicle:
         self.mission.reboot(self.down_until)
         self.armed = False
         self.mode = Mode.MANUAL
+        self.mode_since_s = self.now_s
         self.flight = None
         self.takeoffs = {}
 
@@ -622,7 +609,7 @@ class SimVehicle:
         if name == "ADSB_VEHICLE":
             return [self._adsb(i) for i in self.scenario.traffic if i.active(self.now_s)]
         state, (e, n, u) = self.position()
-        lat, lon = self.home.geodetic(e, n)
+        lat, lon, alt_amsl_m = self.home.frame.to_geodetic((e, n, u))
         ms = self.time_boot_ms()
         if state is None:
             ve = vn = vu = 0.0
@@ -639,7 +626,7 @@ class SimVehicle:
         if name == "GLOBAL_POSITION_INT":
             return [self._enc.global_position_int_encode(
                 ms, round(lat * 1e7), round(lon * 1e7),
-                round((self.home.alt_amsl_m + u) * 1000.0), round(u * 1000.0),
+                round(alt_amsl_m * 1000.0), round((alt_amsl_m - self.home.alt_amsl_m) * 1000.0),
                 round(vn * 100.0), round(ve * 100.0), round(-vu * 100.0),
                 round(hdg_deg * 100.0) % 36000)]
         if name == "ATTITUDE":
@@ -647,18 +634,17 @@ class SimVehicle:
                                               0.0, 0.0, 0.0)]
         return [self._enc.vfr_hud_encode(eas, math.hypot(ve, vn), round(hdg_deg) % 360,
                                          50 if state is not None else 0,
-                                         self.home.alt_amsl_m + u, vu)]
+                                         alt_amsl_m, vu)]
 
     def _adsb(self, intruder: Any) -> Any:
-        e, n, u = intruder.position(self.now_s)
-        lat, lon = self.home.geodetic(e, n)
+        lat, lon, alt_amsl_m = self.home.frame.to_geodetic(intruder.position(self.now_s))
         ve, vn, vu = intruder.velocity
         flags = (mavlink.ADSB_FLAGS_VALID_COORDS | mavlink.ADSB_FLAGS_VALID_ALTITUDE
                  | mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
                  | mavlink.ADSB_FLAGS_VALID_CALLSIGN)
         return self._enc.adsb_vehicle_encode(
             intruder.icao, round(lat * 1e7), round(lon * 1e7),
-            mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC, round((self.home.alt_amsl_m + u) * 1000.0),
+            mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC, round(alt_amsl_m * 1000.0),
             round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0) % 36000,
             round(math.hypot(ve, vn) * 100.0), round(vu * 100.0), intruder.callsign.encode(),
             mavlink.ADSB_EMITTER_TYPE_LIGHT, 1, flags, 1200)
@@ -675,6 +661,23 @@ class TlogWriter:
         buf = msg.get_msgbuf()
         if buf:
             self.fh.write(struct.pack(">Q", TLOG_EPOCH_US + round(t_s * 1e6)) + bytes(buf))
+
+
+def claim_udp_port(url: str) -> None:
+    """Refuse a ``udpin:HOST:PORT`` that something else has bound already. pymavlink binds
+    with SO_REUSEADDR, so a second vehicle on the same port would start silently and the two
+    would steal each other's packets; a bind without it fails if the port is taken."""
+    kind, _, rest = url.partition(":")
+    host, _, port = rest.rpartition(":")
+    if kind != "udpin" or not port.isdigit():
+        return
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind((host or "0.0.0.0", int(port)))
+        except OSError as e:
+            raise LinkError(f"cannot serve {url}: {e.strerror} (another companion sim or a "
+                            "ground station is bound to it; pick another port with "
+                            "--connect)") from None
 
 
 class VehicleServer:
@@ -702,6 +705,7 @@ class VehicleServer:
         self._fds: dict[int, int] = {}
         self._tlog: TlogWriter | None = None
         self._stack = contextlib.AsyncExitStack()
+        self._held = False
 
     async def __aenter__(self) -> VehicleServer:
         from pymavlink import mavutil
@@ -711,6 +715,7 @@ class VehicleServer:
                 fh = self._stack.enter_context(open(self.tlog_path, "wb"))  # noqa: SIM115
                 self._tlog = TlogWriter(fh)
             for url in self.urls:
+                claim_udp_port(url)
                 try:
                     conn = mavutil.mavlink_connection(url, source_system=SYSTEM_ID,
                                                       source_component=COMPONENT_ID,
@@ -782,13 +787,26 @@ class VehicleServer:
 
     def _flush(self) -> None:
         v = self.vehicle
-        for to, msg in v.take_outbox():
+        for t_s, to, msg in v.take_outbox_timed():
             conns = self._conns if to is None or to not in self._routes else [self._routes[to]]
             for conn in conns:
                 with contextlib.suppress(OSError):
                     conn.mav.send(msg)
-            if self._tlog is not None:
-                self._tlog.write(v.now_s, msg)
+            if self._tlog is not None:  # stamped when sent, not when the loop got to it
+                self._tlog.write(t_s, msg)
+
+    def hold(self, until_s: float | None = None) -> None:
+        """Stop the simulated clock (the vehicle still answers what it receives), first
+        running it on to ``until_s`` if given: a flight started from a held clock at a fixed
+        simulated time is the same flight whatever the wall clock did before."""
+        self._held = True
+        if until_s is not None:
+            self.vehicle.advance_to(until_s)
+            self._flush()
+
+    def release(self) -> None:
+        """Let the simulated clock run with the wall clock again."""
+        self._held = False
 
     async def run(self, stop: asyncio.Event,
                   on_tick: Callable[[SimVehicle], None] | None = None) -> None:
@@ -798,6 +816,8 @@ class VehicleServer:
         v = self.vehicle
         wall0, sim0 = loop.time(), v.now_s
         while not stop.is_set():
+            if self._held:  # the clock stands; messages are still answered
+                wall0, sim0 = loop.time(), v.now_s
             target = sim0 + (loop.time() - wall0) * self.speedup
             if target - v.now_s > 1.0:  # behind (a slow machine): do not try to catch up
                 wall0 += (target - v.now_s - 1.0) / self.speedup
