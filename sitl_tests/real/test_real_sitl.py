@@ -12,9 +12,13 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
+import numpy as np
 import pytest
 
+from companion.geometry.tracking import as_pieces, crosstrack_m
+from companion.link.flight_log import nav_points, nearest_item_seq, read_tlog
 from companion.mission.formats import read_file, read_plan, write_items_json, write_plan
 from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
 from tests.udp_proxy import LossyUdpProxy
@@ -36,6 +40,7 @@ pytestmark = pytest.mark.skipif(
     reason="ARDUPILOT_SITL is not set (the path of an arduplane SITL binary; docs/real-sitl.md)")
 
 TRACKING = REPO / "missions" / "demo.plan"  # the Tracking mission of the real flights
+W1_SEQ, W6_SEQ = 3, 8  # its w1 and w6 (after home, takeoff and the lead-in)
 STORAGE = REPO / "tests" / "data" / "ardupilot-storage.json"
 #: The frame ArduPlane hands back for an ``_INT`` frame (seen on SITL; autopilot-facts.md).
 WITHOUT_INT = {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT:
@@ -206,11 +211,30 @@ def fly_synced(run, period_s: float | None) -> dict:
     print(f"NAVL1_PERIOD {period_s or 'default'}: corner planned / flown m")
     for w in flown["waypoints"]:
         print(f"  {w['index']}: {w['planned_closest_m']:.2f} / {w['flown_closest_m']:.2f}")
-    print(f"  cross-track max {flown['cross_track_m']['max']:.2f} m, "
+    print(f"  cross-track (replay's window) max {flown['cross_track_m']['max']:.2f} m, "
           f"RMS {flown['cross_track_m']['rms']:.2f} m")
+    flown["tracking_m"] = tracking_crosstrack(run.directory / "station.tlog", doc)
+    print(f"  cross-track w1 to w6 max {flown['tracking_m']['max']:.2f} m, "
+          f"RMS {flown['tracking_m']['rms']:.2f} m")
     print(f"  sync said: {doc['guidance']['verdict']}")
     assert [w["index"] for w in flown["waypoints"]] == [w["index"] for w in doc["waypoints"]]
     return flown
+
+
+def tracking_crosstrack(tlog: Path, doc: dict) -> dict[str, float]:
+    """Cross-track (horizontal) against sync's planned pieces of the flown stretch from reaching
+    the uploaded point standing for w1 to reaching the one for w6: the comparison of the real
+    Tracking flights (``replay``'s own window may start earlier, at the run's first point,
+    where the plane arrives from its takeoff). With the project's flight-log and tracking
+    code."""
+    flight = read_tlog(tlog)
+    corners = dict(nav_points(flight, flight.missions[0].mission))  # the original, by seq
+    a, b = (nearest_item_seq(flight, flight.mission, corners[s]) for s in (W1_SEQ, W6_SEQ))
+    assert a is not None and b is not None
+    span = flight.between(a, b)
+    assert span is not None, f"items {a} and {b} were not both reached"
+    xt = crosstrack_m(flight.track[span[0]:span[1] + 1], as_pieces(doc["path"]))
+    return {"max": float(xt.max()), "rms": float(np.sqrt(np.mean(xt * xt)))}
 
 
 def test_sync_and_fly_the_tracking_mission_at_the_defaults(run) -> None:
@@ -223,7 +247,7 @@ def test_sync_and_fly_the_tracking_mission_at_navl1_period_7(run) -> None:
     flown = fly_synced(run, 7.0)
     for w in flown["waypoints"]:
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
-    assert flown["cross_track_m"]["rms"] <= 6.0  # real flight of this sync: 3.3 m
+    assert flown["tracking_m"]["rms"] <= 6.0  # real flights of this sync: 3.3–3.6 m
 
 
 def push_through_a_reboot(run, *extra: str) -> tuple[ArduPlaneSitl, Station, Finished]:
