@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,7 @@ from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
 from tests.udp_proxy import LossyUdpProxy
 
 from ..harness import REPO, Finished, free_udp_port, run_companion
+from ..test_faults import circle_mission as faults_circle
 from .ardupilot import (
     BOOT_BANNER,
     RTL,
@@ -319,6 +321,7 @@ def test_sync_over_a_link_losing_30_percent_ends_verified_or_restored(run) -> No
 
 
 def circle_mission(points: int = 40) -> Mission:
-    from ..test_faults import circle_mission as circle
-
-    return circle(points)
+    """The fault tests' circle (takeoff, 40 waypoints 400 m about home, RTL) at 150 m exactly,
+    so that the vehicle keeps every altitude as sent (:func:`stored_as_sent`)."""
+    return Mission(tuple(replace(it, z=150.0) if it.command == Cmd.NAV_WAYPOINT and it.seq > 0
+                         else it for it in faults_circle(points)))
