@@ -234,10 +234,6 @@ class Station(Observer):
             self.poll(1.0, lambda o: False)
         assert self.command(MAV_CMD_DO_SET_MODE, 1.0, AUTO) == 0, "AUTO refused"
 
-    def reboot(self) -> None:
-        self.conn.mav.command_long_send(1, 1, MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 0,
-                                        1, 0, 0, 0, 0, 0, 0)
-
 
 class ProxyThread:
     """A :class:`~tests.udp_proxy.LossyUdpProxy` running on its own event loop in a thread,
