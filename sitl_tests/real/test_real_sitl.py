@@ -220,6 +220,7 @@ def fly_synced(run, period_s: float | None) -> dict:
           f"RMS {flown['tracking_m']['rms']:.2f} m")
     print(f"  sync said: {doc['guidance']['verdict']}")
     assert [w["index"] for w in flown["waypoints"]] == [w["index"] for w in doc["waypoints"]]
+    flown["sync"] = doc
     return flown
 
 
@@ -239,17 +240,35 @@ def tracking_crosstrack(tlog: Path, doc: dict) -> dict[str, float]:
     return {"max": float(xt.max()), "rms": float(np.sqrt(np.mean(xt * xt)))}
 
 
+def forecast_misses(flown: dict) -> list[str]:
+    """Where sync's forecast (the items flown by companion's ArduPlane models) misses the real
+    flight by more than issue 8 allows the simulator: 3 m per corner, 20 % in cross-track RMS
+    (over replay's window, the forecast's own: from the first corner to the path's end)."""
+    doc = flown["sync"]
+    predicted = {w["index"]: w["predicted_closest_m"] for w in doc["waypoints"]}
+    out = [f"corner {w['index']}: forecast {predicted[w['index']]:.2f} m, flown "
+           f"{w['flown_closest_m']:.2f} m" for w in flown["waypoints"]
+           if abs(w["flown_closest_m"] - predicted[w["index"]]) > 3.0]
+    rms, real = doc["predicted_cross_track_m"]["rms"], flown["cross_track_m"]["rms"]
+    print(f"  sync's forecast: {doc['prediction']['verdict']}; real RMS {real:.2f} m")
+    if abs(rms - real) > 0.2 * real:
+        out.append(f"cross-track RMS: forecast {rms:.2f} m, flown {real:.2f} m")
+    return out
+
+
 def test_sync_and_fly_the_tracking_mission_at_the_defaults(run) -> None:
     flown = fly_synced(run, None)
     for w in flown["waypoints"]:  # real flights of this sync: worst corner 3.0 m
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
+    assert not forecast_misses(flown), forecast_misses(flown)
 
 
 def test_sync_and_fly_the_tracking_mission_at_navl1_period_7(run) -> None:
     flown = fly_synced(run, 7.0)
     for w in flown["waypoints"]:
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
-    assert flown["tracking_m"]["rms"] <= 6.0  # real flights of this sync: 3.3–3.6 m
+    assert flown["tracking_m"]["rms"] <= 6.0  # real flights of this sync: 2.8–3.6 m
+    assert not forecast_misses(flown), forecast_misses(flown)
 
 
 def push_through_a_reboot(run, *extra: str) -> tuple[ArduPlaneSitl, Station, Finished]:
