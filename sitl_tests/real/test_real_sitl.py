@@ -260,7 +260,8 @@ def test_sync_and_fly_the_tracking_mission_at_the_defaults(run) -> None:
     flown = fly_synced(run, None)
     for w in flown["waypoints"]:  # real flights of this sync: worst corner 3.0 m
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
-    assert not forecast_misses(flown), forecast_misses(flown)
+    misses = forecast_misses(flown)
+    assert not misses, misses
 
 
 def test_sync_and_fly_the_tracking_mission_at_navl1_period_7(run) -> None:
@@ -268,7 +269,8 @@ def test_sync_and_fly_the_tracking_mission_at_navl1_period_7(run) -> None:
     for w in flown["waypoints"]:
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 5.0, w
     assert flown["tracking_m"]["rms"] <= 6.0  # real flights of this sync: 2.8–3.6 m
-    assert not forecast_misses(flown), forecast_misses(flown)
+    misses = forecast_misses(flown)
+    assert not misses, misses
 
 
 def push_through_a_reboot(run, *extra: str) -> tuple[ArduPlaneSitl, Station, Finished]:
