@@ -23,6 +23,7 @@ from pymavlink import mavutil
 from companion.errors import InputError, LinkError
 from companion.link import codec
 from companion.link.reader import Reader, cancel_and_wait
+from companion.link.signing import setup_signing
 from companion.mission.messages import Message
 from companion.mission.protocol import Event, Outcome, Progress, Send, Timeouts, Transfer, Work
 
@@ -77,7 +78,7 @@ class MavlinkLink:
         except Exception as e:  # pymavlink raises bare OSErrors, serial errors, ValueErrors
             raise LinkError(f"cannot open {self.url}: {e}") from e
         if self.key is not None:
-            self._conn.setup_signing(self.key, sign_outgoing=True)
+            setup_signing(self._conn, self.key)
         if getattr(self._conn, "fd", None) is None:
             self._conn.close()
             raise InputError(f"connection {self.url!r} has no pollable file descriptor",

@@ -16,6 +16,7 @@ from pymavlink import mavutil
 
 from companion.link import codec
 from companion.link.reader import Reader, cancel_and_wait
+from companion.link.signing import setup_signing
 from companion.sim.ardupilot_mission import ArduPilotMissionVehicle, Outgoing
 
 MAV_TYPE_FIXED_WING = 1
@@ -40,7 +41,7 @@ class VehicleServer:
         self._conn: Any = mavutil.mavlink_connection(self.url, source_system=self.system,
                                                      source_component=1)
         if self.key is not None:  # sign what we send, drop what is not signed with our key
-            self._conn.setup_signing(self.key, sign_outgoing=True)
+            setup_signing(self._conn, self.key)
         self._loop = asyncio.get_running_loop()
         self.vehicle.booted_at_s = self._loop.time()
         self._reader = Reader(self._conn, self._on_message)
