@@ -9,7 +9,7 @@ from companion.sim.process import add_arguments, serve
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sim", help="run a simulated ArduPlane on MAVLink (loopback UDP/TCP)",
+    p = sub.add_parser("sim", help="run a simulated ArduPlane on MAVLink (UDP/TCP, serial)",
                        description="A simulated fixed-wing ArduPilot vehicle: heartbeat, "
                                    "mission protocol, parameters, arming, AUTO/RTL/LOITER, "
                                    "telemetry, on a clock --speedup times faster than real "

@@ -29,6 +29,17 @@ def add_link_arguments(p: argparse.ArgumentParser) -> None:
                         "environment variable")
 
 
+def signing_key_from_env(var: str | None) -> bytes | None:
+    """The signing key of ``--signing-passphrase-env VAR`` (None without the option)."""
+    if not var:
+        return None
+    passphrase = os.environ.get(var)
+    if not passphrase:
+        raise InputError(f"environment variable {var} is not set", source="argument",
+                         field="--signing-passphrase-env")
+    return signing_key(passphrase)
+
+
 def dialect_of(vehicle: VehicleInfo) -> Dialect:
     return Dialect.ARDUPILOT if vehicle.is_ardupilot else Dialect.EXACT
 
@@ -36,13 +47,7 @@ def dialect_of(vehicle: VehicleInfo) -> Dialect:
 @asynccontextmanager
 async def open_vehicle(args: argparse.Namespace) -> AsyncIterator[tuple[MavlinkLink,
                                                                          VehicleInfo]]:
-    key = None
-    if args.signing_passphrase_env:
-        passphrase = os.environ.get(args.signing_passphrase_env)
-        if not passphrase:
-            raise InputError(f"environment variable {args.signing_passphrase_env} is not set",
-                             source="argument", field="--signing-passphrase-env")
-        key = signing_key(passphrase)
+    key = signing_key_from_env(args.signing_passphrase_env)
     if not 1 <= args.source_system <= 255:
         raise InputError("must be 1..255", source="argument", field="--source-system")
     if args.attempts < 1:

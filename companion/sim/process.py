@@ -1,7 +1,8 @@
 """The simulated vehicle as a process: ``python -m companion.sim`` or ``companion sim``.
 
     python -m companion.sim --connect udpin:127.0.0.1:14550 --speedup 10 \\
-        [--connect tcpin:127.0.0.1:5760] [--scenario FILE.yaml] [--tlog FILE.tlog] [--rate HZ]
+        [--connect tcpin:127.0.0.1:5760] [--connect /dev/ttyUSB0,57600] [--scenario FILE.yaml]
+        [--tlog FILE.tlog] [--rate HZ] [--signing-passphrase-env VAR]
 
 SIGTERM or SIGINT stops it; on the way out it prints what happened (reboots, mode changes,
 status texts) and closes its links and tlog in reverse order of opening.
@@ -16,6 +17,7 @@ import signal
 import sys
 
 from companion.errors import CompanionError
+from companion.link.session import signing_key_from_env
 from companion.sim.scenario import Scenario, load_scenario
 from companion.sim.vehicle import SimVehicle, VehicleServer
 
@@ -23,7 +25,8 @@ from companion.sim.vehicle import SimVehicle, VehicleServer
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", action="append", metavar="URL",
                    help="pymavlink connection to serve (repeatable): udpin:HOST:PORT, "
-                        "udpout:HOST:PORT, tcpin:HOST:PORT (default udpin:127.0.0.1:14550)")
+                        "udpout:HOST:PORT, tcpin:HOST:PORT, a serial device DEVICE,BAUD "
+                        "(default udpin:127.0.0.1:14550)")
     p.add_argument("--speedup", type=float, default=1.0,
                    help="simulated seconds per wall-clock second (default 1)")
     p.add_argument("--scenario", metavar="FILE.yaml", help="faults and traffic to script")
@@ -32,9 +35,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="GLOBAL_POSITION_INT/ATTITUDE/VFR_HUD rate, simulated Hz (default 10)")
     p.add_argument("--max-sim-s", type=float, metavar="S",
                    help="stop after this much simulated time")
+    p.add_argument("--signing-passphrase-env", metavar="VAR",
+                   help="require MAVLink 2 signing with the key derived from the passphrase "
+                        "in this environment variable (as companion's own option)")
 
 
 async def serve(args: argparse.Namespace) -> int:
+    key = signing_key_from_env(args.signing_passphrase_env)
     scenario = load_scenario(args.scenario) if args.scenario else Scenario()
     vehicle = SimVehicle(scenario, telemetry_hz=args.rate)
     stop = asyncio.Event()
@@ -44,7 +51,7 @@ async def serve(args: argparse.Namespace) -> int:
     try:
         urls = args.connect or ["udpin:127.0.0.1:14550"]
         async with VehicleServer(vehicle, urls, speedup=args.speedup, tlog=args.tlog,
-                                 max_sim_s=args.max_sim_s) as server:
+                                 max_sim_s=args.max_sim_s, key=key) as server:
             print(f"vehicle: serving {', '.join(urls)} at speedup {args.speedup:g}", flush=True)
             await server.run(stop)
     finally:

@@ -56,6 +56,7 @@ from companion.autopilot.mission_runner import MissionItem as FlightItem
 from companion.autopilot.storage import Refusal, ardupilot_stored_list
 from companion.errors import InputError, LinkError
 from companion.link import codec
+from companion.link.signing import setup_signing
 from companion.mission.convert import Home
 from companion.mission.messages import (
     Ack,
@@ -689,7 +690,7 @@ class VehicleServer:
 
     def __init__(self, vehicle: SimVehicle, urls: Sequence[str], *, speedup: float = 1.0,
                  tlog: str | Path | None = None, tick_s: float = 0.005,
-                 max_sim_s: float | None = None):
+                 max_sim_s: float | None = None, key: bytes | None = None):
         if not urls:
             raise InputError("give at least one connection", field="--connect")
         if not (math.isfinite(speedup) and speedup > 0.0):
@@ -700,6 +701,7 @@ class VehicleServer:
         self.tlog_path = tlog
         self.tick_s = tick_s
         self.max_sim_s = max_sim_s
+        self.key = key  #: MAVLink 2 signing key: sign what we send, accept only what it signed
         self._conns: list[Any] = []
         self._routes: dict[Address, Any] = {}
         self._fds: dict[int, int] = {}
@@ -723,6 +725,8 @@ class VehicleServer:
                 except Exception as e:  # pymavlink raises bare OSErrors and ValueErrors
                     raise LinkError(f"cannot open {url}: {e}") from e
                 self._stack.callback(conn.close)
+                if self.key is not None:
+                    setup_signing(conn, self.key)
                 self._conns.append(conn)
                 if getattr(conn, "fd", None) is not None:
                     self._watch(conn)
