@@ -16,7 +16,7 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/au
   (512) for HOME_POSITION and AUTOPILOT_VERSION; the SET_MODE message;
 - flight: arming in AUTO launches the aircraft from home at cruise airspeed facing the first
   waypoint (a hand launch), NAV_TAKEOFF climbs straight ahead until within 2 m of its altitude,
-  NAV_WAYPOINT / DO_CHANGE_SPEED / DO_JUMP are flown by
+  NAV_WAYPOINT / NAV_LOITER_TURNS / DO_CHANGE_SPEED / DO_JUMP are flown by
   :class:`~companion.autopilot.mission_runner.AutoFlight`; the end of the mission (or any other NAV
   command) switches to RTL: home at ``ALT_HOLD_RTL``, then a loiter of ``WP_LOITER_RAD``;
   LOITER circles where the aircraft is. An upload accepted in AUTO replaces the live mission and
@@ -45,14 +45,10 @@ from typing import IO, Any
 
 from companion.autopilot.flight_model import AircraftState
 from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import (
-    AutoFlight,
-    ChangeSpeed,
-    Jump,
-    NavWaypoint,
-    OtherCommand,
-)
+from companion.autopilot.mission_runner import AutoFlight, Jump, NavWaypoint
 from companion.autopilot.mission_runner import MissionItem as FlightItem
+from companion.autopilot.parameters import SITL_PLANE
+from companion.autopilot.predict import flight_items, launch, place_takeoffs, takeoff_done
 from companion.autopilot.storage import Refusal, ardupilot_stored_list
 from companion.errors import InputError, LinkError
 from companion.link import codec
@@ -68,7 +64,7 @@ from companion.mission.messages import (
     StatusText,
     WritePartialList,
 )
-from companion.mission.model import GLOBAL_FRAMES, Cmd, Mission, MissionType
+from companion.mission.model import MissionType
 from companion.sim.ardupilot_mission import Address, ArduPilotMissionVehicle
 from companion.sim.scenario import Reboot, Scenario
 
@@ -96,13 +92,7 @@ class Mode:
 
 #: The ArduPlane parameters the vehicle serves, at SITL ``plane`` values (docs/autopilots.md).
 DEFAULT_PARAMS: dict[str, float] = {
-    "AIRSPEED_CRUISE": 22.0, "AIRSPEED_MIN": 10.0, "AIRSPEED_MAX": 30.0,
-    "ROLL_LIMIT_DEG": 65.0, "PTCH_LIM_MAX_DEG": 20.0, "PTCH_LIM_MIN_DEG": -25.0,
-    "NAVL1_PERIOD": 15.0, "NAVL1_DAMPING": 0.75, "NAVL1_XTRACK_I": 0.02,
-    "WP_RADIUS": 50.0, "WP_MAX_RADIUS": 0.0, "WP_LOITER_RAD": 60.0, "ALT_HOLD_RTL": 10000.0,
-    "TECS_CLMB_MAX": 5.0, "TECS_SINK_MAX": 5.0, "TECS_TIME_CONST": 5.0,
-    "GLIDE_SLOPE_MIN": 15.0, "GLIDE_SLOPE_THR": 5.0, "BRD_SD_MISSION": 0.0,
-    "SYSID_THISMAV": 1.0, "Q_ENABLE": 0.0,
+    **SITL_PLANE, "BRD_SD_MISSION": 0.0, "SYSID_THISMAV": 1.0, "Q_ENABLE": 0.0,
 }
 
 _TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD")
@@ -116,32 +106,6 @@ def _f32(v: float) -> float:
     return struct.unpack("<f", struct.pack("<f", v))[0]
 
 
-def flight_items(mission: Mission, home: Home) -> tuple[list[FlightItem], dict[int, float]]:
-    """The stored mission as :mod:`mission_runner` items, index = seq (home becomes a waypoint
-    at home, never flown). Items after the first NAV command the model does not fly (RTL, LAND,
-    LOITER_*) are left out: reaching that command ends the mission. Returns the items and the
-    NAV_TAKEOFF seqs with their altitudes (their positions are set at launch)."""
-    items: list[FlightItem] = [NavWaypoint((0.0, 0.0, 0.0))]
-    takeoffs: dict[int, float] = {}
-    for it in list(mission)[1:]:
-        if it.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF):
-            if it.command == Cmd.NAV_TAKEOFF:
-                up = home.amsl_m(it.z, it.frame) - home.alt_amsl_m
-                takeoffs[it.seq] = up
-                items.append(NavWaypoint((0.0, 0.0, up)))
-                continue
-            if it.frame not in GLOBAL_FRAMES:
-                break
-            items.append(NavWaypoint(home.to_local(it), max(0.0, it.param2), max(0.0, it.param3)))
-        elif it.command == Cmd.DO_CHANGE_SPEED:
-            items.append(ChangeSpeed(it.param2))
-        elif it.command == Cmd.DO_JUMP:
-            items.append(Jump(min(int(it.param1), len(mission) - 1), int(it.param2)))
-        elif it.command < 95:  # another NAV command: the model stops here
-            break
-        else:
-            items.append(OtherCommand(it.command))
-    return items, takeoffs
 
 
 def loiter_items(center: tuple[float, float], radius_m: float, up_m: float,
@@ -406,13 +370,9 @@ class SimVehicle:
     def _maybe_launch(self) -> None:
         if not self.armed or self.flight is not None or self.mode == Mode.MANUAL:
             return
-        items, takeoffs = flight_items(self.mission.stored(), self.home)
+        items, takeoffs = self._flight_items()
         first = self.mission.current_seq if self.mission.current_seq > 0 else 1
-        target = next((it for it in items[first:] if isinstance(it, NavWaypoint)
-                       and it.position[:2] != (0.0, 0.0)), None)
-        heading = 0.0 if target is None else math.atan2(target.position[0], target.position[1])
-        start = AircraftState(self.now_s, 0.0, 0.0, 0.0, heading,
-                              float(self.params["AIRSPEED_CRUISE"]))
+        start = launch(items, first, self.now_s, self.flight_params())
         self._status("Throttle armed: launching")
         if self.mode == Mode.AUTO:
             if not self._start_auto(start, items, takeoffs, first):
@@ -420,16 +380,12 @@ class SimVehicle:
         else:  # RTL or LOITER from the ground: climb to the RTL altitude over home
             self.flight = self._loiter_flight(start, home=True)
 
+    def _flight_items(self) -> tuple[list[FlightItem], dict[int, float]]:
+        return flight_items(self.mission.stored(), self.home)
+
     def _place_takeoffs(self, items: list[FlightItem], takeoffs: dict[int, float],
                         state: AircraftState) -> list[FlightItem]:
-        """NAV_TAKEOFF points straight ahead of the launch, far enough to climb there."""
-        climb = max(1.0, float(self.params["TECS_CLMB_MAX"]))
-        out = list(items)
-        for seq, up in takeoffs.items():
-            d = max(300.0, 1.5 * abs(up) / climb * float(self.params["AIRSPEED_CRUISE"]))
-            out[seq] = NavWaypoint((state.east_m + d * math.sin(state.heading_rad),
-                                    state.north_m + d * math.cos(state.heading_rad), up))
-        return out
+        return place_takeoffs(items, takeoffs, state, self.flight_params())
 
     def _start_auto(self, state: AircraftState, items: list[FlightItem],
                     takeoffs: dict[int, float], first: int) -> bool:
@@ -463,7 +419,7 @@ class SimVehicle:
         assert self.flight is not None
         state = self.flight.state
         if self.mode == Mode.AUTO:
-            items, takeoffs = flight_items(self.mission.stored(), self.home)
+            items, takeoffs = self._flight_items()
             if not self._start_auto(state, items, takeoffs, max(1, self.mission.current_seq)):
                 self._status("Mission complete, changing mode to RTL")
                 self.mode = Mode.RTL
@@ -475,7 +431,7 @@ class SimVehicle:
     def _mission_changed(self) -> None:
         if self.flight is None or self.mode != Mode.AUTO:
             return
-        items, takeoffs = flight_items(self.mission.stored(), self.home)
+        items, takeoffs = self._flight_items()
         current = self.flight.current
         if current >= len(items) or not self.flight.replace_items(
                 self._place_takeoffs(items, takeoffs, self.flight.state)):
@@ -497,10 +453,10 @@ class SimVehicle:
         assert f is not None
         if self.mode != Mode.AUTO:
             return
-        up = self.takeoffs.get(f.current_seq)
-        if up is not None and f.state.up_m >= up - 2.0:
-            self.send(self._enc.mission_item_reached_encode(f.current_seq))
-            self.takeoffs = {k: v for k, v in self.takeoffs.items() if k != f.current_seq}
+        done = takeoff_done(f, self.takeoffs)
+        if done is not None:
+            self.send(self._enc.mission_item_reached_encode(done))
+            self.takeoffs = {k: v for k, v in self.takeoffs.items() if k != done}
             if not f.set_current(f.current + 1):
                 f.completed = True
         while self.reached_sent < len(f.reached):
