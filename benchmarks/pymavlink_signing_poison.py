@@ -27,8 +27,11 @@ TICKS_PER_S = 100_000  # MAVLink 2 signing timestamps: 10 µs since 2015-01-01
 NOW = 370_000_000 * TICKS_PER_S // 1000  # any plausible "now"
 
 
-def signer(key: bytes, timestamp: int, system: int = 1, link_id: int = 0) -> mavlink.MAVLink:
-    mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=1)
+def signer(key: bytes, timestamp: int, system: int = 1, component: int = 1,
+           link_id: int = 0) -> mavlink.MAVLink:
+    """A MAVLink 2 encoder that signs as (``link_id``, ``system``, ``component``) with ``key``,
+    its timestamp (10 µs since 2015-01-01) starting at ``timestamp``."""
+    mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
     mav.signing.secret_key = key
     mav.signing.sign_outgoing = True
     mav.signing.link_id = link_id
@@ -51,7 +54,7 @@ def genuine_accepted_after_forgery(guarded: bool) -> tuple[bool, int]:
     key = hashlib.sha256(b"the vehicle's passphrase").digest()
     vehicle = signer(key, NOW)
     forger = signer(hashlib.sha256(b"a guess").digest(), NOW + 365 * 86400 * TICKS_PER_S)
-    gcs = signer(key, NOW, system=255)
+    gcs = signer(key, NOW, system=255, component=190, link_id=1)
     if guarded:
         guard_replay_window(gcs)
     assert accepted(gcs, heartbeat(vehicle)), "the genuine stream is set up"

@@ -8,8 +8,13 @@ import asyncio
 import socket
 
 import pytest
-from pymavlink.dialects.v20 import common as mavlink
 
+from benchmarks.pymavlink_signing_poison import (
+    accepted,
+    genuine_accepted_after_forgery,
+    heartbeat,
+    signer,
+)
 from companion.link import signing
 from companion.link.connection import MavlinkLink, signing_key
 from companion.link.signing import guard_replay_window, signature_matches
@@ -25,30 +30,8 @@ TICKS_PER_S = 100_000  # signing timestamps are in 10 µs
 YEAR = 365 * 86400 * TICKS_PER_S
 
 
-def _signer(key: bytes, timestamp: int, system: int, component: int,
-            link_id: int) -> mavlink.MAVLink:
-    mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
-    mav.signing.secret_key = key
-    mav.signing.sign_outgoing = True
-    mav.signing.link_id = link_id
-    mav.signing.timestamp = timestamp
-    return mav
-
-
-def _heartbeat(mav: mavlink.MAVLink) -> bytes:
-    return bytes(mav.heartbeat_encode(1, 3, 0, 0, 4).pack(mav))
-
-
-def _accepted(receiver: mavlink.MAVLink, packet: bytes) -> bool:
-    try:
-        receiver.decode(bytearray(packet))
-    except mavlink.MAVError:
-        return False
-    return True
-
-
 def test_signature_matches_only_the_key_and_the_bytes_it_signed() -> None:
-    packet = _heartbeat(_signer(KEY, 10**12, 1, 1, 0))
+    packet = heartbeat(signer(KEY, 10**12, 1, 1, 0))
     assert signature_matches(KEY, packet)
     assert not signature_matches(WRONG, packet)
     tampered = bytearray(packet)
@@ -58,22 +41,18 @@ def test_signature_matches_only_the_key_and_the_bytes_it_signed() -> None:
 
 
 @pytest.mark.parametrize("guarded", [False, True])
-def test_a_forged_future_timestamp_and_the_genuine_stream(guarded: bool) -> None:
-    now = 370 * 86400 * TICKS_PER_S * 10
-    vehicle = _signer(KEY, now, 1, 1, 0)
-    forger = _signer(WRONG, now + YEAR, 1, 1, 0)
-    gcs = _signer(KEY, now, 255, 190, 1)
-    if guarded:
-        guard_replay_window(gcs)
-    assert _accepted(gcs, _heartbeat(vehicle))
-    assert not _accepted(gcs, _heartbeat(forger))
-    later = [_accepted(gcs, _heartbeat(vehicle)) for _ in range(10)]
-    # unguarded is pymavlink's own order (the upstream bug, so that this test's forgery is
-    # known to be one that poisons): every genuine packet after the forgery is refused
-    assert later == [guarded] * 10
-    replayed = _heartbeat(vehicle)
-    assert _accepted(gcs, replayed) is guarded
-    assert not _accepted(gcs, replayed)  # the guard keeps pymavlink's replay check
+def test_the_reproducer_shows_the_bug_and_the_guard(guarded: bool) -> None:
+    """Unguarded is pymavlink's own order (the upstream bug; it also shows this forgery is one
+    that poisons): all 100 genuine packets after it are refused; guarded, none is."""
+    assert genuine_accepted_after_forgery(guarded) == (False, 100 if guarded else 0)
+
+
+def test_the_guard_keeps_pymavlinks_replay_check() -> None:
+    gcs = signer(KEY, 10**12, 255, 190, 1)
+    guard_replay_window(gcs)
+    packet = heartbeat(signer(KEY, 10**12, 1, 1, 0))
+    assert accepted(gcs, packet)
+    assert not accepted(gcs, packet)  # the same packet again: a replay
 
 
 async def _pull_after_forgeries() -> tuple[object, object]:
@@ -85,11 +64,11 @@ async def _pull_after_forgeries() -> tuple[object, object]:
             MavlinkLink(f"udpout:127.0.0.1:{port}", key=KEY, timeouts=FAST) as link:
         await link.wait_vehicle(timeout_s=5.0)
         future = link._conn.mav.signing.timestamp + YEAR
-        as_vehicle = _signer(WRONG, future, 1, 1, server._conn.mav.signing.link_id)
-        as_gcs = _signer(WRONG, future, 255, 190, link._conn.mav.signing.link_id)
+        as_vehicle = signer(WRONG, future, 1, 1, server._conn.mav.signing.link_id)
+        as_gcs = signer(WRONG, future, 255, 190, link._conn.mav.signing.link_id)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as forger:
-            forger.sendto(_heartbeat(as_vehicle), link._conn.port.getsockname())
-            forger.sendto(_heartbeat(as_gcs), ("127.0.0.1", port))
+            forger.sendto(heartbeat(as_vehicle), link._conn.port.getsockname())
+            forger.sendto(heartbeat(as_gcs), ("127.0.0.1", port))
         await asyncio.sleep(0.3)
         refused = link._conn.mav.signing.badsig_count, server._conn.mav.signing.badsig_count
         return refused, await link.run(Download())

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from benchmarks.pymavlink_signing_poison import heartbeat, signer
 from companion.autopilot.storage import Dialect, mismatches
 from companion.cli import main
 from companion.link import signing
@@ -91,20 +92,13 @@ def forger() -> Forgeries:
     1, component 1, link 0: the sim's only link) and ours (255/190, the link ids this process
     gives its next links)."""
     from pymavlink import mavutil
-    from pymavlink.dialects.v20 import common as mavlink
 
     ours = range(mavutil.global_link_id, mavutil.global_link_id + 4)
 
     def packets(system: int, component: int, link_ids: range) -> bytes:
-        out = b""
-        for link_id in link_ids:
-            mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
-            mav.signing.secret_key = signing_key("a guess")
-            mav.signing.sign_outgoing = True
-            mav.signing.link_id = link_id
-            mav.signing.timestamp = int((time.time() - 1420070400) * 100_000) + YEAR_TICKS
-            out += bytes(mav.heartbeat_encode(1, 3, 0, 0, 4).pack(mav))
-        return out
+        now = int((time.time() - 1420070400) * 100_000)
+        return b"".join(heartbeat(signer(signing_key("a guess"), now + YEAR_TICKS, system,
+                                         component, link_id)) for link_id in link_ids)
 
     return lambda: (packets(1, 1, range(1)), packets(255, 190, ours))
 
