@@ -22,7 +22,7 @@ COMMANDS = {
     "status": "what the daemon (companion serve) is doing",
     "replay": "compare a recorded flight (tlog) with its plan",
     "demo": "simulated vehicle + sync + flight, on loopback",
-    "sim": "run a simulated ArduPlane on MAVLink (loopback UDP/TCP)",
+    "sim": "run a simulated ArduPlane on MAVLink (UDP/TCP, serial)",
     "campaign": "random traffic encounters, baseline vs replanner",
 }
 
