@@ -65,8 +65,12 @@ class SmoothingSettings:
 
 def _densifier(settings: SmoothingSettings):
     def points(pieces: Sequence[Piece], budget: int) -> list[tuple[Vec3, float]]:
-        d = densify(pieces, settings.chord_tolerance_m, budget=budget,
-                    max_chord_m=settings.max_chord_m)
+        try:
+            d = densify(pieces, settings.chord_tolerance_m, budget=budget,
+                        max_chord_m=settings.max_chord_m)
+        except ValueError as e:  # the capacity cannot hold the smoothed mission
+            raise InputError(f"the smoothed mission does not fit: {e}",
+                             field="--capacity") from None
         return [(p.point, p.s_m) for p in d.points]
 
     return points

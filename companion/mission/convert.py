@@ -48,6 +48,7 @@ from companion.mission.model import (
     MissionItem,
     is_nav_command,
 )
+from companion.mission.problem import MAX_AIRSPEED_MPS
 from companion.planning.avoidance import BlockedLegError
 from companion.planning.combined import Plan, plan
 from companion.planning.fences import Fence, fence_from_item
@@ -210,7 +211,10 @@ def fences_from_mission(fence: Mission, home: Home) -> list[Fence]:
             if count < 3 or len(group) < count or any(g.command != it.command for g in group):
                 raise InputError(f"polygon of {count} vertices is malformed",
                                  field=f"fence[{i}]")
-            out.append(fence_from_item(it.command, [home.east_north(g) for g in group]))
+            try:
+                out.append(fence_from_item(it.command, [home.east_north(g) for g in group]))
+            except ValueError as e:  # e.g. every vertex the same point
+                raise InputError(str(e), field=f"fence[{i}]") from None
             i += count
         elif it.command in (Cmd.FENCE_CIRCLE_INCLUSION, Cmd.FENCE_CIRCLE_EXCLUSION):
             out.append(fence_from_item(it.command, center=home.east_north(it),
@@ -370,8 +374,12 @@ def _leg_speeds(items: Sequence[MissionItem], airspeed_mps: float) -> dict[int, 
 
 
 def _changed_speed(item: MissionItem, speed: float) -> float:
-    """DO_CHANGE_SPEED: param2 is the new speed (m/s), −1 or 0 for no change."""
+    """DO_CHANGE_SPEED: param2 is the new speed (m/s), −1 or 0 for no change; more than
+    :data:`MAX_AIRSPEED_MPS` is an InputError (no fixed-wing MAV flies it)."""
     if item.command == Cmd.DO_CHANGE_SPEED and math.isfinite(item.param2) and item.param2 > 0:
+        if item.param2 > MAX_AIRSPEED_MPS:
+            raise InputError(f"DO_CHANGE_SPEED to {item.param2:g} m/s: more than "
+                             f"{MAX_AIRSPEED_MPS:g} m/s", field=f"mission[{item.seq}].param2")
         return float(item.param2)
     return speed
 

@@ -41,12 +41,14 @@ from companion.mission.model import (
     is_nav_command,
     xy_decimals,
 )
+from companion.mission.safe_load import MAX_NUMBER_CHARS, cut, load_json_text, read_text, shown
 
 __all__ = ["fence_names", "read_file", "write_file", "read_mission_file", "MissionFile",
            "PlanTemplate", "read_plan", "write_plan", "read_waypoints", "write_waypoints",
            "read_items_json", "write_items_json", "atomic_write_text", "SUFFIXES"]
 
 SUFFIXES = (".plan", ".waypoints", ".json")
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 # --- numbers -----------------------------------------------------------------------------------
@@ -69,10 +71,15 @@ def int_to_decimal_text(v: int, decimals: int) -> str:
 
 
 def decimal_text_to_int(text: str, decimals: int) -> int:
-    """Inverse of :func:`int_to_decimal_text`, rounding half-even past ``decimals`` places."""
+    """Inverse of :func:`int_to_decimal_text`, rounding half-even past ``decimals`` places.
+    Values of 10**20 or more are refused before any expansion (``1e999999`` is quick)."""
+    if len(text) > MAX_NUMBER_CHARS:
+        raise ValueError(f"a number of {len(text)} characters (at most {MAX_NUMBER_CHARS})")
     d = Decimal(text)
     if not d.is_finite():
-        raise ValueError(f"{text!r} is not a finite number")
+        raise ValueError(f"{shown(text)} is not a finite number")
+    if d and d.adjusted() + decimals >= 20:
+        raise ValueError(f"{shown(text)} is out of range")
     return int((d.scaleb(decimals)).to_integral_value())
 
 
@@ -84,20 +91,27 @@ def _json_xy(v: int, frame: int) -> float | int:
 def _xy_from_json(v: Any, frame: int, src: str, where: str) -> int:
     n = _number(v, src, where)
     if not math.isfinite(n):
-        raise InputError(f"must be a finite number, got {v!r}", source=src, field=where)
+        raise InputError(f"must be a finite number, got {shown(v)}", source=src, field=where)
     scaled = n * 10 ** xy_decimals(frame)
     if xy_decimals(frame) == 0 and scaled != round(scaled):
-        raise InputError(f"must be a whole number in frame {frame}, got {v!r}", source=src,
+        raise InputError(f"must be a whole number in frame {frame}, got {shown(v)}", source=src,
                          field=where)
     return round(scaled)
 
 
 def _number(v: Any, src: str, where: str, *, nullable: bool = False) -> float:
+    """A number that fits a float32 (``null`` is NaN where ``nullable``)."""
     if v is None and nullable:
         return math.nan
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputError(f"must be a number, got {v!r}", source=src, field=where)
-    return float(v)
+        raise InputError(f"must be a number, got {shown(v)}", source=src, field=where)
+    try:
+        x = float(v)
+    except OverflowError:
+        x = math.inf
+    if math.isfinite(x) and abs(x) > FLOAT32_MAX:
+        raise InputError(f"does not fit a float32, got {shown(v)}", source=src, field=where)
+    return x
 
 
 def _item(src: str, where: str, **kw: Any) -> MissionItem:
@@ -148,10 +162,7 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, *, private: bool 
 
 
 def _read_text(path: str | os.PathLike[str]) -> str:
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read: {e}", source=str(path)) from None
+    return read_text(path, str(path))
 
 
 # --- QGC .plan ---------------------------------------------------------------------------------
@@ -188,10 +199,7 @@ class MissionFile:
 
 def _plan_json(path: str | os.PathLike[str]) -> dict[str, Any]:
     src = str(path)
-    try:
-        doc = json.loads(_read_text(path))
-    except json.JSONDecodeError as e:
-        raise InputError(f"not JSON: {e}", source=src) from None
+    doc = load_json_text(_read_text(path), src)
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise InputError("not a QGC plan (fileType must be \"Plan\")", source=src,
                          field="fileType")
@@ -230,7 +238,7 @@ def _plan_mission(doc: dict[str, Any], src: str) -> Mission:
                              field=f"{where}.coordinate")
         if kind != "SimpleItem":
             name = it.get("complexItemType", kind) if isinstance(it, dict) else it
-            raise InputError(f"{name!r} items are not supported (only SimpleItem); "
+            raise InputError(f"{shown(name)} items are not supported (only SimpleItem); "
                              "convert it to waypoints in the ground station first",
                              source=src, field=where)
         frame = _get(it, "frame", int, src, where)
@@ -257,15 +265,20 @@ def _latlon(v: Any, src: str, where: str) -> tuple[int, int]:
     return (_xy_from_json(v[0], 0, src, f"{where}[0]"), _xy_from_json(v[1], 0, src, f"{where}[1]"))
 
 
+def _optional(obj: dict[str, Any], key: str, kind: type, src: str, where: str) -> Any:
+    """``obj[key]`` if present (of type ``kind``), else an empty ``kind``."""
+    return _get(obj, key, kind, src, where) if key in obj else kind()
+
+
 def _plan_fence(doc: dict[str, Any], src: str) -> Mission:
-    fence = doc.get("geoFence", {})
+    fence = _optional(doc, "geoFence", dict, src, "")
     out: list[MissionItem] = []
 
     def add(where: str, **kw: Any) -> None:
         out.append(_item(src, where, seq=len(out), frame=Frame.GLOBAL,
                          mission_type=MissionType.FENCE, **kw))
 
-    for i, poly in enumerate(fence.get("polygons", [])):
+    for i, poly in enumerate(_optional(fence, "polygons", list, src, "geoFence")):
         where = f"geoFence.polygons[{i}]"
         inclusion = _get(poly, "inclusion", bool, src, where)
         vertices = _get(poly, "polygon", list, src, where)
@@ -276,7 +289,7 @@ def _plan_fence(doc: dict[str, Any], src: str) -> Mission:
         for k, v in enumerate(vertices):
             lat, lon = _latlon(v, src, f"{where}.polygon[{k}]")
             add(where, command=cmd, param1=len(vertices), x=lat, y=lon)
-    for i, c in enumerate(fence.get("circles", [])):
+    for i, c in enumerate(_optional(fence, "circles", list, src, "geoFence")):
         where = f"geoFence.circles[{i}]"
         circle = _get(c, "circle", dict, src, where)
         lat, lon = _latlon(_get(circle, "center", list, src, f"{where}.circle"), src,
@@ -296,7 +309,8 @@ def _plan_fence(doc: dict[str, Any], src: str) -> Mission:
 
 def _plan_rally(doc: dict[str, Any], src: str) -> Mission:
     out = []
-    for i, pt in enumerate(doc.get("rallyPoints", {}).get("points", [])):
+    rally = _optional(doc, "rallyPoints", dict, src, "")
+    for i, pt in enumerate(_optional(rally, "points", list, src, "rallyPoints")):
         where = f"rallyPoints.points[{i}]"
         if not isinstance(pt, list) or len(pt) != 3:
             raise InputError("must be [lat, lon, alt]", source=src, field=where)
@@ -473,6 +487,9 @@ def read_waypoints(path: str | os.PathLike[str]) -> Mission:
         cols = line.split()
         if len(cols) != 12:
             raise InputError(f"expected 12 columns, got {len(cols)}", source=src, field=where)
+        if max(len(c) for c in cols) > MAX_NUMBER_CHARS:
+            raise InputError(f"a column longer than {MAX_NUMBER_CHARS} characters", source=src,
+                             field=where)
         try:
             seq, current, frame, command = (int(c) for c in cols[:4])
             params = [float(c) for c in cols[4:8]]
@@ -480,7 +497,7 @@ def read_waypoints(path: str | os.PathLike[str]) -> Mission:
             z = float(cols[10])
             autocontinue = int(cols[11])
         except (ValueError, InvalidOperation) as e:
-            raise InputError(f"bad number: {e}", source=src, field=where) from None
+            raise InputError(f"bad number: {cut(str(e))}", source=src, field=where) from None
         if seq != len(items):
             raise InputError(f"seq {seq} out of order (expected {len(items)})", source=src,
                              field=where)
@@ -529,10 +546,7 @@ def read_items_json(path: str | os.PathLike[str]) -> MissionSet:
 
 def _read_items_file(path: str | os.PathLike[str]) -> MissionFile:
     src = str(path)
-    try:
-        doc = json.loads(_read_text(path))
-    except json.JSONDecodeError as e:
-        raise InputError(f"not JSON: {e}", source=src) from None
+    doc = load_json_text(_read_text(path), src)
     if not isinstance(doc, dict) or doc.get("format") != ITEMS_FORMAT:
         raise InputError(f"not a {ITEMS_FORMAT} file", source=src, field="format")
     template = None
@@ -546,7 +560,7 @@ def _read_items_file(path: str | os.PathLike[str]) -> MissionFile:
     lists = []
     for t in MissionType:
         key = t.name.lower()
-        rows = doc.get(key, [])
+        rows = _optional(doc, key, list, src, "")
         items = []
         for i, r in enumerate(rows):
             where = f"{key}[{i}]"
@@ -556,8 +570,8 @@ def _read_items_file(path: str | os.PathLike[str]) -> MissionFile:
             try:
                 kw = {f: float.fromhex(v) if isinstance(v, str) else v
                       for f, v in zip(FIELDS, r, strict=True)}
-            except ValueError as e:
-                raise InputError(str(e), source=src, field=where) from None
+            except (ValueError, OverflowError) as e:
+                raise InputError(cut(str(e)), source=src, field=where) from None
             items.append(_item(src, where, **kw))
         try:
             lists.append(Mission(tuple(items), t))

@@ -29,6 +29,7 @@ from companion.mission.problem import (
     load_yaml,
     parse_obstacles,
 )
+from companion.mission.safe_load import shown
 from companion.planning.fences import Fence, fence_from_item
 from companion.planning.obstacles import Cylinder
 
@@ -53,7 +54,7 @@ def cylinders_from_specs(specs: Sequence[CylinderSpec]) -> tuple[Cylinder, ...]:
 
 def _xy(value: Any, source: str, field: str) -> tuple[float, float]:
     if not isinstance(value, list) or len(value) != 2:
-        raise InputError(f"must be [x, y], got {value!r}", source=source, field=field)
+        raise InputError(f"must be [x, y], got {shown(value)}", source=source, field=field)
     return _number(value[0], source, field), _number(value[1], source, field)
 
 
@@ -61,9 +62,10 @@ def parse_fence(value: Any, source: str, field: str) -> Fence:
     if not isinstance(value, dict) or "type" not in value:
         raise InputError(f"must be a mapping with a type ({', '.join(FENCE_TYPES)})",
                          source=source, field=field)
-    kind = FENCE_TYPES.get(value["type"])
+    kind = FENCE_TYPES.get(value["type"]) if isinstance(value["type"], str) else None
     if kind is None:
-        raise InputError(f"unknown fence type {value['type']!r} ({', '.join(FENCE_TYPES)})",
+        raise InputError(f"unknown fence type {shown(value['type'])} "
+                         f"({', '.join(FENCE_TYPES)})",
                          source=source, field=f"{field}.type")
     polygon = kind in (5001, 5002)
     required = ("type", "points") if polygon else ("type", "center", "radius")
@@ -95,7 +97,7 @@ def parse_obstacle_field(doc: Any, source: str) -> ObstacleField:
         raise InputError("must be a list of fences", source=source, field="fences")
     name = doc.get("name", FilePath(source).stem)
     if not isinstance(name, str):
-        raise InputError(f"must be a string, got {name!r}", source=source, field="name")
+        raise InputError(f"must be a string, got {shown(name)}", source=source, field="name")
     return ObstacleField(
         name, cylinders_from_specs(parse_obstacles(doc.get("obstacles"), source)),
         tuple(parse_fence(f, source, f"fences[{i}]") for i, f in enumerate(fences)), source)

@@ -10,11 +10,10 @@ from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any
 
-import yaml
-
 from companion.errors import InputError
 from companion.geometry.geodesy import LocalFrame
 from companion.geometry.vec import Vec3
+from companion.mission.safe_load import MAX_SHOWN_CHARS, load_yaml_text, read_text, shown
 from companion.planning.combined import validate_waypoints
 from companion.planning.vehicle import Vehicle
 
@@ -57,17 +56,33 @@ class Problem:
     source: str = "problem"
 
 
+#: The largest distance or coordinate a file may give (metres): a quarter of the Earth's
+#: circumference. Larger values are typing errors, and they overflow the planner's arithmetic.
+MAX_DISTANCE_M = 1e7
+MAX_AIRSPEED_MPS = 300.0  #: faster than any fixed-wing MAV
+MAX_LOAD_FACTOR = 100.0
+MAX_ALTITUDE_M = 1e5  #: AMSL, metres
+
+
 def _number(value: Any, source: str, field: str, *, positive: bool = False,
-            minimum: float | None = None) -> float:
+            minimum: float | None = None, maximum: float = MAX_DISTANCE_M) -> float:
+    """A finite number of size at most ``maximum`` (and > 0 if ``positive``, ≥ ``minimum``)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"must be a number, got {value!r}", source=source, field=field)
-    x = float(value)
+        raise InputError(f"must be a number, got {shown(value)}", source=source, field=field)
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
     if not math.isfinite(x):
-        raise InputError(f"must be finite, got {value!r}", source=source, field=field)
+        raise InputError(f"must be finite, got {shown(value)}", source=source, field=field)
     if positive and x <= 0.0:
-        raise InputError(f"must be > 0, got {value!r}", source=source, field=field)
+        raise InputError(f"must be > 0, got {shown(value)}", source=source, field=field)
     if minimum is not None and x < minimum:
-        raise InputError(f"must be ≥ {minimum:g}, got {value!r}", source=source, field=field)
+        raise InputError(f"must be ≥ {minimum:g}, got {shown(value)}", source=source,
+                         field=field)
+    if abs(x) > maximum:
+        raise InputError(f"must be between {-maximum:g} and {maximum:g}, got {shown(value)}",
+                         source=source, field=field)
     return x
 
 
@@ -76,10 +91,10 @@ def _mapping(value: Any, keys: tuple[str, ...], source: str, field: str,
     if not isinstance(value, dict):
         raise InputError(f"must be a mapping with keys {', '.join(keys)}", source=source,
                          field=field)
-    unknown = sorted(set(value) - set(keys) - set(optional))
+    unknown = sorted(set(value) - set(keys) - set(optional), key=str)
     if unknown:
-        raise InputError(f"unknown key {unknown[0]!r}", source=source,
-                         field=f"{field}.{unknown[0]}")
+        raise InputError(f"unknown key {shown(unknown[0])}", source=source,
+                         field=f"{field}.{str(unknown[0])[:MAX_SHOWN_CHARS]}")
     for k in keys:
         if k not in value:
             raise InputError("missing required key", source=source, field=f"{field}.{k}")
@@ -88,8 +103,10 @@ def _mapping(value: Any, keys: tuple[str, ...], source: str, field: str,
 
 def parse_vehicle(value: Any, source: str) -> Vehicle:
     v = _mapping(value, VEHICLE_KEYS, source, "vehicle")
-    airspeed = _number(v["airspeed"], source, "vehicle.airspeed", positive=True)
-    eta = _number(v["max_load_factor"], source, "vehicle.max_load_factor")
+    airspeed = _number(v["airspeed"], source, "vehicle.airspeed", positive=True,
+                       maximum=MAX_AIRSPEED_MPS)
+    eta = _number(v["max_load_factor"], source, "vehicle.max_load_factor",
+                  maximum=MAX_LOAD_FACTOR)
     if eta <= 1.0:
         raise InputError(f"η must be > 1, got {eta:g}", source=source,
                          field="vehicle.max_load_factor")
@@ -123,9 +140,10 @@ def check_document(doc: Any, keys: set[str], source: str) -> dict:
     """A parsed file's top level: a mapping with no key outside ``keys`` (else InputError)."""
     if not isinstance(doc, dict):
         raise InputError("the file must be a YAML mapping", source=source)
-    unknown = sorted(set(doc) - keys)
+    unknown = sorted(set(doc) - keys, key=str)
     if unknown:
-        raise InputError(f"unknown key {unknown[0]!r}", source=source, field=unknown[0])
+        raise InputError(f"unknown key {shown(unknown[0])}", source=source,
+                         field=str(unknown[0])[:MAX_SHOWN_CHARS])
     return doc
 
 
@@ -141,23 +159,24 @@ def parse_problem(doc: Any, source: str) -> Problem:
             raise InputError("missing required key", source=source, field=k)
     frame = doc.get("frame", "local")
     if frame not in ("local", "global"):
-        raise InputError(f"must be 'local' or 'global', got {frame!r}", source=source,
+        raise InputError(f"must be 'local' or 'global', got {shown(frame)}", source=source,
                          field="frame")
     origin = None
     if doc.get("origin") is not None:
         o = _mapping(doc["origin"], ORIGIN_KEYS, source, "origin")
-        origin = Origin(_number(o["lat"], source, "origin.lat"),
-                        _number(o["lon"], source, "origin.lon"),
-                        _number(o["alt"], source, "origin.alt"))
+        origin = Origin(_number(o["lat"], source, "origin.lat", maximum=90.0),
+                        _number(o["lon"], source, "origin.lon", maximum=180.0),
+                        _number(o["alt"], source, "origin.alt", maximum=MAX_ALTITUDE_M))
     raw = doc["waypoints"]
     if not isinstance(raw, list):
         raise InputError("must be a list of [x, y, z]", source=source, field="waypoints")
     for i, w in enumerate(raw):
         if not isinstance(w, list) or len(w) != 3:
-            raise InputError(f"must be [x, y, z], got {w!r}", source=source,
+            raise InputError(f"must be [x, y, z], got {shown(w)}", source=source,
                              field=f"waypoints[{i}]")
-        for c in w:
-            _number(c, source, f"waypoints[{i}]")
+        limits = (90.0, 180.0, MAX_DISTANCE_M) if frame == "global" else (MAX_DISTANCE_M,) * 3
+        for k, (c, limit) in enumerate(zip(w, limits)):
+            _number(c, source, f"waypoints[{i}][{k}]", maximum=limit)
     if frame == "global":
         if origin is None:
             raise InputError("a global-frame problem needs an origin", source=source,
@@ -166,7 +185,7 @@ def parse_problem(doc: Any, source: str) -> Problem:
     waypoints = validate_waypoints(raw, source)
     name = doc.get("name", FilePath(source).stem)
     if not isinstance(name, str):
-        raise InputError(f"must be a string, got {name!r}", source=source, field="name")
+        raise InputError(f"must be a string, got {shown(name)}", source=source, field="name")
     return Problem(
         name=name,
         waypoints=waypoints,
@@ -179,19 +198,10 @@ def parse_problem(doc: Any, source: str) -> Problem:
 
 
 def load_yaml(path: str | FilePath) -> Any:
-    """Read a YAML file; unreadable or malformed files are InputErrors naming the file."""
+    """Read a YAML file; unreadable or malformed files are InputErrors naming the file (in
+    bounded time and memory: :mod:`companion.mission.safe_load`)."""
     source = str(path)
-    try:
-        text = FilePath(path).read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError(f"cannot read: {e.strerror}", source=source) from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else None
-        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise InputError(f"malformed YAML: {problem}", source=source, field=where) from None
+    return load_yaml_text(read_text(path, source), source)
 
 
 def load_problem(path: str | FilePath) -> Problem:

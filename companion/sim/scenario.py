@@ -32,12 +32,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from companion.errors import InputError
 from companion.geometry.vec import Vec3
 from companion.mission.formats import read_file
 from companion.mission.model import Mission
+from companion.mission.safe_load import cut, load_yaml_text, read_text, shown
 
 #: SITL's CMAC home (docs/autopilots.md): latitude, longitude (degrees), altitude AMSL (m).
 DEFAULT_HOME = (-35.3632622, 149.1652374, 584.0)
@@ -123,18 +122,24 @@ class _Reader:
             raise self.fail(where, "must be a mapping")
         for k in v:
             if k not in keys:
-                raise self.fail(f"{where}.{k}" if where else str(k), "unknown key")
+                raise self.fail(f"{where}.{cut(str(k))}" if where else cut(str(k)),
+                                "unknown key")
         for k in required:
             if k not in v:
                 raise self.fail(f"{where}.{k}" if where else k, "missing")
         return v
 
     def number(self, v: Any, where: str, lo: float = -math.inf, hi: float = math.inf) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or not lo <= v <= hi:
+        x = math.nan
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            try:
+                x = float(v)
+            except OverflowError:
+                x = math.inf
+        if not (math.isfinite(x) and lo <= x <= hi):
             bounds = f"in [{lo:g}, {hi:g}]" if math.isfinite(hi) else f"≥ {lo:g}"
-            raise self.fail(where, f"must be a finite number {bounds}, got {v!r}")
-        return float(v)
+            raise self.fail(where, f"must be a finite number {bounds}, got {shown(v)}")
+        return x
 
     def vec3(self, v: Any, where: str) -> Vec3:
         if not isinstance(v, list) or len(v) != 3:
@@ -166,7 +171,7 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
                       r.number(h["alt"], "home.alt"))
     if "params" in d:
         p = r.mapping(d["params"], "params", set(d["params"] or {}))
-        kw["params"] = {str(k): r.number(v, f"params.{k}") for k, v in p.items()}
+        kw["params"] = {str(k): r.number(v, f"params.{cut(str(k))}") for k, v in p.items()}
     if "link" in d:
         lk = r.mapping(d["link"], "link", {"drop", "duplicate"})
         try:
@@ -222,13 +227,6 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
 
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """A scenario file, read in bounded time and memory (:mod:`companion.mission.safe_load`)."""
     src = str(path)
-    try:
-        text = Path(path).read_text()
-    except OSError as e:
-        raise InputError(f"cannot read: {e.strerror}", source=src) from e
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise InputError(f"not YAML: {e}", source=src) from e
-    return parse_scenario(doc, src)
+    return parse_scenario(load_yaml_text(read_text(path, src), src), src)

@@ -1,0 +1,178 @@
+"""Reading untrusted files in bounded time and memory: text, YAML and JSON.
+
+Every failure is an :class:`~companion.errors.InputError` naming the file: a file larger than
+:data:`MAX_FILE_BYTES`, text that is not UTF-8, YAML or JSON nested deeper than
+:data:`MAX_DEPTH`, a YAML document whose aliases expand past :data:`MAX_NODES` nodes (an
+"alias bomb"), and numbers written with more than :data:`MAX_NUMBER_CHARS` characters (no
+5,000-digit integers). :func:`shown` is how a value from such a file appears in a message: at
+most :data:`MAX_SHOWN_CHARS` characters, however large the value.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import reprlib
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from companion.errors import InputError
+
+__all__ = ["cut", "MAX_DEPTH", "MAX_FILE_BYTES", "MAX_NODES", "MAX_NUMBER_CHARS", "MAX_SHOWN_CHARS",
+           "load_json_text", "load_yaml_text", "read_text", "shown"]
+
+MAX_FILE_BYTES = 16 * 1024 * 1024  #: larger than any mission (655 items) or problem file
+MAX_DEPTH = 64  #: nesting of lists and mappings (a .plan needs 6)
+MAX_NODES = 200_000  #: YAML nodes after expanding aliases (20,000 buildings)
+MAX_NUMBER_CHARS = 64  #: characters of one number (a float64 needs 24)
+MAX_SHOWN_CHARS = 80  #: characters of a value shown in a message
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel = 3
+_REPR.maxtuple = _REPR.maxlist = _REPR.maxdict = _REPR.maxset = 4
+_REPR.maxstring = _REPR.maxlong = _REPR.maxother = MAX_SHOWN_CHARS
+
+#: libyaml's parser where PyYAML was built with it (much faster), else the pure-Python one.
+_BASE_LOADER: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def shown(value: Any) -> str:
+    """``repr(value)`` cut to :data:`MAX_SHOWN_CHARS` characters (bounded work for any size)."""
+    return cut(_REPR.repr(value))
+
+
+def cut(text: str) -> str:
+    """``text`` cut to :data:`MAX_SHOWN_CHARS` characters."""
+    return text if len(text) <= MAX_SHOWN_CHARS else text[:MAX_SHOWN_CHARS - 1] + "…"
+
+
+def read_text(path: str | Path, source: str | None = None) -> str:
+    """The UTF-8 text of ``path`` (at most :data:`MAX_FILE_BYTES`), else an InputError."""
+    src = source or str(path)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError as e:
+        raise InputError(f"cannot read: {e.strerror or e}", source=src) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise InputError(f"larger than {MAX_FILE_BYTES // (1024 * 1024)} MiB: not a file of "
+                         "ours", source=src)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data[:e.start].count(b"\n") + 1
+        raise InputError(f"not UTF-8 text (byte 0x{data[e.start]:02x})", source=src,
+                         field=f"line {line}") from None
+
+
+# --- YAML --------------------------------------------------------------------------------------
+_NUMBER_TAGS = {"tag:yaml.org,2002:int", "tag:yaml.org,2002:float"}
+
+
+def _check_yaml_nodes(root: yaml.Node, src: str) -> None:
+    """Walk the composed graph as construction would expand it, within the limits."""
+    stack: list[tuple[yaml.Node, int]] = [(root, 0)]
+    count = 0
+    while stack:
+        node, depth = stack.pop()
+        count += 1
+        if count > MAX_NODES:
+            raise InputError(f"more than {MAX_NODES} values once aliases are expanded "
+                             "(an alias bomb?)", source=src,
+                             field=f"line {node.start_mark.line + 1}")
+        if depth > MAX_DEPTH:
+            raise InputError(f"nested deeper than {MAX_DEPTH} levels", source=src,
+                             field=f"line {node.start_mark.line + 1}")
+        if isinstance(node, yaml.ScalarNode):
+            if node.tag in _NUMBER_TAGS and len(node.value) > MAX_NUMBER_CHARS:
+                raise InputError(f"a number of {len(node.value)} characters (at most "
+                                 f"{MAX_NUMBER_CHARS})", source=src,
+                                 field=f"line {node.start_mark.line + 1}")
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((child, depth + 1) for child in node.value)
+        else:
+            for key, value in node.value:
+                if not isinstance(key, yaml.ScalarNode):
+                    raise InputError("a mapping key must be a plain value, not a list or "
+                                     "mapping", source=src,
+                                     field=f"line {key.start_mark.line + 1}")
+                stack.append((key, depth + 1))
+                stack.append((value, depth + 1))
+
+
+def load_yaml_text(text: str, source: str) -> Any:
+    """The one YAML document in ``text`` (safe types only), within the limits above."""
+    loader = _BASE_LOADER(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_yaml_nodes(node, source)
+        return loader.construct_document(node)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else None
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise InputError(f"malformed YAML: {cut(str(problem))}", source=source,
+                         field=where) from None
+    except InputError:
+        raise
+    except RecursionError:
+        raise InputError(f"nested deeper than {MAX_DEPTH} levels", source=source) from None
+    except ValueError as e:  # a number the constructor cannot read (e.g. "0b" or "1_:2")
+        raise InputError(f"malformed YAML value: {cut(str(e))}", source=source) from None
+    finally:
+        loader.dispose()
+
+
+# --- JSON --------------------------------------------------------------------------------------
+class _JsonNumberError(ValueError):
+    pass
+
+
+def _json_int(text: str) -> int:
+    if len(text) > MAX_NUMBER_CHARS:
+        raise _JsonNumberError(f"a number of {len(text)} characters (at most "
+                               f"{MAX_NUMBER_CHARS})")
+    return int(text)
+
+
+def _json_float(text: str) -> float:
+    if len(text) > MAX_NUMBER_CHARS:
+        raise _JsonNumberError(f"a number of {len(text)} characters (at most "
+                               f"{MAX_NUMBER_CHARS})")
+    value = float(text)
+    if not math.isfinite(value):
+        raise _JsonNumberError(f"the number {cut(text)} is out of range")
+    return value
+
+
+def _check_json_depth(doc: Any, src: str) -> None:
+    stack: list[tuple[Any, int]] = [(doc, 0)]
+    while stack:
+        value, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise InputError(f"nested deeper than {MAX_DEPTH} levels", source=src)
+        if isinstance(value, dict):
+            stack.extend((v, depth + 1) for v in value.values())
+        elif isinstance(value, list):
+            stack.extend((v, depth + 1) for v in value)
+
+
+def load_json_text(text: str, source: str) -> Any:
+    """The JSON document in ``text``, numbers within :data:`MAX_NUMBER_CHARS` characters and
+    finite (``1e999`` refused; the constants ``NaN``/``Infinity`` are kept for the readers to
+    judge), nested at most :data:`MAX_DEPTH` deep."""
+    try:
+        doc = json.loads(text, parse_int=_json_int, parse_float=_json_float)
+    except json.JSONDecodeError as e:
+        raise InputError(f"not JSON: {cut(e.msg)}", source=source,
+                         field=f"line {e.lineno}") from None
+    except _JsonNumberError as e:
+        raise InputError(str(e), source=source) from None
+    except RecursionError:
+        raise InputError(f"nested deeper than {MAX_DEPTH} levels", source=source) from None
+    _check_json_depth(doc, source)
+    return doc
