@@ -20,7 +20,12 @@ from companion.mission.convert import Home, mission_from_waypoints
 from companion.mission.formats import SUFFIXES, read_mission_file, write_file
 from companion.mission.model import MissionSet
 from companion.mission.obstacle_field import cylinders_from_specs, load_obstacle_field
-from companion.mission.problem import Problem, load_problem
+from companion.mission.problem import (
+    MAX_AIRSPEED_MPS,
+    MAX_DISTANCE_M,
+    Problem,
+    load_problem,
+)
 from companion.pipeline import SmoothingSettings, environment_for, smooth, smoothed_document
 from companion.planning.avoidance import Environment, plan_avoiding
 from companion.planning.combined import forced, plan, select
@@ -28,6 +33,8 @@ from companion.planning.transitions import Kind
 from companion.planning.vehicle import Vehicle
 
 TRANSITIONS = ("auto", "simple", "gamma1", "gamma2", "loop")
+MIN_BANK_DEG = 1.0  #: a smaller planning bank is a typing error (and rounds η to 1)
+MAX_NU = 1000  #: tries per retry loop (Sec. 4.2); each costs a transition and its checks
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -95,7 +102,23 @@ def _is_mission_file(path: str) -> bool:
     return FilePath(path).suffix.lower() in SUFFIXES
 
 
+def _check_ranges(args: argparse.Namespace) -> None:
+    """Each number option within what the planner's arithmetic holds (before any work)."""
+    limits = (("sensor_range", 0.0, MAX_DISTANCE_M), ("airspeed", 0.0, MAX_AIRSPEED_MPS),
+              ("chord", 0.0, MAX_DISTANCE_M), ("safety_margin", 0.0, MAX_DISTANCE_M),
+              ("epsilon", 0.0, MAX_DISTANCE_M), ("nu", 1, MAX_NU))
+    for name, lo, hi in limits:
+        value = getattr(args, name)
+        if value is not None and not (lo <= value <= hi):
+            raise InputError(f"must be between {lo:g} and {hi:g}, got {value:g}",
+                             source="argument", field=f"--{name.replace('_', '-')}")
+    if args.epsilon is not None and args.epsilon <= 0.0:
+        raise InputError(f"must be > 0, got {args.epsilon:g}", source="argument",
+                         field="--epsilon")
+
+
 def run(args: argparse.Namespace) -> int:
+    _check_ranges(args)
     check_densify_arguments(args)
     check_output(args.output, "-o")
     check_output(args.plot, "--plot")
@@ -169,9 +192,9 @@ def _run_mission(args: argparse.Namespace) -> int:
     if args.transition != "auto":
         raise InputError("--transition applies to problem files only", source="argument",
                          field="--transition")
-    if not (math.isfinite(args.bank) and 0.0 < args.bank < 89.0):
-        raise InputError(f"must be between 0 and 89°, got {args.bank}", source="argument",
-                         field="--bank")
+    if not (math.isfinite(args.bank) and MIN_BANK_DEG <= args.bank < 89.0):
+        raise InputError(f"must be between {MIN_BANK_DEG:g} and 89°, got {args.bank}",
+                         source="argument", field="--bank")
     check_positive(args, "airspeed")
     loaded = read_mission_file(args.mission)
     original = loaded.missions

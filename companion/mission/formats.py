@@ -38,6 +38,7 @@ from companion.mission.model import (
     MissionItem,
     MissionSet,
     MissionType,
+    f32,
     is_nav_command,
     xy_decimals,
 )
@@ -48,7 +49,6 @@ __all__ = ["fence_names", "read_file", "write_file", "read_mission_file", "Missi
            "read_items_json", "write_items_json", "atomic_write_text", "SUFFIXES"]
 
 SUFFIXES = (".plan", ".waypoints", ".json")
-FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 # --- numbers -----------------------------------------------------------------------------------
@@ -107,10 +107,11 @@ def _number(v: Any, src: str, where: str, *, nullable: bool = False) -> float:
         raise InputError(f"must be a number, got {shown(v)}", source=src, field=where)
     try:
         x = float(v)
+        if math.isfinite(x):
+            f32(x)  # OverflowError past float32's range
     except OverflowError:
-        x = math.inf
-    if math.isfinite(x) and abs(x) > FLOAT32_MAX:
-        raise InputError(f"does not fit a float32, got {shown(v)}", source=src, field=where)
+        raise InputError(f"does not fit a float32, got {shown(v)}", source=src,
+                         field=where) from None
     return x
 
 

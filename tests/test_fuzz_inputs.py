@@ -1,0 +1,64 @@
+"""Fuzzing ``companion plan`` in-process: mutated problem files, obstacle fields, ``.plan``,
+``.waypoints`` and ``.json`` items, with hostile options (tests/fuzz_mutations.py). Whatever
+the input, the exit code is 0, 2 or 3, nothing escapes as a traceback, nothing hangs, and an
+exit-2 message names the file or the option. ``benchmarks/fuzz_campaign.py`` runs thousands."""
+
+from __future__ import annotations
+
+import random
+import tempfile
+from pathlib import Path
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from tests.fuzz_mutations import SEEDS, Case, draw_case, mutate, run_case
+
+HANG_GUARD_S = 20.0
+
+cases = st.randoms(use_true_random=False).map(draw_case)
+
+
+def _check(case: Case) -> None:
+    with tempfile.TemporaryDirectory() as d:
+        outcome = run_case(case, Path(d), HANG_GUARD_S)
+        assert outcome.violations(d, case.args) == [], (case, outcome)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(cases)
+def test_mutated_inputs_give_a_clean_exit(case: Case):
+    _check(case)
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(sorted(SEEDS)), st.randoms(use_true_random=False))
+def test_every_format_mutated_heavily(name: str, rnd: random.Random):
+    """Each seed format (problem, obstacle field as a problem, .plan, .waypoints, .json) with
+    many mutations at once."""
+    suffix = SEEDS[name][0]
+    _check(Case(((f"input{suffix}", mutate(name, rnd, 8)),), ("{dir}/input" + suffix,)))
+
+
+def test_the_checks_can_fail(tmp_path: Path):
+    """The oracle is not vacuous: an exit 2 that does not name the file is caught."""
+    case = Case((("input.yaml", "vehicle: {airspeed: 1, max_load_factor: 2}\n"),),
+                ("{dir}/input.yaml",))
+    outcome = run_case(case, tmp_path)
+    assert outcome.exit_code == 2
+    assert outcome.violations(str(tmp_path), case.args) == []
+    assert outcome.violations("/elsewhere", ("/elsewhere/other.yaml",)) != []
+
+
+def test_unmutated_seeds_plan(tmp_path: Path):
+    """Every seed is a good input (exit 0), so mutations start from valid files."""
+    for name in SEEDS:
+        if name == "urban-table4.yaml":
+            continue
+        suffix = SEEDS[name][0]
+        case = Case(((f"input{suffix}", SEEDS[name][1]),), ("{dir}/input" + suffix,))
+        assert run_case(case, tmp_path).exit_code == 0, name
+
+
+def test_draw_case_is_reproducible():
+    assert draw_case(random.Random(5)) == draw_case(random.Random(5))
