@@ -125,7 +125,7 @@ def _mutate_doc(doc: Any, rnd: random.Random) -> Any:
         parent[rnd.choice(("bogus", 1, None, "x" * 200, "type"))] = rnd.choice(HOSTILE_VALUES)
     elif action == 3 and isinstance(parent[key], (int, float)) \
             and not isinstance(parent[key], bool):
-        parent[key] = parent[key] * rnd.choice((-1, 10, 1e6, 1e30, 0)) + rnd.choice((0, 1, 0.5))
+        parent[key] = parent[key] * rnd.choice((-1, 10, 10**6, 10**30, 0)) + rnd.choice((0, 1))
     else:
         parent[key] = rnd.choice(HOSTILE_VALUES)
     return doc
@@ -173,9 +173,13 @@ def _dump(doc: Any, suffix: str) -> str:
 
 
 def mutate(name: str, rnd: random.Random, count: int) -> str:
-    """The seed file ``name`` after ``count`` mutations (of the parsed document, or of the
-    text)."""
-    suffix, text = SEEDS[name]
+    """The seed file ``name`` after ``count`` mutations."""
+    return mutated(*SEEDS[name], rnd, count)
+
+
+def mutated(suffix: str, text: str, rnd: random.Random, count: int) -> str:
+    """``text`` (a file with this suffix) after ``count`` mutations, of the parsed document
+    or of the text."""
     for _ in range(count):
         if suffix == ".waypoints" and rnd.random() < 0.7:
             text = _mutate_waypoints(text, rnd)

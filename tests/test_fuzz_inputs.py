@@ -12,7 +12,9 @@ from pathlib import Path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tests.fuzz_mutations import SEEDS, Case, draw_case, mutate, run_case
+from companion.errors import InputError
+from companion.sim.scenario import load_scenario
+from tests.fuzz_mutations import ROOT, SEEDS, Case, draw_case, mutate, mutated, run_case
 
 HANG_GUARD_S = 20.0
 
@@ -62,3 +64,24 @@ def test_unmutated_seeds_plan(tmp_path: Path):
 
 def test_draw_case_is_reproducible():
     assert draw_case(random.Random(5)) == draw_case(random.Random(5))
+
+
+SCENARIOS = sorted((ROOT / "sitl_tests" / "scenarios").glob("*.yaml"))
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(SCENARIOS), st.randoms(use_true_random=False), st.integers(1, 6))
+def test_mutated_scenario_files_are_input_errors_naming_the_file(seed: Path,
+                                                                 rnd: random.Random, n: int):
+    """Simulated-vehicle scenario files: a valid scenario or an InputError naming the file,
+    one line, values cut short."""
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "scenario.yaml"
+        path.write_text(mutated(".yaml", seed.read_text(), rnd, n), encoding="utf-8",
+                        errors="surrogateescape")
+        try:
+            load_scenario(path)
+        except InputError as e:
+            text = str(e)
+            assert text.startswith(str(path)), text
+            assert "\n" not in text and len(text) < 400, text

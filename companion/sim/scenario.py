@@ -222,7 +222,11 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
     if "mission" in d:
         if not isinstance(d["mission"], str):
             raise r.fail("mission", "must be a mission file name")
-        kw["mission"] = read_file(Path(src).parent / d["mission"]).mission
+        try:
+            kw["mission"] = read_file(Path(src).parent / d["mission"]).mission
+        except InputError as e:  # named as the scenario's key, the mission file cut short
+            where = ": ".join(x for x in (cut(e.source or ""), e.field) if x)
+            raise r.fail("mission", f"{where}: {e.message}") from None
     return Scenario(**kw)
 
 
