@@ -4,6 +4,8 @@ in-process in a worker with a 20 s hang guard. Prints the counts per exit code, 
 (by last frame), the hangs, the exit-2 messages without the file or option, and the slowest
 inputs.
 
+First the reproducers of tests/data/fuzz-repro/ (their exit codes and the slowest time).
+
 Run: python benchmarks/fuzz_campaign.py [N=20000] [--workers 2] [--seed 0]
 """
 
@@ -33,6 +35,22 @@ def _run(seed: int) -> tuple[int, Case, int | None, list[str], float]:
         return seed, case, outcome.exit_code, outcome.violations(d, case.args), outcome.seconds
 
 
+def _reproducers() -> None:
+    """The minimal inputs of tests/data/fuzz-repro/ (exit 2 or 3 in < 5 s each, issue 9)."""
+    repro = Path(__file__).resolve().parent.parent / "tests" / "data" / "fuzz-repro"
+    worst = (0.0, "")
+    codes: Counter[str] = Counter()
+    for path in sorted(repro.glob("F*")):
+        text = path.read_bytes().decode("utf-8", errors="surrogateescape")
+        with tempfile.TemporaryDirectory() as d:
+            outcome = run_case(Case(((path.name, text),), ("{dir}/" + path.name,)), Path(d),
+                               TIMEOUT_S)
+        codes[str(outcome.exit_code)] += 1
+        worst = max(worst, (outcome.seconds, path.name))
+    print(f"reproducers: exit codes {dict(sorted(codes.items()))}, slowest {worst[0]:.2f} s "
+          f"({worst[1]})")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("n", type=int, nargs="?", default=20_000)
@@ -40,6 +58,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0, help="first case seed (cases are seed … "
                                                        "seed + n − 1)")
     args = p.parse_args()
+    _reproducers()
     codes: Counter[str] = Counter()
     kinds: Counter[str] = Counter()
     examples: dict[str, tuple[int, Case]] = {}
