@@ -1,0 +1,193 @@
+"""How a mission will be flown: the items as the vehicle stores them, flown by the ArduPlane
+models (:mod:`mission_runner` over :mod:`flight_model`) with the vehicle's own parameters,
+measured against the plan.
+
+:func:`flight_items` turns a stored mission into the model's items (the simulated vehicle flies
+the same ones); :func:`launch` is the start both use: at home, at cruise airspeed, facing the
+first waypoint, each NAV_TAKEOFF a point straight ahead far enough to climb to its altitude.
+:func:`predict` flies it and gives, per corner, the predicted closest approach and the
+cross-track RMS / max over the planned path, with a one-line verdict that names the settings
+it was simulated at.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from companion.autopilot.flight_model import AircraftState, Airframe
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import (
+    NAV_LOITER_TURNS,
+    NAV_WAYPOINT,
+    AutoFlight,
+    ChangeSpeed,
+    Jump,
+    LoiterTurns,
+    MissionItem,
+    NavWaypoint,
+    OtherCommand,
+    nav_item,
+)
+from companion.errors import InputError
+from companion.geometry.pieces import Piece
+from companion.geometry.tracking import compare_track
+from companion.geometry.vec import Vec3
+from companion.mission.convert import Home
+from companion.mission.model import GLOBAL_FRAMES, Cmd, Mission
+
+#: the airframe steps and the track samples of a prediction (the simulated vehicle's rates)
+PHYSICS_HZ, SAMPLE_HZ = 50.0, 10.0
+
+
+def flight_items(mission: Mission, home: Home) -> tuple[list[MissionItem], dict[int, float]]:
+    """The stored mission as :mod:`mission_runner` items, index = seq (home becomes a waypoint
+    at home, never flown). NAV_WAYPOINT and NAV_LOITER_TURNS are flown; items after the first
+    other NAV command (RTL, LAND, other loiters) are left out: reaching that command ends the
+    mission. Returns the items and the NAV_TAKEOFF seqs with their altitudes (their positions
+    are set at launch)."""
+    items: list[MissionItem] = [NavWaypoint((0.0, 0.0, 0.0))]
+    takeoffs: dict[int, float] = {}
+    for it in list(mission)[1:]:
+        if it.command in (Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_TURNS, Cmd.NAV_TAKEOFF):
+            if it.command == Cmd.NAV_TAKEOFF:
+                up = home.amsl_m(it.z, it.frame) - home.alt_amsl_m
+                takeoffs[it.seq] = up
+                items.append(NavWaypoint((0.0, 0.0, up)))
+                continue
+            if it.frame not in GLOBAL_FRAMES:
+                break
+            command = NAV_WAYPOINT if it.command == Cmd.NAV_WAYPOINT else NAV_LOITER_TURNS
+            items.append(nav_item(command, it.param1, it.param2, it.param3, it.param4,
+                                  home.to_local(it)))
+        elif it.command == Cmd.DO_CHANGE_SPEED:
+            items.append(ChangeSpeed(it.param2))
+        elif it.command == Cmd.DO_JUMP:
+            items.append(Jump(min(int(it.param1), len(mission) - 1), int(it.param2)))
+        elif it.command < 95:  # another NAV command: the model stops here
+            break
+        else:
+            items.append(OtherCommand(it.command))
+    return items, takeoffs
+
+
+def place_takeoffs(items: Sequence[MissionItem], takeoffs: dict[int, float],
+                   state: AircraftState, params: ArduPlaneParams) -> list[MissionItem]:
+    """NAV_TAKEOFF points straight ahead of ``state``, far enough to climb there at
+    TECS_CLMB_MAX."""
+    climb = max(1.0, params.climb_max_mps)
+    out = list(items)
+    for seq, up in takeoffs.items():
+        d = max(300.0, 1.5 * abs(up) / climb * params.airspeed_cruise_mps)
+        out[seq] = NavWaypoint((state.east_m + d * math.sin(state.heading_rad),
+                                state.north_m + d * math.cos(state.heading_rad), up))
+    return out
+
+
+#: a NAV_TAKEOFF is done within this many metres below its altitude (then the next item)
+TAKEOFF_DONE_BELOW_M = 2.0
+
+
+def takeoff_done(flight: AutoFlight, takeoffs: dict[int, float]) -> int | None:
+    """The seq of the NAV_TAKEOFF ``flight`` has just finished (climbed to within
+    ``TAKEOFF_DONE_BELOW_M`` of its altitude), or None."""
+    up = takeoffs.get(flight.current_seq)
+    if up is not None and flight.state.up_m >= up - TAKEOFF_DONE_BELOW_M:
+        return flight.current_seq
+    return None
+
+
+def launch(items: Sequence[MissionItem], first: int, t_s: float,
+           params: ArduPlaneParams) -> AircraftState:
+    """A hand launch from home at cruise airspeed, facing the first NAV item at or after
+    ``first`` that is not at home."""
+    target = next((it for it in items[first:] if isinstance(it, (NavWaypoint, LoiterTurns))
+                   and it.position[:2] != (0.0, 0.0)), None)
+    heading = 0.0 if target is None else math.atan2(target.position[0], target.position[1])
+    return AircraftState(t_s, 0.0, 0.0, 0.0, heading, params.airspeed_cruise_mps)
+
+
+def between(track: Sequence[Vec3], first: Sequence[float], last: Sequence[float]
+            ) -> list[Vec3]:
+    """The stretch of ``track`` from its closest approach (3D) to ``first`` to its closest
+    approach to ``last`` after that."""
+    if not track:
+        raise InputError("an empty track", field="track")
+
+    def nearest(p: Sequence[float], lo: int) -> int:
+        return min(range(lo, len(track)), key=lambda i: math.dist(track[i], p))
+    i0 = nearest(first, 0)
+    return list(track[i0:nearest(last, i0) + 1])
+
+
+@dataclass(frozen=True, slots=True)
+class Prediction:
+    """The mission as the models fly it."""
+
+    planned_m: tuple[float, ...]  #: per corner, the plan's closest approach (3D)
+    predicted_m: tuple[float, ...]  #: per corner, the simulated flight's (3D)
+    crosstrack_rms_m: float
+    crosstrack_max_m: float
+    completed: bool  #: the simulated flight reached its last NAV item
+    period_s: float  #: NAVL1_PERIOD simulated at
+    altitude_amsl_m: float  #: the mission's mean altitude
+
+    @property
+    def worst_corner_m(self) -> float:
+        return max((abs(p - q) for p, q in zip(self.predicted_m, self.planned_m)), default=0.0)
+
+    @property
+    def verdict(self) -> str:
+        text = (f"expected: corners within {self.worst_corner_m:.1f} m, cross-track RMS "
+                f"{self.crosstrack_rms_m:.1f} m (simulated at NAVL1_PERIOD "
+                f"{self.period_s:g}, {self.altitude_amsl_m:.0f} m AMSL)")
+        return text if self.completed else text + "; the simulated flight did not finish"
+
+
+def mean_altitude_amsl_m(mission: Mission, home: Home) -> float:
+    """Mean altitude (AMSL) of the mission's NAV_WAYPOINTs; home's if it has none."""
+    alts = [home.to_local(it)[2] for it in list(mission)[1:]
+            if it.command == Cmd.NAV_WAYPOINT and it.frame in GLOBAL_FRAMES]
+    return home.alt_amsl_m + (sum(alts) / len(alts) if alts else 0.0)
+
+
+def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Sequence[Piece],
+            corners: Sequence[Vec3], airframe: Airframe | None = None,
+            altitude_amsl_m: float | None = None) -> Prediction:
+    """Fly ``mission`` (as the vehicle stores it) from a launch at home; compare the flown
+    track, from its closest approach to the first corner to that to the path's end, with
+    ``pieces`` and each of ``corners``. ``altitude_amsl_m`` (the altitude the plan was made
+    for; default the mean of the mission's waypoints) is reported with the verdict."""
+    if not pieces or not corners:
+        raise InputError("no planned path and corners to compare with", field="path")
+    params = ArduPlaneParams(**{**{f: getattr(params, f) for f in params.__dataclass_fields__},
+                                "home_amsl_m": home.alt_amsl_m})
+    items, takeoffs = flight_items(mission, home)
+    start = launch(items, 1, 0.0, params)
+    items = place_takeoffs(items, takeoffs, start, params)
+    nav = [it.position for it in items if isinstance(it, (NavWaypoint, LoiterTurns))]
+    length = sum(math.dist(a, b) for a, b in zip(nav, nav[1:]))
+    limit = 600.0 + 3.0 * length / params.airspeed_cruise_mps
+    flight = AutoFlight(items, start, params, airframe, physics_hz=PHYSICS_HZ, first=1)
+    track = [flight.sample().position]
+    every = round(PHYSICS_HZ / SAMPLE_HZ)
+    for k in range(1, int(limit * PHYSICS_HZ)):
+        if flight.completed:
+            break
+        flight.step()
+        done = takeoff_done(flight, takeoffs)
+        if done is not None:
+            takeoffs.pop(done)
+            if not flight.set_current(flight.current + 1):
+                break
+        if k % every == 0:
+            track.append(flight.sample().position)
+    track.append(flight.sample().position)
+    flown = between(track, corners[0], pieces[-1].end)
+    cmp = compare_track(flown, pieces, corners)
+    return Prediction(tuple(c.planned_m for c in cmp.corners),
+                      tuple(c.flown_m for c in cmp.corners), cmp.crosstrack_rms_m,
+                      cmp.crosstrack_max_m, flight.completed, params.navl1_period_s,
+                      mean_altitude_amsl_m(mission, home) if altitude_amsl_m is None
+                      else altitude_amsl_m)
