@@ -30,6 +30,7 @@ from companion.link.flight_log import (
     polyline,
     read_tlog,
 )
+from companion.mission.safe_load import load_json_text, read_text
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -87,12 +88,7 @@ def _check_matches(path: str, flight: RecordedFlight, pieces: list[Piece],
 
 
 def _load_plan(path: str, flight: RecordedFlight) -> tuple[list[Piece], list[tuple[int, Vec3]]]:
-    try:
-        doc = json.loads(FilePath(path).read_text())
-    except OSError as e:
-        raise InputError(f"cannot read: {e.strerror}", source=path) from e
-    except json.JSONDecodeError as e:
-        raise InputError(f"not JSON: {e}", source=path) from e
+    doc = load_json_text(read_text(path), path)
     if not isinstance(doc, dict) or not isinstance(doc.get("path"), list):
         raise InputError("no 'path' list of pieces", source=path, field="path")
     try:
