@@ -85,3 +85,13 @@ def test_mutated_scenario_files_are_input_errors_naming_the_file(seed: Path,
             text = str(e)
             assert text.startswith(str(path)), text
             assert "\n" not in text and len(text) < 400, text
+
+
+def test_campaign_finding_capacity_of_a_problem_output_names_the_file(tmp_path: Path):
+    """Found by the campaign (seed 109272): a problem file written with ``-o`` past the
+    capacity said only "capacity: …"."""
+    case = Case((("p.yaml", SEEDS["paper-table4.yaml"][1]),),
+                ("{dir}/p.yaml", "--capacity", "2", "-o", "{dir}/out.json"))
+    outcome = run_case(case, tmp_path)
+    assert outcome.exit_code == 2
+    assert f"{tmp_path / 'p.yaml'}: --capacity: " in outcome.stderr

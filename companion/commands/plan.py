@@ -176,7 +176,10 @@ def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: fl
     mission = mission_from_waypoints(problem.waypoints, Home(o.lat_deg, o.lon_deg, o.alt_m))
     settings = _settings(args, sensor, env, problem.vehicle.airspeed_mps,
                          problem.vehicle.max_load_factor)
-    smoothed, _ = smooth(MissionSet(mission), settings)
+    try:
+        smoothed, _ = smooth(MissionSet(mission), settings)
+    except InputError as e:
+        raise e.located(problem.source) from None
     write_file(smoothed, out)
 
 

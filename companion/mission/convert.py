@@ -541,7 +541,7 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
     if spare < 0:
         raise InputError(f"{kept} items to keep and a point for each of {len(replaced)} "
                          f"smoothed corners exceed the vehicle's capacity of {capacity}",
-                         field="capacity")
+                         field="--capacity")
     total_len = sum(p.length_m for p in plans) or 1.0
     by_start = {r.nav[1]: (r, p) for r, p in zip(runs, plans)}
 
@@ -561,7 +561,7 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
     items = [_retarget(it, seq_map) for it in Mission.of(out, mission.mission_type).items]
     if len(items) > capacity:
         raise InputError(f"the smoothed mission needs {len(items)} items, more than the "
-                         f"capacity of {capacity}", field="capacity")
+                         f"capacity of {capacity}", field="--capacity")
     return Smoothed(Mission(tuple(items), mission.mission_type), seq_map, tuple(smoothed), home,
                     sharp)
 
