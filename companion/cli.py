@@ -11,14 +11,16 @@ from companion import __version__
 from companion.errors import CompanionError
 
 #: Subcommand modules under ``companion.commands``, in the order ``--help`` lists them.
-COMMANDS = ("plan", "pull", "push", "sync", "replay", "demo", "sim", "campaign")
+COMMANDS = ("plan", "pull", "push", "sync", "serve", "status", "replay", "demo", "sim",
+            "campaign")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="companion",
         description="Smooth, sensor-aware fixed-wing missions (Hota & Ghose 2017) over MAVLink.",
-        epilog="File formats: docs/file-formats.md; the autopilots: docs/autopilots.md.")
+        epilog="File formats: docs/file-formats.md; the autopilots: docs/autopilots.md; the "
+               "onboard daemon: docs/serve.md.")
     parser.add_argument("--version", action="version", version=f"companion {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:

@@ -1,0 +1,314 @@
+"""The core of ``companion sync``, shared by the command and the daemon: pull the vehicle's
+mission, plan it for the autopilot's own guidance settings, densify, push it verified (backup,
+write, read back, restore on failure), and keep the state directory's records of it.
+
+Records, per vehicle system id, in ``STATE/synced/`` (all written atomically, schema version
+in each file):
+
+- ``sysN-uploaded.json``: what the vehicle read back after our last verified upload (a mission
+  that still compares equal to it is ours and is never smoothed again);
+- ``sysN-original.json``: the mission that upload replaced (``--force`` re-plans from it);
+- ``sysN-pending.json`` and ``sysN-pending-before.json``: written before an upload starts
+  (what we mean to store, and what the vehicle had), removed once the upload is verified and
+  recorded. Finding them on start means the upload was interrupted (``kill -9``, power loss):
+  :func:`recover_pending` then makes the vehicle hold a verified mission again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
+from companion.autopilot.parameters import (
+    ARDUPLANE_DEFAULTS,
+    GUIDANCE_PARAMETERS,
+    ResolvedParameters,
+    resolve,
+)
+from companion.autopilot.predict import Prediction, mean_altitude_amsl_m, predict
+from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatches
+from companion.errors import InputError, LinkError
+from companion.geometry.tracking import as_pieces
+from companion.link.connection import MavlinkLink, VehicleInfo
+from companion.link.safe_write import retrying, safe_push
+from companion.link.session import dialect_of
+from companion.mission.convert import Home
+from companion.mission.formats import items_document, read_items_json, write_items_json
+from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.protocol import Download
+from companion.pipeline import SmoothingSettings, smooth, smoothed_document
+from companion.planning.atmosphere import G_MPS2
+from companion.planning.avoidance import Environment
+from companion.planning.vehicle import Vehicle
+
+#: The version of the records' layout; a reader refuses a newer one.
+RECORD_SCHEMA = 1
+
+
+
+class Action(str, Enum):
+    """What a sync did with the mission it found."""
+
+    OURS = "ours"                 #: the vehicle has our last verified upload: nothing to do
+    SMOOTHED = "smoothed"         #: smoothed, uploaded and verified
+    NOTHING_TO_SMOOTH = "nothing-to-smooth"  #: no corner can be smoothed
+    DRY_RUN = "dry-run"           #: planned, nothing uploaded
+
+
+@dataclass(frozen=True, slots=True)
+class SyncOptions:
+    sensor_range_m: float = 40.0
+    chord_m: float = 2.0
+    capacity: int = 655
+    attempts: int = 5
+    environment: Environment | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class SyncReport:
+    action: Action
+    document: dict
+    summary: list[str]
+    pulled: Mission
+    uploaded: Mission | None = None   #: what the vehicle read back after our upload
+
+
+@dataclass(frozen=True, slots=True)
+class Records:
+    """The state directory's files for one vehicle (see the module docstring)."""
+
+    uploaded: Path
+    original: Path
+    pending: Path
+    pending_before: Path
+
+    @classmethod
+    def of(cls, state_dir: Path, system: int) -> Records:
+        base = state_dir / "synced"
+        return cls(*(base / f"sys{system}-{name}.json"
+                     for name in ("uploaded", "original", "pending", "pending-before")))
+
+    def read(self, path: Path) -> Mission | None:
+        """The record's mission (``None``: no record); one written by a newer companion, with a
+        layout this one does not know, is an error naming the file."""
+        if not path.exists():
+            return None
+        try:
+            schema = json.loads(path.read_text()).get("schema", RECORD_SCHEMA)
+        except (OSError, json.JSONDecodeError, AttributeError):
+            schema = RECORD_SCHEMA  # read_items_json says what is wrong with it
+        if not isinstance(schema, int) or schema > RECORD_SCHEMA:
+            raise InputError(f"record schema {schema!r} is newer than {RECORD_SCHEMA}",
+                             source=str(path), field="schema")
+        return read_items_json(path).mission
+
+    def write(self, path: Path, mission: Mission, **meta: object) -> None:
+        write_items_json(MissionSet(mission), path, private=True, schema=RECORD_SCHEMA, **meta)
+
+    def is_ours(self, pulled: Mission, dialect: Dialect) -> bool:
+        ours = self.read(self.uploaded)  # a read-back: compared as it is
+        return ours is not None and not mismatches(ours, pulled, dialect, stored=True)
+
+    def changed_settings(self, wanted: dict) -> list[str]:
+        """``"sensor_range_m 40 → 80"`` for each setting that differs from those recorded with
+        the last upload."""
+        try:
+            before = json.loads(self.uploaded.read_text()).get("settings", {})
+        except (OSError, json.JSONDecodeError):
+            before = {}
+        return [f"{k} {before.get(k, '?')} → {v}" for k, v in wanted.items()
+                if before.get(k) != v]
+
+
+def plan_settings(options: SyncOptions, params: dict) -> dict:
+    """What a sync's plan depends on besides the mission: recorded with each upload, and a
+    reason to plan again when it changes."""
+    return {"sensor_range_m": options.sensor_range_m, "chord_m": options.chord_m,
+            "capacity": options.capacity, **{f"param {k}": v for k, v in params.items()}}
+
+
+def checksum(mission: Mission, dialect: Dialect) -> str:
+    """A short digest of the items as stored (home, item 0 of an ArduPilot mission, left out:
+    it is the vehicle's own and moves with every boot)."""
+    rows = items_document(MissionSet(mission))["mission"]
+    if dialect is Dialect.ARDUPILOT:
+        rows = rows[1:]
+    return hashlib.sha256(json.dumps(rows).encode()).hexdigest()[:16]
+
+
+def planning_vehicle(guidance: GuidancePlan) -> Vehicle:
+    """The planner's vehicle for the derived turn radius R at the groundspeed V (Eq. 1 solved
+    for η: R = V²/(g√(η²−1)))."""
+    v = guidance.groundspeed_mps
+    k = v * v / (G_MPS2 * guidance.turn_radius_m)
+    return Vehicle(v, math.sqrt(1.0 + k * k), g=G_MPS2)
+
+
+async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
+                        ) -> tuple[GuidanceSettings, dict, ResolvedParameters]:
+    """The guidance settings from the parameters read; what was read; every parameter with
+    the firmware default for those that did not answer."""
+    autopilot = "ardupilot" if vehicle.is_ardupilot else "px4"
+    params = await link.read_params(list(GUIDANCE_PARAMETERS[autopilot]))
+    resolved = resolve(autopilot, params)
+    settings = (GuidanceSettings.from_ardupilot if vehicle.is_ardupilot
+                else GuidanceSettings.from_px4)(resolved.values)
+    return settings, params, resolved
+
+
+def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: ResolvedParameters,
+              altitude_amsl_m: float) -> Prediction | None:
+    """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models; add each waypoint's
+    ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``. None (and
+    nothing added) when there is no smoothed path to compare with."""
+    if not doc["path"] or not doc["waypoints"]:
+        return None
+    home = Home.of(original[0])
+    stored = Mission([ardupilot_stored_form(it) for it in uploaded.items])
+    params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
+    corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
+    p = predict(stored, home, params, as_pieces(doc["path"]), corners,
+                altitude_amsl_m=altitude_amsl_m)
+    for w, closest in zip(doc["waypoints"], p.predicted_m):
+        w["predicted_closest_m"] = round(closest, 3)
+    doc["predicted_cross_track_m"] = {"rms": round(p.crosstrack_rms_m, 3),
+                                      "max": round(p.crosstrack_max_m, 3)}
+    doc["prediction"] = {"verdict": p.verdict, "completed": p.completed,
+                         "worst_corner_m": round(p.worst_corner_m, 3),
+                         "navl1_period_s": p.period_s,
+                         "altitude_amsl_m": round(p.altitude_amsl_m, 1)}
+    return p
+
+
+async def pull_mission(link: MavlinkLink, attempts: int) -> Mission:
+    out = await retrying(link.run, attempts)(Download(MissionType.MISSION))
+    if not out.ok or out.mission is None:
+        raise LinkError(f"cannot read the vehicle's mission: {out}")
+    return out.mission
+
+
+async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
+                       options: SyncOptions, *, pulled: Mission | None = None,
+                       force: bool = False, dry_run: bool = False) -> SyncReport:
+    """One sync (see the module docstring); ``pulled`` is the mission just downloaded, if the
+    caller has it. Our own upload is planned again only with ``force`` or when the settings
+    it was planned with (``plan_settings``) have changed."""
+    dialect = dialect_of(vehicle)
+    run = retrying(link.run, options.attempts)
+    records = Records.of(state_dir, vehicle.system)
+    settings, params, resolved = await read_guidance(link, vehicle)
+    if pulled is None:
+        pulled = await pull_mission(link, options.attempts)
+    ours = records.is_ours(pulled, dialect)
+    wanted = plan_settings(options, params)
+    changed = records.changed_settings(wanted) if ours else []
+    if ours and not force and not changed:
+        doc = {"original_items": len(pulled), "smoothed_items": len(pulled),
+               "uploaded_items": 0, "kinds": [], "verified": True, "backup": None,
+               "already_synced": True, "waypoints": [], "path": []}
+        return SyncReport(Action.OURS, doc, [
+            "the vehicle already has the mission companion sync uploaded last, planned with "
+            "these settings; nothing to do (--force re-plans it)"], pulled)
+    notes = [f"settings changed since the last sync ({', '.join(changed)}): re-planning "
+             "the original mission"] if changed else []
+    original = (records.read(records.original) or pulled) if ours else pulled
+    # the guidance at the mission's own altitude (the true airspeed there sets the turns)
+    altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
+                       if vehicle.is_ardupilot and len(original) else 0.0)
+    guidance = derive(settings, altitude_amsl_m)
+    vehicle_model = planning_vehicle(guidance)
+    smoothing = SmoothingSettings(
+        options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
+        chord_tolerance_m=options.chord_m, capacity=options.capacity,
+        acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
+        environment=options.environment, dialect=dialect)
+    fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
+    current = MissionSet(original, fence.mission if fence.ok and fence.mission else
+                         MissionSet().fence)
+    smoothed, result = smooth(current, smoothing)
+    doc = smoothed_document(current, result)
+    doc["fence_items"] = len(current.fence)
+    doc["uploaded_items"] = 0
+    doc["guidance"] = {"params": params, "assumed": {
+        n: resolved.values[n] for n in resolved.assumed},
+        "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict()}
+    doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", [])]
+    fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
+    summary = [*notes, f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in fixes),
+               f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
+               f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
+               f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
+    if result.runs and vehicle.is_ardupilot:
+        forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m)
+        if forecast is not None:
+            summary.append(forecast.verdict)
+    elif result.runs:
+        summary.append("no flight forecast: the flight models are ArduPlane's")
+    if not result.runs:
+        summary.append("no corner can be smoothed")
+    if dry_run or not result.runs:
+        doc.update(verified=False, backup=None)
+        return SyncReport(Action.DRY_RUN if result.runs else Action.NOTHING_TO_SMOOTH, doc,
+                          summary + ["nothing uploaded"], pulled)
+    records.write(records.pending_before, pulled)
+    records.write(records.pending, smoothed.mission, settings=wanted)
+    report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
+                             state_dir=state_dir, label=f"sys{vehicle.system}",
+                             attempts=options.attempts)
+    stored = report.stored["mission"]
+    _adopt(records, stored, original, wanted)
+    doc.update(verified=True, backup=str(report.backup), uploaded_items=len(smoothed.mission))
+    summary.append(f"{len(original)} items → {len(smoothed.mission)} items, uploaded and "
+                   f"verified; previous mission backed up to {report.backup}")
+    return SyncReport(Action.SMOOTHED, doc, summary, pulled, stored)
+
+
+def _adopt(records: Records, stored: Mission, original: Mission,
+           settings: dict | None = None) -> None:
+    """Record a verified upload, then drop the pending records (in that order: a crash between
+    the two leaves a pending upload that :func:`recover_pending` finds already verified)."""
+    records.write(records.uploaded, stored, settings=settings or {})
+    records.write(records.original, original)
+    records.pending.unlink(missing_ok=True)
+    records.pending_before.unlink(missing_ok=True)
+
+
+async def recover_pending(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
+                          attempts: int = 5) -> str | None:
+    """After an interrupted upload: make the vehicle hold a verified mission and the records
+    agree with it. ``None`` if no upload was pending, else what was found and done."""
+    records = Records.of(state_dir, vehicle.system)
+    intended = records.read(records.pending)
+    before = records.read(records.pending_before)
+    if intended is None or before is None:
+        records.pending.unlink(missing_ok=True)
+        records.pending_before.unlink(missing_ok=True)
+        return None
+    dialect = dialect_of(vehicle)
+    pulled = await pull_mission(link, attempts)
+    if not mismatches(intended, pulled, dialect):
+        try:
+            settings = json.loads(records.pending.read_text()).get("settings", {})
+        except (OSError, json.JSONDecodeError):
+            settings = {}
+        _adopt(records, pulled, before, settings)
+        return (f"interrupted upload had completed: the vehicle has the smoothed mission "
+                f"({len(pulled)} items, verified)")
+    if not mismatches(before, pulled, dialect, stored=True):
+        records.pending.unlink()
+        records.pending_before.unlink()
+        return (f"interrupted upload had not started: the vehicle still has its previous "
+                f"mission ({len(pulled)} items, verified)")
+    report = await safe_push(link.run, MissionSet(before), dialect=dialect,
+                             state_dir=state_dir, label=f"sys{vehicle.system}-restore",
+                             attempts=attempts)
+    records.pending.unlink()
+    records.pending_before.unlink()
+    return (f"interrupted upload left {len(pulled)} items of a half-written mission: "
+            f"restored the previous mission ({len(report.stored['mission'])} items, verified)")
