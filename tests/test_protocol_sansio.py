@@ -73,8 +73,10 @@ def test_lossy_link_gives_the_exact_mission_or_a_clean_error(seed: int, n: int) 
     down = ch.run(Transfer(Download()))
     if down.ok and up.ok:
         assert down.mission == as_stored(m)
-    for o in (up, down):
-        assert o.ok or o.result in (Result.TIMEOUT, Result.CANCELLED, Result.DENIED)
+    for o in (up, down):  # VEHICLE_ERROR: ArduPilot's answer to an item resent after its
+        # upload ended (the final ACCEPTED lost) or was cancelled
+        assert o.ok or o.result in (Result.TIMEOUT, Result.CANCELLED, Result.DENIED,
+                                    Result.VEHICLE_ERROR)
     if not up.ok and up.result is Result.TIMEOUT and up.requested < n and down.ok:
         assert down.mission != as_stored(m)  # ArduPilot: unfinished uploads leave a mix
 
@@ -242,6 +244,23 @@ def test_timeouts_follow_the_spec() -> None:
         sends += sum(isinstance(e, Send) for e in t.handle_timeout(t.next_deadline()))
     assert sends == 5 + 1  # five re-requests, then the cancel
     assert t.outcome.result is Result.TIMEOUT and t.outcome.resends == 5
+
+
+@pytest.mark.parametrize("speedup", [1.0, 25.0])
+def test_the_vehicle_re_requests_once_a_second_of_the_ground_stations_clock(speedup) -> None:
+    """ArduPilot re-asks for a missing item after 1 s (MissionItemProtocol ``update``); a
+    simulated vehicle run ``speedup`` × faster waits that second on the GCS's clock, so a GCS
+    is never re-asked before it can answer (MAVSDK aborts on the duplicate it would send)."""
+    v = vehicle()
+    v.link_time_scale = speedup
+    sender = (255, 190)
+    assert v.receive(Count(3), sender, 0.0)[0].message == ItemRequest(0, int_form=False)
+    assert v.handle_timeout(0.99 * speedup) == []
+    assert v.next_deadline() == pytest.approx(1.0 * speedup)
+    again = v.handle_timeout(1.0 * speedup)
+    assert [o.message for o in again] == [ItemRequest(0, int_form=False)]
+    cancelled = v.handle_timeout(8.0 * speedup)  # ArduPilot's 8 s without an item
+    assert [o.message for o in cancelled] == [Ack(MissionResult.OPERATION_CANCELLED)]
 
 
 _STORAGE_ROWS = json.loads((Path(__file__).parent / "data" / "ardupilot-storage.json")

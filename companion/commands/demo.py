@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import json
 import math
 import socket
 import sys
@@ -38,12 +37,14 @@ from typing import Any
 
 from companion.commands import sync as sync_command
 from companion.commands.options import check_output
+from companion.commands.output import print_json
 from companion.commands.track_plot import save_track_plot
 from companion.errors import InputError, LinkError
 from companion.geometry.pieces import Line
 from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink
 from companion.link.flight_log import compare_flight, nearest_item_seq, read_tlog
+from companion.link.session import LinkOptions
 from companion.mission.convert import Home
 from companion.mission.demo_mission import FIRST_WAYPOINT_ITEM, demo_mission
 from companion.mission.formats import read_plan
@@ -54,11 +55,11 @@ from companion.sim.scenario import Scenario
 from companion.sim.vehicle import Mode, SimVehicle, VehicleServer
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="simulated vehicle + sync + flight, on loopback",
-                       description="Start a simulated ArduPlane, upload the bundled mission as "
-                                   "a ground station would, sync it, fly it, and compare the "
-                                   "flown track with the plan.")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion demo`; sets ``func`` (args → exit status)."""
+    p.description = ("Start a simulated ArduPlane, upload the bundled mission as "
+                     "a ground station would, sync it, fly it, and compare the "
+                     "flown track with the plan.")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--plot", metavar="FILE.png",
                    help="where to write the plot (default: demo.png in the output directory)")
@@ -114,13 +115,11 @@ def plain_document(mission: Mission) -> dict[str, Any]:
 # --- sync, one call ------------------------------------------------------------------------------
 
 async def sync_vehicle(url: str, sensor_range_m: float, state_dir: Path) -> dict[str, Any]:
-    """``companion sync --connect URL --sensor-range M --state-dir DIR``, in this process;
-    its JSON document."""
-    parser = argparse.ArgumentParser(prog="companion")
-    sync_command.register(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["sync", "--connect", url, "--sensor-range", str(sensor_range_m),
-                              "--state-dir", str(state_dir), "--source-system", "253"])
-    report = await sync_command.sync(args)
+    """``companion sync --connect URL --sensor-range M --state-dir DIR``, in this process (as
+    system 253); its JSON document."""
+    report = await sync_command.sync(
+        LinkOptions(url, source_system=253),
+        sync_command.SyncRequest(sensor_range_m=sensor_range_m, state_dir=state_dir))
     if not report.document.get("verified"):
         raise LinkError("sync did not upload a verified mission: " + "; ".join(report.summary))
     return report.document
@@ -311,8 +310,7 @@ def _report(args: argparse.Namespace, out_dir: Path, mission: Mission, name: str
                                 "rms": round(comparison.crosstrack_rms_m, 3)}
         doc.update(seed=args.seed, flight_s=round(flight_s, 3),
                    tlog=str(tlog) if args.out else None, plot=str(plot) if plot else None)
-        json.dump(doc, sys.stdout)
-        sys.stdout.write("\n")
+        print_json(doc)
         return 0
     print(f"flown in AUTO: {flight_s:.1f} s simulated ({time.monotonic() - t0:.1f} s wall for "
           "the whole demo)")

@@ -1,12 +1,16 @@
-"""``companion plan``: a problem file in; a summary, JSON document, plot or smoothed file out."""
+"""``companion plan``: a problem file in; a summary, JSON document, plot or smoothed file out.
+
+Obstacles, geodesy and the mission pipeline (numpy, pymap3d) are imported only when the file
+needs them: a problem without obstacles is planned with the pure-Python planner alone.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path as FilePath
+from typing import TYPE_CHECKING
 
 from companion.commands.options import (
     add_densify_arguments,
@@ -14,33 +18,34 @@ from companion.commands.options import (
     check_output,
     check_positive,
 )
+from companion.commands.output import print_json
 from companion.commands.report import plan_document, plan_summary
 from companion.errors import InputError
-from companion.mission.convert import Home, mission_from_waypoints
 from companion.mission.formats import SUFFIXES, read_mission_file, write_file
 from companion.mission.model import MissionSet
-from companion.mission.obstacle_field import cylinders_from_specs, environment_from_files
 from companion.mission.problem import (
     MAX_AIRSPEED_MPS,
     MAX_DISTANCE_M,
     Problem,
     load_problem,
 )
-from companion.pipeline import SmoothingSettings, environment_for, smooth, smoothed_document
-from companion.planning.avoidance import Environment, plan_avoiding
 from companion.planning.combined import forced, plan, select
 from companion.planning.transitions import Kind
 from companion.planning.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from companion.pipeline import SmoothingSettings
+    from companion.planning.avoidance import Environment
 
 TRANSITIONS = ("auto", "simple", "gamma1", "gamma2", "loop")
 MIN_BANK_DEG = 1.0  #: a smaller planning bank is a typing error (and rounds η to 1)
 MAX_NU = 1000  #: tries per retry loop (Sec. 4.2); each costs a transition and its checks
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("plan", help="plan the smoothed trajectory of a mission or problem file",
-                       description="Replace every corner by a flyable transition "
-                                   "(Hota & Ghose 2017, Sec. 3.4.1).")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion plan`; sets ``func`` (args → exit status)."""
+    p.description = ("Replace every corner by a flyable transition "
+                     "(Hota & Ghose 2017, Sec. 3.4.1).")
     p.add_argument("mission", help="problem file (.yaml, see docs/file-formats.md) or mission file "
                                    "(.plan, .waypoints, .json items)")
     p.add_argument("--sensor-range", type=float, metavar="M",
@@ -74,12 +79,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _environment(obstacles: tuple, args: argparse.Namespace) -> Environment:
+def _environment(obstacles: tuple, args: argparse.Namespace) -> Environment | None:
+    """The buildings and fences to avoid; None when there are none."""
     if not (math.isfinite(args.safety_margin) and args.safety_margin >= 0.0):
         raise InputError(f"must be a finite number ≥ 0, got {args.safety_margin}",
                          source="argument", field="--safety-margin")
-    return environment_from_files(args.obstacles, cylinders=cylinders_from_specs(obstacles),
-                                  margin_m=args.safety_margin)
+    if not (obstacles or args.obstacles):
+        return None
+    from companion.mission.obstacle_field import cylinders_from_specs, environment_from_files
+
+    env = environment_from_files(args.obstacles, cylinders=cylinders_from_specs(obstacles),
+                                 margin_m=args.safety_margin)
+    return env if env else None
 
 
 def _sensor_range(args: argparse.Namespace, default: float) -> float:
@@ -124,7 +135,9 @@ def run(args: argparse.Namespace) -> int:
     sensor = _sensor_range(args, problem.sensor_range_m)
     env = _environment(problem.obstacles, args)
     avoidance = None
-    if env:
+    if env is not None:
+        from companion.planning.avoidance import plan_avoiding
+
         kind = None if args.transition == "auto" else Kind(args.transition)
         avoidance = plan_avoiding(problem.waypoints, problem.vehicle, sensor, env, args.nu,
                                   args.epsilon, kind, source=problem.source)
@@ -139,10 +152,9 @@ def run(args: argparse.Namespace) -> int:
         from companion.commands.plot import save_plan_plot
 
         save_plan_plot(result, args.plot, title=f"{problem.name}: {result.length_m:.1f} m",
-                       environment=env if env else None)
+                       environment=env)
     if args.json:
-        json.dump(doc, sys.stdout)
-        sys.stdout.write("\n")
+        print_json(doc)
     else:
         print(plan_summary(result, problem.name, avoidance))
         if args.plot:
@@ -153,7 +165,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: float,
-                          env: Environment) -> None:
+                          env: Environment | None) -> None:
+    from companion.mission.convert import Home, mission_from_waypoints
+    from companion.pipeline import smooth
+
     out = FilePath(args.output)
     if not _is_mission_file(str(out)):
         raise InputError(f"unsupported output format {out.suffix!r} (use one of "
@@ -176,11 +191,13 @@ def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: fl
     write_file(smoothed, out)
 
 
-def _settings(args: argparse.Namespace, sensor: float, env: Environment, airspeed: float,
-              eta: float) -> SmoothingSettings:
+def _settings(args: argparse.Namespace, sensor: float, env: Environment | None,
+              airspeed: float, eta: float) -> SmoothingSettings:
+    from companion.pipeline import SmoothingSettings
+
     return SmoothingSettings(sensor, airspeed, eta, chord_tolerance_m=args.chord,
                              capacity=args.capacity, acceptance_radius_m=args.acceptance_radius,
-                             environment=env if env else None, nu=args.nu,
+                             environment=env, nu=args.nu,
                              epsilon_m=args.epsilon)
 
 
@@ -192,6 +209,8 @@ def _run_mission(args: argparse.Namespace) -> int:
         raise InputError(f"must be between {MIN_BANK_DEG:g} and 89°, got {args.bank}",
                          source="argument", field="--bank")
     check_positive(args, "airspeed")
+    from companion.pipeline import environment_for, smooth, smoothed_document
+
     loaded = read_mission_file(args.mission)
     original = loaded.missions
     env = _environment((), args)
@@ -215,8 +234,7 @@ def _run_mission(args: argparse.Namespace) -> int:
                        environment=environment_for(original, settings),
                        labels=[[f"item {seq}" for seq in sr.run.nav] for sr in result.runs])
     if args.json:
-        json.dump(doc, sys.stdout)
-        sys.stdout.write("\n")
+        print_json(doc)
         return 0
     print(f"{args.mission}: {doc['original_items']} items → {doc['smoothed_items']} items "
           f"(capacity {settings.capacity}), sensor range {settings.sensor_range_m:g} m")

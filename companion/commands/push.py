@@ -8,17 +8,17 @@ import asyncio
 from pathlib import Path
 
 from companion.link.safe_write import PushReport, default_state_dir, safe_push
-from companion.link.session import add_link_arguments, dialect_of, open_vehicle
+from companion.link.session import LinkOptions, add_link_arguments, dialect_of, open_vehicle
 from companion.mission.formats import SUFFIXES, read_file
 from companion.mission.model import MissionSet, MissionType
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("push", help="upload a mission file, verified, with a backup",
-                       description="Back up what the vehicle has, upload FILE, read it back and "
-                                   "compare; on any failure restore the backup and exit "
-                                   "non-zero saying what is on the vehicle. The fence and rally "
-                                   "points are written only if FILE has some.")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion push`; sets ``func`` (args → exit status)."""
+    p.description = ("Back up what the vehicle has, upload FILE, read it back and "
+                     "compare; on any failure restore the backup and exit "
+                     "non-zero saying what is on the vehicle. The fence and rally "
+                     "points are written only if FILE has some.")
     p.add_argument("file", metavar="FILE", help=f"mission file ({', '.join(SUFFIXES)})")
     add_link_arguments(p)
     p.add_argument("--state-dir", type=Path, metavar="DIR",
@@ -32,7 +32,7 @@ def lists_to_write(ms: MissionSet) -> tuple[MissionType, ...]:
 
 
 async def push(args: argparse.Namespace, ms: MissionSet) -> PushReport:
-    async with open_vehicle(args) as (link, vehicle):
+    async with open_vehicle(LinkOptions.from_args(args)) as (link, vehicle):
         return await safe_push(link.run, ms, dialect=dialect_of(vehicle),
                                types=lists_to_write(ms), state_dir=args.state_dir,
                                label=f"sys{vehicle.system}", attempts=args.attempts)

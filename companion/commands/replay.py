@@ -10,13 +10,12 @@ mission on the vehicle; with ``--plan FILE.json`` (a ``companion plan --json`` o
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import sys
 from pathlib import Path as FilePath
 from typing import Any
 
 from companion.commands.options import check_output
+from companion.commands.output import print_json
 from companion.errors import InputError
 from companion.geometry.pieces import Path, Piece
 from companion.geometry.tracking import TrackComparison, as_pieces
@@ -33,10 +32,10 @@ from companion.link.flight_log import (
 from companion.mission.safe_load import load_json_text, read_text
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("replay", help="compare a recorded flight (tlog) with its plan",
-                       description="Per waypoint: planned and flown closest approach; "
-                                   "cross-track error of the flown track against the plan.")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion replay`; sets ``func`` (args → exit status)."""
+    p.description = ("Per waypoint: planned and flown closest approach; "
+                     "cross-track error of the flown track against the plan.")
     p.add_argument("tlog", metavar="FILE.tlog", help="telemetry log (pymavlink reads it)")
     p.add_argument("--plan", metavar="FILE.json",
                    help="companion plan/sync --json document whose pieces are the plan "
@@ -173,8 +172,7 @@ def run(args: argparse.Namespace) -> int:
         save_track_plot(pieces, flight.track, [(r.index, r.position) for r in rows], args.plot,
                         title=FilePath(args.tlog).name)
     if args.json:
-        json.dump(document(flight, rows, comparison), sys.stdout)
-        sys.stdout.write("\n")
+        print_json(document(flight, rows, comparison))
         return 0
     last = flight.missions[-1] if flight.missions else None
     if last is not None:

@@ -20,15 +20,20 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
 import math
-import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-from companion.commands.options import add_densify_arguments, check_densify_arguments
+from companion.commands.options import (
+    CAPACITY,
+    CHORD_M,
+    add_densify_arguments,
+    check_densify_arguments,
+)
+from companion.commands.output import print_json
 from companion.errors import CompanionError, InputError
 from companion.link.safe_write import default_state_dir
-from companion.link.session import add_link_arguments, open_vehicle
+from companion.link.session import LinkOptions, add_link_arguments, open_vehicle
 from companion.service.mission_sync import (
     SyncOptions,
     SyncReport,
@@ -37,10 +42,10 @@ from companion.service.mission_sync import (
 )
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sync", help="pull, smooth, densify and push the vehicle's mission",
-                       description="Smooth the mission on the vehicle for its own guidance "
-                                   "settings and upload it verified, with a backup.")
+def configure(p: argparse.ArgumentParser) -> None:
+    """The options of `companion sync`; sets ``func`` (args → exit status)."""
+    p.description = ("Smooth the mission on the vehicle for its own guidance "
+                     "settings and upload it verified, with a backup.")
     add_link_arguments(p)
     p.add_argument("--sensor-range", type=float, default=40.0, metavar="M",
                    help="dγ target in metres (default 40)")
@@ -56,13 +61,34 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-async def sync(args: argparse.Namespace) -> SyncReport:
-    state = args.state_dir or default_state_dir()
-    options = SyncOptions(args.sensor_range, args.chord, args.capacity, args.attempts)
-    async with open_vehicle(args) as (link, vehicle):
-        recovered = await recover_pending(link, vehicle, state, args.attempts)
-        report = await sync_mission(link, vehicle, state, options, force=args.force,
-                                    dry_run=args.dry_run)
+@dataclass(frozen=True, slots=True)
+class SyncRequest:
+    """What ``companion sync`` does besides reaching the vehicle."""
+
+    sensor_range_m: float = 40.0
+    chord_m: float = CHORD_M
+    capacity: int = CAPACITY
+    state_dir: Path | None = None  #: None: :func:`default_state_dir`
+    force: bool = False  #: re-plan a mission companion uploaded itself
+    dry_run: bool = False  #: plan and report, upload nothing
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> SyncRequest:
+        return cls(args.sensor_range, args.chord, args.capacity, args.state_dir, args.force,
+                   args.dry_run)
+
+
+async def sync(link_options: LinkOptions, request: SyncRequest) -> SyncReport:
+    """Pull, plan for the vehicle's guidance settings, densify and push verified (the shared
+    core, :func:`companion.service.mission_sync.sync_mission`); an upload an earlier run left
+    half-done is recovered first."""
+    state = request.state_dir or default_state_dir()
+    options = SyncOptions(request.sensor_range_m, request.chord_m, request.capacity,
+                          link_options.attempts)
+    async with open_vehicle(link_options) as (link, vehicle):
+        recovered = await recover_pending(link, vehicle, state, link_options.attempts)
+        report = await sync_mission(link, vehicle, state, options, force=request.force,
+                                    dry_run=request.dry_run)
     if recovered is not None:
         report.summary.insert(0, recovered)
     return report
@@ -80,15 +106,13 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"must be ≥ 0, got {args.sensor_range}", source="argument",
                              field="--sensor-range")
         check_densify_arguments(args)
-        report = asyncio.run(sync(args))
+        report = asyncio.run(sync(LinkOptions.from_args(args), SyncRequest.from_args(args)))
     except CompanionError as e:
         if args.json:
-            json.dump(error_document(e), sys.stdout)
-            sys.stdout.write("\n")
+            print_json(error_document(e))
         raise
     if args.json:
-        json.dump(report.document, sys.stdout)
-        sys.stdout.write("\n")
+        print_json(report.document)
     else:
         for line in report.summary:
             print(line)

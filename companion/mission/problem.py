@@ -11,7 +11,6 @@ from pathlib import Path as FilePath
 from typing import Any
 
 from companion.errors import InputError
-from companion.geometry.geodesy import LocalFrame
 from companion.geometry.vec import Vec3
 from companion.mission.safe_load import MAX_SHOWN_CHARS, load_yaml_text, read_text, shown
 from companion.planning.combined import validate_waypoints
@@ -132,6 +131,8 @@ def parse_obstacles(value: Any, source: str, field: str = "obstacles") -> tuple[
 
 def _to_local(points: list, origin: Origin) -> list[Vec3]:
     """Exact ENU metres about the origin of (lat, lon, altitude above the origin) points."""
+    from companion.geometry.geodesy import LocalFrame  # numpy, pymap3d: global frames only
+
     frame = LocalFrame(origin.lat_deg, origin.lon_deg, origin.alt_m)
     return [frame.to_local(lat, lon, origin.alt_m + alt_rel) for lat, lon, alt_rel in points]
 

@@ -23,7 +23,9 @@ What it reproduces (seen on ArduPlane SITL V4.7.0-dev, GCS_MAVLink/MissionItemPr
   home (frame 0, AMSL); ``MISSION_CURRENT.total`` is count − 1;
 - ``MISSION_WRITE_PARTIAL_LIST(start, end)`` rewrites in place (end = count appends one item,
   end < start is ``ERROR``), ``MISSION_SET_CURRENT`` answers with ``MISSION_CURRENT`` only,
-  and :meth:`reboot` drops any transfer in progress.
+  and :meth:`reboot` drops any transfer in progress;
+- an item when no upload of its type is in progress (after a reboot, a cancelled upload, or a
+  resent last item) gets ``ERROR`` (``GCS_MAVLINK::handle_mission_item``).
 """
 
 from __future__ import annotations
@@ -95,6 +97,10 @@ class ArduPilotMissionVehicle:
     current_seq: int = 0
     lists: dict[MissionType, list[MissionItem]] = field(default_factory=dict)
     upload: _Upload | None = None
+    #: simulated seconds per second of the ground station's clock (a server's speedup): the
+    #: re-request and stall timers are ArduPilot's on the GCS's clock, so a GCS is re-asked at
+    #: the pace a real vehicle keeps (1 s), never before it can answer, at any speedup
+    link_time_scale: float = 1.0
 
     def __post_init__(self) -> None:
         self.home = replace(self.home, seq=0, frame=Frame.GLOBAL, current=0,
@@ -136,17 +142,24 @@ class ArduPilotMissionVehicle:
         u = self.upload
         if u is None:
             return None
-        return min(u.last_item_s + self.config.stall_timeout_s,
-                   u.last_request_s + self.config.request_resend_s)
+        return min(u.last_item_s + self._stall_s, u.last_request_s + self._resend_s)
+
+    @property
+    def _stall_s(self) -> float:
+        return self.config.stall_timeout_s * self.link_time_scale
+
+    @property
+    def _resend_s(self) -> float:
+        return self.config.request_resend_s * self.link_time_scale
 
     def handle_timeout(self, now: float) -> list[Outgoing]:
         u = self.upload
         if u is None:
             return []
-        if now >= u.last_item_s + self.config.stall_timeout_s:
+        if now >= u.last_item_s + self._stall_s:
             self.upload = None
             return [Outgoing(Ack(MissionResult.OPERATION_CANCELLED, u.mission_type), u.sender)]
-        if now >= u.last_request_s + self.config.request_resend_s:
+        if now >= u.last_request_s + self._resend_s:
             u.last_request_s = now
             return [self._request(u)]
         return []
@@ -233,8 +246,8 @@ class ArduPilotMissionVehicle:
     def _item(self, item: MissionItem, sender: Address, now: float) -> list[Outgoing]:
         u = self.upload
         mt = MissionType(item.mission_type)
-        if u is None or u.mission_type != mt:
-            return []
+        if u is None or u.mission_type != mt:  # e.g. the rest of an upload cut by a reboot
+            return [self._ack(MissionResult.ERROR, mt, sender)]
         if u.sender != sender:
             return [self._ack(MissionResult.DENIED, mt, sender)]
         if item.seq != u.expected:

@@ -36,7 +36,8 @@ from companion.errors import InputError
 from companion.geometry.vec import Vec3
 from companion.mission.formats import read_file
 from companion.mission.model import Mission
-from companion.mission.safe_load import cut, load_yaml_text, read_text, shown
+from companion.mission.problem import load_yaml
+from companion.mission.safe_load import cut, shown
 
 #: SITL's CMAC home (docs/autopilots.md): latitude, longitude (degrees), altitude AMSL (m).
 DEFAULT_HOME = (-35.3632622, 149.1652374, 584.0)
@@ -232,5 +233,4 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     """A scenario file, read in bounded time and memory (:mod:`companion.mission.safe_load`)."""
-    src = str(path)
-    return parse_scenario(load_yaml_text(read_text(path, src), src), src)
+    return parse_scenario(load_yaml(path), str(path))
