@@ -23,7 +23,12 @@ from companion.commands.report import plan_document, plan_summary
 from companion.errors import InputError
 from companion.mission.formats import SUFFIXES, read_mission_file, write_file
 from companion.mission.model import MissionSet
-from companion.mission.problem import Problem, load_problem
+from companion.mission.problem import (
+    MAX_AIRSPEED_MPS,
+    MAX_DISTANCE_M,
+    Problem,
+    load_problem,
+)
 from companion.planning.combined import forced, plan, select
 from companion.planning.transitions import Kind
 from companion.planning.vehicle import Vehicle
@@ -33,6 +38,8 @@ if TYPE_CHECKING:
     from companion.planning.avoidance import Environment
 
 TRANSITIONS = ("auto", "simple", "gamma1", "gamma2", "loop")
+MIN_BANK_DEG = 1.0  #: a smaller planning bank is a typing error (and rounds η to 1)
+MAX_NU = 1000  #: tries per retry loop (Sec. 4.2); each costs a transition and its checks
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -99,7 +106,23 @@ def _is_mission_file(path: str) -> bool:
     return FilePath(path).suffix.lower() in SUFFIXES
 
 
+def _check_ranges(args: argparse.Namespace) -> None:
+    """Each number option within what the planner's arithmetic holds (before any work)."""
+    limits = (("sensor_range", 0.0, MAX_DISTANCE_M), ("airspeed", 0.0, MAX_AIRSPEED_MPS),
+              ("chord", 0.0, MAX_DISTANCE_M), ("safety_margin", 0.0, MAX_DISTANCE_M),
+              ("epsilon", 0.0, MAX_DISTANCE_M), ("nu", 1, MAX_NU))
+    for name, lo, hi in limits:
+        value = getattr(args, name)
+        if value is not None and not (lo <= value <= hi):
+            raise InputError(f"must be between {lo:g} and {hi:g}, got {value:g}",
+                             source="argument", field=f"--{name.replace('_', '-')}")
+    if args.epsilon is not None and args.epsilon <= 0.0:
+        raise InputError(f"must be > 0, got {args.epsilon:g}", source="argument",
+                         field="--epsilon")
+
+
 def run(args: argparse.Namespace) -> int:
+    _check_ranges(args)
     check_densify_arguments(args)
     check_output(args.output, "-o")
     check_output(args.plot, "--plot")
@@ -161,7 +184,10 @@ def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: fl
     mission = mission_from_waypoints(problem.waypoints, Home(o.lat_deg, o.lon_deg, o.alt_m))
     settings = _settings(args, sensor, env, problem.vehicle.airspeed_mps,
                          problem.vehicle.max_load_factor)
-    smoothed, _ = smooth(MissionSet(mission), settings)
+    try:
+        smoothed, _ = smooth(MissionSet(mission), settings)
+    except InputError as e:
+        raise e.located(problem.source) from None
     write_file(smoothed, out)
 
 
@@ -179,9 +205,9 @@ def _run_mission(args: argparse.Namespace) -> int:
     if args.transition != "auto":
         raise InputError("--transition applies to problem files only", source="argument",
                          field="--transition")
-    if not (math.isfinite(args.bank) and 0.0 < args.bank < 89.0):
-        raise InputError(f"must be between 0 and 89°, got {args.bank}", source="argument",
-                         field="--bank")
+    if not (math.isfinite(args.bank) and MIN_BANK_DEG <= args.bank < 89.0):
+        raise InputError(f"must be between {MIN_BANK_DEG:g} and 89°, got {args.bank}",
+                         source="argument", field="--bank")
     check_positive(args, "airspeed")
     from companion.pipeline import environment_for, smooth, smoothed_document
 

@@ -10,7 +10,6 @@ mission on the vehicle; with ``--plan FILE.json`` (a ``companion plan --json`` o
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path as FilePath
 from typing import Any
@@ -30,6 +29,7 @@ from companion.link.flight_log import (
     polyline,
     read_tlog,
 )
+from companion.mission.safe_load import load_json_text, read_text
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -87,12 +87,7 @@ def _check_matches(path: str, flight: RecordedFlight, pieces: list[Piece],
 
 
 def _load_plan(path: str, flight: RecordedFlight) -> tuple[list[Piece], list[tuple[int, Vec3]]]:
-    try:
-        doc = json.loads(FilePath(path).read_text())
-    except OSError as e:
-        raise InputError(f"cannot read: {e.strerror}", source=path) from e
-    except json.JSONDecodeError as e:
-        raise InputError(f"not JSON: {e}", source=path) from e
+    doc = load_json_text(read_text(path), path)
     if not isinstance(doc, dict) or not isinstance(doc.get("path"), list):
         raise InputError("no 'path' list of pieces", source=path, field="path")
     try:
