@@ -134,6 +134,18 @@ class ArduPlaneParams:
 # the L1 law
 
 
+
+def _prevent_indecision(nu: float, last_nu: float, target_bearing_rad: float,
+                        yaw_rad: float) -> float:
+    """AP_L1_Control's indecision guard: pointing away from the target (beyond 120°) with the
+    demand flipping sides near ±π, keep the last turn direction."""
+    limit = 0.9 * math.pi
+    if (abs(nu) > limit and abs(last_nu) > limit
+            and abs(math.remainder(target_bearing_rad - yaw_rad, 2.0 * math.pi))
+            > math.radians(120) and nu * last_nu < 0.0):
+        return last_nu
+    return nu
+
 def cross(a: NE, b: NE) -> float:
     return a[0] * b[1] - a[1] * b[0]
 
@@ -207,14 +219,8 @@ def l1_waypoint(prev_wp: NE, next_wp: NE, pos: NE, ground_vel: NE, yaw_rad: floa
             xtrack_i = max(-_XTRACK_I_CLIP_RAD, min(_XTRACK_I_CLIP_RAD, xtrack_i))
         nu = nu1 + xtrack_i + nu2
 
-    # prevent indecision: keep the last turn direction when pointing away from the target
     target_bearing = math.atan2(next_wp[1] - pos[1], next_wp[0] - pos[0])
-    limit = 0.9 * math.pi
-    if (abs(nu) > limit and abs(state.last_nu) > limit
-            and abs(math.remainder(target_bearing - yaw_rad, 2.0 * math.pi)) > math.radians(120)
-            and nu * state.last_nu < 0.0):
-        nu = state.last_nu
-    last_nu = nu
+    nu = last_nu = _prevent_indecision(nu, state.last_nu, target_bearing, yaw_rad)
     nu = max(-math.pi / 2, min(math.pi / 2, nu))
     accel = params.k_l1 * gs * gs / l1 * math.sin(nu)
     return L1Output(accel, l1, xtrack, nu), L1State(xtrack_i, last_nu)
@@ -271,12 +277,7 @@ def l1_loiter(center: NE, radius_m: float, direction: int, pos: NE, ground_vel: 
     ltrack_vel_cap = -dot(ground_vel, unit)
     nu = math.atan2(xtrack_vel_cap, ltrack_vel_cap)
     target_bearing = math.atan2(-a_air[1], -a_air[0])
-    limit = 0.9 * math.pi
-    if (abs(nu) > limit and abs(state.last_nu) > limit
-            and abs(math.remainder(target_bearing - yaw_rad, 2.0 * math.pi)) > math.radians(120)
-            and nu * state.last_nu < 0.0):
-        nu = state.last_nu
-    last_nu = nu
+    nu = last_nu = _prevent_indecision(nu, state.last_nu, target_bearing, yaw_rad)
     nu = max(-math.pi / 2, min(math.pi / 2, nu))
     accel_cap = params.k_l1 * gs * gs / l1 * math.sin(nu)
     xtrack_circ = dist - radius_m
