@@ -48,12 +48,18 @@ class Airframe:
     #: ``(1 − turn_efficiency)·g·tanφ`` follows with this lag (the SITL plane's track swings
     #: 10° ahead as it rolls in, and its short, reversing turns fly at 0.79)
     slip_time_constant_s: float = 2.6786
+    #: the flight-path angle of a NAV_TAKEOFF's climb at full throttle (not a parameter:
+    #: measured on the SITL plane's takeoffs, 9.9 m/s up at 26.5 m/s over the ground, the same
+    #: on every flight of the team's data; TECS_CLMB_MAX does not limit it)
+    takeoff_climb_angle_deg: float = 20.5
 
     def __post_init__(self) -> None:
         for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
-                     "airspeed_ratio", "turn_efficiency", "slip_time_constant_s"):
+                     "airspeed_ratio", "turn_efficiency", "slip_time_constant_s",
+                     "takeoff_climb_angle_deg"):
             _positive(name, getattr(self, name))
-        _positive("slip_time_constant_s", self.slip_time_constant_s)
+        if self.takeoff_climb_angle_deg >= 90.0:
+            raise ValueError("takeoff_climb_angle_deg must be below 90°")
 
 
 @dataclass(frozen=True, slots=True)

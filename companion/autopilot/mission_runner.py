@@ -1,8 +1,9 @@
 """Fly a mission the way ArduPlane's AUTO mode does, in the point-mass model.
 
 Items are ``NavWaypoint`` (MAV_CMD_NAV_WAYPOINT, ENU metres about home, param2 acceptance and
-param3 pass radius), ``LoiterTurns`` (MAV_CMD_NAV_LOITER_TURNS, flown by ArduPlane's circle
-controller: ``verify_loiter_turns``, ``loiter_angle_update``, ``update_loiter``),
+param3 pass radius), ``Takeoff`` (MAV_CMD_NAV_TAKEOFF: the course held, a climb to its altitude),
+``LoiterTurns`` (MAV_CMD_NAV_LOITER_TURNS, flown by ArduPlane's circle controller:
+``verify_loiter_turns``, ``loiter_angle_update``, ``update_loiter``),
 ``ChangeSpeed`` (MAV_CMD_DO_CHANGE_SPEED) and ``Jump`` (MAV_CMD_DO_JUMP).
 As in AP_Mission (``advance_current_nav_cmd``), the DO commands passed on the way from a
 completed NAV command to the next one start as that next one starts, i.e. the DO commands that
@@ -43,6 +44,15 @@ class NavWaypoint:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise InputError(f"must be a number ≥ 0, got {v}", field=name)
+
+
+@dataclass(frozen=True, slots=True)
+class Takeoff(NavWaypoint):
+    """MAV_CMD_NAV_TAKEOFF as ArduPlane flies it (``do_takeoff``, ``verify_takeoff``): the
+    launch course held (``position`` is a point far ahead on it), climbing at the airframe's
+    takeoff climb angle; done once above ``position[2]`` (the takeoff altitude), wherever that
+    is. The next leg then starts where the aircraft is, without cross-tracking
+    (``next_wp_crosstrack = false``: "otherwise we can end up doing too sharp a turn")."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,7 +277,10 @@ class _Auto:
             self.loiter.direction = -1 if wp.ccw else 1
             self.loiter.total_cd = int(wp.turns * 36000)
         pos_ne = _ne(state.position)
-        if self.next_wp_crosstrack:
+        if isinstance(wp, Takeoff):  # do_takeoff: from here, along the course
+            self.prev_ne, self.prev_alt = pos_ne, state.up_m
+            self.crosstrack = True
+        elif self.next_wp_crosstrack:
             self.prev_ne, self.prev_alt = self.next_ne, self.next_alt
             self.crosstrack = True
         else:
@@ -318,7 +331,22 @@ class _Auto:
         if isinstance(wp, LoiterTurns):
             return self._steer_loiter(wp, state, dt_s)
         assert isinstance(wp, NavWaypoint)
+        if isinstance(wp, Takeoff):
+            return self._steer_takeoff(wp, state, dt_s)
         return self._steer_waypoint(wp, state, dt_s)
+
+    def _steer_takeoff(self, wp: Takeoff, state: AircraftState, dt_s: float
+                       ) -> tuple[float, ItemReached | None]:
+        """``verify_takeoff``: hold the course; done above the takeoff altitude, the next leg
+        from here without cross-tracking."""
+        roll = self._waypoint_law(state, self.next_ne, dt_s)
+        if state.up_m <= wp.position[2]:
+            return roll, None
+        pos_ne = _ne(state.position)
+        self.next_ne, self.next_alt = pos_ne, state.up_m
+        self.next_wp_crosstrack = False
+        return roll, ItemReached(state.t_s, self.current, math.dist(pos_ne, _ne(wp.position)),
+                                 False)
 
     def _steer_waypoint(self, wp: NavWaypoint, state: AircraftState, dt_s: float
                         ) -> tuple[float, ItemReached | None]:
@@ -415,8 +443,13 @@ class _Auto:
                                    target, abs(self.loiter.sum_cd) // 36000)
 
     def climb(self, state: AircraftState, dt_s: float) -> float:
-        """``adjust_altitude_target`` and the TECS climb-rate demand."""
+        """``adjust_altitude_target`` and the TECS climb-rate demand; in a takeoff, the
+        takeoff climb (TECS's height demand starting from where the aircraft is)."""
         params = self.params
+        if isinstance(self.mission.items[self.current], Takeoff):
+            self.tecs = gd.tecs_start(state.up_m)
+            return state.tas_mps(params.home_amsl_m, self.airframe) * math.sin(
+                math.radians(self.airframe.takeoff_climb_angle_deg))
         pos_ne = _ne(state.position)
         target = gd.target_altitude_m(self.prev_ne, self.next_ne, pos_ne, self.prev_alt,
                                       self.next_alt, self.alt_offset)

@@ -4,7 +4,8 @@ measured against the plan.
 
 :func:`flight_items` turns a stored mission into the model's items (the simulated vehicle flies
 the same ones); :func:`launch` is the start both use: at home, at cruise airspeed, facing the
-first waypoint, each NAV_TAKEOFF a point straight ahead far enough to climb to its altitude.
+first waypoint, each NAV_TAKEOFF flown as ArduPlane flies it (:class:`Takeoff`: the launch course
+held, climbing to its altitude; then on from wherever that is).
 :func:`predict` flies it and gives, per corner, the predicted closest approach and the
 cross-track RMS / max over the planned path, with a one-line verdict that names the settings
 it was simulated at.
@@ -29,6 +30,7 @@ from companion.autopilot.mission_runner import (
     MissionItem,
     NavWaypoint,
     OtherCommand,
+    Takeoff,
     TrackSample,
     nav_item,
 )
@@ -75,29 +77,15 @@ def flight_items(mission: Mission, home: Home) -> tuple[list[MissionItem], dict[
 
 
 def place_takeoffs(items: Sequence[MissionItem], takeoffs: dict[int, float],
-                   state: AircraftState, params: ArduPlaneParams) -> list[MissionItem]:
-    """NAV_TAKEOFF points straight ahead of ``state``, far enough to climb there at
-    TECS_CLMB_MAX."""
-    climb = max(1.0, params.climb_max_mps)
+                   state: AircraftState) -> list[MissionItem]:
+    """Each NAV_TAKEOFF as a :class:`Takeoff` along the course of ``state`` (a point far enough
+    ahead on it that the climb ends before it)."""
     out = list(items)
     for seq, up in takeoffs.items():
-        d = max(300.0, 1.5 * abs(up) / climb * params.airspeed_cruise_mps)
-        out[seq] = NavWaypoint((state.east_m + d * math.sin(state.heading_rad),
-                                state.north_m + d * math.cos(state.heading_rad), up))
+        d = max(1000.0, 4.0 * abs(up))
+        out[seq] = Takeoff((state.east_m + d * math.sin(state.heading_rad),
+                            state.north_m + d * math.cos(state.heading_rad), up))
     return out
-
-
-#: a NAV_TAKEOFF is done within this many metres below its altitude (then the next item)
-TAKEOFF_DONE_BELOW_M = 2.0
-
-
-def takeoff_done(flight: AutoFlight, takeoffs: dict[int, float]) -> int | None:
-    """The seq of the NAV_TAKEOFF ``flight`` has just finished (climbed to within
-    ``TAKEOFF_DONE_BELOW_M`` of its altitude), or None."""
-    up = takeoffs.get(flight.current_seq)
-    if up is not None and flight.state.up_m >= up - TAKEOFF_DONE_BELOW_M:
-        return flight.current_seq
-    return None
 
 
 def launch(items: Sequence[MissionItem], first: int, t_s: float,
@@ -192,7 +180,7 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
                                 "home_amsl_m": home.alt_amsl_m})
     items, takeoffs = flight_items(mission, home)
     start = launch(items, 1, 0.0, params)
-    items = place_takeoffs(items, takeoffs, start, params)
+    items = place_takeoffs(items, takeoffs, start)
     takeoff_seqs = set(takeoffs)
     nav = [it.position for it in items if isinstance(it, (NavWaypoint, LoiterTurns))]
     length = sum(math.dist(a, b) for a, b in zip(nav, nav[1:]))
@@ -204,11 +192,6 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
         if flight.completed:
             break
         flight.step()
-        done = takeoff_done(flight, takeoffs)
-        if done is not None:
-            takeoffs.pop(done)
-            if not flight.set_current(flight.current + 1):
-                break
         if k % every == 0:
             samples.append(flight.sample())
     samples.append(flight.sample())

@@ -15,7 +15,7 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/au
   DO_SET_MODE (176), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL (511), REQUEST_MESSAGE
   (512) for HOME_POSITION and AUTOPILOT_VERSION; the SET_MODE message;
 - flight: arming in AUTO launches the aircraft from home at cruise airspeed facing the first
-  waypoint (a hand launch), NAV_TAKEOFF climbs straight ahead until within 2 m of its altitude,
+  waypoint (a hand launch), NAV_TAKEOFF climbs straight ahead until above its altitude,
   NAV_WAYPOINT / NAV_LOITER_TURNS / DO_CHANGE_SPEED / DO_JUMP are flown by
   :class:`~companion.autopilot.mission_runner.AutoFlight`; the end of the mission (or any other NAV
   command) switches to RTL: home at ``ALT_HOLD_RTL``, then a loiter of ``WP_LOITER_RAD``;
@@ -48,7 +48,7 @@ from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import AutoFlight, Jump, NavWaypoint
 from companion.autopilot.mission_runner import MissionItem as FlightItem
 from companion.autopilot.parameters import SITL_PLANE
-from companion.autopilot.predict import flight_items, launch, place_takeoffs, takeoff_done
+from companion.autopilot.predict import flight_items, launch, place_takeoffs
 from companion.autopilot.storage import Refusal, ardupilot_stored_list
 from companion.errors import InputError, LinkError
 from companion.link import codec
@@ -383,7 +383,7 @@ class SimVehicle:
 
     def _place_takeoffs(self, items: list[FlightItem], takeoffs: dict[int, float],
                         state: AircraftState) -> list[FlightItem]:
-        return place_takeoffs(items, takeoffs, state, self.flight_params())
+        return place_takeoffs(items, takeoffs, state)
 
     def _start_auto(self, state: AircraftState, items: list[FlightItem],
                     takeoffs: dict[int, float], first: int) -> bool:
@@ -451,12 +451,6 @@ class SimVehicle:
         assert f is not None
         if self.mode != Mode.AUTO:
             return
-        done = takeoff_done(f, self.takeoffs)
-        if done is not None:
-            self.send(self._enc.mission_item_reached_encode(done))
-            self.takeoffs = {k: v for k, v in self.takeoffs.items() if k != done}
-            if not f.set_current(f.current + 1):
-                f.completed = True
         while self.reached_sent < len(f.reached):
             r = f.reached[self.reached_sent]
             self.reached_sent += 1
