@@ -242,8 +242,12 @@ def tracking_crosstrack(tlog: Path, doc: dict) -> dict[str, float]:
 
 def forecast_misses(flown: dict) -> list[str]:
     """Where sync's forecast (the items flown by companion's ArduPlane models) misses the real
-    flight by more than issue 8 allows the simulator: 3 m per corner, 20 % in cross-track RMS
-    (over replay's window, the forecast's own: from the first corner to the path's end)."""
+    flight by more than issue 8 allows the simulator: 3 m per corner, 20 % in cross-track RMS.
+    Forecast and flight are measured over the same window, by the same rule
+    (``predict._window`` and ``replay``'s ``window_seqs``): from reaching the uploaded item
+    nearest the first corner (for the Tracking mission the lead-in, so its loop is in it) to
+    reaching the one nearest the path's end. The w1–w6 figure (``tracking_m``) is the real
+    flights' own comparison and is not forecast."""
     doc = flown["sync"]
     predicted = {w["index"]: w["predicted_closest_m"] for w in doc["waypoints"]}
     out = [f"corner {w['index']}: forecast {predicted[w['index']]:.2f} m, flown "
