@@ -210,9 +210,11 @@ def fly_synced(run, period_s: float | None) -> dict:
     assert rep.returncode == 0, rep.stderr
     flown = json.loads(rep.stdout)
     (run.directory / "replay.json").write_text(rep.stdout)
-    print(f"NAVL1_PERIOD {period_s or 'default'}: corner planned / flown m")
+    forecast = {w["index"]: w["predicted_closest_m"] for w in doc["waypoints"]}
+    print(f"NAVL1_PERIOD {period_s or 'default'}: corner planned / flown / forecast m")
     for w in flown["waypoints"]:
-        print(f"  {w['index']}: {w['planned_closest_m']:.2f} / {w['flown_closest_m']:.2f}")
+        print(f"  {w['index']}: {w['planned_closest_m']:.2f} / {w['flown_closest_m']:.2f} / "
+              f"{forecast[w['index']]:.2f}")
     print(f"  cross-track (replay's window) max {flown['cross_track_m']['max']:.2f} m, "
           f"RMS {flown['cross_track_m']['rms']:.2f} m")
     flown["tracking_m"] = tracking_crosstrack(run.directory / "station.tlog", doc)
