@@ -7,6 +7,9 @@ import math
 from pathlib import Path
 
 import pytest
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from companion.errors import InputError
 from companion.mission.safe_load import (
@@ -96,3 +99,36 @@ def test_shown_is_short(value: object):
 
 def test_shown_keeps_short_values_whole():
     assert shown(1e+154) == "1e+154" and shown("abc") == "'abc'" and shown([1, 2]) == "[1, 2]"
+
+
+#: the scalars whose YAML 1.1 value is not Python's reading of the text, beside plain ones
+TRICKY_SCALARS = ["012", "0x1f", "0b101", "1_000", "1:30", "1.5e+3", "1.5e3", "-.inf", ".NaN",
+                  "+1.5", "1.", "yes", "off", "~", "null", "2001-12-14", "'3.5'", "!!str 4",
+                  "!!float 1", "=", "-0.0", "007.5", "1e5", "-12", "0", "3.25", "abc"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.recursive(st.sampled_from(TRICKY_SCALARS),
+                    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(
+                        st.sampled_from(["a", "b", "c", "<<", "1", "1.5"]), inner, max_size=3),
+                    max_leaves=12))
+def test_yaml_values_are_pure_pythons_pyyaml_values(tree: object):
+    """The fast constructor reads every document as PyYAML's pure-Python SafeLoader (a reader
+    that is not ours) does: plain numbers, YAML 1.1's octal/base-60/underscored numbers, tags,
+    merge keys and aliases alike."""
+    def flow(t: object) -> str:
+        if isinstance(t, list):
+            return "[" + ", ".join(flow(x) for x in t) + "]"
+        if isinstance(t, dict):
+            return "{" + ", ".join(f"{k}: {flow(v)}" for k, v in t.items()) + "}"
+        return str(t)
+
+    text = f"x: &x {flow(tree)}\ny: *x\n"
+    try:
+        expected = yaml.load(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:  # e.g. a merge of a scalar: ours is an InputError then
+        with pytest.raises(InputError):
+            load_yaml_text(text, "f.yaml")
+        return
+    got = load_yaml_text(text, "f.yaml")
+    assert repr(got) == repr(expected)  # repr: nan == nan, 1 ≠ 1.0 ≠ True

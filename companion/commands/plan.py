@@ -1,7 +1,8 @@
 """``companion plan``: a problem file in; a summary, JSON document, plot or smoothed file out.
 
-Obstacles, geodesy and the mission pipeline (numpy, pymap3d) are imported only when the file
-needs them: a problem without obstacles is planned with the pure-Python planner alone.
+Obstacles, geodesy, the mission file formats and the mission pipeline (numpy, pymap3d) are
+imported only when the file needs them: a problem without obstacles is read and planned with the
+pure-Python planner alone.
 """
 
 from __future__ import annotations
@@ -21,11 +22,10 @@ from companion.commands.options import (
 from companion.commands.output import print_json
 from companion.commands.report import plan_document, plan_summary
 from companion.errors import InputError
-from companion.mission.formats import SUFFIXES, read_mission_file, write_file
-from companion.mission.model import MissionSet
 from companion.mission.problem import (
     MAX_AIRSPEED_MPS,
     MAX_DISTANCE_M,
+    PROBLEM_SUFFIXES,
     Problem,
     load_problem,
 )
@@ -103,7 +103,12 @@ def _sensor_range(args: argparse.Namespace, default: float) -> float:
 
 
 def _is_mission_file(path: str) -> bool:
-    return FilePath(path).suffix.lower() in SUFFIXES
+    suffix = FilePath(path).suffix.lower()
+    if suffix in PROBLEM_SUFFIXES:  # (the mission formats are not loaded to plan a problem)
+        return False
+    from companion.mission.formats import SUFFIXES
+
+    return suffix in SUFFIXES
 
 
 def _check_ranges(args: argparse.Namespace) -> None:
@@ -167,6 +172,8 @@ def run(args: argparse.Namespace) -> int:
 def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: float,
                           env: Environment | None) -> None:
     from companion.mission.convert import Home, mission_from_waypoints
+    from companion.mission.formats import SUFFIXES, write_file
+    from companion.mission.model import MissionSet
     from companion.pipeline import smooth
 
     out = FilePath(args.output)
@@ -209,6 +216,7 @@ def _run_mission(args: argparse.Namespace) -> int:
         raise InputError(f"must be between {MIN_BANK_DEG:g} and 89°, got {args.bank}",
                          source="argument", field="--bank")
     check_positive(args, "airspeed")
+    from companion.mission.formats import read_mission_file, write_file
     from companion.pipeline import environment_for, smooth, smoothed_document
 
     loaded = read_mission_file(args.mission)

@@ -11,28 +11,33 @@ if TYPE_CHECKING:  # (numpy: imported only where obstacles are planned)
     from companion.planning.avoidance import AvoidancePlan, CornerReport
 
 
-def _r(v, nd: int = 6):
-    return [round(c, nd) for c in v]
+def _r(v: tuple[float, ...]) -> list[float]:
+    """A 3-vector rounded to the document's 6 decimals."""
+    return [round(v[0], 6), round(v[1], 6), round(v[2], 6)]
 
 
 def plan_document(plan: Plan, avoidance: AvoidancePlan | None = None) -> dict:
     """The ``--json`` document of ``companion plan``; with ``avoidance`` (Sec. 4.2) every
     transition also names what was rejected at its corner and why, and its clearance."""
+    path = [p.to_dict() for p in plan.path.pieces]
+    pieces = {id(p): d for p, d in zip(plan.path.pieces, path)}  # (a transition's arcs)
     transitions = []
     for i, tr in enumerate(plan.transitions, start=1):
         c = tr.corner
-        extra = {} if avoidance is None else avoidance.corners[i - 1].to_dict()
-        transitions.append({
+        d_gamma = tr.d_gamma_m
+        transition = {
             "waypoint": i,
             "kind": tr.kind.value,
             "w1": _r(c.w1), "w2": _r(c.w2), "w3": _r(c.w3),
             "radius_m": round(tr.radius_m, 6),
             "closest_m": round(tr.closest_m, 6),
-            "d_gamma_m": None if tr.d_gamma_m is None else round(tr.d_gamma_m, 6),
+            "d_gamma_m": None if d_gamma is None else round(d_gamma, 6),
             "planar": tr.planar,
-            "pieces": [p.to_dict() for p in tr.pieces],
-            **extra,
-        })
+            "pieces": [pieces.get(id(p)) or p.to_dict() for p in tr.pieces],
+        }
+        if avoidance is not None:
+            transition.update(avoidance.corners[i - 1].to_dict())
+        transitions.append(transition)
     doc = {
         "length_m": round(plan.length_m, 6),
         "flight_time_s": round(plan.flight_time_s, 6),
@@ -41,7 +46,7 @@ def plan_document(plan: Plan, avoidance: AvoidancePlan | None = None) -> dict:
         "rv_m": round(plan.vehicle.rv_m, 6),
         "sensor_range_m": plan.sensor_range_m,
         "transitions": transitions,
-        "path": plan.path.to_dicts(),
+        "path": path,
     }
     if avoidance is not None:
         env = avoidance.environment

@@ -16,6 +16,7 @@ from companion.mission.safe_load import MAX_SHOWN_CHARS, load_yaml_text, read_te
 from companion.planning.combined import validate_waypoints
 from companion.planning.vehicle import Vehicle
 
+PROBLEM_SUFFIXES = (".yaml", ".yml")  #: what a problem file's name ends with
 TOP_KEYS = {"name", "frame", "origin", "vehicle", "sensor_range", "waypoints", "obstacles"}
 REQUIRED = ("vehicle", "sensor_range", "waypoints")
 VEHICLE_KEYS = ("airspeed", "max_load_factor")

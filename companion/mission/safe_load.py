@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import reprlib
 from pathlib import Path
 from typing import Any
@@ -102,6 +103,50 @@ def _check_yaml_nodes(root: yaml.Node, src: str) -> None:
                 stack.append((value, depth + 1))
 
 
+_FLOAT_TAG, _INT_TAG, _STR_TAG = ("tag:yaml.org,2002:float", "tag:yaml.org,2002:int",
+                                  "tag:yaml.org,2002:str")
+_SEQ_TAG, _MAP_TAG = "tag:yaml.org,2002:seq", "tag:yaml.org,2002:map"
+#: keys that make SafeConstructor rewrite a mapping (``<<`` merges, ``=`` values)
+_SPECIAL_KEY_TAGS = {"tag:yaml.org,2002:merge", "tag:yaml.org,2002:value"}
+#: plain decimals whose value is Python's own reading of the text (YAML 1.1 reads ``012`` as
+#: octal, ``1_000`` without the ``_``, ``1:30`` in base 60: those take PyYAML's way)
+_PLAIN_FLOAT = re.compile(r"-?[0-9]+\.[0-9]+(?:[eE][-+][0-9]+)?\Z")
+_PLAIN_INT = re.compile(r"-?(?:0|[1-9][0-9]*)\Z")
+
+
+def _construct(loader: Any, root: yaml.Node) -> Any:
+    """The Python value of the composed graph, as ``loader.construct_document`` makes it, but
+    lists, dicts, strings and plain numbers built directly (PyYAML's constructor spends some
+    10 µs a node: half the reading of a 3,000-waypoint problem, benchmarks/cli_bench.py); any
+    other tag or key is PyYAML's. Shared (aliased) lists and mappings stay one object."""
+    memo: dict[int, Any] = {}
+
+    def build(node: yaml.Node) -> Any:
+        if type(node) is yaml.ScalarNode:
+            tag, text = node.tag, node.value
+            if tag == _STR_TAG:
+                return text
+            if tag == _FLOAT_TAG and _PLAIN_FLOAT.match(text):
+                return float(text)
+            if tag == _INT_TAG and _PLAIN_INT.match(text):
+                return int(text)
+            return loader.construct_object(node, deep=True)
+        key = id(node)
+        if key in memo:
+            return memo[key]
+        if type(node) is yaml.SequenceNode and node.tag == _SEQ_TAG:
+            value: Any = [build(child) for child in node.value]
+        elif type(node) is yaml.MappingNode and node.tag == _MAP_TAG and \
+                not any(k.tag in _SPECIAL_KEY_TAGS for k, _ in node.value):
+            value = {build(k): build(v) for k, v in node.value}
+        else:
+            value = loader.construct_object(node, deep=True)
+        memo[key] = value
+        return value
+
+    return build(root)
+
+
 def load_yaml_text(text: str, source: str) -> Any:
     """The one YAML document in ``text`` (safe types only), within the limits above."""
     loader = _BASE_LOADER(text)
@@ -110,7 +155,7 @@ def load_yaml_text(text: str, source: str) -> Any:
         if node is None:
             return None
         _check_yaml_nodes(node, source)
-        return loader.construct_document(node)
+        return _construct(loader, node)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else None
