@@ -1,7 +1,7 @@
 """Mission transfer speed against the protocol's lower bound (items × round trip).
 
 1. Loopback UDP on 127.0.0.1, through the real pymavlink transport: the scripted ArduPilot
-   vehicle (companion.sim.vehicle_server) and MAVSDK's MissionRawServer.
+   mission storage in the simulated plane (companion.sim.vehicle) and MAVSDK's MissionRawServer.
 2. A simulated 57,600-baud radio with 50 ms latency each way (simulated time, sans-IO machines):
    the bound is items × (2 × latency + request and item serialisation time).
 
@@ -11,10 +11,8 @@ Run: PYTHONPATH=. python benchmarks/link_bench.py
 from __future__ import annotations
 
 import asyncio
-import socket
 import statistics
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -29,7 +27,7 @@ from companion.sim.ardupilot_mission import (  # noqa: E402
     ArduPilotMissionVehicle,
 )
 from companion.sim.channel import LinkModel, SimulatedChannel, wire_bytes  # noqa: E402
-from companion.sim.vehicle_server import VehicleServer  # noqa: E402
+from tests.test_mission_cli import free_port, served  # noqa: E402
 
 N = 655
 HOME = (-353632622, 1491652374, 584.0)
@@ -43,12 +41,6 @@ def mission(n: int = N) -> Mission:
 
 def plane() -> ArduPilotMissionVehicle:
     return ArduPilotMissionVehicle.at(*HOME, config=ArduPilotMissionConfig(boot_busy_s=0.0))
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 async def _measure(port: int, label: str) -> None:
@@ -77,27 +69,11 @@ async def _measure(port: int, label: str) -> None:
 
 
 def loopback_ardupilot() -> None:
-    port = free_port()
-    ready, stop = threading.Event(), threading.Event()
-
-    async def serve() -> None:
-        async with VehicleServer(f"udpin:127.0.0.1:{port}", plane()):
-            ready.set()
-            while not stop.is_set():
-                await asyncio.sleep(0.01)
-
-    t = threading.Thread(target=asyncio.run, args=(serve(),), daemon=True)
-    t.start()
-    ready.wait()
-    try:
+    with served(plane()) as port:
         asyncio.run(_measure(port, "ArduPilot"))
-    finally:
-        stop.set()
-        t.join()
 
 
 def loopback_mavsdk() -> None:
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
     from tests.mavsdk_vehicle import mavsdk_vehicle
 
     port = free_port()

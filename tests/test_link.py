@@ -11,18 +11,18 @@ from companion.link.connection import MavlinkLink, signing_key
 from companion.mission.model import Mission
 from companion.mission.protocol import Download, Result, Timeouts
 from companion.sim.ardupilot_mission import ArduPilotMissionVehicle
-from companion.sim.vehicle_server import VehicleServer
-from tests.test_mission_cli import free_port
+from companion.sim.vehicle import SimVehicle, VehicleServer
 
 FAST = Timeouts(default_s=0.1, item_s=0.05, retries=2)
 
 
 async def _download(server_key: bytes | None, client_key: bytes | None,
                     heartbeat_s: float = 5.0):
-    port = free_port()
-    vehicle = ArduPilotMissionVehicle.at(-353632622, 1491652374, 584.0)
-    async with VehicleServer(f"udpin:127.0.0.1:{port}", vehicle, key=server_key), \
-            MavlinkLink(f"udpout:127.0.0.1:{port}", key=client_key, timeouts=FAST) as link:
+    vehicle = SimVehicle(mission=ArduPilotMissionVehicle.at(-353632622, 1491652374, 584.0))
+    async with VehicleServer(vehicle, ["udpin:127.0.0.1:0"], key=server_key) as server, \
+            server.running(), \
+            MavlinkLink(f"udpout:127.0.0.1:{server.local_port()}", key=client_key,
+                        timeouts=FAST) as link:
         info = await link.wait_vehicle(timeout_s=heartbeat_s)
         return info, await link.run(Download())
 
@@ -39,10 +39,9 @@ def test_signed_link_works_and_unsigned_gcs_is_ignored() -> None:
 
 def test_tcp_link_to_a_tcpin_vehicle() -> None:
     async def go():
-        port = free_port()
-        vehicle = ArduPilotMissionVehicle.at(-353632622, 1491652374, 584.0)
-        async with VehicleServer(f"tcpin:127.0.0.1:{port}", vehicle), \
-                MavlinkLink(f"tcp:127.0.0.1:{port}", timeouts=FAST) as link:
+        vehicle = SimVehicle(mission=ArduPilotMissionVehicle.at(-353632622, 1491652374, 584.0))
+        async with VehicleServer(vehicle, ["tcpin:127.0.0.1:0"]) as server, server.running(), \
+                MavlinkLink(f"tcp:127.0.0.1:{server.local_port()}", timeouts=FAST) as link:
             await link.wait_vehicle(timeout_s=5.0)
             return await link.run(Download())
 

@@ -20,8 +20,7 @@ from companion.link.connection import MavlinkLink, signing_key
 from companion.link.signing import guard_replay_window, signature_matches
 from companion.mission.protocol import Download, Result, Timeouts
 from companion.sim.ardupilot_mission import ArduPilotMissionVehicle
-from companion.sim.vehicle_server import VehicleServer
-from tests.test_mission_cli import free_port
+from companion.sim.vehicle import SimVehicle, VehicleServer
 
 FAST = Timeouts(default_s=0.1, item_s=0.05, retries=2)
 KEY = signing_key("correct horse battery staple")
@@ -58,19 +57,22 @@ def test_the_guard_keeps_pymavlinks_replay_check() -> None:
 async def _pull_after_forgeries() -> tuple[object, object]:
     """A signed link to the scripted vehicle; once it is up, a forger on 127.0.0.1 sends each
     side one packet in the other's name, signed with a wrong key, a year ahead; then a pull."""
-    port = free_port()
-    vehicle = ArduPilotMissionVehicle.at(-353632622, 1491652374, 584.0)
-    async with VehicleServer(f"udpin:127.0.0.1:{port}", vehicle, key=KEY) as server, \
-            MavlinkLink(f"udpout:127.0.0.1:{port}", key=KEY, timeouts=FAST) as link:
+    vehicle = SimVehicle(mission=ArduPilotMissionVehicle.at(-353632622, 1491652374, 584.0))
+    async with VehicleServer(vehicle, ["udpin:127.0.0.1:0"], key=KEY) as server, \
+            server.running(), \
+            MavlinkLink(f"udpout:127.0.0.1:{server.local_port()}", key=KEY,
+                        timeouts=FAST) as link:
+        port = server.local_port()
+        served = server._conns[0]
         await link.wait_vehicle(timeout_s=5.0)
         future = link._conn.mav.signing.timestamp + YEAR
-        as_vehicle = signer(WRONG, future, 1, 1, server._conn.mav.signing.link_id)
+        as_vehicle = signer(WRONG, future, 1, 1, served.mav.signing.link_id)
         as_gcs = signer(WRONG, future, 255, 190, link._conn.mav.signing.link_id)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as forger:
             forger.sendto(heartbeat(as_vehicle), link._conn.port.getsockname())
             forger.sendto(heartbeat(as_gcs), ("127.0.0.1", port))
         await asyncio.sleep(0.3)
-        refused = link._conn.mav.signing.badsig_count, server._conn.mav.signing.badsig_count
+        refused = link._conn.mav.signing.badsig_count, served.mav.signing.badsig_count
         return refused, await link.run(Download())
 
 

@@ -1,5 +1,5 @@
 """``companion pull`` and ``companion push`` end to end over UDP on 127.0.0.1, against the
-scripted ArduPilot vehicle served by :class:`companion.sim.vehicle_server.VehicleServer`."""
+scripted ArduPilot mission storage in the simulated plane (:mod:`companion.sim.vehicle`)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from companion.cli import main
 from companion.mission.formats import read_file, read_plan
 from companion.mission.model import Mission, MissionType
 from companion.sim.ardupilot_mission import ArduPilotMissionConfig, ArduPilotMissionVehicle
-from companion.sim.vehicle_server import VehicleServer
+from companion.sim.vehicle import SimVehicle, VehicleServer
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
@@ -30,13 +30,19 @@ def free_port() -> int:
 
 
 @contextmanager
-def served(vehicle: ArduPilotMissionVehicle, **server_kw) -> Iterator[int]:
-    """The vehicle on udpin:127.0.0.1:PORT in a thread of its own; yields PORT."""
-    port = free_port()
+def served(vehicle: ArduPilotMissionVehicle, params: dict[str, float] | None = None,
+           **server_kw) -> Iterator[int]:
+    """The mission storage ``vehicle`` in a simulated plane on udpin:127.0.0.1:PORT (a port
+    the system picked), in a thread of its own; yields PORT. ``params`` is the whole table
+    the plane answers (default: all of ArduPlane's that it knows)."""
     ready, stop = threading.Event(), threading.Event()
+    port: list[int] = []
 
     async def serve() -> None:
-        async with VehicleServer(f"udpin:127.0.0.1:{port}", vehicle, **server_kw):
+        sim = SimVehicle(mission=vehicle, params=params)
+        async with VehicleServer(sim, ["udpin:127.0.0.1:0"], **server_kw) as server, \
+                server.running():
+            port.append(server.local_port())
             ready.set()
             while not stop.is_set():
                 await asyncio.sleep(0.02)
@@ -45,7 +51,7 @@ def served(vehicle: ArduPilotMissionVehicle, **server_kw) -> Iterator[int]:
     t.start()
     assert ready.wait(5.0)
     try:
-        yield port
+        yield port[0]
     finally:
         stop.set()
         t.join(5.0)

@@ -39,7 +39,7 @@ import math
 import random
 import socket
 import struct
-from collections.abc import Callable, Sequence
+from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -122,17 +122,24 @@ class SimVehicle:
     """The simulated ArduPlane without I/O (see the module docstring)."""
 
     def __init__(self, scenario: Scenario | None = None, *, telemetry_hz: float = 10.0,
-                 boot_s: float = 0.0):
+                 boot_s: float = 0.0, mission: ArduPilotMissionVehicle | None = None,
+                 params: Mapping[str, float] | None = None):
+        """``mission``: the mission storage to serve (its home is the vehicle's; default one
+        at the scenario's home); ``params``: the whole parameter table (default
+        :data:`DEFAULT_PARAMS` with the scenario's values)."""
         if not (math.isfinite(telemetry_hz) and telemetry_hz > 0.0):
             raise InputError("must be a positive rate", field="telemetry_hz")
         scenario = scenario or Scenario()
+        if mission is not None and scenario.mission is not None:
+            raise InputError("give the stored mission once (scenario or storage)",
+                             field="mission")
         self.scenario = scenario
-        self.home = Home(*scenario.home)
+        self.home = Home(*scenario.home) if mission is None else Home.of(mission.home)
         self.now_s = 0.0
         self.boot_s = boot_s
-        self.params: dict[str, float] = {k: f32(v) for k, v in DEFAULT_PARAMS.items()}
-        self.params.update({k: f32(v) for k, v in scenario.params.items()})
-        self.mission = ArduPilotMissionVehicle.at(
+        table = {**DEFAULT_PARAMS, **scenario.params} if params is None else params
+        self.params: dict[str, float] = {k: f32(v) for k, v in table.items()}
+        self.mission = mission if mission is not None else ArduPilotMissionVehicle.at(
             round(self.home.lat_deg * 1e7), round(self.home.lon_deg * 1e7),
             self.home.alt_amsl_m, booted_at_s=boot_s)
         if scenario.mission is not None:
@@ -734,9 +741,9 @@ class VehicleServer:
             try:
                 m = conn.recv_msg()
             except OSError:
-                return
+                break
             if m is None:
-                return
+                break
             if m.get_type() == "BAD_DATA":
                 continue
             self._routes[(m.get_srcSystem(), m.get_srcComponent())] = conn
@@ -766,6 +773,24 @@ class VehicleServer:
     def release(self) -> None:
         """Let the simulated clock run with the wall clock again."""
         self._held = False
+
+    def local_port(self, index: int = 0) -> int:
+        """The port connection ``index`` listens on (a ``udpin:``/``tcpin:`` URL with port 0
+        gets one from the system: no other test or process can take it first)."""
+        conn = self._conns[index]
+        sock = getattr(conn, "listen", None) or conn.port
+        return int(sock.getsockname()[1])
+
+    @contextlib.asynccontextmanager
+    async def running(self) -> AsyncIterator[VehicleServer]:
+        """:meth:`run` in a task for the body of the ``async with``."""
+        stop = asyncio.Event()
+        task = asyncio.create_task(self.run(stop))
+        try:
+            yield self
+        finally:
+            stop.set()
+            await task
 
     async def run(self, stop: asyncio.Event,
                   on_tick: Callable[[SimVehicle], None] | None = None) -> None:
