@@ -27,7 +27,6 @@ import argparse
 import asyncio
 import contextlib
 import math
-import socket
 import sys
 import tempfile
 import time
@@ -125,42 +124,6 @@ async def sync_vehicle(url: str, sensor_range_m: float, state_dir: Path) -> dict
     return report.document
 
 
-# --- a ground station's other duties -------------------------------------------------------------
-
-class Pilot:
-    """Arming and modes over a second pymavlink link (blocking: run it in a thread)."""
-
-    def __init__(self, url: str, system: int = 254):
-        from pymavlink import mavutil
-
-        self.conn = mavutil.mavlink_connection(url, source_system=system,
-                                               source_component=190)
-
-    def close(self) -> None:
-        self.conn.close()
-
-    def _exchange(self, send: Any, accept: Any, timeout_s: float) -> Any:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            self.conn.mav.heartbeat_send(6, 8, 0, 0, 0)
-            send()
-            stop = min(end, time.monotonic() + 0.3)
-            while time.monotonic() < stop:
-                m = self.conn.recv_match(blocking=True, timeout=0.05)
-                if m is not None and accept(m):
-                    return m
-        return None
-
-    def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int:
-        p = [*params] + [0.0] * (7 - len(params))
-        ack = self._exchange(lambda: self.conn.mav.command_long_send(1, 1, command, 0, *p),
-                             lambda m: m.get_type() == "COMMAND_ACK" and m.command == command,
-                             timeout_s)
-        if ack is None:
-            raise LinkError(f"no COMMAND_ACK for command {command} within {timeout_s:g} s")
-        return int(ack.result)
-
-
 async def upload_as_gcs(link: MavlinkLink, mission: Mission, attempts: int = 20) -> None:
     """A plain upload, as a ground station does it; NO_SPACE (the vehicle still booting) is
     retried a little later."""
@@ -174,30 +137,27 @@ async def upload_as_gcs(link: MavlinkLink, mission: Mission, attempts: int = 20)
     raise LinkError("the vehicle kept answering NO_SPACE")
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 #: Progress lines while flying, every this many simulated seconds.
 PROGRESS_S = 60.0
 
 
-async def _fly(sim: SimVehicle, server: VehicleServer, pilot: Pilot, limit_sim_s: float,
+async def _fly(sim: SimVehicle, server: VehicleServer, pilot_url: str, limit_sim_s: float,
                say: Callable[[str], None]) -> tuple[float, float]:
-    """Arm and AUTO on a held clock at a whole simulated second, fly to the end of the
-    mission; the simulated start and end times of the flight."""
-    start = float(math.ceil(sim.now_s) + 1)
-    server.hold(start)
-    try:
-        for command, params, what in ((400, (1.0,), "arming"),
-                                      (176, (1.0, Mode.AUTO), "AUTO")):
-            result = await asyncio.to_thread(pilot.command, command, *params)
-            if result != 0:
-                raise LinkError(f"the vehicle refused {what} (MAV_RESULT {result})")
-    finally:
-        server.release()
+    """Arm and AUTO (a ground station's second link, on ``pilot_url``) on a held clock at a
+    whole simulated second, fly to the end of the mission; the flight's simulated start and
+    end times."""
+    async with MavlinkLink(pilot_url, source_system=254) as pilot:
+        await pilot.wait_vehicle(10.0)  # (a held clock sends no heartbeat)
+        start = float(math.ceil(sim.now_s) + 1)
+        server.hold(start)
+        try:
+            for command, params, what in ((400, (1.0,), "arming"),
+                                          (176, (1.0, Mode.AUTO), "AUTO")):
+                result = await pilot.command(command, *params)
+                if result != 0:
+                    raise LinkError(f"the vehicle refused {what} (MAV_RESULT {result})")
+        finally:
+            server.release()
     total = len(sim.mission.stored()) - 1
     say(f"flying: armed and in AUTO, {total} mission items")
     end = start + limit_sim_s
@@ -217,38 +177,33 @@ async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission, name: 
                say: Callable[[str], None]) -> tuple[dict[str, Any], Path, float]:
     """The sync document, the tlog and the flight's simulated duration."""
     sim = SimVehicle(Scenario(seed=args.seed, params=parse_params(args.param)))
-    ports = [_free_port(), _free_port()]
     tlog = out_dir / "demo.tlog"
     stop = asyncio.Event()
-    async with VehicleServer(sim, [f"udpin:127.0.0.1:{p}" for p in ports],
+    async with VehicleServer(sim, ["udpin:127.0.0.1:0", "udpin:127.0.0.1:0"],
                              speedup=args.speedup, tlog=tlog) as server:
         runner = asyncio.create_task(server.run(stop))
-        say(f"simulated ArduPlane on 127.0.0.1:{ports[0]}, seed {args.seed}, "
+        url, pilot_url = (f"udpout:127.0.0.1:{server.local_port(i)}" for i in (0, 1))
+        say(f"simulated ArduPlane on 127.0.0.1:{server.local_port()}, seed {args.seed}, "
             f"{args.speedup:g}× real time")
         try:
-            pilot = await asyncio.to_thread(Pilot, f"udpout:127.0.0.1:{ports[1]}")
-            try:
-                async with MavlinkLink(f"udpout:127.0.0.1:{ports[0]}") as link:
-                    info = await link.wait_vehicle(10.0)
-                    say(f"connected: vehicle {info.system} heard")
-                    await upload_as_gcs(link, mission)
-                say(f"uploaded: a ground station uploaded {name} ({len(mission)} items)")
-                if args.no_sync:
-                    result = plain_document(mission)
-                    say("no sync: the plain mission is flown as uploaded (the baseline)")
-                else:
-                    result = await sync_vehicle(f"udpout:127.0.0.1:{ports[0]}",
-                                                args.sensor_range, out_dir / "state")
-                    say(f"synced: {result['uploaded_items']} items pushed and verified")
-                    if "guidance" in result:
-                        say(f"guidance: {result['guidance']['verdict']}")
-                    if "prediction" in result:
-                        say(result["prediction"]["verdict"])
-                start, end = await _fly(sim, server, pilot, 3600.0, say)
-                say(f"done: mission complete after {end - start:.1f} s simulated in AUTO; "
-                    "the vehicle returns home (RTL)")
-            finally:
-                pilot.close()
+            async with MavlinkLink(url) as link:
+                info = await link.wait_vehicle(10.0)
+                say(f"connected: vehicle {info.system} heard")
+                await upload_as_gcs(link, mission)
+            say(f"uploaded: a ground station uploaded {name} ({len(mission)} items)")
+            if args.no_sync:
+                result = plain_document(mission)
+                say("no sync: the plain mission is flown as uploaded (the baseline)")
+            else:
+                result = await sync_vehicle(url, args.sensor_range, out_dir / "state")
+                say(f"synced: {result['uploaded_items']} items pushed and verified")
+                if "guidance" in result:
+                    say(f"guidance: {result['guidance']['verdict']}")
+                if "prediction" in result:
+                    say(result["prediction"]["verdict"])
+            start, end = await _fly(sim, server, pilot_url, 3600.0, say)
+            say(f"done: mission complete after {end - start:.1f} s simulated in AUTO; "
+                "the vehicle returns home (RTL)")
         finally:
             stop.set()
             try:

@@ -78,6 +78,7 @@ class MavlinkLink:
         self.status_texts: collections.deque[str] = collections.deque(maxlen=200)
         self.params: dict[str, float] = {}
         self._param_heard = asyncio.Event()
+        self._acks: dict[int, asyncio.Future[int]] = {}  #: COMMAND_LONG id → its MAV_RESULT
 
     async def __aenter__(self) -> MavlinkLink:
         try:
@@ -121,6 +122,11 @@ class MavlinkLink:
             name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else m.param_id
             self.params[name] = float(m.param_value)
             self._param_heard.set()
+            return
+        if t == "COMMAND_ACK":
+            ack = self._acks.get(m.command)
+            if ack is not None and not ack.done():
+                ack.set_result(int(m.result))
             return
         msg = codec.decode(m)
         if msg is None:
@@ -171,6 +177,38 @@ class MavlinkLink:
                 with contextlib.suppress(asyncio.TimeoutError):
                     await asyncio.wait_for(self._param_heard.wait(), deadline - loop.time())
         return {n: self.params[n] for n in names if n in self.params}
+
+    # --- commands ------------------------------------------------------------------------------
+    async def command(self, command: int, *params: float, timeout_s: float = 5.0,
+                      resend_s: float = 0.3) -> int:
+        """COMMAND_LONG ``command`` (at most 7 ``params``) to the vehicle, sent again every
+        ``resend_s`` (``confirmation`` counting up) until its COMMAND_ACK: the MAV_RESULT.
+        No answer within ``timeout_s``: a LinkError."""
+        v = self.vehicle
+        if v is None:
+            raise LinkError("no vehicle yet: call wait_vehicle() first")
+        if len(params) > 7:
+            raise ValueError(f"COMMAND_LONG has 7 parameters, got {len(params)}")
+        values = [*params] + [0.0] * (7 - len(params))
+        loop = asyncio.get_running_loop()
+        ack: asyncio.Future[int] = loop.create_future()
+        self._acks[command] = ack
+        deadline = loop.time() + timeout_s
+        confirmation = 0
+        try:
+            while True:
+                with contextlib.suppress(OSError):
+                    self._conn.mav.command_long_send(v.system, v.component, command,
+                                                     confirmation, *values)
+                wait_s = max(0.0, min(resend_s, deadline - loop.time()))
+                with contextlib.suppress(asyncio.TimeoutError):
+                    return await asyncio.wait_for(asyncio.shield(ack), wait_s)
+                if loop.time() >= deadline:
+                    break
+                confirmation = min(confirmation + 1, 255)
+        finally:
+            del self._acks[command]
+        raise LinkError(f"no COMMAND_ACK for command {command} within {timeout_s:g} s")
 
     # --- transfers -----------------------------------------------------------------------------
     def send(self, msg: Message) -> None:
