@@ -10,9 +10,29 @@ leave half a mission. :func:`safe_push` therefore, for every list it writes:
 2. uploads the new list, downloads it again and compares item by item (allowing only the
    vehicle's documented normalisations, :mod:`companion.autopilot.storage`);
 3. on any failure or mismatch reads the list again and, unless it is still exactly the backup,
-   uploads the backup, downloads and compares again (up to ``restore_attempts`` times: a
+   writes the backup again, downloads and compares again (up to ``restore_attempts`` times: a
    lossy link must not end with half a mission); then raises a
    :class:`~companion.errors.LinkError` that says exactly what is now on the vehicle.
+
+:func:`safe_write_ahead` is the same safe write for the items *ahead of the current one* of a
+mission being flown (in-flight smoothing, the replanner): it never writes the items before
+``start``, refuses (:class:`NotAhead`, nothing written) when the vehicle's current item is at or
+past ``start`` or its items before ``start`` are not the ones the new mission keeps, and writes
+
+- on ArduPilot with ``MISSION_WRITE_PARTIAL_LIST``: a partial write replaces items in place and
+  can append one item (``end`` = count), so a longer mission first gets its extra items
+  appended one at a time at their final seqs (each a one-item partial write; until the last
+  write the vehicle holds its old mission followed by the new mission's last items, which it
+  reaches only after flying all of the old rest), then one partial write of ``start`` to the
+  end. A shorter mission cannot be written partially: it is uploaded whole (the items before
+  ``start`` as they are; ArduPilot keeps the current index through a whole upload);
+- where partial writes are missing (PX4): uploaded whole, then ``MISSION_SET_CURRENT`` to the
+  item that was current, which such an autopilot does not keep through an upload.
+
+If the vehicle moved onto a rewritten item while the write went on (it may have loaded the old
+item from storage), that item is made current again (``MISSION_SET_CURRENT``), which makes
+ArduPilot load what is stored now (autopilot-facts.md, "Rewriting a mission in flight"). The
+restore after a failure is the same kind of write of the backup's items.
 
 Every transfer runs through :func:`retrying`: one that ends for the link's sake (no answer
 after the spec's per-message retries) or because the vehicle cancelled, denied or garbled it is
@@ -24,7 +44,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from companion.autopilot.storage import (
@@ -37,7 +57,15 @@ from companion.autopilot.storage import (
 from companion.errors import InputError, LinkError
 from companion.mission.formats import write_items_json
 from companion.mission.model import Mission, MissionSet, MissionType
-from companion.mission.protocol import Download, Outcome, Result, Upload, Work
+from companion.mission.protocol import (
+    Download,
+    Outcome,
+    PartialWrite,
+    Result,
+    SetCurrentItem,
+    Upload,
+    Work,
+)
 
 Runner = Callable[[Work], Awaitable[Outcome]]
 
@@ -96,21 +124,62 @@ async def _download(run: Runner, t: MissionType) -> Mission:
     return out.mission
 
 
-async def _write_and_verify(run: Runner, mission: Mission,
-                            dialect: Dialect) -> tuple[list[str], Mission | None]:
-    """Upload (in the form the vehicle keeps exactly: a downloaded mission, e.g. the backup,
-    comes back as it was) and read back; the problems found (empty: verified) and what was
-    read back."""
-    sent = upload_form(mission, dialect)
-    up = await run(Upload(sent))
+@dataclass(frozen=True, slots=True)
+class Written:
+    """One write and its read-back: the problems found (empty: verified), what was read back,
+    and how it was written."""
+
+    problems: tuple[str, ...]
+    back: Mission | None
+    method: str = "whole"          #: "whole" (MISSION_COUNT) or "partial"
+    sent: int = 0                  #: items sent
+    reloaded: int | None = None    #: the item made current again after the write
+
+
+#: Writes ``target`` (the vehicle has ``have`` items now, ``None``: not known) and reads back.
+Writer = Callable[[Mission, int | None], Awaitable[Written]]
+
+
+async def _read_back(run: Runner, sent: Mission, dialect: Dialect, problems: list[str],
+                     how: Written) -> Written:
+    """Download and compare with ``sent``: ``how`` with the problems (the write's first) and
+    what was read back."""
     try:
-        back = await _download(run, mission.mission_type)
+        back = await _download(run, sent.mission_type)
     except LinkError as e:
-        return ([f"upload: {up}", str(e)] if not up.ok else [str(e)]), None
-    diffs = mismatches(sent, back, dialect)
-    if not up.ok:
-        return [str(up), *diffs], back
-    return diffs, back
+        return replace(how, problems=(*problems, str(e)))
+    return replace(how, problems=(*problems, *mismatches(sent, back, dialect)), back=back)
+
+
+def _whole_writer(run: Runner, dialect: Dialect) -> Writer:
+    """Upload (in the form the vehicle keeps exactly: a downloaded mission, e.g. the backup,
+    comes back as it was) and read back."""
+    async def write(mission: Mission, have: int | None) -> Written:
+        sent = upload_form(mission, dialect)
+        up = await run(Upload(sent))
+        return await _read_back(run, sent, dialect, [] if up.ok else [f"upload: {up}"],
+                                Written((), None, "whole", len(sent)))
+    return write
+
+
+def _refuse_early(missions: list[Mission], dialect: Dialect) -> None:
+    for m in missions:
+        refused = refusal(m, dialect)
+        if refused is not None:
+            raise InputError(f"{refused}; nothing was written to the vehicle",
+                             field=f"{_name(m.mission_type)}[{refused.seq}]")
+
+
+async def _backup(run: Runner, types: tuple[MissionType, ...], state: Path,
+                  label: str) -> tuple[dict[MissionType, Mission], Path]:
+    """Download ``types`` and save them (atomically) in ``state/backups``."""
+    old = {t: await _download(run, t) for t in types}
+    backup_set = MissionSet(*(old.get(t, Mission(mission_type=t)) for t in MissionType))
+    stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
+    path = write_items_json(
+        backup_set, state / "backups" / f"{label}-{stamp}-{time.time_ns() % 10**9:09d}.json",
+        private=True, saved_utc=stamp, lists=[_name(t) for t in types])
+    return old, path
 
 
 async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
@@ -124,56 +193,171 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
     """
     if restore_attempts < 1:
         raise ValueError(f"restore_attempts must be ≥ 1, got {restore_attempts}")
-    for t in types:
-        refused = refusal(new.by_type(t), dialect)
-        if refused is not None:
-            raise InputError(f"{refused}; nothing was written to the vehicle",
-                             field=f"{_name(t)}[{refused.seq}]")
-    state = state_dir or default_state_dir()
+    _refuse_early([new.by_type(t) for t in types], dialect)
     run = retrying(run, attempts)
-    old = {t: await _download(run, t) for t in types}
-    backup_set = MissionSet(*(old.get(t, Mission(mission_type=t)) for t in MissionType))
-    stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
-    backup = write_items_json(
-        backup_set, state / "backups" / f"{label}-{stamp}-{time.time_ns() % 10**9:09d}.json",
-        private=True, saved_utc=stamp, lists=[_name(t) for t in types])
+    old, backup = await _backup(run, types, state_dir or default_state_dir(), label)
+    write = _whole_writer(run, dialect)
     written: list[MissionType] = []
     stored: dict[str, Mission] = {}
     for t in types:
         written.append(t)
-        problems, back = await _write_and_verify(run, new.by_type(t), dialect)
-        if problems or back is None:
-            raise LinkError(await _restore(run, old, written, dialect, backup, t, problems,
+        w = await write(new.by_type(t), len(old[t]))
+        if w.problems or w.back is None:
+            raise LinkError(await _restore(run, old, written, write, backup, t, w.problems,
                                            restore_attempts))
-        stored[_name(t)] = back
+        stored[_name(t)] = w.back
     normalised = sum(len(normalised_items(new.by_type(t), dialect)) for t in types)
     return PushReport(backup, {_name(t): len(new.by_type(t)) for t in types}, normalised,
                       stored)
 
 
+# --- the items ahead of the current one ------------------------------------------------------
+class NotAhead(LinkError):
+    """A write ahead refused before anything was written: the vehicle is at or past its first
+    item, or does not have the items before it that the new mission keeps. Plan again from
+    what the vehicle has now."""
+
+
+@dataclass(frozen=True, slots=True)
+class AheadReport:
+    """A verified write of the items from ``start`` on."""
+
+    backup: Path
+    start: int
+    method: str                  #: "partial" (MISSION_WRITE_PARTIAL_LIST) or "whole"
+    sent: int                    #: items sent (appends included)
+    reloaded: int | None         #: the item made current again (MISSION_SET_CURRENT), if any
+    current_before: int          #: the vehicle's current item when the write began
+    stored: Mission              #: what the vehicle read back (verified)
+
+
+def _ahead_writer(run: Runner, start: int, current: Callable[[], int | None],
+                  dialect: Dialect, partial: bool, flown: int) -> Writer:
+    """Write the items from ``start`` on (see the module docstring) and read back. An
+    autopilot with partial writes (ArduPilot) keeps the current index through a whole upload;
+    one without (PX4) is told it again: the furthest item it was seen at, from ``flown`` (the
+    current item when the write began) on, since an upload may have reset it meanwhile."""
+    keeps_current = partial
+    furthest = [flown]
+
+    def seen() -> int | None:
+        now = current()
+        if now is not None:
+            furthest[0] = max(furthest[0], now)
+        return now
+
+    async def write(target: Mission, have: int | None) -> Written:
+        sent = upload_form(target, dialect)
+        seen()
+        works: list[Work]
+        if partial and have is not None and start <= have <= len(sent) and start < len(sent):
+            method = "partial"
+            works = [PartialWrite(seq, (sent[seq],)) for seq in range(have, len(sent) - 1)]
+            works.append(PartialWrite(start, sent.items[start:]))
+        else:
+            method, works = "whole", [Upload(sent)]
+        problems: list[str] = []
+        for work in works:
+            out = await run(work)
+            if not out.ok:
+                problems.append(str(out))
+                break
+        now = seen()
+        reload = furthest[0] if method == "whole" and not keeps_current else \
+            now if now is not None and now >= start else None
+        if not problems and reload is not None:
+            out = await run(SetCurrentItem(reload))
+            if not out.ok:
+                problems.append(f"making item {reload} current again: {out}")
+        count = sum(len(w.items) if isinstance(w, PartialWrite) else len(sent) for w in works)
+        return await _read_back(run, sent, dialect, problems,
+                                Written((), None, method, count, reload))
+    return write
+
+
+def _check_ahead(old: Mission, new: Mission, start: int, current: int | None,
+                 dialect: Dialect) -> None:
+    if current is None:
+        raise NotAhead("the vehicle's current item is not known (no MISSION_CURRENT heard); "
+                       "nothing was written")
+    if current >= start:
+        raise NotAhead(f"the vehicle is at item {current}, not before item {start} (the first "
+                       "to rewrite); nothing was written")
+    if len(old) < start:
+        raise NotAhead(f"the vehicle has {len(old)} items, fewer than the {start} the new "
+                       "mission keeps; nothing was written")
+    diffs = mismatches(upload_form(Mission(new.items[:start]), dialect),
+                       Mission(old.items[:start]), dialect)
+    if diffs:
+        raise NotAhead(f"the vehicle's items before item {start} are not those the new mission "
+                       f"keeps ({'; '.join(diffs[:3])}); nothing was written")
+
+
+async def safe_write_ahead(run: Runner, new: Mission, *, start: int,
+                           current: Callable[[], int | None], dialect: Dialect,
+                           partial: bool | None = None, state_dir: Path | None = None,
+                           label: str = "vehicle", attempts: int = 5,
+                           restore_attempts: int = 5) -> AheadReport:
+    """Make the vehicle's mission ``new`` by writing only its items from ``start`` on, safely
+    (see the module docstring): ``new``'s items before ``start`` must be the vehicle's, and the
+    vehicle's current item (``current()``, e.g. the latest ``MISSION_CURRENT.seq``) before
+    ``start``. ``partial``: use ``MISSION_WRITE_PARTIAL_LIST`` (default: on ArduPilot).
+
+    Raises :class:`NotAhead` (nothing written), :class:`~companion.errors.InputError` for an
+    item the vehicle would refuse (nothing read or written), or
+    :class:`~companion.errors.LinkError` saying what the vehicle has after a failed write and
+    its restore.
+    """
+    if restore_attempts < 1:
+        raise ValueError(f"restore_attempts must be ≥ 1, got {restore_attempts}")
+    if not 1 <= start < len(new):
+        raise ValueError(f"start must be in 1..{len(new) - 1} (items to write), got {start}")
+    if new.mission_type != MissionType.MISSION:
+        raise ValueError("only a mission has a current item")
+    _refuse_early([new], dialect)
+    run = retrying(run, attempts)
+    old_lists, backup = await _backup(run, (MissionType.MISSION,),
+                                      state_dir or default_state_dir(), label)
+    old = old_lists[MissionType.MISSION]
+    current_before = current()
+    _check_ahead(old, new, start, current_before, dialect)
+    assert current_before is not None
+    write = _ahead_writer(run, start, current, dialect,
+                          dialect is Dialect.ARDUPILOT if partial is None else partial,
+                          current_before)
+    w = await write(new, len(old))
+    if w.problems or w.back is None:
+        raise LinkError(await _restore(run, old_lists, [MissionType.MISSION], write, backup,
+                                       MissionType.MISSION, w.problems, restore_attempts))
+    return AheadReport(backup, start, w.method, w.sent, w.reloaded, current_before, w.back)
+
+
 async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[MissionType],
-                   dialect: Dialect, backup: Path, failed: MissionType,
-                   problems: list[str], attempts: int) -> str:
+                   write: Writer, backup: Path, failed: MissionType,
+                   problems: tuple[str, ...], attempts: int) -> str:
     shown = "; ".join(problems[:5]) + (f"; … {len(problems) - 5} more" if len(problems) > 5
                                         else "")
     lines = [f"writing the {_name(failed)} failed or did not read back exactly: {shown}"]
     for t in written:
         try:
-            unchanged = not mismatches(old[t], await _download(run, t), Dialect.EXACT)
+            now: Mission | None = await _download(run, t)
         except LinkError:
-            unchanged = False
-        if unchanged:  # e.g. NO_SPACE or DENIED before anything was stored
+            now = None
+        if now is not None and not mismatches(old[t], now, Dialect.EXACT):
+            # e.g. NO_SPACE or DENIED before anything was stored
             lines.append(f"the vehicle still has its previous {_name(t)}, unchanged "
                          f"({len(old[t])} items, verified against the backup {backup})")
             continue
+        have = None if now is None else len(now)
         for _ in range(attempts):
-            restore_problems, _ = await _write_and_verify(run, old[t], dialect)
-            if not restore_problems:
+            w = await write(old[t], have)
+            if not w.problems:
                 break
-        if restore_problems:
+            have = None if w.back is None else len(w.back)
+        if w.problems:
             lines.append(
                 f"RESTORING the previous {_name(t)} FAILED too "
-                f"({'; '.join(restore_problems[:3])}): the vehicle's {_name(t)} is now NOT "
+                f"({'; '.join(w.problems[:3])}): the vehicle's {_name(t)} is now NOT "
                 f"known to be either mission; do not fly it. Backup: {backup} "
                 f"(push it again with: companion push {backup} --connect URL)")
         else:

@@ -1,0 +1,258 @@
+"""Writing only the items ahead of the one being flown (link/safe_write.py,
+``safe_write_ahead``) against the scripted ArduPilot vehicle: partial writes that never send an
+item at or before the current one, growth by appends, the whole-upload fallbacks, read-back,
+restore, and the refusals that write nothing."""
+
+from __future__ import annotations
+
+import asyncio
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from companion.autopilot.storage import Dialect, mismatches
+from companion.errors import LinkError
+from companion.link.safe_write import NotAhead, safe_write_ahead
+from companion.mission.messages import Ack, Count, Item, MissionResult, SetCurrent, WritePartialList
+from companion.mission.model import Cmd, Frame, Mission, MissionItem
+from companion.mission.protocol import Outcome, Transfer, Upload, Work
+from companion.sim.ardupilot_mission import ArduPilotMissionVehicle
+from companion.sim.channel import SimulatedChannel
+
+REL = Frame.GLOBAL_RELATIVE_ALT_INT
+HOME = MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=-353632620, y=1491652370, z=584.0)
+
+
+def waypoints(n: int, north_e7: int = 0) -> Mission:
+    """Home and ``n`` waypoints 100 m apart (moved north by ``north_e7``)."""
+    items = [HOME] + [MissionItem(k, REL, Cmd.NAV_WAYPOINT, x=HOME.x + 9000 * k + north_e7,
+                                  y=HOME.y + 4000 * (k % 2), z=100.0 + k) for k in range(1, n + 1)]
+    return Mission(tuple(items))
+
+
+def rest_moved(old: Mission, start: int, total: int) -> Mission:
+    """``old``'s items before ``start`` and then new waypoints up to ``total`` items."""
+    moved = waypoints(total - 1, north_e7=3000)
+    return Mission(old.items[:start] + moved.items[start:])
+
+
+class Recording(ArduPilotMissionVehicle):
+    """Notes every message it receives; ``advance_at``: the seq of an item whose arrival moves
+    the plane onto that item (it reached the one before it meanwhile); ``cut_at``: items from
+    that seq on are lost until the vehicle gives the upload up."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.received: list[object] = []
+        self.advance_at: int | None = None
+        self.cut_at: int | None = None
+
+    def receive(self, msg, sender, now):
+        self.received.append(msg)
+        if isinstance(msg, Item) and self.advance_at is not None and \
+                msg.item.seq == self.advance_at:
+            self.current_seq, self.advance_at = msg.item.seq, None
+        if self.cut_at is not None and isinstance(msg, Item) and msg.item.seq >= self.cut_at:
+            return []
+        return super().receive(msg, sender, now)
+
+    def handle_timeout(self, now):
+        out = super().handle_timeout(now)
+        if any(o.message == Ack(MissionResult.OPERATION_CANCELLED) for o in out):
+            self.cut_at = None
+        return out
+
+    def sent_items(self) -> list[int]:
+        return [m.item.seq for m in self.received if isinstance(m, Item)]
+
+    def writes(self) -> list[object]:
+        return [m for m in self.received if isinstance(m, (Count, WritePartialList))]
+
+
+class NoPartialWrites(Recording):
+    """An autopilot without partial writes that starts a newly uploaded mission from item 0
+    (as PX4 does not keep the index): it ignores ``MISSION_WRITE_PARTIAL_LIST``."""
+
+    def receive(self, msg, sender, now):
+        if isinstance(msg, WritePartialList):
+            self.received.append(msg)
+            return []
+        out = super().receive(msg, sender, now)
+        if isinstance(msg, Count):
+            self.current_seq = 0
+        return out
+
+
+def flying(mission: Mission, current: int, cls: type[Recording] = Recording
+           ) -> tuple[Recording, SimulatedChannel]:
+    v = cls(HOME)
+    v.booted_at_s = -100.0
+    ch = SimulatedChannel(v)
+    assert ch.run(Transfer(Upload(mission))).ok
+    v.current_seq = current
+    v.received.clear()
+    return v, ch
+
+
+def runner(ch: SimulatedChannel):
+    async def run(work: Work) -> Outcome:
+        return ch.run(Transfer(work))
+    return run
+
+
+def write(v: Recording, ch: SimulatedChannel, new: Mission, start: int, tmp_path: Path,
+          **kw: object):
+    return asyncio.run(safe_write_ahead(runner(ch), new, start=start,
+                                        current=lambda: v.current_seq,
+                                        dialect=Dialect.ARDUPILOT, state_dir=tmp_path, **kw))
+
+
+def test_same_length_is_one_partial_write_that_never_sends_the_current_item(
+        tmp_path: Path) -> None:
+    old = waypoints(8)
+    v, ch = flying(old, current=3)
+    new = rest_moved(v.stored(), 4, len(old))
+    report = write(v, ch, new, 4, tmp_path)
+    assert report.method == "partial" and report.reloaded is None
+    assert v.writes() == [WritePartialList(4, 8)]
+    assert min(v.sent_items()) == 4 and report.sent == 5
+    assert mismatches(new, v.stored(), Dialect.ARDUPILOT) == []
+    assert v.current_seq == 3
+    assert report.backup.exists()
+
+
+def test_a_longer_mission_is_appended_one_item_at_a_time_then_written_ahead(
+        tmp_path: Path) -> None:
+    old = waypoints(6)
+    v, ch = flying(old, current=2)
+    new = rest_moved(v.stored(), 3, 12)
+    report = write(v, ch, new, 3, tmp_path)
+    assert report.method == "partial"
+    # items 7..10 appended at their final seqs, then 3..11 (the last appended by end = count)
+    assert v.writes() == [*(WritePartialList(s, s) for s in range(7, 11)),
+                          WritePartialList(3, 11)]
+    assert min(v.sent_items()) == 3
+    assert mismatches(new, v.stored(), Dialect.ARDUPILOT) == []
+    assert len(v.stored()) == 12 and v.current_seq == 2
+
+
+def test_a_shorter_mission_is_uploaded_whole_and_ardupilot_keeps_the_index(
+        tmp_path: Path) -> None:
+    old = waypoints(10)
+    v, ch = flying(old, current=4)
+    before = v.stored()
+    new = rest_moved(before, 5, 7)
+    report = write(v, ch, new, 5, tmp_path)
+    assert report.method == "whole" and report.reloaded is None
+    assert v.writes() == [Count(7)]
+    assert mismatches(new, v.stored(), Dialect.ARDUPILOT) == []
+    # the items before 5 went out as they were: the vehicle has them unchanged
+    assert v.stored().items[:5] == before.items[:5]
+    assert v.current_seq == 4
+
+
+def test_without_partial_writes_it_is_a_whole_upload_and_the_current_item_set_again(
+        tmp_path: Path) -> None:
+    old = waypoints(8)
+    v, ch = flying(old, current=3, cls=NoPartialWrites)
+    new = rest_moved(v.stored(), 4, 11)
+    report = write(v, ch, new, 4, tmp_path, partial=False)
+    assert report.method == "whole" and report.reloaded == 3
+    assert not any(isinstance(m, WritePartialList) for m in v.received)
+    assert SetCurrent(3) in v.received
+    assert v.current_seq == 3  # the upload reset it to 0; the write set it back
+    assert mismatches(new, v.stored(), Dialect.ARDUPILOT) == []
+
+
+def test_a_plane_that_moves_onto_a_rewritten_item_during_the_write_reloads_it(
+        tmp_path: Path) -> None:
+    old = waypoints(8)
+    v, ch = flying(old, current=3)
+    v.advance_at = 4  # it reaches item 3 as item 4 is being rewritten: it may fly the old 4
+    new = rest_moved(v.stored(), 4, len(old))
+    report = write(v, ch, new, 4, tmp_path)
+    assert report.reloaded == 4
+    assert SetCurrent(4) in v.received
+    assert mismatches(new, v.stored(), Dialect.ARDUPILOT) == []
+
+
+@pytest.mark.parametrize("current", [4, 5])
+def test_at_or_past_the_first_item_to_write_nothing_is_written(tmp_path: Path,
+                                                                current: int) -> None:
+    old = waypoints(8)
+    v, ch = flying(old, current=current)
+    before = v.stored()
+    with pytest.raises(NotAhead, match=f"at item {current}, not before item 4"):
+        write(v, ch, rest_moved(before, 4, 9), 4, tmp_path)
+    assert v.writes() == [] and v.sent_items() == []
+    assert v.stored() == before
+
+
+def test_a_mission_that_does_not_keep_the_vehicles_items_before_start_is_refused(
+        tmp_path: Path) -> None:
+    old = waypoints(8)
+    v, ch = flying(old, current=2)
+    before = v.stored()
+    other = rest_moved(before, 2, 9)  # item 2 and 3 differ from the vehicle's
+    with pytest.raises(NotAhead, match="item 2: x"):
+        write(v, ch, other, 4, tmp_path)
+    assert v.writes() == [] and v.stored() == before
+
+
+def test_a_failed_partial_write_restores_the_items_ahead_and_only_those(tmp_path: Path) -> None:
+    old = waypoints(9)
+    v, ch = flying(old, current=3)
+    before = v.stored()
+    v.cut_at = 7  # the link dies at item 7 of the write, back once the vehicle gives up
+    with pytest.raises(LinkError, match="previous mission back"):
+        write(v, ch, rest_moved(before, 4, len(old)), 4, tmp_path, attempts=1)
+    assert v.stored() == before
+    assert min(v.sent_items()) == 4  # the restore was a partial write too
+    assert all(isinstance(w, WritePartialList) and w.start == 4 for w in v.writes())
+    assert v.current_seq == 3
+
+
+def test_a_failed_growth_is_undone_by_a_whole_upload_that_keeps_the_index(
+        tmp_path: Path) -> None:
+    old = waypoints(6)
+    v, ch = flying(old, current=2)
+    before = v.stored()
+    v.cut_at = 9  # lost in the appends: the vehicle has more items than before
+    with pytest.raises(LinkError, match="previous mission back"):
+        write(v, ch, rest_moved(before, 3, 12), 3, tmp_path, attempts=1)
+    assert v.stored() == before and v.current_seq == 2
+    assert Count(len(before)) in v.writes()  # a partial write cannot shrink a mission
+
+
+def test_a_vehicle_that_changes_an_item_ahead_is_caught_and_restored(tmp_path: Path) -> None:
+    old = waypoints(8)
+    v, ch = flying(old, current=1)
+    real = v.receive
+    writes = []
+
+    def corrupting(msg, sender, now):
+        if isinstance(msg, WritePartialList):
+            writes.append(msg)
+        if isinstance(msg, Item) and msg.item.seq == 5 and len(writes) == 1:
+            msg = Item(replace(msg.item, z=msg.item.z + 1.0))
+        return real(msg, sender, now)
+
+    v.receive = corrupting
+    before = v.stored()
+    with pytest.raises(LinkError, match=r"item 5: z .* != .*previous mission back"):
+        write(v, ch, rest_moved(before, 2, len(old)), 2, tmp_path)
+    assert v.stored() == before
+
+
+def test_without_partial_writes_a_failed_upload_is_restored_and_the_item_set_back(
+        tmp_path: Path) -> None:
+    """The failed upload reset the current item to 0; the restore sets back the one flown."""
+    old = waypoints(8)
+    v, ch = flying(old, current=3, cls=NoPartialWrites)
+    before = v.stored()
+    v.cut_at = 6
+    with pytest.raises(LinkError, match="previous mission back"):
+        write(v, ch, rest_moved(before, 4, 11), 4, tmp_path, partial=False, attempts=1)
+    assert v.stored() == before
+    assert v.current_seq == 3
