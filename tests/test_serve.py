@@ -293,6 +293,34 @@ def test_ready_then_watchdog_pings_that_stop_when_a_check_hangs(tmp_path: Path,
     assert received[-1][1] == "STOPPING=1"
 
 
+def test_a_cancelled_service_ends_even_in_the_middle_of_a_check(tmp_path: Path) -> None:
+    """Cancelling the service (as ``asyncio.run`` does to what is left) ends it and its
+    check: none of its waits swallows the cancellation."""
+    async def go() -> None:
+        async with Sim() as sim:
+            service = Service(config_for(sim.ports[1], tmp_path))
+            task = asyncio.create_task(service.run(asyncio.Event()))
+            await _until(lambda: service.ready, 20.0)
+            cancelled = []
+
+            async def hang(*args: object) -> None:
+                try:
+                    await asyncio.Event().wait()
+                finally:
+                    cancelled.append(True)
+
+            service.check = hang  # type: ignore[method-assign]
+            service.want_check("test")
+            await asyncio.sleep(0.5)
+            task.cancel()
+            done, _ = await asyncio.wait({task}, timeout=3.0)
+            assert task in done and task.cancelled()
+            await asyncio.sleep(0)
+            assert cancelled == [True]
+
+    asyncio.run(go())
+
+
 def test_recovery_of_a_half_written_upload_restores_the_previous_mission(tmp_path: Path) -> None:
     """A kill -9 in the middle of the daemon's upload, made exact: the vehicle holds half the
     new list, the pending records say what was meant and what was there."""
@@ -398,8 +426,18 @@ async def _until(cond, timeout_s: float) -> None:
         await asyncio.sleep(0.05)
 
 
+def looping_back(mission: Mission, to_seq: int) -> Mission:
+    """``mission`` with a ``DO_JUMP`` to ``to_seq`` (twice) before its last item."""
+    from companion.mission.model import Cmd, MissionItem
+
+    items = list(mission.items)
+    items.insert(len(items) - 1, MissionItem(len(items) - 1, 0, Cmd.DO_JUMP, param1=to_seq,
+                                             param2=2))
+    return Mission(tuple(replace(it, seq=i) for i, it in enumerate(items)))
+
+
 @pytest.mark.parametrize(("policy", "armed_mode", "release"), [
-    (Policy.ON_UPLOAD, 10, "leave-auto"),     # armed in AUTO: wait until out of AUTO
+    (Policy.ON_UPLOAD, 10, "leave-auto"),     # in AUTO, a DO_JUMP back: wait until out of AUTO
     (Policy.DISARMED_ONLY, 12, "disarm"),     # armed (LOITER): wait until disarmed
 ])
 def test_a_mission_changed_while_armed_waits_for_the_policy(tmp_path: Path, policy: Policy,
@@ -408,6 +446,8 @@ def test_a_mission_changed_while_armed_waits_for_the_policy(tmp_path: Path, poli
     from companion.link.connection import MavlinkLink
     from companion.mission.protocol import Upload
 
+    mission = looping_back(demo_mission(), 2) if armed_mode == 10 else demo_mission()
+
     async def go() -> None:
         async with Sim() as sim:
             service = Service(config_for(sim.ports[1], tmp_path, policy=policy))
@@ -415,20 +455,77 @@ def test_a_mission_changed_while_armed_waits_for_the_policy(tmp_path: Path, poli
             task = asyncio.create_task(service.run(stop))
             await _until(lambda: service.ready, 20.0)
             sim.vehicle.armed, sim.vehicle.mode = True, armed_mode
+            sim.vehicle.mission.current_seq = 3
             await _until(lambda: service.feed.state.armed, 5.0)
             async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
                 await gcs.wait_vehicle(10.0)
-                assert (await gcs.run(Upload(demo_mission()))).ok
+                assert (await gcs.run(Upload(mission))).ok
             await _until(lambda: service.decisions["deferred"] == 1, 10.0)
             await asyncio.sleep(1.5)  # more checks meanwhile: still deferred, once
             assert service.decisions["smoothed"] == 0 and service.decisions["deferred"] == 1
-            assert len(sim.vehicle.mission.stored()) == len(demo_mission())
+            assert len(sim.vehicle.mission.stored()) == len(mission)
+            if armed_mode == 10:
+                assert "DO_JUMP" in service.last_decision.detail
             if release == "disarm":
                 sim.vehicle.armed = False
             else:
                 sim.vehicle.mode = 12  # LOITER, still armed
             await _until(lambda: service.decisions["smoothed"] == 1, 15.0)
-            assert len(sim.vehicle.mission.stored()) > len(demo_mission())
+            assert len(sim.vehicle.mission.stored()) > len(mission)
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
+
+
+def test_a_mission_changed_in_auto_is_smoothed_ahead_of_the_current_item_only(
+        tmp_path: Path) -> None:
+    """Armed in AUTO at item 3: the items up to 3 stay exactly as the ground station left
+    them, the daemon sends no item at or before 3 and no MISSION_COUNT (partial writes), the
+    corners after 3 are smoothed, and the result is ours (never processed again)."""
+    from companion.autopilot.storage import Dialect, mismatches
+    from companion.link.connection import MavlinkLink
+    from companion.mission.messages import Count, Item, WritePartialList
+    from companion.mission.protocol import Upload
+
+    async def go() -> None:
+        async with Sim() as sim:
+            v = sim.vehicle.mission
+            from_daemon: list[object] = []
+            real = v.receive
+
+            def noting(msg, sender, now):
+                if sender[1] == 191:
+                    from_daemon.append(msg)
+                return real(msg, sender, now)
+
+            v.receive = noting  # type: ignore[method-assign]
+            service = Service(config_for(sim.ports[1], tmp_path))
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+            sim.vehicle.armed, sim.vehicle.mode = True, 10
+            v.current_seq = 3
+            await _until(lambda: service.feed.state.in_auto, 5.0)
+            from_daemon.clear()
+            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
+                await gcs.wait_vehicle(10.0)
+                assert (await gcs.run(Upload(demo_mission()))).ok
+            gcs_stored = v.stored()
+            await _until(lambda: service.decisions["smoothed"] == 1, 15.0)
+            after = v.stored()
+            assert after.items[:4] == gcs_stored.items[:4]
+            assert len(after) > len(gcs_stored)
+            sent = [m.item.seq for m in from_daemon if isinstance(m, Item)]
+            assert sent and min(sent) == 4
+            assert not any(isinstance(m, Count) for m in from_daemon)
+            assert any(isinstance(m, WritePartialList) and m.start == 4 for m in from_daemon)
+            assert "ahead of item 3 (partial write)" in service.last_decision.detail
+            assert v.current_seq == 3
+            service.want_check("test")  # armed: no periodic checks; ask for one
+            await _until(lambda: service.decisions["ours"] == 1, 10.0)
+            assert service.decisions["smoothed"] == 1
+            assert not mismatches(after, v.stored(), Dialect.ARDUPILOT, stored=True)
             stop.set()
             await asyncio.wait_for(task, 3.0)
 

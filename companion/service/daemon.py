@@ -35,6 +35,7 @@ from pathlib import Path
 
 from companion.errors import CompanionError, InputError, LinkError
 from companion.link.connection import MAV_TYPE_ONBOARD_CONTROLLER, MavlinkLink, VehicleInfo
+from companion.link.safe_write import NotAhead
 from companion.link.session import dialect_of
 from companion.mission.messages import StatusText
 from companion.mission.obstacle_field import environment_from_files
@@ -44,6 +45,7 @@ from companion.service.mission_sync import (
     Action,
     Records,
     SyncOptions,
+    ahead_refusal,
     checksum,
     pull_mission,
     recover_pending,
@@ -91,6 +93,19 @@ async def shutdown(tasks: Sequence[asyncio.Task], timeout_s: float) -> list[str]
         if t.done() and not t.cancelled() and t.exception() is not None:
             log.error("task %s ended with %r", t.get_name(), t.exception())
     return sorted(t.get_name() for t in pending)
+
+
+async def wait_event(event: asyncio.Event, timeout_s: float) -> bool:
+    """Wait up to ``timeout_s`` for ``event``; whether it is set. Unlike ``asyncio.wait_for``
+    before Python 3.12, never swallows a cancellation that comes as the event is set."""
+    if event.is_set():
+        return True
+    waiter = asyncio.ensure_future(event.wait())
+    try:
+        await asyncio.wait({waiter}, timeout=max(0.0, timeout_s))
+    finally:
+        waiter.cancel()
+    return event.is_set()
 
 
 def statustext(report_doc: dict, original_items: int) -> str:
@@ -265,8 +280,7 @@ class Service:
         end = self._loop.time() + seconds
         while not stop.is_set() and self._loop.time() < end:
             self._beat()
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(stop.wait(), min(BEAT_S, end - self._loop.time()))
+            await wait_event(stop, min(BEAT_S, end - self._loop.time()))
 
     async def _watchdog(self, interval_s: float) -> None:
         assert self._loop is not None
@@ -384,8 +398,7 @@ class Service:
             self._wake.clear()  # wanted but not settled yet: wait for the settle time
             timeout = BEAT_S if not self._reasons else \
                 min(BEAT_S, max(0.0, self._settle_until_s - now))
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._wake.wait(), timeout)
+            await wait_event(self._wake, timeout)
 
     async def _run_check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str,
                          stop: asyncio.Event) -> None:
@@ -394,35 +407,39 @@ class Service:
         task = asyncio.create_task(self.check(link, vehicle, reason), name="check")
         stopping_at: float | None = None
         started = self._loop.time()
-        while not task.done():
-            if self._loop.time() - started < self.config.check_timeout_s:
-                self._beat()  # past the timeout the check is hung: let the watchdog see it
-            if not self._link_alive():
-                task.cancel()
-                with contextlib.suppress(asyncio.CancelledError, CompanionError):
-                    await task
-                raise LinkError(f"no heartbeat for {self.config.link_timeout_s:g} s during "
-                                f"a check ({reason}); it was cancelled")
-            if stop.is_set() and stopping_at is None:
-                stopping_at = self._loop.time()
-            if stopping_at is not None and self._loop.time() - stopping_at > STOP_GRACE_S:
-                task.cancel()
-                log.warning("stopping: the check in progress was cancelled; an interrupted "
-                            "upload is restored on the next start")
-                break
-            await asyncio.wait({task}, timeout=BEAT_S)
-        with contextlib.suppress(asyncio.CancelledError):
-            try:
-                await task
-            except LinkError as e:
+        try:
+            while not task.done():
+                if self._loop.time() - started < self.config.check_timeout_s:
+                    self._beat()  # past the timeout the check is hung: let the watchdog see it
                 if not self._link_alive():
-                    raise
-                # the vehicle answers but refused (e.g. DENIED: a ground station's upload is
-                # in progress, which is what changed MISSION_CURRENT.total): try again soon
-                self._error(f"check ({reason}) failed, retrying in {RETRY_S:g} s: {e}")
-                self._loop.call_later(RETRY_S, self.want_check, "retry")
-            except CompanionError as e:  # bad obstacle file, infeasible plan: say, go on
-                self._error(f"check ({reason}): {e}")
+                    task.cancel()
+                    await asyncio.wait({task})
+                    raise LinkError(f"no heartbeat for {self.config.link_timeout_s:g} s during "
+                                    f"a check ({reason}); it was cancelled")
+                if stop.is_set() and stopping_at is None:
+                    stopping_at = self._loop.time()
+                if stopping_at is not None and self._loop.time() - stopping_at > STOP_GRACE_S:
+                    task.cancel()
+                    log.warning("stopping: the check in progress was cancelled; an "
+                                "interrupted upload is restored on the next start")
+                    break
+                await asyncio.wait({task}, timeout=BEAT_S)
+        finally:  # the supervisor itself cancelled: the check goes with it
+            task.cancel()
+        await asyncio.wait({task})  # (a cancellation of the supervisor still reaches it)
+        if task.cancelled():
+            return
+        try:
+            task.result()
+        except LinkError as e:
+            if not self._link_alive():
+                raise
+            # the vehicle answers but refused (e.g. DENIED: a ground station's upload is
+            # in progress, which is what changed MISSION_CURRENT.total): try again soon
+            self._error(f"check ({reason}) failed, retrying in {RETRY_S:g} s: {e}")
+            self._loop.call_later(RETRY_S, self.want_check, "retry")
+        except CompanionError as e:  # bad obstacle file, infeasible plan: say, go on
+            self._error(f"check ({reason}): {e}")
 
     # --- one check ------------------------------------------------------------------------------
     async def check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str) -> None:
@@ -449,7 +466,10 @@ class Service:
         self.feed.publish(replace(self.feed.state, mission=pulled))
         ck = checksum(pulled, dialect)
         records = Records.of(self.state_dir, vehicle.system)
-        replan, self._replan_ours = self._replan_ours, False
+        state = self.feed.state
+        flying = state.armed and state.in_auto
+        replan = self._replan_ours and not flying  # ours is never re-planned in flight
+        self._replan_ours = self._replan_ours and not replan
         if records.is_ours(pulled, dialect) and not replan:
             if self._ours_noted != ck:
                 self._ours_noted = ck
@@ -459,25 +479,35 @@ class Service:
         self._ours_noted = None
         if ck == self._seen:
             return "decided before"
-        state = self.feed.state
         if cfg.policy is Policy.OFF:
             self._seen = ck
             self._decide("off", reason, len(pulled), ck, "policy off: not smoothed")
             return "off"
-        if state.armed and (cfg.policy is Policy.DISARMED_ONLY or state.in_auto):
+        why = "armed: smoothed once disarmed" if state.armed and \
+            cfg.policy is Policy.DISARMED_ONLY else None
+        if why is None and flying and state.current_seq is not None:
+            refused = ahead_refusal(pulled, state.current_seq)
+            if refused is not None:
+                why = f"armed in AUTO at item {state.current_seq}, {refused}: smoothed once " \
+                      "out of AUTO"
+        if why is not None:
             if self._deferred != ck:
                 self._deferred = ck
-                self._decide("deferred", reason, len(pulled), ck,
-                             "armed: smoothed once disarmed" if cfg.policy is
-                             Policy.DISARMED_ONLY else "armed in AUTO: smoothed once out of AUTO")
+                self._decide("deferred", reason, len(pulled), ck, why)
                 self.say("companion: new mission, smoothed once " +
                          ("disarmed" if cfg.policy is Policy.DISARMED_ONLY else "out of AUTO"))
             return "deferred"
         self._deferred = None
         options = SyncOptions(cfg.sensor_range_m, cfg.chord_m, cfg.capacity, cfg.attempts,
-                              self.environment)
+                              self.environment, forecast=False)  # not on the way to verified
         try:
-            report = await sync_mission(link, vehicle, self.state_dir, options, pulled=pulled)
+            report = await sync_mission(
+                link, vehicle, self.state_dir, options, pulled=pulled,
+                flying=(lambda: self.feed.state.current_seq) if flying else None)
+        except NotAhead as e:  # the plane reached the first item to write: plan again
+            self._error(f"check ({reason}): {e}; planning again in {RETRY_S:g} s")
+            self._loop.call_later(RETRY_S, self.want_check, "retry")
+            return "passed"
         except LinkError as e:
             if not self._link_alive():
                 raise
@@ -497,8 +527,11 @@ class Service:
             self.feed.publish(replace(self.feed.state, mission=report.uploaded))
             text = statustext(report.document, report.document["original_items"])
             self.say(text)
+            ahead = report.document.get("ahead")
+            how = "" if ahead is None else \
+                f", ahead of item {ahead['current']} ({ahead['method']} write)"
             self._decide(report.action.value, reason, len(pulled), ck,
-                         f"{len(pulled)} -> {len(report.uploaded)} items, verified; "
+                         f"{len(pulled)} -> {len(report.uploaded)} items{how}, verified; "
                          f"backup {report.document['backup']}")
             return report.action.value
         self._seen = ck

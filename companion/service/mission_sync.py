@@ -16,10 +16,12 @@ in each file):
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import json
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
 
@@ -36,11 +38,11 @@ from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatch
 from companion.errors import InputError, LinkError
 from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink, VehicleInfo
-from companion.link.safe_write import retrying, safe_push
+from companion.link.safe_write import retrying, safe_push, safe_write_ahead
 from companion.link.session import dialect_of
 from companion.mission.convert import Home
 from companion.mission.formats import items_document, read_items_json, write_items_json
-from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.model import Cmd, Mission, MissionSet, MissionType
 from companion.mission.protocol import Download
 from companion.pipeline import SmoothingSettings, smooth, smoothed_document
 from companion.planning.atmosphere import G_MPS2
@@ -68,6 +70,8 @@ class SyncOptions:
     capacity: int = 655
     attempts: int = 5
     environment: Environment | None = None
+    #: fly the upload with the ArduPlane models (seconds of CPU) and report the forecast
+    forecast: bool = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,6 +146,43 @@ def checksum(mission: Mission, dialect: Dialect) -> str:
     return hashlib.sha256(json.dumps(rows).encode()).hexdigest()[:16]
 
 
+def ahead_refusal(mission: Mission, current: int) -> str | None:
+    """Why the part of ``mission`` ahead of item ``current`` (the one being flown) cannot be
+    planned on its own, or ``None``: a ``DO_JUMP`` ahead that lands before it, or a
+    ``DO_CHANGE_SPEED`` before it (the legs ahead are flown at a speed the part does not
+    say)."""
+    for it in mission.items[current + 1:]:
+        if it.command == Cmd.DO_JUMP and int(it.param1) <= current:
+            return f"the DO_JUMP at item {it.seq} lands on item {int(it.param1)}, not ahead"
+    for it in mission.items[1:current]:
+        if it.command == Cmd.DO_CHANGE_SPEED:
+            return f"the DO_CHANGE_SPEED at item {it.seq} sets the speed ahead"
+    return None
+
+
+def _renumbered(items: tuple, first_seq: int, shift: int) -> tuple:
+    """``items`` numbered from ``first_seq``, ``DO_JUMP`` targets moved by ``shift``."""
+    return tuple(replace(it, seq=first_seq + i, param1=it.param1 + shift)
+                 if it.command == Cmd.DO_JUMP else replace(it, seq=first_seq + i)
+                 for i, it in enumerate(items))
+
+
+def mission_ahead(mission: Mission, current: int) -> Mission:
+    """Home, then the items from ``current`` (the one being flown, now item 1) on: the mission
+    the vehicle still flies, so its first corner is the one after the current item (check
+    :func:`ahead_refusal` first)."""
+    return Mission((mission[0], *_renumbered(mission.items[current:], 1, 1 - current)))
+
+
+def spliced(mission: Mission, current: int, planned_ahead: Mission,
+            seq_map: dict[int, int]) -> Mission:
+    """``mission`` up to and with item ``current``, then what follows the current item in
+    ``planned_ahead`` (a plan of :func:`mission_ahead`; ``seq_map``: where its items went)."""
+    k = seq_map[1]
+    return Mission((*mission.items[:current + 1],
+                    *_renumbered(planned_ahead.items[k + 1:], current + 1, current - k)))
+
+
 def planning_vehicle(guidance: GuidancePlan) -> Vehicle:
     """The planner's vehicle for the derived turn radius R at the groundspeed V (Eq. 1 solved
     for η: R = V²/(g√(η²−1)))."""
@@ -195,10 +236,17 @@ async def pull_mission(link: MavlinkLink, attempts: int) -> Mission:
 
 async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
                        options: SyncOptions, *, pulled: Mission | None = None,
-                       force: bool = False, dry_run: bool = False) -> SyncReport:
+                       force: bool = False, dry_run: bool = False,
+                       flying: Callable[[], int | None] | None = None) -> SyncReport:
     """One sync (see the module docstring); ``pulled`` is the mission just downloaded, if the
     caller has it. Our own upload is planned again only with ``force`` or when the settings
-    it was planned with (``plan_settings``) have changed."""
+    it was planned with (``plan_settings``) have changed.
+
+    ``flying``: the mission is being flown and this gives its current item (the latest
+    ``MISSION_CURRENT.seq``): only the part after the current item is planned (the corners
+    after it; check :func:`ahead_refusal` first) and written, by
+    :func:`~companion.link.safe_write.safe_write_ahead`, which never writes the current item
+    (it raises :class:`~companion.link.safe_write.NotAhead` if the vehicle got there first)."""
     dialect = dialect_of(vehicle)
     run = retrying(link.run, options.attempts)
     records = Records.of(state_dir, vehicle.system)
@@ -208,7 +256,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     ours = records.is_ours(pulled, dialect)
     wanted = plan_settings(options, params)
     changed = records.changed_settings(wanted) if ours else []
-    if ours and not force and not changed:
+    if ours and (flying is not None or not force and not changed):  # never re-plan in flight
         doc = {"original_items": len(pulled), "smoothed_items": len(pulled),
                "uploaded_items": 0, "kinds": [], "verified": True, "backup": None,
                "already_synced": True, "waypoints": [], "path": []}
@@ -218,21 +266,33 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     notes = [f"settings changed since the last sync ({', '.join(changed)}): re-planning "
              "the original mission"] if changed else []
     original = (records.read(records.original) or pulled) if ours else pulled
+    now = None if flying is None else flying()
+    ahead = None if now is None or now < 1 else now  # 0: not started, the whole mission
+    if ahead is not None and (why := ahead_refusal(original, ahead)) is not None:
+        raise InputError(f"cannot smooth ahead of item {ahead} in flight: {why}",
+                         source="vehicle", field=f"mission[{ahead}]")
+    planned = original if ahead is None else mission_ahead(original, ahead)
     # the guidance at the mission's own altitude (the true airspeed there sets the turns)
-    altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
-                       if vehicle.is_ardupilot and len(original) else 0.0)
+    altitude_amsl_m = (mean_altitude_amsl_m(planned, Home.of(planned[0]))
+                       if vehicle.is_ardupilot and len(planned) else 0.0)
     guidance = derive(settings, altitude_amsl_m)
     vehicle_model = planning_vehicle(guidance)
     smoothing = SmoothingSettings(
         options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
-        chord_tolerance_m=options.chord_m, capacity=options.capacity,
+        chord_tolerance_m=options.chord_m,
+        capacity=options.capacity - (0 if ahead is None else ahead - 1),
         acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
         environment=options.environment, dialect=dialect)
     fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
-    current = MissionSet(original, fence.mission if fence.ok and fence.mission else
+    current = MissionSet(planned, fence.mission if fence.ok and fence.mission else
                          MissionSet().fence)
-    smoothed, result = smooth(current, smoothing)
+    # planning takes seconds of CPU: in a thread, so that the event loop goes on reading the
+    # link meanwhile (heartbeats, MISSION_CURRENT) and a daemon's link does not look dead
+    smoothed, result = await asyncio.to_thread(smooth, current, smoothing)
     doc = smoothed_document(current, result)
+    upload = smoothed.mission if ahead is None else \
+        spliced(original, ahead, smoothed.mission, result.seq_map)
+    doc.update(original_items=len(original), smoothed_items=len(upload))
     doc["fence_items"] = len(current.fence)
     doc["uploaded_items"] = 0
     doc["guidance"] = {"params": params, "assumed": {
@@ -244,11 +304,12 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
                f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
                f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
                f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
-    if result.runs and vehicle.is_ardupilot:
-        forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m)
+    if result.runs and vehicle.is_ardupilot and options.forecast:
+        forecast = await asyncio.to_thread(predicted, doc, planned, smoothed.mission,
+                                           resolved, altitude_amsl_m)
         if forecast is not None:
             summary.append(forecast.verdict)
-    elif result.runs:
+    elif result.runs and options.forecast:
         summary.append("no flight forecast: the flight models are ArduPlane's")
     if not result.runs:
         summary.append("no corner can be smoothed")
@@ -257,15 +318,25 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
         return SyncReport(Action.DRY_RUN if result.runs else Action.NOTHING_TO_SMOOTH, doc,
                           summary + ["nothing uploaded"], pulled)
     records.write(records.pending_before, pulled)
-    records.write(records.pending, smoothed.mission, settings=wanted)
-    report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
-                             state_dir=state_dir, label=f"sys{vehicle.system}",
-                             attempts=options.attempts)
-    stored = report.stored["mission"]
+    records.write(records.pending, upload, settings=wanted)
+    label = f"sys{vehicle.system}"
+    if flying is None:
+        report = await safe_push(link.run, MissionSet(upload), dialect=dialect,
+                                 state_dir=state_dir, label=label, attempts=options.attempts)
+        stored, backup, how = report.stored["mission"], report.backup, "uploaded"
+    else:
+        written = await safe_write_ahead(link.run, upload, start=(ahead or 0) + 1,
+                                         current=flying, dialect=dialect, state_dir=state_dir,
+                                         label=label, attempts=options.attempts)
+        stored, backup = written.stored, written.backup
+        how = f"written ahead of item {written.current_before} ({written.method} write)"
+        doc["ahead"] = {"current": written.current_before, "start": written.start,
+                        "method": written.method, "sent": written.sent,
+                        "reloaded": written.reloaded}
     _adopt(records, stored, original, wanted)
-    doc.update(verified=True, backup=str(report.backup), uploaded_items=len(smoothed.mission))
-    summary.append(f"{len(original)} items → {len(smoothed.mission)} items, uploaded and "
-                   f"verified; previous mission backed up to {report.backup}")
+    doc.update(verified=True, backup=str(backup), uploaded_items=len(upload))
+    summary.append(f"{len(original)} items → {len(upload)} items, {how} and verified; "
+                   f"previous mission backed up to {backup}")
     return SyncReport(Action.SMOOTHED, doc, summary, pulled, stored)
 
 
