@@ -6,6 +6,7 @@ observer on a third. The daemon sees none of the ground station's transfer, only
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -238,3 +239,82 @@ def test_bad_config_exits_2_naming_the_file_and_key_before_touching_the_link(run
         assert data == b"", "the daemon sent something before refusing its configuration"
     finally:
         listener.close()
+
+
+def flown_and_sent(tlog: Path) -> tuple[list[tuple[int, int]], list[str]]:
+    """From the vehicle's tlog: every mission item the companion (component 191) sent while
+    the vehicle was armed, with the vehicle's current item at that moment, and the mission
+    writes it started then (``MISSION_COUNT`` / ``MISSION_WRITE_PARTIAL_LIST``)."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tlog))
+    current, armed = 0, False
+    items: list[tuple[int, int]] = []
+    writes: list[str] = []
+    while (m := log.recv_match()) is not None:
+        t, src = m.get_type(), (m.get_srcSystem(), m.get_srcComponent())
+        if t == "MISSION_CURRENT" and src[0] == 1:
+            current = m.seq
+        elif t == "HEARTBEAT" and src == (1, 1):
+            armed = bool(m.base_mode & 128)
+        elif src[1] == 191 and armed:
+            if t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+                items.append((m.seq, current))
+            elif t in ("MISSION_COUNT", "MISSION_WRITE_PARTIAL_LIST"):
+                writes.append(t)
+    return items, writes
+
+
+def test_a_mission_flown_in_auto_is_smoothed_only_ahead_of_the_current_item(run) -> None:
+    """The ground station's mission is being flown in AUTO when the daemon finds it: the
+    corners ahead are smoothed, written with partial writes that never send the item being
+    flown (nor any before it), verified; the plane flies on without a reset of its current
+    item or an RTL, through the smoothed items, and the mission is ours from then on."""
+    v = run.add(start_vehicle(run.directory, speedup=10.0))
+    state = run.directory / "state"
+    obs = Observer(v.ports[2])
+    mission = circle_mission(points=30, radius_m=900.0)  # ≈ 5.7 km: minutes of flight
+    try:
+        wait_booted(obs)
+        gcs = ground_station_upload(v.ports[0], mission)
+        assert obs.command(400, 1.0) == 0 and obs.command(176, 1.0, 10) == 0  # arm, AUTO
+        assert obs.poll(60.0, lambda o: current_seq(o) >= 3), "not flying the circle"
+        d = start_daemon(run, v.ports[1], state)
+        wait_until(lambda: smoothed(state) == 1, 60.0)
+        detail = status(state)["last_decision"]["detail"]
+        at = int(re.search(r"ahead of item (\d+) \(partial write\)", detail).group(1))
+        assert at >= 3, detail
+        on_vehicle = mavsdk_download(v.ports[0])
+        assert not ours_on(state, on_vehicle)
+        assert len(on_vehicle) > len(mission)
+        assert not mismatches(Mission(gcs.items[:at + 1]), Mission(on_vehicle.items[:at + 1]),
+                              Dialect.ARDUPILOT, stored=True)  # untouched, as uploaded
+        seen: list[tuple[int, int | None]] = []  # (current item, mode) as they change
+        assert obs.poll(120.0, lambda o: note_current(o, seen) > len(mission)), seen[-5:]
+        seqs = [seq for seq, _ in seen]
+        assert seqs == sorted(seqs), "the current item went back"
+        rtl = len(on_vehicle) - 1  # the mission's last item: RTL
+        assert all(mode == 10 for seq, mode in seen if seq < rtl), seen  # AUTO, no RTL
+        code, _ = stop_within(d)
+        assert code == 0
+        assert status(state)["decisions"]["smoothed"] == 1
+    finally:
+        obs.close()
+    v.stop()
+    items, writes = flown_and_sent(v.tlog)
+    assert items, "the daemon sent nothing while armed"
+    assert all(seq > current for seq, current in items), \
+        [(s, c) for s, c in items if s <= c][:5]
+    assert writes and set(writes) == {"MISSION_WRITE_PARTIAL_LIST"}, writes
+
+
+def current_seq(obs: Observer) -> int:
+    m = obs.conn.messages.get("MISSION_CURRENT")
+    return -1 if m is None else m.seq
+
+
+def note_current(obs: Observer, seen: list[tuple[int, int | None]]) -> int:
+    seq = current_seq(obs)
+    if not seen or seen[-1] != (seq, obs.mode):
+        seen.append((seq, obs.mode))
+    return seq

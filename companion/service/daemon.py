@@ -27,8 +27,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import os
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -151,6 +152,9 @@ class Service:
         self._replan_ours = False
         self._heard = False
         self._settle_until_s = 0.0  # a ground station's upload still changing the total
+        self._progress: deque[tuple[float, int]] = deque(maxlen=8)  # (time, current item)
+        self._check_s = 0.0      # how long the last check took
+        self._extra_lead = 0     # more items kept after a write ahead came too late
         self._status_written_s = 0.0
         self._last_said_s = -1e9
         self._started_utc = utc_now()
@@ -225,6 +229,8 @@ class Service:
         new = updated(old, m, self._loop.time())
         if new is old:
             return
+        if new.current_seq != old.current_seq and new.current_seq is not None:
+            self._progress.append((self._loop.time(), new.current_seq))
         if old.mission_total is not None and new.mission_total != old.mission_total:
             self._settle_until_s = self._loop.time() + self.config.settle_s
             self.want_check("total-changed")
@@ -237,6 +243,16 @@ class Service:
                                            old.in_auto and not new.in_auto):
             self.want_check("disarmed" if old.armed and not new.armed else "left-auto")
         self.feed.publish(new)
+
+    def lead_items(self) -> int:
+        """Items the plane will pass while a check plans and writes: its pace over the last
+        items (items per second) times the last check's duration, plus what late writes
+        taught. The items up to the current one plus these are kept as they are."""
+        p = self._progress
+        pace = 0.0
+        if len(p) >= 2 and p[-1][1] > p[0][1] and p[-1][0] > p[0][0]:
+            pace = (p[-1][1] - p[0][1]) / (p[-1][0] - p[0][0])
+        return math.ceil(pace * self._check_s) + self._extra_lead
 
     def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
         """A STATUSTEXT to the ground station, at most one per ``statustext_interval_s``."""
@@ -450,8 +466,8 @@ class Service:
         assert self._loop is not None
         t0 = self._loop.time()
         result = await self._check(link, vehicle, reason)
-        self.last_check = {**self.last_check, "result": result,
-                           "took_s": f"{self._loop.time() - t0:.2f}"}
+        self._check_s = self._loop.time() - t0
+        self.last_check = {**self.last_check, "result": result, "took_s": f"{self._check_s:.2f}"}
         self.write_status()
 
     async def _check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str) -> str:
@@ -485,8 +501,9 @@ class Service:
             return "off"
         why = "armed: smoothed once disarmed" if state.armed and \
             cfg.policy is Policy.DISARMED_ONLY else None
+        lead = self.lead_items()
         if why is None and flying and state.current_seq is not None:
-            refused = ahead_refusal(pulled, state.current_seq)
+            refused = ahead_refusal(pulled, min(state.current_seq + lead, len(pulled) - 2))
             if refused is not None:
                 why = f"armed in AUTO at item {state.current_seq}, {refused}: smoothed once " \
                       "out of AUTO"
@@ -503,9 +520,12 @@ class Service:
         try:
             report = await sync_mission(
                 link, vehicle, self.state_dir, options, pulled=pulled,
-                flying=(lambda: self.feed.state.current_seq) if flying else None)
+                flying=(lambda: self.feed.state.current_seq) if flying else None,
+                lead=lead)
         except NotAhead as e:  # the plane reached the first item to write: plan again
-            self._error(f"check ({reason}): {e}; planning again in {RETRY_S:g} s")
+            self._extra_lead = 2 * self._extra_lead + 1
+            self._error(f"check ({reason}): {e}; planning again in {RETRY_S:g} s, "
+                        f"{self.lead_items()} items further ahead")
             self._loop.call_later(RETRY_S, self.want_check, "retry")
             return "passed"
         except LinkError as e:
@@ -524,6 +544,7 @@ class Service:
             return report.action.value
         if report.action is Action.SMOOTHED:
             assert report.uploaded is not None
+            self._extra_lead = 0
             self.feed.publish(replace(self.feed.state, mission=report.uploaded))
             text = statustext(report.document, report.document["original_items"])
             self.say(text)

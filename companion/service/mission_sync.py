@@ -38,7 +38,7 @@ from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatch
 from companion.errors import InputError, LinkError
 from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink, VehicleInfo
-from companion.link.safe_write import retrying, safe_push, safe_write_ahead
+from companion.link.safe_write import NotAhead, retrying, safe_push, safe_write_ahead
 from companion.link.session import dialect_of
 from companion.mission.convert import Home
 from companion.mission.formats import items_document, read_items_json, write_items_json
@@ -237,7 +237,8 @@ async def pull_mission(link: MavlinkLink, attempts: int) -> Mission:
 async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
                        options: SyncOptions, *, pulled: Mission | None = None,
                        force: bool = False, dry_run: bool = False,
-                       flying: Callable[[], int | None] | None = None) -> SyncReport:
+                       flying: Callable[[], int | None] | None = None,
+                       lead: int = 0) -> SyncReport:
     """One sync (see the module docstring); ``pulled`` is the mission just downloaded, if the
     caller has it. Our own upload is planned again only with ``force`` or when the settings
     it was planned with (``plan_settings``) have changed.
@@ -246,7 +247,9 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     ``MISSION_CURRENT.seq``): only the part after the current item is planned (the corners
     after it; check :func:`ahead_refusal` first) and written, by
     :func:`~companion.link.safe_write.safe_write_ahead`, which never writes the current item
-    (it raises :class:`~companion.link.safe_write.NotAhead` if the vehicle got there first)."""
+    (it raises :class:`~companion.link.safe_write.NotAhead` if the vehicle got there first).
+    ``lead``: items after the current one kept too (the plane passes them while this plans
+    and writes)."""
     dialect = dialect_of(vehicle)
     run = retrying(link.run, options.attempts)
     records = Records.of(state_dir, vehicle.system)
@@ -267,7 +270,8 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
              "the original mission"] if changed else []
     original = (records.read(records.original) or pulled) if ours else pulled
     now = None if flying is None else flying()
-    ahead = None if now is None or now < 1 else now  # 0: not started, the whole mission
+    # the last item kept as it is (0: not started, the whole mission is planned)
+    ahead = None if now is None or now < 1 else min(now + lead, len(original) - 2)
     if ahead is not None and (why := ahead_refusal(original, ahead)) is not None:
         raise InputError(f"cannot smooth ahead of item {ahead} in flight: {why}",
                          source="vehicle", field=f"mission[{ahead}]")
@@ -325,9 +329,15 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
                                  state_dir=state_dir, label=label, attempts=options.attempts)
         stored, backup, how = report.stored["mission"], report.backup, "uploaded"
     else:
-        written = await safe_write_ahead(link.run, upload, start=(ahead or 0) + 1,
-                                         current=flying, dialect=dialect, state_dir=state_dir,
-                                         label=label, attempts=options.attempts)
+        try:
+            written = await safe_write_ahead(link.run, upload, start=(ahead or 0) + 1,
+                                             current=flying, dialect=dialect,
+                                             state_dir=state_dir, label=label,
+                                             attempts=options.attempts)
+        except NotAhead:  # nothing was written: no upload is pending
+            records.pending.unlink(missing_ok=True)
+            records.pending_before.unlink(missing_ok=True)
+            raise
         stored, backup = written.stored, written.backup
         how = f"written ahead of item {written.current_before} ({written.method} write)"
         doc["ahead"] = {"current": written.current_before, "start": written.start,
