@@ -2,8 +2,9 @@
 
 1. Idle: the simulated ArduPlane streams GLOBAL_POSITION_INT, ATTITUDE and VFR_HUD at 50 Hz
    (real time) to the daemon over loopback UDP; the daemon's CPU time (utime + stime from
-   /proc) over ``IDLE_S`` seconds, as a share of one core (goal < 2 %). Its periodic check (a
-   download every 10 s while disarmed) is part of idle.
+   /proc) in ``IDLE_WINDOWS`` windows over ``IDLE_S`` seconds, as a share of one core (goal
+   < 2 %): median and p90 of the windows. Its periodic check (a download every 10 s while
+   disarmed) is part of idle.
 2. Latency: a ground station uploads a mission on its own link; the daemon's link runs through
    a simulated 57,600-baud serial line (``tests/udp_proxy.py`` with ``baud``, 8N1: every
    datagram occupies the line for bytes × 10 / 57,600 s, each direction on its own), sharing
@@ -13,7 +14,8 @@
    the end of the ground station's upload to the verified record, for missions whose smoothed
    upload is about 100 and 655 (the capacity) items.
 
-Run: PYTHONPATH=. python benchmarks/serve_bench.py   (prints numbers; no assertions)
+Run: PYTHONPATH=. python benchmarks/serve_bench.py [idle|latency]   (prints numbers; no
+assertions)
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import json
 import math
 import os
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -37,7 +40,8 @@ from companion.mission.formats import write_plan  # noqa: E402
 from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet  # noqa: E402
 from tests.udp_proxy import LossyUdpProxy  # noqa: E402
 
-IDLE_S = 30.0
+IDLE_S = 60.0
+IDLE_WINDOWS = 12  #: a check every 10 s: each 5 s window has one or none
 BAUD = 57600.0
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -100,12 +104,18 @@ def idle_cpu(tmp: Path) -> None:
         if not wait(lambda: status(state).get("checks", 0) >= 1, 30.0):
             print("idle: the daemon never reconciled; see", tmp / "idle-serve.err")
             return
-        c0, t0 = cpu_s(daemon.pid), time.monotonic()
-        time.sleep(IDLE_S)
-        c1, t1 = cpu_s(daemon.pid), time.monotonic()
+        shares = []
+        for _ in range(IDLE_WINDOWS):
+            c0, t0 = cpu_s(daemon.pid), time.monotonic()
+            time.sleep(IDLE_S / IDLE_WINDOWS)
+            c1, t1 = cpu_s(daemon.pid), time.monotonic()
+            shares.append(100 * (c1 - c0) / (t1 - t0))
         checks = status(state).get("checks", 0)
-        print(f"idle, telemetry at 50 Hz: daemon CPU {100 * (c1 - c0) / (t1 - t0):.2f} % of "
-              f"one core over {t1 - t0:.0f} s ({checks} checks so far; goal < 2 %)")
+        q = statistics.quantiles(shares, n=10)
+        print(f"idle, telemetry at 50 Hz: daemon CPU over {IDLE_WINDOWS} windows of "
+              f"{IDLE_S / IDLE_WINDOWS:g} s: median {statistics.median(shares):.2f} %, p90 "
+              f"{q[8]:.2f} %, max {max(shares):.2f} % of one core ({checks} checks so far; "
+              f"goal < 2 %)")
     finally:
         stop(daemon, sim)
 
@@ -164,11 +174,14 @@ async def latency(tmp: Path, waypoints: int) -> None:
 
 
 def main() -> None:
+    only = sys.argv[1] if len(sys.argv) > 1 else None  # "idle" or "latency"
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        idle_cpu(tmp)
-        for waypoints in (34, 218):  # smoothed to 101 and 653 items
-            asyncio.run(latency(tmp, waypoints))
+        if only in (None, "idle"):
+            idle_cpu(tmp)
+        if only in (None, "latency"):
+            for waypoints in (34, 218):  # smoothed to 101 and 653 items
+                asyncio.run(latency(tmp, waypoints))
 
 
 if __name__ == "__main__":

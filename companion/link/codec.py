@@ -94,3 +94,31 @@ def decode(m: Any) -> Message | None:
     if t == "STATUSTEXT":
         return StatusText(m.text, m.severity)
     return None
+
+
+#: What a link itself reads: the vehicle's heartbeat, parameters, texts, the mission protocol.
+LINK_MESSAGES = frozenset({
+    "HEARTBEAT", "PARAM_VALUE", "STATUSTEXT", "COMMAND_ACK", "MISSION_ITEM", "MISSION_ITEM_INT",
+    "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_COUNT", "MISSION_ACK",
+    "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL", "MISSION_WRITE_PARTIAL_LIST",
+    "MISSION_SET_CURRENT", "MISSION_CURRENT", "MISSION_ITEM_REACHED"})
+
+
+def decode_only(mav: Any, names: frozenset[str]) -> None:
+    """Make ``mav`` (a pymavlink ``MAVLink`` object) decode only the messages ``names``: any
+    other frame is dropped before its CRC, signature and fields are looked at, as one shared
+    ``BAD_DATA`` message (which pymavlink's bookkeeping posts once and then skips). Telemetry
+    a daemon does not read (ATTITUDE, VFR_HUD at 50 Hz) then costs a few index operations
+    instead of a full decode."""
+    wanted = frozenset(getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names)
+    decode = mav.decode
+    dropped = mavlink.MAVLink_bad_data(bytearray(), "not decoded: not read by this link")
+
+    def decode_wanted(msgbuf: bytearray) -> Any:
+        if msgbuf[0] == mavlink.PROTOCOL_MARKER_V2:
+            msgid = msgbuf[7] | msgbuf[8] << 8 | msgbuf[9] << 16
+        else:
+            msgid = msgbuf[5]
+        return decode(msgbuf) if msgid in wanted else dropped
+
+    mav.decode = decode_wanted

@@ -60,12 +60,17 @@ class MavlinkLink:
     def __init__(self, url: str, *, source_system: int = 255, source_component: int = 190,
                  key: bytes | None = None, timeouts: Timeouts | None = None,
                  heartbeat_type: int = MAV_TYPE_GCS,
-                 on_message: Callable[[Any], None] | None = None):
+                 on_message: Callable[[Any], None] | None = None,
+                 decode: frozenset[str] | None = None):
         """``heartbeat_type``: the MAV_TYPE our heartbeat announces; ``on_message``: called
-        with every pymavlink message the vehicle sends (telemetry, modes, ...)."""
+        with every pymavlink message the vehicle sends (telemetry, modes, ...); ``decode``:
+        the message types ``on_message`` needs, besides the link's own
+        (:data:`~companion.link.codec.LINK_MESSAGES`); others are dropped undecoded (None:
+        every message is decoded)."""
         self.url = url
         self.heartbeat_type = heartbeat_type
         self.on_message = on_message
+        self.decode = decode
         self.source = (source_system, source_component)
         self.key = key
         self.timeouts = timeouts or Timeouts()
@@ -88,6 +93,8 @@ class MavlinkLink:
             raise LinkError(f"cannot open {self.url}: {e}") from e
         if self.key is not None:
             setup_signing(self._conn, self.key)
+        if self.decode is not None:
+            codec.decode_only(self._conn.mav, self.decode | codec.LINK_MESSAGES)
         if getattr(self._conn, "fd", None) is None:
             self._conn.close()
             raise InputError(f"connection {self.url!r} has no pollable file descriptor",

@@ -137,8 +137,11 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write_text(path: str | os.PathLike[str], text: str, *, private: bool = False) -> Path:
+def atomic_write_text(path: str | os.PathLike[str], text: str, *, private: bool = False,
+                      durable: bool = True) -> Path:
     """Write ``text`` to ``path`` so that readers see the old file or the whole new one.
+    ``durable``: also on disk before this returns (fsync of the file and of its directory);
+    without it the rename is still atomic for readers, but a power loss may keep the old file.
 
     The directory must exist (a mistyped ``-o`` is an input error, not a new directory tree).
     The file gets the mode the umask gives a new file (0644 under the usual 022), or 0600 when
@@ -157,11 +160,14 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, *, private: bool 
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
             f.flush()
-            os.fsync(f.fileno())
+            if durable:
+                os.fsync(f.fileno())
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    if not durable:
+        return p
     dir_fd = os.open(p.parent, os.O_RDONLY)
     try:
         os.fsync(dir_fd)

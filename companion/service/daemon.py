@@ -54,6 +54,7 @@ from companion.service.mission_sync import (
 )
 from companion.service.notify import Notifier, watchdog_interval_s
 from companion.service.state import (
+    STATE_MESSAGES,
     Decision,
     StateFeed,
     StatusRecord,
@@ -124,10 +125,13 @@ class Service:
     """The daemon (see the module docstring); ``run(stop)`` until ``stop`` is set."""
 
     def __init__(self, config: ServeConfig, *, notifier: Notifier | None = None,
-                 planners: Sequence[Planner] = ()):
+                 planners: Sequence[Planner] = (), messages: frozenset[str] = frozenset()):
+        """``messages``: message types the planners read besides the state's
+        (:data:`~companion.service.state.STATE_MESSAGES`); the link decodes no others."""
         self.config = config
         self.notifier = notifier or Notifier("")
         self.planners = list(planners)
+        self.messages = messages
         self.feed = StateFeed()
         self.environment = environment_of(config)
         self.key = config.signing_key()
@@ -181,7 +185,9 @@ class Service:
         if d is not None and d.action in (Action.NOTHING_TO_SMOOTH.value, "off"):
             self._seen = d.checksum
 
-    def write_status(self) -> None:
+    def write_status(self, *, durable: bool = True) -> None:
+        """``status.json`` now; ``durable`` (fsync) unless it only refreshes what the vehicle
+        is doing (decisions and errors are always written durably when they happen)."""
         s = self.feed.state
         vehicle = {k: v for k, v in (
             ("system", s.system), ("armed", s.armed), ("custom_mode", s.custom_mode),
@@ -202,7 +208,7 @@ class Service:
         if self._loop is not None:
             self._status_written_s = self._loop.time()
         try:
-            record.write(self.state_dir)
+            record.write(self.state_dir, durable=durable)
         except OSError as e:
             log.error("cannot write %s: %s", self.state_dir / "status.json", e)
 
@@ -365,7 +371,8 @@ class Service:
         async with MavlinkLink(cfg.connect, source_system=cfg.system_id,
                                source_component=cfg.component_id, key=self.key,
                                heartbeat_type=MAV_TYPE_ONBOARD_CONTROLLER,
-                               on_message=self._on_message) as link:
+                               on_message=self._on_message,
+                               decode=STATE_MESSAGES | self.messages) as link:
             end = self._loop.time() + cfg.link_timeout_s
             while link.vehicle is None:
                 if stop.is_set():
@@ -400,7 +407,7 @@ class Service:
             if not s.armed and now - last_check >= self.config.check_interval_s:
                 self.want_check("periodic")
             if now - self._status_written_s >= STATUS_EVERY_S:  # position, modes for status
-                self.write_status()
+                self.write_status(durable=False)
             if self._reasons and now >= self._settle_until_s:
                 reasons, self._reasons = self._reasons, []
                 self._wake.clear()
@@ -468,7 +475,7 @@ class Service:
         result = await self._check(link, vehicle, reason)
         self._check_s = self._loop.time() - t0
         self.last_check = {**self.last_check, "result": result, "took_s": f"{self._check_s:.2f}"}
-        self.write_status()
+        self.write_status(durable=False)
 
     async def _check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str) -> str:
         cfg = self.config

@@ -76,6 +76,11 @@ def _auto(autopilot: int, custom_mode: int) -> bool:
     return custom_mode == ARDUPLANE_AUTO
 
 
+#: The messages :func:`updated` reads (a link need decode no others for the state).
+STATE_MESSAGES = frozenset({"HEARTBEAT", "MISSION_CURRENT", "GLOBAL_POSITION_INT",
+                            "HOME_POSITION", "PARAM_VALUE", "ADSB_VEHICLE"})
+
+
 def updated(state: VehicleState, m: Any, now_s: float) -> VehicleState:
     """``state`` after the pymavlink message ``m`` from the vehicle (the same object when the
     message brings nothing the state holds)."""
@@ -169,8 +174,10 @@ class StatusRecord:
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=1) + "\n"
 
-    def write(self, state_dir: Path) -> None:
-        atomic_write_text(state_dir / "status.json", self.to_json())
+    def write(self, state_dir: Path, *, durable: bool = True) -> None:
+        """Atomically; ``durable``: on disk (fsync) before this returns — for a record with a
+        new decision or error, not for a refresh of the vehicle's position and modes."""
+        atomic_write_text(state_dir / "status.json", self.to_json(), durable=durable)
 
 
 def utc_now() -> str:
