@@ -11,6 +11,7 @@ as an installed package has them: otherwise every run would compile the package 
 from __future__ import annotations
 
 import contextlib
+import gc
 import io
 import math
 import os
@@ -24,6 +25,7 @@ from plan_bench import VEHICLE, random_mission
 
 SIZES = (300, 3000, 30000)
 ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+DEFAULT_GC = gc.get_threshold()
 
 
 def write_problem(path: Path, n: int) -> None:
@@ -54,15 +56,20 @@ def startup(code: str, repeat: int = 5) -> float:
     return best
 
 
-def split(path: Path, repeat: int) -> dict[str, float]:
-    """Best-of times of the in-process stages of ``plan --json`` (the modules already loaded)."""
+def split(path: Path, cli_gc: bool) -> dict[str, float]:
+    """One in-process run of the stages of ``plan --json`` (the modules already loaded), with
+    Python's default collector or (``cli_gc``) as the command line sets it."""
+    from companion.cli import GC_THRESHOLD
     from companion.commands.output import print_json
     from companion.commands.report import plan_document
     from companion.mission.problem import load_problem
     from companion.planning.combined import plan
 
-    best = {"parse": math.inf, "plan": math.inf, "write": math.inf}
-    for _ in range(repeat):
+    gc.collect()
+    if cli_gc:
+        gc.freeze()
+        gc.set_threshold(GC_THRESHOLD, 20, 20)
+    try:
         t0 = time.perf_counter()
         problem = load_problem(path)
         t1 = time.perf_counter()
@@ -71,9 +78,10 @@ def split(path: Path, repeat: int) -> dict[str, float]:
         with contextlib.redirect_stdout(io.StringIO()):
             print_json(plan_document(result))
         t3 = time.perf_counter()
-        for stage, t in zip(best, (t1 - t0, t2 - t1, t3 - t2)):
-            best[stage] = min(best[stage], t)
-    return best
+    finally:
+        gc.set_threshold(*DEFAULT_GC)
+        gc.unfreeze()
+    return {"parse": t1 - t0, "plan": t2 - t1, "write": t3 - t2}
 
 
 def main() -> None:
@@ -82,17 +90,27 @@ def main() -> None:
     print(f"python startup {bare * 1e3:.0f} ms; import of the plan command "
           f"{(imported - bare) * 1e3:.0f} ms more")
     print(f"companion --help: {whole_process(['--help'], 5) * 1e3:.0f} ms (whole process)")
+    print("plan --json: best of interleaved rounds (a loaded machine slows both sides alike); "
+          "in-process plan with Python's default collector, [with the CLI's]")
     with tempfile.TemporaryDirectory() as tmp:
         for n in SIZES:
             path = Path(tmp) / f"plan{n}.yaml"
             write_problem(path, n)
-            repeat = 5 if n < 30000 else 2
-            stages = split(path, repeat)
-            whole = whole_process(["plan", str(path), "--json"], repeat)
-            parts = ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in stages.items())
-            print(f"plan --json {n:>6,} waypoints: whole process {whole * 1e3:6.0f} ms = "
-                  f"{whole / stages['plan']:.2f}× the in-process plan; split: startup "
-                  f"{bare * 1e3:.0f} ms, import {(imported - bare) * 1e3:.0f} ms, {parts}")
+            rounds = 7 if n < 30000 else 2
+            whole = math.inf
+            best: dict[bool, dict[str, float]] = {False: {}, True: {}}
+            for _ in range(rounds):
+                whole = min(whole, whole_process(["plan", str(path), "--json"], 1))
+                for cli_gc in (False, True):
+                    for stage, t in split(path, cli_gc).items():
+                        best[cli_gc][stage] = min(best[cli_gc].get(stage, math.inf), t)
+            stages, tuned = best[False], best[True]
+            parts = ", ".join(f"{k} {v * 1e3:.0f} [{tuned[k] * 1e3:.0f}] ms"
+                              for k, v in stages.items())
+            print(f"  {n:>6,} waypoints: whole process {whole * 1e3:6.0f} ms = "
+                  f"{whole / stages['plan']:.2f}× [{whole / tuned['plan']:.2f}×] the in-process "
+                  f"plan; split: startup {bare * 1e3:.0f} ms, import "
+                  f"{(imported - bare) * 1e3:.0f} ms, {parts}")
 
 
 if __name__ == "__main__":

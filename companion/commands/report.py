@@ -3,17 +3,28 @@ summary."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from companion.geometry.vec import Vec3
 from companion.planning.combined import Plan
 
 if TYPE_CHECKING:  # (numpy: imported only where obstacles are planned)
     from companion.planning.avoidance import AvoidancePlan, CornerReport
 
 
-def _r(v: tuple[float, ...]) -> list[float]:
-    """A 3-vector rounded to the document's 6 decimals."""
-    return [round(v[0], 6), round(v[1], 6), round(v[2], 6)]
+def _rounder() -> Callable[[Vec3], list[float]]:
+    """3-vectors rounded to the document's 6 decimals, each waypoint once (it is w3, w2 and
+    w1 of three corners: ``round`` is most of the document's time)."""
+    done: dict[int, list[float]] = {}
+
+    def r(v: Vec3) -> list[float]:
+        out = done.get(id(v))
+        if out is None:
+            out = done[id(v)] = [round(v[0], 6), round(v[1], 6), round(v[2], 6)]
+        return out
+
+    return r
 
 
 def plan_document(plan: Plan, avoidance: AvoidancePlan | None = None) -> dict:
@@ -22,6 +33,7 @@ def plan_document(plan: Plan, avoidance: AvoidancePlan | None = None) -> dict:
     path = [p.to_dict() for p in plan.path.pieces]
     pieces = {id(p): d for p, d in zip(plan.path.pieces, path)}  # (a transition's arcs)
     transitions = []
+    _r = _rounder()
     for i, tr in enumerate(plan.transitions, start=1):
         c = tr.corner
         d_gamma = tr.d_gamma_m

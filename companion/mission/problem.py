@@ -172,11 +172,17 @@ def parse_problem(doc: Any, source: str) -> Problem:
     raw = doc["waypoints"]
     if not isinstance(raw, list):
         raise InputError("must be a list of [x, y, z]", source=source, field="waypoints")
+    limits = (90.0, 180.0, MAX_DISTANCE_M) if frame == "global" else (MAX_DISTANCE_M,) * 3
+    lx, ly, lz = limits
     for i, w in enumerate(raw):
+        if type(w) is list and len(w) == 3:
+            x, y, z = w  # the common case at a glance (NaN and ±inf fail the comparisons)
+            if type(x) is float and type(y) is float and type(z) is float and \
+                    -lx <= x <= lx and -ly <= y <= ly and -lz <= z <= lz:
+                continue
         if not isinstance(w, list) or len(w) != 3:
             raise InputError(f"must be [x, y, z], got {shown(w)}", source=source,
                              field=f"waypoints[{i}]")
-        limits = (90.0, 180.0, MAX_DISTANCE_M) if frame == "global" else (MAX_DISTANCE_M,) * 3
         for k, (c, limit) in enumerate(zip(w, limits)):
             _number(c, source, f"waypoints[{i}][{k}]", maximum=limit)
     if frame == "global":

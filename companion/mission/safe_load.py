@@ -114,6 +114,20 @@ _PLAIN_FLOAT = re.compile(r"-?[0-9]+\.[0-9]+(?:[eE][-+][0-9]+)?\Z")
 _PLAIN_INT = re.compile(r"-?(?:0|[1-9][0-9]*)\Z")
 
 
+class _Loader(_BASE_LOADER):  # type: ignore[misc, valid-type]
+    """The base loader, resolving plain decimals without PyYAML's general resolver (called
+    for every scalar; a quarter of composing a 3,000-waypoint problem). The tags are the ones
+    it would give: a plain ``-1.5`` is a float and ``12`` an int under YAML 1.1's rules."""
+
+    def resolve(self, kind: type, value: str, implicit: tuple[bool, bool]) -> str:
+        if kind is yaml.ScalarNode and implicit[0]:
+            if _PLAIN_FLOAT.match(value):
+                return _FLOAT_TAG
+            if _PLAIN_INT.match(value):
+                return _INT_TAG
+        return super().resolve(kind, value, implicit)
+
+
 def _construct(loader: Any, root: yaml.Node) -> Any:
     """The Python value of the composed graph, as ``loader.construct_document`` makes it, but
     lists, dicts, strings and plain numbers built directly (PyYAML's constructor spends some
@@ -149,7 +163,7 @@ def _construct(loader: Any, root: yaml.Node) -> Any:
 
 def load_yaml_text(text: str, source: str) -> Any:
     """The one YAML document in ``text`` (safe types only), within the limits above."""
-    loader = _BASE_LOADER(text)
+    loader = _Loader(text)
     try:
         node = loader.get_single_node()
         if node is None:
