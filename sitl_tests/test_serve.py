@@ -6,6 +6,7 @@ observer on a third. The daemon sees none of the ground station's transfer, only
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -20,15 +21,6 @@ from companion.mission.model import Mission
 
 from .harness import Observer, Proc, start_vehicle
 from .test_faults import circle_mission, ground_station_upload, mavsdk_download, wait_booted
-
-SCENARIO_OUTAGE_REBOOT = """\
-# the link is down from 200 s to 230 s (simulated), the autopilot reboots at 300 s
-seed: 3
-outages:
-  - {start_s: 200, end_s: 230}
-reboots:
-  - {at_s: 300, down_s: 2}
-"""
 
 
 def start_daemon(run, port: int, state: Path, *extra: str, name: str = "serve") -> Proc:
@@ -141,9 +133,11 @@ def said_to_the_vehicle(tlog: Path) -> list[str]:
 
 
 def test_outage_and_autopilot_reboot_reconnect_without_processing_again(run) -> None:
-    scenario = run.directory / "outage-reboot.yaml"
-    scenario.write_text(SCENARIO_OUTAGE_REBOOT)
-    v = run.add(start_vehicle(run.directory, scenario=scenario))
+    """Once the upload is smoothed, the link goes silent both ways (the vehicle's process
+    stopped) until the daemon has lost it, then the autopilot is rebooted by command: each
+    when the test has seen the step before it, not at a simulated time a loaded machine may
+    reach before the daemon has finished."""
+    v = run.add(start_vehicle(run.directory))
     state = run.directory / "state"
     config = run.directory / "companion.yaml"
     config.write_text("link_timeout_s: 0.5\ncheck_interval_s: 1\nsensor_range_m: 40\n")
@@ -154,22 +148,28 @@ def test_outage_and_autopilot_reboot_reconnect_without_processing_again(run) -> 
         wait_until(lambda: ready(state), 20.0)
         ground_station_upload(v.ports[0], demo_mission())
         wait_until(lambda: smoothed(state) == 1, 20.0)
-        assert status(state)["reconnects"] == 0, \
-            "the outage began before the upload was smoothed: too slow a machine for this timeline"
-        assert obs.poll(60.0, lambda o: sim_time_s(o) > 330.0), sim_time_s(obs)
+        assert status(state)["reconnects"] == 0
+        assert v.popen is not None
+        os.kill(v.popen.pid, signal.SIGSTOP)  # the outage: nothing in or out
+        try:
+            wait_until(lambda: status(state)["reconnects"] >= 1, 20.0)
+        finally:
+            os.kill(v.popen.pid, signal.SIGCONT)
+        wait_until(lambda: status(state)["check_reasons"].get("reconnect", 0) >= 1, 20.0)
         # the reboot (2 s) is too short to lose the link; its boot time going back starts a
         # check, which finds our mission still there
+        assert obs.command(246, 1.0) == 0  # MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: reboot
         wait_until(lambda: status(state)["check_reasons"].get("autopilot-reboot", 0) >= 1, 20.0)
         wait_until(lambda: status(state)["last_check"].get("result") == "ours", 20.0)
         s = status(state)
-        assert s["reconnects"] >= 1, s
-        assert s["check_reasons"].get("reconnect", 0) >= 1, s
         assert s["decisions"]["smoothed"] == 1, s["decisions"]
         assert s["link_state"] == "up"
         on_vehicle = mavsdk_download(v.ports[0])
         assert not ours_on(state, on_vehicle)
     finally:
         obs.close()
+    v.stop()
+    assert "reboot for 2 s" in v.out_path.read_text()
 
 
 def test_kill_9_during_the_daemons_upload_then_restart_ends_verified(run) -> None:

@@ -19,7 +19,7 @@ from companion.mission.messages import MissionResult
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
 from companion.mission.protocol import Download, Outcome, Send, Transfer, Upload
 from companion.sim.scenario import parse_scenario
-from companion.sim.vehicle import DEFAULT_PARAMS, Mode, SimVehicle
+from companion.sim.vehicle import DEFAULT_PARAMS, REBOOT_DOWN_S, Mode, SimVehicle
 
 mavlink = codec.mavlink
 GCS = (255, 190)
@@ -122,6 +122,26 @@ def test_arming_refused_until_home_is_set() -> None:
     assert b.command(400, 1.0) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
     b.advance(3.0)
     assert b.command(400, 1.0) == 0
+
+
+def test_commanded_reboot_is_silent_then_boots_again_with_the_mission_kept() -> None:
+    b = booted()
+    mission = mission_of(waypoints(3))
+    assert b.run(Upload(mission)).ok
+    stored = b.v.mission.stored()
+    assert len(stored) == 4
+    assert b.command(400, 1.0) == 0  # armed: refused, as ArduPilot does
+    assert b.command(246, 1.0) == mavlink.MAV_RESULT_FAILED and b.v.down_until is None
+    assert b.command(400, 0.0) == 0
+    assert b.command(246, 1.0) == mavlink.MAV_RESULT_ACCEPTED
+    b.inbox.clear()
+    b.advance(REBOOT_DOWN_S - 0.1)
+    assert b.inbox == []  # nothing while it boots
+    b.advance(0.2)
+    hb = [m for m in b.inbox if m.get_type() == "HEARTBEAT"]
+    assert hb and b.v.time_boot_ms() < 200  # a fresh boot
+    assert b.v.mission.stored() == stored
+    assert b.command(246, 2.0) == mavlink.MAV_RESULT_UNSUPPORTED  # shutdown: not simulated
 
 
 @settings(max_examples=15, deadline=None)

@@ -13,7 +13,8 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/au
   uses (:data:`DEFAULT_PARAMS`; float32 values, unknown names ignored as ArduPilot does);
 - COMMAND_LONG: arm/disarm (400; refused until home is set, disarm refused in flight),
   DO_SET_MODE (176), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL (511), REQUEST_MESSAGE
-  (512) for HOME_POSITION and AUTOPILOT_VERSION; the SET_MODE message;
+  (512) for HOME_POSITION and AUTOPILOT_VERSION, PREFLIGHT_REBOOT_SHUTDOWN (246, param1 1:
+  reboot, refused armed; silent :data:`REBOOT_DOWN_S`); the SET_MODE message;
 - flight: arming in AUTO launches the aircraft from home at cruise airspeed facing the first
   waypoint (a hand launch), NAV_TAKEOFF climbs straight ahead until within 2 m of its altitude,
   NAV_WAYPOINT / NAV_LOITER_TURNS / DO_CHANGE_SPEED / DO_JUMP are flown by
@@ -100,6 +101,7 @@ _MSG_IDS = {"GLOBAL_POSITION_INT": 33, "ATTITUDE": 30, "VFR_HUD": 74, "HOME_POSI
             "AUTOPILOT_VERSION": 148, "MISSION_CURRENT": 42}
 MAV_RESULT_ACCEPTED, MAV_RESULT_TEMPORARILY_REJECTED, MAV_RESULT_DENIED = 0, 1, 2
 MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 3, 4
+REBOOT_DOWN_S = 2.0  #: how long a commanded reboot keeps the vehicle silent (simulated s)
 
 
 
@@ -291,6 +293,10 @@ class SimVehicle:
             self.due_s[name] = self.now_s + (0.0 if math.isfinite(self.intervals_s[name])
                                              else math.inf)
             self._ack(cmd, MAV_RESULT_ACCEPTED, sender)
+        elif cmd == 246 and int(m.param1) == 1:  # MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
+            self._ack(cmd, MAV_RESULT_FAILED if self.armed else MAV_RESULT_ACCEPTED, sender)
+            if not self.armed:
+                self.reboot(REBOOT_DOWN_S)
         elif cmd in (512, 520):  # MAV_CMD_REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES
             wanted = 148 if cmd == 520 else int(m.param1)
             if wanted == 242:
