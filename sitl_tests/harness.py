@@ -30,13 +30,8 @@ SPEEDUP = 25.0
 
 
 def free_udp_port() -> int:
+    """A UDP port free now (for a peer that cannot be given port 0: the real SITL's)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def free_tcp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
@@ -96,27 +91,52 @@ class Proc:
 
 @dataclass
 class SimVehicleProc(Proc):
-    ports: list[int] = field(default_factory=list)
+    ports: list[int] = field(default_factory=list)  #: its udpin ports, in --connect order
+    tcp_port: int | None = None
 
     @property
     def tlog(self) -> Path:
         return self.directory / "vehicle.tlog"
 
+    def wait_serving(self, timeout_s: float = 30.0) -> None:
+        """Read the ports the vehicle was given from its 'vehicle: serving' line."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            for line in self.out_path.read_text().splitlines():
+                if line.startswith("vehicle: serving "):
+                    urls = line.removeprefix("vehicle: serving ").split(" at speedup")[0]
+                    for url in urls.split(", "):
+                        kind, port = url.split(":")[0], int(url.rsplit(":", 1)[1])
+                        if kind == "udpin":
+                            self.ports.append(port)
+                        else:
+                            self.tcp_port = port
+                    return
+            assert self.popen is not None
+            if self.popen.poll() is not None:
+                break
+            time.sleep(0.02)
+        raise AssertionError(f"the vehicle did not start serving:\n{self.logs()}")
+
 
 def start_vehicle(directory: Path, *, links: int = 3, scenario: Path | None = None,
-                  speedup: float = SPEEDUP, tcp_port: int | None = None) -> SimVehicleProc:
-    """The vehicle serving ``links`` UDP ports (``udpin``), and a TCP port if given."""
-    ports = [free_udp_port() for _ in range(links)]
+                  speedup: float = SPEEDUP, tcp: bool = False) -> SimVehicleProc:
+    """The vehicle serving ``links`` UDP ports (``udpin``), and a TCP port (``tcpin``) with
+    ``tcp``; the system picks each port (no other test or process can take it first)."""
     argv = [sys.executable, "-m", "companion.sim", "--speedup", f"{speedup:g}",
             "--tlog", str(directory / "vehicle.tlog")]
-    for p in ports:
-        argv += ["--connect", f"udpin:127.0.0.1:{p}"]
-    if tcp_port is not None:
-        argv += ["--connect", f"tcpin:127.0.0.1:{tcp_port}"]
+    argv += ["--connect", "udpin:127.0.0.1:0"] * links
+    if tcp:
+        argv += ["--connect", "tcpin:127.0.0.1:0"]
     if scenario is not None:
         argv += ["--scenario", str(scenario)]
-    v = SimVehicleProc("vehicle", argv, directory, ports=ports)
+    v = SimVehicleProc("vehicle", argv, directory)
     v.start()
+    try:
+        v.wait_serving()
+    except BaseException:
+        v.stop()
+        raise
     return v
 
 

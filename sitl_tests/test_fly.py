@@ -11,7 +11,6 @@ from companion.mission.model import Cmd
 from .harness import (
     REPO,
     Observer,
-    free_tcp_port,
     from_mavsdk,
     mavsdk_gcs,
     mavsdk_items,
@@ -73,8 +72,9 @@ def test_mavsdk_upload_then_fly(run) -> None:
 
 
 def test_mavsdk_over_tcp(run) -> None:
-    tcp = free_tcp_port()
-    v = run.add(start_vehicle(run.directory, links=1, tcp_port=tcp))
+    v = run.add(start_vehicle(run.directory, links=1, tcp=True))
+    tcp = v.tcp_port
+    assert tcp is not None
     obs = Observer(v.ports[0])
     try:
         _wait_home(obs)

@@ -26,7 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", action="append", metavar="URL",
                    help="pymavlink connection to serve (repeatable): udpin:HOST:PORT, "
                         "udpout:HOST:PORT, tcpin:HOST:PORT, a serial device DEVICE,BAUD "
-                        "(default udpin:127.0.0.1:14550)")
+                        "(default udpin:127.0.0.1:14550); a udpin/tcpin port 0 gets a free port, "
+                        "printed in the 'vehicle: serving' line")
     p.add_argument("--speedup", type=float, default=1.0,
                    help="simulated seconds per wall-clock second (default 1)")
     p.add_argument("--scenario", metavar="FILE.yaml", help="faults and traffic to script")
@@ -52,7 +53,8 @@ async def serve(args: argparse.Namespace) -> int:
         urls = args.connect or ["udpin:127.0.0.1:14550"]
         async with VehicleServer(vehicle, urls, speedup=args.speedup, tlog=args.tlog,
                                  max_sim_s=args.max_sim_s, key=key) as server:
-            print(f"vehicle: serving {', '.join(urls)} at speedup {args.speedup:g}", flush=True)
+            served = ", ".join(server.bound_url(i) for i in range(len(urls)))
+            print(f"vehicle: serving {served} at speedup {args.speedup:g}", flush=True)
             await server.run(stop)
     finally:
         for sig in (signal.SIGTERM, signal.SIGINT):

@@ -787,6 +787,15 @@ class VehicleServer:
         sock = getattr(conn, "listen", None) or conn.port
         return int(sock.getsockname()[1])
 
+    def bound_url(self, index: int = 0) -> str:
+        """URL ``index`` as served: a ``udpin:``/``tcpin:`` port 0 replaced by its port."""
+        url = self.urls[index]
+        kind, _, rest = url.partition(":")
+        host, _, port = rest.rpartition(":")
+        if kind in ("udpin", "tcpin") and port == "0":
+            return f"{kind}:{host}:{self.local_port(index)}"
+        return url
+
     @contextlib.asynccontextmanager
     async def running(self) -> AsyncIterator[VehicleServer]:
         """:meth:`run` in a task for the body of the ``async with``."""
