@@ -7,20 +7,25 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from companion.autopilot.parameters import ARDUPLANE_DEFAULTS, GUIDANCE_PARAMETERS
 from companion.cli import main
 from companion.mission.formats import read_plan
-from companion.mission.model import Cmd, MissionType
+from companion.mission.model import Cmd, MissionType, f32
 
 from .test_mission_cli import MISSIONS, plane, served
 
 PARAMS = {"AIRSPEED_CRUISE": 22.0, "ROLL_LIMIT_DEG": 65.0, "NAVL1_PERIOD": 15.0,
           "NAVL1_DAMPING": 0.75, "WP_RADIUS": 50.0}
+#: what the served plane answers: the PARAMS, and the firmware default of every other guidance
+#: parameter (the values sync would assume; not answering costs read_params' 4 s of re-asking
+#: per sync, tests/test_sync_prediction.py holds that path)
+ANSWERED = {**{n: ARDUPLANE_DEFAULTS[n] for n in GUIDANCE_PARAMETERS["ardupilot"]}, **PARAMS}
 
 
 def test_sync_smooths_verifies_and_recognises_its_own_upload(tmp_path: Path, capsys) -> None:
     v = plane(boot_busy_s=0.0)
     state = ["--state-dir", str(tmp_path / "state")]
-    with served(v, params=PARAMS) as port:
+    with served(v, params=ANSWERED) as port:
         url = ["--connect", f"udpout:127.0.0.1:{port}"]
         assert main(["push", str(MISSIONS / "survey.plan"), *url, *state]) == 0
         before = v.stored(MissionType.MISSION)
@@ -32,7 +37,7 @@ def test_sync_smooths_verifies_and_recognises_its_own_upload(tmp_path: Path, cap
         assert doc["verified"] is True and Path(doc["backup"]).exists()
         assert doc["original_items"] == len(before) and doc["uploaded_items"] == len(after)
         assert len(after) > len(before)
-        assert doc["guidance"]["params"] == PARAMS
+        assert doc["guidance"]["params"] == {n: f32(x) for n, x in ANSWERED.items()}
         assert doc["fence_items"] == len(read_plan(MISSIONS / "survey.plan").fence)
         # planned for the guidance: acceptance radius on every new point, within the sensor
         assert doc["waypoints"] and all(w["planned_closest_m"] <= 40 + 1e-6
@@ -56,7 +61,7 @@ def test_sync_smooths_verifies_and_recognises_its_own_upload(tmp_path: Path, cap
 
 def test_dry_run_uploads_nothing(tmp_path: Path, capsys) -> None:
     v = plane(boot_busy_s=0.0)
-    with served(v, params=PARAMS) as port:
+    with served(v, params=ANSWERED) as port:
         url = ["--connect", f"udpout:127.0.0.1:{port}", "--state-dir", str(tmp_path)]
         assert main(["push", str(MISSIONS / "survey.plan"), *url]) == 0
         before = v.stored(MissionType.MISSION)
@@ -75,7 +80,7 @@ def test_pull_plan_push_round_trip_keeps_every_item_and_jump(tmp_path: Path, cap
     from companion.mission.formats import read_file
 
     v = plane(boot_busy_s=0.0)
-    with served(v, params=PARAMS) as port:
+    with served(v, params=ANSWERED) as port:
         url = ["--connect", f"udpout:127.0.0.1:{port}"]
         state = ["--state-dir", str(tmp_path / "state")]
         assert main(["push", str(MISSIONS / "survey.plan"), *url, *state]) == 0
@@ -107,7 +112,7 @@ def test_pull_plan_push_round_trip_keeps_every_item_and_jump(tmp_path: Path, cap
 def test_a_changed_setting_is_a_reason_to_plan_again(tmp_path: Path, capsys) -> None:
     v = plane(boot_busy_s=0.0)
     state = ["--state-dir", str(tmp_path / "state")]
-    with served(v, params=PARAMS) as port:
+    with served(v, params=ANSWERED) as port:
         url = ["--connect", f"udpout:127.0.0.1:{port}"]
         assert main(["push", str(MISSIONS / "survey.plan"), *url, *state]) == 0
         capsys.readouterr()
@@ -125,7 +130,7 @@ def test_a_changed_setting_is_a_reason_to_plan_again(tmp_path: Path, capsys) -> 
 
 def test_dry_run_counts_what_it_would_upload(tmp_path: Path, capsys) -> None:
     v = plane(boot_busy_s=0.0)
-    with served(v, params=PARAMS) as port:
+    with served(v, params=ANSWERED) as port:
         url = ["--connect", f"udpout:127.0.0.1:{port}", "--state-dir", str(tmp_path)]
         assert main(["push", str(MISSIONS / "survey.plan"), *url]) == 0
         capsys.readouterr()
@@ -153,7 +158,7 @@ def test_no_advice_for_a_plan_that_was_not_made(tmp_path: Path, capsys) -> None:
     one.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.3632622\t149.1652374\t584\t1\n"
                    "1\t0\t3\t16\t0\t0\t0\t0\t-35.3612622\t149.1652374\t100\t1\n")
     v = plane(boot_busy_s=0.0)
-    with served(v, params=PARAMS) as port:
+    with served(v, params=ANSWERED) as port:
         url = ["--connect", f"udpout:127.0.0.1:{port}", "--state-dir", str(tmp_path)]
         assert main(["push", str(one), *url]) == 0
         capsys.readouterr()
