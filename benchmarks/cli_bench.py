@@ -15,6 +15,7 @@ import gc
 import io
 import math
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -37,14 +38,25 @@ def write_problem(path: Path, n: int) -> None:
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
+def _children_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def whole_process(args: list[str], repeat: int) -> float:
-    best = math.inf
+    return whole_process_cpu(args, repeat)[0]
+
+
+def whole_process_cpu(args: list[str], repeat: int) -> tuple[float, float]:
+    """Best wall and best CPU (user + system) seconds of ``companion ARGS``."""
+    best, best_cpu = math.inf, math.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _children_cpu_s()
         subprocess.run([sys.executable, "-m", "companion.cli", *args], check=True,
                        stdout=subprocess.DEVNULL, env=ENV)
         best = min(best, time.perf_counter() - t0)
-    return best
+        best_cpu = min(best_cpu, _children_cpu_s() - c0)
+    return best, best_cpu
 
 
 def startup(code: str, repeat: int = 5) -> float:
@@ -72,16 +84,16 @@ def split(path: Path, cli_gc: bool) -> dict[str, float]:
     try:
         t0 = time.perf_counter()
         problem = load_problem(path)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         result = plan(problem.waypoints, problem.vehicle, problem.sensor_range_m)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         with contextlib.redirect_stdout(io.StringIO()):
             print_json(plan_document(result))
         t3 = time.perf_counter()
     finally:
         gc.set_threshold(*DEFAULT_GC)
         gc.unfreeze()
-    return {"parse": t1 - t0, "plan": t2 - t1, "write": t3 - t2}
+    return {"parse": t1 - t0, "plan": t2 - t1, "write": t3 - t2, "plan_cpu": c2 - c1}
 
 
 def main() -> None:
@@ -97,20 +109,25 @@ def main() -> None:
             path = Path(tmp) / f"plan{n}.yaml"
             write_problem(path, n)
             rounds = 7 if n < 30000 else 2
-            whole = math.inf
+            whole = whole_cpu = math.inf
             best: dict[bool, dict[str, float]] = {False: {}, True: {}}
             for _ in range(rounds):
-                whole = min(whole, whole_process(["plan", str(path), "--json"], 1))
+                wall, cpu = whole_process_cpu(["plan", str(path), "--json"], 1)
+                whole, whole_cpu = min(whole, wall), min(whole_cpu, cpu)
                 for cli_gc in (False, True):
                     for stage, t in split(path, cli_gc).items():
                         best[cli_gc][stage] = min(best[cli_gc].get(stage, math.inf), t)
             stages, tuned = best[False], best[True]
+            cpu_plan = stages.pop("plan_cpu"), tuned.pop("plan_cpu")
             parts = ", ".join(f"{k} {v * 1e3:.0f} [{tuned[k] * 1e3:.0f}] ms"
                               for k, v in stages.items())
             print(f"  {n:>6,} waypoints: whole process {whole * 1e3:6.0f} ms = "
                   f"{whole / stages['plan']:.2f}× [{whole / tuned['plan']:.2f}×] the in-process "
                   f"plan; split: startup {bare * 1e3:.0f} ms, import "
                   f"{(imported - bare) * 1e3:.0f} ms, {parts}")
+            print(f"  {'':>6}  CPU time (what a busy machine does not inflate): whole process "
+                  f"{whole_cpu * 1e3:6.0f} ms = {whole_cpu / cpu_plan[0]:.2f}× "
+                  f"[{whole_cpu / cpu_plan[1]:.2f}×] the in-process plan's")
 
 
 if __name__ == "__main__":
