@@ -71,9 +71,13 @@ async def _pull_after_forgeries() -> tuple[object, object]:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as forger:
             forger.sendto(heartbeat(as_vehicle), link._conn.port.getsockname())
             forger.sendto(heartbeat(as_gcs), ("127.0.0.1", port))
-        await asyncio.sleep(0.3)
-        refused = link._conn.mav.signing.badsig_count, served.mav.signing.badsig_count
-        return refused, await link.run(Download())
+        def refused() -> tuple[int, int]:
+            return link._conn.mav.signing.badsig_count, served.mav.signing.badsig_count
+
+        deadline = asyncio.get_running_loop().time() + 5.0  # (a busy machine reads late)
+        while min(refused()) < 1 and asyncio.get_running_loop().time() < deadline:
+            await asyncio.sleep(0.01)
+        return refused(), await link.run(Download())
 
 
 def test_a_signed_link_survives_a_forged_future_packet() -> None:
