@@ -98,8 +98,10 @@ class SimVehicleProc(Proc):
     def tlog(self) -> Path:
         return self.directory / "vehicle.tlog"
 
-    def wait_serving(self, timeout_s: float = 30.0) -> None:
-        """Read the ports the vehicle was given from its 'vehicle: serving' line."""
+    def wait_serving(self, timeout_s: float = 120.0) -> None:
+        """Read the ports the vehicle was given from its 'vehicle: serving' line. A vehicle
+        that exits fails at once; ``timeout_s`` only guards against a hang (a starved process,
+        ``nice 19`` on a loaded machine, took over 30 s to import)."""
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
             for line in self.out_path.read_text().splitlines():
