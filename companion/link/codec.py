@@ -11,6 +11,7 @@ from companion.mission.messages import (
     ClearAll,
     Count,
     Current,
+    Garbled,
     Item,
     ItemRequest,
     Message,
@@ -66,12 +67,17 @@ def _mt(m: Any) -> MissionType:
 
 
 def decode(m: Any) -> Message | None:
-    """The mission-protocol message in a received pymavlink message, or ``None``."""
+    """The mission-protocol message in a received pymavlink message, or ``None``; an item
+    whose values no mission item can have is :class:`Garbled` (never an exception)."""
     t = m.get_type()
-    if t == "MISSION_ITEM_INT":
-        return Item(MissionItem.from_int_message(m))
-    if t == "MISSION_ITEM":
-        return Item(MissionItem.from_float_message(m), int_form=False)
+    if t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+        try:
+            if t == "MISSION_ITEM_INT":
+                return Item(MissionItem.from_int_message(m))
+            return Item(MissionItem.from_float_message(m), int_form=False)
+        except ValueError as e:
+            return Garbled(f"{t} {getattr(m, 'seq', '?')}: {e}", getattr(m, "seq", 0),
+                           getattr(m, "mission_type", 0))
     if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
         return ItemRequest(m.seq, _mt(m), int_form=t == "MISSION_REQUEST_INT")
     if t == "MISSION_COUNT":

@@ -118,5 +118,15 @@ class StatusText:
     severity: int = 6
 
 
+@dataclass(frozen=True, slots=True)
+class Garbled:
+    """A mission message from the vehicle whose values are impossible (a latitude of 200°, a
+    NaN coordinate): ``what`` says which message and field; never a valid answer."""
+
+    what: str
+    seq: int
+    mission_type: int = MissionType.MISSION
+
+
 Message = (RequestList | Count | WritePartialList | ItemRequest | Item | Ack | ClearAll
-           | SetCurrent | Current | StatusText)
+           | SetCurrent | Current | StatusText | Garbled)

@@ -13,10 +13,21 @@ requests are answered again (harmless), duplicated or stale items and counts are
 (ArduPilot requests with the float form but accepts the int one); ``INVALID_SEQUENCE`` acks are
 not final; any other non-accepting ack ends the transfer with a :class:`Result` that says whose
 fault it is (:class:`Fault`).
+
+Hostile peers (docs/autopilots.md, "A vehicle that misbehaves"): every transfer has a deadline
+fixed when its size is known (:meth:`Timeouts.budget_s`: a base plus a time per item, scaled up
+only by the link's round trip measured *before* the transfer), which nothing the vehicle sends
+extends; only a request for a *new* item resets the retry count, and a vehicle that asks again
+and again for items it already has (``Timeouts.repeats`` times) has broken the protocol; a
+download whose count exceeds the list's capacity, an item with impossible values
+(:class:`~companion.mission.messages.Garbled`, an infinite parameter, a NAV item without a
+finite altitude), and answers for the wrong item or the wrong list end the transfer as the
+vehicle's fault, naming what it sent.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import Enum, auto
 
@@ -25,6 +36,7 @@ from companion.mission.messages import (
     ClearAll,
     Count,
     Current,
+    Garbled,
     Item,
     ItemRequest,
     Message,
@@ -33,7 +45,14 @@ from companion.mission.messages import (
     SetCurrent,
     WritePartialList,
 )
-from companion.mission.model import Mission, MissionItem, MissionType
+from companion.mission.model import (
+    GLOBAL_FRAMES,
+    LOCAL_FRAMES,
+    Mission,
+    MissionItem,
+    MissionType,
+    is_nav_command,
+)
 
 __all__ = ["Download", "Upload", "PartialWrite", "Clear", "SetCurrentItem", "Work", "Timeouts",
            "Fault", "Result", "Outcome", "Send", "Progress", "Finished", "Event", "State",
@@ -43,9 +62,11 @@ __all__ = ["Download", "Upload", "PartialWrite", "Clear", "SetCurrentItem", "Wor
 # --- work items --------------------------------------------------------------------------------
 @dataclass(frozen=True, slots=True)
 class Download:
-    """Read one list from the vehicle."""
+    """Read one list from the vehicle; a vehicle that claims more than ``max_items`` items
+    (its capacity, when known) breaks the protocol."""
 
     mission_type: MissionType = MissionType.MISSION
+    max_items: int = 65535
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,11 +113,24 @@ Work = Download | Upload | PartialWrite | Clear | SetCurrentItem
 
 @dataclass(frozen=True, slots=True)
 class Timeouts:
-    """Spec defaults: 1500 ms, 250 ms while an item is in flight, 5 retries."""
+    """Spec defaults: 1500 ms, 250 ms while an item is in flight, 5 retries; and the limits a
+    peer cannot move: at most ``repeats`` requests in a row for items already sent, and a
+    deadline per transfer (:meth:`budget`)."""
 
     default_s: float = 1.5
     item_s: float = 0.25
     retries: int = 5
+    repeats: int = 20
+    base_s: float = 10.0  #: the deadline's fixed part
+    #: the deadline's part per item: two seconds covers a re-request on a link losing 30 % of
+    #: its messages each way (a failed exchange costs about one 1 s re-request; half fail)
+    per_item_s: float = 2.0
+    rtt_items: float = 4.0  #: round trips per item allowed on a link slower than that
+
+    def budget(self, items: int, rtt_s: float = 0.0) -> float:
+        """The seconds a transfer of ``items`` items may take on a link whose round trip was
+        measured as ``rtt_s``."""
+        return self.base_s + items * max(self.per_item_s, self.rtt_items * rtt_s)
 
 
 # --- results -----------------------------------------------------------------------------------
@@ -121,6 +155,8 @@ class Result(Enum):
     CANCELLED = ("the vehicle cancelled the transfer", Fault.PEER)
     VEHICLE_ERROR = ("the vehicle reported an error", Fault.PEER)
     PROTOCOL_ERROR = ("the vehicle broke the mission protocol", Fault.PEER)
+    DEADLINE = ("the transfer ran past its deadline", Fault.PEER)
+    LINK_LOST = ("the vehicle's heartbeat stopped", Fault.LINK)
 
     @property
     def fault(self) -> Fault:
@@ -165,6 +201,7 @@ class Outcome:
     ack: MissionResult | None = None
     requested: int = 0
     resends: int = 0
+    answer_s: float | None = None  #: how long the vehicle took to answer our first message
 
     @property
     def ok(self) -> bool:
@@ -240,12 +277,19 @@ class Transfer:
 
     work: Work
     timeouts: Timeouts = field(default_factory=Timeouts)
+    rtt_s: float = 0.0  #: the link's round trip measured before this transfer (scales its deadline)
     state: State = State.START
     outcome: Outcome | None = None
     _deadline: float | None = None
     _retries: int = 0
     _resends: int = 0
     _last_sent: Message | None = None
+    _sent_at: float = 0.0
+    _answer_s: float | None = None
+    _started: float = 0.0
+    _give_up_at: float = math.inf
+    _repeats: int = 0
+    _problem: str = ""  #: the last wrong answer, what a timeout is then blamed on
     # download
     _count: int | None = None
     _items: list[MissionItem] = field(default_factory=list)
@@ -264,12 +308,25 @@ class Transfer:
 
     def next_deadline(self) -> float | None:
         """When :meth:`handle_timeout` must next be called (``None`` once finished)."""
-        return None if self.state is State.DONE else self._deadline
+        if self.state is State.DONE or self._deadline is None:
+            return None
+        return min(self._deadline, self._give_up_at)
+
+    def fail(self, result: Result, detail: str) -> list[Event]:
+        """End the transfer from outside (the link saw the vehicle go away), cancelling the
+        vehicle's side of it."""
+        if self.state in (State.START, State.DONE):
+            return []
+        return self._cancel() + self._finish(result, detail)
 
     def start(self, now: float) -> list[Event]:
         if self.state is not State.START:
             raise RuntimeError("transfer already started")
         w, mt = self.work, self.mission_type
+        self._started = now
+        self._give_up_at = now + self.timeouts.budget(
+            len(self._upload_items()[1]) if isinstance(w, (Upload, PartialWrite)) else 0,
+            self.rtt_s)
         if isinstance(w, Download):
             self._goto(State.AWAIT_COUNT)
             return self._send(RequestList(mt), now, self.timeouts.default_s)
@@ -290,6 +347,8 @@ class Transfer:
         """Feed one message from the vehicle. Messages for other lists are ignored."""
         if self.state in (State.START, State.DONE):
             return []
+        if self.state is State.AWAIT_ITEM and isinstance(msg, (Item, Garbled)):
+            return self._on_answer(msg, now)
         if isinstance(msg, Current):
             if self.state is State.AWAIT_CURRENT and msg.seq == self.work.seq:
                 return self._finish(Result.SUCCESS)
@@ -300,26 +359,30 @@ class Transfer:
             return self._on_ack(msg, now)
         if self.state is State.AWAIT_COUNT and isinstance(msg, Count):
             return self._on_count(msg, now)
-        if self.state is State.AWAIT_ITEM:
-            if isinstance(msg, Count) and msg.count != self._count:
-                return self._finish(Result.PROTOCOL_ERROR, f"the vehicle's count changed from "
-                                    f"{self._count} to {msg.count} during the download")
-            if isinstance(msg, Item) and msg.item.seq == len(self._items):
-                return self._on_item(msg.item, now)
+        if self.state is State.AWAIT_ITEM and isinstance(msg, Count) and msg.count != self._count:
+            return self._finish(Result.PROTOCOL_ERROR, f"the vehicle's count changed from "
+                                f"{self._count} to {msg.count} during the download")
         if self.state is State.SERVE_REQUESTS and isinstance(msg, ItemRequest):
             return self._on_request(msg, now)
         return []
 
     def handle_timeout(self, now: float) -> list[Event]:
         """Re-send what is unanswered, or give up after ``timeouts.retries`` re-sends."""
-        if self._deadline is None or self.state is State.DONE or now < self._deadline:
+        if self._deadline is None or self.state is State.DONE:
+            return []
+        if now >= self._give_up_at:
+            took = self._give_up_at - self._started
+            return self._cancel() + self._finish(
+                Result.DEADLINE, f"not finished {took:.0f} s after it started"
+                + self._progress_note(Result.DEADLINE) + self._blame())
+        if now < self._deadline:
             return []
         self._retries += 1
         if self._retries > self.timeouts.retries:
-            cancel = [] if self.state in (State.AWAIT_ACK, State.AWAIT_CURRENT) else [
-                Send(Ack(MissionResult.OPERATION_CANCELLED, self.mission_type))]
+            if self._problem:
+                return self._cancel() + self._finish(Result.PROTOCOL_ERROR, self._problem)
             waited = "" if self._last_sent is None else f" to {type(self._last_sent).__name__}"
-            return cancel + self._finish(
+            return self._cancel() + self._finish(
                 Result.TIMEOUT, f"no answer{waited} after {self.timeouts.retries} retries")
         self._resends += 1
         timeout = self.timeouts.item_s if self.state is State.AWAIT_ITEM else \
@@ -333,10 +396,14 @@ class Transfer:
             return []  # not final (ArduPilot's answer to a duplicated item)
         if ack.result == MissionResult.ACCEPTED:
             if self.state is State.AWAIT_ACK:
+                self._answered(now)
                 return self._finish(Result.SUCCESS)
             if self.state is State.SERVE_REQUESTS and self._sent_top == self._upload_end():
                 return self._finish(Result.SUCCESS)
-            return []  # stale: an accept from an earlier transfer
+            if self.state is State.SERVE_REQUESTS and self._sent_top >= 0:
+                self._problem = (f"the vehicle accepted the upload after asking for only "
+                                 f"{self._requested()} of {len(self._upload_items()[1])} items")
+            return []  # else stale: an accept from an earlier transfer
         if self.state is State.AWAIT_CURRENT:
             return []
         result = result_of_ack(ack.result)
@@ -344,15 +411,50 @@ class Transfer:
                             + self._progress_note(result), ack=_ack_code(ack.result))
 
     def _on_count(self, msg: Count, now: float) -> list[Event]:
+        self._answered(now)
+        limit = self.work.max_items if isinstance(self.work, Download) else 65535
+        if msg.count > limit:
+            return self._cancel() + self._finish(
+                Result.PROTOCOL_ERROR, f"the vehicle says its {self.mission_type.name.lower()} "
+                f"has {msg.count} items, more than its capacity of {limit}")
         self._count = msg.count
         self._retries = 0
+        self._give_up_at = self._started + self.timeouts.budget(msg.count, self.rtt_s)
         if msg.count == 0:
             return self._finish_download()
         self._goto(State.AWAIT_ITEM)
         return [Progress(0, msg.count), *self._request_next(now)]
 
+    def _on_answer(self, msg: Item | Garbled, now: float) -> list[Event]:
+        """An item while one is requested: the one asked for, a stale or duplicated one
+        (ignored), or nonsense (remembered, or at once the vehicle's fault)."""
+        want = len(self._items)
+        mt = int(self.mission_type)
+        if isinstance(msg, Garbled):
+            if msg.mission_type != mt or msg.seq != want:
+                return []
+            return self._cancel() + self._finish(
+                Result.PROTOCOL_ERROR, f"the vehicle sent an impossible item: {msg.what}")
+        it = msg.item
+        if it.mission_type != mt:
+            self._problem = (f"the vehicle answered the request for {self.mission_type.name} "
+                             f"item {want} with an item of mission_type {it.mission_type}")
+            return []
+        if it.seq != want:
+            if it.seq > want:
+                self._problem = (f"the vehicle answered the request for item {want} with "
+                                 f"item {it.seq}")
+            return []
+        bad = impossible_value(it)
+        if bad is not None:
+            return self._cancel() + self._finish(
+                Result.PROTOCOL_ERROR, f"the vehicle sent an impossible item {it.seq} "
+                f"(command {it.command}): {bad}")
+        return self._on_item(it, now)
+
     def _on_item(self, item: MissionItem, now: float) -> list[Event]:
         self._items.append(item)
+        self._problem = ""
         self._retries = 0
         assert self._count is not None
         progress = Progress(len(self._items), self._count)
@@ -383,9 +485,20 @@ class Transfer:
     def _on_request(self, req: ItemRequest, now: float) -> list[Event]:
         start, items = self._upload_items()
         if not start <= req.seq < start + len(items):
-            return []  # stale or foreign; a real problem shows up as a timeout
-        self._retries = 0
+            self._problem = (f"the vehicle asked for item {req.seq} of an upload of items "
+                             f"{start}..{start + len(items) - 1}")
+            return []  # stale or foreign: blamed if the transfer then times out
+        self._answered(now)
         first = self._sent_top < req.seq
+        if first:  # progress: only a request for a new item resets the counts
+            self._retries = self._repeats = 0
+        else:
+            self._repeats += 1
+            if self._repeats > self.timeouts.repeats:
+                return self._cancel() + self._finish(
+                    Result.PROTOCOL_ERROR, f"the vehicle asked {self._repeats} times for items "
+                    f"it already had (item {req.seq} last) without asking for a new one"
+                    + self._progress_note(Result.PROTOCOL_ERROR))
         self._sent_top = max(self._sent_top, req.seq)
         events: list[Event] = [Progress(req.seq - start, len(items))] if first else []
         return events + self._send(Item(items[req.seq - start]), now, self.timeouts.default_s)
@@ -405,9 +518,24 @@ class Transfer:
     def _requested(self) -> int:
         return max(0, self._sent_top - self._upload_items()[0] + 1)
 
+    def _blame(self) -> str:
+        return f"; {self._problem}" if self._problem else ""
+
     # --- plumbing ------------------------------------------------------------------------------
+    def _answered(self, now: float) -> None:
+        if self._answer_s is None:
+            self._answer_s = now - self._sent_at
+
+    def _cancel(self) -> list[Event]:
+        """Tell the vehicle the transfer is over (not for a clear or set-current: nothing of
+        the vehicle's waits)."""
+        if self.state in (State.AWAIT_ACK, State.AWAIT_CURRENT):
+            return []
+        return [Send(Ack(MissionResult.OPERATION_CANCELLED, self.mission_type))]
+
     def _send(self, msg: Message, now: float, timeout_s: float) -> list[Event]:
         self._last_sent = msg
+        self._sent_at = now
         self._deadline = now + timeout_s
         return [Send(msg)]
 
@@ -421,8 +549,22 @@ class Transfer:
         requested = self._requested() if isinstance(self.work, (Upload, PartialWrite)) else 0
         self._goto(State.DONE)
         self._deadline = None
-        self.outcome = Outcome(self.work, result, detail, mission, ack, requested, self._resends)
+        self.outcome = Outcome(self.work, result, detail, mission, ack, requested, self._resends,
+                               self._answer_s)
         return [Finished(self.outcome)]
+
+
+def impossible_value(item: MissionItem) -> str | None:
+    """What no vehicle can mean in an item it sends (``None``: nothing): an infinite parameter
+    or altitude, or a NAV item at a place without a finite altitude. (NaN parameters are
+    MAVLink's "unchanged"; coordinates out of range never make a :class:`MissionItem`.)"""
+    for name in ("param1", "param2", "param3", "param4", "z"):
+        if math.isinf(getattr(item, name)):
+            return f"{name} is {getattr(item, name)}"
+    positional = item.frame in GLOBAL_FRAMES or item.frame in LOCAL_FRAMES
+    if positional and is_nav_command(item.command) and math.isnan(item.z):
+        return "z (altitude) is NaN"
+    return None
 
 
 def _ack_code(code: int) -> MissionResult | None:
