@@ -45,3 +45,13 @@ class LinkError(CompanionError):
     """The vehicle or the link failed us (timeouts, refusals, mismatches). Exit status 4."""
 
     exit_code = 4
+
+
+class Interrupted(CompanionError):
+    """SIGINT or SIGTERM: the work stopped, and the message says what is on the vehicle.
+    Exit status 128 + the signal's number (130 for SIGINT, 143 for SIGTERM)."""
+
+    def __init__(self, message: str, signum: int = 2):
+        self.signum = signum
+        self.exit_code = 128 + signum
+        super().__init__(message)

@@ -141,12 +141,14 @@ def test_a_reboot_mid_upload_is_answered_with_error_and_the_upload_started_again
 
 
 def test_restore_failure_says_the_mission_is_unknown(tmp_path: Path) -> None:
-    v, ch = setup(old_mission())
+    # not a prefix of the new mission: what the truncating COUNT leaves is not the backup
+    v, ch = setup(Mission(tuple(replace(it, z=it.z + 10.0) if it.seq else it
+                                for it in old_mission())))
     before = v.stored()
 
     async def run(work: Work) -> Outcome:
         if isinstance(work, Upload) and work.mission == before:
-            v.cut_at = 2  # the restore is cut too
+            v.cut_at = 1  # the restore is cut too, after home
         return ch.run(Transfer(work))
 
     v.cut_at = 8
@@ -155,6 +157,27 @@ def test_restore_failure_says_the_mission_is_unknown(tmp_path: Path) -> None:
                               attempts=1))
     assert "RESTORING the previous mission FAILED" in str(e.value)
     assert "do not fly it" in str(e.value) and "companion push" in str(e.value)
+    assert v.stored() != before  # what it says is true
+
+
+def test_a_restore_cut_short_that_reads_back_as_the_backup_is_verified(tmp_path: Path) -> None:
+    """fuzz-repro ``ack-mid``: the restore upload ends without an accept, but what the vehicle
+    then holds is exactly the backup: that is verified, not a false "restore FAILED"."""
+    v, ch = setup(old_mission())
+    before = v.stored()
+
+    async def run(work: Work) -> Outcome:
+        if isinstance(work, Upload) and work.mission == before:
+            v.cut_at = 2  # the restore is cut after item 1: the rest still reads as before
+        return ch.run(Transfer(work))
+
+    v.cut_at = 8
+    with pytest.raises(LinkError) as e:
+        asyncio.run(safe_push(run, SURVEY, dialect=Dialect.ARDUPILOT, state_dir=tmp_path,
+                              attempts=1))
+    assert v.stored() == before
+    assert "the vehicle has its previous mission back (6 items, verified" in str(e.value)
+    assert "FAILED" not in str(e.value)
 
 
 def test_a_vehicle_that_changes_an_item_is_caught_and_restored(tmp_path: Path) -> None:

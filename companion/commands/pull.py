@@ -11,6 +11,7 @@ from companion.commands.options import check_output
 from companion.errors import InputError, LinkError
 from companion.link.safe_write import retrying
 from companion.link.session import LinkOptions, add_link_arguments, open_vehicle
+from companion.link.signals import interruptible
 from companion.mission.formats import SUFFIXES, write_file
 from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import Download
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"unknown mission file type {out.suffix!r} (want one of "
                          f"{', '.join(SUFFIXES)})", source="argument", field="-o")
     check_output(args.output, "-o")
-    ms = asyncio.run(pull(args, out))
+    ms = asyncio.run(interruptible(pull(args, out)))
     try:
         write_file(ms, out)
     except ValueError as e:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from companion.link.safe_write import PushReport, default_state_dir, safe_push
 from companion.link.session import LinkOptions, add_link_arguments, dialect_of, open_vehicle
+from companion.link.signals import interruptible
 from companion.mission.formats import SUFFIXES, read_file
 from companion.mission.model import MissionSet, MissionType
 
@@ -31,19 +32,21 @@ def lists_to_write(ms: MissionSet) -> tuple[MissionType, ...]:
                                           if ms.by_type(t).items)
 
 
-async def push(args: argparse.Namespace, ms: MissionSet) -> PushReport:
+async def push(args: argparse.Namespace, ms: MissionSet) -> tuple[PushReport, str]:
+    """The report and the vehicle it went to (``system S component C``)."""
     async with open_vehicle(LinkOptions.from_args(args)) as (link, vehicle):
-        return await safe_push(link.run, ms, dialect=dialect_of(vehicle),
-                               types=lists_to_write(ms), state_dir=args.state_dir,
-                               label=f"sys{vehicle.system}", attempts=args.attempts)
+        report = await safe_push(link.run, ms, dialect=dialect_of(vehicle),
+                                 types=lists_to_write(ms), state_dir=args.state_dir,
+                                 label=f"sys{vehicle.system}", attempts=args.attempts)
+        return report, f"system {vehicle.system} component {vehicle.component}"
 
 
 def run(args: argparse.Namespace) -> int:
     ms = read_file(args.file)
-    report = asyncio.run(push(args, ms))
+    report, where = asyncio.run(interruptible(push(args, ms)))
     counts = ", ".join(f"{n} {name} items" for name, n in report.written.items())
     note = f" ({report.normalised} stored in the autopilot's own form)" if report.normalised \
         else ""
-    print(f"pushed and verified {counts}{note}; previous contents backed up to "
+    print(f"pushed and verified {counts}{note} to {where}; previous contents backed up to "
           f"{report.backup}")
     return 0

@@ -34,6 +34,7 @@ from companion.commands.output import print_json
 from companion.errors import CompanionError, InputError
 from companion.link.safe_write import default_state_dir
 from companion.link.session import LinkOptions, add_link_arguments, open_vehicle
+from companion.link.signals import interruptible
 from companion.service.mission_sync import (
     SyncOptions,
     SyncReport,
@@ -106,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"must be ≥ 0, got {args.sensor_range}", source="argument",
                              field="--sensor-range")
         check_densify_arguments(args)
-        report = asyncio.run(sync(LinkOptions.from_args(args), SyncRequest.from_args(args)))
+        report = asyncio.run(interruptible(sync(LinkOptions.from_args(args),
+                                                SyncRequest.from_args(args))))
     except CompanionError as e:
         if args.json:
             print_json(error_document(e))

@@ -1,4 +1,11 @@
-"""Reading a pymavlink connection from the asyncio event loop."""
+"""Reading a pymavlink connection from the asyncio event loop, under any message rate.
+
+Each wake-up parses at most :data:`MESSAGES_PER_WAKE` messages (garbage counted too) and returns
+to the loop, so a flood of telemetry or noise cannot starve the timers that end transfers; the
+rest waits in the socket (the kernel drops what does not fit: memory stays bounded). A TCP peer
+that closes is a link failure reported once (``on_closed``), never pymavlink's EOF handling,
+which prints "EOF on TCP socket" on stdout and is called again at once, for ever.
+"""
 
 from __future__ import annotations
 
@@ -7,17 +14,46 @@ import contextlib
 from collections.abc import Callable
 from typing import Any
 
+#: Messages (or garbage bytes pymavlink reports as BAD_DATA) parsed per wake-up of the reader.
+MESSAGES_PER_WAKE = 256
+
+
+class PeerClosed(ConnectionError):
+    """The TCP peer closed the connection (or reset it)."""
+
+
+def _closed(what: str) -> Callable[[], None]:
+    def handler() -> None:
+        raise PeerClosed(what)
+    return handler
+
+
+def guard_transport(conn: Any) -> None:
+    """Make pymavlink's TCP client raise :class:`PeerClosed` where it prints and "reconnects"
+    (``autoreconnect=False``: it does nothing, and the readable socket wakes us again)."""
+    if hasattr(conn, "handle_eof"):
+        conn.handle_eof = _closed("the TCP peer closed the connection")
+    if hasattr(conn, "handle_disconnect"):
+        conn.handle_disconnect = _closed("the TCP peer reset the connection")
+
 
 class Reader:
     """Calls ``on_message`` with every message pymavlink parses from ``conn``, whenever its file
-    descriptor is readable. Follows the descriptor when pymavlink swaps it (``tcpin`` moves from
-    the listening socket to the accepted one, and back when the peer goes)."""
+    descriptor is readable, at most :data:`MESSAGES_PER_WAKE` per wake-up. Follows the
+    descriptor when pymavlink swaps it (``tcpin`` moves from the listening socket to the
+    accepted one, and back when the peer goes). ``on_closed`` is called once, with the reason,
+    when a TCP peer closes; reading stops then."""
 
-    def __init__(self, conn: Any, on_message: Callable[[Any], None]):
+    def __init__(self, conn: Any, on_message: Callable[[Any], None],
+                 on_closed: Callable[[str], None] | None = None):
         self.conn = conn
         self.on_message = on_message
+        self.on_closed = on_closed
+        self.bad_data = 0  #: garbage seen (BAD_DATA)
+        self.full_wakes = 0  #: wake-ups that stopped at the limit with more to read
         self._loop: asyncio.AbstractEventLoop | None = None
         self._fd: int | None = None
+        guard_transport(conn)
 
     def start(self) -> None:
         self._loop = asyncio.get_running_loop()
@@ -35,17 +71,38 @@ class Reader:
         self._fd = fd
         self._loop.add_reader(fd, self._readable)
 
+    def _next(self) -> Any:
+        """The next message: first those left in pymavlink's buffer (a UDP datagram can hold
+        many, and ``recv_msg`` reads another datagram for each one it returns: under a flood of
+        packed datagrams its buffer would grow without end), then from the descriptor."""
+        mav = self.conn.mav
+        if mav.buf_len() > 0:
+            m = mav.parse_char(b"")
+            if m is not None:
+                self.conn.post_message(m)
+                return m
+        return self.conn.recv_msg()
+
     def _readable(self) -> None:
-        while True:
+        for _ in range(MESSAGES_PER_WAKE):
             try:
-                m = self.conn.recv_msg()
+                m = self._next()
+            except PeerClosed as e:
+                self.stop()
+                if self.on_closed is not None:
+                    self.on_closed(str(e))
+                return
             except OSError:  # e.g. ECONNREFUSED on udpout before the peer listens
                 m = None
             if m is None:
                 break
-            if m.get_type() != "BAD_DATA":
+            if m.get_type() == "BAD_DATA":
+                self.bad_data += 1
+            else:
                 self.on_message(m)
-        if self.conn.fd != self._fd:
+        else:
+            self.full_wakes += 1
+        if self._fd is not None and self.conn.fd != self._fd:
             self._watch(self.conn.fd)
 
 

@@ -12,7 +12,10 @@ leave half a mission. :func:`safe_push` therefore, for every list it writes:
 3. on any failure or mismatch reads the list again and, unless it is still exactly the backup,
    uploads the backup, downloads and compares again (up to ``restore_attempts`` times: a
    lossy link must not end with half a mission); then raises a
-   :class:`~companion.errors.LinkError` that says exactly what is now on the vehicle.
+   :class:`~companion.errors.LinkError` that says exactly what is now on the vehicle;
+4. cancelled during 2 (SIGINT/SIGTERM, :mod:`companion.link.signals`) does 3 all the same and
+   raises :class:`~companion.errors.Interrupted` saying what the vehicle holds; cancelled again
+   during that restore, it stops and says what is known.
 
 Every transfer runs through :func:`retrying`: one that ends for the link's sake (no answer
 after the spec's per-message retries) or because the vehicle cancelled, denied or garbled it is
@@ -21,6 +24,7 @@ started again from the beginning, up to ``attempts`` times.
 
 from __future__ import annotations
 
+import asyncio
 import os
 import time
 from collections.abc import Awaitable, Callable
@@ -34,7 +38,7 @@ from companion.autopilot.storage import (
     refusal,
     upload_form,
 )
-from companion.errors import InputError, LinkError
+from companion.errors import InputError, Interrupted, LinkError
 from companion.mission.formats import write_items_json
 from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import Download, Outcome, Result, Upload, Work
@@ -45,7 +49,7 @@ Runner = Callable[[Work], Awaitable[Outcome]]
 #: ArduPilot answers ``ERROR`` to every item of an upload it no longer runs (it rebooted, or
 #: cancelled the upload), so a real reboot mid-upload ends the transfer that way.
 RETRYABLE = frozenset({Result.TIMEOUT, Result.CANCELLED, Result.DENIED, Result.PROTOCOL_ERROR,
-                       Result.VEHICLE_ERROR})
+                       Result.VEHICLE_ERROR, Result.LINK_LOST})
 
 
 def retrying(run: Runner, attempts: int = 5) -> Runner:
@@ -116,12 +120,13 @@ async def _write_and_verify(run: Runner, mission: Mission,
 async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
                     types: tuple[MissionType, ...] = (MissionType.MISSION,),
                     state_dir: Path | None = None, label: str = "vehicle",
-                    attempts: int = 5, restore_attempts: int = 5) -> PushReport:
+                    attempts: int = 5, restore_attempts: int | None = None) -> PushReport:
     """Write the lists ``types`` of ``new`` with backup, read-back and restore (see module).
 
-    ``attempts`` runs of every transfer (see :func:`retrying`); ``restore_attempts`` uploads
-    of the backup before the vehicle is declared to hold neither mission.
+    ``attempts`` runs of every transfer (see :func:`retrying`); ``restore_attempts`` (default
+    ``attempts``) uploads of the backup before the vehicle is declared to hold neither mission.
     """
+    restore_attempts = attempts if restore_attempts is None else restore_attempts
     if restore_attempts < 1:
         raise ValueError(f"restore_attempts must be ≥ 1, got {restore_attempts}")
     for t in types:
@@ -141,22 +146,50 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
     stored: dict[str, Mission] = {}
     for t in types:
         written.append(t)
-        problems, back = await _write_and_verify(run, new.by_type(t), dialect)
+        try:
+            problems, back = await _write_and_verify(run, new.by_type(t), dialect)
+        except asyncio.CancelledError:
+            raise Interrupted(await _restore_interrupted(
+                run, old, written, dialect, backup, t, restore_attempts)) from None
         if problems or back is None:
-            raise LinkError(await _restore(run, old, written, dialect, backup, t, problems,
-                                           restore_attempts))
+            held = await _restore(run, old, written, dialect, backup, restore_attempts)
+            raise LinkError("; ".join([_failure(t, problems), *held]))
         stored[_name(t)] = back
     normalised = sum(len(normalised_items(new.by_type(t), dialect)) for t in types)
     return PushReport(backup, {_name(t): len(new.by_type(t)) for t in types}, normalised,
                       stored)
 
 
-async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[MissionType],
-                   dialect: Dialect, backup: Path, failed: MissionType,
-                   problems: list[str], attempts: int) -> str:
+async def _restore_interrupted(run: Runner, old: dict[MissionType, Mission],
+                               written: list[MissionType], dialect: Dialect, backup: Path,
+                               failed: MissionType, attempts: int) -> str:
+    """The restore after a signal during the write of ``failed``; a second signal stops it."""
+    task = asyncio.current_task()
+    assert task is not None
+    task.uncancel()
+    try:
+        held = await _restore(run, old, written, dialect, backup, attempts)
+    except asyncio.CancelledError:
+        task.uncancel()
+        return (f"during the write of the {_name(failed)}, and again during the restore, "
+                f"which stopped: the vehicle's {_name(failed)} is NOT known to be either "
+                f"mission; do not fly it. Backup: {backup} (push it again with: companion "
+                f"push {backup} --connect URL)")
+    return f"during the write of the {_name(failed)}: " + "; ".join(held)
+
+
+def _failure(failed: MissionType, problems: list[str]) -> str:
     shown = "; ".join(problems[:5]) + (f"; … {len(problems) - 5} more" if len(problems) > 5
                                         else "")
-    lines = [f"writing the {_name(failed)} failed or did not read back exactly: {shown}"]
+    return f"writing the {_name(failed)} failed or did not read back exactly: {shown}"
+
+
+async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[MissionType],
+                   dialect: Dialect, backup: Path, attempts: int) -> list[str]:
+    """Put back every list of ``written`` that is not still exactly its backup; per list, what
+    the vehicle holds now. A list read back equal to its backup is verified, even when the
+    vehicle's answer to the restore upload was not an accept."""
+    lines = []
     for t in written:
         try:
             unchanged = not mismatches(old[t], await _download(run, t), Dialect.EXACT)
@@ -166,8 +199,11 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
             lines.append(f"the vehicle still has its previous {_name(t)}, unchanged "
                          f"({len(old[t])} items, verified against the backup {backup})")
             continue
+        sent = upload_form(old[t], dialect)
         for _ in range(attempts):
-            restore_problems, _ = await _write_and_verify(run, old[t], dialect)
+            restore_problems, back = await _write_and_verify(run, old[t], dialect)
+            if back is not None and not mismatches(sent, back, dialect):
+                restore_problems = []
             if not restore_problems:
                 break
         if restore_problems:
@@ -179,4 +215,4 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
         else:
             lines.append(f"the vehicle has its previous {_name(t)} back ({len(old[t])} items, "
                          f"verified against the backup {backup})")
-    return "; ".join(lines)
+    return lines

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -22,11 +23,13 @@ class LinkOptions:
     heartbeat_timeout_s: float = 10.0
     attempts: int = 5  #: runs of a transfer that timed out or was cancelled
     signing_passphrase_env: str | None = None
+    target_system: int | None = None  #: None: the only autopilot heard
+    target_component: int | None = None  #: None: the autopilot component heard
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> LinkOptions:
         return cls(args.connect, args.source_system, args.heartbeat_timeout, args.attempts,
-                   args.signing_passphrase_env)
+                   args.signing_passphrase_env, args.target_system, args.target_component)
 
 
 _DEFAULT = LinkOptions("")
@@ -39,8 +42,15 @@ def add_link_arguments(p: argparse.ArgumentParser) -> None:
                         "or /dev/ttyACM0,921600")
     p.add_argument("--source-system", type=int, default=_DEFAULT.source_system, metavar="ID",
                    help=f"our MAVLink system id (default {_DEFAULT.source_system})")
+    p.add_argument("--target-system", type=int, metavar="ID",
+                   help="the vehicle's MAVLink system id (default: the only autopilot heard; "
+                        "several heard is an error listing them)")
+    p.add_argument("--target-component", type=int, metavar="ID",
+                   help="the autopilot's component id (default: the one whose heartbeat is "
+                        "an autopilot's; gimbals, cameras and the like never are)")
     p.add_argument("--heartbeat-timeout", type=float, default=_DEFAULT.heartbeat_timeout_s,
-                   metavar="S", help="seconds to wait for the vehicle's heartbeat "
+                   metavar="S", help="seconds to wait for the vehicle's heartbeat, and of "
+                                     "silence that ends a transfer as a lost link "
                                      f"(default {_DEFAULT.heartbeat_timeout_s:g})")
     p.add_argument("--attempts", type=int, default=_DEFAULT.attempts, metavar="N",
                    help="runs of a transfer that timed out or was cancelled before giving up "
@@ -66,13 +76,34 @@ def dialect_of(vehicle: VehicleInfo) -> Dialect:
     return Dialect.ARDUPILOT if vehicle.is_ardupilot else Dialect.EXACT
 
 
+#: How long after the first autopilot heartbeat the command listens for a second system
+#: (heartbeats come at 1 Hz); not with ``--target-system``.
+SETTLE_S = 1.2
+
+
+def check_link_options(options: LinkOptions) -> None:
+    """Every link option valid (exit 2 naming it) before any traffic."""
+    if not 1 <= options.source_system <= 255:
+        raise InputError("must be 1..255", source="argument", field="--source-system")
+    for field, value in (("--target-system", options.target_system),
+                         ("--target-component", options.target_component)):
+        if value is not None and not 1 <= value <= 255:
+            raise InputError(f"must be 1..255, got {value}", source="argument", field=field)
+    if options.attempts < 1:
+        raise InputError("must be ≥ 1", source="argument", field="--attempts")
+    if not (math.isfinite(options.heartbeat_timeout_s) and options.heartbeat_timeout_s > 0):
+        raise InputError(f"must be a positive number of seconds, got "
+                         f"{options.heartbeat_timeout_s:g}", source="argument",
+                         field="--heartbeat-timeout")
+
+
 @asynccontextmanager
 async def open_vehicle(options: LinkOptions) -> AsyncIterator[tuple[MavlinkLink, VehicleInfo]]:
     key = signing_key_from_env(options.signing_passphrase_env)
-    if not 1 <= options.source_system <= 255:
-        raise InputError("must be 1..255", source="argument", field="--source-system")
-    if options.attempts < 1:
-        raise InputError("must be ≥ 1", source="argument", field="--attempts")
-    async with MavlinkLink(options.url, source_system=options.source_system, key=key) as link:
-        vehicle = await link.wait_vehicle(options.heartbeat_timeout_s)
+    check_link_options(options)
+    async with MavlinkLink(options.url, source_system=options.source_system, key=key,
+                           target_system=options.target_system,
+                           target_component=options.target_component,
+                           heartbeat_loss_s=options.heartbeat_timeout_s) as link:
+        vehicle = await link.wait_vehicle(options.heartbeat_timeout_s, settle_s=SETTLE_S)
         yield link, vehicle

@@ -186,8 +186,9 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     return p
 
 
-async def pull_mission(link: MavlinkLink, attempts: int) -> Mission:
-    out = await retrying(link.run, attempts)(Download(MissionType.MISSION))
+async def pull_mission(link: MavlinkLink, attempts: int, capacity: int = 65535) -> Mission:
+    """The vehicle's mission; a count beyond ``capacity`` items is the vehicle's fault."""
+    out = await retrying(link.run, attempts)(Download(MissionType.MISSION, capacity))
     if not out.ok or out.mission is None:
         raise LinkError(f"cannot read the vehicle's mission: {out}")
     return out.mission
@@ -204,7 +205,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     records = Records.of(state_dir, vehicle.system)
     settings, params, resolved = await read_guidance(link, vehicle)
     if pulled is None:
-        pulled = await pull_mission(link, options.attempts)
+        pulled = await pull_mission(link, options.attempts, options.capacity)
     ours = records.is_ours(pulled, dialect)
     wanted = plan_settings(options, params)
     changed = records.changed_settings(wanted) if ours else []
