@@ -131,7 +131,7 @@ def test_a_vehicle_that_asks_ever_more_slowly_is_cut_off_at_the_deadline() -> No
     out, t, sent = drive(Transfer(Upload(m)), peer)
     assert out.result is Result.DEADLINE and out.fault is Fault.PEER
     assert t == pytest.approx(Timeouts().budget(9)) and t == pytest.approx(28.0)
-    assert "not finished 28 s after it started after the vehicle had asked for" in out.detail
+    assert "not finished within its 28 s deadline after the vehicle had asked for" in out.detail
     assert sent[-1] == Ack(MissionResult.OPERATION_CANCELLED)  # the vehicle is told
 
 

@@ -93,10 +93,10 @@ def _name(t: MissionType) -> str:
     return t.name.lower()
 
 
-async def _download(run: Runner, t: MissionType) -> Mission:
+async def _download(run: Runner, t: MissionType, note: str = "") -> Mission:
     out = await run(Download(t))
     if not out.ok or out.mission is None:
-        raise LinkError(f"cannot read the vehicle's {_name(t)}: {out}")
+        raise LinkError(f"cannot read the vehicle's {_name(t)}{note}: {out}")
     return out.mission
 
 
@@ -114,6 +114,9 @@ async def _write_and_verify(run: Runner, mission: Mission,
     diffs = mismatches(sent, back, dialect)
     if not up.ok:
         return [str(up), *diffs], back
+    if diffs:  # it said ACCEPTED
+        return [f"the vehicle accepted the upload but holds something else (the vehicle's "
+                f"fault): {diffs[0]}", *diffs[1:]], back
     return diffs, back
 
 
@@ -136,7 +139,7 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
                              field=f"{_name(t)}[{refused.seq}]")
     state = state_dir or default_state_dir()
     run = retrying(run, attempts)
-    old = {t: await _download(run, t) for t in types}
+    old = {t: await _download(run, t, " (nothing was written to it)") for t in types}
     backup_set = MissionSet(*(old.get(t, Mission(mission_type=t)) for t in MissionType))
     stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
     backup = write_items_json(

@@ -373,7 +373,7 @@ class Transfer:
         if now >= self._give_up_at:
             took = self._give_up_at - self._started
             return self._cancel() + self._finish(
-                Result.DEADLINE, f"not finished {took:.0f} s after it started"
+                Result.DEADLINE, f"not finished within its {took:.0f} s deadline"
                 + self._progress_note(Result.DEADLINE) + self._blame())
         if now < self._deadline:
             return []
