@@ -15,7 +15,7 @@ from collections.abc import Callable
 from typing import Any
 
 #: Messages (or garbage bytes pymavlink reports as BAD_DATA) parsed per wake-up of the reader.
-MESSAGES_PER_WAKE = 256
+MESSAGES_PER_WAKE = 64
 
 
 class PeerClosed(ConnectionError):
