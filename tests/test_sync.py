@@ -160,3 +160,23 @@ def test_no_advice_for_a_plan_that_was_not_made(tmp_path: Path, capsys) -> None:
         assert main(["sync", *url]) == 0
         out = capsys.readouterr().out
     assert "nothing uploaded" in out and "to fix" not in out
+
+
+def test_nonsense_guidance_parameters_are_the_vehicles_fault_named(tmp_path: Path,
+                                                                   capsys) -> None:
+    """fuzz-repro ``normal P_AIRSPEED_CRUISE=1e38`` / ``P_NAVL1_DAMPING=1e-30``: tracebacks, or
+    exit 2 naming internal fields; now exit 4 naming the vehicle's parameter, nothing written."""
+    for name, value, said in (("AIRSPEED_CRUISE", 1e38, "1e+38, outside [1, 150]"),
+                              ("NAVL1_DAMPING", 1e-30, "1e-30, outside [0.1, 2]")):
+        v = plane(boot_busy_s=0.0)
+        with served(v, params={**PARAMS, name: value}) as port:
+            url = ["--connect", f"udpout:127.0.0.1:{port}"]
+            assert main(["push", str(MISSIONS / "survey.plan"), *url]) == 0
+            before = v.stored(MissionType.MISSION)
+            capsys.readouterr()
+            assert main(["sync", *url, "--state-dir", str(tmp_path / name)]) == 4
+            err = capsys.readouterr().err
+            assert err == (f"companion sync: the vehicle's parameter {name} is {said} (the "
+                           "vehicle's fault: set it on the vehicle); nothing was written to "
+                           "it\n")
+            assert v.stored(MissionType.MISSION) == before

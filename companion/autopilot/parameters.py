@@ -13,6 +13,7 @@ so that no default is ever used silently.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -73,6 +74,29 @@ GUIDANCE_PARAMETERS: Mapping[str, tuple[str, ...]] = MappingProxyType({
 
 DEFAULTS: Mapping[str, Mapping[str, float]] = MappingProxyType({
     "ardupilot": ARDUPLANE_DEFAULTS, "px4": PX4_DEFAULTS})
+
+
+#: Values a vehicle can mean for the parameters planning rests on (the autopilots' documented
+#: ranges, loosened); anything else it answers, or a value that is not finite, is its fault.
+PLAUSIBLE: Mapping[str, tuple[float, float]] = MappingProxyType({
+    "AIRSPEED_CRUISE": (1.0, 150.0), "ROLL_LIMIT_DEG": (1.0, 89.0),
+    "NAVL1_PERIOD": (1.0, 60.0), "NAVL1_DAMPING": (0.1, 2.0), "WP_RADIUS": (0.0, 32767.0),
+    "FW_AIRSPD_TRIM": (1.0, 150.0), "FW_R_LIM": (1.0, 89.0), "NPFG_PERIOD": (1.0, 100.0),
+    "NPFG_DAMPING": (0.1, 2.0),
+})
+
+
+def implausible(read: Mapping[str, float | None]) -> str | None:
+    """What is wrong with the parameters a vehicle answered (None: nothing), naming the first
+    parameter at fault: a value that is not finite, or one outside :data:`PLAUSIBLE`."""
+    for name, v in read.items():
+        if v is None:
+            continue
+        lo, hi = PLAUSIBLE.get(name, (-math.inf, math.inf))
+        if not math.isfinite(v) or not lo <= v <= hi:
+            where = f", outside [{lo:g}, {hi:g}]" if math.isfinite(v) else ""
+            return f"the vehicle's parameter {name} is {v:g}{where}"
+    return None
 
 
 @dataclass(frozen=True, slots=True)

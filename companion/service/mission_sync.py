@@ -29,6 +29,7 @@ from companion.autopilot.parameters import (
     ARDUPLANE_DEFAULTS,
     GUIDANCE_PARAMETERS,
     ResolvedParameters,
+    implausible,
     resolve,
 )
 from companion.autopilot.predict import Prediction, mean_altitude_amsl_m, predict
@@ -156,6 +157,10 @@ async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
     the firmware default for those that did not answer."""
     autopilot = "ardupilot" if vehicle.is_ardupilot else "px4"
     params = await link.read_params(list(GUIDANCE_PARAMETERS[autopilot]))
+    wrong = implausible(params)
+    if wrong is not None:
+        raise LinkError(f"{wrong} (the vehicle's fault: set it on the vehicle); nothing was "
+                        "written to it")
     resolved = resolve(autopilot, params)
     settings = (GuidanceSettings.from_ardupilot if vehicle.is_ardupilot
                 else GuidanceSettings.from_px4)(resolved.values)
