@@ -1,0 +1,77 @@
+"""The link against a hostile peer, on loopback: a reader that always returns to the event
+loop, and a TCP peer that closes is a lost link at once, with nothing on stdout."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import threading
+
+from companion.link.codec import mavlink
+from companion.link.connection import MavlinkLink
+from companion.link.reader import MESSAGES_PER_WAKE, Reader
+from companion.mission.protocol import Download, Result
+
+
+class _Endless:
+    """A connection with an endless supply of messages (a flood that never pauses)."""
+
+    fd = -1
+
+    class _Mav:
+        @staticmethod
+        def buf_len() -> int:
+            return 0
+
+    mav = _Mav()
+
+    def __init__(self) -> None:
+        self.read = 0
+
+    def recv_msg(self):
+        self.read += 1
+        assert self.read < 10 * MESSAGES_PER_WAKE, "the reader never returned"
+        return mavlink.MAVLink_attitude_message(0, 0.1, 0.2, 0.3, 0, 0, 0)
+
+
+def test_one_wake_up_of_the_reader_handles_a_bounded_number_of_messages() -> None:
+    conn = _Endless()
+    seen = []
+    r = Reader(conn, seen.append)
+    r._fd = conn.fd
+    r._readable()
+    assert len(seen) == MESSAGES_PER_WAKE and r.full_wakes == 1
+
+
+def test_a_tcp_peer_that_closes_is_a_lost_link_with_nothing_on_stdout(capsys) -> None:
+    """fuzz-repro ``tcp-close-mid-upload``: pymavlink printed "EOF on TCP socket" for ever."""
+    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    port = server.getsockname()[1]
+
+    def vehicle() -> None:
+        peer, _ = server.accept()
+        mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        peer.sendall(mav.heartbeat_encode(1, 3, 0, 0, 4).pack(mav))
+        peer.recv(1024)  # our first message (a heartbeat or the request): then close
+        peer.close()
+        server.close()
+
+    t = threading.Thread(target=vehicle, daemon=True)
+    t.start()
+
+    async def go():
+        async with MavlinkLink(f"tcp:127.0.0.1:{port}") as link:
+            await link.wait_vehicle(5.0)
+            loop = asyncio.get_running_loop()
+            start = loop.time()
+            out = await link.run(Download())
+            return out, loop.time() - start, link.closed
+
+    out, took, closed = asyncio.run(go())
+    t.join(5.0)
+    assert out.result is Result.LINK_LOST and "the TCP peer closed the connection" in out.detail
+    assert closed == "the TCP peer closed the connection"
+    assert took < 1.0  # not the 9 s of per-message timeouts
+    assert capsys.readouterr().out == ""
