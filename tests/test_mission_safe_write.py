@@ -8,8 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from companion.autopilot.storage import LOCATION_COMMANDS, Dialect, mismatches, stored_z
-from companion.errors import LinkError
+from companion.autopilot.storage import (
+    LOCATION_COMMANDS,
+    Dialect,
+    mismatches,
+    stored_z,
+    upload_form,
+)
+from companion.errors import Interrupted, LinkError
 from companion.link.safe_write import safe_push
 from companion.mission.formats import read_file, read_plan
 from companion.mission.messages import Ack, Count, Item, MissionResult
@@ -207,3 +213,43 @@ def test_cannot_read_the_vehicle_means_nothing_is_written(tmp_path: Path) -> Non
     with pytest.raises(LinkError, match="cannot read the vehicle's mission"):
         asyncio.run(safe_push(dead, SURVEY, dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
     assert not (tmp_path / "backups").exists()
+
+
+def _interrupting(ch: SimulatedChannel, new: Mission, hang_restore: bool):
+    """A runner whose upload of ``new`` hangs half-way (what a signal interrupts), and whose
+    upload of anything else hangs too when ``hang_restore``."""
+    async def run(work: Work) -> Outcome:
+        if isinstance(work, Upload) and (work.mission == new or hang_restore):
+            half = Upload(Mission(work.mission.items[:len(work.mission) // 2]))
+            ch.run(Transfer(half))  # half of it is stored, as ArduPilot does
+            await asyncio.sleep(3600)
+        return ch.run(Transfer(work))
+    return run
+
+
+@pytest.mark.parametrize("signals", [1, 2])
+def test_a_signal_during_the_write_restores_and_a_second_stops_the_restore(
+        tmp_path: Path, signals: int) -> None:
+    v, ch = setup(old_mission())
+    before = v.stored()
+    new = upload_form(SURVEY.mission, Dialect.ARDUPILOT)
+
+    async def go() -> str:
+        task = asyncio.create_task(safe_push(_interrupting(ch, new, signals == 2), SURVEY,
+                                             dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
+        for _ in range(signals):
+            await asyncio.sleep(0.05)
+            task.cancel()
+        with pytest.raises(Interrupted) as e:
+            await task
+        return str(e.value)
+
+    said = asyncio.run(go())
+    if signals == 1:
+        assert said.startswith("during the write of the mission: the vehicle has its previous "
+                               "mission back (6 items, verified against the backup")
+        assert v.stored() == before
+    else:
+        assert said.startswith("during the write of the mission, and again during the "
+                               "restore, which stopped: the vehicle's mission is NOT known")
+        assert v.stored() != before  # true: half of the restore, over half of the new one

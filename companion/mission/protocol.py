@@ -15,7 +15,7 @@ not final; any other non-accepting ack ends the transfer with a :class:`Result` 
 fault it is (:class:`Fault`).
 
 Hostile peers (docs/autopilots.md, "A vehicle that misbehaves"): every transfer has a deadline
-fixed when its size is known (:meth:`Timeouts.budget_s`: a base plus a time per item, scaled up
+fixed when its size is known (:meth:`Timeouts.budget`: a base plus a time per item, scaled up
 only by the link's round trip measured *before* the transfer), which nothing the vehicle sends
 extends; only a request for a *new* item resets the retry count, and a vehicle that asks again
 and again for items it already has (``Timeouts.repeats`` times) has broken the protocol; a
