@@ -29,6 +29,7 @@ from companion.autopilot.parameters import (
     ARDUPLANE_DEFAULTS,
     GUIDANCE_PARAMETERS,
     ResolvedParameters,
+    implausible,
     resolve,
 )
 from companion.autopilot.predict import Prediction, mean_altitude_amsl_m, predict
@@ -156,6 +157,10 @@ async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
     the firmware default for those that did not answer."""
     autopilot = "ardupilot" if vehicle.is_ardupilot else "px4"
     params = await link.read_params(list(GUIDANCE_PARAMETERS[autopilot]))
+    wrong = implausible(params)
+    if wrong is not None:
+        raise LinkError(f"{wrong} (the vehicle's fault: set it on the vehicle); nothing was "
+                        "written to it")
     resolved = resolve(autopilot, params)
     settings = (GuidanceSettings.from_ardupilot if vehicle.is_ardupilot
                 else GuidanceSettings.from_px4)(resolved.values)
@@ -186,8 +191,9 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     return p
 
 
-async def pull_mission(link: MavlinkLink, attempts: int) -> Mission:
-    out = await retrying(link.run, attempts)(Download(MissionType.MISSION))
+async def pull_mission(link: MavlinkLink, attempts: int, capacity: int = 65535) -> Mission:
+    """The vehicle's mission; a count beyond ``capacity`` items is the vehicle's fault."""
+    out = await retrying(link.run, attempts)(Download(MissionType.MISSION, capacity))
     if not out.ok or out.mission is None:
         raise LinkError(f"cannot read the vehicle's mission: {out}")
     return out.mission
@@ -204,7 +210,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     records = Records.of(state_dir, vehicle.system)
     settings, params, resolved = await read_guidance(link, vehicle)
     if pulled is None:
-        pulled = await pull_mission(link, options.attempts)
+        pulled = await pull_mission(link, options.attempts, options.capacity)
     ours = records.is_ours(pulled, dialect)
     wanted = plan_settings(options, params)
     changed = records.changed_settings(wanted) if ours else []
