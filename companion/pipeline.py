@@ -36,7 +36,9 @@ class SmoothingSettings:
 
     ``acceptance_radius_m`` goes into NAV_WAYPOINT param2 of every new point (0 leaves the
     autopilot's WP_RADIUS); ``max_chord_m`` caps the spacing of arc points; ``dialect`` is the
-    autopilot that will store and fly the mission.
+    autopilot that will store and fly the mission. ``roll_time_const_s`` and
+    ``roll_rate_max_deg_s`` (RLL2SRV_TCONST, RLL2SRV_RMAX) give each γ a straight between its
+    arcs for the bank to reverse on (:attr:`Vehicle.neck_m`); 0 is the paper's shape.
     """
 
     sensor_range_m: float
@@ -50,6 +52,8 @@ class SmoothingSettings:
     nu: int = 10
     epsilon_m: float | None = None
     dialect: Dialect = Dialect.ARDUPILOT
+    roll_time_const_s: float = 0.0
+    roll_rate_max_deg_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name, value, ok in (
@@ -60,7 +64,8 @@ class SmoothingSettings:
                  0 <= self.acceptance_radius_m <= 255)):
             if not (math.isfinite(value) and ok):
                 raise InputError(f"out of range: {value!r}", source="settings", field=name)
-        Vehicle(self.airspeed_mps, self.max_load_factor)  # validates both
+        Vehicle(self.airspeed_mps, self.max_load_factor, roll_time_const_s=self.roll_time_const_s,
+                roll_rate_max_deg_s=self.roll_rate_max_deg_s)  # validates them
 
 
 def _densifier(settings: SmoothingSettings):
@@ -125,7 +130,8 @@ def smooth(ms: MissionSet, settings: SmoothingSettings) -> tuple[MissionSet, Smo
     result = smooth_mission(ms.mission, settings.sensor_range_m, settings.max_load_factor,
                             settings.airspeed_mps, _densifier(settings), settings.capacity,
                             settings.acceptance_radius_m, _planner(settings),
-                            kept_form(settings.dialect))
+                            kept_form(settings.dialect),
+                            roll=(settings.roll_time_const_s, settings.roll_rate_max_deg_s))
     return replace(ms, mission=result.mission), result
 
 

@@ -498,7 +498,8 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
                    airspeed_mps: float, densifier: Densifier, capacity: int = 655,
                    acceptance_radius_m: int = 0,
                    planner: Callable[..., Plan] = plan, keep: Keep | None = None,
-                   loiter_radius_m: float = LOITER_RADIUS_M) -> Smoothed:
+                   loiter_radius_m: float = LOITER_RADIUS_M,
+                   roll: tuple[float, float] = (0.0, 0.0)) -> Smoothed:
     """Smooth every run of ``mission`` (item 0 must be home) within ``capacity`` items.
 
     ``densifier(pieces, budget)`` turns a run's pieces (already cut at every waypoint's
@@ -506,6 +507,8 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
     ``acceptance_radius_m`` goes into param2 of every new point (0: the autopilot's WP_RADIUS);
     ``loiter_radius_m`` is the radius of loiters that give none (the vehicle's WP_LOITER_RAD).
     ``keep`` gives every new point the values the vehicle keeps (None: exactly as computed).
+    ``roll`` is the roll controller's time constant (s) and rate limit (°/s, 0: none) that
+    size each γ's neck (:attr:`Vehicle.neck_m`; (0, 0): the paper's γ).
     """
     if len(mission) == 0:
         raise InputError("the mission is empty: item 0 must be home", field="mission")
@@ -519,7 +522,8 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
     while todo:
         r = todo.pop(0)
         speeds = r.leg_speed_mps
-        vehicles = [Vehicle(max(speeds[i], speeds[i + 1]), max_load_factor)
+        vehicles = [Vehicle(max(speeds[i], speeds[i + 1]), max_load_factor,
+                            roll_time_const_s=roll[0], roll_rate_max_deg_s=roll[1])
                     for i in range(1, len(r.points) - 1)]
         try:
             plans.append(planner(list(r.points), vehicles, sensor_range_m,

@@ -13,10 +13,10 @@ joints are exact by construction rather than by tolerance.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 
-from companion.geometry.pieces import Arc, arc_between
+from companion.geometry.pieces import Arc, Line, arc_between
 from companion.geometry.vec import Vec3, axpy, combo, cross, dist, dot, norm, scale, sub, unit
 from companion.planning.vehicle import Vehicle
 
@@ -59,6 +59,8 @@ class Corner:
     d23_m: float
     radius_m: float  #: Eq. 5 for the corner's plane; rv when there is no plane
     rv_m: float  #: Eq. 2, the radius of every turn of a non-planar loop here
+    #: the straight a γ flies between its arcs while the bank reverses (0: the paper's γ)
+    neck_m: float = 0.0
 
     @classmethod
     def make(cls, w1: Vec3, w2: Vec3, w3: Vec3, vehicle: Vehicle,
@@ -85,10 +87,11 @@ class Corner:
         if s <= COLLINEAR_SIN or (s <= NEAR_REVERSAL_SIN and dot(q1, q2) < 0.0):
             if dot(q1, q2) < 0.0:
                 q2, beta = scale(q1, -1.0), 0.0
-            return cls(w1, w2, w3, q1, q2, None, beta, d12, d23, vehicle.rv_m, vehicle.rv_m)
+            return cls(w1, w2, w3, q1, q2, None, beta, d12, d23, vehicle.rv_m, vehicle.rv_m,
+                       vehicle.neck_m)
         u = scale(c, 1.0 / s)
         return cls(w1, w2, w3, q1, q2, u, beta, d12, d23, vehicle.radius_for_normal(u),
-                   vehicle.rv_m)
+                   vehicle.rv_m, vehicle.neck_m)
 
     @property
     def collinear(self) -> bool:
@@ -147,7 +150,7 @@ class Transition:
 
     kind: Kind
     corner: Corner
-    pieces: tuple[Arc, ...]
+    pieces: tuple[Arc | Line, ...]  #: arcs; a flyable γ has a straight (its neck) between two
     lead_in_m: float
     lead_out_m: float
     radius_m: float
@@ -211,6 +214,88 @@ def _gamma_arcs(w2: Vec3, q1: Vec3, q2: Vec3, u: Vec3, r: float, d1: float,
             arc_between(o2, scale(u, -1.0), r, touch, xf))
 
 
+#: Angles at which the neck γ's equation is sampled for a sign change before bisection.
+_NECK_SCAN = 720
+
+
+def _neck_arcs(w2: Vec3, q1: Vec3, q2: Vec3, u: Vec3, r: float, d1: float, neck_m: float,
+               theta_paper: float) -> tuple[Arc, Line, Arc] | None:
+    """A γ1 whose first arc is the paper's (leaving d1 before w2, so it passes w2 at dγ) but
+    ends earlier by the angle a straight of ``neck_m`` between the arcs needs.
+
+    In the corner's plane (x along q1, y along u×q1, w2 at the origin) arc 1 turns
+    counter-clockwise about O1 = (−d1, r) through θ; the neck runs ``neck_m`` along the heading
+    θ; arc 2 turns clockwise about O2 = end of the neck + r(sin θ, −cos θ) and must be tangent
+    to the second leg, ``O2·n2 = −r`` with n2 the left normal of q2. That equation in θ is
+    solved by a scan for sign changes and bisection; of its roots the one nearest the paper's
+    θ (``theta_paper``, the neckless solution) is taken. None when there is none, or the
+    second leg would be joined before w2."""
+    e2 = cross(u, q1)
+    alpha = math.atan2(dot(q2, e2), dot(q2, q1))  # heading change, in (0, π)
+    n2 = (-math.sin(alpha), math.cos(alpha))
+
+    def centre2(theta: float) -> tuple[float, float]:
+        s, c = math.sin(theta), math.cos(theta)
+        px, py = -d1 + r * s + neck_m * c, r - r * c + neck_m * s
+        return px + r * s, py - r * c
+
+    def f(theta: float) -> float:
+        ox, oy = centre2(theta)
+        return ox * n2[0] + oy * n2[1] + r
+
+    roots = []
+    step = 2.0 * math.pi / _NECK_SCAN
+    a, fa = 1e-9, f(1e-9)
+    for k in range(1, _NECK_SCAN + 1):
+        b = k * step
+        fb = f(b)
+        if fa == 0.0 or fa * fb < 0.0:
+            lo, hi, flo = a, b, fa
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                fm = f(mid)
+                if flo * fm <= 0.0:
+                    hi = mid
+                else:
+                    lo, flo = mid, fm
+            roots.append(0.5 * (lo + hi))
+        a, fa = b, fb
+    if not roots:
+        return None
+    theta = min(roots, key=lambda t: abs(t - theta_paper))
+    ox, oy = centre2(theta)
+    d2 = ox * math.cos(alpha) + oy * math.sin(alpha)
+    if d2 < 0.0:
+        return None
+
+    def at(x: float, y: float) -> Vec3:
+        return combo(w2, x, q1, y, e2)
+
+    s, c = math.sin(theta), math.cos(theta)
+    x0 = at(-d1, 0.0)
+    p0 = at(-d1 + r * s, r - r * c)
+    p1 = at(-d1 + r * s + neck_m * c, r - r * c + neck_m * s)
+    o1, o2 = at(-d1, r), at(ox, oy)
+    xf = at(ox + r * n2[0], oy + r * n2[1])
+    return (arc_between(o1, u, r, x0, p0), Line(p0, p1),
+            arc_between(o2, scale(u, -1.0), r, p1, xf))
+
+
+def _gamma1_pieces(corner: Corner, q1: Vec3, q2: Vec3, u: Vec3, d_gamma_m: float,
+                   d1: float, d2: float) -> tuple[Arc | Line, ...]:
+    """The γ1 pieces on the legs q1 → q2: with the corner's neck between the arcs when it
+    has one that keeps the closest approach to w2 at dγ; otherwise the paper's two arcs."""
+    r = corner.radius_m
+    arcs = _gamma_arcs(corner.w2, q1, q2, u, r, d1, d2)
+    if corner.neck_m <= 0.0:
+        return arcs
+    necked = _neck_arcs(corner.w2, q1, q2, u, r, d1, corner.neck_m, arcs[0].angle)
+    if necked is None:
+        return arcs
+    nearest = min(p.closest(corner.w2).distance for p in necked)
+    return necked if abs(nearest - d_gamma_m) <= 1e-6 * max(1.0, d_gamma_m) else arcs
+
+
 def _gamma(corner: Corner, d_gamma_m: float, kind: Kind) -> Transition | None:
     legs = corner.gamma_legs(d_gamma_m)
     if legs is None:
@@ -220,12 +305,20 @@ def _gamma(corner: Corner, d_gamma_m: float, kind: Kind) -> Transition | None:
     assert u is not None
     r = corner.radius_m
     if kind is Kind.GAMMA1:
-        arcs = _gamma_arcs(corner.w2, corner.q1, corner.q2, u, r, d1, d2)
-        return Transition(kind, corner, arcs, d1, d2, r, d_gamma_m, d_gamma_m)
-    back = _gamma_arcs(corner.w2, scale(corner.q2, -1.0), scale(corner.q1, -1.0),
-                       scale(u, -1.0), r, d1, d2)
-    arcs = (back[1].reversed(), back[0].reversed())
-    return Transition(kind, corner, arcs, d2, d1, r, d_gamma_m, d_gamma_m)
+        pieces = _gamma1_pieces(corner, corner.q1, corner.q2, u, d_gamma_m, d1, d2)
+    else:
+        back = _gamma1_pieces(corner, scale(corner.q2, -1.0), scale(corner.q1, -1.0),
+                              scale(u, -1.0), d_gamma_m, d1, d2)
+        pieces = tuple(p.reversed() for p in reversed(back))
+    if len(pieces) == 2:  # the paper's arcs: its leads exactly
+        lead_in, lead_out = (d1, d2) if kind is Kind.GAMMA1 else (d2, d1)
+    else:
+        lead_in = dot(sub(corner.w2, pieces[0].start), corner.q1)
+        lead_out = dot(sub(pieces[-1].end, corner.w2), corner.q2)
+    tr = Transition(kind, corner, pieces, lead_in, lead_out, r, d_gamma_m, d_gamma_m)
+    if len(pieces) == 3 and not tr.fits():  # the neck makes it too long for the legs here
+        return _gamma(replace(corner, neck_m=0.0), d_gamma_m, kind)
+    return tr
 
 
 def gamma1(corner: Corner, d_gamma_m: float) -> Transition | None:

@@ -19,8 +19,17 @@ class Vehicle:
     airspeed_mps: float
     max_load_factor: float
     g: float = G_MPS2  #: the one g (the paper's tables used 9.81: README "The paper's numbers")
+    #: the roll controller's time constant (ArduPlane RLL2SRV_TCONST); 0, the paper's model:
+    #: the bank changes at once, so a γ's two arcs may meet with opposite curvature
+    roll_time_const_s: float = 0.0
+    #: the roll-rate limit (ArduPlane RLL2SRV_RMAX, °/s); 0: none
+    roll_rate_max_deg_s: float = 0.0
 
     def __post_init__(self) -> None:
+        for name in ("roll_time_const_s", "roll_rate_max_deg_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a number ≥ 0, got {v}")
         if not (math.isfinite(self.airspeed_mps) and self.airspeed_mps > 0.0):
             raise ValueError(f"airspeed must be a positive number, got {self.airspeed_mps}")
         if not (math.isfinite(self.max_load_factor) and self.max_load_factor > 1.0):
@@ -30,6 +39,31 @@ class Vehicle:
     def from_bank(cls, airspeed_mps: float, bank_rad: float) -> Vehicle:
         """The vehicle whose level turn is flown at bank angle ``bank_rad`` (η = 1/cos φ)."""
         return cls(airspeed_mps, 1.0 / math.cos(bank_rad))
+
+    @property
+    def bank_rad(self) -> float:
+        """The bank of a level turn at the load factor limit, acos(1/η)."""
+        return math.acos(1.0 / self.max_load_factor)
+
+    @property
+    def roll_reversal_s(self) -> float:
+        """How long the roll controller takes to reverse the bank from +φ to within 10 % of
+        −φ (φ = :attr:`bank_rad`): the rate demanded is the bank error over the time constant
+        T, inside the rate limit p, so the error 2φ falls at p until it is p·T, then
+        exponentially with T: ``t = (2φ − pT)/p + T·ln(min(2φ, pT)/(0.2φ))``. 0 when T is 0."""
+        t_c = self.roll_time_const_s
+        if t_c == 0.0:
+            return 0.0
+        error = 2.0 * self.bank_rad
+        p = math.radians(self.roll_rate_max_deg_s) if self.roll_rate_max_deg_s > 0 else math.inf
+        limited = max(0.0, (error - p * t_c) / p) if math.isfinite(p) else 0.0
+        return limited + t_c * math.log(max(1.0, min(error, p * t_c) / (0.1 * error)))
+
+    @property
+    def neck_m(self) -> float:
+        """The straight a γ-trajectory flies between its two arcs while the bank reverses:
+        :attr:`roll_reversal_s` at the airspeed."""
+        return self.airspeed_mps * self.roll_reversal_s
 
     @property
     def rh_m(self) -> float:

@@ -50,6 +50,10 @@ from companion.planning.vehicle import Vehicle
 #: The version of the records' layout; a reader refuses a newer one.
 RECORD_SCHEMA = 1
 
+#: how a γ's two arcs meet: "flyable" with a straight for the roll reversal, "paper" as in
+#: algorithm.md
+TRANSITION_SHAPES = ("flyable", "paper")
+
 
 
 class Action(str, Enum):
@@ -68,6 +72,14 @@ class SyncOptions:
     capacity: int = 655
     attempts: int = 5
     environment: Environment | None = None
+    #: "flyable": each γ gets a straight between its arcs sized by the vehicle's
+    #: RLL2SRV_TCONST / RLL2SRV_RMAX; "paper": algorithm.md's construction
+    transition_shape: str = "flyable"
+
+    def __post_init__(self) -> None:
+        if self.transition_shape not in TRANSITION_SHAPES:
+            raise InputError(f"must be one of {', '.join(TRANSITION_SHAPES)}, got "
+                             f"{self.transition_shape!r}", field="--transition-shape")
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,7 +142,19 @@ def plan_settings(options: SyncOptions, params: dict) -> dict:
     """What a sync's plan depends on besides the mission: recorded with each upload, and a
     reason to plan again when it changes."""
     return {"sensor_range_m": options.sensor_range_m, "chord_m": options.chord_m,
-            "capacity": options.capacity, **{f"param {k}": v for k, v in params.items()}}
+            "capacity": options.capacity, "transition_shape": options.transition_shape,
+            **{f"param {k}": v for k, v in params.items()}}
+
+
+def roll_settings(shape: str, resolved: ResolvedParameters) -> dict[str, float]:
+    """The roll dynamics a plan of ``shape`` is made for: the vehicle's RLL2SRV_TCONST and
+    RLL2SRV_RMAX (ArduPlane's defaults, named, where they did not answer) for "flyable";
+    none (the paper's instantaneous roll) for "paper" or an autopilot without them."""
+    values = resolved.values
+    if shape == "paper" or "RLL2SRV_TCONST" not in values:
+        return {}
+    return {"roll_time_const_s": float(values["RLL2SRV_TCONST"]),
+            "roll_rate_max_deg_s": float(values.get("RLL2SRV_RMAX", 0.0))}
 
 
 def checksum(mission: Mission, dialect: Dialect) -> str:
@@ -227,7 +251,8 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
         options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
         chord_tolerance_m=options.chord_m, capacity=options.capacity,
         acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
-        environment=options.environment, dialect=dialect)
+        environment=options.environment, dialect=dialect,
+        **roll_settings(options.transition_shape, resolved))
     fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
     current = MissionSet(original, fence.mission if fence.ok and fence.mission else
                          MissionSet().fence)

@@ -1,0 +1,99 @@
+"""The flyable γ (issue 14 item 1): a straight between the two arcs, as long as the roll
+controller needs to reverse the bank, with the paper's closest approach dγ kept; without roll
+dynamics (the paper's vehicle) exactly algorithm.md's γ."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from companion.geometry.pieces import Line, max_joint_error
+from companion.geometry.vec import dist, dot
+from companion.planning.combined import plan
+from companion.planning.transitions import Corner, Kind, gamma1, gamma2
+from companion.planning.vehicle import Vehicle
+
+#: the Tracking mission's γ corner (Table 4 ×2, +100 m): 188° then 48° in the paper's γ1
+W = ((400.0, 400.0, 200.0), (1000.0, -1000.0, 250.0), (1600.0, 1000.0, 250.0))
+ETA = 1.0 / math.cos(math.radians(55.0))
+
+
+def _vehicle(t_c: float = 0.25, p_max: float = 90.0) -> Vehicle:
+    return Vehicle(22.0, ETA, roll_time_const_s=t_c, roll_rate_max_deg_s=p_max)
+
+
+def _reversal_by_integration(v: Vehicle, dt: float = 1e-5) -> float:
+    """The roll law stepped: rate = error/T inside ±p, from +φ until within 10 % of −φ."""
+    phi = v.bank_rad
+    p = math.radians(v.roll_rate_max_deg_s) if v.roll_rate_max_deg_s > 0 else math.inf
+    roll, t = phi, 0.0
+    while abs(roll + phi) > 0.2 * phi:
+        roll += max(-p, min(p, (-phi - roll) / v.roll_time_const_s)) * dt
+        t += dt
+    return t
+
+
+@pytest.mark.parametrize("t_c,p_max", [(0.25, 90.0), (0.5, 0.0), (0.5, 60.0), (1.0, 400.0)])
+def test_roll_reversal_time_matches_the_roll_law_stepped(t_c: float, p_max: float) -> None:
+    v = _vehicle(t_c, p_max)
+    assert v.roll_reversal_s == pytest.approx(_reversal_by_integration(v), abs=1e-3)
+    assert v.neck_m == pytest.approx(22.0 * v.roll_reversal_s)
+
+
+def test_the_papers_vehicle_has_no_neck() -> None:
+    assert Vehicle(22.0, ETA).neck_m == 0.0
+
+
+@pytest.mark.parametrize("make", [gamma1, gamma2])
+@pytest.mark.parametrize("d_gamma_m", [20.0, 40.0])
+def test_neck_keeps_the_closest_approach_and_is_tangent(make, d_gamma_m: float) -> None:
+    v = _vehicle()
+    corner = Corner.make(*W, v)
+    tr = make(corner, d_gamma_m)
+    assert tr is not None and [type(p).__name__ for p in tr.pieces] == ["Arc", "Line", "Arc"]
+    neck = tr.pieces[1]
+    assert isinstance(neck, Line) and neck.length == pytest.approx(v.neck_m)
+    gap, kink = max_joint_error(tr.pieces)
+    assert gap < 1e-9 and kink < 1e-9
+    assert min(p.closest(corner.w2).distance for p in tr.pieces) == pytest.approx(d_gamma_m,
+                                                                                  abs=1e-6)
+    # on the legs, tangent to them, where the leads say
+    assert dist(tr.pieces[0].start, tr.x0) < 1e-9 and dist(tr.pieces[-1].end, tr.xf) < 1e-9
+    assert dot(tr.pieces[0].start_tangent, corner.q1) == pytest.approx(1.0)
+    assert dot(tr.pieces[-1].end_tangent, corner.q2) == pytest.approx(1.0)
+    # the arcs turn opposite ways: the neck is where the curvature changes sign
+    a, b = tr.pieces[0], tr.pieces[2]
+    assert dot(a.normal, b.normal) == pytest.approx(-1.0)
+
+
+@pytest.mark.parametrize("make", [gamma1, gamma2])
+def test_without_roll_dynamics_the_papers_gamma_is_unchanged(make) -> None:
+    paper = make(Corner.make(*W, Vehicle(22.0, ETA)), 40.0)
+    assert paper is not None and len(paper.pieces) == 2
+    legs = Corner.make(*W, Vehicle(22.0, ETA)).gamma_legs(40.0)
+    assert legs is not None
+    d1, d2 = legs
+    assert (paper.lead_in_m, paper.lead_out_m) == ((d1, d2) if make is gamma1 else (d2, d1))
+
+
+def test_a_neck_that_does_not_fit_the_legs_falls_back_to_the_papers_gamma() -> None:
+    v = _vehicle(t_c=3.0, p_max=5.0)  # a very slow roll: a neck of hundreds of metres
+    corner = Corner.make(W[0], W[1], (1063.0, -810.0, 250.0), v)
+    paper = gamma1(Corner.make(W[0], W[1], (1063.0, -810.0, 250.0), Vehicle(22.0, ETA)), 20.0)
+    tr = gamma1(corner, 20.0)
+    assert v.neck_m > 300.0
+    assert paper is not None and paper.fits() and tr is not None and len(tr.pieces) == 2
+    assert (tr.lead_in_m, tr.lead_out_m) == (paper.lead_in_m, paper.lead_out_m)
+    assert all(dist(a.start, b.start) < 1e-9 for a, b in zip(tr.pieces, paper.pieces))
+
+
+def test_a_planned_mission_flies_necked_gammas_where_the_paper_has_gammas() -> None:
+    pts = [(0.0, 0.0, 100.0), *W, (600.0, 940.0, 300.0), (800.0, 860.0, 315.0)]
+    with_neck = plan(pts, _vehicle(), 40.0)
+    paper = plan(pts, Vehicle(22.0, ETA), 40.0)
+    assert with_neck.kinds == paper.kinds
+    for a, b in zip(with_neck.transitions, paper.transitions):
+        assert a.closest_m == pytest.approx(b.closest_m)
+        if a.kind in (Kind.GAMMA1, Kind.GAMMA2):
+            assert len(a.pieces) == 3
