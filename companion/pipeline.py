@@ -20,14 +20,20 @@ from companion.autopilot.storage import Dialect, kept_form, refusal
 from companion.errors import InputError
 from companion.geometry.pieces import Piece
 from companion.geometry.vec import Vec3
-from companion.mission.convert import Home, Smoothed, fences_from_mission, smooth_mission
+from companion.mission.convert import (
+    Encoder,
+    Home,
+    Smoothed,
+    fences_from_mission,
+    smooth_mission,
+)
 from companion.mission.formats import fence_names
 from companion.mission.model import GLOBAL_FRAMES, TERRAIN_FRAMES, Mission, MissionSet
 from companion.planning.avoidance import Environment, plan_avoiding
 from companion.planning.combined import Plan, plan
 from companion.planning.densify import densify
 from companion.planning.fences import GroundFloor
-from companion.planning.vehicle import Vehicle
+from companion.planning.vehicle import PAPER, Flyable
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,9 +42,8 @@ class SmoothingSettings:
 
     ``acceptance_radius_m`` goes into NAV_WAYPOINT param2 of every new point (0 leaves the
     autopilot's WP_RADIUS); ``max_chord_m`` caps the spacing of arc points; ``dialect`` is the
-    autopilot that will store and fly the mission. ``roll_time_const_s`` and
-    ``roll_rate_max_deg_s`` (RLL2SRV_TCONST, RLL2SRV_RMAX) give each γ a straight between its
-    arcs for the bank to reverse on (:attr:`Vehicle.neck_m`); 0 is the paper's shape.
+    autopilot that will store and fly the mission. ``flyable`` (:class:`Flyable`: roll
+    dynamics and sustained turn) shapes each γ for the aircraft; :data:`PAPER` is algorithm.md's.
     """
 
     sensor_range_m: float
@@ -52,8 +57,10 @@ class SmoothingSettings:
     nu: int = 10
     epsilon_m: float | None = None
     dialect: Dialect = Dialect.ARDUPILOT
-    roll_time_const_s: float = 0.0
-    roll_rate_max_deg_s: float = 0.0
+    flyable: Flyable = PAPER
+    #: how each run is uploaded: loitered arcs, pre-compensated points (None: every arc
+    #: densified on the plan)
+    encoder: Encoder | None = None
 
     def __post_init__(self) -> None:
         for name, value, ok in (
@@ -64,8 +71,7 @@ class SmoothingSettings:
                  0 <= self.acceptance_radius_m <= 255)):
             if not (math.isfinite(value) and ok):
                 raise InputError(f"out of range: {value!r}", source="settings", field=name)
-        Vehicle(self.airspeed_mps, self.max_load_factor, roll_time_const_s=self.roll_time_const_s,
-                roll_rate_max_deg_s=self.roll_rate_max_deg_s)  # validates them
+        self.flyable.vehicle(self.airspeed_mps, self.max_load_factor)  # validates them
 
 
 def _densifier(settings: SmoothingSettings):
@@ -131,7 +137,8 @@ def smooth(ms: MissionSet, settings: SmoothingSettings) -> tuple[MissionSet, Smo
                             settings.airspeed_mps, _densifier(settings), settings.capacity,
                             settings.acceptance_radius_m, _planner(settings),
                             kept_form(settings.dialect),
-                            roll=(settings.roll_time_const_s, settings.roll_rate_max_deg_s))
+                            flyable=settings.flyable,
+                            encoder=settings.encoder)
     return replace(ms, mission=result.mission), result
 
 

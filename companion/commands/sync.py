@@ -35,6 +35,7 @@ from companion.errors import CompanionError, InputError
 from companion.link.safe_write import default_state_dir
 from companion.link.session import LinkOptions, add_link_arguments, open_vehicle
 from companion.service.mission_sync import (
+    ENCODINGS,
     TRANSITION_SHAPES,
     SyncOptions,
     SyncReport,
@@ -55,6 +56,10 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="flyable (default): a straight between a γ's two arcs, as long as the "
                         "vehicle's roll controller (RLL2SRV_TCONST, RLL2SRV_RMAX) needs to "
                         "reverse the bank, same closest approach; paper: algorithm.md's γ")
+    p.add_argument("--encoding", choices=ENCODINGS, default="predictive",
+                   help="predictive (default): per corner, densified points or "
+                        "NAV_LOITER_TURNS, whichever the ArduPlane models fly closest with the "
+                        "vehicle's parameters; points: every arc densified")
     p.add_argument("--state-dir", type=Path, metavar="DIR",
                    help=f"backups and sync records (default {default_state_dir()})")
     p.add_argument("--force", action="store_true",
@@ -77,11 +82,12 @@ class SyncRequest:
     force: bool = False  #: re-plan a mission companion uploaded itself
     dry_run: bool = False  #: plan and report, upload nothing
     transition_shape: str = "flyable"  #: see SyncOptions
+    encoding: str = "predictive"  #: see SyncOptions
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> SyncRequest:
         return cls(args.sensor_range, args.chord, args.capacity, args.state_dir, args.force,
-                   args.dry_run, args.transition_shape)
+                   args.dry_run, args.transition_shape, args.encoding)
 
 
 async def sync(link_options: LinkOptions, request: SyncRequest) -> SyncReport:
@@ -90,7 +96,8 @@ async def sync(link_options: LinkOptions, request: SyncRequest) -> SyncReport:
     half-done is recovered first."""
     state = request.state_dir or default_state_dir()
     options = SyncOptions(request.sensor_range_m, request.chord_m, request.capacity,
-                          link_options.attempts, transition_shape=request.transition_shape)
+                          link_options.attempts, transition_shape=request.transition_shape,
+                          encoding=request.encoding)
     async with open_vehicle(link_options) as (link, vehicle):
         recovered = await recover_pending(link, vehicle, state, link_options.attempts)
         report = await sync_mission(link, vehicle, state, options, force=request.force,

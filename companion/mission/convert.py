@@ -39,7 +39,7 @@ from dataclasses import dataclass, replace
 from companion.errors import InfeasibleError, InputError
 from companion.geometry.geodesy import LocalFrame
 from companion.geometry.pieces import Arc, Line, Piece, arc_between
-from companion.geometry.vec import Vec3
+from companion.geometry.vec import Vec3, axpy
 from companion.mission.model import (
     TERRAIN_FRAMES,
     Cmd,
@@ -49,11 +49,13 @@ from companion.mission.model import (
     is_nav_command,
 )
 from companion.mission.problem import MAX_AIRSPEED_MPS
+from companion.planning.atmosphere import eas2tas
 from companion.planning.avoidance import BlockedLegError
 from companion.planning.combined import Plan, plan
+from companion.planning.encoding import Encoding, Entry, Loiter, LoiterSpan, Waypoint, encode
 from companion.planning.fences import Fence, fence_from_item
 from companion.planning.transitions import Kind
-from companion.planning.vehicle import Vehicle
+from companion.planning.vehicle import PAPER, Flyable
 
 #: The radius of a loiter that gives none: ArduPlane's default WP_LOITER_RAD (autopilot-facts).
 LOITER_RADIUS_M = 60.0
@@ -73,6 +75,9 @@ AMSL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT})
 Densifier = Callable[[Sequence[Piece], int], Sequence[tuple[Vec3, float]]]
 #: What the vehicle keeps of an item, as the item to upload.
 Keep = Callable[[MissionItem], MissionItem]
+#: How a run's plan is uploaded: loitered arcs, pre-compensated stretches
+#: (:class:`companion.planning.encoding.Encoding`).
+Encoder = Callable[[Plan], Encoding]
 
 
 @dataclass(frozen=True, slots=True)
@@ -499,7 +504,8 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
                    acceptance_radius_m: int = 0,
                    planner: Callable[..., Plan] = plan, keep: Keep | None = None,
                    loiter_radius_m: float = LOITER_RADIUS_M,
-                   roll: tuple[float, float] = (0.0, 0.0)) -> Smoothed:
+                   flyable: Flyable = PAPER,
+                   encoder: Encoder | None = None) -> Smoothed:
     """Smooth every run of ``mission`` (item 0 must be home) within ``capacity`` items.
 
     ``densifier(pieces, budget)`` turns a run's pieces (already cut at every waypoint's
@@ -507,8 +513,11 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
     ``acceptance_radius_m`` goes into param2 of every new point (0: the autopilot's WP_RADIUS);
     ``loiter_radius_m`` is the radius of loiters that give none (the vehicle's WP_LOITER_RAD).
     ``keep`` gives every new point the values the vehicle keeps (None: exactly as computed).
-    ``roll`` is the roll controller's time constant (s) and rate limit (°/s, 0: none) that
-    size each γ's neck (:attr:`Vehicle.neck_m`; (0, 0): the paper's γ).
+    ``flyable`` is what each γ is shaped for (:class:`~companion.planning.vehicle.Flyable`;
+    :data:`~companion.planning.vehicle.PAPER`: the paper's γ). ``encoder`` picks
+    the arcs of each run's plan to upload as NAV_LOITER_TURNS and the stretches whose points
+    are pre-compensated (:mod:`companion.planning.encoding`; None: every arc densified on the
+    plan).
     """
     if len(mission) == 0:
         raise InputError("the mission is empty: item 0 must be home", field="mission")
@@ -522,8 +531,7 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
     while todo:
         r = todo.pop(0)
         speeds = r.leg_speed_mps
-        vehicles = [Vehicle(max(speeds[i], speeds[i + 1]), max_load_factor,
-                            roll_time_const_s=roll[0], roll_rate_max_deg_s=roll[1])
+        vehicles = [flyable.vehicle(max(speeds[i], speeds[i + 1]), max_load_factor)
                     for i in range(1, len(r.points) - 1)]
         try:
             plans.append(planner(list(r.points), vehicles, sensor_range_m,
@@ -556,8 +564,9 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
         if item.seq in by_start:  # a run's new points go where its first waypoint was
             r, p = by_start[item.seq]
             budget = len(r.nav) - 1 + math.floor(spare * p.length_m / total_len)
+            encoding = encoder(p) if encoder is not None else Encoding()
             smoothed.append(_emit_run(r, p, mission, home, densifier, budget,
-                                      acceptance_radius_m, out, seq_map, keep))
+                                      acceptance_radius_m, out, seq_map, keep, encoding))
         if item.seq in absorbed:
             continue
         seq_map[item.seq] = len(out)
@@ -582,32 +591,51 @@ def _retarget(item: MissionItem, seq_map: dict[int, int]) -> MissionItem:
 
 def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifier, budget: int,
               acceptance_radius_m: int, out: list[MissionItem], seq_map: dict[int, int],
-              keep: Keep | None) -> SmoothedRun:
-    """Append the run's new points (its kept ends are the mission's own items), record where
+              keep: Keep | None, encoding: Encoding) -> SmoothedRun:
+    """Append the run's new items (its kept ends are the mission's own items), record where
     its waypoints and their DO items went, and measure each waypoint's closest approach on the
     uploaded items.
 
     The densified points P1 … Pm end at the run's end (not written: the kept item stands there);
-    waypoint k stands at P[rep[k]], the point at its closest approach. Its DO items ran when it
-    was reached (AP_Mission starts the DO items after a NAV item once that item is complete),
-    so they follow P[rep[k]] and run when the vehicle passes waypoint k.
+    the loitered arcs of ``encoding`` replace their points by a roll-in waypoint and a
+    NAV_LOITER_TURNS (:func:`companion.planning.encoding.encode`), and its pre-compensated
+    stretches move their points sideways. Waypoint k stands at the entry of its closest
+    approach (the loiter, when that lies on a loitered arc). Its closest approach is measured
+    on the uploaded items, except where they are pre-compensated: there the plan's (the items
+    are placed so that the flight makes it). Its DO items ran when it was
+    reached (AP_Mission starts the DO items after a NAV item once that item is complete), so
+    they follow that entry and run when the vehicle passes waypoint k (or ends that loiter).
     """
     closest_s = [p.corner_s_m(i) for i in range(len(p.transitions))]
     points = list(densifier(_split(p.path.pieces, closest_s), budget))[:-1]
-    along = [s for _, s in points]
-    rep = [_nearest(along, c) for c in closest_s]  # of waypoints nav[1:-1]
+
+    def target_of(span: LoiterSpan) -> Vec3 | None:
+        return next((r.points[k + 1] for k, c in enumerate(closest_s)
+                     if span.s_m - 1e-6 <= c <= span.end_s_m + 1e-6), None)
+
+    entries = [_offset(e, p, encoding) for e in
+               encode(points, encoding.spans, encoding.lead_m,
+                      lambda c: eas2tas(home.alt_amsl_m + c[2]), target_of)]
+    rep = [_representative(entries, c) for c in closest_s]  # of waypoints nav[1:-1]
     riders: dict[int, list[int]] = {}
-    standing: dict[int, list[int]] = {}  # point index → the waypoints it stands for
+    standing: dict[int, list[int]] = {}  # entry index → the waypoints it stands for
     for k, j in enumerate(rep, start=1):
         riders.setdefault(j, []).extend(r.riders[k])
         standing.setdefault(j, []).append(r.nav[k])
     waypoints = [mission[s] for s in r.nav[1:-1]]
-    uploaded: list[Vec3] = []  # the new points as the vehicle keeps them
-    for j, (pt, _) in enumerate(points):
+    uploaded: list[Vec3] = []  # each entry as the vehicle keeps it (a loiter: its centre)
+    for j, e in enumerate(entries):
         template = waypoints[min(bisect.bisect_left(rep, j), len(rep) - 1)]
-        lat, lon, z = home.to_global(pt, template.frame)
-        item = replace(template, current=0, param1=0.0, param2=float(acceptance_radius_m),
-                       param3=0.0, param4=0.0, x=lat, y=lon, z=z)
+        at = e.center if isinstance(e, Loiter) else e.point
+        lat, lon, z = home.to_global(at, template.frame)
+        if isinstance(e, Loiter):
+            p1, p2, p3, p4 = e.params
+            item = replace(template, command=Cmd.NAV_LOITER_TURNS, current=0, param1=p1,
+                           param2=p2, param3=p3, param4=p4, x=lat, y=lon, z=z)
+        else:
+            accept = acceptance_radius_m if e.acceptance_m is None else e.acceptance_m
+            item = replace(template, current=0, param1=0.0, param2=float(accept),
+                           param3=0.0, param4=0.0, x=lat, y=lon, z=z)
         if keep is not None:
             item = keep(item)
         uploaded.append(home.to_local(item))
@@ -617,10 +645,50 @@ def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifie
         for s in riders.get(j, ()):
             seq_map[s] = len(out)
             out.append(mission[s])
-    nav = [r.points[0], *uploaded, r.points[-1]]  # the run as flown, from its start to its end
-    closest = tuple(_closest_leg_m(r.points[k], nav, rep[k - 1] + 1)
+    # the run as flown, from its start to its end: a loiter's vertex is where it is left
+    nav = [r.points[0], *(e.span.arc.end if isinstance(e, Loiter) else at
+                          for e, at in zip(entries, uploaded)), r.points[-1]]
+    closest = tuple(p.transitions[k - 1].closest_m if encoding.covers(closest_s[k - 1])
+                    else _closest_on_loiter_m(r.points[k], entries[rep[k - 1]],
+                                              uploaded[rep[k - 1]], home)
+                    if isinstance(entries[rep[k - 1]], Loiter)
+                    else _closest_leg_m(r.points[k], nav, rep[k - 1] + 1)
                     for k in range(1, len(r.nav) - 1))
     return SmoothedRun(r, p, closest)
+
+
+def _offset(e: Entry, p: Plan, encoding: Encoding) -> Entry:
+    """A densified point moved sideways by the encoding's offset at its arc length."""
+    if not isinstance(e, Waypoint) or e.acceptance_m is not None:
+        return e
+    off = encoding.offset_at(e.s_m)
+    if off == 0.0:
+        return e
+    t = p.path.tangent_at(e.s_m)
+    h = math.hypot(t[0], t[1])
+    if h == 0.0:
+        return e
+    left = (-t[1] / h, t[0] / h, 0.0)
+    return replace(e, point=axpy(off, left, e.point))
+
+
+def _representative(entries: Sequence[Entry], s: float) -> int:
+    """The entry that stands for the waypoint whose closest approach is ``s`` along the path:
+    the loiter whose arc holds it, else the waypoint nearest to it."""
+    for j, e in enumerate(entries):
+        if isinstance(e, Loiter) and e.span.s_m - 1e-6 <= s <= e.span.end_s_m + 1e-6:
+            return j
+    plain = [(j, e.s_m) for j, e in enumerate(entries) if isinstance(e, Waypoint)]
+    k = _nearest([sm for _, sm in plain], s)
+    return plain[k][0]
+
+
+def _closest_on_loiter_m(w: Vec3, loiter: Loiter, center: Vec3, home: Home) -> float:
+    """Distance from ``w`` to the circle the loiter flies: about its centre as kept, at its
+    whole-metre radius scaled back by EAS2TAS² at its altitude."""
+    flown = loiter.radius_m * eas2tas(home.alt_amsl_m + center[2]) ** 2
+    horizontal = math.hypot(w[0] - center[0], w[1] - center[1]) - flown
+    return math.hypot(horizontal, w[2] - center[2])
 
 
 def _closest_leg_m(w: Vec3, nav: Sequence[Vec3], j: int) -> float:

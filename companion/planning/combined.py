@@ -70,7 +70,7 @@ def _fitting(tr: Transition | None) -> Transition | None:
 def _short_leg_d_gamma(lead_m: float, corner: Corner, sensor_range_m: float) -> float:
     """Steps 7(b)/7(c): the largest dγ whose short-leg lead fits, dmax(L), never beyond the
     sensor range (a γ-trajectory farther than dsensor would not see the waypoint)."""
-    return min(d_gamma_for_lead(lead_m, corner.radius_m), sensor_range_m)
+    return min(d_gamma_for_lead(lead_m, corner.gamma_radius_m), sensor_range_m)
 
 
 def select(corner: Corner, sensor_range_m: float) -> Transition | None:

@@ -61,6 +61,8 @@ class Corner:
     rv_m: float  #: Eq. 2, the radius of every turn of a non-planar loop here
     #: the straight a γ flies between its arcs while the bank reverses (0: the paper's γ)
     neck_m: float = 0.0
+    #: the share of the coordinated turn the airframe keeps in a long turn (1: the paper's)
+    sustained_turn_fraction: float = 1.0
 
     @classmethod
     def make(cls, w1: Vec3, w2: Vec3, w3: Vec3, vehicle: Vehicle,
@@ -88,10 +90,10 @@ class Corner:
             if dot(q1, q2) < 0.0:
                 q2, beta = scale(q1, -1.0), 0.0
             return cls(w1, w2, w3, q1, q2, None, beta, d12, d23, vehicle.rv_m, vehicle.rv_m,
-                       vehicle.neck_m)
+                       vehicle.neck_m, vehicle.sustained_turn_fraction)
         u = scale(c, 1.0 / s)
         return cls(w1, w2, w3, q1, q2, u, beta, d12, d23, vehicle.radius_for_normal(u),
-                   vehicle.rv_m, vehicle.neck_m)
+                   vehicle.rv_m, vehicle.neck_m, vehicle.sustained_turn_fraction)
 
     @property
     def collinear(self) -> bool:
@@ -113,15 +115,26 @@ class Corner:
         """Eq. 11: closest distance of the simple trajectory to w2, r(1/sin(β/2) − 1)."""
         return self.radius_m * (1.0 / math.sin(self.beta_rad / 2.0) - 1.0)
 
+    @property
+    def gamma_radius_m(self) -> float:
+        """The radius of a γ's arcs: the corner's, over the share of the coordinated turn the
+        airframe keeps in a sustained turn (1 for the paper's vehicle). A γ's first arc turns
+        through 180° and more, long enough for the slip to build (``flight_model.Airframe``
+        ``turn_efficiency``); the simple turn's arc is short and keeps the corner's radius."""
+        return self.radius_m / self.sustained_turn_fraction
+
     def gamma_legs(self, d_gamma_m: float) -> tuple[float, float] | None:
         """Eqs. 14 and 19: (d1, d2) of the γ1-trajectory passing ``d_gamma_m`` from w2.
 
         γ1 leaves the first leg d1 before w2 and joins the second d2 after it (γ2 swaps them).
-        None when no γ-trajectory with that distance exists (dγ ≤ 0, dγ > ds, or no plane).
+        None when no γ-trajectory with that distance exists (dγ ≤ 0, dγ > ds at the γ's radius
+        :attr:`gamma_radius_m`, or no plane).
         """
-        if self.u is None or not (0.0 < d_gamma_m <= self.ds_m):
+        if self.u is None:
             return None
-        r = self.radius_m
+        r = self.gamma_radius_m
+        if not 0.0 < d_gamma_m <= r * (1.0 / math.sin(self.beta_rad / 2.0) - 1.0):
+            return None
         big_d = d_gamma_m + r
         beta1 = math.asin(r / big_d)
         d1 = math.sqrt(d_gamma_m * d_gamma_m + 2.0 * r * d_gamma_m)
@@ -285,7 +298,7 @@ def _gamma1_pieces(corner: Corner, q1: Vec3, q2: Vec3, u: Vec3, d_gamma_m: float
                    d1: float, d2: float) -> tuple[Arc | Line, ...]:
     """The γ1 pieces on the legs q1 → q2: with the corner's neck between the arcs when it
     has one that keeps the closest approach to w2 at dγ; otherwise the paper's two arcs."""
-    r = corner.radius_m
+    r = corner.gamma_radius_m
     arcs = _gamma_arcs(corner.w2, q1, q2, u, r, d1, d2)
     if corner.neck_m <= 0.0:
         return arcs
@@ -303,7 +316,7 @@ def _gamma(corner: Corner, d_gamma_m: float, kind: Kind) -> Transition | None:
     d1, d2 = legs
     u = corner.u
     assert u is not None
-    r = corner.radius_m
+    r = corner.gamma_radius_m
     if kind is Kind.GAMMA1:
         pieces = _gamma1_pieces(corner, corner.q1, corner.q2, u, d_gamma_m, d1, d2)
     else:

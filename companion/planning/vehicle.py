@@ -24,8 +24,16 @@ class Vehicle:
     roll_time_const_s: float = 0.0
     #: the roll-rate limit (ArduPlane RLL2SRV_RMAX, °/s); 0: none
     roll_rate_max_deg_s: float = 0.0
+    #: the share of the coordinated turn's lateral acceleration the airframe keeps in a
+    #: sustained turn (the slip); 1, the paper's model. A γ's long arcs are planned at the
+    #: radius divided by it (``Corner.gamma_radius_m``)
+    sustained_turn_fraction: float = 1.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.sustained_turn_fraction)
+                and 0.0 < self.sustained_turn_fraction <= 1.0):
+            raise ValueError("sustained turn fraction must be in (0, 1], got "
+                             f"{self.sustained_turn_fraction}")
         for name in ("roll_time_const_s", "roll_rate_max_deg_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
@@ -85,3 +93,24 @@ class Vehicle:
         """Eq. 5 for the plane with unit normal ``u`` (θ = acos|u_z|)."""
         uz = min(1.0, abs(u[2]))
         return self.radius_at_inclination(math.acos(uz))
+
+
+@dataclass(frozen=True, slots=True)
+class Flyable:
+    """What a flyable plan respects beyond the paper's vehicle (issue 14 item 1): the roll
+    controller (RLL2SRV_TCONST, RLL2SRV_RMAX °/s, 0: no limit), which sizes each γ's neck, and
+    the share of the coordinated turn the airframe keeps in a sustained turn, which sizes its
+    arcs. The defaults are the paper's: instantaneous roll, coordinated turns."""
+
+    roll_time_const_s: float = 0.0
+    roll_rate_max_deg_s: float = 0.0
+    sustained_turn_fraction: float = 1.0
+
+    def vehicle(self, airspeed_mps: float, max_load_factor: float) -> Vehicle:
+        return Vehicle(airspeed_mps, max_load_factor, roll_time_const_s=self.roll_time_const_s,
+                       roll_rate_max_deg_s=self.roll_rate_max_deg_s,
+                       sustained_turn_fraction=self.sustained_turn_fraction)
+
+
+#: the paper's construction (algorithm.md)
+PAPER = Flyable()

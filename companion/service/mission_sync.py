@@ -19,10 +19,13 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
 
+from companion.autopilot.encoding_choice import CornerChoice, EncodingSettings, choose
+from companion.autopilot.flight_model import Airframe
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
 from companion.autopilot.parameters import (
@@ -38,14 +41,16 @@ from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import retrying, safe_push
 from companion.link.session import dialect_of
-from companion.mission.convert import Home
+from companion.mission.convert import Home, Smoothed
 from companion.mission.formats import items_document, read_items_json, write_items_json
 from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import Download
 from companion.pipeline import SmoothingSettings, smooth, smoothed_document
 from companion.planning.atmosphere import G_MPS2
 from companion.planning.avoidance import Environment
-from companion.planning.vehicle import Vehicle
+from companion.planning.combined import Plan
+from companion.planning.encoding import Encoding
+from companion.planning.vehicle import PAPER, Flyable, Vehicle
 
 #: The version of the records' layout; a reader refuses a newer one.
 RECORD_SCHEMA = 1
@@ -53,6 +58,8 @@ RECORD_SCHEMA = 1
 #: how a γ's two arcs meet: "flyable" with a straight for the roll reversal, "paper" as in
 #: algorithm.md
 TRANSITION_SHAPES = ("flyable", "paper")
+#: how arcs become items: chosen per corner by flying the candidates, or densified points
+ENCODINGS = ("predictive", "points")
 
 
 
@@ -75,8 +82,14 @@ class SyncOptions:
     #: "flyable": each γ gets a straight between its arcs sized by the vehicle's
     #: RLL2SRV_TCONST / RLL2SRV_RMAX; "paper": algorithm.md's construction
     transition_shape: str = "flyable"
+    #: "predictive": per corner, the encoding (points or NAV_LOITER_TURNS) the ArduPlane
+    #: models fly closest (ArduPilot only); "points": every arc densified
+    encoding: str = "predictive"
 
     def __post_init__(self) -> None:
+        if self.encoding not in ENCODINGS:
+            raise InputError(f"must be one of {', '.join(ENCODINGS)}, got {self.encoding!r}",
+                             field="--encoding")
         if self.transition_shape not in TRANSITION_SHAPES:
             raise InputError(f"must be one of {', '.join(TRANSITION_SHAPES)}, got "
                              f"{self.transition_shape!r}", field="--transition-shape")
@@ -143,18 +156,63 @@ def plan_settings(options: SyncOptions, params: dict) -> dict:
     reason to plan again when it changes."""
     return {"sensor_range_m": options.sensor_range_m, "chord_m": options.chord_m,
             "capacity": options.capacity, "transition_shape": options.transition_shape,
+            "encoding": options.encoding,
             **{f"param {k}": v for k, v in params.items()}}
 
 
-def roll_settings(shape: str, resolved: ResolvedParameters) -> dict[str, float]:
-    """The roll dynamics a plan of ``shape`` is made for: the vehicle's RLL2SRV_TCONST and
-    RLL2SRV_RMAX (ArduPlane's defaults, named, where they did not answer) for "flyable";
-    none (the paper's instantaneous roll) for "paper" or an autopilot without them."""
+def flyable_for(shape: str, resolved: ResolvedParameters) -> Flyable:
+    """What a plan of ``shape`` is made for: for "flyable", the vehicle's RLL2SRV_TCONST and
+    RLL2SRV_RMAX (ArduPlane's firmware defaults, named, where they did not answer) and the
+    calibrated airframe's turn efficiency (``flight_model.Airframe``: the SITL plane keeps
+    0.60 of the coordinated turn in long turns; the only airframe the simulator knows);
+    :data:`PAPER` for "paper" or an autopilot without those parameters."""
     values = resolved.values
     if shape == "paper" or "RLL2SRV_TCONST" not in values:
-        return {}
-    return {"roll_time_const_s": float(values["RLL2SRV_TCONST"]),
-            "roll_rate_max_deg_s": float(values.get("RLL2SRV_RMAX", 0.0))}
+        return PAPER
+    return Flyable(float(values["RLL2SRV_TCONST"]), float(values.get("RLL2SRV_RMAX", 0.0)),
+                   Airframe().turn_efficiency)
+
+
+def roll_in_lead_m(vehicle: Vehicle, flyable: Flyable) -> float:
+    """How far before a loitered arc the roll-in starts: a quarter of the γ neck (the bank
+    reversal's time at the airspeed), the roll from level to the turn's bank centred on the
+    tangent point; ArduPlane's firmware roll dynamics when the shape is the paper's."""
+    if flyable == PAPER:
+        flyable = Flyable(ARDUPLANE_DEFAULTS["RLL2SRV_TCONST"],
+                          ARDUPLANE_DEFAULTS["RLL2SRV_RMAX"])
+    return replace(vehicle, roll_time_const_s=flyable.roll_time_const_s,
+                   roll_rate_max_deg_s=flyable.roll_rate_max_deg_s).neck_m / 4.0
+
+
+class EncodingChooser:
+    """The ``encoder`` of the smoothing: per run, the model-predictive choice of
+    :mod:`companion.autopilot.encoding_choice` with the vehicle's parameters; remembers what it
+    chose and how long it took, for the report."""
+
+    def __init__(self, resolved: ResolvedParameters, settings: EncodingSettings) -> None:
+        params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
+        self.params = replace(params, home_amsl_m=settings.home_amsl_m)
+        self.settings = settings
+        self.choices: list[CornerChoice] = []
+        self.seconds = 0.0
+
+    def __call__(self, plan: Plan) -> Encoding:
+        t0 = time.perf_counter()
+        encoding, choices = choose(plan, self.params, self.settings)
+        self.seconds += time.perf_counter() - t0
+        self.choices.extend(choices)
+        return encoding
+
+    def document(self) -> dict:
+        """What ``sync --json`` says of the choice: per corner (in mission order) what was
+        kept and each candidate's score (window cross-track RMS plus the corner penalty, m;
+        none for a corner with nothing to choose); the time it took."""
+        return {"choice_s": round(self.seconds, 3),
+                "roll_in_lead_m": round(self.settings.lead_m, 2),
+                "corners": [{"chosen": c.chosen, "loitered_arcs": len(c.spans),
+                             "scores": {name: round(sc, 3) if math.isfinite(sc) else None
+                                        for name, sc in c.scores}}
+                            for c in self.choices]}
 
 
 def checksum(mission: Mission, dialect: Dialect) -> str:
@@ -210,6 +268,69 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     return p
 
 
+@dataclass(frozen=True, slots=True)
+class PlannedUpload:
+    """What a sync means to upload: the smoothed mission set, the plans behind it, the report
+    document (with the forecast when the autopilot is ArduPilot) and its summary lines."""
+
+    smoothed: MissionSet
+    result: Smoothed
+    document: dict
+    summary: list[str]
+    forecast: Prediction | None
+
+
+def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
+                resolved: ResolvedParameters, options: SyncOptions, dialect: Dialect,
+                is_ardupilot: bool) -> PlannedUpload:
+    """Plan ``current`` (the original mission and the vehicle's fence) for the vehicle's
+    guidance ``settings`` (``params`` as read, ``resolved`` with the defaults filled): the
+    planning radius and densification from the guidance, the γ shape and the per-corner
+    encoding of ``options``, and the forecast of how it will be flown. No link: ``sync`` and
+    the benchmarks (``benchmarks/defaults_acceptance.py``) run the same planning."""
+    original = current.mission
+    forecast = None
+    # the guidance at the mission's own altitude (the true airspeed there sets the turns)
+    altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
+                       if is_ardupilot and len(original) else 0.0)
+    guidance = derive(settings, altitude_amsl_m)
+    vehicle_model = planning_vehicle(guidance)
+    flyable = flyable_for(options.transition_shape, resolved)
+    chooser = (EncodingChooser(resolved, EncodingSettings(
+        guidance.acceptance_m, options.chord_m, guidance.point_spacing_m,
+        roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m))
+        if options.encoding == "predictive" and is_ardupilot and len(original) else None)
+    smoothing = SmoothingSettings(
+        options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
+        chord_tolerance_m=options.chord_m, capacity=options.capacity,
+        acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
+        environment=options.environment, dialect=dialect, encoder=chooser, flyable=flyable)
+    smoothed, result = smooth(current, smoothing)
+    doc = smoothed_document(current, result)
+    if chooser is not None:
+        doc["encoding"] = chooser.document()
+    doc["fence_items"] = len(current.fence)
+    doc["uploaded_items"] = 0
+    doc["guidance"] = {"params": params, "assumed": {
+        n: resolved.values[n] for n in resolved.assumed},
+        "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict()}
+    doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", [])]
+    fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
+    summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in fixes),
+               f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
+               f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
+               f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
+    if result.runs and is_ardupilot:
+        forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m)
+        if forecast is not None:
+            summary.append(forecast.verdict)
+    elif result.runs:
+        summary.append("no flight forecast: the flight models are ArduPlane's")
+    if not result.runs:
+        summary.append("no corner can be smoothed")
+    return PlannedUpload(smoothed, result, doc, summary, forecast)
+
+
 async def pull_mission(link: MavlinkLink, attempts: int) -> Mission:
     out = await retrying(link.run, attempts)(Download(MissionType.MISSION))
     if not out.ok or out.mission is None:
@@ -242,41 +363,13 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     notes = [f"settings changed since the last sync ({', '.join(changed)}): re-planning "
              "the original mission"] if changed else []
     original = (records.read(records.original) or pulled) if ours else pulled
-    # the guidance at the mission's own altitude (the true airspeed there sets the turns)
-    altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
-                       if vehicle.is_ardupilot and len(original) else 0.0)
-    guidance = derive(settings, altitude_amsl_m)
-    vehicle_model = planning_vehicle(guidance)
-    smoothing = SmoothingSettings(
-        options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
-        chord_tolerance_m=options.chord_m, capacity=options.capacity,
-        acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
-        environment=options.environment, dialect=dialect,
-        **roll_settings(options.transition_shape, resolved))
     fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
     current = MissionSet(original, fence.mission if fence.ok and fence.mission else
                          MissionSet().fence)
-    smoothed, result = smooth(current, smoothing)
-    doc = smoothed_document(current, result)
-    doc["fence_items"] = len(current.fence)
-    doc["uploaded_items"] = 0
-    doc["guidance"] = {"params": params, "assumed": {
-        n: resolved.values[n] for n in resolved.assumed},
-        "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict()}
-    doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", [])]
-    fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
-    summary = [*notes, f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in fixes),
-               f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
-               f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
-               f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
-    if result.runs and vehicle.is_ardupilot:
-        forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m)
-        if forecast is not None:
-            summary.append(forecast.verdict)
-    elif result.runs:
-        summary.append("no flight forecast: the flight models are ArduPlane's")
-    if not result.runs:
-        summary.append("no corner can be smoothed")
+    planned = plan_upload(current, settings, params, resolved, options, dialect,
+                          vehicle.is_ardupilot)
+    smoothed, result, doc = planned.smoothed, planned.result, planned.document
+    summary = [*notes, *planned.summary]
     if dry_run or not result.runs:
         doc.update(verified=False, backup=None)
         return SyncReport(Action.DRY_RUN if result.runs else Action.NOTHING_TO_SMOOTH, doc,

@@ -1,0 +1,330 @@
+"""The model-predictive encoder (issue 14 items 2 and 4): for each corner, fly candidate
+encodings of its transition in the ArduPlane models and keep the one predicted to fly closest
+to the plan.
+
+Each candidate is flown over a local window only, never the whole mission: from a steady entry
+on the leg before the transition (on the line, at cruise airspeed, wings level, ``ENTRY_M``
+before it leaves the leg, or where the previous transition joined it if that is nearer) to
+``EXIT_M`` along the leg after it. Candidates:
+
+- densified points, *pre-compensated*: fly them, measure the flight's sideways error at each
+  point's place on the plan, move the points against it (``GAIN`` of it) and fly again,
+  ``ITERATIONS`` times; the best iteration (the first is the points on the plan) is the
+  candidate. What is uploaded is chosen so that the modelled flight matches the plan;
+- each level arc that starts from a straight flown as a NAV_LOITER_TURNS
+  (:mod:`companion.planning.encoding`) — alone, and for a γ both arcs together.
+
+The score of a candidate is its cross-track RMS against the window's planned pieces plus the
+excess of its closest-approach error over ``CORNER_SLACK_M``, weighted ``CORNER_WEIGHT``; on a
+tie the earlier candidate wins. Loops are points on the plan, not flown.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.autopilot.flight_model import AircraftState, Airframe
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import AutoFlight, LoiterTurns, MissionItem, NavWaypoint
+from companion.geometry.pieces import Arc, Line, Path, Piece
+from companion.geometry.tracking import closest_approach_m, crosstrack_m
+from companion.geometry.vec import Vec3, axpy, dist, dot, sub
+from companion.planning.atmosphere import eas2tas
+from companion.planning.combined import Plan
+from companion.planning.densify import densify
+from companion.planning.encoding import (
+    Encoding,
+    Loiter,
+    LoiterSpan,
+    Stretch,
+    Waypoint,
+    encode,
+    loiterable,
+)
+from companion.planning.transitions import Kind
+
+#: the window flown per candidate: this far along the leg before the transition, and after it
+ENTRY_M, EXIT_M = 100.0, 300.0
+#: pre-compensation: iterations flown after the first, and the share of the error moved
+ITERATIONS, GAIN = 4, 0.7
+#: pre-compensated points are kept only if they score at most this fraction of the points on
+#: the plan (a window is a local view; a small gain there is not worth moving the points)
+PRECOMP_KEEP = 0.75
+#: corner errors up to this are free; beyond it each metre costs CORNER_WEIGHT metres of RMS
+CORNER_SLACK_M, CORNER_WEIGHT = 2.0, 2.0
+#: the physics rate of the choice's flights (the prediction's)
+PHYSICS_HZ = 10.0
+
+
+@dataclass(frozen=True, slots=True)
+class EncodingSettings:
+    """What the encoder must know to write items as ``sync`` does: param2 of the densified
+    points, their chord tolerance and spacing, the roll-in lead before a loiter (m) and home's
+    altitude (AMSL, for EAS2TAS)."""
+
+    acceptance_m: float
+    chord_m: float
+    max_chord_m: float | None
+    lead_m: float
+    home_amsl_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class CornerChoice:
+    """What was kept at one corner: the arcs flown as loiters, the pre-compensated stretch (if
+    any), and each candidate's score ("points", "loiter N" ...; the points' best iteration)."""
+
+    spans: tuple[LoiterSpan, ...]
+    stretch: Stretch | None
+    scores: tuple[tuple[str, float], ...]
+    chosen: str
+
+
+def _candidates(plan: Plan, i: int) -> list[tuple[LoiterSpan, ...]]:
+    tr = plan.transitions[i]
+    out: list[tuple[LoiterSpan, ...]] = [()]
+    if tr.kind in (Kind.LOOP, Kind.STRAIGHT):
+        return out
+    k0 = plan.first_pieces[i]
+    spans = []
+    for j, piece in enumerate(tr.pieces):
+        before = plan.path.pieces[k0 + j - 1] if k0 + j > 0 else None
+        if isinstance(piece, Arc) and loiterable(piece) and isinstance(before, Line):
+            spans.append(LoiterSpan(piece, plan.path.piece_start_s(k0 + j)))
+    out.extend((sp,) for sp in spans)
+    if len(spans) > 1:
+        out.append(tuple(spans))
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class _Window:
+    """Corner i's window: its planned pieces (from ``s0_m`` along the run's path), the
+    transition's stretch (``s_x0_m`` to ``s_xf_m``), the waypoint and its planned closest
+    approach, and where the next corner's window starts if this window's flight reaches it."""
+
+    pieces: list[Piece]
+    s0_m: float
+    s_x0_m: float
+    s_xf_m: float
+    w2: Vec3
+    planned_m: float
+    handoff: Handoff | None
+
+
+def _window(plan: Plan, i: int) -> _Window:
+    tr = plan.transitions[i]
+    k0 = plan.first_pieces[i]
+    k1 = k0 + len(tr.pieces)
+    pieces = plan.path.pieces
+    s_x0 = plan.path.piece_start_s(k0)
+    before = pieces[k0 - 1] if k0 > 0 and isinstance(pieces[k0 - 1], Line) else None
+    out: list[Piece] = []
+    s0 = s_x0
+    if before is not None:
+        back = min(ENTRY_M, before.length)
+        start = axpy(-back, before.end_tangent, before.end)
+        out.append(Line(start, before.end))
+        s0 = s_x0 - back
+    out.extend(tr.pieces)
+    after = pieces[k1] if k1 < len(pieces) and isinstance(pieces[k1], Line) else None
+    handoff = None
+    if after is not None:
+        exit_m = min(EXIT_M, after.length)
+        out.append(Line(after.start, axpy(exit_m, after.start_tangent, after.start)))
+        next_start_m = after.length - min(ENTRY_M, after.length)
+        if i + 1 < len(plan.transitions) and next_start_m <= exit_m:
+            handoff = Handoff(axpy(next_start_m, after.start_tangent, after.start),
+                              after.start_tangent)
+    return _Window(out, s0, s_x0, s_x0 + tr.length_m, tr.corner.w2, tr.closest_m, handoff)
+
+
+def _items(pieces: Sequence[Piece], s0: float, spans: Sequence[LoiterSpan],
+           enc: EncodingSettings, offsets: Sequence[float] | None = None
+           ) -> tuple[list[MissionItem], list[Waypoint]]:
+    """The window's items, and its densified points on the plan (arc lengths from the run's
+    path); ``offsets`` moves each densified point sideways (m, + left)."""
+    d = densify(pieces, enc.chord_m, max_chord_m=enc.max_chord_m)
+    points = [(p.point, s0 + p.s_m) for p in d.points]
+    entries = encode(points, spans, enc.lead_m,
+                     lambda c: eas2tas(enc.home_amsl_m + c[2]), lambda sp: None)
+    plain = [e for e in entries if isinstance(e, Waypoint) and e.acceptance_m is None]
+    moved = dict(zip((id(e) for e in plain), offsets)) if offsets is not None else {}
+    path = Path(pieces)
+    items: list[MissionItem] = []
+    for e in entries:
+        if isinstance(e, Loiter):
+            p1, _, p3, p4 = e.params
+            items.append(LoiterTurns.from_params(e.center, p1, p3, p4))
+            continue
+        point = e.point
+        off = moved.get(id(e), 0.0)
+        if off:
+            point = axpy(off, _left(path, e.s_m - s0), point)
+        accept = enc.acceptance_m if e.acceptance_m is None else e.acceptance_m
+        items.append(NavWaypoint(point, int(accept)))
+    return items, plain
+
+
+def _left(path: Path, s_m: float) -> Vec3:
+    """The horizontal left normal of ``path`` at ``s_m``."""
+    t = path.tangent_at(s_m)
+    h = math.hypot(t[0], t[1]) or 1.0
+    return (-t[1] / h, t[0] / h, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Handoff:
+    """Where the next corner's window starts (a point and the leg's direction there): the
+    state a flight has when it crosses it is that window's entry."""
+
+    at: Vec3
+    direction: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class WindowFlight:
+    track: list[Vec3]  #: positions, 10 Hz
+    handoff: AircraftState | None  #: the state at the handoff point, if it was crossed
+
+
+def fly_window(pieces: Sequence[Piece], items: Sequence[MissionItem], params: ArduPlaneParams,
+               airframe: Airframe | None, entry: AircraftState | None = None,
+               handoff: Handoff | None = None) -> WindowFlight:
+    """Fly ``items`` from ``entry`` (default: steady at the start of ``pieces``, on the line,
+    at cruise), tracking the line from the start of ``pieces`` as AUTO tracks a leg from the
+    waypoint before; the track, and the state where it crossed ``handoff``."""
+    start, tangent = pieces[0].start, pieces[0].start_tangent
+    state = entry or AircraftState(0.0, start[0], start[1], start[2],
+                                   math.atan2(tangent[0], tangent[1]),
+                                   params.airspeed_cruise_mps)
+    length = sum(p.length for p in pieces)
+    flight = AutoFlight([NavWaypoint(start), *items], state, params, airframe,
+                        physics_hz=PHYSICS_HZ)
+    flight.set_current(1)  # the leg from the window's start, cross-tracked
+    every = round(PHYSICS_HZ / 10.0)
+    track = [state.position]
+    crossed = None
+    limit = int((3.0 * length / params.airspeed_cruise_mps + 30.0) * PHYSICS_HZ)
+    for k in range(1, limit):
+        if flight.completed:
+            break
+        flight.step()
+        pos = flight.state.position
+        if handoff is not None and crossed is None and dot(sub(pos, handoff.at),
+                                                           handoff.direction) >= 0.0:
+            crossed = flight.state
+        if k % every == 0:
+            track.append(pos)
+    track.append(flight.state.position)
+    return WindowFlight(track, crossed)
+
+
+def _score(track: Sequence[Vec3], pieces: Sequence[Piece], w2: Vec3, planned_m: float
+           ) -> float:
+    if dist(track[-1], pieces[-1].end) > 3.0 * ENTRY_M:
+        return math.inf  # it never came back to the leg
+    xt = crosstrack_m(track, pieces)
+    rms = float(math.sqrt(float((xt * xt).mean())))
+    err = abs(closest_approach_m(track, w2) - planned_m)
+    return rms + CORNER_WEIGHT * max(0.0, err - CORNER_SLACK_M)
+
+
+def _errors(track: Sequence[Vec3], plain: Sequence[Waypoint], path: Path, s0: float
+            ) -> np.ndarray:
+    """The flight's sideways error (m, + left) at each densified point's place on the plan:
+    the track sample nearest to it, projected on the plan's left normal there."""
+    t = np.asarray(track)[:, :2]
+    out = np.empty(len(plain))
+    for j, e in enumerate(plain):
+        p = np.asarray(e.point[:2])
+        k = int(np.argmin(((t - p) ** 2).sum(axis=1)))
+        n = _left(path, e.s_m - s0)
+        out[j] = (t[k, 0] - p[0]) * n[0] + (t[k, 1] - p[1]) * n[1]
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class _Candidate:
+    name: str
+    score: float
+    spans: tuple[LoiterSpan, ...] = ()
+    stretch: Stretch | None = None
+    handoff: AircraftState | None = None
+
+
+def _fly(w: _Window, items: Sequence[MissionItem], params: ArduPlaneParams,
+         airframe: Airframe | None, entry: AircraftState | None) -> tuple[float, WindowFlight]:
+    flight = fly_window(w.pieces, items, params, airframe, entry, w.handoff)
+    return _score(flight.track, w.pieces, w.w2, w.planned_m), flight
+
+
+def _precompensated(w: _Window, params: ArduPlaneParams, enc: EncodingSettings,
+                    airframe: Airframe | None, entry: AircraftState | None
+                    ) -> list[_Candidate]:
+    """The points on the plan, and the best of ``ITERATIONS`` rounds of moving them against
+    the flown error (only the points of the transition) if it scores at most
+    ``PRECOMP_KEEP`` of the points on the plan."""
+    path = Path(w.pieces)
+    offsets: np.ndarray | None = None
+    out: list[_Candidate] = []
+    best: _Candidate | None = None
+    for _ in range(ITERATIONS + 1):
+        items, plain = _items(w.pieces, w.s0_m, (), enc,
+                              None if offsets is None else list(offsets))
+        score, flight = _fly(w, items, params, airframe, entry)
+        if offsets is None:
+            out.append(_Candidate("points", score, handoff=flight.handoff))
+        elif best is None or score < best.score - 1e-9:
+            stretch = tuple((e.s_m, float(o)) for e, o in zip(plain, offsets)
+                            if w.s_x0_m - 1e-6 <= e.s_m <= w.s_xf_m + 1e-6)
+            best = _Candidate("points, pre-compensated", score, (), stretch, flight.handoff)
+        if not math.isfinite(score):
+            break
+        inside = np.array([w.s_x0_m - 1e-6 <= e.s_m <= w.s_xf_m + 1e-6 for e in plain])
+        step = -GAIN * _errors(flight.track, plain, path, w.s0_m) * inside
+        offsets = step if offsets is None else offsets + step
+    if best is not None and best.score <= PRECOMP_KEEP * out[0].score:
+        out.append(best)
+    return out
+
+
+def choose_corner(plan: Plan, i: int, params: ArduPlaneParams, enc: EncodingSettings,
+                  airframe: Airframe | None = None, entry: AircraftState | None = None
+                  ) -> tuple[CornerChoice, AircraftState | None]:
+    """Fly corner i's candidates over its window, from ``entry`` (the state the previous
+    corner's chosen flight handed over; None: steady on the leg); the best, and the state
+    its flight hands to the next corner."""
+    tr = plan.transitions[i]
+    if tr.kind in (Kind.LOOP, Kind.STRAIGHT):  # nothing to choose: not flown
+        return CornerChoice((), None, (), "points"), None
+    w = _window(plan, i)
+    candidates = _precompensated(w, params, enc, airframe, entry)
+    for spans in _candidates(plan, i)[1:]:
+        items, _ = _items(w.pieces, w.s0_m, spans, enc)
+        score, flight = _fly(w, items, params, airframe, entry)
+        candidates.append(_Candidate(f"loiter {len(spans)}", score, spans,
+                                     handoff=flight.handoff))
+    best = candidates[0]
+    for c in candidates[1:]:
+        if c.score < best.score - 1e-9:
+            best = c
+    return CornerChoice(best.spans, best.stretch, tuple((c.name, c.score) for c in candidates),
+                        best.name), best.handoff
+
+
+def choose(plan: Plan, params: ArduPlaneParams, enc: EncodingSettings,
+           airframe: Airframe | None = None) -> tuple[Encoding, list[CornerChoice]]:
+    """Every corner's choice, in order (each window entered as the previous corner's chosen
+    flight left it, where that flight reached it); the run's encoding."""
+    choices = []
+    entry = None
+    for i in range(len(plan.transitions)):
+        choice, entry = choose_corner(plan, i, params, enc, airframe, entry)
+        choices.append(choice)
+    return Encoding(tuple(sp for c in choices for sp in c.spans), enc.lead_m,
+                    tuple(c.stretch for c in choices if c.stretch is not None)), choices
