@@ -44,6 +44,7 @@ from companion.planning.encoding import (
     Waypoint,
     encode,
     loiterable,
+    with_extra,
 )
 from companion.planning.transitions import Kind
 
@@ -51,6 +52,9 @@ from companion.planning.transitions import Kind
 ENTRY_M, EXIT_M = 100.0, 300.0
 #: pre-compensation: iterations flown after the first, and the share of the error moved
 ITERATIONS, GAIN = 4, 0.7
+#: pre-compensation reaches this far along the leg after the transition, through extra points
+#: this many point spacings apart (the swing out of a turn outlasts the arc)
+EXIT_COMP_M, EXTRA_SPACINGS = 200.0, 2.0
 #: pre-compensated points are kept only if they score at most this fraction of the points on
 #: the plan (a window is a local view; a small gain there is not worth moving the points)
 PRECOMP_KEEP = 0.75
@@ -114,9 +118,15 @@ class _Window:
     w2: Vec3
     planned_m: float
     handoff: Handoff | None
+    extra_s: tuple[float, ...]  #: extra points on the leg after (arc length), pre-compensated
+
+    @property
+    def comp_end_s_m(self) -> float:
+        """Where the pre-compensated stretch ends."""
+        return self.extra_s[-1] if self.extra_s else self.s_xf_m
 
 
-def _window(plan: Plan, i: int) -> _Window:
+def _window(plan: Plan, i: int, spacing_m: float) -> _Window:
     tr = plan.transitions[i]
     k0 = plan.first_pieces[i]
     k1 = k0 + len(tr.pieces)
@@ -133,28 +143,36 @@ def _window(plan: Plan, i: int) -> _Window:
     out.extend(tr.pieces)
     after = pieces[k1] if k1 < len(pieces) and isinstance(pieces[k1], Line) else None
     handoff = None
+    extra: list[float] = []
+    s_xf = s_x0 + tr.length_m
     if after is not None:
         exit_m = min(EXIT_M, after.length)
+        k = 1
+        while k * spacing_m <= min(EXIT_COMP_M, exit_m - spacing_m):
+            extra.append(s_xf + k * spacing_m)
+            k += 1
         out.append(Line(after.start, axpy(exit_m, after.start_tangent, after.start)))
         next_start_m = after.length - min(ENTRY_M, after.length)
         if i + 1 < len(plan.transitions) and next_start_m <= exit_m:
             handoff = Handoff(axpy(next_start_m, after.start_tangent, after.start),
                               after.start_tangent)
-    return _Window(out, s0, s_x0, s_x0 + tr.length_m, tr.corner.w2, tr.closest_m, handoff)
+    return _Window(out, s0, s_x0, s_xf, tr.corner.w2, tr.closest_m, handoff, tuple(extra))
 
 
 def _items(pieces: Sequence[Piece], s0: float, spans: Sequence[LoiterSpan],
-           enc: EncodingSettings, offsets: Sequence[float] | None = None
-           ) -> tuple[list[MissionItem], list[Waypoint]]:
+           enc: EncodingSettings, offsets: Sequence[float] | None = None,
+           extra_s: Sequence[float] = ()) -> tuple[list[MissionItem], list[Waypoint]]:
     """The window's items, and its densified points on the plan (arc lengths from the run's
-    path); ``offsets`` moves each densified point sideways (m, + left)."""
+    path), with extra points at ``extra_s``; ``offsets`` moves each densified point sideways
+    (m, + left)."""
     d = densify(pieces, enc.chord_m, max_chord_m=enc.max_chord_m)
-    points = [(p.point, s0 + p.s_m) for p in d.points]
+    path = Path(pieces)
+    points = with_extra([(p.point, s0 + p.s_m) for p in d.points], extra_s,
+                        lambda sm: path.point_at(sm - s0))
     entries = encode(points, spans, enc.lead_m,
                      lambda c: eas2tas(enc.home_amsl_m + c[2]), lambda sp: None)
     plain = [e for e in entries if isinstance(e, Waypoint) and e.acceptance_m is None]
     moved = dict(zip((id(e) for e in plain), offsets)) if offsets is not None else {}
-    path = Path(pieces)
     items: list[MissionItem] = []
     for e in entries:
         if isinstance(e, Loiter):
@@ -275,17 +293,20 @@ def _precompensated(w: _Window, params: ArduPlaneParams, enc: EncodingSettings,
     best: _Candidate | None = None
     for _ in range(ITERATIONS + 1):
         items, plain = _items(w.pieces, w.s0_m, (), enc,
-                              None if offsets is None else list(offsets))
+                              None if offsets is None else list(offsets),
+                              w.extra_s if offsets is not None else ())
         score, flight = _fly(w, items, params, airframe, entry)
         if offsets is None:
             out.append(_Candidate("points", score, handoff=flight.handoff))
+            items, plain = _items(w.pieces, w.s0_m, (), enc, None, w.extra_s)
         elif best is None or score < best.score - 1e-9:
             stretch = tuple((e.s_m, float(o)) for e, o in zip(plain, offsets)
-                            if w.s_x0_m - 1e-6 <= e.s_m <= w.s_xf_m + 1e-6)
+                            if w.s_x0_m - 1e-6 <= e.s_m <= w.comp_end_s_m + 1e-6)
             best = _Candidate("points, pre-compensated", score, (), stretch, flight.handoff)
         if not math.isfinite(score):
             break
-        inside = np.array([w.s_x0_m - 1e-6 <= e.s_m <= w.s_xf_m + 1e-6 for e in plain])
+        inside = np.array([w.s_x0_m - 1e-6 <= e.s_m <= w.comp_end_s_m + 1e-6
+                           for e in plain])
         step = -GAIN * _errors(flight.track, plain, path, w.s0_m) * inside
         offsets = step if offsets is None else offsets + step
     if best is not None and best.score <= PRECOMP_KEEP * out[0].score:
@@ -302,7 +323,7 @@ def choose_corner(plan: Plan, i: int, params: ArduPlaneParams, enc: EncodingSett
     tr = plan.transitions[i]
     if tr.kind in (Kind.LOOP, Kind.STRAIGHT):  # nothing to choose: not flown
         return CornerChoice((), None, (), "points"), None
-    w = _window(plan, i)
+    w = _window(plan, i, EXTRA_SPACINGS * (enc.max_chord_m or enc.acceptance_m or 40.0))
     candidates = _precompensated(w, params, enc, airframe, entry)
     for spans in _candidates(plan, i)[1:]:
         items, _ = _items(w.pieces, w.s0_m, spans, enc)

@@ -52,7 +52,15 @@ from companion.mission.problem import MAX_AIRSPEED_MPS
 from companion.planning.atmosphere import eas2tas
 from companion.planning.avoidance import BlockedLegError
 from companion.planning.combined import Plan, plan
-from companion.planning.encoding import Encoding, Entry, Loiter, LoiterSpan, Waypoint, encode
+from companion.planning.encoding import (
+    Encoding,
+    Entry,
+    Loiter,
+    LoiterSpan,
+    Waypoint,
+    encode,
+    with_extra,
+)
 from companion.planning.fences import Fence, fence_from_item
 from companion.planning.transitions import Kind
 from companion.planning.vehicle import PAPER, Flyable
@@ -607,7 +615,8 @@ def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifie
     they follow that entry and run when the vehicle passes waypoint k (or ends that loiter).
     """
     closest_s = [p.corner_s_m(i) for i in range(len(p.transitions))]
-    points = list(densifier(_split(p.path.pieces, closest_s), budget))[:-1]
+    points = with_extra(list(densifier(_split(p.path.pieces, closest_s), budget))[:-1],
+                        encoding.sample_s, p.path.point_at)
 
     def target_of(span: LoiterSpan) -> Vec3 | None:
         return next((r.points[k + 1] for k, c in enumerate(closest_s)

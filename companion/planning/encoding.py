@@ -109,6 +109,11 @@ class Encoding:
             return st[-1][1]
         return 0.0
 
+    @property
+    def sample_s(self) -> tuple[float, ...]:
+        """The arc lengths of every stretch's samples: where points are uploaded."""
+        return tuple(sm for st in self.stretches for sm, _ in st)
+
     def covers(self, s_m: float) -> bool:
         """``s_m`` lies in a pre-compensated stretch."""
         return any(st[0][0] - 1e-6 <= s_m <= st[-1][0] + 1e-6 for st in self.stretches)
@@ -157,6 +162,15 @@ def encode(points: Sequence[tuple[Vec3, float]], spans: Sequence[LoiterSpan],
             continue
         out.append(Waypoint(point, s))
     return out
+
+
+def with_extra(points: Sequence[tuple[Vec3, float]], extra_s: Sequence[float],
+               point_at: Callable[[float], Vec3]) -> list[tuple[Vec3, float]]:
+    """``points`` (point, arc length) with a point at each of ``extra_s`` that has none within
+    a millimetre, in order of arc length."""
+    have = [s for _, s in points]
+    add = [(point_at(s), s) for s in extra_s if all(abs(s - h) > 1e-3 for h in have)]
+    return sorted([*points, *add], key=lambda ps: ps[1])
 
 
 def _roll_in(out: list[Entry], span: LoiterSpan, lead_m: float) -> None:
