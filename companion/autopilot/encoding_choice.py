@@ -321,7 +321,7 @@ def choose_corner(plan: Plan, i: int, params: ArduPlaneParams, enc: EncodingSett
     corner's chosen flight handed over; None: steady on the leg); the best, and the state
     its flight hands to the next corner."""
     tr = plan.transitions[i]
-    if tr.kind in (Kind.LOOP, Kind.STRAIGHT):  # nothing to choose: not flown
+    if tr.kind is Kind.STRAIGHT:  # nothing to choose: not flown
         return CornerChoice((), None, (), "points"), None
     w = _window(plan, i, EXTRA_SPACINGS * (enc.max_chord_m or enc.acceptance_m or 40.0))
     candidates = _precompensated(w, params, enc, airframe, entry)
