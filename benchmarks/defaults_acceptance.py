@@ -74,8 +74,8 @@ def planned(mission: Mission, sensor_m: float, shape: str, encoding: str) -> Pla
 
 def table(shape: str, encoding: str) -> None:
     print(f"shape {shape}, encoding {encoding}, ArduPlane SITL plane defaults (NAVL1_PERIOD 15)")
-    print("| mission | corners |flown − planned| (m) | worst | RMS / max (m) | items | loiters / pre-compensated "
-          "| choice s |")
+    print("| mission | corners \\|flown − planned\\| (m) | worst | RMS / max (m) | items | "
+          "loiters / pre-compensated | choice s |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for name, mission, sensor in missions():
         t0 = time.perf_counter()
@@ -88,8 +88,8 @@ def table(shape: str, encoding: str) -> None:
         comp = sum(c["chosen"] == "points, pre-compensated" for c in enc.get("corners", []))
         print(f"| {name} | {', '.join(f'{e:.1f}' for e in errs)} | {max(errs):.1f} | "
               f"{f.crosstrack_rms_m:.1f} / {f.crosstrack_max_m:.0f} | "
-              f"{up.document['smoothed_items']} | {loiters} / {comp} | {enc.get('choice_s', 0.0):.2f} "
-              f"({time.perf_counter() - t0:.1f} s in all) |")
+              f"{up.document['smoothed_items']} | {loiters} / {comp} | "
+              f"{enc.get('choice_s', 0.0):.2f} ({time.perf_counter() - t0:.1f} s in all) |")
 
 
 def choice_bench() -> None:
@@ -101,7 +101,8 @@ def choice_bench() -> None:
     enc = up.document["encoding"]
     flown = sum(1 for c in enc["corners"] if c["scores"])
     print(f"50-corner mission: {len(enc['corners'])} corners, {flown} with candidates flown, "
-          f"choice {enc['choice_s']:.2f} s, planning + choice + forecast {total:.2f} s")
+          f"choice {enc['choice_s']:.2f} s ({enc['choice_cpu_s']:.2f} s of CPU), "
+          f"planning + choice + forecast {total:.2f} s")
 
 
 def main() -> None:

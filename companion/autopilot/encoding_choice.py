@@ -12,7 +12,8 @@ before it leaves the leg, or where the previous transition joined it if that is 
   ``ITERATIONS`` times; the best iteration (the first is the points on the plan) is the
   candidate. What is uploaded is chosen so that the modelled flight matches the plan;
 - each level arc that starts from a straight flown as a NAV_LOITER_TURNS
-  (:mod:`companion.planning.encoding`) — alone, and for a γ both arcs together.
+  (:mod:`companion.planning.encoding`) — alone, and for a γ both arcs together; flown only
+  where the points score worse than ``LOITER_TRY_M``.
 
 The score of a candidate is its cross-track RMS against the window's planned pieces plus the
 excess of its closest-approach error over ``CORNER_SLACK_M``, weighted ``CORNER_WEIGHT``; on a
@@ -58,6 +59,11 @@ EXIT_COMP_M, EXTRA_SPACINGS = 200.0, 2.0
 #: pre-compensated points are kept only if they score at most this fraction of the points on
 #: the plan (a window is a local view; a small gain there is not worth moving the points)
 PRECOMP_KEEP = 0.75
+#: the iterations stop once a score is this good (m)
+GOOD_ENOUGH_M = 1.0
+#: loiters are flown only where the points score worse than this (m): they have not beaten
+#: pre-compensated points in the acceptance missions, and each costs a flight
+LOITER_TRY_M = 3.0
 #: corner errors up to this are free; beyond it each metre costs CORNER_WEIGHT metres of RMS
 CORNER_SLACK_M, CORNER_WEIGHT = 2.0, 2.0
 #: the physics rate of the choice's flights (the prediction's)
@@ -303,7 +309,7 @@ def _precompensated(w: _Window, params: ArduPlaneParams, enc: EncodingSettings,
             stretch = tuple((e.s_m, float(o)) for e, o in zip(plain, offsets)
                             if w.s_x0_m - 1e-6 <= e.s_m <= w.comp_end_s_m + 1e-6)
             best = _Candidate("points, pre-compensated", score, (), stretch, flight.handoff)
-        if not math.isfinite(score):
+        if not math.isfinite(score) or (best is not None and best.score <= GOOD_ENOUGH_M):
             break
         inside = np.array([w.s_x0_m - 1e-6 <= e.s_m <= w.comp_end_s_m + 1e-6
                            for e in plain])
@@ -325,7 +331,8 @@ def choose_corner(plan: Plan, i: int, params: ArduPlaneParams, enc: EncodingSett
         return CornerChoice((), None, (), "points"), None
     w = _window(plan, i, EXTRA_SPACINGS * (enc.max_chord_m or enc.acceptance_m or 40.0))
     candidates = _precompensated(w, params, enc, airframe, entry)
-    for spans in _candidates(plan, i)[1:]:
+    tries = _candidates(plan, i)[1:] if min(c.score for c in candidates) > LOITER_TRY_M else []
+    for spans in tries:
         items, _ = _items(w.pieces, w.s0_m, spans, enc)
         score, flight = _fly(w, items, params, airframe, entry)
         candidates.append(_Candidate(f"loiter {len(spans)}", score, spans,

@@ -565,6 +565,27 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
     total_len = sum(p.length_m for p in plans) or 1.0
     by_start = {r.nav[1]: (r, p) for r, p in zip(runs, plans)}
 
+    encodings = {start: encoder(p) if encoder is not None else Encoding()
+                 for start, (_, p) in by_start.items()}
+    done = _emit(mission, home, densifier, by_start, encodings, spare, total_len,
+                 acceptance_radius_m, keep, absorbed)
+    if len(done[0]) > capacity and encoder is not None:
+        # the encoder's extra points do not fit: every arc densified on the plan does
+        done = _emit(mission, home, densifier, by_start, dict.fromkeys(by_start, Encoding()),
+                     spare, total_len, acceptance_radius_m, keep, absorbed)
+    items, seq_map, smoothed = done
+    if len(items) > capacity:
+        raise InputError(f"the smoothed mission needs {len(items)} items, more than the "
+                         f"capacity of {capacity}", field="--capacity")
+    return Smoothed(Mission(tuple(items), mission.mission_type), seq_map, tuple(smoothed), home,
+                    sharp)
+
+
+def _emit(mission: Mission, home: Home, densifier: Densifier,
+          by_start: dict[int, tuple[Run, Plan]], encodings: dict[int, Encoding], spare: int,
+          total_len: float, acceptance_radius_m: int, keep: Keep | None, absorbed: set[int]
+          ) -> tuple[list[MissionItem], dict[int, int], list[SmoothedRun]]:
+    """The smoothed mission's items, where every original item went, and the runs emitted."""
     out: list[MissionItem] = []
     seq_map: dict[int, int] = {}
     smoothed: list[SmoothedRun] = []
@@ -572,19 +593,15 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
         if item.seq in by_start:  # a run's new points go where its first waypoint was
             r, p = by_start[item.seq]
             budget = len(r.nav) - 1 + math.floor(spare * p.length_m / total_len)
-            encoding = encoder(p) if encoder is not None else Encoding()
             smoothed.append(_emit_run(r, p, mission, home, densifier, budget,
-                                      acceptance_radius_m, out, seq_map, keep, encoding))
+                                      acceptance_radius_m, out, seq_map, keep,
+                                      encodings[item.seq]))
         if item.seq in absorbed:
             continue
         seq_map[item.seq] = len(out)
         out.append(item)
     items = [_retarget(it, seq_map) for it in Mission.of(out, mission.mission_type).items]
-    if len(items) > capacity:
-        raise InputError(f"the smoothed mission needs {len(items)} items, more than the "
-                         f"capacity of {capacity}", field="--capacity")
-    return Smoothed(Mission(tuple(items), mission.mission_type), seq_map, tuple(smoothed), home,
-                    sharp)
+    return items, seq_map, smoothed
 
 
 def _retarget(item: MissionItem, seq_map: dict[int, int]) -> MissionItem:

@@ -195,11 +195,13 @@ class EncodingChooser:
         self.settings = settings
         self.choices: list[CornerChoice] = []
         self.seconds = 0.0
+        self.cpu_seconds = 0.0
 
     def __call__(self, plan: Plan) -> Encoding:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         encoding, choices = choose(plan, self.params, self.settings)
         self.seconds += time.perf_counter() - t0
+        self.cpu_seconds += time.process_time() - c0
         self.choices.extend(choices)
         return encoding
 
@@ -207,7 +209,7 @@ class EncodingChooser:
         """What ``sync --json`` says of the choice: per corner (in mission order) what was
         kept and each candidate's score (window cross-track RMS plus the corner penalty, m;
         none for a corner with nothing to choose); the time it took."""
-        return {"choice_s": round(self.seconds, 3),
+        return {"choice_s": round(self.seconds, 3), "choice_cpu_s": round(self.cpu_seconds, 3),
                 "roll_in_lead_m": round(self.settings.lead_m, 2),
                 "corners": [{"chosen": c.chosen, "loitered_arcs": len(c.spans),
                              "scores": {name: round(sc, 3) if math.isfinite(sc) else None
