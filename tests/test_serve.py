@@ -427,7 +427,7 @@ def test_a_mission_changed_while_armed_waits_for_the_policy(tmp_path: Path, poli
                 sim.vehicle.armed = False
             else:
                 sim.vehicle.mode = 12  # LOITER, still armed
-            await _until(lambda: service.decisions["smoothed"] == 1, 15.0)
+            await _until(lambda: service.decisions["smoothed"] == 1, 60.0)
             assert len(sim.vehicle.mission.stored()) > len(demo_mission())
             stop.set()
             await asyncio.wait_for(task, 3.0)
@@ -542,14 +542,15 @@ def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
             async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
                 await gcs.wait_vehicle(10.0)
                 assert (await gcs.run(Upload(demo_mission()))).ok
-            await _until(lambda: service.decisions["smoothed"] == 1, 15.0)
+            # planning flies each corner's candidates in the models: seconds on a busy machine
+            await _until(lambda: service.decisions["smoothed"] == 1, 60.0)
             first = sim.vehicle.mission.stored()
             service.reload(config)  # the same settings: ours stays
             await _until(lambda: service.check_reasons["reload"] == 1 and
                          service.last_check.get("result") not in (None, "running"), 10.0)
             assert service.decisions["smoothed"] == 1
             service.reload(replace(config, sensor_range_m=10.0))
-            await _until(lambda: service.decisions["smoothed"] == 2, 15.0)
+            await _until(lambda: service.decisions["smoothed"] == 2, 60.0)
             second = sim.vehicle.mission.stored()
             assert second != first and len(second) > len(demo_mission())
             stop.set()

@@ -16,6 +16,7 @@ in each file):
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import json
 import math
@@ -368,8 +369,9 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
     current = MissionSet(original, fence.mission if fence.ok and fence.mission else
                          MissionSet().fence)
-    planned = plan_upload(current, settings, params, resolved, options, dialect,
-                          vehicle.is_ardupilot)
+    # seconds of flying the models: in a thread, so that the daemon's loop keeps its link
+    planned = await asyncio.to_thread(plan_upload, current, settings, params, resolved,
+                                      options, dialect, vehicle.is_ardupilot)
     smoothed, result, doc = planned.smoothed, planned.result, planned.document
     summary = [*notes, *planned.summary]
     if dry_run or not result.runs:
