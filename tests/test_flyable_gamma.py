@@ -97,3 +97,33 @@ def test_a_planned_mission_flies_necked_gammas_where_the_paper_has_gammas() -> N
         assert a.closest_m == pytest.approx(b.closest_m)
         if a.kind in (Kind.GAMMA1, Kind.GAMMA2):
             assert len(a.pieces) == 3
+
+
+def test_plan_transition_shape_flyable_keeps_every_closest_approach(capsys) -> None:
+    """``plan --transition-shape flyable``: every transition passes its waypoint at the
+    distance its kind promises (measured on its own pieces), equal to the paper's where the
+    kinds agree (a flyable γ's longer lead-out can leave the next corner too short a leg for
+    its γ: then the paper's rules give that corner a loop, through the waypoint)."""
+    import json
+
+    from companion.cli import main
+    from companion.geometry.pieces import piece_from_dict
+
+    docs = {}
+    for shape in ("paper", "flyable"):
+        assert main(["plan", "missions/paper-table4-d40.yaml", "--json",
+                     "--transition-shape", shape]) == 0
+        docs[shape] = json.loads(capsys.readouterr().out)
+    paper, flyable = docs["paper"], docs["flyable"]
+    necks = 0
+    for a, b in zip(paper["transitions"], flyable["transitions"]):
+        pieces = [piece_from_dict(p) for p in b["pieces"]]
+        w2 = tuple(b["w2"])
+        assert min(p.closest(w2).distance for p in pieces) == pytest.approx(b["closest_m"],
+                                                                           abs=1e-6)
+        if a["kind"] == b["kind"]:
+            assert a["closest_m"] == pytest.approx(b["closest_m"], abs=1e-6)
+        if b["kind"] == "loop":
+            assert b["closest_m"] == pytest.approx(0.0, abs=1e-6)
+        necks += [p["type"] for p in b["pieces"]] == ["arc", "line", "arc"]
+    assert necks >= 2

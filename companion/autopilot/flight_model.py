@@ -16,9 +16,11 @@ deterministic.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from companion.planning.atmosphere import G_MPS2, eas2tas
+from companion.planning.vehicle import PAPER, Flyable
 
 
 def _positive(name: str, value: float) -> None:
@@ -164,3 +166,15 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         roll_rate_rad_s=roll_rate,
         turn_deficit_mps2=deficit,
     )
+
+
+def flyable_for(shape: str, values: Mapping[str, float]) -> Flyable:
+    """What a plan of ``shape`` is made for: for "flyable", RLL2SRV_TCONST and RLL2SRV_RMAX
+    from ``values`` (the vehicle's, ArduPlane's firmware defaults, named, where they did not
+    answer) and the calibrated airframe's turn efficiency (:class:`Airframe`: the SITL
+    plane keeps 0.60 of the coordinated turn in long turns; the only airframe the simulator
+    knows); :data:`PAPER` for "paper" or an autopilot without those parameters."""
+    if shape == "paper" or "RLL2SRV_TCONST" not in values:
+        return PAPER
+    return Flyable(float(values["RLL2SRV_TCONST"]), float(values.get("RLL2SRV_RMAX", 0.0)),
+                   Airframe().turn_efficiency)

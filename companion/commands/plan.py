@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path as FilePath
 from typing import TYPE_CHECKING
 
@@ -31,7 +32,7 @@ from companion.mission.problem import (
 )
 from companion.planning.combined import forced, plan, select
 from companion.planning.transitions import Kind
-from companion.planning.vehicle import Vehicle
+from companion.planning.vehicle import PAPER, Flyable, Vehicle
 
 if TYPE_CHECKING:
     from companion.pipeline import SmoothingSettings
@@ -52,6 +53,10 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="dγ target in metres (default: the file's sensor_range)")
     p.add_argument("--transition", choices=TRANSITIONS, default="auto",
                    help="force one kind at every corner (default auto: the combined algorithm)")
+    p.add_argument("--transition-shape", choices=("paper", "flyable"), default="paper",
+                   help="paper (default): algorithm.md's γ; flyable: a straight between a γ's "
+                        "arcs for the bank to reverse (ArduPlane's default RLL2SRV_TCONST "
+                        "0.5 s) and arcs the calibrated airframe can sustain, as sync plans")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--plot", metavar="FILE.png", help="write a 3D plot of the plan")
     p.add_argument("-o", "--output", metavar="OUT",
@@ -137,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
     if _is_mission_file(args.mission):
         return _run_mission(args)
     problem = load_problem(args.mission)
+    problem = replace(problem, vehicle=_flyable(args).vehicle(
+        problem.vehicle.airspeed_mps, problem.vehicle.max_load_factor))
     sensor = _sensor_range(args, problem.sensor_range_m)
     env = _environment(problem.obstacles, args)
     avoidance = None
@@ -198,6 +205,17 @@ def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: fl
     write_file(smoothed, out)
 
 
+def _flyable(args: argparse.Namespace) -> Flyable:
+    """``--transition-shape`` for a file planned without a vehicle: ArduPlane's firmware roll
+    defaults (``parameters.ARDUPLANE_DEFAULTS``), as ``sync`` assumes when they do not answer."""
+    if args.transition_shape == "paper":
+        return PAPER
+    from companion.autopilot.flight_model import flyable_for
+    from companion.autopilot.parameters import ARDUPLANE_DEFAULTS
+
+    return flyable_for(args.transition_shape, ARDUPLANE_DEFAULTS)
+
+
 def _settings(args: argparse.Namespace, sensor: float, env: Environment | None,
               airspeed: float, eta: float) -> SmoothingSettings:
     from companion.pipeline import SmoothingSettings
@@ -205,7 +223,7 @@ def _settings(args: argparse.Namespace, sensor: float, env: Environment | None,
     return SmoothingSettings(sensor, airspeed, eta, chord_tolerance_m=args.chord,
                              capacity=args.capacity, acceptance_radius_m=args.acceptance_radius,
                              environment=env, nu=args.nu,
-                             epsilon_m=args.epsilon)
+                             epsilon_m=args.epsilon, flyable=_flyable(args))
 
 
 def _run_mission(args: argparse.Namespace) -> int:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from companion.errors import InfeasibleError, InputError
 from companion.geometry.pieces import Line, Path, Piece
@@ -74,7 +74,18 @@ def _short_leg_d_gamma(lead_m: float, corner: Corner, sensor_range_m: float) -> 
 
 
 def select(corner: Corner, sensor_range_m: float) -> Transition | None:
-    """Steps 7(a)–(d) of Sec. 3.4.1 for one corner; None if nothing is feasible."""
+    """Steps 7(a)–(d) of Sec. 3.4.1 for one corner; None if nothing is feasible. The choice is
+    the paper's (made on the corner without a neck or a sustained-turn radius); a γ is then
+    built flyable where the corner is (:func:`~companion.planning.transitions.gamma1`)."""
+    paper = replace(corner, neck_m=0.0, sustained_turn_fraction=1.0)
+    tr = _select_paper(paper, sensor_range_m)
+    if tr is None or tr.kind not in (Kind.GAMMA1, Kind.GAMMA2) or paper == corner:
+        return tr
+    assert tr.d_gamma_m is not None
+    return (gamma1 if tr.kind is Kind.GAMMA1 else gamma2)(corner, tr.d_gamma_m)
+
+
+def _select_paper(corner: Corner, sensor_range_m: float) -> Transition | None:
     if corner.collinear:
         return straight(corner)
     if corner.reversal:

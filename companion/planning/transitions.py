@@ -310,6 +310,18 @@ def _gamma1_pieces(corner: Corner, q1: Vec3, q2: Vec3, u: Vec3, d_gamma_m: float
 
 
 def _gamma(corner: Corner, d_gamma_m: float, kind: Kind) -> Transition | None:
+    """The γ of ``kind`` passing ``d_gamma_m`` from w2. A flyable corner tries, in order, the
+    arcs at the sustained-turn radius, then at the corner's own radius, each with its neck and
+    then without, and keeps the first that exists and fits the legs (else the paper's γ,
+    which the caller checks): the flyable γ never turns a corner the paper's γ flies into
+    another kind."""
+    tr = _gamma_shaped(corner, d_gamma_m, kind)
+    if (tr is None or not tr.fits()) and corner.sustained_turn_fraction != 1.0:
+        return _gamma(replace(corner, sustained_turn_fraction=1.0), d_gamma_m, kind)
+    return tr
+
+
+def _gamma_shaped(corner: Corner, d_gamma_m: float, kind: Kind) -> Transition | None:
     legs = corner.gamma_legs(d_gamma_m)
     if legs is None:
         return None
@@ -330,7 +342,7 @@ def _gamma(corner: Corner, d_gamma_m: float, kind: Kind) -> Transition | None:
         lead_out = dot(sub(pieces[-1].end, corner.w2), corner.q2)
     tr = Transition(kind, corner, pieces, lead_in, lead_out, r, d_gamma_m, d_gamma_m)
     if len(pieces) == 3 and not tr.fits():  # the neck makes it too long for the legs here
-        return _gamma(replace(corner, neck_m=0.0), d_gamma_m, kind)
+        return _gamma_shaped(replace(corner, neck_m=0.0), d_gamma_m, kind)
     return tr
 
 

@@ -26,7 +26,7 @@ from enum import Enum
 from pathlib import Path
 
 from companion.autopilot.encoding_choice import CornerChoice, EncodingSettings, choose
-from companion.autopilot.flight_model import Airframe
+from companion.autopilot.flight_model import flyable_for
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
 from companion.autopilot.parameters import (
@@ -161,19 +161,6 @@ def plan_settings(options: SyncOptions, params: dict) -> dict:
             **{f"param {k}": v for k, v in params.items()}}
 
 
-def flyable_for(shape: str, resolved: ResolvedParameters) -> Flyable:
-    """What a plan of ``shape`` is made for: for "flyable", the vehicle's RLL2SRV_TCONST and
-    RLL2SRV_RMAX (ArduPlane's firmware defaults, named, where they did not answer) and the
-    calibrated airframe's turn efficiency (``flight_model.Airframe``: the SITL plane keeps
-    0.60 of the coordinated turn in long turns; the only airframe the simulator knows);
-    :data:`PAPER` for "paper" or an autopilot without those parameters."""
-    values = resolved.values
-    if shape == "paper" or "RLL2SRV_TCONST" not in values:
-        return PAPER
-    return Flyable(float(values["RLL2SRV_TCONST"]), float(values.get("RLL2SRV_RMAX", 0.0)),
-                   Airframe().turn_efficiency)
-
-
 def roll_in_lead_m(vehicle: Vehicle, flyable: Flyable) -> float:
     """How far before a loitered arc the roll-in starts: a quarter of the γ neck (the bank
     reversal's time at the airspeed), the roll from level to the turn's bank centred on the
@@ -298,7 +285,7 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                        if is_ardupilot and len(original) else 0.0)
     guidance = derive(settings, altitude_amsl_m)
     vehicle_model = planning_vehicle(guidance)
-    flyable = flyable_for(options.transition_shape, resolved)
+    flyable = flyable_for(options.transition_shape, resolved.values)
     chooser = (EncodingChooser(resolved, EncodingSettings(
         guidance.acceptance_m, options.chord_m, guidance.point_spacing_m,
         roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m))
