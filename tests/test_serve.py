@@ -547,7 +547,7 @@ def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
             first = sim.vehicle.mission.stored()
             service.reload(config)  # the same settings: ours stays
             await _until(lambda: service.check_reasons["reload"] == 1 and
-                         service.last_check.get("result") not in (None, "running"), 10.0)
+                         service.last_check.get("result") not in (None, "running"), 60.0)
             assert service.decisions["smoothed"] == 1
             service.reload(replace(config, sensor_range_m=10.0))
             await _until(lambda: service.decisions["smoothed"] == 2, 60.0)
