@@ -30,8 +30,16 @@ SPEEDUP = 25.0
 
 
 def free_udp_port() -> int:
-    """A UDP port free now (for a peer that cannot be given port 0: the real SITL's)."""
+    """A UDP port free now, for a peer that is not given port 0 (the real SITL's, the hostile
+    vehicle's): another process may take it before the peer binds it."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def free_tcp_port() -> int:
+    """The same for TCP."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
