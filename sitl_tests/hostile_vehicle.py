@@ -52,7 +52,8 @@ BEHAVIOURS = {
     "stall": "the first upload: after half its items, no more requests (heartbeat goes on)",
     "vanish": "the first upload: after half its items, silent for good, heartbeat too",
     "tcp-close": "the first upload: closes the TCP connection after 4 items and exits",
-    "flood": "from the first request on: ~40,000 telemetry messages/s and garbage bytes",
+    "flood": "from the first request on: 400 telemetry messages packed in 10 datagrams and "
+             "1.1 kB of garbage every 20 ms (~20,000 messages/s)",
     "wrong-seq": "downloads: answers the request for item k with item k + 1",
     "wrong-list": "downloads: items carry mission_type 1 (fence)",
     "garbled": "downloads: item 2 has latitude 200 deg",
@@ -269,8 +270,7 @@ class HostileVehicle:
         while self.alive:
             self.tick()
             try:
-                readable, _, _ = select.select([self.conn.fd], [], [], 0.0 if self.flooding
-                                               else 0.02)
+                readable, _, _ = select.select([self.conn.fd], [], [], 0.02)
             except (OSError, ValueError):
                 readable = []
             while readable and self.alive:
