@@ -13,9 +13,10 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/au
   uses (:data:`DEFAULT_PARAMS`; float32 values, unknown names ignored as ArduPilot does);
 - COMMAND_LONG: arm/disarm (400; refused until home is set, disarm refused in flight),
   DO_SET_MODE (176), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL (511), REQUEST_MESSAGE
-  (512) for HOME_POSITION and AUTOPILOT_VERSION; the SET_MODE message;
+  (512) for HOME_POSITION and AUTOPILOT_VERSION, PREFLIGHT_REBOOT_SHUTDOWN (246, param1 1:
+  reboot, refused armed; silent :data:`REBOOT_DOWN_S`); the SET_MODE message;
 - flight: arming in AUTO launches the aircraft from home at cruise airspeed facing the first
-  waypoint (a hand launch), NAV_TAKEOFF climbs straight ahead until within 2 m of its altitude,
+  waypoint (a hand launch), NAV_TAKEOFF climbs straight ahead until above its altitude,
   NAV_WAYPOINT / NAV_LOITER_TURNS / DO_CHANGE_SPEED / DO_JUMP are flown by
   :class:`~companion.autopilot.mission_runner.AutoFlight`; the end of the mission (or any other NAV
   command) switches to RTL: home at ``ALT_HOLD_RTL``, then a loiter of ``WP_LOITER_RAD``;
@@ -48,7 +49,7 @@ from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import AutoFlight, Jump, NavWaypoint
 from companion.autopilot.mission_runner import MissionItem as FlightItem
 from companion.autopilot.parameters import SITL_PLANE
-from companion.autopilot.predict import flight_items, launch, place_takeoffs, takeoff_done
+from companion.autopilot.predict import flight_items, launch, place_takeoffs
 from companion.autopilot.storage import Refusal, ardupilot_stored_list
 from companion.errors import InputError, LinkError
 from companion.link import codec
@@ -100,6 +101,7 @@ _MSG_IDS = {"GLOBAL_POSITION_INT": 33, "ATTITUDE": 30, "VFR_HUD": 74, "HOME_POSI
             "AUTOPILOT_VERSION": 148, "MISSION_CURRENT": 42}
 MAV_RESULT_ACCEPTED, MAV_RESULT_TEMPORARILY_REJECTED, MAV_RESULT_DENIED = 0, 1, 2
 MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 3, 4
+REBOOT_DOWN_S = 2.0  #: how long a commanded reboot keeps the vehicle silent (simulated s)
 
 
 
@@ -291,6 +293,10 @@ class SimVehicle:
             self.due_s[name] = self.now_s + (0.0 if math.isfinite(self.intervals_s[name])
                                              else math.inf)
             self._ack(cmd, MAV_RESULT_ACCEPTED, sender)
+        elif cmd == 246 and int(m.param1) == 1:  # MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
+            self._ack(cmd, MAV_RESULT_FAILED if self.armed else MAV_RESULT_ACCEPTED, sender)
+            if not self.armed:
+                self.reboot(REBOOT_DOWN_S)
         elif cmd in (512, 520):  # MAV_CMD_REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES
             wanted = 148 if cmd == 520 else int(m.param1)
             if wanted == 242:
@@ -390,7 +396,7 @@ class SimVehicle:
 
     def _place_takeoffs(self, items: list[FlightItem], takeoffs: dict[int, float],
                         state: AircraftState) -> list[FlightItem]:
-        return place_takeoffs(items, takeoffs, state, self.flight_params())
+        return place_takeoffs(items, takeoffs, state)
 
     def _start_auto(self, state: AircraftState, items: list[FlightItem],
                     takeoffs: dict[int, float], first: int) -> bool:
@@ -458,12 +464,6 @@ class SimVehicle:
         assert f is not None
         if self.mode != Mode.AUTO:
             return
-        done = takeoff_done(f, self.takeoffs)
-        if done is not None:
-            self.send(self._enc.mission_item_reached_encode(done))
-            self.takeoffs = {k: v for k, v in self.takeoffs.items() if k != done}
-            if not f.set_current(f.current + 1):
-                f.completed = True
         while self.reached_sent < len(f.reached):
             r = f.reached[self.reached_sent]
             self.reached_sent += 1
@@ -780,6 +780,15 @@ class VehicleServer:
         conn = self._conns[index]
         sock = getattr(conn, "listen", None) or conn.port
         return int(sock.getsockname()[1])
+
+    def bound_url(self, index: int = 0) -> str:
+        """URL ``index`` as served: a ``udpin:``/``tcpin:`` port 0 replaced by its port."""
+        url = self.urls[index]
+        kind, _, rest = url.partition(":")
+        host, _, port = rest.rpartition(":")
+        if kind in ("udpin", "tcpin") and port == "0":
+            return f"{kind}:{host}:{self.local_port(index)}"
+        return url
 
     @contextlib.asynccontextmanager
     async def running(self) -> AsyncIterator[VehicleServer]:
