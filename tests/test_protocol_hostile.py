@@ -141,19 +141,14 @@ def test_a_slow_link_measured_before_the_transfer_gets_a_longer_deadline() -> No
 
 
 def test_the_deadline_is_fixed_by_the_count_not_moved_by_later_answers() -> None:
-    """A download whose items trickle in just inside the item timeout: the deadline is set from
-    the count once (10 s + 30 × 2 s) and answers do not move it."""
-    stored = mission(300)
-    out, t, _ = drive(Transfer(Download(), rtt_s=0.0),
-                      lambda m, now: [(0.24, Count(300))] if isinstance(m, RequestList) else
-                      [(0.24 * 10, Item(stored.items[m.seq]))] if isinstance(m, ItemRequest)
-                      else [])
-    # each item takes 2.4 s: our 0.25 s timer re-sends the request 9 times and … gives up first
-    assert out.result is Result.TIMEOUT
-    peer = downloads(stored)
-    slow = lambda m, now: [(d * 20, x) for d, x in peer(m, now)]  # noqa: E731  0.2 s per answer
+    """A 300-item download whose items come 0.2 s after each request (inside the 0.25 s item
+    timeout, so no timer fires): the deadline is set from the count once (10 s + 300 × 0.1 s
+    here) and no answer moves it."""
+    peer = downloads(mission(300))
+    slow = lambda m, now: [(d * 20, x) for d, x in peer(m, now)]  # noqa: E731
     out, t, _ = drive(Transfer(Download(), Timeouts(per_item_s=0.1)), slow)
     assert out.result is Result.DEADLINE and t == pytest.approx(10.0 + 300 * 0.1)
+    assert out.detail.startswith("not finished within its 40 s deadline")
 
 
 def test_an_answer_with_the_wrong_seq_is_the_vehicles_fault_and_named() -> None:
