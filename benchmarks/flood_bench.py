@@ -124,16 +124,15 @@ def main() -> None:
     if args.unbounded:
         reader.MESSAGES_PER_WAKE = 10**9
         reader.Reader._next = lambda self: self.conn.recv_msg()  # type: ignore[method-assign]
-    import socket
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
     with tempfile.TemporaryDirectory() as tmp:
         vehicle = subprocess.Popen(
             [sys.executable, "-m", "sitl_tests.hostile_vehicle", "flood",
-             f"udpin:127.0.0.1:{port}", str(Path(tmp) / "state.json")], cwd=REPO,
-            stdout=subprocess.DEVNULL, env={**os.environ, "PYTHONPATH": str(REPO)})
+             "udpin:127.0.0.1:0", str(Path(tmp) / "state.json")], cwd=REPO,
+            stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
         sampler.vehicle = vehicle
+        assert vehicle.stdout is not None
+        port = int(vehicle.stdout.readline().split()[1])  # "ready PORT"
+        threading.Thread(target=vehicle.stdout.read, daemon=True).start()  # never blocks it
         try:
             r = asyncio.run(bench(port, args.downloads))
         finally:

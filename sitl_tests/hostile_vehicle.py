@@ -9,7 +9,8 @@ writes, home as item 0) with the demo mission stored at boot, and misbehaves as
 :data:`BEHAVIOURS` says. It writes what it stores to STATEFILE (JSON: per item its wire fields)
 whenever its mission changes and when it stops (SIGTERM), with a log of what it did: the
 scenarios compare the vehicle's own list with the missions, not what companion says.
-It prints ``ready`` once it listens.
+It prints ``ready PORT`` once it listens (give port 0 in URL: the system picks a free one, and
+no other process can take it first).
 """
 
 from __future__ import annotations
@@ -266,7 +267,8 @@ class HostileVehicle:
     def serve(self) -> None:
         signal.signal(signal.SIGTERM, lambda *_: setattr(self, "alive", False))
         self.save()
-        print("ready", flush=True)
+        sock = getattr(self.conn, "listen", None) or self.conn.port
+        print(f"ready {sock.getsockname()[1]}", flush=True)
         while self.alive:
             self.tick()
             try:

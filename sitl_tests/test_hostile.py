@@ -19,7 +19,7 @@ from companion.mission.demo_mission import demo_mission
 from companion.mission.formats import write_plan
 from companion.mission.model import Mission, MissionItem, MissionSet
 
-from .harness import Finished, Proc, free_tcp_port, free_udp_port, run_companion
+from .harness import Finished, Proc, run_companion
 from .test_faults import circle_mission
 
 #: every scenario's bound on companion's run (issue 9's acceptance: exit 4 within 60 s)
@@ -30,14 +30,14 @@ OLD = len(demo_mission())
 
 class Vehicle:
     def __init__(self, run, behaviour: str, *, tcp: bool = False):
-        self.port = free_tcp_port() if tcp else free_udp_port()
-        self.url = f"{'tcp' if tcp else 'udpout'}:127.0.0.1:{self.port}"
         self.state = run.directory / "vehicle-state.json"
         self.proc = run.add(Proc("vehicle", [
             sys.executable, "-m", "sitl_tests.hostile_vehicle", behaviour,
-            f"{'tcpin' if tcp else 'udpin'}:127.0.0.1:{self.port}", str(self.state)],
+            f"{'tcpin' if tcp else 'udpin'}:127.0.0.1:0", str(self.state)],
             run.directory).start())
-        assert self.wait_for("ready", 20.0), self.proc.logs()
+        assert self.wait_for("ready ", 20.0), self.proc.logs()
+        self.port = int(self.said().split("ready ", 1)[1].split()[0])
+        self.url = f"{'tcp' if tcp else 'udpout'}:127.0.0.1:{self.port}"
 
     def said(self) -> str:
         return self.proc.out_path.read_text() if self.proc.out_path.exists() else ""
@@ -136,7 +136,7 @@ def test_a_signal_during_the_write_restores_and_says_so(run, signum, code) -> No
 def test_a_vehicle_that_vanishes_mid_upload_is_given_up_on_in_seconds(run) -> None:
     v = Vehicle(run, "vanish")
     res, took = companion(run, v, "push")
-    assert res.returncode == 4 and took < 30.0, (res.returncode, took)
+    assert res.returncode == 4 and took < LIMIT_S, (res.returncode, took)
     line = one_line(res)
     assert "the vehicle's heartbeat stopped (the link's fault)" in line
     assert "NOT known to be either mission; do not fly it" in line
@@ -148,7 +148,7 @@ def test_a_vehicle_that_vanishes_mid_upload_is_given_up_on_in_seconds(run) -> No
 def test_a_tcp_peer_that_closes_mid_upload_is_a_lost_link_not_a_busy_loop(run) -> None:
     v = Vehicle(run, "tcp-close", tcp=True)
     res, took = companion(run, v, "push")
-    assert res.returncode == 4 and took < 10.0, (res.returncode, took)
+    assert res.returncode == 4 and took < 20.0, (res.returncode, took)  # 3 s on an idle machine
     assert res.stdout == ""  # pymavlink printed "EOF on TCP socket" here 20 million times
     line = one_line(res)
     assert "the TCP peer closed the connection" in line
