@@ -9,7 +9,8 @@ writes, home as item 0) with the demo mission stored at boot, and misbehaves as
 :data:`BEHAVIOURS` says. It writes what it stores to STATEFILE (JSON: per item its wire fields)
 whenever its mission changes and when it stops (SIGTERM), with a log of what it did: the
 scenarios compare the vehicle's own list with the missions, not what companion says.
-It prints ``ready`` once it listens.
+It prints ``ready PORT`` once it listens (give port 0 in URL: the system picks a free one, and
+no other process can take it first).
 """
 
 from __future__ import annotations
@@ -52,7 +53,8 @@ BEHAVIOURS = {
     "stall": "the first upload: after half its items, no more requests (heartbeat goes on)",
     "vanish": "the first upload: after half its items, silent for good, heartbeat too",
     "tcp-close": "the first upload: closes the TCP connection after 4 items and exits",
-    "flood": "from the first request on: ~40,000 telemetry messages/s and garbage bytes",
+    "flood": "from the first request on: 400 telemetry messages packed in 10 datagrams and "
+             "1.1 kB of garbage every 20 ms (~20,000 messages/s)",
     "wrong-seq": "downloads: answers the request for item k with item k + 1",
     "wrong-list": "downloads: items carry mission_type 1 (fence)",
     "garbled": "downloads: item 2 has latitude 200 deg",
@@ -265,12 +267,12 @@ class HostileVehicle:
     def serve(self) -> None:
         signal.signal(signal.SIGTERM, lambda *_: setattr(self, "alive", False))
         self.save()
-        print("ready", flush=True)
+        sock = getattr(self.conn, "listen", None) or self.conn.port
+        print(f"ready {sock.getsockname()[1]}", flush=True)
         while self.alive:
             self.tick()
             try:
-                readable, _, _ = select.select([self.conn.fd], [], [], 0.0 if self.flooding
-                                               else 0.02)
+                readable, _, _ = select.select([self.conn.fd], [], [], 0.02)
             except (OSError, ValueError):
                 readable = []
             while readable and self.alive:
