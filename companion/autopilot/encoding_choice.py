@@ -61,6 +61,8 @@ EXIT_COMP_M, EXTRA_SPACINGS = 200.0, 2.0
 PRECOMP_KEEP = 0.75
 #: the iterations stop once a score is this good (m)
 GOOD_ENOUGH_M = 1.0
+#: corners whose leg in is shorter than this (m) are flown in one window with the corner before
+GROUP_LEG_M = 100.0
 #: loiters are flown only where the points score worse than this (m): they have not beaten
 #: pre-compensated points in the acceptance missions, and each costs a flight
 LOITER_TRY_M = 3.0
@@ -113,16 +115,15 @@ def _candidates(plan: Plan, i: int) -> list[tuple[LoiterSpan, ...]]:
 
 @dataclass(frozen=True, slots=True)
 class _Window:
-    """Corner i's window: its planned pieces (from ``s0_m`` along the run's path), the
-    transition's stretch (``s_x0_m`` to ``s_xf_m``), the waypoint and its planned closest
+    """Corners i..j's window: its planned pieces (from ``s0_m`` along the run's path), the
+    transitions' stretch (``s_x0_m`` to ``s_xf_m``), each waypoint with its planned closest
     approach, and where the next corner's window starts if this window's flight reaches it."""
 
     pieces: list[Piece]
     s0_m: float
     s_x0_m: float
     s_xf_m: float
-    w2: Vec3
-    planned_m: float
+    corners: tuple[tuple[Vec3, float], ...]
     handoff: Handoff | None
     extra_s: tuple[float, ...]  #: extra points on the leg after (arc length), pre-compensated
 
@@ -132,10 +133,25 @@ class _Window:
         return self.extra_s[-1] if self.extra_s else self.s_xf_m
 
 
-def _window(plan: Plan, i: int, spacing_m: float) -> _Window:
-    tr = plan.transitions[i]
+def _group_end(plan: Plan, i: int) -> int:
+    """The last corner flown in one window with corner i: the corners after it whose leg in
+    is shorter than ``GROUP_LEG_M`` (their turns run into each other)."""
+    j = i
+    pieces = plan.path.pieces
+    while j + 1 < len(plan.transitions):
+        k = plan.first_pieces[j] + len(plan.transitions[j].pieces)
+        gap = pieces[k].length if k < plan.first_pieces[j + 1] else 0.0
+        if gap >= GROUP_LEG_M or plan.transitions[j + 1].kind is Kind.STRAIGHT:
+            break
+        j += 1
+    return j
+
+
+def _window(plan: Plan, i: int, j: int, spacing_m: float) -> _Window:
+    transitions = plan.transitions[i:j + 1]
+    tr = plan.transitions[j]
     k0 = plan.first_pieces[i]
-    k1 = k0 + len(tr.pieces)
+    k1 = plan.first_pieces[j] + len(tr.pieces)
     pieces = plan.path.pieces
     s_x0 = plan.path.piece_start_s(k0)
     before = pieces[k0 - 1] if k0 > 0 and isinstance(pieces[k0 - 1], Line) else None
@@ -146,11 +162,11 @@ def _window(plan: Plan, i: int, spacing_m: float) -> _Window:
         start = axpy(-back, before.end_tangent, before.end)
         out.append(Line(start, before.end))
         s0 = s_x0 - back
-    out.extend(tr.pieces)
+    out.extend(pieces[k0:k1])
     after = pieces[k1] if k1 < len(pieces) and isinstance(pieces[k1], Line) else None
     handoff = None
     extra: list[float] = []
-    s_xf = s_x0 + tr.length_m
+    s_xf = plan.path.piece_start_s(k1) if k1 < len(pieces) else plan.path.length
     if after is not None:
         exit_m = min(EXIT_M, after.length)
         k = 1
@@ -159,10 +175,11 @@ def _window(plan: Plan, i: int, spacing_m: float) -> _Window:
             k += 1
         out.append(Line(after.start, axpy(exit_m, after.start_tangent, after.start)))
         next_start_m = after.length - min(ENTRY_M, after.length)
-        if i + 1 < len(plan.transitions) and next_start_m <= exit_m:
+        if j + 1 < len(plan.transitions) and next_start_m <= exit_m:
             handoff = Handoff(axpy(next_start_m, after.start_tangent, after.start),
                               after.start_tangent)
-    return _Window(out, s0, s_x0, s_xf, tr.corner.w2, tr.closest_m, handoff, tuple(extra))
+    return _Window(out, s0, s_x0, s_xf, tuple((t.corner.w2, t.closest_m) for t in transitions),
+                   handoff, tuple(extra))
 
 
 def _items(pieces: Sequence[Piece], s0: float, spans: Sequence[LoiterSpan],
@@ -248,13 +265,13 @@ def fly_window(pieces: Sequence[Piece], items: Sequence[MissionItem], params: Ar
     return WindowFlight(track, crossed)
 
 
-def _score(track: Sequence[Vec3], pieces: Sequence[Piece], w2: Vec3, planned_m: float
-           ) -> float:
+def _score(track: Sequence[Vec3], pieces: Sequence[Piece],
+           corners: Sequence[tuple[Vec3, float]]) -> float:
     if dist(track[-1], pieces[-1].end) > 3.0 * ENTRY_M:
         return math.inf  # it never came back to the leg
     xt = crosstrack_m(track, pieces)
     rms = float(math.sqrt(float((xt * xt).mean())))
-    err = abs(closest_approach_m(track, w2) - planned_m)
+    err = max(abs(closest_approach_m(track, w2) - planned_m) for w2, planned_m in corners)
     return rms + CORNER_WEIGHT * max(0.0, err - CORNER_SLACK_M)
 
 
@@ -284,7 +301,7 @@ class _Candidate:
 def _fly(w: _Window, items: Sequence[MissionItem], params: ArduPlaneParams,
          airframe: Airframe | None, entry: AircraftState | None) -> tuple[float, WindowFlight]:
     flight = fly_window(w.pieces, items, params, airframe, entry, w.handoff)
-    return _score(flight.track, w.pieces, w.w2, w.planned_m), flight
+    return _score(flight.track, w.pieces, w.corners), flight
 
 
 def _precompensated(w: _Window, params: ArduPlaneParams, enc: EncodingSettings,
@@ -320,18 +337,20 @@ def _precompensated(w: _Window, params: ArduPlaneParams, enc: EncodingSettings,
     return out
 
 
-def choose_corner(plan: Plan, i: int, params: ArduPlaneParams, enc: EncodingSettings,
-                  airframe: Airframe | None = None, entry: AircraftState | None = None
-                  ) -> tuple[CornerChoice, AircraftState | None]:
-    """Fly corner i's candidates over its window, from ``entry`` (the state the previous
-    corner's chosen flight handed over; None: steady on the leg); the best, and the state
-    its flight hands to the next corner."""
+def choose_group(plan: Plan, i: int, j: int, params: ArduPlaneParams, enc: EncodingSettings,
+                 airframe: Airframe | None = None, entry: AircraftState | None = None
+                 ) -> tuple[CornerChoice, AircraftState | None]:
+    """Fly the candidates of corners i..j (one corner, or corners whose turns run into each
+    other: :func:`_group_end`) over their window, from ``entry`` (the state the previous
+    window's chosen flight handed over; None: steady on the leg); the best, and the state
+    its flight hands to the next window. Loiters are tried for a single corner only."""
     tr = plan.transitions[i]
-    if tr.kind is Kind.STRAIGHT:  # nothing to choose: not flown
+    if i == j and tr.kind is Kind.STRAIGHT:  # nothing to choose: not flown
         return CornerChoice((), None, (), "points"), None
-    w = _window(plan, i, EXTRA_SPACINGS * (enc.max_chord_m or enc.acceptance_m or 40.0))
+    w = _window(plan, i, j, EXTRA_SPACINGS * (enc.max_chord_m or enc.acceptance_m or 40.0))
     candidates = _precompensated(w, params, enc, airframe, entry)
-    tries = _candidates(plan, i)[1:] if min(c.score for c in candidates) > LOITER_TRY_M else []
+    worst = min(c.score for c in candidates)
+    tries = _candidates(plan, i)[1:] if i == j and worst > LOITER_TRY_M else []
     for spans in tries:
         items, _ = _items(w.pieces, w.s0_m, spans, enc)
         score, flight = _fly(w, items, params, airframe, entry)
@@ -347,12 +366,18 @@ def choose_corner(plan: Plan, i: int, params: ArduPlaneParams, enc: EncodingSett
 
 def choose(plan: Plan, params: ArduPlaneParams, enc: EncodingSettings,
            airframe: Airframe | None = None) -> tuple[Encoding, list[CornerChoice]]:
-    """Every corner's choice, in order (each window entered as the previous corner's chosen
-    flight left it, where that flight reached it); the run's encoding."""
-    choices = []
+    """Every corner's choice, in order (each window entered as the previous window's chosen
+    flight left it, where that flight reached it); the run's encoding. The corners of a group
+    (:func:`_group_end`) share one choice, reported at the first and named at the others."""
+    choices: list[CornerChoice] = []
     entry = None
-    for i in range(len(plan.transitions)):
-        choice, entry = choose_corner(plan, i, params, enc, airframe, entry)
+    i = 0
+    while i < len(plan.transitions):
+        j = _group_end(plan, i)
+        choice, entry = choose_group(plan, i, j, params, enc, airframe, entry)
         choices.append(choice)
+        choices.extend(CornerChoice((), None, (), f"with corner {i + 1}")
+                       for _ in range(i + 1, j + 1))
+        i = j + 1
     return Encoding(tuple(sp for c in choices for sp in c.spans), enc.lead_m,
                     tuple(c.stretch for c in choices if c.stretch is not None)), choices
