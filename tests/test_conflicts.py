@@ -145,3 +145,18 @@ def test_uncertainty_grows_with_age():
     assert t.sigma_at(4.0) == 10.0
     assert t.sigma_at(9.0) == 20.0
     assert t.position_at(6.0) == (0.0, 0.0, 0.0)
+
+
+def test_picture_smooths_a_straight_line_and_starts_afresh_after_a_manoeuvre():
+    pic = TrafficPicture(smoothing_s=20.0)
+    for k in range(10):  # straight east at 20 m/s, velocity reports alternately ±0.4 off
+        pic.update(Track("A", float(k), (20.0 * k, 0.0, 100.0), (20.0 + 0.4 * (-1) ** k, 0.0,
+                                                                  0.0)))
+    (trk,) = pic.current(9.0)
+    assert abs(trk.velocity_mps[0] - 20.0) < 0.1  # the ten reports averaged
+    assert trk.position_sigma_m < 30.0 / 3.0  # and their errors shrunk
+    # a hard turn to the north: nothing of the straight line is kept
+    pic.update(Track("A", 10.0, (200.0, 30.0, 100.0), (0.0, 20.0, 0.0)))
+    (trk,) = pic.current(10.0)
+    assert trk.velocity_mps == (0.0, 20.0, 0.0)
+    assert trk.position_m == (200.0, 30.0, 100.0)

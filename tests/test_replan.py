@@ -120,7 +120,7 @@ def test_a_stale_track_or_own_echo_never_replans():
 def test_the_original_comes_back_when_the_intruder_goes_away_before_the_changed_corner():
     s0 = 300.0
     trk = _crossing(BASE, s0, 40.0)
-    rp = Replanner(BASE, volume=VOL)
+    rp = Replanner(BASE, volume=VOL, act_within_s=45.0)  # acts on this first report
     first = rp.step(0.0, s0, V, [trk])
     assert first is not None and first.kind == "replan"
     assert rp.flying is not BASE
@@ -129,3 +129,42 @@ def test_the_original_comes_back_when_the_intruder_goes_away_before_the_changed_
     assert back is not None and back.kind == "revert"
     assert rp.flying is BASE
     assert [d.kind for d in rp.decisions] == ["replan", "revert"]
+
+
+def _head_on(pl, s0_m, t_meet_s, speed_mps=30.0, ident="HEAD0N"):
+    """An intruder flying down own ship's leg towards it, meeting it at ``t_meet_s``."""
+    p = pl.path.point_at(s0_m + V * t_meet_s)
+    tx, ty, _ = pl.path.tangent_at(s0_m + V * t_meet_s)
+    start = (p[0] + tx * speed_mps * t_meet_s, p[1] + ty * speed_mps * t_meet_s, p[2])
+    return Track(ident, 0.0, start, (-tx * speed_mps, -ty * speed_mps, 0.0),
+                 position_sigma_m=10.0, velocity_sigma_mps=0.5, vertical_sigma_m=5.0)
+
+
+def test_a_head_on_intruder_on_a_long_leg_is_resolved_by_a_leg_offset_with_the_waypoint_kept():
+    from companion.planning.replan import LegOffset
+
+    s0 = 2300.0  # on the 1.8 km leg to w3: no corner within the horizon
+    trk = _head_on(BASE, s0, 24.0)
+    assert _oracle_min_separation(BASE, s0, trk, 60.0) < 1.0
+    r = resolve(BASE, s0, V, [trk], 0.0, volume=VOL)
+    assert isinstance(r, Resolution)
+    assert isinstance(r.change, LegOffset) and not r.change.unseen
+    assert _oracle_min_separation(r.plan, s0, trk, 60.0) >= 1.0
+    # the mission's own waypoints are all still flown to, in order, and seen
+    assert all(w in r.plan.waypoints for w in BASE.waypoints)
+    assert _sees_every_waypoint(r.plan)
+    # the flown path up to the offset's start is the original's
+    for s in (s0, s0 + 40.0):
+        assert math.dist(r.plan.path.point_at(s), BASE.path.point_at(s)) < 1e-6
+
+
+def test_after_a_fallback_the_mission_resumes_once_the_traffic_is_clear():
+    s0 = BASE.path.length - 400.0
+    trk = _crossing(BASE, s0, 10.0)
+    rp = Replanner(BASE, volume=VOL)
+    first = rp.step(0.0, s0, V, [trk])
+    assert first is not None and first.kind == "fallback"
+    assert rp.step(1.0, s0, V, [trk]) is None  # commanded once
+    back = rp.step(2.0, s0, V, [])
+    assert back is not None and back.kind == "resume" and back.plan is BASE
+    assert "resumed" in back.describe()

@@ -18,8 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.planning.avoidance import Environment
 from companion.planning.combined import Plan
 from companion.planning.conflicts import DEFAULT_VOLUME, ProtectedVolume, TimedPath
+from companion.planning.fences import GroundFloor
 from companion.planning.replan import Replanner
 from companion.planning.traffic import Track, TrafficPicture
 
@@ -151,12 +153,39 @@ def _report(rng: random.Random, intr: Intruder, t: float) -> Track:
                  climb_sigma_mps=REPORT_SIGMA_CLIMB_MPS)
 
 
-def _true_separation(pl: Plan, s_m: float, speed: float, intr: Intruder, t0: float,
-                     t1: float, vol: ProtectedVolume) -> float:
-    """The least true normalised separation while own ship flies ``pl`` from ``s_m`` at t0
-    until t1 (fine steps: the campaign's measurement, not a decision)."""
-    t = np.arange(t0, t1, 0.02)
-    own = TimedPath(pl.path, s_m, speed).positions(t - t0)
+#: the fallback's loiter radius (ArduPlane's WP_LOITER_RAD default), metres
+LOITER_RADIUS_M = 60.0
+
+
+@dataclass(frozen=True, slots=True)
+class Loiter:
+    """Own ship circling clockwise (ArduPlane's default direction) at ``speed_mps`` about the
+    point one radius to the right of where the fallback found it, from ``t0_s``."""
+
+    centre: tuple[float, float, float]
+    phase0_rad: float
+    t0_s: float
+    speed_mps: float
+
+    @classmethod
+    def entered(cls, plan: Plan, s_m: float, t_s: float, speed_mps: float) -> Loiter:
+        p = plan.path.point_at(s_m)
+        tx, ty, _ = plan.path.tangent_at(s_m)
+        n = math.hypot(tx, ty) or 1.0
+        c = (p[0] + LOITER_RADIUS_M * ty / n, p[1] - LOITER_RADIUS_M * tx / n, p[2])
+        return cls(c, math.atan2(p[1] - c[1], p[0] - c[0]), t_s, speed_mps)
+
+    def positions(self, t_s: np.ndarray) -> np.ndarray:
+        phi = self.phase0_rad - (t_s - self.t0_s) * self.speed_mps / LOITER_RADIUS_M
+        c = self.centre
+        return np.stack([c[0] + LOITER_RADIUS_M * np.cos(phi),
+                         c[1] + LOITER_RADIUS_M * np.sin(phi), np.full_like(phi, c[2])], -1)
+
+
+def _true_separation(own: np.ndarray, t: np.ndarray, intr: Intruder,
+                     vol: ProtectedVolume) -> float:
+    """The least true normalised separation of own ship at ``own`` (positions at times ``t``)
+    from ``intr`` (fine steps: the campaign's measurement, not a decision)."""
     d = own - intr.at(t)
     g = np.maximum(np.hypot(d[:, 0], d[:, 1]) / vol.horizontal_m,
                    np.abs(d[:, 2]) / vol.vertical_m)
@@ -165,23 +194,32 @@ def _true_separation(pl: Plan, s_m: float, speed: float, intr: Intruder, t0: flo
 
 def fly(base: Plan, enc: Encounter, replanner: bool,
         volume: ProtectedVolume = DEFAULT_VOLUME) -> Outcome:
-    """Fly ``enc`` from t = 0 for its duration, with or without the replanner."""
+    """Fly ``enc`` from t = 0 for its duration, with or without the replanner. A fallback is
+    flown as a loiter (:class:`Loiter`) until the replanner resumes the mission, from the
+    point where own ship left it."""
     rng = random.Random(enc.seed * 7919 + 1)
-    rp = Replanner(base, volume=volume) if replanner else None
+    floor = Environment(fences=[GroundFloor(min(0.0, *(w[2] for w in base.waypoints)))])
+    rp = Replanner(base, volume=volume, env=floor) if replanner else None
     picture = TrafficPicture()
     flying, s, t = base, enc.s0_m, 0.0
+    loiter: Loiter | None = None
     worst = math.inf
     while t < enc.duration_s and s < base.path.length:
         for intr in enc.intruders:
             picture.update(_report(rng, intr, t))
         if rp is not None:
             d = rp.step(t, s, enc.speed_mps, picture.current(t))
-            if d is not None and d.plan is not None:
-                flying = d.plan
+            if d is not None and d.kind == "fallback":
+                loiter = Loiter.entered(flying, s, t, enc.speed_mps)
+            elif d is not None:
+                flying, loiter = d.plan, None
+        steps = np.arange(t, t + 1.0, 0.02)
+        own = (loiter.positions(steps) if loiter is not None
+               else TimedPath(flying.path, s, enc.speed_mps).positions(steps - t))
         for intr in enc.intruders:
-            worst = min(worst, _true_separation(flying, s, enc.speed_mps, intr, t, t + 1.0,
-                                                volume))
-        s += enc.speed_mps
+            worst = min(worst, _true_separation(own, steps, intr, volume))
+        if loiter is None:
+            s += enc.speed_mps
         t += 1.0
     replans = sum(d.kind == "replan" for d in rp.decisions) if rp else 0
     fallbacks = sum(d.kind == "fallback" for d in rp.decisions) if rp else 0

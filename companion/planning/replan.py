@@ -39,12 +39,22 @@ from companion.planning.transitions import Corner, Transition
 #: a corner whose transition starts closer ahead than this is not changed (own ship may
 #: already be turning into it by the time the rewrite lands), metres
 MIN_LEAD_M = 50.0
-#: a vertical offset climbs or descends at most this gradient (rise over run)
+#: a leg offset climbs or descends at most this gradient (rise over run)
 MAX_GRADIENT = 0.2
-#: a vertical offset holds until own ship is this long past the predicted closest approach, s
+#: a leg offset sidesteps at most this slope (sideways over run: 45°)
+MAX_LATERAL_SLOPE = 1.0
+#: a leg offset leaves the leg's line this far ahead of own ship (the turn into it begins
+#: before, at least :data:`MIN_LEAD_M` ahead), metres
+OFFSET_LEAD_M = 2.0 * MIN_LEAD_M
+#: a leg offset after a turn leaves the next straight this far after the turn ends, metres
+OFFSET_ROOM_M = 100.0
+#: a resolution is checked over this many horizons (plus the time it adds): a detour that
+#: only moves the meeting beyond the horizon resolves nothing
+CHECK_HORIZONS = 1.5
+#: a leg offset holds until own ship is this long past the predicted closest approach, s
 OFFSET_HOLD_S = 10.0
 #: see :attr:`Replanner.act_within_s`
-DEFAULT_ACT_WITHIN_S = 40.0
+DEFAULT_ACT_WITHIN_S = 25.0
 #: a resolution keeps at least this much more than the protected volume (normalised
 #: separation ≥ 1 + margin), so that the next, noisier reports do not put it back in conflict
 RESOLUTION_MARGIN = 0.15
@@ -69,19 +79,25 @@ class CornerChange:
 
 
 @dataclass(frozen=True, slots=True)
-class VerticalOffset:
-    """The leg into waypoint ``waypoint`` climbs (``dz_m`` > 0) or descends from ``start``,
-    holds the offset to ``end`` and comes back to the leg's own height at the waypoint."""
+class LegOffset:
+    """The leg into waypoint ``waypoint`` leaves its line at ``start``, sidesteps by
+    ``lateral_m`` (left of the leg's direction > 0) or climbs by ``dz_m`` (> 0) or descends,
+    holds the offset to ``end`` and comes back to the leg at the waypoint."""
 
     waypoint: int
     start: Vec3
     end: Vec3
+    lateral_m: float
     dz_m: float
     #: waypoints now passed at the offset, out of sensor range (used only when nothing else is)
     unseen: tuple[int, ...] = ()
 
     def describe(self) -> str:
-        through = f", w{self.waypoint} passed {abs(self.dz_m):.0f} m off" if self.unseen else ""
+        size = abs(self.lateral_m) + abs(self.dz_m)
+        through = f", w{self.waypoint} passed {size:.0f} m off" if self.unseen else ""
+        if self.lateral_m:
+            side = "left" if self.lateral_m > 0 else "right"
+            return f"leg to w{self.waypoint} {abs(self.lateral_m):.0f} m {side}{through}"
         return f"leg to w{self.waypoint} {self.dz_m:+.0f} m{through}"
 
 
@@ -91,7 +107,7 @@ class Resolution:
     adds, what it resolved."""
 
     plan: Plan
-    change: CornerChange | VerticalOffset
+    change: CornerChange | LegOffset
     start_m: float
     added_time_s: float
     conflicts: tuple[Prediction, ...]  #: the predictions on the old plan that it resolves
@@ -159,20 +175,29 @@ def _corner_changes(base: Plan, s0_m: float, reach_m: float, nu: int,
                 yield CornerChange(k + 1, old, tr), start_m, candidate
 
 
-def _vertical_offsets(base: Plan, s0_m: float, speed_mps: float,
-                      conflicts: Sequence[Prediction], volume: ProtectedVolume,
-                      env: Environment | None):
-    """(change, start arc length, plan) for climbs and descents on the straight stretch own
-    ship is on: from ``MIN_LEAD_M`` ahead at :data:`MAX_GRADIENT` to the offset, held until
+#: the sidesteps and climbs a leg offset tries, as multiples of the protected volume's radius
+#: and half-height
+LATERAL_SCALES = (1.4, 2.2, 3.2)
+VERTICAL_SCALES = (1.6, 2.4)
+
+
+def _leg_offsets(base: Plan, s0_m: float, speed_mps: float,
+                 conflicts: Sequence[Prediction], volume: ProtectedVolume,
+                 env: Environment | None):
+    """(change, start arc length, plan) for sidesteps and for climbs and descents on the
+    straight stretch own ship is on: from ``OFFSET_LEAD_M`` ahead, out at
+    :data:`MAX_LATERAL_SLOPE` or :data:`MAX_GRADIENT` to the offset, held until
     :data:`OFFSET_HOLD_S` past the earliest predicted closest approach, then back to the
-    leg's waypoint at its own height (three points inserted ahead of it)."""
-    s_p = s0_m + MIN_LEAD_M
+    leg's waypoint (three points inserted ahead of it; where the way back is too short, the
+    waypoint is passed at the offset and the next leg flies back)."""
+    s_p = s0_m + OFFSET_LEAD_M
     j, _ = base.path.locate(s_p)
     while not isinstance(base.path.pieces[j], Line):  # mid-turn: from the next straight on
         j += 1
         if j == len(base.path.pieces):
             return
-        s_p = max(s_p, base.path.piece_start_s(j))
+        # room for the turn into the offset after the turn own ship is in
+        s_p = max(s_p, base.path.piece_start_s(j) + OFFSET_ROOM_M)
     piece = base.path.pieces[j]
     end_of_line = base.path.piece_start_s(j) + piece.length
     t_min = min(p.time_of_min_s for p in conflicts)
@@ -182,21 +207,28 @@ def _vertical_offsets(base: Plan, s0_m: float, speed_mps: float,
     p, q, w = base.path.point_at(s_p), base.path.point_at(s_q), base.waypoints[m]
     run_out = math.hypot(w[0] - q[0], w[1] - q[1])
     after = base.waypoints[m + 1] if m + 1 < len(base.waypoints) else None
-    for scale in (1.6, 2.4):
-        dz = volume.vertical_m * scale
-        s_r = s_p + dz / MAX_GRADIENT
+    tx, ty, _ = piece.direction
+    norm = math.hypot(tx, ty)
+    if norm < 1e-9:
+        return
+    left = (-ty / norm, tx / norm, 0.0)
+    offsets = [(volume.horizontal_m * k, 0.0) for k in LATERAL_SCALES] + [
+        (0.0, volume.vertical_m * k) for k in VERTICAL_SCALES]
+    for size_lat, size_z in offsets:
+        slope = MAX_LATERAL_SLOPE if size_lat else MAX_GRADIENT
+        size = size_lat + size_z
+        s_r = s_p + size / slope
         if s_r >= s_q:
             continue
         r = base.path.point_at(s_r)
         for sign in (1.0, -1.0):
-            r_off = (r[0], r[1], r[2] + sign * dz)
-            q_off = (q[0], q[1], q[2] + sign * dz)
-            w_off = (w[0], w[1], w[2] + sign * dz)
-            if dz / max(run_out, 1e-9) <= MAX_GRADIENT:
-                # back at the waypoint's own height: it is still seen
+            off = (left[0] * size_lat * sign, left[1] * size_lat * sign, size_z * sign)
+            r_off, q_off, w_off = (tuple(a + b for a, b in zip(pt, off)) for pt in (r, q, w))
+            if size / max(run_out, 1e-9) <= slope:
+                # back on the leg at the waypoint: it is still seen
                 inserted, kept, unseen = [p, r_off, q_off], [w], ()
-            elif after is not None and dz / max(math.hypot(after[0] - w[0], after[1] - w[1]),
-                                                1e-9) <= MAX_GRADIENT:
+            elif after is not None and size / max(math.hypot(after[0] - w[0],
+                                                             after[1] - w[1]), 1e-9) <= slope:
                 # no room before the waypoint: pass it at the offset, back on the next leg
                 inserted, kept, unseen = [p, r_off, w_off], [], (m,)
             else:
@@ -204,14 +236,18 @@ def _vertical_offsets(base: Plan, s0_m: float, speed_mps: float,
             legs = [Line(a, b) for a, b in zip(inserted, [*inserted[1:], *kept[:1]])]
             if env and env.first_conflict(legs) is not None:
                 continue
-            waypoints = [*base.waypoints[:m], *inserted, *kept,
-                         *base.waypoints[m + (0 if kept else 1):]]
+            waypoints = [*base.waypoints[:m], *inserted, *kept, *base.waypoints[m + 1:]]
             vehicles = list(base.vehicles)
             extra = len(waypoints) - len(base.waypoints)
             vehicles[m - 1:m - 1] = [base.vehicles[min(m - 1, len(base.vehicles) - 1)]] * extra
             candidate = _replanned(base, waypoints, vehicles, m - 1, None, env)
-            if candidate is not None:
-                yield VerticalOffset(m, p, inserted[-1], sign * dz, unseen), s_p, candidate
+            if candidate is None:
+                continue
+            # where the new path leaves the old: the turn into the offset begins before p
+            start_m = candidate.path.piece_start_s(candidate.first_pieces[m - 1])
+            if start_m >= s0_m + MIN_LEAD_M:
+                yield (LegOffset(m, p, inserted[-1], sign * size_lat, sign * size_z, unseen),
+                       start_m, candidate)
 
 
 def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
@@ -233,7 +269,7 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
     tried = 0
     candidates = itertools.chain(
         _corner_changes(base, s0_m, reach_m, nu, env),
-        _vertical_offsets(base, s0_m, speed_mps, conflicts, volume, env))
+        _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env))
     best_key = (math.inf, math.inf)
     for change, start_m, candidate in candidates:
         tried += 1
@@ -242,7 +278,8 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
         key = (len(getattr(change, "unseen", ())), added_s)
         if key >= best_key:
             continue
-        preds = predict(candidate.path, s0_m, speed_mps, tracks, now_s, volume, horizon_s)
+        preds = predict(candidate.path, s0_m, speed_mps, tracks, now_s, volume,
+                        CHECK_HORIZONS * horizon_s + max(0.0, added_s))
         if any(p.min_separation < 1.0 + RESOLUTION_MARGIN for p in preds):
             continue
         best = Resolution(candidate, change, start_m, added_s, conflicts)
@@ -257,7 +294,7 @@ class Decision:
     """What the replanner decided at ``time_s``: fly ``plan`` (``kind`` says why)."""
 
     time_s: float
-    kind: str  #: "replan", "revert", "fallback"
+    kind: str  #: "replan", "revert", "fallback", "resume" (the mission after a fallback)
     plan: Plan | None
     detail: Resolution | Fallback | None
     tracks: frozenset[str]
@@ -271,6 +308,8 @@ class Decision:
         if isinstance(self.detail, Fallback):
             ids = ", ".join(sorted(self.tracks))
             return f"traffic {ids}: no conflict-free transition ahead; {self.detail.action.value}"
+        if self.kind == "resume":
+            return "traffic clear; mission resumed"
         return "traffic clear; original plan restored"
 
 
@@ -307,17 +346,19 @@ class Replanner:
         if self.encounter:
             ahead = s_m < self.change_start_m  # the plans agree up to the changed corner
             if not (self.encounter & live) or self._passed(now_s, s_m, speed_mps, tracks):
+                resume = self.fell_back
                 self.encounter = frozenset()
                 self.change_start_m = math.inf
                 self.fell_back = False
-                if self.flying is self.original:
+                kind = "resume" if resume else None
+                if self.flying is not self.original:
+                    if ahead:
+                        self.flying, kind = self.original, "revert"
+                    else:  # the change is flown already: it is the plan from here on
+                        self.original = self.flying
+                if kind is None:
                     return None
-                if not ahead:  # the change is flown already: it is the plan from here on
-                    self.original = self.flying
-                    return None
-                self.flying = self.original
-                return self._decide(Decision(now_s, "revert", self.original, None,
-                                             frozenset()))
+                return self._decide(Decision(now_s, kind, self.flying, None, frozenset()))
             # same encounter: keep the replanned path unless it is no longer conflict-free; a
             # fallback already commanded is not repeated
             if self.fell_back or not _conflicts(self.flying, s_m, speed_mps, tracks, now_s,

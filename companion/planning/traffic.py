@@ -72,8 +72,16 @@ class Track:
         return self.vertical_sigma_m + self.climb_sigma_mps * max(0.0, t_s - self.time_s)
 
 
-#: reports of the last this many seconds are combined into a track, seconds
-DEFAULT_SMOOTHING_S = 5.0
+#: reports of the last this many seconds are combined into a track, seconds (a manoeuvre
+#: starts the track afresh, :data:`MANOEUVRE_SIGMAS`)
+DEFAULT_SMOOTHING_S = 20.0
+#: a report this many standard deviations off the track's prediction (position or velocity,
+#: horizontal or vertical) is a manoeuvre: the reports before it no longer describe the
+#: intruder's straight line and are dropped
+MANOEUVRE_SIGMAS = 4.0
+#: floors under the standard deviations of that test (reports that claim no error at all)
+_MIN_SIGMA_M = 0.5
+_MIN_SIGMA_MPS = 0.05
 
 
 def _combined(reports: list[Track]) -> Track:
@@ -94,6 +102,23 @@ def _combined(reports: list[Track]) -> Track:
                  climb_sigma_mps=last.climb_sigma_mps * k)
 
 
+def manoeuvred(track: Track, report: Track) -> bool:
+    """Is ``report`` more than :data:`MANOEUVRE_SIGMAS` standard deviations (its own error and
+    the track's prediction error together) off ``track``'s straight line?"""
+    t = report.time_s
+    p, q = track.position_at(t), report.position_m
+    v, w = track.velocity_mps, report.velocity_mps
+    tests = (
+        (math.hypot(p[0] - q[0], p[1] - q[1]), track.sigma_at(t), report.position_sigma_m,
+         _MIN_SIGMA_M),
+        (abs(p[2] - q[2]), track.vertical_sigma_at(t), report.vertical_sigma_m, _MIN_SIGMA_M),
+        (math.hypot(v[0] - w[0], v[1] - w[1]), track.velocity_sigma_mps,
+         report.velocity_sigma_mps, _MIN_SIGMA_MPS),
+        (abs(v[2] - w[2]), track.climb_sigma_mps, report.climb_sigma_mps, _MIN_SIGMA_MPS),
+    )
+    return any(d > MANOEUVRE_SIGMAS * max(math.hypot(a, b), floor) for d, a, b, floor in tests)
+
+
 @dataclass(slots=True)
 class TrafficPicture:
     """The live tracks, one per intruder.
@@ -102,7 +127,7 @@ class TrafficPicture:
     reports under them are ignored. A track with no report for ``stale_after_s`` is dropped.
     Reports older than the latest one held (out of order) are ignored. The reports of the last
     ``smoothing_s`` seconds are combined into the track (:func:`_combined`); 0 keeps only the
-    latest report.
+    latest report. A report that does not fit the track (:func:`manoeuvred`) starts it afresh.
     """
 
     stale_after_s: float = DEFAULT_STALE_AFTER_S
@@ -125,6 +150,8 @@ class TrafficPicture:
         held = self._reports.setdefault(report.ident, [])
         if held and held[-1].time_s >= report.time_s:
             return False
+        if held and manoeuvred(_combined(held), report):
+            held.clear()
         held.append(report)
         while held[0].time_s < report.time_s - self.smoothing_s:
             held.pop(0)
