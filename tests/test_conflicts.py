@@ -9,7 +9,13 @@ from hypothesis import strategies as st
 
 from companion.errors import InputError
 from companion.geometry.pieces import Arc, Line, Path
-from companion.planning.conflicts import REFINE_BELOW, ProtectedVolume, TimedPath, predict
+from companion.planning.conflicts import (
+    PAD_SIGMAS,
+    REFINE_BELOW,
+    ProtectedVolume,
+    TimedPath,
+    predict,
+)
 from companion.planning.traffic import Track, TrafficPicture
 
 VOL = ProtectedVolume(150.0, 50.0)
@@ -24,11 +30,12 @@ def test_head_on_on_a_line_conflicts_when_the_closing_distance_reaches_the_volum
     path = Path([Line((0.0, 0.0, 100.0), (5000.0, 0.0, 100.0))])
     trk = _track((3000.0, 0.0, 100.0), (-30.0, 0.0, 0.0), sp=20.0, sv=2.0)
     (p,) = predict(path, 0.0, 20.0, [trk], now_s=0.0, volume=VOL, horizon_s=120.0)
-    # 3000 − 50 t − (20 + 2 t) = 150  →  t = 2830 / 52
-    assert p.time_to_conflict_s == pytest.approx(2830.0 / 52.0, abs=0.02)
+    # 3000 − 50 t − k (20 + 2 t) = 150, k = PAD_SIGMAS  →  t = (2850 − 20 k) / (50 + 2 k)
+    assert p.time_to_conflict_s == pytest.approx(
+        (2850.0 - 20.0 * PAD_SIGMAS) / (50.0 + 2.0 * PAD_SIGMAS), abs=0.02)
     # co-altitude: the vertical term is 0 while the horizontal one is below it near the meeting
     assert p.min_separation == pytest.approx(0.0, abs=1e-9)
-    assert 2830.0 / 52.0 < p.time_of_min_s < 3170.0 / 48.0
+    assert p.time_to_conflict_s < p.time_of_min_s < 3170.0 / 48.0
 
 
 def test_vertical_separation_alone_keeps_a_crossing_clear():
@@ -59,7 +66,7 @@ def test_intruder_at_the_circle_centre_is_at_a_constant_distance():
     (p,) = predict(Path([arc]), 0.0, 20.0, [_track((0.0, 0.0, 100.0), (0.0, 0.0, 0.0), sp=10.0)],
                    0.0, VOL, 30.0)
     assert p.time_to_conflict_s is None
-    assert p.min_separation == pytest.approx((200.0 - 10.0) / 150.0, abs=1e-6)
+    assert p.min_separation == pytest.approx((200.0 - PAD_SIGMAS * 10.0) / 150.0, abs=1e-6)
 
 
 def _brute(path, s0, v, trk, horizon, step=2e-3):
@@ -68,10 +75,10 @@ def _brute(path, s0, v, trk, horizon, step=2e-3):
     pos = own.positions(t)
     q = np.array(trk.position_m) + np.outer(t - trk.time_s, trk.velocity_mps)
     d = pos - q
-    h = np.hypot(d[:, 0], d[:, 1]) - (trk.position_sigma_m + trk.velocity_sigma_mps
-                                      * np.maximum(0.0, t - trk.time_s))
-    z = np.abs(d[:, 2]) - (trk.vertical_sigma_m + trk.climb_sigma_mps
-                           * np.maximum(0.0, t - trk.time_s))
+    age = np.maximum(0.0, t - trk.time_s)
+    h = np.hypot(d[:, 0], d[:, 1]) - PAD_SIGMAS * (trk.position_sigma_m
+                                                   + trk.velocity_sigma_mps * age)
+    z = np.abs(d[:, 2]) - PAD_SIGMAS * (trk.vertical_sigma_m + trk.climb_sigma_mps * age)
     g = np.maximum(h / VOL.horizontal_m, z / VOL.vertical_m)
     inside = np.nonzero(g < 1.0)[0]
     return g.min(), (t[inside[0]] if inside.size else None)

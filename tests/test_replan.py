@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from companion.planning.combined import plan
-from companion.planning.conflicts import ProtectedVolume
+from companion.planning.conflicts import PAD_SIGMAS, ProtectedVolume
 from companion.planning.replan import Fallback, Replanner, Resolution, resolve
 from companion.planning.traffic import Track
 from companion.planning.vehicle import Vehicle
@@ -34,8 +34,8 @@ def _oracle_min_separation(pl, s0_m, track, horizon_s, step_s=0.01):
     for t in np.arange(0.0, horizon_s + step_s / 2, step_s):
         p = pl.path.point_at(s0_m + V * t)
         q = track.position_at(t)
-        h = math.hypot(p[0] - q[0], p[1] - q[1]) - track.sigma_at(t)
-        z = abs(p[2] - q[2]) - track.vertical_sigma_at(t)
+        h = math.hypot(p[0] - q[0], p[1] - q[1]) - PAD_SIGMAS * track.sigma_at(t)
+        z = abs(p[2] - q[2]) - PAD_SIGMAS * track.vertical_sigma_at(t)
         g = max(h / VOL.horizontal_m, z / VOL.vertical_m)
         best = min(best, g)
     return best
@@ -120,7 +120,7 @@ def test_a_stale_track_or_own_echo_never_replans():
 def test_the_original_comes_back_when_the_intruder_goes_away_before_the_changed_corner():
     s0 = 300.0
     trk = _crossing(BASE, s0, 40.0)
-    rp = Replanner(BASE, volume=VOL, act_within_s=45.0)  # acts on this first report
+    rp = Replanner(BASE, volume=VOL, sure_within_s=45.0)  # acts on this first report
     first = rp.step(0.0, s0, V, [trk])
     assert first is not None and first.kind == "replan"
     assert rp.flying is not BASE

@@ -146,8 +146,8 @@ def _report(rng: random.Random, intr: Intruder, t: float) -> Track:
              float(p[2] + rng.gauss(0.0, REPORT_SIGMA_Z_M)))
     vel = (v[0] + rng.gauss(0.0, REPORT_SIGMA_MPS), v[1] + rng.gauss(0.0, REPORT_SIGMA_MPS),
            v[2] + rng.gauss(0.0, REPORT_SIGMA_CLIMB_MPS))
-    # the prediction pads one sigma of each report (chosen on encounters 5000–5119 against
-    # two sigmas: fewer losses and fewer false alarms; campaigns report from seed 0)
+    # each report carries its own sigmas; the tracker combines them, the prediction pads
+    # conflicts.PAD_SIGMAS of the result
     return Track(intr.ident, t, noisy, vel, position_sigma_m=REPORT_SIGMA_M,
                  velocity_sigma_mps=REPORT_SIGMA_MPS, vertical_sigma_m=REPORT_SIGMA_Z_M,
                  climb_sigma_mps=REPORT_SIGMA_CLIMB_MPS)

@@ -53,8 +53,12 @@ OFFSET_ROOM_M = 100.0
 CHECK_HORIZONS = 1.5
 #: a leg offset holds until own ship is this long past the predicted closest approach, s
 OFFSET_HOLD_S = 10.0
-#: see :attr:`Replanner.act_within_s`
-DEFAULT_ACT_WITHIN_S = 25.0
+#: see :attr:`Replanner.act_within_s` and :attr:`Replanner.sure_within_s`
+DEFAULT_ACT_WITHIN_S = 15.0
+DEFAULT_SURE_WITHIN_S = 25.0
+#: a conflict predicted this far inside the volume (normalised separation below it) is sure
+#: enough to act on early (:attr:`Replanner.sure_within_s`)
+SURE_BELOW = 0.95
 #: a resolution keeps at least this much more than the protected volume (normalised
 #: separation ≥ 1 + margin), so that the next, noisier reports do not put it back in conflict
 RESOLUTION_MARGIN = 0.15
@@ -325,9 +329,12 @@ class Replanner:
     original: Plan
     volume: ProtectedVolume = DEFAULT_VOLUME
     horizon_s: float = DEFAULT_HORIZON_S
-    #: a predicted conflict is acted on once it is this close (seconds): later decisions see
-    #: the intruder's position at closest approach with less uncertainty (fewer false alarms)
+    #: a predicted conflict is acted on once it is this close (seconds), one predicted well
+    #: inside the volume (:data:`SURE_BELOW`) from ``sure_within_s``: later decisions see the
+    #: intruder's position at closest approach with less uncertainty (fewer false alarms),
+    #: and a graze needs only a small change late
     act_within_s: float = DEFAULT_ACT_WITHIN_S
+    sure_within_s: float = DEFAULT_SURE_WITHIN_S
     env: Environment | None = None
     fallback: FallbackAction = FallbackAction.LOITER
     flying: Plan = field(init=False)
@@ -366,7 +373,10 @@ class Replanner:
                 return None
         soon = [p for p in _conflicts(self.flying, s_m, speed_mps, tracks, now_s, self.volume,
                                       self.horizon_s)
-                if p.time_to_conflict_s is not None and p.time_to_conflict_s <= self.act_within_s]
+                if p.time_to_conflict_s is not None and (
+                    p.time_to_conflict_s <= self.act_within_s
+                    or (p.time_to_conflict_s <= self.sure_within_s
+                        and p.min_separation < SURE_BELOW))]
         if not soon:
             return None
         out = resolve(self.flying, s_m, speed_mps, tracks, now_s, volume=self.volume,
