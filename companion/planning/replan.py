@@ -132,6 +132,13 @@ def _conflicts(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track],
                  if p.conflict)
 
 
+def _clear(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
+           volume: ProtectedVolume, horizon_s: float) -> bool:
+    """Does ``pl`` keep every track at least the resolution margin out of the volume?"""
+    return all(p.min_separation >= 1.0 + RESOLUTION_MARGIN
+               for p in predict(pl.path, s0_m, speed_mps, tracks, now_s, volume, horizon_s))
+
+
 def _replanned(base: Plan, waypoints: Sequence[Vec3], vehicles: Sequence, keep: int,
                new: Transition | None, env: Environment | None) -> Plan | None:
     """A plan of ``waypoints`` whose first ``keep`` transitions are ``base``'s (the prefix is
@@ -257,7 +264,8 @@ def _leg_offsets(base: Plan, s0_m: float, speed_mps: float,
 def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
             *, volume: ProtectedVolume = DEFAULT_VOLUME, horizon_s: float = DEFAULT_HORIZON_S,
             env: Environment | None = None, nu: int = 10,
-            fallback: FallbackAction = FallbackAction.LOITER) -> Resolution | Fallback | None:
+            fallback: FallbackAction = FallbackAction.LOITER,
+            conflicts: Sequence[Prediction] | None = None) -> Resolution | Fallback | None:
     """None when ``base`` is conflict-free over the horizon; else the least-added-time
     single-corner :class:`Resolution`, or a :class:`Fallback` when no corner ahead has one.
 
@@ -265,9 +273,14 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
     """
     if nu < 1:
         raise InputError(f"nu must be ≥ 1, got {nu}", field="nu")
-    conflicts = _conflicts(base, s0_m, speed_mps, tracks, now_s, volume, horizon_s)
+    if conflicts is None:
+        conflicts = _conflicts(base, s0_m, speed_mps, tracks, now_s, volume, horizon_s)
+    conflicts = tuple(conflicts)
     if not conflicts:
         return None
+    ids = {p.ident for p in conflicts}
+    threats = [t for t in tracks if t.ident in ids]
+    others = [t for t in tracks if t.ident not in ids]
     reach_m = s0_m + speed_mps * horizon_s
     best: Resolution | None = None
     tried = 0
@@ -282,9 +295,10 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
         key = (len(getattr(change, "unseen", ())), added_s)
         if key >= best_key:
             continue
-        preds = predict(candidate.path, s0_m, speed_mps, tracks, now_s, volume,
-                        CHECK_HORIZONS * horizon_s + max(0.0, added_s))
-        if any(p.min_separation < 1.0 + RESOLUTION_MARGIN for p in preds):
+        # the tracks it must resolve first (few), then every track
+        check_s = CHECK_HORIZONS * horizon_s + max(0.0, added_s)
+        if not (_clear(candidate, s0_m, speed_mps, threats, now_s, volume, check_s)
+                and _clear(candidate, s0_m, speed_mps, others, now_s, volume, check_s)):
             continue
         best = Resolution(candidate, change, start_m, added_s, conflicts)
         best_key = key
@@ -368,19 +382,15 @@ class Replanner:
                 return self._decide(Decision(now_s, kind, self.flying, None, frozenset()))
             # same encounter: keep the replanned path unless it is no longer conflict-free; a
             # fallback already commanded is not repeated
-            if self.fell_back or not _conflicts(self.flying, s_m, speed_mps, tracks, now_s,
-                                                self.volume, self.horizon_s):
+            if self.fell_back:
                 return None
-        soon = [p for p in _conflicts(self.flying, s_m, speed_mps, tracks, now_s, self.volume,
-                                      self.horizon_s)
-                if p.time_to_conflict_s is not None and (
-                    p.time_to_conflict_s <= self.act_within_s
-                    or (p.time_to_conflict_s <= self.sure_within_s
-                        and p.min_separation < SURE_BELOW))]
-        if not soon:
+        conflicts = _conflicts(self.flying, s_m, speed_mps, tracks, now_s, self.volume,
+                               self.horizon_s)
+        if not self.due(conflicts):
             return None
         out = resolve(self.flying, s_m, speed_mps, tracks, now_s, volume=self.volume,
-                      horizon_s=self.horizon_s, env=self.env, fallback=self.fallback)
+                      horizon_s=self.horizon_s, env=self.env, fallback=self.fallback,
+                      conflicts=conflicts)
         if out is None:
             return None
         ids = frozenset(p.ident for p in out.conflicts)
@@ -391,6 +401,12 @@ class Replanner:
             return self._decide(Decision(now_s, "replan", out.plan, out, ids))
         self.fell_back = True
         return self._decide(Decision(now_s, "fallback", None, out, ids))
+
+    def due(self, predictions: Sequence[Prediction]) -> list[Prediction]:
+        """The predicted conflicts close enough to act on now."""
+        return [p for p in predictions if p.time_to_conflict_s is not None and (
+            p.time_to_conflict_s <= self.act_within_s
+            or (p.time_to_conflict_s <= self.sure_within_s and p.min_separation < SURE_BELOW))]
 
     def _passed(self, now_s: float, s_m: float, speed_mps: float,
                 tracks: Sequence[Track]) -> bool:

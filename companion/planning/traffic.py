@@ -134,6 +134,7 @@ class TrafficPicture:
     own_idents: frozenset[str] = frozenset()
     smoothing_s: float = DEFAULT_SMOOTHING_S
     _reports: dict[str, list[Track]] = field(default_factory=dict)
+    _tracks: dict[str, Track] = field(default_factory=dict)  #: combined, per ident
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.stale_after_s) and self.stale_after_s > 0.0):
@@ -150,19 +151,25 @@ class TrafficPicture:
         held = self._reports.setdefault(report.ident, [])
         if held and held[-1].time_s >= report.time_s:
             return False
-        if held and manoeuvred(_combined(held), report):
+        if held and manoeuvred(self._tracks[report.ident], report):
             held.clear()
         held.append(report)
         while held[0].time_s < report.time_s - self.smoothing_s:
             held.pop(0)
+        self._tracks[report.ident] = _combined(held)
         return True
+
+    def track(self, ident: str) -> Track | None:
+        """The live track of ``ident`` as last combined (None if there is none)."""
+        return self._tracks.get(ident)
 
     def current(self, now_s: float) -> tuple[Track, ...]:
         """The live tracks at ``now_s`` (stale ones are dropped first), by ident."""
         for ident in [i for i, r in self._reports.items()
                       if now_s - r[-1].time_s > self.stale_after_s]:
             del self._reports[ident]
-        return tuple(_combined(self._reports[i]) for i in sorted(self._reports))
+            del self._tracks[ident]
+        return tuple(self._tracks[i] for i in sorted(self._tracks))
 
     def extend(self, reports: Iterable[Track]) -> None:
         for r in reports:

@@ -44,6 +44,8 @@ class Traffic:
     speed_mps: float
     climb_mps: float
     heard_s: float  #: the service's monotonic clock
+    flags: int = 0xFFFF  #: ADSB_FLAGS (which fields are valid)
+    tslc_s: int = 0  #: seconds since the receiver last heard the target
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +106,7 @@ def updated(state: VehicleState, m: Any, now_s: float) -> VehicleState:
             m.callsign.decode(errors="replace").rstrip("\x00")
         target = Traffic(m.ICAO_address, cs.strip(), m.lat * 1e-7, m.lon * 1e-7,
                          m.altitude * 1e-3, m.heading * 1e-2, m.hor_velocity * 1e-2,
-                         m.ver_velocity * 1e-2, now_s)
+                         m.ver_velocity * 1e-2, now_s, m.flags, m.tslc)
         return replace(state, traffic=MappingProxyType({**state.traffic,
                                                         target.icao: target}))
     return state
