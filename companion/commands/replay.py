@@ -42,7 +42,53 @@ def configure(p: argparse.ArgumentParser) -> None:
                         "(default: the legs of the mission on the vehicle)")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--plot", metavar="FILE.png", help="plot the flown track over the plan")
+    p.add_argument("--replanner", action="store_true",
+                   help="run the traffic replanner over the log's ADSB_VEHICLE and positions "
+                        "and print its decisions (as serve would have made them)")
+    p.add_argument("--airspeed", type=float, default=22.0,
+                   help="own airspeed for --replanner's plan, m/s (22)")
+    p.add_argument("--sensor-range", type=float, default=40.0,
+                   help="dsensor for --replanner's plan, m (40)")
     p.set_defaults(func=run)
+
+
+def replanner_decisions(path: str, flight: RecordedFlight, airspeed_mps: float,
+                        sensor_range_m: float) -> list[tuple[float, Any]]:
+    """(log time, decision) of the traffic replanner fed the log's vehicle messages in order:
+    the plan of the last mission's waypoints, home's frame, the log's clock. Deterministic."""
+    from pymavlink import mavutil
+
+    from companion.geometry.geodesy import LocalFrame
+    from companion.planning.combined import plan
+    from companion.planning.vehicle import Vehicle
+    from companion.service.replanner import OnboardReplanner
+    from companion.service.state import VehicleState, updated
+
+    pts = [p for _, p in nav_points(flight, flight.mission)]
+    if len(pts) < 3:
+        raise InputError("the mission on the vehicle has fewer than 3 waypoints: nothing to "
+                         "replan", source=path, field="mission")
+    base = plan(pts, Vehicle(airspeed_mps, 1.0 / math.cos(math.radians(45.0))), sensor_range_m,
+                source=path)
+    onboard = OnboardReplanner(base, LocalFrame(*flight.home), airspeed_mps)
+    state = VehicleState()
+    out: list[tuple[float, Any]] = []
+    log = mavutil.mavlink_connection(path, notimestamps=False, robust_parsing=True)
+    t0: float | None = None
+    try:
+        while (m := log.recv_msg()) is not None:
+            if m.get_type() not in ("GLOBAL_POSITION_INT", "ADSB_VEHICLE"):
+                continue
+            ts = float(getattr(m, "_timestamp", 0.0))
+            t0 = ts if t0 is None else t0
+            if (m.get_srcSystem(), m.get_srcComponent()) != flight.vehicle:
+                continue
+            after = updated(state, m, ts - t0)
+            out += [(ts - t0, d) for d in onboard.observe(state, after, ts - t0)]
+            state = after
+    finally:
+        log.close()
+    return out
 
 
 #: A vehicle whose position reports all stay this close to the first one never flew (m).
@@ -171,14 +217,24 @@ def run(args: argparse.Namespace) -> int:
 
         save_track_plot(pieces, flight.track, [(r.index, r.position) for r in rows], args.plot,
                         title=FilePath(args.tlog).name)
+    decisions = (replanner_decisions(args.tlog, flight, args.airspeed, args.sensor_range)
+                 if args.replanner else None)
     if args.json:
-        print_json(document(flight, rows, comparison))
+        doc = document(flight, rows, comparison)
+        if decisions is not None:
+            doc["replanner"] = [{"t_s": round(t, 3), "kind": d.kind, "text": d.describe()}
+                                for t, d in decisions]
+        print_json(doc)
         return 0
     last = flight.missions[-1] if flight.missions else None
     if last is not None:
         print(f"mission on the vehicle: {len(last.mission)} items ({last.source} at "
               f"{last.t_s:.1f} s); {len(flight.track)} position reports")
     print(table(rows, comparison))
+    if decisions is not None:
+        print(f"replanner: {len(decisions)} decisions")
+        for t, d in decisions:
+            print(f"  {t:7.1f} s  {d.kind}: {d.describe()}")
     if args.plot:
         print(f"plot: {args.plot}")
     return 0

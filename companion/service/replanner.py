@@ -34,7 +34,7 @@ from companion.planning.traffic import (
     Track,
     TrafficPicture,
 )
-from companion.service.state import Traffic
+from companion.service.state import Traffic, VehicleState
 
 ADSB_FLAGS_VALID_COORDS = 1
 ADSB_FLAGS_VALID_ALTITUDE = 2
@@ -123,6 +123,20 @@ class OnboardReplanner:
         self._last = (now_s, p)
         self.s_m = self._arc_length(p)
         return self._step(now_s)
+
+    def observe(self, before: VehicleState, after: VehicleState,
+                now_s: float) -> list[Decision]:
+        """The decisions the news between two states brings: a new own position, each
+        target heard anew (the one path of ``serve`` and ``replay --replanner``)."""
+        out = []
+        if after.lat_deg is not None and after.alt_amsl_m is not None and (
+                after.time_boot_ms != before.time_boot_ms or after.lat_deg != before.lat_deg
+                or after.lon_deg != before.lon_deg):
+            out.append(self.position(after.lat_deg, after.lon_deg, after.alt_amsl_m, now_s))
+        for icao, target in after.traffic.items():
+            if before.traffic.get(icao) is not target:
+                out.append(self.traffic(target))
+        return [d for d in out if d is not None]
 
     def _arc_length(self, p: Vec3) -> float:
         path = self.replanner.flying.path
