@@ -16,9 +16,11 @@ deterministic.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from companion.planning.atmosphere import G_MPS2, eas2tas
+from companion.planning.vehicle import PAPER, Flyable
 
 
 def _positive(name: str, value: float) -> None:
@@ -48,12 +50,18 @@ class Airframe:
     #: ``(1 − turn_efficiency)·g·tanφ`` follows with this lag (the SITL plane's track swings
     #: 10° ahead as it rolls in, and its short, reversing turns fly at 0.79)
     slip_time_constant_s: float = 2.6786
+    #: the flight-path angle of a NAV_TAKEOFF's climb at full throttle (not a parameter:
+    #: measured on the SITL plane's takeoffs, 9.9 m/s up at 26.5 m/s over the ground, the same
+    #: on every flight of the team's data; TECS_CLMB_MAX does not limit it)
+    takeoff_climb_angle_deg: float = 20.5
 
     def __post_init__(self) -> None:
         for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
-                     "airspeed_ratio", "turn_efficiency", "slip_time_constant_s"):
+                     "airspeed_ratio", "turn_efficiency", "slip_time_constant_s",
+                     "takeoff_climb_angle_deg"):
             _positive(name, getattr(self, name))
-        _positive("slip_time_constant_s", self.slip_time_constant_s)
+        if self.takeoff_climb_angle_deg >= 90.0:
+            raise ValueError("takeoff_climb_angle_deg must be below 90°")
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,3 +172,15 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         roll_rate_rad_s=roll_rate,
         turn_deficit_mps2=deficit,
     )
+
+
+def flyable_for(shape: str, values: Mapping[str, float]) -> Flyable:
+    """What a plan of ``shape`` is made for: for "flyable", RLL2SRV_TCONST and RLL2SRV_RMAX
+    from ``values`` (the vehicle's, ArduPlane's firmware defaults, named, where they did not
+    answer) and the calibrated airframe's turn efficiency (:class:`Airframe`: the SITL
+    plane keeps 0.60 of the coordinated turn in long turns; the only airframe the simulator
+    knows); :data:`PAPER` for "paper" or an autopilot without those parameters."""
+    if shape == "paper" or "RLL2SRV_TCONST" not in values:
+        return PAPER
+    return Flyable(float(values["RLL2SRV_TCONST"]), float(values.get("RLL2SRV_RMAX", 0.0)),
+                   Airframe().turn_efficiency)

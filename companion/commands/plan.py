@@ -1,7 +1,8 @@
 """``companion plan``: a problem file in; a summary, JSON document, plot or smoothed file out.
 
-Obstacles, geodesy and the mission pipeline (numpy, pymap3d) are imported only when the file
-needs them: a problem without obstacles is planned with the pure-Python planner alone.
+Obstacles, geodesy, the mission file formats and the mission pipeline (numpy, pymap3d) are
+imported only when the file needs them: a problem without obstacles is read and planned with the
+pure-Python planner alone.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path as FilePath
 from typing import TYPE_CHECKING
 
@@ -21,17 +23,16 @@ from companion.commands.options import (
 from companion.commands.output import print_json
 from companion.commands.report import plan_document, plan_summary
 from companion.errors import InputError
-from companion.mission.formats import SUFFIXES, read_mission_file, write_file
-from companion.mission.model import MissionSet
 from companion.mission.problem import (
     MAX_AIRSPEED_MPS,
     MAX_DISTANCE_M,
+    PROBLEM_SUFFIXES,
     Problem,
     load_problem,
 )
 from companion.planning.combined import forced, plan, select
 from companion.planning.transitions import Kind
-from companion.planning.vehicle import Vehicle
+from companion.planning.vehicle import PAPER, Flyable, Vehicle
 
 if TYPE_CHECKING:
     from companion.pipeline import SmoothingSettings
@@ -52,6 +53,10 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="dγ target in metres (default: the file's sensor_range)")
     p.add_argument("--transition", choices=TRANSITIONS, default="auto",
                    help="force one kind at every corner (default auto: the combined algorithm)")
+    p.add_argument("--transition-shape", choices=("paper", "flyable"), default="paper",
+                   help="paper (default): algorithm.md's γ; flyable: a straight between a γ's "
+                        "arcs for the bank to reverse (ArduPlane's default RLL2SRV_TCONST "
+                        "0.5 s) and arcs the calibrated airframe can sustain, as sync plans")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.add_argument("--plot", metavar="FILE.png", help="write a 3D plot of the plan")
     p.add_argument("-o", "--output", metavar="OUT",
@@ -103,7 +108,12 @@ def _sensor_range(args: argparse.Namespace, default: float) -> float:
 
 
 def _is_mission_file(path: str) -> bool:
-    return FilePath(path).suffix.lower() in SUFFIXES
+    suffix = FilePath(path).suffix.lower()
+    if suffix in PROBLEM_SUFFIXES:  # (the mission formats are not loaded to plan a problem)
+        return False
+    from companion.mission.formats import SUFFIXES
+
+    return suffix in SUFFIXES
 
 
 def _check_ranges(args: argparse.Namespace) -> None:
@@ -132,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
     if _is_mission_file(args.mission):
         return _run_mission(args)
     problem = load_problem(args.mission)
+    problem = replace(problem, vehicle=_flyable(args).vehicle(
+        problem.vehicle.airspeed_mps, problem.vehicle.max_load_factor))
     sensor = _sensor_range(args, problem.sensor_range_m)
     env = _environment(problem.obstacles, args)
     avoidance = None
@@ -167,6 +179,8 @@ def run(args: argparse.Namespace) -> int:
 def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: float,
                           env: Environment | None) -> None:
     from companion.mission.convert import Home, mission_from_waypoints
+    from companion.mission.formats import SUFFIXES, write_file
+    from companion.mission.model import MissionSet
     from companion.pipeline import smooth
 
     out = FilePath(args.output)
@@ -191,6 +205,17 @@ def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: fl
     write_file(smoothed, out)
 
 
+def _flyable(args: argparse.Namespace) -> Flyable:
+    """``--transition-shape`` for a file planned without a vehicle: ArduPlane's firmware roll
+    defaults (``parameters.ARDUPLANE_DEFAULTS``), as ``sync`` assumes when they do not answer."""
+    if args.transition_shape == "paper":
+        return PAPER
+    from companion.autopilot.flight_model import flyable_for
+    from companion.autopilot.parameters import ARDUPLANE_DEFAULTS
+
+    return flyable_for(args.transition_shape, ARDUPLANE_DEFAULTS)
+
+
 def _settings(args: argparse.Namespace, sensor: float, env: Environment | None,
               airspeed: float, eta: float) -> SmoothingSettings:
     from companion.pipeline import SmoothingSettings
@@ -198,7 +223,7 @@ def _settings(args: argparse.Namespace, sensor: float, env: Environment | None,
     return SmoothingSettings(sensor, airspeed, eta, chord_tolerance_m=args.chord,
                              capacity=args.capacity, acceptance_radius_m=args.acceptance_radius,
                              environment=env, nu=args.nu,
-                             epsilon_m=args.epsilon)
+                             epsilon_m=args.epsilon, flyable=_flyable(args))
 
 
 def _run_mission(args: argparse.Namespace) -> int:
@@ -209,6 +234,7 @@ def _run_mission(args: argparse.Namespace) -> int:
         raise InputError(f"must be between {MIN_BANK_DEG:g} and 89°, got {args.bank}",
                          source="argument", field="--bank")
     check_positive(args, "airspeed")
+    from companion.mission.formats import read_mission_file, write_file
     from companion.pipeline import environment_for, smooth, smoothed_document
 
     loaded = read_mission_file(args.mission)
