@@ -72,8 +72,16 @@ class Track:
         return self.vertical_sigma_m + self.climb_sigma_mps * max(0.0, t_s - self.time_s)
 
 
-#: reports of the last this many seconds are combined into a track, seconds
-DEFAULT_SMOOTHING_S = 5.0
+#: reports of the last this many seconds are combined into a track, seconds (a manoeuvre
+#: starts the track afresh, :data:`MANOEUVRE_SIGMAS`)
+DEFAULT_SMOOTHING_S = 20.0
+#: a report this many standard deviations off the track's prediction (position or velocity,
+#: horizontal or vertical) is a manoeuvre: the reports before it no longer describe the
+#: intruder's straight line and are dropped
+MANOEUVRE_SIGMAS = 4.0
+#: floors under the standard deviations of that test (reports that claim no error at all)
+_MIN_SIGMA_M = 0.5
+_MIN_SIGMA_MPS = 0.05
 
 
 def _combined(reports: list[Track]) -> Track:
@@ -94,6 +102,23 @@ def _combined(reports: list[Track]) -> Track:
                  climb_sigma_mps=last.climb_sigma_mps * k)
 
 
+def manoeuvred(track: Track, report: Track) -> bool:
+    """Is ``report`` more than :data:`MANOEUVRE_SIGMAS` standard deviations (its own error and
+    the track's prediction error together) off ``track``'s straight line?"""
+    t = report.time_s
+    p, q = track.position_at(t), report.position_m
+    v, w = track.velocity_mps, report.velocity_mps
+    tests = (
+        (math.hypot(p[0] - q[0], p[1] - q[1]), track.sigma_at(t), report.position_sigma_m,
+         _MIN_SIGMA_M),
+        (abs(p[2] - q[2]), track.vertical_sigma_at(t), report.vertical_sigma_m, _MIN_SIGMA_M),
+        (math.hypot(v[0] - w[0], v[1] - w[1]), track.velocity_sigma_mps,
+         report.velocity_sigma_mps, _MIN_SIGMA_MPS),
+        (abs(v[2] - w[2]), track.climb_sigma_mps, report.climb_sigma_mps, _MIN_SIGMA_MPS),
+    )
+    return any(d > MANOEUVRE_SIGMAS * max(math.hypot(a, b), floor) for d, a, b, floor in tests)
+
+
 @dataclass(slots=True)
 class TrafficPicture:
     """The live tracks, one per intruder.
@@ -102,13 +127,14 @@ class TrafficPicture:
     reports under them are ignored. A track with no report for ``stale_after_s`` is dropped.
     Reports older than the latest one held (out of order) are ignored. The reports of the last
     ``smoothing_s`` seconds are combined into the track (:func:`_combined`); 0 keeps only the
-    latest report.
+    latest report. A report that does not fit the track (:func:`manoeuvred`) starts it afresh.
     """
 
     stale_after_s: float = DEFAULT_STALE_AFTER_S
     own_idents: frozenset[str] = frozenset()
     smoothing_s: float = DEFAULT_SMOOTHING_S
     _reports: dict[str, list[Track]] = field(default_factory=dict)
+    _tracks: dict[str, Track] = field(default_factory=dict)  #: combined, per ident
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.stale_after_s) and self.stale_after_s > 0.0):
@@ -125,17 +151,25 @@ class TrafficPicture:
         held = self._reports.setdefault(report.ident, [])
         if held and held[-1].time_s >= report.time_s:
             return False
+        if held and manoeuvred(self._tracks[report.ident], report):
+            held.clear()
         held.append(report)
         while held[0].time_s < report.time_s - self.smoothing_s:
             held.pop(0)
+        self._tracks[report.ident] = _combined(held)
         return True
+
+    def track(self, ident: str) -> Track | None:
+        """The live track of ``ident`` as last combined (None if there is none)."""
+        return self._tracks.get(ident)
 
     def current(self, now_s: float) -> tuple[Track, ...]:
         """The live tracks at ``now_s`` (stale ones are dropped first), by ident."""
         for ident in [i for i, r in self._reports.items()
                       if now_s - r[-1].time_s > self.stale_after_s]:
             del self._reports[ident]
-        return tuple(_combined(self._reports[i]) for i in sorted(self._reports))
+            del self._tracks[ident]
+        return tuple(self._tracks[i] for i in sorted(self._tracks))
 
     def extend(self, reports: Iterable[Track]) -> None:
         for r in reports:
