@@ -282,7 +282,8 @@ def test_a_mission_flown_in_auto_is_smoothed_only_ahead_of_the_current_item(run)
         d = start_daemon(run, v.ports[1], state)
         wait_until(lambda: smoothed(state) == 1, 60.0)
         detail = status(state)["last_decision"]["detail"]
-        at = int(re.search(r"ahead of item (\d+) \(partial write\)", detail).group(1))
+        at = int(re.search(r"ahead of item (\d+) \(from item \d+, partial write\)",
+                           detail).group(1))
         assert at >= 3, detail
         on_vehicle = mavsdk_download(v.ports[0])
         assert not ours_on(state, on_vehicle)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 import shutil
 import socket
 import subprocess
@@ -516,11 +517,16 @@ def test_a_mission_changed_in_auto_is_smoothed_ahead_of_the_current_item_only(
             after = v.stored()
             assert after.items[:4] == gcs_stored.items[:4]
             assert len(after) > len(gcs_stored)
+            detail = service.last_decision.detail
+            start = int(re.search(r"ahead of item 3 \(from item (\d+), partial write\)",
+                                  detail).group(1))  # items the plane passes meanwhile: kept
+            assert start >= 4
             sent = [m.item.seq for m in from_daemon if isinstance(m, Item)]
-            assert sent and min(sent) == 4
+            assert sent and min(sent) == start
             assert not any(isinstance(m, Count) for m in from_daemon)
-            assert any(isinstance(m, WritePartialList) and m.start == 4 for m in from_daemon)
-            assert "ahead of item 3 (partial write)" in service.last_decision.detail
+            assert any(isinstance(m, WritePartialList) and m.start == start
+                       for m in from_daemon)
+            assert after.items[:start] == gcs_stored.items[:start]
             assert v.current_seq == 3
             service.want_check("test")  # armed: no periodic checks; ask for one
             await _until(lambda: service.decisions["ours"] == 1, 10.0)

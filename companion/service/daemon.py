@@ -557,7 +557,8 @@ class Service:
             self.say(text)
             ahead = report.document.get("ahead")
             how = "" if ahead is None else \
-                f", ahead of item {ahead['current']} ({ahead['method']} write)"
+                f", ahead of item {ahead['current']} (from item {ahead['start']}, " \
+                f"{ahead['method']} write)"
             self._decide(report.action.value, reason, len(pulled), ck,
                          f"{len(pulled)} -> {len(report.uploaded)} items{how}, verified; "
                          f"backup {report.document['backup']}")

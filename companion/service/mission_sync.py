@@ -452,7 +452,8 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
             records.pending_before.unlink(missing_ok=True)
             raise
         stored, backup = written.stored, written.backup
-        how = f"written ahead of item {written.current_before} ({written.method} write)"
+        how = (f"written ahead of item {written.current_before} (from item {written.start}, "
+               f"{written.method} write)")
         doc["ahead"] = {"current": written.current_before, "start": written.start,
                         "method": written.method, "sent": written.sent,
                         "reloaded": written.reloaded}
