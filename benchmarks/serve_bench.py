@@ -152,6 +152,9 @@ async def latency(tmp: Path, waypoints: int) -> None:
         try:
             while status(state).get("checks", 0) < 1:
                 await asyncio.sleep(0.05)
+                if daemon.poll() is not None:
+                    print(f"{waypoints} waypoints: the daemon exited; see its log")
+                    return
             push = await asyncio.create_subprocess_exec(
                 sys.executable, "-m", "companion.cli", "push", str(plan), "--connect",
                 f"udpout:127.0.0.1:{ports[0]}", "--state-dir", str(tmp / "gcs"), env=env(),
@@ -174,14 +177,16 @@ async def latency(tmp: Path, waypoints: int) -> None:
 
 
 def main() -> None:
-    only = sys.argv[1] if len(sys.argv) > 1 else None  # "idle" or "latency"
+    only = sys.argv[1] if len(sys.argv) > 1 else None  # "idle", "latency" or "latency100"
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         if only in (None, "idle"):
             idle_cpu(tmp)
-        if only in (None, "latency"):
-            for waypoints in (34, 218):  # smoothed to 101 and 653 items
+        if only in (None, "latency", "latency100"):
+            for waypoints in (15, 218):  # smoothed to about 100 items, and to the capacity
                 asyncio.run(latency(tmp, waypoints))
+                if only == "latency100":
+                    break
 
 
 if __name__ == "__main__":
