@@ -22,7 +22,7 @@ from companion.planning.avoidance import Environment
 from companion.planning.combined import Plan
 from companion.planning.conflicts import DEFAULT_VOLUME, ProtectedVolume, TimedPath
 from companion.planning.fences import GroundFloor
-from companion.planning.replan import Replanner
+from companion.planning.replan import Replanner, loiter_path
 from companion.planning.traffic import Track, TrafficPicture
 
 #: the Tracking mission (the paper's Table 4 waypoints, x and y doubled, z + 100 m), 22 m/s
@@ -153,33 +153,21 @@ def _report(rng: random.Random, intr: Intruder, t: float) -> Track:
                  climb_sigma_mps=REPORT_SIGMA_CLIMB_MPS)
 
 
-#: the fallback's loiter radius (ArduPlane's WP_LOITER_RAD default), metres
-LOITER_RADIUS_M = 60.0
-
-
 @dataclass(frozen=True, slots=True)
 class Loiter:
-    """Own ship circling clockwise (ArduPlane's default direction) at ``speed_mps`` about the
-    point one radius to the right of where the fallback found it, from ``t0_s``."""
+    """Own ship flying the fallback's loiter (:func:`~companion.planning.replan.loiter_path`)
+    from ``t0_s``."""
 
-    centre: tuple[float, float, float]
-    phase0_rad: float
+    path: TimedPath
     t0_s: float
-    speed_mps: float
 
     @classmethod
     def entered(cls, plan: Plan, s_m: float, t_s: float, speed_mps: float) -> Loiter:
-        p = plan.path.point_at(s_m)
-        tx, ty, _ = plan.path.tangent_at(s_m)
-        n = math.hypot(tx, ty) or 1.0
-        c = (p[0] + LOITER_RADIUS_M * ty / n, p[1] - LOITER_RADIUS_M * tx / n, p[2])
-        return cls(c, math.atan2(p[1] - c[1], p[0] - c[0]), t_s, speed_mps)
+        return cls(TimedPath(loiter_path(plan.path, s_m, speed_mps * 3600.0), 0.0, speed_mps),
+                   t_s)
 
     def positions(self, t_s: np.ndarray) -> np.ndarray:
-        phi = self.phase0_rad - (t_s - self.t0_s) * self.speed_mps / LOITER_RADIUS_M
-        c = self.centre
-        return np.stack([c[0] + LOITER_RADIUS_M * np.cos(phi),
-                         c[1] + LOITER_RADIUS_M * np.sin(phi), np.full_like(phi, c[2])], -1)
+        return self.path.positions(t_s - self.t0_s)
 
 
 def _true_separation(own: np.ndarray, t: np.ndarray, intr: Intruder,

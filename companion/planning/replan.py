@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from companion.errors import CompanionError, InputError
-from companion.geometry.pieces import Line
+from companion.geometry.pieces import Arc, Line, Path
 from companion.geometry.vec import Vec3
 from companion.planning.avoidance import Environment, alternatives
 from companion.planning.combined import Plan, plan, select
@@ -62,6 +62,22 @@ SURE_BELOW = 0.95
 #: a resolution keeps at least this much more than the protected volume (normalised
 #: separation ≥ 1 + margin), so that the next, noisier reports do not put it back in conflict
 RESOLUTION_MARGIN = 0.15
+
+
+#: the fallback's loiter radius (ArduPlane's WP_LOITER_RAD default), metres
+LOITER_RADIUS_M = 60.0
+
+
+def loiter_path(path: Path, s_m: float, length_m: float) -> Path:
+    """Own ship loitering from arc length ``s_m`` of ``path``: clockwise (ArduPlane's default
+    direction) at :data:`LOITER_RADIUS_M` about the point one radius to its right, for
+    ``length_m``."""
+    p = path.point_at(s_m)
+    tx, ty, _ = path.tangent_at(s_m)
+    n = math.hypot(tx, ty) or 1.0
+    c = (p[0] + LOITER_RADIUS_M * ty / n, p[1] - LOITER_RADIUS_M * tx / n, p[2])
+    start = (c[0] - LOITER_RADIUS_M * ty / n, c[1] + LOITER_RADIUS_M * tx / n, p[2])
+    return Path([Arc(c, (0.0, 0.0, -1.0), LOITER_RADIUS_M, start, length_m / LOITER_RADIUS_M)])
 
 
 class FallbackAction(Enum):
@@ -393,6 +409,9 @@ class Replanner:
                       conflicts=conflicts)
         if out is None:
             return None
+        if isinstance(out, Fallback) and not self._loiter_helps(now_s, s_m, speed_mps, tracks,
+                                                                 out.conflicts):
+            return None  # the loiter would be no safer than flying on: fly on, look again
         ids = frozenset(p.ident for p in out.conflicts)
         self.encounter = self.encounter | ids
         if isinstance(out, Resolution):
@@ -401,6 +420,13 @@ class Replanner:
             return self._decide(Decision(now_s, "replan", out.plan, out, ids))
         self.fell_back = True
         return self._decide(Decision(now_s, "fallback", None, out, ids))
+
+    def _loiter_helps(self, now_s: float, s_m: float, speed_mps: float,
+                      tracks: Sequence[Track], conflicts: Sequence[Prediction]) -> bool:
+        """Would loitering from here keep every track farther than flying on does?"""
+        circle = loiter_path(self.flying.path, s_m, speed_mps * self.horizon_s)
+        preds = predict(circle, 0.0, speed_mps, tracks, now_s, self.volume, self.horizon_s)
+        return min(p.min_separation for p in preds) > min(p.min_separation for p in conflicts)
 
     def due(self, predictions: Sequence[Prediction]) -> list[Prediction]:
         """The predicted conflicts close enough to act on now."""
