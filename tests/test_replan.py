@@ -168,3 +168,21 @@ def test_after_a_fallback_the_mission_resumes_once_the_traffic_is_clear():
     back = rp.step(2.0, s0, V, [])
     assert back is not None and back.kind == "resume" and back.plan is BASE
     assert "resumed" in back.describe()
+
+
+def test_no_fallback_when_the_loiter_would_be_no_safer_than_flying_on():
+    from companion.planning.replan import LOITER_RADIUS_M
+
+    s0 = BASE.path.length - 400.0  # the last leg: nothing ahead to change
+    p = BASE.path.point_at(s0)
+    tx, ty, _ = BASE.path.tangent_at(s0)
+    n = math.hypot(tx, ty)
+    # hovering where the loiter circle would be centred: flying on leaves it behind, circling
+    # would keep it at the loiter radius
+    centre = (p[0] + LOITER_RADIUS_M * ty / n, p[1] - LOITER_RADIUS_M * tx / n, p[2])
+    hover = Track("HOVER0", 0.0, centre, (0.0, 0.0, 0.0), position_sigma_m=1.0,
+                  velocity_sigma_mps=0.1, vertical_sigma_m=1.0)
+    assert isinstance(resolve(BASE, s0, V, [hover], 0.0, volume=VOL), Fallback)
+    rp = Replanner(BASE, volume=VOL)
+    assert rp.step(0.0, s0, V, [hover]) is None
+    assert rp.decisions == [] and rp.flying is BASE
