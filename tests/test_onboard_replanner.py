@@ -64,7 +64,6 @@ def test_a_head_on_intruder_gives_one_replan_and_a_well_clear_one_or_own_echo_no
     assert [d.kind for d in decisions] == ["replan"]
     assert "C0FFEE" in decisions[0].describe()
     assert _fly([(0xABCDEF, *far)]) == []
-    # own ship's ADS-B out heard back: it sits on own position, but it is not traffic
-    own = BASE.path.point_at(2300.0)
-    assert _fly([(0x123456, own, (V, 0.0, 0.0))], own_icao=0x123456, seconds=5) == []
-    assert _fly([(0x123456, own, (V, 0.0, 0.0))], seconds=5) != []  # were it traffic
+    # reports under own ship's ICAO (its ADS-B out heard back) are not traffic, even on a
+    # collision course
+    assert _fly([(0xC0FFEE, p, v)], own_icao=0xC0FFEE) == []
