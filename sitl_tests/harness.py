@@ -30,8 +30,16 @@ SPEEDUP = 25.0
 
 
 def free_udp_port() -> int:
-    """A UDP port free now (for a peer that cannot be given port 0: the real SITL's)."""
+    """A UDP port free now, for a peer that is not given port 0 (the real SITL's, the hostile
+    vehicle's): another process may take it before the peer binds it."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def free_tcp_port() -> int:
+    """The same for TCP."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
@@ -98,8 +106,10 @@ class SimVehicleProc(Proc):
     def tlog(self) -> Path:
         return self.directory / "vehicle.tlog"
 
-    def wait_serving(self, timeout_s: float = 30.0) -> None:
-        """Read the ports the vehicle was given from its 'vehicle: serving' line."""
+    def wait_serving(self, timeout_s: float = 120.0) -> None:
+        """Read the ports the vehicle was given from its 'vehicle: serving' line. A vehicle
+        that exits fails at once; ``timeout_s`` only guards against a hang (a starved process,
+        ``nice 19`` on a loaded machine, took over 30 s to import)."""
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
             for line in self.out_path.read_text().splitlines():
