@@ -35,7 +35,7 @@ RMS_TOL = 0.20
 #: upper bound (a regression fails), and the target test is a strict xfail (a fix shows up).
 #: Where the model is wrong: at NAVL1_PERIOD 7 on densified points its turns swing wider than
 #: the real plane's (and its RMS on plain waypoints comes out low); the circle controller's
-#: arcs come out 2–4 m inside the real ones.
+#: arcs pass the waypoints 2–4 m closer (it drifts off the circle the real plane holds).
 MISSES = {
     "A_plain_wpr50_L1p7": (2.5, 0.24),
     "B80_c2_wpr50_L1p7": (6.2, 0.58),
