@@ -11,6 +11,7 @@ from companion.mission.messages import (
     ClearAll,
     Count,
     Current,
+    Garbled,
     Item,
     ItemRequest,
     Message,
@@ -66,12 +67,17 @@ def _mt(m: Any) -> MissionType:
 
 
 def decode(m: Any) -> Message | None:
-    """The mission-protocol message in a received pymavlink message, or ``None``."""
+    """The mission-protocol message in a received pymavlink message, or ``None``; an item
+    whose values no mission item can have is :class:`Garbled` (never an exception)."""
     t = m.get_type()
-    if t == "MISSION_ITEM_INT":
-        return Item(MissionItem.from_int_message(m))
-    if t == "MISSION_ITEM":
-        return Item(MissionItem.from_float_message(m), int_form=False)
+    if t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+        try:
+            if t == "MISSION_ITEM_INT":
+                return Item(MissionItem.from_int_message(m))
+            return Item(MissionItem.from_float_message(m), int_form=False)
+        except ValueError as e:
+            return Garbled(f"{t} {getattr(m, 'seq', '?')}: {e}", getattr(m, "seq", 0),
+                           getattr(m, "mission_type", 0))
     if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
         return ItemRequest(m.seq, _mt(m), int_form=t == "MISSION_REQUEST_INT")
     if t == "MISSION_COUNT":
@@ -94,3 +100,31 @@ def decode(m: Any) -> Message | None:
     if t == "STATUSTEXT":
         return StatusText(m.text, m.severity)
     return None
+
+
+#: What a link itself reads: the vehicle's heartbeat, parameters, texts, the mission protocol.
+LINK_MESSAGES = frozenset({
+    "HEARTBEAT", "PARAM_VALUE", "STATUSTEXT", "COMMAND_ACK", "MISSION_ITEM", "MISSION_ITEM_INT",
+    "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_COUNT", "MISSION_ACK",
+    "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL", "MISSION_WRITE_PARTIAL_LIST",
+    "MISSION_SET_CURRENT", "MISSION_CURRENT", "MISSION_ITEM_REACHED"})
+
+
+def decode_only(mav: Any, names: frozenset[str]) -> None:
+    """Make ``mav`` (a pymavlink ``MAVLink`` object) decode only the messages ``names``: any
+    other frame is dropped before its CRC, signature and fields are looked at, as one shared
+    ``BAD_DATA`` message (which pymavlink's bookkeeping posts once and then skips). Telemetry
+    a daemon does not read (ATTITUDE, VFR_HUD at 50 Hz) then costs a few index operations
+    instead of a full decode."""
+    wanted = frozenset(getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names)
+    decode = mav.decode
+    dropped = mavlink.MAVLink_bad_data(bytearray(), "not decoded: not read by this link")
+
+    def decode_wanted(msgbuf: bytearray) -> Any:
+        if msgbuf[0] == mavlink.PROTOCOL_MARKER_V2:
+            msgid = msgbuf[7] | msgbuf[8] << 8 | msgbuf[9] << 16
+        else:
+            msgid = msgbuf[5]
+        return decode(msgbuf) if msgid in wanted else dropped
+
+    mav.decode = decode_wanted

@@ -12,7 +12,11 @@ leave half a mission. :func:`safe_push` therefore, for every list it writes:
 3. on any failure or mismatch reads the list again and, unless it is still exactly the backup,
    writes the backup again, downloads and compares again (up to ``restore_attempts`` times: a
    lossy link must not end with half a mission); then raises a
-   :class:`~companion.errors.LinkError` that says exactly what is now on the vehicle.
+   :class:`~companion.errors.LinkError` that says exactly what is now on the vehicle (a
+   read-back equal to the backup is verified, whatever the vehicle answered to the write);
+4. cancelled during 2 (SIGINT/SIGTERM, :mod:`companion.link.signals`) does 3 all the same and
+   raises :class:`~companion.errors.Interrupted` saying what the vehicle holds; cancelled again
+   during that restore, it stops and says what is known.
 
 :func:`safe_write_ahead` is the same safe write for the items *ahead of the current one* of a
 mission being flown (in-flight smoothing, the replanner): it never writes the items before
@@ -41,6 +45,7 @@ started again from the beginning, up to ``attempts`` times.
 
 from __future__ import annotations
 
+import asyncio
 import os
 import time
 from collections.abc import Awaitable, Callable
@@ -54,7 +59,7 @@ from companion.autopilot.storage import (
     refusal,
     upload_form,
 )
-from companion.errors import InputError, LinkError
+from companion.errors import InputError, Interrupted, LinkError
 from companion.mission.formats import write_items_json
 from companion.mission.model import Mission, MissionSet, MissionType
 from companion.mission.protocol import (
@@ -73,7 +78,7 @@ Runner = Callable[[Work], Awaitable[Outcome]]
 #: ArduPilot answers ``ERROR`` to every item of an upload it no longer runs (it rebooted, or
 #: cancelled the upload), so a real reboot mid-upload ends the transfer that way.
 RETRYABLE = frozenset({Result.TIMEOUT, Result.CANCELLED, Result.DENIED, Result.PROTOCOL_ERROR,
-                       Result.VEHICLE_ERROR})
+                       Result.VEHICLE_ERROR, Result.LINK_LOST})
 
 
 def retrying(run: Runner, attempts: int = 5) -> Runner:
@@ -117,10 +122,10 @@ def _name(t: MissionType) -> str:
     return t.name.lower()
 
 
-async def _download(run: Runner, t: MissionType) -> Mission:
+async def _download(run: Runner, t: MissionType, note: str = "") -> Mission:
     out = await run(Download(t))
     if not out.ok or out.mission is None:
-        raise LinkError(f"cannot read the vehicle's {_name(t)}: {out}")
+        raise LinkError(f"cannot read the vehicle's {_name(t)}{note}: {out}")
     return out.mission
 
 
@@ -134,6 +139,7 @@ class Written:
     method: str = "whole"          #: "whole" (MISSION_COUNT) or "partial"
     sent: int = 0                  #: items sent
     reloaded: int | None = None    #: the item made current again after the write
+    exact: bool = False            #: what was read back is what was sent (whatever the answer)
 
 
 #: Writes ``target`` (the vehicle has ``have`` items now, ``None``: not known) and reads back.
@@ -148,7 +154,11 @@ async def _read_back(run: Runner, sent: Mission, dialect: Dialect, problems: lis
         back = await _download(run, sent.mission_type)
     except LinkError as e:
         return replace(how, problems=(*problems, str(e)))
-    return replace(how, problems=(*problems, *mismatches(sent, back, dialect)), back=back)
+    diffs = mismatches(sent, back, dialect)
+    if diffs and not problems:  # it said ACCEPTED
+        diffs[0] = (f"the vehicle accepted the upload but holds something else (the vehicle's "
+                    f"fault): {diffs[0]}")
+    return replace(how, problems=(*problems, *diffs), back=back, exact=not diffs)
 
 
 def _whole_writer(run: Runner, dialect: Dialect) -> Writer:
@@ -173,7 +183,7 @@ def _refuse_early(missions: list[Mission], dialect: Dialect) -> None:
 async def _backup(run: Runner, types: tuple[MissionType, ...], state: Path,
                   label: str) -> tuple[dict[MissionType, Mission], Path]:
     """Download ``types`` and save them (atomically) in ``state/backups``."""
-    old = {t: await _download(run, t) for t in types}
+    old = {t: await _download(run, t, " (nothing was written to it)") for t in types}
     backup_set = MissionSet(*(old.get(t, Mission(mission_type=t)) for t in MissionType))
     stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
     path = write_items_json(
@@ -185,12 +195,13 @@ async def _backup(run: Runner, types: tuple[MissionType, ...], state: Path,
 async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
                     types: tuple[MissionType, ...] = (MissionType.MISSION,),
                     state_dir: Path | None = None, label: str = "vehicle",
-                    attempts: int = 5, restore_attempts: int = 5) -> PushReport:
+                    attempts: int = 5, restore_attempts: int | None = None) -> PushReport:
     """Write the lists ``types`` of ``new`` with backup, read-back and restore (see module).
 
-    ``attempts`` runs of every transfer (see :func:`retrying`); ``restore_attempts`` uploads
-    of the backup before the vehicle is declared to hold neither mission.
+    ``attempts`` runs of every transfer (see :func:`retrying`); ``restore_attempts`` (default
+    ``attempts``) uploads of the backup before the vehicle is declared to hold neither mission.
     """
+    restore_attempts = attempts if restore_attempts is None else restore_attempts
     if restore_attempts < 1:
         raise ValueError(f"restore_attempts must be ≥ 1, got {restore_attempts}")
     _refuse_early([new.by_type(t) for t in types], dialect)
@@ -201,10 +212,14 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
     stored: dict[str, Mission] = {}
     for t in types:
         written.append(t)
-        w = await write(new.by_type(t), len(old[t]))
+        try:
+            w = await write(new.by_type(t), len(old[t]))
+        except asyncio.CancelledError:
+            raise Interrupted(await _restore_interrupted(
+                run, old, written, write, backup, t, restore_attempts)) from None
         if w.problems or w.back is None:
-            raise LinkError(await _restore(run, old, written, write, backup, t, w.problems,
-                                           restore_attempts))
+            held = await _restore(run, old, written, write, backup, restore_attempts)
+            raise LinkError("; ".join([_failure(t, w.problems), *held]))
         stored[_name(t)] = w.back
     normalised = sum(len(normalised_items(new.by_type(t), dialect)) for t in types)
     return PushReport(backup, {_name(t): len(new.by_type(t)) for t in types}, normalised,
@@ -297,7 +312,7 @@ async def safe_write_ahead(run: Runner, new: Mission, *, start: int,
                            current: Callable[[], int | None], dialect: Dialect,
                            partial: bool | None = None, state_dir: Path | None = None,
                            label: str = "vehicle", attempts: int = 5,
-                           restore_attempts: int = 5) -> AheadReport:
+                           restore_attempts: int | None = None) -> AheadReport:
     """Make the vehicle's mission ``new`` by writing only its items from ``start`` on, safely
     (see the module docstring): ``new``'s items before ``start`` must be the vehicle's, and the
     vehicle's current item (``current()``, e.g. the latest ``MISSION_CURRENT.seq``) before
@@ -308,6 +323,7 @@ async def safe_write_ahead(run: Runner, new: Mission, *, start: int,
     :class:`~companion.errors.LinkError` saying what the vehicle has after a failed write and
     its restore.
     """
+    restore_attempts = attempts if restore_attempts is None else restore_attempts
     if restore_attempts < 1:
         raise ValueError(f"restore_attempts must be ≥ 1, got {restore_attempts}")
     if not 1 <= start < len(new):
@@ -327,17 +343,41 @@ async def safe_write_ahead(run: Runner, new: Mission, *, start: int,
                           current_before)
     w = await write(new, len(old))
     if w.problems or w.back is None:
-        raise LinkError(await _restore(run, old_lists, [MissionType.MISSION], write, backup,
-                                       MissionType.MISSION, w.problems, restore_attempts))
+        held = await _restore(run, old_lists, [MissionType.MISSION], write, backup,
+                              restore_attempts)
+        raise LinkError("; ".join([_failure(MissionType.MISSION, w.problems), *held]))
     return AheadReport(backup, start, w.method, w.sent, w.reloaded, current_before, w.back)
 
 
-async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[MissionType],
-                   write: Writer, backup: Path, failed: MissionType,
-                   problems: tuple[str, ...], attempts: int) -> str:
+async def _restore_interrupted(run: Runner, old: dict[MissionType, Mission],
+                               written: list[MissionType], write: Writer, backup: Path,
+                               failed: MissionType, attempts: int) -> str:
+    """The restore after a signal during the write of ``failed``; a second signal stops it."""
+    task = asyncio.current_task()
+    assert task is not None
+    task.uncancel()
+    try:
+        held = await _restore(run, old, written, write, backup, attempts)
+    except asyncio.CancelledError:
+        task.uncancel()
+        return (f"during the write of the {_name(failed)}, and again during the restore, "
+                f"which stopped: the vehicle's {_name(failed)} is NOT known to be either "
+                f"mission; do not fly it. Backup: {backup} (push it again with: companion "
+                f"push {backup} --connect URL)")
+    return f"during the write of the {_name(failed)}: " + "; ".join(held)
+
+
+def _failure(failed: MissionType, problems: tuple[str, ...]) -> str:
     shown = "; ".join(problems[:5]) + (f"; … {len(problems) - 5} more" if len(problems) > 5
                                         else "")
-    lines = [f"writing the {_name(failed)} failed or did not read back exactly: {shown}"]
+    return f"writing the {_name(failed)} failed or did not read back exactly: {shown}"
+
+
+async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[MissionType],
+                   write: Writer, backup: Path, attempts: int) -> list[str]:
+    """Put back every list of ``written`` that is not still exactly its backup; per list, what
+    the vehicle holds now."""
+    lines = []
     for t in written:
         try:
             now: Mission | None = await _download(run, t)
@@ -351,10 +391,10 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
         have = None if now is None else len(now)
         for _ in range(attempts):
             w = await write(old[t], have)
-            if not w.problems:
+            if not w.problems or w.exact:
                 break
             have = None if w.back is None else len(w.back)
-        if w.problems:
+        if w.problems and not w.exact:
             lines.append(
                 f"RESTORING the previous {_name(t)} FAILED too "
                 f"({'; '.join(w.problems[:3])}): the vehicle's {_name(t)} is now NOT "
@@ -363,4 +403,4 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
         else:
             lines.append(f"the vehicle has its previous {_name(t)} back ({len(old[t])} items, "
                          f"verified against the backup {backup})")
-    return "; ".join(lines)
+    return lines

@@ -27,14 +27,16 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import os
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
 from companion.errors import CompanionError, InputError, LinkError
 from companion.link.connection import MAV_TYPE_ONBOARD_CONTROLLER, MavlinkLink, VehicleInfo
+from companion.link.safe_write import NotAhead
 from companion.link.session import dialect_of
 from companion.mission.messages import StatusText
 from companion.mission.obstacle_field import environment_from_files
@@ -44,6 +46,7 @@ from companion.service.mission_sync import (
     Action,
     Records,
     SyncOptions,
+    ahead_refusal,
     checksum,
     pull_mission,
     recover_pending,
@@ -51,6 +54,7 @@ from companion.service.mission_sync import (
 )
 from companion.service.notify import Notifier, watchdog_interval_s
 from companion.service.state import (
+    STATE_MESSAGES,
     Decision,
     StateFeed,
     StatusRecord,
@@ -93,6 +97,19 @@ async def shutdown(tasks: Sequence[asyncio.Task], timeout_s: float) -> list[str]
     return sorted(t.get_name() for t in pending)
 
 
+async def wait_event(event: asyncio.Event, timeout_s: float) -> bool:
+    """Wait up to ``timeout_s`` for ``event``; whether it is set. Unlike ``asyncio.wait_for``
+    before Python 3.12, never swallows a cancellation that comes as the event is set."""
+    if event.is_set():
+        return True
+    waiter = asyncio.ensure_future(event.wait())
+    try:
+        await asyncio.wait({waiter}, timeout=max(0.0, timeout_s))
+    finally:
+        waiter.cancel()
+    return event.is_set()
+
+
 def statustext(report_doc: dict, original_items: int) -> str:
     """The one-line STATUSTEXT of a smoothing (ASCII, 50 characters at most), e.g.
     ``companion: 12 -> 143 items, g1x5 loopx1, verified``."""
@@ -108,10 +125,13 @@ class Service:
     """The daemon (see the module docstring); ``run(stop)`` until ``stop`` is set."""
 
     def __init__(self, config: ServeConfig, *, notifier: Notifier | None = None,
-                 planners: Sequence[Planner] = ()):
+                 planners: Sequence[Planner] = (), messages: frozenset[str] = frozenset()):
+        """``messages``: message types the planners read besides the state's
+        (:data:`~companion.service.state.STATE_MESSAGES`); the link decodes no others."""
         self.config = config
         self.notifier = notifier or Notifier("")
         self.planners = list(planners)
+        self.messages = messages
         self.feed = StateFeed()
         self.environment = environment_of(config)
         self.key = config.signing_key()
@@ -136,6 +156,9 @@ class Service:
         self._replan_ours = False
         self._heard = False
         self._settle_until_s = 0.0  # a ground station's upload still changing the total
+        self._progress: deque[tuple[float, int]] = deque(maxlen=8)  # (time, current item)
+        self._check_s = 0.0      # how long the last check took
+        self._extra_lead = 0     # more items kept after a write ahead came too late
         self._status_written_s = 0.0
         self._last_said_s = -1e9
         self._started_utc = utc_now()
@@ -162,7 +185,9 @@ class Service:
         if d is not None and d.action in (Action.NOTHING_TO_SMOOTH.value, "off"):
             self._seen = d.checksum
 
-    def write_status(self) -> None:
+    def write_status(self, *, durable: bool = True) -> None:
+        """``status.json`` now; ``durable`` (fsync) unless it only refreshes what the vehicle
+        is doing (decisions and errors are always written durably when they happen)."""
         s = self.feed.state
         vehicle = {k: v for k, v in (
             ("system", s.system), ("armed", s.armed), ("custom_mode", s.custom_mode),
@@ -183,7 +208,7 @@ class Service:
         if self._loop is not None:
             self._status_written_s = self._loop.time()
         try:
-            record.write(self.state_dir)
+            record.write(self.state_dir, durable=durable)
         except OSError as e:
             log.error("cannot write %s: %s", self.state_dir / "status.json", e)
 
@@ -210,6 +235,8 @@ class Service:
         new = updated(old, m, self._loop.time())
         if new is old:
             return
+        if new.current_seq != old.current_seq and new.current_seq is not None:
+            self._progress.append((self._loop.time(), new.current_seq))
         if old.mission_total is not None and new.mission_total != old.mission_total:
             self._settle_until_s = self._loop.time() + self.config.settle_s
             self.want_check("total-changed")
@@ -222,6 +249,16 @@ class Service:
                                            old.in_auto and not new.in_auto):
             self.want_check("disarmed" if old.armed and not new.armed else "left-auto")
         self.feed.publish(new)
+
+    def lead_items(self) -> int:
+        """Items the plane will pass while a check plans and writes: its pace over the last
+        items (items per second) times the last check's duration, plus what late writes
+        taught. The items up to the current one plus these are kept as they are."""
+        p = self._progress
+        pace = 0.0
+        if len(p) >= 2 and p[-1][1] > p[0][1] and p[-1][0] > p[0][0]:
+            pace = (p[-1][1] - p[0][1]) / (p[-1][0] - p[0][0])
+        return math.ceil(pace * self._check_s) + self._extra_lead
 
     def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
         """A STATUSTEXT to the ground station, at most one per ``statustext_interval_s``."""
@@ -265,8 +302,7 @@ class Service:
         end = self._loop.time() + seconds
         while not stop.is_set() and self._loop.time() < end:
             self._beat()
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(stop.wait(), min(BEAT_S, end - self._loop.time()))
+            await wait_event(stop, min(BEAT_S, end - self._loop.time()))
 
     async def _watchdog(self, interval_s: float) -> None:
         assert self._loop is not None
@@ -335,7 +371,8 @@ class Service:
         async with MavlinkLink(cfg.connect, source_system=cfg.system_id,
                                source_component=cfg.component_id, key=self.key,
                                heartbeat_type=MAV_TYPE_ONBOARD_CONTROLLER,
-                               on_message=self._on_message) as link:
+                               on_message=self._on_message,
+                               decode=STATE_MESSAGES | self.messages) as link:
             end = self._loop.time() + cfg.link_timeout_s
             while link.vehicle is None:
                 if stop.is_set():
@@ -370,7 +407,7 @@ class Service:
             if not s.armed and now - last_check >= self.config.check_interval_s:
                 self.want_check("periodic")
             if now - self._status_written_s >= STATUS_EVERY_S:  # position, modes for status
-                self.write_status()
+                self.write_status(durable=False)
             if self._reasons and now >= self._settle_until_s:
                 reasons, self._reasons = self._reasons, []
                 self._wake.clear()
@@ -384,8 +421,7 @@ class Service:
             self._wake.clear()  # wanted but not settled yet: wait for the settle time
             timeout = BEAT_S if not self._reasons else \
                 min(BEAT_S, max(0.0, self._settle_until_s - now))
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._wake.wait(), timeout)
+            await wait_event(self._wake, timeout)
 
     async def _run_check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str,
                          stop: asyncio.Event) -> None:
@@ -394,35 +430,39 @@ class Service:
         task = asyncio.create_task(self.check(link, vehicle, reason), name="check")
         stopping_at: float | None = None
         started = self._loop.time()
-        while not task.done():
-            if self._loop.time() - started < self.config.check_timeout_s:
-                self._beat()  # past the timeout the check is hung: let the watchdog see it
-            if not self._link_alive():
-                task.cancel()
-                with contextlib.suppress(asyncio.CancelledError, CompanionError):
-                    await task
-                raise LinkError(f"no heartbeat for {self.config.link_timeout_s:g} s during "
-                                f"a check ({reason}); it was cancelled")
-            if stop.is_set() and stopping_at is None:
-                stopping_at = self._loop.time()
-            if stopping_at is not None and self._loop.time() - stopping_at > STOP_GRACE_S:
-                task.cancel()
-                log.warning("stopping: the check in progress was cancelled; an interrupted "
-                            "upload is restored on the next start")
-                break
-            await asyncio.wait({task}, timeout=BEAT_S)
-        with contextlib.suppress(asyncio.CancelledError):
-            try:
-                await task
-            except LinkError as e:
+        try:
+            while not task.done():
+                if self._loop.time() - started < self.config.check_timeout_s:
+                    self._beat()  # past the timeout the check is hung: let the watchdog see it
                 if not self._link_alive():
-                    raise
-                # the vehicle answers but refused (e.g. DENIED: a ground station's upload is
-                # in progress, which is what changed MISSION_CURRENT.total): try again soon
-                self._error(f"check ({reason}) failed, retrying in {RETRY_S:g} s: {e}")
-                self._loop.call_later(RETRY_S, self.want_check, "retry")
-            except CompanionError as e:  # bad obstacle file, infeasible plan: say, go on
-                self._error(f"check ({reason}): {e}")
+                    task.cancel()
+                    await asyncio.wait({task})
+                    raise LinkError(f"no heartbeat for {self.config.link_timeout_s:g} s during "
+                                    f"a check ({reason}); it was cancelled")
+                if stop.is_set() and stopping_at is None:
+                    stopping_at = self._loop.time()
+                if stopping_at is not None and self._loop.time() - stopping_at > STOP_GRACE_S:
+                    task.cancel()
+                    log.warning("stopping: the check in progress was cancelled; an "
+                                "interrupted upload is restored on the next start")
+                    break
+                await asyncio.wait({task}, timeout=BEAT_S)
+        finally:  # the supervisor itself cancelled: the check goes with it
+            task.cancel()
+        await asyncio.wait({task})  # (a cancellation of the supervisor still reaches it)
+        if task.cancelled():
+            return
+        try:
+            task.result()
+        except LinkError as e:
+            if not self._link_alive():
+                raise
+            # the vehicle answers but refused (e.g. DENIED: a ground station's upload is
+            # in progress, which is what changed MISSION_CURRENT.total): try again soon
+            self._error(f"check ({reason}) failed, retrying in {RETRY_S:g} s: {e}")
+            self._loop.call_later(RETRY_S, self.want_check, "retry")
+        except CompanionError as e:  # bad obstacle file, infeasible plan: say, go on
+            self._error(f"check ({reason}): {e}")
 
     # --- one check ------------------------------------------------------------------------------
     async def check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str) -> None:
@@ -433,9 +473,9 @@ class Service:
         assert self._loop is not None
         t0 = self._loop.time()
         result = await self._check(link, vehicle, reason)
-        self.last_check = {**self.last_check, "result": result,
-                           "took_s": f"{self._loop.time() - t0:.2f}"}
-        self.write_status()
+        self._check_s = self._loop.time() - t0
+        self.last_check = {**self.last_check, "result": result, "took_s": f"{self._check_s:.2f}"}
+        self.write_status(durable=False)
 
     async def _check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str) -> str:
         cfg = self.config
@@ -449,7 +489,10 @@ class Service:
         self.feed.publish(replace(self.feed.state, mission=pulled))
         ck = checksum(pulled, dialect)
         records = Records.of(self.state_dir, vehicle.system)
-        replan, self._replan_ours = self._replan_ours, False
+        state = self.feed.state
+        flying = state.armed and state.in_auto
+        replan = self._replan_ours and not flying  # ours is never re-planned in flight
+        self._replan_ours = self._replan_ours and not replan
         if records.is_ours(pulled, dialect) and not replan:
             if self._ours_noted != ck:
                 self._ours_noted = ck
@@ -459,25 +502,39 @@ class Service:
         self._ours_noted = None
         if ck == self._seen:
             return "decided before"
-        state = self.feed.state
         if cfg.policy is Policy.OFF:
             self._seen = ck
             self._decide("off", reason, len(pulled), ck, "policy off: not smoothed")
             return "off"
-        if state.armed and (cfg.policy is Policy.DISARMED_ONLY or state.in_auto):
+        why = "armed: smoothed once disarmed" if state.armed and \
+            cfg.policy is Policy.DISARMED_ONLY else None
+        lead = self.lead_items()
+        if why is None and flying and state.current_seq is not None:
+            refused = ahead_refusal(pulled, min(state.current_seq + lead, len(pulled) - 2))
+            if refused is not None:
+                why = f"armed in AUTO at item {state.current_seq}, {refused}: smoothed once " \
+                      "out of AUTO"
+        if why is not None:
             if self._deferred != ck:
                 self._deferred = ck
-                self._decide("deferred", reason, len(pulled), ck,
-                             "armed: smoothed once disarmed" if cfg.policy is
-                             Policy.DISARMED_ONLY else "armed in AUTO: smoothed once out of AUTO")
+                self._decide("deferred", reason, len(pulled), ck, why)
                 self.say("companion: new mission, smoothed once " +
                          ("disarmed" if cfg.policy is Policy.DISARMED_ONLY else "out of AUTO"))
             return "deferred"
         self._deferred = None
         options = SyncOptions(cfg.sensor_range_m, cfg.chord_m, cfg.capacity, cfg.attempts,
-                              self.environment)
+                              self.environment, forecast=False)  # not on the way to verified
         try:
-            report = await sync_mission(link, vehicle, self.state_dir, options, pulled=pulled)
+            report = await sync_mission(
+                link, vehicle, self.state_dir, options, pulled=pulled,
+                flying=(lambda: self.feed.state.current_seq) if flying else None,
+                lead=lead)
+        except NotAhead as e:  # the plane reached the first item to write: plan again
+            self._extra_lead = 2 * self._extra_lead + 1
+            self._error(f"check ({reason}): {e}; planning again in {RETRY_S:g} s, "
+                        f"{self.lead_items()} items further ahead")
+            self._loop.call_later(RETRY_S, self.want_check, "retry")
+            return "passed"
         except LinkError as e:
             if not self._link_alive():
                 raise
@@ -494,11 +551,16 @@ class Service:
             return report.action.value
         if report.action is Action.SMOOTHED:
             assert report.uploaded is not None
+            self._extra_lead = 0
             self.feed.publish(replace(self.feed.state, mission=report.uploaded))
             text = statustext(report.document, report.document["original_items"])
             self.say(text)
+            ahead = report.document.get("ahead")
+            how = "" if ahead is None else \
+                f", ahead of item {ahead['current']} (from item {ahead['start']}, " \
+                f"{ahead['method']} write)"
             self._decide(report.action.value, reason, len(pulled), ck,
-                         f"{len(pulled)} -> {len(report.uploaded)} items, verified; "
+                         f"{len(pulled)} -> {len(report.uploaded)} items{how}, verified; "
                          f"backup {report.document['backup']}")
             return report.action.value
         self._seen = ck

@@ -16,19 +16,25 @@ in each file):
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import json
 import math
-from dataclasses import dataclass
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
 
+from companion.autopilot.encoding_choice import CornerChoice, EncodingSettings, choose
+from companion.autopilot.flight_model import flyable_for
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
 from companion.autopilot.parameters import (
     ARDUPLANE_DEFAULTS,
     GUIDANCE_PARAMETERS,
     ResolvedParameters,
+    implausible,
     resolve,
 )
 from companion.autopilot.predict import Prediction, mean_altitude_amsl_m, predict
@@ -36,19 +42,27 @@ from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatch
 from companion.errors import InputError, LinkError
 from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink, VehicleInfo
-from companion.link.safe_write import retrying, safe_push
+from companion.link.safe_write import NotAhead, retrying, safe_push, safe_write_ahead
 from companion.link.session import dialect_of
-from companion.mission.convert import Home
+from companion.mission.convert import Home, Smoothed
 from companion.mission.formats import items_document, read_items_json, write_items_json
-from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.model import Cmd, Mission, MissionSet, MissionType
 from companion.mission.protocol import Download
 from companion.pipeline import SmoothingSettings, smooth, smoothed_document
 from companion.planning.atmosphere import G_MPS2
 from companion.planning.avoidance import Environment
-from companion.planning.vehicle import Vehicle
+from companion.planning.combined import Plan
+from companion.planning.encoding import Encoding
+from companion.planning.vehicle import PAPER, Flyable, Vehicle
 
 #: The version of the records' layout; a reader refuses a newer one.
 RECORD_SCHEMA = 1
+
+#: how a γ's two arcs meet: "flyable" with a straight for the roll reversal, "paper" as in
+#: algorithm.md
+TRANSITION_SHAPES = ("flyable", "paper")
+#: how arcs become items: chosen per corner by flying the candidates, or densified points
+ENCODINGS = ("predictive", "points")
 
 
 
@@ -68,6 +82,22 @@ class SyncOptions:
     capacity: int = 655
     attempts: int = 5
     environment: Environment | None = None
+    #: "flyable": each γ gets a straight between its arcs sized by the vehicle's
+    #: RLL2SRV_TCONST / RLL2SRV_RMAX; "paper": algorithm.md's construction
+    transition_shape: str = "flyable"
+    #: "predictive": per corner, the encoding (points or NAV_LOITER_TURNS) the ArduPlane
+    #: models fly closest (ArduPilot only); "points": every arc densified
+    encoding: str = "predictive"
+    #: fly the upload with the ArduPlane models (seconds of CPU) and report the forecast
+    forecast: bool = True
+
+    def __post_init__(self) -> None:
+        if self.encoding not in ENCODINGS:
+            raise InputError(f"must be one of {', '.join(ENCODINGS)}, got {self.encoding!r}",
+                             field="--encoding")
+        if self.transition_shape not in TRANSITION_SHAPES:
+            raise InputError(f"must be one of {', '.join(TRANSITION_SHAPES)}, got "
+                             f"{self.transition_shape!r}", field="--transition-shape")
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,7 +160,53 @@ def plan_settings(options: SyncOptions, params: dict) -> dict:
     """What a sync's plan depends on besides the mission: recorded with each upload, and a
     reason to plan again when it changes."""
     return {"sensor_range_m": options.sensor_range_m, "chord_m": options.chord_m,
-            "capacity": options.capacity, **{f"param {k}": v for k, v in params.items()}}
+            "capacity": options.capacity, "transition_shape": options.transition_shape,
+            "encoding": options.encoding,
+            **{f"param {k}": v for k, v in params.items()}}
+
+
+def roll_in_lead_m(vehicle: Vehicle, flyable: Flyable) -> float:
+    """How far before a loitered arc the roll-in starts: a quarter of the γ neck (the bank
+    reversal's time at the airspeed), the roll from level to the turn's bank centred on the
+    tangent point; ArduPlane's firmware roll dynamics when the shape is the paper's."""
+    if flyable == PAPER:
+        flyable = Flyable(ARDUPLANE_DEFAULTS["RLL2SRV_TCONST"],
+                          ARDUPLANE_DEFAULTS["RLL2SRV_RMAX"])
+    return replace(vehicle, roll_time_const_s=flyable.roll_time_const_s,
+                   roll_rate_max_deg_s=flyable.roll_rate_max_deg_s).neck_m / 4.0
+
+
+class EncodingChooser:
+    """The ``encoder`` of the smoothing: per run, the model-predictive choice of
+    :mod:`companion.autopilot.encoding_choice` with the vehicle's parameters; remembers what it
+    chose and how long it took, for the report."""
+
+    def __init__(self, resolved: ResolvedParameters, settings: EncodingSettings) -> None:
+        params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
+        self.params = replace(params, home_amsl_m=settings.home_amsl_m)
+        self.settings = settings
+        self.choices: list[CornerChoice] = []
+        self.seconds = 0.0
+        self.cpu_seconds = 0.0
+
+    def __call__(self, plan: Plan) -> Encoding:
+        t0, c0 = time.perf_counter(), time.process_time()
+        encoding, choices = choose(plan, self.params, self.settings)
+        self.seconds += time.perf_counter() - t0
+        self.cpu_seconds += time.process_time() - c0
+        self.choices.extend(choices)
+        return encoding
+
+    def document(self) -> dict:
+        """What ``sync --json`` says of the choice: per corner (in mission order) what was
+        kept and each candidate's score (window cross-track RMS plus the corner penalty, m;
+        none for a corner with nothing to choose); the time it took."""
+        return {"choice_s": round(self.seconds, 3), "choice_cpu_s": round(self.cpu_seconds, 3),
+                "roll_in_lead_m": round(self.settings.lead_m, 2),
+                "corners": [{"chosen": c.chosen, "loitered_arcs": len(c.spans),
+                             "scores": {name: round(sc, 3) if math.isfinite(sc) else None
+                                        for name, sc in c.scores}}
+                            for c in self.choices]}
 
 
 def checksum(mission: Mission, dialect: Dialect) -> str:
@@ -140,6 +216,43 @@ def checksum(mission: Mission, dialect: Dialect) -> str:
     if dialect is Dialect.ARDUPILOT:
         rows = rows[1:]
     return hashlib.sha256(json.dumps(rows).encode()).hexdigest()[:16]
+
+
+def ahead_refusal(mission: Mission, current: int) -> str | None:
+    """Why the part of ``mission`` ahead of item ``current`` (the one being flown) cannot be
+    planned on its own, or ``None``: a ``DO_JUMP`` ahead that lands before it, or a
+    ``DO_CHANGE_SPEED`` before it (the legs ahead are flown at a speed the part does not
+    say)."""
+    for it in mission.items[current + 1:]:
+        if it.command == Cmd.DO_JUMP and int(it.param1) <= current:
+            return f"the DO_JUMP at item {it.seq} lands on item {int(it.param1)}, not ahead"
+    for it in mission.items[1:current]:
+        if it.command == Cmd.DO_CHANGE_SPEED:
+            return f"the DO_CHANGE_SPEED at item {it.seq} sets the speed ahead"
+    return None
+
+
+def _renumbered(items: tuple, first_seq: int, shift: int) -> tuple:
+    """``items`` numbered from ``first_seq``, ``DO_JUMP`` targets moved by ``shift``."""
+    return tuple(replace(it, seq=first_seq + i, param1=it.param1 + shift)
+                 if it.command == Cmd.DO_JUMP else replace(it, seq=first_seq + i)
+                 for i, it in enumerate(items))
+
+
+def mission_ahead(mission: Mission, current: int) -> Mission:
+    """Home, then the items from ``current`` (the one being flown, now item 1) on: the mission
+    the vehicle still flies, so its first corner is the one after the current item (check
+    :func:`ahead_refusal` first)."""
+    return Mission((mission[0], *_renumbered(mission.items[current:], 1, 1 - current)))
+
+
+def spliced(mission: Mission, current: int, planned_ahead: Mission,
+            seq_map: dict[int, int]) -> Mission:
+    """``mission`` up to and with item ``current``, then what follows the current item in
+    ``planned_ahead`` (a plan of :func:`mission_ahead`; ``seq_map``: where its items went)."""
+    k = seq_map[1]
+    return Mission((*mission.items[:current + 1],
+                    *_renumbered(planned_ahead.items[k + 1:], current + 1, current - k)))
 
 
 def planning_vehicle(guidance: GuidancePlan) -> Vehicle:
@@ -156,6 +269,10 @@ async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
     the firmware default for those that did not answer."""
     autopilot = "ardupilot" if vehicle.is_ardupilot else "px4"
     params = await link.read_params(list(GUIDANCE_PARAMETERS[autopilot]))
+    wrong = implausible(params)
+    if wrong is not None:
+        raise LinkError(f"{wrong} (the vehicle's fault: set it on the vehicle); nothing was "
+                        "written to it")
     resolved = resolve(autopilot, params)
     settings = (GuidanceSettings.from_ardupilot if vehicle.is_ardupilot
                 else GuidanceSettings.from_px4)(resolved.values)
@@ -186,8 +303,72 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     return p
 
 
-async def pull_mission(link: MavlinkLink, attempts: int) -> Mission:
-    out = await retrying(link.run, attempts)(Download(MissionType.MISSION))
+@dataclass(frozen=True, slots=True)
+class PlannedUpload:
+    """What a sync means to upload: the smoothed mission set, the plans behind it, the report
+    document (with the forecast when the autopilot is ArduPilot) and its summary lines."""
+
+    smoothed: MissionSet
+    result: Smoothed
+    document: dict
+    summary: list[str]
+    forecast: Prediction | None
+
+
+def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
+                resolved: ResolvedParameters, options: SyncOptions, dialect: Dialect,
+                is_ardupilot: bool) -> PlannedUpload:
+    """Plan ``current`` (the original mission and the vehicle's fence) for the vehicle's
+    guidance ``settings`` (``params`` as read, ``resolved`` with the defaults filled): the
+    planning radius and densification from the guidance, the γ shape and the per-corner
+    encoding of ``options``, and the forecast of how it will be flown. No link: ``sync`` and
+    the benchmarks (``benchmarks/defaults_acceptance.py``) run the same planning."""
+    original = current.mission
+    forecast = None
+    # the guidance at the mission's own altitude (the true airspeed there sets the turns)
+    altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
+                       if is_ardupilot and len(original) else 0.0)
+    guidance = derive(settings, altitude_amsl_m)
+    vehicle_model = planning_vehicle(guidance)
+    flyable = flyable_for(options.transition_shape, resolved.values)
+    chooser = (EncodingChooser(resolved, EncodingSettings(
+        guidance.acceptance_m, options.chord_m, guidance.point_spacing_m,
+        roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m))
+        if options.encoding == "predictive" and is_ardupilot and len(original) else None)
+    smoothing = SmoothingSettings(
+        options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
+        chord_tolerance_m=options.chord_m, capacity=options.capacity,
+        acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
+        environment=options.environment, dialect=dialect, encoder=chooser, flyable=flyable)
+    smoothed, result = smooth(current, smoothing)
+    doc = smoothed_document(current, result)
+    if chooser is not None:
+        doc["encoding"] = chooser.document()
+    doc["fence_items"] = len(current.fence)
+    doc["uploaded_items"] = 0
+    doc["guidance"] = {"params": params, "assumed": {
+        n: resolved.values[n] for n in resolved.assumed},
+        "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict()}
+    doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", [])]
+    fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
+    summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in fixes),
+               f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
+               f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
+               f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
+    if result.runs and is_ardupilot and options.forecast:
+        forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m)
+        if forecast is not None:
+            summary.append(forecast.verdict)
+    elif result.runs and options.forecast:
+        summary.append("no flight forecast: the flight models are ArduPlane's")
+    if not result.runs:
+        summary.append("no corner can be smoothed")
+    return PlannedUpload(smoothed, result, doc, summary, forecast)
+
+
+async def pull_mission(link: MavlinkLink, attempts: int, capacity: int = 65535) -> Mission:
+    """The vehicle's mission; a count beyond ``capacity`` items is the vehicle's fault."""
+    out = await retrying(link.run, attempts)(Download(MissionType.MISSION, capacity))
     if not out.ok or out.mission is None:
         raise LinkError(f"cannot read the vehicle's mission: {out}")
     return out.mission
@@ -195,20 +376,30 @@ async def pull_mission(link: MavlinkLink, attempts: int) -> Mission:
 
 async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
                        options: SyncOptions, *, pulled: Mission | None = None,
-                       force: bool = False, dry_run: bool = False) -> SyncReport:
+                       force: bool = False, dry_run: bool = False,
+                       flying: Callable[[], int | None] | None = None,
+                       lead: int = 0) -> SyncReport:
     """One sync (see the module docstring); ``pulled`` is the mission just downloaded, if the
     caller has it. Our own upload is planned again only with ``force`` or when the settings
-    it was planned with (``plan_settings``) have changed."""
+    it was planned with (``plan_settings``) have changed.
+
+    ``flying``: the mission is being flown and this gives its current item (the latest
+    ``MISSION_CURRENT.seq``): only the part after the current item is planned (the corners
+    after it; check :func:`ahead_refusal` first) and written, by
+    :func:`~companion.link.safe_write.safe_write_ahead`, which never writes the current item
+    (it raises :class:`~companion.link.safe_write.NotAhead` if the vehicle got there first).
+    ``lead``: items after the current one kept too (the plane passes them while this plans
+    and writes)."""
     dialect = dialect_of(vehicle)
     run = retrying(link.run, options.attempts)
     records = Records.of(state_dir, vehicle.system)
     settings, params, resolved = await read_guidance(link, vehicle)
     if pulled is None:
-        pulled = await pull_mission(link, options.attempts)
+        pulled = await pull_mission(link, options.attempts, options.capacity)
     ours = records.is_ours(pulled, dialect)
     wanted = plan_settings(options, params)
     changed = records.changed_settings(wanted) if ours else []
-    if ours and not force and not changed:
+    if ours and (flying is not None or not force and not changed):  # never re-plan in flight
         doc = {"original_items": len(pulled), "smoothed_items": len(pulled),
                "uploaded_items": 0, "kinds": [], "verified": True, "backup": None,
                "already_synced": True, "waypoints": [], "path": []}
@@ -218,54 +409,58 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     notes = [f"settings changed since the last sync ({', '.join(changed)}): re-planning "
              "the original mission"] if changed else []
     original = (records.read(records.original) or pulled) if ours else pulled
-    # the guidance at the mission's own altitude (the true airspeed there sets the turns)
-    altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
-                       if vehicle.is_ardupilot and len(original) else 0.0)
-    guidance = derive(settings, altitude_amsl_m)
-    vehicle_model = planning_vehicle(guidance)
-    smoothing = SmoothingSettings(
-        options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
-        chord_tolerance_m=options.chord_m, capacity=options.capacity,
-        acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
-        environment=options.environment, dialect=dialect)
+    now = None if flying is None else flying()
+    # the last item kept as it is (0: not started, the whole mission is planned)
+    ahead = None if now is None or now < 1 else min(now + lead, len(original) - 2)
+    if ahead is not None and (why := ahead_refusal(original, ahead)) is not None:
+        raise InputError(f"cannot smooth ahead of item {ahead} in flight: {why}",
+                         source="vehicle", field=f"mission[{ahead}]")
     fence = await run(Download(MissionType.FENCE))  # stay inside the vehicle's own
-    current = MissionSet(original, fence.mission if fence.ok and fence.mission else
-                         MissionSet().fence)
-    smoothed, result = smooth(current, smoothing)
-    doc = smoothed_document(current, result)
-    doc["fence_items"] = len(current.fence)
-    doc["uploaded_items"] = 0
-    doc["guidance"] = {"params": params, "assumed": {
-        n: resolved.values[n] for n in resolved.assumed},
-        "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict()}
-    doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", [])]
-    fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
-    summary = [*notes, f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in fixes),
-               f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
-               f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
-               f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
-    if result.runs and vehicle.is_ardupilot:
-        forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m)
-        if forecast is not None:
-            summary.append(forecast.verdict)
-    elif result.runs:
-        summary.append("no flight forecast: the flight models are ArduPlane's")
-    if not result.runs:
-        summary.append("no corner can be smoothed")
+    current = MissionSet(original if ahead is None else mission_ahead(original, ahead),
+                         fence.mission if fence.ok and fence.mission else MissionSet().fence)
+    if ahead is not None:  # the items kept count against the capacity too
+        options = replace(options, capacity=options.capacity - (ahead - 1))
+    # seconds of planning and flying the models: in a thread, so that the event loop goes on
+    # reading the link meanwhile (heartbeats, MISSION_CURRENT) and a daemon's link does not
+    # look dead
+    planned = await asyncio.to_thread(plan_upload, current, settings, params, resolved,
+                                      options, dialect, vehicle.is_ardupilot)
+    smoothed, result, doc = planned.smoothed, planned.result, planned.document
+    upload = smoothed.mission if ahead is None else \
+        spliced(original, ahead, smoothed.mission, result.seq_map)
+    doc.update(original_items=len(original), smoothed_items=len(upload))
+    summary = [*notes, *planned.summary]
     if dry_run or not result.runs:
         doc.update(verified=False, backup=None)
         return SyncReport(Action.DRY_RUN if result.runs else Action.NOTHING_TO_SMOOTH, doc,
                           summary + ["nothing uploaded"], pulled)
     records.write(records.pending_before, pulled)
-    records.write(records.pending, smoothed.mission, settings=wanted)
-    report = await safe_push(link.run, MissionSet(smoothed.mission), dialect=dialect,
-                             state_dir=state_dir, label=f"sys{vehicle.system}",
-                             attempts=options.attempts)
-    stored = report.stored["mission"]
+    records.write(records.pending, upload, settings=wanted)
+    label = f"sys{vehicle.system}"
+    if flying is None:
+        report = await safe_push(link.run, MissionSet(upload), dialect=dialect,
+                                 state_dir=state_dir, label=label, attempts=options.attempts)
+        stored, backup, how = report.stored["mission"], report.backup, "uploaded"
+    else:
+        try:
+            written = await safe_write_ahead(link.run, upload, start=(ahead or 0) + 1,
+                                             current=flying, dialect=dialect,
+                                             state_dir=state_dir, label=label,
+                                             attempts=options.attempts)
+        except NotAhead:  # nothing was written: no upload is pending
+            records.pending.unlink(missing_ok=True)
+            records.pending_before.unlink(missing_ok=True)
+            raise
+        stored, backup = written.stored, written.backup
+        how = (f"written ahead of item {written.current_before} (from item {written.start}, "
+               f"{written.method} write)")
+        doc["ahead"] = {"current": written.current_before, "start": written.start,
+                        "method": written.method, "sent": written.sent,
+                        "reloaded": written.reloaded}
     _adopt(records, stored, original, wanted)
-    doc.update(verified=True, backup=str(report.backup), uploaded_items=len(smoothed.mission))
-    summary.append(f"{len(original)} items → {len(smoothed.mission)} items, uploaded and "
-                   f"verified; previous mission backed up to {report.backup}")
+    doc.update(verified=True, backup=str(backup), uploaded_items=len(upload))
+    summary.append(f"{len(original)} items → {len(upload)} items, {how} and verified; "
+                   f"previous mission backed up to {backup}")
     return SyncReport(Action.SMOOTHED, doc, summary, pulled, stored)
 
 

@@ -44,6 +44,8 @@ class Traffic:
     speed_mps: float
     climb_mps: float
     heard_s: float  #: the service's monotonic clock
+    flags: int = 0xFFFF  #: ADSB_FLAGS (which fields are valid)
+    tslc_s: int = 0  #: seconds since the receiver last heard the target
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +78,11 @@ def _auto(autopilot: int, custom_mode: int) -> bool:
     return custom_mode == ARDUPLANE_AUTO
 
 
+#: The messages :func:`updated` reads (a link need decode no others for the state).
+STATE_MESSAGES = frozenset({"HEARTBEAT", "MISSION_CURRENT", "GLOBAL_POSITION_INT",
+                            "HOME_POSITION", "PARAM_VALUE", "ADSB_VEHICLE"})
+
+
 def updated(state: VehicleState, m: Any, now_s: float) -> VehicleState:
     """``state`` after the pymavlink message ``m`` from the vehicle (the same object when the
     message brings nothing the state holds)."""
@@ -104,7 +111,7 @@ def updated(state: VehicleState, m: Any, now_s: float) -> VehicleState:
             m.callsign.decode(errors="replace").rstrip("\x00")
         target = Traffic(m.ICAO_address, cs.strip(), m.lat * 1e-7, m.lon * 1e-7,
                          m.altitude * 1e-3, m.heading * 1e-2, m.hor_velocity * 1e-2,
-                         m.ver_velocity * 1e-2, now_s)
+                         m.ver_velocity * 1e-2, now_s, m.flags, m.tslc)
         return replace(state, traffic=MappingProxyType({**state.traffic,
                                                         target.icao: target}))
     return state
@@ -169,8 +176,10 @@ class StatusRecord:
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=1) + "\n"
 
-    def write(self, state_dir: Path) -> None:
-        atomic_write_text(state_dir / "status.json", self.to_json())
+    def write(self, state_dir: Path, *, durable: bool = True) -> None:
+        """Atomically; ``durable``: on disk (fsync) before this returns — for a record with a
+        new decision or error, not for a refresh of the vehicle's position and modes."""
+        atomic_write_text(state_dir / "status.json", self.to_json(), durable=durable)
 
 
 def utc_now() -> str:
