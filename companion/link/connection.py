@@ -85,12 +85,16 @@ class MavlinkLink:
                  key: bytes | None = None, timeouts: Timeouts | None = None,
                  heartbeat_type: int = MAV_TYPE_GCS,
                  on_message: Callable[[Any], None] | None = None,
+                 decode: frozenset[str] | None = None,
                  target_system: int | None = None, target_component: int | None = None,
                  heartbeat_loss_s: float = 10.0):
         """``heartbeat_type``: the MAV_TYPE our heartbeat announces; ``on_message``: called
-        with every pymavlink message the vehicle sends (telemetry, modes, ...);
-        ``target_system``/``target_component``: the vehicle to talk to (None: the one heard);
-        ``heartbeat_loss_s``: silence of the vehicle's heartbeat that ends a transfer."""
+        with every pymavlink message the vehicle sends (telemetry, modes, ...); ``decode``:
+        the message types ``on_message`` needs, besides the link's own
+        (:data:`~companion.link.codec.LINK_MESSAGES`); others are dropped undecoded (None:
+        every message is decoded); ``target_system``/``target_component``: the vehicle to
+        talk to (None: the one heard); ``heartbeat_loss_s``: silence of the vehicle's
+        heartbeat that ends a transfer."""
         self.url = url
         self.target = (target_system, target_component)
         self.heartbeat_loss_s = heartbeat_loss_s
@@ -102,6 +106,7 @@ class MavlinkLink:
         self._lost = False
         self.heartbeat_type = heartbeat_type
         self.on_message = on_message
+        self.decode = decode
         self.source = (source_system, source_component)
         self.key = key
         self.timeouts = timeouts or Timeouts()
@@ -127,6 +132,8 @@ class MavlinkLink:
             raise LinkError(f"cannot open {self.url}: {e}") from e
         if self.key is not None:
             setup_signing(self._conn, self.key)
+        if self.decode is not None:
+            codec.decode_only(self._conn.mav, self.decode | codec.LINK_MESSAGES)
         if getattr(self._conn, "fd", None) is None:
             self._conn.close()
             raise InputError(f"connection {self.url!r} has no pollable file descriptor",
