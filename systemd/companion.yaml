@@ -28,6 +28,11 @@ capacity: 655
 # until the vehicle leaves AUTO), disarmed-only, or off (watch and report only).
 policy: on-upload
 
+# The traffic replanner (docs/replanner.md): while armed in AUTO, ADS-B traffic predicted to
+# enter the protected volume rewrites the mission ahead of the current item (verified), and
+# the original comes back once the traffic is clear. off until proven in flight.
+replanner: off
+
 # Obstacle-field files (buildings and fences, as `companion plan --obstacles` reads) the
 # transitions avoid; paths relative to this file.
 obstacle_fields: []

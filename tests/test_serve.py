@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import re
 import shutil
 import socket
@@ -219,11 +220,12 @@ def test_notifier_speaks_to_an_abstract_or_path_socket(tmp_path: Path) -> None:
 class Sim:
     """The simulated ArduPlane in this event loop, on two UDP ports (GCS, companion)."""
 
-    def __init__(self, speedup: float = 20.0, tcp_port: int | None = None):
+    def __init__(self, speedup: float = 20.0, tcp_port: int | None = None,
+                 scenario: object = None):
         from companion.sim.vehicle import SimVehicle, VehicleServer
 
         self.ports = [free_port(), free_port()]
-        self.vehicle = SimVehicle()
+        self.vehicle = SimVehicle(scenario)  # type: ignore[arg-type]
         urls = [f"udpin:127.0.0.1:{p}" for p in self.ports]
         if tcp_port is not None:
             urls.append(f"tcpin:127.0.0.1:{tcp_port}")
@@ -675,3 +677,95 @@ def test_records_carry_their_schema_and_a_newer_one_is_refused(tmp_path: Path) -
     with pytest.raises(InputError) as e:
         records.read(records.uploaded)
     assert e.value.field == "schema" and e.value.source == str(records.uploaded)
+
+
+# --- the traffic replanner in the daemon (issue 13) ------------------------------------------
+#: the demo mission flown by the simulated ArduPlane: own ship is on the leg w2 → w3 (items 4 →
+#: 5) from about 78 s to 142 s after arming, at about 23 m/s; at 120 s near (778, -479, 229)
+LEG_VELOCITY = (9.15, -21.55, 0.95)
+MEET_S, MEET_AT = 120.0, (778.0, -479.0, 229.0)
+
+
+def _intruder(east_offset_m: float, t0_s: float):
+    from companion.sim.scenario import Intruder
+
+    speed = 20.0 / math.hypot(LEG_VELOCITY[0], LEG_VELOCITY[1])
+    v = (-LEG_VELOCITY[0] * speed, -LEG_VELOCITY[1] * speed, 0.0)  # head-on, 20 m/s
+    appear_s = 35.0
+    start = (MEET_AT[0] - v[0] * appear_s + east_offset_m, MEET_AT[1] - v[1] * appear_s,
+             MEET_AT[2])
+    return Intruder(0xC0FFEE, "INTR1", start, v, from_s=t0_s + MEET_S - appear_s)
+
+
+@pytest.mark.parametrize(("east_offset_m", "rewrites"), [(0.0, 1), (1500.0, 0)])
+def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_one_well_clear(
+        tmp_path: Path, east_offset_m: float, rewrites: int) -> None:
+    """Armed in AUTO on the demo mission with ``replanner: on``: an intruder head-on on the
+    leg being flown gives exactly one rewrite, of items after the current one only (no item at
+    or before the vehicle's current item is sent), verified (the vehicle holds what was read
+    back), and its STATUSTEXT reaches a second (ground station) link; the same intruder 1.5 km
+    to the side gives none."""
+    from companion.autopilot.storage import Dialect, mismatches
+    from companion.link.connection import MavlinkLink
+    from companion.mission.messages import Count, Item
+    from companion.service.mission_sync import Records
+    from companion.sim.scenario import Scenario
+
+    texts: list[str] = []
+
+    class Gcs(MavlinkLink):
+        def _dispatch(self, m):  # every STATUSTEXT heard, whoever sent it
+            if m.get_type() == "STATUSTEXT":
+                texts.append(m.text)
+            super()._dispatch(m)
+
+    scenario = Scenario(mission=demo_mission())
+
+    async def go() -> None:
+        async with Sim(speedup=4.0, scenario=scenario) as sim:
+            v = sim.vehicle
+            written: list[tuple[int, int]] = []  # (item seq sent, vehicle's current item)
+            real = v.mission.receive
+
+            def noting(msg, sender, now):
+                if sender[1] == 191 and isinstance(msg, Item):
+                    written.append((msg.item.seq, v.mission.current_seq))
+                assert not (sender[1] == 191 and isinstance(msg, Count) and v.armed), \
+                    "a whole upload in flight"
+                return real(msg, sender, now)
+
+            v.mission.receive = noting  # type: ignore[method-assign]
+            before = v.mission.stored()
+            service = Service(config_for(sim.ports[1], tmp_path, policy=Policy.OFF,
+                                         replanner=True))
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+            (planner,) = service.planners
+            async with Gcs(f"udpout:127.0.0.1:{sim.ports[0]}", decode=frozenset()) as gcs:
+                await gcs.wait_vehicle(10.0)
+                assert await gcs.command(176, 1, 10) == 0  # AUTO
+                await _until(v.home_set, 10.0)
+                assert await gcs.command(400, 1) == 0      # arm: launched
+                t0 = v.now_s
+                v.scenario = replace(scenario, traffic=(_intruder(east_offset_m, t0),))
+                await _until(lambda: v.now_s > t0 + MEET_S + 25.0, 120.0)
+            assert planner.flown is not None  # it was watching this mission
+            assert [kind for kind, _ in planner.rewrites] == ["replan"] * rewrites
+            if rewrites:
+                assert planner.rewrites[0][1] == "verified"
+                assert written and all(seq > current for seq, current in written)
+                stored = v.mission.stored()
+                ours = Records.of(tmp_path, 1)
+                assert not mismatches(ours.read(ours.uploaded), stored, Dialect.ARDUPILOT,
+                                      stored=True)  # what the daemon read back and verified
+                assert stored.items[:6] == before.items[:6]  # up to w3, the item flown to
+                assert len(stored) != len(before)
+                said = [t for t in texts if "C0FFEE" in t]
+                assert len(said) == 1 and said[0].endswith("verified"), texts
+            else:
+                assert written == [] and not any("C0FFEE" in t for t in texts)
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())

@@ -50,6 +50,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--check-interval", type=float, metavar="S",
                    help="download and compare the mission this often while disarmed")
     p.add_argument("--log-level", choices=("debug", "info", "warning", "error"))
+    p.add_argument("--replanner", action=argparse.BooleanOptionalAction, default=None,
+                   help="the traffic replanner while armed in AUTO (docs/replanner.md)")
     p.set_defaults(func=run)
 
 
@@ -58,7 +60,8 @@ def overrides(args: argparse.Namespace) -> dict:
             "chord_m": args.chord, "capacity": args.capacity, "state_dir": args.state_dir,
             "system_id": args.source_system, "signing_key_file": args.signing_key_file,
             "attempts": args.attempts,
-            "check_interval_s": args.check_interval, "log_level": args.log_level}
+            "check_interval_s": args.check_interval, "log_level": args.log_level,
+            "replanner": args.replanner}
 
 
 def configure_logging(level: str) -> None:

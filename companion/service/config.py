@@ -48,6 +48,8 @@ class ServeConfig:
     attempts: int = 5
     statustext_interval_s: float = 1.0
     check_timeout_s: float = 600.0
+    #: the traffic replanner (docs/replanner.md) while armed in AUTO
+    replanner: bool = False
 
     def signing_key(self) -> bytes | None:
         """The MAVLink 2 signing key: SHA-256 of the passphrase in ``signing_key_file``."""
@@ -132,6 +134,12 @@ def validate(doc: Mapping[str, Any], src: str, base_dir: Path) -> ServeConfig:
             except ValueError:
                 raise InputError(f"must be one of {', '.join(p.value for p in Policy)}, "
                                  f"got {v!r}", source=src, field=key) from None
+        elif key == "replanner":
+            if v in ("on", "off"):  # YAML 1.2 readers, and the flag
+                v = v == "on"
+            if not isinstance(v, bool):
+                raise InputError(f"must be on or off, got {v!r}", source=src, field=key)
+            kw[key] = v
         elif key == "log_level":
             if not isinstance(v, str) or v.lower() not in LOG_LEVELS:
                 raise InputError(f"must be one of {', '.join(LOG_LEVELS)}, got {v!r}",

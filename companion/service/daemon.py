@@ -131,6 +131,10 @@ class Service:
         self.config = config
         self.notifier = notifier or Notifier("")
         self.planners = list(planners)
+        if config.replanner:
+            from companion.service.replanning import TrafficReplanning
+
+            self.planners.append(TrafficReplanning(self))
         self.messages = messages
         self.feed = StateFeed()
         self.environment = environment_of(config)
@@ -164,6 +168,15 @@ class Service:
         self._started_utc = utc_now()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._adopt_previous_status()
+
+    @property
+    def link(self) -> MavlinkLink | None:
+        """The link to the vehicle while connected (planners write through it)."""
+        return self._link
+
+    @property
+    def vehicle(self) -> VehicleInfo | None:
+        return self._vehicle
 
     # --- state directory ------------------------------------------------------------------------
     @property
@@ -212,13 +225,13 @@ class Service:
         except OSError as e:
             log.error("cannot write %s: %s", self.state_dir / "status.json", e)
 
-    def _decide(self, action: str, reason: str, items: int, ck: str, detail: str = "") -> None:
+    def decide(self, action: str, reason: str, items: int, ck: str, detail: str = "") -> None:
         self.last_decision = Decision(utc_now(), action, reason, items, ck, detail)
         self.decisions[action] += 1
         log.info("decision %s (%s): %d items %s %s", action, reason, items, ck, detail)
         self.write_status()
 
-    def _error(self, text: str) -> None:
+    def error(self, text: str) -> None:
         log.error("%s", text)
         self.errors = [*self.errors[-(KEEP_ERRORS - 1):], f"{utc_now()} {text}"]
         self.write_status()
@@ -260,11 +273,13 @@ class Service:
             pace = (p[-1][1] - p[0][1]) / (p[-1][0] - p[0][0])
         return math.ceil(pace * self._check_s) + self._extra_lead
 
-    def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
-        """A STATUSTEXT to the ground station, at most one per ``statustext_interval_s``."""
+    def say(self, text: str, severity: int = SEVERITY_INFO, *, force: bool = False) -> None:
+        """A STATUSTEXT to the ground station, at most one per ``statustext_interval_s``
+        (``force``: sent all the same, e.g. the replanner's one per decision)."""
         assert self._loop is not None
         now = self._loop.time()
-        if self._link is None or now - self._last_said_s < self.config.statustext_interval_s:
+        if self._link is None or not force and \
+                now - self._last_said_s < self.config.statustext_interval_s:
             log.debug("statustext not sent (rate limit): %s", text)
             return
         self._last_said_s = now
@@ -350,7 +365,7 @@ class Service:
             try:
                 await self._session(stop)
             except (LinkError, OSError) as e:
-                self._error(f"link {self.config.connect}: {e}")
+                self.error(f"link {self.config.connect}: {e}")
             if stop.is_set():
                 break
             connected = self._heard
@@ -459,10 +474,10 @@ class Service:
                 raise
             # the vehicle answers but refused (e.g. DENIED: a ground station's upload is
             # in progress, which is what changed MISSION_CURRENT.total): try again soon
-            self._error(f"check ({reason}) failed, retrying in {RETRY_S:g} s: {e}")
+            self.error(f"check ({reason}) failed, retrying in {RETRY_S:g} s: {e}")
             self._loop.call_later(RETRY_S, self.want_check, "retry")
         except CompanionError as e:  # bad obstacle file, infeasible plan: say, go on
-            self._error(f"check ({reason}): {e}")
+            self.error(f"check ({reason}): {e}")
 
     # --- one check ------------------------------------------------------------------------------
     async def check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str) -> None:
@@ -484,7 +499,7 @@ class Service:
         if recovered is not None:
             log.warning("%s", recovered)
             self.say("companion: interrupted upload recovered", SEVERITY_WARNING)
-            self._decide("restored", reason, 0, "", recovered)
+            self.decide("restored", reason, 0, "", recovered)
         pulled = await pull_mission(link, cfg.attempts)
         self.feed.publish(replace(self.feed.state, mission=pulled))
         ck = checksum(pulled, dialect)
@@ -496,7 +511,7 @@ class Service:
         if records.is_ours(pulled, dialect) and not replan:
             if self._ours_noted != ck:
                 self._ours_noted = ck
-                self._decide(Action.OURS.value, reason, len(pulled), ck,
+                self.decide(Action.OURS.value, reason, len(pulled), ck,
                              "the vehicle has our verified upload")
             return "ours"
         self._ours_noted = None
@@ -504,7 +519,7 @@ class Service:
             return "decided before"
         if cfg.policy is Policy.OFF:
             self._seen = ck
-            self._decide("off", reason, len(pulled), ck, "policy off: not smoothed")
+            self.decide("off", reason, len(pulled), ck, "policy off: not smoothed")
             return "off"
         why = "armed: smoothed once disarmed" if state.armed and \
             cfg.policy is Policy.DISARMED_ONLY else None
@@ -517,7 +532,7 @@ class Service:
         if why is not None:
             if self._deferred != ck:
                 self._deferred = ck
-                self._decide("deferred", reason, len(pulled), ck, why)
+                self.decide("deferred", reason, len(pulled), ck, why)
                 self.say("companion: new mission, smoothed once " +
                          ("disarmed" if cfg.policy is Policy.DISARMED_ONLY else "out of AUTO"))
             return "deferred"
@@ -531,7 +546,7 @@ class Service:
                 lead=lead)
         except NotAhead as e:  # the plane reached the first item to write: plan again
             self._extra_lead = 2 * self._extra_lead + 1
-            self._error(f"check ({reason}): {e}; planning again in {RETRY_S:g} s, "
+            self.error(f"check ({reason}): {e}; planning again in {RETRY_S:g} s, "
                         f"{self.lead_items()} items further ahead")
             self._loop.call_later(RETRY_S, self.want_check, "retry")
             return "passed"
@@ -539,12 +554,12 @@ class Service:
             if not self._link_alive():
                 raise
             self._seen = ck  # the vehicle answers but will not take it: do not loop on it
-            self._decide("error", reason, len(pulled), ck, str(e))
+            self.decide("error", reason, len(pulled), ck, str(e))
             self.say("companion: upload failed, see status", SEVERITY_WARNING)
             return "error"
         except CompanionError as e:  # cannot be smoothed (capacity, infeasible): left as it is
             self._seen = ck
-            self._decide("error", reason, len(pulled), ck, str(e))
+            self.decide("error", reason, len(pulled), ck, str(e))
             self.say("companion: not smoothed, see status", SEVERITY_WARNING)
             return "error"
         if report.action is Action.OURS:  # asked to re-plan ours: its settings are the same
@@ -559,11 +574,11 @@ class Service:
             how = "" if ahead is None else \
                 f", ahead of item {ahead['current']} (from item {ahead['start']}, " \
                 f"{ahead['method']} write)"
-            self._decide(report.action.value, reason, len(pulled), ck,
+            self.decide(report.action.value, reason, len(pulled), ck,
                          f"{len(pulled)} -> {len(report.uploaded)} items{how}, verified; "
                          f"backup {report.document['backup']}")
             return report.action.value
         self._seen = ck
-        self._decide(report.action.value, reason, len(pulled), ck,
+        self.decide(report.action.value, reason, len(pulled), ck,
                      "; ".join(report.summary[-2:]))
         return report.action.value

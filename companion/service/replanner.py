@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 from companion.geometry.geodesy import LocalFrame
+from companion.geometry.pieces import Path
 from companion.geometry.vec import Vec3
 from companion.planning.avoidance import Environment
 from companion.planning.combined import Plan
@@ -63,6 +64,22 @@ def track_of(target: Traffic, frame: LocalFrame) -> Track | None:
         v, sv = (0.0, 0.0, 0.0), UNKNOWN_VELOCITY_SIGMA_MPS
     return Track(f"{target.icao:06X}", target.heard_s - target.tslc_s, p, v,
                  position_sigma_m=DEFAULT_POSITION_SIGMA_M, velocity_sigma_mps=sv)
+
+
+def arc_length_near(path: Path, p: Vec3, s_m: float) -> float:
+    """The arc length of the point of ``path`` closest to ``p`` among those from
+    :data:`SEARCH_BACK_M` behind ``s_m`` to :data:`SEARCH_AHEAD_M` ahead of it (a path that
+    crosses itself has other close points)."""
+    lo, hi = s_m - SEARCH_BACK_M, s_m + SEARCH_AHEAD_M
+    best = (math.inf, s_m)
+    for i, piece in enumerate(path.pieces):
+        start = path.piece_start_s(i)
+        if start > hi or start + piece.length < lo:
+            continue
+        c = piece.closest(p)
+        if c.distance < best[0]:
+            best = (c.distance, start + c.s)
+    return best[1]
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,17 +156,7 @@ class OnboardReplanner:
         return [d for d in out if d is not None]
 
     def _arc_length(self, p: Vec3) -> float:
-        path = self.replanner.flying.path
-        lo, hi = self.s_m - SEARCH_BACK_M, self.s_m + SEARCH_AHEAD_M
-        best = (math.inf, self.s_m)
-        for i, piece in enumerate(path.pieces):
-            start = path.piece_start_s(i)
-            if start > hi or start + piece.length < lo:
-                continue
-            c = piece.closest(p)
-            if c.distance < best[0]:
-                best = (c.distance, start + c.s)
-        return best[1]
+        return arc_length_near(self.replanner.flying.path, p, self.s_m)
 
     def _step(self, now_s: float) -> Decision | None:
         self.now_s = now_s

@@ -749,6 +749,11 @@ class VehicleServer:
             self._routes[(m.get_srcSystem(), m.get_srcComponent())] = conn
             if v.deliver(m) and self._tlog is not None:
                 self._tlog.write(v.now_s, m)
+            if m.get_type() == "STATUSTEXT":  # ArduPilot routes a component's texts onward
+                for other in self._conns:
+                    if other is not conn:
+                        with contextlib.suppress(OSError):
+                            other.write(m.get_msgbuf())
         self._flush()
 
     def _flush(self) -> None:

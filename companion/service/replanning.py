@@ -1,0 +1,263 @@
+"""The traffic replanner inside ``companion serve`` (issue 13): while the vehicle is armed in
+AUTO, the daemon's :class:`~companion.service.state.StateFeed` goes through
+:meth:`~companion.service.replanner.OnboardReplanner.observe` (the path ``companion replay
+--replanner`` uses), and every decision that changes the plan is written to the vehicle ahead
+of its current item by :func:`~companion.link.safe_write.safe_write_ahead` (backup, write,
+read back, restore on failure: never a partial rewrite left), with one STATUSTEXT per decision.
+
+What is planned is the *run* of the original mission (:func:`~companion.mission.convert.
+find_runs`) that the vehicle is flying: the ground station's mission, or the original behind
+the daemon's own smoothed upload (its records). A rewrite keeps the vehicle's items up to the
+current one (and the few it passes while the write goes on), then the decision's path from the
+closest point to the last kept item, densified into ``NAV_WAYPOINT`` items, then the original's
+items from the run's end on. A revert (the traffic is clear) writes the original plan back the
+same way. The rewrite is recorded as the daemon's own upload (it is never processed again).
+
+Not handled (the replanner stays off, and says so once): a run with DO items between its
+waypoints or a mission with DO_JUMP (their items would move), and a current item off the run.
+A fallback is reported, not commanded.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+from companion.errors import CompanionError, LinkError
+from companion.geometry.pieces import Arc, Line, Path, Piece, arc_between
+from companion.link.safe_write import NotAhead, retrying, safe_write_ahead
+from companion.link.session import dialect_of
+from companion.mission.convert import Home, Run, find_runs
+from companion.mission.model import Cmd, Mission, MissionItem
+from companion.planning.combined import Plan, plan
+from companion.planning.densify import densify
+from companion.planning.replan import Decision, LegOffset, Resolution
+from companion.planning.vehicle import Vehicle
+from companion.service.mission_sync import Records
+from companion.mission.protocol import SetCurrentItem
+from companion.service.replanner import OnboardReplanner, arc_length_near
+from companion.service.state import StateFeed, VehicleState
+
+if TYPE_CHECKING:
+    from companion.service.daemon import Service
+
+log = logging.getLogger("companion.serve")
+
+#: own ship's airspeed for the plan until its positions give its ground speed (ArduPlane's
+#: AIRSPEED_CRUISE default), m/s
+CRUISE_MPS = 22.0
+#: the plan's turns at 45° of bank (as ``replay --replanner`` plans)
+BANK_RAD = math.radians(45.0)
+#: the vehicle's current item farther than this from the run's plan: not flying the run, m
+ON_RUN_M = 150.0
+#: the new path begins this many seconds of flight ahead of own ship when it leaves the leg
+#: being flown (the write lands meanwhile)
+WRITE_LEAD_S = 3.0
+#: items passed meanwhile: a write that came too late is tried again this many items further
+RETRIES = 3
+
+
+@dataclass(frozen=True, slots=True)
+class FlownRun:
+    """The run of ``original`` being flown, in ``home``'s frame, and its plan."""
+
+    original: Mission
+    home: Home
+    run: Run
+    plan: Plan
+
+
+def flown_run(original: Mission, sensor_range_m: float,
+              airspeed_mps: float = CRUISE_MPS) -> FlownRun | str:
+    """The plan of ``original``'s longest run (or why there is none to replan)."""
+    if len(original) < 4:
+        return "no mission to replan"
+    if any(it.command == Cmd.DO_JUMP for it in original.items):
+        return "the mission has a DO_JUMP: not replanned"
+    runs = [r for r in find_runs(original, airspeed_mps) if not any(r.riders)]
+    if not runs:
+        return "no run of waypoints without DO items between them: not replanned"
+    run = max(runs, key=lambda r: len(r.nav))
+    try:
+        pl = plan(list(run.points), Vehicle(airspeed_mps, 1.0 / math.cos(BANK_RAD)),
+                  sensor_range_m, source=f"mission items {run.nav[0]}–{run.nav[-1]}")
+    except CompanionError as e:
+        return f"the run cannot be planned: {e}"
+    return FlownRun(original, Home.of(original[0]), run, pl)
+
+
+def path_from(path: Path, s_m: float) -> list[Piece]:
+    """The pieces of ``path`` from arc length ``s_m`` on."""
+    i, ds = path.locate(s_m)
+    first = path.pieces[i]
+    p = first.point_at(ds)
+    if isinstance(first, Line):
+        cut: Piece = Line(p, first.end)
+    else:
+        assert isinstance(first, Arc)
+        cut = arc_between(first.center, first.normal, first.radius, p, first.end)
+    rest = [cut] if cut.length > 1e-6 else []
+    return [*rest, *path.pieces[i + 1:]]
+
+
+@dataclass(frozen=True, slots=True)
+class Ahead:
+    """A mission to write from ``start`` on; ``jump``: then make ``start`` current (the kept
+    current item is a waypoint far ahead, on the old path: the new path leaves before it)."""
+
+    mission: Mission
+    start: int
+    jump: bool
+
+
+def mission_ahead(vehicle: Mission, keep: int, flown: FlownRun, pl: Plan, own_s_m: float,
+                  lead_m: float, chord_m: float) -> Ahead:
+    """``vehicle``'s items up to ``keep``, then ``pl``'s path densified (``chord_m`` of chord
+    error) up to the run's end, then the original's items from the run's end on (see the
+    module docstring). The path is taken from the point closest to item ``keep``; when that
+    lies more than two ``lead_m`` ahead of own ship (at ``own_s_m`` on ``pl``), from
+    ``lead_m`` ahead of own ship instead, and the first new item is to be made current."""
+    home = flown.home
+    keep_s_m = arc_length_near(pl.path, home.to_local(vehicle[keep]), own_s_m)
+    jump = keep_s_m > own_s_m + 2.0 * lead_m
+    from_s_m = own_s_m + lead_m if jump else keep_s_m
+    points = densify(path_from(pl.path, from_s_m), chord_m).points
+    points = points[:-1] if jump else points[1:-1]  # the run's kept end stands at its end
+    template = flown.original[flown.run.nav[1]]
+    new = []
+    for d in points:
+        lat, lon, z = home.to_global(d.point, template.frame)
+        new.append(replace(template, current=0, param1=0.0, param2=0.0, param3=0.0,
+                           param4=0.0, x=lat, y=lon, z=z))
+    tail: Sequence[MissionItem] = flown.original.items[flown.run.nav[-1]:]
+    return Ahead(Mission.of([*vehicle.items[:keep + 1], *new, *tail]), keep + 1, jump)
+
+
+def _short(d: Decision) -> str:
+    """The decision in a few ASCII characters (a STATUSTEXT holds 50)."""
+    detail = d.detail
+    if isinstance(detail, Resolution):
+        c = min(detail.conflicts, key=lambda p: p.time_to_conflict_s or math.inf)
+        ch = detail.change
+        if isinstance(ch, LegOffset):
+            what = f"w{ch.waypoint} {ch.lateral_m:+.0f}m side" if ch.lateral_m else \
+                f"w{ch.waypoint} {ch.dz_m:+.0f}m up"
+        else:
+            short = {"gamma1": "g1", "gamma2": "g2", "simple": "arc"}
+            what = (f"w{ch.waypoint} {short.get(ch.old.kind.value, ch.old.kind.value)}>"
+                    f"{short.get(ch.new.kind.value, ch.new.kind.value)}")
+        return (f"{c.ident} {c.time_to_conflict_s:.0f}s {c.horizontal_m:.0f}m; {what} "
+                f"{detail.added_time_s:+.1f}s")
+    if d.kind == "fallback":
+        return f"{','.join(sorted(d.tracks))} no fix; {d.detail.action.value if d.detail else ''}"
+    return "traffic clear, plan back"
+
+
+class TrafficReplanning:
+    """The daemon's planner (``Service(planners=[TrafficReplanning(service)])``): see the module
+    docstring. ``decisions`` counts the rewrites by outcome."""
+
+    def __init__(self, service: Service) -> None:
+        self.service = service
+        self.onboard: OnboardReplanner | None = None
+        self.flown: FlownRun | None = None
+        self.refused: str | None = None
+        self.rewrites: list[tuple[str, str]] = []  #: (decision kind, outcome)
+        self.__name__ = "replanner"
+
+    def _start(self, s: VehicleState) -> None:
+        """The replanner for the mission the vehicle flies (or why there is none)."""
+        assert s.mission is not None and s.system is not None
+        svc = self.service
+        records = Records.of(svc.state_dir, s.system)
+        vehicle = svc.vehicle
+        ours = vehicle is not None and records.is_ours(s.mission, dialect_of(vehicle))
+        original = (records.read(records.original) if ours else None) or s.mission
+        flown = flown_run(original, svc.config.sensor_range_m)
+        if isinstance(flown, str):
+            if self.refused != flown:
+                self.refused = flown
+                log.warning("replanner: %s", flown)
+            return
+        self.flown = flown
+        self.onboard = OnboardReplanner(flown.plan, flown.home.frame, CRUISE_MPS,
+                                        env=svc.environment)
+        log.info("replanner: watching traffic on items %d–%d", flown.run.nav[0],
+                 flown.run.nav[-1])
+
+    async def __call__(self, feed: StateFeed) -> None:
+        loop = asyncio.get_running_loop()
+        version, state = feed.version, feed.state
+        while True:
+            version, new = await feed.next(version)
+            before, state = state, new
+            if not (new.armed and new.in_auto and new.mission is not None
+                    and new.current_seq is not None):
+                self.onboard = self.flown = None
+                continue
+            if self.onboard is None:
+                self._start(new)
+                if self.onboard is None:
+                    continue
+            for d in self.onboard.observe(before, new, loop.time()):
+                await self._act(d, feed)
+
+    async def _act(self, d: Decision, feed: StateFeed) -> None:
+        """Write ``d``'s plan ahead of the current item, verified; say what the vehicle has."""
+        svc = self.service
+        text = _short(d)
+        log.info("replanner: %s (%s)", d.describe(), d.kind)
+        if d.plan is None:  # a fallback: reported, not commanded
+            self.rewrites.append((d.kind, "not commanded"))
+            svc.say(f"companion: {text}"[:50], 4, force=True)
+            return
+        outcome = await self._write(d.plan, feed)
+        self.rewrites.append((d.kind, outcome))
+        svc.say(f"{text}; {outcome}", 6 if outcome == "verified" else 4, force=True)
+        svc.decide(f"replan-{d.kind}", "traffic", 0, "", f"{d.describe()}; {outcome}")
+
+    async def _write(self, pl: Plan, feed: StateFeed) -> str:
+        svc, flown, onboard = self.service, self.flown, self.onboard
+        link, vehicle = svc.link, svc.vehicle
+        assert flown is not None and onboard is not None
+        if link is None or vehicle is None:
+            return "no link: old kept"
+        extra = 0
+        for _ in range(RETRIES):
+            s = feed.state
+            if s.mission is None or s.current_seq is None or s.lat_deg is None or \
+                    s.lon_deg is None or s.alt_amsl_m is None:
+                return "not known where: old kept"
+            own = flown.home.frame.to_local(s.lat_deg, s.lon_deg, s.alt_amsl_m)
+            own_s_m = arc_length_near(pl.path, own, onboard.s_m)
+            keep = min(s.current_seq + svc.lead_items() + extra, len(s.mission) - 2)
+            ahead = mission_ahead(s.mission, keep, flown, pl, own_s_m,
+                                  onboard.speed_mps * WRITE_LEAD_S, svc.config.chord_m)
+            try:
+                report = await safe_write_ahead(
+                    link.run, ahead.mission, start=ahead.start,
+                    current=lambda: feed.state.current_seq, dialect=dialect_of(vehicle),
+                    state_dir=svc.state_dir, label=f"sys{vehicle.system}-replan",
+                    attempts=svc.config.attempts)
+            except NotAhead as e:
+                log.warning("replanner: %s; again further ahead", e)
+                extra = 2 * extra + 1
+                continue
+            except LinkError as e:  # the restore's verdict: what the vehicle holds now
+                svc.error(f"replanner rewrite failed: {e}")
+                return "FAILED, old mission verified" if "back (" in str(e) or \
+                    "still has its previous" in str(e) else "FAILED, see status"
+            records = Records.of(svc.state_dir, vehicle.system)
+            records.write(records.uploaded, report.stored, settings={"replanner": True})
+            records.write(records.original, flown.original)
+            feed.publish(replace(feed.state, mission=report.stored))
+            if ahead.jump and (feed.state.current_seq or 0) < ahead.start:
+                out = await retrying(link.run, svc.config.attempts)(SetCurrentItem(ahead.start))
+                if not out.ok:
+                    return "verified, still to old wp"
+            return "verified"
+        return "too late, old kept"
