@@ -697,14 +697,16 @@ def _intruder(east_offset_m: float, t0_s: float):
     return Intruder(0xC0FFEE, "INTR1", start, v, from_s=t0_s + MEET_S - appear_s)
 
 
-@pytest.mark.parametrize(("east_offset_m", "rewrites"), [(0.0, 1), (1500.0, 0)])
+@pytest.mark.parametrize(("replanner", "east_offset_m", "rewrites"), [
+    (True, 0.0, 1), (True, 1500.0, 0), (False, 0.0, 0)])
 def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_one_well_clear(
-        tmp_path: Path, east_offset_m: float, rewrites: int) -> None:
+        tmp_path: Path, replanner: bool, east_offset_m: float, rewrites: int) -> None:
     """Armed in AUTO on the demo mission with ``replanner: on``: an intruder head-on on the
     leg being flown gives exactly one rewrite, of items after the current one only (no item at
     or before the vehicle's current item is sent), verified (the vehicle holds what was read
-    back), and its STATUSTEXT reaches a second (ground station) link; the same intruder 1.5 km
-    to the side gives none."""
+    back), its STATUSTEXT reaches a second (ground station) link, and the flown separation
+    stays outside the protected volume (150 m), which without the replanner it does not; the
+    same intruder 1.5 km to the side gives none."""
     from companion.autopilot.storage import Dialect, mismatches
     from companion.link.connection import MavlinkLink
     from companion.mission.messages import Count, Item
@@ -737,23 +739,39 @@ def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_on
             v.mission.receive = noting  # type: ignore[method-assign]
             before = v.mission.stored()
             service = Service(config_for(sim.ports[1], tmp_path, policy=Policy.OFF,
-                                         replanner=True))
+                                         replanner=replanner))
             stop = asyncio.Event()
             task = asyncio.create_task(service.run(stop))
             await _until(lambda: service.ready, 20.0)
-            (planner,) = service.planners
+            planners = list(service.planners)
+            assert len(planners) == replanner
             async with Gcs(f"udpout:127.0.0.1:{sim.ports[0]}", decode=frozenset()) as gcs:
                 await gcs.wait_vehicle(10.0)
                 assert await gcs.command(176, 1, 10) == 0  # AUTO
                 await _until(v.home_set, 10.0)
                 assert await gcs.command(400, 1) == 0      # arm: launched
                 t0 = v.now_s
-                v.scenario = replace(scenario, traffic=(_intruder(east_offset_m, t0),))
-                await _until(lambda: v.now_s > t0 + MEET_S + 25.0, 120.0)
-            assert planner.flown is not None  # it was watching this mission
-            assert [kind for kind, _ in planner.rewrites] == ["replan"] * rewrites
+                intruder = _intruder(east_offset_m, t0)
+                v.scenario = replace(scenario, traffic=(intruder,))
+                separation_m = math.inf  # horizontal, sampled every 50 ms of wall time
+                end = asyncio.get_running_loop().time() + 120.0
+                while v.now_s < t0 + MEET_S + 25.0:
+                    assert asyncio.get_running_loop().time() < end, "timed out"
+                    own, _ = v.position()
+                    assert own is not None
+                    e, n, _ = intruder.position(v.now_s)
+                    separation_m = min(separation_m, math.hypot(own.east_m - e,
+                                                                own.north_m - n))
+                    await asyncio.sleep(0.05)
+                print(f"separation {separation_m:.0f} m, texts {texts}")
+            if replanner:
+                (planner,) = planners
+                assert planner.flown is not None  # it was watching this mission
+                assert [kind for kind, _ in planner.rewrites] == ["replan"] * rewrites
+            if east_offset_m == 0.0:  # head-on: lost without the replanner, kept with it
+                assert (separation_m >= 150.0) is replanner, separation_m
             if rewrites:
-                assert planner.rewrites[0][1] == "verified"
+                assert planner.rewrites[0][1] == "new verified"
                 assert written and all(seq > current for seq, current in written)
                 stored = v.mission.stored()
                 ours = Records.of(tmp_path, 1)
@@ -762,7 +780,7 @@ def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_on
                 assert stored.items[:6] == before.items[:6]  # up to w3, the item flown to
                 assert len(stored) != len(before)
                 said = [t for t in texts if "C0FFEE" in t]
-                assert len(said) == 1 and said[0].endswith("verified"), texts
+                assert len(said) == 1 and said[0].endswith("; new verified"), texts
             else:
                 assert written == [] and not any("C0FFEE" in t for t in texts)
             stop.set()

@@ -25,7 +25,6 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
 
 from companion.errors import CompanionError, LinkError
 from companion.geometry.pieces import Arc, Line, Path, Piece, arc_between
@@ -33,17 +32,15 @@ from companion.link.safe_write import NotAhead, retrying, safe_write_ahead
 from companion.link.session import dialect_of
 from companion.mission.convert import Home, Run, find_runs
 from companion.mission.model import Cmd, Mission, MissionItem
+from companion.mission.protocol import SetCurrentItem
 from companion.planning.combined import Plan, plan
 from companion.planning.densify import densify
-from companion.planning.replan import Decision, LegOffset, Resolution
+from companion.planning.replan import Decision, Fallback, LegOffset, Resolution
 from companion.planning.vehicle import Vehicle
+from companion.service.daemon import SEVERITY_INFO, SEVERITY_WARNING, Service
 from companion.service.mission_sync import Records
-from companion.mission.protocol import SetCurrentItem
 from companion.service.replanner import OnboardReplanner, arc_length_near
 from companion.service.state import StateFeed, VehicleState
-
-if TYPE_CHECKING:
-    from companion.service.daemon import Service
 
 log = logging.getLogger("companion.serve")
 
@@ -54,6 +51,9 @@ CRUISE_MPS = 22.0
 BANK_RAD = math.radians(45.0)
 #: the vehicle's current item farther than this from the run's plan: not flying the run, m
 ON_RUN_M = 150.0
+#: what the vehicle holds after a decision's rewrite (the STATUSTEXT's end)
+NEW, OLD, UNKNOWN = "new verified", "old verified", "NOT VERIFIED, see status"
+KEPT = "not written, old kept"  #: nothing was written (no link, too late, position unknown)
 #: the new path begins this many seconds of flight ahead of own ship when it leaves the leg
 #: being flown (the write lands meanwhile)
 WRITE_LEAD_S = 3.0
@@ -137,24 +137,29 @@ def mission_ahead(vehicle: Mission, keep: int, flown: FlownRun, pl: Plan, own_s_
     return Ahead(Mission.of([*vehicle.items[:keep + 1], *new, *tail]), keep + 1, jump)
 
 
-def _short(d: Decision) -> str:
-    """The decision in a few ASCII characters (a STATUSTEXT holds 50)."""
+def statustext_of(d: Decision, outcome: str) -> str:
+    """The decision's STATUSTEXT (ASCII, at most 50 characters, the outcome always kept), the
+    issue's form shortened: ``C0FFEE 23s 40m; w5 g1>loop +6.1s; new verified``."""
     detail = d.detail
     if isinstance(detail, Resolution):
         c = min(detail.conflicts, key=lambda p: p.time_to_conflict_s or math.inf)
         ch = detail.change
         if isinstance(ch, LegOffset):
-            what = f"w{ch.waypoint} {ch.lateral_m:+.0f}m side" if ch.lateral_m else \
-                f"w{ch.waypoint} {ch.dz_m:+.0f}m up"
+            side = "left" if ch.lateral_m > 0 else "right"
+            what = f"w{ch.waypoint} {abs(ch.lateral_m):.0f}m {side}" if ch.lateral_m else \
+                f"w{ch.waypoint} {ch.dz_m:+.0f}m"
         else:
             short = {"gamma1": "g1", "gamma2": "g2", "simple": "arc"}
             what = (f"w{ch.waypoint} {short.get(ch.old.kind.value, ch.old.kind.value)}>"
                     f"{short.get(ch.new.kind.value, ch.new.kind.value)}")
-        return (f"{c.ident} {c.time_to_conflict_s:.0f}s {c.horizontal_m:.0f}m; {what} "
+        head = (f"{c.ident} {c.time_to_conflict_s or 0.0:.0f}s {c.horizontal_m:.0f}m; {what} "
                 f"{detail.added_time_s:+.1f}s")
-    if d.kind == "fallback":
-        return f"{','.join(sorted(d.tracks))} no fix; {d.detail.action.value if d.detail else ''}"
-    return "traffic clear, plan back"
+    elif isinstance(detail, Fallback):
+        head = f"{','.join(sorted(d.tracks))}: no fix ahead, {detail.action.value}"
+    else:
+        head = "traffic clear, plan back"
+    tail = f"; {outcome}"
+    return head[:50 - len(tail)] + tail
 
 
 class TrafficReplanning:
@@ -209,29 +214,29 @@ class TrafficReplanning:
     async def _act(self, d: Decision, feed: StateFeed) -> None:
         """Write ``d``'s plan ahead of the current item, verified; say what the vehicle has."""
         svc = self.service
-        text = _short(d)
         log.info("replanner: %s (%s)", d.describe(), d.kind)
         if d.plan is None:  # a fallback: reported, not commanded
             self.rewrites.append((d.kind, "not commanded"))
-            svc.say(f"companion: {text}"[:50], 4, force=True)
+            svc.say(statustext_of(d, "not commanded"), SEVERITY_WARNING, force=True)
             return
         outcome = await self._write(d.plan, feed)
         self.rewrites.append((d.kind, outcome))
-        svc.say(f"{text}; {outcome}", 6 if outcome == "verified" else 4, force=True)
-        svc.decide(f"replan-{d.kind}", "traffic", 0, "", f"{d.describe()}; {outcome}")
+        svc.say(statustext_of(d, outcome),
+                SEVERITY_INFO if outcome == NEW else SEVERITY_WARNING, force=True)
+        svc.decide(f"traffic-{d.kind}", "traffic", 0, "", f"{d.describe()}; {outcome}")
 
     async def _write(self, pl: Plan, feed: StateFeed) -> str:
         svc, flown, onboard = self.service, self.flown, self.onboard
         link, vehicle = svc.link, svc.vehicle
         assert flown is not None and onboard is not None
         if link is None or vehicle is None:
-            return "no link: old kept"
+            return KEPT
         extra = 0
         for _ in range(RETRIES):
             s = feed.state
             if s.mission is None or s.current_seq is None or s.lat_deg is None or \
                     s.lon_deg is None or s.alt_amsl_m is None:
-                return "not known where: old kept"
+                return KEPT
             own = flown.home.frame.to_local(s.lat_deg, s.lon_deg, s.alt_amsl_m)
             own_s_m = arc_length_near(pl.path, own, onboard.s_m)
             keep = min(s.current_seq + svc.lead_items() + extra, len(s.mission) - 2)
@@ -249,8 +254,8 @@ class TrafficReplanning:
                 continue
             except LinkError as e:  # the restore's verdict: what the vehicle holds now
                 svc.error(f"replanner rewrite failed: {e}")
-                return "FAILED, old mission verified" if "back (" in str(e) or \
-                    "still has its previous" in str(e) else "FAILED, see status"
+                return OLD if "back (" in str(e) or "still has its previous" in str(e) \
+                    else UNKNOWN
             records = Records.of(svc.state_dir, vehicle.system)
             records.write(records.uploaded, report.stored, settings={"replanner": True})
             records.write(records.original, flown.original)
@@ -258,6 +263,6 @@ class TrafficReplanning:
             if ahead.jump and (feed.state.current_seq or 0) < ahead.start:
                 out = await retrying(link.run, svc.config.attempts)(SetCurrentItem(ahead.start))
                 if not out.ok:
-                    return "verified, still to old wp"
-            return "verified"
-        return "too late, old kept"
+                    svc.error(f"replanner: making item {ahead.start} current: {out}")
+            return NEW
+        return KEPT
