@@ -25,6 +25,8 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/au
 - MISSION_CURRENT at 1 Hz, MISSION_ITEM_REACHED, GLOBAL_POSITION_INT / ATTITUDE / VFR_HUD at
   ``telemetry_hz`` (settable per message), HOME_POSITION every 5 s, ADSB_VEHICLE at 1 Hz per
   scripted intruder;
+- a STATUSTEXT from a component on one link (the companion's) is routed to the other links, as
+  ArduPilot routes it to the ground station;
 - the scenario's link faults (seeded drops, duplicates, outages) and reboots (the transfer in
   flight is forgotten, the stored mission is what the non-atomic writes left).
 
