@@ -49,6 +49,7 @@ def test_the_example_configuration_sets_every_key_and_loads() -> None:
     assert config.connect == "/dev/ttyAMA0,921600"
     assert config.policy is Policy.ON_UPLOAD and config.component_id == 191
     assert config.state_dir == Path("/var/lib/companion")
+    assert config.replanner is False  # off until proven
     lines = EXAMPLE.read_text().splitlines()
     for key in doc:  # every key is commented (a comment above it or above its group)
         i = next(n for n, line in enumerate(lines) if line.startswith(f"{key}:"))
@@ -69,6 +70,7 @@ def test_the_example_configuration_sets_every_key_and_loads() -> None:
     ("connect: 7\n", "connect"),
     ("sensor_range_m: 40\n", "connect"),
     ("connect: udpin:0.0.0.0:14550\nattempts: true\n", "attempts"),
+    ("connect: udpin:0.0.0.0:14550\nreplanner: sometimes\n", "replanner"),
 ])
 def test_a_bad_key_is_named_with_its_file(tmp_path: Path, text: str, key: str) -> None:
     path = tmp_path / "c.yaml"
@@ -76,6 +78,22 @@ def test_a_bad_key_is_named_with_its_file(tmp_path: Path, text: str, key: str) -
     with pytest.raises(InputError) as e:
         load_config(path, {})
     assert e.value.source == str(path) and e.value.field == key
+
+
+def test_the_replanner_is_on_or_off_from_the_file_and_the_flag(tmp_path: Path) -> None:
+    from companion.commands.serve import configure, overrides
+
+    path = tmp_path / "c.yaml"
+    path.write_text("connect: udpin:0.0.0.0:14550\nreplanner: on\n")
+    assert load_config(path, {}).replanner is True
+    import argparse
+
+    p = argparse.ArgumentParser()
+    configure(p)
+    flag = overrides(p.parse_args(["--config", str(path), "--no-replanner"]))
+    assert load_config(path, flag).replanner is False
+    assert load_config(path, overrides(p.parse_args(["--config", str(path)]))).replanner
+    assert load_config(None, {"connect": "udpin:0.0.0.0:1", "replanner": True}).replanner
 
 
 def test_obstacle_fields_are_loaded_at_start_and_a_bad_one_exits_2(tmp_path: Path,
