@@ -715,16 +715,20 @@ def _intruder(east_offset_m: float, t0_s: float):
     return Intruder(0xC0FFEE, "INTR1", start, v, from_s=t0_s + MEET_S - appear_s)
 
 
-@pytest.mark.parametrize(("replanner", "east_offset_m", "rewrites"), [
-    (True, 0.0, 1), (True, 1500.0, 0), (False, 0.0, 0)])
+@pytest.mark.parametrize(("replanner", "east_offset_m", "rewrites", "garble"), [
+    (True, 0.0, 1, False), (True, 1500.0, 0, False), (False, 0.0, 0, False),
+    (True, 0.0, 1, True)])
 def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_one_well_clear(
-        tmp_path: Path, replanner: bool, east_offset_m: float, rewrites: int) -> None:
+        tmp_path: Path, replanner: bool, east_offset_m: float, rewrites: int,
+        garble: bool) -> None:
     """Armed in AUTO on the demo mission with ``replanner: on``: an intruder head-on on the
     leg being flown gives exactly one rewrite, of items after the current one only (no item at
     or before the vehicle's current item is sent), verified (the vehicle holds what was read
     back), its STATUSTEXT reaches a second (ground station) link, and the flown separation
     stays outside the protected volume (150 m), which without the replanner it does not; the
-    same intruder 1.5 km to the side gives none."""
+    same intruder 1.5 km to the side gives none. ``garble``: the first item of the rewrite is
+    stored wrong (10 m higher): the read-back fails, the previous mission is written back and
+    verified, and the STATUSTEXT says so ("old verified")."""
     from companion.autopilot.storage import Dialect, mismatches
     from companion.link.connection import MavlinkLink
     from companion.mission.messages import Count, Item
@@ -745,13 +749,18 @@ def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_on
         async with Sim(speedup=4.0, scenario=scenario) as sim:
             v = sim.vehicle
             written: list[tuple[int, int]] = []  # (item seq sent, vehicle's current item)
+            whole: list[Count] = []
             real = v.mission.receive
 
             def noting(msg, sender, now):
                 if sender[1] == 191 and isinstance(msg, Item):
                     written.append((msg.item.seq, v.mission.current_seq))
-                assert not (sender[1] == 191 and isinstance(msg, Count) and v.armed), \
-                    "a whole upload in flight"
+                    if garble and [q for q, _ in written if q < len(before)] == [msg.item.seq]:
+                        # the first item of the rewrite proper (appends come first, beyond
+                        # the old mission's end): stored 10 m higher
+                        msg = replace(msg, item=replace(msg.item, z=msg.item.z + 10.0))
+                if sender[1] == 191 and isinstance(msg, Count) and v.armed:
+                    whole.append(msg)  # a whole upload in flight
                 return real(msg, sender, now)
 
             v.mission.receive = noting  # type: ignore[method-assign]
@@ -785,12 +794,18 @@ def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_on
             if replanner:
                 (planner,) = planners
                 assert planner.flown is not None  # it was watching this mission
-                assert [kind for kind, _ in planner.rewrites] == ["replan"] * rewrites
-            if east_offset_m == 0.0:  # head-on: lost without the replanner, kept with it
+                assert [r.kind for r in planner.rewrites] == ["replan"] * rewrites
+            if garble:  # the vehicle has its mission as before, verified, and says so
+                assert [r[:2] for r in planner.rewrites] == [("replan", "old verified")]
+                assert v.mission.stored() == before
+                assert [t for t in texts if "C0FFEE" in t][0].endswith("; old verified")
+                assert any("replanner rewrite failed" in e for e in service.errors)
+            elif east_offset_m == 0.0:  # head-on: lost without the replanner, kept with it
                 assert (separation_m >= 150.0) is replanner, separation_m
-            if rewrites:
-                assert planner.rewrites[0][1] == "new verified"
+            if rewrites and not garble:
+                assert planner.rewrites[0].outcome == "new verified"
                 assert written and all(seq > current for seq, current in written)
+                assert whole == []  # partial writes only
                 stored = v.mission.stored()
                 ours = Records.of(tmp_path, 1)
                 assert not mismatches(ours.read(ours.uploaded), stored, Dialect.ARDUPILOT,
@@ -799,7 +814,7 @@ def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_on
                 assert len(stored) != len(before)
                 said = [t for t in texts if "C0FFEE" in t]
                 assert len(said) == 1 and said[0].endswith("; new verified"), texts
-            else:
+            elif not garble:
                 assert written == [] and not any("C0FFEE" in t for t in texts)
             stop.set()
             await asyncio.wait_for(task, 3.0)

@@ -25,6 +25,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 from companion.errors import CompanionError, LinkError
 from companion.geometry.pieces import Arc, Line, Path, Piece, arc_between
@@ -162,6 +163,15 @@ def statustext_of(d: Decision, outcome: str) -> str:
     return head[:50 - len(tail)] + tail
 
 
+class Rewrite(NamedTuple):
+    """One decision acted on: its kind, what the vehicle holds after it, and how long the
+    write took (decision → verified, or → restored), s."""
+
+    kind: str
+    outcome: str
+    took_s: float
+
+
 class TrafficReplanning:
     """The daemon's planner (``Service(planners=[TrafficReplanning(service)])``): see the module
     docstring. ``decisions`` counts the rewrites by outcome."""
@@ -171,7 +181,7 @@ class TrafficReplanning:
         self.onboard: OnboardReplanner | None = None
         self.flown: FlownRun | None = None
         self.refused: str | None = None
-        self.rewrites: list[tuple[str, str]] = []  #: (decision kind, outcome)
+        self.rewrites: list[Rewrite] = []
         self.__name__ = "replanner"
 
     def _start(self, s: VehicleState) -> None:
@@ -216,14 +226,17 @@ class TrafficReplanning:
         svc = self.service
         log.info("replanner: %s (%s)", d.describe(), d.kind)
         if d.plan is None:  # a fallback: reported, not commanded
-            self.rewrites.append((d.kind, "not commanded"))
+            self.rewrites.append(Rewrite(d.kind, "not commanded", 0.0))
             svc.say(statustext_of(d, "not commanded"), SEVERITY_WARNING, force=True)
             return
+        t0 = asyncio.get_running_loop().time()
         outcome = await self._write(d.plan, feed)
-        self.rewrites.append((d.kind, outcome))
+        took_s = asyncio.get_running_loop().time() - t0
+        self.rewrites.append(Rewrite(d.kind, outcome, took_s))
         svc.say(statustext_of(d, outcome),
                 SEVERITY_INFO if outcome == NEW else SEVERITY_WARNING, force=True)
-        svc.decide(f"traffic-{d.kind}", "traffic", 0, "", f"{d.describe()}; {outcome}")
+        svc.decide(f"traffic-{d.kind}", "traffic", 0, "",
+                   f"{d.describe()}; {outcome} in {took_s:.2f} s")
 
     async def _write(self, pl: Plan, feed: StateFeed) -> str:
         svc, flown, onboard = self.service, self.flown, self.onboard
