@@ -717,7 +717,7 @@ def _intruder(east_offset_m: float, t0_s: float):
 
 @pytest.mark.parametrize(("replanner", "east_offset_m", "rewrites", "garble"), [
     (True, 0.0, 1, False), (True, 1500.0, 0, False), (False, 0.0, 0, False),
-    (True, 0.0, 1, True)])
+    (True, 0.0, 2, True)])
 def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_one_well_clear(
         tmp_path: Path, replanner: bool, east_offset_m: float, rewrites: int,
         garble: bool) -> None:
@@ -728,7 +728,8 @@ def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_on
     stays outside the protected volume (150 m), which without the replanner it does not; the
     same intruder 1.5 km to the side gives none. ``garble``: the first item of the rewrite is
     stored wrong (10 m higher): the read-back fails, the previous mission is written back and
-    verified, and the STATUSTEXT says so ("old verified")."""
+    verified, and the STATUSTEXT says so ("old verified"); the replanner decides again and
+    that rewrite is verified."""
     from companion.autopilot.storage import Dialect, mismatches
     from companion.link.connection import MavlinkLink
     from companion.mission.messages import Count, Item
@@ -795,11 +796,15 @@ def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_on
                 (planner,) = planners
                 assert planner.flown is not None  # it was watching this mission
                 assert [r.kind for r in planner.rewrites] == ["replan"] * rewrites
-            if garble:  # the vehicle has its mission as before, verified, and says so
-                assert [r[:2] for r in planner.rewrites] == [("replan", "old verified")]
-                assert v.mission.stored() == before
-                assert [t for t in texts if "C0FFEE" in t][0].endswith("; old verified")
+            if garble:  # the vehicle had its mission back, verified, and said so; the
+                # replanner decided again from there, and that rewrite is verified
+                assert [r[:2] for r in planner.rewrites] == [("replan", "old verified"),
+                                                           ("replan", "new verified")]
+                said = [t for t in texts if "C0FFEE" in t]
+                assert len(said) == 2 and said[0].endswith("; old verified"), texts
+                assert said[1].endswith("; new verified"), texts
                 assert any("replanner rewrite failed" in e for e in service.errors)
+                assert separation_m >= 150.0, separation_m
             elif east_offset_m == 0.0:  # head-on: lost without the replanner, kept with it
                 assert (separation_m >= 150.0) is replanner, separation_m
             if rewrites and not garble:

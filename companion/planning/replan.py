@@ -421,6 +421,16 @@ class Replanner:
         self.fell_back = True
         return self._decide(Decision(now_s, "fallback", None, out, ids))
 
+    def not_flown(self, held: Plan) -> None:
+        """The last decision's plan could not be written to the vehicle, which still flies
+        ``held``: fly it here too; after a replan, the encounter is decided afresh on the
+        next step (another rewrite may be tried)."""
+        last = self.decisions[-1] if self.decisions else None
+        self.flying = held
+        if last is not None and last.kind == "replan":
+            self.encounter = frozenset()
+            self.change_start_m = math.inf
+
     def _loiter_helps(self, now_s: float, s_m: float, speed_mps: float,
                       tracks: Sequence[Track], conflicts: Sequence[Prediction]) -> bool:
         """Would loitering from here keep every track farther than flying on does?"""

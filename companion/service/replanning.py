@@ -58,6 +58,9 @@ KEPT = "not written, old kept"  #: nothing was written (no link, too late, posit
 #: the new path begins this many seconds of flight ahead of own ship when it leaves the leg
 #: being flown (the write lands meanwhile)
 WRITE_LEAD_S = 3.0
+#: a decision whose rewrite fails is decided again (from the plan the vehicle holds) until it
+#: has been tried this many times
+TRIES_PER_DECISION = 2
 #: items passed meanwhile: a write that came too late is tried again this many items further
 RETRIES = 3
 
@@ -182,6 +185,8 @@ class TrafficReplanning:
         self.flown: FlownRun | None = None
         self.refused: str | None = None
         self.rewrites: list[Rewrite] = []
+        self.held: Plan | None = None  #: the plan the vehicle holds (None: the original's)
+        self.failed = 0                #: rewrites failed since the last one verified
         self.__name__ = "replanner"
 
     def _start(self, s: VehicleState) -> None:
@@ -212,7 +217,7 @@ class TrafficReplanning:
             before, state = state, new
             if not (new.armed and new.in_auto and new.mission is not None
                     and new.current_seq is not None):
-                self.onboard = self.flown = None
+                self.onboard = self.flown = self.held = None
                 continue
             if self.onboard is None:
                 self._start(new)
@@ -233,6 +238,12 @@ class TrafficReplanning:
         outcome = await self._write(d.plan, feed)
         took_s = asyncio.get_running_loop().time() - t0
         self.rewrites.append(Rewrite(d.kind, outcome, took_s))
+        assert self.onboard is not None and self.flown is not None
+        if outcome == NEW:
+            self.held, self.failed = d.plan, 0
+        elif self.failed < TRIES_PER_DECISION - 1:  # the vehicle flies what it held: decide
+            self.failed += 1                         # again (once more) from there
+            self.onboard.replanner.not_flown(self.held or self.flown.plan)
         svc.say(statustext_of(d, outcome),
                 SEVERITY_INFO if outcome == NEW else SEVERITY_WARNING, force=True)
         svc.decide(f"traffic-{d.kind}", "traffic", 0, "",
