@@ -825,3 +825,72 @@ def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_on
             await asyncio.wait_for(task, 3.0)
 
     asyncio.run(go())
+
+
+def test_the_rewrite_keeps_the_items_up_to_the_kept_one_follows_the_new_path_and_the_tail(
+) -> None:
+    """``replanned_ahead`` on the demo mission: items 0..keep exactly as the vehicle has them,
+    then points on the new plan's path (within the chord tolerance of it) from the kept item
+    on, then the original's items from the run's end (w6, RTL); flying to a far waypoint, the
+    new path begins ``lead_m`` ahead of own ship and its first item is to be made current."""
+    from companion.geometry.pieces import Path as PiecePath
+    from companion.planning.combined import plan
+    from companion.planning.vehicle import Vehicle
+    from companion.service.replanning import BANK_RAD, flown_run, replanned_ahead
+
+    mission = demo_mission()
+    flown = flown_run(mission, 40.0)
+    assert not isinstance(flown, str)
+    moved = [*flown.run.points]
+    moved[4] = (moved[4][0], moved[4][1] + 200.0, moved[4][2])  # w3 elsewhere: a new path
+    other = plan(moved, Vehicle(22.0, 1.0 / math.cos(BANK_RAD)), 40.0)
+    for keep, own_s_m, jump in [(5, 1700.0, True), (5, 3500.0, False)]:
+        ahead = replanned_ahead(mission, keep, flown, other, own_s_m, 66.0, 2.0)
+        new = ahead.mission
+        assert ahead.start == keep + 1 and ahead.jump is jump
+        assert new.items[:keep + 1] == mission.items[:keep + 1]
+        assert [(it.command, it.x, it.y, it.z) for it in new.items[-2:]] == \
+            [(it.command, it.x, it.y, it.z) for it in mission.items[-2:]]
+        path = PiecePath(other.path.pieces)
+        middle = new.items[keep + 1:-2]
+        assert middle and all(path.closest(flown.home.to_local(it)).distance < 2.5
+                              for it in middle)
+        first_s = path.closest(flown.home.to_local(middle[0])).s
+        # jump: the new path from 66 m ahead of own ship; else from the kept item (the old
+        # w3, whose closest point on the new path is near its corner, 3,616 m)
+        assert first_s > (own_s_m + 66.0 if jump else 3600.0)
+        assert first_s < (own_s_m + 66.0 if jump else 3700.0) + 100.0
+
+
+def test_a_mission_with_a_do_jump_is_not_replanned_and_says_why() -> None:
+    from companion.service.replanning import flown_run
+
+    assert "DO_JUMP" in flown_run(looping_back(demo_mission(), 3), 40.0)
+
+
+def test_the_decision_statustext_fits_in_50_characters_and_keeps_the_outcome() -> None:
+    from companion.planning.conflicts import Prediction
+    from companion.planning.replan import (
+        CornerChange,
+        Decision,
+        Fallback,
+        FallbackAction,
+        Resolution,
+    )
+    from companion.service.replanning import UNKNOWN, flown_run, statustext_of
+
+    pred = Prediction("C0FFEE", 0.3, 25.0, 40.0, 0.0, 23.0)
+    flown = flown_run(demo_mission(), 40.0)
+    assert not isinstance(flown, str)
+    tr = flown.plan.transitions[3]
+    res = Resolution(flown.plan, CornerChange(5, tr, tr), 0.0, 6.1, (pred,))
+    replan = Decision(1.0, "replan", flown.plan, res, frozenset({"C0FFEE"}))
+    kind = {"gamma1": "g1", "gamma2": "g2", "simple": "arc"}.get(tr.kind.value, tr.kind.value)
+    assert statustext_of(replan, "new verified") == \
+        f"C0FFEE 23s 40m; w5 {kind}>{kind} +6.1s; new verified"
+    long = statustext_of(replan, UNKNOWN)
+    assert len(long) <= 50 and long.endswith(f"; {UNKNOWN}")
+    fallback = Decision(1.0, "fallback", None, Fallback(FallbackAction.LOITER, (pred,), 9),
+                        frozenset({"C0FFEE"}))
+    assert statustext_of(fallback, "not commanded") == \
+        "C0FFEE: no fix ahead, loiter; not commanded"

@@ -118,7 +118,7 @@ class Ahead:
     jump: bool
 
 
-def mission_ahead(vehicle: Mission, keep: int, flown: FlownRun, pl: Plan, own_s_m: float,
+def replanned_ahead(vehicle: Mission, keep: int, flown: FlownRun, pl: Plan, own_s_m: float,
                   lead_m: float, chord_m: float) -> Ahead:
     """``vehicle``'s items up to ``keep``, then ``pl``'s path densified (``chord_m`` of chord
     error) up to the run's end, then the original's items from the run's end on (see the
@@ -129,8 +129,8 @@ def mission_ahead(vehicle: Mission, keep: int, flown: FlownRun, pl: Plan, own_s_
     keep_s_m = arc_length_near(pl.path, home.to_local(vehicle[keep]), own_s_m)
     jump = keep_s_m > own_s_m + 2.0 * lead_m
     from_s_m = own_s_m + lead_m if jump else keep_s_m
-    points = densify(path_from(pl.path, from_s_m), chord_m).points
-    points = points[:-1] if jump else points[1:-1]  # the run's kept end stands at its end
+    # the points after the start; the last at the run's end, where its kept end item stands
+    points = densify(path_from(pl.path, from_s_m), chord_m).points[:-1]
     template = flown.original[flown.run.nav[1]]
     new = []
     for d in points:
@@ -264,7 +264,7 @@ class TrafficReplanning:
             own = flown.home.frame.to_local(s.lat_deg, s.lon_deg, s.alt_amsl_m)
             own_s_m = arc_length_near(pl.path, own, onboard.s_m)
             keep = min(s.current_seq + svc.lead_items() + extra, len(s.mission) - 2)
-            ahead = mission_ahead(s.mission, keep, flown, pl, own_s_m,
+            ahead = replanned_ahead(s.mission, keep, flown, pl, own_s_m,
                                   onboard.speed_mps * WRITE_LEAD_S, svc.config.chord_m)
             try:
                 report = await safe_write_ahead(
