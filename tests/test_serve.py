@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import re
 import shutil
 import socket
@@ -48,6 +49,7 @@ def test_the_example_configuration_sets_every_key_and_loads() -> None:
     assert config.connect == "/dev/ttyAMA0,921600"
     assert config.policy is Policy.ON_UPLOAD and config.component_id == 191
     assert config.state_dir == Path("/var/lib/companion")
+    assert config.replanner is False  # off until proven
     lines = EXAMPLE.read_text().splitlines()
     for key in doc:  # every key is commented (a comment above it or above its group)
         i = next(n for n, line in enumerate(lines) if line.startswith(f"{key}:"))
@@ -68,6 +70,7 @@ def test_the_example_configuration_sets_every_key_and_loads() -> None:
     ("connect: 7\n", "connect"),
     ("sensor_range_m: 40\n", "connect"),
     ("connect: udpin:0.0.0.0:14550\nattempts: true\n", "attempts"),
+    ("connect: udpin:0.0.0.0:14550\nreplanner: sometimes\n", "replanner"),
 ])
 def test_a_bad_key_is_named_with_its_file(tmp_path: Path, text: str, key: str) -> None:
     path = tmp_path / "c.yaml"
@@ -75,6 +78,22 @@ def test_a_bad_key_is_named_with_its_file(tmp_path: Path, text: str, key: str) -
     with pytest.raises(InputError) as e:
         load_config(path, {})
     assert e.value.source == str(path) and e.value.field == key
+
+
+def test_the_replanner_is_on_or_off_from_the_file_and_the_flag(tmp_path: Path) -> None:
+    from companion.commands.serve import configure, overrides
+
+    path = tmp_path / "c.yaml"
+    path.write_text("connect: udpin:0.0.0.0:14550\nreplanner: on\n")
+    assert load_config(path, {}).replanner is True
+    import argparse
+
+    p = argparse.ArgumentParser()
+    configure(p)
+    flag = overrides(p.parse_args(["--config", str(path), "--no-replanner"]))
+    assert load_config(path, flag).replanner is False
+    assert load_config(path, overrides(p.parse_args(["--config", str(path)]))).replanner
+    assert load_config(None, {"connect": "udpin:0.0.0.0:1", "replanner": True}).replanner
 
 
 def test_obstacle_fields_are_loaded_at_start_and_a_bad_one_exits_2(tmp_path: Path,
@@ -219,11 +238,12 @@ def test_notifier_speaks_to_an_abstract_or_path_socket(tmp_path: Path) -> None:
 class Sim:
     """The simulated ArduPlane in this event loop, on two UDP ports (GCS, companion)."""
 
-    def __init__(self, speedup: float = 20.0, tcp_port: int | None = None):
+    def __init__(self, speedup: float = 20.0, tcp_port: int | None = None,
+                 scenario: object = None):
         from companion.sim.vehicle import SimVehicle, VehicleServer
 
         self.ports = [free_port(), free_port()]
-        self.vehicle = SimVehicle()
+        self.vehicle = SimVehicle(scenario)  # type: ignore[arg-type]
         urls = [f"udpin:127.0.0.1:{p}" for p in self.ports]
         if tcp_port is not None:
             urls.append(f"tcpin:127.0.0.1:{tcp_port}")
@@ -675,3 +695,202 @@ def test_records_carry_their_schema_and_a_newer_one_is_refused(tmp_path: Path) -
     with pytest.raises(InputError) as e:
         records.read(records.uploaded)
     assert e.value.field == "schema" and e.value.source == str(records.uploaded)
+
+
+# --- the traffic replanner in the daemon (issue 13) ------------------------------------------
+#: the demo mission flown by the simulated ArduPlane: own ship is on the leg w2 → w3 (items 4 →
+#: 5) from about 78 s to 142 s after arming, at about 23 m/s; at 120 s near (778, -479, 229)
+LEG_VELOCITY = (9.15, -21.55, 0.95)
+MEET_S, MEET_AT = 120.0, (778.0, -479.0, 229.0)
+
+
+def _intruder(east_offset_m: float, t0_s: float):
+    from companion.sim.scenario import Intruder
+
+    speed = 20.0 / math.hypot(LEG_VELOCITY[0], LEG_VELOCITY[1])
+    v = (-LEG_VELOCITY[0] * speed, -LEG_VELOCITY[1] * speed, 0.0)  # head-on, 20 m/s
+    appear_s = 35.0
+    start = (MEET_AT[0] - v[0] * appear_s + east_offset_m, MEET_AT[1] - v[1] * appear_s,
+             MEET_AT[2])
+    return Intruder(0xC0FFEE, "INTR1", start, v, from_s=t0_s + MEET_S - appear_s)
+
+
+@pytest.mark.parametrize(("replanner", "east_offset_m", "rewrites", "garble"), [
+    (True, 0.0, 1, False), (True, 1500.0, 0, False), (False, 0.0, 0, False),
+    (True, 0.0, 2, True)])
+def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_one_well_clear(
+        tmp_path: Path, replanner: bool, east_offset_m: float, rewrites: int,
+        garble: bool) -> None:
+    """Armed in AUTO on the demo mission with ``replanner: on``: an intruder head-on on the
+    leg being flown gives exactly one rewrite, of items after the current one only (no item at
+    or before the vehicle's current item is sent), verified (the vehicle holds what was read
+    back), its STATUSTEXT reaches a second (ground station) link, and the flown separation
+    stays outside the protected volume (150 m), which without the replanner it does not; the
+    same intruder 1.5 km to the side gives none. ``garble``: the first item of the rewrite is
+    stored wrong (10 m higher): the read-back fails, the previous mission is written back and
+    verified, and the STATUSTEXT says so ("old verified"); the replanner decides again and
+    that rewrite is verified."""
+    from companion.autopilot.storage import Dialect, mismatches
+    from companion.link.connection import MavlinkLink
+    from companion.mission.messages import Count, Item
+    from companion.service.mission_sync import Records
+    from companion.sim.scenario import Scenario
+
+    texts: list[str] = []
+
+    class Gcs(MavlinkLink):
+        def _dispatch(self, m):  # every STATUSTEXT heard, whoever sent it
+            if m.get_type() == "STATUSTEXT":
+                texts.append(m.text)
+            super()._dispatch(m)
+
+    scenario = Scenario(mission=demo_mission())
+
+    async def go() -> None:
+        async with Sim(speedup=4.0, scenario=scenario) as sim:
+            v = sim.vehicle
+            written: list[tuple[int, int]] = []  # (item seq sent, vehicle's current item)
+            whole: list[Count] = []
+            real = v.mission.receive
+
+            def noting(msg, sender, now):
+                if sender[1] == 191 and isinstance(msg, Item):
+                    written.append((msg.item.seq, v.mission.current_seq))
+                    if garble and [q for q, _ in written if q < len(before)] == [msg.item.seq]:
+                        # the first item of the rewrite proper (appends come first, beyond
+                        # the old mission's end): stored 10 m higher
+                        msg = replace(msg, item=replace(msg.item, z=msg.item.z + 10.0))
+                if sender[1] == 191 and isinstance(msg, Count) and v.armed:
+                    whole.append(msg)  # a whole upload in flight
+                return real(msg, sender, now)
+
+            v.mission.receive = noting  # type: ignore[method-assign]
+            before = v.mission.stored()
+            service = Service(config_for(sim.ports[1], tmp_path, policy=Policy.OFF,
+                                         replanner=replanner))
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+            planners = list(service.planners)
+            assert len(planners) == replanner
+            async with Gcs(f"udpout:127.0.0.1:{sim.ports[0]}", decode=frozenset()) as gcs:
+                await gcs.wait_vehicle(10.0)
+                assert await gcs.command(176, 1, 10) == 0  # AUTO
+                await _until(v.home_set, 10.0)
+                assert await gcs.command(400, 1) == 0      # arm: launched
+                t0 = v.now_s
+                intruder = _intruder(east_offset_m, t0)
+                v.scenario = replace(scenario, traffic=(intruder,))
+                separation_m = math.inf  # horizontal, sampled every 50 ms of wall time
+                end = asyncio.get_running_loop().time() + 120.0
+                while v.now_s < t0 + MEET_S + 25.0:
+                    assert asyncio.get_running_loop().time() < end, "timed out"
+                    own, _ = v.position()
+                    assert own is not None
+                    e, n, _ = intruder.position(v.now_s)
+                    separation_m = min(separation_m, math.hypot(own.east_m - e,
+                                                                own.north_m - n))
+                    await asyncio.sleep(0.05)
+                print(f"separation {separation_m:.0f} m, texts {texts}")
+            if replanner:
+                (planner,) = planners
+                assert planner.flown is not None  # it was watching this mission
+                assert [r.kind for r in planner.rewrites] == ["replan"] * rewrites
+            if garble:  # the vehicle had its mission back, verified, and said so; the
+                # replanner decided again from there, and that rewrite is verified
+                assert [r[:2] for r in planner.rewrites] == [("replan", "old verified"),
+                                                           ("replan", "new verified")]
+                said = [t for t in texts if "C0FFEE" in t]
+                assert len(said) == 2 and said[0].endswith("; old verified"), texts
+                assert said[1].endswith("; new verified"), texts
+                assert any("replanner rewrite failed" in e for e in service.errors)
+                assert separation_m >= 150.0, separation_m
+            elif east_offset_m == 0.0:  # head-on: lost without the replanner, kept with it
+                assert (separation_m >= 150.0) is replanner, separation_m
+            if rewrites and not garble:
+                assert planner.rewrites[0].outcome == "new verified"
+                assert written and all(seq > current for seq, current in written)
+                assert whole == []  # partial writes only
+                stored = v.mission.stored()
+                ours = Records.of(tmp_path, 1)
+                assert not mismatches(ours.read(ours.uploaded), stored, Dialect.ARDUPILOT,
+                                      stored=True)  # what the daemon read back and verified
+                assert stored.items[:6] == before.items[:6]  # up to w3, the item flown to
+                assert len(stored) != len(before)
+                said = [t for t in texts if "C0FFEE" in t]
+                assert len(said) == 1 and said[0].endswith("; new verified"), texts
+            elif not garble:
+                assert written == [] and not any("C0FFEE" in t for t in texts)
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
+
+
+def test_the_rewrite_keeps_the_items_up_to_the_kept_one_follows_the_new_path_and_the_tail(
+) -> None:
+    """``replanned_ahead`` on the demo mission: items 0..keep exactly as the vehicle has them,
+    then points on the new plan's path (within the chord tolerance of it) from the kept item
+    on, then the original's items from the run's end (w6, RTL); flying to a far waypoint, the
+    new path begins ``lead_m`` ahead of own ship and its first item is to be made current."""
+    from companion.geometry.pieces import Path as PiecePath
+    from companion.planning.combined import plan
+    from companion.planning.vehicle import Vehicle
+    from companion.service.replanning import BANK_RAD, flown_run, replanned_ahead
+
+    mission = demo_mission()
+    flown = flown_run(mission, 40.0)
+    assert not isinstance(flown, str)
+    moved = [*flown.run.points]
+    moved[4] = (moved[4][0], moved[4][1] + 200.0, moved[4][2])  # w3 elsewhere: a new path
+    other = plan(moved, Vehicle(22.0, 1.0 / math.cos(BANK_RAD)), 40.0)
+    for keep, own_s_m, jump in [(5, 1700.0, True), (5, 3500.0, False)]:
+        ahead = replanned_ahead(mission, keep, flown, other, own_s_m, 66.0, 2.0)
+        new = ahead.mission
+        assert ahead.start == keep + 1 and ahead.jump is jump
+        assert new.items[:keep + 1] == mission.items[:keep + 1]
+        assert [(it.command, it.x, it.y, it.z) for it in new.items[-2:]] == \
+            [(it.command, it.x, it.y, it.z) for it in mission.items[-2:]]
+        path = PiecePath(other.path.pieces)
+        middle = new.items[keep + 1:-2]
+        assert middle and all(path.closest(flown.home.to_local(it)).distance < 2.5
+                              for it in middle)
+        first_s = path.closest(flown.home.to_local(middle[0])).s
+        # jump: the new path from 66 m ahead of own ship; else from the kept item (the old
+        # w3, whose closest point on the new path is near its corner, 3,616 m)
+        assert first_s > (own_s_m + 66.0 if jump else 3600.0)
+        assert first_s < (own_s_m + 66.0 if jump else 3700.0) + 100.0
+
+
+def test_a_mission_with_a_do_jump_is_not_replanned_and_says_why() -> None:
+    from companion.service.replanning import flown_run
+
+    assert "DO_JUMP" in flown_run(looping_back(demo_mission(), 3), 40.0)
+
+
+def test_the_decision_statustext_fits_in_50_characters_and_keeps_the_outcome() -> None:
+    from companion.planning.conflicts import Prediction
+    from companion.planning.replan import (
+        CornerChange,
+        Decision,
+        Fallback,
+        FallbackAction,
+        Resolution,
+    )
+    from companion.service.replanning import UNKNOWN, flown_run, statustext_of
+
+    pred = Prediction("C0FFEE", 0.3, 25.0, 40.0, 0.0, 23.0)
+    flown = flown_run(demo_mission(), 40.0)
+    assert not isinstance(flown, str)
+    tr = flown.plan.transitions[3]
+    res = Resolution(flown.plan, CornerChange(5, tr, tr), 0.0, 6.1, (pred,))
+    replan = Decision(1.0, "replan", flown.plan, res, frozenset({"C0FFEE"}))
+    kind = {"gamma1": "g1", "gamma2": "g2", "simple": "arc"}.get(tr.kind.value, tr.kind.value)
+    assert statustext_of(replan, "new verified") == \
+        f"C0FFEE 23s 40m; w5 {kind}>{kind} +6.1s; new verified"
+    long = statustext_of(replan, UNKNOWN)
+    assert len(long) <= 50 and long.endswith(f"; {UNKNOWN}")
+    fallback = Decision(1.0, "fallback", None, Fallback(FallbackAction.LOITER, (pred,), 9),
+                        frozenset({"C0FFEE"}))
+    assert statustext_of(fallback, "not commanded") == \
+        "C0FFEE: no fix ahead, loiter; not commanded"

@@ -25,6 +25,8 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/au
 - MISSION_CURRENT at 1 Hz, MISSION_ITEM_REACHED, GLOBAL_POSITION_INT / ATTITUDE / VFR_HUD at
   ``telemetry_hz`` (settable per message), HOME_POSITION every 5 s, ADSB_VEHICLE at 1 Hz per
   scripted intruder;
+- a STATUSTEXT from a component on one link (the companion's) is routed to the other links, as
+  ArduPilot routes it to the ground station;
 - the scenario's link faults (seeded drops, duplicates, outages) and reboots (the transfer in
   flight is forgotten, the stored mission is what the non-atomic writes left).
 
@@ -749,6 +751,11 @@ class VehicleServer:
             self._routes[(m.get_srcSystem(), m.get_srcComponent())] = conn
             if v.deliver(m) and self._tlog is not None:
                 self._tlog.write(v.now_s, m)
+            if m.get_type() == "STATUSTEXT":  # ArduPilot routes a component's texts onward
+                for other in self._conns:
+                    if other is not conn:
+                        with contextlib.suppress(OSError):
+                            other.write(m.get_msgbuf())
         self._flush()
 
     def _flush(self) -> None:
