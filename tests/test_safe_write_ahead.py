@@ -14,11 +14,12 @@ import pytest
 from companion.autopilot.storage import Dialect, mismatches
 from companion.errors import LinkError
 from companion.link.safe_write import NotAhead, safe_write_ahead
-from companion.mission.messages import Ack, Count, Item, MissionResult, SetCurrent, WritePartialList
+from companion.mission.messages import Count, Item, SetCurrent, WritePartialList
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
 from companion.mission.protocol import Outcome, Transfer, Upload, Work
-from companion.sim.ardupilot_mission import ArduPilotMissionVehicle
 from companion.sim.channel import SimulatedChannel
+
+from .test_mission_safe_write import CutVehicle
 
 REL = Frame.GLOBAL_RELATIVE_ALT_INT
 HOME = MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=-353632620, y=1491652370, z=584.0)
@@ -37,31 +38,23 @@ def rest_moved(old: Mission, start: int, total: int) -> Mission:
     return Mission(old.items[:start] + moved.items[start:])
 
 
-class Recording(ArduPilotMissionVehicle):
+class Recording(CutVehicle):
     """Notes every message it receives; ``advance_at``: the seq of an item whose arrival moves
-    the plane onto that item (it reached the one before it meanwhile); ``cut_at``: items from
-    that seq on are lost until the vehicle gives the upload up."""
+    the plane onto that item (it reached the one before it meanwhile); ``cut_at`` (of
+    :class:`CutVehicle`): items from that seq on are lost until the vehicle gives the upload
+    up."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         self.received: list[object] = []
         self.advance_at: int | None = None
-        self.cut_at: int | None = None
 
     def receive(self, msg, sender, now):
         self.received.append(msg)
         if isinstance(msg, Item) and self.advance_at is not None and \
                 msg.item.seq == self.advance_at:
             self.current_seq, self.advance_at = msg.item.seq, None
-        if self.cut_at is not None and isinstance(msg, Item) and msg.item.seq >= self.cut_at:
-            return []
         return super().receive(msg, sender, now)
-
-    def handle_timeout(self, now):
-        out = super().handle_timeout(now)
-        if any(o.message == Ack(MissionResult.OPERATION_CANCELLED) for o in out):
-            self.cut_at = None
-        return out
 
     def sent_items(self) -> list[int]:
         return [m.item.seq for m in self.received if isinstance(m, Item)]
