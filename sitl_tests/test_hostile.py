@@ -78,11 +78,17 @@ def one_line(res: Finished) -> str:
     return lines[0]
 
 
+def failed(run, vehicle: Vehicle, command: str) -> tuple[Finished, str]:
+    """``companion command`` against ``vehicle`` ends in exit 4 within the limit with one line
+    on stderr: the result and that line."""
+    res, took = companion(run, vehicle, command)
+    assert res.returncode == 4 and took < LIMIT_S, (res.returncode, took)
+    return res, one_line(res)
+
+
 def test_a_vehicle_re_requesting_item_0_for_ever(run) -> None:
     v = Vehicle(run, "endless-request")
-    res, took = companion(run, v, "push")
-    assert res.returncode == 4 and took < LIMIT_S, (res.returncode, took)
-    line = one_line(res)
+    res, line = failed(run, v, "push")
     assert "the vehicle broke the mission protocol (the vehicle's fault)" in line
     assert "asked 21 times for items it already had (item 0 last)" in line
     assert f"the vehicle still has its previous mission, unchanged ({OLD} items, verified" \
@@ -93,9 +99,7 @@ def test_a_vehicle_re_requesting_item_0_for_ever(run) -> None:
 
 def test_a_vehicle_that_trickles_is_cut_off_at_the_deadline_and_restored(run) -> None:
     v = Vehicle(run, "trickle")
-    res, took = companion(run, v, "push")
-    assert res.returncode == 4 and took < LIMIT_S, (res.returncode, took)
-    line = one_line(res)
+    res, line = failed(run, v, "push")
     assert "the transfer ran past its deadline (the vehicle's fault): not finished within its " \
         "34 s deadline after the vehicle had asked for" in line
     assert f"the vehicle has its previous mission back ({OLD} items, verified" in line
@@ -135,9 +139,7 @@ def test_a_signal_during_the_write_restores_and_says_so(run, signum, code) -> No
 
 def test_a_vehicle_that_vanishes_mid_upload_is_given_up_on_in_seconds(run) -> None:
     v = Vehicle(run, "vanish")
-    res, took = companion(run, v, "push")
-    assert res.returncode == 4 and took < LIMIT_S, (res.returncode, took)
-    line = one_line(res)
+    _, line = failed(run, v, "push")
     assert "the vehicle's heartbeat stopped (the link's fault)" in line
     assert "NOT known to be either mission; do not fly it" in line
     # true: half the new mission over the old one
@@ -181,9 +183,7 @@ def test_a_flood_of_telemetry_and_garbage_does_not_stop_a_verified_push(run) -> 
 def test_nonsense_from_the_vehicle_is_named_and_nothing_is_written(run, behaviour,
                                                                   fault) -> None:
     v = Vehicle(run, behaviour)
-    res, took = companion(run, v, "push")
-    assert res.returncode == 4 and took < LIMIT_S, (res.returncode, took)
-    line = one_line(res)
+    _, line = failed(run, v, "push")
     assert "the vehicle broke the mission protocol (the vehicle's fault)" in line, line
     assert fault in line and "nothing was written to it" in line, line
     assert holds(demo_mission(), v.stored())
@@ -191,18 +191,14 @@ def test_nonsense_from_the_vehicle_is_named_and_nothing_is_written(run, behaviou
 
 def test_a_count_beyond_capacity_stops_sync_before_any_item(run) -> None:
     v = Vehicle(run, "count65535")
-    res, took = companion(run, v, "sync")
-    assert res.returncode == 4 and took < LIMIT_S, (res.returncode, took)
-    assert "the vehicle says its mission has 65535 items, more than its capacity of 655" in \
-        one_line(res)
+    _, line = failed(run, v, "sync")
+    assert "the vehicle says its mission has 65535 items, more than its capacity of 655" in line
     assert holds(demo_mission(), v.stored())
 
 
 def test_a_vehicle_that_stores_something_else_is_caught_and_restored(run) -> None:
     v = Vehicle(run, "alter-on-store")
-    res, took = companion(run, v, "push")
-    assert res.returncode == 4 and took < LIMIT_S, (res.returncode, took)
-    line = one_line(res)
+    res, line = failed(run, v, "push")
     assert "the vehicle accepted the upload but holds something else (the vehicle's fault)" \
         in line, line
     assert "item 3: z 150.0" in line and f"the vehicle has its previous mission back ({OLD} items" \
