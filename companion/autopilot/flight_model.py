@@ -2,8 +2,12 @@
 
 State: position (ENU metres about home), compass heading ψ (radians clockwise from north),
 equivalent airspeed, climb rate, roll angle φ and roll rate. A turn at bank φ gives
-``ψ̇ = (g·tanφ − d) / V`` (V the true airspeed), the slip's deficit d building toward
-``(1 − k)·g·tanφ`` with a lag (k = 1 for a coordinated turn). Roll follows
+``ψ̇ = ((k + h)·x − d) / V`` (V the true airspeed), where x is the coordinated turn's
+``g·tanφ`` as the airframe answers it (following it with a lag, ``turn_response_lag_s``) and
+the deficit d follows ``h·x`` with the slip's lag: sustained, the turn takes ``k·g·tanφ``
+(k = 1 for a coordinated turn); as the bank changes it takes more, ``h`` more of the change,
+fading with the slip's lag (the rudder mix yawing the nose into a roll-in). ``h = 1 − k``
+with no response lag is a turn coordinated at the roll-in whose slip builds. Roll follows
 ArduPlane's roll controller (``AP_RollController``): the rate demanded is the bank error over
 RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, and the airframe's roll rate follows that demand with a
 first-order lag (its rate loop and inertia);
@@ -50,6 +54,11 @@ class Airframe:
     #: ``(1 − turn_efficiency)·g·tanφ`` follows with this lag (the SITL plane's track swings
     #: 10° ahead as it rolls in, and its short, reversing turns fly at 0.79)
     slip_time_constant_s: float = 2.6786
+    #: the share of a change of ``g·tanφ`` the turn takes beyond ``turn_efficiency`` while the
+    #: slip builds (None: ``1 − turn_efficiency``, a turn coordinated at the roll-in)
+    rollin_gain: float | None = None
+    #: the lag of the turn behind the bank (0: none)
+    turn_response_lag_s: float = 0.0
     #: the flight-path angle of a NAV_TAKEOFF's climb at full throttle (not a parameter:
     #: measured on the SITL plane's takeoffs, 9.9 m/s up at 26.5 m/s over the ground, the same
     #: on every flight of the team's data; TECS_CLMB_MAX does not limit it)
@@ -60,8 +69,19 @@ class Airframe:
                      "airspeed_ratio", "turn_efficiency", "slip_time_constant_s",
                      "takeoff_climb_angle_deg"):
             _positive(name, getattr(self, name))
+        if self.rollin_gain is not None and not (math.isfinite(self.rollin_gain)
+                                                 and self.rollin_gain >= 0.0):
+            raise ValueError(f"rollin_gain must be a number ≥ 0, got {self.rollin_gain}")
+        if not (math.isfinite(self.turn_response_lag_s) and self.turn_response_lag_s >= 0.0):
+            raise ValueError("turn_response_lag_s must be a number ≥ 0, got "
+                             f"{self.turn_response_lag_s}")
         if self.takeoff_climb_angle_deg >= 90.0:
             raise ValueError("takeoff_climb_angle_deg must be below 90°")
+
+    @property
+    def excess_gain(self) -> float:
+        """h: :attr:`rollin_gain`, or ``1 − turn_efficiency`` when it is None."""
+        return 1.0 - self.turn_efficiency if self.rollin_gain is None else self.rollin_gain
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,7 +117,8 @@ class Command:
 class AircraftState:
     """Aircraft state. ``heading_rad`` is the compass heading of the air-relative velocity;
     ``turn_deficit_mps2`` how much of the coordinated turn's lateral acceleration the slip
-    takes away."""
+    takes away; ``bank_accel_mps2`` the coordinated turn's ``g·tanφ`` as the turn follows it
+    (None: the bank's own, as in a steady turn)."""
 
     t_s: float
     east_m: float
@@ -109,12 +130,15 @@ class AircraftState:
     roll_rad: float = 0.0
     roll_rate_rad_s: float = 0.0
     turn_deficit_mps2: float = 0.0
+    bank_accel_mps2: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
                      "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"aircraft state {name} must be finite")
+        if self.bank_accel_mps2 is not None and not math.isfinite(self.bank_accel_mps2):
+            raise ValueError("aircraft state bank_accel_mps2 must be finite")
         _positive("eas_mps", self.eas_mps)
 
     @property
@@ -153,10 +177,15 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s, dt_s))
     tas = eas * airframe.airspeed_ratio * eas2tas(home_amsl_m + state.up_m)
     coordinated = G_MPS2 * math.tan(roll)
-    deficit = state.turn_deficit_mps2 + ((1.0 - airframe.turn_efficiency) * coordinated
-                                         - state.turn_deficit_mps2) \
+    bank = coordinated if state.bank_accel_mps2 is None else state.bank_accel_mps2
+    if airframe.turn_response_lag_s > 0.0:
+        bank += (coordinated - bank) * (1.0 - math.exp(-dt_s / airframe.turn_response_lag_s))
+    else:
+        bank = coordinated
+    h = airframe.excess_gain
+    deficit = state.turn_deficit_mps2 + (h * bank - state.turn_deficit_mps2) \
         * min(1.0, dt_s / airframe.slip_time_constant_s)
-    turn_rate = (coordinated - deficit) / tas
+    turn_rate = ((airframe.turn_efficiency + h) * bank - deficit) / tas
     heading = state.heading_rad + turn_rate * dt_s
     heading = math.remainder(heading, 2.0 * math.pi)
     vh = math.sqrt(max(tas * tas - climb * climb, 0.0))
@@ -171,6 +200,7 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         roll_rad=roll,
         roll_rate_rad_s=roll_rate,
         turn_deficit_mps2=deficit,
+        bank_accel_mps2=bank,
     )
 
 

@@ -160,9 +160,12 @@ class Station(Observer):
             self.params[m.param_id] = m.param_value
 
     def connect(self, timeout_s: float = 60.0) -> None:
-        """Heartbeat, telemetry streams (position 20 Hz, attitude, status), home known."""
+        """Heartbeat, telemetry streams (position and attitude 20 Hz; NAV_CONTROLLER_OUTPUT and
+        VFR_HUD 10 Hz, so that a flight's tlog logs the roll loop: tools/record_real_flight.py),
+        home known."""
         assert self.wait_heartbeat(timeout_s), f"no heartbeat on {self.url}"
-        for stream, hz in ((6, 20), (10, 20), (2, 4), (1, 2)):  # POSITION, EXTRA1, EXT_STATUS
+        # POSITION, EXTRA1 (ATTITUDE), EXTENDED_STATUS, EXTRA2 (VFR_HUD), RAW_SENSORS
+        for stream, hz in ((6, 20), (10, 20), (2, 10), (11, 10), (1, 2)):
             self.conn.mav.request_data_stream_send(1, 1, stream, hz, 1)
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
