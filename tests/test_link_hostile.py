@@ -1,5 +1,6 @@
 """The link against a hostile peer, on loopback: a reader that always returns to the event
-loop, and a TCP peer that closes is a lost link at once, with nothing on stdout."""
+loop, a TCP peer that closes is a lost link at once, with nothing on stdout, and a shutdown
+that passes on a cancellation of its caller."""
 
 from __future__ import annotations
 
@@ -7,9 +8,11 @@ import asyncio
 import socket
 import threading
 
+import pytest
+
 from companion.link.codec import mavlink
 from companion.link.connection import MavlinkLink
-from companion.link.reader import MESSAGES_PER_WAKE, Reader
+from companion.link.reader import MESSAGES_PER_WAKE, Reader, cancel_and_wait
 from companion.mission.protocol import Download, Result
 
 
@@ -75,3 +78,60 @@ def test_a_tcp_peer_that_closes_is_a_lost_link_with_nothing_on_stdout(capsys) ->
     assert closed == "the TCP peer closed the connection"
     assert took < 1.0  # not the 9 s of per-message timeouts
     assert capsys.readouterr().out == ""
+
+
+async def _worker(cleaning: asyncio.Event, release: asyncio.Event) -> None:
+    """Runs until cancelled, then cleans up until ``release`` is set."""
+    try:
+        await asyncio.Event().wait()
+    finally:
+        cleaning.set()
+        await release.wait()
+
+
+def test_cancel_and_wait_swallows_the_cancellation_of_the_tasks_only() -> None:
+    async def go():
+        cleaning, release = asyncio.Event(), asyncio.Event()
+        release.set()
+        tasks = [asyncio.create_task(_worker(cleaning, release)) for _ in range(2)]
+        await asyncio.sleep(0)
+        await cancel_and_wait(tasks)
+        return [t.cancelled() for t in tasks]
+
+    assert asyncio.run(go()) == [True, True]
+
+
+def test_cancel_and_wait_raises_a_task_s_own_error() -> None:
+    async def failing() -> None:
+        try:
+            await asyncio.Event().wait()
+        finally:
+            raise RuntimeError("cleanup failed")
+
+    async def go():
+        t = asyncio.create_task(failing())
+        await asyncio.sleep(0)
+        await cancel_and_wait([t])
+
+    with pytest.raises(RuntimeError, match="cleanup failed"):
+        asyncio.run(go())
+
+
+def test_cancel_and_wait_passes_on_a_cancellation_of_its_caller() -> None:
+    """The caller cancelled while the tasks clean up: it ends cancelled (it used to return as
+    if nothing happened), and only after the tasks have finished."""
+    async def go():
+        cleaning, release = asyncio.Event(), asyncio.Event()
+        worker = asyncio.create_task(_worker(cleaning, release))
+        await asyncio.sleep(0)
+        caller = asyncio.create_task(cancel_and_wait([worker]))
+        await cleaning.wait()
+        caller.cancel()
+        for _ in range(5):
+            await asyncio.sleep(0)
+        waited = not caller.done() and not worker.done()
+        release.set()
+        await asyncio.wait([caller])
+        return caller.cancelled(), worker.cancelled(), waited
+
+    assert asyncio.run(go()) == (True, True, True)

@@ -144,9 +144,11 @@ class MavlinkLink:
         return self
 
     async def __aexit__(self, *exc: object) -> None:
-        await cancel_and_wait(self._tasks)
-        self._reader.stop()
-        self._conn.close()
+        try:
+            await cancel_and_wait(self._tasks)
+        finally:
+            self._reader.stop()
+            self._conn.close()
 
     # --- receiving -----------------------------------------------------------------------------
     def _on_closed(self, reason: str) -> None:

@@ -10,7 +10,6 @@ which prints "EOF on TCP socket" on stdout and is called again at once, for ever
 from __future__ import annotations
 
 import asyncio
-import contextlib
 from collections.abc import Callable
 from typing import Any
 
@@ -107,9 +106,22 @@ class Reader:
 
 
 async def cancel_and_wait(tasks: list[asyncio.Task[None]]) -> None:
-    """Cancel ``tasks`` and wait for each to finish (shutdown in reverse of start-up)."""
+    """Cancel ``tasks`` and wait for each to finish (shutdown in reverse of start-up).
+
+    Their own cancellation is the expected end and is swallowed (an exception a task ended with
+    is raised). A cancellation of the *caller* while it waits is not swallowed: the tasks (all
+    cancelled already) are still waited for, then ``CancelledError`` is raised in the caller.
+    ``asyncio.wait`` never raises for the tasks' own cancellation, so a ``CancelledError`` out
+    of it is the caller's."""
     for t in reversed(tasks):
         t.cancel()
+    if not tasks:
+        return
+    try:
+        await asyncio.wait(tasks)
+    except asyncio.CancelledError:
+        await asyncio.wait(tasks)  # a second cancellation of the caller ends this one too
+        raise
     for t in reversed(tasks):
-        with contextlib.suppress(asyncio.CancelledError):
-            await t
+        if not t.cancelled():
+            t.result()
