@@ -12,15 +12,18 @@
    parameters, fence, plan, backup, upload, read-back and compare) from its own status
    record, and the wall time from
    the end of the ground station's upload to the verified record, for missions whose smoothed
-   upload is about 100 and 655 (the capacity) items.
+   upload is about 100 and 655 (the capacity) items; and the 100-item case with the daemon on
+   loopback (no baud limit: what the SITL acceptance test sees), three uploads in a row (the
+   third the first again).
 
-Run: PYTHONPATH=. python benchmarks/serve_bench.py [idle|latency]   (prints numbers; no
-assertions)
+Run: PYTHONPATH=. python benchmarks/serve_bench.py [idle|latency|latency100|loopback]
+(prints numbers; no assertions)
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
 import os
@@ -135,18 +138,26 @@ def zigzag(waypoints: int, leg_m: float = 300.0) -> Mission:
     return Mission(tuple(items))
 
 
-async def latency(tmp: Path, waypoints: int) -> None:
+async def latency(tmp: Path, waypoints: int, baud: float | None = BAUD,
+                  uploads: int = 1) -> None:
     ports = [free_port(), free_port()]
     radio = free_port()
     sim = start(["companion.sim", *sum((["--connect", f"udpin:127.0.0.1:{p}"] for p in ports),
                                        [])], tmp / "sim.err")
-    state = tmp / f"lat-{waypoints}"
-    plan = tmp / f"zigzag-{waypoints}.plan"
-    write_plan(MissionSet(zigzag(waypoints)), plan)
-    async with LossyUdpProxy(radio, ports[1], drop=0.0, duplicate=0.0, reorder=0.0,
-                             baud=BAUD) as line:
+    state = tmp / f"lat-{waypoints}-{baud}"
+    missions = [zigzag(waypoints), zigzag(waypoints, 320.0)]
+    plans = []
+    for k in range(uploads):
+        plans.append(tmp / f"zigzag-{waypoints}-{k}.plan")
+        write_plan(MissionSet(missions[k % 2]), plans[-1])
+    line_name = "loopback" if baud is None else f"{baud:,.0f} baud"
+    async with contextlib.AsyncExitStack() as stack:
+        if baud is not None:
+            line = await stack.enter_async_context(LossyUdpProxy(
+                radio, ports[1], drop=0.0, duplicate=0.0, reorder=0.0, baud=baud))
         await asyncio.sleep(1.0)
-        daemon = start(["companion.cli", "serve", "--connect", f"udpout:127.0.0.1:{radio}",
+        port = radio if baud is not None else ports[1]
+        daemon = start(["companion.cli", "serve", "--connect", f"udpout:127.0.0.1:{port}",
                         "--state-dir", str(state), "--check-interval", "3600"],
                        tmp / f"lat-{waypoints}.err")
         try:
@@ -155,23 +166,26 @@ async def latency(tmp: Path, waypoints: int) -> None:
                 if daemon.poll() is not None:
                     print(f"{waypoints} waypoints: the daemon exited; see its log")
                     return
-            push = await asyncio.create_subprocess_exec(
-                sys.executable, "-m", "companion.cli", "push", str(plan), "--connect",
-                f"udpout:127.0.0.1:{ports[0]}", "--state-dir", str(tmp / "gcs"), env=env(),
-                stdout=asyncio.subprocess.DEVNULL)
-            await push.wait()
-            t_pushed = time.monotonic()
-            while status(state).get("last_check", {}).get("result") != "smoothed":
-                await asyncio.sleep(0.05)
-                if time.monotonic() - t_pushed > 300:
-                    print(f"{waypoints} waypoints: no smoothed mission after 300 s")
-                    return
-            t_done = time.monotonic()
-            s = status(state)
-            detail = s["last_decision"]["detail"].split(",")[0]
-            print(f"57,600 baud, {detail}: check {s['last_check'].get('took_s', '?')} s, "
-                  f"GCS upload end -> verified {t_done - t_pushed:.1f} s "
-                  f"({line.counts['in']} messages on the line)")
+            for n, plan in enumerate(plans, start=1):
+                push = await asyncio.create_subprocess_exec(
+                    sys.executable, "-m", "companion.cli", "push", str(plan), "--connect",
+                    f"udpout:127.0.0.1:{ports[0]}", "--state-dir", str(tmp / "gcs"),
+                    env=env(), stdout=asyncio.subprocess.DEVNULL)
+                await push.wait()
+                t_pushed = time.monotonic()
+                while status(state).get("decisions", {}).get("smoothed", 0) < n:
+                    await asyncio.sleep(0.02)
+                    if time.monotonic() - t_pushed > 300:
+                        print(f"{waypoints} waypoints: no smoothed mission after 300 s")
+                        return
+                t_done = time.monotonic()
+                s = status(state)
+                detail = s["last_decision"]["detail"].split(",")[0]
+                on_line = "" if baud is None else f" ({line.counts['in']} messages on the line)"
+                print(f"{line_name}, upload {n}, {detail}: check "
+                      f"{s['last_check'].get('took_s', '?')} s, GCS upload end -> verified "
+                      f"{t_done - t_pushed:.2f} s{on_line}", flush=True)
+                await asyncio.sleep(1.0)
         finally:
             stop(daemon, sim)
 
@@ -182,6 +196,8 @@ def main() -> None:
         tmp = Path(d)
         if only in (None, "idle"):
             idle_cpu(tmp)
+        if only in (None, "loopback"):
+            asyncio.run(latency(tmp, 15, baud=None, uploads=3))
         if only in (None, "latency", "latency100"):
             for waypoints in (15, 218):  # smoothed to about 100 items, and to the capacity
                 asyncio.run(latency(tmp, waypoints))

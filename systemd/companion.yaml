@@ -45,8 +45,10 @@ log_level: info
 check_interval_s: 10
 
 # After MISSION_CURRENT.total changes (a ground station's upload in progress), wait this long
-# without further change before downloading (s).
-settle_s: 1.0
+# without further change before downloading (s). A download while the vehicle is still
+# receiving that upload is denied by it and asked again every 0.1 s, so this only gathers
+# the changes of one upload into one check.
+settle_s: 0.2
 
 # No vehicle heartbeat for this long (s): the link is lost, reconnect (with backoff).
 link_timeout_s: 5

@@ -894,3 +894,35 @@ def test_the_decision_statustext_fits_in_50_characters_and_keeps_the_outcome() -
                         frozenset({"C0FFEE"}))
     assert statustext_of(fallback, "not commanded") == \
         "C0FFEE: no fix ahead, loiter; not commanded"
+
+
+class _BusyVehicle:
+    """A link whose vehicle answers ``denied`` downloads with DENIED (it is receiving another
+    system's upload), then the mission."""
+
+    def __init__(self, denied: int) -> None:
+        self.denied = denied
+        self.asked = 0
+
+    async def run(self, work):
+        from companion.mission.protocol import Outcome, Result
+
+        self.asked += 1
+        if self.asked <= self.denied:
+            return Outcome(work, Result.DENIED, "MISSION_ACK DENIED")
+        return Outcome(work, Result.SUCCESS, mission=demo_mission())
+
+
+def test_a_check_s_download_waits_while_the_vehicle_receives_another_upload() -> None:
+    """DENIED (a ground station's upload still arriving) is asked again until the upload
+    ends, within ``busy_s``; without it, the retries run out and the check fails."""
+    from companion.errors import LinkError
+    from companion.service.mission_sync import pull_mission
+
+    busy = _BusyVehicle(denied=12)  # more than the 5 attempts of one transfer
+    assert asyncio.run(pull_mission(busy, 5, busy_s=30.0)) == demo_mission()
+    assert busy.asked == 13
+    impatient = _BusyVehicle(denied=12)
+    with pytest.raises(LinkError, match="DENIED"):
+        asyncio.run(pull_mission(impatient, 5))
+    assert impatient.asked == 5

@@ -43,7 +43,7 @@ class ServeConfig:
     obstacle_fields: tuple[Path, ...] = ()
     log_level: str = "info"
     check_interval_s: float = 10.0
-    settle_s: float = 1.0
+    settle_s: float = 0.2
     link_timeout_s: float = 5.0
     attempts: int = 5
     statustext_interval_s: float = 1.0

@@ -68,6 +68,9 @@ Planner = Callable[[StateFeed], Awaitable[None]]
 STOP_GRACE_S = 1.2       #: a check in progress may finish within this after SIGTERM
 TASK_EXIT_S = 0.5        #: then every task must have ended within this
 RETRY_S = 1.0            #: a check the vehicle refused is tried again after this
+#: a check's download waits this long for the vehicle to finish receiving an upload (a
+#: ground station's: it answers DENIED meanwhile); the settle time need not cover it
+BUSY_WAIT_S = 30.0
 BEAT_S = 0.25            #: the supervisor's longest wait between beats
 STATUS_EVERY_S = 10.0    #: status.json is rewritten at least this often while connected
 BACKOFF_S = (0.5, 30.0)  #: reconnect delay, first and largest (doubling)
@@ -500,7 +503,7 @@ class Service:
             log.warning("%s", recovered)
             self.say("companion: interrupted upload recovered", SEVERITY_WARNING)
             self.decide("restored", reason, 0, "", recovered)
-        pulled = await pull_mission(link, cfg.attempts)
+        pulled = await pull_mission(link, cfg.attempts, busy_s=BUSY_WAIT_S)
         self.feed.publish(replace(self.feed.state, mission=pulled))
         ck = checksum(pulled, dialect)
         records = Records.of(self.state_dir, vehicle.system)

@@ -47,7 +47,7 @@ from companion.link.session import dialect_of
 from companion.mission.convert import Home, Smoothed
 from companion.mission.formats import items_document, read_items_json, write_items_json
 from companion.mission.model import Cmd, Mission, MissionSet, MissionType
-from companion.mission.protocol import Download
+from companion.mission.protocol import Download, Result
 from companion.pipeline import SmoothingSettings, smooth, smoothed_document
 from companion.planning.atmosphere import G_MPS2
 from companion.planning.avoidance import Environment
@@ -366,9 +366,25 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     return PlannedUpload(smoothed, result, doc, summary, forecast)
 
 
-async def pull_mission(link: MavlinkLink, attempts: int, capacity: int = 65535) -> Mission:
-    """The vehicle's mission; a count beyond ``capacity`` items is the vehicle's fault."""
-    out = await retrying(link.run, attempts)(Download(MissionType.MISSION, capacity))
+#: a download the vehicle denies because it is receiving an upload (a ground station's, on
+#: another link) is asked again this often, for up to ``pull_mission``'s ``busy_s``
+BUSY_POLL_S = 0.1
+
+
+async def pull_mission(link: MavlinkLink, attempts: int, capacity: int = 65535,
+                       busy_s: float = 0.0) -> Mission:
+    """The vehicle's mission; a count beyond ``capacity`` items is the vehicle's fault.
+    ``busy_s``: while the vehicle answers ``DENIED`` (it is receiving an upload: it never
+    hands out a list it is still storing) ask again every :data:`BUSY_POLL_S` for up to this
+    long, so the download starts as soon as that upload ends."""
+    run = retrying(link.run, attempts)
+    loop = asyncio.get_running_loop()
+    until = loop.time() + busy_s
+    while True:
+        out = await run(Download(MissionType.MISSION, capacity))
+        if out.result is not Result.DENIED or loop.time() >= until:
+            break
+        await asyncio.sleep(BUSY_POLL_S)
     if not out.ok or out.mission is None:
         raise LinkError(f"cannot read the vehicle's mission: {out}")
     return out.mission
