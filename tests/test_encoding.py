@@ -136,6 +136,28 @@ def test_pre_compensated_points_fly_the_plan_more_closely_than_points_on_it() ->
     assert encoding.offset_at(c.stretch[-1][0] + 1.0) == 0.0
 
 
+def test_a_window_planned_again_is_not_flown_again_and_is_chosen_the_same(monkeypatch) -> None:
+    """The memo of window choices: the same plan chosen again flies nothing and chooses what
+    it chose the first time; other parameters are flown afresh."""
+    from companion.autopilot import encoding_choice
+
+    flown = []
+
+    def counting(*a, **kw):
+        flown.append(1)
+        return fly_window(*a, **kw)
+
+    monkeypatch.setattr(encoding_choice, "fly_window", counting)
+    encoding_choice._choose_window.cache_clear()
+    p, enc, first = _choice()
+    first_flights = len(flown)
+    assert first_flights >= 2
+    again = choose(p, _params(), enc)
+    assert again == first and len(flown) == first_flights
+    other = choose(p, replace(_params(), navl1_period_s=12.0), enc)
+    assert len(flown) > first_flights and other[1][0].scores != first[1][0].scores
+
+
 def test_offsets_interpolate_within_a_stretch() -> None:
     e = Encoding(stretches=(((10.0, 1.0), (20.0, 3.0)), ((100.0, -2.0),)))
     assert e.offset_at(15.0) == pytest.approx(2.0)

@@ -18,10 +18,18 @@ before it leaves the leg, or where the previous transition joined it if that is 
 The score of a candidate is its cross-track RMS against the window's planned pieces plus the
 excess of its closest-approach error over ``CORNER_SLACK_M``, weighted ``CORNER_WEIGHT``; on a
 tie the earlier candidate wins. Loops are points on the plan, not flown.
+
+A window's choice is a pure function of the window (its planned pieces and where it starts),
+its candidates, the parameters, the settings, the airframe and the state it is entered with;
+the last :data:`MEMO_WINDOWS` choices are kept by exactly those, so the same mission planned
+again (a ground station uploading it once more, the daemon's periodic check after a restore)
+or the corners an edit left as they were, entered as before, are not flown again. What is
+chosen is the same either way.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -70,6 +78,8 @@ LOITER_TRY_M = 3.0
 CORNER_SLACK_M, CORNER_WEIGHT = 2.0, 2.0
 #: the physics rate of the choice's flights (the prediction's)
 PHYSICS_HZ = 10.0
+#: window choices remembered (by everything they depend on: see the module docstring)
+MEMO_WINDOWS = 1024
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,7 +129,7 @@ class _Window:
     transitions' stretch (``s_x0_m`` to ``s_xf_m``), each waypoint with its planned closest
     approach, and where the next corner's window starts if this window's flight reaches it."""
 
-    pieces: list[Piece]
+    pieces: tuple[Piece, ...]
     s0_m: float
     s_x0_m: float
     s_xf_m: float
@@ -178,8 +188,8 @@ def _window(plan: Plan, i: int, j: int, spacing_m: float) -> _Window:
         if j + 1 < len(plan.transitions) and next_start_m <= exit_m:
             handoff = Handoff(axpy(next_start_m, after.start_tangent, after.start),
                               after.start_tangent)
-    return _Window(out, s0, s_x0, s_xf, tuple((t.corner.w2, t.closest_m) for t in transitions),
-                   handoff, tuple(extra))
+    return _Window(tuple(out), s0, s_x0, s_xf,
+                   tuple((t.corner.w2, t.closest_m) for t in transitions), handoff, tuple(extra))
 
 
 def _items(pieces: Sequence[Piece], s0: float, spans: Sequence[LoiterSpan],
@@ -348,9 +358,19 @@ def choose_group(plan: Plan, i: int, j: int, params: ArduPlaneParams, enc: Encod
     if i == j and tr.kind is Kind.STRAIGHT:  # nothing to choose: not flown
         return CornerChoice((), None, (), "points"), None
     w = _window(plan, i, j, EXTRA_SPACINGS * (enc.max_chord_m or enc.acceptance_m or 40.0))
+    loiters = tuple(_candidates(plan, i)[1:]) if i == j else ()
+    return _choose_window(w, loiters, params, enc, airframe, entry)
+
+
+@functools.lru_cache(maxsize=MEMO_WINDOWS)
+def _choose_window(w: _Window, loiters: tuple[tuple[LoiterSpan, ...], ...],
+                   params: ArduPlaneParams, enc: EncodingSettings, airframe: Airframe | None,
+                   entry: AircraftState | None) -> tuple[CornerChoice, AircraftState | None]:
+    """:func:`choose_group` for window ``w`` with the loiter candidates ``loiters`` (flown only
+    where the points score worse than ``LOITER_TRY_M``); remembered (module docstring)."""
     candidates = _precompensated(w, params, enc, airframe, entry)
     worst = min(c.score for c in candidates)
-    tries = _candidates(plan, i)[1:] if i == j and worst > LOITER_TRY_M else []
+    tries = loiters if worst > LOITER_TRY_M else ()
     for spans in tries:
         items, _ = _items(w.pieces, w.s0_m, spans, enc)
         score, flight = _fly(w, items, params, airframe, entry)
