@@ -233,6 +233,35 @@ def test_download_ignores_stale_items_and_duplicate_counts() -> None:
     assert changed[-1].outcome.result is Result.PROTOCOL_ERROR
 
 
+def test_a_ranged_download_asks_the_count_then_only_the_items_from_its_first() -> None:
+    """The read-back of a partial write: the items before ``known``'s end are the caller's;
+    the vehicle is asked for its count and the rest, and a wrong answer is still caught."""
+    m = mission(6)
+    t = Transfer(Download(known=m.items[:4]))
+    assert t.start(0.0) == [Send(RequestList())]
+    ev = t.receive(Count(6), 0.1)
+    assert ev == [Progress(4, 6), Send(ItemRequest(4))]
+    assert t.receive(Item(m[2]), 0.2) == []  # stale: not the one asked for
+    ev = t.receive(Item(m[4]), 0.2)
+    assert ev[-1] == Send(ItemRequest(5))
+    ev = t.receive(Item(m[5]), 0.3)
+    assert ev[-2] == Send(Ack(MissionResult.ACCEPTED))
+    assert ev[-1].outcome.ok and ev[-1].outcome.mission == m
+    # against the vehicle: the same mission as a whole download
+    v = vehicle()
+    ch = SimulatedChannel(v)
+    assert ch.run(Transfer(Upload(m))).ok
+    whole = ch.run(Transfer(Download())).mission
+    assert ch.run(Transfer(Download(known=whole.items[:4]))).mission == whole
+    # a vehicle that now has fewer items than were known: the known ones cut to its count
+    short = Transfer(Download(known=m.items[:4]))
+    short.start(0.0)
+    ev = short.receive(Count(3), 0.1)
+    assert ev[-1].outcome.ok and ev[-1].outcome.mission == Mission(m.items[:3])
+    with pytest.raises(ValueError, match="known item 1"):
+        Download(known=(m[0], m[2]))
+
+
 def test_timeouts_follow_the_spec() -> None:
     t = Transfer(Download())
     assert t.start(10.0) == [Send(RequestList())]

@@ -249,3 +249,49 @@ def test_without_partial_writes_a_failed_upload_is_restored_and_the_item_set_bac
         write(v, ch, rest_moved(before, 4, 11), 4, tmp_path, partial=False, attempts=1)
     assert v.stored() == before
     assert v.current_seq == 3
+
+
+def requested(v: Recording) -> list[int]:
+    """The seqs the vehicle was asked for (item requests of downloads)."""
+    from companion.mission.messages import ItemRequest
+
+    return [m.seq for m in v.received if isinstance(m, ItemRequest)]
+
+
+def test_a_partial_write_is_read_back_from_its_first_item_only(tmp_path: Path) -> None:
+    """The read-back after the partial write asks for the count and the items from ``start``
+    on; the backup before it read them all."""
+    old = waypoints(8)
+    v, ch = flying(old, current=3)
+    new = rest_moved(v.stored(), 4, len(old))
+    report = write(v, ch, new, 4, tmp_path)
+    assert report.method == "partial"
+    asked = requested(v)
+    assert asked == [*range(9), *range(4, 9)]  # the backup, then the read-back of 4..8
+    assert report.stored == v.stored()
+    assert mismatches(new, report.stored, Dialect.ARDUPILOT) == []
+
+
+def test_a_ranged_read_back_still_catches_a_wrong_item_and_a_wrong_count(
+        tmp_path: Path) -> None:
+    """An item ahead stored wrong is found by the ranged read-back (and restored); so is an
+    extra item at the end, which only the count shows."""
+    old = waypoints(8)
+    v, ch = flying(old, current=1)
+    real = v.receive
+    extra = MissionItem(9, REL, Cmd.NAV_WAYPOINT, x=HOME.x, y=HOME.y, z=120.0)
+    appended = []
+
+    def appending(msg, sender, now):
+        out = real(msg, sender, now)
+        if isinstance(msg, Item) and msg.item.seq == 8 and not appended:
+            appended.append(extra)  # the first write's last item: store one nobody sent
+            v.lists[msg.item.mission_type].append(extra)
+        return out
+
+    v.receive = appending
+    before = v.stored()
+    with pytest.raises(LinkError, match=r"10 items on the vehicle, 9 expected.*previous "
+                                        r"mission back"):
+        write(v, ch, rest_moved(before, 2, len(old)), 2, tmp_path, attempts=1)
+    assert v.stored() == before

@@ -28,8 +28,11 @@ past ``start`` or its items before ``start`` are not the ones the new mission ke
   appended one at a time at their final seqs (each a one-item partial write; until the last
   write the vehicle holds its old mission followed by the new mission's last items, which it
   reaches only after flying all of the old rest), then one partial write of ``start`` to the
-  end. A shorter mission cannot be written partially: it is uploaded whole (the items before
-  ``start`` as they are; ArduPilot keeps the current index through a whole upload);
+  end, and read back *ranged*: the count, then only the items from ``start`` on (a partial
+  write reaches no item before ``start``; those were read, and checked against the new
+  mission, in the backup download just before the write). A shorter mission cannot be
+  written partially: it is uploaded whole (the items before ``start`` as they are; ArduPilot
+  keeps the current index through a whole upload) and read back whole;
 - where partial writes are missing (PX4): uploaded whole, then ``MISSION_SET_CURRENT`` to the
   item that was current, which such an autopilot does not keep through an upload.
 
@@ -61,7 +64,7 @@ from companion.autopilot.storage import (
 )
 from companion.errors import InputError, Interrupted, LinkError
 from companion.mission.formats import write_items_json
-from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.model import Mission, MissionItem, MissionSet, MissionType
 from companion.mission.protocol import (
     Download,
     Outcome,
@@ -122,8 +125,9 @@ def _name(t: MissionType) -> str:
     return t.name.lower()
 
 
-async def _download(run: Runner, t: MissionType, note: str = "") -> Mission:
-    out = await run(Download(t))
+async def _download(run: Runner, t: MissionType, note: str = "",
+                    known: tuple[MissionItem, ...] = ()) -> Mission:
+    out = await run(Download(t, known=known))
     if not out.ok or out.mission is None:
         raise LinkError(f"cannot read the vehicle's {_name(t)}{note}: {out}")
     return out.mission
@@ -147,11 +151,13 @@ Writer = Callable[[Mission, int | None], Awaitable[Written]]
 
 
 async def _read_back(run: Runner, sent: Mission, dialect: Dialect, problems: list[str],
-                     how: Written) -> Written:
+                     how: Written, kept: tuple[MissionItem, ...] = ()) -> Written:
     """Download and compare with ``sent``: ``how`` with the problems (the write's first) and
-    what was read back."""
+    what was read back. ``kept``: the vehicle's items before the first one written, as read
+    just before the write (the write left them as they were): a ranged read of the count and
+    the items from there on."""
     try:
-        back = await _download(run, sent.mission_type)
+        back = await _download(run, sent.mission_type, known=kept)
     except LinkError as e:
         return replace(how, problems=(*problems, str(e)))
     diffs = mismatches(sent, back, dialect)
@@ -247,11 +253,17 @@ class AheadReport:
 
 
 def _ahead_writer(run: Runner, start: int, current: Callable[[], int | None],
-                  dialect: Dialect, partial: bool, flown: int) -> Writer:
+                  dialect: Dialect, partial: bool, flown: int,
+                  kept: tuple[MissionItem, ...]) -> Writer:
     """Write the items from ``start`` on (see the module docstring) and read back. An
     autopilot with partial writes (ArduPilot) keeps the current index through a whole upload;
     one without (PX4) is told it again: the furthest item it was seen at, from ``flown`` (the
-    current item when the write began) on, since an upload may have reset it meanwhile."""
+    current item when the write began) on, since an upload may have reset it meanwhile.
+
+    After partial writes the read-back is ranged: the count, and the items from ``start`` on
+    (``kept``, the vehicle's items before ``start`` as its backup read them, stand for the
+    rest: no partial write reaches them). After a whole upload every item is read back."""
+    assert len(kept) == start
     keeps_current = partial
     furthest = [flown]
 
@@ -286,7 +298,8 @@ def _ahead_writer(run: Runner, start: int, current: Callable[[], int | None],
                 problems.append(f"making item {reload} current again: {out}")
         count = sum(len(w.items) if isinstance(w, PartialWrite) else len(sent) for w in works)
         return await _read_back(run, sent, dialect, problems,
-                                Written((), None, method, count, reload))
+                                Written((), None, method, count, reload),
+                                kept if method == "partial" else ())
     return write
 
 
@@ -340,7 +353,7 @@ async def safe_write_ahead(run: Runner, new: Mission, *, start: int,
     assert current_before is not None
     write = _ahead_writer(run, start, current, dialect,
                           dialect is Dialect.ARDUPILOT if partial is None else partial,
-                          current_before)
+                          current_before, old.items[:start])
     w = await write(new, len(old))
     if w.problems or w.back is None:
         held = await _restore(run, old_lists, [MissionType.MISSION], write, backup,

@@ -4,8 +4,10 @@ answering with messages to send. No sockets, no clock, no threads.
 
 Spec: mavlink.io/en/services/mission.html. Upload: ``MISSION_COUNT`` → the vehicle requests each
 seq → ``MISSION_ITEM_INT`` → … → ``MISSION_ACK``. Download: ``MISSION_REQUEST_LIST`` →
-``MISSION_COUNT`` → ``MISSION_REQUEST_INT`` per seq → item → ``MISSION_ACK`` from us. Timeouts
-1500 ms (250 ms while an item request is in flight), at most 5 retries, then cancel.
+``MISSION_COUNT`` → ``MISSION_REQUEST_INT`` per seq → item → ``MISSION_ACK`` from us (a ranged
+read, the read-back of a partial write, requests only the seqs from its first on: ArduPilot
+answers a request for any seq). Timeouts 1500 ms (250 ms while an item request is in flight),
+at most 5 retries, then cancel.
 
 Robustness (docs/autopilots.md): lost packets are re-sent on timeout; duplicated or stale
 requests are answered again (harmless), duplicated or stale items and counts are ignored;
@@ -63,10 +65,22 @@ __all__ = ["Download", "Upload", "PartialWrite", "Clear", "SetCurrentItem", "Wor
 @dataclass(frozen=True, slots=True)
 class Download:
     """Read one list from the vehicle; a vehicle that claims more than ``max_items`` items
-    (its capacity, when known) breaks the protocol."""
+    (its capacity, when known) breaks the protocol.
+
+    A *ranged* read (``known`` given: the items 0..k-1 the caller already has, e.g. those a
+    partial write left as they were): the count is asked as always, then only the items from
+    ``k`` on are requested; the outcome's mission is ``known`` followed by what was read (cut
+    to the count if the vehicle now has k items or fewer)."""
 
     mission_type: MissionType = MissionType.MISSION
     max_items: int = 65535
+    known: tuple[MissionItem, ...] = ()
+
+    def __post_init__(self) -> None:
+        for i, it in enumerate(self.known):
+            if it.seq != i or it.mission_type != self.mission_type:
+                raise ValueError(f"known item {i} must have seq {i} and mission_type "
+                                 f"{int(self.mission_type)}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -419,11 +433,14 @@ class Transfer:
                 f"has {msg.count} items, more than its capacity of {limit}")
         self._count = msg.count
         self._retries = 0
-        self._give_up_at = self._started + self.timeouts.budget(msg.count, self.rtt_s)
-        if msg.count == 0:
+        known = self.work.known if isinstance(self.work, Download) else ()
+        self._items = list(known[:msg.count])  # a ranged read asks for the rest only
+        self._give_up_at = self._started + self.timeouts.budget(msg.count - len(self._items),
+                                                                self.rtt_s)
+        if msg.count == len(self._items):
             return self._finish_download()
         self._goto(State.AWAIT_ITEM)
-        return [Progress(0, msg.count), *self._request_next(now)]
+        return [Progress(len(self._items), msg.count), *self._request_next(now)]
 
     def _on_answer(self, msg: Item | Garbled, now: float) -> list[Event]:
         """An item while one is requested: the one asked for, a stale or duplicated one
