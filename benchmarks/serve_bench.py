@@ -1,9 +1,9 @@
 """``companion serve`` (issue 12): idle CPU, and upload-to-verified latency on a slow radio.
 
 1. Idle: the simulated ArduPlane streams GLOBAL_POSITION_INT, ATTITUDE and VFR_HUD at 50 Hz
-   (real time) to the daemon over loopback UDP; the daemon's CPU time (utime + stime from
-   /proc) in ``IDLE_WINDOWS`` windows over ``IDLE_S`` seconds, as a share of one core (goal
-   < 2 %): median and p90 of the windows. Its periodic check (a download every 10 s while
+   (real time) to the daemon over loopback UDP; the daemon's CPU time (its threads' run times
+   from /proc, in ns) in ``IDLE_WINDOWS`` windows over ``IDLE_S`` seconds, as a share of one
+   core (goal < 2 %): median and p90 of the windows. Its periodic check (a download every 10 s while
    disarmed) is part of idle.
 2. Latency: a ground station uploads a mission on its own link; the daemon's link runs through
    a simulated 57,600-baud serial line (``tests/udp_proxy.py`` with ``baud``, 8N1: every
@@ -56,8 +56,15 @@ def free_port() -> int:
 
 
 def cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+    """CPU seconds of ``pid``'s threads: the nanosecond run times of /proc/PID/task/*/schedstat
+    (utime + stime count in clock ticks, 10 ms: 0.2 % of a 5 s window), or those ticks where
+    schedstat is missing."""
+    try:
+        return sum(int((t / "schedstat").read_text().split()[0])
+                   for t in Path(f"/proc/{pid}/task").iterdir()) / 1e9
+    except (FileNotFoundError, IndexError, ValueError):
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
 def env() -> dict[str, str]:
