@@ -27,7 +27,8 @@ from companion.sim.ardupilot_mission import (  # noqa: E402
     ArduPilotMissionVehicle,
 )
 from companion.sim.channel import LinkModel, SimulatedChannel, wire_bytes  # noqa: E402
-from tests.test_mission_cli import free_port, served  # noqa: E402
+from tests.ports import free_udp_port  # noqa: E402
+from tests.test_mission_cli import served  # noqa: E402
 
 N = 655
 HOME = (-353632622, 1491652374, 584.0)
@@ -76,7 +77,7 @@ def loopback_ardupilot() -> None:
 def loopback_mavsdk() -> None:
     from tests.mavsdk_vehicle import mavsdk_vehicle
 
-    port = free_port()
+    port = free_udp_port()
     with mavsdk_vehicle(port):
         asyncio.run(_measure(port, "MAVSDK"))
 

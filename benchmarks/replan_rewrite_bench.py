@@ -30,7 +30,8 @@ from companion.mission.demo_mission import demo_mission  # noqa: E402
 from companion.service.config import Policy, ServeConfig  # noqa: E402
 from companion.service.daemon import Service  # noqa: E402
 from companion.sim.scenario import Scenario  # noqa: E402
-from tests.test_serve import MEET_S, Sim, _intruder, free_port  # noqa: E402
+from tests.ports import free_udp_port  # noqa: E402
+from tests.test_serve import MEET_S, Sim, _intruder  # noqa: E402
 from tests.udp_proxy import LossyUdpProxy  # noqa: E402
 
 BAUD = 57600.0
@@ -40,7 +41,7 @@ async def encounter(tmp: Path) -> None:
     scenario = Scenario(mission=demo_mission())
     async with Sim(speedup=1.0, scenario=scenario) as sim:
         v = sim.vehicle
-        radio = free_port()
+        radio = free_udp_port()
         async with LossyUdpProxy(radio, sim.ports[1], drop=0.0, duplicate=0.0, reorder=0.0,
                                  baud=BAUD) as line:
             service = Service(ServeConfig(connect=f"udpout:127.0.0.1:{radio}", state_dir=tmp,

@@ -24,7 +24,6 @@ import asyncio
 import json
 import math
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -38,6 +37,7 @@ sys.path.insert(0, str(REPO))
 from companion.mission.demo_mission import HOME, demo_mission  # noqa: E402
 from companion.mission.formats import write_plan  # noqa: E402
 from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet  # noqa: E402
+from tests.ports import free_udp_port  # noqa: E402
 from tests.udp_proxy import LossyUdpProxy  # noqa: E402
 
 IDLE_S = 60.0
@@ -45,11 +45,6 @@ IDLE_WINDOWS = 12  #: a check every 10 s: each 5 s window has one or none
 BAUD = 57600.0
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def cpu_s(pid: int) -> float:
@@ -93,7 +88,7 @@ def wait(cond, timeout_s: float) -> bool:
 
 
 def idle_cpu(tmp: Path) -> None:
-    ports = [free_port(), free_port()]
+    ports = [free_udp_port(), free_udp_port()]
     sim = start(["companion.sim", "--rate", "50", *sum((["--connect", f"udpin:127.0.0.1:{p}"]
                                                         for p in ports), [])], tmp / "sim.err")
     state = tmp / "idle-state"
@@ -136,8 +131,8 @@ def zigzag(waypoints: int, leg_m: float = 300.0) -> Mission:
 
 
 async def latency(tmp: Path, waypoints: int) -> None:
-    ports = [free_port(), free_port()]
-    radio = free_port()
+    ports = [free_udp_port(), free_udp_port()]
+    radio = free_udp_port()
     sim = start(["companion.sim", *sum((["--connect", f"udpin:127.0.0.1:{p}"] for p in ports),
                                        [])], tmp / "sim.err")
     state = tmp / f"lat-{waypoints}"

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -23,25 +22,12 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
+from tests.ports import free_udp_port  # noqa: E402, F401  (the one helper, for the scenarios)
+
 REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = Path(__file__).resolve().parent / "artifacts"
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 SPEEDUP = 25.0
-
-
-def free_udp_port() -> int:
-    """A UDP port free now, for a peer that is not given port 0 (the real SITL's, the hostile
-    vehicle's): another process may take it before the peer binds it."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def free_tcp_port() -> int:
-    """The same for TCP."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _env() -> dict[str, str]:

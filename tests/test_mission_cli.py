@@ -4,7 +4,6 @@ scripted ArduPilot mission storage in the simulated plane (:mod:`companion.sim.v
 from __future__ import annotations
 
 import asyncio
-import socket
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -19,14 +18,10 @@ from companion.mission.formats import read_file, read_plan
 from companion.mission.model import Mission, MissionType
 from companion.sim.ardupilot_mission import ArduPilotMissionConfig, ArduPilotMissionVehicle
 from companion.sim.vehicle import SimVehicle, VehicleServer
+from tests.ports import free_udp_port
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @contextmanager
@@ -99,7 +94,7 @@ def test_push_during_boot_fails_cleanly_and_says_the_mission_is_unchanged(tmp_pa
 
 
 def test_pull_without_a_vehicle_is_a_link_error(capsys) -> None:
-    code = main(["pull", "--connect", f"udpout:127.0.0.1:{free_port()}", "-o", "x.plan",
+    code = main(["pull", "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "-o", "x.plan",
                  "--heartbeat-timeout", "0.3"])
     assert code == 4 and "no vehicle heartbeat" in capsys.readouterr().err
 

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import asyncio
-import socket
 
 import pytest
 
@@ -13,13 +12,8 @@ from companion.link.safe_write import retrying
 from companion.mission.model import Cmd, Mission, MissionItem
 from companion.mission.protocol import Download, Result, Timeouts, Upload
 from tests.mavsdk_vehicle import mavsdk_vehicle
+from tests.ports import free_udp_port
 from tests.udp_proxy import LossyUdpProxy
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def survey(n: int) -> Mission:
@@ -43,11 +37,11 @@ def survey(n: int) -> Mission:
 async def _round_trip(n: int, lossy: bool, seed: int = 7, attempts: int = 1) -> tuple:
     """Upload then download ``n`` items, each transfer run up to ``attempts`` times (as sync
     and push do, ``--attempts``)."""
-    port = free_port()
+    port = free_udp_port()
     timeouts = Timeouts(default_s=0.1, item_s=0.05, retries=5) if lossy else Timeouts()
     with mavsdk_vehicle(port, timeout_s=0.1 if lossy else None) as vehicle:
         if lossy:
-            front = free_port()
+            front = free_udp_port()
             proxy = LossyUdpProxy(front, port, seed=seed)
             await proxy.__aenter__()
             port = front

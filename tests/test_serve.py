@@ -25,16 +25,11 @@ from companion.service.config import Policy, ServeConfig, load_config
 from companion.service.daemon import Service, statustext
 from companion.service.notify import Notifier
 from companion.service.state import StateFeed, VehicleState, read_status
+from tests.ports import free_tcp_port, free_udp_port
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "systemd" / "companion.yaml"
 UNIT = REPO / "systemd" / "companion.service"
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # --- configuration -------------------------------------------------------------------------------
@@ -242,7 +237,7 @@ class Sim:
                  scenario: object = None):
         from companion.sim.vehicle import SimVehicle, VehicleServer
 
-        self.ports = [free_port(), free_port()]
+        self.ports = [free_udp_port(), free_udp_port()]
         self.vehicle = SimVehicle(scenario)  # type: ignore[arg-type]
         urls = [f"udpin:127.0.0.1:{p}" for p in self.ports]
         if tcp_port is not None:
@@ -591,9 +586,7 @@ def test_sighup_rereads_the_config_and_keeps_it_when_the_new_one_is_bad(tmp_path
 
 
 def test_a_tcp_reset_reconnects_with_backoff_and_processes_nothing_twice(tmp_path: Path) -> None:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_tcp_port()
 
     async def go() -> Service:
         service = Service(replace(config_for(0, tmp_path), connect=f"tcp:127.0.0.1:{port}",

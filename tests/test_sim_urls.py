@@ -5,7 +5,6 @@ port already served is refused with a clear error."""
 from __future__ import annotations
 
 import asyncio
-import socket
 import threading
 from pathlib import Path
 
@@ -15,16 +14,11 @@ from companion.cli import main
 from companion.errors import LinkError
 from companion.mission.formats import read_file
 from companion.sim.vehicle import SimVehicle, VehicleServer
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tests.ports import free_udp_port
 
 
 def test_second_sim_on_the_same_port_is_refused() -> None:
-    port = free_port()
+    port = free_udp_port()
 
     async def both() -> None:
         async with VehicleServer(SimVehicle(), [f"udpin:127.0.0.1:{port}"]):
@@ -36,7 +30,7 @@ def test_second_sim_on_the_same_port_is_refused() -> None:
 
 
 def test_the_readme_pairing_pulls_from_the_sim(tmp_path: Path, capsys) -> None:
-    port = free_port()
+    port = free_udp_port()
     ready, stop = threading.Event(), threading.Event()
 
     async def serve() -> None:
@@ -63,7 +57,7 @@ def test_the_readme_pairing_pulls_from_the_sim(tmp_path: Path, capsys) -> None:
 
 
 def test_a_client_that_listens_says_why_nothing_came(capsys) -> None:
-    port = free_port()
+    port = free_udp_port()
     code = main(["pull", "--connect", f"udpin:127.0.0.1:{port}", "-o", "/tmp/never.plan",
                  "--heartbeat-timeout", "0.3"])
     assert code == 4

@@ -140,9 +140,9 @@ def test_dry_run_counts_what_it_would_upload(tmp_path: Path, capsys) -> None:
 
 
 def test_sync_json_prints_the_error_document(tmp_path: Path, capsys) -> None:
-    from .test_mission_cli import free_port
+    from tests.ports import free_udp_port
 
-    code = main(["sync", "--connect", f"udpout:127.0.0.1:{free_port()}", "--json",
+    code = main(["sync", "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "--json",
                  "--heartbeat-timeout", "0.3", "--state-dir", str(tmp_path)])
     out, err = capsys.readouterr()
     doc = json.loads(out)
