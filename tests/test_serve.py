@@ -133,6 +133,25 @@ def test_not_yaml_and_not_a_mapping(tmp_path: Path) -> None:
         assert e.value.source == str(path)
 
 
+@pytest.mark.parametrize("text, words, line", [
+    ("connect: udpin:0.0.0.0:14550\npolicy: [unclosed\n", "malformed YAML", "line 3"),
+    # 10^8 values once expanded, from a few hundred bytes: refused before anything walks them
+    ("connect: udpin:0.0.0.0:14550\na: &a [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"{chr(98 + k)}: &{chr(98 + k)} [{', '.join([f'*{chr(97 + k)}'] * 10)}]\n"
+        for k in range(8)), "alias", None),
+    ("connect: udpin:0.0.0.0:14550\nsystem_id: " + "9" * 80 + "\n", "characters", "line 2"),
+])
+def test_the_configuration_is_read_by_the_bounded_reader(tmp_path: Path, text: str, words: str,
+                                                        line: str | None) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as e:
+        load_config(path, {})
+    assert e.value.source == str(path) and words in str(e.value)
+    if line is not None:
+        assert e.value.field == line
+
+
 def test_flags_override_the_file_and_need_no_file(tmp_path: Path) -> None:
     path = tmp_path / "c.yaml"
     path.write_text("connect: udpin:0.0.0.0:14550\nsensor_range_m: 40\nchord_m: 3\n"

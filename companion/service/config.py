@@ -1,5 +1,7 @@
 """The daemon's configuration: a YAML file (``systemd/companion.yaml`` is the commented
-example), every key validated; an error names the file and the key (exit status 2).
+example), read by the bounded YAML reader every input file goes through
+(:mod:`companion.mission.safe_load`: size, depth and alias limits), every key validated; an
+error names the file and the key, or the line (exit status 2).
 Command-line flags override the file; with ``--connect`` no file is needed at all."""
 
 from __future__ import annotations
@@ -11,11 +13,10 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from companion.errors import InputError
 from companion.link.connection import MAV_COMP_ID_ONBOARD_COMPUTER
 from companion.link.safe_write import default_state_dir
+from companion.mission.safe_load import load_yaml_text, read_text
 
 
 class Policy(str, Enum):
@@ -159,14 +160,7 @@ def load_config(path: Path | None, overrides: Mapping[str, Any]) -> ServeConfig:
     base = Path.cwd()
     if path is not None:
         src = str(path)
-        try:
-            text = path.read_text()
-        except OSError as e:
-            raise InputError(f"cannot read: {e.strerror}", source=src) from None
-        try:
-            loaded = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
-        except yaml.YAMLError as e:
-            raise InputError(f"not YAML: {e}".replace("\n", " "), source=src) from None
+        loaded = load_yaml_text(read_text(path, src), src)
         if loaded is not None and not isinstance(loaded, dict):
             raise InputError("must be a mapping of keys", source=src)
         doc = dict(loaded or {})
