@@ -25,16 +25,11 @@ from companion.service.config import Policy, ServeConfig, load_config
 from companion.service.daemon import Service, statustext
 from companion.service.notify import Notifier
 from companion.service.state import StateFeed, VehicleState, read_status
+from tests.ports import free_tcp_port, free_udp_port
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "systemd" / "companion.yaml"
 UNIT = REPO / "systemd" / "companion.service"
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # --- configuration -------------------------------------------------------------------------------
@@ -136,6 +131,25 @@ def test_not_yaml_and_not_a_mapping(tmp_path: Path) -> None:
         with pytest.raises(InputError) as e:
             load_config(path, {})
         assert e.value.source == str(path)
+
+
+@pytest.mark.parametrize("text, words, line", [
+    ("connect: udpin:0.0.0.0:14550\npolicy: [unclosed\n", "malformed YAML", "line 3"),
+    # 10^8 values once expanded, from a few hundred bytes: refused before anything walks them
+    ("connect: udpin:0.0.0.0:14550\na: &a [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"{chr(98 + k)}: &{chr(98 + k)} [{', '.join([f'*{chr(97 + k)}'] * 10)}]\n"
+        for k in range(8)), "alias", None),
+    ("connect: udpin:0.0.0.0:14550\nsystem_id: " + "9" * 80 + "\n", "characters", "line 2"),
+])
+def test_the_configuration_is_read_by_the_bounded_reader(tmp_path: Path, text: str, words: str,
+                                                        line: str | None) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as e:
+        load_config(path, {})
+    assert e.value.source == str(path) and words in str(e.value)
+    if line is not None:
+        assert e.value.field == line
 
 
 def test_flags_override_the_file_and_need_no_file(tmp_path: Path) -> None:
@@ -242,7 +256,7 @@ class Sim:
                  scenario: object = None):
         from companion.sim.vehicle import SimVehicle, VehicleServer
 
-        self.ports = [free_port(), free_port()]
+        self.ports = [free_udp_port(), free_udp_port()]
         self.vehicle = SimVehicle(scenario)  # type: ignore[arg-type]
         urls = [f"udpin:127.0.0.1:{p}" for p in self.ports]
         if tcp_port is not None:
@@ -591,9 +605,7 @@ def test_sighup_rereads_the_config_and_keeps_it_when_the_new_one_is_bad(tmp_path
 
 
 def test_a_tcp_reset_reconnects_with_backoff_and_processes_nothing_twice(tmp_path: Path) -> None:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_tcp_port()
 
     async def go() -> Service:
         service = Service(replace(config_for(0, tmp_path), connect=f"tcp:127.0.0.1:{port}",
