@@ -49,7 +49,6 @@ BAUD = 57600.0
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
-
 def cpu_s(pid: int) -> float:
     """CPU seconds of ``pid``'s threads: the nanosecond run times of /proc/PID/task/*/schedstat
     (utime + stime count in clock ticks, 10 ms: 0.2 % of a 5 s window), or those ticks where
