@@ -174,18 +174,19 @@ async def latency(tmp: Path, waypoints: int, baud: float | None = BAUD,
                     env=env(), stdout=asyncio.subprocess.DEVNULL)
                 await push.wait()
                 t_pushed = time.monotonic()
-                while status(state).get("decisions", {}).get("smoothed", 0) < n:
+                took = "?"  # the smoothing check's duration (the next check may follow soon)
+                while (s := status(state)).get("decisions", {}).get("smoothed", 0) < n:
                     await asyncio.sleep(0.02)
                     if time.monotonic() - t_pushed > 300:
                         print(f"{waypoints} waypoints: no smoothed mission after 300 s")
                         return
                 t_done = time.monotonic()
-                s = status(state)
+                if s.get("last_check", {}).get("result") == "smoothed":
+                    took = s["last_check"].get("took_s", "?")
                 detail = s["last_decision"]["detail"].split(",")[0]
                 on_line = "" if baud is None else f" ({line.counts['in']} messages on the line)"
-                print(f"{line_name}, upload {n}, {detail}: check "
-                      f"{s['last_check'].get('took_s', '?')} s, GCS upload end -> verified "
-                      f"{t_done - t_pushed:.2f} s{on_line}", flush=True)
+                print(f"{line_name}, upload {n}, {detail}: check {took} s, GCS upload end -> "
+                      f"verified {t_done - t_pushed:.2f} s{on_line}", flush=True)
                 await asyncio.sleep(1.0)
         finally:
             stop(daemon, sim)
