@@ -253,3 +253,22 @@ def test_a_signal_during_the_write_restores_and_a_second_stops_the_restore(
         assert said.startswith("during the write of the mission, and again during the "
                                "restore, which stopped: the vehicle's mission is NOT known")
         assert v.stored() != before  # true: half of the restore, over half of the new one
+
+
+def test_a_mission_that_changed_since_it_was_planned_is_not_overwritten(tmp_path: Path) -> None:
+    """``planned_from``: the backup shows another mission (a same-length upload by someone
+    else): ``Changed``, nothing written; the same mission goes through."""
+    from companion.link.safe_write import Changed
+
+    v, ch = setup(old_mission())
+    planned_from = v.stored()
+    stored = v.lists[MissionType.MISSION]
+    stored[3] = replace(stored[3], x=stored[3].x + 500)  # someone else's upload meanwhile
+    now = v.stored()
+    with pytest.raises(Changed, match="item 3: x"):
+        asyncio.run(safe_push(runner(ch), SURVEY, dialect=Dialect.ARDUPILOT,
+                              state_dir=tmp_path, planned_from=planned_from))
+    assert v.stored() == now
+    report = asyncio.run(safe_push(runner(ch), SURVEY, dialect=Dialect.ARDUPILOT,
+                                   state_dir=tmp_path, planned_from=now))
+    assert report.written == {"mission": 16}

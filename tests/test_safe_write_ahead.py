@@ -295,3 +295,18 @@ def test_a_ranged_read_back_still_catches_a_wrong_item_and_a_wrong_count(
                                         r"mission back"):
         write(v, ch, rest_moved(before, 2, len(old)), 2, tmp_path, attempts=1)
     assert v.stored() == before
+
+
+def test_a_write_ahead_of_a_mission_changed_since_it_was_planned_writes_nothing(
+        tmp_path: Path) -> None:
+    from companion.link.safe_write import Changed
+
+    old = waypoints(8)
+    v, ch = flying(old, current=3)
+    planned_from = v.stored()
+    stored = v.lists[old.mission_type]
+    stored[6] = replace(stored[6], z=stored[6].z + 5.0)
+    with pytest.raises(Changed, match="item 6: z"):
+        write(v, ch, rest_moved(planned_from, 4, len(old)), 4, tmp_path,
+              planned_from=planned_from)
+    assert v.writes() == []

@@ -938,3 +938,48 @@ def test_a_check_s_download_waits_while_the_vehicle_receives_another_upload() ->
     with pytest.raises(LinkError, match="DENIED"):
         asyncio.run(pull_mission(impatient, 5))
     assert impatient.asked == 5
+
+
+def test_a_mission_changed_while_it_was_planned_is_not_overwritten_but_processed(
+        tmp_path: Path, monkeypatch) -> None:
+    """A ground station's same-length upload lands while the daemon plans the mission it
+    downloaded: the backup shows it, nothing is written, and the new mission is the one
+    smoothed (before, the smoothed old mission overwrote it and was then "ours")."""
+    from companion.link.connection import MavlinkLink
+    from companion.mission.protocol import Upload
+    from companion.service import mission_sync
+    from companion.service.mission_sync import Records
+
+    planned = []
+    real_plan = mission_sync.plan_upload
+
+    async def go() -> None:
+        async with Sim() as sim:
+            stored = sim.vehicle.mission.lists[MissionType.MISSION]
+
+            def plan_while_a_gcs_uploads(*a, **kw):
+                if len(stored) > 2 and not planned:  # the ground station's mission's first
+                    # plan: a waypoint moves on the vehicle meanwhile
+                    k = next(i for i, it in enumerate(stored) if i > 1 and it.command == 16)
+                    stored[k] = replace(stored[k], x=stored[k].x + 2000)
+                    planned.append(k)
+                return real_plan(*a, **kw)
+
+            monkeypatch.setattr(mission_sync, "plan_upload", plan_while_a_gcs_uploads)
+            service = Service(config_for(sim.ports[1], tmp_path))
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
+                await gcs.wait_vehicle(10.0)
+                assert (await gcs.run(Upload(demo_mission()))).ok
+            await _until(lambda: planned, 20.0)
+            moved = Mission(tuple(stored))  # what the ground station's second upload left
+            await _until(lambda: service.decisions["smoothed"] == 1, 30.0)
+            records = Records.of(tmp_path, 1)
+            assert records.read(records.original).items[1:] == moved.items[1:]
+            assert any("changed after it was read for planning" in e for e in service.errors)
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())

@@ -198,14 +198,35 @@ async def _backup(run: Runner, types: tuple[MissionType, ...], state: Path,
     return old, path
 
 
+class Changed(LinkError):
+    """The vehicle's mission is no longer the one the new one was planned from (another system
+    wrote it meanwhile, e.g. a ground station's upload on another link, which a same-length
+    upload would not show): refused before anything was written. Plan again from what it has
+    now."""
+
+
+def _check_unchanged(planned_from: Mission | None, now: Mission, dialect: Dialect) -> None:
+    """Raise :class:`Changed` unless the backup just read (``now``) is ``planned_from``, a
+    download itself (compared as it is, home aside: the vehicle's own)."""
+    if planned_from is None:
+        return
+    diffs = mismatches(planned_from, now, dialect, stored=True)
+    if diffs:
+        raise Changed(f"the vehicle's mission changed after it was read for planning "
+                      f"({'; '.join(diffs[:3])}); nothing was written")
+
+
 async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
                     types: tuple[MissionType, ...] = (MissionType.MISSION,),
                     state_dir: Path | None = None, label: str = "vehicle",
-                    attempts: int = 5, restore_attempts: int | None = None) -> PushReport:
+                    attempts: int = 5, restore_attempts: int | None = None,
+                    planned_from: Mission | None = None) -> PushReport:
     """Write the lists ``types`` of ``new`` with backup, read-back and restore (see module).
 
     ``attempts`` runs of every transfer (see :func:`retrying`); ``restore_attempts`` (default
     ``attempts``) uploads of the backup before the vehicle is declared to hold neither mission.
+    ``planned_from``: the mission (a download) ``new`` was made from; if the backup shows the
+    vehicle holds another one now, :class:`Changed` is raised and nothing is written.
     """
     restore_attempts = attempts if restore_attempts is None else restore_attempts
     if restore_attempts < 1:
@@ -213,6 +234,8 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
     _refuse_early([new.by_type(t) for t in types], dialect)
     run = retrying(run, attempts)
     old, backup = await _backup(run, types, state_dir or default_state_dir(), label)
+    if MissionType.MISSION in old:
+        _check_unchanged(planned_from, old[MissionType.MISSION], dialect)
     write = _whole_writer(run, dialect)
     written: list[MissionType] = []
     stored: dict[str, Mission] = {}
@@ -325,14 +348,17 @@ async def safe_write_ahead(run: Runner, new: Mission, *, start: int,
                            current: Callable[[], int | None], dialect: Dialect,
                            partial: bool | None = None, state_dir: Path | None = None,
                            label: str = "vehicle", attempts: int = 5,
-                           restore_attempts: int | None = None) -> AheadReport:
+                           restore_attempts: int | None = None,
+                           planned_from: Mission | None = None) -> AheadReport:
     """Make the vehicle's mission ``new`` by writing only its items from ``start`` on, safely
     (see the module docstring): ``new``'s items before ``start`` must be the vehicle's, and the
     vehicle's current item (``current()``, e.g. the latest ``MISSION_CURRENT.seq``) before
     ``start``. ``partial``: use ``MISSION_WRITE_PARTIAL_LIST`` (default: on ArduPilot).
 
-    Raises :class:`NotAhead` (nothing written), :class:`~companion.errors.InputError` for an
-    item the vehicle would refuse (nothing read or written), or
+    Raises :class:`NotAhead` or :class:`Changed` (``planned_from`` given, and the vehicle
+    holds another mission now: as in :func:`safe_push`; nothing written),
+    :class:`~companion.errors.InputError` for an item the vehicle would refuse (nothing read
+    or written), or
     :class:`~companion.errors.LinkError` saying what the vehicle has after a failed write and
     its restore.
     """
@@ -348,6 +374,7 @@ async def safe_write_ahead(run: Runner, new: Mission, *, start: int,
     old_lists, backup = await _backup(run, (MissionType.MISSION,),
                                       state_dir or default_state_dir(), label)
     old = old_lists[MissionType.MISSION]
+    _check_unchanged(planned_from, old, dialect)
     current_before = current()
     _check_ahead(old, new, start, current_before, dialect)
     assert current_before is not None

@@ -36,7 +36,7 @@ from pathlib import Path
 
 from companion.errors import CompanionError, InputError, LinkError
 from companion.link.connection import MAV_TYPE_ONBOARD_CONTROLLER, MavlinkLink, VehicleInfo
-from companion.link.safe_write import NotAhead
+from companion.link.safe_write import Changed, NotAhead
 from companion.link.session import dialect_of
 from companion.mission.messages import StatusText
 from companion.mission.obstacle_field import environment_from_files
@@ -553,6 +553,10 @@ class Service:
                         f"{self.lead_items()} items further ahead")
             self._loop.call_later(RETRY_S, self.want_check, "retry")
             return "passed"
+        except Changed as e:  # a ground station wrote it while it was planned: that one now
+            self.error(f"check ({reason}): {e}; checking again")
+            self.want_check("changed")
+            return "changed"
         except LinkError as e:
             if not self._link_alive():
                 raise

@@ -42,7 +42,13 @@ from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatch
 from companion.errors import InputError, LinkError
 from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink, VehicleInfo
-from companion.link.safe_write import NotAhead, retrying, safe_push, safe_write_ahead
+from companion.link.safe_write import (
+    Changed,
+    NotAhead,
+    retrying,
+    safe_push,
+    safe_write_ahead,
+)
 from companion.link.session import dialect_of
 from companion.mission.convert import Home, Smoothed
 from companion.mission.formats import items_document, read_items_json, write_items_json
@@ -453,20 +459,23 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     records.write(records.pending_before, pulled)
     records.write(records.pending, upload, settings=wanted)
     label = f"sys{vehicle.system}"
-    if flying is None:
-        report = await safe_push(link.run, MissionSet(upload), dialect=dialect,
-                                 state_dir=state_dir, label=label, attempts=options.attempts)
-        stored, backup, how = report.stored["mission"], report.backup, "uploaded"
-    else:
-        try:
+    try:
+        if flying is None:
+            report = await safe_push(link.run, MissionSet(upload), dialect=dialect,
+                                     state_dir=state_dir, label=label,
+                                     attempts=options.attempts, planned_from=pulled)
+        else:
             written = await safe_write_ahead(link.run, upload, start=(ahead or 0) + 1,
                                              current=flying, dialect=dialect,
                                              state_dir=state_dir, label=label,
-                                             attempts=options.attempts)
-        except NotAhead:  # nothing was written: no upload is pending
-            records.pending.unlink(missing_ok=True)
-            records.pending_before.unlink(missing_ok=True)
-            raise
+                                             attempts=options.attempts, planned_from=pulled)
+    except (NotAhead, Changed):  # nothing was written: no upload is pending
+        records.pending.unlink(missing_ok=True)
+        records.pending_before.unlink(missing_ok=True)
+        raise
+    if flying is None:
+        stored, backup, how = report.stored["mission"], report.backup, "uploaded"
+    else:
         stored, backup = written.stored, written.backup
         how = (f"written ahead of item {written.current_before} (from item {written.start}, "
                f"{written.method} write)")
