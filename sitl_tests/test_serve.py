@@ -133,11 +133,16 @@ def said_to_the_vehicle(tlog: Path) -> list[str]:
     return out
 
 
+#: the link outage of the issue's acceptance (wall seconds: the stopped simulator's clock
+#: stops with it); the daemon's reconnect backoff doubles up to 30 s meanwhile
+OUTAGE_S = 30.0
+
+
 def test_outage_and_autopilot_reboot_reconnect_without_processing_again(run) -> None:
     """Once the upload is smoothed, the link goes silent both ways (the vehicle's process
-    stopped) until the daemon has lost it, then the autopilot is rebooted by command: each
-    when the test has seen the step before it, not at a simulated time a loaded machine may
-    reach before the daemon has finished."""
+    stopped) for ``OUTAGE_S`` and at least until the daemon has lost it, then the autopilot is
+    rebooted by command: each when the test has seen the step before it, not at a simulated
+    time a loaded machine may reach before the daemon has finished."""
     v = run.add(start_vehicle(run.directory))
     state = run.directory / "state"
     config = run.directory / "companion.yaml"
@@ -152,8 +157,10 @@ def test_outage_and_autopilot_reboot_reconnect_without_processing_again(run) -> 
         assert status(state)["reconnects"] == 0
         assert v.popen is not None
         os.kill(v.popen.pid, signal.SIGSTOP)  # the outage: nothing in or out
+        silent_from = time.monotonic()
         try:
             wait_until(lambda: status(state)["reconnects"] >= 1, 20.0)
+            time.sleep(max(0.0, OUTAGE_S - (time.monotonic() - silent_from)))
         finally:
             os.kill(v.popen.pid, signal.SIGCONT)
         wait_until(lambda: status(state)["check_reasons"].get("reconnect", 0) >= 1, 20.0)
