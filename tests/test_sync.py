@@ -5,7 +5,10 @@ a second sync recognises its own upload."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
+
+import pytest
 
 from companion.autopilot.parameters import ARDUPLANE_DEFAULTS, GUIDANCE_PARAMETERS
 from companion.cli import main
@@ -185,3 +188,33 @@ def test_nonsense_guidance_parameters_are_the_vehicles_fault_named(tmp_path: Pat
                            "vehicle's fault: set it on the vehicle); nothing was written to "
                            "it\n")
             assert v.stored(MissionType.MISSION) == before
+
+
+def test_guidance_parameters_at_a_bound_with_float32_noise_are_planned(tmp_path: Path,
+                                                                       capsys) -> None:
+    """fuzz-repro ``normal P_ROLL_LIMIT_DEG=10.000001``: a roll limit a float32 ulp above the
+    10° bank margin planned at a bank of 1e-6° (a traceback); 89 (the top of the plausible
+    range) was refused by the flight model with an internal field. Both are planned now."""
+    for value, radius in ((10.000001, "602.7 m"), (89.0, "36.2 m")):
+        v = plane(boot_busy_s=0.0)
+        with served(v, params={**ANSWERED, "ROLL_LIMIT_DEG": value}) as port:
+            url = ["--connect", f"udpout:127.0.0.1:{port}", "--state-dir",
+                   str(tmp_path / str(value))]
+            assert main(["push", str(MISSIONS / "survey.plan"), *url]) == 0
+            capsys.readouterr()
+            assert main(["sync", *url, "--dry-run"]) == 0
+            assert f"planning radius {radius}" in capsys.readouterr().out
+
+
+def test_float32_noise_at_a_bound_is_not_a_cliff() -> None:
+    from companion.autopilot.guidance_plan import GuidanceSettings, derive
+    from companion.autopilot.parameters import implausible
+
+    radii = [derive(GuidanceSettings("ardupilot", 22.0, f32(r), 15.0, 0.75)).turn_radius_m
+             for r in (9.999999, 10.0, 10.000001)]
+    assert max(radii) / min(radii) < 1.0 + 1e-5  # 5° planning bank on either side of 10
+    assert derive(GuidanceSettings("ardupilot", 22.0, 45.0, 15.0, 0.75)).bank_accel_mps2 == \
+        pytest.approx(9.80665 * math.tan(math.radians(35.0)))  # the 10° margin above 20°
+    assert implausible({"ROLL_LIMIT_DEG": f32(0.99999994)}) is None
+    assert implausible({"ROLL_LIMIT_DEG": f32(89.00001)}) is None
+    assert "ROLL_LIMIT_DEG is 0.9999, outside [1, 89]" in implausible({"ROLL_LIMIT_DEG": 0.9999})

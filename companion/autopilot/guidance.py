@@ -15,7 +15,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from companion.autopilot.parameters import SITL_PLANE, with_renamed
+from companion.autopilot.parameters import SITL_PLANE, with_renamed, within
 from companion.errors import InputError
 from companion.planning.atmosphere import G_MPS2
 
@@ -94,8 +94,9 @@ class ArduPlaneParams:
             raise InputError("must be finite", field="wp_loiter_radius_m")
         if not math.isfinite(self.home_amsl_m):
             raise InputError("must be finite", field="home_amsl_m")
-        if self.roll_limit_deg >= 89.0:
-            raise InputError("must be below 89°", field="roll_limit_deg")
+        if not within(self.roll_limit_deg, 0.0, 89.0):  # float32 noise at 89 is 89
+            raise InputError(f"must be at most 89°, got {self.roll_limit_deg:g}",
+                             field="roll_limit_deg")
 
     @classmethod
     def from_autopilot(cls, params: Mapping[str, float | None],

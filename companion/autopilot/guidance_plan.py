@@ -25,7 +25,12 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from companion.autopilot.parameters import ARDUPLANE_DEFAULTS, PX4_DEFAULTS, with_renamed
+from companion.autopilot.parameters import (
+    ARDUPLANE_DEFAULTS,
+    PX4_DEFAULTS,
+    with_renamed,
+    within,
+)
 from companion.errors import InputError
 from companion.geometry.pieces import Piece
 from companion.geometry.vec import Vec3
@@ -60,7 +65,7 @@ class GuidanceSettings:
         for name, lo, hi in (("airspeed_mps", 0.0, math.inf), ("roll_limit_deg", 0.0, 89.0),
                              ("period_s", 0.0, math.inf), ("damping", 0.0, 2.0)):
             v = getattr(self, name)
-            if not (math.isfinite(v) and lo < v <= hi):
+            if not (v > lo and within(v, lo, hi)):
                 raise InputError(f"must be in ({lo}, {hi}], got {v}", field=name)
 
     @classmethod
@@ -126,17 +131,20 @@ def derive(settings: GuidanceSettings, altitude_amsl_m: float = 0.0,
     """Planning radius, param2, point spacing and a verdict for ``settings``.
 
     The planning bank is the roll limit less ``bank_margin_deg`` (room for the guidance to
-    correct); the radius is ``V²/min(g·tan(bank), 4ζ²V²/L1)``.
+    correct), less only half the roll limit when it is below twice the margin (a 10° roll
+    limit plans at 5°, not at nothing: no cliff where float32 noise puts the limit a few ulps
+    either side of the margin); the radius is ``V²/min(g·tan(bank), 4ζ²V²/L1)``.
     """
-    if not (math.isfinite(bank_margin_deg) and 0.0 <= bank_margin_deg < settings.roll_limit_deg):
-        raise InputError("must be ≥ 0 and below the roll limit", field="bank_margin_deg")
+    if not (math.isfinite(bank_margin_deg) and 0.0 <= bank_margin_deg < 90.0):
+        raise InputError("must be in [0, 90) degrees", field="bank_margin_deg")
     if not (math.isfinite(sagitta_m) and sagitta_m > 0.0):
         raise InputError("must be a positive number", field="sagitta_m")
     v = settings.airspeed_mps * eas2tas(altitude_amsl_m)
     zeta, period = settings.damping, settings.period_s
     l1 = zeta * period * v / math.pi
     a_l1 = 4.0 * zeta * zeta * v * v / l1
-    bank = math.radians(settings.roll_limit_deg - bank_margin_deg)
+    limit = min(settings.roll_limit_deg, 89.0)  # float32 noise above 89 (within) is 89
+    bank = math.radians(limit - min(bank_margin_deg, limit / 2.0))
     a_bank = G_MPS2 * math.tan(bank)
     limited_by = "bank limit" if a_bank <= a_l1 else "L1 authority"
     radius = v * v / min(a_bank, a_l1)

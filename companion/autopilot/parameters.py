@@ -86,14 +86,25 @@ PLAUSIBLE: Mapping[str, tuple[float, float]] = MappingProxyType({
 })
 
 
+#: Relative slack at a bound: parameters travel as float32 (24-bit mantissa), so a vehicle set
+#: to a bound may answer it a few ulps off (10.000001 for 10).
+F32_SLACK = 4 * 2.0 ** -23
+
+
+def within(v: float, lo: float, hi: float) -> bool:
+    """``lo ≤ v ≤ hi`` for a finite ``v``, with float32 noise at either bound accepted."""
+    return math.isfinite(v) and lo - abs(lo) * F32_SLACK <= v <= hi + abs(hi) * F32_SLACK
+
+
 def implausible(read: Mapping[str, float | None]) -> str | None:
     """What is wrong with the parameters a vehicle answered (None: nothing), naming the first
-    parameter at fault: a value that is not finite, or one outside :data:`PLAUSIBLE`."""
+    parameter at fault: a value that is not finite, or one outside :data:`PLAUSIBLE` (float32
+    noise at a bound is not outside, :func:`within`)."""
     for name, v in read.items():
         if v is None:
             continue
         lo, hi = PLAUSIBLE.get(name, (-math.inf, math.inf))
-        if not math.isfinite(v) or not lo <= v <= hi:
+        if not within(v, lo, hi):
             where = f", outside [{lo:g}, {hi:g}]" if math.isfinite(v) else ""
             return f"the vehicle's parameter {name} is {v:g}{where}"
     return None
