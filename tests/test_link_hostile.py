@@ -75,3 +75,39 @@ def test_a_tcp_peer_that_closes_is_a_lost_link_with_nothing_on_stdout(capsys) ->
     assert closed == "the TCP peer closed the connection"
     assert took < 1.0  # not the 9 s of per-message timeouts
     assert capsys.readouterr().out == ""
+
+
+def test_a_vehicle_that_connects_to_our_tcpin_and_closes_is_a_lost_link(capsys) -> None:
+    """``tcpin:`` (companion listens, the vehicle connects): pymavlink's ``mavtcpin`` returns
+    ``b""`` for ever from a closed peer (the socket stays readable: a busy loop that only the
+    heartbeat's silence ended, 10 s later), and on a reset swaps back to the listening socket
+    without a word. Either is a lost link at once."""
+    for how in ("close", "reset"):
+        async def go(how=how):
+            async with MavlinkLink("tcpin:127.0.0.1:0") as link:
+                port = link._conn.listen.getsockname()[1]
+
+                def vehicle() -> None:
+                    peer = socket.create_connection(("127.0.0.1", port))
+                    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+                    peer.sendall(mav.heartbeat_encode(1, 3, 0, 0, 4).pack(mav))
+                    peer.recv(1024)  # our first message (a heartbeat or the request)
+                    if how == "reset":  # RST instead of FIN
+                        peer.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER,
+                                        b"\x01\x00\x00\x00\x00\x00\x00\x00")
+                    peer.close()
+
+                t = threading.Thread(target=vehicle, daemon=True)
+                t.start()
+                await link.wait_vehicle(5.0)
+                loop = asyncio.get_running_loop()
+                start = loop.time()
+                out = await link.run(Download())
+                t.join(5.0)
+                return out, loop.time() - start, link.closed
+
+        out, took, closed = asyncio.run(go())
+        assert out.result is Result.LINK_LOST, (how, out)
+        assert closed is not None and "the TCP peer" in closed, (how, closed)
+        assert took < 2.0, (how, took)  # not the heartbeat's 10 s of silence
+    assert capsys.readouterr().out == ""

@@ -4,7 +4,8 @@ Each wake-up parses at most :data:`MESSAGES_PER_WAKE` messages (garbage counted 
 to the loop, so a flood of telemetry or noise cannot starve the timers that end transfers; the
 rest waits in the socket (the kernel drops what does not fit: memory stays bounded). A TCP peer
 that closes is a link failure reported once (``on_closed``), never pymavlink's EOF handling,
-which prints "EOF on TCP socket" on stdout and is called again at once, for ever.
+which prints "EOF on TCP socket" on stdout and is called again at once, for ever (``tcp:``), or
+reads nothing from the closed socket for ever (``tcpin:``).
 """
 
 from __future__ import annotations
@@ -28,13 +29,37 @@ def _closed(what: str) -> Callable[[], None]:
     return handler
 
 
+def _guard_tcpin(conn: Any) -> None:
+    """pymavlink's TCP server (``tcpin:``, the vehicle connects to us) returns ``b""`` for ever
+    from a peer that closed (the socket stays readable: a busy loop the heartbeat's silence
+    ended only seconds later) and, on a reset, closes it and goes back to the listening socket
+    without a word. Both raise :class:`PeerClosed` instead; waiting for the first peer (no
+    connection yet) is as before."""
+    recv = conn.recv
+
+    def guarded(n: int | None = None) -> Any:
+        peer = conn.port
+        data = recv(n)
+        if peer is not None:
+            if conn.port is None:
+                raise PeerClosed("the TCP peer reset the connection")
+            if isinstance(data, bytes) and not data:  # EAGAIN is "" (str) in pymavlink
+                raise PeerClosed("the TCP peer closed the connection")
+        return data
+
+    conn.recv = guarded
+
+
 def guard_transport(conn: Any) -> None:
     """Make pymavlink's TCP client raise :class:`PeerClosed` where it prints and "reconnects"
-    (``autoreconnect=False``: it does nothing, and the readable socket wakes us again)."""
+    (``autoreconnect=False``: it does nothing, and the readable socket wakes us again), and its
+    TCP server where it spins or silently listens again (:func:`_guard_tcpin`)."""
     if hasattr(conn, "handle_eof"):
         conn.handle_eof = _closed("the TCP peer closed the connection")
     if hasattr(conn, "handle_disconnect"):
         conn.handle_disconnect = _closed("the TCP peer reset the connection")
+    if hasattr(conn, "listen") and hasattr(conn, "port"):
+        _guard_tcpin(conn)
 
 
 class Reader:
