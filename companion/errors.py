@@ -48,10 +48,12 @@ class LinkError(CompanionError):
 
 
 class Interrupted(CompanionError):
-    """SIGINT or SIGTERM: the work stopped, and the message says what is on the vehicle.
+    """SIGINT or SIGTERM: the work stopped, and the message says what is on the vehicle
+    (``verified``: a mission known and read back, or nothing written; ``False``: not known).
     Exit status 128 + the signal's number (130 for SIGINT, 143 for SIGTERM)."""
 
-    def __init__(self, message: str, signum: int = 2):
+    def __init__(self, message: str, signum: int = 2, *, verified: bool = True):
         self.signum = signum
+        self.verified = verified
         self.exit_code = 128 + signum
         super().__init__(message)

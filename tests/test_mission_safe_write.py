@@ -234,7 +234,7 @@ def test_a_signal_during_the_write_restores_and_a_second_stops_the_restore(
     before = v.stored()
     new = upload_form(SURVEY.mission, Dialect.ARDUPILOT)
 
-    async def go() -> str:
+    async def go() -> Interrupted:
         task = asyncio.create_task(safe_push(_interrupting(ch, new, signals == 2), SURVEY,
                                              dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
         for _ in range(signals):
@@ -242,9 +242,11 @@ def test_a_signal_during_the_write_restores_and_a_second_stops_the_restore(
             task.cancel()
         with pytest.raises(Interrupted) as e:
             await task
-        return str(e.value)
+        return e.value
 
-    said = asyncio.run(go())
+    e = asyncio.run(go())
+    said = str(e)
+    assert e.verified is (signals == 1)
     if signals == 1:
         assert said.startswith("during the write of the mission: the vehicle has its previous "
                                "mission back (6 items, verified against the backup")

@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 
 from companion.autopilot.storage import Dialect, mismatches
-from companion.errors import LinkError
+from companion.errors import Interrupted, LinkError
 from companion.link.safe_write import NotAhead, safe_write_ahead
 from companion.mission.messages import Count, Item, SetCurrent, WritePartialList
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
-from companion.mission.protocol import Outcome, Transfer, Upload, Work
+from companion.mission.protocol import Outcome, PartialWrite, Transfer, Upload, Work
 from companion.sim.channel import SimulatedChannel
 
 from .test_mission_safe_write import CutVehicle
@@ -249,3 +249,45 @@ def test_without_partial_writes_a_failed_upload_is_restored_and_the_item_set_bac
         write(v, ch, rest_moved(before, 4, 11), 4, tmp_path, partial=False, attempts=1)
     assert v.stored() == before
     assert v.current_seq == 3
+
+
+@pytest.mark.parametrize("signals", [1, 2])
+def test_a_signal_during_a_write_ahead_restores_and_a_second_stops_the_restore(
+        tmp_path: Path, signals: int) -> None:
+    """As ``safe_push`` does (``companion serve`` stopped in flight): cancelled during the
+    write, the items ahead are put back and verified; cancelled again, it says not known."""
+    old = waypoints(8)
+    v, ch = flying(old, current=3)
+    before = v.stored()
+    new = rest_moved(before, 4, len(old))
+    hung: list[Work] = []
+
+    async def run(work: Work) -> Outcome:
+        if isinstance(work, PartialWrite) and (not hung or signals == 2):
+            hung.append(work)  # half of it is stored, as ArduPilot does, then it hangs
+            ch.run(Transfer(PartialWrite(work.start, work.items[:len(work.items) // 2])))
+            await asyncio.sleep(3600)
+        return ch.run(Transfer(work))
+
+    async def go() -> Interrupted:
+        task = asyncio.create_task(safe_write_ahead(run, new, start=4,
+                                                    current=lambda: v.current_seq,
+                                                    dialect=Dialect.ARDUPILOT,
+                                                    state_dir=tmp_path))
+        for _ in range(signals):
+            await asyncio.sleep(0.05)
+            task.cancel()
+        with pytest.raises(Interrupted) as e:
+            await task
+        return e.value
+
+    e = asyncio.run(go())
+    if signals == 1:
+        assert e.verified and str(e).startswith(
+            "during the write of the mission: the vehicle has its previous mission back "
+            "(9 items, verified against the backup")
+        assert v.stored() == before and v.current_seq == 3
+        assert min(v.sent_items()) == 4  # the restore too wrote only ahead
+    else:
+        assert not e.verified and "NOT known to be either mission" in str(e)
+        assert len(hung) == 2  # the second hang was the restore's own write

@@ -14,9 +14,10 @@ leave half a mission. :func:`safe_push` therefore, for every list it writes:
    lossy link must not end with half a mission); then raises a
    :class:`~companion.errors.LinkError` that says exactly what is now on the vehicle (a
    read-back equal to the backup is verified, whatever the vehicle answered to the write);
-4. cancelled during 2 (SIGINT/SIGTERM, :mod:`companion.link.signals`) does 3 all the same and
-   raises :class:`~companion.errors.Interrupted` saying what the vehicle holds; cancelled again
-   during that restore, it stops and says what is known.
+4. cancelled during 2 (SIGINT/SIGTERM, :mod:`companion.link.signals`; ``companion serve``'s
+   stop) does 3 all the same and raises :class:`~companion.errors.Interrupted` saying what the
+   vehicle holds (``verified``: its previous lists, read back); cancelled again during that
+   restore, it stops and says what is known.
 
 :func:`safe_write_ahead` is the same safe write for the items *ahead of the current one* of a
 mission being flown (in-flight smoothing, the replanner): it never writes the items before
@@ -36,7 +37,8 @@ past ``start`` or its items before ``start`` are not the ones the new mission ke
 If the vehicle moved onto a rewritten item while the write went on (it may have loaded the old
 item from storage), that item is made current again (``MISSION_SET_CURRENT``), which makes
 ArduPilot load what is stored now (autopilot-facts.md, "Rewriting a mission in flight"). The
-restore after a failure is the same kind of write of the backup's items.
+restore after a failure, or after a cancellation during the write (as in 4), is the same kind
+of write of the backup's items.
 
 Every transfer runs through :func:`retrying`: one that ends for the link's sake (no answer
 after the spec's per-message retries) or because the vehicle cancelled, denied or garbled it is
@@ -212,14 +214,14 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
     stored: dict[str, Mission] = {}
     for t in types:
         written.append(t)
-        try:
-            w = await write(new.by_type(t), len(old[t]))
-        except asyncio.CancelledError:
-            raise Interrupted(await _restore_interrupted(
-                run, old, written, write, backup, t, restore_attempts)) from None
+
+        def restore() -> Awaitable[Restored]:
+            return _restore(run, old, written, write, backup, restore_attempts)
+
+        w = await _write_or_roll_back(write, new.by_type(t), len(old[t]), restore, t, backup)
         if w.problems or w.back is None:
-            held = await _restore(run, old, written, write, backup, restore_attempts)
-            raise LinkError("; ".join([_failure(t, w.problems), *held]))
+            held = await restore()
+            raise LinkError("; ".join([_failure(t, w.problems), *held.lines]))
         stored[_name(t)] = w.back
     normalised = sum(len(normalised_items(new.by_type(t), dialect)) for t in types)
     return PushReport(backup, {_name(t): len(new.by_type(t)) for t in types}, normalised,
@@ -341,30 +343,41 @@ async def safe_write_ahead(run: Runner, new: Mission, *, start: int,
     write = _ahead_writer(run, start, current, dialect,
                           dialect is Dialect.ARDUPILOT if partial is None else partial,
                           current_before)
-    w = await write(new, len(old))
+
+    def restore() -> Awaitable[Restored]:
+        return _restore(run, old_lists, [MissionType.MISSION], write, backup, restore_attempts)
+
+    w = await _write_or_roll_back(write, new, len(old), restore, MissionType.MISSION, backup)
     if w.problems or w.back is None:
-        held = await _restore(run, old_lists, [MissionType.MISSION], write, backup,
-                              restore_attempts)
-        raise LinkError("; ".join([_failure(MissionType.MISSION, w.problems), *held]))
+        held = await restore()
+        raise LinkError("; ".join([_failure(MissionType.MISSION, w.problems), *held.lines]))
     return AheadReport(backup, start, w.method, w.sent, w.reloaded, current_before, w.back)
 
 
-async def _restore_interrupted(run: Runner, old: dict[MissionType, Mission],
-                               written: list[MissionType], write: Writer, backup: Path,
-                               failed: MissionType, attempts: int) -> str:
-    """The restore after a signal during the write of ``failed``; a second signal stops it."""
+async def _write_or_roll_back(write: Writer, target: Mission, have: int | None,
+                             restore: Callable[[], Awaitable[Restored]], t: MissionType,
+                             backup: Path) -> Written:
+    """``write(target, have)``; cancelled during it (a signal), the backup is restored and
+    verified all the same and :class:`~companion.errors.Interrupted` says what the vehicle
+    holds. Cancelled again during that restore, it stops and says what is known."""
+    try:
+        return await write(target, have)
+    except asyncio.CancelledError:
+        pass
     task = asyncio.current_task()
     assert task is not None
     task.uncancel()
     try:
-        held = await _restore(run, old, written, write, backup, attempts)
+        held = await restore()
     except asyncio.CancelledError:
         task.uncancel()
-        return (f"during the write of the {_name(failed)}, and again during the restore, "
-                f"which stopped: the vehicle's {_name(failed)} is NOT known to be either "
-                f"mission; do not fly it. Backup: {backup} (push it again with: companion "
-                f"push {backup} --connect URL)")
-    return f"during the write of the {_name(failed)}: " + "; ".join(held)
+        raise Interrupted(
+            f"during the write of the {_name(t)}, and again during the restore, which "
+            f"stopped: the vehicle's {_name(t)} is NOT known to be either mission; do not "
+            f"fly it. Backup: {backup} (push it again with: companion push {backup} "
+            "--connect URL)", verified=False) from None
+    raise Interrupted(f"during the write of the {_name(t)}: " + "; ".join(held.lines),
+                      verified=held.verified) from None
 
 
 def _failure(failed: MissionType, problems: tuple[str, ...]) -> str:
@@ -373,11 +386,21 @@ def _failure(failed: MissionType, problems: tuple[str, ...]) -> str:
     return f"writing the {_name(failed)} failed or did not read back exactly: {shown}"
 
 
+@dataclass(frozen=True, slots=True)
+class Restored:
+    """What a restore found: per list, what the vehicle holds now; whether every list is
+    verified (its previous contents, read back)."""
+
+    lines: list[str]
+    verified: bool
+
+
 async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[MissionType],
-                   write: Writer, backup: Path, attempts: int) -> list[str]:
-    """Put back every list of ``written`` that is not still exactly its backup; per list, what
-    the vehicle holds now."""
+                   write: Writer, backup: Path, attempts: int) -> Restored:
+    """Put back every list of ``written`` that is not still exactly its backup (see
+    :class:`Restored`)."""
     lines = []
+    verified = True
     for t in written:
         try:
             now: Mission | None = await _download(run, t)
@@ -395,6 +418,7 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
                 break
             have = None if w.back is None else len(w.back)
         if w.problems and not w.exact:
+            verified = False
             lines.append(
                 f"RESTORING the previous {_name(t)} FAILED too "
                 f"({'; '.join(w.problems[:3])}): the vehicle's {_name(t)} is now NOT "
@@ -403,4 +427,4 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
         else:
             lines.append(f"the vehicle has its previous {_name(t)} back ({len(old[t])} items, "
                          f"verified against the backup {backup})")
-    return lines
+    return Restored(lines, verified)

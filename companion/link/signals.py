@@ -38,7 +38,8 @@ async def interruptible(work: Coroutine[Any, Any, T]) -> T:
         return await work
     except Interrupted as e:  # from a write: its message says what the vehicle holds
         signum = received[0] if received else e.signum
-        raise Interrupted(f"interrupted by {signal.Signals(signum).name} {e}", signum) from None
+        raise Interrupted(f"interrupted by {signal.Signals(signum).name} {e}", signum,
+                          verified=e.verified) from None
     except asyncio.CancelledError:
         if not received:
             raise
