@@ -51,6 +51,7 @@ BEHAVIOURS = {
     "endless-request": "every upload: after item 0, asks for item 0 again every 0.2 s for ever",
     "trickle": "the first upload: every request 1.4 s late and each item asked for 3 times",
     "stall": "the first upload: after half its items, no more requests (heartbeat goes on)",
+    "stall-every": "every upload: after half its items, no more requests (heartbeat goes on)",
     "vanish": "the first upload: after half its items, silent for good, heartbeat too",
     "tcp-close": "the first upload: closes the TCP connection after 4 items and exits",
     "flood": "from the first request on: 400 telemetry messages packed in 10 datagrams and "
@@ -186,8 +187,9 @@ class HostileVehicle:
 
     def on_message(self, m: Any) -> None:
         t = m.get_type()
-        if t in ("BAD_DATA", "HEARTBEAT") or m.get_srcSystem() == SYSTEM:
-            return
+        if t in ("BAD_DATA", "HEARTBEAT") or \
+                (m.get_srcSystem(), m.get_srcComponent()) == (SYSTEM, COMPONENT):
+            return  # (an onboard companion, ``serve``, is system 1 too)
         msg = codec.decode(m)
         if msg is None or self.silent:
             return
@@ -215,8 +217,9 @@ class HostileVehicle:
                 return
             u = self.vehicle.upload
             half = u is not None and msg.item.seq >= (u.end + 1) // 2
-            if first and half and self.behaviour in ("stall", "vanish"):
-                self.note(f"{self.behaviour}: at item {msg.item.seq} of the first upload")
+            if half and (first and self.behaviour in ("stall", "vanish") or
+                         self.behaviour == "stall-every"):
+                self.note(f"{self.behaviour}: at item {msg.item.seq} of upload {self.uploads}")
                 self.ignoring = True
                 self.silent = self.behaviour == "vanish"
                 return

@@ -10,6 +10,7 @@ import json
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -135,6 +136,75 @@ def test_a_signal_during_the_write_restores_and_says_so(run, signum, code) -> No
                            f"mission back ({OLD} items, verified against the backup"), line
     assert p.out_path.read_text() == ""
     assert holds(demo_mission(), v.stored())
+
+
+def serve(run, vehicle: Vehicle) -> Proc:
+    """``companion serve`` on ``vehicle`` (default options): on start it smooths the mission
+    it finds and uploads it."""
+    return run.add(Proc("serve", [
+        sys.executable, "-m", "companion.cli", "serve", "--connect", vehicle.url,
+        "--state-dir", str(run.directory / "state")], run.directory).start())
+
+
+def stopped(p: Proc, *steps: tuple[int, Callable[[], bool]]) -> float:
+    """Send each step's signal to ``p`` once its condition holds; the seconds from the first
+    signal to the exit."""
+    assert p.popen is not None
+    t0: float | None = None
+    end = time.monotonic() + LIMIT_S
+    for signum, when in steps:
+        while not when():
+            assert time.monotonic() < end, p.logs()
+            time.sleep(0.02)
+        p.popen.send_signal(signum)
+        t0 = time.monotonic() if t0 is None else t0
+    p.popen.wait(LIMIT_S)
+    assert t0 is not None
+    took = time.monotonic() - t0
+    print(f"companion serve: exit {p.popen.returncode} {took:.2f} s after the first signal")
+    return took
+
+
+@pytest.mark.parametrize(("signum", "name"), [(signal.SIGTERM, "SIGTERM"),
+                                              (signal.SIGINT, "SIGINT")])
+def test_stopping_serve_during_its_write_rolls_back_verified_and_exits_0(run, signum,
+                                                                         name) -> None:
+    """Issue 9 inside ``companion serve`` and issue 12's systemd stop: a signal while the
+    daemon's upload hangs (the vehicle stopped asking half-way) gives it 1.2 s, then the
+    previous mission is written back and verified, the log and status say so, exit 0."""
+    v = Vehicle(run, "stall")
+    d = serve(run, v)
+    assert v.wait_for("stall: at item", LIMIT_S), d.logs()
+    stopped(d, (signum, lambda: True))
+    assert d.popen is not None and d.popen.returncode == 0, d.logs()
+    log = d.err_path.read_text()
+    assert f"stopped by {name} during the write of the mission: the vehicle has its previous " \
+        f"mission back ({OLD} items, verified against the backup" in log, log[-3000:]
+    status = json.loads((run.directory / "state" / "status.json").read_text())
+    assert status["last_decision"]["action"] == "interrupted", status
+    assert status["link_state"] == "stopped"
+    assert not (run.directory / "state" / "synced" / "sys1-pending.json").exists()
+    assert d.out_path.read_text() == ""
+    assert holds(demo_mission(), v.stored())
+
+
+def test_a_second_signal_stops_serves_rollback_and_says_what_is_known(run) -> None:
+    """Every upload hangs half-way, the rollback's too: the second SIGTERM stops it; the log
+    says the mission is not known, exit 143, and the pending records stay for the next start
+    (true: the vehicle holds neither mission)."""
+    v = Vehicle(run, "stall-every")
+    d = serve(run, v)
+    assert v.wait_for("at item", LIMIT_S), d.logs()
+    stopped(d, (signal.SIGTERM, lambda: True),
+            (signal.SIGTERM, lambda: "of upload 2" in v.said()))  # the rollback's, hanging
+    assert d.popen is not None and d.popen.returncode == 143, d.logs()
+    log = d.err_path.read_text()
+    assert "stopped by SIGTERM during the write of the mission, and again during the " \
+        "restore, which stopped: the vehicle's mission is NOT known to be either mission; " \
+        "do not fly it" in log, log[-3000:]
+    assert (run.directory / "state" / "synced" / "sys1-pending.json").exists()
+    stored = v.stored()
+    assert not holds(demo_mission(), stored) and not holds(NEW, stored)
 
 
 def test_a_vehicle_that_vanishes_mid_upload_is_given_up_on_in_seconds(run) -> None:

@@ -4,9 +4,12 @@
     companion serve --config /etc/companion/companion.yaml
     companion serve --connect udpin:0.0.0.0:14550 --sensor-range 40 --state-dir DIR
 
-SIGTERM or SIGINT stop it (exit 0 within 2 s); SIGHUP re-reads the configuration (a bad one is
-logged and the running one kept). Logs go to stderr; under systemd (``$JOURNAL_STREAM`` set)
-without timestamps of their own, journald adds them.
+SIGTERM or SIGINT stop it: exit 0 within 2 s, or, when a write was in progress and could not
+finish within 1.2 s, once it is rolled back and verified (exit 0: the vehicle holds a verified
+mission; 4: the rollback failed; a second signal stops the rollback: 130 / 143, the mission
+not known). SIGHUP re-reads the configuration (a bad one is logged and the running one kept).
+Logs go to stderr; under systemd (``$JOURNAL_STREAM`` set) without timestamps of their own,
+journald adds them.
 """
 
 from __future__ import annotations
@@ -105,11 +108,14 @@ async def serve(config: ServeConfig, args: argparse.Namespace) -> int:
                 log.error("reload refused, keeping the running configuration: %s", e)
             notifier.notify("READY=1")
 
-        with signal_handlers({signal.SIGTERM: stop.set, signal.SIGINT: stop.set,
+        with signal_handlers({signal.SIGTERM: lambda: service.request_stop(signal.SIGTERM, stop),
+                              signal.SIGINT: lambda: service.request_stop(signal.SIGINT, stop),
                               signal.SIGHUP: reload}):
             await service.run(stop)
-    log.info("stopped")
-    return 0
+    code = service.exit_status()
+    log.info("stopped (exit %d)%s", code, "" if service.interrupted is None else
+             f": {service.interrupted}")
+    return code
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,10 +16,16 @@ Structure: :meth:`Service.run` is the supervisor loop; it connects (with backoff
 a time as a task while it keeps beating (up to ``check_timeout_s`` of one check: a check
 running longer is hung). The watchdog task pings systemd only while those beats are recent,
 so a hung supervisor or check stops the pings. Planners (``planners``: async functions of
-the :class:`~companion.service.state.StateFeed`) run beside it. SIGTERM sets the stop event:
-the check in progress gets ``STOP_GRACE_S`` to finish, then is cancelled (an interrupted upload
-is restored on the next start from its pending records); every task is cancelled and awaited
-with a timeout, and any that will not end are named in the log.
+the :class:`~companion.service.state.StateFeed`) run beside it. SIGTERM or SIGINT
+(:meth:`Service.request_stop`) sets the stop event: the check in progress gets
+``STOP_GRACE_S`` to finish, then is cancelled. Cancelled during a write, the write is rolled
+back (:func:`~companion.link.safe_write.safe_push`: the backup written again and verified,
+within ``ROLLBACK_S``), and the log, ``status.json`` and a STATUSTEXT say what the vehicle
+holds; a second signal cuts short what is in progress (the grace, or the rollback, which then
+says what is known). :meth:`Service.exit_status` is 0 when the vehicle holds a verified
+mission, 4 when a rollback failed, 128 + the first signal's number when a second signal
+stopped it (the pending records then make the next start restore it). Every task is cancelled
+and awaited with a timeout, and any that will not end are named in the log.
 """
 
 from __future__ import annotations
@@ -29,12 +35,13 @@ import contextlib
 import logging
 import math
 import os
+import signal
 from collections import Counter, deque
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
-from companion.errors import CompanionError, InputError, LinkError
+from companion.errors import CompanionError, InputError, Interrupted, LinkError
 from companion.link.connection import MAV_TYPE_ONBOARD_CONTROLLER, MavlinkLink, VehicleInfo
 from companion.link.safe_write import NotAhead
 from companion.link.session import dialect_of
@@ -66,6 +73,7 @@ from companion.service.state import (
 Planner = Callable[[StateFeed], Awaitable[None]]
 
 STOP_GRACE_S = 1.2       #: a check in progress may finish within this after SIGTERM
+ROLLBACK_S = 60.0        #: then a write it was cancelled in is rolled back within this
 TASK_EXIT_S = 0.5        #: then every task must have ended within this
 RETRY_S = 1.0            #: a check the vehicle refused is tried again after this
 BEAT_S = 0.25            #: the supervisor's longest wait between beats
@@ -167,6 +175,9 @@ class Service:
         self._last_said_s = -1e9
         self._started_utc = utc_now()
         self._loop: asyncio.AbstractEventLoop | None = None
+        self.signals: list[int] = []  #: the stop signals received, in order
+        self.interrupted: Interrupted | None = None  #: a write the stop cancelled
+        self._cuts = 0  #: signals after the first: each cuts short what is in progress
         self._adopt_previous_status()
 
     @property
@@ -285,6 +296,36 @@ class Service:
         self._last_said_s = now
         with contextlib.suppress(LinkError):
             self._link.send(StatusText(text[:50], severity))
+
+    # --- stop -----------------------------------------------------------------------------------
+    def request_stop(self, signum: int, stop: asyncio.Event) -> None:
+        """SIGTERM/SIGINT: the first stops the service (the check in progress gets
+        ``STOP_GRACE_S``, then a write is rolled back); each later one cuts short what is in
+        progress (the grace, or the rollback, which then says what is known)."""
+        self.signals.append(signum)
+        if len(self.signals) > 1:
+            self._cuts += 1
+            log.warning("signal %d again: cutting short what is in progress", signum)
+        stop.set()
+
+    def exit_status(self) -> int:
+        """0 unless a stop left the vehicle's mission not known: 128 + the first signal's
+        number when a later signal stopped the rollback, 4 when the rollback failed."""
+        e = self.interrupted
+        if e is None or e.verified:
+            return 0
+        return 128 + self.signals[0] if self._cuts else 4
+
+    def _stopped_during_write(self, e: Interrupted, reason: str) -> None:
+        signum = self.signals[0] if self.signals else e.signum
+        e = Interrupted(f"stopped by {signal.Signals(signum).name} {e}", signum,
+                        verified=e.verified)
+        self.interrupted = e
+        (log.warning if e.verified else log.error)("%s", e)
+        self.say("companion: stopped mid-upload, " +
+                 ("old verified" if e.verified else "NOT VERIFIED, see status"),
+                 SEVERITY_INFO if e.verified else SEVERITY_WARNING, force=True)
+        self.decide("interrupted", reason, 0, "", str(e))
 
     # --- reload ---------------------------------------------------------------------------------
     def reload(self, config: ServeConfig) -> None:
@@ -428,7 +469,7 @@ class Service:
                 self._wake.clear()
                 await self._run_check(link, vehicle, ",".join(reasons), stop)
                 last_check = self._loop.time()
-                if not self.ready:
+                if not self.ready and not stop.is_set():
                     self.ready = True
                     self.notifier.notify("READY=1", f"STATUS=serving {self.config.connect}")
                     log.info("ready: link up, state reconciled")
@@ -444,28 +485,40 @@ class Service:
         assert self._loop is not None
         task = asyncio.create_task(self.check(link, vehicle, reason), name="check")
         stopping_at: float | None = None
+        cancelled_at: float | None = None  # the stop cancelled it (a write rolls back)
+        cuts = self._cuts
         started = self._loop.time()
         try:
             while not task.done():
-                if self._loop.time() - started < self.config.check_timeout_s:
+                now = self._loop.time()
+                if now - started < self.config.check_timeout_s or cancelled_at is not None:
                     self._beat()  # past the timeout the check is hung: let the watchdog see it
                 if not self._link_alive():
                     task.cancel()
                     await asyncio.wait({task})
+                    self._interrupted_by(task, reason)
                     raise LinkError(f"no heartbeat for {self.config.link_timeout_s:g} s during "
                                     f"a check ({reason}); it was cancelled")
                 if stop.is_set() and stopping_at is None:
-                    stopping_at = self._loop.time()
-                if stopping_at is not None and self._loop.time() - stopping_at > STOP_GRACE_S:
+                    stopping_at = now
+                cut = self._cuts > cuts
+                cuts = self._cuts
+                if stopping_at is not None and cancelled_at is None and \
+                        (cut or now - stopping_at > STOP_GRACE_S):
                     task.cancel()
-                    log.warning("stopping: the check in progress was cancelled; an "
-                                "interrupted upload is restored on the next start")
-                    break
+                    cancelled_at = now
+                    log.warning("stopping: the check in progress was cancelled (a write in "
+                                "progress is rolled back and verified)")
+                elif cancelled_at is not None and (cut or now - cancelled_at > ROLLBACK_S):
+                    task.cancel()  # the rollback stops and says what is known
+                    cancelled_at = math.inf
+                    log.error("stopping: the rollback was %s", "cut short by a signal" if cut
+                              else f"not done within {ROLLBACK_S:g} s")
                 await asyncio.wait({task}, timeout=BEAT_S)
         finally:  # the supervisor itself cancelled: the check goes with it
             task.cancel()
         await asyncio.wait({task})  # (a cancellation of the supervisor still reaches it)
-        if task.cancelled():
+        if task.cancelled() or self._interrupted_by(task, reason):
             return
         try:
             task.result()
@@ -478,6 +531,15 @@ class Service:
             self._loop.call_later(RETRY_S, self.want_check, "retry")
         except CompanionError as e:  # bad obstacle file, infeasible plan: say, go on
             self.error(f"check ({reason}): {e}")
+
+    def _interrupted_by(self, task: asyncio.Task, reason: str) -> bool:
+        """Whether the (ended) check was a write the stop cancelled; if so, said and kept."""
+        if task.cancelled() or not isinstance(task.exception(), Interrupted):
+            return False
+        e = task.exception()
+        assert isinstance(e, Interrupted)
+        self._stopped_during_write(e, reason)
+        return True
 
     # --- one check ------------------------------------------------------------------------------
     async def check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str) -> None:
@@ -544,6 +606,8 @@ class Service:
                 link, vehicle, self.state_dir, options, pulled=pulled,
                 flying=(lambda: self.feed.state.current_seq) if flying else None,
                 lead=lead)
+        except Interrupted:  # the stop cancelled the write: rolled back (_run_check says)
+            raise
         except NotAhead as e:  # the plane reached the first item to write: plan again
             self._extra_lead = 2 * self._extra_lead + 1
             self.error(f"check ({reason}): {e}; planning again in {RETRY_S:g} s, "

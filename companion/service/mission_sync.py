@@ -39,7 +39,7 @@ from companion.autopilot.parameters import (
 )
 from companion.autopilot.predict import Prediction, mean_altitude_amsl_m, predict
 from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatches
-from companion.errors import InputError, LinkError
+from companion.errors import InputError, Interrupted, LinkError
 from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import NotAhead, retrying, safe_push, safe_write_ahead
@@ -437,20 +437,26 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     records.write(records.pending_before, pulled)
     records.write(records.pending, upload, settings=wanted)
     label = f"sys{vehicle.system}"
-    if flying is None:
-        report = await safe_push(link.run, MissionSet(upload), dialect=dialect,
-                                 state_dir=state_dir, label=label, attempts=options.attempts)
-        stored, backup, how = report.stored["mission"], report.backup, "uploaded"
-    else:
-        try:
+    try:
+        if flying is None:
+            report = await safe_push(link.run, MissionSet(upload), dialect=dialect,
+                                     state_dir=state_dir, label=label,
+                                     attempts=options.attempts)
+        else:
             written = await safe_write_ahead(link.run, upload, start=(ahead or 0) + 1,
                                              current=flying, dialect=dialect,
                                              state_dir=state_dir, label=label,
                                              attempts=options.attempts)
-        except NotAhead:  # nothing was written: no upload is pending
+    except (NotAhead, Interrupted) as e:
+        # nothing was written, or a signal's rollback verified the previous mission: no
+        # upload is pending (otherwise the records make the next start restore it)
+        if isinstance(e, NotAhead) or e.verified:
             records.pending.unlink(missing_ok=True)
             records.pending_before.unlink(missing_ok=True)
-            raise
+        raise
+    if flying is None:
+        stored, backup, how = report.stored["mission"], report.backup, "uploaded"
+    else:
         stored, backup = written.stored, written.backup
         how = (f"written ahead of item {written.current_before} (from item {written.start}, "
                f"{written.method} write)")
