@@ -3,12 +3,15 @@ transfer time while the vehicle (``sitl_tests/hostile_vehicle.py flood``: 400 AT
 packed 40 to a datagram and 1.3 kB of garbage, every loop turn, as fast as it can) answers
 downloads.
 
-    python benchmarks/flood_bench.py [--downloads N] [--unbounded]
+    python benchmarks/flood_bench.py [--downloads N] [--unbounded] [--decode-all]
 
 ``--unbounded`` reads as before the flood control (every message pymavlink has, one datagram
 read per message returned) to show what it fixed: the event loop never gets back, so after
-``--limit-s`` a thread prints how far it got and the memory, and ends the process. Prints:
-messages handled per second, the reader's full wake-ups and garbage, mission messages dropped,
+``--limit-s`` a thread prints how far it got and the memory, and ends the process. The link
+decodes only its own messages, as ``push``/``pull``/``sync`` do (``--decode-all``: every
+message, as before). Prints: messages handled per second, the reader's full wake-ups, garbage
+and frames not decoded, datagrams the kernel dropped (``/proc/net/udp``), mission messages
+dropped,
 resident memory (current, sampled every 0.5 s by a thread), the worst lateness of a 10 ms timer,
 and the download times. The numbers depend on the machine's load: say it with them.
 """
@@ -71,7 +74,18 @@ class Sampler(threading.Thread):
 PROGRESS = {"handled": 0, "downloads": 0}
 
 
-async def bench(port: int, downloads: int) -> dict[str, float]:
+def kernel_drops(sock: object) -> int:
+    """Datagrams the kernel dropped on ``sock`` (its receive buffer full), ``/proc/net/udp``."""
+    port = sock.getsockname()[1]  # type: ignore[attr-defined]
+    with open("/proc/net/udp") as f:
+        for line in f.readlines()[1:]:
+            cols = line.split()
+            if int(cols[1].split(":")[1], 16) == port:
+                return int(cols[-1])
+    return -1
+
+
+async def bench(port: int, downloads: int, decode_all: bool) -> dict[str, float]:
     def count(_m: object) -> None:
         PROGRESS["handled"] += 1
 
@@ -86,12 +100,16 @@ async def bench(port: int, downloads: int) -> dict[str, float]:
             await asyncio.sleep(0.01)
             lag_max = max(lag_max, loop.time() - t - 0.01)
 
-    async with MavlinkLink(f"udpout:127.0.0.1:{port}", on_message=count) as link:
+    async with MavlinkLink(f"udpout:127.0.0.1:{port}", on_message=count,
+                           decode=None if decode_all else frozenset()) as link:
         await link.wait_vehicle(20.0)
         first = await link.run(Download())  # the vehicle starts flooding at the first request
         assert first.ok, first
         await asyncio.sleep(1.0)
         rss0, n0, t0 = rss_mib(), PROGRESS["handled"], time.monotonic()
+        r0 = link._reader
+        seen0, skipped0 = r0.not_decoded + r0.bad_data, r0.not_decoded
+        drops0 = kernel_drops(link._conn.port)
         tick = asyncio.create_task(ticker())
         times, results = [], []
         for _ in range(downloads):
@@ -103,7 +121,10 @@ async def bench(port: int, downloads: int) -> dict[str, float]:
         stop.set()
         await tick
         span = time.monotonic() - t0
-        return {"messages_per_s": (PROGRESS["handled"] - n0) / span, "seconds": span,
+        parsed = PROGRESS["handled"] - n0 + r0.not_decoded + r0.bad_data - seen0
+        return {"messages_per_s": parsed / span, "seconds": span,
+                "kernel_drops": kernel_drops(link._conn.port) - drops0,
+                "not_decoded": r0.not_decoded - skipped0,
                 "rss_growth_mib": rss_mib() - rss0, "rss_mib": rss_mib(),
                 "timer_lag_max_ms": lag_max * 1000, "download_median_s": statistics.median(times),
                 "download_max_s": max(times), "ok": results.count("SUCCESS"),
@@ -116,6 +137,8 @@ def main() -> None:
     ap.add_argument("--downloads", type=int, default=20)
     ap.add_argument("--unbounded", action="store_true",
                     help="read as before the flood control, for comparison")
+    ap.add_argument("--decode-all", action="store_true",
+                    help="decode every message (as before the link decoded only its own)")
     ap.add_argument("--limit-s", type=float, default=120.0,
                     help="end the run after this long, saying how far it got (default 120)")
     args = ap.parse_args()
@@ -134,14 +157,16 @@ def main() -> None:
         port = int(vehicle.stdout.readline().split()[1])  # "ready PORT"
         threading.Thread(target=vehicle.stdout.read, daemon=True).start()  # never blocks it
         try:
-            r = asyncio.run(bench(port, args.downloads))
+            r = asyncio.run(bench(port, args.downloads, args.decode_all))
         finally:
             vehicle.terminate()
             vehicle.wait(10)
     mode = "unbounded (before)" if args.unbounded else "bounded"
-    print(f"flood, {mode} reader: {r['messages_per_s']:,.0f} messages/s handled for "
-          f"{r['seconds']:.1f} s; {r['full_wakes']:,} full wake-ups, {r['bad_data']:,} garbage "
-          f"chunks, {r['dropped']} mission messages dropped")
+    decoding = "every message decoded" if args.decode_all else "the link's own decoded"
+    print(f"flood, {mode} reader, {decoding}: {r['messages_per_s']:,.0f} messages/s parsed "
+          f"for {r['seconds']:.1f} s; {r['full_wakes']:,} full wake-ups, {r['bad_data']:,} "
+          f"garbage chunks, {r['not_decoded']:,} frames not decoded, {r['kernel_drops']:,} "
+          f"datagrams dropped by the kernel, {r['dropped']} mission messages dropped")
     print(f"  resident memory {r['rss_mib']:.1f} MiB ({r['rss_growth_mib']:+.1f} MiB during the "
           f"flood, peak {max(sampler.samples):.1f}); worst 10 ms timer late by "
           f"{r['timer_lag_max_ms']:.1f} ms")

@@ -230,9 +230,9 @@ def test_a_tcp_peer_that_closes_mid_upload_is_a_lost_link_not_a_busy_loop(run) -
 
 
 def test_a_flood_of_telemetry_and_garbage_does_not_stop_a_verified_push(run) -> None:
-    """More than companion parses on a loaded machine (3,600–4,400 messages/s,
-    benchmarks/flood_bench.py): answers wait behind the flood and some transfers run again,
-    but the push ends verified."""
+    """~20,000 messages/s that the command does not read: skipped undecoded (about 40,000
+    frames/s on the loaded machine, benchmarks/flood_bench.py; decoding them all, 12,000/s,
+    made the kernel drop the vehicle's answers), so the push ends verified."""
     v = Vehicle(run, "flood")
     res, took = companion(run, v, "push")
     assert res.returncode == 0 and took < LIMIT_S, (res.stderr, took)

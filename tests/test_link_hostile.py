@@ -171,3 +171,31 @@ def test_cancel_and_wait_passes_on_a_cancellation_of_its_caller() -> None:
         return caller.cancelled(), worker.cancelled(), waited
 
     assert asyncio.run(go()) == (True, True, True)
+
+
+def test_frames_the_link_does_not_read_are_counted_not_decoded() -> None:
+    """The commands' link (``decode=frozenset()``): a burst of ATTITUDE frames (a telemetry
+    flood) is skipped undecoded and counted; the heartbeat in the same datagram is read. All
+    200 of them: the frames left in pymavlink's buffer when a wake-up reached its limit used to
+    wait for another datagram (13 of 205 here, the last datagram's heartbeat among them)."""
+    async def go():
+        seen: list[str] = []
+        async with MavlinkLink("udpin:127.0.0.1:0", decode=frozenset(),
+                               on_message=lambda m: seen.append(m.get_type())) as link:
+            port = link._conn.port.getsockname()[1]
+            tx = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+            burst = tx.attitude_encode(0, 0.1, 0.2, 0.3, 0, 0, 0).pack(tx) * 40 + \
+                tx.heartbeat_encode(1, 3, 0, 0, 4).pack(tx)
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                for _ in range(5):
+                    s.sendto(burst, ("127.0.0.1", port))
+                vehicle = await link.wait_vehicle(5.0)
+                for _ in range(50):
+                    if link._reader.not_decoded >= 200:
+                        break
+                    await asyncio.sleep(0.02)
+            return seen, link._reader.not_decoded, vehicle
+
+    seen, not_decoded, vehicle = asyncio.run(go())
+    assert not_decoded == 200 and "ATTITUDE" not in seen
+    assert "HEARTBEAT" in seen and vehicle.system == 1

@@ -110,6 +110,10 @@ LINK_MESSAGES = frozenset({
     "MISSION_SET_CURRENT", "MISSION_CURRENT", "MISSION_ITEM_REACHED"})
 
 
+#: What a link's parser returns for a frame it does not decode (:func:`decode_only`).
+NOT_DECODED = mavlink.MAVLink_bad_data(bytearray(), "not decoded: not read by this link")
+
+
 def decode_only(mav: Any, names: frozenset[str]) -> None:
     """Make ``mav`` (a pymavlink ``MAVLink`` object) decode only the messages ``names``: any
     other frame is dropped before its CRC, signature and fields are looked at, as one shared
@@ -118,7 +122,7 @@ def decode_only(mav: Any, names: frozenset[str]) -> None:
     instead of a full decode."""
     wanted = frozenset(getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names)
     decode = mav.decode
-    dropped = mavlink.MAVLink_bad_data(bytearray(), "not decoded: not read by this link")
+    dropped = NOT_DECODED
 
     def decode_wanted(msgbuf: bytearray) -> Any:
         if msgbuf[0] == mavlink.PROTOCOL_MARKER_V2:

@@ -1,8 +1,9 @@
 """Reading a pymavlink connection from the asyncio event loop, under any message rate.
 
-Each wake-up parses at most :data:`MESSAGES_PER_WAKE` messages (garbage counted too) and returns
-to the loop, so a flood of telemetry or noise cannot starve the timers that end transfers; the
-rest waits in the socket (the kernel drops what does not fit: memory stays bounded). A TCP peer
+Each wake-up parses at most :data:`MESSAGES_PER_WAKE` messages (garbage and frames the link does
+not decode, :func:`companion.link.codec.decode_only`, counted too) and returns to the loop, so
+a flood of telemetry or noise cannot starve the timers that end transfers; the rest waits in
+the socket (the kernel drops what does not fit: memory stays bounded). A TCP peer
 that closes is a link failure reported once (``on_closed``), never pymavlink's EOF handling,
 which prints "EOF on TCP socket" on stdout and is called again at once, for ever (``tcp:``), or
 reads nothing from the closed socket for ever (``tcpin:``).
@@ -13,6 +14,8 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Callable
 from typing import Any
+
+from companion.link.codec import NOT_DECODED
 
 #: Messages (or garbage bytes pymavlink reports as BAD_DATA) parsed per wake-up of the reader.
 MESSAGES_PER_WAKE = 64
@@ -74,9 +77,11 @@ class Reader:
         self.on_message = on_message
         self.on_closed = on_closed
         self.bad_data = 0  #: garbage seen (BAD_DATA)
+        self.not_decoded = 0  #: frames of types the link does not read (codec.decode_only)
         self.full_wakes = 0  #: wake-ups that stopped at the limit with more to read
         self._loop: asyncio.AbstractEventLoop | None = None
         self._fd: int | None = None
+        self._again = False  #: a read of what is left in pymavlink's buffer is scheduled
         guard_transport(conn)
 
     def start(self) -> None:
@@ -103,7 +108,8 @@ class Reader:
         if mav.buf_len() > 0:
             m = mav.parse_char(b"")
             if m is not None:
-                self.conn.post_message(m)
+                if m is not NOT_DECODED:  # pymavlink's bookkeeping: not for frames skipped
+                    self.conn.post_message(m)
                 return m
         return self.conn.recv_msg()
 
@@ -120,14 +126,27 @@ class Reader:
                 m = None
             if m is None:
                 break
-            if m.get_type() == "BAD_DATA":
+            if m is NOT_DECODED:
+                self.not_decoded += 1
+            elif m.get_type() == "BAD_DATA":
                 self.bad_data += 1
             else:
                 self.on_message(m)
         else:
             self.full_wakes += 1
+            if not self._again and self.conn.mav.buf_len() > 0:
+                # frames left in pymavlink's buffer (the rest of a packed datagram) wake
+                # nothing: read them on the loop's next turn (timers run first)
+                self._again = True
+                assert self._loop is not None
+                self._loop.call_soon(self._buffered)
         if self._fd is not None and self.conn.fd != self._fd:
             self._watch(self.conn.fd)
+
+    def _buffered(self) -> None:
+        self._again = False
+        if self._fd is not None:
+            self._readable()
 
 
 async def cancel_and_wait(tasks: list[asyncio.Task[None]]) -> None:

@@ -101,8 +101,10 @@ def check_link_options(options: LinkOptions) -> None:
 async def open_vehicle(options: LinkOptions) -> AsyncIterator[tuple[MavlinkLink, VehicleInfo]]:
     key = signing_key_from_env(options.signing_passphrase_env)
     check_link_options(options)
+    # decode=frozenset(): the link's own messages only; telemetry (ATTITUDE at 50 Hz, a flood
+    # of it) is skipped before its CRC and fields are looked at
     async with MavlinkLink(options.url, source_system=options.source_system, key=key,
-                           target_system=options.target_system,
+                           decode=frozenset(), target_system=options.target_system,
                            target_component=options.target_component,
                            heartbeat_loss_s=options.heartbeat_timeout_s) as link:
         vehicle = await link.wait_vehicle(options.heartbeat_timeout_s, settle_s=SETTLE_S)
