@@ -5,13 +5,14 @@ independent solve of the square system in (θ1, θ3, s3)."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from scipy.optimize import least_squares
+from scipy.optimize import leastsq
 
 from companion.geometry.pieces import max_joint_error
 from companion.geometry.vec import any_perpendicular, axpy, dist, dot, norm, scale, sub, unit
@@ -92,18 +93,26 @@ def paper_u(e, s: float):
             -math.cos(s) * h)
 
 
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
 def eq39(e1, e2, s1: float, theta1: float, theta3: float, s3: float, r: float = 1.0):
-    """Eqs. 26–39 transcribed with numpy, w2 at the origin: O2 from P1 minus O2 from P2."""
-    e1, e2 = np.asarray(e1), np.asarray(e2)
-    y1 = np.cross(e1, paper_u(e1, s1))
-    y3 = np.cross(e2, paper_u(e2, s3))
-    p1 = r * y1 + r * (e1 * math.sin(theta1) - y1 * math.cos(theta1))
-    e12 = y1 * math.sin(theta1) + e1 * math.cos(theta1)
-    p2 = r * y3 - r * (e2 * math.sin(theta3) + y3 * math.cos(theta3))
-    e23 = -y3 * math.sin(theta3) + e2 * math.cos(theta3)
-    c = np.cross(e12, e23)
-    u2 = -c / np.linalg.norm(c)
-    return p1 + r * np.cross(u2, e12) - p2 - r * np.cross(u2, e23)
+    """Eqs. 26–39 transcribed with plain floats (the least-squares oracle below calls it some
+    10⁵ times per example: numpy's per-call overhead on 3-vectors made that seconds), w2 at the
+    origin: O2 from P1 minus O2 from P2."""
+    y1 = _cross(e1, paper_u(e1, s1))
+    y3 = _cross(e2, paper_u(e2, s3))
+    c1, n1, c3, n3 = math.cos(theta1), math.sin(theta1), math.cos(theta3), math.sin(theta3)
+    p1 = [r * y1[i] + r * (e1[i] * n1 - y1[i] * c1) for i in range(3)]
+    e12 = [y1[i] * n1 + e1[i] * c1 for i in range(3)]
+    p2 = [r * y3[i] - r * (e2[i] * n3 + y3[i] * c3) for i in range(3)]
+    e23 = [-y3[i] * n3 + e2[i] * c3 for i in range(3)]
+    c = _cross(e12, e23)
+    length = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    u2 = [-ci / length for ci in c]
+    a, b = _cross(u2, e12), _cross(u2, e23)
+    return [p1[i] + r * a[i] - p2[i] - r * b[i] for i in range(3)]
 
 
 @settings(max_examples=120, deadline=None)
@@ -133,18 +142,23 @@ def test_a_loop_at_a_given_s1_is_that_s1_and_flyable(w2, headings, r, s1):
     assert nonplanar_loop(w2, e1, e2, r, s1) == loop
 
 
-def eq39_solutions(e1, e2, s1: float) -> list:
-    """(θ1, θ3, s3) solving Eq. 39 as three equations (scipy's Levenberg–Marquardt from a
-    3 × 3 × 3 grid of starts; unit radius, w2 at the origin)."""
+@functools.cache
+def eq39_solutions(e1, e2, s1: float) -> tuple:
+    """(θ1, θ3, s3) solving Eq. 39 as three equations (MINPACK's Levenberg–Marquardt, lmdif
+    through scipy's ``leastsq``, from a 3 × 3 × 3 grid of starts; unit radius, w2 at the
+    origin). ``leastsq`` rather than ``least_squares(method="lm")``: the same algorithm with
+    its finite differences in Fortran, several times faster, and it found the same solutions
+    on every case compared. Cached: Hypothesis draws some headings more than once."""
     found = []
     for t1 in np.linspace(0.5, 5.8, 3):
         for t3 in np.linspace(0.5, 5.8, 3):
             for s3 in np.linspace(-2.6, 2.6, 3):
-                res = least_squares(lambda x: eq39(e1, e2, s1, *x), [t1, t3, s3], method="lm",
-                                    xtol=1e-15, ftol=1e-15, gtol=1e-15)
-                if np.linalg.norm(res.fun) < 1e-10:
-                    found.append(res.x)
-    return found
+                x, _, info, _, _ = leastsq(lambda x: eq39(e1, e2, s1, *x), [t1, t3, s3],
+                                           xtol=1e-15, ftol=1e-15, gtol=1e-15, maxfev=1200,
+                                           full_output=True)
+                if np.linalg.norm(info["fvec"]) < 1e-10:
+                    found.append(tuple(x))
+    return tuple(found)
 
 
 @settings(max_examples=60, deadline=None)
