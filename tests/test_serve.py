@@ -25,16 +25,11 @@ from companion.service.config import Policy, ServeConfig, load_config
 from companion.service.daemon import Service, statustext
 from companion.service.notify import Notifier
 from companion.service.state import StateFeed, VehicleState, read_status
+from tests.ports import free_tcp_port, free_udp_port
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "systemd" / "companion.yaml"
 UNIT = REPO / "systemd" / "companion.service"
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # --- configuration -------------------------------------------------------------------------------
@@ -136,6 +131,25 @@ def test_not_yaml_and_not_a_mapping(tmp_path: Path) -> None:
         with pytest.raises(InputError) as e:
             load_config(path, {})
         assert e.value.source == str(path)
+
+
+@pytest.mark.parametrize("text, words, line", [
+    ("connect: udpin:0.0.0.0:14550\npolicy: [unclosed\n", "malformed YAML", "line 3"),
+    # 10^8 values once expanded, from a few hundred bytes: refused before anything walks them
+    ("connect: udpin:0.0.0.0:14550\na: &a [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"{chr(98 + k)}: &{chr(98 + k)} [{', '.join([f'*{chr(97 + k)}'] * 10)}]\n"
+        for k in range(8)), "alias", None),
+    ("connect: udpin:0.0.0.0:14550\nsystem_id: " + "9" * 80 + "\n", "characters", "line 2"),
+])
+def test_the_configuration_is_read_by_the_bounded_reader(tmp_path: Path, text: str, words: str,
+                                                        line: str | None) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as e:
+        load_config(path, {})
+    assert e.value.source == str(path) and words in str(e.value)
+    if line is not None:
+        assert e.value.field == line
 
 
 def test_flags_override_the_file_and_need_no_file(tmp_path: Path) -> None:
@@ -242,7 +256,7 @@ class Sim:
                  scenario: object = None):
         from companion.sim.vehicle import SimVehicle, VehicleServer
 
-        self.ports = [free_port(), free_port()]
+        self.ports = [free_udp_port(), free_udp_port()]
         self.vehicle = SimVehicle(scenario)  # type: ignore[arg-type]
         urls = [f"udpin:127.0.0.1:{p}" for p in self.ports]
         if tcp_port is not None:
@@ -591,9 +605,7 @@ def test_sighup_rereads_the_config_and_keeps_it_when_the_new_one_is_bad(tmp_path
 
 
 def test_a_tcp_reset_reconnects_with_backoff_and_processes_nothing_twice(tmp_path: Path) -> None:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_tcp_port()
 
     async def go() -> Service:
         service = Service(replace(config_for(0, tmp_path), connect=f"tcp:127.0.0.1:{port}",
@@ -894,3 +906,80 @@ def test_the_decision_statustext_fits_in_50_characters_and_keeps_the_outcome() -
                         frozenset({"C0FFEE"}))
     assert statustext_of(fallback, "not commanded") == \
         "C0FFEE: no fix ahead, loiter; not commanded"
+
+
+class _BusyVehicle:
+    """A link whose vehicle answers ``denied`` downloads with DENIED (it is receiving another
+    system's upload), then the mission."""
+
+    def __init__(self, denied: int) -> None:
+        self.denied = denied
+        self.asked = 0
+
+    async def run(self, work):
+        from companion.mission.protocol import Outcome, Result
+
+        self.asked += 1
+        if self.asked <= self.denied:
+            return Outcome(work, Result.DENIED, "MISSION_ACK DENIED")
+        return Outcome(work, Result.SUCCESS, mission=demo_mission())
+
+
+def test_a_check_s_download_waits_while_the_vehicle_receives_another_upload() -> None:
+    """DENIED (a ground station's upload still arriving) is asked again until the upload
+    ends, within ``busy_s``; without it, the retries run out and the check fails."""
+    from companion.errors import LinkError
+    from companion.service.mission_sync import pull_mission
+
+    busy = _BusyVehicle(denied=12)  # more than the 5 attempts of one transfer
+    assert asyncio.run(pull_mission(busy, 5, busy_s=30.0)) == demo_mission()
+    assert busy.asked == 13
+    impatient = _BusyVehicle(denied=12)
+    with pytest.raises(LinkError, match="DENIED"):
+        asyncio.run(pull_mission(impatient, 5))
+    assert impatient.asked == 5
+
+
+def test_a_mission_changed_while_it_was_planned_is_not_overwritten_but_processed(
+        tmp_path: Path, monkeypatch) -> None:
+    """A ground station's same-length upload lands while the daemon plans the mission it
+    downloaded: the backup shows it, nothing is written, and the new mission is the one
+    smoothed (before, the smoothed old mission overwrote it and was then "ours")."""
+    from companion.link.connection import MavlinkLink
+    from companion.mission.protocol import Upload
+    from companion.service import mission_sync
+    from companion.service.mission_sync import Records
+
+    planned = []
+    real_plan = mission_sync.plan_upload
+
+    async def go() -> None:
+        async with Sim() as sim:
+            stored = sim.vehicle.mission.lists[MissionType.MISSION]
+
+            def plan_while_a_gcs_uploads(*a, **kw):
+                if len(stored) > 2 and not planned:  # the ground station's mission's first
+                    # plan: a waypoint moves on the vehicle meanwhile
+                    k = next(i for i, it in enumerate(stored) if i > 1 and it.command == 16)
+                    stored[k] = replace(stored[k], x=stored[k].x + 2000)
+                    planned.append(k)
+                return real_plan(*a, **kw)
+
+            monkeypatch.setattr(mission_sync, "plan_upload", plan_while_a_gcs_uploads)
+            service = Service(config_for(sim.ports[1], tmp_path))
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
+                await gcs.wait_vehicle(10.0)
+                assert (await gcs.run(Upload(demo_mission()))).ok
+            await _until(lambda: planned, 20.0)
+            moved = Mission(tuple(stored))  # what the ground station's second upload left
+            await _until(lambda: service.decisions["smoothed"] == 1, 30.0)
+            records = Records.of(tmp_path, 1)
+            assert records.read(records.original).items[1:] == moved.items[1:]
+            assert any("changed after it was read for planning" in e for e in service.errors)
+            stop.set()
+            await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
