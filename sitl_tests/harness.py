@@ -116,10 +116,14 @@ class SimVehicleProc(Proc):
 
 
 def start_vehicle(directory: Path, *, links: int = 3, scenario: Path | None = None,
-                  speedup: float = SPEEDUP, tcp: bool = False) -> SimVehicleProc:
+                  speedup: float = SPEEDUP, tcp: bool = False,
+                  protocol_speedup: float = 1.0) -> SimVehicleProc:
     """The vehicle serving ``links`` UDP ports (``udpin``), and a TCP port (``tcpin``) with
-    ``tcp``; the system picks each port (no other test or process can take it first)."""
+    ``tcp``; the system picks each port (no other test or process can take it first).
+    ``protocol_speedup``: ``companion sim --protocol-speedup`` (default 1: ArduPilot's
+    re-request and stall intervals in real time)."""
     argv = [sys.executable, "-m", "companion.sim", "--speedup", f"{speedup:g}",
+            "--protocol-speedup", f"{protocol_speedup:g}",
             "--tlog", str(directory / "vehicle.tlog")]
     argv += ["--connect", "udpin:127.0.0.1:0"] * links
     if tcp:

@@ -12,6 +12,7 @@ from companion.autopilot.storage import Dialect, mismatches
 from companion.mission.demo_mission import HOME, demo_mission
 from companion.mission.formats import read_file, write_plan
 from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
+from companion.mission.protocol import Timeouts
 
 from .harness import (
     SCENARIOS,
@@ -27,6 +28,16 @@ from .harness import (
 #: 5 retries per message a single item is lost for good with p = 0.51**6 ≈ 1.8 %, and a sync
 #: moves ≈ 130 items: the client starts a timed-out transfer again (``--attempts``) and repeats
 #: the restore until it verifies (companion/link/safe_write.py).
+
+#: The lossy scenario's protocol clock: both ends' mission-protocol timers this many times
+#: faster than the real ones (the vehicle's re-request and stall, ``companion sim
+#: --protocol-speedup``; companion's resends, ``--resend-timeout``, the spec's 1.5 s divided
+#: alike). On 127.0.0.1 every answer comes within milliseconds, so the real timers are only
+#: waiting: the same exchanges, retries, re-runs and restores (the loss is per message, not per
+#: second) take a fifth of the wall time (5–6 min before). Every other scenario runs at the
+#: real intervals.
+LOSSY_CLOCK = 5.0
+LOSSY_RESEND_S = f"{Timeouts().default_s / LOSSY_CLOCK:g}"
 
 
 def circle_mission(points: int = 24, radius_m: float = 400.0) -> Mission:
@@ -167,19 +178,22 @@ def test_sync_over_a_30_percent_loss_link_flies_a_whole_verified_mission(run) ->
     its messages ends with the smoothed mission verified (the README's promise: given the
     transfer re-runs of ``--attempts``); then the vehicle flies its NAV items in order to the
     end."""
-    v = run.add(start_vehicle(run.directory, scenario=SCENARIOS / "lossy-30-demo.yaml"))
+    v = run.add(start_vehicle(run.directory, scenario=SCENARIOS / "lossy-30-demo.yaml",
+                              protocol_speedup=LOSSY_CLOCK))
     obs = Observer(v.ports[2])
     try:
         wait_booted(obs)
-        res = run_companion(run.directory, "sync", [  # 15–115 s seen: timeouts are wall time
+        res = run_companion(run.directory, "sync", [
             "sync", "--connect", f"udpout:127.0.0.1:{v.ports[1]}", "--json", "--attempts", "20",
-            "--state-dir", str(run.directory / "state")], timeout_s=600.0)
+            "--resend-timeout", LOSSY_RESEND_S, "--state-dir", str(run.directory / "state")],
+            timeout_s=600.0)
         # read back what the vehicle has with companion pull and many transfer attempts:
         # MAVSDK's download gives up on a 38-item mission at this loss most of the time
         # (≈ 0.93^38); the flight log below checks the vehicle's side independently
         pulled = run_companion(run.directory, "pull", [
             "pull", "--connect", f"udpout:127.0.0.1:{v.ports[0]}", "--attempts", "20",
-            "-o", str(run.directory / "after.json")], timeout_s=600.0)
+            "--resend-timeout", LOSSY_RESEND_S, "-o", str(run.directory / "after.json")],
+            timeout_s=600.0)
         assert pulled.returncode == 0, pulled.stderr
         after = read_file(run.directory / "after.json").mission
         assert res.returncode == 0, res.stderr

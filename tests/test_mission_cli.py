@@ -99,6 +99,28 @@ def test_pull_without_a_vehicle_is_a_link_error(capsys) -> None:
     assert code == 4 and "no vehicle heartbeat" in capsys.readouterr().err
 
 
+def test_the_resend_timeout_reaches_the_link_and_must_be_positive(monkeypatch, capsys) -> None:
+    from companion.errors import LinkError
+    from companion.link import session
+    from companion.mission.protocol import Timeouts
+
+    seen: dict = {}
+
+    class Unreachable:
+        def __init__(self, url: str, **kw) -> None:
+            seen.update(kw)
+            raise LinkError("not this time")
+
+    monkeypatch.setattr(session, "MavlinkLink", Unreachable)
+    pull = ["pull", "--connect", "udpout:127.0.0.1:9", "-o", "x.json"]
+    assert main(pull) == 4 and seen["timeouts"] == Timeouts()
+    assert main([*pull, "--resend-timeout", "0.3"]) == 4
+    assert seen["timeouts"] == Timeouts().resending_after(0.3)
+    capsys.readouterr()
+    assert main([*pull, "--resend-timeout", "0"]) == 2
+    assert "--resend-timeout: must be a positive number of seconds" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("args", [["pull", "-o", "x.txt"], ["push", "nope.kml"]])
 def test_bad_arguments_are_input_errors(args, capsys) -> None:
     assert main([*args, "--connect", "udpout:127.0.0.1:9"]) == 2

@@ -24,6 +24,7 @@ from companion.mission.protocol import (
     Send,
     SetCurrentItem,
     State,
+    Timeouts,
     Transfer,
     Upload,
 )
@@ -275,6 +276,23 @@ def test_timeouts_follow_the_spec() -> None:
     assert t.outcome.result is Result.TIMEOUT and t.outcome.resends == 5
 
 
+def test_a_shorter_resend_clock_keeps_the_retries_and_the_deadline() -> None:
+    """``--resend-timeout 0.3``: 0.3 s for an answer, 0.05 s for an item (the spec's 1.5 s and
+    0.25 s divided alike), still five resends, the same deadline."""
+    fast = Timeouts().resending_after(0.3)
+    assert (fast.default_s, fast.item_s) == (pytest.approx(0.3), pytest.approx(0.05))
+    assert replace(fast, default_s=1.5, item_s=0.25) == Timeouts()
+    t = Transfer(Download(), fast)
+    t.start(10.0)
+    assert t.next_deadline() == pytest.approx(10.3)
+    t.receive(Count(3), 10.2)
+    assert t.next_deadline() == pytest.approx(10.25)
+    sends = 0
+    while t.outcome is None:
+        sends += sum(isinstance(e, Send) for e in t.handle_timeout(t.next_deadline()))
+    assert sends == 5 + 1 and t.outcome.result is Result.TIMEOUT
+
+
 @pytest.mark.parametrize("speedup", [1.0, 25.0])
 def test_the_vehicle_re_requests_once_a_second_of_the_ground_stations_clock(speedup) -> None:
     """ArduPilot re-asks for a missing item after 1 s (MissionItemProtocol ``update``); a
@@ -290,6 +308,24 @@ def test_the_vehicle_re_requests_once_a_second_of_the_ground_stations_clock(spee
     assert [o.message for o in again] == [ItemRequest(0, int_form=False)]
     cancelled = v.handle_timeout(8.0 * speedup)  # ArduPilot's 8 s without an item
     assert [o.message for o in cancelled] == [Ack(MissionResult.OPERATION_CANCELLED)]
+
+
+def test_the_served_vehicle_re_requests_on_the_wall_clock_unless_told_otherwise() -> None:
+    """A served vehicle's protocol timers are ArduPilot's in wall time at any speedup;
+    ``protocol_speedup`` (``companion sim --protocol-speedup``) makes them that much faster."""
+    from companion.errors import InputError
+    from companion.sim.server import VehicleServer
+    from companion.sim.vehicle import SimVehicle
+
+    def scale(**kw) -> float:
+        return VehicleServer(SimVehicle(), ["udpin:127.0.0.1:0"], **kw).vehicle.mission \
+            .link_time_scale
+
+    assert scale(speedup=25.0) == 25.0  # 1 s of wall time is 25 simulated seconds
+    assert scale(speedup=25.0, protocol_speedup=5.0) == 5.0  # re-asked after 0.2 s of wall
+    with pytest.raises(InputError) as e:
+        scale(speedup=25.0, protocol_speedup=0.0)
+    assert e.value.field == "--protocol-speedup"
 
 
 _STORAGE_ROWS = json.loads((Path(__file__).parent / "data" / "ardupilot-storage.json")

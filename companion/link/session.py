@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from companion.autopilot.storage import Dialect
 from companion.errors import InputError
 from companion.link.connection import MavlinkLink, VehicleInfo, signing_key
+from companion.mission.protocol import Timeouts
 
 
 @dataclass(frozen=True, slots=True)
@@ -25,11 +26,15 @@ class LinkOptions:
     signing_passphrase_env: str | None = None
     target_system: int | None = None  #: None: the only autopilot heard
     target_component: int | None = None  #: None: the autopilot component heard
+    #: seconds without an answer before a mission-protocol message is sent again (the spec's
+    #: 1.5 s; items of a download in the same proportion, 0.25 s)
+    resend_timeout_s: float = Timeouts().default_s
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> LinkOptions:
         return cls(args.connect, args.source_system, args.heartbeat_timeout, args.attempts,
-                   args.signing_passphrase_env, args.target_system, args.target_component)
+                   args.signing_passphrase_env, args.target_system, args.target_component,
+                   args.resend_timeout)
 
 
 _DEFAULT = LinkOptions("")
@@ -56,6 +61,12 @@ def add_link_arguments(p: argparse.ArgumentParser) -> None:
                    help="runs of a transfer that timed out or was cancelled before giving up "
                         f"(each with the spec's 5 retries per message; default "
                         f"{_DEFAULT.attempts})")
+    p.add_argument("--resend-timeout", type=float, default=_DEFAULT.resend_timeout_s,
+                   metavar="S", help="seconds without an answer before a mission-protocol "
+                                     "message is sent again (default "
+                                     f"{_DEFAULT.resend_timeout_s:g}, the spec's; the items of "
+                                     "a download wait a sixth of it); shorter only for a link "
+                                     "that answers at once, such as a simulator on this host")
     p.add_argument("--signing-passphrase-env", metavar="VAR",
                    help="sign MAVLink 2 with the key derived from the passphrase in this "
                         "environment variable")
@@ -91,10 +102,11 @@ def check_link_options(options: LinkOptions) -> None:
             raise InputError(f"must be 1..255, got {value}", source="argument", field=field)
     if options.attempts < 1:
         raise InputError("must be ≥ 1", source="argument", field="--attempts")
-    if not (math.isfinite(options.heartbeat_timeout_s) and options.heartbeat_timeout_s > 0):
-        raise InputError(f"must be a positive number of seconds, got "
-                         f"{options.heartbeat_timeout_s:g}", source="argument",
-                         field="--heartbeat-timeout")
+    for field, seconds in (("--heartbeat-timeout", options.heartbeat_timeout_s),
+                           ("--resend-timeout", options.resend_timeout_s)):
+        if not (math.isfinite(seconds) and seconds > 0):
+            raise InputError(f"must be a positive number of seconds, got {seconds:g}",
+                             source="argument", field=field)
 
 
 @asynccontextmanager
@@ -104,6 +116,7 @@ async def open_vehicle(options: LinkOptions) -> AsyncIterator[tuple[MavlinkLink,
     async with MavlinkLink(options.url, source_system=options.source_system, key=key,
                            target_system=options.target_system,
                            target_component=options.target_component,
-                           heartbeat_loss_s=options.heartbeat_timeout_s) as link:
+                           heartbeat_loss_s=options.heartbeat_timeout_s,
+                           timeouts=Timeouts().resending_after(options.resend_timeout_s)) as link:
         vehicle = await link.wait_vehicle(options.heartbeat_timeout_s, settle_s=SETTLE_S)
         yield link, vehicle

@@ -30,7 +30,7 @@ vehicle's fault, naming what it sent.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum, auto
 
 from companion.mission.messages import (
@@ -140,6 +140,13 @@ class Timeouts:
     #: its messages each way (a failed exchange costs about one 1 s re-request; half fail)
     per_item_s: float = 2.0
     rtt_items: float = 4.0  #: round trips per item allowed on a link slower than that
+
+    def resending_after(self, default_s: float) -> Timeouts:
+        """These timeouts with ``default_s`` as the time to wait for an answer before sending
+        again, and the item timeout in the same proportion (the spec's 1.5 s and 0.25 s; a
+        shorter clock for a link known to answer at once, e.g. a simulator on 127.0.0.1).
+        Retries, repeats and the deadline are unchanged."""
+        return replace(self, default_s=default_s, item_s=self.item_s * default_s / self.default_s)
 
     def budget(self, items: int, rtt_s: float = 0.0) -> float:
         """The seconds a transfer of ``items`` items may take on a link whose round trip was

@@ -30,6 +30,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "printed in the 'vehicle: serving' line")
     p.add_argument("--speedup", type=float, default=1.0,
                    help="simulated seconds per wall-clock second (default 1)")
+    p.add_argument("--protocol-speedup", type=float, default=1.0, metavar="X",
+                   help="the mission protocol's re-request (1 s) and stall (8 s) timers X times "
+                        "faster than real time (default 1, ArduPilot's, whatever --speedup); "
+                        "for a client on a clock as much faster (companion --resend-timeout)")
     p.add_argument("--scenario", metavar="FILE.yaml", help="faults and traffic to script")
     p.add_argument("--tlog", metavar="FILE.tlog", help="record every message in and out")
     p.add_argument("--rate", type=float, default=10.0, metavar="HZ",
@@ -52,7 +56,8 @@ async def serve(args: argparse.Namespace) -> int:
     try:
         urls = args.connect or ["udpin:127.0.0.1:14550"]
         async with VehicleServer(vehicle, urls, speedup=args.speedup, tlog=args.tlog,
-                                 max_sim_s=args.max_sim_s, key=key) as server:
+                                 max_sim_s=args.max_sim_s, key=key,
+                                 protocol_speedup=args.protocol_speedup) as server:
             served = ", ".join(server.bound_url(i) for i in range(len(urls)))
             print(f"vehicle: serving {served} at speedup {args.speedup:g}", flush=True)
             await server.run(stop)

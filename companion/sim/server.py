@@ -46,13 +46,21 @@ class VehicleServer:
 
     def __init__(self, vehicle: SimVehicle, urls: Sequence[str], *, speedup: float = 1.0,
                  tlog: str | Path | None = None, tick_s: float = 0.005,
-                 max_sim_s: float | None = None, key: bytes | None = None):
+                 max_sim_s: float | None = None, key: bytes | None = None,
+                 protocol_speedup: float = 1.0):
+        """``protocol_speedup``: the vehicle's mission-protocol timers (re-request after 1 s,
+        give up an upload after 8 s without an item) run that many times faster than the
+        ground station's wall clock. Default 1: ArduPilot's real intervals at any
+        ``speedup``; more only for a client whose own timers are as much shorter
+        (``companion --resend-timeout``), e.g. a test over a lossy simulated link."""
         if not urls:
             raise InputError("give at least one connection", field="--connect")
         if not (math.isfinite(speedup) and speedup > 0.0):
             raise InputError("must be a positive number", field="--speedup")
+        if not (math.isfinite(protocol_speedup) and protocol_speedup > 0.0):
+            raise InputError("must be a positive number", field="--protocol-speedup")
         self.vehicle = vehicle
-        vehicle.mission.link_time_scale = speedup
+        vehicle.mission.link_time_scale = speedup / protocol_speedup
         self.urls = list(urls)
         self.speedup = speedup
         self.tlog_path = tlog
