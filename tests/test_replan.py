@@ -8,7 +8,14 @@ import pytest
 
 from companion.planning.combined import plan
 from companion.planning.conflicts import PAD_SIGMAS, ProtectedVolume
-from companion.planning.replan import Fallback, Replanner, Resolution, resolve
+from companion.planning.replan import (
+    CornerChange,
+    Fallback,
+    LegOffset,
+    Replanner,
+    Resolution,
+    resolve,
+)
 from companion.planning.traffic import Track
 from companion.planning.vehicle import Vehicle
 
@@ -46,7 +53,7 @@ def _sees_every_waypoint(pl, slack_m=0.5):
     return all(min(math.dist(w, p) for p in pts) <= SENSOR_M + slack_m for w in WAYPOINTS[1:-1])
 
 
-def test_a_crossing_intruder_is_resolved_at_a_corner_ahead_and_every_waypoint_stays_seen():
+def test_a_crossing_intruder_is_resolved_ahead_and_every_waypoint_stays_seen():
     s0 = 300.0
     trk = _crossing(BASE, s0, 40.0)
     assert _oracle_min_separation(BASE, s0, trk, 60.0) < 1.0  # the baseline conflicts
@@ -58,8 +65,11 @@ def test_a_crossing_intruder_is_resolved_at_a_corner_ahead_and_every_waypoint_st
     start = r.plan.path.piece_start_s(r.plan.first_pieces[k])
     assert start > s0
     assert r.plan.transitions[:k] == BASE.transitions[:k]
-    assert r.change.new.kind is not r.change.old.kind or (
-        r.change.new.d_gamma_m != r.change.old.d_gamma_m)
+    if isinstance(r.change, CornerChange):
+        assert r.change.new.kind is not r.change.old.kind or (
+            r.change.new.d_gamma_m != r.change.old.d_gamma_m)
+    else:  # a leg offset past the corner, where the intruder crosses: cheaper here
+        assert isinstance(r.change, LegOffset) and not r.change.unseen
     assert _sees_every_waypoint(r.plan)
     assert r.added_time_s == pytest.approx((r.plan.path.length - BASE.path.length) / V)
 

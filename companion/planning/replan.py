@@ -59,6 +59,9 @@ DEFAULT_SURE_WITHIN_S = 25.0
 #: a conflict predicted this far inside the volume (normalised separation below it) is sure
 #: enough to act on early (:attr:`Replanner.sure_within_s`)
 SURE_BELOW = 0.95
+#: a conflict with the protected volume widened by this fraction, due within
+#: :attr:`Replanner.act_within_s`, is acted on (a graze the prediction leaves just outside)
+GRAZE_MARGIN = 0.05
 #: a resolution keeps at least this much more than the protected volume (normalised
 #: separation ≥ 1 + margin), so that the next, noisier reports do not put it back in conflict
 RESOLUTION_MARGIN = 0.15
@@ -208,73 +211,105 @@ LATERAL_SCALES = (1.4, 2.2, 3.2)
 VERTICAL_SCALES = (1.6, 2.4)
 
 
+def _straights(base: Plan, s0_m: float, speed_mps: float,
+               conflicts: Sequence[Prediction]) -> list[tuple[int, float]]:
+    """(line piece, where an offset may leave it) for the straights a leg offset is tried on:
+    the first own ship reaches :data:`OFFSET_LEAD_M` ahead (after the turn it may be in), and
+    the one it is on at the earliest predicted closest approach (past a corner ahead)."""
+    out: list[tuple[int, float]] = []
+    pieces = base.path.pieces
+    lead_m = s0_m + OFFSET_LEAD_M
+    t_min = min(p.time_of_min_s for p in conflicts)
+    for s_m in (lead_m, s0_m + speed_mps * t_min):
+        j, _ = base.path.locate(min(max(s_m, lead_m), base.path.length))
+        while j < len(pieces) and not isinstance(pieces[j], Line):
+            j += 1
+        if j == len(pieces) or any(k == j for k, _ in out):
+            continue
+        start_m = base.path.piece_start_s(j)
+        # on it already: from the lead on; else room for the turn into the offset after the
+        # turn before it
+        out.append((j, lead_m if start_m <= lead_m else start_m + OFFSET_ROOM_M))
+    return out
+
+
+def _offset_sizes(volume: ProtectedVolume, diagonal: bool) -> list[tuple[float, float]]:
+    """The (sideways, vertical) sizes a leg offset tries, multiples of the protected volume's
+    radius and half-height: sidesteps, climbs and descents; with ``diagonal`` both at once
+    (tried when none of those resolves: several intruders)."""
+    if diagonal:
+        return [(volume.horizontal_m * a, volume.vertical_m * b)
+                for a in LATERAL_SCALES for b in VERTICAL_SCALES]
+    return [(volume.horizontal_m * k, 0.0) for k in LATERAL_SCALES] + [
+        (0.0, volume.vertical_m * k) for k in VERTICAL_SCALES]
+
+
 def _leg_offsets(base: Plan, s0_m: float, speed_mps: float,
                  conflicts: Sequence[Prediction], volume: ProtectedVolume,
-                 env: Environment | None):
-    """(change, start arc length, plan) for sidesteps and for climbs and descents on the
-    straight stretch own ship is on: from ``OFFSET_LEAD_M`` ahead, out at
-    :data:`MAX_LATERAL_SLOPE` or :data:`MAX_GRADIENT` to the offset, held until
-    :data:`OFFSET_HOLD_S` past the earliest predicted closest approach, then back to the
-    leg's waypoint (three points inserted ahead of it; where the way back is too short, the
-    waypoint is passed at the offset and the next leg flies back)."""
-    s_p = s0_m + OFFSET_LEAD_M
-    j, _ = base.path.locate(s_p)
-    while not isinstance(base.path.pieces[j], Line):  # mid-turn: from the next straight on
-        j += 1
-        if j == len(base.path.pieces):
-            return
-        # room for the turn into the offset after the turn own ship is in
-        s_p = max(s_p, base.path.piece_start_s(j) + OFFSET_ROOM_M)
-    piece = base.path.pieces[j]
-    end_of_line = base.path.piece_start_s(j) + piece.length
+                 env: Environment | None, diagonal: bool = False):
+    """(change, start arc length, plan) for sidesteps and for climbs and descents (or, with
+    ``diagonal``, both at once) on the straights of :func:`_straights`: from where the
+    offset may leave the straight, out at :data:`MAX_LATERAL_SLOPE` or :data:`MAX_GRADIENT`
+    to the offset, held until :data:`OFFSET_HOLD_S` past the earliest predicted closest
+    approach (and at least that long once reached), then back to the leg's waypoint (three
+    points inserted ahead of it; where the way back is too short, the waypoint is passed at
+    the offset and the next leg flies back)."""
     t_min = min(p.time_of_min_s for p in conflicts)
-    s_q = min(s0_m + speed_mps * (t_min + OFFSET_HOLD_S), end_of_line - MIN_LEAD_M)
-    later = [k for k, f in enumerate(base.first_pieces) if f > j]
-    m = later[0] + 1 if later else len(base.waypoints) - 1  # the waypoint this leg flies to
-    p, q, w = base.path.point_at(s_p), base.path.point_at(s_q), base.waypoints[m]
-    run_out = math.hypot(w[0] - q[0], w[1] - q[1])
-    after = base.waypoints[m + 1] if m + 1 < len(base.waypoints) else None
-    tx, ty, _ = piece.direction
-    norm = math.hypot(tx, ty)
-    if norm < 1e-9:
-        return
-    left = (-ty / norm, tx / norm, 0.0)
-    offsets = [(volume.horizontal_m * k, 0.0) for k in LATERAL_SCALES] + [
-        (0.0, volume.vertical_m * k) for k in VERTICAL_SCALES]
-    for size_lat, size_z in offsets:
-        slope = MAX_LATERAL_SLOPE if size_lat else MAX_GRADIENT
-        size = size_lat + size_z
-        s_r = s_p + size / slope
-        if s_r >= s_q:
+    for j, s_p in _straights(base, s0_m, speed_mps, conflicts):
+        piece = base.path.pieces[j]
+        end_of_line = base.path.piece_start_s(j) + piece.length
+        hold_m = s0_m + speed_mps * (t_min + OFFSET_HOLD_S)
+        later = [k for k, f in enumerate(base.first_pieces) if f > j]
+        m = later[0] + 1 if later else len(base.waypoints) - 1  # the waypoint it flies to
+        p, w = base.path.point_at(s_p), base.waypoints[m]
+        after = base.waypoints[m + 1] if m + 1 < len(base.waypoints) else None
+        tx, ty, _ = piece.direction
+        norm = math.hypot(tx, ty)
+        if norm < 1e-9:
             continue
-        r = base.path.point_at(s_r)
-        for sign in (1.0, -1.0):
-            off = (left[0] * size_lat * sign, left[1] * size_lat * sign, size_z * sign)
-            r_off, q_off, w_off = (tuple(a + b for a, b in zip(pt, off)) for pt in (r, q, w))
-            if size / max(run_out, 1e-9) <= slope:
-                # back on the leg at the waypoint: it is still seen
-                inserted, kept, unseen = [p, r_off, q_off], [w], ()
-            elif after is not None and size / max(math.hypot(after[0] - w[0],
-                                                             after[1] - w[1]), 1e-9) <= slope:
-                # no room before the waypoint: pass it at the offset, back on the next leg
-                inserted, kept, unseen = [p, r_off, w_off], [], (m,)
-            else:
+        left = (-ty / norm, tx / norm, 0.0)
+        for size_lat, size_z in _offset_sizes(volume, diagonal):
+            # the run the offset needs: the longer of the sidestep's and the climb's
+            run = max(size_lat / MAX_LATERAL_SLOPE, size_z / MAX_GRADIENT)
+            s_r = s_p + run
+            # held to OFFSET_HOLD_S past the closest approach, and at least as long once
+            # reached (an offset reached late may still clear), before the leg's end
+            s_q = min(max(hold_m, s_r + speed_mps * OFFSET_HOLD_S), end_of_line - MIN_LEAD_M)
+            if s_r >= s_q:
                 continue
-            legs = [Line(a, b) for a, b in zip(inserted, [*inserted[1:], *kept[:1]])]
-            if env and env.first_conflict(legs) is not None:
-                continue
-            waypoints = [*base.waypoints[:m], *inserted, *kept, *base.waypoints[m + 1:]]
-            vehicles = list(base.vehicles)
-            extra = len(waypoints) - len(base.waypoints)
-            vehicles[m - 1:m - 1] = [base.vehicles[min(m - 1, len(base.vehicles) - 1)]] * extra
-            candidate = _replanned(base, waypoints, vehicles, m - 1, None, env)
-            if candidate is None:
-                continue
-            # where the new path leaves the old: the turn into the offset begins before p
-            start_m = candidate.path.piece_start_s(candidate.first_pieces[m - 1])
-            if start_m >= s0_m + MIN_LEAD_M:
-                yield (LegOffset(m, p, inserted[-1], sign * size_lat, sign * size_z, unseen),
-                       start_m, candidate)
+            r, q = base.path.point_at(s_r), base.path.point_at(s_q)
+            run_out = math.hypot(w[0] - q[0], w[1] - q[1])
+            signs = [(a, b) for a in (1.0, -1.0) for b in (1.0, -1.0)] if diagonal else \
+                [(1.0, 1.0), (-1.0, -1.0)]
+            for sign_lat, sign_z in signs:
+                off = (left[0] * size_lat * sign_lat, left[1] * size_lat * sign_lat,
+                       size_z * sign_z)
+                r_off, q_off, w_off = (tuple(a + b for a, b in zip(pt, off))
+                                       for pt in (r, q, w))
+                if run <= max(run_out, 1e-9):
+                    # back on the leg at the waypoint: it is still seen
+                    inserted, kept, unseen = [p, r_off, q_off], [w], ()
+                elif after is not None and run <= math.hypot(after[0] - w[0],
+                                                             after[1] - w[1]):
+                    # no room before the waypoint: pass it at the offset, back on the next leg
+                    inserted, kept, unseen = [p, r_off, w_off], [], (m,)
+                else:
+                    continue
+                legs = [Line(a, b) for a, b in zip(inserted, [*inserted[1:], *kept[:1]])]
+                if env and env.first_conflict(legs) is not None:
+                    continue
+                waypoints = [*base.waypoints[:m], *inserted, *kept, *base.waypoints[m + 1:]]
+                vehicles = list(base.vehicles)
+                extra = len(waypoints) - len(base.waypoints)
+                vehicles[m - 1:m - 1] = [base.vehicles[min(m - 1, len(base.vehicles) - 1)]] * extra
+                candidate = _replanned(base, waypoints, vehicles, m - 1, None, env)
+                if candidate is None:
+                    continue
+                # where the new path leaves the old: the turn into the offset begins before p
+                start_m = candidate.path.piece_start_s(candidate.first_pieces[m - 1])
+                if start_m >= s0_m + MIN_LEAD_M:
+                    yield (LegOffset(m, p, inserted[-1], sign_lat * size_lat,
+                                     sign_z * size_z, unseen), start_m, candidate)
 
 
 def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
@@ -302,7 +337,10 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
     tried = 0
     candidates = itertools.chain(
         _corner_changes(base, s0_m, reach_m, nu, env),
-        _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env))
+        _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env),
+        # a sidestep and a climb at once only when nothing simpler resolves
+        (c for c in _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env, diagonal=True)
+         if best is None))
     best_key = (math.inf, math.inf)
     for change, start_m, candidate in candidates:
         tried += 1
@@ -377,6 +415,12 @@ class Replanner:
     def __post_init__(self) -> None:
         self.flying = self.original
 
+    @property
+    def graze_volume(self) -> ProtectedVolume:
+        """The protected volume widened by :data:`GRAZE_MARGIN`."""
+        return ProtectedVolume(self.volume.horizontal_m * (1.0 + GRAZE_MARGIN),
+                               self.volume.vertical_m * (1.0 + GRAZE_MARGIN))
+
     def step(self, now_s: float, s_m: float, speed_mps: float,
              tracks: Sequence[Track]) -> Decision | None:
         live = {t.ident for t in tracks}
@@ -400,10 +444,22 @@ class Replanner:
             # fallback already commanded is not repeated
             if self.fell_back:
                 return None
+        # the widest volume first: nothing in conflict there, nothing anywhere (the common case)
+        # the volume widened by the graze margin first: nothing in conflict there, nothing
+        # anywhere (the common case)
+        wide = [p for p in predict(self.flying.path, s_m, speed_mps, tracks, now_s,
+                                   self.graze_volume, self.horizon_s) if p.conflict]
+        if not wide:
+            return None
+        # a graze due in the last decision window: a conflict although the prediction leaves
+        # it just outside (a few metres of track error decide a graze)
+        grazes = [p for p in wide if p.time_to_conflict_s <= self.act_within_s]
         conflicts = _conflicts(self.flying, s_m, speed_mps, tracks, now_s, self.volume,
                                self.horizon_s)
-        if not self.due(conflicts):
+        if not self.due(conflicts) and not grazes:
             return None
+        seen = {p.ident for p in conflicts}
+        conflicts = (*conflicts, *(p for p in grazes if p.ident not in seen))
         out = resolve(self.flying, s_m, speed_mps, tracks, now_s, volume=self.volume,
                       horizon_s=self.horizon_s, env=self.env, fallback=self.fallback,
                       conflicts=conflicts)
