@@ -74,8 +74,8 @@ class Outcome:
 
 
 def _intruder(rng: random.Random, kind: str, base: Plan, enc_s0: float, speed: float,
-              ident: str) -> Intruder:
-    t_meet = rng.uniform(40.0, 55.0)
+              ident: str, later_s: float = 0.0) -> Intruder:
+    t_meet = rng.uniform(40.0, 55.0) + later_s
     s_meet = enc_s0 + speed * t_meet
     p = np.asarray(base.path.point_at(s_meet))
     tx, ty, _ = base.path.tangent_at(s_meet)
@@ -120,22 +120,39 @@ def random_encounter(base: Plan, seed: int, speed_mps: float,
     """The encounter of ``seed`` (its kind cycles through :data:`KINDS`): intruders that pass
     own ship's planned position 40–55 s after the start with a horizontal miss distance of
     0–450 m and a height difference of ±90 m, started earlier where needed so that none can
-    enter the protected volume in the first :data:`MIN_WARNING_S` seconds."""
+    enter the protected volume in the first :data:`MIN_WARNING_S` seconds (where starting
+    earlier is not enough — near the path's beginning, or own ship's earlier path crossing an
+    intruder's earlier line — the meeting is timed later instead)."""
     rng = random.Random(seed)
     kind = KINDS[seed % len(KINDS)]
     s0 = rng.uniform(0.0, max(1.0, base.path.length - 2200.0))
     n = rng.randint(2, 3) if kind == "several" else 1
     kinds = [rng.choice(KINDS[:-1]) for _ in range(n)] if kind == "several" else [kind]
-    intruders = tuple(_intruder(rng, k, base, s0, speed_mps, f"{seed:04X}{i:02X}")
-                      for i, k in enumerate(kinds))
-    entry = min(_first_entry_s(base, s0, speed_mps, i, volume, 60.0) for i in intruders)
-    lead = max(0.0, MIN_WARNING_S - entry)
-    lead = min(lead, s0 / speed_mps)  # own ship cannot start before the path does
-    if lead > 0.0:
-        s0 -= lead * speed_mps
-        intruders = tuple(Intruder(i.ident, tuple(float(c) for c in i.at(np.array([-lead]))[0]),
-                                   i.velocity_mps) for i in intruders)
-    return Encounter(kind, s0, speed_mps, intruders, 90.0 + lead, seed)
+    drawn = rng.getstate()
+    later = 0.0
+    for _ in range(8):
+        rng.setstate(drawn)  # the same draws each time, only timed later
+        intruders = tuple(_intruder(rng, k, base, s0, speed_mps, f"{seed:04X}{i:02X}", later)
+                          for i, k in enumerate(kinds))
+        entry = min(_first_entry_s(base, s0, speed_mps, i, volume, 60.0 + later)
+                    for i in intruders)
+        # own ship starts earlier on its path, the intruders earlier on their lines; not
+        # before the path's beginning
+        lead = min(max(0.0, MIN_WARNING_S - entry), s0 / speed_mps)
+        start_m = s0 - lead * speed_mps
+        if lead > 0.0:
+            intruders = tuple(Intruder(i.ident,
+                                       tuple(float(c) for c in i.at(np.array([-lead]))[0]),
+                                       i.velocity_mps) for i in intruders)
+        duration = 90.0 + lead + later
+        # where that is not enough (near the beginning, or own ship's earlier path crosses an
+        # intruder's earlier line), the meeting is timed later
+        entry = min(_first_entry_s(base, start_m, speed_mps, i, volume, duration)
+                    for i in intruders)
+        if entry >= MIN_WARNING_S - 0.05:
+            break
+        later += MIN_WARNING_S - entry
+    return Encounter(kind, start_m, speed_mps, intruders, duration, seed)
 
 
 def _report(rng: random.Random, intr: Intruder, t: float) -> Track:
