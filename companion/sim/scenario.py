@@ -1,7 +1,8 @@
 """Scenario files for the simulated vehicle: scripted link faults, reboots and ADS-B traffic.
 
 A scenario is a YAML mapping; every key is optional and unknown keys are errors naming the file
-and the key. Times are seconds of *simulated* time since the vehicle process started.
+and the key. Times are seconds of *simulated* time since the vehicle process started (an
+intruder's with ``clock: armed``: since the vehicle was first armed).
 
 ```yaml
 seed: 7                       # the link's random faults are reproducible for a given seed
@@ -20,6 +21,11 @@ reboots:                      # the vehicle power-cycles: silent for down_s, the
 traffic:                      # ADSB_VEHICLE intruders on constant-velocity tracks (ENU m, m/s)
   - {icao: 0xC0FFEE, callsign: INTR1, start: [800, -300, 120], velocity: [-15, 10, 0],
      from_s: 0, to_s: 600}
+  - {icao: 0xBEEF01, start: [0, 0, 150], velocity: [20, 0, 0], clock: armed, from_s: 60}
+                              # clock: armed — from_s, to_s and the track count from the
+                              # vehicle's first arming (silent before it)
+  - {icao: 0xABCDEF, echo: true, clock: armed}   # own ship's ADS-B out heard back: own
+                              # position and velocity (no start or velocity)
 ```
 """
 
@@ -75,9 +81,15 @@ class Reboot:
     upload: int = 1
 
 
+#: the clocks an intruder's times count on: the vehicle process's, or from its first arming
+CLOCKS = ("boot", "armed")
+
+
 @dataclass(frozen=True, slots=True)
 class Intruder:
-    """An ADS-B target flying ``start + velocity·(t − from_s)`` (ENU metres about home)."""
+    """An ADS-B target flying ``start + velocity·(t − from_s)`` (ENU metres about home), ``t``
+    on its ``clock`` (:data:`CLOCKS`); an ``echo`` reports own ship's position and velocity
+    instead (its transponder heard back)."""
 
     icao: int
     callsign: str
@@ -85,6 +97,8 @@ class Intruder:
     velocity: Vec3
     from_s: float = 0.0
     to_s: float = math.inf
+    clock: str = "boot"
+    echo: bool = False
 
     def position(self, t_s: float) -> Vec3:
         dt = t_s - self.from_s
@@ -207,8 +221,15 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
     traffic = []
     for i, t in enumerate(r.items(d.get("traffic", []), "traffic")):
         w = f"traffic[{i}]"
-        t = r.mapping(t, w, {"icao", "callsign", "start", "velocity", "from_s", "to_s"},
-                      {"icao", "start", "velocity"})
+        echo = t.get("echo", False) if isinstance(t, dict) else False
+        t = r.mapping(t, w, {"icao", "callsign", "start", "velocity", "from_s", "to_s",
+                             "clock", "echo"},
+                      {"icao"} if echo is True else {"icao", "start", "velocity"})
+        if not isinstance(echo, bool):
+            raise r.fail(f"{w}.echo", "must be true or false")
+        clock = t.get("clock", "boot")
+        if clock not in CLOCKS:
+            raise r.fail(f"{w}.clock", f"must be one of {', '.join(CLOCKS)}")
         icao = t["icao"]
         if isinstance(icao, bool) or not isinstance(icao, int) or not 0 < icao < 2**24:
             raise r.fail(f"{w}.icao", "must be a 24-bit ICAO address")
@@ -217,8 +238,11 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
             raise r.fail(f"{w}.callsign", "at most 8 characters")
         from_s = r.number(t.get("from_s", 0.0), f"{w}.from_s", 0.0)
         to_s = math.inf if t.get("to_s") is None else r.number(t["to_s"], f"{w}.to_s")
-        traffic.append(Intruder(icao, callsign, r.vec3(t["start"], f"{w}.start"),
-                                r.vec3(t["velocity"], f"{w}.velocity"), from_s, to_s))
+        zero = (0.0, 0.0, 0.0)
+        traffic.append(Intruder(
+            icao, callsign, r.vec3(t["start"], f"{w}.start") if "start" in t else zero,
+            r.vec3(t["velocity"], f"{w}.velocity") if "velocity" in t else zero, from_s, to_s,
+            clock, echo))
     kw["traffic"] = tuple(traffic)
     if "mission" in d:
         if not isinstance(d["mission"], str):

@@ -154,6 +154,7 @@ class SimVehicle:
         self.rng = random.Random(scenario.seed)
         self.outbox: list[tuple[float, Address | None, Any]] = []  #: (sent at, to, message)
         self.armed = False
+        self.armed_at_s: float | None = None  #: simulated time of the first arming
         self.mode = Mode.MANUAL
         self.mode_since_s = 0.0  #: simulated time of the last mode change
         self.flight: AutoFlight | None = None
@@ -323,6 +324,8 @@ class SimVehicle:
                 return MAV_RESULT_TEMPORARILY_REJECTED
             if not self.armed:
                 self.armed = True
+                if self.armed_at_s is None:
+                    self.armed_at_s = self.now_s
                 self._status("Arming motors")
                 self._maybe_launch()
             return MAV_RESULT_ACCEPTED
@@ -571,7 +574,8 @@ class SimVehicle:
         if name == "HOME_POSITION":
             return [self._home_position()] if self.home_set() else []
         if name == "ADSB_VEHICLE":
-            return [self._adsb(i) for i in self.scenario.traffic if i.active(self.now_s)]
+            return [self._adsb(i, t) for i in self.scenario.traffic
+                    if (t := self.traffic_time(i)) is not None and i.active(t)]
         state, (e, n, u) = self.position()
         lat, lon, alt_amsl_m = self.home.frame.to_geodetic((e, n, u))
         ms = self.time_boot_ms()
@@ -600,9 +604,21 @@ class SimVehicle:
                                          50 if state is not None else 0,
                                          alt_amsl_m, vu)]
 
-    def _adsb(self, intruder: Any) -> Any:
-        lat, lon, alt_amsl_m = self.home.frame.to_geodetic(intruder.position(self.now_s))
-        ve, vn, vu = intruder.velocity
+    def traffic_time(self, intruder: Any) -> float | None:
+        """Now on ``intruder``'s clock (None: not started, an ``armed`` clock before arming)."""
+        if intruder.clock == "boot":
+            return self.now_s
+        return None if self.armed_at_s is None else self.now_s - self.armed_at_s
+
+    def _adsb(self, intruder: Any, t_s: float) -> Any:
+        if intruder.echo:  # own ship's transponder heard back
+            state, position = self.position()
+            velocity = (0.0, 0.0, 0.0) if state is None else state.ground_velocity(
+                self.flight_params().home_amsl_m, self.flight.airframe)
+        else:
+            position, velocity = intruder.position(t_s), intruder.velocity
+        lat, lon, alt_amsl_m = self.home.frame.to_geodetic(position)
+        ve, vn, vu = velocity
         flags = (mavlink.ADSB_FLAGS_VALID_COORDS | mavlink.ADSB_FLAGS_VALID_ALTITUDE
                  | mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
                  | mavlink.ADSB_FLAGS_VALID_CALLSIGN)
