@@ -32,6 +32,11 @@ policy: on-upload
 # enter the protected volume rewrites the mission ahead of the current item (verified), and
 # the original comes back once the traffic is clear. off until proven in flight.
 replanner: off
+# Own ship's ICAO address (ADSB_ICAO_ID), e.g. 0xABCDEF: its own ADS-B out heard back is not
+# traffic (null: none known). When nothing ahead resolves a conflict the replanner commands
+# LOITER where own ship is (AUTO again once the traffic is past) or RTL.
+own_icao: null
+replanner_fallback: loiter
 
 # Obstacle-field files (buildings and fences, as `companion plan --obstacles` reads) the
 # transitions avoid; paths relative to this file.

@@ -27,6 +27,8 @@ class Policy(str, Enum):
 
 
 LOG_LEVELS = ("debug", "info", "warning", "error")
+#: the replanner's fallbacks (``replanner_fallback``)
+FALLBACKS = ("loiter", "rtl")
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,6 +52,11 @@ class ServeConfig:
     check_timeout_s: float = 600.0
     #: the traffic replanner (docs/replanner.md) while armed in AUTO
     replanner: bool = False
+    #: own ship's 24-bit ICAO address: its ADS-B out heard back is not traffic
+    own_icao: int | None = None
+    #: when no change ahead resolves a conflict: "loiter" (LOITER where it is, then AUTO
+    #: again once the traffic is past) or "rtl"
+    replanner_fallback: str = "loiter"
 
     def signing_key(self) -> bytes | None:
         """The MAVLink 2 signing key: SHA-256 of the passphrase in ``signing_key_file``."""
@@ -139,6 +146,15 @@ def validate(doc: Mapping[str, Any], src: str, base_dir: Path) -> ServeConfig:
                 v = v == "on"
             if not isinstance(v, bool):
                 raise InputError(f"must be on or off, got {v!r}", source=src, field=key)
+            kw[key] = v
+        elif key == "own_icao":
+            if v is None:
+                continue
+            kw[key] = _check_number(src, key, v, integer=True, lo=1, hi=2**24 - 1)
+        elif key == "replanner_fallback":
+            if v not in FALLBACKS:
+                raise InputError(f"must be one of {', '.join(FALLBACKS)}, got {v!r}",
+                                 source=src, field=key)
             kw[key] = v
         elif key == "log_level":
             if not isinstance(v, str) or v.lower() not in LOG_LEVELS:

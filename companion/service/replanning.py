@@ -13,9 +13,14 @@ closest point to the last kept item, densified into ``NAV_WAYPOINT`` items, then
 items from the run's end on. A revert (the traffic is clear) writes the original plan back the
 same way. The rewrite is recorded as the daemon's own upload (it is never processed again).
 
+A fallback (nothing ahead resolves the conflict) is commanded: LOITER where own ship is
+(``replanner_fallback: loiter``, the default) and AUTO again once the traffic is past (the
+mission resumes at its current item), or RTL; each with its STATUSTEXT saying whether the
+vehicle took the mode. While in its own fallback LOITER the replanner keeps watching; a mode
+a pilot chose ends it for that flight.
+
 Not handled (the replanner stays off, and says so once): a run with DO items between its
 waypoints or a mission with DO_JUMP (their items would move), and a current item off the run.
-A fallback is reported, not commanded.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from types import MappingProxyType
 from typing import NamedTuple
 
 from companion.errors import CompanionError, LinkError
@@ -36,12 +42,12 @@ from companion.mission.model import Cmd, Mission, MissionItem
 from companion.mission.protocol import SetCurrentItem
 from companion.planning.combined import Plan, plan
 from companion.planning.densify import densify
-from companion.planning.replan import Decision, Fallback, LegOffset, Resolution
+from companion.planning.replan import Decision, Fallback, FallbackAction, LegOffset, Resolution
 from companion.planning.vehicle import Vehicle
 from companion.service.daemon import SEVERITY_INFO, SEVERITY_WARNING, Service
 from companion.service.mission_sync import Records
-from companion.service.replanner import OnboardReplanner, arc_length_near
-from companion.service.state import StateFeed, VehicleState
+from companion.service.replanner import OnboardReplanner, ReplannerConfig, arc_length_near
+from companion.service.state import StateFeed, Traffic, VehicleState
 
 log = logging.getLogger("companion.serve")
 
@@ -63,6 +69,9 @@ WRITE_LEAD_S = 3.0
 TRIES_PER_DECISION = 2
 #: items passed meanwhile: a write that came too late is tried again this many items further
 RETRIES = 3
+#: ArduPlane's custom modes the replanner commands (MAV_CMD_DO_SET_MODE)
+AUTO_MODE, RTL_MODE, LOITER_MODE = 10, 11, 12
+MAV_CMD_DO_SET_MODE = 176
 
 
 @dataclass(frozen=True, slots=True)
@@ -187,6 +196,12 @@ class TrafficReplanning:
         self.rewrites: list[Rewrite] = []
         self.held: Plan | None = None  #: the plan the vehicle holds (None: the original's)
         self.failed = 0                #: rewrites failed since the last one verified
+        #: the fallback mode the replanner commanded and the vehicle is in (None: none)
+        self.fallback_mode: int | None = None
+        #: AUTO commanded after the fallback, not yet heard from the vehicle
+        self.resuming = False
+        self._dated: dict[int, tuple[Traffic, Traffic]] = {}  #: targets on the vehicle clock
+        self._before: VehicleState | None = None
         self.__name__ = "replanner"
 
     def _start(self, s: VehicleState) -> None:
@@ -204,38 +219,77 @@ class TrafficReplanning:
                 log.warning("replanner: %s", flown)
             return
         self.flown = flown
-        self.onboard = OnboardReplanner(flown.plan, flown.home.frame, CRUISE_MPS,
+        config = ReplannerConfig(own_icao=svc.config.own_icao,
+                                 fallback=FallbackAction(svc.config.replanner_fallback))
+        self.onboard = OnboardReplanner(flown.plan, flown.home.frame, CRUISE_MPS, config,
                                         env=svc.environment)
         log.info("replanner: watching traffic on items %d–%d", flown.run.nav[0],
                  flown.run.nav[-1])
 
+    def _on_vehicle_clock(self, s: VehicleState, wall_s: float) -> VehicleState:
+        """``s`` with its traffic dated on the vehicle's clock (``time_boot_ms`` of its latest
+        position, the clock own ship's positions move on; a simulated vehicle's runs faster
+        than the wall), each target replaced once per report (identity marks a new one)."""
+        assert s.time_boot_ms is not None
+        now_s = s.time_boot_ms / 1000.0
+        traffic = {}
+        for icao, t in s.traffic.items():
+            seen = self._dated.get(icao)
+            if seen is None or seen[0] is not t:
+                seen = (t, replace(t, heard_s=now_s - max(0.0, wall_s - t.heard_s)))
+                self._dated[icao] = seen
+            traffic[icao] = seen[1]
+        return replace(s, traffic=MappingProxyType(traffic))
+
     async def __call__(self, feed: StateFeed) -> None:
         loop = asyncio.get_running_loop()
-        version, state = feed.version, feed.state
+        version = feed.version
         while True:
             version, new = await feed.next(version)
-            before, state = state, new
-            if not (new.armed and new.in_auto and new.mission is not None
+            if new.time_boot_ms is None:
+                continue
+            new = self._on_vehicle_clock(new, loop.time())
+            before = self._before or replace(new, lat_deg=None, traffic=MappingProxyType({}))
+            self._before = new
+            if new.in_auto:
+                self.resuming = False
+            ours = (self.fallback_mode is not None and new.custom_mode == self.fallback_mode
+                    or self.resuming and new.custom_mode == LOITER_MODE)
+            if not (new.armed and (new.in_auto or ours) and new.mission is not None
                     and new.current_seq is not None):
                 self.onboard = self.flown = self.held = None
+                self.fallback_mode, self.resuming = None, False
                 continue
             if self.onboard is None:
                 self._start(new)
                 if self.onboard is None:
                     continue
-            for d in self.onboard.observe(before, new, loop.time()):
+            for d in self.onboard.observe(before, new, new.time_boot_ms / 1000.0):
                 await self._act(d, feed)
 
     async def _act(self, d: Decision, feed: StateFeed) -> None:
         """Write ``d``'s plan ahead of the current item, verified; say what the vehicle has."""
         svc = self.service
         log.info("replanner: %s (%s)", d.describe(), d.kind)
-        if d.plan is None:  # a fallback: reported, not commanded
-            self.rewrites.append(Rewrite(d.kind, "not commanded", 0.0))
-            svc.say(statustext_of(d, "not commanded"), SEVERITY_WARNING, force=True)
+        if d.plan is None:  # a fallback: LOITER (or RTL), commanded
+            await self._fallback(d)
             return
         t0 = asyncio.get_running_loop().time()
-        outcome = await self._write(d.plan, feed)
+        resumed = self.fallback_mode is not None
+        if resumed and d.kind == "resume":  # the plan is the one the vehicle holds
+            outcome = NEW if self.fallback_mode == LOITER_MODE else KEPT
+        else:
+            outcome = await self._write(d.plan, feed)
+        if resumed:  # the traffic is past: back to the mission after our LOITER
+            if self.fallback_mode == LOITER_MODE:
+                self.fallback_mode = None
+                took = await self._mode(AUTO_MODE)
+                self.resuming = took == "taken"
+                svc.say(f"companion: traffic clear; AUTO {took}", SEVERITY_INFO, force=True)
+            if d.kind == "resume":
+                self.rewrites.append(Rewrite(d.kind, outcome, 0.0))
+                svc.decide("traffic-resume", "traffic", 0, "", d.describe())
+                return
         took_s = asyncio.get_running_loop().time() - t0
         self.rewrites.append(Rewrite(d.kind, outcome, took_s))
         assert self.onboard is not None and self.flown is not None
@@ -248,6 +302,33 @@ class TrafficReplanning:
                 SEVERITY_INFO if outcome == NEW else SEVERITY_WARNING, force=True)
         svc.decide(f"traffic-{d.kind}", "traffic", 0, "",
                    f"{d.describe()}; {outcome} in {took_s:.2f} s")
+
+    async def _mode(self, mode: int) -> str:
+        """Command ArduPlane custom ``mode``: "taken" or why not."""
+        link = self.service.link
+        if link is None:
+            return "not sent (no link)"
+        try:
+            result = await link.command(MAV_CMD_DO_SET_MODE, 1, mode)
+        except LinkError as e:
+            return f"not acknowledged ({e})"
+        return "taken" if result == 0 else f"refused (MAV_RESULT {result})"
+
+    async def _fallback(self, d: Decision) -> None:
+        """LOITER where own ship is (or RTL), with its STATUSTEXT."""
+        svc = self.service
+        assert isinstance(d.detail, Fallback)
+        mode = RTL_MODE if d.detail.action is FallbackAction.RTL else LOITER_MODE
+        took = await self._mode(mode)
+        if took == "taken":
+            self.fallback_mode = mode
+            outcome = "commanded"
+        else:
+            outcome = f"NOT commanded: {took}"
+        self.rewrites.append(Rewrite(d.kind, outcome, 0.0))
+        svc.say(statustext_of(d, outcome if took == "taken" else "NOT commanded"),
+                SEVERITY_WARNING, force=True)
+        svc.decide("traffic-fallback", "traffic", 0, "", f"{d.describe()}; {outcome}")
 
     async def _write(self, pl: Plan, feed: StateFeed) -> str:
         svc, flown, onboard = self.service, self.flown, self.onboard
