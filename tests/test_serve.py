@@ -874,6 +874,46 @@ def test_the_rewrite_keeps_the_items_up_to_the_kept_one_follows_the_new_path_and
         assert first_s < (own_s_m + 66.0 if jump else 3700.0) + 100.0
 
 
+def test_a_decisions_rewrite_is_its_stretch_only_then_the_vehicles_own_items() -> None:
+    """With the decision's change, ``replanned_ahead`` writes only the change's stretch of the
+    new path, then the vehicle's own items from the first waypoint after the change on (the
+    plain mission stays plain there): fewer items than the whole new path to the run's end."""
+    from companion.geometry.pieces import Path as PiecePath
+    from companion.planning.replan import CornerChange, LegOffset, Resolution, resolve
+    from companion.planning.traffic import Track
+    from companion.service.replanning import flown_run, replanned_ahead
+
+    mission = demo_mission()
+    flown = flown_run(mission, 40.0)
+    assert not isinstance(flown, str)
+    pl = flown.plan
+    # own ship on the leg into plan waypoint 4 (item 5, the vehicle's current one), 900 m
+    # before its turn; an intruder head-on meets it 30 s on
+    own_s = pl.path.piece_start_s(pl.first_pieces[3]) - 900.0
+    meet = pl.path.point_at(own_s + 22.0 * 30.0)
+    tx, ty, _ = pl.path.tangent_at(own_s + 22.0 * 30.0)
+    v = (-20.0 * tx, -20.0 * ty, 0.0)
+    trk = Track("C0FFEE", 0.0, tuple(m - c * 30.0 for m, c in zip(meet, v)), v)
+    r = resolve(pl, own_s, 22.0, [trk], 0.0)
+    assert isinstance(r, Resolution) and isinstance(r.change, CornerChange | LegOffset)
+    keep = 5
+    whole = replanned_ahead(mission, keep, flown, r.plan, own_s, 66.0, 2.0)
+    ahead = replanned_ahead(mission, keep, flown, r.plan, own_s, 66.0, 2.0, r.change)
+    new = ahead.mission
+    assert new.items[:keep + 1] == mission.items[:keep + 1]
+    assert len(new) < len(whole.mission)
+    # ends with the vehicle's own items from a waypoint at or after the current one
+    tails = [j for j in range(keep, len(mission)) if
+             [(it.command, it.x, it.y, it.z) for it in new.items[len(new) - len(mission) + j:]]
+             == [(it.command, it.x, it.y, it.z) for it in mission.items[j:]]]
+    assert tails, "the vehicle's own items do not follow the new stretch"
+    middle = new.items[keep + 1:len(new) - len(mission) + tails[0]]
+    path, old = PiecePath(r.plan.path.pieces), PiecePath(pl.path.pieces)
+    assert middle and all(path.closest(flown.home.to_local(it)).distance < 2.5
+                          for it in middle)
+    assert max(old.closest(flown.home.to_local(it)).distance for it in middle) > 100.0
+
+
 def test_a_mission_with_a_do_jump_is_not_replanned_and_says_why() -> None:
     from companion.service.replanning import flown_run
 

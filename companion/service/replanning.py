@@ -42,7 +42,14 @@ from companion.mission.model import Cmd, Mission, MissionItem
 from companion.mission.protocol import SetCurrentItem
 from companion.planning.combined import Plan, plan
 from companion.planning.densify import densify
-from companion.planning.replan import Decision, Fallback, FallbackAction, LegOffset, Resolution
+from companion.planning.replan import (
+    CornerChange,
+    Decision,
+    Fallback,
+    FallbackAction,
+    LegOffset,
+    Resolution,
+)
 from companion.planning.vehicle import Vehicle
 from companion.service.daemon import SEVERITY_INFO, SEVERITY_WARNING, Service
 from companion.service.mission_sync import Records
@@ -127,26 +134,71 @@ class Ahead:
     jump: bool
 
 
+#: a vehicle item this close to a plan's waypoint is that waypoint's item, m
+SAME_PLACE_M = 1.0
+
+
+def _rejoin(vehicle: Mission, keep: int, home: Home, pl: Plan,
+            change: CornerChange | LegOffset | None) -> tuple[int, float] | None:
+    """Where ``change`` (on ``pl``) is over: the vehicle's item at the first waypoint after
+    it (the item nearest ``keep`` at that place) and the arc length on ``pl`` where the turn
+    at that waypoint begins; None when the change is not known or that item is not there."""
+    if isinstance(change, CornerChange):
+        e = change.waypoint + 1
+    elif isinstance(change, LegOffset):
+        e = change.waypoint + 3  # after its three inserted points
+    else:
+        return None
+    if e >= len(pl.waypoints) - 1:
+        return None
+    w = pl.waypoints[e]
+    at = [i for i, it in enumerate(vehicle.items) if i > 0 and it.command == Cmd.NAV_WAYPOINT
+          and math.dist(home.to_local(it), w) < SAME_PLACE_M]
+    if not at:
+        return None
+    idx = min(at, key=lambda i: abs(i - keep))
+    tr = pl.transitions[e - 1]
+    end_s_m = pl.path.piece_start_s(pl.first_pieces[e - 1]) if tr.pieces else pl.corner_s_m(e - 1)
+    return idx, end_s_m
+
+
 def replanned_ahead(vehicle: Mission, keep: int, flown: FlownRun, pl: Plan, own_s_m: float,
-                  lead_m: float, chord_m: float) -> Ahead:
+                    lead_m: float, chord_m: float,
+                    change: CornerChange | LegOffset | None = None) -> Ahead:
     """``vehicle``'s items up to ``keep``, then ``pl``'s path densified (``chord_m`` of chord
-    error) up to the run's end, then the original's items from the run's end on (see the
-    module docstring). The path is taken from the point closest to item ``keep``; when that
-    lies more than two ``lead_m`` ahead of own ship (at ``own_s_m`` on ``pl``), from
-    ``lead_m`` ahead of own ship instead, and the first new item is to be made current."""
+    error), then the rest (see the module docstring). The path is taken from the point
+    closest to item ``keep``; when that lies more than two ``lead_m`` ahead of own ship (at
+    ``own_s_m`` on ``pl``), from ``lead_m`` ahead of own ship instead, and the first new item
+    is to be made current.
+
+    With the ``change`` the decision made, only its stretch is new: up to the turn at the
+    first waypoint after it, then the vehicle's own items from that waypoint's on (again
+    after the new stretch when that item is kept, the current one say): the fewest items
+    written and appended. Otherwise (a revert, or that waypoint is no item of the vehicle's:
+    it holds a densified mission) ``pl``'s path to the run's end, then the original's items
+    from the run's end on."""
     home = flown.home
     keep_s_m = arc_length_near(pl.path, home.to_local(vehicle[keep]), own_s_m)
     jump = keep_s_m > own_s_m + 2.0 * lead_m
     from_s_m = own_s_m + lead_m if jump else keep_s_m
-    # the points after the start; the last at the run's end, where its kept end item stands
-    points = densify(path_from(pl.path, from_s_m), chord_m).points[:-1]
+    rejoin = _rejoin(vehicle, keep, home, pl, change)
+    if rejoin is not None and rejoin[1] > from_s_m and (rejoin[0] > keep or jump):
+        idx, end_s_m = rejoin
+        points = [d.point for d in densify(path_from(pl.path, from_s_m), chord_m).points
+                  if d.s_m < end_s_m - from_s_m - SAME_PLACE_M]
+        points.append(pl.path.point_at(end_s_m))
+        tail: Sequence[MissionItem] = [replace(vehicle[idx], current=0),
+                                       *vehicle.items[idx + 1:]]
+    else:
+        # the points after the start; the last at the run's end, where its kept end item is
+        points = [d.point for d in densify(path_from(pl.path, from_s_m), chord_m).points[:-1]]
+        tail = flown.original.items[flown.run.nav[-1]:]
     template = flown.original[flown.run.nav[1]]
     new = []
-    for d in points:
-        lat, lon, z = home.to_global(d.point, template.frame)
+    for point in points:
+        lat, lon, z = home.to_global(point, template.frame)
         new.append(replace(template, current=0, param1=0.0, param2=0.0, param3=0.0,
                            param4=0.0, x=lat, y=lon, z=z))
-    tail: Sequence[MissionItem] = flown.original.items[flown.run.nav[-1]:]
     return Ahead(Mission.of([*vehicle.items[:keep + 1], *new, *tail]), keep + 1, jump)
 
 
@@ -279,7 +331,8 @@ class TrafficReplanning:
         if resumed and d.kind == "resume":  # the plan is the one the vehicle holds
             outcome = NEW if self.fallback_mode == LOITER_MODE else KEPT
         else:
-            outcome = await self._write(d.plan, feed)
+            change = d.detail.change if isinstance(d.detail, Resolution) else None
+            outcome = await self._write(d.plan, feed, change)
         if resumed:  # the traffic is past: back to the mission after our LOITER
             if self.fallback_mode == LOITER_MODE:
                 self.fallback_mode = None
@@ -330,7 +383,8 @@ class TrafficReplanning:
                 SEVERITY_WARNING, force=True)
         svc.decide("traffic-fallback", "traffic", 0, "", f"{d.describe()}; {outcome}")
 
-    async def _write(self, pl: Plan, feed: StateFeed) -> str:
+    async def _write(self, pl: Plan, feed: StateFeed,
+                     change: CornerChange | LegOffset | None = None) -> str:
         svc, flown, onboard = self.service, self.flown, self.onboard
         link, vehicle = svc.link, svc.vehicle
         assert flown is not None and onboard is not None
@@ -346,7 +400,8 @@ class TrafficReplanning:
             own_s_m = arc_length_near(pl.path, own, onboard.s_m)
             keep = min(s.current_seq + svc.lead_items() + extra, len(s.mission) - 2)
             ahead = replanned_ahead(s.mission, keep, flown, pl, own_s_m,
-                                  onboard.speed_mps * WRITE_LEAD_S, svc.config.chord_m)
+                                    onboard.speed_mps * WRITE_LEAD_S, svc.config.chord_m,
+                                    change)
             try:
                 report = await safe_write_ahead(
                     link.run, ahead.mission, start=ahead.start,
