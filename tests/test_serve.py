@@ -946,3 +946,58 @@ def test_the_decision_statustext_fits_in_50_characters_and_keeps_the_outcome() -
                         frozenset({"C0FFEE"}))
     assert statustext_of(fallback, "not commanded") == \
         "C0FFEE: no fix ahead, loiter; not commanded"
+
+
+@pytest.mark.parametrize(("action", "result"), [("loiter", 0), ("rtl", 0), ("loiter", 4)])
+def test_the_fallback_is_commanded_with_its_statustext_and_auto_comes_back_after_a_loiter(
+        action: str, result: int) -> None:
+    """A fallback decision commands LOITER (or RTL) with MAV_CMD_DO_SET_MODE and says so; the
+    resume after a LOITER commands AUTO again (not after an RTL); a mode the vehicle refuses
+    (MAV_RESULT 4, failed) is said to be NOT commanded, and nothing resumes."""
+    from companion.planning.conflicts import Prediction
+    from companion.planning.replan import Decision, Fallback, FallbackAction
+    from companion.service.replanning import TrafficReplanning
+
+    sent: list[tuple[int, ...]] = []
+    said: list[str] = []
+
+    class Link:
+        async def command(self, command: int, *params: float) -> int:
+            sent.append((command, *params))
+            return result
+
+    class Svc:
+        link = Link()
+        decisions: list[str] = []
+
+        def say(self, text: str, severity: int = 6, *, force: bool = False) -> None:
+            said.append(text)
+
+        def decide(self, action: str, *args: object) -> None:
+            self.decisions.append(action)
+
+    tr = TrafficReplanning(Svc())  # type: ignore[arg-type]
+    pred = Prediction("C0FFEE", 0.3, 25.0, 40.0, 0.0, 23.0)
+    fallback = Decision(1.0, "fallback", None, Fallback(FallbackAction(action), (pred,), 9),
+                        frozenset({"C0FFEE"}))
+    # the plan the vehicle holds, unchanged by the loiter (not written again)
+    resume = Decision(40.0, "resume", object(), None, frozenset())  # type: ignore[arg-type]
+
+    async def go() -> None:
+        await tr._act(fallback, None)  # type: ignore[arg-type]
+        if tr.fallback_mode is not None:
+            await tr._act(resume, None)  # type: ignore[arg-type]
+
+    asyncio.run(go())
+    mode = {"loiter": 12, "rtl": 11}[action]
+    assert sent[0] == (176, 1, mode)
+    if result:
+        assert sent == [(176, 1, mode)] and said == [
+            f"C0FFEE: no fix ahead, {action}; NOT commanded"]
+        assert tr.fallback_mode is None
+        return
+    assert said[0] == f"C0FFEE: no fix ahead, {action}; commanded"
+    if action == "loiter":
+        assert sent[1:] == [(176, 1, 10)] and said[1] == "companion: traffic clear; AUTO taken"
+    else:
+        assert sent[1:] == [] and len(said) == 1  # after an RTL the pilot decides

@@ -329,7 +329,7 @@ class TrafficReplanning:
         t0 = asyncio.get_running_loop().time()
         resumed = self.fallback_mode is not None
         if resumed and d.kind == "resume":  # the plan is the one the vehicle holds
-            outcome = NEW if self.fallback_mode == LOITER_MODE else KEPT
+            outcome = "unchanged"
         else:
             change = d.detail.change if isinstance(d.detail, Resolution) else None
             outcome = await self._write(d.plan, feed, change)
