@@ -67,7 +67,8 @@ class TelemetryMixin:
         if name == "HOME_POSITION":
             return [self._home_position()] if self.home_set() else []
         if name == "ADSB_VEHICLE":
-            return [self._adsb(i) for i in self.scenario.traffic if i.active(self.now_s)]
+            return [self._adsb(i, t) for i in self.scenario.traffic
+                    if (t := self.traffic_time(i)) is not None and i.active(t)]
         state, (e, n, u) = self.position()
         lat, lon, alt_amsl_m = self.home.frame.to_geodetic((e, n, u))
         ms = self.time_boot_ms()

@@ -125,6 +125,7 @@ class SimVehicle(CommandsMixin, ModesMixin, ParametersMixin, FlightMixin, Faults
         self.rng = random.Random(scenario.seed)
         self.outbox: list[tuple[float, Address | None, Any]] = []  #: (sent at, to, message)
         self.armed = False
+        self.armed_at_s: float | None = None  #: simulated time of the first arming
         self.mode = Mode.MANUAL
         self.mode_since_s = 0.0  #: simulated time of the last mode change
         self.flight: AutoFlight | None = None
