@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -23,25 +22,12 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
+from tests.ports import free_udp_port  # noqa: E402, F401  (the one helper, for the scenarios)
+
 REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = Path(__file__).resolve().parent / "artifacts"
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 SPEEDUP = 25.0
-
-
-def free_udp_port() -> int:
-    """A UDP port free now, for a peer that is not given port 0 (the real SITL's, the hostile
-    vehicle's): another process may take it before the peer binds it."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def free_tcp_port() -> int:
-    """The same for TCP."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _env() -> dict[str, str]:
@@ -130,10 +116,14 @@ class SimVehicleProc(Proc):
 
 
 def start_vehicle(directory: Path, *, links: int = 3, scenario: Path | None = None,
-                  speedup: float = SPEEDUP, tcp: bool = False) -> SimVehicleProc:
+                  speedup: float = SPEEDUP, tcp: bool = False,
+                  protocol_speedup: float = 1.0) -> SimVehicleProc:
     """The vehicle serving ``links`` UDP ports (``udpin``), and a TCP port (``tcpin``) with
-    ``tcp``; the system picks each port (no other test or process can take it first)."""
+    ``tcp``; the system picks each port (no other test or process can take it first).
+    ``protocol_speedup``: ``companion sim --protocol-speedup`` (default 1: ArduPilot's
+    re-request and stall intervals in real time)."""
     argv = [sys.executable, "-m", "companion.sim", "--speedup", f"{speedup:g}",
+            "--protocol-speedup", f"{protocol_speedup:g}",
             "--tlog", str(directory / "vehicle.tlog")]
     argv += ["--connect", "udpin:127.0.0.1:0"] * links
     if tcp:

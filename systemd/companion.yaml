@@ -32,6 +32,11 @@ policy: on-upload
 # enter the protected volume rewrites the mission ahead of the current item (verified), and
 # the original comes back once the traffic is clear. off until proven in flight.
 replanner: off
+# Own ship's ICAO address (ADSB_ICAO_ID), e.g. 0xABCDEF: its own ADS-B out heard back is not
+# traffic (null: none known). When nothing ahead resolves a conflict the replanner commands
+# LOITER where own ship is (AUTO again once the traffic is past) or RTL.
+own_icao: null
+replanner_fallback: loiter
 
 # Obstacle-field files (buildings and fences, as `companion plan --obstacles` reads) the
 # transitions avoid; paths relative to this file.
@@ -45,8 +50,10 @@ log_level: info
 check_interval_s: 10
 
 # After MISSION_CURRENT.total changes (a ground station's upload in progress), wait this long
-# without further change before downloading (s).
-settle_s: 1.0
+# without further change before downloading (s). A download while the vehicle is still
+# receiving that upload is denied by it and asked again every 0.1 s, so this only gathers
+# the changes of one upload into one check.
+settle_s: 0.2
 
 # No vehicle heartbeat for this long (s): the link is lost, reconnect (with backoff).
 link_timeout_s: 5

@@ -4,7 +4,6 @@ scripted ArduPilot mission storage in the simulated plane (:mod:`companion.sim.v
 from __future__ import annotations
 
 import asyncio
-import socket
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -19,14 +18,10 @@ from companion.mission.formats import read_file, read_plan
 from companion.mission.model import Mission, MissionType
 from companion.sim.ardupilot_mission import ArduPilotMissionConfig, ArduPilotMissionVehicle
 from companion.sim.vehicle import SimVehicle, VehicleServer
+from tests.ports import free_udp_port
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @contextmanager
@@ -99,9 +94,31 @@ def test_push_during_boot_fails_cleanly_and_says_the_mission_is_unchanged(tmp_pa
 
 
 def test_pull_without_a_vehicle_is_a_link_error(capsys) -> None:
-    code = main(["pull", "--connect", f"udpout:127.0.0.1:{free_port()}", "-o", "x.plan",
+    code = main(["pull", "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "-o", "x.plan",
                  "--heartbeat-timeout", "0.3"])
     assert code == 4 and "no vehicle heartbeat" in capsys.readouterr().err
+
+
+def test_the_resend_timeout_reaches_the_link_and_must_be_positive(monkeypatch, capsys) -> None:
+    from companion.errors import LinkError
+    from companion.link import session
+    from companion.mission.protocol import Timeouts
+
+    seen: dict = {}
+
+    class Unreachable:
+        def __init__(self, url: str, **kw) -> None:
+            seen.update(kw)
+            raise LinkError("not this time")
+
+    monkeypatch.setattr(session, "MavlinkLink", Unreachable)
+    pull = ["pull", "--connect", "udpout:127.0.0.1:9", "-o", "x.json"]
+    assert main(pull) == 4 and seen["timeouts"] == Timeouts()
+    assert main([*pull, "--resend-timeout", "0.3"]) == 4
+    assert seen["timeouts"] == Timeouts().resending_after(0.3)
+    capsys.readouterr()
+    assert main([*pull, "--resend-timeout", "0"]) == 2
+    assert "--resend-timeout: must be a positive number of seconds" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("args", [["pull", "-o", "x.txt"], ["push", "nope.kml"]])

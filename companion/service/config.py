@@ -1,5 +1,7 @@
 """The daemon's configuration: a YAML file (``systemd/companion.yaml`` is the commented
-example), every key validated; an error names the file and the key (exit status 2).
+example), read by the bounded YAML reader every input file goes through
+(:mod:`companion.mission.safe_load`: size, depth and alias limits), every key validated; an
+error names the file and the key, or the line (exit status 2).
 Command-line flags override the file; with ``--connect`` no file is needed at all."""
 
 from __future__ import annotations
@@ -11,11 +13,10 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from companion.errors import InputError
 from companion.link.connection import MAV_COMP_ID_ONBOARD_COMPUTER
 from companion.link.safe_write import default_state_dir
+from companion.mission.safe_load import load_yaml_text, read_text
 
 
 class Policy(str, Enum):
@@ -27,6 +28,8 @@ class Policy(str, Enum):
 
 
 LOG_LEVELS = ("debug", "info", "warning", "error")
+#: the replanner's fallbacks (``replanner_fallback``)
+FALLBACKS = ("loiter", "rtl")
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,13 +46,18 @@ class ServeConfig:
     obstacle_fields: tuple[Path, ...] = ()
     log_level: str = "info"
     check_interval_s: float = 10.0
-    settle_s: float = 1.0
+    settle_s: float = 0.2
     link_timeout_s: float = 5.0
     attempts: int = 5
     statustext_interval_s: float = 1.0
     check_timeout_s: float = 600.0
     #: the traffic replanner (docs/replanner.md) while armed in AUTO
     replanner: bool = False
+    #: own ship's 24-bit ICAO address: its ADS-B out heard back is not traffic
+    own_icao: int | None = None
+    #: when no change ahead resolves a conflict: "loiter" (LOITER where it is, then AUTO
+    #: again once the traffic is past) or "rtl"
+    replanner_fallback: str = "loiter"
 
     def signing_key(self) -> bytes | None:
         """The MAVLink 2 signing key: SHA-256 of the passphrase in ``signing_key_file``."""
@@ -140,6 +148,15 @@ def validate(doc: Mapping[str, Any], src: str, base_dir: Path) -> ServeConfig:
             if not isinstance(v, bool):
                 raise InputError(f"must be on or off, got {v!r}", source=src, field=key)
             kw[key] = v
+        elif key == "own_icao":
+            if v is None:
+                continue
+            kw[key] = _check_number(src, key, v, integer=True, lo=1, hi=2**24 - 1)
+        elif key == "replanner_fallback":
+            if v not in FALLBACKS:
+                raise InputError(f"must be one of {', '.join(FALLBACKS)}, got {v!r}",
+                                 source=src, field=key)
+            kw[key] = v
         elif key == "log_level":
             if not isinstance(v, str) or v.lower() not in LOG_LEVELS:
                 raise InputError(f"must be one of {', '.join(LOG_LEVELS)}, got {v!r}",
@@ -159,14 +176,7 @@ def load_config(path: Path | None, overrides: Mapping[str, Any]) -> ServeConfig:
     base = Path.cwd()
     if path is not None:
         src = str(path)
-        try:
-            text = path.read_text()
-        except OSError as e:
-            raise InputError(f"cannot read: {e.strerror}", source=src) from None
-        try:
-            loaded = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
-        except yaml.YAMLError as e:
-            raise InputError(f"not YAML: {e}".replace("\n", " "), source=src) from None
+        loaded = load_yaml_text(read_text(path, src), src)
         if loaded is not None and not isinstance(loaded, dict):
             raise InputError("must be a mapping of keys", source=src)
         doc = dict(loaded or {})
