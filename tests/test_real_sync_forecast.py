@@ -24,13 +24,16 @@ from companion.service.mission_sync import predicted
 
 DATA = Path(__file__).resolve().parent / "data" / "real-sync"
 FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
-#: flights whose forecast misses the real flight (strict xfail: a fix shows up). The
-#: ``sync_flyable_*`` uploads (flyable γ, pre-compensated points; main of 2026-12-18 21:30):
-#: every corner within 2 m of the forecast, but the real plane flies them with more
-#: cross-track than the models say (defaults 7.88 m flown / 5.65 m forecast, period 7
-#: 1.77 / 1.10 m).
-MISSES = {"sync_flyable_period15": "RMS forecast 5.65 m, flown 7.88 m",
-          "sync_flyable_period7": "RMS forecast 1.10 m, flown 1.77 m"}
+#: flights whose forecast misses the real flight (strict xfail: a fix shows up). Since the
+#: airframe's turn was fitted on the instrumented flights (tests/test_real_instrumented.py) the
+#: ``sync_flyable*`` uploads (made with the airframe of before), 26–39 % too low before, are
+#: forecast within 20 %. The uploads made with the fitted airframe (``sync_model2_*``, the
+#: encoder pre-compensating against it) fly better than those (defaults RMS 5.80 m, was 7.87;
+#: period 7 1.25 m, was 1.86) and every corner within 2 m of the forecast except the loop's
+#: 2.5 m, but again with more cross-track than forecast: the encoder's pre-compensation finds
+#: what is left of the model's error.
+MISSES = {"sync_model2_period15": "RMS forecast 4.18 m, flown 5.80 m",
+          "sync_model2_period7": "RMS forecast 0.80 m, flown 1.25 m"}
 
 
 def _flight(name: str):

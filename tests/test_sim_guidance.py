@@ -52,9 +52,9 @@ def test_steady_turn_radius(bank_deg: float, right: bool, eas: float) -> None:
     """Held at bank φ (the slip built up) the aircraft circles with radius V²/(k·g·tanφ): the
     widest distance from where it started is the diameter; a right bank turns clockwise."""
     phi = math.radians(bank_deg if right else -bank_deg)
-    sustained = (1.0 - AIRFRAME.turn_efficiency) * 9.80665 * math.tan(phi)
+    bank = 9.80665 * math.tan(phi)
     s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, eas, roll_rad=phi,
-                      turn_deficit_mps2=sustained)
+                      turn_deficit_mps2=AIRFRAME.excess_gain * bank, bank_accel_mps2=bank)
     tas = s.tas_mps(HOME, AIRFRAME)
     radius = tas * tas / (AIRFRAME.turn_efficiency * 9.80665 * math.tan(abs(phi)))
     widest = 0.0
@@ -68,19 +68,31 @@ def test_steady_turn_radius(bank_deg: float, right: bool, eas: float) -> None:
     assert (first.heading_rad > 0.0) == right
 
 
-def test_a_fresh_turn_starts_coordinated_and_slips_into_the_sustained_rate() -> None:
+def test_a_fresh_turn_overshoots_then_slips_into_the_sustained_rate() -> None:
+    """Banked from level, the turn first takes more than the coordinated rate (the roll-in
+    gain: the real plane's rudder mix), then settles at ``turn_efficiency`` of it; with
+    ``rollin_gain = 1 − turn_efficiency`` and no response lag it starts coordinated and only
+    slips (the airframe of before the instrumented fit)."""
     phi = math.radians(50.0)
-    s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0, roll_rad=phi)
-    tas = s.tas_mps(HOME, AIRFRAME)
-    full = 9.80665 * math.tan(phi) / tas
-    rates = []
-    for _ in range(int(6 * AIRFRAME.slip_time_constant_s / 0.02)):
-        before = s.heading_rad
-        s = step(s, Command(phi, 0.0, 22.0), 0.02, AIRFRAME, HOME)
-        rates.append(math.remainder(s.heading_rad - before, 2 * math.pi) / 0.02)
-    assert rates[0] == pytest.approx(full, rel=0.02)
-    assert rates[-1] == pytest.approx(AIRFRAME.turn_efficiency * full, rel=0.01)
-    assert all(a >= b - 1e-9 for a, b in zip(rates, rates[1:]))
+    for airframe, first in ((AIRFRAME, "above"),
+                            (Airframe(turn_efficiency=0.6, rollin_gain=None,
+                                      slip_time_constant_s=2.7, turn_response_lag_s=0.0),
+                             "coordinated")):
+        s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0, roll_rad=phi, bank_accel_mps2=0.0)
+        tas = s.tas_mps(HOME, airframe)
+        full = 9.80665 * math.tan(phi) / tas
+        rates = []
+        for _ in range(int(8 * max(airframe.slip_time_constant_s,
+                                   airframe.turn_response_lag_s) / 0.02) + 50):
+            before = s.heading_rad
+            s = step(s, Command(phi, 0.0, 22.0), 0.02, airframe, HOME)
+            rates.append(math.remainder(s.heading_rad - before, 2 * math.pi) / 0.02)
+        if first == "above":
+            assert max(rates) > 1.2 * full
+        else:
+            assert rates[0] == pytest.approx(full, rel=0.02)
+            assert all(a >= b - 1e-9 for a, b in zip(rates, rates[1:]))
+        assert rates[-1] == pytest.approx(airframe.turn_efficiency * full, rel=0.01)
 
 
 def test_roll_rate_is_limited_and_roll_settles() -> None:

@@ -35,6 +35,7 @@ import io
 import json
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -156,6 +157,8 @@ def fly(name: str, mission_path: Path, params: dict[str, float], sync_range: flo
     try:
         station = Station(sitl.url(1), tlog=work / "station.tlog")
         station.connect()
+        for stream, hz in ((2, 10), (11, 10)):  # EXTENDED_STATUS (NAV_CONTROLLER_OUTPUT), VFR_HUD
+            station.conn.mav.request_data_stream_send(1, 1, stream, hz, 1)
         for k, v in params.items():
             station.set_param(k, v)
         mission = read_file(mission_path).mission
@@ -163,10 +166,15 @@ def fly(name: str, mission_path: Path, params: dict[str, float], sync_range: flo
         station.download()
         doc = None
         if sync_range is not None:
-            res = run_companion(work, "sync", ["sync", "--connect", sitl.url(0), "--json",
-                                               "--sensor-range", str(sync_range),
-                                               "--state-dir", str(work / "state")],
-                                timeout_s=300.0)
+            done: list = []
+            t = threading.Thread(target=lambda: done.append(run_companion(
+                work, "sync", ["sync", "--connect", sitl.url(0), "--json", "--sensor-range",
+                               str(sync_range), "--state-dir", str(work / "state")],
+                timeout_s=300.0)))
+            t.start()
+            while t.is_alive():  # keep reading: the telemetry must not back up meanwhile
+                station.poll(0.5, lambda o: False)
+            res = done[0]
             assert res.returncode == 0, res.stderr
             doc = json.loads(res.stdout)
             (work / "sync.json").write_text(res.stdout)

@@ -36,10 +36,13 @@ def _positive(name: str, value: float) -> None:
 class Airframe:
     """How the airframe answers its commands.
 
-    The defaults are the values fitted to real ArduPlane SITL flights of its ``plane`` model
-    (``benchmarks/calibrate_sim.py`` prints the fit; ``tests/test_sim_calibration.py`` holds
-    them to the flights left out of it): the lag of the roll rate behind the controller's
-    demand, the turn efficiency and the airspeed ratio.
+    The defaults are the values fitted to real ArduPlane SITL flights of its ``plane`` model:
+    the turn (efficiency, roll-in gain, slip and response lags) on the instrumented flights
+    ``loiters`` and ``zigzag`` of ``tests/data/real-instrumented/`` (``benchmarks/
+    fit_airframe.py``: the course the model turns through at the logged roll and speed, over
+    4 s windows), held to the flights left out of it by ``tests/test_real_instrumented.py``;
+    the lag of the roll rate behind the controller's demand and the airspeed ratio by
+    ``benchmarks/calibrate_sim.py`` on whole flights (``tests/test_sim_calibration.py``).
     """
 
     roll_rate_lag_s: float = 0.137
@@ -48,17 +51,18 @@ class Airframe:
     #: flown over commanded airspeed (measured: the SITL plane holds its target 3.3 % high)
     airspeed_ratio: float = 1.033
     #: the lateral acceleration of a sustained turn at bank φ as a fraction of the
-    #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.69 in its long turns)
-    turn_efficiency: float = 0.6044
-    #: how long the slip takes to build: at the roll-in the turn is coordinated, the deficit
-    #: ``(1 − turn_efficiency)·g·tanφ`` follows with this lag (the SITL plane's track swings
-    #: 10° ahead as it rolls in, and its short, reversing turns fly at 0.79)
-    slip_time_constant_s: float = 2.6786
+    #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.74 in its loiters and turns)
+    turn_efficiency: float = 0.7412
+    #: how long the slip takes to build after a change of bank (the deficit follows
+    #: ``rollin_gain·g·tanφ`` with this lag)
+    slip_time_constant_s: float = 0.1225
     #: the share of a change of ``g·tanφ`` the turn takes beyond ``turn_efficiency`` while the
-    #: slip builds (None: ``1 − turn_efficiency``, a turn coordinated at the roll-in)
-    rollin_gain: float | None = None
+    #: slip builds (None: ``1 − turn_efficiency``, a turn coordinated at the roll-in). The SITL
+    #: plane's is 2.36: as it rolls in, its rudder mix (KFF_RDDRMIX) yaws it into the turn
+    #: much harder than the bank alone would, for a few tenths of a second
+    rollin_gain: float | None = 2.362
     #: the lag of the turn behind the bank (0: none)
-    turn_response_lag_s: float = 0.0
+    turn_response_lag_s: float = 0.1225
     #: the flight-path angle of a NAV_TAKEOFF's climb at full throttle (not a parameter:
     #: measured on the SITL plane's takeoffs, 9.9 m/s up at 26.5 m/s over the ground, the same
     #: on every flight of the team's data; TECS_CLMB_MAX does not limit it)
@@ -184,7 +188,7 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         bank = coordinated
     h = airframe.excess_gain
     deficit = state.turn_deficit_mps2 + (h * bank - state.turn_deficit_mps2) \
-        * min(1.0, dt_s / airframe.slip_time_constant_s)
+        * (1.0 - math.exp(-dt_s / airframe.slip_time_constant_s))
     turn_rate = ((airframe.turn_efficiency + h) * bank - deficit) / tas
     heading = state.heading_rad + turn_rate * dt_s
     heading = math.remainder(heading, 2.0 * math.pi)

@@ -160,12 +160,9 @@ class Station(Observer):
             self.params[m.param_id] = m.param_value
 
     def connect(self, timeout_s: float = 60.0) -> None:
-        """Heartbeat, telemetry streams (position and attitude 20 Hz; NAV_CONTROLLER_OUTPUT and
-        VFR_HUD 10 Hz, so that a flight's tlog logs the roll loop: tools/record_real_flight.py),
-        home known."""
+        """Heartbeat, telemetry streams (position 20 Hz, attitude, status), home known."""
         assert self.wait_heartbeat(timeout_s), f"no heartbeat on {self.url}"
-        # POSITION, EXTRA1 (ATTITUDE), EXTENDED_STATUS, EXTRA2 (VFR_HUD), RAW_SENSORS
-        for stream, hz in ((6, 20), (10, 20), (2, 10), (11, 10), (1, 2)):
+        for stream, hz in ((6, 20), (10, 20), (2, 4), (1, 2)):  # POSITION, EXTRA1, EXT_STATUS
             self.conn.mav.request_data_stream_send(1, 1, stream, hz, 1)
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
@@ -184,9 +181,11 @@ class Station(Observer):
                 return
         raise AssertionError(f"{name} = {value} not confirmed (last {self.params.get(name)})")
 
-    def _exchange(self, send: Callable[[], None], types: list[str], timeout_s: float
-                  ) -> Any:
-        """``send``, then the next message of ``types`` (sending again every second)."""
+    def _exchange(self, send: Callable[[], None], types: list[str], timeout_s: float,
+                  wanted: Callable[[Any], bool] = lambda m: True) -> Any:
+        """``send``, then the next message of ``types`` that is ``wanted`` (sending again every
+        second; on a loaded machine an answer can take longer than that, and the answer to
+        the repeat then arrives later, e.g. item 0 again while item 1 is asked for: skipped)."""
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
             send()
@@ -195,7 +194,8 @@ class Station(Observer):
                 m = self.conn.recv_match(type=types, blocking=True, timeout=0.2)
                 if m is not None:
                     self._note(m)
-                    return m
+                    if wanted(m):
+                        return m
         raise AssertionError(f"no {types} from the vehicle in {timeout_s} s")
 
     def download(self, mission_type: int = 0, timeout_s: float = 30.0) -> Mission:
@@ -205,8 +205,8 @@ class Station(Observer):
         items = []
         for seq in range(count):
             m = self._exchange(lambda s=seq: mav.mission_request_int_send(1, 1, s, mission_type),
-                               ["MISSION_ITEM_INT"], timeout_s)
-            assert m.seq == seq, f"asked for item {seq}, got {m.seq}"
+                               ["MISSION_ITEM_INT"], timeout_s,
+                               lambda m, s=seq: m.seq == s and m.mission_type == mission_type)
             items.append(MissionItem.from_int_message(m))
         mav.mission_ack_send(1, 1, 0, mission_type)
         return Mission(tuple(items), mission_type)

@@ -1,0 +1,86 @@
+"""Fit the airframe's turn to the instrumented real flights named ``FIT`` in
+``tests/test_real_instrumented.py``; print the fit and every instrumented flight, fit or held
+out (roll loop, turn and whole-flight figures, the airframe of before beside the default one).
+
+The turn (``Airframe``: ``turn_efficiency`` k, ``rollin_gain`` h, ``slip_time_constant_s`` τ,
+``turn_response_lag_s`` δ): over 4 s windows of each fit flight, the course turned through at
+the logged roll and ground speed (x = g·tanφ lagged by δ, deficit d following h·x with τ,
+lateral acceleration (k + h)·x − d, the model's own equations in numpy), against the logged
+course change; Nelder–Mead on the mean square. The printed values go into ``Airframe``'s
+defaults by hand; the test then holds the model to the held-out flights.
+
+Run: PYTHONPATH=. nice python benchmarks/fit_airframe.py     (prints numbers)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import minimize
+
+from companion.autopilot.flight_model import Airframe
+from companion.planning.atmosphere import G_MPS2
+from tests import instrumented_flights as fl
+from tests.test_real_instrumented import FIT, HELD_OUT
+
+WINDOW = int(round(fl.TURN_WINDOW_S / fl.DT_S))
+BEFORE = Airframe(turn_efficiency=0.6044, slip_time_constant_s=2.6786, rollin_gain=None,
+                  turn_response_lag_s=0.0)
+
+
+def window_errors(g: dict[str, np.ndarray], k: float, h: float, tau: float, lag: float
+                  ) -> np.ndarray:
+    """Per window (started every half window, steady at its start), model − real course
+    change (deg)."""
+    x = G_MPS2 * np.tan(np.radians(np.clip(g["roll"], -85.0, 85.0)))
+    v = np.maximum(g["gspd"], 1.0)
+    a_lag = 1.0 - math.exp(-fl.DT_S / lag) if lag > 0.0 else 1.0
+    a_slip = 1.0 - math.exp(-fl.DT_S / tau)
+    out = []
+    for i0 in range(0, len(x) - WINDOW, WINDOW // 2):
+        xe, d, turned = x[i0], h * x[i0], 0.0
+        for i in range(i0, i0 + WINDOW):
+            xe += (x[i] - xe) * a_lag
+            d += (h * xe - d) * a_slip
+            turned += ((k + h) * xe - d) / v[i] * fl.DT_S
+        out.append(math.degrees(turned - (g["course"][i0 + WINDOW] - g["course"][i0])))
+    return np.array(out)
+
+
+def fit(names: tuple[str, ...]) -> tuple[np.ndarray, float]:
+    grids = [fl._grid(fl.flight(n))[1] for n in names]
+
+    def cost(p: np.ndarray) -> float:
+        if p[0] <= 0.1 or p[1] < 0.0 or p[2] <= 0.02 or p[3] < 0.0:
+            return 1e9
+        e = np.concatenate([window_errors(g, *p) for g in grids])
+        return float(np.mean(e * e))
+    r = minimize(cost, [0.74, 2.1, 0.15, 0.13], method="Nelder-Mead",
+                 options={"xatol": 1e-4, "fatol": 1e-5, "maxfev": 600})
+    return r.x, math.sqrt(r.fun)
+
+
+def rms(a: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(a * a)))
+
+
+def main() -> None:
+    p, err = fit(FIT)
+    print(f"fit on {', '.join(FIT)}: turn_efficiency {p[0]:.4f}, rollin_gain {p[1]:.4f}, "
+          f"slip_time_constant_s {p[2]:.4f}, turn_response_lag_s {p[3]:.4f} "
+          f"(course RMS error {err:.2f}° over {fl.TURN_WINDOW_S:g} s windows)")
+    print(f"Airframe() now: {Airframe()}")
+    print("flight, split, airframe: roll RMS (deg), turn RMS (deg), track gap RMS / p95 (m)")
+    for name in fl.names():
+        f = fl.flight(name)
+        split = "fit" if name in FIT else "held out" if name in HELD_OUT else "-"
+        for label, af in (("before", BEFORE), ("now", Airframe())):
+            gap = fl.track_gap_m(f, fl.closed_loop(f, af))
+            print(f"  {name:15s} {split:8s} {label:6s} {rms(fl.roll_replay(f, af)):5.2f}  "
+                  f"{rms(fl.turn_replay(f, af)):5.2f}  {rms(gap):5.2f} / "
+                  f"{float(np.percentile(gap, 95)):5.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,161 @@
+"""The instrumented real ArduPlane SITL flights of ``tests/data/real-instrumented/`` (README
+there: how they were flown) as model inputs, and the model held to them three ways:
+
+- **roll loop** (:func:`roll_replay`): the airframe's roll (``flight_model.step``) driven by the
+  roll demand the real autopilot logged (``NAV_CONTROLLER_OUTPUT.nav_roll``), against the roll
+  it flew (``ATTITUDE.roll``);
+- **turn** (:func:`turn_replay`): the airframe's course driven by the roll the real plane flew,
+  at the speed it flew, over windows of ``TURN_WINDOW_S`` from the logged course, against the
+  course it flew;
+- **whole flight** (:func:`closed_loop`): the stored mission flown by the models (guidance and
+  airframe) from the logged state at its first item, against the real track.
+"""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import json
+import math
+from dataclasses import dataclass, replace
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from companion.autopilot.flight_model import AircraftState, Airframe, Command, step
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import FlightResult, fly_mission, nav_item
+from companion.planning.atmosphere import eas2tas
+
+DATA = Path(__file__).resolve().parent / "data" / "real-instrumented"
+HOME_AMSL_M = 584.0
+#: the step of the replays (s): the prediction's physics rate
+DT_S = 0.02
+#: the turn replay's window (s): long enough for a roll-in and its settling
+TURN_WINDOW_S = 4.0
+
+
+def names() -> list[str]:
+    return sorted(p.name[:-len(".json")] for p in DATA.glob("*.json"))
+
+
+@dataclass(frozen=True)
+class Flight:
+    name: str
+    meta: dict
+    cols: dict[str, np.ndarray]
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return self.cols["t_ms"] / 1000.0
+
+    def params(self) -> ArduPlaneParams:
+        return ArduPlaneParams.from_autopilot(self.meta["params"], home_amsl_m=HOME_AMSL_M)
+
+
+@cache
+def flight(name: str) -> Flight:
+    with gzip.open(DATA / f"{name}.csv.gz", "rt") as fh:
+        rows = list(csv.DictReader(fh))
+    cols = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    keep = np.r_[True, np.diff(cols["t_ms"]) > 0]
+    cols = {k: v[keep] for k, v in cols.items()}
+    return Flight(name, json.loads((DATA / f"{name}.json").read_text()), cols)
+
+
+def _grid(f: Flight) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    t = f.t_s
+    tt = np.arange(t[0], t[-1], DT_S)
+    out = {k: np.interp(tt, t, f.cols[k]) for k in ("roll", "u", "gspd", "e", "n")}
+    held = np.clip(np.searchsorted(t, tt, side="right") - 1, 0, None)
+    out["nav_roll"] = f.cols["nav_roll"][held]
+    out["course"] = np.unwrap(np.arctan2(np.interp(tt, t, f.cols["ve"]),
+                                         np.interp(tt, t, f.cols["vn"])))
+    return tt, out
+
+
+def roll_replay(f: Flight, airframe: Airframe) -> np.ndarray:
+    """Per step, the model's roll minus the real one (deg), the model driven by the logged
+    nav_roll through ArduPlane's roll loop parameters."""
+    p = f.params()
+    tt, g = _grid(f)
+    state = AircraftState(tt[0], 0.0, 0.0, 100.0, 0.0, p.airspeed_cruise_mps,
+                          roll_rad=math.radians(g["roll"][0]))
+    err = np.empty(len(tt))
+    for i in range(len(tt)):
+        err[i] = math.degrees(state.roll_rad) - g["roll"][i]
+        cmd = Command(math.radians(g["nav_roll"][i]), 0.0, p.airspeed_cruise_mps,
+                      p.roll_time_const_s, p.roll_rate_max_rad_s)
+        state = replace(step(state, cmd, DT_S, airframe, p.home_amsl_m), up_m=100.0)
+    return err
+
+
+def turn_replay(f: Flight, airframe: Airframe, window_s: float = TURN_WINDOW_S
+                ) -> np.ndarray:
+    """Per window (started every half window), the course the model turned through minus the
+    real one (deg) at the window's end: the model's airframe flown from the logged course with
+    the logged roll imposed at every step and its airspeed set to the logged ground speed."""
+    p = f.params()
+    tt, g = _grid(f)
+    n = int(round(window_s / DT_S))
+    errs = []
+    for i0 in range(0, len(tt) - n, n // 2):
+        bank = 9.80665 * math.tan(math.radians(g["roll"][i0]))
+        state = AircraftState(tt[i0], 0.0, 0.0, g["u"][i0], 0.0, p.airspeed_cruise_mps,
+                              roll_rad=math.radians(g["roll"][i0]),
+                              turn_deficit_mps2=airframe.excess_gain * bank,
+                              bank_accel_mps2=bank)  # a steady turn at the window's start
+        heading = 0.0
+        for i in range(i0, i0 + n):
+            tas_per_eas = airframe.airspeed_ratio * eas2tas(p.home_amsl_m + g["u"][i])
+            roll = math.radians(g["roll"][i])
+            state = replace(state, roll_rad=roll, roll_rate_rad_s=0.0, heading_rad=heading,
+                            eas_mps=max(1.0, g["gspd"][i] / tas_per_eas), up_m=g["u"][i],
+                            climb_rate_mps=0.0)
+            cmd = Command(roll, 0.0, state.eas_mps, p.roll_time_const_s, p.roll_rate_max_rad_s)
+            nxt = step(state, cmd, DT_S, airframe, p.home_amsl_m)
+            heading += math.remainder(nxt.heading_rad - state.heading_rad, 2.0 * math.pi)
+            state = nxt
+        real = g["course"][i0 + n] - g["course"][i0]
+        errs.append(math.degrees(heading - real))
+    return np.array(errs)
+
+
+def start_state(f: Flight) -> AircraftState:
+    """The logged state at the first row of the first stored item after the takeoff."""
+    c = f.cols
+    k = int(np.argmax(c["seq"] >= f.meta["first_seq"]))
+    p = f.params()
+    return AircraftState(c["t_ms"][k] / 1000.0, c["e"][k], c["n"][k], c["u"][k],
+                         math.atan2(c["ve"][k], c["vn"][k]), p.airspeed_cruise_mps,
+                         climb_rate_mps=c["vu"][k], roll_rad=math.radians(c["roll"][k]))
+
+
+def closed_loop(f: Flight, airframe: Airframe | None = None) -> FlightResult:
+    """The stored mission (from the first item after the takeoff) flown by the models."""
+    items = [nav_item(int(r[0]), r[1], r[2], r[3], r[4], r[5:8]) for r in f.meta["items"]]
+    return fly_mission(items, start_state(f), f.params(), airframe,
+                       seq_offset=f.meta["first_seq"], max_time_s=1200.0)
+
+
+def track_gap_m(f: Flight, result: FlightResult) -> np.ndarray:
+    """Per real sample (horizontal) after the first item after the takeoff is reached, the
+    distance to the nearest point of the simulated track: how far apart the two tracks lie,
+    whatever their timing."""
+    sim = np.array([(s.east_m, s.north_m) for s in result.track])
+    seq = f.cols["seq"]
+    last = f.meta["first_seq"] + len(f.meta["items"]) - 1
+    # from reaching the first item after the takeoff (the climb-out to it is the takeoff's, not
+    # the airframe's) to reaching the last
+    flown = (seq > f.meta["first_seq"]) & (seq <= last)
+    real = np.c_[f.cols["e"], f.cols["n"]][flown]
+    a, b = sim[:-1], sim[1:]
+    ab = b - a
+    den = np.maximum((ab * ab).sum(axis=1), 1e-9)
+    out = np.empty(len(real))
+    for i, q in enumerate(real):
+        s = np.clip(((q - a) * ab).sum(axis=1) / den, 0.0, 1.0)
+        d = a + s[:, None] * ab - q
+        out[i] = math.sqrt(float((d * d).sum(axis=1).min()))
+    return out

@@ -1,0 +1,82 @@
+"""The airframe model held to instrumented real ArduPlane SITL flights it was not fitted on.
+
+``tests/data/real-instrumented/`` (README there) holds real flights that log the roll loop:
+ATTITUDE (roll), NAV_CONTROLLER_OUTPUT (nav_roll, the roll the L1/loiter controller demanded),
+VFR_HUD and GLOBAL_POSITION_INT. The airframe's roll and turn constants (``Airframe``'s defaults)
+were fitted by ``benchmarks/fit_airframe.py`` on the ``FIT`` flights only; the ``HELD_OUT``
+ones are held to the stated tolerances (``tests/instrumented_flights.py`` says how each is
+measured):
+
+- roll loop: the model's roll, driven by the logged nav_roll, within ``ROLL_RMS_DEG`` (RMS) of
+  the real roll;
+- turn: over 4 s windows, the course the model turns through at the real roll and speed within
+  ``TURN_RMS_DEG`` (RMS over the windows) of the real course change;
+- whole flight: the stored mission flown by the models from the logged state stays within
+  ``GAP_RMS_M`` (RMS, horizontal) of the real track.
+
+Each tolerance is one a wrong airframe misses: the last test flies the held-out flights with
+the airframe of before this fit (a turn coordinated at the roll-in whose slip builds over
+2.7 s) and with a coordinated one, and both must fail the turn tolerance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from companion.autopilot.flight_model import Airframe
+from tests import instrumented_flights as fl
+
+#: the flights the roll and turn constants were fitted on
+FIT = ("loiters", "zigzag")
+#: the flights held out of the fit
+HELD_OUT = ("after_defaults", "sync_defaults", "sync_period7")
+
+#: held-out, fitted airframe: 0.65–1.01° (the roll loop was not refitted: the model's roll
+#: lag, 0.137 s, is the whole-flight calibration's)
+ROLL_RMS_DEG = 1.5
+#: held-out: 3.4°, 3.6°, 7.5° (period 7's quick corrections); the airframe of before: 7.6°,
+#: 7.9°, 11.8°; a coordinated turn 10–14°
+TURN_RMS_DEG = 8.0
+#: held-out: 2.1, 2.4, 1.3 m; the airframe of before: 4.5 m at the defaults
+GAP_RMS_M = 3.0
+
+
+def rms(a: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(a * a)))
+
+
+def test_every_instrumented_flight_is_fit_or_held_out() -> None:
+    assert set(FIT) | set(HELD_OUT) == set(fl.names())
+    assert not set(FIT) & set(HELD_OUT)
+
+
+@pytest.mark.parametrize("name", HELD_OUT)
+def test_held_out_roll_follows_the_real_roll_loop(name: str) -> None:
+    err = rms(fl.roll_replay(fl.flight(name), Airframe()))
+    assert err <= ROLL_RMS_DEG, f"roll RMS error {err:.2f}°"
+
+
+@pytest.mark.parametrize("name", HELD_OUT)
+def test_held_out_turn_follows_the_real_turn(name: str) -> None:
+    err = rms(fl.turn_replay(fl.flight(name), Airframe()))
+    assert err <= TURN_RMS_DEG, f"course RMS error over 4 s windows {err:.2f}°"
+
+
+@pytest.mark.parametrize("name", HELD_OUT)
+def test_held_out_whole_flight_stays_near_the_real_track(name: str) -> None:
+    f = fl.flight(name)
+    result = fl.closed_loop(f)
+    assert result.completed
+    gap = rms(fl.track_gap_m(f, result))
+    assert gap <= GAP_RMS_M, f"track gap RMS {gap:.2f} m"
+
+
+@pytest.mark.parametrize("airframe", [
+    Airframe(turn_efficiency=0.6044, slip_time_constant_s=2.6786, rollin_gain=None,
+             turn_response_lag_s=0.0),
+    Airframe(turn_efficiency=1.0, rollin_gain=0.0, turn_response_lag_s=0.0)],
+    ids=["before", "coordinated"])
+def test_a_wrong_airframe_misses_the_turn_tolerance(airframe: Airframe) -> None:
+    worst = max(rms(fl.turn_replay(fl.flight(n), airframe)) for n in HELD_OUT)
+    assert worst > TURN_RMS_DEG, f"{worst:.2f}°"
