@@ -39,7 +39,7 @@ from companion.autopilot.parameters import (
 )
 from companion.autopilot.predict import Prediction, mean_altitude_amsl_m, predict
 from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatches
-from companion.errors import InputError, LinkError
+from companion.errors import InputError, Interrupted, LinkError
 from companion.geometry.tracking import as_pieces
 from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import (
@@ -469,9 +469,12 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
                                              current=flying, dialect=dialect,
                                              state_dir=state_dir, label=label,
                                              attempts=options.attempts, planned_from=pulled)
-    except (NotAhead, Changed):  # nothing was written: no upload is pending
-        records.pending.unlink(missing_ok=True)
-        records.pending_before.unlink(missing_ok=True)
+    except (NotAhead, Changed, Interrupted) as e:
+        # nothing was written, or a signal's rollback verified the previous mission: no
+        # upload is pending (otherwise the records make the next start restore it)
+        if not isinstance(e, Interrupted) or e.verified:
+            records.pending.unlink(missing_ok=True)
+            records.pending_before.unlink(missing_ok=True)
         raise
     if flying is None:
         stored, backup, how = report.stored["mission"], report.backup, "uploaded"
