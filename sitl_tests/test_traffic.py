@@ -21,7 +21,7 @@ from companion.sim.scenario import DEFAULT_HOME
 
 from .harness import SCENARIOS, Observer, start_vehicle
 from .test_faults import ground_station_upload, wait_booted
-from .test_serve import ready, start_daemon, status, stop_within
+from .test_serve import ready, sim_time_s, start_daemon, status, stop_within
 
 SPEEDUP = 5.0
 RADIUS_M, HALF_HEIGHT_M = 150.0, 50.0
@@ -80,8 +80,10 @@ def fly(run, scenario: str, *daemon_args: str, to_end: bool = True,
             done = obs.poll(400.0 / SPEEDUP * 2.0 + 60.0,
                             lambda o: any("Mission complete" in t for t in o.texts))
             assert done, obs.texts[-10:]
-        else:  # the meeting is 120 s after arming
-            obs.poll(150.0 / SPEEDUP + 30.0, lambda o: False)
+        else:  # the meeting is 120 s after arming: flown until 150 s simulated after it
+            armed_at = sim_time_s(obs)
+            assert obs.poll(150.0 / SPEEDUP + 30.0,
+                            lambda o: sim_time_s(o) >= armed_at + 150.0), sim_time_s(obs)
         code, _ = stop_within(d)
         assert code == 0, d.logs()
     finally:
