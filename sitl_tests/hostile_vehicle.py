@@ -3,7 +3,8 @@ process:
 
     python -m sitl_tests.hostile_vehicle BEHAVIOUR URL STATEFILE
 
-It serves URL (``udpin:127.0.0.1:PORT`` or ``tcpin:127.0.0.1:PORT``) as system 1 component 1,
+It serves URL (``udpin:127.0.0.1:PORT`` or ``tcpin:127.0.0.1:PORT``; ``tcp:127.0.0.1:PORT`` to
+connect to a companion listening there, tried for 30 s) as system 1 component 1,
 an ArduPlane (:class:`~companion.sim.ardupilot_mission.ArduPilotMissionVehicle`: non-atomic
 writes, home as item 0) with the demo mission stored at boot, and misbehaves as
 :data:`BEHAVIOURS` says. It writes what it stores to STATEFILE (JSON: per item its wire fields)
@@ -77,8 +78,17 @@ class HostileVehicle:
             raise SystemExit(f"unknown behaviour {behaviour!r}; one of {', '.join(BEHAVIOURS)}")
         self.behaviour = behaviour
         self.statefile = statefile
-        self.conn = mavutil.mavlink_connection(url, source_system=SYSTEM,
-                                               source_component=COMPONENT)
+        end = time.monotonic() + 30.0
+        while True:  # tcp: the companion may not listen yet
+            try:
+                self.conn = mavutil.mavlink_connection(url, source_system=SYSTEM,
+                                                       source_component=COMPONENT,
+                                                       autoreconnect=False)
+                break
+            except OSError:
+                if time.monotonic() > end:
+                    raise
+                time.sleep(0.2)
         self.mav = self.conn.mav
         self.t0 = time.monotonic()
         home = HOME.to_global((0.0, 0.0, 0.0), 0)

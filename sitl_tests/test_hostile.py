@@ -19,6 +19,7 @@ from companion.autopilot.storage import Dialect, mismatches
 from companion.mission.demo_mission import demo_mission
 from companion.mission.formats import write_plan
 from companion.mission.model import Mission, MissionItem, MissionSet
+from tests.ports import free_tcp_port
 
 from .harness import Finished, Proc, run_companion
 from .test_faults import circle_mission
@@ -30,15 +31,20 @@ OLD = len(demo_mission())
 
 
 class Vehicle:
-    def __init__(self, run, behaviour: str, *, tcp: bool = False):
+    """``connect_to``: the vehicle connects to companion's ``tcpin:`` on that port."""
+
+    def __init__(self, run, behaviour: str, *, tcp: bool = False,
+                 connect_to: int | None = None):
         self.state = run.directory / "vehicle-state.json"
+        url = f"tcp:127.0.0.1:{connect_to}" if connect_to is not None else \
+            f"{'tcpin' if tcp else 'udpin'}:127.0.0.1:0"
         self.proc = run.add(Proc("vehicle", [
-            sys.executable, "-m", "sitl_tests.hostile_vehicle", behaviour,
-            f"{'tcpin' if tcp else 'udpin'}:127.0.0.1:0", str(self.state)],
-            run.directory).start())
-        assert self.wait_for("ready ", 20.0), self.proc.logs()
+            sys.executable, "-m", "sitl_tests.hostile_vehicle", behaviour, url,
+            str(self.state)], run.directory).start())
+        assert self.wait_for("ready ", 40.0), self.proc.logs()
         self.port = int(self.said().split("ready ", 1)[1].split()[0])
-        self.url = f"{'tcp' if tcp else 'udpout'}:127.0.0.1:{self.port}"
+        self.url = f"tcpin:127.0.0.1:{connect_to}" if connect_to is not None else \
+            f"{'tcp' if tcp else 'udpout'}:127.0.0.1:{self.port}"
 
     def said(self) -> str:
         return self.proc.out_path.read_text() if self.proc.out_path.exists() else ""
@@ -224,6 +230,31 @@ def test_a_tcp_peer_that_closes_mid_upload_is_a_lost_link_not_a_busy_loop(run) -
     assert res.stdout == ""  # pymavlink printed "EOF on TCP socket" here 20 million times
     line = one_line(res)
     assert "the TCP peer closed the connection" in line
+    assert "NOT known to be either mission; do not fly it" in line
+    stored = v.stored()
+    assert not holds(demo_mission(), stored) and not holds(NEW, stored)
+
+
+def test_a_vehicle_that_connects_to_our_tcpin_and_closes_mid_upload_is_a_lost_link(run) -> None:
+    """companion listens (``tcpin:``), the vehicle connects and closes after 4 items: pymavlink's
+    TCP server read nothing from the closed socket for ever (a busy loop until the heartbeat's
+    10 s of silence, and retries); now a lost link at once, nothing on stdout."""
+    port = free_tcp_port()
+    plan = write_plan(MissionSet(NEW), run.directory / "new.plan")
+    p = run.add(Proc("push", [sys.executable, "-m", "companion.cli", "push", str(plan),
+                              "--connect", f"tcpin:127.0.0.1:{port}", "--state-dir",
+                              str(run.directory / "state")], run.directory).start())
+    t0 = time.monotonic()
+    v = Vehicle(run, "tcp-close", connect_to=port)
+    assert p.popen is not None
+    p.popen.wait(LIMIT_S)
+    took = time.monotonic() - t0
+    print(f"companion push (tcpin) ended with exit {p.popen.returncode} after {took:.1f} s")
+    err = p.err_path.read_text()
+    assert p.popen.returncode == 4 and took < LIMIT_S, (p.popen.returncode, took, err)
+    assert p.out_path.read_text() == ""
+    line = one_line(Finished(4, "", err))
+    assert "the TCP peer closed the connection" in line, line
     assert "NOT known to be either mission; do not fly it" in line
     stored = v.stored()
     assert not holds(demo_mission(), stored) and not holds(NEW, stored)
