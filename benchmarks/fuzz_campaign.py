@@ -87,6 +87,8 @@ def main() -> None:
           f"without the file or option: {unnamed}, other exit codes: {other}")
     print(f"inputs slower than {SLOW_S:g} s: {len(slow)}"
           + (f" (slowest {max(slow)[0]:.1f} s, seed {max(slow)[1]})" if slow else ""))
+    for seconds, seed in sorted(slow, reverse=True)[:20]:
+        print(f"  slow: seed {seed}, {seconds:.1f} s")
     for key, n in kinds.most_common():
         seed, case = examples[key]
         print(f"  {n:6d} × {key}\n         seed {seed}: plan {' '.join(case.args)}")

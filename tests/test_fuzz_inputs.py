@@ -95,3 +95,15 @@ def test_campaign_finding_capacity_of_a_problem_output_names_the_file(tmp_path: 
     outcome = run_case(case, tmp_path)
     assert outcome.exit_code == 2
     assert f"{tmp_path / 'p.yaml'}: --capacity: " in outcome.stderr
+
+
+def test_campaign_findings_that_hung_end_with_an_input_error(tmp_path: Path):
+    """Found by the campaign (seeds 11640, 18077; 20 s hangs): an obstacle of radius
+    6,370,001 m among 15 m buildings was hashed into 10⁹ grid cells, and a bisection on a leg
+    thousands of kilometres long looped for ever where no float lies between its ends."""
+    for seed in (11640, 18077):
+        case = draw_case(random.Random(seed))
+        (tmp_path / str(seed)).mkdir()
+        outcome = run_case(case, tmp_path / str(seed), HANG_GUARD_S)
+        assert outcome.exit_code == 2, (seed, outcome)
+        assert outcome.violations(str(tmp_path / str(seed)), case.args) == [], (seed, outcome)

@@ -153,10 +153,16 @@ def test_arc_bbox_is_exact(phi0: float, angle: float) -> None:
     assert np.allclose(pts.max(axis=0), hi, atol=1e-6)
 
 
-def test_grid_index_returns_exactly_the_footprints_meeting_the_box() -> None:
+@pytest.mark.parametrize("wide", [False, True])
+def test_grid_index_returns_exactly_the_footprints_meeting_the_box(wide: bool) -> None:
+    """``wide``: a few cylinders thousands of cells across (fuzz campaign seed 11640: radius
+    6,370,001 m among 15 m buildings hashed into 10⁹ cells, a hang) are found as well."""
     rng = np.random.default_rng(5)
     x, y = rng.uniform(-1000, 1000, 5000), rng.uniform(-1000, 1000, 5000)
     r, h = rng.uniform(2, 30, 5000), rng.uniform(5, 100, 5000)
+    if wide:
+        r[[7, 70, 700]] = (6_370_001.0, 2_600.0, 1_000_000.0)
+        x[700] = 5e6  # its footprint well away from the box
     index = GridIndex(x, y, r, h, cell_m=40.0)
     box = ((-120.0, 30.0, 50.0), (75.0, 260.0, 90.0))
     got = set(index.query(box, pad_m=3.0).tolist())

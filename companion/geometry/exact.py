@@ -258,6 +258,8 @@ def first_below(f: Fn, level: float, a: float, b: float) -> float | None:
             lo, hi = prev, p
             while hi - lo > T_TOL:
                 mid = 0.5 * (lo + hi)
+                if not lo < mid < hi:  # no float between them (|t| ≫ 1): as exact as it gets
+                    break
                 if f(mid) <= level:
                     hi = mid
                 else:

@@ -50,13 +50,19 @@ def union_bbox(pieces: Sequence[Piece]) -> Box:
             tuple(max(b[1][k] for b in boxes) for k in range(3)))
 
 
+#: A cylinder spanning this many grid cells (per axis) or more is kept out of the cells.
+MAX_SPAN_CELLS = 64
+
+
 class GridIndex:
     """Uniform grid hash over cylinders given as arrays ``x, y, radius, top`` (metres).
 
-    ``cell_m`` defaults to four times the median radius (at least 1 m).
+    ``cell_m`` defaults to four times the median radius (at least 1 m). A cylinder wider than
+    :data:`MAX_SPAN_CELLS` cells is not hashed into cells (an obstacle of the Earth's radius
+    among 15 m buildings was 10⁹ cells of work): it is a candidate of every query.
     """
 
-    __slots__ = ("x", "y", "radius", "top", "cell_m", "_cells")
+    __slots__ = ("x", "y", "radius", "top", "cell_m", "_cells", "_wide")
 
     def __init__(self, x: np.ndarray, y: np.ndarray, radius: np.ndarray, top: np.ndarray,
                  cell_m: float | None = None) -> None:
@@ -69,17 +75,27 @@ class GridIndex:
             raise ValueError(f"cell size must be > 0, got {cell_m}")
         self.cell_m = float(cell_m)
         self._cells: dict[tuple[int, int], np.ndarray] = {}
+        self._wide = np.empty(0, dtype=np.int64)
         if n == 0:
             return
         i0 = np.floor((self.x - self.radius) / cell_m).astype(np.int64)
         i1 = np.floor((self.x + self.radius) / cell_m).astype(np.int64)
         j0 = np.floor((self.y - self.radius) / cell_m).astype(np.int64)
         j1 = np.floor((self.y + self.radius) / cell_m).astype(np.int64)
+        wide = (i1 - i0 >= MAX_SPAN_CELLS) | (j1 - j0 >= MAX_SPAN_CELLS)
+        if wide.any():
+            self._wide = np.nonzero(wide)[0]
+            narrow = np.nonzero(~wide)[0]
+            i0, i1, j0, j1 = i0[narrow], i1[narrow], j0[narrow], j1[narrow]
+        else:
+            narrow = np.arange(n)
+        if len(narrow) == 0:
+            return
         ids, ci, cj = [], [], []
         for di in range(int((i1 - i0).max()) + 1):
             for dj in range(int((j1 - j0).max()) + 1):
                 m = (i0 + di <= i1) & (j0 + dj <= j1)
-                ids.append(np.nonzero(m)[0])
+                ids.append(narrow[np.nonzero(m)[0]])
                 ci.append(i0[m] + di)
                 cj.append(j0[m] + dj)
         idx, cii, cjj = np.concatenate(ids), np.concatenate(ci), np.concatenate(cj)
@@ -107,6 +123,8 @@ class GridIndex:
         else:
             found = [cells[k] for k in ((i, j) for i in range(i0, i1 + 1)
                                         for j in range(j0, j1 + 1)) if k in cells]
+        if len(self._wide):
+            found.append(self._wide)
         if not found:
             return np.empty(0, dtype=np.int64)
         ids = np.unique(np.concatenate(found))
