@@ -75,7 +75,8 @@ def test_replay_makes_the_replanners_decisions_from_the_log_the_same_each_time(t
     first = _replay(capsys, log)
     assert [d["kind"] for d in first] == ["replan"]
     assert first[0]["text"].startswith("traffic C0FFEE conflict in ")
-    assert 10.0 < first[0]["t_s"] < 40.0  # acted on ahead of the meeting at 40 s
+    # acted on ahead of the meeting at 40 s: dead ahead, so once it is due within 35 s
+    assert 0.0 < first[0]["t_s"] < 40.0
     assert _replay(capsys, log) == first
 
 

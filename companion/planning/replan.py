@@ -53,15 +53,23 @@ OFFSET_ROOM_M = 100.0
 CHECK_HORIZONS = 1.5
 #: a leg offset holds until own ship is this long past the predicted closest approach, s
 OFFSET_HOLD_S = 10.0
-#: see :attr:`Replanner.act_within_s` and :attr:`Replanner.sure_within_s`
+#: see :attr:`Replanner.act_within_s`, :attr:`Replanner.sure_within_s` and
+#: :attr:`Replanner.deep_within_s`
 DEFAULT_ACT_WITHIN_S = 15.0
 DEFAULT_SURE_WITHIN_S = 25.0
+DEFAULT_DEEP_WITHIN_S = 35.0
 #: a conflict predicted this far inside the volume (normalised separation below it) is sure
 #: enough to act on early (:attr:`Replanner.sure_within_s`)
 SURE_BELOW = 0.95
-#: a conflict with the protected volume widened by this fraction, due within
-#: :attr:`Replanner.act_within_s`, is acted on (a graze the prediction leaves just outside)
-GRAZE_MARGIN = 0.05
+#: one predicted this deep inside is acted on earlier still (:attr:`Replanner.deep_within_s`):
+#: several intruders at once need the room (seed 65: at 25 s nothing was left)
+DEEP_BELOW = 0.6
+#: a conflict with the protected volume widened by these fractions (horizontally,
+#: vertically), due within :data:`GRAZE_WITHIN_S`, is acted on: a graze the prediction
+#: leaves just outside (a few metres of track error decide a graze)
+GRAZE_MARGIN_H = 0.02
+GRAZE_MARGIN_V = 0.03
+GRAZE_WITHIN_S = DEFAULT_ACT_WITHIN_S
 #: a resolution keeps at least this much more than the protected volume (normalised
 #: separation ≥ 1 + margin), so that the next, noisier reports do not put it back in conflict
 RESOLUTION_MARGIN = 0.15
@@ -398,11 +406,13 @@ class Replanner:
     volume: ProtectedVolume = DEFAULT_VOLUME
     horizon_s: float = DEFAULT_HORIZON_S
     #: a predicted conflict is acted on once it is this close (seconds), one predicted well
-    #: inside the volume (:data:`SURE_BELOW`) from ``sure_within_s``: later decisions see the
-    #: intruder's position at closest approach with less uncertainty (fewer false alarms),
-    #: and a graze needs only a small change late
+    #: inside the volume (:data:`SURE_BELOW`) from ``sure_within_s``, one deep inside
+    #: (:data:`DEEP_BELOW`) from ``deep_within_s``: later decisions see the intruder's
+    #: position at closest approach with less uncertainty (fewer false alarms), and a graze
+    #: needs only a small change late
     act_within_s: float = DEFAULT_ACT_WITHIN_S
     sure_within_s: float = DEFAULT_SURE_WITHIN_S
+    deep_within_s: float = DEFAULT_DEEP_WITHIN_S
     env: Environment | None = None
     fallback: FallbackAction = FallbackAction.LOITER
     flying: Plan = field(init=False)
@@ -417,9 +427,9 @@ class Replanner:
 
     @property
     def graze_volume(self) -> ProtectedVolume:
-        """The protected volume widened by :data:`GRAZE_MARGIN`."""
-        return ProtectedVolume(self.volume.horizontal_m * (1.0 + GRAZE_MARGIN),
-                               self.volume.vertical_m * (1.0 + GRAZE_MARGIN))
+        """The protected volume widened by :data:`GRAZE_MARGIN_H` and :data:`GRAZE_MARGIN_V`."""
+        return ProtectedVolume(self.volume.horizontal_m * (1.0 + GRAZE_MARGIN_H),
+                               self.volume.vertical_m * (1.0 + GRAZE_MARGIN_V))
 
     def step(self, now_s: float, s_m: float, speed_mps: float,
              tracks: Sequence[Track]) -> Decision | None:
@@ -453,7 +463,7 @@ class Replanner:
             return None
         # a graze due in the last decision window: a conflict although the prediction leaves
         # it just outside (a few metres of track error decide a graze)
-        grazes = [p for p in wide if p.time_to_conflict_s <= self.act_within_s]
+        grazes = [p for p in wide if p.time_to_conflict_s <= GRAZE_WITHIN_S]
         conflicts = _conflicts(self.flying, s_m, speed_mps, tracks, now_s, self.volume,
                                self.horizon_s)
         if not self.due(conflicts) and not grazes:
@@ -498,7 +508,8 @@ class Replanner:
         """The predicted conflicts close enough to act on now."""
         return [p for p in predictions if p.time_to_conflict_s is not None and (
             p.time_to_conflict_s <= self.act_within_s
-            or (p.time_to_conflict_s <= self.sure_within_s and p.min_separation < SURE_BELOW))]
+            or (p.time_to_conflict_s <= self.sure_within_s and p.min_separation < SURE_BELOW)
+            or (p.time_to_conflict_s <= self.deep_within_s and p.min_separation < DEEP_BELOW))]
 
     def _passed(self, now_s: float, s_m: float, speed_mps: float,
                 tracks: Sequence[Track]) -> bool:

@@ -74,7 +74,7 @@ class Track:
 
 #: reports of the last this many seconds are combined into a track, seconds (a manoeuvre
 #: starts the track afresh, :data:`MANOEUVRE_SIGMAS`)
-DEFAULT_SMOOTHING_S = 20.0
+DEFAULT_SMOOTHING_S = 60.0
 #: a report this many standard deviations off the track's prediction (position or velocity,
 #: horizontal or vertical) is a manoeuvre: the reports before it no longer describe the
 #: intruder's straight line and are dropped
