@@ -234,7 +234,7 @@ def test_a_signal_during_the_write_restores_and_a_second_stops_the_restore(
     before = v.stored()
     new = upload_form(SURVEY.mission, Dialect.ARDUPILOT)
 
-    async def go() -> str:
+    async def go() -> Interrupted:
         task = asyncio.create_task(safe_push(_interrupting(ch, new, signals == 2), SURVEY,
                                              dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
         for _ in range(signals):
@@ -242,9 +242,11 @@ def test_a_signal_during_the_write_restores_and_a_second_stops_the_restore(
             task.cancel()
         with pytest.raises(Interrupted) as e:
             await task
-        return str(e.value)
+        return e.value
 
-    said = asyncio.run(go())
+    e = asyncio.run(go())
+    said = str(e)
+    assert e.verified is (signals == 1)
     if signals == 1:
         assert said.startswith("during the write of the mission: the vehicle has its previous "
                                "mission back (6 items, verified against the backup")
@@ -253,3 +255,22 @@ def test_a_signal_during_the_write_restores_and_a_second_stops_the_restore(
         assert said.startswith("during the write of the mission, and again during the "
                                "restore, which stopped: the vehicle's mission is NOT known")
         assert v.stored() != before  # true: half of the restore, over half of the new one
+
+
+def test_a_mission_that_changed_since_it_was_planned_is_not_overwritten(tmp_path: Path) -> None:
+    """``planned_from``: the backup shows another mission (a same-length upload by someone
+    else): ``Changed``, nothing written; the same mission goes through."""
+    from companion.link.safe_write import Changed
+
+    v, ch = setup(old_mission())
+    planned_from = v.stored()
+    stored = v.lists[MissionType.MISSION]
+    stored[3] = replace(stored[3], x=stored[3].x + 500)  # someone else's upload meanwhile
+    now = v.stored()
+    with pytest.raises(Changed, match="item 3: x"):
+        asyncio.run(safe_push(runner(ch), SURVEY, dialect=Dialect.ARDUPILOT,
+                              state_dir=tmp_path, planned_from=planned_from))
+    assert v.stored() == now
+    report = asyncio.run(safe_push(runner(ch), SURVEY, dialect=Dialect.ARDUPILOT,
+                                   state_dir=tmp_path, planned_from=now))
+    assert report.written == {"mission": 16}

@@ -24,6 +24,7 @@ from companion.mission.protocol import (
     Send,
     SetCurrentItem,
     State,
+    Timeouts,
     Transfer,
     Upload,
 )
@@ -233,6 +234,35 @@ def test_download_ignores_stale_items_and_duplicate_counts() -> None:
     assert changed[-1].outcome.result is Result.PROTOCOL_ERROR
 
 
+def test_a_ranged_download_asks_the_count_then_only_the_items_from_its_first() -> None:
+    """The read-back of a partial write: the items before ``known``'s end are the caller's;
+    the vehicle is asked for its count and the rest, and a wrong answer is still caught."""
+    m = mission(6)
+    t = Transfer(Download(known=m.items[:4]))
+    assert t.start(0.0) == [Send(RequestList())]
+    ev = t.receive(Count(6), 0.1)
+    assert ev == [Progress(4, 6), Send(ItemRequest(4))]
+    assert t.receive(Item(m[2]), 0.2) == []  # stale: not the one asked for
+    ev = t.receive(Item(m[4]), 0.2)
+    assert ev[-1] == Send(ItemRequest(5))
+    ev = t.receive(Item(m[5]), 0.3)
+    assert ev[-2] == Send(Ack(MissionResult.ACCEPTED))
+    assert ev[-1].outcome.ok and ev[-1].outcome.mission == m
+    # against the vehicle: the same mission as a whole download
+    v = vehicle()
+    ch = SimulatedChannel(v)
+    assert ch.run(Transfer(Upload(m))).ok
+    whole = ch.run(Transfer(Download())).mission
+    assert ch.run(Transfer(Download(known=whole.items[:4]))).mission == whole
+    # a vehicle that now has fewer items than were known: the known ones cut to its count
+    short = Transfer(Download(known=m.items[:4]))
+    short.start(0.0)
+    ev = short.receive(Count(3), 0.1)
+    assert ev[-1].outcome.ok and ev[-1].outcome.mission == Mission(m.items[:3])
+    with pytest.raises(ValueError, match="known item 1"):
+        Download(known=(m[0], m[2]))
+
+
 def test_timeouts_follow_the_spec() -> None:
     t = Transfer(Download())
     assert t.start(10.0) == [Send(RequestList())]
@@ -244,6 +274,23 @@ def test_timeouts_follow_the_spec() -> None:
         sends += sum(isinstance(e, Send) for e in t.handle_timeout(t.next_deadline()))
     assert sends == 5 + 1  # five re-requests, then the cancel
     assert t.outcome.result is Result.TIMEOUT and t.outcome.resends == 5
+
+
+def test_a_shorter_resend_clock_keeps_the_retries_and_the_deadline() -> None:
+    """``--resend-timeout 0.3``: 0.3 s for an answer, 0.05 s for an item (the spec's 1.5 s and
+    0.25 s divided alike), still five resends, the same deadline."""
+    fast = Timeouts().resending_after(0.3)
+    assert (fast.default_s, fast.item_s) == (pytest.approx(0.3), pytest.approx(0.05))
+    assert replace(fast, default_s=1.5, item_s=0.25) == Timeouts()
+    t = Transfer(Download(), fast)
+    t.start(10.0)
+    assert t.next_deadline() == pytest.approx(10.3)
+    t.receive(Count(3), 10.2)
+    assert t.next_deadline() == pytest.approx(10.25)
+    sends = 0
+    while t.outcome is None:
+        sends += sum(isinstance(e, Send) for e in t.handle_timeout(t.next_deadline()))
+    assert sends == 5 + 1 and t.outcome.result is Result.TIMEOUT
 
 
 @pytest.mark.parametrize("speedup", [1.0, 25.0])
@@ -261,6 +308,24 @@ def test_the_vehicle_re_requests_once_a_second_of_the_ground_stations_clock(spee
     assert [o.message for o in again] == [ItemRequest(0, int_form=False)]
     cancelled = v.handle_timeout(8.0 * speedup)  # ArduPilot's 8 s without an item
     assert [o.message for o in cancelled] == [Ack(MissionResult.OPERATION_CANCELLED)]
+
+
+def test_the_served_vehicle_re_requests_on_the_wall_clock_unless_told_otherwise() -> None:
+    """A served vehicle's protocol timers are ArduPilot's in wall time at any speedup;
+    ``protocol_speedup`` (``companion sim --protocol-speedup``) makes them that much faster."""
+    from companion.errors import InputError
+    from companion.sim.server import VehicleServer
+    from companion.sim.vehicle import SimVehicle
+
+    def scale(**kw) -> float:
+        return VehicleServer(SimVehicle(), ["udpin:127.0.0.1:0"], **kw).vehicle.mission \
+            .link_time_scale
+
+    assert scale(speedup=25.0) == 25.0  # 1 s of wall time is 25 simulated seconds
+    assert scale(speedup=25.0, protocol_speedup=5.0) == 5.0  # re-asked after 0.2 s of wall
+    with pytest.raises(InputError) as e:
+        scale(speedup=25.0, protocol_speedup=0.0)
+    assert e.value.field == "--protocol-speedup"
 
 
 _STORAGE_ROWS = json.loads((Path(__file__).parent / "data" / "ardupilot-storage.json")

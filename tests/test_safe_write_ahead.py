@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 
 from companion.autopilot.storage import Dialect, mismatches
-from companion.errors import LinkError
+from companion.errors import Interrupted, LinkError
 from companion.link.safe_write import NotAhead, safe_write_ahead
 from companion.mission.messages import Count, Item, SetCurrent, WritePartialList
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
-from companion.mission.protocol import Outcome, Transfer, Upload, Work
+from companion.mission.protocol import Outcome, PartialWrite, Transfer, Upload, Work
 from companion.sim.channel import SimulatedChannel
 
 from .test_mission_safe_write import CutVehicle
@@ -249,3 +249,106 @@ def test_without_partial_writes_a_failed_upload_is_restored_and_the_item_set_bac
         write(v, ch, rest_moved(before, 4, 11), 4, tmp_path, partial=False, attempts=1)
     assert v.stored() == before
     assert v.current_seq == 3
+
+
+@pytest.mark.parametrize("signals", [1, 2])
+def test_a_signal_during_a_write_ahead_restores_and_a_second_stops_the_restore(
+        tmp_path: Path, signals: int) -> None:
+    """As ``safe_push`` does (``companion serve`` stopped in flight): cancelled during the
+    write, the items ahead are put back and verified; cancelled again, it says not known."""
+    old = waypoints(8)
+    v, ch = flying(old, current=3)
+    before = v.stored()
+    new = rest_moved(before, 4, len(old))
+    hung: list[Work] = []
+
+    async def run(work: Work) -> Outcome:
+        if isinstance(work, PartialWrite) and (not hung or signals == 2):
+            hung.append(work)  # half of it is stored, as ArduPilot does, then it hangs
+            ch.run(Transfer(PartialWrite(work.start, work.items[:len(work.items) // 2])))
+            await asyncio.sleep(3600)
+        return ch.run(Transfer(work))
+
+    async def go() -> Interrupted:
+        task = asyncio.create_task(safe_write_ahead(run, new, start=4,
+                                                    current=lambda: v.current_seq,
+                                                    dialect=Dialect.ARDUPILOT,
+                                                    state_dir=tmp_path))
+        for _ in range(signals):
+            await asyncio.sleep(0.05)
+            task.cancel()
+        with pytest.raises(Interrupted) as e:
+            await task
+        return e.value
+
+    e = asyncio.run(go())
+    if signals == 1:
+        assert e.verified and str(e).startswith(
+            "during the write of the mission: the vehicle has its previous mission back "
+            "(9 items, verified against the backup")
+        assert v.stored() == before and v.current_seq == 3
+        assert min(v.sent_items()) == 4  # the restore too wrote only ahead
+    else:
+        assert not e.verified and "NOT known to be either mission" in str(e)
+        assert len(hung) == 2  # the second hang was the restore's own write
+
+
+def requested(v: Recording) -> list[int]:
+    """The seqs the vehicle was asked for (item requests of downloads)."""
+    from companion.mission.messages import ItemRequest
+
+    return [m.seq for m in v.received if isinstance(m, ItemRequest)]
+
+
+def test_a_partial_write_is_read_back_from_its_first_item_only(tmp_path: Path) -> None:
+    """The read-back after the partial write asks for the count and the items from ``start``
+    on; the backup before it read them all."""
+    old = waypoints(8)
+    v, ch = flying(old, current=3)
+    new = rest_moved(v.stored(), 4, len(old))
+    report = write(v, ch, new, 4, tmp_path)
+    assert report.method == "partial"
+    asked = requested(v)
+    assert asked == [*range(9), *range(4, 9)]  # the backup, then the read-back of 4..8
+    assert report.stored == v.stored()
+    assert mismatches(new, report.stored, Dialect.ARDUPILOT) == []
+
+
+def test_a_ranged_read_back_still_catches_a_wrong_item_and_a_wrong_count(
+        tmp_path: Path) -> None:
+    """An item ahead stored wrong is found by the ranged read-back (and restored); so is an
+    extra item at the end, which only the count shows."""
+    old = waypoints(8)
+    v, ch = flying(old, current=1)
+    real = v.receive
+    extra = MissionItem(9, REL, Cmd.NAV_WAYPOINT, x=HOME.x, y=HOME.y, z=120.0)
+    appended = []
+
+    def appending(msg, sender, now):
+        out = real(msg, sender, now)
+        if isinstance(msg, Item) and msg.item.seq == 8 and not appended:
+            appended.append(extra)  # the first write's last item: store one nobody sent
+            v.lists[msg.item.mission_type].append(extra)
+        return out
+
+    v.receive = appending
+    before = v.stored()
+    with pytest.raises(LinkError, match=r"10 items on the vehicle, 9 expected.*previous "
+                                        r"mission back"):
+        write(v, ch, rest_moved(before, 2, len(old)), 2, tmp_path, attempts=1)
+    assert v.stored() == before
+
+
+def test_a_write_ahead_of_a_mission_changed_since_it_was_planned_writes_nothing(
+        tmp_path: Path) -> None:
+    from companion.link.safe_write import Changed
+
+    old = waypoints(8)
+    v, ch = flying(old, current=3)
+    planned_from = v.stored()
+    stored = v.lists[old.mission_type]
+    stored[6] = replace(stored[6], z=stored[6].z + 5.0)
+    with pytest.raises(Changed, match="item 6: z"):
+        write(v, ch, rest_moved(planned_from, 4, len(old)), 4, tmp_path,
+              planned_from=planned_from)
+    assert v.writes() == []

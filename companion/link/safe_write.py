@@ -14,9 +14,10 @@ leave half a mission. :func:`safe_push` therefore, for every list it writes:
    lossy link must not end with half a mission); then raises a
    :class:`~companion.errors.LinkError` that says exactly what is now on the vehicle (a
    read-back equal to the backup is verified, whatever the vehicle answered to the write);
-4. cancelled during 2 (SIGINT/SIGTERM, :mod:`companion.link.signals`) does 3 all the same and
-   raises :class:`~companion.errors.Interrupted` saying what the vehicle holds; cancelled again
-   during that restore, it stops and says what is known.
+4. cancelled during 2 (SIGINT/SIGTERM, :mod:`companion.link.signals`; ``companion serve``'s
+   stop) does 3 all the same and raises :class:`~companion.errors.Interrupted` saying what the
+   vehicle holds (``verified``: its previous lists, read back); cancelled again during that
+   restore, it stops and says what is known.
 
 :func:`safe_write_ahead` is the same safe write for the items *ahead of the current one* of a
 mission being flown (in-flight smoothing, the replanner): it never writes the items before
@@ -28,15 +29,19 @@ past ``start`` or its items before ``start`` are not the ones the new mission ke
   appended one at a time at their final seqs (each a one-item partial write; until the last
   write the vehicle holds its old mission followed by the new mission's last items, which it
   reaches only after flying all of the old rest), then one partial write of ``start`` to the
-  end. A shorter mission cannot be written partially: it is uploaded whole (the items before
-  ``start`` as they are; ArduPilot keeps the current index through a whole upload);
+  end, and read back *ranged*: the count, then only the items from ``start`` on (a partial
+  write reaches no item before ``start``; those were read, and checked against the new
+  mission, in the backup download just before the write). A shorter mission cannot be
+  written partially: it is uploaded whole (the items before ``start`` as they are; ArduPilot
+  keeps the current index through a whole upload) and read back whole;
 - where partial writes are missing (PX4): uploaded whole, then ``MISSION_SET_CURRENT`` to the
   item that was current, which such an autopilot does not keep through an upload.
 
 If the vehicle moved onto a rewritten item while the write went on (it may have loaded the old
 item from storage), that item is made current again (``MISSION_SET_CURRENT``), which makes
 ArduPilot load what is stored now (autopilot-facts.md, "Rewriting a mission in flight"). The
-restore after a failure is the same kind of write of the backup's items.
+restore after a failure, or after a cancellation during the write (as in 4), is the same kind
+of write of the backup's items.
 
 Every transfer runs through :func:`retrying`: one that ends for the link's sake (no answer
 after the spec's per-message retries) or because the vehicle cancelled, denied or garbled it is
@@ -61,7 +66,7 @@ from companion.autopilot.storage import (
 )
 from companion.errors import InputError, Interrupted, LinkError
 from companion.mission.formats import write_items_json
-from companion.mission.model import Mission, MissionSet, MissionType
+from companion.mission.model import Mission, MissionItem, MissionSet, MissionType
 from companion.mission.protocol import (
     Download,
     Outcome,
@@ -122,8 +127,9 @@ def _name(t: MissionType) -> str:
     return t.name.lower()
 
 
-async def _download(run: Runner, t: MissionType, note: str = "") -> Mission:
-    out = await run(Download(t))
+async def _download(run: Runner, t: MissionType, note: str = "",
+                    known: tuple[MissionItem, ...] = ()) -> Mission:
+    out = await run(Download(t, known=known))
     if not out.ok or out.mission is None:
         raise LinkError(f"cannot read the vehicle's {_name(t)}{note}: {out}")
     return out.mission
@@ -147,11 +153,13 @@ Writer = Callable[[Mission, int | None], Awaitable[Written]]
 
 
 async def _read_back(run: Runner, sent: Mission, dialect: Dialect, problems: list[str],
-                     how: Written) -> Written:
+                     how: Written, kept: tuple[MissionItem, ...] = ()) -> Written:
     """Download and compare with ``sent``: ``how`` with the problems (the write's first) and
-    what was read back."""
+    what was read back. ``kept``: the vehicle's items before the first one written, as read
+    just before the write (the write left them as they were): a ranged read of the count and
+    the items from there on."""
     try:
-        back = await _download(run, sent.mission_type)
+        back = await _download(run, sent.mission_type, known=kept)
     except LinkError as e:
         return replace(how, problems=(*problems, str(e)))
     diffs = mismatches(sent, back, dialect)
@@ -192,14 +200,35 @@ async def _backup(run: Runner, types: tuple[MissionType, ...], state: Path,
     return old, path
 
 
+class Changed(LinkError):
+    """The vehicle's mission is no longer the one the new one was planned from (another system
+    wrote it meanwhile, e.g. a ground station's upload on another link, which a same-length
+    upload would not show): refused before anything was written. Plan again from what it has
+    now."""
+
+
+def _check_unchanged(planned_from: Mission | None, now: Mission, dialect: Dialect) -> None:
+    """Raise :class:`Changed` unless the backup just read (``now``) is ``planned_from``, a
+    download itself (compared as it is, home aside: the vehicle's own)."""
+    if planned_from is None:
+        return
+    diffs = mismatches(planned_from, now, dialect, stored=True)
+    if diffs:
+        raise Changed(f"the vehicle's mission changed after it was read for planning "
+                      f"({'; '.join(diffs[:3])}); nothing was written")
+
+
 async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
                     types: tuple[MissionType, ...] = (MissionType.MISSION,),
                     state_dir: Path | None = None, label: str = "vehicle",
-                    attempts: int = 5, restore_attempts: int | None = None) -> PushReport:
+                    attempts: int = 5, restore_attempts: int | None = None,
+                    planned_from: Mission | None = None) -> PushReport:
     """Write the lists ``types`` of ``new`` with backup, read-back and restore (see module).
 
     ``attempts`` runs of every transfer (see :func:`retrying`); ``restore_attempts`` (default
     ``attempts``) uploads of the backup before the vehicle is declared to hold neither mission.
+    ``planned_from``: the mission (a download) ``new`` was made from; if the backup shows the
+    vehicle holds another one now, :class:`Changed` is raised and nothing is written.
     """
     restore_attempts = attempts if restore_attempts is None else restore_attempts
     if restore_attempts < 1:
@@ -207,19 +236,21 @@ async def safe_push(run: Runner, new: MissionSet, *, dialect: Dialect,
     _refuse_early([new.by_type(t) for t in types], dialect)
     run = retrying(run, attempts)
     old, backup = await _backup(run, types, state_dir or default_state_dir(), label)
+    if MissionType.MISSION in old:
+        _check_unchanged(planned_from, old[MissionType.MISSION], dialect)
     write = _whole_writer(run, dialect)
     written: list[MissionType] = []
     stored: dict[str, Mission] = {}
     for t in types:
         written.append(t)
-        try:
-            w = await write(new.by_type(t), len(old[t]))
-        except asyncio.CancelledError:
-            raise Interrupted(await _restore_interrupted(
-                run, old, written, write, backup, t, restore_attempts)) from None
+
+        def restore() -> Awaitable[Restored]:
+            return _restore(run, old, written, write, backup, restore_attempts)
+
+        w = await _write_or_roll_back(write, new.by_type(t), len(old[t]), restore, t, backup)
         if w.problems or w.back is None:
-            held = await _restore(run, old, written, write, backup, restore_attempts)
-            raise LinkError("; ".join([_failure(t, w.problems), *held]))
+            held = await restore()
+            raise LinkError("; ".join([_failure(t, w.problems), *held.lines]))
         stored[_name(t)] = w.back
     normalised = sum(len(normalised_items(new.by_type(t), dialect)) for t in types)
     return PushReport(backup, {_name(t): len(new.by_type(t)) for t in types}, normalised,
@@ -247,11 +278,17 @@ class AheadReport:
 
 
 def _ahead_writer(run: Runner, start: int, current: Callable[[], int | None],
-                  dialect: Dialect, partial: bool, flown: int) -> Writer:
+                  dialect: Dialect, partial: bool, flown: int,
+                  kept: tuple[MissionItem, ...]) -> Writer:
     """Write the items from ``start`` on (see the module docstring) and read back. An
     autopilot with partial writes (ArduPilot) keeps the current index through a whole upload;
     one without (PX4) is told it again: the furthest item it was seen at, from ``flown`` (the
-    current item when the write began) on, since an upload may have reset it meanwhile."""
+    current item when the write began) on, since an upload may have reset it meanwhile.
+
+    After partial writes the read-back is ranged: the count, and the items from ``start`` on
+    (``kept``, the vehicle's items before ``start`` as its backup read them, stand for the
+    rest: no partial write reaches them). After a whole upload every item is read back."""
+    assert len(kept) == start
     keeps_current = partial
     furthest = [flown]
 
@@ -286,7 +323,8 @@ def _ahead_writer(run: Runner, start: int, current: Callable[[], int | None],
                 problems.append(f"making item {reload} current again: {out}")
         count = sum(len(w.items) if isinstance(w, PartialWrite) else len(sent) for w in works)
         return await _read_back(run, sent, dialect, problems,
-                                Written((), None, method, count, reload))
+                                Written((), None, method, count, reload),
+                                kept if method == "partial" else ())
     return write
 
 
@@ -312,14 +350,17 @@ async def safe_write_ahead(run: Runner, new: Mission, *, start: int,
                            current: Callable[[], int | None], dialect: Dialect,
                            partial: bool | None = None, state_dir: Path | None = None,
                            label: str = "vehicle", attempts: int = 5,
-                           restore_attempts: int | None = None) -> AheadReport:
+                           restore_attempts: int | None = None,
+                           planned_from: Mission | None = None) -> AheadReport:
     """Make the vehicle's mission ``new`` by writing only its items from ``start`` on, safely
     (see the module docstring): ``new``'s items before ``start`` must be the vehicle's, and the
     vehicle's current item (``current()``, e.g. the latest ``MISSION_CURRENT.seq``) before
     ``start``. ``partial``: use ``MISSION_WRITE_PARTIAL_LIST`` (default: on ArduPilot).
 
-    Raises :class:`NotAhead` (nothing written), :class:`~companion.errors.InputError` for an
-    item the vehicle would refuse (nothing read or written), or
+    Raises :class:`NotAhead` or :class:`Changed` (``planned_from`` given, and the vehicle
+    holds another mission now: as in :func:`safe_push`; nothing written),
+    :class:`~companion.errors.InputError` for an item the vehicle would refuse (nothing read
+    or written), or
     :class:`~companion.errors.LinkError` saying what the vehicle has after a failed write and
     its restore.
     """
@@ -335,36 +376,48 @@ async def safe_write_ahead(run: Runner, new: Mission, *, start: int,
     old_lists, backup = await _backup(run, (MissionType.MISSION,),
                                       state_dir or default_state_dir(), label)
     old = old_lists[MissionType.MISSION]
+    _check_unchanged(planned_from, old, dialect)
     current_before = current()
     _check_ahead(old, new, start, current_before, dialect)
     assert current_before is not None
     write = _ahead_writer(run, start, current, dialect,
                           dialect is Dialect.ARDUPILOT if partial is None else partial,
-                          current_before)
-    w = await write(new, len(old))
+                          current_before, old.items[:start])
+
+    def restore() -> Awaitable[Restored]:
+        return _restore(run, old_lists, [MissionType.MISSION], write, backup, restore_attempts)
+
+    w = await _write_or_roll_back(write, new, len(old), restore, MissionType.MISSION, backup)
     if w.problems or w.back is None:
-        held = await _restore(run, old_lists, [MissionType.MISSION], write, backup,
-                              restore_attempts)
-        raise LinkError("; ".join([_failure(MissionType.MISSION, w.problems), *held]))
+        held = await restore()
+        raise LinkError("; ".join([_failure(MissionType.MISSION, w.problems), *held.lines]))
     return AheadReport(backup, start, w.method, w.sent, w.reloaded, current_before, w.back)
 
 
-async def _restore_interrupted(run: Runner, old: dict[MissionType, Mission],
-                               written: list[MissionType], write: Writer, backup: Path,
-                               failed: MissionType, attempts: int) -> str:
-    """The restore after a signal during the write of ``failed``; a second signal stops it."""
+async def _write_or_roll_back(write: Writer, target: Mission, have: int | None,
+                             restore: Callable[[], Awaitable[Restored]], t: MissionType,
+                             backup: Path) -> Written:
+    """``write(target, have)``; cancelled during it (a signal), the backup is restored and
+    verified all the same and :class:`~companion.errors.Interrupted` says what the vehicle
+    holds. Cancelled again during that restore, it stops and says what is known."""
+    try:
+        return await write(target, have)
+    except asyncio.CancelledError:
+        pass
     task = asyncio.current_task()
     assert task is not None
     task.uncancel()
     try:
-        held = await _restore(run, old, written, write, backup, attempts)
+        held = await restore()
     except asyncio.CancelledError:
         task.uncancel()
-        return (f"during the write of the {_name(failed)}, and again during the restore, "
-                f"which stopped: the vehicle's {_name(failed)} is NOT known to be either "
-                f"mission; do not fly it. Backup: {backup} (push it again with: companion "
-                f"push {backup} --connect URL)")
-    return f"during the write of the {_name(failed)}: " + "; ".join(held)
+        raise Interrupted(
+            f"during the write of the {_name(t)}, and again during the restore, which "
+            f"stopped: the vehicle's {_name(t)} is NOT known to be either mission; do not "
+            f"fly it. Backup: {backup} (push it again with: companion push {backup} "
+            "--connect URL)", verified=False) from None
+    raise Interrupted(f"during the write of the {_name(t)}: " + "; ".join(held.lines),
+                      verified=held.verified) from None
 
 
 def _failure(failed: MissionType, problems: tuple[str, ...]) -> str:
@@ -373,11 +426,21 @@ def _failure(failed: MissionType, problems: tuple[str, ...]) -> str:
     return f"writing the {_name(failed)} failed or did not read back exactly: {shown}"
 
 
+@dataclass(frozen=True, slots=True)
+class Restored:
+    """What a restore found: per list, what the vehicle holds now; whether every list is
+    verified (its previous contents, read back)."""
+
+    lines: list[str]
+    verified: bool
+
+
 async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[MissionType],
-                   write: Writer, backup: Path, attempts: int) -> list[str]:
-    """Put back every list of ``written`` that is not still exactly its backup; per list, what
-    the vehicle holds now."""
+                   write: Writer, backup: Path, attempts: int) -> Restored:
+    """Put back every list of ``written`` that is not still exactly its backup (see
+    :class:`Restored`)."""
     lines = []
+    verified = True
     for t in written:
         try:
             now: Mission | None = await _download(run, t)
@@ -395,6 +458,7 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
                 break
             have = None if w.back is None else len(w.back)
         if w.problems and not w.exact:
+            verified = False
             lines.append(
                 f"RESTORING the previous {_name(t)} FAILED too "
                 f"({'; '.join(w.problems[:3])}): the vehicle's {_name(t)} is now NOT "
@@ -403,4 +467,4 @@ async def _restore(run: Runner, old: dict[MissionType, Mission], written: list[M
         else:
             lines.append(f"the vehicle has its previous {_name(t)} back ({len(old[t])} items, "
                          f"verified against the backup {backup})")
-    return lines
+    return Restored(lines, verified)

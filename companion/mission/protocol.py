@@ -4,8 +4,10 @@ answering with messages to send. No sockets, no clock, no threads.
 
 Spec: mavlink.io/en/services/mission.html. Upload: ``MISSION_COUNT`` → the vehicle requests each
 seq → ``MISSION_ITEM_INT`` → … → ``MISSION_ACK``. Download: ``MISSION_REQUEST_LIST`` →
-``MISSION_COUNT`` → ``MISSION_REQUEST_INT`` per seq → item → ``MISSION_ACK`` from us. Timeouts
-1500 ms (250 ms while an item request is in flight), at most 5 retries, then cancel.
+``MISSION_COUNT`` → ``MISSION_REQUEST_INT`` per seq → item → ``MISSION_ACK`` from us (a ranged
+read, the read-back of a partial write, requests only the seqs from its first on: ArduPilot
+answers a request for any seq). Timeouts 1500 ms (250 ms while an item request is in flight),
+at most 5 retries, then cancel.
 
 Robustness (docs/autopilots.md): lost packets are re-sent on timeout; duplicated or stale
 requests are answered again (harmless), duplicated or stale items and counts are ignored;
@@ -28,7 +30,7 @@ vehicle's fault, naming what it sent.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum, auto
 
 from companion.mission.messages import (
@@ -63,10 +65,22 @@ __all__ = ["Download", "Upload", "PartialWrite", "Clear", "SetCurrentItem", "Wor
 @dataclass(frozen=True, slots=True)
 class Download:
     """Read one list from the vehicle; a vehicle that claims more than ``max_items`` items
-    (its capacity, when known) breaks the protocol."""
+    (its capacity, when known) breaks the protocol.
+
+    A *ranged* read (``known`` given: the items 0..k-1 the caller already has, e.g. those a
+    partial write left as they were): the count is asked as always, then only the items from
+    ``k`` on are requested; the outcome's mission is ``known`` followed by what was read (cut
+    to the count if the vehicle now has k items or fewer)."""
 
     mission_type: MissionType = MissionType.MISSION
     max_items: int = 65535
+    known: tuple[MissionItem, ...] = ()
+
+    def __post_init__(self) -> None:
+        for i, it in enumerate(self.known):
+            if it.seq != i or it.mission_type != self.mission_type:
+                raise ValueError(f"known item {i} must have seq {i} and mission_type "
+                                 f"{int(self.mission_type)}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,6 +140,13 @@ class Timeouts:
     #: its messages each way (a failed exchange costs about one 1 s re-request; half fail)
     per_item_s: float = 2.0
     rtt_items: float = 4.0  #: round trips per item allowed on a link slower than that
+
+    def resending_after(self, default_s: float) -> Timeouts:
+        """These timeouts with ``default_s`` as the time to wait for an answer before sending
+        again, and the item timeout in the same proportion (the spec's 1.5 s and 0.25 s; a
+        shorter clock for a link known to answer at once, e.g. a simulator on 127.0.0.1).
+        Retries, repeats and the deadline are unchanged."""
+        return replace(self, default_s=default_s, item_s=self.item_s * default_s / self.default_s)
 
     def budget(self, items: int, rtt_s: float = 0.0) -> float:
         """The seconds a transfer of ``items`` items may take on a link whose round trip was
@@ -419,11 +440,14 @@ class Transfer:
                 f"has {msg.count} items, more than its capacity of {limit}")
         self._count = msg.count
         self._retries = 0
-        self._give_up_at = self._started + self.timeouts.budget(msg.count, self.rtt_s)
-        if msg.count == 0:
+        known = self.work.known if isinstance(self.work, Download) else ()
+        self._items = list(known[:msg.count])  # a ranged read asks for the rest only
+        self._give_up_at = self._started + self.timeouts.budget(msg.count - len(self._items),
+                                                                self.rtt_s)
+        if msg.count == len(self._items):
             return self._finish_download()
         self._goto(State.AWAIT_ITEM)
-        return [Progress(0, msg.count), *self._request_next(now)]
+        return [Progress(len(self._items), msg.count), *self._request_next(now)]
 
     def _on_answer(self, msg: Item | Garbled, now: float) -> list[Event]:
         """An item while one is requested: the one asked for, a stale or duplicated one
