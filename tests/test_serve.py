@@ -983,3 +983,33 @@ def test_a_mission_changed_while_it_was_planned_is_not_overwritten_but_processed
             await asyncio.wait_for(task, 3.0)
 
     asyncio.run(go())
+
+
+def test_the_daemon_holds_its_checks_off_its_own_writes(tmp_path: Path) -> None:
+    """The link counts its write transfers (a download is none) and when the last ended; a
+    check waits while one runs and ``OWN_WRITE_HOLD_S`` after (the replanner's appends move
+    the total: a check between them held the rewrite up by seconds on a slow radio)."""
+    from companion.link.connection import MavlinkLink
+    from companion.mission.protocol import Download, Upload
+    from companion.service.daemon import BEAT_S, OWN_WRITE_HOLD_S
+
+    async def go() -> None:
+        async with Sim() as sim, MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as link:
+            await link.wait_vehicle(10.0)
+            loop = asyncio.get_running_loop()
+            assert Service._own_write_until(link, loop.time()) == 0.0
+            during: list[int] = []
+            assert (await link.run(Download(), on_progress=lambda p: during.append(
+                link.writing))).ok
+            assert link.writing == 0 and link.wrote_at is None
+            await _until(lambda: sim.vehicle.home_set(), 20.0)  # booted: room for a mission
+            assert (await link.run(Upload(demo_mission()), on_progress=lambda p: during.append(
+                link.writing))).ok
+            assert during and during[-1] == 1 and link.writing == 0
+            assert link.wrote_at is not None
+            now = loop.time()
+            assert Service._own_write_until(link, now) == link.wrote_at + OWN_WRITE_HOLD_S
+            link.writing = 1
+            assert Service._own_write_until(link, now) == now + BEAT_S
+
+    asyncio.run(go())

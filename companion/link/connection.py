@@ -37,13 +37,16 @@ from companion.link.reader import Reader, cancel_and_wait
 from companion.link.signing import setup_signing
 from companion.mission.messages import Message
 from companion.mission.protocol import (
+    Clear,
     Event,
     Outcome,
+    PartialWrite,
     Progress,
     Result,
     Send,
     Timeouts,
     Transfer,
+    Upload,
     Work,
 )
 
@@ -121,6 +124,10 @@ class MavlinkLink:
         self.params: dict[str, float] = {}
         self._param_heard = asyncio.Event()
         self._acks: dict[int, asyncio.Future[int]] = {}  #: COMMAND_LONG id → its MAV_RESULT
+        #: write transfers (upload, partial write, clear) running, and the event loop time the
+        #: last one ended (``None``: none yet): the daemon holds its checks off its own writes
+        self.writing = 0
+        self.wrote_at: float | None = None
 
     async def __aenter__(self) -> MavlinkLink:
         try:  # pymavlink prints its retries ("... sleeping"): never on our stdout
@@ -311,6 +318,17 @@ class MavlinkLink:
                   on_progress: Callable[[Progress], None] | None = None) -> Outcome:
         """Run one transfer to its end (success or a typed failure in the outcome). Cancelled
         (a signal), it tells the vehicle the transfer is over before the cancellation goes on."""
+        writes = isinstance(work, (Upload, PartialWrite, Clear))
+        self.writing += writes
+        try:
+            return await self._run(work, timeouts, on_progress)
+        finally:
+            if writes:
+                self.writing -= 1
+                self.wrote_at = asyncio.get_running_loop().time()
+
+    async def _run(self, work: Work, timeouts: Timeouts | None,
+                   on_progress: Callable[[Progress], None] | None) -> Outcome:
         loop = asyncio.get_running_loop()
         async with self._lock:
             while not self._queue.empty():  # answers to earlier transfers are stale now

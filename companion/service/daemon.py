@@ -71,6 +71,10 @@ RETRY_S = 1.0            #: a check the vehicle refused is tried again after thi
 #: a check's download waits this long for the vehicle to finish receiving an upload (a
 #: ground station's: it answers DENIED meanwhile); the settle time need not cover it
 BUSY_WAIT_S = 30.0
+#: no check starts while this daemon's link writes, nor this long after (the replanner's
+#: rewrite is appends, a partial write, a read-back and MISSION_SET_CURRENT: its appends move
+#: MISSION_CURRENT.total, and a check's download between them would hold the rewrite up)
+OWN_WRITE_HOLD_S = 1.0
 BEAT_S = 0.25            #: the supervisor's longest wait between beats
 STATUS_EVERY_S = 10.0    #: status.json is rewritten at least this often while connected
 BACKOFF_S = (0.5, 30.0)  #: reconnect delay, first and largest (doubling)
@@ -426,7 +430,8 @@ class Service:
                 self.want_check("periodic")
             if now - self._status_written_s >= STATUS_EVERY_S:  # position, modes for status
                 self.write_status(durable=False)
-            if self._reasons and now >= self._settle_until_s:
+            ready_at = max(self._settle_until_s, self._own_write_until(link, now))
+            if self._reasons and now >= ready_at:
                 reasons, self._reasons = self._reasons, []
                 self._wake.clear()
                 await self._run_check(link, vehicle, ",".join(reasons), stop)
@@ -437,9 +442,16 @@ class Service:
                     log.info("ready: link up, state reconciled")
                 continue
             self._wake.clear()  # wanted but not settled yet: wait for the settle time
-            timeout = BEAT_S if not self._reasons else \
-                min(BEAT_S, max(0.0, self._settle_until_s - now))
+            timeout = BEAT_S if not self._reasons else min(BEAT_S, max(0.0, ready_at - now))
             await wait_event(self._wake, timeout)
+
+    @staticmethod
+    def _own_write_until(link: MavlinkLink, now: float) -> float:
+        """When a check may start as far as this daemon's own writes go (see
+        :data:`OWN_WRITE_HOLD_S`); while one runs, a beat from now."""
+        if link.writing:
+            return now + BEAT_S
+        return 0.0 if link.wrote_at is None else link.wrote_at + OWN_WRITE_HOLD_S
 
     async def _run_check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str,
                          stop: asyncio.Event) -> None:
