@@ -3,7 +3,8 @@ process:
 
     python -m sitl_tests.hostile_vehicle BEHAVIOUR URL STATEFILE
 
-It serves URL (``udpin:127.0.0.1:PORT`` or ``tcpin:127.0.0.1:PORT``) as system 1 component 1,
+It serves URL (``udpin:127.0.0.1:PORT`` or ``tcpin:127.0.0.1:PORT``; ``tcp:127.0.0.1:PORT`` to
+connect to a companion listening there, tried for 30 s) as system 1 component 1,
 an ArduPlane (:class:`~companion.sim.ardupilot_mission.ArduPilotMissionVehicle`: non-atomic
 writes, home as item 0) with the demo mission stored at boot, and misbehaves as
 :data:`BEHAVIOURS` says. It writes what it stores to STATEFILE (JSON: per item its wire fields)
@@ -51,6 +52,7 @@ BEHAVIOURS = {
     "endless-request": "every upload: after item 0, asks for item 0 again every 0.2 s for ever",
     "trickle": "the first upload: every request 1.4 s late and each item asked for 3 times",
     "stall": "the first upload: after half its items, no more requests (heartbeat goes on)",
+    "stall-every": "every upload: after half its items, no more requests (heartbeat goes on)",
     "vanish": "the first upload: after half its items, silent for good, heartbeat too",
     "tcp-close": "the first upload: closes the TCP connection after 4 items and exits",
     "flood": "from the first request on: 400 telemetry messages packed in 10 datagrams and "
@@ -76,8 +78,17 @@ class HostileVehicle:
             raise SystemExit(f"unknown behaviour {behaviour!r}; one of {', '.join(BEHAVIOURS)}")
         self.behaviour = behaviour
         self.statefile = statefile
-        self.conn = mavutil.mavlink_connection(url, source_system=SYSTEM,
-                                               source_component=COMPONENT)
+        end = time.monotonic() + 30.0
+        while True:  # tcp: the companion may not listen yet
+            try:
+                self.conn = mavutil.mavlink_connection(url, source_system=SYSTEM,
+                                                       source_component=COMPONENT,
+                                                       autoreconnect=False)
+                break
+            except OSError:
+                if time.monotonic() > end:
+                    raise
+                time.sleep(0.2)
         self.mav = self.conn.mav
         self.t0 = time.monotonic()
         home = HOME.to_global((0.0, 0.0, 0.0), 0)
@@ -186,8 +197,9 @@ class HostileVehicle:
 
     def on_message(self, m: Any) -> None:
         t = m.get_type()
-        if t in ("BAD_DATA", "HEARTBEAT") or m.get_srcSystem() == SYSTEM:
-            return
+        if t in ("BAD_DATA", "HEARTBEAT") or \
+                (m.get_srcSystem(), m.get_srcComponent()) == (SYSTEM, COMPONENT):
+            return  # (an onboard companion, ``serve``, is system 1 too)
         msg = codec.decode(m)
         if msg is None or self.silent:
             return
@@ -215,8 +227,9 @@ class HostileVehicle:
                 return
             u = self.vehicle.upload
             half = u is not None and msg.item.seq >= (u.end + 1) // 2
-            if first and half and self.behaviour in ("stall", "vanish"):
-                self.note(f"{self.behaviour}: at item {msg.item.seq} of the first upload")
+            if half and (first and self.behaviour in ("stall", "vanish") or
+                         self.behaviour == "stall-every"):
+                self.note(f"{self.behaviour}: at item {msg.item.seq} of upload {self.uploads}")
                 self.ignoring = True
                 self.silent = self.behaviour == "vanish"
                 return

@@ -80,6 +80,42 @@ def test_a_tcp_peer_that_closes_is_a_lost_link_with_nothing_on_stdout(capsys) ->
     assert capsys.readouterr().out == ""
 
 
+def test_a_vehicle_that_connects_to_our_tcpin_and_closes_is_a_lost_link(capsys) -> None:
+    """``tcpin:`` (companion listens, the vehicle connects): pymavlink's ``mavtcpin`` returns
+    ``b""`` for ever from a closed peer (the socket stays readable: a busy loop that only the
+    heartbeat's silence ended, 10 s later), and on a reset swaps back to the listening socket
+    without a word. Either is a lost link at once."""
+    for how in ("close", "reset"):
+        async def go(how=how):
+            async with MavlinkLink("tcpin:127.0.0.1:0") as link:
+                port = link._conn.listen.getsockname()[1]
+
+                def vehicle() -> None:
+                    peer = socket.create_connection(("127.0.0.1", port))
+                    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+                    peer.sendall(mav.heartbeat_encode(1, 3, 0, 0, 4).pack(mav))
+                    peer.recv(1024)  # our first message (a heartbeat or the request)
+                    if how == "reset":  # RST instead of FIN
+                        peer.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER,
+                                        b"\x01\x00\x00\x00\x00\x00\x00\x00")
+                    peer.close()
+
+                t = threading.Thread(target=vehicle, daemon=True)
+                t.start()
+                await link.wait_vehicle(5.0)
+                loop = asyncio.get_running_loop()
+                start = loop.time()
+                out = await link.run(Download())
+                t.join(5.0)
+                return out, loop.time() - start, link.closed
+
+        out, took, closed = asyncio.run(go())
+        assert out.result is Result.LINK_LOST, (how, out)
+        assert closed is not None and "the TCP peer" in closed, (how, closed)
+        assert took < 2.0, (how, took)  # not the heartbeat's 10 s of silence
+    assert capsys.readouterr().out == ""
+
+
 async def _worker(cleaning: asyncio.Event, release: asyncio.Event) -> None:
     """Runs until cancelled, then cleans up until ``release`` is set."""
     try:
@@ -135,3 +171,31 @@ def test_cancel_and_wait_passes_on_a_cancellation_of_its_caller() -> None:
         return caller.cancelled(), worker.cancelled(), waited
 
     assert asyncio.run(go()) == (True, True, True)
+
+
+def test_frames_the_link_does_not_read_are_counted_not_decoded() -> None:
+    """The commands' link (``decode=frozenset()``): a burst of ATTITUDE frames (a telemetry
+    flood) is skipped undecoded and counted; the heartbeat in the same datagram is read. All
+    200 of them: the frames left in pymavlink's buffer when a wake-up reached its limit used to
+    wait for another datagram (13 of 205 here, the last datagram's heartbeat among them)."""
+    async def go():
+        seen: list[str] = []
+        async with MavlinkLink("udpin:127.0.0.1:0", decode=frozenset(),
+                               on_message=lambda m: seen.append(m.get_type())) as link:
+            port = link._conn.port.getsockname()[1]
+            tx = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+            burst = tx.attitude_encode(0, 0.1, 0.2, 0.3, 0, 0, 0).pack(tx) * 40 + \
+                tx.heartbeat_encode(1, 3, 0, 0, 4).pack(tx)
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                for _ in range(5):
+                    s.sendto(burst, ("127.0.0.1", port))
+                vehicle = await link.wait_vehicle(5.0)
+                for _ in range(50):
+                    if link._reader.not_decoded >= 200:
+                        break
+                    await asyncio.sleep(0.02)
+            return seen, link._reader.not_decoded, vehicle
+
+    seen, not_decoded, vehicle = asyncio.run(go())
+    assert not_decoded == 200 and "ATTITUDE" not in seen
+    assert "HEARTBEAT" in seen and vehicle.system == 1

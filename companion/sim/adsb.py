@@ -14,9 +14,21 @@ mavlink = codec.mavlink
 class AdsbMixin:
     """ADS-B traffic of :class:`~companion.sim.vehicle.SimVehicle`."""
 
-    def _adsb(self, intruder: Any) -> Any:
-        lat, lon, alt_amsl_m = self.home.frame.to_geodetic(intruder.position(self.now_s))
-        ve, vn, vu = intruder.velocity
+    def traffic_time(self, intruder: Any) -> float | None:
+        """Now on ``intruder``'s clock (None: not started, an ``armed`` clock before arming)."""
+        if intruder.clock == "boot":
+            return self.now_s
+        return None if self.armed_at_s is None else self.now_s - self.armed_at_s
+
+    def _adsb(self, intruder: Any, t_s: float) -> Any:
+        if intruder.echo:  # own ship's transponder heard back
+            state, position = self.position()
+            velocity = (0.0, 0.0, 0.0) if state is None else state.ground_velocity(
+                self.flight_params().home_amsl_m, self.flight.airframe)
+        else:
+            position, velocity = intruder.position(t_s), intruder.velocity
+        lat, lon, alt_amsl_m = self.home.frame.to_geodetic(position)
+        ve, vn, vu = velocity
         flags = (mavlink.ADSB_FLAGS_VALID_COORDS | mavlink.ADSB_FLAGS_VALID_ALTITUDE
                  | mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
                  | mavlink.ADSB_FLAGS_VALID_CALLSIGN)

@@ -82,6 +82,8 @@ class CommandsMixin:
                 return MAV_RESULT_TEMPORARILY_REJECTED
             if not self.armed:
                 self.armed = True
+                if self.armed_at_s is None:
+                    self.armed_at_s = self.now_s
                 self._status("Arming motors")
                 self._maybe_launch()
             return MAV_RESULT_ACCEPTED
