@@ -1078,3 +1078,21 @@ def test_the_fallback_is_commanded_with_its_statustext_and_auto_comes_back_after
         assert sent[1:] == [(176, 1, 10)] and said[1] == "companion: traffic clear; AUTO taken"
     else:
         assert sent[1:] == [] and len(said) == 1  # after an RTL the pilot decides
+
+
+def test_the_exit_status_of_a_stop_says_whether_the_vehicle_holds_a_verified_mission(
+        tmp_path: Path) -> None:
+    """docs/serve.md's table: 0 unless a stop left the mission not known; then 4 (the
+    rollback failed) or 128 + the first signal (a later signal stopped the rollback)."""
+    from companion.errors import Interrupted
+
+    for later, verified, code in ((False, True, 0), (False, False, 4), (True, False, 130),
+                                  (True, True, 0)):
+        svc = Service(config_for(free_udp_port(), tmp_path / f"{later}{verified}"))
+        stop = asyncio.Event()
+        svc.request_stop(2, stop)  # SIGINT
+        assert stop.is_set() and svc.exit_status() == 0  # nothing was being written
+        if later:
+            svc.request_stop(15, stop)
+        svc.interrupted = Interrupted("during the write of the mission: …", verified=verified)
+        assert svc.exit_status() == code, (later, verified)
