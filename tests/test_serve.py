@@ -1096,3 +1096,43 @@ def test_the_exit_status_of_a_stop_says_whether_the_vehicle_holds_a_verified_mis
             svc.request_stop(15, stop)
         svc.interrupted = Interrupted("during the write of the mission: …", verified=verified)
         assert svc.exit_status() == code, (later, verified)
+
+
+def test_on_stop_a_planner_mid_write_rolls_back_over_the_open_link(tmp_path: Path) -> None:
+    """A planner (the replanner) cancelled by the stop in the middle of its write ahead rolls
+    it back over the link, which stays open until the planners have ended (it used to close
+    first: no rollback could reach the vehicle); what it says is the stop's statement."""
+    from companion.errors import Interrupted
+    from companion.mission.protocol import Download
+
+    said: list[str] = []
+
+    async def go() -> int:
+        async with Sim() as sim:
+            service: Service
+
+            async def writing(feed: StateFeed) -> None:
+                try:
+                    await asyncio.Event().wait()  # a write ahead in progress
+                except asyncio.CancelledError:  # as safe_write_ahead: read back, restore
+                    link = service.link
+                    assert link is not None
+                    out = await link.run(Download())
+                    said.append(out.result.name)
+                    raise Interrupted(f"during the write of the mission: read back "
+                                      f"{len(out.mission or ())} items, verified") from None
+
+            service = Service(config_for(sim.ports[1], tmp_path), planners=[writing])
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+            service.request_stop(15, stop)
+            await asyncio.wait_for(task, 20.0)
+            assert service.interrupted is not None
+            assert "stopped by SIGTERM during the write of the mission" in \
+                str(service.interrupted)
+            return service.exit_status()
+
+    assert asyncio.run(go()) == 0
+    assert said == ["SUCCESS"]
+    assert read_status(tmp_path).last_decision.action == "interrupted"

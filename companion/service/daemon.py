@@ -22,10 +22,12 @@ the :class:`~companion.service.state.StateFeed`) run beside it. SIGTERM or SIGIN
 back (:func:`~companion.link.safe_write.safe_push`: the backup written again and verified,
 within ``ROLLBACK_S``), and the log, ``status.json`` and a STATUSTEXT say what the vehicle
 holds; a second signal cuts short what is in progress (the grace, or the rollback, which then
-says what is known). :meth:`Service.exit_status` is 0 when the vehicle holds a verified
-mission, 4 when a rollback failed, 128 + the first signal's number when a second signal
-stopped it (the pending records then make the next start restore it). Every task is cancelled
-and awaited with a timeout, and any that will not end are named in the log.
+says what is known). Planners are cancelled while the link is still open, so the replanner's
+write ahead is rolled back the same way. :meth:`Service.exit_status` is 0 when the vehicle
+holds a verified mission, 4 when a rollback failed, 128 + the first signal's number when a
+second signal stopped it (the pending records then make the next start restore it). Every
+task is cancelled and awaited with a timeout, and any that will not end are named in the
+log.
 """
 
 from __future__ import annotations
@@ -103,7 +105,8 @@ async def shutdown(tasks: Sequence[asyncio.Task], timeout_s: float) -> list[str]
         return []
     _, pending = await asyncio.wait(tasks, timeout=timeout_s)
     for t in tasks:
-        if t.done() and not t.cancelled() and t.exception() is not None:
+        if t.done() and not t.cancelled() and t.exception() is not None and \
+                not isinstance(t.exception(), Interrupted):  # (said by the service)
             log.error("task %s ended with %r", t.get_name(), t.exception())
     return sorted(t.get_name() for t in pending)
 
@@ -180,6 +183,7 @@ class Service:
         self._loop: asyncio.AbstractEventLoop | None = None
         self.signals: list[int] = []  #: the stop signals received, in order
         self.interrupted: Interrupted | None = None  #: a write the stop cancelled
+        self._planner_tasks: list[asyncio.Task] = []
         self._cuts = 0  #: signals after the first: each cuts short what is in progress
         self._adopt_previous_status()
 
@@ -387,10 +391,29 @@ class Service:
             interval = watchdog_interval_s()
             if interval is not None and self.notifier.enabled:
                 tasks.append(asyncio.create_task(self._watchdog(interval), name="watchdog"))
-            tasks += [asyncio.create_task(p(self.feed),
-                                          name=f"planner-{getattr(p, '__name__', i)}")
-                      for i, p in enumerate(self.planners)]
+            self._planner_tasks = [asyncio.create_task(p(self.feed),
+                                                       name=f"planner-{getattr(p, '__name__', i)}")
+                                   for i, p in enumerate(self.planners)]
+            tasks += self._planner_tasks
             await self._supervise(stop)
+
+    async def _stop_planners(self) -> None:
+        """On stop, while the link is still open: cancel the planners; one in the middle of a
+        write ahead (the replanner's) rolls it back and verifies it first (within
+        ``ROLLBACK_S``), and what it says of the vehicle is kept as the stop's."""
+        tasks = [t for t in self._planner_tasks if not t.done()]
+        for t in tasks:
+            t.cancel()
+        if not tasks:
+            return
+        _, pending = await asyncio.wait(tasks, timeout=TASK_EXIT_S)
+        if pending:
+            log.warning("stopping: waiting up to %g s for %s (a write rolling back)",
+                        ROLLBACK_S, ", ".join(sorted(t.get_name() for t in pending)))
+            await asyncio.wait(pending, timeout=ROLLBACK_S)
+        for t in tasks:
+            if t.done() and not t.cancelled() and isinstance(t.exception(), Interrupted):
+                self._interrupted_by(t, t.get_name())
 
     async def _stop_tasks(self, tasks: list[asyncio.Task]) -> None:
         left = await shutdown(tasks, TASK_EXIT_S)
@@ -450,6 +473,8 @@ class Service:
             try:
                 self.want_check("start" if not self.ready else "reconnect")
                 await self._loop_body(link, vehicle, stop)
+                if stop.is_set():
+                    await self._stop_planners()
             finally:
                 self._link = None
 
