@@ -5,7 +5,7 @@
     companion serve --connect udpin:0.0.0.0:14550 --sensor-range 40 --state-dir DIR
 
 SIGTERM or SIGINT stop it: exit 0 within 2 s, or, when a write was in progress and could not
-finish within 1.2 s, once it is rolled back and verified (exit 0: the vehicle holds a verified
+finish within 0.6 s, once it is rolled back and verified (exit 0: the vehicle holds a verified
 mission; 4: the rollback failed; a second signal stops the rollback: 130 / 143, the mission
 not known). SIGHUP re-reads the configuration (a bad one is logged and the running one kept).
 Logs go to stderr; under systemd (``$JOURNAL_STREAM`` set) without timestamps of their own,

@@ -74,7 +74,7 @@ from companion.service.state import (
 
 Planner = Callable[[StateFeed], Awaitable[None]]
 
-STOP_GRACE_S = 1.2       #: a check in progress may finish within this after SIGTERM
+STOP_GRACE_S = 0.6       #: a check in progress may finish within this after SIGTERM
 ROLLBACK_S = 60.0        #: then a write it was cancelled in is rolled back within this
 TASK_EXIT_S = 0.5        #: then every task must have ended within this
 RETRY_S = 1.0            #: a check the vehicle refused is tried again after this
