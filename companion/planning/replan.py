@@ -15,6 +15,7 @@ and own ship's progress are passed in; decisions are frozen values.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Sequence
@@ -166,6 +167,11 @@ def _clear(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now
                for p in predict(pl.path, s0_m, speed_mps, tracks, now_s, volume, horizon_s))
 
 
+#: the combined selection of one corner (a pure function of the corner): the corners after a
+#: change are mostly those of the plan, and every candidate re-chains them
+_select = functools.lru_cache(maxsize=4096)(select)
+
+
 def _replanned(base: Plan, waypoints: Sequence[Vec3], vehicles: Sequence, keep: int,
                new: Transition | None, env: Environment | None) -> Plan | None:
     """A plan of ``waypoints`` whose first ``keep`` transitions are ``base``'s (the prefix is
@@ -180,7 +186,7 @@ def _replanned(base: Plan, waypoints: Sequence[Vec3], vehicles: Sequence, keep: 
             return base.transitions[i]
         if i == keep and new is not None:
             return new
-        tr = select(corner, sensor_range_m)
+        tr = _select(corner, sensor_range_m)
         if tr is not None and env and env.first_conflict(tr.pieces) is not None:
             return None
         return tr
@@ -341,31 +347,28 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
     threats = [t for t in tracks if t.ident in ids]
     others = [t for t in tracks if t.ident not in ids]
     reach_m = s0_m + speed_mps * horizon_s
-    best: Resolution | None = None
     tried = 0
-    candidates = itertools.chain(
-        _corner_changes(base, s0_m, reach_m, nu, env),
-        _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env),
+    phases = (
+        lambda: itertools.chain(_corner_changes(base, s0_m, reach_m, nu, env),
+                                _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env)),
         # a sidestep and a climb at once only when nothing simpler resolves
-        (c for c in _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env, diagonal=True)
-         if best is None))
-    best_key = (math.inf, math.inf)
-    for change, start_m, candidate in candidates:
-        tried += 1
-        added_s = (candidate.path.length - base.path.length) / speed_mps
-        # every waypoint kept within sensor range first, then the least added time
-        key = (len(getattr(change, "unseen", ())), added_s)
-        if key >= best_key:
-            continue
-        # the tracks it must resolve first (few), then every track
-        check_s = CHECK_HORIZONS * horizon_s + max(0.0, added_s)
-        if not (_clear(candidate, s0_m, speed_mps, threats, now_s, volume, check_s)
-                and _clear(candidate, s0_m, speed_mps, others, now_s, volume, check_s)):
-            continue
-        best = Resolution(candidate, change, start_m, added_s, conflicts)
-        best_key = key
-    if best is not None:
-        return best
+        lambda: _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env, diagonal=True))
+    for phase in phases:
+        ranked = []
+        for change, start_m, candidate in phase():
+            added_s = (candidate.path.length - base.path.length) / speed_mps
+            # every waypoint kept within sensor range first, then the least added time (then
+            # the order tried)
+            ranked.append(((len(getattr(change, "unseen", ())), added_s, len(ranked)),
+                           change, start_m, candidate))
+        tried += len(ranked)
+        # the best first: the first one clear is the resolution (few are checked)
+        for (_, added_s, _), change, start_m, candidate in sorted(ranked, key=lambda r: r[0]):
+            # the tracks it must resolve first (few), then every track
+            check_s = CHECK_HORIZONS * horizon_s + max(0.0, added_s)
+            if (_clear(candidate, s0_m, speed_mps, threats, now_s, volume, check_s)
+                    and _clear(candidate, s0_m, speed_mps, others, now_s, volume, check_s)):
+                return Resolution(candidate, change, start_m, added_s, conflicts)
     return Fallback(fallback, conflicts, tried)
 
 
