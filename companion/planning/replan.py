@@ -160,11 +160,11 @@ def _conflicts(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track],
                  if p.conflict)
 
 
-def _clear(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
-           volume: ProtectedVolume, horizon_s: float) -> bool:
-    """Does ``pl`` keep every track at least the resolution margin out of the volume?"""
-    return all(p.min_separation >= 1.0 + RESOLUTION_MARGIN
-               for p in predict(pl.path, s0_m, speed_mps, tracks, now_s, volume, horizon_s))
+def _least(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
+           volume: ProtectedVolume, horizon_s: float) -> float:
+    """The least normalised separation ``pl`` keeps from any of ``tracks`` (inf: none)."""
+    return min((p.min_separation for p in predict(pl.path, s0_m, speed_mps, tracks, now_s,
+                                                  volume, horizon_s)), default=math.inf)
 
 
 #: the combined selection of one corner (a pure function of the corner): the corners after a
@@ -348,6 +348,7 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
     others = [t for t in tracks if t.ident not in ids]
     reach_m = s0_m + speed_mps * horizon_s
     tried = 0
+    checked = []  # (least separation reached, the candidate) of those not clear
     phases = (
         lambda: itertools.chain(_corner_changes(base, s0_m, reach_m, nu, env),
                                 _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env)),
@@ -366,9 +367,20 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
         for (_, added_s, _), change, start_m, candidate in sorted(ranked, key=lambda r: r[0]):
             # the tracks it must resolve first (few), then every track
             check_s = CHECK_HORIZONS * horizon_s + max(0.0, added_s)
-            if (_clear(candidate, s0_m, speed_mps, threats, now_s, volume, check_s)
-                    and _clear(candidate, s0_m, speed_mps, others, now_s, volume, check_s)):
-                return Resolution(candidate, change, start_m, added_s, conflicts)
+            least = _least(candidate, s0_m, speed_mps, threats, now_s, volume, check_s)
+            if least >= 1.0:
+                least = min(least, _least(candidate, s0_m, speed_mps, others, now_s, volume,
+                                          check_s))
+            resolution = Resolution(candidate, change, start_m, added_s, conflicts)
+            if least >= 1.0 + RESOLUTION_MARGIN:
+                return resolution
+            checked.append((least, resolution))
+    # none keeps the margin (several intruders at once): the one that keeps every track
+    # farthest, if it keeps them out of the volume at all
+    if checked:
+        least, best = max(checked, key=lambda c: c[0])
+        if least >= 1.0:
+            return best
     return Fallback(fallback, conflicts, tried)
 
 
