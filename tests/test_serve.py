@@ -1078,3 +1078,91 @@ def test_the_fallback_is_commanded_with_its_statustext_and_auto_comes_back_after
         assert sent[1:] == [(176, 1, 10)] and said[1] == "companion: traffic clear; AUTO taken"
     else:
         assert sent[1:] == [] and len(said) == 1  # after an RTL the pilot decides
+
+
+def test_the_exit_status_of_a_stop_says_whether_the_vehicle_holds_a_verified_mission(
+        tmp_path: Path) -> None:
+    """docs/serve.md's table: 0 unless a stop left the mission not known; then 4 (the
+    rollback failed) or 128 + the first signal (a later signal stopped the rollback)."""
+    from companion.errors import Interrupted
+
+    for later, verified, code in ((False, True, 0), (False, False, 4), (True, False, 130),
+                                  (True, True, 0)):
+        svc = Service(config_for(free_udp_port(), tmp_path / f"{later}{verified}"))
+        stop = asyncio.Event()
+        svc.request_stop(2, stop)  # SIGINT
+        assert stop.is_set() and svc.exit_status() == 0  # nothing was being written
+        if later:
+            svc.request_stop(15, stop)
+        svc.interrupted = Interrupted("during the write of the mission: …", verified=verified)
+        assert svc.exit_status() == code, (later, verified)
+
+
+def test_on_stop_a_planner_mid_write_rolls_back_over_the_open_link(tmp_path: Path) -> None:
+    """A planner (the replanner) cancelled by the stop in the middle of its write ahead rolls
+    it back over the link, which stays open until the planners have ended (it used to close
+    first: no rollback could reach the vehicle); what it says is the stop's statement."""
+    from companion.errors import Interrupted
+    from companion.mission.protocol import Download
+
+    said: list[str] = []
+
+    async def go() -> int:
+        async with Sim() as sim:
+            service: Service
+
+            async def writing(feed: StateFeed) -> None:
+                try:
+                    await asyncio.Event().wait()  # a write ahead in progress
+                except asyncio.CancelledError:  # as safe_write_ahead: read back, restore
+                    link = service.link
+                    assert link is not None
+                    out = await link.run(Download())
+                    said.append(out.result.name)
+                    raise Interrupted(f"during the write of the mission: read back "
+                                      f"{len(out.mission or ())} items, verified") from None
+
+            service = Service(config_for(sim.ports[1], tmp_path), planners=[writing])
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)
+            service.request_stop(15, stop)
+            await asyncio.wait_for(task, 20.0)
+            assert service.interrupted is not None
+            assert "stopped by SIGTERM during the write of the mission" in \
+                str(service.interrupted)
+            return service.exit_status()
+
+    assert asyncio.run(go()) == 0
+    assert said == ["SUCCESS"]
+    assert read_status(tmp_path).last_decision.action == "interrupted"
+
+
+def test_the_daemon_holds_its_checks_off_its_own_writes(tmp_path: Path) -> None:
+    """The link counts its write transfers (a download is none) and when the last ended; a
+    check waits while one runs and ``OWN_WRITE_HOLD_S`` after (the replanner's appends move
+    the total: a check between them held the rewrite up by seconds on a slow radio)."""
+    from companion.link.connection import MavlinkLink
+    from companion.mission.protocol import Download, Upload
+    from companion.service.daemon import BEAT_S, OWN_WRITE_HOLD_S
+
+    async def go() -> None:
+        async with Sim() as sim, MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as link:
+            await link.wait_vehicle(10.0)
+            loop = asyncio.get_running_loop()
+            assert Service._own_write_until(link, loop.time()) == 0.0
+            during: list[int] = []
+            assert (await link.run(Download(), on_progress=lambda p: during.append(
+                link.writing))).ok
+            assert link.writing == 0 and link.wrote_at is None
+            await _until(lambda: sim.vehicle.home_set(), 20.0)  # booted: room for a mission
+            assert (await link.run(Upload(demo_mission()), on_progress=lambda p: during.append(
+                link.writing))).ok
+            assert during and during[-1] == 1 and link.writing == 0
+            assert link.wrote_at is not None
+            now = loop.time()
+            assert Service._own_write_until(link, now) == link.wrote_at + OWN_WRITE_HOLD_S
+            link.writing = 1
+            assert Service._own_write_until(link, now) == now + BEAT_S
+
+    asyncio.run(go())

@@ -15,6 +15,7 @@ and own ship's progress are passed in; decisions are frozen values.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Sequence
@@ -53,15 +54,23 @@ OFFSET_ROOM_M = 100.0
 CHECK_HORIZONS = 1.5
 #: a leg offset holds until own ship is this long past the predicted closest approach, s
 OFFSET_HOLD_S = 10.0
-#: see :attr:`Replanner.act_within_s` and :attr:`Replanner.sure_within_s`
+#: see :attr:`Replanner.act_within_s`, :attr:`Replanner.sure_within_s` and
+#: :attr:`Replanner.deep_within_s`
 DEFAULT_ACT_WITHIN_S = 15.0
 DEFAULT_SURE_WITHIN_S = 25.0
+DEFAULT_DEEP_WITHIN_S = 35.0
 #: a conflict predicted this far inside the volume (normalised separation below it) is sure
 #: enough to act on early (:attr:`Replanner.sure_within_s`)
 SURE_BELOW = 0.95
-#: a conflict with the protected volume widened by this fraction, due within
-#: :attr:`Replanner.act_within_s`, is acted on (a graze the prediction leaves just outside)
-GRAZE_MARGIN = 0.05
+#: one predicted this deep inside is acted on earlier still (:attr:`Replanner.deep_within_s`):
+#: several intruders at once need the room (seed 65: at 25 s nothing was left)
+DEEP_BELOW = 0.6
+#: a conflict with the protected volume widened by these fractions (horizontally,
+#: vertically), due within :data:`GRAZE_WITHIN_S`, is acted on: a graze the prediction
+#: leaves just outside (a few metres of track error decide a graze)
+GRAZE_MARGIN_H = 0.02
+GRAZE_MARGIN_V = 0.03
+GRAZE_WITHIN_S = DEFAULT_ACT_WITHIN_S
 #: a resolution keeps at least this much more than the protected volume (normalised
 #: separation ≥ 1 + margin), so that the next, noisier reports do not put it back in conflict
 RESOLUTION_MARGIN = 0.15
@@ -151,11 +160,16 @@ def _conflicts(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track],
                  if p.conflict)
 
 
-def _clear(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
-           volume: ProtectedVolume, horizon_s: float) -> bool:
-    """Does ``pl`` keep every track at least the resolution margin out of the volume?"""
-    return all(p.min_separation >= 1.0 + RESOLUTION_MARGIN
-               for p in predict(pl.path, s0_m, speed_mps, tracks, now_s, volume, horizon_s))
+def _least(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
+           volume: ProtectedVolume, horizon_s: float) -> float:
+    """The least normalised separation ``pl`` keeps from any of ``tracks`` (inf: none)."""
+    return min((p.min_separation for p in predict(pl.path, s0_m, speed_mps, tracks, now_s,
+                                                  volume, horizon_s)), default=math.inf)
+
+
+#: the combined selection of one corner (a pure function of the corner): the corners after a
+#: change are mostly those of the plan, and every candidate re-chains them
+_select = functools.lru_cache(maxsize=4096)(select)
 
 
 def _replanned(base: Plan, waypoints: Sequence[Vec3], vehicles: Sequence, keep: int,
@@ -172,7 +186,7 @@ def _replanned(base: Plan, waypoints: Sequence[Vec3], vehicles: Sequence, keep: 
             return base.transitions[i]
         if i == keep and new is not None:
             return new
-        tr = select(corner, sensor_range_m)
+        tr = _select(corner, sensor_range_m)
         if tr is not None and env and env.first_conflict(tr.pieces) is not None:
             return None
         return tr
@@ -333,31 +347,40 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
     threats = [t for t in tracks if t.ident in ids]
     others = [t for t in tracks if t.ident not in ids]
     reach_m = s0_m + speed_mps * horizon_s
-    best: Resolution | None = None
     tried = 0
-    candidates = itertools.chain(
-        _corner_changes(base, s0_m, reach_m, nu, env),
-        _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env),
+    checked = []  # (least separation reached, the candidate) of those not clear
+    phases = (
+        lambda: itertools.chain(_corner_changes(base, s0_m, reach_m, nu, env),
+                                _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env)),
         # a sidestep and a climb at once only when nothing simpler resolves
-        (c for c in _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env, diagonal=True)
-         if best is None))
-    best_key = (math.inf, math.inf)
-    for change, start_m, candidate in candidates:
-        tried += 1
-        added_s = (candidate.path.length - base.path.length) / speed_mps
-        # every waypoint kept within sensor range first, then the least added time
-        key = (len(getattr(change, "unseen", ())), added_s)
-        if key >= best_key:
-            continue
-        # the tracks it must resolve first (few), then every track
-        check_s = CHECK_HORIZONS * horizon_s + max(0.0, added_s)
-        if not (_clear(candidate, s0_m, speed_mps, threats, now_s, volume, check_s)
-                and _clear(candidate, s0_m, speed_mps, others, now_s, volume, check_s)):
-            continue
-        best = Resolution(candidate, change, start_m, added_s, conflicts)
-        best_key = key
-    if best is not None:
-        return best
+        lambda: _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env, diagonal=True))
+    for phase in phases:
+        ranked = []
+        for change, start_m, candidate in phase():
+            added_s = (candidate.path.length - base.path.length) / speed_mps
+            # every waypoint kept within sensor range first, then the least added time (then
+            # the order tried)
+            ranked.append(((len(getattr(change, "unseen", ())), added_s, len(ranked)),
+                           change, start_m, candidate))
+        tried += len(ranked)
+        # the best first: the first one clear is the resolution (few are checked)
+        for (_, added_s, _), change, start_m, candidate in sorted(ranked, key=lambda r: r[0]):
+            # the tracks it must resolve first (few), then every track
+            check_s = CHECK_HORIZONS * horizon_s + max(0.0, added_s)
+            least = _least(candidate, s0_m, speed_mps, threats, now_s, volume, check_s)
+            if least >= 1.0:
+                least = min(least, _least(candidate, s0_m, speed_mps, others, now_s, volume,
+                                          check_s))
+            resolution = Resolution(candidate, change, start_m, added_s, conflicts)
+            if least >= 1.0 + RESOLUTION_MARGIN:
+                return resolution
+            checked.append((least, resolution))
+    # none keeps the margin (several intruders at once): the one that keeps every track
+    # farthest, if it keeps them out of the volume at all
+    if checked:
+        least, best = max(checked, key=lambda c: c[0])
+        if least >= 1.0:
+            return best
     return Fallback(fallback, conflicts, tried)
 
 
@@ -398,11 +421,13 @@ class Replanner:
     volume: ProtectedVolume = DEFAULT_VOLUME
     horizon_s: float = DEFAULT_HORIZON_S
     #: a predicted conflict is acted on once it is this close (seconds), one predicted well
-    #: inside the volume (:data:`SURE_BELOW`) from ``sure_within_s``: later decisions see the
-    #: intruder's position at closest approach with less uncertainty (fewer false alarms),
-    #: and a graze needs only a small change late
+    #: inside the volume (:data:`SURE_BELOW`) from ``sure_within_s``, one deep inside
+    #: (:data:`DEEP_BELOW`) from ``deep_within_s``: later decisions see the intruder's
+    #: position at closest approach with less uncertainty (fewer false alarms), and a graze
+    #: needs only a small change late
     act_within_s: float = DEFAULT_ACT_WITHIN_S
     sure_within_s: float = DEFAULT_SURE_WITHIN_S
+    deep_within_s: float = DEFAULT_DEEP_WITHIN_S
     env: Environment | None = None
     fallback: FallbackAction = FallbackAction.LOITER
     flying: Plan = field(init=False)
@@ -417,9 +442,9 @@ class Replanner:
 
     @property
     def graze_volume(self) -> ProtectedVolume:
-        """The protected volume widened by :data:`GRAZE_MARGIN`."""
-        return ProtectedVolume(self.volume.horizontal_m * (1.0 + GRAZE_MARGIN),
-                               self.volume.vertical_m * (1.0 + GRAZE_MARGIN))
+        """The protected volume widened by :data:`GRAZE_MARGIN_H` and :data:`GRAZE_MARGIN_V`."""
+        return ProtectedVolume(self.volume.horizontal_m * (1.0 + GRAZE_MARGIN_H),
+                               self.volume.vertical_m * (1.0 + GRAZE_MARGIN_V))
 
     def step(self, now_s: float, s_m: float, speed_mps: float,
              tracks: Sequence[Track]) -> Decision | None:
@@ -453,7 +478,7 @@ class Replanner:
             return None
         # a graze due in the last decision window: a conflict although the prediction leaves
         # it just outside (a few metres of track error decide a graze)
-        grazes = [p for p in wide if p.time_to_conflict_s <= self.act_within_s]
+        grazes = [p for p in wide if p.time_to_conflict_s <= GRAZE_WITHIN_S]
         conflicts = _conflicts(self.flying, s_m, speed_mps, tracks, now_s, self.volume,
                                self.horizon_s)
         if not self.due(conflicts) and not grazes:
@@ -498,7 +523,8 @@ class Replanner:
         """The predicted conflicts close enough to act on now."""
         return [p for p in predictions if p.time_to_conflict_s is not None and (
             p.time_to_conflict_s <= self.act_within_s
-            or (p.time_to_conflict_s <= self.sure_within_s and p.min_separation < SURE_BELOW))]
+            or (p.time_to_conflict_s <= self.sure_within_s and p.min_separation < SURE_BELOW)
+            or (p.time_to_conflict_s <= self.deep_within_s and p.min_separation < DEEP_BELOW))]
 
     def _passed(self, now_s: float, s_m: float, speed_mps: float,
                 tracks: Sequence[Track]) -> bool:

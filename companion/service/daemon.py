@@ -22,10 +22,12 @@ the :class:`~companion.service.state.StateFeed`) run beside it. SIGTERM or SIGIN
 back (:func:`~companion.link.safe_write.safe_push`: the backup written again and verified,
 within ``ROLLBACK_S``), and the log, ``status.json`` and a STATUSTEXT say what the vehicle
 holds; a second signal cuts short what is in progress (the grace, or the rollback, which then
-says what is known). :meth:`Service.exit_status` is 0 when the vehicle holds a verified
-mission, 4 when a rollback failed, 128 + the first signal's number when a second signal
-stopped it (the pending records then make the next start restore it). Every task is cancelled
-and awaited with a timeout, and any that will not end are named in the log.
+says what is known). Planners are cancelled while the link is still open, so the replanner's
+write ahead is rolled back the same way. :meth:`Service.exit_status` is 0 when the vehicle
+holds a verified mission, 4 when a rollback failed, 128 + the first signal's number when a
+second signal stopped it (the pending records then make the next start restore it). Every
+task is cancelled and awaited with a timeout, and any that will not end are named in the
+log.
 """
 
 from __future__ import annotations
@@ -72,13 +74,17 @@ from companion.service.state import (
 
 Planner = Callable[[StateFeed], Awaitable[None]]
 
-STOP_GRACE_S = 1.2       #: a check in progress may finish within this after SIGTERM
+STOP_GRACE_S = 0.6       #: a check in progress may finish within this after SIGTERM
 ROLLBACK_S = 60.0        #: then a write it was cancelled in is rolled back within this
 TASK_EXIT_S = 0.5        #: then every task must have ended within this
 RETRY_S = 1.0            #: a check the vehicle refused is tried again after this
 #: a check's download waits this long for the vehicle to finish receiving an upload (a
 #: ground station's: it answers DENIED meanwhile); the settle time need not cover it
 BUSY_WAIT_S = 30.0
+#: no check starts while this daemon's link writes, nor this long after (the replanner's
+#: rewrite is appends, a partial write, a read-back and MISSION_SET_CURRENT: its appends move
+#: MISSION_CURRENT.total, and a check's download between them would hold the rewrite up)
+OWN_WRITE_HOLD_S = 1.0
 BEAT_S = 0.25            #: the supervisor's longest wait between beats
 STATUS_EVERY_S = 10.0    #: status.json is rewritten at least this often while connected
 BACKOFF_S = (0.5, 30.0)  #: reconnect delay, first and largest (doubling)
@@ -103,7 +109,8 @@ async def shutdown(tasks: Sequence[asyncio.Task], timeout_s: float) -> list[str]
         return []
     _, pending = await asyncio.wait(tasks, timeout=timeout_s)
     for t in tasks:
-        if t.done() and not t.cancelled() and t.exception() is not None:
+        if t.done() and not t.cancelled() and t.exception() is not None and \
+                not isinstance(t.exception(), Interrupted):  # (said by the service)
             log.error("task %s ended with %r", t.get_name(), t.exception())
     return sorted(t.get_name() for t in pending)
 
@@ -180,6 +187,7 @@ class Service:
         self._loop: asyncio.AbstractEventLoop | None = None
         self.signals: list[int] = []  #: the stop signals received, in order
         self.interrupted: Interrupted | None = None  #: a write the stop cancelled
+        self._planner_tasks: list[asyncio.Task] = []
         self._cuts = 0  #: signals after the first: each cuts short what is in progress
         self._adopt_previous_status()
 
@@ -387,10 +395,29 @@ class Service:
             interval = watchdog_interval_s()
             if interval is not None and self.notifier.enabled:
                 tasks.append(asyncio.create_task(self._watchdog(interval), name="watchdog"))
-            tasks += [asyncio.create_task(p(self.feed),
-                                          name=f"planner-{getattr(p, '__name__', i)}")
-                      for i, p in enumerate(self.planners)]
+            self._planner_tasks = [asyncio.create_task(p(self.feed),
+                                                       name=f"planner-{getattr(p, '__name__', i)}")
+                                   for i, p in enumerate(self.planners)]
+            tasks += self._planner_tasks
             await self._supervise(stop)
+
+    async def _stop_planners(self) -> None:
+        """On stop, while the link is still open: cancel the planners; one in the middle of a
+        write ahead (the replanner's) rolls it back and verifies it first (within
+        ``ROLLBACK_S``), and what it says of the vehicle is kept as the stop's."""
+        tasks = [t for t in self._planner_tasks if not t.done()]
+        for t in tasks:
+            t.cancel()
+        if not tasks:
+            return
+        _, pending = await asyncio.wait(tasks, timeout=TASK_EXIT_S)
+        if pending:
+            log.warning("stopping: waiting up to %g s for %s (a write rolling back)",
+                        ROLLBACK_S, ", ".join(sorted(t.get_name() for t in pending)))
+            await asyncio.wait(pending, timeout=ROLLBACK_S)
+        for t in tasks:
+            if t.done() and not t.cancelled() and isinstance(t.exception(), Interrupted):
+                self._interrupted_by(t, t.get_name())
 
     async def _stop_tasks(self, tasks: list[asyncio.Task]) -> None:
         left = await shutdown(tasks, TASK_EXIT_S)
@@ -450,6 +477,8 @@ class Service:
             try:
                 self.want_check("start" if not self.ready else "reconnect")
                 await self._loop_body(link, vehicle, stop)
+                if stop.is_set():
+                    await self._stop_planners()
             finally:
                 self._link = None
 
@@ -467,7 +496,8 @@ class Service:
                 self.want_check("periodic")
             if now - self._status_written_s >= STATUS_EVERY_S:  # position, modes for status
                 self.write_status(durable=False)
-            if self._reasons and now >= self._settle_until_s:
+            ready_at = max(self._settle_until_s, self._own_write_until(link, now))
+            if self._reasons and now >= ready_at:
                 reasons, self._reasons = self._reasons, []
                 self._wake.clear()
                 await self._run_check(link, vehicle, ",".join(reasons), stop)
@@ -478,9 +508,16 @@ class Service:
                     log.info("ready: link up, state reconciled")
                 continue
             self._wake.clear()  # wanted but not settled yet: wait for the settle time
-            timeout = BEAT_S if not self._reasons else \
-                min(BEAT_S, max(0.0, self._settle_until_s - now))
+            timeout = BEAT_S if not self._reasons else min(BEAT_S, max(0.0, ready_at - now))
             await wait_event(self._wake, timeout)
+
+    @staticmethod
+    def _own_write_until(link: MavlinkLink, now: float) -> float:
+        """When a check may start as far as this daemon's own writes go (see
+        :data:`OWN_WRITE_HOLD_S`); while one runs, a beat from now."""
+        if link.writing:
+            return now + BEAT_S
+        return 0.0 if link.wrote_at is None else link.wrote_at + OWN_WRITE_HOLD_S
 
     async def _run_check(self, link: MavlinkLink, vehicle: VehicleInfo, reason: str,
                          stop: asyncio.Event) -> None:
