@@ -5,11 +5,13 @@ that passes on a cancellation of its caller."""
 from __future__ import annotations
 
 import asyncio
+import re
 import socket
 import threading
 
 import pytest
 
+from companion.errors import LinkError
 from companion.link.codec import mavlink
 from companion.link.connection import MavlinkLink
 from companion.link.reader import MESSAGES_PER_WAKE, Reader, cancel_and_wait
@@ -74,9 +76,52 @@ def test_a_tcp_peer_that_closes_is_a_lost_link_with_nothing_on_stdout(capsys) ->
 
     out, took, closed = asyncio.run(go())
     t.join(5.0)
-    assert out.result is Result.LINK_LOST and "the TCP peer closed the connection" in out.detail
-    assert closed == "the TCP peer closed the connection"
+    # closed, or reset where our next message reached the closed socket first: both are true
+    said = re.compile(r"the TCP peer (closed|reset) the connection")
+    assert out.result is Result.LINK_LOST and said.search(out.detail), out.detail
+    assert closed is not None and said.fullmatch(closed), closed
     assert took < 1.0  # not the 9 s of per-message timeouts
+    assert capsys.readouterr().out == ""
+
+
+def test_a_send_the_transport_refuses_ends_the_transfer_as_a_lost_link(capsys) -> None:
+    """The peer closes between two of our messages: the send fails (a reset) and the transfer
+    ends LINK_LOST with the reason, the cancel it would send not getting through either; it
+    raised the send's LinkError out of ``run`` before."""
+    server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    port = server.getsockname()[1]
+    done = threading.Event()
+
+    def vehicle() -> None:
+        peer, _ = server.accept()
+        mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        peer.sendall(mav.heartbeat_encode(1, 3, 0, 0, 4).pack(mav))
+        done.wait(5.0)
+        peer.close()
+        server.close()
+
+    t = threading.Thread(target=vehicle, daemon=True)
+    t.start()
+    refused = "cannot send on the test link: the TCP peer reset the connection"
+
+    async def go():
+        async with MavlinkLink(f"tcp:127.0.0.1:{port}") as link:
+            await link.wait_vehicle(5.0)
+
+            def send(msg) -> None:
+                raise LinkError(refused)
+
+            link.send = send
+            try:
+                return await link.run(Download())
+            finally:
+                done.set()
+
+    out = asyncio.run(go())
+    t.join(5.0)
+    assert out.result is Result.LINK_LOST and out.detail == refused
     assert capsys.readouterr().out == ""
 
 

@@ -1010,6 +1010,7 @@ def test_a_mission_changed_while_it_was_planned_is_not_overwritten_but_processed
             stop = asyncio.Event()
             task = asyncio.create_task(service.run(stop))
             await _until(lambda: service.ready, 20.0)
+            await _until(sim.vehicle.home_set, 10.0)  # storage busy for 2 s after boot
             async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
                 await gcs.wait_vehicle(10.0)
                 assert (await gcs.run(Upload(demo_mission()))).ok

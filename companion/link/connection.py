@@ -338,23 +338,28 @@ class MavlinkLink:
                 return Outcome(work, Result.LINK_LOST, lost)
             t = Transfer(work, timeouts or self.timeouts, rtt_s=self.rtt_s or 0.0)
             try:
-                self._apply(t.start(loop.time()), on_progress)
-                while t.outcome is None:
-                    lost = self._down_now()
-                    if lost is not None:
+                try:
+                    self._apply(t.start(loop.time()), on_progress)
+                    while t.outcome is None:
+                        lost = self._down_now()
+                        if lost is not None:
+                            break
+                        deadline = t.next_deadline()
+                        assert deadline is not None and self._last_heartbeat is not None
+                        wake = min(deadline, self._last_heartbeat + self.heartbeat_loss_s)
+                        try:
+                            msg = await asyncio.wait_for(self._queue.get(),
+                                                         max(0.0, wake - loop.time()))
+                        except asyncio.TimeoutError:
+                            self._apply(t.handle_timeout(loop.time()), on_progress)
+                            continue
+                        if msg is not None:
+                            self._apply(t.receive(msg, loop.time()), on_progress)
+                except LinkError as e:  # a send the transport refused: the peer closed
+                    lost = str(e)
+                if t.outcome is None:
+                    with contextlib.suppress(LinkError):  # the cancel may not get through
                         self._apply(t.fail(Result.LINK_LOST, lost), on_progress)
-                        break
-                    deadline = t.next_deadline()
-                    assert deadline is not None and self._last_heartbeat is not None
-                    wake = min(deadline, self._last_heartbeat + self.heartbeat_loss_s)
-                    try:
-                        msg = await asyncio.wait_for(self._queue.get(),
-                                                     max(0.0, wake - loop.time()))
-                    except asyncio.TimeoutError:
-                        self._apply(t.handle_timeout(loop.time()), on_progress)
-                        continue
-                    if msg is not None:
-                        self._apply(t.receive(msg, loop.time()), on_progress)
             except asyncio.CancelledError:
                 with contextlib.suppress(LinkError):
                     self._apply(t.fail(Result.CANCELLED, "interrupted"), None)
