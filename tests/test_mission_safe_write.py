@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Coroutine
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -215,6 +217,22 @@ def test_cannot_read_the_vehicle_means_nothing_is_written(tmp_path: Path) -> Non
     assert not (tmp_path / "backups").exists()
 
 
+def interrupted(write: Coroutine[Any, Any, Any], signals: int) -> Interrupted:
+    """Run ``write`` and cancel it ``signals`` times, 50 ms apart (a SIGINT, then a second
+    one): the Interrupted it ends with."""
+
+    async def go() -> Interrupted:
+        task = asyncio.create_task(write)
+        for _ in range(signals):
+            await asyncio.sleep(0.05)
+            task.cancel()
+        with pytest.raises(Interrupted) as e:
+            await task
+        return e.value
+
+    return asyncio.run(go())
+
+
 def _interrupting(ch: SimulatedChannel, new: Mission, hang_restore: bool):
     """A runner whose upload of ``new`` hangs half-way (what a signal interrupts), and whose
     upload of anything else hangs too when ``hang_restore``."""
@@ -234,17 +252,8 @@ def test_a_signal_during_the_write_restores_and_a_second_stops_the_restore(
     before = v.stored()
     new = upload_form(SURVEY.mission, Dialect.ARDUPILOT)
 
-    async def go() -> Interrupted:
-        task = asyncio.create_task(safe_push(_interrupting(ch, new, signals == 2), SURVEY,
-                                             dialect=Dialect.ARDUPILOT, state_dir=tmp_path))
-        for _ in range(signals):
-            await asyncio.sleep(0.05)
-            task.cancel()
-        with pytest.raises(Interrupted) as e:
-            await task
-        return e.value
-
-    e = asyncio.run(go())
+    e = interrupted(safe_push(_interrupting(ch, new, signals == 2), SURVEY,
+                              dialect=Dialect.ARDUPILOT, state_dir=tmp_path), signals)
     said = str(e)
     assert e.verified is (signals == 1)
     if signals == 1:

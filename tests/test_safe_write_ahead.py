@@ -12,14 +12,14 @@ from pathlib import Path
 import pytest
 
 from companion.autopilot.storage import Dialect, mismatches
-from companion.errors import Interrupted, LinkError
+from companion.errors import LinkError
 from companion.link.safe_write import NotAhead, safe_write_ahead
 from companion.mission.messages import Count, Item, SetCurrent, WritePartialList
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
 from companion.mission.protocol import Outcome, PartialWrite, Transfer, Upload, Work
 from companion.sim.channel import SimulatedChannel
 
-from .test_mission_safe_write import CutVehicle
+from .test_mission_safe_write import CutVehicle, interrupted
 
 REL = Frame.GLOBAL_RELATIVE_ALT_INT
 HOME = MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=-353632620, y=1491652370, z=584.0)
@@ -269,19 +269,8 @@ def test_a_signal_during_a_write_ahead_restores_and_a_second_stops_the_restore(
             await asyncio.sleep(3600)
         return ch.run(Transfer(work))
 
-    async def go() -> Interrupted:
-        task = asyncio.create_task(safe_write_ahead(run, new, start=4,
-                                                    current=lambda: v.current_seq,
-                                                    dialect=Dialect.ARDUPILOT,
-                                                    state_dir=tmp_path))
-        for _ in range(signals):
-            await asyncio.sleep(0.05)
-            task.cancel()
-        with pytest.raises(Interrupted) as e:
-            await task
-        return e.value
-
-    e = asyncio.run(go())
+    e = interrupted(safe_write_ahead(run, new, start=4, current=lambda: v.current_seq,
+                                     dialect=Dialect.ARDUPILOT, state_dir=tmp_path), signals)
     if signals == 1:
         assert e.verified and str(e).startswith(
             "during the write of the mission: the vehicle has its previous mission back "
