@@ -110,12 +110,16 @@ class Current:
     total: int = 0
 
 
+#: ``MAV_SEVERITY`` of the lines companion says (``STATUSTEXT.severity``).
+SEVERITY_WARNING, SEVERITY_INFO = 4, 6
+
+
 @dataclass(frozen=True, slots=True)
 class StatusText:
     """``STATUSTEXT``: a human-readable line from the vehicle."""
 
     text: str
-    severity: int = 6
+    severity: int = SEVERITY_INFO
 
 
 @dataclass(frozen=True, slots=True)

@@ -47,7 +47,7 @@ from companion.errors import CompanionError, InputError, Interrupted, LinkError
 from companion.link.connection import MAV_TYPE_ONBOARD_CONTROLLER, MavlinkLink, VehicleInfo
 from companion.link.safe_write import Changed, NotAhead
 from companion.link.session import dialect_of
-from companion.mission.messages import StatusText
+from companion.mission.messages import SEVERITY_INFO, SEVERITY_WARNING, StatusText
 from companion.mission.obstacle_field import environment_from_files
 from companion.planning.avoidance import Environment
 from companion.service.config import Policy, ServeConfig
@@ -90,7 +90,6 @@ STATUS_EVERY_S = 10.0    #: status.json is rewritten at least this often while c
 BACKOFF_S = (0.5, 30.0)  #: reconnect delay, first and largest (doubling)
 #: Decisions kept in ``status.json`` (newest last) and errors.
 KEEP_ERRORS = 5
-SEVERITY_INFO, SEVERITY_WARNING = 6, 4
 
 log = logging.getLogger("companion.serve")
 

@@ -31,13 +31,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from companion.errors import CompanionError, LinkError
 from companion.geometry.pieces import Arc, Line, Path, Piece, arc_between
 from companion.link.safe_write import NotAhead, retrying, safe_write_ahead
 from companion.link.session import dialect_of
 from companion.mission.convert import Home, Run, find_runs
+from companion.mission.messages import SEVERITY_INFO, SEVERITY_WARNING
 from companion.mission.model import Cmd, Mission, MissionItem
 from companion.mission.protocol import SetCurrentItem
 from companion.planning.combined import Plan, plan
@@ -51,10 +52,12 @@ from companion.planning.replan import (
     Resolution,
 )
 from companion.planning.vehicle import Vehicle
-from companion.service.daemon import SEVERITY_INFO, SEVERITY_WARNING, Service
 from companion.service.mission_sync import Records
 from companion.service.replanner import OnboardReplanner, ReplannerConfig, arc_length_near
 from companion.service.state import StateFeed, Traffic, VehicleState
+
+if TYPE_CHECKING:
+    from companion.service.daemon import Service
 
 log = logging.getLogger("companion.serve")
 
