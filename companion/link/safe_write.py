@@ -65,6 +65,7 @@ from companion.autopilot.storage import (
     upload_form,
 )
 from companion.errors import InputError, Interrupted, LinkError
+from companion.link.signals import handled
 from companion.mission.formats import write_items_json
 from companion.mission.model import Mission, MissionItem, MissionSet, MissionType
 from companion.mission.protocol import (
@@ -406,11 +407,11 @@ async def _write_or_roll_back(write: Writer, target: Mission, have: int | None,
         pass
     task = asyncio.current_task()
     assert task is not None
-    task.uncancel()
+    handled(task)
     try:
         held = await restore()
     except asyncio.CancelledError:
-        task.uncancel()
+        handled(task)
         raise Interrupted(
             f"during the write of the {_name(t)}, and again during the restore, which "
             f"stopped: the vehicle's {_name(t)} is NOT known to be either mission; do not "

@@ -21,6 +21,15 @@ T = TypeVar("T")
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
+def handled(task: asyncio.Task[Any]) -> None:
+    """``task``'s cancellation was handled (a restore runs, or an Interrupted is raised in its
+    place): Python ≥ 3.11 counts cancellations and is told (``Task.uncancel``); 3.10 keeps no
+    count and has no ``uncancel``."""
+    uncancel = getattr(task, "uncancel", None)
+    if uncancel is not None:
+        uncancel()
+
+
 async def interruptible(work: Coroutine[Any, Any, T]) -> T:
     """``await work`` with SIGINT/SIGTERM cancelling it (see the module)."""
     loop = asyncio.get_running_loop()
@@ -43,7 +52,7 @@ async def interruptible(work: Coroutine[Any, Any, T]) -> T:
     except asyncio.CancelledError:
         if not received:
             raise
-        task.uncancel()
+        handled(task)
         raise Interrupted(f"interrupted by {signal.Signals(received[0]).name}; nothing was being "
                           "written to the vehicle, it holds what it held", received[0]) from None
     finally:
