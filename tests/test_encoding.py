@@ -190,10 +190,18 @@ def test_sync_chooses_per_corner_and_reports_the_prediction(tmp_path: Path, caps
     assert "encoding" not in plain
     for doc in (chosen, plain):
         assert all("predicted_closest_m" in w for w in doc["waypoints"])
-    # the planned closest approaches are the paper's at every corner, both ways (a γ may be
-    # the other family where the flyable γ's larger arcs need the longer leg)
+    # every corner still seen within the sensor range (40 m); the flyable plan's arcs are at
+    # least the L1 look-ahead, so a simple turn passes no closer than the paper's (ds grows
+    # with the radius) and one whose ds would leave the sensor range is a γ at dγ = 40 m
+    assert chosen["guidance"]["planning_radius_m"] == pytest.approx(
+        chosen["guidance"]["l1_distance_m"])
+    assert plain["guidance"]["planning_radius_m"] == pytest.approx(
+        plain["guidance"]["turn_radius_m"])
     for a, b in zip(chosen["waypoints"], plain["waypoints"]):
-        assert a["planned_closest_m"] == pytest.approx(b["planned_closest_m"], abs=0.6)
+        assert b["planned_closest_m"] - 0.6 <= a["planned_closest_m"] <= 40.0 + 1e-3
+        if a["kind"] != b["kind"]:
+            assert a["kind"].startswith("gamma")
+            assert a["planned_closest_m"] == pytest.approx(40.0, abs=1e-3)
     # the models predict the chosen upload to be flown much closer to the plan
     rms = chosen["predicted_cross_track_m"]["rms"]
     assert rms < 0.6 * plain["predicted_cross_track_m"]["rms"]

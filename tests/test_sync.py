@@ -195,7 +195,10 @@ def test_guidance_parameters_at_a_bound_with_float32_noise_are_planned(tmp_path:
     """fuzz-repro ``normal P_ROLL_LIMIT_DEG=10.000001``: a roll limit a float32 ulp above the
     10° bank margin planned at a bank of 1e-6° (a traceback); 89 (the top of the plausible
     range) was refused by the flight model with an internal field. Both are planned now."""
-    for value, radius in ((10.000001, "602.7 m"), (89.0, "36.2 m")):
+    # (at 89° the L1 authority allows 36.2 m; the flyable plan's arcs are the L1 look-ahead)
+    for value, radius in ((10.000001, "602.7 m (bank limit)"),
+                          (89.0, "81.4 m (the L1 look-ahead, which the guidance follows; the "
+                                 "L1 authority allows 36.2 m)")):
         v = plane(boot_busy_s=0.0)
         with served(v, params={**ANSWERED, "ROLL_LIMIT_DEG": value}) as port:
             url = ["--connect", f"udpout:127.0.0.1:{port}", "--state-dir",

@@ -261,12 +261,36 @@ def spliced(mission: Mission, current: int, planned_ahead: Mission,
                     *_renumbered(planned_ahead.items[k + 1:], current + 1, current - k)))
 
 
-def planning_vehicle(guidance: GuidancePlan) -> Vehicle:
-    """The planner's vehicle for the derived turn radius R at the groundspeed V (Eq. 1 solved
-    for η: R = V²/(g√(η²−1)))."""
+def planning_radius_m(guidance: GuidancePlan, shape: str) -> float:
+    """The radius the transitions are planned at. ``"paper"``: the derived turn radius (the
+    bank limit or the L1 law's authority: the tightest turn the aircraft can make). A
+    ``"flyable"`` plan is made for the guidance that flies it: an L1 follower tracks an arc
+    within a few metres only while its look-ahead is no longer than the arc's radius (L1 ≤ R,
+    :mod:`~companion.autopilot.guidance_plan`), so its arcs are at least the L1 distance. The
+    paper's guarantee holds at any radius: a simple turn is kept only while its closest
+    approach ds is inside the sensor range, else the γ passes at dγ (Sec. 3.4.1)."""
+    if shape == "paper":
+        return guidance.turn_radius_m
+    return max(guidance.turn_radius_m, guidance.l1_distance_m)
+
+
+def planning_vehicle(guidance: GuidancePlan, radius_m: float | None = None) -> Vehicle:
+    """The planner's vehicle for the turn radius R (default the derived one) at the
+    groundspeed V (Eq. 1 solved for η: R = V²/(g√(η²−1)))."""
     v = guidance.groundspeed_mps
-    k = v * v / (G_MPS2 * guidance.turn_radius_m)
+    k = v * v / (G_MPS2 * (radius_m or guidance.turn_radius_m))
     return Vehicle(v, math.sqrt(1.0 + k * k), g=G_MPS2)
+
+
+def planned_flyable(flyable: Flyable, guidance: GuidancePlan, radius_m: float) -> Flyable:
+    """``flyable`` for arcs planned at ``radius_m``: a γ's long arcs need the radius the
+    airframe sustains at the planning bank (the turn radius over the sustained-turn fraction)
+    and no more, so where ``radius_m`` is already that large they keep it (the fraction
+    rises to 1)."""
+    if flyable == PAPER:
+        return flyable
+    share = min(1.0, flyable.sustained_turn_fraction * radius_m / guidance.turn_radius_m)
+    return replace(flyable, sustained_turn_fraction=share)
 
 
 async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
@@ -335,8 +359,10 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
                        if is_ardupilot and len(original) else 0.0)
     guidance = derive(settings, altitude_amsl_m)
-    vehicle_model = planning_vehicle(guidance)
-    flyable = flyable_for(options.transition_shape, resolved.values)
+    radius_m = planning_radius_m(guidance, options.transition_shape)
+    vehicle_model = planning_vehicle(guidance, radius_m)
+    flyable = planned_flyable(flyable_for(options.transition_shape, resolved.values), guidance,
+                              radius_m)
     chooser = (EncodingChooser(resolved, EncodingSettings(
         guidance.acceptance_m, options.chord_m, guidance.point_spacing_m,
         roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m))
@@ -354,11 +380,15 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     doc["uploaded_items"] = 0
     doc["guidance"] = {"params": params, "assumed": {
         n: resolved.values[n] for n in resolved.assumed},
-        "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict()}
+        "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict(),
+        "planning_radius_m": radius_m}
     doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", [])]
     fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
     summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in fixes),
-               f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
+               f"planning radius {radius_m:.1f} m ("
+               + (guidance.limited_by if radius_m == guidance.turn_radius_m else
+                  f"the L1 look-ahead, which the guidance follows; the {guidance.limited_by} "
+                  f"allows {guidance.turn_radius_m:.1f} m") + "), "
                f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
                f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
     if result.runs and is_ardupilot and options.forecast:
