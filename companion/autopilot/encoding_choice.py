@@ -76,9 +76,10 @@ GROUP_LEG_M = 100.0
 LOITER_TRY_M = 3.0
 #: corner errors up to this are free; beyond it each metre costs CORNER_WEIGHT metres of RMS.
 #: Small: the real autopilot adds its own metres to the modelled corner error (on the real
-#: SITL the last γ of the Tracking mission flew 4.5 m off its plan with 2.0 m free, forecast
-#: 1.9; 1.8 m with 0.5 free, forecast 1.0)
-CORNER_SLACK_M, CORNER_WEIGHT = 0.5, 2.0
+#: SITL at the defaults the last γ of the Tracking mission flew 4.5 m off its plan with 2.0 m
+#: free, forecast 1.9; 1.8–2.0 m with 0.5 or 1.0 free, forecast 1.0). At NAVL1_PERIOD 7, 0.5
+#: cost cross-track (RMS 1.58 m, 1.38 with 2.0) where 1.0 did not (1.45 m, corners ≤ 1.1 m)
+CORNER_SLACK_M, CORNER_WEIGHT = 1.0, 2.0
 #: the physics rate of the choice's flights (the prediction's)
 PHYSICS_HZ = 10.0
 #: window choices remembered (by everything they depend on: see the module docstring)
