@@ -32,6 +32,8 @@ FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: period 7 1.25 m, was 1.86) and every corner within 2 m of the forecast except the loop's
 #: 2.5 m, but again with more cross-track than forecast: the encoder's pre-compensation finds
 #: what is left of the model's error.
+#: The uploads with every arc at the L1 look-ahead (``sync_l1radius_*``, issue 14: defaults
+#: RMS 2.37 m, period 7 1.45 m) are forecast within 20 % again (1.95 m, 1.17 m).
 MISSES = {"sync_model2_period15": "RMS forecast 4.18 m, flown 5.80 m",
           "sync_model2_period7": "RMS forecast 0.80 m, flown 1.25 m"}
 
