@@ -8,7 +8,10 @@ there: how they were flown) as model inputs, and the model held to them three wa
   at the speed it flew, over windows of ``TURN_WINDOW_S`` from the logged course, against the
   course it flew;
 - **whole flight** (:func:`closed_loop`): the stored mission flown by the models (guidance and
-  airframe) from the logged state at its first item, against the real track.
+  airframe) from the logged state at its first item, against the real track;
+- **guidance** (:func:`guidance_replay`): the L1 law (``guidance.l1_waypoint``, the leg as
+  ``set_next_WP`` sets it) fed the real state, against the roll demand and cross-track the
+  real autopilot reported.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from companion.autopilot import guidance as gd
 from companion.autopilot.flight_model import AircraftState, Airframe, Command, step
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import FlightResult, fly_mission, nav_item
@@ -159,3 +163,49 @@ def track_gap_m(f: Flight, result: FlightResult) -> np.ndarray:
         d = a + s[:, None] * ab - q
         out[i] = math.sqrt(float((d * d).sum(axis=1).min()))
     return out
+
+
+#: NAV_CONTROLLER_OUTPUT lags a waypoint switch (the L1 update and the report run at 10 Hz):
+#: samples this soon after the current item changed are not compared
+SWITCH_SETTLE_S = 0.25
+
+
+def guidance_replay(f: Flight) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample on a NAV_WAYPOINT leg after the takeoff's, the L1 law's roll demand minus the
+    logged nav_roll (deg) and its cross-track minus the logged xtrack_error (m): the guidance
+    fed the real position, ground velocity, yaw and pitch, its leg from the previous item's
+    point (``set_next_WP``: from here after a jump or when already past the finish line) to
+    the current one, its integrator and indecision state carried from sample to sample."""
+    p = f.params()
+    c = f.cols
+    items, first = f.meta["items"], f.meta["first_seq"]
+    t, seq = f.t_s, c["seq"].astype(int)
+    state = gd.L1State()
+    current: int | None = None
+    prev_ne = next_ne = (0.0, 0.0)
+    t_switch = last_t = -math.inf
+    roll_err: list[float] = []
+    xtrack_err: list[float] = []
+    for k in range(len(t)):
+        s = int(seq[k])
+        if not first < s < first + len(items) or int(items[s - first][0]) != 16:
+            current = None  # the takeoff's leg, or not a waypoint
+            continue
+        pos = (c["n"][k], c["e"][k])
+        if s != current:
+            prev_ne = next_ne if current is not None and s == current + 1 else pos
+            current, t_switch = s, t[k]
+            next_ne = (items[s - first][6], items[s - first][5])
+            if gd.past_finish_line(prev_ne, next_ne, pos):
+                prev_ne = pos
+        dt = min(0.1, t[k] - last_t)
+        last_t = t[k]
+        out, state = gd.l1_waypoint(prev_ne, next_ne, pos, (c["vn"][k], c["ve"][k]),
+                                    math.radians(c["yaw"][k]), state, p, dt)
+        if t[k] - t_switch < SWITCH_SETTLE_S:
+            continue
+        roll = gd.roll_command_rad(out.lateral_accel_mps2, math.radians(c["pitch"][k]),
+                                   c["aspd"][k], p)
+        roll_err.append(math.degrees(roll) - c["nav_roll"][k])
+        xtrack_err.append(out.crosstrack_m - c["xtrack"][k])
+    return np.array(roll_err), np.array(xtrack_err)

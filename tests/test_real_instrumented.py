@@ -14,6 +14,11 @@ measured):
 - whole flight: the stored mission flown by the models from the logged state stays within
   ``GAP_RMS_M`` (RMS, horizontal) of the real track.
 
+The guidance model has no fitted constants (ArduPlane's parameters only), so it is held to every
+instrumented flight of plain waypoints with nav_roll at 10 Hz (``GUIDANCE``): fed the real
+state, its roll demand within ``GUIDANCE_ROLL_RMS_DEG`` and its cross-track within
+``GUIDANCE_XTRACK_RMS_M`` of what the real autopilot reported.
+
 Each tolerance is one a wrong airframe misses: the last test flies the held-out flights with
 the airframe of before this fit (a turn coordinated at the roll-in whose slip builds over
 2.7 s) and with a coordinated one, and both must fail the turn tolerance.
@@ -40,6 +45,15 @@ ROLL_RMS_DEG = 1.5
 TURN_RMS_DEG = 8.0
 #: held-out: 2.1, 2.4, 1.3 m; the airframe of before: 4.5 m at the defaults
 GAP_RMS_M = 3.0
+
+
+#: flights of NAV_WAYPOINTs only whose NAV_CONTROLLER_OUTPUT was logged at 10 Hz
+GUIDANCE = ("after_defaults", "sync_defaults", "sync_period7", "zigzag")
+#: measured 0.31–1.49° (period 7's quick corrections the most); with the L1 distance 12 % off
+#: (÷2.8 for ÷π) 2.06–2.52°
+GUIDANCE_ROLL_RMS_DEG = 1.8
+#: measured 0.35–0.91 m
+GUIDANCE_XTRACK_RMS_M = 1.5
 
 
 def rms(a: np.ndarray) -> float:
@@ -70,6 +84,14 @@ def test_held_out_whole_flight_stays_near_the_real_track(name: str) -> None:
     assert result.completed
     gap = rms(fl.track_gap_m(f, result))
     assert gap <= GAP_RMS_M, f"track gap RMS {gap:.2f} m"
+
+
+@pytest.mark.parametrize("name", GUIDANCE)
+def test_the_l1_model_fed_the_real_state_demands_the_real_roll(name: str) -> None:
+    roll, xtrack = fl.guidance_replay(fl.flight(name))
+    assert len(roll) > 1000
+    assert rms(roll) <= GUIDANCE_ROLL_RMS_DEG, f"nav_roll RMS error {rms(roll):.2f}°"
+    assert rms(xtrack) <= GUIDANCE_XTRACK_RMS_M, f"cross-track RMS error {rms(xtrack):.2f} m"
 
 
 @pytest.mark.parametrize("airframe", [
