@@ -28,7 +28,10 @@ COMMANDS = {
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The parser; only ``command``'s options are loaded (all of them when it is None)."""
+    """The parser. With a ``command`` of :data:`COMMANDS` it knows that one subcommand only
+    (the others' parsers would cost a few milliseconds of argparse and gettext work for
+    nothing: ``companion plan`` runs in a fraction of a second); otherwise (None, a typing
+    error, ``--help``) every subcommand is listed and only their names and one-line help set."""
     parser = argparse.ArgumentParser(
         prog="companion",
         description="Smooth, sensor-aware fixed-wing missions (Hota & Ghose 2017) over MAVLink.",
@@ -36,8 +39,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                "onboard daemon: docs/serve.md.")
     parser.add_argument("--version", action="version", version=f"companion {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, summary in COMMANDS.items():
-        p = sub.add_parser(name, help=summary)
+    names = (command,) if command in COMMANDS else COMMANDS
+    for name in names:
+        p = sub.add_parser(name, help=COMMANDS[name])
         if command is None or name == command:
             importlib.import_module(f"companion.commands.{name}").configure(p)
     return parser

@@ -107,23 +107,27 @@ TRICKY_SCALARS = ["012", "0x1f", "0b101", "1_000", "1:30", "1.5e+3", "1.5e3", "-
                   "!!float 1", "=", "-0.0", "007.5", "1e5", "-12", "0", "3.25", "abc"]
 
 
+def _flow(t: object) -> str:
+    if isinstance(t, list):
+        return "[" + ", ".join(_flow(x) for x in t) + "]"
+    if isinstance(t, dict):
+        return "{" + ", ".join(f"{k}: {_flow(v)}" for k, v in t.items()) + "}"
+    return str(t)
+
+
+@pytest.mark.parametrize("template", ["x: &x {}\ny: *x\n", "x: {}\ny: [1, {{z: 2}}]\n"],
+                         ids=["aliased (node graph)", "plain (from the parser's events)"])
 @settings(max_examples=60, deadline=None)
 @given(st.recursive(st.sampled_from(TRICKY_SCALARS),
                     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(
                         st.sampled_from(["a", "b", "c", "<<", "1", "1.5"]), inner, max_size=3),
                     max_leaves=12))
-def test_yaml_values_are_pure_pythons_pyyaml_values(tree: object):
-    """The fast constructor reads every document as PyYAML's pure-Python SafeLoader (a reader
-    that is not ours) does: plain numbers, YAML 1.1's octal/base-60/underscored numbers, tags,
-    merge keys and aliases alike."""
-    def flow(t: object) -> str:
-        if isinstance(t, list):
-            return "[" + ", ".join(flow(x) for x in t) + "]"
-        if isinstance(t, dict):
-            return "{" + ", ".join(f"{k}: {flow(v)}" for k, v in t.items()) + "}"
-        return str(t)
-
-    text = f"x: &x {flow(tree)}\ny: *x\n"
+def test_yaml_values_are_pure_pythons_pyyaml_values(template: str, tree: object):
+    """Both fast readers (values built from the node graph where the document has aliases,
+    straight from the parser's events where it has none) read every document as PyYAML's
+    pure-Python SafeLoader (a reader that is not ours) does: plain numbers, YAML 1.1's
+    octal/base-60/underscored numbers, tags, merge keys and aliases alike."""
+    text = template.format(_flow(tree))
     try:
         expected = yaml.load(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError:  # e.g. a merge of a scalar: ours is an InputError then

@@ -161,10 +161,102 @@ def _construct(loader: Any, root: yaml.Node) -> Any:
     return build(root)
 
 
+#: what :func:`_plain_document` returns for a document it leaves to the general reader
+_GENERAL = object()
+_NO_KEY = object()  #: an open mapping's next scalar is a key
+
+
+def _plain_document(loader: Any) -> Any:
+    """The value of the one document ``loader`` parses, built straight from the parser's events
+    (no node graph, no second walk to check it, no third to construct it: two thirds of
+    reading a 3,000-waypoint problem, benchmarks/cli_bench.py), or :data:`_GENERAL` for a
+    document that needs the general reader: an anchor or alias, an explicit tag, a merge or
+    value key, a list or mapping as a key, a number longer than :data:`MAX_NUMBER_CHARS`,
+    nesting deeper than :data:`MAX_DEPTH`, more than :data:`MAX_NODES` values or a second
+    document. The general reader then reads the text again and refuses what it must, with its
+    messages; a document it accepts has the same value from either."""
+    get = loader.get_event
+    get()  # the stream's start
+    if type(get()) is yaml.StreamEndEvent:  # (else the document's start)
+        return None
+    float_match, int_match = _PLAIN_FLOAT.match, _PLAIN_INT.match
+    open_: list[Any] = []  # the lists and dicts being filled, innermost last
+    keys: list[Any] = []  # per open dict: the key its next value goes under, or _NO_KEY
+    root: Any = None
+    count = 0  # the values read: scalars and the lists and dicts opened
+    while True:
+        event = get()
+        kind = type(event)
+        if kind is yaml.ScalarEvent:
+            count += 1
+            if event.anchor is not None or event.tag is not None or count > MAX_NODES or \
+                    len(open_) > MAX_DEPTH:
+                return _GENERAL
+            text = event.value
+            if not event.implicit[0]:  # quoted or block: a string (the resolver's default)
+                value: Any = text
+            elif float_match(text):
+                if len(text) > MAX_NUMBER_CHARS:
+                    return _GENERAL
+                value = float(text)
+            elif int_match(text):
+                if len(text) > MAX_NUMBER_CHARS:
+                    return _GENERAL
+                value = int(text)
+            else:
+                tag = loader.resolve(yaml.ScalarNode, text, event.implicit)
+                if tag == _STR_TAG:
+                    value = text
+                elif tag in _SPECIAL_KEY_TAGS or (tag in _NUMBER_TAGS
+                                                  and len(text) > MAX_NUMBER_CHARS):
+                    return _GENERAL
+                else:  # null, bools, YAML 1.1's other numbers, timestamps: PyYAML's reading
+                    value = loader.construct_object(yaml.ScalarNode(
+                        tag, text, event.start_mark, event.end_mark, event.style))
+        elif kind is yaml.SequenceStartEvent or kind is yaml.MappingStartEvent:
+            count += 1
+            if event.anchor is not None or event.tag is not None or count > MAX_NODES or \
+                    len(open_) > MAX_DEPTH or (keys and keys[-1] is _NO_KEY
+                                               and type(open_[-1]) is dict):
+                return _GENERAL  # (the last: a list or mapping as a mapping's key)
+            if kind is yaml.SequenceStartEvent:
+                open_.append([])
+            else:
+                open_.append({})
+                keys.append(_NO_KEY)
+            continue
+        elif kind is yaml.SequenceEndEvent:
+            value = open_.pop()
+        elif kind is yaml.MappingEndEvent:
+            value = open_.pop()
+            keys.pop()
+        elif kind is yaml.DocumentEndEvent:
+            break
+        else:  # an alias
+            return _GENERAL
+        if not open_:
+            root = value
+            continue
+        top = open_[-1]
+        if type(top) is list:
+            top.append(value)
+        elif keys[-1] is _NO_KEY:
+            keys[-1] = value
+        else:
+            top[keys[-1]] = value
+            keys[-1] = _NO_KEY
+    return root if type(get()) is yaml.StreamEndEvent else _GENERAL
+
+
 def load_yaml_text(text: str, source: str) -> Any:
     """The one YAML document in ``text`` (safe types only), within the limits above."""
     loader = _Loader(text)
     try:
+        value = _plain_document(loader)
+        if value is not _GENERAL:
+            return value
+        loader.dispose()
+        loader = _Loader(text)
         node = loader.get_single_node()
         if node is None:
             return None
