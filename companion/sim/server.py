@@ -8,16 +8,30 @@ import math
 import socket
 from collections.abc import AsyncIterator, Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from companion.errors import InputError, LinkError
 from companion.link.signing import setup_signing
-from companion.sim.ardupilot_mission import Address
+from companion.sim.ardupilot_mission import Address, ArduPilotMissionVehicle
 from companion.sim.telemetry import COMPONENT_ID, SYSTEM_ID
 from companion.sim.tlog import TlogWriter
 
-if TYPE_CHECKING:
-    from companion.sim.vehicle import SimVehicle
+
+class Served(Protocol):
+    """What :class:`VehicleServer` asks of the vehicle it serves (``sim.vehicle.SimVehicle``):
+    named here so that the server needs nothing of the vehicle module, which builds on it."""
+
+    now_s: float  #: the simulated clock, seconds
+    mission: ArduPilotMissionVehicle  #: its mission protocol (the server sets its time scale)
+
+    def deliver(self, m: Any) -> int:
+        """A message from the link; how many times it was handled (faults: 0, 1 or 2)."""
+
+    def take_outbox_timed(self) -> list[tuple[float, Address | None, Any]]:
+        """What it sent since the last call: (simulated time, to whom or None for all, msg)."""
+
+    def advance_to(self, t_s: float) -> None:
+        """Run the simulated clock to ``t_s``."""
 
 
 def claim_udp_port(url: str) -> None:
@@ -38,13 +52,14 @@ def claim_udp_port(url: str) -> None:
 
 
 class VehicleServer:
-    """Run a :class:`SimVehicle` over pymavlink connections, ``speedup`` × real time.
+    """Run a vehicle (:class:`Served`: ``sim.vehicle.SimVehicle``) over pymavlink
+    connections, ``speedup`` × real time.
 
         async with VehicleServer(vehicle, ["udpin:127.0.0.1:14550"], speedup=10) as server:
             await server.run(stop_event)
     """
 
-    def __init__(self, vehicle: SimVehicle, urls: Sequence[str], *, speedup: float = 1.0,
+    def __init__(self, vehicle: Served, urls: Sequence[str], *, speedup: float = 1.0,
                  tlog: str | Path | None = None, tick_s: float = 0.005,
                  max_sim_s: float | None = None, key: bytes | None = None,
                  protocol_speedup: float = 1.0):
@@ -210,7 +225,7 @@ class VehicleServer:
             await task
 
     async def run(self, stop: asyncio.Event,
-                  on_tick: Callable[[SimVehicle], None] | None = None) -> None:
+                  on_tick: Callable[[Served], None] | None = None) -> None:
         """Advance the simulated clock with the wall clock until ``stop`` is set (or
         ``max_sim_s`` of simulated time have passed)."""
         loop = asyncio.get_running_loop()
