@@ -188,19 +188,26 @@ def test_a_restore_cut_short_that_reads_back_as_the_backup_is_verified(tmp_path:
     assert "FAILED" not in str(e.value)
 
 
-def test_a_vehicle_that_changes_an_item_is_caught_and_restored(tmp_path: Path) -> None:
-    v, ch = setup(old_mission())
+def corrupt_first_write(v: ArduPilotMissionVehicle, starts: type, seq: int) -> None:
+    """``v`` stores item ``seq`` of its first write (begun by a ``starts`` message: Count for
+    an upload, WritePartialList for a partial write) 1 m higher than it was sent (a bit
+    flipped in storage); the later writes (the restore) as sent."""
     real = v.receive
-    uploads = []
+    writes = []
 
     def corrupting(msg, sender, now):
-        if isinstance(msg, Count):
-            uploads.append(msg)
-        if isinstance(msg, Item) and msg.item.seq == 3 and len(uploads) == 1:
-            msg = Item(replace(msg.item, z=msg.item.z + 1.0))  # a bit flipped in storage
+        if isinstance(msg, starts):
+            writes.append(msg)
+        if isinstance(msg, Item) and msg.item.seq == seq and len(writes) == 1:
+            msg = Item(replace(msg.item, z=msg.item.z + 1.0))
         return real(msg, sender, now)
 
     v.receive = corrupting
+
+
+def test_a_vehicle_that_changes_an_item_is_caught_and_restored(tmp_path: Path) -> None:
+    v, ch = setup(old_mission())
+    corrupt_first_write(v, Count, 3)
     before = v.stored()
     with pytest.raises(LinkError, match=r"item 3: z .* != .*previous mission back"):
         asyncio.run(safe_push(runner(ch), MissionSet(SURVEY.mission), dialect=Dialect.ARDUPILOT,

@@ -19,7 +19,7 @@ from companion.mission.model import Cmd, Frame, Mission, MissionItem
 from companion.mission.protocol import Outcome, PartialWrite, Transfer, Upload, Work
 from companion.sim.channel import SimulatedChannel
 
-from .test_mission_safe_write import CutVehicle, interrupted
+from .test_mission_safe_write import CutVehicle, corrupt_first_write, interrupted
 
 REL = Frame.GLOBAL_RELATIVE_ALT_INT
 HOME = MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=-353632620, y=1491652370, z=584.0)
@@ -101,6 +101,16 @@ def write(v: Recording, ch: SimulatedChannel, new: Mission, start: int, tmp_path
                                         dialect=Dialect.ARDUPILOT, state_dir=tmp_path, **kw))
 
 
+def refused(v: Recording, ch: SimulatedChannel, new: Mission, start: int, tmp_path: Path,
+            error: type[Exception], match: str, **kw: object) -> None:
+    """Writing ``new`` from ``start`` is refused with ``error`` (its message matching
+    ``match``) before anything is written: the vehicle's lists as they were."""
+    before = v.stored()
+    with pytest.raises(error, match=match):
+        write(v, ch, new, start, tmp_path, **kw)
+    assert v.writes() == [] and v.stored() == before
+
+
 def test_same_length_is_one_partial_write_that_never_sends_the_current_item(
         tmp_path: Path) -> None:
     old = waypoints(8)
@@ -173,24 +183,17 @@ def test_a_plane_that_moves_onto_a_rewritten_item_during_the_write_reloads_it(
 @pytest.mark.parametrize("current", [4, 5])
 def test_at_or_past_the_first_item_to_write_nothing_is_written(tmp_path: Path,
                                                                 current: int) -> None:
-    old = waypoints(8)
-    v, ch = flying(old, current=current)
-    before = v.stored()
-    with pytest.raises(NotAhead, match=f"at item {current}, not before item 4"):
-        write(v, ch, rest_moved(before, 4, 9), 4, tmp_path)
-    assert v.writes() == [] and v.sent_items() == []
-    assert v.stored() == before
+    v, ch = flying(waypoints(8), current=current)
+    refused(v, ch, rest_moved(v.stored(), 4, 9), 4, tmp_path, NotAhead,
+            f"at item {current}, not before item 4")
+    assert v.sent_items() == []
 
 
 def test_a_mission_that_does_not_keep_the_vehicles_items_before_start_is_refused(
         tmp_path: Path) -> None:
-    old = waypoints(8)
-    v, ch = flying(old, current=2)
-    before = v.stored()
-    other = rest_moved(before, 2, 9)  # item 2 and 3 differ from the vehicle's
-    with pytest.raises(NotAhead, match="item 2: x"):
-        write(v, ch, other, 4, tmp_path)
-    assert v.writes() == [] and v.stored() == before
+    v, ch = flying(waypoints(8), current=2)
+    other = rest_moved(v.stored(), 2, 9)  # item 2 and 3 differ from the vehicle's
+    refused(v, ch, other, 4, tmp_path, NotAhead, "item 2: x")
 
 
 def test_a_failed_partial_write_restores_the_items_ahead_and_only_those(tmp_path: Path) -> None:
@@ -221,17 +224,7 @@ def test_a_failed_growth_is_undone_by_a_whole_upload_that_keeps_the_index(
 def test_a_vehicle_that_changes_an_item_ahead_is_caught_and_restored(tmp_path: Path) -> None:
     old = waypoints(8)
     v, ch = flying(old, current=1)
-    real = v.receive
-    writes = []
-
-    def corrupting(msg, sender, now):
-        if isinstance(msg, WritePartialList):
-            writes.append(msg)
-        if isinstance(msg, Item) and msg.item.seq == 5 and len(writes) == 1:
-            msg = Item(replace(msg.item, z=msg.item.z + 1.0))
-        return real(msg, sender, now)
-
-    v.receive = corrupting
+    corrupt_first_write(v, WritePartialList, 5)
     before = v.stored()
     with pytest.raises(LinkError, match=r"item 5: z .* != .*previous mission back"):
         write(v, ch, rest_moved(before, 2, len(old)), 2, tmp_path)
@@ -337,7 +330,5 @@ def test_a_write_ahead_of_a_mission_changed_since_it_was_planned_writes_nothing(
     planned_from = v.stored()
     stored = v.lists[old.mission_type]
     stored[6] = replace(stored[6], z=stored[6].z + 5.0)
-    with pytest.raises(Changed, match="item 6: z"):
-        write(v, ch, rest_moved(planned_from, 4, len(old)), 4, tmp_path,
-              planned_from=planned_from)
-    assert v.writes() == []
+    refused(v, ch, rest_moved(planned_from, 4, len(old)), 4, tmp_path, Changed, "item 6: z",
+            planned_from=planned_from)
