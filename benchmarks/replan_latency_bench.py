@@ -6,7 +6,9 @@ pymavlink, folded into the daemon's :class:`~companion.service.state.VehicleStat
 :class:`~companion.service.replanner.OnboardReplanner` (geodetic → ENU, tracker, prediction on
 the timed path for all 50 tracks and, when a conflict is due, the resolution). Prints the
 latency of the ordinary reports (no decision) and of the message that decided (an ADS-B
-report or own ship's GLOBAL_POSITION_INT, whichever brought the conflict within reach).
+report or own ship's GLOBAL_POSITION_INT, whichever brought the conflict within reach), each
+as wall time and as the CPU time of the thread that decided (on a loaded machine the wall
+time waits for a core; the CPU time is the decision's own cost).
 
 Run: python benchmarks/replan_latency_bench.py   (prints numbers; the machine may be shared:
 compare within one run)
@@ -34,9 +36,9 @@ SPEED = 22.0
 TRACKS = 50
 
 
-def scenario() -> tuple[list[float], list[tuple[float, str, str]]]:
+def scenario() -> tuple[list[float], list[tuple[float, float, str, str]]]:
     """One encounter among 50 tracks, 40 s of messages: (latencies without a decision,
-    (latency, message, decision) of the decisions)."""
+    (latency, its CPU time, message, decision) of the decisions)."""
     base = plan(TRACKING_WAYPOINTS, Vehicle(SPEED, 1.0 / math.cos(math.radians(45.0))), 40.0)
     mav = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     parser = mavutil.mavlink.MAVLink(None)
@@ -55,19 +57,20 @@ def scenario() -> tuple[list[float], list[tuple[float, str, str]]]:
     onboard = OnboardReplanner(base, HOME, SPEED)
     state = VehicleState()
     ordinary: list[float] = []
-    decided: list[tuple[float, str, str]] = []
+    decided: list[tuple[float, float, str, str]] = []
     for k in range(40):
         t = float(k)
         own = base.path.point_at(s0 + SPEED * t)
         lat, lon, alt = HOME.to_geodetic(own)
         buf = mav.global_position_int_encode(k * 1000, round(lat * 1e7), round(lon * 1e7),
                                              round(alt * 1000), 0, 0, 0, 0, 0).pack(mav)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         m = parser.parse_char(buf)
         state = updated(state, m, t)
         d = onboard.position(state.lat_deg, state.lon_deg, state.alt_amsl_m, t)
         if d is not None:
-            decided.append((time.perf_counter() - t0, "GLOBAL_POSITION_INT", d.describe()))
+            decided.append((time.perf_counter() - t0, time.thread_time() - c0,
+                            "GLOBAL_POSITION_INT", d.describe()))
         for i, (q0, v) in enumerate(targets):
             q = tuple(q0[c] + v[c] * t for c in range(3))
             qlat, qlon, qalt = HOME.to_geodetic(q)
@@ -76,15 +79,15 @@ def scenario() -> tuple[list[float], list[tuple[float, str, str]]]:
                 round(math.degrees(math.atan2(v[0], v[1])) % 360.0 * 100) % 36000,
                 round(math.hypot(v[0], v[1]) * 100), round(v[2] * 100), b"TGT",
                 1, 1, 0x1F, 1200).pack(mav)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             m = parser.parse_char(buf)
             state = updated(state, m, t)
             d = onboard.traffic(state.traffic[m.ICAO_address])
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.thread_time() - c0
             if d is None:
                 ordinary.append(dt)
             else:
-                decided.append((dt, "ADSB_VEHICLE", d.describe()))
+                decided.append((dt, dc, "ADSB_VEHICLE", d.describe()))
     return ordinary, decided
 
 
@@ -97,8 +100,9 @@ def main() -> None:
           f"95 % {ordinary[int(0.95 * (len(ordinary) - 1))] * 1e3:.2f} ms, "
           f"max {ordinary[-1] * 1e3:.2f} ms")
     for k, (_, decided) in enumerate(runs):
-        for dt, msg, what in decided:
-            print(f"run {k}: decision after {msg}: {dt * 1e3:.1f} ms  ({what})")
+        for dt, dc, msg, what in decided:
+            print(f"run {k}: decision after {msg}: {dt * 1e3:.1f} ms wall, {dc * 1e3:.1f} ms "
+                  f"CPU  ({what})")
 
 
 if __name__ == "__main__":

@@ -167,3 +167,87 @@ def test_picture_smooths_a_straight_line_and_starts_afresh_after_a_manoeuvre():
     (trk,) = pic.current(10.0)
     assert trk.velocity_mps == (0.0, 20.0, 0.0)
     assert trk.position_m == (200.0, 30.0, 100.0)
+
+
+def test_the_fit_is_unbiased_and_its_uncertainty_is_honest():
+    # many intruders, each reported 40 times at 1 Hz with the campaign's noise: the fitted
+    # track's error at the last report, over its own standard deviations, has unit spread
+    # (the mean of the reports claimed σ/√n: 1.8 times too small at 40 reports, because the
+    # positions carried forward carry the mean velocity's error with them)
+    rng = np.random.default_rng(7)
+    z_pos, z_vel, z_alt = [], [], []
+    for k in range(300):
+        v = rng.normal(0.0, 20.0, 3) * (1.0, 1.0, 0.1)
+        pic = TrafficPicture()
+        for t in range(40):
+            truth = v * t
+            pic.update(Track("A", float(t), tuple(truth + rng.normal(0.0, (10.0, 10.0, 5.0))),
+                             tuple(v + rng.normal(0.0, (0.5, 0.5, 0.25))),
+                             position_sigma_m=10.0, velocity_sigma_mps=0.5,
+                             vertical_sigma_m=5.0, climb_sigma_mps=0.25))
+        trk = pic.track("A")
+        assert trk.reports == 40
+        err = np.subtract(trk.position_m, v * 39.0)
+        z_pos.extend(err[:2] / trk.position_sigma_m)
+        z_alt.append(err[2] / trk.vertical_sigma_m)
+        z_vel.extend(np.subtract(trk.velocity_mps, v)[:2] / trk.velocity_sigma_mps)
+    for z in (z_pos, z_vel, z_alt):
+        assert abs(np.mean(z)) < 0.15
+        # the residual scaling only ever widens: at most a few per cent too wide
+        assert 0.85 < np.std(z) < 1.1
+
+
+def test_a_target_without_velocity_gets_one_from_its_positions():
+    pic = TrafficPicture()
+    for t in range(20):  # flying east at 25 m/s, its velocity reported as unknown
+        pic.update(Track("A", float(t), (25.0 * t, 0.0, 100.0), (0.0, 0.0, 0.0),
+                         position_sigma_m=5.0, velocity_sigma_mps=40.0))
+    trk = pic.track("A")
+    assert trk.velocity_mps[0] == pytest.approx(25.0, abs=0.1)  # the unknowns weigh little
+    assert trk.velocity_sigma_mps < 1.0
+
+
+def test_reports_that_scatter_more_than_they_claim_widen_the_track():
+    rng = np.random.default_rng(3)
+    honest, liar = TrafficPicture(), TrafficPicture()
+    for t in range(30):
+        for pic, noise in ((honest, 2.0), (liar, 4.0)):  # both claim 2 m, one scatters 4 m
+            x, y = rng.normal(0.0, noise, 2)
+            vx, vy = rng.normal(0.0, 0.5, 2)
+            pic.update(Track("A", float(t), (20.0 * t + x, y, 100.0), (20.0 + vx, vy, 0.0),
+                             position_sigma_m=2.0, velocity_sigma_mps=0.5))
+    wide, fair = liar.track("A"), honest.track("A")
+    assert wide.reports >= 20 and fair.reports == 30  # fitted to most (a reset early on)
+    # positions 4× the claimed variance, velocities as claimed: χ²/dof ≈ 2.5, σ × 1.6
+    assert wide.position_sigma_m > 1.35 * fair.position_sigma_m
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.0, 1500.0), st.lists(st.tuples(
+    st.floats(-6000.0, 6000.0), st.floats(-6000.0, 6000.0), st.floats(-300.0, 300.0),
+    st.floats(0.0, 6.3), st.floats(0.0, 60.0), st.floats(-5.0, 5.0)), min_size=1, max_size=8))
+def test_far_tracks_are_skipped_without_changing_any_prediction(s0, raw):
+    # the reach bound (own ship no farther than its speed from where it is) may only skip a
+    # track whose every value the search would have left above REFINE_BELOW
+    from companion.planning import conflicts
+
+    path = Path([Line((0.0, 0.0, 100.0), (1000.0, 0.0, 120.0)),
+                 Arc((1000.0, 300.0, 120.0), (0.0, 0.0, 1.0), 300.0, (1000.0, 0.0, 120.0),
+                     math.pi),
+                 Line((1000.0, 600.0, 120.0), (-500.0, 600.0, 100.0))])
+    tracks = [_track((x, y, 100.0 + z), (v * math.cos(a), v * math.sin(a), vz), sp=10.0,
+                     sv=0.5, sz=5.0, szv=0.2, t=-1.0, ident=f"T{i}")
+              for i, (x, y, z, a, v, vz) in enumerate(raw)]
+    fast = predict(path, s0, 22.0, tracks, now_s=0.0, volume=VOL)
+    bounds = conflicts.reach_bounds(path, s0, 22.0, tracks, 0.0, VOL)
+    real = conflicts._reach_bound
+    try:
+        conflicts._reach_bound = lambda own, trk, *a, **k: np.zeros(len(trk))
+        full = predict(path, s0, 22.0, tracks, now_s=0.0, volume=VOL)
+    finally:
+        conflicts._reach_bound = real
+    for f, g, b in zip(fast, full, bounds):
+        assert b <= g.min_separation + 1e-9  # a lower bound, on this path as on any
+        assert f.conflict == g.conflict
+        if g.min_separation < REFINE_BELOW:
+            assert f.min_separation == pytest.approx(g.min_separation, abs=1e-12)

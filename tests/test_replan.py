@@ -9,6 +9,7 @@ import pytest
 from companion.planning.combined import plan
 from companion.planning.conflicts import PAD_SIGMAS, ProtectedVolume
 from companion.planning.replan import (
+    SETTLED_REPORTS,
     CornerChange,
     Fallback,
     LegOffset,
@@ -27,12 +28,14 @@ VOL = ProtectedVolume(150.0, 50.0)
 BASE = plan(WAYPOINTS, Vehicle(V, 1.0 / math.cos(math.radians(45.0))), SENSOR_M)
 
 
-def _crossing(pl, s0_m, t_meet_s, speed_mps=30.0, ident="C0FFEE", now_s=0.0):
-    """An intruder from the east that reaches own ship's planned position at ``t_meet_s``."""
+def _crossing(pl, s0_m, t_meet_s, speed_mps=30.0, ident="C0FFEE", now_s=0.0,
+              reports=SETTLED_REPORTS):
+    """An intruder from the east that reaches own ship's planned position at ``t_meet_s``
+    (a track fitted to ``reports`` reports: settled by default)."""
     p = pl.path.point_at(s0_m + V * t_meet_s)
     start = (p[0] + speed_mps * t_meet_s, p[1], p[2])
     return Track(ident, now_s, start, (-speed_mps, 0.0, 0.0), position_sigma_m=10.0,
-                 velocity_sigma_mps=0.5, vertical_sigma_m=5.0)
+                 velocity_sigma_mps=0.5, vertical_sigma_m=5.0, reports=reports)
 
 
 def _oracle_min_separation(pl, s0_m, track, horizon_s, step_s=0.01):
@@ -139,6 +142,22 @@ def test_the_original_comes_back_when_the_intruder_goes_away_before_the_changed_
     assert back is not None and back.kind == "revert"
     assert rp.flying is BASE
     assert [d.kind for d in rp.decisions] == ["replan", "revert"]
+
+
+def test_a_young_track_is_not_acted_on_early_a_settled_one_is():
+    # the same deep conflict 40 s ahead, inside the early rule's window: a track of a few
+    # reports waits (its prediction that far ahead is still moving), a settled one does not
+    s0 = 300.0
+    young = Replanner(BASE, volume=VOL, sure_within_s=45.0, deep_within_s=45.0)
+    assert young.step(0.0, s0, V, [_crossing(BASE, s0, 40.0, reports=3)]) is None
+    settled = Replanner(BASE, volume=VOL, sure_within_s=45.0, deep_within_s=45.0)
+    d = settled.step(0.0, s0, V, [_crossing(BASE, s0, 40.0, reports=SETTLED_REPORTS)])
+    assert d is not None and d.kind == "replan"
+    # inside the last window the young track is acted on all the same (resolved, or the
+    # fallback when nothing is left this late)
+    late = young.step(28.0, s0 + 28 * V, V, [_crossing(BASE, s0 + 28 * V, 12.0, now_s=28.0,
+                                                       reports=3)])
+    assert late is not None and late.kind in ("replan", "fallback")
 
 
 def _head_on(pl, s0_m, t_meet_s, speed_mps=30.0, ident="HEAD0N"):

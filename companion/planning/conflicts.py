@@ -20,6 +20,7 @@ with a proof that nothing in between was missed, unlike a sampling step.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -39,6 +40,10 @@ DEFAULT_HORIZON_S = 60.0
 PAD_SIGMAS = 0.5
 #: the time tolerance of the first-conflict time and of the time of closest approach, seconds
 TIME_TOLERANCE_S = 0.01
+#: each interval still searched is split into this many (eight: four rounds from one second
+#: to the tolerance instead of seven halvings; a round's cost is mostly numpy's per-call
+#: overhead, not the intervals)
+SPLIT = 8
 #: the minimum separation is refined to the tolerance where it may be below this (elsewhere the
 #: first round's value stands: a separation really reached, and the true minimum is above this)
 REFINE_BELOW = 2.0
@@ -81,12 +86,51 @@ class Prediction:
         return self.time_to_conflict_s is not None
 
 
+#: the piece arrays of the last few paths predicted on (a path is predicted on many times:
+#: every report, every candidate's check), keyed by identity; the path is held so that its
+#: id is not reused while cached
+_PATH_ARRAYS: OrderedDict[int, tuple[Path, tuple]] = OrderedDict()
+_PATH_CACHE_SIZE = 64
+
+
+def _path_arrays(path: Path) -> tuple:
+    hit = _PATH_ARRAYS.get(id(path))
+    if hit is not None and hit[0] is path:
+        _PATH_ARRAYS.move_to_end(id(path))
+        return hit[1]
+    n = len(path)
+    starts = np.array([path.piece_start_s(i) for i in range(n)])
+    kind = np.zeros(n, dtype=bool)  # True: arc
+    a = np.zeros((n, 3))  # line start | arc center
+    b = np.zeros((n, 3))  # line direction | arc e0 (times radius)
+    c = np.zeros((n, 3))  # arc t0 (times radius)
+    r = np.ones(n)
+    lengths = np.array([p.length for p in path.pieces])
+    for i, p in enumerate(path.pieces):
+        if isinstance(p, Line):
+            a[i], b[i] = p.start, p.direction
+        elif isinstance(p, Arc):
+            kind[i] = True
+            a[i] = p.center
+            b[i] = np.multiply(p.e0, p.radius)
+            c[i] = np.multiply(p.t0, p.radius)
+            r[i] = p.radius
+    # the steepest tangent: a line's own, an arc's at most √(1 − n_z²)
+    slope = max(abs(p.direction[2]) if isinstance(p, Line)
+                else math.sqrt(max(0.0, 1.0 - p.normal[2] ** 2)) for p in path.pieces)
+    arrays = (starts, kind, a, b, c, r, lengths, slope, bool(kind.any()))
+    _PATH_ARRAYS[id(path)] = (path, arrays)
+    if len(_PATH_ARRAYS) > _PATH_CACHE_SIZE:
+        _PATH_ARRAYS.popitem(last=False)
+    return arrays
+
+
 class TimedPath:
     """Own ship on ``path`` from arc length ``s0_m`` at ``speed_mps``: positions at times
     (seconds from now) for many times at once. After the path's end own ship is held there."""
 
     __slots__ = ("speed_mps", "s0_m", "_starts", "_kind", "_a", "_b", "_c", "_r", "_len",
-                 "duration_s", "max_climb_mps")
+                 "_arcs", "duration_s", "max_climb_mps")
 
     def __init__(self, path: Path, s0_m: float, speed_mps: float) -> None:
         if not (math.isfinite(speed_mps) and speed_mps > 0.0):
@@ -95,109 +139,146 @@ class TimedPath:
             raise InputError(f"arc length must be finite, got {s0_m}", field="s0_m")
         self.speed_mps = speed_mps
         self.s0_m = min(max(s0_m, 0.0), path.length)
-        n = len(path)
-        self._starts = np.array([path.piece_start_s(i) for i in range(n)])
-        self._kind = np.zeros(n, dtype=bool)  # True: arc
-        self._a = np.zeros((n, 3))  # line start | arc center
-        self._b = np.zeros((n, 3))  # line direction | arc e0 (times radius)
-        self._c = np.zeros((n, 3))  # arc t0 (times radius)
-        self._r = np.ones(n)
-        self._len = np.array([p.length for p in path.pieces])
-        for i, p in enumerate(path.pieces):
-            if isinstance(p, Line):
-                self._a[i], self._b[i] = p.start, p.direction
-            elif isinstance(p, Arc):
-                self._kind[i] = True
-                self._a[i] = p.center
-                self._b[i] = np.multiply(p.e0, p.radius)
-                self._c[i] = np.multiply(p.t0, p.radius)
-                self._r[i] = p.radius
+        (self._starts, self._kind, self._a, self._b, self._c, self._r, self._len, slope,
+         self._arcs) = _path_arrays(path)
         self.duration_s = (path.length - self.s0_m) / speed_mps
-        # the steepest tangent: a line's own, an arc's at most √(1 − n_z²)
-        slope = max(abs(p.direction[2]) if isinstance(p, Line)
-                    else math.sqrt(max(0.0, 1.0 - p.normal[2] ** 2)) for p in path.pieces)
         self.max_climb_mps = speed_mps * slope
 
     def positions(self, t_s: np.ndarray) -> np.ndarray:
         """Own positions (…, 3) at times ``t_s`` (…) seconds from now."""
-        s = self.s0_m + np.clip(t_s, 0.0, self.duration_s) * self.speed_mps
-        i = np.clip(np.searchsorted(self._starts, s, side="right") - 1, 0, len(self._starts) - 1)
-        ds = np.clip(s - self._starts[i], 0.0, self._len[i])[..., None]
+        s = self.s0_m + np.minimum(np.maximum(t_s, 0.0), self.duration_s) * self.speed_mps
+        i = np.maximum(np.searchsorted(self._starts, s, side="right") - 1, 0)
+        ds = np.minimum(np.maximum(s - self._starts[i], 0.0), self._len[i])[..., None]
+        a, b = self._a[i], self._b[i]
+        line = a + ds * b
+        if not self._arcs:
+            return line
         phi = ds / self._r[i][..., None]
-        arc = self._a[i] + np.cos(phi) * self._b[i] + np.sin(phi) * self._c[i]
-        line = self._a[i] + ds * self._b[i]
+        arc = a + np.cos(phi) * b + np.sin(phi) * self._c[i]
         return np.where(self._kind[i][..., None], arc, line)
 
 
-def _separation(own: TimedPath, t: np.ndarray, trk: dict[str, np.ndarray],
-                vol: ProtectedVolume) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """g, horizontal and vertical distance for track rows ``trk`` (n,) × times ``t`` (n, m)."""
+#: the columns of the packed track array: position (3), velocity (3), report time relative to
+#: now, horizontal position and velocity sigma, vertical position and climb sigma
+_P, _V, _T0, _SP, _SV, _SZ, _SZV = slice(0, 3), slice(3, 6), 6, 7, 8, 9, 10
+
+
+def _pack(tracks: Sequence[Track], now_s: float) -> np.ndarray:
+    return np.array([(*t.position_m, *t.velocity_mps, t.time_s - now_s, t.position_sigma_m,
+                      t.velocity_sigma_mps, t.vertical_sigma_m, t.climb_sigma_mps)
+                     for t in tracks], dtype=float)
+
+
+def _separation(own: TimedPath, t: np.ndarray, trk: np.ndarray,
+                vol: ProtectedVolume, pad: float = PAD_SIGMAS,
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """g, horizontal and vertical distance for packed track rows ``trk`` (n, 11) × times
+    ``t`` (n, m)."""
     p = own.positions(t)
-    q = trk["p"][:, None, :] + trk["v"][:, None, :] * (t - trk["t0"][:, None])[..., None]
-    d = p - q
+    t0 = trk[:, _T0, None]
+    d = p - (trk[:, None, _P] + trk[:, None, _V] * (t - t0)[..., None])
     h = np.hypot(d[..., 0], d[..., 1])
     dz = np.abs(d[..., 2])
-    age = np.maximum(0.0, t - trk["t0"][:, None])
-    sigma_h = PAD_SIGMAS * (trk["sp"][:, None] + trk["sv"][:, None] * age)
-    sigma_z = PAD_SIGMAS * (trk["sz"][:, None] + trk["szv"][:, None] * age)
+    age = np.maximum(0.0, t - t0)
+    sigma_h = pad * (trk[:, _SP, None] + trk[:, _SV, None] * age)
+    sigma_z = pad * (trk[:, _SZ, None] + trk[:, _SZV, None] * age)
     g = np.maximum((h - sigma_h) / vol.horizontal_m, (dz - sigma_z) / vol.vertical_m)
     return g, h, dz
 
 
+def _closest_over(d0: np.ndarray, v: np.ndarray, c: np.ndarray, t_end: float) -> np.ndarray:
+    """min over t in [0, t_end] of |d0 + v·t| − c·t, per row (d0, v: (n, k); c ≥ 0: (n,)):
+    convex in t, so the least of the ends and the stationary point."""
+    def f(t: np.ndarray) -> np.ndarray:
+        u = d0 + v * t[:, None]
+        return np.sqrt(np.einsum("ij,ij->i", u, u)) - c * t
+
+    speed = np.sqrt(np.einsum("ij,ij->i", v, v))
+    moving = np.where(speed > 0.0, speed, 1.0)
+    along = np.einsum("ij,ij->i", d0, v) / moving
+    across = np.sqrt(np.maximum(0.0, np.einsum("ij,ij->i", d0, d0) - along ** 2))
+    ratio = np.minimum(c / moving, 1.0 - 1e-12)
+    t_star = (ratio * across / np.sqrt(1.0 - ratio ** 2) - along) / moving
+    t_star = np.where(speed > c, np.minimum(np.maximum(t_star, 0.0), t_end), t_end)
+    zero = np.zeros(len(c))
+    return np.minimum(np.minimum(f(zero), f(zero + t_end)), f(t_star))
+
+
+def _reach_bound(own: TimedPath, trk: np.ndarray, vol: ProtectedVolume,
+                 horizon_s: float, pad: float, climb_mps: float | None = None) -> np.ndarray:
+    """A lower bound on each track's g over the horizon wherever own ship flies: it stays
+    within its ground speed × t of where it is now (horizontally; vertically its steepest
+    climb × t, ``climb_mps`` if given), and the padding grows at most linearly with t."""
+    p0 = own.positions(np.zeros(1))[0]
+    v = trk[:, _V]
+    d0 = trk[:, _P] - v * trk[:, _T0, None] - p0
+    age0 = np.maximum(0.0, -trk[:, _T0])  # the padding at t = 0 is at most that of this age
+    h = (_closest_over(d0[:, :2], v[:, :2], own.speed_mps + pad * trk[:, _SV], horizon_s)
+         - pad * (trk[:, _SP] + trk[:, _SV] * age0)) / vol.horizontal_m
+    climb = own.max_climb_mps if climb_mps is None else climb_mps
+    z = (_closest_over(d0[:, 2:], v[:, 2:], climb + pad * trk[:, _SZV], horizon_s)
+         - pad * (trk[:, _SZ] + trk[:, _SZV] * age0)) / vol.vertical_m
+    return np.maximum(h, z)
+
+
+def reach_bounds(path: Path, s0_m: float, speed_mps: float, tracks: Sequence[Track],
+                 now_s: float, volume: ProtectedVolume = DEFAULT_VOLUME,
+                 horizon_s: float = DEFAULT_HORIZON_S,
+                 pad_sigmas: float = PAD_SIGMAS) -> list[float]:
+    """Per track, a lower bound on the normalised separation over ``horizon_s`` for own ship
+    on *any* path from where it is on ``path`` (at ``s0_m``) at ``speed_mps``: it is never
+    farther than speed × t from there. A track bounded above a separation cannot come closer
+    on any candidate plan (checked once for all of them)."""
+    if not tracks:
+        return []
+    own = TimedPath(path, s0_m, speed_mps)
+    return [float(b) for b in _reach_bound(own, _pack(tracks, now_s), volume, horizon_s,
+                                           pad_sigmas, climb_mps=speed_mps)]
+
+
 def predict(path: Path, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
             volume: ProtectedVolume = DEFAULT_VOLUME,
-            horizon_s: float = DEFAULT_HORIZON_S) -> list[Prediction]:
+            horizon_s: float = DEFAULT_HORIZON_S,
+            pad_sigmas: float = PAD_SIGMAS) -> list[Prediction]:
     """Every track's :class:`Prediction` against own ship on the timed path over
-    ``[0, horizon_s]`` seconds from ``now_s`` (track times are on the same clock)."""
+    ``[0, horizon_s]`` seconds from ``now_s`` (track times are on the same clock), the
+    volume widened by ``pad_sigmas`` standard deviations of each prediction."""
     if not (math.isfinite(horizon_s) and horizon_s > 0.0):
         raise InputError(f"horizon must be > 0 s, got {horizon_s}", field="horizon_s")
     if not tracks:
         return []
     own = TimedPath(path, s0_m, speed_mps)
     n = len(tracks)
-    trk = {
-        "p": np.array([t.position_m for t in tracks], dtype=float),
-        "v": np.array([t.velocity_mps for t in tracks], dtype=float),
-        # track times relative to now: the prediction clock starts at 0
-        "t0": np.array([t.time_s - now_s for t in tracks], dtype=float),
-        "sp": np.array([t.position_sigma_m for t in tracks], dtype=float),
-        "sv": np.array([t.velocity_sigma_mps for t in tracks], dtype=float),
-        "sz": np.array([t.vertical_sigma_m for t in tracks], dtype=float),
-        "szv": np.array([t.climb_sigma_mps for t in tracks], dtype=float),
-    }
+    trk = _pack(tracks, now_s)
     # |dg/dt| ≤ L: horizontal closing speed (own + intruder + uncertainty growth) over the
     # radius, vertical closing speed (own steepest climb + intruder's) over the half-height.
-    w_h = np.hypot(trk["v"][:, 0], trk["v"][:, 1])
-    w_z = np.abs(trk["v"][:, 2])
-    lip = ((speed_mps + w_h + PAD_SIGMAS * trk["sv"]) / volume.horizontal_m
-           + (own.max_climb_mps + w_z + PAD_SIGMAS * trk["szv"]) / volume.vertical_m)
+    w_h = np.hypot(trk[:, 3], trk[:, 4])
+    w_z = np.abs(trk[:, 5])
+    lip = ((speed_mps + w_h + pad_sigmas * trk[:, _SV]) / volume.horizontal_m
+           + (own.max_climb_mps + w_z + pad_sigmas * trk[:, _SZV]) / volume.vertical_m)
 
     # initial intervals: about one second wide over the horizon
     k = max(1, math.ceil(horizon_s))
     width = horizon_s / k
-    starts = np.tile(np.arange(k) * width, (n, 1))  # (n, k)
-    best = np.full(n, np.inf)
-    best_t = np.zeros(n)
-    first = np.full(n, np.inf)  # earliest time known with g < 1
-    row_all = np.arange(n)
-    rows = np.repeat(row_all, k)
-    lo = starts.ravel()
-    # the interval ends are candidates as well (t = 0 and t = horizon)
-    for edge in (0.0, horizon_s):
-        g_e, _, _ = _separation(own, np.full((n, 1), edge), trk, volume)
-        better = g_e[:, 0] < best
-        best = np.where(better, g_e[:, 0], best)
-        best_t = np.where(better, edge, best_t)
-        first = np.where(g_e[:, 0] < 1.0, np.minimum(first, edge), first)
+    # the interval ends are candidates as well (t = 0 and t = horizon; the first on a tie)
+    g_e, _, _ = _separation(own, np.tile((0.0, horizon_s), (n, 1)), trk, volume, pad_sigmas)
+    at_end = g_e[:, 1] < g_e[:, 0]
+    best = np.where(at_end, g_e[:, 1], g_e[:, 0])
+    best_t = np.where(at_end, horizon_s, 0.0)
+    first = np.where(g_e[:, 0] < 1.0, 0.0, np.where(g_e[:, 1] < 1.0, horizon_s, np.inf))
+    # a track that cannot come near own ship wherever on its path it flies (the ends' values
+    # stand, the true minimum is above REFINE_BELOW) is not searched: most of 50 tracks
+    near = np.nonzero(_reach_bound(own, trk, volume, horizon_s, pad_sigmas) < REFINE_BELOW)[0]
+    rows = np.repeat(near, k)
+    lo = np.tile(np.arange(k) * width, near.size)
     while lo.size:
         mid = lo + width / 2.0
-        sub = {key: val[rows] for key, val in trk.items()}
-        g, _, _ = _separation(own, mid[:, None], sub, volume)
+        g, _, _ = _separation(own, mid[:, None], trk[rows], volume, pad_sigmas)
         g = g[:, 0]
         # per-track minimum over this round's midpoints
         order = np.lexsort((g, rows))
         r_sorted, g_sorted, m_sorted = rows[order], g[order], mid[order]
-        head = np.r_[True, r_sorted[1:] != r_sorted[:-1]]
+        head = np.concatenate(([True], r_sorted[1:] != r_sorted[:-1]))
         cand_r, cand_g, cand_t = r_sorted[head], g_sorted[head], m_sorted[head]
         improve = cand_g < best[cand_r]
         best[cand_r[improve]] = cand_g[improve]
@@ -217,10 +298,10 @@ def predict(path: Path, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
         keep = (((lb < best[rows]) & (lb < REFINE_BELOW))
                 | ((lb < 1.0) & (lo < first[rows])))
         lo, rows = lo[keep], rows[keep]
-        width /= 2.0
-        lo = np.concatenate([lo, lo + width])
-        rows = np.concatenate([rows, rows])
-    _, h_min, z_min = _separation(own, best_t[:, None], trk, volume)
+        width /= SPLIT
+        lo = (lo[None, :] + width * np.arange(SPLIT)[:, None]).ravel()
+        rows = np.tile(rows, SPLIT)
+    _, h_min, z_min = _separation(own, best_t[:, None], trk, volume, pad_sigmas)
     out = []
     for i, t in enumerate(tracks):
         ttc = None if not math.isfinite(first[i]) else float(first[i])

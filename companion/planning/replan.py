@@ -33,6 +33,7 @@ from companion.planning.conflicts import (
     Prediction,
     ProtectedVolume,
     predict,
+    reach_bounds,
 )
 from companion.planning.traffic import Track
 from companion.planning.transitions import Corner, Transition
@@ -65,12 +66,18 @@ SURE_BELOW = 0.95
 #: one predicted this deep inside is acted on earlier still (:attr:`Replanner.deep_within_s`):
 #: several intruders at once need the room (seed 65: at 25 s nothing was left)
 DEEP_BELOW = 0.6
-#: a conflict with the protected volume widened by these fractions (horizontally,
-#: vertically), due within :data:`GRAZE_WITHIN_S`, is acted on: a graze the prediction
-#: leaves just outside (a few metres of track error decide a graze)
-GRAZE_MARGIN_H = 0.02
-GRAZE_MARGIN_V = 0.03
+#: a conflict with the protected volume widened by this many standard deviations of the
+#: track's prediction (the fit's own uncertainty, :func:`~companion.planning.traffic.
+#: _combined`), due within :data:`GRAZE_WITHIN_S`, is acted on: a graze the prediction
+#: leaves just outside (a few metres of track error decide a graze). Was a fixed 2 % / 3 %
+#: widening, which missed seed 3001 (0.995 flown, 1.03 predicted: a 2σ error of the track)
+GRAZE_SIGMAS = 2.0
 GRAZE_WITHIN_S = DEFAULT_ACT_WITHIN_S
+#: the early rules (:attr:`Replanner.sure_within_s`, :attr:`Replanner.deep_within_s`) act
+#: only on tracks fitted to at least this many reports: a young track's prediction so far
+#: ahead moves by tens of metres as it settles, and the encounter is then replanned again
+#: (seeds 3364, 3750)
+SETTLED_REPORTS = 15
 #: a resolution keeps at least this much more than the protected volume (normalised
 #: separation ≥ 1 + margin), so that the next, noisier reports do not put it back in conflict
 RESOLUTION_MARGIN = 0.15
@@ -123,6 +130,9 @@ class LegOffset:
     dz_m: float
     #: waypoints now passed at the offset, out of sensor range (used only when nothing else is)
     unseen: tuple[int, ...] = ()
+    #: how many waypoints the change put in place of the leg's end (the plan's waypoint this
+    #: many after ``waypoint`` is the original's next one)
+    inserted: int = 3
 
     def describe(self) -> str:
         size = abs(self.lateral_m) + abs(self.dz_m)
@@ -326,6 +336,55 @@ def _leg_offsets(base: Plan, s0_m: float, speed_mps: float,
                                      sign_z * size_z, unseen), start_m, candidate)
 
 
+def _corner_raises(base: Plan, s0_m: float, conflicts: Sequence[Prediction],
+                   volume: ProtectedVolume, env: Environment | None):
+    """(change, start arc length, plan) for climbs and descents through the next corner
+    ahead: from :data:`OFFSET_LEAD_M` ahead of own ship straight to the corner's waypoint
+    raised (lowered), then the leg after it back to its waypoint — the vertical offset for a
+    conflict just past a corner, where a leg offset has no room before the corner nor time
+    after it (an intruder overtaking below, seed 3737). The sizes: just enough to clear the
+    conflicts' height differences by :data:`RESOLUTION_MARGIN` and more, and the leg
+    offsets' climbs, each at most :data:`MAX_GRADIENT` of the run to the corner."""
+    lead_m = s0_m + OFFSET_LEAD_M
+    if lead_m >= base.path.length:
+        return
+    j, _ = base.path.locate(lead_m)
+    if not isinstance(base.path.pieces[j], Line):
+        return
+    later = [k for k, f in enumerate(base.first_pieces) if f > j]
+    if not later or later[0] + 2 >= len(base.waypoints):
+        return
+    m = later[0] + 1
+    p, w, nxt = base.path.point_at(lead_m), base.waypoints[m], base.waypoints[m + 1]
+    run = math.hypot(w[0] - p[0], w[1] - p[1])
+    run_next = math.hypot(nxt[0] - w[0], nxt[1] - w[1])
+    if run < 1.0 or run_next < 1.0:
+        return
+    sizes = sorted({round(min(dz, MAX_GRADIENT * run), 1) for dz in (
+        *((1.0 + 2.0 * RESOLUTION_MARGIN) * volume.vertical_m - c.vertical_m
+          for c in conflicts),
+        *(volume.vertical_m * k for k in VERTICAL_SCALES)) if dz > 1.0})
+    for size in sizes:
+        for sign in (1.0, -1.0):
+            w_off = (w[0], w[1], w[2] + sign * size)
+            if abs(nxt[2] - w_off[2]) > max(MAX_GRADIENT, abs(nxt[2] - w[2]) / run_next) * (
+                    run_next):
+                continue
+            if env and env.first_conflict([Line(p, w_off), Line(w_off, nxt)]) is not None:
+                continue
+            waypoints = [*base.waypoints[:m], p, w_off, *base.waypoints[m + 1:]]
+            vehicles = list(base.vehicles)
+            vehicles[m - 1:m - 1] = [base.vehicles[min(m - 1, len(base.vehicles) - 1)]]
+            candidate = _replanned(base, waypoints, vehicles, m - 1, None, env)
+            if candidate is None:
+                continue
+            start_m = candidate.path.piece_start_s(candidate.first_pieces[m - 1])
+            if start_m >= s0_m + MIN_LEAD_M:
+                unseen = (m,) if size > base.sensor_range_m else ()
+                yield (LegOffset(m, p, w_off, 0.0, sign * size, unseen, inserted=2),
+                       start_m, candidate)
+
+
 def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
             *, volume: ProtectedVolume = DEFAULT_VOLUME, horizon_s: float = DEFAULT_HORIZON_S,
             env: Environment | None = None, nu: int = 10,
@@ -353,7 +412,9 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
         lambda: itertools.chain(_corner_changes(base, s0_m, reach_m, nu, env),
                                 _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env)),
         # a sidestep and a climb at once only when nothing simpler resolves
-        lambda: _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env, diagonal=True))
+        lambda: _leg_offsets(base, s0_m, speed_mps, conflicts, volume, env, diagonal=True),
+        # and a climb or descent through the next corner when nothing else does
+        lambda: _corner_raises(base, s0_m, conflicts, volume, env))
     for phase in phases:
         ranked = []
         for change, start_m, candidate in phase():
@@ -363,13 +424,21 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
             ranked.append(((len(getattr(change, "unseen", ())), added_s, len(ranked)),
                            change, start_m, candidate))
         tried += len(ranked)
+        if not ranked:
+            continue
+        # the other tracks that could come within the margin of any candidate (own ship
+        # flies no farther than its speed allows): only those are checked
+        longest_s = CHECK_HORIZONS * horizon_s + max(0.0, max(r[0][1] for r in ranked))
+        near = [t for t, b in zip(others, reach_bounds(base.path, s0_m, speed_mps, others,
+                                                       now_s, volume, longest_s))
+                if b < 1.0 + RESOLUTION_MARGIN]
         # the best first: the first one clear is the resolution (few are checked)
         for (_, added_s, _), change, start_m, candidate in sorted(ranked, key=lambda r: r[0]):
             # the tracks it must resolve first (few), then every track
             check_s = CHECK_HORIZONS * horizon_s + max(0.0, added_s)
             least = _least(candidate, s0_m, speed_mps, threats, now_s, volume, check_s)
-            if least >= 1.0:
-                least = min(least, _least(candidate, s0_m, speed_mps, others, now_s, volume,
+            if least >= 1.0 and near:
+                least = min(least, _least(candidate, s0_m, speed_mps, near, now_s, volume,
                                           check_s))
             resolution = Resolution(candidate, change, start_m, added_s, conflicts)
             if least >= 1.0 + RESOLUTION_MARGIN:
@@ -440,12 +509,6 @@ class Replanner:
     def __post_init__(self) -> None:
         self.flying = self.original
 
-    @property
-    def graze_volume(self) -> ProtectedVolume:
-        """The protected volume widened by :data:`GRAZE_MARGIN_H` and :data:`GRAZE_MARGIN_V`."""
-        return ProtectedVolume(self.volume.horizontal_m * (1.0 + GRAZE_MARGIN_H),
-                               self.volume.vertical_m * (1.0 + GRAZE_MARGIN_V))
-
     def step(self, now_s: float, s_m: float, speed_mps: float,
              tracks: Sequence[Track]) -> Decision | None:
         live = {t.ident for t in tracks}
@@ -469,19 +532,20 @@ class Replanner:
             # fallback already commanded is not repeated
             if self.fell_back:
                 return None
-        # the widest volume first: nothing in conflict there, nothing anywhere (the common case)
-        # the volume widened by the graze margin first: nothing in conflict there, nothing
-        # anywhere (the common case)
+        # the volume widened by the graze padding first: nothing in conflict there, nothing
+        # anywhere (the common case); the conflicts proper are among those
         wide = [p for p in predict(self.flying.path, s_m, speed_mps, tracks, now_s,
-                                   self.graze_volume, self.horizon_s) if p.conflict]
+                                   self.volume, self.horizon_s, GRAZE_SIGMAS) if p.conflict]
         if not wide:
             return None
         # a graze due in the last decision window: a conflict although the prediction leaves
         # it just outside (a few metres of track error decide a graze)
         grazes = [p for p in wide if p.time_to_conflict_s <= GRAZE_WITHIN_S]
-        conflicts = _conflicts(self.flying, s_m, speed_mps, tracks, now_s, self.volume,
+        near = {p.ident for p in wide}
+        conflicts = _conflicts(self.flying, s_m, speed_mps,
+                               [t for t in tracks if t.ident in near], now_s, self.volume,
                                self.horizon_s)
-        if not self.due(conflicts) and not grazes:
+        if not self.due(conflicts, tracks) and not grazes:
             return None
         seen = {p.ident for p in conflicts}
         conflicts = (*conflicts, *(p for p in grazes if p.ident not in seen))
@@ -519,12 +583,17 @@ class Replanner:
         preds = predict(circle, 0.0, speed_mps, tracks, now_s, self.volume, self.horizon_s)
         return min(p.min_separation for p in preds) > min(p.min_separation for p in conflicts)
 
-    def due(self, predictions: Sequence[Prediction]) -> list[Prediction]:
-        """The predicted conflicts close enough to act on now."""
+    def due(self, predictions: Sequence[Prediction],
+            tracks: Sequence[Track]) -> list[Prediction]:
+        """The predicted conflicts close enough to act on now (``tracks``: those predicted;
+        the early rules only for settled ones, :data:`SETTLED_REPORTS`)."""
+        settled = {t.ident for t in tracks if t.reports >= SETTLED_REPORTS}
         return [p for p in predictions if p.time_to_conflict_s is not None and (
             p.time_to_conflict_s <= self.act_within_s
-            or (p.time_to_conflict_s <= self.sure_within_s and p.min_separation < SURE_BELOW)
-            or (p.time_to_conflict_s <= self.deep_within_s and p.min_separation < DEEP_BELOW))]
+            or (p.ident in settled and (
+                (p.time_to_conflict_s <= self.sure_within_s and p.min_separation < SURE_BELOW)
+                or (p.time_to_conflict_s <= self.deep_within_s
+                    and p.min_separation < DEEP_BELOW))))]
 
     def _passed(self, now_s: float, s_m: float, speed_mps: float,
                 tracks: Sequence[Track]) -> bool:

@@ -47,6 +47,8 @@ class Track:
     velocity_sigma_mps: float = DEFAULT_VELOCITY_SIGMA_MPS
     vertical_sigma_m: float = 10.0
     climb_sigma_mps: float = 0.5
+    #: how many reports the track was fitted to (1: a single report)
+    reports: int = 1
 
     def __post_init__(self) -> None:
         _finite_vec(self.position_m, "position_m")
@@ -77,29 +79,72 @@ class Track:
 DEFAULT_SMOOTHING_S = 60.0
 #: a report this many standard deviations off the track's prediction (position or velocity,
 #: horizontal or vertical) is a manoeuvre: the reports before it no longer describe the
-#: intruder's straight line and are dropped
-MANOEUVRE_SIGMAS = 4.0
+#: intruder's straight line and are dropped. Five, not four: a two-dimensional test at 4σ
+#: fires on 3·10⁻⁴ of straight-flying reports, a few per cent of 90-report encounters (a
+#: track reset to one report just before a decision: seed 3750); at 5σ on 4·10⁻⁶
+MANOEUVRE_SIGMAS = 5.0
 #: floors under the standard deviations of that test (reports that claim no error at all)
 _MIN_SIGMA_M = 0.5
 _MIN_SIGMA_MPS = 0.05
+#: the reports' claimed errors count as this many degrees of freedom against their residuals
+#: when the track's uncertainty is scaled by how well the reports fit (:func:`_fit`)
+PRIOR_DOF = 10.0
+
+
+def _fit(reports: list[Track], axes: tuple[int, ...], sigma_p: list[float],
+         sigma_v: list[float],
+         ) -> tuple[list[float], list[float], float, float, float, int]:
+    """Weighted least squares of a straight line at constant velocity through the reports'
+    positions (errors ``sigma_p``) and velocities (``sigma_v``), per axis of ``axes``, at the
+    latest report's time: (positions, velocities, their standard deviations from the fit's
+    covariance, each axis alike, and χ² of the residuals with its degrees of freedom)."""
+    t_last = reports[-1].time_s
+    wp = [1.0 / max(s, _MIN_SIGMA_M) ** 2 for s in sigma_p]
+    wv = [1.0 / max(s, _MIN_SIGMA_MPS) ** 2 for s in sigma_v]
+    taus = [r.time_s - t_last for r in reports]
+    s0 = sum(wp)
+    s1 = sum(w * u for w, u in zip(wp, taus))
+    s2 = sum(w * u * u for w, u in zip(wp, taus)) + sum(wv)
+    det = s0 * s2 - s1 * s1
+    pos, vel, chi2 = [], [], 0.0
+    for ax in axes:
+        z0 = sum(w * r.position_m[ax] for w, r in zip(wp, reports))
+        z1 = (sum(w * u * r.position_m[ax] for w, u, r in zip(wp, taus, reports))
+              + sum(w * r.velocity_mps[ax] for w, r in zip(wv, reports)))
+        a = (s2 * z0 - s1 * z1) / det
+        b = (s0 * z1 - s1 * z0) / det
+        chi2 += (sum(w * (r.position_m[ax] - a - b * u) ** 2
+                     for w, u, r in zip(wp, taus, reports))
+                 + sum(w * (r.velocity_mps[ax] - b) ** 2 for w, r in zip(wv, reports)))
+        pos.append(a)
+        vel.append(b)
+    dof = len(axes) * (2 * len(reports) - 2)
+    return pos, vel, math.sqrt(s2 / det), math.sqrt(s0 / det), chi2, dof
 
 
 def _combined(reports: list[Track]) -> Track:
-    """One track from a few reports of one intruder, assumed at constant velocity: the mean
-    reported velocity, the mean of the positions carried forward to the latest report; the
-    independent report errors shrink as 1/√n."""
+    """One track from the reports of one intruder, assumed at constant velocity: a weighted
+    least-squares fit of position and velocity to the reported positions and velocities
+    (:func:`_fit`), horizontally and vertically, at the latest report. Its uncertainties are
+    the fit's own (the position's at the latest report, the velocity's, which widens it with
+    age: a bound on the fit's covariance carried forward), scaled up by the residuals where
+    the reports scatter more than they claim (χ² over its degrees of freedom, the claims
+    counting as :data:`PRIOR_DOF` of them)."""
     last = reports[-1]
     n = len(reports)
     if n == 1:
         return last
-    v = tuple(sum(r.velocity_mps[i] for r in reports) / n for i in range(3))
-    p = tuple(sum(r.position_m[i] + v[i] * (last.time_s - r.time_s) for r in reports) / n
-              for i in range(3))
-    k = 1.0 / math.sqrt(n)
-    return Track(last.ident, last.time_s, p, v, position_sigma_m=last.position_sigma_m * k,
-                 velocity_sigma_mps=last.velocity_sigma_mps * k,
-                 vertical_sigma_m=last.vertical_sigma_m * k,
-                 climb_sigma_mps=last.climb_sigma_mps * k)
+    (x, y), (vx, vy), sp, sv, chi_h, dof_h = _fit(
+        reports, (0, 1), [r.position_sigma_m for r in reports],
+        [r.velocity_sigma_mps for r in reports])
+    (z,), (vz,), sz, szv, chi_z, dof_z = _fit(
+        reports, (2,), [r.vertical_sigma_m for r in reports],
+        [r.climb_sigma_mps for r in reports])
+    k_h = math.sqrt(max(1.0, (PRIOR_DOF + chi_h) / (PRIOR_DOF + dof_h)))
+    k_z = math.sqrt(max(1.0, (PRIOR_DOF + chi_z) / (PRIOR_DOF + dof_z)))
+    return Track(last.ident, last.time_s, (x, y, z), (vx, vy, vz),
+                 position_sigma_m=sp * k_h, velocity_sigma_mps=sv * k_h,
+                 vertical_sigma_m=sz * k_z, climb_sigma_mps=szv * k_z, reports=n)
 
 
 def manoeuvred(track: Track, report: Track) -> bool:

@@ -123,7 +123,7 @@ class OnboardReplanner:
             one = self.picture.track(trk.ident)
             pred = predict(rp.flying.path, self.s_m, self.speed_mps, [one], now_s, rp.volume,
                            rp.horizon_s)
-            if not rp.due(pred):
+            if not rp.due(pred, [one]):
                 return None
         return self._step(now_s)
 

@@ -149,7 +149,7 @@ def _rejoin(vehicle: Mission, keep: int, home: Home, pl: Plan,
     if isinstance(change, CornerChange):
         e = change.waypoint + 1
     elif isinstance(change, LegOffset):
-        e = change.waypoint + 3  # after its three inserted points
+        e = change.waypoint + change.inserted  # after the points it inserted
     else:
         return None
     if e >= len(pl.waypoints) - 1:
