@@ -234,3 +234,42 @@ def test_the_encoders_extra_points_give_way_when_the_capacity_cannot_hold_them()
     assert len(tight) <= len(plain) + 10
     assert [(it.command, it.x, it.y, it.z) for it in tight.items] == \
         [(it.command, it.x, it.y, it.z) for it in plain.items]
+
+
+def _survey_forecast(monkeypatch, approach: bool) -> list[float]:
+    """|predicted − planned| per corner of a survey that starts 400 m before its first line,
+    in line with it, which the launch from home reaches flying the other way (ArduPlane turns
+    180° at that kept first waypoint on its own), planned as ``sync`` plans it at the SITL
+    plane's defaults."""
+    from companion.autopilot.guidance_plan import GuidanceSettings
+    from companion.autopilot.parameters import GUIDANCE_PARAMETERS, resolve
+    from companion.autopilot.storage import Dialect
+    from companion.mission.convert import mission_from_waypoints
+    from companion.mission.demo_mission import HOME
+    from companion.service import mission_sync
+    from companion.service.mission_sync import SyncOptions, plan_upload
+
+    if not approach:
+        monkeypatch.setattr(mission_sync.EncodingChooser, "approach", lambda self: None)
+    pts = [(0.0, -400.0, 120.0), (0.0, 0.0, 120.0), (0.0, 800.0, 120.0), (150.0, 800.0, 120.0),
+           (150.0, 0.0, 120.0)]
+    read = {name: SITL_PLANE[name] for name in GUIDANCE_PARAMETERS["ardupilot"]}
+    resolved = resolve("ardupilot", read)
+    up = plan_upload(MissionSet(mission_from_waypoints(pts, HOME)),
+                     GuidanceSettings.from_ardupilot(resolved.values), read, resolved,
+                     SyncOptions(), Dialect.ARDUPILOT, True)
+    f = up.forecast
+    assert f is not None and f.completed
+    return [abs(a - b) for a, b in zip(f.predicted_m, f.planned_m)]
+
+
+def test_the_first_window_is_entered_as_the_aircraft_comes_to_the_run(monkeypatch) -> None:
+    """Steady on the leg, the encoder sees nothing to correct at the first corner; entered as
+    the models fly the kept start (the plane still converging after its 180° turn there), its
+    pre-compensation brings the first corner within 1.5 m (3.3 m without: the README's survey
+    row of before)."""
+    with_approach = _survey_forecast(monkeypatch, True)
+    without = _survey_forecast(monkeypatch, False)
+    assert without[0] > 2.5
+    assert with_approach[0] < 1.5
+    assert max(with_approach) < 3.0

@@ -5,7 +5,9 @@ to the plan.
 Each candidate is flown over a local window only, never the whole mission: from a steady entry
 on the leg before the transition (on the line, at cruise airspeed, wings level, ``ENTRY_M``
 before it leaves the leg, or where the previous transition joined it if that is nearer) to
-``EXIT_M`` along the leg after it. Candidates:
+``EXIT_M`` along the leg after it; the first window of a mission's first run is entered as the
+models fly there from the launch (:class:`Approach`: after a kept sharp waypoint the aircraft
+is still converging on the leg). Candidates:
 
 - densified points, *pre-compensated*: fly them, measure the flight's sideways error at each
   point's place on the plan, move the points against it (``GAIN`` of it) and fly again,
@@ -84,6 +86,8 @@ CORNER_SLACK_M, CORNER_WEIGHT = 1.0, 2.0
 PHYSICS_HZ = 10.0
 #: window choices remembered (by everything they depend on: see the module docstring)
 MEMO_WINDOWS = 1024
+#: a run starts at a mission item if that item is this close to the run's first point (m)
+APPROACH_MATCH_M = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -388,16 +392,59 @@ def _choose_window(w: _Window, loiters: tuple[tuple[LoiterSpan, ...], ...],
                         best.name), best.handoff
 
 
+@dataclass(frozen=True, slots=True)
+class Approach:
+    """How the aircraft comes to a run: the mission's items as the models fly them
+    (:func:`~companion.autopilot.predict.flight_items`, index = seq) from ``start`` (the
+    launch). Only for the first run of a mission: everything before it is flown as stored."""
+
+    items: tuple[MissionItem, ...]
+    start: AircraftState
+
+    def entry(self, run_start: Vec3, handoff: Handoff, params: ArduPlaneParams,
+              airframe: Airframe | None) -> AircraftState | None:
+        """The state in which the flight, once it has reached the item at ``run_start``, crosses
+        ``handoff`` (the first window's start); None when no item is there (a run that starts
+        where a takeoff's climb ends) or the flight never crosses it."""
+        seq = next((k for k, it in enumerate(self.items) if k > 0
+                    and isinstance(it, (NavWaypoint, LoiterTurns))
+                    and dist(it.position, run_start) <= APPROACH_MATCH_M), None)
+        if seq is None:
+            return None
+        flight = AutoFlight(self.items, self.start, params, airframe, physics_hz=PHYSICS_HZ,
+                            first=1)
+        nav = [it.position for it in self.items[1:seq + 1]
+               if isinstance(it, (NavWaypoint, LoiterTurns))]
+        length = sum(dist(a, b) for a, b in zip(nav, nav[1:]))
+        limit = int((3.0 * (length + dist(self.start.position, run_start) + ENTRY_M)
+                     / params.airspeed_cruise_mps + 60.0) * PHYSICS_HZ)
+        for _ in range(limit):
+            if flight.completed:
+                return None
+            flight.step()
+            if (flight.reached and flight.reached[-1].seq >= seq
+                    and dot(sub(flight.state.position, handoff.at), handoff.direction) >= 0.0):
+                return flight.state
+        return None
+
+
 def choose(plan: Plan, params: ArduPlaneParams, enc: EncodingSettings,
-           airframe: Airframe | None = None) -> tuple[Encoding, list[CornerChoice]]:
+           airframe: Airframe | None = None, approach: Approach | None = None
+           ) -> tuple[Encoding, list[CornerChoice]]:
     """Every corner's choice, in order (each window entered as the previous window's chosen
     flight left it, where that flight reached it); the run's encoding. The corners of a group
-    (:func:`_group_end`) share one choice, reported at the first and named at the others."""
+    (:func:`_group_end`) share one choice, reported at the first and named at the others.
+    ``approach``: the first window is entered as the aircraft comes to the run (after a kept
+    sharp turn before it, not steady on the leg), where the run starts at a mission item."""
     choices: list[CornerChoice] = []
     entry = None
     i = 0
     while i < len(plan.transitions):
         j = _group_end(plan, i)
+        if i == 0 and approach is not None and plan.transitions[0].kind is not Kind.STRAIGHT:
+            first = _window(plan, 0, j, 1.0).pieces[0]
+            entry = approach.entry(plan.waypoints[0], Handoff(first.start, first.start_tangent),
+                                   params, airframe)
         choice, entry = choose_group(plan, i, j, params, enc, airframe, entry)
         choices.append(choice)
         choices.extend(CornerChoice((), None, (), f"with corner {i + 1}")

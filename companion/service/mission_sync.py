@@ -26,7 +26,12 @@ from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
 
-from companion.autopilot.encoding_choice import CornerChoice, EncodingSettings, choose
+from companion.autopilot.encoding_choice import (
+    Approach,
+    CornerChoice,
+    EncodingSettings,
+    choose,
+)
 from companion.autopilot.flight_model import flyable_for
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
@@ -37,7 +42,14 @@ from companion.autopilot.parameters import (
     implausible,
     resolve,
 )
-from companion.autopilot.predict import Prediction, mean_altitude_amsl_m, predict
+from companion.autopilot.predict import (
+    Prediction,
+    flight_items,
+    launch,
+    mean_altitude_amsl_m,
+    place_takeoffs,
+    predict,
+)
 from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatches
 from companion.errors import InputError, Interrupted, LinkError
 from companion.geometry.tracking import as_pieces
@@ -187,17 +199,31 @@ class EncodingChooser:
     :mod:`companion.autopilot.encoding_choice` with the vehicle's parameters; remembers what it
     chose and how long it took, for the report."""
 
-    def __init__(self, resolved: ResolvedParameters, settings: EncodingSettings) -> None:
+    def __init__(self, resolved: ResolvedParameters, settings: EncodingSettings,
+                 mission: Mission | None = None) -> None:
         params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
         self.params = replace(params, home_amsl_m=settings.home_amsl_m)
         self.settings = settings
+        self.mission = mission
         self.choices: list[CornerChoice] = []
         self.seconds = 0.0
         self.cpu_seconds = 0.0
 
+    def approach(self) -> Approach | None:
+        """How the aircraft comes to the mission's first run: ``mission`` (the original, as
+        stored) flown by the models from the forecast's launch (:func:`predict.launch`)."""
+        if self.mission is None or len(self.mission) < 2:
+            return None
+        items, takeoffs = flight_items(self.mission, Home.of(self.mission[0]))
+        start = launch(items, 1, 0.0, self.params)
+        return Approach(tuple(place_takeoffs(items, takeoffs, start)), start)
+
     def __call__(self, plan: Plan) -> Encoding:
         t0, c0 = time.perf_counter(), time.process_time()
-        encoding, choices = choose(plan, self.params, self.settings)
+        # the first run is come to as the mission before it is stored; later runs after the
+        # runs before them, which the handoffs of their own windows carry
+        approach = self.approach() if not self.choices else None
+        encoding, choices = choose(plan, self.params, self.settings, approach=approach)
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.process_time() - c0
         self.choices.extend(choices)
@@ -347,12 +373,14 @@ class PlannedUpload:
 
 def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                 resolved: ResolvedParameters, options: SyncOptions, dialect: Dialect,
-                is_ardupilot: bool) -> PlannedUpload:
+                is_ardupilot: bool, from_launch: bool = True) -> PlannedUpload:
     """Plan ``current`` (the original mission and the vehicle's fence) for the vehicle's
     guidance ``settings`` (``params`` as read, ``resolved`` with the defaults filled): the
     planning radius and densification from the guidance, the γ shape and the per-corner
     encoding of ``options``, and the forecast of how it will be flown. No link: ``sync`` and
-    the benchmarks (``benchmarks/defaults_acceptance.py``) run the same planning."""
+    the benchmarks (``benchmarks/defaults_acceptance.py``) run the same planning.
+    ``from_launch``: the mission is flown from a launch at home (not the part ahead of a
+    vehicle in flight), so the encoder enters its first run as the models fly there."""
     original = current.mission
     forecast = None
     # the guidance at the mission's own altitude (the true airspeed there sets the turns)
@@ -365,7 +393,8 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                               radius_m)
     chooser = (EncodingChooser(resolved, EncodingSettings(
         guidance.acceptance_m, options.chord_m, guidance.point_spacing_m,
-        roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m))
+        roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m),
+        original if from_launch else None)
         if options.encoding == "predictive" and is_ardupilot and len(original) else None)
     smoothing = SmoothingSettings(
         options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
@@ -476,7 +505,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     # reading the link meanwhile (heartbeats, MISSION_CURRENT) and a daemon's link does not
     # look dead
     planned = await asyncio.to_thread(plan_upload, current, settings, params, resolved,
-                                      options, dialect, vehicle.is_ardupilot)
+                                      options, dialect, vehicle.is_ardupilot, ahead is None)
     smoothed, result, doc = planned.smoothed, planned.result, planned.document
     upload = smoothed.mission if ahead is None else \
         spliced(original, ahead, smoothed.mission, result.seq_map)
