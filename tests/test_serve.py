@@ -1099,6 +1099,35 @@ def test_the_exit_status_of_a_stop_says_whether_the_vehicle_holds_a_verified_mis
         assert svc.exit_status() == code, (later, verified)
 
 
+def test_the_stop_of_a_check_runs_grace_then_rollback_then_cut() -> None:
+    """CheckStop (docs/serve.md, stopping): a stop gives the check its grace, then it is
+    cancelled (rolling back) within the rollback's time, then the rollback is cut; a signal
+    cuts short the phase it finds, one at a time; once cut nothing more happens."""
+    from companion.service.daemon import CheckStop, StopPhase
+
+    def run(steps: list[tuple[float, bool, bool]]) -> list[tuple[float, StopPhase]]:
+        stop = CheckStop(grace_s=0.5, rollback_s=60.0)
+        return [(now, e) for now, stopping, cut in steps
+                if (e := stop.step(now, stopping, cut)) is not None]
+
+    R, C = StopPhase.ROLLING_BACK, StopPhase.CUT
+    # no stop: nothing, however long the check runs
+    assert run([(t, False, False) for t in (0.0, 100.0, 1e6)]) == []
+    # the grace runs out (strictly after its 0.5 s), then the rollback's 60 s
+    assert run([(1.0, True, False), (1.5, True, False), (1.75, True, False),
+                (61.75, True, False), (62.0, True, False), (500.0, True, False)]) == \
+        [(1.75, R), (62.0, C)]
+    # a second signal in the grace starts the rollback at once; a third cuts the rollback
+    assert run([(1.0, True, False), (1.1, True, True), (1.2, True, False),
+                (2.0, True, True), (2.1, True, True)]) == [(1.1, R), (2.0, C)]
+    # two signals before the first step: the stop and its cut together
+    assert run([(5.0, True, True)]) == [(5.0, R)]
+    stop = CheckStop()
+    assert not stop.cancelled
+    stop.step(0.0, True, True)
+    assert stop.cancelled and stop.phase is R
+
+
 def test_on_stop_a_planner_mid_write_rolls_back_over_the_open_link(tmp_path: Path) -> None:
     """A planner (the replanner) cancelled by the stop in the middle of its write ahead rolls
     it back over the link, which stays open until the planners have ended (it used to close

@@ -40,7 +40,8 @@ import os
 import signal
 from collections import Counter, deque
 from collections.abc import Awaitable, Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from enum import Enum, auto
 from pathlib import Path
 
 from companion.errors import CompanionError, InputError, Interrupted, LinkError
@@ -136,6 +137,52 @@ def statustext(report_doc: dict, original_items: int) -> str:
     head = f"companion: {original_items} -> {report_doc['uploaded_items']} items"
     text = f"{head}, {parts}, verified" if parts else f"{head}, verified"
     return text if len(text) <= 50 else f"{head}, verified"
+
+
+
+class StopPhase(Enum):
+    """Where the stop of a check in progress is (:class:`CheckStop`)."""
+
+    RUNNING = auto()  #: no stop asked
+    GRACE = auto()  #: a stop asked: the check may finish within ``STOP_GRACE_S``
+    ROLLING_BACK = auto()  #: cancelled: a write in progress is rolled back within ``ROLLBACK_S``
+    CUT = auto()  #: the rollback cancelled too (a signal, or past ``ROLLBACK_S``): final
+
+
+@dataclass
+class CheckStop:
+    """The stop of one check in progress, sans I/O (as ``mission/protocol.py`` keeps a
+    transfer's state): running → grace → rolling back → cut. :meth:`step` is told the time,
+    whether the service is stopping and whether a further signal came since the last step; it
+    returns the phase just entered where the caller must cancel the check (rolling back: the
+    check is cancelled, a write rolls back; cut: the rollback is cancelled and says what is
+    known), else None. A signal cuts the phase it finds short: the grace (the rollback starts
+    at once) or the rollback; in the last phase nothing more happens."""
+
+    grace_s: float = STOP_GRACE_S
+    rollback_s: float = ROLLBACK_S
+    phase: StopPhase = StopPhase.RUNNING
+    since: float = 0.0  #: when the phase began (loop time)
+
+    @property
+    def cancelled(self) -> bool:
+        """The stop has cancelled the check (what runs now is its rollback, or what it says)."""
+        return self.phase in (StopPhase.ROLLING_BACK, StopPhase.CUT)
+
+    def step(self, now: float, stopping: bool, cut: bool) -> StopPhase | None:
+        if self.phase is StopPhase.RUNNING:
+            if not stopping:
+                return None
+            self._enter(StopPhase.GRACE, now)
+        if self.phase is StopPhase.GRACE and (cut or now - self.since > self.grace_s):
+            return self._enter(StopPhase.ROLLING_BACK, now)
+        if self.phase is StopPhase.ROLLING_BACK and (cut or now - self.since > self.rollback_s):
+            return self._enter(StopPhase.CUT, now)
+        return None
+
+    def _enter(self, phase: StopPhase, now: float) -> StopPhase:
+        self.phase, self.since = phase, now
+        return phase
 
 
 class Service:
@@ -523,14 +570,13 @@ class Service:
         """One check as a task, beating while it runs; on stop it has ``STOP_GRACE_S``."""
         assert self._loop is not None
         task = asyncio.create_task(self.check(link, vehicle, reason), name="check")
-        stopping_at: float | None = None
-        cancelled_at: float | None = None  # the stop cancelled it (a write rolls back)
+        stopping = CheckStop()
         cuts = self._cuts
         started = self._loop.time()
         try:
             while not task.done():
                 now = self._loop.time()
-                if now - started < self.config.check_timeout_s or cancelled_at is not None:
+                if now - started < self.config.check_timeout_s or stopping.cancelled:
                     self._beat()  # past the timeout the check is hung: let the watchdog see it
                 if not self._link_alive():
                     task.cancel()
@@ -538,19 +584,14 @@ class Service:
                     self._interrupted_by(task, reason)
                     raise LinkError(f"no heartbeat for {self.config.link_timeout_s:g} s during "
                                     f"a check ({reason}); it was cancelled")
-                if stop.is_set() and stopping_at is None:
-                    stopping_at = now
-                cut = self._cuts > cuts
-                cuts = self._cuts
-                if stopping_at is not None and cancelled_at is None and \
-                        (cut or now - stopping_at > STOP_GRACE_S):
+                cut, cuts = self._cuts > cuts, self._cuts
+                entered = stopping.step(now, stop.is_set(), cut)
+                if entered is StopPhase.ROLLING_BACK:
                     task.cancel()
-                    cancelled_at = now
                     log.warning("stopping: the check in progress was cancelled (a write in "
                                 "progress is rolled back and verified)")
-                elif cancelled_at is not None and (cut or now - cancelled_at > ROLLBACK_S):
+                elif entered is StopPhase.CUT:
                     task.cancel()  # the rollback stops and says what is known
-                    cancelled_at = math.inf
                     log.error("stopping: the rollback was %s", "cut short by a signal" if cut
                               else f"not done within {ROLLBACK_S:g} s")
                 await asyncio.wait({task}, timeout=BEAT_S)
