@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
+import os
 
 from companion.errors import InputError
 
@@ -43,6 +43,8 @@ def check_positive(args: argparse.Namespace, name: str) -> float:
 def check_output(path: str | None, option: str) -> None:
     """An output file named by ``option`` must go into a directory that exists: a mistyped
     path is an input error before any work, never a new directory tree."""
-    if path is not None and not Path(path).parent.is_dir():
-        raise InputError(f"directory {str(Path(path).parent)!r} does not exist", source=path,
-                         field=option)
+    if path is None:
+        return
+    parent = os.path.dirname(os.path.normpath(path)) or "."  # pathlib's parent, without pathlib
+    if not os.path.isdir(parent):
+        raise InputError(f"directory {parent!r} does not exist", source=path, field=option)

@@ -4,9 +4,12 @@ standard library's encoder, 0.01 s with orjson; ``benchmarks/cli_bench.py``)."""
 from __future__ import annotations
 
 import sys
-from typing import Any
 
 import orjson
+
+TYPE_CHECKING = False  # typing.TYPE_CHECKING, without importing typing (plan's start-up)
+if TYPE_CHECKING:
+    from typing import Any
 
 _OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS | orjson.OPT_APPEND_NEWLINE
 

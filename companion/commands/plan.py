@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from dataclasses import replace
-from pathlib import Path as FilePath
-from typing import TYPE_CHECKING
 
 from companion.commands.options import (
     add_densify_arguments,
@@ -34,6 +33,7 @@ from companion.planning.combined import forced, plan, select
 from companion.planning.transitions import Kind
 from companion.planning.vehicle import PAPER, Flyable, Vehicle
 
+TYPE_CHECKING = False  # typing.TYPE_CHECKING, without importing typing (plan's start-up)
 if TYPE_CHECKING:
     from companion.pipeline import SmoothingSettings
     from companion.planning.avoidance import Environment
@@ -108,7 +108,7 @@ def _sensor_range(args: argparse.Namespace, default: float) -> float:
 
 
 def _is_mission_file(path: str) -> bool:
-    suffix = FilePath(path).suffix.lower()
+    suffix = os.path.splitext(path)[1].lower()
     if suffix in PROBLEM_SUFFIXES:  # (the mission formats are not loaded to plan a problem)
         return False
     from companion.mission.formats import SUFFIXES
@@ -178,12 +178,14 @@ def run(args: argparse.Namespace) -> int:
 
 def _write_problem_output(problem: Problem, args: argparse.Namespace, sensor: float,
                           env: Environment | None) -> None:
+    from pathlib import Path
+
     from companion.mission.convert import Home, mission_from_waypoints
     from companion.mission.formats import SUFFIXES, write_file
     from companion.mission.model import MissionSet
     from companion.pipeline import smooth
 
-    out = FilePath(args.output)
+    out = Path(args.output)
     if not _is_mission_file(str(out)):
         raise InputError(f"unsupported output format {out.suffix!r} (use one of "
                          f"{', '.join(SUFFIXES)}; --json prints the plan document)",
@@ -256,7 +258,7 @@ def _run_mission(args: argparse.Namespace) -> int:
         from companion.commands.plot import save_plan_plot
 
         save_plan_plot([sr.plan for sr in result.runs], args.plot,
-                       title=FilePath(args.mission).name,
+                       title=os.path.basename(args.mission),
                        environment=environment_for(original, settings),
                        labels=[[f"item {seq}" for seq in sr.run.nav] for sr in result.runs])
     if args.json:

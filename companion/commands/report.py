@@ -4,11 +4,11 @@ summary."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 from companion.geometry.vec import Vec3
 from companion.planning.combined import Plan
 
+TYPE_CHECKING = False  # typing.TYPE_CHECKING, without importing typing (plan's start-up)
 if TYPE_CHECKING:  # (numpy: imported only where obstacles are planned)
     from companion.planning.avoidance import AvoidancePlan, CornerReport
 

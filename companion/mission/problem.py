@@ -7,14 +7,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path as FilePath
-from typing import Any
 
 from companion.errors import InputError
 from companion.geometry.vec import Vec3
 from companion.mission.safe_load import MAX_SHOWN_CHARS, load_yaml_text, read_text, shown
 from companion.planning.combined import validate_waypoints
 from companion.planning.vehicle import Vehicle
+
+TYPE_CHECKING = False  # typing.TYPE_CHECKING, without importing typing (plan's start-up)
+if TYPE_CHECKING:
+    from pathlib import Path as FilePath
+    from typing import Any
 
 PROBLEM_SUFFIXES = (".yaml", ".yml")  #: what a problem file's name ends with
 TOP_KEYS = {"name", "frame", "origin", "vehicle", "sensor_range", "waypoints", "obstacles"}
@@ -138,6 +141,13 @@ def _to_local(points: list, origin: Origin) -> list[Vec3]:
     return [frame.to_local(lat, lon, origin.alt_m + alt_rel) for lat, lon, alt_rel in points]
 
 
+def _stem(path: str) -> str:
+    """``pathlib.PurePath(path).stem`` (pathlib is imported only when a problem has no name)."""
+    from pathlib import PurePath
+
+    return PurePath(path).stem
+
+
 def check_document(doc: Any, keys: set[str], source: str) -> dict:
     """A parsed file's top level: a mapping with no key outside ``keys`` (else InputError)."""
     if not isinstance(doc, dict):
@@ -191,7 +201,7 @@ def parse_problem(doc: Any, source: str) -> Problem:
                              field="origin")
         raw = _to_local(raw, origin)
     waypoints = validate_waypoints(raw, source)
-    name = doc.get("name", FilePath(source).stem)
+    name = doc["name"] if "name" in doc else _stem(source)
     if not isinstance(name, str):
         raise InputError(f"must be a string, got {shown(name)}", source=source, field="name")
     return Problem(

@@ -14,12 +14,15 @@ import json
 import math
 import re
 import reprlib
-from pathlib import Path
-from typing import Any
 
 import yaml
 
 from companion.errors import InputError
+
+TYPE_CHECKING = False  # typing.TYPE_CHECKING, without importing typing (plan's start-up)
+if TYPE_CHECKING:
+    from pathlib import Path
+    from typing import Any
 
 __all__ = ["cut", "MAX_DEPTH", "MAX_FILE_BYTES", "MAX_NODES", "MAX_NUMBER_CHARS", "MAX_SHOWN_CHARS",
            "load_json_text", "load_yaml_text", "read_text", "shown"]
