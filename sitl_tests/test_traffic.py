@@ -132,3 +132,17 @@ def test_a_well_clear_intruder_a_stale_track_and_own_ships_echo_cause_no_replan(
     made = decisions(state)
     assert not any(k.startswith("traffic") for k in made), made
     assert not [t for t in obs.texts if "traffic" in t.lower() or "A1DE" in t], obs.texts
+
+
+def test_a_pop_up_intruder_is_met_by_the_commanded_loiter_and_the_mission_then_resumes(
+        run) -> None:
+    obs, state = fly(run, "traffic-pop-up.yaml", "--replanner")  # flown to "Mission complete"
+    least, _ = separations(run.directory / "vehicle.tlog")
+    made = decisions(state)
+    said = [t for t in obs.texts if "0BADA5" in t or "traffic clear" in t]
+    print("separation", least, "decisions", made, "said", said)
+    assert made.get("traffic-fallback") == 1 and "traffic-replan" not in made, made
+    assert made.get("traffic-resume") == 1, made
+    assert any(t.endswith("no fix ahead, loiter; commanded") for t in said), said
+    assert any(t.endswith("traffic clear; AUTO taken") for t in said), said
+    assert least[0x0BADA5] >= 1.0, least  # the loiter kept it outside the protected volume

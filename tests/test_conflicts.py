@@ -176,7 +176,7 @@ def test_the_fit_is_unbiased_and_its_uncertainty_is_honest():
     # positions carried forward carry the mean velocity's error with them)
     rng = np.random.default_rng(7)
     z_pos, z_vel, z_alt = [], [], []
-    for k in range(300):
+    for _ in range(300):
         v = rng.normal(0.0, 20.0, 3) * (1.0, 1.0, 0.1)
         pic = TrafficPicture()
         for t in range(40):

@@ -53,3 +53,24 @@ def test_no_intruder_can_enter_the_volume_in_the_warning_time():
                 q = [i.start_m[c] + i.velocity_mps[c] * t for c in range(3)]
                 assert (math.hypot(p[0] - q[0], p[1] - q[1]) >= 150.0
                         or abs(p[2] - q[2]) >= 50.0), (seed, t)
+
+
+@pytest.mark.parametrize("seed", [3001, 3364, 3737, 3750])
+def test_the_last_campaigns_losses_and_second_replans_are_one_clean_replan(seed):
+    # campaign 3000–3999 before the fitted tracks: 3001 grazed (0.995, predicted 1.03), 3737
+    # lost behind an intruder overtaking below just past a corner (0.974 after a fallback),
+    # 3364 and 3750 replanned twice (a young track decided, then moved)
+    enc = random_encounter(BASE, seed, 22.0)
+    assert fly(BASE, enc, replanner=False).loss
+    out = fly(BASE, enc, replanner=True)
+    assert not out.loss
+    assert out.replans == 1 and out.fallbacks == 0
+
+
+def test_a_graze_resolved_once_is_not_replanned_again_on_the_next_reports_noise():
+    # seed 3589 (a crossing graze, 1.047 without the replanner): a resolution accepted at 1.0
+    # with half a σ of padding was flagged by the 2σ graze check a second later, six times
+    enc = random_encounter(BASE, 3589, 22.0)
+    out = fly(BASE, enc, replanner=True)
+    assert out.replans + out.fallbacks == 1
+    assert not out.loss

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -30,11 +31,13 @@ def _batch(seeds: Sequence[int], speed_mps: float, sensor_range_m: float) -> lis
                 sensor_range_m)
     out = []
     for seed in seeds:
+        c0 = time.thread_time()
         enc = random_encounter(base, seed, speed_mps)
         b, r = fly(base, enc, replanner=False), fly(base, enc, replanner=True)
         out.append({"seed": seed, "kind": enc.kind, "baseline": b.min_separation,
                     "replanned": r.min_separation, "replans": r.replans,
-                    "fallbacks": r.fallbacks, "added_time_s": r.added_time_s})
+                    "fallbacks": r.fallbacks, "added_time_s": r.added_time_s,
+                    "cpu_s": time.thread_time() - c0})
     return out
 
 
@@ -85,6 +88,8 @@ def summary(rows: Sequence[dict]) -> dict:
                               if replanned else 0.0),
         "separation_quantiles_baseline": quantiles("baseline"),
         "separation_quantiles_replanner": quantiles("replanned"),
+        # the encounters' own CPU time (both flights; Ray's start-up and transport not in it)
+        "cpu_s": round(sum(r.get("cpu_s", 0.0) for r in rows), 1),
     }
 
 
@@ -114,11 +119,13 @@ def run(args: argparse.Namespace) -> int:
     rows.sort(key=lambda r: r["seed"])
     s = summary(rows)
     s["wall_s"] = round(time.monotonic() - t0, 1)
+    s["load_average"] = round(os.getloadavg()[0], 1)
     if args.json:
         print(json.dumps({"summary": s, "encounters": rows}, indent=1))
     else:
         print(f"{s['encounters']} encounters in {s['wall_s']} s "
-              f"({'in-process' if args.local else 'on Ray'})")
+              f"({'in-process' if args.local else 'on Ray'}; {s['cpu_s']} s of CPU flying "
+              f"them, load average {s['load_average']} on {os.cpu_count()} cores)")
         print(f"losses of separation: baseline {s['losses_baseline']}, "
               f"replanner {s['losses_replanner']} ({s['fallbacks']} encounters fell back)")
         print(f"false alarms: {s['false_alarms']} of {s['encounters'] - s['losses_baseline']} "

@@ -172,9 +172,13 @@ def _conflicts(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track],
 
 def _least(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
            volume: ProtectedVolume, horizon_s: float) -> float:
-    """The least normalised separation ``pl`` keeps from any of ``tracks`` (inf: none)."""
+    """The least normalised separation ``pl`` keeps from any of ``tracks`` (inf: none), the
+    volume widened as the graze check widens it (:data:`GRAZE_SIGMAS`): a resolution the
+    next report's graze check would flag again is none (seed 3589: accepted at 1.0 with half
+    a σ, flagged a second later, replanned six times)."""
     return min((p.min_separation for p in predict(pl.path, s0_m, speed_mps, tracks, now_s,
-                                                  volume, horizon_s)), default=math.inf)
+                                                  volume, horizon_s, GRAZE_SIGMAS)),
+               default=math.inf)
 
 
 #: the combined selection of one corner (a pure function of the corner): the corners after a
@@ -430,7 +434,8 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
         # flies no farther than its speed allows): only those are checked
         longest_s = CHECK_HORIZONS * horizon_s + max(0.0, max(r[0][1] for r in ranked))
         near = [t for t, b in zip(others, reach_bounds(base.path, s0_m, speed_mps, others,
-                                                       now_s, volume, longest_s))
+                                                       now_s, volume, longest_s,
+                                                       GRAZE_SIGMAS))
                 if b < 1.0 + RESOLUTION_MARGIN]
         # the best first: the first one clear is the resolution (few are checked)
         for (_, added_s, _), change, start_m, candidate in sorted(ranked, key=lambda r: r[0]):
@@ -540,7 +545,10 @@ class Replanner:
             return None
         # a graze due in the last decision window: a conflict although the prediction leaves
         # it just outside (a few metres of track error decide a graze)
-        grazes = [p for p in wide if p.time_to_conflict_s <= GRAZE_WITHIN_S]
+        # (not in an encounter already replanned: its resolution kept the graze padding, and
+        # a graze on it is the next reports' noise, not a new conflict)
+        grazes = [] if self.encounter else [p for p in wide
+                                            if p.time_to_conflict_s <= GRAZE_WITHIN_S]
         near = {p.ident for p in wide}
         conflicts = _conflicts(self.flying, s_m, speed_mps,
                                [t for t in tracks if t.ident in near], now_s, self.volume,
