@@ -74,3 +74,10 @@ def test_a_graze_resolved_once_is_not_replanned_again_on_the_next_reports_noise(
     out = fly(BASE, enc, replanner=True)
     assert out.replans + out.fallbacks == 1
     assert not out.loss
+
+
+def test_a_young_tracks_wide_uncertainty_is_no_graze():
+    # seed 6874 (1.24 of the volume without the replanner): its first report's 2σ padding put
+    # it inside the widened volume 11 s ahead; the graze rule waits for a settled track
+    out = fly(BASE, random_encounter(BASE, 6874, 22.0), replanner=True)
+    assert out.replans == 0 and out.fallbacks == 0

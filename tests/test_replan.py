@@ -102,7 +102,8 @@ def test_one_replan_per_encounter_and_the_original_back_once_clear():
     for k in range(0, 80):  # 1 Hz updates of the same intruder, own ship advancing
         t = float(k)
         trk = Track(trk0.ident, t, trk0.position_at(t), trk0.velocity_mps,
-                    position_sigma_m=10.0, velocity_sigma_mps=0.5, vertical_sigma_m=5.0)
+                    position_sigma_m=10.0, velocity_sigma_mps=0.5, vertical_sigma_m=5.0,
+                    reports=SETTLED_REPORTS)  # a settled track, as the picture fits it
         d = rp.step(t, s, V, [trk])
         if d is not None:
             decisions.append(d)

@@ -73,10 +73,10 @@ DEEP_BELOW = 0.6
 #: widening, which missed seed 3001 (0.995 flown, 1.03 predicted: a 2σ error of the track)
 GRAZE_SIGMAS = 2.0
 GRAZE_WITHIN_S = DEFAULT_ACT_WITHIN_S
-#: the early rules (:attr:`Replanner.sure_within_s`, :attr:`Replanner.deep_within_s`) act
-#: only on tracks fitted to at least this many reports: a young track's prediction so far
-#: ahead moves by tens of metres as it settles, and the encounter is then replanned again
-#: (seeds 3364, 3750)
+#: the early rules (:attr:`Replanner.sure_within_s`, :attr:`Replanner.deep_within_s`) and
+#: the graze rule act only on tracks fitted to at least this many reports: a young track's
+#: prediction so far ahead moves by tens of metres as it settles, and the encounter is then
+#: replanned again (seeds 3364, 3750)
 SETTLED_REPORTS = 15
 #: a resolution keeps at least this much more than the protected volume (normalised
 #: separation ≥ 1 + margin), so that the next, noisier reports do not put it back in conflict
@@ -547,8 +547,12 @@ class Replanner:
         # it just outside (a few metres of track error decide a graze)
         # (not in an encounter already replanned: its resolution kept the graze padding, and
         # a graze on it is the next reports' noise, not a new conflict)
+        # Only on settled tracks: a young track's 2σ is tens of metres (seed 6874: flagged on
+        # its first report, 1.24 of the volume flown), and its conflicts proper are acted on.
+        settled = {t.ident for t in tracks if t.reports >= SETTLED_REPORTS}
         grazes = [] if self.encounter else [p for p in wide
-                                            if p.time_to_conflict_s <= GRAZE_WITHIN_S]
+                                            if p.time_to_conflict_s <= GRAZE_WITHIN_S
+                                            and p.ident in settled]
         near = {p.ident for p in wide}
         conflicts = _conflicts(self.flying, s_m, speed_mps,
                                [t for t in tracks if t.ident in near], now_s, self.volume,
