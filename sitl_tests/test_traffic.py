@@ -134,6 +134,12 @@ def test_a_well_clear_intruder_a_stale_track_and_own_ships_echo_cause_no_replan(
     assert not [t for t in obs.texts if "traffic" in t.lower() or "A1DE" in t], obs.texts
 
 
+def test_the_pop_up_intruder_enters_the_volume_without_the_replanner(run) -> None:
+    _, state = fly(run, "traffic-pop-up.yaml", "--no-replanner", to_end=False)
+    least, _ = separations(run.directory / "vehicle.tlog")
+    assert least[0x0BADA5] < 1.0, least
+
+
 def test_a_pop_up_intruder_is_met_by_the_commanded_loiter_and_the_mission_then_resumes(
         run) -> None:
     obs, state = fly(run, "traffic-pop-up.yaml", "--replanner")  # flown to "Mission complete"
