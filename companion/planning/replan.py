@@ -73,10 +73,10 @@ DEEP_BELOW = 0.6
 #: widening, which missed seed 3001 (0.995 flown, 1.03 predicted: a 2σ error of the track)
 GRAZE_SIGMAS = 2.0
 GRAZE_WITHIN_S = DEFAULT_ACT_WITHIN_S
-#: the early rules (:attr:`Replanner.sure_within_s`, :attr:`Replanner.deep_within_s`) act
-#: only on tracks fitted to at least this many reports: a young track's prediction so far
-#: ahead moves by tens of metres as it settles, and the encounter is then replanned again
-#: (seeds 3364, 3750)
+#: the early rules (:attr:`Replanner.sure_within_s`, :attr:`Replanner.deep_within_s`) and
+#: the graze rule act only on tracks fitted to at least this many reports: a young track's
+#: prediction so far ahead moves by tens of metres as it settles, and the encounter is then
+#: replanned again (seeds 3364, 3750)
 SETTLED_REPORTS = 15
 #: a resolution keeps at least this much more than the protected volume (normalised
 #: separation ≥ 1 + margin), so that the next, noisier reports do not put it back in conflict
@@ -172,9 +172,13 @@ def _conflicts(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track],
 
 def _least(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
            volume: ProtectedVolume, horizon_s: float) -> float:
-    """The least normalised separation ``pl`` keeps from any of ``tracks`` (inf: none)."""
+    """The least normalised separation ``pl`` keeps from any of ``tracks`` (inf: none), the
+    volume widened as the graze check widens it (:data:`GRAZE_SIGMAS`): a resolution the
+    next report's graze check would flag again is none (seed 3589: accepted at 1.0 with half
+    a σ, flagged a second later, replanned six times)."""
     return min((p.min_separation for p in predict(pl.path, s0_m, speed_mps, tracks, now_s,
-                                                  volume, horizon_s)), default=math.inf)
+                                                  volume, horizon_s, GRAZE_SIGMAS)),
+               default=math.inf)
 
 
 #: the combined selection of one corner (a pure function of the corner): the corners after a
@@ -430,7 +434,8 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
         # flies no farther than its speed allows): only those are checked
         longest_s = CHECK_HORIZONS * horizon_s + max(0.0, max(r[0][1] for r in ranked))
         near = [t for t, b in zip(others, reach_bounds(base.path, s0_m, speed_mps, others,
-                                                       now_s, volume, longest_s))
+                                                       now_s, volume, longest_s,
+                                                       GRAZE_SIGMAS))
                 if b < 1.0 + RESOLUTION_MARGIN]
         # the best first: the first one clear is the resolution (few are checked)
         for (_, added_s, _), change, start_m, candidate in sorted(ranked, key=lambda r: r[0]):
@@ -540,7 +545,14 @@ class Replanner:
             return None
         # a graze due in the last decision window: a conflict although the prediction leaves
         # it just outside (a few metres of track error decide a graze)
-        grazes = [p for p in wide if p.time_to_conflict_s <= GRAZE_WITHIN_S]
+        # (not in an encounter already replanned: its resolution kept the graze padding, and
+        # a graze on it is the next reports' noise, not a new conflict)
+        # Only on settled tracks: a young track's 2σ is tens of metres (seed 6874: flagged on
+        # its first report, 1.24 of the volume flown), and its conflicts proper are acted on.
+        settled = {t.ident for t in tracks if t.reports >= SETTLED_REPORTS}
+        grazes = [] if self.encounter else [p for p in wide
+                                            if p.time_to_conflict_s <= GRAZE_WITHIN_S
+                                            and p.ident in settled]
         near = {p.ident for p in wide}
         conflicts = _conflicts(self.flying, s_m, speed_mps,
                                [t for t in tracks if t.ident in near], now_s, self.volume,
