@@ -411,9 +411,15 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
         n: resolved.values[n] for n in resolved.assumed},
         "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict(),
         "planning_radius_m": radius_m}
+    if radius_m > guidance.turn_radius_m:  # the arcs are not the tight ones the verdict means
+        doc["guidance"]["verdict"] = (
+            f"{settings.period_name} {settings.period_s:g} s: look-ahead "
+            f"{guidance.l1_distance_m:.0f} m is longer than the tightest turn "
+            f"({guidance.turn_radius_m:.0f} m), so the arcs are planned at the look-ahead, "
+            "which the guidance follows")
     doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", [])]
     fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
-    summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in fixes),
+    summary = [f"guidance: {doc['guidance']['verdict']}", *(f"to fix: {f}" for f in fixes),
                f"planning radius {radius_m:.1f} m ("
                + (guidance.limited_by if radius_m == guidance.turn_radius_m else
                   f"the L1 look-ahead, which the guidance follows; the {guidance.limited_by} "
