@@ -197,6 +197,8 @@ def test_sync_chooses_per_corner_and_reports_the_prediction(tmp_path: Path, caps
         chosen["guidance"]["l1_distance_m"])
     assert plain["guidance"]["planning_radius_m"] == pytest.approx(
         plain["guidance"]["turn_radius_m"])
+    assert "the arcs are planned at the look-ahead" in chosen["guidance"]["verdict"]
+    assert "swings outside the arcs" in plain["guidance"]["verdict"]
     for a, b in zip(chosen["waypoints"], plain["waypoints"]):
         assert b["planned_closest_m"] - 0.6 <= a["planned_closest_m"] <= 40.0 + 1e-3
         if a["kind"] != b["kind"]:
