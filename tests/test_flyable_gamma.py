@@ -127,3 +127,19 @@ def test_plan_transition_shape_flyable_keeps_every_closest_approach(capsys) -> N
             assert b["closest_m"] == pytest.approx(0.0, abs=1e-6)
         necks += [p["type"] for p in b["pieces"]] == ["arc", "line", "arc"]
     assert necks >= 2
+
+
+def test_a_loop_radius_sizes_the_reversal_loop_and_nothing_else() -> None:
+    """A flyable plan at a low load factor (its arcs at the guidance's look-ahead) loops at
+    the vehicle's ``loop_radius_m`` rather than Eq. 2's rv at that load factor (276 m for the
+    SITL plane at 82 m arcs); level turns keep Eq. 1."""
+    slow = Vehicle(22.9, math.sqrt(1.0 + (22.9**2 / (9.80665 * 82.0)) ** 2))
+    assert slow.rv_m > 250.0 and slow.loop_rv_m == slow.rv_m
+    looped = Vehicle(slow.airspeed_mps, slow.max_load_factor, loop_radius_m=82.0)
+    back = [(0.0, 0.0, 100.0), (0.0, 600.0, 100.0), (0.0, 0.0, 100.0)]  # an exact reversal
+    for v, r in ((slow, slow.rv_m), (looped, 82.0)):
+        p = plan(back, v, 40.0)
+        assert p.kinds == (Kind.LOOP,)
+        assert all(pc.radius == pytest.approx(r) for pc in p.transitions[0].pieces)
+    level = [(0.0, 0.0, 100.0), (0.0, 600.0, 100.0), (600.0, 600.0, 100.0)]
+    assert plan(level, looped, 80.0).transitions[0].radius_m == pytest.approx(slow.rh_m)

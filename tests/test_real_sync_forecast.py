@@ -33,7 +33,8 @@ FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: 2.5 m, but again with more cross-track than forecast: the encoder's pre-compensation finds
 #: what is left of the model's error.
 #: The uploads with every arc at the L1 look-ahead (``sync_l1radius_*``, issue 14: defaults
-#: RMS 2.37 m, period 7 1.45 m) are forecast within 20 % again (1.95 m, 1.17 m).
+#: RMS 2.37 m, period 7 1.45 m; ``sync_l1loop_period15``, its loop at 82 m too: 3.14 m) are
+#: forecast within 20 % again (1.95 m, 1.17 m, 2.6 m).
 MISSES = {"sync_model2_period15": "RMS forecast 4.18 m, flown 5.80 m",
           "sync_model2_period7": "RMS forecast 0.80 m, flown 1.25 m"}
 

@@ -58,7 +58,7 @@ class Corner:
     d12_m: float
     d23_m: float
     radius_m: float  #: Eq. 5 for the corner's plane; rv when there is no plane
-    rv_m: float  #: Eq. 2, the radius of every turn of a non-planar loop here
+    rv_m: float  #: Eq. 2 (or the vehicle's loop radius), every turn of a non-planar loop here
     #: the straight a γ flies between its arcs while the bank reverses (0: the paper's γ)
     neck_m: float = 0.0
     #: the share of the coordinated turn the airframe keeps in a long turn (1: the paper's)
@@ -89,11 +89,12 @@ class Corner:
         if s <= COLLINEAR_SIN or (s <= NEAR_REVERSAL_SIN and dot(q1, q2) < 0.0):
             if dot(q1, q2) < 0.0:
                 q2, beta = scale(q1, -1.0), 0.0
-            return cls(w1, w2, w3, q1, q2, None, beta, d12, d23, vehicle.rv_m, vehicle.rv_m,
+            return cls(w1, w2, w3, q1, q2, None, beta, d12, d23, vehicle.loop_rv_m,
+                       vehicle.loop_rv_m,
                        vehicle.neck_m, vehicle.sustained_turn_fraction)
         u = scale(c, 1.0 / s)
         return cls(w1, w2, w3, q1, q2, u, beta, d12, d23, vehicle.radius_for_normal(u),
-                   vehicle.rv_m, vehicle.neck_m, vehicle.sustained_turn_fraction)
+                   vehicle.loop_rv_m, vehicle.neck_m, vehicle.sustained_turn_fraction)
 
     @property
     def collinear(self) -> bool:

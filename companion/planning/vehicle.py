@@ -28,8 +28,16 @@ class Vehicle:
     #: sustained turn (the slip); 1, the paper's model. A γ's long arcs are planned at the
     #: radius divided by it (``Corner.gamma_radius_m``)
     sustained_turn_fraction: float = 1.0
+    #: the radius of every turn of a reversal's loop and of a non-planar loop (None, the
+    #: paper's: Eq. 2's rv). A plan at a load factor below the airframe's (a flyable plan's
+    #: arcs at the guidance's look-ahead) would otherwise loop at a far larger rv than the
+    #: aircraft needs
+    loop_radius_m: float | None = None
 
     def __post_init__(self) -> None:
+        if self.loop_radius_m is not None and not (math.isfinite(self.loop_radius_m)
+                                                   and self.loop_radius_m > 0.0):
+            raise ValueError(f"loop radius must be a positive number, got {self.loop_radius_m}")
         if not (math.isfinite(self.sustained_turn_fraction)
                 and 0.0 < self.sustained_turn_fraction <= 1.0):
             raise ValueError("sustained turn fraction must be in (0, 1], got "
@@ -83,6 +91,11 @@ class Vehicle:
         """Eq. 2: vertical minimum turn radius ``va²/(g(η−1))``."""
         return self.airspeed_mps**2 / (self.g * (self.max_load_factor - 1.0))
 
+    @property
+    def loop_rv_m(self) -> float:
+        """The radius of a loop's turns: :attr:`loop_radius_m` where set, else Eq. 2's rv."""
+        return self.rv_m if self.loop_radius_m is None else self.loop_radius_m
+
     def radius_at_inclination(self, theta_rad: float) -> float:
         """Eq. 5: ``r(θ) = va²/(g(√(η²−1+sin²θ) − sin θ))`` on a plane inclined by θ."""
         s = math.sin(theta_rad)
@@ -106,10 +119,14 @@ class Flyable:
     roll_rate_max_deg_s: float = 0.0
     sustained_turn_fraction: float = 1.0
 
+    #: the loops' turn radius (:attr:`Vehicle.loop_radius_m`; None: Eq. 2)
+    loop_radius_m: float | None = None
+
     def vehicle(self, airspeed_mps: float, max_load_factor: float) -> Vehicle:
         return Vehicle(airspeed_mps, max_load_factor, roll_time_const_s=self.roll_time_const_s,
                        roll_rate_max_deg_s=self.roll_rate_max_deg_s,
-                       sustained_turn_fraction=self.sustained_turn_fraction)
+                       sustained_turn_fraction=self.sustained_turn_fraction,
+                       loop_radius_m=self.loop_radius_m)
 
 
 #: the paper's construction (algorithm.md)

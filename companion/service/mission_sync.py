@@ -312,11 +312,14 @@ def planned_flyable(flyable: Flyable, guidance: GuidancePlan, radius_m: float) -
     """``flyable`` for arcs planned at ``radius_m``: a γ's long arcs need the radius the
     airframe sustains at the planning bank (the turn radius over the sustained-turn fraction)
     and no more, so where ``radius_m`` is already that large they keep it (the fraction
-    rises to 1)."""
+    rises to 1); loops turn at the larger of ``radius_m`` and Eq. 2's rv at the bank limit."""
     if flyable == PAPER:
         return flyable
     share = min(1.0, flyable.sustained_turn_fraction * radius_m / guidance.turn_radius_m)
-    return replace(flyable, sustained_turn_fraction=share)
+    # the loops: Eq. 2 at the bank limit's load factor, no tighter than the arcs (at the
+    # arcs' lower load factor rv would be 276 m at the defaults, a 2.3 km lead-in loop)
+    loop_m = max(planning_vehicle(guidance).rv_m, radius_m)
+    return replace(flyable, sustained_turn_fraction=share, loop_radius_m=loop_m)
 
 
 async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo

@@ -265,8 +265,8 @@ def forecast_misses(flown: dict) -> list[str]:
 def test_sync_and_fly_the_tracking_mission_at_the_defaults(run) -> None:
     flown = fly_synced(run, None)
     # issue 14's acceptance: every corner within 3 m of plan, cross-track RMS ≤ 4 m (real
-    # flights of this sync since the arcs are planned at the L1 look-ahead: worst corner
-    # 2.7–2.9 m, the lead-in after the takeoff; RMS 2.35–2.40 m; before 2.95 m / 5.80 m)
+    # flights of this sync since the arcs and loops are planned at the L1 look-ahead: worst
+    # corner 2.1 m; RMS 3.14–3.17 m; before 2.95 m / 5.80 m)
     for w in flown["waypoints"]:
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) <= 3.0, w
     assert flown["cross_track_m"]["rms"] <= 4.0
