@@ -81,3 +81,12 @@ def test_a_young_tracks_wide_uncertainty_is_no_graze():
     # it inside the widened volume 11 s ahead; the graze rule waits for a settled track
     out = fly(BASE, random_encounter(BASE, 6874, 22.0), replanner=True)
     assert out.replans == 0 and out.fallbacks == 0
+
+
+def test_the_loiter_is_weighed_against_flying_on_at_the_same_padding():
+    # seed 7373 (three intruders, one grazing at 1.03 without the replanner): the graze at 2σ
+    # (0.995) was weighed against the loiter at half a σ (1.0), and the loiter flew into a
+    # loss (0.986)
+    out = fly(BASE, random_encounter(BASE, 7373, 22.0), replanner=True)
+    assert not out.loss
+    assert out.replans + out.fallbacks <= 1

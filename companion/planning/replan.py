@@ -566,8 +566,7 @@ class Replanner:
                       conflicts=conflicts)
         if out is None:
             return None
-        if isinstance(out, Fallback) and not self._loiter_helps(now_s, s_m, speed_mps, tracks,
-                                                                 out.conflicts):
+        if isinstance(out, Fallback) and not self._loiter_helps(now_s, s_m, speed_mps, tracks):
             return None  # the loiter would be no safer than flying on: fly on, look again
         ids = frozenset(p.ident for p in out.conflicts)
         self.encounter = self.encounter | ids
@@ -589,11 +588,17 @@ class Replanner:
             self.change_start_m = math.inf
 
     def _loiter_helps(self, now_s: float, s_m: float, speed_mps: float,
-                      tracks: Sequence[Track], conflicts: Sequence[Prediction]) -> bool:
-        """Would loitering from here keep every track farther than flying on does?"""
+                      tracks: Sequence[Track]) -> bool:
+        """Would loitering from here keep every track farther than flying on does? Both at
+        the graze check's padding (seed 7373: a graze at 2σ, 0.995, against the loiter at
+        half a σ, 1.0, "helped" into a loss; flying on passed at 1.03)."""
+        def least(path: Path, s0_m: float) -> float:
+            return min((p.min_separation for p in predict(
+                path, s0_m, speed_mps, tracks, now_s, self.volume, self.horizon_s,
+                GRAZE_SIGMAS)), default=math.inf)
+
         circle = loiter_path(self.flying.path, s_m, speed_mps * self.horizon_s)
-        preds = predict(circle, 0.0, speed_mps, tracks, now_s, self.volume, self.horizon_s)
-        return min(p.min_separation for p in preds) > min(p.min_separation for p in conflicts)
+        return least(circle, 0.0) > least(self.flying.path, s_m)
 
     def due(self, predictions: Sequence[Prediction],
             tracks: Sequence[Track]) -> list[Prediction]:
