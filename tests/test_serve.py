@@ -1167,3 +1167,26 @@ def test_the_daemon_holds_its_checks_off_its_own_writes(tmp_path: Path) -> None:
             assert Service._own_write_until(link, now) == now + BEAT_S
 
     asyncio.run(go())
+
+
+def test_a_climb_through_the_corner_rejoins_the_vehicles_items_after_that_corner() -> None:
+    """A climb through the next corner (two points in place of the corner's waypoint) is over
+    at the waypoint after that corner: the rewrite is its stretch, then the vehicle's own
+    items from that waypoint's on (with the three-point count it would look one too far)."""
+    from companion.planning.conflicts import DEFAULT_VOLUME, Prediction
+    from companion.planning.replan import _corner_raises
+    from companion.service.replanning import _rejoin, flown_run
+
+    mission = demo_mission()
+    flown = flown_run(mission, 40.0)
+    assert not isinstance(flown, str)
+    pl = flown.plan
+    own_s = pl.path.piece_start_s(pl.first_pieces[3]) - 600.0  # 600 m before w4's turn
+    below = Prediction("C0FFEE", 0.97, 20.0, 20.0, 48.5, 18.0)  # 48.5 m below, just past w4
+    change, _, raised = next(_corner_raises(pl, own_s, [below], DEFAULT_VOLUME, None))
+    assert change.inserted == 2 and change.waypoint == 4 and change.dz_m > 0.0
+    assert raised.waypoints[change.waypoint + 2] == pl.waypoints[change.waypoint + 1]
+    idx, end_s_m = _rejoin(mission, 5, flown.home, raised, change)
+    w = pl.waypoints[change.waypoint + 1]
+    assert math.dist(flown.home.to_local(mission[idx]), w) < 1.0
+    assert end_s_m > own_s
