@@ -6,8 +6,14 @@ The turn (``Airframe``: ``turn_efficiency`` k, ``rollin_gain`` h, ``slip_time_co
 ``turn_response_lag_s`` δ): over 4 s windows of each fit flight, the course turned through at
 the logged roll and ground speed (x = g·tanφ lagged by δ, deficit d following h·x with τ,
 lateral acceleration (k + h)·x − d, the model's own equations in numpy), against the logged
-course change; Nelder–Mead on the mean square. The printed values go into ``Airframe``'s
-defaults by hand; the test then holds the model to the held-out flights.
+course change; Nelder–Mead on the mean square. Then, from there, the closed loop: the stored
+mission of each fit flight flown by the guidance and the airframe from the logged start
+(``instrumented_flights.closed_loop``), Nelder–Mead on the mean square of the track gap
+(``track_gap_m``: how far the real track lies from the simulated one). The windows see the turn
+at the real roll and speed only; the closed loop also counts what they cannot: the speed the
+real plane gains and the turn it loses in steep climbing turns, and how the roll-in's yaw kick
+feeds back through the guidance. The printed values go into ``Airframe``'s defaults by hand;
+the test then holds the model to the held-out flights.
 
 Run: PYTHONPATH=. nice python benchmarks/fit_airframe.py     (prints numbers)
 """
@@ -15,6 +21,7 @@ Run: PYTHONPATH=. nice python benchmarks/fit_airframe.py     (prints numbers)
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from scipy.optimize import minimize
@@ -27,6 +34,9 @@ from tests.test_real_instrumented import FIT, HELD_OUT
 WINDOW = int(round(fl.TURN_WINDOW_S / fl.DT_S))
 BEFORE = Airframe(turn_efficiency=0.6044, slip_time_constant_s=2.6786, rollin_gain=None,
                   turn_response_lag_s=0.0)
+#: the airframe of the open-loop window fit alone (session 4)
+WINDOWS = Airframe(turn_efficiency=0.7412, rollin_gain=2.362, slip_time_constant_s=0.1225,
+                   turn_response_lag_s=0.1225)
 
 
 def window_errors(g: dict[str, np.ndarray], k: float, h: float, tau: float, lag: float
@@ -61,6 +71,29 @@ def fit(names: tuple[str, ...]) -> tuple[np.ndarray, float]:
     return r.x, math.sqrt(r.fun)
 
 
+#: the turn constants, in the order of :func:`fit`'s vector
+TURN = ("turn_efficiency", "rollin_gain", "slip_time_constant_s", "turn_response_lag_s")
+
+
+def closed_loop_fit(names: tuple[str, ...], start: np.ndarray, max_evals: int = 120
+                    ) -> tuple[np.ndarray, float]:
+    """The turn constants that fly the fit flights' stored missions closest to their real
+    tracks (mean square of the gap over the flights), Nelder–Mead from ``start``."""
+    flights = [fl.flight(n) for n in names]
+
+    def cost(p: np.ndarray) -> float:
+        if p[0] <= 0.3 or p[1] < 0.0 or p[2] <= 0.02 or p[3] < 0.0:
+            return 1e9
+        af = replace(Airframe(), **dict(zip(TURN, map(float, p))))
+        return float(np.mean([np.mean(fl.track_gap_m(f, fl.closed_loop(f, af)) ** 2)
+                              for f in flights]))
+    simplex = [start] + [start + np.eye(4)[i] * d for i, d in enumerate((-0.03, -0.6, 0.1, 0.1))]
+    r = minimize(cost, start, method="Nelder-Mead",
+                 options={"xatol": 1e-3, "fatol": 1e-3, "maxfev": max_evals,
+                          "initial_simplex": simplex})
+    return r.x, math.sqrt(r.fun)
+
+
 def rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(a * a)))
 
@@ -70,12 +103,16 @@ def main() -> None:
     print(f"fit on {', '.join(FIT)}: turn_efficiency {p[0]:.4f}, rollin_gain {p[1]:.4f}, "
           f"slip_time_constant_s {p[2]:.4f}, turn_response_lag_s {p[3]:.4f} "
           f"(course RMS error {err:.2f}° over {fl.TURN_WINDOW_S:g} s windows)")
+    q, gap = closed_loop_fit(FIT, p)
+    print(f"closed loop on {', '.join(FIT)}: "
+          + ", ".join(f"{n} {v:.4f}" for n, v in zip(TURN, q))
+          + f" (track gap RMS {gap:.2f} m)")
     print(f"Airframe() now: {Airframe()}")
     print("flight, split, airframe: roll RMS (deg), turn RMS (deg), track gap RMS / p95 (m)")
     for name in fl.names():
         f = fl.flight(name)
         split = "fit" if name in FIT else "held out" if name in HELD_OUT else "-"
-        for label, af in (("before", BEFORE), ("now", Airframe())):
+        for label, af in (("before", BEFORE), ("windows", WINDOWS), ("now", Airframe())):
             gap = fl.track_gap_m(f, fl.closed_loop(f, af))
             print(f"  {name:15s} {split:8s} {label:6s} {rms(fl.roll_replay(f, af)):5.2f}  "
                   f"{rms(fl.turn_replay(f, af)):5.2f}  {rms(gap):5.2f} / "

@@ -32,8 +32,10 @@ import pytest
 from companion.autopilot.flight_model import Airframe
 from tests import instrumented_flights as fl
 
-#: the flights the roll and turn constants were fitted on
-FIT = ("loiters", "zigzag")
+#: the flights the roll and turn constants were fitted on: a loiter flight, a zigzag of plain
+#: waypoints, and the real flights of ``sync``'s uploads made against the first closed-loop fit
+#: (on the first two only) at the defaults and at period 7
+FIT = ("closedloop_defaults", "closedloop_period7", "loiters", "zigzag")
 #: the flights held out of the fit
 HELD_OUT = ("after_defaults", "sync_defaults", "sync_period7")
 

@@ -7,7 +7,10 @@ The mission as the real autopilot stored it is flown again by the models (the fo
 code, ``service.mission_sync.predicted``, with the parameters sync read from the vehicle) and
 compared with what ``companion replay`` measured on the real flight, over the same window
 (from reaching the item nearest the first corner, the lead-in, to the path's end): every
-corner within 3 m, cross-track RMS within 20 % (issue 8's tolerance for the simulator).
+corner within 3 m, cross-track RMS within 20 % (issue 8's tolerance for the simulator). The
+models launch as the real SITL did: along its home heading, north (``sitl_tests/real``'s
+``HOME``; the recorded climb-outs run 0.1–0.9° west of north), not toward the first waypoint
+as ``sync`` assumes without it.
 """
 
 from __future__ import annotations
@@ -23,17 +26,25 @@ from companion.mission.formats import read_items_json
 from companion.service.mission_sync import predicted
 
 DATA = Path(__file__).resolve().parent / "data" / "real-sync"
+#: the real SITL's launch heading (compass, radians): north
+LAUNCH_HEADING_RAD = 0.0
 FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: flights whose forecast misses the real flight (strict xfail: a fix shows up). Since the
-#: airframe's turn was fitted on the instrumented flights (tests/test_real_instrumented.py) the
-#: ``sync_flyable*`` uploads (made with the airframe of before), 26–39 % too low before, are
-#: forecast within 20 %. The uploads made with the fitted airframe (``sync_model2_*``, the
-#: encoder pre-compensating against it) fly better than those (defaults RMS 5.80 m, was 7.87;
-#: period 7 1.25 m, was 1.86) and every corner within 2 m of the forecast except the loop's
-#: 2.5 m, but again with more cross-track than forecast: the encoder's pre-compensation finds
-#: what is left of the model's error.
-MISSES = {"sync_model2_period15": "RMS forecast 4.18 m, flown 5.80 m",
-          "sync_model2_period7": "RMS forecast 0.80 m, flown 1.25 m"}
+#: airframe's turn is fitted in closed loop (tests/test_real_instrumented.py: the stored missions
+#: flown by the models against the real tracks) every forecast here is within 20 % in RMS
+#: (−18 % to +5 %; the window fit alone left the uploads made against it 28 % and 36 % low)
+#: and every corner within 3 m except the last γ (w5, item 7) of the period-7 upload of
+#: ``sync_flyable*`` (the same upload flown twice): the model passes 3.2–3.6 m closer than the
+#: real plane, which at period 7 turns harder in its quick roll corrections than the model.
+#: The upload made against this airframe (``sync_fit2_*``, flown after the fit) is forecast
+#: within 7 % at the defaults, but at period 7 half of what it flew: the pre-compensation
+#: cancels what the model predicts and leaves its error (1.75 m flown, 0.91 m forecast).
+MISSES = {"sync_flyable2_period7": "w5 forecast 3.6 m closer than flown",
+          "sync_flyable_period7": "w5 forecast 3.2 m closer than flown",
+          "sync_fit2_period7": "RMS forecast 0.91 m, flown 1.75 m; w5 4.4 m closer"}
+#: flights of uploads whose instrumented twin the airframe was fitted on (FIT in
+#: tests/test_real_instrumented.py): checked, but no evidence for the held-out target
+FITTED = ("sync_closedloop_period15",)
 
 
 def _flight(name: str):
@@ -42,9 +53,10 @@ def _flight(name: str):
     return name
 
 
-def test_there_are_real_flights_at_two_periods() -> None:
+def test_there_are_held_out_real_flights_at_two_periods() -> None:
+    assert set(FITTED) <= set(FLIGHTS)
     periods = {json.loads((DATA / n / "sync.json").read_text())["guidance"]["params"]
-               ["NAVL1_PERIOD"] for n in FLIGHTS}
+               ["NAVL1_PERIOD"] for n in FLIGHTS if n not in FITTED}
     assert len(periods) >= 2
 
 
@@ -59,7 +71,8 @@ def test_forecast_within_3_m_per_corner_and_20_percent_rms_of_the_real_flight(na
     resolved = resolve("ardupilot", doc["guidance"]["params"])
     fresh = {"path": doc["path"], "waypoints": [{"index": w["index"]}
                                                 for w in doc["waypoints"]]}
-    p = predicted(fresh, original, stored, resolved, doc["guidance"]["altitude_amsl_m"])
+    p = predicted(fresh, original, stored, resolved, doc["guidance"]["altitude_amsl_m"],
+                  launch_heading_rad=LAUNCH_HEADING_RAD)
     assert p is not None and p.completed
     real = {w["index"]: w["flown_closest_m"] for w in flown["waypoints"]}
     misses = [f"corner {w['index']}: forecast {w['predicted_closest_m']:.2f} m, flown "

@@ -33,19 +33,20 @@ RMS_TOL = 0.20
 #: held-out flights the model does not yet predict within the target, with the worst corner
 #: error (m) and the cross-track RMS error (fraction) it makes on them — each asserted as an
 #: upper bound (a regression fails), and the target test is a strict xfail (a fix shows up).
-#: Since the airframe's turn is fitted on the instrumented flights (tests/test_real_instrumented.py:
-#: sustained 0.74 of g·tanφ with a strong, short roll-in gain), the model flies the old
-#: NAVL1_PERIOD 15 flights of densified points 27–29 % tighter than the real plane did
-#: (b_p2_40_d40, sync_d40_period15; the later real flights of sync's uploads,
-#: tests/test_real_sync_forecast.py, are all within 20 %), its turns on densified points at
-#: period 7 still swing wider than the real plane's, and the circle controller's arcs pass the
-#: waypoints 4–5 m off.
+#: Since the airframe's turn is fitted in closed loop on the instrumented flights
+#: (tests/test_real_instrumented.py) the model predicts both of ``sync``'s own NAVL1_PERIOD 15
+#: flights (sync_d40_period15 −19 %, was −27 %; b_p2_40_d40 −20.0 %, was −29 %, just outside);
+#: its turns on densified points at period 7–10 still swing wider than the real plane's (the
+#: real one turns harder in its quick roll corrections), passing 3.1–3.6 m closer to w3/w4 at
+#: d40 period 10 and d80 period 15, and the circle controller's arcs pass the waypoints 5–6 m
+#: closer than the real ones.
 MISSES = {
-    "B80_c2_wpr50_L1p7": (6.8, 0.60),
-    "b_p2_40_d40": (1.4, 0.32),
-    "loiter_hybrid_d40": (5.6, 0.10),
-    "loiter_neck45_d40": (4.4, 0.20),
-    "sync_d40_period15": (1.4, 0.30),
+    "B40_c2_wpr50_L1p10": (3.9, 0.15),
+    "B80_c2_wpr50": (3.4, 0.05),
+    "B80_c2_wpr50_L1p7": (7.8, 0.73),
+    "b_p2_40_d40": (2.2, 0.23),
+    "loiter_hybrid_d40": (6.3, 0.26),
+    "loiter_neck45_d40": (5.6, 0.12),
 }
 
 

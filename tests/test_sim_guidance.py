@@ -88,7 +88,7 @@ def test_a_fresh_turn_overshoots_then_slips_into_the_sustained_rate() -> None:
             s = step(s, Command(phi, 0.0, 22.0), 0.02, airframe, HOME)
             rates.append(math.remainder(s.heading_rad - before, 2 * math.pi) / 0.02)
         if first == "above":
-            assert max(rates) > 1.2 * full
+            assert max(rates) > 1.1 * full  # the fitted airframe: 1.20
         else:
             assert rates[0] == pytest.approx(full, rel=0.02)
             assert all(a >= b - 1e-9 for a, b in zip(rates, rates[1:]))

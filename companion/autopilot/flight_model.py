@@ -38,9 +38,12 @@ class Airframe:
 
     The defaults are the values fitted to real ArduPlane SITL flights of its ``plane`` model:
     the turn (efficiency, roll-in gain, slip and response lags) on the instrumented flights
-    ``loiters`` and ``zigzag`` of ``tests/data/real-instrumented/`` (``benchmarks/
-    fit_airframe.py``: the course the model turns through at the logged roll and speed, over
-    4 s windows), held to the flights left out of it by ``tests/test_real_instrumented.py``;
+    named ``FIT`` in ``tests/test_real_instrumented.py`` (``tests/data/real-instrumented/``,
+    ``benchmarks/fit_airframe.py``: first the course the model turns through at the logged
+    roll and speed, over 4 s windows; then, from there, each flight's stored mission flown in
+    closed loop by the guidance and the airframe against the real track, which also counts
+    what the windows cannot see: the speed the real plane gains and the turn it loses in the
+    steep climbing turns of waypoint tracking), held to the flights left out of it there;
     the lag of the roll rate behind the controller's demand and the airspeed ratio by
     ``benchmarks/calibrate_sim.py`` on whole flights (``tests/test_sim_calibration.py``).
     """
@@ -51,18 +54,19 @@ class Airframe:
     #: flown over commanded airspeed (measured: the SITL plane holds its target 3.3 % high)
     airspeed_ratio: float = 1.033
     #: the lateral acceleration of a sustained turn at bank φ as a fraction of the
-    #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.74 in its loiters and turns)
-    turn_efficiency: float = 0.7412
+    #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.72 over its loiters and
+    #: waypoint turns)
+    turn_efficiency: float = 0.7177
     #: how long the slip takes to build after a change of bank (the deficit follows
     #: ``rollin_gain·g·tanφ`` with this lag)
-    slip_time_constant_s: float = 0.1225
+    slip_time_constant_s: float = 0.1228
     #: the share of a change of ``g·tanφ`` the turn takes beyond ``turn_efficiency`` while the
     #: slip builds (None: ``1 − turn_efficiency``, a turn coordinated at the roll-in). The SITL
-    #: plane's is 2.36: as it rolls in, its rudder mix (KFF_RDDRMIX) yaws it into the turn
+    #: plane's is 2.15: as it rolls in, its rudder mix (KFF_RDDRMIX) yaws it into the turn
     #: much harder than the bank alone would, for a few tenths of a second
-    rollin_gain: float | None = 2.362
+    rollin_gain: float | None = 2.148
     #: the lag of the turn behind the bank (0: none)
-    turn_response_lag_s: float = 0.1225
+    turn_response_lag_s: float = 0.1299
     #: the flight-path angle of a NAV_TAKEOFF's climb at full throttle (not a parameter:
     #: measured on the SITL plane's takeoffs, 9.9 m/s up at 26.5 m/s over the ground, the same
     #: on every flight of the team's data; TECS_CLMB_MAX does not limit it)
@@ -212,7 +216,7 @@ def flyable_for(shape: str, values: Mapping[str, float]) -> Flyable:
     """What a plan of ``shape`` is made for: for "flyable", RLL2SRV_TCONST and RLL2SRV_RMAX
     from ``values`` (the vehicle's, ArduPlane's firmware defaults, named, where they did not
     answer) and the calibrated airframe's turn efficiency (:class:`Airframe`: the SITL
-    plane keeps 0.60 of the coordinated turn in long turns; the only airframe the simulator
+    plane keeps 0.72 of the coordinated turn in long turns; the only airframe the simulator
     knows); :data:`PAPER` for "paper" or an autopilot without those parameters."""
     if shape == "paper" or "RLL2SRV_TCONST" not in values:
         return PAPER

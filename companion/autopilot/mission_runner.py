@@ -262,7 +262,10 @@ class _Auto:
         self.loiter = _LoiterProgress()
         #: the last controller update's bearing from the aircraft to its target, centidegrees
         self.target_bearing_cd = 0
-        #: the circle controller is circling (``reached_loiter_target``)
+        #: the circle controller has reached this loiter's circle (``reached_loiter_target``,
+        #: AP_L1_Control's ``_WPcircle``): set once its circle mode flies, and kept while the
+        #: capture law flies again outside the circle (the same loiter updated within 200 ms:
+        #: at 10 Hz, for as long as it lasts); cleared by the waypoint law and a new item
         self.circling = False
 
     def start_nav(self, index: int, state: AircraftState,
@@ -273,6 +276,7 @@ class _Auto:
         assert isinstance(wp, (NavWaypoint, LoiterTurns))
         self.current = index
         self.loiter = _LoiterProgress()
+        self.circling = False
         if isinstance(wp, LoiterTurns):
             self.loiter.direction = -1 if wp.ccw else 1
             self.loiter.total_cd = int(wp.turns * 36000)
@@ -411,7 +415,7 @@ class _Auto:
             out, self.l1 = gd.l1_loiter(self.next_ne, scaled, lp.direction, pos_ne, (vn, ve),
                                         state.heading_rad, self.l1, params)
             self.target_bearing_cd = _bearing_cd(pos_ne, self.next_ne)
-            self.circling = out.circling
+            self.circling = self.circling or out.circling
             roll = self._roll(state, out.lateral_accel_mps2)
         if not lp.started and (self.circling or gd.line_proportion(
                 self.prev_ne, self.next_ne, pos_ne) > 1.0):

@@ -4,8 +4,9 @@ measured against the plan.
 
 :func:`flight_items` turns a stored mission into the model's items (the simulated vehicle flies
 the same ones); :func:`launch` is the start both use: at home, at cruise airspeed, facing the
-first waypoint, each NAV_TAKEOFF flown as ArduPlane flies it (:class:`Takeoff`: the launch course
-held, climbing to its altitude; then on from wherever that is).
+first waypoint (or along a launch heading, when known), each NAV_TAKEOFF flown as ArduPlane
+flies it (:class:`Takeoff`: the launch course held, climbing to its altitude; then on from
+wherever that is).
 :func:`predict` flies it and gives, per corner, the predicted closest approach and the
 cross-track RMS / max over the planned path, with a one-line verdict that names the settings
 it was simulated at.
@@ -89,13 +90,18 @@ def place_takeoffs(items: Sequence[MissionItem], takeoffs: dict[int, float],
 
 
 def launch(items: Sequence[MissionItem], first: int, t_s: float,
-           params: ArduPlaneParams) -> AircraftState:
-    """A hand launch from home at cruise airspeed, facing the first NAV item at or after
+           params: ArduPlaneParams, heading_rad: float | None = None) -> AircraftState:
+    """A hand launch from home at cruise airspeed along ``heading_rad`` (compass, radians;
+    where the vehicle points when it is known), else facing the first NAV item at or after
     ``first`` that is not at home."""
-    target = next((it for it in items[first:] if isinstance(it, (NavWaypoint, LoiterTurns))
-                   and it.position[:2] != (0.0, 0.0)), None)
-    heading = 0.0 if target is None else math.atan2(target.position[0], target.position[1])
-    return AircraftState(t_s, 0.0, 0.0, 0.0, heading, params.airspeed_cruise_mps)
+    if heading_rad is None:
+        target = next((it for it in items[first:] if isinstance(it, (NavWaypoint, LoiterTurns))
+                       and it.position[:2] != (0.0, 0.0)), None)
+        heading_rad = (0.0 if target is None
+                       else math.atan2(target.position[0], target.position[1]))
+    elif not math.isfinite(heading_rad):
+        raise InputError(f"must be finite, got {heading_rad}", field="launch_heading")
+    return AircraftState(t_s, 0.0, 0.0, 0.0, heading_rad, params.airspeed_cruise_mps)
 
 
 def between(track: Sequence[Vec3], first: Sequence[float], last: Sequence[float]
@@ -167,19 +173,22 @@ def mean_altitude_amsl_m(mission: Mission, home: Home) -> float:
 
 def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Sequence[Piece],
             corners: Sequence[Vec3], airframe: Airframe | None = None,
-            altitude_amsl_m: float | None = None) -> Prediction:
+            altitude_amsl_m: float | None = None,
+            launch_heading_rad: float | None = None) -> Prediction:
     """Fly ``mission`` (as the vehicle stores it) from a launch at home; compare the flown
     track with ``pieces`` and each of ``corners`` the way ``companion replay`` measures a flight:
     cross-track over the stretch between reaching the items nearest the first corner and the
     path's end, closest approaches over the track up to the end of that stretch.
     ``altitude_amsl_m`` (the altitude the plan was made for; default the mean of the mission's
-    waypoints) is reported with the verdict."""
+    waypoints) is reported with the verdict; ``launch_heading_rad`` (compass, radians) the
+    direction of the launch when it is known (a real ArduPlane SITL launches along its home
+    heading, north in the team's flights), else it faces the first waypoint."""
     if not pieces or not corners:
         raise InputError("no planned path and corners to compare with", field="path")
     params = ArduPlaneParams(**{**{f: getattr(params, f) for f in params.__dataclass_fields__},
                                 "home_amsl_m": home.alt_amsl_m})
     items, takeoffs = flight_items(mission, home)
-    start = launch(items, 1, 0.0, params)
+    start = launch(items, 1, 0.0, params, launch_heading_rad)
     items = place_takeoffs(items, takeoffs, start)
     takeoff_seqs = set(takeoffs)
     nav = [it.position for it in items if isinstance(it, (NavWaypoint, LoiterTurns))]

@@ -286,10 +286,12 @@ async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
 
 
 def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: ResolvedParameters,
-              altitude_amsl_m: float) -> Prediction | None:
-    """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models; add each waypoint's
-    ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``. None (and
-    nothing added) when there is no smoothed path to compare with."""
+              altitude_amsl_m: float, launch_heading_rad: float | None = None
+              ) -> Prediction | None:
+    """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models (launched along
+    ``launch_heading_rad`` when it is known, else facing the first waypoint); add each
+    waypoint's ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``.
+    None (and nothing added) when there is no smoothed path to compare with."""
     if not doc["path"] or not doc["waypoints"]:
         return None
     home = Home.of(original[0])
@@ -297,7 +299,7 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
     corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
     p = predict(stored, home, params, as_pieces(doc["path"]), corners,
-                altitude_amsl_m=altitude_amsl_m)
+                altitude_amsl_m=altitude_amsl_m, launch_heading_rad=launch_heading_rad)
     for w, closest in zip(doc["waypoints"], p.predicted_m):
         w["predicted_closest_m"] = round(closest, 3)
     doc["predicted_cross_track_m"] = {"rms": round(p.crosstrack_rms_m, 3),
