@@ -12,8 +12,10 @@ mission of each fit flight flown by the guidance and the airframe from the logge
 (``track_gap_m``: how far the real track lies from the simulated one). The windows see the turn
 at the real roll and speed only; the closed loop also counts what they cannot: the speed the
 real plane gains and the turn it loses in steep climbing turns, and how the roll-in's yaw kick
-feeds back through the guidance. The printed values go into ``Airframe``'s defaults by hand;
-the test then holds the model to the held-out flights.
+feeds back through the guidance. The window fit's values are ``Airframe``'s defaults (put there
+by hand; the test holds the model to the held-out flights); the closed-loop one is printed
+beside them, not adopted: it forecasts the older real flights better, but the encoder's uploads
+made against it flew worse on the real SITL (README "On the real ArduPlane SITL").
 
 Run: PYTHONPATH=. nice python benchmarks/fit_airframe.py     (prints numbers)
 """
@@ -34,9 +36,6 @@ from tests.test_real_instrumented import FIT, HELD_OUT
 WINDOW = int(round(fl.TURN_WINDOW_S / fl.DT_S))
 BEFORE = Airframe(turn_efficiency=0.6044, slip_time_constant_s=2.6786, rollin_gain=None,
                   turn_response_lag_s=0.0)
-#: the airframe of the open-loop window fit alone (session 4)
-WINDOWS = Airframe(turn_efficiency=0.7412, rollin_gain=2.362, slip_time_constant_s=0.1225,
-                   turn_response_lag_s=0.1225)
 
 
 def window_errors(g: dict[str, np.ndarray], k: float, h: float, tau: float, lag: float
@@ -107,12 +106,13 @@ def main() -> None:
     print(f"closed loop on {', '.join(FIT)}: "
           + ", ".join(f"{n} {v:.4f}" for n, v in zip(TURN, q))
           + f" (track gap RMS {gap:.2f} m)")
+    closed = replace(Airframe(), **dict(zip(TURN, map(float, q))))
     print(f"Airframe() now: {Airframe()}")
     print("flight, split, airframe: roll RMS (deg), turn RMS (deg), track gap RMS / p95 (m)")
     for name in fl.names():
         f = fl.flight(name)
         split = "fit" if name in FIT else "held out" if name in HELD_OUT else "-"
-        for label, af in (("before", BEFORE), ("windows", WINDOWS), ("now", Airframe())):
+        for label, af in (("before", BEFORE), ("now", Airframe()), ("closed", closed)):
             gap = fl.track_gap_m(f, fl.closed_loop(f, af))
             print(f"  {name:15s} {split:8s} {label:6s} {rms(fl.roll_replay(f, af)):5.2f}  "
                   f"{rms(fl.turn_replay(f, af)):5.2f}  {rms(gap):5.2f} / "

@@ -87,9 +87,9 @@ def test_a_loitered_arc_is_a_roll_in_waypoint_and_a_loiter_with_fewer_turns() ->
 def test_the_simulator_ends_the_loiter_by_the_heading_test_without_an_extra_circle() -> None:
     """Flown as ArduPlane does (circle controller, 1/256 turns, heading test ±10°, xtrack
     exit): the loiter is left on the leg's heading after about the arc's time, not a circle
-    later, and the flight passes the corner about where the arc does (within 5 m: the
-    model's circle controller passes the old loiter flights' waypoints 5–6 m closer than the
-    real one did, tests/test_sim_calibration.py; here 4.5 m)."""
+    later, and the flight passes the corner about where the arc does (within 4.5 m: the
+    model's circle controller passes the old loiter flights' waypoints 4–5 m off,
+    tests/test_sim_calibration.py)."""
     p, span = _simple()
     # a sustainable bank for the SITL plane (its long turns keep 0.6 of g·tanφ)
     p = plan(PTS, Vehicle(23.0, 1.0 / math.cos(math.radians(40.0))), 40.0)
@@ -106,7 +106,7 @@ def test_the_simulator_ends_the_loiter_by_the_heading_test_without_an_extra_circ
     flight = fly_window(pieces, items, _params(), None)
     track = flight.track
     planned = arc.closest(PTS[1]).distance
-    assert abs(closest_approach_m(track, PTS[1]) - planned) <= 5.0
+    assert abs(closest_approach_m(track, PTS[1]) - planned) <= 4.5
     # time: 300 m in, the arc, the leg out at about 24 m/s, and no 230 m extra circle
     expected_s = (300.0 + arc.length + dist(arc.end, PTS[-1])) / 24.0
     assert len(track) / 10.0 < expected_s + 8.0
@@ -190,10 +190,18 @@ def test_sync_chooses_per_corner_and_reports_the_prediction(tmp_path: Path, caps
     assert "encoding" not in plain
     for doc in (chosen, plain):
         assert all("predicted_closest_m" in w for w in doc["waypoints"])
-    # the planned closest approaches are the paper's at every corner, both ways (a γ may be
-    # the other family where the flyable γ's larger arcs need the longer leg)
+    # every corner still seen within the sensor range (40 m); the flyable plan's arcs are at
+    # least the L1 look-ahead, so a simple turn passes no closer than the paper's (ds grows
+    # with the radius) and one whose ds would leave the sensor range is a γ at dγ = 40 m
+    assert chosen["guidance"]["planning_radius_m"] == pytest.approx(
+        chosen["guidance"]["l1_distance_m"])
+    assert plain["guidance"]["planning_radius_m"] == pytest.approx(
+        plain["guidance"]["turn_radius_m"])
     for a, b in zip(chosen["waypoints"], plain["waypoints"]):
-        assert a["planned_closest_m"] == pytest.approx(b["planned_closest_m"], abs=0.6)
+        assert b["planned_closest_m"] - 0.6 <= a["planned_closest_m"] <= 40.0 + 1e-3
+        if a["kind"] != b["kind"]:
+            assert a["kind"].startswith("gamma")
+            assert a["planned_closest_m"] == pytest.approx(40.0, abs=1e-3)
     # the models predict the chosen upload to be flown much closer to the plan
     rms = chosen["predicted_cross_track_m"]["rms"]
     assert rms < 0.6 * plain["predicted_cross_track_m"]["rms"]

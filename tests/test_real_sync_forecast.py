@@ -30,21 +30,20 @@ DATA = Path(__file__).resolve().parent / "data" / "real-sync"
 LAUNCH_HEADING_RAD = 0.0
 FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: flights whose forecast misses the real flight (strict xfail: a fix shows up). Since the
-#: airframe's turn is fitted in closed loop (tests/test_real_instrumented.py: the stored missions
-#: flown by the models against the real tracks) every forecast here is within 20 % in RMS
-#: (−18 % to +5 %; the window fit alone left the uploads made against it 28 % and 36 % low)
-#: and every corner within 3 m except the last γ (w5, item 7) of the period-7 upload of
-#: ``sync_flyable*`` (the same upload flown twice): the model passes 3.2–3.6 m closer than the
-#: real plane, which at period 7 turns harder in its quick roll corrections than the model.
-#: The upload made against this airframe (``sync_fit2_*``, flown after the fit) is forecast
-#: within 7 % at the defaults, but at period 7 half of what it flew: the pre-compensation
-#: cancels what the model predicts and leaves its error (1.75 m flown, 0.91 m forecast).
-MISSES = {"sync_flyable2_period7": "w5 forecast 3.6 m closer than flown",
-          "sync_flyable_period7": "w5 forecast 3.2 m closer than flown",
-          "sync_fit2_period7": "RMS forecast 0.91 m, flown 1.75 m; w5 4.4 m closer"}
-#: flights of uploads whose instrumented twin the airframe was fitted on (FIT in
-#: tests/test_real_instrumented.py): checked, but no evidence for the held-out target
-FITTED = ("sync_closedloop_period15",)
+#: airframe's turn was fitted on the instrumented flights (tests/test_real_instrumented.py) the
+#: ``sync_flyable*`` uploads (made with the airframe of before), 26–39 % too low before, are
+#: forecast within 20 %, and the uploads with every arc at the L1 look-ahead
+#: (``sync_l1radius_*``, issue 14: defaults RMS 2.37 m, period 7 1.45 m) too. The uploads made
+#: with the fitted airframe's pre-compensated points (``sync_model2_*``) are forecast too low:
+#: the pre-compensation cancels what the model predicts and leaves its error. So are the
+#: uploads made against a closed-loop fit of the turn (``sync_closedloop_*``, ``sync_fit2_*``:
+#: ``benchmarks/fit_airframe.py``; not adopted, their real flights flew worse, 6.18–6.47 m
+#: and 1.75 m): the airframe of the window fit is too kind in their steep climbing turns.
+MISSES = {"sync_model2_period15": "RMS forecast 4.34 m, flown 5.80 m",
+          "sync_model2_period7": "RMS forecast 0.88 m, flown 1.25 m",
+          "sync_closedloop_period15": "RMS forecast 4.88 m, flown 6.18 m",
+          "sync_fit2_period15": "RMS forecast 4.86 m, flown 6.47 m",
+          "sync_fit2_period7": "RMS forecast 0.74 m, flown 1.75 m; w5 3.9 m closer"}
 
 
 def _flight(name: str):
@@ -53,10 +52,9 @@ def _flight(name: str):
     return name
 
 
-def test_there_are_held_out_real_flights_at_two_periods() -> None:
-    assert set(FITTED) <= set(FLIGHTS)
+def test_there_are_real_flights_at_two_periods() -> None:
     periods = {json.loads((DATA / n / "sync.json").read_text())["guidance"]["params"]
-               ["NAVL1_PERIOD"] for n in FLIGHTS if n not in FITTED}
+               ["NAVL1_PERIOD"] for n in FLIGHTS}
     assert len(periods) >= 2
 
 
