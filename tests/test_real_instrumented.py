@@ -36,6 +36,10 @@ from tests import instrumented_flights as fl
 FIT = ("loiters", "zigzag")
 #: the flights held out of the fit
 HELD_OUT = ("after_defaults", "sync_defaults", "sync_period7")
+#: held out too, from the real tier's own tlog (NAV_CONTROLLER_OUTPUT at the station's default
+#: rate, too slow for the roll and turn replays): the whole flight only. Uploads that ``sync``
+#: made against a closed-loop fit of the turn (``benchmarks/fit_airframe.py``): 1.9 and 1.7 m
+HELD_OUT_TRACK = ("closedloop_defaults", "closedloop_period7")
 
 #: held-out, fitted airframe: 0.65–1.01° (the roll loop was not refitted: the model's roll
 #: lag, 0.137 s, is the whole-flight calibration's)
@@ -61,8 +65,8 @@ def rms(a: np.ndarray) -> float:
 
 
 def test_every_instrumented_flight_is_fit_or_held_out() -> None:
-    assert set(FIT) | set(HELD_OUT) == set(fl.names())
-    assert not set(FIT) & set(HELD_OUT)
+    assert set(FIT) | set(HELD_OUT) | set(HELD_OUT_TRACK) == set(fl.names())
+    assert len(FIT) + len(HELD_OUT) + len(HELD_OUT_TRACK) == len(fl.names())
 
 
 @pytest.mark.parametrize("name", HELD_OUT)
@@ -77,7 +81,7 @@ def test_held_out_turn_follows_the_real_turn(name: str) -> None:
     assert err <= TURN_RMS_DEG, f"course RMS error over 4 s windows {err:.2f}°"
 
 
-@pytest.mark.parametrize("name", HELD_OUT)
+@pytest.mark.parametrize("name", HELD_OUT + HELD_OUT_TRACK)
 def test_held_out_whole_flight_stays_near_the_real_track(name: str) -> None:
     f = fl.flight(name)
     result = fl.closed_loop(f)
