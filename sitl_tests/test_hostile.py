@@ -85,10 +85,10 @@ def one_line(res: Finished) -> str:
     return lines[0]
 
 
-def failed(run, vehicle: Vehicle, command: str) -> tuple[Finished, str]:
-    """``companion command`` against ``vehicle`` ends in exit 4 within the limit with one line
-    on stderr: the result and that line."""
-    res, took = companion(run, vehicle, command)
+def failed(run, vehicle: Vehicle, command: str, *extra: str) -> tuple[Finished, str]:
+    """``companion command`` (with ``extra`` options) against ``vehicle`` ends in exit 4
+    within the limit with one line on stderr: the result and that line."""
+    res, took = companion(run, vehicle, command, *extra)
     assert res.returncode == 4 and took < LIMIT_S, (res.returncode, took)
     return res, one_line(res)
 
@@ -284,7 +284,10 @@ def test_a_flood_of_telemetry_and_garbage_does_not_stop_a_verified_push(run) -> 
 def test_nonsense_from_the_vehicle_is_named_and_nothing_is_written(run, behaviour,
                                                                   fault) -> None:
     v = Vehicle(run, behaviour)
-    _, line = failed(run, v, "push")
+    # a wrong answer is asked for again until the retries run out: on a short clock (the
+    # vehicle on 127.0.0.1 answers at once), the same exchanges in 5 s instead of 12
+    extra = ("--resend-timeout", "0.3") if behaviour.startswith("wrong-") else ()
+    _, line = failed(run, v, "push", *extra)
     assert "the vehicle broke the mission protocol (the vehicle's fault)" in line, line
     assert fault in line and "nothing was written to it" in line, line
     assert holds(demo_mission(), v.stored())
