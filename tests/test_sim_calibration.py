@@ -39,12 +39,13 @@ RMS_TOL = 0.20
 #: (b_p2_40_d40, sync_d40_period15; the later real flights of sync's uploads,
 #: tests/test_real_sync_forecast.py, are all within 20 %), its turns on densified points at
 #: period 7 still swing wider than the real plane's, and the circle controller's arcs pass the
-#: waypoints 4–5 m off.
+#: waypoints 4–5 m off (since the circle, once reached, is held as ArduPlane holds it while the
+#: capture law flies again: 5.0 and 4.8 m on the two loiter flights, were 5.3 and 4.1 m).
 MISSES = {
     "B80_c2_wpr50_L1p7": (6.8, 0.60),
     "b_p2_40_d40": (1.4, 0.32),
     "loiter_hybrid_d40": (5.6, 0.10),
-    "loiter_neck45_d40": (4.4, 0.20),
+    "loiter_neck45_d40": (5.2, 0.20),
     "sync_d40_period15": (1.4, 0.30),
 }
 

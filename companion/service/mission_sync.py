@@ -26,7 +26,12 @@ from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
 
-from companion.autopilot.encoding_choice import CornerChoice, EncodingSettings, choose
+from companion.autopilot.encoding_choice import (
+    Approach,
+    CornerChoice,
+    EncodingSettings,
+    choose,
+)
 from companion.autopilot.flight_model import flyable_for
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
@@ -37,7 +42,14 @@ from companion.autopilot.parameters import (
     implausible,
     resolve,
 )
-from companion.autopilot.predict import Prediction, mean_altitude_amsl_m, predict
+from companion.autopilot.predict import (
+    Prediction,
+    flight_items,
+    launch,
+    mean_altitude_amsl_m,
+    place_takeoffs,
+    predict,
+)
 from companion.autopilot.storage import Dialect, ardupilot_stored_form, mismatches
 from companion.errors import InputError, Interrupted, LinkError
 from companion.geometry.tracking import as_pieces
@@ -187,17 +199,31 @@ class EncodingChooser:
     :mod:`companion.autopilot.encoding_choice` with the vehicle's parameters; remembers what it
     chose and how long it took, for the report."""
 
-    def __init__(self, resolved: ResolvedParameters, settings: EncodingSettings) -> None:
+    def __init__(self, resolved: ResolvedParameters, settings: EncodingSettings,
+                 mission: Mission | None = None) -> None:
         params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
         self.params = replace(params, home_amsl_m=settings.home_amsl_m)
         self.settings = settings
+        self.mission = mission
         self.choices: list[CornerChoice] = []
         self.seconds = 0.0
         self.cpu_seconds = 0.0
 
+    def approach(self) -> Approach | None:
+        """How the aircraft comes to the mission's first run: ``mission`` (the original, as
+        stored) flown by the models from the forecast's launch (:func:`predict.launch`)."""
+        if self.mission is None or len(self.mission) < 2:
+            return None
+        items, takeoffs = flight_items(self.mission, Home.of(self.mission[0]))
+        start = launch(items, 1, 0.0, self.params)
+        return Approach(tuple(place_takeoffs(items, takeoffs, start)), start)
+
     def __call__(self, plan: Plan) -> Encoding:
         t0, c0 = time.perf_counter(), time.process_time()
-        encoding, choices = choose(plan, self.params, self.settings)
+        # the first run is come to as the mission before it is stored; later runs after the
+        # runs before them, which the handoffs of their own windows carry
+        approach = self.approach() if not self.choices else None
+        encoding, choices = choose(plan, self.params, self.settings, approach=approach)
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.process_time() - c0
         self.choices.extend(choices)
@@ -261,12 +287,36 @@ def spliced(mission: Mission, current: int, planned_ahead: Mission,
                     *_renumbered(planned_ahead.items[k + 1:], current + 1, current - k)))
 
 
-def planning_vehicle(guidance: GuidancePlan) -> Vehicle:
-    """The planner's vehicle for the derived turn radius R at the groundspeed V (Eq. 1 solved
-    for η: R = V²/(g√(η²−1)))."""
+def planning_radius_m(guidance: GuidancePlan, shape: str) -> float:
+    """The radius the transitions are planned at. ``"paper"``: the derived turn radius (the
+    bank limit or the L1 law's authority: the tightest turn the aircraft can make). A
+    ``"flyable"`` plan is made for the guidance that flies it: an L1 follower tracks an arc
+    within a few metres only while its look-ahead is no longer than the arc's radius (L1 ≤ R,
+    :mod:`~companion.autopilot.guidance_plan`), so its arcs are at least the L1 distance. The
+    paper's guarantee holds at any radius: a simple turn is kept only while its closest
+    approach ds is inside the sensor range, else the γ passes at dγ (Sec. 3.4.1)."""
+    if shape == "paper":
+        return guidance.turn_radius_m
+    return max(guidance.turn_radius_m, guidance.l1_distance_m)
+
+
+def planning_vehicle(guidance: GuidancePlan, radius_m: float | None = None) -> Vehicle:
+    """The planner's vehicle for the turn radius R (default the derived one) at the
+    groundspeed V (Eq. 1 solved for η: R = V²/(g√(η²−1)))."""
     v = guidance.groundspeed_mps
-    k = v * v / (G_MPS2 * guidance.turn_radius_m)
+    k = v * v / (G_MPS2 * (radius_m or guidance.turn_radius_m))
     return Vehicle(v, math.sqrt(1.0 + k * k), g=G_MPS2)
+
+
+def planned_flyable(flyable: Flyable, guidance: GuidancePlan, radius_m: float) -> Flyable:
+    """``flyable`` for arcs planned at ``radius_m``: a γ's long arcs need the radius the
+    airframe sustains at the planning bank (the turn radius over the sustained-turn fraction)
+    and no more, so where ``radius_m`` is already that large they keep it (the fraction
+    rises to 1)."""
+    if flyable == PAPER:
+        return flyable
+    share = min(1.0, flyable.sustained_turn_fraction * radius_m / guidance.turn_radius_m)
+    return replace(flyable, sustained_turn_fraction=share)
 
 
 async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
@@ -286,10 +336,12 @@ async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
 
 
 def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: ResolvedParameters,
-              altitude_amsl_m: float) -> Prediction | None:
-    """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models; add each waypoint's
-    ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``. None (and
-    nothing added) when there is no smoothed path to compare with."""
+              altitude_amsl_m: float, launch_heading_rad: float | None = None
+              ) -> Prediction | None:
+    """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models (launched along
+    ``launch_heading_rad`` when it is known, else facing the first waypoint); add each
+    waypoint's ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``.
+    None (and nothing added) when there is no smoothed path to compare with."""
     if not doc["path"] or not doc["waypoints"]:
         return None
     home = Home.of(original[0])
@@ -297,7 +349,7 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
     corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
     p = predict(stored, home, params, as_pieces(doc["path"]), corners,
-                altitude_amsl_m=altitude_amsl_m)
+                altitude_amsl_m=altitude_amsl_m, launch_heading_rad=launch_heading_rad)
     for w, closest in zip(doc["waypoints"], p.predicted_m):
         w["predicted_closest_m"] = round(closest, 3)
     doc["predicted_cross_track_m"] = {"rms": round(p.crosstrack_rms_m, 3),
@@ -323,23 +375,28 @@ class PlannedUpload:
 
 def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                 resolved: ResolvedParameters, options: SyncOptions, dialect: Dialect,
-                is_ardupilot: bool) -> PlannedUpload:
+                is_ardupilot: bool, from_launch: bool = True) -> PlannedUpload:
     """Plan ``current`` (the original mission and the vehicle's fence) for the vehicle's
     guidance ``settings`` (``params`` as read, ``resolved`` with the defaults filled): the
     planning radius and densification from the guidance, the γ shape and the per-corner
     encoding of ``options``, and the forecast of how it will be flown. No link: ``sync`` and
-    the benchmarks (``benchmarks/defaults_acceptance.py``) run the same planning."""
+    the benchmarks (``benchmarks/defaults_acceptance.py``) run the same planning.
+    ``from_launch``: the mission is flown from a launch at home (not the part ahead of a
+    vehicle in flight), so the encoder enters its first run as the models fly there."""
     original = current.mission
     forecast = None
     # the guidance at the mission's own altitude (the true airspeed there sets the turns)
     altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
                        if is_ardupilot and len(original) else 0.0)
     guidance = derive(settings, altitude_amsl_m)
-    vehicle_model = planning_vehicle(guidance)
-    flyable = flyable_for(options.transition_shape, resolved.values)
+    radius_m = planning_radius_m(guidance, options.transition_shape)
+    vehicle_model = planning_vehicle(guidance, radius_m)
+    flyable = planned_flyable(flyable_for(options.transition_shape, resolved.values), guidance,
+                              radius_m)
     chooser = (EncodingChooser(resolved, EncodingSettings(
         guidance.acceptance_m, options.chord_m, guidance.point_spacing_m,
-        roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m))
+        roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m),
+        original if from_launch else None)
         if options.encoding == "predictive" and is_ardupilot and len(original) else None)
     smoothing = SmoothingSettings(
         options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
@@ -354,11 +411,15 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     doc["uploaded_items"] = 0
     doc["guidance"] = {"params": params, "assumed": {
         n: resolved.values[n] for n in resolved.assumed},
-        "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict()}
+        "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict(),
+        "planning_radius_m": radius_m}
     doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", [])]
     fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
     summary = [f"guidance: {guidance.verdict}", *(f"to fix: {f}" for f in fixes),
-               f"planning radius {guidance.turn_radius_m:.1f} m ({guidance.limited_by}), "
+               f"planning radius {radius_m:.1f} m ("
+               + (guidance.limited_by if radius_m == guidance.turn_radius_m else
+                  f"the L1 look-ahead, which the guidance follows; the {guidance.limited_by} "
+                  f"allows {guidance.turn_radius_m:.1f} m") + "), "
                f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
                f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
     if result.runs and is_ardupilot and options.forecast:
@@ -446,7 +507,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     # reading the link meanwhile (heartbeats, MISSION_CURRENT) and a daemon's link does not
     # look dead
     planned = await asyncio.to_thread(plan_upload, current, settings, params, resolved,
-                                      options, dialect, vehicle.is_ardupilot)
+                                      options, dialect, vehicle.is_ardupilot, ahead is None)
     smoothed, result, doc = planned.smoothed, planned.result, planned.document
     upload = smoothed.mission if ahead is None else \
         spliced(original, ahead, smoothed.mission, result.seq_map)
