@@ -43,7 +43,11 @@ MISSES = {"sync_model2_period15": "RMS forecast 4.34 m, flown 5.80 m",
           "sync_model2_period7": "RMS forecast 0.88 m, flown 1.25 m",
           "sync_closedloop_period15": "RMS forecast 4.88 m, flown 6.18 m",
           "sync_fit2_period15": "RMS forecast 4.86 m, flown 6.47 m",
-          "sync_fit2_period7": "RMS forecast 0.74 m, flown 1.75 m; w5 3.9 m closer"}
+          "sync_fit2_period7": "RMS forecast 0.74 m, flown 1.75 m; w5 3.9 m closer",
+          # the upload of sync_l1radius_period15 flown again (RMS 2.45 m, was 2.37): its last γ
+          # 3.00 m beyond the forecast (2.95 m the first time); the model turns that long
+          # climbing arc less tightly than the real plane
+          "sync_l1radius2_period15": "w5 forecast 39.06 m, flown 42.06 m"}
 
 
 def _flight(name: str):
