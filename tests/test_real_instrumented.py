@@ -38,8 +38,9 @@ FIT = ("loiters", "zigzag")
 HELD_OUT = ("after_defaults", "sync_defaults", "sync_period7")
 #: held out too, from the real tier's own tlog (NAV_CONTROLLER_OUTPUT at the station's default
 #: rate, too slow for the roll and turn replays): the whole flight only. Uploads that ``sync``
-#: made against a closed-loop fit of the turn (``benchmarks/fit_airframe.py``): 1.9 and 1.7 m
-HELD_OUT_TRACK = ("closedloop_defaults", "closedloop_period7")
+#: made against a closed-loop fit of the turn (``benchmarks/fit_airframe.py``): 1.9 and 1.7 m;
+#: the upload with every arc at the L1 look-ahead (issue 14's), at the defaults: 1.1 m
+HELD_OUT_TRACK = ("closedloop_defaults", "closedloop_period7", "l1radius_defaults")
 
 #: held-out, fitted airframe: 0.65–1.01° (the roll loop was not refitted: the model's roll
 #: lag, 0.137 s, is the whole-flight calibration's)
