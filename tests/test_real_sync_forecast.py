@@ -7,7 +7,10 @@ The mission as the real autopilot stored it is flown again by the models (the fo
 code, ``service.mission_sync.predicted``, with the parameters sync read from the vehicle) and
 compared with what ``companion replay`` measured on the real flight, over the same window
 (from reaching the item nearest the first corner, the lead-in, to the path's end): every
-corner within 3 m, cross-track RMS within 20 % (issue 8's tolerance for the simulator).
+corner within 3 m, cross-track RMS within 20 % (issue 8's tolerance for the simulator). The
+models launch as the real SITL did: along its home heading, north (``sitl_tests/real``'s
+``HOME``; the recorded climb-outs run 0.1–0.9° west of north), not toward the first waypoint
+as ``sync`` assumes without it.
 """
 
 from __future__ import annotations
@@ -23,20 +26,29 @@ from companion.mission.formats import read_items_json
 from companion.service.mission_sync import predicted
 
 DATA = Path(__file__).resolve().parent / "data" / "real-sync"
+#: the real SITL's launch heading (compass, radians): north
+LAUNCH_HEADING_RAD = 0.0
 FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: flights whose forecast misses the real flight (strict xfail: a fix shows up). Since the
 #: airframe's turn was fitted on the instrumented flights (tests/test_real_instrumented.py) the
 #: ``sync_flyable*`` uploads (made with the airframe of before), 26–39 % too low before, are
-#: forecast within 20 %. The uploads made with the fitted airframe (``sync_model2_*``, the
-#: encoder pre-compensating against it) fly better than those (defaults RMS 5.80 m, was 7.87;
-#: period 7 1.25 m, was 1.86) and every corner within 2 m of the forecast except the loop's
-#: 2.5 m, but again with more cross-track than forecast: the encoder's pre-compensation finds
-#: what is left of the model's error.
-#: The uploads with every arc at the L1 look-ahead (``sync_l1radius_*``, issue 14: defaults
-#: RMS 2.37 m, period 7 1.45 m; ``sync_l1loop_period15``, its loop at 82 m too: 3.14 m) are
-#: forecast within 20 % again (1.95 m, 1.17 m, 2.6 m).
-MISSES = {"sync_model2_period15": "RMS forecast 4.18 m, flown 5.80 m",
-          "sync_model2_period7": "RMS forecast 0.80 m, flown 1.25 m"}
+#: forecast within 20 %, and the uploads with every arc at the L1 look-ahead
+#: (``sync_l1radius_*``, issue 14: defaults RMS 2.37 m, period 7 1.45 m; and
+#: ``sync_l1loop_period15``, its loops at 82 m too: 3.14 m) too. The uploads made
+#: with the fitted airframe's pre-compensated points (``sync_model2_*``) are forecast too low:
+#: the pre-compensation cancels what the model predicts and leaves its error. So are the
+#: uploads made against a closed-loop fit of the turn (``sync_closedloop_*``, ``sync_fit2_*``:
+#: ``benchmarks/fit_airframe.py``; not adopted, their real flights flew worse, 6.18–6.47 m
+#: and 1.75 m): the airframe of the window fit is too kind in their steep climbing turns.
+MISSES = {"sync_model2_period15": "RMS forecast 4.34 m, flown 5.80 m",
+          "sync_model2_period7": "RMS forecast 0.88 m, flown 1.25 m",
+          "sync_closedloop_period15": "RMS forecast 4.88 m, flown 6.18 m",
+          "sync_fit2_period15": "RMS forecast 4.86 m, flown 6.47 m",
+          "sync_fit2_period7": "RMS forecast 0.74 m, flown 1.75 m; w5 3.9 m closer",
+          # the upload of sync_l1radius_period15 flown again (RMS 2.45 m, was 2.37): its last γ
+          # 3.00 m beyond the forecast (2.95 m the first time); the model turns that long
+          # climbing arc less tightly than the real plane
+          "sync_l1radius2_period15": "w5 forecast 39.06 m, flown 42.06 m"}
 
 
 def _flight(name: str):
@@ -62,7 +74,8 @@ def test_forecast_within_3_m_per_corner_and_20_percent_rms_of_the_real_flight(na
     resolved = resolve("ardupilot", doc["guidance"]["params"])
     fresh = {"path": doc["path"], "waypoints": [{"index": w["index"]}
                                                 for w in doc["waypoints"]]}
-    p = predicted(fresh, original, stored, resolved, doc["guidance"]["altitude_amsl_m"])
+    p = predicted(fresh, original, stored, resolved, doc["guidance"]["altitude_amsl_m"],
+                  launch_heading_rad=LAUNCH_HEADING_RAD)
     assert p is not None and p.completed
     real = {w["index"]: w["flown_closest_m"] for w in flown["waypoints"]}
     misses = [f"corner {w['index']}: forecast {w['predicted_closest_m']:.2f} m, flown "
