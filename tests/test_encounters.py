@@ -90,3 +90,11 @@ def test_the_loiter_is_weighed_against_flying_on_at_the_same_padding():
     out = fly(BASE, random_encounter(BASE, 7373, 22.0), replanner=True)
     assert not out.loss
     assert out.replans + out.fallbacks <= 1
+
+
+def test_the_loiter_is_weighed_over_the_conflicts_acted_on_not_the_whole_horizon():
+    # seed 8915 (three intruders at the path's start, 0.41 without the replanner): a deep
+    # conflict 44 s away made a loiter into the graze due in 4 s look better; it flew 0.24
+    out = fly(BASE, random_encounter(BASE, 8915, 22.0), replanner=True)
+    assert not out.loss
+    assert out.replans + out.fallbacks <= 1

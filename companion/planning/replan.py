@@ -566,7 +566,11 @@ class Replanner:
                       conflicts=conflicts)
         if out is None:
             return None
-        if isinstance(out, Fallback) and not self._loiter_helps(now_s, s_m, speed_mps, tracks):
+        urgent = [*self.due(conflicts, tracks), *grazes]
+        until_s = min(self.horizon_s, OFFSET_HOLD_S + max(
+            (p.time_of_min_s for p in urgent), default=self.horizon_s))
+        if isinstance(out, Fallback) and not self._loiter_helps(now_s, s_m, speed_mps, tracks,
+                                                                 until_s):
             return None  # the loiter would be no safer than flying on: fly on, look again
         ids = frozenset(p.ident for p in out.conflicts)
         self.encounter = self.encounter | ids
@@ -588,13 +592,16 @@ class Replanner:
             self.change_start_m = math.inf
 
     def _loiter_helps(self, now_s: float, s_m: float, speed_mps: float,
-                      tracks: Sequence[Track]) -> bool:
-        """Would loitering from here keep every track farther than flying on does? Both at
+                      tracks: Sequence[Track], until_s: float) -> bool:
+        """Would loitering from here keep every track farther than flying on does, over the
+        next ``until_s`` (the conflicts acted on, and :data:`OFFSET_HOLD_S` past them)? Both at
         the graze check's padding (seed 7373: a graze at 2σ, 0.995, against the loiter at
-        half a σ, 1.0, "helped" into a loss; flying on passed at 1.03)."""
+        half a σ, 1.0, "helped" into a loss; flying on passed at 1.03). Not over the whole
+        horizon: a deep conflict 40 s away, which a later decision can resolve, made a loiter
+        into the graze due in 4 s look better (seed 8915: 0.24 flown, 0.41 flying on)."""
         def least(path: Path, s0_m: float) -> float:
             return min((p.min_separation for p in predict(
-                path, s0_m, speed_mps, tracks, now_s, self.volume, self.horizon_s,
+                path, s0_m, speed_mps, tracks, now_s, self.volume, until_s,
                 GRAZE_SIGMAS)), default=math.inf)
 
         circle = loiter_path(self.flying.path, s_m, speed_mps * self.horizon_s)
