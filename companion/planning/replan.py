@@ -598,14 +598,20 @@ class Replanner:
         the graze check's padding (seed 7373: a graze at 2σ, 0.995, against the loiter at
         half a σ, 1.0, "helped" into a loss; flying on passed at 1.03). Not over the whole
         horizon: a deep conflict 40 s away, which a later decision can resolve, made a loiter
-        into the graze due in 4 s look better (seed 8915: 0.24 flown, 0.41 flying on)."""
-        def least(path: Path, s0_m: float) -> float:
+        into the graze due in 4 s look better (seed 8915: 0.24 flown, 0.41 flying on). And
+        over the whole horizon the loiter keeps every track at least as far as flying on
+        does (or outside the volume): it is held until the tracks are past, and an intruder
+        that meets the loiter later is not acted on there (seed 9029: 0.35 flown, 0.53)."""
+        def least(path: Path, s0_m: float, horizon_s: float) -> float:
             return min((p.min_separation for p in predict(
-                path, s0_m, speed_mps, tracks, now_s, self.volume, until_s,
+                path, s0_m, speed_mps, tracks, now_s, self.volume, horizon_s,
                 GRAZE_SIGMAS)), default=math.inf)
 
         circle = loiter_path(self.flying.path, s_m, speed_mps * self.horizon_s)
-        return least(circle, 0.0) > least(self.flying.path, s_m)
+        if least(circle, 0.0, until_s) <= least(self.flying.path, s_m, until_s):
+            return False
+        return least(circle, 0.0, self.horizon_s) >= min(
+            1.0, least(self.flying.path, s_m, self.horizon_s))
 
     def due(self, predictions: Sequence[Prediction],
             tracks: Sequence[Track]) -> list[Prediction]:
