@@ -178,24 +178,24 @@ def test_sync_over_a_30_percent_loss_link_flies_a_whole_verified_mission(run) ->
     its messages ends with the smoothed mission verified (the README's promise: given the
     transfer re-runs of ``--attempts``); then the vehicle flies its NAV items in order to the
     end. The smoothed mission is 185 items since its arcs are planned at the look-ahead (104
-    before): each transfer is re-run whole, and at this loss a clean 185-item download is
-    rare enough that 20 attempts ran out in 2 of 3 runs, so 40."""
+    before): at this loss a clean pass over 185 items is rare, and with every run of a
+    download started from item 0, 20 attempts ran out in 2 of 3 runs; a download's re-run now
+    goes on from the items read before (``retrying``)."""
     v = run.add(start_vehicle(run.directory, scenario=SCENARIOS / "lossy-30-demo.yaml",
                               protocol_speedup=LOSSY_CLOCK))
     obs = Observer(v.ports[2])
     try:
         wait_booted(obs)
         res = run_companion(run.directory, "sync", [
-            "sync", "--connect", f"udpout:127.0.0.1:{v.ports[1]}", "--json", "--attempts", "40",
+            "sync", "--connect", f"udpout:127.0.0.1:{v.ports[1]}", "--json", "--attempts", "20",
             "--resend-timeout", LOSSY_RESEND_S, "--state-dir", str(run.directory / "state")],
             timeout_s=600.0)
         # read back what the vehicle has with companion pull and many transfer attempts:
         # MAVSDK's download gives up on a 38-item mission at this loss most of the time
-        # (≈ 0.93^38), and the smoothed demo mission is 185 items (a whole download is rarely
-        # clean at this loss: this pull is the test's instrument, so it may try 60 times);
-        # the flight log below checks the vehicle's side independently
+        # (≈ 0.93^38); companion's re-runs go on from what was read; the flight log below
+        # checks the vehicle's side independently
         pulled = run_companion(run.directory, "pull", [
-            "pull", "--connect", f"udpout:127.0.0.1:{v.ports[0]}", "--attempts", "60",
+            "pull", "--connect", f"udpout:127.0.0.1:{v.ports[0]}", "--attempts", "20",
             "--resend-timeout", LOSSY_RESEND_S, "-o", str(run.directory / "after.json")],
             timeout_s=600.0)
         assert pulled.returncode == 0, pulled.stderr

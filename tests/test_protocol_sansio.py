@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 from dataclasses import replace
@@ -11,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from companion.link.safe_write import retrying
 from companion.mission.messages import Ack, Count, Item, ItemRequest, MissionResult, RequestList
 from companion.mission.model import Cmd, Mission, MissionItem, MissionType
 from companion.mission.protocol import (
@@ -261,6 +263,50 @@ def test_a_ranged_download_asks_the_count_then_only_the_items_from_its_first() -
     assert ev[-1].outcome.ok and ev[-1].outcome.mission == Mission(m.items[:3])
     with pytest.raises(ValueError, match="known item 1"):
         Download(known=(m[0], m[2]))
+
+
+def test_a_download_that_times_out_keeps_what_it_read_and_a_retry_asks_only_for_the_rest(
+) -> None:
+    """On a lossy link every run of a download adds to the mission: the outcome of one that
+    gave up holds the items it read, and ``retrying`` starts the next run as a ranged read from
+    there (the count asked again) — not from item 0."""
+    m = mission(6)
+    t = Transfer(Download())
+    t.start(0.0)
+    t.receive(Count(6), 0.1)
+    t.receive(Item(m[0]), 0.2)
+    t.receive(Item(m[1]), 0.3)
+    t.receive(Item(m[2]), 0.4)
+    while t.outcome is None:  # item 3 never comes
+        t.handle_timeout(t.next_deadline())
+    assert t.outcome.result is Result.TIMEOUT and t.outcome.read == m.items[:3]
+
+    runs: list[Download] = []
+    outcomes = iter([t.outcome, replace(t.outcome, read=m.items[:2])])
+
+    async def runner(work):
+        runs.append(work)
+        return next(outcomes, None) or _finish_download(work, m)
+
+    out = asyncio.run(retrying(runner, 3)(Download()))
+    assert out.ok and out.mission == m
+    # the second run goes on after item 2; it read nothing new (a vehicle that serves a list
+    # only from its start): the third reads the whole list as asked
+    assert [len(w.known) for w in runs] == [0, 3, 0]
+    runs.clear()
+    outcomes = iter([t.outcome, replace(t.outcome, read=m.items[:5])])
+    assert asyncio.run(retrying(runner, 3)(Download())).mission == m
+    assert [len(w.known) for w in runs] == [0, 3, 5]
+
+
+def _finish_download(work: Download, m: Mission):
+    """A clean vehicle answering a (ranged) download of ``m``."""
+    t = Transfer(work)
+    t.start(0.0)
+    ev = t.receive(Count(len(m)), 0.1)
+    for i in range(len(work.known), len(m)):
+        ev = t.receive(Item(m[i]), 0.2 + i)
+    return ev[-1].outcome
 
 
 def test_timeouts_follow_the_spec() -> None:

@@ -45,7 +45,7 @@ of write of the backup's items.
 
 Every transfer runs through :func:`retrying`: one that ends for the link's sake (no answer
 after the spec's per-message retries) or because the vehicle cancelled, denied or garbled it is
-started again from the beginning, up to ``attempts`` times.
+started again, up to ``attempts`` times (a download from the items it had read).
 """
 
 from __future__ import annotations
@@ -89,15 +89,29 @@ RETRYABLE = frozenset({Result.TIMEOUT, Result.CANCELLED, Result.DENIED, Result.P
 
 def retrying(run: Runner, attempts: int = 5) -> Runner:
     """``run``, with every transfer that ends in a :data:`RETRYABLE` result started again, up
-    to ``attempts`` runs in all. The outcome of the last run is returned."""
+    to ``attempts`` runs in all. The outcome of the last run is returned.
+
+    A download started again goes on from the items the runs before it read (a ranged read:
+    the count is asked again, then only the items after those), so on a lossy link every run
+    adds to the mission instead of each one needing a clean pass over all of it. A vehicle
+    that does not answer a request out of order (MAVSDK's mission server, in
+    tests/test_protocol_mavsdk.py; ArduPilot answers any) shows as a ranged run that read
+    nothing new: the runs after it read the whole list as asked."""
     if attempts < 1:
         raise ValueError(f"attempts must be ≥ 1, got {attempts}")
 
     async def run_with_retries(work: Work) -> Outcome:
+        asked, resume = work, isinstance(work, Download)
         out = await run(work)
         for _ in range(attempts - 1):
             if out.ok or out.result not in RETRYABLE:
                 break
+            if resume:
+                assert isinstance(work, Download)
+                if len(out.read) > len(work.known):
+                    work = replace(work, known=out.read)
+                elif work is not asked:  # a ranged run that got nowhere
+                    resume, work = False, asked
             out = await run(work)
         return out
 

@@ -223,6 +223,9 @@ class Outcome:
     requested: int = 0
     resends: int = 0
     answer_s: float | None = None  #: how long the vehicle took to answer our first message
+    #: the items 0..k-1 a download that did not end read (its ``known`` included): a retry may
+    #: ask for the rest only (``Download(known=read)``) instead of reading them all again
+    read: tuple[MissionItem, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -573,8 +576,9 @@ class Transfer:
         requested = self._requested() if isinstance(self.work, (Upload, PartialWrite)) else 0
         self._goto(State.DONE)
         self._deadline = None
+        read = tuple(self._items) if isinstance(self.work, Download) and mission is None else ()
         self.outcome = Outcome(self.work, result, detail, mission, ack, requested, self._resends,
-                               self._answer_s)
+                               self._answer_s, read)
         return [Finished(self.outcome)]
 
 
