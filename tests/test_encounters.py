@@ -98,3 +98,15 @@ def test_the_loiter_is_weighed_over_the_conflicts_acted_on_not_the_whole_horizon
     out = fly(BASE, random_encounter(BASE, 8915, 22.0), replanner=True)
     assert not out.loss
     assert out.replans + out.fallbacks <= 1
+
+
+def test_the_loiter_is_watched_and_left_when_a_track_meets_it():
+    # seed 9029 (three intruders, 0.53 without the replanner): nothing resolved them, the
+    # loiter was held until the tracks were past and never checked again, and a descending
+    # intruder met it (0.59); the loiter's own conflict now leaves it for the mission
+    enc = random_encounter(BASE, 9029, 22.0)
+    assert fly(BASE, enc, replanner=False).loss
+    out = fly(BASE, enc, replanner=True)
+    assert out.fallbacks == 1  # it did fall back first
+    assert not out.loss
+    assert out.replans <= 1

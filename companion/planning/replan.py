@@ -509,6 +509,11 @@ class Replanner:
     #: arc length where the changed corner's transition starts (a revert only before it)
     change_start_m: float = field(init=False, default=math.inf)
     fell_back: bool = field(init=False, default=False)
+    #: where (arc length) and when the fallback's loiter began
+    loiter_from_m: float = field(init=False, default=0.0)
+    loiter_since_s: float = field(init=False, default=0.0)
+    #: the encounter's loiter was left for the mission (it met a track): no second one
+    left_loiter: bool = field(init=False, default=False)
     decisions: list[Decision] = field(init=False, default_factory=list)
 
     def __post_init__(self) -> None:
@@ -523,7 +528,7 @@ class Replanner:
                 resume = self.fell_back
                 self.encounter = frozenset()
                 self.change_start_m = math.inf
-                self.fell_back = False
+                self.fell_back = self.left_loiter = False
                 kind = "resume" if resume else None
                 if self.flying is not self.original:
                     if ahead:
@@ -534,9 +539,9 @@ class Replanner:
                     return None
                 return self._decide(Decision(now_s, kind, self.flying, None, frozenset()))
             # same encounter: keep the replanned path unless it is no longer conflict-free; a
-            # fallback already commanded is not repeated
+            # fallback already commanded is not repeated, but the loiter is watched
             if self.fell_back:
-                return None
+                return self._while_loitering(now_s, s_m, speed_mps, tracks)
         # the volume widened by the graze padding first: nothing in conflict there, nothing
         # anywhere (the common case); the conflicts proper are among those
         wide = [p for p in predict(self.flying.path, s_m, speed_mps, tracks, now_s,
@@ -569,8 +574,8 @@ class Replanner:
         urgent = [*self.due(conflicts, tracks), *grazes]
         until_s = min(self.horizon_s, OFFSET_HOLD_S + max(
             (p.time_of_min_s for p in urgent), default=self.horizon_s))
-        if isinstance(out, Fallback) and not self._loiter_helps(now_s, s_m, speed_mps, tracks,
-                                                                 until_s):
+        if isinstance(out, Fallback) and (self.left_loiter or not self._loiter_helps(
+                now_s, s_m, speed_mps, tracks, until_s)):
             return None  # the loiter would be no safer than flying on: fly on, look again
         ids = frozenset(p.ident for p in out.conflicts)
         self.encounter = self.encounter | ids
@@ -579,7 +584,46 @@ class Replanner:
             self.change_start_m = min(self.change_start_m, out.start_m)
             return self._decide(Decision(now_s, "replan", out.plan, out, ids))
         self.fell_back = True
+        self.loiter_from_m, self.loiter_since_s = s_m, now_s
         return self._decide(Decision(now_s, "fallback", None, out, ids))
+
+    def _while_loitering(self, now_s: float, s_m: float, speed_mps: float,
+                         tracks: Sequence[Track]) -> Decision | None:
+        """The fallback's loiter is checked as a path is: a conflict on it due now (or a
+        graze) and the mission from here resolved, or flying on keeping every track farther
+        than the loiter does, leaves the loiter (seed 9029: a descending intruder met the
+        loiter 46 s after it began, 0.59; leaving it 18 s in keeps 1.37). Once per encounter."""
+        flown_m = speed_mps * (now_s - self.loiter_since_s)
+        circle = loiter_path(self.flying.path, self.loiter_from_m,
+                             flown_m + speed_mps * CHECK_HORIZONS * self.horizon_s)
+        wide = [p for p in predict(circle, flown_m, speed_mps, tracks, now_s, self.volume,
+                                   self.horizon_s, GRAZE_SIGMAS) if p.conflict]
+        if not wide:
+            return None
+        settled = {t.ident for t in tracks if t.reports >= SETTLED_REPORTS}
+        near = [t for t in tracks if t.ident in {p.ident for p in wide}]
+        on_loiter = [p for p in predict(circle, flown_m, speed_mps, near, now_s, self.volume,
+                                        self.horizon_s) if p.conflict]
+        grazes = [p for p in wide if p.time_to_conflict_s <= GRAZE_WITHIN_S
+                  and p.ident in settled]
+        if not self.due(on_loiter, tracks) and not grazes:
+            return None
+        out = resolve(self.flying, s_m, speed_mps, tracks, now_s, volume=self.volume,
+                      horizon_s=self.horizon_s, env=self.env, fallback=self.fallback)
+        if isinstance(out, Fallback):
+            def least(path: Path, s0_m: float) -> float:
+                return min((p.min_separation for p in predict(
+                    path, s0_m, speed_mps, tracks, now_s, self.volume, self.horizon_s,
+                    GRAZE_SIGMAS)), default=math.inf)
+            if least(self.flying.path, s_m) <= least(circle, flown_m):
+                return None  # the loiter is still the better of the two
+        self.fell_back, self.left_loiter = False, True
+        if isinstance(out, Resolution):
+            self.flying = out.plan
+            self.change_start_m = min(self.change_start_m, out.start_m)
+            self.encounter = self.encounter | {p.ident for p in out.conflicts}
+            return self._decide(Decision(now_s, "replan", out.plan, out, self.encounter))
+        return self._decide(Decision(now_s, "resume", self.flying, None, frozenset()))
 
     def not_flown(self, held: Plan) -> None:
         """The last decision's plan could not be written to the vehicle, which still flies
