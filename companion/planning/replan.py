@@ -176,7 +176,13 @@ def _least(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now
     volume widened as the graze check widens it (:data:`GRAZE_SIGMAS`): a resolution the
     next report's graze check would flag again is none (seed 3589: accepted at 1.0 with half
     a σ, flagged a second later, replanned six times)."""
-    return min((p.min_separation for p in predict(pl.path, s0_m, speed_mps, tracks, now_s,
+    return _least_on(pl.path, s0_m, speed_mps, tracks, now_s, volume, horizon_s)
+
+
+def _least_on(path: Path, s0_m: float, speed_mps: float, tracks: Sequence[Track],
+              now_s: float, volume: ProtectedVolume, horizon_s: float) -> float:
+    """:func:`_least` on a path (a loiter's circle, or a plan's path)."""
+    return min((p.min_separation for p in predict(path, s0_m, speed_mps, tracks, now_s,
                                                   volume, horizon_s, GRAZE_SIGMAS)),
                default=math.inf)
 
@@ -610,13 +616,11 @@ class Replanner:
             return None
         out = resolve(self.flying, s_m, speed_mps, tracks, now_s, volume=self.volume,
                       horizon_s=self.horizon_s, env=self.env, fallback=self.fallback)
-        if isinstance(out, Fallback):
-            def least(path: Path, s0_m: float) -> float:
-                return min((p.min_separation for p in predict(
-                    path, s0_m, speed_mps, tracks, now_s, self.volume, self.horizon_s,
-                    GRAZE_SIGMAS)), default=math.inf)
-            if least(self.flying.path, s_m) <= least(circle, flown_m):
-                return None  # the loiter is still the better of the two
+        if isinstance(out, Fallback) and _least_on(
+                self.flying.path, s_m, speed_mps, tracks, now_s, self.volume,
+                self.horizon_s) <= _least_on(circle, flown_m, speed_mps, tracks, now_s,
+                                             self.volume, self.horizon_s):
+            return None  # the loiter is still the better of the two
         self.fell_back, self.left_loiter = False, True
         if isinstance(out, Resolution):
             self.flying = out.plan
@@ -647,9 +651,7 @@ class Replanner:
         does (or outside the volume): it is held until the tracks are past, and an intruder
         that meets the loiter later is not acted on there (seed 9029: 0.35 flown, 0.53)."""
         def least(path: Path, s0_m: float, horizon_s: float) -> float:
-            return min((p.min_separation for p in predict(
-                path, s0_m, speed_mps, tracks, now_s, self.volume, horizon_s,
-                GRAZE_SIGMAS)), default=math.inf)
+            return _least_on(path, s0_m, speed_mps, tracks, now_s, self.volume, horizon_s)
 
         circle = loiter_path(self.flying.path, s_m, speed_mps * self.horizon_s)
         if least(circle, 0.0, until_s) <= least(self.flying.path, s_m, until_s):

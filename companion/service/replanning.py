@@ -16,8 +16,9 @@ same way. The rewrite is recorded as the daemon's own upload (it is never proces
 A fallback (nothing ahead resolves the conflict) is commanded: LOITER where own ship is
 (``replanner_fallback: loiter``, the default) and AUTO again once the traffic is past (the
 mission resumes at its current item), or RTL; each with its STATUSTEXT saying whether the
-vehicle took the mode. While in its own fallback LOITER the replanner keeps watching; a mode
-a pilot chose ends it for that flight.
+vehicle took the mode. While in its own fallback LOITER the replanner keeps watching (a track
+meeting the loiter takes AUTO again early, with the mission resolved afresh or as it was); a
+mode a pilot chose ends it for that flight.
 
 Not handled (the replanner stays off, and says so once): a run with DO items between its
 waypoints or a mission with DO_JUMP (their items would move), and a current item off the run.
