@@ -113,11 +113,15 @@ def test_with_the_replanner_one_replan_keeps_it_outside_and_the_mission_is_flown
     made = decisions(state)
     assert made.get("traffic-replan") == 1, made
     assert "traffic-fallback" not in made, made
-    # every waypoint the replan did not pass at an offset is still within sensor range
+    # every waypoint the replan did not pass at an offset is still within sensor range. The
+    # last one is left out: it ends the mission (plain waypoints here, policy off), ArduPlane
+    # takes it as reached inside WP_RADIUS (90 m; "Reached waypoint … dist 53m" with or without
+    # a replan) and turns for home, so how near the plane comes to it is the RTL turn's and the
+    # moment the flight's log stops, not the replanner's (25–41 m in the same mission's flights)
     (detail,) = [line for line in (run.directory / "serve.err").read_text().splitlines()
                  if "decision traffic-replan" in line]
     waypoints = [FRAME.to_local(it.x / 1e7, it.y / 1e7, it.z + DEFAULT_HOME[2])
-                 for it in demo_mission().items[2:] if it.command == 16]
+                 for it in demo_mission().items[2:] if it.command == 16][:-1]
     closest = [min(math.dist(w, p) for _, p in track) for w in waypoints]
     print("closest approach to each waypoint, m:", [round(c, 1) for c in closest])
     missed = [i for i, c in enumerate(closest) if c > SENSOR_RANGE_M]
