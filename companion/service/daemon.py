@@ -139,7 +139,6 @@ def statustext(report_doc: dict, original_items: int) -> str:
     return text if len(text) <= 50 else f"{head}, verified"
 
 
-
 class StopPhase(Enum):
     """Where the stop of a check in progress is (:class:`CheckStop`)."""
 

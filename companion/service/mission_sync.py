@@ -206,6 +206,7 @@ class EncodingChooser:
         self.settings = settings
         self.mission = mission
         self.choices: list[CornerChoice] = []
+        self.runs = 0  #: runs chosen so far (the first is entered from the launch)
         self.seconds = 0.0
         self.cpu_seconds = 0.0
 
@@ -222,7 +223,8 @@ class EncodingChooser:
         t0, c0 = time.perf_counter(), time.process_time()
         # the first run is come to as the mission before it is stored; later runs after the
         # runs before them, which the handoffs of their own windows carry
-        approach = self.approach() if not self.choices else None
+        approach = self.approach() if self.runs == 0 else None
+        self.runs += 1
         encoding, choices = choose(plan, self.params, self.settings, approach=approach)
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.process_time() - c0
