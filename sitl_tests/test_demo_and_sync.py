@@ -11,7 +11,7 @@ import pytest
 from companion.mission.demo_mission import demo_mission
 from companion.mission.model import Cmd
 
-from .harness import REPO, Observer, run_companion, start_vehicle
+from .harness import REPO, SCENARIOS, Observer, run_companion, start_vehicle
 from .test_faults import ground_station_upload, mavsdk_download, same, wait_booted
 
 #: how far a flown number may be from the README's table (metres)
@@ -120,8 +120,11 @@ def test_demo_text_prints_the_table(run) -> None:
     assert any(line.startswith("cross-track against the planned path") for line in lines)
 
 
-def test_ground_station_upload_then_companion_sync(run) -> None:
-    v = run.add(start_vehicle(run.directory))
+def sync_and_fly(run, scenario=None) -> tuple[dict, dict]:
+    """A ground station uploads the demo mission, ``companion sync --json`` smooths it, the
+    vehicle (with ``scenario``) flies it to its last waypoint; sync's document and ``companion
+    replay``'s of the flight against it."""
+    v = run.add(start_vehicle(run.directory, scenario=scenario))
     obs = Observer(v.ports[2])
     try:
         wait_booted(obs)
@@ -148,5 +151,26 @@ def test_ground_station_upload_then_companion_sync(run) -> None:
     assert rep.returncode == 0, rep.stderr
     flown = json.loads(rep.stdout)
     assert [w["index"] for w in flown["waypoints"]] == [w["index"] for w in doc["waypoints"]]
+    return doc, flown
+
+
+def test_ground_station_upload_then_companion_sync(run) -> None:
+    doc, flown = sync_and_fly(run)
     for w in flown["waypoints"]:
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) < 25.0, w
+
+
+def test_sync_forecasts_the_flight_from_the_heading_the_vehicle_launches_along(run) -> None:
+    """The vehicle stands at 135°, not toward the first waypoint (225°): sync reads the heading
+    and its forecast is the flight, per corner and over the path (the lead-in loop, come to
+    from the side, is where a forecast launched toward the first waypoint was 4.5 m off)."""
+    doc, flown = sync_and_fly(run, SCENARIOS / "launch-heading-135.yaml")
+    assert doc["guidance"]["launch_heading"] == {
+        "deg": 135.0, "source": "vehicle",
+        "why": "the vehicle's, on the ground: GLOBAL_POSITION_INT.hdg"}
+    assert not any("heading" in w for w in doc["warnings"])
+    for w, f in zip(doc["waypoints"], flown["waypoints"]):
+        assert abs(w["predicted_closest_m"] - f["flown_closest_m"]) <= 1.0, (w, f)
+    predicted, xt = doc["predicted_cross_track_m"], flown["cross_track_m"]
+    assert abs(predicted["max"] - xt["max"]) <= 3.0, (predicted, xt)
+    assert abs(predicted["rms"] - xt["rms"]) <= 0.1 * xt["rms"] + 0.2, (predicted, xt)

@@ -17,6 +17,7 @@ from companion.cli import main
 from companion.mission.formats import read_file, read_plan
 from companion.mission.model import Mission, MissionType
 from companion.sim.ardupilot_mission import ArduPilotMissionConfig, ArduPilotMissionVehicle
+from companion.sim.scenario import Scenario
 from companion.sim.vehicle import SimVehicle, VehicleServer
 from tests.ports import free_udp_port
 
@@ -26,15 +27,16 @@ MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
 @contextmanager
 def served(vehicle: ArduPilotMissionVehicle, params: dict[str, float] | None = None,
-           **server_kw) -> Iterator[int]:
+           scenario: Scenario | None = None, **server_kw) -> Iterator[int]:
     """The mission storage ``vehicle`` in a simulated plane on udpin:127.0.0.1:PORT (a port
     the system picked), in a thread of its own; yields PORT. ``params`` is the whole table
-    the plane answers (default: all of ArduPlane's that it knows)."""
+    the plane answers (default: all of ArduPlane's that it knows); ``scenario`` the plane's
+    (its mission is ``vehicle``'s)."""
     ready, stop = threading.Event(), threading.Event()
     port: list[int] = []
 
     async def serve() -> None:
-        sim = SimVehicle(mission=vehicle, params=params)
+        sim = SimVehicle(scenario, mission=vehicle, params=params)
         async with VehicleServer(sim, ["udpin:127.0.0.1:0"], **server_kw) as server, \
                 server.running():
             port.append(server.local_port())

@@ -58,14 +58,16 @@ async def _sync(sim: SimVehicle, state: Path) -> dict:
 
 
 @cache
-def synced_and_flown(period_s: float, tmp: Path) -> tuple[dict, TrackComparison]:
-    """``sync`` against the simulated vehicle at NAVL1_PERIOD ``period_s``; then the vehicle
+def synced_and_flown(period_s: float, tmp: Path, heading_deg: float | None = None
+                     ) -> tuple[dict, TrackComparison]:
+    """``sync`` against the simulated vehicle at NAVL1_PERIOD ``period_s`` (standing at
+    ``heading_deg``, else facing the first waypoint); then the vehicle
     flies what it stored (arm, AUTO, until RTL), measured from its own reports as ``companion
     demo`` measures a flight: GLOBAL_POSITION_INT as ENU; cross-track from the
     MISSION_ITEM_REACHED of the stored waypoint nearest the first corner to that of the one
     nearest the path's end; closest approaches over the track up to there."""
-    sim = SimVehicle(Scenario(params={"NAVL1_PERIOD": period_s}))
-    doc = asyncio.run(_sync(sim, tmp / f"state{period_s:g}"))
+    sim = SimVehicle(Scenario(params={"NAVL1_PERIOD": period_s}, heading_deg=heading_deg))
+    doc = asyncio.run(_sync(sim, tmp / f"state{period_s:g}-{heading_deg}"))
     bench = Bench(sim)
     bench.pump()
     bench.inbox.clear()

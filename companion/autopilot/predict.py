@@ -89,16 +89,21 @@ def place_takeoffs(items: Sequence[MissionItem], takeoffs: dict[int, float],
     return out
 
 
+def facing_first(items: Sequence[MissionItem], first: int = 1) -> float | None:
+    """The compass bearing (radians) from home to the first NAV item at or after ``first``
+    that is not at home; None when there is none."""
+    target = next((it for it in items[first:] if isinstance(it, (NavWaypoint, LoiterTurns))
+                   and it.position[:2] != (0.0, 0.0)), None)
+    return None if target is None else math.atan2(target.position[0], target.position[1])
+
+
 def launch(items: Sequence[MissionItem], first: int, t_s: float,
            params: ArduPlaneParams, heading_rad: float | None = None) -> AircraftState:
     """A hand launch from home at cruise airspeed along ``heading_rad`` (compass, radians;
     where the vehicle points when it is known), else facing the first NAV item at or after
-    ``first`` that is not at home."""
+    ``first`` that is not at home (:func:`facing_first`; north when there is none)."""
     if heading_rad is None:
-        target = next((it for it in items[first:] if isinstance(it, (NavWaypoint, LoiterTurns))
-                       and it.position[:2] != (0.0, 0.0)), None)
-        heading_rad = (0.0 if target is None
-                       else math.atan2(target.position[0], target.position[1]))
+        heading_rad = facing_first(items, first) or 0.0
     elif not math.isfinite(heading_rad):
         raise InputError(f"must be finite, got {heading_rad}", field="launch_heading")
     return AircraftState(t_s, 0.0, 0.0, 0.0, heading_rad, params.airspeed_cruise_mps)

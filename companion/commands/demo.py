@@ -50,6 +50,7 @@ from companion.mission.formats import read_plan
 from companion.mission.messages import MissionResult
 from companion.mission.model import Cmd, Mission
 from companion.mission.protocol import Upload
+from companion.service.launch_heading import heading_line
 from companion.sim.scenario import Scenario
 from companion.sim.vehicle import Mode, SimVehicle, VehicleServer
 
@@ -199,6 +200,8 @@ async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission, name: 
                 say(f"synced: {result['uploaded_items']} items pushed and verified")
                 if "guidance" in result:
                     say(f"guidance: {result['guidance']['verdict']}")
+                    if "launch_heading" in result["guidance"]:
+                        say(heading_line(result["guidance"]["launch_heading"]))
                 if "prediction" in result:
                     say(result["prediction"]["verdict"])
             start, end = await _fly(sim, server, pilot_url, 3600.0, say)

@@ -121,7 +121,9 @@ def decode_only(mav: Any, names: frozenset[str]) -> None:
     a daemon does not read (ATTITUDE, VFR_HUD at 50 Hz) then costs a few index operations
     instead of a full decode."""
     wanted = frozenset(getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names)
-    decode = mav.decode
+    # pymavlink's own decoder, also when this is called again with other names
+    decode = getattr(mav, "_decode_all", mav.decode)
+    mav._decode_all = decode
     dropped = NOT_DECODED
 
     def decode_wanted(msgbuf: bytearray) -> Any:

@@ -55,6 +55,8 @@ MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
 MAV_AUTOPILOT_INVALID = 8
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_CMD_REQUEST_MESSAGE = 512
 #: MAV_TYPEs that are never the vehicle, whatever their heartbeat's autopilot field says:
 #: antenna tracker, GCS, onboard controller, gimbal, ADS-B, camera, charging station, FLARM,
 #: servo, Open Drone ID, battery, parachute, log, OSD, IMU, GPS, winch.
@@ -128,6 +130,9 @@ class MavlinkLink:
         #: last one ended (``None``: none yet): the daemon holds its checks off its own writes
         self.writing = 0
         self.wrote_at: float | None = None
+        #: the vehicle's last heartbeat said it is armed (None: no heartbeat yet)
+        self.armed: bool | None = None
+        self._awaited: dict[str, asyncio.Future[Any]] = {}  #: message type → its next one
 
     async def __aenter__(self) -> MavlinkLink:
         try:  # pymavlink prints its retries ("... sleeping"): never on our stdout
@@ -187,9 +192,13 @@ class MavlinkLink:
         if t == "HEARTBEAT":
             self._last_heartbeat = asyncio.get_running_loop().time()
             self._lost = False
+            self.armed = bool(m.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
             self._beat.set()
         if self.on_message is not None:
             self.on_message(m)
+        awaited = self._awaited.get(t)
+        if awaited is not None and not awaited.done():
+            awaited.set_result(m)
         if getattr(m, "target_system", self.source[0]) not in (0, self.source[0]):
             return
         if t == "PARAM_VALUE":
@@ -271,6 +280,38 @@ class MavlinkLink:
                 with contextlib.suppress(asyncio.TimeoutError):
                     await asyncio.wait_for(self._param_heard.wait(), deadline - loop.time())
         return {n: self.params[n] for n in names if n in self.params}
+
+    # --- telemetry -----------------------------------------------------------------------------
+    async def next_message(self, name: str, timeout_s: float) -> Any | None:
+        """The vehicle's next ``name`` message (a pymavlink message type such as
+        ``"GLOBAL_POSITION_INT"``), asked for once with MAV_CMD_REQUEST_MESSAGE (its
+        COMMAND_ACK is not waited for: a streamed one counts as well); None when none comes
+        within ``timeout_s``. A link that decodes only some types decodes this one meanwhile."""
+        if self.vehicle is None:
+            raise LinkError("no vehicle yet: call wait_vehicle() first")
+        if name in self._awaited:
+            raise RuntimeError(f"{name} is awaited already")
+        loop = asyncio.get_running_loop()
+        self._awaited[name] = future = loop.create_future()
+        self._decode_awaited()
+        try:
+            with contextlib.suppress(OSError):
+                self._conn.mav.command_long_send(
+                    self.vehicle.system, self.vehicle.component, MAV_CMD_REQUEST_MESSAGE, 0,
+                    getattr(codec.mavlink, f"MAVLINK_MSG_ID_{name}"), 0, 0, 0, 0, 0, 0)
+            try:
+                return await asyncio.wait_for(future, timeout_s)
+            except asyncio.TimeoutError:
+                return None
+        finally:
+            del self._awaited[name]
+            self._decode_awaited()
+
+    def _decode_awaited(self) -> None:
+        """Decode the link's messages and those awaited (:meth:`next_message`)."""
+        if self.decode is not None:
+            codec.decode_only(self._conn.mav,
+                              self.decode | codec.LINK_MESSAGES | frozenset(self._awaited))
 
     # --- commands ------------------------------------------------------------------------------
     async def command(self, command: int, *params: float, timeout_s: float = 5.0,

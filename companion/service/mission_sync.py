@@ -44,6 +44,7 @@ from companion.autopilot.parameters import (
 )
 from companion.autopilot.predict import (
     Prediction,
+    facing_first,
     flight_items,
     launch,
     mean_altitude_amsl_m,
@@ -72,6 +73,7 @@ from companion.planning.avoidance import Environment
 from companion.planning.combined import Plan
 from companion.planning.encoding import Encoding
 from companion.planning.vehicle import PAPER, Flyable, Vehicle
+from companion.service.launch_heading import NOT_ASKED, LaunchHeading, read_launch_heading
 
 #: The version of the records' layout; a reader refuses a newer one.
 RECORD_SCHEMA = 1
@@ -200,11 +202,13 @@ class EncodingChooser:
     chose and how long it took, for the report."""
 
     def __init__(self, resolved: ResolvedParameters, settings: EncodingSettings,
-                 mission: Mission | None = None) -> None:
+                 mission: Mission | None = None, launch_heading_rad: float | None = None
+                 ) -> None:
         params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
         self.params = replace(params, home_amsl_m=settings.home_amsl_m)
         self.settings = settings
         self.mission = mission
+        self.launch_heading_rad = launch_heading_rad
         self.choices: list[CornerChoice] = []
         self.runs = 0  #: runs chosen so far (the first is entered from the launch)
         self.seconds = 0.0
@@ -212,11 +216,12 @@ class EncodingChooser:
 
     def approach(self) -> Approach | None:
         """How the aircraft comes to the mission's first run: ``mission`` (the original, as
-        stored) flown by the models from the forecast's launch (:func:`predict.launch`)."""
+        stored) flown by the models from the forecast's launch (:func:`predict.launch`, along
+        ``launch_heading_rad``)."""
         if self.mission is None or len(self.mission) < 2:
             return None
         items, takeoffs = flight_items(self.mission, Home.of(self.mission[0]))
-        start = launch(items, 1, 0.0, self.params)
+        start = launch(items, 1, 0.0, self.params, self.launch_heading_rad)
         return Approach(tuple(place_takeoffs(items, takeoffs, start)), start)
 
     def __call__(self, plan: Plan) -> Encoding:
@@ -380,16 +385,25 @@ class PlannedUpload:
 
 def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                 resolved: ResolvedParameters, options: SyncOptions, dialect: Dialect,
-                is_ardupilot: bool, from_launch: bool = True) -> PlannedUpload:
+                is_ardupilot: bool, from_launch: bool = True,
+                launch_heading: LaunchHeading = NOT_ASKED) -> PlannedUpload:
     """Plan ``current`` (the original mission and the vehicle's fence) for the vehicle's
     guidance ``settings`` (``params`` as read, ``resolved`` with the defaults filled): the
     planning radius and densification from the guidance, the γ shape and the per-corner
     encoding of ``options``, and the forecast of how it will be flown. No link: ``sync`` and
     the benchmarks (``benchmarks/defaults_acceptance.py``) run the same planning.
     ``from_launch``: the mission is flown from a launch at home (not the part ahead of a
-    vehicle in flight), so the encoder enters its first run as the models fly there."""
+    vehicle in flight), so the encoder enters its first run as the models fly there;
+    ``launch_heading``: the direction of that launch (read from the vehicle, or assumed
+    facing the original's first waypoint), for the encoder and the forecast alike."""
     original = current.mission
     forecast = None
+    # the launch the models fly from: one heading for the encoder's approach and the forecast
+    flies_launch = is_ardupilot and len(original) > 1 and (
+        options.forecast or options.encoding == "predictive")
+    heading_rad = launch_heading.rad
+    if heading_rad is None and flies_launch:
+        heading_rad = facing_first(flight_items(original, Home.of(original[0]))[0])
     # the guidance at the mission's own altitude (the true airspeed there sets the turns)
     altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
                        if is_ardupilot and len(original) else 0.0)
@@ -401,7 +415,7 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     chooser = (EncodingChooser(resolved, EncodingSettings(
         guidance.acceptance_m, options.chord_m, guidance.point_spacing_m,
         roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m),
-        original if from_launch else None)
+        original if from_launch else None, heading_rad)
         if options.encoding == "predictive" and is_ardupilot and len(original) else None)
     smoothing = SmoothingSettings(
         options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
@@ -418,13 +432,17 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
         n: resolved.values[n] for n in resolved.assumed},
         "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict(),
         "planning_radius_m": radius_m}
+    if flies_launch:
+        doc["guidance"]["launch_heading"] = launch_heading.to_dict(heading_rad)
     if radius_m > guidance.turn_radius_m:  # the arcs are not the tight ones the verdict means
         doc["guidance"]["verdict"] = (
             f"{settings.period_name} {settings.period_s:g} s: look-ahead "
             f"{guidance.l1_distance_m:.0f} m is longer than the tightest turn "
             f"({guidance.turn_radius_m:.0f} m), so the arcs are planned at the look-ahead, "
             "which the guidance follows")
-    doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", [])]
+    doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", []),
+                       *([launch_heading.warning] if flies_launch and launch_heading.warning
+                         else [])]
     fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
     summary = [f"guidance: {doc['guidance']['verdict']}", *(f"to fix: {f}" for f in fixes),
                f"planning radius {radius_m:.1f} m ("
@@ -432,9 +450,12 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                   f"the L1 look-ahead, which the guidance follows; the {guidance.limited_by} "
                   f"allows {guidance.turn_radius_m:.1f} m") + "), "
                f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
-               f"{guidance.acceptance_m} m", *(f"warning: {w}" for w in doc["warnings"])]
+               f"{guidance.acceptance_m} m",
+               *([launch_heading.line(heading_rad)] if flies_launch else []),
+               *(f"warning: {w}" for w in doc["warnings"])]
     if result.runs and is_ardupilot and options.forecast:
-        forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m)
+        forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m,
+                             heading_rad)
         if forecast is not None:
             summary.append(forecast.verdict)
     elif result.runs and options.forecast:
@@ -443,6 +464,11 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
         summary.append("no corner can be smoothed")
     return PlannedUpload(smoothed, result, doc, summary, forecast)
 
+
+#: what a sync for a vehicle flying its mission (the daemon's, ahead of the current item)
+#: says of the launch heading: not read, the heading now is no launch's
+IN_FLIGHT = LaunchHeading(None, "the vehicle is flying the mission: its heading now is not "
+                                "its launch heading")
 
 #: a download the vehicle denies because it is receiving an upload (a ground station's, on
 #: another link) is asked again this often, for up to ``pull_mission``'s ``busy_s``
@@ -488,6 +514,10 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     run = retrying(link.run, options.attempts)
     records = Records.of(state_dir, vehicle.system)
     settings, params, resolved = await read_guidance(link, vehicle)
+    # where the launch points (ArduPilot: the forecast and the encoder fly from it); in flight
+    # the part ahead is planned and the heading now is no launch's
+    launch_heading = (IN_FLIGHT if flying is not None else await read_launch_heading(link)) \
+        if vehicle.is_ardupilot else NOT_ASKED
     if pulled is None:
         pulled = await pull_mission(link, options.attempts, options.capacity)
     ours = records.is_ours(pulled, dialect)
@@ -518,7 +548,8 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     # reading the link meanwhile (heartbeats, MISSION_CURRENT) and a daemon's link does not
     # look dead
     planned = await asyncio.to_thread(plan_upload, current, settings, params, resolved,
-                                      options, dialect, vehicle.is_ardupilot, ahead is None)
+                                      options, dialect, vehicle.is_ardupilot, ahead is None,
+                                      launch_heading)
     smoothed, result, doc = planned.smoothed, planned.result, planned.document
     upload = smoothed.mission if ahead is None else \
         spliced(original, ahead, smoothed.mission, result.seq_map)

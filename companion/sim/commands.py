@@ -1,5 +1,6 @@
 """COMMAND_LONG in the simulated vehicle: arm/disarm, DO_SET_MODE, DO_SET_MISSION_CURRENT,
-SET_MESSAGE_INTERVAL, REQUEST_MESSAGE and the reboot; arming refused until home is set (part of
+SET_MESSAGE_INTERVAL, REQUEST_MESSAGE (HOME_POSITION, AUTOPILOT_VERSION and the streamed
+messages) and the reboot; arming refused until home is set (part of
 :class:`~companion.sim.vehicle.SimVehicle`)."""
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ MAV_RESULT_ACCEPTED, MAV_RESULT_TEMPORARILY_REJECTED, MAV_RESULT_DENIED = 0, 1, 
 MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 3, 4
 #: The messages SET_MESSAGE_INTERVAL and REQUEST_MESSAGE know, by name.
 _MSG_IDS = {"GLOBAL_POSITION_INT": 33, "ATTITUDE": 30, "VFR_HUD": 74, "HOME_POSITION": 242,
-            "AUTOPILOT_VERSION": 148, "MISSION_CURRENT": 42}
+            "AUTOPILOT_VERSION": 148, "MISSION_CURRENT": 42, "EKF_STATUS_REPORT": 193}
 
 
 class CommandsMixin:
@@ -66,6 +67,12 @@ class CommandsMixin:
             elif wanted == 148:
                 self._ack(cmd, MAV_RESULT_ACCEPTED, sender)
                 self.send(self._autopilot_version(), sender)
+            elif (name := next((n for n, i in _MSG_IDS.items() if i == wanted), None)) \
+                    in ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "MISSION_CURRENT",
+                        "EKF_STATUS_REPORT"):
+                self._ack(cmd, MAV_RESULT_ACCEPTED, sender)  # once, now, as ArduPilot does
+                for msg in self._periodic(name):
+                    self.send(msg, sender)
             else:
                 self._ack(cmd, MAV_RESULT_UNSUPPORTED, sender)
         else:

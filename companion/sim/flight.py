@@ -9,7 +9,7 @@ import math
 from companion.autopilot.flight_model import AircraftState
 from companion.autopilot.mission_runner import AutoFlight, Jump, NavWaypoint
 from companion.autopilot.mission_runner import MissionItem as FlightItem
-from companion.autopilot.predict import flight_items, launch, place_takeoffs
+from companion.autopilot.predict import facing_first, flight_items, launch, place_takeoffs
 from companion.errors import InputError
 from companion.link import codec
 from companion.mission.messages import StatusText
@@ -37,12 +37,22 @@ class FlightMixin:
         self.events.append(f"{self.now_s:.2f} {text}")
         self.send(codec.encode(self._enc, StatusText(text, severity), (0, 0)), None)
 
+    def ground_heading_rad(self) -> float:
+        """Where the vehicle points on the ground, what it reports there (ATTITUDE yaw,
+        GLOBAL_POSITION_INT.hdg, VFR_HUD.heading, as ArduPlane reports its AHRS yaw) and the
+        course it launches along: the scenario's ``home.heading``, else facing the first
+        waypoint of the first mission it stored that has one (latched then: a vehicle on the
+        ground does not turn when its mission changes); north before any."""
+        if self.heading_rad is None:
+            self.heading_rad = facing_first(self._flight_items()[0])
+        return 0.0 if self.heading_rad is None else self.heading_rad
+
     def _maybe_launch(self) -> None:
         if not self.armed or self.flight is not None or self.mode == Mode.MANUAL:
             return
         items, takeoffs = self._flight_items()
         first = self.mission.current_seq if self.mission.current_seq > 0 else 1
-        start = launch(items, first, self.now_s, self.flight_params())
+        start = launch(items, first, self.now_s, self.flight_params(), self.ground_heading_rad())
         self._status("Throttle armed: launching")
         if self.mode == Mode.AUTO:
             if not self._start_auto(start, items, takeoffs, first):
@@ -99,6 +109,7 @@ class FlightMixin:
             self.flight = self._loiter_flight(state, home=self.mode == Mode.RTL)
 
     def _mission_changed(self) -> None:
+        self.ground_heading_rad()  # a vehicle first given a mission stands facing it
         if self.flight is None or self.mode != Mode.AUTO:
             return
         items, takeoffs = self._flight_items()

@@ -6,7 +6,10 @@ intruder's with ``clock: armed``: since the vehicle was first armed).
 
 ```yaml
 seed: 7                       # the link's random faults are reproducible for a given seed
-home: {lat: -35.3632622, lon: 149.1652374, alt: 584.0}   # alt AMSL, metres
+home: {lat: -35.3632622, lon: 149.1652374, alt: 584.0}   # alt AMSL, metres; optional
+                              # heading (degrees, compass): where the vehicle stands and
+                              # launches, as SITL's --home lat,lon,alt,heading (default: facing
+                              # the first waypoint of the first mission it stores)
 params: {NAVL1_PERIOD: 7}     # ArduPlane parameters changed from the vehicle's defaults
 mission: ../missions/demo.plan   # stored on the vehicle at boot (path relative to this file)
 link:
@@ -119,6 +122,9 @@ class Scenario:
     reboots: tuple[Reboot, ...] = ()
     traffic: tuple[Intruder, ...] = ()
     mission: Mission | None = None  #: stored at boot (item 0, home, is the vehicle's own)
+    #: the heading (compass degrees) the vehicle stands at on the ground and launches along
+    #: (``home.heading``); None: facing the first waypoint of the first mission it stores
+    heading_deg: float | None = None
 
 
 _KEYS = {"seed", "home", "params", "link", "outages", "reboots", "traffic", "mission"}
@@ -180,10 +186,13 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
             raise r.fail("seed", "must be an integer")
         kw["seed"] = d["seed"]
     if "home" in d:
-        h = r.mapping(d["home"], "home", {"lat", "lon", "alt"}, {"lat", "lon", "alt"})
+        h = r.mapping(d["home"], "home", {"lat", "lon", "alt", "heading"},
+                      {"lat", "lon", "alt"})
         kw["home"] = (r.number(h["lat"], "home.lat", -90.0, 90.0),
                       r.number(h["lon"], "home.lon", -180.0, 180.0),
                       r.number(h["alt"], "home.alt"))
+        if "heading" in h:
+            kw["heading_deg"] = r.number(h["heading"], "home.heading", 0.0, 360.0)
     if "params" in d:
         p = r.mapping(d["params"], "params", set(d["params"] or {}))
         kw["params"] = {str(k): r.number(v, f"params.{cut(str(k))}") for k, v in p.items()}

@@ -1,5 +1,5 @@
 """What the simulated vehicle streams: HEARTBEAT, MISSION_CURRENT, HOME_POSITION,
-AUTOPILOT_VERSION, GLOBAL_POSITION_INT, ATTITUDE and VFR_HUD (part of
+EKF_STATUS_REPORT, AUTOPILOT_VERSION, GLOBAL_POSITION_INT, ATTITUDE and VFR_HUD (part of
 :class:`~companion.sim.vehicle.SimVehicle`)."""
 
 from __future__ import annotations
@@ -17,6 +17,11 @@ mavlink = codec.mavlink
 SYSTEM_ID, COMPONENT_ID = 1, 1
 #: The position/attitude messages streamed at ``telemetry_hz``.
 TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD")
+#: EKF_STATUS_REPORT.flags of a settled ArduPlane EKF3 on the ground (167, a real SITL's from
+#: about 10 s after boot): attitude, horizontal and vertical velocity, absolute height, in
+#: constant-position mode (standing still).
+EKF_SETTLED = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_VELOCITY_VERT
+               | mavlink.EKF_POS_VERT_ABS | mavlink.EKF_CONST_POS_MODE)
 
 
 class TelemetryMixin:
@@ -66,15 +71,19 @@ class TelemetryMixin:
             return [codec.encode(self._enc, self.mission.current_message(), (0, 0))]
         if name == "HOME_POSITION":
             return [self._home_position()] if self.home_set() else []
+        if name == "EKF_STATUS_REPORT":
+            flags = EKF_SETTLED if self.home_set() else mavlink.EKF_UNINITIALIZED
+            return [self._enc.ekf_status_report_encode(flags, 0.0, 0.0, 0.0, 0.0, 0.0)]
         if name == "ADSB_VEHICLE":
             return [self._adsb(i, t) for i in self.scenario.traffic
                     if (t := self.traffic_time(i)) is not None and i.active(t)]
         state, (e, n, u) = self.position()
         lat, lon, alt_amsl_m = self.home.frame.to_geodetic((e, n, u))
         ms = self.time_boot_ms()
-        if state is None:
+        if state is None:  # on the ground: still, level, where it points
             ve = vn = vu = 0.0
-            heading = roll = pitch = 0.0
+            roll = pitch = 0.0
+            heading = self.ground_heading_rad()
             eas = 0.0
         else:
             p = self.flight_params()

@@ -13,18 +13,22 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/au
   uses (:data:`DEFAULT_PARAMS`; float32 values, unknown names ignored as ArduPilot does);
 - COMMAND_LONG: arm/disarm (400; refused until home is set, disarm refused in flight),
   DO_SET_MODE (176), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL (511), REQUEST_MESSAGE
-  (512) for HOME_POSITION and AUTOPILOT_VERSION, PREFLIGHT_REBOOT_SHUTDOWN (246, param1 1:
-  reboot, refused armed; silent :data:`REBOOT_DOWN_S`); the SET_MODE message;
-- flight: arming in AUTO launches the aircraft from home at cruise airspeed facing the first
-  waypoint (a hand launch), NAV_TAKEOFF climbs straight ahead until above its altitude,
+  (512) for HOME_POSITION, AUTOPILOT_VERSION and the streamed messages,
+  PREFLIGHT_REBOOT_SHUTDOWN (246, param1 1: reboot, refused armed; silent
+  :data:`REBOOT_DOWN_S`); the SET_MODE message;
+- on the ground it stands at the scenario's ``home.heading`` (else facing the first waypoint
+  of the first mission it stores, latched) and reports it as ArduPlane reports its yaw;
+- flight: arming in AUTO launches the aircraft from home at cruise airspeed along that heading
+  (a hand launch), NAV_TAKEOFF climbs straight ahead until above its altitude,
   NAV_WAYPOINT / NAV_LOITER_TURNS / DO_CHANGE_SPEED / DO_JUMP are flown by
   :class:`~companion.autopilot.mission_runner.AutoFlight`; the end of the mission (or any other NAV
   command) switches to RTL: home at ``ALT_HOLD_RTL``, then a loiter of ``WP_LOITER_RAD``;
   LOITER circles where the aircraft is. An upload accepted in AUTO replaces the live mission and
   keeps the current index; a mission shorter than that index ends in RTL;
 - MISSION_CURRENT at 1 Hz, MISSION_ITEM_REACHED, GLOBAL_POSITION_INT / ATTITUDE / VFR_HUD at
-  ``telemetry_hz`` (settable per message), HOME_POSITION every 5 s, ADSB_VEHICLE at 1 Hz per
-  scripted intruder;
+  ``telemetry_hz`` (settable per message), HOME_POSITION every 5 s, EKF_STATUS_REPORT at 1 Hz
+  (uninitialised until home is set, then what a settled ArduPlane EKF3 on the ground reports),
+  ADSB_VEHICLE at 1 Hz per scripted intruder;
 - a STATUSTEXT from a component on one link (the companion's) is routed to the other links, as
   ArduPilot routes it to the ground station;
 - the scenario's link faults (seeded drops, duplicates, outages) and reboots (the transfer in
@@ -136,12 +140,16 @@ class SimVehicle(CommandsMixin, ModesMixin, ParametersMixin, FlightMixin, Faults
         self.uploads_started = 0
         # the heartbeat first: a log reader learns who the vehicle is before anything else
         self.intervals_s = {"HEARTBEAT": 1.0, "MISSION_CURRENT": 1.0, "HOME_POSITION": 5.0,
-                            "ADSB_VEHICLE": 1.0}
+                            "ADSB_VEHICLE": 1.0, "EKF_STATUS_REPORT": 1.0}
         self.intervals_s.update({name: 1.0 / telemetry_hz for name in TELEMETRY})
         self._default_intervals_s = dict(self.intervals_s)
         self.due_s = {name: boot_s for name in self.intervals_s}
         self.events: list[str] = []  #: what happened, for logs (reboots, mode changes)
         self._enc = mavlink.MAVLink(None, srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
+        #: the heading on the ground (:meth:`ground_heading_rad`; None: not latched yet)
+        self.heading_rad = (None if scenario.heading_deg is None
+                            else math.radians(scenario.heading_deg))
+        self.ground_heading_rad()
 
     # --- the link, with the scenario's faults (faults.py drops and duplicates) ------------------
     def send(self, msg: Any, to: Address | None = None) -> None:
