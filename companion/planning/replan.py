@@ -170,18 +170,12 @@ def _conflicts(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track],
                  if p.conflict)
 
 
-def _least(pl: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], now_s: float,
-           volume: ProtectedVolume, horizon_s: float) -> float:
-    """The least normalised separation ``pl`` keeps from any of ``tracks`` (inf: none), the
-    volume widened as the graze check widens it (:data:`GRAZE_SIGMAS`): a resolution the
-    next report's graze check would flag again is none (seed 3589: accepted at 1.0 with half
-    a σ, flagged a second later, replanned six times)."""
-    return _least_on(pl.path, s0_m, speed_mps, tracks, now_s, volume, horizon_s)
-
-
-def _least_on(path: Path, s0_m: float, speed_mps: float, tracks: Sequence[Track],
-              now_s: float, volume: ProtectedVolume, horizon_s: float) -> float:
-    """:func:`_least` on a path (a loiter's circle, or a plan's path)."""
+def _least(path: Path, s0_m: float, speed_mps: float, tracks: Sequence[Track],
+           now_s: float, volume: ProtectedVolume, horizon_s: float) -> float:
+    """The least normalised separation ``path`` (a plan's, or a loiter's circle) keeps from any
+    of ``tracks`` (inf: none), the volume widened as the graze check widens it
+    (:data:`GRAZE_SIGMAS`): a resolution the next report's graze check would flag again is none
+    (seed 3589: accepted at 1.0 with half a σ, flagged a second later, replanned six times)."""
     return min((p.min_separation for p in predict(path, s0_m, speed_mps, tracks, now_s,
                                                   volume, horizon_s, GRAZE_SIGMAS)),
                default=math.inf)
@@ -447,10 +441,10 @@ def resolve(base: Plan, s0_m: float, speed_mps: float, tracks: Sequence[Track], 
         for (_, added_s, _), change, start_m, candidate in sorted(ranked, key=lambda r: r[0]):
             # the tracks it must resolve first (few), then every track
             check_s = CHECK_HORIZONS * horizon_s + max(0.0, added_s)
-            least = _least(candidate, s0_m, speed_mps, threats, now_s, volume, check_s)
+            least = _least(candidate.path, s0_m, speed_mps, threats, now_s, volume, check_s)
             if least >= 1.0 and near:
-                least = min(least, _least(candidate, s0_m, speed_mps, near, now_s, volume,
-                                          check_s))
+                least = min(least, _least(candidate.path, s0_m, speed_mps, near, now_s,
+                                          volume, check_s))
             resolution = Resolution(candidate, change, start_m, added_s, conflicts)
             if least >= 1.0 + RESOLUTION_MARGIN:
                 return resolution
@@ -616,10 +610,10 @@ class Replanner:
             return None
         out = resolve(self.flying, s_m, speed_mps, tracks, now_s, volume=self.volume,
                       horizon_s=self.horizon_s, env=self.env, fallback=self.fallback)
-        if isinstance(out, Fallback) and _least_on(
+        if isinstance(out, Fallback) and _least(
                 self.flying.path, s_m, speed_mps, tracks, now_s, self.volume,
-                self.horizon_s) <= _least_on(circle, flown_m, speed_mps, tracks, now_s,
-                                             self.volume, self.horizon_s):
+                self.horizon_s) <= _least(circle, flown_m, speed_mps, tracks, now_s,
+                                          self.volume, self.horizon_s):
             return None  # the loiter is still the better of the two
         self.fell_back, self.left_loiter = False, True
         if isinstance(out, Resolution):
@@ -651,7 +645,7 @@ class Replanner:
         does (or outside the volume): it is held until the tracks are past, and an intruder
         that meets the loiter later is not acted on there (seed 9029: 0.35 flown, 0.53)."""
         def least(path: Path, s0_m: float, horizon_s: float) -> float:
-            return _least_on(path, s0_m, speed_mps, tracks, now_s, self.volume, horizon_s)
+            return _least(path, s0_m, speed_mps, tracks, now_s, self.volume, horizon_s)
 
         circle = loiter_path(self.flying.path, s_m, speed_mps * self.horizon_s)
         if least(circle, 0.0, until_s) <= least(self.flying.path, s_m, until_s):
