@@ -31,17 +31,20 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path as FilePath
 from types import MappingProxyType
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple, Protocol
 
 from companion.errors import CompanionError, LinkError
 from companion.geometry.pieces import Arc, Line, Path, Piece, arc_between
+from companion.link.connection import MavlinkLink, VehicleInfo
 from companion.link.safe_write import NotAhead, retrying, safe_write_ahead
 from companion.link.session import dialect_of
 from companion.mission.convert import Home, Run, find_runs
 from companion.mission.messages import SEVERITY_INFO, SEVERITY_WARNING
 from companion.mission.model import Cmd, Mission, MissionItem
 from companion.mission.protocol import SetCurrentItem
+from companion.planning.avoidance import Environment
 from companion.planning.combined import Plan, plan
 from companion.planning.densify import densify
 from companion.planning.replan import (
@@ -53,12 +56,37 @@ from companion.planning.replan import (
     Resolution,
 )
 from companion.planning.vehicle import Vehicle
+from companion.service.config import ServeConfig
 from companion.service.mission_sync import Records
 from companion.service.replanner import OnboardReplanner, ReplannerConfig, arc_length_near
 from companion.service.state import StateFeed, Traffic, VehicleState
 
-if TYPE_CHECKING:
-    from companion.service.daemon import Service
+
+class Host(Protocol):
+    """What :class:`TrafficReplanning` needs of the daemon that runs it
+    (:class:`companion.service.daemon.Service`): named here, so this module never imports the
+    daemon (which imports it)."""
+
+    config: ServeConfig
+    environment: Environment | None
+
+    @property
+    def link(self) -> MavlinkLink | None: ...
+
+    @property
+    def vehicle(self) -> VehicleInfo | None: ...
+
+    @property
+    def state_dir(self) -> FilePath: ...
+
+    def say(self, text: str, severity: int = ..., *, force: bool = False) -> None: ...
+
+    def decide(self, action: str, reason: str, items: int, ck: str,
+               detail: str = "") -> None: ...
+
+    def error(self, text: str) -> None: ...
+
+    def lead_items(self) -> int: ...
 
 log = logging.getLogger("companion.serve")
 
@@ -244,7 +272,7 @@ class TrafficReplanning:
     """The daemon's planner (``Service(planners=[TrafficReplanning(service)])``): see the module
     docstring. ``decisions`` counts the rewrites by outcome."""
 
-    def __init__(self, service: Service) -> None:
+    def __init__(self, service: Host) -> None:
         self.service = service
         self.onboard: OnboardReplanner | None = None
         self.flown: FlownRun | None = None
