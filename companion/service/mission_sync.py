@@ -294,17 +294,37 @@ def spliced(mission: Mission, current: int, planned_ahead: Mission,
                     *_renumbered(planned_ahead.items[k + 1:], current + 1, current - k)))
 
 
-def planning_radius_m(guidance: GuidancePlan, shape: str) -> float:
+@dataclass(frozen=True, slots=True)
+class PlanningRadius:
+    """The radius the transitions are planned at, what the guidance verdict says of arcs at
+    that radius, and why it is that radius (the text ``sync`` prints)."""
+
+    radius_m: float
+    verdict: str  #: ``guidance.verdict``: how the guidance flies arcs of this radius
+    reason: str  #: ``planning radius R m (reason)``
+
+
+def planning_radius(guidance: GuidancePlan, settings: GuidanceSettings,
+                    shape: str) -> PlanningRadius:
     """The radius the transitions are planned at. ``"paper"``: the derived turn radius (the
-    bank limit or the L1 law's authority: the tightest turn the aircraft can make). A
-    ``"flyable"`` plan is made for the guidance that flies it: an L1 follower tracks an arc
-    within a few metres only while its look-ahead is no longer than the arc's radius (L1 ≤ R,
-    :mod:`~companion.autopilot.guidance_plan`), so its arcs are at least the L1 distance. The
-    paper's guarantee holds at any radius: a simple turn is kept only while its closest
-    approach ds is inside the sensor range, else the γ passes at dγ (Sec. 3.4.1)."""
-    if shape == "paper":
-        return guidance.turn_radius_m
-    return max(guidance.turn_radius_m, guidance.l1_distance_m)
+    bank limit or the L1 law's authority: the tightest turn the aircraft can make), with
+    :func:`~companion.autopilot.guidance_plan.derive`'s verdict on it. A ``"flyable"`` plan is
+    made for the guidance that flies it: an L1 follower tracks an arc within a few metres only
+    while its look-ahead is no longer than the arc's radius (L1 ≤ R,
+    :mod:`~companion.autopilot.guidance_plan`), so its arcs are at least the L1 distance, and
+    where that is longer than the tightest turn the verdict says so. The paper's guarantee
+    holds at any radius: a simple turn is kept only while its closest approach ds is inside
+    the sensor range, else the γ passes at dγ (Sec. 3.4.1)."""
+    tightest = guidance.turn_radius_m
+    if shape == "paper" or guidance.l1_distance_m <= tightest:
+        return PlanningRadius(tightest, guidance.verdict, guidance.limited_by)
+    return PlanningRadius(
+        guidance.l1_distance_m,
+        f"{settings.period_name} {settings.period_s:g} s: look-ahead "
+        f"{guidance.l1_distance_m:.0f} m is longer than the tightest turn ({tightest:.0f} m), "
+        "so the arcs are planned at the look-ahead, which the guidance follows",
+        f"the L1 look-ahead, which the guidance follows; the {guidance.limited_by} allows "
+        f"{tightest:.1f} m")
 
 
 def planning_vehicle(guidance: GuidancePlan, radius_m: float | None = None) -> Vehicle:
@@ -408,7 +428,8 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     altitude_amsl_m = (mean_altitude_amsl_m(original, Home.of(original[0]))
                        if is_ardupilot and len(original) else 0.0)
     guidance = derive(settings, altitude_amsl_m)
-    radius_m = planning_radius_m(guidance, options.transition_shape)
+    planning = planning_radius(guidance, settings, options.transition_shape)
+    radius_m = planning.radius_m
     vehicle_model = planning_vehicle(guidance, radius_m)
     flyable = planned_flyable(flyable_for(options.transition_shape, resolved.values), guidance,
                               radius_m)
@@ -431,26 +452,16 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     doc["guidance"] = {"params": params, "assumed": {
         n: resolved.values[n] for n in resolved.assumed},
         "altitude_amsl_m": round(altitude_amsl_m, 1), **guidance.to_dict(),
-        "planning_radius_m": radius_m}
+        "verdict": planning.verdict, "planning_radius_m": radius_m}
     if flies_launch:
         doc["guidance"]["launch_heading"] = launch_heading.to_dict(heading_rad)
-    if radius_m > guidance.turn_radius_m:  # the arcs are not the tight ones the verdict means
-        doc["guidance"]["verdict"] = (
-            f"{settings.period_name} {settings.period_s:g} s: look-ahead "
-            f"{guidance.l1_distance_m:.0f} m is longer than the tightest turn "
-            f"({guidance.turn_radius_m:.0f} m), so the arcs are planned at the look-ahead, "
-            "which the guidance follows")
     doc["warnings"] = [*resolved.warnings(), *doc.get("warnings", []),
                        *([launch_heading.warning] if flies_launch and launch_heading.warning
                          else [])]
     fixes = guidance.fixes if result.runs else ()  # advice for a plan that exists
-    summary = [f"guidance: {doc['guidance']['verdict']}", *(f"to fix: {f}" for f in fixes),
-               f"planning radius {radius_m:.1f} m ("
-               + (guidance.limited_by if radius_m == guidance.turn_radius_m else
-                  f"the L1 look-ahead, which the guidance follows; the {guidance.limited_by} "
-                  f"allows {guidance.turn_radius_m:.1f} m") + "), "
-               f"point spacing ≤ {guidance.point_spacing_m:.1f} m, acceptance radius "
-               f"{guidance.acceptance_m} m",
+    summary = [f"guidance: {planning.verdict}", *(f"to fix: {f}" for f in fixes),
+               f"planning radius {radius_m:.1f} m ({planning.reason}), point spacing ≤ "
+               f"{guidance.point_spacing_m:.1f} m, acceptance radius {guidance.acceptance_m} m",
                *([launch_heading.line(heading_rad)] if flies_launch else []),
                *(f"warning: {w}" for w in doc["warnings"])]
     if result.runs and is_ardupilot and options.forecast:
