@@ -28,6 +28,14 @@ REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = Path(__file__).resolve().parent / "artifacts"
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 SPEEDUP = 25.0
+#: Wall seconds a scenario waits for a step that is only slow when the machine is (a process
+#: starting, a daemon's first check or plan): a guard against a hang, never a speed check
+#: (tests time nothing; benchmarks/ do). On the shared 2-core machine at a load of 5–12, with
+#: CI at nice 19, a fresh Python process took over 30 s to import.
+HANG_S = 120.0
+#: The same for what a running process does at once (a heartbeat, a home position, MAVSDK's
+#: discovery): one message each way, at the simulated vehicle's 25× clock.
+PROMPT_S = 30.0
 
 
 def _env() -> dict[str, str]:
@@ -92,7 +100,7 @@ class SimVehicleProc(Proc):
     def tlog(self) -> Path:
         return self.directory / "vehicle.tlog"
 
-    def wait_serving(self, timeout_s: float = 120.0) -> None:
+    def wait_serving(self, timeout_s: float = HANG_S) -> None:
         """Read the ports the vehicle was given from its 'vehicle: serving' line. A vehicle
         that exits fails at once; ``timeout_s`` only guards against a hang (a starved process,
         ``nice 19`` on a loaded machine, took over 30 s to import)."""
@@ -148,7 +156,7 @@ class Finished:
 
 
 def run_companion(directory: Path, name: str, args: Sequence[str],
-                  timeout_s: float = 120.0) -> Finished:
+                  timeout_s: float = HANG_S) -> Finished:
     """``python -m companion.cli ARGS`` to completion (outputs kept as ``<name>.out/.err``)."""
     p = Proc(name, [sys.executable, "-m", "companion.cli", *args], directory).start()
     assert p.popen is not None
@@ -199,7 +207,7 @@ class Observer:
                 return True
         return False
 
-    def wait_heartbeat(self, timeout_s: float = 10.0) -> bool:
+    def wait_heartbeat(self, timeout_s: float = PROMPT_S) -> bool:
         return self.poll(timeout_s, lambda o: o.mode is not None)
 
     def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int | None:
@@ -227,7 +235,7 @@ def mavsdk_gcs(port: int, scheme: str = "udpout") -> tuple[Any, Any]:
     if int(result) != 0:
         m.destroy()
         raise RuntimeError(f"MAVSDK cannot connect to 127.0.0.1:{port}: {result!r}")
-    system = m.first_autopilot(10.0)
+    system = m.first_autopilot(PROMPT_S)
     if system is None:
         m.destroy()
         raise RuntimeError(f"MAVSDK heard no autopilot on 127.0.0.1:{port}")

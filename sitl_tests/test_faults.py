@@ -15,6 +15,7 @@ from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
 from companion.mission.protocol import Timeouts
 
 from .harness import (
+    PROMPT_S,
     SCENARIOS,
     Observer,
     from_mavsdk,
@@ -89,7 +90,7 @@ def same(expected: Mission, got: Mission) -> bool:
 
 def wait_booted(obs: Observer) -> None:
     assert obs.wait_heartbeat(), "no heartbeat from the vehicle"
-    assert obs.poll(10.0, lambda o: o.conn.messages.get("HOME_POSITION") is not None)
+    assert obs.poll(PROMPT_S, lambda o: o.conn.messages.get("HOME_POSITION") is not None)
 
 
 def test_reboot_mid_upload_with_retries_ends_with_the_new_mission_verified(run) -> None:

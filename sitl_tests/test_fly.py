@@ -14,6 +14,7 @@ from companion.mission.formats import read_plan
 from companion.mission.model import Cmd
 
 from .harness import (
+    PROMPT_S,
     REPO,
     Observer,
     from_mavsdk,
@@ -31,7 +32,7 @@ AUTO, RTL = 10, 11
 def _wait_home(obs: Observer) -> None:
     assert obs.wait_heartbeat(), "no heartbeat from the vehicle"
     # the vehicle answers NO_SPACE until home is set: wait for HOME_POSITION
-    assert obs.poll(10.0, lambda o: o.conn.messages.get("HOME_POSITION") is not None)
+    assert obs.poll(PROMPT_S, lambda o: o.conn.messages.get("HOME_POSITION") is not None)
 
 
 def fly(obs: Observer, last_seq: int, timeout_s: float = 60.0) -> None:

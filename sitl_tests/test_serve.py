@@ -20,7 +20,7 @@ from companion.mission.demo_mission import demo_mission
 from companion.mission.formats import read_items_json
 from companion.mission.model import Mission
 
-from .harness import Observer, Proc, start_vehicle
+from .harness import HANG_S, Observer, Proc, start_vehicle
 from .test_faults import circle_mission, ground_station_upload, mavsdk_download, wait_booted
 
 
@@ -92,12 +92,12 @@ def test_every_ground_station_upload_is_smoothed_once_and_our_own_never(run) -> 
     try:
         wait_booted(obs)
         d = start_daemon(run, v.ports[1], state)
-        wait_until(lambda: ready(state), 20.0)
+        wait_until(lambda: ready(state), HANG_S)
         assert status(state)["last_decision"]["action"] == "nothing-to-smooth"  # home only
         missions = [demo_mission(), shifted(demo_mission(), 2000), demo_mission()]
         for n, mission in enumerate(missions, start=1):
             ground_station_upload(v.ports[0], mission)
-            took = wait_until(lambda n=n: smoothed(state) == n, 20.0)
+            took = wait_until(lambda n=n: smoothed(state) == n, HANG_S)
             print(f"upload {n}: smoothed and verified {took:.2f} s after the GCS upload ended")
             on_vehicle = mavsdk_download(v.ports[0])
             assert len(on_vehicle) > len(mission)
@@ -106,7 +106,7 @@ def test_every_ground_station_upload_is_smoothed_once_and_our_own_never(run) -> 
         # compared with the records): the daemon's own uploads never count
         checks = status(state)["checks"]
         assert obs.poll(60.0, lambda o: sim_time_s(o) > 300.0), sim_time_s(obs)
-        wait_until(lambda: status(state)["checks"] >= checks + 3, 20.0)
+        wait_until(lambda: status(state)["checks"] >= checks + 3, HANG_S)
         s = status(state)
         assert s["decisions"]["smoothed"] == len(missions), s["decisions"]
         assert s["decisions"]["ours"] >= 1, s["decisions"]  # its own upload, recognised
@@ -151,24 +151,24 @@ def test_outage_and_autopilot_reboot_reconnect_without_processing_again(run) -> 
     try:
         wait_booted(obs)
         start_daemon(run, v.ports[1], state, "--config", str(config))
-        wait_until(lambda: ready(state), 20.0)
+        wait_until(lambda: ready(state), HANG_S)
         ground_station_upload(v.ports[0], demo_mission())
-        wait_until(lambda: smoothed(state) == 1, 20.0)
+        wait_until(lambda: smoothed(state) == 1, HANG_S)
         assert status(state)["reconnects"] == 0
         assert v.popen is not None
         os.kill(v.popen.pid, signal.SIGSTOP)  # the outage: nothing in or out
         silent_from = time.monotonic()
         try:
-            wait_until(lambda: status(state)["reconnects"] >= 1, 20.0)
+            wait_until(lambda: status(state)["reconnects"] >= 1, HANG_S)
             time.sleep(max(0.0, OUTAGE_S - (time.monotonic() - silent_from)))
         finally:
             os.kill(v.popen.pid, signal.SIGCONT)
-        wait_until(lambda: status(state)["check_reasons"].get("reconnect", 0) >= 1, 20.0)
+        wait_until(lambda: status(state)["check_reasons"].get("reconnect", 0) >= 1, HANG_S)
         # the reboot (2 s) is too short to lose the link; its boot time going back starts a
         # check, which finds our mission still there
         assert obs.command(246, 1.0) == 0  # MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: reboot
-        wait_until(lambda: status(state)["check_reasons"].get("autopilot-reboot", 0) >= 1, 20.0)
-        wait_until(lambda: status(state)["last_check"].get("result") == "ours", 20.0)
+        wait_until(lambda: status(state)["check_reasons"].get("autopilot-reboot", 0) >= 1, HANG_S)
+        wait_until(lambda: status(state)["last_check"].get("result") == "ours", HANG_S)
         s = status(state)
         assert s["decisions"]["smoothed"] == 1, s["decisions"]
         assert s["link_state"] == "up"
@@ -189,15 +189,15 @@ def test_kill_9_during_the_daemons_upload_then_restart_ends_verified(run) -> Non
     try:
         wait_booted(obs)
         d = start_daemon(run, v.ports[1], state)
-        wait_until(lambda: ready(state), 20.0)
+        wait_until(lambda: ready(state), HANG_S)
         ground_station_upload(v.ports[0], mission)
-        wait_until(pending.exists, 20.0, step_s=0.001)
+        wait_until(pending.exists, HANG_S, step_s=0.001)
         while obs.conn.recv_match(blocking=False) is not None:  # what came before is stale
             pass
         obs.conn.messages.pop("MISSION_CURRENT", None)
         # the daemon's upload changes the stored list's length (ArduPilot writes in place): it
         # has begun; kill it then, with part of the items stored
-        assert obs.poll(20.0, lambda o: total(o) not in (None, len(mission) - 1))
+        assert obs.poll(HANG_S, lambda o: total(o) not in (None, len(mission) - 1))
         assert d.popen is not None
         d.popen.kill()  # SIGKILL: no cleanup at all
         d.popen.wait(5.0)

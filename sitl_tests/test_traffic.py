@@ -19,7 +19,7 @@ from companion.geometry.geodesy import LocalFrame
 from companion.mission.demo_mission import demo_mission
 from companion.sim.scenario import DEFAULT_HOME
 
-from .harness import SCENARIOS, Observer, start_vehicle
+from .harness import HANG_S, SCENARIOS, Observer, start_vehicle
 from .test_faults import ground_station_upload, wait_booted
 from .test_serve import ready, sim_time_s, start_daemon, status, stop_within
 
@@ -74,7 +74,7 @@ def fly(run, scenario: str, *daemon_args: str, to_end: bool = True,
         wait_booted(obs)
         ground_station_upload(v.ports[0], demo_mission())
         d = start_daemon(run, v.ports[1], state, "--config", str(cfg), *daemon_args)
-        assert obs.poll(60.0, lambda o: ready(state)), d.logs()
+        assert obs.poll(HANG_S, lambda o: ready(state)), d.logs()
         assert obs.command(176, 1.0, 10) == 0 and obs.command(400, 1.0) == 0  # AUTO, arm
         if to_end:
             done = obs.poll(400.0 / SPEEDUP * 2.0 + 60.0,
