@@ -51,8 +51,10 @@ def test_on_the_ground_the_vehicles_heading_is_the_launch_heading() -> None:
         h = launch_heading(gpi(9000), armed)
         assert h.rad == pytest.approx(math.pi / 2) and h.source == "vehicle"
         assert h.warning is None and "GLOBAL_POSITION_INT.hdg" in h.why
-    assert launch_heading(gpi(35999), False).to_dict(math.radians(359.99))["deg"] == \
-        pytest.approx(360.0, abs=0.05)
+    # a real ArduPlane SITL launched north reports 359.9x°: that is 0°, not 360°
+    assert launch_heading(gpi(35999), False).to_dict(math.radians(359.99))["deg"] == 0.0
+    assert launch_heading(gpi(35990), False).line(math.radians(359.9)) == \
+        "launch heading 0° (the vehicle's, on the ground: GLOBAL_POSITION_INT.hdg)"
 
 
 @pytest.mark.parametrize("position, armed, says", [

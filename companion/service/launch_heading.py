@@ -59,7 +59,8 @@ class LaunchHeading:
     def to_dict(self, used_rad: float | None) -> dict:
         """``guidance.launch_heading`` of ``sync --json``: the heading flown from
         (``used_rad``: this one, or the assumed one), where it came from and why."""
-        return {"deg": None if used_rad is None else round(math.degrees(used_rad) % 360.0, 1),
+        return {"deg": None if used_rad is None
+                else round(math.degrees(used_rad) % 360.0, 1) % 360.0,  # 359.96° is 0.0
                 "source": self.source, "why": self.why}
 
     def line(self, used_rad: float | None) -> str:
@@ -71,7 +72,7 @@ def heading_line(d: dict) -> str:
     """What ``sync`` and ``demo`` print of ``guidance.launch_heading`` ``d``: ``launch heading
     90° (the vehicle's, on the ground: GLOBAL_POSITION_INT.hdg)``; the forecast and the
     encoder's approach to the first corner fly from that launch."""
-    deg = "unknown" if d["deg"] is None else f"{d['deg']:.0f}°"
+    deg = "unknown" if d["deg"] is None else f"{round(d['deg']) % 360}°"
     if d["source"] == "vehicle":
         return f"launch heading {deg} ({d['why']})"
     return f"launch heading {deg} (assumed {ASSUMED}: {d['why']})"
