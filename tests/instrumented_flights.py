@@ -29,7 +29,14 @@ import numpy as np
 from companion.autopilot import guidance as gd
 from companion.autopilot.flight_model import AircraftState, Airframe, Command, step
 from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import FlightResult, fly_mission, nav_item
+from companion.autopilot.mission_runner import (
+    LOITER_RADIUS_DEFAULT_M,
+    NAV_LOITER_TURNS,
+    FlightResult,
+    LoiterTurns,
+    fly_mission,
+    nav_item,
+)
 from companion.planning.atmosphere import eas2tas
 
 DATA = Path(__file__).resolve().parent / "data" / "real-instrumented"
@@ -202,6 +209,66 @@ def guidance_replay(f: Flight) -> tuple[np.ndarray, np.ndarray]:
         last_t = t[k]
         out, state = gd.l1_waypoint(prev_ne, next_ne, pos, (c["vn"][k], c["ve"][k]),
                                     math.radians(c["yaw"][k]), state, p, dt)
+        if t[k] - t_switch < SWITCH_SETTLE_S:
+            continue
+        roll = gd.roll_command_rad(out.lateral_accel_mps2, math.radians(c["pitch"][k]),
+                                   c["aspd"][k], p)
+        roll_err.append(math.degrees(roll) - c["nav_roll"][k])
+        xtrack_err.append(out.crosstrack_m - c["xtrack"][k])
+    return np.array(roll_err), np.array(xtrack_err)
+
+
+def loiter_guidance_replay(f: Flight, radius_scale: bool = True
+                           ) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample on a NAV_LOITER_TURNS item flown by the circle controller, its roll demand
+    minus the logged nav_roll (deg) and its cross-track (distance outside the scaled circle)
+    minus the logged xtrack_error (m): ``guidance.l1_loiter`` fed the real position, ground
+    velocity, yaw and pitch, about the item's centre at its radius as ArduPlane keeps it
+    (whole metres, WP_LOITER_RAD when ≤ 1 m) times EAS2TAS² at the real altitude
+    (``radius_scale=False``: unscaled, a wrong model the tolerance must catch), its indecision
+    state carried from sample to sample. As ``update_loiter_update_nav``, the loiter flies the
+    waypoint law (not compared here) until it is within three radii or has started (the circle
+    reached, or past the centre along the leg); samples within ``SWITCH_SETTLE_S`` of either
+    switch are left out (the report lags the update)."""
+    p = f.params()
+    c = f.cols
+    items, first = f.meta["items"], f.meta["first_seq"]
+    t, seq = f.t_s, c["seq"].astype(int)
+    state = gd.L1State()
+    current: int | None = None
+    started = False
+    prev_ne = center = (0.0, 0.0)
+    t_switch = -math.inf
+    roll_err: list[float] = []
+    xtrack_err: list[float] = []
+    for k in range(len(t)):
+        s = int(seq[k])
+        if not first <= s < first + len(items) or int(items[s - first][0]) != NAV_LOITER_TURNS:
+            current = None
+            continue
+        pos = (c["n"][k], c["e"][k])
+        if s != current:
+            item = items[s - first]
+            prev_ne = ((items[s - first - 1][6], items[s - first - 1][5]) if s > first
+                       else pos)
+            loiter = LoiterTurns.from_params(item[5:8], item[1], item[3], item[4])
+            center = (loiter.position[1], loiter.position[0])
+            radius = loiter.radius_m
+            direction = -1 if loiter.ccw else 1
+            if radius <= 1.0:
+                radius = abs(p.wp_loiter_radius_m)
+                radius = radius if radius > 1.0 else LOITER_RADIUS_DEFAULT_M
+                direction = -1 if loiter.ccw or p.wp_loiter_radius_m < 0.0 else 1
+            current, started, t_switch, state = s, False, t[k], gd.L1State()
+        scale = eas2tas(p.home_amsl_m + c["u"][k]) if radius_scale else 1.0
+        scaled = gd.loiter_radius_m(radius, scale, p.airspeed_cruise_mps, p)
+        if not started and math.dist(pos, center) > 3.0 * scaled:
+            t_switch = t[k]
+            continue  # the waypoint law
+        out, state = gd.l1_loiter(center, scaled, direction, pos, (c["vn"][k], c["ve"][k]),
+                                  math.radians(c["yaw"][k]), state, p)
+        if not started and (out.circling or gd.line_proportion(prev_ne, center, pos) > 1.0):
+            started, t_switch = True, t[k]
         if t[k] - t_switch < SWITCH_SETTLE_S:
             continue
         roll = gd.roll_command_rad(out.lateral_accel_mps2, math.radians(c["pitch"][k]),

@@ -17,7 +17,10 @@ measured):
 The guidance model has no fitted constants (ArduPlane's parameters only), so it is held to every
 instrumented flight of plain waypoints with nav_roll at 10 Hz (``GUIDANCE``): fed the real
 state, its roll demand within ``GUIDANCE_ROLL_RMS_DEG`` and its cross-track within
-``GUIDANCE_XTRACK_RMS_M`` of what the real autopilot reported.
+``GUIDANCE_XTRACK_RMS_M`` of what the real autopilot reported; and its circle controller
+(``update_loiter``: capture and circle modes, the radius × EAS2TAS²) to every flight with
+NAV_LOITER_TURNS (``LOITER_GUIDANCE``), within ``LOITER_ROLL_RMS_DEG`` and
+``LOITER_XTRACK_RMS_M``.
 
 Each tolerance is one a wrong airframe misses: the last test flies the held-out flights with
 the airframe of before this fit (a turn coordinated at the roll-in whose slip builds over
@@ -41,6 +44,11 @@ HELD_OUT = ("after_defaults", "sync_defaults", "sync_period7")
 #: made against a closed-loop fit of the turn (``benchmarks/fit_airframe.py``): 1.9 and 1.7 m;
 #: the upload with every arc at the L1 look-ahead (issue 14's), at the defaults: 1.1 m
 HELD_OUT_TRACK = ("closedloop_defaults", "closedloop_period7", "l1radius_defaults")
+#: recorded for the circle controller only (not fitted on, not held to the airframe's
+#: tolerances): ``loiter_all_arcs_d40``'s mission (tests/data/arduplane_sitl_flights.json, a
+#: fit flight of the simulator's calibration) re-flown with the roll loop logged, its six
+#: NAV_LOITER_TURNS entered on the tangent from a straight leg, most of them climbing
+GUIDANCE_ONLY = ("loiter_arcs",)
 
 #: held-out, fitted airframe: 0.65–1.01° (the roll loop was not refitted: the model's roll
 #: lag, 0.137 s, is the whole-flight calibration's)
@@ -60,14 +68,24 @@ GUIDANCE_ROLL_RMS_DEG = 1.8
 #: measured 0.35–0.91 m
 GUIDANCE_XTRACK_RMS_M = 1.5
 
+#: flights with NAV_LOITER_TURNS whose NAV_CONTROLLER_OUTPUT was logged at 10 Hz
+LOITER_GUIDANCE = ("loiters", "loiter_arcs")
+#: the circle controller fed the real state, measured: nav_roll 0.33–0.48° RMS, cross-track
+#: (outside the circle) 0.26–0.43 m; with the radius not scaled by EAS2TAS² 1.3–2.8° and
+#: 3.5–4.3 m
+LOITER_ROLL_RMS_DEG = 1.0
+LOITER_XTRACK_RMS_M = 1.0
+
 
 def rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(a * a)))
 
 
 def test_every_instrumented_flight_is_fit_or_held_out() -> None:
-    assert set(FIT) | set(HELD_OUT) | set(HELD_OUT_TRACK) == set(fl.names())
-    assert len(FIT) + len(HELD_OUT) + len(HELD_OUT_TRACK) == len(fl.names())
+    assert set(FIT) | set(HELD_OUT) | set(HELD_OUT_TRACK) | set(GUIDANCE_ONLY) == \
+        set(fl.names())
+    assert len(FIT) + len(HELD_OUT) + len(HELD_OUT_TRACK) + len(GUIDANCE_ONLY) == \
+        len(fl.names())
 
 
 @pytest.mark.parametrize("name", HELD_OUT)
@@ -97,6 +115,20 @@ def test_the_l1_model_fed_the_real_state_demands_the_real_roll(name: str) -> Non
     assert len(roll) > 1000
     assert rms(roll) <= GUIDANCE_ROLL_RMS_DEG, f"nav_roll RMS error {rms(roll):.2f}°"
     assert rms(xtrack) <= GUIDANCE_XTRACK_RMS_M, f"cross-track RMS error {rms(xtrack):.2f} m"
+
+
+@pytest.mark.parametrize("name", LOITER_GUIDANCE)
+def test_the_circle_controller_fed_the_real_state_demands_the_real_roll(name: str) -> None:
+    roll, xtrack = fl.loiter_guidance_replay(fl.flight(name))
+    assert len(roll) > 1000
+    assert rms(roll) <= LOITER_ROLL_RMS_DEG, f"nav_roll RMS error {rms(roll):.2f}°"
+    assert rms(xtrack) <= LOITER_XTRACK_RMS_M, f"cross-track RMS error {rms(xtrack):.2f} m"
+
+
+def test_a_circle_not_scaled_with_altitude_misses_the_loiter_tolerance() -> None:
+    worst = max(rms(fl.loiter_guidance_replay(fl.flight(n), radius_scale=False)[1])
+                for n in LOITER_GUIDANCE)
+    assert worst > LOITER_XTRACK_RMS_M, f"{worst:.2f} m"
 
 
 @pytest.mark.parametrize("airframe", [
