@@ -4,8 +4,9 @@ airframe, measured on the instrumented real flights (``tests/data/real-instrumen
 
 Part 1, the guidance: ``guidance.l1_loiter`` fed the real state
 (``instrumented_flights.loiter_guidance_replay``) against the nav_roll and xtrack the real
-autopilot reported, per flight with NAV_LOITER_TURNS, and per loiter of ``loiter_arcs`` over
-its first 3 s (the entry on the tangent, where the closest approach to the waypoint is).
+autopilot reported, per flight with NAV_LOITER_TURNS; and
+the loiter's end as the model's mission logic decides it fed the real track
+(``instrumented_flights.loiter_exit_replay``) beside the real one.
 
 Part 2, the airframe: per loiter of ``loiter_arcs``, the course the real plane turned through
 in the first 1.5 and 2.5 s after the item started, beside the model airframe's at the logged
@@ -44,6 +45,12 @@ def part1() -> None:
     for name in ("loiters", "loiter_arcs"):
         roll, xtrack = fl.loiter_guidance_replay(fl.flight(name))
         print(f"  {name:12s} {rms(roll):5.2f}  {rms(xtrack):5.2f}  ({len(roll)} samples)")
+    print("the loiter's end, real / decided by the model's mission logic on the real track "
+          "(s after it started)")
+    for name in ("loiters", "loiter_arcs"):
+        cells = [f"{s}: {real:.1f} / {'-' if model is None else f'{model:.1f}'}"
+                 for s, real, model in fl.loiter_exit_replay(fl.flight(name))]
+        print(f"  {name:12s} " + ", ".join(cells))
 
 
 def _course_model(f: fl.Flight, t0: float, t1: float, airframe: Airframe) -> float:

@@ -32,6 +32,7 @@ from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import (
     LOITER_RADIUS_DEFAULT_M,
     NAV_LOITER_TURNS,
+    AutoFlight,
     FlightResult,
     LoiterTurns,
     fly_mission,
@@ -276,3 +277,56 @@ def loiter_guidance_replay(f: Flight, radius_scale: bool = True
         roll_err.append(math.degrees(roll) - c["nav_roll"][k])
         xtrack_err.append(out.crosstrack_m - c["xtrack"][k])
     return np.array(roll_err), np.array(xtrack_err)
+
+
+def logged_state(f: Flight, k: int, airframe: Airframe | None = None) -> AircraftState:
+    """The logged state at row ``k`` as the models' state: position, roll, the course and
+    speed over the ground (the airspeed set so that the airframe's true airspeed is it), the
+    climb rate."""
+    c = f.cols
+    af = airframe or Airframe()
+    p = f.params()
+    speed = math.sqrt(c["ve"][k] ** 2 + c["vn"][k] ** 2 + c["vu"][k] ** 2)
+    tas_per_eas = af.airspeed_ratio * eas2tas(p.home_amsl_m + c["u"][k])
+    return AircraftState(c["t_ms"][k] / 1000.0, c["e"][k], c["n"][k], c["u"][k],
+                         math.atan2(c["ve"][k], c["vn"][k]), max(1.0, speed / tas_per_eas),
+                         climb_rate_mps=c["vu"][k], roll_rad=math.radians(c["roll"][k]))
+
+
+#: how long after the real autopilot left a loiter its replay may go on looking (s)
+EXIT_SEARCH_S = 30.0
+
+
+def loiter_exit_replay(f: Flight) -> list[tuple[int, float, float | None]]:
+    """Per NAV_LOITER_TURNS followed by another item: its seq, when the real autopilot left
+    it (s after it started, from MISSION_CURRENT) and when the model's mission logic
+    (``verify_loiter_turns``: the turns counted from the circle reached, then the heading
+    lined up with the next NAV item), fed the logged state at 10 Hz from the real start,
+    completes it (None: not within ``EXIT_SEARCH_S`` of the real exit)."""
+    c = f.cols
+    items, first = f.meta["items"], f.meta["first_seq"]
+    t, seq = f.t_s, c["seq"].astype(int)
+    mission = [nav_item(int(r[0]), r[1], r[2], r[3], r[4], r[5:8]) for r in items]
+    out: list[tuple[int, float, float | None]] = []
+    for s in range(first, first + len(items) - 1):
+        if int(items[s - first][0]) != NAV_LOITER_TURNS:
+            continue
+        on = np.flatnonzero(seq == s)
+        after = np.flatnonzero(seq == s + 1)
+        if not len(on) or not len(after):
+            continue
+        t0, t_exit = t[on[0]], t[after[0]]
+        flight = AutoFlight(mission, logged_state(f, int(on[0])), f.params(),
+                            seq_offset=first, first=s - first)
+        model: float | None = None
+        k, tick = int(on[0]), t0
+        while model is None and tick <= t_exit + EXIT_SEARCH_S and k < len(t):
+            tick += 0.1
+            k = int(np.searchsorted(t, tick))
+            if k >= len(t):
+                break
+            done = flight.navigate_at(logged_state(f, k))
+            if done is not None and done.seq == s:
+                model = float(t[k] - t0)
+        out.append((s, float(t_exit - t0), model))
+    return out

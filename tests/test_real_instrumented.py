@@ -20,7 +20,8 @@ state, its roll demand within ``GUIDANCE_ROLL_RMS_DEG`` and its cross-track with
 ``GUIDANCE_XTRACK_RMS_M`` of what the real autopilot reported; and its circle controller
 (``update_loiter``: capture and circle modes, the radius × EAS2TAS²) to every flight with
 NAV_LOITER_TURNS (``LOITER_GUIDANCE``), within ``LOITER_ROLL_RMS_DEG`` and
-``LOITER_XTRACK_RMS_M``.
+``LOITER_XTRACK_RMS_M``; and there the mission logic fed the real track (the turns counted in
+1/256, the heading exit) ends each loiter within ``LOITER_EXIT_S`` of the real autopilot.
 
 Each tolerance is one a wrong airframe misses: the last test flies the held-out flights with
 the airframe of before this fit (a turn coordinated at the roll-in whose slip builds over
@@ -75,6 +76,9 @@ LOITER_GUIDANCE = ("loiters", "loiter_arcs")
 #: 3.5–4.3 m
 LOITER_ROLL_RMS_DEG = 1.0
 LOITER_XTRACK_RMS_M = 1.0
+#: the loiter's end decided on the real track, measured: within 0.1 s of the real one on all
+#: ten loiters (3.5–55.8 s long; two of them the extra whole circle of a missed heading)
+LOITER_EXIT_S = 0.3
 
 
 def rms(a: np.ndarray) -> float:
@@ -123,6 +127,15 @@ def test_the_circle_controller_fed_the_real_state_demands_the_real_roll(name: st
     assert len(roll) > 1000
     assert rms(roll) <= LOITER_ROLL_RMS_DEG, f"nav_roll RMS error {rms(roll):.2f}°"
     assert rms(xtrack) <= LOITER_XTRACK_RMS_M, f"cross-track RMS error {rms(xtrack):.2f} m"
+
+
+@pytest.mark.parametrize("name", LOITER_GUIDANCE)
+def test_the_loiter_ends_where_the_real_one_ends_on_the_real_track(name: str) -> None:
+    exits = fl.loiter_exit_replay(fl.flight(name))
+    assert len(exits) >= 4
+    for seq, real, model in exits:
+        assert model is not None and abs(model - real) <= LOITER_EXIT_S, \
+            f"loiter {seq}: real {real:.1f} s, model {model} s"
 
 
 def test_a_circle_not_scaled_with_altitude_misses_the_loiter_tolerance() -> None:

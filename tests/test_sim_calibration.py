@@ -40,7 +40,8 @@ RMS_TOL = 0.20
 #: tests/test_real_sync_forecast.py, are all within 20 %), its turns on densified points at
 #: period 7 still swing wider than the real plane's, and the circle controller's arcs pass the
 #: waypoints 4–5 m off (5.0 and 4.8 m on the two loiter flights): not the circle controller
-#: (fed the real state it demands the real nav_roll, tests/test_real_instrumented.py) but the
+#: (fed the real state it demands the real nav_roll, and its mission logic ends each loiter
+#: where the real one ended, tests/test_real_instrumented.py) but the
 #: airframe: entering each arc on the tangent the real plane swings its climb rate up 4–6 m/s
 #: as it banks, and that lift turns it 6–10° more in the first 1.5 s than the model, whose
 #: climb does not answer the bank (benchmarks/loiter_entry.py).

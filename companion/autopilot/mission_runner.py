@@ -540,6 +540,17 @@ class AutoFlight:
         self.auto.mission = _Mission(items)
         return self.set_current(self.auto.current)
 
+    def navigate_at(self, state: AircraftState) -> ItemReached | None:
+        """One navigation update (ArduPlane's 10 Hz) from ``state`` in place of the airframe's:
+        a logged flight replayed through the mission logic. Returns the item it reached, if
+        any (the next one then starts, as in :meth:`step`)."""
+        if self.completed:
+            return None
+        self.state = state
+        n = len(self.reached)
+        self._navigate()
+        return self.reached[-1] if len(self.reached) > n else None
+
     def step(self) -> None:
         """One physics step, then the navigation when it is due; nothing once completed."""
         if self.completed:
