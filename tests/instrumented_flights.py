@@ -178,16 +178,31 @@ def track_gap_m(f: Flight, result: FlightResult) -> np.ndarray:
 SWITCH_SETTLE_S = 0.25
 
 
+def _log(f: Flight) -> tuple[ArduPlaneParams, dict[str, np.ndarray], list, int, np.ndarray,
+                             np.ndarray]:
+    """The flight's parameters, columns, stored items and first seq, times and seqs."""
+    return (f.params(), f.cols, f.meta["items"], f.meta["first_seq"], f.t_s,
+            f.cols["seq"].astype(int))
+
+
+def _against_the_log(f: Flight, k: int, lateral_accel_mps2: float, crosstrack_m: float,
+                     roll_err: list[float], xtrack_err: list[float]) -> None:
+    """Append the roll demand for ``lateral_accel_mps2`` (at the logged pitch and airspeed of
+    row ``k``) minus the logged nav_roll, and ``crosstrack_m`` minus the logged xtrack."""
+    c = f.cols
+    roll = gd.roll_command_rad(lateral_accel_mps2, math.radians(c["pitch"][k]), c["aspd"][k],
+                               f.params())
+    roll_err.append(math.degrees(roll) - c["nav_roll"][k])
+    xtrack_err.append(crosstrack_m - c["xtrack"][k])
+
+
 def guidance_replay(f: Flight) -> tuple[np.ndarray, np.ndarray]:
     """Per sample on a NAV_WAYPOINT leg after the takeoff's, the L1 law's roll demand minus the
     logged nav_roll (deg) and its cross-track minus the logged xtrack_error (m): the guidance
     fed the real position, ground velocity, yaw and pitch, its leg from the previous item's
     point (``set_next_WP``: from here after a jump or when already past the finish line) to
     the current one, its integrator and indecision state carried from sample to sample."""
-    p = f.params()
-    c = f.cols
-    items, first = f.meta["items"], f.meta["first_seq"]
-    t, seq = f.t_s, c["seq"].astype(int)
+    p, c, items, first, t, seq = _log(f)
     state = gd.L1State()
     current: int | None = None
     prev_ne = next_ne = (0.0, 0.0)
@@ -212,10 +227,7 @@ def guidance_replay(f: Flight) -> tuple[np.ndarray, np.ndarray]:
                                     math.radians(c["yaw"][k]), state, p, dt)
         if t[k] - t_switch < SWITCH_SETTLE_S:
             continue
-        roll = gd.roll_command_rad(out.lateral_accel_mps2, math.radians(c["pitch"][k]),
-                                   c["aspd"][k], p)
-        roll_err.append(math.degrees(roll) - c["nav_roll"][k])
-        xtrack_err.append(out.crosstrack_m - c["xtrack"][k])
+        _against_the_log(f, k, out.lateral_accel_mps2, out.crosstrack_m, roll_err, xtrack_err)
     return np.array(roll_err), np.array(xtrack_err)
 
 
@@ -231,10 +243,7 @@ def loiter_guidance_replay(f: Flight, radius_scale: bool = True
     waypoint law (not compared here) until it is within three radii or has started (the circle
     reached, or past the centre along the leg); samples within ``SWITCH_SETTLE_S`` of either
     switch are left out (the report lags the update)."""
-    p = f.params()
-    c = f.cols
-    items, first = f.meta["items"], f.meta["first_seq"]
-    t, seq = f.t_s, c["seq"].astype(int)
+    p, c, items, first, t, seq = _log(f)
     state = gd.L1State()
     current: int | None = None
     started = False
@@ -272,10 +281,7 @@ def loiter_guidance_replay(f: Flight, radius_scale: bool = True
             started, t_switch = True, t[k]
         if t[k] - t_switch < SWITCH_SETTLE_S:
             continue
-        roll = gd.roll_command_rad(out.lateral_accel_mps2, math.radians(c["pitch"][k]),
-                                   c["aspd"][k], p)
-        roll_err.append(math.degrees(roll) - c["nav_roll"][k])
-        xtrack_err.append(out.crosstrack_m - c["xtrack"][k])
+        _against_the_log(f, k, out.lateral_accel_mps2, out.crosstrack_m, roll_err, xtrack_err)
     return np.array(roll_err), np.array(xtrack_err)
 
 

@@ -113,20 +113,17 @@ def test_held_out_whole_flight_stays_near_the_real_track(name: str) -> None:
     assert gap <= GAP_RMS_M, f"track gap RMS {gap:.2f} m"
 
 
-@pytest.mark.parametrize("name", GUIDANCE)
-def test_the_l1_model_fed_the_real_state_demands_the_real_roll(name: str) -> None:
-    roll, xtrack = fl.guidance_replay(fl.flight(name))
+@pytest.mark.parametrize(("name", "law"), [(n, "l1") for n in GUIDANCE]
+                         + [(n, "loiter") for n in LOITER_GUIDANCE])
+def test_the_guidance_fed_the_real_state_demands_the_real_roll(name: str, law: str) -> None:
+    """The L1 law on waypoint legs, the circle controller on loiters."""
+    replay, roll_tol, xtrack_tol = {
+        "l1": (fl.guidance_replay, GUIDANCE_ROLL_RMS_DEG, GUIDANCE_XTRACK_RMS_M),
+        "loiter": (fl.loiter_guidance_replay, LOITER_ROLL_RMS_DEG, LOITER_XTRACK_RMS_M)}[law]
+    roll, xtrack = replay(fl.flight(name))
     assert len(roll) > 1000
-    assert rms(roll) <= GUIDANCE_ROLL_RMS_DEG, f"nav_roll RMS error {rms(roll):.2f}°"
-    assert rms(xtrack) <= GUIDANCE_XTRACK_RMS_M, f"cross-track RMS error {rms(xtrack):.2f} m"
-
-
-@pytest.mark.parametrize("name", LOITER_GUIDANCE)
-def test_the_circle_controller_fed_the_real_state_demands_the_real_roll(name: str) -> None:
-    roll, xtrack = fl.loiter_guidance_replay(fl.flight(name))
-    assert len(roll) > 1000
-    assert rms(roll) <= LOITER_ROLL_RMS_DEG, f"nav_roll RMS error {rms(roll):.2f}°"
-    assert rms(xtrack) <= LOITER_XTRACK_RMS_M, f"cross-track RMS error {rms(xtrack):.2f} m"
+    assert rms(roll) <= roll_tol, f"nav_roll RMS error {rms(roll):.2f}°"
+    assert rms(xtrack) <= xtrack_tol, f"cross-track RMS error {rms(xtrack):.2f} m"
 
 
 @pytest.mark.parametrize("name", LOITER_GUIDANCE)
