@@ -29,7 +29,15 @@ import numpy as np
 from companion.autopilot import guidance as gd
 from companion.autopilot.flight_model import AircraftState, Airframe, Command, step
 from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import FlightResult, fly_mission, nav_item
+from companion.autopilot.mission_runner import (
+    LOITER_RADIUS_DEFAULT_M,
+    NAV_LOITER_TURNS,
+    AutoFlight,
+    FlightResult,
+    LoiterTurns,
+    fly_mission,
+    nav_item,
+)
 from companion.planning.atmosphere import eas2tas
 
 DATA = Path(__file__).resolve().parent / "data" / "real-instrumented"
@@ -170,16 +178,31 @@ def track_gap_m(f: Flight, result: FlightResult) -> np.ndarray:
 SWITCH_SETTLE_S = 0.25
 
 
+def _log(f: Flight) -> tuple[ArduPlaneParams, dict[str, np.ndarray], list, int, np.ndarray,
+                             np.ndarray]:
+    """The flight's parameters, columns, stored items and first seq, times and seqs."""
+    return (f.params(), f.cols, f.meta["items"], f.meta["first_seq"], f.t_s,
+            f.cols["seq"].astype(int))
+
+
+def _against_the_log(f: Flight, k: int, lateral_accel_mps2: float, crosstrack_m: float,
+                     roll_err: list[float], xtrack_err: list[float]) -> None:
+    """Append the roll demand for ``lateral_accel_mps2`` (at the logged pitch and airspeed of
+    row ``k``) minus the logged nav_roll, and ``crosstrack_m`` minus the logged xtrack."""
+    c = f.cols
+    roll = gd.roll_command_rad(lateral_accel_mps2, math.radians(c["pitch"][k]), c["aspd"][k],
+                               f.params())
+    roll_err.append(math.degrees(roll) - c["nav_roll"][k])
+    xtrack_err.append(crosstrack_m - c["xtrack"][k])
+
+
 def guidance_replay(f: Flight) -> tuple[np.ndarray, np.ndarray]:
     """Per sample on a NAV_WAYPOINT leg after the takeoff's, the L1 law's roll demand minus the
     logged nav_roll (deg) and its cross-track minus the logged xtrack_error (m): the guidance
     fed the real position, ground velocity, yaw and pitch, its leg from the previous item's
     point (``set_next_WP``: from here after a jump or when already past the finish line) to
     the current one, its integrator and indecision state carried from sample to sample."""
-    p = f.params()
-    c = f.cols
-    items, first = f.meta["items"], f.meta["first_seq"]
-    t, seq = f.t_s, c["seq"].astype(int)
+    p, c, items, first, t, seq = _log(f)
     state = gd.L1State()
     current: int | None = None
     prev_ne = next_ne = (0.0, 0.0)
@@ -204,8 +227,112 @@ def guidance_replay(f: Flight) -> tuple[np.ndarray, np.ndarray]:
                                     math.radians(c["yaw"][k]), state, p, dt)
         if t[k] - t_switch < SWITCH_SETTLE_S:
             continue
-        roll = gd.roll_command_rad(out.lateral_accel_mps2, math.radians(c["pitch"][k]),
-                                   c["aspd"][k], p)
-        roll_err.append(math.degrees(roll) - c["nav_roll"][k])
-        xtrack_err.append(out.crosstrack_m - c["xtrack"][k])
+        _against_the_log(f, k, out.lateral_accel_mps2, out.crosstrack_m, roll_err, xtrack_err)
     return np.array(roll_err), np.array(xtrack_err)
+
+
+def loiter_guidance_replay(f: Flight, radius_scale: bool = True
+                           ) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample on a NAV_LOITER_TURNS item flown by the circle controller, its roll demand
+    minus the logged nav_roll (deg) and its cross-track (distance outside the scaled circle)
+    minus the logged xtrack_error (m): ``guidance.l1_loiter`` fed the real position, ground
+    velocity, yaw and pitch, about the item's centre at its radius as ArduPlane keeps it
+    (whole metres, WP_LOITER_RAD when ≤ 1 m) times EAS2TAS² at the real altitude
+    (``radius_scale=False``: unscaled, a wrong model the tolerance must catch), its indecision
+    state carried from sample to sample. As ``update_loiter_update_nav``, the loiter flies the
+    waypoint law (not compared here) until it is within three radii or has started (the circle
+    reached, or past the centre along the leg); samples within ``SWITCH_SETTLE_S`` of either
+    switch are left out (the report lags the update)."""
+    p, c, items, first, t, seq = _log(f)
+    state = gd.L1State()
+    current: int | None = None
+    started = False
+    prev_ne = center = (0.0, 0.0)
+    t_switch = -math.inf
+    roll_err: list[float] = []
+    xtrack_err: list[float] = []
+    for k in range(len(t)):
+        s = int(seq[k])
+        if not first <= s < first + len(items) or int(items[s - first][0]) != NAV_LOITER_TURNS:
+            current = None
+            continue
+        pos = (c["n"][k], c["e"][k])
+        if s != current:
+            item = items[s - first]
+            prev_ne = ((items[s - first - 1][6], items[s - first - 1][5]) if s > first
+                       else pos)
+            loiter = LoiterTurns.from_params(item[5:8], item[1], item[3], item[4])
+            center = (loiter.position[1], loiter.position[0])
+            radius = loiter.radius_m
+            direction = -1 if loiter.ccw else 1
+            if radius <= 1.0:
+                radius = abs(p.wp_loiter_radius_m)
+                radius = radius if radius > 1.0 else LOITER_RADIUS_DEFAULT_M
+                direction = -1 if loiter.ccw or p.wp_loiter_radius_m < 0.0 else 1
+            current, started, t_switch, state = s, False, t[k], gd.L1State()
+        scale = eas2tas(p.home_amsl_m + c["u"][k]) if radius_scale else 1.0
+        scaled = gd.loiter_radius_m(radius, scale, p.airspeed_cruise_mps, p)
+        if not started and math.dist(pos, center) > 3.0 * scaled:
+            t_switch = t[k]
+            continue  # the waypoint law
+        out, state = gd.l1_loiter(center, scaled, direction, pos, (c["vn"][k], c["ve"][k]),
+                                  math.radians(c["yaw"][k]), state, p)
+        if not started and (out.circling or gd.line_proportion(prev_ne, center, pos) > 1.0):
+            started, t_switch = True, t[k]
+        if t[k] - t_switch < SWITCH_SETTLE_S:
+            continue
+        _against_the_log(f, k, out.lateral_accel_mps2, out.crosstrack_m, roll_err, xtrack_err)
+    return np.array(roll_err), np.array(xtrack_err)
+
+
+def logged_state(f: Flight, k: int, airframe: Airframe | None = None) -> AircraftState:
+    """The logged state at row ``k`` as the models' state: position, roll, the course and
+    speed over the ground (the airspeed set so that the airframe's true airspeed is it), the
+    climb rate."""
+    c = f.cols
+    af = airframe or Airframe()
+    p = f.params()
+    speed = math.sqrt(c["ve"][k] ** 2 + c["vn"][k] ** 2 + c["vu"][k] ** 2)
+    tas_per_eas = af.airspeed_ratio * eas2tas(p.home_amsl_m + c["u"][k])
+    return AircraftState(c["t_ms"][k] / 1000.0, c["e"][k], c["n"][k], c["u"][k],
+                         math.atan2(c["ve"][k], c["vn"][k]), max(1.0, speed / tas_per_eas),
+                         climb_rate_mps=c["vu"][k], roll_rad=math.radians(c["roll"][k]))
+
+
+#: how long after the real autopilot left a loiter its replay may go on looking (s)
+EXIT_SEARCH_S = 30.0
+
+
+def loiter_exit_replay(f: Flight) -> list[tuple[int, float, float | None]]:
+    """Per NAV_LOITER_TURNS followed by another item: its seq, when the real autopilot left
+    it (s after it started, from MISSION_CURRENT) and when the model's mission logic
+    (``verify_loiter_turns``: the turns counted from the circle reached, then the heading
+    lined up with the next NAV item), fed the logged state at 10 Hz from the real start,
+    completes it (None: not within ``EXIT_SEARCH_S`` of the real exit)."""
+    c = f.cols
+    items, first = f.meta["items"], f.meta["first_seq"]
+    t, seq = f.t_s, c["seq"].astype(int)
+    mission = [nav_item(int(r[0]), r[1], r[2], r[3], r[4], r[5:8]) for r in items]
+    out: list[tuple[int, float, float | None]] = []
+    for s in range(first, first + len(items) - 1):
+        if int(items[s - first][0]) != NAV_LOITER_TURNS:
+            continue
+        on = np.flatnonzero(seq == s)
+        after = np.flatnonzero(seq == s + 1)
+        if not len(on) or not len(after):
+            continue
+        t0, t_exit = t[on[0]], t[after[0]]
+        flight = AutoFlight(mission, logged_state(f, int(on[0])), f.params(),
+                            seq_offset=first, first=s - first)
+        model: float | None = None
+        k, tick = int(on[0]), t0
+        while model is None and tick <= t_exit + EXIT_SEARCH_S and k < len(t):
+            tick += 0.1
+            k = int(np.searchsorted(t, tick))
+            if k >= len(t):
+                break
+            done = flight.navigate_at(logged_state(f, k))
+            if done is not None and done.seq == s:
+                model = float(t[k] - t0)
+        out.append((s, float(t_exit - t0), model))
+    return out
