@@ -6,6 +6,11 @@ Every failure is an :class:`~companion.errors.InputError` naming the file: a fil
 "alias bomb"), and numbers written with more than :data:`MAX_NUMBER_CHARS` characters (no
 5,000-digit integers). :func:`shown` is how a value from such a file appears in a message: at
 most :data:`MAX_SHOWN_CHARS` characters, however large the value.
+
+A YAML document of the plain subset (:func:`_plain_subset`: problem and obstacle files as ours
+are written) is read here without PyYAML, whose import alone is some 100 M instructions of
+``companion plan``'s start-up; any other is read by PyYAML
+(:mod:`companion.mission.pyyaml_reader`), with the same value where both read one.
 """
 
 from __future__ import annotations
@@ -14,8 +19,6 @@ import json
 import math
 import re
 import reprlib
-
-import yaml
 
 from companion.errors import InputError
 
@@ -37,10 +40,6 @@ _REPR = reprlib.Repr()
 _REPR.maxlevel = 3
 _REPR.maxtuple = _REPR.maxlist = _REPR.maxdict = _REPR.maxset = 4
 _REPR.maxstring = _REPR.maxlong = _REPR.maxother = MAX_SHOWN_CHARS
-
-#: libyaml's parser where PyYAML was built with it (much faster), else the pure-Python one.
-_BASE_LOADER: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-
 
 def shown(value: Any) -> str:
     """``repr(value)`` cut to :data:`MAX_SHOWN_CHARS` characters (bounded work for any size)."""
@@ -72,214 +71,173 @@ def read_text(path: str | Path, source: str | None = None) -> str:
 
 
 # --- YAML --------------------------------------------------------------------------------------
-_NUMBER_TAGS = {"tag:yaml.org,2002:int", "tag:yaml.org,2002:float"}
-
-
-def _check_yaml_nodes(root: yaml.Node, src: str) -> None:
-    """Walk the composed graph as construction would expand it, within the limits."""
-    stack: list[tuple[yaml.Node, int]] = [(root, 0)]
-    count = 0
-    while stack:
-        node, depth = stack.pop()
-        count += 1
-        if count > MAX_NODES:
-            raise InputError(f"more than {MAX_NODES} values once aliases are expanded "
-                             "(an alias bomb?)", source=src,
-                             field=f"line {node.start_mark.line + 1}")
-        if depth > MAX_DEPTH:
-            raise InputError(f"nested deeper than {MAX_DEPTH} levels", source=src,
-                             field=f"line {node.start_mark.line + 1}")
-        if isinstance(node, yaml.ScalarNode):
-            if node.tag in _NUMBER_TAGS and len(node.value) > MAX_NUMBER_CHARS:
-                raise InputError(f"a number of {len(node.value)} characters (at most "
-                                 f"{MAX_NUMBER_CHARS})", source=src,
-                                 field=f"line {node.start_mark.line + 1}")
-        elif isinstance(node, yaml.SequenceNode):
-            stack.extend((child, depth + 1) for child in node.value)
-        else:
-            for key, value in node.value:
-                if not isinstance(key, yaml.ScalarNode):
-                    raise InputError("a mapping key must be a plain value, not a list or "
-                                     "mapping", source=src,
-                                     field=f"line {key.start_mark.line + 1}")
-                stack.append((key, depth + 1))
-                stack.append((value, depth + 1))
-
-
-_FLOAT_TAG, _INT_TAG, _STR_TAG = ("tag:yaml.org,2002:float", "tag:yaml.org,2002:int",
-                                  "tag:yaml.org,2002:str")
-_SEQ_TAG, _MAP_TAG = "tag:yaml.org,2002:seq", "tag:yaml.org,2002:map"
-#: keys that make SafeConstructor rewrite a mapping (``<<`` merges, ``=`` values)
-_SPECIAL_KEY_TAGS = {"tag:yaml.org,2002:merge", "tag:yaml.org,2002:value"}
 #: plain decimals whose value is Python's own reading of the text (YAML 1.1 reads ``012`` as
 #: octal, ``1_000`` without the ``_``, ``1:30`` in base 60: those take PyYAML's way)
-_PLAIN_FLOAT = re.compile(r"-?[0-9]+\.[0-9]+(?:[eE][-+][0-9]+)?\Z")
-_PLAIN_INT = re.compile(r"-?(?:0|[1-9][0-9]*)\Z")
+PLAIN_FLOAT = re.compile(r"-?[0-9]+\.[0-9]+(?:[eE][-+][0-9]+)?\Z")
+PLAIN_INT = re.compile(r"-?(?:0|[1-9][0-9]*)\Z")
+
+#: the plain subset's words: a letter or ``_`` first, so that YAML 1.1 reads each as a string,
+#: but for these (booleans and nulls, left to PyYAML); a key has no ``.``, a value in a block
+#: (not in brackets or braces) may be several words with one space between them
+_NOT_STRINGS = frozenset({"yes", "Yes", "YES", "no", "No", "NO", "true", "True", "TRUE", "false",
+                          "False", "FALSE", "on", "On", "ON", "off", "Off", "OFF", "null", "Null",
+                          "NULL"})
+_KEY = re.compile(r"([A-Za-z_][A-Za-z0-9_-]{0,127}):(?: +(.*))?\Z")
+_FLOW_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,127}\Z")
+_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*\Z")
+_WORDS = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*(?: [A-Za-z0-9_.-]+)*\Z")
+#: a decimal with a point (``PLAIN_FLOAT``) within MAX_NUMBER_CHARS; lines of three in brackets
+#: as list items (waypoints) are most of a large problem and are read a run of them at a time
+_DECIMAL = r"-?[0-9]{1,28}\.[0-9]{1,28}(?:[eE][-+][0-9]{1,3})?"
+_TRIPLE_ITEM = r"- +\[ *" + r" *, *".join([_DECIMAL] * 3) + r" *\] *\n"
+_TRIPLE_RUNS: dict[int, re.Pattern] = {}  #: per indent: lines of ``_TRIPLE_ITEM``, one or more
 
 
-class _Loader(_BASE_LOADER):  # type: ignore[misc, valid-type]
-    """The base loader, resolving plain decimals without PyYAML's general resolver (called
-    for every scalar; a quarter of composing a 3,000-waypoint problem). The tags are the ones
-    it would give: a plain ``-1.5`` is a float and ``12`` an int under YAML 1.1's rules."""
-
-    def resolve(self, kind: type, value: str, implicit: tuple[bool, bool]) -> str:
-        if kind is yaml.ScalarNode and implicit[0]:
-            if _PLAIN_FLOAT.match(value):
-                return _FLOAT_TAG
-            if _PLAIN_INT.match(value):
-                return _INT_TAG
-        return super().resolve(kind, value, implicit)
+def _triple_run(indent: int) -> re.Pattern:
+    run = _TRIPLE_RUNS.get(indent)
+    if run is None:
+        run = _TRIPLE_RUNS[indent] = re.compile(f"(?: {{{indent}}}{_TRIPLE_ITEM})+")
+    return run
 
 
-def _construct(loader: Any, root: yaml.Node) -> Any:
-    """The Python value of the composed graph, as ``loader.construct_document`` makes it, but
-    lists, dicts, strings and plain numbers built directly (PyYAML's constructor spends some
-    10 µs a node: half the reading of a 3,000-waypoint problem, benchmarks/cli_bench.py); any
-    other tag or key is PyYAML's. Shared (aliased) lists and mappings stay one object."""
-    memo: dict[int, Any] = {}
+class _NotPlain(Exception):
+    """The document is outside the plain subset: PyYAML reads it."""
 
-    def build(node: yaml.Node) -> Any:
-        if type(node) is yaml.ScalarNode:
-            tag, text = node.tag, node.value
-            if tag == _STR_TAG:
-                return text
-            if tag == _FLOAT_TAG and _PLAIN_FLOAT.match(text):
-                return float(text)
-            if tag == _INT_TAG and _PLAIN_INT.match(text):
-                return int(text)
-            return loader.construct_object(node, deep=True)
-        key = id(node)
-        if key in memo:
-            return memo[key]
-        if type(node) is yaml.SequenceNode and node.tag == _SEQ_TAG:
-            value: Any = [build(child) for child in node.value]
-        elif type(node) is yaml.MappingNode and node.tag == _MAP_TAG and \
-                not any(k.tag in _SPECIAL_KEY_TAGS for k, _ in node.value):
-            value = {build(k): build(v) for k, v in node.value}
+
+def _scalar(text: str, words: re.Pattern) -> Any:
+    """A plain scalar of the subset: a decimal (``PLAIN_FLOAT``, ``PLAIN_INT``) or a string."""
+    if PLAIN_FLOAT.match(text):
+        if len(text) > MAX_NUMBER_CHARS:
+            raise _NotPlain
+        return float(text)
+    if PLAIN_INT.match(text):
+        if len(text) > MAX_NUMBER_CHARS:
+            raise _NotPlain
+        return int(text)
+    if words.match(text) and text not in _NOT_STRINGS:
+        return text
+    raise _NotPlain
+
+
+def _value(text: str) -> tuple[Any, int]:
+    """A value on one line: a scalar, a flow list of scalars or a flow mapping of word keys to
+    scalars; and the values it counts (towards MAX_NODES)."""
+    first = text[:1]
+    if first == "[" or first == "{":
+        if text[-1] != ("]" if first == "[" else "}"):
+            raise _NotPlain
+        inner = text[1:-1].strip(" ")
+        items = inner.split(",") if inner else []
+        if first == "[":
+            return [_scalar(t.strip(" "), _WORD) for t in items], len(items) + 1
+        out = {}
+        for item in items:
+            key, colon, rest = item.strip(" ").partition(":")
+            if not colon or rest[:1] != " " or not _FLOW_KEY.match(key) or key in _NOT_STRINGS:
+                raise _NotPlain
+            out[key] = _scalar(rest.strip(" "), _WORD)
+        return out, 2 * len(items) + 1
+    return _scalar(text, _WORDS), 1
+
+
+def _plain_subset(text: str) -> Any:
+    """The value of ``text`` when it is a document of the plain subset, else raises _NotPlain.
+
+    The subset, every value of which YAML 1.1 (PyYAML) reads the same: a mapping at the left
+    margin of word keys to values on the key's line (``_value``), to a block list of values on
+    lines of their own (``- value``), more indented than the key or as indented, or to a
+    mapping of the same kind more indented; comments after a space or on lines of their own,
+    in printable characters; blank lines. Within the limits (MAX_DEPTH, MAX_NODES,
+    MAX_NUMBER_CHARS). Anything else, a tab, a quote, an anchor, a tag, a key without a value,
+    a value over two lines, is not in it."""
+    root: dict = {}
+    frames: list[tuple[int, Any]] = [(0, root)]  # (indent, the list or dict there), innermost last
+    pending: tuple[dict, str, int] | None = None  # a key whose value is the block below it
+    count = 0
+    pos, end = 0, len(text)
+    while pos < end:
+        eol = text.find("\n", pos)
+        if eol < 0:
+            eol = end
+        line, pos = text[pos:eol], eol + 1
+        if "#" in line:
+            cut_at = line.index("#")
+            if cut_at and line[cut_at - 1] != " " or not line[cut_at + 1:].isprintable():
+                raise _NotPlain
+            line = line[:cut_at]
+        line = line.rstrip(" ")
+        if not line:
+            continue
+        body = line.lstrip(" ")
+        indent = len(line) - len(body)
+        item = body[:2] == "- "
+        if pending is not None:
+            parent, key, at = pending
+            pending = None
+            if item and indent >= at:
+                new: Any = []
+            elif not item and indent > at:
+                new = {}
+            else:
+                raise _NotPlain
+            if len(frames) > MAX_DEPTH:
+                raise _NotPlain
+            parent[key] = new
+            frames.append((indent, new))
+            count += 1
         else:
-            value = loader.construct_object(node, deep=True)
-        memo[key] = value
-        return value
-
-    return build(root)
-
-
-#: what :func:`_plain_document` returns for a document it leaves to the general reader
-_GENERAL = object()
-_NO_KEY = object()  #: an open mapping's next scalar is a key
-
-
-def _plain_document(loader: Any) -> Any:
-    """The value of the one document ``loader`` parses, built straight from the parser's events
-    (no node graph, no second walk to check it, no third to construct it: two thirds of
-    reading a 3,000-waypoint problem, benchmarks/cli_bench.py), or :data:`_GENERAL` for a
-    document that needs the general reader: an anchor or alias, an explicit tag, a merge or
-    value key, a list or mapping as a key, a number longer than :data:`MAX_NUMBER_CHARS`,
-    nesting deeper than :data:`MAX_DEPTH`, more than :data:`MAX_NODES` values or a second
-    document. The general reader then reads the text again and refuses what it must, with its
-    messages; a document it accepts has the same value from either."""
-    get = loader.get_event
-    get()  # the stream's start
-    if type(get()) is yaml.StreamEndEvent:  # (else the document's start)
-        return None
-    float_match, int_match = _PLAIN_FLOAT.match, _PLAIN_INT.match
-    open_: list[Any] = []  # the lists and dicts being filled, innermost last
-    keys: list[Any] = []  # per open dict: the key its next value goes under, or _NO_KEY
-    root: Any = None
-    count = 0  # the values read: scalars and the lists and dicts opened
-    while True:
-        event = get()
-        kind = type(event)
-        if kind is yaml.ScalarEvent:
-            count += 1
-            if event.anchor is not None or event.tag is not None or count > MAX_NODES or \
-                    len(open_) > MAX_DEPTH:
-                return _GENERAL
-            text = event.value
-            if not event.implicit[0]:  # quoted or block: a string (the resolver's default)
-                value: Any = text
-            elif float_match(text):
-                if len(text) > MAX_NUMBER_CHARS:
-                    return _GENERAL
-                value = float(text)
-            elif int_match(text):
-                if len(text) > MAX_NUMBER_CHARS:
-                    return _GENERAL
-                value = int(text)
-            else:
-                tag = loader.resolve(yaml.ScalarNode, text, event.implicit)
-                if tag == _STR_TAG:
-                    value = text
-                elif tag in _SPECIAL_KEY_TAGS or (tag in _NUMBER_TAGS
-                                                  and len(text) > MAX_NUMBER_CHARS):
-                    return _GENERAL
-                else:  # null, bools, YAML 1.1's other numbers, timestamps: PyYAML's reading
-                    value = loader.construct_object(yaml.ScalarNode(
-                        tag, text, event.start_mark, event.end_mark, event.style))
-        elif kind is yaml.SequenceStartEvent or kind is yaml.MappingStartEvent:
-            count += 1
-            if event.anchor is not None or event.tag is not None or count > MAX_NODES or \
-                    len(open_) > MAX_DEPTH or (keys and keys[-1] is _NO_KEY
-                                               and type(open_[-1]) is dict):
-                return _GENERAL  # (the last: a list or mapping as a mapping's key)
-            if kind is yaml.SequenceStartEvent:
-                open_.append([])
-            else:
-                open_.append({})
-                keys.append(_NO_KEY)
-            continue
-        elif kind is yaml.SequenceEndEvent:
-            value = open_.pop()
-        elif kind is yaml.MappingEndEvent:
-            value = open_.pop()
-            keys.pop()
-        elif kind is yaml.DocumentEndEvent:
-            break
-        else:  # an alias
-            return _GENERAL
-        if not open_:
-            root = value
-            continue
-        top = open_[-1]
-        if type(top) is list:
+            while frames[-1][0] > indent:
+                frames.pop()
+            if frames[-1][0] != indent:
+                raise _NotPlain
+            if not item and type(frames[-1][1]) is list and len(frames) > 1 and \
+                    frames[-2][0] == indent:  # a key after a list as indented as its own key
+                frames.pop()
+        top = frames[-1][1]
+        if item:
+            if type(top) is not list:
+                raise _NotPlain
+            value, n = _value(body[2:].lstrip(" "))
             top.append(value)
-        elif keys[-1] is _NO_KEY:
-            keys[-1] = value
+            run = _triple_run(indent).match(text, pos)
+            if run is not None:  # the lines after it: waypoints, three decimals each
+                xs = list(map(float, text[pos:run.end()].replace("- ", " ").replace(
+                    "[", " ").replace("]", " ").replace(",", " ").split()))
+                top.extend(xs[i:i + 3] for i in range(0, len(xs), 3))
+                n += len(xs) // 3 * 4
+                pos = run.end()
         else:
-            top[keys[-1]] = value
-            keys[-1] = _NO_KEY
-    return root if type(get()) is yaml.StreamEndEvent else _GENERAL
+            m = _KEY.match(body)
+            if m is None or type(top) is not dict:
+                raise _NotPlain
+            key, rest = m.groups()
+            if key in _NOT_STRINGS:
+                raise _NotPlain
+            if rest is None:
+                pending, n = (top, key, indent), 1
+            else:
+                top[key], n = _value(rest)
+                n += 1
+        count += n
+        if count > MAX_NODES:
+            raise _NotPlain
+    if pending is not None or not root:
+        raise _NotPlain
+    return root
 
 
 def load_yaml_text(text: str, source: str) -> Any:
-    """The one YAML document in ``text`` (safe types only), within the limits above."""
-    loader = _Loader(text)
+    """The one YAML document in ``text`` (safe types only), within the limits above: a
+    document of the plain subset (``_plain_subset``: a problem file as ours are written)
+    read here, any other by PyYAML (:mod:`companion.mission.pyyaml_reader`), which is then
+    imported."""
     try:
-        value = _plain_document(loader)
-        if value is not _GENERAL:
-            return value
-        loader.dispose()
-        loader = _Loader(text)
-        node = loader.get_single_node()
-        if node is None:
-            return None
-        _check_yaml_nodes(node, source)
-        return _construct(loader, node)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else None
-        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise InputError(f"malformed YAML: {cut(str(problem))}", source=source,
-                         field=where) from None
-    except InputError:
-        raise
-    except RecursionError:
-        raise InputError(f"nested deeper than {MAX_DEPTH} levels", source=source) from None
-    except ValueError as e:  # a number the constructor cannot read (e.g. "0b" or "1_:2")
-        raise InputError(f"malformed YAML value: {cut(str(e))}", source=source) from None
-    finally:
-        loader.dispose()
+        return _plain_subset(text)
+    except _NotPlain:
+        pass
+    from companion.mission.pyyaml_reader import read_yaml
 
+    return read_yaml(text, source)
 
 # --- JSON --------------------------------------------------------------------------------------
 class _JsonNumberError(ValueError):
