@@ -2,7 +2,9 @@
 3,000 and 30,000 waypoints and ``companion --help``, with the split of one in-process run
 (import, parse, plan, write) beside the whole process.
 
-Run: python benchmarks/cli_bench.py   (prints numbers; no assertions, compare ratios in a run)
+Run: python benchmarks/cli_bench.py [--sizes 3000 ...] [--rounds N]   (prints numbers; no
+assertions, compare ratios in a run; the tree it measures is the one ``companion`` imports from,
+e.g. ``PYTHONPATH=OTHER_TREE python benchmarks/cli_bench.py`` for another version)
 
 The child processes may write bytecode caches (``PYTHONDONTWRITEBYTECODE`` is dropped for them),
 as an installed package has them: otherwise every run would compile the package anew.
@@ -10,6 +12,7 @@ as an installed package has them: otherwise every run would compile the package 
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import gc
 import io
@@ -97,6 +100,12 @@ def split(path: Path, cli_gc: bool) -> dict[str, float]:
 
 
 def main() -> None:
+    cli = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    cli.add_argument("--sizes", type=int, nargs="+", default=SIZES, metavar="N",
+                     help="waypoints of the problems (default 300 3000 30000)")
+    cli.add_argument("--rounds", type=int, default=7,
+                     help="interleaved rounds, best kept (default 7; 2 from 30,000 up)")
+    opts = cli.parse_args()
     bare = startup("pass")
     imported = startup("import companion.commands.plan")
     print(f"python startup {bare * 1e3:.0f} ms; import of the plan command "
@@ -105,10 +114,10 @@ def main() -> None:
     print("plan --json: best of interleaved rounds (a loaded machine slows both sides alike); "
           "in-process plan with Python's default collector, [with the CLI's]")
     with tempfile.TemporaryDirectory() as tmp:
-        for n in SIZES:
+        for n in opts.sizes:
             path = Path(tmp) / f"plan{n}.yaml"
             write_problem(path, n)
-            rounds = 7 if n < 30000 else 2
+            rounds = opts.rounds if n < 30000 else min(opts.rounds, 2)
             whole = whole_cpu = math.inf
             best: dict[bool, dict[str, float]] = {False: {}, True: {}}
             for _ in range(rounds):

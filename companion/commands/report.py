@@ -15,13 +15,23 @@ if TYPE_CHECKING:  # (numpy: imported only where obstacles are planned)
 
 def _rounder() -> Callable[[Vec3], list[float]]:
     """3-vectors rounded to the document's 6 decimals, each waypoint once (it is w3, w2 and
-    w1 of three corners: ``round`` is most of the document's time)."""
+    w1 of three corners: ``round`` is most of the document's time). ``round(c, 6)`` bit for
+    bit; where c·10⁶ is a whole number N (a coordinate as files write them) that is N / 10⁶,
+    which is what ``round`` computes (N = round(c·10⁶) below 2⁵¹: the product's error is
+    under ½; the quotient of two exact doubles is correctly rounded, as ``round``'s decimal
+    is) at a tenth of its cost."""
     done: dict[int, list[float]] = {}
 
     def r(v: Vec3) -> list[float]:
         out = done.get(id(v))
         if out is None:
-            out = done[id(v)] = [round(v[0], 6), round(v[1], 6), round(v[2], 6)]
+            x, y, z = v[0] * 1e6, v[1] * 1e6, v[2] * 1e6
+            if x.is_integer() and y.is_integer() and z.is_integer() and \
+                    -1e15 < x < 1e15 and -1e15 < y < 1e15 and -1e15 < z < 1e15:
+                out = [x / 1e6, y / 1e6, z / 1e6]
+            else:
+                out = [round(v[0], 6), round(v[1], 6), round(v[2], 6)]
+            done[id(v)] = out
         return out
 
     return r
@@ -30,22 +40,25 @@ def _rounder() -> Callable[[Vec3], list[float]]:
 def plan_document(plan: Plan, avoidance: AvoidancePlan | None = None) -> dict:
     """The ``--json`` document of ``companion plan``; with ``avoidance`` (Sec. 4.2) every
     transition also names what was rejected at its corner and why, and its clearance."""
-    path = [p.to_dict() for p in plan.path.pieces]
-    pieces = {id(p): d for p, d in zip(plan.path.pieces, path)}  # (a transition's arcs)
+    pieces = plan.path.pieces
+    path = [p.to_dict() for p in pieces]
     transitions = []
     _r = _rounder()
-    for i, tr in enumerate(plan.transitions, start=1):
+    for i, (tr, k) in enumerate(zip(plan.transitions, plan.first_pieces), start=1):
         c = tr.corner
         d_gamma = tr.d_gamma_m
+        own = tr.pieces
+        n = len(own)
         transition = {
             "waypoint": i,
-            "kind": tr.kind.value,
+            "kind": tr.kind._value_,  # (Enum.value is a Python-level property: 1 µs a call)
             "w1": _r(c.w1), "w2": _r(c.w2), "w3": _r(c.w3),
             "radius_m": round(tr.radius_m, 6),
             "closest_m": round(tr.closest_m, 6),
             "d_gamma_m": None if d_gamma is None else round(d_gamma, 6),
             "planar": tr.planar,
-            "pieces": [pieces.get(id(p)) or p.to_dict() for p in tr.pieces],
+            # the path's own dicts where its pieces k, k + 1, … are the transition's
+            "pieces": path[k:k + n] if pieces[k:k + n] == own else [p.to_dict() for p in own],
         }
         if avoidance is not None:
             transition.update(avoidance.corners[i - 1].to_dict())
@@ -53,7 +66,7 @@ def plan_document(plan: Plan, avoidance: AvoidancePlan | None = None) -> dict:
     doc = {
         "length_m": round(plan.length_m, 6),
         "flight_time_s": round(plan.flight_time_s, 6),
-        "kinds": [k.value for k in plan.kinds],
+        "kinds": [k._value_ for k in plan.kinds],
         "rh_m": round(plan.vehicle.rh_m, 6),
         "rv_m": round(plan.vehicle.rv_m, 6),
         "sensor_range_m": plan.sensor_range_m,

@@ -90,7 +90,8 @@ class Line:
         return Line(self.end, self.start)
 
     def to_dict(self) -> dict:
-        return {"type": "line", "start": list(self.start), "end": list(self.end)}
+        """The piece's JSON form (docs/file-formats.md), its points the piece's own tuples."""
+        return {"type": "line", "start": self.start, "end": self.end}
 
 
 @dataclass(frozen=True, slots=True)
@@ -178,8 +179,9 @@ class Arc:
         return Arc(self.center, scale(self.normal, -1.0), self.radius, self.end, self.angle)
 
     def to_dict(self) -> dict:
-        return {"type": "arc", "center": list(self.center), "normal": list(self.normal),
-                "radius": self.radius, "start": list(self.start), "angle": self.angle}
+        """The piece's JSON form (docs/file-formats.md), its vectors the piece's own tuples."""
+        return {"type": "arc", "center": self.center, "normal": self.normal,
+                "radius": self.radius, "start": self.start, "angle": self.angle}
 
 
 Piece = Line | Arc
