@@ -19,6 +19,7 @@ import json
 import math
 import re
 import reprlib
+import sys
 
 from companion.errors import InputError
 
@@ -91,12 +92,15 @@ _WORDS = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*(?: [A-Za-z0-9_.-]+)*\Z")
 _DECIMAL = r"-?[0-9]{1,28}\.[0-9]{1,28}(?:[eE][-+][0-9]{1,3})?"
 _TRIPLE_ITEM = r"- +\[ *" + r" *, *".join([_DECIMAL] * 3) + r" *\] *\n"
 _TRIPLE_RUNS: dict[int, re.Pattern] = {}  #: per indent: lines of ``_TRIPLE_ITEM``, one or more
+#: possessive where ``re`` has it (3.11): a greedy repeat keeps a backtracking stack that grows
+#: by some 1.7 kB a line (5 MB of fresh pages for 3,000 waypoints)
+_ONE_OR_MORE = "++" if sys.version_info >= (3, 11) else "+"
 
 
 def _triple_run(indent: int) -> re.Pattern:
     run = _TRIPLE_RUNS.get(indent)
     if run is None:
-        run = _TRIPLE_RUNS[indent] = re.compile(f"(?: {{{indent}}}{_TRIPLE_ITEM})+")
+        run = _TRIPLE_RUNS[indent] = re.compile(f"(?: {{{indent}}}{_TRIPLE_ITEM}){_ONE_OR_MORE}")
     return run
 
 
