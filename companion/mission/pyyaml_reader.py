@@ -1,4 +1,4 @@
-"""PyYAML's readers of a YAML document, within the limits of :mod:`companion.mission.safe_load`:
+"""PyYAML's readers of a YAML document, within the limits of :mod:`companion.mission.read_limits`:
 straight from libyaml's events where the document allows, else through the node graph. Imported
 only for a document outside the plain subset that :mod:`~companion.mission.safe_load` reads
 itself (PyYAML's import is some 100 M instructions: ``benchmarks/cli_bench.py``)."""
@@ -8,7 +8,7 @@ from __future__ import annotations
 import yaml
 
 from companion.errors import InputError
-from companion.mission.safe_load import (
+from companion.mission.read_limits import (
     MAX_DEPTH,
     MAX_NODES,
     MAX_NUMBER_CHARS,
@@ -203,7 +203,7 @@ def _plain_document(loader: Any) -> Any:
 
 def read_yaml(text: str, source: str) -> Any:
     """The one YAML document in ``text`` (safe types only), within the limits of
-    :mod:`companion.mission.safe_load`."""
+    :mod:`companion.mission.read_limits`."""
     loader = _Loader(text)
     try:
         value = _plain_document(loader)

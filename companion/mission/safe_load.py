@@ -22,6 +22,16 @@ import reprlib
 import sys
 
 from companion.errors import InputError
+from companion.mission.read_limits import (
+    MAX_DEPTH,
+    MAX_FILE_BYTES,
+    MAX_NODES,
+    MAX_NUMBER_CHARS,
+    MAX_SHOWN_CHARS,
+    PLAIN_FLOAT,
+    PLAIN_INT,
+    cut,
+)
 
 TYPE_CHECKING = False  # typing.TYPE_CHECKING, without importing typing (plan's start-up)
 if TYPE_CHECKING:
@@ -31,25 +41,15 @@ if TYPE_CHECKING:
 __all__ = ["cut", "MAX_DEPTH", "MAX_FILE_BYTES", "MAX_NODES", "MAX_NUMBER_CHARS", "MAX_SHOWN_CHARS",
            "load_json_text", "load_yaml_text", "read_text", "shown"]
 
-MAX_FILE_BYTES = 16 * 1024 * 1024  #: larger than any mission (655 items) or problem file
-MAX_DEPTH = 64  #: nesting of lists and mappings (a .plan needs 6)
-MAX_NODES = 200_000  #: YAML nodes after expanding aliases (20,000 buildings)
-MAX_NUMBER_CHARS = 64  #: characters of one number (a float64 needs 24)
-MAX_SHOWN_CHARS = 80  #: characters of a value shown in a message
-
 _REPR = reprlib.Repr()
 _REPR.maxlevel = 3
 _REPR.maxtuple = _REPR.maxlist = _REPR.maxdict = _REPR.maxset = 4
 _REPR.maxstring = _REPR.maxlong = _REPR.maxother = MAX_SHOWN_CHARS
 
+
 def shown(value: Any) -> str:
     """``repr(value)`` cut to :data:`MAX_SHOWN_CHARS` characters (bounded work for any size)."""
     return cut(_REPR.repr(value))
-
-
-def cut(text: str) -> str:
-    """``text`` cut to :data:`MAX_SHOWN_CHARS` characters."""
-    return text if len(text) <= MAX_SHOWN_CHARS else text[:MAX_SHOWN_CHARS - 1] + "…"
 
 
 def read_text(path: str | Path, source: str | None = None) -> str:
@@ -72,11 +72,6 @@ def read_text(path: str | Path, source: str | None = None) -> str:
 
 
 # --- YAML --------------------------------------------------------------------------------------
-#: plain decimals whose value is Python's own reading of the text (YAML 1.1 reads ``012`` as
-#: octal, ``1_000`` without the ``_``, ``1:30`` in base 60: those take PyYAML's way)
-PLAIN_FLOAT = re.compile(r"-?[0-9]+\.[0-9]+(?:[eE][-+][0-9]+)?\Z")
-PLAIN_INT = re.compile(r"-?(?:0|[1-9][0-9]*)\Z")
-
 #: the plain subset's words: a letter or ``_`` first, so that YAML 1.1 reads each as a string,
 #: but for these (booleans and nulls, left to PyYAML); a key has no ``.``, a value in a block
 #: (not in brackets or braces) may be several words with one space between them
