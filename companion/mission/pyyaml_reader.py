@@ -24,8 +24,6 @@ if TYPE_CHECKING:
 #: libyaml's parser where PyYAML was built with it (much faster), else the pure-Python one.
 _BASE_LOADER: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
-
-
 _NUMBER_TAGS = {"tag:yaml.org,2002:int", "tag:yaml.org,2002:float"}
 
 
