@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from itertools import chain
 
 from companion.errors import InfeasibleError, InputError
 from companion.geometry.pieces import Line, Path, Piece
@@ -188,21 +189,29 @@ def validate_waypoints(waypoints: Sequence[Sequence[float]],
                        source: str = "waypoints") -> tuple[Vec3, ...]:
     """Waypoints as float 3-tuples: at least 3, finite, no zero-length leg (else InputError)."""
     try:
-        pts = tuple(vec(w) for w in waypoints)
+        pts = tuple(map(vec, waypoints))
     except (TypeError, ValueError) as e:
         raise InputError(f"each waypoint must be [x, y, z] numbers ({e})", source=source,
                          field="waypoints") from None
     if len(pts) < 3:
         raise InputError(f"at least 3 waypoints are needed, got {len(pts)}", source=source,
                          field="waypoints")
-    for i, p in enumerate(pts):
-        if not all(math.isfinite(c) for c in p):
-            raise InputError(f"non-finite coordinate {list(p)}", source=source,
-                             field=f"waypoints[{i}]")
-    for i, (a, b) in enumerate(zip(pts, pts[1:])):
-        if dist(a, b) == 0.0:
-            raise InputError(f"zero-length leg: waypoints {i} and {i + 1} are the same point",
-                             source=source, field=f"waypoints[{i + 1}]")
+    # each check at a glance first (C-level loops: the per-waypoint ones below were 9 k
+    # instructions a waypoint, twice in `companion plan`), then the one at fault
+    coordinates = list(chain.from_iterable(pts))
+    if not all(map(math.isfinite, coordinates)):
+        for i, p in enumerate(pts):
+            if not all(math.isfinite(c) for c in p):
+                raise InputError(f"non-finite coordinate {list(p)}", source=source,
+                                 field=f"waypoints[{i}]")
+    # (math.dist scales, so a leg it finds ≥ 1e-150 long has a coordinate step whose square
+    # does not underflow: dist() is not 0 there either; below 1e150 no square overflows)
+    if not (min(map(math.dist, pts, pts[1:])) >= 1e-150 and
+            max(map(abs, coordinates)) < 1e150):
+        for i, (a, b) in enumerate(zip(pts, pts[1:])):
+            if dist(a, b) == 0.0:
+                raise InputError(f"zero-length leg: waypoints {i} and {i + 1} are the same "
+                                 "point", source=source, field=f"waypoints[{i + 1}]")
     return pts
 
 
