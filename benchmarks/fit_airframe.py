@@ -42,7 +42,7 @@ def window_errors(g: dict[str, np.ndarray], k: float, h: float, tau: float, lag:
                   ) -> np.ndarray:
     """Per window (started every half window, steady at its start), model − real course
     change (deg)."""
-    x = G_MPS2 * np.tan(np.radians(np.clip(g["roll"], -85.0, 85.0)))
+    x = (G_MPS2 + g["accel_up"]) * np.tan(np.radians(np.clip(g["roll"], -85.0, 85.0)))
     v = np.maximum(g["gspd"], 1.0)
     a_lag = 1.0 - math.exp(-fl.DT_S / lag) if lag > 0.0 else 1.0
     a_slip = 1.0 - math.exp(-fl.DT_S / tau)
@@ -57,8 +57,18 @@ def window_errors(g: dict[str, np.ndarray], k: float, h: float, tau: float, lag:
     return np.array(out)
 
 
+def grid(name: str) -> dict[str, np.ndarray]:
+    """The flight on the replay's grid, with the vertical acceleration of the energy the bank
+    puts in (``instrumented_flights.energy_track``): the lift carries it."""
+    f = fl.flight(name)
+    g = fl._grid(f)[1]
+    rate = np.array([s.energy_height_rate_m2s3 for s in fl.energy_track(f, Airframe())])
+    g["accel_up"] = np.r_[np.diff(rate), 0.0] / (G_MPS2 * fl.DT_S)
+    return g
+
+
 def fit(names: tuple[str, ...]) -> tuple[np.ndarray, float]:
-    grids = [fl._grid(fl.flight(n))[1] for n in names]
+    grids = [grid(n) for n in names]
 
     def cost(p: np.ndarray) -> float:
         if p[0] <= 0.1 or p[1] < 0.0 or p[2] <= 0.02 or p[3] < 0.0:

@@ -27,7 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from companion.autopilot import guidance as gd
-from companion.autopilot.flight_model import AircraftState, Airframe, Command, step
+from companion.autopilot.flight_model import (
+    AircraftState,
+    Airframe,
+    Command,
+    balance_rate,
+    energy_step,
+    step,
+)
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import FlightResult, fly_mission, nav_item
 from companion.planning.atmosphere import eas2tas
@@ -90,34 +97,66 @@ def roll_replay(f: Flight, airframe: Airframe) -> np.ndarray:
     for i in range(len(tt)):
         err[i] = math.degrees(state.roll_rad) - g["roll"][i]
         cmd = Command(math.radians(g["nav_roll"][i]), 0.0, p.airspeed_cruise_mps,
-                      p.roll_time_const_s, p.roll_rate_max_rad_s)
+                      p.roll_time_const_s, p.roll_rate_max_rad_s, p.tecs_time_const_s,
+                      p.climb_max_mps)
         state = replace(step(state, cmd, DT_S, airframe, p.home_amsl_m), up_m=100.0)
     return err
+
+
+def energy_track(f: Flight, airframe: Airframe) -> list[AircraftState]:
+    """Per step of the grid, the energy the bank's throttle puts in (``flight_model.
+    energy_step``, ``balance_rate``) as the airframe carries it through the whole flight at the
+    logged roll and speed (only the energy fields are set)."""
+    p = f.params()
+    tt, g = _grid(f)
+    cmd = Command(0.0, 0.0, p.airspeed_cruise_mps, p.roll_time_const_s,
+                  p.roll_rate_max_rad_s, p.tecs_time_const_s, p.climb_max_mps)
+    state = AircraftState(tt[0], 0.0, 0.0, 0.0, 0.0, p.airspeed_cruise_mps)
+    out = []
+    for i in range(len(tt)):
+        out.append(state)
+        kinetic = state.energy_m2s2 - state.energy_height_m2s2
+        tas0 = math.sqrt(max(g["gspd"][i] ** 2 - 2.0 * kinetic, 1.0))
+        energy, error, integ = energy_step(state, math.radians(g["roll"][i]), tas0, cmd,
+                                           DT_S, airframe)
+        rate = balance_rate(energy, state.energy_height_m2s2, cmd)
+        state = replace(state, energy_m2s2=energy, energy_rate_error_m2s3=error,
+                        energy_integrator_m2s3=integ,
+                        energy_height_m2s2=state.energy_height_m2s2 + rate * DT_S,
+                        energy_height_rate_m2s3=rate)
+    return out
 
 
 def turn_replay(f: Flight, airframe: Airframe, window_s: float = TURN_WINDOW_S
                 ) -> np.ndarray:
     """Per window (started every half window), the course the model turned through minus the
     real one (deg) at the window's end: the model's airframe flown from the logged course with
-    the logged roll imposed at every step and its airspeed set to the logged ground speed."""
+    the logged roll imposed at every step and its airspeed set to the logged ground speed, the
+    energy its bank puts in carried from the flight's start (:func:`energy_track`): its climb
+    and the lift that carries it are the model's."""
     p = f.params()
     tt, g = _grid(f)
+    energy = energy_track(f, airframe)
     n = int(round(window_s / DT_S))
     errs = []
     for i0 in range(0, len(tt) - n, n // 2):
         bank = 9.80665 * math.tan(math.radians(g["roll"][i0]))
-        state = AircraftState(tt[i0], 0.0, 0.0, g["u"][i0], 0.0, p.airspeed_cruise_mps,
-                              roll_rad=math.radians(g["roll"][i0]),
-                              turn_deficit_mps2=airframe.excess_gain * bank,
-                              bank_accel_mps2=bank)  # a steady turn at the window's start
+        state = replace(energy[i0], t_s=tt[i0], up_m=g["u"][i0],
+                        roll_rad=math.radians(g["roll"][i0]),
+                        turn_deficit_mps2=airframe.excess_gain * bank,
+                        bank_accel_mps2=bank)  # a steady turn at the window's start
         heading = 0.0
         for i in range(i0, i0 + n):
             tas_per_eas = airframe.airspeed_ratio * eas2tas(p.home_amsl_m + g["u"][i])
             roll = math.radians(g["roll"][i])
+            # the logged speed is the flown one, the energy the bank put into speed included
+            kinetic = state.energy_m2s2 - state.energy_height_m2s2
+            tas = math.sqrt(max(g["gspd"][i] ** 2 - 2.0 * kinetic, 1.0))
             state = replace(state, roll_rad=roll, roll_rate_rad_s=0.0, heading_rad=heading,
-                            eas_mps=max(1.0, g["gspd"][i] / tas_per_eas), up_m=g["u"][i],
+                            eas_mps=max(1.0, tas / tas_per_eas), up_m=g["u"][i],
                             climb_rate_mps=0.0)
-            cmd = Command(roll, 0.0, state.eas_mps, p.roll_time_const_s, p.roll_rate_max_rad_s)
+            cmd = Command(roll, 0.0, state.eas_mps, p.roll_time_const_s, p.roll_rate_max_rad_s,
+                          p.tecs_time_const_s, p.climb_max_mps)
             nxt = step(state, cmd, DT_S, airframe, p.home_amsl_m)
             heading += math.remainder(nxt.heading_rad - state.heading_rad, 2.0 * math.pi)
             state = nxt

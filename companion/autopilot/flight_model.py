@@ -52,26 +52,40 @@ class Airframe:
     airspeed_ratio: float = 1.033
     #: the lateral acceleration of a sustained turn at bank φ as a fraction of the
     #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.74 in its loiters and turns)
-    turn_efficiency: float = 0.7412
+    turn_efficiency: float = 0.7445
     #: how long the slip takes to build after a change of bank (the deficit follows
     #: ``rollin_gain·g·tanφ`` with this lag)
-    slip_time_constant_s: float = 0.1225
+    slip_time_constant_s: float = 0.1475
     #: the share of a change of ``g·tanφ`` the turn takes beyond ``turn_efficiency`` while the
     #: slip builds (None: ``1 − turn_efficiency``, a turn coordinated at the roll-in). The SITL
     #: plane's is 2.36: as it rolls in, its rudder mix (KFF_RDDRMIX) yaws it into the turn
     #: much harder than the bank alone would, for a few tenths of a second
-    rollin_gain: float | None = 2.362
+    rollin_gain: float | None = 1.8712
     #: the lag of the turn behind the bank (0: none)
-    turn_response_lag_s: float = 0.1225
+    turn_response_lag_s: float = 0.1475
     #: the flight-path angle of a NAV_TAKEOFF's climb at full throttle (not a parameter:
     #: measured on the SITL plane's takeoffs, 9.9 m/s up at 26.5 m/s over the ground, the same
     #: on every flight of the team's data; TECS_CLMB_MAX does not limit it)
     takeoff_climb_angle_deg: float = 20.5
+    #: SIM_Plane's thrust at full throttle over the weight (``thrust_scale``: the weight over
+    #: ``hover_throttle`` 0.7)
+    thrust_to_weight: float = 1.0 / 0.7
+    #: the throttle that holds the cruise airspeed level (TRIM_THROTTLE of the ``plane``
+    #: model, 50 %; its real flights hold 48–50 %): the drag at cruise over the full thrust
+    trim_throttle: float = 0.5
+    #: TECS's gains as the SITL plane flies them (ArduPlane's firmware defaults; not read from
+    #: the vehicle): TECS_RLL2THR (the throttle it adds in a bank, 0: none), TECS_THR_DAMP,
+    #: TECS_INTEG_GAIN, TECS_SINK_MIN
+    tecs_roll_comp: float = 10.0
+    tecs_thr_damp: float = 0.5
+    tecs_integ_gain: float = 0.3
+    tecs_sink_min_mps: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
                      "airspeed_ratio", "turn_efficiency", "slip_time_constant_s",
-                     "takeoff_climb_angle_deg"):
+                     "takeoff_climb_angle_deg", "thrust_to_weight", "trim_throttle",
+                     "tecs_sink_min_mps"):
             _positive(name, getattr(self, name))
         if self.rollin_gain is not None and not (math.isfinite(self.rollin_gain)
                                                  and self.rollin_gain >= 0.0):
@@ -79,6 +93,10 @@ class Airframe:
         if not (math.isfinite(self.turn_response_lag_s) and self.turn_response_lag_s >= 0.0):
             raise ValueError("turn_response_lag_s must be a number ≥ 0, got "
                              f"{self.turn_response_lag_s}")
+        for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a number ≥ 0, got {v}")
         if self.takeoff_climb_angle_deg >= 90.0:
             raise ValueError("takeoff_climb_angle_deg must be below 90°")
 
@@ -115,6 +133,15 @@ class Command:
     eas_mps: float
     roll_time_const_s: float = 0.25
     roll_rate_max_rad_s: float = math.radians(90.0)
+    #: TECS_TIME_CONST and TECS_CLMB_MAX: how TECS's throttle answers an energy error
+    tecs_time_const_s: float = 5.0
+    climb_max_mps: float = 5.0
+
+
+_STATE_FINITE = ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
+                 "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2", "energy_m2s2",
+                 "energy_rate_error_m2s3", "energy_integrator_m2s3", "energy_height_m2s2",
+                 "energy_height_rate_m2s3")
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,12 +162,27 @@ class AircraftState:
     roll_rate_rad_s: float = 0.0
     turn_deficit_mps2: float = 0.0
     bank_accel_mps2: float | None = None
+    #: the specific energy (m²/s²) TECS's throttle has put in beyond its demand (its bank
+    #: compensation, :func:`energy_step`); the energy rate error as TECS filters it and
+    #: TECS's throttle integrator (m²/s³); the part of it TECS's pitch loop has put into
+    #: height (the rest is in speed) and the rate it does so
+    energy_m2s2: float = 0.0
+    energy_rate_error_m2s3: float = 0.0
+    energy_integrator_m2s3: float = 0.0
+    energy_height_m2s2: float = 0.0
+    energy_height_rate_m2s3: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
-                     "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"aircraft state {name} must be finite")
+        # one sum is finite when every term is (NaN and ±inf carry through it); it runs at
+        # every physics step, so the field by field check is left for when it is not
+        if not math.isfinite(self.t_s + self.east_m + self.north_m + self.up_m
+                             + self.heading_rad + self.climb_rate_mps + self.roll_rad
+                             + self.roll_rate_rad_s + self.turn_deficit_mps2 + self.energy_m2s2
+                             + self.energy_rate_error_m2s3 + self.energy_integrator_m2s3
+                             + self.energy_height_m2s2 + self.energy_height_rate_m2s3):
+            for name in _STATE_FINITE:
+                if not math.isfinite(getattr(self, name)):
+                    raise ValueError(f"aircraft state {name} must be finite")
         if self.bank_accel_mps2 is not None and not math.isfinite(self.bank_accel_mps2):
             raise ValueError("aircraft state bank_accel_mps2 must be finite")
         _positive("eas_mps", self.eas_mps)
@@ -149,16 +191,36 @@ class AircraftState:
     def position(self) -> tuple[float, float, float]:
         return (self.east_m, self.north_m, self.up_m)
 
+    @property
+    def energy_height_m(self) -> float:
+        """The height the energy beyond TECS's demand holds."""
+        return self.energy_height_m2s2 / G_MPS2
+
+    @property
+    def vertical_speed_mps(self) -> float:
+        """The climb rate flown: the commanded one's and the energy's."""
+        return self.climb_rate_mps + self.energy_climb_rate_mps
+
+    @property
+    def energy_climb_rate_mps(self) -> float:
+        """The climb rate of TECS's pitch loop moving the energy into height."""
+        return self.energy_height_rate_m2s3 / G_MPS2
+
     def tas_mps(self, home_amsl_m: float, airframe: Airframe) -> float:
-        return self.eas_mps * airframe.airspeed_ratio * eas2tas(home_amsl_m + self.up_m)
+        tas = self.eas_mps * airframe.airspeed_ratio * eas2tas(home_amsl_m + self.up_m)
+        if self.energy_m2s2 == 0.0:
+            return tas
+        return math.sqrt(max(tas * tas + 2.0 * (self.energy_m2s2 - self.energy_height_m2s2),
+                             1.0))  # its kinetic part
 
     def ground_velocity(self, home_amsl_m: float, airframe: Airframe,
                         wind: Wind = CALM) -> tuple[float, float, float]:
         """Velocity over the ground (east, north, up) in m/s."""
         tas = self.tas_mps(home_amsl_m, airframe)
-        vh = math.sqrt(max(tas * tas - self.climb_rate_mps**2, 0.0))
+        vu = self.vertical_speed_mps
+        vh = math.sqrt(max(tas * tas - vu * vu, 0.0))
         return (vh * math.sin(self.heading_rad) + wind.east_mps,
-                vh * math.cos(self.heading_rad) + wind.north_mps, self.climb_rate_mps)
+                vh * math.cos(self.heading_rad) + wind.north_mps, vu)
 
 
 def _toward(value: float, target: float, tau_s: float, dt_s: float) -> float:
@@ -166,6 +228,54 @@ def _toward(value: float, target: float, tau_s: float, dt_s: float) -> float:
     step = (target - value) / tau_s * dt_s
     # never overshoot the target within one step
     return target if abs(step) >= abs(target - value) else value + step
+
+
+#: TECS's filter on the energy rate error (AP_TECS: a first-order filter of 0.5 s)
+ENERGY_RATE_FILTER_S = 0.5
+
+
+def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Command,
+                dt_s: float, airframe: Airframe) -> tuple[float, float, float]:
+    """The energy TECS's throttle puts in beyond its demand, one step on: (energy, the
+    filtered rate error, the integrator).
+
+    AP_TECS adds ``TECS_RLL2THR·(1/cos²φ − 1)`` to its energy-rate demand in a bank (for the
+    induced drag of the turn) and turns an energy-rate demand into throttle at
+    ``(TECS_CLMB_MAX + TECS_SINK_MIN)·g`` per unit of throttle, with feedback on the energy
+    error (over TECS_TIME_CONST, the rate error damped by TECS_THR_DAMP after a 0.5 s filter,
+    an integrator at TECS_INTEG_GAIN) and on the height half of it (``SPEdot_dem``). SIM_Plane's
+    throttle gives ``thrust_to_weight·g·V`` of specific power per unit, several times what
+    TECS assumes, and its induced drag is small, so a bank puts energy in (the real plane
+    climbs and gains 1–2 m/s as it rolls into a steep turn; TECS takes it back over a few
+    seconds); the drag, quadratic in speed, takes back some of what is in speed. The throttle
+    puts it into speed; TECS's pitch loop moves it into height (:func:`balance_rate`)."""
+    energy = state.energy_m2s2
+    t = cmd.tecs_time_const_s
+    cos2 = max(math.cos(roll_rad) ** 2, 0.1)
+    height = state.energy_height_m2s2
+    demand = airframe.tecs_roll_comp * (1.0 / cos2 - 1.0) - height / t
+    tecs_gain = (cmd.climb_max_mps + airframe.tecs_sink_min_mps) * G_MPS2
+    power_per_throttle = airframe.thrust_to_weight * G_MPS2 * tas_mps
+    rate = power_per_throttle / tecs_gain * (
+        demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
+        + state.energy_integrator_m2s3)
+    kinetic = energy - height
+    if kinetic != 0.0:
+        speed_gain = math.sqrt(max(tas_mps * tas_mps + 2.0 * kinetic, 1.0)) - tas_mps
+        rate -= 2.0 * airframe.trim_throttle * airframe.thrust_to_weight * G_MPS2 * speed_gain
+    # the rate error against the height half's demand (the bank's share is feed-forward only)
+    error = state.energy_rate_error_m2s3 + (-height / t - rate
+                                            - state.energy_rate_error_m2s3) \
+        * min(1.0, dt_s / ENERGY_RATE_FILTER_S)
+    integrator = state.energy_integrator_m2s3 - airframe.tecs_integ_gain * energy / t * dt_s
+    return energy + rate * dt_s, error, integrator
+
+
+def balance_rate(energy: float, height: float, cmd: Command) -> float:
+    """TECS's pitch loop (TECS_SPDWEIGHT 1: ``SEBdot_dem = SEB_error / TECS_TIME_CONST``): the
+    rate (m²/s³) it moves the energy the throttle put into speed into height, the balance
+    error (kinetic − potential) over TECS_TIME_CONST."""
+    return (energy - 2.0 * height) / cmd.tecs_time_const_s
 
 
 def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
@@ -179,8 +289,21 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     climb = _toward(state.climb_rate_mps, cmd.climb_rate_mps, airframe.climb_time_constant_s,
                     dt_s)
     eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s, dt_s))
-    tas = eas * airframe.airspeed_ratio * eas2tas(home_amsl_m + state.up_m)
-    coordinated = G_MPS2 * math.tan(roll)
+    tas0 = eas * airframe.airspeed_ratio * eas2tas(home_amsl_m + state.up_m)
+    if airframe.tecs_roll_comp > 0.0 or state.energy_m2s2 != 0.0:
+        energy, energy_error, energy_integ = energy_step(state, roll, tas0, cmd, dt_s,
+                                                         airframe)
+        height_rate = balance_rate(energy, state.energy_height_m2s2, cmd)
+        height = state.energy_height_m2s2 + height_rate * dt_s
+        kinetic = energy - height
+        tas = math.sqrt(max(tas0 * tas0 + 2.0 * kinetic, 1.0))
+    else:
+        energy = energy_error = energy_integ = height = height_rate = 0.0
+        tas = tas0
+    # the lift carries the weight and the vertical acceleration; its horizontal share turns
+    vertical_accel = (climb - state.climb_rate_mps
+                      + (height_rate - state.energy_height_rate_m2s3) / G_MPS2) / dt_s
+    coordinated = (G_MPS2 + vertical_accel) * math.tan(roll)
     bank = coordinated if state.bank_accel_mps2 is None else state.bank_accel_mps2
     if airframe.turn_response_lag_s > 0.0:
         bank += (coordinated - bank) * (1.0 - math.exp(-dt_s / airframe.turn_response_lag_s))
@@ -192,12 +315,13 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     turn_rate = ((airframe.turn_efficiency + h) * bank - deficit) / tas
     heading = state.heading_rad + turn_rate * dt_s
     heading = math.remainder(heading, 2.0 * math.pi)
-    vh = math.sqrt(max(tas * tas - climb * climb, 0.0))
+    vu = climb + height_rate / G_MPS2
+    vh = math.sqrt(max(tas * tas - vu * vu, 0.0))
     return AircraftState(
         t_s=state.t_s + dt_s,
         east_m=state.east_m + (vh * math.sin(heading) + wind.east_mps) * dt_s,
         north_m=state.north_m + (vh * math.cos(heading) + wind.north_mps) * dt_s,
-        up_m=state.up_m + climb * dt_s,
+        up_m=state.up_m + vu * dt_s,
         heading_rad=heading,
         eas_mps=eas,
         climb_rate_mps=climb,
@@ -205,6 +329,11 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         roll_rate_rad_s=roll_rate,
         turn_deficit_mps2=deficit,
         bank_accel_mps2=bank,
+        energy_m2s2=energy,
+        energy_rate_error_m2s3=energy_error,
+        energy_integrator_m2s3=energy_integ,
+        energy_height_m2s2=height,
+        energy_height_rate_m2s3=height_rate,
     )
 
 

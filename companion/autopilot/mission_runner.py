@@ -465,7 +465,10 @@ class _Auto:
             self.alt_offset = offset / remaining if remaining > 0.0 else offset
             target = gd.target_altitude_m(self.prev_ne, self.next_ne, pos_ne, self.prev_alt,
                                           self.next_alt, self.alt_offset)
-        rate, self.tecs = gd.tecs_climb_rate(target, state.up_m, self.tecs, params, dt_s)
+        # the height the bank's energy holds is TECS's throttle loop's to take back
+        # (flight_model.energy_step), not the climb demand's
+        rate, self.tecs = gd.tecs_climb_rate(target, state.up_m - state.energy_height_m,
+                                             self.tecs, params, dt_s)
         return rate
 
 
@@ -502,7 +505,8 @@ class AutoFlight:
         self.reached: list[ItemReached] = []
         self.completed = False
         self._command = Command(0.0, 0.0, self.auto.speed_target, params.roll_time_const_s,
-                                params.roll_rate_max_rad_s)
+                                params.roll_rate_max_rad_s, params.tecs_time_const_s,
+                                params.climb_max_mps)
         self._navigate()
 
     @property
@@ -564,7 +568,8 @@ class AutoFlight:
             auto.start_nav(nxt, state, passed)
         p = self.params
         self._command = Command(roll, auto.climb(state, nav_dt), auto.speed_target,
-                                p.roll_time_const_s, p.roll_rate_max_rad_s)
+                                p.roll_time_const_s, p.roll_rate_max_rad_s,
+                                p.tecs_time_const_s, p.climb_max_mps)
 
 
 def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: gd.ArduPlaneParams,
