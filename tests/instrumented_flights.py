@@ -7,6 +7,9 @@ there: how they were flown) as model inputs, and the model held to them three wa
 - **turn** (:func:`turn_replay`): the airframe's course driven by the roll the real plane flew,
   at the speed it flew, over windows of ``TURN_WINDOW_S`` from the logged course, against the
   course it flew;
+- **speed** (:func:`speed_replay`): the speed the airframe gains in a bank (the energy TECS's
+  bank compensation puts in, :func:`energy_track`) at the logged roll, against the speed the
+  real plane gained;
 - **whole flight** (:func:`closed_loop`): the stored mission flown by the models (guidance and
   airframe) from the logged state at its first item, against the real track;
 - **guidance** (:func:`guidance_replay`): the L1 law (``guidance.l1_waypoint``, the leg as
@@ -125,6 +128,25 @@ def energy_track(f: Flight, airframe: Airframe) -> list[AircraftState]:
                         energy_height_m2s2=state.energy_height_m2s2 + rate * DT_S,
                         energy_height_rate_m2s3=rate)
     return out
+
+
+#: the high-pass of :func:`speed_replay` (s): longer than a turn, shorter than a climb
+SPEED_HIGHPASS_S = 8.0
+
+
+def speed_replay(f: Flight, airframe: Airframe) -> tuple[np.ndarray, np.ndarray]:
+    """The real plane's kinetic energy (``gspd²/2``, m²/s²) and the part of the bank's energy
+    the model holds in speed (:func:`energy_track`) at the logged roll, each less its running
+    mean over ``SPEED_HIGHPASS_S`` (what the turns do to the speed, not the mission's climbs),
+    the ends of the flight left out."""
+    _, g = _grid(f)
+    model = np.array([s.energy_m2s2 - s.energy_height_m2s2 for s in energy_track(f, airframe)])
+    real = 0.5 * g["gspd"] ** 2
+    w = int(round(SPEED_HIGHPASS_S / DT_S))
+    kernel = np.ones(w) / w
+    keep = slice(w, -w)
+    return ((real - np.convolve(real, kernel, "same"))[keep],
+            (model - np.convolve(model, kernel, "same"))[keep])
 
 
 def turn_replay(f: Flight, airframe: Airframe, window_s: float = TURN_WINDOW_S

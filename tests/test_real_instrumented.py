@@ -82,6 +82,26 @@ def test_held_out_turn_follows_the_real_turn(name: str) -> None:
     assert err <= TURN_RMS_DEG, f"course RMS error over 4 s windows {err:.2f}°"
 
 
+#: held-out: the model's speed gain correlates 0.91–0.93 with the real one, its amplitude
+#: 0.87–0.97 of it (the fit flights 0.94–0.97, 0.89–1.08; no constant of it is fitted)
+SPEED_CORRELATION = 0.85
+SPEED_AMPLITUDE = (0.75, 1.33)
+
+
+@pytest.mark.parametrize("name", HELD_OUT)
+def test_held_out_speed_gain_follows_the_real_one(name: str) -> None:
+    real, model = fl.speed_replay(fl.flight(name), Airframe())
+    corr = float(np.corrcoef(real, model)[0, 1])
+    amplitude = float(model.std() / real.std())
+    assert corr >= SPEED_CORRELATION, f"correlation {corr:.2f}"
+    assert SPEED_AMPLITUDE[0] <= amplitude <= SPEED_AMPLITUDE[1], f"amplitude {amplitude:.2f}"
+
+
+def test_without_the_banks_energy_the_speed_gain_is_missed() -> None:
+    real, model = fl.speed_replay(fl.flight("sync_defaults"), Airframe(tecs_roll_comp=0.0))
+    assert model.std() < 0.1 * real.std()
+
+
 @pytest.mark.parametrize("name", HELD_OUT + HELD_OUT_TRACK)
 def test_held_out_whole_flight_stays_near_the_real_track(name: str) -> None:
     f = fl.flight(name)

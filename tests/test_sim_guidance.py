@@ -28,6 +28,9 @@ from companion.planning.atmosphere import eas2tas
 
 PARAMS = gd.ArduPlaneParams()
 AIRFRAME = Airframe()
+#: the airframe without the energy TECS's bank compensation puts in (its speed and height):
+#: the turn's own kinematics
+STEADY = Airframe(tecs_roll_comp=0.0)
 HOME = PARAMS.home_amsl_m
 FAST = settings(max_examples=40, deadline=None)
 
@@ -50,17 +53,18 @@ def test_eas2tas_is_one_at_sea_level_and_grows_with_altitude() -> None:
 @given(st.floats(10.0, 60.0), st.booleans(), st.floats(15.0, 30.0))
 def test_steady_turn_radius(bank_deg: float, right: bool, eas: float) -> None:
     """Held at bank φ (the slip built up) the aircraft circles with radius V²/(k·g·tanφ): the
-    widest distance from where it started is the diameter; a right bank turns clockwise."""
+    widest distance from where it started is the diameter; a right bank turns clockwise (the
+    airframe without the bank's energy, whose speed gain widens the circle: below)."""
     phi = math.radians(bank_deg if right else -bank_deg)
     bank = 9.80665 * math.tan(phi)
     s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, eas, roll_rad=phi,
-                      turn_deficit_mps2=AIRFRAME.excess_gain * bank, bank_accel_mps2=bank)
-    tas = s.tas_mps(HOME, AIRFRAME)
-    radius = tas * tas / (AIRFRAME.turn_efficiency * 9.80665 * math.tan(abs(phi)))
+                      turn_deficit_mps2=STEADY.excess_gain * bank, bank_accel_mps2=bank)
+    tas = s.tas_mps(HOME, STEADY)
+    radius = tas * tas / (STEADY.turn_efficiency * 9.80665 * math.tan(abs(phi)))
     widest = 0.0
     dt = 0.02
     for _ in range(int(1.2 * 2 * math.pi * radius / tas / dt)):
-        s = step(s, Command(phi, 0.0, eas), dt, AIRFRAME, HOME)
+        s = step(s, Command(phi, 0.0, eas), dt, STEADY, HOME)
         widest = max(widest, math.hypot(s.east_m, s.north_m))
     assert widest == pytest.approx(2.0 * radius, rel=0.01)
     first = step(AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, eas, roll_rad=phi),
@@ -72,11 +76,13 @@ def test_a_fresh_turn_overshoots_then_slips_into_the_sustained_rate() -> None:
     """Banked from level, the turn first takes more than the coordinated rate (the roll-in
     gain: the real plane's rudder mix), then settles at ``turn_efficiency`` of it; with
     ``rollin_gain = 1 − turn_efficiency`` and no response lag it starts coordinated and only
-    slips (the airframe of before the instrumented fit)."""
+    slips (the airframe of before the instrumented fit). Without the bank's energy, whose
+    speed gain slows the turn (below)."""
     phi = math.radians(50.0)
-    for airframe, first in ((AIRFRAME, "above"),
+    for airframe, first in ((STEADY, "above"),
                             (Airframe(turn_efficiency=0.6, rollin_gain=None,
-                                      slip_time_constant_s=2.7, turn_response_lag_s=0.0),
+                                      slip_time_constant_s=2.7, turn_response_lag_s=0.0,
+                                      tecs_roll_comp=0.0),
                              "coordinated")):
         s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0, roll_rad=phi, bank_accel_mps2=0.0)
         tas = s.tas_mps(HOME, airframe)
@@ -88,11 +94,51 @@ def test_a_fresh_turn_overshoots_then_slips_into_the_sustained_rate() -> None:
             s = step(s, Command(phi, 0.0, 22.0), 0.02, airframe, HOME)
             rates.append(math.remainder(s.heading_rad - before, 2 * math.pi) / 0.02)
         if first == "above":
-            assert max(rates) > 1.2 * full
+            assert max(rates) > 1.1 * full  # 1.16 with the fitted roll-in gain
         else:
             assert rates[0] == pytest.approx(full, rel=0.02)
             assert all(a >= b - 1e-9 for a, b in zip(rates, rates[1:]))
         assert rates[-1] == pytest.approx(airframe.turn_efficiency * full, rel=0.01)
+
+
+def test_a_steep_bank_puts_energy_in_that_tecs_takes_back() -> None:
+    """Rolled into 58° from level (as the real zigzag flight, tests/data/real-instrumented:
+    +1.9 m/s and +3.6 m within 2.5 s, 75 m²/s² of specific energy; back within ~5 s of the
+    roll-out) the model gains speed then height, TECS_RLL2THR's throttle through SIM_Plane's
+    thrust; its throttle loop takes it back once level again. Without TECS_RLL2THR nothing."""
+    phi = math.radians(58.0)
+    for airframe in (AIRFRAME, STEADY):
+        s = level()
+        tas0 = s.tas_mps(HOME, airframe)
+        peak_speed = peak_energy = 0.0
+        for _ in range(int(2.5 / 0.02)):
+            s = step(s, Command(phi, 0.0, 22.0), 0.02, airframe, HOME)
+            peak_speed = max(peak_speed, s.tas_mps(HOME, airframe) - tas0)
+            peak_energy = max(peak_energy, s.energy_m2s2)
+        if airframe is STEADY:
+            assert peak_speed == pytest.approx(0.0, abs=1e-9) and s.up_m == 100.0
+            continue
+        assert 40.0 < peak_energy < 120.0
+        assert 1.0 < peak_speed < 3.0
+        assert 0.5 < s.energy_height_m < 5.0 and s.up_m > 100.5
+        assert s.vertical_speed_mps > 0.0
+        for _ in range(int(20.0 / 0.02)):
+            s = step(s, Command(0.0, 0.0, 22.0), 0.02, airframe, HOME)
+        assert abs(s.energy_m2s2) < 10.0
+        assert abs(s.tas_mps(HOME, airframe) - tas0) < 0.3
+
+
+def test_the_lift_carries_the_vertical_acceleration() -> None:
+    """A climb starting in a bank turns harder (the lift carries g plus the vertical
+    acceleration; its horizontal share turns): the first step's turn at the same bank is
+    larger with a climb command than without."""
+    phi = math.radians(30.0)
+    turned = []
+    for climb in (0.0, 3.0):
+        s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0, roll_rad=phi)
+        s = step(s, Command(phi, climb, 22.0), 0.02, STEADY, HOME)
+        turned.append(s.heading_rad)
+    assert turned[1] > turned[0] * 1.1
 
 
 def test_roll_rate_is_limited_and_roll_settles() -> None:

@@ -80,6 +80,9 @@ class Airframe:
     tecs_thr_damp: float = 0.5
     tecs_integ_gain: float = 0.3
     tecs_sink_min_mps: float = 2.0
+    #: whether the lift carries the vertical acceleration as well as the weight, its horizontal
+    #: share turning (``(g + a_up)·tanφ``; False: ``g·tanφ``, the airframe of before)
+    lift_carries_climb: bool = True
 
     def __post_init__(self) -> None:
         for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
@@ -301,9 +304,12 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         energy = energy_error = energy_integ = height = height_rate = 0.0
         tas = tas0
     # the lift carries the weight and the vertical acceleration; its horizontal share turns
-    vertical_accel = (climb - state.climb_rate_mps
-                      + (height_rate - state.energy_height_rate_m2s3) / G_MPS2) / dt_s
-    coordinated = (G_MPS2 + vertical_accel) * math.tan(roll)
+    if airframe.lift_carries_climb:
+        vertical_accel = (climb - state.climb_rate_mps
+                          + (height_rate - state.energy_height_rate_m2s3) / G_MPS2) / dt_s
+        coordinated = (G_MPS2 + vertical_accel) * math.tan(roll)
+    else:
+        coordinated = G_MPS2 * math.tan(roll)
     bank = coordinated if state.bank_accel_mps2 is None else state.bank_accel_mps2
     if airframe.turn_response_lag_s > 0.0:
         bank += (coordinated - bank) * (1.0 - math.exp(-dt_s / airframe.turn_response_lag_s))
@@ -337,13 +343,27 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     )
 
 
+#: the airframe ``sync``'s encoder pre-compensates its points against and plans its turns for
+#: (:func:`flyable_for`): the turn fitted on the instrumented flights before the bank's energy
+#: and the lift's share of the climb were modelled, whose uploads flew the real SITL at RMS
+#: 3.14–3.17 m, every corner within 2.1 m (three flights), 1.40–1.51 m at NAVL1_PERIOD 7. The
+#: uploads made against :class:`Airframe`'s defaults flew no better (3.13–3.14 m, corners
+#: within 2.43 m; 1.41 m) and its forecast of them was 20 % low: pre-compensated against the
+#: model, they leave the forecast only the model's error. So the encoder keeps this airframe
+#: and the forecast (``predict``) flies its uploads with the defaults (README "The simulator,
+#: held to a real ArduPlane").
+ENCODER_AIRFRAME = Airframe(turn_efficiency=0.7412, slip_time_constant_s=0.1225,
+                            rollin_gain=2.362, turn_response_lag_s=0.1225, tecs_roll_comp=0.0,
+                            lift_carries_climb=False)
+
+
 def flyable_for(shape: str, values: Mapping[str, float]) -> Flyable:
     """What a plan of ``shape`` is made for: for "flyable", RLL2SRV_TCONST and RLL2SRV_RMAX
     from ``values`` (the vehicle's, ArduPlane's firmware defaults, named, where they did not
-    answer) and the calibrated airframe's turn efficiency (:class:`Airframe`: the SITL
-    plane keeps 0.60 of the coordinated turn in long turns; the only airframe the simulator
-    knows); :data:`PAPER` for "paper" or an autopilot without those parameters."""
+    answer) and the encoder's airframe's sustained turn (:data:`ENCODER_AIRFRAME`: the SITL
+    plane keeps 0.74 of the coordinated turn); :data:`PAPER` for "paper" or an autopilot
+    without those parameters."""
     if shape == "paper" or "RLL2SRV_TCONST" not in values:
         return PAPER
     return Flyable(float(values["RLL2SRV_TCONST"]), float(values.get("RLL2SRV_RMAX", 0.0)),
-                   Airframe().turn_efficiency)
+                   ENCODER_AIRFRAME.turn_efficiency)

@@ -32,7 +32,7 @@ from companion.autopilot.encoding_choice import (
     EncodingSettings,
     choose,
 )
-from companion.autopilot.flight_model import flyable_for
+from companion.autopilot.flight_model import ENCODER_AIRFRAME, flyable_for
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
 from companion.autopilot.parameters import (
@@ -230,7 +230,8 @@ class EncodingChooser:
         # runs before them, which the handoffs of their own windows carry
         approach = self.approach() if self.runs == 0 else None
         self.runs += 1
-        encoding, choices = choose(plan, self.params, self.settings, approach=approach)
+        encoding, choices = choose(plan, self.params, self.settings, ENCODER_AIRFRAME,
+                                   approach=approach)
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.process_time() - c0
         self.choices.extend(choices)
