@@ -30,25 +30,15 @@ DATA = Path(__file__).resolve().parent / "data" / "real-sync"
 LAUNCH_HEADING_RAD = 0.0
 FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: flights whose forecast misses the real flight (strict xfail: a fix shows up). Since the
-#: airframe's turn was fitted on the instrumented flights (tests/test_real_instrumented.py) the
-#: ``sync_flyable*`` uploads (made with the airframe of before), 26–39 % too low before, are
-#: forecast within 20 %, and the uploads with every arc at the L1 look-ahead
-#: (``sync_l1radius_*``, issue 14: defaults RMS 2.37 m, period 7 1.45 m; and
-#: ``sync_l1loop_period15``, its loops at 82 m too: 3.14 m) too. The uploads made
-#: with the fitted airframe's pre-compensated points (``sync_model2_*``) are forecast too low:
-#: the pre-compensation cancels what the model predicts and leaves its error. So are the
-#: uploads made against a closed-loop fit of the turn (``sync_closedloop_*``, ``sync_fit2_*``:
-#: ``benchmarks/fit_airframe.py``; not adopted, their real flights flew worse, 6.18–6.47 m
-#: and 1.75 m): the airframe of the window fit is too kind in their steep climbing turns.
-MISSES = {"sync_model2_period15": "RMS forecast 4.34 m, flown 5.80 m",
-          "sync_model2_period7": "RMS forecast 0.88 m, flown 1.25 m",
-          "sync_closedloop_period15": "RMS forecast 4.88 m, flown 6.18 m",
-          "sync_fit2_period15": "RMS forecast 4.86 m, flown 6.47 m",
-          "sync_fit2_period7": "RMS forecast 0.74 m, flown 1.75 m; w5 3.9 m closer",
-          # the upload of sync_l1radius_period15 flown again (RMS 2.45 m, was 2.37): its last γ
-          # 3.00 m beyond the forecast (2.95 m the first time); the model turns that long
-          # climbing arc less tightly than the real plane
-          "sync_l1radius2_period15": "w5 forecast 39.06 m, flown 42.06 m"}
+#: airframe carries the energy TECS's bank compensation puts in (the speed and climb the real
+#: plane gains rolling into a steep turn; tests/test_real_instrumented.py) every upload at the
+#: defaults is forecast within 12 % (were 10–25 % low: ``sync_model2_*``, ``sync_closedloop_*``,
+#: ``sync_fit2_period15`` and ``sync_l1radius2_period15`` were misses), and the NAVL1_PERIOD 7
+#: ones within 7 % but two: the upload of 2026-12-13 (``sync_period7``, +20.1 %; was −3 %)
+#: and the one made against the closed-loop fit's airframe, whose quick corrections the real
+#: plane flew wider than either model does.
+MISSES = {"sync_fit2_period7": "RMS forecast 1.08 m, flown 1.75 m",
+          "sync_period7": "RMS forecast 3.35 m, flown 2.79 m (+20.1 %)"}
 
 
 def _flight(name: str):

@@ -1,18 +1,28 @@
 """Point-mass fixed-wing flight model.
 
 State: position (ENU metres about home), compass heading ψ (radians clockwise from north),
-equivalent airspeed, climb rate, roll angle φ and roll rate. A turn at bank φ gives
-``ψ̇ = ((k + h)·x − d) / V`` (V the true airspeed), where x is the coordinated turn's
-``g·tanφ`` as the airframe answers it (following it with a lag, ``turn_response_lag_s``) and
-the deficit d follows ``h·x`` with the slip's lag: sustained, the turn takes ``k·g·tanφ``
-(k = 1 for a coordinated turn); as the bank changes it takes more, ``h`` more of the change,
-fading with the slip's lag (the rudder mix yawing the nose into a roll-in). ``h = 1 − k``
-with no response lag is a turn coordinated at the roll-in whose slip builds. Roll follows
-ArduPlane's roll controller (``AP_RollController``): the rate demanded is the bank error over
-RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, and the airframe's roll rate follows that demand with a
-first-order lag (its rate loop and inertia);
-climb rate follows its command with a first-order lag inside the climb/sink limits; true airspeed
-is the equivalent airspeed times EAS2TAS of the ISA atmosphere at the current altitude. A
+equivalent airspeed, climb rate, roll angle φ and roll rate, and the energy TECS's bank
+compensation has put in. A turn at bank φ gives ``ψ̇ = ((k + h)·x − d) / V`` (V the true
+airspeed), where x is the coordinated turn's ``(g + a_up)·tanφ`` as the airframe answers it
+(following it with a lag, ``turn_response_lag_s``; the lift carries the weight and the vertical
+acceleration ``a_up``, its horizontal share turns) and the deficit d follows ``h·x`` with the
+slip's lag: sustained, the turn takes ``k·g·tanφ`` (k = 1 for a coordinated turn); as the bank
+changes it takes more, ``h`` more of the change, fading with the slip's lag (the rudder mix
+yawing the nose into a roll-in). ``h = 1 − k`` with no response lag is a turn coordinated at
+the roll-in whose slip builds.
+
+In a bank ArduPlane's TECS adds throttle for the turn's induced drag (TECS_RLL2THR); on the
+SITL ``plane`` model (SIM_Plane: thrust ``g/0.7`` per unit throttle, little induced drag) that
+is several times what the turn needs, so the plane gains speed, then height, as it rolls into
+a steep turn, and TECS's loops take it back over seconds (:func:`energy_step`,
+:func:`balance_rate`): this is why the real plane turns wider in long steep turns (faster: ``V``
+in ``ψ̇``) and harder while it climbs out of the roll-in (``a_up``).
+
+Roll follows ArduPlane's roll controller (``AP_RollController``): the rate demanded is the bank
+error over RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, and the airframe's roll rate follows that
+demand with a first-order lag (its rate loop and inertia); climb rate follows its command with
+a first-order lag inside the climb/sink limits; true airspeed is the equivalent airspeed times
+EAS2TAS of the ISA atmosphere at the current altitude, and the energy's kinetic part. A
 constant wind adds to the air-relative velocity. Fixed time step, semi-implicit Euler,
 deterministic.
 """
@@ -40,7 +50,9 @@ class Airframe:
     the turn (efficiency, roll-in gain, slip and response lags) on the instrumented flights
     ``loiters`` and ``zigzag`` of ``tests/data/real-instrumented/`` (``benchmarks/
     fit_airframe.py``: the course the model turns through at the logged roll and speed, over
-    4 s windows), held to the flights left out of it by ``tests/test_real_instrumented.py``;
+    4 s windows, with the lift carrying the climb of the energy the bank puts in), held to the
+    flights left out of it by ``tests/test_real_instrumented.py``; the energy's constants are
+    SIM_Plane's and TECS's own (not fitted);
     the lag of the roll rate behind the controller's demand and the airspeed ratio by
     ``benchmarks/calibrate_sim.py`` on whole flights (``tests/test_sim_calibration.py``).
     """
@@ -51,15 +63,16 @@ class Airframe:
     #: flown over commanded airspeed (measured: the SITL plane holds its target 3.3 % high)
     airspeed_ratio: float = 1.033
     #: the lateral acceleration of a sustained turn at bank φ as a fraction of the
-    #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.74 in its loiters and turns)
+    #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.74 in its loiters and turns; its
+    #: side force at the sideslip its yaw damping leaves, SIM_Plane's ``c_y_b``)
     turn_efficiency: float = 0.7445
     #: how long the slip takes to build after a change of bank (the deficit follows
     #: ``rollin_gain·g·tanφ`` with this lag)
     slip_time_constant_s: float = 0.1475
     #: the share of a change of ``g·tanφ`` the turn takes beyond ``turn_efficiency`` while the
     #: slip builds (None: ``1 − turn_efficiency``, a turn coordinated at the roll-in). The SITL
-    #: plane's is 2.36: as it rolls in, its rudder mix (KFF_RDDRMIX) yaws it into the turn
-    #: much harder than the bank alone would, for a few tenths of a second
+    #: plane's is 1.87: as it rolls in, its rudder mix (KFF_RDDRMIX) yaws it into the turn
+    #: harder than the bank alone would, for a few tenths of a second
     rollin_gain: float | None = 1.8712
     #: the lag of the turn behind the bank (0: none)
     turn_response_lag_s: float = 0.1475
