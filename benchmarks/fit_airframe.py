@@ -4,18 +4,20 @@ out (roll loop, turn and whole-flight figures, the airframe of before beside the
 
 The turn (``Airframe``: ``turn_efficiency`` k, ``rollin_gain`` h, ``slip_time_constant_s`` τ,
 ``turn_response_lag_s`` δ): over 4 s windows of each fit flight, the course turned through at
-the logged roll and ground speed (x = g·tanφ lagged by δ, deficit d following h·x with τ,
-lateral acceleration (k + h)·x − d, the model's own equations in numpy), against the logged
-course change; Nelder–Mead on the mean square. Then, from there, the closed loop: the stored
-mission of each fit flight flown by the guidance and the airframe from the logged start
-(``instrumented_flights.closed_loop``), Nelder–Mead on the mean square of the track gap
-(``track_gap_m``: how far the real track lies from the simulated one). The windows see the turn
-at the real roll and speed only; the closed loop also counts what they cannot: the speed the
-real plane gains and the turn it loses in steep climbing turns, and how the roll-in's yaw kick
-feeds back through the guidance. The window fit's values are ``Airframe``'s defaults (put there
-by hand; the test holds the model to the held-out flights); the closed-loop one is printed
-beside them, not adopted: it forecasts the older real flights better, but the encoder's uploads
-made against it flew worse on the real SITL (README "On the real ArduPlane SITL").
+the logged roll and ground speed (x = (g + a_up)·tanφ lagged by δ, a_up the vertical
+acceleration of the energy the logged bank puts in, ``instrumented_flights.energy_track``;
+deficit d following h·x with τ, lateral acceleration (k + h)·x − d, the model's own equations in
+numpy), against the logged course change; Nelder–Mead on the mean square. Then, from there, the
+closed loop: the stored mission of each fit flight flown by the guidance and the airframe from
+the logged start (``instrumented_flights.closed_loop``), Nelder–Mead on the mean square of the
+track gap (``track_gap_m``: how far the real track lies from the simulated one). The windows see
+the turn at the real roll and speed only; the closed loop also counts how the roll-in's yaw kick
+feeds back through the guidance (the speed the real plane gains in steep turns and the climb out
+of a roll-in are the airframe's own now: the energy TECS's bank compensation puts in). The
+window fit's values are ``Airframe``'s defaults (put there by hand; the test holds the model to
+the held-out flights); the closed-loop one is printed beside them, not adopted: it forecasts the
+older real flights better, but the encoder's uploads made against it flew worse on the real SITL
+(README "On the real ArduPlane SITL").
 
 Run: PYTHONPATH=. nice python benchmarks/fit_airframe.py     (prints numbers)
 """
