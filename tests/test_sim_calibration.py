@@ -39,8 +39,13 @@ RMS_TOL = 0.20
 #: sync_d40_period15: were 27–29 % tight), but at the short periods the model swings wider
 #: than the real plane: its quick corrections turn harder than the model's (A_plain_wpr50_L1p7
 #: +27 %, was −15 %; B40_c2_wpr50_L1p10 a corner 3.1 m off, was 2.9 m; B80_c2_wpr50_L1p7
-#: +84 %, was +57 %, its corner 5.3 m, was 6.5 m), and the circle controller's arcs pass the
-#: waypoints 4 m off (4.1 m on both loiter flights, were 5.0 and 4.8 m).
+#: +84 %, was +57 %, its corner 5.3 m, was 6.5 m). The circle controller's arcs pass the
+#: waypoints 4.1 m off on both loiter flights (were 5.0 and 4.8 m): not the circle controller
+#: (fed the real state it demands the real nav_roll, and its mission logic ends each loiter
+#: where the real one ended, tests/test_real_instrumented.py) but the airframe: entering each
+#: arc on the tangent the real plane swings its climb rate up 4–6 m/s as it banks, and that
+#: lift turns it 6–10° more in the first 1.5 s than the model (benchmarks/loiter_entry.py),
+#: whose climb answers the bank only as fast as TECS's loops move the bank's energy.
 MISSES = {
     "A_plain_wpr50_L1p7": (1.3, 0.29),
     "B40_c2_wpr50_L1p10": (3.3, 0.19),
