@@ -4,18 +4,20 @@ out (roll loop, turn and whole-flight figures, the airframe of before beside the
 
 The turn (``Airframe``: ``turn_efficiency`` k, ``rollin_gain`` h, ``slip_time_constant_s`` τ,
 ``turn_response_lag_s`` δ): over 4 s windows of each fit flight, the course turned through at
-the logged roll and ground speed (x = g·tanφ lagged by δ, deficit d following h·x with τ,
-lateral acceleration (k + h)·x − d, the model's own equations in numpy), against the logged
-course change; Nelder–Mead on the mean square. Then, from there, the closed loop: the stored
-mission of each fit flight flown by the guidance and the airframe from the logged start
-(``instrumented_flights.closed_loop``), Nelder–Mead on the mean square of the track gap
-(``track_gap_m``: how far the real track lies from the simulated one). The windows see the turn
-at the real roll and speed only; the closed loop also counts what they cannot: the speed the
-real plane gains and the turn it loses in steep climbing turns, and how the roll-in's yaw kick
-feeds back through the guidance. The window fit's values are ``Airframe``'s defaults (put there
-by hand; the test holds the model to the held-out flights); the closed-loop one is printed
-beside them, not adopted: it forecasts the older real flights better, but the encoder's uploads
-made against it flew worse on the real SITL (README "On the real ArduPlane SITL").
+the logged roll and ground speed (x = (g + a_up)·tanφ lagged by δ, a_up the vertical
+acceleration of the energy the logged bank puts in, ``instrumented_flights.energy_track``;
+deficit d following h·x with τ, lateral acceleration (k + h)·x − d, the model's own equations in
+numpy), against the logged course change; Nelder–Mead on the mean square. Then, from there, the
+closed loop: the stored mission of each fit flight flown by the guidance and the airframe from
+the logged start (``instrumented_flights.closed_loop``), Nelder–Mead on the mean square of the
+track gap (``track_gap_m``: how far the real track lies from the simulated one). The windows see
+the turn at the real roll and speed only; the closed loop also counts how the roll-in's yaw kick
+feeds back through the guidance (the speed the real plane gains in steep turns and the climb out
+of a roll-in are the airframe's own now: the energy TECS's bank compensation puts in). The
+window fit's values are ``Airframe``'s defaults (put there by hand; the test holds the model to
+the held-out flights); the closed-loop one is printed beside them, not adopted: it forecasts the
+older real flights better, but the encoder's uploads made against it flew worse on the real SITL
+(README "On the real ArduPlane SITL").
 
 Run: PYTHONPATH=. nice python benchmarks/fit_airframe.py     (prints numbers)
 """
@@ -42,7 +44,7 @@ def window_errors(g: dict[str, np.ndarray], k: float, h: float, tau: float, lag:
                   ) -> np.ndarray:
     """Per window (started every half window, steady at its start), model − real course
     change (deg)."""
-    x = G_MPS2 * np.tan(np.radians(np.clip(g["roll"], -85.0, 85.0)))
+    x = (G_MPS2 + g["accel_up"]) * np.tan(np.radians(np.clip(g["roll"], -85.0, 85.0)))
     v = np.maximum(g["gspd"], 1.0)
     a_lag = 1.0 - math.exp(-fl.DT_S / lag) if lag > 0.0 else 1.0
     a_slip = 1.0 - math.exp(-fl.DT_S / tau)
@@ -57,8 +59,18 @@ def window_errors(g: dict[str, np.ndarray], k: float, h: float, tau: float, lag:
     return np.array(out)
 
 
+def grid(name: str) -> dict[str, np.ndarray]:
+    """The flight on the replay's grid, with the vertical acceleration of the energy the bank
+    puts in (``instrumented_flights.energy_track``): the lift carries it."""
+    f = fl.flight(name)
+    g = fl._grid(f)[1]
+    rate = np.array([s.energy_height_rate_m2s3 for s in fl.energy_track(f, Airframe())])
+    g["accel_up"] = np.r_[np.diff(rate), 0.0] / (G_MPS2 * fl.DT_S)
+    return g
+
+
 def fit(names: tuple[str, ...]) -> tuple[np.ndarray, float]:
-    grids = [fl._grid(fl.flight(n))[1] for n in names]
+    grids = [grid(n) for n in names]
 
     def cost(p: np.ndarray) -> float:
         if p[0] <= 0.1 or p[1] < 0.0 or p[2] <= 0.02 or p[3] < 0.0:
