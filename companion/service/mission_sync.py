@@ -336,6 +336,12 @@ def planning_vehicle(guidance: GuidancePlan, radius_m: float | None = None) -> V
     return Vehicle(v, math.sqrt(1.0 + k * k), g=G_MPS2)
 
 
+#: a loop's arcs reverse the bank twice in a few seconds (right, left through 300°, right):
+#: at the arcs' own radius, where that is the L1 look-ahead, the real plane swung 10–14 m off
+#: them and off the leg after (half the cross-track of the Tracking mission at the defaults)
+LOOP_OVER_ARCS = 1.5
+
+
 def planned_flyable(flyable: Flyable, guidance: GuidancePlan, radius_m: float) -> Flyable:
     """``flyable`` for arcs planned at ``radius_m``: a γ's long arcs need the radius the
     airframe sustains at the planning bank (the turn radius over the sustained-turn fraction)
@@ -344,9 +350,10 @@ def planned_flyable(flyable: Flyable, guidance: GuidancePlan, radius_m: float) -
     if flyable == PAPER:
         return flyable
     share = min(1.0, flyable.sustained_turn_fraction * radius_m / guidance.turn_radius_m)
-    # the loops: Eq. 2 at the bank limit's load factor, no tighter than the arcs (at the
-    # arcs' lower load factor rv would be 276 m at the defaults, a 2.3 km lead-in loop)
-    loop_m = max(planning_vehicle(guidance).rv_m, radius_m)
+    # the loops: Eq. 2 at the bank limit's load factor, and LOOP_OVER_ARCS times the arcs'
+    # radius (at the arcs' lower load factor rv would be 276 m at the defaults, a 2.3 km
+    # lead-in loop)
+    loop_m = max(planning_vehicle(guidance).rv_m, LOOP_OVER_ARCS * radius_m)
     return replace(flyable, sustained_turn_fraction=share, loop_radius_m=loop_m)
 
 
