@@ -143,3 +143,34 @@ def test_a_loop_radius_sizes_the_reversal_loop_and_nothing_else() -> None:
         assert all(pc.radius == pytest.approx(r) for pc in p.transitions[0].pieces)
     level = [(0.0, 0.0, 100.0), (0.0, 600.0, 100.0), (600.0, 600.0, 100.0)]
     assert plan(level, looped, 80.0).transitions[0].radius_m == pytest.approx(slow.rh_m)
+
+
+@pytest.mark.parametrize("period_s", [15.0, 7.0])
+def test_syncs_loops_turn_at_1_5_times_the_arcs_radius_or_rv_at_the_bank_limit(period_s: float
+                                                                               ) -> None:
+    """``sync``'s flyable plan of the Tracking mission: its lead-in loop turns at 1.5 × the
+    arcs' radius where that is larger than Eq. 2's rv at the bank limit (the defaults: arcs
+    at the 82 m look-ahead, loop 123 m; at the arcs' own radius the real plane swung 10–14 m
+    off it, README), else at that rv (NAVL1_PERIOD 7: arcs 38 m, loop 72 m); its other arcs
+    stay at the planning radius or above."""
+    from companion.autopilot.guidance_plan import GuidanceSettings
+    from companion.autopilot.parameters import GUIDANCE_PARAMETERS, SITL_PLANE, resolve
+    from companion.autopilot.storage import Dialect
+    from companion.mission.demo_mission import demo_mission
+    from companion.mission.model import MissionSet
+    from companion.service.mission_sync import SyncOptions, plan_upload
+
+    read = {n: SITL_PLANE[n] for n in GUIDANCE_PARAMETERS["ardupilot"]} | {
+        "NAVL1_PERIOD": period_s}
+    resolved = resolve("ardupilot", read)
+    up = plan_upload(MissionSet(demo_mission()), GuidanceSettings.from_ardupilot(resolved.values),
+                     read, resolved, SyncOptions(sensor_range_m=40.0, encoding="points",
+                                                 forecast=False), Dialect.ARDUPILOT, True)
+    radius = up.document["guidance"]["planning_radius_m"]
+    assert up.document["waypoints"][0]["kind"] == "loop"
+    arcs = [p["radius"] for p in up.document["path"] if p["type"] == "arc"]
+    loop = arcs[:3]  # the lead-in's reversal: right, left through 300°, right
+    expected = {15.0: 1.5 * radius, 7.0: 71.7}[period_s]
+    assert radius == pytest.approx({15.0: 81.9, 7.0: 38.0}[period_s], abs=0.5)
+    assert loop == pytest.approx([expected] * 3, abs=0.5)
+    assert min(arcs[3:]) >= radius - 1e-6
