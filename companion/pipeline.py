@@ -61,6 +61,9 @@ class SmoothingSettings:
     #: how each run is uploaded: loitered arcs, pre-compensated points (None: every arc
     #: densified on the plan)
     encoder: Encoder | None = None
+    #: the direction a takeoff at home climbs out (compass radians; None: toward the next
+    #: waypoint)
+    launch_heading_rad: float | None = None
 
     def __post_init__(self) -> None:
         for name, value, ok in (
@@ -138,7 +141,8 @@ def smooth(ms: MissionSet, settings: SmoothingSettings) -> tuple[MissionSet, Smo
                             settings.acceptance_radius_m, _planner(settings),
                             kept_form(settings.dialect),
                             flyable=settings.flyable,
-                            encoder=settings.encoder)
+                            encoder=settings.encoder,
+                            launch_heading_rad=settings.launch_heading_rad)
     return replace(ms, mission=result.mission), result
 
 

@@ -160,10 +160,11 @@ def test_ground_station_upload_then_companion_sync(run) -> None:
         assert abs(w["flown_closest_m"] - w["planned_closest_m"]) < 25.0, w
 
 
-def test_sync_forecasts_the_flight_from_the_heading_the_vehicle_launches_along(run) -> None:
-    """The vehicle stands at 135°, not toward the first waypoint (225°): sync reads the heading
-    and its forecast is the flight, per corner and over the path (the lead-in loop, come to
-    from the side, is where a forecast launched toward the first waypoint was 4.5 m off)."""
+def test_sync_plans_and_forecasts_from_the_heading_the_vehicle_launches_along(run) -> None:
+    """The vehicle stands at 135°, not toward the first waypoint (225°): sync reads the heading,
+    plans the takeoff's climb-out along it, and its forecast is the flight, per corner and over
+    the path. Planned and forecast as if launched toward the first waypoint, the lead-in was a
+    reversal loop come to from the side: flown 5.7 m off, forecast at 1.2 m."""
     doc, flown = sync_and_fly(run, SCENARIOS / "launch-heading-135.yaml")
     assert doc["guidance"]["launch_heading"] == {
         "deg": 135.0, "source": "vehicle",
@@ -171,6 +172,7 @@ def test_sync_forecasts_the_flight_from_the_heading_the_vehicle_launches_along(r
     assert not any("heading" in w for w in doc["warnings"])
     for w, f in zip(doc["waypoints"], flown["waypoints"]):
         assert abs(w["predicted_closest_m"] - f["flown_closest_m"]) <= 1.0, (w, f)
+        assert abs(f["flown_closest_m"] - f["planned_closest_m"]) <= 3.0, f  # issue 14's
     predicted, xt = doc["predicted_cross_track_m"], flown["cross_track_m"]
     assert abs(predicted["max"] - xt["max"]) <= 3.0, (predicted, xt)
     assert abs(predicted["rms"] - xt["rms"]) <= 0.1 * xt["rms"] + 0.2, (predicted, xt)

@@ -187,3 +187,18 @@ def test_a_vehicle_still_booting_is_asked_again_then_assumed_and_said() -> None:
     assert h.rad is None and h.warning is not None and "flags 1024" in h.warning
     with served(plane(boot_busy_s=0.0), scenario=Scenario(heading_deg=100.0)) as port:
         assert asyncio.run(_read(port)).rad == pytest.approx(math.radians(100.0))
+
+
+def test_the_plans_takeoff_climbs_out_along_the_heading_read() -> None:
+    def climb_out(doc: dict) -> tuple[float, float]:
+        east, north, _ = doc["path"][0]["start"]  # the first run starts where the climb ends
+        return math.degrees(math.atan2(east, north)) % 360.0, math.hypot(east, north)
+    assumed = _forecast(NOT_ASKED)
+    away = _forecast(LaunchHeading(math.radians(135.0), "the vehicle's"))
+    (b0, d0), (b1, d1) = climb_out(assumed), climb_out(away)
+    assert b0 == pytest.approx(225.0, abs=0.01) and b1 == pytest.approx(135.0, abs=0.01)
+    assert d1 == pytest.approx(d0) and d0 > 100.0  # the same climb, another direction
+    # from the side, the lead-in is no reversal: a γ, not the loop of a launch toward it
+    kinds = {w["index"]: w["kind"] for w in away["waypoints"]}
+    assert kinds[2] != "loop" and {w["index"]: w["kind"] for w in assumed["waypoints"]}[2] == \
+        "loop"

@@ -356,17 +356,21 @@ def _tangent(center: Vec3, radius_m: float, outside: Vec3, entering: bool) -> Ve
             center[2])
 
 
-def _climb_out(launch: Vec3, toward: Vec3, pitch_deg: float) -> Vec3:
-    """Where a takeoff that gives no place ends: launched from home toward the next waypoint,
-    at its altitude after climbing at its minimum pitch (param1; 15° when 0), at most half way
-    there."""
+def _climb_out(launch: Vec3, toward: Vec3, pitch_deg: float,
+               heading_rad: float | None = None) -> Vec3:
+    """Where a takeoff that gives no place ends: launched from home along ``heading_rad``
+    (compass radians; the vehicle's launch heading when known) or else toward the next
+    waypoint, at its altitude after climbing at its minimum pitch (param1; 15° when 0), at most
+    half the way to the next waypoint."""
     dx, dy = toward[0] - launch[0], toward[1] - launch[1]
     d = math.hypot(dx, dy)
     pitch = math.radians(pitch_deg) if 0.0 < pitch_deg < 90.0 else math.radians(15.0)
     climb_m = min(max(launch[2], 0.0) / math.tan(pitch), d / 2.0)
     if d == 0.0:
         return launch
-    return (launch[0] + dx / d * climb_m, launch[1] + dy / d * climb_m, launch[2])
+    ux, uy = (dx / d, dy / d) if heading_rad is None else \
+        (math.sin(heading_rad), math.cos(heading_rad))
+    return (launch[0] + ux * climb_m, launch[1] + uy * climb_m, launch[2])
 
 
 def _leg_speeds(items: Sequence[MissionItem], airspeed_mps: float) -> dict[int, float]:
@@ -398,9 +402,11 @@ def _changed_speed(item: MissionItem, speed: float) -> float:
 
 
 def analyse(mission: Mission, airspeed_mps: float,
-            loiter_radius_m: float = LOITER_RADIUS_M) -> tuple[list[Run], dict[int, str]]:
+            loiter_radius_m: float = LOITER_RADIUS_M, launch_heading_rad: float | None = None
+            ) -> tuple[list[Run], dict[int, str]]:
     """The runs of ``mission`` (item 0 is home) and, for every NAV item that is not replaced,
-    the key in :data:`SHARP_REASONS` of why its corner is kept sharp.
+    the key in :data:`SHARP_REASONS` of why its corner is kept sharp; a takeoff at home climbs
+    out along ``launch_heading_rad`` when it is known (:func:`_climb_out`).
 
     NAV items are joined by legs; a leg breaks where :func:`_broken` says. Along each stretch
     of unbroken legs every plain waypoint with a leg in and a leg out is replaced; kept items
@@ -447,13 +453,14 @@ def analyse(mission: Mission, airspeed_mps: float,
         fixed = [k for k in range(i, j + 1) if navs[k].item.seq in sharp]
         for a, b in zip(fixed, fixed[1:]):
             if b - a >= 2:
-                runs.append(_run(navs[a:b + 1], gaps[a:b + 1], speeds, loiter_radius_m))
+                runs.append(_run(navs[a:b + 1], gaps[a:b + 1], speeds, loiter_radius_m,
+                                 launch_heading_rad))
         i = j + 1
     return runs, sharp
 
 
 def _run(navs: Sequence[_Nav], gaps: Sequence[Sequence[MissionItem]], speeds: dict[int, float],
-         loiter_radius_m: float) -> Run:
+         loiter_radius_m: float, launch_heading_rad: float | None = None) -> Run:
     """A run from kept ``navs[0]`` over replaced waypoints to kept ``navs[-1]``; a loiter at
     either end is left or entered on its tangent toward the neighbouring waypoint, a takeoff
     that gives no place is left where its climb ends (:func:`_climb_out`)."""
@@ -466,7 +473,8 @@ def _run(navs: Sequence[_Nav], gaps: Sequence[Sequence[MissionItem]], speeds: di
             points[end] = _tangent(points[end], _loiter_radius(it, loiter_radius_m),
                                    points[neighbour], entering)
         elif it.command == Cmd.NAV_TAKEOFF and (it.x, it.y) == (0, 0):
-            points[end] = _climb_out(points[end], points[neighbour], it.param1)
+            points[end] = _climb_out(points[end], points[neighbour], it.param1,
+                                     launch_heading_rad)
     riders = [()] + [tuple(g.seq for g in gap if g.command != Cmd.DO_LAND_START)
                      for gap in gaps[1:-1]] + [()]
     return Run(tuple(n.item.seq for n in navs), tuple(points), tuple(riders),
@@ -513,7 +521,8 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
                    planner: Callable[..., Plan] = plan, keep: Keep | None = None,
                    loiter_radius_m: float = LOITER_RADIUS_M,
                    flyable: Flyable = PAPER,
-                   encoder: Encoder | None = None) -> Smoothed:
+                   encoder: Encoder | None = None,
+                   launch_heading_rad: float | None = None) -> Smoothed:
     """Smooth every run of ``mission`` (item 0 must be home) within ``capacity`` items.
 
     ``densifier(pieces, budget)`` turns a run's pieces (already cut at every waypoint's
@@ -525,14 +534,15 @@ def smooth_mission(mission: Mission, sensor_range_m: float, max_load_factor: flo
     :data:`~companion.planning.vehicle.PAPER`: the paper's γ). ``encoder`` picks
     the arcs of each run's plan to upload as NAV_LOITER_TURNS and the stretches whose points
     are pre-compensated (:mod:`companion.planning.encoding`; None: every arc densified on the
-    plan).
+    plan). ``launch_heading_rad``: where a takeoff at home climbs out (None: toward the next
+    waypoint).
     """
     if len(mission) == 0:
         raise InputError("the mission is empty: item 0 must be home", field="mission")
     if not 0 <= acceptance_radius_m <= 255:
         raise InputError("must be a whole number of metres 0–255", field="acceptance_radius")
     home = Home.of(mission[0])
-    runs, sharp = analyse(mission, airspeed_mps, loiter_radius_m)
+    runs, sharp = analyse(mission, airspeed_mps, loiter_radius_m, launch_heading_rad)
     plans = []
     todo = list(runs)
     runs = []

@@ -442,7 +442,8 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
         options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
         chord_tolerance_m=options.chord_m, capacity=options.capacity,
         acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
-        environment=options.environment, dialect=dialect, encoder=chooser, flyable=flyable)
+        environment=options.environment, dialect=dialect, encoder=chooser, flyable=flyable,
+        launch_heading_rad=launch_heading.rad)
     smoothed, result = smooth(current, smoothing)
     doc = smoothed_document(current, result)
     if chooser is not None:
