@@ -62,7 +62,7 @@ from companion.planning.transitions import Kind
 #: the window flown per candidate: this far along the leg before the transition, and after it
 ENTRY_M, EXIT_M = 100.0, 300.0
 #: pre-compensation: iterations flown after the first, and the share of the error moved
-ITERATIONS, GAIN = 8, 0.7
+ITERATIONS, GAIN = 4, 0.7
 #: pre-compensation reaches this far along the leg after the transition, through extra points
 #: this many point spacings apart (the swing out of a turn outlasts the arc)
 EXIT_COMP_M, EXTRA_SPACINGS = 200.0, 2.0
