@@ -50,8 +50,8 @@ MISSES = {
     "A_plain_wpr50_L1p7": (1.3, 0.29),
     "B40_c2_wpr50_L1p10": (3.3, 0.19),
     "B80_c2_wpr50_L1p7": (5.5, 0.87),
-    "loiter_hybrid_d40": (5.6, 0.20),
-    "loiter_neck45_d40": (5.2, 0.20),
+    "loiter_hybrid_d40": (4.3, 0.20),
+    "loiter_neck45_d40": (4.3, 0.10),
 }
 
 
