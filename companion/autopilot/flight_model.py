@@ -226,8 +226,7 @@ class AircraftState:
         tas = self.eas_mps * airframe.airspeed_ratio * eas2tas(home_amsl_m + self.up_m)
         if self.energy_m2s2 == 0.0:
             return tas
-        return math.sqrt(max(tas * tas + 2.0 * (self.energy_m2s2 - self.energy_height_m2s2),
-                             1.0))  # its kinetic part
+        return with_kinetic(tas, self.energy_m2s2 - self.energy_height_m2s2)
 
     def ground_velocity(self, home_amsl_m: float, airframe: Airframe,
                         wind: Wind = CALM) -> tuple[float, float, float]:
@@ -244,6 +243,12 @@ def _toward(value: float, target: float, tau_s: float, dt_s: float) -> float:
     step = (target - value) / tau_s * dt_s
     # never overshoot the target within one step
     return target if abs(step) >= abs(target - value) else value + step
+
+
+def with_kinetic(tas_mps: float, kinetic_m2s2: float) -> float:
+    """The true airspeed with ``kinetic_m2s2`` of specific kinetic energy more than at
+    ``tas_mps`` (the energy the bank's throttle has put into speed), at least 1 m/s."""
+    return math.sqrt(max(tas_mps * tas_mps + 2.0 * kinetic_m2s2, 1.0))
 
 
 #: TECS's filter on the energy rate error (AP_TECS: a first-order filter of 0.5 s)
@@ -277,7 +282,7 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
         + state.energy_integrator_m2s3)
     kinetic = energy - height
     if kinetic != 0.0:
-        speed_gain = math.sqrt(max(tas_mps * tas_mps + 2.0 * kinetic, 1.0)) - tas_mps
+        speed_gain = with_kinetic(tas_mps, kinetic) - tas_mps
         rate -= 2.0 * airframe.trim_throttle * airframe.thrust_to_weight * G_MPS2 * speed_gain
     # the rate error against the height half's demand (the bank's share is feed-forward only)
     error = state.energy_rate_error_m2s3 + (-height / t - rate
@@ -312,7 +317,7 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         height_rate = balance_rate(energy, state.energy_height_m2s2, cmd)
         height = state.energy_height_m2s2 + height_rate * dt_s
         kinetic = energy - height
-        tas = math.sqrt(max(tas0 * tas0 + 2.0 * kinetic, 1.0))
+        tas = with_kinetic(tas0, kinetic)
     else:
         energy = energy_error = energy_integ = height = height_rate = 0.0
         tas = tas0
