@@ -120,10 +120,13 @@ def test_verdict_follows_the_settings(tmp: Path) -> None:
     assert r15 > r7
     for doc, period, rms in ((d15, 15, r15), (d7, 7, r7)):
         verdict = doc["prediction"]["verdict"]
-        assert f"NAVL1_PERIOD {period}," in verdict and f"RMS {rms:.1f} m" in verdict
+        # the document's numbers are rounded to the millimetre, the verdict's from the exact
+        # ones: either side of a rounding edge (1.5497 m says 1.5, its 1.550 says 1.6)
+        assert f"NAVL1_PERIOD {period}," in verdict
+        assert any(f"RMS {rms + d:.1f} m" in verdict for d in (-5e-4, 0.0, 5e-4))
         worst = max(abs(w["predicted_closest_m"] - w["planned_closest_m"])
                     for w in doc["waypoints"])
-        assert f"corners within {worst:.1f} m" in verdict
+        assert any(f"corners within {worst + d:.1f} m" in verdict for d in (-1e-3, 0.0, 1e-3))
         # simulated and planned at the mission's own altitude, not at sea level
         amsl = float(re.search(r"(\d+) m AMSL", verdict).group(1))
         assert 700.0 < amsl < 900.0 and doc["guidance"]["altitude_amsl_m"] == pytest.approx(

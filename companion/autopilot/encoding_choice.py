@@ -2,17 +2,23 @@
 encodings of its transition in the ArduPlane models and keep the one predicted to fly closest
 to the plan.
 
-Each candidate is flown over a local window only, never the whole mission: from a steady entry
-on the leg before the transition (on the line, at cruise airspeed, wings level, ``ENTRY_M``
-before it leaves the leg, or where the previous transition joined it if that is nearer) to
-``EXIT_M`` along the leg after it; the first window of a mission's first run is entered as the
-models fly there from the launch (:class:`Approach`: after a kept sharp waypoint the aircraft
-is still converging on the leg). Candidates:
+Each candidate is flown over a local window only, never the whole mission: from the state the
+previous window's chosen flight handed over, or else steady on the leg before the transition
+(flown from ``RUNUP_M`` further back along it, wings level at cruise, tracking the leg from
+its start with the leg's altitude slope, so that it arrives as the mission flies there, a
+climbing leg climbing), ``ENTRY_M`` before it leaves the leg (or where the previous transition
+joined it if that is nearer), to ``EXIT_M`` along the leg after it; the first window of a
+mission's first run is entered as the models fly there from the launch (:class:`Approach`:
+after a kept sharp waypoint the aircraft is still converging on the leg). The models fly at
+the settings' physics rate (50 Hz, the forecast's, where the arcs are at the look-ahead;
+``STEEP`` for steep arcs). Candidates:
 
-- densified points, *pre-compensated*: fly them, measure the flight's sideways error at each
-  point's place on the plan, move the points against it (``GAIN`` of it) and fly again,
-  ``ITERATIONS`` times; the best iteration (the first is the points on the plan) is the
-  candidate. What is uploaded is chosen so that the modelled flight matches the plan;
+- densified points, *pre-compensated*: fly them, measure the flight's sideways and height
+  error at each point's place on the plan (the height error ``LEAD_UP_M`` further on: the
+  climb lags the demand), move the points against it (``GAIN`` of it) and fly again,
+  ``ITERATIONS`` times, each round from the best so far (a round that scores worse halves
+  the gain); the best iteration (the first is the points on the plan) is the candidate. What
+  is uploaded is chosen so that the modelled flight matches the plan;
 - each level arc that starts from a straight flown as a NAV_LOITER_TURNS
   (:mod:`companion.planning.encoding`) — alone, and for a γ both arcs together; flown only
   where the points score worse than ``LOITER_TRY_M``.
@@ -61,8 +67,16 @@ from companion.planning.transitions import Kind
 
 #: the window flown per candidate: this far along the leg before the transition, and after it
 ENTRY_M, EXIT_M = 100.0, 300.0
+#: a window entered with no state handed over is flown from this far before it along the leg
+#: (where the leg allows), so that it is entered as steady on the leg as the mission flies it
+RUNUP_M = 300.0
 #: pre-compensation: iterations flown after the first, and the share of the error moved
 ITERATIONS, GAIN = 4, 0.7
+#: a round that scores no better is taken back and the gain multiplied by this
+BACKOFF = 0.5
+#: the height error at a point is corrected this far back along the path (m): TECS's climb
+#: lags its height demand by seconds, so a point's altitude shapes the height flown after it
+LEAD_UP_M = 50.0
 #: pre-compensation reaches this far along the leg after the transition, through extra points
 #: this many point spacings apart (the swing out of a turn outlasts the arc)
 EXIT_COMP_M, EXTRA_SPACINGS = 200.0, 2.0
@@ -76,14 +90,11 @@ GROUP_LEG_M = 100.0
 #: loiters are flown only where the points score worse than this (m): they have not beaten
 #: pre-compensated points in the acceptance missions, and each costs a flight
 LOITER_TRY_M = 3.0
-#: corner errors up to this are free; beyond it each metre costs CORNER_WEIGHT metres of RMS.
-#: Small: the real autopilot adds its own metres to the modelled corner error (on the real
-#: SITL at the defaults the last γ of the Tracking mission flew 4.5 m off its plan with 2.0 m
-#: free, forecast 1.9; 1.8–2.0 m with 0.5 or 1.0 free, forecast 1.0). At NAVL1_PERIOD 7, 0.5
-#: cost cross-track (RMS 1.58 m, 1.38 with 2.0) where 1.0 did not (1.45 m, corners ≤ 1.1 m)
-CORNER_SLACK_M, CORNER_WEIGHT = 1.0, 2.0
-#: the physics rate of the choice's flights (the prediction's)
-PHYSICS_HZ = 10.0
+#: corner errors up to ``EncodingSettings.corner_slack_m`` are free; beyond it each metre
+#: costs CORNER_WEIGHT metres of RMS
+CORNER_WEIGHT = 2.0
+#: the physics rate of the choice's flights where the settings do not say (the prediction's)
+PHYSICS_HZ = 50.0
 #: window choices remembered (by everything they depend on: see the module docstring)
 MEMO_WINDOWS = 1024
 #: a run starts at a mission item if that item is this close to the run's first point (m)
@@ -94,13 +105,30 @@ APPROACH_MATCH_M = 0.5
 class EncodingSettings:
     """What the encoder must know to write items as ``sync`` does: param2 of the densified
     points, their chord tolerance and spacing, the roll-in lead before a loiter (m) and home's
-    altitude (AMSL, for EAS2TAS)."""
+    altitude (AMSL, for EAS2TAS); and how its candidates are flown and scored: the physics
+    rate of the models (Hz, a multiple of 10) and the corner error that is free (m).
+
+    Small slack: the real autopilot adds its own metres to the modelled corner error (on the
+    real SITL at the defaults the last γ of the Tracking mission flew 4.5 m off its plan with
+    2.0 m free, forecast 1.9). Where the arcs are steep (:data:`STEEP`) the airframe is a
+    rougher model of the real plane, and a harder fit to it flew worse."""
 
     acceptance_m: float
     chord_m: float
     max_chord_m: float | None
     lead_m: float
     home_amsl_m: float
+    physics_hz: float = PHYSICS_HZ
+    corner_slack_m: float = 0.5
+
+
+#: how the candidates are flown and scored where the arcs are steep (their level-turn bank
+#: above ``flight_model.STEEP_BANK_DEG``: the short periods), with
+#: ``flight_model.ENCODER_AIRFRAME_STEEP`` (physics rate Hz, corner slack m): as before
+#: 2026-12-24, whose uploads flew the real SITL at NAVL1_PERIOD 7 at RMS 1.41–1.56 m, every
+#: corner within 1.25 m; at 50 Hz with 0.5 m free the same airframe's uploads flew 1.30 m but
+#: three corners 0.9–1.6 m off (the real plane turns harder than the model there)
+STEEP = (10.0, 1.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,6 +172,12 @@ class _Window:
     corners: tuple[tuple[Vec3, float], ...]
     handoff: Handoff | None
     extra_s: tuple[float, ...]  #: extra points on the leg after (arc length), pre-compensated
+    #: how far back along the leg before ``pieces`` a flight with no entry state starts, to be
+    #: steady on the leg (climbing with it) where the window starts
+    runup_m: float = 0.0
+    #: where that leg starts (the NAV point before the window: its altitude slope is the
+    #: leg's), or None: the window's own start
+    leg_start: Vec3 | None = None
 
     @property
     def comp_end_s_m(self) -> float:
@@ -175,11 +209,15 @@ def _window(plan: Plan, i: int, j: int, spacing_m: float) -> _Window:
     before = pieces[k0 - 1] if k0 > 0 and isinstance(pieces[k0 - 1], Line) else None
     out: list[Piece] = []
     s0 = s_x0
+    runup = 0.0
+    leg_start = None
     if before is not None:
+        leg_start = before.start
         back = min(ENTRY_M, before.length)
         start = axpy(-back, before.end_tangent, before.end)
         out.append(Line(start, before.end))
         s0 = s_x0 - back
+        runup = min(RUNUP_M, before.length - back)
     out.extend(pieces[k0:k1])
     after = pieces[k1] if k1 < len(pieces) and isinstance(pieces[k1], Line) else None
     handoff = None
@@ -197,15 +235,16 @@ def _window(plan: Plan, i: int, j: int, spacing_m: float) -> _Window:
             handoff = Handoff(axpy(next_start_m, after.start_tangent, after.start),
                               after.start_tangent)
     return _Window(tuple(out), s0, s_x0, s_xf,
-                   tuple((t.corner.w2, t.closest_m) for t in transitions), handoff, tuple(extra))
+                   tuple((t.corner.w2, t.closest_m) for t in transitions), handoff, tuple(extra),
+                   runup, leg_start)
 
 
 def _items(pieces: Sequence[Piece], s0: float, spans: Sequence[LoiterSpan],
-           enc: EncodingSettings, offsets: Sequence[float] | None = None,
+           enc: EncodingSettings, offsets: Sequence[Sequence[float]] | None = None,
            extra_s: Sequence[float] = ()) -> tuple[list[MissionItem], list[Waypoint]]:
     """The window's items, and its densified points on the plan (arc lengths from the run's
     path), with extra points at ``extra_s``; ``offsets`` moves each densified point sideways
-    (m, + left)."""
+    and up (m, + left, + up)."""
     d = densify(pieces, enc.chord_m, max_chord_m=enc.max_chord_m)
     path = Path(pieces)
     points = with_extra([(p.point, s0 + p.s_m) for p in d.points], extra_s,
@@ -221,9 +260,11 @@ def _items(pieces: Sequence[Piece], s0: float, spans: Sequence[LoiterSpan],
             items.append(LoiterTurns.from_params(e.center, p1, p3, p4))
             continue
         point = e.point
-        off = moved.get(id(e), 0.0)
-        if off:
-            point = axpy(off, _left(path, e.s_m - s0), point)
+        left, up = moved.get(id(e), (0.0, 0.0))
+        if left:
+            point = axpy(left, _left(path, e.s_m - s0), point)
+        if up:
+            point = (point[0], point[1], point[2] + up)
         accept = enc.acceptance_m if e.acceptance_m is None else e.acceptance_m
         items.append(NavWaypoint(point, int(accept)))
     return items, plain
@@ -253,27 +294,40 @@ class WindowFlight:
 
 def fly_window(pieces: Sequence[Piece], items: Sequence[MissionItem], params: ArduPlaneParams,
                airframe: Airframe | None, entry: AircraftState | None = None,
-               handoff: Handoff | None = None) -> WindowFlight:
-    """Fly ``items`` from ``entry`` (default: steady at the start of ``pieces``, on the line,
-    at cruise), tracking the line from the start of ``pieces`` as AUTO tracks a leg from the
-    waypoint before; the track, and the state where it crossed ``handoff``."""
+               handoff: Handoff | None = None, runup_m: float = 0.0,
+               leg_start: Vec3 | None = None, physics_hz: float = PHYSICS_HZ
+               ) -> WindowFlight:
+    """Fly ``items`` from ``entry`` (default: steady on the line at the start of ``pieces``,
+    at cruise: flown from ``runup_m`` back along it, wings level, the track kept from the
+    start of ``pieces``), tracking the line from the start of ``pieces`` (for that steady
+    entry: from ``leg_start``, on its line behind it, if given: the leg's altitude slope) as
+    AUTO tracks a leg from the waypoint before; the track, and the state where it crossed
+    ``handoff``."""
     start, tangent = pieces[0].start, pieces[0].start_tangent
-    state = entry or AircraftState(0.0, start[0], start[1], start[2],
+    origin = start if entry is not None else axpy(-runup_m, tangent, start)
+    state = entry or AircraftState(0.0, origin[0], origin[1], origin[2],
                                    math.atan2(tangent[0], tangent[1]),
                                    params.airspeed_cruise_mps)
-    length = sum(p.length for p in pieces)
-    flight = AutoFlight([NavWaypoint(start), *items], state, params, airframe,
-                        physics_hz=PHYSICS_HZ)
+    length = sum(p.length for p in pieces) + dist(origin, start)
+    behind = leg_start if entry is None and leg_start is not None else origin
+    flight = AutoFlight([NavWaypoint(behind), *items], state, params, airframe,
+                        physics_hz=physics_hz)
     flight.set_current(1)  # the leg from the window's start, cross-tracked
-    every = round(PHYSICS_HZ / 10.0)
-    track = [state.position]
+    every = round(physics_hz / 10.0)
+    started = origin is start
+    track = [state.position] if started else []
     crossed = None
-    limit = int((3.0 * length / params.airspeed_cruise_mps + 30.0) * PHYSICS_HZ)
+    limit = int((3.0 * length / params.airspeed_cruise_mps + 30.0) * physics_hz)
     for k in range(1, limit):
         if flight.completed:
             break
         flight.step()
         pos = flight.state.position
+        if not started:
+            started = dot(sub(pos, start), tangent) >= 0.0
+            if started:
+                track.append(pos)
+            continue
         if handoff is not None and crossed is None and dot(sub(pos, handoff.at),
                                                            handoff.direction) >= 0.0:
             crossed = flight.state
@@ -284,26 +338,31 @@ def fly_window(pieces: Sequence[Piece], items: Sequence[MissionItem], params: Ar
 
 
 def _score(track: Sequence[Vec3], pieces: Sequence[Piece],
-           corners: Sequence[tuple[Vec3, float]]) -> float:
+           corners: Sequence[tuple[Vec3, float]], slack_m: float) -> float:
     if dist(track[-1], pieces[-1].end) > 3.0 * ENTRY_M:
         return math.inf  # it never came back to the leg
     xt = crosstrack_m(track, pieces)
     rms = float(math.sqrt(float((xt * xt).mean())))
     err = max(abs(closest_approach_m(track, w2) - planned_m) for w2, planned_m in corners)
-    return rms + CORNER_WEIGHT * max(0.0, err - CORNER_SLACK_M)
+    return rms + CORNER_WEIGHT * max(0.0, err - slack_m)
 
 
 def _errors(track: Sequence[Vec3], plain: Sequence[Waypoint], path: Path, s0: float
             ) -> np.ndarray:
-    """The flight's sideways error (m, + left) at each densified point's place on the plan:
-    the track sample nearest to it, projected on the plan's left normal there."""
-    t = np.asarray(track)[:, :2]
-    out = np.empty(len(plain))
+    """The flight's error at each densified point's place on the plan (rows: m, + left, and
+    m, + up): the track sample nearest to it horizontally, projected on the plan's left
+    normal there, and its height above the point."""
+    t = np.asarray(track)
+    out = np.empty((len(plain), 2))
     for j, e in enumerate(plain):
-        p = np.asarray(e.point[:2])
-        k = int(np.argmin(((t - p) ** 2).sum(axis=1)))
+        p = np.asarray(e.point)
+        k = int(np.argmin(((t[:, :2] - p[:2]) ** 2).sum(axis=1)))
         n = _left(path, e.s_m - s0)
-        out[j] = (t[k, 0] - p[0]) * n[0] + (t[k, 1] - p[1]) * n[1]
+        out[j, 0] = (t[k, 0] - p[0]) * n[0] + (t[k, 1] - p[1]) * n[1]
+        out[j, 1] = t[k, 2] - p[2]
+    s = np.array([e.s_m for e in plain])
+    if LEAD_UP_M and len(plain) > 1:
+        out[:, 1] = np.interp(s + LEAD_UP_M, s, out[:, 1])
     return out
 
 
@@ -317,9 +376,11 @@ class _Candidate:
 
 
 def _fly(w: _Window, items: Sequence[MissionItem], params: ArduPlaneParams,
-         airframe: Airframe | None, entry: AircraftState | None) -> tuple[float, WindowFlight]:
-    flight = fly_window(w.pieces, items, params, airframe, entry, w.handoff)
-    return _score(flight.track, w.pieces, w.corners), flight
+         enc: EncodingSettings, airframe: Airframe | None, entry: AircraftState | None
+         ) -> tuple[float, WindowFlight]:
+    flight = fly_window(w.pieces, items, params, airframe, entry, w.handoff, w.runup_m,
+                        w.leg_start, enc.physics_hz)
+    return _score(flight.track, w.pieces, w.corners, enc.corner_slack_m), flight
 
 
 def _precompensated(w: _Window, params: ArduPlaneParams, enc: EncodingSettings,
@@ -327,29 +388,34 @@ def _precompensated(w: _Window, params: ArduPlaneParams, enc: EncodingSettings,
                     ) -> list[_Candidate]:
     """The points on the plan, and the best of ``ITERATIONS`` rounds of moving them against
     the flown error (only the points of the transition) if it scores at most
-    ``PRECOMP_KEEP`` of the points on the plan."""
+    ``PRECOMP_KEEP`` of the points on the plan. Each round steps from the best offsets so
+    far by ``gain`` of that flight's error; a round that scores no better halves the gain."""
     path = Path(w.pieces)
-    offsets: np.ndarray | None = None
-    out: list[_Candidate] = []
+    items, plain = _items(w.pieces, w.s0_m, (), enc)
+    score, flight = _fly(w, items, params, enc, airframe, entry)
+    out = [_Candidate("points", score, handoff=flight.handoff)]
+    if not math.isfinite(score):
+        return out
+    _, plain = _items(w.pieces, w.s0_m, (), enc, None, w.extra_s)
+    inside = np.array([[w.s_x0_m - 1e-6 <= e.s_m <= w.comp_end_s_m + 1e-6] * 2
+                       for e in plain], dtype=float)
+    base = np.zeros((len(plain), 2))
+    error = _errors(flight.track, plain, path, w.s0_m) * inside
     best: _Candidate | None = None
-    for _ in range(ITERATIONS + 1):
-        items, plain = _items(w.pieces, w.s0_m, (), enc,
-                              None if offsets is None else list(offsets),
-                              w.extra_s if offsets is not None else ())
-        score, flight = _fly(w, items, params, airframe, entry)
-        if offsets is None:
-            out.append(_Candidate("points", score, handoff=flight.handoff))
-            items, plain = _items(w.pieces, w.s0_m, (), enc, None, w.extra_s)
-        elif best is None or score < best.score - 1e-9:
-            stretch = tuple((e.s_m, float(o)) for e, o in zip(plain, offsets)
+    gain = GAIN
+    for _ in range(ITERATIONS):
+        offsets = base - gain * error
+        items, plain = _items(w.pieces, w.s0_m, (), enc, offsets.tolist(), w.extra_s)
+        score, flight = _fly(w, items, params, enc, airframe, entry)
+        if best is None or score < best.score - 1e-9:
+            stretch = tuple((e.s_m, float(o[0]), float(o[1])) for e, o in zip(plain, offsets)
                             if w.s_x0_m - 1e-6 <= e.s_m <= w.comp_end_s_m + 1e-6)
             best = _Candidate("points, pre-compensated", score, (), stretch, flight.handoff)
-        if not math.isfinite(score) or (best is not None and best.score <= GOOD_ENOUGH_M):
-            break
-        inside = np.array([w.s_x0_m - 1e-6 <= e.s_m <= w.comp_end_s_m + 1e-6
-                           for e in plain])
-        step = -GAIN * _errors(flight.track, plain, path, w.s0_m) * inside
-        offsets = step if offsets is None else offsets + step
+            base, error = offsets, _errors(flight.track, plain, path, w.s0_m) * inside
+            if best.score <= GOOD_ENOUGH_M:
+                break
+        else:
+            gain *= BACKOFF
     if best is not None and best.score <= PRECOMP_KEEP * out[0].score:
         out.append(best)
     return out
@@ -381,7 +447,7 @@ def _choose_window(w: _Window, loiters: tuple[tuple[LoiterSpan, ...], ...],
     tries = loiters if worst > LOITER_TRY_M else ()
     for spans in tries:
         items, _ = _items(w.pieces, w.s0_m, spans, enc)
-        score, flight = _fly(w, items, params, airframe, entry)
+        score, flight = _fly(w, items, params, enc, airframe, entry)
         candidates.append(_Candidate(f"loiter {len(spans)}", score, spans,
                                      handoff=flight.handoff))
     best = candidates[0]
@@ -402,7 +468,8 @@ class Approach:
     start: AircraftState
 
     def entry(self, run_start: Vec3, handoff: Handoff, params: ArduPlaneParams,
-              airframe: Airframe | None) -> AircraftState | None:
+              airframe: Airframe | None, physics_hz: float = PHYSICS_HZ
+              ) -> AircraftState | None:
         """The state in which the flight, once it has reached the item at ``run_start``, crosses
         ``handoff`` (the first window's start); None when no item is there (a run that starts
         where a takeoff's climb ends) or the flight never crosses it."""
@@ -411,13 +478,13 @@ class Approach:
                     and dist(it.position, run_start) <= APPROACH_MATCH_M), None)
         if seq is None:
             return None
-        flight = AutoFlight(self.items, self.start, params, airframe, physics_hz=PHYSICS_HZ,
+        flight = AutoFlight(self.items, self.start, params, airframe, physics_hz=physics_hz,
                             first=1)
         nav = [it.position for it in self.items[1:seq + 1]
                if isinstance(it, (NavWaypoint, LoiterTurns))]
         length = sum(dist(a, b) for a, b in zip(nav, nav[1:]))
         limit = int((3.0 * (length + dist(self.start.position, run_start) + ENTRY_M)
-                     / params.airspeed_cruise_mps + 60.0) * PHYSICS_HZ)
+                     / params.airspeed_cruise_mps + 60.0) * physics_hz)
         for _ in range(limit):
             if flight.completed:
                 return None
@@ -444,7 +511,7 @@ def choose(plan: Plan, params: ArduPlaneParams, enc: EncodingSettings,
         if i == 0 and approach is not None and plan.transitions[0].kind is not Kind.STRAIGHT:
             first = _window(plan, 0, j, 1.0).pieces[0]
             entry = approach.entry(plan.waypoints[0], Handoff(first.start, first.start_tangent),
-                                   params, airframe)
+                                   params, airframe, enc.physics_hz)
         choice, entry = choose_group(plan, i, j, params, enc, airframe, entry)
         choices.append(choice)
         choices.extend(CornerChoice((), None, (), f"with corner {i + 1}")

@@ -361,27 +361,53 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     )
 
 
-#: the airframe ``sync``'s encoder pre-compensates its points against and plans its turns for
-#: (:func:`flyable_for`): the turn fitted on the instrumented flights before the bank's energy
-#: and the lift's share of the climb were modelled, whose uploads flew the real SITL at RMS
-#: 3.14–3.17 m, every corner within 2.1 m (three flights), 1.40–1.51 m at NAVL1_PERIOD 7. The
-#: uploads made against :class:`Airframe`'s defaults flew no better (3.13–3.14 m, corners
-#: within 2.43 m; 1.41 m) and its forecast of them was 20 % low: pre-compensated against the
-#: model, they leave the forecast only the model's error. So the encoder keeps this airframe
-#: and the forecast (``predict``) flies its uploads with the defaults (README "The simulator,
-#: held to a real ArduPlane").
-ENCODER_AIRFRAME = Airframe(turn_efficiency=0.7412, slip_time_constant_s=0.1225,
-                            rollin_gain=2.362, turn_response_lag_s=0.1225, tecs_roll_comp=0.0,
-                            lift_carries_climb=False)
+#: the airframe ``sync``'s encoder pre-compensates its points against, and plans its turns for
+#: (:func:`flyable_for`), where the arcs are planned at the L1 look-ahead (banks of 20–30° at
+#: NAVL1_PERIOD 15): the defaults of 2026-12-24 (the turn fitted on the instrumented flights
+#: with the bank's energy and the lift's share of the climb), written out so that the uploads
+#: do not move when the forecast's airframe does. The real SITL's flights of the Tracking
+#: mission at the defaults lie 0.6–0.7 m RMS (sideways) from its flights of the same items,
+#: 1.3–1.5 m from the airframe of before's (:data:`ENCODER_AIRFRAME_STEEP`), which forecast the
+#: climbing γ turns 2–3 m tighter than the real plane flew them.
+ENCODER_AIRFRAME = Airframe(roll_rate_lag_s=0.137, climb_time_constant_s=1.0,
+                            speed_time_constant_s=3.0, airspeed_ratio=1.033,
+                            turn_efficiency=0.7445, slip_time_constant_s=0.1475,
+                            rollin_gain=1.8712, turn_response_lag_s=0.1475,
+                            takeoff_climb_angle_deg=20.5, thrust_to_weight=1.0 / 0.7,
+                            trim_throttle=0.5, tecs_roll_comp=10.0, tecs_thr_damp=0.5,
+                            tecs_integ_gain=0.3, tecs_sink_min_mps=2.0,
+                            lift_carries_climb=True)
+#: the encoder's airframe where the arcs are at the bank limit's radius (steep turns: the
+#: short periods, and ``companion plan``'s turns): the turn fitted before the bank's energy was
+#: modelled. At NAVL1_PERIOD 7 the real plane turns harder than either airframe (1.4–1.6 m RMS
+#: sideways from both, 1.7 m from :data:`ENCODER_AIRFRAME`), and points placed for the bank's
+#: energy there flew worse (RMS 1.65 m, a corner 1.9 m off, against 1.46 m and 1.0 m).
+ENCODER_AIRFRAME_STEEP = Airframe(turn_efficiency=0.7412, slip_time_constant_s=0.1225,
+                                  rollin_gain=2.362, turn_response_lag_s=0.1225,
+                                  tecs_roll_comp=0.0, lift_carries_climb=False)
 
 
-def flyable_for(shape: str, values: Mapping[str, float]) -> Flyable:
+#: the level-turn bank of the planned arcs above which the encoder flies
+#: :data:`ENCODER_AIRFRAME_STEEP` (33° at NAVL1_PERIOD 15, 54° at 7 on the SITL plane)
+STEEP_BANK_DEG = 45.0
+
+
+def encoder_airframe(bank_rad: float) -> Airframe:
+    """The airframe the encoder pre-compensates against and plans the turns for, for arcs
+    planned at a level-turn bank of ``bank_rad``: :data:`ENCODER_AIRFRAME` up to
+    :data:`STEEP_BANK_DEG`, :data:`ENCODER_AIRFRAME_STEEP` above it."""
+    return ENCODER_AIRFRAME if math.degrees(bank_rad) <= STEEP_BANK_DEG \
+        else ENCODER_AIRFRAME_STEEP
+
+
+def flyable_for(shape: str, values: Mapping[str, float],
+                airframe: Airframe = ENCODER_AIRFRAME_STEEP) -> Flyable:
     """What a plan of ``shape`` is made for: for "flyable", RLL2SRV_TCONST and RLL2SRV_RMAX
     from ``values`` (the vehicle's, ArduPlane's firmware defaults, named, where they did not
-    answer) and the encoder's airframe's sustained turn (:data:`ENCODER_AIRFRAME`: the SITL
-    plane keeps 0.74 of the coordinated turn); :data:`PAPER` for "paper" or an autopilot
-    without those parameters."""
+    answer) and the sustained turn of the encoder's ``airframe`` (:func:`encoder_airframe`:
+    the SITL plane keeps 0.74 of the coordinated turn); :data:`PAPER` for "paper" or an
+    autopilot without those parameters."""
     if shape == "paper" or "RLL2SRV_TCONST" not in values:
         return PAPER
     return Flyable(float(values["RLL2SRV_TCONST"]), float(values.get("RLL2SRV_RMAX", 0.0)),
-                   ENCODER_AIRFRAME.turn_efficiency)
+                   airframe.turn_efficiency)

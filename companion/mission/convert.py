@@ -694,18 +694,17 @@ def _emit_run(r: Run, p: Plan, mission: Mission, home: Home, densifier: Densifie
 
 
 def _offset(e: Entry, p: Plan, encoding: Encoding) -> Entry:
-    """A densified point moved sideways by the encoding's offset at its arc length."""
+    """A densified point moved sideways and up by the encoding's offsets at its arc length."""
     if not isinstance(e, Waypoint) or e.acceptance_m is not None:
         return e
-    off = encoding.offset_at(e.s_m)
-    if off == 0.0:
-        return e
+    off, up = encoding.offset_at(e.s_m)
+    point = e.point if up == 0.0 else (e.point[0], e.point[1], e.point[2] + up)
     t = p.path.tangent_at(e.s_m)
     h = math.hypot(t[0], t[1])
-    if h == 0.0:
-        return e
+    if off == 0.0 or h == 0.0:
+        return e if up == 0.0 else replace(e, point=point)
     left = (-t[1] / h, t[0] / h, 0.0)
-    return replace(e, point=axpy(off, left, e.point))
+    return replace(e, point=axpy(off, left, point))
 
 
 def _representative(entries: Sequence[Entry], s: float) -> int:

@@ -84,35 +84,40 @@ class Loiter:
 Entry = Waypoint | Loiter
 
 
-#: (arc length along the path, metres to the left) samples of one pre-compensated stretch
-Stretch = tuple[tuple[float, float], ...]
+#: (arc length along the path, metres to the left, metres up) samples of one pre-compensated
+#: stretch
+Stretch = tuple[tuple[float, float, float], ...]
 
 
 @dataclass(frozen=True, slots=True)
 class Encoding:
     """How one run's path is uploaded: the arcs flown as loiters, the roll-in lead before
-    each, and the pre-compensated stretches (sideways offsets of the densified points there,
-    interpolated in arc length between a stretch's samples; 0 outside every stretch)."""
+    each, and the pre-compensated stretches (sideways and vertical offsets of the densified
+    points there, interpolated in arc length between a stretch's samples; 0 outside every
+    stretch)."""
 
     spans: tuple[LoiterSpan, ...] = ()
     lead_m: float = 0.0
     stretches: tuple[Stretch, ...] = ()
 
-    def offset_at(self, s_m: float) -> float:
-        """The sideways offset (m, + left) of a densified point ``s_m`` along the path."""
+    def offset_at(self, s_m: float) -> tuple[float, float]:
+        """The offset (m, + left; m, + up) of a densified point ``s_m`` along the path."""
         for st in self.stretches:
             if not st[0][0] - 1e-6 <= s_m <= st[-1][0] + 1e-6:
                 continue
-            for (s0, v0), (s1, v1) in zip(st, st[1:]):
+            for (s0, l0, u0), (s1, l1, u1) in zip(st, st[1:]):
                 if s_m <= s1 + 1e-6:
-                    return v0 if s1 <= s0 else v0 + (v1 - v0) * (s_m - s0) / (s1 - s0)
-            return st[-1][1]
-        return 0.0
+                    if s1 <= s0:
+                        return l0, u0
+                    f = (s_m - s0) / (s1 - s0)
+                    return l0 + (l1 - l0) * f, u0 + (u1 - u0) * f
+            return st[-1][1], st[-1][2]
+        return 0.0, 0.0
 
     @property
     def sample_s(self) -> tuple[float, ...]:
         """The arc lengths of every stretch's samples: where points are uploaded."""
-        return tuple(sm for st in self.stretches for sm, _ in st)
+        return tuple(sm for st in self.stretches for sm, _, _ in st)
 
     def covers(self, s_m: float) -> bool:
         """``s_m`` lies in a pre-compensated stretch."""

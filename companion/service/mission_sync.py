@@ -27,14 +27,25 @@ from enum import Enum
 from pathlib import Path
 
 from companion.autopilot.encoding_choice import (
+    STEEP,
     Approach,
     CornerChoice,
     EncodingSettings,
     choose,
 )
-from companion.autopilot.flight_model import ENCODER_AIRFRAME, flyable_for
+from companion.autopilot.flight_model import (
+    STEEP_BANK_DEG,
+    Airframe,
+    encoder_airframe,
+    flyable_for,
+)
 from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.guidance_plan import GuidancePlan, GuidanceSettings, derive
+from companion.autopilot.guidance_plan import (
+    GuidancePlan,
+    GuidanceSettings,
+    bank_for_radius,
+    derive,
+)
 from companion.autopilot.parameters import (
     ARDUPLANE_DEFAULTS,
     GUIDANCE_PARAMETERS,
@@ -202,13 +213,14 @@ class EncodingChooser:
     chose and how long it took, for the report."""
 
     def __init__(self, resolved: ResolvedParameters, settings: EncodingSettings,
-                 mission: Mission | None = None, launch_heading_rad: float | None = None
-                 ) -> None:
+                 mission: Mission | None = None, launch_heading_rad: float | None = None,
+                 airframe: Airframe | None = None) -> None:
         params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
         self.params = replace(params, home_amsl_m=settings.home_amsl_m)
         self.settings = settings
         self.mission = mission
         self.launch_heading_rad = launch_heading_rad
+        self.airframe = airframe or encoder_airframe(False)
         self.choices: list[CornerChoice] = []
         self.runs = 0  #: runs chosen so far (the first is entered from the launch)
         self.seconds = 0.0
@@ -230,7 +242,7 @@ class EncodingChooser:
         # runs before them, which the handoffs of their own windows carry
         approach = self.approach() if self.runs == 0 else None
         self.runs += 1
-        encoding, choices = choose(plan, self.params, self.settings, ENCODER_AIRFRAME,
+        encoding, choices = choose(plan, self.params, self.settings, self.airframe,
                                    approach=approach)
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.process_time() - c0
@@ -439,12 +451,18 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     planning = planning_radius(guidance, settings, options.transition_shape)
     radius_m = planning.radius_m
     vehicle_model = planning_vehicle(guidance, radius_m)
-    flyable = planned_flyable(flyable_for(options.transition_shape, resolved.values), guidance,
-                              radius_m)
+    # the airframe the encoder flies its candidates with: the one that flies like the real
+    # plane at the bank of the turns planned (flight_model.encoder_airframe)
+    bank_rad = bank_for_radius(radius_m, guidance.groundspeed_mps)
+    airframe = encoder_airframe(bank_rad)
+    steep = math.degrees(bank_rad) > STEEP_BANK_DEG
+    flyable = planned_flyable(flyable_for(options.transition_shape, resolved.values, airframe),
+                              guidance, radius_m)
     chooser = (EncodingChooser(resolved, EncodingSettings(
         guidance.acceptance_m, options.chord_m, guidance.point_spacing_m,
-        roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m),
-        original if from_launch else None, heading_rad)
+        roll_in_lead_m(vehicle_model, flyable), Home.of(original[0]).alt_amsl_m,
+        *(STEEP if steep else ())),
+        original if from_launch else None, heading_rad, airframe)
         if options.encoding == "predictive" and is_ardupilot and len(original) else None)
     smoothing = SmoothingSettings(
         options.sensor_range_m, vehicle_model.airspeed_mps, vehicle_model.max_load_factor,
