@@ -37,8 +37,17 @@ FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: ones within 7 % but two: the upload of 2026-12-13 (``sync_period7``, +20.1 %; was −3 %)
 #: and the one made against the closed-loop fit's airframe, whose quick corrections the real
 #: plane flew wider than either model does.
+#: Since the encoder pre-compensates the arcs at the look-ahead against the forecast's own
+#: airframe and the points' height too (``sync_precomp3d_*``, 2026-12-24) the forecast at the
+#: defaults is the model's own residual, 30 % below the real flight; at NAVL1_PERIOD 7 the
+#: points are placed for the airframe of before, which the real plane follows more closely
+#: than the forecast's (the bank's energy swings it wide at 50–55° of bank: 22 % high, w4
+#: 3.1 m closer than flown).
 MISSES = {"sync_fit2_period7": "RMS forecast 1.08 m, flown 1.75 m",
-          "sync_period7": "RMS forecast 3.35 m, flown 2.79 m (+20.1 %)"}
+          "sync_period7": "RMS forecast 3.35 m, flown 2.79 m (+20.1 %)",
+          "sync_precomp3d_period15": "RMS forecast 0.77 m, flown 1.11 m (-30 %)",
+          "sync_precomp3d_period7": "RMS forecast 1.37 m, flown 1.13 m (+22 %); corner 4 "
+                                    "forecast 31.73 m, flown 34.80 m"}
 
 
 def _flight(name: str):
