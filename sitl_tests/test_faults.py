@@ -178,8 +178,8 @@ def test_sync_over_a_30_percent_loss_link_flies_a_whole_verified_mission(run) ->
     """The vehicle boots with the demo mission; ``companion sync`` over a link losing 30 % of
     its messages ends with the smoothed mission verified (the README's promise: given the
     transfer re-runs of ``--attempts``); then the vehicle flies its NAV items in order to the
-    end. The smoothed mission is 198 items since its arcs are planned at the look-ahead and its
-    lead-in loop at 1.5 times that (104 before): at this loss a clean pass over 198 items is
+    end. The smoothed mission is 194 items since its arcs are planned at the look-ahead and its
+    lead-in loop at 1.5 times that (104 before): at this loss a clean pass over 194 items is
     rare, and with every run of a download started from item 0, 20 attempts ran out in 2 of 3
     runs (185 items); a download's re-run now goes on from the items read before
     (``retrying``)."""
