@@ -38,6 +38,17 @@ replanner: off
 own_icao: null
 replanner_fallback: loiter
 
+# A takeoff at home is planned to climb out along the heading the vehicle reports on the
+# ground. While it is disarmed on the ground and holds our upload, the daemon re-plans that
+# upload (from the original it replaced, verified) once the vehicle has turned more than
+# heading_replan_deg (degrees; off: never) from the heading it was planned for and held the
+# new heading (within 5°) for heading_hold_s seconds of the vehicle's clock. 10°: flown by
+# the models, a launch 10° off flies the demo mission's corners up to 3.0 m off plan (2.1 m
+# re-planned), 90° off up to 14 m; 5° off, re-planning gains nothing (benchmarks/
+# heading_threshold.py).
+heading_replan_deg: 10
+heading_hold_s: 5
+
 # Obstacle-field files (buildings and fences, as `companion plan --obstacles` reads) the
 # transitions avoid; paths relative to this file.
 obstacle_fields: []

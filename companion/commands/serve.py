@@ -52,6 +52,12 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--attempts", type=int, metavar="N", help="runs of a failing transfer")
     p.add_argument("--check-interval", type=float, metavar="S",
                    help="download and compare the mission this often while disarmed")
+    p.add_argument("--heading-replan", metavar="DEG", type=_deg_or_off,
+                   help="re-plan our upload when the vehicle, disarmed on the ground, has "
+                        "turned more than DEG from the launch heading it was planned for "
+                        "(off: never; default 10)")
+    p.add_argument("--heading-hold", type=float, metavar="S",
+                   help="... once its heading has held this long (default 5 s)")
     p.add_argument("--log-level", choices=("debug", "info", "warning", "error"))
     p.add_argument("--replanner", action=argparse.BooleanOptionalAction, default=None,
                    help="the traffic replanner while armed in AUTO (docs/replanner.md)")
@@ -64,7 +70,18 @@ def overrides(args: argparse.Namespace) -> dict:
             "system_id": args.source_system, "signing_key_file": args.signing_key_file,
             "attempts": args.attempts,
             "check_interval_s": args.check_interval, "log_level": args.log_level,
-            "replanner": args.replanner}
+            "replanner": args.replanner, "heading_replan_deg": args.heading_replan,
+            "heading_hold_s": args.heading_hold}
+
+
+def _deg_or_off(text: str) -> float | str:
+    """``--heading-replan``'s value: degrees, or ``off`` (validated as the file's key)."""
+    if text == "off":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"degrees or off, got {text!r}") from None
 
 
 def configure_logging(level: str) -> None:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from companion.errors import InputError
 from companion.link.safe_write import default_state_dir
+from companion.service.launch_heading import heading_line
 from companion.service.state import read_status
 
 
@@ -62,6 +63,11 @@ def run(args: argparse.Namespace) -> int:
     d = record.last_decision
     if d is not None:
         print(f"last:     {d.utc} {d.action} ({d.reason}) {d.detail}")
+    h = record.launch_heading
+    if h.get("planned"):
+        now = f", now {h['now_deg']:.0f}°" if "now_deg" in h else ""
+        print(f"heading:  upload planned for {heading_line(h['planned'])}{now}; "
+              f"{h.get('watch', '')}")
     counts = ", ".join(f"{k} {n}" for k, n in sorted(record.decisions.items()))
     print(f"counts:   {counts or 'none'}")
     for e in record.errors:

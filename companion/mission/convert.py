@@ -373,6 +373,15 @@ def _climb_out(launch: Vec3, toward: Vec3, pitch_deg: float,
     return (launch[0] + ux * climb_m, launch[1] + uy * climb_m, launch[2])
 
 
+def takeoff_at_home(mission: Mission) -> bool:
+    """Whether ``mission`` (item 0 is home) has a takeoff that gives no place (``NAV_TAKEOFF``
+    at latitude and longitude 0: ArduPlane climbs out from where it launches): its climb-out,
+    and so the path to the first corner, is planned along the launch heading
+    (:func:`_climb_out`), which a vehicle turned on the ground changes."""
+    return any(it.command == Cmd.NAV_TAKEOFF and (it.x, it.y) == (0, 0)
+               for it in mission.items[1:])
+
+
 def _leg_speeds(items: Sequence[MissionItem], airspeed_mps: float) -> dict[int, float]:
     """The airspeed on the leg into each NAV item. A DO_CHANGE_SPEED runs when the NAV item
     before it is reached, so it sets the legs after that item; inside a DO_JUMP loop the legs

@@ -17,6 +17,7 @@ from companion.errors import InputError
 from companion.link.connection import MAV_COMP_ID_ONBOARD_COMPUTER
 from companion.link.safe_write import default_state_dir
 from companion.mission.safe_load import load_yaml_text, read_text
+from companion.service.launch_heading import HOLD_S, REPLAN_HEADING_DEG
 
 
 class Policy(str, Enum):
@@ -58,6 +59,11 @@ class ServeConfig:
     #: when no change ahead resolves a conflict: "loiter" (LOITER where it is, then AUTO
     #: again once the traffic is past) or "rtl"
     replanner_fallback: str = "loiter"
+    #: our upload is planned again when the vehicle, disarmed on the ground, has turned more
+    #: than this from the launch heading it was planned for (None, ``off``: never)
+    heading_replan_deg: float | None = REPLAN_HEADING_DEG
+    #: ... once its heading has held (within 5°) this long, on the vehicle's clock
+    heading_hold_s: float = HOLD_S
 
     def signing_key(self) -> bytes | None:
         """The MAVLink 2 signing key: SHA-256 of the passphrase in ``signing_key_file``."""
@@ -103,6 +109,7 @@ _NUMBERS: dict[str, tuple[bool, float, float, bool]] = {
     "attempts": (True, 1, 100, False),
     "statustext_interval_s": (False, 0.0, math.inf, False),
     "check_timeout_s": (False, 0.0, math.inf, True),
+    "heading_hold_s": (False, 0.0, math.inf, False),
 }
 
 
@@ -148,6 +155,12 @@ def validate(doc: Mapping[str, Any], src: str, base_dir: Path) -> ServeConfig:
             if not isinstance(v, bool):
                 raise InputError(f"must be on or off, got {v!r}", source=src, field=key)
             kw[key] = v
+        elif key == "heading_replan_deg":
+            if v is False or v == "off":  # YAML 1.1 reads a bare `off` as false
+                kw[key] = None
+                continue
+            kw[key] = _check_number(src, key, v, integer=False, lo=0.0, hi=180.0,
+                                    open_lo=True)
         elif key == "own_icao":
             if v is None:
                 continue

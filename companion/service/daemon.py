@@ -52,6 +52,7 @@ from companion.mission.messages import SEVERITY_INFO, SEVERITY_WARNING, StatusTe
 from companion.mission.obstacle_field import environment_from_files
 from companion.planning.avoidance import Environment
 from companion.service.config import Policy, ServeConfig
+from companion.service.heading_watch import HeadingWatch
 from companion.service.mission_sync import (
     Action,
     Records,
@@ -68,6 +69,7 @@ from companion.service.state import (
     Decision,
     StateFeed,
     StatusRecord,
+    VehicleState,
     read_status,
     updated,
     utc_now,
@@ -221,6 +223,12 @@ class Service:
         self._ours_noted: str | None = None
         self._restart_link = False
         self._replan_ours = False
+        #: the launch heading our upload on the vehicle was planned for (None: the vehicle
+        #: does not hold our upload of a mission with a takeoff at home)
+        self._planned_heading: dict | None = None
+        self._heading_watch = HeadingWatch(config.heading_replan_deg or 180.0,
+                                           config.heading_hold_s)
+        self._replan_heading: float | None = None  # the settled heading a re-plan is for
         self._heard = False
         self._settle_until_s = 0.0  # a ground station's upload still changing the total
         self._progress: deque[tuple[float, int]] = deque(maxlen=8)  # (time, current item)
@@ -284,13 +292,23 @@ class Service:
             last_decision=self.last_decision, last_check=self.last_check,
             checks=self.checks, check_reasons=dict(self.check_reasons),
             decisions=dict(self.decisions),
-            errors=tuple(self.errors[-KEEP_ERRORS:]))
+            errors=tuple(self.errors[-KEEP_ERRORS:]),
+            launch_heading=self._heading_status())
         if self._loop is not None:
             self._status_written_s = self._loop.time()
         try:
             record.write(self.state_dir, durable=durable)
         except OSError as e:
             log.error("cannot write %s: %s", self.state_dir / "status.json", e)
+
+    def _heading_status(self) -> dict:
+        """``status.json``'s ``launch_heading``: what our upload was planned for, the vehicle's
+        heading now and what the watch is doing."""
+        if self._planned_heading is None:
+            return {}
+        watch = self._heading_watch.describe() if self.config.heading_replan_deg else \
+            {"watch": "off (heading_replan_deg)"}
+        return {"planned": self._planned_heading, **watch}
 
     def decide(self, action: str, reason: str, items: int, ck: str, detail: str = "") -> None:
         self.last_decision = Decision(utc_now(), action, reason, items, ck, detail)
@@ -329,6 +347,23 @@ class Service:
                                            old.in_auto and not new.in_auto):
             self.want_check("disarmed" if old.armed and not new.armed else "left-auto")
         self.feed.publish(new)
+        if new.time_boot_ms != old.time_boot_ms or new.armed != old.armed:
+            self._watch_heading(new)
+
+    def _watch_heading(self, state: VehicleState) -> None:
+        """Feed the heading watch (:mod:`~companion.service.heading_watch`); once the heading
+        has settled away from the one our upload was planned for, check and re-plan."""
+        if self.config.heading_replan_deg is None:
+            return
+        planned = None if self._planned_heading is None else self._planned_heading["deg"]
+        settled = self._heading_watch.observe(state, planned)
+        if settled is None:
+            return
+        log.info("the vehicle has turned on the ground: heading %.0f° for %.1f s, our upload "
+                 "was planned for a launch at %.0f°: re-planning", settled,
+                 self._heading_watch.held_s, planned)
+        self._replan_heading = settled
+        self.want_check("heading")
 
     def lead_items(self) -> int:
         """Items the plane will pass while a check plans and writes: its pace over the last
@@ -391,6 +426,8 @@ class Service:
         relink = (config.connect, config.system_id, config.component_id, key) != \
             (self.config.connect, self.config.system_id, self.config.component_id, self.key)
         self.config, self.environment, self.key = config, environment, key
+        self._heading_watch = HeadingWatch(config.heading_replan_deg or 180.0,
+                                           config.heading_hold_s)
         self._seen = None  # new settings: a mission decided on may now be smoothed,
         self._replan_ours = True  # and ours is planned again if its settings have changed
         log.info("configuration reloaded%s", " (reconnecting)" if relink else "")
@@ -649,7 +686,13 @@ class Service:
         flying = state.armed and state.in_auto
         replan = self._replan_ours and not flying  # ours is never re-planned in flight
         self._replan_ours = self._replan_ours and not replan
-        if records.is_ours(pulled, dialect) and not replan:
+        # turned on the ground: re-planned only while disarmed (else dropped: the watch asks
+        # again once it is disarmed and the heading has held)
+        turned, self._replan_heading = self._replan_heading, None
+        replan = replan or turned is not None and not state.armed
+        ours = records.is_ours(pulled, dialect)
+        self._planned_heading = records.planned_heading() if ours else None
+        if ours and not replan:
             if self._ours_noted != ck:
                 self._ours_noted = ck
                 self.decide(Action.OURS.value, reason, len(pulled), ck,
@@ -679,7 +722,8 @@ class Service:
             return "deferred"
         self._deferred = None
         options = SyncOptions(cfg.sensor_range_m, cfg.chord_m, cfg.capacity, cfg.attempts,
-                              self.environment, forecast=False)  # not on the way to verified
+                              self.environment, forecast=False,  # not on the way to verified
+                              replan_heading_deg=cfg.heading_replan_deg)
         try:
             report = await sync_mission(
                 link, vehicle, self.state_dir, options, pulled=pulled,
@@ -715,14 +759,21 @@ class Service:
             assert report.uploaded is not None
             self._extra_lead = 0
             self.feed.publish(replace(self.feed.state, mission=report.uploaded))
+            self._planned_heading = records.planned_heading()
             text = statustext(report.document, report.document["original_items"])
+            turned_to = report.document.get("turned")
+            if turned_to is not None:  # "launch heading 135° → 225°"
+                log.info("re-planned for the vehicle's new heading: %s", turned_to)
+                text = "companion: hdg " + turned_to.removeprefix("launch heading ").replace(
+                    "°", "").replace(" → ", "->") + ", re-planned, verified"
             self.say(text)
             ahead = report.document.get("ahead")
             how = "" if ahead is None else \
                 f", ahead of item {ahead['current']} (from item {ahead['start']}, " \
                 f"{ahead['method']} write)"
+            why = "" if turned_to is None else f", re-planned for the {turned_to}"
             self.decide(report.action.value, reason, len(pulled), ck,
-                         f"{len(pulled)} -> {len(report.uploaded)} items{how}, verified; "
+                         f"{len(pulled)} -> {len(report.uploaded)} items{how}{why}, verified; "
                          f"backup {report.document['backup']}")
             return report.action.value
         self._seen = ck

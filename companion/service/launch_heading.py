@@ -43,6 +43,39 @@ UNKNOWN_HDG = 65535
 #: ``lat``/``lon`` (1e-7°) this near 0°, 0°: no position yet (ArduPilot's unset location).
 NO_POSITION_E7 = 100_000
 
+#: A launch turned by more than this from the heading an upload was planned for makes the
+#: plan stale: ``serve`` re-plans it (``heading_replan_deg``), and so does ``sync`` of its own
+#: upload. Flown by the models (``benchmarks/heading_threshold.py``: the demo mission planned
+#: for 225° and for 135°, launched δ off): at δ = ±10° the corners fly up to 3.0 m off plan
+#: (re-planned for the launch: 2.1 m), at ±20° 4.7 m (1.6 m), at 90° 14.1 m (1.3 m); at ±5°
+#: re-planning gains nothing (1.9 m stale, 1.5 m re-planned but cross-track RMS 3.2 m against
+#: 2.3 m). The settled yaw of a vehicle standing still wanders ±0.4° (ArduPlane SITL) to a
+#: few degrees (a real compass near motors).
+REPLAN_HEADING_DEG = 10.0
+#: ``serve`` re-plans once the heading has held this long (the vehicle's clock) within
+#: :data:`HOLD_BAND_DEG`: a plane being carried swings about, and is set down to launch.
+HOLD_S = 5.0
+HOLD_BAND_DEG = 5.0
+
+
+def heading_difference_deg(a_deg: float, b_deg: float) -> float:
+    """The angle between two compass headings, 0–180°."""
+    return abs((a_deg - b_deg + 180.0) % 360.0 - 180.0)
+
+
+def heading_change(planned: dict | None, now: LaunchHeading, threshold_deg: float | None
+                   ) -> str | None:
+    """``"launch heading 135° → 225°"`` when the vehicle's heading ``now`` differs from the one
+    an upload was ``planned`` for (its record's ``launch_heading``, None: the plan does not
+    depend on it) by more than ``threshold_deg`` (None: never); else None."""
+    if threshold_deg is None or planned is None or planned.get("deg") is None \
+            or now.rad is None:
+        return None
+    now_deg = math.degrees(now.rad) % 360.0
+    if heading_difference_deg(now_deg, planned["deg"]) <= threshold_deg:
+        return None
+    return f"launch heading {round(planned['deg']) % 360}° → {round(now_deg) % 360}°"
+
 
 @dataclass(frozen=True, slots=True)
 class LaunchHeading:

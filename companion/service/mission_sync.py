@@ -6,7 +6,10 @@ Records, per vehicle system id, in ``STATE/synced/`` (all written atomically, sc
 in each file):
 
 - ``sysN-uploaded.json``: what the vehicle read back after our last verified upload (a mission
-  that still compares equal to it is ours and is never smoothed again);
+  that still compares equal to it is ours and is never smoothed again), with the ``settings``
+  it was planned with and, for a mission with a takeoff at home (whose climb-out is planned
+  along it), the ``launch_heading`` ``{deg, source, why}`` it was planned for (``null``: the
+  plan does not depend on it);
 - ``sysN-original.json``: the mission that upload replaced (``--force`` re-plans from it);
 - ``sysN-pending.json`` and ``sysN-pending-before.json``: written before an upload starts
   (what we mean to store, and what the vehicle had), removed once the upload is verified and
@@ -63,7 +66,7 @@ from companion.link.safe_write import (
     safe_write_ahead,
 )
 from companion.link.session import dialect_of
-from companion.mission.convert import Home, Smoothed
+from companion.mission.convert import Home, Smoothed, takeoff_at_home
 from companion.mission.formats import items_document, read_items_json, write_items_json
 from companion.mission.model import Cmd, Mission, MissionSet, MissionType
 from companion.mission.protocol import Download, Result
@@ -73,7 +76,14 @@ from companion.planning.avoidance import Environment
 from companion.planning.combined import Plan
 from companion.planning.encoding import Encoding
 from companion.planning.vehicle import PAPER, Flyable, Vehicle
-from companion.service.launch_heading import NOT_ASKED, LaunchHeading, read_launch_heading
+from companion.service.launch_heading import (
+    NOT_ASKED,
+    REPLAN_HEADING_DEG,
+    LaunchHeading,
+    heading_change,
+    heading_line,
+    read_launch_heading,
+)
 
 #: The version of the records' layout; a reader refuses a newer one.
 RECORD_SCHEMA = 1
@@ -110,6 +120,9 @@ class SyncOptions:
     encoding: str = "predictive"
     #: fly the upload with the ArduPlane models (seconds of CPU) and report the forecast
     forecast: bool = True
+    #: our own upload is planned again when the vehicle, disarmed, now points more than this
+    #: away from the launch heading it was planned for (None: never; ``launch_heading.py``)
+    replan_heading_deg: float | None = REPLAN_HEADING_DEG
 
     def __post_init__(self) -> None:
         if self.encoding not in ENCODINGS:
@@ -174,6 +187,20 @@ class Records:
             before = {}
         return [f"{k} {before.get(k, '?')} → {v}" for k, v in wanted.items()
                 if before.get(k) != v]
+
+    def planned_heading(self) -> dict | None:
+        """The ``launch_heading`` ``{deg, source, why}`` our last upload was planned for (None:
+        no upload, or its plan does not depend on the launch heading)."""
+        return planned_heading_of(self.uploaded)
+
+
+def planned_heading_of(path: Path) -> dict | None:
+    """The ``launch_heading`` recorded in ``path`` (an upload record), if any."""
+    try:
+        h = json.loads(path.read_text()).get("launch_heading")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return None
+    return h if isinstance(h, dict) and isinstance(h.get("deg"), (int, float)) else None
 
 
 def plan_settings(options: SyncOptions, params: dict) -> dict:
@@ -543,13 +570,21 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     ours = records.is_ours(pulled, dialect)
     wanted = plan_settings(options, params)
     changed = records.changed_settings(wanted) if ours else []
+    # turned on the ground since (disarmed): the climb-out planned is not the one it flies
+    turned = heading_change(records.planned_heading(), launch_heading,
+                            options.replan_heading_deg) \
+        if ours and flying is None and link.armed is False else None
+    if turned is not None:
+        changed.append(turned)
     if ours and (flying is not None or not force and not changed):  # never re-plan in flight
         doc = {"original_items": len(pulled), "smoothed_items": len(pulled),
                "uploaded_items": 0, "kinds": [], "verified": True, "backup": None,
-               "already_synced": True, "waypoints": [], "path": []}
+               "already_synced": True, "waypoints": [], "path": [],
+               "planned_launch_heading": (planned := records.planned_heading())}
         return SyncReport(Action.OURS, doc, [
             "the vehicle already has the mission companion sync uploaded last, planned with "
-            "these settings; nothing to do (--force re-plans it)"], pulled)
+            "these settings; nothing to do (--force re-plans it)",
+            *([f"planned for {heading_line(planned)}"] if planned else [])], pulled)
     notes = [f"settings changed since the last sync ({', '.join(changed)}): re-planning "
              "the original mission"] if changed else []
     original = (records.read(records.original) or pulled) if ours else pulled
@@ -575,12 +610,17 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
         spliced(original, ahead, smoothed.mission, result.seq_map)
     doc.update(original_items=len(original), smoothed_items=len(upload))
     summary = [*notes, *planned.summary]
+    if turned is not None:
+        doc["turned"] = turned  # re-planned for it
     if dry_run or not result.runs:
         doc.update(verified=False, backup=None)
         return SyncReport(Action.DRY_RUN if result.runs else Action.NOTHING_TO_SMOOTH, doc,
                           summary + ["nothing uploaded"], pulled)
+    # the launch heading this upload is planned for, where its climb-out depends on it
+    heading = doc.get("guidance", {}).get("launch_heading") \
+        if ahead is None and takeoff_at_home(original) else None
     records.write(records.pending_before, pulled)
-    records.write(records.pending, upload, settings=wanted)
+    records.write(records.pending, upload, settings=wanted, launch_heading=heading)
     label = f"sys{vehicle.system}"
     try:
         if flying is None:
@@ -608,7 +648,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
         doc["ahead"] = {"current": written.current_before, "start": written.start,
                         "method": written.method, "sent": written.sent,
                         "reloaded": written.reloaded}
-    _adopt(records, stored, original, wanted)
+    _adopt(records, stored, original, wanted, heading)
     doc.update(verified=True, backup=str(backup), uploaded_items=len(upload))
     summary.append(f"{len(original)} items → {len(upload)} items, {how} and verified; "
                    f"previous mission backed up to {backup}")
@@ -616,10 +656,12 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
 
 
 def _adopt(records: Records, stored: Mission, original: Mission,
-           settings: dict | None = None) -> None:
-    """Record a verified upload, then drop the pending records (in that order: a crash between
-    the two leaves a pending upload that :func:`recover_pending` finds already verified)."""
-    records.write(records.uploaded, stored, settings=settings or {})
+           settings: dict | None = None, launch_heading: dict | None = None) -> None:
+    """Record a verified upload (with the settings and launch heading it was planned for),
+    then drop the pending records (in that order: a crash between the two leaves a pending
+    upload that :func:`recover_pending` finds already verified)."""
+    records.write(records.uploaded, stored, settings=settings or {},
+                  launch_heading=launch_heading)
     records.write(records.original, original)
     records.pending.unlink(missing_ok=True)
     records.pending_before.unlink(missing_ok=True)
@@ -643,7 +685,7 @@ async def recover_pending(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Pa
             settings = json.loads(records.pending.read_text()).get("settings", {})
         except (OSError, json.JSONDecodeError):
             settings = {}
-        _adopt(records, pulled, before, settings)
+        _adopt(records, pulled, before, settings, planned_heading_of(records.pending))
         return (f"interrupted upload had completed: the vehicle has the smoothed mission "
                 f"({len(pulled)} items, verified)")
     if not mismatches(before, pulled, dialect, stored=True):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
@@ -62,6 +63,12 @@ class VehicleState:
     lon_deg: float | None = None
     alt_amsl_m: float | None = None
     time_boot_ms: int | None = None
+    #: GLOBAL_POSITION_INT.hdg in degrees (None: unknown, 65535), ``relative_alt`` (m above
+    #: home) and the ground speed (m/s): where it points, and whether it is on the ground
+    heading_deg: float | None = None
+    up_m: float | None = None
+    ground_speed_mps: float | None = None
+    ekf_flags: int | None = None       #: EKF_STATUS_REPORT.flags (None: none heard)
     home: tuple[float, float, float] | None = None  #: HOME_POSITION: lat, lon (°), alt AMSL (m)
     mission_total: int | None = None   #: MISSION_CURRENT.total (ArduPilot: count − 1)
     mission_id: int | None = None      #: opaque id where the autopilot has them (PX4)
@@ -80,7 +87,8 @@ def _auto(autopilot: int, custom_mode: int) -> bool:
 
 #: The messages :func:`updated` reads (a link need decode no others for the state).
 STATE_MESSAGES = frozenset({"HEARTBEAT", "MISSION_CURRENT", "GLOBAL_POSITION_INT",
-                            "HOME_POSITION", "PARAM_VALUE", "ADSB_VEHICLE"})
+                            "HOME_POSITION", "PARAM_VALUE", "ADSB_VEHICLE",
+                            "EKF_STATUS_REPORT"})
 
 
 def updated(state: VehicleState, m: Any, now_s: float) -> VehicleState:
@@ -98,7 +106,12 @@ def updated(state: VehicleState, m: Any, now_s: float) -> VehicleState:
                        mission_id=mid)
     if t == "GLOBAL_POSITION_INT":
         return replace(state, lat_deg=m.lat * 1e-7, lon_deg=m.lon * 1e-7,
-                       alt_amsl_m=m.alt * 1e-3, time_boot_ms=m.time_boot_ms)
+                       alt_amsl_m=m.alt * 1e-3, time_boot_ms=m.time_boot_ms,
+                       heading_deg=None if m.hdg == 65535 else m.hdg / 100.0,
+                       up_m=m.relative_alt * 1e-3,
+                       ground_speed_mps=math.hypot(m.vx, m.vy) / 100.0)
+    if t == "EKF_STATUS_REPORT":
+        return state if state.ekf_flags == m.flags else replace(state, ekf_flags=m.flags)
     if t == "HOME_POSITION":
         return replace(state, home=(m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3))
     if t == "PARAM_VALUE":
@@ -171,6 +184,9 @@ class StatusRecord:
     check_reasons: dict[str, int] = field(default_factory=dict)  #: what started them
     decisions: dict[str, int] = field(default_factory=dict)
     errors: tuple[str, ...] = ()     #: the latest few, newest last
+    #: the launch heading our upload was planned for and the vehicle's now, and what the
+    #: heading watch is doing (``service/heading_watch.py``); empty: nothing uploaded yet
+    launch_heading: dict[str, Any] = field(default_factory=dict)
     schema: int = STATUS_SCHEMA
 
     def to_json(self) -> str:

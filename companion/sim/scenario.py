@@ -29,6 +29,13 @@ traffic:                      # ADSB_VEHICLE intruders on constant-velocity trac
                               # vehicle's first arming (silent before it)
   - {icao: 0xABCDEF, echo: true, clock: armed}   # own ship's ADS-B out heard back: own
                               # position and velocity (no start or velocity)
+turns:                        # the vehicle turned on the ground (carried, or turned into the
+                              # wind): it points, reports and launches along the new heading
+  - {at_s: 30, heading: 225}  # to a compass heading, at a time
+  - {at_s: 10, by: 90, clock: uploaded}   # or by degrees clockwise, counted from the time the
+                              # first upload was stored (upload: 2 for the second, ...)
+  - {at_s: 5, by: -90, clock: armed}      # or from the first arming; a vehicle in the air is
+                              # not turned (the event log says so)
 ```
 """
 
@@ -112,6 +119,23 @@ class Intruder:
         return self.from_s <= t_s < self.to_s
 
 
+#: the clocks a turn's time counts on: the process's, the first arming's, an upload's end
+TURN_CLOCKS = ("boot", "armed", "uploaded")
+
+
+@dataclass(frozen=True, slots=True)
+class Turn:
+    """The vehicle turned on the ground at ``at_s`` on its ``clock`` (:data:`TURN_CLOCKS`;
+    ``uploaded``: since upload number ``upload`` was stored), to the compass ``heading_deg``
+    or by ``by_deg`` clockwise."""
+
+    at_s: float
+    heading_deg: float | None = None
+    by_deg: float | None = None
+    clock: str = "boot"
+    upload: int = 1
+
+
 @dataclass(frozen=True, slots=True)
 class Scenario:
     seed: int = 0
@@ -125,9 +149,11 @@ class Scenario:
     #: the heading (compass degrees) the vehicle stands at on the ground and launches along
     #: (``home.heading``); None: facing the first waypoint of the first mission it stores
     heading_deg: float | None = None
+    turns: tuple[Turn, ...] = ()  #: turned on the ground (``turns``)
 
 
-_KEYS = {"seed", "home", "params", "link", "outages", "reboots", "traffic", "mission"}
+_KEYS = {"seed", "home", "params", "link", "outages", "reboots", "traffic", "mission",
+         "turns"}
 
 
 class _Reader:
@@ -253,6 +279,24 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
             r.vec3(t["velocity"], f"{w}.velocity") if "velocity" in t else zero, from_s, to_s,
             clock, echo))
     kw["traffic"] = tuple(traffic)
+    turns = []
+    for i, t in enumerate(r.items(d.get("turns", []), "turns")):
+        w = f"turns[{i}]"
+        t = r.mapping(t, w, {"at_s", "heading", "by", "clock", "upload"}, {"at_s"})
+        if ("heading" in t) == ("by" in t):
+            raise r.fail(w, "give exactly one of heading and by")
+        clock = t.get("clock", "boot")
+        if clock not in TURN_CLOCKS:
+            raise r.fail(f"{w}.clock", f"must be one of {', '.join(TURN_CLOCKS)}")
+        k = t.get("upload", 1)
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1 or \
+                "upload" in t and clock != "uploaded":
+            raise r.fail(f"{w}.upload", "an integer ≥ 1, only with clock: uploaded")
+        turns.append(Turn(
+            r.number(t["at_s"], f"{w}.at_s", 0.0),
+            r.number(t["heading"], f"{w}.heading", 0.0, 360.0) if "heading" in t else None,
+            r.number(t["by"], f"{w}.by", -360.0, 360.0) if "by" in t else None, clock, k))
+    kw["turns"] = tuple(turns)
     if "mission" in d:
         if not isinstance(d["mission"], str):
             raise r.fail("mission", "must be a mission file name")

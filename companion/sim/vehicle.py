@@ -81,7 +81,7 @@ from companion.sim.faults import REBOOT_DOWN_S, FaultsMixin
 from companion.sim.flight import PHYSICS_HZ, FlightMixin, loiter_items
 from companion.sim.modes import Mode, ModesMixin
 from companion.sim.parameters import DEFAULT_PARAMS, ParametersMixin
-from companion.sim.scenario import Reboot, Scenario
+from companion.sim.scenario import Reboot, Scenario, Turn
 from companion.sim.server import VehicleServer, claim_udp_port
 from companion.sim.telemetry import COMPONENT_ID, SYSTEM_ID, TELEMETRY, TelemetryMixin
 from companion.sim.tlog import TLOG_EPOCH_US, TlogWriter
@@ -138,6 +138,9 @@ class SimVehicle(CommandsMixin, ModesMixin, ParametersMixin, FlightMixin, Faults
         self.down_until: float | None = None
         self.reboots_left: list[Reboot] = list(scenario.reboots)
         self.uploads_started = 0
+        #: simulated time each upload was stored (its final ACK accepted), in order
+        self.uploads_stored: list[float] = []
+        self.turns_left: list[Turn] = list(scenario.turns)
         # the heartbeat first: a log reader learns who the vehicle is before anything else
         self.intervals_s = {"HEARTBEAT": 1.0, "MISSION_CURRENT": 1.0, "HOME_POSITION": 5.0,
                             "ADSB_VEHICLE": 1.0, "EKF_STATUS_REPORT": 1.0}
@@ -207,6 +210,8 @@ class SimVehicle(CommandsMixin, ModesMixin, ParametersMixin, FlightMixin, Faults
             self._send_mission(out.message, out.to)
             if isinstance(out.message, Ack) and out.message.result == MissionResult.ACCEPTED \
                     and isinstance(msg, (Item, Count, WritePartialList, ClearAll)):
+                if isinstance(msg, (Item, Count)):
+                    self.uploads_stored.append(self.now_s)
                 self._mission_changed()
         if isinstance(msg, Count) and self.mission.upload is not None and \
                 self.mission.upload is not before:
@@ -229,6 +234,27 @@ class SimVehicle(CommandsMixin, ModesMixin, ParametersMixin, FlightMixin, Faults
                 self._after_physics()
             self._timers()
 
+    def _turn_due_s(self, turn: Turn) -> float | None:
+        """When ``turn`` is due on the simulated clock (None: its clock has not started)."""
+        if turn.clock == "armed":
+            start = self.armed_at_s
+        elif turn.clock == "uploaded":
+            start = self.uploads_stored[turn.upload - 1] \
+                if len(self.uploads_stored) >= turn.upload else None
+        else:
+            start = 0.0
+        return None if start is None else start + turn.at_s
+
+    def _turn(self, turn: Turn) -> None:
+        """Turn the vehicle on the ground (the scenario's ``turns``); in the air, not."""
+        if self.flight is not None:
+            self.events.append(f"{self.now_s:.2f} not turned: in the air")
+            return
+        deg = turn.heading_deg if turn.heading_deg is not None else \
+            math.degrees(self.ground_heading_rad()) + (turn.by_deg or 0.0)
+        self.heading_rad = math.radians(deg % 360.0)
+        self.events.append(f"{self.now_s:.2f} turned on the ground to {deg % 360.0:.1f}°")
+
     def _timers(self) -> None:
         now = self.now_s
         for r in list(self.reboots_left):
@@ -242,6 +268,10 @@ class SimVehicle(CommandsMixin, ModesMixin, ParametersMixin, FlightMixin, Faults
             self.boot_s = now
             self.due_s = dict.fromkeys(self.due_s, now)
             self.events.append(f"{now:.2f} booted")
+        for turn in list(self.turns_left):
+            if (at := self._turn_due_s(turn)) is not None and now >= at:
+                self.turns_left.remove(turn)
+                self._turn(turn)
         deadline = self.mission.next_deadline()
         if deadline is not None and now >= deadline:
             for out in self.mission.handle_timeout(now):
