@@ -115,9 +115,9 @@ def test_serve_does_not_replan_while_armed_and_does_once_disarmed(run) -> None:
         t0 = sim_time_s(obs)
         # 120 s of the vehicle's clock at 225°, armed: 24 times the hold
         assert obs.poll(HANG_S, lambda o: sim_time_s(o) > t0 + 120.0)
+        assert smoothed(state) == 1, status(state)["decisions"]
         assert obs.poll(HANG_S, lambda o: "armed" in status(state).get(
             "launch_heading", {}).get("watch", ""))
-        assert smoothed(state) == 1, status(state)["decisions"]
         assert obs.command(400, 0) == 0  # disarmed
         assert obs.poll(HANG_S, lambda o: smoothed(state) == 2)
         assert near(planned_deg(state), 225.0)
