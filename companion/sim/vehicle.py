@@ -32,7 +32,9 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/au
 - a STATUSTEXT from a component on one link (the companion's) is routed to the other links, as
   ArduPilot routes it to the ground station;
 - the scenario's link faults (seeded drops, duplicates, outages) and reboots (the transfer in
-  flight is forgotten, the stored mission is what the non-atomic writes left).
+  flight is forgotten, the stored mission is what the non-atomic writes left), and its turns
+  on the ground (``turns``: to a heading or by degrees, at a time since boot, the first
+  arming or a mission upload's end; a vehicle in the air is not turned).
 
 All timers run on the simulated clock; :class:`VehicleServer` runs it ``speedup`` times faster
 than the wall clock over pymavlink connections (``udpin:``/``udpout:``/``tcpin:`` URLs).
@@ -210,8 +212,9 @@ class SimVehicle(CommandsMixin, ModesMixin, ParametersMixin, FlightMixin, Faults
             self._send_mission(out.message, out.to)
             if isinstance(out.message, Ack) and out.message.result == MissionResult.ACCEPTED \
                     and isinstance(msg, (Item, Count, WritePartialList, ClearAll)):
-                if isinstance(msg, (Item, Count)):
-                    self.uploads_stored.append(self.now_s)
+                if isinstance(msg, (Item, Count)) and \
+                        out.message.mission_type == MissionType.MISSION:
+                    self.uploads_stored.append(self.now_s)  # (partial writes too)
                 self._mission_changed()
         if isinstance(msg, Count) and self.mission.upload is not None and \
                 self.mission.upload is not before:
