@@ -15,7 +15,7 @@ from companion.mission.demo_mission import demo_mission
 from companion.mission.formats import write_items_json
 from companion.mission.model import Cmd, Mission, MissionSet
 
-from .harness import HANG_S, Observer, start_vehicle
+from .harness import HANG_S, Observer, run_companion, start_vehicle
 from .test_faults import mavsdk_download, wait_booted
 from .test_serve import ours_on, sim_time_s, smoothed, start_daemon, status, uploaded_record
 
@@ -93,6 +93,11 @@ def test_serve_replans_for_the_heading_the_vehicle_was_turned_to_on_the_ground(r
         # upload's did not (planned for 135°)
         assert ahead_of_climb_out_deg(new, 225.0) < 5.0, ahead_of_climb_out_deg(new, 225.0)
         assert ahead_of_climb_out_deg(first, 225.0) > 10.0
+        shown = run_companion(run.directory, "status", ["status", "--state-dir", str(state)])
+        assert shown.returncode == 0
+        assert "heading:  upload planned for launch heading 225° (the vehicle's, on the " \
+               "ground: GLOBAL_POSITION_INT.hdg), now 225°; at the planned heading" \
+               in shown.stdout, shown.stdout
     finally:
         obs.close()
     v.stop()

@@ -54,7 +54,7 @@ def test_a_turn_held_for_the_hold_time_asks_once() -> None:
     asked = feed(w, samples)
     assert [t for t, _ in asked] == [pytest.approx(7.0)]  # 5 s after the turn, once
     assert 225.0 <= asked[0][1] <= 227.0  # the heading it holds now
-    assert w.describe()["watch"].startswith("re-plan asked")
+    assert w.describe(135.0)["watch"].startswith("re-plan asked")
 
 
 @pytest.mark.parametrize("kw, why", [
@@ -66,7 +66,7 @@ def test_a_turn_held_for_the_hold_time_asks_once() -> None:
 def test_nothing_is_asked_armed_in_the_air_or_unsettled(kw: dict, why: str) -> None:
     w = HeadingWatch(10.0, hold_s=5.0)
     assert feed(w, [(t / 10, 225.0, kw) for t in range(200)]) == []
-    assert why in w.describe()["watch"]
+    assert why in w.describe(135.0)["watch"]
     # and the hold starts again once it is watched: 5 s more, not at once
     assert feed(w, [(20.0 + t / 10, 225.0) for t in range(60)]) == \
         [(pytest.approx(25.0), 225.0)]
@@ -77,7 +77,7 @@ def test_a_swinging_heading_never_holds_and_a_small_one_is_not_a_turn() -> None:
     swing = [(t / 10, 225.0 if (t // 30) % 2 == 0 else 45.0) for t in range(600)]
     assert feed(w, swing) == []
     assert feed(w, [(60.0 + t / 10, 143.0) for t in range(200)]) == []  # 8°: within 10°
-    assert w.describe()["watch"] == "at the planned heading"
+    assert w.describe(135.0)["watch"] == "at the planned heading"
     # across north: 355° is 20° from 15°
     assert feed(HeadingWatch(10.0, hold_s=1.0), [(t / 10, 355.0) for t in range(20)],
                 planned=15.0) == [(pytest.approx(1.0), 355.0)]
@@ -86,7 +86,7 @@ def test_a_swinging_heading_never_holds_and_a_small_one_is_not_a_turn() -> None:
 def test_no_upload_of_ours_or_a_reboot_restarts_the_hold() -> None:
     w = HeadingWatch(10.0, hold_s=5.0)
     assert feed(w, [(t / 10, 225.0) for t in range(100)], planned=None) == []
-    assert "not our upload" in w.describe()["watch"]
+    assert "not our upload" in w.describe(135.0)["watch"]
     feed(w, [(t / 10, 225.0) for t in range(40)])  # 3.9 s held, then the autopilot reboots
     assert feed(w, [(t / 10, 225.0) for t in range(40)]) == []  # its clock went back
     assert feed(w, [(4.0 + t / 10, 225.0) for t in range(20)]) == \

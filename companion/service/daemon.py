@@ -306,7 +306,8 @@ class Service:
         heading now and what the watch is doing."""
         if self._planned_heading is None:
             return {}
-        watch = self._heading_watch.describe() if self.config.heading_replan_deg else \
+        watch = self._heading_watch.describe(self._planned_heading["deg"]) \
+            if self.config.heading_replan_deg else \
             {"watch": "off (heading_replan_deg)"}
         return {"planned": self._planned_heading, **watch}
 

@@ -58,14 +58,12 @@ class HeadingWatch:
     since_s: float | None = None    #: when that hold began (vehicle seconds)
     now_s: float | None = None      #: the latest sample's time
     now_deg: float | None = None    #: the latest heading
-    planned_deg: float | None = None
     asked: bool = False             #: this hold has asked for a re-plan already
     why_not: str | None = "nothing heard yet"
 
     def observe(self, state: VehicleState, planned_deg: float | None) -> float | None:
         """Feed one state; the heading to plan again for when it has just settled away from
         ``planned_deg`` (once per hold), else None."""
-        self.planned_deg = planned_deg
         self.now_deg = state.heading_deg
         self.why_not = unwatched(state, planned_deg)
         if self.why_not is not None:
@@ -94,15 +92,16 @@ class HeadingWatch:
         """How long the heading has held so far (0 when not watched)."""
         return 0.0 if self.since_s is None or self.now_s is None else self.now_s - self.since_s
 
-    def describe(self) -> dict:
-        """What ``status.json`` keeps of the watch (``launch_heading``)."""
+    def describe(self, planned_deg: float | None) -> dict:
+        """What ``status.json`` keeps of the watch (``launch_heading``), against the heading
+        now ``planned_deg`` (a re-plan may have changed it since the last sample)."""
         out: dict = {"threshold_deg": self.threshold_deg, "hold_s": self.hold_s}
         if self.now_deg is not None:
             out["now_deg"] = round(self.now_deg, 1)
         if self.why_not is not None:
             out["watch"] = f"not watched: {self.why_not}"
-        elif self.planned_deg is not None and self.now_deg is not None and \
-                heading_difference_deg(self.now_deg, self.planned_deg) <= self.threshold_deg:
+        elif planned_deg is not None and self.now_deg is not None and \
+                heading_difference_deg(self.now_deg, planned_deg) <= self.threshold_deg:
             out["watch"] = "at the planned heading"
         elif self.asked:
             out["watch"] = f"re-plan asked (held {self.held_s:.1f} s)"
