@@ -108,8 +108,9 @@ def test_the_configuration_keys(tmp_path: Path) -> None:
     cfg.write_text("connect: udpin:127.0.0.1:1\nheading_replan_deg: 20\nheading_hold_s: 2\n")
     c = load_config(cfg, {})
     assert (c.heading_replan_deg, c.heading_hold_s) == (20.0, 2.0)
-    cfg.write_text("connect: udpin:127.0.0.1:1\nheading_replan_deg: off\n")
-    assert load_config(cfg, {}).heading_replan_deg is None
+    for off in ("off", "null"):
+        cfg.write_text(f"connect: udpin:127.0.0.1:1\nheading_replan_deg: {off}\n")
+        assert load_config(cfg, {}).heading_replan_deg is None
     assert load_config(None, {"connect": "x", "heading_replan_deg": "off"}
                        ).heading_replan_deg is None
     assert load_config(None, {"connect": "x"}).heading_replan_deg == 10.0
@@ -174,6 +175,10 @@ def _sync_turned(tmp_path: Path, capsys, mission: Mission) -> tuple[dict, dict, 
         assert main(["sync", *url]) == 0
         out = capsys.readouterr().out
         second = json.loads((state / "synced" / "sys1-uploaded.json").read_text())
+        assert main(["sync", *url, "--json"]) == 0  # ours, planned for the heading it has
+        third = json.loads(capsys.readouterr().out)
+        assert third["already_synced"] is True
+        assert third["planned_launch_heading"] == second["launch_heading"]
     return first, second, out
 
 

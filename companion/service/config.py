@@ -156,7 +156,7 @@ def validate(doc: Mapping[str, Any], src: str, base_dir: Path) -> ServeConfig:
                 raise InputError(f"must be on or off, got {v!r}", source=src, field=key)
             kw[key] = v
         elif key == "heading_replan_deg":
-            if v is False or v == "off":  # YAML 1.1 reads a bare `off` as false
+            if v is None or v is False or v == "off":  # YAML 1.1 reads a bare off as false
                 kw[key] = None
                 continue
             kw[key] = _check_number(src, key, v, integer=False, lo=0.0, hi=180.0,
