@@ -49,8 +49,8 @@ NO_POSITION_E7 = 100_000
 #: for 225° and for 135°, launched δ off): at δ = ±10° the corners fly up to 3.0 m off plan
 #: (re-planned for the launch: 2.1 m), at ±20° 4.7 m (1.6 m), at 90° 14.1 m (1.3 m); at ±5°
 #: re-planning gains nothing (1.9 m stale, 1.5 m re-planned but cross-track RMS 3.2 m against
-#: 2.3 m). The settled yaw of a vehicle standing still wanders ±0.4° (ArduPlane SITL) to a
-#: few degrees (a real compass near motors).
+#: 2.3 m). The settled yaw of a vehicle standing still wanders ±0.4° (ArduPlane SITL); a real
+#: compass near motors more (a few degrees, not measured here).
 REPLAN_HEADING_DEG = 10.0
 #: ``serve`` re-plans once the heading has held this long (the vehicle's clock) within
 #: :data:`HOLD_BAND_DEG`: a plane being carried swings about, and is set down to launch.
