@@ -24,9 +24,10 @@ from .harness import HANG_S, Observer, Proc, start_vehicle
 from .test_faults import circle_mission, ground_station_upload, mavsdk_download, wait_booted
 
 
-def start_daemon(run, port: int, state: Path, *extra: str, name: str = "serve") -> Proc:
+def start_daemon(run, port: int, state: Path, *extra: str, name: str = "serve",
+                 scheme: str = "udpout") -> Proc:
     argv = [sys.executable, "-m", "companion.cli", "serve", "--connect",
-            f"udpout:127.0.0.1:{port}", "--state-dir", str(state), "--check-interval", "1",
+            f"{scheme}:127.0.0.1:{port}", "--state-dir", str(state), "--check-interval", "1",
             *extra]
     return run.add(Proc(name, argv, run.directory).start())
 

@@ -356,3 +356,27 @@ def circle_mission(points: int = 40) -> Mission:
     so that the vehicle keeps every altitude as sent (:func:`stored_as_sent`)."""
     return Mission(tuple(replace(it, z=150.0) if it.command == Cmd.NAV_WAYPOINT and it.seq > 0
                          else it for it in faults_circle(points)))
+
+
+def test_serve_records_the_heading_and_a_vehicle_standing_still_is_not_replanned(run) -> None:
+    """``serve`` smooths the Tracking mission and records the launch heading read (the SITL's
+    ``--home`` heading, 0°); the real autopilot's settled yaw, standing still for 60 s of its
+    clock (the heading watch's 5 s hold twelve times over), makes no re-plan. (With
+    ``--heading-replan 0.1`` it does: the yaw moved 0.1° → 0.4°, a second upload.)"""
+    from ..test_serve import start_daemon, status
+    from ..test_serve_heading import near, planned_deg
+
+    sitl, station = boot(run)
+    assert station.upload(read_plan(TRACKING).mission) == 0
+    state = run.directory / "state"
+    start_daemon(run, sitl.port(0), state, scheme="tcp")
+    assert station.poll(300.0, lambda o: status(state).get("decisions", {}).get("smoothed"))
+    assert near(planned_deg(state), 0.0, 2.0), status(state)["launch_heading"]
+    t0, checks = station.conn.messages["GLOBAL_POSITION_INT"].time_boot_ms, \
+        status(state)["checks"]
+    assert station.poll(300.0, lambda o: o.conn.messages["GLOBAL_POSITION_INT"].time_boot_ms
+                        > t0 + 60_000 and status(state)["checks"] >= checks + 3)
+    s = status(state)
+    print(f"standing still: {s['launch_heading']}, decisions {s['decisions']}")
+    assert s["decisions"] == {"smoothed": 1, "ours": 1}, s["decisions"]
+    assert s["launch_heading"]["watch"] == "at the planned heading", s["launch_heading"]
