@@ -131,11 +131,11 @@ def test_serve_does_not_replan_while_armed_and_does_once_disarmed(run) -> None:
 
 
 #: swung about: 225° and 45° in turn, 3 s each (the hold is 5 s), 60 s, then back to 135°;
-#: then, 100 s later, turned to 225° and held
+#: then, once the test has armed it (and disarmed it again), turned to 225° and held
 SWING = "".join(f"  - {{at_s: {10 + 3 * k}, heading: {225 if k % 2 == 0 else 45}, "
                 f"clock: uploaded}}\n" for k in range(20)) + \
     "  - {at_s: 70, heading: 135, clock: uploaded}\n" \
-    "  - {at_s: 170, heading: 225, clock: uploaded}\n"
+    "  - {at_s: 1, heading: 225, clock: armed}\n"
 
 
 def test_serve_does_not_replan_while_the_heading_swings_about(run) -> None:
@@ -148,6 +148,7 @@ def test_serve_does_not_replan_while_the_heading_swings_about(run) -> None:
         assert obs.poll(HANG_S, lambda o: status(state)["checks"] >= checks + 3)
         assert smoothed(state) == 1, status(state)["decisions"]
         assert near(planned_deg(state), 135.0)
+        assert obs.command(400, 1) == 0 and obs.command(400, 0) == 0  # the last turn's clock
         assert obs.poll(HANG_S, lambda o: smoothed(state) == 2)  # the held turn: re-planned
         assert near(planned_deg(state), 225.0)
     finally:

@@ -690,6 +690,8 @@ class Service:
         # turned on the ground: re-planned only while disarmed (else dropped: the watch asks
         # again once it is disarmed and the heading has held)
         turned, self._replan_heading = self._replan_heading, None
+        if turned is not None and "heading" not in reason.split(","):
+            reason += ",heading"  # asked while this check was on its way: it is its re-plan
         replan = replan or turned is not None and not state.armed
         ours = records.is_ours(pulled, dialect)
         self._planned_heading = records.planned_heading() if ours else None
