@@ -19,6 +19,11 @@ the held-out flights); the closed-loop one is printed beside them, not adopted: 
 older real flights better, but the encoder's uploads made against it flew worse on the real SITL
 (README "On the real ArduPlane SITL").
 
+The roll loop (``roll_rate_lag_s``, the lag of the roll rate behind the roll controller's
+rate target, which ArduPlane filters at 3 Hz and computes one 50 Hz loop late): the model's
+roll driven by the logged nav_roll (``instrumented_flights.roll_replay``) against the logged
+roll of the fit flights, the mean square minimised over the lag alone.
+
 Run: PYTHONPATH=. nice python benchmarks/fit_airframe.py     (prints numbers)
 """
 
@@ -28,7 +33,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import minimize, minimize_scalar
 
 from companion.autopilot.flight_model import Airframe
 from companion.planning.atmosphere import G_MPS2
@@ -36,7 +41,8 @@ from tests import instrumented_flights as fl
 from tests.test_real_instrumented import FIT, HELD_OUT
 
 WINDOW = int(round(fl.TURN_WINDOW_S / fl.DT_S))
-BEFORE = Airframe(turn_efficiency=0.6044, slip_time_constant_s=2.6786, rollin_gain=None,
+BEFORE = Airframe(roll_rate_lag_s=0.137, roll_rate_target_hz=0.0, roll_loop_delay_s=0.0,
+                  turn_efficiency=0.6044, slip_time_constant_s=2.6786, rollin_gain=None,
                   turn_response_lag_s=0.0)
 
 
@@ -109,7 +115,22 @@ def rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(a * a)))
 
 
+def roll_lag_fit(names: tuple[str, ...]) -> tuple[float, float]:
+    """The roll rate's lag that drives the model's roll closest to the logged roll from the
+    logged nav_roll on ``names`` (RMS over the flights, deg)."""
+    flights = [fl.flight(n) for n in names]
+
+    def cost(lag: float) -> float:
+        af = replace(Airframe(), roll_rate_lag_s=lag)
+        return float(np.mean([np.mean(fl.roll_replay(f, af) ** 2) for f in flights]))
+    r = minimize_scalar(cost, bounds=(0.03, 0.3), method="bounded", options={"xatol": 1e-3})
+    return float(r.x), math.sqrt(r.fun)
+
+
 def main() -> None:
+    lag, roll_err = roll_lag_fit(FIT)
+    print(f"roll loop on {', '.join(FIT)}: roll_rate_lag_s {lag:.3f} "
+          f"(roll RMS error {roll_err:.2f}°)")
     p, err = fit(FIT)
     print(f"fit on {', '.join(FIT)}: turn_efficiency {p[0]:.4f}, rollin_gain {p[1]:.4f}, "
           f"slip_time_constant_s {p[2]:.4f}, turn_response_lag_s {p[3]:.4f} "

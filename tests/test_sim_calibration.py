@@ -47,11 +47,9 @@ RMS_TOL = 0.20
 #: lift turns it 6–10° more in the first 1.5 s than the model (benchmarks/loiter_entry.py),
 #: whose climb answers the bank only as fast as TECS's loops move the bank's energy.
 MISSES = {
-    "A_plain_wpr50_L1p7": (1.3, 0.29),
-    "B40_c2_wpr50_L1p10": (3.3, 0.19),
-    "B80_c2_wpr50_L1p7": (5.5, 0.87),
-    "loiter_hybrid_d40": (4.3, 0.20),
-    "loiter_neck45_d40": (4.3, 0.10),
+    "A_plain_wpr50_L1p7": (2.5, 0.26),
+    "B80_c2_wpr50_L1p7": (5.1, 0.75),
+    "loiter_hybrid_d40": (4.0, 0.17),
 }
 
 

@@ -19,8 +19,10 @@ a steep turn, and TECS's loops take it back over seconds (:func:`energy_step`,
 in ``ψ̇``) and harder while it climbs out of the roll-in (``a_up``).
 
 Roll follows ArduPlane's roll controller (``AP_RollController``): the rate demanded is the bank
-error over RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, and the airframe's roll rate follows that
-demand with a first-order lag (its rate loop and inertia); climb rate follows its command with
+error over RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, the bank read one control loop late (50 Hz);
+its rate PID filters that target at 3 Hz, and the airframe's roll rate follows the filtered
+target with a first-order lag (its rate loop and inertia), so a steep roll-in overshoots the
+demand by a few degrees as the real plane's does; climb rate follows its command with
 a first-order lag inside the climb/sink limits; true airspeed is the equivalent airspeed times
 EAS2TAS of the ISA atmosphere at the current altitude, and the energy's kinetic part. A
 constant wind adds to the air-relative velocity. Fixed time step, semi-implicit Euler,
@@ -53,11 +55,23 @@ class Airframe:
     4 s windows, with the lift carrying the climb of the energy the bank puts in), held to the
     flights left out of it by ``tests/test_real_instrumented.py``; the energy's constants are
     SIM_Plane's and TECS's own (not fitted);
-    the lag of the roll rate behind the controller's demand and the airspeed ratio by
-    ``benchmarks/calibrate_sim.py`` on whole flights (``tests/test_sim_calibration.py``).
+    the lag of the roll rate behind the roll controller's filtered rate target by
+    ``benchmarks/fit_airframe.py`` on the same two flights (the model's roll driven by the
+    logged nav_roll, against the logged roll; the filter and the loop's latency are
+    ArduPlane's); the airspeed ratio by ``benchmarks/calibrate_sim.py`` on whole flights
+    (``tests/test_sim_calibration.py``).
     """
 
-    roll_rate_lag_s: float = 0.137
+    #: the lag of the roll rate behind the roll controller's (filtered) rate target: the rate
+    #: loop and the airframe's roll inertia together
+    roll_rate_lag_s: float = 0.121
+    #: AP_RollController's rate PID filters its target (AC_PID ``filt_T_hz``: 3 Hz, the
+    #: roll controller's default; 0: no filter)
+    roll_rate_target_hz: float = 3.0
+    #: how old the roll is that the rate demand is computed from: one control loop of
+    #: ArduPlane's (SCHED_LOOP_RATE 50 Hz), the attitude read before the servos it sets act
+    #: (0: none)
+    roll_loop_delay_s: float = 0.02
     climb_time_constant_s: float = 1.0
     speed_time_constant_s: float = 3.0
     #: flown over commanded airspeed (measured: the SITL plane holds its target 3.3 % high)
@@ -109,7 +123,8 @@ class Airframe:
         if not (math.isfinite(self.turn_response_lag_s) and self.turn_response_lag_s >= 0.0):
             raise ValueError("turn_response_lag_s must be a number ≥ 0, got "
                              f"{self.turn_response_lag_s}")
-        for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain"):
+        for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain",
+                     "roll_rate_target_hz", "roll_loop_delay_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be a number ≥ 0, got {v}")
@@ -155,9 +170,9 @@ class Command:
 
 
 _STATE_FINITE = ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
-                 "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2", "energy_m2s2",
-                 "energy_rate_error_m2s3", "energy_integrator_m2s3", "energy_height_m2s2",
-                 "energy_height_rate_m2s3")
+                 "roll_rad", "roll_rate_rad_s", "roll_rate_target_rad_s", "turn_deficit_mps2",
+                 "energy_m2s2", "energy_rate_error_m2s3", "energy_integrator_m2s3",
+                 "energy_height_m2s2", "energy_height_rate_m2s3")
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,6 +191,8 @@ class AircraftState:
     climb_rate_mps: float = 0.0
     roll_rad: float = 0.0
     roll_rate_rad_s: float = 0.0
+    #: the roll controller's rate target after its filter (Airframe.roll_rate_target_hz)
+    roll_rate_target_rad_s: float = 0.0
     turn_deficit_mps2: float = 0.0
     bank_accel_mps2: float | None = None
     #: the specific energy (m²/s²) TECS's throttle has put in beyond its demand (its bank
@@ -193,7 +210,8 @@ class AircraftState:
         # every physics step, so the field by field check is left for when it is not
         if not math.isfinite(self.t_s + self.east_m + self.north_m + self.up_m
                              + self.heading_rad + self.climb_rate_mps + self.roll_rad
-                             + self.roll_rate_rad_s + self.turn_deficit_mps2 + self.energy_m2s2
+                             + self.roll_rate_rad_s + self.roll_rate_target_rad_s
+                             + self.turn_deficit_mps2 + self.energy_m2s2
                              + self.energy_rate_error_m2s3 + self.energy_integrator_m2s3
                              + self.energy_height_m2s2 + self.energy_height_rate_m2s3):
             for name in _STATE_FINITE:
@@ -303,8 +321,12 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
          home_amsl_m: float, wind: Wind = CALM) -> AircraftState:
     """Advance ``state`` by ``dt_s`` seconds under ``cmd``."""
     p_max = cmd.roll_rate_max_rad_s
-    rate_demand = max(-p_max, min(p_max, (cmd.roll_rad - state.roll_rad)
-                                  / cmd.roll_time_const_s))
+    measured = state.roll_rad - state.roll_rate_rad_s * airframe.roll_loop_delay_s
+    rate_demand = max(-p_max, min(p_max, (cmd.roll_rad - measured) / cmd.roll_time_const_s))
+    if airframe.roll_rate_target_hz > 0.0:
+        alpha = dt_s / (dt_s + 1.0 / (2.0 * math.pi * airframe.roll_rate_target_hz))
+        rate_demand = state.roll_rate_target_rad_s + alpha * (rate_demand
+                                                              - state.roll_rate_target_rad_s)
     roll_rate = _toward(state.roll_rate_rad_s, rate_demand, airframe.roll_rate_lag_s, dt_s)
     roll = state.roll_rad + roll_rate * dt_s
     climb = _toward(state.climb_rate_mps, cmd.climb_rate_mps, airframe.climb_time_constant_s,
@@ -351,6 +373,7 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         climb_rate_mps=climb,
         roll_rad=roll,
         roll_rate_rad_s=roll_rate,
+        roll_rate_target_rad_s=rate_demand,
         turn_deficit_mps2=deficit,
         bank_accel_mps2=bank,
         energy_m2s2=energy,
@@ -370,8 +393,10 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
 #: model, they leave the forecast only the model's error. So the encoder keeps this airframe
 #: and the forecast (``predict``) flies its uploads with the defaults (README "The simulator,
 #: held to a real ArduPlane").
-ENCODER_AIRFRAME = Airframe(turn_efficiency=0.7412, slip_time_constant_s=0.1225,
-                            rollin_gain=2.362, turn_response_lag_s=0.1225, tecs_roll_comp=0.0,
+ENCODER_AIRFRAME = Airframe(roll_rate_lag_s=0.137, roll_rate_target_hz=0.0,
+                            roll_loop_delay_s=0.0, turn_efficiency=0.7412,
+                            slip_time_constant_s=0.1225, rollin_gain=2.362,
+                            turn_response_lag_s=0.1225, tecs_roll_comp=0.0,
                             lift_carries_climb=False)
 
 
