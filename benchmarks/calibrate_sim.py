@@ -4,12 +4,13 @@
 Run: PYTHONPATH=. nice python benchmarks/calibrate_sim.py [--quick | --markdown]
 
 The constants are the airframe's (``Airframe``): the airspeed ratio is measured (straight,
-level legs of the fit flights); the lag of the roll rate behind the roll controller's demand,
-the sustained turn efficiency and the slip's time constant are fitted. The autopilot's side is
-ArduPlane's own code and parameters. The cost per fit flight is the squared per-corner error
-in units of the 3 m tolerance plus the cross-track RMS error in units of the 20 % tolerance;
-Nelder–Mead from the current defaults. The printed values go into ``Airframe``'s defaults by
-hand; the test then holds the model to the held-out flights.
+level legs of the fit flights); the sustained turn efficiency and the slip's time constant are
+fitted (the lag of the roll rate behind the roll controller's rate target, once fitted here
+too, is fitted on the instrumented flights' logged roll: ``benchmarks/fit_airframe.py``).
+The autopilot's side is ArduPlane's own code and parameters. The cost per fit flight is the
+squared per-corner error in units of the 3 m tolerance plus the cross-track RMS error in units
+of the 20 % tolerance; Nelder–Mead from the current defaults. The printed values go into
+``Airframe``'s defaults by hand; the test then holds the model to the held-out flights.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from companion.autopilot.flight_model import Airframe
 from tests.sitl_flights import flights, fly, measure
 from tests.test_sim_calibration import FIT, HELD_OUT
 
-NAMES = ("roll_rate_lag_s", "turn_efficiency", "slip_time_constant_s")
+NAMES = ("turn_efficiency", "slip_time_constant_s")
 
 
 def errors(name: str, airframe: Airframe) -> tuple[list[float], float, float]:

@@ -51,13 +51,14 @@ HELD_OUT_TRACK = ("closedloop_defaults", "closedloop_period7", "l1radius_default
 #: NAV_LOITER_TURNS entered on the tangent from a straight leg, most of them climbing
 GUIDANCE_ONLY = ("loiter_arcs",)
 
-#: held-out, fitted airframe: 0.65–1.01° (the roll loop was not refitted: the model's roll
-#: lag, 0.137 s, is the whole-flight calibration's)
-ROLL_RMS_DEG = 1.5
+#: held-out: 0.43–0.72° with the roll controller's 3 Hz rate-target filter and one 50 Hz
+#: loop of latency, the roll rate's lag (0.121 s) fitted on the FIT flights' roll; without the
+#: two, the lag 0.137 s fitted on whole flights: 0.65–1.01° (sync_period7 misses)
+ROLL_RMS_DEG = 1.0
 #: held-out: 3.4°, 3.6°, 7.5° (period 7's quick corrections); the airframe of before: 7.6°,
 #: 7.9°, 11.8°; a coordinated turn 10–14°
 TURN_RMS_DEG = 8.0
-#: held-out: 2.1, 2.4, 1.3 m; the airframe of before: 4.5 m at the defaults
+#: held-out: 1.2, 1.3, 1.7 m; the airframe of before: 4.5 m at the defaults
 GAP_RMS_M = 3.0
 
 

@@ -36,16 +36,21 @@ RMS_TOL = 0.20
 #: Since the airframe carries the energy TECS's bank compensation puts in (the speed and climb
 #: the real plane gains rolling into a steep turn, tests/test_real_instrumented.py) the old
 #: NAVL1_PERIOD 15 flights of densified points are predicted within 9 % (b_p2_40_d40,
-#: sync_d40_period15: were 27–29 % tight), but at the short periods the model swings wider
-#: than the real plane: its quick corrections turn harder than the model's (A_plain_wpr50_L1p7
-#: +27 %, was −15 %; B40_c2_wpr50_L1p10 a corner 3.1 m off, was 2.9 m; B80_c2_wpr50_L1p7
-#: +84 %, was +57 %, its corner 5.3 m, was 6.5 m). The circle controller's arcs pass the
-#: waypoints 4.1 m off on both loiter flights (were 5.0 and 4.8 m): not the circle controller
-#: (fed the real state it demands the real nav_roll, and its mission logic ends each loiter
-#: where the real one ended, tests/test_real_instrumented.py) but the airframe: entering each
-#: arc on the tangent the real plane swings its climb rate up 4–6 m/s as it banks, and that
-#: lift turns it 6–10° more in the first 1.5 s than the model (benchmarks/loiter_entry.py),
-#: whose climb answers the bank only as fast as TECS's loops move the bank's energy.
+#: sync_d40_period15: were 27–29 % tight); since the roll loop has ArduPlane's rate-target
+#: filter and one control loop of latency (a steep roll-in overshoots as the real one does)
+#: B40_c2_wpr50_L1p10 (2.2 m, +14 %; was 3.1 m, +17 %) and loiter_neck45_d40 (2.7 m; was
+#: 4.1 m) pass. At the short periods the model still swings wider than the real plane through
+#: the steep turns, which the real plane flies slower and turns harder in as it pitches up
+#: (README "The simulator, held to a real ArduPlane": not the waypoint switching, the L1 law,
+#: its integrator or the update phase): A_plain_wpr50_L1p7 +24 % (was +27 %; its corner
+#: 2.3 m, was 1.1 m), B80_c2_wpr50_L1p7 +73 % (was +84 %, its corner 4.9 m, was 5.3 m). The
+#: circle controller's arcs pass the waypoints 3.8 m off on loiter_hybrid_d40 (was 4.1 m):
+#: not the circle controller (fed the real state it demands the real nav_roll, and its
+#: mission logic ends each loiter where the real one ended, tests/test_real_instrumented.py)
+#: but the airframe: entering each arc on the tangent the real plane swings its climb rate up
+#: 4–6 m/s as it banks, and that lift turns it 6–10° more in the first 1.5 s than the model
+#: (benchmarks/loiter_entry.py), whose climb answers the bank only as fast as TECS's loops
+#: move the bank's energy.
 MISSES = {
     "A_plain_wpr50_L1p7": (2.5, 0.26),
     "B80_c2_wpr50_L1p7": (5.1, 0.75),
@@ -99,7 +104,8 @@ def test_sync_own_flights_are_held_out_and_predicted(name: str) -> None:
 
 def test_period_ordering_as_on_the_real_autopilot() -> None:
     """As the real autopilot showed: `sync` at period 7 tracks far better than at 15 (real
-    3.61 / 14.21 m, 0.25; the model 4.08 / 12.88 m, 0.32 — it flies period 7's quick
-    corrections wider than the real plane; 0.28 before the bank's energy was modelled)."""
+    3.61 / 14.21 m, 0.25; the model 4.00 / 12.94 m, 0.31 — it flies period 7's quick
+    corrections wider than the real plane; 0.32 before the roll loop's filter and latency,
+    0.28 before the bank's energy was modelled)."""
     assert simulate("sync_d40_period7")[1].crosstrack_rms_m < \
         0.35 * simulate("sync_d40_period15")[1].crosstrack_rms_m
