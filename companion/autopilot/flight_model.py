@@ -170,9 +170,10 @@ class Command:
 
 
 _STATE_FINITE = ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
-                 "roll_rad", "roll_rate_rad_s", "roll_rate_target_rad_s", "turn_deficit_mps2",
-                 "energy_m2s2", "energy_rate_error_m2s3", "energy_integrator_m2s3",
-                 "energy_height_m2s2", "energy_height_rate_m2s3")
+                 "roll_rate_target_rad_s",
+                 "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2", "energy_m2s2",
+                 "energy_rate_error_m2s3", "energy_integrator_m2s3", "energy_height_m2s2",
+                 "energy_height_rate_m2s3")
 
 
 @dataclass(frozen=True, slots=True)
@@ -210,8 +211,8 @@ class AircraftState:
         # every physics step, so the field by field check is left for when it is not
         if not math.isfinite(self.t_s + self.east_m + self.north_m + self.up_m
                              + self.heading_rad + self.climb_rate_mps + self.roll_rad
-                             + self.roll_rate_rad_s + self.roll_rate_target_rad_s
-                             + self.turn_deficit_mps2 + self.energy_m2s2
+                             + self.roll_rate_target_rad_s
+                             + self.roll_rate_rad_s + self.turn_deficit_mps2 + self.energy_m2s2
                              + self.energy_rate_error_m2s3 + self.energy_integrator_m2s3
                              + self.energy_height_m2s2 + self.energy_height_rate_m2s3):
             for name in _STATE_FINITE:
