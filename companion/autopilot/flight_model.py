@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from companion.planning.atmosphere import G_MPS2, eas2tas
 from companion.planning.vehicle import PAPER, Flyable
@@ -123,13 +123,16 @@ class Airframe:
         if not (math.isfinite(self.turn_response_lag_s) and self.turn_response_lag_s >= 0.0):
             raise ValueError("turn_response_lag_s must be a number ≥ 0, got "
                              f"{self.turn_response_lag_s}")
-        for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain",
-                     "roll_rate_target_hz", "roll_loop_delay_s"):
+        for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be a number ≥ 0, got {v}")
         if self.takeoff_climb_angle_deg >= 90.0:
             raise ValueError("takeoff_climb_angle_deg must be below 90°")
+        for name in ("roll_rate_target_hz", "roll_loop_delay_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a number ≥ 0, got {v}")
 
     @property
     def excess_gain(self) -> float:
@@ -394,11 +397,15 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
 #: model, they leave the forecast only the model's error. So the encoder keeps this airframe
 #: and the forecast (``predict``) flies its uploads with the defaults (README "The simulator,
 #: held to a real ArduPlane").
-ENCODER_AIRFRAME = Airframe(roll_rate_lag_s=0.137, roll_rate_target_hz=0.0,
-                            roll_loop_delay_s=0.0, turn_efficiency=0.7412,
-                            slip_time_constant_s=0.1225, rollin_gain=2.362,
-                            turn_response_lag_s=0.1225, tecs_roll_comp=0.0,
+ENCODER_AIRFRAME = Airframe(turn_efficiency=0.7412, slip_time_constant_s=0.1225,
+                            rollin_gain=2.362, turn_response_lag_s=0.1225, tecs_roll_comp=0.0,
                             lift_carries_climb=False)
+
+
+#: and the roll loop it was fitted with then: no rate-target filter, no control-loop latency,
+#: the roll rate's lag 0.137 s (fitted on whole flights)
+ENCODER_AIRFRAME = replace(ENCODER_AIRFRAME, roll_rate_lag_s=0.137, roll_rate_target_hz=0.0,
+                           roll_loop_delay_s=0.0)
 
 
 def flyable_for(shape: str, values: Mapping[str, float]) -> Flyable:
