@@ -8,7 +8,8 @@ ones are held to the stated tolerances (``tests/instrumented_flights.py`` says h
 measured):
 
 - roll loop: the model's roll, driven by the logged nav_roll, within ``ROLL_RMS_DEG`` (RMS) of
-  the real roll;
+  the real roll, and its steepest roll (a steep roll-in's overshoot) within ``PEAK_ROLL_DEG``
+  of the real plane's;
 - turn: over 4 s windows, the course the model turns through at the real roll and speed within
   ``TURN_RMS_DEG`` (RMS over the windows) of the real course change;
 - whole flight: the stored mission flown by the models from the logged state stays within
@@ -97,6 +98,33 @@ def test_every_instrumented_flight_is_fit_or_held_out() -> None:
 def test_held_out_roll_follows_the_real_roll_loop(name: str) -> None:
     err = rms(fl.roll_replay(fl.flight(name), Airframe()))
     assert err <= ROLL_RMS_DEG, f"roll RMS error {err:.2f}°"
+
+
+#: held-out: the steepest roll the model flies from the logged nav_roll, 1.6–1.8° short of the
+#: real plane's (68.3–70.8° for a demand of 65°); the roll loop without ArduPlane's rate-target
+#: filter and control-loop latency (the lag 0.137 s) falls 4.5–4.8° short: it never overshoots
+PEAK_ROLL_DEG = 2.5
+#: that roll loop
+NO_OVERSHOOT = Airframe(roll_rate_lag_s=0.137, roll_rate_target_hz=0.0, roll_loop_delay_s=0.0)
+
+
+def peak_roll_error(name: str, airframe: Airframe) -> float:
+    """The model's steepest roll, driven by the logged nav_roll, less the real steepest (deg)."""
+    f = fl.flight(name)
+    err = fl.roll_replay(f, airframe)
+    real = np.interp(f.t_s[0] + fl.DT_S * np.arange(len(err)), f.t_s, f.cols["roll"])
+    return float(np.abs(real + err).max() - np.abs(real).max())
+
+
+@pytest.mark.parametrize("name", HELD_OUT)
+def test_held_out_roll_overshoots_a_steep_roll_in_as_the_real_one(name: str) -> None:
+    err = peak_roll_error(name, Airframe())
+    assert abs(err) <= PEAK_ROLL_DEG, f"steepest roll {err:+.1f}° from the real one"
+
+
+def test_a_roll_loop_without_the_filter_and_latency_falls_short_of_the_peak() -> None:
+    worst = min(peak_roll_error(n, NO_OVERSHOOT) for n in HELD_OUT)
+    assert worst < -PEAK_ROLL_DEG, f"{worst:+.1f}°"
 
 
 @pytest.mark.parametrize("name", HELD_OUT)
