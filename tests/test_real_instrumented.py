@@ -8,7 +8,8 @@ ones are held to the stated tolerances (``tests/instrumented_flights.py`` says h
 measured):
 
 - roll loop: the model's roll, driven by the logged nav_roll, within ``ROLL_RMS_DEG`` (RMS) of
-  the real roll;
+  the real roll, and its steepest roll (a steep roll-in's overshoot) within ``PEAK_ROLL_DEG``
+  of the real plane's;
 - turn: over 4 s windows, the course the model turns through at the real roll and speed within
   ``TURN_RMS_DEG`` (RMS over the windows) of the real course change;
 - whole flight: the stored mission flown by the models from the logged state stays within
@@ -51,13 +52,14 @@ HELD_OUT_TRACK = ("closedloop_defaults", "closedloop_period7", "l1radius_default
 #: NAV_LOITER_TURNS entered on the tangent from a straight leg, most of them climbing
 GUIDANCE_ONLY = ("loiter_arcs",)
 
-#: held-out, fitted airframe: 0.65–1.01° (the roll loop was not refitted: the model's roll
-#: lag, 0.137 s, is the whole-flight calibration's)
-ROLL_RMS_DEG = 1.5
+#: held-out: 0.43–0.72° with the roll controller's 3 Hz rate-target filter and one 50 Hz
+#: loop of latency, the roll rate's lag (0.121 s) fitted on the FIT flights' roll; without the
+#: two, the lag 0.137 s fitted on whole flights: 0.65–1.01° (sync_period7 misses)
+ROLL_RMS_DEG = 1.0
 #: held-out: 3.4°, 3.6°, 7.5° (period 7's quick corrections); the airframe of before: 7.6°,
 #: 7.9°, 11.8°; a coordinated turn 10–14°
 TURN_RMS_DEG = 8.0
-#: held-out: 2.1, 2.4, 1.3 m; the airframe of before: 4.5 m at the defaults
+#: held-out: 1.2, 1.3, 1.7 m; the airframe of before: 4.5 m at the defaults
 GAP_RMS_M = 3.0
 
 
@@ -96,6 +98,33 @@ def test_every_instrumented_flight_is_fit_or_held_out() -> None:
 def test_held_out_roll_follows_the_real_roll_loop(name: str) -> None:
     err = rms(fl.roll_replay(fl.flight(name), Airframe()))
     assert err <= ROLL_RMS_DEG, f"roll RMS error {err:.2f}°"
+
+
+#: held-out: the steepest roll the model flies from the logged nav_roll, 1.6–1.8° short of the
+#: real plane's (68.3–70.8° for a demand of 65°); the roll loop without ArduPlane's rate-target
+#: filter and control-loop latency (the lag 0.137 s) falls 4.5–4.8° short: it never overshoots
+PEAK_ROLL_DEG = 2.5
+#: that roll loop
+NO_OVERSHOOT = Airframe(roll_rate_lag_s=0.137, roll_rate_target_hz=0.0, roll_loop_delay_s=0.0)
+
+
+def peak_roll_error(name: str, airframe: Airframe) -> float:
+    """The model's steepest roll, driven by the logged nav_roll, less the real steepest (deg)."""
+    f = fl.flight(name)
+    err = fl.roll_replay(f, airframe)
+    real = np.interp(f.t_s[0] + fl.DT_S * np.arange(len(err)), f.t_s, f.cols["roll"])
+    return float(np.abs(real + err).max() - np.abs(real).max())
+
+
+@pytest.mark.parametrize("name", HELD_OUT)
+def test_held_out_roll_overshoots_a_steep_roll_in_as_the_real_one(name: str) -> None:
+    err = peak_roll_error(name, Airframe())
+    assert abs(err) <= PEAK_ROLL_DEG, f"steepest roll {err:+.1f}° from the real one"
+
+
+def test_a_roll_loop_without_the_filter_and_latency_falls_short_of_the_peak() -> None:
+    worst = min(peak_roll_error(n, NO_OVERSHOOT) for n in HELD_OUT)
+    assert worst < -PEAK_ROLL_DEG, f"{worst:+.1f}°"
 
 
 @pytest.mark.parametrize("name", HELD_OUT)
