@@ -5,7 +5,10 @@ out (roll loop, turn and whole-flight figures, the airframe of before beside the
 The turn (``Airframe``: ``turn_efficiency`` k, ``rollin_gain`` h, ``slip_time_constant_s`` τ,
 ``turn_response_lag_s`` δ): over 4 s windows of each fit flight, the course turned through at
 the logged roll and ground speed (x = (g + a_up)·tanφ lagged by δ, a_up the vertical
-acceleration of the energy the logged bank puts in, ``instrumented_flights.energy_track``;
+acceleration of the energy the logged bank puts in as the model's pitch loop flies it,
+``instrumented_flights.energy_track``, with the defaults' turn: the nose the pitch controller's
+turn offset raises depends on the turn, so the fit is repeated with its result as the defaults
+until they reproduce themselves, three rounds;
 deficit d following h·x with τ, lateral acceleration (k + h)·x − d, the model's own equations in
 numpy), against the logged course change; Nelder–Mead on the mean square. Then, from there, the
 closed loop: the stored mission of each fit flight flown by the guidance and the airframe from
@@ -61,7 +64,8 @@ def window_errors(g: dict[str, np.ndarray], k: float, h: float, tau: float, lag:
 
 def grid(name: str) -> dict[str, np.ndarray]:
     """The flight on the replay's grid, with the vertical acceleration of the energy the bank
-    puts in (``instrumented_flights.energy_track``): the lift carries it."""
+    puts in as the pitch loop flies it (``instrumented_flights.energy_track``): the lift
+    carries it."""
     f = fl.flight(name)
     g = fl._grid(f)[1]
     rate = np.array([s.energy_height_rate_m2s3 for s in fl.energy_track(f, Airframe())])

@@ -10,6 +10,10 @@ there: how they were flown) as model inputs, and the model held to them three wa
 - **speed** (:func:`speed_replay`): the speed the airframe gains in a bank (the energy TECS's
   bank compensation puts in, :func:`energy_track`) at the logged roll, against the speed the
   real plane gained;
+- **pitch** (:func:`pitch_replay`): the nose the airframe raises above TECS's pitch demand (the
+  pitch controller's turn offset beyond the turn flown, ``flight_model.pitch_step``) at the
+  logged roll and speed, against the logged pitch less the logged TECS demand
+  (``NAV_CONTROLLER_OUTPUT.nav_pitch``, on the flights that log it);
 - **whole flight** (:func:`closed_loop`): the stored mission flown by the models (guidance and
   airframe) from the logged state at its first item, against the real track;
 - **guidance** (:func:`guidance_replay`): the L1 law (``guidance.l1_waypoint``, the leg as
@@ -34,8 +38,6 @@ from companion.autopilot.flight_model import (
     AircraftState,
     Airframe,
     Command,
-    balance_rate,
-    energy_step,
     step,
 )
 from companion.autopilot.guidance import ArduPlaneParams
@@ -115,26 +117,27 @@ def roll_replay(f: Flight, airframe: Airframe) -> np.ndarray:
 
 
 def energy_track(f: Flight, airframe: Airframe) -> list[AircraftState]:
-    """Per step of the grid, the energy the bank's throttle puts in (``flight_model.
-    energy_step``, ``balance_rate``) as the airframe carries it through the whole flight at the
-    logged roll and speed (only the energy fields are set)."""
+    """Per step of the grid, the airframe's state (``flight_model.step``) flown through the
+    whole flight at the logged roll, height and speed, with no climb commanded: the energy
+    the bank's throttle puts in (``energy_step``), where TECS's pitch loop moves it
+    (``height_rate_step``) and the nose the pitch controller's turn offset raises
+    (``pitch_step``), the course the model's own."""
     p = f.params()
     tt, g = _grid(f)
-    cmd = Command(0.0, 0.0, p.airspeed_cruise_mps, p.roll_time_const_s,
-                  p.roll_rate_max_rad_s, p.tecs_time_const_s, p.climb_max_mps)
-    state = AircraftState(tt[0], 0.0, 0.0, 0.0, 0.0, p.airspeed_cruise_mps)
+    state = AircraftState(tt[0], 0.0, 0.0, g["u"][0], 0.0, p.airspeed_cruise_mps)
     out = []
     for i in range(len(tt)):
         out.append(state)
+        roll = math.radians(g["roll"][i])
+        tas_per_eas = airframe.airspeed_ratio * eas2tas(p.home_amsl_m + g["u"][i])
+        # the logged speed is the flown one, the energy the bank put into speed included
         kinetic = state.energy_m2s2 - state.energy_height_m2s2
-        tas0 = math.sqrt(max(g["gspd"][i] ** 2 - 2.0 * kinetic, 1.0))
-        energy, error, integ = energy_step(state, math.radians(g["roll"][i]), tas0, cmd,
-                                           DT_S, airframe)
-        rate = balance_rate(energy, state.energy_height_m2s2, cmd)
-        state = replace(state, energy_m2s2=energy, energy_rate_error_m2s3=error,
-                        energy_integrator_m2s3=integ,
-                        energy_height_m2s2=state.energy_height_m2s2 + rate * DT_S,
-                        energy_height_rate_m2s3=rate)
+        tas = math.sqrt(max(g["gspd"][i] ** 2 - 2.0 * kinetic, 1.0))
+        state = replace(state, roll_rad=roll, roll_rate_rad_s=0.0, up_m=g["u"][i],
+                        eas_mps=max(1.0, tas / tas_per_eas), climb_rate_mps=0.0)
+        cmd = Command(roll, 0.0, state.eas_mps, p.roll_time_const_s, p.roll_rate_max_rad_s,
+                      p.tecs_time_const_s, p.climb_max_mps)
+        state = step(state, cmd, DT_S, airframe, p.home_amsl_m)
     return out
 
 
@@ -155,6 +158,24 @@ def speed_replay(f: Flight, airframe: Airframe) -> tuple[np.ndarray, np.ndarray]
     keep = slice(w, -w)
     return ((real - np.convolve(real, kernel, "same"))[keep],
             (model - np.convolve(model, kernel, "same"))[keep])
+
+
+#: the bank beyond which :func:`pitch_replay` compares the nose (deg): where the turn offset
+#: is more than a degree
+PITCH_BANK_DEG = 20.0
+
+
+def pitch_replay(f: Flight, airframe: Airframe) -> tuple[np.ndarray, np.ndarray]:
+    """Per step banked beyond ``PITCH_BANK_DEG``, the logged pitch less the logged nav_pitch
+    and the airframe's nose less TECS's pitch demand (``pitch_rad − pitch_demand_rad``,
+    :func:`energy_track`), in degrees."""
+    _, g = _grid(f)
+    tt = np.arange(f.t_s[0], f.t_s[-1], DT_S)
+    held = np.clip(np.searchsorted(f.t_s, tt, side="right") - 1, 0, None)
+    real = np.interp(tt, f.t_s, f.cols["pitch"]) - f.cols["nav_pitch"][held]
+    model = np.degrees([s.pitch_rad - s.pitch_demand_rad for s in energy_track(f, airframe)])
+    banked = np.abs(g["roll"]) > PITCH_BANK_DEG
+    return real[banked], model[banked]
 
 
 def turn_replay(f: Flight, airframe: Airframe, window_s: float = TURN_WINDOW_S

@@ -36,6 +36,10 @@ import pytest
 from companion.autopilot.flight_model import Airframe
 from tests import instrumented_flights as fl
 
+#: flights that log TECS's pitch demand (nav_pitch), the fit flights' missions re-flown: held to
+#: the pitch loop (nothing of it is fitted: PTCH2SRV_TCONST, PTCH2SRV_RLL, TECS's defaults and
+#: SIM_Plane's lift)
+PITCH_LOOP = ("loiter_arcs_pitch", "zigzag_pitch")
 #: the flights the roll and turn constants were fitted on
 FIT = ("loiters", "zigzag")
 #: the flights held out of the fit
@@ -86,10 +90,9 @@ def rms(a: np.ndarray) -> float:
 
 
 def test_every_instrumented_flight_is_fit_or_held_out() -> None:
-    assert set(FIT) | set(HELD_OUT) | set(HELD_OUT_TRACK) | set(GUIDANCE_ONLY) == \
-        set(fl.names())
-    assert len(FIT) + len(HELD_OUT) + len(HELD_OUT_TRACK) + len(GUIDANCE_ONLY) == \
-        len(fl.names())
+    groups = (FIT, HELD_OUT, HELD_OUT_TRACK, GUIDANCE_ONLY, PITCH_LOOP)
+    assert set().union(*groups) == set(fl.names())
+    assert sum(map(len, groups)) == len(fl.names())
 
 
 @pytest.mark.parametrize("name", HELD_OUT)
@@ -120,8 +123,37 @@ def test_held_out_speed_gain_follows_the_real_one(name: str) -> None:
 
 
 def test_without_the_banks_energy_the_speed_gain_is_missed() -> None:
-    real, model = fl.speed_replay(fl.flight("sync_defaults"), Airframe(tecs_roll_comp=0.0))
+    # without TECS_RLL2THR and the pitch loop (which trades speed for the nose's climb) the
+    # speed holds; without TECS_RLL2THR alone it follows the nose's climb, not the real gain
+    real, model = fl.speed_replay(fl.flight("sync_defaults"), Airframe(
+        tecs_roll_comp=0.0, pitch_roll_ff=0.0, tecs_pitch_loop=False))
     assert model.std() < 0.1 * real.std()
+    real, model = fl.speed_replay(fl.flight("sync_defaults"), Airframe(tecs_roll_comp=0.0))
+    assert float(np.corrcoef(real, model)[0, 1]) < SPEED_CORRELATION
+    assert model.std() / real.std() < SPEED_AMPLITUDE[0]
+
+
+#: in banks beyond 20°: the model's nose above TECS's demand within 2.0–2.5° RMS of the real
+#: one (with no pitch loop, the nose at TECS's demand, 3.4–3.9°; without the pitch
+#: controller's turn offset 9–11°, 7–9° below), its mean within 0.1–0.4° of the real 2.2–2.5°
+PITCH_RMS_DEG = 3.0
+PITCH_MEAN_DEG = 1.0
+
+
+@pytest.mark.parametrize("name", PITCH_LOOP)
+def test_the_nose_rises_above_tecs_demand_as_the_pitch_controller_makes_it(name: str) -> None:
+    real, model = fl.pitch_replay(fl.flight(name), Airframe())
+    assert len(real) > 1000
+    assert rms(model - real) <= PITCH_RMS_DEG, f"RMS error {rms(model - real):.2f}°"
+    assert abs(model.mean() - real.mean()) <= PITCH_MEAN_DEG, \
+        f"mean {model.mean():.2f}° against {real.mean():.2f}°"
+
+
+def test_without_the_turn_offset_the_nose_misses_the_pitch_tolerance() -> None:
+    for name in PITCH_LOOP:
+        real, model = fl.pitch_replay(fl.flight(name), Airframe(pitch_roll_ff=0.0))
+        assert rms(model - real) > PITCH_RMS_DEG and \
+            abs(model.mean() - real.mean()) > PITCH_MEAN_DEG
 
 
 @pytest.mark.parametrize("name", HELD_OUT + HELD_OUT_TRACK)

@@ -32,13 +32,13 @@ FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: flights whose forecast misses the real flight (strict xfail: a fix shows up). Since the
 #: airframe carries the energy TECS's bank compensation puts in (the speed and climb the real
 #: plane gains rolling into a steep turn; tests/test_real_instrumented.py) every upload at the
-#: defaults is forecast within 12 % (were 10–25 % low: ``sync_model2_*``, ``sync_closedloop_*``,
-#: ``sync_fit2_period15`` and ``sync_l1radius2_period15`` were misses), and the NAVL1_PERIOD 7
-#: ones within 7 % but two: the upload of 2026-12-13 (``sync_period7``, +20.1 %; was −3 %)
-#: and the one made against the closed-loop fit's airframe, whose quick corrections the real
-#: plane flew wider than either model does.
-MISSES = {"sync_fit2_period7": "RMS forecast 1.08 m, flown 1.75 m",
-          "sync_period7": "RMS forecast 3.35 m, flown 2.79 m (+20.1 %)"}
+#: defaults is forecast within 14 % (were 10–25 % low: ``sync_model2_*``, ``sync_closedloop_*``,
+#: ``sync_fit2_period15`` and ``sync_l1radius2_period15`` were misses); with ArduPlane's pitch
+#: loop flown (the nose the pitch controller's turn offset raises, TECS's pitch loop) the
+#: NAVL1_PERIOD 7 ones are within 15 %, the upload of 2026-12-13 (``sync_period7``) at
+#: +14.6 % (was +20.1 %, a miss), all but the one made against the closed-loop fit's
+#: airframe, whose quick corrections the real plane flew wider than either model does.
+MISSES = {"sync_fit2_period7": "RMS forecast 0.97 m, flown 1.75 m"}
 
 
 def _flight(name: str):

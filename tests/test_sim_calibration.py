@@ -33,25 +33,23 @@ RMS_TOL = 0.20
 #: held-out flights the model does not yet predict within the target, with the worst corner
 #: error (m) and the cross-track RMS error (fraction) it makes on them — each asserted as an
 #: upper bound (a regression fails), and the target test is a strict xfail (a fix shows up).
-#: Since the airframe carries the energy TECS's bank compensation puts in (the speed and climb
-#: the real plane gains rolling into a steep turn, tests/test_real_instrumented.py) the old
-#: NAVL1_PERIOD 15 flights of densified points are predicted within 9 % (b_p2_40_d40,
-#: sync_d40_period15: were 27–29 % tight), but at the short periods the model swings wider
-#: than the real plane: its quick corrections turn harder than the model's (A_plain_wpr50_L1p7
-#: +27 %, was −15 %; B40_c2_wpr50_L1p10 a corner 3.1 m off, was 2.9 m; B80_c2_wpr50_L1p7
-#: +84 %, was +57 %, its corner 5.3 m, was 6.5 m). The circle controller's arcs pass the
-#: waypoints 4.1 m off on both loiter flights (were 5.0 and 4.8 m): not the circle controller
-#: (fed the real state it demands the real nav_roll, and its mission logic ends each loiter
-#: where the real one ended, tests/test_real_instrumented.py) but the airframe: entering each
-#: arc on the tangent the real plane swings its climb rate up 4–6 m/s as it banks, and that
-#: lift turns it 6–10° more in the first 1.5 s than the model (benchmarks/loiter_entry.py),
-#: whose climb answers the bank only as fast as TECS's loops move the bank's energy.
+#: Since the airframe flies ArduPlane's pitch loop (the pitch controller's turn offset raising
+#: the nose above TECS's demand as the SITL plane slips, TECS's pitch loop answering the bank's
+#: energy at once; tests/test_real_instrumented.py holds the nose to the logged pitch) and its
+#: turn was refitted with it, A_plain_wpr50_L1p7 (+18 %, was +27 %), B40_c2_wpr50_L1p10 (2.6 m,
+#: was 3.1 m) and loiter_neck45_d40 (2.6 m, was 4.1 m) are predicted within the target. Left:
+#: densified points at NAVL1_PERIOD 7 the model swings wider than the real plane (+77 %, its
+#: corner 5.2 m; were +84 % and 5.3 m), and on loiter_hybrid_d40 the circle controller's arcs
+#: pass the waypoints 3.9 m off (was 4.1 m): not the circle controller (fed the real state it
+#: demands the real nav_roll, and its mission logic ends each loiter where the real one ended,
+#: tests/test_real_instrumented.py) but the airframe: entering each arc on the tangent the
+#: real plane swings its climb rate up 4–6 m/s within a second as it banks, and that lift
+#: turns it 6–10° more in the first 1.5 s than the model (benchmarks/loiter_entry.py), whose
+#: climb peaks at a third of that (the real nose overshoots the pitch loop's ~5° by another 5°
+#: as its yaw rate swings, which the model's turn does not).
 MISSES = {
-    "A_plain_wpr50_L1p7": (1.3, 0.29),
-    "B40_c2_wpr50_L1p10": (3.3, 0.19),
-    "B80_c2_wpr50_L1p7": (5.5, 0.87),
-    "loiter_hybrid_d40": (4.3, 0.20),
-    "loiter_neck45_d40": (4.3, 0.10),
+    "B80_c2_wpr50_L1p7": (5.3, 0.78),
+    "loiter_hybrid_d40": (4.0, 0.14),
 }
 
 

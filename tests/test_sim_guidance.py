@@ -17,6 +17,7 @@ from companion.autopilot.flight_model import (
     Airframe,
     Command,
     Wind,
+    level_turn_nose_rad,
     step,
 )
 from companion.autopilot.guidance_plan import GuidanceSettings, chord_for_sagitta, densify, derive
@@ -28,9 +29,10 @@ from companion.planning.atmosphere import eas2tas
 
 PARAMS = gd.ArduPlaneParams()
 AIRFRAME = Airframe()
-#: the airframe without the energy TECS's bank compensation puts in (its speed and height):
-#: the turn's own kinematics
-STEADY = Airframe(tecs_roll_comp=0.0)
+#: the airframe without the energy TECS's bank compensation puts in (its speed and height) and
+#: without the pitch loop (the nose the pitch controller's turn offset raises): the turn's own
+#: kinematics
+STEADY = Airframe(tecs_roll_comp=0.0, pitch_roll_ff=0.0, tecs_pitch_loop=False)
 HOME = PARAMS.home_amsl_m
 FAST = settings(max_examples=40, deadline=None)
 
@@ -82,7 +84,8 @@ def test_a_fresh_turn_overshoots_then_slips_into_the_sustained_rate() -> None:
     for airframe, first in ((STEADY, "above"),
                             (Airframe(turn_efficiency=0.6, rollin_gain=None,
                                       slip_time_constant_s=2.7, turn_response_lag_s=0.0,
-                                      tecs_roll_comp=0.0),
+                                      tecs_roll_comp=0.0, pitch_roll_ff=0.0,
+                                      tecs_pitch_loop=False),
                              "coordinated")):
         s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0, roll_rad=phi, bank_accel_mps2=0.0)
         tas = s.tas_mps(HOME, airframe)
@@ -126,6 +129,33 @@ def test_a_steep_bank_puts_energy_in_that_tecs_takes_back() -> None:
             s = step(s, Command(0.0, 0.0, 22.0), 0.02, airframe, HOME)
         assert abs(s.energy_m2s2) < 10.0
         assert abs(s.tas_mps(HOME, airframe) - tas0) < 0.3
+
+
+def test_in_a_steady_turn_the_pitch_controllers_offset_raises_the_nose() -> None:
+    """Held at 55° the nose settles above TECS's pitch demand by PTCH2SRV_TCONST times the
+    feed-forward's excess over the turn flown, ``(g/V)·tanφ·sinφ − ψ̇·sinφ`` (the SITL plane
+    slips: ψ̇ is 0.75 of the coordinated rate), ~4°; with PTCH2SRV_RLL 0 it settles below by
+    the turn's own body pitch rate, and the flight path follows the nose less the rise a level
+    turn needs."""
+    phi = math.radians(55.0)
+    settled = []
+    for ff in (1.0, 0.0):
+        airframe = Airframe(tecs_roll_comp=0.0, pitch_roll_ff=ff)
+        bank = 9.80665 * math.tan(phi)
+        s = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0, roll_rad=phi,
+                          turn_deficit_mps2=airframe.excess_gain * bank, bank_accel_mps2=bank)
+        for _ in range(int(10.0 / 0.02)):
+            before = s.heading_rad
+            s = step(s, Command(phi, 0.0, 22.0), 0.02, airframe, HOME)
+        turn_rate = math.remainder(s.heading_rad - before, 2 * math.pi) / 0.02
+        tas = s.tas_mps(HOME, airframe)
+        excess = ff * 9.80665 / tas * math.tan(phi) * math.sin(phi) - turn_rate * math.sin(phi)
+        nose = s.pitch_rad - s.pitch_demand_rad
+        assert nose == pytest.approx(airframe.pitch_time_const_s * excess, rel=0.05)
+        assert s.path_rad == pytest.approx(s.pitch_rad - level_turn_nose_rad(phi, airframe),
+                                           abs=1e-3)
+        settled.append(math.degrees(nose))
+    assert 3.0 < settled[0] < 5.0 and settled[1] < -10.0
 
 
 def test_the_lift_carries_the_vertical_acceleration() -> None:

@@ -20,8 +20,9 @@ GLOBAL_POSITION_INT after the takeoff's climb through 50 m: ``t_ms``, ENU positi
 about home, the simulated vehicle's flat-earth conversion), ground velocity ``ve vn vu`` (m/s),
 ``roll pitch yaw`` (deg, interpolated to the row's time) and ``p`` (roll rate, deg/s),
 ``nav_roll`` (deg, the L1/loiter controller's roll demand, as last reported), ``xtrack`` (m,
-NAV_CONTROLLER_OUTPUT.xtrack_error), ``aspd gspd`` (m/s, VFR_HUD), ``thr`` (%) and ``seq`` (the
-current mission item). The JSON has the parameters the vehicle answered, the stored mission from
+NAV_CONTROLLER_OUTPUT.xtrack_error), ``aspd gspd`` (m/s, VFR_HUD), ``thr`` (%), ``seq`` (the
+current mission item), ``q`` (body pitch rate, deg/s) and ``nav_pitch`` (deg, TECS's pitch
+demand, as last reported). The JSON has the parameters the vehicle answered, the stored mission from
 the first item after the takeoff (``[command, p1, p2, p3, p4, east, north, up]``, seqs from
 ``first_seq``), and for a synced flight sync's plan (``path``, ``waypoints``).
 """
@@ -50,9 +51,10 @@ REPO = Path(__file__).resolve().parent.parent
 OUT = REPO / "tests" / "data" / "real-instrumented"
 #: parameters kept with each flight besides sync's guidance parameters (the roll loop)
 ROLL_LOOP = ("RLL_RATE_P", "RLL_RATE_I", "RLL_RATE_D", "RLL_RATE_FF", "KFF_RDDRMIX",
-             "PTCH2SRV_RLL", "TRIM_THROTTLE")
+             "PTCH2SRV_RLL", "PTCH2SRV_TCONST", "TECS_PTCH_DAMP", "TECS_INTEG_GAIN",
+             "TECS_RLL2THR", "TRIM_THROTTLE")
 COLUMNS = ("t_ms", "e", "n", "u", "ve", "vn", "vu", "roll", "pitch", "yaw", "p", "nav_roll",
-           "xtrack", "aspd", "gspd", "thr", "seq")
+           "xtrack", "aspd", "gspd", "thr", "seq", "q", "nav_pitch")
 
 
 def _messages(tlog: Path):
@@ -87,9 +89,9 @@ def digest(tlog: Path, name: str, params: dict[str, float], sync_doc: dict | Non
                         m.vy / 100.0, -m.vz / 100.0, seq))
         elif t == "ATTITUDE":
             att.append((m.time_boot_ms, np.degrees(m.roll), np.degrees(m.pitch),
-                        np.degrees(m.yaw), np.degrees(m.rollspeed)))
+                        np.degrees(m.yaw), np.degrees(m.rollspeed), np.degrees(m.pitchspeed)))
         elif t == "NAV_CONTROLLER_OUTPUT":
-            nav.append((t_last, m.nav_roll, m.xtrack_error))
+            nav.append((t_last, m.nav_roll, m.xtrack_error, m.nav_pitch))
         elif t == "VFR_HUD":
             hud.append((t_last, m.airspeed, m.groundspeed, m.throttle))
         elif t == "MISSION_CURRENT":
@@ -102,7 +104,7 @@ def digest(tlog: Path, name: str, params: dict[str, float], sync_doc: dict | Non
     first = takeoff + 1
     nan = float("nan")
     a = np.array(att)
-    nv = np.array(nav) if nav else np.array([[0.0, nan, nan]])
+    nv = np.array(nav) if nav else np.array([[0.0, nan, nan, nan]])
     h = np.array(hud) if hud else np.array([[0.0, nan, nan, 0.0]])
     rows = []
     climbed = False
@@ -113,14 +115,14 @@ def digest(tlog: Path, name: str, params: dict[str, float], sync_doc: dict | Non
         e, n, _ = home.frame.to_local(lat * 1e-7, lon * 1e-7, home.alt_amsl_m)
         k = max(0, int(np.searchsorted(nv[:, 0], t_ms, side="right")) - 1)
         j = max(0, int(np.searchsorted(h[:, 0], t_ms, side="right")) - 1)
-        roll, pitch, p = (float(np.interp(t_ms, a[:, 0], a[:, c])) for c in (1, 2, 4))
+        roll, pitch, p, q = (float(np.interp(t_ms, a[:, 0], a[:, c])) for c in (1, 2, 4, 5))
         yaw = float(np.degrees(np.angle(np.interp(t_ms, a[:, 0], np.cos(np.radians(a[:, 3])))
                                         + 1j * np.interp(t_ms, a[:, 0],
                                                          np.sin(np.radians(a[:, 3]))))))
         rows.append((t_ms, round(e, 2), round(n, 2), round(up, 2), ve, vn, vu, round(roll, 2),
                      round(pitch, 2), round(yaw, 2), round(p, 2), float(nv[k, 1]),
                      round(float(nv[k, 2]), 2), round(float(h[j, 1]), 2),
-                     round(float(h[j, 2]), 2), int(h[j, 3]), s))
+                     round(float(h[j, 2]), 2), int(h[j, 3]), s, round(q, 2), float(nv[k, 3])))
     out_dir.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

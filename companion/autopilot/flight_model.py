@@ -18,6 +18,14 @@ a steep turn, and TECS's loops take it back over seconds (:func:`energy_step`,
 :func:`balance_rate`): this is why the real plane turns wider in long steep turns (faster: ``V``
 in ``ψ̇``) and harder while it climbs out of the roll-in (``a_up``).
 
+That energy goes into height as ArduPlane's pitch loop flies it (:func:`tecs_pitch_demand`,
+:func:`pitch_step`): TECS demands a pitch from its energy balance, its rate and its
+integrator (TECS_PTCH_DAMP, TECS_INTEG_GAIN); the pitch controller (AP_PitchController) follows
+the demand over PTCH2SRV_TCONST and adds the body pitch rate of a coordinated turn
+(PTCH2SRV_RLL), which the slipping SITL plane does not turn at, so its nose rises ~4° above
+the demand in a 55° bank; the flight path follows the nose (SIM_Plane's lift, ~0.05 s) less
+the nose rise a level turn needs.
+
 Roll follows ArduPlane's roll controller (``AP_RollController``): the rate demanded is the bank
 error over RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, and the airframe's roll rate follows that
 demand with a first-order lag (its rate loop and inertia); climb rate follows its command with
@@ -50,9 +58,11 @@ class Airframe:
     the turn (efficiency, roll-in gain, slip and response lags) on the instrumented flights
     ``loiters`` and ``zigzag`` of ``tests/data/real-instrumented/`` (``benchmarks/
     fit_airframe.py``: the course the model turns through at the logged roll and speed, over
-    4 s windows, with the lift carrying the climb of the energy the bank puts in), held to the
-    flights left out of it by ``tests/test_real_instrumented.py``; the energy's constants are
-    SIM_Plane's and TECS's own (not fitted);
+    4 s windows, with the lift carrying the climb of the energy the bank puts in as the pitch
+    loop flies it), held to the flights left out of it by ``tests/test_real_instrumented.py``;
+    the energy's and the pitch loop's constants are SIM_Plane's and ArduPlane's firmware
+    defaults (not fitted; the nose held to the logged pitch less the logged TECS demand on
+    flights left out of every fit, ``tests/test_real_instrumented.py``);
     the lag of the roll rate behind the controller's demand and the airspeed ratio by
     ``benchmarks/calibrate_sim.py`` on whole flights (``tests/test_sim_calibration.py``).
     """
@@ -65,17 +75,17 @@ class Airframe:
     #: the lateral acceleration of a sustained turn at bank φ as a fraction of the
     #: coordinated turn's ``g·tanφ`` (the SITL plane slips: 0.74 in its loiters and turns; its
     #: side force at the sideslip its yaw damping leaves, SIM_Plane's ``c_y_b``)
-    turn_efficiency: float = 0.7445
+    turn_efficiency: float = 0.7475
     #: how long the slip takes to build after a change of bank (the deficit follows
     #: ``rollin_gain·g·tanφ`` with this lag)
-    slip_time_constant_s: float = 0.1475
+    slip_time_constant_s: float = 0.1352
     #: the share of a change of ``g·tanφ`` the turn takes beyond ``turn_efficiency`` while the
     #: slip builds (None: ``1 − turn_efficiency``, a turn coordinated at the roll-in). The SITL
-    #: plane's is 1.87: as it rolls in, its rudder mix (KFF_RDDRMIX) yaws it into the turn
+    #: plane's is 1.75: as it rolls in, its rudder mix (KFF_RDDRMIX) yaws it into the turn
     #: harder than the bank alone would, for a few tenths of a second
-    rollin_gain: float | None = 1.8712
+    rollin_gain: float | None = 1.7538
     #: the lag of the turn behind the bank (0: none)
-    turn_response_lag_s: float = 0.1475
+    turn_response_lag_s: float = 0.1352
     #: the flight-path angle of a NAV_TAKEOFF's climb at full throttle (not a parameter:
     #: measured on the SITL plane's takeoffs, 9.9 m/s up at 26.5 m/s over the ground, the same
     #: on every flight of the team's data; TECS_CLMB_MAX does not limit it)
@@ -96,12 +106,32 @@ class Airframe:
     #: whether the lift carries the vertical acceleration as well as the weight, its horizontal
     #: share turning (``(g + a_up)·tanφ``; False: ``g·tanφ``, the airframe of before)
     lift_carries_climb: bool = True
+    #: ArduPlane's pitch controller (``AP_PitchController``): PTCH2SRV_RLL, the share of a
+    #: coordinated turn's body pitch rate it adds to its rate demand (firmware default 1.0; 0:
+    #: the nose holds TECS's pitch demand, the airframe of before), and PTCH2SRV_TCONST, the
+    #: pitch error's time constant (0.5 s). The SITL plane turns at ``turn_efficiency`` of the
+    #: coordinated rate, so the feed-forward raises the nose (:func:`pitch_step`)
+    pitch_roll_ff: float = 1.0
+    pitch_time_const_s: float = 0.5
+    #: SIM_Plane's ``plane``: lift coefficient at zero angle of attack and its slope per
+    #: radian (``c_lift_0``, ``c_lift_a``), the wing loading (``mass / s``, kg/m²): the nose
+    #: rise a level turn needs and how fast the flight path follows the nose
+    lift_0: float = 0.56
+    lift_slope_per_rad: float = 6.9
+    wing_loading_kg_m2: float = 2.0 / 0.45
+    #: TECS's pitch loop on the rate of its energy balance: its damping TECS_PTCH_DAMP
+    #: (firmware default 0.3) and its integrator at TECS_INTEG_GAIN (``tecs_integ_gain``),
+    #: :func:`height_rate_step` (False: the balance error over TECS_TIME_CONST alone, the
+    #: airframe of before)
+    tecs_pitch_loop: bool = True
+    tecs_ptch_damp: float = 0.3
 
     def __post_init__(self) -> None:
         for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
                      "airspeed_ratio", "turn_efficiency", "slip_time_constant_s",
                      "takeoff_climb_angle_deg", "thrust_to_weight", "trim_throttle",
-                     "tecs_sink_min_mps"):
+                     "tecs_sink_min_mps", "pitch_time_const_s", "lift_slope_per_rad",
+                     "wing_loading_kg_m2"):
             _positive(name, getattr(self, name))
         if self.rollin_gain is not None and not (math.isfinite(self.rollin_gain)
                                                  and self.rollin_gain >= 0.0):
@@ -109,7 +139,8 @@ class Airframe:
         if not (math.isfinite(self.turn_response_lag_s) and self.turn_response_lag_s >= 0.0):
             raise ValueError("turn_response_lag_s must be a number ≥ 0, got "
                              f"{self.turn_response_lag_s}")
-        for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain"):
+        for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain", "pitch_roll_ff",
+                     "tecs_ptch_damp", "lift_0"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be a number ≥ 0, got {v}")
@@ -157,7 +188,8 @@ class Command:
 _STATE_FINITE = ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
                  "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2", "energy_m2s2",
                  "energy_rate_error_m2s3", "energy_integrator_m2s3", "energy_height_m2s2",
-                 "energy_height_rate_m2s3")
+                 "energy_height_rate_m2s3", "pitch_rad", "path_rad", "pitch_demand_rad",
+                 "pitch_integrator_m2s3")
 
 
 @dataclass(frozen=True, slots=True)
@@ -187,6 +219,13 @@ class AircraftState:
     energy_integrator_m2s3: float = 0.0
     energy_height_m2s2: float = 0.0
     energy_height_rate_m2s3: float = 0.0
+    #: the nose and the flight path beyond where they hold the commanded climb (the energy
+    #: beyond TECS's demand goes into height at ``g·V·sin(path)``, :func:`pitch_step`), TECS's
+    #: pitch demand for that energy and its pitch integrator (m²/s³, :func:`tecs_pitch_demand`)
+    pitch_rad: float = 0.0
+    path_rad: float = 0.0
+    pitch_demand_rad: float = 0.0
+    pitch_integrator_m2s3: float = 0.0
 
     def __post_init__(self) -> None:
         # one sum is finite when every term is (NaN and ±inf carry through it); it runs at
@@ -195,7 +234,9 @@ class AircraftState:
                              + self.heading_rad + self.climb_rate_mps + self.roll_rad
                              + self.roll_rate_rad_s + self.turn_deficit_mps2 + self.energy_m2s2
                              + self.energy_rate_error_m2s3 + self.energy_integrator_m2s3
-                             + self.energy_height_m2s2 + self.energy_height_rate_m2s3):
+                             + self.energy_height_m2s2 + self.energy_height_rate_m2s3
+                             + self.pitch_rad + self.path_rad + self.pitch_demand_rad
+                             + self.pitch_integrator_m2s3):
             for name in _STATE_FINITE:
                 if not math.isfinite(getattr(self, name)):
                     raise ValueError(f"aircraft state {name} must be finite")
@@ -224,7 +265,7 @@ class AircraftState:
 
     def tas_mps(self, home_amsl_m: float, airframe: Airframe) -> float:
         tas = self.eas_mps * airframe.airspeed_ratio * eas2tas(home_amsl_m + self.up_m)
-        if self.energy_m2s2 == 0.0:
+        if self.energy_m2s2 == 0.0 and self.energy_height_m2s2 == 0.0:
             return tas
         return with_kinetic(tas, self.energy_m2s2 - self.energy_height_m2s2)
 
@@ -250,6 +291,9 @@ def with_kinetic(tas_mps: float, kinetic_m2s2: float) -> float:
     ``tas_mps`` (the energy the bank's throttle has put into speed), at least 1 m/s."""
     return math.sqrt(max(tas_mps * tas_mps + 2.0 * kinetic_m2s2, 1.0))
 
+
+#: ISA sea-level air density (kg/m³)
+AIR_DENSITY_SL_KG_M3 = 1.225
 
 #: TECS's filter on the energy rate error (AP_TECS: a first-order filter of 0.5 s)
 ENERGY_RATE_FILTER_S = 0.5
@@ -293,10 +337,75 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
 
 
 def balance_rate(energy: float, height: float, cmd: Command) -> float:
-    """TECS's pitch loop (TECS_SPDWEIGHT 1: ``SEBdot_dem = SEB_error / TECS_TIME_CONST``): the
-    rate (m²/s³) it moves the energy the throttle put into speed into height, the balance
-    error (kinetic − potential) over TECS_TIME_CONST."""
+    """TECS's pitch loop's demand (TECS_SPDWEIGHT 1: ``SEBdot_dem = SEB_error /
+    TECS_TIME_CONST``): the rate (m²/s³) to move the energy the throttle put into speed into
+    height, the balance error (kinetic − potential) over TECS_TIME_CONST."""
     return (energy - 2.0 * height) / cmd.tecs_time_const_s
+
+
+#: the bank beyond which the pitch controller's turn offset stops growing (AP_PitchController
+#: limits the bank it uses to ±80°)
+PITCH_FF_BANK_LIMIT_RAD = math.radians(80.0)
+
+
+def level_turn_nose_rad(roll_rad: float, airframe: Airframe) -> float:
+    """How much higher the nose sits in a level turn at ``roll_rad`` than in level flight:
+    the lift coefficient ``c_lift_0 + c_lift_a·α`` carries ``1/cosφ`` times the weight, and
+    the flight path is ``θ − α·cosφ``, so the nose rises by ``(c_lift_0/c_lift_a)·(1 − cosφ)``."""
+    return airframe.lift_0 / airframe.lift_slope_per_rad * (1.0 - math.cos(roll_rad))
+
+
+def tecs_pitch_demand(state: AircraftState, energy: float, tas_mps: float, cmd: Command,
+                      dt_s: float, airframe: Airframe) -> tuple[float, float]:
+    """TECS's pitch demand (rad, beyond what it demands for the commanded climb) for the
+    energy beyond its demand, and its pitch integrator (m²/s³) one step on.
+
+    TECS demands the pitch ``(SEBdot_dem + TECS_PTCH_DAMP·(SEBdot_dem − SEBdot) + I)/(V·g)``,
+    ``SEBdot_dem`` the balance error over TECS_TIME_CONST (:func:`balance_rate`) and ``I``
+    integrating ``TECS_INTEG_GAIN·(SEBdot_dem − SEBdot)``; ``SEBdot`` is the balance's rate,
+    ``2·(height rate) − (energy rate)``: as the throttle puts the bank's energy into speed TECS
+    pitches up at once (the real plane's nav_pitch rises 5–8° within 0.75 s of a steep
+    roll-in), and it answers the climb the nose makes. Without the loop (``tecs_pitch_loop``
+    False) the demand is the balance error's alone."""
+    demand = balance_rate(energy, state.energy_height_m2s2, cmd)
+    gain_inv = max(tas_mps, 1.0) * G_MPS2
+    if not airframe.tecs_pitch_loop:
+        return demand / gain_inv, 0.0
+    d = airframe.tecs_ptch_damp
+    energy_rate = (energy - state.energy_m2s2) / dt_s
+    error = demand - (2.0 * state.energy_height_rate_m2s3 - energy_rate)
+    integ = state.pitch_integrator_m2s3 + airframe.tecs_integ_gain * error * dt_s
+    return (demand + d * error + integ) / gain_inv, integ
+
+
+def pitch_step(state: AircraftState, demand_rad: float, roll_rad: float, turn_rate_rad_s: float,
+               tas_mps: float, dt_s: float, airframe: Airframe, home_amsl_m: float
+               ) -> tuple[float, float]:
+    """The nose (rad, above where it holds the commanded climb) and the flight path it makes,
+    one step on, under TECS's pitch demand ``demand_rad`` (:func:`tecs_pitch_demand`).
+
+    ArduPlane's pitch controller demands the body pitch rate ``(θ_dem − θ)/PTCH2SRV_TCONST``
+    plus ``PTCH2SRV_RLL·(g/V)·tanφ·sinφ``, the body pitch rate of a coordinated turn at bank
+    φ, and its rate loop holds it; the body pitch rate is ``θ̇·cosφ + ψ̇·sinφ`` and the SITL
+    plane turns at ``ψ̇`` ≈ 0.74 of the coordinated rate, so the nose follows the demand over
+    ``PTCH2SRV_TCONST/cosφ`` and rises above it until the error cancels the feed-forward's
+    excess (``PTCH2SRV_TCONST·(1 − k)·(g/V)·tanφ·sinφ``, ~4° at 55°). The lift follows the
+    angle of attack within ``V/(q̄·S·c_lift_a/m)`` (~0.05 s on SIM_Plane's ``plane``): the
+    flight path follows the nose, less the nose rise a level turn needs
+    (:func:`level_turn_nose_rad`). The nose's own pitch is taken as small (``cosθ`` = 1)."""
+    dem_bank = max(-PITCH_FF_BANK_LIMIT_RAD, min(PITCH_FF_BANK_LIMIT_RAD, roll_rad))
+    v = max(tas_mps, 1.0)
+    offset = airframe.pitch_roll_ff * abs(G_MPS2 / v * math.tan(dem_bank) * math.sin(dem_bank))
+    nose = state.pitch_rad
+    rate = ((demand_rad - nose) / airframe.pitch_time_const_s + offset
+            - turn_rate_rad_s * math.sin(roll_rad)) / max(math.cos(roll_rad), 0.17)
+    nose += rate * dt_s
+    target = nose - level_turn_nose_rad(roll_rad, airframe)
+    rho_ratio = 1.0 / eas2tas(home_amsl_m + state.up_m) ** 2
+    lift_lag = 2.0 * airframe.wing_loading_kg_m2 / (
+        AIR_DENSITY_SL_KG_M3 * rho_ratio * v * airframe.lift_slope_per_rad)
+    path = target + (state.path_rad - target) * math.exp(-dt_s / lift_lag)
+    return nose, path
 
 
 def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
@@ -311,10 +420,16 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
                     dt_s)
     eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s, dt_s))
     tas0 = eas * airframe.airspeed_ratio * eas2tas(home_amsl_m + state.up_m)
-    if airframe.tecs_roll_comp > 0.0 or state.energy_m2s2 != 0.0:
+    pitch_model = airframe.pitch_roll_ff > 0.0 or airframe.tecs_pitch_loop
+    energy_model = (airframe.tecs_roll_comp > 0.0 or pitch_model or state.energy_m2s2 != 0.0
+                    or state.energy_height_m2s2 != 0.0)
+    if energy_model:
         energy, energy_error, energy_integ = energy_step(state, roll, tas0, cmd, dt_s,
                                                          airframe)
-        height_rate = balance_rate(energy, state.energy_height_m2s2, cmd)
+        if pitch_model:  # the flight path the pitch loop flies (pitch_step)
+            height_rate = G_MPS2 * tas0 * math.sin(state.path_rad)
+        else:  # TECS's pitch demand flown at once
+            height_rate = balance_rate(energy, state.energy_height_m2s2, cmd)
         height = state.energy_height_m2s2 + height_rate * dt_s
         kinetic = energy - height
         tas = with_kinetic(tas0, kinetic)
@@ -339,6 +454,12 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     turn_rate = ((airframe.turn_efficiency + h) * bank - deficit) / tas
     heading = state.heading_rad + turn_rate * dt_s
     heading = math.remainder(heading, 2.0 * math.pi)
+    if energy_model and pitch_model:
+        demand, pitch_integ = tecs_pitch_demand(state, energy, tas, cmd, dt_s, airframe)
+        nose, path = pitch_step(state, demand, roll, turn_rate, tas, dt_s, airframe,
+                                home_amsl_m)
+    else:
+        nose = path = demand = pitch_integ = 0.0
     vu = climb + height_rate / G_MPS2
     vh = math.sqrt(max(tas * tas - vu * vu, 0.0))
     return AircraftState(
@@ -358,6 +479,10 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         energy_integrator_m2s3=energy_integ,
         energy_height_m2s2=height,
         energy_height_rate_m2s3=height_rate,
+        pitch_rad=nose,
+        path_rad=path,
+        pitch_demand_rad=demand,
+        pitch_integrator_m2s3=pitch_integ,
     )
 
 
@@ -372,7 +497,8 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
 #: held to a real ArduPlane").
 ENCODER_AIRFRAME = Airframe(turn_efficiency=0.7412, slip_time_constant_s=0.1225,
                             rollin_gain=2.362, turn_response_lag_s=0.1225, tecs_roll_comp=0.0,
-                            lift_carries_climb=False)
+                            lift_carries_climb=False, pitch_roll_ff=0.0,
+                            tecs_pitch_loop=False)
 
 
 def flyable_for(shape: str, values: Mapping[str, float]) -> Flyable:
