@@ -107,8 +107,9 @@ def test_held_out_turn_follows_the_real_turn(name: str) -> None:
     assert err <= TURN_RMS_DEG, f"course RMS error over 4 s windows {err:.2f}°"
 
 
-#: held-out: the model's speed gain correlates 0.91–0.93 with the real one, its amplitude
-#: 0.87–0.97 of it (the fit flights 0.94–0.97, 0.89–1.08; no constant of it is fitted)
+#: held-out: the model's speed gain correlates 0.89–0.90 with the real one, its amplitude
+#: 0.76–0.84 of it (the fit flights 0.93–0.94, 0.79–0.95; no constant of it is fitted; before
+#: the pitch loop 0.91–0.93 at 0.87–0.97: TECS's pitch loop moves some of it into height sooner)
 SPEED_CORRELATION = 0.85
 SPEED_AMPLITUDE = (0.75, 1.33)
 
