@@ -379,7 +379,7 @@ def tecs_pitch_demand(state: AircraftState, energy: float, tas_mps: float, cmd: 
 
 
 def pitch_step(state: AircraftState, demand_rad: float, roll_rad: float, turn_rate_rad_s: float,
-               tas_mps: float, dt_s: float, airframe: Airframe, home_amsl_m: float
+               tas_mps: float, dt_s: float, airframe: Airframe, density_ratio: float
                ) -> tuple[float, float]:
     """The nose (rad, above where it holds the commanded climb) and the flight path it makes,
     one step on, under TECS's pitch demand ``demand_rad`` (:func:`tecs_pitch_demand`).
@@ -392,18 +392,23 @@ def pitch_step(state: AircraftState, demand_rad: float, roll_rad: float, turn_ra
     excess (``PTCH2SRV_TCONST·(1 − k)·(g/V)·tanφ·sinφ``, ~4° at 55°). The lift follows the
     angle of attack within ``V/(q̄·S·c_lift_a/m)`` (~0.05 s on SIM_Plane's ``plane``): the
     flight path follows the nose, less the nose rise a level turn needs
-    (:func:`level_turn_nose_rad`). The nose's own pitch is taken as small (``cosθ`` = 1)."""
-    dem_bank = max(-PITCH_FF_BANK_LIMIT_RAD, min(PITCH_FF_BANK_LIMIT_RAD, roll_rad))
-    v = max(tas_mps, 1.0)
-    offset = airframe.pitch_roll_ff * abs(G_MPS2 / v * math.tan(dem_bank) * math.sin(dem_bank))
+    (:func:`level_turn_nose_rad`). The nose's own pitch is taken as small (``cosθ`` = 1);
+    ``density_ratio`` is the air's density over ISA sea level's."""
+    sin_phi, cos_phi = math.sin(roll_rad), math.cos(roll_rad)
+    if abs(roll_rad) > PITCH_FF_BANK_LIMIT_RAD:  # the bank the offset is computed at
+        bank = math.copysign(PITCH_FF_BANK_LIMIT_RAD, roll_rad)
+        coordinated = math.tan(bank) * math.sin(bank)
+    else:
+        coordinated = sin_phi * sin_phi / cos_phi
+    offset = airframe.pitch_roll_ff * abs(G_MPS2 / tas_mps * coordinated)
     nose = state.pitch_rad
     rate = ((demand_rad - nose) / airframe.pitch_time_const_s + offset
-            - turn_rate_rad_s * math.sin(roll_rad)) / max(math.cos(roll_rad), 0.17)
+            - turn_rate_rad_s * sin_phi) / (cos_phi if cos_phi > 0.17 else 0.17)
     nose += rate * dt_s
     target = nose - level_turn_nose_rad(roll_rad, airframe)
-    rho_ratio = 1.0 / eas2tas(home_amsl_m + state.up_m) ** 2
+    # the lift's lag: V/(q̄·S·c_lift_a/m) = 2·(m/S)/(ρ·V·c_lift_a)
     lift_lag = 2.0 * airframe.wing_loading_kg_m2 / (
-        AIR_DENSITY_SL_KG_M3 * rho_ratio * v * airframe.lift_slope_per_rad)
+        AIR_DENSITY_SL_KG_M3 * density_ratio * tas_mps * airframe.lift_slope_per_rad)
     path = target + (state.path_rad - target) * math.exp(-dt_s / lift_lag)
     return nose, path
 
@@ -419,7 +424,8 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     climb = _toward(state.climb_rate_mps, cmd.climb_rate_mps, airframe.climb_time_constant_s,
                     dt_s)
     eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s, dt_s))
-    tas0 = eas * airframe.airspeed_ratio * eas2tas(home_amsl_m + state.up_m)
+    scale = eas2tas(home_amsl_m + state.up_m)
+    tas0 = eas * airframe.airspeed_ratio * scale
     pitch_model = airframe.pitch_roll_ff > 0.0 or airframe.tecs_pitch_loop
     energy_model = (airframe.tecs_roll_comp > 0.0 or pitch_model or state.energy_m2s2 != 0.0
                     or state.energy_height_m2s2 != 0.0)
@@ -457,7 +463,7 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     if energy_model and pitch_model:
         demand, pitch_integ = tecs_pitch_demand(state, energy, tas, cmd, dt_s, airframe)
         nose, path = pitch_step(state, demand, roll, turn_rate, tas, dt_s, airframe,
-                                home_amsl_m)
+                                1.0 / (scale * scale))
     else:
         nose = path = demand = pitch_integ = 0.0
     vu = climb + height_rate / G_MPS2
