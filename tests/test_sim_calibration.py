@@ -33,23 +33,29 @@ RMS_TOL = 0.20
 #: held-out flights the model does not yet predict within the target, with the worst corner
 #: error (m) and the cross-track RMS error (fraction) it makes on them — each asserted as an
 #: upper bound (a regression fails), and the target test is a strict xfail (a fix shows up).
-#: Since the airframe flies ArduPlane's pitch loop (the pitch controller's turn offset raising
-#: the nose above TECS's demand as the SITL plane slips, TECS's pitch loop answering the bank's
-#: energy at once; tests/test_real_instrumented.py holds the nose to the logged pitch) and its
-#: turn was refitted with it, A_plain_wpr50_L1p7 (+18 %, was +27 %), B40_c2_wpr50_L1p10 (2.6 m,
-#: was 3.1 m) and loiter_neck45_d40 (2.6 m, was 4.1 m) are predicted within the target. Left:
-#: densified points at NAVL1_PERIOD 7 the model swings wider than the real plane (+77 %, its
-#: corner 5.2 m; were +84 % and 5.3 m), and on loiter_hybrid_d40 the circle controller's arcs
-#: pass the waypoints 3.9 m off (was 4.1 m): not the circle controller (fed the real state it
-#: demands the real nav_roll, and its mission logic ends each loiter where the real one ended,
-#: tests/test_real_instrumented.py) but the airframe: entering each arc on the tangent the
-#: real plane swings its climb rate up 4–6 m/s within a second as it banks, and that lift
-#: turns it 6–10° more in the first 1.5 s than the model (benchmarks/loiter_entry.py), whose
-#: climb peaks at a third of that (the real nose overshoots the pitch loop's ~5° by another 5°
-#: as its yaw rate swings, which the model's turn does not).
+#: Since the airframe carries the energy TECS's bank compensation puts in (the speed and climb
+#: the real plane gains rolling into a steep turn, tests/test_real_instrumented.py) the old
+#: NAVL1_PERIOD 15 flights of densified points are predicted within 14 % (b_p2_40_d40,
+#: sync_d40_period15: were 27–29 % tight); since the roll loop has ArduPlane's rate-target
+#: filter and one control loop of latency (a steep roll-in overshoots as the real one does)
+#: B40_c2_wpr50_L1p10 and loiter_neck45_d40 pass, and since the airframe flies ArduPlane's
+#: pitch loop (the pitch controller's turn offset raising the nose above TECS's demand as the
+#: SITL plane slips, TECS's pitch loop answering the bank's energy at once; the nose held to
+#: the logged pitch, tests/test_real_instrumented.py) A_plain_wpr50_L1p7 does (+16 %; +24 %
+#: with the roll loop alone, +27 % before). Left: densified points at NAVL1_PERIOD 7, which
+#: the model still swings wider than the real plane (+64 %, its corner 5.0 m; were +84 % and
+#: 5.3 m), and on loiter_hybrid_d40 the circle controller's arcs pass the waypoints 3.8 m off
+#: (was 4.1 m): not the circle controller (fed the real state it demands the real nav_roll,
+#: and its mission logic ends each loiter where the real one ended,
+#: tests/test_real_instrumented.py) but the airframe: within the first second of a steep
+#: roll-in the real nose overshoots the pitch loop's ~5° above TECS's demand by another 5°
+#: (its course rate swings up to 2.5 times the sustained one and back down to a quarter of
+#: it), so it climbs at 3–5 m/s where the model climbs at 1.5–2 m/s, and that lift turns it
+#: 4–7.5° more in the first 1.5 s of a loiter entered on the tangent than the model
+#: (benchmarks/loiter_entry.py).
 MISSES = {
-    "B80_c2_wpr50_L1p7": (5.3, 0.78),
-    "loiter_hybrid_d40": (4.0, 0.14),
+    "B80_c2_wpr50_L1p7": (5.1, 0.66),
+    "loiter_hybrid_d40": (3.9, 0.13),
 }
 
 
@@ -99,7 +105,8 @@ def test_sync_own_flights_are_held_out_and_predicted(name: str) -> None:
 
 def test_period_ordering_as_on_the_real_autopilot() -> None:
     """As the real autopilot showed: `sync` at period 7 tracks far better than at 15 (real
-    3.61 / 14.21 m, 0.25; the model 4.08 / 12.88 m, 0.32 — it flies period 7's quick
-    corrections wider than the real plane; 0.28 before the bank's energy was modelled)."""
+    3.61 / 14.21 m, 0.25; the model 4.00 / 12.94 m, 0.31 — it flies period 7's quick
+    corrections wider than the real plane; 0.32 before the roll loop's filter and latency,
+    0.28 before the bank's energy was modelled)."""
     assert simulate("sync_d40_period7")[1].crosstrack_rms_m < \
         0.35 * simulate("sync_d40_period15")[1].crosstrack_rms_m

@@ -27,8 +27,10 @@ the demand in a 55° bank; the flight path follows the nose (SIM_Plane's lift, ~
 the nose rise a level turn needs.
 
 Roll follows ArduPlane's roll controller (``AP_RollController``): the rate demanded is the bank
-error over RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, and the airframe's roll rate follows that
-demand with a first-order lag (its rate loop and inertia); climb rate follows its command with
+error over RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, the bank read one control loop late (50 Hz);
+its rate PID filters that target at 3 Hz, and the airframe's roll rate follows the filtered
+target with a first-order lag (its rate loop and inertia), so a steep roll-in overshoots the
+demand by a few degrees as the real plane's does; climb rate follows its command with
 a first-order lag inside the climb/sink limits; true airspeed is the equivalent airspeed times
 EAS2TAS of the ISA atmosphere at the current altitude, and the energy's kinetic part. A
 constant wind adds to the air-relative velocity. Fixed time step, semi-implicit Euler,
@@ -39,7 +41,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from companion.planning.atmosphere import G_MPS2, eas2tas
 from companion.planning.vehicle import PAPER, Flyable
@@ -63,11 +65,23 @@ class Airframe:
     the energy's and the pitch loop's constants are SIM_Plane's and ArduPlane's firmware
     defaults (not fitted; the nose held to the logged pitch less the logged TECS demand on
     flights left out of every fit, ``tests/test_real_instrumented.py``);
-    the lag of the roll rate behind the controller's demand and the airspeed ratio by
-    ``benchmarks/calibrate_sim.py`` on whole flights (``tests/test_sim_calibration.py``).
+    the lag of the roll rate behind the roll controller's filtered rate target by
+    ``benchmarks/fit_airframe.py`` on the same two flights (the model's roll driven by the
+    logged nav_roll, against the logged roll; the filter and the loop's latency are
+    ArduPlane's); the airspeed ratio by ``benchmarks/calibrate_sim.py`` on whole flights
+    (``tests/test_sim_calibration.py``).
     """
 
-    roll_rate_lag_s: float = 0.137
+    #: the lag of the roll rate behind the roll controller's (filtered) rate target: the rate
+    #: loop and the airframe's roll inertia together
+    roll_rate_lag_s: float = 0.121
+    #: AP_RollController's rate PID filters its target (AC_PID ``filt_T_hz``: 3 Hz, the
+    #: roll controller's default; 0: no filter)
+    roll_rate_target_hz: float = 3.0
+    #: how old the roll is that the rate demand is computed from: one control loop of
+    #: ArduPlane's (SCHED_LOOP_RATE 50 Hz), the attitude read before the servos it sets act
+    #: (0: none)
+    roll_loop_delay_s: float = 0.02
     climb_time_constant_s: float = 1.0
     speed_time_constant_s: float = 3.0
     #: flown over commanded airspeed (measured: the SITL plane holds its target 3.3 % high)
@@ -146,6 +160,10 @@ class Airframe:
                 raise ValueError(f"{name} must be a number ≥ 0, got {v}")
         if self.takeoff_climb_angle_deg >= 90.0:
             raise ValueError("takeoff_climb_angle_deg must be below 90°")
+        for name in ("roll_rate_target_hz", "roll_loop_delay_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a number ≥ 0, got {v}")
 
     @property
     def excess_gain(self) -> float:
@@ -186,6 +204,7 @@ class Command:
 
 
 _STATE_FINITE = ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
+                 "roll_rate_target_rad_s",
                  "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2", "energy_m2s2",
                  "energy_rate_error_m2s3", "energy_integrator_m2s3", "energy_height_m2s2",
                  "energy_height_rate_m2s3", "pitch_rad", "path_rad", "pitch_demand_rad",
@@ -208,6 +227,8 @@ class AircraftState:
     climb_rate_mps: float = 0.0
     roll_rad: float = 0.0
     roll_rate_rad_s: float = 0.0
+    #: the roll controller's rate target after its filter (Airframe.roll_rate_target_hz)
+    roll_rate_target_rad_s: float = 0.0
     turn_deficit_mps2: float = 0.0
     bank_accel_mps2: float | None = None
     #: the specific energy (m²/s²) TECS's throttle has put in beyond its demand (its bank
@@ -232,6 +253,7 @@ class AircraftState:
         # every physics step, so the field by field check is left for when it is not
         if not math.isfinite(self.t_s + self.east_m + self.north_m + self.up_m
                              + self.heading_rad + self.climb_rate_mps + self.roll_rad
+                             + self.roll_rate_target_rad_s
                              + self.roll_rate_rad_s + self.turn_deficit_mps2 + self.energy_m2s2
                              + self.energy_rate_error_m2s3 + self.energy_integrator_m2s3
                              + self.energy_height_m2s2 + self.energy_height_rate_m2s3
@@ -417,8 +439,12 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
          home_amsl_m: float, wind: Wind = CALM) -> AircraftState:
     """Advance ``state`` by ``dt_s`` seconds under ``cmd``."""
     p_max = cmd.roll_rate_max_rad_s
-    rate_demand = max(-p_max, min(p_max, (cmd.roll_rad - state.roll_rad)
-                                  / cmd.roll_time_const_s))
+    measured = state.roll_rad - state.roll_rate_rad_s * airframe.roll_loop_delay_s
+    rate_demand = max(-p_max, min(p_max, (cmd.roll_rad - measured) / cmd.roll_time_const_s))
+    if airframe.roll_rate_target_hz > 0.0:
+        alpha = dt_s / (dt_s + 1.0 / (2.0 * math.pi * airframe.roll_rate_target_hz))
+        rate_demand = state.roll_rate_target_rad_s + alpha * (rate_demand
+                                                              - state.roll_rate_target_rad_s)
     roll_rate = _toward(state.roll_rate_rad_s, rate_demand, airframe.roll_rate_lag_s, dt_s)
     roll = state.roll_rad + roll_rate * dt_s
     climb = _toward(state.climb_rate_mps, cmd.climb_rate_mps, airframe.climb_time_constant_s,
@@ -478,6 +504,7 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         climb_rate_mps=climb,
         roll_rad=roll,
         roll_rate_rad_s=roll_rate,
+        roll_rate_target_rad_s=rate_demand,
         turn_deficit_mps2=deficit,
         bank_accel_mps2=bank,
         energy_m2s2=energy,
@@ -505,6 +532,12 @@ ENCODER_AIRFRAME = Airframe(turn_efficiency=0.7412, slip_time_constant_s=0.1225,
                             rollin_gain=2.362, turn_response_lag_s=0.1225, tecs_roll_comp=0.0,
                             lift_carries_climb=False, pitch_roll_ff=0.0,
                             tecs_pitch_loop=False)
+
+
+#: and the roll loop it was fitted with then: no rate-target filter, no control-loop latency,
+#: the roll rate's lag 0.137 s (fitted on whole flights)
+ENCODER_AIRFRAME = replace(ENCODER_AIRFRAME, roll_rate_lag_s=0.137, roll_rate_target_hz=0.0,
+                           roll_loop_delay_s=0.0)
 
 
 def flyable_for(shape: str, values: Mapping[str, float]) -> Flyable:
