@@ -165,7 +165,8 @@ def test_without_the_banks_energy_the_speed_gain_is_missed() -> None:
 
 #: in banks beyond 20°: the model's nose above TECS's demand within 2.0–2.5° RMS of the real
 #: one (with no pitch loop, the nose at TECS's demand, 3.4–3.9°; without the pitch
-#: controller's turn offset 9–11°, 7–9° below), its mean within 0.1–0.4° of the real 2.2–2.5°
+#: controller's turn offset 11–13°, 7–9° below), its mean within 0.1–0.4° of the real 2.2–2.5°
+#: (benchmarks/pitch_loop.py prints them)
 PITCH_RMS_DEG = 3.0
 PITCH_MEAN_DEG = 1.0
 
