@@ -46,10 +46,10 @@ NO_POSITION_E7 = 100_000
 #: A launch turned by more than this from the heading an upload was planned for makes the
 #: plan stale: ``serve`` re-plans it (``heading_replan_deg``), and so does ``sync`` of its own
 #: upload. Flown by the models (``benchmarks/heading_threshold.py``: the demo mission planned
-#: for 225° and for 135°, launched δ off): at δ = ±10° the corners fly up to 3.0 m off plan
-#: (re-planned for the launch: 2.1 m), at ±20° 4.8 m (1.6 m), at 90° 13.9 m (1.6 m); at ±5°
+#: for 225° and for 135°, launched δ off): at δ = ±10° the corners fly up to 2.9 m off plan
+#: (re-planned for the launch: 2.1 m), at ±20° 4.6 m (1.5 m), at 90° 13.8 m (1.6 m); at ±5°
 #: re-planning gains nothing (1.9 m stale, 1.5 m re-planned but cross-track RMS 3.1 m against
-#: 2.3 m). The settled yaw of a vehicle standing still wanders ±0.4° (ArduPlane SITL); a real
+#: 2.2 m). The settled yaw of a vehicle standing still wanders ±0.4° (ArduPlane SITL); a real
 #: compass near motors more (a few degrees, not measured here).
 REPLAN_HEADING_DEG = 10.0
 #: ``serve`` re-plans once the heading has held this long (the vehicle's clock) within
