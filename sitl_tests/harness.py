@@ -38,8 +38,13 @@ HANG_S = 120.0
 PROMPT_S = 30.0
 
 
-def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(REPO), "MAVLINK20": "1"}
+def _env(directory: Path) -> dict[str, str]:
+    """A child's environment: this checkout first on the path, and the scenario's own state
+    directory (``DIR/state``, where the scenarios' ``--state-dir`` points too) for a companion
+    not told one, never the user's (``~/.local/state/companion``), which two scenarios or a
+    developer's own runs would share."""
+    return {**os.environ, "PYTHONPATH": str(REPO), "MAVLINK20": "1",
+            "COMPANION_STATE_DIR": str(directory / "state")}
 
 
 @dataclass
@@ -65,7 +70,8 @@ class Proc:
         self.directory.mkdir(parents=True, exist_ok=True)
         out, err = open(self.out_path, "w"), open(self.err_path, "w")  # noqa: SIM115
         self.files = [out, err]
-        self.popen = subprocess.Popen(self.argv, stdout=out, stderr=err, env=_env(), cwd=self.cwd)
+        self.popen = subprocess.Popen(self.argv, stdout=out, stderr=err, env=_env(self.directory),
+                                      cwd=self.cwd)
         return self
 
     def stop(self, timeout_s: float = 10.0) -> int | None:

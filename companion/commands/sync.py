@@ -43,6 +43,7 @@ from companion.service.mission_sync import (
     recover_pending,
     sync_mission,
 )
+from companion.service.state_lock import hold_state_dir
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -94,15 +95,17 @@ class SyncRequest:
 async def sync(link_options: LinkOptions, request: SyncRequest) -> SyncReport:
     """Pull, plan for the vehicle's guidance settings, densify and push verified (the shared
     core, :func:`companion.service.mission_sync.sync_mission`); an upload an earlier run left
-    half-done is recovered first."""
+    half-done is recovered first. The state directory is this run's alone while it works
+    (:func:`companion.service.state_lock.hold_state_dir`)."""
     state = request.state_dir or default_state_dir()
     options = SyncOptions(request.sensor_range_m, request.chord_m, request.capacity,
                           link_options.attempts, transition_shape=request.transition_shape,
                           encoding=request.encoding)
-    async with open_vehicle(link_options) as (link, vehicle):
-        recovered = await recover_pending(link, vehicle, state, link_options.attempts)
-        report = await sync_mission(link, vehicle, state, options, force=request.force,
-                                    dry_run=request.dry_run)
+    with hold_state_dir(state, "companion sync"):
+        async with open_vehicle(link_options) as (link, vehicle):
+            recovered = await recover_pending(link, vehicle, state, link_options.attempts)
+            report = await sync_mission(link, vehicle, state, options, force=request.force,
+                                        dry_run=request.dry_run)
     if recovered is not None:
         report.summary.insert(0, recovered)
     return report

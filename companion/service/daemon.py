@@ -74,6 +74,7 @@ from companion.service.state import (
     updated,
     utc_now,
 )
+from companion.service.state_lock import hold_state_dir
 
 Planner = Callable[[StateFeed], Awaitable[None]]
 
@@ -468,9 +469,9 @@ class Service:
         """Serve until ``stop`` is set; everything started is unwound in reverse order."""
         self._loop = asyncio.get_running_loop()
         self._beat()
-        self.state_dir.mkdir(parents=True, exist_ok=True)
-        self.write_status()
         async with contextlib.AsyncExitStack() as stack:
+            stack.enter_context(hold_state_dir(self.state_dir, "companion serve"))
+            self.write_status()
             stack.callback(self._stopped)
             stack.callback(self.notifier.notify, "STOPPING=1")
             tasks: list[asyncio.Task] = []

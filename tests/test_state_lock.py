@@ -1,0 +1,79 @@
+"""One companion at a time in a state directory (:mod:`companion.service.state_lock`): a second
+``sync`` or ``serve`` on a state directory in use stops at once, before it connects to anything,
+with exit 4 and one line naming the holder; the lock goes with its holder, however it ends."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from companion.service.state_lock import StateDirBusy, hold_state_dir
+from tests.ports import free_udp_port
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_a_second_holder_is_refused_naming_the_first(tmp_path: Path) -> None:
+    state = tmp_path / "state"
+    with hold_state_dir(state, "companion serve"), pytest.raises(StateDirBusy) as e, \
+            hold_state_dir(state, "companion sync"):
+        pass
+    assert e.value.exit_code == 4
+    assert "companion serve (pid " in str(e.value) and "--state-dir" in str(e.value)
+    # released with its holder: the next one gets it
+    with hold_state_dir(tmp_path / "state", "companion sync") as path:
+        assert path.read_text().startswith("companion sync (pid ")
+
+
+def test_another_state_directory_is_not_held(tmp_path: Path) -> None:
+    with hold_state_dir(tmp_path / "a", "companion serve"), \
+            hold_state_dir(tmp_path / "b", "companion sync"):
+        pass
+
+
+def _companion(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "companion.cli", *args], cwd=REPO,
+                          capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize("command", ["sync", "serve"])
+def test_sync_and_serve_stop_before_connecting_when_the_state_directory_is_in_use(
+        tmp_path: Path, command: str) -> None:
+    """Nothing listens on the port: a sync that went on would end in a heartbeat timeout (exit 4
+    with another message), a serve would wait for ever (the run's timeout fails the test);
+    refused, each exits 4, its one line naming the holder."""
+    state = tmp_path / "state"
+    url = f"udpout:127.0.0.1:{free_udp_port()}"
+    with hold_state_dir(state, "companion serve"):
+        res = _companion(command, "--connect", url, "--state-dir", str(state))
+    assert res.returncode == 4, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert "in use by companion serve (pid " in lines[0] and str(state) in lines[0]
+    assert "nothing was written to the vehicle" in lines[0]
+
+
+def test_a_holder_killed_releases_the_state_directory(tmp_path: Path) -> None:
+    """A process that dies without unwinding (SIGKILL) leaves the lock file, not the lock."""
+    state = tmp_path / "state"
+    holder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import sys, time; from pathlib import Path;"
+         "from companion.service.state_lock import hold_state_dir;"
+         "cm = hold_state_dir(Path(sys.argv[1]), 'companion serve'); cm.__enter__();"
+         "print('held', flush=True); time.sleep(60)", str(state)],
+        cwd=REPO, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        with pytest.raises(StateDirBusy), hold_state_dir(state, "companion sync"):
+            pass
+        holder.kill()
+        holder.wait(10)
+        with hold_state_dir(state, "companion sync"):
+            pass
+    finally:
+        holder.kill()
+        holder.wait(10)
