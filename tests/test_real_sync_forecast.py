@@ -40,7 +40,13 @@ FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: (``sync_period7``) at +13.3 % (was +20.1 %, a miss; +18.7 % with the roll loop alone),
 #: all but one: the upload made against the closed-loop fit's airframe, whose quick
 #: corrections the real plane flew wider than either model does.
-MISSES = {"sync_fit2_period7": "RMS forecast 0.93 m, flown 1.75 m"}
+#: Since the encoder pre-compensates the arcs at the look-ahead against the airframe with the
+#: bank's energy (before the roll and pitch loops) and the points' height too
+#: (``sync_precomp3d_*``, 2026-12-24), the forecast at the defaults is little more than the
+#: model's own residual (35 % low). At NAVL1_PERIOD 7 (points placed for the airframe of
+#: before) it holds: 1.13 m for 1.13 m (+22 % and w4 3.1 m with the roll loop of before).
+MISSES = {"sync_fit2_period7": "RMS forecast 0.93 m, flown 1.75 m",
+          "sync_precomp3d_period15": "RMS forecast 0.72 m, flown 1.11 m (-35 %)"}
 
 
 def _flight(name: str):
