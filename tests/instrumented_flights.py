@@ -233,16 +233,31 @@ def closed_loop(f: Flight, airframe: Airframe | None = None) -> FlightResult:
                        seq_offset=f.meta["first_seq"], max_time_s=1200.0)
 
 
-def track_gap_m(f: Flight, result: FlightResult) -> np.ndarray:
-    """Per real sample (horizontal) after the first item after the takeoff is reached, the
-    distance to the nearest point of the simulated track: how far apart the two tracks lie,
-    whatever their timing."""
+def forecast_window(f: Flight) -> tuple[int, int]:
+    """For a synced flight (its plan in ``meta["path"]``), the seqs of the stored
+    NAV_WAYPOINTs nearest the path's start and its end: the stretch the forecast and
+    ``companion replay`` compare (``predict._window``; the path starts at its first corner's
+    lead-in)."""
+    path = f.meta["path"]
+    nav = [(f.meta["first_seq"] + i, (r[5], r[6])) for i, r in enumerate(f.meta["items"])
+           if int(r[0]) == 16]
+    a = min(nav, key=lambda sp: math.dist(sp[1], path[0]["start"][:2]))[0]
+    b = min(nav, key=lambda sp: math.dist(sp[1], path[-1]["end"][:2]))[0]
+    return a, b
+
+
+def track_gap_m(f: Flight, result: FlightResult, window: tuple[int, int] | None = None
+                ) -> np.ndarray:
+    """Per real sample (horizontal) after the first item after the takeoff is reached (or,
+    given ``window`` = (a, b), after item a is reached up to reaching item b), the distance to
+    the nearest point of the simulated track: how far apart the two tracks lie, whatever their
+    timing."""
     sim = np.array([(s.east_m, s.north_m) for s in result.track])
     seq = f.cols["seq"]
-    last = f.meta["first_seq"] + len(f.meta["items"]) - 1
     # from reaching the first item after the takeoff (the climb-out to it is the takeoff's, not
     # the airframe's) to reaching the last
-    flown = (seq > f.meta["first_seq"]) & (seq <= last)
+    first, last = window or (f.meta["first_seq"], f.meta["first_seq"] + len(f.meta["items"]) - 1)
+    flown = (seq > first) & (seq <= last)
     real = np.c_[f.cols["e"], f.cols["n"]][flown]
     a, b = sim[:-1], sim[1:]
     ab = b - a

@@ -205,8 +205,8 @@ def test_sync_chooses_per_corner_and_reports_the_prediction(tmp_path: Path, caps
             assert a["kind"].startswith("gamma")
             assert a["planned_closest_m"] == pytest.approx(40.0, abs=1e-3)
     # the models predict the chosen upload to be flown much closer to the plan
-    rms = chosen["predicted_cross_track_m"]["rms"]
-    assert rms < 0.6 * plain["predicted_cross_track_m"]["rms"]
+    rms = chosen["predicted_cross_track_m"]["models_rms"]
+    assert rms < 0.6 * plain["predicted_cross_track_m"]["models_rms"]
     # paper shape: γ as two arcs; flyable: a straight between them
     def necks(doc: dict) -> int:
         return sum(1 for a, b, c in zip(doc["path"], doc["path"][1:], doc["path"][2:])

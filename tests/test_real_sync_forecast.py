@@ -7,7 +7,9 @@ The mission as the real autopilot stored it is flown again by the models (the fo
 code, ``service.mission_sync.predicted``, with the parameters sync read from the vehicle) and
 compared with what ``companion replay`` measured on the real flight, over the same window
 (from reaching the item nearest the first corner, the lead-in, to the path's end): every
-corner within 3 m, cross-track RMS within 20 % (issue 8's tolerance for the simulator). The
+corner within 3 m, cross-track RMS within 20 % (issue 8's tolerance for the simulator); the RMS
+forecast is the models' with their own error against the real plane in quadrature, as ``sync``
+adds it at the flight's settings (``Prediction.expected_rms_m``). The
 models launch as the real SITL did: along its home heading, north (``sitl_tests/real``'s
 ``HOME``; the recorded climb-outs run 0.1–0.9° west of north), not toward the first waypoint
 as ``sync`` assumes without it.
@@ -20,10 +22,12 @@ from pathlib import Path
 
 import pytest
 
+from companion.autopilot.flight_model import encoder_airframe, real_plane_gap_m
+from companion.autopilot.guidance_plan import GuidanceSettings, bank_for_radius, derive
 from companion.autopilot.parameters import resolve
 from companion.mission.convert import Home
 from companion.mission.formats import read_items_json
-from companion.service.mission_sync import predicted
+from companion.service.mission_sync import planning_radius, predicted
 
 DATA = Path(__file__).resolve().parent / "data" / "real-sync"
 #: the real SITL's launch heading (compass, radians): north
@@ -42,11 +46,23 @@ FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: corrections the real plane flew wider than either model does.
 #: Since the encoder pre-compensates the arcs at the look-ahead against the airframe with the
 #: bank's energy (before the roll and pitch loops) and the points' height too
-#: (``sync_precomp3d_*``, 2026-12-24), the forecast at the defaults is little more than the
-#: model's own residual (35 % low). At NAVL1_PERIOD 7 (points placed for the airframe of
-#: before) it holds: 1.13 m for 1.13 m (+22 % and w4 3.1 m with the roll loop of before).
-MISSES = {"sync_fit2_period7": "RMS forecast 0.93 m, flown 1.75 m",
-          "sync_precomp3d_period15": "RMS forecast 0.72 m, flown 1.11 m (-35 %)"}
+#: (``sync_precomp3d_*``, 2026-12-24), the models' flight at the defaults is little more than
+#: their own residual (0.72 m for 1.11 m flown, 35 % low); the forecast adds the models' own
+#: error against the real plane in quadrature (0.83 m, measured on other flights:
+#: ``tests/test_forecast_floor.py``): 1.10 m. At NAVL1_PERIOD 7 (points placed for the airframe
+#: of before, which the forecast's airframe flies 0.8 m from: no gap added) it holds: 1.16 m
+#: for 1.13 m (+22 % and w4 3.1 m with the roll loop of before).
+MISSES = {"sync_fit2_period7": "RMS forecast 0.93 m, flown 1.75 m"}
+
+
+def real_gap_m(resolved, altitude_amsl_m: float) -> float:
+    """What ``sync`` adds for the models' own error against the real plane at these settings:
+    the gap of the airframe its encoder flies today (``plan_upload``, the flyable shape)."""
+    settings = GuidanceSettings.from_ardupilot(resolved.values)
+    guidance = derive(settings, altitude_amsl_m)
+    radius_m = planning_radius(guidance, settings, "flyable").radius_m
+    return real_plane_gap_m(encoder_airframe(bank_for_radius(radius_m,
+                                                             guidance.groundspeed_mps)))
 
 
 def _flight(name: str):
@@ -72,15 +88,18 @@ def test_forecast_within_3_m_per_corner_and_20_percent_rms_of_the_real_flight(na
     resolved = resolve("ardupilot", doc["guidance"]["params"])
     fresh = {"path": doc["path"], "waypoints": [{"index": w["index"]}
                                                 for w in doc["waypoints"]]}
-    p = predicted(fresh, original, stored, resolved, doc["guidance"]["altitude_amsl_m"],
-                  launch_heading_rad=LAUNCH_HEADING_RAD)
+    altitude_amsl_m = doc["guidance"]["altitude_amsl_m"]
+    p = predicted(fresh, original, stored, resolved, altitude_amsl_m,
+                  launch_heading_rad=LAUNCH_HEADING_RAD,
+                  real_gap_m=real_gap_m(resolved, altitude_amsl_m))
     assert p is not None and p.completed
     real = {w["index"]: w["flown_closest_m"] for w in flown["waypoints"]}
     misses = [f"corner {w['index']}: forecast {w['predicted_closest_m']:.2f} m, flown "
               f"{real[w['index']]:.2f} m" for w in fresh["waypoints"]
               if abs(w["predicted_closest_m"] - real[w["index"]]) > 3.0]
     rms = flown["cross_track_m"]["rms"]
-    if abs(p.crosstrack_rms_m - rms) > 0.2 * rms:
-        misses.append(f"RMS: forecast {p.crosstrack_rms_m:.2f} m, flown {rms:.2f} m")
+    if abs(p.expected_rms_m - rms) > 0.2 * rms:
+        misses.append(f"RMS: forecast {p.expected_rms_m:.2f} m (the models "
+                      f"{p.crosstrack_rms_m:.2f} m), flown {rms:.2f} m")
     assert not misses, misses
     assert Home.of(original[0]).alt_amsl_m == pytest.approx(584.0, abs=1.0)

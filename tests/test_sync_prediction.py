@@ -106,15 +106,19 @@ def test_prediction_matches_the_simulated_vehicle_flight(period_s: float, tmp: P
     doc, flown = synced_and_flown(period_s, tmp)
     for w, c in zip(doc["waypoints"], flown.corners):
         assert abs(w["predicted_closest_m"] - c.flown_m) <= 1.0, (w, c.flown_m)
-    rms = doc["predicted_cross_track_m"]["rms"]
+    # the simulated vehicle flies the models: held to the models' part of the forecast (the
+    # rest is the models' own error against the real plane, which this vehicle has not)
+    forecast = doc["predicted_cross_track_m"]
+    rms = forecast["models_rms"]
     assert abs(rms - flown.crosstrack_rms_m) <= 0.1 * flown.crosstrack_rms_m + 0.2
+    assert forecast["rms"] == pytest.approx(math.hypot(rms, forecast["real_gap_m"]), abs=2e-3)
     assert abs(doc["predicted_cross_track_m"]["max"] - flown.crosstrack_max_m) <= 3.0
 
 
 def test_verdict_follows_the_settings(tmp: Path) -> None:
     d15, _ = synced_and_flown(15.0, tmp)
     d7, _ = synced_and_flown(7.0, tmp)
-    r15, r7 = d15["predicted_cross_track_m"]["rms"], d7["predicted_cross_track_m"]["rms"]
+    r15, r7 = (d["predicted_cross_track_m"]["models_rms"] for d in (d15, d7))
     # a shorter look-ahead follows the arcs more closely (at 15 the encoder's pre-compensated
     # points make up most of the difference: 12 m RMS with points on the plan)
     assert r15 > r7
@@ -123,7 +127,11 @@ def test_verdict_follows_the_settings(tmp: Path) -> None:
         # the document's numbers are rounded to the millimetre, the verdict's from the exact
         # ones: either side of a rounding edge (1.5497 m says 1.5, its 1.550 says 1.6)
         assert f"NAVL1_PERIOD {period}," in verdict
-        assert any(f"RMS {rms + d:.1f} m" in verdict for d in (-5e-4, 0.0, 5e-4))
+        expected = doc["predicted_cross_track_m"]["rms"]
+        assert any(f"RMS {expected + d:.1f} m" in verdict for d in (-5e-4, 0.0, 5e-4))
+        if doc["predicted_cross_track_m"]["real_gap_m"]:  # and the models' part, named
+            assert any(f"(the models {rms + d:.1f} m, with their" in verdict
+                       for d in (-5e-4, 0.0, 5e-4))
         worst = max(abs(w["predicted_closest_m"] - w["planned_closest_m"])
                     for w in doc["waypoints"])
         assert any(f"corners within {worst + d:.1f} m" in verdict for d in (-1e-3, 0.0, 1e-3))
@@ -152,6 +160,7 @@ def test_missing_guidance_parameters_are_named_with_the_default_assumed(tmp_path
            "0.5" in text
     assert "warning: parameter NAVL1_PERIOD" not in text  # it answered
     assert re.search(r"expected: corners within [\d.]+ m, cross-track RMS [\d.]+ m "
+                     r"\(the models [\d.]+ m, with their 0.8 m against the real plane\) "
                      r"\(simulated at NAVL1_PERIOD 15, \d+ m AMSL\)", text), text
     doc_line = [line for line in text.splitlines() if line.startswith("  item")]
     assert doc_line and all("expected" in line for line in doc_line)

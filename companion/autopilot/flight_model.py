@@ -557,6 +557,29 @@ ENCODER_AIRFRAME_STEEP = Airframe(turn_efficiency=0.7412, slip_time_constant_s=0
 STEEP_BANK_DEG = 45.0
 
 
+#: how far (RMS, sideways, m) the real ArduPlane SITL flies from :data:`ENCODER_AIRFRAME`'s
+#: flight of the same items, over the window the forecast measures (from reaching the item
+#: nearest the first corner to reaching the one nearest the path's end): the four instrumented
+#: real flights of ``sync``'s Tracking uploads at the defaults, ``after_defaults`` 1.04,
+#: ``closedloop_defaults`` 0.79, ``l1radius_defaults`` 0.64, ``sync_defaults`` 0.82 m, pooled
+#: (``tests/test_forecast_floor.py`` measures it again). Points pre-compensated against this
+#: airframe are flown by the forecast's airframe within 0.2 m of its track, so the forecast
+#: carries none of it: it adds it in quadrature (:func:`real_plane_gap_m`).
+ENCODER_AIRFRAME_REAL_GAP_M = 0.83
+
+
+def real_plane_gap_m(airframe: Airframe) -> float:
+    """The model's own sideways error against the real plane that the forecast of an upload
+    pre-compensated against ``airframe`` (the encoder's) adds in quadrature to the models'
+    cross-track RMS: :data:`ENCODER_AIRFRAME_REAL_GAP_M` for :data:`ENCODER_AIRFRAME`; none for
+    :data:`ENCODER_AIRFRAME_STEEP` (the short periods), whose uploads the forecast's airframe
+    already flies 0.5–0.8 m from the encoder's track, and where the real plane's gap from the
+    models (1.2–1.6 m RMS on the instrumented NAVL1_PERIOD 7 flights, at the corner exits) does
+    not add to their error: the forecasts of all nine real period-7 flights are within
+    −19…+13 % without it (docs/flight-forecast.md)."""
+    return ENCODER_AIRFRAME_REAL_GAP_M if airframe is ENCODER_AIRFRAME else 0.0
+
+
 def encoder_airframe(bank_rad: float) -> Airframe:
     """The airframe the encoder pre-compensates against and plans the turns for, for arcs
     planned at a level-turn bank of ``bank_rad``: :data:`ENCODER_AIRFRAME` up to

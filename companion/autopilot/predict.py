@@ -156,15 +156,26 @@ class Prediction:
     completed: bool  #: the simulated flight reached its last NAV item
     period_s: float  #: NAVL1_PERIOD simulated at
     altitude_amsl_m: float  #: the mission's mean altitude
+    #: the models' own sideways error against the real plane that the models' flight does not
+    #: carry (``flight_model.real_plane_gap_m``), added in quadrature: :attr:`expected_rms_m`
+    real_gap_m: float = 0.0
 
     @property
     def worst_corner_m(self) -> float:
         return max((abs(p - q) for p, q in zip(self.predicted_m, self.planned_m)), default=0.0)
 
     @property
+    def expected_rms_m(self) -> float:
+        """The cross-track RMS expected of the real plane: the models' and their own error
+        against the real plane, independent errors, in quadrature."""
+        return math.hypot(self.crosstrack_rms_m, self.real_gap_m)
+
+    @property
     def verdict(self) -> str:
+        models = (f" (the models {self.crosstrack_rms_m:.1f} m, with their "
+                  f"{self.real_gap_m:.1f} m against the real plane)" if self.real_gap_m else "")
         text = (f"expected: corners within {self.worst_corner_m:.1f} m, cross-track RMS "
-                f"{self.crosstrack_rms_m:.1f} m (simulated at NAVL1_PERIOD "
+                f"{self.expected_rms_m:.1f} m{models} (simulated at NAVL1_PERIOD "
                 f"{self.period_s:g}, {self.altitude_amsl_m:.0f} m AMSL)")
         return text if self.completed else text + "; the simulated flight did not finish"
 
@@ -179,7 +190,7 @@ def mean_altitude_amsl_m(mission: Mission, home: Home) -> float:
 def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Sequence[Piece],
             corners: Sequence[Vec3], airframe: Airframe | None = None,
             altitude_amsl_m: float | None = None,
-            launch_heading_rad: float | None = None) -> Prediction:
+            launch_heading_rad: float | None = None, real_gap_m: float = 0.0) -> Prediction:
     """Fly ``mission`` (as the vehicle stores it) from a launch at home; compare the flown
     track with ``pieces`` and each of ``corners`` the way ``companion replay`` measures a flight:
     cross-track over the stretch between reaching the items nearest the first corner and the
@@ -187,7 +198,9 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
     ``altitude_amsl_m`` (the altitude the plan was made for; default the mean of the mission's
     waypoints) is reported with the verdict; ``launch_heading_rad`` (compass, radians) the
     direction of the launch when it is known (a real ArduPlane SITL launches along its home
-    heading, north in the team's flights), else it faces the first waypoint."""
+    heading, north in the team's flights), else it faces the first waypoint. ``real_gap_m``:
+    the models' own error against the real plane that their flight does not carry
+    (:attr:`Prediction.expected_rms_m`)."""
     if not pieces or not corners:
         raise InputError("no planned path and corners to compare with", field="path")
     params = ArduPlaneParams(**{**{f: getattr(params, f) for f in params.__dataclass_fields__},
@@ -218,4 +231,4 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
     return Prediction(tuple(c.planned_m for c in cmp.corners), closest, cmp.crosstrack_rms_m,
                       cmp.crosstrack_max_m, flight.completed, params.navl1_period_s,
                       mean_altitude_amsl_m(mission, home) if altitude_amsl_m is None
-                      else altitude_amsl_m)
+                      else altitude_amsl_m, real_gap_m)

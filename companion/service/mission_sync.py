@@ -41,6 +41,7 @@ from companion.autopilot.flight_model import (
     Airframe,
     encoder_airframe,
     flyable_for,
+    real_plane_gap_m,
 )
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.guidance_plan import (
@@ -413,12 +414,14 @@ async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
 
 
 def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: ResolvedParameters,
-              altitude_amsl_m: float, launch_heading_rad: float | None = None
-              ) -> Prediction | None:
+              altitude_amsl_m: float, launch_heading_rad: float | None = None,
+              real_gap_m: float = 0.0) -> Prediction | None:
     """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models (launched along
     ``launch_heading_rad`` when it is known, else facing the first waypoint); add each
-    waypoint's ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``.
-    None (and nothing added) when there is no smoothed path to compare with."""
+    waypoint's ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``
+    (``rms``: expected of the real plane, the models' ``models_rms`` and ``real_gap_m``, their
+    own error against the real plane, in quadrature). None (and nothing added) when there is
+    no smoothed path to compare with."""
     if not doc["path"] or not doc["waypoints"]:
         return None
     home = Home.of(original[0])
@@ -426,11 +429,14 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     params = ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS)
     corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
     p = predict(stored, home, params, as_pieces(doc["path"]), corners,
-                altitude_amsl_m=altitude_amsl_m, launch_heading_rad=launch_heading_rad)
+                altitude_amsl_m=altitude_amsl_m, launch_heading_rad=launch_heading_rad,
+                real_gap_m=real_gap_m)
     for w, closest in zip(doc["waypoints"], p.predicted_m):
         w["predicted_closest_m"] = round(closest, 3)
-    doc["predicted_cross_track_m"] = {"rms": round(p.crosstrack_rms_m, 3),
-                                      "max": round(p.crosstrack_max_m, 3)}
+    doc["predicted_cross_track_m"] = {"rms": round(p.expected_rms_m, 3),
+                                      "max": round(p.crosstrack_max_m, 3),
+                                      "models_rms": round(p.crosstrack_rms_m, 3),
+                                      "real_gap_m": round(p.real_gap_m, 3)}
     doc["prediction"] = {"verdict": p.verdict, "completed": p.completed,
                          "worst_corner_m": round(p.worst_corner_m, 3),
                          "navl1_period_s": p.period_s,
@@ -520,7 +526,7 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                *(f"warning: {w}" for w in doc["warnings"])]
     if result.runs and is_ardupilot and options.forecast:
         forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m,
-                             heading_rad)
+                             heading_rad, real_plane_gap_m(airframe))
         if forecast is not None:
             summary.append(forecast.verdict)
     elif result.runs and options.forecast:
