@@ -160,7 +160,7 @@ def test_missing_guidance_parameters_are_named_with_the_default_assumed(tmp_path
            "0.5" in text
     assert "warning: parameter NAVL1_PERIOD" not in text  # it answered
     assert re.search(r"expected: corners within [\d.]+ m, cross-track RMS [\d.]+ m "
-                     r"\(the models [\d.]+ m, with their 0.8 m against the real plane\) "
-                     r"\(simulated at NAVL1_PERIOD 15, \d+ m AMSL\)", text), text
+                     r"\(the models [\d.]+ m, with their 0.8 m against the real plane; "
+                     r"simulated at NAVL1_PERIOD 15, \d+ m AMSL\)", text), text
     doc_line = [line for line in text.splitlines() if line.startswith("  item")]
     assert doc_line and all("expected" in line for line in doc_line)

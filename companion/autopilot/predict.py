@@ -172,10 +172,10 @@ class Prediction:
 
     @property
     def verdict(self) -> str:
-        models = (f" (the models {self.crosstrack_rms_m:.1f} m, with their "
-                  f"{self.real_gap_m:.1f} m against the real plane)" if self.real_gap_m else "")
+        models = (f"the models {self.crosstrack_rms_m:.1f} m, with their "
+                  f"{self.real_gap_m:.1f} m against the real plane; " if self.real_gap_m else "")
         text = (f"expected: corners within {self.worst_corner_m:.1f} m, cross-track RMS "
-                f"{self.expected_rms_m:.1f} m{models} (simulated at NAVL1_PERIOD "
+                f"{self.expected_rms_m:.1f} m ({models}simulated at NAVL1_PERIOD "
                 f"{self.period_s:g}, {self.altitude_amsl_m:.0f} m AMSL)")
         return text if self.completed else text + "; the simulated flight did not finish"
 
