@@ -128,11 +128,11 @@ def energy_track(f: Flight, airframe: Airframe) -> list[AircraftState]:
         out.append(state)
         kinetic = state.energy_m2s2 - state.energy_height_m2s2
         tas0 = math.sqrt(max(g["gspd"][i] ** 2 - 2.0 * kinetic, 1.0))
-        energy, error, integ = energy_step(state, math.radians(g["roll"][i]), tas0, cmd,
-                                           DT_S, airframe)
+        energy, error, integ, pdff = energy_step(state, math.radians(g["roll"][i]), tas0,
+                                                 cmd, DT_S, airframe)
         rate = balance_rate(energy, state.energy_height_m2s2, cmd)
         state = replace(state, energy_m2s2=energy, energy_rate_error_m2s3=error,
-                        energy_integrator_m2s3=integ,
+                        energy_integrator_m2s3=integ, throttle_pdff=pdff,
                         energy_height_m2s2=state.energy_height_m2s2 + rate * DT_S,
                         energy_height_rate_m2s3=rate)
     return out

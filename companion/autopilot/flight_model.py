@@ -15,8 +15,10 @@ In a bank ArduPlane's TECS adds throttle for the turn's induced drag (TECS_RLL2T
 SITL ``plane`` model (SIM_Plane: thrust ``g/0.7`` per unit throttle, little induced drag) that
 is several times what the turn needs, so the plane gains speed, then height, as it rolls into
 a steep turn, and TECS's loops take it back over seconds (:func:`energy_step`,
-:func:`balance_rate`): this is why the real plane turns wider in long steep turns (faster: ``V``
-in ``ψ̇``) and harder while it climbs out of the roll-in (``a_up``).
+:func:`balance_rate`); its throttle stops at THR_MAX and moves at most THR_SLEWRATE, and the
+turn's load factor adds SIM_Plane's induced drag: this is why the real plane turns wider in
+long steep turns (faster: ``V`` in ``ψ̇``) and harder while it climbs out of the roll-in
+(``a_up``).
 
 Roll follows ArduPlane's roll controller (``AP_RollController``): the rate demanded is the bank
 error over RLL2SRV_TCONST, inside ±RLL2SRV_RMAX, the bank read one control loop late (50 Hz);
@@ -107,6 +109,22 @@ class Airframe:
     tecs_thr_damp: float = 0.5
     tecs_integ_gain: float = 0.3
     tecs_sink_min_mps: float = 2.0
+    #: the throttle TECS can command (ArduPlane's firmware defaults: THR_MAX 100 %, THR_MIN
+    #: 0 %) and how fast its demand may move (THR_SLEWRATE, 100 % of that range a second:
+    #: AP_TECS limits the rate of its PD and feed-forward throttle by it); False: a throttle
+    #: without either limit (the airframe of before)
+    throttle_limits: bool = True
+    throttle_max: float = 1.0
+    throttle_min: float = 0.0
+    throttle_slew_per_s: float = 1.0
+    #: SIM_Plane's ``plane``: its induced drag ``c_lift²/(π·oswald·AR)`` at the load factor
+    #: of a turn (mass 2.0 kg, wing area ``s`` 0.45 m², span ``b`` 1.88 m, ``oswald`` 0.9);
+    #: the drag of level flight is the trim throttle's (False: no more drag in a turn, the
+    #: airframe of before)
+    induced_drag: bool = True
+    wing_loading_kg_m2: float = 2.0 / 0.45
+    aspect_ratio: float = 1.88 ** 2 / 0.45
+    oswald: float = 0.9
     #: whether the lift carries the vertical acceleration as well as the weight, its horizontal
     #: share turning (``(g + a_up)·tanφ``; False: ``g·tanφ``, the airframe of before)
     lift_carries_climb: bool = True
@@ -115,7 +133,7 @@ class Airframe:
         for name in ("roll_rate_lag_s", "climb_time_constant_s", "speed_time_constant_s",
                      "airspeed_ratio", "turn_efficiency", "slip_time_constant_s",
                      "takeoff_climb_angle_deg", "thrust_to_weight", "trim_throttle",
-                     "tecs_sink_min_mps"):
+                     "tecs_sink_min_mps", "wing_loading_kg_m2", "aspect_ratio", "oswald"):
             _positive(name, getattr(self, name))
         if self.rollin_gain is not None and not (math.isfinite(self.rollin_gain)
                                                  and self.rollin_gain >= 0.0):
@@ -123,7 +141,11 @@ class Airframe:
         if not (math.isfinite(self.turn_response_lag_s) and self.turn_response_lag_s >= 0.0):
             raise ValueError("turn_response_lag_s must be a number ≥ 0, got "
                              f"{self.turn_response_lag_s}")
-        for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain"):
+        if not (0.0 <= self.throttle_min < self.trim_throttle < self.throttle_max <= 1.0):
+            raise ValueError("throttle limits must hold 0 ≤ throttle_min < trim_throttle < "
+                             "throttle_max ≤ 1")
+        for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain",
+                     "throttle_slew_per_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be a number ≥ 0, got {v}")
@@ -173,7 +195,7 @@ class Command:
 
 
 _STATE_FINITE = ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
-                 "roll_rate_target_rad_s",
+                 "roll_rate_target_rad_s", "throttle_pdff",
                  "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2", "energy_m2s2",
                  "energy_rate_error_m2s3", "energy_integrator_m2s3", "energy_height_m2s2",
                  "energy_height_rate_m2s3")
@@ -206,6 +228,9 @@ class AircraftState:
     energy_m2s2: float = 0.0
     energy_rate_error_m2s3: float = 0.0
     energy_integrator_m2s3: float = 0.0
+    #: TECS's PD and feed-forward throttle beyond the trim throttle (the part THR_SLEWRATE
+    #: limits the rate of: :func:`energy_step`)
+    throttle_pdff: float = 0.0
     energy_height_m2s2: float = 0.0
     energy_height_rate_m2s3: float = 0.0
 
@@ -214,7 +239,7 @@ class AircraftState:
         # every physics step, so the field by field check is left for when it is not
         if not math.isfinite(self.t_s + self.east_m + self.north_m + self.up_m
                              + self.heading_rad + self.climb_rate_mps + self.roll_rad
-                             + self.roll_rate_target_rad_s
+                             + self.roll_rate_target_rad_s + self.throttle_pdff
                              + self.roll_rate_rad_s + self.turn_deficit_mps2 + self.energy_m2s2
                              + self.energy_rate_error_m2s3 + self.energy_integrator_m2s3
                              + self.energy_height_m2s2 + self.energy_height_rate_m2s3):
@@ -273,14 +298,17 @@ def with_kinetic(tas_mps: float, kinetic_m2s2: float) -> float:
     return math.sqrt(max(tas_mps * tas_mps + 2.0 * kinetic_m2s2, 1.0))
 
 
+#: ISA sea-level air density (kg/m³)
+AIR_DENSITY_SL_KG_M3 = 1.225
+
 #: TECS's filter on the energy rate error (AP_TECS: a first-order filter of 0.5 s)
 ENERGY_RATE_FILTER_S = 0.5
 
 
 def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Command,
-                dt_s: float, airframe: Airframe) -> tuple[float, float, float]:
+                dt_s: float, airframe: Airframe) -> tuple[float, float, float, float]:
     """The energy TECS's throttle puts in beyond its demand, one step on: (energy, the
-    filtered rate error, the integrator).
+    filtered rate error, the integrator, the PD and feed-forward throttle beyond trim).
 
     AP_TECS adds ``TECS_RLL2THR·(1/cos²φ − 1)`` to its energy-rate demand in a bank (for the
     induced drag of the turn) and turns an energy-rate demand into throttle at
@@ -291,7 +319,14 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
     TECS assumes, and its induced drag is small, so a bank puts energy in (the real plane
     climbs and gains 1–2 m/s as it rolls into a steep turn; TECS takes it back over a few
     seconds); the drag, quadratic in speed, takes back some of what is in speed. The throttle
-    puts it into speed; TECS's pitch loop moves it into height (:func:`balance_rate`)."""
+    puts it into speed; TECS's pitch loop moves it into height (:func:`balance_rate`).
+
+    The throttle is ArduPlane's, inside its limits (``Airframe.throttle_limits``): AP_TECS
+    moves its PD and feed-forward throttle by at most THR_SLEWRATE (100 % a second), adds its
+    integrator (kept within 10 % of saturating the throttle and half its range) and clamps
+    the sum to THR_MIN..THR_MAX, so rolling into a steep turn (the feed-forward alone asks
+    for 117 % at 65°) the throttle ramps up in half a second and stops at full: the real
+    plane's logged throttle rises ~10 % a tenth of a second and stops at 100 % there."""
     energy = state.energy_m2s2
     t = cmd.tecs_time_const_s
     cos2 = max(math.cos(roll_rad) ** 2, 0.1)
@@ -299,19 +334,60 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
     demand = airframe.tecs_roll_comp * (1.0 / cos2 - 1.0) - height / t
     tecs_gain = (cmd.climb_max_mps + airframe.tecs_sink_min_mps) * G_MPS2
     power_per_throttle = airframe.thrust_to_weight * G_MPS2 * tas_mps
-    rate = power_per_throttle / tecs_gain * (
-        demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
-        + state.energy_integrator_m2s3)
+    integrator = state.energy_integrator_m2s3 - airframe.tecs_integ_gain * energy / t * dt_s
+    if airframe.throttle_limits:
+        pdff, throttle, integrator = _throttle(
+            state, (demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy)
+                    / t) / tecs_gain, integrator, tecs_gain, dt_s, airframe)
+        rate = power_per_throttle * throttle
+    else:
+        pdff = 0.0
+        rate = power_per_throttle / tecs_gain * (
+            demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
+            + state.energy_integrator_m2s3)
     kinetic = energy - height
+    speed = tas_mps
     if kinetic != 0.0:
-        speed_gain = with_kinetic(tas_mps, kinetic) - tas_mps
-        rate -= 2.0 * airframe.trim_throttle * airframe.thrust_to_weight * G_MPS2 * speed_gain
+        speed = with_kinetic(tas_mps, kinetic)
+        rate -= 2.0 * airframe.trim_throttle * airframe.thrust_to_weight * G_MPS2 * (
+            speed - tas_mps)
+    if airframe.induced_drag:
+        rate -= induced_drag_power(1.0 / cos2 - 1.0, speed, state.eas_mps
+                                   * airframe.airspeed_ratio * speed / tas_mps, airframe)
     # the rate error against the height half's demand (the bank's share is feed-forward only)
     error = state.energy_rate_error_m2s3 + (-height / t - rate
                                             - state.energy_rate_error_m2s3) \
         * min(1.0, dt_s / ENERGY_RATE_FILTER_S)
-    integrator = state.energy_integrator_m2s3 - airframe.tecs_integ_gain * energy / t * dt_s
-    return energy + rate * dt_s, error, integrator
+    return energy + rate * dt_s, error, integrator, pdff
+
+
+def induced_drag_power(excess_n2: float, tas_mps: float, eas_mps: float,
+                       airframe: Airframe) -> float:
+    """The specific power (m²/s³) SIM_Plane's induced drag takes beyond level flight's at a
+    load factor n (``excess_n2`` = n² − 1): the drag coefficient's ``c_lift²/(π·oswald·AR)``
+    at the lift ``n·m·g``, ``(n² − 1)·(m/S)·g²/(q̄·π·oswald·AR)`` per unit mass, times V
+    (q̄ from the equivalent airspeed ``eas_mps``)."""
+    qbar = 0.5 * AIR_DENSITY_SL_KG_M3 * eas_mps * eas_mps
+    return (excess_n2 * airframe.wing_loading_kg_m2 * G_MPS2 * G_MPS2 * tas_mps
+            / (qbar * math.pi * airframe.oswald * airframe.aspect_ratio))
+
+
+def _throttle(state: AircraftState, pdff: float, integrator: float, tecs_gain: float,
+              dt_s: float, airframe: Airframe) -> tuple[float, float, float]:
+    """AP_TECS's throttle inside its limits, beyond the trim throttle: (the PD and
+    feed-forward part after THR_SLEWRATE, the throttle flown, the integrator next step, m²/s³).
+    ``pdff`` is the PD and feed-forward demand; the integrator flown is the state's."""
+    trim, lo, hi = airframe.trim_throttle, airframe.throttle_min, airframe.throttle_max
+    # the integrator's limits: within 0.1 of saturating the throttle, and half the range
+    amp = 0.5 * (hi - lo)
+    integ_hi = max(-amp, min(amp, hi - (trim + pdff) + 0.1)) * tecs_gain
+    integ_lo = max(-amp, min(amp, lo - (trim + pdff) - 0.1)) * tecs_gain
+    integrator = max(integ_lo, min(integ_hi, integrator))
+    if airframe.throttle_slew_per_s > 0.0:
+        slew = airframe.throttle_slew_per_s * (hi - lo) * dt_s
+        pdff = max(state.throttle_pdff - slew, min(state.throttle_pdff + slew, pdff))
+    flown = max(lo, min(hi, trim + pdff + state.energy_integrator_m2s3 / tecs_gain)) - trim
+    return pdff, flown, integrator
 
 
 def balance_rate(energy: float, height: float, cmd: Command) -> float:
@@ -338,14 +414,14 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s, dt_s))
     tas0 = eas * airframe.airspeed_ratio * eas2tas(home_amsl_m + state.up_m)
     if airframe.tecs_roll_comp > 0.0 or state.energy_m2s2 != 0.0:
-        energy, energy_error, energy_integ = energy_step(state, roll, tas0, cmd, dt_s,
-                                                         airframe)
+        energy, energy_error, energy_integ, pdff = energy_step(state, roll, tas0, cmd, dt_s,
+                                                               airframe)
         height_rate = balance_rate(energy, state.energy_height_m2s2, cmd)
         height = state.energy_height_m2s2 + height_rate * dt_s
         kinetic = energy - height
         tas = with_kinetic(tas0, kinetic)
     else:
-        energy = energy_error = energy_integ = height = height_rate = 0.0
+        energy = energy_error = energy_integ = height = height_rate = pdff = 0.0
         tas = tas0
     # the lift carries the weight and the vertical acceleration; its horizontal share turns
     if airframe.lift_carries_climb:
@@ -383,6 +459,7 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         energy_m2s2=energy,
         energy_rate_error_m2s3=energy_error,
         energy_integrator_m2s3=energy_integ,
+        throttle_pdff=pdff,
         energy_height_m2s2=height,
         energy_height_rate_m2s3=height_rate,
     )
@@ -406,6 +483,10 @@ ENCODER_AIRFRAME = Airframe(turn_efficiency=0.7412, slip_time_constant_s=0.1225,
 #: the roll rate's lag 0.137 s (fitted on whole flights)
 ENCODER_AIRFRAME = replace(ENCODER_AIRFRAME, roll_rate_lag_s=0.137, roll_rate_target_hz=0.0,
                            roll_loop_delay_s=0.0)
+
+
+#: and no bank energy, so neither the throttle's limits nor the turn's induced drag
+ENCODER_AIRFRAME = replace(ENCODER_AIRFRAME, throttle_limits=False, induced_drag=False)
 
 
 def flyable_for(shape: str, values: Mapping[str, float]) -> Flyable:
