@@ -36,7 +36,9 @@ from companion.autopilot.flight_model import (
     Command,
     balance_rate,
     energy_step,
+    induced_drag_power,
     step,
+    throttle_flown,
 )
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import (
@@ -48,7 +50,7 @@ from companion.autopilot.mission_runner import (
     fly_mission,
     nav_item,
 )
-from companion.planning.atmosphere import eas2tas
+from companion.planning.atmosphere import G_MPS2, eas2tas
 
 DATA = Path(__file__).resolve().parent / "data" / "real-instrumented"
 HOME_AMSL_M = 584.0
@@ -155,6 +157,53 @@ def speed_replay(f: Flight, airframe: Airframe) -> tuple[np.ndarray, np.ndarray]
     keep = slice(w, -w)
     return ((real - np.convolve(real, kernel, "same"))[keep],
             (model - np.convolve(model, kernel, "same"))[keep])
+
+
+def throttle_replay(f: Flight, airframe: Airframe) -> tuple[np.ndarray, np.ndarray]:
+    """Per step of the grid, the real plane's logged throttle and the one the model's TECS
+    commands at the logged roll and speed (:func:`energy_track`), in % (the model's from the
+    trim throttle: the mission's climbs, which the real one also answers, are not in it)."""
+    p = f.params()
+    tt, _ = _grid(f)
+    gain = (p.climb_max_mps + airframe.tecs_sink_min_mps) * G_MPS2
+    model = np.array([throttle_flown(s.throttle_pdff, s.energy_integrator_m2s3, gain, airframe)
+                      for s in energy_track(f, airframe)])
+    return np.interp(tt, f.t_s, f.cols["thr"]), 100.0 * model
+
+
+#: :func:`turn_drag`: the energy rate from the logged state differenced over ±0.5 s, and the
+#: samples kept where it is below this (steady flight, not a roll-in's transient)
+DRAG_STEADY_M2S3 = 10.0
+
+
+def turn_drag(f: Flight, roll_deg: tuple[float, float], airframe: Airframe
+              ) -> tuple[float, float, float]:
+    """The real plane's drag beyond its level flight's at banks within ``roll_deg`` (m/s², the
+    mean, its standard error over 1 s blocks) and SIM_Plane's induced drag the model adds
+    there (:func:`flight_model.induced_drag_power`). The drag per unit mass is the logged
+    throttle's thrust (``thrust_to_weight·g`` at full) less the specific energy's rate over
+    the speed; the flight's level stretches (|roll| < 10°) give its parasitic part ``c·V²``."""
+    c = f.cols
+    t = f.t_s
+    speed = np.hypot(c["gspd"], c["vu"])
+    energy = 0.5 * speed ** 2 + G_MPS2 * c["u"]
+    w = 10  # samples either side, 0.5 s at the log's 20 Hz
+    rate = np.full(len(t), np.inf)
+    rate[w:-w] = (energy[2 * w:] - energy[:-2 * w]) / (t[2 * w:] - t[:-2 * w])
+    thrust = np.convolve(c["thr"], np.ones(5) / 5, "same") / 100.0 \
+        * airframe.thrust_to_weight * G_MPS2
+    drag = thrust - rate / speed
+    bank = np.abs(c["roll"])
+    steady = np.abs(rate) < DRAG_STEADY_M2S3
+    level = steady & (bank < 10.0)
+    parasitic = float(np.mean(drag[level] / speed[level] ** 2))
+    keep = steady & (bank >= roll_deg[0]) & (bank < roll_deg[1])
+    extra = drag[keep] - parasitic * speed[keep] ** 2
+    n2 = 1.0 / np.cos(np.radians(c["roll"][keep])) ** 2 - 1.0
+    induced = [induced_drag_power(x, v, e, airframe) / v if airframe.induced_drag else 0.0
+               for x, v, e in zip(n2, speed[keep], c["aspd"][keep])]
+    return (float(extra.mean()), float(extra.std() / math.sqrt(keep.sum() / 20.0)),
+            float(np.mean(induced)))
 
 
 def turn_replay(f: Flight, airframe: Airframe, window_s: float = TURN_WINDOW_S

@@ -153,6 +153,49 @@ def test_without_the_banks_energy_the_speed_gain_is_missed() -> None:
     assert model.std() < 0.1 * real.std()
 
 
+#: held-out: the model's TECS throttle at the logged roll within 4.0–5.6 % RMS of the logged
+#: throttle (nothing of it fitted: firmware defaults, SIM_Plane's thrust); like the real one's
+#: (99.9th percentile 10 % per 0.1 s, stopping at 100 % in 62–68° roll-ins) it moves at most
+#: THR_SLEWRATE and stops at THR_MAX; without the two limits it asks for up to 129 %
+THROTTLE_RMS_PCT = 7.0
+THR_SLEW_PCT_PER_0_1_S = 10.0 + 1e-6
+
+
+@pytest.mark.parametrize("name", HELD_OUT)
+def test_held_out_throttle_follows_the_real_one_inside_its_limits(name: str) -> None:
+    real, model = fl.throttle_replay(fl.flight(name), Airframe())
+    err = rms(real - model)
+    assert err <= THROTTLE_RMS_PCT, f"throttle RMS error {err:.1f} %"
+    assert model.max() <= 100.0
+    assert np.diff(model[::round(0.1 / fl.DT_S)]).max() <= THR_SLEW_PCT_PER_0_1_S
+
+
+def test_a_throttle_without_thr_max_and_its_slew_rate_leaves_them() -> None:
+    _, model = fl.throttle_replay(fl.flight("sync_period7"), Airframe(throttle_limits=False))
+    assert model.max() > 110.0
+    assert np.diff(model[::round(0.1 / fl.DT_S)]).max() > 1.5 * THR_SLEW_PCT_PER_0_1_S
+
+
+#: the drag beyond level flight's in steady 45–55° banks (m/s²), measured from the logged
+#: throttle and energy rate: on the loiters' long circles 0.092 ± 0.008, SIM_Plane's induced
+#: drag there (``c_lift²/(π·oswald·AR)`` at the load factor, its constants not fitted) 0.091;
+#: on the held-out flights' shorter turns 0.10 ± 0.08 and 0.12 ± 0.11 against 0.09
+TURN_DRAG_TOL_MPS2 = 0.03
+
+
+def test_the_turns_drag_is_sim_planes_induced_drag() -> None:
+    measured, _, model = fl.turn_drag(fl.flight("loiters"), (45.0, 55.0), Airframe())
+    assert abs(measured - model) <= TURN_DRAG_TOL_MPS2, f"{measured:.3f} vs {model:.3f} m/s²"
+    _, _, none = fl.turn_drag(fl.flight("loiters"), (45.0, 55.0), Airframe(induced_drag=False))
+    assert abs(measured - none) > TURN_DRAG_TOL_MPS2
+
+
+@pytest.mark.parametrize("name", ("after_defaults", "sync_defaults"))
+def test_held_out_turns_drag_within_its_noise(name: str) -> None:
+    measured, error, model = fl.turn_drag(fl.flight(name), (45.0, 55.0), Airframe())
+    assert abs(measured - model) <= 2.0 * error, f"{measured:.3f} ± {error:.3f} vs {model:.3f}"
+
+
 @pytest.mark.parametrize("name", HELD_OUT + HELD_OUT_TRACK)
 def test_held_out_whole_flight_stays_near_the_real_track(name: str) -> None:
     f = fl.flight(name)

@@ -52,9 +52,8 @@ RMS_TOL = 0.20
 #: (benchmarks/loiter_entry.py), whose climb answers the bank only as fast as TECS's loops
 #: move the bank's energy.
 MISSES = {
-    "A_plain_wpr50_L1p7": (2.5, 0.26),
-    "B80_c2_wpr50_L1p7": (5.1, 0.75),
-    "loiter_hybrid_d40": (4.0, 0.17),
+    "B80_c2_wpr50_L1p7": (5.1, 0.71),
+    "loiter_hybrid_d40": (3.9, 0.16),
 }
 
 

@@ -229,7 +229,7 @@ class AircraftState:
     energy_rate_error_m2s3: float = 0.0
     energy_integrator_m2s3: float = 0.0
     #: TECS's PD and feed-forward throttle beyond the trim throttle (the part THR_SLEWRATE
-    #: limits the rate of: :func:`energy_step`)
+    #: limits the rate of: :func:`energy_step`; without the limits, as demanded)
     throttle_pdff: float = 0.0
     energy_height_m2s2: float = 0.0
     energy_height_rate_m2s3: float = 0.0
@@ -338,10 +338,12 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
     if airframe.throttle_limits:
         pdff, throttle, integrator = _throttle(
             state, (demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy)
-                    / t) / tecs_gain, integrator, tecs_gain, dt_s, airframe)
+                    / t) / tecs_gain, integrator, tecs_gain, dt_s, airframe,
+            climb_throttle(state.climb_rate_mps, tas_mps, airframe))
         rate = power_per_throttle * throttle
     else:
-        pdff = 0.0
+        pdff = (demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
+                ) / tecs_gain
         rate = power_per_throttle / tecs_gain * (
             demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
             + state.energy_integrator_m2s3)
@@ -372,12 +374,22 @@ def induced_drag_power(excess_n2: float, tas_mps: float, eas_mps: float,
             / (qbar * math.pi * airframe.oswald * airframe.aspect_ratio))
 
 
+def climb_throttle(climb_rate_mps: float, tas_mps: float, airframe: Airframe) -> float:
+    """The throttle beyond trim that holds a commanded climb on SIM_Plane's ``plane``
+    (climbing at w takes ``w·g`` of specific power; a unit of throttle gives
+    ``thrust_to_weight·g·V``): 0.13 at 4 m/s, where the real plane's logged throttle holds
+    60–63 % against 48–50 % level."""
+    return climb_rate_mps / (airframe.thrust_to_weight * max(tas_mps, 1.0))
+
+
 def _throttle(state: AircraftState, pdff: float, integrator: float, tecs_gain: float,
-              dt_s: float, airframe: Airframe) -> tuple[float, float, float]:
-    """AP_TECS's throttle inside its limits, beyond the trim throttle: (the PD and
-    feed-forward part after THR_SLEWRATE, the throttle flown, the integrator next step, m²/s³).
-    ``pdff`` is the PD and feed-forward demand; the integrator flown is the state's."""
-    trim, lo, hi = airframe.trim_throttle, airframe.throttle_min, airframe.throttle_max
+              dt_s: float, airframe: Airframe, climb: float = 0.0
+              ) -> tuple[float, float, float]:
+    """AP_TECS's throttle inside its limits, beyond the trim throttle and the commanded
+    climb's (``climb``, :func:`climb_throttle`): (the PD and feed-forward part after
+    THR_SLEWRATE, the throttle flown, the integrator next step, m²/s³). ``pdff`` is the PD
+    and feed-forward demand; the integrator flown is the state's."""
+    trim, lo, hi = airframe.trim_throttle + climb, airframe.throttle_min, airframe.throttle_max
     # the integrator's limits: within 0.1 of saturating the throttle, and half the range
     amp = 0.5 * (hi - lo)
     integ_hi = max(-amp, min(amp, hi - (trim + pdff) + 0.1)) * tecs_gain
@@ -386,8 +398,21 @@ def _throttle(state: AircraftState, pdff: float, integrator: float, tecs_gain: f
     if airframe.throttle_slew_per_s > 0.0:
         slew = airframe.throttle_slew_per_s * (hi - lo) * dt_s
         pdff = max(state.throttle_pdff - slew, min(state.throttle_pdff + slew, pdff))
-    flown = max(lo, min(hi, trim + pdff + state.energy_integrator_m2s3 / tecs_gain)) - trim
+    flown = throttle_flown(pdff, state.energy_integrator_m2s3, tecs_gain, airframe,
+                           climb) - trim
     return pdff, flown, integrator
+
+
+def throttle_flown(pdff: float, integrator_m2s3: float, tecs_gain: float,
+                   airframe: Airframe, climb: float = 0.0) -> float:
+    """The throttle (0..1) AP_TECS commands from its PD and feed-forward part beyond trim and
+    its integrator (m²/s³; ``tecs_gain`` the energy rate per unit of throttle,
+    ``(TECS_CLMB_MAX + TECS_SINK_MIN)·g``): their sum on the trim throttle, inside
+    THR_MIN..THR_MAX (``Airframe.throttle_limits``)."""
+    throttle = airframe.trim_throttle + climb + pdff + integrator_m2s3 / tecs_gain
+    if not airframe.throttle_limits:
+        return throttle
+    return max(airframe.throttle_min, min(airframe.throttle_max, throttle))
 
 
 def balance_rate(energy: float, height: float, cmd: Command) -> float:
