@@ -42,8 +42,10 @@ RMS_TOL = 0.20
 #: 4.1 m) pass. At the short periods the model still swings wider than the real plane through
 #: the steep turns, which the real plane flies slower and turns harder in as it pitches up
 #: (README "The simulator, held to a real ArduPlane": not the waypoint switching, the L1 law,
-#: its integrator or the update phase): A_plain_wpr50_L1p7 +24 % (was +27 %; its corner
-#: 2.3 m, was 1.1 m), B80_c2_wpr50_L1p7 +73 % (was +84 %, its corner 4.9 m, was 5.3 m). The
+#: its integrator or the update phase): B80_c2_wpr50_L1p7 +70 % (+73 % before the throttle's
+#: limits and the turn's induced drag, +84 % before the roll loop; its corner 5.0 m).
+#: A_plain_wpr50_L1p7 passes since the throttle stays inside THR_MAX and THR_SLEWRATE (1.1 m,
+#: +10 %; was 2.3 m, +24 %). The
 #: circle controller's arcs pass the waypoints 3.8 m off on loiter_hybrid_d40 (was 4.1 m):
 #: not the circle controller (fed the real state it demands the real nav_roll, and its
 #: mission logic ends each loiter where the real one ended, tests/test_real_instrumented.py)

@@ -79,8 +79,9 @@ def test_recommended_period_flies_within_3_m_rms(dsensor_m: float) -> None:
     g, cmp = fly_table4(dsensor_m, recommended_period(g0))
     assert g.crosstrack_ok and not g.fixes
     assert cmp.crosstrack_rms_m <= 3.0
-    # 4.0 and 5.1 m (were 3.6 and 4.2 m): the arcs at the bank limit's 37 m bank 55–60°, where
-    # the airframe gains 2 m/s from TECS's bank compensation as the real SITL plane does
+    # 3.6 and 4.9 m (3.7 and 5.1 m before the throttle's limits and the turn's induced drag;
+    # 3.6 and 4.2 m before the bank's energy): the arcs at the bank limit's 37 m bank 55–60°,
+    # where the airframe gains 2 m/s from TECS's bank compensation as the real SITL plane does
     # (tests/test_real_instrumented.py) and its turns open up
     for c in cmp.corners:
         assert abs(c.difference_m) <= 5.5, f"w{c.index + 2}: {c.planned_m:.1f} / {c.flown_m:.1f}"
