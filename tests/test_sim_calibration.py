@@ -35,27 +35,27 @@ RMS_TOL = 0.20
 #: upper bound (a regression fails), and the target test is a strict xfail (a fix shows up).
 #: Since the airframe carries the energy TECS's bank compensation puts in (the speed and climb
 #: the real plane gains rolling into a steep turn, tests/test_real_instrumented.py) the old
-#: NAVL1_PERIOD 15 flights of densified points are predicted within 9 % (b_p2_40_d40,
+#: NAVL1_PERIOD 15 flights of densified points are predicted within 14 % (b_p2_40_d40,
 #: sync_d40_period15: were 27–29 % tight); since the roll loop has ArduPlane's rate-target
 #: filter and one control loop of latency (a steep roll-in overshoots as the real one does)
-#: B40_c2_wpr50_L1p10 (2.2 m, +14 %; was 3.1 m, +17 %) and loiter_neck45_d40 (2.7 m; was
-#: 4.1 m) pass. At the short periods the model still swings wider than the real plane through
-#: the steep turns, which the real plane flies slower and turns harder in as it pitches up
-#: (README "The simulator, held to a real ArduPlane": not the waypoint switching, the L1 law,
-#: its integrator or the update phase): B80_c2_wpr50_L1p7 +70 % (+73 % before the throttle's
-#: limits and the turn's induced drag, +84 % before the roll loop; its corner 5.0 m).
-#: A_plain_wpr50_L1p7 passes since the throttle stays inside THR_MAX and THR_SLEWRATE (1.1 m,
-#: +10 %; was 2.3 m, +24 %). The
-#: circle controller's arcs pass the waypoints 3.8 m off on loiter_hybrid_d40 (was 4.1 m):
-#: not the circle controller (fed the real state it demands the real nav_roll, and its
-#: mission logic ends each loiter where the real one ended, tests/test_real_instrumented.py)
-#: but the airframe: entering each arc on the tangent the real plane swings its climb rate up
-#: 4–6 m/s as it banks, and that lift turns it 6–10° more in the first 1.5 s than the model
-#: (benchmarks/loiter_entry.py), whose climb answers the bank only as fast as TECS's loops
-#: move the bank's energy.
+#: B40_c2_wpr50_L1p10 and loiter_neck45_d40 pass, and since the airframe flies ArduPlane's
+#: pitch loop (the pitch controller's turn offset raising the nose above TECS's demand as the
+#: SITL plane slips, TECS's pitch loop answering the bank's energy at once; the nose held to
+#: the logged pitch, tests/test_real_instrumented.py) A_plain_wpr50_L1p7 does (+16 %; +24 %
+#: with the roll loop alone, +27 % before). Left: densified points at NAVL1_PERIOD 7, which
+#: the model still swings wider than the real plane (+64 %, its corner 5.0 m; were +84 % and
+#: 5.3 m), and on loiter_hybrid_d40 the circle controller's arcs pass the waypoints 3.8 m off
+#: (was 4.1 m): not the circle controller (fed the real state it demands the real nav_roll,
+#: and its mission logic ends each loiter where the real one ended,
+#: tests/test_real_instrumented.py) but the airframe: within the first second of a steep
+#: roll-in the real nose overshoots the pitch loop's ~5° above TECS's demand by another 5°
+#: (its course rate swings up to 2.5 times the sustained one and back down to a quarter of
+#: it), so it climbs at 3–5 m/s where the model climbs at 1.5–2 m/s, and that lift turns it
+#: 4–7.5° more in the first 1.5 s of a loiter entered on the tangent than the model
+#: (benchmarks/loiter_entry.py).
 MISSES = {
-    "B80_c2_wpr50_L1p7": (5.1, 0.71),
-    "loiter_hybrid_d40": (3.9, 0.16),
+    "B80_c2_wpr50_L1p7": (5.1, 0.66),
+    "loiter_hybrid_d40": (3.9, 0.13),
 }
 
 
