@@ -15,8 +15,11 @@ In a bank ArduPlane's TECS adds throttle for the turn's induced drag (TECS_RLL2T
 SITL ``plane`` model (SIM_Plane: thrust ``g/0.7`` per unit throttle, little induced drag) that
 is several times what the turn needs, so the plane gains speed, then height, as it rolls into
 a steep turn, and TECS's loops take it back over seconds (:func:`energy_step`,
-:func:`balance_rate`): this is why the real plane turns wider in long steep turns (faster: ``V``
-in ``ψ̇``) and harder while it climbs out of the roll-in (``a_up``).
+:func:`balance_rate`; with ``Airframe.throttle_limits`` its throttle stops at THR_MAX and
+moves at most THR_SLEWRATE, and with ``Airframe.induced_drag`` the turn's load factor adds
+SIM_Plane's induced drag): this is why the real plane turns wider in
+long steep turns (faster: ``V`` in ``ψ̇``) and harder while it climbs out of the roll-in
+(``a_up``).
 
 That energy goes into height as ArduPlane's pitch loop flies it (:func:`tecs_pitch_demand`,
 :func:`pitch_step`): TECS demands a pitch from its energy balance, its rate and its
@@ -117,6 +120,25 @@ class Airframe:
     tecs_thr_damp: float = 0.5
     tecs_integ_gain: float = 0.3
     tecs_sink_min_mps: float = 2.0
+    #: the throttle TECS can command (ArduPlane's firmware defaults: THR_MAX 100 %, THR_MIN
+    #: 0 %) and how fast its demand may move (THR_SLEWRATE, 100 % of that range a second:
+    #: AP_TECS limits the rate of its PD and feed-forward throttle by it), on top of the
+    #: throttle the commanded climb holds (measured on the instrumented flights: the real
+    #: throttle stops at 100 % in 62–68° roll-ins and never moves more than 10 % in 0.1 s);
+    #: False: a throttle without either limit
+    throttle_limits: bool = True
+    throttle_max: float = 1.0
+    throttle_min: float = 0.0
+    throttle_slew_per_s: float = 1.0
+    #: SIM_Plane's ``plane``: its induced drag ``c_lift²/(π·oswald·AR)`` at the load factor
+    #: of a turn (mass 2.0 kg, wing area ``s`` 0.45 m², span ``b`` 1.88 m, ``oswald`` 0.9);
+    #: the drag of level flight is the trim throttle's (measured: 0.092 ± 0.008 m/s² more drag
+    #: on the loiters' steady 45–55° circles, where it gives 0.091; False: no more drag in a
+    #: turn)
+    induced_drag: bool = True
+    wing_loading_kg_m2: float = 2.0 / 0.45
+    aspect_ratio: float = 1.88 ** 2 / 0.45
+    oswald: float = 0.9
     #: whether the lift carries the vertical acceleration as well as the weight, its horizontal
     #: share turning (``(g + a_up)·tanφ``; False: ``g·tanφ``, the airframe of before)
     lift_carries_climb: bool = True
@@ -132,7 +154,6 @@ class Airframe:
     #: rise a level turn needs and how fast the flight path follows the nose
     lift_0: float = 0.56
     lift_slope_per_rad: float = 6.9
-    wing_loading_kg_m2: float = 2.0 / 0.45
     #: TECS's pitch loop on the rate of its energy balance: its damping TECS_PTCH_DAMP
     #: (firmware default 0.3) and its integrator at TECS_INTEG_GAIN (``tecs_integ_gain``),
     #: :func:`height_rate_step` (False: the balance error over TECS_TIME_CONST alone, the
@@ -145,7 +166,7 @@ class Airframe:
                      "airspeed_ratio", "turn_efficiency", "slip_time_constant_s",
                      "takeoff_climb_angle_deg", "thrust_to_weight", "trim_throttle",
                      "tecs_sink_min_mps", "pitch_time_const_s", "lift_slope_per_rad",
-                     "wing_loading_kg_m2"):
+                     "wing_loading_kg_m2", "aspect_ratio", "oswald"):
             _positive(name, getattr(self, name))
         if self.rollin_gain is not None and not (math.isfinite(self.rollin_gain)
                                                  and self.rollin_gain >= 0.0):
@@ -153,8 +174,11 @@ class Airframe:
         if not (math.isfinite(self.turn_response_lag_s) and self.turn_response_lag_s >= 0.0):
             raise ValueError("turn_response_lag_s must be a number ≥ 0, got "
                              f"{self.turn_response_lag_s}")
+        if not (0.0 <= self.throttle_min < self.trim_throttle < self.throttle_max <= 1.0):
+            raise ValueError("throttle limits must hold 0 ≤ throttle_min < trim_throttle < "
+                             "throttle_max ≤ 1")
         for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain", "pitch_roll_ff",
-                     "tecs_ptch_damp", "lift_0"):
+                     "tecs_ptch_damp", "lift_0", "throttle_slew_per_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be a number ≥ 0, got {v}")
@@ -204,7 +228,7 @@ class Command:
 
 
 _STATE_FINITE = ("t_s", "east_m", "north_m", "up_m", "heading_rad", "climb_rate_mps",
-                 "roll_rate_target_rad_s",
+                 "roll_rate_target_rad_s", "throttle_pdff",
                  "roll_rad", "roll_rate_rad_s", "turn_deficit_mps2", "energy_m2s2",
                  "energy_rate_error_m2s3", "energy_integrator_m2s3", "energy_height_m2s2",
                  "energy_height_rate_m2s3", "pitch_rad", "path_rad", "pitch_demand_rad",
@@ -238,6 +262,9 @@ class AircraftState:
     energy_m2s2: float = 0.0
     energy_rate_error_m2s3: float = 0.0
     energy_integrator_m2s3: float = 0.0
+    #: TECS's PD and feed-forward throttle beyond the trim throttle (the part THR_SLEWRATE
+    #: limits the rate of: :func:`energy_step`; without the limits, as demanded)
+    throttle_pdff: float = 0.0
     energy_height_m2s2: float = 0.0
     energy_height_rate_m2s3: float = 0.0
     #: the nose and the flight path beyond where they hold the commanded climb (the energy
@@ -253,7 +280,7 @@ class AircraftState:
         # every physics step, so the field by field check is left for when it is not
         if not math.isfinite(self.t_s + self.east_m + self.north_m + self.up_m
                              + self.heading_rad + self.climb_rate_mps + self.roll_rad
-                             + self.roll_rate_target_rad_s
+                             + self.roll_rate_target_rad_s + self.throttle_pdff
                              + self.roll_rate_rad_s + self.turn_deficit_mps2 + self.energy_m2s2
                              + self.energy_rate_error_m2s3 + self.energy_integrator_m2s3
                              + self.energy_height_m2s2 + self.energy_height_rate_m2s3
@@ -322,9 +349,9 @@ ENERGY_RATE_FILTER_S = 0.5
 
 
 def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Command,
-                dt_s: float, airframe: Airframe) -> tuple[float, float, float]:
+                dt_s: float, airframe: Airframe) -> tuple[float, float, float, float]:
     """The energy TECS's throttle puts in beyond its demand, one step on: (energy, the
-    filtered rate error, the integrator).
+    filtered rate error, the integrator, the PD and feed-forward throttle beyond trim).
 
     AP_TECS adds ``TECS_RLL2THR·(1/cos²φ − 1)`` to its energy-rate demand in a bank (for the
     induced drag of the turn) and turns an energy-rate demand into throttle at
@@ -335,7 +362,14 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
     TECS assumes, and its induced drag is small, so a bank puts energy in (the real plane
     climbs and gains 1–2 m/s as it rolls into a steep turn; TECS takes it back over a few
     seconds); the drag, quadratic in speed, takes back some of what is in speed. The throttle
-    puts it into speed; TECS's pitch loop moves it into height (:func:`balance_rate`)."""
+    puts it into speed; TECS's pitch loop moves it into height (:func:`balance_rate`).
+
+    The throttle is ArduPlane's, inside its limits (``Airframe.throttle_limits``): AP_TECS
+    moves its PD and feed-forward throttle by at most THR_SLEWRATE (100 % a second), adds its
+    integrator (kept within 10 % of saturating the throttle and half its range) and clamps
+    the sum to THR_MIN..THR_MAX, so rolling into a steep turn (the feed-forward alone asks
+    for 117 % at 65°) the throttle ramps up in half a second and stops at full: the real
+    plane's logged throttle rises ~10 % a tenth of a second and stops at 100 % there."""
     energy = state.energy_m2s2
     t = cmd.tecs_time_const_s
     cos2 = max(math.cos(roll_rad) ** 2, 0.1)
@@ -343,19 +377,85 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
     demand = airframe.tecs_roll_comp * (1.0 / cos2 - 1.0) - height / t
     tecs_gain = (cmd.climb_max_mps + airframe.tecs_sink_min_mps) * G_MPS2
     power_per_throttle = airframe.thrust_to_weight * G_MPS2 * tas_mps
-    rate = power_per_throttle / tecs_gain * (
-        demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
-        + state.energy_integrator_m2s3)
+    integrator = state.energy_integrator_m2s3 - airframe.tecs_integ_gain * energy / t * dt_s
+    if airframe.throttle_limits:
+        pdff, throttle, integrator = _throttle(
+            state, (demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy)
+                    / t) / tecs_gain, integrator, tecs_gain, dt_s, airframe,
+            climb_throttle(state.climb_rate_mps, tas_mps, airframe))
+        rate = power_per_throttle * throttle
+    else:
+        pdff = (demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
+                ) / tecs_gain
+        rate = power_per_throttle / tecs_gain * (
+            demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
+            + state.energy_integrator_m2s3)
     kinetic = energy - height
+    speed = tas_mps
     if kinetic != 0.0:
-        speed_gain = with_kinetic(tas_mps, kinetic) - tas_mps
-        rate -= 2.0 * airframe.trim_throttle * airframe.thrust_to_weight * G_MPS2 * speed_gain
+        speed = with_kinetic(tas_mps, kinetic)
+        rate -= 2.0 * airframe.trim_throttle * airframe.thrust_to_weight * G_MPS2 * (
+            speed - tas_mps)
+    if airframe.induced_drag:
+        rate -= induced_drag_power(1.0 / cos2 - 1.0, speed, state.eas_mps
+                                   * airframe.airspeed_ratio * speed / tas_mps, airframe)
     # the rate error against the height half's demand (the bank's share is feed-forward only)
     error = state.energy_rate_error_m2s3 + (-height / t - rate
                                             - state.energy_rate_error_m2s3) \
         * min(1.0, dt_s / ENERGY_RATE_FILTER_S)
-    integrator = state.energy_integrator_m2s3 - airframe.tecs_integ_gain * energy / t * dt_s
-    return energy + rate * dt_s, error, integrator
+    return energy + rate * dt_s, error, integrator, pdff
+
+
+def induced_drag_power(excess_n2: float, tas_mps: float, eas_mps: float,
+                       airframe: Airframe) -> float:
+    """The specific power (m²/s³) SIM_Plane's induced drag takes beyond level flight's at a
+    load factor n (``excess_n2`` = n² − 1): the drag coefficient's ``c_lift²/(π·oswald·AR)``
+    at the lift ``n·m·g``, ``(n² − 1)·(m/S)·g²/(q̄·π·oswald·AR)`` per unit mass, times V
+    (q̄ from the equivalent airspeed ``eas_mps``)."""
+    qbar = 0.5 * AIR_DENSITY_SL_KG_M3 * eas_mps * eas_mps
+    return (excess_n2 * airframe.wing_loading_kg_m2 * G_MPS2 * G_MPS2 * tas_mps
+            / (qbar * math.pi * airframe.oswald * airframe.aspect_ratio))
+
+
+def climb_throttle(climb_rate_mps: float, tas_mps: float, airframe: Airframe) -> float:
+    """The throttle beyond trim that holds a commanded climb on SIM_Plane's ``plane``
+    (climbing at w takes ``w·g`` of specific power; a unit of throttle gives
+    ``thrust_to_weight·g·V``): 0.13 at 4 m/s, where the real plane's logged throttle holds
+    60–63 % against 48–50 % level."""
+    return climb_rate_mps / (airframe.thrust_to_weight * max(tas_mps, 1.0))
+
+
+def _throttle(state: AircraftState, pdff: float, integrator: float, tecs_gain: float,
+              dt_s: float, airframe: Airframe, climb: float = 0.0
+              ) -> tuple[float, float, float]:
+    """AP_TECS's throttle inside its limits, beyond the trim throttle and the commanded
+    climb's (``climb``, :func:`climb_throttle`): (the PD and feed-forward part after
+    THR_SLEWRATE, the throttle flown, the integrator next step, m²/s³). ``pdff`` is the PD
+    and feed-forward demand; the integrator flown is the state's."""
+    trim, lo, hi = airframe.trim_throttle + climb, airframe.throttle_min, airframe.throttle_max
+    # the integrator's limits: within 0.1 of saturating the throttle, and half the range
+    amp = 0.5 * (hi - lo)
+    integ_hi = max(-amp, min(amp, hi - (trim + pdff) + 0.1)) * tecs_gain
+    integ_lo = max(-amp, min(amp, lo - (trim + pdff) - 0.1)) * tecs_gain
+    integrator = max(integ_lo, min(integ_hi, integrator))
+    if airframe.throttle_slew_per_s > 0.0:
+        slew = airframe.throttle_slew_per_s * (hi - lo) * dt_s
+        pdff = max(state.throttle_pdff - slew, min(state.throttle_pdff + slew, pdff))
+    flown = throttle_flown(pdff, state.energy_integrator_m2s3, tecs_gain, airframe,
+                           climb) - trim
+    return pdff, flown, integrator
+
+
+def throttle_flown(pdff: float, integrator_m2s3: float, tecs_gain: float,
+                   airframe: Airframe, climb: float = 0.0) -> float:
+    """The throttle (0..1) AP_TECS commands from its PD and feed-forward part beyond trim and
+    its integrator (m²/s³; ``tecs_gain`` the energy rate per unit of throttle,
+    ``(TECS_CLMB_MAX + TECS_SINK_MIN)·g``): their sum on the trim throttle, inside
+    THR_MIN..THR_MAX (``Airframe.throttle_limits``)."""
+    throttle = airframe.trim_throttle + climb + pdff + integrator_m2s3 / tecs_gain
+    if not airframe.throttle_limits:
+        return throttle
+    return max(airframe.throttle_min, min(airframe.throttle_max, throttle))
 
 
 def balance_rate(energy: float, height: float, cmd: Command) -> float:
@@ -456,8 +556,8 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     energy_model = (airframe.tecs_roll_comp > 0.0 or pitch_model or state.energy_m2s2 != 0.0
                     or state.energy_height_m2s2 != 0.0)
     if energy_model:
-        energy, energy_error, energy_integ = energy_step(state, roll, tas0, cmd, dt_s,
-                                                         airframe)
+        energy, energy_error, energy_integ, pdff = energy_step(state, roll, tas0, cmd,
+                                                               dt_s, airframe)
         if pitch_model:  # the flight path the pitch loop flies (pitch_step)
             height_rate = G_MPS2 * tas0 * math.sin(state.path_rad)
         else:  # TECS's pitch demand flown at once
@@ -466,7 +566,7 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         kinetic = energy - height
         tas = with_kinetic(tas0, kinetic)
     else:
-        energy = energy_error = energy_integ = height = height_rate = 0.0
+        energy = energy_error = energy_integ = height = height_rate = pdff = 0.0
         tas = tas0
     # the lift carries the weight and the vertical acceleration; its horizontal share turns
     if airframe.lift_carries_climb:
@@ -510,6 +610,7 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         energy_m2s2=energy,
         energy_rate_error_m2s3=energy_error,
         energy_integrator_m2s3=energy_integ,
+        throttle_pdff=pdff,
         energy_height_m2s2=height,
         energy_height_rate_m2s3=height_rate,
         pitch_rad=nose,
@@ -537,7 +638,8 @@ ENCODER_AIRFRAME = Airframe(roll_rate_lag_s=0.137, climb_time_constant_s=1.0,
                             trim_throttle=0.5, tecs_roll_comp=10.0, tecs_thr_damp=0.5,
                             tecs_integ_gain=0.3, tecs_sink_min_mps=2.0,
                             lift_carries_climb=True, roll_rate_target_hz=0.0,
-                            roll_loop_delay_s=0.0, pitch_roll_ff=0.0, tecs_pitch_loop=False)
+                            roll_loop_delay_s=0.0, pitch_roll_ff=0.0, tecs_pitch_loop=False,
+                            throttle_limits=False, induced_drag=False)
 #: the encoder's airframe where the arcs are at the bank limit's radius (steep turns: the
 #: short periods, and ``companion plan``'s turns): the turn fitted before the bank's energy was
 #: modelled, and the roll loop it was fitted with then. At NAVL1_PERIOD 7 the real plane turns
@@ -549,7 +651,8 @@ ENCODER_AIRFRAME_STEEP = Airframe(turn_efficiency=0.7412, slip_time_constant_s=0
                                   tecs_roll_comp=0.0, lift_carries_climb=False,
                                   roll_rate_lag_s=0.137, roll_rate_target_hz=0.0,
                                   roll_loop_delay_s=0.0, pitch_roll_ff=0.0,
-                                  tecs_pitch_loop=False)
+                                  tecs_pitch_loop=False, throttle_limits=False,
+                                  induced_drag=False)
 
 
 #: the level-turn bank of the planned arcs above which the encoder flies
