@@ -80,7 +80,12 @@ def grid(name: str) -> dict[str, np.ndarray]:
 
 
 def fit(names: tuple[str, ...]) -> tuple[np.ndarray, float]:
-    grids = [grid(n) for n in names]
+    return fit_grids([grid(n) for n in names])
+
+
+def fit_grids(grids: list[dict[str, np.ndarray]]) -> tuple[np.ndarray, float]:
+    """The turn constants (:data:`TURN`'s order) with the least mean square window error over
+    ``grids`` (:func:`grid`'s), and that error's root (deg)."""
 
     def cost(p: np.ndarray) -> float:
         if p[0] <= 0.1 or p[1] < 0.0 or p[2] <= 0.02 or p[3] < 0.0:

@@ -1,0 +1,125 @@
+"""What swings the real plane's course rate in the first seconds of a steep roll-in: the
+sideslip or the lift? Prints numbers from the instrumented real flights
+(``tests/data/real-instrumented``, 20 Hz).
+
+Per steep roll-in (the roll crossing 30° at a roll rate over 40 °/s) of the fit and held-out
+flights (``tests/test_real_instrumented.py``'s ``FIT`` and ``HELD_OUT``):
+
+- the sideslip β ≈ yaw − course (ATTITUDE's yaw against the velocity's course atan2(ve, vn);
+  no wind in SITL, the pitch small): its value at the roll-in, its extremes over the next
+  1.5 s and when;
+- the load factor the logged velocity shows, n = (a_lat·sinφ + (g + a_up)·cosφ)/g (the specific
+  force along the lift, a_lat the horizontal acceleration across the track, a_up = d(vu)/dt),
+  its peak and trough over the next 2 s and when; beside it the model's (the vertical
+  acceleration of the energy the logged bank puts in as its pitch loop flies it,
+  ``instrumented_flights.energy_track``: n = (g + a_up)/(g·cosφ));
+- the course rate's peak and trough over 2 s against the sustained ``k·g·tanφ/V`` there.
+
+Then the turn model's 4 s window error (``fit_airframe.window_errors``) with the vertical
+acceleration the model's (as ``fit_airframe`` fits it), the logged one at ``Airframe()``'s turn
+constants, and the logged one with the constants refitted on ``FIT``: how much of the window
+error is the lift, not the turn.
+
+Run: PYTHONPATH=. nice python benchmarks/rollin_sideslip.py
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from benchmarks import fit_airframe as fa
+from companion.autopilot.flight_model import Airframe
+from companion.planning.atmosphere import G_MPS2
+from tests import instrumented_flights as fl
+from tests.test_real_instrumented import FIT, HELD_OUT
+
+
+def logged(name: str) -> dict[str, np.ndarray]:
+    """The flight on the replay's grid (``fit_airframe.grid``, the model's vertical acceleration
+    in ``accel_up``) with the logged sideslip, load factor, vertical acceleration and course
+    rate."""
+    f = fl.flight(name)
+    g = fa.grid(name)
+    tt = np.arange(f.t_s[0], f.t_s[-1], fl.DT_S)[:len(g["roll"])]
+    ve, vn, vu = (np.interp(tt, f.t_s, f.cols[k]) for k in ("ve", "vn", "vu"))
+    yaw = np.unwrap(np.radians(np.interp(tt, f.t_s, np.degrees(np.unwrap(
+        np.radians(f.cols["yaw"]))))))
+    beta = np.degrees(yaw - g["course"])
+    g["beta"] = beta - 360.0 * np.round(beta / 360.0)
+    a_e, a_n, a_u = (np.gradient(v, fl.DT_S) for v in (ve, vn, vu))
+    a_lat = (a_e * vn - a_n * ve) / np.maximum(np.hypot(ve, vn), 1.0)
+    phi = np.radians(g["roll"])
+    g["n_real"] = (a_lat * np.sin(phi) + (G_MPS2 + a_u) * np.cos(phi)) / G_MPS2
+    g["n_model"] = (G_MPS2 + g["accel_up"]) / (G_MPS2 * np.cos(phi))
+    g["accel_up_logged"] = a_u
+    g["course_rate"] = np.degrees(np.gradient(g["course"], fl.DT_S))
+    g["p"] = np.gradient(g["roll"], fl.DT_S)
+    return g
+
+
+def rollins(g: dict[str, np.ndarray]) -> list[int]:
+    """Grid indices where the roll crosses 30° outward at over 40 °/s, 4 s apart at least."""
+    r = np.abs(g["roll"])
+    out: list[int] = []
+    for i in range(1, len(r) - int(2.5 / fl.DT_S)):
+        if r[i - 1] < 30.0 <= r[i] and abs(g["p"][i]) > 40.0 and (
+                not out or i - out[-1] > 4.0 / fl.DT_S):
+            out.append(i)
+    return out
+
+
+def extremes(a: np.ndarray, i0: int, span_s: float) -> tuple[float, float, float, float]:
+    """max, its time after i0, min, its time (s)."""
+    w = a[i0:i0 + int(round(span_s / fl.DT_S))]
+    return (float(w.max()), int(w.argmax()) * fl.DT_S, float(w.min()),
+            int(w.argmin()) * fl.DT_S)
+
+
+def main() -> None:
+    k = Airframe().turn_efficiency
+    print("flight, roll-in t (s), settled roll (deg): beta at roll-in, max @t, min @t (deg) | "
+          "load factor real max @t, min @t | model max, min | course rate max, min / sustained")
+    grids = {}
+    for name in FIT + HELD_OUT:
+        g = grids[name] = logged(name)
+        for i in rollins(g):
+            sign = math.copysign(1.0, g["roll"][i])
+            b = g["beta"] * sign  # + : the nose inside the turn; − : the slip
+            bmax, tbmax, bmin, tbmin = extremes(b, i, 1.5)
+            nmax, tnmax, nmin, tnmin = extremes(g["n_real"], i, 2.0)
+            mmax, _, mmin, _ = extremes(g["n_model"], i, 2.0)
+            j = i + int(round(2.0 / fl.DT_S))
+            settled = float(np.mean(np.abs(g["roll"][i + 10:j])))
+            sust = math.degrees(k * G_MPS2 * math.tan(math.radians(settled))
+                                / float(np.mean(g["gspd"][i:j])))
+            cmax, _, cmin, _ = extremes(g["course_rate"] * sign, i, 2.0)
+            print(f"  {name:15s} {i * fl.DT_S:6.1f} {settled:5.1f}: {b[i]:+5.1f}, "
+                  f"{bmax:+5.1f} @{tbmax:.2f}, {bmin:+5.1f} @{tbmin:.2f} | "
+                  f"{nmax:4.2f} @{tnmax:.2f}, {nmin:4.2f} @{tnmin:.2f} | "
+                  f"{mmax:4.2f}, {mmin:4.2f} | "
+                  f"{cmax / sust:4.2f}, {cmin / sust:5.2f}")
+    print("turn model's 4 s window course error RMS / max (deg), refitted on "
+          f"{', '.join(FIT)} where refitted")
+    fits = []
+    for key in ("accel_up", "accel_up_logged"):
+        tracks = {n: dict(g, accel_up=g[key]) for n, g in grids.items()}
+        p = fa.fit_grids([tracks[n] for n in FIT])[0]
+        fits.append((p, tracks))
+        print(f"  {key:15s}: k {p[0]:.4f}, h {p[1]:.4f}, slip {p[2]:.4f} s, lag {p[3]:.4f} s")
+    af = Airframe()
+    now = (af.turn_efficiency, af.excess_gain, af.slip_time_constant_s, af.turn_response_lag_s)
+    fits.insert(1, (now, fits[1][1]))
+    print("  flight, split: model's | logged, Airframe()'s constants | logged, refitted")
+    for name in FIT + HELD_OUT:
+        cells = []
+        for p, tracks in fits:
+            e = fa.window_errors(tracks[name], *p)
+            cells.append(f"{fa.rms(e):5.2f} / {float(np.abs(e).max()):5.1f}")
+        split = "fit" if name in FIT else "held out"
+        print(f"  {name:15s} {split:8s} " + " | ".join(cells))
+
+
+if __name__ == "__main__":
+    main()
