@@ -13,7 +13,10 @@ flights (``tests/test_real_instrumented.py``'s ``FIT`` and ``HELD_OUT``):
   its peak and trough over the next 2 s and when; beside it the model's (the vertical
   acceleration of the energy the logged bank puts in as its pitch loop flies it,
   ``instrumented_flights.energy_track``: n = (g + a_up)/(g·cosφ));
-- the course rate's peak and trough over 2 s against the sustained ``k·g·tanφ/V`` there.
+- the course rate's peak and trough over 2 s against the sustained ``k·g·tanφ/V`` there;
+
+and on the two flights that log the pitch (``PITCH_LOOP``), the nose's swing after each steep
+roll-in, real and the model's at the logged roll.
 
 Then the turn model's 4 s window error (``fit_airframe.window_errors``) with the vertical
 acceleration the model's (as ``fit_airframe`` fits it), the logged one at ``Airframe()``'s turn
@@ -33,7 +36,7 @@ from benchmarks import fit_airframe as fa
 from companion.autopilot.flight_model import Airframe
 from companion.planning.atmosphere import G_MPS2
 from tests import instrumented_flights as fl
-from tests.test_real_instrumented import FIT, HELD_OUT
+from tests.test_real_instrumented import FIT, HELD_OUT, PITCH_LOOP
 
 
 def logged(name: str) -> dict[str, np.ndarray]:
@@ -100,6 +103,23 @@ def main() -> None:
                   f"{nmax:4.2f} @{tnmax:.2f}, {nmin:4.2f} @{tnmin:.2f} | "
                   f"{mmax:4.2f}, {mmin:4.2f} | "
                   f"{cmax / sust:4.2f}, {cmin / sust:5.2f}")
+    print("the flights that log the pitch (in no fit): per steep roll-in, the nose over 2 s "
+          "less its value at the roll-in, real max @t, min @t | model max, min (deg); "
+          "load factor real max, min | model max, min")
+    for name in PITCH_LOOP:
+        g = logged(name)
+        f = fl.flight(name)
+        tt = np.arange(f.t_s[0], f.t_s[-1], fl.DT_S)[:len(g["roll"])]
+        real = np.interp(tt, f.t_s, f.cols["pitch"])
+        model = np.degrees([s.pitch_rad for s in fl.energy_track(f, Airframe())])[:len(tt)]
+        for i in rollins(g):
+            rmax, trmax, rmin, trmin = extremes(real - real[i], i, 2.0)
+            mmax, _, mmin, _ = extremes(model - model[i], i, 2.0)
+            nmax, _, nmin, _ = extremes(g["n_real"], i, 2.0)
+            amax, _, amin, _ = extremes(g["n_model"], i, 2.0)
+            print(f"  {name:17s} {i * fl.DT_S:6.1f}: {rmax:+5.1f} @{trmax:.2f}, "
+                  f"{rmin:+5.1f} @{trmin:.2f} | {mmax:+5.1f}, {mmin:+5.1f}; "
+                  f"{nmax:4.2f}, {nmin:4.2f} | {amax:4.2f}, {amin:4.2f}")
     print("turn model's 4 s window course error RMS / max (deg), refitted on "
           f"{', '.join(FIT)} where refitted")
     fits = []
