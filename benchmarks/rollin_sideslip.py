@@ -5,9 +5,10 @@ sideslip or the lift? Prints numbers from the instrumented real flights
 Per steep roll-in (the roll crossing 30° at a roll rate over 40 °/s) of the fit and held-out
 flights (``tests/test_real_instrumented.py``'s ``FIT`` and ``HELD_OUT``):
 
-- the sideslip β ≈ yaw − course (ATTITUDE's yaw against the velocity's course atan2(ve, vn);
-  no wind in SITL, the pitch small): its value at the roll-in, its extremes over the next
-  1.5 s and when;
+- the sideslip β, the angle of the velocity (GLOBAL_POSITION_INT's; no wind in SITL: the air's)
+  out of the body's plane of symmetry (ATTITUDE's yaw, pitch, roll; yaw − course alone is no
+  sideslip in a bank: it carries the angle of attack times sinφ): its value at the roll-in,
+  its extremes over the next 2 s and when, and its mean over the 2nd s;
 - the load factor the logged velocity shows, n = (a_lat·sinφ + (g + a_up)·cosφ)/g (the specific
   force along the lift, a_lat the horizontal acceleration across the track, a_up = d(vu)/dt),
   its peak and trough over the next 2 s and when; beside it the model's (the vertical
@@ -21,7 +22,9 @@ roll-in, real and the model's at the logged roll.
 Then the turn model's 4 s window error (``fit_airframe.window_errors``) with the vertical
 acceleration the model's (as ``fit_airframe`` fits it), the logged one at ``Airframe()``'s turn
 constants, and the logged one with the constants refitted on ``FIT``: how much of the window
-error is the lift, not the turn.
+error is the lift, not the turn; and beside them a turn of the lift's share and the side force
+of the logged β (its two gains fitted on ``FIT``): the best a model of β's own dynamics could
+do.
 
 Run: PYTHONPATH=. nice python benchmarks/rollin_sideslip.py
 """
@@ -31,6 +34,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.optimize import minimize
 
 from benchmarks import fit_airframe as fa
 from companion.autopilot.flight_model import Airframe
@@ -47,10 +51,18 @@ def logged(name: str) -> dict[str, np.ndarray]:
     g = fa.grid(name)
     tt = np.arange(f.t_s[0], f.t_s[-1], fl.DT_S)[:len(g["roll"])]
     ve, vn, vu = (np.interp(tt, f.t_s, f.cols[k]) for k in ("ve", "vn", "vu"))
-    yaw = np.unwrap(np.radians(np.interp(tt, f.t_s, np.degrees(np.unwrap(
-        np.radians(f.cols["yaw"]))))))
-    beta = np.degrees(yaw - g["course"])
-    g["beta"] = beta - 360.0 * np.round(beta / 360.0)
+    # the velocity in the body frame (yaw, then pitch, then roll; no wind in SITL: the air's)
+    psi = np.interp(tt, f.t_s, np.unwrap(np.radians(f.cols["yaw"])))
+    theta, phi = (np.radians(np.interp(tt, f.t_s, f.cols[k])) for k in ("pitch", "roll"))
+    x1 = vn * np.cos(psi) + ve * np.sin(psi)
+    y1 = -vn * np.sin(psi) + ve * np.cos(psi)
+    x2 = x1 * np.cos(theta) + vu * np.sin(theta)
+    z2 = x1 * np.sin(theta) - vu * np.cos(theta)
+    y3 = y1 * np.cos(phi) + z2 * np.sin(phi)
+    z3 = -y1 * np.sin(phi) + z2 * np.cos(phi)
+    speed = np.sqrt(ve * ve + vn * vn + vu * vu)
+    g["beta"] = np.degrees(np.arcsin(np.clip(y3 / np.maximum(speed, 1.0), -1.0, 1.0)))
+    g["alpha"] = np.degrees(np.arctan2(z3, x2))
     a_e, a_n, a_u = (np.gradient(v, fl.DT_S) for v in (ve, vn, vu))
     a_lat = (a_e * vn - a_n * ve) / np.maximum(np.hypot(ve, vn), 1.0)
     phi = np.radians(g["roll"])
@@ -60,6 +72,21 @@ def logged(name: str) -> dict[str, np.ndarray]:
     g["course_rate"] = np.degrees(np.gradient(g["course"], fl.DT_S))
     g["p"] = np.gradient(g["roll"], fl.DT_S)
     return g
+
+
+def side_force_errors(g: dict[str, np.ndarray], lift: float, side: float, key: str = "accel_up"
+                      ) -> np.ndarray:
+    """Per 4 s window (as ``fit_airframe.window_errors``), the course turned through minus the
+    real one (deg) by a turn of the lift's horizontal share ``lift·(g + a_up)·tanφ`` and the
+    side force of the logged sideslip ``side·β`` (m/s² per radian): what a model of β's own
+    dynamics could do at best, given the real β."""
+    phi = np.radians(np.clip(g["roll"], -85.0, 85.0))
+    v = np.maximum(g["gspd"], 1.0)
+    rate = (lift * (G_MPS2 + g[key]) * np.tan(phi) + side * np.radians(g["beta"])) / v
+    n = int(round(fl.TURN_WINDOW_S / fl.DT_S))
+    return np.array([math.degrees(float(np.sum(rate[i0:i0 + n])) * fl.DT_S
+                                  - (g["course"][i0 + n] - g["course"][i0]))
+                     for i0 in range(0, len(rate) - n, n // 2)])
 
 
 def rollins(g: dict[str, np.ndarray]) -> list[int]:
@@ -82,15 +109,19 @@ def extremes(a: np.ndarray, i0: int, span_s: float) -> tuple[float, float, float
 
 def main() -> None:
     k = Airframe().turn_efficiency
-    print("flight, roll-in t (s), settled roll (deg): beta at roll-in, max @t, min @t (deg) | "
+    print("flight, roll-in t (s), settled roll (deg): beta 0.5 s before, min @t, max @t, mean "
+          "over the 2nd s (deg; + the air from inside the turn, - the nose yawed into it) | "
           "load factor real max @t, min @t | model max, min | course rate max, min / sustained")
     grids = {}
     for name in FIT + HELD_OUT:
         g = grids[name] = logged(name)
         for i in rollins(g):
             sign = math.copysign(1.0, g["roll"][i])
-            b = g["beta"] * sign  # + : the nose inside the turn; − : the slip
-            bmax, tbmax, bmin, tbmin = extremes(b, i, 1.5)
+            b = g["beta"] * sign  # + : the air from inside the turn; − : the nose yawed into it
+            i0 = i - int(round(0.5 / fl.DT_S))
+            bmax, tbmax, bmin, tbmin = extremes(b, i0, 2.5)
+            tbmax, tbmin = tbmax - 0.5, tbmin - 0.5
+            b2 = float(np.mean(b[i + int(round(1.0 / fl.DT_S)):i + int(round(2.0 / fl.DT_S))]))
             nmax, tnmax, nmin, tnmin = extremes(g["n_real"], i, 2.0)
             mmax, _, mmin, _ = extremes(g["n_model"], i, 2.0)
             j = i + int(round(2.0 / fl.DT_S))
@@ -98,8 +129,8 @@ def main() -> None:
             sust = math.degrees(k * G_MPS2 * math.tan(math.radians(settled))
                                 / float(np.mean(g["gspd"][i:j])))
             cmax, _, cmin, _ = extremes(g["course_rate"] * sign, i, 2.0)
-            print(f"  {name:15s} {i * fl.DT_S:6.1f} {settled:5.1f}: {b[i]:+5.1f}, "
-                  f"{bmax:+5.1f} @{tbmax:.2f}, {bmin:+5.1f} @{tbmin:.2f} | "
+            print(f"  {name:15s} {i * fl.DT_S:6.1f} {settled:5.1f}: {b[i0]:+5.1f}, "
+                  f"{bmin:+5.1f} @{tbmin:+.2f}, {bmax:+5.1f} @{tbmax:+.2f}, {b2:+5.1f} | "
                   f"{nmax:4.2f} @{tnmax:.2f}, {nmin:4.2f} @{tnmin:.2f} | "
                   f"{mmax:4.2f}, {mmin:4.2f} | "
                   f"{cmax / sust:4.2f}, {cmin / sust:5.2f}")
@@ -131,11 +162,21 @@ def main() -> None:
     af = Airframe()
     now = (af.turn_efficiency, af.excess_gain, af.slip_time_constant_s, af.turn_response_lag_s)
     fits.insert(1, (now, fits[1][1]))
-    print("  flight, split: model's | logged, Airframe()'s constants | logged, refitted")
+    for key in ("accel_up", "accel_up_logged"):
+        def cost(p: np.ndarray, key: str = key) -> float:
+            e = np.concatenate([side_force_errors(grids[n], p[0], p[1], key) for n in FIT])
+            return float(np.mean(e * e))
+        p = minimize(cost, [0.8, -5.0], method="Nelder-Mead").x
+        fits.append((p, key))
+        print(f"  side force of the logged beta, {key}: lift {p[0]:.4f}, side {p[1]:.2f} "
+              "m/s² per rad")
+    print("  flight, split: model's | logged, Airframe()'s constants | logged, refitted | "
+          "side force of the logged beta: model's | logged")
     for name in FIT + HELD_OUT:
         cells = []
         for p, tracks in fits:
-            e = fa.window_errors(tracks[name], *p)
+            e = (side_force_errors(grids[name], p[0], p[1], tracks) if isinstance(tracks, str)
+                 else fa.window_errors(tracks[name], *p))
             cells.append(f"{fa.rms(e):5.2f} / {float(np.abs(e).max()):5.1f}")
         split = "fit" if name in FIT else "held out"
         print(f"  {name:15s} {split:8s} " + " | ".join(cells))
