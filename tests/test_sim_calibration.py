@@ -42,20 +42,18 @@ RMS_TOL = 0.20
 #: pitch loop (the pitch controller's turn offset raising the nose above TECS's demand as the
 #: SITL plane slips, TECS's pitch loop answering the bank's energy at once; the nose held to
 #: the logged pitch, tests/test_real_instrumented.py) A_plain_wpr50_L1p7 does (+16 %; +24 %
-#: with the roll loop alone, +27 % before). Left: densified points at NAVL1_PERIOD 7, which
-#: the model still swings wider than the real plane (+64 %, its corner 5.0 m; were +84 % and
-#: 5.3 m), and on loiter_hybrid_d40 the circle controller's arcs pass the waypoints 3.8 m off
-#: (was 4.1 m): not the circle controller (fed the real state it demands the real nav_roll,
-#: and its mission logic ends each loiter where the real one ended,
-#: tests/test_real_instrumented.py) but the airframe: within the first second of a steep
-#: roll-in the real nose overshoots the pitch loop's ~5° above TECS's demand by another 5°
-#: (its course rate swings up to 2.5 times the sustained one and back down to a quarter of
-#: it), so it climbs at 3–5 m/s where the model climbs at 1.5–2 m/s, and that lift turns it
-#: 4–7.5° more in the first 1.5 s of a loiter entered on the tangent than the model
-#: (benchmarks/loiter_entry.py).
+#: with the roll loop alone, +27 % before), and since its throttle stops at THR_MAX and moves
+#: at THR_SLEWRATE and a turn adds SIM_Plane's induced drag (both held to the logged throttle
+#: and drag, tests/test_real_instrumented.py) loiter_hybrid_d40 does (corner 2.5 m, was
+#: 3.8 m; A_plain_wpr50_L1p7 +5 %). Left: densified points at NAVL1_PERIOD 7, which the model
+#: still swings wider than the real plane (+62 %, its corner 5.0 m; were +84 % and 5.3 m):
+#: within the first second of a steep roll-in the real nose overshoots the pitch loop's ~5°
+#: above TECS's demand by another 5–7° and comes back within ~1.5 s (its load factor swings
+#: from up to 3 g to near 0 g, and with it the course rate, from twice the sustained one to
+#: near none: benchmarks/rollin_sideslip.py; not the sideslip, whose side force is a tenth of
+#: it), which the model's pitch loop does not do.
 MISSES = {
-    "B80_c2_wpr50_L1p7": (5.1, 0.66),
-    "loiter_hybrid_d40": (3.9, 0.13),
+    "B80_c2_wpr50_L1p7": (5.0, 0.63),
 }
 
 
