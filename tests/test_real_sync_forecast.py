@@ -47,10 +47,10 @@ FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: Since the encoder pre-compensates the arcs at the look-ahead against the airframe with the
 #: bank's energy (before the roll and pitch loops) and the points' height too
 #: (``sync_precomp3d_*``, 2026-12-24), the models' flight at the defaults is little more than
-#: their own residual (0.72 m for 1.11 m flown, 35 % low); the forecast adds the models' own
+#: their own residual (0.70 m for 1.11 m flown, 37 % low); the forecast adds the models' own
 #: error against the real plane in quadrature (0.83 m, measured on other flights:
-#: ``tests/test_forecast_floor.py``): 1.10 m. At NAVL1_PERIOD 7 (points placed for the airframe
-#: of before, which the forecast's airframe flies 0.8 m from: no gap added) it holds: 1.16 m
+#: ``tests/test_forecast_floor.py``): 1.08 m. At NAVL1_PERIOD 7 (points placed for the airframe
+#: of before, which the forecast's airframe flies 0.8 m from: no gap added) it holds: 1.13 m
 #: for 1.13 m (+22 % and w4 3.1 m with the roll loop of before).
 MISSES = {"sync_fit2_period7": "RMS forecast 0.93 m, flown 1.75 m"}
 
