@@ -296,7 +296,8 @@ class AircraftState:
                     raise ValueError(f"aircraft state {name} must be finite")
         if self.bank_accel_mps2 is not None and not math.isfinite(self.bank_accel_mps2):
             raise ValueError("aircraft state bank_accel_mps2 must be finite")
-        _positive("eas_mps", self.eas_mps)
+        if not (math.isfinite(self.eas_mps) and self.eas_mps > 0.0):
+            _positive("eas_mps", self.eas_mps)
 
     @property
     def position(self) -> tuple[float, float, float]:
@@ -326,18 +327,15 @@ class AircraftState:
     def ground_velocity(self, home_amsl_m: float, airframe: Airframe,
                         wind: Wind = CALM) -> tuple[float, float, float]:
         """Velocity over the ground (east, north, up) in m/s."""
-        tas = self.tas_mps(home_amsl_m, airframe)
+        return self.velocity_at(self.tas_mps(home_amsl_m, airframe), wind)
+
+    def velocity_at(self, tas: float, wind: Wind = CALM) -> tuple[float, float, float]:
+        """Velocity over the ground (east, north, up) in m/s at the true airspeed ``tas``
+        (:meth:`tas_mps`)."""
         vu = self.vertical_speed_mps
         vh = math.sqrt(max(tas * tas - vu * vu, 0.0))
         return (vh * math.sin(self.heading_rad) + wind.east_mps,
                 vh * math.cos(self.heading_rad) + wind.north_mps, vu)
-
-
-def _toward(value: float, target: float, tau_s: float, dt_s: float) -> float:
-    """First-order lag toward ``target``."""
-    step = (target - value) / tau_s * dt_s
-    # never overshoot the target within one step
-    return target if abs(step) >= abs(target - value) else value + step
 
 
 def with_kinetic(tas_mps: float, kinetic_m2s2: float) -> float:
@@ -345,6 +343,8 @@ def with_kinetic(tas_mps: float, kinetic_m2s2: float) -> float:
     ``tas_mps`` (the energy the bank's throttle has put into speed), at least 1 m/s."""
     return math.sqrt(max(tas_mps * tas_mps + 2.0 * kinetic_m2s2, 1.0))
 
+
+_TWO_PI = 2.0 * math.pi
 
 #: ISA sea-level air density (kg/m³)
 AIR_DENSITY_SL_KG_M3 = 1.225
@@ -383,18 +383,16 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
     tecs_gain = (cmd.climb_max_mps + airframe.tecs_sink_min_mps) * G_MPS2
     power_per_throttle = airframe.thrust_to_weight * G_MPS2 * tas_mps
     integrator = state.energy_integrator_m2s3 - airframe.tecs_integ_gain * energy / t * dt_s
+    # the PD and feed-forward energy-rate demand (m²/s³)
+    pd_ff = demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
     if airframe.throttle_limits:
         pdff, throttle, integrator = _throttle(
-            state, (demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy)
-                    / t) / tecs_gain, integrator, tecs_gain, dt_s, airframe,
+            state, pd_ff / tecs_gain, integrator, tecs_gain, dt_s, airframe,
             climb_throttle(state.climb_rate_mps, tas_mps, airframe))
         rate = power_per_throttle * throttle
     else:
-        pdff = (demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
-                ) / tecs_gain
-        rate = power_per_throttle / tecs_gain * (
-            demand + (airframe.tecs_thr_damp * state.energy_rate_error_m2s3 - energy) / t
-            + state.energy_integrator_m2s3)
+        pdff = pd_ff / tecs_gain
+        rate = power_per_throttle / tecs_gain * (pd_ff + state.energy_integrator_m2s3)
     kinetic = energy - height
     speed = tas_mps
     if kinetic != 0.0:
@@ -540,25 +538,74 @@ def pitch_step(state: AircraftState, demand_rad: float, roll_rad: float, turn_ra
     return nose, path
 
 
+@dataclass(frozen=True, slots=True)
+class _StepConstants:
+    """What :func:`step` works out from the airframe and the step alone, once per pair (the
+    same expressions, so the same floats)."""
+
+    alpha: float | None  #: the rate-target filter's gain (None: no filter)
+    pitch_model: bool
+    roll_comp: bool  #: ``tecs_roll_comp > 0``
+    turn_response: float | None  #: ``1 − exp(−dt/turn_response_lag_s)`` (None: no lag)
+    slip: float  #: ``1 − exp(−dt/slip_time_constant_s)``
+    h: float  #: :attr:`Airframe.excess_gain`
+    turn_gain: float  #: ``turn_efficiency + h``
+
+
+#: the last airframe and step :func:`step` flew and their :class:`_StepConstants` (one
+#: tuple, replaced whole)
+_LAST_STEP: tuple[Airframe | None, float, _StepConstants | None] = (None, math.nan, None)
+
+
+def _step_constants(airframe: Airframe, dt_s: float) -> _StepConstants:
+    global _LAST_STEP
+    last = _LAST_STEP
+    if last[0] is airframe and last[1] == dt_s and last[2] is not None:
+        return last[2]
+    hz = airframe.roll_rate_target_hz
+    h = airframe.excess_gain
+    out = _StepConstants(
+        alpha=dt_s / (dt_s + 1.0 / (2.0 * math.pi * hz)) if hz > 0.0 else None,
+        pitch_model=airframe.pitch_roll_ff > 0.0 or airframe.tecs_pitch_loop,
+        roll_comp=airframe.tecs_roll_comp > 0.0,
+        turn_response=(1.0 - math.exp(-dt_s / airframe.turn_response_lag_s)
+                       if airframe.turn_response_lag_s > 0.0 else None),
+        slip=1.0 - math.exp(-dt_s / airframe.slip_time_constant_s),
+        h=h, turn_gain=airframe.turn_efficiency + h)
+    _LAST_STEP = (airframe, dt_s, out)
+    return out
+
+
 def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
          home_amsl_m: float, wind: Wind = CALM) -> AircraftState:
     """Advance ``state`` by ``dt_s`` seconds under ``cmd``."""
+    # the first-order lags (roll rate, climb, airspeed: a step of ``(target − value)/τ·dt``,
+    # never past the target) are written out: this runs at every physics step, and a call
+    # costs more than the arithmetic
+    k = _step_constants(airframe, dt_s)
     p_max = cmd.roll_rate_max_rad_s
-    measured = state.roll_rad - state.roll_rate_rad_s * airframe.roll_loop_delay_s
+    roll0, rate0 = state.roll_rad, state.roll_rate_rad_s
+    measured = roll0 - rate0 * airframe.roll_loop_delay_s
     rate_demand = max(-p_max, min(p_max, (cmd.roll_rad - measured) / cmd.roll_time_const_s))
-    if airframe.roll_rate_target_hz > 0.0:
-        alpha = dt_s / (dt_s + 1.0 / (2.0 * math.pi * airframe.roll_rate_target_hz))
-        rate_demand = state.roll_rate_target_rad_s + alpha * (rate_demand
-                                                              - state.roll_rate_target_rad_s)
-    roll_rate = _toward(state.roll_rate_rad_s, rate_demand, airframe.roll_rate_lag_s, dt_s)
-    roll = state.roll_rad + roll_rate * dt_s
-    climb = _toward(state.climb_rate_mps, cmd.climb_rate_mps, airframe.climb_time_constant_s,
-                    dt_s)
-    eas = max(1.0, _toward(state.eas_mps, cmd.eas_mps, airframe.speed_time_constant_s, dt_s))
+    if k.alpha is not None:
+        target0 = state.roll_rate_target_rad_s
+        rate_demand = target0 + k.alpha * (rate_demand - target0)
+    gap = rate_demand - rate0
+    move = gap / airframe.roll_rate_lag_s * dt_s
+    roll_rate = rate_demand if abs(move) >= abs(gap) else rate0 + move
+    roll = roll0 + roll_rate * dt_s
+    climb0 = state.climb_rate_mps
+    gap = cmd.climb_rate_mps - climb0
+    move = gap / airframe.climb_time_constant_s * dt_s
+    climb = cmd.climb_rate_mps if abs(move) >= abs(gap) else climb0 + move
+    eas0 = state.eas_mps
+    gap = cmd.eas_mps - eas0
+    move = gap / airframe.speed_time_constant_s * dt_s
+    eas = max(1.0, cmd.eas_mps if abs(move) >= abs(gap) else eas0 + move)
     scale = eas2tas(home_amsl_m + state.up_m)
     tas0 = eas * airframe.airspeed_ratio * scale
-    pitch_model = airframe.pitch_roll_ff > 0.0 or airframe.tecs_pitch_loop
-    energy_model = (airframe.tecs_roll_comp > 0.0 or pitch_model or state.energy_m2s2 != 0.0
+    pitch_model = k.pitch_model
+    energy_model = (k.roll_comp or pitch_model or state.energy_m2s2 != 0.0
                     or state.energy_height_m2s2 != 0.0)
     if energy_model:
         energy, energy_error, energy_integ, pdff = energy_step(state, roll, tas0, cmd,
@@ -575,22 +622,21 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         tas = tas0
     # the lift carries the weight and the vertical acceleration; its horizontal share turns
     if airframe.lift_carries_climb:
-        vertical_accel = (climb - state.climb_rate_mps
+        vertical_accel = (climb - climb0
                           + (height_rate - state.energy_height_rate_m2s3) / G_MPS2) / dt_s
         coordinated = (G_MPS2 + vertical_accel) * math.tan(roll)
     else:
         coordinated = G_MPS2 * math.tan(roll)
     bank = coordinated if state.bank_accel_mps2 is None else state.bank_accel_mps2
-    if airframe.turn_response_lag_s > 0.0:
-        bank += (coordinated - bank) * (1.0 - math.exp(-dt_s / airframe.turn_response_lag_s))
+    if k.turn_response is not None:
+        bank += (coordinated - bank) * k.turn_response
     else:
         bank = coordinated
-    h = airframe.excess_gain
-    deficit = state.turn_deficit_mps2 + (h * bank - state.turn_deficit_mps2) \
-        * (1.0 - math.exp(-dt_s / airframe.slip_time_constant_s))
-    turn_rate = ((airframe.turn_efficiency + h) * bank - deficit) / tas
+    deficit0 = state.turn_deficit_mps2
+    deficit = deficit0 + (k.h * bank - deficit0) * k.slip
+    turn_rate = (k.turn_gain * bank - deficit) / tas
     heading = state.heading_rad + turn_rate * dt_s
-    heading = math.remainder(heading, 2.0 * math.pi)
+    heading = math.remainder(heading, _TWO_PI)
     if energy_model and pitch_model:
         demand, pitch_integ = tecs_pitch_demand(state, energy, tas, cmd, dt_s, airframe)
         nose, path = pitch_step(state, demand, roll, turn_rate, tas, dt_s, airframe,

@@ -267,6 +267,9 @@ class _Auto:
         #: capture law flies again outside the circle (the same loiter updated within 200 ms:
         #: at 10 Hz, for as long as it lasts); cleared by the waypoint law and a new item
         self.circling = False
+        self._velocity_key: tuple[AircraftState | None, float, Airframe | None, Wind | None] \
+            = (None, math.nan, None, None)
+        self._velocity_out = (0.0, 0.0, 0.0, 0.0)
 
     def start_nav(self, index: int, state: AircraftState,
                   passed: Sequence[MissionItem] = ()) -> None:
@@ -312,16 +315,27 @@ class _Auto:
         pb = float(int(min(255.0, wp.pass_m)))
         return (self.next_ne[0] + pb * math.cos(brg), self.next_ne[1] + pb * math.sin(brg))
 
+    def _velocity(self, state: AircraftState) -> tuple[float, float, float, float]:
+        """``state``'s ground velocity (east, north, up) and true airspeed, m/s: worked out
+        once per state (one navigation update asks for them up to four times)."""
+        home, airframe, wind = self.params.home_amsl_m, self.airframe, self.wind
+        key = self._velocity_key
+        if key[0] is state and key[1] == home and key[2] is airframe and key[3] is wind:
+            return self._velocity_out
+        tas = state.tas_mps(home, airframe)
+        self._velocity_key = (state, home, airframe, wind)
+        self._velocity_out = (*state.velocity_at(tas, wind), tas)
+        return self._velocity_out
+
     def _roll(self, state: AircraftState, lateral_accel_mps2: float) -> float:
-        ve, vn, vu = state.ground_velocity(self.params.home_amsl_m, self.airframe, self.wind)
-        tas = state.tas_mps(self.params.home_amsl_m, self.airframe)
+        ve, vn, vu, tas = self._velocity(state)
         pitch = math.asin(max(-1.0, min(1.0, vu / tas)))
         return gd.roll_command_rad(lateral_accel_mps2, pitch, state.eas_mps, self.params)
 
     def _waypoint_law(self, state: AircraftState, target: gd.NE, dt_s: float) -> float:
         """``update_waypoint`` toward ``target`` from the leg start; the roll command."""
         pos_ne = _ne(state.position)
-        ve, vn, _ = state.ground_velocity(self.params.home_amsl_m, self.airframe, self.wind)
+        ve, vn, _, _ = self._velocity(state)
         leg_start = self.prev_ne if self.crosstrack else pos_ne
         out, self.l1 = gd.l1_waypoint(leg_start, target, pos_ne, (vn, ve), state.heading_rad,
                                       self.l1, self.params, dt_s)
@@ -360,7 +374,7 @@ class _Auto:
         target = self._target(wp)
         roll = self._waypoint_law(state, target, dt_s)
         l1_distance = params.l1_distance_m(
-            math.hypot(*state.ground_velocity(home, self.airframe, self.wind)[:2]))
+            math.hypot(*self._velocity(state)[:2]))
         wp_dist = math.dist(pos_ne, target)
         max_radius = params.wp_max_radius_m
         if max_radius > 0.0 and math.dist(pos_ne, self.next_ne) > max_radius:
@@ -411,7 +425,7 @@ class _Auto:
         if not lp.started and self.crosstrack and math.dist(pos_ne, self.next_ne) > 3 * scaled:
             roll = self._waypoint_law(state, self.next_ne, dt_s)
         else:
-            ve, vn, _ = state.ground_velocity(home, self.airframe, self.wind)
+            ve, vn, _, _ = self._velocity(state)
             out, self.l1 = gd.l1_loiter(self.next_ne, scaled, lp.direction, pos_ne, (vn, ve),
                                         state.heading_rad, self.l1, params)
             self.target_bearing_cd = _bearing_cd(pos_ne, self.next_ne)
