@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from companion.planning.atmosphere import G_MPS2, eas2tas
 from companion.planning.vehicle import PAPER, Flyable
@@ -346,6 +346,20 @@ def with_kinetic(tas_mps: float, kinetic_m2s2: float) -> float:
 
 _TWO_PI = 2.0 * math.pi
 
+#: the slots' setters of :class:`AircraftState`, in the order of its fields
+_STATE_SETTERS = tuple(getattr(AircraftState, f.name).__set__ for f in fields(AircraftState))
+
+
+def _new_state(values: tuple) -> AircraftState:
+    """``AircraftState(*values)``, checked as its constructor checks it (``__post_init__``),
+    the fields written straight into their slots: the frozen dataclass's ``__init__`` goes
+    through ``object.__setattr__`` field by field, half of a physics step's time."""
+    state = object.__new__(AircraftState)
+    for setter, value in zip(_STATE_SETTERS, values, strict=True):
+        setter(state, value)
+    state.__post_init__()
+    return state
+
 #: ISA sea-level air density (kg/m³)
 AIR_DENSITY_SL_KG_M3 = 1.225
 
@@ -645,30 +659,14 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
         nose = path = demand = pitch_integ = 0.0
     vu = climb + height_rate / G_MPS2
     vh = math.sqrt(max(tas * tas - vu * vu, 0.0))
-    return AircraftState(
-        t_s=state.t_s + dt_s,
-        east_m=state.east_m + (vh * math.sin(heading) + wind.east_mps) * dt_s,
-        north_m=state.north_m + (vh * math.cos(heading) + wind.north_mps) * dt_s,
-        up_m=state.up_m + vu * dt_s,
-        heading_rad=heading,
-        eas_mps=eas,
-        climb_rate_mps=climb,
-        roll_rad=roll,
-        roll_rate_rad_s=roll_rate,
-        roll_rate_target_rad_s=rate_demand,
-        turn_deficit_mps2=deficit,
-        bank_accel_mps2=bank,
-        energy_m2s2=energy,
-        energy_rate_error_m2s3=energy_error,
-        energy_integrator_m2s3=energy_integ,
-        throttle_pdff=pdff,
-        energy_height_m2s2=height,
-        energy_height_rate_m2s3=height_rate,
-        pitch_rad=nose,
-        path_rad=path,
-        pitch_demand_rad=demand,
-        pitch_integrator_m2s3=pitch_integ,
-    )
+    return _new_state((
+        state.t_s + dt_s,
+        state.east_m + (vh * math.sin(heading) + wind.east_mps) * dt_s,
+        state.north_m + (vh * math.cos(heading) + wind.north_mps) * dt_s,
+        state.up_m + vu * dt_s,
+        heading, eas, climb, roll, roll_rate, rate_demand, deficit, bank,
+        energy, energy_error, energy_integ, pdff, height, height_rate,
+        nose, path, demand, pitch_integ))
 
 
 #: the airframe ``sync``'s encoder pre-compensates its points against, and plans its turns for
