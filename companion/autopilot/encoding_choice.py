@@ -318,19 +318,23 @@ def fly_window(pieces: Sequence[Piece], items: Sequence[MissionItem], params: Ar
     track = [state.position] if started else []
     crossed = None
     limit = int((3.0 * length / params.airspeed_cruise_mps + 30.0) * physics_hz)
+    # the handoff's plane, unpacked: this runs at every physics step (dot(sub(pos, at), d))
+    (ax, ay, az), (dx, dy, dz) = (handoff.at, handoff.direction) if handoff is not None \
+        else ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    pending = handoff is not None
     for k in range(1, limit):
         if flight.completed:
             break
         flight.step()
-        pos = flight.state.position
+        st = flight.state
+        pos = (st.east_m, st.north_m, st.up_m)
         if not started:
             started = dot(sub(pos, start), tangent) >= 0.0
             if started:
                 track.append(pos)
             continue
-        if handoff is not None and crossed is None and dot(sub(pos, handoff.at),
-                                                           handoff.direction) >= 0.0:
-            crossed = flight.state
+        if pending and (pos[0] - ax) * dx + (pos[1] - ay) * dy + (pos[2] - az) * dz >= 0.0:
+            crossed, pending = st, False
         if k % every == 0:
             track.append(pos)
     track.append(flight.state.position)

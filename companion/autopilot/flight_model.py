@@ -346,16 +346,17 @@ def with_kinetic(tas_mps: float, kinetic_m2s2: float) -> float:
 
 _TWO_PI = 2.0 * math.pi
 
-#: the slots' setters of :class:`AircraftState`, in the order of its fields
+#: the slots' setters of :class:`AircraftState`, in the order of its fields (every field)
 _STATE_SETTERS = tuple(getattr(AircraftState, f.name).__set__ for f in fields(AircraftState))
+_NEW = object.__new__
 
 
 def _new_state(values: tuple) -> AircraftState:
     """``AircraftState(*values)``, checked as its constructor checks it (``__post_init__``),
     the fields written straight into their slots: the frozen dataclass's ``__init__`` goes
     through ``object.__setattr__`` field by field, half of a physics step's time."""
-    state = object.__new__(AircraftState)
-    for setter, value in zip(_STATE_SETTERS, values, strict=True):
+    state = _NEW(AircraftState)
+    for setter, value in zip(_STATE_SETTERS, values):
         setter(state, value)
     state.__post_init__()
     return state

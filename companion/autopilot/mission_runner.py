@@ -574,7 +574,7 @@ class AutoFlight:
         if self.completed:
             return
         self.state = step(self.state, self._command, self.dt_s, self.airframe,
-                          self.params.home_amsl_m, self.wind)
+                          self.auto.params.home_amsl_m, self.wind)
         self._k += 1
         if self._k % self._nav_every == 0:
             self._navigate()
