@@ -4,13 +4,19 @@ with exit 4 and one line naming the holder; the lock goes with its holder, howev
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from companion.service.state_lock import StateDirBusy, hold_state_dir
+from companion.errors import InputError
+from companion.service import state_lock
+from companion.service.config import ServeConfig
+from companion.service.daemon import Service
+from companion.service.state_lock import LOCK_NAME, StateDirBusy, hold_state_dir
 from tests.ports import free_udp_port
 
 REPO = Path(__file__).resolve().parents[1]
@@ -77,3 +83,47 @@ def test_a_holder_killed_releases_the_state_directory(tmp_path: Path) -> None:
     finally:
         holder.kill()
         holder.wait(10)
+
+
+def test_a_state_directory_that_cannot_be_made_is_exit_2_naming_it(tmp_path: Path) -> None:
+    """A state directory under a plain file: one line, exit 2, naming the directory."""
+    (tmp_path / "afile").write_text("")
+    state = tmp_path / "afile" / "state"
+    with pytest.raises(InputError) as e, hold_state_dir(state, "companion sync"):
+        pass
+    assert e.value.exit_code == 2 and str(state) in str(e.value)
+    res = _companion("sync", "--connect", f"udpout:127.0.0.1:{free_udp_port()}",
+                     "--state-dir", str(state))
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr and str(state) in res.stderr.strip().splitlines()[-1]
+
+
+def test_another_users_lock_file_is_held_read_only(tmp_path: Path, monkeypatch) -> None:
+    """A lock file this process may not write (an operator's `sudo companion sync` made it
+    before the service's first start) is opened read-only: the lock still excludes."""
+    state = tmp_path / "state"
+    with hold_state_dir(state, "companion sync"):
+        pass
+    real_open = os.open
+
+    def no_write(path, flags, *args):
+        if str(path).endswith(LOCK_NAME) and flags & (os.O_RDWR | os.O_WRONLY):
+            raise PermissionError(13, "Permission denied", str(path))
+        return real_open(path, flags, *args)
+
+    monkeypatch.setattr(state_lock.os, "open", no_write)
+    with hold_state_dir(state, "companion serve"), pytest.raises(StateDirBusy), \
+            hold_state_dir(state, "companion sync"):
+        pass
+
+
+def test_serve_keeps_its_state_directory_on_reload(tmp_path: Path) -> None:
+    """SIGHUP with another state_dir is refused (the running configuration is kept): the lock
+    is on the directory serve started with."""
+    config = ServeConfig(connect="udpin:127.0.0.1:1", state_dir=tmp_path / "a")
+    service = Service(config)
+    with pytest.raises(InputError, match="state_dir"):
+        service.reload(replace(config, state_dir=tmp_path / "b"))
+    assert service.config.state_dir == tmp_path / "a"
+    service.reload(replace(config, sensor_range_m=30.0))
+    assert service.config.sensor_range_m == 30.0

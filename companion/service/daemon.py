@@ -422,7 +422,12 @@ class Service:
 
     # --- reload ---------------------------------------------------------------------------------
     def reload(self, config: ServeConfig) -> None:
-        """Use ``config`` from now on (SIGHUP); a new link or ids reconnect."""
+        """Use ``config`` from now on (SIGHUP); a new link or ids reconnect. The state
+        directory is the one this process holds (:func:`hold_state_dir`): a new one is an
+        :class:`InputError` (the caller keeps the running configuration)."""
+        if config.state_dir != self.config.state_dir:
+            raise InputError(f"cannot change from {self.config.state_dir} while serving "
+                             "(restart companion serve to use another)", field="state_dir")
         environment = environment_of(config)
         key = config.signing_key()
         relink = (config.connect, config.system_id, config.component_id, key) != \
@@ -703,7 +708,7 @@ class Service:
                              "the vehicle has our verified upload")
             return "ours"
         self._ours_noted = None
-        if ck == self._seen:
+        if ck == self._seen and not (ours and replan):  # ours asked again: a turn, a reload
             return "decided before"
         if cfg.policy is Policy.OFF:
             self._seen = ck

@@ -6,7 +6,8 @@ progress (``STATE/synced/``, :class:`companion.service.mission_sync.Records`), a
 upload for an interrupted one of its own and recover it, under the other's feet. So each holds
 ``STATE/lock`` (an advisory ``flock``, released by the kernel when the process ends, however it
 ends) for as long as it works, and a second one stops before it connects to anything, naming the
-holder: :class:`StateDirBusy` (exit status 4, nothing written to any vehicle).
+holder: :class:`StateDirBusy` (exit status 4, nothing written to any vehicle). A state directory
+that cannot be made or opened is an :class:`~companion.errors.InputError` naming it (exit 2).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from companion.errors import LinkError
+from companion.errors import InputError, LinkError
 
 LOCK_NAME = "lock"
 
@@ -30,9 +31,19 @@ class StateDirBusy(LinkError):
 def hold_state_dir(state_dir: Path, who: str) -> Iterator[Path]:
     """Hold ``state_dir``'s lock for the ``with`` body (``who``: what this process is, e.g.
     ``"companion sync"``, written into the lock file for the next one's message)."""
-    state_dir.mkdir(parents=True, exist_ok=True)
     path = state_dir / LOCK_NAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        state_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except PermissionError:
+            # another user's lock file (an operator's `sudo companion sync` before the
+            # service's first start): a read-only descriptor takes the lock as well, it just
+            # cannot say who holds it
+            fd = os.open(path, os.O_RDONLY)
+    except OSError as e:
+        raise InputError(f"cannot lock {path}: {e.strerror}", source=str(state_dir),
+                         field="state directory") from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -42,8 +53,9 @@ def hold_state_dir(state_dir: Path, who: str) -> Iterator[Path]:
                 f"{state_dir}: in use by {holder}; nothing was written to the vehicle (one "
                 f"companion at a time per state directory: stop it, or give this one "
                 f"another --state-dir)") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{who} (pid {os.getpid()})\n".encode(), 0)
+        with contextlib.suppress(OSError):  # read-only: the holder goes unnamed
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{who} (pid {os.getpid()})\n".encode(), 0)
         yield path
     finally:
         os.close(fd)  # closing the descriptor releases the lock
