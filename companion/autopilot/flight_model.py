@@ -176,23 +176,17 @@ class Airframe:
         if self.rollin_gain is not None and not (math.isfinite(self.rollin_gain)
                                                  and self.rollin_gain >= 0.0):
             raise ValueError(f"rollin_gain must be a number ≥ 0, got {self.rollin_gain}")
-        if not (math.isfinite(self.turn_response_lag_s) and self.turn_response_lag_s >= 0.0):
-            raise ValueError("turn_response_lag_s must be a number ≥ 0, got "
-                             f"{self.turn_response_lag_s}")
+        for name in ("turn_response_lag_s", "tecs_roll_comp", "tecs_thr_damp",
+                     "tecs_integ_gain", "pitch_roll_ff", "tecs_ptch_damp", "lift_0",
+                     "throttle_slew_per_s", "roll_rate_target_hz", "roll_loop_delay_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a number ≥ 0, got {v}")
         if not (0.0 <= self.throttle_min < self.trim_throttle < self.throttle_max <= 1.0):
             raise ValueError("throttle limits must hold 0 ≤ throttle_min < trim_throttle < "
                              "throttle_max ≤ 1")
-        for name in ("tecs_roll_comp", "tecs_thr_damp", "tecs_integ_gain", "pitch_roll_ff",
-                     "tecs_ptch_damp", "lift_0", "throttle_slew_per_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"{name} must be a number ≥ 0, got {v}")
         if self.takeoff_climb_angle_deg >= 90.0:
             raise ValueError("takeoff_climb_angle_deg must be below 90°")
-        for name in ("roll_rate_target_hz", "roll_loop_delay_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"{name} must be a number ≥ 0, got {v}")
 
     @property
     def excess_gain(self) -> float:
