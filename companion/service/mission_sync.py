@@ -37,7 +37,7 @@ from companion.autopilot.encoding_choice import (
     choose,
 )
 from companion.autopilot.flight_model import (
-    STEEP_BANK_DEG,
+    ENCODER_AIRFRAME_STEEP,
     Airframe,
     encoder_airframe,
     flyable_for,
@@ -248,7 +248,7 @@ class EncodingChooser:
         self.settings = settings
         self.mission = mission
         self.launch_heading_rad = launch_heading_rad
-        self.airframe = airframe or encoder_airframe(False)
+        self.airframe = airframe or encoder_airframe(0.0)
         self.choices: list[CornerChoice] = []
         self.runs = 0  #: runs chosen so far (the first is entered from the launch)
         self.seconds = 0.0
@@ -488,7 +488,7 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     # plane at the bank of the turns planned (flight_model.encoder_airframe)
     bank_rad = bank_for_radius(radius_m, guidance.groundspeed_mps)
     airframe = encoder_airframe(bank_rad)
-    steep = math.degrees(bank_rad) > STEEP_BANK_DEG
+    steep = airframe is ENCODER_AIRFRAME_STEEP  # its settings go with it (encoding_choice.STEEP)
     flyable = planned_flyable(flyable_for(options.transition_shape, resolved.values, airframe),
                               guidance, radius_m)
     chooser = (EncodingChooser(resolved, EncodingSettings(
