@@ -90,6 +90,16 @@ def flight(name: str) -> Flight:
     return Flight(name, json.loads((DATA / f"{name}.json").read_text()), cols)
 
 
+@cache
+def fast(name: str) -> dict[str, np.ndarray]:
+    """The 40 Hz pitch-side log of a ``--fast`` flight (``NAME.fast.csv.gz``, README there),
+    per column; NaN where the message never came."""
+    with gzip.open(DATA / f"{name}.fast.csv.gz", "rt") as fh:
+        rows = list(csv.DictReader(fh))
+    return {k: np.array([float(r[k]) if r[k] != "" else math.nan for r in rows])
+            for k in rows[0]}
+
+
 def _grid(f: Flight) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     t = f.t_s
     tt = np.arange(t[0], t[-1], DT_S)

@@ -47,6 +47,7 @@ BOOT_BANNER = "Starting sketch 'ArduPlane'"
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN = 246
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
 HOME_POSITION_ID = 242
 
@@ -180,6 +181,43 @@ class Station(Observer):
             if self.poll(1.0, lambda o: o.params.get(name) == value):
                 return
         raise AssertionError(f"{name} = {value} not confirmed (last {self.params.get(name)})")
+
+    def set_message_rates(self, rates_hz: dict[int, float]) -> dict[int, int | None]:
+        """MAV_CMD_SET_MESSAGE_INTERVAL per message id (``{id: Hz}``); the vehicle's
+        COMMAND_ACK result per id (0 accepted, None if it did not answer). ArduPlane sends no
+        faster than its main loop (50 Hz) whatever is asked."""
+        return {mid: self.command(MAV_CMD_SET_MESSAGE_INTERVAL, float(mid), 1e6 / hz)
+                for mid, hz in rates_hz.items()}
+
+    def read_all_params(self, timeout_s: float = 120.0) -> dict[str, float]:
+        """Every parameter of the vehicle (PARAM_REQUEST_LIST, then the indices that did not
+        arrive asked for one by one), as the vehicle reports them (float32 values)."""
+        mav = self.conn.mav
+        got: dict[int, tuple[str, float]] = {}
+        count: int | None = None
+        end = time.monotonic() + timeout_s
+        mav.param_request_list_send(1, 1)
+        quiet_since = time.monotonic()
+        while time.monotonic() < end:
+            m = self.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+            if m is not None:
+                self._note(m)
+                count = m.param_count
+                if 0 <= m.param_index < count:
+                    got[m.param_index] = (m.param_id, float(m.param_value))
+                quiet_since = time.monotonic()
+            if count is not None and len(got) >= count:
+                break
+            if time.monotonic() - quiet_since > 1.0:  # the list's stream ended: ask for holes
+                missing = [i for i in range(count or 0) if i not in got] if count else []
+                if not missing:
+                    mav.param_request_list_send(1, 1)
+                for i in missing[:20]:
+                    mav.param_request_read_send(1, 1, b"", i)
+                quiet_since = time.monotonic()
+        assert count is not None and len(got) >= count, \
+            f"{len(got)} of {count} parameters read in {timeout_s} s"
+        return dict(got.values())
 
     def _exchange(self, send: Callable[[], None], types: list[str], timeout_s: float,
                   wanted: Callable[[Any], bool] = lambda m: True) -> Any:
