@@ -4,7 +4,9 @@ rate, the parameters the vehicle answered equal to the ``plane`` model's default
 (``Tools/autotest/models/plane.parm``, the values the models use, below) and to what the
 recorder set, every servo inside its SERVOn_MIN..MAX, the accelerometer's load factor one in
 level flight and the simulator's own, the elevator the sum of the pitch loop's terms, and the
-40 Hz log the same flight as the 20 Hz one."""
+40 Hz log the same flight as the 20 Hz one; and the pitch controller's rate demand ArduPlane's
+law at the PTCH2SRV_TCONST the vehicle answered (0.25, where the point-mass airframe takes 0.5
+as its effective value)."""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from companion.planning.atmosphere import G_MPS2, eas2tas
 from tests import instrumented_flights as fl
 from tests.test_real_instrumented import PITCH_FAST
 
@@ -109,3 +112,29 @@ def test_the_fast_log_is_the_same_flight_as_the_20_hz_one(name: str) -> None:
         diff = np.interp(t, c["t_ms"], c[k]) - f.cols[k]
         tol = 3.0 if k == "nav_pitch" else 1.0  # nav_pitch: held, 40 Hz against 20 Hz rows
         assert float(np.percentile(np.abs(diff), 95)) < tol, k
+
+
+def pitch_rate_demand(c: dict[str, np.ndarray], tconst_s: float, roll_ff: float,
+                      rmax_deg_s: tuple[float, float]) -> np.ndarray:
+    """AP_PitchController's rate demand (deg/s): the error to TECS's demand over
+    PTCH2SRV_TCONST plus PTCH2SRV_RLL times a coordinated turn's body pitch rate
+    ``cosθ·|(g/V_tas)·tanφ·sinφ|`` (the bank held within ±80°), within −RMAX_DN..RMAX_UP."""
+    bank = np.radians(np.clip(c["roll"], -80.0, 80.0))
+    tas = c["aspd"] * np.array([eas2tas(fl.HOME_AMSL_M + u) for u in c["u"]])
+    offset = np.cos(np.radians(c["pitch"])) * np.degrees(
+        np.abs(G_MPS2 / np.maximum(tas, 10.0) * np.tan(bank) * np.sin(bank)))
+    demand = (c["nav_pitch"] - c["pitch"]) / tconst_s + roll_ff * offset
+    return np.clip(demand, -rmax_deg_s[1], rmax_deg_s[0])
+
+
+@pytest.mark.parametrize("name", PITCH_FAST)
+def test_the_pitch_rate_demand_is_arduplanes_law_at_the_answered_time_constant(name: str
+                                                                               ) -> None:
+    c, params = fl.fast(name), fl.flight(name).meta["params"]
+    rmax = (params["PTCH2SRV_RMAX_UP"], params["PTCH2SRV_RMAX_DN"])
+    err = pitch_rate_demand(c, params["PTCH2SRV_TCONST"], params["PTCH2SRV_RLL"], rmax) \
+        - c["pq_des"]
+    assert float(np.sqrt(np.mean(err ** 2))) < 0.5, "rate demand RMS error (deg/s)"
+    # the firmware default 0.5 (the point-mass airframe's effective value) is not what flew
+    err = pitch_rate_demand(c, 0.5, params["PTCH2SRV_RLL"], rmax) - c["pq_des"]
+    assert float(np.sqrt(np.mean(err ** 2))) > 2.0
