@@ -94,7 +94,17 @@ def flight(name: str) -> Flight:
 def fast(name: str) -> dict[str, np.ndarray]:
     """The 40 Hz pitch-side log of a ``--fast`` flight (``NAME.fast.csv.gz``, README there),
     per column; NaN where the message never came."""
-    with gzip.open(DATA / f"{name}.fast.csv.gz", "rt") as fh:
+    return _columns(DATA / f"{name}.fast.csv.gz")
+
+
+@cache
+def tecs(name: str) -> dict[str, np.ndarray]:
+    """AP_TECS's own 10 Hz log of a ``--fast`` flight (``NAME.tecs.csv.gz``), per column."""
+    return _columns(DATA / f"{name}.tecs.csv.gz")
+
+
+def _columns(path: Path) -> dict[str, np.ndarray]:
+    with gzip.open(path, "rt") as fh:
         rows = list(csv.DictReader(fh))
     return {k: np.array([float(r[k]) if r[k] != "" else math.nan for r in rows])
             for k in rows[0]}

@@ -138,3 +138,20 @@ def test_the_pitch_rate_demand_is_arduplanes_law_at_the_answered_time_constant(n
     # the firmware default 0.5 (the point-mass airframe's effective value) is not what flew
     err = pitch_rate_demand(c, 0.5, params["PTCH2SRV_RLL"], rmax) - c["pq_des"]
     assert float(np.sqrt(np.mean(err ** 2))) > 2.0
+
+
+@pytest.mark.parametrize("name", PITCH_FAST)
+def test_the_tecs_log_is_the_demand_the_autopilot_reported(name: str) -> None:
+    """AP_TECS's own log (``NAME.tecs.csv.gz``, 10 Hz, from the SITL's dataflash log): its
+    pitch demand is NAV_CONTROLLER_OUTPUT's nav_pitch, its throttle VFR_HUD's, its height the
+    flown one, on the same clock."""
+    c, t = fl.fast(name), fl.tecs(name)
+    assert len(t["t_ms"]) > 2000 and np.all(np.diff(t["t_ms"]) > 0)
+    assert float(np.median(np.diff(t["t_ms"]))) <= 110.0
+    inside = (t["t_ms"] >= c["t_ms"][0]) & (t["t_ms"] <= c["t_ms"][-1])
+    at = t["t_ms"][inside]
+    for tecs_col, fast_col, scale, tol in (("TECS_ph", "nav_pitch", math.degrees(1.0), 1.0),
+                                           ("TECS_th", "thr", 100.0, 3.0),
+                                           ("TECS_h", "u", 1.0, 1.5)):
+        diff = t[tecs_col][inside] * scale - np.interp(at, c["t_ms"], c[fast_col])
+        assert float(np.percentile(np.abs(diff), 90)) < tol, tecs_col

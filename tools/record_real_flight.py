@@ -95,6 +95,17 @@ FAST_COLUMNS = ("t_ms", "roll", "pitch", "yaw", "p", "q", "r", "nav_roll", "nav_
 FAST_DECIMALS = (2, 2, 2, 2, 2, 2, 2, 2, 0, 0, 0, 0, 3, 3, 3, 3, 3, 2, 2, 0, 2, 2, 0, 2, 2,
                  2, 4, 4, 4, 4, 2, 4, 4, 4, 4)
 G_MPS2 = 9.80665
+#: ``NAME.tecs.csv.gz`` (``--fast`` flights): AP_TECS's own log, from the SITL's dataflash log
+#: (``logs/*.BIN`` in its directory; TECS, TEC2, TEC3, TEC4 at 10 Hz, same clock): per message,
+#: the log's fields, named ``MSG_field`` (README)
+TECS_LOG = {"TECS": ("h", "dh", "hin", "hdem", "dhdem", "spdem", "sp", "dsp", "th", "ph", "pmin",
+                     "pmax", "dspdem", "f"),
+            "TEC2": ("PEW", "KEW", "EBD", "EBE", "EBDD", "EBDE", "EBDDT", "Imin", "Imax", "I",
+                     "KI", "tmin", "tmax"),
+            "TEC3": ("KED", "PED", "KEDD", "PEDD", "TEE", "TEDE", "FFT", "Imin", "Imax", "I",
+                     "Emin", "Emax"),
+            "TEC4": ("P", "K", "Pdem", "Kdem")}
+TECS_COLUMNS = ("t_ms", *(f"{m}_{k}" for m, ks in TECS_LOG.items() for k in ks))
 
 
 def _messages(tlog: Path):
@@ -214,8 +225,28 @@ def _fast_rows(att: list, nav: list, hud: list, pos: list, fast: dict[str, list]
     return rows
 
 
+def tecs_digest(bin_log: Path, t0_ms: float, t1_ms: float) -> list[tuple]:
+    """The rows of ``NAME.tecs.csv.gz`` (:data:`TECS_COLUMNS`): one per TECS message of the
+    dataflash log between ``t0_ms`` and ``t1_ms``, each other message's fields as last logged
+    (TEC2 to TEC4 are written with TECS, TEC4 in another update: at most one period apart)."""
+    from pymavlink import DFReader
+
+    log = DFReader.DFReader_binary(str(bin_log))
+    last: dict[str, tuple] = {}
+    rows = []
+    while True:
+        m = log.recv_match(type=list(TECS_LOG))
+        if m is None:
+            return rows
+        t = m.get_type()
+        last[t] = tuple(float(getattr(m, k)) for k in TECS_LOG[t])
+        t_ms = m.TimeUS / 1000.0
+        if t == "TECS" and t0_ms <= t_ms <= t1_ms and len(last) == len(TECS_LOG):
+            rows.append((int(round(t_ms)), *(f"{v:.5g}" for k in TECS_LOG for v in last[k])))
+
+
 def digest(tlog: Path, name: str, params: dict[str, float], sync_doc: dict | None,
-           out_dir: Path = OUT) -> Path:
+           out_dir: Path = OUT, bin_log: Path | None = None) -> Path:
     pos, att, nav, hud = [], [], [], []
     fast: dict[str, list] = {k: [] for k in ("servo", "RAW_IMU", "SCALED_IMU", "HIGHRES_IMU",
                                               "aoa", "pid1", "pid2", "sim")}
@@ -291,6 +322,11 @@ def digest(tlog: Path, name: str, params: dict[str, float], sync_doc: dict | Non
                                    for k, v in (("ATTITUDE", att), ("NAV_CONTROLLER_OUTPUT", nav),
                                                 ("VFR_HUD", hud), *fast.items())}}
         print(f"{name}.fast.csv.gz: {len(fast_rows)} rows; per second: {doc['fast']['rate_hz']}")
+    if bin_log is not None:
+        tecs_rows = tecs_digest(bin_log, rows[0][0], rows[-1][0])
+        _write_csv(out_dir / f"{name}.tecs.csv.gz", TECS_COLUMNS, tecs_rows)
+        doc["tecs"] = {"columns": list(TECS_COLUMNS), "rows": len(tecs_rows)}
+        print(f"{name}.tecs.csv.gz: {len(tecs_rows)} rows")
     (out_dir / f"{name}.json").write_text(json.dumps(doc, indent=1) + "\n")
     print(f"{csv_path}: {len(rows)} rows, t {rows[0][0] / 1000:.1f}–{rows[-1][0] / 1000:.1f} s, "
           f"{len(items)} items from seq {first}")
@@ -363,7 +399,9 @@ def fly(name: str, mission_path: Path, params: dict[str, float], sync_range: flo
         station.close()
     finally:
         sitl.stop()
-    digest(work / "station.tlog", name, {**got, **params}, doc, out_dir)
+    logs = sorted((work / "sitl" / "logs").glob("*.BIN"))
+    digest(work / "station.tlog", name, {**got, **params}, doc, out_dir,
+           logs[-1] if fast and logs else None)
 
 
 def _param(text: str) -> tuple[str, float]:
@@ -391,6 +429,8 @@ def main(argv: list[str] | None = None) -> None:
     d.add_argument("tlog", type=Path)
     d.add_argument("name")
     d.add_argument("--sync", type=Path, default=None)
+    d.add_argument("--bin", type=Path, default=None,
+                   help="the SITL's dataflash log of the flight: also NAME.tecs.csv.gz")
     a = ap.parse_args(argv)
     if a.what == "fly":
         fly(a.name, a.mission, dict(a.param), a.sync, a.keep, a.fast, a.out)
@@ -398,7 +438,7 @@ def main(argv: list[str] | None = None) -> None:
         print(calibration_mission(a.flight, a.out))
     else:
         doc = json.loads(a.sync.read_text()) if a.sync else None
-        digest(a.tlog, a.name, {}, doc)
+        digest(a.tlog, a.name, {}, doc, bin_log=a.bin)
 
 
 if __name__ == "__main__":
