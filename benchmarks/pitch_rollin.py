@@ -1,0 +1,154 @@
+"""The pitch side of steep roll-ins on the real flights logged at 40 Hz
+(``tests/data/real-instrumented/``: ``B40_L1p7_pitch``, ``zigzag_period7_pitch``, the
+``NAME.fast.csv.gz`` and ``NAME.tecs.csv.gz`` logs; in no fit).
+
+Prints:
+
+- per steep roll-in (``|roll|`` through 10° and on to ``STEEP_DEG`` within 1.5 s; t = 0 at the
+  10° crossing): its peaks (load factor, pitch rate, the nose above TECS's demand, elevator,
+  throttle) and what the airspeed and height gained;
+- the mean time course over all of them of the fast log's quantities and of TECS's own;
+- the pitch controller's rate demand (PID_TUNING) fitted as ``(nav_pitch − pitch)/TCONST +
+  k·cosθ·(g/V)·tanφ·sinφ``: TCONST, k, residual; and the delay and lag of the logged pitch rate
+  behind it;
+- in steady banks, the turn rate and ``nz·cosφ`` over the coordinated turn's.
+
+Run: PYTHONPATH=. nice python benchmarks/pitch_rollin.py     (prints numbers)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import lfilter
+
+from companion.planning.atmosphere import G_MPS2, eas2tas
+from tests import instrumented_flights as fl
+from tests.test_real_instrumented import PITCH_FAST
+
+STEEP_DEG = 55.0
+#: the times after the 10° crossing the mean course is printed at (s)
+OFFSETS_S = np.round(np.arange(-0.4, 3.01, 0.2), 2)
+FAST = ("roll", "nav_roll", "nose", "nav_pitch", "q", "pq_des", "nz", "ele", "thr", "aspd",
+        "climb", "aoa")
+TECS = ("TECS_h-hdem", "TECS_dh", "TECS_ph", "TECS_th", "TECS_sp-spdem", "TEC2_EBDE",
+        "TEC2_EBDDT", "TEC2_I", "TEC3_TEE", "TEC3_FFT")
+
+
+def rollins(c: dict[str, np.ndarray]) -> list[float]:
+    """Times (s) where ``|roll|`` crosses 10° upward and reaches ``STEEP_DEG`` within 1.5 s,
+    at least 3 s apart."""
+    t, a = c["t_ms"] / 1000.0, np.abs(c["roll"])
+    out: list[float] = []
+    for i in np.flatnonzero((a[:-1] < 10.0) & (a[1:] >= 10.0)) + 1:
+        w = (t >= t[i]) & (t <= t[i] + 1.5)
+        if a[w].max() >= STEEP_DEG and (not out or t[i] - out[-1] > 3.0):
+            out.append(float(t[i]))
+    return out
+
+
+def _fast_series(c: dict[str, np.ndarray], k: str) -> np.ndarray:
+    if k == "nose":
+        return c["pitch"] - c["nav_pitch"]
+    return np.abs(c[k]) if k in ("roll", "nav_roll") else c[k]
+
+
+def _tecs_series(tc: dict[str, np.ndarray], k: str) -> np.ndarray:
+    if "-" in k:
+        a, b = k.split("-")
+        return tc[a] - tc["TECS_" + b]
+    return np.degrees(tc[k]) if k == "TECS_ph" else tc[k]
+
+
+def rate_law(c: dict[str, np.ndarray]) -> tuple[float, float, float]:
+    """Least squares of the logged rate demand on the angle error and the turn offset:
+    (TCONST s, the offset's gain, residual RMS deg/s)."""
+    bank = np.radians(np.clip(c["roll"], -80.0, 80.0))
+    tas = c["aspd"] * np.array([eas2tas(fl.HOME_AMSL_M + u) for u in c["u"]])
+    offset = np.cos(np.radians(c["pitch"])) * np.degrees(
+        np.abs(G_MPS2 / np.maximum(tas, 10.0) * np.tan(bank) * np.sin(bank)))
+    x = np.column_stack([c["nav_pitch"] - c["pitch"], offset])
+    keep = np.abs(c["pq_des"]) < 85.0  # inside PTCH2SRV_RMAX
+    coef = np.linalg.lstsq(x[keep], c["pq_des"][keep], rcond=None)[0]
+    resid = x[keep] @ coef - c["pq_des"][keep]
+    return 1.0 / coef[0], coef[1], float(np.sqrt(np.mean(resid ** 2)))
+
+
+def rate_response(c: dict[str, np.ndarray], dt: float = 0.01) -> tuple[float, float, float]:
+    """The logged pitch rate as the rate demand delayed and through a first-order lag, on a
+    ``dt`` grid: (delay s, lag s, residual RMS deg/s) of the best pair."""
+    t = c["t_ms"] / 1000.0
+    tt = np.arange(t[0], t[-1], dt)
+    want, q = np.interp(tt, t, c["pq_des"]), np.interp(tt, t, c["q"])
+    best = (np.inf, 0.0, 0.0)
+    for k in range(0, 30):
+        x = np.r_[np.full(k, want[0]), want[:len(want) - k]]
+        for lag in np.arange(0.02, 0.30, 0.01):
+            a = 1.0 - np.exp(-dt / lag)
+            y = lfilter([a], [1.0, a - 1.0], x, zi=[(1.0 - a) * q[0]])[0]
+            e = float(np.sqrt(np.mean((y - q) ** 2)))
+            if e < best[0]:
+                best = (e, k * dt, float(lag))
+    return best[1], best[2], best[0]
+
+
+def steady_banks(c: dict[str, np.ndarray], lo: float, hi: float) -> tuple[int, float, float]:
+    """In banks of ``lo``–``hi``° with |p| < 5°/s: (samples, median yaw rate over
+    g·tanφ/V_tas, median nz·cosφ)."""
+    t = c["t_ms"] / 1000.0
+    tt = np.arange(t[0], t[-1], 0.025)
+    yaw = np.interp(tt, t, np.unwrap(np.radians(c["yaw"])))
+    rate = np.gradient(yaw, tt)
+    roll = np.radians(np.interp(tt, t, c["roll"]))
+    tas = np.interp(tt, t, c["aspd"]) * np.array(
+        [eas2tas(fl.HOME_AMSL_M + u) for u in np.interp(tt, t, c["u"])])
+    sel = (np.abs(np.degrees(roll)) > lo) & (np.abs(np.degrees(roll)) < hi) & \
+        (np.abs(np.interp(tt, t, c["p"])) < 5.0)
+    ratio = rate[sel] / (G_MPS2 * np.tan(roll[sel]) / tas[sel])
+    nz = np.interp(tt, t, c["nz"])[sel] * np.cos(roll[sel])
+    return int(sel.sum()), float(np.median(ratio)), float(np.median(nz))
+
+
+def main() -> None:
+    fast_course: dict[str, list[np.ndarray]] = {k: [] for k in FAST}
+    tecs_course: dict[str, list[np.ndarray]] = {k: [] for k in TECS}
+    for name in PITCH_FAST:
+        c, tc = fl.fast(name), fl.tecs(name)
+        t, tt = c["t_ms"] / 1000.0, tc["t_ms"] / 1000.0
+        events = rollins(c)
+        tconst, gain, resid = rate_law(c)
+        delay, lag, qres = rate_response(c)
+        print(f"{name}: {len(events)} steep roll-ins; rate demand = error/{tconst:.3f} s + "
+              f"{gain:.3f}·offset (residual {resid:.2f}°/s); q = demand {delay:.2f} s late "
+              f"through a {lag:.2f} s lag (residual {qres:.1f}°/s, q sd {c['q'].std():.1f})")
+        for lo, hi in ((25.0, 40.0), (55.0, 75.0)):
+            n, ratio, nz = steady_banks(c, lo, hi)
+            print(f"  steady banks {lo:.0f}–{hi:.0f}°: {n} samples, turn rate {ratio:.2f} of "
+                  f"coordinated, nz·cosφ {nz:.2f}")
+        print("      t0 seq |roll| nz max (at s)  q max  nose max (at s) ele max thr max "
+              "Δaspd 2 s  Δu 3 s")
+        for t0 in events:
+            w = (t >= t0) & (t <= t0 + 2.5)
+            nose = (c["pitch"] - c["nav_pitch"])[w]
+            print(f"  {t0:6.1f} {int(np.interp(t0, t, c['seq'])):3d} "
+                  f"{np.abs(c['roll'][w]).max():6.1f} {c['nz'][w].max():6.2f} "
+                  f"({t[w][np.argmax(c['nz'][w])] - t0:4.2f}) {c['q'][w].max():6.1f} "
+                  f"{nose.max():8.1f} ({t[w][np.argmax(nose)] - t0:4.2f}) "
+                  f"{c['ele'][w].max():7.0f} {c['thr'][w].max():7.0f} "
+                  f"{np.interp(t0 + 2, t, c['aspd']) - np.interp(t0, t, c['aspd']):9.2f} "
+                  f"{np.interp(t0 + 3, t, c['u']) - np.interp(t0, t, c['u']):7.1f}")
+            for k in FAST:
+                fast_course[k].append(np.interp(t0 + OFFSETS_S, t, _fast_series(c, k)))
+            for k in TECS:
+                tecs_course[k].append(np.interp(t0 + OFFSETS_S, tt, _tecs_series(tc, k)))
+    n = len(fast_course["q"])
+    print(f"mean over {n} steep roll-ins (nose: pitch − nav_pitch; TECS_ph in deg), "
+          "t after the 10° crossing (s):")
+    print(f"{'':14s}" + "".join(f"{o:7.1f}" for o in OFFSETS_S))
+    for course in (fast_course, tecs_course):
+        for k, rows in course.items():
+            print(f"{k:14s}" + "".join(f"{v:7.1f}" if abs(v) < 1000 else f"{v:7.0f}"
+                                       for v in np.mean(rows, axis=0)))
+
+
+if __name__ == "__main__":
+    main()
