@@ -11,7 +11,8 @@ Prints:
 - the pitch controller's rate demand (PID_TUNING) fitted as ``(nav_pitch − pitch)/TCONST +
   k·cosθ·(g/V)·tanφ·sinφ``: TCONST, k, residual; and the delay and lag of the logged pitch rate
   behind it;
-- in steady banks, the turn rate and ``nz·cosφ`` over the coordinated turn's.
+- in steady banks, the turn rate and ``nz·cosφ`` over the coordinated turn's; and the course
+  turned after the roll-ins against the coordinated turn's at the logged roll.
 
 Run: PYTHONPATH=. nice python benchmarks/pitch_rollin.py     (prints numbers)
 """
@@ -108,7 +109,30 @@ def steady_banks(c: dict[str, np.ndarray], lo: float, hi: float) -> tuple[int, f
     return int(sel.sum()), float(np.median(ratio)), float(np.median(nz))
 
 
+def turned(f: fl.Flight, c: dict[str, np.ndarray], t0: float, spans_s: tuple[float, ...]
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """After the roll-in at ``t0``: the course turned (deg, from the 20 Hz log's ground
+    velocity) and the coordinated turn's at the logged roll and TAS (∫g·tanφ/V), at each span,
+    signed toward the turn."""
+    t = c["t_ms"] / 1000.0
+    tt = t0 + np.arange(0.0, max(spans_s) + 1e-9, 0.05)
+    sign = np.sign(np.interp(t0 + 0.5, t, c["roll"]))
+    course = np.degrees(np.unwrap(np.arctan2(f.cols["ve"], f.cols["vn"])))
+    real = sign * (np.interp(tt, f.t_s, course) - np.interp(t0, f.t_s, course))
+    roll = np.radians(np.interp(tt, t, c["roll"]))
+    tas = np.interp(tt, t, c["aspd"]) * np.array(
+        [eas2tas(fl.HOME_AMSL_M + u) for u in np.interp(tt, t, c["u"])])
+    rate = sign * np.degrees(G_MPS2 * np.tan(roll) / tas)
+    coordinated = np.r_[0.0, np.cumsum((rate[1:] + rate[:-1]) / 2.0 * np.diff(tt))]
+    k = [int(round(s / 0.05)) for s in spans_s]
+    return real[k], coordinated[k]
+
+
+TURN_SPANS_S = (1.0, 1.5, 2.0, 3.0)
+
+
 def main() -> None:
+    turns: list[tuple[np.ndarray, np.ndarray]] = []
     fast_course: dict[str, list[np.ndarray]] = {k: [] for k in FAST}
     tecs_course: dict[str, list[np.ndarray]] = {k: [] for k in TECS}
     for name in PITCH_FAST:
@@ -136,6 +160,7 @@ def main() -> None:
                   f"{c['ele'][w].max():7.0f} {c['thr'][w].max():7.0f} "
                   f"{np.interp(t0 + 2, t, c['aspd']) - np.interp(t0, t, c['aspd']):9.2f} "
                   f"{np.interp(t0 + 3, t, c['u']) - np.interp(t0, t, c['u']):7.1f}")
+            turns.append(turned(fl.flight(name), c, t0, TURN_SPANS_S))
             for k in FAST:
                 fast_course[k].append(np.interp(t0 + OFFSETS_S, t, _fast_series(c, k)))
             for k in TECS:
@@ -148,6 +173,12 @@ def main() -> None:
         for k, rows in course.items():
             print(f"{k:14s}" + "".join(f"{v:7.1f}" if abs(v) < 1000 else f"{v:7.0f}"
                                        for v in np.mean(rows, axis=0)))
+
+    real = np.mean([r for r, _ in turns], axis=0)
+    coordinated = np.mean([c for _, c in turns], axis=0)
+    spans = ", ".join(f"{s:.1f} s {r:.1f}° / {c:.1f}° ({r / c:.2f})"
+                      for s, r, c in zip(TURN_SPANS_S, real, coordinated, strict=True))
+    print(f"course turned after the 10° crossing, real / coordinated at the logged roll: {spans}")
 
 
 if __name__ == "__main__":
