@@ -1,13 +1,14 @@
 """The pitch side of steep roll-ins on the real flights logged at 40 Hz
-(``tests/data/real-instrumented/``: ``B40_L1p7_pitch``, ``zigzag_period7_pitch``, the
-``NAME.fast.csv.gz`` and ``NAME.tecs.csv.gz`` logs; in no fit).
+(``tests/data/real-instrumented/``: ``B40_L1p7_pitch``, ``zigzag_period7_pitch``,
+``B40_defaults_pitch``, the ``NAME.fast.csv.gz`` and ``NAME.tecs.csv.gz`` logs; in no fit).
 
 Prints:
 
 - per steep roll-in (``|roll|`` through 10° and on to ``STEEP_DEG`` within 1.5 s; t = 0 at the
   10° crossing): its peaks (load factor, pitch rate, the nose above TECS's demand, elevator,
   throttle) and what the airspeed and height gained;
-- the mean time course over all of them of the fast log's quantities and of TECS's own;
+- per NAVL1_PERIOD, the mean time course over them of the fast log's quantities and of TECS's
+  own;
 - the pitch controller's rate demand (PID_TUNING) fitted as ``(nav_pitch − pitch)/TCONST +
   k·cosθ·(g/V)·tanφ·sinφ``: TCONST, k, residual; and the delay and lag of the logged pitch rate
   behind it;
@@ -131,12 +132,35 @@ def turned(f: fl.Flight, c: dict[str, np.ndarray], t0: float, spans_s: tuple[flo
 TURN_SPANS_S = (1.0, 1.5, 2.0, 3.0)
 
 
+class Pool:
+    """The roll-ins of the flights at one NAVL1_PERIOD: their courses and turns."""
+
+    def __init__(self) -> None:
+        self.turns: list[tuple[np.ndarray, np.ndarray]] = []
+        self.fast: dict[str, list[np.ndarray]] = {k: [] for k in FAST}
+        self.tecs: dict[str, list[np.ndarray]] = {k: [] for k in TECS}
+
+    def print(self, period: float) -> None:
+        print(f"NAVL1_PERIOD {period:g}: mean over {len(self.turns)} steep roll-ins (nose: "
+              "pitch − nav_pitch; TECS_ph in deg), t after the 10° crossing (s):")
+        print(f"{'':14s}" + "".join(f"{o:7.1f}" for o in OFFSETS_S))
+        for course in (self.fast, self.tecs):
+            for k, rows in course.items():
+                print(f"{k:14s}" + "".join(f"{v:7.1f}" if abs(v) < 1000 else f"{v:7.0f}"
+                                           for v in np.mean(rows, axis=0)))
+        real = np.mean([r for r, _ in self.turns], axis=0)
+        coordinated = np.mean([c for _, c in self.turns], axis=0)
+        spans = ", ".join(f"{s:.1f} s {r:.1f}° / {c:.1f}° ({r / c:.2f})"
+                          for s, r, c in zip(TURN_SPANS_S, real, coordinated, strict=True))
+        print(f"course turned after the 10° crossing, real / coordinated at the logged roll: "
+              f"{spans}")
+
+
 def main() -> None:
-    turns: list[tuple[np.ndarray, np.ndarray]] = []
-    fast_course: dict[str, list[np.ndarray]] = {k: [] for k in FAST}
-    tecs_course: dict[str, list[np.ndarray]] = {k: [] for k in TECS}
+    pools: dict[float, Pool] = {}
     for name in PITCH_FAST:
-        c, tc = fl.fast(name), fl.tecs(name)
+        f, c, tc = fl.flight(name), fl.fast(name), fl.tecs(name)
+        pool = pools.setdefault(f.meta["params"]["NAVL1_PERIOD"], Pool())
         t, tt = c["t_ms"] / 1000.0, tc["t_ms"] / 1000.0
         events = rollins(c)
         tconst, gain, resid = rate_law(c)
@@ -160,26 +184,14 @@ def main() -> None:
                   f"{c['ele'][w].max():7.0f} {c['thr'][w].max():7.0f} "
                   f"{np.interp(t0 + 2, t, c['aspd']) - np.interp(t0, t, c['aspd']):9.2f} "
                   f"{np.interp(t0 + 3, t, c['u']) - np.interp(t0, t, c['u']):7.1f}")
-            turns.append(turned(fl.flight(name), c, t0, TURN_SPANS_S))
+            pool.turns.append(turned(f, c, t0, TURN_SPANS_S))
             for k in FAST:
-                fast_course[k].append(np.interp(t0 + OFFSETS_S, t, _fast_series(c, k)))
+                pool.fast[k].append(np.interp(t0 + OFFSETS_S, t, _fast_series(c, k)))
             for k in TECS:
-                tecs_course[k].append(np.interp(t0 + OFFSETS_S, tt, _tecs_series(tc, k)))
-    n = len(fast_course["q"])
-    print(f"mean over {n} steep roll-ins (nose: pitch − nav_pitch; TECS_ph in deg), "
-          "t after the 10° crossing (s):")
-    print(f"{'':14s}" + "".join(f"{o:7.1f}" for o in OFFSETS_S))
-    for course in (fast_course, tecs_course):
-        for k, rows in course.items():
-            print(f"{k:14s}" + "".join(f"{v:7.1f}" if abs(v) < 1000 else f"{v:7.0f}"
-                                       for v in np.mean(rows, axis=0)))
-
-    real = np.mean([r for r, _ in turns], axis=0)
-    coordinated = np.mean([c for _, c in turns], axis=0)
-    spans = ", ".join(f"{s:.1f} s {r:.1f}° / {c:.1f}° ({r / c:.2f})"
-                      for s, r, c in zip(TURN_SPANS_S, real, coordinated, strict=True))
-    print(f"course turned after the 10° crossing, real / coordinated at the logged roll: {spans}")
-
+                pool.tecs[k].append(np.interp(t0 + OFFSETS_S, tt, _tecs_series(tc, k)))
+    for period, pool in sorted(pools.items()):
+        if pool.turns:
+            pool.print(period)
 
 if __name__ == "__main__":
     main()

@@ -33,8 +33,10 @@ PLANE_PARM = {"TRIM_THROTTLE": 50.0, "PTCH_LIM_MIN_DEG": -20.0, "PTCH_LIM_MAX_DE
               "PTCH2SRV_RMAX_UP": 90.0, "PTCH2SRV_TCONST": 0.25, "PTCH_RATE_D": 0.007265,
               "PTCH_RATE_FF": 0.595723, "PTCH_RATE_I": 0.11, "PTCH_RATE_P": 0.15,
               "PTCH2SRV_RLL": 1.0, "PTCH_TRIM_DEG": 0.0, "WP_RADIUS": 50.0}
-#: what the recorder set on these flights (README: how they were flown)
-SET = {"NAVL1_PERIOD": 7.0, "GCS_PID_MASK": 3.0}
+#: what the recorder set on these flights (README: how they were flown; GCS_PID_MASK for
+#: PID_TUNING), the other flights at plane.parm's NAVL1_PERIOD
+SET = {"GCS_PID_MASK": 3.0}
+PERIOD = {"B40_L1p7_pitch": 7.0, "zigzag_period7_pitch": 7.0, "B40_defaults_pitch": 15.0}
 #: parameters every model reads, which a --fast flight must have answered
 NEEDED = ("PTCH2SRV_TCONST", "PTCH2SRV_RLL", "PTCH_RATE_P", "PTCH_RATE_I", "PTCH_RATE_D",
           "PTCH_RATE_FF", "PTCH_RATE_IMAX", "RLL_RATE_P", "RLL2SRV_TCONST", "KFF_RDDRMIX",
@@ -66,7 +68,7 @@ def test_the_vehicle_answered_the_plane_models_parameters(name: str) -> None:
     params = fl.flight(name).meta["params"]
     missing = [k for k in NEEDED if k not in params]
     assert not missing, f"not answered: {missing}"
-    for k, v in {**PLANE_PARM, **SET}.items():
+    for k, v in {**PLANE_PARM, **SET, "NAVL1_PERIOD": PERIOD[name]}.items():
         assert k in params, k
         assert math.isclose(params[k], v, rel_tol=1e-6, abs_tol=1e-6), f"{k} {params[k]} != {v}"
     for i, fn in FUNCTIONS.items():

@@ -24,9 +24,10 @@ about home, the simulated vehicle's flat-earth conversion), ground velocity ``ve
 ``nav_roll`` (deg, the L1/loiter controller's roll demand, as last reported), ``xtrack`` (m,
 NAV_CONTROLLER_OUTPUT.xtrack_error), ``aspd gspd`` (m/s, VFR_HUD), ``thr`` (%), ``seq`` (the
 current mission item), ``q`` (body pitch rate, deg/s) and ``nav_pitch`` (deg, TECS's pitch
-demand, as last reported). The JSON has the parameters the vehicle answered, the stored mission from
-the first item after the takeoff (``[command, p1, p2, p3, p4, east, north, up]``, seqs from
-``first_seq``), and for a synced flight sync's plan (``path``, ``waypoints``).
+demand, as last reported). The JSON has the parameters the vehicle answered (of those the
+models use: :func:`_kept`), the stored mission from the first item after the takeoff
+(``[command, p1, p2, p3, p4, east, north, up]``, seqs from ``first_seq``), and for a synced
+flight sync's plan (``path``, ``waypoints``).
 
 ``--fast`` also logs the pitch loop at the most the SITL sends (40 Hz: ArduPlane refuses a
 message interval under 25 ms at its 50 Hz loop; :data:`FAST_MESSAGES`), sets ``GCS_PID_MASK`` 3
