@@ -13,19 +13,37 @@ Prints:
   k·cosθ·(g/V)·tanφ·sinφ``: TCONST, k, residual; and the delay and lag of the logged pitch rate
   behind it;
 - in steady banks, the turn rate and ``nz·cosφ`` over the coordinated turn's; and the course
-  turned after the roll-ins against the coordinated turn's at the logged roll.
+  turned after the roll-ins against the coordinated turn's at the logged roll;
+- for the recordings of a planned mission (``PLANNED``: the plan's ``path`` in their JSON), the
+  model's flight of the stored mission from the logged start (``Airframe()``), measured as the
+  calibration measures its flights (``tests/sitl_flights.measure``: every corner's closest
+  approach, cross-track RMS from w1 to the last waypoint) against the real one's.
 
 Run: PYTHONPATH=. nice python benchmarks/pitch_rollin.py     (prints numbers)
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.signal import lfilter
 
+from companion.autopilot.flight_model import AircraftState
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import fly_mission
+from companion.autopilot.predict import between
+from companion.geometry.tracking import TrackComparison, compare_track
+from companion.mission.convert import Home
+from companion.mission.formats import read_file
 from companion.planning.atmosphere import G_MPS2, eas2tas
 from tests import instrumented_flights as fl
+from tests import sitl_flights as sf
 from tests.test_real_instrumented import PITCH_FAST
+
+#: recordings of a planned mission: the waypoints it was planned through (the mission file
+#: ``companion plan`` smoothed, relative to the README's directory)
+PLANNED = {"octo_d40_period7_pitch": "missions/octo.waypoints"}
 
 STEEP_DEG = 55.0
 #: the times after the 10° crossing the mean course is printed at (s)
@@ -156,6 +174,33 @@ class Pool:
               f"{spans}")
 
 
+def planned_waypoints(path: str) -> list[tuple[float, float, float]]:
+    """East and north (m about home) and the height above home of a mission file's items."""
+    items = list(read_file(fl.DATA / path).mission)
+    home = Home.of(items[0])
+    return [(*home.east_north(it), float(it.z)) for it in items[1:]]
+
+
+def calibration(name: str) -> tuple[TrackComparison, TrackComparison]:
+    """The model's flight of the recording's stored mission from its logged start, and the
+    real track, each measured against the plan's path (corners w2..w(n−1))."""
+    f = fl.flight(name)
+    c, meta = f.cols, f.meta
+    k = int(np.flatnonzero(c["seq"] == meta["first_seq"])[0])
+    start = AircraftState(t_s=c["t_ms"][k] / 1000.0, east_m=c["e"][k], north_m=c["n"][k],
+                          up_m=c["u"][k], heading_rad=math.atan2(c["ve"][k], c["vn"][k]),
+                          eas_mps=meta["params"]["AIRSPEED_CRUISE"],
+                          climb_rate_mps=c["vu"][k], roll_rad=math.radians(c["roll"][k]))
+    result = fly_mission(sf.mission_items(meta), start, ArduPlaneParams.from_autopilot(
+        meta["params"]), None, seq_offset=meta["first_seq"], max_time_s=900.0)
+    assert result.completed, f"{name}: the model did not fly the mission to its end"
+    w = planned_waypoints(PLANNED[name])
+    real = list(zip(c["e"], c["n"], c["u"], strict=True))
+    model = [s.position for s in result.track]
+    return tuple(compare_track(between(tr, w[0], w[-1]), meta["path"], w[1:-1])
+                 for tr in (model, real))
+
+
 def main() -> None:
     pools: dict[float, Pool] = {}
     for name in PITCH_FAST:
@@ -192,6 +237,16 @@ def main() -> None:
     for period, pool in sorted(pools.items()):
         if pool.turns:
             pool.print(period)
+    for name in PLANNED:
+        model, real = calibration(name)
+        worst = max(abs(m.flown_m - r.flown_m) for m, r in zip(model.corners, real.corners,
+                                                                strict=True))
+        print(f"{name}, the model's flight (Airframe()) against the real one: corners "
+              + " ".join(f"{m.flown_m:.2f}/{r.flown_m:.2f}"
+                         for m, r in zip(model.corners, real.corners, strict=True))
+              + f" m (worst {worst:.2f} m); cross-track RMS {model.crosstrack_rms_m:.2f} m "
+              f"against {real.crosstrack_rms_m:.2f} m "
+              f"({model.crosstrack_rms_m / real.crosstrack_rms_m - 1:+.0%})")
 
 if __name__ == "__main__":
     main()
