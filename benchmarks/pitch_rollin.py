@@ -1,6 +1,6 @@
 """The pitch side of steep roll-ins on the real flights logged at 40 Hz
-(``tests/data/real-instrumented/``: ``B40_L1p7_pitch``, ``zigzag_period7_pitch``,
-``B40_defaults_pitch``, the ``NAME.fast.csv.gz`` and ``NAME.tecs.csv.gz`` logs; in no fit).
+(``tests/data/real-instrumented/``: ``test_real_instrumented.PITCH_FAST``, the
+``NAME.fast.csv.gz`` and ``NAME.tecs.csv.gz`` logs; in no fit).
 
 Prints:
 
@@ -43,7 +43,8 @@ from tests.test_real_instrumented import PITCH_FAST
 
 #: recordings of a planned mission: the waypoints it was planned through (the mission file
 #: ``companion plan`` smoothed, relative to the README's directory)
-PLANNED = {"octo_d40_period7_pitch": "missions/octo.waypoints"}
+PLANNED = {"octo_d40_period7_pitch": "missions/octo.waypoints",
+           "gamma_d40_period7_pitch": "missions/gamma.waypoints"}
 
 STEEP_DEG = 55.0
 #: the times after the 10° crossing the mean course is printed at (s)

@@ -37,7 +37,7 @@ PLANE_PARM = {"TRIM_THROTTLE": 50.0, "PTCH_LIM_MIN_DEG": -20.0, "PTCH_LIM_MAX_DE
 #: PID_TUNING), the other flights at plane.parm's NAVL1_PERIOD
 SET = {"GCS_PID_MASK": 3.0}
 PERIOD = {"B40_L1p7_pitch": 7.0, "zigzag_period7_pitch": 7.0, "B40_defaults_pitch": 15.0,
-          "octo_d40_period7_pitch": 7.0}
+          "octo_d40_period7_pitch": 7.0, "gamma_d40_period7_pitch": 7.0}
 #: parameters every model reads, which a --fast flight must have answered
 NEEDED = ("PTCH2SRV_TCONST", "PTCH2SRV_RLL", "PTCH_RATE_P", "PTCH_RATE_I", "PTCH_RATE_D",
           "PTCH_RATE_FF", "PTCH_RATE_IMAX", "RLL_RATE_P", "RLL2SRV_TCONST", "KFF_RDDRMIX",
@@ -147,14 +147,17 @@ def test_the_pitch_rate_demand_is_arduplanes_law_at_the_answered_time_constant(n
 def test_the_tecs_log_is_the_demand_the_autopilot_reported(name: str) -> None:
     """AP_TECS's own log (``NAME.tecs.csv.gz``, 10 Hz, from the SITL's dataflash log): its
     pitch demand is NAV_CONTROLLER_OUTPUT's nav_pitch, its throttle VFR_HUD's, its height the
-    flown one, on the same clock."""
+    flown one, on the same clock (the 40 Hz log holds each within −40..+80 ms of the log's
+    time: a message sent a loop or two before or after TECS's update)."""
     c, t = fl.fast(name), fl.tecs(name)
     assert len(t["t_ms"]) > 2000 and np.all(np.diff(t["t_ms"]) > 0)
     assert float(np.median(np.diff(t["t_ms"]))) <= 110.0
-    inside = (t["t_ms"] >= c["t_ms"][0]) & (t["t_ms"] <= c["t_ms"][-1])
+    inside = (t["t_ms"] >= c["t_ms"][0] + 40) & (t["t_ms"] <= c["t_ms"][-1] - 80)
     at = t["t_ms"][inside]
-    for tecs_col, fast_col, scale, tol in (("TECS_ph", "nav_pitch", math.degrees(1.0), 1.0),
-                                           ("TECS_th", "thr", 100.0, 3.0),
-                                           ("TECS_h", "u", 1.0, 1.5)):
-        diff = t[tecs_col][inside] * scale - np.interp(at, c["t_ms"], c[fast_col])
-        assert float(np.percentile(np.abs(diff), 90)) < tol, tecs_col
+    for tecs_col, fast_col, scale, tol in (("TECS_ph", "nav_pitch", math.degrees(1.0), 0.1),
+                                           ("TECS_th", "thr", 100.0, 2.0),
+                                           ("TECS_h", "u", 1.0, 0.1)):
+        logged = t[tecs_col][inside] * scale
+        nearest = np.min([np.abs(logged - np.interp(at + lag, c["t_ms"], c[fast_col]))
+                          for lag in range(-40, 81, 5)], axis=0)
+        assert float(np.percentile(nearest, 90)) < tol, tecs_col
