@@ -44,7 +44,8 @@ from tests.test_real_instrumented import PITCH_FAST
 #: recordings of a planned mission: the waypoints it was planned through (the mission file
 #: ``companion plan`` smoothed, relative to the README's directory)
 PLANNED = {"octo_d40_period7_pitch": "missions/octo.waypoints",
-           "gamma_d40_period7_pitch": "missions/gamma.waypoints"}
+           "gamma_d40_period7_pitch": "missions/gamma.waypoints",
+           "gamma_d80_period7_pitch": "missions/gamma.waypoints"}
 
 STEEP_DEG = 55.0
 #: the times after the 10° crossing the mean course is printed at (s)

@@ -37,7 +37,8 @@ PLANE_PARM = {"TRIM_THROTTLE": 50.0, "PTCH_LIM_MIN_DEG": -20.0, "PTCH_LIM_MAX_DE
 #: PID_TUNING), the other flights at plane.parm's NAVL1_PERIOD
 SET = {"GCS_PID_MASK": 3.0}
 PERIOD = {"B40_L1p7_pitch": 7.0, "zigzag_period7_pitch": 7.0, "B40_defaults_pitch": 15.0,
-          "octo_d40_period7_pitch": 7.0, "gamma_d40_period7_pitch": 7.0}
+          "octo_d40_period7_pitch": 7.0, "gamma_d40_period7_pitch": 7.0,
+          "gamma_d80_period7_pitch": 7.0}
 #: parameters every model reads, which a --fast flight must have answered
 NEEDED = ("PTCH2SRV_TCONST", "PTCH2SRV_RLL", "PTCH_RATE_P", "PTCH_RATE_I", "PTCH_RATE_D",
           "PTCH_RATE_FF", "PTCH_RATE_IMAX", "RLL_RATE_P", "RLL2SRV_TCONST", "KFF_RDDRMIX",
