@@ -693,6 +693,85 @@ def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
 
     asyncio.run(go())
 
+def test_a_heading_replan_that_failed_does_not_block_the_next_turns(tmp_path: Path) -> None:
+    """Our upload planned for 135°; the vehicle is turned to 225° on the ground and the
+    re-plan's write is refused (every attempt: the vehicle stores nothing, the backup, which
+    is our upload, is restored and verified); turned again, to 45°, it is re-planned and
+    verified. (The failure left our own upload's checksum as the one decided on: the
+    'decided before' short-cut must not apply when ours is asked to re-plan.)"""
+    from companion.link.connection import MavlinkLink
+    from companion.link.session import dialect_of
+    from companion.mission.messages import Ack, Count, MissionResult
+    from companion.mission.protocol import Upload
+    from companion.service.mission_sync import Records
+    from companion.sim.ardupilot_mission import Outgoing
+    from companion.sim.scenario import Scenario
+
+    attempts = 2
+    refuse = [0]  # the vehicle's next uploads of a mission to answer DENIED
+
+    async def go() -> None:
+        async with Sim(scenario=Scenario(heading_deg=135.0)) as sim:
+            storage = sim.vehicle.mission
+            receive = storage.receive
+
+            def refusing(msg, sender, now):  # type: ignore[no-untyped-def]
+                if isinstance(msg, Count) and msg.mission_type == MissionType.MISSION \
+                        and refuse[0] > 0:
+                    refuse[0] -= 1
+                    return [Outgoing(Ack(MissionResult.DENIED, MissionType.MISSION), sender)]
+                return receive(msg, sender, now)
+
+            storage.receive = refusing  # type: ignore[method-assign]
+            service = Service(config_for(sim.ports[1], tmp_path, attempts=attempts))
+            check = service._check
+            heading_checks: list[str] = []  # what each check asked by the heading watch did
+
+            async def recorded(link, vehicle, reason):  # type: ignore[no-untyped-def]
+                result = await check(link, vehicle, reason)
+                if "heading" in reason.split(","):
+                    heading_checks.append(result)
+                return result
+
+            service._check = recorded  # type: ignore[method-assign]
+            records = Records.of(tmp_path, 1)
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready and sim.vehicle.home_set(), 20.0)
+            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
+                await gcs.wait_vehicle(10.0)
+                assert (await gcs.run(Upload(demo_mission()))).ok
+            # planning flies each corner's candidates in the models: seconds on a busy machine
+            await _until(lambda: service.decisions["smoothed"] == 1, 120.0)
+            assert records.planned_heading()["deg"] == 135.0
+            first = storage.stored()
+
+            refuse[0] = attempts
+            sim.vehicle.heading_rad = math.radians(225.0)  # turned on the ground
+            await _until(lambda: heading_checks, 120.0)
+            assert heading_checks == ["error"], service.last_decision
+            assert refuse[0] == 0  # the re-plan was written, and refused
+            assert "heading" in service.last_decision.reason
+            assert storage.stored() == first  # the backup, our upload, restored
+            assert records.planned_heading()["deg"] == 135.0
+            await asyncio.sleep(2.0)  # a few periodic checks: the watch asked once per hold
+            assert heading_checks == ["error"] and service.decisions["smoothed"] == 1
+
+            sim.vehicle.heading_rad = math.radians(45.0)  # turned again
+            await _until(lambda: len(heading_checks) == 2, 120.0)
+            assert heading_checks[1] == "smoothed", heading_checks
+            d = service.last_decision
+            assert "re-planned for the launch heading 135° → 45°, verified" in d.detail, d
+            assert records.planned_heading()["deg"] == 45.0
+            second = storage.stored()
+            assert second != first
+            assert records.is_ours(second, dialect_of(service.vehicle))
+            stop.set()
+            await asyncio.wait_for(task, 10.0)
+
+    asyncio.run(go())
+
+
 
 def test_records_carry_their_schema_and_a_newer_one_is_refused(tmp_path: Path) -> None:
     from companion.service.mission_sync import RECORD_SCHEMA, Records
