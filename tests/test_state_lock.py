@@ -1,9 +1,11 @@
 """One companion at a time in a state directory (:mod:`companion.service.state_lock`): a second
 ``sync`` or ``serve`` on a state directory in use stops at once, before it connects to anything,
-with exit 4 and one line naming the holder; the lock goes with its holder, however it ends."""
+with exit 4 and one line naming the holder; the lock goes with its holder, however it ends;
+``sync --dry-run``, which writes nothing, runs beside a holder."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -62,9 +64,9 @@ def test_sync_and_serve_stop_before_connecting_when_the_state_directory_is_in_us
     assert "nothing was written to the vehicle" in lines[0]
 
 
-def test_a_holder_killed_releases_the_state_directory(tmp_path: Path) -> None:
-    """A process that dies without unwinding (SIGKILL) leaves the lock file, not the lock."""
-    state = tmp_path / "state"
+def _holder(state: Path) -> subprocess.Popen:
+    """Another process holding ``state`` as ``companion serve`` does (for 60 s at most), once
+    it has said so."""
     holder = subprocess.Popen(
         [sys.executable, "-c",
          "import sys, time; from pathlib import Path;"
@@ -72,8 +74,15 @@ def test_a_holder_killed_releases_the_state_directory(tmp_path: Path) -> None:
          "cm = hold_state_dir(Path(sys.argv[1]), 'companion serve'); cm.__enter__();"
          "print('held', flush=True); time.sleep(60)", str(state)],
         cwd=REPO, stdout=subprocess.PIPE, text=True)
+    assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+    return holder
+
+
+def test_a_holder_killed_releases_the_state_directory(tmp_path: Path) -> None:
+    """A process that dies without unwinding (SIGKILL) leaves the lock file, not the lock."""
+    state = tmp_path / "state"
+    holder = _holder(state)
     try:
-        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
         with pytest.raises(StateDirBusy), hold_state_dir(state, "companion sync"):
             pass
         holder.kill()
@@ -127,3 +136,74 @@ def test_serve_keeps_its_state_directory_on_reload(tmp_path: Path) -> None:
     assert service.config.state_dir == tmp_path / "a"
     service.reload(replace(config, sensor_range_m=30.0))
     assert service.config.sensor_range_m == 30.0
+
+
+def _files(directory: Path) -> dict[str, tuple[bytes, int]]:
+    """Every file under ``directory``: its bytes and modification time."""
+    return {str(p.relative_to(directory)): (p.read_bytes(), p.stat().st_mtime_ns)
+            for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def test_a_dry_run_beside_a_holder_plans_and_writes_nothing_and_a_sync_is_refused(
+        tmp_path: Path, capsys, monkeypatch) -> None:
+    """``serve`` holds the state directory (another process) in the middle of an upload (its
+    pending records): ``sync --dry-run`` reads the vehicle, plans and forecasts, says an
+    upload is pending and leaves it (a recovery would write to the vehicle and remove the
+    records under serve's feet); not a byte of the state directory and nothing on the vehicle
+    changes. A real sync is still refused, exit 4, naming the holder. A record that another
+    companion writes while a dry run reads them is said."""
+    from companion.cli import main
+    from companion.commands import sync as sync_command
+    from companion.mission.demo_mission import demo_mission
+    from companion.service.mission_sync import Records
+
+    from .test_mission_cli import MISSIONS, plane, served
+    from .test_sync import ANSWERED
+
+    v = plane(boot_busy_s=0.0)
+    state = tmp_path / "state"
+    with served(v, params=ANSWERED) as port:
+        url = ["--connect", f"udpout:127.0.0.1:{port}"]
+        assert main(["push", str(MISSIONS / "survey.plan"), *url,
+                     "--state-dir", str(tmp_path / "push")]) == 0
+        on_vehicle = v.stored()
+        records = Records.of(state, 1)
+        records.write(records.pending_before, on_vehicle)  # serve's upload, under way
+        records.write(records.pending, demo_mission())
+        holder = _holder(state)
+        try:
+            files = _files(state)
+            capsys.readouterr()
+            assert main(["sync", *url, "--state-dir", str(state), "--dry-run", "--json"]) == 0
+            doc = json.loads(capsys.readouterr().out)
+            assert doc["uploaded_items"] == 0 and doc["verified"] is False
+            assert doc["smoothed_items"] > doc["original_items"] == len(on_vehicle)
+            assert doc["predicted_cross_track_m"]["rms"] > 0.0
+            assert [w for w in doc["warnings"] if "an upload is pending in " + str(
+                records.pending.parent) in w and "left it" in w], doc["warnings"]
+            assert _files(state) == files and v.stored() == on_vehicle
+
+            plan = sync_command.sync_mission
+
+            async def written_meanwhile(*args, **kw):  # type: ignore[no-untyped-def]
+                records.write(records.uploaded, on_vehicle)  # another companion's upload
+                return await plan(*args, **kw)
+
+            monkeypatch.setattr(sync_command, "sync_mission", written_meanwhile)
+            assert main(["sync", *url, "--state-dir", str(state), "--dry-run"]) == 0
+            out = capsys.readouterr().out
+            assert "expected: corners within" in out and "nothing uploaded" in out
+            assert f"warning: the records in {records.pending.parent} changed while the dry " \
+                   "run read them" in out
+            monkeypatch.undo()
+            records.uploaded.unlink()
+            assert _files(state) == files
+
+            assert main(["sync", *url, "--state-dir", str(state)]) == 4
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and "in use by companion serve (pid " in err[0], err
+            assert str(state) in err[0] and "nothing was written to the vehicle" in err[0]
+            assert _files(state) == files and v.stored() == on_vehicle
+        finally:
+            holder.kill()
+            holder.wait(10)

@@ -39,6 +39,7 @@ from companion.link.signals import interruptible
 from companion.service.mission_sync import (
     ENCODINGS,
     TRANSITION_SHAPES,
+    Records,
     SyncOptions,
     SyncReport,
     recover_pending,
@@ -69,7 +70,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="re-plan even if the vehicle has the mission companion last uploaded "
                         "(from the original it replaced)")
     p.add_argument("--dry-run", action="store_true",
-                   help="plan and report, upload nothing")
+                   help="plan and report; write nothing to the vehicle or the state directory "
+                        "(no lock: runs beside companion serve)")
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
     p.set_defaults(func=run)
 
@@ -83,7 +85,7 @@ class SyncRequest:
     capacity: int = CAPACITY
     state_dir: Path | None = None  #: None: :func:`default_state_dir`
     force: bool = False  #: re-plan a mission companion uploaded itself
-    dry_run: bool = False  #: plan and report, upload nothing
+    dry_run: bool = False  #: plan and report, write nothing (:func:`dry_run`)
     transition_shape: str = "flyable"  #: see SyncOptions
     encoding: str = "predictive"  #: see SyncOptions
 
@@ -97,18 +99,47 @@ async def sync(link_options: LinkOptions, request: SyncRequest) -> SyncReport:
     """Pull, plan for the vehicle's guidance settings, densify and push verified (the shared
     core, :func:`companion.service.mission_sync.sync_mission`); an upload an earlier run left
     half-done is recovered first. The state directory is this run's alone while it works
-    (:func:`companion.service.state_lock.hold_state_dir`)."""
+    (:func:`companion.service.state_lock.hold_state_dir`); a dry run's is not (:func:`dry_run`
+    writes nothing)."""
     state = request.state_dir or default_state_dir()
     options = SyncOptions(request.sensor_range_m, request.chord_m, request.capacity,
                           link_options.attempts, transition_shape=request.transition_shape,
                           encoding=request.encoding)
+    if request.dry_run:
+        return await dry_run(link_options, state, options, request.force)
     with hold_state_dir(state, "companion sync"):
         async with open_vehicle(link_options) as (link, vehicle):
             recovered = await recover_pending(link, vehicle, state, link_options.attempts)
-            report = await sync_mission(link, vehicle, state, options, force=request.force,
-                                        dry_run=request.dry_run)
+            report = await sync_mission(link, vehicle, state, options, force=request.force)
     if recovered is not None:
         report.summary.insert(0, recovered)
+    return report
+
+
+async def dry_run(link_options: LinkOptions, state: Path, options: SyncOptions,
+                  force: bool) -> SyncReport:
+    """``sync --dry-run``: read the vehicle, plan, forecast; write nothing, to the vehicle or
+    to the state directory, so it takes no lock and runs beside ``serve`` or a sync. It
+    reads the records (to know our own upload) and says so when they were not settled: an
+    upload pending (another companion's in progress, or one interrupted, which a dry run
+    does not recover) or records that changed while it ran."""
+    async with open_vehicle(link_options) as (link, vehicle):
+        records = Records.of(state, vehicle.system)
+        before = records.snapshot()
+        report = await sync_mission(link, vehicle, state, options, force=force, dry_run=True)
+        after = records.snapshot()
+    where = records.pending.parent
+    warnings = []
+    if before[2:] != (None, None) or after[2:] != (None, None):
+        warnings.append(f"an upload is pending in {where} (another companion's, in progress, "
+                        "or one interrupted, which the next sync or serve recovers); the dry "
+                        "run left it and planned from what the vehicle holds now")
+    if after != before:
+        warnings.append(f"the records in {where} changed while the dry run read them "
+                        "(another companion wrote them): this report may mix the two; run "
+                        "it again")
+    report.document["warnings"] = [*report.document.get("warnings", []), *warnings]
+    report.summary[:0] = [f"warning: {w}" for w in warnings]
     return report
 
 

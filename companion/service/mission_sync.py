@@ -205,6 +205,21 @@ class Records:
         no upload, or its plan does not depend on the launch heading)."""
         return planned_heading_of(self.uploaded)
 
+    def snapshot(self) -> tuple[bytes | None, ...]:
+        """The four records' bytes (None: no such record), read without taking the state
+        directory's lock: a reader compares two snapshots to learn whether another companion
+        wrote them in between (each is replaced atomically, so each read is whole)."""
+        out: list[bytes | None] = []
+        for path in (self.uploaded, self.original, self.pending, self.pending_before):
+            try:
+                out.append(path.read_bytes())
+            except FileNotFoundError:
+                out.append(None)
+            except OSError as e:
+                raise InputError(f"cannot read the record: {e.strerror}", source=str(path),
+                                 field="state directory") from None
+        return tuple(out)
+
 
 def planned_heading_of(path: Path) -> dict | None:
     """The ``launch_heading`` recorded in ``path`` (an upload record), if any."""

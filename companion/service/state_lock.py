@@ -6,8 +6,10 @@ progress (``STATE/synced/``, :class:`companion.service.mission_sync.Records`), a
 upload for an interrupted one of its own and recover it, under the other's feet. So each holds
 ``STATE/lock`` (an advisory ``flock``, released by the kernel when the process ends, however it
 ends) for as long as it works, and a second one stops before it connects to anything, naming the
-holder: :class:`StateDirBusy` (exit status 4, nothing written to any vehicle). A state directory
-that cannot be made or opened is an :class:`~companion.errors.InputError` naming it (exit 2).
+holder: :class:`StateDirBusy` (exit status 4, nothing written to any vehicle). ``sync
+--dry-run`` writes nothing and takes no lock (:func:`companion.commands.sync.dry_run`). A
+state directory that cannot be made or opened is an :class:`~companion.errors.InputError`
+naming it (exit 2).
 """
 
 from __future__ import annotations
