@@ -174,7 +174,7 @@ def test_sync_plans_and_forecasts_from_the_heading_the_vehicle_launches_along(ru
         assert abs(w["predicted_closest_m"] - f["flown_closest_m"]) <= 1.0, (w, f)
         assert abs(f["flown_closest_m"] - f["planned_closest_m"]) <= 3.0, f  # issue 14's
     predicted, xt = doc["predicted_cross_track_m"], flown["cross_track_m"]
-    assert abs(predicted["max"] - xt["max"]) <= 3.0, (predicted, xt)
     # the simulated vehicle flies the models: their part of the forecast (not their own error
     # against the real plane, which this vehicle has not)
+    assert abs(predicted["models_max"] - xt["max"]) <= 3.0, (predicted, xt)
     assert abs(predicted["models_rms"] - xt["rms"]) <= 0.1 * xt["rms"] + 0.2, (predicted, xt)

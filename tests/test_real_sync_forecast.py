@@ -17,6 +17,7 @@ as ``sync`` assumes without it.
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -25,6 +26,7 @@ import pytest
 from companion.autopilot.flight_model import encoder_airframe, real_plane_gap_m
 from companion.autopilot.guidance_plan import GuidanceSettings, bank_for_radius, derive
 from companion.autopilot.parameters import resolve
+from companion.autopilot.predict import Prediction
 from companion.mission.convert import Home
 from companion.mission.formats import read_items_json
 from companion.service.mission_sync import planning_radius, predicted
@@ -77,9 +79,10 @@ def test_there_are_real_flights_at_two_periods() -> None:
     assert len(periods) >= 2
 
 
-@pytest.mark.parametrize("name", [_flight(n) for n in FLIGHTS])
-def test_forecast_within_3_m_per_corner_and_20_percent_rms_of_the_real_flight(name: str
-                                                                              ) -> None:
+@functools.cache
+def _forecast(name: str) -> tuple[Prediction, dict, dict]:
+    """The forecast of flight ``name`` (as sync makes it today, its document's fields
+    fresh), the document and the real flight's replay."""
     d = DATA / name
     doc = json.loads((d / "sync.json").read_text())
     flown = json.loads((d / "replay.json").read_text())
@@ -93,6 +96,14 @@ def test_forecast_within_3_m_per_corner_and_20_percent_rms_of_the_real_flight(na
                   launch_heading_rad=LAUNCH_HEADING_RAD,
                   real_gap_m=real_gap_m(resolved, altitude_amsl_m))
     assert p is not None and p.completed
+    assert Home.of(original[0]).alt_amsl_m == pytest.approx(584.0, abs=1.0)
+    return p, fresh, flown
+
+
+@pytest.mark.parametrize("name", [_flight(n) for n in FLIGHTS])
+def test_forecast_within_3_m_per_corner_and_20_percent_rms_of_the_real_flight(name: str
+                                                                              ) -> None:
+    p, fresh, flown = _forecast(name)
     real = {w["index"]: w["flown_closest_m"] for w in flown["waypoints"]}
     misses = [f"corner {w['index']}: forecast {w['predicted_closest_m']:.2f} m, flown "
               f"{real[w['index']]:.2f} m" for w in fresh["waypoints"]
@@ -102,4 +113,21 @@ def test_forecast_within_3_m_per_corner_and_20_percent_rms_of_the_real_flight(na
         misses.append(f"RMS: forecast {p.expected_rms_m:.2f} m (the models "
                       f"{p.crosstrack_rms_m:.2f} m), flown {rms:.2f} m")
     assert not misses, misses
-    assert Home.of(original[0]).alt_amsl_m == pytest.approx(584.0, abs=1.0)
+
+
+def test_the_maximum_forecast_adds_the_gap_and_holds_to_the_real_flights() -> None:
+    """``predicted_cross_track_m.max`` is the models' maximum plus their own error against the
+    real plane (``Prediction.expected_max_m``), added, not in quadrature like the RMS (a
+    maximum is one point, where the two errors add). Over the
+    flights whose forecast carries the gap (the NAVL1_PERIOD 15 uploads, 13) it was measured
+    within −24…+9 % of the flown maximum and 5.4 % off on average, where the models' maximum
+    alone is −42…+5 % (7.6 %, low on 12 of 13) and in quadrature −39…+5 %: each within 25 %,
+    and closer on average than the models' alone."""
+    rows = [(p, flown["cross_track_m"]["max"]) for p, _, flown in map(_forecast, FLIGHTS)
+            if p.real_gap_m > 0.0]
+    assert len(rows) >= 10
+    assert all(p.expected_max_m == p.crosstrack_max_m + p.real_gap_m for p, _ in rows)
+    off = [(p.expected_max_m - real) / real for p, real in rows]
+    models_off = [(p.crosstrack_max_m - real) / real for p, real in rows]
+    assert max(map(abs, off)) <= 0.25, off
+    assert sum(map(abs, off)) < sum(map(abs, models_off)), (off, models_off)

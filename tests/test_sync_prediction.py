@@ -112,7 +112,9 @@ def test_prediction_matches_the_simulated_vehicle_flight(period_s: float, tmp: P
     rms = forecast["models_rms"]
     assert abs(rms - flown.crosstrack_rms_m) <= 0.1 * flown.crosstrack_rms_m + 0.2
     assert forecast["rms"] == pytest.approx(math.hypot(rms, forecast["real_gap_m"]), abs=2e-3)
-    assert abs(doc["predicted_cross_track_m"]["max"] - flown.crosstrack_max_m) <= 3.0
+    assert abs(forecast["models_max"] - flown.crosstrack_max_m) <= 3.0
+    assert forecast["max"] == pytest.approx(forecast["models_max"] + forecast["real_gap_m"],
+                                            abs=2e-3)
 
 
 def test_verdict_follows_the_settings(tmp: Path) -> None:

@@ -171,6 +171,15 @@ class Prediction:
         return math.hypot(self.crosstrack_rms_m, self.real_gap_m)
 
     @property
+    def expected_max_m(self) -> float:
+        """The cross-track maximum expected of the real plane: the models' and their own error
+        against the real plane added, not in quadrature: quadrature is the rule for
+        independent errors averaged over the flight, a maximum is one point, where they add
+        (docs/flight-forecast.md: on the 13 real flights that carry the gap, the flown maximum
+        within −24…+9 %, the models' alone −42…+5 %, in quadrature −39…+5 %)."""
+        return self.crosstrack_max_m + self.real_gap_m
+
+    @property
     def verdict(self) -> str:
         models = (f"the models {self.crosstrack_rms_m:.1f} m, with their "
                   f"{self.real_gap_m:.1f} m against the real plane; " if self.real_gap_m else "")

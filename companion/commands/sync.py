@@ -8,8 +8,9 @@ which parameter would fix it. What the report expects of the flight is computed,
 the items as the vehicle stores them are flown by the ArduPlane models with the parameters read
 (``companion/autopilot/predict.py``), giving each waypoint's ``predicted_closest_m`` and the
 overall ``predicted_cross_track_m`` (the models' RMS with their own error against the real plane
-in quadrature: docs/flight-forecast.md). A parameter that does not answer is named in a warning
-with the firmware default assumed for it (``companion/autopilot/parameters.py``).
+in quadrature, their maximum with it added: docs/flight-forecast.md). A parameter that does not
+answer is named in a warning with the firmware default assumed for it
+(``companion/autopilot/parameters.py``).
 
 A mission that companion uploaded itself is recognised on the next sync (its read-back copy is
 kept in the state directory) and is not smoothed twice; ``--force`` re-plans the original.

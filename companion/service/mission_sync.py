@@ -434,9 +434,10 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models (launched along
     ``launch_heading_rad`` when it is known, else facing the first waypoint); add each
     waypoint's ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``
-    (``rms``: expected of the real plane, the models' ``models_rms`` and ``real_gap_m``, their
-    own error against the real plane, in quadrature). None (and nothing added) when there is
-    no smoothed path to compare with."""
+    (``rms`` and ``max``: expected of the real plane, the models' ``models_rms`` and
+    ``real_gap_m``, their own error against the real plane, in quadrature, the models'
+    ``models_max`` and ``real_gap_m`` added: :attr:`Prediction.expected_max_m`). None (and
+    nothing added) when there is no smoothed path to compare with."""
     if not doc["path"] or not doc["waypoints"]:
         return None
     home = Home.of(original[0])
@@ -449,8 +450,9 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     for w, closest in zip(doc["waypoints"], p.predicted_m):
         w["predicted_closest_m"] = round(closest, 3)
     doc["predicted_cross_track_m"] = {"rms": round(p.expected_rms_m, 3),
-                                      "max": round(p.crosstrack_max_m, 3),
+                                      "max": round(p.expected_max_m, 3),
                                       "models_rms": round(p.crosstrack_rms_m, 3),
+                                      "models_max": round(p.crosstrack_max_m, 3),
                                       "real_gap_m": round(p.real_gap_m, 3)}
     doc["prediction"] = {"verdict": p.verdict, "completed": p.completed,
                          "worst_corner_m": round(p.worst_corner_m, 3),
