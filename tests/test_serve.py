@@ -662,23 +662,30 @@ def test_planners_run_inside_the_service_fed_the_state_and_are_stopped_with_it(
     assert any(s.mission is not None and len(s.mission) == 1 for s in seen)  # home only
 
 
-def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
-        tmp_path: Path) -> None:
+async def _smoothing_the_demo(sim: Sim, service: Service) -> tuple[asyncio.Task, asyncio.Event]:
+    """``service`` running against ``sim``, once it has smoothed the demo mission a ground
+    station uploaded; (its task, the event that stops it)."""
     from companion.link.connection import MavlinkLink
     from companion.mission.protocol import Upload
 
+    stop = asyncio.Event()
+    task = asyncio.create_task(service.run(stop))
+    await _until(lambda: service.ready and sim.vehicle.home_set(), 20.0)
+    async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
+        await gcs.wait_vehicle(10.0)
+        assert (await gcs.run(Upload(demo_mission()))).ok
+    # planning flies each corner's candidates in the models: seconds on a busy machine
+    await _until(lambda: service.decisions["smoothed"] == 1, 120.0)
+    return task, stop
+
+
+def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
+        tmp_path: Path) -> None:
     async def go() -> None:
         async with Sim() as sim:
             config = config_for(sim.ports[1], tmp_path)
             service = Service(config)
-            stop = asyncio.Event()
-            task = asyncio.create_task(service.run(stop))
-            await _until(lambda: service.ready and sim.vehicle.home_set(), 20.0)
-            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
-                await gcs.wait_vehicle(10.0)
-                assert (await gcs.run(Upload(demo_mission()))).ok
-            # planning flies each corner's candidates in the models: seconds on a busy machine
-            await _until(lambda: service.decisions["smoothed"] == 1, 60.0)
+            task, stop = await _smoothing_the_demo(sim, service)
             first = sim.vehicle.mission.stored()
             service.reload(config)  # the same settings: ours stays
             await _until(lambda: service.check_reasons["reload"] == 1 and
@@ -699,10 +706,8 @@ def test_a_heading_replan_that_failed_does_not_block_the_next_turns(tmp_path: Pa
     is our upload, is restored and verified); turned again, to 45°, it is re-planned and
     verified. (The failure left our own upload's checksum as the one decided on: the
     'decided before' short-cut must not apply when ours is asked to re-plan.)"""
-    from companion.link.connection import MavlinkLink
     from companion.link.session import dialect_of
     from companion.mission.messages import Ack, Count, MissionResult
-    from companion.mission.protocol import Upload
     from companion.service.mission_sync import Records
     from companion.sim.ardupilot_mission import Outgoing
     from companion.sim.scenario import Scenario
@@ -735,14 +740,7 @@ def test_a_heading_replan_that_failed_does_not_block_the_next_turns(tmp_path: Pa
 
             service._check = recorded  # type: ignore[method-assign]
             records = Records.of(tmp_path, 1)
-            stop = asyncio.Event()
-            task = asyncio.create_task(service.run(stop))
-            await _until(lambda: service.ready and sim.vehicle.home_set(), 20.0)
-            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
-                await gcs.wait_vehicle(10.0)
-                assert (await gcs.run(Upload(demo_mission()))).ok
-            # planning flies each corner's candidates in the models: seconds on a busy machine
-            await _until(lambda: service.decisions["smoothed"] == 1, 120.0)
+            task, stop = await _smoothing_the_demo(sim, service)
             assert records.planned_heading()["deg"] == 135.0
             first = storage.stored()
 
