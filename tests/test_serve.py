@@ -729,16 +729,20 @@ def test_a_heading_replan_that_failed_does_not_block_the_next_turns(tmp_path: Pa
 
             storage.receive = refusing  # type: ignore[method-assign]
             service = Service(config_for(sim.ports[1], tmp_path, attempts=attempts))
-            check = service._check
-            heading_checks: list[str] = []  # what each check asked by the heading watch did
+            check, decide = service._check, service.decide
+            results: list[str] = []  # what each check did ("decided before": nothing)
+            decided: list = []  # every decision, in order
 
             async def recorded(link, vehicle, reason):  # type: ignore[no-untyped-def]
-                result = await check(link, vehicle, reason)
-                if "heading" in reason.split(","):
-                    heading_checks.append(result)
-                return result
+                results.append(await check(link, vehicle, reason))
+                return results[-1]
+
+            def noted(*args, **kw):  # type: ignore[no-untyped-def]
+                decide(*args, **kw)
+                decided.append(service.last_decision)
 
             service._check = recorded  # type: ignore[method-assign]
+            service.decide = noted  # type: ignore[method-assign]
             records = Records.of(tmp_path, 1)
             task, stop = await _smoothing_the_demo(sim, service)
             assert records.planned_heading()["deg"] == 135.0
@@ -746,20 +750,23 @@ def test_a_heading_replan_that_failed_does_not_block_the_next_turns(tmp_path: Pa
 
             refuse[0] = attempts
             sim.vehicle.heading_rad = math.radians(225.0)  # turned on the ground
-            await _until(lambda: heading_checks, 120.0)
-            assert heading_checks == ["error"], service.last_decision
+            await _until(lambda: service.decisions["error"] == 1, 120.0)
+            failed = next(d for d in decided if d.action == "error")
+            assert "heading" in failed.reason.split(","), failed
             assert refuse[0] == 0  # the re-plan was written, and refused
-            assert "heading" in service.last_decision.reason
             assert storage.stored() == first  # the backup, our upload, restored
             assert records.planned_heading()["deg"] == 135.0
             await asyncio.sleep(2.0)  # a few periodic checks: the watch asked once per hold
-            assert heading_checks == ["error"] and service.decisions["smoothed"] == 1
+            assert service.decisions["smoothed"] == 1 and "decided before" not in results
 
             sim.vehicle.heading_rad = math.radians(45.0)  # turned again
-            await _until(lambda: len(heading_checks) == 2, 120.0)
-            assert heading_checks[1] == "smoothed", heading_checks
-            d = service.last_decision
-            assert "re-planned for the launch heading 135° → 45°, verified" in d.detail, d
+            await _until(lambda: service.decisions["smoothed"] == 2 or
+                         "decided before" in results, 120.0)
+            assert "decided before" not in results, results  # the re-plan was not skipped
+            replanned = [d for d in decided if d.action == "smoothed"][-1]
+            assert "heading" in replanned.reason.split(","), replanned
+            assert "re-planned for the launch heading 135° → 45°, verified" in \
+                replanned.detail, replanned
             assert records.planned_heading()["deg"] == 45.0
             second = storage.stored()
             assert second != first
@@ -768,7 +775,6 @@ def test_a_heading_replan_that_failed_does_not_block_the_next_turns(tmp_path: Pa
             await asyncio.wait_for(task, 10.0)
 
     asyncio.run(go())
-
 
 
 def test_records_carry_their_schema_and_a_newer_one_is_refused(tmp_path: Path) -> None:
