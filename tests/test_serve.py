@@ -662,23 +662,30 @@ def test_planners_run_inside_the_service_fed_the_state_and_are_stopped_with_it(
     assert any(s.mission is not None and len(s.mission) == 1 for s in seen)  # home only
 
 
-def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
-        tmp_path: Path) -> None:
+async def _smoothing_the_demo(sim: Sim, service: Service) -> tuple[asyncio.Task, asyncio.Event]:
+    """``service`` running against ``sim``, once it has smoothed the demo mission a ground
+    station uploaded; (its task, the event that stops it)."""
     from companion.link.connection import MavlinkLink
     from companion.mission.protocol import Upload
 
+    stop = asyncio.Event()
+    task = asyncio.create_task(service.run(stop))
+    await _until(lambda: service.ready and sim.vehicle.home_set(), 20.0)
+    async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
+        await gcs.wait_vehicle(10.0)
+        assert (await gcs.run(Upload(demo_mission()))).ok
+    # planning flies each corner's candidates in the models: seconds on a busy machine
+    await _until(lambda: service.decisions["smoothed"] == 1, 120.0)
+    return task, stop
+
+
+def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
+        tmp_path: Path) -> None:
     async def go() -> None:
         async with Sim() as sim:
             config = config_for(sim.ports[1], tmp_path)
             service = Service(config)
-            stop = asyncio.Event()
-            task = asyncio.create_task(service.run(stop))
-            await _until(lambda: service.ready and sim.vehicle.home_set(), 20.0)
-            async with MavlinkLink(f"udpout:127.0.0.1:{sim.ports[0]}") as gcs:
-                await gcs.wait_vehicle(10.0)
-                assert (await gcs.run(Upload(demo_mission()))).ok
-            # planning flies each corner's candidates in the models: seconds on a busy machine
-            await _until(lambda: service.decisions["smoothed"] == 1, 60.0)
+            task, stop = await _smoothing_the_demo(sim, service)
             first = sim.vehicle.mission.stored()
             service.reload(config)  # the same settings: ours stays
             await _until(lambda: service.check_reasons["reload"] == 1 and
@@ -690,6 +697,82 @@ def test_reload_with_new_planner_settings_replans_our_mission_from_its_original(
             assert second != first and len(second) > len(demo_mission())
             stop.set()
             await asyncio.wait_for(task, 3.0)
+
+    asyncio.run(go())
+
+def test_a_heading_replan_that_failed_does_not_block_the_next_turns(tmp_path: Path) -> None:
+    """Our upload planned for 135°; the vehicle is turned to 225° on the ground and the
+    re-plan's write is refused (every attempt: the vehicle stores nothing, the backup, which
+    is our upload, is restored and verified); turned again, to 45°, it is re-planned and
+    verified. (The failure left our own upload's checksum as the one decided on: the
+    'decided before' short-cut must not apply when ours is asked to re-plan.)"""
+    from companion.link.session import dialect_of
+    from companion.mission.messages import Ack, Count, MissionResult
+    from companion.service.mission_sync import Records
+    from companion.sim.ardupilot_mission import Outgoing
+    from companion.sim.scenario import Scenario
+
+    attempts = 2
+    refuse = [0]  # the vehicle's next uploads of a mission to answer DENIED
+
+    async def go() -> None:
+        async with Sim(scenario=Scenario(heading_deg=135.0)) as sim:
+            storage = sim.vehicle.mission
+            receive = storage.receive
+
+            def refusing(msg, sender, now):  # type: ignore[no-untyped-def]
+                if isinstance(msg, Count) and msg.mission_type == MissionType.MISSION \
+                        and refuse[0] > 0:
+                    refuse[0] -= 1
+                    return [Outgoing(Ack(MissionResult.DENIED, MissionType.MISSION), sender)]
+                return receive(msg, sender, now)
+
+            storage.receive = refusing  # type: ignore[method-assign]
+            service = Service(config_for(sim.ports[1], tmp_path, attempts=attempts))
+            check, decide = service._check, service.decide
+            results: list[str] = []  # what each check did ("decided before": nothing)
+            decided: list = []  # every decision, in order
+
+            async def recorded(link, vehicle, reason):  # type: ignore[no-untyped-def]
+                results.append(await check(link, vehicle, reason))
+                return results[-1]
+
+            def noted(*args, **kw):  # type: ignore[no-untyped-def]
+                decide(*args, **kw)
+                decided.append(service.last_decision)
+
+            service._check = recorded  # type: ignore[method-assign]
+            service.decide = noted  # type: ignore[method-assign]
+            records = Records.of(tmp_path, 1)
+            task, stop = await _smoothing_the_demo(sim, service)
+            assert records.planned_heading()["deg"] == 135.0
+            first = storage.stored()
+
+            refuse[0] = attempts
+            sim.vehicle.heading_rad = math.radians(225.0)  # turned on the ground
+            await _until(lambda: service.decisions["error"] == 1, 120.0)
+            failed = next(d for d in decided if d.action == "error")
+            assert "heading" in failed.reason.split(","), failed
+            assert refuse[0] == 0  # the re-plan was written, and refused
+            assert storage.stored() == first  # the backup, our upload, restored
+            assert records.planned_heading()["deg"] == 135.0
+            await asyncio.sleep(2.0)  # a few periodic checks: the watch asked once per hold
+            assert service.decisions["smoothed"] == 1 and "decided before" not in results
+
+            sim.vehicle.heading_rad = math.radians(45.0)  # turned again
+            await _until(lambda: service.decisions["smoothed"] == 2 or
+                         "decided before" in results, 120.0)
+            assert "decided before" not in results, results  # the re-plan was not skipped
+            replanned = [d for d in decided if d.action == "smoothed"][-1]
+            assert "heading" in replanned.reason.split(","), replanned
+            assert "re-planned for the launch heading 135° → 45°, verified" in \
+                replanned.detail, replanned
+            assert records.planned_heading()["deg"] == 45.0
+            second = storage.stored()
+            assert second != first
+            assert records.is_ours(second, dialect_of(service.vehicle))
+            stop.set()
+            await asyncio.wait_for(task, 10.0)
 
     asyncio.run(go())
 
