@@ -24,21 +24,15 @@ Run: PYTHONPATH=. nice python benchmarks/pitch_rollin.py     (prints numbers)
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.signal import lfilter
 
-from companion.autopilot.flight_model import AircraftState
-from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import fly_mission
 from companion.autopilot.predict import between
 from companion.geometry.tracking import TrackComparison, compare_track
 from companion.mission.convert import Home
 from companion.mission.formats import read_file
 from companion.planning.atmosphere import G_MPS2, eas2tas
 from tests import instrumented_flights as fl
-from tests import sitl_flights as sf
 from tests.test_real_instrumented import PITCH_FAST
 
 #: recordings of a planned mission: the waypoints it was planned through (the mission file
@@ -184,22 +178,17 @@ def planned_waypoints(path: str) -> list[tuple[float, float, float]]:
 
 
 def calibration(name: str) -> tuple[TrackComparison, TrackComparison]:
-    """The model's flight of the recording's stored mission from its logged start, and the
-    real track, each measured against the plan's path (corners w2..w(n−1))."""
+    """The model's flight of the recording's stored mission from its logged start
+    (``instrumented_flights.closed_loop``), and the real track, each measured against the
+    plan's path (corners w2..w(n−1))."""
     f = fl.flight(name)
-    c, meta = f.cols, f.meta
-    k = int(np.flatnonzero(c["seq"] == meta["first_seq"])[0])
-    start = AircraftState(t_s=c["t_ms"][k] / 1000.0, east_m=c["e"][k], north_m=c["n"][k],
-                          up_m=c["u"][k], heading_rad=math.atan2(c["ve"][k], c["vn"][k]),
-                          eas_mps=meta["params"]["AIRSPEED_CRUISE"],
-                          climb_rate_mps=c["vu"][k], roll_rad=math.radians(c["roll"][k]))
-    result = fly_mission(sf.mission_items(meta), start, ArduPlaneParams.from_autopilot(
-        meta["params"]), None, seq_offset=meta["first_seq"], max_time_s=900.0)
+    result = fl.closed_loop(f)
     assert result.completed, f"{name}: the model did not fly the mission to its end"
     w = planned_waypoints(PLANNED[name])
+    c = f.cols
     real = list(zip(c["e"], c["n"], c["u"], strict=True))
     model = [s.position for s in result.track]
-    return tuple(compare_track(between(tr, w[0], w[-1]), meta["path"], w[1:-1])
+    return tuple(compare_track(between(tr, w[0], w[-1]), f.meta["path"], w[1:-1])
                  for tr in (model, real))
 
 
