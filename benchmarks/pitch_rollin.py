@@ -31,7 +31,7 @@ from companion.autopilot.predict import between
 from companion.geometry.tracking import TrackComparison, compare_track
 from companion.mission.convert import Home
 from companion.mission.formats import read_file
-from companion.planning.atmosphere import G_MPS2, eas2tas
+from companion.planning.atmosphere import G_MPS2
 from tests import instrumented_flights as fl
 from tests.test_real_instrumented import PITCH_FAST
 
@@ -78,11 +78,7 @@ def _tecs_series(tc: dict[str, np.ndarray], k: str) -> np.ndarray:
 def rate_law(c: dict[str, np.ndarray]) -> tuple[float, float, float]:
     """Least squares of the logged rate demand on the angle error and the turn offset:
     (TCONST s, the offset's gain, residual RMS deg/s)."""
-    bank = np.radians(np.clip(c["roll"], -80.0, 80.0))
-    tas = c["aspd"] * np.array([eas2tas(fl.HOME_AMSL_M + u) for u in c["u"]])
-    offset = np.cos(np.radians(c["pitch"])) * np.degrees(
-        np.abs(G_MPS2 / np.maximum(tas, 10.0) * np.tan(bank) * np.sin(bank)))
-    x = np.column_stack([c["nav_pitch"] - c["pitch"], offset])
+    x = np.column_stack([c["nav_pitch"] - c["pitch"], fl.turn_pitch_rate_deg_s(c)])
     keep = np.abs(c["pq_des"]) < 85.0  # inside PTCH2SRV_RMAX
     coef = np.linalg.lstsq(x[keep], c["pq_des"][keep], rcond=None)[0]
     resid = x[keep] @ coef - c["pq_des"][keep]
@@ -115,8 +111,7 @@ def steady_banks(c: dict[str, np.ndarray], lo: float, hi: float) -> tuple[int, f
     yaw = np.interp(tt, t, np.unwrap(np.radians(c["yaw"])))
     rate = np.gradient(yaw, tt)
     roll = np.radians(np.interp(tt, t, c["roll"]))
-    tas = np.interp(tt, t, c["aspd"]) * np.array(
-        [eas2tas(fl.HOME_AMSL_M + u) for u in np.interp(tt, t, c["u"])])
+    tas = fl.true_airspeed_mps(np.interp(tt, t, c["aspd"]), np.interp(tt, t, c["u"]))
     sel = (np.abs(np.degrees(roll)) > lo) & (np.abs(np.degrees(roll)) < hi) & \
         (np.abs(np.interp(tt, t, c["p"])) < 5.0)
     ratio = rate[sel] / (G_MPS2 * np.tan(roll[sel]) / tas[sel])
@@ -135,8 +130,7 @@ def turned(f: fl.Flight, c: dict[str, np.ndarray], t0: float, spans_s: tuple[flo
     course = np.degrees(np.unwrap(np.arctan2(f.cols["ve"], f.cols["vn"])))
     real = sign * (np.interp(tt, f.t_s, course) - np.interp(t0, f.t_s, course))
     roll = np.radians(np.interp(tt, t, c["roll"]))
-    tas = np.interp(tt, t, c["aspd"]) * np.array(
-        [eas2tas(fl.HOME_AMSL_M + u) for u in np.interp(tt, t, c["u"])])
+    tas = fl.true_airspeed_mps(np.interp(tt, t, c["aspd"]), np.interp(tt, t, c["u"]))
     rate = sign * np.degrees(G_MPS2 * np.tan(roll) / tas)
     coordinated = np.r_[0.0, np.cumsum((rate[1:] + rate[:-1]) / 2.0 * np.diff(tt))]
     k = [int(round(s / 0.05)) for s in spans_s]

@@ -110,6 +110,21 @@ def _columns(path: Path) -> dict[str, np.ndarray]:
             for k in rows[0]}
 
 
+def true_airspeed_mps(airspeed_mps: np.ndarray, up_m: np.ndarray) -> np.ndarray:
+    """VFR_HUD's airspeed (EAS) as true airspeed at the logged height above home."""
+    return airspeed_mps * np.array([eas2tas(HOME_AMSL_M + u) for u in up_m])
+
+
+def turn_pitch_rate_deg_s(c: dict[str, np.ndarray]) -> np.ndarray:
+    """Per row of a ``--fast`` log, a coordinated turn's body pitch rate at the logged roll,
+    pitch and true airspeed, ``cosθ·|(g/V_tas)·tanφ·sinφ|`` (deg/s; the bank held within
+    ±80°, V at least 10 m/s): the turn offset of AP_PitchController's rate demand."""
+    bank = np.radians(np.clip(c["roll"], -80.0, 80.0))
+    tas = true_airspeed_mps(c["aspd"], c["u"])
+    return np.cos(np.radians(c["pitch"])) * np.degrees(
+        np.abs(G_MPS2 / np.maximum(tas, 10.0) * np.tan(bank) * np.sin(bank)))
+
+
 def _grid(f: Flight) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     t = f.t_s
     tt = np.arange(t[0], t[-1], DT_S)

@@ -15,7 +15,6 @@ import math
 import numpy as np
 import pytest
 
-from companion.planning.atmosphere import G_MPS2, eas2tas
 from tests import instrumented_flights as fl
 from tests.test_real_instrumented import PITCH_FAST
 
@@ -123,11 +122,7 @@ def pitch_rate_demand(c: dict[str, np.ndarray], tconst_s: float, roll_ff: float,
     """AP_PitchController's rate demand (deg/s): the error to TECS's demand over
     PTCH2SRV_TCONST plus PTCH2SRV_RLL times a coordinated turn's body pitch rate
     ``cosθ·|(g/V_tas)·tanφ·sinφ|`` (the bank held within ±80°), within −RMAX_DN..RMAX_UP."""
-    bank = np.radians(np.clip(c["roll"], -80.0, 80.0))
-    tas = c["aspd"] * np.array([eas2tas(fl.HOME_AMSL_M + u) for u in c["u"]])
-    offset = np.cos(np.radians(c["pitch"])) * np.degrees(
-        np.abs(G_MPS2 / np.maximum(tas, 10.0) * np.tan(bank) * np.sin(bank)))
-    demand = (c["nav_pitch"] - c["pitch"]) / tconst_s + roll_ff * offset
+    demand = (c["nav_pitch"] - c["pitch"]) / tconst_s + roll_ff * fl.turn_pitch_rate_deg_s(c)
     return np.clip(demand, -rmax_deg_s[1], rmax_deg_s[0])
 
 
