@@ -77,3 +77,29 @@ def test_the_fast_rows_hold_each_message_and_interpolate_the_accelerometer() -> 
     assert col["thr"] == ["50", "50", "50", "50", "60", "60"]
     assert col["u"][-1] == "110.00" and col["seq"] == ["3"] * 6
     assert col["pq_des"] == ["7.00"] * 6 and col["aoa"] == [""] * 6  # never came: empty
+
+
+def test_fly_refuses_to_repeat_a_held_out_flight_with_a_fit_flights_mission(
+        tmp_path: Path, monkeypatch) -> None:
+    """``A_plain_wpr50`` (FIT) stores the items of the held-out ``A_plain_wpr50_L1p7``, which
+    differs only in NAVL1_PERIOD 7: its mission flown at period 7 is that held-out flight,
+    refused before a SITL is started; at plane.parm's 15 it is the FIT flight. Likewise
+    ``B40_c2_wpr50_L1p7``'s at period 10 (held-out ``B40_c2_wpr50_L1p10``); a new mission is
+    no held-out flight at any period."""
+    import sitl_tests.real.ardupilot as ardupilot
+
+    def boot(*args, **kw):  # type: ignore[no-untyped-def]
+        raise AssertionError("a SITL was started")
+
+    monkeypatch.setattr(ardupilot, "start_sitl", boot)
+    a = rec.calibration_mission("A_plain_wpr50", tmp_path / "a.waypoints")
+    with pytest.raises(SystemExit, match="held-out calibration flight A_plain_wpr50_L1p7"):
+        rec.fly("again", a, {"NAVL1_PERIOD": 7.0}, None, None, out_dir=tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+    assert rec.held_out_twin(list(read_file(a).mission), {}) is None
+    b = list(read_file(rec.calibration_mission("B40_c2_wpr50_L1p7",
+                                               tmp_path / "b.waypoints")).mission)
+    assert rec.held_out_twin(b, {"NAVL1_PERIOD": 10.0}) == "B40_c2_wpr50_L1p10"
+    assert rec.held_out_twin(b, {"NAVL1_PERIOD": 7.0}) is None
+    octo = list(read_file(rec.OUT / "missions" / "octo_d40.waypoints").mission)
+    assert all(rec.held_out_twin(octo, {"NAVL1_PERIOD": p}) is None for p in (7.0, 10.0, 15.0))

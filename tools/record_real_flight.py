@@ -37,7 +37,9 @@ list and keeps what the models use (:data:`FAST_PARAM_PREFIXES`; the whole list 
 ``NAME.fast.csv.gz``, one row per ATTITUDE (:data:`FAST_COLUMNS`, README there), and the
 JSON's ``fast`` (its columns, rows and the rate each message came at). ``mission`` writes a
 calibration flight's stored mission (``tests/data/arduplane_sitl_flights.json``) as a file to
-fly again; it refuses the held-out flights.
+fly again; it refuses the held-out flights, and ``fly`` refuses to repeat one (a FIT flight's
+mission at the NAVL1_PERIOD of the held-out flight with the same items: :func:`held_out_twin`;
+checked on the file and, before arming, on the mission stored).
 """
 
 from __future__ import annotations
@@ -155,6 +157,47 @@ def calibration_mission(flight: str, out: Path) -> Path:
     items.append(MissionItem(len(items), rel, int(Cmd.NAV_RETURN_TO_LAUNCH), 0, 1, 0, 0, 0, 0,
                              0, 0, 0.0))
     return write_waypoints(Mission.of(items), out)
+
+
+#: the NAVL1_PERIOD a flight flies without ``--param NAVL1_PERIOD=…`` (plane.parm's)
+PLANE_PARM_PERIOD_S = 15.0
+
+
+def held_out_twin(mission: list[MissionItem], params: dict[str, float]) -> str | None:
+    """The held-out calibration flight (``tests/test_sim_calibration.HELD_OUT``) that flying
+    ``mission`` with ``params`` would repeat: its stored items after the takeoff (the place
+    within 0.5 m about the dataset's home, which is the SITL's) at its NAVL1_PERIOD, the one
+    parameter its FIT twins differ in (``A_plain_wpr50``'s items are ``A_plain_wpr50_L1p7``'s,
+    ``B40_c2_wpr50``'s and ``B40_c2_wpr50_L1p7``'s ``B40_c2_wpr50_L1p10``'s); None if none."""
+    from tests.test_sim_calibration import HELD_OUT
+
+    doc = json.loads((REPO / "tests" / "data" / "arduplane_sitl_flights.json").read_text())
+    home = Home(*doc["home"])
+    takeoff = next((i for i, it in enumerate(mission) if it.command == Cmd.NAV_TAKEOFF), 0)
+    rows = []
+    for it in mission[takeoff + 1:]:
+        if it.command == Cmd.NAV_RETURN_TO_LAUNCH:
+            break
+        rows.append((int(it.command), it.param1, it.param2, it.param3, it.param4,
+                     *home.to_local(it)))
+    period = params.get("NAVL1_PERIOD", PLANE_PARM_PERIOD_S)
+    for name in HELD_OUT:
+        f = doc["flights"][name]
+        if f["params"]["NAVL1_PERIOD"] != period or len(f["items"]) != len(rows):
+            continue
+        if all(r[0] == w[0] and np.allclose(r[1:5], w[1:5], atol=1e-4)
+               and np.allclose(r[5:], w[5:], atol=0.5)
+               for r, w in zip(rows, f["items"], strict=True)):
+            return name
+    return None
+
+
+def _refuse_held_out(mission: list[MissionItem], params: dict[str, float], what: str) -> None:
+    twin = held_out_twin(mission, params)
+    if twin is not None:
+        raise SystemExit(f"{what} with NAVL1_PERIOD "
+                         f"{params.get('NAVL1_PERIOD', PLANE_PARM_PERIOD_S):g} is the held-out "
+                         f"calibration flight {twin}: held-out flights are not re-flown")
 
 
 def _stored_mission(tlog: Path) -> list[MissionItem]:
@@ -348,6 +391,7 @@ def fly(name: str, mission_path: Path, params: dict[str, float], sync_range: flo
     from sitl_tests.harness import run_companion
     from sitl_tests.real.ardupilot import RTL, Station, start_sitl
 
+    _refuse_held_out(list(read_file(mission_path).mission), params, str(mission_path))
     work = keep or Path(tempfile.mkdtemp(prefix=f"flight-{name}-"))
     work.mkdir(parents=True, exist_ok=True)
     sitl = start_sitl(work)
@@ -382,6 +426,7 @@ def fly(name: str, mission_path: Path, params: dict[str, float], sync_range: flo
             (work / "sync.json").write_text(res.stdout)
             print(f"sync: {doc['prediction']['verdict']}")
         stored = station.download()
+        _refuse_held_out(list(stored), params, "the mission stored")  # synced: what flies
         last = max(it.seq for it in stored if it.command in (Cmd.NAV_WAYPOINT,
                                                               Cmd.NAV_LOITER_TURNS))
         for n in GUIDANCE_PARAMETERS["ardupilot"] + ROLL_LOOP:
