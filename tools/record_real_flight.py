@@ -7,6 +7,7 @@ Run (an ``arduplane`` SITL binary the user built; nothing of ArduPilot is in thi
       fly NAME MISSION [--param NAME=VALUE ...] [--sync SENSOR_RANGE_M] [--keep DIR] [--fast]
       [--out DIR]
   PYTHONPATH=. python tools/record_real_flight.py digest STATION.tlog NAME [--sync SYNC.json]
+      [--bin LOG.BIN]
   PYTHONPATH=. python tools/record_real_flight.py mission FLIGHT OUT.waypoints
 
 ``fly`` boots the SITL (``plane`` model, its defaults, CMAC, speedup 10: ``sitl_tests/real``'s
@@ -35,7 +36,10 @@ message interval under 25 ms at its 50 Hz loop; :data:`FAST_MESSAGES`), sets ``G
 list and keeps what the models use (:data:`FAST_PARAM_PREFIXES`; the whole list goes to
 ``--keep``'s ``params.json``). The digest of a tlog with ATTITUDE at 40 Hz also writes
 ``NAME.fast.csv.gz``, one row per ATTITUDE (:data:`FAST_COLUMNS`, README there), and the
-JSON's ``fast`` (its columns, rows and the rate each message came at). ``mission`` writes a
+JSON's ``fast`` (its columns, rows and the rate each message came at); with the SITL's
+dataflash log (``fly --fast``: the newest ``sitl/logs/*.BIN``; ``digest --bin``) also
+``NAME.tecs.csv.gz``, AP_TECS's own log (:func:`tecs_digest`, :data:`TECS_LOG`) and the JSON's
+``tecs``. ``mission`` writes a
 calibration flight's stored mission (``tests/data/arduplane_sitl_flights.json``) as a file to
 fly again; it refuses the held-out flights, and ``fly`` refuses to repeat one (a FIT flight's
 mission at the NAVL1_PERIOD of the held-out flight with the same items: :func:`held_out_twin`;
@@ -466,8 +470,9 @@ def main(argv: list[str] | None = None) -> None:
     f.add_argument("--keep", type=Path, default=None)
     f.add_argument("--out", type=Path, default=OUT, help=f"where the digest goes ({OUT})")
     f.add_argument("--fast", action="store_true",
-                   help="also log the pitch loop at 40 Hz (NAME.fast.csv.gz) and keep every "
-                        "parameter the models use")
+                   help="also log the pitch loop at 40 Hz (NAME.fast.csv.gz), digest "
+                        "AP_TECS's log (NAME.tecs.csv.gz) and keep every parameter the models "
+                        "use")
     c = sub.add_parser("mission", help="a calibration flight's stored mission as a file")
     c.add_argument("flight")
     c.add_argument("out", type=Path)
