@@ -103,3 +103,9 @@ def test_fly_refuses_to_repeat_a_held_out_flight_with_a_fit_flights_mission(
     assert rec.held_out_twin(b, {"NAVL1_PERIOD": 7.0}) is None
     octo = list(read_file(rec.OUT / "missions" / "octo_d40.waypoints").mission)
     assert all(rec.held_out_twin(octo, {"NAVL1_PERIOD": p}) is None for p in (7.0, 10.0, 15.0))
+
+
+def test_the_message_rates_not_accepted_include_those_never_answered() -> None:
+    """``fly --fast`` prints the message rates "refused or unanswered": an unanswered command
+    (None) is one of them, an accepted one (MAV_RESULT_ACCEPTED, 0) is not."""
+    assert rec.not_accepted({30: 0, 36: None, 105: 3, 62: 0}) == {36: None, 105: 3}

@@ -204,6 +204,12 @@ def _refuse_held_out(mission: list[MissionItem], params: dict[str, float], what:
                          f"calibration flight {twin}: held-out flights are not re-flown")
 
 
+def not_accepted(results: dict[int, int | None]) -> dict[int, int | None]:
+    """The commands of ``results`` (per message id, the COMMAND_ACK result, None: no answer)
+    that the vehicle did not accept (MAV_RESULT_ACCEPTED is 0)."""
+    return {k: v for k, v in results.items() if v != 0}
+
+
 def _stored_mission(tlog: Path) -> list[MissionItem]:
     """The last mission read back from the vehicle in the tlog (MISSION_ITEM_INTs it sent)."""
     from companion.link.flight_log import read_tlog
@@ -409,8 +415,8 @@ def fly(name: str, mission_path: Path, params: dict[str, float], sync_range: flo
         for k, v in params.items():
             station.set_param(k, v)
         if fast:
-            refused = {k: v for k, v in station.set_message_rates(FAST_MESSAGES).items() if v}
-            print(f"message rates set; refused or unanswered: {refused}")
+            print("message rates set; refused or unanswered: "
+                  f"{not_accepted(station.set_message_rates(FAST_MESSAGES))}")
         mission = read_file(mission_path).mission
         assert station.upload(mission) == 0, "the upload was refused"
         station.download()
