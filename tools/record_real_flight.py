@@ -68,6 +68,8 @@ from companion.mission.model import Cmd, MissionItem
 
 REPO = Path(__file__).resolve().parent.parent
 OUT = REPO / "tests" / "data" / "real-instrumented"
+#: the calibration flights (``tests/sitl_flights.py``), their stored missions
+CALIBRATION = REPO / "tests" / "data" / "arduplane_sitl_flights.json"
 #: parameters kept with each flight besides sync's guidance parameters (the roll loop)
 ROLL_LOOP = ("RLL_RATE_P", "RLL_RATE_I", "RLL_RATE_D", "RLL_RATE_FF", "KFF_RDDRMIX",
              "PTCH2SRV_RLL", "PTCH2SRV_TCONST", "TECS_PTCH_DAMP", "TECS_INTEG_GAIN",
@@ -146,7 +148,7 @@ def calibration_mission(flight: str, out: Path) -> Path:
 
     if flight in HELD_OUT:
         raise SystemExit(f"{flight} is held out of the calibration: its mission is not re-flown")
-    doc = json.loads((REPO / "tests" / "data" / "arduplane_sitl_flights.json").read_text())
+    doc = json.loads(CALIBRATION.read_text())
     f = doc["flights"][flight]
     home = Home(*doc["home"])
     rel = int(Frame.GLOBAL_RELATIVE_ALT_INT)
@@ -175,7 +177,7 @@ def held_out_twin(mission: list[MissionItem], params: dict[str, float]) -> str |
     ``B40_c2_wpr50``'s and ``B40_c2_wpr50_L1p7``'s ``B40_c2_wpr50_L1p10``'s); None if none."""
     from tests.test_sim_calibration import HELD_OUT
 
-    doc = json.loads((REPO / "tests" / "data" / "arduplane_sitl_flights.json").read_text())
+    doc = json.loads(CALIBRATION.read_text())
     home = Home(*doc["home"])
     takeoff = next((i for i, it in enumerate(mission) if it.command == Cmd.NAV_TAKEOFF), 0)
     rows = []
