@@ -792,6 +792,22 @@ def test_records_carry_their_schema_and_a_newer_one_is_refused(tmp_path: Path) -
     assert e.value.field == "schema" and e.value.source == str(records.uploaded)
 
 
+def test_a_record_that_is_not_utf8_is_an_input_error_naming_it(tmp_path: Path) -> None:
+    """A record whose bytes are not UTF-8 (a damaged disk): every read of it is exit 2 naming
+    the file (was a UnicodeDecodeError traceback from ``companion sync``, with or without
+    ``--dry-run``, and from ``serve``'s check), or, for what is only looked up in it, absent."""
+    from companion.service.mission_sync import Records, planned_heading_of
+
+    records = Records.of(tmp_path, 1)
+    records.write(records.uploaded, demo_mission())
+    records.uploaded.write_bytes(b"\xff\xfe" + records.uploaded.read_bytes())
+    with pytest.raises(InputError, match="not UTF-8") as e:
+        records.read(records.uploaded)
+    assert e.value.source == str(records.uploaded)
+    assert planned_heading_of(records.uploaded) is None
+    assert records.changed_settings({"sensor_range_m": 40.0}) == ["sensor_range_m ? → 40.0"]
+
+
 # --- the traffic replanner in the daemon (issue 13) ------------------------------------------
 #: the demo mission flown by the simulated ArduPlane: own ship is on the leg w2 → w3 (items 4 →
 #: 5) from about 78 s to 142 s after arming, at about 23 m/s; at 120 s near (778, -479, 229)

@@ -176,7 +176,7 @@ class Records:
             return None
         try:
             schema = json.loads(path.read_text()).get("schema", RECORD_SCHEMA)
-        except (OSError, json.JSONDecodeError, AttributeError):
+        except (OSError, ValueError, AttributeError):  # not UTF-8, not JSON, not an object
             schema = RECORD_SCHEMA  # read_items_json says what is wrong with it
         if not isinstance(schema, int) or schema > RECORD_SCHEMA:
             raise InputError(f"record schema {schema!r} is newer than {RECORD_SCHEMA}",
@@ -195,7 +195,7 @@ class Records:
         the last upload."""
         try:
             before = json.loads(self.uploaded.read_text()).get("settings", {})
-        except (OSError, json.JSONDecodeError):
+        except (OSError, ValueError, AttributeError):
             before = {}
         return [f"{k} {before.get(k, '?')} → {v}" for k, v in wanted.items()
                 if before.get(k) != v]
@@ -225,7 +225,7 @@ def planned_heading_of(path: Path) -> dict | None:
     """The ``launch_heading`` recorded in ``path`` (an upload record), if any."""
     try:
         h = json.loads(path.read_text()).get("launch_heading")
-    except (OSError, json.JSONDecodeError, AttributeError):
+    except (OSError, ValueError, AttributeError):  # not UTF-8, not JSON, not an object
         return None
     return h if isinstance(h, dict) and isinstance(h.get("deg"), (int, float)) else None
 
