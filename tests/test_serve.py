@@ -808,6 +808,15 @@ def test_a_record_that_is_not_utf8_is_an_input_error_naming_it(tmp_path: Path) -
     assert records.changed_settings({"sensor_range_m": 40.0}) == ["sensor_range_m ? → 40.0"]
 
 
+def test_a_status_record_that_is_not_utf8_is_an_input_error_naming_it(tmp_path: Path) -> None:
+    """``companion status`` on a status.json whose bytes are not UTF-8: exit 2 naming it (was
+    a UnicodeDecodeError traceback)."""
+    (tmp_path / "status.json").write_bytes(b"\xff\xfe{}")
+    with pytest.raises(InputError, match="unreadable status record") as e:
+        read_status(tmp_path)
+    assert e.value.source == str(tmp_path / "status.json")
+
+
 # --- the traffic replanner in the daemon (issue 13) ------------------------------------------
 #: the demo mission flown by the simulated ArduPlane: own ship is on the leg w2 → w3 (items 4 →
 #: 5) from about 78 s to 142 s after arming, at about 23 m/s; at 120 s near (778, -479, 229)

@@ -210,7 +210,7 @@ def read_status(state_dir: Path) -> StatusRecord | None:
         doc = json.loads(path.read_text())
     except FileNotFoundError:
         return None
-    except (OSError, json.JSONDecodeError) as e:
+    except (OSError, ValueError) as e:  # ValueError: not UTF-8 or not JSON
         raise InputError(f"unreadable status record: {e}", source=src) from None
     if not isinstance(doc, dict) or doc.get("schema") != STATUS_SCHEMA:
         raise InputError(f"schema {doc.get('schema') if isinstance(doc, dict) else None!r} "
