@@ -6,10 +6,14 @@ Missions: the Tracking mission (the demo's) at dsensor 40 and 80; a survey grid 
 150 m apart (180° turns); three random 3D missions (8 waypoints, legs 300–900 m, climbs up to
 10 %). Per row: the worst corner |flown − planned|, the cross-track RMS / max against the
 planned path, the items uploaded, the arcs flown as loiters, and the time the encoding choice
-took. ``--choice-bench`` times the choice alone for a 50-corner random mission.
+took. ``--choice-bench`` times the choice alone for a 50-corner random mission;
+``--choice-sharing`` counts, for it and the missions above, what of the choice's flights is
+flown twice: the same inputs, or the same items from the same start up to a point (what a
+memo of whole flights or of a shared prefix would save).
 
 Run: PYTHONPATH=. python benchmarks/defaults_acceptance.py [--shape flyable|paper]
-     [--encoding predictive|points] [--choice-bench]     (prints numbers; no assertions)
+     [--encoding predictive|points] [--choice-bench] [--choice-sharing]
+     (prints numbers; no assertions)
 """
 
 from __future__ import annotations
@@ -105,13 +109,69 @@ def choice_bench() -> None:
           f"planning + choice + forecast {total:.2f} s")
 
 
+def choice_sharing() -> None:
+    """The choice's flights (``encoding_choice.fly_window``, recorded as ``_fly`` calls it):
+    how many have the inputs of an earlier one; how many share their first items with an
+    earlier flight of their window (same pieces, entry state, run-up, airframe and rate: a
+    memoised prefix could start them there); the loiter candidates flown; and the share of
+    the metres flown before the transition's first point (the run-up and the 100 m of leg
+    before the transition) in the flights after a window's first: what a prefix memo would
+    save if that point were the same in every candidate."""
+    from companion.autopilot import encoding_choice
+    from companion.autopilot.mission_runner import LoiterTurns
+
+    plain = encoding_choice.fly_window
+    flights: list[tuple] = []
+
+    def recording(pieces, items, params, airframe, entry=None, handoff=None, runup_m=0.0,
+                  leg_start=None, physics_hz=encoding_choice.PHYSICS_HZ):
+        flights.append((tuple(pieces), tuple(items), params, airframe, entry, handoff,
+                        runup_m if entry is None else 0.0, leg_start, physics_hz))
+        return plain(pieces, items, params, airframe, entry, handoff, runup_m, leg_start,
+                     physics_hz)
+
+    bench = ("50-corner mission of --choice-bench",
+             mission_from_waypoints(random_3d(7, n=52), HOME), 40.0)
+    encoding_choice.fly_window = recording
+    try:
+        for name, mission, sensor in [bench, *missions()]:
+            flights.clear()
+            encoding_choice._choose_window.cache_clear()
+            planned(mission, sensor, "flyable", "predictive")
+            windows: dict[tuple, list[tuple]] = {}
+            for f in flights:
+                pieces, items, params, airframe, entry, handoff, runup, leg, hz = f
+                windows.setdefault((pieces, params, airframe, entry, runup, leg, hz),
+                                   []).append(items)
+            prefixed = 0
+            before_m = total_m = 0.0
+            for (pieces, *_, runup, _leg, _hz), runs in windows.items():
+                length = runup + sum(p.length for p in pieces)
+                total_m += length * len(runs)
+                before_m += (runup + pieces[0].length) * (len(runs) - 1)
+                for k, items in enumerate(runs):
+                    if any(a[:1] == items[:1] for a in runs[:k]):
+                        prefixed += 1
+            loiters = sum(any(isinstance(it, LoiterTurns) for it in f[1]) for f in flights)
+            print(f"{name}: {len(flights)} flights in {len(windows)} windows, "
+                  f"{len(flights) - len(set(flights))} with an earlier one's inputs, "
+                  f"{prefixed} sharing their first item with an earlier one of their window, "
+                  f"{loiters} loiter candidates; metres before the transition's first point "
+                  f"in the flights after a window's first: {before_m / total_m:.0%} of all")
+    finally:
+        encoding_choice.fly_window = plain
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--shape", default="flyable", choices=("flyable", "paper"))
     p.add_argument("--encoding", default="predictive", choices=("predictive", "points"))
     p.add_argument("--choice-bench", action="store_true")
+    p.add_argument("--choice-sharing", action="store_true")
     args = p.parse_args()
-    if args.choice_bench:
+    if args.choice_sharing:
+        choice_sharing()
+    elif args.choice_bench:
         choice_bench()
     else:
         table(args.shape, args.encoding)
