@@ -1,7 +1,8 @@
 """The physics step's and the navigation's shortcuts give what the plain forms give, float for
 float: the next state written into its slots (``flight_model._new_state``) against the
-dataclass's constructor, the memoised EAS→TAS ratio against the formula, the navigation's
-velocity worked out once per state against ``AircraftState.ground_velocity``."""
+dataclass's constructor (the state and its checks), the memoised EAS→TAS ratio against the
+formula, the navigation's velocity worked out once per state against
+``AircraftState.ground_velocity``."""
 
 from __future__ import annotations
 
@@ -40,6 +41,38 @@ def test_new_state_is_the_constructors_state() -> None:
             _new_state(values[:1] + (bad,) + values[2:])
     with pytest.raises(ValueError, match="eas_mps"):
         _new_state(values[:5] + (0.0,) + values[6:])
+
+
+def _outcome(make, values: tuple) -> object:
+    try:
+        return _values(make(values))
+    except ValueError as e:
+        return str(e)
+
+
+def test_new_state_checks_as_the_constructor_does() -> None:
+    """The written-out writer's shortcut of the check (a finite sum and a positive airspeed):
+    every field non-finite in turn, the airspeed not positive, no turn acceleration (None),
+    and finite values whose sum overflows (the constructor accepts them) give what the
+    constructor gives: the same state or the same error."""
+    names = [f.name for f in dataclasses.fields(AircraftState)]
+    values = tuple(0.5 + 0.25 * k for k in range(len(names)))
+    cases = [values]
+    for k in range(len(names)):
+        for bad in (math.nan, math.inf, -math.inf):
+            cases.append(values[:k] + (bad,) + values[k + 1:])
+    eas, bank = names.index("eas_mps"), names.index("bank_accel_mps2")
+    for v in (0.0, -1.0):
+        cases.append(values[:eas] + (v,) + values[eas + 1:])
+    for eas_value in (22.0, math.nan, 0.0):
+        case = list(values)
+        case[bank], case[eas] = None, eas_value
+        cases.append(tuple(case))
+    cases.append((1.7e308, 1.7e308) + values[2:])
+    for case in cases:
+        assert _outcome(_new_state, case) == _outcome(lambda v: AircraftState(*v), case)
+    assert _outcome(_new_state, (1.7e308, 1.7e308) + values[2:]) == (1.7e308, 1.7e308) \
+        + values[2:]
 
 
 @pytest.mark.parametrize("airframe", [Airframe(), ENCODER_AIRFRAME], ids=["forecast", "encoder"])

@@ -43,7 +43,7 @@ deterministic.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 
 from companion.planning.atmosphere import G_MPS2, eas2tas
@@ -342,18 +342,31 @@ _TWO_PI = 2.0 * math.pi
 
 #: the slots' setters of :class:`AircraftState`, in the order of its fields (every field)
 _STATE_SETTERS = tuple(getattr(AircraftState, f.name).__set__ for f in fields(AircraftState))
-_NEW = object.__new__
 
 
-def _new_state(values: tuple) -> AircraftState:
-    """``AircraftState(*values)``, checked as its constructor checks it (``__post_init__``),
-    the fields written straight into their slots: the frozen dataclass's ``__init__`` goes
-    through ``object.__setattr__`` field by field, half of a physics step's time."""
-    state = _NEW(AircraftState)
-    for setter, value in zip(_STATE_SETTERS, values):
-        setter(state, value)
-    state.__post_init__()
-    return state
+def _state_writer() -> Callable[[tuple], AircraftState]:
+    """``_new_state``: ``AircraftState(*values)``, checked as its constructor checks it
+    (``__post_init__``), the fields written straight into their slots (the frozen
+    dataclass's ``__init__`` goes through ``object.__setattr__`` field by field, half of a
+    physics step's time), one written-out call per slot (generated from the fields, as
+    dataclasses writes its ``__init__``: a loop over them costs a quarter more). The check's
+    shortcut: every value a number whose sum is finite (so is each) and a positive
+    ``eas_mps`` is what ``__post_init__`` accepts; anything else goes through it, which
+    raises as the constructor does."""
+    names = [f.name for f in fields(AircraftState)]
+    bank, eas = names.index("bank_accel_mps2"), names.index("eas_mps")
+    src = ("def _new_state(values):\n    state = new(cls)\n"
+           + "".join(f"    set_{k}(state, values[{k}])\n" for k in range(len(names)))
+           + f"    if values[{bank}] is None or not (isfinite(sum(values))"
+           f" and values[{eas}] > 0.0):\n        state.__post_init__()\n    return state\n")
+    namespace: dict = {"new": object.__new__, "cls": AircraftState,
+                       "isfinite": math.isfinite, "sum": sum,
+                       **{f"set_{k}": setter for k, setter in enumerate(_STATE_SETTERS)}}
+    exec(compile(src, "<flight_model._new_state>", "exec"), namespace)  # noqa: S102
+    return namespace["_new_state"]
+
+
+_new_state = _state_writer()
 
 #: ISA sea-level air density (kg/m³)
 AIR_DENSITY_SL_KG_M3 = 1.225
