@@ -7,13 +7,16 @@ formula, the navigation's velocity worked out once per state against
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+from pathlib import Path
 
 import pytest
 
 from companion.autopilot import guidance as gd
 from companion.autopilot.flight_model import (
     ENCODER_AIRFRAME,
+    ENCODER_AIRFRAME_STEEP,
     AircraftState,
     Airframe,
     Command,
@@ -110,3 +113,51 @@ def test_navigation_velocity_is_the_states() -> None:
         assert flight.auto._velocity(state) == (
             *state.ground_velocity(home, flight.airframe, wind),
             state.tas_mps(home, flight.airframe))
+
+
+def _scenarios() -> dict[str, tuple]:
+    """Flights through every branch ``step`` writes out (the first-order lags and the max and
+    min): the roll rate at its limit both ways, the bank past 71.6° (cos² at its 0.1 floor),
+    the airspeed commanded below its 1 m/s floor, a climb faster than the airspeed (no
+    horizontal speed), energy below the airspeed's (the kinetic floor), a step longer than
+    the energy filter (its share at 1), with wind, for the three airframes sync and the
+    forecast fly. Each: (airframe, start, [(command, steps)], dt, home AMSL, wind)."""
+    turn = [(Command(math.radians(60.0), 3.0, 26.0), 150),
+            (Command(math.radians(-60.0), -3.0, 20.0, 0.3, math.radians(60.0)), 150),
+            (Command(math.radians(80.0), 0.0, 22.0), 100), (Command(0.0, 0.0, 22.0), 100)]
+    low = [(Command(0.0, 5.0, 0.5), 200), (Command(math.radians(30.0), 40.0, 0.5), 100)]
+    start = AircraftState(0.0, 10.0, -20.0, 100.0, 0.3, 22.0)
+    drained = AircraftState(0.0, 0.0, 0.0, 100.0, 1.0, 1.0, energy_m2s2=-300.0)
+    out: dict[str, tuple] = {}
+    for name, airframe in (("forecast", Airframe()), ("encoder", ENCODER_AIRFRAME),
+                           ("steep", ENCODER_AIRFRAME_STEEP)):
+        out[f"{name} turns 50 Hz"] = (airframe, start, turn, 0.02, 584.0, Wind(3.0, -2.0))
+        out[f"{name} turns 10 Hz"] = (airframe, start, turn, 0.1, 0.0, Wind())
+        out[f"{name} slow"] = (airframe, start, low, 0.02, 584.0, Wind())
+        out[f"{name} drained"] = (airframe, drained, low, 0.02, 0.0, Wind(1.0, 1.0))
+        out[f"{name} 1 s steps"] = (airframe, start, [(c, 20) for c, _ in turn[:2]], 1.0, 0.0,
+                                    Wind())
+    return out
+
+
+def _flown(scenario: tuple) -> list[list[float]]:
+    airframe, state, commands, dt, home, wind = scenario
+    rows = []
+    for cmd, n in commands:
+        for k in range(n):
+            state = step(state, cmd, dt, airframe, home, wind)
+            if k % 25 == 0 or k == n - 1:
+                rows.append(list(_values(state)))
+    return rows
+
+
+def test_step_flies_the_plain_forms_floats() -> None:
+    """``step`` with its lags, max and min written out flies what it flew with the builtins,
+    float for float: ``tests/data/step_plain_floats.json`` holds the states of
+    :func:`_scenarios` as main flew them before (commit 0b8e24e: every 25th step and each
+    command's last)."""
+    plain = json.loads((Path(__file__).parent / "data" / "step_plain_floats.json").read_text())
+    scenarios = _scenarios()
+    assert sorted(plain) == sorted(scenarios)
+    for name, scenario in scenarios.items():
+        assert _flown(scenario) == plain[name], name

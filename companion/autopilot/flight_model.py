@@ -335,7 +335,8 @@ class AircraftState:
 def with_kinetic(tas_mps: float, kinetic_m2s2: float) -> float:
     """The true airspeed with ``kinetic_m2s2`` of specific kinetic energy more than at
     ``tas_mps`` (the energy the bank's throttle has put into speed), at least 1 m/s."""
-    return math.sqrt(max(tas_mps * tas_mps + 2.0 * kinetic_m2s2, 1.0))
+    v2 = tas_mps * tas_mps + 2.0 * kinetic_m2s2
+    return math.sqrt(1.0 if v2 < 1.0 else v2)  # max(v2, 1.0) written out (step's note)
 
 
 _TWO_PI = 2.0 * math.pi
@@ -399,7 +400,8 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
     plane's logged throttle rises ~10 % a tenth of a second and stops at 100 % there."""
     energy = state.energy_m2s2
     t = cmd.tecs_time_const_s
-    cos2 = max(math.cos(roll_rad) ** 2, 0.1)
+    cos2 = math.cos(roll_rad) ** 2
+    cos2 = 0.1 if cos2 < 0.1 else cos2  # max(cos², 0.1) written out (step's note)
     height = state.energy_height_m2s2
     demand = airframe.tecs_roll_comp * (1.0 / cos2 - 1.0) - height / t
     tecs_gain = (cmd.climb_max_mps + airframe.tecs_sink_min_mps) * G_MPS2
@@ -425,9 +427,10 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
         rate -= induced_drag_power(1.0 / cos2 - 1.0, speed, state.eas_mps
                                    * airframe.airspeed_ratio * speed / tas_mps, airframe)
     # the rate error against the height half's demand (the bank's share is feed-forward only)
+    share = dt_s / ENERGY_RATE_FILTER_S
     error = state.energy_rate_error_m2s3 + (-height / t - rate
                                             - state.energy_rate_error_m2s3) \
-        * min(1.0, dt_s / ENERGY_RATE_FILTER_S)
+        * (share if share < 1.0 else 1.0)  # min(1.0, share) written out (step's note)
     return energy + rate * dt_s, error, integrator, pdff
 
 
@@ -603,12 +606,16 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     """Advance ``state`` by ``dt_s`` seconds under ``cmd``."""
     # the first-order lags (roll rate, climb, airspeed: a step of ``(target − value)/τ·dt``,
     # never past the target) are written out: this runs at every physics step, and a call
-    # costs more than the arithmetic
+    # costs more than the arithmetic; so are the two-value max and min, as the builtins
+    # decide them (``max(a, b)`` is ``b if b > a else a``, ``min(a, b)`` ``b if b < a else a``:
+    # the same value for NaN and signed zeros)
     k = _step_constants(airframe, dt_s)
     p_max = cmd.roll_rate_max_rad_s
     roll0, rate0 = state.roll_rad, state.roll_rate_rad_s
     measured = roll0 - rate0 * airframe.roll_loop_delay_s
-    rate_demand = max(-p_max, min(p_max, (cmd.roll_rad - measured) / cmd.roll_time_const_s))
+    rate_demand = (cmd.roll_rad - measured) / cmd.roll_time_const_s
+    rate_demand = rate_demand if rate_demand < p_max else p_max
+    rate_demand = rate_demand if rate_demand > -p_max else -p_max
     if k.alpha is not None:
         target0 = state.roll_rate_target_rad_s
         rate_demand = target0 + k.alpha * (rate_demand - target0)
@@ -623,7 +630,8 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     eas0 = state.eas_mps
     gap = cmd.eas_mps - eas0
     move = gap / airframe.speed_time_constant_s * dt_s
-    eas = max(1.0, cmd.eas_mps if abs(move) >= abs(gap) else eas0 + move)
+    eas = cmd.eas_mps if abs(move) >= abs(gap) else eas0 + move
+    eas = eas if eas > 1.0 else 1.0
     scale = eas2tas(home_amsl_m + state.up_m)
     tas0 = eas * airframe.airspeed_ratio * scale
     pitch_model = k.pitch_model
@@ -666,7 +674,8 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     else:
         nose = path = demand = pitch_integ = 0.0
     vu = climb + height_rate / G_MPS2
-    vh = math.sqrt(max(tas * tas - vu * vu, 0.0))
+    vh = tas * tas - vu * vu
+    vh = math.sqrt(0.0 if vh < 0.0 else vh)
     return _new_state((
         state.t_s + dt_s,
         state.east_m + (vh * math.sin(heading) + wind.east_mps) * dt_s,
