@@ -161,3 +161,65 @@ def test_step_flies_the_plain_forms_floats() -> None:
     assert sorted(plain) == sorted(scenarios)
     for name, scenario in scenarios.items():
         assert _flown(scenario) == plain[name], name
+
+
+def _navigation_cases() -> list[tuple]:
+    """``l1_waypoint`` and ``roll_command_rad`` inputs through every branch they write out:
+    on the leg, behind its start by more than L1, more than 3 s past its end, a leg of no
+    length (toward the waypoint, and at it), slow and backwards velocities, the crosstrack
+    integrator inside its band, clipped and off, a step over 0.1 s, the L1 capture's limit,
+    NaN inputs; banks at and inside the load-factor and roll limits, pitches beyond ±60°."""
+    integrating = gd.ArduPlaneParams(navl1_xtrack_i=0.05)
+    short = gd.ArduPlaneParams(navl1_period_s=1.0, navl1_xtrack_i=0.05)  # L1 under 0.1 m slow
+    params = [gd.ArduPlaneParams(), gd.ArduPlaneParams(navl1_xtrack_i=0.0),
+              gd.ArduPlaneParams(roll_limit_deg=20.0),
+              gd.ArduPlaneParams(airspeed_min_mps=0.5, roll_limit_deg=85.0)]
+    legs = [((0.0, 0.0), (300.0, 100.0)), ((5.0, 5.0), (5.0, 5.0)),
+            ((5.0, 5.0), (5.0 + 1e-7, 5.0))]
+    positions = [(150.0, 52.0), (150.0, 48.0), (150.0, 50.01), (150.0, 30.0), (-200.0, -70.0),
+                 (420.0, 150.0), (5.0, 5.0), (0.0, 40.0), (math.nan, 0.0)]
+    velocities = [(20.0, 7.0), (0.0, 0.0), (0.05, 0.0), (-20.0, -5.0), (3.0, 24.0),
+                  (math.nan, 1.0)]
+    # (state, params, dt): the integrator from 0 over a step past 0.1 s, and at its clip
+    # either side (the last indecision guard's turn ±3 rad), the integrator off
+    updates = [(gd.L1State(), integrating, 0.5), (gd.L1State(0.0999, 3.0), integrating, 0.1),
+               (gd.L1State(-0.0999, -3.0), integrating, 0.1), (gd.L1State(), short, 0.1),
+               (gd.L1State(0.05, 0.0), params[1], 0.1)]
+    out = []
+    for (a, b) in legs:
+        for pos in positions:
+            for vel in velocities:
+                for yaw in (0.3, 3.1):
+                    for state, p, dt in updates:
+                        out.append(("l1", (a, b, pos, vel, yaw, state, p, dt)))
+    for accel in (-60.0, -5.0, 0.0, 3.0, 40.0, math.nan):
+        for pitch in (-1.3, -0.2, 0.0, 0.4, 1.2, math.nan):
+            for eas in (0.0, 1.2, 10.0, 22.0, 40.0, math.nan):
+                for p in params:
+                    out.append(("roll", (accel, pitch, eas, p)))
+    return out
+
+
+def _navigated(cases: list[tuple]) -> list[list[str]]:
+    rows = []
+    for kind, args in cases:
+        if kind == "l1":
+            o, s = gd.l1_waypoint(*args)
+            rows.append([repr(v) for v in (o.lateral_accel_mps2, o.l1_distance_m,
+                                           o.crosstrack_m, o.nu_rad, s.xtrack_i, s.last_nu)])
+        else:
+            rows.append([repr(gd.roll_command_rad(*args))])
+    return rows
+
+
+def test_navigation_gives_the_plain_forms_floats() -> None:
+    """``l1_waypoint`` and ``roll_command_rad`` with their vector products and two-value max
+    and min written out give what they gave with the helpers and builtins, float for float
+    (repr: NaN and signed zeros alike): ``tests/data/navigation_plain_floats.json`` holds
+    main's (0b8e24e) for :func:`_navigation_cases`."""
+    plain = json.loads((Path(__file__).parent / "data" / "navigation_plain_floats.json")
+                       .read_text())
+    flown = _navigated(_navigation_cases())
+    assert len(flown) == len(plain)
+    for k, (a, b) in enumerate(zip(flown, plain)):
+        assert a == b, (k, _navigation_cases()[k])

@@ -28,6 +28,8 @@ _XTRACK_I_BAND_RAD = math.radians(5.0)
 _XTRACK_I_CLIP_RAD = 0.1
 #: ArduPlane's lowest roll limit when the airspeed margin over stall is small
 _MIN_ROLL_LIMIT_RAD = math.radians(25.0)
+#: the pitch beyond which roll_command_rad's cos θ stops falling
+_PITCH_LIMIT_RAD = math.radians(60)
 
 
 _SITL = SITL_PLANE
@@ -177,53 +179,63 @@ def l1_waypoint(prev_wp: NE, next_wp: NE, pos: NE, ground_vel: NE, yaw_rad: floa
     """One update of the L1 law for the track ``prev_wp → next_wp`` (AP_L1_Control
     ``update_waypoint``): ``a = K_L1·V²/L1·sin η`` with ``L1 = ζ·T·V/π``; the L1 point captures
     the track at 45° at most; behind A by more than L1 (±135°) it flies to A; more than 3 s past
-    B it flies to B; a crosstrack integrator (NAVL1_XTRACK_I) trims the steady offset."""
+    B it flies to B; a crosstrack integrator (NAVL1_XTRACK_I) trims the steady offset.
+
+    It runs at every navigation update, so the vector products (:func:`cross`, :func:`dot`),
+    :meth:`ArduPlaneParams.l1_distance_m`, :attr:`ArduPlaneParams.k_l1` and the two-value max
+    and min are written out (the same expressions, so the same floats: ``max(a, b)`` is
+    ``b if b > a else a`` and ``min(a, b)`` ``b if b < a else a``, as the builtins decide)."""
     gs = math.hypot(ground_vel[0], ground_vel[1])
-    vel = ground_vel
+    vx, vy = ground_vel
     moving_forwards = gs > 0.0 and abs(math.remainder(
-        math.atan2(vel[1], vel[0]) - yaw_rad, 2.0 * math.pi)) < math.pi / 2
+        math.atan2(vy, vx) - yaw_rad, 2.0 * math.pi)) < math.pi / 2
     if gs < 0.1 or not moving_forwards:
         gs = 0.1
-        vel = (gs * math.cos(yaw_rad), gs * math.sin(yaw_rad))
-    l1 = params.l1_distance_m(gs)
+        vx, vy = gs * math.cos(yaw_rad), gs * math.sin(yaw_rad)
+    l1 = params.navl1_damping * params.navl1_period_s * gs / math.pi
 
-    ab = (next_wp[0] - prev_wp[0], next_wp[1] - prev_wp[1])
-    ab_len = math.hypot(*ab)
+    ab0, ab1 = next_wp[0] - prev_wp[0], next_wp[1] - prev_wp[1]
+    ab_len = math.hypot(ab0, ab1)
     if ab_len < 1e-6:
-        ab = (next_wp[0] - pos[0], next_wp[1] - pos[1])
-        if math.hypot(*ab) < 1e-6:
-            ab = (math.cos(yaw_rad), math.sin(yaw_rad))
-    n = math.hypot(*ab)
-    ab = (ab[0] / n, ab[1] / n)
+        ab0, ab1 = next_wp[0] - pos[0], next_wp[1] - pos[1]
+        if math.hypot(ab0, ab1) < 1e-6:
+            ab0, ab1 = math.cos(yaw_rad), math.sin(yaw_rad)
+    n = math.hypot(ab0, ab1)
+    ab0, ab1 = ab0 / n, ab1 / n
 
-    a_air = (pos[0] - prev_wp[0], pos[1] - prev_wp[1])
-    xtrack = cross(a_air, ab)
-    wp_a_dist = math.hypot(*a_air)
-    along = dot(a_air, ab)
+    a0, a1 = pos[0] - prev_wp[0], pos[1] - prev_wp[1]
+    xtrack = a0 * ab1 - a1 * ab0
+    wp_a_dist = math.hypot(a0, a1)
+    along = a0 * ab0 + a1 * ab1
     xtrack_i = state.xtrack_i
-    if wp_a_dist > l1 and along / max(wp_a_dist, 1.0) < -0.7071:
-        u = (-a_air[0] / wp_a_dist, -a_air[1] / wp_a_dist)  # toward A
-        nu = math.atan2(cross(vel, u), dot(vel, u))
+    if wp_a_dist > l1 and along / (1.0 if wp_a_dist < 1.0 else wp_a_dist) < -0.7071:
+        u0, u1 = -a0 / wp_a_dist, -a1 / wp_a_dist  # toward A
+        nu = math.atan2(vx * u1 - vy * u0, vx * u0 + vy * u1)
     elif along > ab_len + gs * 3.0:
-        b_air = (pos[0] - next_wp[0], pos[1] - next_wp[1])
-        d = max(math.hypot(*b_air), 1e-9)
-        u = (-b_air[0] / d, -b_air[1] / d)  # toward B
-        nu = math.atan2(cross(vel, u), dot(vel, u))
+        b0, b1 = pos[0] - next_wp[0], pos[1] - next_wp[1]
+        d = math.hypot(b0, b1)
+        d = 1e-9 if d < 1e-9 else d
+        u0, u1 = -b0 / d, -b1 / d  # toward B
+        nu = math.atan2(vx * u1 - vy * u0, vx * u0 + vy * u1)
     else:
-        nu2 = math.atan2(cross(vel, ab), dot(vel, ab))
-        sine_nu1 = max(-_SIN_CAPTURE, min(_SIN_CAPTURE, xtrack / max(l1, 0.1)))
+        nu2 = math.atan2(vx * ab1 - vy * ab0, vx * ab0 + vy * ab1)
+        sine_nu1 = xtrack / (0.1 if l1 < 0.1 else l1)
+        sine_nu1 = sine_nu1 if sine_nu1 < _SIN_CAPTURE else _SIN_CAPTURE
+        sine_nu1 = sine_nu1 if sine_nu1 > -_SIN_CAPTURE else -_SIN_CAPTURE
         nu1 = math.asin(sine_nu1)
         if params.navl1_xtrack_i <= 0.0:
             xtrack_i = 0.0
         elif abs(nu1) < _XTRACK_I_BAND_RAD:
-            xtrack_i += nu1 * params.navl1_xtrack_i * min(dt_s, 0.1)
-            xtrack_i = max(-_XTRACK_I_CLIP_RAD, min(_XTRACK_I_CLIP_RAD, xtrack_i))
+            xtrack_i += nu1 * params.navl1_xtrack_i * (0.1 if dt_s > 0.1 else dt_s)
+            xtrack_i = xtrack_i if xtrack_i < _XTRACK_I_CLIP_RAD else _XTRACK_I_CLIP_RAD
+            xtrack_i = xtrack_i if xtrack_i > -_XTRACK_I_CLIP_RAD else -_XTRACK_I_CLIP_RAD
         nu = nu1 + xtrack_i + nu2
 
     target_bearing = math.atan2(next_wp[1] - pos[1], next_wp[0] - pos[0])
     nu = last_nu = _prevent_indecision(nu, state.last_nu, target_bearing, yaw_rad)
-    nu = max(-math.pi / 2, min(math.pi / 2, nu))
-    accel = params.k_l1 * gs * gs / l1 * math.sin(nu)
+    nu = nu if nu < math.pi / 2 else math.pi / 2
+    nu = nu if nu > -math.pi / 2 else -math.pi / 2
+    accel = 4.0 * params.navl1_damping**2 * gs * gs / l1 * math.sin(nu)
     return L1Output(accel, l1, xtrack, nu), L1State(xtrack_i, last_nu)
 
 
@@ -324,16 +336,22 @@ def roll_command_rad(lateral_accel_mps2: float, pitch_rad: float, eas_mps: float
                      params: ArduPlaneParams) -> float:
     """Bank for a lateral acceleration, ``atan(a/(g·cos θ))``, inside ROLL_LIMIT_DEG and the
     load-factor limit ``acos((V_min/V)²)`` (never below 25°) of ArduPlane's
-    ``update_load_factor``."""
-    pitch = max(-math.radians(60), min(math.radians(60), pitch_rad))
+    ``update_load_factor``. (Its two-value max and min written out as in :func:`l1_waypoint`:
+    it runs at every navigation update.)"""
+    pitch = pitch_rad if pitch_rad < _PITCH_LIMIT_RAD else _PITCH_LIMIT_RAD
+    pitch = pitch if pitch > -_PITCH_LIMIT_RAD else -_PITCH_LIMIT_RAD
     roll = math.atan(lateral_accel_mps2 / (G_MPS2 * math.cos(pitch)))
     limit = math.radians(params.roll_limit_deg)
-    max_load_factor = eas_mps / max(params.airspeed_min_mps, 1.0)
+    v_min = params.airspeed_min_mps
+    max_load_factor = eas_mps / (1.0 if v_min < 1.0 else v_min)
     if max_load_factor <= 1.0:
-        limit = min(limit, _MIN_ROLL_LIMIT_RAD)
+        cap = _MIN_ROLL_LIMIT_RAD
     else:
-        limit = min(limit, max(_MIN_ROLL_LIMIT_RAD, math.acos(1.0 / max_load_factor**2)))
-    return max(-limit, min(limit, roll))
+        cap = math.acos(1.0 / max_load_factor**2)
+        cap = cap if cap > _MIN_ROLL_LIMIT_RAD else _MIN_ROLL_LIMIT_RAD
+    limit = cap if cap < limit else limit
+    roll = roll if roll < limit else limit
+    return roll if roll > -limit else -limit
 
 
 # ---------------------------------------------------------------------------------------------
