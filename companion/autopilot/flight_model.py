@@ -43,7 +43,7 @@ deterministic.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 
 from companion.planning.atmosphere import G_MPS2, eas2tas
@@ -335,25 +335,39 @@ class AircraftState:
 def with_kinetic(tas_mps: float, kinetic_m2s2: float) -> float:
     """The true airspeed with ``kinetic_m2s2`` of specific kinetic energy more than at
     ``tas_mps`` (the energy the bank's throttle has put into speed), at least 1 m/s."""
-    return math.sqrt(max(tas_mps * tas_mps + 2.0 * kinetic_m2s2, 1.0))
+    v2 = tas_mps * tas_mps + 2.0 * kinetic_m2s2
+    return math.sqrt(1.0 if v2 < 1.0 else v2)  # max(v2, 1.0) written out (step's note)
 
 
 _TWO_PI = 2.0 * math.pi
 
 #: the slots' setters of :class:`AircraftState`, in the order of its fields (every field)
 _STATE_SETTERS = tuple(getattr(AircraftState, f.name).__set__ for f in fields(AircraftState))
-_NEW = object.__new__
 
 
-def _new_state(values: tuple) -> AircraftState:
-    """``AircraftState(*values)``, checked as its constructor checks it (``__post_init__``),
-    the fields written straight into their slots: the frozen dataclass's ``__init__`` goes
-    through ``object.__setattr__`` field by field, half of a physics step's time."""
-    state = _NEW(AircraftState)
-    for setter, value in zip(_STATE_SETTERS, values):
-        setter(state, value)
-    state.__post_init__()
-    return state
+def _state_writer() -> Callable[[tuple], AircraftState]:
+    """``_new_state``: ``AircraftState(*values)``, checked as its constructor checks it
+    (``__post_init__``), the fields written straight into their slots (the frozen
+    dataclass's ``__init__`` goes through ``object.__setattr__`` field by field, half of a
+    physics step's time), one written-out call per slot (generated from the fields, as
+    dataclasses writes its ``__init__``: a loop over them costs a quarter more). The check's
+    shortcut: every value a number whose sum is finite (so is each) and a positive
+    ``eas_mps`` is what ``__post_init__`` accepts; anything else goes through it, which
+    raises as the constructor does."""
+    names = [f.name for f in fields(AircraftState)]
+    bank, eas = names.index("bank_accel_mps2"), names.index("eas_mps")
+    src = ("def _new_state(values):\n    state = new(cls)\n"
+           + "".join(f"    set_{k}(state, values[{k}])\n" for k in range(len(names)))
+           + f"    if values[{bank}] is None or not (isfinite(sum(values))"
+           f" and values[{eas}] > 0.0):\n        state.__post_init__()\n    return state\n")
+    namespace: dict = {"new": object.__new__, "cls": AircraftState,
+                       "isfinite": math.isfinite, "sum": sum,
+                       **{f"set_{k}": setter for k, setter in enumerate(_STATE_SETTERS)}}
+    exec(compile(src, "<flight_model._new_state>", "exec"), namespace)  # noqa: S102
+    return namespace["_new_state"]
+
+
+_new_state = _state_writer()
 
 #: ISA sea-level air density (kg/m³)
 AIR_DENSITY_SL_KG_M3 = 1.225
@@ -386,7 +400,8 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
     plane's logged throttle rises ~10 % a tenth of a second and stops at 100 % there."""
     energy = state.energy_m2s2
     t = cmd.tecs_time_const_s
-    cos2 = max(math.cos(roll_rad) ** 2, 0.1)
+    cos2 = math.cos(roll_rad) ** 2
+    cos2 = 0.1 if cos2 < 0.1 else cos2  # max(cos², 0.1) written out (step's note)
     height = state.energy_height_m2s2
     demand = airframe.tecs_roll_comp * (1.0 / cos2 - 1.0) - height / t
     tecs_gain = (cmd.climb_max_mps + airframe.tecs_sink_min_mps) * G_MPS2
@@ -412,9 +427,10 @@ def energy_step(state: AircraftState, roll_rad: float, tas_mps: float, cmd: Comm
         rate -= induced_drag_power(1.0 / cos2 - 1.0, speed, state.eas_mps
                                    * airframe.airspeed_ratio * speed / tas_mps, airframe)
     # the rate error against the height half's demand (the bank's share is feed-forward only)
+    share = dt_s / ENERGY_RATE_FILTER_S
     error = state.energy_rate_error_m2s3 + (-height / t - rate
                                             - state.energy_rate_error_m2s3) \
-        * min(1.0, dt_s / ENERGY_RATE_FILTER_S)
+        * (share if share < 1.0 else 1.0)  # min(1.0, share) written out (step's note)
     return energy + rate * dt_s, error, integrator, pdff
 
 
@@ -590,12 +606,16 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     """Advance ``state`` by ``dt_s`` seconds under ``cmd``."""
     # the first-order lags (roll rate, climb, airspeed: a step of ``(target − value)/τ·dt``,
     # never past the target) are written out: this runs at every physics step, and a call
-    # costs more than the arithmetic
+    # costs more than the arithmetic; so are the two-value max and min, as the builtins
+    # decide them (``max(a, b)`` is ``b if b > a else a``, ``min(a, b)`` ``b if b < a else a``:
+    # the same value for NaN and signed zeros)
     k = _step_constants(airframe, dt_s)
     p_max = cmd.roll_rate_max_rad_s
     roll0, rate0 = state.roll_rad, state.roll_rate_rad_s
     measured = roll0 - rate0 * airframe.roll_loop_delay_s
-    rate_demand = max(-p_max, min(p_max, (cmd.roll_rad - measured) / cmd.roll_time_const_s))
+    rate_demand = (cmd.roll_rad - measured) / cmd.roll_time_const_s
+    rate_demand = rate_demand if rate_demand < p_max else p_max
+    rate_demand = rate_demand if rate_demand > -p_max else -p_max
     if k.alpha is not None:
         target0 = state.roll_rate_target_rad_s
         rate_demand = target0 + k.alpha * (rate_demand - target0)
@@ -610,7 +630,8 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     eas0 = state.eas_mps
     gap = cmd.eas_mps - eas0
     move = gap / airframe.speed_time_constant_s * dt_s
-    eas = max(1.0, cmd.eas_mps if abs(move) >= abs(gap) else eas0 + move)
+    eas = cmd.eas_mps if abs(move) >= abs(gap) else eas0 + move
+    eas = eas if eas > 1.0 else 1.0
     scale = eas2tas(home_amsl_m + state.up_m)
     tas0 = eas * airframe.airspeed_ratio * scale
     pitch_model = k.pitch_model
@@ -653,7 +674,8 @@ def step(state: AircraftState, cmd: Command, dt_s: float, airframe: Airframe,
     else:
         nose = path = demand = pitch_integ = 0.0
     vu = climb + height_rate / G_MPS2
-    vh = math.sqrt(max(tas * tas - vu * vu, 0.0))
+    vh = tas * tas - vu * vu
+    vh = math.sqrt(0.0 if vh < 0.0 else vh)
     return _new_state((
         state.t_s + dt_s,
         state.east_m + (vh * math.sin(heading) + wind.east_mps) * dt_s,
