@@ -24,21 +24,15 @@ Run: PYTHONPATH=. nice python benchmarks/pitch_rollin.py     (prints numbers)
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.signal import lfilter
 
-from companion.autopilot.flight_model import AircraftState
-from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import fly_mission
 from companion.autopilot.predict import between
 from companion.geometry.tracking import TrackComparison, compare_track
 from companion.mission.convert import Home
 from companion.mission.formats import read_file
-from companion.planning.atmosphere import G_MPS2, eas2tas
+from companion.planning.atmosphere import G_MPS2
 from tests import instrumented_flights as fl
-from tests import sitl_flights as sf
 from tests.test_real_instrumented import PITCH_FAST
 
 #: recordings of a planned mission: the waypoints it was planned through (the mission file
@@ -84,11 +78,7 @@ def _tecs_series(tc: dict[str, np.ndarray], k: str) -> np.ndarray:
 def rate_law(c: dict[str, np.ndarray]) -> tuple[float, float, float]:
     """Least squares of the logged rate demand on the angle error and the turn offset:
     (TCONST s, the offset's gain, residual RMS deg/s)."""
-    bank = np.radians(np.clip(c["roll"], -80.0, 80.0))
-    tas = c["aspd"] * np.array([eas2tas(fl.HOME_AMSL_M + u) for u in c["u"]])
-    offset = np.cos(np.radians(c["pitch"])) * np.degrees(
-        np.abs(G_MPS2 / np.maximum(tas, 10.0) * np.tan(bank) * np.sin(bank)))
-    x = np.column_stack([c["nav_pitch"] - c["pitch"], offset])
+    x = np.column_stack([c["nav_pitch"] - c["pitch"], fl.turn_pitch_rate_deg_s(c)])
     keep = np.abs(c["pq_des"]) < 85.0  # inside PTCH2SRV_RMAX
     coef = np.linalg.lstsq(x[keep], c["pq_des"][keep], rcond=None)[0]
     resid = x[keep] @ coef - c["pq_des"][keep]
@@ -121,8 +111,7 @@ def steady_banks(c: dict[str, np.ndarray], lo: float, hi: float) -> tuple[int, f
     yaw = np.interp(tt, t, np.unwrap(np.radians(c["yaw"])))
     rate = np.gradient(yaw, tt)
     roll = np.radians(np.interp(tt, t, c["roll"]))
-    tas = np.interp(tt, t, c["aspd"]) * np.array(
-        [eas2tas(fl.HOME_AMSL_M + u) for u in np.interp(tt, t, c["u"])])
+    tas = fl.true_airspeed_mps(np.interp(tt, t, c["aspd"]), np.interp(tt, t, c["u"]))
     sel = (np.abs(np.degrees(roll)) > lo) & (np.abs(np.degrees(roll)) < hi) & \
         (np.abs(np.interp(tt, t, c["p"])) < 5.0)
     ratio = rate[sel] / (G_MPS2 * np.tan(roll[sel]) / tas[sel])
@@ -141,8 +130,7 @@ def turned(f: fl.Flight, c: dict[str, np.ndarray], t0: float, spans_s: tuple[flo
     course = np.degrees(np.unwrap(np.arctan2(f.cols["ve"], f.cols["vn"])))
     real = sign * (np.interp(tt, f.t_s, course) - np.interp(t0, f.t_s, course))
     roll = np.radians(np.interp(tt, t, c["roll"]))
-    tas = np.interp(tt, t, c["aspd"]) * np.array(
-        [eas2tas(fl.HOME_AMSL_M + u) for u in np.interp(tt, t, c["u"])])
+    tas = fl.true_airspeed_mps(np.interp(tt, t, c["aspd"]), np.interp(tt, t, c["u"]))
     rate = sign * np.degrees(G_MPS2 * np.tan(roll) / tas)
     coordinated = np.r_[0.0, np.cumsum((rate[1:] + rate[:-1]) / 2.0 * np.diff(tt))]
     k = [int(round(s / 0.05)) for s in spans_s]
@@ -184,22 +172,17 @@ def planned_waypoints(path: str) -> list[tuple[float, float, float]]:
 
 
 def calibration(name: str) -> tuple[TrackComparison, TrackComparison]:
-    """The model's flight of the recording's stored mission from its logged start, and the
-    real track, each measured against the plan's path (corners w2..w(n−1))."""
+    """The model's flight of the recording's stored mission from its logged start
+    (``instrumented_flights.closed_loop``), and the real track, each measured against the
+    plan's path (corners w2..w(n−1))."""
     f = fl.flight(name)
-    c, meta = f.cols, f.meta
-    k = int(np.flatnonzero(c["seq"] == meta["first_seq"])[0])
-    start = AircraftState(t_s=c["t_ms"][k] / 1000.0, east_m=c["e"][k], north_m=c["n"][k],
-                          up_m=c["u"][k], heading_rad=math.atan2(c["ve"][k], c["vn"][k]),
-                          eas_mps=meta["params"]["AIRSPEED_CRUISE"],
-                          climb_rate_mps=c["vu"][k], roll_rad=math.radians(c["roll"][k]))
-    result = fly_mission(sf.mission_items(meta), start, ArduPlaneParams.from_autopilot(
-        meta["params"]), None, seq_offset=meta["first_seq"], max_time_s=900.0)
+    result = fl.closed_loop(f)
     assert result.completed, f"{name}: the model did not fly the mission to its end"
     w = planned_waypoints(PLANNED[name])
+    c = f.cols
     real = list(zip(c["e"], c["n"], c["u"], strict=True))
     model = [s.position for s in result.track]
-    return tuple(compare_track(between(tr, w[0], w[-1]), meta["path"], w[1:-1])
+    return tuple(compare_track(between(tr, w[0], w[-1]), f.meta["path"], w[1:-1])
                  for tr in (model, real))
 
 
