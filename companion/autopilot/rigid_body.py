@@ -1,0 +1,783 @@
+"""The SITL ``plane`` as a rigid body, flown by ArduPlane's attitude controllers.
+
+ArduPlane SITL's ``--model plane`` is a six-degree-of-freedom airframe (SIM_Plane on top of
+SIM_Aircraft), and the autopilot flying it closes its roll and pitch loops on that body at
+50 Hz (AP_RollController, AP_PitchController, the rudder mixed from the aileron). This module
+reimplements both from ArduPilot's source (GPL; read, not copied), with the ``plane`` model's
+constants and the parameters of ``Tools/autotest/models/plane.parm``:
+
+- :class:`PlaneModel`: the aerodynamic coefficients of ``SIM_Plane.h`` (``Coefficients``,
+  ``default_coefficients``: the last_letter skywalker set), the mass, the thrust scale and the
+  SITL servo model (``ServoModel.cpp``: a first-order lag of ``SIM_SERVO_SPEED``);
+- :func:`aero_force_body_n`, :func:`aero_moment_body`: ``Plane::getForce`` and
+  ``Plane::getTorque`` (with ``liftCoeff``/``dragCoeff``, :func:`lift_coefficient`,
+  :func:`drag_coefficient`); SIM_Plane applies the torque as the angular acceleration itself
+  (no inertia tensor);
+- :func:`advance`: ``Plane::update`` → ``calculate_forces`` and
+  ``Aircraft::update_dynamics`` at the physics rate (``SIM_RATE_HZ``, 1200 Hz), the servo
+  inputs held between the autopilot's loops;
+- :class:`AttitudeGains`, :func:`control_step`: ``Plane::stabilize_roll``/``stabilize_pitch``
+  and ``calc_nav_yaw_coordinated`` (``Attitude.cpp``), ``AP_RollController::get_servo_out``,
+  ``AP_PitchController::get_servo_out``, ``AP_FW_Controller::_get_rate_out`` and
+  ``AC_PID::update_all``, and the servo outputs' ±45° limit.
+
+Frames: earth NED, body forward-right-down (SIM_Aircraft's). Angles in radians unless the name
+says otherwise; the controllers work in degrees and centidegrees as ArduPlane does.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+
+from companion.planning.atmosphere import G_MPS2, eas2tas
+
+#: SSL_AIR_DENSITY (kg/m³): the density the EAS→TAS ratio is relative to
+SEA_LEVEL_DENSITY_KG_M3 = 1.225
+
+Vec3 = tuple[float, float, float]
+#: a body→earth rotation matrix, rows a, b, c (SIM_Aircraft's ``dcm``)
+Dcm = tuple[float, float, float, float, float, float, float, float, float]
+
+
+def _finite(name: str, *values: float) -> None:
+    for v in values:
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite, got {v}")
+
+
+def _positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name} must be a positive number, got {value}")
+
+
+@dataclass(frozen=True, slots=True)
+class PlaneModel:
+    """SIM_Plane's default ``plane`` airframe (``SIM_Plane.h``, ``Coefficients``; the mass,
+    ``hover_throttle`` and ``thrust_scale`` of ``Plane::Plane``; the servo model of
+    ``ServoModel.cpp`` at ``SIM_SERVO_SPEED``'s default; the physics rate ``SIM_RATE_HZ``).
+    Coefficient names are SIM_Plane's (``c_l_*`` roll, ``c_m_*`` pitch, ``c_n_*`` yaw moment;
+    ``deltaa``/``deltae``/``deltar`` the aileron, elevator and rudder inputs in −1..1)."""
+
+    wing_area_m2: float = 0.45
+    span_m: float = 1.88
+    chord_m: float = 0.24
+    c_lift_0: float = 0.56
+    c_lift_deltae: float = 0.0
+    c_lift_a: float = 6.9
+    c_lift_q: float = 0.0
+    mcoeff: float = 50.0
+    oswald: float = 0.9
+    alpha_stall_rad: float = 0.4712
+    c_drag_q: float = 0.0
+    c_drag_deltae: float = 0.0
+    c_drag_p: float = 0.1
+    c_y_0: float = 0.0
+    c_y_b: float = -0.98
+    c_y_p: float = 0.0
+    c_y_r: float = 0.0
+    c_y_deltaa: float = 0.0
+    c_y_deltar: float = -0.2
+    c_l_0: float = 0.0
+    c_l_p: float = -1.0
+    c_l_b: float = -0.12
+    c_l_r: float = 0.14
+    c_l_deltaa: float = 0.25
+    c_l_deltar: float = -0.037
+    c_m_0: float = 0.045
+    c_m_a: float = -0.7
+    c_m_q: float = -20.0
+    c_m_deltae: float = 1.0
+    c_n_0: float = 0.0
+    c_n_b: float = 0.25
+    c_n_p: float = 0.022
+    c_n_r: float = -1.0
+    c_n_deltaa: float = 0.0
+    c_n_deltar: float = 0.1
+    #: ``CGOffset``: from the centre of gravity to the centre of lift, body frame (m)
+    cg_offset_m: Vec3 = (-0.15, 0.0, -0.05)
+    mass_kg: float = 2.0
+    #: the throttle that holds the weight: thrust is ``mass·g/hover_throttle`` per unit
+    hover_throttle: float = 0.7
+    #: SIM_SERVO_SPEED (s per 60°): with no SIM_SERVO_DELAY/FILTER, a first-order lag with
+    #: this time constant on every servo input (ServoModel::apply_simple_filter)
+    servo_speed_s: float = 0.14
+    #: SIM_RATE_HZ: SIM_Aircraft's physics frame rate
+    physics_rate_hz: float = 1200.0
+
+    def __post_init__(self) -> None:
+        for name in ("wing_area_m2", "span_m", "chord_m", "mass_kg", "hover_throttle",
+                     "physics_rate_hz", "mcoeff", "oswald"):
+            _positive(name, getattr(self, name))
+        if not (math.isfinite(self.servo_speed_s) and self.servo_speed_s >= 0.0):
+            raise ValueError(f"servo_speed_s must be ≥ 0, got {self.servo_speed_s}")
+        if len(self.cg_offset_m) != 3:
+            raise ValueError("cg_offset_m must have three components")
+        _finite("cg_offset_m", *self.cg_offset_m)
+
+    @property
+    def thrust_n_per_throttle(self) -> float:
+        """``thrust_scale``: newtons at full throttle."""
+        return self.mass_kg * G_MPS2 / self.hover_throttle
+
+    @property
+    def aspect_ratio(self) -> float:
+        return self.span_m ** 2 / self.wing_area_m2
+
+
+PLANE = PlaneModel()
+
+
+def lift_coefficient(alpha_rad: float, model: PlaneModel = PLANE) -> float:
+    """SIM_Plane ``Plane::liftCoeff``: linear lift below the stall, blended by a sigmoid of
+    steepness ``mcoeff`` about ``±alpha_stall`` into a flat plate's ``2·sin²α·cosα``."""
+    a0 = model.alpha_stall_rad
+    m = model.mcoeff
+    alpha = min(max(alpha_rad, a0 - 0.8), a0 + 0.8)  # keeps the exponentials finite
+    e_minus = math.exp(-m * (alpha - a0))
+    e_plus = math.exp(m * (alpha + a0))
+    sigmoid = (1.0 + e_minus + e_plus) / ((1.0 + e_minus) * (1.0 + e_plus))
+    linear = (1.0 - sigmoid) * (model.c_lift_0 + model.c_lift_a * alpha)
+    plate = sigmoid * 2.0 * math.copysign(1.0, alpha) * math.sin(alpha) ** 2 * math.cos(alpha)
+    return linear + plate
+
+
+def drag_coefficient(alpha_rad: float, model: PlaneModel = PLANE) -> float:
+    """SIM_Plane ``Plane::dragCoeff``: parasitic plus the induced drag of the linear lift."""
+    cl = model.c_lift_0 + model.c_lift_a * alpha_rad
+    return model.c_drag_p + cl * cl / (math.pi * model.oswald * model.aspect_ratio)
+
+
+@dataclass(frozen=True, slots=True)
+class Surfaces:
+    """The control inputs SIM_Plane reads after its servo filter: aileron, elevator, rudder
+    in −1..1 (full deflection), throttle in 0..1."""
+
+    aileron: float = 0.0
+    elevator: float = 0.0
+    rudder: float = 0.0
+    throttle: float = 0.0
+
+    def __post_init__(self) -> None:
+        _finite("surfaces", self.aileron, self.elevator, self.rudder, self.throttle)
+
+
+def aero_force_body_n(alpha_rad: float, beta_rad: float, eas_mps: float, density_kg_m3: float,
+                      gyro_rad_s: Vec3, surfaces: Surfaces, model: PlaneModel = PLANE) -> Vec3:
+    """SIM_Plane ``Plane::getForce``: the aerodynamic force in the body frame (N). As there,
+    the dynamic pressure is ``½·ρ·V²·S`` with ρ the local density and V the *equivalent*
+    airspeed (SIM_Aircraft's ``airspeed``)."""
+    if eas_mps == 0.0:
+        return (0.0, 0.0, 0.0)
+    p, q, r = gyro_rad_s
+    ca, sa = math.cos(alpha_rad), math.sin(alpha_rad)
+    c_lift = lift_coefficient(alpha_rad, model)
+    c_drag = drag_coefficient(alpha_rad, model)
+    c_x = -c_drag * ca + c_lift * sa
+    c_x_q = -model.c_drag_q * ca + model.c_lift_q * sa
+    c_z = -c_drag * sa - c_lift * ca
+    c_z_q = -model.c_drag_q * sa - model.c_lift_q * ca
+    qbar = 0.5 * density_kg_m3 * eas_mps * eas_mps * model.wing_area_m2
+    de = surfaces.elevator
+    q_hat = model.chord_m * q / (2.0 * eas_mps)
+    fx = qbar * (c_x + c_x_q * q_hat - model.c_drag_deltae * ca * abs(de)
+                 + model.c_lift_deltae * sa * de)
+    fy = qbar * (model.c_y_0 + model.c_y_b * beta_rad
+                 + (model.c_y_p * p + model.c_y_r * r) * model.span_m / (2.0 * eas_mps)
+                 + model.c_y_deltaa * surfaces.aileron + model.c_y_deltar * surfaces.rudder)
+    fz = qbar * (c_z + c_z_q * q_hat - model.c_drag_deltae * sa * abs(de)
+                 - model.c_lift_deltae * ca * de)
+    return (fx, fy, fz)
+
+
+def aero_moment_body(alpha_rad: float, beta_rad: float, eas_mps: float, density_kg_m3: float,
+                     gyro_rad_s: Vec3, surfaces: Surfaces, force_body_n: Vec3,
+                     model: PlaneModel = PLANE) -> Vec3:
+    """SIM_Plane ``Plane::getTorque``: roll, pitch and yaw moments of the aerodynamics and of
+    the force acting at the centre of lift (``CGOffset × force``). SIM_Plane integrates this
+    as the angular acceleration (rad/s²) directly: its inertia is unit."""
+    la = ma = na = 0.0
+    if eas_mps != 0.0:
+        p, q, r = gyro_rad_s
+        qbar = 0.5 * density_kg_m3 * eas_mps * eas_mps * model.wing_area_m2
+        b, c = model.span_m, model.chord_m
+        k_b = b / (2.0 * eas_mps)
+        la = qbar * b * (model.c_l_0 + model.c_l_b * beta_rad + model.c_l_p * k_b * p
+                         + model.c_l_r * k_b * r + model.c_l_deltaa * surfaces.aileron
+                         + model.c_l_deltar * surfaces.rudder)
+        ma = qbar * c * (model.c_m_0 + model.c_m_a * alpha_rad
+                         + model.c_m_q * c * q / (2.0 * eas_mps)
+                         + model.c_m_deltae * surfaces.elevator)
+        na = qbar * b * (model.c_n_0 + model.c_n_b * beta_rad + model.c_n_p * k_b * p
+                         + model.c_n_r * k_b * r + model.c_n_deltaa * surfaces.aileron
+                         + model.c_n_deltar * surfaces.rudder)
+    ox, oy, oz = model.cg_offset_m
+    fx, fy, fz = force_body_n
+    return (la + oy * fz - oz * fy, ma - ox * fz + oz * fx, na - oy * fx + ox * fy)
+
+
+def dcm_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Dcm:
+    """The body→earth rotation of a 3-2-1 (yaw, pitch, roll) attitude (``Matrix3::from_euler``)."""
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    return (cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy,
+            cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy,
+            -sp, sr * cp, cr * cp)
+
+
+def euler_from_dcm(dcm: Dcm) -> Vec3:
+    """(roll, pitch, yaw) of a body→earth rotation (``Matrix3::to_euler``)."""
+    return (math.atan2(dcm[7], dcm[8]), -math.asin(min(1.0, max(-1.0, dcm[6]))),
+            math.atan2(dcm[3], dcm[0]))
+
+
+def _rotate_normalize(m: Dcm, gx: float, gy: float, gz: float) -> Dcm:
+    """``Matrix3::rotate`` by the small rotation (gx, gy, gz) (R += R·[g]×), then
+    ``Matrix3::normalize``: rows a and b share their dot product's error half each, c is their
+    cross product, each row rescaled to unit length."""
+    a0, a1, a2, b0, b1, b2, c0, c1, c2 = m
+    a0, a1, a2 = a0 + a1 * gz - a2 * gy, a1 + a2 * gx - a0 * gz, a2 + a0 * gy - a1 * gx
+    b0, b1, b2 = b0 + b1 * gz - b2 * gy, b1 + b2 * gx - b0 * gz, b2 + b0 * gy - b1 * gx
+    err = 0.5 * (a0 * b0 + a1 * b1 + a2 * b2)
+    a0, a1, a2, b0, b1, b2 = a0 - b0 * err, a1 - b1 * err, a2 - b2 * err, \
+        b0 - a0 * err, b1 - a1 * err, b2 - a2 * err
+    c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    na = 1.0 / math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    nb = 1.0 / math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    nc = 1.0 / math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    return (a0 * na, a1 * na, a2 * na, b0 * nb, b1 * nb, b2 * nb, c0 * nc, c1 * nc, c2 * nc)
+
+
+@dataclass(frozen=True, slots=True)
+class BodyState:
+    """SIM_Aircraft's state of the airframe: position (NED about home, m), earth-frame
+    velocity (NED, m/s; no wind, so also the air-relative one), the body→earth rotation
+    ``dcm``, the body rates (``gyro``: p, q, r, rad/s) and the servo model's filtered inputs
+    (:class:`Surfaces`). ``home_amsl_m`` sets the air density and EAS→TAS of the altitude."""
+
+    t_s: float
+    position_ned_m: Vec3
+    velocity_ned_mps: Vec3
+    dcm: Dcm
+    gyro_rad_s: Vec3 = (0.0, 0.0, 0.0)
+    surfaces: Surfaces = field(default_factory=Surfaces)
+    home_amsl_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if len(self.position_ned_m) != 3 or len(self.velocity_ned_mps) != 3 \
+                or len(self.gyro_rad_s) != 3 or len(self.dcm) != 9:
+            raise ValueError("vectors have three components, the dcm nine")
+        _finite("body state", self.t_s, self.home_amsl_m, *self.position_ned_m,
+                *self.velocity_ned_mps, *self.dcm, *self.gyro_rad_s)
+
+    @classmethod
+    def from_euler(cls, t_s: float, position_ned_m: Vec3, velocity_ned_mps: Vec3,
+                   roll_rad: float, pitch_rad: float, yaw_rad: float,
+                   gyro_rad_s: Vec3 = (0.0, 0.0, 0.0), surfaces: Surfaces | None = None,
+                   home_amsl_m: float = 0.0) -> BodyState:
+        return cls(t_s, position_ned_m, velocity_ned_mps,
+                   dcm_from_euler(roll_rad, pitch_rad, yaw_rad), gyro_rad_s,
+                   surfaces if surfaces is not None else Surfaces(), home_amsl_m)
+
+    @property
+    def euler_rad(self) -> Vec3:
+        """(roll, pitch, yaw) in radians."""
+        return euler_from_dcm(self.dcm)
+
+    @property
+    def altitude_amsl_m(self) -> float:
+        return self.home_amsl_m - self.position_ned_m[2]
+
+    @property
+    def eas2tas(self) -> float:
+        return eas2tas(self.altitude_amsl_m)
+
+    @property
+    def velocity_body_mps(self) -> Vec3:
+        """The air-relative velocity in the body frame (``dcmᵀ·v``)."""
+        m = self.dcm
+        vn, ve, vd = self.velocity_ned_mps
+        return (m[0] * vn + m[3] * ve + m[6] * vd, m[1] * vn + m[4] * ve + m[7] * vd,
+                m[2] * vn + m[5] * ve + m[8] * vd)
+
+    @property
+    def alpha_beta_rad(self) -> tuple[float, float]:
+        """Angle of attack and sideslip as SIM_Plane takes them (``atan2(w, u)``,
+        ``atan2(v, u)``)."""
+        u, v, w = self.velocity_body_mps
+        return math.atan2(w, u), math.atan2(v, u)
+
+    @property
+    def eas_mps(self) -> float:
+        """``Aircraft::update_eas_airspeed``'s ``airspeed``: |v_air| / EAS2TAS."""
+        return math.hypot(*self.velocity_ned_mps) / self.eas2tas
+
+    @property
+    def pitot_eas_mps(self) -> float:
+        """``airspeed_pitot``: the EAS a forward pitot reads, full up to 20° off the nose,
+        falling as a cosine to 0 at 90°."""
+        u, v, w = self.velocity_body_mps
+        off = math.atan2(math.hypot(v, w), u)
+        if off > math.pi / 2:
+            return 0.0
+        lim = math.radians(20.0)
+        if off > lim:
+            return self.eas_mps * math.cos((off - lim) * (math.pi / 2) / (math.pi / 2 - lim))
+        return self.eas_mps
+
+
+def _servo_filter_gain(model: PlaneModel, dt_s: float) -> float:
+    """``LowPassFilterFloat`` with cutoff ``1/(2π·SIM_SERVO_SPEED)``: α = dt/(dt + RC)."""
+    if model.servo_speed_s <= 0.0:
+        return 1.0
+    return dt_s / (dt_s + model.servo_speed_s)
+
+
+def advance(state: BodyState, inputs: Surfaces, duration_s: float,
+            model: PlaneModel = PLANE) -> BodyState:
+    """``Plane::update`` frame by frame for ``duration_s`` at ``model.physics_rate_hz``
+    (rounded to whole frames), the servo inputs ``inputs`` held (the autopilot's outputs
+    between two of its loops). Each frame: the servo model's lag
+    (``Aircraft::filtered_servo_angle``/``_range``), then ``Plane::calculate_forces``
+    (angle of attack and sideslip from the body velocity, :func:`aero_force_body_n`,
+    :func:`aero_moment_body`, thrust along the body x axis), then
+    ``Aircraft::update_dynamics``: body rates += moment·dt, the rotation turned by the new
+    rates and re-orthonormalised, earth acceleration = R·(force/mass) + g, velocity then
+    position stepped with it (semi-implicit Euler)."""
+    dt = 1.0 / model.physics_rate_hz
+    frames = max(0, int(round(duration_s * model.physics_rate_hz)))
+    k = _servo_filter_gain(model, dt)
+    s = state.surfaces
+    da, de, dr, thr = s.aileron, s.elevator, s.rudder, s.throttle
+    ia, ie, ir, it = inputs.aileron, inputs.elevator, inputs.rudder, inputs.throttle
+    pn, pe, pd = state.position_ned_m
+    vn, ve, vd = state.velocity_ned_mps
+    p, q, r = state.gyro_rad_s
+    m = state.dcm
+    home = state.home_amsl_m
+    inv_mass = 1.0 / model.mass_kg
+    thrust_scale = model.thrust_n_per_throttle
+    for _ in range(frames):
+        da += (ia - da) * k
+        de += (ie - de) * k
+        dr += (ir - dr) * k
+        thr += (it - thr) * k
+        ratio = eas2tas(home - pd)
+        density = SEA_LEVEL_DENSITY_KG_M3 / (ratio * ratio)
+        u = m[0] * vn + m[3] * ve + m[6] * vd
+        v = m[1] * vn + m[4] * ve + m[7] * vd
+        w = m[2] * vn + m[5] * ve + m[8] * vd
+        eas = math.sqrt(vn * vn + ve * ve + vd * vd) / ratio
+        alpha, beta = math.atan2(w, u), math.atan2(v, u)
+        surf = Surfaces(da, de, dr, thr)
+        gyro = (p, q, r)
+        force = aero_force_body_n(alpha, beta, eas, density, gyro, surf, model)
+        lp, mq, nr = aero_moment_body(alpha, beta, eas, density, gyro, surf, force, model)
+        p += lp * dt
+        q += mq * dt
+        r += nr * dt
+        m = _rotate_normalize(m, p * dt, q * dt, r * dt)
+        ax = (force[0] + thr * thrust_scale) * inv_mass
+        ay = force[1] * inv_mass
+        az = force[2] * inv_mass
+        vn += (m[0] * ax + m[1] * ay + m[2] * az) * dt
+        ve += (m[3] * ax + m[4] * ay + m[5] * az) * dt
+        vd += (m[6] * ax + m[7] * ay + m[8] * az + G_MPS2) * dt
+        pn += vn * dt
+        pe += ve * dt
+        pd += vd * dt
+    return BodyState(state.t_s + frames * dt, (pn, pe, pd), (vn, ve, vd), m, (p, q, r),
+                     Surfaces(da, de, dr, thr), home)
+
+
+# --- the autopilot side ------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class RatePidGains:
+    """An AC_PID's gains as the fixed-wing rate controllers use them (``_RATE_FF``, ``_P``,
+    ``_I``, ``_D``, ``_IMAX``, ``_FLTT``/``_FLTE``/``_FLTD`` in Hz, 0 for no filter)."""
+
+    ff: float
+    p: float
+    i: float
+    d: float
+    imax: float = 0.666
+    filt_target_hz: float = 3.0
+    filt_error_hz: float = 0.0
+    filt_derivative_hz: float = 12.0
+
+    def __post_init__(self) -> None:
+        for name in ("ff", "p", "i", "d", "imax", "filt_target_hz", "filt_error_hz",
+                     "filt_derivative_hz"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be ≥ 0, got {value}")
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeGains:
+    """ArduPlane's attitude loop parameters, at ``plane.parm``'s values for the SITL ``plane``
+    (and the firmware's defaults for what it does not set): RLL2SRV_TCONST/RMAX, RLL_RATE_*,
+    PTCH2SRV_TCONST/RMAX_UP/RMAX_DN/RLL, PTCH_RATE_*, KFF_RDDRMIX, YAW2SRV_DAMP (0: the yaw
+    damper returns nothing, ``AP_YawController::get_servo_out``), SCALING_SPEED,
+    AIRSPEED_MIN/MAX, ROLL_LIMIT_DEG and the main loop's rate (SCHED_LOOP_RATE)."""
+
+    roll_tconst_s: float = 0.25
+    roll_rate_max_deg_s: float = 90.0
+    roll_rate: RatePidGains = RatePidGains(ff=0.237212, p=0.3, i=0.25, d=0.01743)
+    pitch_tconst_s: float = 0.25
+    pitch_rate_max_up_deg_s: float = 90.0
+    pitch_rate_max_down_deg_s: float = 90.0
+    pitch_roll_ff: float = 1.0
+    pitch_rate: RatePidGains = RatePidGains(ff=0.595723, p=0.15, i=0.11, d=0.007265)
+    rudder_mix: float = 0.5
+    yaw_damp: float = 0.0
+    scaling_speed_mps: float = 15.0
+    airspeed_min_mps: float = 10.0
+    airspeed_max_mps: float = 30.0
+    roll_limit_deg: float = 65.0
+    loop_rate_hz: float = 50.0
+
+    def __post_init__(self) -> None:
+        for name in ("roll_tconst_s", "pitch_tconst_s", "scaling_speed_mps",
+                     "airspeed_min_mps", "airspeed_max_mps", "roll_limit_deg", "loop_rate_hz"):
+            _positive(name, getattr(self, name))
+        for name in ("roll_rate_max_deg_s", "pitch_rate_max_up_deg_s",
+                     "pitch_rate_max_down_deg_s", "pitch_roll_ff", "rudder_mix"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be ≥ 0, got {value}")
+        if self.yaw_damp != 0.0:
+            raise ValueError("only YAW2SRV_DAMP 0 (ArduPlane's default) is modelled")
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, float]) -> AttitudeGains:
+        """The gains from an autopilot's parameter values (names as ArduPlane's); a name not
+        given keeps the ``plane.parm`` value."""
+        d = cls()
+
+        def g(name: str, default: float) -> float:
+            return float(params.get(name, default))
+
+        def pid(prefix: str, base: RatePidGains) -> RatePidGains:
+            return RatePidGains(g(f"{prefix}_FF", base.ff), g(f"{prefix}_P", base.p),
+                                g(f"{prefix}_I", base.i), g(f"{prefix}_D", base.d),
+                                g(f"{prefix}_IMAX", base.imax), g(f"{prefix}_FLTT",
+                                base.filt_target_hz), g(f"{prefix}_FLTE", base.filt_error_hz),
+                                g(f"{prefix}_FLTD", base.filt_derivative_hz))
+        return cls(g("RLL2SRV_TCONST", d.roll_tconst_s), g("RLL2SRV_RMAX", d.roll_rate_max_deg_s),
+                   pid("RLL_RATE", d.roll_rate), g("PTCH2SRV_TCONST", d.pitch_tconst_s),
+                   g("PTCH2SRV_RMAX_UP", d.pitch_rate_max_up_deg_s),
+                   g("PTCH2SRV_RMAX_DN", d.pitch_rate_max_down_deg_s),
+                   g("PTCH2SRV_RLL", d.pitch_roll_ff), pid("PTCH_RATE", d.pitch_rate),
+                   g("KFF_RDDRMIX", d.rudder_mix), g("YAW2SRV_DAMP", d.yaw_damp),
+                   g("SCALING_SPEED", d.scaling_speed_mps), g("AIRSPEED_MIN", d.airspeed_min_mps),
+                   g("AIRSPEED_MAX", d.airspeed_max_mps), g("ROLL_LIMIT_DEG", d.roll_limit_deg),
+                   g("SCHED_LOOP_RATE", d.loop_rate_hz))
+
+
+@dataclass(frozen=True, slots=True)
+class RatePidState:
+    """An AC_PID's memory: the filtered target and error, the filtered derivative, the
+    integrator (all in the scaled units the fixed-wing controllers feed it), whether the
+    filters start afresh next update, and the controller's last output (deg, for the
+    integrator's limit)."""
+
+    target: float = 0.0
+    error: float = 0.0
+    derivative: float = 0.0
+    integrator: float = 0.0
+    reset: bool = True
+    last_out_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        _finite("rate PID state", self.target, self.error, self.derivative, self.integrator,
+                self.last_out_deg)
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerState:
+    roll: RatePidState = RatePidState()
+    pitch: RatePidState = RatePidState()
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeDemand:
+    """What navigation and TECS hand the attitude loops: ``nav_roll`` and ``nav_pitch``
+    (rad) and the throttle (0..1, SRV_Channel k_throttle over 100)."""
+
+    roll_rad: float
+    pitch_rad: float
+    throttle: float
+
+    def __post_init__(self) -> None:
+        _finite("attitude demand", self.roll_rad, self.pitch_rad, self.throttle)
+        if not 0.0 <= self.throttle <= 1.0:
+            raise ValueError(f"throttle must be within 0..1, got {self.throttle}")
+
+
+def _lowpass_alpha(dt_s: float, cutoff_hz: float) -> float:
+    """``calc_lowpass_alpha_dt``: dt/(dt + 1/(2π·fc)), 1 with no cutoff."""
+    if cutoff_hz <= 0.0 or dt_s <= 0.0:
+        return 1.0
+    return dt_s / (dt_s + 1.0 / (2.0 * math.pi * cutoff_hz))
+
+
+def speed_scaler(eas_mps: float, gains: AttitudeGains) -> float:
+    """``Plane::calc_speed_scaler`` with an airspeed estimate: SCALING_SPEED / EAS, inside
+    [min(0.5, SCALING_SPEED/(2·AIRSPEED_MAX)), max(2, SCALING_SPEED/(0.7·AIRSPEED_MIN))]."""
+    lo = min(0.5, gains.scaling_speed_mps / (2.0 * gains.airspeed_max_mps))
+    hi = max(2.0, gains.scaling_speed_mps / (0.7 * max(gains.airspeed_min_mps, 5.0)))
+    s = gains.scaling_speed_mps / eas_mps if eas_mps > 1e-4 else hi
+    return min(max(s, lo), hi)
+
+
+def rate_out(desired_deg_s: float, rate_rad_s: float, scaler: float, eas2tas_ratio: float,
+             gains: RatePidGains, pid: RatePidState, dt_s: float, underspeed: bool = False
+             ) -> tuple[float, RatePidState]:
+    """``AP_FW_Controller::_get_rate_out`` over ``AC_PID::update_all`` (the slew limiter's
+    P+D reduction left out: it acts on sustained oscillation only): the rate demand and the
+    measured rate, both in rad/s times ``scaler²``, go through the PID (target filtered at
+    FLTT, error at FLTE, the error's derivative at FLTD; the integrator may only shrink while
+    the last output was at ±45°, or under AIRSPEED_MIN); the feed-forward is
+    ``FF·filtered target/(scaler·EAS2TAS)``; the output is FF+P+I+D in degrees of surface,
+    returned in centidegrees inside ±4500."""
+    s2 = scaler * scaler
+    target_in = math.radians(desired_deg_s) * s2
+    measured = rate_rad_s * s2
+    if pid.reset:
+        target, error, derivative = target_in, target_in - measured, 0.0
+    else:
+        target = pid.target + _lowpass_alpha(dt_s, gains.filt_target_hz) * (target_in - pid.target)
+        error = pid.error + _lowpass_alpha(dt_s, gains.filt_error_hz) * (
+            target - measured - pid.error)
+        derivative = pid.derivative + _lowpass_alpha(dt_s, gains.filt_derivative_hz) * (
+            (error - pid.error) / dt_s - pid.derivative)
+    integrator = pid.integrator
+    limit = abs(pid.last_out_deg) >= 45.0 or underspeed
+    if gains.i > 0.0:
+        if not limit or (integrator > 0.0 > error) or (integrator < 0.0 < error):
+            integrator = min(max(integrator + error * gains.i * dt_s, -gains.imax), gains.imax)
+    else:
+        integrator = 0.0
+    if underspeed:
+        integrator = pid.integrator
+    ff = math.degrees(target * gains.ff / (scaler * eas2tas_ratio))
+    out = ff + math.degrees(error * gains.p + integrator + derivative * gains.d)
+    return (min(max(out * 100.0, -4500.0), 4500.0),
+            RatePidState(target, error, derivative, integrator, False, out))
+
+
+def roll_rate_demand_deg_s(nav_roll_rad: float, roll_rad: float, gains: AttitudeGains,
+                           last_target_deg_s: float = 0.0) -> float:
+    """``AP_RollController::get_servo_out``'s rate demand: the bank error over
+    RLL2SRV_TCONST (the error in whole centidegrees, as ``nav_roll_cd − roll_sensor``), the
+    demand turned the long way round near ±180° if it would flip, inside ±RLL2SRV_RMAX."""
+    err_deg = (round(math.degrees(nav_roll_rad) * 100.0) - round(math.degrees(roll_rad) * 100.0)
+               ) * 0.01
+    err_deg = math.remainder(err_deg, 360.0)
+    rate = err_deg / gains.roll_tconst_s
+    if 160.0 < abs(err_deg) <= 180.0 and rate * last_target_deg_s < 0.0:
+        rate = -rate * (abs(err_deg) + (180.0 - abs(err_deg)) * 2.0) / abs(err_deg)
+    if gains.roll_rate_max_deg_s > 0.0:
+        rate = min(max(rate, -gains.roll_rate_max_deg_s), gains.roll_rate_max_deg_s)
+    return rate
+
+
+def pitch_turn_offset_deg_s(roll_rad: float, pitch_rad: float, eas_mps: float,
+                            eas2tas_ratio: float, gains: AttitudeGains) -> float:
+    """``AP_PitchController::_get_coordination_rate_offset`` (upright): PTCH2SRV_RLL times a
+    level coordinated turn's body pitch rate ``cosθ·|g/V·tanφ·sinφ|`` (deg/s), the bank
+    limited to ±80°, V the TAS (at least AIRSPEED_MIN), none beyond 70° of pitch."""
+    if abs(pitch_rad) > math.radians(70.0):
+        return 0.0
+    bank = min(max(roll_rad, -math.radians(80.0)), math.radians(80.0))
+    tas = max(eas_mps * eas2tas_ratio, max(gains.airspeed_min_mps, 1.0))
+    return math.cos(pitch_rad) * abs(math.degrees(G_MPS2 / tas * math.tan(bank) * math.sin(bank))
+                                     ) * gains.pitch_roll_ff
+
+
+def pitch_rate_demand_deg_s(nav_pitch_rad: float, roll_rad: float, pitch_rad: float,
+                            eas_mps: float, eas2tas_ratio: float, gains: AttitudeGains) -> float:
+    """``AP_PitchController::get_servo_out``'s rate demand (upright): the pitch error (whole
+    centidegrees) over PTCH2SRV_TCONST plus the turn offset, inside −RMAX_DN..RMAX_UP, scaled
+    down linearly from ROLL_LIMIT_DEG + 5° (at most 85°) of bank to nothing at 90°."""
+    err_deg = (round(math.degrees(nav_pitch_rad) * 100.0)
+               - round(math.degrees(pitch_rad) * 100.0)) * 0.01
+    rate = err_deg / gains.pitch_tconst_s + pitch_turn_offset_deg_s(
+        roll_rad, pitch_rad, eas_mps, eas2tas_ratio, gains)
+    if gains.pitch_rate_max_down_deg_s > 0.0:
+        rate = max(rate, -gains.pitch_rate_max_down_deg_s)
+    if gains.pitch_rate_max_up_deg_s > 0.0:
+        rate = min(rate, gains.pitch_rate_max_up_deg_s)
+    bank_cd = abs(math.degrees(roll_rad) * 100.0)
+    if bank_cd > 9000.0:
+        bank_cd = 18000.0 - bank_cd
+    margin_cd = min(gains.roll_limit_deg * 100.0 + 500.0, 8500.0)
+    if bank_cd > margin_cd and abs(pitch_rad) < math.radians(70.0):
+        rate *= 1.0 - (bank_cd - margin_cd) / (9000.0 - margin_cd)
+    return rate
+
+
+@dataclass(frozen=True, slots=True)
+class ServoOutputs:
+    """The scaled outputs of one loop: aileron, elevator, rudder in centidegrees (±4500),
+    throttle in percent."""
+
+    aileron_cd: float
+    elevator_cd: float
+    rudder_cd: float
+    throttle_pct: float
+
+    def __post_init__(self) -> None:
+        _finite("servo outputs", self.aileron_cd, self.elevator_cd, self.rudder_cd,
+                self.throttle_pct)
+        for name in ("aileron_cd", "elevator_cd", "rudder_cd"):
+            if abs(getattr(self, name)) > 4500.0:
+                raise ValueError(f"{name} must be within ±4500, got {getattr(self, name)}")
+        if not 0.0 <= self.throttle_pct <= 100.0:
+            raise ValueError(f"throttle_pct must be within 0..100, got {self.throttle_pct}")
+
+    def surfaces(self) -> Surfaces:
+        """What the SITL reads from the PWM (RCn 1000..1500..2000, SERVO3 1000..2000: whole
+        microseconds) before its servo filter: ±1 at ±4500 cd, 0..1 throttle."""
+        def angle(cd: float) -> float:
+            return (round(1500.0 + cd / 4500.0 * 500.0) - 1500.0) / 500.0
+        return Surfaces(angle(self.aileron_cd), angle(self.elevator_cd), angle(self.rudder_cd),
+                        (round(1000.0 + self.throttle_pct * 10.0) - 1000.0) / 1000.0)
+
+
+def control_step(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
+                 gains: AttitudeGains = AttitudeGains()
+                 ) -> tuple[ServoOutputs, ControllerState]:
+    """One ArduPlane attitude loop (``Plane::stabilize`` in an auto mode): the AHRS reads the
+    body's attitude, rates and pitot airspeed (the EKF taken as exact); the roll and pitch
+    controllers turn ``nav_roll``/``nav_pitch`` into aileron and elevator
+    (:func:`roll_rate_demand_deg_s`, :func:`pitch_rate_demand_deg_s`, :func:`rate_out` at
+    :func:`speed_scaler`); the rudder is the aileron times KFF_RDDRMIX
+    (``calc_nav_yaw_coordinated``; the yaw damper gives nothing at YAW2SRV_DAMP 0)."""
+    dt = 1.0 / gains.loop_rate_hz
+    roll, pitch, _ = body.euler_rad
+    eas = body.pitot_eas_mps
+    ratio = body.eas2tas
+    scaler = speed_scaler(eas, gains)
+    p, q, _ = body.gyro_rad_s
+    last_roll_target = ctrl.roll.target / max(scaler * scaler, 1e-9)
+    roll_demand = roll_rate_demand_deg_s(demand.roll_rad, roll, gains,
+                                         math.degrees(last_roll_target))
+    aileron, roll_pid = rate_out(roll_demand, p, scaler, ratio, gains.roll_rate, ctrl.roll, dt,
+                                 underspeed=eas <= gains.airspeed_min_mps)
+    pitch_demand = pitch_rate_demand_deg_s(demand.pitch_rad, roll, pitch, eas, ratio, gains)
+    elevator, pitch_pid = rate_out(pitch_demand, q, scaler, ratio, gains.pitch_rate, ctrl.pitch,
+                                   dt, underspeed=eas <= 0.5 * gains.airspeed_min_mps)
+    rudder = min(max(aileron * gains.rudder_mix, -4500.0), 4500.0)
+    return (ServoOutputs(aileron, elevator, rudder, 100.0 * demand.throttle),
+            ControllerState(roll_pid, pitch_pid))
+
+
+def fly(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
+        gains: AttitudeGains = AttitudeGains(), model: PlaneModel = PLANE
+        ) -> tuple[BodyState, ControllerState, ServoOutputs]:
+    """One autopilot loop and the physics until the next: :func:`control_step`, then
+    :func:`advance` for ``1/loop_rate_hz`` with its outputs held."""
+    out, ctrl = control_step(body, ctrl, demand, gains)
+    return advance(body, out.surfaces(), 1.0 / gains.loop_rate_hz, model), ctrl, out
+
+
+def trim_surfaces(body: BodyState, throttle: float, model: PlaneModel = PLANE,
+                  rudder_mix: float = 0.5) -> Surfaces:
+    """The elevator and aileron (with the rudder mixed from it) that zero the pitch and roll
+    accelerations of ``body`` as it is (its angle of attack, sideslip, rates and airspeed):
+    where a flight in progress has its surfaces and its controllers' integrators. Both moments
+    are linear in their surface (SIM_Plane's force does not depend on the aileron; with
+    ``c_lift_deltae``/``c_drag_deltae`` 0 not on the elevator either)."""
+    alpha, beta = body.alpha_beta_rad
+    eas = body.eas_mps
+    density = SEA_LEVEL_DENSITY_KG_M3 / body.eas2tas ** 2
+
+    def moments(aileron: float, elevator: float) -> Vec3:
+        s = Surfaces(aileron, elevator, aileron * rudder_mix, throttle)
+        force = aero_force_body_n(alpha, beta, eas, density, body.gyro_rad_s, s, model)
+        return aero_moment_body(alpha, beta, eas, density, body.gyro_rad_s, s, force, model)
+
+    l0, m0, _ = moments(0.0, 0.0)
+    l1, _, _ = moments(1.0, 0.0)
+    _, m1, _ = moments(0.0, 1.0)
+    aileron = -l0 / (l1 - l0) if l1 != l0 else 0.0
+    elevator = -m0 / (m1 - m0) if m1 != m0 else 0.0
+    aileron = min(max(aileron, -1.0), 1.0)
+    elevator = min(max(elevator, -1.0), 1.0)
+    return Surfaces(aileron, elevator, aileron * rudder_mix, throttle)
+
+
+def trimmed(body: BodyState, demand: AttitudeDemand, gains: AttitudeGains = AttitudeGains(),
+            model: PlaneModel = PLANE) -> tuple[BodyState, ControllerState]:
+    """``body`` with its servos at :func:`trim_surfaces` and controllers whose first loop
+    outputs them: the PID filters start from the current demand and rate, each integrator
+    holds what the feed-forward and P term leave of the trim (within IMAX)."""
+    surf = trim_surfaces(body, demand.throttle, model, gains.rudder_mix)
+    body = replace(body, surfaces=surf)
+    out, ctrl = control_step(body, ControllerState(), demand, gains)
+
+    def settle(pid: RatePidState, have_cd: float, want: float, g: RatePidGains) -> RatePidState:
+        integ = pid.integrator + math.radians((want * 4500.0 - have_cd) / 100.0)
+        integ = min(max(integ, -g.imax), g.imax)
+        return replace(pid, integrator=integ, reset=True)
+    ctrl = ControllerState(settle(ctrl.roll, out.aileron_cd, surf.aileron, gains.roll_rate),
+                           settle(ctrl.pitch, out.elevator_cd, surf.elevator, gains.pitch_rate))
+    return body, ctrl
+
+
+@dataclass(frozen=True, slots=True)
+class LevelTrim:
+    """Straight and level flight of the airframe at an airspeed: angle of attack (= pitch),
+    elevator and throttle."""
+
+    eas_mps: float
+    alpha_rad: float
+    elevator: float
+    throttle: float
+
+    def state(self, t_s: float = 0.0, altitude_m: float = 100.0, yaw_rad: float = 0.0,
+              home_amsl_m: float = 0.0) -> BodyState:
+        """The trimmed flight as a :class:`BodyState` heading ``yaw_rad`` at ``altitude_m``
+        above home, its servos at the trim."""
+        tas = self.eas_mps * eas2tas(home_amsl_m + altitude_m)
+        return BodyState.from_euler(
+            t_s, (0.0, 0.0, -altitude_m), (tas * math.cos(yaw_rad), tas * math.sin(yaw_rad), 0.0),
+            0.0, self.alpha_rad, yaw_rad, surfaces=Surfaces(0.0, self.elevator, 0.0, self.throttle),
+            home_amsl_m=home_amsl_m)
+
+
+def level_trim(eas_mps: float, altitude_amsl_m: float, model: PlaneModel = PLANE) -> LevelTrim:
+    """The angle of attack whose body-z force carries the weight (bisection; the lift is
+    monotonic below the stall), the elevator that zeroes the pitch moment there, the
+    throttle whose thrust balances drag and the weight's share along the nose."""
+    _positive("eas_mps", eas_mps)
+    density = SEA_LEVEL_DENSITY_KG_M3 / eas2tas(altitude_amsl_m) ** 2
+    weight = model.mass_kg * G_MPS2
+    none = Surfaces()
+
+    def fz(alpha: float) -> float:
+        f = aero_force_body_n(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0), none, model)
+        return f[2] + weight * math.cos(alpha)
+
+    lo, hi = -0.3, model.alpha_stall_rad
+    if fz(lo) < 0.0 or fz(hi) > 0.0:
+        raise ValueError(f"no level flight at {eas_mps} m/s below the stall")
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if fz(mid) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    alpha = 0.5 * (lo + hi)
+    force = aero_force_body_n(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0), none, model)
+    m0 = aero_moment_body(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0), none, force, model)[1]
+    m1 = aero_moment_body(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0),
+                          Surfaces(elevator=1.0), force, model)[1]
+    throttle = (weight * math.sin(alpha) - force[0]) / model.thrust_n_per_throttle
+    return LevelTrim(eas_mps, alpha, -m0 / (m1 - m0), throttle)
