@@ -335,6 +335,17 @@ def _servo_filter_gain(model: PlaneModel, dt_s: float) -> float:
     return dt_s / (dt_s + model.servo_speed_s)
 
 
+def servo_lag(surfaces: Surfaces, inputs: Surfaces, duration_s: float,
+              model: PlaneModel = PLANE) -> Surfaces:
+    """The servo model's filtered inputs after ``inputs`` held for ``duration_s`` (whole
+    physics frames), as :func:`advance` leaves them."""
+    frames = max(0, int(round(duration_s * model.physics_rate_hz)))
+    keep = (1.0 - _servo_filter_gain(model, 1.0 / model.physics_rate_hz)) ** frames
+    return Surfaces(*(u + (x - u) * keep for x, u in (
+        (surfaces.aileron, inputs.aileron), (surfaces.elevator, inputs.elevator),
+        (surfaces.rudder, inputs.rudder), (surfaces.throttle, inputs.throttle))))
+
+
 def advance(state: BodyState, inputs: Surfaces, duration_s: float,
             model: PlaneModel = PLANE) -> BodyState:
     """``Plane::update`` frame by frame for ``duration_s`` at ``model.physics_rate_hz``
@@ -688,11 +699,12 @@ def fly(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
 
 
 def trim_surfaces(body: BodyState, throttle: float, model: PlaneModel = PLANE,
-                  rudder_mix: float = 0.5) -> Surfaces:
-    """The elevator and aileron (with the rudder mixed from it) that zero the pitch and roll
-    accelerations of ``body`` as it is (its angle of attack, sideslip, rates and airspeed):
-    where a flight in progress has its surfaces and its controllers' integrators. Both moments
-    are linear in their surface (SIM_Plane's force does not depend on the aileron; with
+                  rudder_mix: float = 0.5, roll_accel_rad_s2: float = 0.0,
+                  pitch_accel_rad_s2: float = 0.0) -> Surfaces:
+    """The elevator and aileron (with the rudder mixed from it) that give ``body`` as it is
+    (its angle of attack, sideslip, rates and airspeed) the pitch and roll accelerations asked
+    (none: a trimmed state): where a flight in progress has its surfaces. Both moments are
+    linear in their surface (SIM_Plane's force does not depend on the aileron; with
     ``c_lift_deltae``/``c_drag_deltae`` 0 not on the elevator either)."""
     alpha, beta = body.alpha_beta_rad
     eas = body.eas_mps
@@ -706,19 +718,22 @@ def trim_surfaces(body: BodyState, throttle: float, model: PlaneModel = PLANE,
     l0, m0, _ = moments(0.0, 0.0)
     l1, _, _ = moments(1.0, 0.0)
     _, m1, _ = moments(0.0, 1.0)
-    aileron = -l0 / (l1 - l0) if l1 != l0 else 0.0
-    elevator = -m0 / (m1 - m0) if m1 != m0 else 0.0
+    aileron = (roll_accel_rad_s2 - l0) / (l1 - l0) if l1 != l0 else 0.0
+    elevator = (pitch_accel_rad_s2 - m0) / (m1 - m0) if m1 != m0 else 0.0
     aileron = min(max(aileron, -1.0), 1.0)
     elevator = min(max(elevator, -1.0), 1.0)
     return Surfaces(aileron, elevator, aileron * rudder_mix, throttle)
 
 
 def trimmed(body: BodyState, demand: AttitudeDemand, gains: AttitudeGains = AttitudeGains(),
-            model: PlaneModel = PLANE) -> tuple[BodyState, ControllerState]:
-    """``body`` with its servos at :func:`trim_surfaces` and controllers whose first loop
-    outputs them: the PID filters start from the current demand and rate, each integrator
-    holds what the feed-forward and P term leave of the trim (within IMAX)."""
-    surf = trim_surfaces(body, demand.throttle, model, gains.rudder_mix)
+            model: PlaneModel = PLANE, roll_accel_rad_s2: float = 0.0,
+            pitch_accel_rad_s2: float = 0.0) -> tuple[BodyState, ControllerState]:
+    """``body`` with its servos at :func:`trim_surfaces` (for the angular accelerations
+    given) and controllers whose first loop outputs them: the PID filters start from the
+    current demand and rate, each integrator holds what the feed-forward and P term leave of
+    the trim (within IMAX)."""
+    surf = trim_surfaces(body, demand.throttle, model, gains.rudder_mix, roll_accel_rad_s2,
+                         pitch_accel_rad_s2)
     body = replace(body, surfaces=surf)
     out, ctrl = control_step(body, ControllerState(), demand, gains)
 
