@@ -79,7 +79,19 @@ def _real(f: fl.Flight, t: np.ndarray) -> dict[str, np.ndarray]:
     out["q"] = np.interp(t, f.t_s, c["q"]) if "q" in c else np.full(len(t), np.nan)
     course = np.unwrap(np.arctan2(c["ve"], c["vn"]))
     out["course"] = np.degrees(np.interp(t, f.t_s, course))
+    out["load"] = load_factor(t, *(np.interp(t, f.t_s, c[k]) for k in ("vn", "ve", "vu")))
     return out
+
+
+def load_factor(t: np.ndarray, vn: np.ndarray, ve: np.ndarray, vu: np.ndarray) -> np.ndarray:
+    """|dv/dt − g|/g from a velocity series (the specific force the wing and thrust carry,
+    in g), the derivative taken over ±0.1 s (the log's 20 Hz rows, smoothed)."""
+    w = max(1, int(round(0.1 / float(np.median(np.diff(t))))))
+    def d(x: np.ndarray) -> np.ndarray:
+        out = np.full(len(x), np.nan)
+        out[w:-w] = (x[2 * w:] - x[:-2 * w]) / (t[2 * w:] - t[:-2 * w])
+        return out
+    return np.sqrt(d(vn) ** 2 + d(ve) ** 2 + (d(vu) + G_MPS2) ** 2) / G_MPS2
 
 
 def _euler_rates(f: fl.Flight, k: int) -> tuple[float, float]:
@@ -189,7 +201,7 @@ def rigid_body_window(f: fl.Flight, t0: float, gains: rb.AttitudeGains | None = 
         vn, ve, vd = body.velocity_ned_mps
         rows.append((math.degrees(roll), math.degrees(pitch), math.degrees(body.gyro_rad_s[1]),
                      math.degrees(body.gyro_rad_s[0]), body.eas_mps, -vd,
-                     math.degrees(math.atan2(ve, vn))))
+                     math.degrees(math.atan2(ve, vn)), vn, ve))
         if i < n:
             body, ctrl, _ = rb.fly(body, ctrl, _demand(f, float(tt[i])), gains, model)
     a = np.array(rows)
@@ -198,7 +210,8 @@ def rigid_body_window(f: fl.Flight, t0: float, gains: rb.AttitudeGains | None = 
     course += 360.0 * np.round((real["course"][0] - course[0]) / 360.0)
     return Window(t0, tt - t0, real, {"roll": a[:, 0], "pitch": a[:, 1], "q": a[:, 2],
                                       "p": a[:, 3], "aspd": a[:, 4], "vu": a[:, 5],
-                                      "course": course})
+                                      "course": course,
+                                      "load": load_factor(tt, a[:, 7], a[:, 8], a[:, 5])})
 
 
 def point_mass_window(f: fl.Flight, t0: float, airframe: Airframe | None = None,
@@ -227,6 +240,9 @@ def point_mass_window(f: fl.Flight, t0: float, airframe: Airframe | None = None,
         rows.append((math.degrees(state.roll_rad), math.degrees(state.pitch_rad),
                      state.eas_mps * af.airspeed_ratio, state.climb_rate_mps,
                      math.degrees(state.heading_rad), tas))
+        horizontal = math.sqrt(max(tas * tas - state.climb_rate_mps ** 2, 0.0))
+        rows[-1] += (horizontal * math.cos(state.heading_rad),
+                     horizontal * math.sin(state.heading_rad))
         if i < n:
             cmd = Command(float(nav_roll[i]), float(np.clip(climb[i], -par.climb_max_mps,
                                                            par.climb_max_mps)),
@@ -240,7 +256,8 @@ def point_mass_window(f: fl.Flight, t0: float, airframe: Airframe | None = None,
     pitch_rate = np.r_[np.diff(a[:, 1]) / LOOP_S, np.nan]  # its pitch's rate (no body q)
     return Window(t0, tt - t0, real, {"roll": a[:, 0], "pitch": a[:, 1], "q": pitch_rate,
                                       "aspd": a[:, 2], "vu": a[:, 3], "course": course,
-                                      "p": np.full(len(tt), np.nan)})
+                                      "p": np.full(len(tt), np.nan),
+                                      "load": load_factor(tt, a[:, 6], a[:, 7], a[:, 3])})
 
 
 def window_starts(f: fl.Flight, spacing_s: float = SPACING_S, window_s: float = WINDOW_S
