@@ -8,8 +8,9 @@ from them always), the controllers' memory and the servos' filtered positions wh
 ArduPlane's loops fed the logged state since the flight's start put them
 (:func:`controller_track`). Then each 50 Hz loop the rigid body gets the logged
 ``nav_roll``, ``nav_pitch`` and throttle as last reported. On flights that do not log
-``nav_pitch`` (``loiters``, ``zigzag``, the ``sync_*`` ones) its pitch demand is the logged
-pitch: their windows compare roll and the turn only. The point mass (``flight_model.step``
+``nav_pitch`` (``loiters``, ``zigzag``, the ``sync_*`` ones) its pitch demand is the one
+the flown pitch rate implies (:func:`_pitch_demand_flown`): their windows compare roll and
+the turn only. The point mass (``flight_model.step``
 at the 50 Hz loop's step, its defaults) starts from the same logged state
 (``instrumented_flights.logged_state`` with the logged roll rate, pitch and TECS demand) and
 gets the logged nav_roll with the logged climb rate as its climb command (its TECS's
@@ -123,7 +124,22 @@ def _log(name: str) -> _Log:
     cols["yaw_dot"] = np.gradient(cols["yaw"], t)
     if "q" in c:
         cols["q"] = c["q"]
+    cols["nav_pitch"] = c["nav_pitch"] if "nav_pitch" in c else _pitch_demand_flown(f, cols)
     return _Log(t, cols)
+
+
+def _pitch_demand_flown(f: fl.Flight, cols: dict[str, np.ndarray]) -> np.ndarray:
+    """For a flight that does not log TECS's demand: the demand under which ArduPlane's pitch
+    angle loop asks for the pitch rate flown (``nav_pitch = θ + τ·(q − turn offset)``,
+    PTCH2SRV_TCONST τ, ``rigid_body.pitch_turn_offset_deg_s`` at the logged roll, pitch and
+    airspeed; q from the Euler angles' rates), deg."""
+    gains = rb.AttitudeGains.from_params(f.meta["params"])
+    roll, pitch = np.radians(cols["roll"]), np.radians(cols["pitch"])
+    q = np.degrees(np.radians(cols["pitch_dot"]) * np.cos(roll)
+                   + np.radians(cols["yaw_dot"]) * np.sin(roll) * np.cos(pitch))
+    offset = np.array([rb.pitch_turn_offset_deg_s(r, th, v, eas2tas(fl.HOME_AMSL_M + u), gains)
+                       for r, th, v, u in zip(roll, pitch, cols["aspd"], cols["u"])])
+    return cols["pitch"] + gains.pitch_tconst_s * (q - offset)
 
 
 def logged_body(f: fl.Flight, t: float) -> rb.BodyState:
@@ -144,11 +160,11 @@ def logged_body(f: fl.Flight, t: float) -> rb.BodyState:
 
 
 def _demand(f: fl.Flight, t: float) -> rb.AttitudeDemand:
-    """The logged nav_roll, nav_pitch (or, where not logged, the pitch) and throttle as last
-    reported at ``t``."""
+    """The logged nav_roll, nav_pitch (or, where not logged, the demand the flown pitch rate
+    implies, :func:`_pitch_demand_flown`) and throttle as last reported at ``t``."""
     ta = np.array([t])
     pitch = _held(f, "nav_pitch", ta)[0] if has_pitch_demand(f) else \
-        np.interp(ta, f.t_s, f.cols["pitch"])[0]
+        np.interp(ta, f.t_s, _log(f.name).cols["nav_pitch"])[0]
     return rb.AttitudeDemand(math.radians(float(_held(f, "nav_roll", ta)[0])),
                              math.radians(float(pitch)),
                              min(max(float(_held(f, "thr", ta)[0]) / 100.0, 0.0), 1.0))

@@ -490,6 +490,10 @@ class AttitudeGains:
                    g("SCHED_LOOP_RATE", d.loop_rate_hz))
 
 
+#: ``plane.parm``'s attitude gains (what the SITL ``plane`` flies with)
+PLANE_PARM = AttitudeGains()
+
+
 @dataclass(frozen=True, slots=True)
 class RatePidState:
     """An AC_PID's memory: the filtered target and error, the filtered derivative, the
@@ -662,7 +666,7 @@ class ServoOutputs:
 
 
 def control_step(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
-                 gains: AttitudeGains = AttitudeGains()
+                 gains: AttitudeGains = PLANE_PARM
                  ) -> tuple[ServoOutputs, ControllerState]:
     """One ArduPlane attitude loop (``Plane::stabilize`` in an auto mode): the AHRS reads the
     body's attitude, rates and pitot airspeed (the EKF taken as exact); the roll and pitch
@@ -690,7 +694,7 @@ def control_step(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
 
 
 def fly(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
-        gains: AttitudeGains = AttitudeGains(), model: PlaneModel = PLANE
+        gains: AttitudeGains = PLANE_PARM, model: PlaneModel = PLANE
         ) -> tuple[BodyState, ControllerState, ServoOutputs]:
     """One autopilot loop and the physics until the next: :func:`control_step`, then
     :func:`advance` for ``1/loop_rate_hz`` with its outputs held."""
@@ -725,7 +729,7 @@ def trim_surfaces(body: BodyState, throttle: float, model: PlaneModel = PLANE,
     return Surfaces(aileron, elevator, aileron * rudder_mix, throttle)
 
 
-def trimmed(body: BodyState, demand: AttitudeDemand, gains: AttitudeGains = AttitudeGains(),
+def trimmed(body: BodyState, demand: AttitudeDemand, gains: AttitudeGains = PLANE_PARM,
             model: PlaneModel = PLANE, roll_accel_rad_s2: float = 0.0,
             pitch_accel_rad_s2: float = 0.0) -> tuple[BodyState, ControllerState]:
     """``body`` with its servos at :func:`trim_surfaces` (for the angular accelerations

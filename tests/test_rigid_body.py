@@ -1,0 +1,239 @@
+"""The rigid-body model of the SITL plane (``companion/autopilot/rigid_body.py``): its value
+types, its physics (signs, trim, the steady turn) and, open loop, the real flights that log
+TECS's pitch demand (``zigzag_pitch``, ``loiter_arcs_pitch``; nothing of the model is fitted,
+on them or any flight: its constants are SIM_Plane's and ``plane.parm``'s).
+
+The real-flight tolerances come from the model's own figures (``benchmarks/rigid_body_vs_real.py``
+prints every window of both flights; this test takes every third at 400 Hz physics, which
+moves no figure by more than 0.01° or 0.05 °/s from SIM_RATE_HZ's 1200 Hz): the rigid body
+flies them within 0.48–0.65° of roll, 0.39–0.40° of pitch, 1.2–1.8 °/s of pitch rate and
+0.7–1.0° of course per 4 s window (RMS), where the point mass's pitch is 3.6–3.9° off and its
+pitch rate 10–12 °/s. Each bound sits about 1.5× above the rigid body's figure and below what
+the wrong models of :data:`WRONG` make of the same windows (no rate feed-forward: q 5.6 °/s;
+the pitch damping's sign flipped: pitch 2.2°; no turn offset in the pitch demand: pitch 13°;
+no servo lag: q 2.4 °/s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from companion.autopilot import rigid_body as rb
+from companion.autopilot.flight_model import Airframe
+from companion.planning.atmosphere import G_MPS2
+from tests import instrumented_flights as fl
+from tests import rigid_body_windows as rw
+
+HOME_AMSL_M = 584.0
+
+
+# --- value types ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("make", [
+    lambda: rb.PlaneModel(mass_kg=0.0),
+    lambda: rb.PlaneModel(physics_rate_hz=-1.0),
+    lambda: rb.PlaneModel(servo_speed_s=-0.1),
+    lambda: rb.PlaneModel(cg_offset_m=(0.0, math.nan, 0.0)),
+    lambda: rb.Surfaces(aileron=math.inf),
+    lambda: rb.RatePidGains(ff=-0.1, p=0.1, i=0.1, d=0.0),
+    lambda: rb.AttitudeGains(roll_tconst_s=0.0),
+    lambda: rb.AttitudeGains(yaw_damp=0.5),
+    lambda: rb.AttitudeDemand(0.0, 0.0, 1.5),
+    lambda: rb.AttitudeDemand(math.nan, 0.0, 0.5),
+    lambda: rb.ServoOutputs(4600.0, 0.0, 0.0, 50.0),
+    lambda: rb.ServoOutputs(0.0, 0.0, 0.0, 101.0),
+    lambda: rb.BodyState(0.0, (0.0, 0.0), (20.0, 0.0, 0.0), rb.dcm_from_euler(0, 0, 0)),
+    lambda: rb.BodyState(0.0, (0.0, 0.0, 0.0), (math.nan, 0.0, 0.0), rb.dcm_from_euler(0, 0, 0)),
+    lambda: rb.RatePidState(integrator=math.inf),
+])
+def test_value_types_refuse_bad_values(make) -> None:
+    with pytest.raises(ValueError):
+        make()
+
+
+def test_value_types_are_frozen() -> None:
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rb.PLANE.mass_kg = 3.0  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rb.AttitudeGains().rudder_mix = 0.0  # type: ignore[misc]
+
+
+def test_gains_from_the_flights_parameters() -> None:
+    params = fl.flight("zigzag_pitch").meta["params"]
+    g = rb.AttitudeGains.from_params(params)
+    assert g.roll_tconst_s == params["RLL2SRV_TCONST"] == 0.25
+    assert g.roll_rate.ff == pytest.approx(params["RLL_RATE_FF"])
+    assert g.roll_rate.p == pytest.approx(params["RLL_RATE_P"])
+    assert g.rudder_mix == params["KFF_RDDRMIX"] == 0.5
+    assert g.pitch_roll_ff == params["PTCH2SRV_RLL"]
+    assert rb.AttitudeGains.from_params({"PTCH_RATE_FF": 0.3}).pitch_rate.ff == 0.3
+
+
+def test_servo_outputs_to_pwm_surfaces() -> None:
+    s = rb.ServoOutputs(4500.0, -2250.0, 9.0, 37.0).surfaces()
+    assert (s.aileron, s.elevator, s.rudder, s.throttle) == (1.0, -0.5, 0.002, 0.37)
+
+
+def test_euler_round_trip() -> None:
+    angles = (0.7, -0.3, 2.5)
+    assert rb.euler_from_dcm(rb.dcm_from_euler(*angles)) == pytest.approx(angles)
+
+
+# --- physics -------------------------------------------------------------------------------
+
+
+def test_lift_and_drag_coefficients() -> None:
+    assert rb.lift_coefficient(0.0) == pytest.approx(0.56, abs=1e-6)
+    assert rb.lift_coefficient(0.05) - rb.lift_coefficient(0.0) == pytest.approx(
+        6.9 * 0.05, rel=1e-3)
+    # past the stall the flat plate's lift, far below the linear law's
+    assert rb.lift_coefficient(1.0) == pytest.approx(2 * math.sin(1.0) ** 2 * math.cos(1.0),
+                                                     rel=1e-3)
+    assert rb.drag_coefficient(0.0) == pytest.approx(
+        0.1 + 0.56 ** 2 / (math.pi * 0.9 * 1.88 ** 2 / 0.45))
+
+
+@pytest.mark.parametrize("surface, axis, sign", [
+    ("aileron", 0, +1.0), ("elevator", 1, +1.0), ("rudder", 2, +1.0)])
+def test_surfaces_move_the_body_the_right_way(surface: str, axis: int, sign: float) -> None:
+    """Positive aileron rolls right, positive elevator pitches the nose up, positive rudder
+    yaws right (ArduPlane's output conventions, which SIM_Plane's coefficients share)."""
+    args = (0.0, 0.0, 22.0, 1.15, (0.0, 0.0, 0.0))
+    f0 = rb.aero_force_body_n(*args, rb.Surfaces())
+    m0 = rb.aero_moment_body(*args, rb.Surfaces(), f0)
+    s = rb.Surfaces(**{surface: 0.2})
+    m1 = rb.aero_moment_body(*args, s, rb.aero_force_body_n(*args, s))
+    assert sign * (m1[axis] - m0[axis]) > 1.0
+
+
+def test_trimmed_level_flight_stays_level() -> None:
+    trim = rb.level_trim(22.0, HOME_AMSL_M + 100.0)
+    body = trim.state(altitude_m=100.0, home_amsl_m=HOME_AMSL_M)
+    demand = rb.AttitudeDemand(0.0, trim.alpha_rad, trim.throttle)
+    body, ctrl = rb.trimmed(body, demand)
+    start = body
+    for _ in range(50 * 20):
+        body, ctrl, _ = rb.fly(body, ctrl, demand)
+    assert body.t_s == pytest.approx(20.0)
+    assert abs(body.altitude_amsl_m - start.altitude_amsl_m) < 0.5
+    assert abs(body.eas_mps - 22.0) < 0.1
+    roll, pitch, yaw = body.euler_rad
+    assert abs(roll) < 1e-3 and abs(yaw) < 1e-3
+    assert pitch == pytest.approx(trim.alpha_rad, abs=math.radians(0.1))
+    # the CG behind the centre of lift needs up elevator less than a tenth of its travel
+    assert abs(trim.elevator) < 0.1 and 0.3 < trim.throttle < 0.6
+
+
+def steady_turn(bank_deg: float, model: rb.PlaneModel = rb.PLANE,
+                gains: rb.AttitudeGains = rb.PLANE_PARM) -> tuple[float, float]:
+    """Bank (rad) and course rate (rad/s) between 8 and 12 s after a roll to ``bank_deg`` from
+    trimmed level flight at 22 m/s, the pitch demand the trim's."""
+    trim = rb.level_trim(22.0, HOME_AMSL_M + 100.0, model)
+    body = trim.state(altitude_m=100.0, home_amsl_m=HOME_AMSL_M)
+    body, ctrl = rb.trimmed(body, rb.AttitudeDemand(0.0, trim.alpha_rad, trim.throttle),
+                            gains, model)
+    demand = rb.AttitudeDemand(math.radians(bank_deg), trim.alpha_rad, trim.throttle)
+    rows = []
+    for i in range(50 * 12):
+        body, ctrl, _ = rb.fly(body, ctrl, demand, gains, model)
+        if i >= 50 * 8:
+            vn, ve, _ = body.velocity_ned_mps
+            rows.append((body.t_s, math.atan2(ve, vn), math.hypot(vn, ve), body.euler_rad[0]))
+    a = np.array(rows)
+    rate = np.polyfit(a[:, 0], np.unwrap(a[:, 1]), 1)[0]
+    return float(a[:, 3].mean()), float(rate / (G_MPS2 * np.tan(a[:, 3].mean()) / a[:, 2].mean()))
+
+
+@pytest.mark.parametrize("bank_deg", [20.0, 45.0, 60.0])
+def test_steady_turn_rate_against_bank(bank_deg: float) -> None:
+    """The roll controller holds the bank (its integrator), and the slipping SITL plane turns
+    at ~0.745 of a coordinated turn's ``g·tanφ/V`` at every bank — the sustained share the
+    point mass's ``turn_efficiency`` (0.7475) was fitted to on the real ``loiters`` and
+    ``zigzag`` flights, here from SIM_Plane's coefficients alone. Without the side force of
+    the sideslip (``c_y_b`` 0) it would be another airframe."""
+    bank, share = steady_turn(bank_deg)
+    assert math.degrees(bank) == pytest.approx(bank_deg, abs=0.3)
+    assert share == pytest.approx(Airframe().turn_efficiency, abs=0.01)
+    _, other = steady_turn(bank_deg, replace(rb.PLANE, c_y_b=0.0))
+    assert abs(other - share) > 0.05
+
+
+# --- the real flights ----------------------------------------------------------------------
+
+#: the physics rate of the real-flight tests (Hz); the benchmark's convergence table: within
+#: 0.005° of roll and pitch and 0.03 °/s of pitch rate of SIM_RATE_HZ's 1200 Hz
+TEST_RATE_HZ = 400.0
+MODEL = replace(rb.PLANE, physics_rate_hz=TEST_RATE_HZ)
+EVERY = 3
+
+#: per pitch flight, RMS bounds: roll °, pitch °, pitch rate °/s, course turned ° per window
+BOUNDS = {
+    "zigzag_pitch": {"roll": 1.0, "pitch": 0.6, "q": 2.0, "course": 1.5},
+    "loiter_arcs_pitch": {"roll": 1.0, "pitch": 0.6, "q": 2.8, "course": 1.0},
+}
+
+
+def pitch_flight_summary(name: str, model: rb.PlaneModel = MODEL,
+                         gains: rb.AttitudeGains | None = None) -> dict[str, float]:
+    f = fl.flight(name)
+    gains = gains or rb.AttitudeGains.from_params(f.meta["params"])
+    starts = rw.window_starts(f)[::EVERY]
+    return rw.summary([rw.rigid_body_window(f, t, gains, model) for t in starts])
+
+
+@pytest.mark.parametrize("name", sorted(BOUNDS))
+def test_held_to_the_pitch_flights(name: str) -> None:
+    s = pitch_flight_summary(name)
+    for key, bound in BOUNDS[name].items():
+        assert s[key] < bound, (key, s)
+
+
+def _no_rate_ff(g: rb.AttitudeGains) -> rb.AttitudeGains:
+    return replace(g, roll_rate=replace(g.roll_rate, ff=0.0),
+                   pitch_rate=replace(g.pitch_rate, ff=0.0))
+
+
+#: wrong models and the figure each must break on one pitch flight
+WRONG = {
+    "no rate feed-forward": (MODEL, _no_rate_ff, "q"),
+    "pitch damping of the wrong sign": (replace(MODEL, c_m_q=20.0), None, "pitch"),
+    "no turn offset in the pitch demand": (MODEL, lambda g: replace(g, pitch_roll_ff=0.0),
+                                           "pitch"),
+    "no servo lag": (replace(MODEL, servo_speed_s=0.0), None, "q"),
+}
+
+
+@pytest.mark.parametrize("wrong", sorted(WRONG))
+def test_a_wrong_model_fails_the_bounds(wrong: str) -> None:
+    model, gains_of, key = WRONG[wrong]
+    name = "zigzag_pitch"
+    gains = rb.AttitudeGains.from_params(fl.flight(name).meta["params"])
+    if gains_of is not None:
+        gains = gains_of(gains)
+    s = pitch_flight_summary(name, model, gains)
+    assert not s[key] < BOUNDS[name][key], (wrong, s)
+
+
+def test_the_nose_overshoots_after_a_steep_roll_in_as_the_real_one() -> None:
+    """Every roll-in of ``zigzag_pitch`` to a bank beyond 55°: over its first 2 s the real
+    nose rises 11–12° and the load factor peaks at 3.0–3.2 g; the rigid body's within 1.5° and
+    0.3 g of each (the point mass's rises 7–11° at 2.1–2.2 g)."""
+    f = fl.flight("zigzag_pitch")
+    checked = 0
+    for t0 in rw.roll_ins(f):
+        w = rw.rigid_body_window(f, t0, model=MODEL, window_s=2.0)
+        if np.max(np.abs(rw._held(f, "nav_roll", w.t0_s + w.t_s))) < 55.0:
+            continue
+        checked += 1
+        rise_real = np.max(w.real["pitch"]) - w.real["pitch"][0]
+        rise_model = np.max(w.model["pitch"]) - w.model["pitch"][0]
+        assert rise_real > 10.0
+        assert rise_model == pytest.approx(rise_real, abs=1.5), t0
+        assert np.nanmax(w.model["load"]) == pytest.approx(np.nanmax(w.real["load"]), abs=0.3)
+    assert checked >= 4
