@@ -9,7 +9,9 @@ Prints:
    the airspeed's change and the climb rate's error, and RMS over the windows of the course
    turned (4 s windows every 2 s, the first 10 s after the flight's start); pitch, ``q`` and
    the speeds only on the flights that log TECS's demand (``zigzag_pitch``,
-   ``loiter_arcs_pitch``; the others fly their logged pitch as the demand);
+   ``loiter_arcs_pitch``, ``zigzag_p7``; the others fly the demand their flown pitch rate
+   implies, which in period 7's quick reversals swings the nose twice as far as the real
+   one: their turn figures say little of the rigid body);
 2. every steep roll-in (past 40 °/s to beyond 45° of bank) of the pitch flights: real and
    both models' pitch over its first 2 s, the nose's peak above the one at the roll-in and
    the load factor's peak and trough;
@@ -30,7 +32,7 @@ from companion.autopilot import rigid_body as rb
 from tests import instrumented_flights as fl
 from tests import rigid_body_windows as rw
 
-FLIGHTS = ("zigzag_pitch", "loiter_arcs_pitch", "loiters", "zigzag", "sync_defaults",
+FLIGHTS = ("zigzag_pitch", "loiter_arcs_pitch", "zigzag_p7", "loiters", "zigzag", "sync_defaults",
            "sync_period7", "after_defaults", "loiter_arcs")
 KEYS = ("roll", "pitch", "q", "aspd", "vu", "course")
 
@@ -103,7 +105,8 @@ def rate_table(name: str, count: int) -> None:
 def main() -> None:
     quick = "--quick" in sys.argv
     table(FLIGHTS[:2] if quick else FLIGHTS, 2 if quick else 1)
-    roll_in_table(("zigzag_pitch",) if quick else ("zigzag_pitch", "loiter_arcs_pitch"))
+    roll_in_table(("zigzag_pitch",) if quick else ("zigzag_pitch", "loiter_arcs_pitch",
+                                                   "zigzag_p7"))
     rate_table("zigzag_pitch", 6 if quick else 20)
 
 

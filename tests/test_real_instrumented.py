@@ -55,6 +55,10 @@ HELD_OUT_TRACK = ("closedloop_defaults", "closedloop_period7", "l1radius_default
 #: fit flight of the simulator's calibration) re-flown with the roll loop logged, its six
 #: NAV_LOITER_TURNS entered on the tangent from a straight leg, most of them climbing
 GUIDANCE_ONLY = ("loiter_arcs",)
+#: recorded for the rigid-body model (``tests/test_rigid_body.py``, nothing of it fitted): the
+#: ``zigzag`` mission re-flown at NAVL1_PERIOD 7 with the pitch loop logged; not held to the
+#: point mass's tolerances
+RIGID_BODY_ONLY = ("zigzag_p7",)
 
 #: held-out: 0.43–0.72° with the roll controller's 3 Hz rate-target filter and one 50 Hz
 #: loop of latency, the roll rate's lag (0.121 s) fitted on the FIT flights' roll; without the
@@ -92,7 +96,7 @@ def rms(a: np.ndarray) -> float:
 
 
 def test_every_instrumented_flight_is_fit_or_held_out() -> None:
-    groups = (FIT, HELD_OUT, HELD_OUT_TRACK, GUIDANCE_ONLY, PITCH_LOOP)
+    groups = (FIT, HELD_OUT, HELD_OUT_TRACK, GUIDANCE_ONLY, PITCH_LOOP, RIGID_BODY_ONLY)
     assert set().union(*groups) == set(fl.names())
     assert sum(map(len, groups)) == len(fl.names())
 

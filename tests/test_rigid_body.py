@@ -6,9 +6,10 @@ on them or any flight: its constants are SIM_Plane's and ``plane.parm``'s).
 The real-flight tolerances come from the model's own figures (``benchmarks/rigid_body_vs_real.py``
 prints every window of both flights; this test takes every third at 400 Hz physics, which
 moves no figure by more than 0.01° or 0.05 °/s from SIM_RATE_HZ's 1200 Hz): the rigid body
-flies them within 0.48–0.65° of roll, 0.39–0.40° of pitch, 1.2–1.8 °/s of pitch rate and
-0.7–1.0° of course per 4 s window (RMS), where the point mass's pitch is 3.6–3.9° off and its
-pitch rate 10–12 °/s. Each bound sits about 1.5× above the rigid body's figure and below what
+flies the first two within 0.48–0.65° of roll, 0.39–0.40° of pitch, 1.2–1.8 °/s of pitch
+rate and 0.7–1.0° of course per 4 s window (RMS), the period-7 one within 0.69°, 0.65°,
+3.0 °/s and 1.65°, where the point mass's pitch is 3.6–4.5° off, its pitch rate 10–15 °/s and
+its course 1.4–3.7°. Each bound sits about 1.5× above the rigid body's figure and below what
 the wrong models of :data:`WRONG` make of the same windows (no rate feed-forward: q 5.6 °/s;
 the pitch damping's sign flipped: pitch 2.2°; no turn offset in the pitch demand: pitch 13°;
 no servo lag: q 2.4 °/s).
@@ -176,6 +177,7 @@ EVERY = 3
 BOUNDS = {
     "zigzag_pitch": {"roll": 1.0, "pitch": 0.6, "q": 2.0, "course": 1.5},
     "loiter_arcs_pitch": {"roll": 1.0, "pitch": 0.6, "q": 2.8, "course": 1.0},
+    "zigzag_p7": {"roll": 1.0, "pitch": 1.0, "q": 4.5, "course": 2.5},
 }
 
 
