@@ -5,7 +5,7 @@ on them or any flight: its constants are SIM_Plane's and ``plane.parm``'s).
 
 The real-flight tolerances come from the model's own figures (``benchmarks/rigid_body_vs_real.py``
 prints every window of both flights; this test takes every third at 400 Hz physics, which
-moves no figure by more than 0.01° or 0.05 °/s from SIM_RATE_HZ's 1200 Hz): the rigid body
+moves no figure by more than 0.02° or 0.04 °/s from SIM_RATE_HZ's 1200 Hz): the rigid body
 flies the first two within 0.48–0.65° of roll, 0.39–0.40° of pitch, 1.2–1.8 °/s of pitch
 rate and 0.7–1.0° of course per 4 s window (RMS), the period-7 one within 0.69°, 0.65°,
 3.0 °/s and 1.65°, where the point mass's pitch is 3.6–4.5° off, its pitch rate 10–15 °/s and
@@ -168,7 +168,7 @@ def test_steady_turn_rate_against_bank(bank_deg: float) -> None:
 # --- the real flights ----------------------------------------------------------------------
 
 #: the physics rate of the real-flight tests (Hz); the benchmark's convergence table: within
-#: 0.005° of roll and pitch and 0.03 °/s of pitch rate of SIM_RATE_HZ's 1200 Hz
+#: 0.02° of roll, 0.01° of pitch and course and 0.04 °/s of pitch rate of SIM_RATE_HZ's 1200 Hz
 TEST_RATE_HZ = 400.0
 MODEL = replace(rb.PLANE, physics_rate_hz=TEST_RATE_HZ)
 EVERY = 3
