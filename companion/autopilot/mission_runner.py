@@ -532,6 +532,11 @@ class AutoFlight:
         self.auto.params = value
 
     @property
+    def command(self) -> Command:
+        """What the last navigation update asks of the airframe."""
+        return self._command
+
+    @property
     def current(self) -> int:
         """Index of the NAV item being flown to."""
         return self.auto.current

@@ -335,6 +335,17 @@ def _servo_filter_gain(model: PlaneModel, dt_s: float) -> float:
     return dt_s / (dt_s + model.servo_speed_s)
 
 
+def specific_force_body_mps2(state: BodyState, model: PlaneModel = PLANE) -> Vec3:
+    """What the accelerometers read (m/s², body axes): the aerodynamic force and the thrust
+    of the filtered throttle over the mass (``calculate_forces``'s ``accel_body``)."""
+    alpha, beta = state.alpha_beta_rad
+    density = SEA_LEVEL_DENSITY_KG_M3 / state.eas2tas ** 2
+    fx, fy, fz = aero_force_body_n(alpha, beta, state.eas_mps, density, state.gyro_rad_s,
+                                   state.surfaces, model)
+    fx += state.surfaces.throttle * model.thrust_n_per_throttle
+    return (fx / model.mass_kg, fy / model.mass_kg, fz / model.mass_kg)
+
+
 def servo_lag(surfaces: Surfaces, inputs: Surfaces, duration_s: float,
               model: PlaneModel = PLANE) -> Surfaces:
     """The servo model's filtered inputs after ``inputs`` held for ``duration_s`` (whole

@@ -1,0 +1,118 @@
+"""AUTO missions flown by the rigid-body plane (``rigid_body``) under ArduPlane's TECS
+(``tecs``): the closed loop of ArduPlane's main loop at 50 Hz.
+
+The navigation is ``mission_runner``'s own (``AutoFlight.navigate_at``: L1, the circle
+controller, the mission logic and the altitude target, at 10 Hz) fed the rigid body's state;
+its roll demand becomes ``nav_roll`` and its target altitude TECS's height demand, with the
+mission's airspeed as TECS's speed demand. Each 50 Hz loop, as ``Plane::fast_loop`` orders
+it: TECS's 50 Hz estimates (``update_50hz``), the 10 Hz navigation and TECS's pitch and
+throttle (``update_pitch_throttle``, ``nav_pitch`` inside PTCH_LIM_MIN/MAX_DEG), then the
+attitude loops and the physics until the next loop (``rigid_body.fly``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+from companion.autopilot import rigid_body as rb
+from companion.autopilot import tecs
+from companion.autopilot.flight_model import AircraftState, Airframe
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import (
+    NAV_HZ,
+    AutoFlight,
+    FlightResult,
+    MissionItem,
+    TrackSample,
+)
+from companion.planning.atmosphere import eas2tas
+
+LOOP_HZ = 50.0
+
+
+def body_from(state: AircraftState, home_amsl_m: float, model: rb.PlaneModel = rb.PLANE,
+              airframe: Airframe | None = None) -> rb.BodyState:
+    """A point-mass state (``AircraftState``: position, heading, airspeed, climb, roll) as the
+    rigid body in trimmed flight: its true airspeed along the path, the nose at the level
+    trim's angle of attack above the path, the servos at the trim."""
+    af = airframe or Airframe()
+    tas = state.tas_mps(home_amsl_m, af)
+    eas = tas / eas2tas(home_amsl_m + state.up_m)
+    trim = rb.level_trim(eas, home_amsl_m + state.up_m, model)
+    gamma = math.asin(max(-1.0, min(1.0, state.climb_rate_mps / tas)))
+    vh = tas * math.cos(gamma)
+    velocity = (vh * math.cos(state.heading_rad), vh * math.sin(state.heading_rad),
+                -tas * math.sin(gamma))
+    return rb.BodyState.from_euler(
+        state.t_s, (state.north_m, state.east_m, -state.up_m), velocity,
+        state.roll_rad, gamma + trim.alpha_rad, state.heading_rad,
+        surfaces=rb.Surfaces(0.0, trim.elevator, 0.0, trim.throttle), home_amsl_m=home_amsl_m)
+
+
+def aircraft_state(body: rb.BodyState, airframe: Airframe | None = None) -> AircraftState:
+    """The rigid body as the navigation sees it: position, course and speed over the ground
+    (the airspeed set so that the point-mass airframe's true airspeed is it, as
+    ``mission_runner`` computes the velocity), climb rate, roll."""
+    af = airframe or Airframe()
+    vn, ve, vd = body.velocity_ned_mps
+    speed = math.sqrt(vn * vn + ve * ve + vd * vd)
+    pn, pe, pd = body.position_ned_m
+    tas_per_eas = af.airspeed_ratio * body.eas2tas
+    return AircraftState(body.t_s, pe, pn, -pd, math.atan2(ve, vn), max(1.0, speed / tas_per_eas),
+                         climb_rate_mps=-vd, roll_rad=body.euler_rad[0])
+
+
+def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: ArduPlaneParams,
+                autopilot_params: Mapping[str, float] | None = None, *, seq_offset: int = 0,
+                model: rb.PlaneModel = rb.PLANE, sample_hz: float = 10.0,
+                max_time_s: float = 3600.0) -> FlightResult:
+    """Fly ``items`` from ``start`` (trimmed, :func:`body_from`) until the last NAV item is
+    reached or ``max_time_s``; ``autopilot_params`` (ArduPlane's names) set the attitude
+    loops' and TECS's parameters (``plane.parm``'s and the firmware's otherwise)."""
+    raw = dict(autopilot_params or {})
+    gains = rb.AttitudeGains.from_params(raw)
+    tp = tecs.TecsParams.from_params(raw)
+    pitch_lo = math.radians(float(raw.get("PTCH_LIM_MIN_DEG", -20.0)))
+    pitch_hi = math.radians(float(raw.get("PTCH_LIM_MAX_DEG", 25.0)))
+    home = params.home_amsl_m
+    nav = AutoFlight(items, start, params, seq_offset=seq_offset, physics_hz=LOOP_HZ)
+    body = body_from(start, home, model)
+    roll, pitch, _ = body.euler_rad
+    demand = rb.AttitudeDemand(nav.command.roll_rad, pitch, body.surfaces.throttle)
+    body, ctrl = rb.trimmed(body, demand, gains, model)
+    ts = tecs.start(start.up_m, start.climb_rate_mps,
+                    math.hypot(*body.velocity_ned_mps), pitch, tp)
+    ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
+                                    start.up_m, body.eas2tas, roll, demand.roll_rad, tp)
+    every_nav = round(LOOP_HZ / NAV_HZ)
+    every_sample = max(1, round(LOOP_HZ / sample_hz))
+    track: list[TrackSample] = []
+    dt = 1.0 / LOOP_HZ
+    for k in range(int(math.ceil(max_time_s * LOOP_HZ))):
+        state = aircraft_state(body)
+        if k % every_sample == 0:
+            track.append(_sample(body, state, nav.current_seq))
+        ratio = body.eas2tas
+        ax = rb.specific_force_body_mps2(body, model)[0]
+        ts = tecs.update_50hz(ts, state.climb_rate_mps, body.pitot_eas_mps, ratio,
+                              ax + body.dcm[6] * 9.80665, tp, dt, 1.0 / NAV_HZ)
+        if k % every_nav == 0 and k > 0:
+            nav.navigate_at(state)
+            if nav.completed:
+                track.append(_sample(body, state, nav.current_seq))
+                break
+            roll = body.euler_rad[0]
+            ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
+                                            state.up_m, ratio, roll, nav.command.roll_rad, tp)
+        demand = rb.AttitudeDemand(nav.command.roll_rad,
+                                   min(max(ts.pitch_dem_rad, pitch_lo), pitch_hi),
+                                   ts.throttle_dem)
+        body, ctrl, _ = rb.fly(body, ctrl, demand, gains, model)
+    return FlightResult(tuple(track), tuple(nav.reached), nav.completed)
+
+
+def _sample(body: rb.BodyState, state: AircraftState, seq: int) -> TrackSample:
+    vn, ve, vd = body.velocity_ned_mps
+    return TrackSample(state.t_s, state.east_m, state.north_m, state.up_m, ve, vn, -vd,
+                       state.roll_rad, seq)

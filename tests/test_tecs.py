@@ -1,0 +1,95 @@
+"""ArduPlane's TECS (``companion/autopilot/tecs.py``) flying the rigid-body plane
+(``rigid_body``): its value types, holding a height and speed, climbing to a new height
+within TECS_CLMB_MAX, and a real calibration flight's mission flown closed loop
+(``rigid_body_mission``)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from companion.autopilot import rigid_body as rb
+from companion.autopilot import rigid_body_mission as rm
+from companion.autopilot import tecs
+from companion.autopilot.guidance import ArduPlaneParams
+from tests import sitl_flights as sf
+
+HOME_AMSL_M = 584.0
+MODEL = replace(rb.PLANE, physics_rate_hz=400.0)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: tecs.TecsParams(time_const_s=0.0),
+    lambda: tecs.TecsParams(pitch_min_deg=20.0),
+    lambda: tecs.TecsParams(throttle_max=1.5),
+    lambda: tecs.TecsState(math.nan, 22.0),
+])
+def test_value_types_refuse_bad_values(make) -> None:
+    with pytest.raises(ValueError):
+        make()
+
+
+def test_params_from_the_autopilot() -> None:
+    p = tecs.TecsParams.from_params({"TECS_PITCH_MAX": 0.0, "PTCH_LIM_MAX_DEG": 25.0,
+                                     "TRIM_THROTTLE": 45.0, "THR_MAX": 80.0})
+    assert (p.pitch_max_deg, p.throttle_cruise_pct, p.throttle_max) == (25.0, 45.0, 0.8)
+    assert tecs.TecsParams.from_params({}).pitch_max_deg == 15.0  # TECS_PITCH_MAX's default
+
+
+def fly(height_demand_m: float, seconds: float) -> list[tuple[float, float, float, float]]:
+    """From trimmed level flight at 22 m/s EAS, 100 m up: TECS and the attitude loops holding
+    ``height_demand_m`` at 22 m/s; (t, height, EAS, climb rate) each 50 Hz loop."""
+    trim = rb.level_trim(22.0, HOME_AMSL_M + 100.0, MODEL)
+    body = trim.state(altitude_m=100.0, home_amsl_m=HOME_AMSL_M)
+    demand = rb.AttitudeDemand(0.0, trim.alpha_rad, trim.throttle)
+    body, ctrl = rb.trimmed(body, demand, model=MODEL)
+    ts = tecs.start(100.0, 0.0, math.hypot(*body.velocity_ned_mps), trim.alpha_rad)
+    out = []
+    for k in range(int(seconds * 50)):
+        up = -body.position_ned_m[2]
+        climb = -body.velocity_ned_mps[2]
+        ax = rb.specific_force_body_mps2(body, MODEL)[0] + body.dcm[6] * 9.80665
+        ts = tecs.update_50hz(ts, climb, body.pitot_eas_mps, body.eas2tas, ax)
+        if k % 5 == 0:
+            ts = tecs.update_pitch_throttle(ts, height_demand_m, 22.0, up, body.eas2tas,
+                                            body.euler_rad[0], 0.0)
+        body, ctrl, _ = rb.fly(body, ctrl, rb.AttitudeDemand(0.0, ts.pitch_dem_rad,
+                                                             ts.throttle_dem), model=MODEL)
+        out.append((body.t_s, -body.position_ned_m[2], body.eas_mps, -body.velocity_ned_mps[2]))
+    return out
+
+
+def test_holds_height_and_speed() -> None:
+    """TECS's nominal throttle (TRIM_THROTTLE 50 %) is above the level trim's 45 %: the
+    plane rises ~1.2 m before the throttle integrator takes the difference, then settles."""
+    rows = fly(100.0, 30.0)
+    assert all(abs(h - 100.0) < 1.5 and abs(v - 22.0) < 0.5 for _, h, v, _ in rows)
+    assert all(abs(h - 100.0) < 0.1 and abs(v - 22.0) < 0.05 for t, h, v, _ in rows if t > 20)
+
+
+def test_climbs_to_a_new_height_within_the_climb_limit() -> None:
+    """A 20 m step: TECS's height demand is rate-limited to TECS_CLMB_MAX (5 m/s) and lagged
+    (TECS_HDEM_TCONST 3 s); the plane follows within the limit and settles there."""
+    rows = fly(120.0, 30.0)
+    assert max(c for *_, c in rows) < 5.5
+    t_reach = next(t for t, h, _, _ in rows if h > 118.0)
+    assert 4.0 < t_reach < 15.0
+    assert all(abs(h - 120.0) < 1.5 for t, h, _, _ in rows if t > 20.0)
+    assert all(abs(v - 22.0) < 2.0 for _, _, v, _ in rows)
+
+
+def test_a_calibration_mission_flown_closed_loop() -> None:
+    """``A_plain_wpr50`` (a FIT flight of the calibration, plain waypoints at the defaults):
+    the rigid body under TECS flies the whole mission and passes each corner within 3 m of the
+    real plane's (measured 23.3 / 18.4 / 18.6 / 20.0 m at 400 Hz for the real 22.4 / 16.1 /
+    15.8 / 17.1 m)."""
+    f = sf.flights()["A_plain_wpr50"]
+    params = ArduPlaneParams.from_autopilot(f["params"])
+    result = rm.fly_mission(sf.mission_items(f), sf.start_state(f), params, f["params"],
+                            seq_offset=f["first_seq"], model=MODEL, max_time_s=900.0)
+    assert result.completed
+    cmp = sf.measure(f, result)
+    for c, real in zip(cmp.corners, f["real"]["corners_m"]):
+        assert abs(c.flown_m - real) < 3.0
