@@ -4,15 +4,15 @@ TECS's pitch demand (``zigzag_pitch``, ``loiter_arcs_pitch``; nothing of the mod
 on them or any flight: its constants are SIM_Plane's and ``plane.parm``'s).
 
 The real-flight tolerances come from the model's own figures (``benchmarks/rigid_body_vs_real.py``
-prints every window of both flights; this test takes every third at 400 Hz physics, which
+prints every window of the flights; this test takes every third at 400 Hz physics, which
 moves no figure by more than 0.02° or 0.04 °/s from SIM_RATE_HZ's 1200 Hz): the rigid body
-flies the first two within 0.48–0.65° of roll, 0.39–0.40° of pitch, 1.2–1.8 °/s of pitch
-rate and 0.7–1.0° of course per 4 s window (RMS), the period-7 one within 0.69°, 0.65°,
-3.0 °/s and 1.65°, where the point mass's pitch is 3.6–4.5° off, its pitch rate 10–15 °/s and
-its course 1.4–3.7°. Each bound sits about 1.5× above the rigid body's figure and below what
-the wrong models of :data:`WRONG` make of the same windows (no rate feed-forward: q 5.6 °/s;
-the pitch damping's sign flipped: pitch 2.2°; no turn offset in the pitch demand: pitch 13°;
-no servo lag: q 2.4 °/s).
+flies the first two within 0.57–0.66° of roll, 0.70–0.87° of pitch, 1.8–2.6 °/s of pitch
+rate and 1.2–1.3° of course per 4 s window (RMS), the period-7 one within 0.83°, 1.08°,
+4.1 °/s and 2.6°, where the point mass's pitch is 3.6–4.5° off, its pitch rate 10–15 °/s and
+its course 1.4–3.7°. Each bound sits 1.5× above the rigid body's figure (the pitch rate of
+``zigzag_pitch`` 1.28×) and below what the wrong models of :data:`WRONG` make of the same
+windows (no rate feed-forward: q 5.5 °/s; the pitch damping's sign flipped: pitch 2.7°; no
+turn offset in the pitch demand: pitch 13°; no servo lag: q 2.6 °/s).
 """
 
 from __future__ import annotations
@@ -175,9 +175,9 @@ EVERY = 3
 
 #: per pitch flight, RMS bounds: roll °, pitch °, pitch rate °/s, course turned ° per window
 BOUNDS = {
-    "zigzag_pitch": {"roll": 1.0, "pitch": 0.6, "q": 2.0, "course": 1.5},
-    "loiter_arcs_pitch": {"roll": 1.0, "pitch": 0.6, "q": 2.8, "course": 1.0},
-    "zigzag_p7": {"roll": 1.0, "pitch": 1.0, "q": 4.5, "course": 2.5},
+    "zigzag_pitch": {"roll": 1.0, "pitch": 1.05, "q": 2.3, "course": 1.9},
+    "loiter_arcs_pitch": {"roll": 0.9, "pitch": 1.3, "q": 3.9, "course": 2.0},
+    "zigzag_p7": {"roll": 1.25, "pitch": 1.6, "q": 6.0, "course": 3.9},
 }
 
 

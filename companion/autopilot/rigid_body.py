@@ -328,6 +328,16 @@ class BodyState:
         return self.eas_mps
 
 
+    @property
+    def sensor_eas_mps(self) -> float:
+        """What the SITL's airspeed sensor reports (``sitl_airspeed.cpp``,
+        ``SITL_State::_update_airspeed``): it is handed ``airspeed_pitot`` — already an EAS —
+        as a true airspeed and divides it by EAS2TAS once more, so the autopilot reads
+        ``airspeed_pitot/EAS2TAS`` (3.4 % low at 684 m AMSL: the real plane's TAS is 1.033 of
+        what the ISA makes of the reading, the point mass's measured ``airspeed_ratio``)."""
+        return self.pitot_eas_mps / self.eas2tas
+
+
 def _servo_filter_gain(model: PlaneModel, dt_s: float) -> float:
     """``LowPassFilterFloat`` with cutoff ``1/(2π·SIM_SERVO_SPEED)``: α = dt/(dt + RC)."""
     if model.servo_speed_s <= 0.0:
@@ -680,14 +690,15 @@ def control_step(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
                  gains: AttitudeGains = PLANE_PARM
                  ) -> tuple[ServoOutputs, ControllerState]:
     """One ArduPlane attitude loop (``Plane::stabilize`` in an auto mode): the AHRS reads the
-    body's attitude, rates and pitot airspeed (the EKF taken as exact); the roll and pitch
+    body's attitude, rates and airspeed sensor (:attr:`BodyState.sensor_eas_mps`; the EKF
+    taken as exact); the roll and pitch
     controllers turn ``nav_roll``/``nav_pitch`` into aileron and elevator
     (:func:`roll_rate_demand_deg_s`, :func:`pitch_rate_demand_deg_s`, :func:`rate_out` at
     :func:`speed_scaler`); the rudder is the aileron times KFF_RDDRMIX
     (``calc_nav_yaw_coordinated``; the yaw damper gives nothing at YAW2SRV_DAMP 0)."""
     dt = 1.0 / gains.loop_rate_hz
     roll, pitch, _ = body.euler_rad
-    eas = body.pitot_eas_mps
+    eas = body.sensor_eas_mps
     ratio = body.eas2tas
     scaler = speed_scaler(eas, gains)
     p, q, _ = body.gyro_rad_s

@@ -81,8 +81,8 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
     roll, pitch, _ = body.euler_rad
     demand = rb.AttitudeDemand(nav.command.roll_rad, pitch, body.surfaces.throttle)
     body, ctrl = rb.trimmed(body, demand, gains, model)
-    ts = tecs.start(start.up_m, start.climb_rate_mps,
-                    math.hypot(*body.velocity_ned_mps), pitch, tp)
+    ts = tecs.start(start.up_m, start.climb_rate_mps, body.sensor_eas_mps * body.eas2tas,
+                    pitch, tp)
     ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
                                     start.up_m, body.eas2tas, roll, demand.roll_rad, tp)
     every_nav = round(LOOP_HZ / NAV_HZ)
@@ -95,7 +95,7 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
             track.append(_sample(body, state, nav.current_seq))
         ratio = body.eas2tas
         ax = rb.specific_force_body_mps2(body, model)[0]
-        ts = tecs.update_50hz(ts, state.climb_rate_mps, body.pitot_eas_mps, ratio,
+        ts = tecs.update_50hz(ts, state.climb_rate_mps, body.sensor_eas_mps, ratio,
                               ax + body.dcm[6] * 9.80665, tp, dt, 1.0 / NAV_HZ)
         if k % every_nav == 0 and k > 0:
             nav.navigate_at(state)

@@ -138,7 +138,8 @@ class TecsState:
 def start(height_m: float, climb_rate_mps: float, tas_mps: float, pitch_rad: float,
           params: TecsParams = DEFAULTS) -> TecsState:
     """``_initialise_states`` on the first update: the height demand filters at the height,
-    the integrators empty, the pitch demand at the pitch, the throttle at TRIM_THROTTLE."""
+    the integrators empty, the pitch demand at the pitch, the throttle at TRIM_THROTTLE, the
+    TAS estimate at the airspeed sensor's EAS times EAS2TAS (``tas_mps``)."""
     thr = params.throttle_cruise_pct / 100.0
     return TecsState(climb_rate_mps, max(tas_mps, 3.0), hgt_dem_in_prev_m=height_m,
                      hgt_dem_rate_ltd_m=height_m, hgt_dem_lpf_m=height_m,
