@@ -59,6 +59,13 @@ GUIDANCE_ONLY = ("loiter_arcs",)
 #: ``zigzag`` mission re-flown at NAVL1_PERIOD 7 with the pitch loop logged; not held to the
 #: point mass's tolerances
 RIGID_BODY_ONLY = ("zigzag_p7",)
+#: the pitch side logged at 40 Hz (``NAME.fast.csv.gz``: servos, load factor, PID_TUNING; and
+#: TECS's own log), the FIT calibration flights ``B40_c2_wpr50_L1p7``'s and ``B40_c2_wpr50``'s
+#: mission (NAVL1_PERIOD 7 and 15), the ``zigzag`` one and new densified missions (six simple
+#: transitions; three γ1 among six at dsensor 40, one at 80) at NAVL1_PERIOD 7: not fitted on
+#: nor held to a tolerance yet (tests/test_real_instrumented_fast.py checks the recordings)
+PITCH_FAST = ("B40_L1p7_pitch", "zigzag_period7_pitch", "B40_defaults_pitch",
+              "octo_d40_period7_pitch", "gamma_d40_period7_pitch", "gamma_d80_period7_pitch")
 
 #: held-out: 0.43–0.72° with the roll controller's 3 Hz rate-target filter and one 50 Hz
 #: loop of latency, the roll rate's lag (0.121 s) fitted on the FIT flights' roll; without the
@@ -96,7 +103,8 @@ def rms(a: np.ndarray) -> float:
 
 
 def test_every_instrumented_flight_is_fit_or_held_out() -> None:
-    groups = (FIT, HELD_OUT, HELD_OUT_TRACK, GUIDANCE_ONLY, PITCH_LOOP, RIGID_BODY_ONLY)
+    groups = (FIT, HELD_OUT, HELD_OUT_TRACK, GUIDANCE_ONLY, PITCH_LOOP, PITCH_FAST,
+              RIGID_BODY_ONLY)
     assert set().union(*groups) == set(fl.names())
     assert sum(map(len, groups)) == len(fl.names())
 
