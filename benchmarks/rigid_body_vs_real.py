@@ -9,8 +9,8 @@ Prints:
    the airspeed's change and the climb rate's error, and RMS over the windows of the course
    turned (4 s windows every 2 s, the first 10 s after the flight's start); pitch, ``q`` and
    the speeds only on the flights that log TECS's demand (``zigzag_pitch``,
-   ``loiter_arcs_pitch``, ``zigzag_p7``; the others fly the demand their flown pitch rate
-   implies, which in period 7's quick reversals swings the nose twice as far as the real
+   ``loiter_arcs_pitch``, ``zigzag_p7`` and ``FAST``; the others fly the demand their flown
+   pitch rate implies, which in period 7's quick reversals swings the nose twice as far as the real
    one: their turn figures say little of the rigid body);
 2. every steep roll-in (past 40 °/s to beyond 45° of bank) of the pitch flights: real and
    both models' pitch over its first 2 s, the nose's peak above the one at the roll-in and
@@ -32,8 +32,11 @@ from companion.autopilot import rigid_body as rb
 from tests import instrumented_flights as fl
 from tests import rigid_body_windows as rw
 
-FLIGHTS = ("zigzag_pitch", "loiter_arcs_pitch", "zigzag_p7", "loiters", "zigzag", "sync_defaults",
-           "sync_period7", "after_defaults", "loiter_arcs")
+#: main's 40 Hz recordings at period 7 (and one at 15) of densified missions, in no fit
+FAST = ("B40_L1p7_pitch", "B40_defaults_pitch", "octo_d40_period7_pitch",
+        "gamma_d40_period7_pitch", "gamma_d80_period7_pitch", "zigzag_period7_pitch")
+FLIGHTS = ("zigzag_pitch", "loiter_arcs_pitch", "zigzag_p7", *FAST, "loiters", "zigzag",
+           "sync_defaults", "sync_period7", "after_defaults", "loiter_arcs")
 KEYS = ("roll", "pitch", "q", "aspd", "vu", "course")
 
 
