@@ -5,14 +5,14 @@ on them or any flight: its constants are SIM_Plane's and ``plane.parm``'s).
 
 The real-flight tolerances come from the model's own figures (``benchmarks/rigid_body_vs_real.py``
 prints every window of the flights; this test takes every third at 400 Hz physics, which
-moves no figure by more than 0.02° or 0.04 °/s from SIM_RATE_HZ's 1200 Hz): the rigid body
-flies the first two within 0.57–0.66° of roll, 0.70–0.87° of pitch, 1.8–2.6 °/s of pitch
-rate and 1.2–1.3° of course per 4 s window (RMS), the period-7 one within 0.83°, 1.08°,
-4.1 °/s and 2.6°, where the point mass's pitch is 3.6–4.5° off, its pitch rate 10–15 °/s and
-its course 1.4–3.7°. Each bound sits 1.5× above the rigid body's figure (the pitch rate of
-``zigzag_pitch`` 1.28×) and below what the wrong models of :data:`WRONG` make of the same
-windows (no rate feed-forward: q 5.5 °/s; the pitch damping's sign flipped: pitch 2.7°; no
-turn offset in the pitch demand: pitch 13°; no servo lag: q 2.6 °/s).
+moves no figure by more than 0.02° or 0.05 °/s from SIM_RATE_HZ's 1200 Hz): the rigid body
+flies the first two within 0.32–0.82° of roll, 0.70–0.78° of pitch, 1.3–1.35 °/s of pitch
+rate and 0.96–1.23° of course per 4 s window (RMS), the period-7 one within 0.63°, 0.94°,
+1.7 °/s and 1.76°, where the point mass's pitch is 3.6–4.5° off, its pitch rate 10–15 °/s and
+its course 1.4–3.7°. Each bound sits 1.5× above the rigid body's figure and below what the
+wrong models of :data:`WRONG` make of the same windows (no rate feed-forward: q 5.8 °/s; the
+pitch damping's sign flipped: pitch 1.9°; no turn offset in the pitch demand: pitch 12°; no
+servo lag: q 2.1 °/s).
 """
 
 from __future__ import annotations
@@ -77,8 +77,11 @@ def test_gains_from_the_flights_parameters() -> None:
 
 
 def test_servo_outputs_to_pwm_surfaces() -> None:
-    s = rb.ServoOutputs(4500.0, -2250.0, 9.0, 37.0).surfaces()
-    assert (s.aileron, s.elevator, s.rudder, s.throttle) == (1.0, -0.5, 0.002, 0.37)
+    """SERVOn 1100..1900 µs read over 1000..2000: full deflection is 0.8, whole µs cut toward
+    the trim; the throttle on SERVO3 1000..2000."""
+    s = rb.ServoOutputs(4500.0, -2250.0, 12.0, 37.0).surfaces()
+    assert (s.aileron, s.elevator, s.rudder, s.throttle) == (0.8, -0.4, 0.002, 0.37)
+    assert rb.ServoOutputs(11.0, -11.0, 0.0, 0.0).surfaces().aileron == 0.0
 
 
 def test_euler_round_trip() -> None:
@@ -175,9 +178,9 @@ EVERY = 3
 
 #: per pitch flight, RMS bounds: roll °, pitch °, pitch rate °/s, course turned ° per window
 BOUNDS = {
-    "zigzag_pitch": {"roll": 1.0, "pitch": 1.05, "q": 2.3, "course": 1.9},
-    "loiter_arcs_pitch": {"roll": 0.9, "pitch": 1.3, "q": 3.9, "course": 2.0},
-    "zigzag_p7": {"roll": 1.25, "pitch": 1.6, "q": 6.0, "course": 3.9},
+    "zigzag_pitch": {"roll": 1.25, "pitch": 1.05, "q": 1.95, "course": 1.85},
+    "loiter_arcs_pitch": {"roll": 0.5, "pitch": 1.2, "q": 2.0, "course": 1.45},
+    "zigzag_p7": {"roll": 0.95, "pitch": 1.4, "q": 2.5, "course": 2.65},
 }
 
 

@@ -658,6 +658,12 @@ def pitch_rate_demand_deg_s(nav_pitch_rad: float, roll_rad: float, pitch_rad: fl
     return rate
 
 
+#: SERVOn_MAX − SERVOn_TRIM at the firmware's defaults (1900 − 1500 µs), the surfaces' half range
+SERVO_HALF_RANGE_US = 400.0
+#: the half range SIM_Aircraft reads a surface's PWM over (1000..2000 µs about 1500)
+SITL_HALF_RANGE_US = 500.0
+
+
 @dataclass(frozen=True, slots=True)
 class ServoOutputs:
     """The scaled outputs of one loop: aileron, elevator, rudder in centidegrees (±4500),
@@ -678,12 +684,17 @@ class ServoOutputs:
             raise ValueError(f"throttle_pct must be within 0..100, got {self.throttle_pct}")
 
     def surfaces(self) -> Surfaces:
-        """What the SITL reads from the PWM (RCn 1000..1500..2000, SERVO3 1000..2000: whole
-        microseconds) before its servo filter: ±1 at ±4500 cd, 0..1 throttle."""
+        """What the SITL reads from the PWM before its servo filter. ``SRV_Channel::
+        pwm_from_angle`` puts ±4500 cd on SERVOn_MIN..TRIM..MAX, the firmware's 1100..1500..1900
+        for the surfaces (``plane.parm`` sets only the RC inputs' ranges and SERVO3's), whole
+        microseconds cut toward the trim; the SITL takes 1000..2000 as ±1
+        (``Aircraft::filtered_servo_angle``): full deflection reads ±0.8. The throttle
+        (``pwm_from_range`` on SERVO3 1000..2000) reads 0..1."""
         def angle(cd: float) -> float:
-            return (round(1500.0 + cd / 4500.0 * 500.0) - 1500.0) / 500.0
+            return math.copysign(int(abs(cd) / 4500.0 * SERVO_HALF_RANGE_US),
+                                 cd) / SITL_HALF_RANGE_US
         return Surfaces(angle(self.aileron_cd), angle(self.elevator_cd), angle(self.rudder_cd),
-                        (round(1000.0 + self.throttle_pct * 10.0) - 1000.0) / 1000.0)
+                        int(self.throttle_pct * 10.0) / 1000.0)
 
 
 def control_step(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
