@@ -87,9 +87,8 @@ def test_climbs_to_a_new_height_within_the_climb_limit() -> None:
 def test_a_calibration_mission_flown_closed_loop() -> None:
     """``A_plain_wpr50`` (a FIT flight of the calibration, plain waypoints at the defaults):
     the rigid body under TECS at SIM_RATE_HZ flies the whole mission, its cross-track RMS
-    within 20 % of the real plane's (measured −2 %) and its corners within 3.5 m (measured
-    22.6 / 19.1 / 18.2 / 20.0 m for the real 22.4 / 16.1 / 15.8 / 17.1 m: the rigid body's
-    widest corners of all fifteen flights, 3.0 m at w3, the calibration target's edge)."""
+    within 20 % of the real plane's (measured −1 %) and its corners within 3 m (measured
+    22.6 / 16.4 / 16.8 / 17.3 m for the real 22.4 / 16.1 / 15.8 / 17.1 m)."""
     f = sf.flights()["A_plain_wpr50"]
     params = ArduPlaneParams.from_autopilot(f["params"])
     result = rm.fly_mission(sf.mission_items(f), sf.start_state(f), params, f["params"],
@@ -97,18 +96,18 @@ def test_a_calibration_mission_flown_closed_loop() -> None:
     assert result.completed
     cmp = sf.measure(f, result)
     for c, real in zip(cmp.corners, f["real"]["corners_m"]):
-        assert abs(c.flown_m - real) < 3.5
+        assert abs(c.flown_m - real) < 3.0
     rms = f["real"]["crosstrack_rms_m"]
     assert abs(cmp.crosstrack_rms_m - rms) <= 0.2 * rms
 
 
 #: the densified NAVL1_PERIOD 7 flights the point mass flies 62–65 % too wide (its held-out
 #: miss among them: worst corner 4.95 m); the rigid body under TECS, nothing fitted, at
-#: SIM_RATE_HZ (1200 Hz) flies them +17 % / −7 % RMS, worst corner 1.6 / 2.4 m
+#: SIM_RATE_HZ (1200 Hz) flies them −6 % / −1 % RMS, worst corner 0.9 / 0.9 m
 #: (``benchmarks/rigid_body_calibration.py``): the calibration's target. (At period 7 the
-#: closed loop amplifies the smallest change — before the airspeed sensor's reading was
-#: modelled, 400 Hz physics moved a corner by 1.7 m and the RMS by 15 points — so this holds
-#: the model at SIM_RATE_HZ only.)
+#: closed loop amplifies the smallest change — before the airspeed sensor's reading and the
+#: servo range were modelled, 400 Hz physics moved a corner by 1.7 m and the RMS by 15
+#: points — so this holds the model at SIM_RATE_HZ only.)
 PERIOD_7_DENSIFIED = ("B40_c2_wpr50_L1p7", "B80_c2_wpr50_L1p7")
 PERIOD_7_CORNER_M = 3.0
 
