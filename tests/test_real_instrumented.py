@@ -55,6 +55,10 @@ HELD_OUT_TRACK = ("closedloop_defaults", "closedloop_period7", "l1radius_default
 #: fit flight of the simulator's calibration) re-flown with the roll loop logged, its six
 #: NAV_LOITER_TURNS entered on the tangent from a straight leg, most of them climbing
 GUIDANCE_ONLY = ("loiter_arcs",)
+#: recorded for the rigid-body model (``tests/test_rigid_body.py``, nothing of it fitted): the
+#: ``zigzag`` mission re-flown at NAVL1_PERIOD 7 with the pitch loop logged; not held to the
+#: point mass's tolerances
+RIGID_BODY_ONLY = ("zigzag_p7",)
 #: the pitch side logged at 40 Hz (``NAME.fast.csv.gz``: servos, load factor, PID_TUNING; and
 #: TECS's own log), the FIT calibration flights ``B40_c2_wpr50_L1p7``'s and ``B40_c2_wpr50``'s
 #: mission (NAVL1_PERIOD 7 and 15), the ``zigzag`` one and new densified missions (six simple
@@ -99,7 +103,8 @@ def rms(a: np.ndarray) -> float:
 
 
 def test_every_instrumented_flight_is_fit_or_held_out() -> None:
-    groups = (FIT, HELD_OUT, HELD_OUT_TRACK, GUIDANCE_ONLY, PITCH_LOOP, PITCH_FAST)
+    groups = (FIT, HELD_OUT, HELD_OUT_TRACK, GUIDANCE_ONLY, PITCH_LOOP, PITCH_FAST,
+              RIGID_BODY_ONLY)
     assert set().union(*groups) == set(fl.names())
     assert sum(map(len, groups)) == len(fl.names())
 
