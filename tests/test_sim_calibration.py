@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import pytest
 
-from tests.sitl_flights import flights, simulate
+from companion.autopilot import rigid_body_mission
+from companion.autopilot.guidance import ArduPlaneParams
+from tests.sitl_flights import flights, measure, mission_items, simulate, start_state
 
 #: the flights the airframe constants were fitted on
 FIT = ("A_plain_wpr50", "B40_c2_wpr50", "B40_c2_wpr50_L1p7", "b_p2_40_d80",
@@ -108,3 +110,33 @@ def test_period_ordering_as_on_the_real_autopilot() -> None:
     0.28 before the bank's energy was modelled)."""
     assert simulate("sync_d40_period7")[1].crosstrack_rms_m < \
         0.35 * simulate("sync_d40_period15")[1].crosstrack_rms_m
+
+
+def rigid_body_errors(name: str) -> tuple[float, float]:
+    """:func:`errors` for the rigid-body plane (``companion/autopilot/rigid_body.py``: SIM_Plane
+    and ArduPlane's attitude loops and TECS, reimplemented, nothing fitted) flown closed loop
+    at SIM_RATE_HZ (1200 Hz; at period 7 the closed loop amplifies the smallest change of the
+    physics, ``tests/test_tecs.py``) with the flight's parameters."""
+    f = flights()[name]
+    result = rigid_body_mission.fly_mission(mission_items(f), start_state(f),
+                                            ArduPlaneParams.from_autopilot(f["params"]),
+                                            f["params"], seq_offset=f["first_seq"],
+                                            max_time_s=900.0)
+    assert result.completed
+    cmp = measure(f, result)
+    real = f["real"]
+    corner = max(abs(c.flown_m - r) for c, r in zip(cmp.corners, real["corners_m"]))
+    rms = real["crosstrack_rms_m"]
+    return corner, abs(cmp.crosstrack_rms_m - rms) / rms
+
+
+@pytest.mark.parametrize("name", HELD_OUT)
+def test_rigid_body_predicts_every_held_out_flight(name: str) -> None:
+    """The rigid body predicts all nine held-out flights within the target, the point mass's
+    miss among them (``B80_c2_wpr50_L1p7``: worst corner 0.9 m, RMS −1 %, where the point mass
+    is 5.0 m / +62 %): measured 0.3–1.5 m per corner, −8…0 % RMS
+    (``benchmarks/rigid_body_calibration.py`` prints every flight, FIT ones too). Nothing in
+    it was fitted, on these flights or any other; without the SITL airspeed sensor's reading
+    (EAS over EAS2TAS once more) it was 4–22 % tight at period 15 and missed two."""
+    corner, rms = rigid_body_errors(name)
+    assert corner <= CORNER_TOL_M and rms <= RMS_TOL, f"corner {corner:.1f} m, RMS {rms:.0%}"

@@ -99,28 +99,3 @@ def test_a_calibration_mission_flown_closed_loop() -> None:
         assert abs(c.flown_m - real) < 3.0
     rms = f["real"]["crosstrack_rms_m"]
     assert abs(cmp.crosstrack_rms_m - rms) <= 0.2 * rms
-
-
-#: the densified NAVL1_PERIOD 7 flights the point mass flies 62–65 % too wide (its held-out
-#: miss among them: worst corner 4.95 m); the rigid body under TECS, nothing fitted, at
-#: SIM_RATE_HZ (1200 Hz) flies them −6 % / −1 % RMS, worst corner 0.9 / 0.9 m
-#: (``benchmarks/rigid_body_calibration.py``): the calibration's target. (At period 7 the
-#: closed loop amplifies the smallest change — before the airspeed sensor's reading and the
-#: servo range were modelled, 400 Hz physics moved a corner by 1.7 m and the RMS by 15
-#: points — so this holds the model at SIM_RATE_HZ only.)
-PERIOD_7_DENSIFIED = ("B40_c2_wpr50_L1p7", "B80_c2_wpr50_L1p7")
-PERIOD_7_CORNER_M = 3.0
-
-
-@pytest.mark.parametrize("name", PERIOD_7_DENSIFIED)
-def test_densified_period_7_flights_within_the_calibration_target(name: str) -> None:
-    f = sf.flights()[name]
-    params = ArduPlaneParams.from_autopilot(f["params"])
-    result = rm.fly_mission(sf.mission_items(f), sf.start_state(f), params, f["params"],
-                            seq_offset=f["first_seq"], max_time_s=900.0)
-    assert result.completed
-    cmp = sf.measure(f, result)
-    real = f["real"]
-    worst = max(abs(c.flown_m - r) for c, r in zip(cmp.corners, real["corners_m"]))
-    assert worst <= PERIOD_7_CORNER_M
-    assert abs(cmp.crosstrack_rms_m - real["crosstrack_rms_m"]) <= 0.2 * real["crosstrack_rms_m"]
