@@ -25,7 +25,10 @@ import numpy as np
 import pytest
 
 from companion.autopilot import rigid_body as rb
-from companion.autopilot.flight_model import Airframe
+from companion.autopilot import rigid_body_mission as rm
+from companion.autopilot.flight_model import AircraftState, Airframe
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import NavWaypoint
 from companion.planning.atmosphere import G_MPS2
 from tests import instrumented_flights as fl
 from tests import rigid_body_windows as rw
@@ -242,3 +245,21 @@ def test_the_nose_overshoots_after_a_steep_roll_in_as_the_real_one() -> None:
         assert rise_model == pytest.approx(rise_real, abs=1.5), t0
         assert np.nanmax(w.model["load"]) == pytest.approx(np.nanmax(w.real["load"]), abs=0.3)
     assert checked >= 4
+
+
+def test_a_mission_handed_over_in_the_air_flies_on_from_the_item_given() -> None:
+    """``rigid_body_mission.fly_mission(first=…)``: the items before ``first`` count as flown
+    (``benchmarks/rigid_body_forecast.py`` hands the forecast's flight over to the rigid body
+    after the takeoff): from a start heading north, with the first item far west, it flies
+    straight on to the item ahead and never to the one behind."""
+    items = [NavWaypoint((0.0, 0.0, 0.0)), NavWaypoint((-400.0, 0.0, 100.0)),
+             NavWaypoint((0.0, 400.0, 100.0)), NavWaypoint((0.0, 800.0, 100.0))]
+    start = AircraftState(5.0, 0.0, 0.0, 100.0, 0.0, 22.0)
+    params = ArduPlaneParams.from_autopilot({})
+    handed = rm.fly_mission(items, start, params, first=2, max_time_s=60.0)
+    assert handed.completed
+    assert [r.seq for r in handed.reached] == [2, 3]
+    assert handed.track[0].t_s == pytest.approx(5.0)
+    assert max(abs(s.position[0]) for s in handed.track) < 20.0
+    from_the_start = rm.fly_mission(items, start, params, max_time_s=20.0)
+    assert min(s.position[0] for s in from_the_start.track) < -50.0

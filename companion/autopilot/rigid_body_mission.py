@@ -66,17 +66,20 @@ def aircraft_state(body: rb.BodyState, airframe: Airframe | None = None) -> Airc
 def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: ArduPlaneParams,
                 autopilot_params: Mapping[str, float] | None = None, *, seq_offset: int = 0,
                 model: rb.PlaneModel = rb.PLANE, sample_hz: float = 10.0,
-                max_time_s: float = 3600.0) -> FlightResult:
+                max_time_s: float = 3600.0, first: int = 0) -> FlightResult:
     """Fly ``items`` from ``start`` (trimmed, :func:`body_from`) until the last NAV item is
-    reached or ``max_time_s``; ``autopilot_params`` (ArduPlane's names) set the attitude
-    loops' and TECS's parameters (``plane.parm``'s and the firmware's otherwise)."""
+    reached or ``max_time_s``, to the first NAV item at or after ``first`` first (a flight
+    handed over in the air, the items before it already flown); ``autopilot_params``
+    (ArduPlane's names) set the attitude loops' and TECS's parameters (``plane.parm``'s and
+    the firmware's otherwise)."""
     raw = dict(autopilot_params or {})
     gains = rb.AttitudeGains.from_params(raw)
     tp = tecs.TecsParams.from_params(raw)
     pitch_lo = math.radians(float(raw.get("PTCH_LIM_MIN_DEG", -20.0)))
     pitch_hi = math.radians(float(raw.get("PTCH_LIM_MAX_DEG", 25.0)))
     home = params.home_amsl_m
-    nav = AutoFlight(items, start, params, seq_offset=seq_offset, physics_hz=LOOP_HZ)
+    nav = AutoFlight(items, start, params, seq_offset=seq_offset, physics_hz=LOOP_HZ,
+                     first=first)
     body = body_from(start, home, model)
     roll, pitch, _ = body.euler_rad
     demand = rb.AttitudeDemand(nav.command.roll_rad, pitch, body.surfaces.throttle)

@@ -1,0 +1,139 @@
+"""Would the rigid body forecast ``sync``'s real flights better than the point mass? A
+measurement, not used by the product: for each real flight of sync's uploads
+(``tests/data/real-sync/``) the point-mass forecast as ``tests/test_real_sync_forecast.py``
+computes it (``mission_sync.predicted``: models_rms, the gap, expected rms), and the rigid
+body's: the point-mass forecast's own flight (``predict``'s items, launch and takeoff) up to
+where the takeoff hands over (the takeoff reached: the flight on to the first item after it
+is the rigid body's; ``--first-item``: from the first item after the takeoff reached, which
+here is the window's start, so the rigid body's start-up transient lands in it), that state trimmed
+into the rigid body (``rigid_body_mission.body_from``) and the rest flown closed loop by it
+(``rigid_body_mission.fly_mission``, SIM_RATE_HZ 1200, nothing fitted), the cross-track RMS
+measured over the same window by the same code (``predict._window``, ``compare_track``). The
+rigid body's RMS is compared with the flown one as is (no gap added: it is the model whose
+gap to the real plane is measured to be small, ``benchmarks/rigid_body_calibration.py``).
+Each line checks that the point mass re-flown here gives the forecast's own models_rms.
+
+Run: PYTHONPATH=. nice python benchmarks/rigid_body_forecast.py [--first-item] [NAME ...]
+(prints numbers; 23 flights in ~90 s wall on 2 workers)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+
+from companion.autopilot import rigid_body as rb
+from companion.autopilot import rigid_body_mission as rm
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import AutoFlight, LoiterTurns, NavWaypoint
+from companion.autopilot.parameters import ARDUPLANE_DEFAULTS, resolve
+from companion.autopilot.predict import (
+    PHYSICS_HZ,
+    SAMPLE_HZ,
+    _window,
+    flight_items,
+    launch,
+    place_takeoffs,
+)
+from companion.autopilot.storage import ardupilot_stored_form
+from companion.geometry.tracking import as_pieces, compare_track
+from companion.mission.convert import Home
+from companion.mission.formats import read_items_json
+from companion.mission.model import Mission
+from tests.test_real_sync_forecast import DATA, FLIGHTS, LAUNCH_HEADING_RAD, _forecast
+
+RATE_HZ = 1200.0
+
+
+def one(args: tuple[str, str]) -> tuple:
+    name, handover = args
+    t_start = time.process_time()
+    d = DATA / name
+    doc = json.loads((d / "sync.json").read_text())
+    original = read_items_json(d / "original.json").mission
+    uploaded = read_items_json(d / "stored.json").mission
+    raw = doc["guidance"]["params"]
+    resolved = resolve("ardupilot", raw)
+    home = Home.of(original[0])
+    stored = Mission([ardupilot_stored_form(it) for it in uploaded.items])
+    params = replace(ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS),
+                     home_amsl_m=home.alt_amsl_m)
+    corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
+    pieces = as_pieces(doc["path"])
+    items, takeoffs = flight_items(stored, home)
+    start = launch(items, 1, 0.0, params, LAUNCH_HEADING_RAD)
+    items = place_takeoffs(items, takeoffs, start)
+    nav = [it.position for it in items if isinstance(it, (NavWaypoint, LoiterTurns))]
+    length = sum(math.dist(a, b) for a, b in zip(nav, nav[1:]))
+    limit = 600.0 + 3.0 * length / params.airspeed_cruise_mps
+    # the point mass, as predict flies it (its loop, repeated here for the handover inside it;
+    # the pm_here column checks it gives the forecast's models_rms)
+    flight = AutoFlight(items, start, params, physics_hz=PHYSICS_HZ, first=1)
+    samples = [flight.sample()]
+    every = round(PHYSICS_HZ / SAMPLE_HZ)
+    hand = None
+    for k in range(1, int(limit * PHYSICS_HZ)):
+        if flight.completed:
+            break
+        flight.step()
+        if k % every == 0:
+            samples.append(flight.sample())
+        if hand is None and flight.reached and (flight.reached[-1].seq in takeoffs
+                                                or handover == "first-item"):
+            hand = (flight.state, flight.current, len(samples), len(flight.reached))
+    samples.append(flight.sample())
+    nav_wps = [(seq, it.position) for seq, it in enumerate(items)
+               if seq > 0 and isinstance(it, NavWaypoint) and seq not in takeoffs]
+
+    def rms(track, reached) -> float:
+        window = _window(track, reached, nav_wps, corners[0], pieces)
+        return compare_track([w[:3] for w in window], pieces, corners).crosstrack_rms_m
+
+    point_here = rms(samples, flight.reached)
+    state, first, n_samples, n_reached = hand
+    result = rm.fly_mission(items, state, params, raw, first=first,
+                            model=replace(rb.PLANE, physics_rate_hz=RATE_HZ),
+                            max_time_s=limit - state.t_s)
+    rigid = (rms(samples[:n_samples] + list(result.track[1:]),
+                 flight.reached[:n_reached] + list(result.reached))
+             if result.completed else float("nan"))
+    return name, point_here, rigid, state.t_s, time.process_time() - t_start
+
+
+def main() -> None:
+    args = sys.argv[1:]
+    handover = "first-item" if "--first-item" in args else "takeoff"
+    names = [a for a in args if not a.startswith("--")] or FLIGHTS
+    with ProcessPoolExecutor(2) as ex:
+        rows = list(ex.map(one, [(n, handover) for n in names]))
+    print(f"handover to the rigid body at: {handover} reached; physics {RATE_HZ:g} Hz")
+    print(f"{'flight':28s} {'flown':>6s} {'pm_mod':>6s} {'gap':>5s} {'pm_exp':>6s} {'err%':>6s}"
+          f" {'rigid':>6s} {'err%':>6s} {'hand_s':>6s} {'cpu_s':>6s} {'pm_here':>7s}")
+    ok_pm = ok_rb = 0
+    off: dict[float, list[tuple[float, float]]] = {}
+    for name, point_here, rigid, hand_t, cpu in rows:
+        p, _, flown = _forecast(name)
+        real = flown["cross_track_m"]["rms"]
+        e_pm = 100.0 * (p.expected_rms_m - real) / real
+        e_rb = 100.0 * (rigid - real) / real
+        ok_pm += abs(e_pm) <= 20.0
+        ok_rb += abs(e_rb) <= 20.0
+        off.setdefault(p.period_s, []).append((abs(e_pm), abs(e_rb)))
+        print(f"{name:28s} {real:6.2f} {p.crosstrack_rms_m:6.2f} {p.real_gap_m:5.2f} "
+              f"{p.expected_rms_m:6.2f} {e_pm:+6.1f} {rigid:6.2f} {e_rb:+6.1f} {hand_t:6.1f} "
+              f"{cpu:6.1f} {point_here:7.2f}")
+    print(f"within 20 %: point mass (expected rms) {ok_pm}/{len(rows)}, "
+          f"rigid body {ok_rb}/{len(rows)}")
+    for period, errs in sorted(off.items()):
+        print(f"NAVL1_PERIOD {period:g} ({len(errs)}): mean |error| point mass "
+              f"{sum(e for e, _ in errs) / len(errs):.1f} %, rigid body "
+              f"{sum(e for _, e in errs) / len(errs):.1f} %; worst "
+              f"{max(e for e, _ in errs):.1f} / {max(e for _, e in errs):.1f} %")
+
+
+if __name__ == "__main__":
+    main()
