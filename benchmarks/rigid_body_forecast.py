@@ -82,8 +82,8 @@ def one(args: tuple[str, str]) -> tuple:
         flight.step()
         if k % every == 0:
             samples.append(flight.sample())
-        if hand is None and flight.reached and (flight.reached[-1].seq in takeoffs
-                                                or handover == "first-item"):
+        if hand is None and flight.reached and (
+                (flight.reached[-1].seq in takeoffs) == (handover == "takeoff" and takeoffs)):
             hand = (flight.state, flight.current, len(samples), len(flight.reached))
     samples.append(flight.sample())
     nav_wps = [(seq, it.position) for seq, it in enumerate(items)
