@@ -83,7 +83,7 @@ def one(args: tuple[str, str]) -> tuple:
         if k % every == 0:
             samples.append(flight.sample())
         if hand is None and flight.reached and (
-                (flight.reached[-1].seq in takeoffs) == (handover == "takeoff" and takeoffs)):
+                (flight.reached[-1].seq in takeoffs) == (handover == "takeoff" and bool(takeoffs))):
             hand = (flight.state, flight.current, len(samples), len(flight.reached))
     samples.append(flight.sample())
     nav_wps = [(seq, it.position) for seq, it in enumerate(items)
