@@ -20,7 +20,6 @@ Run: PYTHONPATH=. nice python benchmarks/rigid_body_forecast.py [--first-item] [
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -29,15 +28,14 @@ from dataclasses import replace
 from companion.autopilot import rigid_body as rb
 from companion.autopilot import rigid_body_mission as rm
 from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import AutoFlight, LoiterTurns, NavWaypoint
+from companion.autopilot.mission_runner import AutoFlight
 from companion.autopilot.parameters import ARDUPLANE_DEFAULTS, resolve
 from companion.autopilot.predict import (
-    PHYSICS_HZ,
-    SAMPLE_HZ,
     _window,
     flight_items,
-    launch,
-    place_takeoffs,
+    forecast_flight,
+    nav_waypoints,
+    time_limit_s,
 )
 from companion.autopilot.storage import ardupilot_stored_form
 from companion.geometry.tracking import as_pieces, compare_track
@@ -64,30 +62,21 @@ def one(args: tuple[str, str]) -> tuple:
                      home_amsl_m=home.alt_amsl_m)
     corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
     pieces = as_pieces(doc["path"])
-    items, takeoffs = flight_items(stored, home)
-    start = launch(items, 1, 0.0, params, LAUNCH_HEADING_RAD)
-    items = place_takeoffs(items, takeoffs, start)
-    nav = [it.position for it in items if isinstance(it, (NavWaypoint, LoiterTurns))]
-    length = sum(math.dist(a, b) for a, b in zip(nav, nav[1:]))
-    limit = 600.0 + 3.0 * length / params.airspeed_cruise_mps
-    # the point mass, as predict flies it (its loop, repeated here for the handover inside it;
-    # the pm_here column checks it gives the forecast's models_rms)
-    flight = AutoFlight(items, start, params, physics_hz=PHYSICS_HZ, first=1)
-    samples = [flight.sample()]
-    every = round(PHYSICS_HZ / SAMPLE_HZ)
+    takeoffs = flight_items(stored, home)[1]
     hand = None
-    for k in range(1, int(limit * PHYSICS_HZ)):
-        if flight.completed:
-            break
-        flight.step()
-        if k % every == 0:
-            samples.append(flight.sample())
+
+    def watch(flight: AutoFlight, n_samples: int) -> None:
+        nonlocal hand
         if hand is None and flight.reached and (
                 (flight.reached[-1].seq in takeoffs) == (handover == "takeoff" and bool(takeoffs))):
-            hand = (flight.state, flight.current, len(samples), len(flight.reached))
-    samples.append(flight.sample())
-    nav_wps = [(seq, it.position) for seq, it in enumerate(items)
-               if seq > 0 and isinstance(it, NavWaypoint) and seq not in takeoffs]
+            hand = (flight.state, flight.current, n_samples, len(flight.reached))
+
+    # the point mass, as predict flies it, watched for the handover
+    items, takeoffs, flight, samples = forecast_flight(stored, home, params,
+                                                      launch_heading_rad=LAUNCH_HEADING_RAD,
+                                                      watch=watch)
+    nav_wps = nav_waypoints(items, takeoffs)
+    limit = time_limit_s(items, params)
 
     def rms(track, reached) -> float:
         window = _window(track, reached, nav_wps, corners[0], pieces)

@@ -15,7 +15,7 @@ it was simulated at.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from companion.autopilot.flight_model import AircraftState, Airframe
@@ -196,6 +196,52 @@ def mean_altitude_amsl_m(mission: Mission, home: Home) -> float:
     return home.alt_amsl_m + (sum(alts) / len(alts) if alts else 0.0)
 
 
+def nav_waypoints(items: Sequence[MissionItem], takeoffs: dict[int, float]
+                  ) -> list[tuple[int, Vec3]]:
+    """The waypoints a forecast's window is measured between: (seq, position) of each
+    NAV_WAYPOINT after home that is not a takeoff."""
+    return [(seq, it.position) for seq, it in enumerate(items)
+            if seq > 0 and isinstance(it, NavWaypoint) and seq not in takeoffs]
+
+
+def time_limit_s(items: Sequence[MissionItem], params: ArduPlaneParams) -> float:
+    """How long a forecast flies at most: 600 s and three times the NAV items' path at
+    cruise."""
+    nav = [it.position for it in items if isinstance(it, (NavWaypoint, LoiterTurns))]
+    return 600.0 + 3.0 * sum(math.dist(a, b) for a, b in zip(nav, nav[1:])) \
+        / params.airspeed_cruise_mps
+
+
+def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
+                    airframe: Airframe | None = None, launch_heading_rad: float | None = None,
+                    watch: Callable[[AutoFlight, int], None] | None = None
+                    ) -> tuple[list[MissionItem], dict[int, float], AutoFlight,
+                               list[TrackSample]]:
+    """The flight :func:`predict` measures: ``mission`` (as the vehicle stores it, ``params``
+    with home's altitude) flown by the models from a launch at home until its last NAV item
+    or :func:`time_limit_s`, sampled at
+    ``SAMPLE_HZ``: its items (takeoffs placed), the takeoffs, the flight and its samples.
+    ``watch(flight, n_samples)``, if given, is called after every physics step (a benchmark
+    handing the flight over to another model)."""
+    items, takeoffs = flight_items(mission, home)
+    start = launch(items, 1, 0.0, params, launch_heading_rad)
+    items = place_takeoffs(items, takeoffs, start)
+    limit = time_limit_s(items, params)
+    flight = AutoFlight(items, start, params, airframe, physics_hz=PHYSICS_HZ, first=1)
+    samples = [flight.sample()]
+    every = round(PHYSICS_HZ / SAMPLE_HZ)
+    for k in range(1, int(limit * PHYSICS_HZ)):
+        if flight.completed:
+            break
+        flight.step()
+        if k % every == 0:
+            samples.append(flight.sample())
+        if watch is not None:
+            watch(flight, len(samples))
+    samples.append(flight.sample())
+    return items, takeoffs, flight, samples
+
+
 def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Sequence[Piece],
             corners: Sequence[Vec3], airframe: Airframe | None = None,
             altitude_amsl_m: float | None = None,
@@ -214,25 +260,9 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
         raise InputError("no planned path and corners to compare with", field="path")
     params = ArduPlaneParams(**{**{f: getattr(params, f) for f in params.__dataclass_fields__},
                                 "home_amsl_m": home.alt_amsl_m})
-    items, takeoffs = flight_items(mission, home)
-    start = launch(items, 1, 0.0, params, launch_heading_rad)
-    items = place_takeoffs(items, takeoffs, start)
-    takeoff_seqs = set(takeoffs)
-    nav = [it.position for it in items if isinstance(it, (NavWaypoint, LoiterTurns))]
-    length = sum(math.dist(a, b) for a, b in zip(nav, nav[1:]))
-    limit = 600.0 + 3.0 * length / params.airspeed_cruise_mps
-    flight = AutoFlight(items, start, params, airframe, physics_hz=PHYSICS_HZ, first=1)
-    samples = [flight.sample()]
-    every = round(PHYSICS_HZ / SAMPLE_HZ)
-    for k in range(1, int(limit * PHYSICS_HZ)):
-        if flight.completed:
-            break
-        flight.step()
-        if k % every == 0:
-            samples.append(flight.sample())
-    samples.append(flight.sample())
-    nav = [(seq, it.position) for seq, it in enumerate(items)
-           if seq > 0 and isinstance(it, NavWaypoint) and seq not in takeoff_seqs]
+    items, takeoffs, flight, samples = forecast_flight(mission, home, params, airframe,
+                                                      launch_heading_rad)
+    nav = nav_waypoints(items, takeoffs)
     window = _window(samples, flight.reached, nav, corners[0], pieces)
     upto = [s.position for s in samples if s.t_s <= window[-1][3]]
     cmp = compare_track([w[:3] for w in window], pieces, corners)
