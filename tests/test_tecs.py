@@ -99,3 +99,16 @@ def test_a_calibration_mission_flown_closed_loop() -> None:
         assert abs(c.flown_m - real) < 3.0
     rms = f["real"]["crosstrack_rms_m"]
     assert abs(cmp.crosstrack_rms_m - rms) <= 0.2 * rms
+
+
+@pytest.mark.parametrize("nav_roll_deg, load", [(0.0, 1.0), (60.0, 2.0), (-60.0, 2.0),
+                                                (89.0, 1.0 / math.cos(math.radians(85.0)))])
+def test_stall_prevention_raises_the_minimum_speed_by_the_load_factor(nav_roll_deg, load) -> None:
+    """``Plane::update_load_factor`` hands TECS ``1/cos(nav_roll)`` (the bank at most 85°)
+    and ``_update_speed`` raises TASmin by its square root: a speed demand far below the
+    minimum ends at AIRSPEED_MIN·EAS2TAS·√load (a load factor of ``1/√cos`` would give
+    11.9 m/s instead of 14.1 at 60°)."""
+    ratio = eas2tas(HOME_AMSL_M + 100.0)
+    s = replace(tecs.start(100.0, 0.0, 22.0 * ratio, 0.0), tas_dem_adj_mps=5.0)
+    s = tecs.update_pitch_throttle(s, 100.0, 5.0, 100.0, ratio, 0.0, math.radians(nav_roll_deg))
+    assert s.tas_dem_adj_mps == pytest.approx(10.0 * ratio * math.sqrt(load), rel=1e-12)

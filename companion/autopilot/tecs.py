@@ -187,7 +187,8 @@ def update_pitch_throttle(s: TecsState, height_demand_m: float, eas_demand_mps: 
     """One 10 Hz ``update_pitch_throttle`` (AUTO, above the ground): the new pitch demand
     (``pitch_dem_rad``) and throttle (``throttle_dem``) in the returned state.
     ``nav_roll_rad`` gives the load factor ArduPlane passes for its stall prevention
-    (``1/√cos(nav_roll)``); ``roll_rad`` the attitude TECS_RLL2THR compensates."""
+    (``Plane::update_load_factor``: ``1/cos(nav_roll)``, the bank taken at most 85°; TECS
+    raises TASmin by its square root); ``roll_rad`` the attitude TECS_RLL2THR compensates."""
     p = params
     dt = dt_s
     tc = p.time_const_s
@@ -207,7 +208,7 @@ def update_pitch_throttle(s: TecsState, height_demand_m: float, eas_demand_mps: 
     ste_dot_min = -p.sink_min_mps * G_MPS2
     ste_dot_neg_max = -p.sink_max_mps * G_MPS2
     # _update_speed_demand (the TAS limits of _update_speed, stall prevention included)
-    load = 1.0 / math.sqrt(max(math.cos(nav_roll_rad), 1e-6))
+    load = 1.0 / math.cos(min(abs(nav_roll_rad), math.radians(85.0)))
     tas_min = p.airspeed_min_mps * eas2tas * math.sqrt(load)
     tas_max = max(s.tas_max_mps if math.isfinite(s.tas_max_mps)
                   else p.airspeed_max_mps * eas2tas, tas_min)
