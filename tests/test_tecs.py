@@ -112,3 +112,20 @@ def test_stall_prevention_raises_the_minimum_speed_by_the_load_factor(nav_roll_d
     s = replace(tecs.start(100.0, 0.0, 22.0 * ratio, 0.0), tas_dem_adj_mps=5.0)
     s = tecs.update_pitch_throttle(s, 100.0, 5.0, 100.0, ratio, 0.0, math.radians(nav_roll_deg))
     assert s.tas_dem_adj_mps == pytest.approx(10.0 * ratio * math.sqrt(load), rel=1e-12)
+
+
+@pytest.mark.parametrize("tas_over_max, neg_rate", [(-0.5, tecs.DEFAULTS.sink_max_mps),
+                                                     (0.0, tecs.DEFAULTS.sink_max_mps),
+                                                     (0.5, tecs.DEFAULTS.sink_min_mps)])
+def test_deceleration_limit_with_tasmax_wound_down_to_cruise(tas_over_max, neg_rate) -> None:
+    """With TASmax wound down to the cruise speed (the throttle held at its top,
+    ``_update_speed``), ``_update_speed_demand``'s ``linear_interpolate(velRateNegMax,
+    velRateNegCruise, TAS, TASmax, TAScruise)`` spans nothing: it gives the low end
+    (0.9·TECS_SINK_MAX·g/TASmax) up to TASmax and the high end (TECS_SINK_MIN's) above it."""
+    ratio = eas2tas(HOME_AMSL_M + 100.0)
+    cruise = tecs.DEFAULTS.airspeed_cruise_mps * ratio
+    s = replace(tecs.start(100.0, 0.0, cruise + tas_over_max, 0.0), tas_max_mps=cruise,
+                tas_dem_adj_mps=cruise)
+    s = tecs.update_pitch_throttle(s, 100.0, 12.0, 100.0, ratio, 0.0, 0.0)
+    step = 0.9 * neg_rate * 9.80665 / cruise * 0.1
+    assert s.tas_dem_adj_mps == pytest.approx(cruise - step, rel=1e-12)

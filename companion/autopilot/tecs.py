@@ -217,8 +217,8 @@ def update_pitch_throttle(s: TecsState, height_demand_m: float, eas_demand_mps: 
     rate_max = 0.5 * ste_dot_max / s.tas_mps
     neg_max = 0.9 * ste_dot_neg_max / tas_max
     neg_cruise = 0.9 * ste_dot_min / tas_cruise
-    if tas_max == tas_cruise:
-        rate_min = neg_cruise
+    if tas_max == tas_cruise:  # linear_interpolate over no span: the low end up to it
+        rate_min = neg_max if s.tas_mps <= tas_max else neg_cruise
     else:
         frac = min(max((s.tas_mps - tas_max) / (tas_cruise - tas_max), 0.0), 1.0)
         rate_min = neg_max + (neg_cruise - neg_max) * frac
