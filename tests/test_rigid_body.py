@@ -133,8 +133,10 @@ def test_trimmed_level_flight_stays_level() -> None:
     roll, pitch, yaw = body.euler_rad
     assert abs(roll) < 1e-3 and abs(yaw) < 1e-3
     assert pitch == pytest.approx(trim.alpha_rad, abs=math.radians(0.1))
-    # the CG behind the centre of lift needs up elevator less than a tenth of its travel
-    assert abs(trim.elevator) < 0.1 and 0.3 < trim.throttle < 0.6
+    # the centre of lift 0.15 m behind the CG (CGOffset x −0.15) pitches the nose down by
+    # about what c_m_0 and c_m_a pitch it up: the trim is ~1 % of down elevator (without the
+    # offset −0.11, with its x flipped −0.21)
+    assert -0.1 < trim.elevator < 0.0 and 0.3 < trim.throttle < 0.6
 
 
 def steady_turn(bank_deg: float, model: rb.PlaneModel = rb.PLANE,
