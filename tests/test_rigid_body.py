@@ -265,3 +265,21 @@ def test_a_mission_handed_over_in_the_air_flies_on_from_the_item_given() -> None
     assert max(abs(s.position[0]) for s in handed.track) < 20.0
     from_the_start = rm.fly_mission(items, start, params, max_time_s=20.0)
     assert min(s.position[0] for s in from_the_start.track) < -50.0
+
+
+@pytest.mark.parametrize("nav_roll_deg, roll_deg, last_deg_s, rate", [
+    (30.0, -170.0, 0.0, 90.0),     # error +200°: not wrapped, the demand rolls right
+    (-30.0, 170.0, 0.0, -90.0),    # error −200°: past 160° and below +180°, no flip asked
+    (-30.0, 170.0, 50.0, 90.0),    # ... and turned the long way round against a right roll
+    (10.0, -160.0, -50.0, -90.0),  # error +170° while rolling left: on the long way round
+    (20.0, -10.0, 0.0, 90.0),      # an ordinary error, clipped at RLL2SRV_RMAX
+    (2.0, 0.0, 0.0, 8.0),
+])
+def test_roll_rate_demand_as_the_roll_controller(nav_roll_deg, roll_deg, last_deg_s,
+                                                 rate) -> None:
+    """``AP_RollController::get_servo_out`` takes ``nav_roll_cd − roll_sensor`` unwrapped
+    (inverted, an error of +200° rolls on the way it points, where a wrapped −160° would
+    reverse it) and turns the demand round only past 160° and at most +180°."""
+    got = rb.roll_rate_demand_deg_s(math.radians(nav_roll_deg), math.radians(roll_deg),
+                                    rb.PLANE_PARM, last_deg_s)
+    assert got == pytest.approx(rate)

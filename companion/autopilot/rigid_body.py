@@ -610,13 +610,14 @@ def rate_out(desired_deg_s: float, rate_rad_s: float, scaler: float, eas2tas_rat
 def roll_rate_demand_deg_s(nav_roll_rad: float, roll_rad: float, gains: AttitudeGains,
                            last_target_deg_s: float = 0.0) -> float:
     """``AP_RollController::get_servo_out``'s rate demand: the bank error over
-    RLL2SRV_TCONST (the error in whole centidegrees, as ``nav_roll_cd − roll_sensor``), the
-    demand turned the long way round near ±180° if it would flip, inside ±RLL2SRV_RMAX."""
+    RLL2SRV_TCONST (the error in whole centidegrees, as ``nav_roll_cd − roll_sensor``, not
+    wrapped: ``stabilize_roll`` passes the difference as it is), the demand turned the long
+    way round if it would flip while the error is past 160° and at most +180°, inside
+    ±RLL2SRV_RMAX."""
     err_deg = (round(math.degrees(nav_roll_rad) * 100.0) - round(math.degrees(roll_rad) * 100.0)
                ) * 0.01
-    err_deg = math.remainder(err_deg, 360.0)
     rate = err_deg / gains.roll_tconst_s
-    if 160.0 < abs(err_deg) <= 180.0 and rate * last_target_deg_s < 0.0:
+    if abs(err_deg) > 160.0 and err_deg <= 180.0 and rate * last_target_deg_s < 0.0:
         rate = -rate * (abs(err_deg) + (180.0 - abs(err_deg)) * 2.0) / abs(err_deg)
     if gains.roll_rate_max_deg_s > 0.0:
         rate = min(max(rate, -gains.roll_rate_max_deg_s), gains.roll_rate_max_deg_s)
