@@ -6,10 +6,10 @@ on them or any flight: its constants are SIM_Plane's and ``plane.parm``'s).
 The real-flight tolerances come from the model's own figures (``benchmarks/rigid_body_vs_real.py``
 prints every window of the flights; this test takes every third at 400 Hz physics, which
 moves no figure by more than 0.02° or 0.05 °/s from SIM_RATE_HZ's 1200 Hz): the rigid body
-flies the first two within 0.32–0.82° of roll, 0.70–0.78° of pitch, 1.3–1.35 °/s of pitch
-rate and 0.96–1.23° of course per 4 s window (RMS), the period-7 one within 0.63°, 0.94°,
+flies the first two within 0.31–0.82° of roll, 0.74–0.83° of pitch, 1.35–1.42 °/s of pitch
+rate and 1.00–1.24° of course per 4 s window (RMS), the period-7 one within 0.62°, 0.98°,
 1.7 °/s and 1.76°, where the point mass's pitch is 3.6–4.5° off, its pitch rate 10–15 °/s and
-its course 1.4–3.7°. Each bound sits 1.5× above the rigid body's figure and below what the
+its course 1.4–3.7°. Each bound sits 1.4–1.6× above the rigid body's figure and below what the
 wrong models of :data:`WRONG` make of the same windows (no rate feed-forward: q 5.8 °/s; the
 pitch damping's sign flipped: pitch 1.9°; no turn offset in the pitch demand: pitch 12°; no
 servo lag: q 2.1 °/s).
@@ -283,3 +283,15 @@ def test_roll_rate_demand_as_the_roll_controller(nav_roll_deg, roll_deg, last_de
     got = rb.roll_rate_demand_deg_s(math.radians(nav_roll_deg), math.radians(roll_deg),
                                     rb.PLANE_PARM, last_deg_s)
     assert got == pytest.approx(rate)
+
+
+def test_angles_in_whole_centidegrees_cut_toward_zero() -> None:
+    """The controllers' errors are ``nav_roll_cd − roll_sensor`` and ``nav_pitch_cd −
+    pitch_sensor``, each angle an int32 of ``degrees·100`` (cut toward zero, not rounded):
+    1.019° against 0.011° is 101 − 1 cd, 4.0 °/s at RLL2SRV_TCONST 0.25 (rounded 4.04)."""
+    gains = replace(rb.PLANE_PARM, pitch_roll_ff=0.0)
+    a, b = math.radians(1.019), math.radians(0.011)
+    assert rb.roll_rate_demand_deg_s(a, b, gains) == pytest.approx(4.0, abs=1e-12)
+    assert rb.roll_rate_demand_deg_s(-a, -b, gains) == pytest.approx(-4.0, abs=1e-12)
+    assert rb.pitch_rate_demand_deg_s(a, 0.0, b, 22.0, 1.0, gains) == pytest.approx(
+        4.0, abs=1e-12)

@@ -607,6 +607,14 @@ def rate_out(desired_deg_s: float, rate_rad_s: float, scaler: float, eas2tas_rat
             RatePidState(target, error, derivative, integrator, False, out))
 
 
+def _centidegrees(angle_rad: float) -> int:
+    """An angle as ArduPlane holds it in whole centidegrees: ``roll_sensor``/``pitch_sensor``
+    (``degrees(roll) * 100`` stored in an int32), ``nav_roll_cd`` and ``nav_pitch_cd`` (the
+    L1 controller's and TECS's demands likewise): C++'s float-to-int conversion, which cuts
+    toward zero."""
+    return int(math.degrees(angle_rad) * 100.0)
+
+
 def roll_rate_demand_deg_s(nav_roll_rad: float, roll_rad: float, gains: AttitudeGains,
                            last_target_deg_s: float = 0.0) -> float:
     """``AP_RollController::get_servo_out``'s rate demand: the bank error over
@@ -614,8 +622,7 @@ def roll_rate_demand_deg_s(nav_roll_rad: float, roll_rad: float, gains: Attitude
     wrapped: ``stabilize_roll`` passes the difference as it is), the demand turned the long
     way round if it would flip while the error is past 160° and at most +180°, inside
     ±RLL2SRV_RMAX."""
-    err_deg = (round(math.degrees(nav_roll_rad) * 100.0) - round(math.degrees(roll_rad) * 100.0)
-               ) * 0.01
+    err_deg = (_centidegrees(nav_roll_rad) - _centidegrees(roll_rad)) * 0.01
     rate = err_deg / gains.roll_tconst_s
     if abs(err_deg) > 160.0 and err_deg <= 180.0 and rate * last_target_deg_s < 0.0:
         rate = -rate * (abs(err_deg) + (180.0 - abs(err_deg)) * 2.0) / abs(err_deg)
@@ -642,8 +649,7 @@ def pitch_rate_demand_deg_s(nav_pitch_rad: float, roll_rad: float, pitch_rad: fl
     """``AP_PitchController::get_servo_out``'s rate demand (upright): the pitch error (whole
     centidegrees) over PTCH2SRV_TCONST plus the turn offset, inside −RMAX_DN..RMAX_UP, scaled
     down linearly from ROLL_LIMIT_DEG + 5° (at most 85°) of bank to nothing at 90°."""
-    err_deg = (round(math.degrees(nav_pitch_rad) * 100.0)
-               - round(math.degrees(pitch_rad) * 100.0)) * 0.01
+    err_deg = (_centidegrees(nav_pitch_rad) - _centidegrees(pitch_rad)) * 0.01
     rate = err_deg / gains.pitch_tconst_s + pitch_turn_offset_deg_s(
         roll_rad, pitch_rad, eas_mps, eas2tas_ratio, gains)
     if gains.pitch_rate_max_down_deg_s > 0.0:
