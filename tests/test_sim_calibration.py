@@ -116,7 +116,7 @@ def rigid_body_errors(name: str) -> tuple[float, float]:
     """:func:`errors` for the rigid-body plane (``companion/autopilot/rigid_body.py``: SIM_Plane
     and ArduPlane's attitude loops and TECS, reimplemented, nothing fitted) flown closed loop
     at SIM_RATE_HZ (1200 Hz; at period 7 the closed loop amplifies the smallest change of the
-    physics, ``tests/test_tecs.py``) with the flight's parameters."""
+    physics: README, "The simulator, held to a real ArduPlane") with the flight's parameters."""
     f = flights()[name]
     result = rigid_body_mission.fly_mission(mission_items(f), start_state(f),
                                             ArduPlaneParams.from_autopilot(f["params"]),
