@@ -129,3 +129,38 @@ def test_deceleration_limit_with_tasmax_wound_down_to_cruise(tas_over_max, neg_r
     s = tecs.update_pitch_throttle(s, 100.0, 12.0, 100.0, ratio, 0.0, 0.0)
     step = 0.9 * neg_rate * 9.80665 / cruise * 0.1
     assert s.tas_dem_adj_mps == pytest.approx(cruise - step, rel=1e-12)
+
+
+def test_the_attitude_loops_fly_the_demands_of_the_loop_before(monkeypatch) -> None:
+    """ArduPlane runs its fast tasks (``stabilize``, ``set_servos``) before the scheduled ones
+    (``update_speed_height``, ``navigate``, ``update_alt``: TECS and L1): each loop's attitude
+    loops fly the demands the loops before computed, and a TECS update's pitch demand is
+    first flown after the physics has moved on to the next loop."""
+    events: list[tuple[str, float]] = []
+    control, update, advance = rb.control_step, tecs.update_pitch_throttle, rb.advance
+
+    def logged_control(body, ctrl, demand, gains=rb.PLANE_PARM):
+        events.append(("control", demand.pitch_rad))
+        return control(body, ctrl, demand, gains)
+
+    def logged_update(*args, **kwargs):
+        s = update(*args, **kwargs)
+        events.append(("tecs", min(max(s.pitch_dem_rad, math.radians(-20.0)),
+                                   math.radians(25.0))))
+        return s
+
+    def logged_advance(*args, **kwargs):
+        events.append(("advance", math.nan))
+        return advance(*args, **kwargs)
+    monkeypatch.setattr(rb, "control_step", logged_control)
+    monkeypatch.setattr(tecs, "update_pitch_throttle", logged_update)
+    monkeypatch.setattr(rb, "advance", logged_advance)
+    f = sf.flights()["A_plain_wpr50"]
+    params = ArduPlaneParams.from_autopilot(f["params"])
+    rm.fly_mission(sf.mission_items(f), sf.start_state(f), params, f["params"],
+                   seq_offset=f["first_seq"], model=MODEL, max_time_s=2.0)
+    tecs_at = [k for k, (name, _) in enumerate(events) if name == "tecs"][1:]  # not the start's
+    assert len(tecs_at) >= 15
+    for k in tecs_at[:-1]:
+        assert events[k - 1][0] == "control" and events[k + 1][0] == "advance", events[k - 1:k + 2]
+        assert events[k + 2] == ("control", events[k][1])

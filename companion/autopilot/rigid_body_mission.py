@@ -4,10 +4,13 @@
 The navigation is ``mission_runner``'s own (``AutoFlight.navigate_at``: L1, the circle
 controller, the mission logic and the altitude target, at 10 Hz) fed the rigid body's state;
 its roll demand becomes ``nav_roll`` and its target altitude TECS's height demand, with the
-mission's airspeed as TECS's speed demand. Each 50 Hz loop, as ``Plane::fast_loop`` orders
-it: TECS's 50 Hz estimates (``update_50hz``), the 10 Hz navigation and TECS's pitch and
-throttle (``update_pitch_throttle``, ``nav_pitch`` inside PTCH_LIM_MIN/MAX_DEG), then the
-attitude loops and the physics until the next loop (``rigid_body.fly``).
+mission's airspeed as TECS's speed demand. Each 50 Hz loop, as ArduPlane's scheduler orders
+it (``Plane.cpp``'s task table: the fast tasks ``stabilize`` and ``set_servos`` before the
+scheduled ones): the attitude loops on the demands the loops before left
+(``rigid_body.control_step``), then TECS's 50 Hz estimates (``update_50hz``), the 10 Hz
+navigation and TECS's pitch and throttle (``update_pitch_throttle``, ``nav_pitch`` inside
+PTCH_LIM_MIN/MAX_DEG) for the next loop, then the physics until it (``rigid_body.advance``)
+with the servos held.
 """
 
 from __future__ import annotations
@@ -96,6 +99,12 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
         state = aircraft_state(body)
         if k % every_sample == 0:
             track.append(_sample(body, state, nav.current_seq))
+        # the fast tasks first (stabilize, set_servos): the attitude loops on the demands
+        # the scheduled tasks of the loops before left
+        demand = rb.AttitudeDemand(nav.command.roll_rad,
+                                   min(max(ts.pitch_dem_rad, pitch_lo), pitch_hi),
+                                   ts.throttle_dem)
+        out, ctrl = rb.control_step(body, ctrl, demand, gains)
         ratio = body.eas2tas
         ax = rb.specific_force_body_mps2(body, model)[0]
         ts = tecs.update_50hz(ts, state.climb_rate_mps, body.sensor_eas_mps, ratio,
@@ -108,10 +117,7 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
             roll = body.euler_rad[0]
             ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
                                             state.up_m, ratio, roll, nav.command.roll_rad, tp)
-        demand = rb.AttitudeDemand(nav.command.roll_rad,
-                                   min(max(ts.pitch_dem_rad, pitch_lo), pitch_hi),
-                                   ts.throttle_dem)
-        body, ctrl, _ = rb.fly(body, ctrl, demand, gains, model)
+        body = rb.advance(body, out.surfaces(), dt, model)
     return FlightResult(tuple(track), tuple(nav.reached), nav.completed)
 
 
