@@ -133,8 +133,8 @@ def rigid_body_errors(name: str) -> tuple[float, float]:
 @pytest.mark.parametrize("name", HELD_OUT)
 def test_rigid_body_predicts_every_held_out_flight(name: str) -> None:
     """The rigid body predicts all nine held-out flights within the target, the point mass's
-    miss among them (``B80_c2_wpr50_L1p7``: worst corner 0.9 m, RMS −1 %, where the point mass
-    is 5.0 m / +62 %): measured 0.3–1.5 m per corner, −3…0 % RMS
+    miss among them (``B80_c2_wpr50_L1p7``: worst corner 0.7 m, RMS −6 %, where the point mass
+    is 5.0 m / +62 %): measured 0.5–1.7 m per corner, −7…+5 % RMS
     (``benchmarks/rigid_body_calibration.py`` prints every flight, FIT ones too). Nothing in
     it was fitted, on these flights or any other; without the SITL airspeed sensor's reading
     (EAS over EAS2TAS once more) it was 4–22 % tight at period 15 and missed two."""

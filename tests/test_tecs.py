@@ -88,7 +88,7 @@ def test_a_calibration_mission_flown_closed_loop() -> None:
     """``A_plain_wpr50`` (a FIT flight of the calibration, plain waypoints at the defaults):
     the rigid body under TECS at SIM_RATE_HZ flies the whole mission, its cross-track RMS
     within 20 % of the real plane's (measured −1 %) and its corners within 3 m (measured
-    22.6 / 16.4 / 16.8 / 17.3 m for the real 22.4 / 16.1 / 15.8 / 17.1 m)."""
+    21.1 / 17.2 / 16.1 / 17.5 m for the real 22.4 / 16.1 / 15.8 / 17.1 m)."""
     f = sf.flights()["A_plain_wpr50"]
     params = ArduPlaneParams.from_autopilot(f["params"])
     result = rm.fly_mission(sf.mission_items(f), sf.start_state(f), params, f["params"],
