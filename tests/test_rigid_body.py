@@ -6,10 +6,10 @@ on them or any flight: its constants are SIM_Plane's and ``plane.parm``'s).
 The real-flight tolerances come from the model's own figures (``benchmarks/rigid_body_vs_real.py``
 prints every window of the flights; this test takes every third at 400 Hz physics, which
 moves no figure by more than 0.02° or 0.05 °/s from SIM_RATE_HZ's 1200 Hz): the rigid body
-flies the first two within 0.32–0.82° of roll, 0.70–0.78° of pitch, 1.3–1.35 °/s of pitch
-rate and 0.96–1.23° of course per 4 s window (RMS), the period-7 one within 0.63°, 0.94°,
+flies the first two within 0.31–0.82° of roll, 0.74–0.83° of pitch, 1.35–1.42 °/s of pitch
+rate and 1.00–1.24° of course per 4 s window (RMS), the period-7 one within 0.62°, 0.98°,
 1.7 °/s and 1.76°, where the point mass's pitch is 3.6–4.5° off, its pitch rate 10–15 °/s and
-its course 1.4–3.7°. Each bound sits 1.5× above the rigid body's figure and below what the
+its course 1.4–3.7°. Each bound sits 1.4–1.6× above the rigid body's figure and below what the
 wrong models of :data:`WRONG` make of the same windows (no rate feed-forward: q 5.8 °/s; the
 pitch damping's sign flipped: pitch 1.9°; no turn offset in the pitch demand: pitch 12°; no
 servo lag: q 2.1 °/s).
@@ -133,8 +133,10 @@ def test_trimmed_level_flight_stays_level() -> None:
     roll, pitch, yaw = body.euler_rad
     assert abs(roll) < 1e-3 and abs(yaw) < 1e-3
     assert pitch == pytest.approx(trim.alpha_rad, abs=math.radians(0.1))
-    # the CG behind the centre of lift needs up elevator less than a tenth of its travel
-    assert abs(trim.elevator) < 0.1 and 0.3 < trim.throttle < 0.6
+    # the centre of lift 0.15 m behind the CG (CGOffset x −0.15) pitches the nose down by
+    # about what c_m_0 and c_m_a pitch it up: the trim is ~1 % of down elevator (without the
+    # offset −0.11, with its x flipped −0.21)
+    assert -0.1 < trim.elevator < 0.0 and 0.3 < trim.throttle < 0.6
 
 
 def steady_turn(bank_deg: float, model: rb.PlaneModel = rb.PLANE,
@@ -263,3 +265,33 @@ def test_a_mission_handed_over_in_the_air_flies_on_from_the_item_given() -> None
     assert max(abs(s.position[0]) for s in handed.track) < 20.0
     from_the_start = rm.fly_mission(items, start, params, max_time_s=20.0)
     assert min(s.position[0] for s in from_the_start.track) < -50.0
+
+
+@pytest.mark.parametrize("nav_roll_deg, roll_deg, last_deg_s, rate", [
+    (30.0, -170.0, 0.0, 90.0),     # error +200°: not wrapped, the demand rolls right
+    (-30.0, 170.0, 0.0, -90.0),    # error −200°: past 160° and below +180°, no flip asked
+    (-30.0, 170.0, 50.0, 90.0),    # ... and turned the long way round against a right roll
+    (10.0, -160.0, -50.0, -90.0),  # error +170° while rolling left: on the long way round
+    (20.0, -10.0, 0.0, 90.0),      # an ordinary error, clipped at RLL2SRV_RMAX
+    (2.0, 0.0, 0.0, 8.0),
+])
+def test_roll_rate_demand_as_the_roll_controller(nav_roll_deg, roll_deg, last_deg_s,
+                                                 rate) -> None:
+    """``AP_RollController::get_servo_out`` takes ``nav_roll_cd − roll_sensor`` unwrapped
+    (inverted, an error of +200° rolls on the way it points, where a wrapped −160° would
+    reverse it) and turns the demand round only past 160° and at most +180°."""
+    got = rb.roll_rate_demand_deg_s(math.radians(nav_roll_deg), math.radians(roll_deg),
+                                    rb.PLANE_PARM, last_deg_s)
+    assert got == pytest.approx(rate)
+
+
+def test_angles_in_whole_centidegrees_cut_toward_zero() -> None:
+    """The controllers' errors are ``nav_roll_cd − roll_sensor`` and ``nav_pitch_cd −
+    pitch_sensor``, each angle an int32 of ``degrees·100`` (cut toward zero, not rounded):
+    1.019° against 0.011° is 101 − 1 cd, 4.0 °/s at RLL2SRV_TCONST 0.25 (rounded 4.04)."""
+    gains = replace(rb.PLANE_PARM, pitch_roll_ff=0.0)
+    a, b = math.radians(1.019), math.radians(0.011)
+    assert rb.roll_rate_demand_deg_s(a, b, gains) == pytest.approx(4.0, abs=1e-12)
+    assert rb.roll_rate_demand_deg_s(-a, -b, gains) == pytest.approx(-4.0, abs=1e-12)
+    assert rb.pitch_rate_demand_deg_s(a, 0.0, b, 22.0, 1.0, gains) == pytest.approx(
+        4.0, abs=1e-12)

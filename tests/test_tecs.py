@@ -88,7 +88,7 @@ def test_a_calibration_mission_flown_closed_loop() -> None:
     """``A_plain_wpr50`` (a FIT flight of the calibration, plain waypoints at the defaults):
     the rigid body under TECS at SIM_RATE_HZ flies the whole mission, its cross-track RMS
     within 20 % of the real plane's (measured −1 %) and its corners within 3 m (measured
-    22.6 / 16.4 / 16.8 / 17.3 m for the real 22.4 / 16.1 / 15.8 / 17.1 m)."""
+    21.1 / 17.2 / 16.1 / 17.5 m for the real 22.4 / 16.1 / 15.8 / 17.1 m)."""
     f = sf.flights()["A_plain_wpr50"]
     params = ArduPlaneParams.from_autopilot(f["params"])
     result = rm.fly_mission(sf.mission_items(f), sf.start_state(f), params, f["params"],
@@ -99,3 +99,68 @@ def test_a_calibration_mission_flown_closed_loop() -> None:
         assert abs(c.flown_m - real) < 3.0
     rms = f["real"]["crosstrack_rms_m"]
     assert abs(cmp.crosstrack_rms_m - rms) <= 0.2 * rms
+
+
+@pytest.mark.parametrize("nav_roll_deg, load", [(0.0, 1.0), (60.0, 2.0), (-60.0, 2.0),
+                                                (89.0, 1.0 / math.cos(math.radians(85.0)))])
+def test_stall_prevention_raises_the_minimum_speed_by_the_load_factor(nav_roll_deg, load) -> None:
+    """``Plane::update_load_factor`` hands TECS ``1/cos(nav_roll)`` (the bank at most 85°)
+    and ``_update_speed`` raises TASmin by its square root: a speed demand far below the
+    minimum ends at AIRSPEED_MIN·EAS2TAS·√load (a load factor of ``1/√cos`` would give
+    11.9 m/s instead of 14.1 at 60°)."""
+    ratio = eas2tas(HOME_AMSL_M + 100.0)
+    s = replace(tecs.start(100.0, 0.0, 22.0 * ratio, 0.0), tas_dem_adj_mps=5.0)
+    s = tecs.update_pitch_throttle(s, 100.0, 5.0, 100.0, ratio, 0.0, math.radians(nav_roll_deg))
+    assert s.tas_dem_adj_mps == pytest.approx(10.0 * ratio * math.sqrt(load), rel=1e-12)
+
+
+@pytest.mark.parametrize("tas_over_max, neg_rate", [(-0.5, tecs.DEFAULTS.sink_max_mps),
+                                                     (0.0, tecs.DEFAULTS.sink_max_mps),
+                                                     (0.5, tecs.DEFAULTS.sink_min_mps)])
+def test_deceleration_limit_with_tasmax_wound_down_to_cruise(tas_over_max, neg_rate) -> None:
+    """With TASmax wound down to the cruise speed (the throttle held at its top,
+    ``_update_speed``), ``_update_speed_demand``'s ``linear_interpolate(velRateNegMax,
+    velRateNegCruise, TAS, TASmax, TAScruise)`` spans nothing: it gives the low end
+    (0.9·TECS_SINK_MAX·g/TASmax) up to TASmax and the high end (TECS_SINK_MIN's) above it."""
+    ratio = eas2tas(HOME_AMSL_M + 100.0)
+    cruise = tecs.DEFAULTS.airspeed_cruise_mps * ratio
+    s = replace(tecs.start(100.0, 0.0, cruise + tas_over_max, 0.0), tas_max_mps=cruise,
+                tas_dem_adj_mps=cruise)
+    s = tecs.update_pitch_throttle(s, 100.0, 12.0, 100.0, ratio, 0.0, 0.0)
+    step = 0.9 * neg_rate * 9.80665 / cruise * 0.1
+    assert s.tas_dem_adj_mps == pytest.approx(cruise - step, rel=1e-12)
+
+
+def test_the_attitude_loops_fly_the_demands_of_the_loop_before(monkeypatch) -> None:
+    """ArduPlane runs its fast tasks (``stabilize``, ``set_servos``) before the scheduled ones
+    (``update_speed_height``, ``navigate``, ``update_alt``: TECS and L1): each loop's attitude
+    loops fly the demands the loops before computed, and a TECS update's pitch demand is
+    first flown after the physics has moved on to the next loop."""
+    events: list[tuple[str, float]] = []
+    control, update, advance = rb.control_step, tecs.update_pitch_throttle, rb.advance
+
+    def logged_control(body, ctrl, demand, gains=rb.PLANE_PARM):
+        events.append(("control", demand.pitch_rad))
+        return control(body, ctrl, demand, gains)
+
+    def logged_update(*args, **kwargs):
+        s = update(*args, **kwargs)
+        events.append(("tecs", min(max(s.pitch_dem_rad, math.radians(-20.0)),
+                                   math.radians(25.0))))
+        return s
+
+    def logged_advance(*args, **kwargs):
+        events.append(("advance", math.nan))
+        return advance(*args, **kwargs)
+    monkeypatch.setattr(rb, "control_step", logged_control)
+    monkeypatch.setattr(tecs, "update_pitch_throttle", logged_update)
+    monkeypatch.setattr(rb, "advance", logged_advance)
+    f = sf.flights()["A_plain_wpr50"]
+    params = ArduPlaneParams.from_autopilot(f["params"])
+    rm.fly_mission(sf.mission_items(f), sf.start_state(f), params, f["params"],
+                   seq_offset=f["first_seq"], model=MODEL, max_time_s=2.0)
+    tecs_at = [k for k, (name, _) in enumerate(events) if name == "tecs"][1:]  # not the start's
+    assert len(tecs_at) >= 15
+    for k in tecs_at[:-1]:
+        assert events[k - 1][0] == "control" and events[k + 1][0] == "advance", events[k - 1:k + 2]
+        assert events[k + 2] == ("control", events[k][1])
