@@ -31,6 +31,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
+from companion.autopilot.flight_model import _positive
 from companion.planning.atmosphere import G_MPS2, eas2tas
 
 #: SSL_AIR_DENSITY (kg/m³): the density the EAS→TAS ratio is relative to
@@ -45,11 +46,6 @@ def _finite(name: str, *values: float) -> None:
     for v in values:
         if not math.isfinite(v):
             raise ValueError(f"{name} must be finite, got {v}")
-
-
-def _positive(name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be a positive number, got {value}")
 
 
 @dataclass(frozen=True, slots=True)

@@ -24,6 +24,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
+from companion.autopilot.flight_model import _positive
 from companion.planning.atmosphere import G_MPS2
 
 
@@ -58,9 +59,7 @@ class TecsParams:
         for name in ("time_const_s", "spd_omega", "climb_max_mps", "sink_max_mps",
                      "hdem_tconst_s", "airspeed_min_mps", "airspeed_max_mps",
                      "airspeed_cruise_mps"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be a positive number, got {value}")
+            _positive(name, getattr(self, name))
         if not self.pitch_min_deg < self.pitch_max_deg:
             raise ValueError("pitch_min_deg must be below pitch_max_deg")
         if not 0.0 <= self.throttle_min < self.throttle_max <= 1.0:
