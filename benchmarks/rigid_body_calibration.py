@@ -10,7 +10,8 @@ start by both models: RMS and 95th percentile of the real track's distance from 
 simulated one (``instrumented_flights.track_gap_m``).
 
 Run: PYTHONPATH=. nice python benchmarks/rigid_body_calibration.py [RATE_HZ]   (prints numbers;
-the physics at 400 Hz by default: ``benchmarks/rigid_body_vs_real.py`` shows it converged)
+the physics at SIM_RATE_HZ, 1200 Hz, by default, as the tests fly it: 400 Hz converges open
+loop, ``benchmarks/rigid_body_vs_real.py``, but the period-7 closed loop amplifies its difference)
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ INSTRUMENTED = ("zigzag_pitch", "loiter_arcs_pitch", "zigzag_p7", "loiters", "zi
 
 
 def main() -> None:
-    rate = float(sys.argv[1]) if len(sys.argv) > 1 else 400.0
+    rate = float(sys.argv[1]) if len(sys.argv) > 1 else 1200.0
     t0 = time.time()
     with ProcessPoolExecutor(2) as ex:
         rows = list(ex.map(one, [(n, rate) for n in FIT + HELD_OUT]))
