@@ -32,6 +32,9 @@ from companion.autopilot.mission_runner import (
 from companion.planning.atmosphere import eas2tas
 
 LOOP_HZ = 50.0
+#: the point-mass airframe whose airspeed convention the navigation reads (``AutoFlight``'s
+#: default), built once: :func:`aircraft_state` runs every loop
+_NAV_AIRFRAME = Airframe()
 
 
 def body_from(state: AircraftState, home_amsl_m: float, model: rb.PlaneModel = rb.PLANE,
@@ -39,7 +42,7 @@ def body_from(state: AircraftState, home_amsl_m: float, model: rb.PlaneModel = r
     """A point-mass state (``AircraftState``: position, heading, airspeed, climb, roll) as the
     rigid body in trimmed flight: its true airspeed along the path, the nose at the level
     trim's angle of attack above the path, the servos at the trim."""
-    af = airframe or Airframe()
+    af = airframe or _NAV_AIRFRAME
     tas = state.tas_mps(home_amsl_m, af)
     eas = tas / eas2tas(home_amsl_m + state.up_m)
     trim = rb.level_trim(eas, home_amsl_m + state.up_m, model)
@@ -57,7 +60,7 @@ def aircraft_state(body: rb.BodyState, airframe: Airframe | None = None) -> Airc
     """The rigid body as the navigation sees it: position, course and speed over the ground
     (the airspeed set so that the point-mass airframe's true airspeed is it, as
     ``mission_runner`` computes the velocity), climb rate, roll."""
-    af = airframe or Airframe()
+    af = airframe or _NAV_AIRFRAME
     vn, ve, vd = body.velocity_ned_mps
     speed = math.sqrt(vn * vn + ve * ve + vd * vd)
     pn, pe, pd = body.position_ned_m
