@@ -1,0 +1,183 @@
+"""The rigid body's fast paths fly what its plain forms flew, float for float.
+
+``tests/data/rigid_body_floats.json`` holds, as main's plain code (commit d5883b6: ``advance``
+building a ``Surfaces`` and calling ``aero_force_body_n``/``aero_moment_body`` every physics
+frame, ``control_step`` and TECS through their dataclasses) produced them, the ``repr`` of
+every float of:
+
+- closed-loop flights (``rigid_body_mission.fly_mission``, 1200 Hz): windows of calibration
+  flights at NAVL1_PERIOD 15 and 7, every track sample, the items reached;
+- open-loop :func:`rigid_body.fly` and :func:`rigid_body.advance` runs through what the inner
+  loop writes out: odd surfaces, high rates and angles of attack past the stall clamp, a body
+  at rest (no airspeed: no aerodynamic force), no servo lag, another physics rate, altitude,
+  and a model with every coefficient non-zero (so no term of the force or moment can be
+  dropped or reassociated unseen);
+- TECS driven through its clips (throttle at its limits, pitch at its limits, climb and sink
+  rate limits).
+
+Python floats are IEEE doubles: any reordered operation changes some of these.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from companion.autopilot import rigid_body as rb
+from companion.autopilot import rigid_body_mission as rm
+from companion.autopilot import tecs
+from companion.autopilot.guidance import ArduPlaneParams
+from tests import sitl_flights as sf
+
+DATA = Path(__file__).parent / "data" / "rigid_body_floats.json"
+
+#: (flight, seconds flown): a period-15 and a period-7 calibration flight
+FLIGHTS = (("B40_c2_wpr50", 100.0), ("B40_c2_wpr50_L1p7", 100.0))
+
+#: every coefficient non-zero, none at its default
+ODD_MODEL = rb.PlaneModel(
+    wing_area_m2=0.47, span_m=1.93, chord_m=0.23, c_lift_0=0.51, c_lift_deltae=0.13,
+    c_lift_a=6.1, c_lift_q=3.3, mcoeff=41.0, oswald=0.83, alpha_stall_rad=0.43, c_drag_q=0.07,
+    c_drag_deltae=0.05, c_drag_p=0.09, c_y_0=0.011, c_y_b=-0.91, c_y_p=0.031, c_y_r=0.27,
+    c_y_deltaa=0.021, c_y_deltar=-0.19, c_l_0=0.003, c_l_p=-0.93, c_l_b=-0.11, c_l_r=0.13,
+    c_l_deltaa=0.23, c_l_deltar=-0.033, c_m_0=0.041, c_m_a=-0.73, c_m_q=-19.0,
+    c_m_deltae=1.07, c_n_0=0.002, c_n_b=0.23, c_n_p=0.021, c_n_r=-0.97, c_n_deltaa=0.013,
+    c_n_deltar=0.11, cg_offset_m=(-0.13, 0.017, -0.047), mass_kg=2.1, hover_throttle=0.66,
+    servo_speed_s=0.11, physics_rate_hz=1000.0)
+
+
+def _reprs(value: object) -> list[str]:
+    """Every number of a value (dataclasses and tuples opened), as ``repr``."""
+    if dataclasses.is_dataclass(value):
+        return [r for f in dataclasses.fields(value) for r in _reprs(getattr(value, f.name))]
+    if isinstance(value, tuple | list):
+        return [r for v in value for r in _reprs(v)]
+    return [repr(value)]
+
+
+def _flight(name: str, seconds: float) -> list[list[str]]:
+    f = sf.flights()[name]
+    result = rm.fly_mission(sf.mission_items(f), sf.start_state(f),
+                            ArduPlaneParams.from_autopilot(f["params"]), f["params"],
+                            seq_offset=f["first_seq"], max_time_s=seconds)
+    return ([_reprs(s) for s in result.track]
+            + [_reprs([r.seq for r in result.reached]), [repr(result.completed)]])
+
+
+def _open_loop_cases() -> dict[str, tuple]:
+    """(model, start, [(surfaces, seconds)]) run through ``advance``."""
+    level = rb.level_trim(22.0, 684.0).state(altitude_m=100.0, yaw_rad=0.4, home_amsl_m=584.0)
+    spinning = replace(level, gyro_rad_s=(2.5, -1.7, 3.1),
+                       velocity_ned_mps=(15.0, -9.0, 7.0))
+    stalled = rb.BodyState.from_euler(0.0, (0.0, 0.0, -300.0), (8.0, 1.0, 6.0), 0.3, 1.1, -0.6,
+                                      (0.4, 2.0, -0.8), rb.Surfaces(0.3, -0.7, 0.2, 0.9))
+    inverted = rb.BodyState.from_euler(0.0, (10.0, -20.0, -150.0), (-18.0, 12.0, -3.0), 2.9,
+                                       -0.4, 2.5, (-3.0, 0.5, 1.0), rb.Surfaces(), 1200.0)
+    at_rest = rb.BodyState.from_euler(0.0, (0.0, 0.0, -50.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0.0)
+    odd = [(rb.Surfaces(0.8, -0.8, 0.8, 1.0), 0.02), (rb.Surfaces(-0.37, 0.61, -0.19, 0.13),
+                                                      0.5),
+           (rb.Surfaces(0.0, 0.0, 0.0, 0.0), 0.3), (rb.Surfaces(-0.8, 0.8, -0.8, 0.0), 0.02),
+           (rb.Surfaces(0.123, -0.456, 0.789, 0.321), 0.25)]
+    no_lag = replace(rb.PLANE, servo_speed_s=0.0)
+    return {
+        "level odd surfaces": (rb.PLANE, level, odd),
+        "spinning": (rb.PLANE, spinning, odd),
+        "past the stall": (rb.PLANE, stalled, odd),
+        "inverted high": (rb.PLANE, inverted, odd),
+        "at rest": (rb.PLANE, at_rest, [(rb.Surfaces(0.5, 0.5, 0.5, 1.0), 0.02)] + odd[:2]),
+        "no servo lag": (no_lag, spinning, odd),
+        "400 Hz": (replace(rb.PLANE, physics_rate_hz=400.0), level, odd),
+        "odd model level": (ODD_MODEL, level, odd),
+        "odd model spinning": (ODD_MODEL, spinning, odd),
+        "odd model stalled": (ODD_MODEL, stalled, odd),
+    }
+
+
+def _open_loop(model: rb.PlaneModel, body: rb.BodyState, steps: list) -> list[list[str]]:
+    rows = []
+    for inputs, seconds in steps:
+        body = rb.advance(body, inputs, seconds, model)
+        rows.append(_reprs(body))
+    return rows
+
+
+def _controlled() -> list[list[str]]:
+    """``fly`` (``control_step`` then ``advance``) through demands that saturate the rate
+    loops and the servos, slow and fast, from a trim."""
+    level = rb.level_trim(22.0, 684.0).state(altitude_m=100.0, home_amsl_m=584.0)
+    demand = rb.AttitudeDemand(0.0, level.euler_rad[1], 0.5)
+    body, ctrl = rb.trimmed(level, demand)
+    rows = [_reprs(body) + _reprs(ctrl)]
+    demands = [(math.radians(65.0), 0.2, 1.0, 60), (math.radians(-70.0), -0.3, 0.0, 60),
+               (0.1, 0.05, 0.55, 40), (math.radians(170.0), 0.4, 0.9, 30)]
+    for roll, pitch, thr, n in demands:
+        for k in range(n):
+            body, ctrl, out = rb.fly(body, ctrl, rb.AttitudeDemand(roll, pitch, thr))
+            if k % 5 == 0 or k == n - 1:
+                rows.append(_reprs(body) + _reprs(ctrl) + _reprs(out))
+    slow = replace(level, velocity_ned_mps=(6.0, 0.0, 1.0))
+    body, ctrl = slow, rb.ControllerState()
+    for _ in range(40):
+        body, ctrl, out = rb.fly(body, ctrl, rb.AttitudeDemand(0.5, 0.3, 1.0))
+        rows.append(_reprs(body) + _reprs(ctrl) + _reprs(out))
+    return rows
+
+
+def _tecs() -> list[list[str]]:
+    """TECS from level flight through a big climb, a big descent and speed steps, the bank
+    high (its feed-forward), clipped throttle and pitch."""
+    p = tecs.TecsParams()
+    s = tecs.start(100.0, 0.0, 22.5, 0.05, p)
+    rows = []
+    h, climb, eas = 100.0, 0.0, 22.0
+    legs = [(300.0, 22.0, 0.0, 60), (300.0, 28.0, 1.1, 60), (20.0, 12.0, -0.9, 60),
+            (100.0, 22.0, 0.2, 60)]
+    for target, speed, bank, n in legs:
+        for k in range(n):
+            for j in range(5):
+                s = tecs.update_50hz(s, climb, eas, 1.07, 0.3 * math.sin(k + j) - 0.1, p)
+            s = tecs.update_pitch_throttle(s, target, speed, h, 1.07, bank, 0.8 * bank, p)
+            climb = 10.0 * s.pitch_dem_rad + 2.0 * (s.throttle_dem - 0.5)
+            h += climb * 0.1
+            eas += 0.1 * (3.0 * (s.throttle_dem - 0.5) - 4.0 * s.pitch_dem_rad)
+            rows.append(_reprs(s))
+    return rows
+
+
+def flown() -> dict[str, list[list[str]]]:
+    out = {f"flight {name} {seconds:g} s": _flight(name, seconds) for name, seconds in FLIGHTS}
+    for name, (model, body, steps) in _open_loop_cases().items():
+        out[f"advance {name}"] = _open_loop(model, body, steps)
+    out["fly"] = _controlled()
+    out["tecs"] = _tecs()
+    return out
+
+
+@pytest.fixture(scope="module")
+def plain() -> dict[str, list[list[str]]]:
+    return json.loads(DATA.read_text())
+
+
+@pytest.mark.parametrize("name", [f"flight {n} {s:g} s" for n, s in FLIGHTS])
+def test_closed_loop_flight_is_mains_float_for_float(plain, name: str) -> None:
+    flight, seconds = FLIGHTS[[f"flight {n} {s:g} s" for n, s in FLIGHTS].index(name)]
+    rows = _flight(flight, seconds)
+    assert len(rows) == len(plain[name])
+    for k, (a, b) in enumerate(zip(rows, plain[name])):
+        assert a == b, (name, k)
+
+
+def test_open_loop_physics_control_and_tecs_are_mains_float_for_float(plain) -> None:
+    ours = {f"advance {n}": _open_loop(*case) for n, case in _open_loop_cases().items()}
+    ours["fly"] = _controlled()
+    ours["tecs"] = _tecs()
+    assert sorted(ours) == sorted(k for k in plain if not k.startswith("flight "))
+    for name, rows in ours.items():
+        assert len(rows) == len(plain[name]), name
+        for k, (a, b) in enumerate(zip(rows, plain[name])):
+            assert a == b, (name, k)
