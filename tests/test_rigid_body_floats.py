@@ -26,12 +26,14 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from companion.autopilot import rigid_body as rb
 from companion.autopilot import rigid_body_mission as rm
 from companion.autopilot import tecs
 from companion.autopilot.guidance import ArduPlaneParams
+from companion.planning.atmosphere import G_MPS2, eas2tas
 from tests import sitl_flights as sf
 
 DATA = Path(__file__).parent / "data" / "rigid_body_floats.json"
@@ -181,3 +183,94 @@ def test_open_loop_physics_control_and_tecs_are_mains_float_for_float(plain) -> 
         assert len(rows) == len(plain[name]), name
         for k, (a, b) in enumerate(zip(rows, plain[name])):
             assert a == b, (name, k)
+
+
+def plain_advance(state: rb.BodyState, inputs: rb.Surfaces, duration_s: float,
+                  model: rb.PlaneModel = rb.PLANE) -> rb.BodyState:
+    """``advance`` as main wrote it (d5883b6): each frame through the documented functions
+    (``aero_force_body_n`` with ``lift_coefficient`` and ``drag_coefficient``,
+    ``aero_moment_body``, ``eas2tas``, ``_rotate_normalize``) and a ``Surfaces`` value."""
+    dt = 1.0 / model.physics_rate_hz
+    frames = max(0, int(round(duration_s * model.physics_rate_hz)))
+    k = rb._servo_filter_gain(model, dt)
+    s = state.surfaces
+    da, de, dr, thr = s.aileron, s.elevator, s.rudder, s.throttle
+    ia, ie, ir, it = inputs.aileron, inputs.elevator, inputs.rudder, inputs.throttle
+    pn, pe, pd = state.position_ned_m
+    vn, ve, vd = state.velocity_ned_mps
+    p, q, r = state.gyro_rad_s
+    m = state.dcm
+    inv_mass = 1.0 / model.mass_kg
+    for _ in range(frames):
+        da += (ia - da) * k
+        de += (ie - de) * k
+        dr += (ir - dr) * k
+        thr += (it - thr) * k
+        ratio = eas2tas(state.home_amsl_m - pd)
+        density = rb.SEA_LEVEL_DENSITY_KG_M3 / (ratio * ratio)
+        u = m[0] * vn + m[3] * ve + m[6] * vd
+        v = m[1] * vn + m[4] * ve + m[7] * vd
+        w = m[2] * vn + m[5] * ve + m[8] * vd
+        eas = math.sqrt(vn * vn + ve * ve + vd * vd) / ratio
+        alpha, beta = math.atan2(w, u), math.atan2(v, u)
+        surf = rb.Surfaces(da, de, dr, thr)
+        force = rb.aero_force_body_n(alpha, beta, eas, density, (p, q, r), surf, model)
+        lp, mq, nr = rb.aero_moment_body(alpha, beta, eas, density, (p, q, r), surf, force,
+                                         model)
+        p += lp * dt
+        q += mq * dt
+        r += nr * dt
+        m = rb._rotate_normalize(m, p * dt, q * dt, r * dt)
+        ax = (force[0] + thr * model.thrust_n_per_throttle) * inv_mass
+        ay = force[1] * inv_mass
+        az = force[2] * inv_mass
+        vn += (m[0] * ax + m[1] * ay + m[2] * az) * dt
+        ve += (m[3] * ax + m[4] * ay + m[5] * az) * dt
+        vd += (m[6] * ax + m[7] * ay + m[8] * az + G_MPS2) * dt
+        pn += vn * dt
+        pe += ve * dt
+        pd += vd * dt
+    return rb.BodyState(state.t_s + frames * dt, (pn, pe, pd), (vn, ve, vd), m, (p, q, r),
+                        rb.Surfaces(da, de, dr, thr), state.home_amsl_m)
+
+
+def _random_states(n: int, seed: int) -> list[tuple[rb.BodyState, rb.Surfaces]]:
+    """Bodies in every attitude, fast and slow (at rest, and flying backwards), spinning,
+    the angle of attack anywhere (either side of the stall clamp), at altitude, with random
+    servo positions and inputs."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for j in range(n):
+        speed = [0.0, 0.3, 8.0, 22.0, 40.0][j % 5]
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        velocity = tuple(float(x) for x in speed * direction)
+        if j % 7 == 0:  # along the nose: the angle of attack small
+            velocity = (speed, 0.0, 0.0)
+        body = rb.BodyState.from_euler(
+            float(rng.uniform(0, 5)), tuple(float(x) for x in rng.uniform(-300, 300, 3)),
+            velocity, *(float(x) for x in rng.uniform(-math.pi, math.pi, 3)),
+            tuple(float(x) for x in rng.normal(0.0, [0.0, 0.5, 3.0][j % 3], 3)),
+            rb.Surfaces(*(float(x) for x in rng.uniform(-1, 1, 3)), float(rng.uniform(0, 1))),
+            float(rng.uniform(0.0, 2000.0)))
+        inputs = rb.Surfaces(*(float(x) for x in rng.uniform(-0.8, 0.8, 3)),
+                             float(rng.uniform(0, 1)))
+        out.append((body, inputs))
+    return out
+
+
+@pytest.mark.parametrize("model", [rb.PLANE, ODD_MODEL, replace(rb.PLANE, servo_speed_s=0.0),
+                                   replace(ODD_MODEL, alpha_stall_rad=-0.2, mcoeff=7.0)],
+                         ids=["plane", "odd", "no lag", "odd stall"])
+def test_advance_is_the_documented_functions_frame_by_frame(model: rb.PlaneModel) -> None:
+    """``advance``'s written-out frame gives what the readable functions give, float for
+    float (``repr``: signed zeros too): every frame of 12 from each of 150 random bodies, and
+    0.1 s at once."""
+    for body, inputs in _random_states(150, 8):
+        fast = plain = body
+        for _ in range(12):
+            fast = rb.advance(fast, inputs, 1.0 / model.physics_rate_hz, model)
+            plain = plain_advance(plain, inputs, 1.0 / model.physics_rate_hz, model)
+            assert _reprs(fast) == _reprs(plain), body
+        assert _reprs(rb.advance(body, inputs, 0.1, model)) == _reprs(
+            plain_advance(body, inputs, 0.1, model))

@@ -90,8 +90,8 @@ def test_step_chains_states_the_constructor_accepts(airframe: Airframe) -> None:
 
 def test_memoised_eas2tas_is_the_formula() -> None:
     def formula(alt: float) -> float:
-        theta = 1.0 - atmosphere._ISA_LAPSE_K_PER_M * alt / atmosphere._ISA_T0_K
-        return 1.0 / math.sqrt(theta**atmosphere._ISA_EXPONENT)
+        theta = 1.0 - atmosphere.ISA_LAPSE_K_PER_M * alt / atmosphere.ISA_T0_K
+        return 1.0 / math.sqrt(theta**atmosphere.ISA_EXPONENT)
 
     for alt in (0.0, 500.0, 500.0, -0.0, 1234.5678, 500.0, 1234.5678, 3000.0):
         assert atmosphere.eas2tas(alt) == formula(alt)

@@ -32,7 +32,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 from companion.autopilot.flight_model import _positive
-from companion.planning.atmosphere import G_MPS2, eas2tas
+from companion.planning.atmosphere import (
+    G_MPS2,
+    ISA_EXPONENT,
+    ISA_LAPSE_K_PER_M,
+    ISA_T0_K,
+    eas2tas,
+)
 
 #: SSL_AIR_DENSITY (kg/m³): the density the EAS→TAS ratio is relative to
 SEA_LEVEL_DENSITY_KG_M3 = 1.225
@@ -372,8 +378,14 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
     (angle of attack and sideslip from the body velocity, :func:`aero_force_body_n`,
     :func:`aero_moment_body`, thrust along the body x axis), then
     ``Aircraft::update_dynamics``: body rates += moment·dt, the rotation turned by the new
-    rates and re-orthonormalised, earth acceleration = R·(force/mass) + g, velocity then
-    position stepped with it (semi-implicit Euler)."""
+    rates and re-orthonormalised (:func:`_rotate_normalize`), earth acceleration =
+    R·(force/mass) + g, velocity then position stepped with it (semi-implicit Euler).
+
+    The frame runs 1,200 times per simulated second, so it is written out in one loop: the
+    model's constants read once, the force, moment, lift and drag coefficients, the EAS→TAS
+    ratio's use and the rotation inlined, nothing built per frame. It performs the very float
+    operations of those functions in their order (``tests/test_rigid_body_floats.py`` holds
+    it to them and to main's flights float for float)."""
     dt = 1.0 / model.physics_rate_hz
     frames = max(0, int(round(duration_s * model.physics_rate_hz)))
     k = _servo_filter_gain(model, dt)
@@ -383,41 +395,120 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
     pn, pe, pd = state.position_ned_m
     vn, ve, vd = state.velocity_ned_mps
     p, q, r = state.gyro_rad_s
-    m = state.dcm
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = state.dcm
     home = state.home_amsl_m
     inv_mass = 1.0 / model.mass_kg
     thrust_scale = model.thrust_n_per_throttle
+    # lift_coefficient's and drag_coefficient's constants
+    stall = model.alpha_stall_rad
+    alpha_lo, alpha_hi = stall - 0.8, stall + 0.8
+    mcoeff = model.mcoeff
+    neg_mcoeff = -mcoeff
+    cl_0, cl_a = model.c_lift_0, model.c_lift_a
+    cd_p = model.c_drag_p
+    induced = math.pi * model.oswald * model.aspect_ratio
+    # aero_force_body_n's and aero_moment_body's
+    area, span, chord = model.wing_area_m2, model.span_m, model.chord_m
+    neg_cd_q, cl_q = -model.c_drag_q, model.c_lift_q
+    cd_de, cl_de = model.c_drag_deltae, model.c_lift_deltae
+    cy_0, cy_b, cy_p, cy_r = model.c_y_0, model.c_y_b, model.c_y_p, model.c_y_r
+    cy_da, cy_dr = model.c_y_deltaa, model.c_y_deltar
+    cl0, clb, clp, clr = model.c_l_0, model.c_l_b, model.c_l_p, model.c_l_r
+    clda, cldr = model.c_l_deltaa, model.c_l_deltar
+    cm0, cma, cmq_c, cmde = model.c_m_0, model.c_m_a, model.c_m_q * chord, model.c_m_deltae
+    cn0, cnb, cnp, cnr = model.c_n_0, model.c_n_b, model.c_n_p, model.c_n_r
+    cnda, cndr = model.c_n_deltaa, model.c_n_deltar
+    ox, oy, oz = model.cg_offset_m
+    lapse, t0, exponent = ISA_LAPSE_K_PER_M, ISA_T0_K, ISA_EXPONENT
+    sqrt, atan2, sin, cos, exp = math.sqrt, math.atan2, math.sin, math.cos, math.exp
+    copysign = math.copysign
     for _ in range(frames):
         da += (ia - da) * k
         de += (ie - de) * k
         dr += (ir - dr) * k
         thr += (it - thr) * k
-        ratio = eas2tas(home - pd)
+        ratio = 1.0 / sqrt((1.0 - lapse * (home - pd) / t0) ** exponent)  # eas2tas
         density = SEA_LEVEL_DENSITY_KG_M3 / (ratio * ratio)
-        u = m[0] * vn + m[3] * ve + m[6] * vd
-        v = m[1] * vn + m[4] * ve + m[7] * vd
-        w = m[2] * vn + m[5] * ve + m[8] * vd
-        eas = math.sqrt(vn * vn + ve * ve + vd * vd) / ratio
-        alpha, beta = math.atan2(w, u), math.atan2(v, u)
-        surf = Surfaces(da, de, dr, thr)
-        gyro = (p, q, r)
-        force = aero_force_body_n(alpha, beta, eas, density, gyro, surf, model)
-        lp, mq, nr = aero_moment_body(alpha, beta, eas, density, gyro, surf, force, model)
-        p += lp * dt
-        q += mq * dt
-        r += nr * dt
-        m = _rotate_normalize(m, p * dt, q * dt, r * dt)
-        ax = (force[0] + thr * thrust_scale) * inv_mass
-        ay = force[1] * inv_mass
-        az = force[2] * inv_mass
-        vn += (m[0] * ax + m[1] * ay + m[2] * az) * dt
-        ve += (m[3] * ax + m[4] * ay + m[5] * az) * dt
-        vd += (m[6] * ax + m[7] * ay + m[8] * az + G_MPS2) * dt
+        u = m0 * vn + m3 * ve + m6 * vd
+        v = m1 * vn + m4 * ve + m7 * vd
+        w = m2 * vn + m5 * ve + m8 * vd
+        eas = sqrt(vn * vn + ve * ve + vd * vd) / ratio
+        alpha, beta = atan2(w, u), atan2(v, u)
+        if eas == 0.0:
+            fx = fy = fz = la = ma = na = 0.0
+        else:
+            # aero_force_body_n, with lift_coefficient and drag_coefficient
+            ca, sa = cos(alpha), sin(alpha)
+            cl = cl_0 + cl_a * alpha
+            # lift_coefficient's clamp of the angle of attack (max, then min, as the builtins
+            # compare); unclamped, its sine, cosine and linear lift are those above
+            a, sa_a, ca_a, cl_lin = alpha, sa, ca, cl
+            if alpha_lo > a:
+                a = alpha_lo
+                sa_a, ca_a, cl_lin = sin(a), cos(a), cl_0 + cl_a * a
+            if alpha_hi < a:
+                a = alpha_hi
+                sa_a, ca_a, cl_lin = sin(a), cos(a), cl_0 + cl_a * a
+            e_minus = exp(neg_mcoeff * (a - stall))
+            e_plus = exp(mcoeff * (a + stall))
+            one_e_minus = 1.0 + e_minus
+            sigmoid = (one_e_minus + e_plus) / (one_e_minus * (1.0 + e_plus))
+            c_lift = ((1.0 - sigmoid) * cl_lin
+                      + sigmoid * 2.0 * copysign(1.0, a) * sa_a ** 2 * ca_a)
+            c_drag = cd_p + cl * cl / induced
+            c_x = -c_drag * ca + c_lift * sa
+            c_x_q = neg_cd_q * ca + cl_q * sa
+            c_z = -c_drag * sa - c_lift * ca
+            c_z_q = neg_cd_q * sa - cl_q * ca
+            qbar = 0.5 * density * eas * eas * area
+            two_eas = 2.0 * eas
+            q_hat = chord * q / two_eas
+            abs_de = abs(de)
+            fx = qbar * (c_x + c_x_q * q_hat - cd_de * ca * abs_de + cl_de * sa * de)
+            fy = qbar * (cy_0 + cy_b * beta + (cy_p * p + cy_r * r) * span / two_eas
+                         + cy_da * da + cy_dr * dr)
+            fz = qbar * (c_z + c_z_q * q_hat - cd_de * sa * abs_de - cl_de * ca * de)
+            # aero_moment_body's aerodynamic part
+            qbar_b = qbar * span
+            k_b = span / two_eas
+            la = qbar_b * (cl0 + clb * beta + clp * k_b * p + clr * k_b * r + clda * da
+                           + cldr * dr)
+            ma = qbar * chord * (cm0 + cma * alpha + cmq_c * q / two_eas + cmde * de)
+            na = qbar_b * (cn0 + cnb * beta + cnp * k_b * p + cnr * k_b * r + cnda * da
+                           + cndr * dr)
+        p += (la + oy * fz - oz * fy) * dt
+        q += (ma - ox * fz + oz * fx) * dt
+        r += (na - oy * fx + ox * fy) * dt
+        # _rotate_normalize
+        gx, gy, gz = p * dt, q * dt, r * dt
+        a0 = m0 + m1 * gz - m2 * gy
+        a1 = m1 + m2 * gx - m0 * gz
+        a2 = m2 + m0 * gy - m1 * gx
+        b0 = m3 + m4 * gz - m5 * gy
+        b1 = m4 + m5 * gx - m3 * gz
+        b2 = m5 + m3 * gy - m4 * gx
+        err = 0.5 * (a0 * b0 + a1 * b1 + a2 * b2)
+        a0, a1, a2, b0, b1, b2 = a0 - b0 * err, a1 - b1 * err, a2 - b2 * err, \
+            b0 - a0 * err, b1 - a1 * err, b2 - a2 * err
+        c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+        n = 1.0 / sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        m0, m1, m2 = a0 * n, a1 * n, a2 * n
+        n = 1.0 / sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+        m3, m4, m5 = b0 * n, b1 * n, b2 * n
+        n = 1.0 / sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        m6, m7, m8 = c0 * n, c1 * n, c2 * n
+        ax = (fx + thr * thrust_scale) * inv_mass
+        ay = fy * inv_mass
+        az = fz * inv_mass
+        vn += (m0 * ax + m1 * ay + m2 * az) * dt
+        ve += (m3 * ax + m4 * ay + m5 * az) * dt
+        vd += (m6 * ax + m7 * ay + m8 * az + G_MPS2) * dt
         pn += vn * dt
         pe += ve * dt
         pd += vd * dt
-    return BodyState(state.t_s + frames * dt, (pn, pe, pd), (vn, ve, vd), m, (p, q, r),
-                     Surfaces(da, de, dr, thr), home)
+    return BodyState(state.t_s + frames * dt, (pn, pe, pd), (vn, ve, vd),
+                     (m0, m1, m2, m3, m4, m5, m6, m7, m8), (p, q, r), Surfaces(da, de, dr, thr),
+                     home)
 
 
 # --- the autopilot side ------------------------------------------------------------------

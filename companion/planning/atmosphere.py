@@ -7,9 +7,9 @@ import math
 
 G_MPS2 = 9.80665  #: standard gravity, as ArduPilot's GRAVITY_MSS
 
-_ISA_T0_K = 288.15
-_ISA_LAPSE_K_PER_M = 0.0065
-_ISA_EXPONENT = 4.2558797  # g/(R·L) − 1 for the density ratio
+ISA_T0_K = 288.15
+ISA_LAPSE_K_PER_M = 0.0065
+ISA_EXPONENT = 4.2558797  # g/(R·L) − 1 for the density ratio
 
 
 #: the last altitude asked and its ratio (a flight model asks for the same altitude several
@@ -23,7 +23,7 @@ def eas2tas(altitude_amsl_m: float) -> float:
     last = _LAST
     if last[0] == altitude_amsl_m:
         return last[1]
-    theta = 1.0 - _ISA_LAPSE_K_PER_M * altitude_amsl_m / _ISA_T0_K
-    ratio = 1.0 / math.sqrt(theta**_ISA_EXPONENT)
+    theta = 1.0 - ISA_LAPSE_K_PER_M * altitude_amsl_m / ISA_T0_K
+    ratio = 1.0 / math.sqrt(theta**ISA_EXPONENT)
     _LAST = (altitude_amsl_m, ratio)
     return ratio
