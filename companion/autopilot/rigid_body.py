@@ -420,6 +420,7 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
     cnda, cndr = model.c_n_deltaa, model.c_n_deltar
     ox, oy, oz = model.cg_offset_m
     lapse, t0, exponent = ISA_LAPSE_K_PER_M, ISA_T0_K, ISA_EXPONENT
+    rho_0, g = SEA_LEVEL_DENSITY_KG_M3, G_MPS2
     sqrt, atan2, sin, cos, exp = math.sqrt, math.atan2, math.sin, math.cos, math.exp
     copysign = math.copysign
     for _ in range(frames):
@@ -428,7 +429,7 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
         dr += (ir - dr) * k
         thr += (it - thr) * k
         ratio = 1.0 / sqrt((1.0 - lapse * (home - pd) / t0) ** exponent)  # eas2tas
-        density = SEA_LEVEL_DENSITY_KG_M3 / (ratio * ratio)
+        density = rho_0 / (ratio * ratio)
         u = m0 * vn + m3 * ve + m6 * vd
         v = m1 * vn + m4 * ve + m7 * vd
         w = m2 * vn + m5 * ve + m8 * vd
@@ -456,9 +457,10 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
             c_lift = ((1.0 - sigmoid) * cl_lin
                       + sigmoid * 2.0 * copysign(1.0, a) * sa_a ** 2 * ca_a)
             c_drag = cd_p + cl * cl / induced
-            c_x = -c_drag * ca + c_lift * sa
+            neg_c_drag = -c_drag
+            c_x = neg_c_drag * ca + c_lift * sa
             c_x_q = neg_cd_q * ca + cl_q * sa
-            c_z = -c_drag * sa - c_lift * ca
+            c_z = neg_c_drag * sa - c_lift * ca
             c_z_q = neg_cd_q * sa - cl_q * ca
             qbar = 0.5 * density * eas * eas * area
             two_eas = 2.0 * eas
@@ -481,15 +483,15 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
         r += (na - oy * fx + ox * fy) * dt
         # _rotate_normalize
         gx, gy, gz = p * dt, q * dt, r * dt
-        a0 = m0 + m1 * gz - m2 * gy
-        a1 = m1 + m2 * gx - m0 * gz
-        a2 = m2 + m0 * gy - m1 * gx
-        b0 = m3 + m4 * gz - m5 * gy
-        b1 = m4 + m5 * gx - m3 * gz
-        b2 = m5 + m3 * gy - m4 * gx
-        err = 0.5 * (a0 * b0 + a1 * b1 + a2 * b2)
-        a0, a1, a2, b0, b1, b2 = a0 - b0 * err, a1 - b1 * err, a2 - b2 * err, \
-            b0 - a0 * err, b1 - a1 * err, b2 - a2 * err
+        x0 = m0 + m1 * gz - m2 * gy
+        x1 = m1 + m2 * gx - m0 * gz
+        x2 = m2 + m0 * gy - m1 * gx
+        y0 = m3 + m4 * gz - m5 * gy
+        y1 = m4 + m5 * gx - m3 * gz
+        y2 = m5 + m3 * gy - m4 * gx
+        err = 0.5 * (x0 * y0 + x1 * y1 + x2 * y2)
+        a0, a1, a2 = x0 - y0 * err, x1 - y1 * err, x2 - y2 * err
+        b0, b1, b2 = y0 - x0 * err, y1 - x1 * err, y2 - x2 * err
         c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
         n = 1.0 / sqrt(a0 * a0 + a1 * a1 + a2 * a2)
         m0, m1, m2 = a0 * n, a1 * n, a2 * n
@@ -502,7 +504,7 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
         az = fz * inv_mass
         vn += (m0 * ax + m1 * ay + m2 * az) * dt
         ve += (m3 * ax + m4 * ay + m5 * az) * dt
-        vd += (m6 * ax + m7 * ay + m8 * az + G_MPS2) * dt
+        vd += (m6 * ax + m7 * ay + m8 * az + g) * dt
         pn += vn * dt
         pe += ve * dt
         pd += vd * dt
