@@ -137,11 +137,11 @@ def test_the_attitude_loops_fly_the_demands_of_the_loop_before(monkeypatch) -> N
     loops fly the demands the loops before computed, and a TECS update's pitch demand is
     first flown after the physics has moved on to the next loop."""
     events: list[tuple[str, float]] = []
-    control, update, advance = rb.control_step, tecs.update_pitch_throttle, rb.advance
+    control, update, advance = rb.attitude_loops, tecs.update_pitch_throttle, rb.advance
 
-    def logged_control(body, ctrl, demand, gains=rb.PLANE_PARM):
-        events.append(("control", demand.pitch_rad))
-        return control(body, ctrl, demand, gains)
+    def logged_control(*args):
+        events.append(("control", args[7].pitch_rad))  # the demand
+        return control(*args)
 
     def logged_update(*args, **kwargs):
         s = update(*args, **kwargs)
@@ -152,7 +152,7 @@ def test_the_attitude_loops_fly_the_demands_of_the_loop_before(monkeypatch) -> N
     def logged_advance(*args, **kwargs):
         events.append(("advance", math.nan))
         return advance(*args, **kwargs)
-    monkeypatch.setattr(rb, "control_step", logged_control)
+    monkeypatch.setattr(rb, "attitude_loops", logged_control)
     monkeypatch.setattr(tecs, "update_pitch_throttle", logged_update)
     monkeypatch.setattr(rb, "advance", logged_advance)
     f = sf.flights()["A_plain_wpr50"]

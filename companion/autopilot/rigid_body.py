@@ -803,12 +803,20 @@ def control_step(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
     (:func:`roll_rate_demand_deg_s`, :func:`pitch_rate_demand_deg_s`, :func:`rate_out` at
     :func:`speed_scaler`); the rudder is the aileron times KFF_RDDRMIX
     (``calc_nav_yaw_coordinated``; the yaw damper gives nothing at YAW2SRV_DAMP 0)."""
-    dt = 1.0 / gains.loop_rate_hz
     roll, pitch, _ = body.euler_rad
-    eas = body.sensor_eas_mps
-    ratio = body.eas2tas
-    scaler = speed_scaler(eas, gains)
     p, q, _ = body.gyro_rad_s
+    return attitude_loops(roll, pitch, p, q, body.sensor_eas_mps, body.eas2tas, ctrl, demand,
+                          gains)
+
+
+def attitude_loops(roll: float, pitch: float, p: float, q: float, eas: float, ratio: float,
+                   ctrl: ControllerState, demand: AttitudeDemand,
+                   gains: AttitudeGains = PLANE_PARM) -> tuple[ServoOutputs, ControllerState]:
+    """:func:`control_step` on what the AHRS reads of the body: roll and pitch (rad), the
+    body rates p and q (rad/s), the airspeed sensor's EAS (m/s) and EAS2TAS, for a loop that
+    has read them already (``rigid_body_mission.fly_mission``: TECS reads them too)."""
+    dt = 1.0 / gains.loop_rate_hz
+    scaler = speed_scaler(eas, gains)
     last_roll_target = ctrl.roll.target / max(scaler * scaler, 1e-9)
     roll_demand = roll_rate_demand_deg_s(demand.roll_rad, roll, gains,
                                          math.degrees(last_roll_target))

@@ -99,25 +99,30 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
     track: list[TrackSample] = []
     dt = 1.0 / LOOP_HZ
     for k in range(int(math.ceil(max_time_s * LOOP_HZ))):
-        state = aircraft_state(body)
-        if k % every_sample == 0:
-            track.append(_sample(body, state, nav.current_seq))
+        sampled = k % every_sample == 0
+        navigated = k % every_nav == 0 and k > 0
+        if sampled or navigated:  # the navigation's view, where it is looked at
+            state = aircraft_state(body)
+            if sampled:
+                track.append(_sample(body, state, nav.current_seq))
         # the fast tasks first (stabilize, set_servos): the attitude loops on the demands
-        # the scheduled tasks of the loops before left
+        # the scheduled tasks of the loops before left; what the AHRS reads, read once
         demand = rb.AttitudeDemand(nav.command.roll_rad,
                                    min(max(ts.pitch_dem_rad, pitch_lo), pitch_hi),
                                    ts.throttle_dem)
-        out, ctrl = rb.control_step(body, ctrl, demand, gains)
+        roll, pitch, _ = body.euler_rad
+        p, q, _ = body.gyro_rad_s
+        eas = body.sensor_eas_mps
         ratio = body.eas2tas
+        out, ctrl = rb.attitude_loops(roll, pitch, p, q, eas, ratio, ctrl, demand, gains)
         ax = rb.specific_force_body_mps2(body, model)[0]
-        ts = tecs.update_50hz(ts, state.climb_rate_mps, body.sensor_eas_mps, ratio,
+        ts = tecs.update_50hz(ts, -body.velocity_ned_mps[2], eas, ratio,
                               ax + body.dcm[6] * 9.80665, tp, dt, 1.0 / NAV_HZ)
-        if k % every_nav == 0 and k > 0:
+        if navigated:
             nav.navigate_at(state)
             if nav.completed:
                 track.append(_sample(body, state, nav.current_seq))
                 break
-            roll = body.euler_rad[0]
             ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
                                             state.up_m, ratio, roll, nav.command.roll_rad, tp)
         body = rb.advance(body, out.surfaces(), dt, model)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from companion.autopilot.flight_model import _positive
 from companion.planning.atmosphere import G_MPS2
@@ -175,9 +175,14 @@ def update_50hz(s: TecsState, climb_rate_mps: float, eas_mps: float, eas2tas: fl
     err = eas_mps * eas2tas - s.tas_mps
     integ = s.integ_dtas_mps2 + err * params.spd_omega ** 2 * dt_s
     tas = max(s.tas_mps + (integ + vel_dot + err * params.spd_omega * 1.4142) * dt_s, 3.0)
-    return replace(s, climb_rate_mps=climb_rate_mps, tas_mps=tas, integ_dtas_mps2=integ,
-                   vel_dot_samples=samples, vel_dot_mps2=vel_dot, vel_dot_lpf_mps2=vel_dot_lpf,
-                   tas_max_mps=tas_max)
+    # the 50 Hz estimates (TecsState's first seven fields) new, the 10 Hz controller's kept:
+    # written out (dataclasses.replace costs as much as the rest of the update)
+    return TecsState(climb_rate_mps, tas, integ, samples, vel_dot, vel_dot_lpf, tas_max,
+                     s.hgt_dem_in_prev_m, s.hgt_dem_rate_ltd_m, s.hgt_dem_lpf_m,
+                     s.hgt_dem_prev_m, s.max_climb_scaler, s.max_sink_scaler, s.tas_dem_adj_mps,
+                     s.tas_rate_dem_lpf_mps2, s.ste_dot_err_last, s.integ_thr,
+                     s.last_throttle_dem, s.integ_seb_dot, s.integ_ke, s.pitch_dem_unc_rad,
+                     s.pitch_dem_rad, s.throttle_dem, s.thr_clip, s.seb_dot_clip)
 
 
 def update_pitch_throttle(s: TecsState, height_demand_m: float, eas_demand_mps: float,
@@ -324,10 +329,8 @@ def update_pitch_throttle(s: TecsState, height_demand_m: float, eas_demand_mps: 
     thr += integ_thr
     clip = 1 if thr > thr_max else -1 if thr < thr_min else 0
     thr = min(max(thr, thr_min), thr_max)
-    return replace(s, hgt_dem_in_prev_m=hgt_in, hgt_dem_rate_ltd_m=ltd, hgt_dem_lpf_m=lpf,
-                   hgt_dem_prev_m=hgt_dem, max_climb_scaler=climb_scaler,
-                   max_sink_scaler=sink_scaler, tas_dem_adj_mps=adj,
-                   tas_rate_dem_lpf_mps2=tas_rate_lpf, ste_dot_err_last=ste_dot_error,
-                   integ_thr=integ_thr, last_throttle_dem=last, integ_seb_dot=integ_seb,
-                   integ_ke=integ_ke, pitch_dem_unc_rad=unc, pitch_dem_rad=pitch_dem,
-                   throttle_dem=thr, thr_clip=clip, seb_dot_clip=seb_clip)
+    # the 50 Hz estimates kept, the 10 Hz controller's fields (all of them) new
+    return TecsState(s.climb_rate_mps, s.tas_mps, s.integ_dtas_mps2, s.vel_dot_samples,
+                     s.vel_dot_mps2, s.vel_dot_lpf_mps2, s.tas_max_mps, hgt_in, ltd, lpf,
+                     hgt_dem, climb_scaler, sink_scaler, adj, tas_rate_lpf, ste_dot_error,
+                     integ_thr, last, integ_seb, integ_ke, unc, pitch_dem, thr, clip, seb_clip)
