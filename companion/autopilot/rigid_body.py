@@ -49,6 +49,10 @@ Dcm = tuple[float, float, float, float, float, float, float, float, float]
 
 
 def _finite(name: str, *values: float) -> None:
+    # a sum is finite when every term is (NaN and ±inf carry through it); value by value only
+    # when it is not (finite values whose sum overflows pass there)
+    if math.isfinite(sum(values)):
+        return
     for v in values:
         if not math.isfinite(v):
             raise ValueError(f"{name} must be finite, got {v}")
@@ -443,7 +447,10 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
             cl = cl_0 + cl_a * alpha
             # lift_coefficient's clamp of the angle of attack (max, then min, as the builtins
             # compare); unclamped, its sine, cosine and linear lift are those above
-            a, sa_a, ca_a, cl_lin = alpha, sa, ca, cl
+            a = alpha
+            sa_a = sa
+            ca_a = ca
+            cl_lin = cl
             if alpha_lo > a:
                 a = alpha_lo
                 sa_a, ca_a, cl_lin = sin(a), cos(a), cl_0 + cl_a * a

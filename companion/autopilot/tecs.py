@@ -128,6 +128,10 @@ class TecsState:
     seb_dot_clip: int = 0
 
     def __post_init__(self) -> None:
+        # one sum is finite when every term is (the names one by one when it is not)
+        if math.isfinite(self.climb_rate_mps + self.tas_mps + self.integ_thr + self.integ_seb_dot
+                         + self.integ_ke + self.pitch_dem_rad + self.throttle_dem):
+            return
         for name in ("climb_rate_mps", "tas_mps", "integ_thr", "integ_seb_dot", "integ_ke",
                      "pitch_dem_rad", "throttle_dem"):
             if not math.isfinite(getattr(self, name)):
