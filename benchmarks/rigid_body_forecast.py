@@ -1,127 +1,60 @@
-"""Would the rigid body forecast ``sync``'s real flights better than the point mass? A
-measurement, not used by the product: for each real flight of sync's uploads
-(``tests/data/real-sync/``) the point-mass forecast as ``tests/test_real_sync_forecast.py``
-computes it (``mission_sync.predicted``: models_rms, the gap, expected rms), and the rigid
-body's: the point-mass forecast's own flight (``predict``'s items, launch and takeoff) up to
-where the takeoff hands over (the takeoff reached: the flight on to the first item after it
-is the rigid body's; ``--first-item``: from the first item after the takeoff reached, which
-here is the window's start, so the rigid body's start-up transient lands in it), that state trimmed
-into the rigid body (``rigid_body_mission.body_from``) and the rest flown closed loop by it
-(``rigid_body_mission.fly_mission``, SIM_RATE_HZ 1200, nothing fitted), the cross-track RMS
-measured over the same window by the same code (``predict._window``, ``compare_track``). The
-rigid body's RMS is compared with the flown one as is (no gap added: it is the model whose
-gap to the real plane is measured to be small, ``benchmarks/rigid_body_calibration.py``).
-Each line checks that the point mass re-flown here gives the forecast's own models_rms.
+"""``sync``'s forecast of its real flights, by both models: for each real flight of sync's
+uploads (``tests/data/real-sync/``) the forecast as ``tests/test_real_sync_forecast.py``
+computes it (``mission_sync.predicted``) flown by the point mass (with its gap to the real
+plane in quadrature, ``--forecast-model point-mass``) and by the rigid body (``sync``'s default:
+the point mass's launch and climb to the takeoff, then ``rigid_body_mission.fly_mission`` at
+SIM_RATE_HZ 1200, nothing fitted, no gap added), each against the flown RMS and worst corner,
+with the CPU each forecast took.
 
-Run: PYTHONPATH=. nice python benchmarks/rigid_body_forecast.py [--first-item] [NAME ...]
+Run: PYTHONPATH=. nice python benchmarks/rigid_body_forecast.py [NAME ...]
 (prints numbers; 23 flights in ~90 s wall on 2 workers)
 """
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 
-from companion.autopilot import rigid_body as rb
-from companion.autopilot import rigid_body_mission as rm
-from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import AutoFlight
-from companion.autopilot.parameters import ARDUPLANE_DEFAULTS, resolve
-from companion.autopilot.predict import (
-    _window,
-    flight_items,
-    forecast_flight,
-    nav_waypoints,
-    time_limit_s,
-)
-from companion.autopilot.storage import ardupilot_stored_form
-from companion.geometry.tracking import as_pieces, compare_track
-from companion.mission.convert import Home
-from companion.mission.formats import read_items_json
-from companion.mission.model import Mission
-from tests.test_real_sync_forecast import DATA, FLIGHTS, LAUNCH_HEADING_RAD, _forecast
-
-RATE_HZ = 1200.0
+from companion.autopilot.predict import POINT_MASS, RIGID_BODY
+from tests.test_real_sync_forecast import FLIGHTS, _forecast
 
 
-def one(args: tuple[str, str]) -> tuple:
-    name, handover = args
-    t_start = time.process_time()
-    d = DATA / name
-    doc = json.loads((d / "sync.json").read_text())
-    original = read_items_json(d / "original.json").mission
-    uploaded = read_items_json(d / "stored.json").mission
-    raw = doc["guidance"]["params"]
-    resolved = resolve("ardupilot", raw)
-    home = Home.of(original[0])
-    stored = Mission([ardupilot_stored_form(it) for it in uploaded.items])
-    params = replace(ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS),
-                     home_amsl_m=home.alt_amsl_m)
-    corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
-    pieces = as_pieces(doc["path"])
-    takeoffs = flight_items(stored, home)[1]
-    hand = None
-
-    def watch(flight: AutoFlight, n_samples: int) -> None:
-        nonlocal hand
-        if hand is None and flight.reached and (
-                (flight.reached[-1].seq in takeoffs) == (handover == "takeoff" and bool(takeoffs))):
-            hand = (flight.state, flight.current, n_samples, len(flight.reached))
-
-    # the point mass, as predict flies it, watched for the handover
-    items, takeoffs, flight, samples = forecast_flight(stored, home, params,
-                                                      launch_heading_rad=LAUNCH_HEADING_RAD,
-                                                      watch=watch)
-    nav_wps = nav_waypoints(items, takeoffs)
-    limit = time_limit_s(items, params)
-
-    def rms(track, reached) -> float:
-        window = _window(track, reached, nav_wps, corners[0], pieces)
-        return compare_track([w[:3] for w in window], pieces, corners).crosstrack_rms_m
-
-    point_here = rms(samples, flight.reached)
-    state, first, n_samples, n_reached = hand
-    result = rm.fly_mission(items, state, params, raw, first=first,
-                            model=replace(rb.PLANE, physics_rate_hz=RATE_HZ),
-                            max_time_s=limit - state.t_s)
-    rigid = (rms(samples[:n_samples] + list(result.track[1:]),
-                 flight.reached[:n_reached] + list(result.reached))
-             if result.completed else float("nan"))
-    return name, point_here, rigid, state.t_s, time.process_time() - t_start
+def one(args: tuple[str, str]) -> tuple[str, str, float, float, float, float]:
+    """(name, model, flown RMS, forecast RMS, worst corner error, CPU s)."""
+    name, model = args
+    t = time.process_time()
+    p, fresh, flown = _forecast(name, model)
+    real = {w["index"]: w["flown_closest_m"] for w in flown["waypoints"]}
+    worst = max(abs(w["predicted_closest_m"] - real[w["index"]]) for w in fresh["waypoints"])
+    return (name, model, flown["cross_track_m"]["rms"], p.expected_rms_m, worst,
+            time.process_time() - t)
 
 
 def main() -> None:
-    args = sys.argv[1:]
-    handover = "first-item" if "--first-item" in args else "takeoff"
-    names = [a for a in args if not a.startswith("--")] or FLIGHTS
+    names = sys.argv[1:] or FLIGHTS
     with ProcessPoolExecutor(2) as ex:
-        rows = list(ex.map(one, [(n, handover) for n in names]))
-    print(f"handover to the rigid body at: {handover} reached; physics {RATE_HZ:g} Hz")
-    print(f"{'flight':28s} {'flown':>6s} {'pm_mod':>6s} {'gap':>5s} {'pm_exp':>6s} {'err%':>6s}"
-          f" {'rigid':>6s} {'err%':>6s} {'hand_s':>6s} {'cpu_s':>6s} {'pm_here':>7s}")
-    ok_pm = ok_rb = 0
-    off: dict[float, list[tuple[float, float]]] = {}
-    for name, point_here, rigid, hand_t, cpu in rows:
-        p, _, flown = _forecast(name)
-        real = flown["cross_track_m"]["rms"]
-        e_pm = 100.0 * (p.expected_rms_m - real) / real
-        e_rb = 100.0 * (rigid - real) / real
-        ok_pm += abs(e_pm) <= 20.0
-        ok_rb += abs(e_rb) <= 20.0
-        off.setdefault(p.period_s, []).append((abs(e_pm), abs(e_rb)))
-        print(f"{name:28s} {real:6.2f} {p.crosstrack_rms_m:6.2f} {p.real_gap_m:5.2f} "
-              f"{p.expected_rms_m:6.2f} {e_pm:+6.1f} {rigid:6.2f} {e_rb:+6.1f} {hand_t:6.1f} "
-              f"{cpu:6.1f} {point_here:7.2f}")
-    print(f"within 20 %: point mass (expected rms) {ok_pm}/{len(rows)}, "
-          f"rigid body {ok_rb}/{len(rows)}")
-    for period, errs in sorted(off.items()):
-        print(f"NAVL1_PERIOD {period:g} ({len(errs)}): mean |error| point mass "
-              f"{sum(e for e, _ in errs) / len(errs):.1f} %, rigid body "
-              f"{sum(e for _, e in errs) / len(errs):.1f} %; worst "
-              f"{max(e for e, _ in errs):.1f} / {max(e for _, e in errs):.1f} %")
+        rows = list(ex.map(one, [(n, m) for n in names for m in (POINT_MASS, RIGID_BODY)]))
+    by = {(r[0], r[1]): r for r in rows}
+    print(f"{'flight':28s} {'flown':>6s} | {'pm_rms':>6s} {'err%':>6s} {'corner':>6s} "
+          f"{'cpu_s':>5s} | {'rb_rms':>6s} {'err%':>6s} {'corner':>6s} {'cpu_s':>5s}")
+    stats: dict[tuple[str, str], list[float]] = {}
+    ok = dict.fromkeys((POINT_MASS, RIGID_BODY), 0)
+    for name in names:
+        cells = []
+        for model in (POINT_MASS, RIGID_BODY):
+            _, _, real, rms, worst, cpu = by[name, model]
+            err = 100.0 * (rms - real) / real
+            ok[model] += abs(err) <= 20.0 and worst <= 3.0
+            period = "15" if name.endswith("15") else "7"
+            stats.setdefault((model, period), []).append(abs(err))
+            cells.append(f"{rms:6.2f} {err:+6.1f} {worst:6.2f} {cpu:5.1f}")
+        print(f"{name:28s} {by[name, POINT_MASS][2]:6.2f} | {cells[0]} | {cells[1]}")
+    for model in (POINT_MASS, RIGID_BODY):
+        per = ", ".join(f"NAVL1_PERIOD {period}: mean |error| {sum(e) / len(e):.1f} %, worst "
+                        f"{max(e):.1f} % ({len(e)})"
+                        for (m, period), e in sorted(stats.items()) if m == model)
+        print(f"{model}: within 3 m and 20 % on {ok[model]}/{len(names)}; {per}")
 
 
 if __name__ == "__main__":

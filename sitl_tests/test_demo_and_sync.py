@@ -120,10 +120,10 @@ def test_demo_text_prints_the_table(run) -> None:
     assert any(line.startswith("cross-track against the planned path") for line in lines)
 
 
-def sync_and_fly(run, scenario=None) -> tuple[dict, dict]:
-    """A ground station uploads the demo mission, ``companion sync --json`` smooths it, the
-    vehicle (with ``scenario``) flies it to its last waypoint; sync's document and ``companion
-    replay``'s of the flight against it."""
+def sync_and_fly(run, scenario=None, *sync_args: str) -> tuple[dict, dict]:
+    """A ground station uploads the demo mission, ``companion sync --json`` (with
+    ``sync_args``) smooths it, the vehicle (with ``scenario``) flies it to its last waypoint;
+    sync's document and ``companion replay``'s of the flight against it."""
     v = run.add(start_vehicle(run.directory, scenario=scenario))
     obs = Observer(v.ports[2])
     try:
@@ -132,7 +132,7 @@ def sync_and_fly(run, scenario=None) -> tuple[dict, dict]:
         assert same(demo_mission(), original)
         res = run_companion(run.directory, "sync", [
             "sync", "--connect", f"udpout:127.0.0.1:{v.ports[1]}", "--json",
-            "--sensor-range", "40"])
+            "--sensor-range", "40", *sync_args])
         assert res.returncode == 0, res.stderr
         doc = json.loads(res.stdout)
         assert doc["verified"] is True and doc["original_items"] == len(original)
@@ -164,8 +164,11 @@ def test_sync_plans_and_forecasts_from_the_heading_the_vehicle_launches_along(ru
     """The vehicle stands at 135°, not toward the first waypoint (225°): sync reads the heading,
     plans the takeoff's climb-out along it, and its forecast is the flight, per corner and over
     the path. Planned and forecast as if launched toward the first waypoint, the lead-in was a
-    reversal loop come to from the side: flown 5.7 m off, forecast at 1.2 m."""
-    doc, flown = sync_and_fly(run, SCENARIOS / "launch-heading-135.yaml")
+    reversal loop come to from the side: flown 5.7 m off, forecast at 1.2 m. The forecast is
+    the point mass's, the model the simulated vehicle flies."""
+    doc, flown = sync_and_fly(run, SCENARIOS / "launch-heading-135.yaml",
+                              "--forecast-model", "point-mass")
+    assert doc["prediction"]["model"] == "point-mass"
     assert doc["guidance"]["launch_heading"] == {
         "deg": 135.0, "source": "vehicle",
         "why": "the vehicle's, on the ground: GLOBAL_POSITION_INT.hdg"}
@@ -174,7 +177,7 @@ def test_sync_plans_and_forecasts_from_the_heading_the_vehicle_launches_along(ru
         assert abs(w["predicted_closest_m"] - f["flown_closest_m"]) <= 1.0, (w, f)
         assert abs(f["flown_closest_m"] - f["planned_closest_m"]) <= 3.0, f  # issue 14's
     predicted, xt = doc["predicted_cross_track_m"], flown["cross_track_m"]
-    # the simulated vehicle flies the models: their part of the forecast (not their own error
+    # the simulated vehicle flies the point mass: its part of the forecast (not its own error
     # against the real plane, which this vehicle has not)
     assert abs(predicted["models_max"] - xt["max"]) <= 3.0, (predicted, xt)
     assert abs(predicted["models_rms"] - xt["rms"]) <= 0.1 * xt["rms"] + 0.2, (predicted, xt)

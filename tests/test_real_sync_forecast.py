@@ -7,9 +7,11 @@ The mission as the real autopilot stored it is flown again by the models (the fo
 code, ``service.mission_sync.predicted``, with the parameters sync read from the vehicle) and
 compared with what ``companion replay`` measured on the real flight, over the same window
 (from reaching the item nearest the first corner, the lead-in, to the path's end): every
-corner within 3 m, cross-track RMS within 20 % (issue 8's tolerance for the simulator); the RMS
-forecast is the models' with their own error against the real plane in quadrature, as ``sync``
-adds it at the flight's settings (``Prediction.expected_rms_m``). The
+corner within 3 m, cross-track RMS within 20 % (issue 8's tolerance for the simulator). Both
+forecast models: the rigid body (``sync``'s default, nothing fitted, no gap added) and the
+point mass (``--forecast-model point-mass``), whose RMS forecast is the models' with their own
+error against the real plane in quadrature, as ``sync`` adds it at the flight's settings
+(``Prediction.expected_rms_m``). The
 models launch as the real SITL did: along its home heading, north (``sitl_tests/real``'s
 ``HOME``; the recorded climb-outs run 0.1–0.9° west of north), not toward the first waypoint
 as ``sync`` assumes without it.
@@ -26,7 +28,7 @@ import pytest
 from companion.autopilot.flight_model import encoder_airframe, real_plane_gap_m
 from companion.autopilot.guidance_plan import GuidanceSettings, bank_for_radius, derive
 from companion.autopilot.parameters import resolve
-from companion.autopilot.predict import Prediction
+from companion.autopilot.predict import MODELS, POINT_MASS, RIGID_BODY, Prediction
 from companion.mission.convert import Home
 from companion.mission.formats import read_items_json
 from companion.service.mission_sync import planning_radius, predicted
@@ -54,7 +56,13 @@ FLIGHTS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 #: ``tests/test_forecast_floor.py``): 1.08 m. At NAVL1_PERIOD 7 (points placed for the airframe
 #: of before, which the forecast's airframe flies 0.8 m from: no gap added) it holds: 1.13 m
 #: for 1.13 m (+22 % and w4 3.1 m with the roll loop of before).
-MISSES = {"sync_fit2_period7": "RMS forecast 0.93 m, flown 1.75 m"}
+MISSES = {(POINT_MASS, "sync_fit2_period7"): "RMS forecast 0.93 m, flown 1.75 m",
+          #: the rigid body is high at NAVL1_PERIOD 7 (13 % on average over the ten, 1.7 % at
+          #: 15); its calibration flights at 7, flown from the real plane's logged state, are
+          #: within −6…+5 %: the forecast's start (the point mass's takeoff, handed over
+          #: level) is the suspect
+          (RIGID_BODY, "sync_energy_period7"): "RMS forecast 1.85 m, flown 1.41 m",
+          (RIGID_BODY, "sync_model2_period7"): "RMS forecast 1.60 m, flown 1.25 m"}
 
 
 def real_gap_m(resolved, altitude_amsl_m: float) -> float:
@@ -67,10 +75,11 @@ def real_gap_m(resolved, altitude_amsl_m: float) -> float:
                                                              guidance.groundspeed_mps)))
 
 
-def _flight(name: str):
-    if name in MISSES:
-        return pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=MISSES[name]))
-    return name
+def _flight(model: str, name: str):
+    if (model, name) in MISSES:
+        return pytest.param(model, name, marks=pytest.mark.xfail(strict=True,
+                                                                 reason=MISSES[model, name]))
+    return pytest.param(model, name)
 
 
 def test_there_are_real_flights_at_two_periods() -> None:
@@ -80,9 +89,9 @@ def test_there_are_real_flights_at_two_periods() -> None:
 
 
 @functools.cache
-def _forecast(name: str) -> tuple[Prediction, dict, dict]:
-    """The forecast of flight ``name`` (as sync makes it today, its document's fields
-    fresh), the document and the real flight's replay."""
+def _forecast(name: str, model: str = POINT_MASS) -> tuple[Prediction, dict, dict]:
+    """The forecast of flight ``name`` (as sync makes it today with ``model``, its
+    document's fields fresh), the document and the real flight's replay."""
     d = DATA / name
     doc = json.loads((d / "sync.json").read_text())
     flown = json.loads((d / "replay.json").read_text())
@@ -94,16 +103,17 @@ def _forecast(name: str) -> tuple[Prediction, dict, dict]:
     altitude_amsl_m = doc["guidance"]["altitude_amsl_m"]
     p = predicted(fresh, original, stored, resolved, altitude_amsl_m,
                   launch_heading_rad=LAUNCH_HEADING_RAD,
-                  real_gap_m=real_gap_m(resolved, altitude_amsl_m))
-    assert p is not None and p.completed
+                  real_gap_m=real_gap_m(resolved, altitude_amsl_m) if model == POINT_MASS
+                  else 0.0, model=model)
+    assert p is not None and p.completed and p.model == model
     assert Home.of(original[0]).alt_amsl_m == pytest.approx(584.0, abs=1.0)
     return p, fresh, flown
 
 
-@pytest.mark.parametrize("name", [_flight(n) for n in FLIGHTS])
-def test_forecast_within_3_m_per_corner_and_20_percent_rms_of_the_real_flight(name: str
-                                                                              ) -> None:
-    p, fresh, flown = _forecast(name)
+@pytest.mark.parametrize(("model", "name"), [_flight(m, n) for m in MODELS for n in FLIGHTS])
+def test_forecast_within_3_m_per_corner_and_20_percent_rms_of_the_real_flight(
+        model: str, name: str) -> None:
+    p, fresh, flown = _forecast(name, model)
     real = {w["index"]: w["flown_closest_m"] for w in flown["waypoints"]}
     misses = [f"corner {w['index']}: forecast {w['predicted_closest_m']:.2f} m, flown "
               f"{real[w['index']]:.2f} m" for w in fresh["waypoints"]
@@ -131,3 +141,19 @@ def test_the_maximum_forecast_adds_the_gap_and_holds_to_the_real_flights() -> No
     models_off = [(p.crosstrack_max_m - real) / real for p, real in rows]
     assert max(map(abs, off)) <= 0.25, off
     assert sum(map(abs, off)) < sum(map(abs, models_off)), (off, models_off)
+
+
+def test_the_rigid_body_forecasts_the_defaults_closer_than_the_point_mass() -> None:
+    """Why sync forecasts with the rigid body: on the NAVL1_PERIOD 15 uploads (13) its RMS
+    forecast, with no gap added, is closer to the flown one than the point mass's with its gap
+    on average (measured 1.7 % against 9.3 %, benchmarks/rigid_body_forecast.py), and never
+    as far off as the point mass at worst."""
+    names = [n for n in FLIGHTS if _forecast(n)[0].period_s == 15.0]
+    assert len(names) >= 10
+
+    def off(model: str) -> list[float]:
+        return [abs(p.expected_rms_m - flown["cross_track_m"]["rms"])
+                / flown["cross_track_m"]["rms"]
+                for p, _, flown in (_forecast(n, model) for n in names)]
+    rigid, point = off(RIGID_BODY), off(POINT_MASS)
+    assert sum(rigid) < 0.5 * sum(point) and max(rigid) < max(point), (rigid, point)

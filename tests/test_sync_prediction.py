@@ -1,8 +1,11 @@
 """What ``sync`` says of the flight is computed: the uploaded items flown by the ArduPlane
 models (``companion/autopilot/predict.py``) with the parameters read from the vehicle, at the
-mission's altitude. Held here against an independent flight of the same upload by the simulated
-vehicle (``companion/sim/vehicle.py``: its stored mission, takeoff, telemetry), and against a
-change of the settings; a parameter that does not answer is named with the default assumed."""
+mission's altitude. The point-mass forecast (``--forecast-model point-mass``) is held here
+against an independent flight of the same upload by the simulated vehicle, which flies that
+model (``companion/sim/vehicle.py``: its stored mission, takeoff, telemetry), and against a
+change of the settings; the default, the rigid body's, against the real ArduPlane's flights of
+sync's uploads in ``tests/test_real_sync_forecast.py``; a parameter that does not answer is
+named with the default assumed."""
 
 from __future__ import annotations
 
@@ -15,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from companion.autopilot.predict import POINT_MASS
 from companion.cli import main
 from companion.commands.demo import sync_vehicle, upload_as_gcs
 from companion.geometry.tracking import (
@@ -51,7 +55,7 @@ async def _sync(sim: SimVehicle, state: Path) -> dict:
             async with MavlinkLink(f"udpout:127.0.0.1:{port}") as link:
                 await link.wait_vehicle(10.0)
                 await upload_as_gcs(link, demo_mission())
-            return await sync_vehicle(f"udpout:127.0.0.1:{port}", 40.0, state)
+            return await sync_vehicle(f"udpout:127.0.0.1:{port}", 40.0, state, POINT_MASS)
         finally:
             stop.set()
             await asyncio.wait_for(runner, 5.0)
@@ -137,6 +141,8 @@ def test_verdict_follows_the_settings(tmp: Path) -> None:
         worst = max(abs(w["predicted_closest_m"] - w["planned_closest_m"])
                     for w in doc["waypoints"])
         assert any(f"corners within {worst + d:.1f} m" in verdict for d in (-1e-3, 0.0, 1e-3))
+        assert doc["prediction"]["model"] == POINT_MASS and verdict.endswith(
+            "m AMSL, point-mass model)")
         # simulated and planned at the mission's own altitude, not at sea level
         amsl = float(re.search(r"(\d+) m AMSL", verdict).group(1))
         assert 700.0 < amsl < 900.0 and doc["guidance"]["altitude_amsl_m"] == pytest.approx(
@@ -161,8 +167,9 @@ def test_missing_guidance_parameters_are_named_with_the_default_assumed(tmp_path
     assert "warning: parameter RLL2SRV_TCONST did not answer; assumed the firmware default " \
            "0.5" in text
     assert "warning: parameter NAVL1_PERIOD" not in text  # it answered
+    # the default forecast: the rigid body's, which carries no gap to the real plane
     assert re.search(r"expected: corners within [\d.]+ m, cross-track RMS [\d.]+ m "
-                     r"\(the models [\d.]+ m, with their 0.8 m against the real plane; "
-                     r"simulated at NAVL1_PERIOD 15, \d+ m AMSL\)", text), text
+                     r"\(simulated at NAVL1_PERIOD 15, \d+ m AMSL, rigid-body model\)",
+                     text), text
     doc_line = [line for line in text.splitlines() if line.startswith("  item")]
     assert doc_line and all("expected" in line for line in doc_line)

@@ -15,9 +15,10 @@ it was simulated at.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
+from companion.autopilot import rigid_body_mission
 from companion.autopilot.flight_model import AircraftState, Airframe
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import (
@@ -25,6 +26,7 @@ from companion.autopilot.mission_runner import (
     NAV_WAYPOINT,
     AutoFlight,
     ChangeSpeed,
+    FlightResult,
     ItemReached,
     Jump,
     LoiterTurns,
@@ -145,6 +147,13 @@ def _window(samples: Sequence[TrackSample], reached: Sequence[ItemReached],
     return [(*p, t_of[tuple(p)]) for p in flown]
 
 
+#: the models a forecast flies: the rigid body (``rigid_body_mission``: ArduPlane SITL's
+#: ``plane`` as SIM_Plane's rigid body under ArduPlane's attitude loops and TECS, nothing fitted)
+#: from the takeoff on, or the point mass (``flight_model``, fitted) all the way
+RIGID_BODY, POINT_MASS = "rigid-body", "point-mass"
+MODELS = (RIGID_BODY, POINT_MASS)
+
+
 @dataclass(frozen=True, slots=True)
 class Prediction:
     """The mission as the models fly it."""
@@ -159,6 +168,7 @@ class Prediction:
     #: the models' own sideways error against the real plane that the models' flight does not
     #: carry (``flight_model.real_plane_gap_m``), added in quadrature: :attr:`expected_rms_m`
     real_gap_m: float = 0.0
+    model: str = POINT_MASS  #: the model that flew it (:data:`MODELS`)
 
     @property
     def worst_corner_m(self) -> float:
@@ -185,7 +195,7 @@ class Prediction:
                   f"{self.real_gap_m:.1f} m against the real plane; " if self.real_gap_m else "")
         text = (f"expected: corners within {self.worst_corner_m:.1f} m, cross-track RMS "
                 f"{self.expected_rms_m:.1f} m ({models}simulated at NAVL1_PERIOD "
-                f"{self.period_s:g}, {self.altitude_amsl_m:.0f} m AMSL)")
+                f"{self.period_s:g}, {self.altitude_amsl_m:.0f} m AMSL, {self.model} model)")
         return text if self.completed else text + "; the simulated flight did not finish"
 
 
@@ -214,15 +224,21 @@ def time_limit_s(items: Sequence[MissionItem], params: ArduPlaneParams) -> float
 
 def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
                     airframe: Airframe | None = None, launch_heading_rad: float | None = None,
-                    watch: Callable[[AutoFlight, int], None] | None = None
-                    ) -> tuple[list[MissionItem], dict[int, float], AutoFlight,
-                               list[TrackSample]]:
+                    watch: Callable[[AutoFlight, int], None] | None = None, *,
+                    model: str = POINT_MASS, autopilot_params: Mapping[str, float] | None = None
+                    ) -> tuple[list[MissionItem], dict[int, float], FlightResult]:
     """The flight :func:`predict` measures: ``mission`` (as the vehicle stores it, ``params``
-    with home's altitude) flown by the models from a launch at home until its last NAV item
-    or :func:`time_limit_s`, sampled at
-    ``SAMPLE_HZ``: its items (takeoffs placed), the takeoffs, the flight and its samples.
-    ``watch(flight, n_samples)``, if given, is called after every physics step (a benchmark
-    handing the flight over to another model)."""
+    with home's altitude) flown from a launch at home until its last NAV item or
+    :func:`time_limit_s`, sampled at ``SAMPLE_HZ``: its items (takeoffs placed), the takeoffs
+    and the flight. ``model`` :data:`POINT_MASS`: the point mass (``airframe``) flies it all;
+    :data:`RIGID_BODY`: the point mass flies the launch and the climb to the last NAV_TAKEOFF
+    before the first other NAV item (the rigid body has no takeoff of its own), then the rigid
+    body (``rigid_body_mission.fly_mission`` at SIM_RATE_HZ 1200, ``autopilot_params`` the
+    vehicle's, ArduPlane's names) the rest from that state; with no takeoff it flies from the
+    launch. ``watch(flight, n_samples)``, if given, is called after every physics step of the
+    point mass (a benchmark handing the flight over to another model)."""
+    if model not in MODELS:
+        raise InputError(f"must be one of {', '.join(MODELS)}, got {model!r}", field="model")
     items, takeoffs = flight_items(mission, home)
     start = launch(items, 1, 0.0, params, launch_heading_rad)
     items = place_takeoffs(items, takeoffs, start)
@@ -230,22 +246,37 @@ def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
     flight = AutoFlight(items, start, params, airframe, physics_hz=PHYSICS_HZ, first=1)
     samples = [flight.sample()]
     every = round(PHYSICS_HZ / SAMPLE_HZ)
+    # the rigid body takes over once the takeoffs ahead of the first waypoint are reached
+    climb = (set() if model == POINT_MASS else
+             {seq for seq in takeoffs
+              if not any(isinstance(it, (NavWaypoint, LoiterTurns)) and s not in takeoffs
+                         for s, it in enumerate(items[1:seq], 1))})
     for k in range(1, int(limit * PHYSICS_HZ)):
-        if flight.completed:
+        if flight.completed or (model == RIGID_BODY and climb.issubset(
+                r.seq for r in flight.reached)):
             break
         flight.step()
         if k % every == 0:
             samples.append(flight.sample())
         if watch is not None:
             watch(flight, len(samples))
-    samples.append(flight.sample())
-    return items, takeoffs, flight, samples
+    if model == POINT_MASS or flight.completed:
+        samples.append(flight.sample())
+        return items, takeoffs, FlightResult(tuple(samples), tuple(flight.reached),
+                                             flight.completed)
+    rest = rigid_body_mission.fly_mission(
+        items, flight.state, params, autopilot_params, first=flight.current,
+        sample_hz=SAMPLE_HZ, max_time_s=limit - flight.state.t_s)
+    return items, takeoffs, FlightResult((*samples, *rest.track[1:]),
+                                         (*flight.reached, *rest.reached), rest.completed)
 
 
 def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Sequence[Piece],
             corners: Sequence[Vec3], airframe: Airframe | None = None,
             altitude_amsl_m: float | None = None,
-            launch_heading_rad: float | None = None, real_gap_m: float = 0.0) -> Prediction:
+            launch_heading_rad: float | None = None, real_gap_m: float = 0.0, *,
+            model: str = RIGID_BODY, autopilot_params: Mapping[str, float] | None = None
+            ) -> Prediction:
     """Fly ``mission`` (as the vehicle stores it) from a launch at home; compare the flown
     track with ``pieces`` and each of ``corners`` the way ``companion replay`` measures a flight:
     cross-track over the stretch between reaching the items nearest the first corner and the
@@ -255,13 +286,17 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
     direction of the launch when it is known (a real ArduPlane SITL launches along its home
     heading, north in the team's flights), else it faces the first waypoint. ``real_gap_m``:
     the models' own error against the real plane that their flight does not carry
-    (:attr:`Prediction.expected_rms_m`)."""
+    (:attr:`Prediction.expected_rms_m`). ``model`` and ``autopilot_params`` (the vehicle's
+    parameters, ArduPlane's names: the rigid body's attitude loops and TECS; ``plane.parm``'s
+    for those not given): :func:`forecast_flight`."""
     if not pieces or not corners:
         raise InputError("no planned path and corners to compare with", field="path")
     params = ArduPlaneParams(**{**{f: getattr(params, f) for f in params.__dataclass_fields__},
                                 "home_amsl_m": home.alt_amsl_m})
-    items, takeoffs, flight, samples = forecast_flight(mission, home, params, airframe,
-                                                      launch_heading_rad)
+    items, takeoffs, flight = forecast_flight(mission, home, params, airframe,
+                                              launch_heading_rad, model=model,
+                                              autopilot_params=autopilot_params)
+    samples = flight.track
     nav = nav_waypoints(items, takeoffs)
     window = _window(samples, flight.reached, nav, corners[0], pieces)
     upto = [s.position for s in samples if s.t_s <= window[-1][3]]
@@ -270,4 +305,4 @@ def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Seque
     return Prediction(tuple(c.planned_m for c in cmp.corners), closest, cmp.crosstrack_rms_m,
                       cmp.crosstrack_max_m, flight.completed, params.navl1_period_s,
                       mean_altitude_amsl_m(mission, home) if altitude_amsl_m is None
-                      else altitude_amsl_m, real_gap_m)
+                      else altitude_amsl_m, real_gap_m, model)

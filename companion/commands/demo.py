@@ -51,6 +51,7 @@ from companion.mission.messages import MissionResult
 from companion.mission.model import Cmd, Mission
 from companion.mission.protocol import Upload
 from companion.service.launch_heading import heading_line
+from companion.service.mission_sync import FORECAST_MODELS, RIGID_BODY
 from companion.sim.scenario import Scenario
 from companion.sim.vehicle import Mode, SimVehicle, VehicleServer
 
@@ -79,6 +80,10 @@ def configure(p: argparse.ArgumentParser) -> None:
                         "NAVL1_PERIOD=6 (repeatable)")
     p.add_argument("--no-sync", action="store_true",
                    help="fly the uploaded mission as it is (the baseline: plain waypoints)")
+    p.add_argument("--forecast-model", choices=FORECAST_MODELS, default=RIGID_BODY,
+                   help="the model sync's forecast (the expected column) flies: rigid-body "
+                        "(default, as sync) or point-mass, the model the simulated vehicle "
+                        "flies (the flown column)")
     p.set_defaults(func=run)
 
 
@@ -114,12 +119,14 @@ def plain_document(mission: Mission) -> dict[str, Any]:
 
 # --- sync, one call ------------------------------------------------------------------------------
 
-async def sync_vehicle(url: str, sensor_range_m: float, state_dir: Path) -> dict[str, Any]:
-    """``companion sync --connect URL --sensor-range M --state-dir DIR``, in this process (as
-    system 253); its JSON document."""
+async def sync_vehicle(url: str, sensor_range_m: float, state_dir: Path,
+                       forecast_model: str = RIGID_BODY) -> dict[str, Any]:
+    """``companion sync --connect URL --sensor-range M --state-dir DIR --forecast-model
+    MODEL``, in this process (as system 253); its JSON document."""
     report = await sync_command.sync(
         LinkOptions(url, source_system=253),
-        sync_command.SyncRequest(sensor_range_m=sensor_range_m, state_dir=state_dir))
+        sync_command.SyncRequest(sensor_range_m=sensor_range_m, state_dir=state_dir,
+                                 forecast_model=forecast_model))
     if not report.document.get("verified"):
         raise LinkError("sync did not upload a verified mission: " + "; ".join(report.summary))
     return report.document
@@ -196,7 +203,8 @@ async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission, name: 
                 result = plain_document(mission)
                 say("no sync: the plain mission is flown as uploaded (the baseline)")
             else:
-                result = await sync_vehicle(url, args.sensor_range, out_dir / "state")
+                result = await sync_vehicle(url, args.sensor_range, out_dir / "state",
+                                            args.forecast_model)
                 say(f"synced: {result['uploaded_items']} items pushed and verified")
                 if "guidance" in result:
                     say(f"guidance: {result['guidance']['verdict']}")

@@ -39,6 +39,8 @@ from companion.link.session import LinkOptions, add_link_arguments, open_vehicle
 from companion.link.signals import interruptible
 from companion.service.mission_sync import (
     ENCODINGS,
+    FORECAST_MODELS,
+    RIGID_BODY,
     TRANSITION_SHAPES,
     Records,
     SyncOptions,
@@ -65,6 +67,11 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="predictive (default): per corner, densified points or "
                         "NAV_LOITER_TURNS, whichever the ArduPlane models fly closest with the "
                         "vehicle's parameters; points: every arc densified")
+    p.add_argument("--forecast-model", choices=FORECAST_MODELS, default=RIGID_BODY,
+                   help="the model the forecast flies the upload with: rigid-body (default: "
+                        "ArduPlane SITL's plane as a rigid body under ArduPlane's attitude "
+                        "loops and TECS, nothing fitted, 5–8 s of CPU) or point-mass (fitted, "
+                        "~30× faster)")
     p.add_argument("--state-dir", type=Path, metavar="DIR",
                    help=f"backups and sync records (default {default_state_dir()})")
     p.add_argument("--force", action="store_true",
@@ -89,11 +96,12 @@ class SyncRequest:
     dry_run: bool = False  #: plan and report, write nothing (:func:`dry_run`)
     transition_shape: str = "flyable"  #: see SyncOptions
     encoding: str = "predictive"  #: see SyncOptions
+    forecast_model: str = RIGID_BODY  #: see SyncOptions
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> SyncRequest:
         return cls(args.sensor_range, args.chord, args.capacity, args.state_dir, args.force,
-                   args.dry_run, args.transition_shape, args.encoding)
+                   args.dry_run, args.transition_shape, args.encoding, args.forecast_model)
 
 
 async def sync(link_options: LinkOptions, request: SyncRequest) -> SyncReport:
@@ -105,7 +113,7 @@ async def sync(link_options: LinkOptions, request: SyncRequest) -> SyncReport:
     state = request.state_dir or default_state_dir()
     options = SyncOptions(request.sensor_range_m, request.chord_m, request.capacity,
                           link_options.attempts, transition_shape=request.transition_shape,
-                          encoding=request.encoding)
+                          encoding=request.encoding, forecast_model=request.forecast_model)
     if request.dry_run:
         return await dry_run(link_options, state, options, request.force)
     with hold_state_dir(state, "companion sync"):

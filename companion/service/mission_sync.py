@@ -57,7 +57,10 @@ from companion.autopilot.parameters import (
     implausible,
     resolve,
 )
+from companion.autopilot.predict import MODELS as FORECAST_MODELS
 from companion.autopilot.predict import (
+    POINT_MASS,
+    RIGID_BODY,
     Prediction,
     facing_first,
     flight_items,
@@ -132,6 +135,9 @@ class SyncOptions:
     encoding: str = "predictive"
     #: fly the upload with the ArduPlane models (seconds of CPU) and report the forecast
     forecast: bool = True
+    #: the model the forecast flies (``predict.MODELS``): "rigid-body" (ArduPlane SITL's plane
+    #: as a rigid body, nothing fitted, 5–8 s of CPU) or "point-mass" (fitted, ~30× faster)
+    forecast_model: str = RIGID_BODY
     #: our own upload is planned again when the vehicle, disarmed, now points more than this
     #: away from the launch heading it was planned for (None: never; ``launch_heading.py``)
     replan_heading_deg: float | None = REPLAN_HEADING_DEG
@@ -140,6 +146,9 @@ class SyncOptions:
         if self.encoding not in ENCODINGS:
             raise InputError(f"must be one of {', '.join(ENCODINGS)}, got {self.encoding!r}",
                              field="--encoding")
+        if self.forecast_model not in FORECAST_MODELS:
+            raise InputError(f"must be one of {', '.join(FORECAST_MODELS)}, got "
+                             f"{self.forecast_model!r}", field="--forecast-model")
         if self.transition_shape not in TRANSITION_SHAPES:
             raise InputError(f"must be one of {', '.join(TRANSITION_SHAPES)}, got "
                              f"{self.transition_shape!r}", field="--transition-shape")
@@ -430,13 +439,14 @@ async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
 
 def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: ResolvedParameters,
               altitude_amsl_m: float, launch_heading_rad: float | None = None,
-              real_gap_m: float = 0.0) -> Prediction | None:
+              real_gap_m: float = 0.0, model: str = RIGID_BODY) -> Prediction | None:
     """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models (launched along
     ``launch_heading_rad`` when it is known, else facing the first waypoint); add each
     waypoint's ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``
     (``rms`` and ``max``: expected of the real plane, the models' ``models_rms`` and
     ``real_gap_m``, their own error against the real plane, in quadrature, the models'
-    ``models_max`` and ``real_gap_m`` added: :attr:`Prediction.expected_max_m`). None (and
+    ``models_max`` and ``real_gap_m`` added: :attr:`Prediction.expected_max_m`), flown by
+    ``model`` (``predict.MODELS``) with the vehicle's parameters as ``resolved``. None (and
     nothing added) when there is no smoothed path to compare with."""
     if not doc["path"] or not doc["waypoints"]:
         return None
@@ -446,7 +456,7 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
     p = predict(stored, home, params, as_pieces(doc["path"]), corners,
                 altitude_amsl_m=altitude_amsl_m, launch_heading_rad=launch_heading_rad,
-                real_gap_m=real_gap_m)
+                real_gap_m=real_gap_m, model=model, autopilot_params=resolved.values)
     for w, closest in zip(doc["waypoints"], p.predicted_m):
         w["predicted_closest_m"] = round(closest, 3)
     doc["predicted_cross_track_m"] = {"rms": round(p.expected_rms_m, 3),
@@ -456,7 +466,7 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
                                       "real_gap_m": round(p.real_gap_m, 3)}
     doc["prediction"] = {"verdict": p.verdict, "completed": p.completed,
                          "worst_corner_m": round(p.worst_corner_m, 3),
-                         "navl1_period_s": p.period_s,
+                         "navl1_period_s": p.period_s, "model": p.model,
                          "altitude_amsl_m": round(p.altitude_amsl_m, 1)}
     return p
 
@@ -542,8 +552,11 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                *([launch_heading.line(heading_rad)] if flies_launch else []),
                *(f"warning: {w}" for w in doc["warnings"])]
     if result.runs and is_ardupilot and options.forecast:
+        # the point mass's own error against the real plane; the rigid body's is not measured
+        # to be one (docs/flight-forecast.md)
+        gap_m = real_plane_gap_m(airframe) if options.forecast_model == POINT_MASS else 0.0
         forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m,
-                             heading_rad, real_plane_gap_m(airframe))
+                             heading_rad, gap_m, options.forecast_model)
         if forecast is not None:
             summary.append(forecast.verdict)
     elif result.runs and options.forecast:
