@@ -1,12 +1,15 @@
 """How a mission will be flown: the items as the vehicle stores them, flown by the ArduPlane
-models (:mod:`mission_runner` over :mod:`flight_model`) with the vehicle's own parameters,
-measured against the plan.
+models with the vehicle's own parameters, measured against the plan: the rigid body
+(:mod:`rigid_body_mission`: the SITL ``plane`` as SIM_Plane's rigid body under ArduPlane's
+attitude loops and TECS, :mod:`mission_runner`'s navigation, nothing fitted) or the point mass
+(:mod:`mission_runner` over :mod:`flight_model`, fitted on real flights, ~30× faster; the
+model the simulated vehicle and the encoder fly).
 
 :func:`flight_items` turns a stored mission into the model's items (the simulated vehicle flies
 the same ones); :func:`launch` is the start both use: at home, at cruise airspeed, facing the
 first waypoint (or along a launch heading, when known), each NAV_TAKEOFF flown as ArduPlane
 flies it (:class:`Takeoff`: the launch course held, climbing to its altitude; then on from
-wherever that is).
+wherever that is; the rigid body takes the flight over there, :func:`forecast_flight`).
 :func:`predict` flies it and gives, per corner, the predicted closest approach and the
 cross-track RMS / max over the planned path, with a one-line verdict that names the settings
 it was simulated at.
