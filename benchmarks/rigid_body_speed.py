@@ -3,22 +3,25 @@ simulated second (SIM_RATE_HZ 1200, the 50 Hz closed loop), this tree against an
 revision's code in the same run, and whether both fly the same track float for float.
 
 Each flight (default: the calibration flights ``B40_c2_wpr50`` at NAVL1_PERIOD 15 and
-``B40_c2_wpr50_L1p7`` at 7, flown to their end as ``tests/test_sim_calibration.py`` flies them)
-is flown in a fresh worker process per code tree, the trees taking turns, ``--repeat`` times
-each; a flight's CPU (``time.process_time``) is the least of its repeats (the machine is
-shared: compare the ratio, not the absolute times). The other revision's ``companion/`` is
-taken with ``git archive`` into a temporary directory; both trees fly with this tree's
-``tests/`` helpers. "same" compares the ``repr`` of every float of both tracks and the items
-reached.
+``B40_c2_wpr50_L1p7`` at 7, flown to their end as ``tests/test_sim_calibration.py`` flies them,
+and ``sync``'s whole forecast of its Tracking-mission uploads ``sync_period15`` and
+``sync_period7``: ``forecast:NAME``, no per-second figure) is flown in a fresh worker
+process per code tree, the trees taking turns, ``--repeat`` times each; a flight's CPU
+(``time.process_time``) is the least of its repeats (the machine is shared: compare the
+ratio, not the absolute times). The other revision's ``companion/`` is taken with
+``git archive`` into a temporary directory; both trees fly with this tree's ``tests/``
+helpers. "same" compares the ``repr`` of every float of both tracks and the items reached
+(of a forecast: its whole ``Prediction``).
 
 Run: PYTHONPATH=. nice python benchmarks/rigid_body_speed.py [--against REV] [--repeat N]
-[FLIGHT ...]   (prints numbers; REV defaults to main; ~1 min at the defaults)
+[FLIGHT ...]   (prints numbers; REV defaults to main; ~2 min at the defaults)
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import subprocess
 import sys
@@ -29,26 +32,38 @@ from io import BytesIO
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-FLIGHTS = ("B40_c2_wpr50", "B40_c2_wpr50_L1p7")
+FLIGHTS = ("B40_c2_wpr50", "B40_c2_wpr50_L1p7", "forecast:sync_period15",
+           "forecast:sync_period7")
 
 
 def worker(names: list[str]) -> None:
-    """Fly each flight once in this process; print one JSON line per flight."""
+    """Fly each flight once in this process; print one JSON line per flight. A name
+    ``forecast:NAME`` is sync's whole forecast of the real flight NAME of
+    ``tests/data/real-sync`` (``tests/test_real_sync_forecast._forecast``, the rigid body:
+    the point mass's launch and climb, then ``fly_mission``); its "track" is the forecast's
+    ``Prediction``."""
     from companion.autopilot import rigid_body_mission as rm
     from companion.autopilot.guidance import ArduPlaneParams
+    from companion.autopilot.predict import RIGID_BODY
     from tests import sitl_flights as sf
+    from tests.test_real_sync_forecast import _forecast
 
     for name in names:
-        f = sf.flights()[name]
-        args = (sf.mission_items(f), sf.start_state(f),
-                ArduPlaneParams.from_autopilot(f["params"]), f["params"])
         t0 = time.process_time()
-        result = rm.fly_mission(*args, seq_offset=f["first_seq"], max_time_s=900.0)
-        cpu = time.process_time() - t0
-        floats = repr(result.track) + repr(
-            [r.seq for r in result.reached]) + repr(result.completed)
-        print(json.dumps({"name": name, "cpu_s": cpu,
-                          "sim_s": result.track[-1].t_s - result.track[0].t_s,
+        if name.startswith("forecast:"):
+            p, _, _ = _forecast(name.removeprefix("forecast:"), RIGID_BODY)
+            cpu = time.process_time() - t0
+            floats, sim_s = repr(p), math.nan
+        else:
+            f = sf.flights()[name]
+            result = rm.fly_mission(sf.mission_items(f), sf.start_state(f),
+                                    ArduPlaneParams.from_autopilot(f["params"]), f["params"],
+                                    seq_offset=f["first_seq"], max_time_s=900.0)
+            cpu = time.process_time() - t0
+            floats = repr(result.track) + repr(
+                [r.seq for r in result.reached]) + repr(result.completed)
+            sim_s = result.track[-1].t_s - result.track[0].t_s
+        print(json.dumps({"name": name, "cpu_s": cpu, "sim_s": sim_s,
                           "track": hashlib.sha256(floats.encode()).hexdigest()}), flush=True)
 
 
@@ -94,17 +109,17 @@ def main() -> None:
                         best[label][name] = row
     print(f"rigid body, fly_mission at 1200 Hz: before = {rev}, after = this tree; least CPU "
           f"of {repeat} runs each")
-    print(f"{'flight':22s} {'sim_s':>6s} {'cpu before':>10s} {'cpu after':>9s} "
+    print(f"{'flight':26s} {'sim_s':>6s} {'cpu before':>10s} {'cpu after':>9s} "
           f"{'ms/sim s before':>15s} {'after':>6s} {'ratio':>6s}  same")
     total = {"before": 0.0, "after": 0.0}
     for name in names:
         b, a = best["before"][name], best["after"][name]
         total["before"] += b["cpu_s"]
         total["after"] += a["cpu_s"]
-        print(f"{name:22s} {a['sim_s']:6.1f} {b['cpu_s']:10.2f} {a['cpu_s']:9.2f} "
+        print(f"{name:26s} {a['sim_s']:6.1f} {b['cpu_s']:10.2f} {a['cpu_s']:9.2f} "
               f"{1000 * b['cpu_s'] / b['sim_s']:15.2f} {1000 * a['cpu_s'] / a['sim_s']:6.2f} "
               f"{b['cpu_s'] / a['cpu_s']:6.2f}  "
-              f"{'yes' if a['track'] == b['track'] and a['sim_s'] == b['sim_s'] else 'NO'}")
+              f"{'yes' if a['track'] == b['track'] else 'NO'}")
     print(f"all: {total['before']:.2f} s before, {total['after']:.2f} s after, "
           f"{total['before'] / total['after']:.2f}x less CPU")
 
