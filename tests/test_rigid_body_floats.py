@@ -185,53 +185,37 @@ def test_open_loop_physics_control_and_tecs_are_mains_float_for_float(plain) -> 
             assert a == b, (name, k)
 
 
-def plain_advance(state: rb.BodyState, inputs: rb.Surfaces, duration_s: float,
-                  model: rb.PlaneModel = rb.PLANE) -> rb.BodyState:
-    """``advance`` as main wrote it (d5883b6): each frame through the documented functions
-    (``aero_force_body_n`` with ``lift_coefficient`` and ``drag_coefficient``,
-    ``aero_moment_body``, ``eas2tas``, ``_rotate_normalize``) and a ``Surfaces`` value."""
+def plain_frame(state: rb.BodyState, inputs: rb.Surfaces,
+                model: rb.PlaneModel = rb.PLANE) -> rb.BodyState:
+    """One physics frame as main's ``advance`` (d5883b6) made it, through the documented
+    functions: the servo lag into a ``Surfaces``, the state's own altitude, body velocity and
+    angles (``BodyState.altitude_amsl_m``, ``velocity_body_mps``, ``alpha_beta_rad``),
+    ``eas2tas``, ``aero_force_body_n`` (with ``lift_coefficient`` and ``drag_coefficient``),
+    ``aero_moment_body``, ``_rotate_normalize``, then the semi-implicit Euler step."""
     dt = 1.0 / model.physics_rate_hz
-    frames = max(0, int(round(duration_s * model.physics_rate_hz)))
     k = rb._servo_filter_gain(model, dt)
-    s = state.surfaces
-    da, de, dr, thr = s.aileron, s.elevator, s.rudder, s.throttle
-    ia, ie, ir, it = inputs.aileron, inputs.elevator, inputs.rudder, inputs.throttle
-    pn, pe, pd = state.position_ned_m
-    vn, ve, vd = state.velocity_ned_mps
-    p, q, r = state.gyro_rad_s
-    m = state.dcm
-    inv_mass = 1.0 / model.mass_kg
-    for _ in range(frames):
-        da += (ia - da) * k
-        de += (ie - de) * k
-        dr += (ir - dr) * k
-        thr += (it - thr) * k
-        ratio = eas2tas(state.home_amsl_m - pd)
-        density = rb.SEA_LEVEL_DENSITY_KG_M3 / (ratio * ratio)
-        u = m[0] * vn + m[3] * ve + m[6] * vd
-        v = m[1] * vn + m[4] * ve + m[7] * vd
-        w = m[2] * vn + m[5] * ve + m[8] * vd
-        eas = math.sqrt(vn * vn + ve * ve + vd * vd) / ratio
-        alpha, beta = math.atan2(w, u), math.atan2(v, u)
-        surf = rb.Surfaces(da, de, dr, thr)
-        force = rb.aero_force_body_n(alpha, beta, eas, density, (p, q, r), surf, model)
-        lp, mq, nr = rb.aero_moment_body(alpha, beta, eas, density, (p, q, r), surf, force,
-                                         model)
-        p += lp * dt
-        q += mq * dt
-        r += nr * dt
-        m = rb._rotate_normalize(m, p * dt, q * dt, r * dt)
-        ax = (force[0] + thr * model.thrust_n_per_throttle) * inv_mass
-        ay = force[1] * inv_mass
-        az = force[2] * inv_mass
-        vn += (m[0] * ax + m[1] * ay + m[2] * az) * dt
-        ve += (m[3] * ax + m[4] * ay + m[5] * az) * dt
-        vd += (m[6] * ax + m[7] * ay + m[8] * az + G_MPS2) * dt
-        pn += vn * dt
-        pe += ve * dt
-        pd += vd * dt
-    return rb.BodyState(state.t_s + frames * dt, (pn, pe, pd), (vn, ve, vd), m, (p, q, r),
-                        rb.Surfaces(da, de, dr, thr), state.home_amsl_m)
+    old = state.surfaces
+    surf = rb.Surfaces(*(x + (u - x) * k for x, u in (
+        (old.aileron, inputs.aileron), (old.elevator, inputs.elevator),
+        (old.rudder, inputs.rudder), (old.throttle, inputs.throttle))))
+    ratio = eas2tas(state.altitude_amsl_m)
+    density = rb.SEA_LEVEL_DENSITY_KG_M3 / (ratio * ratio)
+    vel = state.velocity_ned_mps
+    eas = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2]) / ratio
+    alpha, beta = state.alpha_beta_rad
+    force = rb.aero_force_body_n(alpha, beta, eas, density, state.gyro_rad_s, surf, model)
+    moment = rb.aero_moment_body(alpha, beta, eas, density, state.gyro_rad_s, surf, force,
+                                 model)
+    gyro = tuple(w + a * dt for w, a in zip(state.gyro_rad_s, moment))
+    m = rb._rotate_normalize(state.dcm, gyro[0] * dt, gyro[1] * dt, gyro[2] * dt)
+    accel = ((force[0] + surf.throttle * model.thrust_n_per_throttle) * (1.0 / model.mass_kg),
+             force[1] * (1.0 / model.mass_kg), force[2] * (1.0 / model.mass_kg))
+    ax, ay, az = accel
+    vel = (vel[0] + (m[0] * ax + m[1] * ay + m[2] * az) * dt,
+           vel[1] + (m[3] * ax + m[4] * ay + m[5] * az) * dt,
+           vel[2] + (m[6] * ax + m[7] * ay + m[8] * az + G_MPS2) * dt)
+    pos = tuple(x + v * dt for x, v in zip(state.position_ned_m, vel))
+    return rb.BodyState(state.t_s + dt, pos, vel, m, gyro, surf, state.home_amsl_m)
 
 
 def _random_states(n: int, seed: int) -> list[tuple[rb.BodyState, rb.Surfaces]]:
@@ -264,13 +248,14 @@ def _random_states(n: int, seed: int) -> list[tuple[rb.BodyState, rb.Surfaces]]:
                          ids=["plane", "odd", "no lag", "odd stall"])
 def test_advance_is_the_documented_functions_frame_by_frame(model: rb.PlaneModel) -> None:
     """``advance``'s written-out frame gives what the readable functions give, float for
-    float (``repr``: signed zeros too): every frame of 12 from each of 150 random bodies, and
-    0.1 s at once."""
+    float (``repr``: signed zeros too): each of 12 frames from each of 150 random bodies, and
+    the 12 at once (its time then counted in whole frames)."""
+    dt = 1.0 / model.physics_rate_hz
     for body, inputs in _random_states(150, 8):
-        fast = plain = body
+        plain = body
         for _ in range(12):
-            fast = rb.advance(fast, inputs, 1.0 / model.physics_rate_hz, model)
-            plain = plain_advance(plain, inputs, 1.0 / model.physics_rate_hz, model)
+            fast = rb.advance(plain, inputs, dt, model)
+            plain = plain_frame(plain, inputs, model)
             assert _reprs(fast) == _reprs(plain), body
-        assert _reprs(rb.advance(body, inputs, 0.1, model)) == _reprs(
-            plain_advance(body, inputs, 0.1, model))
+        at_once = rb.advance(body, inputs, 12 * dt, model)
+        assert _reprs(at_once)[1:] == _reprs(plain)[1:] and at_once.t_s == body.t_s + 12 * dt
