@@ -259,3 +259,50 @@ def test_advance_is_the_documented_functions_frame_by_frame(model: rb.PlaneModel
             assert _reprs(fast) == _reprs(plain), body
         at_once = rb.advance(body, inputs, 12 * dt, model)
         assert _reprs(at_once)[1:] == _reprs(plain)[1:] and at_once.t_s == body.t_s + 12 * dt
+
+
+def _built(make, values: tuple) -> object:
+    try:
+        return _reprs(make(values))
+    except ValueError as e:
+        return f"ValueError: {e}"
+
+
+_BODY = (0.5, (1.0, 2.0, -3.0), (20.0, 1.0, -0.5), rb.dcm_from_euler(0.1, 0.2, 0.3),
+         (0.1, -0.2, 0.3), rb.Surfaces(0.1, 0.2, 0.3, 0.4), 584.0)
+_TECS = tuple(0.25 * k for k in range(25))
+
+
+@pytest.mark.parametrize(("writer", "cls", "good", "bad"), [
+    (rb._new_body, rb.BodyState, _BODY,
+     [_BODY[:1] + ((1.0, 2.0),) + _BODY[2:], _BODY[:2] + ((math.nan, 0.0, 0.0),) + _BODY[3:],
+      (math.inf,) + _BODY[1:]]),
+    (rb._new_surfaces, rb.Surfaces, (0.1, -0.2, 0.3, 0.9), [(0.1, math.nan, 0.3, 0.9)]),
+    (rb._new_rate_pid, rb.RatePidState, (0.1, 0.2, 0.3, 0.4, False, 12.0),
+     [(0.1, 0.2, 0.3, math.inf, False, 12.0)]),
+    (rb._new_servo_outputs, rb.ServoOutputs, (100.0, -4500.0, 20.0, 55.0),
+     [(4600.0, 0.0, 0.0, 50.0), (0.0, 0.0, 0.0, 101.0), (0.0, math.nan, 0.0, 50.0)]),
+    (rb._new_controller, rb.ControllerState, (rb.RatePidState(0.1), rb.RatePidState(0.2)), []),
+    (rm._new_demand, rb.AttitudeDemand, (0.3, -0.1, 0.6),
+     [(0.3, -0.1, 1.5), (math.nan, 0.0, 0.5)]),
+    (tecs._new_state, tecs.TecsState, _TECS,
+     [_TECS[:1] + (math.nan,) + _TECS[2:], _TECS[:21] + (math.inf,) + _TECS[22:]]),
+], ids=["body", "surfaces", "rate pid", "servo outputs", "controller", "demand", "tecs"])
+def test_slot_writers_build_what_the_constructors_build(writer, cls, good, bad) -> None:
+    """The values written into the slots (``flight_model.slot_writer``) give the state the
+    frozen constructor gives, frozen, and the same error for what it refuses."""
+    built = writer(good)
+    assert type(built) is cls and built == cls(*good) and _reprs(built) == _reprs(cls(*good))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(built, dataclasses.fields(cls)[0].name, good[0])
+    for values in bad:
+        refused = _built(writer, values)
+        assert isinstance(refused, str) and refused == _built(lambda v: cls(*v), values)
+
+
+def test_finite_values_whose_sum_overflows_are_accepted() -> None:
+    """The checks' summed shortcut passes on to the value by value check, which accepts
+    them, as the constructors did."""
+    values = (1.7e308, 1.7e308, 0.0, 0.0, True, 0.0)
+    assert _reprs(rb._new_rate_pid(values)) == _reprs(rb.RatePidState(*values))[:4] + [
+        "True", "0.0"] == ["1.7e+308", "1.7e+308", "0.0", "0.0", "True", "0.0"]

@@ -45,6 +45,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
+from typing import Any
 
 from companion.planning.atmosphere import G_MPS2, eas2tas
 from companion.planning.vehicle import PAPER, Flyable
@@ -341,33 +342,40 @@ def with_kinetic(tas_mps: float, kinetic_m2s2: float) -> float:
 
 _TWO_PI = 2.0 * math.pi
 
-#: the slots' setters of :class:`AircraftState`, in the order of its fields (every field)
-_STATE_SETTERS = tuple(getattr(AircraftState, f.name).__set__ for f in fields(AircraftState))
+def slot_writer(cls: type, recheck: str = "True") -> Callable[[tuple], Any]:
+    """A function ``new(values)`` giving ``cls(*values)`` for a frozen slots dataclass (every
+    field, in order), checked as its constructor checks it (``__post_init__``), the fields
+    written straight into their slots: the frozen dataclass's ``__init__`` goes through
+    ``object.__setattr__`` field by field (half of a physics step's time; 7 of a TECS update's
+    9 µs), here one written-out call per slot (generated from the fields, as dataclasses
+    writes its ``__init__``: a loop over them costs a quarter more). ``recheck``: when
+    ``__post_init__`` runs, an expression of ``values`` (with ``isfinite`` and ``sum``) that
+    is false only where the check is known to pass; by default always (a class without one:
+    never)."""
+    names = [f.name for f in fields(cls)]
+    check = (f"    if {recheck}:\n        obj.__post_init__()\n"
+             if hasattr(cls, "__post_init__") else "")
+    src = ("def new(values):\n    obj = new_object(cls)\n"
+           + "".join(f"    set_{k}(obj, values[{k}])\n" for k in range(len(names)))
+           + check + "    return obj\n")
+    namespace: dict = {"new_object": object.__new__, "cls": cls, "isfinite": math.isfinite,
+                       "sum": sum, **{f"set_{k}": getattr(cls, name).__set__
+                                      for k, name in enumerate(names)}}
+    exec(compile(src, f"<slot_writer {cls.__name__}>", "exec"), namespace)  # noqa: S102
+    return namespace["new"]
 
 
-def _state_writer() -> Callable[[tuple], AircraftState]:
-    """``_new_state``: ``AircraftState(*values)``, checked as its constructor checks it
-    (``__post_init__``), the fields written straight into their slots (the frozen
-    dataclass's ``__init__`` goes through ``object.__setattr__`` field by field, half of a
-    physics step's time), one written-out call per slot (generated from the fields, as
-    dataclasses writes its ``__init__``: a loop over them costs a quarter more). The check's
-    shortcut: every value a number whose sum is finite (so is each) and a positive
-    ``eas_mps`` is what ``__post_init__`` accepts; anything else goes through it, which
-    raises as the constructor does."""
+def _state_recheck() -> str:
+    """``_new_state``'s shortcut of the check: every value a number whose sum is finite (so
+    is each) and a positive ``eas_mps`` is what ``AircraftState.__post_init__`` accepts;
+    anything else goes through it, which raises as the constructor does."""
     names = [f.name for f in fields(AircraftState)]
     bank, eas = names.index("bank_accel_mps2"), names.index("eas_mps")
-    src = ("def _new_state(values):\n    state = new(cls)\n"
-           + "".join(f"    set_{k}(state, values[{k}])\n" for k in range(len(names)))
-           + f"    if values[{bank}] is None or not (isfinite(sum(values))"
-           f" and values[{eas}] > 0.0):\n        state.__post_init__()\n    return state\n")
-    namespace: dict = {"new": object.__new__, "cls": AircraftState,
-                       "isfinite": math.isfinite, "sum": sum,
-                       **{f"set_{k}": setter for k, setter in enumerate(_STATE_SETTERS)}}
-    exec(compile(src, "<flight_model._new_state>", "exec"), namespace)  # noqa: S102
-    return namespace["_new_state"]
+    return f"values[{bank}] is None or not (isfinite(sum(values)) and values[{eas}] > 0.0)"
 
 
-_new_state = _state_writer()
+#: ``AircraftState(*values)``, written into its slots (:func:`slot_writer`)
+_new_state = slot_writer(AircraftState, _state_recheck())
 
 #: ISA sea-level air density (kg/m³)
 AIR_DENSITY_SL_KG_M3 = 1.225

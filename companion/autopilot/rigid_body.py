@@ -31,7 +31,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
-from companion.autopilot.flight_model import _positive
+from companion.autopilot.flight_model import _positive, slot_writer
 from companion.planning.atmosphere import (
     G_MPS2,
     ISA_EXPONENT,
@@ -344,6 +344,12 @@ class BodyState:
         return self.pitot_eas_mps / self.eas2tas
 
 
+#: ``BodyState(*values)`` and ``Surfaces(*values)``, written into their slots
+#: (``flight_model.slot_writer``: once each a loop)
+_new_body = slot_writer(BodyState)
+_new_surfaces = slot_writer(Surfaces)
+
+
 def _servo_filter_gain(model: PlaneModel, dt_s: float) -> float:
     """``LowPassFilterFloat`` with cutoff ``1/(2π·SIM_SERVO_SPEED)``: α = dt/(dt + RC)."""
     if model.servo_speed_s <= 0.0:
@@ -515,9 +521,9 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
         pn += vn * dt
         pe += ve * dt
         pd += vd * dt
-    return BodyState(state.t_s + frames * dt, (pn, pe, pd), (vn, ve, vd),
-                     (m0, m1, m2, m3, m4, m5, m6, m7, m8), (p, q, r), Surfaces(da, de, dr, thr),
-                     home)
+    return _new_body((state.t_s + frames * dt, (pn, pe, pd), (vn, ve, vd),
+                      (m0, m1, m2, m3, m4, m5, m6, m7, m8), (p, q, r),
+                      _new_surfaces((da, de, dr, thr)), home))
 
 
 # --- the autopilot side ------------------------------------------------------------------
@@ -651,6 +657,10 @@ class AttitudeDemand:
             raise ValueError(f"throttle must be within 0..1, got {self.throttle}")
 
 
+#: ``RatePidState(*values)``, written into its slots (``flight_model.slot_writer``: two a loop)
+_new_rate_pid = slot_writer(RatePidState)
+
+
 def _lowpass_alpha(dt_s: float, cutoff_hz: float) -> float:
     """``calc_lowpass_alpha_dt``: dt/(dt + 1/(2π·fc)), 1 with no cutoff."""
     if cutoff_hz <= 0.0 or dt_s <= 0.0:
@@ -700,7 +710,7 @@ def rate_out(desired_deg_s: float, rate_rad_s: float, scaler: float, eas2tas_rat
     ff = math.degrees(target * gains.ff / (scaler * eas2tas_ratio))
     out = ff + math.degrees(error * gains.p + integrator + derivative * gains.d)
     return (min(max(out * 100.0, -4500.0), 4500.0),
-            RatePidState(target, error, derivative, integrator, False, out))
+            _new_rate_pid((target, error, derivative, integrator, False, out)))
 
 
 def _centidegrees(angle_rad: float) -> int:
@@ -796,8 +806,14 @@ class ServoOutputs:
         def angle(cd: float) -> float:
             return math.copysign(int(abs(cd) / 4500.0 * SERVO_HALF_RANGE_US),
                                  cd) / SITL_HALF_RANGE_US
-        return Surfaces(angle(self.aileron_cd), angle(self.elevator_cd), angle(self.rudder_cd),
-                        int(self.throttle_pct * 10.0) / 1000.0)
+        return _new_surfaces((angle(self.aileron_cd), angle(self.elevator_cd),
+                              angle(self.rudder_cd), int(self.throttle_pct * 10.0) / 1000.0))
+
+
+#: ``ServoOutputs(*values)`` and ``ControllerState(*values)``, written into their slots
+#: (``flight_model.slot_writer``: once each a loop)
+_new_servo_outputs = slot_writer(ServoOutputs)
+_new_controller = slot_writer(ControllerState)
 
 
 def control_step(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
@@ -833,8 +849,8 @@ def attitude_loops(roll: float, pitch: float, p: float, q: float, eas: float, ra
     elevator, pitch_pid = rate_out(pitch_demand, q, scaler, ratio, gains.pitch_rate, ctrl.pitch,
                                    dt, underspeed=eas <= 0.5 * gains.airspeed_min_mps)
     rudder = min(max(aileron * gains.rudder_mix, -4500.0), 4500.0)
-    return (ServoOutputs(aileron, elevator, rudder, 100.0 * demand.throttle),
-            ControllerState(roll_pid, pitch_pid))
+    return (_new_servo_outputs((aileron, elevator, rudder, 100.0 * demand.throttle)),
+            _new_controller((roll_pid, pitch_pid)))
 
 
 def fly(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,

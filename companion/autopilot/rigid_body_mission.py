@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 
 from companion.autopilot import rigid_body as rb
 from companion.autopilot import tecs
-from companion.autopilot.flight_model import AircraftState, Airframe
+from companion.autopilot.flight_model import AircraftState, Airframe, slot_writer
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import (
     NAV_HZ,
@@ -32,6 +32,9 @@ from companion.autopilot.mission_runner import (
 from companion.planning.atmosphere import eas2tas
 
 LOOP_HZ = 50.0
+#: ``rigid_body.AttitudeDemand(*values)``, written into its slots (``flight_model.slot_writer``:
+#: once a loop)
+_new_demand = slot_writer(rb.AttitudeDemand)
 #: the point-mass airframe whose airspeed convention the navigation reads (``AutoFlight``'s
 #: default), built once: :func:`aircraft_state` runs every loop
 _NAV_AIRFRAME = Airframe()
@@ -107,9 +110,8 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
                 track.append(_sample(body, state, nav.current_seq))
         # the fast tasks first (stabilize, set_servos): the attitude loops on the demands
         # the scheduled tasks of the loops before left; what the AHRS reads, read once
-        demand = rb.AttitudeDemand(nav.command.roll_rad,
-                                   min(max(ts.pitch_dem_rad, pitch_lo), pitch_hi),
-                                   ts.throttle_dem)
+        demand = _new_demand((nav.command.roll_rad,
+                              min(max(ts.pitch_dem_rad, pitch_lo), pitch_hi), ts.throttle_dem))
         roll, pitch, _ = body.euler_rad
         p, q, _ = body.gyro_rad_s
         eas = body.sensor_eas_mps

@@ -24,7 +24,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from companion.autopilot.flight_model import _positive
+from companion.autopilot.flight_model import _positive, slot_writer
 from companion.planning.atmosphere import G_MPS2
 
 
@@ -138,6 +138,10 @@ class TecsState:
                 raise ValueError(f"{name} must be finite")
 
 
+#: ``TecsState(*values)``, written into its slots (``flight_model.slot_writer``)
+_new_state = slot_writer(TecsState)
+
+
 def start(height_m: float, climb_rate_mps: float, tas_mps: float, pitch_rad: float,
           params: TecsParams = DEFAULTS) -> TecsState:
     """``_initialise_states`` on the first update: the height demand filters at the height,
@@ -179,14 +183,16 @@ def update_50hz(s: TecsState, climb_rate_mps: float, eas_mps: float, eas2tas: fl
     err = eas_mps * eas2tas - s.tas_mps
     integ = s.integ_dtas_mps2 + err * params.spd_omega ** 2 * dt_s
     tas = max(s.tas_mps + (integ + vel_dot + err * params.spd_omega * 1.4142) * dt_s, 3.0)
-    # the 50 Hz estimates (TecsState's first seven fields) new, the 10 Hz controller's kept:
-    # written out (dataclasses.replace costs as much as the rest of the update)
-    return TecsState(climb_rate_mps, tas, integ, samples, vel_dot, vel_dot_lpf, tas_max,
-                     s.hgt_dem_in_prev_m, s.hgt_dem_rate_ltd_m, s.hgt_dem_lpf_m,
-                     s.hgt_dem_prev_m, s.max_climb_scaler, s.max_sink_scaler, s.tas_dem_adj_mps,
-                     s.tas_rate_dem_lpf_mps2, s.ste_dot_err_last, s.integ_thr,
-                     s.last_throttle_dem, s.integ_seb_dot, s.integ_ke, s.pitch_dem_unc_rad,
-                     s.pitch_dem_rad, s.throttle_dem, s.thr_clip, s.seb_dot_clip)
+    # the 50 Hz estimates (TecsState's first seven fields) new, the 10 Hz controller's kept,
+    # written into the slots (dataclasses.replace, or the frozen constructor, costs more than
+    # the rest of the update)
+    return _new_state((climb_rate_mps, tas, integ, samples, vel_dot, vel_dot_lpf, tas_max,
+                       s.hgt_dem_in_prev_m, s.hgt_dem_rate_ltd_m, s.hgt_dem_lpf_m,
+                       s.hgt_dem_prev_m, s.max_climb_scaler, s.max_sink_scaler,
+                       s.tas_dem_adj_mps, s.tas_rate_dem_lpf_mps2, s.ste_dot_err_last,
+                       s.integ_thr, s.last_throttle_dem, s.integ_seb_dot, s.integ_ke,
+                       s.pitch_dem_unc_rad, s.pitch_dem_rad, s.throttle_dem, s.thr_clip,
+                       s.seb_dot_clip))
 
 
 def update_pitch_throttle(s: TecsState, height_demand_m: float, eas_demand_mps: float,
@@ -334,7 +340,8 @@ def update_pitch_throttle(s: TecsState, height_demand_m: float, eas_demand_mps: 
     clip = 1 if thr > thr_max else -1 if thr < thr_min else 0
     thr = min(max(thr, thr_min), thr_max)
     # the 50 Hz estimates kept, the 10 Hz controller's fields (all of them) new
-    return TecsState(s.climb_rate_mps, s.tas_mps, s.integ_dtas_mps2, s.vel_dot_samples,
-                     s.vel_dot_mps2, s.vel_dot_lpf_mps2, s.tas_max_mps, hgt_in, ltd, lpf,
-                     hgt_dem, climb_scaler, sink_scaler, adj, tas_rate_lpf, ste_dot_error,
-                     integ_thr, last, integ_seb, integ_ke, unc, pitch_dem, thr, clip, seb_clip)
+    return _new_state((s.climb_rate_mps, s.tas_mps, s.integ_dtas_mps2, s.vel_dot_samples,
+                       s.vel_dot_mps2, s.vel_dot_lpf_mps2, s.tas_max_mps, hgt_in, ltd, lpf,
+                       hgt_dem, climb_scaler, sink_scaler, adj, tas_rate_lpf, ste_dot_error,
+                       integ_thr, last, integ_seb, integ_ke, unc, pitch_dem, thr, clip,
+                       seb_clip))
