@@ -142,6 +142,33 @@ def test_dry_run_counts_what_it_would_upload(tmp_path: Path, capsys) -> None:
         assert doc["uploaded_items"] == 0 and doc["smoothed_items"] > doc["original_items"]
 
 
+@pytest.mark.parametrize("model", ["rigid-body", "point-mass"])
+def test_sync_tells_its_long_steps_on_stderr_and_names_the_forecast_model(
+        tmp_path: Path, capsys, model: str) -> None:
+    """Planning and the forecast take seconds: each is told on stderr as it starts, stdout
+    stays the one JSON document; the forecast is flown by the model asked for (the rigid body
+    by default) and says so."""
+    v = plane(boot_busy_s=0.0)
+    with served(v, params=ANSWERED) as port:
+        url = ["--connect", f"udpout:127.0.0.1:{port}", "--state-dir", str(tmp_path)]
+        assert main(["push", str(MISSIONS / "survey.plan"), *url]) == 0
+        capsys.readouterr()
+        chosen = [] if model == "rigid-body" else ["--forecast-model", model]
+        assert main(["sync", *url, "--dry-run", "--json", *chosen]) == 0
+        out, err = capsys.readouterr()
+    doc = json.loads(out)
+    assert doc["prediction"]["model"] == model and doc["prediction"]["verdict"].endswith(
+        f", {model} model)")
+    steps = err.splitlines()
+    planning = next(i for i, line in enumerate(steps) if line.startswith("planning "))
+    forecast = steps.index(f"forecasting: the {model} model flies the "
+                           f"{doc['smoothed_items']} items …")
+    assert planning < forecast
+    # the rigid body adds no gap to its RMS; the point mass its own against the real plane
+    xt = doc["predicted_cross_track_m"]
+    assert (xt["real_gap_m"] == 0.0 and xt["rms"] == xt["models_rms"]) == (model == "rigid-body")
+
+
 def test_sync_json_prints_the_error_document(tmp_path: Path, capsys) -> None:
     from tests.ports import free_udp_port
 

@@ -120,13 +120,15 @@ def plain_document(mission: Mission) -> dict[str, Any]:
 # --- sync, one call ------------------------------------------------------------------------------
 
 async def sync_vehicle(url: str, sensor_range_m: float, state_dir: Path,
-                       forecast_model: str = RIGID_BODY) -> dict[str, Any]:
+                       forecast_model: str = RIGID_BODY,
+                       progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """``companion sync --connect URL --sensor-range M --state-dir DIR --forecast-model
-    MODEL``, in this process (as system 253); its JSON document."""
+    MODEL``, in this process (as system 253), its planning's steps told to ``progress``; its
+    JSON document."""
     report = await sync_command.sync(
         LinkOptions(url, source_system=253),
         sync_command.SyncRequest(sensor_range_m=sensor_range_m, state_dir=state_dir,
-                                 forecast_model=forecast_model))
+                                 forecast_model=forecast_model), progress)
     if not report.document.get("verified"):
         raise LinkError("sync did not upload a verified mission: " + "; ".join(report.summary))
     return report.document
@@ -204,7 +206,8 @@ async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission, name: 
                 say("no sync: the plain mission is flown as uploaded (the baseline)")
             else:
                 result = await sync_vehicle(url, args.sensor_range, out_dir / "state",
-                                            args.forecast_model)
+                                            args.forecast_model,
+                                            lambda line: say(f"sync: {line} …"))
                 say(f"synced: {result['uploaded_items']} items pushed and verified")
                 if "guidance" in result:
                     say(f"guidance: {result['guidance']['verdict']}")

@@ -23,6 +23,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 import math
+import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -104,29 +106,31 @@ class SyncRequest:
                    args.dry_run, args.transition_shape, args.encoding, args.forecast_model)
 
 
-async def sync(link_options: LinkOptions, request: SyncRequest) -> SyncReport:
+async def sync(link_options: LinkOptions, request: SyncRequest,
+               progress: Callable[[str], None] | None = None) -> SyncReport:
     """Pull, plan for the vehicle's guidance settings, densify and push verified (the shared
     core, :func:`companion.service.mission_sync.sync_mission`); an upload an earlier run left
     half-done is recovered first. The state directory is this run's alone while it works
     (:func:`companion.service.state_lock.hold_state_dir`); a dry run's is not (:func:`dry_run`
-    writes nothing)."""
+    writes nothing). ``progress``: told of the planning's long steps as they start."""
     state = request.state_dir or default_state_dir()
     options = SyncOptions(request.sensor_range_m, request.chord_m, request.capacity,
                           link_options.attempts, transition_shape=request.transition_shape,
                           encoding=request.encoding, forecast_model=request.forecast_model)
     if request.dry_run:
-        return await dry_run(link_options, state, options, request.force)
+        return await dry_run(link_options, state, options, request.force, progress)
     with hold_state_dir(state, "companion sync"):
         async with open_vehicle(link_options) as (link, vehicle):
             recovered = await recover_pending(link, vehicle, state, link_options.attempts)
-            report = await sync_mission(link, vehicle, state, options, force=request.force)
+            report = await sync_mission(link, vehicle, state, options, force=request.force,
+                                        progress=progress)
     if recovered is not None:
         report.summary.insert(0, recovered)
     return report
 
 
 async def dry_run(link_options: LinkOptions, state: Path, options: SyncOptions,
-                  force: bool) -> SyncReport:
+                  force: bool, progress: Callable[[str], None] | None = None) -> SyncReport:
     """``sync --dry-run``: read the vehicle, plan, forecast; write nothing, to the vehicle or
     to the state directory, so it takes no lock and runs beside ``serve`` or a sync. It
     reads the records (to know our own upload) and says so when they were not settled: an
@@ -135,7 +139,8 @@ async def dry_run(link_options: LinkOptions, state: Path, options: SyncOptions,
     async with open_vehicle(link_options) as (link, vehicle):
         records = Records.of(state, vehicle.system)
         before = records.snapshot()
-        report = await sync_mission(link, vehicle, state, options, force=force, dry_run=True)
+        report = await sync_mission(link, vehicle, state, options, force=force, dry_run=True,
+                                    progress=progress)
         after = records.snapshot()
     where = records.pending.parent
     warnings = []
@@ -158,6 +163,12 @@ def error_document(e: CompanionError) -> dict:
             "verified": False}
 
 
+def _progress(line: str) -> None:
+    """The planning's long steps as they start, on stderr (stdout is the report, or the one
+    JSON document of --json)."""
+    print(f"{line} …", file=sys.stderr, flush=True)
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         if not (math.isfinite(args.sensor_range) and args.sensor_range >= 0.0):
@@ -165,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
                              field="--sensor-range")
         check_densify_arguments(args)
         report = asyncio.run(interruptible(sync(LinkOptions.from_args(args),
-                                                SyncRequest.from_args(args))))
+                                                SyncRequest.from_args(args), _progress)))
     except CompanionError as e:
         if args.json:
             print_json(error_document(e))

@@ -486,7 +486,8 @@ class PlannedUpload:
 def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                 resolved: ResolvedParameters, options: SyncOptions, dialect: Dialect,
                 is_ardupilot: bool, from_launch: bool = True,
-                launch_heading: LaunchHeading = NOT_ASKED) -> PlannedUpload:
+                launch_heading: LaunchHeading = NOT_ASKED,
+                progress: Callable[[str], None] | None = None) -> PlannedUpload:
     """Plan ``current`` (the original mission and the vehicle's fence) for the vehicle's
     guidance ``settings`` (``params`` as read, ``resolved`` with the defaults filled): the
     planning radius and densification from the guidance, the γ shape and the per-corner
@@ -495,7 +496,9 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     ``from_launch``: the mission is flown from a launch at home (not the part ahead of a
     vehicle in flight), so the encoder enters its first run as the models fly there;
     ``launch_heading``: the direction of that launch (read from the vehicle, or assumed
-    facing the original's first waypoint), for the encoder and the forecast alike."""
+    facing the original's first waypoint), for the encoder and the forecast alike.
+    ``progress``, if given, is told of each long step as it starts (seconds each)."""
+    say = progress or (lambda _: None)
     original = current.mission
     forecast = None
     # the launch the models fly from: one heading for the encoder's approach and the forecast
@@ -530,6 +533,8 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
         acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
         environment=options.environment, dialect=dialect, encoder=chooser, flyable=flyable,
         launch_heading_rad=launch_heading.rad)
+    say(f"planning {len(original)} items at a {radius_m:.0f} m radius"
+        + ("; the point mass flies each corner's candidates" if chooser is not None else ""))
     smoothed, result = smooth(current, smoothing)
     doc = smoothed_document(current, result)
     if chooser is not None:
@@ -555,6 +560,8 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
         # the point mass's own error against the real plane; the rigid body's is not measured
         # to be one (docs/flight-forecast.md)
         gap_m = real_plane_gap_m(airframe) if options.forecast_model == POINT_MASS else 0.0
+        say(f"forecasting: the {options.forecast_model} model flies the {len(smoothed.mission)}"
+            " items")
         forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m,
                              heading_rad, gap_m, options.forecast_model)
         if forecast is not None:
@@ -599,7 +606,8 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
                        options: SyncOptions, *, pulled: Mission | None = None,
                        force: bool = False, dry_run: bool = False,
                        flying: Callable[[], int | None] | None = None,
-                       lead: int = 0) -> SyncReport:
+                       lead: int = 0, progress: Callable[[str], None] | None = None
+                       ) -> SyncReport:
     """One sync (see the module docstring); ``pulled`` is the mission just downloaded, if the
     caller has it. Our own upload is planned again only with ``force`` or when the settings
     it was planned with (``plan_settings``) have changed.
@@ -610,7 +618,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     :func:`~companion.link.safe_write.safe_write_ahead`, which never writes the current item
     (it raises :class:`~companion.link.safe_write.NotAhead` if the vehicle got there first).
     ``lead``: items after the current one kept too (the plane passes them while this plans
-    and writes)."""
+    and writes). ``progress``: told of the planning's long steps (:func:`plan_upload`)."""
     dialect = dialect_of(vehicle)
     run = retrying(link.run, options.attempts)
     records = Records.of(state_dir, vehicle.system)
@@ -658,7 +666,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     # look dead
     planned = await asyncio.to_thread(plan_upload, current, settings, params, resolved,
                                       options, dialect, vehicle.is_ardupilot, ahead is None,
-                                      launch_heading)
+                                      launch_heading, progress)
     smoothed, result, doc = planned.smoothed, planned.result, planned.document
     upload = smoothed.mission if ahead is None else \
         spliced(original, ahead, smoothed.mission, result.seq_map)
