@@ -2,7 +2,7 @@
 models with the vehicle's own parameters, measured against the plan: the rigid body
 (:mod:`rigid_body_mission`: the SITL ``plane`` as SIM_Plane's rigid body under ArduPlane's
 attitude loops and TECS, :mod:`mission_runner`'s navigation, nothing fitted) or the point mass
-(:mod:`mission_runner` over :mod:`flight_model`, fitted on real flights, ~30× faster; the
+(:mod:`mission_runner` over :mod:`flight_model`, fitted on real flights, ~8× faster; the
 model the simulated vehicle and the encoder fly).
 
 :func:`flight_items` turns a stored mission into the model's items (the simulated vehicle flies

@@ -72,8 +72,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--forecast-model", choices=FORECAST_MODELS, default=RIGID_BODY,
                    help="the model the forecast flies the upload with: rigid-body (default: "
                         "ArduPlane SITL's plane as a rigid body under ArduPlane's attitude "
-                        "loops and TECS, nothing fitted, 5–8 s of CPU) or point-mass (fitted, "
-                        "~30× faster)")
+                        "loops and TECS, nothing fitted, ~3 s of CPU) or point-mass (fitted, "
+                        "~8× faster)")
     p.add_argument("--state-dir", type=Path, metavar="DIR",
                    help=f"backups and sync records (default {default_state_dir()})")
     p.add_argument("--force", action="store_true",

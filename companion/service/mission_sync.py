@@ -136,7 +136,7 @@ class SyncOptions:
     #: fly the upload with the ArduPlane models (seconds of CPU) and report the forecast
     forecast: bool = True
     #: the model the forecast flies (``predict.MODELS``): "rigid-body" (ArduPlane SITL's plane
-    #: as a rigid body, nothing fitted, 5–8 s of CPU) or "point-mass" (fitted, ~30× faster)
+    #: as a rigid body, nothing fitted, ~3 s of CPU) or "point-mass" (fitted, ~8× faster)
     forecast_model: str = RIGID_BODY
     #: our own upload is planned again when the vehicle, disarmed, now points more than this
     #: away from the launch heading it was planned for (None: never; ``launch_heading.py``)
