@@ -237,7 +237,8 @@ def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
     :data:`RIGID_BODY`: the point mass flies the launch and the climb to the last NAV_TAKEOFF
     before the first other NAV item (the rigid body has no takeoff of its own), then the rigid
     body (``rigid_body_mission.fly_mission`` at SIM_RATE_HZ 1200, ``autopilot_params`` the
-    vehicle's, ArduPlane's names) the rest from that state; with no takeoff it flies from the
+    vehicle's, ArduPlane's names) the rest from that state, the DO items before it in force
+    (a DO_CHANGE_SPEED's speed, the DO_JUMPs' counts); with no takeoff it flies from the
     launch. ``watch(flight, n_samples)``, if given, is called after every physics step of the
     point mass (a benchmark handing the flight over to another model)."""
     if model not in MODELS:
@@ -249,14 +250,11 @@ def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
     flight = AutoFlight(items, start, params, airframe, physics_hz=PHYSICS_HZ, first=1)
     samples = [flight.sample()]
     every = round(PHYSICS_HZ / SAMPLE_HZ)
-    # the rigid body takes over once the takeoffs ahead of the first waypoint are reached
-    climb = (set() if model == POINT_MASS else
-             {seq for seq in takeoffs
-              if not any(isinstance(it, (NavWaypoint, LoiterTurns)) and s not in takeoffs
-                         for s, it in enumerate(items[1:seq], 1))})
     for k in range(1, int(limit * PHYSICS_HZ)):
-        if flight.completed or (model == RIGID_BODY and climb.issubset(
-                r.seq for r in flight.reached)):
+        # the rigid body takes over once the NAV item flown to is not a takeoff (at once
+        # when the mission starts with none, or a DO_JUMP passes it)
+        if flight.completed or (model == RIGID_BODY
+                                and not isinstance(items[flight.current], Takeoff)):
             break
         flight.step()
         if k % every == 0:
@@ -267,8 +265,15 @@ def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
         samples.append(flight.sample())
         return items, takeoffs, FlightResult(tuple(samples), tuple(flight.reached),
                                              flight.completed)
+    # the rigid body's navigation starts afresh (the leg from where the plane is, as after a
+    # takeoff) at the item the point mass flies to, walked to from the mission's start
+    # through the DO items the point mass passed (DO_CHANGE_SPEED's speed, DO_JUMPs counted):
+    # the takeoffs it flew are no-op items there
+    flown = {r.seq for r in flight.reached}
+    handed = [OtherCommand(Cmd.NAV_TAKEOFF) if isinstance(it, Takeoff) and seq in flown
+              else it for seq, it in enumerate(items)]
     rest = rigid_body_mission.fly_mission(
-        items, flight.state, params, autopilot_params, first=flight.current,
+        handed, flight.state, params, autopilot_params, first=1,
         sample_hz=SAMPLE_HZ, max_time_s=limit - flight.state.t_s)
     return items, takeoffs, FlightResult((*samples, *rest.track[1:]),
                                          (*flight.reached, *rest.reached), rest.completed)
