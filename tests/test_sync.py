@@ -169,6 +169,37 @@ def test_sync_tells_its_long_steps_on_stderr_and_names_the_forecast_model(
     assert (xt["real_gap_m"] == 0.0 and xt["rms"] == xt["models_rms"]) == (model == "rigid-body")
 
 
+class _BrokenStream:
+    """A stderr whose reader has gone (``2> >(head -0)``): every write raises."""
+
+    def write(self, text: str) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self) -> None:
+        raise BrokenPipeError(32, "Broken pipe")
+
+
+@pytest.mark.parametrize("stderr", [None, _BrokenStream()], ids=["closed", "broken"])
+def test_sync_json_stays_one_document_without_a_usable_stderr(tmp_path: Path, capsys,
+                                                               monkeypatch, stderr) -> None:
+    """``companion sync --json 2>&-`` (Python's ``sys.stderr`` is then None, and ``print``
+    writes to stdout instead) or with a broken stderr: the progress lines are dropped, stdout
+    is the one JSON document and the sync succeeds. They used to go to stdout ahead of the
+    document (closed), or to end the sync with a traceback from the planning's thread."""
+    v = plane(boot_busy_s=0.0)
+    with served(v, params=ANSWERED) as port:
+        url = ["--connect", f"udpout:127.0.0.1:{port}", "--state-dir", str(tmp_path)]
+        assert main(["push", str(MISSIONS / "survey.plan"), *url]) == 0
+        capsys.readouterr()
+        monkeypatch.setattr("sys.stderr", stderr)
+        code = main(["sync", *url, "--dry-run", "--json", "--forecast-model", "point-mass"])
+        monkeypatch.undo()
+        out, _ = capsys.readouterr()
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["prediction"]["model"] == "point-mass"
+
+
 def test_sync_json_prints_the_error_document(tmp_path: Path, capsys) -> None:
     from tests.ports import free_udp_port
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import math
 import sys
 from collections.abc import Callable
@@ -165,8 +166,14 @@ def error_document(e: CompanionError) -> dict:
 
 def _progress(line: str) -> None:
     """The planning's long steps as they start, on stderr (stdout is the report, or the one
-    JSON document of --json)."""
-    print(f"{line} …", file=sys.stderr, flush=True)
+    JSON document of --json); none without a usable stderr: closed (``2>&-``: Python's
+    ``sys.stderr`` is None, and ``print`` would write to stdout) or broken (its
+    ``BrokenPipeError`` would end the sync, taken by ``cli.main`` for a closed stdout, exit 0
+    with nothing done)."""
+    if sys.stderr is None:
+        return
+    with contextlib.suppress(OSError):
+        print(f"{line} …", file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
