@@ -265,18 +265,23 @@ def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
         samples.append(flight.sample())
         return items, takeoffs, FlightResult(tuple(samples), tuple(flight.reached),
                                              flight.completed)
-    # the rigid body's navigation starts afresh (the leg from where the plane is, as after a
-    # takeoff) at the item the point mass flies to, walked to from the mission's start
-    # through the DO items the point mass passed (DO_CHANGE_SPEED's speed, DO_JUMPs counted):
-    # the takeoffs it flew are no-op items there
-    flown = {r.seq for r in flight.reached}
-    handed = [OtherCommand(Cmd.NAV_TAKEOFF) if isinstance(it, Takeoff) and seq in flown
-              else it for seq, it in enumerate(items)]
     rest = rigid_body_mission.fly_mission(
-        handed, flight.state, params, autopilot_params, first=1,
+        handed_items(flight), flight.state, params, autopilot_params, first=1,
         sample_hz=SAMPLE_HZ, max_time_s=limit - flight.state.t_s)
     return items, takeoffs, FlightResult((*samples, *rest.track[1:]),
                                          (*flight.reached, *rest.reached), rest.completed)
+
+
+def handed_items(flight: AutoFlight) -> list[MissionItem]:
+    """The items the rigid body takes a point-mass ``flight`` over with, flown from item 1
+    (``fly_mission(first=1)``): the NAV_TAKEOFFs the point mass reached as no-op items. The
+    rigid body's navigation starts afresh (the leg from where the plane is, as after a
+    takeoff) and, walking from the mission's start, comes to the NAV item the point mass flies
+    to through the DO items the point mass passed: a DO_CHANGE_SPEED's speed in force, the
+    DO_JUMPs counted alike (started at ``flight.current``, it flew past them: at cruise)."""
+    flown = {r.seq - flight.seq_offset for r in flight.reached}
+    return [OtherCommand(Cmd.NAV_TAKEOFF) if isinstance(it, Takeoff) and i in flown else it
+            for i, it in enumerate(flight.auto.mission.items)]
 
 
 def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Sequence[Piece],
