@@ -23,20 +23,21 @@ PARAMS = ArduPlaneParams(home_amsl_m=HOME.alt_amsl_m)  # cruise 22 m/s, 10..30 a
 SLOW_MPS = 16.0
 
 
-def _at(seq: int, e: float, n: float, command: int = Cmd.NAV_WAYPOINT) -> MissionItem:
-    lat, lon, alt = HOME.to_global((e, n, UP_M), Frame.GLOBAL_RELATIVE_ALT)
+def _at(seq: int, e: float, n: float, command: int = Cmd.NAV_WAYPOINT, up_m: float = UP_M
+        ) -> MissionItem:
+    lat, lon, alt = HOME.to_global((e, n, up_m), Frame.GLOBAL_RELATIVE_ALT)
     return MissionItem(seq, Frame.GLOBAL_RELATIVE_ALT, command, x=lat, y=lon, z=alt)
 
 
 def _mission(*kinds: str) -> Mission:
     """Home, then per kind: ``to`` a NAV_TAKEOFF to 100 m, ``speed`` DO_CHANGE_SPEED to
-    16 m/s, ``jump3`` DO_JUMP to item 3 once, ``w1``/``w2`` waypoints 1.5 km north and then
-    1.5 km east of that."""
+    16 m/s, ``jump3`` DO_JUMP to item 3 once, ``to150`` a NAV_TAKEOFF to 150 m, ``w1``/``w2``
+    waypoints 1.5 km north and then 1.5 km east of that."""
     items = [MissionItem(0, Frame.GLOBAL, Cmd.NAV_WAYPOINT, x=round(HOME.lat_deg * 1e7),
                          y=round(HOME.lon_deg * 1e7), z=HOME.alt_amsl_m)]
     for seq, kind in enumerate(kinds, 1):
-        if kind == "to":
-            items.append(_at(seq, 0.0, 0.0, Cmd.NAV_TAKEOFF))
+        if kind in ("to", "to150"):
+            items.append(_at(seq, 0.0, 0.0, Cmd.NAV_TAKEOFF, 150.0 if kind == "to150" else UP_M))
         elif kind == "speed":
             items.append(MissionItem(seq, Frame.MISSION, Cmd.DO_CHANGE_SPEED, param1=0.0,
                                      param2=SLOW_MPS, param3=-1.0))
@@ -102,3 +103,15 @@ def test_the_handover_flies_the_item_after_the_takeoff_and_joins_the_flights() -
     assert all(0.1 - 1e-6 <= b - a <= 0.1 + 1e-6 for a, b in zip(ts, ts[1:]))
     t_takeoff = flight.reached[0].t_s
     assert {s.seq for s in flight.track if s.t_s > t_takeoff + 0.05} == {2, 3}
+
+
+def test_a_takeoff_after_a_waypoint_is_climbed_by_the_rigid_body() -> None:
+    """A NAV_TAKEOFF to 150 m after the first waypoint (at 100 m): the rigid body, flying from
+    the launch, climbs it and goes on. Its TECS was given the navigation's height target in
+    a takeoff, the height it was at: it never climbed, the takeoff was never reached and the
+    forecast flew to its time limit, "did not finish"."""
+    _, _, flight = forecast_flight(_mission("w1", "to150", "w2"), HOME, PARAMS,
+                                   model=RIGID_BODY)
+    assert flight.completed and [r.seq for r in flight.reached] == [1, 2, 3]
+    t_takeoff = flight.reached[1].t_s
+    assert max(s.up_m for s in flight.track if s.t_s <= t_takeoff + 0.05) > 150.0

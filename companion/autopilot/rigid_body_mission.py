@@ -27,6 +27,7 @@ from companion.autopilot.mission_runner import (
     AutoFlight,
     FlightResult,
     MissionItem,
+    Takeoff,
     TrackSample,
 )
 from companion.planning.atmosphere import eas2tas
@@ -95,7 +96,7 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
     body, ctrl = rb.trimmed(body, demand, gains, model)
     ts = tecs.start(start.up_m, start.climb_rate_mps, body.sensor_eas_mps * body.eas2tas,
                     pitch, tp)
-    ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
+    ts = tecs.update_pitch_throttle(ts, _height_demand_m(nav), nav.auto.speed_target,
                                     start.up_m, body.eas2tas, roll, demand.roll_rad, tp)
     every_nav = round(LOOP_HZ / NAV_HZ)
     every_sample = max(1, round(LOOP_HZ / sample_hz))
@@ -125,10 +126,19 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
             if nav.completed:
                 track.append(_sample(body, state, nav.current_seq))
                 break
-            ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
+            ts = tecs.update_pitch_throttle(ts, _height_demand_m(nav), nav.auto.speed_target,
                                             state.up_m, ratio, roll, nav.command.roll_rad, tp)
         body = rb.advance(body, out.surfaces(), dt, model)
     return FlightResult(tuple(track), tuple(nav.reached), nav.completed)
+
+
+def _height_demand_m(nav: AutoFlight) -> float:
+    """TECS's height demand: the navigation's altitude target; in a NAV_TAKEOFF the takeoff's
+    altitude (``do_takeoff``: next_WP_loc's), where the navigation's own target is the height
+    the plane is at (the point mass climbs a takeoff at its takeoff angle instead: with that
+    demand the rigid body never climbed, and a takeoff after a waypoint was never reached)."""
+    item = nav.auto.mission.items[nav.current]
+    return item.position[2] if isinstance(item, Takeoff) else nav.auto.tecs.hgt_in_m
 
 
 def _sample(body: rb.BodyState, state: AircraftState, seq: int) -> TrackSample:
