@@ -29,7 +29,7 @@ from companion.autopilot import rigid_body_mission as rm
 from companion.autopilot.flight_model import AircraftState, Airframe
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import NavWaypoint
-from companion.planning.atmosphere import G_MPS2
+from companion.planning.atmosphere import G_MPS2, eas2tas
 from tests import instrumented_flights as fl
 from tests import rigid_body_windows as rw
 
@@ -265,6 +265,43 @@ def test_a_mission_handed_over_in_the_air_flies_on_from_the_item_given() -> None
     assert max(abs(s.position[0]) for s in handed.track) < 20.0
     from_the_start = rm.fly_mission(items, start, params, max_time_s=20.0)
     assert min(s.position[0] for s in from_the_start.track) < -50.0
+
+
+def _level_trim_banked(state: AircraftState) -> rb.BodyState:
+    """A banked state trimmed as in level flight (1 g, no rates): the wrong handover."""
+    tas = state.tas_mps(HOME_AMSL_M, Airframe())
+    trim = rb.level_trim(tas / eas2tas(HOME_AMSL_M + state.up_m), HOME_AMSL_M + state.up_m)
+    return rb.BodyState.from_euler(
+        0.0, (0.0, 0.0, -state.up_m), (tas, 0.0, 0.0), state.roll_rad, trim.alpha_rad, 0.0,
+        surfaces=rb.Surfaces(0.0, trim.elevator, 0.0, trim.throttle), home_amsl_m=HOME_AMSL_M)
+
+
+@pytest.mark.parametrize("bank_deg", [45.0, 60.0])
+@pytest.mark.parametrize("trim", ["turn", "level"])
+def test_a_banked_handover_starts_in_the_steady_turn(bank_deg: float, trim: str) -> None:
+    """``rigid_body_mission.body_from`` of a banked point-mass state is the rigid body in the
+    steady coordinated turn of that bank (``rigid_body.turn_rates``: 1/cos φ g, the body rates
+    of the course turning): held at that bank and pitch by the attitude loops it neither sinks
+    nor climbs (within 0.5 m over 2 s), keeps its bank within 1.5° and turns from the first
+    second at the rigid body's own steady fraction of the coordinated rate (0.74–0.75). The
+    same state trimmed level (1 g, no rates, what ``body_from`` was) sinks 1.2–2.7 m, swings
+    2.2–2.7° off its bank and turns at 0.56–0.66 of it: it fails here."""
+    state = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0, roll_rad=math.radians(bank_deg))
+    body = rm.body_from(state, HOME_AMSL_M) if trim == "turn" else _level_trim_banked(state)
+    demand = rb.AttitudeDemand(state.roll_rad, body.euler_rad[1], body.surfaces.throttle)
+    body, ctrl = rb.trimmed(body, demand)
+    tas = math.dist(body.velocity_ned_mps, (0.0, 0.0, 0.0))
+    heights, rolls = [], []
+    for i in range(100):
+        body, ctrl, _ = rb.fly(body, ctrl, demand)
+        heights.append(-body.position_ned_m[2])
+        rolls.append(body.euler_rad[0])
+        if i == 49:
+            vn, ve, _ = body.velocity_ned_mps
+            turned = math.atan2(ve, vn) / (G_MPS2 * math.tan(state.roll_rad) / tas)
+    ok = (max(abs(h - 100.0) for h in heights) < 0.5,
+          max(abs(r - state.roll_rad) for r in rolls) < math.radians(1.5), turned > 0.7)
+    assert all(ok) == (trim == "turn"), ok
 
 
 @pytest.mark.parametrize("nav_roll_deg, roll_deg, last_deg_s, rate", [

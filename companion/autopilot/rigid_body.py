@@ -807,22 +807,27 @@ class LevelTrim:
             home_amsl_m=home_amsl_m)
 
 
-def level_trim(eas_mps: float, altitude_amsl_m: float, model: PlaneModel = PLANE) -> LevelTrim:
+def level_trim(eas_mps: float, altitude_amsl_m: float, model: PlaneModel = PLANE,
+               load_factor: float = 1.0, gyro_rad_s: Vec3 = (0.0, 0.0, 0.0)) -> LevelTrim:
     """The angle of attack whose body-z force carries the weight (bisection; the lift is
     monotonic below the stall), the elevator that zeroes the pitch moment there, the
-    throttle whose thrust balances drag and the weight's share along the nose."""
+    throttle whose thrust balances drag and the weight's share along the nose.
+    ``load_factor`` (n, the body-z force in weights) and the body rates ``gyro_rad_s`` are
+    those of a steady turn (:func:`turn_rates`): the wings then carry n times the weight at
+    those rates (their pitch-rate lift and damping included); 1 and none: level flight."""
     _positive("eas_mps", eas_mps)
+    _positive("load_factor", load_factor)
     density = SEA_LEVEL_DENSITY_KG_M3 / eas2tas(altitude_amsl_m) ** 2
     weight = model.mass_kg * G_MPS2
     none = Surfaces()
 
     def fz(alpha: float) -> float:
-        f = aero_force_body_n(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0), none, model)
-        return f[2] + weight * math.cos(alpha)
+        f = aero_force_body_n(alpha, 0.0, eas_mps, density, gyro_rad_s, none, model)
+        return f[2] + load_factor * weight * math.cos(alpha)
 
     lo, hi = -0.3, model.alpha_stall_rad
     if fz(lo) < 0.0 or fz(hi) > 0.0:
-        raise ValueError(f"no level flight at {eas_mps} m/s below the stall")
+        raise ValueError(f"no flight at {eas_mps} m/s and {load_factor:g} g below the stall")
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         if fz(mid) > 0.0:
@@ -830,9 +835,26 @@ def level_trim(eas_mps: float, altitude_amsl_m: float, model: PlaneModel = PLANE
         else:
             hi = mid
     alpha = 0.5 * (lo + hi)
-    force = aero_force_body_n(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0), none, model)
-    m0 = aero_moment_body(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0), none, force, model)[1]
-    m1 = aero_moment_body(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0),
+    force = aero_force_body_n(alpha, 0.0, eas_mps, density, gyro_rad_s, none, model)
+    m0 = aero_moment_body(alpha, 0.0, eas_mps, density, gyro_rad_s, none, force, model)[1]
+    m1 = aero_moment_body(alpha, 0.0, eas_mps, density, gyro_rad_s,
                           Surfaces(elevator=1.0), force, model)[1]
     throttle = (weight * math.sin(alpha) - force[0]) / model.thrust_n_per_throttle
     return LevelTrim(eas_mps, alpha, -m0 / (m1 - m0), throttle)
+
+
+def turn_rates(roll_rad: float, pitch_rad: float, tas_mps: float, climb_angle_rad: float = 0.0
+               ) -> tuple[float, Vec3]:
+    """A steady coordinated turn banked ``roll_rad`` at ``tas_mps`` on a path
+    ``climb_angle_rad`` above the horizon: its load factor (cos γ / cos φ, the body-z force
+    in weights) and body rates (p, q, r) of the course turning at g·tan φ / (V·cos γ) about
+    the vertical (the Euler kinematics of a yaw rate ψ̇ at constant roll and pitch:
+    p = −ψ̇·sin θ, q = ψ̇·sin φ·cos θ, r = ψ̇·cos φ·cos θ)."""
+    _positive("tas_mps", tas_mps)
+    if abs(roll_rad) >= 0.5 * math.pi:
+        raise ValueError(f"no steady turn at a bank of {math.degrees(roll_rad):g}°")
+    cos_g = math.cos(climb_angle_rad)
+    yaw_rate = G_MPS2 * math.tan(roll_rad) / (tas_mps * cos_g)
+    st, ct = math.sin(pitch_rad), math.cos(pitch_rad)
+    sp, cp = math.sin(roll_rad), math.cos(roll_rad)
+    return cos_g / cp, (-yaw_rate * st, yaw_rate * sp * ct, yaw_rate * cp * ct)

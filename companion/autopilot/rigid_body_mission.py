@@ -40,19 +40,33 @@ _NAV_AIRFRAME = Airframe()
 def body_from(state: AircraftState, home_amsl_m: float, model: rb.PlaneModel = rb.PLANE,
               airframe: Airframe | None = None) -> rb.BodyState:
     """A point-mass state (``AircraftState``: position, heading, airspeed, climb, roll) as the
-    rigid body in trimmed flight: its true airspeed along the path, the nose at the level
-    trim's angle of attack above the path, the servos at the trim."""
+    rigid body in trimmed flight: its true airspeed along the path and, banked, in the steady
+    coordinated turn of that bank (``rigid_body.turn_rates``: the load factor cos γ / cos φ
+    and the body rates of the course turning at g·tan φ / V), the nose at that trim's angle
+    of attack above the path (about the wings' axis), the servos at the trim. Wings level it
+    is the level trim (no rates, 1 g)."""
     af = airframe or _NAV_AIRFRAME
     tas = state.tas_mps(home_amsl_m, af)
     eas = tas / eas2tas(home_amsl_m + state.up_m)
-    trim = rb.level_trim(eas, home_amsl_m + state.up_m, model)
     gamma = math.asin(max(-1.0, min(1.0, state.climb_rate_mps / tas)))
+    roll = state.roll_rad
+    trim = rb.level_trim(eas, home_amsl_m + state.up_m, model)
+    gyro = (0.0, 0.0, 0.0)
+    if roll:
+        # the rates depend on the pitch, the pitch on the trim's angle of attack: three
+        # passes settle it (the angle of attack moves by hundredths of a degree the third)
+        for _ in range(3):
+            n, gyro = rb.turn_rates(roll, gamma + trim.alpha_rad * math.cos(roll), tas, gamma)
+            trim = rb.level_trim(eas, home_amsl_m + state.up_m, model, n, gyro)
     vh = tas * math.cos(gamma)
     velocity = (vh * math.cos(state.heading_rad), vh * math.sin(state.heading_rad),
                 -tas * math.sin(gamma))
+    # the angle of attack lies about the body's y axis, which the bank tilts: the nose is
+    # raised above the path by α·cos φ and swung into the turn by α·sin φ
     return rb.BodyState.from_euler(
         state.t_s, (state.north_m, state.east_m, -state.up_m), velocity,
-        state.roll_rad, gamma + trim.alpha_rad, state.heading_rad,
+        roll, gamma + trim.alpha_rad * math.cos(roll),
+        state.heading_rad + trim.alpha_rad * math.sin(roll), gyro_rad_s=gyro,
         surfaces=rb.Surfaces(0.0, trim.elevator, 0.0, trim.throttle), home_amsl_m=home_amsl_m)
 
 
