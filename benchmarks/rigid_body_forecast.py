@@ -5,7 +5,10 @@ computes it (``mission_sync.predicted``: models_rms, the gap, expected rms), and
 body's: the point-mass forecast's own flight (``predict``'s items, launch and takeoff) up to
 where the takeoff hands over (the takeoff reached: the flight on to the first item after it
 is the rigid body's; ``--first-item``: from the first item after the takeoff reached, which
-here is the window's start, so the rigid body's start-up transient lands in it), that state trimmed
+here is the window's start, the navigation handed over with the state, so that the leg on
+from that item is cross-tracked as ArduPlane would: a fresh navigation there flies direct
+from where the plane is, as after a takeoff, +44…+95 % at NAVL1_PERIOD 7; carried, mean 14.0 %
+against 13.0 % from the takeoff: ``benchmarks/rigid_body_handover.py``), that state trimmed
 into the rigid body (``rigid_body_mission.body_from``) and the rest flown closed loop by it
 (``rigid_body_mission.fly_mission``, SIM_RATE_HZ 1200, nothing fitted), the cross-track RMS
 measured over the same window by the same code (``predict._window``, ``compare_track``). The
@@ -19,6 +22,7 @@ Run: PYTHONPATH=. nice python benchmarks/rigid_body_forecast.py [--first-item] [
 
 from __future__ import annotations
 
+import copy
 import json
 import sys
 import time
@@ -69,7 +73,11 @@ def one(args: tuple[str, str]) -> tuple:
         nonlocal hand
         if hand is None and flight.reached and (
                 (flight.reached[-1].seq in takeoffs) == (handover == "takeoff" and bool(takeoffs))):
-            hand = (flight.state, flight.current, n_samples, len(flight.reached))
+            # mid-mission (``--first-item``) the navigation is handed over with the state (a
+            # copy: the point mass flies on); after the takeoff it starts afresh, as
+            # ArduPlane's first leg after a takeoff does
+            carried = copy.deepcopy(flight) if handover == "first-item" else None
+            hand = (flight.state, flight.current, n_samples, len(flight.reached), carried)
 
     # the point mass, as predict flies it, watched for the handover
     items, takeoffs, flight, samples = forecast_flight(stored, home, params,
@@ -83,8 +91,8 @@ def one(args: tuple[str, str]) -> tuple:
         return compare_track([w[:3] for w in window], pieces, corners).crosstrack_rms_m
 
     point_here = rms(samples, flight.reached)
-    state, first, n_samples, n_reached = hand
-    result = rm.fly_mission(items, state, params, raw, first=first,
+    state, first, n_samples, n_reached, carried = hand
+    result = rm.fly_mission(items, state, params, raw, first=first, navigation=carried,
                             model=replace(rb.PLANE, physics_rate_hz=RATE_HZ),
                             max_time_s=limit - state.t_s)
     rigid = (rms(samples[:n_samples] + list(result.track[1:]),

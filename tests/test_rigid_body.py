@@ -17,6 +17,7 @@ servo lag: q 2.1 °/s).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from dataclasses import replace
@@ -28,7 +29,7 @@ from companion.autopilot import rigid_body as rb
 from companion.autopilot import rigid_body_mission as rm
 from companion.autopilot.flight_model import AircraftState, Airframe
 from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import NavWaypoint
+from companion.autopilot.mission_runner import AutoFlight, NavWaypoint
 from companion.planning.atmosphere import G_MPS2, eas2tas
 from tests import instrumented_flights as fl
 from tests import rigid_body_windows as rw
@@ -265,6 +266,31 @@ def test_a_mission_handed_over_in_the_air_flies_on_from_the_item_given() -> None
     assert max(abs(s.position[0]) for s in handed.track) < 20.0
     from_the_start = rm.fly_mission(items, start, params, max_time_s=20.0)
     assert min(s.position[0] for s in from_the_start.track) < -50.0
+
+
+def test_a_flight_handed_over_mid_leg_keeps_its_navigation() -> None:
+    """``fly_mission(navigation=…)``: handed over with the point mass's navigation after it
+    reached an item, the rigid body cross-tracks the leg from that item (back onto it from
+    40 m beside it, within 5 m 500 m on); with a fresh navigation it would fly direct from
+    where it is (still 20 m off there), which is right only after a takeoff."""
+    items = [NavWaypoint((0.0, 0.0, 0.0)), NavWaypoint((0.0, 300.0, 100.0)),
+             NavWaypoint((0.0, 1300.0, 100.0))]
+    params = ArduPlaneParams.from_autopilot({})
+    pm = AutoFlight(items, AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0), params,
+                    physics_hz=rm.LOOP_HZ, first=1)
+    while not pm.reached:
+        pm.step()
+    beside = replace(pm.state, east_m=pm.state.east_m + 40.0)
+    carried = copy.deepcopy(pm)
+    carried.state = beside
+    handed = rm.fly_mission(items, beside, params, max_time_s=80.0, navigation=carried)
+    fresh = rm.fly_mission(items, beside, params, max_time_s=80.0, first=2)
+    assert handed.completed and [r.seq for r in handed.reached] == [2]
+    assert len(pm.reached) == 1  # the copy was flown, not the point mass's own
+
+    def east_at(result, north_m: float) -> float:
+        return min(result.track, key=lambda s: abs(s.north_m - north_m)).east_m
+    assert abs(east_at(handed, 800.0)) < 5.0 < 15.0 < abs(east_at(fresh, 800.0))
 
 
 def _level_trim_banked(state: AircraftState) -> rb.BodyState:

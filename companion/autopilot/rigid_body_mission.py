@@ -86,20 +86,36 @@ def aircraft_state(body: rb.BodyState, airframe: Airframe | None = None) -> Airc
 def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: ArduPlaneParams,
                 autopilot_params: Mapping[str, float] | None = None, *, seq_offset: int = 0,
                 model: rb.PlaneModel = rb.PLANE, sample_hz: float = 10.0,
-                max_time_s: float = 3600.0, first: int = 0) -> FlightResult:
+                max_time_s: float = 3600.0, first: int = 0,
+                navigation: AutoFlight | None = None) -> FlightResult:
     """Fly ``items`` from ``start`` (trimmed, :func:`body_from`) until the last NAV item is
     reached or ``max_time_s``, to the first NAV item at or after ``first`` first (a flight
-    handed over in the air, the items before it already flown); ``autopilot_params``
-    (ArduPlane's names) set the attitude loops' and TECS's parameters (``plane.parm``'s and
-    the firmware's otherwise)."""
+    handed over in the air, the items before it already flown: the leg to it starts where
+    ``start`` is, without cross-tracking, as ArduPlane's first leg after a takeoff does);
+    ``autopilot_params`` (ArduPlane's names) set the attitude loops' and TECS's parameters
+    (``plane.parm``'s and the firmware's otherwise).
+
+    ``navigation``: a flight handed over in the middle of a leg keeps its mission state
+    (an ``AutoFlight`` flown up to ``start``, e.g. the point mass's, which it goes on
+    updating: pass a copy to keep the original): the leg from the item reached with its
+    cross-tracking, the L1 and altitude-target state; ``items``, ``first`` and
+    ``seq_offset`` are then its own. The result's ``reached`` are the items reached after the
+    handover."""
     raw = dict(autopilot_params or {})
     gains = rb.AttitudeGains.from_params(raw)
     tp = tecs.TecsParams.from_params(raw)
     pitch_lo = math.radians(float(raw.get("PTCH_LIM_MIN_DEG", -20.0)))
     pitch_hi = math.radians(float(raw.get("PTCH_LIM_MAX_DEG", 25.0)))
     home = params.home_amsl_m
-    nav = AutoFlight(items, start, params, seq_offset=seq_offset, physics_hz=LOOP_HZ,
-                     first=first)
+    if navigation is None:
+        nav = AutoFlight(items, start, params, seq_offset=seq_offset, physics_hz=LOOP_HZ,
+                         first=first)
+    elif navigation.dt_s != 1.0 / LOOP_HZ:
+        raise ValueError(f"the navigation handed over steps at {1.0 / navigation.dt_s:g} Hz, "
+                         f"not the loop's {LOOP_HZ:g} Hz")
+    else:
+        nav = navigation
+    reached_before = len(nav.reached)
     body = body_from(start, home, model)
     roll, pitch, _ = body.euler_rad
     demand = rb.AttitudeDemand(nav.command.roll_rad, pitch, body.surfaces.throttle)
@@ -135,7 +151,7 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
             ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
                                             state.up_m, ratio, roll, nav.command.roll_rad, tp)
         body = rb.advance(body, out.surfaces(), dt, model)
-    return FlightResult(tuple(track), tuple(nav.reached), nav.completed)
+    return FlightResult(tuple(track), tuple(nav.reached[reached_before:]), nav.completed)
 
 
 def _sample(body: rb.BodyState, state: AircraftState, seq: int) -> TrackSample:
