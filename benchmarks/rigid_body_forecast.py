@@ -26,13 +26,17 @@ import copy
 import json
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 from companion.autopilot import rigid_body as rb
 from companion.autopilot import rigid_body_mission as rm
+from companion.autopilot.flight_model import AircraftState
 from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import AutoFlight
+from companion.autopilot.mission_runner import AutoFlight, ItemReached, TrackSample
 from companion.autopilot.parameters import ARDUPLANE_DEFAULTS, resolve
 from companion.autopilot.predict import (
     _window,
@@ -42,7 +46,9 @@ from companion.autopilot.predict import (
     time_limit_s,
 )
 from companion.autopilot.storage import ardupilot_stored_form
-from companion.geometry.tracking import as_pieces, compare_track
+from companion.geometry.pieces import Piece
+from companion.geometry.tracking import as_pieces, crosstrack_m
+from companion.geometry.vec import Vec3
 from companion.mission.convert import Home
 from companion.mission.formats import read_items_json
 from companion.mission.model import Mission
@@ -51,9 +57,39 @@ from tests.test_real_sync_forecast import DATA, FLIGHTS, LAUNCH_HEADING_RAD, _fo
 RATE_HZ = 1200.0
 
 
-def one(args: tuple[str, str]) -> tuple:
-    name, handover = args
-    t_start = time.process_time()
+@dataclass(frozen=True)
+class Handed:
+    """One flight of sync's uploads, as the point mass forecasts it and as the rigid body flies
+    it from a handover: the tracks and items reached of both, and what the window needs."""
+
+    point: tuple[list[TrackSample], list[ItemReached]]
+    rigid: tuple[list[TrackSample], list[ItemReached]] | None  #: None: it did not finish
+    hand: AircraftState  #: the state handed over
+    nav: list[tuple[int, Vec3]]
+    corners: list[Vec3]
+    pieces: list[Piece]
+
+    def window(self, rigid: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The window's cross-track errors (m) and times (s from its start), as the forecast
+        measures them (``predict._window``, ``crosstrack_m``)."""
+        track, reached = self.rigid if rigid else self.point
+        w = _window(track, reached, self.nav, self.corners[0], self.pieces)
+        t = np.array([p[3] for p in w])
+        return crosstrack_m([p[:3] for p in w], self.pieces), t - t[0]
+
+    def rms(self, rigid: bool) -> float:
+        if rigid and self.rigid is None:
+            return float("nan")
+        xt, _ = self.window(rigid)
+        return float(np.sqrt(np.mean(xt * xt)))
+
+
+def hand_over(name: str, handover: str = "takeoff",
+              nudge: Callable[[AircraftState], AircraftState] | None = None) -> Handed:
+    """Flight ``name`` forecast by the point mass and handed over to the rigid body at
+    ``handover`` ("takeoff": the NAV_TAKEOFF reached, the navigation fresh as after a takeoff;
+    "first-item": the first item after it, the navigation handed over with the state), the
+    state handed over changed by ``nudge`` if given (a measurement of the sensitivity)."""
     d = DATA / name
     doc = json.loads((d / "sync.json").read_text())
     original = read_items_json(d / "original.json").mission
@@ -73,7 +109,7 @@ def one(args: tuple[str, str]) -> tuple:
         nonlocal hand
         if hand is None and flight.reached and (
                 (flight.reached[-1].seq in takeoffs) == (handover == "takeoff" and bool(takeoffs))):
-            # mid-mission (``--first-item``) the navigation is handed over with the state (a
+            # mid-mission (``first-item``) the navigation is handed over with the state (a
             # copy: the point mass flies on); after the takeoff it starts afresh, as
             # ArduPlane's first leg after a takeoff does
             carried = copy.deepcopy(flight) if handover == "first-item" else None
@@ -83,22 +119,26 @@ def one(args: tuple[str, str]) -> tuple:
     items, takeoffs, flight, samples = forecast_flight(stored, home, params,
                                                       launch_heading_rad=LAUNCH_HEADING_RAD,
                                                       watch=watch)
-    nav_wps = nav_waypoints(items, takeoffs)
     limit = time_limit_s(items, params)
-
-    def rms(track, reached) -> float:
-        window = _window(track, reached, nav_wps, corners[0], pieces)
-        return compare_track([w[:3] for w in window], pieces, corners).crosstrack_rms_m
-
-    point_here = rms(samples, flight.reached)
     state, first, n_samples, n_reached, carried = hand
+    if nudge is not None:
+        state = nudge(state)
+        if carried is not None:
+            carried.state = state
     result = rm.fly_mission(items, state, params, raw, first=first, navigation=carried,
                             model=replace(rb.PLANE, physics_rate_hz=RATE_HZ),
                             max_time_s=limit - state.t_s)
-    rigid = (rms(samples[:n_samples] + list(result.track[1:]),
-                 flight.reached[:n_reached] + list(result.reached))
-             if result.completed else float("nan"))
-    return name, point_here, rigid, state.t_s, time.process_time() - t_start
+    rigid = ((samples[:n_samples] + list(result.track[1:]),
+              flight.reached[:n_reached] + list(result.reached)) if result.completed else None)
+    return Handed((samples, flight.reached), rigid, state, nav_waypoints(items, takeoffs),
+                  corners, list(pieces))
+
+
+def one(args: tuple[str, str]) -> tuple:
+    name, handover = args
+    t_start = time.process_time()
+    h = hand_over(name, handover)
+    return name, h.rms(False), h.rms(True), h.hand.t_s, time.process_time() - t_start
 
 
 def main() -> None:

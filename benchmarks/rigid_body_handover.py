@@ -1,0 +1,161 @@
+"""Where the rigid-body forecast's error at NAVL1_PERIOD 7 comes from (a measurement, not used
+by the product; ``benchmarks/rigid_body_forecast.py`` is the forecast itself).
+
+1. Per flight of sync's uploads (``tests/data/real-sync``): the window's cross-track RMS of
+   the point mass and of the rigid body handed over at the takeoff (as the forecast does),
+   split into the window's first 20 s (the entry into the pattern at its first item, where
+   the plane arrives 21–23° off the planned lead-in: the loop and the first corners) and
+   the rest; the course the rigid body approaches the first item on; and the rigid body
+   handed over at the window's start instead (``first-item``, the point mass's navigation
+   handed over with its state): if the takeoff or the flight to the pattern were the cause,
+   this would remove it.
+2. ``--spread``: the rigid body's RMS with the takeoff's end nudged by what no forecast can
+   know (1 m along, 0.5 m across, 0.17° of heading) and moved to where and how fast the real
+   SITL ends its takeoff on the FIT calibration flight ``B40_c2_wpr50_L1p7`` (300.8 m along the
+   launch course at 27.3 m/s EAS, climbing 8.6 m/s, where the point mass's takeoff ends at
+   292 m at 22 m/s, 8.2 m/s): how much of the error is the start.
+3. The instrumented real flights of sync's uploads (``tests/data/real-instrumented``, the
+   same pattern and first loop; the calibration's ``sync_period7`` and the closed-loop ones
+   are held out: measured here, nothing fitted): the real track's cross-track RMS over the
+   same window split the same way, beside the rigid body's and the point mass's flown from
+   the logged start (the takeoff's end, ``instrumented_flights.start_state``).
+
+Run: PYTHONPATH=. nice python benchmarks/rigid_body_handover.py [--spread] [NAME ...]
+(prints numbers; the 23 flights in ~3 min wall on 2 workers, ``--spread`` four more rigid-body
+flights each)
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+
+import numpy as np
+
+from benchmarks.rigid_body_forecast import RATE_HZ, hand_over
+from companion.autopilot import rigid_body as rb
+from companion.autopilot import rigid_body_mission as rm
+from companion.autopilot.flight_model import AircraftState
+from companion.autopilot.mission_runner import nav_item
+from companion.geometry.tracking import as_pieces, crosstrack_m
+from tests import instrumented_flights as fl
+from tests.test_real_sync_forecast import FLIGHTS, _forecast
+
+#: the window's first stretch (s): the entry into the pattern
+ENTRY_S = 20.0
+#: the real takeoff's end on the FIT flight B40_c2_wpr50_L1p7 (its log, ``Takeoff complete at
+#: 100.29m``): distance along the launch course (m), EAS (m/s; ground speed 28.3 m/s at a TAS
+#: 1.035 × EAS at 684 m), climb rate (m/s)
+REAL_TAKEOFF_END = (300.8, 27.3, 8.6)
+NUDGES = {
+    "1 m along": lambda s: replace(s, north_m=s.north_m + math.cos(s.heading_rad),
+                                   east_m=s.east_m + math.sin(s.heading_rad)),
+    "0.5 m across": lambda s: replace(s, north_m=s.north_m - 0.5 * math.sin(s.heading_rad),
+                                      east_m=s.east_m + 0.5 * math.cos(s.heading_rad)),
+    "-0.17 deg": lambda s: replace(s, heading_rad=s.heading_rad - math.radians(0.17)),
+}
+
+
+def real_takeoff_end(s: AircraftState) -> AircraftState:
+    along, eas, climb = REAL_TAKEOFF_END
+    return replace(s, north_m=along * math.cos(s.heading_rad),
+                   east_m=along * math.sin(s.heading_rad), eas_mps=eas, climb_rate_mps=climb)
+
+
+def split(xt: np.ndarray, t: np.ndarray) -> tuple[float, float, float]:
+    """RMS of the whole window, of its first ENTRY_S and of the rest."""
+    def rms(a: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(a * a))) if a.size else float("nan")
+    return rms(xt), rms(xt[t <= ENTRY_S]), rms(xt[t > ENTRY_S])
+
+
+def approach_deg(track, first_seq: int) -> float:
+    """The course (deg) 1.5 s before the first item is reached, on the leg to it."""
+    leg = [s for s in track if s.seq == first_seq]
+    s = leg[max(0, len(leg) - 16)]
+    return math.degrees(math.atan2(s.v_east_mps, s.v_north_mps))
+
+
+def forecast_row(args: tuple[str, bool]) -> tuple:
+    name, spread = args
+    h = hand_over(name)
+    first_seq = h.nav[0][0]
+    pm = split(*h.window(False))
+    rbt = split(*h.window(True)) if h.rigid else (math.nan,) * 3
+    course = approach_deg(h.rigid[0], first_seq) if h.rigid else math.nan
+    at_window = hand_over(name, "first-item").rms(True)
+    nudged = {k: hand_over(name, nudge=f).rms(True) for k, f in NUDGES.items()} if spread else {}
+    if spread:
+        nudged["real takeoff end"] = hand_over(name, nudge=real_takeoff_end).rms(True)
+    return name, pm, rbt, course, at_window, nudged
+
+
+INSTRUMENTED = ("sync_period7", "closedloop_period7", "sync_defaults", "after_defaults",
+                "closedloop_defaults", "l1radius_defaults")
+
+
+def instrumented_row(name: str) -> tuple:
+    f = fl.flight(name)
+    pieces = as_pieces(f.meta["path"])
+    first = f.meta["first_seq"]
+
+    def cut(t, pts, seq) -> tuple[float, float, float]:
+        t, seq = np.asarray(t, float), np.asarray(seq)
+        i0 = int(np.argmax(seq > first))  # the first item reached: the window's start
+        end = pieces[-1].end
+        i1 = i0 + int(np.argmin([math.dist(p, end) for p in pts[i0:]]))
+        return split(crosstrack_m(pts[i0:i1 + 1], pieces), t[i0:i1 + 1] - t[i0])
+
+    real = cut(f.t_s, [tuple(map(float, p)) for p in zip(f.cols["e"], f.cols["n"], f.cols["u"])],
+               f.cols["seq"])
+    items = [nav_item(int(r[0]), r[1], r[2], r[3], r[4], r[5:8]) for r in f.meta["items"]]
+    rigid = rm.fly_mission(items, fl.start_state(f), f.params(), f.meta["params"],
+                           seq_offset=first, model=replace(rb.PLANE, physics_rate_hz=RATE_HZ),
+                           max_time_s=1200.0).track
+    point = fl.closed_loop(f).track
+    return (name, f.params().navl1_period_s, real,
+            *(cut([s.t_s for s in r], [s.position for s in r], [s.seq for s in r])
+              for r in (rigid, point)))
+
+
+def main() -> None:
+    args = sys.argv[1:]
+    spread = "--spread" in args
+    names = [a for a in args if not a.startswith("--")] or FLIGHTS
+    with ProcessPoolExecutor(2) as ex:
+        rows = list(ex.map(forecast_row, [(n, spread) for n in names]))
+        twins = list(ex.map(instrumented_row, INSTRUMENTED)) if not args or spread else []
+    print(f"1. sync's uploads: cross-track RMS (m) of the window / its first {ENTRY_S:g} s / "
+          "the rest; rigid body handed over at the takeoff (the forecast), its error against "
+          "the flown RMS, its approach course to the first item; the rigid body handed over "
+          "at the window's start (navigation carried)")
+    errs: dict[float, list[tuple[float, float]]] = {}
+    for name, pm, rbt, course, at_window, nudged in rows:
+        p, _, flown = _forecast(name)
+        real = flown["cross_track_m"]["rms"]
+        e, e_w = 100.0 * (rbt[0] - real) / real, 100.0 * (at_window - real) / real
+        errs.setdefault(p.period_s, []).append((abs(e), abs(e_w)))
+        print(f"  {name:26s} flown {real:5.2f} | point {pm[0]:5.2f} / {pm[1]:5.2f} / "
+              f"{pm[2]:5.2f} | rigid {rbt[0]:5.2f} ({e:+5.1f} %) / {rbt[1]:5.2f} / "
+              f"{rbt[2]:5.2f} course {course:6.1f} | at the window {at_window:5.2f} "
+              f"({e_w:+5.1f} %)")
+        if nudged:
+            print("      nudged: " + ", ".join(
+                f"{k} {v:5.2f} ({100.0 * (v - real) / real:+5.1f} %)" for k, v in nudged.items()))
+    for period, e in sorted(errs.items()):
+        print(f"  NAVL1_PERIOD {period:g} ({len(e)}): mean |error| handed over at the takeoff "
+              f"{sum(a for a, _ in e) / len(e):.1f} %, at the window's start "
+              f"{sum(b for _, b in e) / len(e):.1f} %")
+    if twins:
+        print(f"3. instrumented real flights of sync's uploads: RMS (m) window / first "
+              f"{ENTRY_S:g} s / rest, real, rigid body and point mass from the logged start")
+        for name, period, real, rigid, point in twins:
+            print(f"  {name:20s} {period:4g} s | real {real[0]:5.2f} / {real[1]:5.2f} / "
+                  f"{real[2]:5.2f} | rigid {rigid[0]:5.2f} / {rigid[1]:5.2f} / {rigid[2]:5.2f} "
+                  f"| point {point[0]:5.2f} / {point[1]:5.2f} / {point[2]:5.2f}")
+
+
+if __name__ == "__main__":
+    main()
