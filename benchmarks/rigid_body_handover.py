@@ -19,8 +19,12 @@ by the product; ``benchmarks/rigid_body_forecast.py`` is the forecast itself).
    are held out: measured here, nothing fitted): the real track's cross-track RMS over the
    same window split the same way, beside the rigid body's and the point mass's flown from
    the logged start (the takeoff's end, ``instrumented_flights.start_state``).
+4. ``--roll-steps``: open loop on the fittable 40 Hz period-7 flights
+   (``tests/rigid_body_windows.rigid_body_window``: the logged state, nav_roll, nav_pitch and
+   throttle), how late the rigid body's roll follows each big nav_roll step (> 35°): the time
+   shift of its roll that best matches the real one over 1.5 s, per direction.
 
-Run: PYTHONPATH=. nice python benchmarks/rigid_body_handover.py [--spread] [NAME ...]
+Run: PYTHONPATH=. nice python benchmarks/rigid_body_handover.py [--spread] [--roll-steps] [NAME ...]
 (prints numbers; the 23 flights in ~3 min wall on 2 workers, ``--spread`` four more rigid-body
 flights each)
 """
@@ -41,6 +45,7 @@ from companion.autopilot.flight_model import AircraftState
 from companion.autopilot.mission_runner import nav_item
 from companion.geometry.tracking import as_pieces, crosstrack_m
 from tests import instrumented_flights as fl
+from tests import rigid_body_windows as rw
 from tests.test_real_sync_forecast import FLIGHTS, _forecast
 
 #: the window's first stretch (s): the entry into the pattern
@@ -120,6 +125,28 @@ def instrumented_row(name: str) -> tuple:
               for r in (rigid, point)))
 
 
+STEP_FLIGHTS = ("B40_L1p7_pitch", "zigzag_period7_pitch", "gamma_d40_period7_pitch",
+                "gamma_d80_period7_pitch", "octo_d40_period7_pitch")
+
+
+def roll_step_lags(name: str) -> tuple[str, list[float], list[float]]:
+    """The rigid body's roll lag (s; positive: late) after each nav_roll step of more than
+    35° (the roll under 60°), rightward and leftward."""
+    f = fl.flight(name)
+    c = fl.fast(name)
+    t, nav, roll = c["t_ms"] / 1000.0, c["nav_roll"], c["roll"]
+    lags: dict[bool, list[float]] = {True: [], False: []}
+    shifts = np.arange(-0.3, 0.301, 0.01)
+    for i in range(1, len(t)):
+        if abs(nav[i] - nav[i - 1]) > 35.0 and abs(roll[i]) < 60.0:
+            w = rw.rigid_body_window(f, float(t[i]) - 0.3, window_s=1.5)
+            tt, real, model = w.t_s, w.real["roll"], w.model["roll"]
+            best = min(shifts, key=lambda d: float(np.mean(
+                (np.interp(tt, tt + d, model) - real)[10:] ** 2)))
+            lags[nav[i] > nav[i - 1]].append(-float(best))
+    return name, lags[True], lags[False]
+
+
 def main() -> None:
     args = sys.argv[1:]
     spread = "--spread" in args
@@ -127,6 +154,7 @@ def main() -> None:
     with ProcessPoolExecutor(2) as ex:
         rows = list(ex.map(forecast_row, [(n, spread) for n in names]))
         twins = list(ex.map(instrumented_row, INSTRUMENTED)) if not args or spread else []
+        steps = list(ex.map(roll_step_lags, STEP_FLIGHTS)) if "--roll-steps" in args else []
     print(f"1. sync's uploads: cross-track RMS (m) of the window / its first {ENTRY_S:g} s / "
           "the rest; rigid body handed over at the takeoff (the forecast), its error against "
           "the flown RMS, its approach course to the first item; the rigid body handed over "
@@ -155,6 +183,15 @@ def main() -> None:
             print(f"  {name:20s} {period:4g} s | real {real[0]:5.2f} / {real[1]:5.2f} / "
                   f"{real[2]:5.2f} | rigid {rigid[0]:5.2f} / {rigid[1]:5.2f} / {rigid[2]:5.2f} "
                   f"| point {point[0]:5.2f} / {point[1]:5.2f} / {point[2]:5.2f}")
+
+
+    if steps:
+        print("4. open loop, the rigid body's roll lag after nav_roll steps > 35° (s, "
+              "positive late): rightward n median / leftward n median")
+        for name, right, left in steps:
+            print(f"  {name:24s} {len(right):2d} "
+                  f"{np.median(right) if right else math.nan:+5.2f} / {len(left):2d} "
+                  f"{np.median(left) if left else math.nan:+5.2f}")
 
 
 if __name__ == "__main__":
