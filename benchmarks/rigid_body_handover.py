@@ -31,23 +31,43 @@ flights each)
 
 from __future__ import annotations
 
+import copy
+import json
 import math
 import sys
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from benchmarks.rigid_body_forecast import RATE_HZ, hand_over
 from companion.autopilot import rigid_body as rb
 from companion.autopilot import rigid_body_mission as rm
 from companion.autopilot.flight_model import AircraftState
-from companion.autopilot.mission_runner import nav_item
+from companion.autopilot.guidance import ArduPlaneParams
+from companion.autopilot.mission_runner import AutoFlight, ItemReached, TrackSample, nav_item
+from companion.autopilot.parameters import ARDUPLANE_DEFAULTS, resolve
+from companion.autopilot.predict import (
+    POINT_MASS,
+    _window,
+    flight_items,
+    forecast_flight,
+    nav_waypoints,
+    time_limit_s,
+)
+from companion.autopilot.storage import ardupilot_stored_form
+from companion.geometry.pieces import Piece
 from companion.geometry.tracking import as_pieces, crosstrack_m
+from companion.geometry.vec import Vec3
+from companion.mission.convert import Home
+from companion.mission.formats import read_items_json
+from companion.mission.model import Mission
 from tests import instrumented_flights as fl
 from tests import rigid_body_windows as rw
-from tests.test_real_sync_forecast import FLIGHTS, _forecast
+from tests.test_real_sync_forecast import DATA, FLIGHTS, LAUNCH_HEADING_RAD, _forecast
 
+#: SIM_RATE_HZ: the rigid body's physics, as the forecast flies it
+RATE_HZ = 1200.0
 #: the window's first stretch (s): the entry into the pattern
 ENTRY_S = 20.0
 #: the real takeoff's end on the FIT flight B40_c2_wpr50_L1p7 (its log, ``Takeoff complete at
@@ -61,6 +81,85 @@ NUDGES = {
                                       east_m=s.east_m + 0.5 * math.cos(s.heading_rad)),
     "-0.17 deg": lambda s: replace(s, heading_rad=s.heading_rad - math.radians(0.17)),
 }
+
+
+@dataclass(frozen=True)
+class Handed:
+    """One flight of sync's uploads, as the point mass forecasts it and as the rigid body flies
+    it from a handover: the tracks and items reached of both, and what the window needs."""
+
+    point: tuple[list[TrackSample], list[ItemReached]]
+    rigid: tuple[list[TrackSample], list[ItemReached]] | None  #: None: it did not finish
+    hand: AircraftState  #: the state handed over
+    nav: list[tuple[int, Vec3]]
+    corners: list[Vec3]
+    pieces: list[Piece]
+
+    def window(self, rigid: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The window's cross-track errors (m) and times (s from its start), as the forecast
+        measures them (``predict._window``, ``crosstrack_m``)."""
+        track, reached = self.rigid if rigid else self.point
+        w = _window(track, reached, self.nav, self.corners[0], self.pieces)
+        t = np.array([p[3] for p in w])
+        return crosstrack_m([p[:3] for p in w], self.pieces), t - t[0]
+
+    def rms(self, rigid: bool) -> float:
+        if rigid and self.rigid is None:
+            return float("nan")
+        xt, _ = self.window(rigid)
+        return float(np.sqrt(np.mean(xt * xt)))
+
+
+def hand_over(name: str, handover: str = "takeoff",
+              nudge: Callable[[AircraftState], AircraftState] | None = None) -> Handed:
+    """Flight ``name`` forecast by the point mass and handed over to the rigid body at
+    ``handover`` ("takeoff": the NAV_TAKEOFF reached, the navigation fresh as after a takeoff,
+    as ``predict.forecast_flight`` hands over; "first-item": the first item after it, the
+    navigation handed over with the state), the state handed over changed by ``nudge`` if
+    given (a measurement of the sensitivity)."""
+    d = DATA / name
+    doc = json.loads((d / "sync.json").read_text())
+    original = read_items_json(d / "original.json").mission
+    uploaded = read_items_json(d / "stored.json").mission
+    raw = doc["guidance"]["params"]
+    resolved = resolve("ardupilot", raw)
+    home = Home.of(original[0])
+    stored = Mission([ardupilot_stored_form(it) for it in uploaded.items])
+    params = replace(ArduPlaneParams.from_autopilot(resolved.values, ARDUPLANE_DEFAULTS),
+                     home_amsl_m=home.alt_amsl_m)
+    corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
+    pieces = as_pieces(doc["path"])
+    takeoffs = flight_items(stored, home)[1]
+    hand = None
+
+    def watch(flight: AutoFlight, n_samples: int) -> None:
+        nonlocal hand
+        if hand is None and flight.reached and (
+                (flight.reached[-1].seq in takeoffs) == (handover == "takeoff" and bool(takeoffs))):
+            # mid-mission (``first-item``) the navigation is handed over with the state (a
+            # copy: the point mass flies on); after the takeoff it starts afresh, as
+            # ArduPlane's first leg after a takeoff does
+            carried = copy.deepcopy(flight) if handover == "first-item" else None
+            hand = (flight.state, flight.current, n_samples, len(flight.reached), carried)
+
+    # the point mass, as predict flies it, watched for the handover
+    items, takeoffs, point = forecast_flight(stored, home, params,
+                                             launch_heading_rad=LAUNCH_HEADING_RAD,
+                                             watch=watch, model=POINT_MASS)
+    limit = time_limit_s(items, params)
+    state, first, n_samples, n_reached, carried = hand
+    if nudge is not None:
+        state = nudge(state)
+        if carried is not None:
+            carried.state = state
+    result = rm.fly_mission(items, state, params, raw, first=first, navigation=carried,
+                            model=replace(rb.PLANE, physics_rate_hz=RATE_HZ),
+                            max_time_s=limit - state.t_s)
+    samples, reached = list(point.track), list(point.reached)
+    rigid = ((samples[:n_samples] + list(result.track[1:]),
+              reached[:n_reached] + list(result.reached)) if result.completed else None)
+    return Handed((samples, reached), rigid, state, nav_waypoints(items, takeoffs),
+                  corners, list(pieces))
 
 
 def real_takeoff_end(s: AircraftState) -> AircraftState:
