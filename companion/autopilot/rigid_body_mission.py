@@ -26,6 +26,7 @@ from companion.autopilot.mission_runner import (
     NAV_HZ,
     AutoFlight,
     FlightResult,
+    ItemReached,
     MissionItem,
     TrackSample,
 )
@@ -38,6 +39,8 @@ _new_demand = slot_writer(rb.AttitudeDemand)
 #: the point-mass airframe whose airspeed convention the navigation reads (``AutoFlight``'s
 #: default), built once: :func:`aircraft_state` runs every loop
 _NAV_AIRFRAME = Airframe()
+#: the loops between two navigation updates; a loop's length
+NAV_EVERY, _DT = round(LOOP_HZ / NAV_HZ), 1.0 / LOOP_HZ
 
 
 def body_from(state: AircraftState, home_amsl_m: float, model: rb.PlaneModel = rb.PLANE,
@@ -86,6 +89,143 @@ def aircraft_state(body: rb.BodyState, airframe: Airframe | None = None) -> Airc
                          climb_rate_mps=-vd, roll_rad=body.euler_rad[0])
 
 
+class RigidBodyFlight:
+    """AUTO flown by the rigid body one ArduPlane loop (50 Hz) at a time: the stepping form
+    of :func:`fly_mission`, with the interface the simulated vehicle flies
+    ``mission_runner.AutoFlight`` by (``step``, ``state``, ``reached``, ``completed``,
+    ``current``, ``current_seq``, ``sample``, ``set_current``, ``replace_items``, ``params``,
+    ``airframe``).
+
+    :meth:`step` is one loop as ArduPlane's scheduler orders it (the module docstring): the
+    attitude loops on the demands the loops before left, TECS's 50 Hz estimates, every fifth
+    loop (not the first) the 10 Hz navigation from the state the loop began in and TECS's
+    pitch and throttle, then the physics until the next loop. When that navigation reaches the
+    last NAV item the loop stops there (``completed``; the body is not advanced) and later
+    steps do nothing, as ``AutoFlight``'s. ``state`` is the body as the navigation sees it
+    (:func:`aircraft_state`). The arguments are :func:`fly_mission`'s; the attitude loops' and
+    TECS's parameters are read once, here."""
+
+    def __init__(self, items: Sequence[MissionItem], start: AircraftState,
+                 params: ArduPlaneParams, autopilot_params: Mapping[str, float] | None = None,
+                 *, seq_offset: int = 0, model: rb.PlaneModel = rb.PLANE, first: int = 0,
+                 navigation: AutoFlight | None = None) -> None:
+        raw = dict(autopilot_params or {})
+        self.model = model
+        self._gains = gains = rb.AttitudeGains.from_params(raw)
+        self._tecs_params = tp = tecs.TecsParams.from_params(raw)
+        self._pitch_lo = math.radians(float(raw.get("PTCH_LIM_MIN_DEG", -20.0)))
+        self._pitch_hi = math.radians(float(raw.get("PTCH_LIM_MAX_DEG", 25.0)))
+        if navigation is None:
+            nav = AutoFlight(items, start, params, seq_offset=seq_offset, physics_hz=LOOP_HZ,
+                             first=first)
+        elif navigation.dt_s != 1.0 / LOOP_HZ:
+            raise ValueError(f"the navigation handed over steps at {1.0 / navigation.dt_s:g} "
+                             f"Hz, not the loop's {LOOP_HZ:g} Hz")
+        else:
+            nav = navigation
+        self.navigation = nav
+        body = body_from(start, params.home_amsl_m, model)
+        roll, pitch, _ = body.euler_rad
+        demand = rb.AttitudeDemand(nav.command.roll_rad, pitch, body.surfaces.throttle)
+        self.body, self._ctrl = rb.trimmed(body, demand, gains, model)
+        ts = tecs.start(start.up_m, start.climb_rate_mps,
+                        self.body.sensor_eas_mps * self.body.eas2tas, pitch, tp)
+        self._tecs = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m,
+                                                nav.auto.speed_target, start.up_m,
+                                                self.body.eas2tas, roll, demand.roll_rad, tp)
+        self._k = 0
+        self._halted = False
+        self._seen: tuple[rb.BodyState, AircraftState] | None = None
+
+    airframe = _NAV_AIRFRAME  #: whose airspeed convention ``state`` follows
+
+    @property
+    def state(self) -> AircraftState:
+        """The body as the navigation sees it (:func:`aircraft_state`, worked out once a
+        body)."""
+        seen = self._seen
+        if seen is None or seen[0] is not self.body:
+            seen = self._seen = (self.body, aircraft_state(self.body))
+        return seen[1]
+
+    @property
+    def params(self) -> ArduPlaneParams:
+        return self.navigation.params
+
+    @params.setter
+    def params(self, value: ArduPlaneParams) -> None:
+        self.navigation.params = value
+
+    @property
+    def reached(self) -> list[ItemReached]:
+        return self.navigation.reached
+
+    @property
+    def completed(self) -> bool:
+        return self.navigation.completed
+
+    @property
+    def current(self) -> int:
+        return self.navigation.current
+
+    @property
+    def current_seq(self) -> int:
+        return self.navigation.current_seq
+
+    def sample(self) -> TrackSample:
+        return _sample(self.body, self.state, self.navigation.current_seq)
+
+    def set_current(self, index: int) -> bool:
+        """``AutoFlight.set_current`` from where the body is now."""
+        self.navigation.state = self.state
+        if not self.navigation.set_current(index):
+            return False
+        self._halted = False
+        return True
+
+    def replace_items(self, items: Sequence[MissionItem]) -> bool:
+        """``AutoFlight.replace_items`` from where the body is now."""
+        self.navigation.state = self.state
+        if not self.navigation.replace_items(items):
+            return False
+        self._halted = False
+        return True
+
+    def step(self) -> None:
+        """One 50 Hz loop (the class docstring)."""
+        if self._halted:
+            return
+        nav, body, tp = self.navigation, self.body, self._tecs_params
+        navigated = self._k % NAV_EVERY == 0 and self._k > 0
+        self._k += 1
+        # the fast tasks first (stabilize, set_servos): the attitude loops on the demands
+        # the scheduled tasks of the loops before left; what the AHRS reads, read once
+        ts = self._tecs
+        demand = _new_demand((nav.command.roll_rad,
+                              min(max(ts.pitch_dem_rad, self._pitch_lo), self._pitch_hi),
+                              ts.throttle_dem))
+        roll, pitch, _ = body.euler_rad
+        p, q, _ = body.gyro_rad_s
+        eas = body.sensor_eas_mps
+        ratio = body.eas2tas
+        out, self._ctrl = rb.attitude_loops(roll, pitch, p, q, eas, ratio, self._ctrl, demand,
+                                            self._gains)
+        ax = rb.specific_force_body_mps2(body, self.model)[0]
+        ts = tecs.update_50hz(ts, -body.velocity_ned_mps[2], eas, ratio,
+                              ax + body.dcm[6] * 9.80665, tp, _DT, 1.0 / NAV_HZ)
+        if navigated:  # the navigation's view of the loop's start
+            state = self.state
+            nav.navigate_at(state)
+            if nav.completed:
+                self._tecs = ts
+                self._halted = True
+                return
+            ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
+                                            state.up_m, ratio, roll, nav.command.roll_rad, tp)
+        self._tecs = ts
+        self.body = rb.advance(body, out.surfaces(), _DT, self.model)
+
+
 def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: ArduPlaneParams,
                 autopilot_params: Mapping[str, float] | None = None, *, seq_offset: int = 0,
                 model: rb.PlaneModel = rb.PLANE, sample_hz: float = 10.0,
@@ -96,7 +236,8 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
     handed over in the air, the items before it already flown: the leg to it starts where
     ``start`` is, without cross-tracking, as ArduPlane's first leg after a takeoff does);
     ``autopilot_params`` (ArduPlane's names) set the attitude loops' and TECS's parameters
-    (``plane.parm``'s and the firmware's otherwise).
+    (``plane.parm``'s and the firmware's otherwise). :class:`RigidBodyFlight` stepped,
+    sampled at ``sample_hz`` before the loops it falls on and once more at the end.
 
     ``navigation``: a flight handed over in the middle of a leg keeps its mission state
     (an ``AutoFlight`` flown up to ``start``, e.g. the point mass's, which it goes on
@@ -104,61 +245,19 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
     cross-tracking, the L1 and altitude-target state; ``items``, ``first`` and
     ``seq_offset`` are then its own. The result's ``reached`` are the items reached after the
     handover."""
-    raw = dict(autopilot_params or {})
-    gains = rb.AttitudeGains.from_params(raw)
-    tp = tecs.TecsParams.from_params(raw)
-    pitch_lo = math.radians(float(raw.get("PTCH_LIM_MIN_DEG", -20.0)))
-    pitch_hi = math.radians(float(raw.get("PTCH_LIM_MAX_DEG", 25.0)))
-    home = params.home_amsl_m
-    if navigation is None:
-        nav = AutoFlight(items, start, params, seq_offset=seq_offset, physics_hz=LOOP_HZ,
-                         first=first)
-    elif navigation.dt_s != 1.0 / LOOP_HZ:
-        raise ValueError(f"the navigation handed over steps at {1.0 / navigation.dt_s:g} Hz, "
-                         f"not the loop's {LOOP_HZ:g} Hz")
-    else:
-        nav = navigation
-    reached_before = len(nav.reached)
-    body = body_from(start, home, model)
-    roll, pitch, _ = body.euler_rad
-    demand = rb.AttitudeDemand(nav.command.roll_rad, pitch, body.surfaces.throttle)
-    body, ctrl = rb.trimmed(body, demand, gains, model)
-    ts = tecs.start(start.up_m, start.climb_rate_mps, body.sensor_eas_mps * body.eas2tas,
-                    pitch, tp)
-    ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
-                                    start.up_m, body.eas2tas, roll, demand.roll_rad, tp)
-    every_nav = round(LOOP_HZ / NAV_HZ)
+    flight = RigidBodyFlight(items, start, params, autopilot_params, seq_offset=seq_offset,
+                             model=model, first=first, navigation=navigation)
+    reached_before = len(flight.reached)
     every_sample = max(1, round(LOOP_HZ / sample_hz))
     track: list[TrackSample] = []
-    dt = 1.0 / LOOP_HZ
     for k in range(int(math.ceil(max_time_s * LOOP_HZ))):
-        sampled = k % every_sample == 0
-        navigated = k % every_nav == 0 and k > 0
-        if sampled or navigated:  # the navigation's view, where it is looked at
-            state = aircraft_state(body)
-            if sampled:
-                track.append(_sample(body, state, nav.current_seq))
-        # the fast tasks first (stabilize, set_servos): the attitude loops on the demands
-        # the scheduled tasks of the loops before left; what the AHRS reads, read once
-        demand = _new_demand((nav.command.roll_rad,
-                              min(max(ts.pitch_dem_rad, pitch_lo), pitch_hi), ts.throttle_dem))
-        roll, pitch, _ = body.euler_rad
-        p, q, _ = body.gyro_rad_s
-        eas = body.sensor_eas_mps
-        ratio = body.eas2tas
-        out, ctrl = rb.attitude_loops(roll, pitch, p, q, eas, ratio, ctrl, demand, gains)
-        ax = rb.specific_force_body_mps2(body, model)[0]
-        ts = tecs.update_50hz(ts, -body.velocity_ned_mps[2], eas, ratio,
-                              ax + body.dcm[6] * 9.80665, tp, dt, 1.0 / NAV_HZ)
-        if navigated:
-            nav.navigate_at(state)
-            if nav.completed:
-                track.append(_sample(body, state, nav.current_seq))
-                break
-            ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
-                                            state.up_m, ratio, roll, nav.command.roll_rad, tp)
-        body = rb.advance(body, out.surfaces(), dt, model)
-    return FlightResult(tuple(track), tuple(nav.reached[reached_before:]), nav.completed)
+        if k % every_sample == 0:
+            track.append(flight.sample())
+        flight.step()
+        if flight.completed:
+            track.append(flight.sample())
+            break
+    return FlightResult(tuple(track), tuple(flight.reached[reached_before:]), flight.completed)
 
 
 def _sample(body: rb.BodyState, state: AircraftState, seq: int) -> TrackSample:
