@@ -358,3 +358,32 @@ def test_angles_in_whole_centidegrees_cut_toward_zero() -> None:
     assert rb.roll_rate_demand_deg_s(-a, -b, gains) == pytest.approx(-4.0, abs=1e-12)
     assert rb.pitch_rate_demand_deg_s(a, 0.0, b, 22.0, 1.0, gains) == pytest.approx(
         4.0, abs=1e-12)
+
+
+def test_the_stepper_flies_as_the_simulated_vehicle_steps_it() -> None:
+    """``RigidBodyFlight`` (the simulated vehicle's AUTO): stepped a loop at a time and sampled
+    every fifth, it flies ``fly_mission``'s track float for float (``fly_mission`` is that
+    loop); once the last item is reached it stops where the navigation saw it (the body not
+    advanced, later steps nothing); ``set_current`` restarts it from where it is."""
+    items = [NavWaypoint((0.0, 0.0, 0.0)), NavWaypoint((300.0, 300.0, 110.0)),
+             NavWaypoint((0.0, 700.0, 100.0))]
+    start = AircraftState(2.0, 0.0, 0.0, 100.0, 0.3, 22.0, roll_rad=0.2)
+    params = ArduPlaneParams.from_autopilot({})
+    whole = rm.fly_mission(items, start, params, max_time_s=120.0, first=1)
+    flight = rm.RigidBodyFlight(items, start, params, first=1)
+    track = []
+    for k in range(int(120.0 * rm.LOOP_HZ)):
+        if k % 5 == 0:
+            track.append(flight.sample())
+        flight.step()
+        if flight.completed:
+            break
+    assert whole.completed and flight.completed and [r.seq for r in flight.reached] == [1, 2]
+    assert tuple(track) == whole.track[:-1] and flight.sample() == whole.track[-1]
+    body = flight.body
+    flight.step()
+    assert flight.body is body and flight.state.t_s == pytest.approx(whole.track[-1].t_s)
+    assert flight.set_current(1) and not flight.completed and flight.current_seq == 1
+    flight.step()
+    assert flight.body is not body and flight.body.t_s > body.t_s
+    assert not flight.set_current(7)

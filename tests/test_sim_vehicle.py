@@ -11,6 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from companion.autopilot.mission_runner import AutoFlight
+from companion.autopilot.predict import RIGID_BODY
+from companion.autopilot.rigid_body_mission import RigidBodyFlight
 from companion.errors import InputError
 from companion.link import codec
 from companion.mission.demo_mission import HOME, demo_mission
@@ -238,6 +241,37 @@ def test_flies_the_demo_mission_then_rtl() -> None:
     assert current == sorted(current) and current[-1] >= 8
 
 
+def test_rigid_body_vehicle_hands_over_after_the_takeoff_and_keeps_the_mission_logic() -> None:
+    """``model: rigid-body``: the point mass launches and climbs through the NAV_TAKEOFF, the
+    rigid body flies AUTO from there (every item reached once, in order), an upload in AUTO
+    keeps the index, LOITER and RTL are the point mass's, AUTO again is the rigid body's."""
+    b = booted(model="rigid-body")
+    assert b.v.scenario.model == RIGID_BODY
+    assert b.run(Upload(demo_mission())).ok
+    b.command(400, 1.0)
+    b.command(176, 1.0, Mode.AUTO)
+    kinds = set()
+    while b.v.mission.current_seq < 5:
+        b.advance(0.1)
+        kinds.add((b.v.mission.current_seq == 1, type(b.v.flight)))
+    # climbing to the takeoff's altitude the point mass, from the lead-in on the rigid body
+    assert kinds == {(True, AutoFlight), (False, RigidBodyFlight)}
+    assert b.run(Upload(demo_mission())).ok
+    assert b.v.mode == Mode.AUTO and b.v.mission.current_seq == 5
+    assert isinstance(b.v.flight, RigidBodyFlight)
+    for _ in range(600):
+        b.advance(1.0)
+        if b.v.mode == Mode.RTL:
+            break
+    reached = [m.seq for m in b.inbox if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached == list(range(1, 9))
+    assert b.v.mode == Mode.RTL and isinstance(b.v.flight, AutoFlight)
+    assert b.command(176, 1.0, Mode.AUTO) == 0 and b.command(224, 6.0) == 0
+    b.advance(1.0)
+    assert isinstance(b.v.flight, RigidBodyFlight) and b.v.mission.current_seq == 6
+    assert b.command(176, 1.0, Mode.LOITER) == 0 and isinstance(b.v.flight, AutoFlight)
+
+
 def test_upload_in_auto_keeps_the_index_and_a_short_mission_ends_in_rtl() -> None:
     b = booted()
     assert b.run(Upload(demo_mission())).ok
@@ -263,6 +297,8 @@ def test_read_plan_of_the_bundled_demo_is_the_generated_one() -> None:
     ({"reboots": [{"down_s": 1}]}, "reboots[0]"),
     ({"traffic": [{"icao": 1, "start": [0, 0], "velocity": [0, 0, 0]}]}, "traffic[0].start"),
     ({"wind": 3}, "wind"),
+    ({"model": "six-dof"}, "model"),
+    ({"model": ["rigid-body"]}, "model"),
 ])
 def test_scenario_errors_name_the_file_and_key(doc: dict, key: str) -> None:
     with pytest.raises(InputError) as e:

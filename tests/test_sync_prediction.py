@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.autopilot.predict import POINT_MASS
+from companion.autopilot.predict import POINT_MASS, RIGID_BODY
 from companion.cli import main
 from companion.commands.demo import sync_vehicle, upload_as_gcs
 from companion.geometry.tracking import (
@@ -46,7 +46,7 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
-async def _sync(sim: SimVehicle, state: Path) -> dict:
+async def _sync(sim: SimVehicle, state: Path, model: str = POINT_MASS) -> dict:
     port = _port()
     stop = asyncio.Event()
     async with VehicleServer(sim, [f"udpin:127.0.0.1:{port}"], speedup=20.0) as server:
@@ -55,23 +55,25 @@ async def _sync(sim: SimVehicle, state: Path) -> dict:
             async with MavlinkLink(f"udpout:127.0.0.1:{port}") as link:
                 await link.wait_vehicle(10.0)
                 await upload_as_gcs(link, demo_mission())
-            return await sync_vehicle(f"udpout:127.0.0.1:{port}", 40.0, state, POINT_MASS)
+            return await sync_vehicle(f"udpout:127.0.0.1:{port}", 40.0, state, model)
         finally:
             stop.set()
             await asyncio.wait_for(runner, 5.0)
 
 
 @cache
-def synced_and_flown(period_s: float, tmp: Path, heading_deg: float | None = None
-                     ) -> tuple[dict, TrackComparison]:
-    """``sync`` against the simulated vehicle at NAVL1_PERIOD ``period_s`` (standing at
+def synced_and_flown(period_s: float, tmp: Path, heading_deg: float | None = None,
+                     model: str = POINT_MASS) -> tuple[dict, TrackComparison]:
+    """``sync`` (its forecast flying ``model``) against the simulated vehicle (flying
+    ``model``: the scenario's) at NAVL1_PERIOD ``period_s`` (standing at
     ``heading_deg``, else facing the first waypoint); then the vehicle
     flies what it stored (arm, AUTO, until RTL), measured from its own reports as ``companion
     demo`` measures a flight: GLOBAL_POSITION_INT as ENU; cross-track from the
     MISSION_ITEM_REACHED of the stored waypoint nearest the first corner to that of the one
     nearest the path's end; closest approaches over the track up to there."""
-    sim = SimVehicle(Scenario(params={"NAVL1_PERIOD": period_s}, heading_deg=heading_deg))
-    doc = asyncio.run(_sync(sim, tmp / f"state{period_s:g}-{heading_deg}"))
+    sim = SimVehicle(Scenario(params={"NAVL1_PERIOD": period_s}, heading_deg=heading_deg,
+                              model=model))
+    doc = asyncio.run(_sync(sim, tmp / f"state{period_s:g}-{heading_deg}-{model}", model))
     bench = Bench(sim)
     bench.pump()
     bench.inbox.clear()
@@ -119,6 +121,24 @@ def test_prediction_matches_the_simulated_vehicle_flight(period_s: float, tmp: P
     assert abs(forecast["models_max"] - flown.crosstrack_max_m) <= 3.0
     assert forecast["max"] == pytest.approx(forecast["models_max"] + forecast["real_gap_m"],
                                             abs=2e-3)
+
+
+@pytest.mark.parametrize("period_s", [15.0, 7.0])
+def test_rigid_body_prediction_matches_the_rigid_body_vehicle_flight(period_s: float,
+                                                                      tmp: Path) -> None:
+    """The rigid-body forecast (sync's default) against the simulated vehicle flying the
+    rigid body (scenario ``model: rigid-body``: the point mass to the takeoff's end, then
+    ``rigid_body_mission.RigidBodyFlight``) the same upload: the same model from the same
+    handover, so held far closer than the point mass's pair: the corners to 0.1 m, the RMS to
+    2 %, the max to 0.5 m (measured 0.017 m, 0.001 m and 0.003 m at both periods; a vehicle
+    that went on flying the point mass is 0.25–1.84 m off at the corners, 14 % at the RMS)."""
+    doc, flown = synced_and_flown(period_s, tmp, model=RIGID_BODY)
+    assert doc["prediction"]["model"] == RIGID_BODY
+    for w, c in zip(doc["waypoints"], flown.corners):
+        assert abs(w["predicted_closest_m"] - c.flown_m) <= 0.1, (w, c.flown_m)
+    forecast = doc["predicted_cross_track_m"]
+    assert abs(forecast["models_rms"] - flown.crosstrack_rms_m) <= 0.02 * flown.crosstrack_rms_m
+    assert abs(forecast["models_max"] - flown.crosstrack_max_m) <= 0.5
 
 
 def test_verdict_follows_the_settings(tmp: Path) -> None:

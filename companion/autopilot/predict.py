@@ -249,14 +249,8 @@ def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
     flight = AutoFlight(items, start, params, airframe, physics_hz=PHYSICS_HZ, first=1)
     samples = [flight.sample()]
     every = round(PHYSICS_HZ / SAMPLE_HZ)
-    # the rigid body takes over once the takeoffs ahead of the first waypoint are reached
-    climb = (set() if model == POINT_MASS else
-             {seq for seq in takeoffs
-              if not any(isinstance(it, (NavWaypoint, LoiterTurns)) and s not in takeoffs
-                         for s, it in enumerate(items[1:seq], 1))})
     for k in range(1, int(limit * PHYSICS_HZ)):
-        if flight.completed or (model == RIGID_BODY and climb.issubset(
-                r.seq for r in flight.reached)):
+        if flight.completed or (model == RIGID_BODY and not climbing(flight)):
             break
         flight.step()
         if k % every == 0:
@@ -272,6 +266,23 @@ def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
         sample_hz=SAMPLE_HZ, max_time_s=limit - flight.state.t_s)
     return items, takeoffs, FlightResult((*samples, *rest.track[1:]),
                                          (*flight.reached, *rest.reached), rest.completed)
+
+
+def climbing(flight: AutoFlight) -> bool:
+    """Whether a point-mass flight is still the point mass's part of a rigid-body one: the NAV
+    item it flies to is a NAV_TAKEOFF (the rigid body has no takeoff of its own; it takes the
+    flight over once the takeoffs ahead of the first waypoint are reached, :func:`hand_over`)."""
+    return isinstance(flight.auto.mission.items[flight.current], Takeoff)
+
+
+def hand_over(flight: AutoFlight, autopilot_params: Mapping[str, float] | None = None
+              ) -> rigid_body_mission.RigidBodyFlight:
+    """The rigid body taking ``flight`` (the point mass's, past its takeoffs) over where it is:
+    its items, to the NAV item it flies to, from its state (``body_from``), as
+    :func:`forecast_flight` does; ``autopilot_params`` the vehicle's (ArduPlane's names)."""
+    return rigid_body_mission.RigidBodyFlight(
+        flight.auto.mission.items, flight.state, flight.params, autopilot_params,
+        seq_offset=flight.seq_offset, first=flight.current)
 
 
 def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Sequence[Piece],

@@ -51,7 +51,8 @@ from companion.mission.messages import MissionResult
 from companion.mission.model import Cmd, Mission
 from companion.mission.protocol import Upload
 from companion.service.launch_heading import heading_line
-from companion.service.mission_sync import FORECAST_MODELS, RIGID_BODY
+from companion.service.mission_sync import FORECAST_MODELS, POINT_MASS, RIGID_BODY
+from companion.sim.process import add_vehicle_model
 from companion.sim.scenario import Scenario
 from companion.sim.vehicle import Mode, SimVehicle, VehicleServer
 
@@ -82,8 +83,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="fly the uploaded mission as it is (the baseline: plain waypoints)")
     p.add_argument("--forecast-model", choices=FORECAST_MODELS, default=RIGID_BODY,
                    help="the model sync's forecast (the expected column) flies: rigid-body "
-                        "(default, as sync) or point-mass, the model the simulated vehicle "
-                        "flies (the flown column)")
+                        "(default, as sync) or point-mass")
+    add_vehicle_model(p, POINT_MASS)
     p.set_defaults(func=run)
 
 
@@ -186,7 +187,8 @@ async def _fly(sim: SimVehicle, server: VehicleServer, pilot_url: str, limit_sim
 async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission, name: str,
                say: Callable[[str], None]) -> tuple[dict[str, Any], Path, float]:
     """The sync document, the tlog and the flight's simulated duration."""
-    sim = SimVehicle(Scenario(seed=args.seed, params=parse_params(args.param)))
+    sim = SimVehicle(Scenario(seed=args.seed, params=parse_params(args.param),
+                              model=args.vehicle_model))
     tlog = out_dir / "demo.tlog"
     stop = asyncio.Event()
     async with VehicleServer(sim, ["udpin:127.0.0.1:0", "udpin:127.0.0.1:0"],
@@ -194,7 +196,7 @@ async def demo(args: argparse.Namespace, out_dir: Path, mission: Mission, name: 
         runner = asyncio.create_task(server.run(stop))
         url, pilot_url = (f"udpout:127.0.0.1:{server.local_port(i)}" for i in (0, 1))
         say(f"simulated ArduPlane on 127.0.0.1:{server.local_port()}, seed {args.seed}, "
-            f"{args.speedup:g}× real time")
+            f"{args.speedup:g}× real time, flying the {args.vehicle_model} model")
         try:
             async with MavlinkLink(url) as link:
                 info = await link.wait_vehicle(10.0)
@@ -277,7 +279,8 @@ def _report(args: argparse.Namespace, out_dir: Path, mission: Mission, name: str
                             for r in rows]
         doc["cross_track_m"] = {"max": round(comparison.crosstrack_max_m, 3),
                                 "rms": round(comparison.crosstrack_rms_m, 3)}
-        doc.update(seed=args.seed, flight_s=round(flight_s, 3),
+        doc.update(seed=args.seed, vehicle_model=args.vehicle_model,
+                   flight_s=round(flight_s, 3),
                    tlog=str(tlog) if args.out else None, plot=str(plot) if plot else None)
         print_json(doc)
         return 0

@@ -1,6 +1,10 @@
 """The mission→flight translation of the simulated vehicle: launching, AUTO through
-:class:`~companion.autopilot.mission_runner.AutoFlight`, RTL and LOITER circles, mission
-changes in flight and MISSION_ITEM_REACHED (part of :class:`~companion.sim.vehicle.SimVehicle`)."""
+:class:`~companion.autopilot.mission_runner.AutoFlight` (the point mass) or, with the
+scenario's ``model: rigid-body``, the point mass through the launch and the takeoffs and then
+:class:`~companion.autopilot.rigid_body_mission.RigidBodyFlight` (handed over as the forecast
+does, :func:`~companion.autopilot.predict.hand_over`), RTL and LOITER circles (the point mass),
+mission changes in flight and MISSION_ITEM_REACHED (part of
+:class:`~companion.sim.vehicle.SimVehicle`)."""
 
 from __future__ import annotations
 
@@ -9,13 +13,25 @@ import math
 from companion.autopilot.flight_model import AircraftState
 from companion.autopilot.mission_runner import AutoFlight, Jump, NavWaypoint
 from companion.autopilot.mission_runner import MissionItem as FlightItem
-from companion.autopilot.predict import facing_first, flight_items, launch, place_takeoffs
+from companion.autopilot.predict import (
+    RIGID_BODY,
+    climbing,
+    facing_first,
+    flight_items,
+    hand_over,
+    launch,
+    place_takeoffs,
+)
+from companion.autopilot.rigid_body_mission import RigidBodyFlight
 from companion.errors import InputError
 from companion.link import codec
 from companion.mission.messages import StatusText
 from companion.sim.modes import Mode
 
 PHYSICS_HZ = 50.0
+
+#: what the vehicle flies: the point mass, or (AUTO past the takeoffs) the rigid body
+Flight = AutoFlight | RigidBodyFlight
 
 
 def loiter_items(center: tuple[float, float], radius_m: float, up_m: float,
@@ -78,7 +94,19 @@ class FlightMixin:
         self.takeoffs = takeoffs
         self.reached_sent = 0
         self.mission.current_seq = self.flight.current_seq
+        self._maybe_hand_over()
         return True
+
+    def _maybe_hand_over(self) -> None:
+        """With the scenario's ``model: rigid-body``, the rigid body takes AUTO over from the
+        point mass once the NAV item flown is no NAV_TAKEOFF (at the launch when there is
+        none), as the forecast does; its navigation is new (its MISSION_ITEM_REACHED counted
+        from none)."""
+        f = self.flight
+        if (self.scenario.model == RIGID_BODY and isinstance(f, AutoFlight) and not f.completed
+                and not climbing(f)):
+            self.flight = hand_over(f, self.params)
+            self.reached_sent = 0
 
     def _loiter_flight(self, state: AircraftState, *, home: bool = False) -> AutoFlight:
         if home:
@@ -146,3 +174,5 @@ class FlightMixin:
             self.mode = Mode.RTL
             self.mode_since_s = self.now_s
             self.flight = self._loiter_flight(f.state, home=True)
+        else:
+            self._maybe_hand_over()

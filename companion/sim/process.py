@@ -3,6 +3,7 @@
     python -m companion.sim --connect udpin:127.0.0.1:14550 --speedup 10 \\
         [--connect tcpin:127.0.0.1:5760] [--connect /dev/ttyUSB0,57600] [--scenario FILE.yaml]
         [--tlog FILE.tlog] [--rate HZ] [--signing-passphrase-env VAR]
+        [--vehicle-model {point-mass,rigid-body}]
 
 SIGTERM or SIGINT stops it; on the way out it prints what happened (reboots, mode changes,
 status texts) and closes its links and tlog in reverse order of opening.
@@ -13,9 +14,11 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import dataclasses
 import signal
 import sys
 
+from companion.autopilot.predict import MODELS, POINT_MASS
 from companion.errors import CompanionError
 from companion.link.session import signing_key_from_env
 from companion.sim.scenario import Scenario, load_scenario
@@ -40,14 +43,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="GLOBAL_POSITION_INT/ATTITUDE/VFR_HUD rate, simulated Hz (default 10)")
     p.add_argument("--max-sim-s", type=float, metavar="S",
                    help="stop after this much simulated time")
+    add_vehicle_model(p, None)
     p.add_argument("--signing-passphrase-env", metavar="VAR",
                    help="require MAVLink 2 signing with the key derived from the passphrase "
                         "in this environment variable (as companion's own option)")
 
 
+def add_vehicle_model(p: argparse.ArgumentParser, default: str | None) -> None:
+    """``--vehicle-model``: what the simulated vehicle flies AUTO with (the scenario's
+    ``model``)."""
+    p.add_argument("--vehicle-model", choices=sorted(MODELS), default=default,
+                   help="what the simulated vehicle flies AUTO with: point-mass (fitted) or "
+                        "rigid-body (the point mass through the launch and takeoffs, then "
+                        "the rigid body, as the rigid-body forecast flies it); RTL and "
+                        f"LOITER are the point mass's (default: the scenario's model, else "
+                        f"{POINT_MASS})")
+
+
 async def serve(args: argparse.Namespace) -> int:
     key = signing_key_from_env(args.signing_passphrase_env)
     scenario = load_scenario(args.scenario) if args.scenario else Scenario()
+    if args.vehicle_model is not None:
+        scenario = dataclasses.replace(scenario, model=args.vehicle_model)
     vehicle = SimVehicle(scenario, telemetry_hz=args.rate)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()

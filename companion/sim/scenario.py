@@ -6,6 +6,10 @@ intruder's with ``clock: armed``: since the vehicle was first armed).
 
 ```yaml
 seed: 7                       # the link's random faults are reproducible for a given seed
+model: rigid-body             # what flies AUTO: point-mass (default; flight_model, fitted) or
+                              # rigid-body (the point mass through the launch and takeoffs,
+                              # then rigid_body_mission, as the rigid-body forecast flies it);
+                              # RTL and LOITER circles are the point mass's either way
 home: {lat: -35.3632622, lon: 149.1652374, alt: 584.0}   # alt AMSL, metres; optional
                               # heading (degrees, compass): where the vehicle stands and
                               # launches, as SITL's --home lat,lon,alt,heading (default: facing
@@ -48,6 +52,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from companion.autopilot.predict import MODELS, POINT_MASS
 from companion.errors import InputError
 from companion.geometry.vec import Vec3
 from companion.mission.formats import read_file
@@ -150,10 +155,17 @@ class Scenario:
     #: (``home.heading``); None: facing the first waypoint of the first mission it stores
     heading_deg: float | None = None
     turns: tuple[Turn, ...] = ()  #: turned on the ground (``turns``)
+    #: what flies AUTO (``model``): ``predict.POINT_MASS`` or ``predict.RIGID_BODY``
+    model: str = POINT_MASS
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise InputError(f"must be one of {', '.join(MODELS)}, got {shown(self.model)}",
+                             field="model")
 
 
 _KEYS = {"seed", "home", "params", "link", "outages", "reboots", "traffic", "mission",
-         "turns"}
+         "turns", "model"}
 
 
 class _Reader:
@@ -211,6 +223,10 @@ def parse_scenario(doc: Any, src: str = "scenario") -> Scenario:
         if isinstance(d["seed"], bool) or not isinstance(d["seed"], int):
             raise r.fail("seed", "must be an integer")
         kw["seed"] = d["seed"]
+    if "model" in d:
+        if d["model"] not in MODELS:
+            raise r.fail("model", f"must be one of {', '.join(MODELS)}, got {shown(d['model'])}")
+        kw["model"] = d["model"]
     if "home" in d:
         h = r.mapping(d["home"], "home", {"lat", "lon", "alt", "heading"},
                       {"lat", "lon", "alt"})

@@ -21,8 +21,10 @@ address, or ``None`` for every link). It behaves as ArduPlane SITL does (docs/au
 - flight: arming in AUTO launches the aircraft from home at cruise airspeed along that heading
   (a hand launch), NAV_TAKEOFF climbs straight ahead until above its altitude,
   NAV_WAYPOINT / NAV_LOITER_TURNS / DO_CHANGE_SPEED / DO_JUMP are flown by
-  :class:`~companion.autopilot.mission_runner.AutoFlight`; the end of the mission (or any other NAV
-  command) switches to RTL: home at ``ALT_HOLD_RTL``, then a loiter of ``WP_LOITER_RAD``;
+  :class:`~companion.autopilot.mission_runner.AutoFlight` (the point mass; with the scenario's
+  ``model: rigid-body`` the rigid body, ``rigid_body_mission.RigidBodyFlight``, takes AUTO over
+  past the takeoffs); the end of the mission (or any other NAV command) switches to RTL: home
+  at ``ALT_HOLD_RTL``, then a loiter of ``WP_LOITER_RAD``;
   LOITER circles where the aircraft is. An upload accepted in AUTO replaces the live mission and
   keeps the current index; a mission shorter than that index ends in RTL;
 - MISSION_CURRENT at 1 Hz, MISSION_ITEM_REACHED, GLOBAL_POSITION_INT / ATTITUDE / VFR_HUD at
@@ -54,7 +56,6 @@ import random
 from collections.abc import Mapping
 from typing import Any
 
-from companion.autopilot.mission_runner import AutoFlight
 from companion.autopilot.storage import Refusal, ardupilot_stored_list
 from companion.errors import InputError
 from companion.link import codec
@@ -80,7 +81,7 @@ from companion.sim.commands import (
     CommandsMixin,
 )
 from companion.sim.faults import REBOOT_DOWN_S, FaultsMixin
-from companion.sim.flight import PHYSICS_HZ, FlightMixin, loiter_items
+from companion.sim.flight import PHYSICS_HZ, Flight, FlightMixin, loiter_items
 from companion.sim.modes import Mode, ModesMixin
 from companion.sim.parameters import DEFAULT_PARAMS, ParametersMixin
 from companion.sim.scenario import Reboot, Scenario, Turn
@@ -134,7 +135,7 @@ class SimVehicle(CommandsMixin, ModesMixin, ParametersMixin, FlightMixin, Faults
         self.armed_at_s: float | None = None  #: simulated time of the first arming
         self.mode = Mode.MANUAL
         self.mode_since_s = 0.0  #: simulated time of the last mode change
-        self.flight: AutoFlight | None = None
+        self.flight: Flight | None = None
         self.takeoffs: dict[int, float] = {}
         self.reached_sent = 0
         self.down_until: float | None = None

@@ -24,6 +24,9 @@
 - argv: [sim, --scenario, "{data}/scenario-latitude.yaml", --connect, "udpin:127.0.0.1:0", --max-sim-s, "0.1"]
   exit: 2
   says: ["scenario-latitude.yaml", "home.lat"]
+- argv: [sim, --scenario, "{data}/scenario-model.yaml", --connect, "udpin:127.0.0.1:0", --max-sim-s, "0.1"]
+  exit: 2
+  says: ["scenario-model.yaml", "model", "six-dof", "rigid-body", "point-mass"]
 - argv: [plan, "{data}/fence-on-leg.plan"]
   exit: 2
   says: ["fence-on-leg.plan", "mission item 5", "item 6", "geoFence.circles[0]"]
