@@ -19,10 +19,9 @@ by the product; ``benchmarks/rigid_body_forecast.py`` is the forecast itself).
    are held out: measured here, nothing fitted): the real track's cross-track RMS over the
    same window split the same way, beside the rigid body's and the point mass's flown from
    the logged start (the takeoff's end, ``instrumented_flights.start_state``).
-4. ``--roll-steps``: open loop on the fittable 40 Hz period-7 flights
-   (``tests/rigid_body_windows.rigid_body_window``: the logged state, nav_roll, nav_pitch and
-   throttle), how late the rigid body's roll follows each big nav_roll step (> 35°): the time
-   shift of its roll that best matches the real one over 1.5 s, per direction.
+4. ``--roll-steps``: is the rigid body's roll response late? On the fittable 40 Hz flights,
+   the time from each step of the autopilot's roll-rate demand (PID_TUNING) to the real roll
+   rate reaching 25/50/75 °/s, beside the rigid body's after a nav_roll step.
 
 Run: PYTHONPATH=. nice python benchmarks/rigid_body_handover.py [--spread] [--roll-steps] [NAME ...]
 (prints numbers; the 23 flights in ~3 min wall on 2 workers, ``--spread`` four more rigid-body
@@ -63,7 +62,6 @@ from companion.mission.convert import Home
 from companion.mission.formats import read_items_json
 from companion.mission.model import Mission
 from tests import instrumented_flights as fl
-from tests import rigid_body_windows as rw
 from tests.test_real_sync_forecast import DATA, FLIGHTS, LAUNCH_HEADING_RAD, _forecast
 
 #: SIM_RATE_HZ: the rigid body's physics, as the forecast flies it
@@ -225,25 +223,49 @@ def instrumented_row(name: str) -> tuple:
 
 
 STEP_FLIGHTS = ("B40_L1p7_pitch", "zigzag_period7_pitch", "gamma_d40_period7_pitch",
-                "gamma_d80_period7_pitch", "octo_d40_period7_pitch")
+                "gamma_d80_period7_pitch", "octo_d40_period7_pitch", "B40_defaults_pitch")
+RATE_LEVELS = (25.0, 50.0, 75.0)
 
 
-def roll_step_lags(name: str) -> tuple[str, list[float], list[float]]:
-    """The rigid body's roll lag (s; positive: late) after each nav_roll step of more than
-    35° (the roll under 60°), rightward and leftward."""
-    f = fl.flight(name)
+def _crossing(samples: list[tuple[float, float]], level: float) -> float:
+    for (t0, a), (t1, b) in zip(samples, samples[1:]):
+        if a < level <= b:
+            return t0 + (t1 - t0) * (level - a) / (b - a)
+    return math.nan
+
+
+def rigid_roll_rise(bank_deg: float) -> list[float]:
+    """The rigid body's roll rate rise after a nav_roll step from trimmed level flight (22 m/s,
+    100 m): the time (s) from the first loop that sees it to each of RATE_LEVELS (°/s)."""
+    trim = rb.level_trim(22.0, fl.HOME_AMSL_M + 100.0)
+    body = trim.state(altitude_m=100.0, home_amsl_m=fl.HOME_AMSL_M)
+    level = rb.AttitudeDemand(0.0, trim.alpha_rad, trim.throttle)
+    body, ctrl = rb.trimmed(body, level)
+    for _ in range(25):
+        body, ctrl, _ = rb.fly(body, ctrl, level)
+    step = replace(level, roll_rad=math.radians(bank_deg))
+    rates = []
+    for i in range(40):
+        rates.append((0.02 * i, math.degrees(body.gyro_rad_s[0]) * math.copysign(1.0, bank_deg)))
+        body, ctrl, _ = rb.fly(body, ctrl, step)
+    return [_crossing(rates, v) for v in RATE_LEVELS]
+
+
+def real_roll_rise(name: str) -> tuple[str, list[list[float]], list[list[float]]]:
+    """The real plane's roll rate rise after each step of the roll rate demand the autopilot
+    logged (PID_TUNING ``pp_des``, from under 20 °/s to RLL2SRV_RMAX, the roll under 10°):
+    the time from the step's row to each of RATE_LEVELS, rightward and leftward. Timed from
+    the rate demand, not from NAV_CONTROLLER_OUTPUT's nav_roll, which the telemetry reports
+    ~60 ms after it (a replay fed the logged nav_roll starts each roll-in that much late)."""
     c = fl.fast(name)
-    t, nav, roll = c["t_ms"] / 1000.0, c["nav_roll"], c["roll"]
-    lags: dict[bool, list[float]] = {True: [], False: []}
-    shifts = np.arange(-0.3, 0.301, 0.01)
-    for i in range(1, len(t)):
-        if abs(nav[i] - nav[i - 1]) > 35.0 and abs(roll[i]) < 60.0:
-            w = rw.rigid_body_window(f, float(t[i]) - 0.3, window_s=1.5)
-            tt, real, model = w.t_s, w.real["roll"], w.model["roll"]
-            best = min(shifts, key=lambda d: float(np.mean(
-                (np.interp(tt, tt + d, model) - real)[10:] ** 2)))
-            lags[nav[i] > nav[i - 1]].append(-float(best))
-    return name, lags[True], lags[False]
+    t, demand, p, roll = c["t_ms"] / 1000.0, c["pp_des"], c["p"], c["roll"]
+    out: dict[bool, list[list[float]]] = {True: [], False: []}
+    for i in range(1, len(t) - 30):
+        if abs(demand[i - 1]) < 20.0 and abs(demand[i]) >= 89.0 and abs(roll[i]) < 10.0:
+            sign = 1.0 if demand[i] > 0 else -1.0
+            rates = [(t[k] - t[i], sign * p[k]) for k in range(i - 1, i + 30)]
+            out[sign > 0].append([_crossing(rates, v) for v in RATE_LEVELS])
+    return name, out[True], out[False]
 
 
 def main() -> None:
@@ -253,7 +275,7 @@ def main() -> None:
     with ProcessPoolExecutor(2) as ex:
         rows = list(ex.map(forecast_row, [(n, spread) for n in names]))
         twins = list(ex.map(instrumented_row, INSTRUMENTED)) if not args or spread else []
-        steps = list(ex.map(roll_step_lags, STEP_FLIGHTS)) if "--roll-steps" in args else []
+        steps = list(ex.map(real_roll_rise, STEP_FLIGHTS)) if "--roll-steps" in args else []
     print(f"1. sync's uploads: cross-track RMS (m) of the window / its first {ENTRY_S:g} s / "
           "the rest; rigid body handed over at the takeoff (the forecast), its error against "
           "the flown RMS, its approach course to the first item; the rigid body handed over "
@@ -285,13 +307,17 @@ def main() -> None:
 
 
     if steps:
-        print("4. open loop, the rigid body's roll lag after nav_roll steps > 35° (s, "
-              "positive late): rightward n median / leftward n median")
+        levels = "/".join(f"{v:g}" for v in RATE_LEVELS)
+        print(f"4. roll rate rise after a roll-rate demand step: s to {levels} °/s (median; "
+              "the real's rows are 20–25 ms apart)")
+        for bank in (40.0, -40.0):
+            rise = " / ".join(f"{x:.3f}" for x in rigid_roll_rise(bank))
+            print(f"  rigid body, nav_roll step to {bank:+g}° from level: {rise}")
         for name, right, left in steps:
-            print(f"  {name:24s} {len(right):2d} "
-                  f"{np.median(right) if right else math.nan:+5.2f} / {len(left):2d} "
-                  f"{np.median(left) if left else math.nan:+5.2f}")
-
+            cells = [f"{side} {len(r):2d}: " + (" / ".join(
+                f"{x:.3f}" for x in np.nanmedian(np.array(r), axis=0)) if r else "-")
+                for side, r in (("right", right), ("left", left))]
+            print(f"  real {name:24s} " + "   ".join(cells))
 
 if __name__ == "__main__":
     main()
