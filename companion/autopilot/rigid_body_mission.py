@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 
 from companion.autopilot import rigid_body as rb
 from companion.autopilot import tecs
-from companion.autopilot.flight_model import AircraftState, Airframe
+from companion.autopilot.flight_model import AircraftState, Airframe, slot_writer
 from companion.autopilot.guidance import ArduPlaneParams
 from companion.autopilot.mission_runner import (
     NAV_HZ,
@@ -32,6 +32,9 @@ from companion.autopilot.mission_runner import (
 from companion.planning.atmosphere import eas2tas
 
 LOOP_HZ = 50.0
+#: ``rigid_body.AttitudeDemand(*values)``, written into its slots (``flight_model.slot_writer``:
+#: once a loop)
+_new_demand = slot_writer(rb.AttitudeDemand)
 #: the point-mass airframe whose airspeed convention the navigation reads (``AutoFlight``'s
 #: default), built once: :func:`aircraft_state` runs every loop
 _NAV_AIRFRAME = Airframe()
@@ -129,25 +132,29 @@ def fly_mission(items: Sequence[MissionItem], start: AircraftState, params: Ardu
     track: list[TrackSample] = []
     dt = 1.0 / LOOP_HZ
     for k in range(int(math.ceil(max_time_s * LOOP_HZ))):
-        state = aircraft_state(body)
-        if k % every_sample == 0:
-            track.append(_sample(body, state, nav.current_seq))
+        sampled = k % every_sample == 0
+        navigated = k % every_nav == 0 and k > 0
+        if sampled or navigated:  # the navigation's view, where it is looked at
+            state = aircraft_state(body)
+            if sampled:
+                track.append(_sample(body, state, nav.current_seq))
         # the fast tasks first (stabilize, set_servos): the attitude loops on the demands
-        # the scheduled tasks of the loops before left
-        demand = rb.AttitudeDemand(nav.command.roll_rad,
-                                   min(max(ts.pitch_dem_rad, pitch_lo), pitch_hi),
-                                   ts.throttle_dem)
-        out, ctrl = rb.control_step(body, ctrl, demand, gains)
+        # the scheduled tasks of the loops before left; what the AHRS reads, read once
+        demand = _new_demand((nav.command.roll_rad,
+                              min(max(ts.pitch_dem_rad, pitch_lo), pitch_hi), ts.throttle_dem))
+        roll, pitch, _ = body.euler_rad
+        p, q, _ = body.gyro_rad_s
+        eas = body.sensor_eas_mps
         ratio = body.eas2tas
+        out, ctrl = rb.attitude_loops(roll, pitch, p, q, eas, ratio, ctrl, demand, gains)
         ax = rb.specific_force_body_mps2(body, model)[0]
-        ts = tecs.update_50hz(ts, state.climb_rate_mps, body.sensor_eas_mps, ratio,
+        ts = tecs.update_50hz(ts, -body.velocity_ned_mps[2], eas, ratio,
                               ax + body.dcm[6] * 9.80665, tp, dt, 1.0 / NAV_HZ)
-        if k % every_nav == 0 and k > 0:
+        if navigated:
             nav.navigate_at(state)
             if nav.completed:
                 track.append(_sample(body, state, nav.current_seq))
                 break
-            roll = body.euler_rad[0]
             ts = tecs.update_pitch_throttle(ts, nav.auto.tecs.hgt_in_m, nav.auto.speed_target,
                                             state.up_m, ratio, roll, nav.command.roll_rad, tp)
         body = rb.advance(body, out.surfaces(), dt, model)
