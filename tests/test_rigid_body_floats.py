@@ -16,6 +16,12 @@ every float of:
   rate limits).
 
 Python floats are IEEE doubles: any reordered operation changes some of these.
+
+The two closed-loop flights were written again when ``rigid_body_mission.body_from`` began
+trimming a banked start into the steady turn of its bank (branch ``handover``; the flights
+start at −0.28° and −0.21° of roll, which the level trim had flown at 1 g without rates): by
+the fast code, which main's plain code had matched float for float on them until then; the
+flights moved by at most 0.30 m and 0.68 m in their 100 s. The open-loop rows are d5883b6's.
 """
 
 from __future__ import annotations
