@@ -253,8 +253,7 @@ def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
     for k in range(1, int(limit * PHYSICS_HZ)):
         # the rigid body takes over once the NAV item flown to is not a takeoff (at once
         # when the mission starts with none, or a DO_JUMP passes it)
-        if flight.completed or (model == RIGID_BODY
-                                and not isinstance(items[flight.current], Takeoff)):
+        if flight.completed or (model == RIGID_BODY and not climbing(flight)):
             break
         flight.step()
         if k % every == 0:
@@ -266,22 +265,43 @@ def forecast_flight(mission: Mission, home: Home, params: ArduPlaneParams,
         return items, takeoffs, FlightResult(tuple(samples), tuple(flight.reached),
                                              flight.completed)
     rest = rigid_body_mission.fly_mission(
-        handed_items(flight), flight.state, params, autopilot_params, first=1,
-        sample_hz=SAMPLE_HZ, max_time_s=limit - flight.state.t_s)
+        items, flight.state, params, autopilot_params, sample_hz=SAMPLE_HZ,
+        max_time_s=limit - flight.state.t_s, navigation=handed_navigation(flight))
     return items, takeoffs, FlightResult((*samples, *rest.track[1:]),
                                          (*flight.reached, *rest.reached), rest.completed)
 
 
-def handed_items(flight: AutoFlight) -> list[MissionItem]:
-    """The items the rigid body takes a point-mass ``flight`` over with, flown from item 1
-    (``fly_mission(first=1)``): the NAV_TAKEOFFs the point mass reached as no-op items. The
-    rigid body's navigation starts afresh (the leg from where the plane is, as after a
-    takeoff) and, walking from the mission's start, comes to the NAV item the point mass flies
-    to through the DO items the point mass passed: a DO_CHANGE_SPEED's speed in force, the
-    DO_JUMPs counted alike (started at ``flight.current``, it flew past them: at cruise)."""
-    flown = {r.seq - flight.seq_offset for r in flight.reached}
-    return [OtherCommand(Cmd.NAV_TAKEOFF) if isinstance(it, Takeoff) and i in flown else it
-            for i, it in enumerate(flight.auto.mission.items)]
+def climbing(flight: AutoFlight) -> bool:
+    """Whether a point-mass flight is still the point mass's part of a rigid-body one: the NAV
+    item it flies to is a NAV_TAKEOFF (the rigid body has no takeoff of its own; it takes the
+    flight over once the takeoffs ahead of the first waypoint are reached, :func:`hand_over`)."""
+    return isinstance(flight.auto.mission.items[flight.current], Takeoff)
+
+
+def hand_over(flight: AutoFlight, autopilot_params: Mapping[str, float] | None = None
+              ) -> rigid_body_mission.RigidBodyFlight:
+    """The rigid body taking ``flight`` (the point mass's, past its takeoffs) over where it is:
+    its items, to the NAV item it flies to with the mission's state in force
+    (:func:`handed_navigation`), from its state (``body_from``), as :func:`forecast_flight`
+    does; ``autopilot_params`` the vehicle's (ArduPlane's names)."""
+    return rigid_body_mission.RigidBodyFlight(
+        flight.auto.mission.items, flight.state, flight.params, autopilot_params,
+        navigation=handed_navigation(flight))
+
+
+def handed_navigation(flight: AutoFlight) -> AutoFlight:
+    """The navigation the rigid body takes a point-mass ``flight`` over with: a fresh one
+    (the leg to the NAV item ``flight`` flies to from where the plane is, without
+    cross-tracking, as after a takeoff; ``AutoFlight(first=flight.current)`` at the rigid
+    body's 50 Hz) with the mission's state the point mass's has: the speed a DO_CHANGE_SPEED
+    set and the DO_JUMPs' counts (started at the NAV item, it had passed none of them: it flew
+    at cruise after a DO_CHANGE_SPEED ahead of the first waypoint)."""
+    nav = AutoFlight(flight.auto.mission.items, flight.state, flight.params,
+                     seq_offset=flight.seq_offset, physics_hz=rigid_body_mission.LOOP_HZ,
+                     first=flight.current)
+    nav.auto.speed_target = flight.auto.speed_target
+    nav.auto.mission.jumps_done = dict(flight.auto.mission.jumps_done)
+    return nav
 
 
 def predict(mission: Mission, home: Home, params: ArduPlaneParams, pieces: Sequence[Piece],
