@@ -12,7 +12,17 @@ import pytest
 
 from companion.autopilot import rigid_body_mission
 from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.predict import POINT_MASS, RIGID_BODY, forecast_flight
+from companion.autopilot.mission_runner import AutoFlight
+from companion.autopilot.predict import (
+    POINT_MASS,
+    RIGID_BODY,
+    climbing,
+    flight_items,
+    forecast_flight,
+    hand_over,
+    launch,
+    place_takeoffs,
+)
 from companion.mission.convert import Home
 from companion.mission.model import Cmd, Frame, Mission, MissionItem
 from companion.planning.atmosphere import eas2tas
@@ -115,3 +125,19 @@ def test_a_takeoff_after_a_waypoint_is_climbed_by_the_rigid_body() -> None:
     assert flight.completed and [r.seq for r in flight.reached] == [1, 2, 3]
     t_takeoff = flight.reached[1].t_s
     assert max(s.up_m for s in flight.track if s.t_s <= t_takeoff + 0.05) > 150.0
+
+
+def test_the_simulated_vehicles_handover_keeps_the_speed_and_the_item() -> None:
+    """``predict.hand_over`` (the simulated vehicle's rigid body taking AUTO over from the
+    point mass): past the takeoff it flies to w1 at the DO_CHANGE_SPEED's 16 m/s (it flew
+    cruise); handed over at a later item (AUTO resumed there) it flies to that item."""
+    items, takeoffs = flight_items(_mission("to", "speed", "w1", "w2"), HOME)
+    start = launch(items, 1, 0.0, PARAMS)
+    items = place_takeoffs(items, takeoffs, start)
+    flight = AutoFlight(items, start, PARAMS, first=1)
+    while climbing(flight):
+        flight.step()
+    rigid = hand_over(flight)
+    assert rigid.current == 3 and rigid.navigation.auto.speed_target == SLOW_MPS
+    later = hand_over(AutoFlight(items, flight.state, PARAMS, first=4))
+    assert later.current == 4
