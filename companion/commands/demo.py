@@ -51,7 +51,7 @@ from companion.mission.messages import MissionResult
 from companion.mission.model import Cmd, Mission
 from companion.mission.protocol import Upload
 from companion.service.launch_heading import heading_line
-from companion.service.mission_sync import FORECAST_MODELS, POINT_MASS, RIGID_BODY
+from companion.service.mission_sync import FORECAST_MODELS, RIGID_BODY
 from companion.sim.process import add_vehicle_model
 from companion.sim.scenario import Scenario
 from companion.sim.vehicle import Mode, SimVehicle, VehicleServer
@@ -84,7 +84,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--forecast-model", choices=FORECAST_MODELS, default=RIGID_BODY,
                    help="the model sync's forecast (the expected column) flies: rigid-body "
                         "(default, as sync) or point-mass")
-    add_vehicle_model(p, POINT_MASS)
+    add_vehicle_model(p, RIGID_BODY)
     p.set_defaults(func=run)
 
 

@@ -56,8 +56,9 @@ def add_vehicle_model(p: argparse.ArgumentParser, default: str | None) -> None:
                    help="what the simulated vehicle flies AUTO with: point-mass (fitted) or "
                         "rigid-body (the point mass through the launch and takeoffs, then "
                         "the rigid body, as the rigid-body forecast flies it); RTL and "
-                        f"LOITER are the point mass's (default: the scenario's model, else "
-                        f"{POINT_MASS})")
+                        "LOITER are the point mass's (default: "
+                        + (f"the scenario's model, else {POINT_MASS})" if default is None
+                           else f"{default})"))
 
 
 async def serve(args: argparse.Namespace) -> int:
