@@ -141,3 +141,20 @@ def test_the_simulated_vehicles_handover_keeps_the_speed_and_the_item() -> None:
     assert rigid.current == 3 and rigid.navigation.auto.speed_target == SLOW_MPS
     later = hand_over(AutoFlight(items, flight.state, PARAMS, first=4))
     assert later.current == 4
+
+
+def test_the_vehicles_parameters_fly_the_rigid_body() -> None:
+    """``autopilot_params`` reach the rigid body's loops: a roll loop of RLL2SRV_TCONST 1.5 s
+    (plane.parm's 0.25) turns the 90° corner at w1 wider, the point mass (which flies its own
+    fitted roll loop) not at all."""
+    m = _mission("to", "w1", "w2")
+
+    def widest_m(model: str, params: dict[str, float] | None) -> float:
+        _, _, flight = forecast_flight(m, HOME, PARAMS, model=model, autopilot_params=params)
+        assert flight.completed
+        # the overshoot past the leg north to w1 (east is the next leg's side): how far
+        # north of w1 the plane swings before the leg east
+        return max(s.north_m for s in flight.track) - 1500.0
+    slow = {"RLL2SRV_TCONST": 1.5}
+    assert widest_m(RIGID_BODY, slow) > widest_m(RIGID_BODY, None) + 10.0  # 48 m, 25 m
+    assert widest_m(POINT_MASS, slow) == widest_m(POINT_MASS, None)
