@@ -42,3 +42,14 @@ def test_one_seed_one_flight_and_no_leftovers(capsys, tmp_path, monkeypatch) -> 
 def test_out_keeps_the_tlog_and_plot(tmp_path: Path, capsys) -> None:
     doc, _ = demo_json(capsys, "--no-sync", "--out", str(tmp_path / "d"))
     assert Path(doc["tlog"]).stat().st_size > 0 and Path(doc["plot"]).stat().st_size > 0
+
+
+def test_demo_json_stays_one_document_without_a_stderr(capsys, monkeypatch) -> None:
+    """``companion demo --json 2>&-``: Python's ``sys.stderr`` is then None and ``print``
+    would write the steps to stdout ahead of the document; they are dropped, stdout is the one
+    JSON document (they went to stdout, and it did not parse)."""
+    monkeypatch.setattr("sys.stderr", None)
+    code = main(["demo", "--json", "--speedup", "80"])
+    monkeypatch.undo()
+    assert code == 0
+    assert json.loads(capsys.readouterr().out)["waypoints"]

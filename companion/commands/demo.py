@@ -36,7 +36,7 @@ from typing import Any
 
 from companion.commands import sync as sync_command
 from companion.commands.options import check_output
-from companion.commands.output import print_json
+from companion.commands.output import print_json, tell_stderr
 from companion.commands.track_plot import save_track_plot
 from companion.errors import InputError, LinkError
 from companion.geometry.pieces import Line
@@ -249,10 +249,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace, out_dir: Path, mission: Mission, name: str) -> int:
-    stream = sys.stderr if args.json else sys.stdout
-
     def say(line: str) -> None:
-        print(line, file=stream, flush=True)
+        if args.json:  # stdout is the one JSON document
+            tell_stderr(line)
+        else:
+            print(line, flush=True)
 
     t0 = time.monotonic()
     synced, tlog, flight_s = asyncio.run(demo(args, out_dir, mission, name, say))

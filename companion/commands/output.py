@@ -1,8 +1,10 @@
 """The ``--json`` document on stdout, encoded by orjson (a 3,000-waypoint plan: 0.1 s with the
-standard library's encoder, 0.01 s with orjson; ``benchmarks/cli_bench.py``)."""
+standard library's encoder, 0.01 s with orjson; ``benchmarks/cli_bench.py``), and the lines
+told on stderr beside it (:func:`tell_stderr`)."""
 
 from __future__ import annotations
 
+import contextlib
 import sys
 
 import orjson
@@ -26,3 +28,14 @@ def print_json(doc: Any) -> None:
     sys.stdout.flush()  # what was printed before comes first
     binary.write(data)
     binary.flush()
+
+
+def tell_stderr(line: str) -> None:
+    """``line`` on stderr (stdout is the report, or the one JSON document of --json); nothing
+    without a usable stderr: closed (``2>&-``: Python's ``sys.stderr`` is None, and
+    ``print`` would write to stdout) or broken (its ``BrokenPipeError`` would end the
+    command, taken by ``cli.main`` for a closed stdout: exit 0 with nothing done)."""
+    if sys.stderr is None:
+        return
+    with contextlib.suppress(OSError):
+        print(line, file=sys.stderr, flush=True)

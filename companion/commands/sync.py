@@ -22,9 +22,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import math
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +33,7 @@ from companion.commands.options import (
     add_densify_arguments,
     check_densify_arguments,
 )
-from companion.commands.output import print_json
+from companion.commands.output import print_json, tell_stderr
 from companion.errors import CompanionError, InputError
 from companion.link.safe_write import default_state_dir
 from companion.link.session import LinkOptions, add_link_arguments, open_vehicle
@@ -165,15 +163,8 @@ def error_document(e: CompanionError) -> dict:
 
 
 def _progress(line: str) -> None:
-    """The planning's long steps as they start, on stderr (stdout is the report, or the one
-    JSON document of --json); none without a usable stderr: closed (``2>&-``: Python's
-    ``sys.stderr`` is None, and ``print`` would write to stdout) or broken (its
-    ``BrokenPipeError`` would end the sync, taken by ``cli.main`` for a closed stdout, exit 0
-    with nothing done)."""
-    if sys.stderr is None:
-        return
-    with contextlib.suppress(OSError):
-        print(f"{line} …", file=sys.stderr, flush=True)
+    """The planning's long steps as they start, on stderr (:func:`tell_stderr`)."""
+    tell_stderr(f"{line} …")
 
 
 def run(args: argparse.Namespace) -> int:
