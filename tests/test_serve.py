@@ -631,6 +631,53 @@ def test_a_tcp_reset_reconnects_with_backoff_and_processes_nothing_twice(tmp_pat
     assert any("tcp:127.0.0.1" in e for e in service.errors)
 
 
+@pytest.mark.parametrize("in_check", [False, True])
+def test_a_stalled_event_loop_is_not_a_silent_vehicle_and_a_silent_one_still_is(
+        tmp_path: Path, in_check: bool) -> None:
+    """The daemon's own event loop held for 3 s (a starved CPU, a long callback) with
+    ``link_timeout_s`` 2, between checks or in the middle of one: it was not listening, the
+    vehicle was not silent, so the link stays up and the check goes on (it was declared dead,
+    the check cancelled and the replanner's write lost, under load). Then the vehicle really
+    falls silent: the link is found lost, the check in progress cancelled."""
+    import time
+
+    async def go() -> None:
+        loop = asyncio.get_running_loop()
+        async with Sim() as sim:
+            service = Service(config_for(sim.ports[1], tmp_path, check_interval_s=3600.0))
+            stop = asyncio.Event()
+            task = asyncio.create_task(service.run(stop))
+            await _until(lambda: service.ready, 20.0)  # checked once: no periodic one now
+            checking, cancelled = asyncio.Event(), asyncio.Event()
+            if in_check:
+                async def hung(link, vehicle, reason: str) -> None:
+                    checking.set()
+                    try:
+                        await asyncio.sleep(600.0)
+                    except asyncio.CancelledError:
+                        cancelled.set()
+                        raise
+
+                service.check = hung  # type: ignore[method-assign]
+                service.want_check("test")
+                await asyncio.wait_for(checking.wait(), 20.0)
+            time.sleep(3.0)  # the whole loop held: the daemon and the simulated vehicle
+            resumed = loop.time()
+            heard = lambda: (service.feed.state.heard_s or 0.0) > resumed + 1.0  # noqa: E731
+            await _until(heard, 30.0)  # heartbeats heard for a while after it
+            assert service.reconnects == 0 and service.link_state == "up", service.errors
+            assert not service.errors and not cancelled.is_set()
+            sim.vehicle.down_until = math.inf  # silent from now on
+            await _until(lambda: service.link_state == "lost", 30.0)
+            assert "no heartbeat" in service.errors[-1], service.errors
+            assert ("during a check" in service.errors[-1]) is in_check, service.errors
+            assert cancelled.is_set() is in_check
+            stop.set()
+            await asyncio.wait_for(task, 10.0)
+
+    asyncio.run(go())
+
+
 def test_planners_run_inside_the_service_fed_the_state_and_are_stopped_with_it(
         tmp_path: Path) -> None:
     seen: list[VehicleState] = []

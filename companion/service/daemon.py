@@ -90,12 +90,35 @@ BUSY_WAIT_S = 30.0
 #: MISSION_CURRENT.total, and a check's download between them would hold the rewrite up)
 OWN_WRITE_HOLD_S = 1.0
 BEAT_S = 0.25            #: the supervisor's longest wait between beats
+#: The most silence of the vehicle one gap between two of the daemon's own looks at the link
+#: counts for (:class:`Attended`): a loop late by seconds (a starved CPU, a long callback) has
+#: not been listening, and the heartbeats sent meanwhile wait unread in the socket.
+LOOK_GAP_S = 2 * BEAT_S
 STATUS_EVERY_S = 10.0    #: status.json is rewritten at least this often while connected
 BACKOFF_S = (0.5, 30.0)  #: reconnect delay, first and largest (doubling)
 #: Decisions kept in ``status.json`` (newest last) and errors.
 KEEP_ERRORS = 5
 
 log = logging.getLogger("companion.serve")
+
+
+class Attended:
+    """A clock of the time the daemon was there to hear the vehicle: event loop time in which
+    a gap between two readings counts for at most ``gap_s``. The link watchdog measures the
+    vehicle's silence on it, so a loop that comes back late (it was starved or blocked: nothing
+    was read meanwhile, the heartbeats wait in the socket) finds the link silent for at most
+    ``gap_s`` more, and reads what is waiting before it could find it dead; a vehicle that
+    stopped sending is found so after ``link_timeout_s`` of looks, as before."""
+
+    def __init__(self, now_s: float, gap_s: float) -> None:
+        self.gap_s = gap_s
+        self._last = now_s
+        self._t = 0.0
+
+    def read(self, now_s: float) -> float:
+        self._t += min(max(0.0, now_s - self._last), self.gap_s)
+        self._last = max(self._last, now_s)
+        return self._t
 
 
 def environment_of(config: ServeConfig) -> Environment | None:
@@ -239,6 +262,8 @@ class Service:
         self._last_said_s = -1e9
         self._started_utc = utc_now()
         self._loop: asyncio.AbstractEventLoop | None = None
+        self._attended = Attended(0.0, LOOK_GAP_S)  # (started with the loop: run)
+        self._heard_at: float | None = None  # the last heartbeat, on self._attended
         self.signals: list[int] = []  #: the stop signals received, in order
         self.interrupted: Interrupted | None = None  #: a write the stop cancelled
         self._planner_tasks: list[asyncio.Task] = []
@@ -335,6 +360,8 @@ class Service:
         new = updated(old, m, self._loop.time())
         if new is old:
             return
+        if new.heard_s != old.heard_s and new.heard_s is not None:
+            self._heard_at = self._attended.read(new.heard_s)
         if new.current_seq != old.current_seq and new.current_seq is not None:
             self._progress.append((self._loop.time(), new.current_seq))
         if old.mission_total is not None and new.mission_total != old.mission_total:
@@ -442,10 +469,17 @@ class Service:
             self._restart_link = True
         self.want_check("reload")
 
-    def _link_alive(self) -> bool:
+    def _silent_s(self) -> float | None:
+        """How long the vehicle's heartbeat has been silent while this daemon listened
+        (:class:`Attended`: its own late looks count little); None: not heard."""
         assert self._loop is not None
-        heard = self.feed.state.heard_s
-        return heard is not None and self._loop.time() - heard < self.config.link_timeout_s
+        if self._heard_at is None:
+            return None
+        return self._attended.read(self._loop.time()) - self._heard_at
+
+    def _link_alive(self) -> bool:
+        silent = self._silent_s()
+        return silent is not None and silent < self.config.link_timeout_s
 
     # --- the supervisor -------------------------------------------------------------------------
     def _beat(self) -> None:
@@ -473,6 +507,7 @@ class Service:
     async def run(self, stop: asyncio.Event) -> None:
         """Serve until ``stop`` is set; everything started is unwound in reverse order."""
         self._loop = asyncio.get_running_loop()
+        self._attended = Attended(self._loop.time(), LOOK_GAP_S)
         self._beat()
         async with contextlib.AsyncExitStack() as stack:
             stack.enter_context(hold_state_dir(self.state_dir, "companion serve"))
@@ -561,6 +596,7 @@ class Service:
             self._heard = True
             self._link, self._vehicle = link, vehicle
             self.feed.publish(replace(self.feed.state, heard_s=self._loop.time()))
+            self._heard_at = self._attended.read(self._loop.time())
             self.link_state = "up"
             log.info("vehicle %d/%d on %s", vehicle.system, vehicle.component, cfg.connect)
             try:
@@ -579,8 +615,9 @@ class Service:
             self._beat()
             now = self._loop.time()
             s = self.feed.state
-            if s.heard_s is not None and now - s.heard_s > self.config.link_timeout_s:
-                raise LinkError(f"no heartbeat for {now - s.heard_s:.1f} s")
+            silent = self._silent_s()
+            if silent is not None and silent > self.config.link_timeout_s:
+                raise LinkError(f"no heartbeat for {silent:.1f} s")
             if not s.armed and now - last_check >= self.config.check_interval_s:
                 self.want_check("periodic")
             if now - self._status_written_s >= STATUS_EVERY_S:  # position, modes for status
