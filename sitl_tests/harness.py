@@ -8,10 +8,12 @@ vehicle records a tlog there (kept after the run: ``sitl_tests/artifacts/<test>/
 
 from __future__ import annotations
 
+import asyncio
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -23,6 +25,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from tests.ports import free_udp_port  # noqa: E402, F401  (the one helper, for the scenarios)
+from tests.udp_proxy import LossyUdpProxy  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = Path(__file__).resolve().parent / "artifacts"
@@ -265,3 +268,31 @@ def from_mavsdk(items: Sequence[Any]) -> Any:
     from companion.mission.model import FIELDS, Mission, MissionItem
 
     return Mission(tuple(MissionItem(**{f: getattr(it, f) for f in FIELDS}) for it in items))
+
+
+class ProxyThread:
+    """A :class:`~tests.udp_proxy.LossyUdpProxy` running on its own event loop in a thread,
+    between a UDP peer sending to ``listen_port`` (the real SITL's ``SERIAL2``, a daemon's
+    ``udpout``) and a ``udpin`` on ``server_port``."""
+
+    def __init__(self, proxy: LossyUdpProxy):
+        self.proxy = proxy
+        self.loop = asyncio.new_event_loop()
+        self._up = threading.Event()
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+
+    def _serve(self) -> None:
+        self.loop.run_until_complete(self.proxy.__aenter__())
+        self._up.set()
+        self.loop.run_forever()
+        self.loop.run_until_complete(self.proxy.__aexit__(None, None, None))
+        self.loop.close()
+
+    def __enter__(self) -> ProxyThread:
+        self.thread.start()
+        assert self._up.wait(10.0), "the proxy did not start"
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(10.0)

@@ -19,9 +19,14 @@ from companion.autopilot.storage import Dialect, mismatches
 from companion.mission.demo_mission import demo_mission
 from companion.mission.formats import read_items_json
 from companion.mission.model import Mission
+from tests.udp_proxy import LossyUdpProxy
 
-from .harness import HANG_S, Observer, Proc, start_vehicle
+from .harness import HANG_S, Observer, Proc, ProxyThread, free_udp_port, start_vehicle
 from .test_faults import circle_mission, ground_station_upload, mavsdk_download, wait_booted
+
+#: Wall seconds the plane may take for the rest of a mission flown at the vehicle's 5×
+#: (the circle below: under a minute on an idle machine): a guard against a hang, as HANG_S.
+FLIGHT_S = 2 * HANG_S
 
 
 def start_daemon(run, port: int, state: Path, *extra: str, name: str = "serve",
@@ -106,7 +111,7 @@ def test_every_ground_station_upload_is_smoothed_once_and_our_own_never(run) -> 
         # to the end of five simulated minutes, and at least three more checks (downloads
         # compared with the records): the daemon's own uploads never count
         checks = status(state)["checks"]
-        assert obs.poll(60.0, lambda o: sim_time_s(o) > 300.0), sim_time_s(obs)
+        assert obs.poll(HANG_S, lambda o: sim_time_s(o) > 300.0), sim_time_s(obs)
         wait_until(lambda: status(state)["checks"] >= checks + 3, HANG_S)
         s = status(state)
         assert s["decisions"]["smoothed"] == len(missions), s["decisions"]
@@ -206,8 +211,8 @@ def test_kill_9_during_the_daemons_upload_then_restart_ends_verified(run) -> Non
         half = mavsdk_download(v.ports[0])
         print(f"killed with {len(half)} items on the vehicle")
         d2 = start_daemon(run, v.ports[1], state, name="serve-again")
-        wait_until(lambda: smoothed(state) >= 1 and not pending.exists(), 90.0)
-        wait_until(lambda: status(state)["last_check"].get("result") == "ours", 60.0)
+        wait_until(lambda: smoothed(state) >= 1 and not pending.exists(), HANG_S)
+        wait_until(lambda: status(state)["last_check"].get("result") == "ours", HANG_S)
         on_vehicle = mavsdk_download(v.ports[0])
         assert not ours_on(state, on_vehicle)
         assert len(on_vehicle) > len(mission)
@@ -277,36 +282,50 @@ def test_a_mission_flown_in_auto_is_smoothed_only_ahead_of_the_current_item(run)
     """The ground station's mission is being flown in AUTO when the daemon finds it: the
     corners ahead are smoothed, written with partial writes that never send the item being
     flown (nor any before it), verified; the plane flies on without a reset of its current
-    item or an RTL, through the smoothed items, and the mission is ours from then on."""
-    v = run.add(start_vehicle(run.directory, speedup=10.0))
+    item or an RTL, through the smoothed items, and the mission is ours from then on.
+
+    The daemon is started first, behind a relay that passes nothing until the plane flies the
+    circle: it hears the vehicle for the first time then, however long its start took (on a
+    loaded machine a fresh Python process takes tens of seconds, and the plane at 10× flew
+    the whole circle meanwhile: the daemon found nothing ahead to smooth). Its plan takes
+    seconds of CPU, tens of seconds of wall time there, while the plane flies on at the
+    simulated clock's 5×: twelve corners (a plan of about 2 s on an idle machine; thirty took
+    5 s) on legs of 470 m leave it items ahead to write."""
+    v = run.add(start_vehicle(run.directory, speedup=5.0))
     state = run.directory / "state"
+    config = run.directory / "companion.yaml"
+    config.write_text(f"link_timeout_s: {HANG_S:g}\n")  # the first heartbeat waited for
     obs = Observer(v.ports[2])
-    mission = circle_mission(points=30, radius_m=900.0)  # ≈ 5.7 km: minutes of flight
+    mission = circle_mission(points=12, radius_m=900.0)  # ≈ 5.6 km: minutes of flight
+    relay = LossyUdpProxy(free_udp_port(), v.ports[1], drop=1.0, duplicate=0.0, reorder=0.0)
     try:
-        wait_booted(obs)
-        gcs = ground_station_upload(v.ports[0], mission)
-        assert obs.command(400, 1.0) == 0 and obs.command(176, 1.0, 10) == 0  # arm, AUTO
-        assert obs.poll(60.0, lambda o: current_seq(o) >= 3), "not flying the circle"
-        d = start_daemon(run, v.ports[1], state)
-        wait_until(lambda: smoothed(state) == 1, 60.0)
-        detail = status(state)["last_decision"]["detail"]
-        at = int(re.search(r"ahead of item (\d+) \(from item \d+, partial write\)",
-                           detail).group(1))
-        assert at >= 3, detail
-        on_vehicle = mavsdk_download(v.ports[0])
-        assert not ours_on(state, on_vehicle)
-        assert len(on_vehicle) > len(mission)
-        assert not mismatches(Mission(gcs.items[:at + 1]), Mission(on_vehicle.items[:at + 1]),
-                              Dialect.ARDUPILOT, stored=True)  # untouched, as uploaded
-        seen: list[tuple[int, int | None]] = []  # (current item, mode) as they change
-        assert obs.poll(120.0, lambda o: note_current(o, seen) > len(mission)), seen[-5:]
-        seqs = [seq for seq, _ in seen]
-        assert seqs == sorted(seqs), "the current item went back"
-        rtl = len(on_vehicle) - 1  # the mission's last item: RTL
-        assert all(mode == 10 for seq, mode in seen if seq < rtl), seen  # AUTO, no RTL
-        code, _ = stop_within(d)
-        assert code == 0
-        assert status(state)["decisions"]["smoothed"] == 1
+        with ProxyThread(relay):
+            d = start_daemon(run, relay.listen_port, state, "--config", str(config))
+            wait_booted(obs)
+            gcs = ground_station_upload(v.ports[0], mission)
+            wait_until(lambda: (state / "status.json").exists(), HANG_S)  # the daemon is up
+            assert obs.command(400, 1.0) == 0 and obs.command(176, 1.0, 10) == 0  # arm, AUTO
+            assert obs.poll(HANG_S, lambda o: current_seq(o) >= 3), "not flying the circle"
+            relay.drop = 0.0  # the daemon and the vehicle hear each other from now on
+            wait_until(lambda: smoothed(state) == 1, HANG_S)
+            detail = status(state)["last_decision"]["detail"]
+            at = int(re.search(r"ahead of item (\d+) \(from item \d+, partial write\)",
+                               detail).group(1))
+            assert at >= 3, detail
+            on_vehicle = mavsdk_download(v.ports[0])
+            assert not ours_on(state, on_vehicle)
+            assert len(on_vehicle) > len(mission)
+            assert not mismatches(Mission(gcs.items[:at + 1]), Mission(on_vehicle.items[:at + 1]),
+                                  Dialect.ARDUPILOT, stored=True)  # untouched, as uploaded
+            seen: list[tuple[int, int | None]] = []  # (current item, mode) as they change
+            assert obs.poll(FLIGHT_S, lambda o: note_current(o, seen) > len(mission)), seen[-5:]
+            seqs = [seq for seq, _ in seen]
+            assert seqs == sorted(seqs), "the current item went back"
+            rtl = len(on_vehicle) - 1  # the mission's last item: RTL
+            assert all(mode == 10 for seq, mode in seen if seq < rtl), seen  # AUTO, no RTL
+            code, _ = stop_within(d)
+            assert code == 0
+            assert status(state)["decisions"]["smoothed"] == 1
     finally:
         obs.close()
     v.stop()

@@ -21,7 +21,6 @@ from __future__ import annotations
 import asyncio
 import os
 import socket
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -274,34 +273,6 @@ class Station(Observer):
             assert time.monotonic() < end, f"arming refused for {timeout_s} s: {self.texts[-5:]}"
             self.poll(1.0, lambda o: False)
         assert self.command(MAV_CMD_DO_SET_MODE, 1.0, AUTO) == 0, "AUTO refused"
-
-
-class ProxyThread:
-    """A :class:`~tests.udp_proxy.LossyUdpProxy` running on its own event loop in a thread,
-    between the SITL's UDP ``SERIAL2`` (sending to ``listen_port``) and a ``udpin`` client on
-    ``server_port``."""
-
-    def __init__(self, proxy: LossyUdpProxy):
-        self.proxy = proxy
-        self.loop = asyncio.new_event_loop()
-        self._up = threading.Event()
-        self.thread = threading.Thread(target=self._serve, daemon=True)
-
-    def _serve(self) -> None:
-        self.loop.run_until_complete(self.proxy.__aenter__())
-        self._up.set()
-        self.loop.run_forever()
-        self.loop.run_until_complete(self.proxy.__aexit__(None, None, None))
-        self.loop.close()
-
-    def __enter__(self) -> ProxyThread:
-        self.thread.start()
-        assert self._up.wait(10.0), "the proxy did not start"
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.loop.call_soon_threadsafe(self.loop.stop)
-        self.thread.join(10.0)
 
 
 @dataclass

@@ -24,13 +24,12 @@ from companion.mission.formats import read_file, read_plan, write_items_json, wr
 from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
 from tests.udp_proxy import LossyUdpProxy
 
-from ..harness import REPO, Finished, free_udp_port, run_companion
+from ..harness import REPO, Finished, ProxyThread, free_udp_port, run_companion
 from ..test_faults import circle_mission as faults_circle
 from .ardupilot import (
     BOOT_BANNER,
     RTL,
     ArduPlaneSitl,
-    ProxyThread,
     RebootMidUpload,
     Station,
     sitl_binary,
