@@ -32,12 +32,13 @@ ARTIFACTS = Path(__file__).resolve().parent / "artifacts"
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 SPEEDUP = 25.0
 #: Wall seconds a scenario waits for a step that is only slow when the machine is (a process
-#: starting, a daemon's first check or plan): a guard against a hang, never a speed check
+#: starting, a daemon's first check or plan, a simulated flight: the vehicle's process is
+#: starved too): a guard against a hang, never a speed check
 #: (tests time nothing; benchmarks/ do). On the shared 2-core machine at a load of 5–12, with
 #: CI at nice 19, a fresh Python process took over 30 s to import.
 HANG_S = 120.0
-#: The same for what a running process does at once (a heartbeat, a home position, MAVSDK's
-#: discovery): one message each way, at the simulated vehicle's 25× clock.
+#: The same for what a running process does at once (a heartbeat, a home position): one
+#: message each way, at the simulated vehicle's 25× clock.
 PROMPT_S = 30.0
 
 
@@ -244,7 +245,7 @@ def mavsdk_gcs(port: int, scheme: str = "udpout") -> tuple[Any, Any]:
     if int(result) != 0:
         m.destroy()
         raise RuntimeError(f"MAVSDK cannot connect to 127.0.0.1:{port}: {result!r}")
-    system = m.first_autopilot(PROMPT_S)
+    system = m.first_autopilot(HANG_S)  # a new MAVSDK instance: its threads start first
     if system is None:
         m.destroy()
         raise RuntimeError(f"MAVSDK heard no autopilot on 127.0.0.1:{port}")

@@ -11,7 +11,7 @@ import pytest
 from companion.mission.demo_mission import demo_mission
 from companion.mission.model import Cmd
 
-from .harness import REPO, SCENARIOS, Observer, run_companion, start_vehicle
+from .harness import HANG_S, REPO, SCENARIOS, Observer, run_companion, start_vehicle
 from .test_faults import ground_station_upload, mavsdk_download, same, wait_booted
 
 #: how far a flown number may be from the README's table (metres)
@@ -140,7 +140,7 @@ def sync_and_fly(run, scenario=None) -> tuple[dict, dict]:
         assert len(after) == doc["uploaded_items"]
         last = max(it.seq for it in after if it.command == Cmd.NAV_WAYPOINT)
         assert obs.command(400, 1.0) == 0 and obs.command(176, 1.0, 10) == 0
-        assert obs.poll(60.0, lambda o: last in o.reached), obs.reached
+        assert obs.poll(HANG_S, lambda o: last in o.reached), obs.reached
     finally:
         obs.close()
     v.stop()

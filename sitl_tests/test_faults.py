@@ -15,6 +15,7 @@ from companion.mission.model import Cmd, Frame, Mission, MissionItem, MissionSet
 from companion.mission.protocol import Timeouts
 
 from .harness import (
+    HANG_S,
     PROMPT_S,
     SCENARIOS,
     Observer,
@@ -132,7 +133,7 @@ def test_reboot_mid_upload_restores_the_backup_and_says_so(run) -> None:
         assert same(demo_mission(), after), "the vehicle does not have the backup back"
         # what the vehicle flies is the whole previous mission, nothing of the new one
         assert obs.command(400, 1.0) == 0 and obs.command(176, 1.0, 10) == 0
-        assert obs.poll(60.0, lambda o: o.mode == 11), f"no RTL; reached {obs.reached}"
+        assert obs.poll(HANG_S, lambda o: o.mode == 11), f"no RTL; reached {obs.reached}"
         assert obs.reached == list(range(1, 9)), obs.reached
     finally:
         obs.close()
@@ -209,7 +210,7 @@ def test_sync_over_a_30_percent_loss_link_flies_a_whole_verified_mission(run) ->
         nav = [it.seq for it in after if it.command in (Cmd.NAV_TAKEOFF, Cmd.NAV_WAYPOINT)
                and it.seq > 0]
         assert obs.command(400, 1.0) == 0 and obs.command(176, 1.0, 10) == 0
-        assert obs.poll(90.0, lambda o: o.mode == 11), f"no RTL; reached {obs.reached}"
+        assert obs.poll(HANG_S, lambda o: o.mode == 11), f"no RTL; reached {obs.reached}"
         # MISSION_ITEM_REACHED can be lost on this link too; what arrives is in order and ends
         # with the last NAV item (the vehicle says so in its log as well)
         assert obs.reached == sorted(obs.reached) and set(obs.reached) <= set(nav)

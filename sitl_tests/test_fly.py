@@ -14,6 +14,7 @@ from companion.mission.formats import read_plan
 from companion.mission.model import Cmd
 
 from .harness import (
+    HANG_S,
     PROMPT_S,
     REPO,
     Observer,
@@ -35,7 +36,7 @@ def _wait_home(obs: Observer) -> None:
     assert obs.poll(PROMPT_S, lambda o: o.conn.messages.get("HOME_POSITION") is not None)
 
 
-def fly(obs: Observer, last_seq: int, timeout_s: float = 60.0) -> None:
+def fly(obs: Observer, last_seq: int, timeout_s: float = HANG_S) -> None:
     assert obs.command(400, 1.0) == 0, "arming refused"
     assert obs.command(176, 1.0, AUTO) == 0, "AUTO refused"
     assert obs.poll(timeout_s, lambda o: last_seq in o.reached), \

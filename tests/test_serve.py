@@ -453,6 +453,11 @@ def test_systemd_analyze_verify(tmp_path: Path) -> None:
     assert res.returncode == 0 and not problems, res.stdout + res.stderr
 
 
+#: Wall seconds a test waits for what only a loaded machine makes slow (the service stopping
+#: its planners with the link still open): a guard against a hang, never a speed check.
+HANG_S = 60.0
+
+
 async def _until(cond, timeout_s: float) -> None:
     loop = asyncio.get_running_loop()
     end = loop.time() + timeout_s
@@ -989,7 +994,7 @@ def test_the_replanner_rewrites_ahead_once_for_a_head_on_intruder_and_not_for_on
             elif not garble:
                 assert written == [] and not any("C0FFEE" in t for t in texts)
             stop.set()
-            await asyncio.wait_for(task, 3.0)
+            await asyncio.wait_for(task, HANG_S)
 
     asyncio.run(go())
 
