@@ -17,6 +17,7 @@ servo lag: q 2.1 °/s).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from dataclasses import replace
@@ -28,8 +29,8 @@ from companion.autopilot import rigid_body as rb
 from companion.autopilot import rigid_body_mission as rm
 from companion.autopilot.flight_model import AircraftState, Airframe
 from companion.autopilot.guidance import ArduPlaneParams
-from companion.autopilot.mission_runner import NavWaypoint
-from companion.planning.atmosphere import G_MPS2
+from companion.autopilot.mission_runner import AutoFlight, NavWaypoint
+from companion.planning.atmosphere import G_MPS2, eas2tas
 from tests import instrumented_flights as fl
 from tests import rigid_body_windows as rw
 
@@ -267,6 +268,68 @@ def test_a_mission_handed_over_in_the_air_flies_on_from_the_item_given() -> None
     assert min(s.position[0] for s in from_the_start.track) < -50.0
 
 
+def test_a_flight_handed_over_mid_leg_keeps_its_navigation() -> None:
+    """``fly_mission(navigation=…)``: handed over with the point mass's navigation after it
+    reached an item, the rigid body cross-tracks the leg from that item (back onto it from
+    40 m beside it, within 5 m 500 m on); with a fresh navigation it would fly direct from
+    where it is (still 20 m off there), which is right only after a takeoff."""
+    items = [NavWaypoint((0.0, 0.0, 0.0)), NavWaypoint((0.0, 300.0, 100.0)),
+             NavWaypoint((0.0, 1300.0, 100.0))]
+    params = ArduPlaneParams.from_autopilot({})
+    pm = AutoFlight(items, AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0), params,
+                    physics_hz=rm.LOOP_HZ, first=1)
+    while not pm.reached:
+        pm.step()
+    beside = replace(pm.state, east_m=pm.state.east_m + 40.0)
+    carried = copy.deepcopy(pm)
+    carried.state = beside
+    handed = rm.fly_mission(items, beside, params, max_time_s=80.0, navigation=carried)
+    fresh = rm.fly_mission(items, beside, params, max_time_s=80.0, first=2)
+    assert handed.completed and [r.seq for r in handed.reached] == [2]
+    assert len(pm.reached) == 1  # the copy was flown, not the point mass's own
+
+    def east_at(result, north_m: float) -> float:
+        return min(result.track, key=lambda s: abs(s.north_m - north_m)).east_m
+    assert abs(east_at(handed, 800.0)) < 5.0 < 15.0 < abs(east_at(fresh, 800.0))
+
+
+def _level_trim_banked(state: AircraftState) -> rb.BodyState:
+    """A banked state trimmed as in level flight (1 g, no rates): the wrong handover."""
+    tas = state.tas_mps(HOME_AMSL_M, Airframe())
+    trim = rb.level_trim(tas / eas2tas(HOME_AMSL_M + state.up_m), HOME_AMSL_M + state.up_m)
+    return rb.BodyState.from_euler(
+        0.0, (0.0, 0.0, -state.up_m), (tas, 0.0, 0.0), state.roll_rad, trim.alpha_rad, 0.0,
+        surfaces=rb.Surfaces(0.0, trim.elevator, 0.0, trim.throttle), home_amsl_m=HOME_AMSL_M)
+
+
+@pytest.mark.parametrize("bank_deg", [45.0, 60.0])
+@pytest.mark.parametrize("trim", ["turn", "level"])
+def test_a_banked_handover_starts_in_the_steady_turn(bank_deg: float, trim: str) -> None:
+    """``rigid_body_mission.body_from`` of a banked point-mass state is the rigid body in the
+    steady coordinated turn of that bank (``rigid_body.turn_rates``: 1/cos φ g, the body rates
+    of the course turning): held at that bank and pitch by the attitude loops it neither sinks
+    nor climbs (within 0.5 m over 2 s), keeps its bank within 1.5° and turns from the first
+    second at the rigid body's own steady fraction of the coordinated rate (0.74–0.75). The
+    same state trimmed level (1 g, no rates, what ``body_from`` was) sinks 1.2–2.7 m, swings
+    2.2–2.7° off its bank and turns at 0.56–0.66 of it: it fails here."""
+    state = AircraftState(0.0, 0.0, 0.0, 100.0, 0.0, 22.0, roll_rad=math.radians(bank_deg))
+    body = rm.body_from(state, HOME_AMSL_M) if trim == "turn" else _level_trim_banked(state)
+    demand = rb.AttitudeDemand(state.roll_rad, body.euler_rad[1], body.surfaces.throttle)
+    body, ctrl = rb.trimmed(body, demand)
+    tas = math.dist(body.velocity_ned_mps, (0.0, 0.0, 0.0))
+    heights, rolls = [], []
+    for i in range(100):
+        body, ctrl, _ = rb.fly(body, ctrl, demand)
+        heights.append(-body.position_ned_m[2])
+        rolls.append(body.euler_rad[0])
+        if i == 49:
+            vn, ve, _ = body.velocity_ned_mps
+            turned = math.atan2(ve, vn) / (G_MPS2 * math.tan(state.roll_rad) / tas)
+    ok = (max(abs(h - 100.0) for h in heights) < 0.5,
+          max(abs(r - state.roll_rad) for r in rolls) < math.radians(1.5), turned > 0.7)
+    assert all(ok) == (trim == "turn"), ok
+
+
 @pytest.mark.parametrize("nav_roll_deg, roll_deg, last_deg_s, rate", [
     (30.0, -170.0, 0.0, 90.0),     # error +200°: not wrapped, the demand rolls right
     (-30.0, 170.0, 0.0, -90.0),    # error −200°: past 160° and below +180°, no flip asked
@@ -295,3 +358,32 @@ def test_angles_in_whole_centidegrees_cut_toward_zero() -> None:
     assert rb.roll_rate_demand_deg_s(-a, -b, gains) == pytest.approx(-4.0, abs=1e-12)
     assert rb.pitch_rate_demand_deg_s(a, 0.0, b, 22.0, 1.0, gains) == pytest.approx(
         4.0, abs=1e-12)
+
+
+def test_the_stepper_flies_as_the_simulated_vehicle_steps_it() -> None:
+    """``RigidBodyFlight`` (the simulated vehicle's AUTO): stepped a loop at a time and sampled
+    every fifth, it flies ``fly_mission``'s track float for float (``fly_mission`` is that
+    loop); once the last item is reached it stops where the navigation saw it (the body not
+    advanced, later steps nothing); ``set_current`` restarts it from where it is."""
+    items = [NavWaypoint((0.0, 0.0, 0.0)), NavWaypoint((300.0, 300.0, 110.0)),
+             NavWaypoint((0.0, 700.0, 100.0))]
+    start = AircraftState(2.0, 0.0, 0.0, 100.0, 0.3, 22.0, roll_rad=0.2)
+    params = ArduPlaneParams.from_autopilot({})
+    whole = rm.fly_mission(items, start, params, max_time_s=120.0, first=1)
+    flight = rm.RigidBodyFlight(items, start, params, first=1)
+    track = []
+    for k in range(int(120.0 * rm.LOOP_HZ)):
+        if k % 5 == 0:
+            track.append(flight.sample())
+        flight.step()
+        if flight.completed:
+            break
+    assert whole.completed and flight.completed and [r.seq for r in flight.reached] == [1, 2]
+    assert tuple(track) == whole.track[:-1] and flight.sample() == whole.track[-1]
+    body = flight.body
+    flight.step()
+    assert flight.body is body and flight.state.t_s == pytest.approx(whole.track[-1].t_s)
+    assert flight.set_current(1) and not flight.completed and flight.current_seq == 1
+    flight.step()
+    assert flight.body is not body and flight.body.t_s > body.t_s
+    assert not flight.set_current(7)

@@ -31,8 +31,14 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
-from companion.autopilot.flight_model import _positive
-from companion.planning.atmosphere import G_MPS2, eas2tas
+from companion.autopilot.flight_model import _positive, slot_writer
+from companion.planning.atmosphere import (
+    G_MPS2,
+    ISA_EXPONENT,
+    ISA_LAPSE_K_PER_M,
+    ISA_T0_K,
+    eas2tas,
+)
 
 #: SSL_AIR_DENSITY (kg/m³): the density the EAS→TAS ratio is relative to
 SEA_LEVEL_DENSITY_KG_M3 = 1.225
@@ -43,6 +49,10 @@ Dcm = tuple[float, float, float, float, float, float, float, float, float]
 
 
 def _finite(name: str, *values: float) -> None:
+    # a sum is finite when every term is (NaN and ±inf carry through it); value by value only
+    # when it is not (finite values whose sum overflows pass there)
+    if math.isfinite(sum(values)):
+        return
     for v in values:
         if not math.isfinite(v):
             raise ValueError(f"{name} must be finite, got {v}")
@@ -334,6 +344,12 @@ class BodyState:
         return self.pitot_eas_mps / self.eas2tas
 
 
+#: ``BodyState(*values)`` and ``Surfaces(*values)``, written into their slots
+#: (``flight_model.slot_writer``: once each a loop)
+_new_body = slot_writer(BodyState)
+_new_surfaces = slot_writer(Surfaces)
+
+
 def _servo_filter_gain(model: PlaneModel, dt_s: float) -> float:
     """``LowPassFilterFloat`` with cutoff ``1/(2π·SIM_SERVO_SPEED)``: α = dt/(dt + RC)."""
     if model.servo_speed_s <= 0.0:
@@ -372,8 +388,14 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
     (angle of attack and sideslip from the body velocity, :func:`aero_force_body_n`,
     :func:`aero_moment_body`, thrust along the body x axis), then
     ``Aircraft::update_dynamics``: body rates += moment·dt, the rotation turned by the new
-    rates and re-orthonormalised, earth acceleration = R·(force/mass) + g, velocity then
-    position stepped with it (semi-implicit Euler)."""
+    rates and re-orthonormalised (:func:`_rotate_normalize`), earth acceleration =
+    R·(force/mass) + g, velocity then position stepped with it (semi-implicit Euler).
+
+    The frame runs 1,200 times per simulated second, so it is written out in one loop: the
+    model's constants read once, the force, moment, lift and drag coefficients, the EAS→TAS
+    ratio's use and the rotation inlined, nothing built per frame. It performs the very float
+    operations of those functions in their order (``tests/test_rigid_body_floats.py`` holds
+    it to them and to main's flights float for float)."""
     dt = 1.0 / model.physics_rate_hz
     frames = max(0, int(round(duration_s * model.physics_rate_hz)))
     k = _servo_filter_gain(model, dt)
@@ -383,41 +405,125 @@ def advance(state: BodyState, inputs: Surfaces, duration_s: float,
     pn, pe, pd = state.position_ned_m
     vn, ve, vd = state.velocity_ned_mps
     p, q, r = state.gyro_rad_s
-    m = state.dcm
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = state.dcm
     home = state.home_amsl_m
     inv_mass = 1.0 / model.mass_kg
     thrust_scale = model.thrust_n_per_throttle
+    # lift_coefficient's and drag_coefficient's constants
+    stall = model.alpha_stall_rad
+    alpha_lo, alpha_hi = stall - 0.8, stall + 0.8
+    mcoeff = model.mcoeff
+    neg_mcoeff = -mcoeff
+    cl_0, cl_a = model.c_lift_0, model.c_lift_a
+    cd_p = model.c_drag_p
+    induced = math.pi * model.oswald * model.aspect_ratio
+    # aero_force_body_n's and aero_moment_body's
+    area, span, chord = model.wing_area_m2, model.span_m, model.chord_m
+    neg_cd_q, cl_q = -model.c_drag_q, model.c_lift_q
+    cd_de, cl_de = model.c_drag_deltae, model.c_lift_deltae
+    cy_0, cy_b, cy_p, cy_r = model.c_y_0, model.c_y_b, model.c_y_p, model.c_y_r
+    cy_da, cy_dr = model.c_y_deltaa, model.c_y_deltar
+    cl0, clb, clp, clr = model.c_l_0, model.c_l_b, model.c_l_p, model.c_l_r
+    clda, cldr = model.c_l_deltaa, model.c_l_deltar
+    cm0, cma, cmq_c, cmde = model.c_m_0, model.c_m_a, model.c_m_q * chord, model.c_m_deltae
+    cn0, cnb, cnp, cnr = model.c_n_0, model.c_n_b, model.c_n_p, model.c_n_r
+    cnda, cndr = model.c_n_deltaa, model.c_n_deltar
+    ox, oy, oz = model.cg_offset_m
+    lapse, t0, exponent = ISA_LAPSE_K_PER_M, ISA_T0_K, ISA_EXPONENT
+    rho_0, g = SEA_LEVEL_DENSITY_KG_M3, G_MPS2
+    sqrt, atan2, sin, cos, exp = math.sqrt, math.atan2, math.sin, math.cos, math.exp
+    copysign = math.copysign
     for _ in range(frames):
         da += (ia - da) * k
         de += (ie - de) * k
         dr += (ir - dr) * k
         thr += (it - thr) * k
-        ratio = eas2tas(home - pd)
-        density = SEA_LEVEL_DENSITY_KG_M3 / (ratio * ratio)
-        u = m[0] * vn + m[3] * ve + m[6] * vd
-        v = m[1] * vn + m[4] * ve + m[7] * vd
-        w = m[2] * vn + m[5] * ve + m[8] * vd
-        eas = math.sqrt(vn * vn + ve * ve + vd * vd) / ratio
-        alpha, beta = math.atan2(w, u), math.atan2(v, u)
-        surf = Surfaces(da, de, dr, thr)
-        gyro = (p, q, r)
-        force = aero_force_body_n(alpha, beta, eas, density, gyro, surf, model)
-        lp, mq, nr = aero_moment_body(alpha, beta, eas, density, gyro, surf, force, model)
-        p += lp * dt
-        q += mq * dt
-        r += nr * dt
-        m = _rotate_normalize(m, p * dt, q * dt, r * dt)
-        ax = (force[0] + thr * thrust_scale) * inv_mass
-        ay = force[1] * inv_mass
-        az = force[2] * inv_mass
-        vn += (m[0] * ax + m[1] * ay + m[2] * az) * dt
-        ve += (m[3] * ax + m[4] * ay + m[5] * az) * dt
-        vd += (m[6] * ax + m[7] * ay + m[8] * az + G_MPS2) * dt
+        ratio = 1.0 / sqrt((1.0 - lapse * (home - pd) / t0) ** exponent)  # eas2tas
+        density = rho_0 / (ratio * ratio)
+        u = m0 * vn + m3 * ve + m6 * vd
+        v = m1 * vn + m4 * ve + m7 * vd
+        w = m2 * vn + m5 * ve + m8 * vd
+        eas = sqrt(vn * vn + ve * ve + vd * vd) / ratio
+        alpha, beta = atan2(w, u), atan2(v, u)
+        if eas == 0.0:
+            fx = fy = fz = la = ma = na = 0.0
+        else:
+            # aero_force_body_n, with lift_coefficient and drag_coefficient
+            ca, sa = cos(alpha), sin(alpha)
+            cl = cl_0 + cl_a * alpha
+            # lift_coefficient's clamp of the angle of attack (max, then min, as the builtins
+            # compare); unclamped, its sine, cosine and linear lift are those above
+            a = alpha
+            sa_a = sa
+            ca_a = ca
+            cl_lin = cl
+            if alpha_lo > a:
+                a = alpha_lo
+                sa_a, ca_a, cl_lin = sin(a), cos(a), cl_0 + cl_a * a
+            if alpha_hi < a:
+                a = alpha_hi
+                sa_a, ca_a, cl_lin = sin(a), cos(a), cl_0 + cl_a * a
+            e_minus = exp(neg_mcoeff * (a - stall))
+            e_plus = exp(mcoeff * (a + stall))
+            one_e_minus = 1.0 + e_minus
+            sigmoid = (one_e_minus + e_plus) / (one_e_minus * (1.0 + e_plus))
+            c_lift = ((1.0 - sigmoid) * cl_lin
+                      + sigmoid * 2.0 * copysign(1.0, a) * sa_a ** 2 * ca_a)
+            c_drag = cd_p + cl * cl / induced
+            neg_c_drag = -c_drag
+            c_x = neg_c_drag * ca + c_lift * sa
+            c_x_q = neg_cd_q * ca + cl_q * sa
+            c_z = neg_c_drag * sa - c_lift * ca
+            c_z_q = neg_cd_q * sa - cl_q * ca
+            qbar = 0.5 * density * eas * eas * area
+            two_eas = 2.0 * eas
+            q_hat = chord * q / two_eas
+            abs_de = abs(de)
+            fx = qbar * (c_x + c_x_q * q_hat - cd_de * ca * abs_de + cl_de * sa * de)
+            fy = qbar * (cy_0 + cy_b * beta + (cy_p * p + cy_r * r) * span / two_eas
+                         + cy_da * da + cy_dr * dr)
+            fz = qbar * (c_z + c_z_q * q_hat - cd_de * sa * abs_de - cl_de * ca * de)
+            # aero_moment_body's aerodynamic part
+            qbar_b = qbar * span
+            k_b = span / two_eas
+            la = qbar_b * (cl0 + clb * beta + clp * k_b * p + clr * k_b * r + clda * da
+                           + cldr * dr)
+            ma = qbar * chord * (cm0 + cma * alpha + cmq_c * q / two_eas + cmde * de)
+            na = qbar_b * (cn0 + cnb * beta + cnp * k_b * p + cnr * k_b * r + cnda * da
+                           + cndr * dr)
+        p += (la + oy * fz - oz * fy) * dt
+        q += (ma - ox * fz + oz * fx) * dt
+        r += (na - oy * fx + ox * fy) * dt
+        # _rotate_normalize
+        gx, gy, gz = p * dt, q * dt, r * dt
+        x0 = m0 + m1 * gz - m2 * gy
+        x1 = m1 + m2 * gx - m0 * gz
+        x2 = m2 + m0 * gy - m1 * gx
+        y0 = m3 + m4 * gz - m5 * gy
+        y1 = m4 + m5 * gx - m3 * gz
+        y2 = m5 + m3 * gy - m4 * gx
+        err = 0.5 * (x0 * y0 + x1 * y1 + x2 * y2)
+        a0, a1, a2 = x0 - y0 * err, x1 - y1 * err, x2 - y2 * err
+        b0, b1, b2 = y0 - x0 * err, y1 - x1 * err, y2 - x2 * err
+        c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+        n = 1.0 / sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        m0, m1, m2 = a0 * n, a1 * n, a2 * n
+        n = 1.0 / sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+        m3, m4, m5 = b0 * n, b1 * n, b2 * n
+        n = 1.0 / sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        m6, m7, m8 = c0 * n, c1 * n, c2 * n
+        ax = (fx + thr * thrust_scale) * inv_mass
+        ay = fy * inv_mass
+        az = fz * inv_mass
+        vn += (m0 * ax + m1 * ay + m2 * az) * dt
+        ve += (m3 * ax + m4 * ay + m5 * az) * dt
+        vd += (m6 * ax + m7 * ay + m8 * az + g) * dt
         pn += vn * dt
         pe += ve * dt
         pd += vd * dt
-    return BodyState(state.t_s + frames * dt, (pn, pe, pd), (vn, ve, vd), m, (p, q, r),
-                     Surfaces(da, de, dr, thr), home)
+    return _new_body((state.t_s + frames * dt, (pn, pe, pd), (vn, ve, vd),
+                      (m0, m1, m2, m3, m4, m5, m6, m7, m8), (p, q, r),
+                      _new_surfaces((da, de, dr, thr)), home))
 
 
 # --- the autopilot side ------------------------------------------------------------------
@@ -551,6 +657,10 @@ class AttitudeDemand:
             raise ValueError(f"throttle must be within 0..1, got {self.throttle}")
 
 
+#: ``RatePidState(*values)``, written into its slots (``flight_model.slot_writer``: two a loop)
+_new_rate_pid = slot_writer(RatePidState)
+
+
 def _lowpass_alpha(dt_s: float, cutoff_hz: float) -> float:
     """``calc_lowpass_alpha_dt``: dt/(dt + 1/(2π·fc)), 1 with no cutoff."""
     if cutoff_hz <= 0.0 or dt_s <= 0.0:
@@ -600,7 +710,7 @@ def rate_out(desired_deg_s: float, rate_rad_s: float, scaler: float, eas2tas_rat
     ff = math.degrees(target * gains.ff / (scaler * eas2tas_ratio))
     out = ff + math.degrees(error * gains.p + integrator + derivative * gains.d)
     return (min(max(out * 100.0, -4500.0), 4500.0),
-            RatePidState(target, error, derivative, integrator, False, out))
+            _new_rate_pid((target, error, derivative, integrator, False, out)))
 
 
 def _centidegrees(angle_rad: float) -> int:
@@ -696,8 +806,14 @@ class ServoOutputs:
         def angle(cd: float) -> float:
             return math.copysign(int(abs(cd) / 4500.0 * SERVO_HALF_RANGE_US),
                                  cd) / SITL_HALF_RANGE_US
-        return Surfaces(angle(self.aileron_cd), angle(self.elevator_cd), angle(self.rudder_cd),
-                        int(self.throttle_pct * 10.0) / 1000.0)
+        return _new_surfaces((angle(self.aileron_cd), angle(self.elevator_cd),
+                              angle(self.rudder_cd), int(self.throttle_pct * 10.0) / 1000.0))
+
+
+#: ``ServoOutputs(*values)`` and ``ControllerState(*values)``, written into their slots
+#: (``flight_model.slot_writer``: once each a loop)
+_new_servo_outputs = slot_writer(ServoOutputs)
+_new_controller = slot_writer(ControllerState)
 
 
 def control_step(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
@@ -710,12 +826,20 @@ def control_step(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
     (:func:`roll_rate_demand_deg_s`, :func:`pitch_rate_demand_deg_s`, :func:`rate_out` at
     :func:`speed_scaler`); the rudder is the aileron times KFF_RDDRMIX
     (``calc_nav_yaw_coordinated``; the yaw damper gives nothing at YAW2SRV_DAMP 0)."""
-    dt = 1.0 / gains.loop_rate_hz
     roll, pitch, _ = body.euler_rad
-    eas = body.sensor_eas_mps
-    ratio = body.eas2tas
-    scaler = speed_scaler(eas, gains)
     p, q, _ = body.gyro_rad_s
+    return attitude_loops(roll, pitch, p, q, body.sensor_eas_mps, body.eas2tas, ctrl, demand,
+                          gains)
+
+
+def attitude_loops(roll: float, pitch: float, p: float, q: float, eas: float, ratio: float,
+                   ctrl: ControllerState, demand: AttitudeDemand,
+                   gains: AttitudeGains = PLANE_PARM) -> tuple[ServoOutputs, ControllerState]:
+    """:func:`control_step` on what the AHRS reads of the body: roll and pitch (rad), the
+    body rates p and q (rad/s), the airspeed sensor's EAS (m/s) and EAS2TAS, for a loop that
+    has read them already (``rigid_body_mission.fly_mission``: TECS reads them too)."""
+    dt = 1.0 / gains.loop_rate_hz
+    scaler = speed_scaler(eas, gains)
     last_roll_target = ctrl.roll.target / max(scaler * scaler, 1e-9)
     roll_demand = roll_rate_demand_deg_s(demand.roll_rad, roll, gains,
                                          math.degrees(last_roll_target))
@@ -725,8 +849,8 @@ def control_step(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
     elevator, pitch_pid = rate_out(pitch_demand, q, scaler, ratio, gains.pitch_rate, ctrl.pitch,
                                    dt, underspeed=eas <= 0.5 * gains.airspeed_min_mps)
     rudder = min(max(aileron * gains.rudder_mix, -4500.0), 4500.0)
-    return (ServoOutputs(aileron, elevator, rudder, 100.0 * demand.throttle),
-            ControllerState(roll_pid, pitch_pid))
+    return (_new_servo_outputs((aileron, elevator, rudder, 100.0 * demand.throttle)),
+            _new_controller((roll_pid, pitch_pid)))
 
 
 def fly(body: BodyState, ctrl: ControllerState, demand: AttitudeDemand,
@@ -807,22 +931,27 @@ class LevelTrim:
             home_amsl_m=home_amsl_m)
 
 
-def level_trim(eas_mps: float, altitude_amsl_m: float, model: PlaneModel = PLANE) -> LevelTrim:
+def level_trim(eas_mps: float, altitude_amsl_m: float, model: PlaneModel = PLANE,
+               load_factor: float = 1.0, gyro_rad_s: Vec3 = (0.0, 0.0, 0.0)) -> LevelTrim:
     """The angle of attack whose body-z force carries the weight (bisection; the lift is
     monotonic below the stall), the elevator that zeroes the pitch moment there, the
-    throttle whose thrust balances drag and the weight's share along the nose."""
+    throttle whose thrust balances drag and the weight's share along the nose.
+    ``load_factor`` (n, the body-z force in weights) and the body rates ``gyro_rad_s`` are
+    those of a steady turn (:func:`turn_rates`): the wings then carry n times the weight at
+    those rates (their pitch-rate lift and damping included); 1 and none: level flight."""
     _positive("eas_mps", eas_mps)
+    _positive("load_factor", load_factor)
     density = SEA_LEVEL_DENSITY_KG_M3 / eas2tas(altitude_amsl_m) ** 2
     weight = model.mass_kg * G_MPS2
     none = Surfaces()
 
     def fz(alpha: float) -> float:
-        f = aero_force_body_n(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0), none, model)
-        return f[2] + weight * math.cos(alpha)
+        f = aero_force_body_n(alpha, 0.0, eas_mps, density, gyro_rad_s, none, model)
+        return f[2] + load_factor * weight * math.cos(alpha)
 
     lo, hi = -0.3, model.alpha_stall_rad
     if fz(lo) < 0.0 or fz(hi) > 0.0:
-        raise ValueError(f"no level flight at {eas_mps} m/s below the stall")
+        raise ValueError(f"no flight at {eas_mps} m/s and {load_factor:g} g below the stall")
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         if fz(mid) > 0.0:
@@ -830,9 +959,26 @@ def level_trim(eas_mps: float, altitude_amsl_m: float, model: PlaneModel = PLANE
         else:
             hi = mid
     alpha = 0.5 * (lo + hi)
-    force = aero_force_body_n(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0), none, model)
-    m0 = aero_moment_body(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0), none, force, model)[1]
-    m1 = aero_moment_body(alpha, 0.0, eas_mps, density, (0.0, 0.0, 0.0),
+    force = aero_force_body_n(alpha, 0.0, eas_mps, density, gyro_rad_s, none, model)
+    m0 = aero_moment_body(alpha, 0.0, eas_mps, density, gyro_rad_s, none, force, model)[1]
+    m1 = aero_moment_body(alpha, 0.0, eas_mps, density, gyro_rad_s,
                           Surfaces(elevator=1.0), force, model)[1]
     throttle = (weight * math.sin(alpha) - force[0]) / model.thrust_n_per_throttle
     return LevelTrim(eas_mps, alpha, -m0 / (m1 - m0), throttle)
+
+
+def turn_rates(roll_rad: float, pitch_rad: float, tas_mps: float, climb_angle_rad: float = 0.0
+               ) -> tuple[float, Vec3]:
+    """A steady coordinated turn banked ``roll_rad`` at ``tas_mps`` on a path
+    ``climb_angle_rad`` above the horizon: its load factor (cos γ / cos φ, the body-z force
+    in weights) and body rates (p, q, r) of the course turning at g·tan φ / (V·cos γ) about
+    the vertical (the Euler kinematics of a yaw rate ψ̇ at constant roll and pitch:
+    p = −ψ̇·sin θ, q = ψ̇·sin φ·cos θ, r = ψ̇·cos φ·cos θ)."""
+    _positive("tas_mps", tas_mps)
+    if abs(roll_rad) >= 0.5 * math.pi:
+        raise ValueError(f"no steady turn at a bank of {math.degrees(roll_rad):g}°")
+    cos_g = math.cos(climb_angle_rad)
+    yaw_rate = G_MPS2 * math.tan(roll_rad) / (tas_mps * cos_g)
+    st, ct = math.sin(pitch_rad), math.cos(pitch_rad)
+    sp, cp = math.sin(roll_rad), math.cos(roll_rad)
+    return cos_g / cp, (-yaw_rate * st, yaw_rate * sp * ct, yaw_rate * cp * ct)

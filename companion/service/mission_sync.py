@@ -57,7 +57,10 @@ from companion.autopilot.parameters import (
     implausible,
     resolve,
 )
+from companion.autopilot.predict import MODELS as FORECAST_MODELS
 from companion.autopilot.predict import (
+    POINT_MASS,
+    RIGID_BODY,
     Prediction,
     facing_first,
     flight_items,
@@ -132,6 +135,9 @@ class SyncOptions:
     encoding: str = "predictive"
     #: fly the upload with the ArduPlane models (seconds of CPU) and report the forecast
     forecast: bool = True
+    #: the model the forecast flies (``predict.MODELS``): "rigid-body" (ArduPlane SITL's plane
+    #: as a rigid body, nothing fitted, ~3 s of CPU) or "point-mass" (fitted, ~8× faster)
+    forecast_model: str = RIGID_BODY
     #: our own upload is planned again when the vehicle, disarmed, now points more than this
     #: away from the launch heading it was planned for (None: never; ``launch_heading.py``)
     replan_heading_deg: float | None = REPLAN_HEADING_DEG
@@ -140,6 +146,9 @@ class SyncOptions:
         if self.encoding not in ENCODINGS:
             raise InputError(f"must be one of {', '.join(ENCODINGS)}, got {self.encoding!r}",
                              field="--encoding")
+        if self.forecast_model not in FORECAST_MODELS:
+            raise InputError(f"must be one of {', '.join(FORECAST_MODELS)}, got "
+                             f"{self.forecast_model!r}", field="--forecast-model")
         if self.transition_shape not in TRANSITION_SHAPES:
             raise InputError(f"must be one of {', '.join(TRANSITION_SHAPES)}, got "
                              f"{self.transition_shape!r}", field="--transition-shape")
@@ -430,13 +439,14 @@ async def read_guidance(link: MavlinkLink, vehicle: VehicleInfo
 
 def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: ResolvedParameters,
               altitude_amsl_m: float, launch_heading_rad: float | None = None,
-              real_gap_m: float = 0.0) -> Prediction | None:
+              real_gap_m: float = 0.0, model: str = RIGID_BODY) -> Prediction | None:
     """Fly ``uploaded`` as ArduPilot stores it with the ArduPlane models (launched along
     ``launch_heading_rad`` when it is known, else facing the first waypoint); add each
     waypoint's ``predicted_closest_m`` and the overall ``predicted_cross_track_m`` to ``doc``
     (``rms`` and ``max``: expected of the real plane, the models' ``models_rms`` and
     ``real_gap_m``, their own error against the real plane, in quadrature, the models'
-    ``models_max`` and ``real_gap_m`` added: :attr:`Prediction.expected_max_m`). None (and
+    ``models_max`` and ``real_gap_m`` added: :attr:`Prediction.expected_max_m`), flown by
+    ``model`` (``predict.MODELS``) with the vehicle's parameters as ``resolved``. None (and
     nothing added) when there is no smoothed path to compare with."""
     if not doc["path"] or not doc["waypoints"]:
         return None
@@ -446,7 +456,7 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
     corners = [home.to_local(original[w["index"]]) for w in doc["waypoints"]]
     p = predict(stored, home, params, as_pieces(doc["path"]), corners,
                 altitude_amsl_m=altitude_amsl_m, launch_heading_rad=launch_heading_rad,
-                real_gap_m=real_gap_m)
+                real_gap_m=real_gap_m, model=model, autopilot_params=resolved.values)
     for w, closest in zip(doc["waypoints"], p.predicted_m):
         w["predicted_closest_m"] = round(closest, 3)
     doc["predicted_cross_track_m"] = {"rms": round(p.expected_rms_m, 3),
@@ -456,7 +466,7 @@ def predicted(doc: dict, original: Mission, uploaded: Mission, resolved: Resolve
                                       "real_gap_m": round(p.real_gap_m, 3)}
     doc["prediction"] = {"verdict": p.verdict, "completed": p.completed,
                          "worst_corner_m": round(p.worst_corner_m, 3),
-                         "navl1_period_s": p.period_s,
+                         "navl1_period_s": p.period_s, "model": p.model,
                          "altitude_amsl_m": round(p.altitude_amsl_m, 1)}
     return p
 
@@ -476,7 +486,8 @@ class PlannedUpload:
 def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                 resolved: ResolvedParameters, options: SyncOptions, dialect: Dialect,
                 is_ardupilot: bool, from_launch: bool = True,
-                launch_heading: LaunchHeading = NOT_ASKED) -> PlannedUpload:
+                launch_heading: LaunchHeading = NOT_ASKED,
+                progress: Callable[[str], None] | None = None) -> PlannedUpload:
     """Plan ``current`` (the original mission and the vehicle's fence) for the vehicle's
     guidance ``settings`` (``params`` as read, ``resolved`` with the defaults filled): the
     planning radius and densification from the guidance, the γ shape and the per-corner
@@ -485,7 +496,9 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
     ``from_launch``: the mission is flown from a launch at home (not the part ahead of a
     vehicle in flight), so the encoder enters its first run as the models fly there;
     ``launch_heading``: the direction of that launch (read from the vehicle, or assumed
-    facing the original's first waypoint), for the encoder and the forecast alike."""
+    facing the original's first waypoint), for the encoder and the forecast alike.
+    ``progress``, if given, is told of each long step as it starts (seconds each)."""
+    say = progress or (lambda _: None)
     original = current.mission
     forecast = None
     # the launch the models fly from: one heading for the encoder's approach and the forecast
@@ -520,6 +533,8 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
         acceptance_radius_m=guidance.acceptance_m, max_chord_m=guidance.point_spacing_m,
         environment=options.environment, dialect=dialect, encoder=chooser, flyable=flyable,
         launch_heading_rad=launch_heading.rad)
+    say(f"planning {len(original)} items at a {radius_m:.0f} m radius"
+        + ("; the point mass flies each corner's candidates" if chooser is not None else ""))
     smoothed, result = smooth(current, smoothing)
     doc = smoothed_document(current, result)
     if chooser is not None:
@@ -542,8 +557,13 @@ def plan_upload(current: MissionSet, settings: GuidanceSettings, params: dict,
                *([launch_heading.line(heading_rad)] if flies_launch else []),
                *(f"warning: {w}" for w in doc["warnings"])]
     if result.runs and is_ardupilot and options.forecast:
+        # the point mass's own error against the real plane; the rigid body's is not measured
+        # to be one (docs/flight-forecast.md)
+        gap_m = real_plane_gap_m(airframe) if options.forecast_model == POINT_MASS else 0.0
+        say(f"forecasting: the {options.forecast_model} model flies the {len(smoothed.mission)}"
+            " items")
         forecast = predicted(doc, original, smoothed.mission, resolved, altitude_amsl_m,
-                             heading_rad, real_plane_gap_m(airframe))
+                             heading_rad, gap_m, options.forecast_model)
         if forecast is not None:
             summary.append(forecast.verdict)
     elif result.runs and options.forecast:
@@ -586,7 +606,8 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
                        options: SyncOptions, *, pulled: Mission | None = None,
                        force: bool = False, dry_run: bool = False,
                        flying: Callable[[], int | None] | None = None,
-                       lead: int = 0) -> SyncReport:
+                       lead: int = 0, progress: Callable[[str], None] | None = None
+                       ) -> SyncReport:
     """One sync (see the module docstring); ``pulled`` is the mission just downloaded, if the
     caller has it. Our own upload is planned again only with ``force`` or when the settings
     it was planned with (``plan_settings``) have changed.
@@ -597,7 +618,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     :func:`~companion.link.safe_write.safe_write_ahead`, which never writes the current item
     (it raises :class:`~companion.link.safe_write.NotAhead` if the vehicle got there first).
     ``lead``: items after the current one kept too (the plane passes them while this plans
-    and writes)."""
+    and writes). ``progress``: told of the planning's long steps (:func:`plan_upload`)."""
     dialect = dialect_of(vehicle)
     run = retrying(link.run, options.attempts)
     records = Records.of(state_dir, vehicle.system)
@@ -645,7 +666,7 @@ async def sync_mission(link: MavlinkLink, vehicle: VehicleInfo, state_dir: Path,
     # look dead
     planned = await asyncio.to_thread(plan_upload, current, settings, params, resolved,
                                       options, dialect, vehicle.is_ardupilot, ahead is None,
-                                      launch_heading)
+                                      launch_heading, progress)
     smoothed, result, doc = planned.smoothed, planned.result, planned.document
     upload = smoothed.mission if ahead is None else \
         spliced(original, ahead, smoothed.mission, result.seq_map)
