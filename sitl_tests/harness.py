@@ -8,10 +8,12 @@ vehicle records a tlog there (kept after the run: ``sitl_tests/artifacts/<test>/
 
 from __future__ import annotations
 
+import asyncio
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -23,18 +25,20 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from tests.ports import free_udp_port  # noqa: E402, F401  (the one helper, for the scenarios)
+from tests.udp_proxy import LossyUdpProxy  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = Path(__file__).resolve().parent / "artifacts"
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 SPEEDUP = 25.0
 #: Wall seconds a scenario waits for a step that is only slow when the machine is (a process
-#: starting, a daemon's first check or plan): a guard against a hang, never a speed check
+#: starting, a daemon's first check or plan, a simulated flight: the vehicle's process is
+#: starved too): a guard against a hang, never a speed check
 #: (tests time nothing; benchmarks/ do). On the shared 2-core machine at a load of 5–12, with
 #: CI at nice 19, a fresh Python process took over 30 s to import.
 HANG_S = 120.0
-#: The same for what a running process does at once (a heartbeat, a home position, MAVSDK's
-#: discovery): one message each way, at the simulated vehicle's 25× clock.
+#: The same for what a running process does at once (a heartbeat, a home position): one
+#: message each way, at the simulated vehicle's 25× clock.
 PROMPT_S = 30.0
 
 
@@ -241,7 +245,7 @@ def mavsdk_gcs(port: int, scheme: str = "udpout") -> tuple[Any, Any]:
     if int(result) != 0:
         m.destroy()
         raise RuntimeError(f"MAVSDK cannot connect to 127.0.0.1:{port}: {result!r}")
-    system = m.first_autopilot(PROMPT_S)
+    system = m.first_autopilot(HANG_S)  # a new MAVSDK instance: its threads start first
     if system is None:
         m.destroy()
         raise RuntimeError(f"MAVSDK heard no autopilot on 127.0.0.1:{port}")
@@ -265,3 +269,31 @@ def from_mavsdk(items: Sequence[Any]) -> Any:
     from companion.mission.model import FIELDS, Mission, MissionItem
 
     return Mission(tuple(MissionItem(**{f: getattr(it, f) for f in FIELDS}) for it in items))
+
+
+class ProxyThread:
+    """A :class:`~tests.udp_proxy.LossyUdpProxy` running on its own event loop in a thread,
+    between a UDP peer sending to ``listen_port`` (the real SITL's ``SERIAL2``, a daemon's
+    ``udpout``) and a ``udpin`` on ``server_port``."""
+
+    def __init__(self, proxy: LossyUdpProxy):
+        self.proxy = proxy
+        self.loop = asyncio.new_event_loop()
+        self._up = threading.Event()
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+
+    def _serve(self) -> None:
+        self.loop.run_until_complete(self.proxy.__aenter__())
+        self._up.set()
+        self.loop.run_forever()
+        self.loop.run_until_complete(self.proxy.__aexit__(None, None, None))
+        self.loop.close()
+
+    def __enter__(self) -> ProxyThread:
+        self.thread.start()
+        assert self._up.wait(10.0), "the proxy did not start"
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(10.0)
