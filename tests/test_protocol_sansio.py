@@ -288,11 +288,21 @@ def test_a_download_that_times_out_keeps_what_it_read_and_a_retry_asks_only_for_
         runs.append(work)
         return next(outcomes, None) or _finish_download(work, m)
 
-    out = asyncio.run(retrying(runner, 3)(Download()))
+    outcomes = iter([t.outcome, replace(t.outcome, read=m.items[:2]),
+                     replace(t.outcome, read=m.items[:2])])
+    out = asyncio.run(retrying(runner, 4)(Download()))
     assert out.ok and out.mission == m
-    # the second run goes on after item 2; it read nothing new (a vehicle that serves a list
-    # only from its start): the third reads the whole list as asked
-    assert [len(w.known) for w in runs] == [0, 3, 0]
+    # the second and third runs go on after item 2 and read nothing new (a vehicle that
+    # serves a list only from its start): the fourth reads the whole list as asked
+    assert [len(w.known) for w in runs] == [0, 3, 3, 0]
+    runs.clear()
+    # one ranged run that got nowhere (its count or first item lost six times over on a
+    # lossy link) is not such a vehicle: the next goes on after item 2 again (it read the
+    # whole list as asked, and at 30 % loss a 194-item list is rarely read in one pass)
+    outcomes = iter([t.outcome, replace(t.outcome, read=m.items[:2]),
+                     replace(t.outcome, read=m.items[:4])])
+    assert asyncio.run(retrying(runner, 4)(Download())).mission == m
+    assert [len(w.known) for w in runs] == [0, 3, 3, 4]
     runs.clear()
     outcomes = iter([t.outcome, replace(t.outcome, read=m.items[:5])])
     assert asyncio.run(retrying(runner, 3)(Download())).mission == m

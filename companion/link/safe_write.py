@@ -87,6 +87,10 @@ RETRYABLE = frozenset({Result.TIMEOUT, Result.CANCELLED, Result.DENIED, Result.P
                        Result.VEHICLE_ERROR, Result.LINK_LOST})
 
 
+#: ranged runs in a row that read nothing new before :func:`retrying` reads whole lists
+NOWHERE_RUNS = 2
+
+
 def retrying(run: Runner, attempts: int = 5) -> Runner:
     """``run``, with every transfer that ends in a :data:`RETRYABLE` result started again, up
     to ``attempts`` runs in all. The outcome of the last run is returned.
@@ -95,13 +99,16 @@ def retrying(run: Runner, attempts: int = 5) -> Runner:
     the count is asked again, then only the items after those), so on a lossy link every run
     adds to the mission instead of each one needing a clean pass over all of it. A vehicle
     that does not answer a request out of order (MAVSDK's mission server, in
-    tests/test_protocol_mavsdk.py; ArduPilot answers any) shows as a ranged run that read
-    nothing new: the runs after it read the whole list as asked."""
+    tests/test_protocol_mavsdk.py; ArduPilot answers any) shows as ranged runs that read
+    nothing new: after :data:`NOWHERE_RUNS` of them in a row the runs read the whole list as
+    asked. (After one: at 30 % loss a ranged run's count or first item is lost six times over
+    in ~3.5 % of runs, and every run after it then needed a clean pass over a 194-item upload,
+    ~3 % of runs: the read-back of sitl_tests' lossy sync failed that way.)"""
     if attempts < 1:
         raise ValueError(f"attempts must be ≥ 1, got {attempts}")
 
     async def run_with_retries(work: Work) -> Outcome:
-        asked, resume = work, isinstance(work, Download)
+        asked, resume, nowhere = work, isinstance(work, Download), 0
         out = await run(work)
         for _ in range(attempts - 1):
             if out.ok or out.result not in RETRYABLE:
@@ -109,9 +116,11 @@ def retrying(run: Runner, attempts: int = 5) -> Runner:
             if resume:
                 assert isinstance(work, Download)
                 if len(out.read) > len(work.known):
-                    work = replace(work, known=out.read)
+                    work, nowhere = replace(work, known=out.read), 0
                 elif work is not asked:  # a ranged run that got nowhere
-                    resume, work = False, asked
+                    nowhere += 1
+                    if nowhere >= NOWHERE_RUNS:
+                        resume, work = False, asked
             out = await run(work)
         return out
 
